@@ -1,0 +1,21 @@
+"""Controllers and the closed loop: step-response model, DMC (paper eqs 11-21), the dense QP
+with voltage, slew and stroke limits and its solver backends, nonlinear MPC, the PD baseline,
+the closed-loop runner and its metrics.
+
+``mpc`` does not import ``identification``; the orchestration of whole experiments
+(identify, then control) lives in :mod:`mpc.experiments` and the command line in
+:mod:`mpc.cli`, which import both lazily.
+"""
+
+from .constraints import BENCH_CONSTRAINTS, Constraints
+from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
+from .step_response import StepResponse
+
+__all__ = [
+    "BENCH_CONSTRAINTS",
+    "Constraints",
+    "MPCTypeError",
+    "MPCValueError",
+    "SolverNotAvailableError",
+    "StepResponse",
+]

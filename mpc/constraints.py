@@ -1,0 +1,127 @@
+"""Hard and soft limits of the controllers: voltage, slew and stroke.
+
+The command limits ``u_min <= u <= u_max`` and the slew limits ``du_min <= Δu <= du_max`` are
+**hard**: no controller returns a move that breaks them. The stroke limits
+``y_min <= ŷ <= y_max`` apply to the predicted output over the prediction horizon and are
+**softened** by default (an exact L1 penalty ``slack_l1`` plus a small quadratic term
+``slack_l2`` on a slack), so the QP stays feasible when they cannot be met.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._validation import check_real
+from .errors import MPCValueError
+
+__all__ = ["Constraints"]
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """Limits of a constrained controller (units at the controller boundary: V and mm).
+
+    Parameters
+    ----------
+    u_min, u_max : float, optional
+        Command limits in V, ``u_min < u_max``; ``±inf`` for absent. Default unbounded.
+    du_max : float, optional
+        Largest increase of the command per sample in V, ``> 0``; ``inf`` for absent.
+    du_min : float or None, optional
+        Largest decrease per sample (a negative number); ``None`` means ``-du_max``.
+    y_min, y_max : float, optional
+        Stroke limits on the predicted output in mm, ``y_min < y_max``; ``±inf`` for absent.
+    soft_output : bool, optional
+        Soften the output limits with a slack (default True). With False they are hard
+        and the QP may be infeasible, in which case the controller falls back.
+    slack_l1 : float, optional
+        Exact (L1) penalty weight on the slack, ``> 0``. Default 1e4, large enough that the
+        soft solution equals the hard one whenever the hard problem is feasible.
+    slack_l2 : float, optional
+        Small quadratic weight on the slack, ``>= 0``, keeping the QP strictly convex.
+        Default 1.0.
+    """
+
+    u_min: float = -math.inf
+    u_max: float = math.inf
+    du_max: float = math.inf
+    du_min: float | None = None
+    y_min: float = -math.inf
+    y_max: float = math.inf
+    soft_output: bool = True
+    slack_l1: float = 1e4
+    slack_l2: float = 1.0
+
+    def __post_init__(self) -> None:
+        u_min = check_real("u_min", self.u_min, allow_inf=True)
+        u_max = check_real("u_max", self.u_max, allow_inf=True)
+        if not u_min < u_max:
+            raise MPCValueError(f"u_min must be < u_max, got u_min={u_min}, u_max={u_max}")
+        if u_min == math.inf or u_max == -math.inf:
+            raise MPCValueError("u_min may not be +inf and u_max may not be -inf")
+        du_max = check_real("du_max", self.du_max, allow_inf=True)
+        if not du_max > 0.0:
+            raise MPCValueError(f"du_max must be > 0 (V per sample) or inf, got {du_max}")
+        du_min = -du_max if self.du_min is None else check_real("du_min", self.du_min, allow_inf=True)
+        if not du_min < 0.0:
+            raise MPCValueError(f"du_min must be < 0 (V per sample) or -inf, got {du_min}")
+        y_min = check_real("y_min", self.y_min, allow_inf=True)
+        y_max = check_real("y_max", self.y_max, allow_inf=True)
+        if not y_min < y_max:
+            raise MPCValueError(f"y_min must be < y_max, got y_min={y_min}, y_max={y_max}")
+        if y_min == math.inf or y_max == -math.inf:
+            raise MPCValueError("y_min may not be +inf and y_max may not be -inf")
+        if not isinstance(self.soft_output, bool):
+            raise MPCValueError(f"soft_output must be a bool, got {self.soft_output!r}")
+        slack_l1 = check_real("slack_l1", self.slack_l1)
+        if slack_l1 <= 0.0:
+            raise MPCValueError(f"slack_l1 must be > 0, got {slack_l1}")
+        slack_l2 = check_real("slack_l2", self.slack_l2)
+        if slack_l2 < 0.0:
+            raise MPCValueError(f"slack_l2 must be >= 0, got {slack_l2}")
+        for name, value in (
+            ("u_min", u_min), ("u_max", u_max), ("du_max", du_max), ("du_min", du_min),
+            ("y_min", y_min), ("y_max", y_max), ("slack_l1", slack_l1), ("slack_l2", slack_l2),
+        ):
+            object.__setattr__(self, name, value)
+
+    @property
+    def has_u_limits(self) -> bool:
+        """Whether any command limit is finite."""
+        return math.isfinite(self.u_min) or math.isfinite(self.u_max)
+
+    @property
+    def has_du_limits(self) -> bool:
+        """Whether any slew limit is finite."""
+        return math.isfinite(self.du_min) or math.isfinite(self.du_max)
+
+    @property
+    def has_y_limits(self) -> bool:
+        """Whether any stroke limit is finite."""
+        return math.isfinite(self.y_min) or math.isfinite(self.y_max)
+
+    def clip_move(self, du: float, u_prev: float) -> float:
+        """Project a move onto the hard limits: slew first, then the command range.
+
+        Parameters
+        ----------
+        du : float
+            Proposed increment in V.
+        u_prev : float
+            Command applied at the previous sample in V.
+
+        Returns
+        -------
+        float
+            The increment closest to ``du`` with ``du_min <= Δu <= du_max`` and
+            ``u_min <= u_prev + Δu <= u_max`` where both can hold; if ``u_prev`` is itself
+            outside the command range the command limits win.
+        """
+        d = min(max(float(du), self.du_min), self.du_max)
+        u = min(max(u_prev + d, self.u_min), self.u_max)
+        return u - u_prev
+
+
+BENCH_CONSTRAINTS = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=500.0)
+"""The default bench's limits: DAQ range 0-10 V, 0.5 V per sample slew, 0-500 mm stroke."""

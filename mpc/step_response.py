@@ -1,0 +1,176 @@
+"""Step-response model of a SISO plant, the process model of DMC (paper eq 11).
+
+``g = [g1, g2, ..., gN]`` holds the output at samples 1..N after a unit step of the input
+applied at sample 0 (the convention of ``shared/design.md``). For an integrating plant
+(type 1, such as the pneumatic bench) the step response is a ramp that never settles; the
+increments ``h_i = g_i - g_{i-1}`` (``g_0 = 0``) do settle, and they are what the increment
+form of the free response uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import check_positive_int, check_real
+from .errors import MPCValueError
+
+__all__ = ["StepResponse"]
+
+
+@dataclass(frozen=True)
+class StepResponse:
+    """Step-response coefficients of a SISO plant (paper eq 11).
+
+    Parameters
+    ----------
+    g : array_like
+        ``[g1, ..., gN]``: output at samples 1..N after a unit input step at sample 0.
+        Finite, non-empty, not all zero.
+    Ts : float, optional
+        Sampling period in seconds, ``> 0``. Default 0.01.
+    integrating : bool, optional
+        Whether the plant has a pole at z = 1, so that ``g`` ends in a ramp of slope
+        ``g_N - g_{N-1}`` instead of a constant. Default False.
+
+    Notes
+    -----
+    ``g`` is stored as a read-only float array.
+    """
+
+    g: np.ndarray
+    Ts: float = 0.01
+    integrating: bool = False
+    _h: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        g = np.array(self.g, dtype=float).ravel() if not np.isscalar(self.g) else np.array([float(self.g)])
+        if g.size == 0:
+            raise MPCValueError("g must be a non-empty array of step-response coefficients")
+        if not np.all(np.isfinite(g)):
+            raise MPCValueError("g must contain only finite values (no NaN or inf)")
+        if not np.any(g != 0.0):
+            raise MPCValueError("g must not be all zero: such a plant cannot be controlled")
+        Ts = check_real("Ts", self.Ts)
+        if Ts <= 0.0:
+            raise MPCValueError(f"Ts must be > 0 (seconds), got {self.Ts!r}")
+        if not isinstance(self.integrating, (bool, np.bool_)):
+            raise MPCValueError(f"integrating must be a bool, got {self.integrating!r}")
+        g.setflags(write=False)
+        h = np.diff(g, prepend=0.0)
+        h.setflags(write=False)
+        object.__setattr__(self, "g", g)
+        object.__setattr__(self, "Ts", Ts)
+        object.__setattr__(self, "integrating", bool(self.integrating))
+        object.__setattr__(self, "_h", h)
+
+    @property
+    def N(self) -> int:
+        """Number of stored coefficients."""
+        return int(self.g.size)
+
+    @property
+    def increments(self) -> np.ndarray:
+        """``h_i = g_i - g_{i-1}`` for i = 1..N with ``g_0 = 0`` (read-only)."""
+        return self._h
+
+    @property
+    def steady_state_gain(self) -> float:
+        """``g_N`` for a stable model; the final slope ``g_N - g_{N-1}`` per sample for an
+        integrating one."""
+        return float(self._h[-1] if self.integrating else self.g[-1])
+
+    def extended(self, n: int) -> np.ndarray:
+        """Return ``[g1, ..., gn]``, extrapolating beyond ``N`` when ``n > N``.
+
+        Parameters
+        ----------
+        n : int
+            Number of coefficients wanted, ``>= 1``.
+
+        Returns
+        -------
+        numpy.ndarray
+            A stable model holds ``g_N``; an integrating model continues the ramp with
+            slope ``g_N - g_{N-1}`` (``g_1`` if ``N == 1``).
+        """
+        n = check_positive_int("n", n)
+        if n <= self.N:
+            return self.g[:n].copy()
+        k = np.arange(1, n - self.N + 1, dtype=float)
+        tail = self.g[-1] + (self._h[-1] * k if self.integrating else 0.0 * k)
+        return np.concatenate([self.g, tail])
+
+    def extended_increments(self, n: int) -> np.ndarray:
+        """Return ``[h1, ..., hn]``, holding ``h_N`` for an integrating model and 0 for a
+        stable one beyond ``N``."""
+        n = check_positive_int("n", n)
+        if n <= self.N:
+            return self._h[:n].copy()
+        fill = self._h[-1] if self.integrating else 0.0
+        return np.concatenate([self._h, np.full(n - self.N, fill)])
+
+    @classmethod
+    def from_tf(
+        cls,
+        num: Sequence[float] | ArrayLike,
+        den: Sequence[float] | ArrayLike,
+        Ts: float = 0.01,
+        N: int = 100,
+        integrating: bool | None = None,
+        pole_tol: float = 1e-6,
+    ) -> "StepResponse":
+        """Step response of a discrete transfer function ``num(z)/den(z)``.
+
+        Parameters
+        ----------
+        num, den : array_like
+            Coefficients in descending powers of z (``scipy.signal`` convention);
+            ``len(num) <= len(den)`` (causal).
+        Ts : float, optional
+            Sampling period in seconds.
+        N : int, optional
+            Number of coefficients, ``>= 1``.
+        integrating : bool or None, optional
+            Force the flag; ``None`` detects a pole at z = 1 within ``pole_tol``.
+        pole_tol : float, optional
+            Tolerance on ``|p - 1|`` for the detection.
+        """
+        from scipy.signal import lfilter
+
+        N = check_positive_int("N", N)
+        num = np.atleast_1d(np.asarray(num, dtype=float))
+        den = np.atleast_1d(np.asarray(den, dtype=float))
+        num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
+        den = np.trim_zeros(den, "f")
+        if den.size == 0:
+            raise MPCValueError("den must have a non-zero coefficient")
+        if num.size > den.size:
+            raise MPCValueError(
+                f"num has degree {num.size - 1} > den degree {den.size - 1}: the model is not causal"
+            )
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise MPCValueError("num and den must be finite")
+        b = np.concatenate([np.zeros(den.size - num.size), num])
+        y = lfilter(b, den, np.ones(N + 1))
+        if integrating is None:
+            poles = np.roots(den) if den.size > 1 else np.array([])
+            integrating = bool(np.any(np.abs(poles - 1.0) < pole_tol))
+        return cls(y[1 : N + 1], Ts=Ts, integrating=integrating)
+
+    @classmethod
+    def from_dlti(cls, system: object, N: int = 100, integrating: bool | None = None) -> "StepResponse":
+        """Step response of a SISO :class:`scipy.signal.dlti` system (its ``dt`` is ``Ts``)."""
+        from scipy.signal import dlti
+
+        if not isinstance(system, dlti):
+            raise MPCValueError(f"system must be a scipy.signal.dlti, got {type(system).__name__}")
+        tf = system._as_tf() if hasattr(system, "_as_tf") else system.to_tf()
+        num = np.atleast_2d(tf.num)
+        if num.shape[0] != 1:
+            raise MPCValueError("system must be SISO")
+        dt = 0.01 if system.dt is True else float(system.dt)
+        return cls.from_tf(num[0], tf.den, Ts=dt, N=N, integrating=integrating)
