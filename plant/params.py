@@ -1,0 +1,274 @@
+"""Parameters of the simulated pneumatic bench (paper eqs 1-10, Table I).
+
+The defaults are those of ``shared/plant-parameters.md``. :meth:`CylinderParams.as_array`
+exports the numbers as a flat ``float64`` array, the parameter argument ``p`` of every
+function in :mod:`plant.physics`; the ``I_*`` constants below are the indices into it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from numbers import Real
+from typing import Tuple
+
+import numpy as np
+
+from .errors import PlantTypeError, PlantValueError
+
+__all__ = [
+    "CylinderParams",
+    "PARAM_NAMES",
+    "N_FIXED",
+    "I_A", "I_X01", "I_X02", "I_L", "I_M", "I_B", "I_FS", "I_FC", "I_VSTICK",
+    "I_PSUP", "I_PATM", "I_T", "I_R", "I_GAMMA", "I_RCRIT", "I_DF",
+    "I_VGAIN", "I_VDZ", "I_VOFF", "I_SMAX", "I_KV", "I_UMAX", "I_NBUMPS", "I_BUMPS",
+]
+
+# Layout of the flat parameter array ``p`` (see CylinderParams.as_array).
+I_A = 0          # piston area A [m^2]
+I_X01 = 1        # dead-volume length of chamber 1 [m]
+I_X02 = 2        # dead-volume length of chamber 2 [m]
+I_L = 3          # stroke L [m]
+I_M = 4          # moving mass M [kg]
+I_B = 5          # viscous coefficient B [N s/m]
+I_FS = 6         # static friction F_s [N]
+I_FC = 7         # Coulomb friction F_c [N]
+I_VSTICK = 8     # Karnopp stick window v_stick [m/s]
+I_PSUP = 9       # supply pressure [Pa abs]
+I_PATM = 10      # atmospheric pressure [Pa]
+I_T = 11         # air temperature [K]
+I_R = 12         # specific gas constant [J/(kg K)]
+I_GAMMA = 13     # ratio of specific heats
+I_RCRIT = 14     # critical pressure ratio (eq 8)
+I_DF = 15        # downstream factor (Table I)
+I_VGAIN = 16     # valve gain b_i [Pa/V] (eq 10)
+I_VDZ = 17       # valve dead zone a_oi [V] (eq 10)
+I_VOFF = 18      # valve offset a_i [Pa] (eq 10)
+I_SMAX = 19      # orifice limit S_max [m^2] (eq 9)
+I_KV = 20        # valve coefficient k_i [m^2/Pa] (eq 9)
+I_UMAX = 21      # command range maximum [V]
+I_NBUMPS = 22    # number of friction bumps (as a float)
+I_BUMPS = 23     # then (centre [m], width [m], gain) per bump
+N_FIXED = 23
+
+PARAM_NAMES: Tuple[str, ...] = (
+    "A", "x01", "x02", "L", "M", "B", "F_s", "F_c", "v_stick", "P_supply", "P_atm", "T",
+    "R", "gamma", "r_crit", "downstream_factor", "valve_gain", "valve_deadzone",
+    "valve_offset", "S_max", "k_valve", "u_max", "n_bumps",
+)
+
+Bump = Tuple[float, float, float]
+
+
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise PlantTypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise PlantValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class CylinderParams:
+    """Physical parameters of the rodless cylinder, its two servo valves and the scale.
+
+    Defaults and sources: ``shared/plant-parameters.md``. SI units except ``resolution``
+    and ``noise_std`` (mm) and ``valve_deadzone``/``u_max`` (V).
+
+    Parameters
+    ----------
+    D : float
+        Bore [m], > 0. The piston area is the property :attr:`A` = πD²/4.
+    L : float
+        Stroke [m], > 0 (eq 6).
+    x01, x02 : float
+        Dead-volume lengths of chambers 1 and 2 [m], > 0 (eq 5).
+    M : float
+        Moving mass [kg], > 0 (eq 1).
+    B : float
+        Viscous coefficient [N s/m], >= 0 (eq 1).
+    F_s, F_c : float
+        Static and Coulomb dry friction [N], 0 <= F_c <= F_s (eqs 1, 4).
+    v_stick : float
+        Karnopp stick window [m/s], > 0.
+    friction_bumps : tuple of (centre [m], width [m], gain)
+        Both friction levels are multiplied by 1 + Σ gain·exp(−((x − centre)/width)²);
+        width > 0, gain >= 0, centre finite.
+    P_supply, P_atm : float
+        Supply (absolute) and atmospheric pressures [Pa], 0 < P_atm < P_supply.
+    T : float
+        Air temperature [K], > 0 (eq 7).
+    R : float
+        Specific gas constant [J/(kg K)], > 0 (eq 7).
+    gamma : float
+        Ratio of specific heats, > 1 (eqs 5, 7, 8).
+    r_crit : float
+        Critical pressure ratio, 0 < r_crit < 1 (eq 8).
+    downstream_factor : float
+        Table I factor, 0 < downstream_factor <= 1.
+    valve_gain : float
+        b_i [Pa/V], > 0 (eq 10).
+    valve_deadzone : float
+        a_oi [V], 0 <= valve_deadzone < u_max (eq 10).
+    S_max : float
+        Orifice area limit [m²], > 0 (eq 9).
+    k_valve : float
+        k_i [m²/Pa], > 0 (eq 9).
+    u_max : float
+        Upper end of the command range [V], > 0 (minimum is 0).
+    resolution : float
+        Scale resolution [mm], >= 0 (0: no quantisation).
+    noise_std : float
+        Standard deviation of the Gaussian measurement noise [mm], >= 0.
+
+    Notes
+    -----
+    Also required: P_ref(u_max) = valve_offset + valve_gain·u_max <= P_supply, otherwise
+    Table I (filling with P_d = 0.9·P_i) would drive a chamber above the supply pressure.
+    """
+
+    D: float = 0.032
+    L: float = 0.5
+    x01: float = 0.02
+    x02: float = 0.02
+    M: float = 2.0
+    B: float = 200.0
+    F_s: float = 80.0
+    F_c: float = 60.0
+    v_stick: float = 1e-3
+    friction_bumps: Tuple[Bump, ...] = ((0.12, 0.02, 0.4), (0.38, 0.02, 0.4))
+    P_supply: float = 8.013e5
+    P_atm: float = 1.01325e5
+    T: float = 293.15
+    R: float = 287.0
+    gamma: float = 1.4
+    r_crit: float = 0.528
+    downstream_factor: float = 0.9
+    valve_gain: float = 0.07e6
+    valve_deadzone: float = 0.3
+    S_max: float = 5e-6
+    k_valve: float = 1e-10
+    u_max: float = 10.0
+    resolution: float = 1e-3
+    noise_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        checks = {
+            # name: (lower, lower_inclusive, upper, upper_inclusive, text)
+            "D": (0.0, False, math.inf, False, "> 0 m"),
+            "L": (0.0, False, math.inf, False, "> 0 m"),
+            "x01": (0.0, False, math.inf, False, "> 0 m"),
+            "x02": (0.0, False, math.inf, False, "> 0 m"),
+            "M": (0.0, False, math.inf, False, "> 0 kg"),
+            "B": (0.0, True, math.inf, False, ">= 0 N s/m"),
+            "F_s": (0.0, True, math.inf, False, ">= 0 N"),
+            "F_c": (0.0, True, math.inf, False, ">= 0 N"),
+            "v_stick": (0.0, False, math.inf, False, "> 0 m/s"),
+            "P_atm": (0.0, False, math.inf, False, "> 0 Pa"),
+            "P_supply": (0.0, False, math.inf, False, "> 0 Pa"),
+            "T": (0.0, False, math.inf, False, "> 0 K"),
+            "R": (0.0, False, math.inf, False, "> 0 J/(kg K)"),
+            "gamma": (1.0, False, math.inf, False, "> 1"),
+            "r_crit": (0.0, False, 1.0, False, "in (0, 1)"),
+            "downstream_factor": (0.0, False, 1.0, True, "in (0, 1]"),
+            "valve_gain": (0.0, False, math.inf, False, "> 0 Pa/V"),
+            "valve_deadzone": (0.0, True, math.inf, False, ">= 0 V"),
+            "S_max": (0.0, False, math.inf, False, "> 0 m^2"),
+            "k_valve": (0.0, False, math.inf, False, "> 0 m^2/Pa"),
+            "u_max": (0.0, False, math.inf, False, "> 0 V"),
+            "resolution": (0.0, True, math.inf, False, ">= 0 mm"),
+            "noise_std": (0.0, True, math.inf, False, ">= 0 mm"),
+        }
+        for name, (lo, lo_inc, hi, hi_inc, text) in checks.items():
+            v = _real(name, getattr(self, name))
+            ok_lo = v >= lo if lo_inc else v > lo
+            ok_hi = v <= hi if hi_inc else v < hi
+            if not (ok_lo and ok_hi):
+                raise PlantValueError(f"{name} must be {text}, got {v!r}")
+            object.__setattr__(self, name, v)
+        if self.F_c > self.F_s:
+            raise PlantValueError(
+                f"F_c must be <= F_s = {self.F_s!r} N (and >= 0), got {self.F_c!r}")
+        if self.P_supply <= self.P_atm:
+            raise PlantValueError(
+                f"P_supply must be > P_atm = {self.P_atm!r} Pa, got {self.P_supply!r}")
+        if self.valve_deadzone >= self.u_max:
+            raise PlantValueError(
+                f"valve_deadzone must be in [0, u_max = {self.u_max!r}) V, "
+                f"got {self.valve_deadzone!r}")
+        p_ref_max = self.P_atm + self.valve_gain * (self.u_max - self.valve_deadzone)
+        if p_ref_max > self.P_supply:
+            raise PlantValueError(
+                "valve_gain must be <= (P_supply - P_atm)/(u_max - valve_deadzone) = "
+                f"{(self.P_supply - self.P_atm) / (self.u_max - self.valve_deadzone)!r} Pa/V "
+                f"so that P_ref(u_max) <= P_supply, got {self.valve_gain!r}")
+        object.__setattr__(self, "friction_bumps", self._checked_bumps(self.friction_bumps))
+
+    @staticmethod
+    def _checked_bumps(bumps: object) -> Tuple[Bump, ...]:
+        try:
+            items = tuple(bumps)  # type: ignore[arg-type]
+        except TypeError:
+            raise PlantTypeError(
+                "friction_bumps must be a sequence of (centre, width, gain) triples, "
+                f"got {type(bumps).__name__}") from None
+        out = []
+        for k, b in enumerate(items):
+            try:
+                triple = tuple(b)
+            except TypeError:
+                raise PlantTypeError(
+                    f"friction_bumps[{k}] must be a (centre, width, gain) triple, "
+                    f"got {type(b).__name__}") from None
+            if len(triple) != 3:
+                raise PlantValueError(
+                    f"friction_bumps[{k}] must be a (centre, width, gain) triple, "
+                    f"got {len(triple)} values")
+            c = _real(f"friction_bumps[{k}] centre", triple[0])
+            w = _real(f"friction_bumps[{k}] width", triple[1])
+            g = _real(f"friction_bumps[{k}] gain", triple[2])
+            if w <= 0.0:
+                raise PlantValueError(f"friction_bumps[{k}] width must be > 0 m, got {w!r}")
+            if g < 0.0:
+                raise PlantValueError(f"friction_bumps[{k}] gain must be >= 0, got {g!r}")
+            out.append((c, w, g))
+        return tuple(out)
+
+    @property
+    def A(self) -> float:
+        """Piston area πD²/4 [m²] (eqs 1-7)."""
+        return math.pi * self.D ** 2 / 4.0
+
+    @property
+    def valve_offset(self) -> float:
+        """a_i of eq 10 [Pa]: P_atm − b·a_oi, so P_ref is continuous at u = a_oi."""
+        return self.P_atm - self.valve_gain * self.valve_deadzone
+
+    def as_array(self) -> np.ndarray:
+        """Return the flat ``float64`` parameter array ``p`` of :mod:`plant.physics`.
+
+        Layout: the ``I_*`` index constants of :mod:`plant.params` (names in
+        :data:`PARAM_NAMES`), then ``(centre, width, gain)`` for each friction bump from
+        index :data:`I_BUMPS`; ``p[I_NBUMPS]`` holds the number of bumps.
+        """
+        fixed = [
+            self.A, self.x01, self.x02, self.L, self.M, self.B, self.F_s, self.F_c,
+            self.v_stick, self.P_supply, self.P_atm, self.T, self.R, self.gamma,
+            self.r_crit, self.downstream_factor, self.valve_gain, self.valve_deadzone,
+            self.valve_offset, self.S_max, self.k_valve, self.u_max,
+            float(len(self.friction_bumps)),
+        ]
+        for b in self.friction_bumps:
+            fixed.extend(b)
+        return np.asarray(fixed, dtype=np.float64)
+
+    def as_tuple(self) -> Tuple[float, ...]:
+        """The same numbers as :meth:`as_array`, as a tuple of Python floats (handy for
+        the CasADi binding of :mod:`plant.physics`)."""
+        return tuple(float(v) for v in self.as_array())
+
+
+# keep the field list next to the documentation (plant-parameters.md)
+FIELD_NAMES: Tuple[str, ...] = tuple(f.name for f in fields(CylinderParams))

@@ -1,0 +1,334 @@
+"""The physics of the pneumatic bench, one small function per equation of the paper.
+
+This module is the *one source of truth* for the equations: the compiled simulator
+(:mod:`plant.integrator`, via numba) and the CasADi nonlinear MPC evaluate the very same
+function code, re-bound to different primitives by :func:`bind`.
+
+Conventions
+-----------
+* Every function takes **scalars** (``float`` or CasADi ``SX``/``MX`` scalars) and the
+  parameter vector ``p`` as its last argument, and returns a scalar or a tuple of scalars.
+* ``p`` is the flat parameter vector of :meth:`plant.params.CylinderParams.as_array`
+  (``float64`` array; use it for numba) or :meth:`~plant.params.CylinderParams.as_tuple`
+  (Python floats; use it for CasADi so that no numpy scalar meets an ``SX``). Entries are
+  addressed with the index constants ``I_A, I_X01, ..., I_BUMPS`` of :mod:`plant.params`
+  (re-exported here). ``p`` must be *numeric* (the friction-bump loop needs the count
+  ``int(p[I_NBUMPS])``); the states and the command may be symbolic.
+* Units are SI: x [m], v [m/s], P [Pa], S [m²], u [V].
+* The equation code uses only arithmetic (``+ - * / **`` and comparisons) and the
+  primitives ``sqrt, exp, tanh, sign, fmin, fmax, if_else(cond, a, b)``; it has no Python
+  ``if`` on states, so it is valid for symbolic arguments. Both branches of ``if_else``
+  are evaluated.
+
+Binding to other primitives
+---------------------------
+``bind(primitives, decorator=None)`` rebuilds every function of :data:`EQUATIONS` with
+``types.FunctionType(f.__code__, new_globals, ...)`` where ``new_globals`` is a copy of
+this module's namespace updated with ``primitives``; calls between equation functions
+resolve to the re-bound versions. The result is a ``types.SimpleNamespace`` with one
+attribute per equation. ``decorator`` (e.g. ``numba.njit(cache=True)``) is applied to each
+re-bound function. For CasADi::
+
+    import casadi as ca
+    from plant import CylinderParams
+    from plant.physics import bind_casadi          # = bind(casadi_primitives())
+    eq = bind_casadi()
+    p = CylinderParams().as_tuple()
+    x, v, P1, P2, u = (ca.SX.sym(n) for n in ("x", "v", "P1", "P2", "u"))
+    F_df = eq.smooth_coulomb_friction(v, x, 0.01, p)   # or 0 / your own friction model
+    dx, dv, dP1, dP2 = eq.rhs(x, v, P1, P2, u, F_df, p)
+    f = ca.Function("f", [x, v, P1, P2, u], [ca.vertcat(dx, dv, dP1, dP2)])
+
+The plain module-level functions use float primitives (``math``) and work in pure Python;
+:data:`NUMBA_PRIMITIVES`/``plant.integrator`` give the compiled float path.
+
+Equation functions (signatures)
+-------------------------------
+``valve_commands(u, p) -> (u1, u2)``                 SISO mapping u1 = u, u2 = u_max − u
+``reference_pressure(u_i, p) -> P_ref``              eq 10
+``valve_area(P_ref, P_i, p) -> S_i``                 eq 9, clipped at ±S_max
+``port_pressures(S_i, P_i, p) -> (P_u, P_d)``        Table I (filling if S_i >= 0)
+``flow_coefficient(r, p) -> Y``                      eq 8
+``flow_function(P_u, P_d, p) -> f_i``                eq 7
+``valve_term(u_i, P_i, p) -> f_i·S_i``               eqs 7-10 and Table I together
+``pressure_rates(x, v, P1, P2, u, p) -> (dP1, dP2)`` eqs 5-6
+``friction_factor(x, p) -> 1 + Σ g·exp(−((x−c)/w)²)`` position-dependent dry friction
+``static_friction_limit(x, p) -> F_s·factor``        breakaway force (Karnopp, eqs 1, 4)
+``coulomb_friction(v, x, p) -> F_c·factor·sign(v)``  sliding dry friction F_df
+``smooth_coulomb_friction(v, x, v_smooth, p)``       F_c·factor·tanh(v/v_smooth) (for NMPC)
+``pressure_force(P1, P2, p) -> A(P1 − P2)``
+``piston_acceleration(v, P1, P2, F_df, p) -> dv``    eqs 3-4
+``rhs(x, v, P1, P2, u, F_df, p) -> (dx, dv, dP1, dP2)``  eqs 1-10, given the dry friction
+
+The stick/slip switching of the Karnopp model and the end stops are *not* smooth and live in
+the integrator (:mod:`plant.integrator`), which calls these functions.
+
+Reading of eq 7
+---------------
+With ``R`` the *specific* gas constant, the mass flow through an orifice of area S is
+ṁ = S·P_u·sqrt(2/(R T))·Y(r) (eq 8a is then the textbook choked flux
+sqrt(γ/(RT))·(2/(γ+1))^((γ+1)/(2(γ−1))) per unit P_u·S). For a chamber of volume
+A·(x0 + x) at constant T, dP/dt = γ R T ṁ/V − γ P V̇/V, so the factor of eq 5,
+f = γ R T ṁ/(A S) = (γ T/A)·sqrt(2R/T)·P_u·Y(r), exactly the paper's eq 7; f·S/(x0 + x)
+is in Pa/s. Eq 8 is implemented as Y(r) = Y_sub(max(r, r_crit)) with the subsonic
+branch Y_sub of eq 8b: this is continuous at r_crit for any r_crit and equals eq 8a's
+constant to 1e-7 (relative) for the default r_crit = 0.528 (the exact critical ratio of
+γ = 1.4 is 0.5283, where Y_sub is maximal). r is clipped to <= 1 (no reverse flow).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from typing import Callable, Dict, Optional
+
+from .params import (  # noqa: F401  (index constants are part of this namespace)
+    I_A, I_B, I_BUMPS, I_DF, I_FC, I_FS, I_GAMMA, I_KV, I_L, I_M, I_NBUMPS, I_PATM,
+    I_PSUP, I_R, I_RCRIT, I_SMAX, I_T, I_UMAX, I_VDZ, I_VGAIN, I_VOFF, I_VSTICK, I_X01,
+    I_X02,
+)
+
+__all__ = [
+    "EQUATIONS", "PRIMITIVE_NAMES", "FLOAT_PRIMITIVES", "bind", "casadi_primitives",
+    "bind_casadi", "numba_primitives",
+    "valve_commands", "reference_pressure", "valve_area", "port_pressures",
+    "flow_coefficient", "flow_function", "valve_term", "pressure_rates", "friction_factor",
+    "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
+    "pressure_force", "piston_acceleration", "rhs",
+]
+
+
+# --------------------------------------------------------------------------- primitives
+def _fmin(a, b):
+    return a if a < b else b
+
+
+def _fmax(a, b):
+    return a if a > b else b
+
+
+def _if_else(cond, a, b):
+    return a if cond else b
+
+
+def _sign(a):
+    return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+
+
+#: The primitive names the equation code may use.
+PRIMITIVE_NAMES = ("sqrt", "exp", "tanh", "sign", "fmin", "fmax", "if_else")
+
+#: Float (pure Python) primitives; the module-level functions use these.
+FLOAT_PRIMITIVES: Dict[str, Callable] = {
+    "sqrt": math.sqrt, "exp": math.exp, "tanh": math.tanh, "sign": _sign,
+    "fmin": _fmin, "fmax": _fmax, "if_else": _if_else,
+}
+sqrt = math.sqrt
+exp = math.exp
+tanh = math.tanh
+sign = _sign
+fmin = _fmin
+fmax = _fmax
+if_else = _if_else
+
+
+# --------------------------------------------------------------------------- equations
+def valve_commands(u, p):
+    """SISO input mapping: one command drives both valves in opposition.
+
+    Returns ``(u1, u2) = (u, u_max − u)`` [V]; 5 V is neutral for u_max = 10 V.
+    """
+    return u, p[I_UMAX] - u
+
+
+def reference_pressure(u_i, p):
+    """Eq 10: reference pressure of valve i [Pa] for its input voltage ``u_i`` [V].
+
+    P_ref = a_i + b_i·u_i for u_i > a_oi (10a), P_atm for 0 <= u_i <= a_oi (10b), with
+    a_i = P_atm − b_i·a_oi (``valve_offset``) so the map is continuous.
+    """
+    return if_else(u_i > p[I_VDZ], p[I_VOFF] + p[I_VGAIN] * u_i, p[I_PATM])
+
+
+def valve_area(P_ref, P_i, p):
+    """Eq 9: orifice area of the pressure-servo valve, S_i = k_i (P_iref − P_i), clipped
+    at ±S_max [m²]. Positive: connected to supply (filling); negative: venting."""
+    return fmin(fmax(p[I_KV] * (P_ref - P_i), -p[I_SMAX]), p[I_SMAX])
+
+
+def port_pressures(S_i, P_i, p):
+    """Table I: upstream and downstream pressures ``(P_u, P_d)`` of valve i [Pa].
+
+    Filling (S_i >= 0): P_u = P_supply, P_d = downstream_factor·P_i.
+    Venting (S_i < 0): P_u = P_i, P_d = downstream_factor·P_atm.
+    """
+    filling = S_i >= 0.0
+    Pu = if_else(filling, p[I_PSUP], P_i)
+    Pd = if_else(filling, p[I_DF] * P_i, p[I_DF] * p[I_PATM])
+    return Pu, Pd
+
+
+def flow_coefficient(r, p):
+    """Eq 8: flow coefficient Y(r) of the pressure ratio r = P_d/P_u.
+
+    Choked (8a) for r <= r_crit, subsonic (8b) above; implemented as
+    Y_sub(min(max(r, r_crit), 1)) (see the module docstring).
+    """
+    g = p[I_GAMMA]
+    rr = fmin(fmax(r, p[I_RCRIT]), 1.0)
+    return sqrt(g / (g - 1.0)) * sqrt(fmax(rr ** (2.0 / g) - rr ** ((g + 1.0) / g), 0.0))
+
+
+def flow_function(Pu, Pd, p):
+    """Eq 7: f_i = (γ T/A)·sqrt(2R/T)·P_u·Y(P_d/P_u) [Pa·m/(s·m²)·...], so that f_i·S_i/(x0+x)
+    is a pressure rate in Pa/s (R: specific gas constant)."""
+    T = p[I_T]
+    return p[I_GAMMA] * T / p[I_A] * sqrt(2.0 * p[I_R] / T) * Pu * flow_coefficient(Pd / Pu, p)
+
+
+def valve_term(u_i, P_i, p):
+    """f_i·S_i of eq 5 for valve i: eqs 10, 9, Table I and eqs 7-8 chained [Pa·m/s]."""
+    S = valve_area(reference_pressure(u_i, p), P_i, p)
+    Pu, Pd = port_pressures(S, P_i, p)
+    return flow_function(Pu, Pd, p) * S
+
+
+def pressure_rates(x, v, P1, P2, u, p):
+    """Eqs 5-6: chamber pressure rates ``(dP1/dt, dP2/dt)`` [Pa/s].
+
+    dP1 = f1 S1/(x01 + x) − γ P1 v/(x01 + x);  dP2 = f2 S2/(L + x02 − x) + γ P2 v/(L + x02 − x).
+    """
+    u1, u2 = valve_commands(u, p)
+    l1 = p[I_X01] + x
+    l2 = p[I_L] + p[I_X02] - x
+    g = p[I_GAMMA]
+    dP1 = valve_term(u1, P1, p) / l1 - g * P1 * v / l1
+    dP2 = valve_term(u2, P2, p) / l2 + g * P2 * v / l2
+    return dP1, dP2
+
+
+def friction_factor(x, p):
+    """Position-dependent dry-friction multiplier 1 + Σ gain·exp(−((x − centre)/width)²)
+    (the paper's remark on high dry friction at some positions, section 5)."""
+    fac = 1.0
+    for k in range(int(p[I_NBUMPS])):
+        j = I_BUMPS + 3 * k
+        z = (x - p[j]) / p[j + 1]
+        fac = fac + p[j + 2] * exp(-(z * z))
+    return fac
+
+
+def static_friction_limit(x, p):
+    """Breakaway force F_s·factor(x) [N] of the Karnopp model (F_df of eqs 1, 4 at rest)."""
+    return p[I_FS] * friction_factor(x, p)
+
+
+def coulomb_friction(v, x, p):
+    """Sliding dry friction F_df = F_c·factor(x)·sign(v) [N] (eqs 1, 4)."""
+    return p[I_FC] * friction_factor(x, p) * sign(v)
+
+
+def smooth_coulomb_friction(v, x, v_smooth, p):
+    """Smooth approximation F_c·factor(x)·tanh(v/v_smooth) [N] of :func:`coulomb_friction`
+    for gradient-based optimisation (not used by the simulator)."""
+    return p[I_FC] * friction_factor(x, p) * tanh(v / v_smooth)
+
+
+def pressure_force(P1, P2, p):
+    """Pneumatic force A(P1 − P2) [N] (right-hand side of eq 1)."""
+    return p[I_A] * (P1 - P2)
+
+
+def piston_acceleration(v, P1, P2, F_df, p):
+    """Eqs 3-4: dv/dt = −(B/M) v + (A/M)·ΔP_net with ΔP_net = (P1 − P2) − F_df/A [m/s²]."""
+    A = p[I_A]
+    M = p[I_M]
+    dP_net = (P1 - P2) - F_df / A
+    return -p[I_B] / M * v + A / M * dP_net
+
+
+def rhs(x, v, P1, P2, u, F_df, p):
+    """Right-hand side ``(dx, dv, dP1, dP2)`` of eqs 1-10 for a given dry friction F_df [N].
+
+    The stick/slip choice of F_df and the end stops are the integrator's job.
+    """
+    dv = piston_acceleration(v, P1, P2, F_df, p)
+    dP1, dP2 = pressure_rates(x, v, P1, P2, u, p)
+    return v, dv, dP1, dP2
+
+
+#: Names of the equation functions re-bound by :func:`bind`.
+EQUATIONS = (
+    "valve_commands", "reference_pressure", "valve_area", "port_pressures",
+    "flow_coefficient", "flow_function", "valve_term", "pressure_rates", "friction_factor",
+    "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
+    "pressure_force", "piston_acceleration", "rhs",
+)
+
+
+# --------------------------------------------------------------------------- binding
+def bind(primitives: Optional[Dict[str, Callable]] = None, *,
+         decorator: Optional[Callable[[Callable], Callable]] = None) -> types.SimpleNamespace:
+    """Re-bind the equation functions of this module to other primitives.
+
+    Parameters
+    ----------
+    primitives : dict, optional
+        Maps names of :data:`PRIMITIVE_NAMES` to callables (missing names keep the float
+        versions). Unknown names raise :class:`~plant.errors.PlantValueError`.
+    decorator : callable, optional
+        Applied to each re-bound function (e.g. ``numba.njit(cache=True)``).
+
+    Returns
+    -------
+    types.SimpleNamespace
+        One attribute per name of :data:`EQUATIONS`, plus ``primitives`` (the dict used).
+        Calls between equations go to the re-bound versions.
+    """
+    from .errors import PlantValueError
+
+    prims = dict(FLOAT_PRIMITIVES)
+    if primitives:
+        unknown = sorted(set(primitives) - set(PRIMITIVE_NAMES))
+        if unknown:
+            raise PlantValueError(
+                f"primitives has unknown names {unknown}; allowed: {list(PRIMITIVE_NAMES)}")
+        prims.update(primitives)
+    new_globals = dict(globals())
+    new_globals.update(prims)
+    ns = types.SimpleNamespace(primitives=prims)
+    for name in EQUATIONS:
+        f = globals()[name]
+        g = types.FunctionType(f.__code__, new_globals, name, f.__defaults__, f.__closure__)
+        g.__doc__ = f.__doc__
+        g.__qualname__ = f.__qualname__
+        g.__module__ = f.__module__
+        if decorator is not None:
+            g = decorator(g)
+        new_globals[name] = g
+        setattr(ns, name, g)
+    return ns
+
+
+def casadi_primitives() -> Dict[str, Callable]:
+    """The CasADi versions of :data:`PRIMITIVE_NAMES` (``casadi.sqrt``, ``casadi.if_else``, ...)."""
+    import casadi as ca
+
+    return {"sqrt": ca.sqrt, "exp": ca.exp, "tanh": ca.tanh, "sign": ca.sign,
+            "fmin": ca.fmin, "fmax": ca.fmax, "if_else": ca.if_else}
+
+
+def bind_casadi() -> types.SimpleNamespace:
+    """``bind(casadi_primitives())``: the equations on CasADi ``SX``/``MX`` scalars."""
+    return bind(casadi_primitives())
+
+
+def numba_primitives() -> Dict[str, Callable]:
+    """numba-compilable versions of :data:`PRIMITIVE_NAMES` (used by :mod:`plant.integrator`)."""
+    from numba import njit
+
+    return {"sqrt": math.sqrt, "exp": math.exp, "tanh": math.tanh,
+            "sign": njit(cache=True, inline="always")(_sign),
+            "fmin": njit(cache=True, inline="always")(_fmin),
+            "fmax": njit(cache=True, inline="always")(_fmax),
+            "if_else": njit(cache=True, inline="always")(_if_else)}
