@@ -8,12 +8,14 @@ the closed-loop runner and its metrics.
 """
 
 from .constraints import BENCH_CONSTRAINTS, Constraints
+from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .step_response import StepResponse
 
 __all__ = [
     "BENCH_CONSTRAINTS",
     "Constraints",
+    "DMC",
     "MPCTypeError",
     "MPCValueError",
     "SolverNotAvailableError",

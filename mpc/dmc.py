@@ -1,0 +1,391 @@
+"""Unconstrained Dynamic Matrix Control (paper §3, eqs 11-21).
+
+The free response is computed in one of two forms:
+
+*Position form* (paper eqs 15-16), for a stable model whose step response has settled at
+``g_N``::
+
+    f(t+k) = y(t) + sum_{i=1..N} (g_{k+i} - g_i) du(t-i),      k = 1..p
+
+with ``g_{k+i} = g_N`` beyond ``N``.
+
+*Increment form*, for an integrating model. Eq 15's truncation is wrong there: a move
+``du(t-i)`` with ``i > N`` still drives a ramp that eq 15 drops. The increments
+``h_i = g_i - g_{i-1}`` of an integrating plant do settle (at the final slope ``h_N``), so eq 15
+is applied to the *increment* model, whose output is ``dy(t) = y(t) - y(t-1)``, with the
+measured ``dy(t)`` playing the part of ``y_m(t)``; the predicted increments are then summed
+into positions::
+
+    f(t+k) = y(t) + sum_{j=1..k} [ dy(t) + sum_{i=1..N} (h_{j+i} - h_i) du(t-i) ]
+
+with ``h_{j+i} = h_N`` beyond ``N``. The constant-disturbance assumption of eq 13 then
+applies to the slope: an unexplained velocity is assumed to persist over the horizon. For a
+stable model whose measurements agree with the model both forms give the same vector.
+
+Recursive evaluation
+--------------------
+Both forms are ``y(t)`` plus differences of the model's open-loop prediction
+``M_k(t) = sum_{i>=1} c_{k+i} du(t-i)`` (``c = g`` in the position form, ``c = h`` in the
+increment form; ``M_0`` is the model's own output, ``y`` resp. ``dy``). Since
+``M_k(t+1) = M_{k+1}(t) + c_{k+1} du(t)`` ("shift plus one column") and
+``M_{L+1} = M_L`` for ``L >= N``, the controller keeps ``M_0..M_L`` with ``L = max(p, N)``
+and updates it in O(N + p) per sample; the move itself costs O(p) (one row of ``K``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
+from ._validation import check_positive_int, check_real
+from .errors import MPCTypeError, MPCValueError
+from .step_response import StepResponse
+
+__all__ = [
+    "DMC",
+    "dynamic_matrix",
+    "dmc_gain",
+    "free_response_position",
+    "free_response_increment",
+]
+
+
+def dynamic_matrix(model: StepResponse, p: int, m: int) -> np.ndarray:
+    """Dynamic matrix ``G`` of paper eq 18, shape ``(p, m)``.
+
+    ``G[i, j] = g_{i-j+1}`` for ``i >= j`` (0-based indices) and 0 above the diagonal, with
+    the coefficients extended beyond ``N`` by :meth:`StepResponse.extended`.
+    """
+    g = model.extended(p)
+    G = np.zeros((p, m))
+    for j in range(m):
+        G[j:, j] = g[: p - j]
+    return G
+
+
+def dmc_gain(G: np.ndarray, lam: float) -> np.ndarray:
+    """Unconstrained DMC gain ``K = (GᵀG + λI)⁻¹Gᵀ`` of paper eq 21, shape ``(m, p)``.
+
+    Computed by a Cholesky factorisation of ``GᵀG + λI`` (no explicit inverse).
+
+    Raises
+    ------
+    MPCValueError
+        If ``GᵀG + λI`` is singular or numerically so (only possible for ``λ = 0``, e.g.
+        when the plant's dead time leaves columns of ``G`` zero).
+    """
+    m = G.shape[1]
+    H = G.T @ G + lam * np.eye(m)
+    if lam == 0.0 and np.linalg.matrix_rank(G) < m:
+        raise MPCValueError(
+            f"lam = 0 with a rank-deficient dynamic matrix (rank {np.linalg.matrix_rank(G)} < m = {m}): "
+            "GᵀG is singular; use lam > 0 or a smaller control horizon m"
+        )
+    try:
+        c = cho_factor(H, lower=True)
+    except LinAlgError as exc:
+        raise MPCValueError(
+            f"GᵀG + λI is not positive definite (lam = {lam}): use lam > 0 or a smaller m"
+        ) from exc
+    K = cho_solve(c, G.T)
+    if not np.all(np.isfinite(K)):
+        raise MPCValueError(f"GᵀG + λI is numerically singular (lam = {lam}); use lam > 0")
+    return K
+
+
+def _past_moves(du_past: ArrayLike, N: int) -> np.ndarray:
+    """Validate ``du_past`` (``[du(t-1), du(t-2), ...]``) and return its first ``N`` moves,
+    zero-padded. Moves older than ``N`` samples do not enter eqs 15-16 (their coefficient
+    differences vanish once the response has settled), so longer histories are truncated."""
+    d = np.asarray(du_past, dtype=float)
+    if d.ndim != 1:
+        raise MPCValueError(f"du_past must be a 1-D array of past moves, got shape {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise MPCValueError("du_past must contain only finite values")
+    out = np.zeros(N)
+    n = min(N, d.size)
+    out[:n] = d[:n]
+    return out
+
+
+def free_response_position(model: StepResponse, y: float, du_past: ArrayLike, p: int, N: int | None = None) -> np.ndarray:
+    """Free response by the paper's eq 16 (matrix form of eq 15), length ``p``.
+
+    Parameters
+    ----------
+    model : StepResponse
+        Step response ``g``; extended beyond ``N`` by :meth:`StepResponse.extended`.
+    y : float
+        Measured output ``y_m(t)``.
+    du_past : array_like
+        ``[du(t-1), du(t-2), ...]``; the first ``N`` are used, missing ones are zero.
+    p : int
+        Prediction horizon.
+    N : int, optional
+        Number of past moves (default ``model.N``).
+    """
+    N = model.N if N is None else N
+    d = _past_moves(du_past, N)
+    g = model.extended(N + p)
+    k = np.arange(1, p + 1)[:, None]
+    i = np.arange(1, N + 1)[None, :]
+    A = g[k + i - 1] - g[i - 1]          # (p, N): g_{k+i} - g_i
+    return float(y) + A @ d
+
+
+def free_response_increment(
+    model: StepResponse, y: float, du_past: ArrayLike, p: int, dy: float | None = None, N: int | None = None
+) -> np.ndarray:
+    """Free response by the increment form (eq 15 applied to ``dy``, summed), length ``p``.
+
+    ``f(t+k) = y(t) + sum_{j=1..k} [dy(t) + sum_{i=1..N} (h_{j+i} - h_i) du(t-i)]`` with
+    ``h`` extended by :meth:`StepResponse.extended_increments`.
+
+    Parameters
+    ----------
+    dy : float or None
+        Measured ``y(t) - y(t-1)``. ``None`` takes the model's own increment
+        ``sum_i h_i du(t-i)``, i.e. no slope disturbance (at rest with no past moves: 0).
+    """
+    N = model.N if N is None else N
+    d = _past_moves(du_past, N)
+    h = model.extended_increments(N + p)
+    j = np.arange(1, p + 1)[:, None]
+    i = np.arange(1, N + 1)[None, :]
+    if dy is None:
+        dy = float(h[:N] @ d)
+    fz = float(dy) + (h[j + i - 1] - h[i - 1]) @ d   # predicted increments dy(t+j), j = 1..p
+    return float(y) + np.cumsum(fz)
+
+
+class DMC:
+    """Unconstrained Dynamic Matrix Control of the paper (§3, eqs 11-21).
+
+    Parameters
+    ----------
+    model : StepResponse
+        Step-response model (eq 11). An integrating model (``model.integrating``) uses the
+        increment form of the free response (see the module docstring); a stable one eq 15.
+    p : int
+        Prediction horizon, ``>= 1``.
+    m : int
+        Control horizon, ``1 <= m <= p``.
+    lam : float
+        Move-suppression weight λ of eq 20, finite and ``>= 0`` (the paper's λ = 80 is for
+        mm and V).
+    u0 : float, optional
+        Command applied before the first step (5.0 V, neutral, on the bench). Finite and in
+        ``[u_min, u_max]``. Default 0.0.
+    u_min, u_max : float, optional
+        Saturation of the command (the DAQ range), ``u_min < u_max``; default unbounded.
+        The closed-form move is clipped into it and the history records the move actually
+        applied, so saturation does not wind the controller up.
+    N : int or None, optional
+        Model horizon: number of past moves kept, ``>= 1``. Default ``model.N``. A larger
+        ``N`` extends the model by :meth:`StepResponse.extended`; a smaller one truncates it
+        (the response is then assumed settled at sample ``N``).
+
+    Attributes
+    ----------
+    G : numpy.ndarray
+        ``(p, m)`` dynamic matrix of eq 18 (read-only).
+    K : numpy.ndarray
+        ``(m, p)`` gain ``(GᵀG + λI)⁻¹Gᵀ`` of eq 21 (read-only), by Cholesky factorisation.
+
+    Notes
+    -----
+    One call of :meth:`step` runs these hooks in order; subclasses (e.g. a constrained
+    DMC) override :meth:`_choose_move` only:
+
+    1. ``_setpoint_vector(w)`` → ``(p,)`` setpoints ``w(t+1..t+p)`` (scalar broadcast),
+       validated; raises before any state changes.
+    2. ``_predict_free(y)`` → ``(p,)`` free response at this sample from the recursive state
+       (equal to :meth:`free_response` on the stored history); does not mutate state.
+    3. ``_choose_move(f, w)`` → the move Δu(t) to apply. Here ``K[0] @ (w - f)`` (only the
+       first move is applied, receding horizon, as the paper explains after eq 21), clipped
+       so that ``u_prev + Δu`` lies in ``[u_min, u_max]``.
+    4. ``_commit(y, du)`` records the applied move and the measurement and advances the
+       recursive free-response state.
+
+    :meth:`step` returns ``u_prev + Δu`` (the absolute command). The first measurement
+    has no predecessor, so at the first step (and after :meth:`reset`) the measured
+    increment is taken equal to the model's (no slope disturbance assumed).
+    """
+
+    def __init__(
+        self,
+        model: StepResponse,
+        p: int,
+        m: int,
+        lam: float,
+        u0: float = 0.0,
+        u_min: float = -math.inf,
+        u_max: float = math.inf,
+        N: int | None = None,
+    ) -> None:
+        if not isinstance(model, StepResponse):
+            raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
+        p = check_positive_int("p", p)
+        m = check_positive_int("m", m)
+        if m > p:
+            raise MPCValueError(f"m (control horizon) must satisfy 1 <= m <= p = {p}, got m = {m}")
+        lam = check_real("lam", lam)
+        if lam < 0.0:
+            raise MPCValueError(f"lam must be a finite number >= 0, got {lam}")
+        u_min = check_real("u_min", u_min, allow_inf=True)
+        u_max = check_real("u_max", u_max, allow_inf=True)
+        if not u_min < u_max or u_min == math.inf or u_max == -math.inf:
+            raise MPCValueError(f"u_min must be < u_max (u_min < +inf, u_max > -inf), got u_min={u_min}, u_max={u_max}")
+        u0 = check_real("u0", u0)
+        if not u_min <= u0 <= u_max:
+            raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{u_min}, {u_max}], got {u0}")
+        N = model.N if N is None else check_positive_int("N", N)
+        work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)
+
+        G = dynamic_matrix(work, p, m)
+        K = dmc_gain(G, lam)
+        G.setflags(write=False)
+        K.setflags(write=False)
+
+        self.model = model
+        self.p, self.m, self.lam, self.N = p, m, lam, N
+        self.u0, self.u_min, self.u_max = u0, u_min, u_max
+        self._work = work
+        self._G, self._K = G, K
+        self._k0 = K[0].copy()
+        self._L = max(p, N)
+        # coefficients c_1..c_{L+1} of the recursion (g: position form, h: increment form)
+        if model.integrating:
+            self._c = work.extended_increments(self._L + 1)
+        else:
+            self._c = work.extended(self._L + 1)
+        self.reset(u0)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def G(self) -> np.ndarray:
+        """Dynamic matrix of eq 18, ``(p, m)``, read-only."""
+        return self._G
+
+    @property
+    def K(self) -> np.ndarray:
+        """Gain of eq 21, ``(m, p)``, read-only."""
+        return self._K
+
+    @property
+    def u_prev(self) -> float:
+        """The last applied command (``u0`` before the first step)."""
+        return self._u
+
+    @property
+    def du_past(self) -> np.ndarray:
+        """Copy of the last ``N`` applied moves, ``[du(t-1), du(t-2), ...]``."""
+        return self._du.copy()
+
+    @property
+    def y_prev(self) -> float | None:
+        """The last measurement passed to :meth:`step`, or None."""
+        return self._y_prev
+
+    # ------------------------------------------------------------------ stateless
+    def free_response(self, y: float, du_past: ArrayLike, y_prev: float | None = None) -> np.ndarray:
+        """Free response ``f(t+1..t+p)`` from a measurement and a move history (stateless).
+
+        Eqs 15-16 for a stable model; the increment form for an integrating model, with
+        ``dy(t) = y - y_prev`` (``y_prev=None``: the model's own increment, see
+        :func:`free_response_increment`). ``y_prev`` is ignored for a stable model.
+
+        Parameters
+        ----------
+        y : float
+            Measured output ``y_m(t)``, finite.
+        du_past : array_like
+            ``[du(t-1), du(t-2), ...]``; the first ``N`` are used, missing ones are zero.
+        y_prev : float or None, optional
+            Measurement at ``t - 1``.
+        """
+        y = check_real("y", y)
+        if self.model.integrating:
+            dy = None if y_prev is None else y - check_real("y_prev", y_prev)
+            return free_response_increment(self._work, y, du_past, self.p, dy=dy, N=self.N)
+        return free_response_position(self._work, y, du_past, self.p, N=self.N)
+
+    # ------------------------------------------------------------------ stateful
+    def reset(self, u0: float | None = None) -> None:
+        """Forget the history: no past moves, no previous measurement, command ``u0``
+        (default: the ``u0`` given at construction)."""
+        u = self.u0 if u0 is None else check_real("u0", u0)
+        if not self.u_min <= u <= self.u_max:
+            raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {u}")
+        self._u = u
+        self._du = np.zeros(self.N)
+        self._M = np.zeros(self._L + 1)     # M_0..M_L of the module docstring
+        self._y_prev: float | None = None
+
+    def step(self, y: float, w: float | ArrayLike) -> float:
+        """One sample of the receding-horizon loop; returns the absolute command ``u(t)``.
+
+        Parameters
+        ----------
+        y : float
+            Measured output at this sample (mm), finite; otherwise ``ValueError`` and the
+            state is unchanged.
+        w : float or array_like
+            Setpoint, a scalar held over the horizon, or ``w(t+1..t+p)`` (length ``p``).
+        """
+        y = check_real("y", y)
+        wv = self._setpoint_vector(w)
+        f = self._predict_free(y)
+        du = float(self._choose_move(f, wv))
+        if not math.isfinite(du):
+            raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
+        self._commit(y, du)
+        return self._u
+
+    # ------------------------------------------------------------------ hooks
+    def _setpoint_vector(self, w: Any) -> np.ndarray:
+        """Return the ``(p,)`` setpoint vector for a scalar or length-``p`` ``w``."""
+        if np.isscalar(w) or (isinstance(w, np.ndarray) and w.ndim == 0):
+            return np.full(self.p, check_real("w", float(w) if isinstance(w, np.ndarray) else w))
+        wv = np.asarray(w, dtype=float)
+        if wv.shape != (self.p,):
+            raise MPCValueError(f"w must be a scalar or a length-p = {self.p} array, got shape {wv.shape}")
+        if not np.all(np.isfinite(wv)):
+            raise MPCValueError("w must contain only finite values")
+        return wv
+
+    def _predict_free(self, y: float) -> np.ndarray:
+        """Free response ``f(t+1..t+p)`` at this sample from the recursive state (no mutation)."""
+        M = self._M
+        p = self.p
+        if self.model.integrating:
+            dy = M[0] if self._y_prev is None else y - self._y_prev
+            return y + np.cumsum(dy + (M[1 : p + 1] - M[0]))
+        return y + (M[1 : p + 1] - M[0])
+
+    def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
+        """First move of eq 21, ``K[0] @ (w - f)``, clipped into the command range."""
+        du = float(self._k0 @ (w - f))
+        u = min(max(self._u + du, self.u_min), self.u_max)
+        return u - self._u
+
+    def _commit(self, y: float, du: float) -> None:
+        """Record the applied move ``du`` and measurement ``y``; advance the recursion."""
+        u_new = min(max(self._u + du, self.u_min), self.u_max)   # never outside, even by an ulp
+        du = u_new - self._u
+        M, c = self._M, self._c
+        last = M[-1] + c[-1] * du
+        M[:-1] = M[1:] + c[:-1] * du
+        M[-1] = last
+        self._du[1:] = self._du[:-1]
+        self._du[0] = du
+        self._y_prev = y
+        self._u = u_new
+
+    def __repr__(self) -> str:
+        kind = "integrating" if self.model.integrating else "stable"
+        return f"DMC(p={self.p}, m={self.m}, lam={self.lam}, N={self.N}, {kind} model, u_prev={self._u})"
