@@ -1,0 +1,137 @@
+"""Excitation signals for identification experiments (paper §4: white noise sent to the bench).
+
+Both generators are seeded (``numpy.random.default_rng(seed)``) and reproducible: the same
+arguments always give the same sequence.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import butter, max_len_seq, sosfiltfilt
+
+from ._checks import check_fraction, check_positive_int, check_real
+from .errors import IdentificationValueError
+
+__all__ = ["white_noise", "prbs"]
+
+
+def _band_filter(x: np.ndarray, band: float | tuple[float, float], order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth filter; ``band`` is a cutoff (low-pass) or a (low, high) pair
+    (band-pass), as fractions of the Nyquist frequency."""
+    if isinstance(band, tuple) or isinstance(band, list):
+        if len(band) != 2:
+            raise IdentificationValueError(f"band must be a cutoff or a (low, high) pair, got {band!r}")
+        lo = check_fraction("band[0]", band[0])
+        hi = check_fraction("band[1]", band[1], closed_high=True)
+        if not lo < hi:
+            raise IdentificationValueError(f"band must satisfy low < high, got {band!r}")
+        if hi == 1.0:
+            sos = butter(order, lo, btype="highpass", output="sos")
+        else:
+            sos = butter(order, [lo, hi], btype="bandpass", output="sos")
+    else:
+        wc = check_fraction("band", band, closed_high=True)
+        if wc == 1.0:
+            return x
+        sos = butter(order, wc, btype="lowpass", output="sos")
+    return sosfiltfilt(sos, x)
+
+
+def white_noise(
+    n: int,
+    std: float = 1.0,
+    seed: int | None = 0,
+    band: float | tuple[float, float] | None = None,
+    mean: float = 0.0,
+) -> np.ndarray:
+    """Gaussian white (or band-limited) noise, the paper's excitation (§4, Fig 3).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples, ``>= 1``.
+    std : float, optional
+        Standard deviation, ``>= 0``. After band-limiting the signal is rescaled to it.
+    seed : int or None, optional
+        Seed of :func:`numpy.random.default_rng`.
+    band : float or (float, float) or None, optional
+        ``None``: white. A float ``wc`` in (0, 1]: zero-phase 4th-order Butterworth
+        low-pass with cutoff ``wc`` times the Nyquist frequency. A pair ``(lo, hi)``:
+        band-pass.
+    mean : float, optional
+        Added after scaling.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n,)``.
+    """
+    n = check_positive_int("n", n)
+    std = check_real("std", std)
+    if std < 0:
+        raise IdentificationValueError(f"std must be >= 0, got {std!r}")
+    mean = check_real("mean", mean)
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(n)
+    if band is not None:
+        if n < 16:
+            raise IdentificationValueError(f"n must be >= 16 to band-limit the noise, got {n}")
+        x = _band_filter(x, band)
+        s = float(np.std(x))
+        x = x / s if s > 0 else x
+    return mean + std * x
+
+
+def prbs(
+    n: int,
+    amplitude: float = 1.0,
+    clock_period: int = 1,
+    seed: int | None = 0,
+    mean: float = 0.0,
+) -> np.ndarray:
+    """Pseudo-random binary sequence of values ``mean ± amplitude``.
+
+    A maximum-length shift-register sequence (:func:`scipy.signal.max_len_seq`) whose
+    register length is the smallest giving a period of at least ``ceil(n / clock_period)``
+    bits (at least 3 bits); the seed picks the initial register state. Each bit is held
+    for ``clock_period`` samples, which concentrates the power below about
+    ``1 / clock_period`` of the Nyquist frequency.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples, ``>= 1``.
+    amplitude : float, optional
+        Half the peak-to-peak value, ``>= 0``.
+    clock_period : int, optional
+        Samples per bit, ``>= 1``.
+    seed : int or None, optional
+        Seed of the initial register state.
+    mean : float, optional
+        Level around which the signal switches.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n,)``.
+    """
+    n = check_positive_int("n", n)
+    clock_period = check_positive_int("clock_period", clock_period)
+    amplitude = check_real("amplitude", amplitude)
+    if amplitude < 0:
+        raise IdentificationValueError(f"amplitude must be >= 0, got {amplitude!r}")
+    mean = check_real("mean", mean)
+    nbits_needed = math.ceil(n / clock_period)
+    nbits = max(3, math.ceil(math.log2(nbits_needed + 1)))
+    if nbits > 32:
+        raise IdentificationValueError(f"n / clock_period is too large for a PRBS, got n={n}")
+    rng = np.random.default_rng(seed)
+    state = rng.integers(0, 2, nbits)
+    if not state.any():
+        state[rng.integers(0, nbits)] = 1
+    bits = max_len_seq(nbits, state=state, length=nbits_needed)[0]
+    x = np.repeat(2.0 * bits - 1.0, clock_period)[:n]
+    return mean + amplitude * x
+
