@@ -7,12 +7,23 @@ the closed-loop runner and its metrics.
 :mod:`mpc.cli`, which import both lazily.
 """
 
+from .closed_loop import Trajectory, run_closed_loop
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
+from .metrics import Metrics, compute_metrics
+from .pd import PD
+from .reference import StepReference, paper_reference
 from .step_response import StepResponse
 
 __all__ = [
+    "run_closed_loop",
+    "paper_reference",
+    "compute_metrics",
+    "Trajectory",
+    "StepReference",
+    "PD",
+    "Metrics",
     "BENCH_CONSTRAINTS",
     "Constraints",
     "DMC",

@@ -1,0 +1,270 @@
+"""The closed loop: any controller with ``step(y, w) -> u`` against any plant with
+``step(u, Ts) -> y`` (the plant protocol of ``shared/design.md``).
+
+Sample ``k`` (time ``t_k = k·Ts``) runs in this order:
+
+1. the measurement ``y_k`` is at hand (for ``k = 0`` see *Initial measurement* below);
+2. the setpoint ``w_k = reference(t_k)`` is read (with ``preview``: the window
+   ``reference(t_{k+1}), ..., reference(t_{k+p})`` is passed to the controller);
+3. ``u_k = controller.step(y_k, w_k)`` is timed (``solve_time``);
+4. ``y_{k+1} = plant.step(u_k, Ts)`` holds ``u_k`` for one period and returns the next
+   measurement.
+
+The trajectory records ``(t_k, y_k, u_k, w_k)`` for ``k = 0 .. n-1``.
+
+Initial measurement: ``y0`` if given; otherwise ``plant.measure()`` if the plant has it,
+otherwise its ``position_mm`` attribute; otherwise one sample is spent holding the initial
+command, ``y_0 = plant.step(u_init, Ts)`` (that sample happens before ``t = 0``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ._validation import check_real
+from .errors import MPCTypeError, MPCValueError
+from .metrics import Metrics, compute_metrics
+
+__all__ = ["Trajectory", "run_closed_loop"]
+
+
+def _readonly(a: Any) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Result of :func:`run_closed_loop` (mm, V, s); arrays are read-only.
+
+    Attributes
+    ----------
+    t, y, u, w : numpy.ndarray
+        Sample times, measurements, commands and setpoints.
+    solve_time : numpy.ndarray
+        Wall-clock time of each ``controller.step`` call (s).
+    Ts : float
+        Sampling period (s).
+    u_init : float
+        Command held before the first sample (V).
+    label : str
+        Name used in plots and tables.
+    realtime : bool
+        Whether the loop was paced to wall-clock time.
+    latency : numpy.ndarray or None
+        Real-time runs: from each sample's scheduled start to its command being ready (s).
+    deadline_misses : int
+        Real-time runs: samples whose work (controller and plant) ended after the next
+        sample's scheduled start.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    solve_time: np.ndarray
+    Ts: float
+    u_init: float
+    label: str = ""
+    realtime: bool = False
+    latency: np.ndarray | None = None
+    deadline_misses: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("t", "y", "u", "w", "solve_time"):
+            object.__setattr__(self, name, _readonly(getattr(self, name)))
+        if self.latency is not None:
+            object.__setattr__(self, "latency", _readonly(self.latency))
+        n = self.t.size
+        for name in ("y", "u", "w", "solve_time"):
+            if getattr(self, name).size != n:
+                raise MPCValueError(f"{name} must have the same length as t ({n})")
+
+    @property
+    def e(self) -> np.ndarray:
+        """Tracking error ``w − y`` (mm)."""
+        return self.w - self.y
+
+    def metrics(self, **kwargs: Any) -> Metrics:
+        """Performance figures; keyword arguments go to :func:`mpc.metrics.compute_metrics`
+        (e.g. ``u_limits``, ``y_limits``, ``sse_window``)."""
+        return compute_metrics(
+            self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
+            solve_time=self.solve_time, latency=self.latency,
+            deadline_misses=self.deadline_misses, **kwargs,
+        )
+
+    def plot(self, fig: Any = None, title: str | None = None) -> Any:
+        """Plot ``y`` and ``w`` over ``u`` on a matplotlib Figure (created if None)."""
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(8, 5))
+        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        ax_y.plot(self.t, self.w, "k--", lw=1, label="reference w")
+        ax_y.plot(self.t, self.y, lw=1.2, label=self.label or "position y")
+        ax_y.set_ylabel("position [mm]")
+        ax_y.legend(loc="best", fontsize="small")
+        ax_u.plot(self.t, self.u, lw=1)
+        ax_u.set_ylabel("command u [V]")
+        ax_u.set_xlabel("time [s]")
+        if title or self.label:
+            ax_y.set_title(title or self.label)
+        fig.tight_layout()
+        return fig
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write columns ``t, y, u, w, solve_time`` (plus ``latency`` if any) to ``path``."""
+        path = Path(path)
+        cols = [self.t, self.y, self.u, self.w, self.solve_time]
+        names = ["t_s", "y_mm", "u_V", "w_mm", "solve_time_s"]
+        if self.latency is not None:
+            cols.append(self.latency)
+            names.append("latency_s")
+        with path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(names)
+            writer.writerows(np.column_stack(cols).tolist())
+        return path
+
+
+def _reference_sampler(reference: Any, n: int, Ts: float) -> Callable[[int], float]:
+    if callable(reference):
+        def at(k: int) -> float:
+            return check_real("reference(t)", float(reference(k * Ts)))
+        return at
+    if np.isscalar(reference):
+        w = check_real("reference", reference)
+        return lambda k: w
+    arr = np.asarray(reference, dtype=float).ravel()
+    if arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise MPCValueError("reference must be a callable, a finite scalar or a non-empty finite array")
+    return lambda k: float(arr[min(k, arr.size - 1)])
+
+
+def _resolve_duration(reference: Any, duration: float | None, Ts: float) -> int:
+    if duration is None:
+        if hasattr(reference, "duration"):
+            duration = reference.duration
+        elif not callable(reference) and not np.isscalar(reference):
+            return int(np.asarray(reference).size)
+        else:
+            raise MPCValueError("duration must be given when the reference has no .duration and is not an array")
+    duration = check_real("duration", duration)
+    if duration <= 0.0:
+        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    return max(1, int(round(duration / Ts)))
+
+
+def _initial_measurement(plant: Any, y0: float | None, u_init: float, Ts: float) -> float:
+    if y0 is not None:
+        return check_real("y0", y0)
+    if callable(getattr(plant, "measure", None)):
+        return check_real("plant.measure()", plant.measure())
+    if hasattr(plant, "position_mm"):
+        return check_real("plant.position_mm", plant.position_mm)
+    return check_real("plant.step(u_init, Ts)", plant.step(u_init, Ts))
+
+
+def run_closed_loop(
+    controller: Any,
+    plant: Any,
+    reference: Any,
+    Ts: float = 0.01,
+    duration: float | None = None,
+    *,
+    realtime: bool = False,
+    preview: bool = False,
+    y0: float | None = None,
+    u_init: float | None = None,
+    label: str | None = None,
+) -> Trajectory:
+    """Run ``controller`` against ``plant`` on ``reference`` (order in the module docstring).
+
+    Parameters
+    ----------
+    controller : object
+        Anything with ``step(y, w) -> u`` (``DMC``, ``ConstrainedDMC``, ``PD``...).
+    plant : object
+        Anything with ``step(u, Ts) -> y`` (mm); optionally ``measure()``.
+    reference : callable, float or array_like
+        ``t ↦ w`` (mm), a constant, or one setpoint per sample (last one held).
+    Ts : float, optional
+        Sampling period (s), ``> 0``. Default 0.01.
+    duration : float, optional
+        Length of the run (s); default ``reference.duration`` or the array's length.
+    realtime : bool, optional
+        Pace every sample to wall-clock ``Ts`` (sleeping until its scheduled start) and
+        record latency and deadline misses. Default False (as fast as possible).
+    preview : bool, optional
+        If the controller has an integer horizon ``p``, pass it the future setpoints
+        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default False
+        (the setpoint is held over the horizon, as in the paper).
+    y0 : float, optional
+        Initial measurement (mm); see the module docstring for the default.
+    u_init : float, optional
+        Command before the first sample; default ``controller.u_prev``, else
+        ``controller.u0``, else 5.0 V (neutral on the bench).
+    label : str, optional
+        Name for plots; default ``repr(controller)``.
+
+    Returns
+    -------
+    Trajectory
+    """
+    if not callable(getattr(controller, "step", None)):
+        raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
+    if not callable(getattr(plant, "step", None)):
+        raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
+    Ts = check_real("Ts", Ts)
+    if Ts <= 0.0:
+        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    n = _resolve_duration(reference, duration, Ts)
+    ref = _reference_sampler(reference, n, Ts)
+    if u_init is None:
+        u_init = getattr(controller, "u_prev", getattr(controller, "u0", 5.0))
+    u_init = check_real("u_init", u_init)
+    horizon = getattr(controller, "p", None) if preview else None
+    if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1):
+        horizon = None
+
+    t = np.arange(n) * Ts
+    ys, us, ws, st = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    lat = np.empty(n) if realtime else None
+    misses = 0
+    y = _initial_measurement(plant, y0, u_init, Ts)
+    clock = time.perf_counter
+    t_start = clock()
+    for k in range(n):
+        if realtime:
+            scheduled = t_start + k * Ts
+            delay = scheduled - clock()
+            if delay > 0:
+                time.sleep(delay)
+        wk = ref(k)
+        w_arg: Any = wk if horizon is None else np.array([ref(k + j) for j in range(1, horizon + 1)])
+        c0 = clock()
+        u = controller.step(y, w_arg)
+        c1 = clock()
+        u = float(u)
+        if not math.isfinite(u):
+            raise MPCValueError(f"controller returned a non-finite command {u} at sample {k}")
+        ys[k], us[k], ws[k], st[k] = y, u, wk, c1 - c0
+        if lat is not None:
+            lat[k] = c1 - (t_start + k * Ts)
+        y = float(plant.step(u, Ts))
+        if realtime and clock() > t_start + (k + 1) * Ts:
+            misses += 1
+    return Trajectory(
+        t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
+        label=repr(controller) if label is None else str(label),
+        realtime=bool(realtime), latency=lat, deadline_misses=misses,
+    )

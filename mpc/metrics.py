@@ -1,0 +1,210 @@
+"""Closed-loop performance figures of a sampled trajectory (tracking, effort, limits, timing).
+
+All integrals are Riemann sums over the samples, ``Σ · Ts``. A *plateau* is a maximal run of
+samples with the same setpoint; the *step* into a plateau is its level minus the previous
+level (for the first plateau: minus the first measurement).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import check_real
+from .errors import MPCValueError
+
+__all__ = ["Metrics", "compute_metrics", "plateau_segments"]
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Performance figures of one closed-loop run (mm, V, s).
+
+    Attributes
+    ----------
+    iae, ise, itae : float
+        ``Σ|e|·Ts`` (mm·s), ``Σe²·Ts`` (mm²·s), ``Σ t|e|·Ts`` (mm·s²), with ``e = w − y``.
+    sse : float
+        Steady-state error: for each plateau the mean ``|e|`` over its last ``sse_window``
+        seconds, the maximum over plateaus (mm). NaN if no plateau is that long.
+    sse_per_plateau : tuple of float
+        The per-plateau values behind ``sse`` (NaN for plateaus shorter than the window).
+    overshoot : float
+        Largest excursion past the new level in the direction of the step, over all steps (mm).
+    overshoot_pct : float
+        The same relative to each step's size, maximum over steps (%).
+    settling_time : float
+        Largest time, over steps, from the step until ``|e|`` stays within the band
+        ``max(settle_frac·|step|, settle_abs)`` up to the end of the plateau; ``inf`` if some
+        plateau ends outside the band (s).
+    effort : float
+        ``Σ|Δu|`` including the first move from the initial command (V).
+    u_violations, y_violations : int
+        Samples with ``u`` outside ``u_limits`` / ``y`` outside ``y_limits``.
+    solve_time_median, solve_time_p99 : float
+        Per-step controller time, median and 99th percentile (s).
+    latency_median, latency_p99 : float
+        Real-time runs only: time from the scheduled start of a sample to the command being
+        ready (s); NaN otherwise.
+    deadline_misses : int
+        Real-time runs only: samples whose work ended after the next sample's start.
+    """
+
+    iae: float
+    ise: float
+    itae: float
+    sse: float
+    sse_per_plateau: tuple[float, ...]
+    overshoot: float
+    overshoot_pct: float
+    settling_time: float
+    effort: float
+    u_violations: int
+    y_violations: int
+    solve_time_median: float
+    solve_time_p99: float
+    latency_median: float = math.nan
+    latency_p99: float = math.nan
+    deadline_misses: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The figures as a plain dict."""
+        return asdict(self)
+
+
+def plateau_segments(w: np.ndarray) -> list[tuple[int, int]]:
+    """Index ranges ``[start, stop)`` of the maximal runs of equal values in ``w``."""
+    w = np.asarray(w, dtype=float)
+    if w.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(w) != 0.0) + 1
+    bounds = np.concatenate([[0], cuts, [w.size]])
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _as_1d(name: str, a: ArrayLike, n: int | None) -> np.ndarray:
+    arr = np.asarray(a, dtype=float).ravel()
+    if n is not None and arr.size != n:
+        raise MPCValueError(f"{name} must have the same length as t ({n}), got {arr.size}")
+    return arr
+
+
+def compute_metrics(
+    t: ArrayLike,
+    y: ArrayLike,
+    u: ArrayLike,
+    w: ArrayLike,
+    *,
+    Ts: float | None = None,
+    u_init: float | None = None,
+    solve_time: ArrayLike | None = None,
+    latency: ArrayLike | None = None,
+    deadline_misses: int = 0,
+    sse_window: float = 0.5,
+    settle_frac: float = 0.02,
+    settle_abs: float = 0.0,
+    u_limits: tuple[float, float] = (0.0, 10.0),
+    y_limits: tuple[float, float] = (0.0, 500.0),
+) -> Metrics:
+    """Compute :class:`Metrics` from sampled arrays.
+
+    Parameters
+    ----------
+    t, y, u, w : array_like
+        Sample times (s), measurements (mm), commands (V) and setpoints (mm), equal lengths.
+    Ts : float, optional
+        Sampling period; default ``t[1] - t[0]`` (1.0 for a single sample).
+    u_init : float, optional
+        Command before the first sample, for the effort; default ``u[0]`` (no first move).
+    solve_time, latency : array_like, optional
+        Per-step controller time and real-time latency (s).
+    deadline_misses : int, optional
+        Count reported by a real-time run.
+    sse_window : float, optional
+        Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
+    settle_frac, settle_abs : float, optional
+        Settling band ``max(settle_frac·|step|, settle_abs)``; defaults 2 % and 0 mm.
+    u_limits, y_limits : (float, float), optional
+        Limits counted as violations; defaults the bench's 0-10 V and 0-500 mm.
+    """
+    t = _as_1d("t", t, None)
+    n = t.size
+    if n == 0:
+        raise MPCValueError("t must hold at least one sample")
+    y, u, w = _as_1d("y", y, n), _as_1d("u", u, n), _as_1d("w", w, n)
+    for name, arr in (("t", t), ("y", y), ("u", u), ("w", w)):
+        if not np.all(np.isfinite(arr)):
+            raise MPCValueError(f"{name} must contain only finite values")
+    if Ts is None:
+        Ts = float(t[1] - t[0]) if n > 1 else 1.0
+    Ts = check_real("Ts", Ts)
+    if Ts <= 0.0:
+        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    sse_window = check_real("sse_window", sse_window)
+    if sse_window <= 0.0:
+        raise MPCValueError(f"sse_window must be > 0 s, got {sse_window}")
+    settle_frac = check_real("settle_frac", settle_frac)
+    settle_abs = check_real("settle_abs", settle_abs)
+    if settle_frac < 0.0 or settle_abs < 0.0 or settle_frac == settle_abs == 0.0:
+        raise MPCValueError("settle_frac and settle_abs must be >= 0 and not both 0")
+    for name, lim in (("u_limits", u_limits), ("y_limits", y_limits)):
+        if len(lim) != 2 or not lim[0] < lim[1]:
+            raise MPCValueError(f"{name} must be a pair (low, high) with low < high, got {lim!r}")
+
+    e = w - y
+    ae = np.abs(e)
+    iae = float(np.sum(ae) * Ts)
+    ise = float(np.sum(e * e) * Ts)
+    itae = float(np.sum((t - t[0]) * ae) * Ts)
+
+    win = max(1, int(round(sse_window / Ts)))
+    sse_list: list[float] = []
+    over, over_pct, settle = 0.0, 0.0, 0.0
+    prev_level = y[0]
+    for a, b in plateau_segments(w):
+        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= win else math.nan)
+        level = w[a]
+        step = level - prev_level
+        prev_level = level
+        if step == 0.0:
+            continue
+        s = math.copysign(1.0, step)
+        exc = max(0.0, float(np.max(s * (y[a:b] - level))))
+        over = max(over, exc)
+        over_pct = max(over_pct, 100.0 * exc / abs(step))
+        band = max(settle_frac * abs(step), settle_abs)
+        outside = np.flatnonzero(ae[a:b] > band)
+        if outside.size == 0:
+            ts = 0.0
+        elif outside[-1] == b - a - 1:
+            ts = math.inf
+        else:
+            ts = float(outside[-1] + 1) * Ts
+        settle = max(settle, ts)
+    finite = [v for v in sse_list if not math.isnan(v)]
+    sse = max(finite) if finite else math.nan
+
+    u0 = u[0] if u_init is None else check_real("u_init", u_init)
+    effort = float(np.sum(np.abs(np.diff(np.concatenate([[u0], u])))))
+    tol = 1e-9
+    u_viol = int(np.sum((u < u_limits[0] - tol) | (u > u_limits[1] + tol)))
+    y_viol = int(np.sum((y < y_limits[0] - tol) | (y > y_limits[1] + tol)))
+
+    def pct(a: ArrayLike | None, q: float) -> float:
+        if a is None:
+            return math.nan
+        arr = np.asarray(a, dtype=float)
+        return float(np.percentile(arr, q)) if arr.size else math.nan
+
+    return Metrics(
+        iae=iae, ise=ise, itae=itae, sse=sse, sse_per_plateau=tuple(sse_list),
+        overshoot=over, overshoot_pct=over_pct, settling_time=settle, effort=effort,
+        u_violations=u_viol, y_violations=y_viol,
+        solve_time_median=pct(solve_time, 50), solve_time_p99=pct(solve_time, 99),
+        latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
+        deadline_misses=int(deadline_misses),
+    )

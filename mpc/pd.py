@@ -1,0 +1,120 @@
+"""PD position controller, the baseline of the paper's earlier study (§1, §7).
+
+The paper reports that a PD controller on the same bench leaves a steady-state error; the
+reason on a pneumatic cylinder is stiction: near the target the proportional command
+``kp·e`` no longer breaks the piston away (|u − 5 V| below the dead band), and a PD has no
+integral action to accumulate it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ._validation import check_real
+from .errors import MPCValueError
+
+__all__ = ["PD"]
+
+
+class PD:
+    """Discrete PD controller ``u = u0 + kp·e − kd·dy/dt``, clipped to ``[u_min, u_max]``.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain in V/mm, finite, ``>= 0``.
+    kd : float
+        Derivative gain in V·s/mm, finite, ``>= 0``.
+    u0 : float, optional
+        Bias command in V (5.0: neutral on the bench), in ``[u_min, u_max]``.
+    u_min, u_max : float, optional
+        Command range (default the bench's 0-10 V), ``u_min < u_max``.
+    Ts : float, optional
+        Sampling period in s (``> 0``) for the backward difference of the derivative.
+    derivative : {"measurement", "error"}, optional
+        Differentiate the measurement (default: no derivative kick at setpoint steps) or the
+        error ``e = w − y``. With a constant setpoint both are the same.
+
+    Notes
+    -----
+    :meth:`step` has the same interface as :meth:`mpc.DMC.step`. At the first step (and after
+    :meth:`reset`) there is no previous sample and the derivative term is zero. ``w`` may be a
+    scalar or a setpoint window, whose first element is used.
+    """
+
+    def __init__(
+        self,
+        kp: float,
+        kd: float = 0.0,
+        u0: float = 5.0,
+        u_min: float = 0.0,
+        u_max: float = 10.0,
+        Ts: float = 0.01,
+        derivative: str = "measurement",
+    ) -> None:
+        kp = check_real("kp", kp)
+        kd = check_real("kd", kd)
+        if kp < 0.0:
+            raise MPCValueError(f"kp must be >= 0 (V/mm), got {kp}")
+        if kd < 0.0:
+            raise MPCValueError(f"kd must be >= 0 (V·s/mm), got {kd}")
+        u_min = check_real("u_min", u_min, allow_inf=True)
+        u_max = check_real("u_max", u_max, allow_inf=True)
+        if not u_min < u_max or u_min == math.inf or u_max == -math.inf:
+            raise MPCValueError(f"u_min must be < u_max, got u_min={u_min}, u_max={u_max}")
+        u0 = check_real("u0", u0)
+        if not u_min <= u0 <= u_max:
+            raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{u_min}, {u_max}], got {u0}")
+        Ts = check_real("Ts", Ts)
+        if Ts <= 0.0:
+            raise MPCValueError(f"Ts must be > 0 (s), got {Ts}")
+        if derivative not in ("measurement", "error"):
+            raise MPCValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
+        self.kp, self.kd, self.u0, self.u_min, self.u_max, self.Ts = kp, kd, u0, u_min, u_max, Ts
+        self.derivative = derivative
+        self.reset()
+
+    @property
+    def u_prev(self) -> float:
+        """The last command returned (``u0`` before the first step)."""
+        return self._u
+
+    def reset(self, u0: float | None = None) -> None:
+        """Forget the previous sample; optionally set a new bias ``u0``."""
+        if u0 is not None:
+            u0 = check_real("u0", u0)
+            if not self.u_min <= u0 <= self.u_max:
+                raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {u0}")
+            self.u0 = u0
+        self._u = self.u0
+        self._prev: float | None = None     # previous y or e, per ``derivative``
+
+    def step(self, y: float, w: Any) -> float:
+        """Return the clipped command for measurement ``y`` (mm) and setpoint ``w`` (mm).
+
+        A non-finite ``y`` or ``w`` raises ``ValueError`` and leaves the state unchanged.
+        """
+        y = check_real("y", y)
+        if np.isscalar(w):
+            w = check_real("w", w)
+        else:
+            wv = np.asarray(w, dtype=float).ravel()
+            if wv.size == 0:
+                raise MPCValueError("w must be a scalar or a non-empty setpoint window")
+            w = check_real("w", float(wv[0]))
+        e = w - y
+        track = y if self.derivative == "measurement" else e
+        rate = 0.0 if self._prev is None else (track - self._prev) / self.Ts
+        if self.derivative == "measurement":
+            rate = -rate
+        u = self.u0 + self.kp * e + self.kd * rate
+        u = min(max(u, self.u_min), self.u_max)
+        self._prev = track
+        self._u = u
+        return u
+
+    def __repr__(self) -> str:
+        return f"PD(kp={self.kp}, kd={self.kd}, u0={self.u0}, derivative={self.derivative!r})"
