@@ -1,0 +1,289 @@
+"""The paper's experiment (§5): twelve DMC trials on the bench, ranked; PD for comparison.
+
+The paper ran twelve real-time trials with different prediction horizon ``p``, control
+horizon ``m`` and ``λ`` on the reference of its Figure 6, and shows the best,
+``(p, m, λ) = (20, 20, 80)`` (Figure 7), and the worst, ``(20, 10, 20)`` (Figure 8). It lists
+neither the other ten settings nor a score; :func:`paper_trials` is this project's grid around
+those two, and the ranking here is by IAE.
+
+:func:`run_paper_trials` identifies the simulated bench (``identification.identify_plant``,
+imported lazily, so :mod:`mpc` itself does not depend on :mod:`identification`), runs the
+twelve DMC settings and a PD controller (the paper's earlier baseline) against a fresh bench
+each, and returns a :class:`TrialsResult`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..closed_loop import Trajectory, run_closed_loop
+from ..dmc import DMC
+from ..errors import MPCTypeError, MPCValueError
+from ..metrics import Metrics
+from ..pd import PD
+from ..reference import StepReference, paper_reference
+from ..step_response import StepResponse
+
+__all__ = [
+    "TrialSetting",
+    "TrialRow",
+    "TrialsResult",
+    "PAPER_BEST",
+    "PAPER_WORST",
+    "paper_trials",
+    "run_paper_trials",
+    "plot_best_worst",
+]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrialSetting:
+    """One DMC tuning: prediction horizon ``p``, control horizon ``m``, weight ``lam``."""
+
+    p: int
+    m: int
+    lam: float
+
+    def __str__(self) -> str:
+        return f"p={self.p}, m={self.m}, λ={self.lam:g}"
+
+
+PAPER_BEST = TrialSetting(20, 20, 80.0)
+"""The paper's optimal response (Figure 7)."""
+PAPER_WORST = TrialSetting(20, 10, 20.0)
+"""The paper's worst response (Figure 8)."""
+
+
+def paper_trials() -> tuple[TrialSetting, ...]:
+    """Twelve ``(p, m, λ)`` settings, including the paper's best and worst.
+
+    The paper varies ``p``, ``m`` and ``λ`` but gives only the best and the worst; the other
+    ten are a grid around them: ``λ ∈ {5, 20, 80, 320}`` at ``(20, 20)`` and ``(20, 10)``,
+    and horizons ``p ∈ {10, 40}`` with ``m ∈ {5, 10, 20}`` at ``λ = 80`` or 20.
+    """
+    return (
+        TrialSetting(20, 20, 80.0),
+        TrialSetting(20, 10, 20.0),
+        TrialSetting(20, 20, 5.0),
+        TrialSetting(20, 20, 20.0),
+        TrialSetting(20, 20, 320.0),
+        TrialSetting(20, 10, 5.0),
+        TrialSetting(20, 10, 80.0),
+        TrialSetting(20, 5, 80.0),
+        TrialSetting(10, 5, 20.0),
+        TrialSetting(10, 10, 80.0),
+        TrialSetting(40, 20, 80.0),
+        TrialSetting(40, 10, 20.0),
+    )
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """One closed-loop run: its label, setting (None for the PD baseline), figures and
+    trajectory."""
+
+    label: str
+    setting: TrialSetting | None
+    metrics: Metrics
+    trajectory: Trajectory = field(repr=False)
+
+
+@dataclass(frozen=True)
+class TrialsResult:
+    """The twelve DMC runs ranked by IAE (best first), the PD baseline and the model used.
+
+    Attributes
+    ----------
+    rows : tuple of TrialRow
+        DMC runs, ascending IAE.
+    baseline : TrialRow or None
+        The PD run, if requested.
+    model : StepResponse
+        The step-response model the DMC used.
+    fit_percent : float
+        Validation fit of the identified model (NaN if a model was given).
+    """
+
+    rows: tuple[TrialRow, ...]
+    baseline: TrialRow | None
+    model: StepResponse = field(repr=False)
+    fit_percent: float = math.nan
+
+    @property
+    def best(self) -> TrialRow:
+        """The run with the lowest IAE."""
+        return self.rows[0]
+
+    @property
+    def worst(self) -> TrialRow:
+        """The run with the highest IAE."""
+        return self.rows[-1]
+
+    def rank_of(self, setting: TrialSetting) -> int:
+        """1-based rank of ``setting`` (``ValueError`` if it was not run)."""
+        for i, row in enumerate(self.rows, 1):
+            if row.setting == setting:
+                return i
+        raise MPCValueError(f"setting {setting} was not among the trials")
+
+    def to_markdown(self) -> str:
+        """The ranking as a Markdown table (PD baseline last, unranked)."""
+        head = ("| rank | p | m | λ | IAE [mm·s] | ISE [mm²·s] | SSE [mm] | overshoot [mm] | "
+                "settling [s] | effort [V] | u/y viol. | note |")
+        lines = [head, "|" + "---|" * 12]
+        n = len(self.rows)
+
+        def fmt(rank: str, row: TrialRow) -> str:
+            m, s = row.metrics, row.setting
+            note = []
+            if s == PAPER_BEST:
+                note.append("paper's best")
+            if s == PAPER_WORST:
+                note.append("paper's worst")
+            pml = (str(s.p), str(s.m), f"{s.lam:g}") if s is not None else ("PD", "", "")
+            return (f"| {rank} | {pml[0]} | {pml[1]} | {pml[2]} | {m.iae:.1f} | {m.ise:.0f} | "
+                    f"{m.sse:.3f} | {m.overshoot:.1f} | {m.settling_time:.2f} | {m.effort:.1f} | "
+                    f"{m.u_violations}/{m.y_violations} | {', '.join(note) or (row.label if s is None else '')} |")
+
+        lines += [fmt(str(i), r) for i, r in enumerate(self.rows, 1)]
+        if self.baseline is not None:
+            lines.append(fmt("-", self.baseline))
+        lines.append("")
+        lines.append(f"{n} DMC trials ranked by IAE; SSE = worst plateau's mean |e| over its last 0.5 s.")
+        return "\n".join(lines)
+
+
+def _default_model(seed: int, Ts: float) -> tuple[StepResponse, float]:
+    from identification import identify_plant  # lazy: mpc does not depend on identification
+    from plant import CylinderParams, PneumaticCylinder
+
+    ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+    return ident.step_response, float(getattr(ident, "fit_percent", math.nan))
+
+
+def _default_plant_factory() -> Any:
+    from plant import CylinderParams, PneumaticCylinder
+
+    return PneumaticCylinder(CylinderParams(), x0=0.1)
+
+
+def run_paper_trials(
+    seed: int = 0,
+    *,
+    model: StepResponse | None = None,
+    plant_factory: Callable[[], Any] | None = None,
+    reference: StepReference | None = None,
+    settings: Sequence[TrialSetting] | None = None,
+    Ts: float = 0.01,
+    u0: float = 5.0,
+    u_min: float = 0.0,
+    u_max: float = 10.0,
+    pd: PD | None | bool = True,
+    preview: bool = False,
+    metrics_kwargs: dict[str, Any] | None = None,
+) -> TrialsResult:
+    """Run the paper's twelve trials and rank them by IAE.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seed of the identification experiment.
+    model : StepResponse, optional
+        Use this model instead of identifying the bench.
+    plant_factory : callable, optional
+        Returns a fresh plant for each run; default the bench
+        ``PneumaticCylinder(CylinderParams(), x0=0.1)``.
+    reference : StepReference, optional
+        Default :func:`paper_reference`.
+    settings : sequence of TrialSetting, optional
+        Default :func:`paper_trials`.
+    Ts : float, optional
+        Sampling period (s).
+    u0, u_min, u_max : float, optional
+        Initial command and command range of the DMC (bench: 5 V neutral, 0-10 V).
+    pd : PD, bool or None, optional
+        Baseline: ``True`` runs ``PD(kp=0.1, kd=0.002, u0)``, a PD instance runs that one,
+        ``False``/``None`` skips it.
+    preview : bool, optional
+        Pass future setpoints to the DMC (default False: held setpoint, as in the paper).
+    metrics_kwargs : dict, optional
+        Passed to :meth:`Trajectory.metrics`.
+
+    Returns
+    -------
+    TrialsResult
+    """
+    if model is None:
+        model, fit = _default_model(seed, Ts)
+    else:
+        if not isinstance(model, StepResponse):
+            raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
+        fit = math.nan
+    plant_factory = _default_plant_factory if plant_factory is None else plant_factory
+    if not callable(plant_factory):
+        raise MPCTypeError("plant_factory must be a callable returning a fresh plant")
+    reference = paper_reference() if reference is None else reference
+    settings = paper_trials() if settings is None else tuple(settings)
+    if not settings:
+        raise MPCValueError("settings must hold at least one TrialSetting")
+    mk = metrics_kwargs or {}
+
+    rows = []
+    for s in settings:
+        if not isinstance(s, TrialSetting):
+            raise MPCTypeError(f"settings must hold TrialSetting items, got {type(s).__name__}")
+        dmc = DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max)
+        traj = run_closed_loop(dmc, plant_factory(), reference, Ts=Ts, preview=preview, label=f"DMC {s}")
+        rows.append(TrialRow(label=f"DMC {s}", setting=s, metrics=traj.metrics(**mk), trajectory=traj))
+        logger.info("trial %s: IAE %.1f, SSE %.3f", s, rows[-1].metrics.iae, rows[-1].metrics.sse)
+    rows.sort(key=lambda r: (math.isnan(r.metrics.iae), r.metrics.iae))
+
+    baseline = None
+    if pd is True:
+        pd = PD(kp=0.1, kd=0.002, u0=u0, u_min=u_min, u_max=u_max, Ts=Ts)
+    if isinstance(pd, PD):
+        pd.reset()
+        traj = run_closed_loop(pd, plant_factory(), reference, Ts=Ts, label=repr(pd))
+        baseline = TrialRow(label=repr(pd), setting=None, metrics=traj.metrics(**mk), trajectory=traj)
+    elif pd not in (None, False):
+        raise MPCTypeError(f"pd must be a PD, True, False or None, got {type(pd).__name__}")
+    return TrialsResult(rows=tuple(rows), baseline=baseline, model=model, fit_percent=fit)
+
+
+def plot_best_worst(result: TrialsResult, fig: Any = None) -> Any:
+    """Figures 7 and 8 of the paper side by side: position and reference of the best and the
+    worst run (ranked by IAE), with the PD baseline in the best panel if present.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    if not isinstance(result, TrialsResult):
+        raise MPCTypeError(f"result must be a TrialsResult, got {type(result).__name__}")
+    if fig is None:
+        fig = plt.figure(figsize=(11, 4.5))
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, row, name in ((axes[0], result.best, "Best"), (axes[1], result.worst, "Worst")):
+        tr = row.trajectory
+        ax.plot(tr.t, tr.w, "k--", lw=1, label="reference")
+        ax.plot(tr.t, tr.y, lw=1.2, label="DMC")
+        if name == "Best" and result.baseline is not None:
+            b = result.baseline.trajectory
+            ax.plot(b.t, b.y, lw=0.9, alpha=0.7, label="PD")
+        s = row.setting
+        ax.set_title(f"{name} response (prediction horizon {s.p}, control horizon {s.m}, λ {s.lam:g})"
+                     if s is not None else name, fontsize="medium")
+        ax.set_xlabel("time [s]")
+        ax.legend(loc="best", fontsize="small")
+    axes[0].set_ylabel("position [mm]")
+    fig.tight_layout()
+    return fig
