@@ -60,8 +60,9 @@ Equation functions (signatures)
 ``piston_acceleration(v, P1, P2, F_df, p) -> dv``    eqs 3-4
 ``rhs(x, v, P1, P2, u, F_df, p) -> (dx, dv, dP1, dP2)``  eqs 1-10, given the dry friction
 
-The stick/slip switching of the Karnopp model and the end stops are *not* smooth and live in
-the integrator (:mod:`plant.integrator`), which calls these functions.
+The stick/slip switching of the Karnopp model and the end stops are *not* smooth: they are
+the float-only :data:`KERNELS` (``karnopp_substep``, ``advance``, ``simulate_run``) at the
+end of this module, compiled by :mod:`plant.integrator`.
 
 Reading of eq 7
 ---------------
@@ -89,12 +90,13 @@ from .params import (  # noqa: F401  (index constants are part of this namespace
 )
 
 __all__ = [
-    "EQUATIONS", "PRIMITIVE_NAMES", "FLOAT_PRIMITIVES", "bind", "casadi_primitives",
+    "EQUATIONS", "KERNELS", "PRIMITIVE_NAMES", "FLOAT_PRIMITIVES", "bind", "casadi_primitives",
     "bind_casadi", "numba_primitives",
     "valve_commands", "reference_pressure", "valve_area", "port_pressures",
     "flow_coefficient", "flow_function", "valve_term", "pressure_rates", "friction_factor",
     "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
     "pressure_force", "piston_acceleration", "rhs",
+    "karnopp_substep", "advance", "simulate_run",
 ]
 
 
@@ -176,7 +178,9 @@ def flow_coefficient(r, p):
     """
     g = p[I_GAMMA]
     rr = fmin(fmax(r, p[I_RCRIT]), 1.0)
-    return sqrt(g / (g - 1.0)) * sqrt(fmax(rr ** (2.0 / g) - rr ** ((g + 1.0) / g), 0.0))
+    # r^(2/g) - r^((g+1)/g) = q (q - r) with q = r^(1/g): one power instead of two
+    q = rr ** (1.0 / g)
+    return sqrt(g / (g - 1.0)) * sqrt(fmax(q * (q - rr), 0.0))
 
 
 def flow_function(Pu, Pd, p):
@@ -266,9 +270,141 @@ EQUATIONS = (
 )
 
 
+# --------------------------------------------------------------------------- hybrid stepping
+# Float-only code (Python ``if``): Karnopp stick-slip and the end stops. It lives here, next
+# to the equations it calls, so numba's cache (keyed on this file) never goes stale; it is
+# compiled through ``bind(numba_primitives(), decorator=njit(cache=True), kernels=True)``
+# in :mod:`plant.integrator`, and also runs (slowly) in pure Python with the float
+# primitives.
+
+def karnopp_substep(s, u, h, p):
+    """One RK4 step of length ``h`` [s] of eqs 1-10 with Karnopp stick-slip friction and
+    inelastic end stops; ``s = [x, v, P1, P2]`` is updated in place.
+
+    1. Friction mode at the start of the step: with F_e = A(P1 − P2) the piston is stuck
+       if |v| < v_stick and |F_e| <= F_s·factor(x), or if it rests at an end stop with
+       F_e pushing into it. Stuck: v = 0, only the pressures are integrated.
+       Sliding: F_df = F_c·factor(x)·d, d = sign(v) (sign(F_e) at breakaway), held over
+       the step.
+    2. Classical RK4 on (x, v, P1, P2) with :func:`rhs`.
+    3. Velocity reversal (v·d < 0) sets v = 0: the next step decides stick or breakaway.
+    4. End stops: x clipped into [0, L], the velocity into the stop set to zero.
+    5. Safety clip of P1, P2 into [0.9·P_atm, P_supply] (see :mod:`plant.integrator`).
+
+    Returns 1 if the pressure safety clip acted, else 0.
+    """
+    x = s[0]
+    v = s[1]
+    P1 = s[2]
+    P2 = s[3]
+    L = p[I_L]
+    Fe = pressure_force(P1, P2, p)
+    fac = friction_factor(x, p)
+    stuck = False
+    if abs(v) < p[I_VSTICK]:
+        if abs(Fe) <= p[I_FS] * fac:
+            stuck = True
+        elif x <= 0.0 and Fe <= 0.0:
+            stuck = True
+        elif x >= L and Fe >= 0.0:
+            stuck = True
+    d = 0.0
+    if stuck:
+        v = 0.0
+    elif v > 0.0:
+        d = 1.0
+    elif v < 0.0:
+        d = -1.0
+    elif Fe > 0.0:
+        d = 1.0
+    else:
+        d = -1.0
+    F_df = p[I_FC] * fac * d
+    m = 0.0 if stuck else 1.0
+    hh = 0.5 * h
+    k1x, k1v, k1a, k1b = rhs(x, v, P1, P2, u, F_df, p)
+    k1x *= m
+    k1v *= m
+    k2x, k2v, k2a, k2b = rhs(x + hh * k1x, v + hh * k1v, P1 + hh * k1a, P2 + hh * k1b,
+                             u, F_df, p)
+    k2x *= m
+    k2v *= m
+    k3x, k3v, k3a, k3b = rhs(x + hh * k2x, v + hh * k2v, P1 + hh * k2a, P2 + hh * k2b,
+                             u, F_df, p)
+    k3x *= m
+    k3v *= m
+    k4x, k4v, k4a, k4b = rhs(x + h * k3x, v + h * k3v, P1 + h * k3a, P2 + h * k3b,
+                             u, F_df, p)
+    k4x *= m
+    k4v *= m
+    h6 = h / 6.0
+    x = x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+    v = v + h6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    P1 = P1 + h6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+    P2 = P2 + h6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+    if (not stuck) and v * d < 0.0:
+        v = 0.0
+    if x <= 0.0:
+        x = 0.0
+        if v < 0.0:
+            v = 0.0
+    elif x >= L:
+        x = L
+        if v > 0.0:
+            v = 0.0
+    clipped = 0
+    lo = 0.9 * p[I_PATM]
+    hi = p[I_PSUP]
+    if P1 < lo:
+        P1 = lo
+        clipped = 1
+    elif P1 > hi:
+        P1 = hi
+        clipped = 1
+    if P2 < lo:
+        P2 = lo
+        clipped = 1
+    elif P2 > hi:
+        P2 = hi
+        clipped = 1
+    s[0] = x
+    s[1] = v
+    s[2] = P1
+    s[3] = P2
+    return clipped
+
+
+def advance(s, u, h, n, p):
+    """Hold the command ``u`` [V] (already inside [0, u_max]) for ``n`` steps of ``h`` [s]
+    (zero-order hold); ``s`` in place. Returns the number of pressure-clip events."""
+    clips = 0
+    for _ in range(n):
+        clips += karnopp_substep(s, u, h, p)
+    return clips
+
+
+def simulate_run(s, u_seq, h, n, p, states):
+    """Run a command sequence, one sample of ``n·h`` seconds per entry of ``u_seq``;
+    ``states[k, :]`` receives the state after sample k, ``s`` is advanced in place.
+    Returns the number of pressure-clip events."""
+    clips = 0
+    for k in range(u_seq.shape[0]):
+        clips += advance(s, u_seq[k], h, n, p)
+        states[k, 0] = s[0]
+        states[k, 1] = s[1]
+        states[k, 2] = s[2]
+        states[k, 3] = s[3]
+    return clips
+
+
+#: Float-only hybrid-stepping functions, re-bound by ``bind(..., kernels=True)``.
+KERNELS = ("karnopp_substep", "advance", "simulate_run")
+
+
 # --------------------------------------------------------------------------- binding
 def bind(primitives: Optional[Dict[str, Callable]] = None, *,
-         decorator: Optional[Callable[[Callable], Callable]] = None) -> types.SimpleNamespace:
+         decorator: Optional[Callable[[Callable], Callable]] = None,
+         kernels: bool = False) -> types.SimpleNamespace:
     """Re-bind the equation functions of this module to other primitives.
 
     Parameters
@@ -278,11 +414,15 @@ def bind(primitives: Optional[Dict[str, Callable]] = None, *,
         versions). Unknown names raise :class:`~plant.errors.PlantValueError`.
     decorator : callable, optional
         Applied to each re-bound function (e.g. ``numba.njit(cache=True)``).
+    kernels : bool, optional
+        Also re-bind the float-only hybrid stepping functions of :data:`KERNELS`
+        (Python ``if`` on states: not for symbolic primitives).
 
     Returns
     -------
     types.SimpleNamespace
-        One attribute per name of :data:`EQUATIONS`, plus ``primitives`` (the dict used).
+        One attribute per name of :data:`EQUATIONS` (and :data:`KERNELS` if asked), plus
+        ``primitives`` (the dict used).
         Calls between equations go to the re-bound versions.
     """
     from .errors import PlantValueError
@@ -297,7 +437,7 @@ def bind(primitives: Optional[Dict[str, Callable]] = None, *,
     new_globals = dict(globals())
     new_globals.update(prims)
     ns = types.SimpleNamespace(primitives=prims)
-    for name in EQUATIONS:
+    for name in EQUATIONS + (KERNELS if kernels else ()):
         f = globals()[name]
         g = types.FunctionType(f.__code__, new_globals, name, f.__defaults__, f.__closure__)
         g.__doc__ = f.__doc__

@@ -1,0 +1,223 @@
+"""The simulated bench: :class:`PneumaticCylinder` (plant protocol ``step(u, Ts) -> mm``).
+
+The dynamics are those of :mod:`plant.physics` (paper eqs 1-10, Table I), integrated by the
+compiled RK4 kernel of :mod:`plant.integrator` (internal step <= ``H_MAX`` = 0.25 ms).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from .errors import PlantTypeError, PlantValueError
+from .params import CylinderParams
+
+__all__ = ["PneumaticCylinder", "SimulationResult"]
+
+
+def _check_Ts(Ts: object) -> float:
+    try:
+        t = float(Ts)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise PlantTypeError(f"Ts must be a real number of seconds, got {Ts!r}") from None
+    if not (t > 0.0 and math.isfinite(t)):
+        raise PlantValueError(f"Ts must be a finite number > 0 s, got {Ts!r}")
+    return t
+
+
+class SimulationResult:
+    """Output of :meth:`PneumaticCylinder.simulate` (arrays, one entry per sample).
+
+    Attributes
+    ----------
+    t : ndarray
+        Sample times k·Ts [s], k = 1..N (the state after each held command).
+    u : ndarray
+        Commands actually applied (saturated into [0, u_max]) [V].
+    y : ndarray
+        Measured positions [mm] (quantised, with noise if ``noise_std > 0``).
+    x, v, P1, P2 : ndarray
+        True states after each sample [m, m/s, Pa, Pa].
+    """
+
+    __slots__ = ("t", "u", "y", "x", "v", "P1", "P2")
+
+    def __init__(self, t, u, y, states):
+        self.t = t
+        self.u = u
+        self.y = y
+        self.x = states[:, 0]
+        self.v = states[:, 1]
+        self.P1 = states[:, 2]
+        self.P2 = states[:, 3]
+
+
+class PneumaticCylinder:
+    """Simulated rodless cylinder with two pressure-servo valves and a linear scale.
+
+    Parameters
+    ----------
+    params : CylinderParams, optional
+        Physical parameters (defaults: ``shared/plant-parameters.md``).
+    x0 : float, optional
+        Initial position [m], in [0, L]. The piston starts at rest with both chambers at
+        the neutral reference pressure P_ref(u_max/2) of eq 10.
+    seed : int, optional
+        Seed of the measurement-noise generator (used if ``params.noise_std > 0``).
+    h_max : float, optional
+        Maximum internal RK4 step [s] (default :data:`plant.integrator.H_MAX`).
+
+    Notes
+    -----
+    Plant protocol: ``step(u, Ts)`` holds ``u`` [V] for ``Ts`` [s] and returns the
+    measured position [mm]. Commands outside [0, u_max] saturate, as a DAQ output does, and
+    are counted in :attr:`saturated_steps`. Pressures stay within [0.9·P_atm, P_supply];
+    :attr:`pressure_clip_events` counts internal steps where the final safety clip of
+    :func:`plant.physics.karnopp_substep` acted (0 in all tested scenarios).
+    """
+
+    def __init__(self, params: Optional[CylinderParams] = None, x0: float = 0.25,
+                 seed: Optional[int] = None, h_max: Optional[float] = None) -> None:
+        from . import integrator as _ig  # lazy: numba is imported on first construction
+
+        if params is None:
+            params = CylinderParams()
+        if not isinstance(params, CylinderParams):
+            raise PlantTypeError(
+                f"params must be a CylinderParams, got {type(params).__name__}")
+        self._ig = _ig
+        self._params = params
+        self._p = params.as_array()
+        self._h_max = _ig.H_MAX if h_max is None else _check_Ts(h_max)
+        self._u_max = params.u_max
+        self._P0 = float(_ig.NB.reference_pressure(0.5 * params.u_max, self._p))
+        self._x0 = self._check_x0(x0)
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self._noise_mm = params.noise_std
+        self._res = params.resolution
+        self._Ts_cache = (math.nan, 1, 0.0)  # (Ts, n, h); NaN never matches
+        self._advance = _ig.advance
+        self._s = _ig.initial_state(self._x0, self._P0)
+        self.saturated_steps = 0
+        self.pressure_clip_events = 0
+        self.time = 0.0
+
+    # ------------------------------------------------------------------ helpers
+    def _check_x0(self, x0: object) -> float:
+        try:
+            x = float(x0)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise PlantTypeError(f"x0 must be a real number of metres, got {x0!r}") from None
+        if not (0.0 <= x <= self._params.L):
+            raise PlantValueError(f"x0 must be in [0, L = {self._params.L!r}] m, got {x0!r}")
+        return x
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def params(self) -> CylinderParams:
+        """The parameters of this bench."""
+        return self._params
+
+    @property
+    def state(self) -> Tuple[float, float, float, float]:
+        """True state ``(x [m], v [m/s], P1 [Pa], P2 [Pa])``."""
+        s = self._s
+        return (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
+
+    @property
+    def neutral_pressure(self) -> float:
+        """P_ref(u_max/2) [Pa] (eq 10), the initial pressure of both chambers."""
+        return self._P0
+
+    def reset(self, x0: Optional[float] = None) -> None:
+        """Return to rest at ``x0`` [m] (default: the constructor's) with both chambers at
+        the neutral pressure; reset the counters, the clock and the noise generator."""
+        x = self._x0 if x0 is None else self._check_x0(x0)
+        self._x0 = x
+        self._s = self._ig.initial_state(x, self._P0)
+        self._rng = np.random.default_rng(self._seed)
+        self.saturated_steps = 0
+        self.pressure_clip_events = 0
+        self.time = 0.0
+
+    def step(self, u: float, Ts: float) -> float:
+        """Hold command ``u`` [V] for ``Ts`` [s] (zero-order hold); return the measured
+        position [mm], quantised to ``resolution`` plus optional Gaussian noise.
+
+        Raises
+        ------
+        PlantValueError
+            ``u`` not finite, or ``Ts`` not finite and > 0 (the state is unchanged).
+        PlantTypeError
+            ``u`` or ``Ts`` not a real number.
+        """
+        # kept lean: this is the per-sample hot path of every closed loop
+        try:
+            uf = float(u)
+        except (TypeError, ValueError):
+            raise PlantTypeError(f"u must be a real number of volts, got {u!r}") from None
+        if uf - uf != 0.0:  # NaN or ±inf
+            raise PlantValueError(f"u must be a finite voltage (saturated into [0, "
+                                  f"{self._u_max!r}] V), got {u!r}")
+        cache = self._Ts_cache
+        if Ts != cache[0]:
+            Ts = _check_Ts(Ts)
+            n = self._ig.n_substeps(Ts, self._h_max)
+            cache = self._Ts_cache = (Ts, n, Ts / n)
+        if uf < 0.0:
+            uf = 0.0
+            self.saturated_steps += 1
+        elif uf > self._u_max:
+            uf = self._u_max
+            self.saturated_steps += 1
+        s = self._s
+        clips = self._advance(s, uf, cache[2], cache[1], self._p)
+        if clips:
+            self.pressure_clip_events += clips
+        self.time += cache[0]
+        y = float(s[0]) * 1000.0
+        if self._noise_mm > 0.0:
+            y += self._noise_mm * self._rng.standard_normal()
+        if self._res > 0.0:
+            y = round(y / self._res) * self._res
+        return y
+
+    def simulate(self, u_sequence: Sequence[float], Ts: float) -> SimulationResult:
+        """Apply a whole command sequence (one sample of ``Ts`` each) in one compiled loop.
+
+        Equivalent to calling :meth:`step` for each command (same saturation counting,
+        same measurement), but much faster. The bench's state advances.
+
+        Parameters
+        ----------
+        u_sequence : array_like, shape (N,)
+            Commands [V]; must be finite (saturated into [0, u_max]).
+        Ts : float
+            Sampling period [s], finite and > 0.
+        """
+        Ts = _check_Ts(Ts)
+        try:
+            u = np.array(u_sequence, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise PlantTypeError("u_sequence must be a 1-D sequence of real numbers") from None
+        if u.size and not np.all(np.isfinite(u)):
+            raise PlantValueError("u_sequence must contain only finite voltages")
+        sat = (u < 0.0) | (u > self._u_max)
+        u = np.clip(u, 0.0, self._u_max)
+        n = self._ig.n_substeps(Ts, self._h_max)
+        h = Ts / n
+        states = np.empty((u.size, 4), dtype=np.float64)
+        clips = self._ig.simulate_kernel(self._s, u, h, n, self._p, states)
+        self.saturated_steps += int(sat.sum())
+        self.pressure_clip_events += int(clips)
+        t = self.time + Ts * np.arange(1, u.size + 1)
+        self.time += Ts * u.size
+        y_mm = states[:, 0] * 1000.0
+        if self._noise_mm > 0.0:
+            y_mm = y_mm + self._noise_mm * self._rng.standard_normal(u.size)
+        if self._res > 0.0:
+            y_mm = np.round(y_mm / self._res) * self._res
+        return SimulationResult(t, u, y_mm, states)
