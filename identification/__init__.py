@@ -1,2 +1,42 @@
 """System identification from experiment data: excitation, experiments, ARX/OE models,
 order selection, validation and step-response extraction (paper §4)."""
+
+from .data import IOData
+from .errors import IdentificationTypeError, IdentificationValueError
+from .excitation import prbs, white_noise
+from .experiment import ExperimentLog, run_experiment
+from .models import PolynomialModel, arx, oe, stabilize
+from .pipeline import ExperimentPair, IdentificationResult, identify_plant
+from .validation import (
+    FIT_MODES,
+    OrderRow,
+    OrderSelection,
+    ResidualTest,
+    fit_percent,
+    residual_test,
+    select_order,
+)
+
+__all__ = [
+    "FIT_MODES",
+    "ExperimentLog",
+    "ExperimentPair",
+    "IOData",
+    "IdentificationResult",
+    "IdentificationTypeError",
+    "IdentificationValueError",
+    "OrderRow",
+    "OrderSelection",
+    "PolynomialModel",
+    "ResidualTest",
+    "arx",
+    "fit_percent",
+    "identify_plant",
+    "oe",
+    "prbs",
+    "residual_test",
+    "run_experiment",
+    "select_order",
+    "stabilize",
+    "white_noise",
+]

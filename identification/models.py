@@ -419,7 +419,12 @@ def oe(
         raise IdentificationValueError(f"nb must be an integer >= 1, got {nb}")
     nf = check_nonneg_int("nf", nf)
     nk = check_nonneg_int("nk", nk)
-    z, u = _target(data, bool(integrating))
+    if integrating:
+        # Δy(0) = 0: the record starts at rest, as the zero initial state of the
+        # simulation assumes; keeping u(0) lets it drive Δy(nk).
+        z, u = np.concatenate([[0.0], np.diff(data.y)]), data.u
+    else:
+        z, u = data.y, data.u
     theta0, _, _, _, rows = _arx_fit(z, u, nf, nb, nk)
     f0 = stabilize(np.concatenate([[1.0], theta0[:nf]]))
     x0 = np.concatenate([theta0[nf:], f0[1:]])

@@ -1,0 +1,213 @@
+"""The paper's identification pipeline in one call (§4, Figs 3-5): excite the plant with
+white noise, fit a parametric SISO model, validate it on a second experiment and take its
+step response for DMC (eqs 11-21)."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from typing import Any, Iterable, Sequence
+
+from mpc.step_response import StepResponse
+
+from ._checks import check_nonneg_int, check_positive_int, check_real
+from .data import IOData
+from .errors import IdentificationValueError
+from .excitation import prbs, white_noise
+from .experiment import run_experiment
+from .models import PolynomialModel, arx, oe
+from .validation import OrderSelection, ResidualTest, fit_percent, residual_test, select_order
+
+__all__ = ["ExperimentPair", "IdentificationResult", "identify_plant"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class ExperimentPair:
+    """The two separate experiments of :func:`identify_plant` (raw, not detrended)."""
+
+    estimation: IOData
+    validation: IOData
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationResult:
+    """Result of :func:`identify_plant`.
+
+    Attributes
+    ----------
+    model : PolynomialModel
+        Identified model with the operating point in ``u_offset`` / ``y_offset``.
+    step_response : mpc.StepResponse
+        ``model.step_response(N)``: the DMC process model (eq 11, Fig 5).
+    fit_percent : float
+        Validation fit in ``fit_mode`` (simulation: positions simulated from the validation
+        input over the whole validation experiment, Fig 4).
+    fit_increments : float
+        Validation fit of the simulated increments ``Δy`` (velocity per sample).
+    fit_prediction : float
+        Validation fit of the ``prediction_horizon``-step prediction.
+    residuals : ResidualTest
+        Residual tests on the validation experiment.
+    data : ExperimentPair
+        Estimation and validation records.
+    selection : OrderSelection or None
+        Order-selection table when ``orders`` was given.
+    """
+
+    model: PolynomialModel
+    step_response: StepResponse
+    fit_percent: float
+    fit_increments: float
+    fit_prediction: float
+    prediction_horizon: int
+    residuals: ResidualTest
+    data: ExperimentPair
+    selection: OrderSelection | None
+    fit_mode: str = "simulation"
+
+
+def _reset(plant: Any, x0: Any) -> None:
+    reset = getattr(plant, "reset", None)
+    if callable(reset):
+        reset() if x0 is None else reset(x0)
+
+
+def identify_plant(
+    plant: Any,
+    Ts: float = 0.01,
+    seed: int = 0,
+    order: int = 3,
+    *,
+    n: int = 6000,
+    method: str = "arx",
+    integrating: bool = True,
+    nk: int = 1,
+    excitation: str = "prbs",
+    amplitude: float = 1.5,
+    clock_period: int = 10,
+    band: float | None = None,
+    u0: float = 5.0,
+    kp: float | None = 0.02,
+    setpoint: float | Sequence[float] | None = None,
+    guard: tuple[float, float] | None = (60.0, 440.0),
+    x0: Any = 0.25,
+    N: int = 100,
+    validation_seed: int | None = None,
+    orders: Iterable[int | Sequence[int]] | None = None,
+    prediction_horizon: int = 20,
+) -> IdentificationResult:
+    """Identify a SISO plant as in the paper's §4 and return its step response for DMC.
+
+    Two experiments of ``n`` samples are run with :func:`run_experiment` (the plant is
+    reset with ``plant.reset(x0)`` before each, when it has ``reset``): one for estimation
+    (excitation seed ``seed``) and one for validation (``validation_seed``, default
+    ``seed + 1``). The model ``method(order)`` (ARX ``na = nb = order`` or OE
+    ``nb = nf = order``, delay ``nk``) is fitted in deviation variables around
+    ``(u0, y_offset)``; for an integrating plant (``integrating=True``, the bench's
+    default) in increment form, so the step response is a ramp with an exact pole at 1,
+    ``integrating=True`` in :class:`mpc.StepResponse`, whose increments settle.
+
+    Parameters
+    ----------
+    plant : object
+        Plant protocol ``step(u, Ts) -> float`` (simulated or real).
+    Ts : float
+        Sampling period, s.
+    seed : int
+        Seed of the estimation excitation.
+    order : int
+        Model order, ``>= 1`` (the paper: 3).
+    n : int
+        Samples per experiment.
+    method : {"arx", "oe"}
+        Estimator. With the default closed-loop experiment ARX is the consistent choice
+        (see :mod:`identification.experiment`).
+    integrating : bool
+        Increment-form fit.
+    nk : int
+        Input delay in samples (1 for a zero-order-hold plant measured before the command).
+    excitation : {"prbs", "white"}
+        ``"white"``: :func:`white_noise` with std ``amplitude`` (optionally ``band``);
+        ``"prbs"``: :func:`prbs` ``±amplitude`` held ``clock_period`` samples (the
+        default: 100 ms bits exceed the valves' 50-70 ms pressure lag and the stiction
+        dead band ±0.7 V, so the piston really moves).
+    amplitude : float
+        Excitation size in input units (V), ``> 0``.
+    clock_period : int
+        PRBS bit length in samples.
+    band : float or None
+        Band limit of the white noise as a fraction of Nyquist.
+    u0 : float
+        Neutral command (V).
+    kp : float or None
+        Gain of the stabilising proportional loop (V/mm), ``None`` for open loop.
+    setpoint : float or array_like or None
+        Reference of the loop (default: the starting output).
+    guard : (float, float) or None
+        Stroke guard in output units (mm).
+    x0 : object
+        Argument of ``plant.reset`` (the bench: piston position in m); ``None`` calls
+        ``reset()``.
+    N : int
+        Step-response length (100 covers the DMC horizons p = m = 20 with room).
+    validation_seed : int or None
+        Seed of the validation excitation, must differ from ``seed``.
+    orders : iterable or None
+        Candidates for :func:`select_order` (criterion ``"fit"``), reported in
+        ``.selection``; the returned model is still of order ``order``.
+    prediction_horizon : int
+        ``k`` of ``fit_prediction``.
+    """
+    Ts = check_real("Ts", Ts)
+    if Ts <= 0:
+        raise IdentificationValueError(f"Ts must be > 0 (seconds), got {Ts}")
+    order = check_positive_int("order", order)
+    n = check_positive_int("n", n)
+    nk = check_nonneg_int("nk", nk)
+    N = check_positive_int("N", N)
+    k_pred = check_positive_int("prediction_horizon", prediction_horizon)
+    if method not in ("arx", "oe"):
+        raise IdentificationValueError(f"method must be 'arx' or 'oe', got {method!r}")
+    if excitation not in ("prbs", "white"):
+        raise IdentificationValueError(f"excitation must be 'prbs' or 'white', got {excitation!r}")
+    amplitude = check_real("amplitude", amplitude)
+    if amplitude <= 0:
+        raise IdentificationValueError(f"amplitude must be > 0, got {amplitude}")
+    vseed = seed + 1 if validation_seed is None else validation_seed
+    if vseed == seed:
+        raise IdentificationValueError(f"validation_seed must differ from seed={seed}")
+
+    def signal(s: int):
+        if excitation == "prbs":
+            return prbs(n, amplitude, clock_period, seed=s)
+        return white_noise(n, amplitude, seed=s, band=band)
+
+    exp_kw = dict(Ts=Ts, u0=u0, kp=kp, setpoint=setpoint, guard=guard)
+    _reset(plant, x0)
+    est = run_experiment(plant, signal(seed), description=f"estimation, {excitation} seed={seed}", **exp_kw)
+    _reset(plant, x0)
+    val = run_experiment(plant, signal(vseed), description=f"validation, {excitation} seed={vseed}", **exp_kw)
+
+    y_off = 0.0 if integrating else float(est.y[0])
+    est_dev, _ = est.detrend(u_offset=u0, y_offset=y_off)
+    val_dev, _ = val.detrend(u_offset=u0, y_offset=y_off)
+    if method == "arx":
+        model = arx(est_dev, order, order, nk, integrating=integrating)
+    else:
+        model = oe(est_dev, order, order, nk, integrating=integrating)
+    model = replace(model, u_offset=u0, y_offset=y_off)
+    fit = fit_percent(model, val, "simulation")
+    fit_inc = fit_percent(model, val, "increments")
+    fit_pred = fit_percent(model, val, "prediction", k=k_pred)
+    res = residual_test(model, val, min_cross_lag=1 if kp is not None else 0)
+    selection = None
+    if orders is not None:
+        selection = select_order(est_dev, val_dev, orders, method=method, nk=nk, integrating=integrating)
+    sr = model.step_response(N)
+    log.info("identify_plant: %s(%d), validation fit %.2f %% (increments %.2f %%)", method, order, fit, fit_inc)
+    return IdentificationResult(
+        model=model, step_response=sr, fit_percent=fit, fit_increments=fit_inc, fit_prediction=fit_pred,
+        prediction_horizon=k_pred, residuals=res, data=ExperimentPair(est, val), selection=selection,
+    )
