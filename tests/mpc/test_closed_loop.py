@@ -119,7 +119,8 @@ def test_realtime_pacing_reports_latency_and_misses():
     assert traj.deadline_misses >= 1
     assert traj.latency[2] >= 0.03
     m = traj.metrics()
-    assert m.deadline_misses == traj.deadline_misses and m.latency_p99 >= 0.03
+    assert m.deadline_misses == traj.deadline_misses
+    assert m.latency_p99 == pytest.approx(np.percentile(traj.latency, 99)) and m.latency_p99 > m.latency_median
     fast = run_closed_loop(Recorder(), Echo(), 0.0, duration=0.05, y0=0.0)
     assert fast.latency is None and fast.deadline_misses == 0
 
