@@ -81,3 +81,16 @@ def test_runner_validation():
     with pytest.raises(MPCTypeError, match="pd"):
         run_paper_trials(model=model, plant_factory=integrating_plant, settings=[PAPER_BEST], pd="yes")
 
+
+
+def test_on_the_bench_dmc_reduces_the_pd_steady_state_error():
+    """The paper's claim on the nonlinear bench, identified model, two trials, 6 s."""
+    ref = paper_reference(levels=(100.0, 250.0, 150.0), plateau=2.0)
+    res = run_paper_trials(seed=0, reference=ref, settings=[PAPER_BEST, PAPER_WORST])
+    assert res.model.integrating
+    pd = res.baseline.metrics
+    assert pd.sse > 3.0                         # PD stuck in the stiction dead band
+    for row in res.rows:
+        m = row.metrics
+        assert m.u_violations == 0 and m.y_violations == 0
+        assert m.sse < 0.3 * pd.sse, row.label
