@@ -74,8 +74,9 @@ class PneumaticCylinder:
     Plant protocol: ``step(u, Ts)`` holds ``u`` [V] for ``Ts`` [s] and returns the
     measured position [mm]. Commands outside [0, u_max] saturate, as a DAQ output does, and
     are counted in :attr:`saturated_steps`. Pressures stay within [0.9·P_atm, P_supply];
-    :attr:`pressure_clip_events` counts internal steps where the final safety clip of
-    :func:`plant.physics.karnopp_substep` acted (0 in all tested scenarios).
+    :attr:`pressure_clip_events` counts internal steps where the relief/anti-vacuum clip
+    of :func:`plant.physics.karnopp_substep` acted (only full-range 0 <-> 10 V reversals
+    next to a stop need it; see :mod:`plant.integrator`).
     """
 
     def __init__(self, params: Optional[CylinderParams] = None, x0: float = 0.25,

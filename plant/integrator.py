@@ -2,9 +2,10 @@
 
 The compiled functions are the equation and stepping code of :mod:`plant.physics` itself,
 re-bound to numba primitives with :func:`plant.physics.bind` and compiled with
-``njit(cache=True, error_model="numpy")`` (one source of truth; the compile cost, a few
-seconds, is paid once per machine, later imports load the cache). All compiled code is defined in
-``plant/physics.py``, so numba's cache, keyed on that file, is invalidated when it changes.
+``njit(cache=True, error_model="numpy")`` (one source of truth). The compile cost, a few
+seconds, is paid once per machine; later imports load the cache. All compiled code is
+defined in ``plant/physics.py``, so numba's cache, keyed on that file, is invalidated
+whenever it changes.
 
 Scheme
 ------
@@ -12,18 +13,26 @@ Classical RK4 with a fixed internal step ``h = Ts/n``, ``n = ceil(Ts/H_MAX)``, K
 stick-slip friction decided at the start of every internal step, inelastic end stops after
 it (:func:`plant.physics.karnopp_substep`).
 
-Pressure bounds. By construction the valve terms keep each chamber pressure in
-[0.9·P_atm, P_supply]: eq 10 gives P_atm <= P_ref <= P_supply (the latter is validated by
+Pressure bounds. The valve terms keep each chamber pressure in [0.9·P_atm, P_supply] by
+construction: eq 10 gives P_atm <= P_ref <= P_supply (the latter is validated by
 :class:`~plant.params.CylinderParams`), a valve fills only while P_i < P_ref and vents only
 while P_i > P_ref, and venting flow vanishes at r = 1 (P_i = downstream_factor·P_atm).
-Only the piston's compression/expansion term could push past the bounds; a final safety
-clip keeps them, and the number of steps where it acted is returned (tests check it stays 0).
+Only the adiabatic compression/expansion term of eq 5 can push past the bounds, when a
+full-range reversal (0 <-> 10 V) meets a piston moving at ~0.6 m/s next to a stop (the
+venting flow, limited by S_max, cannot keep up with the shrinking dead volume). A final
+clip, i.e. an ideal relief valve at P_supply and anti-vacuum check at 0.9·P_atm, handles
+that case; the number of internal steps where it acted is returned and counted in
+``PneumaticCylinder.pressure_clip_events``. Tests check it stays 0 for commands in
+[1, 9] V and that the bounds hold for any command.
 
 Step size. The linearised pressure rate near an end stop is f·k/x01 ≈ 1.4e3 1/s, so
 h = 2.5e-4 s gives h·λ ≈ 0.35, well inside RK4's stability limit (2.78). Against a
-5e-6 s reference over 3 s of random steps with end-stop hits (``tests/plant/
-test_integrator.py``) the position error is ~0.02 mm and the pressure error ~300 Pa, and
-it shrinks with h; the remaining error is the O(h) timing of stick/slip events.
+5e-6 s reference over 3 s of random 2-8 V steps with end-stop hits
+(``tests/plant/test_integrator.py``) the maximum errors are, for h = 2e-3 / 1e-3 / 5e-4 /
+2.5e-4 / 1e-4 s: position 0.21 / 0.088 / 0.039 / 0.017 / 0.008 mm, pressure 7.3 / 1.4 /
+1.3 / 0.26 / 0.06 kPa. The remaining error is dominated by the O(h) timing of stick/slip
+events; at 2.5e-4 s it is far below the scale resolution that matters to the controller
+(~0.01 mm) while 1 s of bench time costs ~2 ms.
 """
 
 from __future__ import annotations

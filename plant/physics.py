@@ -184,8 +184,8 @@ def flow_coefficient(r, p):
 
 
 def flow_function(Pu, Pd, p):
-    """Eq 7: f_i = (γ T/A)·sqrt(2R/T)·P_u·Y(P_d/P_u) [Pa·m/(s·m²)·...], so that f_i·S_i/(x0+x)
-    is a pressure rate in Pa/s (R: specific gas constant)."""
+    """Eq 7: f_i = (γ T/A)·sqrt(2R/T)·P_u·Y(P_d/P_u) [Pa/(m·s)], so that f_i·S_i/(x0 + x)
+    is a pressure rate in Pa/s (R: specific gas constant; see the module docstring)."""
     T = p[I_T]
     return p[I_GAMMA] * T / p[I_A] * sqrt(2.0 * p[I_R] / T) * Pu * flow_coefficient(Pd / Pu, p)
 
@@ -289,7 +289,8 @@ def karnopp_substep(s, u, h, p):
     2. Classical RK4 on (x, v, P1, P2) with :func:`rhs`.
     3. Velocity reversal (v·d < 0) sets v = 0: the next step decides stick or breakaway.
     4. End stops: x clipped into [0, L], the velocity into the stop set to zero.
-    5. Safety clip of P1, P2 into [0.9·P_atm, P_supply] (see :mod:`plant.integrator`).
+    5. Clip of P1, P2 into [0.9·P_atm, P_supply]: an ideal relief / anti-vacuum valve,
+       active only in violent full-range reversals (see :mod:`plant.integrator`).
 
     Returns 1 if the pressure safety clip acted, else 0.
     """
