@@ -18,6 +18,8 @@ __all__ = ["PneumaticCylinder", "SimulationResult"]
 
 
 def _check_Ts(Ts: object) -> float:
+    if isinstance(Ts, bool):
+        raise PlantTypeError(f"Ts must be a real number of seconds, got {Ts!r}")
     try:
         t = float(Ts)  # type: ignore[arg-type]
     except (TypeError, ValueError):

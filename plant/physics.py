@@ -200,7 +200,8 @@ def valve_term(u_i, P_i, p):
 def pressure_rates(x, v, P1, P2, u, p):
     """Eqs 5-6: chamber pressure rates ``(dP1/dt, dP2/dt)`` [Pa/s].
 
-    dP1 = f1 S1/(x01 + x) − γ P1 v/(x01 + x);  dP2 = f2 S2/(L + x02 − x) + γ P2 v/(L + x02 − x).
+    dP1 = f1 S1/(x01 + x) − γ P1 v/(x01 + x)  (5a),
+    dP2 = f2 S2/(L + x02 − x) + γ P2 v/(L + x02 − x)  (5b).
     """
     u1, u2 = valve_commands(u, p)
     l1 = p[I_X01] + x
@@ -244,7 +245,7 @@ def pressure_force(P1, P2, p):
 
 
 def piston_acceleration(v, P1, P2, F_df, p):
-    """Eqs 3-4: dv/dt = −(B/M) v + (A/M)·ΔP_net with ΔP_net = (P1 − P2) − F_df/A [m/s²]."""
+    """Eqs 3-4: dv/dt = −(B/M) v + (A/M)·ΔP_net, ΔP_net = (P1 − P2) − F_df/A [m/s²]."""
     A = p[I_A]
     M = p[I_M]
     dP_net = (P1 - P2) - F_df / A
