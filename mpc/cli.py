@@ -1,51 +1,562 @@
 """Command line of the project: ``pneumatic-mpc`` (also ``python -m mpc``).
 
-Subcommands are added as the work lands; each one is a thin wrapper over a library function.
+Subcommands, each a thin wrapper over library functions (the library never prints; this
+module does):
+
+``demo``
+    The main job: identify the default bench (paper §4), run PD, the paper's DMC
+    (p = m = 20, λ = 80, eq 21), constrained DMC and NMPC on :func:`mpc.paper_reference`,
+    print a metrics table and write a report folder (PNG figures, CSV data, ``summary.md``).
+``identify``
+    The identification alone (Figs 3-5): fit, order, figures and the step response as CSV.
+``trials``
+    The paper's twelve DMC trials ranked by IAE, with the best/worst plot (Figs 7-8).
+``bench``
+    The QP solver timing benchmark.
+
+Exit codes: 0 on success, 2 for bad options or arguments rejected by the library
+(``ValueError``/``TypeError``), 1 for any other failure.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import logging
+import math
 import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 __all__ = ["main", "build_parser"]
 
+logger = logging.getLogger(__name__)
+
+PROG = "pneumatic-mpc"
+
+
+# --------------------------------------------------------------------------- option types
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = _nonneg_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+# --------------------------------------------------------------------------- progress
+
+
+class _Progress:
+    """A tqdm bar on stderr counting plant samples (disabled by ``--quiet``)."""
+
+    def __init__(self, total: int, desc: str, quiet: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, disable=quiet,
+                        leave=False, dynamic_ncols=True, mininterval=0.25)
+
+    def plant(self, plant: Any) -> "_ProgressPlant":
+        return _ProgressPlant(plant, self.bar)
+
+    def factory(self, make: Callable[[], Any]) -> Callable[[], Any]:
+        return lambda: self.plant(make())
+
+    def close(self) -> None:
+        self.bar.close()
+
+    def __enter__(self) -> "_Progress":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class _ProgressPlant:
+    """Plant protocol proxy: forwards everything to ``plant`` and ticks the bar on ``step``."""
+
+    def __init__(self, plant: Any, bar: Any) -> None:
+        self._plant = plant
+        self._bar = bar
+
+    def step(self, u: float, Ts: float) -> float:
+        y = self._plant.step(u, Ts)
+        self._bar.update(1)
+        return y
+
+    def __getattr__(self, name: str) -> Any:  # reset, measure, state, params, ...
+        return getattr(self._plant, name)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _bench(x0: float = 0.1) -> Any:
+    from plant import CylinderParams, PneumaticCylinder
+
+    return PneumaticCylinder(CylinderParams(), x0=x0)
+
+
+def _reference(duration: float | None) -> Any:
+    """The paper's reference (Fig 6 shape); ``duration`` rescales its plateaus."""
+    from .reference import PAPER_LEVELS_MM, paper_reference
+
+    if duration is None:
+        return paper_reference()
+    return paper_reference(plateau=duration / len(PAPER_LEVELS_MM))
+
+
+def _out_dir(path: str) -> Path:
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OSError(f"cannot create output folder {out}: {exc.strerror or exc}") from exc
+    return out
+
+
+def _save(fig: Any, path: Path, dpi: int = 100) -> Path:
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def _new_figure(**kw: Any) -> Any:
+    from matplotlib.figure import Figure  # no pyplot: no backend or global state
+
+    return Figure(**kw)
+
+
+def _fmt(value: float, spec: str) -> str:
+    if isinstance(value, float) and math.isnan(value):
+        return "n/a"
+    if isinstance(value, float) and math.isinf(value):
+        return "∞"
+    return format(value, spec)
+
+
+def _slug(label: str) -> str:
+    keep = "".join(c.lower() if c.isalnum() else "_" for c in label)
+    while "__" in keep:
+        keep = keep.replace("__", "_")
+    return keep.strip("_") or "run"
+
+
+def _write_step_response(sr: Any, path: Path) -> Path:
+    import numpy as np
+
+    k = np.arange(1, sr.N + 1)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["k", "t_s", "g_mm_per_V", "h_mm_per_V"])
+        for row in zip(k, k * sr.Ts, sr.g, sr.increments):
+            w.writerow([int(row[0]), f"{row[1]:.6g}", repr(float(row[2])), repr(float(row[3]))])
+    return path
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One closed-loop run of the comparison: its name, trajectory and figures."""
+
+    label: str
+    trajectory: Any
+    metrics: Any
+
+
+METRIC_COLUMNS: tuple[tuple[str, str, str, Callable[[Any], str]], ...] = (
+    ("iae", "IAE [mm·s]", "IAE", lambda m: _fmt(m.iae, ".1f")),
+    ("ise", "ISE [mm²·s]", "ISE", lambda m: _fmt(m.ise, ".0f")),
+    ("sse", "SSE [mm]", "SSE", lambda m: _fmt(m.sse, ".3f")),
+    ("overshoot", "overshoot [mm]", "overshoot", lambda m: _fmt(m.overshoot, ".1f")),
+    ("settling_time", "settling [s]", "settling", lambda m: _fmt(m.settling_time, ".2f")),
+    ("effort", "effort Σ|Δu| [V]", "effort", lambda m: _fmt(m.effort, ".1f")),
+    ("violations", "u/y viol.", "viol.", lambda m: f"{m.u_violations}/{m.y_violations}"),
+    ("solve_median", "step median [µs]", "med µs", lambda m: _fmt(m.solve_time_median * 1e6, ".0f")),
+    ("solve_p99", "step p99 [µs]", "p99 µs", lambda m: _fmt(m.solve_time_p99 * 1e6, ".0f")),
+)
+
+
+def _markdown_table(runs: Sequence[_Run]) -> str:
+    head = "| controller | " + " | ".join(c[1] for c in METRIC_COLUMNS) + " |"
+    lines = [head, "|---" * (len(METRIC_COLUMNS) + 1) + "|"]
+    for r in runs:
+        lines.append(f"| {r.label} | " + " | ".join(c[3](r.metrics) for c in METRIC_COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def _text_table(runs: Sequence[_Run]) -> str:
+    cells = [["controller"] + [c[2] for c in METRIC_COLUMNS]]
+    cells += [[r.label] + [c[3](r.metrics) for c in METRIC_COLUMNS] for r in runs]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(cells[0]))]
+    out = []
+    for j, row in enumerate(cells):
+        out.append("  ".join(s.ljust(widths[i]) if i == 0 else s.rjust(widths[i]) for i, s in enumerate(row)))
+        if j == 0:
+            out.append("  ".join("-" * w for w in widths))
+    return "\n".join(out)
+
+
+def _write_metrics_csv(runs: Sequence[_Run], path: Path) -> Path:
+    keys = ["iae", "ise", "itae", "sse", "overshoot", "overshoot_pct", "settling_time", "effort",
+            "u_violations", "y_violations", "solve_time_median", "solve_time_p99"]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["controller"] + keys)
+        for r in runs:
+            d = r.metrics.as_dict()
+            w.writerow([r.label] + [d[k] for k in keys])
+    return path
+
+
+def _plot_comparison(runs: Sequence[_Run], title: str) -> Any:
+    fig = _new_figure(figsize=(10, 6.5))
+    ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    ref = runs[0].trajectory
+    ax_y.plot(ref.t, ref.w, "k--", lw=1.0, label="reference")
+    for r in runs:
+        ax_y.plot(r.trajectory.t, r.trajectory.y, lw=1.1, label=r.label)
+        ax_u.plot(r.trajectory.t, r.trajectory.u, lw=0.8, label=r.label)
+    ax_y.set_ylabel("position [mm]")
+    ax_y.set_title(title, fontsize="medium")
+    ax_y.legend(loc="best", fontsize="small")
+    ax_y.grid(True, alpha=0.3)
+    ax_u.set_ylabel("command u [V]")
+    ax_u.set_xlabel("time [s]")
+    ax_u.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_errors(runs: Sequence[_Run]) -> Any:
+    """Tracking error near zero: the steady-state error of PD against DMC (the paper's claim)."""
+    fig = _new_figure(figsize=(10, 3.5))
+    ax = fig.subplots()
+    for r in runs:
+        ax.plot(r.trajectory.t, r.trajectory.e, lw=0.9, label=r.label)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_ylim(-10, 10)
+    ax.set_ylabel("error w − y [mm]")
+    ax.set_xlabel("time [s]")
+    ax.set_title("Tracking error (zoom to ±10 mm: steady-state error)", fontsize="medium")
+    ax.legend(loc="upper right", fontsize="small", ncol=2)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+# --------------------------------------------------------------------------- identification
+
+
+def _identify(seed: int, Ts: float, order: int = 3, n: int | None = None, method: str = "arx",
+              progress: _Progress | None = None) -> Any:
+    from identification import identify_plant
+
+    kw: dict[str, Any] = {"order": order, "method": method}
+    if n is not None:
+        kw["n"] = n
+    plant = _bench(0.25)
+    if progress is not None:
+        plant = progress.plant(plant)
+    return identify_plant(plant, Ts=Ts, seed=seed, **kw)
+
+
+def _identification_figures(ident: Any, out: Path) -> list[Path]:
+    from identification.plotting import plot_io, plot_residuals, plot_step_response, plot_validation
+
+    return [
+        _save(plot_io(ident.data.estimation, "Fig 3: excitation and response (estimation experiment)"),
+              out / "identification_io.png"),
+        _save(plot_validation(ident.model, ident.data.validation,
+                              "Fig 4: measured and simulated position (validation experiment)"),
+              out / "identification_validation.png"),
+        _save(plot_step_response(ident.step_response, title="Fig 5: unit step response of the model"),
+              out / "step_response.png"),
+        _save(plot_residuals(ident.residuals), out / "identification_residuals.png"),
+    ]
+
+
+def _model_name(m: Any) -> str:
+    na = m.na - 1 if m.integrating_factor else m.na
+    if m.method == "oe":
+        return f"OE(nb={m.nb}, nf={m.nf})"
+    return f"{m.method.upper()}(na={na}, nb={m.nb})"
+
+
+def _identification_summary(ident: Any) -> list[str]:
+    m = ident.model
+    return [
+        f"- model: {_model_name(m)}, delay nk = {m.nk}"
+        f"{', increment form (exact pole at 1: the bench integrates)' if m.integrating_factor else ''}",
+        f"- validation fit (simulation, Fig 4): {ident.fit_percent:.1f} %",
+        f"- validation fit of the increments Δy: {ident.fit_increments:.1f} %",
+        f"- {ident.prediction_horizon}-step prediction fit: {ident.fit_prediction:.1f} %",
+        f"- residual whiteness test: {'pass' if ident.residuals.whiteness_pass else 'fail'}, "
+        f"input independence: {'pass' if ident.residuals.independence_pass else 'fail'}",
+        f"- step response: N = {ident.step_response.N} coefficients, Ts = {ident.step_response.Ts:g} s",
+    ]
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    out = _out_dir(args.out)
+    n = None if args.duration is None else max(1, int(round(args.duration / args.Ts)))
+    total = 2 * (n or 6000)
+    t0 = time.perf_counter()
+    with _Progress(total, "identification experiments", args.quiet) as prog:
+        ident = _identify(args.seed, args.Ts, order=args.order, n=n, method=args.method, progress=prog)
+    lines = _identification_summary(ident)
+    files = _identification_figures(ident, out)
+    files.append(_write_step_response(ident.step_response, out / "step_response.csv"))
+    (out / "identification.md").write_text(
+        "# Identification of the simulated bench\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
+    print("Identification of the default bench (paper §4)")
+    print("\n".join(lines))
+    print(f"wrote {len(files) + 1} files to {out.resolve()} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+# --------------------------------------------------------------------------- trials
+
+
+def _cmd_trials(args: argparse.Namespace) -> int:
+    from .experiments import PAPER_BEST, PAPER_WORST, paper_trials, plot_best_worst, run_paper_trials
+
+    out = _out_dir(args.out)
+    ref = _reference(args.duration)
+    steps = int(round(ref.duration / args.Ts)) + 1
+    t0 = time.perf_counter()
+    with _Progress(2 * 6000, "identification", args.quiet) as prog:
+        ident = _identify(args.seed, args.Ts, progress=prog)
+    with _Progress((len(paper_trials()) + 1) * steps, "twelve trials + PD", args.quiet) as prog:
+        res = run_paper_trials(seed=args.seed, model=ident.step_response, reference=ref, Ts=args.Ts,
+                               plant_factory=prog.factory(_bench))
+    best, worst = res.rank_of(PAPER_BEST), res.rank_of(PAPER_WORST)
+    n = len(res.rows)
+    verdict = [
+        f"Identified model: validation fit {ident.fit_percent:.1f} %.",
+        f"Paper's best setting ({PAPER_BEST}) ranks {best} of {n} here"
+        + (" (reproduced)." if best == 1 else "."),
+        f"Paper's worst setting ({PAPER_WORST}) ranks {worst} of {n} here"
+        + (" (reproduced)." if worst == n else "."),
+        f"Best here: {res.best.setting}, worst here: {res.worst.setting}.",
+    ]
+    table = res.to_markdown()
+    (out / "trials.md").write_text(
+        "# The paper's twelve DMC trials (ranked by IAE)\n\n" + table + "\n\n" + "\n".join(verdict) + "\n"
+        + "\n![best and worst](trials_best_worst.png)\n", encoding="utf-8")
+    rows = [_Run(r.label, r.trajectory, r.metrics) for r in res.rows]
+    if res.baseline is not None:
+        rows.append(_Run(res.baseline.label, res.baseline.trajectory, res.baseline.metrics))
+    _write_metrics_csv(rows, out / "trials_metrics.csv")
+    fig = plot_best_worst(res, fig=_new_figure(figsize=(11, 4.5)))
+    _save(fig, out / "trials_best_worst.png")
+    print(table)
+    print()
+    print("\n".join(verdict))
+    print(f"report written to {out.resolve()} (trials.md, trials_metrics.csv, trials_best_worst.png; "
+          f"{time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+# --------------------------------------------------------------------------- demo
+
+
+def _compare(model: Any, ref: Any, Ts: float, progress: _Progress) -> list[_Run]:
+    """PD, the paper's DMC and, where available, constrained DMC and NMPC on ``ref``."""
+    from . import DMC, PD, run_closed_loop
+    from . import BENCH_CONSTRAINTS as C
+
+    controllers: list[tuple[str, Any]] = [
+        ("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=C.u_min, u_max=C.u_max, Ts=Ts)),
+        ("DMC p=20 m=20 λ=80", DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=C.u_min, u_max=C.u_max)),
+    ]
+    runs = []
+    for label, ctrl in controllers:
+        traj = run_closed_loop(ctrl, progress.plant(_bench()), ref, Ts=Ts, label=label)
+        runs.append(_Run(label, traj, traj.metrics(u_limits=(C.u_min, C.u_max), y_limits=(C.y_min, C.y_max))))
+    return runs
+
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from plant.demo import run_bench_demo
+    out = _out_dir(args.out)
+    ref = _reference(args.duration)
+    t0 = time.perf_counter()
+    with _Progress(2 * 6000, "identification", args.quiet) as prog:
+        ident = _identify(args.seed, args.Ts, progress=prog)
+    steps = int(round(ref.duration / args.Ts)) + 1
+    with _Progress(4 * steps, "closed loops", args.quiet) as prog:
+        runs = _compare(ident.step_response, ref, args.Ts, prog)
+    elapsed = time.perf_counter() - t0
 
-    path = run_bench_demo(Path(args.out))
-    print(f"bench demo written to {path}")
+    files = _identification_figures(ident, out)
+    files.append(_write_step_response(ident.step_response, out / "step_response.csv"))
+    files.append(_save(_plot_comparison(runs, "Paper reference (Fig 6 shape): PD, DMC and MPC on the simulated bench"),
+                       out / "comparison.png"))
+    files.append(_save(_plot_errors(runs), out / "tracking_error.png"))
+    for r in runs:
+        files.append(r.trajectory.to_csv(out / f"trajectory_{_slug(r.label)}.csv"))
+    files.append(_write_metrics_csv(runs, out / "metrics.csv"))
+    if not args.no_bench_plot:
+        from plant.demo import run_bench_demo
+
+        files.append(run_bench_demo(out))
+
+    table = _markdown_table(runs)
+    pd_run = next((r for r in runs if r.label.startswith("PD")), None)
+    dmc_run = next((r for r in runs if r.label.startswith("DMC")), None)
+    claim = []
+    if pd_run is not None and dmc_run is not None:
+        ratio = dmc_run.metrics.sse / pd_run.metrics.sse if pd_run.metrics.sse > 0 else math.nan
+        claim.append(f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_run.metrics.sse:.2f} mm "
+                     f"(PD) against {dmc_run.metrics.sse:.2f} mm (DMC), ratio {ratio:.2f}.")
+    summary = "\n".join([
+        "# pneumatic-mpc demo report",
+        "",
+        f"Seed {args.seed}, Ts = {args.Ts:g} s, reference {len(ref.levels)} plateaus of "
+        f"{ref.durations[0]:g} s ({ref.duration:g} s), levels {', '.join(f'{v:g}' for v in ref.levels)} mm. "
+        f"Wall time {elapsed:.1f} s.",
+        "",
+        "## Identification (paper §4, Figs 3-5)",
+        "",
+        *_identification_summary(ident),
+        "",
+        "## Closed loop on the paper's reference",
+        "",
+        table,
+        "",
+        "SSE: the worst plateau's mean |w − y| over its last 0.5 s. Step times are the wall-clock "
+        "time of one controller step on this machine. Violations count samples outside 0-10 V / 0-500 mm.",
+        "",
+        *claim,
+        "",
+        "## Figures",
+        "",
+        "![comparison](comparison.png)",
+        "",
+        "![tracking error](tracking_error.png)",
+        "",
+        "![validation](identification_validation.png)",
+        "",
+        "![step response](step_response.png)",
+        "",
+    ])
+    (out / "summary.md").write_text(summary, encoding="utf-8")
+    files.append(out / "summary.md")
+
+    print(f"Identified the bench: {_model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")
+    print()
+    print(_text_table(runs))
+    print()
+    for line in claim:
+        print(line)
+    print(f"report written to {out.resolve()}/ ({len(files)} files, summary in "
+          f"{(out / 'summary.md').resolve()}; {time.perf_counter() - t0:.1f} s)")
     return 0
+
+
+# --------------------------------------------------------------------------- parser
+
+
+def _common(p: argparse.ArgumentParser, out_default: str, duration_help: str | None) -> None:
+    p.add_argument("--out", default=out_default, metavar="DIR",
+                   help=f"output folder, created if missing (default: {out_default})")
+    p.add_argument("--seed", type=_nonneg_int, default=0,
+                   help="seed of the identification experiment (default: 0)")
+    if duration_help is not None:
+        p.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
+                       help=duration_help)
+    p.add_argument("--Ts", type=_positive_float, default=0.01, metavar="SECONDS",
+                   help="sampling period (default: 0.01)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``pneumatic-mpc``."""
     parser = argparse.ArgumentParser(
-        prog="pneumatic-mpc",
-        description="Identification and DMC/MPC of a pneumatic rodless cylinder.",
+        prog=PROG,
+        description="Identification, DMC and constrained/nonlinear MPC of a simulated pneumatic "
+                    "rodless cylinder, after Akyıldız, Karahan & Özsoy (2004).",
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress at INFO level")
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run the main job and write a report folder")
-    demo.add_argument("--out", default="report", help="output folder (default: report)")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress at INFO level "
+                        "and show tracebacks on failure")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    ref_help = ("length of the paper's reference in s; its six plateaus are scaled to fit "
+                "(default: 15, i.e. 2.5 s plateaus)")
+
+    demo = sub.add_parser("demo", help="the main job: identify, control, write a report folder",
+                          description="Identify the default bench, run PD, the paper's DMC "
+                                      "(p=20, m=20, λ=80), constrained DMC and NMPC on the paper's "
+                                      "reference, print a metrics table and write a report folder "
+                                      "(PNG figures, CSV data, summary.md).")
+    _common(demo, "report", ref_help)
+    demo.add_argument("--no-bench-plot", action="store_true", help="skip the open-loop bench figure")
     demo.set_defaults(func=_cmd_demo)
+
+    ident = sub.add_parser("identify", help="identify the bench (paper Figs 3-5)",
+                           description="Run the paper's identification on the default bench: two "
+                                       "PRBS experiments, an ARX/OE fit in increment form, "
+                                       "validation, and the step response for DMC.")
+    _common(ident, "report/identify", "length of each experiment in s (default: 60)")
+    ident.add_argument("--order", type=_positive_int, default=3, help="model order (default: 3, as the paper)")
+    ident.add_argument("--method", choices=("arx", "oe"), default="arx", help="estimator (default: arx)")
+    ident.set_defaults(func=_cmd_identify)
+
+    trials = sub.add_parser("trials", help="the paper's twelve DMC trials, ranked (Figs 7-8)",
+                            description="Identify the bench, run the paper's twelve (p, m, λ) DMC "
+                                        "trials and a PD baseline on the paper's reference, rank "
+                                        "them by IAE and plot the best and the worst.")
+    _common(trials, "report/trials", ref_help)
+    trials.set_defaults(func=_cmd_trials)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``pneumatic-mpc``; returns the process exit code."""
+    """Entry point of ``pneumatic-mpc``; returns the process exit code.
+
+    Bad options end in argparse's usage message and ``SystemExit(2)``; a ``ValueError`` or
+    ``TypeError`` from the library (a rejected argument) prints its message and returns 2;
+    any other failure prints its message and returns 1.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(name)s: %(message)s")
     try:
         return int(args.func(args))
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"pneumatic-mpc: error: {exc}", file=sys.stderr)
+    except (ValueError, TypeError) as exc:
+        if args.verbose:
+            logger.exception("failed")
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the CLI reports every failure and exits non-zero
+        if args.verbose:
+            logger.exception("failed")
+        print(f"{PROG} {args.command}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

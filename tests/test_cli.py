@@ -1,0 +1,120 @@
+"""The command line ``pneumatic-mpc``: help, option errors, exit codes and the files each
+subcommand writes (short runs)."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import pytest
+
+from mpc.cli import build_parser, main
+
+SUBCOMMANDS = tuple(build_parser()._subparsers._group_actions[0].choices)  # noqa: SLF001
+
+
+def _exit_code(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:  # argparse: --help and usage errors
+        return exc.code
+
+
+def test_the_parser_offers_the_documented_subcommands():
+    assert {"demo", "identify", "trials"} <= set(SUBCOMMANDS)
+
+
+@pytest.mark.parametrize("argv", [["--help"]] + [[c, "--help"] for c in SUBCOMMANDS])
+def test_help_exits_zero_and_describes_the_options(argv, capsys):
+    assert _exit_code(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: pneumatic-mpc")
+    if len(argv) == 2:
+        assert "--out" in out and "--quiet" in out
+
+
+@pytest.mark.parametrize(
+    "argv, word",
+    [
+        (["demo", "--duration", "-1"], "--duration"),
+        (["demo", "--duration", "nan"], "--duration"),
+        (["trials", "--seed", "x"], "--seed"),
+        (["identify", "--order", "0"], "--order"),
+        (["identify", "--method", "nls"], "--method"),
+        (["nosuch"], "invalid choice"),
+        ([], "required"),
+    ],
+)
+def test_bad_options_exit_2_with_a_message(argv, word, capsys):
+    assert _exit_code(argv) == 2
+    err = capsys.readouterr().err
+    assert "usage:" in err and word in err
+
+
+def test_an_argument_the_library_rejects_exits_2_with_its_message(tmp_path, capsys):
+    # 5 samples per experiment cannot fit a third-order model: identification raises ValueError
+    assert main(["identify", "--duration", "0.05", "--out", str(tmp_path), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pneumatic-mpc identify: error:") and "samples" in err
+
+
+def test_an_unwritable_output_folder_fails_non_zero(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert main(["trials", "--out", str(blocker / "sub"), "-q"]) == 1
+    assert "cannot create output folder" in capsys.readouterr().err
+
+
+def test_identify_writes_figures_and_the_step_response(tmp_path, capsys):
+    out = tmp_path / "ident"
+    assert main(["identify", "--duration", "20", "--out", str(out), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "validation fit" in text and str(out.resolve()) in text
+    for name in ("identification_io.png", "identification_validation.png", "step_response.png",
+                 "identification_residuals.png", "identification.md"):
+        assert (out / name).stat().st_size > 0, name
+    rows = list(csv.reader((out / "step_response.csv").open()))
+    assert rows[0] == ["k", "t_s", "g_mm_per_V", "h_mm_per_V"]
+    assert len(rows) == 101
+    g = [float(r[2]) for r in rows[1:]]
+    assert g[-1] > g[50] > 0.0  # integrating bench: the step response keeps rising
+
+
+def test_trials_ranks_twelve_settings_and_plots_best_and_worst(tmp_path, capsys):
+    out = tmp_path / "trials"
+    assert main(["trials", "--duration", "3", "--out", str(out), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "paper's best" in text and "ranks" in text
+    assert (out / "trials_best_worst.png").read_bytes()[:4] == b"\x89PNG"
+    rows = list(csv.DictReader((out / "trials_metrics.csv").open()))
+    assert len(rows) == 13  # twelve DMC trials and the PD baseline
+    iae = [float(r["iae"]) for r in rows[:12]]
+    assert iae == sorted(iae)
+    assert "| rank |" in (out / "trials.md").read_text(encoding="utf-8")
+
+
+def test_demo_runs_end_to_end_and_says_where_the_report_is(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["demo", "--duration", "3", "--out", str(out), "-q", "--no-bench-plot"]) == 0
+    text = capsys.readouterr().out
+    assert f"report written to {out.resolve()}" in text
+    summary = (out / "summary.md").read_text(encoding="utf-8")
+    assert "| controller |" in summary and "PD" in summary and "DMC" in summary
+    for name in ("comparison.png", "tracking_error.png", "identification_validation.png",
+                 "step_response.png", "metrics.csv", "step_response.csv"):
+        assert (out / name).stat().st_size > 0, name
+    metrics = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(metrics) >= 2
+    traj_files = sorted(out.glob("trajectory_*.csv"))
+    assert len(traj_files) == len(metrics)
+    rows = list(csv.DictReader(traj_files[0].open()))
+    assert len(rows) == 300 and {"t_s", "y_mm", "u_V", "w_mm"} <= set(rows[0])
+    for r in metrics:  # every controller stays within the DAQ range and the stroke
+        assert r["u_violations"] == "0" and r["y_violations"] == "0", r["controller"]
+
+
+def test_python_dash_m_mpc_is_the_same_command_line():
+    res = subprocess.run([sys.executable, "-m", "mpc", "demo", "--help"], capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 0 and res.stdout.startswith("usage: pneumatic-mpc demo")
