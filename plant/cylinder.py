@@ -12,6 +12,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from .errors import PlantTypeError, PlantValueError
+from . import physics as _ph
 from .params import CylinderParams
 
 __all__ = ["PneumaticCylinder", "SimulationResult"]
@@ -95,7 +96,7 @@ class PneumaticCylinder:
         self._p = params.as_array()
         self._h_max = _ig.H_MAX if h_max is None else _check_Ts(h_max)
         self._u_max = params.u_max
-        self._P0 = float(_ig.NB.reference_pressure(0.5 * params.u_max, self._p))
+        self._P0 = float(_ph.reference_pressure(0.5 * params.u_max, self._p))  # eq 10
         self._x0 = self._check_x0(x0)
         self._seed = seed
         self._rng = np.random.default_rng(seed)

@@ -2,7 +2,8 @@
 
 The defaults are those of ``shared/plant-parameters.md``. :meth:`CylinderParams.as_array`
 exports the numbers as a flat ``float64`` array, the parameter argument ``p`` of every
-function in :mod:`plant.physics`; the ``I_*`` constants below are the indices into it.
+function in :mod:`plant.physics`; the ``I_*`` index constants into it are defined in
+:mod:`plant.physics` and re-exported here.
 """
 
 from __future__ import annotations
@@ -25,32 +26,13 @@ __all__ = [
     "I_VGAIN", "I_VDZ", "I_VOFF", "I_SMAX", "I_KV", "I_UMAX", "I_NBUMPS", "I_BUMPS",
 ]
 
-# Layout of the flat parameter array ``p`` (see CylinderParams.as_array).
-I_A = 0          # piston area A [m^2]
-I_X01 = 1        # dead-volume length of chamber 1 [m]
-I_X02 = 2        # dead-volume length of chamber 2 [m]
-I_L = 3          # stroke L [m]
-I_M = 4          # moving mass M [kg]
-I_B = 5          # viscous coefficient B [N s/m]
-I_FS = 6         # static friction F_s [N]
-I_FC = 7         # Coulomb friction F_c [N]
-I_VSTICK = 8     # Karnopp stick window v_stick [m/s]
-I_PSUP = 9       # supply pressure [Pa abs]
-I_PATM = 10      # atmospheric pressure [Pa]
-I_T = 11         # air temperature [K]
-I_R = 12         # specific gas constant [J/(kg K)]
-I_GAMMA = 13     # ratio of specific heats
-I_RCRIT = 14     # critical pressure ratio (eq 8)
-I_DF = 15        # downstream factor (Table I)
-I_VGAIN = 16     # valve gain b_i [Pa/V] (eq 10)
-I_VDZ = 17       # valve dead zone a_oi [V] (eq 10)
-I_VOFF = 18      # valve offset a_i [Pa] (eq 10)
-I_SMAX = 19      # orifice limit S_max [m^2] (eq 9)
-I_KV = 20        # valve coefficient k_i [m^2/Pa] (eq 9)
-I_UMAX = 21      # command range maximum [V]
-I_NBUMPS = 22    # number of friction bumps (as a float)
-I_BUMPS = 23     # then (centre [m], width [m], gain) per bump
-N_FIXED = 23
+# Layout of the flat parameter array ``p``: the index constants are defined in
+# plant/physics.py (the file numba's cache is keyed on, so a layout change recompiles).
+from .physics import (  # noqa: E402,F401
+    I_A, I_B, I_BUMPS, I_DF, I_FC, I_FS, I_GAMMA, I_KV, I_L, I_M, I_NBUMPS, I_PATM,
+    I_PSUP, I_R, I_RCRIT, I_SMAX, I_T, I_UMAX, I_VDZ, I_VGAIN, I_VOFF, I_VSTICK, I_X01,
+    I_X02, N_FIXED,
+)
 
 PARAM_NAMES: Tuple[str, ...] = (
     "A", "x01", "x02", "L", "M", "B", "F_s", "F_c", "v_stick", "P_supply", "P_atm", "T",

@@ -11,8 +11,8 @@ Conventions
 * ``p`` is the flat parameter vector of :meth:`plant.params.CylinderParams.as_array`
   (``float64`` array; use it for numba) or :meth:`~plant.params.CylinderParams.as_tuple`
   (Python floats; use it for CasADi so that no numpy scalar meets an ``SX``). Entries are
-  addressed with the index constants ``I_A, I_X01, ..., I_BUMPS`` of :mod:`plant.params`
-  (re-exported here). ``p`` must be *numeric* (the friction-bump loop needs the count
+  addressed with the index constants ``I_A, I_X01, ..., I_BUMPS`` of this module
+  (defined here, re-exported by :mod:`plant.params`). ``p`` must be *numeric* (the friction-bump loop needs the count
   ``int(p[I_NBUMPS])``); the states and the command may be symbolic.
 * Units are SI: x [m], v [m/s], P [Pa], S [m²], u [V].
 * The equation code uses only arithmetic (``+ - * / **`` and comparisons) and the
@@ -83,11 +83,33 @@ import math
 import types
 from typing import Callable, Dict, Optional
 
-from .params import (  # noqa: F401  (index constants are part of this namespace)
-    I_A, I_B, I_BUMPS, I_DF, I_FC, I_FS, I_GAMMA, I_KV, I_L, I_M, I_NBUMPS, I_PATM,
-    I_PSUP, I_R, I_RCRIT, I_SMAX, I_T, I_UMAX, I_VDZ, I_VGAIN, I_VOFF, I_VSTICK, I_X01,
-    I_X02,
-)
+# Layout of the flat parameter array ``p`` (CylinderParams.as_array); defined here so
+# that numba's cache, keyed on this file, sees any change of it.
+I_A = 0          # piston area A [m^2]
+I_X01 = 1        # dead-volume length of chamber 1 [m]
+I_X02 = 2        # dead-volume length of chamber 2 [m]
+I_L = 3          # stroke L [m]
+I_M = 4          # moving mass M [kg]
+I_B = 5          # viscous coefficient B [N s/m]
+I_FS = 6         # static friction F_s [N]
+I_FC = 7         # Coulomb friction F_c [N]
+I_VSTICK = 8     # Karnopp stick window v_stick [m/s]
+I_PSUP = 9       # supply pressure [Pa abs]
+I_PATM = 10      # atmospheric pressure [Pa]
+I_T = 11         # air temperature [K]
+I_R = 12         # specific gas constant [J/(kg K)]
+I_GAMMA = 13     # ratio of specific heats
+I_RCRIT = 14     # critical pressure ratio (eq 8)
+I_DF = 15        # downstream factor (Table I)
+I_VGAIN = 16     # valve gain b_i [Pa/V] (eq 10)
+I_VDZ = 17       # valve dead zone a_oi [V] (eq 10)
+I_VOFF = 18      # valve offset a_i [Pa] (eq 10)
+I_SMAX = 19      # orifice limit S_max [m^2] (eq 9)
+I_KV = 20        # valve coefficient k_i [m^2/Pa] (eq 9)
+I_UMAX = 21      # command range maximum [V]
+I_NBUMPS = 22    # number of friction bumps (as a float)
+I_BUMPS = 23     # then (centre [m], width [m], gain) per bump
+N_FIXED = 23
 
 __all__ = [
     "EQUATIONS", "KERNELS", "PRIMITIVE_NAMES", "FLOAT_PRIMITIVES", "bind", "casadi_primitives",
