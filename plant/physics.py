@@ -10,10 +10,11 @@ Conventions
   parameter vector ``p`` as its last argument, and returns a scalar or a tuple of scalars.
 * ``p`` is the flat parameter vector of :meth:`plant.params.CylinderParams.as_array`
   (``float64`` array; use it for numba) or :meth:`~plant.params.CylinderParams.as_tuple`
-  (Python floats; use it for CasADi so that no numpy scalar meets an ``SX``). Entries are
-  addressed with the index constants ``I_A, I_X01, ..., I_BUMPS`` of this module
-  (defined here, re-exported by :mod:`plant.params`). ``p`` must be *numeric* (the friction-bump loop needs the count
-  ``int(p[I_NBUMPS])``); the states and the command may be symbolic.
+  (Python floats; preferred for CasADi, although the array works with ``SX`` too).
+  Entries are addressed with the index constants ``I_A, I_X01, ..., I_BUMPS`` of this
+  module (defined here, re-exported by :mod:`plant.params`). ``p`` must be *numeric*
+  (the friction-bump loop needs the count ``int(p[I_NBUMPS])``); the states and the
+  command may be symbolic (``casadi.SX`` or ``casadi.MX``).
 * Units are SI: x [m], v [m/s], P [Pa], S [m²], u [V].
 * The equation code uses only arithmetic (``+ - * / **`` and comparisons) and the
   primitives ``sqrt, exp, tanh, sign, fmin, fmax, if_else(cond, a, b)``; it has no Python
