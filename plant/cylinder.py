@@ -7,6 +7,7 @@ compiled RK4 kernel of :mod:`plant.integrator` (internal step <= ``H_MAX`` = 0.2
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -18,25 +19,27 @@ from .params import CylinderParams
 __all__ = ["PneumaticCylinder", "SimulationResult"]
 
 
-def _check_Ts(Ts: object) -> float:
+def _check_Ts(Ts: object, name: str = "Ts") -> float:
     if isinstance(Ts, bool):
-        raise PlantTypeError(f"Ts must be a real number of seconds, got {Ts!r}")
+        raise PlantTypeError(f"{name} must be a real number of seconds, got {Ts!r}")
     try:
         t = float(Ts)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise PlantTypeError(f"Ts must be a real number of seconds, got {Ts!r}") from None
+        raise PlantTypeError(f"{name} must be a real number of seconds, got {Ts!r}") from None
     if not (t > 0.0 and math.isfinite(t)):
-        raise PlantValueError(f"Ts must be a finite number > 0 s, got {Ts!r}")
+        raise PlantValueError(f"{name} must be a finite number > 0 s, got {Ts!r}")
     return t
 
 
+@dataclass(frozen=True)
 class SimulationResult:
     """Output of :meth:`PneumaticCylinder.simulate` (arrays, one entry per sample).
 
     Attributes
     ----------
     t : ndarray
-        Sample times k·Ts [s], k = 1..N (the state after each held command).
+        Sample times [s] at the end of each held command (the bench clock, so a run after
+        earlier steps continues from :attr:`PneumaticCylinder.time`).
     u : ndarray
         Commands actually applied (saturated into [0, u_max]) [V].
     y : ndarray
@@ -45,16 +48,18 @@ class SimulationResult:
         True states after each sample [m, m/s, Pa, Pa].
     """
 
-    __slots__ = ("t", "u", "y", "x", "v", "P1", "P2")
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
 
-    def __init__(self, t, u, y, states):
-        self.t = t
-        self.u = u
-        self.y = y
-        self.x = states[:, 0]
-        self.v = states[:, 1]
-        self.P1 = states[:, 2]
-        self.P2 = states[:, 3]
+    @property
+    def states(self) -> np.ndarray:
+        """The states as an (N, 4) array ``[x, v, P1, P2]``."""
+        return np.column_stack([self.x, self.v, self.P1, self.P2])
 
 
 class PneumaticCylinder:
@@ -94,7 +99,7 @@ class PneumaticCylinder:
         self._ig = _ig
         self._params = params
         self._p = params.as_array()
-        self._h_max = _ig.H_MAX if h_max is None else _check_Ts(h_max)
+        self._h_max = _ig.H_MAX if h_max is None else _check_Ts(h_max, "h_max")
         self._u_max = params.u_max
         self._P0 = float(_ph.reference_pressure(0.5 * params.u_max, self._p))  # eq 10
         self._x0 = self._check_x0(x0)
@@ -224,4 +229,5 @@ class PneumaticCylinder:
             y_mm = y_mm + self._noise_mm * self._rng.standard_normal(u.size)
         if self._res > 0.0:
             y_mm = np.round(y_mm / self._res) * self._res
-        return SimulationResult(t, u, y_mm, states)
+        return SimulationResult(t, u, y_mm, states[:, 0], states[:, 1], states[:, 2],
+                                states[:, 3])

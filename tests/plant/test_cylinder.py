@@ -179,6 +179,11 @@ def test_non_numeric_arguments_raise_type_errors():
         cyl.simulate([5.0, math.nan], TS)
 
 
+def test_bad_internal_step_is_rejected():
+    with pytest.raises(PlantValueError, match="h_max"):
+        PneumaticCylinder(h_max=0.0)
+
+
 @pytest.mark.parametrize("x0", [-0.01, 0.51, math.nan])
 def test_initial_position_outside_stroke_is_rejected(x0):
     with pytest.raises(PlantValueError, match="x0"):
