@@ -8,11 +8,13 @@ the closed-loop runner and its metrics.
 """
 
 from .closed_loop import Trajectory, run_closed_loop
+from .constrained_dmc import ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .metrics import Metrics, compute_metrics
 from .pd import PD
+from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
 from .step_response import StepResponse
 
@@ -26,6 +28,10 @@ __all__ = [
     "Metrics",
     "BENCH_CONSTRAINTS",
     "Constraints",
+    "ConstrainedDMC",
+    "QPProblem",
+    "Solution",
+    "available_backends",
     "DMC",
     "MPCTypeError",
     "MPCValueError",

@@ -1,0 +1,189 @@
+"""Constrained DMC: the paper's DMC (eqs 11-21) with voltage, slew and stroke limits, one
+dense QP per sample (formulation in :mod:`mpc.qp.formulation`).
+
+:class:`ConstrainedDMC` inherits the dynamic matrix, the free response and the history of
+:class:`mpc.dmc.DMC` and replaces only the choice of the move: instead of eq 21 it solves
+the QP with the chosen backend, warm-started from the previous solution shifted by one step.
+
+Safety: when the backend fails (an exception, a status other than ``"solved"``, a budget
+exceeded, NaN) or returns a plan that breaks the hard limits by more than
+``HARD_TOL`` (1e-6 V), the move is the closed form of eq 21 projected onto the voltage and
+slew limits (:meth:`Constraints.clip_move`), the :class:`~mpc.qp.solution.Solution` is
+marked ``fallback=True`` with a status that says why, and :attr:`ConstrainedDMC.fallback_count`
+is incremented. The applied move always passes through ``clip_move`` as the final guard, so
+:meth:`step` never raises for solver trouble and never returns NaN or a command outside the
+hard limits.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import check_real
+from .constraints import Constraints
+from .dmc import DMC
+from .errors import MPCTypeError, MPCValueError
+from .qp.backends import QPBackend, make_backend
+from .qp.formulation import DenseQP, WarmStart
+from .qp.solution import SOLVED, Solution
+from .step_response import StepResponse
+
+__all__ = ["ConstrainedDMC", "HARD_TOL"]
+
+logger = logging.getLogger(__name__)
+
+HARD_TOL = 1e-6
+"""Tolerance (V) of the hard-limit check on a backend's plan before it is accepted."""
+
+
+class ConstrainedDMC(DMC):
+    """DMC with limits, solving the dense QP of :mod:`mpc.qp.formulation` at every sample.
+
+    Parameters
+    ----------
+    model : StepResponse
+        Step-response model (eq 11).
+    p, m : int
+        Prediction and control horizons, ``1 <= m <= p``.
+    lam : float
+        Move weight λ of eq 20, ``>= 0``.
+    constraints : Constraints
+        Voltage, slew and stroke limits; the voltage limits also bound ``u0``.
+    solver : str, optional
+        QP backend (:func:`mpc.qp.available_backends`), default ``"osqp"``. An unknown or
+        uninstalled one raises :class:`~mpc.errors.SolverNotAvailableError` naming the
+        available ones.
+    u0 : float, optional
+        Command before the first step, within ``[u_min, u_max]``. Default 0.0.
+    solver_settings : mapping, optional
+        Settings merged over the backend's defaults (see its module).
+    N : int or None, optional
+        Model horizon, as for :class:`~mpc.dmc.DMC`.
+
+    Attributes
+    ----------
+    constraints : Constraints
+    qp : DenseQP
+        The QP builder (fixed matrices).
+    backend : QPBackend
+        The backend object (keeps OSQP's setup between steps).
+    fallback_count : int
+        Number of steps since construction or :meth:`reset` that used the fallback.
+    last_solution : Solution or None
+        The solution of the last :meth:`solve` (and so of the last :meth:`step`).
+    """
+
+    def __init__(
+        self,
+        model: StepResponse,
+        p: int,
+        m: int,
+        lam: float,
+        constraints: Constraints,
+        solver: str = "osqp",
+        u0: float = 0.0,
+        solver_settings: Mapping[str, Any] | None = None,
+        N: int | None = None,
+    ) -> None:
+        if not isinstance(constraints, Constraints):
+            raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
+        if solver_settings is not None and not isinstance(solver_settings, Mapping):
+            raise MPCTypeError(f"solver_settings must be a mapping or None, got {type(solver_settings).__name__}")
+        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N)
+        self.constraints = constraints
+        self.solver = solver
+        self.backend: QPBackend = make_backend(solver, solver_settings)
+        self.qp = DenseQP(self.G, self.lam, constraints)
+
+    def reset(self, u0: float | None = None) -> None:
+        """Forget the history and the warm start; zero :attr:`fallback_count`."""
+        super().reset(u0)
+        self.fallback_count = 0
+        self.last_solution: Solution | None = None
+        self._warm: WarmStart | None = None
+
+    # ------------------------------------------------------------------ one QP
+    def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float) -> Solution:
+        """Solve the QP for a free response, setpoints and previous command.
+
+        Parameters
+        ----------
+        f : array_like, shape (p,)
+            Free response ``f(t+1..t+p)`` (mm), finite.
+        w : float or array_like
+            Setpoint, scalar or length ``p`` (mm), finite.
+        u_prev : float
+            Command applied at the previous sample (V), finite.
+
+        Returns
+        -------
+        Solution
+            ``du`` has length m. On solver trouble it is the fallback plan (eq 21 projected
+            onto the hard limits move by move) with ``fallback=True``.
+        """
+        fv = np.asarray(f, dtype=float)
+        if fv.shape != (self.p,) or not np.all(np.isfinite(fv)):
+            raise MPCValueError(f"f must be a finite array of length p = {self.p}, got shape {fv.shape}")
+        wv = self._setpoint_vector(w)
+        u_prev = check_real("u_prev", u_prev)
+        return self._solve(fv, wv, u_prev)
+
+    def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> Solution:
+        problem = self.qp.problem(f, w, u_prev)
+        warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
+        try:
+            sol = self.backend.solve(problem, warm)
+        except Exception as exc:  # noqa: BLE001 - step must never raise for solver trouble
+            sol = Solution(du=np.full(self.m, math.nan), status=f"error: {type(exc).__name__}: {exc}",
+                           backend=self.solver)
+        reason = None
+        if sol.status != SOLVED:
+            reason = sol.status
+        elif not (isinstance(sol.du, np.ndarray) and sol.du.shape == (self.m,) and np.all(np.isfinite(sol.du))):
+            reason = "nan_solution"
+        else:
+            v = self.qp.hard_violation(sol.du, u_prev)
+            if v > HARD_TOL:
+                reason = f"hard limits violated by {v:.3g} V"
+        if reason is None:
+            self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
+        else:
+            logger.debug("constrained DMC fallback: %s", reason)
+            self._warm = None
+            sol = self._fallback(f, w, u_prev, sol, reason)
+        self.last_solution = sol
+        return sol
+
+    def _fallback(self, f: np.ndarray, w: np.ndarray, u_prev: float, failed: Solution, reason: str) -> Solution:
+        """Eq 21 plan, projected move by move onto the voltage and slew limits."""
+        plan = self.K @ (w - f)
+        du = np.empty(self.m)
+        u = u_prev
+        for j, d in enumerate(plan):
+            dj = self.constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
+            du[j] = dj
+            u += dj
+        return Solution(
+            du=du, status=f"fallback: {reason}", iterations=failed.iterations, solve_time=failed.solve_time,
+            slack=0.0, objective=math.nan, fallback=True, backend=failed.backend or self.solver,
+        )
+
+    # ------------------------------------------------------------------ DMC hook
+    def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
+        """First move of the QP solution (or of the fallback), through ``clip_move``."""
+        sol = self._solve(f, w, self._u)
+        if sol.fallback:
+            self.fallback_count += 1
+        d = float(sol.du[0])
+        if not math.isfinite(d):  # cannot happen after _solve; kept as the last guard
+            d = 0.0
+        return self.constraints.clip_move(d, self._u)
+
+    def __repr__(self) -> str:
+        return (f"ConstrainedDMC(p={self.p}, m={self.m}, lam={self.lam}, solver={self.solver!r}, "
+                f"constraints={self.constraints!r}, u_prev={self._u})")

@@ -1,0 +1,114 @@
+"""Shared adapter from :class:`~mpc.qp.formulation.QPProblem` to ``qpsolvers.solve_problem``.
+
+The constraints go to qpsolvers as ``G x ≤ h`` with only the finite rows
+(:meth:`QPProblem.inequalities`, selected per step from the actual ``l``/``u``), no ``lb``/
+``ub`` and no equality rows, so no backend ever sees an infinite or huge finite bound.
+qpsolvers does not take dual warm starts; the primal warm start goes in as ``initvals``
+(backends that ignore it say so in their module). A QP without any finite row is the
+linear system ``P x = −q`` (eq 21) and is solved with numpy, without calling the solver
+(qpsolvers' own unconstrained path rejects some of these well-posed problems).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..formulation import QPProblem, WarmStart
+from ..solution import SOLVED, Solution
+
+
+def qpsolvers_has(name: str) -> bool:
+    """Whether qpsolvers is installed and lists ``name`` among its available solvers."""
+    try:
+        import qpsolvers
+    except ImportError:
+        return False
+    return name in qpsolvers.available_solvers
+
+
+class QpsolversBackend:
+    """One qpsolvers solver behind the common backend interface.
+
+    Parameters
+    ----------
+    name : str
+        qpsolvers' solver name.
+    defaults : mapping
+        Default keyword settings, documented in each backend module.
+    settings : mapping or None
+        User settings merged over the defaults.
+    sparse : bool
+        Hand CSC matrices to the solver (for solvers that want them).
+    iterations : callable
+        Extracts the iteration count from a ``qpsolvers.Solution`` (-1 if unknown).
+    use_initvals : bool
+        Pass the primal warm start as ``initvals``.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        defaults: Mapping[str, Any],
+        settings: Mapping[str, Any] | None,
+        *,
+        sparse: bool = False,
+        iterations: Callable[[Any], int] = lambda sol: -1,
+        use_initvals: bool = False,
+    ) -> None:
+        import qpsolvers
+
+        self._qps = qpsolvers
+        self.name = name
+        self.settings = {**dict(defaults), **dict(settings or {})}
+        self._sparse = sparse
+        self._iterations = iterations
+        self._use_initvals = use_initvals
+
+    def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
+        """Solve one QP; exceptions of the solver become a failed :class:`Solution`."""
+        st = problem.structure
+        m = st.n_du
+        t0 = time.perf_counter()
+        try:
+            G, h = problem.inequalities()
+            if h.size == 0:   # no finite row: the QP is the linear system P x = -q (eq 21)
+                x = np.linalg.solve(st.P_dense, -problem.q)
+                return Solution(du=x[:m].copy(), status=SOLVED, iterations=0,
+                                solve_time=time.perf_counter() - t0, slack=0.0,
+                                objective=problem.objective(x), backend=self.name, x=x)
+            P: Any = st.P_dense.copy()  # solvers may write into P (read-only in the structure)
+            if self._sparse:
+                P = sp.csc_matrix(P)
+                G = sp.csc_matrix(G)
+            qp = self._qps.Problem(P, problem.q, G if h.size else None, h if h.size else None)
+            init = warm.x if (warm is not None and self._use_initvals) else None
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sol = self._qps.solve_problem(qp, self.name, initvals=init, **self.settings)
+        except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
+            return Solution(du=np.full(m, math.nan), status=f"error: {type(exc).__name__}: {exc}",
+                            solve_time=time.perf_counter() - t0, backend=self.name)
+        dt = time.perf_counter() - t0
+        it = int(self._iterations(sol))
+        x = None if sol.x is None else np.asarray(sol.x, dtype=float)
+        if not sol.found or x is None or x.shape != (st.n,) or not np.all(np.isfinite(x)):
+            status = "failed" if not sol.found else "nan_solution"
+            return Solution(du=np.full(m, math.nan), status=status, iterations=it, solve_time=dt,
+                            backend=self.name)
+        return Solution(
+            du=x[:m].copy(), status=SOLVED, iterations=it, solve_time=dt,
+            slack=float(x[m]) if st.n_slack else 0.0, objective=problem.objective(x),
+            backend=self.name, x=x,
+        )
+
+
+def info_iter(sol: Any) -> int:
+    """Iterations from ``extras["info"].iter`` (proxqp, piqp)."""
+    info = getattr(sol, "extras", {}).get("info")
+    return int(getattr(info, "iter", -1)) if info is not None else -1

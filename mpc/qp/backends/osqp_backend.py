@@ -1,0 +1,265 @@
+"""OSQP, used natively (osqp 1.x): matrices set up once, then only ``update(q, l, u)`` and a
+warm start per step.
+
+Settings chosen for the constrained-DMC QP (m + 1 ≤ ~50 variables, dense ``G`` rows, a
+sequence of closely related problems), all overridable through ``settings``:
+
+Stages: loose ADMM + polishing, tighter ADMM only if the polished point does not verify
+    ADMM converges fast to a rough point and slowly to an accurate one (on this problem,
+    with duals of order 1e4 from the L1 slack weight, a tight ``eps`` costs hundreds to
+    thousands of iterations). Polishing (OSQP's reduced KKT solve on the guessed active
+    set) turns a rough point into the exact solution when the guess is right. So stage 1
+    runs with ``eps_abs = eps_rel = 1e-3`` and polishing; its result is accepted only if
+    OSQP reports the polish successful **and** it passes an independent KKT check
+    (stationarity, feasibility, dual signs and complementarity, :func:`kkt_residuals`), or,
+    when no constraint is active, if the unconstrained minimiser is feasible (the polish of
+    an empty active set). Otherwise the later stages tighten to ``eps_abs = eps_rel`` =
+    1e-4, 1e-5, 1e-7 (``stage_eps``), each continuing from the previous iterate and
+    polishing again, until a polish verifies; the last stage's ADMM point is returned if
+    none does. That keeps the applied move within 1 mV of the exact solution (tested
+    against an exact KKT solution). A stage that hits the budget ends the solve.
+``polishing = True``, ``polish_refine_iter = 3``
+``max_iter = 4000``, ``time_limit = 5e-3`` s per stage (OSQP applies both per ``solve()``)
+    The budget: half a sample of the default 10 ms period. Hitting either gives status
+    ``"max_iter"`` / ``"time_limit"`` and the controller falls back.
+``check_termination = 5``
+    Warm-started problems converge in a few tens of iterations; checking every 5 instead of
+    the default 25 stops early.
+``adaptive_rho = True`` (``adaptive_rho_interval = 0``, OSQP's automatic interval),
+``adaptive_rho_tolerance = 10``
+    ρ adapts when the active set changes (a setpoint jump, a slew limit switching on, an
+    unreachable stroke limit making the slack active), which is where the iteration count
+    and the tail of the step time come from (see ``benchmarks/bench_solvers.py``). With
+    the default tolerance 5, ρ was seen to cycle between two values a factor ~8 apart
+    without converging on slack-active problems (the time limit hit after >2000
+    iterations); a tolerance of 10 suppresses the cycle.
+``warm_starting = True``, ``verbose = False``, ``scaling = 10`` (OSQP default).
+
+Absent limits arrive as ``±inf`` in ``l``/``u`` and are passed as such; the osqp wrapper
+clamps them to its ``OSQP_INFTY``, which is how OSQP represents an absent side.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..formulation import QPProblem, QPStructure, WarmStart
+from ..solution import SOLVED, Solution
+
+NAME = "osqp"
+
+DEFAULT_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-3,
+    "eps_rel": 1e-3,
+    "polishing": True,
+    "polish_refine_iter": 3,
+    "max_iter": 4000,
+    "time_limit": 5e-3,
+    "check_termination": 5,
+    "adaptive_rho": True,
+    "adaptive_rho_interval": 0,
+    "adaptive_rho_tolerance": 10.0,
+    "warm_starting": True,
+    "scaling": 10,
+    "verbose": False,
+}
+"""OSQP settings of stage 1 (module docstring)."""
+
+STAGE_EPS = (1e-4, 1e-5, 1e-7)
+"""``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
+
+KKT_TOL = 1e-7
+"""Relative tolerance of the KKT check that accepts a polished stage-1 solution."""
+
+
+def is_available() -> bool:
+    """Whether ``osqp`` 1.x can be imported."""
+    try:
+        import osqp
+    except ImportError:
+        return False
+    return int(str(getattr(osqp, "__version__", "0")).split(".")[0]) >= 1
+
+
+def _status(osqp_mod: Any, status_val: int) -> str:
+    S = osqp_mod.SolverStatus
+    table = {
+        int(S.OSQP_SOLVED): SOLVED,
+        int(S.OSQP_SOLVED_INACCURATE): "solved_inaccurate",
+        int(S.OSQP_MAX_ITER_REACHED): "max_iter",
+        int(S.OSQP_TIME_LIMIT_REACHED): "time_limit",
+        int(S.OSQP_PRIMAL_INFEASIBLE): "infeasible",
+        int(S.OSQP_PRIMAL_INFEASIBLE_INACCURATE): "infeasible",
+        int(S.OSQP_DUAL_INFEASIBLE): "dual_infeasible",
+        int(S.OSQP_DUAL_INFEASIBLE_INACCURATE): "dual_infeasible",
+        int(S.OSQP_NON_CVX): "non_convex",
+    }
+    return table.get(int(status_val), f"osqp_status_{int(status_val)}")
+
+
+def kkt_residuals(problem: QPProblem, x: np.ndarray, y: np.ndarray) -> float:
+    """Largest relative KKT residual of ``(x, y)`` (OSQP sign convention for ``y``).
+
+    The maximum of: primal infeasibility (relative to ``max(1, ‖Ax‖∞)``); stationarity
+    ``‖Px + q + Aᵀy‖∞`` (relative to ``max(1, ‖q‖∞, ‖Px‖∞)``); and the largest multiplier
+    (relative to ``max(1, ‖y‖∞)``) that has the wrong sign or sits off its bound
+    (``y_i > 0`` needs row i at its upper bound, ``y_i < 0`` at its lower bound, within
+    ``1e-7·max(1, ‖Ax‖∞)``).
+    """
+    st = problem.structure
+    A = st.A_dense
+    Px = st.P_dense @ x
+    q = problem.q
+    scale_d = max(1.0, abs(q).max(), abs(Px).max())
+    if A.shape[0] == 0:
+        return float(abs(Px + q).max() / scale_d)
+    stat = abs(Px + q + A.T @ y).max() / scale_d
+    Ax = A @ x
+    sa = max(1.0, abs(Ax).max())
+    prim = max(0.0, (problem.l - Ax).max(), (Ax - problem.u).max()) / sa
+    tg = 1e-7 * sa
+    ys = max(1.0, abs(y).max())
+    bad = ((y > 0.0) & (problem.u - Ax > tg)) | ((y < 0.0) & (Ax - problem.l > tg))
+    comp = abs(y[bad]).max() / ys if bad.any() else 0.0
+    return float(max(prim, stat, comp))
+
+
+class Backend:
+    """Native OSQP, two-stage as in the module docstring.
+
+    The solver is set up on the first problem and again only when a problem of another
+    :class:`~mpc.qp.formulation.QPStructure` arrives; otherwise each call is
+    ``update(q=, l=, u=)``, ``warm_start(x=, y=)`` and ``solve()`` (plus, when the polished
+    stage-1 point does not verify, ``update_settings(eps_abs=, eps_rel=)`` and a second
+    ``solve()`` that continues from the first one's iterate).
+
+    Attributes
+    ----------
+    setups : int
+        How many times the solver was set up.
+    stage2_count : int
+        How many solves needed stage 2.
+    """
+
+    name = NAME
+
+    def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
+        import osqp
+
+        self._osqp = osqp
+        user = dict(settings or {})
+        self.stage_eps = tuple(float(e) for e in user.pop("stage_eps", STAGE_EPS))
+        S = osqp.SolverStatus
+        self._solved = int(S.OSQP_SOLVED)
+        self._hopeless = {int(S.OSQP_MAX_ITER_REACHED), int(S.OSQP_TIME_LIMIT_REACHED), int(S.OSQP_PRIMAL_INFEASIBLE), int(S.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
+                          int(S.OSQP_NON_CVX), int(S.OSQP_DUAL_INFEASIBLE), int(S.OSQP_DUAL_INFEASIBLE_INACCURATE)}
+        self.settings = {**DEFAULT_SETTINGS, **user}
+        self._solver: Any = None
+        self._structure: QPStructure | None = None
+        self._Hinv: np.ndarray | None = None
+        self.setups = 0
+        self.stage2_count = 0
+
+    def _setup(self, problem: QPProblem) -> None:
+        s = self._osqp.OSQP()
+        s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **self.settings)
+        self._solver, self._structure = s, problem.structure
+        st = problem.structure
+        self._Hinv = np.linalg.inv(st.P_dense[: st.n_du, : st.n_du])
+        self.setups += 1
+
+    def _unconstrained(self, problem: QPProblem) -> np.ndarray | None:
+        """The minimiser with every limit inactive (eq 21 plan, ε = 0), if it is feasible:
+        then it is the QP's solution (the KKT conditions hold with all multipliers zero
+        except ``-slack_l1`` on the slack sign row)."""
+        st = problem.structure
+        x = np.zeros(st.n)
+        x[: st.n_du] = -self._Hinv @ problem.q[: st.n_du]
+        return x if problem.violation(x) <= 1e-9 * max(1.0, float(np.max(np.abs(x)))) else None
+
+    def _verified(self, problem: QPProblem, res: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """The exact solution from a stage's result, if its polish verifies (or the
+        unconstrained minimiser is feasible); else None."""
+        if int(res.info.status_val) != self._solved:
+            return None
+        xu = self._unconstrained(problem)
+        if xu is not None:   # exact, and more accurate than a polish with regularisation
+            st = problem.structure
+            yu = np.zeros(st.n_rows)
+            if st.n_slack:   # only the slack sign row is active: y = -slack_l1
+                yu[st.rows.slack] = -problem.q[st.n_du]
+            return xu, yu
+        x = np.array(res.x, dtype=float)
+        y = np.array(res.y, dtype=float)
+        if (int(res.info.status_polish) == 1 and np.all(np.isfinite(x)) and np.all(np.isfinite(y))
+                and kkt_residuals(problem, x, y) <= KKT_TOL):
+            return x, y
+        return None
+
+    def _solve_staged(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, Any, int]:
+        """Stage 1 at the settings' eps, then tighter stages (``stage_eps``) continuing from
+        the previous iterate until a polish verifies; the last stage's ADMM point is
+        returned if none does."""
+        s = self._solver
+        res = s.solve(raise_error=False)
+        iters = int(res.info.iter)
+        got = self._verified(problem, res)
+        if got is not None:
+            return got[0], got[1], res, iters
+        self.stage2_count += 1
+        try:
+            for eps in self.stage_eps:
+                if int(res.info.status_val) in self._hopeless:
+                    break   # infeasible, or the budget is spent: tighter stages cannot help
+                s.update_settings(eps_abs=eps, eps_rel=eps)
+                res = s.solve(raise_error=False)
+                iters += int(res.info.iter)
+                got = self._verified(problem, res)
+                if got is not None:
+                    return got[0], got[1], res, iters
+        finally:
+            s.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"])
+        return np.array(res.x, dtype=float), np.array(res.y, dtype=float), res, iters
+
+    def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
+        """Solve one QP; never raises for solver trouble (the status says what happened)."""
+        st = problem.structure
+        m = st.n_du
+        t0 = time.perf_counter()
+        try:
+            if self._solver is None or self._structure is not st:
+                self._setup(problem)
+            else:
+                self._solver.update(q=problem.q, l=problem.l, u=problem.u)
+            if warm is not None:
+                if warm.y is not None and warm.y.shape == (st.n_rows,):
+                    self._solver.warm_start(x=warm.x, y=warm.y)
+                else:
+                    self._solver.warm_start(x=warm.x)
+            x, y, res, iters = self._solve_staged(problem)
+            status = _status(self._osqp, res.info.status_val)
+        except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
+            self._solver = None
+            return Solution(
+                du=np.full(m, math.nan), status=f"error: {type(exc).__name__}: {exc}",
+                solve_time=time.perf_counter() - t0, backend=NAME,
+            )
+        dt = time.perf_counter() - t0
+        if x.shape != (st.n,) or not np.all(np.isfinite(x)):
+            return Solution(du=np.full(m, math.nan), status=status if status != SOLVED else "nan_solution",
+                            iterations=iters, solve_time=dt, backend=NAME)
+        return Solution(
+            du=x[:m].copy(),
+            status=status,
+            iterations=iters,
+            solve_time=dt,
+            slack=float(x[m]) if st.n_slack else 0.0,
+            objective=problem.objective(x),
+            backend=NAME,
+            x=x,
+            y=y if np.all(np.isfinite(y)) else None,
+        )

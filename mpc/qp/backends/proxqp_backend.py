@@ -1,0 +1,27 @@
+"""ProxQP (proxsuite, primal-dual proximal augmented Lagrangian) through qpsolvers.
+
+Defaults: ``eps_abs = 1e-9``, ``eps_rel = 0`` (its default 1e-5-level accuracy is not enough
+for 1 mV agreement), ``max_iter = 1000``, dense backend. The primal warm start is passed as
+``initvals``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from ._qpsolvers import QpsolversBackend, info_iter, qpsolvers_has
+
+NAME = "proxqp"
+DEFAULT_SETTINGS: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 1000, "backend": "dense"}
+
+
+def is_available() -> bool:
+    """Whether qpsolvers can use ProxQP."""
+    return qpsolvers_has(NAME)
+
+
+class Backend(QpsolversBackend):
+    """ProxQP behind the common backend interface."""
+
+    def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
+        super().__init__(NAME, DEFAULT_SETTINGS, settings, iterations=info_iter, use_initvals=True)

@@ -1,0 +1,85 @@
+"""Exact solution of the QP on a given active set: the equality-constrained KKT system.
+
+Used to cross-check the backends: take the active set of a reference solution, solve
+
+.. math::
+
+    \\begin{bmatrix} P & A_a^T \\\\ A_a & 0 \\end{bmatrix}
+    \\begin{bmatrix} x \\\\ ν \\end{bmatrix} = \\begin{bmatrix} -q \\\\ b_a \\end{bmatrix}
+
+with numpy (``A_a`` the active rows, ``b_a`` their active bounds), and check optimality:
+``x`` feasible, ``ν ≥ 0`` on rows active at their upper bound and ``ν ≤ 0`` at their lower
+bound (OSQP's sign convention for the dual ``y``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .formulation import QPProblem
+
+__all__ = ["ActiveSet", "KKTSolution", "active_set", "solve_kkt"]
+
+
+@dataclass(frozen=True)
+class ActiveSet:
+    """Rows of ``A`` held at a bound: ``rows[i]`` at ``bounds[i]``, ``upper[i]`` tells which side."""
+
+    rows: np.ndarray
+    bounds: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass(frozen=True)
+class KKTSolution:
+    """``x`` and the multipliers ``nu`` of the active rows; ``y`` the full dual (zeros off the
+    active set); ``optimal`` whether ``x`` is feasible and the multiplier signs are right."""
+
+    x: np.ndarray
+    nu: np.ndarray
+    y: np.ndarray
+    optimal: bool
+    violation: float
+    dual_sign_error: float
+
+
+def active_set(problem: QPProblem, x: np.ndarray, tol: float = 1e-6) -> ActiveSet:
+    """Rows of ``problem`` active at ``x`` within ``tol`` (absolute, in the row's units)."""
+    Ax = problem.structure.A_dense @ np.asarray(x, dtype=float)
+    at_u = np.isfinite(problem.u) & (np.abs(Ax - problem.u) <= tol)
+    at_l = np.isfinite(problem.l) & (np.abs(Ax - problem.l) <= tol) & ~at_u
+    rows = np.concatenate([np.flatnonzero(at_u), np.flatnonzero(at_l)])
+    bounds = np.concatenate([problem.u[at_u], problem.l[at_l]])
+    upper = np.concatenate([np.ones(at_u.sum(), bool), np.zeros(at_l.sum(), bool)])
+    order = np.argsort(rows, kind="stable")
+    return ActiveSet(rows[order], bounds[order], upper[order])
+
+
+def solve_kkt(problem: QPProblem, active: ActiveSet) -> KKTSolution:
+    """Solve the KKT system of ``problem`` with the rows of ``active`` as equalities.
+
+    Degenerate active sets (linearly dependent rows) are solved in the least-squares sense;
+    ``x`` is unique because ``P`` is positive definite.
+    """
+    st = problem.structure
+    P, A = st.P_dense, st.A_dense
+    Aa = A[active.rows]
+    k, n = Aa.shape
+    K = np.zeros((n + k, n + k))
+    K[:n, :n] = P
+    K[:n, n:] = Aa.T
+    K[n:, :n] = Aa
+    rhs = np.concatenate([-problem.q, active.bounds])
+    sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    x, nu = sol[:n], sol[n:]
+    y = np.zeros(A.shape[0])
+    y[active.rows] = nu
+    scale = max(1.0, float(np.max(np.abs(nu))) if k else 1.0)
+    sign_err = 0.0
+    if k:
+        sign_err = float(max(np.max(-nu[active.upper], initial=0.0), np.max(nu[~active.upper], initial=0.0)))
+    viol = problem.violation(x)
+    return KKTSolution(x, nu, y, optimal=bool(viol <= 1e-7 * max(1.0, np.max(np.abs(x))) and sign_err <= 1e-7 * scale),
+                       violation=viol, dual_sign_error=sign_err)

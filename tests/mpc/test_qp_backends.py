@@ -1,0 +1,167 @@
+"""QP backends: registry, agreement with eq 21 and with an exact KKT solution, absent limits
+never sent as huge numbers, OSQP set up once and accurate to well under 1 mV."""
+
+import math
+
+import numpy as np
+import pytest
+
+import mpc.qp.backends as backends
+from mpc import Constraints, SolverNotAvailableError
+from mpc.qp import DenseQP, active_set, available_backends, make_backend, solve_kkt, solve_qp
+from mpc.qp.backends import BACKEND_MODULES
+
+from _mpc_qp_cases import problem_of, random_case
+
+ALL = ("osqp", "daqp", "quadprog", "proxqp", "piqp", "clarabel")
+EXACT_TOL = {"osqp": 1e-5, "daqp": 1e-7, "quadprog": 1e-7, "proxqp": 1e-5, "piqp": 1e-5, "clarabel": 1e-5}
+
+
+def test_all_registered_backends_are_installed_here():
+    assert set(ALL) <= set(BACKEND_MODULES)
+    assert set(available_backends()) == set(ALL)
+
+
+def test_unknown_backend_raises_listing_the_available_ones():
+    with pytest.raises(SolverNotAvailableError, match="available backends: osqp, daqp"):
+        make_backend("cplex")
+
+
+def test_uninstalled_backend_raises_listing_the_available_ones(monkeypatch):
+    mod = backends._module("piqp")
+    monkeypatch.setattr(mod, "is_available", lambda: False)
+    with pytest.raises(SolverNotAvailableError, match="not installed; available backends: .*clarabel"):
+        make_backend("piqp")
+    assert "piqp" not in available_backends()
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_without_active_limits_every_backend_reproduces_eq_21(name):
+    rng = np.random.default_rng(10)
+    G, K, lam, _, f, w, u_prev = random_case(rng)
+    du21 = K @ (w - f)
+    loose = Constraints(u_min=u_prev - 100.0, u_max=u_prev + 100.0, du_max=100.0,
+                        y_min=-1e4, y_max=1e4)   # finite but far away: nothing active
+    for c in (Constraints(), loose):
+        pr = DenseQP(G, lam, c).problem(f, w, u_prev)
+        sol = solve_qp(pr, name)
+        assert sol.status == "solved", sol.status
+        np.testing.assert_allclose(sol.du, du21, atol=1e-6 * max(1.0, np.abs(du21).max()))
+        assert abs(sol.slack) < 1e-6
+
+
+def _reference(pr):
+    ref = solve_qp(pr, "quadprog")
+    assert ref.status == "solved"
+    scale = max(1.0, float(np.abs(pr.structure.A_dense @ ref.x).max()))
+    kkt = solve_kkt(pr, active_set(pr, ref.x, tol=1e-8 * scale))
+    assert kkt.optimal, (kkt.violation, kkt.dual_sign_error)
+    return kkt
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_backends_agree_with_each_other_and_with_the_exact_kkt_solution(seed):
+    rng = np.random.default_rng(100 + seed)
+    case = random_case(rng, soft=bool(seed % 4))
+    qp, pr = problem_of(case)
+    if not case[3].soft_output and solve_qp(pr, "quadprog").status != "solved":
+        pytest.skip("hard stroke limits infeasible for this draw")   # the soft draws cover it
+    kkt = _reference(pr)
+    n_active = int((np.abs(kkt.y) > 0).sum())
+    plans = {}
+    for name in ALL:
+        sol = solve_qp(pr, name)
+        assert sol.status == "solved", (name, sol.status)
+        plans[name] = sol.du
+        np.testing.assert_allclose(sol.du, kkt.x[: qp.m], atol=EXACT_TOL[name], err_msg=name)
+    assert n_active > 0   # the draws do exercise limits
+    for a in ALL:
+        for b in ALL:
+            assert np.abs(plans[a] - plans[b]).max() < 2e-5
+
+
+def test_random_draws_hit_every_kind_of_limit():
+    kinds = set()
+    for seed in range(8):
+        rng = np.random.default_rng(100 + seed)
+        qp, pr = problem_of(random_case(rng, soft=bool(seed % 4)))
+        sol = solve_qp(pr, "quadprog")
+        if sol.status != "solved":
+            continue
+        a = active_set(pr, sol.x, tol=1e-7)
+        r = pr.structure.rows
+        for name, s in (("voltage", r.voltage), ("slew", r.slew), ("stroke", r.stroke_upper), ("stroke", r.stroke_hard)):
+            if np.any((a.rows >= s.start) & (a.rows < s.stop)):
+                kinds.add(name)
+    assert kinds == {"voltage", "slew", "stroke"}
+
+
+def test_osqp_warm_started_sequence_stays_within_1_mV_of_exact():
+    rng = np.random.default_rng(7)
+    G, K, lam, c, f, w, u_prev = random_case(rng)
+    qp = DenseQP(G, lam, c)
+    be = make_backend("osqp", {"time_limit": 10.0})   # deterministic: iteration budget only
+    warm = None
+    worst = 0.0
+    for k in range(40):
+        fk = f + 2.0 * k
+        wk = w + 30.0 * math.sin(k / 3.0)
+        pr = qp.problem(fk, wk, u_prev)
+        sol = be.solve(pr, warm)
+        assert sol.status == "solved"
+        kkt = _reference(pr)
+        worst = max(worst, abs(sol.du[0] - kkt.x[0]))
+        warm = qp.shift(sol.x, sol.y)
+        u_prev = min(max(u_prev + sol.du[0], c.u_min), c.u_max)
+    assert worst < 1e-3
+    assert be.setups == 1     # matrices set up once, then only update(q, l, u)
+
+
+def test_osqp_receives_infinite_sides_not_huge_numbers():
+    G = np.tril(np.ones((6, 4)))
+    pr = DenseQP(G, 1.0, Constraints(u_max=10.0, y_max=100.0)).problem(np.zeros(6), np.ones(6), 5.0)
+    be = make_backend("osqp")
+    be.solve(pr)
+    seen = {}
+    real_update = be._solver.update
+
+    def spy(**kw):
+        seen.update(kw)
+        return real_update(**kw)
+
+    be._solver.update = spy
+    assert be.solve(pr).status == "solved"
+    assert np.isneginf(seen["l"]).any() and np.isposinf(seen["u"]).any()
+    finite = np.concatenate([seen["l"][np.isfinite(seen["l"])], seen["u"][np.isfinite(seen["u"])]])
+    assert np.abs(finite).max() < 1e3
+
+
+@pytest.mark.parametrize("name", [n for n in ALL if n != "osqp"])
+def test_qpsolvers_backends_receive_only_finite_rows(name, monkeypatch):
+    import qpsolvers
+
+    seen = []
+    real = qpsolvers.solve_problem
+
+    def spy(problem, solver, **kw):
+        seen.append(problem)
+        return real(problem, solver, **kw)
+
+    monkeypatch.setattr(qpsolvers, "solve_problem", spy)
+    G = np.tril(np.ones((6, 4)))
+    pr = DenseQP(G, 1.0, Constraints(u_max=10.0, du_max=0.5, y_max=100.0)).problem(np.zeros(6), np.ones(6), 5.0)
+    assert solve_qp(pr, name).status == "solved"
+    qp = seen[0]
+    assert qp.lb is None and qp.ub is None and qp.A is None
+    h = np.asarray(qp.h)
+    assert np.isfinite(h).all() and np.abs(h).max() < 1e3
+    assert h.size == np.isfinite(pr.l).sum() + np.isfinite(pr.u).sum()
+
+
+def test_backend_errors_become_failed_solutions_not_exceptions():
+    G = np.tril(np.ones((6, 4)))
+    pr = DenseQP(G, 1.0, Constraints(u_max=10.0)).problem(np.zeros(6), np.ones(6), 5.0)
+    sol = solve_qp(pr, "daqp", settings={"no_such_setting": 1})
+    assert sol.status != "solved" and np.isnan(sol.du).all()
+    sol = solve_qp(pr, "osqp", settings={"no_such_setting": 1})
+    assert sol.status.startswith("error") and np.isnan(sol.du).all()

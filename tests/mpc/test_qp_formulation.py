@@ -1,0 +1,111 @@
+"""The dense QP: matrices of the formulation, dropped infinite rows, finite-row export,
+warm-start shift."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from mpc import Constraints
+from mpc.errors import MPCTypeError, MPCValueError
+from mpc.qp import DenseQP
+
+from _mpc_qp_cases import problem_of, random_case
+
+
+def test_hessian_and_gradient_are_those_of_eq_20():
+    rng = np.random.default_rng(1)
+    G, K, lam, c, f, w, u_prev = case = random_case(rng)
+    qp, pr = problem_of(case)
+    m = G.shape[1]
+    np.testing.assert_allclose(pr.structure.P_dense[:m, :m], 2 * (G.T @ G + lam * np.eye(m)))
+    np.testing.assert_allclose(pr.q[:m], 2 * G.T @ (f - w))
+    assert pr.q[m] == c.slack_l1 and pr.structure.P_dense[m, m] == 2 * c.slack_l2
+    assert sp.isspmatrix_csc(pr.P) and sp.isspmatrix_csc(pr.A)
+    assert sp.tril(pr.P, -1).nnz == 0   # upper triangle only, for OSQP
+
+
+def test_unconstrained_minimiser_is_eq_21():
+    rng = np.random.default_rng(2)
+    G, K, lam, c, f, w, u_prev = random_case(rng)
+    pr = DenseQP(G, lam, Constraints()).problem(f, w, u_prev)
+    x = np.linalg.solve(pr.structure.P_dense, -pr.q)
+    np.testing.assert_allclose(x, K @ (w - f), rtol=1e-9, atol=1e-9)
+
+
+def test_rows_express_voltage_slew_and_stroke_limits():
+    rng = np.random.default_rng(3)
+    G, K, lam, c, f, w, u_prev = case = random_case(rng)
+    qp, pr = problem_of(case)
+    r = pr.structure.rows
+    m = G.shape[1]
+    du = rng.normal(0, 0.3, m)
+    eps = 0.7
+    Ax = pr.structure.A_dense @ np.r_[du, eps]
+    # voltage rows: u_prev + cumulative sum within [u_min, u_max]
+    np.testing.assert_allclose(Ax[r.voltage] + u_prev, u_prev + np.cumsum(du))
+    np.testing.assert_allclose(pr.u[r.voltage] + u_prev, c.u_max)
+    np.testing.assert_allclose(pr.l[r.voltage] + u_prev, c.u_min)
+    np.testing.assert_allclose(Ax[r.slew], du)
+    # stroke rows on the prediction G du + f, softened by the one slack
+    y_hat = G @ du + f
+    np.testing.assert_allclose(Ax[r.stroke_lower], y_hat - f + eps)
+    np.testing.assert_allclose(pr.l[r.stroke_lower] + f, c.y_min)
+    np.testing.assert_allclose(Ax[r.stroke_upper], y_hat - f - eps)
+    np.testing.assert_allclose(pr.u[r.stroke_upper] + f, c.y_max)
+    assert pr.l[r.slack][0] == 0.0 and pr.u[r.slack][0] == math.inf
+
+
+def test_blocks_without_a_finite_side_are_not_built():
+    G = np.tril(np.ones((6, 4)))
+    assert DenseQP(G, 1.0, Constraints()).structure.n_rows == 0
+    st = DenseQP(G, 1.0, Constraints(y_max=100.0)).structure
+    assert st.n_slack == 1
+    assert st.rows.stroke_lower.stop == st.rows.stroke_lower.start   # y_min = -inf: no rows
+    assert st.rows.stroke_upper.stop - st.rows.stroke_upper.start == 6
+    st = DenseQP(G, 1.0, Constraints(y_max=100.0, soft_output=False)).structure
+    assert st.n_slack == 0 and st.n_rows == 6
+
+
+def test_absent_sides_stay_infinite_and_inequalities_keep_only_finite_rows():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_max=10.0, du_max=0.5, y_max=100.0))
+    pr = qp.problem(np.zeros(6), np.ones(6), 5.0)
+    assert np.isneginf(pr.l[pr.structure.rows.voltage]).all()      # no u_min: -inf, not -1e20
+    Gi, h = pr.inequalities()
+    assert np.isfinite(h).all() and np.abs(h).max() < 1e3
+    assert Gi.shape[0] == np.isfinite(pr.l).sum() + np.isfinite(pr.u).sum()
+    rng = np.random.default_rng(4)
+    for _ in range(50):   # same feasible set
+        x = rng.normal(0, 1.0, pr.structure.n)
+        assert (pr.violation(x) <= 1e-12) == bool(np.all(Gi @ x <= h + 1e-12))
+
+
+def test_structure_is_shared_between_steps_and_vectors_change():
+    rng = np.random.default_rng(5)
+    G, K, lam, c, f, w, u_prev = case = random_case(rng)
+    qp, pr1 = problem_of(case)
+    pr2 = qp.problem(f + 3.0, w, u_prev + 0.2)
+    assert pr1.structure is pr2.structure
+    assert not np.allclose(pr1.u, pr2.u) and not np.allclose(pr1.q, pr2.q)
+
+
+def test_shift_moves_the_plan_by_one_sample():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    x = np.array([1.0, 2.0, 3.0, 4.0, 0.5])
+    y = np.arange(qp.structure.n_rows, dtype=float)
+    ws = qp.shift(x, y)
+    np.testing.assert_array_equal(ws.x, [2.0, 3.0, 4.0, 0.0, 0.5])
+    v = qp.structure.rows.voltage
+    np.testing.assert_array_equal(ws.y[v], np.r_[y[v][1:], y[v][-1]])
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(MPCValueError, match="G"):
+        DenseQP(np.ones(3), 1.0, Constraints())
+    with pytest.raises(MPCValueError, match="lam"):
+        DenseQP(np.ones((3, 2)), -1.0, Constraints())
+    with pytest.raises(MPCTypeError, match="constraints"):
+        DenseQP(np.ones((3, 2)), 1.0, {"u_max": 1.0})
