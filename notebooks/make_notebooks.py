@@ -1,0 +1,236 @@
+"""Write the notebooks of this folder from the cell sources below (outputs stripped).
+
+Run ``python notebooks/make_notebooks.py`` after editing a cell; ``tests/test_notebooks.py``
+executes every notebook, so each must stay light (well under a minute).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+HERE = Path(__file__).resolve().parent
+
+SETUP = """\
+%matplotlib inline
+import numpy as np
+import matplotlib.pyplot as plt
+plt.rcParams["figure.dpi"] = 80
+Ts = 0.01  # s, the controller's sampling period"""
+
+
+def md(text: str) -> nbformat.NotebookNode:
+    return new_markdown_cell(text.strip("\n"))
+
+
+def code(text: str) -> nbformat.NotebookNode:
+    return new_code_cell(text.strip("\n"))
+
+
+NOTEBOOKS: dict[str, list[nbformat.NotebookNode]] = {}
+
+# --------------------------------------------------------------------------------- 01
+NOTEBOOKS["01_bench"] = [
+    md("""
+# 01 · The simulated bench: model, dead band, integrating nature
+
+The paper (Akyıldız, Karahan & Özsoy, 2004) controls an SMC CY1HT32 rodless cylinder, 500 mm
+stroke, with two proportional pressure valves driven in opposition by one command
+`u ∈ [0, 10] V` (5 V is neutral). `plant` simulates its eqs 1-10: piston dynamics with
+Karnopp stick-slip friction, the two chamber pressures, and the valves of Table I. The paper
+gives no parameter values; `CylinderParams()` holds the project's documented defaults
+(`shared/plant-parameters.md`).
+"""),
+    code(SETUP + """
+from dataclasses import fields
+from plant import CylinderParams, PneumaticCylinder
+from plant.plotting import plot_bench
+
+params = CylinderParams()
+for f in fields(params):
+    print(f"{f.name:>18} = {getattr(params, f.name)}")"""),
+    md("""
+## Open loop: a few commands
+
+From x = 250 mm: neutral, +1.5 V, neutral, +0.5 V (inside the dead band), −1.5 V, neutral.
+A command off neutral moves the piston at a roughly constant speed, neutral holds it. The
+chamber pressures answer within some 50-70 ms.
+"""),
+    code("""
+schedule = ((5.0, 0.3), (6.5, 0.5), (5.0, 0.4), (5.5, 0.5), (3.5, 0.6), (5.0, 0.4))
+u = np.concatenate([np.full(int(round(d / Ts)), c) for c, d in schedule])
+cyl = PneumaticCylinder(params, x0=0.25)
+res = cyl.simulate(u, Ts)
+fig = plot_bench(res.t, res.y, res.P1, res.P2, res.u, title="Open-loop commands from 250 mm")"""),
+    md("""
+## The dead band
+
+With the piston at rest, static friction holds it until the pressure difference overcomes
+`F_s`: commands within about ±0.7 V of neutral do not move it (`F_s / (2·b·A)`). Each point
+below is a fresh bench at 250 mm held at one command for 0.5 s.
+"""),
+    code("""
+commands = np.round(np.arange(3.8, 6.21, 0.1), 2)
+moved = []
+for c in commands:
+    res = PneumaticCylinder(params, x0=0.25).simulate(np.full(50, c), Ts)
+    moved.append(res.y[-1] - 250.0)
+moved = np.array(moved)
+still = commands[np.abs(moved) < 0.5]
+print(f"no motion (< 0.5 mm in 0.5 s) for u in [{still.min():.1f}, {still.max():.1f}] V")
+fig, ax = plt.subplots(figsize=(7, 3.5))
+ax.plot(commands, moved, "o-")
+ax.axvspan(still.min(), still.max(), color="0.9", label="dead band")
+ax.set_xlabel("held command u [V]"); ax.set_ylabel("displacement after 0.5 s [mm]")
+ax.legend(); ax.grid(alpha=0.3)"""),
+    md("""
+## An integrating plant
+
+A constant command off neutral gives a constant *speed*, not a constant position: from the
+command to the position the bench is of type 1. That is why the paper's truncated
+step-response prediction (eq 15), valid for stable plants, is used here in increment form
+(`StepResponse(..., integrating=True)`): the increments of the step response settle, the
+response itself keeps rising.
+"""),
+    code("""
+fig, (ax_x, ax_v) = plt.subplots(1, 2, figsize=(11, 3.5))
+for c in (5.8, 6.0, 6.5, 7.0):
+    res = PneumaticCylinder(params, x0=0.1).simulate(np.full(50, c), Ts)
+    speed = (res.y[-1] - res.y[-21]) / (20 * Ts)
+    ax_x.plot(res.t, res.y, label=f"{c} V")
+    ax_v.plot(res.t, res.v * 1e3, label=f"{c} V: {speed:.0f} mm/s")
+ax_x.set_xlabel("t [s]"); ax_x.set_ylabel("position [mm]"); ax_x.legend(); ax_x.grid(alpha=0.3)
+ax_v.set_xlabel("t [s]"); ax_v.set_ylabel("speed [mm/s]"); ax_v.legend(); ax_v.grid(alpha=0.3)
+fig.suptitle("Step commands from rest at 100 mm: the position ramps")"""),
+]
+
+# --------------------------------------------------------------------------------- 02
+NOTEBOOKS["02_identification"] = [
+    md("""
+# 02 · Identification (paper §4, Figs 3-5)
+
+The paper sends a white-noise signal to the plant, stores the displacement and fits a
+parametric SISO model (MATLAB's System Identification Toolbox), whose step response is the
+DMC model. The bench integrates, so an open-loop experiment would run into an end stop:
+`identify_plant` excites it inside a weak proportional loop with a balanced PRBS, fits a
+polynomial model (ARX or OE, its `method`) in increment form (an exact pole at 1), validates
+it on a second experiment and returns the step response.
+"""),
+    code(SETUP + """
+from plant import CylinderParams, PneumaticCylinder
+from identification import identify_plant
+from identification.plotting import plot_io, plot_validation, plot_step_response, plot_residuals
+
+ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0, orders=[1, 2, 3, 4])
+m = ident.model
+print(f"{m.method.upper()}: a = {np.round(m.a, 4)}, b = {np.round(m.b, 4)}, f = {np.round(m.f, 4)}, nk = {m.nk}")
+print(f"validation fit: positions {ident.fit_percent:.1f} %, increments {ident.fit_increments:.1f} %, "
+      f"{ident.prediction_horizon}-step prediction {ident.fit_prediction:.1f} %")"""),
+    md("## Fig 3: the excitation and the measured position"),
+    code("""plot_io(ident.data.estimation, "Fig 3: input and output of the estimation experiment")"""),
+    md("""
+## Fig 4: validation on a second experiment
+
+The model simulated from the validation input alone (no measurement feedback) against the
+measured position. A free simulation of an integrating model drifts, so the position fit is
+the strict test; the fit of the increments (speed per sample) is the one DMC relies on.
+"""),
+    code("""plot_validation(ident.model, ident.data.validation, "Fig 4: measured and simulated (validation)")"""),
+    md("## Order selection: the fit on validation data against the model order"),
+    code("""
+sel = ident.selection
+print(f"{sel.method.upper()} orders   params   validation fit [%]   AIC")
+for row in sel.rows:
+    print(f"{str(row.orders):>12} {row.n_params:8d} {row.fit:20.1f} {row.aic:9.0f}")
+print(f"chosen by {sel.criterion}: {sel.chosen.orders}; the returned model has order {ident.model.nb}")"""),
+    md("""
+## Fig 5: the step response used by DMC
+
+`g` keeps rising (the bench integrates); its increments `h = Δg` settle, which is what the
+increment form of the free response needs.
+"""),
+    code("""
+sr = ident.step_response
+print(f"N = {sr.N}, integrating = {sr.integrating}, final slope h_N = {sr.increments[-1]:.4f} mm/V per sample")
+plot_step_response(sr, title="Fig 5: unit step response")"""),
+    md("## Residuals"),
+    code("""plot_residuals(ident.residuals)"""),
+]
+
+# --------------------------------------------------------------------------------- 03
+NOTEBOOKS["03_dmc_trials"] = [
+    md("""
+# 03 · DMC and the paper's trials (Figs 6-8)
+
+The paper's earlier PD controller left a steady-state error; DMC (eqs 11-21) with the
+identified step response removes it. The paper ran twelve (p, m, λ) trials on the bench and
+shows the best, (20, 20, 80), and the worst, (20, 10, 20). Here the same on the simulated
+bench, on a shortened reference (1.5 s plateaus instead of 2.5 s) to keep the notebook light.
+"""),
+    code(SETUP + """
+from plant import CylinderParams, PneumaticCylinder
+from identification import identify_plant
+from mpc import DMC, PD, run_closed_loop, paper_reference
+from mpc.experiments import run_paper_trials, plot_best_worst, PAPER_BEST, PAPER_WORST
+
+ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0)
+ref = paper_reference(plateau=1.5)
+t = np.arange(0, ref.duration, Ts)
+fig, ax = plt.subplots(figsize=(8, 2.5))
+ax.step(t, ref(t), where="post"); ax.set_xlabel("t [s]"); ax.set_ylabel("w [mm]")
+ax.set_title("Fig 6 shape: the reference")"""),
+    md("## PD against the paper's DMC"),
+    code("""
+bench = lambda: PneumaticCylinder(CylinderParams(), x0=0.1)
+pd = PD(kp=0.1, kd=0.002, u0=5.0, Ts=Ts)
+dmc = DMC(ident.step_response, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
+runs = {"PD": run_closed_loop(pd, bench(), ref, Ts=Ts), "DMC (20, 20, 80)": run_closed_loop(dmc, bench(), ref, Ts=Ts)}
+fig, (ax_y, ax_e) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+ax_y.plot(t, ref(t), "k--", lw=1, label="reference")
+for name, tr in runs.items():
+    mt = tr.metrics()
+    print(f"{name:>17}: IAE {mt.iae:6.1f} mm·s, steady-state error {mt.sse:5.2f} mm, overshoot {mt.overshoot:4.1f} mm")
+    ax_y.plot(tr.t, tr.y, label=name)
+    ax_e.plot(tr.t, tr.e, label=name)
+ax_y.set_ylabel("position [mm]"); ax_y.legend()
+ax_e.set_ylim(-10, 10); ax_e.set_ylabel("error [mm]"); ax_e.set_xlabel("t [s]"); ax_e.grid(alpha=0.3)"""),
+    md("""
+## The twelve trials, ranked by IAE
+
+The paper names only its best and worst settings; `paper_trials()` fills the other ten with
+a grid around them. Does the simulation agree with the bench's ranking?
+"""),
+    code("""
+res = run_paper_trials(model=ident.step_response, reference=ref, Ts=Ts)
+from IPython.display import Markdown, display
+display(Markdown(res.to_markdown()))
+print(f"paper's best {PAPER_BEST}: rank {res.rank_of(PAPER_BEST)} of {len(res.rows)}")
+print(f"paper's worst {PAPER_WORST}: rank {res.rank_of(PAPER_WORST)} of {len(res.rows)}")"""),
+    md("## Figs 7 and 8: the best and the worst response"),
+    code("""fig = plot_best_worst(res)"""),
+]
+
+
+def build(names: list[str] | None = None) -> list[Path]:
+    """Write the notebooks (all, or those named) and return their paths."""
+    written = []
+    for name, cells in NOTEBOOKS.items():
+        if names and name not in names:
+            continue
+        nb = new_notebook(cells=cells, metadata={
+            "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
+            "language_info": {"name": "python"},
+        })
+        path = HERE / f"{name}.ipynb"
+        nbformat.validate(nb)
+        nbformat.write(nb, path)
+        written.append(path)
+    return written
+
+
+if __name__ == "__main__":
+    for p in build(sys.argv[1:] or None):
+        print(p)
