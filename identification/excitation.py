@@ -90,6 +90,7 @@ def prbs(
     clock_period: int = 1,
     seed: int | None = 0,
     mean: float = 0.0,
+    balanced: bool = False,
 ) -> np.ndarray:
     """Pseudo-random binary sequence of values ``mean ± amplitude``.
 
@@ -111,6 +112,11 @@ def prbs(
         Seed of the initial register state.
     mean : float, optional
         Level around which the signal switches.
+    balanced : bool, optional
+        Follow every bit by its complement (Manchester coding, ``+a, -a`` or ``-a, +a``,
+        each held ``clock_period`` samples). The running sum then stays within one bit,
+        so an integrating plant (the bench) driven by it does not random-walk into an end
+        stop; the spectrum has a zero at DC instead of the flat low-frequency power.
 
     Returns
     -------
@@ -123,7 +129,7 @@ def prbs(
     if amplitude < 0:
         raise IdentificationValueError(f"amplitude must be >= 0, got {amplitude!r}")
     mean = check_real("mean", mean)
-    nbits_needed = math.ceil(n / clock_period)
+    nbits_needed = math.ceil(n / (2 * clock_period if balanced else clock_period))
     nbits = max(3, math.ceil(math.log2(nbits_needed + 1)))
     if nbits > 32:
         raise IdentificationValueError(f"n / clock_period is too large for a PRBS, got n={n}")
@@ -131,7 +137,9 @@ def prbs(
     state = rng.integers(0, 2, nbits)
     if not state.any():
         state[rng.integers(0, nbits)] = 1
-    bits = max_len_seq(nbits, state=state, length=nbits_needed)[0]
-    x = np.repeat(2.0 * bits - 1.0, clock_period)[:n]
+    bits = 2.0 * max_len_seq(nbits, state=state, length=nbits_needed)[0] - 1.0
+    if balanced:
+        bits = np.column_stack([bits, -bits]).ravel()
+    x = np.repeat(bits, clock_period)[:n]
     return mean + amplitude * x
 

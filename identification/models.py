@@ -296,10 +296,10 @@ def _check_data(data: object) -> IOData:
     return data
 
 
-def _arx_fit(z: np.ndarray, u: np.ndarray, na: int, nb: int, nk: int):
+def _arx_fit(z: np.ndarray, u: np.ndarray, na: int, nb: int, nk: int, intercept: bool = False):
     n = z.size
     t0 = max(na, nk + nb - 1)
-    d = na + nb
+    d = na + nb + int(intercept)
     rows = n - t0
     if rows <= d:
         raise IdentificationValueError(
@@ -311,6 +311,8 @@ def _arx_fit(z: np.ndarray, u: np.ndarray, na: int, nb: int, nk: int):
         phi[:, i - 1] = -z[t0 - i : n - i]
     for j in range(nb):
         phi[:, na + j] = u[t0 - nk - j : n - nk - j]
+    if intercept:
+        phi[:, -1] = 1.0
     target = z[t0:]
     q, r = np.linalg.qr(phi)
     diag = np.abs(np.diag(r))
@@ -328,7 +330,24 @@ def _arx_fit(z: np.ndarray, u: np.ndarray, na: int, nb: int, nk: int):
     return theta, cov, rss / rows, sigma2, rows
 
 
-def arx(data: IOData, na: int, nb: int, nk: int = 1, integrating: bool = False) -> PolynomialModel:
+def _offsets(c: float, num_gain: float, den_gain: float, integrating: bool) -> tuple[float, float]:
+    """Turn a constant ``c`` in the equation (ARX: ``A* z = B u + c``, ``den_gain = A*(1)``;
+    OE: ``z = B/F u + c``, ``den_gain = 1``) into the model's operating point: for an
+    integrating model an input offset ``-c / num_gain`` (the input at which the output
+    rests; ``num_gain`` is ``B(1)`` for ARX, ``B(1)/F(1)`` for OE), for a stable one an
+    output offset ``c / den_gain``."""
+    if integrating:
+        if abs(num_gain) < 1e-12:
+            raise IdentificationValueError("offset: B(1) = 0, the input offset is not identifiable")
+        return -c / num_gain, 0.0
+    if abs(den_gain) < 1e-12:
+        raise IdentificationValueError("offset: A(1) = 0, the output offset is not identifiable")
+    return 0.0, c / den_gain
+
+
+def arx(
+    data: IOData, na: int, nb: int, nk: int = 1, integrating: bool = False, offset: bool = False
+) -> PolynomialModel:
     """ARX model ``A(q) y = B(q) u + e`` by linear least squares.
 
     Parameters
@@ -344,6 +363,12 @@ def arx(data: IOData, na: int, nb: int, nk: int = 1, integrating: bool = False) 
         Input delay in samples, ``>= 0``.
     integrating : bool, optional
         Fit the increment form (exact pole at z = 1).
+    offset : bool, optional
+        Also estimate a constant in the equation (one more parameter, last in the
+        covariance). It becomes the model's operating point: ``u_offset`` for an
+        increment-form model (the effective neutral input at which the output rests, e.g.
+        the bench's valves are not exactly neutral at 5 V for every motion), ``y_offset``
+        for a stable one.
 
     Returns
     -------
@@ -364,14 +389,18 @@ def arx(data: IOData, na: int, nb: int, nk: int = 1, integrating: bool = False) 
         raise IdentificationValueError(f"nb must be an integer >= 1, got {nb}")
     nk = check_nonneg_int("nk", nk)
     z, u = _target(data, bool(integrating))
-    theta, cov, loss, sigma2, rows = _arx_fit(z, u, na, nb, nk)
+    theta, cov, loss, sigma2, rows = _arx_fit(z, u, na, nb, nk, intercept=bool(offset))
     a = np.concatenate([[1.0], theta[:na]])
+    b = theta[na : na + nb]
+    uo = yo = 0.0
+    if offset:
+        uo, yo = _offsets(float(theta[-1]), float(b.sum()), float(a.sum()), bool(integrating))
     if integrating:
         a = np.convolve(a, _INTEGRATOR)
     return PolynomialModel(
-        a=a, b=theta[na:], nk=nk, Ts=data.Ts, covariance=cov, noise_variance=sigma2,
-        loss=loss, n_params=na + nb, n_samples=rows, method="arx",
-        integrating_factor=bool(integrating),
+        a=a, b=b, nk=nk, Ts=data.Ts, covariance=cov, noise_variance=sigma2,
+        loss=loss, n_params=na + nb + int(bool(offset)), n_samples=rows, method="arx",
+        integrating_factor=bool(integrating), u_offset=uo, y_offset=yo,
     )
 
 
@@ -382,6 +411,7 @@ def oe(
     nk: int = 1,
     integrating: bool = False,
     max_nfev: int | None = 200,
+    offset: bool = False,
 ) -> PolynomialModel:
     """Output-error model ``y = B(q)/F(q) u + e`` by prediction-error minimisation.
 
@@ -405,6 +435,10 @@ def oe(
         Fit ``Δy = B/F u + e``; the model is ``(1 - q^-1) y = B/F u + e``.
     max_nfev : int or None, optional
         Cap on residual evaluations of the search.
+    offset : bool, optional
+        Also estimate the operating point (one more parameter, last): in increment form
+        the input ``u_offset`` at which the output rests (``ŷ = B/F (u - u_offset)``),
+        otherwise a constant ``y_offset`` added to the simulated output.
 
     Notes
     -----
@@ -425,43 +459,64 @@ def oe(
         z, u = np.concatenate([[0.0], np.diff(data.y)]), data.u
     else:
         z, u = data.y, data.u
-    theta0, _, _, _, rows = _arx_fit(z, u, nf, nb, nk)
+    # offset: increment form -> input offset δ (ŷ = B/F (u - δ), the plant rests at
+    # u = δ from the start); stable -> output constant c (ŷ = B/F u + c)
+    oc = int(bool(offset))
+    theta0, _, _, _, rows = _arx_fit(z, u, nf, nb, nk, intercept=bool(offset))
     f0 = stabilize(np.concatenate([[1.0], theta0[:nf]]))
-    x0 = np.concatenate([theta0[nf:], f0[1:]])
+    c0: list[float] = []
+    if offset:
+        a_gain, b_gain = float(np.sum(theta0[:nf]) + 1.0), float(np.sum(theta0[nf : nf + nb]))
+        try:
+            uo0, yo0 = _offsets(float(theta0[-1]), b_gain, a_gain, bool(integrating))
+        except IdentificationValueError:
+            uo0 = yo0 = 0.0
+        c0 = [uo0 if integrating else yo0]
+    x0 = np.concatenate([theta0[nf : nf + nb], f0[1:], c0])
     n = z.size
+    ones = np.ones(n)
 
-    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         bfull = np.concatenate([np.zeros(nk), x[:nb]])
-        f = stabilize(np.concatenate([[1.0], x[nb:]]))
-        return bfull, f
+        f = stabilize(np.concatenate([[1.0], x[nb : nb + nf]]))
+        return bfull, f, float(x[-1]) if offset else 0.0
+
+    def shifted(c: float) -> tuple[np.ndarray, float]:
+        return (u - c, 0.0) if integrating else (u, c)
 
     def resid(x: np.ndarray) -> np.ndarray:
-        bfull, f = unpack(x)
-        return z - lfilter(bfull, f, u)
+        bfull, f, c = unpack(x)
+        uu, yc = shifted(c)
+        return z - lfilter(bfull, f, uu) - yc
 
     def jac(x: np.ndarray) -> np.ndarray:
-        bfull, f = unpack(x)
-        yhat = lfilter(bfull, f, u)
-        uf = lfilter([1.0], f, u)
+        bfull, f, c = unpack(x)
+        uu, _ = shifted(c)
+        yhat = lfilter(bfull, f, uu)
+        uf = lfilter([1.0], f, uu)
         yf = lfilter([1.0], f, yhat)
-        J = np.zeros((n, nb + nf))
+        J = np.zeros((n, nb + nf + oc))
         for i in range(nb):
             s = nk + i
             J[s:, i] = -uf[: n - s]
         for i in range(1, nf + 1):
             J[i:, nb + i - 1] = yf[: n - i]
+        if offset:
+            J[:, -1] = lfilter(bfull, f, ones) if integrating else -1.0
         return J
 
-    if rows <= nb + nf:
+    if rows <= nb + nf + oc:
         raise IdentificationValueError(f"data has too few samples ({data.n}) for nb={nb}, nf={nf}, nk={nk}")
     sol = least_squares(resid, x0, jac=jac, method="trf", max_nfev=max_nfev, x_scale="jac")
     if not sol.success:
         log.warning("oe: least_squares did not converge: %s", sol.message)
-    bfull, f = unpack(sol.x)
-    x = np.concatenate([bfull[nk:], f[1:]])
+    bfull, f, c = unpack(sol.x)
+    x = np.concatenate([bfull[nk:], f[1:], [c] * oc])
     r = resid(x)
     rss = float(r @ r)
-    d = nb + nf
+    d = nb + nf + oc
+    uo = c if (offset and integrating) else 0.0
+    yo = c if (offset and not integrating) else 0.0
     sigma2 = rss / (n - d)
     J = jac(x)
     try:
@@ -472,4 +527,5 @@ def oe(
     return PolynomialModel(
         a=a, b=bfull[nk:], nk=nk, Ts=data.Ts, f=f, covariance=cov, noise_variance=sigma2,
         loss=rss / n, n_params=d, n_samples=n, method="oe", integrating_factor=bool(integrating),
+        u_offset=uo, y_offset=yo,
     )

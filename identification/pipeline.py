@@ -80,16 +80,18 @@ def identify_plant(
     seed: int = 0,
     order: int = 3,
     *,
-    n: int = 6000,
-    method: str = "arx",
+    n: int = 3000,
+    method: str = "oe",
     integrating: bool = True,
     nk: int = 1,
+    offset: bool = False,
     excitation: str = "prbs",
     amplitude: float = 1.5,
-    clock_period: int = 10,
+    clock_period: int = 20,
+    balanced: bool = True,
     band: float | None = None,
     u0: float = 5.0,
-    kp: float | None = 0.02,
+    kp: float | None = 0.003,
     setpoint: float | Sequence[float] | None = None,
     guard: tuple[float, float] | None = (60.0, 440.0),
     x0: Any = 0.25,
@@ -128,6 +130,11 @@ def identify_plant(
         Increment-form fit.
     nk : int
         Input delay in samples (1 for a zero-order-hold plant measured before the command).
+    offset : bool
+        Estimate the operating point as well (see :func:`arx`): for the integrating bench
+        the effective neutral command, which differs from ``u0`` by the asymmetry of the
+        motion; without it a small velocity bias integrates into a position drift over
+        the validation record.
     excitation : {"prbs", "white"}
         ``"white"``: :func:`white_noise` with std ``amplitude`` (optionally ``band``);
         ``"prbs"``: :func:`prbs` ``±amplitude`` held ``clock_period`` samples (the
@@ -137,6 +144,9 @@ def identify_plant(
         Excitation size in input units (V), ``> 0``.
     clock_period : int
         PRBS bit length in samples.
+    balanced : bool
+        Manchester-coded PRBS (each bit followed by its complement, see :func:`prbs`), so
+        the integrating bench oscillates around the setpoint instead of random-walking.
     band : float or None
         Band limit of the white noise as a fraction of Nyquist.
     u0 : float
@@ -156,7 +166,9 @@ def identify_plant(
         Seed of the validation excitation, must differ from ``seed``.
     orders : iterable or None
         Candidates for :func:`select_order` (criterion ``"fit"``), reported in
-        ``.selection``; the returned model is still of order ``order``.
+        ``.selection``; the returned model is still of order ``order``. For an integrating
+        plant the candidates are ranked on the validation fit of the increments, which the
+        position drift of a whole-record simulation does not dominate.
     prediction_horizon : int
         ``k`` of ``fit_prediction``.
     """
@@ -181,7 +193,7 @@ def identify_plant(
 
     def signal(s: int):
         if excitation == "prbs":
-            return prbs(n, amplitude, clock_period, seed=s)
+            return prbs(n, amplitude, clock_period, seed=s, balanced=balanced)
         return white_noise(n, amplitude, seed=s, band=band)
 
     exp_kw = dict(Ts=Ts, u0=u0, kp=kp, setpoint=setpoint, guard=guard)
@@ -194,17 +206,20 @@ def identify_plant(
     est_dev, _ = est.detrend(u_offset=u0, y_offset=y_off)
     val_dev, _ = val.detrend(u_offset=u0, y_offset=y_off)
     if method == "arx":
-        model = arx(est_dev, order, order, nk, integrating=integrating)
+        model = arx(est_dev, order, order, nk, integrating=integrating, offset=offset)
     else:
-        model = oe(est_dev, order, order, nk, integrating=integrating)
-    model = replace(model, u_offset=u0, y_offset=y_off)
+        model = oe(est_dev, order, order, nk, integrating=integrating, offset=offset)
+    model = replace(model, u_offset=u0 + model.u_offset, y_offset=y_off + model.y_offset)
     fit = fit_percent(model, val, "simulation")
     fit_inc = fit_percent(model, val, "increments")
     fit_pred = fit_percent(model, val, "prediction", k=k_pred)
     res = residual_test(model, val, min_cross_lag=1 if kp is not None else 0)
     selection = None
     if orders is not None:
-        selection = select_order(est_dev, val_dev, orders, method=method, nk=nk, integrating=integrating)
+        selection = select_order(
+            est_dev, val_dev, orders, method=method, nk=nk, integrating=integrating, offset=offset,
+            fit_mode="increments" if integrating else "simulation",
+        )
     sr = model.step_response(N)
     log.info("identify_plant: %s(%d), validation fit %.2f %% (increments %.2f %%)", method, order, fit, fit_inc)
     return IdentificationResult(

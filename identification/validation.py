@@ -275,6 +275,7 @@ def select_order(
     tol: float = 0.5,
     fit_mode: str = "simulation",
     offsets: tuple[float, float] = (0.0, 0.0),
+    offset: bool = False,
 ) -> OrderSelection:
     """Fit every candidate order on ``estimation`` and rank it on ``validation``.
 
@@ -299,7 +300,9 @@ def select_order(
     fit_mode : str, optional
         Mode of :func:`fit_percent` for the ``fit`` column.
     offsets : (float, float), optional
-        ``(u_offset, y_offset)`` given to each model before validation.
+        ``(u_offset, y_offset)`` added to each model's own before validation.
+    offset : bool, optional
+        Estimate the operating point too (see :func:`identification.models.arx`).
     """
     from dataclasses import replace
 
@@ -327,8 +330,9 @@ def select_order(
         raise IdentificationValueError("orders must contain at least one candidate")
     rows = []
     for c in cands:
-        m = arx(estimation, *c, integrating=integrating) if method == "arx" else oe(estimation, *c, integrating=integrating)
-        m = replace(m, u_offset=offsets[0], y_offset=offsets[1])
+        fitter = arx if method == "arx" else oe
+        m = fitter(estimation, *c, integrating=integrating, offset=offset)
+        m = replace(m, u_offset=m.u_offset + offsets[0], y_offset=m.y_offset + offsets[1])
         N, d = m.n_samples, m.n_params
         V = max(m.loss, np.finfo(float).tiny)
         aic = N * np.log(V) + 2 * d

@@ -61,3 +61,12 @@ def test_prbs_is_balanced_maximum_length_sequence():
 def test_bad_excitation_arguments_raise_value_error_naming_them(call, name):
     with pytest.raises(ValueError, match=name):
         call()
+
+
+def test_balanced_prbs_keeps_its_running_sum_within_one_bit():
+    x = prbs(2000, amplitude=1.5, clock_period=20, seed=2, balanced=True)
+    s = np.cumsum(x)
+    assert np.max(np.abs(s)) <= 1.5 * 20 + 1e-9
+    assert np.all(np.isclose(np.abs(x), 1.5))
+    plain = prbs(2000, amplitude=1.5, clock_period=20, seed=2)
+    assert np.max(np.abs(np.cumsum(plain))) > 3 * 1.5 * 20

@@ -179,3 +179,22 @@ def test_wrong_types_raise_type_error():
 def test_model_rejects_non_monic_polynomials():
     with pytest.raises(ValueError, match="a must be monic"):
         PolynomialModel(a=[2.0, 1.0], b=[1.0], nk=1, Ts=Ts)
+
+
+def test_offset_option_recovers_the_operating_point():
+    u = 5.0 + white_noise(1500, 1.0, 4)
+    # integrating plant at rest for u = 5.3 V (not the nominal 5 V)
+    y_int = 100.0 + sim(B_INC, A_INT, u - 5.3)
+    d = IOData(u - 5.0, y_int, Ts)
+    for fit in (arx, oe):
+        kw = dict(na=2, nb=2) if fit is arx else dict(nb=2, nf=2)
+        m = fit(d, nk=1, integrating=True, offset=True, **kw)
+        assert m.u_offset == pytest.approx(0.3, abs=1e-6) and m.y_offset == 0.0
+        assert m.n_params == 5
+    # stable plant around y = 40
+    y_st = 40.0 + sim(B_STABLE, A_STABLE, u - 5.0)
+    m = arx(IOData(u - 5.0, y_st, Ts), 2, 2, 1, offset=True)
+    assert m.y_offset == pytest.approx(40.0, abs=1e-8)
+    assert fit_percent(m, IOData(u - 5.0, y_st, Ts)) > 99.99
+    mo = oe(IOData(u - 5.0, y_st - 40.0, Ts), 2, 2, 1, offset=True)
+    assert abs(mo.y_offset) < 1e-6

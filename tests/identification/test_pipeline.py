@@ -8,9 +8,12 @@ from mpc import StepResponse
 
 def test_pipeline_recovers_a_noise_free_integrating_plant_exactly():
     plant = LinearPlant(A_INT, B_INC)
-    res = identify_plant(plant, Ts=0.01, seed=0, order=2, n=2000)
+    res = identify_plant(plant, Ts=0.01, seed=0, order=2, n=2000, method="arx")
     assert isinstance(res, IdentificationResult)
     assert np.allclose(res.model.a, A_INT, atol=1e-9) and np.allclose(res.model.b, B_INC, atol=1e-9)
+    res_oe = identify_plant(plant, Ts=0.01, seed=0, order=2, n=2000)  # default: OE
+    assert res_oe.model.method == "oe" and np.allclose(res_oe.model.f, A_STAR, atol=1e-8)
+    assert res_oe.fit_percent >= 99.9
     assert res.fit_percent >= 99.9 and res.fit_increments >= 99.9
     sr = res.step_response
     assert isinstance(sr, StepResponse) and sr.integrating and sr.N == 100
