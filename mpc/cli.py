@@ -384,12 +384,13 @@ def _cmd_trials(args: argparse.Namespace) -> int:
 
 def _compare(model: Any, ref: Any, Ts: float, progress: _Progress) -> list[_Run]:
     """PD, the paper's DMC and, where available, constrained DMC and NMPC on ``ref``."""
-    from . import DMC, PD, run_closed_loop
+    from . import DMC, PD, ConstrainedDMC, run_closed_loop
     from . import BENCH_CONSTRAINTS as C
 
     controllers: list[tuple[str, Any]] = [
         ("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=C.u_min, u_max=C.u_max, Ts=Ts)),
         ("DMC p=20 m=20 λ=80", DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=C.u_min, u_max=C.u_max)),
+        ("constrained DMC (OSQP)", ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=C, u0=5.0)),
     ]
     runs = []
     for label, ctrl in controllers:
