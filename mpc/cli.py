@@ -269,13 +269,15 @@ def _plot_errors(runs: Sequence[_Run]) -> Any:
 # --------------------------------------------------------------------------- identification
 
 
-def _identify(seed: int, Ts: float, order: int = 3, n: int | None = None, method: str = "arx",
-              progress: _Progress | None = None) -> Any:
+def _identify(seed: int, Ts: float, order: int | None = None, n: int | None = None,
+              method: str | None = None, progress: _Progress | None = None) -> Any:
+    """``identify_plant`` on a fresh default bench; unset options keep the library's defaults."""
     from identification import identify_plant
 
-    kw: dict[str, Any] = {"order": order, "method": method}
-    if n is not None:
-        kw["n"] = n
+    kw: dict[str, Any] = {}
+    for key, value in (("order", order), ("n", n), ("method", method)):
+        if value is not None:
+            kw[key] = value
     plant = _bench(0.25)
     if progress is not None:
         plant = progress.plant(plant)
@@ -519,8 +521,10 @@ def build_parser() -> argparse.ArgumentParser:
                                        "PRBS experiments, an ARX/OE fit in increment form, "
                                        "validation, and the step response for DMC.")
     _common(ident, "report/identify", "length of each experiment in s (default: 60)")
-    ident.add_argument("--order", type=_positive_int, default=3, help="model order (default: 3, as the paper)")
-    ident.add_argument("--method", choices=("arx", "oe"), default="arx", help="estimator (default: arx)")
+    ident.add_argument("--order", type=_positive_int, default=None,
+                       help="model order (default: identify_plant's, 3 as in the paper)")
+    ident.add_argument("--method", choices=("arx", "oe"), default=None,
+                       help="estimator (default: identify_plant's)")
     ident.set_defaults(func=_cmd_identify)
 
     trials = sub.add_parser("trials", help="the paper's twelve DMC trials, ranked (Figs 7-8)",
@@ -550,6 +554,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             logger.exception("failed")
         print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        sys.stderr.close()
+        return 1
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
         return 130
