@@ -91,12 +91,13 @@ def prbs(
     seed: int | None = 0,
     mean: float = 0.0,
     balanced: bool = False,
+    register: int | None = None,
 ) -> np.ndarray:
     """Pseudo-random binary sequence of values ``mean ± amplitude``.
 
-    A maximum-length shift-register sequence (:func:`scipy.signal.max_len_seq`) whose
-    register length is the smallest giving a period of at least ``ceil(n / clock_period)``
-    bits (at least 3 bits); the seed picks the initial register state. Each bit is held
+    Bits of a maximum-length shift-register sequence (:func:`scipy.signal.max_len_seq`);
+    the seed picks the initial register state, i.e. where in the sequence the window
+    starts. Each bit is held
     for ``clock_period`` samples, which concentrates the power below about
     ``1 / clock_period`` of the Nyquist frequency.
 
@@ -117,6 +118,13 @@ def prbs(
         each held ``clock_period`` samples). The running sum then stays within one bit,
         so an integrating plant (the bench) driven by it does not random-walk into an end
         stop; the spectrum has a zero at DC instead of the flat low-frequency power.
+    register : int or None, optional
+        Shift-register length, 3..32. ``None``: the smallest giving a period of at least
+        the number of bits needed, but at least 16, so that different seeds give
+        practically unrelated windows of a long sequence (estimation and validation
+        experiments must differ). A register with period exactly the number of bits
+        (``2**register - 1``) gives one full period, with the exact balance and the flat
+        circular autocorrelation of an m-sequence.
 
     Returns
     -------
@@ -130,9 +138,14 @@ def prbs(
         raise IdentificationValueError(f"amplitude must be >= 0, got {amplitude!r}")
     mean = check_real("mean", mean)
     nbits_needed = math.ceil(n / (2 * clock_period if balanced else clock_period))
-    nbits = max(3, math.ceil(math.log2(nbits_needed + 1)))
-    if nbits > 32:
-        raise IdentificationValueError(f"n / clock_period is too large for a PRBS, got n={n}")
+    if register is None:
+        nbits = max(16, math.ceil(math.log2(nbits_needed + 1)))
+        if nbits > 32:
+            raise IdentificationValueError(f"n / clock_period is too large for a PRBS, got n={n}")
+    else:
+        nbits = check_positive_int("register", register)
+        if not 3 <= nbits <= 32:
+            raise IdentificationValueError(f"register must be an integer in [3, 32], got {register}")
     rng = np.random.default_rng(seed)
     state = rng.integers(0, 2, nbits)
     if not state.any():

@@ -412,13 +412,15 @@ def oe(
     integrating: bool = False,
     max_nfev: int | None = 200,
     offset: bool = False,
+    nested: bool = True,
 ) -> PolynomialModel:
     """Output-error model ``y = B(q)/F(q) u + e`` by prediction-error minimisation.
 
     Minimises the sum of squared simulation errors ``Σ (y - B/F u)²`` (zero initial
     state) with :func:`scipy.optimize.least_squares` and the analytic Jacobian
     (``∂ŷ/∂b_i = q^-(nk+i-1) u/F``, ``∂ŷ/∂f_i = -q^-i ŷ/F``), started from
-    ``arx(data, na=nf, nb, nk)``. ``F`` is kept stable: its unstable roots are reflected
+    ``arx(data, na=nf, nb, nk)`` and (``nested``) also from the padded optimum of
+    ``oe(data, nb-1, nf-1, nk)``; the lower loss wins. ``F`` is kept stable: its unstable roots are reflected
     into the unit circle, in the start value, during the search and at the end.
 
     Parameters
@@ -435,6 +437,8 @@ def oe(
         Fit ``Δy = B/F u + e``; the model is ``(1 - q^-1) y = B/F u + e``.
     max_nfev : int or None, optional
         Cap on residual evaluations of the search.
+    nested : bool, optional
+        Use the second, nested start (recursively; costs one fit per lower order).
     offset : bool, optional
         Also estimate the operating point (one more parameter, last): in increment form
         the input ``u_offset`` at which the output rests (``ŷ = B/F (u - u_offset)``),
@@ -508,6 +512,16 @@ def oe(
     if rows <= nb + nf + oc:
         raise IdentificationValueError(f"data has too few samples ({data.n}) for nb={nb}, nf={nf}, nk={nk}")
     sol = least_squares(resid, x0, jac=jac, method="trf", max_nfev=max_nfev, x_scale="jac")
+    if nested and nb >= 2 and nf >= 2:
+        # second start: the optimum one order lower, padded (the same model with a zero
+        # coefficient in B and in F), so the loss never exceeds the lower order's; the
+        # prediction-error surface of OE is not convex and the ARX start can end in a
+        # local minimum
+        low = oe(data, nb - 1, nf - 1, nk, integrating=integrating, max_nfev=max_nfev, offset=offset)
+        x1 = np.concatenate([low.b, [0.0], low.f[1:], [0.0], [low.u_offset if integrating else low.y_offset] * oc])
+        sol1 = least_squares(resid, x1, jac=jac, method="trf", max_nfev=max_nfev, x_scale="jac")
+        if sol1.cost < sol.cost:
+            sol = sol1
     if not sol.success:
         log.warning("oe: least_squares did not converge: %s", sol.message)
     bfull, f, c = unpack(sol.x)

@@ -27,12 +27,14 @@ def test_bench_model_is_integrating_with_a_settled_positive_velocity_gain(bench_
 
 
 def test_bench_validation_fits(bench_result):
-    # velocity (increments) and DMC-horizon (20-step) fits reach the 90 % target; the
-    # whole-record position simulation integrates the nonlinear (stiction) mismatch and
-    # measured 89.0 % at seed 0 (65-92 % over validation seeds): asserted at its level
+    # the 3rd-order model reaches the 90 % target in all three senses at seed 0 (measured:
+    # positions simulated over the whole 30 s validation record 93.1 %, increments 94.1 %,
+    # 20-step prediction 97.4 %). The position simulation integrates the nonlinear
+    # (stiction) mismatch, so it spreads with the validation record: 72.9-94.4 % over
+    # seeds 0-9, 7 of 10 >= 90 %, while the increments stay at 94.0-94.2 %.
+    assert bench_result.fit_percent >= 90.0
     assert bench_result.fit_increments >= 90.0
     assert bench_result.fit_prediction >= 90.0
-    assert bench_result.fit_percent >= 85.0
     val = bench_result.data.validation
     assert np.ptp(val.y) > 100.0 and val.y.min() > 60.0 and val.y.max() < 440.0
     assert "guarded=0" in val.description

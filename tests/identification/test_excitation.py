@@ -40,7 +40,7 @@ def test_prbs_switches_between_two_levels_held_for_the_clock_period(n, clock, am
 
 
 def test_prbs_is_balanced_maximum_length_sequence():
-    x = prbs(1023, amplitude=1.0, clock_period=1, seed=3)
+    x = prbs(1023, amplitude=1.0, clock_period=1, seed=3, register=10)
     assert abs(x.sum()) == 1.0  # m-sequence of length 2^10-1: one more +1 than -1
     # circular autocorrelation of an m-sequence is -1/N off the origin
     r = np.array([x @ np.roll(x, k) for k in range(1, 20)]) / x.size
@@ -56,11 +56,19 @@ def test_prbs_is_balanced_maximum_length_sequence():
         (lambda: white_noise(100, band=(0.5, 0.2)), "band"),
         (lambda: prbs(10, amplitude=-1.0), "amplitude"),
         (lambda: prbs(10, clock_period=0), "clock_period"),
+        (lambda: prbs(10, register=40), "register"),
     ],
 )
 def test_bad_excitation_arguments_raise_value_error_naming_them(call, name):
     with pytest.raises(ValueError, match=name):
         call()
+
+
+def test_prbs_seeds_give_unrelated_sequences():
+    a, b = prbs(400, 1.0, 1, seed=0), prbs(400, 1.0, 1, seed=1)
+    # not a cyclic shift of each other within the window: no lag matches them
+    matches = [np.mean(a[k:] == b[: 400 - k]) for k in range(200)] + [np.mean(b[k:] == a[: 400 - k]) for k in range(200)]
+    assert max(matches) < 0.7
 
 
 def test_balanced_prbs_keeps_its_running_sum_within_one_bit():
