@@ -72,3 +72,22 @@ def test_bad_experiment_arguments_raise_value_error(kwargs, name):
 def test_object_without_step_is_rejected():
     with pytest.raises(TypeError, match="plant"):
         run_experiment(object(), np.zeros(10))
+
+
+def test_closed_loop_data_keep_arx_consistent_and_bias_oe():
+    # ARX noise (white equation error) inside a proportional loop: the regressors are past
+    # data, so ARX stays consistent; the input correlates with the noise, so OE is biased
+    from identification import oe
+
+    errs = {}
+    for kp in (None, 0.3):
+        plant = LinearPlant(A_STABLE, B_STABLE, eq_noise=1.0, seed=1, x0=0.0)
+        d = run_experiment(plant, white_noise(5000, 0.5, 2), kp=kp, setpoint=0.0).detrend(5.0, 0.0)[0]
+        ma, mo = arx(d, 2, 2, 1), oe(d, 2, 2, 1)
+        errs[kp] = (
+            np.linalg.norm(np.r_[ma.a - A_STABLE, ma.b - B_STABLE]),
+            np.linalg.norm(np.r_[mo.f - A_STABLE, mo.b - B_STABLE]),
+        )
+    assert errs[None][0] < 0.1 and errs[0.3][0] < 0.1  # ARX: open and closed loop
+    assert errs[None][1] < 0.2  # OE in open loop: consistent for any noise colour
+    assert errs[0.3][1] > 1.0  # OE in closed loop: biased

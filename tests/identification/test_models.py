@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from scipy.signal import dlsim, lfilter
 
 from ident_helpers import A_INT, A_STABLE, A_STAR, B_INC, B_STABLE
@@ -198,3 +199,25 @@ def test_offset_option_recovers_the_operating_point():
     assert fit_percent(m, IOData(u - 5.0, y_st, Ts)) > 99.99
     mo = oe(IOData(u - 5.0, y_st - 40.0, Ts), 2, 2, 1, offset=True)
     assert abs(mo.y_offset) < 1e-6
+
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    poles=st.lists(st.floats(-0.9, 0.95), min_size=1, max_size=3),
+    b=st.lists(st.floats(0.2, 2.0), min_size=1, max_size=3),
+    nk=st.integers(0, 3),
+    integrating=st.booleans(),
+)
+def test_noise_free_random_systems_are_recovered_to_round_off(poles, b, nk, integrating):
+    a_star = np.real(np.poly(poles))
+    a_true = np.convolve(a_star, [1.0, -1.0]) if integrating else a_star
+    u = white_noise(600, 1.0, 11)
+    y = sim(np.asarray(b), a_true, u, nk)
+    d = IOData(u, y, Ts)
+    m = arx(d, na=len(poles), nb=len(b), nk=nk, integrating=integrating)
+    assert np.allclose(m.a, a_true, atol=1e-6) and np.allclose(m.b, b, atol=1e-6)
+    assert m.integrating == integrating or (not integrating and np.min(np.abs(np.array(poles) - 1)) < 1e-6)
+    u_val = white_noise(600, 1.0, 12)
+    d_val = IOData(u_val, sim(np.asarray(b), a_true, u_val, nk), Ts)
+    assert fit_percent(m, d_val) >= 99.9
