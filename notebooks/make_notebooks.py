@@ -213,6 +213,92 @@ print(f"paper's worst {PAPER_WORST}: rank {res.rank_of(PAPER_WORST)} of {len(res
     code("""fig = plot_best_worst(res)"""),
 ]
 
+# --------------------------------------------------------------------------------- 04
+NOTEBOOKS["04_constrained_vs_unconstrained"] = [
+    md("""
+# 04 · Constrained against unconstrained DMC
+
+The paper's DMC move (eq 21) is the unconstrained minimiser of the tracking error plus
+λ·Δu²; on the bench the DAQ clips it into 0-10 V, and nothing limits the slew or keeps the
+predicted position inside the stroke. `ConstrainedDMC` solves the same cost as a dense QP
+with the voltage, slew and stroke limits of `Constraints` at every sample (OSQP,
+warm-started; other backends through qpsolvers). With no limit active it gives eq 21
+exactly.
+"""),
+    code(SETUP + """
+from plant import CylinderParams, PneumaticCylinder
+from identification import identify_plant
+from mpc import DMC, ConstrainedDMC, BENCH_CONSTRAINTS, Constraints, run_closed_loop, paper_reference, available_backends
+
+ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0)
+sr = ident.step_response
+C = BENCH_CONSTRAINTS
+print(C)
+print("QP backends installed:", available_backends())"""),
+    md("""
+## One QP
+
+`solve(f, w, u_prev)` takes a free response, the setpoints and the previous command and
+returns a `Solution`: the planned moves, status, iterations, solve time, the stroke slack.
+Far from the setpoint the unconstrained plan asks for more than the slew allows; the QP's
+plan respects 0.5 V per sample.
+"""),
+    code("""
+cdmc = ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, u0=5.0)
+dmc = DMC(sr, p=20, m=20, lam=80.0, u0=5.0)
+f = np.full(20, 100.0)          # at rest at 100 mm
+w = 250.0                       # a 150 mm step
+sol = cdmc.solve(f, w, u_prev=5.0)
+plan_eq21 = dmc.K @ (np.full(20, w) - f)
+print(f"status {sol.status}, {sol.iterations} iterations, {sol.solve_time * 1e6:.0f} µs, slack {sol.slack:.3g} mm")
+fig, ax = plt.subplots(figsize=(8, 3.5))
+ax.step(np.arange(20), 5.0 + np.cumsum(plan_eq21), where="post", label="eq 21 plan (unconstrained)")
+ax.step(np.arange(20), 5.0 + np.cumsum(sol.du), where="post", label="QP plan (0-10 V, 0.5 V/sample)")
+ax.axhline(10.0, color="k", lw=0.6, ls=":")
+ax.set_xlabel("move j"); ax.set_ylabel("planned command u(t+j) [V]"); ax.legend(); ax.grid(alpha=0.3)"""),
+    md("""
+## The backends agree
+
+Every installed backend solves the same QP; the applied first move agrees to well under a
+millivolt.
+"""),
+    code("""
+plans = {name: ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, solver=name, u0=5.0).solve(f, w, u_prev=5.0)
+         for name in available_backends()}
+ref_plan = plans["osqp"].du
+for name, s in plans.items():
+    print(f"{name:>9}: first move {s.du[0]:+.6f} V, whole plan within {np.abs(s.du - ref_plan).max() * 1e3:.3f} mV "
+          f"of OSQP's, status {s.status}, {s.solve_time * 1e6:6.0f} µs (cold start)")"""),
+    md("""
+## Closed loop on the paper's reference
+
+Clipped unconstrained DMC against the constrained DMC on the bench, shortened reference
+(1.5 s plateaus). The clipped DMC jumps the command by several volts in one sample; the
+constrained one never moves more than 0.5 V per sample.
+"""),
+    code("""
+ref = paper_reference(plateau=1.5)
+bench = lambda: PneumaticCylinder(CylinderParams(), x0=0.1)
+runs = {
+    "DMC, clipped to 0-10 V": run_closed_loop(DMC(sr, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0), bench(), ref, Ts=Ts),
+    "constrained DMC (OSQP)": run_closed_loop(ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, u0=5.0), bench(), ref, Ts=Ts),
+}
+fig, (ax_y, ax_u, ax_du) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+ax_y.plot(runs["DMC, clipped to 0-10 V"].t, runs["DMC, clipped to 0-10 V"].w, "k--", lw=1, label="reference")
+for name, tr in runs.items():
+    m = tr.metrics(u_limits=(C.u_min, C.u_max), y_limits=(C.y_min, C.y_max))
+    du = np.diff(np.concatenate([[tr.u_init], tr.u]))
+    slew = int(np.sum(np.abs(du) > C.du_max + 1e-9))
+    print(f"{name:>24}: IAE {m.iae:6.1f} mm·s, SSE {m.sse:.2f} mm, overshoot {m.overshoot:4.1f} mm, "
+          f"max |Δu| {np.abs(du).max():.2f} V, slew violations {slew}, step median {m.solve_time_median * 1e6:.0f} µs")
+    ax_y.plot(tr.t, tr.y, label=name)
+    ax_u.plot(tr.t, tr.u, lw=0.9)
+    ax_du.plot(tr.t, du, lw=0.9)
+ax_du.axhline(C.du_max, color="k", ls=":", lw=0.8); ax_du.axhline(-C.du_max, color="k", ls=":", lw=0.8)
+ax_y.set_ylabel("position [mm]"); ax_y.legend(fontsize="small")
+ax_u.set_ylabel("u [V]"); ax_du.set_ylabel("Δu [V/sample]"); ax_du.set_xlabel("t [s]");"""),
+]
+
 
 def build(names: list[str] | None = None) -> list[Path]:
     """Write the notebooks (all, or those named) and return their paths."""
