@@ -29,7 +29,7 @@ from .constraints import Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
 from .qp.backends import QPBackend, make_backend
-from .qp.formulation import DenseQP, WarmStart
+from .qp.formulation import DenseQP, QPProblem, WarmStart
 from .qp.solution import SOLVED, Solution
 from .step_response import StepResponse
 
@@ -76,6 +76,8 @@ class ConstrainedDMC(DMC):
         Number of steps since construction or :meth:`reset` that used the fallback.
     last_solution : Solution or None
         The solution of the last :meth:`solve` (and so of the last :meth:`step`).
+    last_problem : QPProblem or None
+        The QP of the last :meth:`solve` (for analysis, e.g. its active set).
     """
 
     def __init__(
@@ -105,6 +107,7 @@ class ConstrainedDMC(DMC):
         super().reset(u0)
         self.fallback_count = 0
         self.last_solution: Solution | None = None
+        self.last_problem: QPProblem | None = None
         self._warm: WarmStart | None = None
 
     # ------------------------------------------------------------------ one QP
@@ -157,6 +160,7 @@ class ConstrainedDMC(DMC):
             self._warm = None
             sol = self._fallback(f, w, u_prev, sol, reason)
         self.last_solution = sol
+        self.last_problem = problem
         return sol
 
     def _fallback(self, f: np.ndarray, w: np.ndarray, u_prev: float, failed: Solution, reason: str) -> Solution:

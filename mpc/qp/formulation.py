@@ -121,6 +121,11 @@ class QPStructure:
         Constraint matrix (n_rows, n), CSC.
     P_dense, A_dense : numpy.ndarray
         The full symmetric Hessian and the constraint matrix as dense arrays (read-only).
+    finite_l, finite_u : numpy.ndarray of bool
+        Which sides of the rows are finite. This follows from the limits alone (the
+        per-step terms ``f`` and ``u(t−1)`` are finite), so it is fixed with the structure.
+    G_ineq : numpy.ndarray
+        ``[A[finite_u]; −A[finite_l]]``, the matrix of :meth:`QPProblem.inequalities`.
     n_du : int
         Number of moves m.
     n_slack : int
@@ -136,6 +141,9 @@ class QPStructure:
     n_du: int
     n_slack: int
     rows: RowBlocks
+    finite_l: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    finite_u: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    G_ineq: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
 
     @property
     def n(self) -> int:
@@ -183,9 +191,16 @@ class QPProblem:
         G : numpy.ndarray, shape (k, n)
         h : numpy.ndarray, shape (k,)
             Rows ``A_i x ≤ u_i`` for finite ``u_i`` followed by ``−A_i x ≤ −l_i`` for finite
-            ``l_i``; infinite sides are left out (never replaced by large numbers).
+            ``l_i``; infinite sides are left out (never replaced by large numbers). The
+            selection fixed with the structure is used when it holds for this step's
+            vectors (checked), else the rows are selected from this step's ``l``/``u``.
         """
-        A = self.structure.A_dense
+        st = self.structure
+        if st.G_ineq is not None:
+            h = np.concatenate([self.u[st.finite_u], -self.l[st.finite_l]])
+            if np.isfinite(h).all():   # the fixed selection holds for this step's vectors
+                return st.G_ineq, h
+        A = st.A_dense
         up = np.isfinite(self.u)
         lo = np.isfinite(self.l)
         G = np.concatenate([A[up], -A[lo]], axis=0)
@@ -298,6 +313,10 @@ class DenseQP:
         self._f_rows = [s for s in (lo_sl, up_sl, hd_sl) if s.stop > s.start]
         P.setflags(write=False)
         A.setflags(write=False)
+        fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
+        G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
+        for a in (fin_l, fin_u, G_ineq):
+            a.setflags(write=False)
         self.structure = QPStructure(
             P=sp.csc_matrix(np.triu(P)),
             A=sp.csc_matrix(A),
@@ -306,6 +325,9 @@ class DenseQP:
             n_du=m,
             n_slack=ns,
             rows=RowBlocks(v_sl, s_sl, e_sl, lo_sl, up_sl, hd_sl),
+            finite_l=fin_l,
+            finite_u=fin_u,
+            G_ineq=G_ineq,
         )
         self._Gt2 = 2.0 * G.T
         self._q = np.zeros(n)

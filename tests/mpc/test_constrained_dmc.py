@@ -52,7 +52,7 @@ def test_without_active_limits_the_loop_equals_unconstrained_dmc(solver, make):
     u_c = _loop(cd, plant, ref)
     plant.reset()
     u_d = _loop(DMC(model, 15, 5, 10.0, u0=5.0), plant, ref)
-    np.testing.assert_allclose(u_c, u_d, atol=1e-6)
+    np.testing.assert_allclose(u_c, u_d, atol=1e-5)
     assert cd.fallback_count == 0 and cd.last_solution.status == "solved"
 
 

@@ -117,22 +117,30 @@ def test_osqp_warm_started_sequence_stays_within_1_mV_of_exact():
     assert be.setups == 1     # matrices set up once, then only update(q, l, u)
 
 
-def test_osqp_receives_infinite_sides_not_huge_numbers():
+def test_osqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers():
+    import osqp
+
     G = np.tril(np.ones((6, 4)))
     pr = DenseQP(G, 1.0, Constraints(u_max=10.0, y_max=100.0)).problem(np.zeros(6), np.ones(6), 5.0)
     be = make_backend("osqp")
     be.solve(pr)
     seen = {}
-    real_update = be._solver.update
 
-    def spy(**kw):
-        seen.update(kw)
-        return real_update(**kw)
+    class Spy:
+        def __init__(self, ext):
+            self.ext = ext
 
-    be._solver.update = spy
+        def update_data_vec(self, **kw):
+            seen.update(kw)
+            return self.ext.update_data_vec(**kw)
+
+    be._ext = Spy(be._ext)
     assert be.solve(pr).status == "solved"
-    assert np.isneginf(seen["l"]).any() and np.isposinf(seen["u"]).any()
-    finite = np.concatenate([seen["l"][np.isfinite(seen["l"])], seen["u"][np.isfinite(seen["u"])]])
+    inf = osqp.constant("OSQP_INFTY")
+    l, u = np.asarray(seen["l"]), np.asarray(seen["u"])
+    np.testing.assert_array_equal(l == -inf, np.isneginf(pr.l))   # exactly the absent sides
+    np.testing.assert_array_equal(u == inf, np.isposinf(pr.u))
+    finite = np.concatenate([l[l > -inf], u[u < inf]])
     assert np.abs(finite).max() < 1e3
 
 

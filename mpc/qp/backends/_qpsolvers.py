@@ -86,6 +86,8 @@ class QpsolversBackend:
             if self._sparse:
                 P = sp.csc_matrix(P)
                 G = sp.csc_matrix(G)
+            else:
+                G = np.array(G)   # solvers may write into G (read-only in the structure)
             qp = self._qps.Problem(P, problem.q, G if h.size else None, h if h.size else None)
             init = warm.x if (warm is not None and self._use_initvals) else None
             with warnings.catch_warnings():

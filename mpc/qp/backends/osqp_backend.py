@@ -108,24 +108,29 @@ def kkt_residuals(problem: QPProblem, x: np.ndarray, y: np.ndarray) -> float:
     ``‖Px + q + Aᵀy‖∞`` (relative to ``max(1, ‖q‖∞, ‖Px‖∞)``); and the largest multiplier
     (relative to ``max(1, ‖y‖∞)``) that has the wrong sign or sits off its bound
     (``y_i > 0`` needs row i at its upper bound, ``y_i < 0`` at its lower bound, within
-    ``1e-7·max(1, ‖Ax‖∞)``).
+    ``1e-7·max(1, ‖Ax‖∞)``). ``inf`` for non-finite input.
     """
     st = problem.structure
     A = st.A_dense
     Px = st.P_dense @ x
     q = problem.q
+    r = Px + q
+    if A.shape[0]:
+        r += y @ A
     scale_d = max(1.0, abs(q).max(), abs(Px).max())
-    if A.shape[0] == 0:
-        return float(abs(Px + q).max() / scale_d)
-    stat = abs(Px + q + A.T @ y).max() / scale_d
+    stat = abs(r).max() / scale_d
+    if not A.shape[0]:
+        return float(stat) if stat == stat else math.inf
     Ax = A @ x
     sa = max(1.0, abs(Ax).max())
-    prim = max(0.0, (problem.l - Ax).max(), (Ax - problem.u).max()) / sa
+    du = problem.u - Ax          # >= 0 when feasible
+    dl = Ax - problem.l
+    prim = max(0.0, -du.min(), -dl.min()) / sa
     tg = 1e-7 * sa
-    ys = max(1.0, abs(y).max())
-    bad = ((y > 0.0) & (problem.u - Ax > tg)) | ((y < 0.0) & (Ax - problem.l > tg))
-    comp = abs(y[bad]).max() / ys if bad.any() else 0.0
-    return float(max(prim, stat, comp))
+    bad = np.where(y > 0.0, du > tg, dl > tg) & (y != 0.0)
+    comp = abs(y[bad]).max() / max(1.0, abs(y).max()) if bad.any() else 0.0
+    v = max(prim, stat, comp)
+    return float(v) if v == v else math.inf
 
 
 class Backend:
@@ -159,6 +164,8 @@ class Backend:
                           int(S.OSQP_NON_CVX), int(S.OSQP_DUAL_INFEASIBLE), int(S.OSQP_DUAL_INFEASIBLE_INACCURATE)}
         self.settings = {**DEFAULT_SETTINGS, **user}
         self._solver: Any = None
+        self._ext: Any = None
+        self._inf = math.inf
         self._structure: QPStructure | None = None
         self._Hinv: np.ndarray | None = None
         self.setups = 0
@@ -168,6 +175,9 @@ class Backend:
         s = self._osqp.OSQP()
         s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **self.settings)
         self._solver, self._structure = s, problem.structure
+        ext = getattr(s, "_solver", None)
+        self._ext = ext if hasattr(ext, "update_data_vec") else None
+        self._inf = float(s.constant("OSQP_INFTY"))
         st = problem.structure
         self._Hinv = np.linalg.inv(st.P_dense[: st.n_du, : st.n_du])
         self.setups += 1
@@ -186,19 +196,21 @@ class Backend:
         unconstrained minimiser is feasible); else None."""
         if int(res.info.status_val) != self._solved:
             return None
-        xu = self._unconstrained(problem)
-        if xu is not None:   # exact, and more accurate than a polish with regularisation
-            st = problem.structure
-            yu = np.zeros(st.n_rows)
-            if st.n_slack:   # only the slack sign row is active: y = -slack_l1
-                yu[st.rows.slack] = -problem.q[st.n_du]
-            return xu, yu
         x = np.array(res.x, dtype=float)
         y = np.array(res.y, dtype=float)
-        if (int(res.info.status_polish) == 1 and np.all(np.isfinite(x)) and np.all(np.isfinite(y))
-                and kkt_residuals(problem, x, y) <= KKT_TOL):
+        st = problem.structure
+        polished = int(res.info.status_polish) == 1
+        # the polish's active set: none but the slack sign row -> the exact eq 21 plan below
+        only_slack = polished and np.count_nonzero(y) == np.count_nonzero(y[st.rows.slack])
+        if polished and not only_slack and kkt_residuals(problem, x, y) <= KKT_TOL:
             return x, y
-        return None
+        xu = self._unconstrained(problem)
+        if xu is None:
+            return (x, y) if only_slack and kkt_residuals(problem, x, y) <= KKT_TOL else None
+        yu = np.zeros(st.n_rows)
+        if st.n_slack:   # only the slack sign row is active: y = -slack_l1
+            yu[st.rows.slack] = -problem.q[st.n_du]
+        return xu, yu
 
     def _solve_staged(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, Any, int]:
         """Stage 1 at the settings' eps, then tighter stages (``stage_eps``) continuing from
@@ -233,6 +245,11 @@ class Backend:
         try:
             if self._solver is None or self._structure is not st:
                 self._setup(problem)
+            elif self._ext is not None:
+                # what osqp's update() does (±inf -> ±OSQP_INFTY, its representation of an
+                # absent side), without its per-call bookkeeping for derivatives
+                inf = self._inf
+                self._ext.update_data_vec(q=problem.q, l=np.maximum(problem.l, -inf), u=np.minimum(problem.u, inf))
             else:
                 self._solver.update(q=problem.q, l=problem.l, u=problem.u)
             if warm is not None:
