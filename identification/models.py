@@ -222,6 +222,22 @@ class PolynomialModel:
         y = lfilter(num, den, du, zi=zi)[0] if max(num.size, den.size) > 1 else num[0] / den[0] * du
         return self.y_offset + y
 
+    def simulate_record(self, data: IOData) -> np.ndarray:
+        """Simulation driven by ``data.u`` to compare with ``data.y`` (used by
+        :func:`identification.validation.fit_percent` and the plots).
+
+        A stable model starts at its equilibrium ``y_offset``. An integrating model starts
+        at rest at the level that makes the simulated first sample equal the measured
+        ``data.y[0]`` (the input does not determine the position; with ``nk >= 1`` that
+        level is ``y[0]`` itself).
+        """
+        if not isinstance(data, IOData):
+            raise IdentificationTypeError(f"data must be an IOData, got {type(data).__name__}")
+        if not self.integrating:
+            return self.simulate(data.u)
+        y = self.simulate(data.u, y0=float(data.y[0]))
+        return y + (float(data.y[0]) - float(y[0]))
+
     def predict(self, data: IOData, k: int | float = 1) -> np.ndarray:
         """``k``-step-ahead prediction ``ŷ(t | t-k)`` of ``data.y`` (noise model ``1/A``).
 
@@ -245,7 +261,7 @@ class PolynomialModel:
             k = data.n
         k = check_positive_int("k", k)
         if k >= data.n:
-            return self.simulate(data.u, y0=float(data.y[0]) if self.integrating else None)
+            return self.simulate_record(data)
         n, na = data.n, self.na
         du = data.u - self.u_offset
         w = lfilter(self.b_full, self.f, du)

@@ -36,8 +36,7 @@ def plot_validation(model: PolynomialModel, data: IOData, title: str = "Validati
     """Measured versus simulated output on validation data (paper Fig 4), with the fit."""
     if not isinstance(model, PolynomialModel):
         raise IdentificationTypeError(f"model must be a PolynomialModel, got {type(model).__name__}")
-    y0 = float(data.y[0]) if model.integrating else None
-    yhat = model.simulate(data.u, y0=y0)
+    yhat = model.simulate_record(data)
     fit = fit_percent(model, data, "simulation")
     fig = Figure(figsize=(8, 4))
     ax = fig.subplots()

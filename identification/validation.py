@@ -58,10 +58,11 @@ def fit_percent(model: PolynomialModel, data: IOData, mode: str = "simulation", 
         Validation record (same operating point as the model's offsets).
     mode : {"simulation", "prediction", "increments"}
         ``"simulation"``: ``ŷ`` is the model driven by ``data.u`` alone (MATLAB
-        ``compare`` with ``Inf`` horizon). A stable model starts at its equilibrium
-        ``y_offset``; an integrating model starts at rest at the measured ``y[0]``, since
-        the input does not determine the position, so the fit measures how well the
-        integrated model tracks the *positions* over the whole record.
+        ``compare`` with ``Inf`` horizon, :meth:`PolynomialModel.simulate_record`). A
+        stable model starts at its equilibrium ``y_offset``; an integrating model starts
+        at rest at the measured first position, since the input does not determine the
+        position, so the fit measures how well the integrated model tracks the
+        *positions* over the whole record.
         ``"prediction"``: ``ŷ(t|t-k)`` from :meth:`PolynomialModel.predict`.
         ``"increments"``: the simulated versus measured ``Δy(t) = y(t) - y(t-1)`` (the
         velocity per sample of an integrating plant), independent of position drift.
@@ -78,8 +79,7 @@ def fit_percent(model: PolynomialModel, data: IOData, mode: str = "simulation", 
     if mode == "prediction":
         k = check_positive_int("k", k)
         return _nrmse_fit(data.y, model.predict(data, k), "prediction")
-    y0 = float(data.y[0]) if model.integrating else None
-    yhat = model.simulate(data.u, y0=y0)
+    yhat = model.simulate_record(data)
     if mode == "simulation":
         return _nrmse_fit(data.y, yhat, "simulation")
     return _nrmse_fit(np.diff(data.y), np.diff(yhat), "increments")

@@ -28,7 +28,7 @@ def test_band_pass_noise_removes_low_frequencies():
     assert P[f < 0.1].sum() / P.sum() < 1e-3
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(n=st.integers(1, 400), clock=st.integers(1, 12), amp=st.floats(0.1, 5.0), seed=st.integers(0, 10**6))
 def test_prbs_switches_between_two_levels_held_for_the_clock_period(n, clock, amp, seed):
     x = prbs(n, amplitude=amp, clock_period=clock, seed=seed, mean=5.0)

@@ -202,7 +202,7 @@ def test_offset_option_recovers_the_operating_point():
 
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=20, deadline=None, derandomize=True)
 @given(
     poles=st.lists(st.floats(-0.9, 0.95), min_size=1, max_size=3),
     b=st.lists(st.floats(0.2, 2.0), min_size=1, max_size=3),
