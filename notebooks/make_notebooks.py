@@ -306,6 +306,8 @@ def build(names: list[str] | None = None) -> list[Path]:
     for name, cells in NOTEBOOKS.items():
         if names and name not in names:
             continue
+        for i, cell in enumerate(cells):  # stable ids: regenerating gives no spurious diff
+            cell["id"] = f"{name.split('_')[0]}-{i:02d}"
         nb = new_notebook(cells=cells, metadata={
             "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
             "language_info": {"name": "python"},
