@@ -7,7 +7,7 @@ the QP with the chosen backend, warm-started from the previous solution shifted 
 
 Safety: when the backend fails (an exception, a status other than ``"solved"``, a budget
 exceeded, NaN) or returns a plan that breaks the hard limits by more than
-``HARD_TOL`` (1e-6 V), the move is the closed form of eq 21 projected onto the voltage and
+``HARD_TOL`` (1e-4 V), the move is the closed form of eq 21 projected onto the voltage and
 slew limits (:meth:`Constraints.clip_move`), the :class:`~mpc.qp.solution.Solution` is
 marked ``fallback=True`` with a status that says why, and :attr:`ConstrainedDMC.fallback_count`
 is incremented. The applied move always passes through ``clip_move`` as the final guard, so
@@ -33,12 +33,57 @@ from .qp.formulation import DenseQP, QPProblem, WarmStart
 from .qp.solution import SOLVED, Solution
 from .step_response import StepResponse
 
-__all__ = ["ConstrainedDMC", "HARD_TOL"]
+__all__ = ["ClippedDMC", "ConstrainedDMC", "HARD_TOL", "projected_plan"]
 
 logger = logging.getLogger(__name__)
 
-HARD_TOL = 1e-6
-"""Tolerance (V) of the hard-limit check on a backend's plan before it is accepted."""
+HARD_TOL = 1e-4
+"""Tolerance (V) of the hard-limit check on a backend's plan before it is accepted.
+
+0.1 mV, a twenty-fifth of the 2.4 mV step of a 12-bit DAQ on 0-10 V: an iterative solver's
+plan that misses a limit by a few µV (seen with OSQP at its tightest stage) is accepted, and
+the applied move is projected exactly by :meth:`Constraints.clip_move` anyway; a plan
+that breaks a limit by more is rejected and the fallback is used."""
+
+
+def projected_plan(plan: np.ndarray, u_prev: float, constraints: Constraints) -> np.ndarray:
+    """Project a plan of moves (e.g. eq 21's) move by move onto the hard limits.
+
+    Each move goes through :meth:`Constraints.clip_move` from the command the previous
+    projected moves reach, so the result keeps ``u`` and ``Δu`` within their limits over
+    the whole horizon (non-finite moves become 0).
+    """
+    du = np.empty(len(plan))
+    u = u_prev
+    for j, d in enumerate(plan):
+        dj = constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
+        du[j] = dj
+        u += dj
+    return du
+
+
+class ClippedDMC(DMC):
+    """Unconstrained DMC (eq 21) whose move is projected onto the hard limits afterwards.
+
+    What a practitioner gets by clipping the paper's controller to the DAQ range and a slew
+    limit: the same move as :class:`ConstrainedDMC`'s fallback. The stroke limits of
+    ``constraints`` are not used (eq 21 does not know them). Parameters as for
+    :class:`ConstrainedDMC`, without the solver.
+    """
+
+    def __init__(self, model: StepResponse, p: int, m: int, lam: float, constraints: Constraints,
+                 u0: float = 0.0, N: int | None = None) -> None:
+        if not isinstance(constraints, Constraints):
+            raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
+        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N)
+        self.constraints = constraints
+
+    def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
+        """``K[0] @ (w − f)`` through :meth:`Constraints.clip_move`."""
+        return self.constraints.clip_move(float(self._k0 @ (w - f)), self._u)
+
+    def __repr__(self) -> str:
+        return f"ClippedDMC(p={self.p}, m={self.m}, lam={self.lam}, constraints={self.constraints!r})"
 
 
 class ConstrainedDMC(DMC):
@@ -165,13 +210,7 @@ class ConstrainedDMC(DMC):
 
     def _fallback(self, f: np.ndarray, w: np.ndarray, u_prev: float, failed: Solution, reason: str) -> Solution:
         """Eq 21 plan, projected move by move onto the voltage and slew limits."""
-        plan = self.K @ (w - f)
-        du = np.empty(self.m)
-        u = u_prev
-        for j, d in enumerate(plan):
-            dj = self.constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
-            du[j] = dj
-            u += dj
+        du = projected_plan(self.K @ (w - f), u_prev, self.constraints)
         return Solution(
             du=du, status=f"fallback: {reason}", iterations=failed.iterations, solve_time=failed.solve_time,
             slack=0.0, objective=math.nan, fallback=True, backend=failed.backend or self.solver,

@@ -4,6 +4,8 @@ Imports of :mod:`identification` and :mod:`plant` happen inside the functions, s
 :mod:`mpc` never requires them.
 """
 
+from .limits import LimitsDemoResult, run_limits_demo
+from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
 from .trials import (
     PAPER_BEST,
     PAPER_WORST,
@@ -16,6 +18,10 @@ from .trials import (
 )
 
 __all__ = [
+    "LimitsDemoResult",
+    "SolverBenchmarkResult",
+    "run_limits_demo",
+    "run_solver_benchmark",
     "PAPER_BEST",
     "PAPER_WORST",
     "TrialRow",

@@ -1,0 +1,48 @@
+"""Time per controller step of the constrained DMC's QP backends in closed loop.
+
+p = m = 20 on the simulated bench (identified model) and on a linear integrating model,
+with voltage, slew and stroke limits active part of the time; for each backend the median,
+p99 and max time per ``controller.step`` (µs), iterations and fallback count, with the
+unconstrained closed form (eq 21) as the floor and do-mpc (CasADi + IPOPT, the optional
+``peers`` extra; skipped with a message if absent) as the peer. Targets are ratios measured
+in the same run: OSQP ≥ 50× faster than do-mpc at the median with p99 ≤ 5× its own median,
+the fastest backend ≥ 100× faster than do-mpc, the unconstrained step ≤ 10 µs.
+
+Run: ``/work/venv/bin/python benchmarks/bench_solvers.py [--out DIR] [--backends osqp daqp]
+[--scenarios bench linear] [--no-dompc]``. Writes ``solver_benchmark.md`` and
+``solver_benchmark.png`` to ``--out`` (default ``/tmp/bench_out``) and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+from mpc.experiments.solver_benchmark import run_solver_benchmark  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="/tmp/bench_out", help="output folder (default /tmp/bench_out)")
+    ap.add_argument("--backends", nargs="*", default=None, help="QP backends (default: all installed)")
+    ap.add_argument("--scenarios", nargs="*", default=["bench", "linear"])
+    ap.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    res = run_solver_benchmark(args.backends, scenarios=args.scenarios, include_dompc=not args.no_dompc,
+                               seed=args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    md = res.to_markdown()
+    (out / "solver_benchmark.md").write_text(md + "\n")
+    res.plot().savefig(out / "solver_benchmark.png", dpi=120)
+    print(md)
+    print(f"\nwritten: {out / 'solver_benchmark.md'}, {out / 'solver_benchmark.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""Where limits matter: a large setpoint jump on the default bench with a tight slew limit and
+a stroke bound just beyond the target.
+
+The clipped unconstrained DMC (eq 21, then :meth:`Constraints.clip_move`) plans as if it could
+brake at once; the slew limit then stops it from braking in time and it runs past the
+stroke bound. The constrained DMC (:class:`~mpc.constrained_dmc.ConstrainedDMC`) knows the
+slew limit over its control horizon and the stroke bound over its prediction horizon and
+starts braking early enough, provided the horizon covers the braking distance (the same QP
+with p = m = 20, 0.2 s, does not quite). Unreachable stroke limits make the slack active,
+which is where OSQP needs the most iterations; when it exceeds its budget the fallback is
+the clipped closed form, and the table counts those steps. :func:`run_limits_demo` returns the metrics table
+and draws the figure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..closed_loop import Trajectory, run_closed_loop
+from ..constrained_dmc import ClippedDMC, ConstrainedDMC
+from ..constraints import Constraints
+from ..reference import StepReference
+from ..step_response import StepResponse
+
+__all__ = ["LimitsDemoResult", "LimitsRow", "run_limits_demo"]
+
+
+@dataclass(frozen=True)
+class LimitsRow:
+    """Figures of one controller (mm, V, s)."""
+
+    controller: str
+    y_max: float
+    overshoot: float
+    y_violations: int
+    worst_violation: float
+    at_end_stop: int
+    max_slew: float
+    u_range: tuple[float, float]
+    iae: float
+    settling_time: float
+    fallbacks: int
+
+
+@dataclass(frozen=True)
+class LimitsDemoResult:
+    """Rows, trajectories and settings of :func:`run_limits_demo`."""
+
+    rows: tuple[LimitsRow, ...]
+    trajectories: tuple[Trajectory, ...]
+    constraints: Constraints
+    target: float
+    stroke_end: float
+
+    def to_markdown(self) -> str:
+        """The metrics table."""
+        c = self.constraints
+        lines = [
+            f"Jump to {self.target:.0f} mm; stroke bound y_max = {c.y_max:.0f} mm, slew "
+            f"|Δu| ≤ {c.du_max:g} V/sample, u in [{c.u_min:g}, {c.u_max:g}] V; stroke end "
+            f"{self.stroke_end:.0f} mm.",
+            "",
+            "| controller | max y mm | overshoot mm | samples > y_max | worst excess mm | samples at end stop "
+            "| max abs Δu V | u range V | IAE mm·s | settling s | fallbacks |",
+            "|" + "---|" * 11,
+        ]
+        for r in self.rows:
+            lines.append(
+                f"| {r.controller} | {r.y_max:.1f} | {r.overshoot:.1f} | {r.y_violations} | "
+                f"{r.worst_violation:.1f} | {r.at_end_stop} | {r.max_slew:.3f} | "
+                f"{r.u_range[0]:.2f}-{r.u_range[1]:.2f} | {r.iae:.1f} | {r.settling_time:.2f} | {r.fallbacks} |"
+            )
+        return "\n".join(lines)
+
+    def plot(self, fig: Any = None) -> Any:
+        """Position (with target, stroke bound and end) and command of every controller."""
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(9, 6))
+        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        t = self.trajectories[0].t
+        ax_y.plot(t, self.trajectories[0].w, "k--", lw=1, label="setpoint")
+        ax_y.axhline(self.constraints.y_max, color="tab:red", lw=1, ls=":", label="stroke bound y_max")
+        ax_y.axhline(self.stroke_end, color="0.4", lw=1.5, label="stroke end")
+        for tr in self.trajectories:
+            ax_y.plot(tr.t, tr.y, lw=1.3, label=tr.label)
+            ax_u.plot(tr.t, tr.u, lw=1.0, label=tr.label)
+        ax_y.set_ylabel("position [mm]")
+        ax_y.legend(fontsize="small", loc="lower right")
+        ax_y.set_title("Where limits matter: large jump, tight slew limit, stroke bound beyond the target")
+        ax_u.set_ylabel("command u [V]")
+        ax_u.set_xlabel("time [s]")
+        fig.tight_layout()
+        return fig
+
+
+def _row(name: str, tr: Trajectory, c: Constraints, target: float, y0: float, end: float, fb: int) -> LimitsRow:
+    m = tr.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
+    y = np.asarray(tr.y)
+    du = np.diff(np.r_[tr.u_init, tr.u])
+    sign = 1.0 if target >= y0 else -1.0
+    return LimitsRow(
+        controller=name,
+        y_max=float(y.max()),
+        overshoot=float(max(0.0, np.max(sign * (y - target)))),
+        y_violations=int(m.y_violations),
+        worst_violation=float(max(0.0, y.max() - c.y_max, c.y_min - y.min())),
+        at_end_stop=int(np.sum(y >= end - 0.5)),
+        max_slew=float(np.abs(du).max()),
+        u_range=(float(np.min(tr.u)), float(np.max(tr.u))),
+        iae=float(m.iae),
+        settling_time=float(m.settling_time),
+        fallbacks=fb,
+    )
+
+
+def run_limits_demo(
+    model: StepResponse | None = None,
+    *,
+    start: float = 100.0,
+    target: float = 450.0,
+    y_max: float = 460.0,
+    du_max: float = 0.2,
+    p: int = 40,
+    m: int = 10,
+    lam: float = 80.0,
+    duration: float = 3.0,
+    solvers: tuple[str, ...] = ("daqp", "osqp"),
+    seed: int = 0,
+    Ts: float = 0.01,
+) -> LimitsDemoResult:
+    """Run the clipped unconstrained DMC and the constrained DMC on the same jump.
+
+    Parameters
+    ----------
+    model : StepResponse, optional
+        Step-response model; default identified from the bench
+        (``identification.identify_plant``, ``seed``).
+    start, target : float, optional
+        Initial position and setpoint after 0.3 s (mm).
+    y_max, du_max : float, optional
+        Stroke bound (mm, just beyond the target) and slew limit (V per sample).
+    p, m, lam : optional
+        Horizons and move weight of both controllers. A constrained DMC with p = m = 20 is
+        run as well, to show the effect of a horizon shorter than the braking distance.
+    duration : float, optional
+        Length of the run (s).
+    solvers : tuple of str, optional
+        QP backends of the constrained DMC, one row each; the first one also runs the
+        p = m = 20 row. daqp (exact active set) shows the formulation; OSQP shows the same
+        with its iteration budget (a fallback when a slack-active QP exceeds it).
+
+    Returns
+    -------
+    LimitsDemoResult
+    """
+    from plant import CylinderParams, PneumaticCylinder
+
+    if model is None:
+        from identification import identify_plant
+
+        model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed).step_response
+    params = CylinderParams()
+    end = params.L * 1000.0
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=du_max, y_min=0.0, y_max=y_max)
+    ref = StepReference((start, target), (0.3, duration - 0.3))
+    ctls: list[tuple[str, Any]] = [(f"clipped DMC (eq 21 + clip, p={p}, m={m})", ClippedDMC(model, p, m, lam, c, u0=5.0))]
+    for s in solvers:
+        ctls.append((f"constrained DMC ({s}, p={p}, m={m})", ConstrainedDMC(model, p, m, lam, c, solver=s, u0=5.0)))
+    ctls.append((f"constrained DMC ({solvers[0]}, p=20, m=20)",
+                 ConstrainedDMC(model, 20, 20, lam, c, solver=solvers[0], u0=5.0)))
+    rows, trajs = [], []
+    for name, ctl in ctls:
+        tr = run_closed_loop(ctl, PneumaticCylinder(params, x0=start / 1000.0), ref, Ts, label=name)
+        rows.append(_row(name, tr, c, target, start, end, int(getattr(ctl, "fallback_count", 0))))
+        trajs.append(tr)
+    return LimitsDemoResult(tuple(rows), tuple(trajs), c, float(target), float(end))

@@ -1,0 +1,375 @@
+"""Timing of the constrained DMC's QP backends in closed loop, against the unconstrained
+closed form (the floor) and the same MPC built with do-mpc (CasADi + IPOPT, the peer).
+
+Two scenarios with p = m = 20 and limits active part of the time (large setpoint jumps that
+saturate the slew and voltage limits, a plateau just inside the stroke bound):
+
+``bench``
+    The simulated bench ``plant.PneumaticCylinder(CylinderParams(), x0=0.1)`` with the step
+    response identified from it (``identification.identify_plant``; if that package is not
+    importable, the linear lagged-integrator model below).
+``linear``
+    A linear lagged integrator (``h_i = k_v(1 − a^i)``, 2.1 mm per sample per V, lag
+    exp(−1/6), like the bench near neutral) as both model and plant.
+
+Every controller runs the same loop with :func:`mpc.run_closed_loop`; the time of each
+``controller.step`` call (free response, QP build, solve, checks, history update) is what is
+reported: median, p99 and max in µs, with the backend's iterations per step and the
+fallback count. Figures are ratios measured in the same run (see :class:`TargetCheck`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..closed_loop import run_closed_loop
+from ..constrained_dmc import ConstrainedDMC
+from ..constraints import Constraints
+from ..dmc import DMC
+from ..qp import active_set, available_backends
+from ..step_response import StepResponse
+from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
+
+__all__ = [
+    "BENCHMARK_CONSTRAINTS",
+    "BENCHMARK_REFERENCE",
+    "BenchmarkRow",
+    "SolverBenchmarkResult",
+    "TargetCheck",
+    "run_solver_benchmark",
+]
+
+logger = logging.getLogger(__name__)
+
+BENCHMARK_CONSTRAINTS = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=50.0, y_max=480.0)
+"""Bench DAQ range, 0.5 V per sample slew, stroke kept within 50-480 mm."""
+
+BENCHMARK_REFERENCE: tuple[tuple[float, float], ...] = (
+    (100.0, 0.5), (400.0, 2.0), (150.0, 2.0), (470.0, 2.0), (250.0, 1.5),
+)
+"""(level mm, duration s): jumps of 250-320 mm and a plateau 10 mm inside the stroke bound."""
+
+LINEAR_MODEL = LaggedIntegrator(a=math.exp(-1.0 / 6.0), k_v=2.1)
+
+
+class _LinearPlant:
+    """Exact simulation of a :class:`LaggedIntegrator` (plant protocol)."""
+
+    def __init__(self, model: LaggedIntegrator, y0: float, u_ref: float = 5.0) -> None:
+        self.m, self.y0, self.u_ref = model, float(y0), float(u_ref)
+        self.reset()
+
+    def reset(self) -> None:
+        self.y, self.v = self.y0, 0.0
+
+    def measure(self) -> float:
+        return self.y
+
+    def step(self, u: float, Ts: float) -> float:
+        self.v = self.m.a * self.v + (1.0 - self.m.a) * self.m.k_v * (u - self.u_ref)
+        self.y += self.v
+        return self.y
+
+
+class _Recorder:
+    """Wraps a controller; keeps what each step produced and its CPU time (thread time,
+    which leaves out the time the process is preempted on a shared machine)."""
+
+    def __init__(self, ctl: Any) -> None:
+        self.ctl = ctl
+        self.u0 = getattr(ctl, "u0", 5.0)
+        self.records: list[Any] = []
+        self.cpu: list[float] = []
+        self.p = getattr(ctl, "p", None)
+
+    @property
+    def u_prev(self) -> float:
+        return self.ctl.u_prev
+
+    def step(self, y: float, w: Any) -> float:
+        c0 = time.thread_time()
+        u = self.ctl.step(y, w)
+        self.cpu.append(time.thread_time() - c0)
+        self.records.append((getattr(self.ctl, "last_solution", None), getattr(self.ctl, "last_problem", None)))
+        return u
+
+
+@dataclass(frozen=True)
+class BenchmarkRow:
+    """One controller in one scenario. Times in µs; NaN where not applicable."""
+
+    scenario: str
+    controller: str
+    steps: int
+    median_us: float
+    p99_us: float
+    max_us: float
+    it_median: float
+    it_p99: float
+    it_max: float
+    fallbacks: int
+    cpu_median_us: float
+    cpu_p99_us: float
+    active_frac: float
+    iae: float
+    y_max: float
+    y_violations: int
+    u_violations: int
+    times_us: np.ndarray = field(repr=False, compare=False)
+    iterations: np.ndarray = field(repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class TargetCheck:
+    """A ratio target measured in one scenario."""
+
+    scenario: str
+    name: str
+    value: float
+    target: str
+    met: bool
+
+
+@dataclass(frozen=True)
+class SolverBenchmarkResult:
+    """Rows, target checks and notes of :func:`run_solver_benchmark`."""
+
+    rows: tuple[BenchmarkRow, ...]
+    targets: tuple[TargetCheck, ...]
+    notes: tuple[str, ...]
+    settings: dict
+
+    def row(self, scenario: str, controller: str) -> BenchmarkRow:
+        """The row of a controller in a scenario (KeyError if absent)."""
+        for r in self.rows:
+            if r.scenario == scenario and r.controller == controller:
+                return r
+        raise KeyError((scenario, controller))
+
+    def to_markdown(self) -> str:
+        """The table of all rows, then the targets (met or not), then the notes."""
+        head = ("| scenario | controller | median µs | p99 µs | max µs | p99/median | CPU median µs | CPU p99 µs "
+                "| iter median | iter p99 | iter max | fallbacks | steps w/ active limit | IAE mm·s | max y mm "
+                "| y viol. | u viol. |")
+        lines = [head, "|" + "---|" * 17]
+        for r in self.rows:
+            def it(v: float) -> str:
+                return "–" if not math.isfinite(v) else f"{v:.0f}"
+            lines.append(
+                f"| {r.scenario} | {r.controller} | {r.median_us:.1f} | {r.p99_us:.1f} | {r.max_us:.0f} | "
+                f"{r.p99_us / r.median_us:.1f} | {it(r.cpu_median_us)} | {it(r.cpu_p99_us)} | "
+                f"{it(r.it_median)} | {it(r.it_p99)} | {it(r.it_max)} | "
+                f"{r.fallbacks} | {'–' if not math.isfinite(r.active_frac) else f'{100 * r.active_frac:.0f} %'} | "
+                f"{r.iae:.2f} | {r.y_max:.1f} | {r.y_violations} | {r.u_violations} |"
+            )
+        lines += ["", "| scenario | target | measured | required | met |", "|---|---|---|---|---|"]
+        for t in self.targets:
+            lines.append(f"| {t.scenario} | {t.name} | {t.value:.3g} | {t.target} | {'yes' if t.met else 'NO'} |")
+        if self.notes:
+            lines += [""] + [f"- {n}" for n in self.notes]
+        return "\n".join(lines)
+
+    def plot(self, fig: Any = None) -> Any:
+        """Per-step time distributions (log scale) and OSQP iterations over time."""
+        import matplotlib.pyplot as plt
+
+        scen = list(dict.fromkeys(r.scenario for r in self.rows))
+        if fig is None:
+            fig = plt.figure(figsize=(6 * len(scen), 8))
+        axes = fig.subplots(2, len(scen), squeeze=False)
+        for j, s in enumerate(scen):
+            rows = [r for r in self.rows if r.scenario == s]
+            ax = axes[0][j]
+            ax.boxplot([r.times_us for r in rows], whis=(1, 99), showfliers=True, flierprops={"markersize": 2})
+            ax.set_xticks(range(1, len(rows) + 1), [r.controller for r in rows], rotation=30, fontsize="small")
+            ax.set_yscale("log")
+            ax.set_ylabel("time per controller step [µs]")
+            ax.set_title(f"{s}: whiskers p1-p99")
+            ax2 = axes[1][j]
+            for r in rows:
+                if r.controller.startswith("osqp") and r.iterations.size:
+                    ax2.plot(np.arange(r.iterations.size) * self.settings.get("Ts", 0.01), r.iterations, lw=0.8,
+                             label=f"{r.controller} iterations")
+            ax2.set_yscale("symlog")
+            ax2.set_xlabel("time [s]")
+            ax2.set_ylabel("OSQP iterations per step")
+            ax2.legend(fontsize="small")
+        fig.tight_layout()
+        return fig
+
+
+def _percentiles(a: np.ndarray) -> tuple[float, float, float]:
+    if a.size == 0:
+        return math.nan, math.nan, math.nan
+    return float(np.median(a)), float(np.percentile(a, 99)), float(np.max(a))
+
+
+def _active(records: list[Any]) -> float:
+    """Fraction of steps whose QP had an active constraint other than the slack sign."""
+    n = 0
+    hit = 0
+    for sol, pr in records:
+        if sol is None or pr is None or sol.x is None or sol.fallback:
+            continue
+        n += 1
+        a = active_set(pr, sol.x, tol=1e-6 * max(1.0, float(np.abs(pr.structure.A_dense @ sol.x).max())))
+        rows = set(a.rows.tolist()) - set(range(pr.structure.rows.slack.start, pr.structure.rows.slack.stop))
+        hit += bool(rows)
+    return hit / n if n else math.nan
+
+
+def _row(scenario: str, name: str, traj: Any, rec: _Recorder | None, c: Constraints) -> BenchmarkRow:
+    t_us = np.asarray(traj.solve_time, dtype=float) * 1e6
+    its = np.array([s.iterations for s, _ in rec.records if s is not None], dtype=float) if rec else np.zeros(0)
+    fb = sum(1 for s, _ in rec.records if s is not None and s.fallback) if rec else 0
+    met = traj.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
+    med, p99, mx = _percentiles(t_us)
+    valid = its[its >= 0]
+    im, ip, ix = _percentiles(valid)
+    cm, cp, _ = _percentiles(np.asarray(rec.cpu) * 1e6) if rec else (math.nan, math.nan, math.nan)
+    act = _active(rec.records) if rec else math.nan
+    return BenchmarkRow(scenario, name, int(t_us.size), med, p99, mx, im, ip, ix, int(fb), cm, cp, act, float(met.iae),
+                        float(np.max(traj.y)), int(met.y_violations), int(met.u_violations), t_us, its)
+
+
+def _bench_model(seed: int, Ts: float, identify: bool) -> tuple[StepResponse, str]:
+    if identify:
+        try:
+            from identification import identify_plant
+            from plant import CylinderParams, PneumaticCylinder
+
+            ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+            return ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)"
+        except ImportError as exc:   # pragma: no cover - identification is part of the distribution
+            logger.warning("identification not available (%s); using the linear model", exc)
+    return LINEAR_MODEL.step_response(100, Ts), "linear lagged integrator"
+
+
+def run_solver_benchmark(
+    backends: Sequence[str] | None = None,
+    *,
+    scenarios: Sequence[str] = ("bench", "linear"),
+    p: int = 20,
+    m: int = 20,
+    lam: float = 80.0,
+    Ts: float = 0.01,
+    constraints: Constraints = BENCHMARK_CONSTRAINTS,
+    reference: Sequence[tuple[float, float]] = BENCHMARK_REFERENCE,
+    include_dompc: bool = True,
+    identify: bool = True,
+    seed: int = 0,
+    solver_settings: dict | None = None,
+) -> SolverBenchmarkResult:
+    """Run every backend, the unconstrained closed form and do-mpc in the same loops.
+
+    Parameters
+    ----------
+    backends : sequence of str, optional
+        QP backends; default all available (:func:`mpc.qp.available_backends`).
+    scenarios : sequence of {"bench", "linear"}
+        Which loops to run (module docstring).
+    p, m, lam, Ts : optional
+        Horizons, move weight λ and sampling period of every controller.
+    constraints : Constraints, optional
+        Limits of the constrained controllers (and do-mpc's).
+    reference : sequence of (level mm, duration s), optional
+        Staircase setpoint.
+    include_dompc : bool, optional
+        Run do-mpc as the peer; skipped with a note if it is not installed.
+    identify : bool, optional
+        Identify the bench's model (else the linear model is used for it too).
+    seed : int, optional
+        Seed of the identification experiment.
+    solver_settings : dict, optional
+        Per-backend settings, ``{"osqp": {...}}``.
+
+    Returns
+    -------
+    SolverBenchmarkResult
+    """
+    from ..reference import StepReference
+
+    backends = tuple(available_backends() if backends is None else backends)
+    ref = StepReference(tuple(l for l, _ in reference), tuple(d for _, d in reference))
+    notes: list[str] = []
+    rows: list[BenchmarkRow] = []
+    targets: list[TargetCheck] = []
+    c = constraints
+    have_dompc = include_dompc and dompc_available()
+    if include_dompc and not have_dompc:
+        notes.append("do-mpc is not installed (pip install do-mpc, the `peers` extra): its row and ratios are skipped")
+    y0 = float(reference[0][0])
+    for scen in scenarios:
+        if scen == "bench":
+            model, how = _bench_model(seed, Ts, identify)
+            from plant import CylinderParams, PneumaticCylinder
+
+            def make_plant() -> Any:
+                return PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0)
+            peer_model = fit_lagged_integrator(model)
+            notes.append(f"bench: model {how}; do-mpc model: lagged integrator fitted to it "
+                         f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V)")
+        elif scen == "linear":
+            model = LINEAR_MODEL.step_response(100, Ts)
+            peer_model = LINEAR_MODEL
+
+            def make_plant() -> Any:
+                return _LinearPlant(LINEAR_MODEL, y0)
+        else:
+            from ..errors import MPCValueError
+
+            raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
+        make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
+        dmc = DMC(model, p, m, lam, u0=5.0, u_min=c.u_min, u_max=c.u_max)   # bare: the floor
+        traj = run_closed_loop(dmc, make_plant(), ref, Ts)
+        rows.append(_row(scen, "unconstrained (eq 21, clipped)", traj, None, c))
+        for name in backends:
+            st = (solver_settings or {}).get(name)
+            ctl = ConstrainedDMC(model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st)
+            ctl.step(y0, y0)   # one untimed step: first-call setup (OSQP factorisation)
+            ctl.reset(5.0)
+            rec = _Recorder(ctl)
+            traj = run_closed_loop(rec, make_plant(), ref, Ts)
+            row = _row(scen, name, traj, rec, c)
+            rows.append(row)
+            if name == "osqp":
+                s2 = getattr(ctl.backend, "stage2_count", 0)
+                notes.append(f"{scen}: OSQP needed its tighter stages in {s2} of {row.steps} steps")
+            reasons = sorted({sol.status for sol, _ in rec.records if sol is not None and sol.fallback})
+            if reasons:
+                notes.append(f"{scen}: {name} fallbacks: {'; '.join(reasons)}")
+        if have_dompc:
+            peer = _Recorder(DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0))
+            traj = run_closed_loop(peer, make_plant(), ref, Ts)
+            rows.append(_row(scen, "do-mpc (IPOPT)", traj, None, c))
+        by = {r.controller: r for r in rows if r.scenario == scen}
+        unc = by["unconstrained (eq 21, clipped)"]
+        targets.append(TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10",
+                                   unc.median_us <= 10.0))
+        if "osqp" in by:
+            o = by["osqp"]
+            targets.append(TargetCheck(scen, "OSQP p99 / own median", o.p99_us / o.median_us, "<= 5",
+                                       o.p99_us / o.median_us <= 5.0))
+            targets.append(TargetCheck(scen, "OSQP p99 / own median, CPU time (no preemption)",
+                                       o.cpu_p99_us / o.cpu_median_us, "<= 5 (diagnostic)",
+                                       o.cpu_p99_us / o.cpu_median_us <= 5.0))
+        if have_dompc:
+            d = by["do-mpc (IPOPT)"]
+            if "osqp" in by:
+                r = d.median_us / by["osqp"].median_us
+                targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 50", r >= 50.0))
+            qp_rows = [by[b] for b in backends if b in by]
+            if qp_rows:
+                fastest = min(qp_rows, key=lambda r: r.median_us)
+                r = d.median_us / fastest.median_us
+                targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
+                                           r, ">= 100", r >= 100.0))
+    settings = dict(p=p, m=m, lam=lam, Ts=Ts, constraints=repr(c), reference=tuple(reference), seed=seed,
+                    backends=backends, time=time.strftime("%Y-%m-%d %H:%M:%S"))
+    return SolverBenchmarkResult(tuple(rows), tuple(targets), tuple(notes), settings)

@@ -1,0 +1,102 @@
+"""The "where limits matter" demo, the solver benchmark's library function, the do-mpc peer
+and ClippedDMC (the projected closed form)."""
+
+import math
+
+import matplotlib
+import numpy as np
+import pytest
+
+from mpc import Constraints
+from mpc.constrained_dmc import ClippedDMC, projected_plan
+from mpc.errors import MPCTypeError, MPCValueError
+from mpc.experiments import dompc_peer
+from mpc.experiments.dompc_peer import LaggedIntegrator, fit_lagged_integrator
+from mpc.experiments.limits import run_limits_demo
+from mpc.experiments.solver_benchmark import run_solver_benchmark
+
+matplotlib.use("Agg")
+
+BENCH_LIKE = LaggedIntegrator(a=0.78, k_v=2.7)   # the lagged integrator fitted to the bench
+
+
+def test_clipped_dmc_applies_eq_21_projected_on_the_hard_limits():
+    model = BENCH_LIKE.step_response(60)
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.2)
+    ctl = ClippedDMC(model, 20, 5, 80.0, c, u0=5.0)
+    f = ctl._predict_free(100.0)
+    raw = float(ctl.K[0] @ (np.full(20, 400.0) - f))
+    assert raw > 0.2                                   # the slew limit is what binds
+    assert ctl.step(100.0, 400.0) == pytest.approx(5.0 + c.clip_move(raw, 5.0))
+    with pytest.raises(MPCTypeError, match="constraints"):
+        ClippedDMC(model, 20, 5, 80.0, None)
+
+
+def test_projected_plan_keeps_every_move_and_command_within_limits():
+    c = Constraints(u_min=0.0, u_max=6.0, du_max=0.5)
+    du = projected_plan(np.array([2.0, 2.0, -0.1, np.nan, 3.0]), 5.0, c)
+    np.testing.assert_allclose(du, [0.5, 0.5, -0.1, 0.0, 0.1])
+
+
+def test_limits_demo_constrained_dmc_stays_within_the_stroke_bound_where_clipped_dmc_hits_the_end():
+    res = run_limits_demo(model=BENCH_LIKE.step_response(100), solvers=("daqp",))
+    clipped, constrained, short = res.rows
+    c = res.constraints
+    assert clipped.y_violations > 0 and clipped.at_end_stop > 0          # runs into the end stop
+    assert constrained.y_violations == 0 and constrained.overshoot < 5.0  # brakes in time
+    assert constrained.fallbacks == 0
+    assert short.y_max < clipped.y_max                                   # even p = 20 helps
+    for r in res.rows:
+        assert r.max_slew <= c.du_max + 1e-9 and c.u_min <= r.u_range[0] and r.u_range[1] <= c.u_max
+    md = res.to_markdown()
+    assert md.count("\n| ") == 4 and "samples > y_max" in md
+    fig = res.plot()
+    assert len(fig.axes) == 2
+
+
+def test_solver_benchmark_reports_every_controller_and_every_target():
+    res = run_solver_benchmark(("osqp", "daqp"), scenarios=("linear",), include_dompc=False,
+                               reference=((100.0, 0.2), (400.0, 0.6)))
+    names = [r.controller for r in res.rows]
+    assert names == ["unconstrained (eq 21, clipped)", "osqp", "daqp"]
+    for r in res.rows:
+        assert r.steps == 80 and 0 < r.median_us <= r.p99_us <= r.max_us
+        assert r.u_violations == 0
+    assert res.row("linear", "daqp").active_frac > 0.2            # limits are active part of the time
+    assert {t.name for t in res.targets} >= {"unconstrained step median [µs]", "OSQP p99 / own median"}
+    md = res.to_markdown()
+    assert "| linear | osqp |" in md and "| met |" in md
+    assert len(res.plot().axes) == 2
+
+
+def test_solver_benchmark_skips_do_mpc_with_a_note_when_absent(monkeypatch):
+    import mpc.experiments.solver_benchmark as sb
+
+    monkeypatch.setattr(sb, "dompc_available", lambda: False)
+    res = sb.run_solver_benchmark(("daqp",), scenarios=("linear",), reference=((100.0, 0.1), (150.0, 0.1)))
+    assert any("do-mpc is not installed" in n for n in res.notes)
+    assert all("do-mpc" not in r.controller for r in res.rows)
+
+
+def test_solver_benchmark_rejects_an_unknown_scenario():
+    with pytest.raises(MPCValueError, match="scenarios"):
+        run_solver_benchmark(("daqp",), scenarios=("moon",), include_dompc=False)
+
+
+def test_lagged_integrator_fit_recovers_its_parameters():
+    fit = fit_lagged_integrator(LaggedIntegrator(a=0.8, k_v=2.0).step_response(100))
+    assert fit.a == pytest.approx(0.8, abs=0.005) and fit.k_v == pytest.approx(2.0, rel=0.01)
+
+
+@pytest.mark.skipif(not dompc_peer.dompc_available(), reason="do-mpc (peers extra) not installed")
+def test_do_mpc_peer_respects_the_limits():
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=480.0)
+    ctl = dompc_peer.DoMPCController(BENCH_LIKE, 10, 80.0, c, u0=5.0)
+    y, v, u_prev = 100.0, 0.0, 5.0
+    for _ in range(8):
+        u = ctl.step(y, 400.0)
+        assert math.isfinite(u) and 0.0 <= u <= 10.0 and abs(u - u_prev) <= 0.5 + 1e-9
+        v = BENCH_LIKE.a * v + (1 - BENCH_LIKE.a) * BENCH_LIKE.k_v * (u - 5.0)
+        y += v
+        u_prev = u
+    assert u_prev > 5.0   # it drives towards the setpoint
