@@ -333,6 +333,21 @@ class DenseQP:
         self._q = np.zeros(n)
         if ns:
             self._q[m] = c.slack_l1
+        # per-step shift of the bounds: l = l0 - d, u = u0 - d with d = B_f f + b_u u(t-1)
+        nr = A.shape[0]
+        self._Bf = np.zeros((nr, p))
+        for sl in self._f_rows:
+            self._Bf[sl] = np.eye(p)
+        self._bu = np.zeros(nr)
+        self._bu[v_sl] = 1.0
+        self._has_f_rows = bool(self._f_rows)
+        # warm-start shift as one gather per vector (module docstring)
+        self._shift_x = np.r_[np.arange(1, m), m - 1, np.arange(m, n)] if m > 1 else np.arange(n)
+        iy = np.arange(nr)
+        for sl in RowBlocks(v_sl, s_sl, e_sl, lo_sl, up_sl, hd_sl).all():
+            if sl.stop - sl.start > 1:
+                iy[sl.start : sl.stop - 1] = np.arange(sl.start + 1, sl.stop)
+        self._shift_y = iy
 
     def problem(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> QPProblem:
         """The QP of one step.
@@ -352,16 +367,10 @@ class DenseQP:
         """
         q = self._q.copy()
         q[: self.m] = self._Gt2 @ (f - w)
-        l = self._l0.copy()
-        u = self._u0.copy()
-        v = self.structure.rows.voltage
-        if v.stop > v.start:
-            l[v] -= u_prev
-            u[v] -= u_prev
-        for s in self._f_rows:
-            l[s] -= f
-            u[s] -= f
-        return QPProblem(self.structure, q, l, u)
+        d = self._bu * u_prev
+        if self._has_f_rows:
+            d += self._Bf @ f
+        return QPProblem(self.structure, q, self._l0 - d, self._u0 - d)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
         """The solution of the previous step shifted by one sample (module docstring).
@@ -373,16 +382,9 @@ class DenseQP:
         y : numpy.ndarray or None, shape (n_rows,)
             Previous dual solution in OSQP's sign convention.
         """
-        m = self.m
-        xs = np.array(x, dtype=float, copy=True)
-        xs[: m - 1] = x[1:m]
-        xs[m - 1] = 0.0
-        ys = None
-        if y is not None:
-            ys = np.array(y, dtype=float, copy=True)
-            for s in self.structure.rows.all():
-                if s.stop - s.start > 1:
-                    ys[s.start : s.stop - 1] = y[s.start + 1 : s.stop]
+        xs = np.asarray(x, dtype=float)[self._shift_x]
+        xs[self.m - 1] = 0.0
+        ys = None if y is None else np.asarray(y, dtype=float)[self._shift_y]
         return WarmStart(xs, ys)
 
     def hard_violation(self, du: np.ndarray, u_prev: float) -> float:
