@@ -478,6 +478,44 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- bench
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
+
+    out = _out_dir(args.out)
+    reference = BENCHMARK_REFERENCE
+    if args.duration is not None:
+        total = sum(d for _, d in reference)
+        reference = tuple((level, d * args.duration / total) for level, d in reference)
+    if not args.quiet:
+        print(f"timing {', '.join(args.backends) if args.backends else 'every installed backend'} "
+              f"on {', '.join(args.scenarios)} ({sum(d for _, d in reference):g} s each)"
+              f"{'' if args.no_dompc else ' and the do-mpc peer'} ...", file=sys.stderr)
+    t0 = time.perf_counter()
+    kw: dict[str, Any] = {} if args.repeats is None else {"repeats": args.repeats}
+    res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
+                               reference=reference, seed=args.seed, Ts=args.Ts, **kw)
+    table = res.to_markdown()
+    (out / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table + "\n",
+                                            encoding="utf-8")
+    from dataclasses import fields
+
+    keys = [f.name for f in fields(res.rows[0]) if f.compare] if res.rows else []
+    with (out / "solver_benchmark.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(keys)
+        for r in res.rows:
+            w.writerow([getattr(r, k) for k in keys])
+    n_scen = len(set(r.scenario for r in res.rows))
+    _save(res.plot(fig=_new_figure(figsize=(6 * n_scen, 8))), out / "solver_benchmark.png")
+    print(table)
+    print(f"report written to {out.resolve()} (solver_benchmark.md, .csv, .png; "
+          f"{time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -533,6 +571,22 @@ def build_parser() -> argparse.ArgumentParser:
                                         "them by IAE and plot the best and the worst.")
     _common(trials, "report/trials", ref_help)
     trials.set_defaults(func=_cmd_trials)
+
+    bench = sub.add_parser("bench", help="time the QP backends in closed loop",
+                           description="Closed loops with p = m = 20 and limits active part of the "
+                                       "time: per controller step median, p99 and max (µs), "
+                                       "iterations and fallbacks for every QP backend, the "
+                                       "unconstrained closed form (the floor) and do-mpc (the peer).")
+    _common(bench, "report/bench", "length of each closed loop in s; the benchmark's staircase is "
+                                   "scaled to fit (default: 8)")
+    bench.add_argument("--backends", nargs="+", default=None, metavar="NAME",
+                       help="QP backends to time (default: every installed one)")
+    bench.add_argument("--scenarios", nargs="+", choices=("bench", "linear"), default=["bench", "linear"],
+                       help="loops to run (default: bench linear)")
+    bench.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
+    bench.add_argument("--repeats", type=_positive_int, default=None,
+                       help="interleaved rounds per controller (default: the benchmark's, 3)")
+    bench.set_defaults(func=_cmd_bench)
     return parser
 
 

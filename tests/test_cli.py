@@ -22,7 +22,7 @@ def _exit_code(argv):
 
 
 def test_the_parser_offers_the_documented_subcommands():
-    assert {"demo", "identify", "trials"} <= set(SUBCOMMANDS)
+    assert {"demo", "identify", "trials", "bench"} <= set(SUBCOMMANDS)
 
 
 @pytest.mark.parametrize("argv", [["--help"]] + [[c, "--help"] for c in SUBCOMMANDS])
@@ -118,3 +118,23 @@ def test_python_dash_m_mpc_is_the_same_command_line():
     res = subprocess.run([sys.executable, "-m", "mpc", "demo", "--help"], capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 0 and res.stdout.startswith("usage: pneumatic-mpc demo")
+
+
+def test_bench_times_the_requested_backends_and_writes_its_table(tmp_path, capsys):
+    out = tmp_path / "bench"
+    argv = ["bench", "--scenarios", "linear", "--backends", "osqp", "daqp", "--no-dompc",
+            "--duration", "1", "--repeats", "1", "--out", str(out), "-q"]
+    assert main(argv) == 0
+    assert "| linear | osqp |" in capsys.readouterr().out
+    rows = list(csv.DictReader((out / "solver_benchmark.csv").open()))
+    assert [r["controller"] for r in rows][1:] == ["osqp", "daqp"]
+    assert all(float(r["median_us"]) > 0 for r in rows)
+    assert (out / "solver_benchmark.png").stat().st_size > 0
+    assert "| scenario |" in (out / "solver_benchmark.md").read_text(encoding="utf-8")
+
+
+def test_bench_with_an_unknown_backend_exits_2_naming_the_available_ones(tmp_path, capsys):
+    argv = ["bench", "--scenarios", "linear", "--backends", "nosuch", "--no-dompc", "--out", str(tmp_path), "-q"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "nosuch" in err and "osqp" in err
