@@ -297,6 +297,56 @@ for name, tr in runs.items():
 ax_du.axhline(C.du_max, color="k", ls=":", lw=0.8); ax_du.axhline(-C.du_max, color="k", ls=":", lw=0.8)
 ax_y.set_ylabel("position [mm]"); ax_y.legend(fontsize="small")
 ax_u.set_ylabel("u [V]"); ax_du.set_ylabel("Δu [V/sample]"); ax_du.set_xlabel("t [s]");"""),
+    md("""
+## Where limits matter
+
+On the paper's reference the limits hardly bind. They do on a large jump (100 → 450 mm) with
+a tight slew limit (0.2 V per sample) and a stroke bound at 460 mm, just beyond the target:
+the clipped DMC plans as if it could brake at once, the slew limit stops it from braking in
+time and it runs past the bound; the constrained DMC sees the slew limit over its control
+horizon and the bound over its prediction horizon and brakes early, provided the horizon
+covers the braking distance (`mpc.experiments.run_limits_demo`).
+"""),
+    code("""
+from mpc.experiments import run_limits_demo
+from IPython.display import Markdown, display
+
+lim = run_limits_demo(model=sr)
+display(Markdown(lim.to_markdown()))
+fig = lim.plot(plt.figure(figsize=(9, 6)))"""),
+]
+
+# --------------------------------------------------------------------------------- 06
+NOTEBOOKS["06_solver_timing"] = [
+    md("""
+# 06 · Solver timing
+
+The constrained DMC must choose its move well within the 10 ms sample. Here every installed
+QP backend runs the same closed loop (p = m = 20, limits active part of the time) on a linear
+integrating model, with the unconstrained closed form (eq 21) as the floor and, if the
+`peers` extra is installed, the same MPC built with do-mpc (CasADi + IPOPT) as the tool a
+user would otherwise pick. A short loop and one round keep this notebook light; the full
+benchmark is `pneumatic-mpc bench` (or `benchmarks/bench_solvers.py`). Times are wall clock
+on this machine, per controller step.
+"""),
+    code(SETUP + """
+from IPython.display import Markdown, display
+from mpc.experiments import run_solver_benchmark
+
+res = run_solver_benchmark(scenarios=("linear",), reference=((100.0, 0.3), (400.0, 1.0), (470.0, 1.0)), repeats=1)
+display(Markdown(res.to_markdown()))"""),
+    md("""
+## Distribution of the step time
+
+Box plots on a log scale (whiskers p1-p99), and OSQP's iterations per step: the tail comes
+from the samples where the active set changes.
+"""),
+    code("""fig = res.plot(plt.figure(figsize=(7, 8)))"""),
+    code("""
+floor = res.row("linear", "unconstrained (eq 21, clipped)").median_us
+for r in res.rows:
+    print(f"{r.controller:>32}: median {r.median_us:8.1f} µs = {r.median_us / floor:6.1f} x the closed form, "
+          f"p99 {r.p99_us:8.1f} µs, fallbacks {r.fallbacks}")"""),
 ]
 
 
