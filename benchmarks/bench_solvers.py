@@ -9,7 +9,7 @@ in the same run: OSQP ≥ 50× faster than do-mpc at the median with p99 ≤ 5×
 the fastest backend ≥ 100× faster than do-mpc, the unconstrained step ≤ 10 µs.
 
 Run: ``/work/venv/bin/python benchmarks/bench_solvers.py [--out DIR] [--backends osqp daqp]
-[--scenarios bench linear] [--no-dompc]``. Writes ``solver_benchmark.md`` and
+[--scenarios bench linear] [--no-dompc] [--repeats 3]``. Writes ``solver_benchmark.md`` and
 ``solver_benchmark.png`` to ``--out`` (default ``/tmp/bench_out``) and prints the table.
 """
 
@@ -32,9 +32,10 @@ def main() -> None:
     ap.add_argument("--scenarios", nargs="*", default=["bench", "linear"])
     ap.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per controller (default 3)")
     args = ap.parse_args()
     res = run_solver_benchmark(args.backends, scenarios=args.scenarios, include_dompc=not args.no_dompc,
-                               seed=args.seed)
+                               seed=args.seed, repeats=args.repeats)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     md = res.to_markdown()

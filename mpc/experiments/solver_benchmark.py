@@ -224,18 +224,24 @@ def _active(records: list[Any]) -> float:
     return hit / n if n else math.nan
 
 
-def _row(scenario: str, name: str, traj: Any, rec: _Recorder | None, c: Constraints) -> BenchmarkRow:
-    t_us = np.asarray(traj.solve_time, dtype=float) * 1e6
-    its = np.array([s.iterations for s, _ in rec.records if s is not None], dtype=float) if rec else np.zeros(0)
-    fb = sum(1 for s, _ in rec.records if s is not None and s.fallback) if rec else 0
+def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constraints) -> BenchmarkRow:
+    """Pool the per-step figures of all rounds; tracking metrics of the first round."""
+    t_us = np.concatenate([np.asarray(tr.solve_time, dtype=float) for tr, _, _ in runs]) * 1e6
+    recs = [rec for _, rec, _ in runs if rec is not None]
+    sols = [s for rec in recs for s, _ in rec.records if s is not None]
+    its = np.array([s.iterations for s in sols], dtype=float)
+    fb = sum(1 for s in sols if s.fallback)
+    traj = runs[0][0]
     met = traj.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
     med, p99, mx = _percentiles(t_us)
     valid = its[its >= 0]
     im, ip, ix = _percentiles(valid)
-    cm, cp, _ = _percentiles(np.asarray(rec.cpu) * 1e6) if rec else (math.nan, math.nan, math.nan)
-    act = _active(rec.records) if rec else math.nan
-    return BenchmarkRow(scenario, name, int(t_us.size), med, p99, mx, im, ip, ix, int(fb), cm, cp, act, float(met.iae),
-                        float(np.max(traj.y)), int(met.y_violations), int(met.u_violations), t_us, its)
+    cpu = np.concatenate([np.asarray(rec.cpu) for rec in recs]) * 1e6 if recs else np.zeros(0)
+    cm, cp, _ = _percentiles(cpu)
+    act = _active(recs[0].records) if recs and sols else math.nan
+    return BenchmarkRow(scenario, name, int(t_us.size), med, p99, mx, im, ip, ix, int(fb), cm, cp, act,
+                        float(met.iae), float(np.max(traj.y)), int(met.y_violations), int(met.u_violations),
+                        t_us, its[: traj.t.size] if its.size else its)
 
 
 def _bench_model(seed: int, Ts: float, identify: bool) -> tuple[StepResponse, str]:
@@ -265,6 +271,7 @@ def run_solver_benchmark(
     identify: bool = True,
     seed: int = 0,
     solver_settings: dict | None = None,
+    repeats: int = 3,
 ) -> SolverBenchmarkResult:
     """Run every backend, the unconstrained closed form and do-mpc in the same loops.
 
@@ -288,13 +295,18 @@ def run_solver_benchmark(
         Seed of the identification experiment.
     solver_settings : dict, optional
         Per-backend settings, ``{"osqp": {...}}``.
+    repeats : int, optional
+        Rounds; each round runs every controller once, in turn, and the per-step figures
+        pool all rounds (steps = repeats × samples). Default 3.
 
     Returns
     -------
     SolverBenchmarkResult
     """
+    from .._validation import check_positive_int
     from ..reference import StepReference
 
+    repeats = check_positive_int("repeats", repeats)
     backends = tuple(available_backends() if backends is None else backends)
     ref = StepReference(tuple(l for l, _ in reference), tuple(d for _, d in reference))
     notes: list[str] = []
@@ -326,28 +338,36 @@ def run_solver_benchmark(
 
             raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
-        dmc = DMC(model, p, m, lam, u0=5.0, u_min=c.u_min, u_max=c.u_max)   # bare: the floor
-        traj = run_closed_loop(dmc, make_plant(), ref, Ts)
-        rows.append(_row(scen, "unconstrained (eq 21, clipped)", traj, None, c))
+        entries: list[tuple[str, Any, bool]] = [
+            ("unconstrained (eq 21, clipped)",
+             lambda: DMC(model, p, m, lam, u0=5.0, u_min=c.u_min, u_max=c.u_max), False),   # bare: the floor
+        ]
         for name in backends:
             st = (solver_settings or {}).get(name)
-            ctl = ConstrainedDMC(model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st)
-            ctl.step(y0, y0)   # one untimed step: first-call setup (OSQP factorisation)
-            ctl.reset(5.0)
-            rec = _Recorder(ctl)
-            traj = run_closed_loop(rec, make_plant(), ref, Ts)
-            row = _row(scen, name, traj, rec, c)
+            entries.append((name, lambda name=name, st=st: ConstrainedDMC(model, p, m, lam, c, solver=name, u0=5.0,
+                                                                          solver_settings=st), True))
+        if have_dompc:
+            entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
+        runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
+        for _ in range(repeats):   # rounds interleave the controllers, so drifts of the machine hit all alike
+            for name, factory, wrap in entries:
+                ctl = factory()
+                if isinstance(ctl, ConstrainedDMC):
+                    ctl.step(y0, y0)   # one untimed step: first-call setup (OSQP factorisation)
+                    ctl.reset(5.0)
+                rec = _Recorder(ctl) if wrap else None
+                traj = run_closed_loop(rec if wrap else ctl, make_plant(), ref, Ts)
+                runs[name].append((traj, rec, ctl))
+        for name, _, _ in entries:
+            row = _row(scen, name, runs[name], c)
             rows.append(row)
             if name == "osqp":
-                s2 = getattr(ctl.backend, "stage2_count", 0)
+                s2 = sum(getattr(ctl.backend, "stage2_count", 0) for _, _, ctl in runs[name])
                 notes.append(f"{scen}: OSQP needed its tighter stages in {s2} of {row.steps} steps")
-            reasons = sorted({sol.status for sol, _ in rec.records if sol is not None and sol.fallback})
+            reasons = sorted({sol.status for _, rec, _ in runs[name] if rec is not None
+                              for sol, _ in rec.records if sol is not None and sol.fallback})
             if reasons:
                 notes.append(f"{scen}: {name} fallbacks: {'; '.join(reasons)}")
-        if have_dompc:
-            peer = _Recorder(DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0))
-            traj = run_closed_loop(peer, make_plant(), ref, Ts)
-            rows.append(_row(scen, "do-mpc (IPOPT)", traj, None, c))
         by = {r.controller: r for r in rows if r.scenario == scen}
         unc = by["unconstrained (eq 21, clipped)"]
         targets.append(TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10",
@@ -371,5 +391,5 @@ def run_solver_benchmark(
                 targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
                                            r, ">= 100", r >= 100.0))
     settings = dict(p=p, m=m, lam=lam, Ts=Ts, constraints=repr(c), reference=tuple(reference), seed=seed,
-                    backends=backends, time=time.strftime("%Y-%m-%d %H:%M:%S"))
+                    backends=backends, repeats=repeats, time=time.strftime("%Y-%m-%d %H:%M:%S"))
     return SolverBenchmarkResult(tuple(rows), tuple(targets), tuple(notes), settings)

@@ -56,11 +56,11 @@ def test_limits_demo_constrained_dmc_stays_within_the_stroke_bound_where_clipped
 
 def test_solver_benchmark_reports_every_controller_and_every_target():
     res = run_solver_benchmark(("osqp", "daqp"), scenarios=("linear",), include_dompc=False,
-                               reference=((100.0, 0.2), (400.0, 0.6)))
+                               reference=((100.0, 0.2), (400.0, 0.6)), repeats=2)
     names = [r.controller for r in res.rows]
     assert names == ["unconstrained (eq 21, clipped)", "osqp", "daqp"]
     for r in res.rows:
-        assert r.steps == 80 and 0 < r.median_us <= r.p99_us <= r.max_us
+        assert r.steps == 160 and 0 < r.median_us <= r.p99_us <= r.max_us
         assert r.u_violations == 0
     assert res.row("linear", "daqp").active_frac > 0.2            # limits are active part of the time
     assert {t.name for t in res.targets} >= {"unconstrained step median [µs]", "OSQP p99 / own median"}
@@ -73,7 +73,8 @@ def test_solver_benchmark_skips_do_mpc_with_a_note_when_absent(monkeypatch):
     import mpc.experiments.solver_benchmark as sb
 
     monkeypatch.setattr(sb, "dompc_available", lambda: False)
-    res = sb.run_solver_benchmark(("daqp",), scenarios=("linear",), reference=((100.0, 0.1), (150.0, 0.1)))
+    res = sb.run_solver_benchmark(("daqp",), scenarios=("linear",), reference=((100.0, 0.1), (150.0, 0.1)),
+                                  repeats=1)
     assert any("do-mpc is not installed" in n for n in res.notes)
     assert all("do-mpc" not in r.controller for r in res.rows)
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -90,9 +89,7 @@ class QpsolversBackend:
                 G = np.array(G)   # solvers may write into G (read-only in the structure)
             qp = self._qps.Problem(P, problem.q, G if h.size else None, h if h.size else None)
             init = warm.x if (warm is not None and self._use_initvals) else None
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sol = self._qps.solve_problem(qp, self.name, initvals=init, **self.settings)
+            sol = self._qps.solve_problem(qp, self.name, initvals=init, **self.settings)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
             return Solution(du=np.full(m, math.nan), status=f"error: {type(exc).__name__}: {exc}",
                             solve_time=time.perf_counter() - t0, backend=self.name)

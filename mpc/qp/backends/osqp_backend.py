@@ -9,12 +9,12 @@ Stages: loose ADMM + polishing, tighter ADMM only if the polished point does not
     with duals of order 1e4 from the L1 slack weight, a tight ``eps`` costs hundreds to
     thousands of iterations). Polishing (OSQP's reduced KKT solve on the guessed active
     set) turns a rough point into the exact solution when the guess is right. So stage 1
-    runs with ``eps_abs = eps_rel = 1e-3`` and polishing; its result is accepted only if
+    runs with ``eps_abs = eps_rel = 1e-2`` and polishing; its result is accepted only if
     OSQP reports the polish successful **and** it passes an independent KKT check
     (stationarity, feasibility, dual signs and complementarity, :func:`kkt_residuals`), or,
     when no constraint is active, if the unconstrained minimiser is feasible (the polish of
     an empty active set). Otherwise the later stages tighten to ``eps_abs = eps_rel`` =
-    1e-4, 1e-5, 1e-7 (``stage_eps``), each continuing from the previous iterate and
+    1e-3, 1e-5, 1e-7 (``stage_eps``), each continuing from the previous iterate and
     polishing again, until a polish verifies; the last stage's ADMM point is returned if
     none does. That keeps the applied move within 1 mV of the exact solution (tested
     against an exact KKT solution). A stage that hits the budget ends the solve.
@@ -53,8 +53,8 @@ from ..solution import SOLVED, Solution
 NAME = "osqp"
 
 DEFAULT_SETTINGS: dict[str, Any] = {
-    "eps_abs": 1e-3,
-    "eps_rel": 1e-3,
+    "eps_abs": 1e-2,
+    "eps_rel": 1e-2,
     "polishing": True,
     "polish_refine_iter": 3,
     "max_iter": 4000,
@@ -69,7 +69,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 }
 """OSQP settings of stage 1 (module docstring)."""
 
-STAGE_EPS = (1e-4, 1e-5, 1e-7)
+STAGE_EPS = (1e-3, 1e-5, 1e-7)
 """``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
 
 KKT_TOL = 1e-7
