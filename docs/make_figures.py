@@ -18,7 +18,7 @@ from PIL import Image
 from mpc.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-FIGURES = ("comparison.png", "tracking_error.png", "identification_validation.png", "step_response.png")
+FIGURES = ("comparison.png", "tracking_error.png", "limits.png", "identification_validation.png", "step_response.png")
 
 
 def refresh() -> int:

@@ -410,6 +410,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     steps = int(round(ref.duration / args.Ts)) + 1
     with _Progress(4 * steps, "closed loops", args.quiet) as prog:
         runs = _compare(ident.step_response, ref, args.Ts, prog)
+    limits = None
+    if not args.no_limits:
+        from .experiments import run_limits_demo
+
+        limits = run_limits_demo(model=ident.step_response, Ts=args.Ts)
     elapsed = time.perf_counter() - t0
 
     files = _identification_figures(ident, out)
@@ -420,6 +425,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     for r in runs:
         files.append(r.trajectory.to_csv(out / f"trajectory_{_slug(r.label)}.csv"))
     files.append(_write_metrics_csv(runs, out / "metrics.csv"))
+    limits_md: list[str] = []
+    if limits is not None:
+        fig = _new_figure(figsize=(9, 6))
+        files.append(_save(limits.plot(fig=fig), out / "limits.png"))
+        limits_md = ["## Where limits matter", "",
+                     f"A jump to {limits.target:g} mm with a slew limit of {limits.constraints.du_max:g} V per sample "
+                     f"and a stroke bound at {limits.constraints.y_max:g} mm "
+                     "(`mpc.experiments.run_limits_demo`):", "", limits.to_markdown(), "",
+                     "![where limits matter](limits.png)", ""]
     if not args.no_bench_plot:
         from plant.demo import run_bench_demo
 
@@ -453,6 +467,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         "",
         *claim,
         "",
+        *limits_md,
         "## Figures",
         "",
         "![comparison](comparison.png)",
@@ -552,6 +567,8 @@ def build_parser() -> argparse.ArgumentParser:
                                       "(PNG figures, CSV data, summary.md).")
     _common(demo, "report", ref_help)
     demo.add_argument("--no-bench-plot", action="store_true", help="skip the open-loop bench figure")
+    demo.add_argument("--no-limits", action="store_true",
+                      help="skip the where-limits-matter jump (clipped against constrained DMC)")
     demo.set_defaults(func=_cmd_demo)
 
     ident = sub.add_parser("identify", help="identify the bench (paper Figs 3-5)",
