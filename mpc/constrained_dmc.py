@@ -109,6 +109,12 @@ class ConstrainedDMC(DMC):
         Settings merged over the backend's defaults (see its module).
     N : int or None, optional
         Model horizon, as for :class:`~mpc.dmc.DMC`.
+    unconstrained_first : bool, optional
+        Before calling the backend, check whether the eq 21 plan ``K (w − f)`` (with slack
+        0) satisfies every limit; if so it **is** the QP's solution (all multipliers zero
+        but the slack sign's) and the backend is skipped (``backend="eq21"``, 0 iterations).
+        Exact, and cheap when the limits are inactive most of the time; off by default so
+        that every step exercises the chosen backend.
 
     Attributes
     ----------
@@ -136,9 +142,12 @@ class ConstrainedDMC(DMC):
         u0: float = 0.0,
         solver_settings: Mapping[str, Any] | None = None,
         N: int | None = None,
+        unconstrained_first: bool = False,
     ) -> None:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
+        if not isinstance(unconstrained_first, bool):
+            raise MPCTypeError(f"unconstrained_first must be a bool, got {type(unconstrained_first).__name__}")
         if solver_settings is not None and not isinstance(solver_settings, Mapping):
             raise MPCTypeError(f"solver_settings must be a mapping or None, got {type(solver_settings).__name__}")
         super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N)
@@ -146,6 +155,7 @@ class ConstrainedDMC(DMC):
         self.solver = solver
         self.backend: QPBackend = make_backend(solver, solver_settings)
         self.qp = DenseQP(self.G, self.lam, constraints)
+        self.unconstrained_first = unconstrained_first
 
     def reset(self, u0: float | None = None) -> None:
         """Forget the history and the warm start; zero :attr:`fallback_count`."""
@@ -181,8 +191,27 @@ class ConstrainedDMC(DMC):
         u_prev = check_real("u_prev", u_prev)
         return self._solve(fv, wv, u_prev)
 
+    def _eq21_if_feasible(self, problem: QPProblem, f: np.ndarray, w: np.ndarray) -> Solution | None:
+        """The eq 21 plan as the QP's solution when it breaks no limit, else None."""
+        st = problem.structure
+        x = np.zeros(st.n)
+        x[: self.m] = self.K @ (w - f)
+        if problem.violation(x) > 0.0:
+            return None
+        y = np.zeros(st.n_rows)
+        if st.n_slack:
+            y[st.rows.slack] = -problem.q[self.m]
+        return Solution(du=x[: self.m].copy(), status=SOLVED, iterations=0, solve_time=0.0, slack=0.0,
+                        objective=problem.objective(x), backend="eq21", x=x, y=y)
+
     def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> Solution:
         problem = self.qp.problem(f, w, u_prev)
+        if self.unconstrained_first:
+            sol = self._eq21_if_feasible(problem, f, w)
+            if sol is not None:
+                self._warm = self.qp.shift(sol.x, sol.y)
+                self.last_solution, self.last_problem = sol, problem
+                return sol
         warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
         try:
             sol = self.backend.solve(problem, warm)

@@ -12,6 +12,10 @@ saturate the slew and voltage limits, a plateau just inside the stroke bound):
     A linear lagged integrator (``h_i = k_v(1 − a^i)``, 2.1 mm per sample per V, lag
     exp(−1/6), like the bench near neutral) as both model and plant.
 
+The row "osqp, eq 21 first" is the OSQP controller with ``unconstrained_first=True``: steps
+whose eq 21 plan breaks no limit skip the solver (exact); the targets are checked on the
+plain rows, which call the solver at every step.
+
 Every controller runs the same loop with :func:`mpc.run_closed_loop`; the time of each
 ``controller.step`` call (free response, QP build, solve, checks, history update) is what is
 reported: median, p99 and max in µs, with the backend's iterations per step and the
@@ -346,6 +350,10 @@ def run_solver_benchmark(
             st = (solver_settings or {}).get(name)
             entries.append((name, lambda name=name, st=st: ConstrainedDMC(model, p, m, lam, c, solver=name, u0=5.0,
                                                                           solver_settings=st), True))
+        if "osqp" in backends:
+            st = (solver_settings or {}).get("osqp")
+            entries.append(("osqp, eq 21 first", lambda st=st: ConstrainedDMC(
+                model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=True), True))
         if have_dompc:
             entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
         runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
@@ -384,6 +392,10 @@ def run_solver_benchmark(
             if "osqp" in by:
                 r = d.median_us / by["osqp"].median_us
                 targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 50", r >= 50.0))
+            if "osqp, eq 21 first" in by:
+                r = d.median_us / by["osqp, eq 21 first"].median_us
+                targets.append(TargetCheck(scen, "do-mpc median / (OSQP, eq 21 first) median", r, ">= 50 (variant)",
+                                           r >= 50.0))
             qp_rows = [by[b] for b in backends if b in by]
             if qp_rows:
                 fastest = min(qp_rows, key=lambda r: r.median_us)

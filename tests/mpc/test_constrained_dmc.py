@@ -176,3 +176,25 @@ def test_bad_arguments_raise_and_leave_state_unchanged():
     with pytest.raises(MPCValueError, match="y"):
         ctl.step(math.nan, 1.0)
     assert ctl.u_prev == 5.0 and ctl.last_solution is None
+
+
+@pytest.mark.parametrize("make", [stable_plant, integrating_plant])
+def test_unconstrained_first_gives_the_same_loop_and_skips_the_solver_when_nothing_is_active(make):
+    plant = make(u_ref=5.0, y0=50.0)
+    model = plant.model()
+    ref = np.r_[np.full(5, 50.0), np.full(40, 120.0)]   # slew and voltage limits bind early on
+    plain = ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=5.0, solver="daqp")
+    u_plain = _loop(plain, plant, ref)
+    plant.reset()
+    first = ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=5.0, solver="daqp", unconstrained_first=True)
+    backends = []
+    y = plant.y
+    us = []
+    for w in ref:
+        us.append(first.step(y, w))
+        backends.append(first.last_solution.backend)
+        y = plant.step(us[-1], 0.01)
+    np.testing.assert_allclose(us, u_plain, atol=1e-8)
+    assert "eq21" in backends and "daqp" in backends   # both paths taken
+    with pytest.raises(MPCTypeError, match="unconstrained_first"):
+        ConstrainedDMC(model, 15, 5, 10.0, BENCH, unconstrained_first=1)
