@@ -191,7 +191,8 @@ class SolverBenchmarkResult:
             rows = [r for r in self.rows if r.scenario == s]
             ax = axes[0][j]
             ax.boxplot([r.times_us for r in rows], whis=(1, 99), showfliers=True, flierprops={"markersize": 2})
-            ax.set_xticks(range(1, len(rows) + 1), [r.controller for r in rows], rotation=30, fontsize="small")
+            ax.set_xticks(range(1, len(rows) + 1), [r.controller for r in rows], rotation=30, ha="right",
+                          fontsize="small")
             ax.set_yscale("log")
             ax.set_ylabel("time per controller step [µs]")
             ax.set_title(f"{s}: whiskers p1-p99")
