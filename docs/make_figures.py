@@ -2,8 +2,8 @@
 
 Runs ``pneumatic-mpc demo`` into a temporary folder, copies a few of its figures into
 ``docs/figures/`` (re-encoded as 64-colour palette PNGs to keep the repository small) and
-replaces the table between ``<!-- results-table -->`` markers in README.md with the one of
-the run's ``summary.md``. Usage: ``python docs/make_figures.py``.
+replaces the tables between the ``<!-- results-table -->`` and ``<!-- limits-table -->``
+markers in README.md with those of the run's ``summary.md``. Usage: ``python docs/make_figures.py``.
 """
 
 from __future__ import annotations
@@ -33,12 +33,14 @@ def refresh() -> int:
             img = Image.open(out / name).convert("RGB").quantize(colors=64, method=Image.Quantize.MEDIANCUT)
             img.save(dest / name, optimize=True)
         summary = (out / "summary.md").read_text(encoding="utf-8")
-    table = "\n".join(line for line in summary.splitlines() if line.startswith("|"))
     readme = ROOT / "README.md"
     text = readme.read_text(encoding="utf-8")
-    new = re.sub(r"(<!-- results-table -->\n).*?(\n<!-- /results-table -->)",
-                 lambda m: m.group(1) + table + m.group(2), text, flags=re.S)
-    readme.write_text(new, encoding="utf-8")
+    for marker, section in (("results-table", "## Closed loop"), ("limits-table", "## Where limits matter")):
+        body = summary.split(section, 1)[1].split("\n## ", 1)[0]
+        table = "\n".join(line for line in body.splitlines() if line.startswith("|"))
+        text = re.sub(rf"(<!-- {marker} -->\n).*?(\n<!-- /{marker} -->)",
+                      lambda m: m.group(1) + table + m.group(2), text, flags=re.S)
+    readme.write_text(text, encoding="utf-8")
     total = sum((dest / n).stat().st_size for n in FIGURES)
     print(f"docs/figures: {len(FIGURES)} files, {total / 1024:.0f} KB; README table updated")
     return 0
