@@ -213,9 +213,11 @@ class QPProblem:
 
     def violation(self, x: np.ndarray) -> float:
         """Largest violation of ``l ≤ Ax ≤ u`` by ``x`` (0 when feasible)."""
+        if not self.l.size:
+            return 0.0
         Ax = self.structure.A_dense @ x
-        v = np.maximum(self.l - Ax, Ax - self.u)
-        return float(max(0.0, np.max(v))) if v.size else 0.0
+        v = max((self.l - Ax).max(), (Ax - self.u).max(), 0.0)
+        return float(v) if v == v else math.inf
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,12 @@ Stages: loose ADMM + polishing, tighter ADMM only if the polished point does not
     polishing again, until a polish verifies; the last stage's ADMM point is returned if
     none does. That keeps the applied move within 1 mV of the exact solution (tested
     against an exact KKT solution). A stage that hits the budget ends the solve.
-``polishing = True``, ``polish_refine_iter = 3``
+``polishing = True``, ``polish_refine_iter = 3``, polished lazily (``lazy_polish = True``)
+    Polishing costs more than the few ADMM iterations of a warm-started step. Stage 1 runs
+    without it; when the unconstrained minimiser is feasible (most steps: no limit
+    active) that is already the exact solution. Only otherwise is polishing switched on
+    and ``solve()`` called again, continuing from the stage-1 iterate (it meets the
+    tolerance at the first check and polishes). ``lazy_polish=False`` polishes every step.
 ``max_iter = 4000``, ``time_limit = 5e-3`` s per stage (OSQP applies both per ``solve()``)
     The budget: half a sample of the default 10 ms period. Hitting either gives status
     ``"max_iter"`` / ``"time_limit"`` and the controller falls back.
@@ -34,6 +39,11 @@ Stages: loose ADMM + polishing, tighter ADMM only if the polished point does not
     without converging on slack-active problems (the time limit hit after >2000
     iterations); a tolerance of 10 suppresses the cycle.
 ``warm_starting = True``, ``verbose = False``, ``scaling = 10`` (OSQP default).
+
+Per step the vectors go in through the extension object's ``update_data_vec`` and the solve
+through its ``solve`` (what ``OSQP.update``/``OSQP.solve`` call, without their per-call
+Python bookkeeping: derivative caches, the info namespace); the public methods are used if
+the installed osqp lacks that object.
 
 Absent limits arrive as ``±inf`` in ``l``/``u`` and are passed as such; the osqp wrapper
 clamps them to its ``OSQP_INFTY``, which is how OSQP represents an absent side.
@@ -133,6 +143,15 @@ def kkt_residuals(problem: QPProblem, x: np.ndarray, y: np.ndarray) -> float:
     return float(v) if v == v else math.inf
 
 
+class _Result:
+    """``x``, ``y`` and ``info`` of one solve (the fields this backend reads)."""
+
+    __slots__ = ("x", "y", "info")
+
+    def __init__(self, x: Any, y: Any, info: Any) -> None:
+        self.x, self.y, self.info = x, y, info
+
+
 class Backend:
     """Native OSQP, two-stage as in the module docstring.
 
@@ -158,11 +177,13 @@ class Backend:
         self._osqp = osqp
         user = dict(settings or {})
         self.stage_eps = tuple(float(e) for e in user.pop("stage_eps", STAGE_EPS))
+        lazy = user.pop("lazy_polish", True)
         S = osqp.SolverStatus
         self._solved = int(S.OSQP_SOLVED)
         self._hopeless = {int(S.OSQP_MAX_ITER_REACHED), int(S.OSQP_TIME_LIMIT_REACHED), int(S.OSQP_PRIMAL_INFEASIBLE), int(S.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
                           int(S.OSQP_NON_CVX), int(S.OSQP_DUAL_INFEASIBLE), int(S.OSQP_DUAL_INFEASIBLE_INACCURATE)}
         self.settings = {**DEFAULT_SETTINGS, **user}
+        self._lazy = bool(lazy) and bool(self.settings.get("polishing", False))
         self._solver: Any = None
         self._ext: Any = None
         self._inf = math.inf
@@ -173,7 +194,10 @@ class Backend:
 
     def _setup(self, problem: QPProblem) -> None:
         s = self._osqp.OSQP()
-        s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **self.settings)
+        settings = dict(self.settings)
+        if self._lazy:
+            settings["polishing"] = False   # switched on only when needed (module docstring)
+        s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **settings)
         self._solver, self._structure = s, problem.structure
         ext = getattr(s, "_solver", None)
         self._ext = ext if hasattr(ext, "update_data_vec") else None
@@ -189,7 +213,7 @@ class Backend:
         st = problem.structure
         x = np.zeros(st.n)
         x[: st.n_du] = -self._Hinv @ problem.q[: st.n_du]
-        return x if problem.violation(x) <= 1e-9 * max(1.0, float(np.max(np.abs(x)))) else None
+        return x if problem.violation(x) <= 1e-9 * max(1.0, abs(x).max()) else None
 
     def _verified(self, problem: QPProblem, res: Any) -> tuple[np.ndarray, np.ndarray] | None:
         """The exact solution from a stage's result, if its polish verifies (or the
@@ -217,25 +241,55 @@ class Backend:
         the previous iterate until a polish verifies; the last stage's ADMM point is
         returned if none does."""
         s = self._solver
-        res = s.solve(raise_error=False)
+        res = self._run()
         iters = int(res.info.iter)
         got = self._verified(problem, res)
         if got is not None:
             return got[0], got[1], res, iters
-        self.stage2_count += 1
+        lazy = self._lazy
         try:
+            if lazy:   # polish now: continue from the iterate (it stops at once) and polish
+                self._set_polishing(True)
+                if int(res.info.status_val) not in self._hopeless:
+                    res = self._run()
+                    iters += int(res.info.iter)
+                    got = self._verified(problem, res)
+                    if got is not None:
+                        return got[0], got[1], res, iters
+            self.stage2_count += 1
             for eps in self.stage_eps:
                 if int(res.info.status_val) in self._hopeless:
                     break   # infeasible, or the budget is spent: tighter stages cannot help
                 s.update_settings(eps_abs=eps, eps_rel=eps)
-                res = s.solve(raise_error=False)
+                res = self._run()
                 iters += int(res.info.iter)
                 got = self._verified(problem, res)
                 if got is not None:
                     return got[0], got[1], res, iters
         finally:
-            s.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"])
+            if s.settings.eps_abs != self.settings["eps_abs"]:
+                s.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"])
+            if lazy:
+                self._set_polishing(False)
         return np.array(res.x, dtype=float), np.array(res.y, dtype=float), res, iters
+
+    def _run(self) -> Any:
+        """One ``solve()``: through the extension object when available (osqp's Python
+        ``solve`` also copies every info field into a namespace, ~10 µs per call)."""
+        ext = self._ext
+        if ext is None or not hasattr(ext, "solution"):
+            return self._solver.solve(raise_error=False)
+        ext.solve()
+        sol = ext.solution
+        return _Result(sol.x, sol.y, ext.info)
+
+    def _set_polishing(self, on: bool) -> None:
+        st = self._solver.settings
+        st.polishing = bool(on)
+        if self._ext is not None and hasattr(self._ext, "update_settings"):
+            self._ext.update_settings(st)
+        else:
+            self._solver.update_settings(polishing=bool(on))
 
     def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
         """Solve one QP; never raises for solver trouble (the status says what happened)."""
