@@ -13,12 +13,17 @@ from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .metrics import Metrics, compute_metrics
+from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
 from .step_response import StepResponse
 
 __all__ = [
+    "NonlinearMPC",
+    "ExtendedKalmanFilter",
+    "StateFeedbackNMPC",
+    "EstimatedStateNMPC",
     "run_closed_loop",
     "paper_reference",
     "compute_metrics",

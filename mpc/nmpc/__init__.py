@@ -1,0 +1,33 @@
+"""Nonlinear MPC of the pneumatic bench with CasADi (issue 6).
+
+* :mod:`.model` — the smooth CasADi model built from :mod:`plant.physics` (one source of
+  truth for eqs 1-10) and its RK4 discretisation;
+* :mod:`.nmpc` — :class:`NonlinearMPC`, multiple shooting with IPOPT, SQP or real-time
+  iterations, warm starts and a counted fallback;
+* :mod:`.ekf` — :class:`ExtendedKalmanFilter`, velocity and pressures from the position;
+* :mod:`.adapters` — ``step(y, w)`` controllers for :func:`mpc.run_closed_loop`;
+* :mod:`.records` — per-solve records and counters.
+
+CasADi is imported only when a model, controller or filter is constructed, so importing
+this package (and :mod:`mpc`) stays cheap.
+"""
+
+from .adapters import EstimatedStateNMPC, StateFeedbackNMPC
+from .ekf import ExtendedKalmanFilter
+from .model import STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
+from .nmpc import SOLVERS, NonlinearMPC
+from .records import NMPCCounters, SolveRecord
+
+__all__ = [
+    "NonlinearMPC",
+    "SOLVERS",
+    "ExtendedKalmanFilter",
+    "SmoothCylinderModel",
+    "Smoothing",
+    "STATE_SCALE",
+    "smooth_primitives",
+    "StateFeedbackNMPC",
+    "EstimatedStateNMPC",
+    "SolveRecord",
+    "NMPCCounters",
+]

@@ -1,0 +1,185 @@
+"""Extended Kalman filter of the bench: velocity and chamber pressures from the position.
+
+The paper's bench measures the position only (the SR10 scale). The filter runs the
+discretised smooth model of :mod:`mpc.nmpc.model` (eqs 1-10, RK4 over one sample, scaled
+states) with its CasADi Jacobian::
+
+    predict:  ẑ⁻ = F(ẑ, u),  P⁻ = A P Aᵀ + Q,   A = ∂F/∂z (ẑ, u)
+    correct:  K = P⁻ Hᵀ (H P⁻ Hᵀ + R)⁻¹,  ẑ = ẑ⁻ + K (y − H ẑ⁻),  P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ
+
+with y the position in mm (H = [1000·0.1, 0, 0, 0] on the scaled state). The covariance
+update is the Joseph form (stays symmetric positive definite). Pressure estimates are kept
+within the simulator's physical range [0.9·P_atm, P_supply].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from .._validation import check_positive_int, check_real
+from ..errors import MPCTypeError, MPCValueError
+from .model import STATE_SCALE, SmoothCylinderModel, Smoothing
+
+__all__ = ["ExtendedKalmanFilter"]
+
+_DEFAULT_Q_STD = (1e-5, 5e-3, 2e3, 2e3)       # m, m/s, Pa, Pa per sample
+_DEFAULT_P0_STD = (1e-3, 0.05, 1e5, 1e5)      # m, m/s, Pa, Pa
+
+
+def _cov(name: str, value: Any, default_std: Sequence[float]) -> np.ndarray:
+    if value is None:
+        return np.diag(np.square(default_std))
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise MPCTypeError(f"{name} must be 4 variances or a 4x4 covariance matrix") from None
+    if a.shape == (4,):
+        a = np.diag(a)
+    if a.shape != (4, 4) or not np.all(np.isfinite(a)):
+        raise MPCValueError(f"{name} must be 4 finite variances or a 4x4 covariance matrix (SI units)")
+    if not np.allclose(a, a.T) or np.min(np.linalg.eigvalsh(a)) < 0.0:
+        raise MPCValueError(f"{name} must be symmetric positive semidefinite")
+    return a
+
+
+class ExtendedKalmanFilter:
+    """EKF estimating (x, v, P1, P2) from the measured position (see module docstring).
+
+    Parameters
+    ----------
+    params : plant.CylinderParams
+        Bench parameters of the model.
+    Ts : float, optional
+        Sampling period in s, > 0. Default 0.01.
+    Q : array_like, optional
+        Process-noise covariance per sample in SI units: 4 variances
+        (m², (m/s)², Pa², Pa²) or a 4×4 matrix. Default std (1e-5 m, 5e-3 m/s, 2 kPa, 2 kPa).
+    R : float, optional
+        Measurement-noise variance in mm², > 0. Default 2.5e-3 (0.05 mm std).
+    x0_guess : sequence of 4 floats, optional
+        Initial estimate (x [m], v [m/s], P1 [Pa], P2 [Pa]). Default: at rest at the first
+        measured position with both chambers at the neutral pressure P_ref(u_max/2).
+    P0 : array_like, optional
+        Initial covariance in SI units (4 variances or 4×4). Default std
+        (1 mm, 0.05 m/s, 1 bar, 1 bar).
+    substeps : int, optional
+        RK4 steps per sample of the model, >= 1. Default 4.
+    smoothing : Smoothing, optional
+        Widths of the smooth model.
+    """
+
+    def __init__(self, params: Any, Ts: float = 0.01, Q: Any = None, R: float | None = None,
+                 x0_guess: Sequence[float] | None = None, P0: Any = None, *, substeps: int = 4,
+                 smoothing: Smoothing | None = None,
+                 model: SmoothCylinderModel | None = None) -> None:
+        import casadi as ca
+
+        Ts = check_real("Ts", Ts)
+        if Ts <= 0.0:
+            raise MPCValueError(f"Ts must be > 0 (seconds), got {Ts}")
+        substeps = check_positive_int("substeps", substeps)
+        Qsi = _cov("Q", Q, _DEFAULT_Q_STD)
+        R = 2.5e-3 if R is None else check_real("R", R)
+        if R <= 0.0:
+            raise MPCValueError(f"R must be a variance > 0 (mm²), got {R}")
+        P0si = _cov("P0", P0, _DEFAULT_P0_STD)
+        self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
+        self.params = params
+        self.Ts = Ts
+        self.R = R
+        D = np.diag(1.0 / STATE_SCALE)
+        self._Q = D @ Qsi @ D
+        self._P0 = D @ P0si @ D
+        self._H = np.array([[STATE_SCALE[0] * 1000.0, 0.0, 0.0, 0.0]])
+        F = self.model.discretize(Ts, substeps)
+        z = ca.SX.sym("z", 4)
+        u = ca.SX.sym("u")
+        zn = F(z, u)
+        self._FA = ca.Function("FA", [z, u], [zn, ca.jacobian(zn, z)])
+        from plant import physics as ph
+
+        pp = params.as_tuple()
+        self._P_lo = 0.9 * pp[ph.I_PATM] / STATE_SCALE[2]
+        self._P_hi = pp[ph.I_PSUP] / STATE_SCALE[2]
+        self._P_neutral = float(ph.reference_pressure(0.5 * pp[ph.I_UMAX], pp))
+        self._x0_guess = None if x0_guess is None else self._check_state("x0_guess", x0_guess)
+        self.reset()
+
+    @staticmethod
+    def _check_state(name: str, s: Any) -> np.ndarray:
+        try:
+            a = np.asarray(s, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise MPCTypeError(f"{name} must be 4 numbers (x [m], v [m/s], P1 [Pa], P2 [Pa])") from None
+        if a.size != 4 or not np.all(np.isfinite(a)) or a[2] <= 0.0 or a[3] <= 0.0:
+            raise MPCValueError(
+                f"{name} must be 4 finite numbers (x [m], v [m/s], P1 > 0 [Pa], P2 > 0 [Pa]), got {s!r}")
+        return a
+
+    def reset(self, x0_guess: Sequence[float] | None = None) -> None:
+        """Restart from ``x0_guess`` (or the constructor's) and the initial covariance."""
+        if x0_guess is not None:
+            self._x0_guess = self._check_state("x0_guess", x0_guess)
+        self._z = None if self._x0_guess is None else self._x0_guess / STATE_SCALE
+        self._P = self._P0.copy()
+        self.n_updates = 0
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current estimate (x [m], v [m/s], P1 [Pa], P2 [Pa]) (NaN before the first update
+        when no ``x0_guess`` was given)."""
+        if self._z is None:
+            return np.full(4, math.nan)
+        return self._z * STATE_SCALE
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Current error covariance in SI units (4×4)."""
+        S = np.diag(STATE_SCALE)
+        return S @ self._P @ S
+
+    def update(self, y_mm: float, u_applied: float | None = None) -> np.ndarray:
+        """Advance the estimate by one sample and correct it with a measurement.
+
+        Parameters
+        ----------
+        y_mm : float
+            Measured position at the current sample, mm.
+        u_applied : float or None
+            Command held over the sample that just ended, V. None skips the prediction
+            (use it for the very first measurement).
+
+        Returns
+        -------
+        numpy.ndarray
+            The corrected estimate (x [m], v [m/s], P1 [Pa], P2 [Pa]).
+        """
+        y = check_real("y_mm", y_mm)
+        if u_applied is not None:
+            u_applied = check_real("u_applied", u_applied)
+        if self._z is None:
+            self._z = np.array([y / 1000.0, 0.0, self._P_neutral, self._P_neutral]) / STATE_SCALE
+        z, P = self._z, self._P
+        if u_applied is not None:
+            zn, A = self._FA(z, u_applied)
+            zn = np.asarray(zn).ravel()
+            A = np.asarray(A)
+            if np.all(np.isfinite(zn)) and np.all(np.isfinite(A)):
+                z = zn
+                P = A @ P @ A.T + self._Q
+            else:  # keep the old estimate, inflate the covariance
+                P = P + self._Q
+        H = self._H
+        S = float((H @ P @ H.T)[0, 0]) + self.R
+        K = (P @ H.T) / S
+        z = z + K.ravel() * (y - float((H @ z)[0]))
+        IKH = np.eye(4) - K @ H
+        P = IKH @ P @ IKH.T + self.R * (K @ K.T)
+        z[2] = min(max(z[2], self._P_lo), self._P_hi)
+        z[3] = min(max(z[3], self._P_lo), self._P_hi)
+        self._z, self._P = z, 0.5 * (P + P.T)
+        self.n_updates += 1
+        return self._z * STATE_SCALE

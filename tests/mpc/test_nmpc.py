@@ -1,0 +1,175 @@
+"""NonlinearMPC: hard limits in closed loop, tracking, warm start, fallback, bad arguments."""
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from plant import CylinderParams, PneumaticCylinder
+
+from mpc import Constraints, run_closed_loop
+from mpc.errors import MPCTypeError, MPCValueError
+from mpc.nmpc import NonlinearMPC, SmoothCylinderModel, StateFeedbackNMPC
+
+PARAMS = CylinderParams()
+TIGHT = Constraints(u_min=2.0, u_max=8.0, du_max=0.3, y_min=0.0, y_max=260.0)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return SmoothCylinderModel(PARAMS)
+
+
+def _loop(ctl, x0, reference, duration):
+    cyl = PneumaticCylinder(PARAMS, x0=x0)
+    tr = run_closed_loop(StateFeedbackNMPC(ctl, cyl), cyl, reference, Ts=0.01, duration=duration)
+    return tr, cyl
+
+
+@pytest.mark.parametrize("solver", ["rti", "ipopt"])
+def test_closed_loop_keeps_every_hard_limit_and_the_soft_stroke_limit(model, solver):
+    # Setpoint 300 mm beyond the stroke limit 260 mm, tight voltage and slew limits.
+    # no CPU-time budget here: the test is about limits, not speed (jit off)
+    ctl = NonlinearMPC(PARAMS, horizon=20, constraints=TIGHT, solver=solver, model=model, max_cpu_time=10.0)
+    tr, cyl = _loop(ctl, 0.15, 300.0, 0.8)
+    u = np.asarray(tr.u)
+    du = np.diff(np.concatenate([[5.0], u]))
+    assert np.all(np.isfinite(u))
+    assert u.min() >= 2.0 and u.max() <= 8.0
+    assert np.all(du <= 0.3 + 1e-12) and np.all(du >= -0.3 - 1e-12)
+    # the command actually used its range (the limits were active)
+    assert u.max() > 7.5 and np.any(np.abs(np.abs(du) - 0.3) < 1e-9)
+    # soft stroke limit: the piston approached 260 mm but stayed within 3 mm of it
+    y = np.asarray(tr.y)
+    assert y.max() > 240.0
+    assert y.max() < 263.0
+    assert ctl.counters.steps == u.size
+
+
+def test_closed_loop_tracks_a_step_on_the_simulator(model):
+    ctl = NonlinearMPC(PARAMS, horizon=10, solver="rti", model=model)
+    tr, _ = _loop(ctl, 0.1, 200.0, 1.5)
+    e = np.abs(np.asarray(tr.w) - np.asarray(tr.y))
+    assert e[0] > 99.0
+    assert np.mean(e[-20:]) < 3.0  # mm, within the stiction band of the real bench
+    assert ctl.counters.failures == 0
+
+
+def test_ipopt_converges_and_warm_start_cuts_iterations(model):
+    ctl = NonlinearMPC(PARAMS, horizon=10, solver="ipopt", model=model, max_cpu_time=10.0)
+    cyl = PneumaticCylinder(PARAMS, x0=0.2)
+    iters = []
+    for _ in range(6):
+        u = ctl.step(cyl.state, 220.0)
+        rec = ctl.last_record
+        assert rec.success and not rec.fallback and rec.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        iters.append(rec.iterations)
+        cyl.step(u, 0.01)
+    assert np.mean(iters[1:]) < iters[0]
+    assert ctl.plan is not None and ctl.plan.shape == (10,)
+
+
+def test_forced_solver_failure_falls_back_to_the_next_move_of_the_plan(model):
+    ctl = NonlinearMPC(PARAMS, horizon=10, solver="ipopt", model=model, max_cpu_time=10.0)
+    cyl = PneumaticCylinder(PARAMS, x0=0.1)
+    u0 = ctl.step(cyl.state, 250.0)
+    plan = ctl.plan
+    assert ctl.last_record.success
+    cyl.step(u0, 0.01)
+
+    def broken(**kwargs):
+        raise RuntimeError("forced failure")
+
+    ctl._nlp_solver = broken
+    u_prev = u0
+    for k in range(1, 4):
+        u = ctl.step(cyl.state, 250.0)
+        rec = ctl.last_record
+        assert rec.fallback and not rec.success and rec.status.startswith("exception")
+        expected = u_prev + ctl.constraints.clip_move(plan[k] - plan[k - 1], u_prev)
+        assert math.isclose(u, expected, abs_tol=1e-12)
+        cyl.step(u, 0.01)
+        u_prev = u
+    assert ctl.counters.failures == 3 and ctl.counters.fallbacks == 3 and ctl.counters.steps == 4
+
+
+def test_non_converged_solve_is_counted_and_never_nan(model):
+    # one IPOPT iteration cannot converge from a cold start 150 mm off the setpoint
+    ctl = NonlinearMPC(PARAMS, horizon=10, solver="ipopt", model=model, max_iter=1)
+    cyl = PneumaticCylinder(PARAMS, x0=0.1)
+    us = []
+    for _ in range(5):
+        u = ctl.step(cyl.state, 250.0)
+        us.append(u)
+        cyl.step(u, 0.01)
+    assert ctl.counters.failures >= 1
+    assert all(math.isfinite(u) and 0.0 <= u <= 10.0 for u in us)
+    assert not ctl.last_record.success or ctl.counters.failures < 5
+    # without any accepted plan the fallback holds the command
+    if ctl.counters.failures == 5:
+        assert us == [5.0] * 5
+
+
+def test_nan_solution_is_rejected(model):
+    ctl = NonlinearMPC(PARAMS, horizon=5, solver="rti", model=model)
+    real = ctl._nlp_solver
+
+    class NaNSolver:
+        def __call__(self, **kwargs):
+            sol = real(**kwargs)
+            sol["x"] = sol["x"] * np.nan
+            return sol
+
+        def stats(self):
+            return real.stats()
+
+    nan_solver = NaNSolver()
+    ctl._nlp_solver = nan_solver
+    cyl = PneumaticCylinder(PARAMS, x0=0.2)
+    u = ctl.step(cyl.state, 300.0)
+    assert u == 5.0 and ctl.last_record.fallback and "non-finite" in ctl.last_record.status
+
+
+def test_preview_and_reset(model):
+    ctl = NonlinearMPC(PARAMS, horizon=5, solver="rti", model=model, u0=4.0)
+    cyl = PneumaticCylinder(PARAMS, x0=0.2)
+    u = ctl.step(cyl.state, np.linspace(200, 260, 5))
+    assert 3.5 <= u <= 4.5
+    ctl.reset(u0=6.0)
+    assert ctl.u_prev == 6.0 and ctl.counters.steps == 0 and ctl.plan is None
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, name",
+    [
+        ({"horizon": 0}, MPCValueError, "horizon"),
+        ({"horizon": 2.5}, MPCTypeError, "horizon"),
+        ({"Ts": -0.01}, MPCValueError, "Ts"),
+        ({"lam": -1.0}, MPCValueError, "lam"),
+        ({"q_y": float("nan")}, MPCValueError, "q_y"),
+        ({"u0": 11.0}, MPCValueError, "u0"),
+        ({"solver": "newton"}, MPCValueError, "solver"),
+        ({"qpsol": "nope"}, MPCValueError, "qpsol"),
+        ({"substeps": 0}, MPCValueError, "substeps"),
+        ({"hessian": "bfgs"}, MPCValueError, "hessian"),
+        ({"constraints": Constraints(du_max=0.5)}, MPCValueError, "command range"),
+        ({"constraints": "bench"}, MPCTypeError, "constraints"),
+        ({"max_cpu_time": 0.0}, MPCValueError, "max_cpu_time"),
+    ],
+)
+def test_bad_constructor_arguments_raise_named_errors(model, kwargs, exc, name):
+    with pytest.raises(exc, match=name):
+        NonlinearMPC(PARAMS, model=model, **kwargs)
+
+
+def test_bad_step_arguments_raise_and_leave_state_unchanged(model):
+    ctl = NonlinearMPC(PARAMS, horizon=5, solver="rti", model=model)
+    good = PneumaticCylinder(PARAMS).state
+    for state, w, name in [((0.1, 0.0, 4e5), 100.0, "state"), ((0.1, 0.0, 4e5, float("nan")), 100.0, "state"),
+                           ((0.1, 0.0, -1.0, 4e5), 100.0, "pressures"), (good, [1.0, 2.0], "horizon"),
+                           (good, float("inf"), "w"), (good, "far", "w")]:
+        with pytest.raises((MPCValueError, MPCTypeError), match=name):
+            ctl.step(state, w)
+    assert ctl.counters.steps == 0 and ctl.u_prev == 5.0 and ctl.last_record is None
