@@ -4,6 +4,7 @@ Imports of :mod:`identification` and :mod:`plant` happen inside the functions, s
 :mod:`mpc` never requires them.
 """
 
+from .comparison import ComparisonResult, ComparisonRow, compare_controllers
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
 from .trials import (
@@ -18,6 +19,9 @@ from .trials import (
 )
 
 __all__ = [
+    "ComparisonResult",
+    "ComparisonRow",
+    "compare_controllers",
     "LimitsDemoResult",
     "SolverBenchmarkResult",
     "run_limits_demo",

@@ -1,0 +1,248 @@
+"""All controllers on the same bench, reference and limits (issue 6).
+
+:func:`compare_controllers` identifies the simulated bench (``identification.identify_plant``,
+imported lazily) and runs, each against a fresh :class:`plant.PneumaticCylinder` from the
+same start on :func:`mpc.paper_reference`:
+
+* **PD** — the paper's earlier baseline, ``PD(kp=0.1, kd=0.002)``, clipped to 0-10 V;
+* **paper DMC** — eq 21 on the identified step response, p = 20, m = 20, λ = 80, the move
+  clipped to 0-10 V (as the DAQ saturates);
+* **constrained DMC** — the dense QP with :data:`mpc.BENCH_CONSTRAINTS` (OSQP);
+* **NMPC, state feedback** — :class:`mpc.nmpc.NonlinearMPC` on the simulator's true state;
+* **NMPC, EKF** — the same NMPC on the :class:`mpc.nmpc.ExtendedKalmanFilter` estimate
+  from the measured position only.
+
+The table reports tracking metrics (:meth:`mpc.Trajectory.metrics`), violations of the
+bench limits (command outside 0-10 V, slew above 0.5 V/sample, stroke outside 0-500 mm),
+the per-step controller time (median and p99, as timed by :func:`mpc.run_closed_loop`:
+for the NMPC it includes reading the state or running the EKF) and the NMPC fallbacks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_positive_int, check_real
+from ..closed_loop import Trajectory, run_closed_loop
+from ..constrained_dmc import ConstrainedDMC
+from ..constraints import BENCH_CONSTRAINTS, Constraints
+from ..dmc import DMC
+from ..errors import MPCTypeError, MPCValueError
+from ..pd import PD
+from ..reference import paper_reference
+from ..step_response import StepResponse
+
+__all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers"]
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One controller's figures (mm, V, s; times in ms)."""
+
+    name: str
+    iae: float
+    ise: float
+    sse: float
+    overshoot: float
+    settling_time: float
+    effort: float
+    u_violations: int
+    du_violations: int
+    y_violations: int
+    step_median_ms: float
+    step_p99_ms: float
+    fallbacks: int
+
+
+@dataclass(frozen=True)
+class ComparisonResult:
+    """Result of :func:`compare_controllers`.
+
+    Attributes
+    ----------
+    rows : tuple of ComparisonRow
+        One per controller, in the order of the module docstring.
+    trajectories : tuple of Trajectory
+        The closed-loop runs behind the rows.
+    constraints : Constraints
+        The limits the violations are counted against.
+    fit_percent : float
+        Validation fit of the identified model used by the DMCs (NaN if given).
+    seed, duration : int, float
+        Identification seed and run length (s).
+    """
+
+    rows: tuple[ComparisonRow, ...]
+    trajectories: tuple[Trajectory, ...]
+    constraints: Constraints
+    fit_percent: float
+    seed: int
+    duration: float
+
+    def to_markdown(self) -> str:
+        """The table as GitHub Markdown."""
+        head = ("| controller | IAE mm·s | ISE mm²·s | SSE mm | overshoot mm | settling s | effort V "
+                "| u viol. | Δu viol. | y viol. | step median ms | step p99 ms | fallbacks |")
+        lines = [head, "|" + "---|" * 13]
+        for r in self.rows:
+            lines.append(
+                f"| {r.name} | {r.iae:.1f} | {r.ise:.0f} | {r.sse:.2f} | {r.overshoot:.1f} | "
+                f"{r.settling_time:.2f} | {r.effort:.1f} | {r.u_violations} | {r.du_violations} | "
+                f"{r.y_violations} | {r.step_median_ms:.3f} | {r.step_p99_ms:.3f} | {r.fallbacks} |")
+        return "\n".join(lines)
+
+    def plot(self, fig: Any = None) -> Any:
+        """Positions over the reference and commands of all controllers (matplotlib Figure)."""
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(10, 7))
+        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        t0 = self.trajectories[0]
+        ax_y.plot(t0.t, t0.w, "k--", lw=1, label="reference")
+        for r, tr in zip(self.rows, self.trajectories):
+            ax_y.plot(tr.t, tr.y, lw=1.1, label=r.name)
+            ax_u.plot(tr.t, tr.u, lw=0.8, label=r.name)
+        c = self.constraints
+        for v in (c.u_min, c.u_max):
+            if math.isfinite(v):
+                ax_u.axhline(v, color="0.5", lw=0.6, ls=":")
+        ax_y.set_ylabel("position [mm]")
+        ax_u.set_ylabel("command [V]")
+        ax_u.set_xlabel("time [s]")
+        ax_y.legend(loc="best", fontsize="small")
+        ax_y.set_title(f"PD, DMC, constrained DMC and NMPC on the simulated bench (seed {self.seed})")
+        fig.tight_layout()
+        return fig
+
+
+def _row(name: str, tr: Trajectory, c: Constraints, fallbacks: int) -> ComparisonRow:
+    m = tr.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
+    du = np.diff(np.concatenate([[tr.u_init], np.asarray(tr.u)]))
+    du_viol = int(np.sum((du > c.du_max + 1e-9) | (du < c.du_min - 1e-9)))
+    st = np.asarray(tr.solve_time)
+    return ComparisonRow(
+        name=name, iae=m.iae, ise=m.ise, sse=m.sse, overshoot=m.overshoot,
+        settling_time=m.settling_time, effort=m.effort, u_violations=m.u_violations,
+        du_violations=du_viol, y_violations=m.y_violations,
+        step_median_ms=float(np.median(st)) * 1e3, step_p99_ms=float(np.percentile(st, 99)) * 1e3,
+        fallbacks=int(fallbacks))
+
+
+def compare_controllers(
+    seed: int = 0,
+    duration: float | None = None,
+    *,
+    Ts: float = 0.01,
+    model: StepResponse | None = None,
+    params: Any = None,
+    constraints: Constraints = BENCH_CONSTRAINTS,
+    x0: float = 0.1,
+    horizon: int = 20,
+    nmpc_solver: str = "rti",
+    jit: bool = False,
+    include_ekf: bool = True,
+    preview: bool = False,
+    reference: Any = None,
+) -> ComparisonResult:
+    """Run PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on one bench.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seed of the identification experiment (``identify_plant``). Default 0.
+    duration : float, optional
+        Run length in s; default the whole reference (15 s for ``paper_reference()``).
+    Ts : float, optional
+        Sampling period, s. Default 0.01.
+    model : StepResponse, optional
+        Step response for the DMCs; default identified from the bench with ``seed``.
+    params : plant.CylinderParams, optional
+        Bench parameters (default ``CylinderParams()``); the NMPC and EKF use the same.
+    constraints : Constraints, optional
+        Limits of the constrained DMC and NMPC and of the violation counts.
+        Default :data:`mpc.BENCH_CONSTRAINTS`.
+    x0 : float, optional
+        Initial position of every run, m. Default 0.1 (the reference starts at 100 mm).
+    horizon : int, optional
+        NMPC horizon (samples). Default 20.
+    nmpc_solver : str, optional
+        ``NonlinearMPC`` solver. Default ``"rti"`` (the one that meets Ts, see
+        benchmarks/bench_nmpc.py).
+    jit : bool, optional
+        JIT-compile the NMPC (adds 10-20 s of compile per NMPC). Default False.
+    include_ekf : bool, optional
+        Also run the NMPC on the EKF estimate. Default True.
+    preview : bool, optional
+        Pass future setpoints to the predictive controllers (``run_closed_loop``). Default
+        False: the setpoint is held over the horizon, as in the paper.
+    reference : callable, optional
+        Default :func:`mpc.paper_reference`.
+
+    Returns
+    -------
+    ComparisonResult
+    """
+    from plant import CylinderParams, PneumaticCylinder
+
+    from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+    from ..nmpc.model import SmoothCylinderModel
+
+    seed = check_positive_int("seed", seed, minimum=0)
+    Ts = check_real("Ts", Ts)
+    if Ts <= 0.0:
+        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    if duration is not None:
+        duration = check_real("duration", duration)
+        if duration <= 0.0:
+            raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    if not isinstance(constraints, Constraints):
+        raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
+    params = CylinderParams() if params is None else params
+    ref = paper_reference() if reference is None else reference
+    fit = math.nan
+    if model is None:
+        from identification import identify_plant  # lazy: mpc does not depend on it
+
+        ident = identify_plant(PneumaticCylinder(params), Ts=Ts, seed=seed)
+        model, fit = ident.step_response, float(getattr(ident, "fit_percent", math.nan))
+    if not isinstance(model, StepResponse):
+        raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
+    c = constraints
+    dur = duration if duration is not None else float(getattr(ref, "duration"))
+
+    def bench() -> Any:
+        return PneumaticCylinder(params, x0=x0)
+
+    runs: list[tuple[str, Trajectory, int]] = []
+
+    def run(name: str, ctl: Any, plant: Any, fallbacks: Any = None) -> None:
+        tr = run_closed_loop(ctl, plant, ref, Ts=Ts, duration=dur, preview=preview, label=name)
+        runs.append((name, tr, 0 if fallbacks is None else fallbacks()))
+
+    run("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=0.0, u_max=10.0, Ts=Ts), bench())
+    run("paper DMC (p=m=20, λ=80, clip 0-10 V)",
+        DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0), bench())
+    cdmc = ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0)
+    run("constrained DMC (OSQP)", cdmc, bench(), lambda: int(cdmc.fallback_count))
+
+    smooth = SmoothCylinderModel(params)
+    nm = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
+                      model=smooth)
+    plant = bench()
+    run(f"NMPC {nmpc_solver}, state feedback", StateFeedbackNMPC(nm, plant), plant,
+        lambda: nm.counters.failures)
+    if include_ekf:
+        nm2 = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver,
+                           jit=jit, model=smooth)
+        ekf = ExtendedKalmanFilter(params, Ts, model=smooth)
+        run(f"NMPC {nmpc_solver}, EKF (position only)", EstimatedStateNMPC(nm2, ekf), bench(),
+            lambda: nm2.counters.failures)
+    return ComparisonResult(
+        rows=tuple(_row(n, tr, c, fb) for n, tr, fb in runs),
+        trajectories=tuple(tr for _, tr, _ in runs),
+        constraints=c, fit_percent=fit, seed=seed, duration=dur)
