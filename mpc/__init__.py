@@ -8,7 +8,7 @@ the closed-loop runner and its metrics.
 """
 
 from .closed_loop import Trajectory, run_closed_loop
-from .constrained_dmc import ConstrainedDMC
+from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
@@ -33,6 +33,7 @@ __all__ = [
     "Metrics",
     "BENCH_CONSTRAINTS",
     "Constraints",
+    "ClippedDMC",
     "ConstrainedDMC",
     "QPProblem",
     "Solution",
