@@ -57,3 +57,13 @@ def test_bad_arguments():
         compare_controllers(duration=-1.0)
     with pytest.raises(MPCValueError, match="seed"):
         compare_controllers(seed=-1)
+
+
+def test_ekf_convergence_run_and_figure():
+    from mpc.experiments.comparison import ekf_convergence
+
+    run = ekf_convergence(duration=0.6)
+    err = np.abs(run.estimate - run.true)
+    assert err[0, 2] > 1.5e5 and np.max(err[30:, 2:]) < 0.15e5
+    fig = run.plot()
+    assert len(fig.axes) == 3
