@@ -8,8 +8,8 @@ Used to cross-check the backends: take the active set of a reference solution, s
     \\begin{bmatrix} x \\\\ ν \\end{bmatrix} = \\begin{bmatrix} -q \\\\ b_a \\end{bmatrix}
 
 with numpy (``A_a`` the active rows, ``b_a`` their active bounds), and check optimality:
-``x`` feasible, ``ν ≥ 0`` on rows active at their upper bound and ``ν ≤ 0`` at their lower
-bound (OSQP's sign convention for the dual ``y``).
+``x`` feasible and stationary with ``ν ≥ 0`` on rows active at their upper bound and
+``ν ≤ 0`` at their lower bound (OSQP's sign convention for the dual ``y``).
 """
 
 from __future__ import annotations
@@ -35,7 +35,9 @@ class ActiveSet:
 @dataclass(frozen=True)
 class KKTSolution:
     """``x`` and the multipliers ``nu`` of the active rows; ``y`` the full dual (zeros off the
-    active set); ``optimal`` whether ``x`` is feasible and the multiplier signs are right."""
+    active set); ``optimal`` whether ``x`` is feasible and stationary with multipliers of
+    the right signs; ``dual_sign_error`` the relative stationarity residual with such
+    multipliers."""
 
     x: np.ndarray
     nu: np.ndarray
@@ -60,9 +62,15 @@ def active_set(problem: QPProblem, x: np.ndarray, tol: float = 1e-6) -> ActiveSe
 def solve_kkt(problem: QPProblem, active: ActiveSet) -> KKTSolution:
     """Solve the KKT system of ``problem`` with the rows of ``active`` as equalities.
 
-    Degenerate active sets (linearly dependent rows) are solved in the least-squares sense;
-    ``x`` is unique because ``P`` is positive definite.
+    ``x`` comes from the KKT system (least squares if the active rows are linearly
+    dependent; ``x`` is unique because ``P`` is positive definite). The multipliers are then
+    fitted with the right signs by non-negative least squares on the stationarity condition
+    ``P x + q + A_aᵀ ν = 0`` (unique when the active rows are independent, one valid choice
+    otherwise), and ``optimal`` says whether that condition holds (relative residual ≤ 1e-8)
+    with ``x`` feasible (violation ≤ 1e-6 of the largest ``|A x|``, at least 1e-6).
     """
+    from scipy.optimize import nnls
+
     st = problem.structure
     P, A = st.P_dense, st.A_dense
     Aa = A[active.rows]
@@ -72,14 +80,19 @@ def solve_kkt(problem: QPProblem, active: ActiveSet) -> KKTSolution:
     K[:n, n:] = Aa.T
     K[n:, :n] = Aa
     rhs = np.concatenate([-problem.q, active.bounds])
-    sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-    x, nu = sol[:n], sol[n:]
+    x = np.linalg.lstsq(K, rhs, rcond=None)[0][:n]
+    g = P @ x + problem.q
+    nu = np.zeros(k)
+    if k:
+        sgn = np.where(active.upper, 1.0, -1.0)
+        mu, _ = nnls((Aa * sgn[:, None]).T, -g)
+        nu = sgn * mu
+    res = g + Aa.T @ nu
+    scale = max(1.0, float(np.abs(problem.q).max()), float(np.abs(P @ x).max()))
     y = np.zeros(A.shape[0])
     y[active.rows] = nu
-    scale = max(1.0, float(np.max(np.abs(nu))) if k else 1.0)
-    sign_err = 0.0
-    if k:
-        sign_err = float(max(np.max(-nu[active.upper], initial=0.0), np.max(nu[~active.upper], initial=0.0)))
     viol = problem.violation(x)
-    return KKTSolution(x, nu, y, optimal=bool(viol <= 1e-7 * max(1.0, np.max(np.abs(x))) and sign_err <= 1e-7 * scale),
-                       violation=viol, dual_sign_error=sign_err)
+    stat = float(np.abs(res).max()) / scale
+    row_scale = max(1.0, float(np.abs(A @ x).max())) if A.shape[0] else 1.0
+    return KKTSolution(x, nu, y, optimal=bool(viol <= 1e-6 * row_scale and stat <= 1e-8),
+                       violation=viol, dual_sign_error=stat)

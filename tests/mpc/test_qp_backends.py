@@ -173,3 +173,25 @@ def test_backend_errors_become_failed_solutions_not_exceptions():
     assert sol.status != "solved" and np.isnan(sol.du).all()
     sol = solve_qp(pr, "osqp", settings={"no_such_setting": 1})
     assert sol.status.startswith("error") and np.isnan(sol.du).all()
+
+
+def test_osqp_closed_loop_moves_match_the_exact_kkt_solution_within_1_mV():
+    from mpc.constrained_dmc import ConstrainedDMC
+    from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL, _LinearPlant
+
+    ctl = ConstrainedDMC(LINEAR_MODEL.step_response(100), 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0,
+                         solver_settings={"time_limit": 10.0})
+    plant = _LinearPlant(LINEAR_MODEL, 100.0)
+    y = plant.y
+    worst, active_steps = 0.0, 0
+    for k in range(120):   # a 370 mm jump towards a plateau 10 mm inside the stroke bound
+        u = ctl.step(y, 100.0 if k < 5 else 470.0)
+        sol, pr = ctl.last_solution, ctl.last_problem
+        assert sol.status == "solved" and not sol.fallback
+        kkt = _reference(pr)
+        worst = max(worst, abs(sol.du[0] - kkt.x[0]))
+        active_steps += bool(np.any(kkt.y[np.r_[0:pr.structure.rows.slack.start,
+                                                pr.structure.rows.slack.stop:pr.structure.n_rows]]))
+        y = plant.step(u, 0.01)
+    assert worst < 1e-3
+    assert active_steps >= 20   # slew, voltage and stroke limits were active on the way
