@@ -4,16 +4,16 @@ warm start per step.
 Settings chosen for the constrained-DMC QP (m + 1 ≤ ~50 variables, dense ``G`` rows, a
 sequence of closely related problems), all overridable through ``settings``:
 
-Stages: loose ADMM + polishing, tighter ADMM only if the polished point does not verify
+Stages: loose ADMM (+ polishing), tighter ADMM only if no exact point is verified
     ADMM converges fast to a rough point and slowly to an accurate one (on this problem,
     with duals of order 1e4 from the L1 slack weight, a tight ``eps`` costs hundreds to
     thousands of iterations). Polishing (OSQP's reduced KKT solve on the guessed active
     set) turns a rough point into the exact solution when the guess is right. So stage 1
-    runs with ``eps_abs = eps_rel = 1e-2`` and polishing; its result is accepted only if
-    OSQP reports the polish successful **and** it passes an independent KKT check
-    (stationarity, feasibility, dual signs and complementarity, :func:`kkt_residuals`), or,
-    when no constraint is active, if the unconstrained minimiser is feasible (the polish of
-    an empty active set). Otherwise the later stages tighten to ``eps_abs = eps_rel`` =
+    runs with ``eps_abs = eps_rel = 1e-2`` (polishing as below); its result is accepted only
+    if the unconstrained minimiser is feasible (then it is the exact solution: the polish of
+    an empty active set), or if OSQP reports the polish successful **and** the polished
+    point passes an independent KKT check (stationarity, feasibility, dual signs and
+    complementarity, :func:`kkt_residuals`). Otherwise the later stages tighten to ``eps_abs = eps_rel`` =
     1e-3, 1e-5, 1e-7 (``stage_eps``), each continuing from the previous iterate and
     polishing again, until a polish verifies; the last stage's ADMM point is returned if
     none does. That keeps the applied move within 1 mV of the exact solution (tested
@@ -45,8 +45,9 @@ through its ``solve`` (what ``OSQP.update``/``OSQP.solve`` call, without their p
 Python bookkeeping: derivative caches, the info namespace); the public methods are used if
 the installed osqp lacks that object.
 
-Absent limits arrive as ``±inf`` in ``l``/``u`` and are passed as such; the osqp wrapper
-clamps them to its ``OSQP_INFTY``, which is how OSQP represents an absent side.
+Absent limits arrive as ``±inf`` in ``l``/``u``; at setup the osqp wrapper, and per step
+this backend in the same way, clamp them to ``±OSQP_INFTY``, which is how OSQP represents
+an absent side (no other large number is ever used).
 """
 
 from __future__ import annotations
