@@ -24,7 +24,7 @@ Stages: loose ADMM (+ polishing), tighter ADMM only if no exact point is verifie
     active) that is already the exact solution. Only otherwise is polishing switched on
     and ``solve()`` called again, continuing from the stage-1 iterate (it meets the
     tolerance at the first check and polishes). ``lazy_polish=False`` polishes every step.
-``max_iter = 4000``, ``time_limit = 5e-3`` s per stage (OSQP applies both per ``solve()``)
+``max_iter = 4000``, ``time_limit = 5e-3`` s for all stages together
     The budget: half a sample of the default 10 ms period. Hitting either gives status
     ``"max_iter"`` / ``"time_limit"`` and the controller falls back.
 ``check_termination = 5``
@@ -237,42 +237,62 @@ class Backend:
             yu[st.rows.slack] = -problem.q[st.n_du]
         return xu, yu
 
-    def _solve_staged(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, Any, int]:
-        """Stage 1 at the settings' eps, then tighter stages (``stage_eps``) continuing from
-        the previous iterate until a polish verifies; the last stage's ADMM point is
-        returned if none does."""
-        s = self._solver
+    def _solve_staged(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, Any, int, str | None]:
+        """Stage 1 at the settings' eps, then (lazy polish and) tighter stages
+        (``stage_eps``) continuing from the previous iterate until an exact point verifies;
+        the last stage's ADMM point is returned if none does. ``max_iter`` and
+        ``time_limit`` bound all stages together; the last item is ``"max_iter"`` or
+        ``"time_limit"`` when that total budget ran out between stages (else None)."""
+        t0 = time.perf_counter()
         res = self._run()
         iters = int(res.info.iter)
         got = self._verified(problem, res)
         if got is not None:
-            return got[0], got[1], res, iters
+            return got[0], got[1], res, iters, None
         lazy = self._lazy
+        st = self._solver.settings
+        max_iter, time_limit = int(self.settings["max_iter"]), float(self.settings["time_limit"])
+        spent: str | None = None
+
+        def next_stage(eps: float | None, polish: bool) -> bool:
+            nonlocal spent
+            left_it = max_iter - iters
+            left_t = time_limit - (time.perf_counter() - t0)
+            if left_it <= 0 or left_t <= 0.0:
+                spent = "max_iter" if left_it <= 0 else "time_limit"
+                return False
+            st.max_iter, st.time_limit = left_it, left_t
+            if eps is not None:
+                st.eps_abs = st.eps_rel = eps
+            if polish:
+                st.polishing = True
+            self._apply(st)
+            return True
+
         try:
-            if lazy:   # polish now: continue from the iterate (it stops at once) and polish
-                self._set_polishing(True)
-                if int(res.info.status_val) not in self._hopeless:
-                    res = self._run()
-                    iters += int(res.info.iter)
-                    got = self._verified(problem, res)
-                    if got is not None:
-                        return got[0], got[1], res, iters
+            if lazy and int(res.info.status_val) not in self._hopeless and next_stage(None, True):
+                res = self._run()   # continues from the iterate: stops at once and polishes
+                iters += int(res.info.iter)
+                got = self._verified(problem, res)
+                if got is not None:
+                    return got[0], got[1], res, iters, None
             self.stage2_count += 1
             for eps in self.stage_eps:
-                if int(res.info.status_val) in self._hopeless:
+                if spent or int(res.info.status_val) in self._hopeless:
                     break   # infeasible, or the budget is spent: tighter stages cannot help
-                s.update_settings(eps_abs=eps, eps_rel=eps)
+                if not next_stage(eps, True):
+                    break
                 res = self._run()
                 iters += int(res.info.iter)
                 got = self._verified(problem, res)
                 if got is not None:
-                    return got[0], got[1], res, iters
+                    return got[0], got[1], res, iters, None
         finally:
-            if s.settings.eps_abs != self.settings["eps_abs"]:
-                s.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"])
-            if lazy:
-                self._set_polishing(False)
-        return np.array(res.x, dtype=float), np.array(res.y, dtype=float), res, iters
+            st.max_iter, st.time_limit = max_iter, time_limit
+            st.eps_abs, st.eps_rel = float(self.settings["eps_abs"]), float(self.settings["eps_rel"])
+            st.polishing = bool(self.settings["polishing"]) and not lazy
+            self._apply(st)
+        return np.array(res.x, dtype=float), np.array(res.y, dtype=float), res, iters, spent
 
     def _run(self) -> Any:
         """One ``solve()``: through the extension object when available (osqp's Python
@@ -284,13 +304,13 @@ class Backend:
         sol = ext.solution
         return _Result(sol.x, sol.y, ext.info)
 
-    def _set_polishing(self, on: bool) -> None:
-        st = self._solver.settings
-        st.polishing = bool(on)
+    def _apply(self, st: Any) -> None:
+        """Hand a changed settings object to the solver."""
         if self._ext is not None and hasattr(self._ext, "update_settings"):
             self._ext.update_settings(st)
-        else:
-            self._solver.update_settings(polishing=bool(on))
+        else:   # pragma: no cover - older wrappers
+            self._solver.update_settings(**{k: getattr(st, k) for k in
+                                            ("max_iter", "time_limit", "eps_abs", "eps_rel", "polishing")})
 
     def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
         """Solve one QP; never raises for solver trouble (the status says what happened)."""
@@ -312,8 +332,8 @@ class Backend:
                     self._solver.warm_start(x=warm.x, y=warm.y)
                 else:
                     self._solver.warm_start(x=warm.x)
-            x, y, res, iters = self._solve_staged(problem)
-            status = _status(self._osqp, res.info.status_val)
+            x, y, res, iters, spent = self._solve_staged(problem)
+            status = spent or _status(self._osqp, res.info.status_val)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
             self._solver = None
             return Solution(
