@@ -395,9 +395,23 @@ def _compare(model: Any, ref: Any, Ts: float, progress: _Progress) -> list[_Run]
         ("constrained DMC (OSQP)", ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=C, u0=5.0)),
     ]
     runs = []
-    for label, ctrl in controllers:
-        traj = run_closed_loop(ctrl, progress.plant(_bench()), ref, Ts=Ts, label=label)
+
+    def run(label: str, ctrl: Any, plant: Any) -> None:
+        traj = run_closed_loop(ctrl, plant, ref, Ts=Ts, label=label)
         runs.append(_Run(label, traj, traj.metrics(u_limits=(C.u_min, C.u_max), y_limits=(C.y_min, C.y_max))))
+
+    for label, ctrl in controllers:
+        run(label, ctrl, progress.plant(_bench()))
+    from plant import CylinderParams
+
+    from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+
+    params = CylinderParams()
+    plant = progress.plant(_bench())
+    nmpc = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=C, lam=80.0, u0=5.0, solver="rti")
+    run("NMPC (RTI, state feedback)", StateFeedbackNMPC(nmpc, plant), plant)
+    nmpc = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=C, lam=80.0, u0=5.0, solver="rti")
+    run("NMPC (RTI, EKF)", EstimatedStateNMPC(nmpc, ExtendedKalmanFilter(params, Ts=Ts)), progress.plant(_bench()))
     return runs
 
 
@@ -408,7 +422,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     with _Progress(2 * 6000, "identification", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, progress=prog)
     steps = int(round(ref.duration / args.Ts)) + 1
-    with _Progress(4 * steps, "closed loops", args.quiet) as prog:
+    with _Progress(5 * steps, "closed loops", args.quiet) as prog:
         runs = _compare(ident.step_response, ref, args.Ts, prog)
     limits = None
     if not args.no_limits:

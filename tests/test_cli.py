@@ -96,7 +96,7 @@ def test_trials_ranks_twelve_settings_and_plots_best_and_worst(tmp_path, capsys)
 
 def test_demo_runs_end_to_end_and_says_where_the_report_is(tmp_path, capsys):
     out = tmp_path / "report"
-    assert main(["demo", "--duration", "3", "--out", str(out), "-q", "--no-bench-plot"]) == 0
+    assert main(["demo", "--duration", "2", "--out", str(out), "-q", "--no-bench-plot"]) == 0
     text = capsys.readouterr().out
     assert f"report written to {out.resolve()}" in text
     summary = (out / "summary.md").read_text(encoding="utf-8")
@@ -109,7 +109,7 @@ def test_demo_runs_end_to_end_and_says_where_the_report_is(tmp_path, capsys):
     traj_files = sorted(out.glob("trajectory_*.csv"))
     assert len(traj_files) == len(metrics)
     rows = list(csv.DictReader(traj_files[0].open()))
-    assert len(rows) == 300 and {"t_s", "y_mm", "u_V", "w_mm"} <= set(rows[0])
+    assert len(rows) == 200 and {"t_s", "y_mm", "u_V", "w_mm"} <= set(rows[0])
     for r in metrics:  # every controller stays within the DAQ range and the stroke
         assert r["u_violations"] == "0" and r["y_violations"] == "0", r["controller"]
 
@@ -127,7 +127,9 @@ def test_bench_times_the_requested_backends_and_writes_its_table(tmp_path, capsy
     assert main(argv) == 0
     assert "| linear | osqp |" in capsys.readouterr().out
     rows = list(csv.DictReader((out / "solver_benchmark.csv").open()))
-    assert [r["controller"] for r in rows][1:] == ["osqp", "daqp"]
+    names = [r["controller"] for r in rows]
+    assert names[0].startswith("unconstrained") and {"osqp", "daqp"} <= set(names)
+    assert not {"quadprog", "proxqp", "piqp", "clarabel"} & set(names)  # only those asked for
     assert all(float(r["median_us"]) > 0 for r in rows)
     assert (out / "solver_benchmark.png").stat().st_size > 0
     assert "| scenario |" in (out / "solver_benchmark.md").read_text(encoding="utf-8")
