@@ -67,13 +67,14 @@ class NonlinearMPC:
         RK4 steps per sample (the pressure dynamics are stiff near the ends), >= 1.
         Default 4.
     max_iter : int or None, optional
-        Iteration budget of one solve (default 50 for ipopt, 10 for sqp; rti always 1).
+        Iteration budget of one solve (default 50 for ipopt, 10 for sqp, 1 for rti).
     max_cpu_time : float or None, optional
         CPU-time budget of one IPOPT solve in s (default 0.05).
     qpsol : str, optional
-        QP solver of ``sqp``/``rti``: a CasADi conic plugin. Default ``"osqp"``;
-        ``"qpoases"`` also works (it prints a banner on construction); ``"qrqp"`` returned
-        wrong steps on this problem (measured, see benchmarks/bench_nmpc.py).
+        QP solver of ``sqp``/``rti``: a CasADi conic plugin. Default ``"proxqp"`` (the
+        fastest measured, benchmarks/bench_nmpc.py); ``"osqp"`` and ``"qpoases"`` (prints a
+        banner on construction) give the same moves; ``"qrqp"`` and ``"daqp"`` returned
+        wrong steps on this problem (with the singular-free Gauss-Newton Hessian too).
     smoothing : Smoothing, optional
         Widths of the smooth approximations of the model.
     jit : bool, optional
@@ -93,6 +94,17 @@ class NonlinearMPC:
     solver_options : mapping, optional
         Extra options merged into the CasADi solver options (plugin options nested as
         CasADi expects, e.g. ``{"ipopt.tol": 1e-6}``).
+    model : SmoothCylinderModel, optional
+        A prebuilt model of ``params`` to share between controllers and filters
+        (``smoothing`` is then ignored).
+
+    Notes
+    -----
+    Measured on the 2-core machine (benchmarks/bench_nmpc.py, horizon 20, state feedback):
+    only ``solver="rti"`` with ``jit=True`` meets the median <= Ts target; IPOPT with the
+    exact Hessian tracks as well but needs several iterations per sample (5x Ts and more
+    with JIT) and then hits its CPU budget; ``sqp`` (sqpmethod to convergence) and the
+    Gauss-Newton IPOPT often stall. See the report of issue 6.
 
     Attributes
     ----------
@@ -116,7 +128,7 @@ class NonlinearMPC:
         substeps: int = 4,
         max_iter: int | None = None,
         max_cpu_time: float | None = None,
-        qpsol: str = "osqp",
+        qpsol: str = "proxqp",
         smoothing: Smoothing | None = None,
         jit: bool = False,
         solver_options: Mapping[str, Any] | None = None,
@@ -324,6 +336,8 @@ class NonlinearMPC:
             elif qpsol == "qpoases":
                 qopts["printLevel"] = "none"
                 qopts["sparse"] = True
+            elif qpsol == "proxqp":
+                qopts["proxqp"] = {"eps_abs": 1e-6, "verbose": False}
             elif qpsol == "osqp":
                 qopts["osqp"] = {"verbose": False, "eps_abs": 1e-5, "eps_rel": 1e-5,
                                  "max_iter": 4000, "polish": True}
