@@ -30,6 +30,8 @@ increment form; ``M_0`` is the model's own output, ``y`` resp. ``dy``). Since
 ``M_k(t+1) = M_{k+1}(t) + c_{k+1} du(t)`` ("shift plus one column") and
 ``M_{L+1} = M_L`` for ``L >= N``, the controller keeps ``M_0..M_L`` with ``L = max(p, N)``
 and updates it in O(N + p) per sample; the move itself costs O(p) (one row of ``K``).
+For the move alone ``f`` need not be formed: ``K[0] @ f`` is a fixed combination of ``y``,
+``dy − M_0`` and one dot product with ``M_1..M_p`` (:meth:`DMC._fused_move`).
 """
 
 from __future__ import annotations
@@ -211,6 +213,12 @@ class DMC:
     4. ``_commit(y, du)`` records the applied move and the measurement and advances the
        recursive free-response state.
 
+    When a class overrides none of the hooks (plain :class:`DMC`), :meth:`step` computes
+    steps 1-3 in one (``_fused_move``: ``K[0] @ f`` from a few precomputed constants and one
+    dot product, without forming ``f``), the same move to rounding; the free-response state
+    is two buffers swapped per step and the move history a ring, so a step costs two
+    vector operations of length ``L + 1`` and one of length ``p``.
+
     :meth:`step` returns ``u_prev + Δu`` (the absolute command). The first measurement
     has no predecessor, so at the first step (and after :meth:`reset`) the measured
     increment is taken equal to the model's (no slope disturbance assumed).
@@ -263,6 +271,25 @@ class DMC:
             self._c = work.extended_increments(self._L + 1)
         else:
             self._c = work.extended(self._L + 1)
+        self._c.setflags(write=False)
+        self._cdu = np.empty(self._L + 1)             # c * du, scratch of _commit
+        self._integrating = bool(model.integrating)
+        # the first move k0 @ (w - f) without forming f (see _fused_move):
+        #   k0 @ f = s0 y + s1 a + r @ M_1..p
+        k0 = self._k0
+        self._s0 = float(k0.sum())
+        if self._integrating:
+            self._s1 = float(k0 @ np.arange(1.0, p + 1.0))
+            self._r = np.ascontiguousarray(np.cumsum(k0[::-1])[::-1])   # r_j = sum_{k>=j} k0_k
+        else:
+            self._s1 = self._s0
+            self._r = k0
+        self._ones_p = np.ones(p)
+        self._ones_p.setflags(write=False)
+        # step() may skip the hooks only when none of them is overridden
+        cls = type(self)
+        self._fused = all(getattr(cls, h) is getattr(DMC, h)
+                          for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
         self.reset(u0)
 
     # ------------------------------------------------------------------ properties
@@ -284,7 +311,8 @@ class DMC:
     @property
     def du_past(self) -> np.ndarray:
         """Copy of the last ``N`` applied moves, ``[du(t-1), du(t-2), ...]``."""
-        return self._du.copy()
+        h = self._du_head
+        return self._du_ring[h : h + self.N].copy()
 
     @property
     def y_prev(self) -> float | None:
@@ -322,8 +350,19 @@ class DMC:
         if not self.u_min <= u <= self.u_max:
             raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {u}")
         self._u = u
-        self._du = np.zeros(self.N)
-        self._M = np.zeros(self._L + 1)     # M_0..M_L of the module docstring
+        # past moves in a ring of length 2N holding every move twice, so the last N moves
+        # are always the contiguous slice [head, head + N) (no shift per step)
+        self._du_ring = np.zeros(2 * self.N)
+        self._du_head = 0
+        # M_0..M_L of the module docstring, plus M_{L+1} = M_L, in one of two buffers: the
+        # recursion writes the new state into the other buffer in place (no overlap, no
+        # temporaries) and the two swap. _M is the live M_0..M_L, _M1p its M_1..M_p.
+        L, p = self._L, self.p
+        bufs = (np.zeros(L + 2), np.zeros(L + 2))
+        self._Mbufs = [(b, b[: L + 1], b[1 : p + 1], b[1:]) for b in bufs]
+        self._Mlive = 0
+        self._M = self._Mbufs[0][1]
+        self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
 
     def step(self, y: float, w: float | ArrayLike) -> float:
@@ -337,18 +376,48 @@ class DMC:
         w : float or array_like
             Setpoint, a scalar held over the horizon, or ``w(t+1..t+p)`` (length ``p``).
         """
-        y = check_real("y", y)
-        wv = self._setpoint_vector(w)
-        f = self._predict_free(y)
-        du = float(self._choose_move(f, wv))
+        if not (type(y) is float and math.isfinite(y)):
+            y = check_real("y", y)
+        if self._fused:
+            du = self._fused_move(y, w)
+        else:
+            wv = self._setpoint_vector(w)
+            f = self._predict_free(y)
+            du = float(self._choose_move(f, wv))
         if not math.isfinite(du):
             raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
         self._commit(y, du)
         return self._u
 
+    def _fused_move(self, y: float, w: Any) -> float:
+        """Hooks 1-3 of :class:`DMC` in one: the clipped first move of eq 21 without
+        forming ``f`` or the setpoint vector (the per-step cost of plain DMC).
+
+        With ``f_k = y + k·a + Σ_{j≤k} M_j`` (increment form, ``a = dy − M_0``) or
+        ``f_k = y + a + M_k`` (position form, ``a = −M_0``),
+        ``k0 @ f = s0·y + s1·a + r @ M_{1..p}`` with the constants ``s0 = Σ k0``,
+        ``s1 = Σ_k k·k0_k`` (``s0``) and ``r_j = Σ_{k≥j} k0_k`` (``k0``) fixed at
+        construction. Validates ``w`` like :meth:`_setpoint_vector`; mutates nothing.
+        """
+        M0 = self._M[0]
+        if self._integrating:
+            a = (0.0 if self._y_prev is None else y - self._y_prev - M0)
+        else:
+            a = -M0
+        kf = self._s0 * y + self._s1 * a + self._r.dot(self._M1p)
+        if type(w) is float and math.isfinite(w):
+            kw = self._s0 * w
+        else:
+            kw = float(self._k0.dot(self._setpoint_vector(w)))
+        du = float(kw - kf)
+        u = min(max(self._u + du, self.u_min), self.u_max)
+        return u - self._u
+
     # ------------------------------------------------------------------ hooks
     def _setpoint_vector(self, w: Any) -> np.ndarray:
         """Return the ``(p,)`` setpoint vector for a scalar or length-``p`` ``w``."""
+        if type(w) is float and math.isfinite(w):
+            return w * self._ones_p
         if np.isscalar(w) or (isinstance(w, np.ndarray) and w.ndim == 0):
             return np.full(self.p, check_real("w", float(w) if isinstance(w, np.ndarray) else w))
         wv = np.asarray(w, dtype=float)
@@ -377,12 +446,23 @@ class DMC:
         """Record the applied move ``du`` and measurement ``y``; advance the recursion."""
         u_new = min(max(self._u + du, self.u_min), self.u_max)   # never outside, even by an ulp
         du = u_new - self._u
-        M, c = self._M, self._c
-        last = M[-1] + c[-1] * du
-        M[:-1] = M[1:] + c[:-1] * du
-        M[-1] = last
-        self._du[1:] = self._du[:-1]
-        self._du[0] = du
+        # M_k <- M_{k+1} + c_{k+1} du for k = 0..L (M_{L+1} = M_L), into the other buffer
+        old = self._Mbufs[self._Mlive]
+        live = 1 - self._Mlive
+        new = self._Mbufs[live]
+        cdu = self._cdu
+        np.multiply(self._c, du, out=cdu)
+        np.add(old[3], cdu, out=new[1])
+        buf = new[0]
+        buf[-1] = buf[-2]
+        self._Mlive = live
+        self._M = new[1]
+        self._M1p = new[2]
+        h = self._du_head - 1 if self._du_head else self.N - 1
+        ring = self._du_ring
+        ring[h] = du
+        ring[h + self.N] = du
+        self._du_head = h
         self._y_prev = y
         self._u = u_new
 

@@ -151,6 +151,33 @@ def test_recursive_free_response_equals_eqs_15_16_over_a_long_random_run(kind):
     assert worst < 1e-9
 
 
+class _HooksDMC(DMC):
+    """DMC forced through the four hooks of DMC.step (an override disables the fused path)."""
+
+    def _choose_move(self, f, w):
+        return super()._choose_move(f, w)
+
+
+@pytest.mark.parametrize("kind", ["stable", "integrating"])
+@pytest.mark.parametrize("preview", [False, True])
+def test_fused_step_gives_the_same_commands_as_the_hooks(kind, preview):
+    rng = np.random.default_rng(17)
+    model = random_stable(rng) if kind == "stable" else random_integrating(rng)
+    args = dict(p=12, m=5, lam=0.7, u0=5.0, u_min=0.0, u_max=10.0, N=25)
+    fused, hooks = DMC(model, **args), _HooksDMC(model, **args)
+    assert fused._fused and not hooks._fused
+    saturated = 0
+    for _ in range(1500):
+        y = float(rng.normal(100, 40))
+        w = rng.uniform(0, 300, 12) if preview else float(rng.uniform(0, 300))
+        u_f, u_h = fused.step(y, w), hooks.step(y, w)
+        assert u_f == pytest.approx(u_h, abs=1e-9)
+        saturated += u_f in (0.0, 10.0)
+        np.testing.assert_allclose(fused.du_past, hooks.du_past, atol=1e-9)
+    np.testing.assert_allclose(fused._predict_free(1.0), hooks._predict_free(1.0), atol=1e-9)
+    assert saturated > 50
+
+
 def test_step_applies_the_first_move_of_eq_21():
     rng = np.random.default_rng(8)
     model = random_stable(rng)
