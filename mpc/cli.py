@@ -185,39 +185,6 @@ class _Run:
     metrics: Any
 
 
-METRIC_COLUMNS: tuple[tuple[str, str, str, Callable[[Any], str]], ...] = (
-    ("iae", "IAE [mm·s]", "IAE", lambda m: _fmt(m.iae, ".1f")),
-    ("ise", "ISE [mm²·s]", "ISE", lambda m: _fmt(m.ise, ".0f")),
-    ("sse", "SSE [mm]", "SSE", lambda m: _fmt(m.sse, ".3f")),
-    ("overshoot", "overshoot [mm]", "overshoot", lambda m: _fmt(m.overshoot, ".1f")),
-    ("settling_time", "settling [s]", "settling", lambda m: _fmt(m.settling_time, ".2f")),
-    ("effort", "effort Σ|Δu| [V]", "effort", lambda m: _fmt(m.effort, ".1f")),
-    ("violations", "u/y viol.", "viol.", lambda m: f"{m.u_violations}/{m.y_violations}"),
-    ("solve_median", "step median [µs]", "med µs", lambda m: _fmt(m.solve_time_median * 1e6, ".0f")),
-    ("solve_p99", "step p99 [µs]", "p99 µs", lambda m: _fmt(m.solve_time_p99 * 1e6, ".0f")),
-)
-
-
-def _markdown_table(runs: Sequence[_Run]) -> str:
-    head = "| controller | " + " | ".join(c[1] for c in METRIC_COLUMNS) + " |"
-    lines = [head, "|---" * (len(METRIC_COLUMNS) + 1) + "|"]
-    for r in runs:
-        lines.append(f"| {r.label} | " + " | ".join(c[3](r.metrics) for c in METRIC_COLUMNS) + " |")
-    return "\n".join(lines)
-
-
-def _text_table(runs: Sequence[_Run]) -> str:
-    cells = [["controller"] + [c[2] for c in METRIC_COLUMNS]]
-    cells += [[r.label] + [c[3](r.metrics) for c in METRIC_COLUMNS] for r in runs]
-    widths = [max(len(row[i]) for row in cells) for i in range(len(cells[0]))]
-    out = []
-    for j, row in enumerate(cells):
-        out.append("  ".join(s.ljust(widths[i]) if i == 0 else s.rjust(widths[i]) for i, s in enumerate(row)))
-        if j == 0:
-            out.append("  ".join("-" * w for w in widths))
-    return "\n".join(out)
-
-
 def _write_metrics_csv(runs: Sequence[_Run], path: Path) -> Path:
     keys = ["iae", "ise", "itae", "sse", "overshoot", "overshoot_pct", "settling_time", "effort",
             "u_violations", "y_violations", "solve_time_median", "solve_time_p99"]
@@ -228,25 +195,6 @@ def _write_metrics_csv(runs: Sequence[_Run], path: Path) -> Path:
             d = r.metrics.as_dict()
             w.writerow([r.label] + [d[k] for k in keys])
     return path
-
-
-def _plot_comparison(runs: Sequence[_Run], title: str) -> Any:
-    fig = _new_figure(figsize=(10, 6.5))
-    ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
-    ref = runs[0].trajectory
-    ax_y.plot(ref.t, ref.w, "k--", lw=1.0, label="reference")
-    for r in runs:
-        ax_y.plot(r.trajectory.t, r.trajectory.y, lw=1.1, label=r.label)
-        ax_u.plot(r.trajectory.t, r.trajectory.u, lw=0.8, label=r.label)
-    ax_y.set_ylabel("position [mm]")
-    ax_y.set_title(title, fontsize="medium")
-    ax_y.legend(loc="best", fontsize="small")
-    ax_y.grid(True, alpha=0.3)
-    ax_u.set_ylabel("command u [V]")
-    ax_u.set_xlabel("time [s]")
-    ax_u.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
 
 
 def _plot_errors(runs: Sequence[_Run]) -> Any:
@@ -384,35 +332,37 @@ def _cmd_trials(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- demo
 
 
-def _compare(model: Any, ref: Any, Ts: float, progress: _Progress) -> list[_Run]:
-    """PD, the paper's DMC and, where available, constrained DMC and NMPC on ``ref``."""
-    from . import DMC, PD, ConstrainedDMC, run_closed_loop
-    from . import BENCH_CONSTRAINTS as C
+def _comparison_text_table(result: Any) -> str:
+    """The rows of a :class:`~mpc.experiments.ComparisonResult` aligned for the terminal."""
+    cols = (("IAE", "iae", ".1f"), ("SSE", "sse", ".2f"), ("overshoot", "overshoot", ".1f"),
+            ("settling", "settling_time", ".2f"), ("effort", "effort", ".1f"),
+            ("u/Δu/y viol.", None, ""), ("med ms", "step_median_ms", ".3f"), ("p99 ms", "step_p99_ms", ".3f"),
+            ("fallbacks", "fallbacks", "d"))
+    cells = [["controller"] + [c[0] for c in cols]]
+    for r in result.rows:
+        cells.append([r.name] + [f"{r.u_violations}/{r.du_violations}/{r.y_violations}" if key is None
+                                 else _fmt(getattr(r, key), spec) for _, key, spec in cols])
+    widths = [max(len(row[i]) for row in cells) for i in range(len(cells[0]))]
+    out = []
+    for j, row in enumerate(cells):
+        out.append("  ".join(c.ljust(widths[i]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(row)))
+        if j == 0:
+            out.append("  ".join("-" * w for w in widths))
+    return "\n".join(out)
 
-    controllers: list[tuple[str, Any]] = [
-        ("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=C.u_min, u_max=C.u_max, Ts=Ts)),
-        ("DMC p=20 m=20 λ=80", DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=C.u_min, u_max=C.u_max)),
-        ("constrained DMC (OSQP)", ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=C, u0=5.0)),
-    ]
-    runs = []
 
-    def run(label: str, ctrl: Any, plant: Any) -> None:
-        traj = run_closed_loop(ctrl, plant, ref, Ts=Ts, label=label)
-        runs.append(_Run(label, traj, traj.metrics(u_limits=(C.u_min, C.u_max), y_limits=(C.y_min, C.y_max))))
+def _write_comparison_csv(result: Any, path: Path) -> Path:
+    from dataclasses import asdict
 
-    for label, ctrl in controllers:
-        run(label, ctrl, progress.plant(_bench()))
-    from plant import CylinderParams
-
-    from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
-
-    params = CylinderParams()
-    plant = progress.plant(_bench())
-    nmpc = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=C, lam=80.0, u0=5.0, solver="rti")
-    run("NMPC (RTI, state feedback)", StateFeedbackNMPC(nmpc, plant), plant)
-    nmpc = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=C, lam=80.0, u0=5.0, solver="rti")
-    run("NMPC (RTI, EKF)", EstimatedStateNMPC(nmpc, ExtendedKalmanFilter(params, Ts=Ts)), progress.plant(_bench()))
-    return runs
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        for i, r in enumerate(result.rows):
+            d = asdict(r)
+            d["controller"] = d.pop("name")
+            if i == 0:
+                w.writerow(["controller"] + [k for k in d if k != "controller"])
+            w.writerow([d["controller"]] + [v for k, v in d.items() if k != "controller"])
+    return path
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -421,9 +371,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with _Progress(2 * 6000, "identification", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, progress=prog)
-    steps = int(round(ref.duration / args.Ts)) + 1
-    with _Progress(5 * steps, "closed loops", args.quiet) as prog:
-        runs = _compare(ident.step_response, ref, args.Ts, prog)
+    if not args.quiet:
+        print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
+              file=sys.stderr)
+    from .experiments import compare_controllers
+
+    comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref)
+    runs = [_Run(r.name, tr, r) for r, tr in zip(comparison.rows, comparison.trajectories)]
     limits = None
     if not args.no_limits:
         from .experiments import run_limits_demo
@@ -433,12 +387,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     files = _identification_figures(ident, out)
     files.append(_write_step_response(ident.step_response, out / "step_response.csv"))
-    files.append(_save(_plot_comparison(runs, "Paper reference (Fig 6 shape): PD, DMC and MPC on the simulated bench"),
-                       out / "comparison.png"))
+    files.append(_save(comparison.plot(fig=_new_figure(figsize=(10, 7))), out / "comparison.png"))
     files.append(_save(_plot_errors(runs), out / "tracking_error.png"))
     for r in runs:
         files.append(r.trajectory.to_csv(out / f"trajectory_{_slug(r.label)}.csv"))
-    files.append(_write_metrics_csv(runs, out / "metrics.csv"))
+    files.append(_write_comparison_csv(comparison, out / "metrics.csv"))
     limits_md: list[str] = []
     if limits is not None:
         fig = _new_figure(figsize=(9, 6))
@@ -453,14 +406,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
         files.append(run_bench_demo(out))
 
-    table = _markdown_table(runs)
-    pd_run = next((r for r in runs if r.label.startswith("PD")), None)
-    dmc_run = next((r for r in runs if r.label.startswith("DMC")), None)
+    table = comparison.to_markdown()
+    pd_row = next((r for r in comparison.rows if r.name.startswith("PD")), None)
+    dmc_row = next((r for r in comparison.rows if "DMC" in r.name and "constrained" not in r.name), None)
     claim = []
-    if pd_run is not None and dmc_run is not None:
-        ratio = dmc_run.metrics.sse / pd_run.metrics.sse if pd_run.metrics.sse > 0 else math.nan
-        claim.append(f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_run.metrics.sse:.2f} mm "
-                     f"(PD) against {dmc_run.metrics.sse:.2f} mm (DMC), ratio {ratio:.2f}.")
+    if pd_row is not None and dmc_row is not None:
+        ratio = dmc_row.sse / pd_row.sse if pd_row.sse > 0 else math.nan
+        claim.append(f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_row.sse:.2f} mm "
+                     f"(PD) against {dmc_row.sse:.2f} mm (DMC), ratio {ratio:.2f}.")
     summary = "\n".join([
         "# pneumatic-mpc demo report",
         "",
@@ -477,7 +430,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         table,
         "",
         "SSE: the worst plateau's mean |w − y| over its last 0.5 s. Step times are the wall-clock "
-        "time of one controller step on this machine. Violations count samples outside 0-10 V / 0-500 mm.",
+        "time of one controller step on this machine (for the NMPC including the EKF or the state "
+        "read). Violations count samples outside 0-10 V, above 0.5 V per sample, outside 0-500 mm "
+        "(`mpc.experiments.compare_controllers`).",
         "",
         *claim,
         "",
@@ -498,7 +453,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     print(f"Identified the bench: {_model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")
     print()
-    print(_text_table(runs))
+    print(_comparison_text_table(comparison))
     print()
     for line in claim:
         print(line)

@@ -45,12 +45,16 @@ def test_file_templates_compile(index):
 
 
 def test_the_results_table_has_the_columns_of_the_demo_summary():
-    from mpc.cli import METRIC_COLUMNS
+    from mpc import BENCH_CONSTRAINTS
+    from mpc.experiments import ComparisonResult
 
+    empty = ComparisonResult(rows=(), trajectories=(), constraints=BENCH_CONSTRAINTS, fit_percent=0.0,
+                             seed=0, duration=1.0)
     table = TEXT.split("<!-- results-table -->", 1)[1].split("<!-- /results-table -->", 1)[0]
-    header = table.strip().splitlines()[0]
-    assert header == "| controller | " + " | ".join(c[1] for c in METRIC_COLUMNS) + " |"
-    assert {"PD", "DMC"} <= {row.split("|")[1].strip().split(" ")[0] for row in table.strip().splitlines()[2:]}
+    lines = table.strip().splitlines()
+    assert lines[0] == empty.to_markdown().splitlines()[0]
+    names = [row.split("|")[1].strip() for row in lines[2:]]
+    assert names[0].startswith("PD") and any("DMC" in n for n in names) and any("NMPC" in n for n in names)
 
 
 def test_the_figures_the_readme_shows_are_committed():
