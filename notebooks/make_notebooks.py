@@ -325,82 +325,37 @@ shooting) whose prediction model is the bench's own physics (eqs 1-10, with docu
 approximations of friction, valve and flow switches), the same limits and the same cost
 shape (tracking error plus λ·Δu²). It needs the state (x, v, P1, P2): from the simulator
 (state feedback, the upper bound) or, since the bench measures position only, from an
-extended Kalman filter. Real-time iterations (`solver="rti"`) keep each step short; a
-shortened reference keeps this notebook light.
+extended Kalman filter. `mpc.experiments.compare_controllers` runs PD, the paper's DMC, the
+constrained DMC and both NMPC variants on the same bench, reference and limits; a shortened
+reference keeps this notebook light.
 """),
     code(SETUP + """
+from IPython.display import Markdown, display
 from plant import CylinderParams, PneumaticCylinder
 from identification import identify_plant
-from mpc import (DMC, ConstrainedDMC, BENCH_CONSTRAINTS, NonlinearMPC, StateFeedbackNMPC,
-                 EstimatedStateNMPC, ExtendedKalmanFilter, run_closed_loop, paper_reference)
+from mpc import paper_reference
+from mpc.experiments import compare_controllers
+from mpc.experiments.comparison import ekf_convergence
 
-params = CylinderParams()
-C = BENCH_CONSTRAINTS
-sr = identify_plant(PneumaticCylinder(params), Ts=Ts, seed=0).step_response
+sr = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0).step_response
 ref = paper_reference(levels=(100.0, 250.0, 400.0, 150.0), plateau=1.0)
-
-
-class Recorded:
-    \"\"\"The bench, recording its true state after every sample (to judge the EKF).\"\"\"
-
-    def __init__(self, plant):
-        self.plant, self.states = plant, []
-
-    def step(self, u, Ts):
-        y = self.plant.step(u, Ts)
-        self.states.append(self.plant.state)
-        return y
-
-    def __getattr__(self, name):
-        return getattr(self.plant, name)"""),
-    code("""
-runs = {}
-runs["DMC (eq 21)"] = run_closed_loop(DMC(sr, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0),
-                                      PneumaticCylinder(params, x0=0.1), ref, Ts=Ts)
-runs["constrained DMC"] = run_closed_loop(ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, u0=5.0),
-                                          PneumaticCylinder(params, x0=0.1), ref, Ts=Ts)
-bench = PneumaticCylinder(params, x0=0.1)
-sf = StateFeedbackNMPC(NonlinearMPC(params, horizon=20, Ts=Ts, constraints=C, solver="rti"), bench)
-runs["NMPC, state feedback"] = run_closed_loop(sf, bench, ref, Ts=Ts)
-bench_ekf = Recorded(PneumaticCylinder(params, x0=0.1))
-ekf_ctl = EstimatedStateNMPC(NonlinearMPC(params, horizon=20, Ts=Ts, constraints=C, solver="rti"),
-                             ExtendedKalmanFilter(params, Ts=Ts))
-runs["NMPC, EKF"] = run_closed_loop(ekf_ctl, bench_ekf, ref, Ts=Ts)
-for name, tr in runs.items():
-    m = tr.metrics(u_limits=(C.u_min, C.u_max), y_limits=(C.y_min, C.y_max))
-    print(f"{name:>22}: IAE {m.iae:6.1f} mm·s, SSE {m.sse:5.2f} mm, overshoot {m.overshoot:4.1f} mm, "
-          f"violations {m.u_violations}/{m.y_violations}, step median {m.solve_time_median * 1e3:6.3f} ms, "
-          f"p99 {m.solve_time_p99 * 1e3:6.3f} ms")
-print("NMPC counters:", sf.nmpc.counters, ekf_ctl.nmpc.counters, sep="\\n  ")"""),
-    code("""
-fig, (ax_y, ax_u) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
-first = next(iter(runs.values()))
-ax_y.plot(first.t, first.w, "k--", lw=1, label="reference")
-for name, tr in runs.items():
-    ax_y.plot(tr.t, tr.y, lw=1.1, label=name)
-    ax_u.plot(tr.t, tr.u, lw=0.8)
-ax_y.set_ylabel("position [mm]"); ax_y.legend(fontsize="small")
-ax_u.set_ylabel("u [V]"); ax_u.set_xlabel("t [s]");"""),
+res = compare_controllers(model=sr, reference=ref, Ts=Ts)
+display(Markdown(res.to_markdown()))"""),
+    code("""fig = res.plot(plt.figure(figsize=(10, 7)))"""),
     md("""
 ## The estimator
 
 The EKF sees the position only; velocity and the two chamber pressures come from the model.
-Its estimates (used by the NMPC at each step) against the simulator's true state:
+From a wrong initial guess (15 mm off, both pressures at 2.5 bar instead of about 4.3 bar),
+under a sinusoidal command:
 """),
     code("""
-est = np.array(ekf_ctl.estimates)
-true = np.array([bench_ekf.plant.state] if not bench_ekf.states else bench_ekf.states)
-n = min(len(est) - 1, len(true))
-t = np.arange(1, n + 1) * Ts
-fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-axes[0].plot(t, true[:n, 1] * 1e3, label="true"); axes[0].plot(t, est[1:n + 1, 1] * 1e3, "--", label="EKF")
-axes[0].set_ylabel("v [mm/s]"); axes[0].legend(fontsize="small")
-for j, name in ((2, "P1"), (3, "P2")):
-    axes[j - 1].plot(t, true[:n, j] / 1e6, label=f"{name} true"); axes[j - 1].plot(t, est[1:n + 1, j] / 1e6, "--", label=f"{name} EKF")
-    axes[j - 1].set_ylabel(f"{name} [MPa]"); axes[j - 1].legend(fontsize="small")
-axes[-1].set_xlabel("t [s]")
-err = np.abs(est[1:n + 1, 2:] - true[:n, 2:]) / 1e3
-print(f"pressure estimate error: median {np.median(err):.1f} kPa, p99 {np.percentile(err, 99):.1f} kPa")"""),
+conv = ekf_convergence(duration=1.0)
+err = np.abs(conv.estimate - conv.true)
+half = len(conv.t) // 2
+print(f"second half of the run: position error median {np.median(err[half:, 0]) * 1e3:.3f} mm, "
+      f"pressure error median {np.median(err[half:, 2:]) / 1e3:.1f} kPa")
+fig = conv.plot(plt.figure(figsize=(9, 7)))"""),
 ]
 
 
