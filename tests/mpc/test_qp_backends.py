@@ -144,7 +144,7 @@ def test_osqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers(
     assert np.abs(finite).max() < 1e3
 
 
-@pytest.mark.parametrize("name", [n for n in ALL if n != "osqp"])
+@pytest.mark.parametrize("name", [n for n in ALL if n not in ("osqp", "daqp", "quadprog")])
 def test_qpsolvers_backends_receive_only_finite_rows(name, monkeypatch):
     import qpsolvers
 
@@ -164,6 +164,82 @@ def test_qpsolvers_backends_receive_only_finite_rows(name, monkeypatch):
     h = np.asarray(qp.h)
     assert np.isfinite(h).all() and np.abs(h).max() < 1e3
     assert h.size == np.isfinite(pr.l).sum() + np.isfinite(pr.u).sum()
+
+
+def _limits_problem():
+    G = np.tril(np.ones((6, 4)))
+    return DenseQP(G, 1.0, Constraints(u_max=10.0, du_max=0.5, y_max=100.0)).problem(np.zeros(6), np.ones(6), 5.0)
+
+
+def test_daqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers(monkeypatch):
+    import daqp
+
+    seen = []
+    real = daqp.Model
+
+    class Spy:
+        def __init__(self):
+            self._m = real()
+
+        @property
+        def settings(self):
+            return self._m.settings
+
+        @settings.setter
+        def settings(self, value):
+            self._m.settings = value
+
+        def setup(self, H, f, A, bupper, blower, sense):
+            seen.append((A.copy(), bupper.copy(), blower.copy()))
+            return self._m.setup(H, f, A, bupper, blower, sense)
+
+        def update(self, **kw):
+            seen.append((None, kw["bupper"].copy(), kw["blower"].copy()))
+            return self._m.update(**kw)
+
+        def solve(self):
+            return self._m.solve()
+
+    monkeypatch.setattr(daqp, "Model", Spy)
+    pr = _limits_problem()
+    backend = make_backend("daqp")
+    ref = solve_qp(pr, "quadprog")
+    for _ in range(2):   # setup, then update
+        sol = backend.solve(pr)
+        assert sol.status == "solved"
+        np.testing.assert_allclose(sol.x, ref.x, atol=1e-7)
+    assert [a is None for a, _, _ in seen] == [False, True]
+    for _, bu, bl in seen:
+        assert bu.size == bl.size == pr.l.size                 # two-sided rows, none split
+        assert np.sum(bu == 1e30) == np.isposinf(pr.u).sum()   # exactly the absent sides
+        assert np.sum(bl == -1e30) == np.isneginf(pr.l).sum()
+        finite = np.concatenate([bu[bu < 1e30], bl[bl > -1e30]])
+        assert np.isfinite(finite).all() and np.abs(finite).max() < 1e3
+    # the slew rows (unit rows on each move) and the slack sign row became simple bounds
+    assert seen[0][0].shape[0] == pr.l.size - pr.structure.n
+
+
+def test_quadprog_receives_only_finite_rows(monkeypatch):
+    import quadprog
+
+    seen = []
+    real = quadprog.solve_qp
+
+    def spy(G, a, C, b, meq, factorized):
+        seen.append((C.copy(), b.copy(), factorized))
+        return real(G, a, C, b, meq, factorized)
+
+    monkeypatch.setattr(quadprog, "solve_qp", spy)
+    pr = _limits_problem()
+    sol = solve_qp(pr, "quadprog")
+    assert sol.status == "solved"
+    C, b, factorized = seen[0]
+    assert factorized
+    assert np.isfinite(b).all() and np.abs(b).max() < 1e3
+    assert b.size == C.shape[1] == np.isfinite(pr.l).sum() + np.isfinite(pr.u).sum()
+    kkt = solve_kkt(pr, active_set(pr, sol.x))
+    assert kkt.optimal
+    np.testing.assert_allclose(sol.y, kkt.y, atol=1e-6 * max(1.0, np.abs(kkt.y).max()))
 
 
 def test_backend_errors_become_failed_solutions_not_exceptions():

@@ -11,7 +11,6 @@ linear system ``P x = −q`` (eq 21) and is solved with numpy, without calling t
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Callable, Mapping
 
@@ -19,7 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..formulation import QPProblem, WarmStart
-from ..solution import SOLVED, Solution
+from ..solution import Solution
+from ._common import failed, solved, without_rows
 
 
 def qpsolvers_has(name: str) -> bool:
@@ -72,15 +72,11 @@ class QpsolversBackend:
     def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
         """Solve one QP; exceptions of the solver become a failed :class:`Solution`."""
         st = problem.structure
-        m = st.n_du
         t0 = time.perf_counter()
         try:
             G, h = problem.inequalities()
             if h.size == 0:   # no finite row: the QP is the linear system P x = -q (eq 21)
-                x = np.linalg.solve(st.P_dense, -problem.q)
-                return Solution(du=x[:m].copy(), status=SOLVED, iterations=0,
-                                solve_time=time.perf_counter() - t0, slack=0.0,
-                                objective=problem.objective(x), backend=self.name, x=x)
+                return without_rows(problem, self.name, t0)
             P: Any = st.P_dense.copy()  # solvers may write into P (read-only in the structure)
             if self._sparse:
                 P = sp.csc_matrix(P)
@@ -91,20 +87,11 @@ class QpsolversBackend:
             init = warm.x if (warm is not None and self._use_initvals) else None
             sol = self._qps.solve_problem(qp, self.name, initvals=init, **self.settings)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
-            return Solution(du=np.full(m, math.nan), status=f"error: {type(exc).__name__}: {exc}",
-                            solve_time=time.perf_counter() - t0, backend=self.name)
-        dt = time.perf_counter() - t0
+            return failed(problem, f"error: {type(exc).__name__}: {exc}", self.name, t0)
         it = int(self._iterations(sol))
-        x = None if sol.x is None else np.asarray(sol.x, dtype=float)
-        if not sol.found or x is None or x.shape != (st.n,) or not np.all(np.isfinite(x)):
-            status = "failed" if not sol.found else "nan_solution"
-            return Solution(du=np.full(m, math.nan), status=status, iterations=it, solve_time=dt,
-                            backend=self.name)
-        return Solution(
-            du=x[:m].copy(), status=SOLVED, iterations=it, solve_time=dt,
-            slack=float(x[m]) if st.n_slack else 0.0, objective=problem.objective(x),
-            backend=self.name, x=x,
-        )
+        if not sol.found or sol.x is None:
+            return failed(problem, "failed", self.name, t0, it)
+        return solved(problem, np.asarray(sol.x, dtype=float), self.name, t0, it)
 
 
 def info_iter(sol: Any) -> int:

@@ -1,26 +1,155 @@
-"""DAQP (dual active-set, dense) through qpsolvers.
+"""DAQP (dual active-set, dense), used natively through its reusable ``daqp.Model``.
 
-Defaults: DAQP's own (``primal_tol = 1e-6``, ``iter_limit = 1000``): an active-set
-solution is exact up to round-off. DAQP ignores ``initvals``, so no warm start.
+Set up once per :class:`~mpc.qp.formulation.QPStructure` (``H``, the constraint matrix and
+DAQP's factorisations), then per step only ``Model.update(f=, bupper=, blower=)`` and
+``solve()``. The model keeps its working set from the previous solve, which is DAQP's warm
+start (the ``warm`` argument is not needed). What it gets:
+
+* the rows of ``A`` that are unit rows, one per variable (the slew limits on each move and
+  the slack's sign row when both exist), as DAQP's *simple bounds*; all other rows as
+  two-sided general rows ``blower ≤ A_i x ≤ bupper`` (no row is split in two);
+* absent sides as DAQP's own infinity ``±1e30`` (``DAQP_INF`` in its C source, the value it
+  tests to recognise a side as absent; qpsolvers hands it the same), no other large number;
+* its multipliers mapped back to the rows of ``A``; DAQP's sign convention is OSQP's
+  (``y > 0`` at an upper bound, ``y < 0`` at a lower one).
+
+Defaults: DAQP's own tolerances (``primal_tol = 1e-6``): an active-set solution is exact up
+to round-off; ``iter_limit = 1000``. Unknown settings raise (reported as a failed solution).
+After a failure the model is set up again from scratch at the next call.
+
+Calling the model directly instead of ``qpsolvers.solve_problem`` removes the per-call
+conversion and the setup of a new workspace (~100 µs per step measured before, ~10 µs after
+on the benchmark's p = m = 20 problem).
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any, Mapping
 
-from ._qpsolvers import QpsolversBackend, qpsolvers_has
+import numpy as np
+
+from ...errors import MPCValueError
+from ..formulation import QPProblem, QPStructure, WarmStart
+from ..solution import Solution
+from ._common import failed, solved, without_rows
 
 NAME = "daqp"
 DEFAULT_SETTINGS: dict[str, Any] = {"iter_limit": 1000}
+"""Settings handed to ``daqp.Model.settings`` (merged with the user's)."""
+
+DAQP_INF = 1e30
+"""DAQP's representation of an absent side (``DAQP_INF``)."""
+
+_EXITFLAGS = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "max_iter", -5: "non_convex",
+              -6: "overdetermined_initial"}
 
 
 def is_available() -> bool:
-    """Whether qpsolvers can use DAQP."""
-    return qpsolvers_has(NAME)
+    """Whether ``daqp`` (with its ``Model`` class) can be imported."""
+    try:
+        import daqp
+    except ImportError:
+        return False
+    return hasattr(daqp, "Model")
 
 
-class Backend(QpsolversBackend):
-    """DAQP behind the common backend interface."""
+def _simple_bound_rows(A: np.ndarray) -> np.ndarray | None:
+    """Row indices ``r_j`` with ``A[r_j] = e_j`` for every variable j, or None if some
+    variable has no unit row. Of several unit rows on one variable the last is taken (the
+    slew row of the first move rather than the first voltage row); the others stay general."""
+    n = A.shape[1]
+    nz = A != 0.0
+    unit = (nz.sum(axis=1) == 1) & (A.sum(axis=1) == 1.0)
+    rows = np.full(n, -1)
+    for r in np.flatnonzero(unit):
+        rows[int(np.flatnonzero(nz[r])[0])] = r
+    return rows if (rows >= 0).all() else None
+
+
+class Backend:
+    """DAQP behind the common backend interface (module docstring).
+
+    Attributes
+    ----------
+    setups : int
+        How many times a DAQP model was set up.
+    """
+
+    name = NAME
 
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
-        super().__init__(NAME, DEFAULT_SETTINGS, settings)
+        import daqp
+
+        self._daqp = daqp
+        self.settings = {**DEFAULT_SETTINGS, **dict(settings or {})}
+        self._model: Any = None
+        self._structure: QPStructure | None = None
+        self._keep: tuple[np.ndarray, ...] = ()
+        self._keep_step: tuple[np.ndarray, ...] = ()
+        self.setups = 0
+
+    def _setup(self, problem: QPProblem) -> None:
+        st = problem.structure
+        model = self._daqp.Model()
+        unknown = sorted(set(self.settings) - set(model.settings))
+        if unknown:
+            raise MPCValueError(f"unknown DAQP settings {unknown}; known: {', '.join(sorted(model.settings))}")
+        A = st.A_dense
+        simple = _simple_bound_rows(A)
+        if simple is None:
+            perm = np.arange(A.shape[0])
+            general = perm
+        else:
+            general = np.setdiff1d(np.arange(A.shape[0]), simple)
+            perm = np.concatenate([simple, general])
+        self._perm = perm
+        H = np.array(st.P_dense)              # DAQP keeps pointers into these: held below
+        Ag = np.array(A[general], order="C")
+        bu, bl = self._bounds(problem)
+        sense = np.zeros(perm.size, dtype=np.intc)
+        f = np.array(problem.q)
+        flag = model.setup(H, f, Ag, bu, bl, sense)
+        flag = flag[0] if isinstance(flag, tuple) else flag
+        if flag < 0:
+            raise MPCValueError(f"DAQP setup failed (exitflag {flag})")
+        model.settings = dict(self.settings)
+        self._keep = (H, Ag, sense)
+        self._keep_step = (f, bu, bl)
+        self._model, self._structure = model, st
+        self.setups += 1
+
+    def _bounds(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray]:
+        bu = problem.u[self._perm]
+        bl = problem.l[self._perm]
+        np.minimum(bu, DAQP_INF, out=bu)
+        np.maximum(bl, -DAQP_INF, out=bl)
+        return bu, bl
+
+    def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
+        """Solve one QP; never raises for solver trouble (the status says what happened)."""
+        st = problem.structure
+        t0 = time.perf_counter()
+        try:
+            if not st.n_rows:
+                return without_rows(problem, NAME, t0)
+            if self._model is None or self._structure is not st:
+                self._setup(problem)
+            else:
+                bu, bl = self._bounds(problem)
+                q = problem.q
+                flag = self._model.update(f=q, bupper=bu, blower=bl)
+                if flag < 0:
+                    raise MPCValueError(f"DAQP update failed (exitflag {flag})")
+                self._keep_step = (q, bu, bl)
+            x, fval, exitflag, info = self._model.solve()
+        except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
+            self._model = None
+            return failed(problem, f"error: {type(exc).__name__}: {exc}", NAME, t0)
+        it = int(info.get("iterations", -1))
+        if exitflag != 1:
+            self._model = None   # start the next solve from scratch
+            return failed(problem, _EXITFLAGS.get(int(exitflag), f"daqp_exitflag_{int(exitflag)}"), NAME, t0, it)
+        y = np.empty(st.n_rows)
+        y[self._perm] = info["lam"]
+        return solved(problem, np.asarray(x, dtype=float), NAME, t0, it, objective=fval, y=y)
