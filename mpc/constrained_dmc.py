@@ -221,11 +221,13 @@ class ConstrainedDMC(DMC):
         reason = None
         if sol.status != SOLVED:
             reason = sol.status
-        elif not (isinstance(sol.du, np.ndarray) and sol.du.shape == (self.m,) and np.all(np.isfinite(sol.du))):
+        elif not (isinstance(sol.du, np.ndarray) and sol.du.shape == (self.m,)):
             reason = "nan_solution"
         else:
-            v = self.qp.hard_violation(sol.du, u_prev)
-            if v > HARD_TOL:
+            v = self.qp.hard_violation(sol.du, u_prev)   # inf exactly when du is not finite
+            if v == math.inf:
+                reason = "nan_solution"
+            elif v > HARD_TOL:
                 reason = f"hard limits violated by {v:.3g} V"
         if reason is None:
             self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None

@@ -285,6 +285,8 @@ class DMC:
             self._s1 = self._s0
             self._r = k0
         self._ones_p = np.ones(p)
+        self._kvec = np.arange(1.0, p + 1.0)
+        self._kvec.setflags(write=False)
         self._ones_p.setflags(write=False)
         # step() may skip the hooks only when none of them is overridden
         cls = type(self)
@@ -429,12 +431,14 @@ class DMC:
 
     def _predict_free(self, y: float) -> np.ndarray:
         """Free response ``f(t+1..t+p)`` at this sample from the recursive state (no mutation)."""
-        M = self._M
-        p = self.p
-        if self.model.integrating:
-            dy = M[0] if self._y_prev is None else y - self._y_prev
-            return y + np.cumsum(dy + (M[1 : p + 1] - M[0]))
-        return y + (M[1 : p + 1] - M[0])
+        M0 = self._M[0]
+        if self._integrating:
+            # y + Σ_{j≤k} (dy + M_j − M_0) = cumsum(M_1..M_p) + k·(dy − M_0) + y
+            a = 0.0 if self._y_prev is None else y - self._y_prev - M0
+            f = np.cumsum(self._M1p)
+            f += self._kvec * a + y
+            return f
+        return self._M1p + (y - M0)
 
     def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
         """First move of eq 21, ``K[0] @ (w - f)``, clipped into the command range."""

@@ -75,6 +75,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import accumulate
 
 import numpy as np
 import scipy.sparse as sp
@@ -343,6 +344,10 @@ class DenseQP:
         self._bu = np.zeros(nr)
         self._bu[v_sl] = 1.0
         self._has_f_rows = bool(self._f_rows)
+        self._Gt2e = np.zeros((n, p))
+        self._Gt2e[:m] = self._Gt2
+        self._Bfu = np.hstack([self._Bf, self._bu[:, None]])
+        self._fu = np.zeros(p + 1)
         # warm-start shift as one gather per vector (module docstring)
         self._shift_x = np.r_[np.arange(1, m), m - 1, np.arange(m, n)] if m > 1 else np.arange(n)
         iy = np.arange(nr)
@@ -367,11 +372,13 @@ class DenseQP:
         -------
         QPProblem
         """
-        q = self._q.copy()
-        q[: self.m] = self._Gt2 @ (f - w)
-        d = self._bu * u_prev
-        if self._has_f_rows:
-            d += self._Bf @ f
+        q = self._Gt2e @ (f - w)            # 2Gᵀ(f − w), with a zero row for the slack
+        if self.structure.n_slack:
+            q[self.m] = self._q[self.m]
+        fu = self._fu                        # [f; u(t−1)], the shift d = [B_f b_u] fu
+        fu[: self.p] = f
+        fu[self.p] = u_prev
+        d = self._Bfu @ fu
         return QPProblem(self.structure, q, self._l0 - d, self._u0 - d)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
@@ -392,10 +399,12 @@ class DenseQP:
     def hard_violation(self, du: np.ndarray, u_prev: float) -> float:
         """Largest violation of the hard limits (command and slew) by a plan ``du`` (V)."""
         c = self.constraints
-        du = np.asarray(du, dtype=float)
-        u = du.cumsum() + u_prev
-        v = max(c.du_min - du.min(), du.max() - c.du_max, c.u_min - u.min(), u.max() - c.u_max, 0.0)
-        return float(v) if v == v else math.inf   # NaN in du -> inf
+        d = np.asarray(du, dtype=float).tolist()   # m is small: Python floats beat numpy calls
+        if not math.isfinite(sum(d)):
+            return math.inf                          # NaN or inf in du
+        u = list(accumulate(d, initial=float(u_prev)))
+        del u[0]
+        return max(c.du_min - min(d), max(d) - c.du_max, c.u_min - min(u), max(u) - c.u_max, 0.0)
 
 
 def stroke_multiplier_sum(problem: QPProblem, y: np.ndarray) -> float:
