@@ -44,6 +44,33 @@ def test_file_templates_compile(index):
     compile(_blocks("py")[index], f"README.md py block {index}", "exec")
 
 
+def test_the_backend_template_works_as_a_module_of_the_registry():
+    """Load the README's backend module into mpc.qp.backends under an installed qpsolvers
+    solver's name and check it solves a constrained-DMC QP as OSQP does."""
+    import types
+
+    import numpy as np
+    import qpsolvers
+
+    from mpc import BENCH_CONSTRAINTS, ConstrainedDMC, StepResponse
+
+    template = next(b for b in _blocks("py") if "class Backend(QpsolversBackend)" in b)
+    name = next(n for n in ("quadprog", "daqp", "piqp", "clarabel") if n in qpsolvers.available_solvers)
+    module = types.ModuleType("mpc.qp.backends._readme_template")
+    module.__package__ = "mpc.qp.backends"
+    exec(compile(template.replace('NAME = "highs"', f'NAME = "{name}"'), "README backend", "exec"),
+         module.__dict__)
+    assert module.is_available() is True
+    sr = StepResponse(np.cumsum(np.full(100, 2.0)), Ts=0.01, integrating=True)
+    cdmc = ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
+    problem = cdmc.qp.problem(np.full(20, 100.0), np.full(20, 250.0), 5.0)
+    ours = module.Backend().solve(problem)
+    ref = cdmc.solve(np.full(20, 100.0), 250.0, 5.0)
+    assert ours.status == "solved" and ref.status == "solved"
+    np.testing.assert_allclose(ours.du, ref.du, atol=1e-4)
+    assert abs(ours.du[0]) <= BENCH_CONSTRAINTS.du_max + 1e-9
+
+
 def test_the_results_table_has_the_columns_of_the_demo_summary():
     from mpc import BENCH_CONSTRAINTS
     from mpc.experiments import ComparisonResult
