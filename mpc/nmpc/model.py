@@ -29,7 +29,6 @@ units of 0.1 m, velocity in 0.1 m/s, pressures in bar.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 

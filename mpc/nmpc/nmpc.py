@@ -194,6 +194,7 @@ class NonlinearMPC:
         self._hess_reg = 1e-3
         self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
         self._F = self.model.discretize(Ts, substeps)
+        self._sim = self._F.mapaccum("sim", N)
         self._build(ca, max_iter, max_cpu_time, qpsol, jit, dict(solver_options or {}))
         self.reset()
 
@@ -304,8 +305,13 @@ class NonlinearMPC:
 
         opts: dict[str, Any] = {}
         if jit:
-            opts.update({"jit": True, "compiler": "shell",
-                         "jit_options": {"flags": ["-O2"], "verbose": False}})
+            import tempfile
+
+            # generated C and objects go to a private temporary directory, not the cwd
+            jit_dir = tempfile.mkdtemp(prefix="mpc_nmpc_jit_")
+            opts.update({"jit": True, "compiler": "shell", "jit_name": "nmpc_jit",
+                         "jit_options": {"flags": ["-O2"], "verbose": False,
+                                         "directory": jit_dir + "/"}})
         if self.solver == "ipopt":
             opts.update({
                 "print_time": False,
@@ -422,21 +428,28 @@ class NonlinearMPC:
         return wv
 
     def _initial_guess(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Shifted previous solution with the states re-simulated from the measured z0.
+
+        The commands (and slacks, multipliers) are the previous ones shifted by one sample;
+        the shooting states are the model's forward simulation of those commands from
+        ``z0``, so the initial guess has no multiple-shooting gaps (a single RTI/SQP step
+        from a gap-free guess is much more reliable than from accumulated gaps).
+        """
         N = self.horizon
         if self._guess is None:
-            U = np.full(N, self.u_prev)
-            Z = [z0]
-            for k in range(N):
-                Z.append(np.asarray(self._F(Z[-1], U[k])).ravel())
-            Zm = np.array(Z)
-            if not np.all(np.isfinite(Zm)):
-                Zm = np.tile(z0, (N + 1, 1))
-            S = np.zeros(N) if self._soft else np.zeros(0)
-            return np.concatenate([Zm.ravel(), U, S]), None, None
-        x = self._guess[self._wshift]
+            x = np.concatenate([np.tile(z0, N + 1), np.full(N, self.u_prev),
+                                np.zeros(N) if self._soft else np.zeros(0)])
+            lg = lx = None
+        else:
+            x = self._guess[self._wshift]
+            lg = None if self._lam_g is None else self._lam_g[self._gshift]
+            lx = None if self._lam_x is None else self._lam_x[self._wshift]
+        U = np.clip(x[self._iU], self.constraints.u_min, self.constraints.u_max)
+        x[self._iU] = U
+        Z = np.asarray(self._sim(z0, U.reshape(1, -1))).T.ravel()
         x[:4] = z0
-        lg = None if self._lam_g is None else self._lam_g[self._gshift]
-        lx = None if self._lam_x is None else self._lam_x[self._wshift]
+        if np.all(np.isfinite(Z)):
+            x[4:self._nZ] = np.clip(Z, self._lbx[4:self._nZ], self._ubx[4:self._nZ])
         return x, lg, lx
 
     def step(self, state: Sequence[float], w: float | Sequence[float]) -> float:
