@@ -69,7 +69,7 @@ class NonlinearMPC:
     max_iter : int or None, optional
         Iteration budget of one solve (default 50 for ipopt, 10 for sqp, 1 for rti).
     max_cpu_time : float or None, optional
-        CPU-time budget of one IPOPT solve in s (default 0.05).
+        CPU- and wall-time budget of one IPOPT solve in s (default 0.05).
     qpsol : str, optional
         QP solver of ``sqp``/``rti``: a CasADi conic plugin. Default ``"proxqp"`` (the
         fastest measured, benchmarks/bench_nmpc.py); ``"osqp"`` and ``"qpoases"`` (prints a
@@ -319,6 +319,7 @@ class NonlinearMPC:
                 "ipopt.sb": "yes",
                 "ipopt.max_iter": 50 if max_iter is None else max_iter,
                 "ipopt.max_cpu_time": 0.05 if max_cpu_time is None else max_cpu_time,
+                "ipopt.max_wall_time": 0.05 if max_cpu_time is None else max_cpu_time,
                 "ipopt.tol": 1e-3,
                 "ipopt.acceptable_tol": 1e-2,
                 "ipopt.acceptable_iter": 2,

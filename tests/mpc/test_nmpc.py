@@ -173,3 +173,18 @@ def test_bad_step_arguments_raise_and_leave_state_unchanged(model):
         with pytest.raises((MPCValueError, MPCTypeError), match=name):
             ctl.step(state, w)
     assert ctl.counters.steps == 0 and ctl.u_prev == 5.0 and ctl.last_record is None
+
+
+def test_rti_settles_a_downward_step_without_excursions(model):
+    # regression: the 300 -> 200 mm step of the paper reference once sent the RTI iterate
+    # astray (before the gap-free re-simulated warm start)
+    from mpc.reference import StepReference
+
+    ref = StepReference(levels=(300.0, 200.0), durations=(0.3, 1.2))
+    ctl = NonlinearMPC(PARAMS, horizon=20, solver="rti", model=model)
+    tr, _ = _loop(ctl, 0.3, ref, 1.5)
+    y = np.asarray(tr.y)
+    after = y[30:]
+    assert after.max() < 301.0 and after.min() > 190.0
+    assert abs(np.mean(y[-30:]) - 200.0) < 4.0
+    assert ctl.counters.failures == 0
