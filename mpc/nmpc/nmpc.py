@@ -228,7 +228,6 @@ class NonlinearMPC:
                 g += [y + S, y - S]
             else:
                 g += [y]
-            ny = 2 * N if soft else N
             lo = np.full(N, c.y_min)
             hi = np.full(N, c.y_max)
             if soft:

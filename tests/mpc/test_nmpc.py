@@ -188,3 +188,21 @@ def test_rti_settles_a_downward_step_without_excursions(model):
     assert after.max() < 301.0 and after.min() > 190.0
     assert abs(np.mean(y[-30:]) - 200.0) < 4.0
     assert ctl.counters.failures == 0
+
+
+@pytest.mark.parametrize(
+    "c",
+    [Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=500.0, soft_output=False),
+     Constraints(u_min=0.0, u_max=10.0, du_max=0.5)],
+    ids=["hard-stroke", "no-stroke"],
+)
+def test_hard_and_absent_stroke_limits_build_and_move_towards_the_setpoint(model, c):
+    ctl = NonlinearMPC(PARAMS, horizon=5, constraints=c, solver="rti", model=model)
+    cyl = PneumaticCylinder(PARAMS, x0=0.2)
+    us = []
+    for _ in range(10):
+        u = ctl.step(cyl.state, 260.0)
+        us.append(u)
+        cyl.step(u, 0.01)
+    assert ctl.counters.failures == 0
+    assert us[-1] > 5.0 and max(np.abs(np.diff([5.0] + us))) <= 0.5 + 1e-12
