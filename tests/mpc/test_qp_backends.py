@@ -285,3 +285,32 @@ def test_osqp_iteration_budget_bounds_all_stages_together():
         statuses.add(sol.status)
         warm = qp.shift(sol.x, sol.y) if sol.x is not None else None
     assert "max_iter" in statuses   # the budget did bind on this sequence
+
+
+def _degenerate_jump_problem():
+    """A setpoint jump: 0.5 V slews up to the 10 V limit, where the slew rows of the first
+    moves and the voltage row they reach are all active (more active rows than variables)."""
+    from mpc.dmc import dynamic_matrix
+    from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
+
+    G = dynamic_matrix(LINEAR_MODEL.step_response(100, 0.01), 20, 20)
+    return DenseQP(G, 80.0, BENCHMARK_CONSTRAINTS).problem(np.full(20, 100.0), np.full(20, 400.0), 5.0)
+
+
+def test_osqp_solves_a_degenerate_active_set_exactly_without_its_tighter_stages():
+    pr = _degenerate_jump_problem()
+    ref = solve_qp(pr, "daqp")
+    act = active_set(pr, ref.x, tol=1e-6 * np.abs(pr.structure.A_dense @ ref.x).max())
+    assert act.rows.size > np.linalg.matrix_rank(pr.structure.A_dense[act.rows])   # degenerate
+    be = make_backend("osqp", {"time_limit": 10.0})
+    sol = be.solve(pr)
+    assert sol.status == "solved"
+    np.testing.assert_allclose(sol.du, ref.du, atol=1e-7)
+    assert be.stage2_count == 0
+    # the multipliers it returns certify optimality (right signs, complementary, stationary)
+    from mpc.qp.backends.osqp_backend import KKT_TOL, kkt_residuals
+
+    assert kkt_residuals(pr, sol.x, sol.y) <= KKT_TOL
+    # without the KKT polish it needs more iterations (its own polish fails on this active set)
+    plain = make_backend("osqp", {"time_limit": 10.0, "kkt_polish": False})
+    assert plain.solve(pr).iterations > sol.iterations

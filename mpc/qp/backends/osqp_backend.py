@@ -18,6 +18,23 @@ Stages: loose ADMM (+ polishing), tighter ADMM only if no exact point is verifie
     polishing again, until a polish verifies; the last stage's ADMM point is returned if
     none does. That keeps the applied move within 1 mV of the exact solution (tested
     against an exact KKT solution). A stage that hits the budget ends the solve.
+KKT polish between chunks of iterations (``kkt_polish = True``, ``polish_every = 10``)
+    Measured on the benchmark's loops: where the QP's iterations jump (a setpoint jump that
+    saturates the slew and then the voltage limit), the active set is **degenerate** (the
+    slew rows of the first moves and the voltage row they end on are dependent: 22 active
+    rows for 21 variables), so OSQP's polish fails at every tolerance and the solve ran
+    through all stages to 1e-7 (300-1700 iterations). ADMM, though, has the right active
+    set after a few tens of iterations. So every stage runs in chunks of 10, 20, 40, ...
+    iterations (a chunk limit is not a failure), and between chunks and after convergence
+    :meth:`Backend._kkt_polish` solves the equality-constrained QP of the guessed active set
+    through its regularised, iteratively refined dual system (exact ``x`` also for
+    dependent rows), fits multipliers of the right signs, corrects the guess a few times
+    (primal-dual active-set steps) and accepts the point only if the independent KKT check
+    passes. On the benchmark this took the iteration p99 from ~400 to ~10 (linear) and
+    ~70 (bench), and the tighter stages from ~2 % of the steps to ~0.1 %. The last stage
+    runs in one piece, so its ADMM point, returned when nothing verifies, met 1e-7.
+    ``kkt_polish_first = False``: OSQP's lazy polish is tried before the KKT polish after
+    a converged stage 1 (cheaper when the active set is not degenerate).
 ``polishing = True``, ``polish_refine_iter = 3``, polished lazily (``lazy_polish = True``)
     Polishing costs more than the few ADMM iterations of a warm-started step. Stage 1 runs
     without it; when the unconstrained minimiser is feasible (most steps: no limit
@@ -57,6 +74,8 @@ import time
 from typing import Any, Mapping
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf, dpotrs
+from scipy.optimize import nnls
 
 from ..formulation import QPProblem, QPStructure, WarmStart
 from ..solution import SOLVED, Solution
@@ -79,6 +98,11 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "verbose": False,
 }
 """OSQP settings of stage 1 (module docstring)."""
+
+POLISH_EVERY = 10
+"""Size of the first chunk of ADMM iterations of a stage (doubling after each); between chunks
+:meth:`Backend._kkt_polish` is tried on the iterate (setting ``polish_every``; 0 runs stage
+1 in one piece)."""
 
 STAGE_EPS = (1e-3, 1e-5, 1e-7)
 """``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
@@ -171,6 +195,7 @@ class Backend:
     """
 
     name = NAME
+    _KKT_ROUNDS = 4
 
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
         import osqp
@@ -179,8 +204,14 @@ class Backend:
         user = dict(settings or {})
         self.stage_eps = tuple(float(e) for e in user.pop("stage_eps", STAGE_EPS))
         lazy = user.pop("lazy_polish", True)
+        self._kkt_polish_on = bool(user.pop("kkt_polish", True))
+        self._chunk = int(user.pop("polish_every", POLISH_EVERY)) if self._kkt_polish_on else 0
+        self._kkt_first = bool(user.pop("kkt_polish_first", False))
         S = osqp.SolverStatus
         self._solved = int(S.OSQP_SOLVED)
+        self._max_iter_status = int(S.OSQP_MAX_ITER_REACHED)
+        # how a chunk that did not converge ends: at its limit, possibly "inaccurate"
+        self._chunk_end = {self._max_iter_status, int(S.OSQP_SOLVED_INACCURATE)}
         self._hopeless = {int(S.OSQP_MAX_ITER_REACHED), int(S.OSQP_TIME_LIMIT_REACHED), int(S.OSQP_PRIMAL_INFEASIBLE), int(S.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
                           int(S.OSQP_NON_CVX), int(S.OSQP_DUAL_INFEASIBLE), int(S.OSQP_DUAL_INFEASIBLE_INACCURATE)}
         self.settings = {**DEFAULT_SETTINGS, **user}
@@ -198,6 +229,7 @@ class Backend:
         settings = dict(self.settings)
         if self._lazy:
             settings["polishing"] = False   # switched on only when needed (module docstring)
+        settings["max_iter"] = self._stage1_max_iter()
         s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **settings)
         self._solver, self._structure = s, problem.structure
         ext = getattr(s, "_solver", None)
@@ -205,7 +237,24 @@ class Backend:
         self._inf = float(s.constant("OSQP_INFTY"))
         st = problem.structure
         self._Hinv = np.linalg.inv(st.P_dense[: st.n_du, : st.n_du])
+        self._Pinv = None
+        if self._kkt_polish_on and st.n_rows:
+            Pinv = np.linalg.inv(st.P_dense) if np.linalg.matrix_rank(st.P_dense) == st.n else None
+            self._Pinv = Pinv if Pinv is not None and np.isfinite(Pinv).all() else None
         self.setups += 1
+
+    def _stopped_at_chunk(self, res: Any, st: Any) -> bool:
+        """Whether a run ended at its chunk's iteration limit without converging. A run
+        that used its whole limit counts as stopped even if OSQP reports it solved (seen
+        with a limit of a few iterations right after a converged, polished run)."""
+        s = int(res.info.status_val)
+        return s in self._chunk_end or (s == self._solved and int(res.info.iter) >= int(st.max_iter))
+
+    def _stage1_max_iter(self) -> int:
+        """Iteration limit of stage 1's first run: the first chunk when polishing between
+        chunks, else the whole budget."""
+        total = int(self.settings["max_iter"])
+        return min(self._chunk, total) if self._chunk > 0 else total
 
     def _unconstrained(self, problem: QPProblem) -> np.ndarray | None:
         """The minimiser with every limit inactive (eq 21 plan, ε = 0), if it is feasible:
@@ -216,9 +265,78 @@ class Backend:
         x[: st.n_du] = -self._Hinv @ problem.q[: st.n_du]
         return x if problem.violation(x) <= 1e-9 * max(1.0, abs(x).max()) else None
 
-    def _verified(self, problem: QPProblem, res: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    def _kkt_polish(self, problem: QPProblem, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Polish robust to a degenerate active set; the exact solution if it verifies.
+
+        The active set is guessed from the ADMM point by OSQP's own rule (row i at its
+        lower bound if ``A_i x − l_i < −y_i``, at its upper one if ``u_i − A_i x < y_i``).
+        The equality-constrained QP on it is solved through its dual system
+        ``(A_a P⁻¹ A_aᵀ) ν = −(b_a + A_a P⁻¹ q)``, ``x = −P⁻¹(q + A_aᵀ ν)``, by a Cholesky
+        factorisation with a relative regularisation of 1e-12 and two steps of iterative
+        refinement, so that linearly dependent active rows (a slew-limited run of moves
+        that also ends exactly at a voltage limit: more active rows than variables, where
+        OSQP's polish fails at every tolerance) still give the unique ``x``. If the
+        multipliers have a wrong sign, those of the right signs are fitted by non-negative
+        least squares on ``P x + q + A_aᵀ ν = 0`` (one valid choice among many when the rows
+        are dependent). Up to ``_KKT_ROUNDS`` rounds with primal-dual active-set corrections of
+        the guess in between: rows the point violates are added, rows whose multiplier has
+        the wrong sign are dropped. Accepted
+        only if :func:`kkt_residuals` ≤ ``KKT_TOL``.
+        """
+        Pinv = self._Pinv
+        if Pinv is None:
+            return None
+        st = problem.structure
+        A, q, l, u = st.A_dense, problem.q, problem.l, problem.u
+        Ax = A @ x
+        upper_all = (u - Ax) < y
+        active = ((Ax - l) < -y) | upper_all
+        Pq = Pinv @ q
+        for _ in range(self._KKT_ROUNDS):
+            act = np.flatnonzero(active)
+            if not act.size:
+                return None
+            upper = upper_all[act]
+            b = np.where(upper, u[act], l[act])
+            Aa = A[act]
+            AP = Aa @ Pinv
+            S = AP @ Aa.T
+            S.flat[:: act.size + 1] += 1e-12 * float(S.diagonal().max())
+            c, info = dpotrf(S, lower=1)    # LAPACK directly: scipy's wrappers cost ~15 µs a call
+            if info != 0:
+                return None
+            nu = dpotrs(c, -(b + Aa @ Pq), lower=1)[0]
+            for _ in range(2):   # iterative refinement of A_a x = b_a
+                xk = -(Pq + nu @ AP)
+                nu -= dpotrs(c, b - Aa @ xk, lower=1)[0]
+            xk = -(Pq + nu @ AP)   # stationary with nu by construction
+            Axk = A @ xk
+            tol = 1e-9 * max(1.0, float(np.abs(Axk).max()))
+            viol_u, viol_l = Axk - u > tol, l - Axk > tol
+            violated = viol_u | viol_l
+            sgn = np.where(upper, 1.0, -1.0)
+            wrong = sgn * nu < 0.0
+            if not violated.any():
+                if wrong.any():   # dependent rows: fit multipliers of the right signs
+                    mu, _ = nnls((Aa * sgn[:, None]).T, -(st.P_dense @ xk + q))
+                    nu = sgn * mu
+                yk = np.zeros(st.n_rows)
+                yk[act] = nu
+                if kkt_residuals(problem, xk, yk) <= KKT_TOL:
+                    return xk, yk
+            if not (violated.any() or wrong.any()):
+                return None
+            # primal-dual active-set correction: drop rows with a wrong-sign multiplier,
+            # add the rows the point violates (at the side it violates)
+            active[act[wrong]] = False
+            active |= violated
+            upper_all = np.where(viol_u, True, np.where(viol_l, False, upper_all))
+        return None
+
+    def _verified(self, problem: QPProblem, res: Any, own: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
         """The exact solution from a stage's result, if its polish verifies (or the
-        unconstrained minimiser is feasible); else None."""
+        unconstrained minimiser is feasible, or, with ``own``, :meth:`_kkt_polish` of the
+        ADMM point verifies); else None."""
         if int(res.info.status_val) != self._solved:
             return None
         x = np.array(res.x, dtype=float)
@@ -229,9 +347,19 @@ class Backend:
         only_slack = polished and np.count_nonzero(y) == np.count_nonzero(y[st.rows.slack])
         if polished and not only_slack and kkt_residuals(problem, x, y) <= KKT_TOL:
             return x, y
+        got = self._unconstrained_solution(problem)
+        if got is None:
+            if only_slack and kkt_residuals(problem, x, y) <= KKT_TOL:
+                return x, y
+            return self._kkt_polish(problem, x, y) if own else None
+        return got
+
+    def _unconstrained_solution(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(x, y)`` of :meth:`_unconstrained` with its multipliers, or None."""
         xu = self._unconstrained(problem)
         if xu is None:
-            return (x, y) if only_slack and kkt_residuals(problem, x, y) <= KKT_TOL else None
+            return None
+        st = problem.structure
         yu = np.zeros(st.n_rows)
         if st.n_slack:   # only the slack sign row is active: y = -slack_l1
             yu[st.rows.slack] = -problem.q[st.n_du]
@@ -240,55 +368,94 @@ class Backend:
     def _solve_staged(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, Any, int, str | None]:
         """Stage 1 at the settings' eps, then (lazy polish and) tighter stages
         (``stage_eps``) continuing from the previous iterate until an exact point verifies;
-        the last stage's ADMM point is returned if none does. ``max_iter`` and
-        ``time_limit`` bound all stages together; the last item is ``"max_iter"`` or
-        ``"time_limit"`` when that total budget ran out between stages (else None)."""
+        the last stage's ADMM point is returned if none does. Every stage runs in chunks of
+        ``polish_every``, 2·``polish_every``, ... iterations with :meth:`_kkt_polish` of the
+        iterate between chunks. ``max_iter`` and ``time_limit`` bound all stages together.
+        The last item overrides OSQP's status: ``"solved"`` for a verified exact point,
+        ``"max_iter"`` or ``"time_limit"`` when the total budget ran out between runs, else
+        None."""
         t0 = time.perf_counter()
         res = self._run()
         iters = int(res.info.iter)
-        got = self._verified(problem, res)
-        if got is not None:
-            return got[0], got[1], res, iters, None
         lazy = self._lazy
+        own_first = self._kkt_first or not lazy
+        got = self._verified(problem, res, own=own_first)
+        if got is not None:
+            return got[0], got[1], res, iters, SOLVED
         st = self._solver.settings
         max_iter, time_limit = int(self.settings["max_iter"]), float(self.settings["time_limit"])
         spent: str | None = None
+        chunk0 = self._chunk
 
-        def next_stage(eps: float | None, polish: bool) -> bool:
+        def budget(chunk: int, eps: float | None = None, polish: bool | None = None) -> bool:
+            """Settings of the next run: at most ``chunk`` iterations (0: all that is left)."""
             nonlocal spent
             left_it = max_iter - iters
             left_t = time_limit - (time.perf_counter() - t0)
             if left_it <= 0 or left_t <= 0.0:
                 spent = "max_iter" if left_it <= 0 else "time_limit"
                 return False
-            st.max_iter, st.time_limit = left_it, left_t
+            st.max_iter = min(chunk, left_it) if chunk else left_it
+            st.time_limit = left_t
             if eps is not None:
                 st.eps_abs = st.eps_rel = eps
-            if polish:
-                st.polishing = True
+            if polish is not None:
+                st.polishing = polish
             self._apply(st)
             return True
 
-        try:
-            if lazy and int(res.info.status_val) not in self._hopeless and next_stage(None, True):
-                res = self._run()   # continues from the iterate: stops at once and polishes
-                iters += int(res.info.iter)
-                got = self._verified(problem, res)
+        def chunks(chunk: int) -> tuple[np.ndarray, np.ndarray] | None:
+            """Continue a stage whose run stopped at its chunk limit: KKT polish of the
+            iterate, then a chunk twice as long, until verified, converged or out of budget."""
+            nonlocal res, iters
+            while chunk and self._stopped_at_chunk(res, st) and iters < max_iter:
+                got = self._unconstrained_solution(problem)
+                if got is None:
+                    got = self._kkt_polish(problem, np.asarray(res.x, dtype=float), np.asarray(res.y, dtype=float))
                 if got is not None:
-                    return got[0], got[1], res, iters, None
-            self.stage2_count += 1
-            for eps in self.stage_eps:
-                if spent or int(res.info.status_val) in self._hopeless:
-                    break   # infeasible, or the budget is spent: tighter stages cannot help
-                if not next_stage(eps, True):
-                    break
+                    return got
+                chunk *= 2
+                if not budget(chunk):
+                    return None
                 res = self._run()
                 iters += int(res.info.iter)
                 got = self._verified(problem, res)
                 if got is not None:
-                    return got[0], got[1], res, iters, None
+                    return got
+            return None
+
+        try:
+            got = chunks(chunk0)
+            if got is not None:
+                return got[0], got[1], res, iters, SOLVED
+            if int(res.info.status_val) == self._max_iter_status and iters >= max_iter:
+                spent = "max_iter"
+            if lazy and not spent and int(res.info.status_val) not in self._hopeless and budget(0, polish=True):
+                res = self._run()   # continues from the iterate: stops at once and polishes
+                iters += int(res.info.iter)
+                got = self._verified(problem, res, own=not own_first)
+                if got is not None:
+                    return got[0], got[1], res, iters, SOLVED
+            self.stage2_count += 1
+            for i, eps in enumerate(self.stage_eps):
+                if spent or int(res.info.status_val) in self._hopeless - self._chunk_end:
+                    break   # infeasible, or the budget is spent: tighter stages cannot help
+                last = i == len(self.stage_eps) - 1
+                # intermediate stages in chunks like stage 1; the last one in one piece, so
+                # that its ADMM point, returned if nothing verifies, met its tolerance
+                if not budget(0 if last else chunk0, eps, polish=True):
+                    break
+                res = self._run()
+                iters += int(res.info.iter)
+                got = self._verified(problem, res)
+                if got is None and not last:
+                    got = chunks(chunk0)
+                if got is not None:
+                    return got[0], got[1], res, iters, SOLVED
+                if int(res.info.status_val) == self._max_iter_status and iters >= max_iter:
+                    spent = "max_iter"
         finally:
-            st.max_iter, st.time_limit = max_iter, time_limit
+            st.max_iter, st.time_limit = self._stage1_max_iter(), time_limit
             st.eps_abs, st.eps_rel = float(self.settings["eps_abs"]), float(self.settings["eps_rel"])
             st.polishing = bool(self.settings["polishing"]) and not lazy
             self._apply(st)
