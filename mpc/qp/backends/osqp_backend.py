@@ -221,6 +221,8 @@ class Backend:
         self._inf = math.inf
         self._structure: QPStructure | None = None
         self._Hinv: np.ndarray | None = None
+        self._Pinv: np.ndarray | None = None
+        self._failed_guess: Any = None
         self.setups = 0
         self.stage2_count = 0
 
@@ -241,6 +243,9 @@ class Backend:
         if self._kkt_polish_on and st.n_rows:
             Pinv = np.linalg.inv(st.P_dense) if np.linalg.matrix_rank(st.P_dense) == st.n else None
             self._Pinv = Pinv if Pinv is not None and np.isfinite(Pinv).all() else None
+            if self._Pinv is not None:   # the KKT polish's fixed products: A P⁻¹ and A P⁻¹ Aᵀ
+                self._AP = st.A_dense @ self._Pinv
+                self._S = self._AP @ st.A_dense.T
         self.setups += 1
 
     def _stopped_at_chunk(self, res: Any, st: Any) -> bool:
@@ -291,7 +296,12 @@ class Backend:
         Ax = A @ x
         upper_all = (u - Ax) < y
         active = ((Ax - l) < -y) | upper_all
+        key = (active.tobytes(), upper_all.tobytes())
+        if key == self._failed_guess:
+            return None   # the same guess as the last attempt of this solve, which failed
+        self._failed_guess = key
         Pq = Pinv @ q
+        APq = self._AP @ q
         for _ in range(self._KKT_ROUNDS):
             act = np.flatnonzero(active)
             if not act.size:
@@ -299,13 +309,13 @@ class Backend:
             upper = upper_all[act]
             b = np.where(upper, u[act], l[act])
             Aa = A[act]
-            AP = Aa @ Pinv
-            S = AP @ Aa.T
+            AP = self._AP[act]
+            S = self._S[np.ix_(act, act)]
             S.flat[:: act.size + 1] += 1e-12 * float(S.diagonal().max())
             c, info = dpotrf(S, lower=1)    # LAPACK directly: scipy's wrappers cost ~15 µs a call
             if info != 0:
                 return None
-            nu = dpotrs(c, -(b + Aa @ Pq), lower=1)[0]
+            nu = dpotrs(c, -(b + APq[act]), lower=1)[0]
             for _ in range(2):   # iterative refinement of A_a x = b_a
                 xk = -(Pq + nu @ AP)
                 nu -= dpotrs(c, b - Aa @ xk, lower=1)[0]
@@ -375,6 +385,7 @@ class Backend:
         ``"max_iter"`` or ``"time_limit"`` when the total budget ran out between runs, else
         None."""
         t0 = time.perf_counter()
+        self._failed_guess = None
         res = self._run()
         iters = int(res.info.iter)
         lazy = self._lazy
