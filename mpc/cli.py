@@ -217,6 +217,17 @@ def _plot_errors(runs: Sequence[_Run]) -> Any:
 # --------------------------------------------------------------------------- identification
 
 
+def _ident_steps(n: int | None = None) -> int:
+    """Plant samples of ``identify_plant``'s two experiments (for the progress bar)."""
+    import inspect
+
+    from identification import identify_plant
+
+    if n is None:
+        n = int(inspect.signature(identify_plant).parameters["n"].default)
+    return 2 * n + 2
+
+
 def _identify(seed: int, Ts: float, order: int | None = None, n: int | None = None,
               method: str | None = None, progress: _Progress | None = None) -> Any:
     """``identify_plant`` on a fresh default bench; unset options keep the library's defaults."""
@@ -271,7 +282,7 @@ def _identification_summary(ident: Any) -> list[str]:
 def _cmd_identify(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     n = None if args.duration is None else max(1, int(round(args.duration / args.Ts)))
-    total = 2 * (n or 6000)
+    total = _ident_steps(n)
     t0 = time.perf_counter()
     with _Progress(total, "identification experiments", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, order=args.order, n=n, method=args.method, progress=prog)
@@ -296,7 +307,7 @@ def _cmd_trials(args: argparse.Namespace) -> int:
     ref = _reference(args.duration)
     steps = int(round(ref.duration / args.Ts)) + 1
     t0 = time.perf_counter()
-    with _Progress(2 * 6000, "identification", args.quiet) as prog:
+    with _Progress(_ident_steps(), "identification", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, progress=prog)
     with _Progress((len(paper_trials()) + 1) * steps, "twelve trials + PD", args.quiet) as prog:
         res = run_paper_trials(seed=args.seed, model=ident.step_response, reference=ref, Ts=args.Ts,
@@ -369,7 +380,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     ref = _reference(args.duration)
     t0 = time.perf_counter()
-    with _Progress(2 * 6000, "identification", args.quiet) as prog:
+    with _Progress(_ident_steps(), "identification", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, progress=prog)
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
