@@ -381,8 +381,9 @@ display(Markdown(res.to_markdown()))"""),
     md("""
 ## Distribution of the step time
 
-Box plots on a log scale (whiskers p1-p99), and OSQP's iterations per step: the tail comes
-from the samples where the active set changes.
+Box plots on a log scale (whiskers p1-p99), and OSQP's iterations per step over the run:
+its slow steps are those with many iterations, at the setpoint jumps, where the limits start
+or stop binding.
 """),
     code("""fig = res.plot(plt.figure(figsize=(7, 8)))"""),
     code("""
