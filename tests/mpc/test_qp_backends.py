@@ -277,11 +277,11 @@ def test_osqp_iteration_budget_bounds_all_stages_together():
     rng = np.random.default_rng(7)
     G, K, lam, c, f, w, u_prev = random_case(rng)
     qp = DenseQP(G, lam, c)
-    be = make_backend("osqp", {"max_iter": 60, "time_limit": 10.0})
+    be = make_backend("osqp", {"max_iter": 10, "time_limit": 10.0})   # below what these steps need
     warm, statuses = None, set()
     for k in range(30):
         sol = be.solve(qp.problem(f + 2.0 * k, w + 30.0 * math.sin(k / 3.0), u_prev), warm)
-        assert sol.iterations <= 60
+        assert sol.iterations <= 10
         statuses.add(sol.status)
         warm = qp.shift(sol.x, sol.y) if sol.x is not None else None
     assert "max_iter" in statuses   # the budget did bind on this sequence

@@ -195,7 +195,7 @@ class Backend:
     """
 
     name = NAME
-    _KKT_ROUNDS = 4
+    _KKT_ROUNDS = 8
 
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
         import osqp
@@ -246,6 +246,13 @@ class Backend:
             if self._Pinv is not None:   # the KKT polish's fixed products: A P⁻¹ and A P⁻¹ Aᵀ
                 self._AP = st.A_dense @ self._Pinv
                 self._S = self._AP @ st.A_dense.T
+                # pairs of identical rows (the first voltage row and the first slew row are
+                # both Δu(t)): only the tighter of the two may be in an active-set guess
+                _, group = np.unique(st.A_dense, axis=0, return_inverse=True)
+                group = np.asarray(group).ravel()
+                pairs = [(int(r[0]), int(j)) for g in np.unique(group) if (r := np.flatnonzero(group == g)).size > 1
+                         for j in r[1:]]
+                self._dup = np.array(pairs, dtype=int).reshape(-1, 2)
         self.setups += 1
 
     def _stopped_at_chunk(self, res: Any, st: Any) -> bool:
@@ -303,6 +310,7 @@ class Backend:
         Pq = Pinv @ q
         APq = self._AP @ q
         for _ in range(self._KKT_ROUNDS):
+            self._one_of_identical_rows(active, upper_all, l, u)
             act = np.flatnonzero(active)
             if not act.size:
                 return None
@@ -342,6 +350,16 @@ class Backend:
             active |= violated
             upper_all = np.where(viol_u, True, np.where(viol_l, False, upper_all))
         return None
+
+    def _one_of_identical_rows(self, active: np.ndarray, upper: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
+        """Of two identical rows both in the guess, keep the one whose active bound binds
+        (the smaller upper bound, the larger lower bound); in place."""
+        for i, j in self._dup:
+            if active[i] and active[j]:
+                if upper[i] and upper[j]:
+                    active[j if u[i] <= u[j] else i] = False
+                elif not upper[i] and not upper[j]:
+                    active[j if l[i] >= l[j] else i] = False
 
     def _verified(self, problem: QPProblem, res: Any, own: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
         """The exact solution from a stage's result, if its polish verifies (or the
