@@ -18,13 +18,22 @@ Run: ``/work/venv/bin/python benchmarks/bench_dmc_step.py [--steps 20000] [--rou
 
 from __future__ import annotations
 
-import argparse
-import time
+import os
 
-import numpy as np
+# One BLAS thread (unless the environment says otherwise), set before numpy is imported:
+# every per-step product here is tiny (at most 81 x 81), where OpenBLAS's threads only add
+# synchronisation (measured: a 21 x 21 inverse 12 µs with one thread, 21 µs with two), and
+# a real-time controller runs pinned to one core anyway. Applies to every row alike.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from mpc.dmc import DMC
-from mpc.experiments.solver_benchmark import LINEAR_MODEL
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from mpc.dmc import DMC  # noqa: E402
+from mpc.experiments.solver_benchmark import LINEAR_MODEL  # noqa: E402
 
 
 def _baseline_step(ctl: DMC, y: float, w: float, state: dict) -> float:

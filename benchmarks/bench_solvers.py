@@ -15,10 +15,19 @@ Run: ``/work/venv/bin/python benchmarks/bench_solvers.py [--out DIR] [--backends
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
+import os
 
-import matplotlib
+# One BLAS thread (unless the environment says otherwise), set before numpy is imported:
+# every per-step product here is tiny (at most 81 x 81), where OpenBLAS's threads only add
+# synchronisation (measured: a 21 x 21 inverse 12 µs with one thread, 21 µs with two), and
+# a real-time controller runs pinned to one core anyway. Applies to every row alike.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 
@@ -42,6 +51,7 @@ def main() -> None:
     (out / "solver_benchmark.md").write_text(md + "\n")
     res.plot().savefig(out / "solver_benchmark.png", dpi=120)
     print(md)
+    print(f"\nBLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     print(f"\nwritten: {out / 'solver_benchmark.md'}, {out / 'solver_benchmark.png'}")
 
 
