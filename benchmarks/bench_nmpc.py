@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,7 @@ def _make(cfg: str, params: CylinderParams, model: SmoothCylinderModel) -> Nonli
                         jit=jit, model=model, **kw)
 
 
-def run(configs: list[str], duration: float) -> list[dict]:
+def run(configs: list[str], duration: float, progress: Any = None) -> list[dict]:
     params = CylinderParams()
     model = SmoothCylinderModel(params)
     ref = paper_reference()
@@ -72,6 +73,8 @@ def run(configs: list[str], duration: float) -> list[dict]:
         rows.append({"config": cfg, "build_s": build, "median_ms": float(np.median(st_a)) * 1e3,
                      "p99_ms": float(np.percentile(st_a, 99)) * 1e3, "iters": float(np.median(it)),
                      "failures": ctl.counters.failures, "steps": len(st_a), "iae": tr.metrics().iae})
+        if progress is not None:
+            progress(rows)
     return rows
 
 
@@ -92,7 +95,8 @@ def main() -> None:
                     help=f"solver[:jit] entries, any of {CONFIGS}")
     ap.add_argument("--duration", type=float, default=4.0, help="seconds of the paper reference")
     args = ap.parse_args()
-    print(to_markdown(run(args.configs, args.duration)))
+    print(to_markdown(run(args.configs, args.duration,
+                          progress=lambda rows: print(to_markdown(rows[-1:]).splitlines()[-1], flush=True))))
 
 
 if __name__ == "__main__":

@@ -100,11 +100,12 @@ class NonlinearMPC:
 
     Notes
     -----
-    Measured on the 2-core machine (benchmarks/bench_nmpc.py, horizon 20, state feedback):
-    only ``solver="rti"`` with ``jit=True`` meets the median <= Ts target; IPOPT with the
-    exact Hessian tracks as well but needs several iterations per sample (5x Ts and more
-    with JIT) and then hits its CPU budget; ``sqp`` (sqpmethod to convergence) and the
-    Gauss-Newton IPOPT often stall. See the report of issue 6.
+    Measured on the 2-core machine (benchmarks/bench_nmpc.py, horizon 20, state feedback,
+    4 s of the paper reference): ``solver="rti"`` with ``jit=True`` has a median solve of
+    about 0.35 Ts (p99 0.76 Ts) and no failures; without JIT about 0.8 Ts. IPOPT with the
+    exact Hessian tracks as well but needs about 6 iterations per sample (median 1.6 Ts with
+    JIT) and runs out of its 50 ms budget on ~40 % of the samples (counted fallbacks);
+    the Gauss-Newton IPOPT and ``sqp`` (sqpmethod to convergence) stall.
 
     Attributes
     ----------
@@ -343,7 +344,7 @@ class NonlinearMPC:
                 qopts["printLevel"] = "none"
                 qopts["sparse"] = True
             elif qpsol == "proxqp":
-                qopts["proxqp"] = {"eps_abs": 1e-6, "verbose": False}
+                qopts["proxqp"] = {"eps_abs": 1e-6, "verbose": False, "max_iter": 200}
             elif qpsol == "osqp":
                 qopts["osqp"] = {"verbose": False, "eps_abs": 1e-5, "eps_rel": 1e-5,
                                  "max_iter": 4000, "polish": True}
