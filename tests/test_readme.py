@@ -62,7 +62,8 @@ def test_the_backend_template_works_as_a_module_of_the_registry():
          module.__dict__)
     assert module.is_available() is True
     sr = StepResponse(np.cumsum(np.full(100, 2.0)), Ts=0.01, integrating=True)
-    cdmc = ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
+    cdmc = ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0,
+                          solver_settings={"time_limit": 10.0})  # iteration budget only: deterministic
     problem = cdmc.qp.problem(np.full(20, 100.0), np.full(20, 250.0), 5.0)
     ours = module.Backend().solve(problem)
     ref = cdmc.solve(np.full(20, 100.0), 250.0, 5.0)
