@@ -18,13 +18,13 @@ Stages: loose ADMM (+ polishing), tighter ADMM only if no exact point is verifie
     polishing again, until a polish verifies; the last stage's ADMM point is returned if
     none does. That keeps the applied move within 1 mV of the exact solution (tested
     against an exact KKT solution). A stage that hits the budget ends the solve.
-KKT polish between chunks of iterations (``kkt_polish = True``, ``polish_every = 10``)
+KKT polish between chunks of iterations (``kkt_polish = True``, ``polish_every = 25``)
     Measured on the benchmark's loops: where the QP's iterations jump (a setpoint jump that
     saturates the slew and then the voltage limit), the active set is **degenerate** (the
     slew rows of the first moves and the voltage row they end on are dependent: 22 active
     rows for 21 variables), so OSQP's polish fails at every tolerance and the solve ran
     through all stages to 1e-7 (300-1700 iterations). ADMM, though, has the right active
-    set after a few tens of iterations. So every stage runs in chunks of 10, 20, 40, ...
+    set after a few tens of iterations. So every stage runs in chunks of 25, 50, 100, ...
     iterations (a chunk limit is not a failure), and between chunks and after convergence
     :meth:`Backend._kkt_polish` solves the equality-constrained QP of the guessed active set
     through its regularised, iteratively refined dual system (exact ``x`` also for
@@ -99,7 +99,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 }
 """OSQP settings of stage 1 (module docstring)."""
 
-POLISH_EVERY = 10
+POLISH_EVERY = 25
 """Size of the first chunk of ADMM iterations of a stage (doubling after each); between chunks
 :meth:`Backend._kkt_polish` is tried on the iterate (setting ``polish_every``; 0 runs stage
 1 in one piece)."""
@@ -524,10 +524,11 @@ class Backend:
             else:
                 self._solver.update(q=problem.q, l=problem.l, u=problem.u)
             if warm is not None:
+                ws = self._ext.warm_start if self._ext is not None else self._solver.warm_start
                 if warm.y is not None and warm.y.shape == (st.n_rows,):
-                    self._solver.warm_start(x=warm.x, y=warm.y)
+                    ws(warm.x, warm.y)
                 else:
-                    self._solver.warm_start(x=warm.x)
+                    ws(warm.x, None)
             x, y, res, iters, spent = self._solve_staged(problem)
             status = spent or _status(self._osqp, res.info.status_val)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
@@ -537,7 +538,8 @@ class Backend:
                 solve_time=time.perf_counter() - t0, backend=NAME,
             )
         dt = time.perf_counter() - t0
-        if x.shape != (st.n,) or not np.all(np.isfinite(x)):
+        # one reduction each instead of isfinite + all: a sum is finite iff every entry is
+        if x.shape != (st.n,) or not math.isfinite(float(x.sum())):
             return Solution(du=np.full(m, math.nan), status=status if status != SOLVED else "nan_solution",
                             iterations=iters, solve_time=dt, backend=NAME)
         return Solution(
@@ -549,5 +551,5 @@ class Backend:
             objective=problem.objective(x),
             backend=NAME,
             x=x,
-            y=y if np.all(np.isfinite(y)) else None,
+            y=y if math.isfinite(float(y.sum())) else None,
         )
