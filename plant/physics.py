@@ -23,12 +23,25 @@ Conventions
 
 Binding to other primitives
 ---------------------------
-``bind(primitives, decorator=None)`` rebuilds every function of :data:`EQUATIONS` with
-``types.FunctionType(f.__code__, new_globals, ...)`` where ``new_globals`` is a copy of
-this module's namespace updated with ``primitives``; calls between equation functions
-resolve to the re-bound versions. The result is a ``types.SimpleNamespace`` with one
-attribute per equation. ``decorator`` (e.g. ``numba.njit(cache=True)``) is applied to each
-re-bound function. For CasADi::
+``bind(primitives, decorator=None, overrides=None)`` rebuilds every function of
+:data:`EQUATIONS` with ``types.FunctionType(f.__code__, new_globals, ...)`` where
+``new_globals`` is a copy of this module's namespace updated with ``primitives``; calls
+between equation functions resolve to the re-bound versions. The result is a
+``types.SimpleNamespace`` with one attribute per equation. ``decorator`` (e.g.
+``numba.njit(cache=True)``) is applied to each re-bound function.
+
+``overrides`` maps equation names to replacements: an override takes the place of that
+equation *for every other bound function that calls it* (and is the namespace's
+attribute of that name), e.g. a smooth ``valve_term`` makes ``pressure_rates`` and ``rhs``
+smooth. An override is used as given (not re-bound, so it keeps its own globals); to call
+other bound equations from it, refer to the returned namespace (late binding)::
+
+    def smooth_valve_term(u_i, P_i, p):
+        S = eq.valve_area(eq.reference_pressure(u_i, p), P_i, p)
+        ...
+    eq = bind(casadi_primitives(), overrides={"valve_term": smooth_valve_term})
+
+For CasADi::
 
     import casadi as ca
     from plant import CylinderParams
@@ -82,7 +95,7 @@ from __future__ import annotations
 
 import math
 import types
-from typing import Callable, Dict, Optional
+from typing import Callable, Dict, Mapping, Optional
 
 # Layout of the flat parameter array ``p`` (CylinderParams.as_array); defined here so
 # that numba's cache, keyed on this file, sees any change of it.
@@ -429,7 +442,8 @@ KERNELS = ("karnopp_substep", "advance", "simulate_run")
 # --------------------------------------------------------------------------- binding
 def bind(primitives: Optional[Dict[str, Callable]] = None, *,
          decorator: Optional[Callable[[Callable], Callable]] = None,
-         kernels: bool = False) -> types.SimpleNamespace:
+         kernels: bool = False,
+         overrides: Optional[Mapping[str, Callable]] = None) -> types.SimpleNamespace:
     """Re-bind the equation functions of this module to other primitives.
 
     Parameters
@@ -442,6 +456,17 @@ def bind(primitives: Optional[Dict[str, Callable]] = None, *,
     kernels : bool, optional
         Also re-bind the float-only hybrid stepping functions of :data:`KERNELS`
         (Python ``if`` on states: not for symbolic primitives).
+    overrides : mapping of str to callable, optional
+        Replacements of equations by name (names of :data:`EQUATIONS`, and of
+        :data:`KERNELS` when ``kernels`` is true). Each replacement is what every other
+        bound function calls under that name, and the namespace's attribute of that name;
+        it is used as given (its own globals; ``decorator`` is applied to it too, so with
+        numba it must be compilable). Unknown names raise
+        :class:`~plant.errors.PlantValueError` listing the allowed names, non-callables
+        :class:`~plant.errors.PlantTypeError`. Do not combine overrides with a *caching*
+        decorator (``numba.njit(cache=True)``): numba's cache is keyed on this file, not on
+        the globals a compiled caller resolved, so it could serve code compiled with the
+        original equation.
 
     Returns
     -------
@@ -450,8 +475,18 @@ def bind(primitives: Optional[Dict[str, Callable]] = None, *,
         ``primitives`` (the dict used).
         Calls between equations go to the re-bound versions.
     """
-    from .errors import PlantValueError
+    from .errors import PlantTypeError, PlantValueError
 
+    names = EQUATIONS + (KERNELS if kernels else ())
+    overrides = dict(overrides) if overrides else {}
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise PlantValueError(
+            f"overrides has unknown equation names {unknown}; allowed: {list(names)}")
+    for name, fn in overrides.items():
+        if not callable(fn):
+            raise PlantTypeError(
+                f"overrides[{name!r}] must be callable, got {type(fn).__name__}")
     prims = dict(FLOAT_PRIMITIVES)
     if primitives:
         unknown = sorted(set(primitives) - set(PRIMITIVE_NAMES))
@@ -462,12 +497,15 @@ def bind(primitives: Optional[Dict[str, Callable]] = None, *,
     new_globals = dict(globals())
     new_globals.update(prims)
     ns = types.SimpleNamespace(primitives=prims)
-    for name in EQUATIONS + (KERNELS if kernels else ()):
-        f = globals()[name]
-        g = types.FunctionType(f.__code__, new_globals, name, f.__defaults__, f.__closure__)
-        g.__doc__ = f.__doc__
-        g.__qualname__ = f.__qualname__
-        g.__module__ = f.__module__
+    for name in names:
+        if name in overrides:
+            g = overrides[name]
+        else:
+            f = globals()[name]
+            g = types.FunctionType(f.__code__, new_globals, name, f.__defaults__, f.__closure__)
+            g.__doc__ = f.__doc__
+            g.__qualname__ = f.__qualname__
+            g.__module__ = f.__module__
         if decorator is not None:
             g = decorator(g)
         new_globals[name] = g

@@ -128,7 +128,6 @@ class SmoothCylinderModel:
             raise MPCTypeError(f"smoothing must be a Smoothing, got {type(smoothing).__name__}")
         self.params = params
         self.smoothing = smoothing
-        eq = ph.bind(smooth_primitives(smoothing.minmax))
         p = params.as_tuple()
         a_o = p[ph.I_VDZ]
         eps_S = smoothing.area * p[ph.I_SMAX]
@@ -143,9 +142,10 @@ class SmoothCylinderModel:
             sig = 0.5 * (1.0 + ca.tanh(S / (2.0 * eps_S)))  # logistic σ(S/ε)
             return (sig * f_fill + (1.0 - sig) * f_vent) * S
 
-        # Calls between re-bound equations resolve through the shared globals of the
-        # namespace (plant.physics.bind); pressure_rates thus uses the smooth valve term.
-        eq.pressure_rates.__globals__["valve_term"] = smooth_valve_term
+        # the override replaces valve_term for every bound caller (pressure_rates, rhs);
+        # smooth_valve_term itself calls the other bound equations through ``eq``
+        eq = ph.bind(smooth_primitives(smoothing.minmax),
+                     overrides={"valve_term": smooth_valve_term})
         self._eq = eq
 
         s = ca.SX.sym("s", 4)

@@ -6,6 +6,7 @@ import pytest
 
 from plant import CylinderParams
 from plant import physics as ph
+from plant.errors import PlantTypeError, PlantValueError
 
 ca = pytest.importorskip("casadi")
 
@@ -92,3 +93,50 @@ def test_numba_kernel_is_the_python_kernel_compiled():
     NB.simulate_run(s_nb, u_seq, 1e-3, 10, p_arr, st_nb)
     np.testing.assert_allclose(st_nb, st_py, rtol=1e-9, atol=1e-9)
     assert np.ptp(st_py[:, 0]) > 0.01  # it did move
+
+
+
+def test_override_replaces_an_equation_for_every_bound_caller():
+    # a valve_term override changes pressure_rates and rhs, which call it; the piston
+    # acceleration is untouched, and the module and other bindings stay as they were
+    plain = ph.bind()
+
+    def doubled_valve_term(u_i, P_i, p):
+        return 2.0 * plain.valve_term(u_i, P_i, p)
+
+    eq = ph.bind(overrides={"valve_term": doubled_valve_term})
+    assert eq.valve_term is doubled_valve_term
+    x, v, P1, P2, u, F = 0.2, 0.0, 3.0e5, 5.0e5, 7.0, 0.0   # v = 0: only the valve terms
+    ref1, ref2 = ph.pressure_rates(x, v, P1, P2, u, p_arr)
+    assert ref1 != 0.0 and ref2 != 0.0
+    dP1, dP2 = eq.pressure_rates(x, v, P1, P2, u, p_arr)
+    assert dP1 == pytest.approx(2.0 * ref1, rel=1e-12) and dP2 == pytest.approx(2.0 * ref2, rel=1e-12)
+    out = eq.rhs(x, v, P1, P2, u, F, p_arr)
+    assert out[2] == pytest.approx(2.0 * ref1, rel=1e-12)
+    assert out[1] == ph.rhs(x, v, P1, P2, u, F, p_arr)[1]
+    assert ph.pressure_rates(x, v, P1, P2, u, p_arr) == (ref1, ref2)
+    assert plain.pressure_rates(x, v, P1, P2, u, p_arr) == (ref1, ref2)
+
+
+def test_override_is_seen_by_casadi_bound_callers():
+    # with the valves shut by the override, dP1 is the compression term of eq 5a only
+    def shut_valve_term(u_i, P_i, p):
+        return 0.0 * P_i
+
+    eq = ph.bind(ph.casadi_primitives(), overrides={"valve_term": shut_valve_term})
+    s = ca.SX.sym("s", 4)
+    u = ca.SX.sym("u")
+    f = ca.Function("f", [s, u], [ca.vertcat(*eq.rhs(s[0], s[1], s[2], s[3], u, 0.0, p_tup))])
+    got = np.array(f([0.2, 0.1, 4e5, 3e5], 8.0)).ravel()
+    l1 = p_arr[ph.I_X01] + 0.2
+    assert got[2] == pytest.approx(-p_arr[ph.I_GAMMA] * 4e5 * 0.1 / l1, rel=1e-12)
+
+
+@pytest.mark.parametrize("overrides, exc, match", [
+    ({"valve_trm": abs}, PlantValueError, r"unknown equation names \['valve_trm'\].*valve_term"),
+    ({"karnopp_substep": abs}, PlantValueError, "unknown equation names"),  # kernels=False
+    ({"valve_term": 3.0}, PlantTypeError, "callable"),
+])
+def test_override_bad_names_and_values_raise(overrides, exc, match):
+    with pytest.raises(exc, match=match):
+        ph.bind(overrides=overrides)
