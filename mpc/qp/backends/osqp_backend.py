@@ -18,14 +18,14 @@ Stages: loose ADMM (+ polishing), tighter ADMM only if no exact point is verifie
     polishing again, until a polish verifies; the last stage's ADMM point is returned if
     none does. That keeps the applied move within 1 mV of the exact solution (tested
     against an exact KKT solution). A stage that hits the budget ends the solve.
-KKT polish between chunks of iterations (``kkt_polish = True``, ``polish_every = 25``)
+KKT polish between chunks of iterations (``kkt_polish = True``, ``polish_every = 10``, ``polish_from = 25``)
     Measured on the benchmark's loops: where the QP's iterations jump (a setpoint jump that
     saturates the slew and then the voltage limit), the active set is **degenerate** (the
     slew rows of the first moves and the voltage row they end on are dependent: 22 active
     rows for 21 variables), so OSQP's polish fails at every tolerance and the solve ran
     through all stages to 1e-7 (300-1700 iterations). ADMM, though, has the right active
-    set after a few tens of iterations. So every stage runs in chunks of 25, 50, 100, ...
-    iterations (a chunk limit is not a failure), and between chunks and after convergence
+    set after a few tens of iterations. So every stage runs in chunks of 10, 20, 40, ...
+    iterations (a chunk limit is not a failure), and between chunks (from 25 iterations on) and after convergence
     :meth:`Backend._kkt_polish` solves the equality-constrained QP of the guessed active set
     through its regularised, iteratively refined dual system (exact ``x`` also for
     dependent rows), fits multipliers of the right signs, corrects the guess a few times
@@ -99,10 +99,15 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 }
 """OSQP settings of stage 1 (module docstring)."""
 
-POLISH_EVERY = 25
+POLISH_EVERY = 10
 """Size of the first chunk of ADMM iterations of a stage (doubling after each); between chunks
-:meth:`Backend._kkt_polish` is tried on the iterate (setting ``polish_every``; 0 runs stage
-1 in one piece)."""
+the unconstrained minimiser is checked and :meth:`Backend._kkt_polish` is tried on the
+iterate (setting ``polish_every``; 0 runs every stage in one piece)."""
+
+POLISH_FROM = 25
+"""Between chunks the KKT polish is tried only once this many iterations have run (setting
+``polish_from``): an ADMM iteration costs ~3.5 µs and a polish attempt ~10 times that, and
+the bench's ordinary steps converge in 10-15 iterations."""
 
 STAGE_EPS = (1e-3, 1e-5, 1e-7)
 """``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
@@ -207,6 +212,7 @@ class Backend:
         self._kkt_polish_on = bool(user.pop("kkt_polish", True))
         self._chunk = int(user.pop("polish_every", POLISH_EVERY)) if self._kkt_polish_on else 0
         self._kkt_first = bool(user.pop("kkt_polish_first", False))
+        self._polish_from = int(user.pop("polish_from", POLISH_FROM))
         S = osqp.SolverStatus
         self._solved = int(S.OSQP_SOLVED)
         self._max_iter_status = int(S.OSQP_MAX_ITER_REACHED)
@@ -439,7 +445,7 @@ class Backend:
             nonlocal res, iters
             while chunk and self._stopped_at_chunk(res, st) and iters < max_iter:
                 got = self._unconstrained_solution(problem)
-                if got is None:
+                if got is None and iters >= self._polish_from:
                     got = self._kkt_polish(problem, np.asarray(res.x, dtype=float), np.asarray(res.y, dtype=float))
                 if got is not None:
                     return got
