@@ -30,8 +30,10 @@ KKT polish between chunks of iterations (``kkt_polish = True``, ``polish_every =
     through its regularised, iteratively refined dual system (exact ``x`` also for
     dependent rows), fits multipliers of the right signs, corrects the guess a few times
     (primal-dual active-set steps) and accepts the point only if the independent KKT check
-    passes. On the benchmark this took the iteration p99 from ~400 to ~10 (linear) and
-    ~70 (bench), and the tighter stages from ~2 % of the steps to ~0.1 %. The last stage
+    passes. On the benchmark (``benchmarks/bench_solvers.py``) this took the iteration p99
+    from ~425 to 30 (linear) and ~320 to 30 (bench), and the steps that needed the tighter
+    stages from ~2 % to 0 (linear) and 3 of 2400 (bench); the step-time tail that remains
+    is Python work (a polish round costs ~70 µs, about 20 ADMM iterations). The last stage
     runs in one piece, so its ADMM point, returned when nothing verifies, met 1e-7.
     ``kkt_polish_first = False``: OSQP's lazy polish is tried before the KKT polish after
     a converged stage 1 (cheaper when the active set is not degenerate).
