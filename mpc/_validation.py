@@ -44,3 +44,16 @@ def check_positive_int(name: str, value: object, *, minimum: int = 1) -> int:
     if value < minimum:
         raise MPCValueError(f"{name} must be an integer >= {minimum}, got {value}")
     return int(value)
+
+
+def check_command_range(u_min: object, u_max: object, u0: object) -> tuple[float, float, float]:
+    """Return ``(u_min, u_max, u0)`` as floats with ``u_min < u_max`` (``u_min < +inf``,
+    ``u_max > -inf``) and ``u0`` finite in ``[u_min, u_max]``, or raise naming the argument."""
+    lo = check_real("u_min", u_min, allow_inf=True)
+    hi = check_real("u_max", u_max, allow_inf=True)
+    if not lo < hi or lo == math.inf or hi == -math.inf:
+        raise MPCValueError(f"u_min must be < u_max (u_min < +inf, u_max > -inf), got u_min={lo}, u_max={hi}")
+    start = check_real("u0", u0)
+    if not lo <= start <= hi:
+        raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{lo}, {hi}], got {start}")
+    return lo, hi, start

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_positive_int, check_real
+from ._validation import check_command_range, check_positive_int, check_real
 from .errors import MPCTypeError, MPCValueError
 from .step_response import StepResponse
 
@@ -244,13 +244,7 @@ class DMC:
         lam = check_real("lam", lam)
         if lam < 0.0:
             raise MPCValueError(f"lam must be a finite number >= 0, got {lam}")
-        u_min = check_real("u_min", u_min, allow_inf=True)
-        u_max = check_real("u_max", u_max, allow_inf=True)
-        if not u_min < u_max or u_min == math.inf or u_max == -math.inf:
-            raise MPCValueError(f"u_min must be < u_max (u_min < +inf, u_max > -inf), got u_min={u_min}, u_max={u_max}")
-        u0 = check_real("u0", u0)
-        if not u_min <= u0 <= u_max:
-            raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{u_min}, {u_max}], got {u0}")
+        u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
         N = model.N if N is None else check_positive_int("N", N)
         work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)
 

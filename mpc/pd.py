@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_real
+from ._validation import check_command_range, check_real
 from .errors import MPCValueError
 
 __all__ = ["PD"]
@@ -61,13 +61,7 @@ class PD:
             raise MPCValueError(f"kp must be >= 0 (V/mm), got {kp}")
         if kd < 0.0:
             raise MPCValueError(f"kd must be >= 0 (V·s/mm), got {kd}")
-        u_min = check_real("u_min", u_min, allow_inf=True)
-        u_max = check_real("u_max", u_max, allow_inf=True)
-        if not u_min < u_max or u_min == math.inf or u_max == -math.inf:
-            raise MPCValueError(f"u_min must be < u_max, got u_min={u_min}, u_max={u_max}")
-        u0 = check_real("u0", u0)
-        if not u_min <= u0 <= u_max:
-            raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{u_min}, {u_max}], got {u0}")
+        u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
         Ts = check_real("Ts", Ts)
         if Ts <= 0.0:
             raise MPCValueError(f"Ts must be > 0 (s), got {Ts}")
