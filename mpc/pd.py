@@ -8,7 +8,6 @@ integral action to accumulate it.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
