@@ -14,7 +14,6 @@ and draws the figure.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
-import numpy as np
 
 from ..closed_loop import Trajectory, run_closed_loop
 from ..dmc import DMC

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from _mpc_linear_plant import LinearPlant, integrating_plant, stable_plant
+from _mpc_linear_plant import integrating_plant, stable_plant
 
 from mpc import DMC, MPCTypeError, MPCValueError, StepResponse
 from mpc.dmc import free_response_increment, free_response_position

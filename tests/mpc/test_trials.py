@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from _mpc_linear_plant import integrating_plant
 
-from mpc import PD, MPCTypeError, MPCValueError, StepResponse, paper_reference
+from mpc import MPCTypeError, MPCValueError, StepResponse, paper_reference
 from mpc.experiments import (
     PAPER_BEST,
     PAPER_WORST,
