@@ -133,12 +133,36 @@ class IOData:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write an NPZ file with arrays ``u``, ``y`` and a JSON ``metadata`` string
-        (``Ts``, units, description)."""
+        (``Ts``, units, description).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Destination file; an existing file is overwritten. As with
+            :func:`numpy.savez`, ``.npz`` is appended to a name without it.
+        """
         np.savez(path, u=self.u, y=self.y, metadata=np.array(json.dumps(self.metadata())))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> "IOData":
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            NPZ file holding the arrays ``u``, ``y`` and the ``metadata`` of this format
+            (read without unpickling).
+
+        Returns
+        -------
+        IOData
+            The record, validated as by the constructor.
+
+        Raises
+        ------
+        IdentificationValueError
+            The file lacks ``u``, ``y`` or ``metadata``, or has another format tag.
+        """
         with np.load(path, allow_pickle=False) as f:
             if not {"u", "y", "metadata"} <= set(f.files):
                 raise IdentificationValueError(f"path {os.fspath(path)!r} is not an IOData NPZ file")

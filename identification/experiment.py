@@ -63,8 +63,13 @@ class Plant(Protocol):
 class ExperimentLog:
     """Bookkeeping of :func:`run_experiment` (kept in ``IOData.description`` as text too).
 
-    ``n_guarded``: samples where the stroke guard overrode the command; ``n_clipped``:
-    samples where the command was clipped to ``u_limits``.
+    Attributes
+    ----------
+    n_guarded : int
+        Samples (``>= 0``) where the stroke guard overrode the excitation and feedback
+        with ``u0 ± guard_push`` because the output left ``guard = (lo, hi)`` [mm].
+    n_clipped : int
+        Samples (``>= 0``) where the command was clipped to ``u_limits`` [V].
     """
 
     n_guarded: int

@@ -53,7 +53,21 @@ def _monic(name: str, p: Any) -> np.ndarray:
 
 def stabilize(p: np.ndarray) -> np.ndarray:
     """Reflect the roots of the monic polynomial ``p`` (in q^-1, i.e. the poles in z)
-    lying outside the unit circle to ``1 / conj(r)``; return the monic result."""
+    lying outside the unit circle to ``1 / conj(r)``; return the monic result.
+
+    Parameters
+    ----------
+    p : array_like
+        Monic coefficients ``[1, p1, ..., p_n]`` in ascending powers of q^-1 (e.g. an
+        OE ``F`` polynomial). Roots on the unit circle (|r| = 1, such as the integrator
+        pole at z = 1) are kept; a constant (length <= 1) is returned as a copy.
+
+    Returns
+    -------
+    numpy.ndarray
+        Monic polynomial of the same length with every root inside or on the unit circle
+        (the same amplitude response up to a gain, a stable filter).
+    """
     p = np.asarray(p, dtype=float)
     if p.size <= 1:
         return p.copy()
@@ -175,7 +189,15 @@ class PolynomialModel:
         return np.roots(den) if den.size > 1 else np.array([], dtype=complex)
 
     def is_integrating(self, tol: float = 1e-6) -> bool:
-        """True when the model has a pole within ``tol`` of z = 1 (or the exact factor)."""
+        """True when the model has a pole within ``tol`` of z = 1 (or the exact factor).
+
+        Parameters
+        ----------
+        tol : float, default 1e-6
+            Largest distance ``|p - 1|`` in the z-plane at which a pole ``p`` counts as the
+            integrator, ``>= 0``; an increment-form model (exact ``(1 - q^-1)`` factor) is
+            integrating for any ``tol``.
+        """
         if self.integrating_factor:
             return True
         p = self.poles
@@ -230,6 +252,23 @@ class PolynomialModel:
         at rest at the level that makes the simulated first sample equal the measured
         ``data.y[0]`` (the input does not determine the position; with ``nk >= 1`` that
         level is ``y[0]`` itself).
+
+        Parameters
+        ----------
+        data : IOData
+            Record whose input ``data.u`` [V] drives the simulation and whose first
+            measured output ``data.y[0]`` [mm] sets the start of an integrating model;
+            same sampling period and operating point as the model.
+
+        Returns
+        -------
+        numpy.ndarray
+            Simulated output, same length as ``data.y``.
+
+        Raises
+        ------
+        IdentificationTypeError
+            ``data`` is not an :class:`IOData`.
         """
         if not isinstance(data, IOData):
             raise IdentificationTypeError(f"data must be an IOData, got {type(data).__name__}")
@@ -282,6 +321,24 @@ class PolynomialModel:
         ``g[i-1]`` is the output at sample ``i = 1..N`` after a unit step of the input at
         sample 0, from rest. ``integrating`` is set when the model has a pole at z = 1
         within ``tol`` (always for an increment-form model).
+
+        Parameters
+        ----------
+        N : int, default 100
+            Number of coefficients (model horizon), ``>= 1``; it must cover the DMC
+            prediction horizon p (the paper's trials use p <= 20).
+        tol : float, default 1e-6
+            Pole-at-1 tolerance of :meth:`is_integrating`, ``>= 0``.
+
+        Returns
+        -------
+        mpc.StepResponse
+            Coefficients ``g1..gN`` with ``Ts`` of the model.
+
+        Raises
+        ------
+        mpc.MPCValueError, mpc.MPCTypeError
+            ``N`` not an integer ``>= 1`` (the shared check of :mod:`mpc._validation`).
         """
         N = check_positive_int("N", N)
         g = lfilter(self.b_full, self.denominator, np.ones(N + 1))[1:]

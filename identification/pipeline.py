@@ -25,7 +25,18 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, eq=False)
 class ExperimentPair:
-    """The two separate experiments of :func:`identify_plant` (raw, not detrended)."""
+    """The two separate experiments of :func:`identify_plant` (raw, not detrended).
+
+    Attributes
+    ----------
+    estimation : IOData
+        Record the model was fitted on (excitation seed ``seed``): command ``u`` [V] and
+        measured position ``y`` [mm], sampled at ``Ts`` [s].
+    validation : IOData
+        Independent record (excitation seed ``validation_seed``, default ``seed + 1``)
+        the fits ``fit_percent`` / ``fit_increments`` / ``fit_prediction`` and the residual
+        tests are computed on; never used for estimation.
+    """
 
     estimation: IOData
     validation: IOData
@@ -48,12 +59,19 @@ class IdentificationResult:
         Validation fit of the simulated increments ``Δy`` (velocity per sample).
     fit_prediction : float
         Validation fit of the ``prediction_horizon``-step prediction.
+    prediction_horizon : int
+        Steps ``k >= 1`` ahead of the prediction behind ``fit_prediction`` (default 20,
+        the DMC prediction horizon p of the paper's trials).
     residuals : ResidualTest
         Residual tests on the validation experiment.
     data : ExperimentPair
         Estimation and validation records.
     selection : OrderSelection or None
         Order-selection table when ``orders`` was given.
+    fit_mode : str, default "simulation"
+        The mode of :func:`fit_percent` behind ``fit_percent``, one of
+        :data:`FIT_MODES`; :func:`identify_plant` reports simulation mode (positions
+        simulated from the input alone over the whole validation record, Fig 4).
     """
 
     model: PolynomialModel

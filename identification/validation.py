@@ -220,10 +220,27 @@ def residual_test(
 class OrderRow:
     """One candidate of :func:`select_order`.
 
-    ``orders`` is ``(na, nb, nk)`` for ARX, ``(nb, nf, nk)`` for OE; ``loss`` the
-    estimation loss ``V`` (mean squared error minimised), ``aic = N ln V + 2 d``,
-    ``fpe = V (1 + d/N) / (1 - d/N)`` with ``d`` parameters and ``N`` equations, ``fit``
-    the validation :func:`fit_percent` in the selection's ``fit_mode``.
+    Attributes
+    ----------
+    orders : (int, int, int)
+        ``(na, nb, nk)`` for ARX, ``(nb, nf, nk)`` for OE: polynomial orders and input
+        delay in samples, all ``>= 0``.
+    n_params : int
+        Number ``d`` of estimated parameters (the offset included when estimated).
+    loss : float
+        Estimation loss ``V``: the mean squared equation error (ARX) or output error (OE)
+        minimised on the estimation record, in squared output units (mm²).
+    aic : float
+        Akaike's information criterion ``N ln V + 2 d`` over the ``N`` equations of the
+        fit (smaller is better).
+    fpe : float
+        Akaike's final prediction error ``V (1 + d/N) / (1 - d/N)``; ``inf`` when
+        ``d >= N``.
+    fit : float
+        Validation :func:`fit_percent` [%] in the selection's ``fit_mode`` (100 is a
+        perfect fit; it can be negative).
+    model : PolynomialModel
+        The fitted candidate, with the selection's ``offsets`` added to its own.
     """
 
     orders: tuple[int, int, int]
@@ -237,7 +254,23 @@ class OrderRow:
 
 @dataclass(frozen=True, eq=False)
 class OrderSelection:
-    """Result of :func:`select_order`: ``rows`` in the given order, the ``chosen`` row."""
+    """Result of :func:`select_order`: ``rows`` in the given order, the ``chosen`` row.
+
+    Attributes
+    ----------
+    rows : tuple of OrderRow
+        One row per candidate, in the order the candidates were given.
+    chosen : OrderRow
+        The selected row (one of ``rows``): under ``criterion="fit"`` the fewest
+        parameters whose fit is within ``tol`` percentage points of the best, else the
+        minimum AIC / FPE.
+    criterion : {"fit", "aic", "fpe"}
+        The rule ``chosen`` was picked by.
+    method : {"arx", "oe"}
+        Estimator of every candidate; sets how ``orders`` is read.
+    fit_mode : str
+        Mode of :func:`fit_percent` behind the ``fit`` column, one of :data:`FIT_MODES`.
+    """
 
     rows: tuple[OrderRow, ...]
     chosen: OrderRow

@@ -143,7 +143,22 @@ class PneumaticCylinder:
 
     def reset(self, x0: Optional[float] = None) -> None:
         """Return to rest at ``x0`` [m] (default: the constructor's) with both chambers at
-        the neutral pressure; reset the counters, the clock and the noise generator."""
+        the neutral pressure; reset the counters, the clock and the noise generator.
+
+        Parameters
+        ----------
+        x0 : float or None, optional
+            New rest position [m] measured from the end of chamber 1, in [0, L]; it also
+            becomes the position later resets return to. ``None`` (default) keeps the
+            current one.
+
+        Raises
+        ------
+        PlantValueError
+            ``x0`` outside [0, L] (the state is unchanged).
+        PlantTypeError
+            ``x0`` not a real number.
+        """
         x = self._x0 if x0 is None else self._check_x0(x0)
         self._x0 = x
         self._s = self._ig.initial_state(x, self._P0)
@@ -155,6 +170,21 @@ class PneumaticCylinder:
     def step(self, u: float, Ts: float) -> float:
         """Hold command ``u`` [V] for ``Ts`` [s] (zero-order hold); return the measured
         position [mm], quantised to ``resolution`` plus optional Gaussian noise.
+
+        Parameters
+        ----------
+        u : float
+            Command voltage [V]; values outside [0, ``u_max``] are saturated (and counted in
+            ``saturated_steps``). One voltage drives both valves: u1 = u, u2 = u_max - u,
+            so 5 V is neutral on the default bench.
+        Ts : float
+            Sampling period [s], finite and > 0 (the bench uses 0.01 s); the integrator
+            splits it into equal substeps no longer than the configured maximum.
+
+        Returns
+        -------
+        float
+            Measured position [mm] at the end of the sample.
 
         Raises
         ------
