@@ -95,7 +95,21 @@ class Trajectory:
 
     def metrics(self, **kwargs: Any) -> Metrics:
         """Performance figures; keyword arguments go to :func:`mpc.metrics.compute_metrics`
-        (e.g. ``u_limits``, ``y_limits``, ``sse_window``)."""
+        (e.g. ``u_limits``, ``y_limits``, ``sse_window``).
+
+        Parameters
+        ----------
+        **kwargs
+            Keyword-only options of :func:`mpc.metrics.compute_metrics` other than the
+            ones taken from the trajectory (``Ts``, ``u_init``, ``solve_time``,
+            ``latency``, ``deadline_misses``): ``sse_window`` [s, default 0.5],
+            ``settle_frac`` [default 0.02], ``settle_abs`` [mm, default 0],
+            ``u_limits`` [V, default (0, 10)] and ``y_limits`` [mm, default (0, 500)].
+
+        Returns
+        -------
+        Metrics
+        """
         return compute_metrics(
             self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
             solve_time=self.solve_time, latency=self.latency,
@@ -103,7 +117,21 @@ class Trajectory:
         )
 
     def plot(self, fig: Any = None, title: str | None = None) -> Any:
-        """Plot ``y`` and ``w`` over ``u`` on a matplotlib Figure (created if None)."""
+        """Plot ``y`` and ``w`` over ``u`` on a matplotlib Figure (created if None).
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or None, optional
+            Figure to draw two stacked axes on (position [mm] above command [V]); it should
+            be empty. ``None`` (default) creates an 8 x 5 inch figure.
+        title : str or None, optional
+            Title of the position axes; default ``label`` (no title when both are empty).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure drawn on.
+        """
         import matplotlib.pyplot as plt
 
         if fig is None:
@@ -122,7 +150,20 @@ class Trajectory:
         return fig
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write columns ``t, y, u, w, solve_time`` (plus ``latency`` if any) to ``path``."""
+        """Write columns ``t, y, u, w, solve_time`` (plus ``latency`` if any) to ``path``.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            Destination CSV file, overwritten if it exists. The header row names the
+            columns with their units: ``t_s, y_mm, u_V, w_mm, solve_time_s`` and
+            ``latency_s``.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path`` as a :class:`~pathlib.Path`.
+        """
         path = Path(path)
         cols = [self.t, self.y, self.u, self.w, self.solve_time]
         names = ["t_s", "y_mm", "u_V", "w_mm", "solve_time_s"]

@@ -69,6 +69,37 @@ class ClippedDMC(DMC):
     limit: the same move as :class:`ConstrainedDMC`'s fallback. The stroke limits of
     ``constraints`` are not used (eq 21 does not know them). Parameters as for
     :class:`ConstrainedDMC`, without the solver.
+
+    Parameters
+    ----------
+    model : StepResponse
+        Step-response model (eq 11); an integrating one uses the increment form of the
+        free response, as in :class:`~mpc.dmc.DMC`.
+    p : int
+        Prediction horizon, ``>= 1`` (the paper's best trial: 20).
+    m : int
+        Control horizon, ``1 <= m <= p``.
+    lam : float
+        Move-suppression weight λ of eq 20, finite and ``>= 0`` (the paper's λ = 80 is for
+        mm and V).
+    constraints : Constraints
+        Hard limits applied to the eq 21 move by :meth:`Constraints.clip_move`: the
+        voltage range ``[u_min, u_max]`` [V] (it also bounds ``u0``) and the slew limits
+        ``du_min`` / ``du_max`` [V per sample]. Its stroke limits ``y_min`` / ``y_max`` are
+        ignored.
+    u0 : float, optional
+        Command [V] before the first step, within ``[u_min, u_max]``. Default 0.0 (the
+        bench's neutral is 5.0 V).
+    N : int or None, optional
+        Model horizon (number of past moves kept), ``>= 1``; default ``model.N``, as for
+        :class:`~mpc.dmc.DMC`.
+
+    Raises
+    ------
+    MPCTypeError
+        ``constraints`` is not a :class:`Constraints` (or ``model`` not a StepResponse).
+    MPCValueError
+        A horizon, ``lam`` or ``u0`` outside its range.
     """
 
     def __init__(self, model: StepResponse, p: int, m: int, lam: float, constraints: Constraints,
@@ -158,7 +189,20 @@ class ConstrainedDMC(DMC):
         self.unconstrained_first = unconstrained_first
 
     def reset(self, u0: float | None = None) -> None:
-        """Forget the history and the warm start; zero :attr:`fallback_count`."""
+        """Forget the history and the warm start; zero :attr:`fallback_count`.
+
+        Parameters
+        ----------
+        u0 : float or None, optional
+            Command [V] taken as applied before the next step, finite and within the
+            voltage limits ``[u_min, u_max]`` of ``constraints``; ``None`` (default) uses
+            the constructor's ``u0``.
+
+        Raises
+        ------
+        MPCValueError
+            ``u0`` outside ``[u_min, u_max]`` or not finite (see :meth:`DMC.reset`).
+        """
         super().reset(u0)
         self.fallback_count = 0
         self.last_solution: Solution | None = None

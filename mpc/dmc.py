@@ -341,7 +341,23 @@ class DMC:
     # ------------------------------------------------------------------ stateful
     def reset(self, u0: float | None = None) -> None:
         """Forget the history: no past moves, no previous measurement, command ``u0``
-        (default: the ``u0`` given at construction)."""
+        (default: the ``u0`` given at construction).
+
+        Parameters
+        ----------
+        u0 : float or None, optional
+            Command [V] taken as applied before the next step (the ``u(t-1)`` the first
+            move of eq 21 is added to), finite and in ``[u_min, u_max]``. ``None`` keeps
+            the current ``u0`` (the constructor's); a given value is used for this reset
+            only.
+
+        Raises
+        ------
+        MPCValueError
+            ``u0`` outside ``[u_min, u_max]`` or not finite.
+        MPCTypeError
+            ``u0`` not a real number.
+        """
         u = self.u0 if u0 is None else check_real("u0", u0)
         if not self.u_min <= u <= self.u_max:
             raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {u}")

@@ -76,7 +76,19 @@ class PD:
         return self._u
 
     def reset(self, u0: float | None = None) -> None:
-        """Forget the previous sample; optionally set a new bias ``u0``."""
+        """Forget the previous sample; optionally set a new bias ``u0``.
+
+        Parameters
+        ----------
+        u0 : float or None, optional
+            New bias command [V], finite and in ``[u_min, u_max]``; it replaces the
+            constructor's for later steps and resets too. ``None`` (default) keeps it.
+
+        Raises
+        ------
+        MPCValueError
+            ``u0`` outside ``[u_min, u_max]`` or not finite (the controller is unchanged).
+        """
         if u0 is not None:
             u0 = check_real("u0", u0)
             if not self.u_min <= u0 <= self.u_max:
@@ -89,6 +101,19 @@ class PD:
         """Return the clipped command for measurement ``y`` (mm) and setpoint ``w`` (mm).
 
         A non-finite ``y`` or ``w`` raises ``ValueError`` and leaves the state unchanged.
+
+        Parameters
+        ----------
+        y : float
+            Measured position [mm], finite.
+        w : float or array_like
+            Setpoint [mm]: a finite scalar, or a non-empty setpoint window (as passed to
+            :meth:`mpc.DMC.step`) of which the first element ``w(t+1)`` is used.
+
+        Returns
+        -------
+        float
+            Command [V] in ``[u_min, u_max]``.
         """
         y = check_real("y", y)
         if np.isscalar(w):

@@ -106,7 +106,20 @@ class StepResponse:
 
     def extended_increments(self, n: int) -> np.ndarray:
         """Return ``[h1, ..., hn]``, holding ``h_N`` for an integrating model and 0 for a
-        stable one beyond ``N``."""
+        stable one beyond ``N``.
+
+        Parameters
+        ----------
+        n : int
+            Number of increments ``h_i = g_i - g_{i-1}`` wanted, ``>= 1``; it may exceed
+            ``N`` (the model is then extended as by :meth:`extended`), and ``n <= N``
+            returns the first ``n``.
+
+        Returns
+        -------
+        numpy.ndarray
+            A new array of length ``n`` (output units per input unit, mm/V on the bench).
+        """
         n = check_positive_int("n", n)
         if n <= self.N:
             return self._h[:n].copy()
@@ -163,7 +176,26 @@ class StepResponse:
 
     @classmethod
     def from_dlti(cls, system: object, N: int = 100, integrating: bool | None = None) -> "StepResponse":
-        """Step response of a SISO :class:`scipy.signal.dlti` system (its ``dt`` is ``Ts``)."""
+        """Step response of a SISO :class:`scipy.signal.dlti` system (its ``dt`` is ``Ts``).
+
+        Parameters
+        ----------
+        system : scipy.signal.dlti
+            Discrete SISO system in any representation (transfer function, zeros-poles-gain
+            or state space); its ``dt`` [s] becomes ``Ts`` (``dt=True``, unspecified,
+            gives the default 0.01 s).
+        N : int, default 100
+            Number of coefficients ``g1..gN``, ``>= 1``.
+        integrating : bool or None, optional
+            Force the flag; ``None`` (default) detects a pole at z = 1 within 1e-6, as
+            :meth:`from_tf` does.
+
+        Raises
+        ------
+        MPCValueError
+            ``system`` is not a :class:`scipy.signal.dlti` or not SISO (and the errors of
+            :meth:`from_tf`).
+        """
         from scipy.signal import dlti
 
         if not isinstance(system, dlti):

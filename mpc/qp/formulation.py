@@ -209,11 +209,31 @@ class QPProblem:
         return G, h
 
     def objective(self, x: np.ndarray) -> float:
-        """``½xᵀPx + qᵀx`` (the constant ``‖f − w‖²`` of eq 20 left out)."""
+        """``½xᵀPx + qᵀx`` (the constant ``‖f − w‖²`` of eq 20 left out).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n,)
+            Point in the QP's variables ``[Δu(t), …, Δu(t+m−1)]`` [V per sample], followed
+            by the slack ``ε`` [mm] when the stroke limits are soft (n = m + 1).
+        """
         return float(0.5 * x @ self.structure.P_dense @ x + self.q @ x)
 
     def violation(self, x: np.ndarray) -> float:
-        """Largest violation of ``l ≤ Ax ≤ u`` by ``x`` (0 when feasible)."""
+        """Largest violation of ``l ≤ Ax ≤ u`` by ``x`` (0 when feasible).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n,)
+            Point in the QP's variables (moves, then the slack if any), as for
+            :meth:`objective`.
+
+        Returns
+        -------
+        float
+            ``max(l − Ax, Ax − u, 0)`` over the rows, in each row's units (V for the
+            voltage and slew rows, mm for the stroke rows); ``inf`` when ``Ax`` has a NaN.
+        """
         if not self.l.size:
             return 0.0
         Ax = self.structure.A_dense @ x
@@ -223,7 +243,17 @@ class QPProblem:
 
 @dataclass(frozen=True)
 class WarmStart:
-    """A primal (and optionally dual) starting point, in the variables and rows of a QP."""
+    """A primal (and optionally dual) starting point, in the variables and rows of a QP.
+
+    Attributes
+    ----------
+    x : numpy.ndarray, shape (n,)
+        Primal start in the QP's variables: the m moves [V per sample] and the slack (if
+        any); :meth:`DenseQP.shift` makes it from the previous solution.
+    y : numpy.ndarray or None, shape (k,), optional
+        Dual start, one multiplier per row of ``A`` in the row order of the module
+        docstring; ``None`` (default) for a primal-only start.
+    """
 
     x: np.ndarray
     y: np.ndarray | None = None
@@ -397,7 +427,23 @@ class DenseQP:
         return WarmStart(xs, ys)
 
     def hard_violation(self, du: np.ndarray, u_prev: float) -> float:
-        """Largest violation of the hard limits (command and slew) by a plan ``du`` (V)."""
+        """Largest violation of the hard limits (command and slew) by a plan ``du`` (V).
+
+        Parameters
+        ----------
+        du : numpy.ndarray, shape (m,)
+            Planned moves ``Δu(t), …, Δu(t+m−1)`` [V per sample] (no slack).
+        u_prev : float
+            Command applied at the previous sample ``u(t−1)`` [V], from which the plan's
+            commands ``u(t+j) = u(t−1) + Δu(t) + … + Δu(t+j)`` are accumulated.
+
+        Returns
+        -------
+        float
+            Largest excess [V] over the voltage range ``[u_min, u_max]`` and the slew range
+            ``[du_min, du_max]``, 0 when the plan is admissible, ``inf`` for a plan with a
+            NaN or infinite move. The stroke limits are not checked (they are soft).
+        """
         c = self.constraints
         d = np.asarray(du, dtype=float).tolist()   # m is small: Python floats beat numpy calls
         if not math.isfinite(sum(d)):
@@ -412,6 +458,19 @@ def stroke_multiplier_sum(problem: QPProblem, y: np.ndarray) -> float:
 
     The L1 slack penalty with one scalar slack is exact when ``slack_l1`` exceeds this sum
     for the hard-constrained problem (module docstring).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The QP the dual belongs to; its structure locates the stroke rows (lower, upper
+        and hard blocks; absent blocks contribute nothing).
+    y : numpy.ndarray, shape (k,)
+        Dual solution, one multiplier per row of ``problem.A`` (e.g. ``Solution.y``).
+
+    Returns
+    -------
+    float
+        ``Σ_k (|μ^low_k| + |μ^up_k|)``, to compare with ``ρ₁ = slack_l1``.
     """
     r = problem.structure.rows
     y = np.asarray(y, dtype=float)

@@ -48,7 +48,24 @@ class KKTSolution:
 
 
 def active_set(problem: QPProblem, x: np.ndarray, tol: float = 1e-6) -> ActiveSet:
-    """Rows of ``problem`` active at ``x`` within ``tol`` (absolute, in the row's units)."""
+    """Rows of ``problem`` active at ``x`` within ``tol`` (absolute, in the row's units).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The QP whose rows ``l ≤ Ax ≤ u`` are tested; infinite sides are never active.
+    x : numpy.ndarray, shape (n,)
+        Point in the QP's variables (e.g. a backend's ``Solution.x``).
+    tol : float, default 1e-6
+        Largest ``|A_i x − b_i|`` at which row ``i`` counts as held at bound ``b_i``,
+        ``>= 0`` (V for voltage and slew rows, mm for stroke rows). A row within ``tol``
+        of both sides (an equality) is reported at its upper side.
+
+    Returns
+    -------
+    ActiveSet
+        Active rows in increasing order with their bounds and sides.
+    """
     Ax = problem.structure.A_dense @ np.asarray(x, dtype=float)
     at_u = np.isfinite(problem.u) & (np.abs(Ax - problem.u) <= tol)
     at_l = np.isfinite(problem.l) & (np.abs(Ax - problem.l) <= tol) & ~at_u
@@ -68,6 +85,19 @@ def solve_kkt(problem: QPProblem, active: ActiveSet) -> KKTSolution:
     ``P x + q + A_aᵀ ν = 0`` (unique when the active rows are independent, one valid choice
     otherwise), and ``optimal`` says whether that condition holds (relative residual ≤ 1e-8)
     with ``x`` feasible (violation ≤ 1e-6 of the largest ``|A x|``, at least 1e-6).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The QP; ``P`` must be positive definite (it is for ``λ > 0`` or a full-rank ``G``).
+    active : ActiveSet
+        Rows of ``problem.A`` treated as equalities at their given bounds (e.g. from
+        :func:`active_set` at a reference solution); may be empty (the unconstrained
+        minimiser, eq 21 for the moves).
+
+    Returns
+    -------
+    KKTSolution
     """
     from scipy.optimize import nnls
 

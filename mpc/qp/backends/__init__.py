@@ -97,5 +97,29 @@ def solve_qp(
     warm: WarmStart | None = None,
     settings: Mapping[str, Any] | None = None,
 ) -> Solution:
-    """Solve one QP with a fresh backend object (no state kept)."""
+    """Solve one QP with a fresh backend object (no state kept).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The QP ``min ½xᵀPx + qᵀx  s.t.  l ≤ Ax ≤ u`` (e.g. from :meth:`DenseQP.problem`).
+    backend : str, default "osqp"
+        Backend name, one of :func:`available_backends` (see :func:`make_backend`).
+    warm : WarmStart or None, optional
+        Starting point. OSQP uses the primal and, when its length matches the rows, the
+        dual; the qpsolvers-based backends at most the primal (``initvals``); interior-point
+        backends (Clarabel) and DAQP (which warm-starts from its kept working set) ignore it.
+        ``None`` (default): a cold start.
+    settings : mapping or None, optional
+        Solver settings merged over the backend's documented defaults.
+
+    Returns
+    -------
+    Solution
+
+    Raises
+    ------
+    SolverNotAvailableError
+        ``backend`` unknown or not installed (the message lists the available ones).
+    """
     return make_backend(backend, settings).solve(problem, warm)
