@@ -26,7 +26,7 @@ from mpc.nmpc import NonlinearMPC, StateFeedbackNMPC, SmoothCylinderModel
 from plant import CylinderParams, PneumaticCylinder
 
 TS = 0.01
-CONFIGS = ("rti", "rti:jit", "rti-proxqp:jit", "ipopt:jit", "ipopt-gn:jit", "sqp:jit")
+CONFIGS = ("rti", "rti:jit", "rti-proxqp:jit", "ipopt:jit", "ipopt-gn:jit")
 
 
 def _make(cfg: str, params: CylinderParams, model: SmoothCylinderModel) -> NonlinearMPC:

@@ -2,7 +2,7 @@
 
 * :mod:`.model` — the smooth CasADi model built from :mod:`plant.physics` (one source of
   truth for eqs 1-10) and its RK4 discretisation;
-* :mod:`.nmpc` — :class:`NonlinearMPC`, multiple shooting with IPOPT, SQP or real-time
+* :mod:`.nmpc` — :class:`NonlinearMPC`, multiple shooting with IPOPT or real-time
   iterations, warm starts and a counted fallback;
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter`, velocity and pressures from the position;
 * :mod:`.adapters` — ``step(y, w)`` controllers for :func:`mpc.run_closed_loop`;

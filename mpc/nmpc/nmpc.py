@@ -11,6 +11,23 @@ The optimal control problem over ``N = horizon`` samples, in the cost shape of D
 with ``y_k`` the position of ``z_k`` in mm and ``w_k`` the setpoints in mm. Decision
 variables are the scaled states ``z_0..z_N`` (multiple shooting), the commands ``u_0..u_{N-1}``
 and the slacks.
+
+Solvers
+-------
+``"ipopt"`` (default, to convergence) and ``"rti"`` (real-time iteration: one Gauss-Newton
+SQP step of CasADi's ``sqpmethod`` per sample). **Only ``rti`` meets the 10 ms budget**
+(figures in :class:`NonlinearMPC`, Notes).
+
+CasADi's ``sqpmethod`` run *to convergence* ("sqp") is not offered: it does not work on
+this problem. With the exact Hessian (regularised) it ended in
+``Search_Direction_Becomes_Too_Small`` on every sample (400/400 in benchmarks/bench_nmpc.py);
+with the Gauss-Newton Hessian and a dual tolerance scaled to the cost (10 mm² per unit) it
+converged on the paper reference (19/400 iteration-limit failures, median 0.89 Ts, p99
+10.8 Ts with JIT, rti 0.74 / 2.0 Ts in the same run), but from rest below a 120 mm step its
+iterates cycle (full steps alternating with failed line searches, ‖d‖ ≈ 0.2 throughout) and
+every one of 40 samples failed, for horizons 10 and 20, with proxqp, osqp or qpOASES, any
+Levenberg-Marquardt term 1e-3..1 and 6 RK4 substeps. RTI takes one such step per sample and
+follows the optimum over time instead, which is what works.
 """
 
 from __future__ import annotations
@@ -32,10 +49,11 @@ __all__ = ["NonlinearMPC", "SOLVERS"]
 
 _log = logging.getLogger(__name__)
 
-SOLVERS = ("ipopt", "sqp", "rti")
-"""Solver options of :class:`NonlinearMPC`: IPOPT (interior point, to convergence),
-CasADi's ``sqpmethod`` with a QP solver (to convergence) and real-time iterations
-(``sqpmethod`` limited to one SQP iteration per sample, warm-started)."""
+SOLVERS = ("ipopt", "rti")
+"""Solver options of :class:`NonlinearMPC`: IPOPT (interior point, to convergence) and
+real-time iterations (``sqpmethod`` limited to one Gauss-Newton SQP iteration per sample,
+warm-started). Only ``rti`` meets the 10 ms budget. ``sqpmethod`` to convergence is not
+offered (module docstring)."""
 
 _IPOPT_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 _ITERATION_LIMIT = {"Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded"}
@@ -61,17 +79,18 @@ class NonlinearMPC:
         Weight λ of the squared moves in V², >= 0. Default 80.0 (the paper's λ).
     u0 : float, optional
         Command before the first step in V, within the command range. Default 5.0.
-    solver : {"ipopt", "sqp", "rti"}, optional
-        NLP method, see :data:`SOLVERS`. Default ``"ipopt"``.
+    solver : {"ipopt", "rti"}, optional
+        NLP method, see :data:`SOLVERS`. Default ``"ipopt"`` (accurate, but *not* within
+        the 10 ms budget); use ``"rti"`` with ``jit=True`` for real time (Notes).
     substeps : int, optional
         RK4 steps per sample (the pressure dynamics are stiff near the ends), >= 1.
         Default 4.
     max_iter : int or None, optional
-        Iteration budget of one solve (default 50 for ipopt, 10 for sqp, 1 for rti).
+        Iteration budget of one solve (default 50 for ipopt, 1 for rti).
     max_cpu_time : float or None, optional
         CPU- and wall-time budget of one IPOPT solve in s (default 0.05).
     qpsol : str, optional
-        QP solver of ``sqp``/``rti``: a CasADi conic plugin. Default ``"proxqp"`` (the
+        QP solver of ``rti``: a CasADi conic plugin. Default ``"proxqp"`` (the
         fastest measured, benchmarks/bench_nmpc.py); ``"osqp"`` and ``"qpoases"`` (prints a
         banner on construction) give the same moves; ``"qrqp"`` and ``"daqp"`` returned
         wrong steps on this problem (with the singular-free Gauss-Newton Hessian too).
@@ -87,10 +106,11 @@ class NonlinearMPC:
     hessian : {"gauss-newton", "exact", None}, optional
         Hessian of the Lagrangian: ``"gauss-newton"``, the constant Hessian of the
         (quadratic) cost plus a 1e-3 Levenberg-Marquardt term (free to evaluate, positive
-        definite, but only linearly convergent: IPOPT and SQP then often run out of
-        iterations after setpoint changes), or ``"exact"`` (CasADi's AD; convexified by
-        regularisation for sqp). Default None: Gauss-Newton for ``rti`` (the classical
-        real-time iteration), exact otherwise.
+        definite, but only linearly convergent: IPOPT then often runs out of iterations
+        after setpoint changes), or ``"exact"`` (CasADi's AD). Default None: Gauss-Newton
+        for ``rti`` (the classical real-time iteration), exact for ``ipopt``. The exact
+        Hessian with ``rti`` is rejected (MPCValueError): one regularised exact-Hessian
+        step per sample overshot a 100 -> 200 mm step by 170 mm, with a 3.9 s QP solve.
     solver_options : mapping, optional
         Extra options merged into the CasADi solver options (plugin options nested as
         CasADi expects, e.g. ``{"ipopt.tol": 1e-6}``).
@@ -100,12 +120,15 @@ class NonlinearMPC:
 
     Notes
     -----
-    Measured on the 2-core machine (benchmarks/bench_nmpc.py, horizon 20, state feedback,
-    4 s of the paper reference): ``solver="rti"`` with ``jit=True`` has a median solve of
-    about 0.35 Ts (p99 0.76 Ts) and no failures; without JIT about 0.8 Ts. IPOPT with the
-    exact Hessian tracks as well but needs about 6 iterations per sample (median 1.6 Ts with
-    JIT) and runs out of its 50 ms budget on ~40 % of the samples (counted fallbacks);
-    the Gauss-Newton IPOPT and ``sqp`` (sqpmethod to convergence) stall.
+    **The option that meets the 10 ms budget is ``solver="rti"`` with ``jit=True``**; the
+    default IPOPT does not. Measured on the 2-core machine (benchmarks/bench_nmpc.py,
+    horizon 20, state feedback, 4 s of the paper reference, 400 samples): ``rti`` with JIT
+    has a median solve of 0.35 Ts (p99 0.76 Ts) on an idle machine and 0.74 Ts (p99 2.0 Ts)
+    with other jobs on both cores, no failures; without JIT about 0.8 Ts median (idle).
+    IPOPT with the exact Hessian and JIT tracks as well (same IAE) but needs about 7
+    iterations per sample: median 1.6-1.9 Ts, and it runs out of its 50 ms budget on
+    40-45 % of the samples (177/400 in the loaded run; counted fallbacks). The
+    Gauss-Newton IPOPT stalls.
 
     Attributes
     ----------
@@ -157,6 +180,10 @@ class NonlinearMPC:
         u0 = check_real("u0", u0)
         if not c.u_min <= u0 <= c.u_max:
             raise MPCValueError(f"u0 must be within [{c.u_min}, {c.u_max}] V, got {u0}")
+        if solver == "sqp":
+            raise MPCValueError(
+                "solver='sqp' (sqpmethod to convergence) is not offered: its iterates cycle on "
+                "this problem (see the mpc.nmpc.nmpc module docstring); use 'rti' or 'ipopt'")
         if not isinstance(solver, str) or solver not in SOLVERS:
             raise MPCValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
         substeps = check_positive_int("substeps", substeps)
@@ -183,9 +210,14 @@ class NonlinearMPC:
         self.solver = solver
         self.substeps = substeps
         if hessian is None:
-            hessian = "gauss-newton" if solver == "rti" else "exact"
+            hessian = "exact" if solver == "ipopt" else "gauss-newton"
         if hessian not in ("gauss-newton", "exact"):
             raise MPCValueError(f"hessian must be 'gauss-newton' or 'exact', got {hessian!r}")
+        if solver != "ipopt" and hessian == "exact":
+            raise MPCValueError(
+                f"hessian='exact' is only available with solver='ipopt', not {solver!r} "
+                "(one regularised exact-Hessian SQP step per sample goes astray on this "
+                "problem); use 'gauss-newton'")
         if formulation is None:
             formulation = "mx" if jit else "sx"
         if formulation not in ("mx", "sx"):
@@ -332,9 +364,7 @@ class NonlinearMPC:
             })
             plugin = "ipopt"
         else:
-            iters = 1 if self.solver == "rti" else (10 if max_iter is None else max_iter)
-            if self.solver == "rti" and max_iter is not None:
-                iters = max_iter
+            iters = 1 if max_iter is None else max_iter
             qopts: dict[str, Any] = {"error_on_fail": False}
             if qpsol == "qrqp":
                 qopts["print_iter"] = False
@@ -356,19 +386,15 @@ class NonlinearMPC:
                 "qpsol": qpsol,
                 "qpsol_options": qopts,
                 "max_iter": iters,
-                "hessian_approximation": "exact",
-                "convexify_strategy": "regularize",
+                "hessian_approximation": "exact",  # i.e. hess_lag: the Gauss-Newton one
                 "error_on_fail": False,
                 "tol_pr": 1e-4,
                 "tol_du": 1e-2,
+                "max_iter_ls": 0,
             })
-            if self.solver == "rti":
-                opts["max_iter_ls"] = 0
             plugin = "sqpmethod"
         if hess_fun is not None:
             opts["hess_lag"] = hess_fun
-            if self.solver != "ipopt":
-                opts.pop("convexify_strategy", None)
         opts.update(extra)
         self._nlp_solver = ca.nlpsol("nmpc", plugin, nlp, opts)
 
@@ -463,7 +489,6 @@ class NonlinearMPC:
             :class:`ExtendedKalmanFilter` estimate.
         w : float or sequence of ``horizon`` floats
             Setpoint(s) in mm for samples t+1..t+N.
-
         Returns
         -------
         float

@@ -154,6 +154,8 @@ def test_preview_and_reset(model):
         ({"qpsol": "nope"}, MPCValueError, "qpsol"),
         ({"substeps": 0}, MPCValueError, "substeps"),
         ({"hessian": "bfgs"}, MPCValueError, "hessian"),
+        ({"solver": "sqp"}, MPCValueError, "sqp.*not offered"),
+        ({"solver": "rti", "hessian": "exact"}, MPCValueError, "hessian='exact' is only"),
         ({"constraints": Constraints(du_max=0.5)}, MPCValueError, "command range"),
         ({"constraints": "bench"}, MPCTypeError, "constraints"),
         ({"max_cpu_time": 0.0}, MPCValueError, "max_cpu_time"),
