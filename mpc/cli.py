@@ -593,6 +593,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     Bad options end in argparse's usage message and ``SystemExit(2)``; a ``ValueError`` or
     ``TypeError`` from the library (a rejected argument) prints its message and returns 2;
     any other failure prints its message and returns 1.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Command-line arguments without the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        0 on success, 1 on failure, 2 for an argument the library rejected.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
