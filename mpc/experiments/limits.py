@@ -30,7 +30,34 @@ __all__ = ["LimitsDemoResult", "LimitsRow", "run_limits_demo"]
 
 @dataclass(frozen=True)
 class LimitsRow:
-    """Figures of one controller (mm, V, s)."""
+    """Figures of one controller (mm, V, s).
+
+    Attributes
+    ----------
+    controller : str
+        Row label (controller, backend and horizons).
+    y_max : float
+        Largest measured position [mm].
+    overshoot : float
+        Largest travel past the target in the direction of the jump [mm], ``>= 0``.
+    y_violations : int
+        Samples with the position outside the stroke bounds ``[y_min, y_max]``.
+    worst_violation : float
+        Largest excess over the stroke bounds [mm], ``>= 0``.
+    at_end_stop : int
+        Samples within 0.5 mm of the mechanical stroke end.
+    max_slew : float
+        Largest applied ``|Δu|`` [V per sample], the first move from ``u_init`` included.
+    u_range : (float, float)
+        Smallest and largest applied command [V].
+    iae : float
+        Integral of the absolute tracking error [mm·s].
+    settling_time : float
+        Settling time of :func:`mpc.metrics.compute_metrics` [s].
+    fallbacks : int
+        Steps where the QP backend failed and the clipped eq 21 move was applied (0 for
+        the clipped DMC).
+    """
 
     controller: str
     y_max: float
@@ -47,7 +74,24 @@ class LimitsRow:
 
 @dataclass(frozen=True)
 class LimitsDemoResult:
-    """Rows, trajectories and settings of :func:`run_limits_demo`."""
+    """Rows, trajectories and settings of :func:`run_limits_demo`.
+
+    Attributes
+    ----------
+    rows : tuple of LimitsRow
+        One row of figures per controller, in the order of ``trajectories``: the clipped
+        DMC, the constrained DMC per solver, then the constrained DMC with p = m = 20.
+    trajectories : tuple of Trajectory
+        The closed-loop runs (labels as in ``rows``), all with the same reference.
+    constraints : Constraints
+        The limits of the run: u in [0, 10] V, ``|Δu| <= du_max`` V per sample and the
+        stroke bounds ``[0, y_max]`` mm, soft in the QP (one slack, see
+        :mod:`mpc.qp.formulation`) and unknown to the clipped DMC.
+    target : float
+        Setpoint after the jump [mm].
+    stroke_end : float
+        Mechanical end of the stroke, ``L`` of the bench in mm (500 mm by default).
+    """
 
     rows: tuple[LimitsRow, ...]
     trajectories: tuple[Trajectory, ...]
@@ -76,7 +120,18 @@ class LimitsDemoResult:
         return "\n".join(lines)
 
     def plot(self, fig: Any = None) -> Any:
-        """Position (with target, stroke bound and end) and command of every controller."""
+        """Position (with target, stroke bound and end) and command of every controller.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or None, optional
+            Empty figure to draw two stacked axes on (position [mm] above command [V]);
+            ``None`` (default) creates a 9 x 6 inch figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         import matplotlib.pyplot as plt
 
         if fig is None:
@@ -153,6 +208,13 @@ def run_limits_demo(
         QP backends of the constrained DMC, one row each; the first one also runs the
         p = m = 20 row. daqp (exact active set) shows the formulation; OSQP shows the same
         with its iteration budget (a fallback when a slack-active QP exceeds it).
+    seed : int, optional
+        Seed of the identification experiment behind the default ``model`` (default 0);
+        unused when ``model`` is given (the plant is noise-free, so the runs themselves
+        are deterministic).
+    Ts : float, optional
+        Sampling period [s], ``> 0``, of the identification and of the closed loops
+        (default 0.01 s, the paper's); a given ``model`` should have the same ``Ts``.
 
     Returns
     -------

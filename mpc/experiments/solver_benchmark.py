@@ -142,7 +142,25 @@ class TargetCheck:
 
 @dataclass(frozen=True)
 class SolverBenchmarkResult:
-    """Rows, target checks and notes of :func:`run_solver_benchmark`."""
+    """Rows, target checks and notes of :func:`run_solver_benchmark`.
+
+    Attributes
+    ----------
+    rows : tuple of BenchmarkRow
+        One row per (scenario, controller): per-step wall-clock and CPU times [µs],
+        iterations, fallbacks and closed-loop figures.
+    targets : tuple of TargetCheck
+        The ratio targets measured in this run (e.g. OSQP p99 / own median <= 5, do-mpc
+        median / OSQP median >= 50), each with its measured value and whether it was met;
+        the do-mpc ratios are absent when do-mpc is not installed.
+    notes : tuple of str
+        What the figures need to be read with: how the bench model was obtained, skipped
+        peers, OSQP's tighter stages, the reasons of fallbacks.
+    settings : dict
+        The run's configuration: ``p``, ``m``, ``lam``, ``Ts`` [s], ``constraints``
+        (repr), ``reference`` ((level mm, duration s) pairs), ``seed``, ``backends``,
+        ``repeats`` and the local ``time`` of the run.
+    """
 
     rows: tuple[BenchmarkRow, ...]
     targets: tuple[TargetCheck, ...]
@@ -150,7 +168,25 @@ class SolverBenchmarkResult:
     settings: dict
 
     def row(self, scenario: str, controller: str) -> BenchmarkRow:
-        """The row of a controller in a scenario (KeyError if absent)."""
+        """The row of a controller in a scenario (KeyError if absent).
+
+        Parameters
+        ----------
+        scenario : str
+            Scenario name, ``"bench"`` or ``"linear"`` (those that were run).
+        controller : str
+            Row label exactly as in the table, e.g. ``"osqp"``, ``"osqp, eq 21 first"``,
+            ``"unconstrained (eq 21, clipped)"`` or ``"do-mpc (IPOPT)"``.
+
+        Returns
+        -------
+        BenchmarkRow
+
+        Raises
+        ------
+        KeyError
+            No row with that scenario and controller.
+        """
         for r in self.rows:
             if r.scenario == scenario and r.controller == controller:
                 return r
@@ -180,7 +216,19 @@ class SolverBenchmarkResult:
         return "\n".join(lines)
 
     def plot(self, fig: Any = None) -> Any:
-        """Per-step time distributions (log scale) and OSQP iterations over time."""
+        """Per-step time distributions (log scale) and OSQP iterations over time.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or None, optional
+            Empty figure to draw a 2 x (number of scenarios) grid of axes on: time per
+            controller step [µs, p1-p99 whiskers] above OSQP iterations per step.
+            ``None`` (default) creates one 6 inches wide per scenario and 8 high.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         import matplotlib.pyplot as plt
 
         scen = list(dict.fromkeys(r.scenario for r in self.rows))

@@ -44,7 +44,20 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TrialSetting:
-    """One DMC tuning: prediction horizon ``p``, control horizon ``m``, weight ``lam``."""
+    """One DMC tuning: prediction horizon ``p``, control horizon ``m``, weight ``lam``.
+
+    Attributes
+    ----------
+    p : int
+        Prediction horizon in samples, ``>= 1`` (the paper: 10-40; 20 in its best and worst
+        trials).
+    m : int
+        Control horizon in samples, ``1 <= m <= p``.
+    lam : float
+        Move-suppression weight λ of eq 20, ``>= 0``, for positions in mm and commands in V
+        (the paper's best trial: 80). The ranges are checked when :class:`~mpc.dmc.DMC`
+        is built from the setting.
+    """
 
     p: int
     m: int
@@ -86,7 +99,21 @@ def paper_trials() -> tuple[TrialSetting, ...]:
 @dataclass(frozen=True)
 class TrialRow:
     """One closed-loop run: its label, setting (None for the PD baseline), figures and
-    trajectory."""
+    trajectory.
+
+    Attributes
+    ----------
+    label : str
+        ``"DMC p=…, m=…, λ=…"`` for a DMC run, the controller's repr for the PD baseline.
+    setting : TrialSetting or None
+        The DMC tuning of the run; ``None`` for the PD baseline.
+    metrics : Metrics
+        Figures of the run from :meth:`Trajectory.metrics` (IAE [mm·s], ISE, SSE [mm],
+        overshoot [mm], settling time [s], effort [V], limit violations); the ranking uses
+        ``metrics.iae``.
+    trajectory : Trajectory
+        The recorded closed loop (time [s], position [mm], command [V], reference [mm]).
+    """
 
     label: str
     setting: TrialSetting | None
@@ -126,7 +153,23 @@ class TrialsResult:
         return self.rows[-1]
 
     def rank_of(self, setting: TrialSetting) -> int:
-        """1-based rank of ``setting`` (``ValueError`` if it was not run)."""
+        """1-based rank of ``setting`` (``ValueError`` if it was not run).
+
+        Parameters
+        ----------
+        setting : TrialSetting
+            A DMC tuning, compared by value (e.g. :data:`PAPER_BEST`).
+
+        Returns
+        -------
+        int
+            1 for the lowest IAE up to ``len(rows)``; the PD baseline is not ranked.
+
+        Raises
+        ------
+        MPCValueError
+            No DMC run has this setting.
+        """
         for i, row in enumerate(self.rows, 1):
             if row.setting == setting:
                 return i
@@ -260,9 +303,23 @@ def plot_best_worst(result: TrialsResult, fig: Any = None) -> Any:
     """Figures 7 and 8 of the paper side by side: position and reference of the best and the
     worst run (ranked by IAE), with the PD baseline in the best panel if present.
 
+    Parameters
+    ----------
+    result : TrialsResult
+        Output of :func:`run_paper_trials`; its ``best`` and ``worst`` rows are drawn
+        (the same row twice when only one setting was run).
+    fig : matplotlib.figure.Figure or None, optional
+        Empty figure to draw two side-by-side axes on (position [mm] over time [s]);
+        ``None`` (default) creates an 11 x 4.5 inch figure.
+
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    MPCTypeError
+        ``result`` is not a :class:`TrialsResult`.
     """
     import matplotlib.pyplot as plt
 
