@@ -23,6 +23,16 @@ Where the simulator is non-smooth the model uses these documented smooth approxi
 * **End stops and the pressure relief clip** are left out: the stroke limits keep the
   piston away from the stops.
 
+Disturbance input
+-----------------
+What the smooth model gets wrong at steady state (above all the stiction it does not have)
+is lumped into an unmeasured force ``F_d`` [N] on the piston, positive towards +x. It enters
+the shared :func:`plant.physics.rhs` through its friction argument, ``F_df − F_d`` (eqs 3-4:
+ΔP_net = (P1 − P2) − (F_df − F_d)/A), so nothing is re-typed. :attr:`SmoothCylinderModel.rhs_d`
+and ``discretize(..., disturbance=True)`` take it as an extra input; the offset-free NMPC
+holds its estimate constant over the horizon (the constant-disturbance assumption of the
+paper's DMC, eq 13).
+
 States are scaled for conditioning, z = (x, v, P1, P2) / :data:`STATE_SCALE`: position in
 units of 0.1 m, velocity in 0.1 m/s, pressures in bar.
 """
@@ -37,10 +47,13 @@ import numpy as np
 from .._validation import check_positive_int, check_real
 from ..errors import MPCTypeError, MPCValueError
 
-__all__ = ["STATE_SCALE", "Smoothing", "SmoothCylinderModel", "smooth_primitives"]
+__all__ = ["STATE_SCALE", "DISTURBANCE_SCALE", "Smoothing", "SmoothCylinderModel", "smooth_primitives"]
 
 STATE_SCALE = np.array([0.1, 0.1, 1.0e5, 1.0e5])
 """Scale of the model state: z = (x [m], v [m/s], P1 [Pa], P2 [Pa]) / STATE_SCALE."""
+
+DISTURBANCE_SCALE = 10.0
+"""Scale of the force disturbance F_d [N] where it is a filter state (d = F_d / 10 N)."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +127,9 @@ class SmoothCylinderModel:
         ``rhs(z, u) -> dz/dt`` in scaled units (z = state / :data:`STATE_SCALE`).
     rhs_si : casadi.Function
         ``rhs_si(s, u) -> ds/dt`` in SI units (s = (x, v, P1, P2)).
+    rhs_d, rhs_si_d : casadi.Function
+        The same with the force disturbance F_d [N] as a third input (module docstring);
+        ``rhs`` and ``rhs_si`` are these at F_d = 0.
     """
 
     def __init__(self, params: Any, smoothing: Smoothing | None = None) -> None:
@@ -150,13 +166,16 @@ class SmoothCylinderModel:
 
         s = ca.SX.sym("s", 4)
         u = ca.SX.sym("u")
+        d = ca.SX.sym("F_d")
         x, v, P1, P2 = (s[i] for i in range(4))
         F_df = eq.smooth_coulomb_friction(v, x, smoothing.v_friction, p)
-        ds = ca.vertcat(*eq.rhs(x, v, P1, P2, u, F_df, p))
-        self.rhs_si = ca.Function("rhs_si", [s, u], [ds], ["s", "u"], ["ds"])
+        ds = ca.vertcat(*eq.rhs(x, v, P1, P2, u, F_df - d, p))
+        self.rhs_si_d = ca.Function("rhs_si_d", [s, u, d], [ds], ["s", "u", "F_d"], ["ds"])
+        self.rhs_si = ca.Function("rhs_si", [s, u], [self.rhs_si_d(s, u, 0.0)], ["s", "u"], ["ds"])
         z = ca.SX.sym("z", 4)
-        dz = self.rhs_si(z * STATE_SCALE, u) / STATE_SCALE
-        self.rhs = ca.Function("rhs", [z, u], [dz], ["z", "u"], ["dz"])
+        dz = self.rhs_si_d(z * STATE_SCALE, u, d) / STATE_SCALE
+        self.rhs_d = ca.Function("rhs_d", [z, u, d], [dz], ["z", "u", "F_d"], ["dz"])
+        self.rhs = ca.Function("rhs", [z, u], [self.rhs_d(z, u, 0.0)], ["z", "u"], ["dz"])
 
     @staticmethod
     def to_scaled(state: Sequence[float]) -> np.ndarray:
@@ -174,13 +193,23 @@ class SmoothCylinderModel:
         return z[0, :] * (STATE_SCALE[0] * 1000.0) if hasattr(z, "shape") and len(z.shape) == 2 \
             else z[0] * (STATE_SCALE[0] * 1000.0)
 
-    def discretize(self, Ts: float, substeps: int = 4) -> Any:
+    def discretize(self, Ts: float, substeps: int = 4, *, disturbance: bool = False) -> Any:
         """Zero-order-hold discretisation by classical RK4 with ``substeps`` equal steps.
+
+        Parameters
+        ----------
+        Ts : float
+            Sample period, s, > 0.
+        substeps : int, optional
+            RK4 steps per sample, >= 1. Default 4.
+        disturbance : bool, optional
+            Add the force disturbance F_d [N] (held over the sample) as a third input.
 
         Returns
         -------
         casadi.Function
-            ``F(z, u) -> z_next``, scaled states, the command held over ``Ts`` seconds.
+            ``F(z, u) -> z_next`` (or ``F(z, u, F_d)``), scaled states, the command held
+            over ``Ts`` seconds.
         """
         import casadi as ca
 
@@ -188,16 +217,21 @@ class SmoothCylinderModel:
         if Ts <= 0.0:
             raise MPCValueError(f"Ts must be > 0 (seconds), got {Ts}")
         n = check_positive_int("substeps", substeps)
+        if not isinstance(disturbance, bool):
+            raise MPCTypeError(f"disturbance must be a bool, got {type(disturbance).__name__}")
         z = ca.SX.sym("z", 4)
         u = ca.SX.sym("u")
+        d = ca.SX.sym("F_d") if disturbance else 0.0
         h = Ts / n
         zk = z
         for _ in range(n):
-            k1 = self.rhs(zk, u)
-            k2 = self.rhs(zk + h / 2 * k1, u)
-            k3 = self.rhs(zk + h / 2 * k2, u)
-            k4 = self.rhs(zk + h * k3, u)
+            k1 = self.rhs_d(zk, u, d)
+            k2 = self.rhs_d(zk + h / 2 * k1, u, d)
+            k3 = self.rhs_d(zk + h / 2 * k2, u, d)
+            k4 = self.rhs_d(zk + h * k3, u, d)
             zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if disturbance:
+            return ca.Function("F", [z, u, d], [zk], ["z", "u", "F_d"], ["z_next"])
         return ca.Function("F", [z, u], [zk], ["z", "u"], ["z_next"])
 
     def simulate(self, state: Sequence[float], u_sequence: Sequence[float], Ts: float,

@@ -98,3 +98,18 @@ def test_bad_arguments_raise_named_errors(model):
         model.discretize(-0.01)
     with pytest.raises(MPCValueError, match="substeps"):
         model.discretize(0.01, substeps=0)
+
+
+def test_force_disturbance_enters_the_acceleration_only(model):
+    # F_d is an extra force on the piston: dv/dt grows by F_d/M, nothing else changes
+    s = np.array([0.2, 0.1, 4.5e5, 4.0e5])
+    base = np.asarray(model.rhs_si(s, 6.0)).ravel()
+    pushed = np.asarray(model.rhs_si_d(s, 6.0, 30.0)).ravel()
+    assert pushed[1] - base[1] == pytest.approx(30.0 / PARAMS.M, rel=1e-9)
+    np.testing.assert_array_equal(pushed[[0, 2, 3]], base[[0, 2, 3]])
+    F = model.discretize(0.01, disturbance=True)
+    F0 = model.discretize(0.01)
+    z = model.to_scaled(s)
+    np.testing.assert_allclose(np.asarray(F(z, 6.0, 0.0)).ravel(), np.asarray(F0(z, 6.0)).ravel(), rtol=1e-12)
+    with pytest.raises(MPCTypeError, match="disturbance"):
+        model.discretize(0.01, disturbance="yes")
