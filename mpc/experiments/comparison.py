@@ -12,6 +12,22 @@ same start on :func:`mpc.paper_reference`:
 * **NMPC, EKF** — the same NMPC on the :class:`mpc.nmpc.ExtendedKalmanFilter` estimate
   from the measured position only.
 
+Both NMPCs are offset-free by default (``offset_free=True``): an EKF with a random-walk
+force-disturbance state (``disturbance_std``) estimates what the smooth model misses (the
+stiction above all) and the NMPC holds the estimate over its horizon, as DMC's constant
+disturbance (paper eq 13). For state feedback the filter runs on the simulator's full state
+and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedbackNMPC`).
+Measured with ``compare_controllers(seed=0, jit=True)`` on the paper reference (SSE of
+:meth:`mpc.Trajectory.metrics`, the last 0.5 s, i.e. the final 300 -> 200 mm step), nominal
+(``offset_free=False``) -> offset-free: state feedback 2.62 -> 0.69 mm, EKF 2.37 -> 1.15 mm
+(paper DMC 0.85, constrained DMC 0.90). The price is a stick-slip hunting the integral
+action produces against the stiction: at each level the offset-free NMPC sticks, the
+estimate ramps until breakaway, it slips past by about a millimetre; the mean error over the
+last 0.5 s of each level falls from 0.43-0.57 mm (2.62 on the last) to 0.05-0.35 mm, but
+the peak error there is 0.6-1.6 mm, and the command effort roughly doubles (state feedback
+64 -> 125 V, EKF 62 -> 167 V). On isolated steps where the nominal NMPC happens to stop
+within 0.1-0.5 mm the hunting makes the offset-free one worse (0.3-0.9 mm).
+
 The table reports tracking metrics (:meth:`mpc.Trajectory.metrics`), violations of the
 bench limits (command outside 0-10 V, slew above 0.5 V/sample, stroke outside 0-500 mm),
 the per-step controller time (median and p99, as timed by :func:`mpc.run_closed_loop`:
@@ -148,6 +164,8 @@ def compare_controllers(
     include_ekf: bool = True,
     preview: bool = False,
     reference: Any = None,
+    offset_free: bool = True,
+    disturbance_std: float = 10.0,
 ) -> ComparisonResult:
     """Run PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on one bench.
 
@@ -182,6 +200,11 @@ def compare_controllers(
         False: the setpoint is held over the horizon, as in the paper.
     reference : callable, optional
         Default :func:`mpc.paper_reference`.
+    offset_free : bool, optional
+        Estimate a force disturbance for the NMPCs (module docstring). Default True;
+        False runs them on the nominal model.
+    disturbance_std : float, optional
+        Random-walk std of that disturbance per sample, N, > 0. Default 10.
 
     Returns
     -------
@@ -202,6 +225,11 @@ def compare_controllers(
             raise MPCValueError(f"duration must be > 0 s, got {duration}")
     if not isinstance(constraints, Constraints):
         raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
+    if not isinstance(offset_free, bool):
+        raise MPCTypeError(f"offset_free must be a bool, got {type(offset_free).__name__}")
+    disturbance_std = check_real("disturbance_std", disturbance_std)
+    if disturbance_std <= 0.0:
+        raise MPCValueError(f"disturbance_std must be > 0 N, got {disturbance_std}")
     params = CylinderParams() if params is None else params
     ref = paper_reference() if reference is None else reference
     fit = math.nan
@@ -233,13 +261,16 @@ def compare_controllers(
     smooth = SmoothCylinderModel(params)
     nm = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
                       model=smooth)
+    d_std = disturbance_std if offset_free else None
     plant = bench()
-    run(f"NMPC {nmpc_solver}, state feedback", StateFeedbackNMPC(nm, plant), plant,
+    dist_filter = (ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
+                   if offset_free else None)
+    run(f"NMPC {nmpc_solver}, state feedback", StateFeedbackNMPC(nm, plant, dist_filter), plant,
         lambda: nm.counters.failures)
     if include_ekf:
         nm2 = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver,
                            jit=jit, model=smooth)
-        ekf = ExtendedKalmanFilter(params, Ts, model=smooth)
+        ekf = ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
         run(f"NMPC {nmpc_solver}, EKF (position only)", EstimatedStateNMPC(nm2, ekf), bench(),
             lambda: nm2.counters.failures)
     return ComparisonResult(

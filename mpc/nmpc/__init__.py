@@ -14,7 +14,7 @@ this package (and :mod:`mpc`) stays cheap.
 
 from .adapters import EstimatedStateNMPC, StateFeedbackNMPC
 from .ekf import ExtendedKalmanFilter
-from .model import STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
+from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
 from .nmpc import SOLVERS, NonlinearMPC
 from .records import NMPCCounters, SolveRecord
 
@@ -25,6 +25,7 @@ __all__ = [
     "SmoothCylinderModel",
     "Smoothing",
     "STATE_SCALE",
+    "DISTURBANCE_SCALE",
     "smooth_primitives",
     "StateFeedbackNMPC",
     "EstimatedStateNMPC",

@@ -6,6 +6,17 @@
 * :class:`EstimatedStateNMPC` runs an :class:`~mpc.nmpc.ExtendedKalmanFilter` on the
   measured position (mm) and the command applied over the last sample: what a bench that
   measures the position only can do.
+
+Offset-free: when the filter has a disturbance state (``disturbance_std``), its estimate of
+the force disturbance F_d is passed to :meth:`NonlinearMPC.step`, which holds it constant
+over the horizon (DMC's constant-disturbance assumption, paper eq 13). For state feedback
+the *same* augmented filter is run on the simulator's full state
+(:meth:`ExtendedKalmanFilter.update_state`): the NMPC still gets the true state and takes
+only F_d from the filter. (Chosen over a hand-tuned observer on the velocity mismatch: one
+disturbance model and one tuning, ``disturbance_std``, for both rows, with the Kalman gain
+weighting the velocity and pressure prediction errors.) Against the simulator's stiction
+the integral action removes the bias but hunts (stick, ramp, slip by about 1 mm): see
+:mod:`mpc.experiments.comparison` for the measured figures.
 """
 
 from __future__ import annotations
@@ -14,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import MPCTypeError
+from ..errors import MPCTypeError, MPCValueError
 from .ekf import ExtendedKalmanFilter
 from .nmpc import NonlinearMPC
 
@@ -48,6 +59,10 @@ class _Adapter:
 class StateFeedbackNMPC(_Adapter):
     """NMPC fed with the true state of a simulated plant (``plant.state``, SI units).
 
+    With ``disturbance_filter`` (an :class:`ExtendedKalmanFilter` with a disturbance state)
+    it is offset-free: the filter is updated with the full state and the command of the
+    last sample, and its F_d estimate goes to the NMPC (module docstring).
+
     Parameters
     ----------
     nmpc : NonlinearMPC
@@ -56,20 +71,47 @@ class StateFeedbackNMPC(_Adapter):
         Anything with a ``state`` attribute (x [m], v [m/s], P1 [Pa], P2 [Pa]), e.g.
         :class:`plant.PneumaticCylinder`; the measurement ``y`` passed to :meth:`step` is
         not used.
+    disturbance_filter : ExtendedKalmanFilter, optional
+        Filter with a disturbance state (``disturbance_std`` given); None (default): the
+        nominal model (F_d = 0), which leaves a steady-state error.
+
+    Attributes
+    ----------
+    disturbances : list of float
+        The F_d estimate (N) passed at each step (empty without a filter).
     """
 
-    def __init__(self, nmpc: NonlinearMPC, plant: Any) -> None:
+    def __init__(self, nmpc: NonlinearMPC, plant: Any,
+                 disturbance_filter: ExtendedKalmanFilter | None = None) -> None:
         super().__init__(nmpc)
         if not hasattr(plant, "state"):
             raise MPCTypeError(f"plant must have a state attribute, got {type(plant).__name__}")
+        if disturbance_filter is not None:
+            if not isinstance(disturbance_filter, ExtendedKalmanFilter):
+                raise MPCTypeError("disturbance_filter must be an ExtendedKalmanFilter, got "
+                                   f"{type(disturbance_filter).__name__}")
+            if not disturbance_filter.has_disturbance:
+                raise MPCValueError("disturbance_filter must have a disturbance state "
+                                    "(ExtendedKalmanFilter(..., disturbance_std=...))")
         self.plant = plant
+        self.disturbance_filter = disturbance_filter
+        self._started = False
+        self.disturbances: list[float] = []
 
     def step(self, y: float, w: Any) -> float:
         """Return the NMPC move for the plant's current state (``y`` is ignored)."""
-        return self.nmpc.step(self.plant.state, w)
+        state = self.plant.state
+        d = 0.0
+        if self.disturbance_filter is not None:
+            self.disturbance_filter.update_state(state, self.nmpc.u_prev if self._started else None)
+            self._started = True
+            d = self.disturbance_filter.disturbance
+            self.disturbances.append(d)
+        return self.nmpc.step(state, w, disturbance=d)
 
     def __repr__(self) -> str:
-        return f"NMPC({self.nmpc.solver}, state feedback)"
+        extra = ", offset-free" if self.disturbance_filter is not None else ""
+        return f"NMPC({self.nmpc.solver}, state feedback{extra})"
 
 
 class EstimatedStateNMPC(_Adapter):
@@ -87,6 +129,9 @@ class EstimatedStateNMPC(_Adapter):
     ----------
     estimates : list of numpy.ndarray
         The state estimate used at each step (SI units).
+    disturbances : list of float
+        The F_d estimate (N) passed at each step (0 when the filter has no disturbance
+        state).
     """
 
     def __init__(self, nmpc: NonlinearMPC, ekf: ExtendedKalmanFilter) -> None:
@@ -96,13 +141,16 @@ class EstimatedStateNMPC(_Adapter):
         self.ekf = ekf
         self._started = False
         self.estimates: list[np.ndarray] = []
+        self.disturbances: list[float] = []
 
     def step(self, y: float, w: Any) -> float:
         """Update the EKF with ``y`` (mm) and the last command, then solve the NMPC."""
         est = self.ekf.update(y, self.nmpc.u_prev if self._started else None)
         self._started = True
         self.estimates.append(est.copy())
-        return self.nmpc.step(est, w)
+        d = self.ekf.disturbance
+        self.disturbances.append(d)
+        return self.nmpc.step(est, w, disturbance=d)
 
     def __repr__(self) -> str:
         return f"NMPC({self.nmpc.solver}, EKF)"

@@ -10,6 +10,18 @@ states) with its CasADi Jacobian::
 with y the position in mm (H = [1000·0.1, 0, 0, 0] on the scaled state). The covariance
 update is the Joseph form (stays symmetric positive definite). Pressure estimates are kept
 within the simulator's physical range [0.9·P_atm, P_supply].
+
+Disturbance state (offset-free NMPC)
+------------------------------------
+With ``disturbance_std`` the state is augmented by the force disturbance F_d [N] of
+:mod:`mpc.nmpc.model` (what the smooth model misses, above all stiction), a random walk
+F_d(t+1) = F_d(t) + e, std(e) = ``disturbance_std``; it enters the prediction through the
+model's dynamics, so the filter learns it from the mismatch between predicted and measured
+motion. :attr:`disturbance` is the estimate the NMPC holds constant over its horizon
+(DMC's constant-disturbance assumption, paper eq 13), which removes the steady-state error
+the nominal model leaves. :meth:`update_state` corrects with a full-state measurement
+(the simulator's state) instead of the position: the same filter then only estimates F_d
+for a state-feedback NMPC.
 """
 
 from __future__ import annotations
@@ -21,12 +33,13 @@ import numpy as np
 
 from .._validation import check_positive_int, check_real
 from ..errors import MPCTypeError, MPCValueError
-from .model import STATE_SCALE, SmoothCylinderModel, Smoothing
+from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing
 
 __all__ = ["ExtendedKalmanFilter"]
 
 _DEFAULT_Q_STD = (1e-5, 5e-3, 2e3, 2e3)       # m, m/s, Pa, Pa per sample
 _DEFAULT_P0_STD = (1e-3, 0.05, 1e5, 1e5)      # m, m/s, Pa, Pa
+_DEFAULT_STATE_R_STD = (1e-5, 1e-3, 200.0, 200.0)  # m, m/s, Pa, Pa (update_state)
 
 
 def _cov(name: str, value: Any, default_std: Sequence[float]) -> np.ndarray:
@@ -69,12 +82,24 @@ class ExtendedKalmanFilter:
         RK4 steps per sample of the model, >= 1. Default 4.
     smoothing : Smoothing, optional
         Widths of the smooth model.
+    model : SmoothCylinderModel, optional
+        A prebuilt model of ``params`` (``smoothing`` is then ignored).
+    disturbance_std : float or None, optional
+        Random-walk std of the force disturbance state per sample, N, > 0; None (default)
+        for no disturbance state (see the module docstring).
+    disturbance_p0_std : float, optional
+        Initial std of the disturbance estimate (which starts at 0), N, > 0. Default 50.
+    state_R : array_like, optional
+        Measurement-noise covariance of :meth:`update_state` in SI units (4 variances or
+        4×4). Default std (1e-5 m, 1e-3 m/s, 200 Pa, 200 Pa).
     """
 
     def __init__(self, params: Any, Ts: float = 0.01, Q: Any = None, R: float | None = None,
                  x0_guess: Sequence[float] | None = None, P0: Any = None, *, substeps: int = 4,
                  smoothing: Smoothing | None = None,
-                 model: SmoothCylinderModel | None = None) -> None:
+                 model: SmoothCylinderModel | None = None,
+                 disturbance_std: float | None = None, disturbance_p0_std: float = 50.0,
+                 state_R: Any = None) -> None:
         import casadi as ca
 
         Ts = check_real("Ts", Ts)
@@ -86,18 +111,43 @@ class ExtendedKalmanFilter:
         if R <= 0.0:
             raise MPCValueError(f"R must be a variance > 0 (mm²), got {R}")
         P0si = _cov("P0", P0, _DEFAULT_P0_STD)
+        Rsi = _cov("state_R", state_R, _DEFAULT_STATE_R_STD)
+        if np.min(np.linalg.eigvalsh(Rsi)) <= 0.0:
+            raise MPCValueError("state_R must be positive definite")
+        if disturbance_std is not None:
+            disturbance_std = check_real("disturbance_std", disturbance_std)
+            if disturbance_std <= 0.0:
+                raise MPCValueError(f"disturbance_std must be > 0 N or None, got {disturbance_std}")
+        d0 = check_real("disturbance_p0_std", disturbance_p0_std)
+        if d0 <= 0.0:
+            raise MPCValueError(f"disturbance_p0_std must be > 0 N, got {d0}")
+        self.has_disturbance = disturbance_std is not None
+        n = 5 if self.has_disturbance else 4
+        self._n = n
         self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
         self.params = params
         self.Ts = Ts
         self.R = R
+        self._scale = np.concatenate([STATE_SCALE, [DISTURBANCE_SCALE]])[:n]
         D = np.diag(1.0 / STATE_SCALE)
-        self._Q = D @ Qsi @ D
-        self._P0 = D @ P0si @ D
-        self._H = np.array([[STATE_SCALE[0] * 1000.0, 0.0, 0.0, 0.0]])
-        F = self.model.discretize(Ts, substeps)
-        z = ca.SX.sym("z", 4)
+        self._Q = np.zeros((n, n))
+        self._P0 = np.zeros((n, n))
+        self._Q[:4, :4] = D @ Qsi @ D
+        self._P0[:4, :4] = D @ P0si @ D
+        if self.has_disturbance:
+            self._Q[4, 4] = (disturbance_std / DISTURBANCE_SCALE) ** 2
+            self._P0[4, 4] = (d0 / DISTURBANCE_SCALE) ** 2
+        self._H = np.zeros((1, n))
+        self._H[0, 0] = STATE_SCALE[0] * 1000.0
+        self._H_state = np.eye(4, n)
+        self._R_state = D @ Rsi @ D
+        F = self.model.discretize(Ts, substeps, disturbance=True)
+        z = ca.SX.sym("z", n)
         u = ca.SX.sym("u")
-        zn = F(z, u)
+        if self.has_disturbance:  # random walk: the disturbance is held over the sample
+            zn = ca.vertcat(F(z[:4], u, z[4] * DISTURBANCE_SCALE), z[4])
+        else:
+            zn = F(z, u, 0.0)
         self._FA = ca.Function("FA", [z, u], [zn, ca.jacobian(zn, z)])
         from plant import physics as ph
 
@@ -105,6 +155,8 @@ class ExtendedKalmanFilter:
         self._P_lo = 0.9 * pp[ph.I_PATM] / STATE_SCALE[2]
         self._P_hi = pp[ph.I_PSUP] / STATE_SCALE[2]
         self._P_neutral = float(ph.reference_pressure(0.5 * pp[ph.I_UMAX], pp))
+        # |F_d| beyond the largest pneumatic force is not a model error but a diverged filter
+        self._d_max = pp[ph.I_A] * pp[ph.I_PSUP] / DISTURBANCE_SCALE
         self._x0_guess = None if x0_guess is None else self._check_state("x0_guess", x0_guess)
         self.reset()
 
@@ -123,7 +175,7 @@ class ExtendedKalmanFilter:
         """Restart from ``x0_guess`` (or the constructor's) and the initial covariance."""
         if x0_guess is not None:
             self._x0_guess = self._check_state("x0_guess", x0_guess)
-        self._z = None if self._x0_guess is None else self._x0_guess / STATE_SCALE
+        self._z = None if self._x0_guess is None else self._augment(self._x0_guess / STATE_SCALE)
         self._P = self._P0.copy()
         self.n_updates = 0
 
@@ -133,13 +185,52 @@ class ExtendedKalmanFilter:
         when no ``x0_guess`` was given)."""
         if self._z is None:
             return np.full(4, math.nan)
-        return self._z * STATE_SCALE
+        return self._z[:4] * STATE_SCALE
+
+    @property
+    def disturbance(self) -> float:
+        """Current estimate of the force disturbance F_d in N (0.0 without a disturbance
+        state, or before the first update)."""
+        if not self.has_disturbance or self._z is None:
+            return 0.0
+        return float(self._z[4] * DISTURBANCE_SCALE)
 
     @property
     def covariance(self) -> np.ndarray:
-        """Current error covariance in SI units (4×4)."""
-        S = np.diag(STATE_SCALE)
+        """Current error covariance in SI units (4×4; 5×5 with the disturbance in N)."""
+        S = np.diag(self._scale)
         return S @ self._P @ S
+
+    def _augment(self, z4: np.ndarray) -> np.ndarray:
+        return np.concatenate([z4, np.zeros(self._n - 4)])
+
+    def _predict(self, u_applied: float | None) -> tuple[np.ndarray, np.ndarray]:
+        z, P = self._z, self._P
+        if u_applied is not None:
+            zn, A = self._FA(z, u_applied)
+            zn = np.asarray(zn).ravel()
+            A = np.asarray(A)
+            if np.all(np.isfinite(zn)) and np.all(np.isfinite(A)):
+                z = zn
+                P = A @ P @ A.T + self._Q
+            else:  # keep the old estimate, inflate the covariance
+                P = P + self._Q
+        return z, P
+
+    def _correct(self, z: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray,
+                 y: np.ndarray) -> np.ndarray:
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T  # P Hᵀ S⁻¹ (S, P symmetric)
+        z = z + K @ (y - H @ z)
+        IKH = np.eye(self._n) - K @ H
+        P = IKH @ P @ IKH.T + K @ R @ K.T
+        z[2] = min(max(z[2], self._P_lo), self._P_hi)
+        z[3] = min(max(z[3], self._P_lo), self._P_hi)
+        if self._n == 5:
+            z[4] = min(max(z[4], -self._d_max), self._d_max)
+        self._z, self._P = z, 0.5 * (P + P.T)
+        self.n_updates += 1
+        return self._z[:4] * STATE_SCALE
 
     def update(self, y_mm: float, u_applied: float | None = None) -> np.ndarray:
         """Advance the estimate by one sample and correct it with a measurement.
@@ -161,25 +252,34 @@ class ExtendedKalmanFilter:
         if u_applied is not None:
             u_applied = check_real("u_applied", u_applied)
         if self._z is None:
-            self._z = np.array([y / 1000.0, 0.0, self._P_neutral, self._P_neutral]) / STATE_SCALE
-        z, P = self._z, self._P
+            self._z = self._augment(
+                np.array([y / 1000.0, 0.0, self._P_neutral, self._P_neutral]) / STATE_SCALE)
+        z, P = self._predict(u_applied)
+        return self._correct(z, P, self._H, np.array([[self.R]]), np.array([y]))
+
+    def update_state(self, state: Sequence[float], u_applied: float | None = None) -> np.ndarray:
+        """Like :meth:`update`, corrected with a measurement of the full state.
+
+        For a state-feedback NMPC on the simulator, whose state is known: with a
+        disturbance state the filter then estimates the force disturbance F_d
+        (:attr:`disturbance`) from the model's prediction error.
+
+        Parameters
+        ----------
+        state : sequence of 4 floats
+            Measured (x [m], v [m/s], P1 [Pa], P2 [Pa]), noise covariance ``state_R``.
+        u_applied : float or None
+            Command held over the sample that just ended, V (None: no prediction).
+
+        Returns
+        -------
+        numpy.ndarray
+            The corrected state estimate (SI).
+        """
+        s = self._check_state("state", state)
         if u_applied is not None:
-            zn, A = self._FA(z, u_applied)
-            zn = np.asarray(zn).ravel()
-            A = np.asarray(A)
-            if np.all(np.isfinite(zn)) and np.all(np.isfinite(A)):
-                z = zn
-                P = A @ P @ A.T + self._Q
-            else:  # keep the old estimate, inflate the covariance
-                P = P + self._Q
-        H = self._H
-        S = float((H @ P @ H.T)[0, 0]) + self.R
-        K = (P @ H.T) / S
-        z = z + K.ravel() * (y - float((H @ z)[0]))
-        IKH = np.eye(4) - K @ H
-        P = IKH @ P @ IKH.T + self.R * (K @ K.T)
-        z[2] = min(max(z[2], self._P_lo), self._P_hi)
-        z[3] = min(max(z[3], self._P_lo), self._P_hi)
-        self._z, self._P = z, 0.5 * (P + P.T)
-        self.n_updates += 1
-        return self._z * STATE_SCALE
+            u_applied = check_real("u_applied", u_applied)
+        if self._z is None:
+            self._z = self._augment(s / STATE_SCALE)
+        z, P = self._predict(u_applied)
+        return self._correct(z, P, self._H_state, self._R_state, s / STATE_SCALE)

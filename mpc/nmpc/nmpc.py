@@ -10,7 +10,8 @@ The optimal control problem over ``N = horizon`` samples, in the cost shape of D
 
 with ``y_k`` the position of ``z_k`` in mm and ``w_k`` the setpoints in mm. Decision
 variables are the scaled states ``z_0..z_N`` (multiple shooting), the commands ``u_0..u_{N-1}``
-and the slacks.
+and the slacks. ``F`` also takes the estimated force disturbance ``F_d`` (a parameter,
+constant over the horizon; :meth:`NonlinearMPC.step`), which makes the NMPC offset-free.
 
 Solvers
 -------
@@ -226,7 +227,7 @@ class NonlinearMPC:
         self._use_mx = formulation == "mx"
         self._hess_reg = 1e-3
         self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
-        self._F = self.model.discretize(Ts, substeps)
+        self._F = self.model.discretize(Ts, substeps, disturbance=True)
         self._sim = self._F.mapaccum("sim", N)
         self._build(ca, max_iter, max_cpu_time, qpsol, jit, dict(solver_options or {}))
         self.reset()
@@ -244,9 +245,10 @@ class NonlinearMPC:
         z0 = SX.sym("z0", nz)
         u_prev = SX.sym("u_prev")
         w = SX.sym("w", N)
+        dist = SX.sym("F_d")  # force disturbance [N], constant over the horizon
 
         F_map = self._F.map(N, "serial") if self._use_mx else self._F.map(N)
-        Znext = F_map(Z[:, :N], U.T)
+        Znext = F_map(Z[:, :N], U.T, ca.repmat(dist, 1, N))
         g_dyn = [Z[:, 0] - z0, ca.vec(Znext - Z[:, 1:])]
         du = U - ca.vertcat(u_prev, U[:-1])
         y = self.model.output_mm(Z[:, 1:]).T
@@ -270,7 +272,7 @@ class NonlinearMPC:
                 lbg += [lo]
                 ubg += [hi]
         wvar = ca.vertcat(ca.vec(Z), U, S)
-        pvar = ca.vertcat(z0, u_prev, w)
+        pvar = ca.vertcat(z0, u_prev, w, dist)
         gvec = ca.vertcat(*g)
         nlp = {"x": wvar, "p": pvar, "f": J, "g": gvec}
         hess_fun = None
@@ -454,7 +456,7 @@ class NonlinearMPC:
             raise MPCValueError("w must be finite (mm)")
         return wv
 
-    def _initial_guess(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    def _initial_guess(self, z0: np.ndarray, d: float = 0.0) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Shifted previous solution with the states re-simulated from the measured z0.
 
         The commands (and slacks, multipliers) are the previous ones shifted by one sample;
@@ -473,13 +475,14 @@ class NonlinearMPC:
             lx = None if self._lam_x is None else self._lam_x[self._wshift]
         U = np.clip(x[self._iU], self.constraints.u_min, self.constraints.u_max)
         x[self._iU] = U
-        Z = np.asarray(self._sim(z0, U.reshape(1, -1))).T.ravel()
+        Z = np.asarray(self._sim(z0, U.reshape(1, -1), np.full((1, N), d))).T.ravel()
         x[:4] = z0
         if np.all(np.isfinite(Z)):
             x[4:self._nZ] = np.clip(Z, self._lbx[4:self._nZ], self._ubx[4:self._nZ])
         return x, lg, lx
 
-    def step(self, state: Sequence[float], w: float | Sequence[float]) -> float:
+    def step(self, state: Sequence[float], w: float | Sequence[float],
+             disturbance: float = 0.0) -> float:
         """One sample of the controller: solve the OCP from ``state`` and return u(t).
 
         Parameters
@@ -489,6 +492,12 @@ class NonlinearMPC:
             :class:`ExtendedKalmanFilter` estimate.
         w : float or sequence of ``horizon`` floats
             Setpoint(s) in mm for samples t+1..t+N.
+        disturbance : float, optional
+            Estimated force disturbance F_d on the piston in N (positive towards +x; see
+            :mod:`mpc.nmpc.model`), held constant over the horizon as DMC's disturbance
+            (paper eq 13): with an estimate from an :class:`ExtendedKalmanFilter` with a
+            disturbance state the NMPC is offset-free. Default 0 (the nominal model).
+
         Returns
         -------
         float
@@ -497,9 +506,10 @@ class NonlinearMPC:
         """
         s = self._check_state(state)
         wv = self._check_w(w)
+        d = check_real("disturbance", disturbance)  # finite force, N
         z0 = self.model.to_scaled(s)
-        x0, lam_g0, lam_x0 = self._initial_guess(z0)
-        p = np.concatenate([z0, [self.u_prev], wv])
+        x0, lam_g0, lam_x0 = self._initial_guess(z0, d)
+        p = np.concatenate([z0, [self.u_prev], wv, [d]])
         args: dict[str, Any] = {"x0": x0, "p": p, "lbx": self._lbx, "ubx": self._ubx,
                                 "lbg": self._lbg, "ubg": self._ubg}
         if lam_g0 is not None:

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("casadi")
 
-from mpc.errors import MPCValueError
+from mpc.errors import MPCTypeError, MPCValueError
 from mpc.experiments.comparison import ComparisonResult, compare_controllers
 from mpc.reference import StepReference
 
@@ -57,6 +57,10 @@ def test_bad_arguments():
         compare_controllers(duration=-1.0)
     with pytest.raises(MPCValueError, match="seed"):
         compare_controllers(seed=-1)
+    with pytest.raises(MPCValueError, match="disturbance_std"):
+        compare_controllers(disturbance_std=0.0)
+    with pytest.raises(MPCTypeError, match="offset_free"):
+        compare_controllers(offset_free="yes")
 
 
 def test_ekf_convergence_run_and_figure():

@@ -93,3 +93,46 @@ def test_bad_update_leaves_the_estimate_unchanged(model):
         ekf.update(200.0, "5 V")
     np.testing.assert_array_equal(ekf.state, before)
     assert ekf.n_updates == 0
+
+
+def _disturbed_model_run(model, F_d, n, x0=0.2):
+    # the smooth model itself pushed by a constant force F_d [N] is the "plant": the
+    # filter's model is then exact up to the unknown F_d
+    F = model.discretize(TS, disturbance=True)
+    Pn = PneumaticCylinder(PARAMS).neutral_pressure
+    z = model.to_scaled([x0, 0.0, Pn, Pn])
+    states = []
+    for u in _commands(n):
+        states.append(model.from_scaled(z))
+        z = np.asarray(F(z, u, F_d)).ravel()
+    return np.array(states)
+
+
+@pytest.mark.parametrize("full_state", [False, True], ids=["position", "full-state"])
+def test_disturbance_state_converges_to_an_unknown_constant_force(model, full_state):
+    us = _commands(150)
+    true = _disturbed_model_run(model, 40.0, 150)
+    ekf = ExtendedKalmanFilter(PARAMS, TS, model=model, disturbance_std=5.0)
+    assert ekf.has_disturbance and ekf.disturbance == 0.0
+    d = []
+    for k in range(150):
+        u_prev = None if k == 0 else float(us[k - 1])
+        if full_state:
+            ekf.update_state(true[k], u_prev)
+        else:
+            ekf.update(true[k, 0] * 1000.0, u_prev)
+        d.append(ekf.disturbance)
+    assert abs(d[0]) < 20.0                      # it starts from 0
+    assert abs(np.mean(d[-50:]) - 40.0) < 5.0     # N, last 0.5 s
+    assert ekf.covariance.shape == (5, 5)
+    assert np.all(np.linalg.eigvalsh(ekf.covariance) > 0)
+
+
+def test_filter_without_disturbance_state_reports_zero(model):
+    ekf = ExtendedKalmanFilter(PARAMS, TS, model=model)
+    ekf.update(200.0)
+    assert not ekf.has_disturbance and ekf.disturbance == 0.0 and ekf.covariance.shape == (4, 4)
+    with pytest.raises(MPCValueError, match="disturbance_std"):
+        ExtendedKalmanFilter(PARAMS, TS, model=model, disturbance_std=0.0)
+    with pytest.raises(MPCValueError, match="state"):
+        ekf.update_state((0.1, 0.0, 4e5))

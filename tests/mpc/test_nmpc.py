@@ -208,3 +208,40 @@ def test_hard_and_absent_stroke_limits_build_and_move_towards_the_setpoint(model
         cyl.step(u, 0.01)
     assert ctl.counters.failures == 0
     assert us[-1] > 5.0 and max(np.abs(np.diff([5.0] + us))) <= 0.5 + 1e-12
+
+
+def test_disturbance_parameter_shifts_the_prediction_and_the_move(model):
+    # a force pushing towards +x (F_d > 0) means less pressure difference is needed to
+    # move 5 mm up: the planned commands peak lower the larger F_d (converged IPOPT plans)
+    cyl = PneumaticCylinder(PARAMS, x0=0.2)
+    peaks = []
+    for d in (-60.0, 0.0, 60.0):
+        ctl = NonlinearMPC(PARAMS, horizon=10, solver="ipopt", model=model, max_cpu_time=10.0)
+        ctl.step(cyl.state, 205.0, disturbance=d)
+        assert ctl.last_record.success
+        peaks.append(ctl.plan.max())
+    assert peaks[0] > peaks[1] + 0.2 and peaks[1] > peaks[2] + 0.2
+    ctl = NonlinearMPC(PARAMS, horizon=10, solver="rti", model=model)
+    for bad, exc in ((float("nan"), MPCValueError), ("10 N", MPCTypeError)):
+        with pytest.raises(exc, match="disturbance"):
+            ctl.step(cyl.state, 205.0, disturbance=bad)
+    assert ctl.counters.steps == 0
+
+
+def test_state_feedback_with_a_disturbance_filter_estimates_and_uses_it(model):
+    from mpc.nmpc import ExtendedKalmanFilter
+
+    ctl = NonlinearMPC(PARAMS, horizon=10, solver="rti", model=model)
+    cyl = PneumaticCylinder(PARAMS, x0=0.2)
+    filt = ExtendedKalmanFilter(PARAMS, 0.01, model=model, disturbance_std=10.0)
+    adapter = StateFeedbackNMPC(ctl, cyl, filt)
+    tr = run_closed_loop(adapter, cyl, 240.0, Ts=0.01, duration=1.0)
+    d = np.asarray(adapter.disturbances)
+    assert d.size == len(tr.t) and np.all(np.isfinite(d))
+    # the stiction the smooth model lacks shows up as a force against the motion
+    assert np.max(np.abs(d)) > 20.0
+    assert ctl.counters.failures == 0 and np.all(np.isfinite(tr.u))
+    with pytest.raises(MPCValueError, match="disturbance state"):
+        StateFeedbackNMPC(ctl, cyl, ExtendedKalmanFilter(PARAMS, 0.01, model=model))
+    with pytest.raises(MPCTypeError, match="disturbance_filter"):
+        StateFeedbackNMPC(ctl, cyl, "ekf")
