@@ -87,8 +87,19 @@ class Smoothing:
 
 
 def smooth_primitives(delta: float) -> dict:
-    """CasADi primitives for :func:`plant.physics.bind` with smooth ``fmin``/``fmax``
-    (relative corner width ``delta``) and ``sign`` = tanh; the rest as CasADi's."""
+    """CasADi primitives for :func:`plant.physics.bind` with smooth ``fmin``/``fmax`` and
+    ``sign`` = tanh; the rest as CasADi's.
+
+    Parameters
+    ----------
+    delta : float
+        Relative corner width δ of the smooth min/max (module docstring).
+
+    Returns
+    -------
+    dict
+        Primitive name -> callable, for ``plant.physics.bind``.
+    """
     import casadi as ca
 
     d2 = float(delta) ** 2
@@ -179,17 +190,35 @@ class SmoothCylinderModel:
 
     @staticmethod
     def to_scaled(state: Sequence[float]) -> np.ndarray:
-        """SI state (x, v, P1, P2) -> scaled state z."""
+        """SI state (x, v, P1, P2) -> scaled state z.
+
+        Parameters
+        ----------
+        state : sequence of 4 floats
+            (x [m], v [m/s], P1 [Pa], P2 [Pa]).
+        """
         return np.asarray(state, dtype=float).ravel() / STATE_SCALE
 
     @staticmethod
     def from_scaled(z: Sequence[float]) -> np.ndarray:
-        """Scaled state z -> SI state (x, v, P1, P2)."""
+        """Scaled state z -> SI state (x, v, P1, P2).
+
+        Parameters
+        ----------
+        z : sequence of 4 floats
+            Scaled state (state / :data:`STATE_SCALE`).
+        """
         return np.asarray(z, dtype=float).ravel() * STATE_SCALE
 
     @staticmethod
     def output_mm(z: Any) -> Any:
-        """Position in mm of scaled state(s) ``z`` (first row); floats or CasADi symbols."""
+        """Position in mm of scaled state(s).
+
+        Parameters
+        ----------
+        z : array_like or casadi.SX/MX
+            One scaled state (4,) or a 4 × n matrix of them (first row: position).
+        """
         return z[0, :] * (STATE_SCALE[0] * 1000.0) if hasattr(z, "shape") and len(z.shape) == 2 \
             else z[0] * (STATE_SCALE[0] * 1000.0)
 
@@ -236,7 +265,24 @@ class SmoothCylinderModel:
 
     def simulate(self, state: Sequence[float], u_sequence: Sequence[float], Ts: float,
                  substeps: int = 4) -> np.ndarray:
-        """Open-loop prediction: SI states after each command of ``u_sequence`` (N, 4)."""
+        """Open-loop prediction of the nominal model (F_d = 0).
+
+        Parameters
+        ----------
+        state : sequence of 4 floats
+            Initial SI state (x [m], v [m/s], P1 [Pa], P2 [Pa]).
+        u_sequence : sequence of float
+            Commands in V, each held for ``Ts``.
+        Ts : float
+            Sample period, s, > 0.
+        substeps : int, optional
+            RK4 steps per sample, >= 1. Default 4.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 4) SI states after each command.
+        """
         F = self.discretize(Ts, substeps)
         z = self.to_scaled(state)
         out = []
