@@ -33,8 +33,10 @@ follows the optimum over time instead, which is what works.
 
 from __future__ import annotations
 
+import glob
 import logging
 import math
+import os
 import time
 from typing import Any, Mapping, Sequence
 
@@ -341,9 +343,12 @@ class NonlinearMPC:
         if jit:
             import tempfile
 
-            # generated C and objects go to a private temporary directory, not the cwd
+            # objects go to a private temporary directory; CasADi 3.8 still writes one
+            # generated source <jit_name><suffix>.c to the cwd and leaves it there, so the
+            # name is unique to this instance and that file is removed after the build
             jit_dir = tempfile.mkdtemp(prefix="mpc_nmpc_jit_")
-            opts.update({"jit": True, "compiler": "shell", "jit_name": "nmpc_jit",
+            jit_name = f"mpc_nmpc_jit_{os.getpid()}_{id(self):x}_"
+            opts.update({"jit": True, "compiler": "shell", "jit_name": jit_name,
                          "jit_options": {"flags": ["-O2"], "verbose": False,
                                          "directory": jit_dir + "/"}})
         if self.solver == "ipopt":
@@ -399,6 +404,12 @@ class NonlinearMPC:
             opts["hess_lag"] = hess_fun
         opts.update(extra)
         self._nlp_solver = ca.nlpsol("nmpc", plugin, nlp, opts)
+        if jit:
+            for leftover in glob.glob(glob.escape(jit_name) + "*.c"):
+                try:
+                    os.remove(leftover)
+                except OSError:  # pragma: no cover - removed meanwhile
+                    pass
 
     # ------------------------------------------------------------------ public API
     def reset(self, u0: float | None = None) -> None:

@@ -245,3 +245,16 @@ def test_state_feedback_with_a_disturbance_filter_estimates_and_uses_it(model):
         StateFeedbackNMPC(ctl, cyl, ExtendedKalmanFilter(PARAMS, 0.01, model=model))
     with pytest.raises(MPCTypeError, match="disturbance_filter"):
         StateFeedbackNMPC(ctl, cyl, "ekf")
+
+
+def test_jit_build_leaves_no_generated_source_in_the_working_directory(model, tmp_path, tmp_path_factory,
+                                                                       monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # -O0: the build, not the speed, is under test (the objects' directory as the default)
+    build = tmp_path_factory.mktemp("jit_objects")
+    ctl = NonlinearMPC(PARAMS, horizon=2, solver="rti", model=model, jit=True,
+                       solver_options={"jit_options": {"flags": ["-O0"], "verbose": False,
+                                                       "directory": f"{build}/"}})
+    u = ctl.step(PneumaticCylinder(PARAMS, x0=0.2).state, 210.0)
+    assert math.isfinite(u) and ctl.last_record.success
+    assert list(tmp_path.iterdir()) == []
