@@ -18,13 +18,15 @@ stiction above all) and the NMPC holds the estimate over its horizon, as DMC's c
 disturbance (paper eq 13). For state feedback the filter runs on the simulator's full state
 and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedbackNMPC`).
 Measured with ``compare_controllers(seed=0, jit=True)`` on the paper reference (SSE of
-:meth:`mpc.Trajectory.metrics`, the last 0.5 s, i.e. the final 300 -> 200 mm step), nominal
+:meth:`mpc.Trajectory.metrics`: the worst level's mean |w − y| over its last 0.5 s; for the
+nominal NMPC that is the final 300 -> 200 mm level), nominal
 (``offset_free=False``) -> offset-free: state feedback 2.62 -> 0.69 mm, EKF 2.37 -> 1.15 mm
 (paper DMC 0.85, constrained DMC 0.90). The price is a stick-slip hunting the integral
 action produces against the stiction: at each level the offset-free NMPC sticks, the
-estimate ramps until breakaway, it slips past by about a millimetre; the mean error over the
-last 0.5 s of each level falls from 0.43-0.57 mm (2.62 on the last) to 0.05-0.35 mm, but
-the peak error there is 0.6-1.6 mm, and the command effort roughly doubles (state feedback
+estimate ramps until breakaway, it slips past by about a millimetre. The bias (signed mean
+error over the last 0.5 s of each level, state feedback, no JIT) falls from 0.43-0.57 mm
+(2.62 on the last level) to 0.05-0.35 mm, but the peak error there is 0.6-1.6 mm, and the
+command effort roughly doubles (state feedback
 64 -> 125 V, EKF 62 -> 167 V). On isolated steps where the nominal NMPC happens to stop
 within 0.1-0.5 mm the hunting makes the offset-free one worse (0.3-0.9 mm).
 
