@@ -30,19 +30,9 @@ PACKAGES = (
     "mpc.nmpc",
 )
 
-# Modules other helpers were still editing when this test was written; their gaps are
-# listed in that helper's report. The coordinator removes this tuple once they are fixed.
-EXCLUDED_MODULES = ("mpc.nmpc", "mpc.experiments.comparison")
-
 _PROJECT_ROOTS = ("plant", "identification", "mpc")
 _ENTRY_SECTIONS_FUNC = ("Parameters", "Other Parameters")
 _ENTRY_SECTIONS_FROZEN = ("Parameters", "Other Parameters", "Attributes")
-
-
-def _is_excluded(module: str | None) -> bool:
-    if module is None:
-        return False
-    return any(module == ex or module.startswith(ex + ".") for ex in EXCLUDED_MODULES)
 
 
 def _is_project(module: str | None) -> bool:
@@ -134,7 +124,7 @@ def _public_methods(cls):
         func = raw.__func__ if isinstance(raw, (classmethod, staticmethod)) else raw
         if not inspect.isfunction(func):
             continue
-        if not _is_project(func.__module__) or _is_excluded(func.__module__):
+        if not _is_project(func.__module__):
             continue
         yield name, attr
 
@@ -156,8 +146,6 @@ def _public_objects():
 def _gaps() -> list[str]:
     gaps: list[str] = []
     for qualname, obj in _public_objects():
-        if _is_excluded(obj.__module__):
-            continue
         if inspect.isfunction(obj):
             documented = _documented(obj.__doc__, _ENTRY_SECTIONS_FUNC)
             gaps += [f"{qualname}({p})" for p in _params(obj) if p not in documented]
