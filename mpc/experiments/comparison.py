@@ -59,7 +59,30 @@ __all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers", "EKFConve
 
 @dataclass(frozen=True)
 class ComparisonRow:
-    """One controller's figures (mm, V, s; times in ms)."""
+    """One controller's figures on the comparison run.
+
+    Attributes
+    ----------
+    name : str
+        Controller label.
+    iae, ise : float
+        Integrals of ``|e|`` (mm·s) and ``e²`` (mm²·s) over the run.
+    sse : float
+        Steady-state error in mm: the largest, over the reference's plateaus, of the mean
+        ``|e|`` over the last 0.5 s of the plateau.
+    overshoot : float
+        Largest overshoot past a new setpoint, in mm.
+    settling_time : float
+        Longest settling time over the setpoint changes, in s.
+    effort : float
+        ``Σ|Δu|`` in V.
+    u_violations, du_violations, y_violations : int
+        Samples breaking the command, slew and stroke limits.
+    step_median_ms, step_p99_ms : float
+        Median and 99th percentile of the controller's time per step, in ms.
+    fallbacks : int
+        Steps where the controller applied its fallback move.
+    """
 
     name: str
     iae: float
@@ -114,7 +137,17 @@ class ComparisonResult:
         return "\n".join(lines)
 
     def plot(self, fig: Any = None) -> Any:
-        """Positions over the reference and commands of all controllers (matplotlib Figure)."""
+        """Positions over the reference and commands of all controllers.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or None, optional
+            Figure to draw into; a new one when ``None``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         import matplotlib.pyplot as plt
 
         if fig is None:

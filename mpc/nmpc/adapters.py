@@ -99,7 +99,20 @@ class StateFeedbackNMPC(_Adapter):
         self.disturbances: list[float] = []
 
     def step(self, y: float, w: Any) -> float:
-        """Return the NMPC move for the plant's current state (``y`` is ignored)."""
+        """Return the NMPC move for the plant's current state.
+
+        Parameters
+        ----------
+        y : float
+            Measured position in mm; ignored, since the state is read from the simulator.
+        w : float or array_like
+            Setpoint in mm, scalar or a length-``horizon`` preview.
+
+        Returns
+        -------
+        float
+            The command in V, within the hard limits.
+        """
         state = self.plant.state
         d = 0.0
         if self.disturbance_filter is not None:
@@ -144,7 +157,20 @@ class EstimatedStateNMPC(_Adapter):
         self.disturbances: list[float] = []
 
     def step(self, y: float, w: Any) -> float:
-        """Update the EKF with ``y`` (mm) and the last command, then solve the NMPC."""
+        """Update the EKF with the measurement and the last command, then solve the NMPC.
+
+        Parameters
+        ----------
+        y : float
+            Measured position in mm.
+        w : float or array_like
+            Setpoint in mm, scalar or a length-``horizon`` preview.
+
+        Returns
+        -------
+        float
+            The command in V, within the hard limits.
+        """
         est = self.ekf.update(y, self.nmpc.u_prev if self._started else None)
         self._started = True
         self.estimates.append(est.copy())

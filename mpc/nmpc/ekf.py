@@ -172,7 +172,13 @@ class ExtendedKalmanFilter:
         return a
 
     def reset(self, x0_guess: Sequence[float] | None = None) -> None:
-        """Restart from ``x0_guess`` (or the constructor's) and the initial covariance."""
+        """Restart from an initial guess and the initial covariance.
+
+        Parameters
+        ----------
+        x0_guess : sequence of 4 floats or None, optional
+            ``(x [m], v [m/s], P1 [Pa], P2 [Pa])``; ``None`` keeps the constructor's guess.
+        """
         if x0_guess is not None:
             self._x0_guess = self._check_state("x0_guess", x0_guess)
         self._z = None if self._x0_guess is None else self._augment(self._x0_guess / STATE_SCALE)

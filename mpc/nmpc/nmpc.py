@@ -413,7 +413,14 @@ class NonlinearMPC:
 
     # ------------------------------------------------------------------ public API
     def reset(self, u0: float | None = None) -> None:
-        """Forget the warm start, the plan and the counters; ``u0`` replaces the initial command."""
+        """Forget the warm start, the plan and the counters.
+
+        Parameters
+        ----------
+        u0 : float or None, optional
+            New initial command in V, within ``[constraints.u_min, constraints.u_max]``;
+            ``None`` keeps the current one.
+        """
         if u0 is not None:
             u0 = check_real("u0", u0)
             if not self.constraints.u_min <= u0 <= self.constraints.u_max:
