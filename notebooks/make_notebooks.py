@@ -335,7 +335,7 @@ from plant import CylinderParams, PneumaticCylinder
 from identification import identify_plant
 from mpc import paper_reference
 from mpc.experiments import compare_controllers
-from mpc.experiments.comparison import ekf_convergence
+from mpc.experiments import ekf_convergence
 
 sr = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0).step_response
 ref = paper_reference(levels=(100.0, 250.0, 400.0, 150.0), plateau=1.0)

@@ -4,7 +4,7 @@ Imports of :mod:`identification` and :mod:`plant` happen inside the functions, s
 :mod:`mpc` never requires them.
 """
 
-from .comparison import ComparisonResult, ComparisonRow, compare_controllers
+from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
 from .trials import (
@@ -22,6 +22,8 @@ __all__ = [
     "ComparisonResult",
     "ComparisonRow",
     "compare_controllers",
+    "EKFConvergence",
+    "ekf_convergence",
     "LimitsDemoResult",
     "SolverBenchmarkResult",
     "run_limits_demo",

@@ -334,7 +334,17 @@ class EKFConvergence:
     guess: tuple[float, ...]
 
     def plot(self, fig: Any = None) -> Any:
-        """Position, velocity and both pressures: true vs estimated (matplotlib Figure)."""
+        """Position, velocity and both pressures: true vs estimated.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or None, optional
+            Figure to draw into; a new one when ``None``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         import matplotlib.pyplot as plt
 
         if fig is None:
