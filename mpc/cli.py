@@ -376,6 +376,15 @@ def _write_comparison_csv(result: Any, path: Path) -> Path:
     return path
 
 
+def _use_jit(requested: bool | None) -> bool:
+    """``--jit``/``--no-jit`` as given, else JIT whenever CasADi's shell compiler (gcc) is found."""
+    if requested is not None:
+        return requested
+    import shutil
+
+    return shutil.which("gcc") is not None
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     ref = _reference(args.duration)
@@ -387,7 +396,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               file=sys.stderr)
     from .experiments import compare_controllers
 
-    comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref)
+    comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
+                                     jit=_use_jit(args.jit))
     runs = [_Run(r.name, tr, r) for r, tr in zip(comparison.rows, comparison.trajectories)]
     limits = None
     if not args.no_limits:
@@ -549,6 +559,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--no-bench-plot", action="store_true", help="skip the open-loop bench figure")
     demo.add_argument("--no-limits", action="store_true",
                       help="skip the where-limits-matter jump (clipped against constrained DMC)")
+    demo.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
+                      help="compile the NMPC with CasADi's JIT so that its step fits well within the "
+                           "10 ms sample (default: on when gcc is found; ~10 s of build per NMPC)")
     demo.set_defaults(func=_cmd_demo)
 
     ident = sub.add_parser("identify", help="identify the bench (paper Figs 3-5)",

@@ -96,7 +96,7 @@ def test_trials_ranks_twelve_settings_and_plots_best_and_worst(tmp_path, capsys)
 
 def test_demo_runs_end_to_end_and_says_where_the_report_is(tmp_path, capsys):
     out = tmp_path / "report"
-    assert main(["demo", "--duration", "2", "--out", str(out), "-q", "--no-bench-plot"]) == 0
+    assert main(["demo", "--duration", "2", "--out", str(out), "-q", "--no-bench-plot", "--no-jit"]) == 0
     text = capsys.readouterr().out
     assert f"report written to {out.resolve()}" in text
     summary = (out / "summary.md").read_text(encoding="utf-8")
@@ -140,3 +140,19 @@ def test_bench_with_an_unknown_backend_exits_2_naming_the_available_ones(tmp_pat
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "nosuch" in err and "osqp" in err
+
+
+def test_demo_jit_follows_the_flag_else_the_presence_of_gcc(monkeypatch):
+    import shutil
+
+    from mpc.cli import _use_jit, build_parser
+
+    assert build_parser().parse_args(["demo", "--jit"]).jit is True
+    assert build_parser().parse_args(["demo", "--no-jit"]).jit is False
+    assert build_parser().parse_args(["demo"]).jit is None
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert _use_jit(None) is False
+    assert _use_jit(True) is True
+    monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/" + name)
+    assert _use_jit(None) is True
+    assert _use_jit(False) is False
