@@ -2,23 +2,21 @@
 dense QP per sample (formulation in :mod:`mpc.qp.formulation`).
 
 :class:`ConstrainedDMC` inherits the dynamic matrix, the free response and the history of
-:class:`mpc.dmc.DMC` and replaces only the choice of the move: instead of eq 21 it solves
-the QP with the chosen backend, warm-started from the previous solution shifted by one step.
-
-Safety: when the backend fails (an exception, a status other than ``"solved"``, a budget
-exceeded, NaN) or returns a plan that breaks the hard limits by more than
-``HARD_TOL`` (1e-4 V), the move is the closed form of eq 21 projected onto the voltage and
-slew limits (:meth:`Constraints.clip_move`), the :class:`~mpc.qp.solution.Solution` is
-marked ``fallback=True`` with a status that says why, and :attr:`ConstrainedDMC.fallback_count`
-is incremented. The applied move always passes through ``clip_move`` as the final guard, so
-:meth:`step` never raises for solver trouble and never returns NaN or a command outside the
-hard limits.
+:class:`mpc.dmc.DMC` and replaces only the choice of the move: instead of eq 21 it goes down
+the chain of :mod:`mpc.qp.chain` (eq 21 when it breaks no limit, else the QP with the chosen
+backend, warm-started; the lexicographic minimum-violation relaxation when the stroke limits
+cannot be met; an exact second solver, the minimum-violation plan or a braking plan when the
+backend fails). The applied move always passes through :meth:`Constraints.clip_move` as the
+final guard, so :meth:`step` never raises for solver trouble and never returns NaN or a
+command outside the hard limits. Fallbacks are counted by cause and logged (a warning at
+the 1st, 10th, 100th, ... of each cause).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from collections import Counter
 from typing import Any, Mapping
 
 import numpy as np
@@ -29,37 +27,14 @@ from .constraints import Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
 from .qp.backends import QPBackend, make_backend
+from .qp.chain import HARD_TOL, SolveChain, projected_plan
 from .qp.formulation import DenseQP, QPProblem, WarmStart
-from .qp.solution import SOLVED, Solution
+from .qp.solution import Solution
 from .step_response import StepResponse
 
 __all__ = ["ClippedDMC", "ConstrainedDMC", "HARD_TOL", "projected_plan"]
 
 logger = logging.getLogger(__name__)
-
-HARD_TOL = 1e-4
-"""Tolerance (V) of the hard-limit check on a backend's plan before it is accepted.
-
-0.1 mV, a twenty-fifth of the 2.4 mV step of a 12-bit DAQ on 0-10 V: an iterative solver's
-plan that misses a limit by a few µV (seen with OSQP at its tightest stage) is accepted, and
-the applied move is projected exactly by :meth:`Constraints.clip_move` anyway; a plan
-that breaks a limit by more is rejected and the fallback is used."""
-
-
-def projected_plan(plan: np.ndarray, u_prev: float, constraints: Constraints) -> np.ndarray:
-    """Project a plan of moves (e.g. eq 21's) move by move onto the hard limits.
-
-    Each move goes through :meth:`Constraints.clip_move` from the command the previous
-    projected moves reach, so the result keeps ``u`` and ``Δu`` within their limits over
-    the whole horizon (non-finite moves become 0).
-    """
-    du = np.empty(len(plan))
-    u = u_prev
-    for j, d in enumerate(plan):
-        dj = constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
-        du[j] = dj
-        u += dj
-    return du
 
 
 class ClippedDMC(DMC):
@@ -118,7 +93,7 @@ class ClippedDMC(DMC):
 
 
 class ConstrainedDMC(DMC):
-    """DMC with limits, solving the dense QP of :mod:`mpc.qp.formulation` at every sample.
+    """DMC with limits, solving the dense QP of :mod:`mpc.qp.formulation` when a limit is active.
 
     Parameters
     ----------
@@ -129,7 +104,11 @@ class ConstrainedDMC(DMC):
     lam : float
         Move weight λ of eq 20, ``>= 0``.
     constraints : Constraints
-        Voltage, slew and stroke limits; the voltage limits also bound ``u0``.
+        Voltage, slew and stroke limits; the voltage limits also bound ``u0``. With
+        ``soft_output=True`` (default) the stroke limits are met whenever the model says
+        they can be (the plan is then exactly the hard-constrained one) and violated as
+        little as possible otherwise (:mod:`mpc.qp.min_violation`); with False the same
+        minimum-violation plan is used when they cannot be met, counted as a fallback.
     solver : str, optional
         QP backend (:func:`mpc.qp.available_backends`), default ``"osqp"``. An unknown or
         uninstalled one raises :class:`~mpc.errors.SolverNotAvailableError` naming the
@@ -137,15 +116,18 @@ class ConstrainedDMC(DMC):
     u0 : float, optional
         Command before the first step, within ``[u_min, u_max]``. Default 0.0.
     solver_settings : mapping, optional
-        Settings merged over the backend's defaults (see its module).
+        Settings merged over the backend's defaults (see its module), checked here: an
+        unknown key or a bad value raises :class:`~mpc.errors.MPCValueError` naming it.
     N : int or None, optional
         Model horizon, as for :class:`~mpc.dmc.DMC`.
     unconstrained_first : bool, optional
-        Before calling the backend, check whether the eq 21 plan ``K (w − f)`` (with slack
-        0) satisfies every limit; if so it **is** the QP's solution (all multipliers zero
-        but the slack sign's) and the backend is skipped (``backend="eq21"``, 0 iterations).
-        Exact, and cheap when the limits are inactive most of the time; off by default so
-        that every step exercises the chosen backend.
+        Use eq 21's plan without calling the backend when it breaks no limit (default True:
+        it is then exactly the QP's solution, :mod:`mpc.qp.chain`). False calls the
+        backend at every step (for benchmarks of the backend itself).
+    y_margin : float, array_like or None, optional
+        Tightening of the stroke limits per prediction step (mm) against model mismatch,
+        e.g. :meth:`identification.IdentificationResult.prediction_margins`; a number for
+        every step, an array for steps 1.. (:func:`mpc.qp.formulation.stroke_margins`).
 
     Attributes
     ----------
@@ -154,12 +136,20 @@ class ConstrainedDMC(DMC):
         The QP builder (fixed matrices).
     backend : QPBackend
         The backend object (keeps OSQP's setup between steps).
+    chain : SolveChain
+        The chain from QP to applicable plan.
     fallback_count : int
-        Number of steps since construction or :meth:`reset` that used the fallback.
+        Number of steps since construction or :meth:`reset` that used a fallback.
+    fallback_causes : collections.Counter
+        Those steps by cause (the failed status: ``"infeasible"``, ``"iteration_limit"``,
+        ``"error"``, ...).
+    path_counts : collections.Counter
+        Steps by the way their plan came (:attr:`Solution.path`).
     last_solution : Solution or None
         The solution of the last :meth:`solve` (and so of the last :meth:`step`).
     last_problem : QPProblem or None
-        The QP of the last :meth:`solve` (for analysis, e.g. its active set).
+        The QP of the last :meth:`solve` (its minimum-violation relaxation when the stroke
+        limits could not be met).
     """
 
     def __init__(
@@ -173,7 +163,8 @@ class ConstrainedDMC(DMC):
         u0: float = 0.0,
         solver_settings: Mapping[str, Any] | None = None,
         N: int | None = None,
-        unconstrained_first: bool = False,
+        unconstrained_first: bool = True,
+        y_margin: float | ArrayLike | None = None,
     ) -> None:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
@@ -185,11 +176,12 @@ class ConstrainedDMC(DMC):
         self.constraints = constraints
         self.solver = solver
         self.backend: QPBackend = make_backend(solver, solver_settings)
-        self.qp = DenseQP(self.G, self.lam, constraints)
+        self.qp = DenseQP(self.G, self.lam, constraints, y_margin=y_margin)
+        self.chain = SolveChain(self.qp, self.backend, unconstrained_first=unconstrained_first)
         self.unconstrained_first = unconstrained_first
 
     def reset(self, u0: float | None = None) -> None:
-        """Forget the history and the warm start; zero :attr:`fallback_count`.
+        """Forget the history and the warm start; zero the counters.
 
         Parameters
         ----------
@@ -205,13 +197,15 @@ class ConstrainedDMC(DMC):
         """
         super().reset(u0)
         self.fallback_count = 0
+        self.fallback_causes: Counter[str] = Counter()
+        self.path_counts: Counter[str] = Counter()
         self.last_solution: Solution | None = None
         self.last_problem: QPProblem | None = None
         self._warm: WarmStart | None = None
 
     # ------------------------------------------------------------------ one QP
     def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float) -> Solution:
-        """Solve the QP for a free response, setpoints and previous command.
+        """Solve one step's QP for a free response, setpoints and previous command.
 
         Parameters
         ----------
@@ -225,8 +219,8 @@ class ConstrainedDMC(DMC):
         Returns
         -------
         Solution
-            ``du`` has length m. On solver trouble it is the fallback plan (eq 21 projected
-            onto the hard limits move by move) with ``fallback=True``.
+            ``du`` has length m; ``status``, ``cause`` and ``path`` say how it was found
+            (:mod:`mpc.qp.chain`).
         """
         fv = np.asarray(f, dtype=float)
         if fv.shape != (self.p,) or not np.all(np.isfinite(fv)):
@@ -235,70 +229,35 @@ class ConstrainedDMC(DMC):
         u_prev = check_real("u_prev", u_prev)
         return self._solve(fv, wv, u_prev)
 
-    def _eq21_if_feasible(self, problem: QPProblem, f: np.ndarray, w: np.ndarray) -> Solution | None:
-        """The eq 21 plan as the QP's solution when it breaks no limit, else None."""
-        st = problem.structure
-        x = np.zeros(st.n)
-        x[: self.m] = self.K @ (w - f)
-        if problem.violation(x) > 0.0:
-            return None
-        y = np.zeros(st.n_rows)
-        if st.n_slack:
-            y[st.rows.slack] = -problem.q[self.m]
-        return Solution(du=x[: self.m].copy(), status=SOLVED, iterations=0, solve_time=0.0, slack=0.0,
-                        objective=problem.objective(x), backend="eq21", x=x, y=y)
-
     def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> Solution:
         problem = self.qp.problem(f, w, u_prev)
-        if self.unconstrained_first:
-            sol = self._eq21_if_feasible(problem, f, w)
-            if sol is not None:
-                self._warm = self.qp.shift(sol.x, sol.y)
-                self.last_solution, self.last_problem = sol, problem
-                return sol
         warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
-        try:
-            sol = self.backend.solve(problem, warm)
-        except Exception as exc:  # noqa: BLE001 - step must never raise for solver trouble
-            sol = Solution(du=np.full(self.m, math.nan), status=f"error: {type(exc).__name__}: {exc}",
-                           backend=self.solver)
-        reason = None
-        if sol.status != SOLVED:
-            reason = sol.status
-        elif not (isinstance(sol.du, np.ndarray) and sol.du.shape == (self.m,)):
-            reason = "nan_solution"
-        else:
-            v = self.qp.hard_violation(sol.du, u_prev)   # inf exactly when du is not finite
-            if v == math.inf:
-                reason = "nan_solution"
-            elif v > HARD_TOL:
-                reason = f"hard limits violated by {v:.3g} V"
-        if reason is None:
-            self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
-        else:
-            logger.debug("constrained DMC fallback: %s", reason)
-            self._warm = None
-            sol = self._fallback(f, w, u_prev, sol, reason)
-        self.last_solution = sol
-        self.last_problem = problem
+        sol = self.chain.solve(problem, u_prev, warm)
+        self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
+        self.last_solution, self.last_problem = sol, (sol.problem if sol.problem is not None else problem)
         return sol
 
-    def _fallback(self, f: np.ndarray, w: np.ndarray, u_prev: float, failed: Solution, reason: str) -> Solution:
-        """Eq 21 plan, projected move by move onto the voltage and slew limits."""
-        du = projected_plan(self.K @ (w - f), u_prev, self.constraints)
-        return Solution(
-            du=du, status=f"fallback: {reason}", iterations=failed.iterations, solve_time=failed.solve_time,
-            slack=0.0, objective=math.nan, fallback=True, backend=failed.backend or self.solver,
-        )
+    def _count(self, sol: Solution) -> None:
+        """Count the step's path and, for a fallback, its cause; warn at the 1st, 10th,
+        100th, ... fallback of a cause (deterministic rate limit)."""
+        self.path_counts[sol.path] += 1
+        if not sol.fallback:
+            return
+        self.fallback_count += 1
+        cause = sol.cause.split(":", 1)[0] or "unknown"
+        self.fallback_causes[cause] += 1
+        n = self.fallback_causes[cause]
+        if n == 10 ** int(round(math.log10(n))):
+            logger.warning("constrained DMC: fallback #%d for cause %r (%s), plan from %r", n, cause, sol.cause,
+                           sol.path)
 
     # ------------------------------------------------------------------ DMC hook
     def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
-        """First move of the QP solution (or of the fallback), through ``clip_move``."""
+        """First move of the chain's plan, through ``clip_move``."""
         sol = self._solve(f, w, self._u)
-        if sol.fallback:
-            self.fallback_count += 1
+        self._count(sol)
         d = float(sol.du[0])
-        if not math.isfinite(d):  # cannot happen after _solve; kept as the last guard
+        if not math.isfinite(d):  # cannot happen after the chain; kept as the last guard
             d = 0.0
         return self.constraints.clip_move(d, self._u)
 

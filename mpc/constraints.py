@@ -3,13 +3,14 @@
 The command limits ``u_min <= u <= u_max`` and the slew limits ``du_min <= Δu <= du_max`` are
 **hard**: no controller returns a move that breaks them. The stroke limits
 ``y_min <= ŷ <= y_max`` apply to the predicted output over the prediction horizon and are
-**softened** by default (an exact L1 penalty ``slack_l1`` plus a small quadratic term
-``slack_l2`` on a slack), so the QP stays feasible when they cannot be met.
+**softened** by default, lexicographically: met exactly whenever some admissible plan meets
+them, violated as little as possible otherwise (:mod:`mpc.qp.min_violation`).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 from ._validation import check_real
@@ -33,14 +34,16 @@ class Constraints:
     y_min, y_max : float, optional
         Stroke limits on the predicted output in mm, ``y_min < y_max``; ``±inf`` for absent.
     soft_output : bool, optional
-        Soften the output limits with a slack (default True). With False they are hard
-        and the QP may be infeasible, in which case the controller falls back.
+        Soften the stroke limits (default True): the plan is the hard-constrained one
+        whenever that exists, and the minimum-violation plan otherwise. With False the
+        same minimum-violation plan is used when the limits cannot be met, but each such
+        step is counted and logged as a fallback with cause ``infeasible``.
     slack_l1 : float, optional
-        Exact (L1) penalty weight on the slack, ``> 0``. Default 1e4, large enough that the
-        soft solution equals the hard one whenever the hard problem is feasible.
+        Kept so that existing code still constructs: the lexicographic softening needs no
+        penalty weight (none could be large enough for every horizon and reference).
+        ``> 0``; a value other than the default 1e4 warns (``DeprecationWarning``).
     slack_l2 : float, optional
-        Small quadratic weight on the slack, ``>= 0``, keeping the QP strictly convex.
-        Default 1.0.
+        Likewise kept, ``>= 0``; a value other than the default 1.0 warns.
     """
 
     u_min: float = -math.inf
@@ -80,6 +83,9 @@ class Constraints:
         slack_l2 = check_real("slack_l2", self.slack_l2)
         if slack_l2 < 0.0:
             raise MPCValueError(f"slack_l2 must be >= 0, got {slack_l2}")
+        if slack_l1 != 1e4 or slack_l2 != 1.0:
+            warnings.warn("Constraints: slack_l1 and slack_l2 have no effect; the stroke limits are softened "
+                          "lexicographically (mpc.qp.min_violation)", DeprecationWarning, stacklevel=3)
         for name, value in (
             ("u_min", u_min), ("u_max", u_max), ("du_max", du_max), ("du_min", du_min),
             ("y_min", y_min), ("y_max", y_max), ("slack_l1", slack_l1), ("slack_l2", slack_l2),

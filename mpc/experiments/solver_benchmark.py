@@ -264,7 +264,7 @@ def _percentiles(a: np.ndarray) -> tuple[float, float, float]:
 
 
 def _active(records: list[Any]) -> float:
-    """Fraction of steps whose QP had an active constraint other than the slack sign."""
+    """Fraction of steps whose QP had an active constraint."""
     n = 0
     hit = 0
     for sol, pr in records:
@@ -272,8 +272,7 @@ def _active(records: list[Any]) -> float:
             continue
         n += 1
         a = active_set(pr, sol.x, tol=1e-6 * max(1.0, float(np.abs(pr.structure.A_dense @ sol.x).max())))
-        rows = set(a.rows.tolist()) - set(range(pr.structure.rows.slack.start, pr.structure.rows.slack.stop))
-        hit += bool(rows)
+        hit += bool(a.rows.size)
     return hit / n if n else math.nan
 
 
@@ -401,8 +400,8 @@ def run_solver_benchmark(
                                                                           solver_settings=st), True))
         if "osqp" in backends:
             st = (solver_settings or {}).get("osqp")
-            entries.append(("osqp, eq 21 first", lambda st=st: ConstrainedDMC(
-                model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=True), True))
+            entries.append(("osqp, QP at every step", lambda st=st: ConstrainedDMC(
+                model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=False), True))
         if have_dompc:
             entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
         runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
@@ -419,9 +418,9 @@ def run_solver_benchmark(
             row = _row(scen, name, runs[name], c)
             rows.append(row)
             if name == "osqp":
-                s2 = sum(getattr(ctl.backend, "stage2_count", 0) for _, _, ctl in runs[name])
-                notes.append(f"{scen}: OSQP needed its tighter stages in {s2} of {row.steps} steps")
-            reasons = sorted({sol.status for _, rec, _ in runs[name] if rec is not None
+                s2 = sum(sum(getattr(ctl.backend, "stage_counts", [0])[1:]) for _, _, ctl in runs[name])
+                notes.append(f"{scen}: OSQP needed its tighter stages (or verified none) in {s2} of {row.steps} steps")
+            reasons = sorted({sol.cause for _, rec, _ in runs[name] if rec is not None
                               for sol, _ in rec.records if sol is not None and sol.fallback})
             if reasons:
                 notes.append(f"{scen}: {name} fallbacks: {'; '.join(reasons)}")

@@ -3,8 +3,7 @@ voltage, slew and stroke limits, in OSQP form.
 
 Decision variable
 -----------------
-``x = [Δu(t), …, Δu(t+m−1), ε]``: the m moves of the control horizon and, when the stroke
-limits are soft, **one scalar slack** ``ε ≥ 0`` (n = m + 1 variables; n = m without slack).
+``x = [Δu(t), …, Δu(t+m−1)]``: the m moves of the control horizon (n = m).
 
 Cost
 ----
@@ -13,84 +12,76 @@ With the prediction ``ŷ = G·Δu + f`` (eqs 18-19) the cost of eq 20,
 
 .. math::
 
-    J = \tfrac12 Δu^T H Δu + q^T Δu,\qquad H = 2(G^TG + λI),\qquad q = 2G^T(f − w).
+    J = \tfrac12 Δu^T P Δu + q^T Δu,\qquad P = 2(G^TG + λI),\qquad q = 2G^T(f − w).
 
-Its unconstrained minimiser ``Δu = (G^TG + λI)^{-1}G^T(w − f)`` is eq 21. The slack adds
-``ρ₁ ε + ρ₂ ε²`` (``ρ₁ = slack_l1``, the exact L1 penalty; ``ρ₂ = slack_l2``, a small
-quadratic term that keeps the QP strictly convex), so
-
-.. math::
-
-    P = \begin{bmatrix} 2(G^TG + λI) & 0 \\ 0 & 2ρ_2 \end{bmatrix},\qquad
-    q = \begin{bmatrix} 2G^T(f − w) \\ ρ_1 \end{bmatrix}.
-
-Only the upper triangle of P is given to OSQP (CSC).
+Its unconstrained minimiser ``Δu = (G^TG + λI)^{-1}G^T(w − f)`` is eq 21. Only the upper
+triangle of P is given to OSQP (CSC).
 
 Constraints (OSQP form ``l ≤ A x ≤ u``), row blocks in this order
 -----------------------------------------------------------------
 1. **Voltage** (m rows, if a command limit is finite). With the lower-triangular matrix of
-   ones ``C`` (``(C·Δu)_j = Δu(t) + … + Δu(t+j)``, the cumulative sum over the control
-   horizon), ``u(t+j) = u(t−1) + (C·Δu)_j``:
+   ones ``C`` (``(C·Δu)_j = Δu(t) + … + Δu(t+j)``), ``u(t+j) = u(t−1) + (C·Δu)_j``:
    ``u_min − u(t−1) ≤ C·Δu ≤ u_max − u(t−1)``.
-2. **Slew** (m rows, if a slew limit is finite): ``du_min ≤ Δu(t+j) ≤ du_max``, identity rows.
-3. **Slack sign** (1 row, soft limits only): ``0 ≤ ε ≤ +∞``.
-4. **Stroke** on the prediction over the prediction horizon (p rows per finite side). Soft:
-   ``y_min − f ≤ G·Δu + ε`` (lower rows) and ``G·Δu − ε ≤ y_max − f`` (upper rows), i.e.
-   ``y_min − ε ≤ ŷ(t+k) ≤ y_max + ε`` for k = 1..p. Hard (``soft_output=False``):
-   ``y_min − f ≤ G·Δu ≤ y_max − f`` in one block.
+2. **Slew** (m rows, if a slew limit is finite): ``du_min ≤ Δu(t+j) ≤ du_max``.
+3. **Stroke** on the prediction over the prediction horizon (if a stroke limit is finite):
+   ``y_min + δ_k − f_k ≤ (G·Δu)_k ≤ y_max − δ_k − f_k``, where ``δ_k ≥ 0`` is the optional
+   margin for model mismatch (``y_margin``), for the steps k whose row of G is not zero.
+   The first steps of a plant with dead time (``g_1 = … = g_d = 0``) are fixed by the past
+   moves: no plan changes them, so a row for them could only make the problem infeasible
+   (when the past already drives the prediction beyond a limit), never change the plan.
+   :attr:`DenseQP.stroke_steps` lists the steps kept.
 
-Absent limits are ``±inf`` in ``l``/``u`` (OSQP takes them natively and clamps them to its
-``OSQP_INFTY``); a block whose two sides are both infinite is not built at all. Backends that
-take ``G x ≤ h`` get only the finite rows (:meth:`QPProblem.inequalities`), never huge finite
-numbers. What changes between steps is only ``q`` (through ``f − w``) and ``l``/``u`` (through
+The QP is always the **hard** problem. How the controller keeps going when the stroke rows
+cannot be met (the lexicographic minimum-violation relaxation) is in
+:mod:`mpc.qp.min_violation` and :class:`mpc.constrained_dmc.ConstrainedDMC`: the relaxed
+problem (:meth:`QPProblem.relaxed`) has the same matrices and only wider stroke bounds, so
+OSQP's set-up problem is reused.
+
+Absent limits are ``±inf`` in ``l``/``u`` (OSQP clamps them to its ``OSQP_INFTY``); a block
+whose two sides are both infinite is not built at all. Backends that take ``G x ≤ h`` get
+only the finite rows (:meth:`QPProblem.inequalities`), never huge finite numbers. What
+changes between steps is only ``q`` (through ``f − w``) and ``l``/``u`` (through
 ``u(t−1)`` and ``f``); ``P`` and ``A`` are fixed (:class:`QPStructure`).
 
-Why one scalar slack
---------------------
-One slack for all 2p stroke rows keeps the QP at m + 1 variables (the solvers' cost grows
-with n, and the rows stay as dense as ``G``), and it penalises the **largest** predicted
-over-travel, which is what matters for an end stop. The price is the exactness condition:
-an L1 penalty is exact when its weight exceeds the dual norm of the hard problem's
-multipliers; for one slack shared by all rows that is their **sum**,
-
-.. math::
-
-    ρ_1 > \sum_k (μ^{low}_k + μ^{up}_k),
-
-(one slack per row would only need ρ₁ > max μ). Then, whenever the hard problem is
-feasible, the soft QP has ε = 0 and the hard solution (the ε² term vanishes at ε = 0, so
-it does not move the solution). The default ρ₁ = 1e4 is large compared with the multipliers
-of the bench in mm and V (each multiplier is a gradient of the cost, of order 2·|ŷ − w| per
-row); :func:`stroke_multiplier_sum` computes the sum for a given solution so it can be checked.
+Optimality
+----------
+:meth:`QPProblem.residuals` gives the primal and dual residuals and the complementarity
+error of a primal-dual pair, :meth:`QPProblem.is_optimal` the check against a tolerance,
+in the manner of qpsolvers' ``Solution``. The unconstrained plan is the QP's solution
+exactly when it is feasible (:meth:`DenseQP.unconstrained_solution`): the QP is strictly
+convex, and a feasible point with zero gradient satisfies the KKT conditions with all
+multipliers zero.
 
 Warm start
 ----------
 The previous solution shifted by one step (:meth:`DenseQP.shift`): the moves
-``[Δu(t+1), …, Δu(t+m−1), 0]``, the slack kept, and every row block of the dual shifted the
-same way (the last row of a block repeated). The shifted moves are consistent with the new
-voltage rows: their cumulative sums are the old ones minus the applied move.
+``[Δu(t+1), …, Δu(t+m−1), 0]`` and every row block of the dual shifted the same way (the
+last row of a block repeated). The shifted moves are consistent with the new voltage rows:
+their cumulative sums are the old ones minus the applied move.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import accumulate
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
-from ..constraints import Constraints
 from .._validation import check_real
+from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 
 __all__ = [
     "DenseQP",
+    "KKTResiduals",
     "QPProblem",
     "QPStructure",
     "RowBlocks",
     "WarmStart",
-    "stroke_multiplier_sum",
+    "stroke_margins",
 ]
 
 
@@ -100,14 +91,11 @@ class RowBlocks:
 
     voltage: slice
     slew: slice
-    slack: slice
-    stroke_lower: slice
-    stroke_upper: slice
-    stroke_hard: slice
+    stroke: slice
 
     def all(self) -> tuple[slice, ...]:
         """All blocks in row order."""
-        return (self.voltage, self.slew, self.slack, self.stroke_lower, self.stroke_upper, self.stroke_hard)
+        return (self.voltage, self.slew, self.stroke)
 
 
 @dataclass(frozen=True)
@@ -122,17 +110,16 @@ class QPStructure:
         Constraint matrix (n_rows, n), CSC.
     P_dense, A_dense : numpy.ndarray
         The full symmetric Hessian and the constraint matrix as dense arrays (read-only).
-    finite_l, finite_u : numpy.ndarray of bool
-        Which sides of the rows are finite. This follows from the limits alone (the
-        per-step terms ``f`` and ``u(t−1)`` are finite), so it is fixed with the structure.
-    G_ineq : numpy.ndarray
-        ``[A[finite_u]; −A[finite_l]]``, the matrix of :meth:`QPProblem.inequalities`.
     n_du : int
-        Number of moves m.
-    n_slack : int
-        0 or 1.
+        Number of moves m (= n).
     rows : RowBlocks
         Where each row block lies.
+    finite_l, finite_u : numpy.ndarray of bool
+        Which sides of the rows are finite (fixed by the limits alone).
+    G_ineq : numpy.ndarray
+        ``[A[finite_u]; −A[finite_l]]``, the matrix of :meth:`QPProblem.inequalities`.
+    P_inv : numpy.ndarray
+        ``P⁻¹`` (eq 21's gain is ``−P⁻¹ q`` per step).
     """
 
     P: sp.csc_matrix
@@ -140,21 +127,46 @@ class QPStructure:
     P_dense: np.ndarray
     A_dense: np.ndarray
     n_du: int
-    n_slack: int
     rows: RowBlocks
-    finite_l: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
-    finite_u: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
-    G_ineq: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    finite_l: np.ndarray = field(repr=False)
+    finite_u: np.ndarray = field(repr=False)
+    G_ineq: np.ndarray = field(repr=False)
+    P_inv: np.ndarray = field(repr=False)
 
     @property
     def n(self) -> int:
         """Number of variables."""
-        return self.n_du + self.n_slack
+        return self.n_du
 
     @property
     def n_rows(self) -> int:
         """Number of constraint rows."""
         return int(self.A.shape[0])
+
+
+@dataclass(frozen=True)
+class KKTResiduals:
+    """Residuals of a primal-dual pair ``(x, y)`` of a QP (OSQP's sign convention for ``y``).
+
+    Attributes
+    ----------
+    primal : float
+        ``max(l − Ax, Ax − u, 0)``, absolute, in the rows' units (V, mm).
+    dual : float
+        ``‖Px + q + Aᵀy‖∞`` relative to ``max(1, ‖q‖∞, ‖Px‖∞)``.
+    complementarity : float
+        The largest multiplier, relative to ``max(1, ‖y‖∞)``, that sits on a row away from
+        its bound (``y_i > 0`` needs row i at its upper bound, ``y_i < 0`` at its lower
+        one, within ``1e-7·max(1, ‖Ax‖∞)``).
+    """
+
+    primal: float
+    dual: float
+    complementarity: float
+
+    def worst(self, scale: float = 1.0) -> float:
+        """The largest of the three, the primal one divided by ``scale`` (a row scale)."""
+        return max(self.primal / scale, self.dual, self.complementarity)
 
 
 @dataclass(frozen=True)
@@ -192,21 +204,10 @@ class QPProblem:
         G : numpy.ndarray, shape (k, n)
         h : numpy.ndarray, shape (k,)
             Rows ``A_i x ≤ u_i`` for finite ``u_i`` followed by ``−A_i x ≤ −l_i`` for finite
-            ``l_i``; infinite sides are left out (never replaced by large numbers). The
-            selection fixed with the structure is used when it holds for this step's
-            vectors (checked), else the rows are selected from this step's ``l``/``u``.
+            ``l_i``; infinite sides are left out (never replaced by large numbers).
         """
         st = self.structure
-        if st.G_ineq is not None:
-            h = np.concatenate([self.u[st.finite_u], -self.l[st.finite_l]])
-            if np.isfinite(h).all():   # the fixed selection holds for this step's vectors
-                return st.G_ineq, h
-        A = st.A_dense
-        up = np.isfinite(self.u)
-        lo = np.isfinite(self.l)
-        G = np.concatenate([A[up], -A[lo]], axis=0)
-        h = np.concatenate([self.u[up], -self.l[lo]])
-        return G, h
+        return st.G_ineq, np.concatenate([self.u[st.finite_u], -self.l[st.finite_l]])
 
     def objective(self, x: np.ndarray) -> float:
         """``½xᵀPx + qᵀx`` (the constant ``‖f − w‖²`` of eq 20 left out).
@@ -214,19 +215,19 @@ class QPProblem:
         Parameters
         ----------
         x : numpy.ndarray, shape (n,)
-            Point in the QP's variables ``[Δu(t), …, Δu(t+m−1)]`` [V per sample], followed
-            by the slack ``ε`` [mm] when the stroke limits are soft (n = m + 1).
+            The moves ``[Δu(t), …, Δu(t+m−1)]`` [V per sample].
         """
         return float(0.5 * x @ self.structure.P_dense @ x + self.q @ x)
 
-    def violation(self, x: np.ndarray) -> float:
+    def violation(self, x: np.ndarray, rows: slice | None = None) -> float:
         """Largest violation of ``l ≤ Ax ≤ u`` by ``x`` (0 when feasible).
 
         Parameters
         ----------
         x : numpy.ndarray, shape (n,)
-            Point in the QP's variables (moves, then the slack if any), as for
-            :meth:`objective`.
+            The moves [V per sample].
+        rows : slice or None, optional
+            Only these rows (e.g. ``structure.rows.stroke``); default all.
 
         Returns
         -------
@@ -234,11 +235,74 @@ class QPProblem:
             ``max(l − Ax, Ax − u, 0)`` over the rows, in each row's units (V for the
             voltage and slew rows, mm for the stroke rows); ``inf`` when ``Ax`` has a NaN.
         """
-        if not self.l.size:
+        sl = slice(None) if rows is None else rows
+        l, u = self.l[sl], self.u[sl]
+        if not l.size:
             return 0.0
-        Ax = self.structure.A_dense @ x
-        v = max((self.l - Ax).max(), (Ax - self.u).max(), 0.0)
+        Ax = self.structure.A_dense[sl] @ x
+        v = max((l - Ax).max(), (Ax - u).max(), 0.0)
         return float(v) if v == v else math.inf
+
+    def residuals(self, x: np.ndarray, y: np.ndarray) -> KKTResiduals:
+        """Primal, dual and complementarity residuals of ``(x, y)`` (:class:`KKTResiduals`).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n,)
+            Primal point (the moves).
+        y : numpy.ndarray, shape (n_rows,)
+            Dual point, OSQP's sign convention (``y > 0`` at an upper bound).
+        """
+        st = self.structure
+        A = st.A_dense
+        Px = st.P_dense @ x
+        r = Px + self.q
+        if A.shape[0]:
+            r = r + y @ A
+        dual = float(abs(r).max()) / max(1.0, float(abs(self.q).max()), float(abs(Px).max()))
+        if not A.shape[0]:
+            return KKTResiduals(0.0, dual if dual == dual else math.inf, 0.0)
+        Ax = A @ x
+        du, dl = self.u - Ax, Ax - self.l
+        primal = max(0.0, float(-du.min()), float(-dl.min()))
+        tg = 1e-7 * max(1.0, float(abs(Ax).max()))
+        bad = np.where(y > 0.0, du > tg, dl > tg) & (y != 0.0)
+        comp = float(abs(y[bad]).max()) / max(1.0, float(abs(y).max())) if bad.any() else 0.0
+        vals = [v if v == v else math.inf for v in (primal, dual, comp)]
+        return KKTResiduals(*vals)
+
+    def is_optimal(self, x: np.ndarray, y: np.ndarray, tol: float = 1e-7) -> bool:
+        """Whether ``(x, y)`` satisfies the KKT conditions within ``tol`` (relative; the
+        primal residual relative to ``max(1, ‖Ax‖∞)``).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n,)
+            Primal point.
+        y : numpy.ndarray, shape (n_rows,)
+            Dual point (OSQP's sign convention).
+        tol : float, default 1e-7
+            Tolerance.
+        """
+        A = self.structure.A_dense
+        scale = max(1.0, float(abs(A @ x).max())) if A.shape[0] else 1.0
+        return self.residuals(x, y).worst(scale) <= tol
+
+    def relaxed(self, s_lower: np.ndarray, s_upper: np.ndarray) -> "QPProblem":
+        """The same QP with the stroke rows widened by ``s_lower``/``s_upper`` (mm, ``>= 0``,
+        one per prediction step): the phase-2 problem of the minimum-violation relaxation.
+
+        Parameters
+        ----------
+        s_lower, s_upper : numpy.ndarray, shape (k,)
+            How far each stroke row's lower bound moves down and its upper bound up (one
+            per row of the stroke block).
+        """
+        rs = self.structure.rows.stroke
+        l, u = self.l.copy(), self.u.copy()
+        l[rs] -= s_lower
+        u[rs] += s_upper
+        return replace(self, l=l, u=u)
 
 
 @dataclass(frozen=True)
@@ -248,8 +312,8 @@ class WarmStart:
     Attributes
     ----------
     x : numpy.ndarray, shape (n,)
-        Primal start in the QP's variables: the m moves [V per sample] and the slack (if
-        any); :meth:`DenseQP.shift` makes it from the previous solution.
+        Primal start: the m moves [V per sample]; :meth:`DenseQP.shift` makes it from the
+        previous solution.
     y : numpy.ndarray or None, shape (k,), optional
         Dual start, one multiplier per row of ``A`` in the row order of the module
         docstring; ``None`` (default) for a primal-only start.
@@ -259,6 +323,39 @@ class WarmStart:
     y: np.ndarray | None = None
 
 
+def stroke_margins(y_margin: float | ArrayLike | None, p: int) -> np.ndarray:
+    """The per-step stroke margins ``δ_1..δ_p`` (mm) from a number or an array.
+
+    Parameters
+    ----------
+    y_margin : float, array_like or None
+        ``None`` or 0: no margin. A number: the same margin at every prediction step. An
+        array: ``δ_k`` for k = 1.. (e.g. from
+        :meth:`identification.IdentificationResult.prediction_margins`); shorter than p is
+        extended by its last value, longer is cut. Finite and ``>= 0``.
+    p : int
+        Prediction horizon.
+
+    Raises
+    ------
+    MPCValueError
+        A negative or non-finite margin, or an empty or non-1-D array.
+    """
+    if y_margin is None:
+        return np.zeros(p)
+    if np.isscalar(y_margin):
+        d = check_real("y_margin", y_margin)
+        if d < 0.0:
+            raise MPCValueError(f"y_margin must be >= 0 mm, got {d}")
+        return np.full(p, d)
+    a = np.asarray(y_margin, dtype=float)
+    if a.ndim != 1 or a.size == 0:
+        raise MPCValueError(f"y_margin must be a number or a non-empty 1-D array (mm per step), got shape {a.shape}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0.0):
+        raise MPCValueError("y_margin must hold finite values >= 0 mm")
+    return np.concatenate([a[:p], np.full(max(0, p - a.size), a[-1])])
+
+
 def _as_matrix(name: str, value: object) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.ndim != 2 or a.size == 0:
@@ -266,6 +363,49 @@ def _as_matrix(name: str, value: object) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise MPCValueError(f"{name} must be finite")
     return a
+
+
+def _hessian(G: np.ndarray, lam: float) -> np.ndarray:
+    """``P = 2(GᵀG + λI)`` (module docstring), checked positive definite."""
+    m = G.shape[1]
+    P = 2.0 * (G.T @ G + lam * np.eye(m))
+    if lam == 0.0 and np.linalg.matrix_rank(P) < m:
+        raise MPCValueError("lam = 0 with a rank-deficient G gives a QP that is not strictly convex; use lam > 0")
+    return P
+
+
+def _row_blocks(G: np.ndarray, c: Constraints, margins: np.ndarray,
+                steps: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], RowBlocks]:
+    """The rows of ``A`` and their constant bounds (before the per-step shift), by block;
+    the stroke block has the prediction steps ``steps`` (0-based)."""
+    p, m = G.shape
+    blocks: list[np.ndarray] = []
+    lo: list[np.ndarray] = []
+    hi: list[np.ndarray] = []
+    slices: dict[str, slice] = {}
+    start = 0
+    specs = (
+        ("voltage", c.has_u_limits, lambda: (np.tril(np.ones((m, m))), np.full(m, c.u_min), np.full(m, c.u_max))),
+        ("slew", c.has_du_limits, lambda: (np.eye(m), np.full(m, c.du_min), np.full(m, c.du_max))),
+        ("stroke", c.has_y_limits and steps.size > 0,
+         lambda: (G[steps].copy(), c.y_min + margins[steps], c.y_max - margins[steps])),
+    )
+    for name, present, build in specs:
+        if not present:
+            slices[name] = slice(start, start)
+            continue
+        rows, l, u = build()
+        blocks.append(rows)
+        lo.append(l)
+        hi.append(u)
+        slices[name] = slice(start, start + rows.shape[0])
+        start += rows.shape[0]
+    return blocks, lo, hi, RowBlocks(**slices)
+
+
+def _readonly(*arrays: np.ndarray) -> None:
+    for a in arrays:
+        a.setflags(write=False)
 
 
 class DenseQP:
@@ -278,7 +418,18 @@ class DenseQP:
     lam : float
         Move weight λ of eq 20, ``>= 0``.
     constraints : Constraints
-        Voltage, slew and stroke limits and the softening of the stroke limits.
+        Voltage, slew and stroke limits.
+    y_margin : float, array_like or None, optional
+        Tightening of the stroke limits per prediction step, mm (:func:`stroke_margins`).
+        The tightened band must stay non-empty at every step.
+
+    Attributes
+    ----------
+    stroke_steps : numpy.ndarray of int
+        The prediction steps (0-based) that have a stroke row: those whose row of G is not
+        zero (module docstring).
+    margins : numpy.ndarray, shape (p,)
+        The stroke margins δ per prediction step, mm.
 
     Notes
     -----
@@ -286,7 +437,8 @@ class DenseQP:
     else is computed once here.
     """
 
-    def __init__(self, G: np.ndarray, lam: float, constraints: Constraints) -> None:
+    def __init__(self, G: ArrayLike, lam: float, constraints: Constraints,
+                 y_margin: float | ArrayLike | None = None) -> None:
         G = _as_matrix("G", G)
         lam = check_real("lam", lam)
         if lam < 0.0:
@@ -294,94 +446,37 @@ class DenseQP:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
         p, m = G.shape
-        c = constraints
-        self.G, self.lam, self.constraints, self.p, self.m = G, lam, c, p, m
-        soft = c.soft_output and c.has_y_limits
-        ns = 1 if soft else 0
-        n = m + ns
-        H = 2.0 * (G.T @ G + lam * np.eye(m))
-        if lam == 0.0 and np.linalg.matrix_rank(H) < m:
-            raise MPCValueError("lam = 0 with a rank-deficient G gives a QP that is not strictly convex; use lam > 0")
-        P = np.zeros((n, n))
-        P[:m, :m] = H
-        if ns:
-            P[m, m] = 2.0 * c.slack_l2
-        blocks: list[np.ndarray] = []
-        l_parts: list[np.ndarray] = []
-        u_parts: list[np.ndarray] = []
-        start = 0
-
-        def add(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> slice:
-            nonlocal start
-            blocks.append(rows)
-            l_parts.append(lo)
-            u_parts.append(hi)
-            s = slice(start, start + rows.shape[0])
-            start += rows.shape[0]
-            return s
-
-        empty = slice(0, 0)
-        v_sl = s_sl = e_sl = lo_sl = up_sl = hd_sl = empty
-        pad = np.zeros((p, ns))
-        if c.has_u_limits:
-            rows = np.hstack([np.tril(np.ones((m, m))), np.zeros((m, ns))])
-            v_sl = add(rows, np.full(m, c.u_min), np.full(m, c.u_max))   # shifted by u_prev per step
-        if c.has_du_limits:
-            rows = np.hstack([np.eye(m), np.zeros((m, ns))])
-            s_sl = add(rows, np.full(m, c.du_min), np.full(m, c.du_max))
-        if soft:
-            rows = np.zeros((1, n))
-            rows[0, m] = 1.0
-            e_sl = add(rows, np.zeros(1), np.full(1, math.inf))
-            if math.isfinite(c.y_min):
-                lo_sl = add(np.hstack([G, pad + 1.0]), np.full(p, c.y_min), np.full(p, math.inf))
-            if math.isfinite(c.y_max):
-                up_sl = add(np.hstack([G, pad - 1.0]), np.full(p, -math.inf), np.full(p, c.y_max))
-        elif c.has_y_limits:
-            hd_sl = add(G.copy(), np.full(p, c.y_min), np.full(p, c.y_max))
-        A = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n))
-        self._l0 = np.concatenate(l_parts) if l_parts else np.zeros(0)
-        self._u0 = np.concatenate(u_parts) if u_parts else np.zeros(0)
-        # rows whose bounds move with f (stroke) and with u_prev (voltage)
-        self._f_rows = [s for s in (lo_sl, up_sl, hd_sl) if s.stop > s.start]
-        P.setflags(write=False)
-        A.setflags(write=False)
+        margins = stroke_margins(y_margin, p)
+        if constraints.has_y_limits and np.any(constraints.y_min + margins > constraints.y_max - margins):
+            raise MPCValueError(
+                f"y_margin leaves no room between y_min = {constraints.y_min} and y_max = {constraints.y_max} "
+                f"(largest margin {margins.max():.3g} mm)")
+        self.G, self.lam, self.constraints, self.p, self.m = G, lam, constraints, p, m
+        self.margins = margins
+        self.stroke_steps = np.flatnonzero(np.any(G != 0.0, axis=1))
+        P = _hessian(G, lam)
+        blocks, lo, hi, rows = _row_blocks(G, constraints, margins, self.stroke_steps)
+        A = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, m))
+        self._l0 = np.concatenate(lo) if lo else np.zeros(0)
+        self._u0 = np.concatenate(hi) if hi else np.zeros(0)
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
         G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
-        for a in (fin_l, fin_u, G_ineq):
-            a.setflags(write=False)
-        self.structure = QPStructure(
-            P=sp.csc_matrix(np.triu(P)),
-            A=sp.csc_matrix(A),
-            P_dense=P,
-            A_dense=A,
-            n_du=m,
-            n_slack=ns,
-            rows=RowBlocks(v_sl, s_sl, e_sl, lo_sl, up_sl, hd_sl),
-            finite_l=fin_l,
-            finite_u=fin_u,
-            G_ineq=G_ineq,
-        )
+        P_inv = np.linalg.inv(P)
+        _readonly(P, A, fin_l, fin_u, G_ineq, P_inv)
+        self.structure = QPStructure(P=sp.csc_matrix(np.triu(P)), A=sp.csc_matrix(A), P_dense=P, A_dense=A,
+                                     n_du=m, rows=rows, finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv)
         self._Gt2 = 2.0 * G.T
-        self._q = np.zeros(n)
-        if ns:
-            self._q[m] = c.slack_l1
-        # per-step shift of the bounds: l = l0 - d, u = u0 - d with d = B_f f + b_u u(t-1)
+        # per-step shift of the bounds: l = l0 - d, u = u0 - d with d = B [f; u(t-1)]
         nr = A.shape[0]
-        self._Bf = np.zeros((nr, p))
-        for sl in self._f_rows:
-            self._Bf[sl] = np.eye(p)
-        self._bu = np.zeros(nr)
-        self._bu[v_sl] = 1.0
-        self._has_f_rows = bool(self._f_rows)
-        self._Gt2e = np.zeros((n, p))
-        self._Gt2e[:m] = self._Gt2
-        self._Bfu = np.hstack([self._Bf, self._bu[:, None]])
+        B = np.zeros((nr, p + 1))
+        if rows.stroke.stop > rows.stroke.start:
+            B[rows.stroke, :p] = np.eye(p)[self.stroke_steps]
+        B[rows.voltage, p] = 1.0
+        self._B = B
         self._fu = np.zeros(p + 1)
-        # warm-start shift as one gather per vector (module docstring)
-        self._shift_x = np.r_[np.arange(1, m), m - 1, np.arange(m, n)] if m > 1 else np.arange(n)
+        self._shift_x = np.r_[np.arange(1, m), m - 1] if m > 1 else np.arange(m)
         iy = np.arange(nr)
-        for sl in RowBlocks(v_sl, s_sl, e_sl, lo_sl, up_sl, hd_sl).all():
+        for sl in rows.all():
             if sl.stop - sl.start > 1:
                 iy[sl.start : sl.stop - 1] = np.arange(sl.start + 1, sl.stop)
         self._shift_y = iy
@@ -392,9 +487,9 @@ class DenseQP:
         Parameters
         ----------
         f : numpy.ndarray, shape (p,)
-            Free response (eq 15 or its increment form).
+            Free response (eq 15 or its increment form), mm.
         w : numpy.ndarray, shape (p,)
-            Setpoints over the prediction horizon.
+            Setpoints over the prediction horizon, mm.
         u_prev : float
             Command applied at the previous sample, V.
 
@@ -402,14 +497,30 @@ class DenseQP:
         -------
         QPProblem
         """
-        q = self._Gt2e @ (f - w)            # 2Gᵀ(f − w), with a zero row for the slack
-        if self.structure.n_slack:
-            q[self.m] = self._q[self.m]
-        fu = self._fu                        # [f; u(t−1)], the shift d = [B_f b_u] fu
+        q = self._Gt2 @ (f - w)              # 2Gᵀ(f − w)
+        fu = self._fu
         fu[: self.p] = f
         fu[self.p] = u_prev
-        d = self._Bfu @ fu
+        d = self._B @ fu
         return QPProblem(self.structure, q, self._l0 - d, self._u0 - d)
+
+    def unconstrained_plan(self, problem: QPProblem) -> np.ndarray:
+        """The minimiser with every limit ignored, ``−P⁻¹q``: eq 21's plan for this step."""
+        return -(self.structure.P_inv @ problem.q)
+
+    def unconstrained_solution(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(x, y)`` of the unconstrained plan with zero multipliers when it breaks no row
+        of ``problem`` (then it is the QP's exact solution: module docstring), else None.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The QP of this step (or its relaxation).
+        """
+        x = self.unconstrained_plan(problem)
+        if problem.violation(x) > 0.0:
+            return None
+        return x, np.zeros(self.structure.n_rows)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
         """The solution of the previous step shifted by one sample (module docstring).
@@ -432,7 +543,7 @@ class DenseQP:
         Parameters
         ----------
         du : numpy.ndarray, shape (m,)
-            Planned moves ``Δu(t), …, Δu(t+m−1)`` [V per sample] (no slack).
+            Planned moves ``Δu(t), …, Δu(t+m−1)`` [V per sample].
         u_prev : float
             Command applied at the previous sample ``u(t−1)`` [V], from which the plan's
             commands ``u(t+j) = u(t−1) + Δu(t) + … + Δu(t+j)`` are accumulated.
@@ -442,7 +553,7 @@ class DenseQP:
         float
             Largest excess [V] over the voltage range ``[u_min, u_max]`` and the slew range
             ``[du_min, du_max]``, 0 when the plan is admissible, ``inf`` for a plan with a
-            NaN or infinite move. The stroke limits are not checked (they are soft).
+            NaN or infinite move. The stroke limits are not checked here.
         """
         c = self.constraints
         d = np.asarray(du, dtype=float).tolist()   # m is small: Python floats beat numpy calls
@@ -451,27 +562,3 @@ class DenseQP:
         u = list(accumulate(d, initial=float(u_prev)))
         del u[0]
         return max(c.du_min - min(d), max(d) - c.du_max, c.u_min - min(u), max(u) - c.u_max, 0.0)
-
-
-def stroke_multiplier_sum(problem: QPProblem, y: np.ndarray) -> float:
-    """Sum of the absolute multipliers of the stroke rows of a dual solution ``y``.
-
-    The L1 slack penalty with one scalar slack is exact when ``slack_l1`` exceeds this sum
-    for the hard-constrained problem (module docstring).
-
-    Parameters
-    ----------
-    problem : QPProblem
-        The QP the dual belongs to; its structure locates the stroke rows (lower, upper
-        and hard blocks; absent blocks contribute nothing).
-    y : numpy.ndarray, shape (k,)
-        Dual solution, one multiplier per row of ``problem.A`` (e.g. ``Solution.y``).
-
-    Returns
-    -------
-    float
-        ``Σ_k (|μ^low_k| + |μ^up_k|)``, to compare with ``ρ₁ = slack_l1``.
-    """
-    r = problem.structure.rows
-    y = np.asarray(y, dtype=float)
-    return float(sum(np.sum(np.abs(y[s])) for s in (r.stroke_lower, r.stroke_upper, r.stroke_hard)))

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import nnls
 
 from .formulation import QPProblem
 
@@ -99,8 +100,6 @@ def solve_kkt(problem: QPProblem, active: ActiveSet) -> KKTSolution:
     -------
     KKTSolution
     """
-    from scipy.optimize import nnls
-
     st = problem.structure
     P, A = st.P_dense, st.A_dense
     Aa = A[active.rows]

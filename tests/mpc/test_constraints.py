@@ -63,3 +63,8 @@ def test_clip_move_applies_slew_then_command_range():
 def test_clip_move_command_range_wins_when_u_prev_is_outside():
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5)
     assert 12.0 + c.clip_move(0.0, 12.0) == pytest.approx(10.0)
+
+
+def test_penalty_weights_have_no_effect_and_say_so():
+    with pytest.warns(DeprecationWarning, match=r"slack_l1 and slack_l2 have no effect"):
+        Constraints(y_max=100.0, slack_l1=5.0)

@@ -1,8 +1,6 @@
 """The dense QP: matrices of the formulation, dropped infinite rows, finite-row export,
 warm-start shift."""
 
-import math
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -20,8 +18,8 @@ def test_hessian_and_gradient_are_those_of_eq_20():
     qp, pr = problem_of(case)
     m = G.shape[1]
     np.testing.assert_allclose(pr.structure.P_dense[:m, :m], 2 * (G.T @ G + lam * np.eye(m)))
-    np.testing.assert_allclose(pr.q[:m], 2 * G.T @ (f - w))
-    assert pr.q[m] == c.slack_l1 and pr.structure.P_dense[m, m] == 2 * c.slack_l2
+    np.testing.assert_allclose(pr.q, 2 * G.T @ (f - w))
+    assert pr.structure.n == m                      # the moves only: no slack variable
     assert sp.isspmatrix_csc(pr.P) and sp.isspmatrix_csc(pr.A)
     assert sp.tril(pr.P, -1).nnz == 0   # upper triangle only, for OSQP
 
@@ -41,31 +39,49 @@ def test_rows_express_voltage_slew_and_stroke_limits():
     r = pr.structure.rows
     m = G.shape[1]
     du = rng.normal(0, 0.3, m)
-    eps = 0.7
-    Ax = pr.structure.A_dense @ np.r_[du, eps]
+    Ax = pr.structure.A_dense @ du
     # voltage rows: u_prev + cumulative sum within [u_min, u_max]
     np.testing.assert_allclose(Ax[r.voltage] + u_prev, u_prev + np.cumsum(du))
     np.testing.assert_allclose(pr.u[r.voltage] + u_prev, c.u_max)
     np.testing.assert_allclose(pr.l[r.voltage] + u_prev, c.u_min)
     np.testing.assert_allclose(Ax[r.slew], du)
-    # stroke rows on the prediction G du + f, softened by the one slack
+    # stroke rows: the prediction G du + f within [y_min, y_max], hard
     y_hat = G @ du + f
-    np.testing.assert_allclose(Ax[r.stroke_lower], y_hat - f + eps)
-    np.testing.assert_allclose(pr.l[r.stroke_lower] + f, c.y_min)
-    np.testing.assert_allclose(Ax[r.stroke_upper], y_hat - f - eps)
-    np.testing.assert_allclose(pr.u[r.stroke_upper] + f, c.y_max)
-    assert pr.l[r.slack][0] == 0.0 and pr.u[r.slack][0] == math.inf
+    np.testing.assert_allclose(Ax[r.stroke] + f, y_hat)
+    np.testing.assert_allclose(pr.l[r.stroke] + f, c.y_min)
+    np.testing.assert_allclose(pr.u[r.stroke] + f, c.y_max)
+
+
+def test_stroke_margins_tighten_each_prediction_step():
+    G = np.tril(np.ones((6, 4)))
+    c = Constraints(y_min=0.0, y_max=100.0)
+    pr = DenseQP(G, 1.0, c, y_margin=[0.5, 1.0, 2.0]).problem(np.zeros(6), np.zeros(6), 5.0)
+    r = pr.structure.rows
+    np.testing.assert_allclose(pr.u[r.stroke], 100.0 - np.array([0.5, 1.0, 2.0, 2.0, 2.0, 2.0]))
+    np.testing.assert_allclose(pr.l[r.stroke], np.array([0.5, 1.0, 2.0, 2.0, 2.0, 2.0]))
+    with pytest.raises(MPCValueError, match=r"y_margin leaves no room"):
+        DenseQP(G, 1.0, c, y_margin=50.5)
+    with pytest.raises(MPCValueError, match=r"y_margin must be >= 0"):
+        DenseQP(G, 1.0, c, y_margin=-1.0)
+
+
+def test_dead_time_steps_get_no_stroke_row():
+    # g1 = 0: the first prediction step is fixed by the past moves, no plan can change it
+    G = np.tril(np.ones((6, 4)))
+    G[0, :] = 0.0
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    np.testing.assert_array_equal(qp.stroke_steps, np.arange(1, 6))
+    assert qp.structure.n_rows == 5
+    pr = qp.problem(np.full(6, 150.0), np.zeros(6), 5.0)   # the past drives y(t+1) beyond the limit
+    np.testing.assert_allclose(pr.u, 100.0 - 150.0)
 
 
 def test_blocks_without_a_finite_side_are_not_built():
     G = np.tril(np.ones((6, 4)))
     assert DenseQP(G, 1.0, Constraints()).structure.n_rows == 0
     st = DenseQP(G, 1.0, Constraints(y_max=100.0)).structure
-    assert st.n_slack == 1
-    assert st.rows.stroke_lower.stop == st.rows.stroke_lower.start   # y_min = -inf: no rows
-    assert st.rows.stroke_upper.stop - st.rows.stroke_upper.start == 6
-    st = DenseQP(G, 1.0, Constraints(y_max=100.0, soft_output=False)).structure
-    assert st.n_slack == 0 and st.n_rows == 6
+    assert st.rows.stroke.stop - st.rows.stroke.start == 6 and st.n_rows == 6
+    assert st.rows.voltage.stop == st.rows.voltage.start and st.rows.slew.stop == st.rows.slew.start
 
 
 def test_absent_sides_stay_infinite_and_inequalities_keep_only_finite_rows():
@@ -94,18 +110,18 @@ def test_structure_is_shared_between_steps_and_vectors_change():
 def test_shift_moves_the_plan_by_one_sample():
     G = np.tril(np.ones((6, 4)))
     qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
-    x = np.array([1.0, 2.0, 3.0, 4.0, 0.5])
+    x = np.array([1.0, 2.0, 3.0, 4.0])
     y = np.arange(qp.structure.n_rows, dtype=float)
     ws = qp.shift(x, y)
-    np.testing.assert_array_equal(ws.x, [2.0, 3.0, 4.0, 0.0, 0.5])
+    np.testing.assert_array_equal(ws.x, [2.0, 3.0, 4.0, 0.0])
     v = qp.structure.rows.voltage
     np.testing.assert_array_equal(ws.y[v], np.r_[y[v][1:], y[v][-1]])
 
 
 def test_bad_arguments_raise():
-    with pytest.raises(MPCValueError, match="G"):
+    with pytest.raises(MPCValueError, match=r"^G must be a non-empty 2-D array"):
         DenseQP(np.ones(3), 1.0, Constraints())
-    with pytest.raises(MPCValueError, match="lam"):
+    with pytest.raises(MPCValueError, match=r"^lam must be >= 0"):
         DenseQP(np.ones((3, 2)), -1.0, Constraints())
-    with pytest.raises(MPCTypeError, match="constraints"):
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints"):
         DenseQP(np.ones((3, 2)), 1.0, {"u_max": 1.0})

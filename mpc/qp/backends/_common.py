@@ -1,39 +1,118 @@
 """Pieces every backend module shares: the :class:`~mpc.qp.solution.Solution` of a solved,
-a failed and a row-free QP (no logic of a particular solver)."""
+a failed and a row-free QP, and the check of user settings (no logic of a particular
+solver)."""
 
 from __future__ import annotations
 
 import math
 import time
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ...errors import MPCTypeError, MPCValueError
 from ..formulation import QPProblem
-from ..solution import SOLVED, Solution
+from ..solution import SolveStatus, Solution
+
+__all__ = ["SettingRule", "check_settings", "failed", "solved", "without_rows"]
+
+SettingRule = Callable[[Any], bool]
+"""A predicate on one setting's value, with its description in the rules table."""
 
 
-def failed(problem: QPProblem, status: str, name: str, t0: float, iterations: int = -1) -> Solution:
-    """A failed solve: NaN moves and the status that says why."""
+def check_settings(backend: str, settings: Mapping[str, Any] | None,
+                   rules: Mapping[str, tuple[SettingRule, str]]) -> dict[str, Any]:
+    """Validate user settings against a backend's table of accepted keys.
+
+    Parameters
+    ----------
+    backend : str
+        Backend name, for the message.
+    settings : mapping or None
+        The user's settings.
+    rules : mapping
+        Accepted key -> (predicate on the value, what is allowed).
+
+    Returns
+    -------
+    dict
+        The settings, unchanged.
+
+    Raises
+    ------
+    MPCTypeError
+        ``settings`` is not a mapping.
+    MPCValueError
+        An unknown key (the message lists the accepted ones) or a value its rule rejects
+        (the message names the key and what is allowed).
+    """
+    if settings is None:
+        return {}
+    if not isinstance(settings, Mapping):
+        raise MPCTypeError(f"solver_settings must be a mapping or None, got {type(settings).__name__}")
+    unknown = sorted(set(settings) - set(rules), key=str)
+    if unknown:
+        raise MPCValueError(f"unknown {backend} setting(s) {unknown}; accepted: {', '.join(sorted(rules))}")
+    for key, value in settings.items():
+        ok, allowed = rules[key]
+        try:
+            good = bool(ok(value))
+        except (TypeError, ValueError):
+            good = False
+        if not good:
+            raise MPCValueError(f"{backend} setting {key!r} must be {allowed}, got {value!r}")
+    return dict(settings)
+
+
+def is_int(lo: int, hi: float = math.inf) -> SettingRule:
+    """Predicate: an int (not a bool) in ``[lo, hi]``."""
+    return lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def is_real(lo: float, hi: float = math.inf, *, open_lo: bool = False, open_hi: bool = False) -> SettingRule:
+    """Predicate: a finite real (not a bool) in the interval, ends open or closed."""
+    def ok(v: Any) -> bool:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            return False
+        x = float(v)
+        if not math.isfinite(x):
+            return False
+        return (x > lo if open_lo else x >= lo) and (x < hi if open_hi else x <= hi)
+    return ok
+
+
+def is_bool(v: Any) -> bool:
+    """Predicate: a bool (or 0/1)."""
+    return isinstance(v, (bool, np.bool_)) or (isinstance(v, int) and v in (0, 1))
+
+
+def failed(problem: QPProblem, status: SolveStatus, name: str, t0: float, iterations: int = -1,
+           cause: str = "") -> Solution:
+    """A failed solve: NaN moves and the status (and cause) that say why."""
     return Solution(du=np.full(problem.structure.n_du, math.nan), status=status, iterations=iterations,
-                    solve_time=time.perf_counter() - t0, backend=name)
+                    solve_time=time.perf_counter() - t0, backend=name, cause=cause, problem=problem)
 
 
 def solved(problem: QPProblem, x: np.ndarray, name: str, t0: float, iterations: int,
-           objective: float | None = None, y: np.ndarray | None = None) -> Solution:
-    """A solved QP from the solver's primal point ``x`` (and dual ``y`` in OSQP's sign
-    convention, if known); ``"nan_solution"`` if ``x`` has the wrong shape or is not finite.
+           objective: float | None = None, y: np.ndarray | None = None,
+           status: SolveStatus = SolveStatus.SOLVED) -> Solution:
+    """A solution from the solver's primal point ``x`` (and dual ``y`` in OSQP's sign
+    convention, if known); ``ERROR`` if ``x`` has the wrong shape or is not finite.
     ``objective`` is the solver's ``½xᵀPx + qᵀx`` at ``x`` (computed here if None)."""
     dt = time.perf_counter() - t0
     st = problem.structure
+    x = np.asarray(x, dtype=float)
     if x.shape != (st.n,) or not math.isfinite(float(x.sum())):
-        return Solution(du=np.full(st.n_du, math.nan), status="nan_solution", iterations=iterations,
-                        solve_time=dt, backend=name)
+        return Solution(du=np.full(st.n_du, math.nan), status=SolveStatus.ERROR, iterations=iterations,
+                        solve_time=dt, backend=name, cause="non-finite or misshaped solution", problem=problem)
+    if y is not None and not math.isfinite(float(np.sum(y))):
+        y = None
     obj = problem.objective(x) if objective is None else float(objective)
-    return Solution(du=x[: st.n_du].copy(), status=SOLVED, iterations=iterations, solve_time=dt,
-                    slack=float(x[st.n_du]) if st.n_slack else 0.0, objective=obj, backend=name, x=x, y=y)
+    return Solution(du=x[: st.n_du].copy(), status=status, iterations=iterations, solve_time=dt,
+                    objective=obj, backend=name, x=x, y=y, problem=problem)
 
 
 def without_rows(problem: QPProblem, name: str, t0: float) -> Solution:
     """A QP without any finite row: the linear system ``P x = −q`` (eq 21), by numpy."""
-    x = np.linalg.solve(problem.structure.P_dense, -problem.q)
-    return solved(problem, x, name, t0, 0)
+    x = -(problem.structure.P_inv @ problem.q)
+    return solved(problem, x, name, t0, 0, y=np.zeros(0))

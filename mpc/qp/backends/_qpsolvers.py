@@ -18,8 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..formulation import QPProblem, WarmStart
-from ..solution import Solution
-from ._common import failed, solved, without_rows
+from ..solution import Solution, SolveStatus
+from ._common import SettingRule, check_settings, failed, solved, without_rows
 
 
 def qpsolvers_has(name: str) -> bool:
@@ -41,7 +41,10 @@ class QpsolversBackend:
     defaults : mapping
         Default keyword settings, documented in each backend module.
     settings : mapping or None
-        User settings merged over the defaults.
+        User settings merged over the defaults, checked against ``rules``.
+    rules : mapping
+        Accepted setting -> (check, what is allowed); an unknown key or a bad value raises
+        :class:`~mpc.errors.MPCValueError` at construction.
     sparse : bool
         Hand CSC matrices to the solver (for solvers that want them).
     iterations : callable
@@ -55,6 +58,7 @@ class QpsolversBackend:
         name: str,
         defaults: Mapping[str, Any],
         settings: Mapping[str, Any] | None,
+        rules: Mapping[str, tuple[SettingRule, str]],
         *,
         sparse: bool = False,
         iterations: Callable[[Any], int] = lambda sol: -1,
@@ -64,7 +68,7 @@ class QpsolversBackend:
 
         self._qps = qpsolvers
         self.name = name
-        self.settings = {**dict(defaults), **dict(settings or {})}
+        self.settings = {**dict(defaults), **check_settings(name, settings, rules)}
         self._sparse = sparse
         self._iterations = iterations
         self._use_initvals = use_initvals
@@ -87,10 +91,10 @@ class QpsolversBackend:
             init = warm.x if (warm is not None and self._use_initvals) else None
             sol = self._qps.solve_problem(qp, self.name, initvals=init, **self.settings)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
-            return failed(problem, f"error: {type(exc).__name__}: {exc}", self.name, t0)
+            return failed(problem, SolveStatus.ERROR, self.name, t0, cause=f"{type(exc).__name__}: {exc}")
         it = int(self._iterations(sol))
         if not sol.found or sol.x is None:
-            return failed(problem, "failed", self.name, t0, it)
+            return failed(problem, SolveStatus.ERROR, self.name, t0, it, cause="the solver found no solution")
         return solved(problem, np.asarray(sol.x, dtype=float), self.name, t0, it)
 
 

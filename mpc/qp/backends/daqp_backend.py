@@ -5,8 +5,8 @@ DAQP's factorisations), then per step only ``Model.update(f=, bupper=, blower=)`
 ``solve()``. The model keeps its working set from the previous solve, which is DAQP's warm
 start (the ``warm`` argument is not needed). What it gets:
 
-* the rows of ``A`` that are unit rows, one per variable (the slew limits on each move and
-  the slack's sign row when both exist), as DAQP's *simple bounds*; all other rows as
+* the rows of ``A`` that are unit rows, one per variable (the slew limits on each move), as
+  DAQP's *simple bounds*; all other rows as
   two-sided general rows ``blower ≤ A_i x ≤ bupper`` (no row is split in two);
 * absent sides as DAQP's own infinity ``±1e30`` (``DAQP_INF`` in its C source, the value it
   tests to recognise a side as absent; qpsolvers hands it the same), no other large number;
@@ -14,7 +14,8 @@ start (the ``warm`` argument is not needed). What it gets:
   (``y > 0`` at an upper bound, ``y < 0`` at a lower one).
 
 Defaults: DAQP's own tolerances (``primal_tol = 1e-6``): an active-set solution is exact up
-to round-off; ``iter_limit = 1000``. Unknown settings raise (reported as a failed solution).
+to round-off; ``iter_limit = 1000``. Settings are checked at construction against DAQP's own list of
+settings (an unknown key raises :class:`~mpc.errors.MPCValueError` naming the accepted ones).
 After a failure the model is set up again from scratch at the next call.
 
 Calling the model directly instead of ``qpsolvers.solve_problem`` removes the per-call
@@ -31,8 +32,8 @@ import numpy as np
 
 from ...errors import MPCValueError
 from ..formulation import QPProblem, QPStructure, WarmStart
-from ..solution import Solution
-from ._common import failed, solved, without_rows
+from ..solution import Solution, SolveStatus
+from ._common import check_settings, failed, is_int, is_real, solved, without_rows
 
 NAME = "daqp"
 DEFAULT_SETTINGS: dict[str, Any] = {"iter_limit": 1000}
@@ -41,8 +42,20 @@ DEFAULT_SETTINGS: dict[str, Any] = {"iter_limit": 1000}
 DAQP_INF = 1e30
 """DAQP's representation of an absent side (``DAQP_INF``)."""
 
-_EXITFLAGS = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "max_iter", -5: "non_convex",
-              -6: "overdetermined_initial"}
+_EXITFLAGS = {-1: SolveStatus.INFEASIBLE, -4: SolveStatus.ITERATION_LIMIT}
+"""DAQP exit flags with a status of their own; other negative flags are ``ERROR``."""
+
+_TOL = (is_real(0.0, open_lo=True), "a real > 0")
+RULES = {
+    "primal_tol": _TOL, "dual_tol": _TOL, "zero_tol": _TOL, "pivot_tol": _TOL, "progress_tol": _TOL,
+    "sing_tol": _TOL, "refactor_tol": _TOL, "fval_bound": _TOL,
+    "cycle_tol": (is_int(0), "an int >= 0"), "iter_limit": (is_int(1), "an int >= 1"),
+    "rel_subopt": (is_real(0.0), "a real >= 0"), "abs_subopt": (is_real(0.0), "a real >= 0"),
+    "time_limit": (is_real(0.0), "a real >= 0 (seconds; 0: none)"),
+}
+"""Accepted settings (a subset of DAQP's ``Model.settings``) -> (check, what is allowed). The
+proximal and soft-constraint settings are not accepted: this project's QP is strictly convex
+and its softening is done outside the solver (:mod:`mpc.qp.min_violation`)."""
 
 
 def is_available() -> bool:
@@ -82,7 +95,7 @@ class Backend:
         import daqp
 
         self._daqp = daqp
-        self.settings = {**DEFAULT_SETTINGS, **dict(settings or {})}
+        self.settings = {**DEFAULT_SETTINGS, **check_settings(NAME, settings, RULES)}
         self._model: Any = None
         self._structure: QPStructure | None = None
         self._keep: tuple[np.ndarray, ...] = ()
@@ -92,9 +105,6 @@ class Backend:
     def _setup(self, problem: QPProblem) -> None:
         st = problem.structure
         model = self._daqp.Model()
-        unknown = sorted(set(self.settings) - set(model.settings))
-        if unknown:
-            raise MPCValueError(f"unknown DAQP settings {unknown}; known: {', '.join(sorted(model.settings))}")
         A = st.A_dense
         simple = _simple_bound_rows(A)
         if simple is None:
@@ -145,11 +155,12 @@ class Backend:
             x, fval, exitflag, info = self._model.solve()
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
             self._model = None
-            return failed(problem, f"error: {type(exc).__name__}: {exc}", NAME, t0)
+            return failed(problem, SolveStatus.ERROR, NAME, t0, cause=f"{type(exc).__name__}: {exc}")
         it = int(info.get("iterations", -1))
         if exitflag != 1:
             self._model = None   # start the next solve from scratch
-            return failed(problem, _EXITFLAGS.get(int(exitflag), f"daqp_exitflag_{int(exitflag)}"), NAME, t0, it)
+            return failed(problem, _EXITFLAGS.get(int(exitflag), SolveStatus.ERROR), NAME, t0, it,
+                          cause=f"DAQP exit flag {int(exitflag)}")
         y = np.empty(st.n_rows)
         y[self._perm] = info["lam"]
         return solved(problem, np.asarray(x, dtype=float), NAME, t0, it, objective=fval, y=y)

@@ -9,9 +9,9 @@ lower resp. upper side (the selection is fixed with the structure, as in
 built. No infinite or huge finite bound ever reaches quadprog. Its multipliers are mapped
 back to the rows of ``A`` in OSQP's sign convention.
 
-No settings (quadprog has none worth changing); exact up to round-off. It needs a positive
-definite Hessian, so ``slack_l2 > 0`` (the default) when the stroke limits are soft. No warm
-start (Goldfarb-Idnani starts from the unconstrained minimiser).
+No settings (quadprog has none worth changing: any key raises at construction); exact up
+to round-off. It needs a positive definite Hessian (``λ > 0`` or a full-rank ``G``). No
+warm start (Goldfarb-Idnani starts from the unconstrained minimiser).
 
 Calling ``solve_qp`` directly instead of through ``qpsolvers.solve_problem`` removes the
 per-call conversion (stacking, negating and transposing ``G``) and the Cholesky of ``P``.
@@ -25,10 +25,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ...errors import MPCValueError
 from ..formulation import QPProblem, QPStructure, WarmStart
-from ..solution import Solution
-from ._common import failed, solved, without_rows
+from ..solution import Solution, SolveStatus
+from ._common import check_settings, failed, solved, without_rows
 
 NAME = "quadprog"
 DEFAULT_SETTINGS: dict[str, Any] = {}
@@ -51,7 +50,7 @@ class Backend:
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
         import quadprog
 
-        self.settings = {**DEFAULT_SETTINGS, **dict(settings or {})}
+        self.settings = check_settings(NAME, settings, {})
         self._solve_qp = quadprog.solve_qp
         self._structure: QPStructure | None = None
 
@@ -69,8 +68,6 @@ class Backend:
         st = problem.structure
         t0 = time.perf_counter()
         try:
-            if self.settings:
-                raise MPCValueError(f"quadprog takes no settings, got {sorted(self.settings)}")
             if self._structure is not st:
                 self._setup(st)
             lo, up = self._lo, self._up
@@ -86,10 +83,11 @@ class Backend:
             x, obj, _, iters, lag, _ = self._solve_qp(self._Rinv, -problem.q, C, b, 0, True)
         except ValueError as exc:
             msg = str(exc)
-            status = "infeasible" if "no solution" in msg or "inconsistent" in msg else f"error: ValueError: {msg}"
-            return failed(problem, status, NAME, t0)
+            status = (SolveStatus.INFEASIBLE if "no solution" in msg or "inconsistent" in msg
+                      else SolveStatus.ERROR)
+            return failed(problem, status, NAME, t0, cause=f"ValueError: {msg}")
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
-            return failed(problem, f"error: {type(exc).__name__}: {exc}", NAME, t0)
+            return failed(problem, SolveStatus.ERROR, NAME, t0, cause=f"{type(exc).__name__}: {exc}")
         y = None
         if lo is not None:
             y = np.zeros(st.n_rows)

@@ -1,0 +1,209 @@
+"""The chain from one step's QP to a plan that is always applicable.
+
+Every step of :class:`mpc.constrained_dmc.ConstrainedDMC` goes down this chain until a link
+gives a plan that passes the hard-limit check (voltage and slew within :data:`HARD_TOL`):
+
+1. **Unconstrained** (``path="unconstrained"``): eq 21's plan, when it breaks no row. Then
+   it *is* the QP's solution (strictly convex QP, zero gradient, feasible: the KKT
+   conditions hold with zero multipliers), so no backend is called. Exact, not an
+   approximation.
+2. **The requested backend** on the hard problem, warm-started (``path="qp"``).
+3. When its answer is rejected and stroke limits exist: phase 1 of the lexicographic
+   softening (:func:`~mpc.qp.min_violation.minimum_violation`) decides whether the hard
+   problem is feasible. If it is not, the backend solves the minimum-violation relaxation
+   (``path="relaxed"``; ``slack`` is the largest widening). With ``soft_output=True`` that
+   is the designed answer (status ``SOLVED``); with hard limits it is a fallback with cause
+   ``infeasible``.
+4. **An exact second solver** (DAQP, or quadprog when DAQP was the first) on the same
+   problem (hard or relaxed), when the backend fails or its plan is rejected
+   (``path="exact_fallback"``).
+5. **The minimum-violation plan** of phase 1 itself: within the voltage and slew limits, the
+   least predicted stroke violation (``path="min_violation"``); when even phase 1 fails, the
+   best of three braking plans (hold, full slew down, full slew up) by predicted violation
+   (``path="brake"``).
+6. Only where no stroke limit is set: eq 21's plan projected move by move onto the voltage
+   and slew limits (``path="eq21_projected"``).
+
+Links 4-6 give status ``FALLBACK`` with the first failure as ``cause``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ..constraints import Constraints
+from .backends import QPBackend, available_backends, make_backend
+from .formulation import DenseQP, QPProblem, WarmStart
+from .min_violation import MinimumViolation, minimum_violation
+from .solution import Solution, SolveStatus
+
+__all__ = ["HARD_TOL", "STROKE_TOL", "SolveChain", "projected_plan"]
+
+HARD_TOL = 1e-4
+"""Tolerance (V) of the hard-limit check on a plan before it is accepted.
+
+0.1 mV, a twenty-fifth of the 2.4 mV step of a 12-bit DAQ on 0-10 V: an iterative solver's
+plan that misses a limit by a few µV is accepted (the applied move is projected exactly by
+:meth:`Constraints.clip_move` anyway); a plan that breaks a limit by more is rejected."""
+
+STROKE_TOL = 0.05
+"""Tolerance (mm) of the check of a plan's predicted stroke rows.
+
+50 µm on a prediction: an ADMM point that OSQP reports converged at ``eps_rel = 1e-5`` on
+rows of magnitude ~500 mm misses them by up to ~0.015 mm (measured); the model's own
+prediction error is of the order of a millimetre (``y_margin`` covers that). A plan that
+misses a predicted stroke bound by more is rejected."""
+
+
+def projected_plan(plan: np.ndarray, u_prev: float, constraints: Constraints) -> np.ndarray:
+    """Project a plan of moves (e.g. eq 21's) move by move onto the hard limits.
+
+    Each move goes through :meth:`Constraints.clip_move` from the command the previous
+    projected moves reach, so the result keeps ``u`` and ``Δu`` within their limits over
+    the whole horizon (non-finite moves become 0).
+
+    Parameters
+    ----------
+    plan : numpy.ndarray, shape (m,)
+        Moves [V per sample].
+    u_prev : float
+        Command before the first move [V].
+    constraints : Constraints
+        The voltage and slew limits.
+    """
+    du = np.empty(len(plan))
+    u = u_prev
+    for j, d in enumerate(plan):
+        dj = constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
+        du[j] = dj
+        u += dj
+    return du
+
+
+def _exact_second(name: str) -> str | None:
+    """The exact solver of link 4 for a requested backend (None if none is installed)."""
+    avail = available_backends()
+    for cand in ("daqp", "quadprog"):
+        if cand != name and cand in avail:
+            return cand
+    return None
+
+
+class SolveChain:
+    """The chain of the module docstring for one :class:`DenseQP`.
+
+    Parameters
+    ----------
+    qp : DenseQP
+        The QP builder (fixed matrices).
+    backend : QPBackend
+        The requested backend object.
+    unconstrained_first : bool, optional
+        Run link 1 (default True); False sends every step to the backend.
+    """
+
+    def __init__(self, qp: DenseQP, backend: QPBackend, unconstrained_first: bool = True) -> None:
+        self.qp = qp
+        self.backend = backend
+        self.unconstrained_first = unconstrained_first
+        second = _exact_second(backend.name)
+        self.second: QPBackend | None = make_backend(second) if second else None
+        c = qp.constraints
+        self._soft = c.soft_output
+
+    # ------------------------------------------------------------------ links
+    def solve(self, problem: QPProblem, u_prev: float, warm: WarmStart | None) -> Solution:
+        """Go down the chain for one step's QP (module docstring).
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The hard QP of this step (:meth:`DenseQP.problem`).
+        u_prev : float
+            Command applied at the previous sample [V].
+        warm : WarmStart or None
+            The previous plan shifted by one step.
+        """
+        got = self.qp.unconstrained_solution(problem) if self.unconstrained_first else None
+        if got is not None:
+            return Solution(du=got[0].copy(), status=SolveStatus.SOLVED, iterations=0, objective=problem.objective(got[0]),
+                            backend="eq21", x=got[0], y=got[1], path="unconstrained", problem=problem)
+        sol = self.backend.solve(problem, warm)
+        why = self._reject(sol, problem, u_prev)
+        if why is None:
+            return sol
+        mv = minimum_violation(problem) if self.qp.constraints.has_y_limits else None
+        if mv is None or mv.feasible:
+            return self._fallback(problem, u_prev, warm, mv, False, why, sol)
+        target = problem.relaxed(mv.s_lower + 1e-6, mv.s_upper + 1e-6)
+        sol = self.backend.solve(target, warm)
+        why = self._reject(sol, target, u_prev)
+        if why is None:
+            return self._as_accepted(sol, mv, True)
+        return self._fallback(target, u_prev, warm, mv, True, why, sol)
+
+    def _reject(self, sol: Solution, target: QPProblem, u_prev: float) -> str | None:
+        """Why a backend's solution may not be applied (None if it may)."""
+        if sol.status is not SolveStatus.SOLVED:
+            return f"{sol.status.value}{': ' + sol.cause if sol.cause else ''}"
+        if sol.x is None or sol.du.shape != (self.qp.m,):
+            return "error: no plan"
+        v = self.qp.hard_violation(sol.du, u_prev)
+        if v > HARD_TOL:
+            return "error: non-finite plan" if v == math.inf else f"error: hard limits violated by {v:.3g} V"
+        rs = target.structure.rows.stroke
+        s = target.violation(sol.x, rows=rs)
+        if s > STROKE_TOL:
+            return f"error: stroke rows violated by {s:.3g} mm"
+        return None
+
+    def _as_accepted(self, sol: Solution, mv: MinimumViolation | None, relaxed: bool) -> Solution:
+        """The backend's accepted solution, marked as a relaxation when it is one."""
+        if not relaxed or mv is None:
+            return sol
+        if self._soft:
+            return _with(sol, path="relaxed", slack=mv.peak)
+        return _with(sol, status=SolveStatus.FALLBACK, cause="infeasible: hard stroke limits cannot be met",
+                     path="relaxed", slack=mv.peak)
+
+    def _fallback(self, target: QPProblem, u_prev: float, warm: WarmStart | None,
+                  mv: MinimumViolation | None, relaxed: bool, why: str, failed: Solution) -> Solution:
+        """Links 4-6 of the module docstring (``target``: the QP, relaxed if it had to be)."""
+        problem = target
+        if self.second is not None:
+            sol = self.second.solve(target, warm)
+            if self._reject(sol, target, u_prev) is None:
+                return _with(sol, status=SolveStatus.FALLBACK, cause=why, path="exact_fallback",
+                             slack=mv.peak if (mv is not None and relaxed) else 0.0)
+        c = self.qp.constraints
+        if c.has_y_limits:
+            mv = mv if mv is not None else minimum_violation(problem)
+            if mv is not None and self.qp.hard_violation(mv.x, u_prev) <= HARD_TOL:
+                return self._plan(problem, mv.x, why, "min_violation", failed, slack=mv.peak)
+            return self._plan(problem, self._brake(problem, u_prev), why, "brake", failed)
+        du = projected_plan(self.qp.unconstrained_plan(problem), u_prev, c)
+        return self._plan(problem, du, why, "eq21_projected", failed)
+
+    def _brake(self, problem: QPProblem, u_prev: float) -> np.ndarray:
+        """Of holding the command and slewing fully down or up (each projected onto the
+        hard limits), the plan of least predicted stroke violation."""
+        c, m = self.qp.constraints, self.qp.m
+        step = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
+        plans = [projected_plan(np.full(m, d), u_prev, c) for d in (0.0, -step, step)]
+        rs = problem.structure.rows.stroke
+        return min(plans, key=lambda x: problem.violation(x, rows=rs))
+
+    def _plan(self, problem: QPProblem, du: np.ndarray, why: str, path: str, failed: Solution,
+              slack: float = 0.0) -> Solution:
+        x = np.asarray(du, dtype=float)
+        return Solution(du=x.copy(), status=SolveStatus.FALLBACK, iterations=failed.iterations,
+                        solve_time=failed.solve_time, slack=slack, objective=problem.objective(x),
+                        backend=path, x=x, cause=why, path=path, problem=problem)
+
+
+def _with(sol: Solution, **changes: object) -> Solution:
+    """``sol`` with some fields changed."""
+    return replace(sol, **changes)  # type: ignore[arg-type]
