@@ -131,7 +131,7 @@ class SolveChain:
         if got is not None:
             return Solution(du=got[0].copy(), status=SolveStatus.SOLVED, iterations=0, objective=problem.objective(got[0]),
                             backend="eq21", x=got[0], y=got[1], path="unconstrained", problem=problem)
-        sol = self.backend.solve(problem, warm)
+        sol = _call(self.backend, problem, warm)
         why = self._reject(sol, problem, u_prev)
         if why is None:
             return sol
@@ -139,7 +139,7 @@ class SolveChain:
         if mv is None or mv.feasible:
             return self._fallback(problem, u_prev, warm, mv, False, why, sol)
         target = problem.relaxed(mv.s_lower + 1e-6, mv.s_upper + 1e-6)
-        sol = self.backend.solve(target, warm)
+        sol = _call(self.backend, target, warm)
         why = self._reject(sol, target, u_prev)
         if why is None:
             return self._as_accepted(sol, mv, True)
@@ -174,7 +174,7 @@ class SolveChain:
         """Links 4-6 of the module docstring (``target``: the QP, relaxed if it had to be)."""
         problem = target
         if self.second is not None:
-            sol = self.second.solve(target, warm)
+            sol = _call(self.second, target, warm)
             if self._reject(sol, target, u_prev) is None:
                 return _with(sol, status=SolveStatus.FALLBACK, cause=why, path="exact_fallback",
                              slack=mv.peak if (mv is not None and relaxed) else 0.0)
@@ -202,6 +202,15 @@ class SolveChain:
         return Solution(du=x.copy(), status=SolveStatus.FALLBACK, iterations=failed.iterations,
                         solve_time=failed.solve_time, slack=slack, objective=problem.objective(x),
                         backend=path, x=x, cause=why, path=path, problem=problem)
+
+
+def _call(backend: QPBackend, problem: QPProblem, warm: WarmStart | None) -> Solution:
+    """``backend.solve``; an exception (a backend's own bug) becomes an ``ERROR`` solution."""
+    try:
+        return backend.solve(problem, warm)
+    except Exception as exc:  # noqa: BLE001 - the controller's step must never raise for solver trouble
+        return Solution(du=np.full(problem.structure.n_du, math.nan), status=SolveStatus.ERROR,
+                        backend=getattr(backend, "name", "?"), cause=f"{type(exc).__name__}: {exc}", problem=problem)
 
 
 def _with(sol: Solution, **changes: object) -> Solution:
