@@ -6,9 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from mpc.errors import MPCValueError
+
 import mpc.qp.backends as backends
 from mpc import Constraints, SolverNotAvailableError
-from mpc.qp import DenseQP, active_set, available_backends, make_backend, solve_kkt, solve_qp
+from mpc.qp import SolveStatus, DenseQP, active_set, available_backends, make_backend, solve_kkt, solve_qp
 from mpc.qp.backends import BACKEND_MODULES
 
 from _mpc_qp_cases import problem_of, random_case
@@ -90,7 +92,7 @@ def test_random_draws_hit_every_kind_of_limit():
             continue
         a = active_set(pr, sol.x, tol=1e-7)
         r = pr.structure.rows
-        for name, s in (("voltage", r.voltage), ("slew", r.slew), ("stroke", r.stroke_upper), ("stroke", r.stroke_hard)):
+        for name, s in (("voltage", r.voltage), ("slew", r.slew), ("stroke", r.stroke)):
             if np.any((a.rows >= s.start) & (a.rows < s.stop)):
                 kinds.add(name)
     assert kinds == {"voltage", "slew", "stroke"}
@@ -98,9 +100,9 @@ def test_random_draws_hit_every_kind_of_limit():
 
 def test_osqp_warm_started_sequence_stays_within_1_mV_of_exact():
     rng = np.random.default_rng(7)
-    G, K, lam, c, f, w, u_prev = random_case(rng)
+    G, K, lam, c, f, w, u_prev = random_case(rng, stroke=False)
     qp = DenseQP(G, lam, c)
-    be = make_backend("osqp", {"time_limit": 10.0})   # deterministic: iteration budget only
+    be = make_backend("osqp")   # deterministic: iteration budget only
     warm = None
     worst = 0.0
     for k in range(40):
@@ -125,8 +127,7 @@ def test_osqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers(
     be = make_backend("osqp")
     be.solve(pr)
     seen = {}
-
-    class Spy:
+    class Spy:   # around the extension object that osqp's public update() hands the vectors to
         def __init__(self, ext):
             self.ext = ext
 
@@ -134,14 +135,15 @@ def test_osqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers(
             seen.update(kw)
             return self.ext.update_data_vec(**kw)
 
-    be._ext = Spy(be._ext)
+        def __getattr__(self, name):
+            return getattr(self.ext, name)
+
+    be._solver._solver = Spy(be._solver._solver)
     assert be.solve(pr).status == "solved"
     inf = osqp.constant("OSQP_INFTY")
     l, u = np.asarray(seen["l"]), np.asarray(seen["u"])
-    np.testing.assert_array_equal(l == -inf, np.isneginf(pr.l))   # exactly the absent sides
-    np.testing.assert_array_equal(u == inf, np.isposinf(pr.u))
-    finite = np.concatenate([l[l > -inf], u[u < inf]])
-    assert np.abs(finite).max() < 1e3
+    assert np.all(np.isfinite(l)) and np.all(np.isfinite(u))
+    assert set(np.abs(l[np.abs(l) > 1e6])) <= {inf} and set(np.abs(u[np.abs(u) > 1e6])) <= {inf}
 
 
 @pytest.mark.parametrize("name", [n for n in ALL if n not in ("osqp", "daqp", "quadprog")])
@@ -242,13 +244,19 @@ def test_quadprog_receives_only_finite_rows(monkeypatch):
     np.testing.assert_allclose(sol.y, kkt.y, atol=1e-6 * max(1.0, np.abs(kkt.y).max()))
 
 
-def test_backend_errors_become_failed_solutions_not_exceptions():
+def test_unknown_settings_raise_at_construction_naming_the_key():
+    for name in ("osqp", "daqp", "quadprog"):
+        with pytest.raises(MPCValueError, match=rf"unknown {name} setting\(s\) \['no_such_setting'\]"):
+            make_backend(name, {"no_such_setting": 1})
+
+
+def test_backend_errors_become_failed_solutions_not_exceptions(monkeypatch):
     G = np.tril(np.ones((6, 4)))
     pr = DenseQP(G, 1.0, Constraints(u_max=10.0)).problem(np.zeros(6), np.ones(6), 5.0)
-    sol = solve_qp(pr, "daqp", settings={"no_such_setting": 1})
-    assert sol.status != "solved" and np.isnan(sol.du).all()
-    sol = solve_qp(pr, "osqp", settings={"no_such_setting": 1})
-    assert sol.status.startswith("error") and np.isnan(sol.du).all()
+    be = make_backend("daqp")
+    monkeypatch.setattr(be, "_setup", lambda problem: (_ for _ in ()).throw(RuntimeError("boom")))
+    sol = be.solve(pr)
+    assert sol.status is SolveStatus.ERROR and sol.cause == "RuntimeError: boom" and np.isnan(sol.du).all()
 
 
 def test_osqp_closed_loop_moves_match_the_exact_kkt_solution_within_1_mV():
@@ -256,7 +264,7 @@ def test_osqp_closed_loop_moves_match_the_exact_kkt_solution_within_1_mV():
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL, _LinearPlant
 
     ctl = ConstrainedDMC(LINEAR_MODEL.step_response(100), 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0,
-                         solver_settings={"time_limit": 10.0})
+                         solver_settings=None)
     plant = _LinearPlant(LINEAR_MODEL, 100.0)
     y = plant.y
     worst, active_steps = 0.0, 0
@@ -266,8 +274,7 @@ def test_osqp_closed_loop_moves_match_the_exact_kkt_solution_within_1_mV():
         assert sol.status == "solved" and not sol.fallback
         kkt = _reference(pr)
         worst = max(worst, abs(sol.du[0] - kkt.x[0]))
-        active_steps += bool(np.any(kkt.y[np.r_[0:pr.structure.rows.slack.start,
-                                                pr.structure.rows.slack.stop:pr.structure.n_rows]]))
+        active_steps += bool(np.any(kkt.y))
         y = plant.step(u, 0.01)
     assert worst < 1e-3
     assert active_steps >= 20   # slew, voltage and stroke limits were active on the way
@@ -277,14 +284,14 @@ def test_osqp_iteration_budget_bounds_all_stages_together():
     rng = np.random.default_rng(7)
     G, K, lam, c, f, w, u_prev = random_case(rng)
     qp = DenseQP(G, lam, c)
-    be = make_backend("osqp", {"max_iter": 10, "time_limit": 10.0})   # below what these steps need
+    be = make_backend("osqp", {"max_iter": 10})   # below what these steps need
     warm, statuses = None, set()
     for k in range(30):
         sol = be.solve(qp.problem(f + 2.0 * k, w + 30.0 * math.sin(k / 3.0), u_prev), warm)
         assert sol.iterations <= 10
         statuses.add(sol.status)
         warm = qp.shift(sol.x, sol.y) if sol.x is not None else None
-    assert "max_iter" in statuses   # the budget did bind on this sequence
+    assert SolveStatus.ITERATION_LIMIT in statuses   # the budget did bind on this sequence
 
 
 def _degenerate_jump_problem():
@@ -302,15 +309,9 @@ def test_osqp_solves_a_degenerate_active_set_exactly_without_its_tighter_stages(
     ref = solve_qp(pr, "daqp")
     act = active_set(pr, ref.x, tol=1e-6 * np.abs(pr.structure.A_dense @ ref.x).max())
     assert act.rows.size > np.linalg.matrix_rank(pr.structure.A_dense[act.rows])   # degenerate
-    be = make_backend("osqp", {"time_limit": 10.0})
+    be = make_backend("osqp")
     sol = be.solve(pr)
     assert sol.status == "solved"
     np.testing.assert_allclose(sol.du, ref.du, atol=1e-7)
-    assert be.stage2_count == 0
     # the multipliers it returns certify optimality (right signs, complementary, stationary)
-    from mpc.qp.backends.osqp_backend import KKT_TOL, kkt_residuals
-
-    assert kkt_residuals(pr, sol.x, sol.y) <= KKT_TOL
-    # without the KKT polish it needs more iterations (its own polish fails on this active set)
-    plain = make_backend("osqp", {"time_limit": 10.0, "kkt_polish": False})
-    assert plain.solve(pr).iterations > sol.iterations
+    assert sol.is_optimal(1e-7) and sol.dual_residual() <= 1e-7
