@@ -12,9 +12,9 @@ saturate the slew and voltage limits, a plateau just inside the stroke bound):
     A linear lagged integrator (``h_i = k_v(1 − a^i)``, 2.1 mm per sample per V, lag
     exp(−1/6), like the bench near neutral) as both model and plant.
 
-The row "osqp, eq 21 first" is the OSQP controller with ``unconstrained_first=True``: steps
-whose eq 21 plan breaks no limit skip the solver (exact); the targets are checked on the
-plain rows, which call the solver at every step.
+The row "osqp, QP at every step" is the OSQP controller with ``unconstrained_first=False``: it
+calls the solver at every step. The plain rows use the default, where steps whose eq 21 plan
+breaks no limit skip the solver (exactly the QP's solution then, :mod:`mpc.qp.chain`).
 
 Every controller runs the same loop with :func:`mpc.run_closed_loop`; the time of each
 ``controller.step`` call (free response, QP build, solve, checks, history update) is what is
@@ -175,7 +175,7 @@ class SolverBenchmarkResult:
         scenario : str
             Scenario name, ``"bench"`` or ``"linear"`` (those that were run).
         controller : str
-            Row label exactly as in the table, e.g. ``"osqp"``, ``"osqp, eq 21 first"``,
+            Row label exactly as in the table, e.g. ``"osqp"``, ``"osqp, QP at every step"``,
             ``"unconstrained (eq 21, clipped)"`` or ``"do-mpc (IPOPT)"``.
 
         Returns
@@ -440,9 +440,9 @@ def run_solver_benchmark(
             if "osqp" in by:
                 r = d.median_us / by["osqp"].median_us
                 targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 50", r >= 50.0))
-            if "osqp, eq 21 first" in by:
-                r = d.median_us / by["osqp, eq 21 first"].median_us
-                targets.append(TargetCheck(scen, "do-mpc median / (OSQP, eq 21 first) median", r, ">= 50 (variant)",
+            if "osqp, QP at every step" in by:
+                r = d.median_us / by["osqp, QP at every step"].median_us
+                targets.append(TargetCheck(scen, "do-mpc median / (OSQP, QP at every step) median", r, ">= 50 (variant)",
                                            r >= 50.0))
             qp_rows = [by[b] for b in backends if b in by]
             if qp_rows:

@@ -58,7 +58,7 @@ def test_solver_benchmark_reports_every_controller_and_every_target():
     res = run_solver_benchmark(("osqp", "daqp"), scenarios=("linear",), include_dompc=False,
                                reference=((100.0, 0.2), (400.0, 0.6)), repeats=2)
     names = [r.controller for r in res.rows]
-    assert names == ["unconstrained (eq 21, clipped)", "osqp", "daqp", "osqp, eq 21 first"]
+    assert names == ["unconstrained (eq 21, clipped)", "osqp", "daqp", "osqp, QP at every step"]
     for r in res.rows:
         assert r.steps == 160 and 0 < r.median_us <= r.p99_us <= r.max_us
         assert r.u_violations == 0
