@@ -1,11 +1,12 @@
 """System identification from experiment data: excitation, experiments, ARX/OE models,
-order selection, validation and step-response extraction (paper §4)."""
+order selection, validation, the step-response model type of DMC (paper eq 11) and its extraction (paper §4)."""
 
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 from .excitation import prbs, white_noise
 from .experiment import ExperimentLog, run_experiment
 from .models import PolynomialModel, arx, oe, stabilize
+from .step_response import StepResponse
 from .pipeline import ExperimentPair, IdentificationResult, identify_plant
 from .validation import (
     FIT_MODES,
@@ -36,6 +37,7 @@ __all__ = [
     "prbs",
     "residual_test",
     "run_experiment",
+    "StepResponse",
     "select_order",
     "stabilize",
     "white_noise",

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import check_fraction, check_real, check_signal
+from ._checks import check_fraction, check_positive, check_real, check_signal
 from .errors import IdentificationTypeError, IdentificationValueError
 
 __all__ = ["IOData"]
@@ -52,9 +52,7 @@ class IOData:
             raise IdentificationValueError(
                 f"u and y must have equal lengths, got len(u)={u.size} and len(y)={y.size}"
             )
-        Ts = check_real("Ts", self.Ts)
-        if Ts <= 0:
-            raise IdentificationValueError(f"Ts must be > 0 (seconds), got {self.Ts!r}")
+        Ts = check_positive("Ts", self.Ts, unit="s")
         for name in ("description", "u_unit", "y_unit"):
             if not isinstance(getattr(self, name), str):
                 raise IdentificationTypeError(f"{name} must be a str, got {type(getattr(self, name)).__name__}")

@@ -1,20 +1,18 @@
 """Exceptions of the :mod:`identification` package.
 
-They subclass the :mod:`mpc` errors (themselves :class:`ValueError` / :class:`TypeError`),
-so one ``except ValueError`` catches invalid arguments anywhere in the project, and the
-shared checks of :mod:`mpc._validation` can be reused unchanged.
+They subclass :class:`ValueError` / :class:`TypeError` (not the :mod:`mpc` errors:
+:mod:`identification` sits below :mod:`mpc` and imports nothing of it), so one
+``except ValueError`` still catches invalid arguments anywhere in the project.
 """
 
 from __future__ import annotations
 
-from mpc.errors import MPCTypeError, MPCValueError
-
 __all__ = ["IdentificationValueError", "IdentificationTypeError"]
 
 
-class IdentificationValueError(MPCValueError):
+class IdentificationValueError(ValueError):
     """An argument of an :mod:`identification` function has an invalid value."""
 
 
-class IdentificationTypeError(MPCTypeError):
+class IdentificationTypeError(TypeError):
     """An argument of an :mod:`identification` function has an invalid type."""

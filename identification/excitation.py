@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy.signal import butter, max_len_seq, sosfiltfilt
 
-from ._checks import check_fraction, check_positive_int, check_real
+from ._checks import check_fraction, check_nonneg, check_positive_int, check_real
 from .errors import IdentificationValueError
 
 __all__ = ["white_noise", "prbs"]
@@ -69,9 +69,7 @@ def white_noise(
         Shape ``(n,)``.
     """
     n = check_positive_int("n", n)
-    std = check_real("std", std)
-    if std < 0:
-        raise IdentificationValueError(f"std must be >= 0, got {std!r}")
+    std = check_nonneg("std", std)
     mean = check_real("mean", mean)
     rng = np.random.default_rng(seed)
     x = rng.standard_normal(n)
@@ -133,9 +131,7 @@ def prbs(
     """
     n = check_positive_int("n", n)
     clock_period = check_positive_int("clock_period", clock_period)
-    amplitude = check_real("amplitude", amplitude)
-    if amplitude < 0:
-        raise IdentificationValueError(f"amplitude must be >= 0, got {amplitude!r}")
+    amplitude = check_nonneg("amplitude", amplitude)
     mean = check_real("mean", mean)
     nbits_needed = math.ceil(n / (2 * clock_period if balanced else clock_period))
     if register is None:

@@ -43,7 +43,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ._checks import check_real, check_signal
+from ._checks import check_nonneg, check_positive, check_real, check_signal
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 
@@ -140,9 +140,7 @@ def run_experiment(
         raise IdentificationTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
     e = check_signal("excitation", excitation, min_len=2)
     n = e.size
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0:
-        raise IdentificationValueError(f"Ts must be > 0 (seconds), got {Ts}")
+    Ts = check_positive("Ts", Ts, unit="s")
     u0 = check_real("u0", u0)
     lo_u, hi_u = (check_real("u_limits[0]", u_limits[0]), check_real("u_limits[1]", u_limits[1]))
     if not lo_u < hi_u:
@@ -150,16 +148,12 @@ def run_experiment(
     if not lo_u <= u0 <= hi_u:
         raise IdentificationValueError(f"u0 must lie in u_limits {u_limits!r}, got {u0}")
     if kp is not None:
-        kp = check_real("kp", kp)
-        if kp < 0:
-            raise IdentificationValueError(f"kp must be >= 0 (negative feedback), got {kp}")
+        kp = check_nonneg("kp", kp)
     if guard is not None:
         g_lo, g_hi = check_real("guard[0]", guard[0]), check_real("guard[1]", guard[1])
         if not g_lo < g_hi:
             raise IdentificationValueError(f"guard must satisfy low < high, got {guard!r}")
-    guard_push = check_real("guard_push", guard_push)
-    if guard_push <= 0:
-        raise IdentificationValueError(f"guard_push must be > 0, got {guard_push}")
+    guard_push = check_positive("guard_push", guard_push)
     r_arr = None
     if setpoint is not None and np.ndim(setpoint) > 0:
         r_arr = check_signal("setpoint", setpoint)

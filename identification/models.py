@@ -29,9 +29,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import dlti, lfilter, lfiltic
 
-from mpc.step_response import StepResponse
+from .step_response import StepResponse
 
-from ._checks import check_nonneg_int, check_positive_int, check_real
+from ._checks import check_nonneg_int, check_positive, check_positive_int, check_real, check_signal
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 
@@ -138,9 +138,7 @@ class PolynomialModel:
         if b.ndim != 1 or b.size == 0 or not np.all(np.isfinite(b)):
             raise IdentificationValueError("b must be a non-empty finite 1-D array")
         nk = check_nonneg_int("nk", self.nk)
-        Ts = check_real("Ts", self.Ts)
-        if Ts <= 0:
-            raise IdentificationValueError(f"Ts must be > 0 (seconds), got {self.Ts!r}")
+        Ts = check_positive("Ts", self.Ts, unit="s")
         cov = self.covariance
         if cov is not None:
             cov = np.array(cov, dtype=float)
@@ -235,8 +233,6 @@ class PolynomialModel:
         numpy.ndarray
             Same length as ``u``.
         """
-        from ._checks import check_signal
-
         du = check_signal("u", u) - self.u_offset
         dy0 = 0.0 if y0 is None else check_real("y0", y0) - self.y_offset
         num, den = self.b_full, self.denominator

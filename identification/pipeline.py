@@ -8,9 +8,9 @@ import logging
 from dataclasses import dataclass, replace
 from typing import Any, Iterable, Sequence
 
-from mpc.step_response import StepResponse
+from .step_response import StepResponse
 
-from ._checks import check_nonneg_int, check_positive_int, check_real
+from ._checks import check_nonneg_int, check_positive, check_positive_int
 from .data import IOData
 from .errors import IdentificationValueError
 from .excitation import prbs, white_noise
@@ -202,9 +202,7 @@ def identify_plant(
     prediction_horizon : int
         ``k`` of ``fit_prediction``.
     """
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0:
-        raise IdentificationValueError(f"Ts must be > 0 (seconds), got {Ts}")
+    Ts = check_positive("Ts", Ts, unit="s")
     order = check_positive_int("order", order)
     n = check_positive_int("n", n)
     nk = check_nonneg_int("nk", nk)
@@ -214,9 +212,7 @@ def identify_plant(
         raise IdentificationValueError(f"method must be 'arx' or 'oe', got {method!r}")
     if excitation not in ("prbs", "white"):
         raise IdentificationValueError(f"excitation must be 'prbs' or 'white', got {excitation!r}")
-    amplitude = check_real("amplitude", amplitude)
-    if amplitude <= 0:
-        raise IdentificationValueError(f"amplitude must be > 0, got {amplitude}")
+    amplitude = check_positive("amplitude", amplitude)
     vseed = seed + 1 if validation_seed is None else validation_seed
     if vseed == seed:
         raise IdentificationValueError(f"validation_seed must differ from seed={seed}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from mpc.step_response import StepResponse
+from .step_response import StepResponse
 
 from .data import IOData
 from .errors import IdentificationTypeError

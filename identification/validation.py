@@ -16,7 +16,7 @@ from typing import Iterable, Sequence
 import numpy as np
 from scipy.stats import chi2, norm
 
-from ._checks import check_nonneg_int, check_positive_int, check_real
+from ._checks import check_nonneg, check_nonneg_int, check_positive_int
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 from .models import PolynomialModel, arx, oe
@@ -345,9 +345,7 @@ def select_order(
         raise IdentificationValueError(f"criterion must be one of {_CRITERIA}, got {criterion!r}")
     if fit_mode not in FIT_MODES:
         raise IdentificationValueError(f"fit_mode must be one of {FIT_MODES}, got {fit_mode!r}")
-    tol = check_real("tol", tol)
-    if tol < 0:
-        raise IdentificationValueError(f"tol must be >= 0, got {tol}")
+    tol = check_nonneg("tol", tol)
     nk = check_nonneg_int("nk", nk)
     cands: list[tuple[int, int, int]] = []
     for o in orders:

@@ -2,9 +2,10 @@
 with voltage, slew and stroke limits and its solver backends, nonlinear MPC, the PD baseline,
 the closed-loop runner and its metrics.
 
-``mpc`` does not import ``identification``; the orchestration of whole experiments
+The step-response model type belongs to :mod:`identification` (the models' package, which
+imports nothing of ``mpc``) and is re-exported here. The orchestration of whole experiments
 (identify, then control) lives in :mod:`mpc.experiments` and the command line in
-:mod:`mpc.cli`, which import both lazily.
+:mod:`mpc.cli`; the core never imports either (contracts in ``pyproject.toml``).
 """
 
 from .closed_loop import Trajectory, run_closed_loop

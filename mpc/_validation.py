@@ -1,49 +1,21 @@
-"""Small argument checks shared by the :mod:`mpc` modules (no logic of their own)."""
+"""The project's argument checks (:mod:`plant.checks`) bound to the :mod:`mpc` errors, and the
+one check only :mod:`mpc` needs (a command range)."""
 
 from __future__ import annotations
 
 import math
-from numbers import Real
+
+from plant.checks import ArgumentChecks
 
 from .errors import MPCTypeError, MPCValueError
 
 
-def check_real(name: str, value: object, *, allow_inf: bool = False) -> float:
-    """Return ``value`` as a float, or raise naming ``name``.
-
-    Parameters
-    ----------
-    name : str
-        Argument name used in the error message.
-    value : object
-        Value to check.
-    allow_inf : bool, optional
-        Whether ``±inf`` is acceptable (NaN never is).
-    """
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise MPCTypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if math.isnan(v) or (not allow_inf and math.isinf(v)):
-        allowed = "a real number or ±inf" if allow_inf else "a finite real number"
-        raise MPCValueError(f"{name} must be {allowed}, got {value!r}")
-    return v
-
-
-def check_positive_int(name: str, value: object, *, minimum: int = 1) -> int:
-    """Return ``value`` as an int ``>= minimum``, or raise naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        try:
-            import numpy as np
-
-            if isinstance(value, np.integer):
-                value = int(value)
-            else:
-                raise TypeError
-        except TypeError:
-            raise MPCTypeError(f"{name} must be an integer, got {type(value).__name__}") from None
-    if value < minimum:
-        raise MPCValueError(f"{name} must be an integer >= {minimum}, got {value}")
-    return int(value)
+_CHECKS = ArgumentChecks(MPCValueError, MPCTypeError)
+check_real = _CHECKS.real
+check_positive = _CHECKS.positive
+check_nonneg = _CHECKS.nonneg
+check_positive_int = _CHECKS.positive_int
+check_nonneg_int = _CHECKS.nonneg_int
 
 
 def check_command_range(u_min: object, u_max: object, u0: object) -> tuple[float, float, float]:

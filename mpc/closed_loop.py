@@ -28,7 +28,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ._validation import check_real
+from ._validation import check_positive, check_real
 from .errors import MPCTypeError, MPCValueError
 from .metrics import Metrics, compute_metrics
 
@@ -199,9 +199,7 @@ def _resolve_duration(reference: Any, duration: float | None, Ts: float) -> int:
             return int(np.asarray(reference).size)
         else:
             raise MPCValueError("duration must be given when the reference has no .duration and is not an array")
-    duration = check_real("duration", duration)
-    if duration <= 0.0:
-        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    duration = check_positive("duration", duration, unit="s")
     return max(1, int(round(duration / Ts)))
 
 
@@ -265,9 +263,7 @@ def run_closed_loop(
         raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
     if not callable(getattr(plant, "step", None)):
         raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0.0:
-        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    Ts = check_positive("Ts", Ts, unit="s")
     n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, n, Ts)
     if u_init is None:

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_command_range, check_positive_int, check_real
+from ._validation import check_command_range, check_nonneg, check_positive_int, check_real
 from .errors import MPCTypeError, MPCValueError
 from .step_response import StepResponse
 
@@ -241,9 +241,7 @@ class DMC:
         m = check_positive_int("m", m)
         if m > p:
             raise MPCValueError(f"m (control horizon) must satisfy 1 <= m <= p = {p}, got m = {m}")
-        lam = check_real("lam", lam)
-        if lam < 0.0:
-            raise MPCValueError(f"lam must be a finite number >= 0, got {lam}")
+        lam = check_nonneg("lam", lam)
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
         N = model.N if N is None else check_positive_int("N", N)
         work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)

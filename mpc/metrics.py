@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_real
+from ._validation import check_positive, check_real
 from .errors import MPCValueError
 
 __all__ = ["Metrics", "compute_metrics", "plateau_segments"]
@@ -141,12 +141,8 @@ def compute_metrics(
             raise MPCValueError(f"{name} must contain only finite values")
     if Ts is None:
         Ts = float(t[1] - t[0]) if n > 1 else 1.0
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0.0:
-        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
-    sse_window = check_real("sse_window", sse_window)
-    if sse_window <= 0.0:
-        raise MPCValueError(f"sse_window must be > 0 s, got {sse_window}")
+    Ts = check_positive("Ts", Ts, unit="s")
+    sse_window = check_positive("sse_window", sse_window, unit="s")
     settle_frac = check_real("settle_frac", settle_frac)
     settle_abs = check_real("settle_abs", settle_abs)
     if settle_frac < 0.0 or settle_abs < 0.0 or settle_frac == settle_abs == 0.0:

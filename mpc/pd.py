@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_command_range, check_real
+from ._validation import check_command_range, check_nonneg, check_positive, check_real
 from .errors import MPCValueError
 
 __all__ = ["PD"]
@@ -54,16 +54,10 @@ class PD:
         Ts: float = 0.01,
         derivative: str = "measurement",
     ) -> None:
-        kp = check_real("kp", kp)
-        kd = check_real("kd", kd)
-        if kp < 0.0:
-            raise MPCValueError(f"kp must be >= 0 (V/mm), got {kp}")
-        if kd < 0.0:
-            raise MPCValueError(f"kd must be >= 0 (V·s/mm), got {kd}")
+        kp = check_nonneg("kp", kp, unit="V/mm")
+        kd = check_nonneg("kd", kd, unit="V·s/mm")
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
-        Ts = check_real("Ts", Ts)
-        if Ts <= 0.0:
-            raise MPCValueError(f"Ts must be > 0 (s), got {Ts}")
+        Ts = check_positive("Ts", Ts, unit="s")
         if derivative not in ("measurement", "error"):
             raise MPCValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
         self.kp, self.kd, self.u0, self.u_min, self.u_max, self.Ts = kp, kd, u0, u_min, u_max, Ts

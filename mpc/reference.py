@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_real
+from ._validation import check_positive, check_real
 from .errors import MPCValueError
 
 __all__ = ["StepReference", "paper_reference", "PAPER_LEVELS_MM"]
@@ -91,8 +91,6 @@ def paper_reference(levels: Sequence[float] = PAPER_LEVELS_MM, plateau: float = 
     The paper shows the trajectory only as a figure; these levels and times are this
     project's choice of the same shape.
     """
-    plateau = check_real("plateau", plateau)
-    if plateau <= 0.0:
-        raise MPCValueError(f"plateau must be > 0 s, got {plateau}")
+    plateau = check_positive("plateau", plateau, unit="s")
     levels = tuple(levels)
     return StepReference(levels=levels, durations=(plateau,) * len(levels))

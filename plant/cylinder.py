@@ -12,6 +12,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from ._validation import check_positive
 from .errors import PlantTypeError, PlantValueError
 from . import physics as _ph
 from .params import CylinderParams
@@ -20,15 +21,7 @@ __all__ = ["PneumaticCylinder", "SimulationResult"]
 
 
 def _check_Ts(Ts: object, name: str = "Ts") -> float:
-    if isinstance(Ts, bool):
-        raise PlantTypeError(f"{name} must be a real number of seconds, got {Ts!r}")
-    try:
-        t = float(Ts)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise PlantTypeError(f"{name} must be a real number of seconds, got {Ts!r}") from None
-    if not (t > 0.0 and math.isfinite(t)):
-        raise PlantValueError(f"{name} must be a finite number > 0 s, got {Ts!r}")
-    return t
+    return check_positive(name, Ts, unit="s")
 
 
 @dataclass(frozen=True)

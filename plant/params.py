@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from numbers import Real
 from typing import Tuple
 
 import numpy as np
 
+from ._validation import check_nonneg, check_positive, check_real
 from .errors import PlantTypeError, PlantValueError
 
 __all__ = [
@@ -41,15 +41,6 @@ PARAM_NAMES: Tuple[str, ...] = (
 )
 
 Bump = Tuple[float, float, float]
-
-
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise PlantTypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise PlantValueError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -164,7 +155,7 @@ class CylinderParams:
             "noise_std": (0.0, True, math.inf, False, ">= 0 mm"),
         }
         for name, (lo, lo_inc, hi, hi_inc, text) in checks.items():
-            v = _real(name, getattr(self, name))
+            v = check_real(name, getattr(self, name))
             ok_lo = v >= lo if lo_inc else v > lo
             ok_hi = v <= hi if hi_inc else v < hi
             if not (ok_lo and ok_hi):
@@ -208,13 +199,9 @@ class CylinderParams:
                 raise PlantValueError(
                     f"friction_bumps[{k}] must be a (centre, width, gain) triple, "
                     f"got {len(triple)} values")
-            c = _real(f"friction_bumps[{k}] centre", triple[0])
-            w = _real(f"friction_bumps[{k}] width", triple[1])
-            g = _real(f"friction_bumps[{k}] gain", triple[2])
-            if w <= 0.0:
-                raise PlantValueError(f"friction_bumps[{k}] width must be > 0 m, got {w!r}")
-            if g < 0.0:
-                raise PlantValueError(f"friction_bumps[{k}] gain must be >= 0, got {g!r}")
+            c = check_real(f"friction_bumps[{k}] centre", triple[0])
+            w = check_positive(f"friction_bumps[{k}] width", triple[1], unit="m")
+            g = check_nonneg(f"friction_bumps[{k}] gain", triple[2])
             out.append((c, w, g))
         return tuple(out)
 

@@ -97,6 +97,8 @@ import math
 import types
 from typing import Callable, Dict, Mapping, Optional
 
+from .errors import PlantTypeError, PlantValueError
+
 # Layout of the flat parameter array ``p`` (CylinderParams.as_array); defined here so
 # that numba's cache, keyed on this file, sees any change of it.
 I_A = 0          # piston area A [m^2]
@@ -475,8 +477,6 @@ def bind(primitives: Optional[Dict[str, Callable]] = None, *,
         ``primitives`` (the dict used).
         Calls between equations go to the re-bound versions.
     """
-    from .errors import PlantTypeError, PlantValueError
-
     names = EQUATIONS + (KERNELS if kernels else ())
     overrides = dict(overrides) if overrides else {}
     unknown = sorted(set(overrides) - set(names))

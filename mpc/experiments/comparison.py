@@ -44,12 +44,17 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_positive_int, check_real
+from identification import identify_plant
+from plant import CylinderParams, PneumaticCylinder
+
+from .._validation import check_positive, check_positive_int
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
-from ..errors import MPCTypeError, MPCValueError
+from ..errors import MPCTypeError
+from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
 from ..step_response import StepResponse
@@ -245,31 +250,21 @@ def compare_controllers(
     -------
     ComparisonResult
     """
-    from plant import CylinderParams, PneumaticCylinder
 
-    from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
-    from ..nmpc.model import SmoothCylinderModel
 
     seed = check_positive_int("seed", seed, minimum=0)
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0.0:
-        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    Ts = check_positive("Ts", Ts, unit="s")
     if duration is not None:
-        duration = check_real("duration", duration)
-        if duration <= 0.0:
-            raise MPCValueError(f"duration must be > 0 s, got {duration}")
+        duration = check_positive("duration", duration, unit="s")
     if not isinstance(constraints, Constraints):
         raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
     if not isinstance(offset_free, bool):
         raise MPCTypeError(f"offset_free must be a bool, got {type(offset_free).__name__}")
-    disturbance_std = check_real("disturbance_std", disturbance_std)
-    if disturbance_std <= 0.0:
-        raise MPCValueError(f"disturbance_std must be > 0 N, got {disturbance_std}")
+    disturbance_std = check_positive("disturbance_std", disturbance_std, unit="N")
     params = CylinderParams() if params is None else params
     ref = paper_reference() if reference is None else reference
     fit = math.nan
     if model is None:
-        from identification import identify_plant  # lazy: mpc does not depend on it
 
         ident = identify_plant(PneumaticCylinder(params), Ts=Ts, seed=seed)
         model, fit = ident.step_response, float(getattr(ident, "fit_percent", math.nan))
@@ -391,13 +386,9 @@ def ekf_convergence(duration: float = 1.0, *, Ts: float = 0.01, x0: float = 0.2,
     params : plant.CylinderParams, optional
         Bench parameters.
     """
-    from plant import CylinderParams, PneumaticCylinder
 
-    from ..nmpc import ExtendedKalmanFilter
 
-    duration = check_real("duration", duration)
-    if duration <= 0.0:
-        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    duration = check_positive("duration", duration, unit="s")
     params = CylinderParams() if params is None else params
     cyl = PneumaticCylinder(params, x0=x0)
     s0 = cyl.state

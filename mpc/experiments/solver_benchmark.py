@@ -32,11 +32,17 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from identification import identify_plant
+from plant import CylinderParams, PneumaticCylinder
+
+from .._validation import check_positive_int
 from ..closed_loop import run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
 from ..dmc import DMC
+from ..errors import MPCValueError
 from ..qp import active_set, available_backends
+from ..reference import StepReference
 from ..step_response import StepResponse
 from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
 
@@ -300,8 +306,6 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
 def _bench_model(seed: int, Ts: float, identify: bool) -> tuple[StepResponse, str]:
     if identify:
         try:
-            from identification import identify_plant
-            from plant import CylinderParams, PneumaticCylinder
 
             ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
             return ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)"
@@ -356,8 +360,6 @@ def run_solver_benchmark(
     -------
     SolverBenchmarkResult
     """
-    from .._validation import check_positive_int
-    from ..reference import StepReference
 
     repeats = check_positive_int("repeats", repeats)
     backends = tuple(available_backends() if backends is None else backends)
@@ -373,7 +375,6 @@ def run_solver_benchmark(
     for scen in scenarios:
         if scen == "bench":
             model, how = _bench_model(seed, Ts, identify)
-            from plant import CylinderParams, PneumaticCylinder
 
             def make_plant() -> Any:
                 return PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0)
@@ -387,7 +388,6 @@ def run_solver_benchmark(
             def make_plant() -> Any:
                 return _LinearPlant(LINEAR_MODEL, y0)
         else:
-            from ..errors import MPCValueError
 
             raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops

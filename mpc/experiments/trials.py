@@ -19,6 +19,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+from identification import identify_plant
+from plant import CylinderParams, PneumaticCylinder
 
 from ..closed_loop import Trajectory, run_closed_loop
 from ..dmc import DMC
@@ -203,15 +205,12 @@ class TrialsResult:
 
 
 def _default_model(seed: int, Ts: float) -> tuple[StepResponse, float]:
-    from identification import identify_plant  # lazy: mpc does not depend on identification
-    from plant import CylinderParams, PneumaticCylinder
 
     ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
     return ident.step_response, float(getattr(ident, "fit_percent", math.nan))
 
 
 def _default_plant_factory() -> Any:
-    from plant import CylinderParams, PneumaticCylinder
 
     return PneumaticCylinder(CylinderParams(), x0=0.1)
 

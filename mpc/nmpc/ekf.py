@@ -31,7 +31,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._validation import check_positive_int, check_real
+from plant import physics as ph
+
+from .._validation import check_positive, check_positive_int, check_real
 from ..errors import MPCTypeError, MPCValueError
 from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing
 
@@ -102,25 +104,17 @@ class ExtendedKalmanFilter:
                  state_R: Any = None) -> None:
         import casadi as ca
 
-        Ts = check_real("Ts", Ts)
-        if Ts <= 0.0:
-            raise MPCValueError(f"Ts must be > 0 (seconds), got {Ts}")
+        Ts = check_positive("Ts", Ts, unit="s")
         substeps = check_positive_int("substeps", substeps)
         Qsi = _cov("Q", Q, _DEFAULT_Q_STD)
-        R = 2.5e-3 if R is None else check_real("R", R)
-        if R <= 0.0:
-            raise MPCValueError(f"R must be a variance > 0 (mm²), got {R}")
+        R = 2.5e-3 if R is None else check_positive("R", R, unit="mm² (a variance)")
         P0si = _cov("P0", P0, _DEFAULT_P0_STD)
         Rsi = _cov("state_R", state_R, _DEFAULT_STATE_R_STD)
         if np.min(np.linalg.eigvalsh(Rsi)) <= 0.0:
             raise MPCValueError("state_R must be positive definite")
         if disturbance_std is not None:
-            disturbance_std = check_real("disturbance_std", disturbance_std)
-            if disturbance_std <= 0.0:
-                raise MPCValueError(f"disturbance_std must be > 0 N or None, got {disturbance_std}")
-        d0 = check_real("disturbance_p0_std", disturbance_p0_std)
-        if d0 <= 0.0:
-            raise MPCValueError(f"disturbance_p0_std must be > 0 N, got {d0}")
+            disturbance_std = check_positive("disturbance_std", disturbance_std, unit="N")
+        d0 = check_positive("disturbance_p0_std", disturbance_p0_std, unit="N")
         self.has_disturbance = disturbance_std is not None
         n = 5 if self.has_disturbance else 4
         self._n = n
@@ -149,14 +143,12 @@ class ExtendedKalmanFilter:
         else:
             zn = F(z, u, 0.0)
         self._FA = ca.Function("FA", [z, u], [zn, ca.jacobian(zn, z)])
-        from plant import physics as ph
-
         pp = params.as_tuple()
-        self._P_lo = 0.9 * pp[ph.I_PATM] / STATE_SCALE[2]
-        self._P_hi = pp[ph.I_PSUP] / STATE_SCALE[2]
-        self._P_neutral = float(ph.reference_pressure(0.5 * pp[ph.I_UMAX], pp))
+        self._P_lo = 0.9 * params.P_atm / STATE_SCALE[2]
+        self._P_hi = params.P_supply / STATE_SCALE[2]
+        self._P_neutral = float(ph.reference_pressure(0.5 * params.u_max, pp))
         # |F_d| beyond the largest pneumatic force is not a model error but a diverged filter
-        self._d_max = pp[ph.I_A] * pp[ph.I_PSUP] / DISTURBANCE_SCALE
+        self._d_max = params.A * params.P_supply / DISTURBANCE_SCALE
         self._x0_guess = None if x0_guess is None else self._check_state("x0_guess", x0_guess)
         self.reset()
 

@@ -44,8 +44,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._validation import check_positive_int, check_real
-from ..errors import MPCTypeError, MPCValueError
+from plant import physics as ph
+from plant.params import CylinderParams
+
+from .._validation import check_positive, check_positive_int
+from ..errors import MPCTypeError
 
 __all__ = ["STATE_SCALE", "DISTURBANCE_SCALE", "Smoothing", "SmoothCylinderModel", "smooth_primitives"]
 
@@ -80,9 +83,7 @@ class Smoothing:
 
     def __post_init__(self) -> None:
         for name in ("v_friction", "u_deadzone", "area", "minmax"):
-            v = check_real(name, getattr(self, name))
-            if v <= 0.0:
-                raise MPCValueError(f"{name} must be > 0, got {v}")
+            v = check_positive(name, getattr(self, name))
             object.__setattr__(self, name, v)
 
 
@@ -145,8 +146,6 @@ class SmoothCylinderModel:
 
     def __init__(self, params: Any, smoothing: Smoothing | None = None) -> None:
         import casadi as ca
-        from plant import CylinderParams
-        from plant import physics as ph
 
         if not isinstance(params, CylinderParams):
             raise MPCTypeError(f"params must be a plant.CylinderParams, got {type(params).__name__}")
@@ -156,8 +155,8 @@ class SmoothCylinderModel:
         self.params = params
         self.smoothing = smoothing
         p = params.as_tuple()
-        a_o = p[ph.I_VDZ]
-        eps_S = smoothing.area * p[ph.I_SMAX]
+        a_o = params.valve_deadzone
+        eps_S = smoothing.area * params.S_max
 
         def smooth_valve_term(u_i: Any, P_i: Any, p: Any) -> Any:
             # valve_term of plant.physics (eqs 10, 9, Table I, 7-8) with the smooth dead
@@ -242,9 +241,7 @@ class SmoothCylinderModel:
         """
         import casadi as ca
 
-        Ts = check_real("Ts", Ts)
-        if Ts <= 0.0:
-            raise MPCValueError(f"Ts must be > 0 (seconds), got {Ts}")
+        Ts = check_positive("Ts", Ts, unit="s")
         n = check_positive_int("substeps", substeps)
         if not isinstance(disturbance, bool):
             raise MPCTypeError(f"disturbance must be a bool, got {type(disturbance).__name__}")
