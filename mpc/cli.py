@@ -21,14 +21,33 @@ Exit codes: 0 on success, 2 for bad options or arguments rejected by the library
 from __future__ import annotations
 
 import argparse
-import csv
+import inspect
 import logging
 import math
+import shutil
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
+
+from tqdm import tqdm
+
+from identification import identify_plant
+from plant import CylinderParams, PneumaticCylinder
+
+from .experiments import PAPER_BEST, PAPER_WORST, compare_controllers, paper_trials, plot_best_worst
+from .experiments import run_limits_demo, run_paper_trials
+from .experiments.demo import (
+    identification_summary,
+    model_name,
+    new_figure,
+    save_figure,
+    step_response_table,
+    write_demo_report,
+    write_identification_figures,
+)
+from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
+from .reference import PAPER_LEVELS_MM, paper_reference
 
 __all__ = ["main", "build_parser"]
 
@@ -74,8 +93,6 @@ class _Progress:
     """A tqdm bar on stderr counting plant samples (disabled by ``--quiet``)."""
 
     def __init__(self, total: int, desc: str, quiet: bool) -> None:
-        from tqdm import tqdm
-
         self.bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, disable=quiet,
                         leave=False, dynamic_ncols=True, mininterval=0.25)
 
@@ -115,15 +132,11 @@ class _ProgressPlant:
 
 
 def _bench(x0: float = 0.1) -> Any:
-    from plant import CylinderParams, PneumaticCylinder
-
     return PneumaticCylinder(CylinderParams(), x0=x0)
 
 
 def _reference(duration: float | None) -> Any:
     """The paper's reference (Fig 6 shape); ``duration`` rescales its plateaus."""
-    from .reference import PAPER_LEVELS_MM, paper_reference
-
     if duration is None:
         return paper_reference()
     return paper_reference(plateau=duration / len(PAPER_LEVELS_MM))
@@ -138,91 +151,11 @@ def _out_dir(path: str) -> Path:
     return out
 
 
-def _save(fig: Any, path: Path, dpi: int = 100) -> Path:
-    fig.savefig(path, dpi=dpi)
-    return path
-
-
-def _new_figure(**kw: Any) -> Any:
-    from matplotlib.figure import Figure  # no pyplot: no backend or global state
-
-    return Figure(**kw)
-
-
-def _fmt(value: float, spec: str) -> str:
-    if isinstance(value, float) and math.isnan(value):
-        return "n/a"
-    if isinstance(value, float) and math.isinf(value):
-        return "∞"
-    return format(value, spec)
-
-
-def _slug(label: str) -> str:
-    keep = "".join(c.lower() if c.isalnum() else "_" for c in label)
-    while "__" in keep:
-        keep = keep.replace("__", "_")
-    return keep.strip("_") or "run"
-
-
-def _write_step_response(sr: Any, path: Path) -> Path:
-    import numpy as np
-
-    k = np.arange(1, sr.N + 1)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["k", "t_s", "g_mm_per_V", "h_mm_per_V"])
-        for row in zip(k, k * sr.Ts, sr.g, sr.increments):
-            w.writerow([int(row[0]), f"{row[1]:.6g}", repr(float(row[2])), repr(float(row[3]))])
-    return path
-
-
-@dataclass(frozen=True)
-class _Run:
-    """One closed-loop run of the comparison: its name, trajectory and figures."""
-
-    label: str
-    trajectory: Any
-    metrics: Any
-
-
-def _write_metrics_csv(runs: Sequence[_Run], path: Path) -> Path:
-    keys = ["iae", "ise", "itae", "sse", "overshoot", "overshoot_pct", "settling_time", "effort",
-            "u_violations", "y_violations", "solve_time_median", "solve_time_p99"]
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["controller"] + keys)
-        for r in runs:
-            d = r.metrics.as_dict()
-            w.writerow([r.label] + [d[k] for k in keys])
-    return path
-
-
-def _plot_errors(runs: Sequence[_Run]) -> Any:
-    """Tracking error near zero: the steady-state error of PD against DMC (the paper's claim)."""
-    fig = _new_figure(figsize=(10, 3.5))
-    ax = fig.subplots()
-    for r in runs:
-        ax.plot(r.trajectory.t, r.trajectory.e, lw=0.9, label=r.label)
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylim(-10, 10)
-    ax.set_ylabel("error w − y [mm]")
-    ax.set_xlabel("time [s]")
-    ax.set_title("Tracking error (zoom to ±10 mm: steady-state error)", fontsize="medium")
-    ax.legend(loc="upper right", fontsize="small", ncol=2)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
 # --------------------------------------------------------------------------- identification
 
 
 def _ident_steps(n: int | None = None) -> int:
     """Plant samples of ``identify_plant``'s two experiments (for the progress bar)."""
-    import inspect
-
-    from identification import identify_plant
-
     if n is None:
         n = int(inspect.signature(identify_plant).parameters["n"].default)
     return 2 * n + 2
@@ -231,8 +164,6 @@ def _ident_steps(n: int | None = None) -> int:
 def _identify(seed: int, Ts: float, order: int | None = None, n: int | None = None,
               method: str | None = None, progress: _Progress | None = None) -> Any:
     """``identify_plant`` on a fresh default bench; unset options keep the library's defaults."""
-    from identification import identify_plant
-
     kw: dict[str, Any] = {}
     for key, value in (("order", order), ("n", n), ("method", method)):
         if value is not None:
@@ -243,42 +174,6 @@ def _identify(seed: int, Ts: float, order: int | None = None, n: int | None = No
     return identify_plant(plant, Ts=Ts, seed=seed, **kw)
 
 
-def _identification_figures(ident: Any, out: Path) -> list[Path]:
-    from identification.plotting import plot_io, plot_residuals, plot_step_response, plot_validation
-
-    return [
-        _save(plot_io(ident.data.estimation, "Fig 3: excitation and response (estimation experiment)"),
-              out / "identification_io.png"),
-        _save(plot_validation(ident.model, ident.data.validation,
-                              "Fig 4: measured and simulated position (validation experiment)"),
-              out / "identification_validation.png"),
-        _save(plot_step_response(ident.step_response, title="Fig 5: unit step response of the model"),
-              out / "step_response.png"),
-        _save(plot_residuals(ident.residuals), out / "identification_residuals.png"),
-    ]
-
-
-def _model_name(m: Any) -> str:
-    na = m.na - 1 if m.integrating_factor else m.na
-    if m.method == "oe":
-        return f"OE(nb={m.nb}, nf={m.nf})"
-    return f"{m.method.upper()}(na={na}, nb={m.nb})"
-
-
-def _identification_summary(ident: Any) -> list[str]:
-    m = ident.model
-    return [
-        f"- model: {_model_name(m)}, delay nk = {m.nk}"
-        f"{', increment form (exact pole at 1: the bench integrates)' if m.integrating_factor else ''}",
-        f"- validation fit (simulation, Fig 4): {ident.fit_percent:.1f} %",
-        f"- validation fit of the increments Δy: {ident.fit_increments:.1f} %",
-        f"- {ident.prediction_horizon}-step prediction fit: {ident.fit_prediction:.1f} %",
-        f"- residual whiteness test: {'pass' if ident.residuals.whiteness_pass else 'fail'}, "
-        f"input independence: {'pass' if ident.residuals.independence_pass else 'fail'}",
-        f"- step response: N = {ident.step_response.N} coefficients, Ts = {ident.step_response.Ts:g} s",
-    ]
-
-
 def _cmd_identify(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     n = None if args.duration is None else max(1, int(round(args.duration / args.Ts)))
@@ -286,9 +181,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with _Progress(total, "identification experiments", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, order=args.order, n=n, method=args.method, progress=prog)
-    lines = _identification_summary(ident)
-    files = _identification_figures(ident, out)
-    files.append(_write_step_response(ident.step_response, out / "step_response.csv"))
+    lines = identification_summary(ident)
+    files = write_identification_figures(ident, out)
+    files.append(step_response_table(ident.step_response).to_csv(out / "step_response.csv"))
     (out / "identification.md").write_text(
         "# Identification of the simulated bench\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
     print("Identification of the default bench (paper §4)")
@@ -301,8 +196,6 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _cmd_trials(args: argparse.Namespace) -> int:
-    from .experiments import PAPER_BEST, PAPER_WORST, paper_trials, plot_best_worst, run_paper_trials
-
     out = _out_dir(args.out)
     ref = _reference(args.duration)
     steps = int(round(ref.duration / args.Ts)) + 1
@@ -326,12 +219,8 @@ def _cmd_trials(args: argparse.Namespace) -> int:
     (out / "trials.md").write_text(
         "# The paper's twelve DMC trials (ranked by IAE)\n\n" + table + "\n\n" + "\n".join(verdict) + "\n"
         + "\n![best and worst](trials_best_worst.png)\n", encoding="utf-8")
-    rows = [_Run(r.label, r.trajectory, r.metrics) for r in res.rows]
-    if res.baseline is not None:
-        rows.append(_Run(res.baseline.label, res.baseline.trajectory, res.baseline.metrics))
-    _write_metrics_csv(rows, out / "trials_metrics.csv")
-    fig = plot_best_worst(res, fig=_new_figure(figsize=(11, 4.5)))
-    _save(fig, out / "trials_best_worst.png")
+    res.metrics_table().to_csv(out / "trials_metrics.csv")
+    save_figure(plot_best_worst(res, fig=new_figure(figsize=(11, 4.5))), out / "trials_best_worst.png")
     print(table)
     print()
     print("\n".join(verdict))
@@ -343,45 +232,10 @@ def _cmd_trials(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- demo
 
 
-def _comparison_text_table(result: Any) -> str:
-    """The rows of a :class:`~mpc.experiments.ComparisonResult` aligned for the terminal."""
-    cols = (("IAE", "iae", ".1f"), ("SSE", "sse", ".2f"), ("overshoot", "overshoot", ".1f"),
-            ("settling", "settling_time", ".2f"), ("effort", "effort", ".1f"),
-            ("u/Δu/y viol.", None, ""), ("med ms", "step_median_ms", ".3f"), ("p99 ms", "step_p99_ms", ".3f"),
-            ("fallbacks", "fallbacks", "d"))
-    cells = [["controller"] + [c[0] for c in cols]]
-    for r in result.rows:
-        cells.append([r.name] + [f"{r.u_violations}/{r.du_violations}/{r.y_violations}" if key is None
-                                 else _fmt(getattr(r, key), spec) for _, key, spec in cols])
-    widths = [max(len(row[i]) for row in cells) for i in range(len(cells[0]))]
-    out = []
-    for j, row in enumerate(cells):
-        out.append("  ".join(c.ljust(widths[i]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(row)))
-        if j == 0:
-            out.append("  ".join("-" * w for w in widths))
-    return "\n".join(out)
-
-
-def _write_comparison_csv(result: Any, path: Path) -> Path:
-    from dataclasses import asdict
-
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        for i, r in enumerate(result.rows):
-            d = asdict(r)
-            d["controller"] = d.pop("name")
-            if i == 0:
-                w.writerow(["controller"] + [k for k in d if k != "controller"])
-            w.writerow([d["controller"]] + [v for k, v in d.items() if k != "controller"])
-    return path
-
-
 def _use_jit(requested: bool | None) -> bool:
     """``--jit``/``--no-jit`` as given, else JIT whenever CasADi's shell compiler (gcc) is found."""
     if requested is not None:
         return requested
-    import shutil
-
     return shutil.which("gcc") is not None
 
 
@@ -394,92 +248,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
               file=sys.stderr)
-    from .experiments import compare_controllers
-
     comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
                                      jit=_use_jit(args.jit))
-    runs = [_Run(r.name, tr, r) for r, tr in zip(comparison.rows, comparison.trajectories)]
-    limits = None
-    if not args.no_limits:
-        from .experiments import run_limits_demo
-
-        limits = run_limits_demo(model=ident.step_response, Ts=args.Ts)
-    elapsed = time.perf_counter() - t0
-
-    files = _identification_figures(ident, out)
-    files.append(_write_step_response(ident.step_response, out / "step_response.csv"))
-    files.append(_save(comparison.plot(fig=_new_figure(figsize=(10, 7))), out / "comparison.png"))
-    files.append(_save(_plot_errors(runs), out / "tracking_error.png"))
-    for r in runs:
-        files.append(r.trajectory.to_csv(out / f"trajectory_{_slug(r.label)}.csv"))
-    files.append(_write_comparison_csv(comparison, out / "metrics.csv"))
-    limits_md: list[str] = []
-    if limits is not None:
-        fig = _new_figure(figsize=(9, 6))
-        files.append(_save(limits.plot(fig=fig), out / "limits.png"))
-        limits_md = ["## Where limits matter", "",
-                     f"A jump to {limits.target:g} mm with a slew limit of {limits.constraints.du_max:g} V per sample "
-                     f"and a stroke bound at {limits.constraints.y_max:g} mm "
-                     "(`mpc.experiments.run_limits_demo`):", "", limits.to_markdown(), "",
-                     "![where limits matter](limits.png)", ""]
-    if not args.no_bench_plot:
-        from plant.demo import run_bench_demo
-
-        files.append(run_bench_demo(out))
-
-    table = comparison.to_markdown()
-    pd_row = next((r for r in comparison.rows if r.name.startswith("PD")), None)
-    dmc_row = next((r for r in comparison.rows if "DMC" in r.name and "constrained" not in r.name), None)
-    claim = []
-    if pd_row is not None and dmc_row is not None:
-        ratio = dmc_row.sse / pd_row.sse if pd_row.sse > 0 else math.nan
-        claim.append(f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_row.sse:.2f} mm "
-                     f"(PD) against {dmc_row.sse:.2f} mm (DMC), ratio {ratio:.2f}.")
-    summary = "\n".join([
-        "# pneumatic-mpc demo report",
-        "",
-        f"Seed {args.seed}, Ts = {args.Ts:g} s, reference {len(ref.levels)} plateaus of "
-        f"{ref.durations[0]:g} s ({ref.duration:g} s), levels {', '.join(f'{v:g}' for v in ref.levels)} mm. "
-        f"Wall time {elapsed:.1f} s.",
-        "",
-        "## Identification (paper §4, Figs 3-5)",
-        "",
-        *_identification_summary(ident),
-        "",
-        "## Closed loop on the paper's reference",
-        "",
-        table,
-        "",
-        "SSE: the worst plateau's mean |w − y| over its last 0.5 s. Step times are the wall-clock "
-        "time of one controller step on this machine (for the NMPC including the EKF or the state "
-        "read). Violations count samples outside 0-10 V, above 0.5 V per sample, outside 0-500 mm "
-        "(`mpc.experiments.compare_controllers`).",
-        "",
-        *claim,
-        "",
-        *limits_md,
-        "## Figures",
-        "",
-        "![comparison](comparison.png)",
-        "",
-        "![tracking error](tracking_error.png)",
-        "",
-        "![validation](identification_validation.png)",
-        "",
-        "![step response](step_response.png)",
-        "",
-    ])
-    (out / "summary.md").write_text(summary, encoding="utf-8")
-    files.append(out / "summary.md")
-
-    print(f"Identified the bench: {_model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")
+    limits = None if args.no_limits else run_limits_demo(model=ident.step_response, Ts=args.Ts)
+    report = write_demo_report(out, ident, comparison, limits, seed=args.seed, Ts=args.Ts, reference=ref,
+                               elapsed=time.perf_counter() - t0, bench_plot=not args.no_bench_plot)
+    print(f"Identified the bench: {model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")
     print()
-    print(_comparison_text_table(comparison))
+    print(comparison.to_text())
     print()
-    for line in claim:
+    for line in report.claim:
         print(line)
-    print(f"report written to {out.resolve()}/ ({len(files)} files, summary in "
-          f"{(out / 'summary.md').resolve()}; {time.perf_counter() - t0:.1f} s)")
+    print(f"report written to {out.resolve()}/ ({len(report.files)} files, summary in "
+          f"{report.summary.resolve()}; {time.perf_counter() - t0:.1f} s)")
     return 0
 
 
@@ -487,8 +268,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
-
     out = _out_dir(args.out)
     reference = BENCHMARK_REFERENCE
     if args.duration is not None:
@@ -505,16 +284,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     table = res.to_markdown()
     (out / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table + "\n",
                                             encoding="utf-8")
-    from dataclasses import fields
-
-    keys = [f.name for f in fields(res.rows[0]) if f.compare] if res.rows else []
-    with (out / "solver_benchmark.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(keys)
-        for r in res.rows:
-            w.writerow([getattr(r, k) for k in keys])
+    res.data_table().to_csv(out / "solver_benchmark.csv")
     n_scen = len(set(r.scenario for r in res.rows))
-    _save(res.plot(fig=_new_figure(figsize=(6 * n_scen, 8))), out / "solver_benchmark.png")
+    save_figure(res.plot(fig=new_figure(figsize=(6 * n_scen, 8))), out / "solver_benchmark.png")
     print(table)
     print(f"report written to {out.resolve()} (solver_benchmark.md, .csv, .png; "
           f"{time.perf_counter() - t0:.1f} s)")

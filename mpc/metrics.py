@@ -52,6 +52,9 @@ class Metrics:
         ready (s); NaN otherwise.
     deadline_misses : int
         Real-time runs only: samples whose work ended after the next sample's start.
+    du_violations : int
+        Samples whose move ``Δu`` (from the initial command for the first) lies outside
+        ``du_limits`` (the slew limit).
     """
 
     iae: float
@@ -70,6 +73,7 @@ class Metrics:
     latency_median: float = math.nan
     latency_p99: float = math.nan
     deadline_misses: int = 0
+    du_violations: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -109,6 +113,7 @@ def compute_metrics(
     settle_abs: float = 0.0,
     u_limits: tuple[float, float] = (0.0, 10.0),
     y_limits: tuple[float, float] = (0.0, 500.0),
+    du_limits: tuple[float, float] = (-0.5, 0.5),
 ) -> Metrics:
     """Compute :class:`Metrics` from sampled arrays.
 
@@ -130,6 +135,9 @@ def compute_metrics(
         Settling band ``max(settle_frac·|step|, settle_abs)``; defaults 2 % and 0 mm.
     u_limits, y_limits : (float, float), optional
         Limits counted as violations; defaults the bench's 0-10 V and 0-500 mm.
+    du_limits : (float, float), optional
+        Slew limits of the move ``Δu`` per sample counted as violations (V); default the
+        bench's ±0.5 V. ``(-inf, inf)`` counts none.
     """
     t = _as_1d("t", t, None)
     n = t.size
@@ -147,7 +155,7 @@ def compute_metrics(
     settle_abs = check_real("settle_abs", settle_abs)
     if settle_frac < 0.0 or settle_abs < 0.0 or settle_frac == settle_abs == 0.0:
         raise MPCValueError("settle_frac and settle_abs must be >= 0 and not both 0")
-    for name, lim in (("u_limits", u_limits), ("y_limits", y_limits)):
+    for name, lim in (("u_limits", u_limits), ("y_limits", y_limits), ("du_limits", du_limits)):
         if len(lim) != 2 or not lim[0] < lim[1]:
             raise MPCValueError(f"{name} must be a pair (low, high) with low < high, got {lim!r}")
 
@@ -185,8 +193,10 @@ def compute_metrics(
     sse = max(finite) if finite else math.nan
 
     u0 = u[0] if u_init is None else check_real("u_init", u_init)
-    effort = float(np.sum(np.abs(np.diff(np.concatenate([[u0], u])))))
+    du = np.diff(np.concatenate([[u0], u]))
+    effort = float(np.sum(np.abs(du)))
     tol = 1e-9
+    du_viol = int(np.sum((du < du_limits[0] - tol) | (du > du_limits[1] + tol)))
     u_viol = int(np.sum((u < u_limits[0] - tol) | (u > u_limits[1] + tol)))
     y_viol = int(np.sum((y < y_limits[0] - tol) | (y > y_limits[1] + tol)))
 
@@ -202,5 +212,5 @@ def compute_metrics(
         u_violations=u_viol, y_violations=y_viol,
         solve_time_median=pct(solve_time, 50), solve_time_p99=pct(solve_time, 99),
         latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
-        deadline_misses=int(deadline_misses),
+        deadline_misses=int(deadline_misses), du_violations=du_viol,
     )

@@ -286,11 +286,10 @@ runs = {
 fig, (ax_y, ax_u, ax_du) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
 ax_y.plot(runs["DMC, clipped to 0-10 V"].t, runs["DMC, clipped to 0-10 V"].w, "k--", lw=1, label="reference")
 for name, tr in runs.items():
-    m = tr.metrics(u_limits=(C.u_min, C.u_max), y_limits=(C.y_min, C.y_max))
+    m = tr.metrics(u_limits=(C.u_min, C.u_max), du_limits=(C.du_min, C.du_max), y_limits=(C.y_min, C.y_max))
     du = np.diff(np.concatenate([[tr.u_init], tr.u]))
-    slew = int(np.sum(np.abs(du) > C.du_max + 1e-9))
     print(f"{name:>24}: IAE {m.iae:6.1f} mm·s, SSE {m.sse:.2f} mm, overshoot {m.overshoot:4.1f} mm, "
-          f"max |Δu| {np.abs(du).max():.2f} V, slew violations {slew}, step median {m.solve_time_median * 1e6:.0f} µs")
+          f"max |Δu| {np.abs(du).max():.2f} V, slew violations {m.du_violations}, step median {m.solve_time_median * 1e6:.0f} µs")
     ax_y.plot(tr.t, tr.y, label=name)
     ax_u.plot(tr.t, tr.u, lw=0.9)
     ax_du.plot(tr.t, du, lw=0.9)

@@ -28,6 +28,9 @@ PACKAGES = (
     "mpc.experiments",
     "mpc.qp",
     "mpc.nmpc",
+    "mpc.report",
+    "mpc.experiments.demo",
+    "plant.checks",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "mpc")

@@ -1,7 +1,7 @@
 """Whole experiments that combine packages (identify the bench, then control it).
 
-Imports of :mod:`identification` and :mod:`plant` happen inside the functions, so importing
-:mod:`mpc` never requires them.
+They sit above the :mod:`mpc` core and below :mod:`mpc.cli` (import contracts in
+``pyproject.toml``), and import :mod:`identification` and :mod:`plant` like any other module.
 """
 
 from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence

@@ -57,6 +57,7 @@ from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, State
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
+from ..report import Column, Table, number
 from ..step_response import StepResponse
 
 __all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers", "EKFConvergence", "ekf_convergence"]
@@ -104,6 +105,21 @@ class ComparisonRow:
     fallbacks: int
 
 
+_FIELDS = ("name", "iae", "ise", "sse", "overshoot", "settling_time", "effort", "u_violations",
+           "du_violations", "y_violations", "step_median_ms", "step_p99_ms", "fallbacks")
+_COLUMNS = tuple(
+    Column(head, fmt, csv_header="controller" if f == "name" else f)
+    for f, head, fmt in zip(_FIELDS, (
+        "controller", "IAE mm·s", "ISE mm²·s", "SSE mm", "overshoot mm", "settling s", "effort V",
+        "u viol.", "Δu viol.", "y viol.", "step median ms", "step p99 ms", "fallbacks"), (
+        None, ".1f", ".0f", ".2f", ".1f", ".2f", ".1f", "d", "d", "d", ".3f", ".3f", "d")))
+_TEXT_COLUMNS = (
+    Column("controller"), Column("IAE", number(".1f")), Column("SSE", number(".2f")),
+    Column("overshoot", number(".1f")), Column("settling", number(".2f")), Column("effort", number(".1f")),
+    Column("u/Δu/y viol."), Column("med ms", number(".3f")), Column("p99 ms", number(".3f")),
+    Column("fallbacks", number("d")))
+
+
 @dataclass(frozen=True)
 class ComparisonResult:
     """Result of :func:`compare_controllers`.
@@ -129,17 +145,21 @@ class ComparisonResult:
     seed: int
     duration: float
 
+    def table(self) -> Table:
+        """The rows as a :class:`~mpc.report.Table` (Markdown headers with units, CSV headers
+        the :class:`ComparisonRow` field names, values at full precision in CSV)."""
+        return Table(_COLUMNS, [tuple(getattr(r, f) for f in _FIELDS) for r in self.rows])
+
     def to_markdown(self) -> str:
         """The table as GitHub Markdown."""
-        head = ("| controller | IAE mm·s | ISE mm²·s | SSE mm | overshoot mm | settling s | effort V "
-                "| u viol. | Δu viol. | y viol. | step median ms | step p99 ms | fallbacks |")
-        lines = [head, "|" + "---|" * 13]
-        for r in self.rows:
-            lines.append(
-                f"| {r.name} | {r.iae:.1f} | {r.ise:.0f} | {r.sse:.2f} | {r.overshoot:.1f} | "
-                f"{r.settling_time:.2f} | {r.effort:.1f} | {r.u_violations} | {r.du_violations} | "
-                f"{r.y_violations} | {r.step_median_ms:.3f} | {r.step_p99_ms:.3f} | {r.fallbacks} |")
-        return "\n".join(lines)
+        return self.table().to_markdown()
+
+    def to_text(self) -> str:
+        """A compact table for the terminal (violations as u/Δu/y, NaN as n/a, inf as ∞)."""
+        rows = [(r.name, r.iae, r.sse, r.overshoot, r.settling_time, r.effort,
+                 f"{r.u_violations}/{r.du_violations}/{r.y_violations}", r.step_median_ms,
+                 r.step_p99_ms, r.fallbacks) for r in self.rows]
+        return Table(_TEXT_COLUMNS, rows).to_text()
 
     def plot(self, fig: Any = None) -> Any:
         """Positions over the reference and commands of all controllers.
@@ -177,14 +197,12 @@ class ComparisonResult:
 
 
 def _row(name: str, tr: Trajectory, c: Constraints, fallbacks: int) -> ComparisonRow:
-    m = tr.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
-    du = np.diff(np.concatenate([[tr.u_init], np.asarray(tr.u)]))
-    du_viol = int(np.sum((du > c.du_max + 1e-9) | (du < c.du_min - 1e-9)))
+    m = tr.metrics(u_limits=(c.u_min, c.u_max), du_limits=(c.du_min, c.du_max), y_limits=(c.y_min, c.y_max))
     st = np.asarray(tr.solve_time)
     return ComparisonRow(
         name=name, iae=m.iae, ise=m.ise, sse=m.sse, overshoot=m.overshoot,
         settling_time=m.settling_time, effort=m.effort, u_violations=m.u_violations,
-        du_violations=du_viol, y_violations=m.y_violations,
+        du_violations=m.du_violations, y_violations=m.y_violations,
         step_median_ms=float(np.median(st)) * 1e3, step_p99_ms=float(np.percentile(st, 99)) * 1e3,
         fallbacks=int(fallbacks))
 

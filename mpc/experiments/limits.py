@@ -23,6 +23,7 @@ from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
 from ..reference import StepReference
+from ..report import Column, Table
 from ..step_response import StepResponse
 
 __all__ = ["LimitsDemoResult", "LimitsRow", "run_limits_demo"]
@@ -72,6 +73,12 @@ class LimitsRow:
     fallbacks: int
 
 
+_COLUMNS = tuple(Column(h, f) for h, f in (
+    ("controller", None), ("max y mm", ".1f"), ("overshoot mm", ".1f"), ("samples > y_max", "d"),
+    ("worst excess mm", ".1f"), ("samples at end stop", "d"), ("max abs Δu V", ".3f"), ("u range V", None),
+    ("IAE mm·s", ".1f"), ("settling s", ".2f"), ("fallbacks", "d")))
+
+
 @dataclass(frozen=True)
 class LimitsDemoResult:
     """Rows, trajectories and settings of :func:`run_limits_demo`.
@@ -99,25 +106,19 @@ class LimitsDemoResult:
     target: float
     stroke_end: float
 
+    def table(self) -> Table:
+        """The metrics as a :class:`~mpc.report.Table`, one row per controller."""
+        rows = [(r.controller, r.y_max, r.overshoot, r.y_violations, r.worst_violation, r.at_end_stop,
+                 r.max_slew, f"{r.u_range[0]:.2f}-{r.u_range[1]:.2f}", r.iae, r.settling_time, r.fallbacks)
+                for r in self.rows]
+        return Table(_COLUMNS, rows)
+
     def to_markdown(self) -> str:
-        """The metrics table."""
+        """The limits of the run in one sentence, then the metrics table."""
         c = self.constraints
-        lines = [
-            f"Jump to {self.target:.0f} mm; stroke bound y_max = {c.y_max:.0f} mm, slew "
-            f"|Δu| ≤ {c.du_max:g} V/sample, u in [{c.u_min:g}, {c.u_max:g}] V; stroke end "
-            f"{self.stroke_end:.0f} mm.",
-            "",
-            "| controller | max y mm | overshoot mm | samples > y_max | worst excess mm | samples at end stop "
-            "| max abs Δu V | u range V | IAE mm·s | settling s | fallbacks |",
-            "|" + "---|" * 11,
-        ]
-        for r in self.rows:
-            lines.append(
-                f"| {r.controller} | {r.y_max:.1f} | {r.overshoot:.1f} | {r.y_violations} | "
-                f"{r.worst_violation:.1f} | {r.at_end_stop} | {r.max_slew:.3f} | "
-                f"{r.u_range[0]:.2f}-{r.u_range[1]:.2f} | {r.iae:.1f} | {r.settling_time:.2f} | {r.fallbacks} |"
-            )
-        return "\n".join(lines)
+        return (f"Jump to {self.target:.0f} mm; stroke bound y_max = {c.y_max:.0f} mm, slew "
+                f"|Δu| ≤ {c.du_max:g} V/sample, u in [{c.u_min:g}, {c.u_max:g}] V; stroke end "
+                f"{self.stroke_end:.0f} mm.\n\n" + self.table().to_markdown())
 
     def plot(self, fig: Any = None) -> Any:
         """Position (with target, stroke bound and end) and command of every controller.

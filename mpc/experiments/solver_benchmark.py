@@ -27,7 +27,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Sequence
 
 import numpy as np
@@ -43,6 +43,7 @@ from ..dmc import DMC
 from ..errors import MPCValueError
 from ..qp import active_set, available_backends
 from ..reference import StepReference
+from ..report import Column, Table
 from ..step_response import StepResponse
 from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
 
@@ -146,6 +147,23 @@ class TargetCheck:
     met: bool
 
 
+def _count(v: float) -> str:
+    return "–" if not math.isfinite(v) else f"{v:.0f}"
+
+
+def _percent(v: float) -> str:
+    return "–" if not math.isfinite(v) else f"{100 * v:.0f} %"
+
+
+_ROW_COLUMNS = tuple(Column(h, f) for h, f in (
+    ("scenario", None), ("controller", None), ("median µs", ".1f"), ("p99 µs", ".1f"), ("max µs", ".0f"),
+    ("p99/median", ".1f"), ("CPU median µs", _count), ("CPU p99 µs", _count), ("iter median", _count),
+    ("iter p99", _count), ("iter max", _count), ("fallbacks", "d"), ("steps w/ active limit", _percent),
+    ("IAE mm·s", ".2f"), ("max y mm", ".1f"), ("y viol.", "d"), ("u viol.", "d")))
+_TARGET_COLUMNS = (Column("scenario"), Column("target"), Column("measured", ".3g"), Column("required"),
+                   Column("met", lambda met: "yes" if met else "NO"))
+
+
 @dataclass(frozen=True)
 class SolverBenchmarkResult:
     """Rows, target checks and notes of :func:`run_solver_benchmark`.
@@ -198,25 +216,25 @@ class SolverBenchmarkResult:
                 return r
         raise KeyError((scenario, controller))
 
+    def table(self) -> Table:
+        """The rows as a :class:`~mpc.report.Table` of the Markdown report (µs, ratios, %)."""
+        rows = [(r.scenario, r.controller, r.median_us, r.p99_us, r.max_us, r.p99_us / r.median_us,
+                 r.cpu_median_us, r.cpu_p99_us, r.it_median, r.it_p99, r.it_max, r.fallbacks,
+                 r.active_frac, r.iae, r.y_max, r.y_violations, r.u_violations) for r in self.rows]
+        return Table(_ROW_COLUMNS, rows)
+
+    def targets_table(self) -> Table:
+        """The ratio targets, measured value and whether each was met."""
+        return Table(_TARGET_COLUMNS, [(t.scenario, t.name, t.value, t.target, t.met) for t in self.targets])
+
+    def data_table(self) -> Table:
+        """Every compared field of every row at full precision (the CSV file)."""
+        keys = [f.name for f in fields(BenchmarkRow) if f.compare]
+        return Table([Column(k) for k in keys], [[getattr(r, k) for k in keys] for r in self.rows])
+
     def to_markdown(self) -> str:
         """The table of all rows, then the targets (met or not), then the notes."""
-        head = ("| scenario | controller | median µs | p99 µs | max µs | p99/median | CPU median µs | CPU p99 µs "
-                "| iter median | iter p99 | iter max | fallbacks | steps w/ active limit | IAE mm·s | max y mm "
-                "| y viol. | u viol. |")
-        lines = [head, "|" + "---|" * 17]
-        for r in self.rows:
-            def it(v: float) -> str:
-                return "–" if not math.isfinite(v) else f"{v:.0f}"
-            lines.append(
-                f"| {r.scenario} | {r.controller} | {r.median_us:.1f} | {r.p99_us:.1f} | {r.max_us:.0f} | "
-                f"{r.p99_us / r.median_us:.1f} | {it(r.cpu_median_us)} | {it(r.cpu_p99_us)} | "
-                f"{it(r.it_median)} | {it(r.it_p99)} | {it(r.it_max)} | "
-                f"{r.fallbacks} | {'–' if not math.isfinite(r.active_frac) else f'{100 * r.active_frac:.0f} %'} | "
-                f"{r.iae:.2f} | {r.y_max:.1f} | {r.y_violations} | {r.u_violations} |"
-            )
-        lines += ["", "| scenario | target | measured | required | met |", "|---|---|---|---|---|"]
-        for t in self.targets:
-            lines.append(f"| {t.scenario} | {t.name} | {t.value:.3g} | {t.target} | {'yes' if t.met else 'NO'} |")
+        lines = [self.table().to_markdown(), "", self.targets_table().to_markdown()]
         if self.notes:
             lines += [""] + [f"- {n}" for n in self.notes]
         return "\n".join(lines)

@@ -28,6 +28,7 @@ from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
 from ..pd import PD
 from ..reference import StepReference, paper_reference
+from ..report import Column, Table
 from ..step_response import StepResponse
 
 __all__ = [
@@ -177,41 +178,49 @@ class TrialsResult:
                 return i
         raise MPCValueError(f"setting {setting} was not among the trials")
 
+    def table(self) -> Table:
+        """The ranking as a :class:`~mpc.report.Table` (PD baseline last, ranked "-")."""
+        ranked = [(str(i), r) for i, r in enumerate(self.rows, 1)]
+        if self.baseline is not None:
+            ranked.append(("-", self.baseline))
+        return Table(_RANK_COLUMNS, [_rank_cells(rank, row) for rank, row in ranked])
+
+    def metrics_table(self) -> Table:
+        """Every run's :class:`~mpc.metrics.Metrics` at full precision (the CSV file), the
+        PD baseline last."""
+        runs = list(self.rows) + ([self.baseline] if self.baseline is not None else [])
+        return Table([Column("controller")] + [Column(k) for k in _METRIC_KEYS],
+                     [[r.label] + [getattr(r.metrics, k) for k in _METRIC_KEYS] for r in runs])
+
     def to_markdown(self) -> str:
         """The ranking as a Markdown table (PD baseline last, unranked)."""
-        head = ("| rank | p | m | λ | IAE [mm·s] | ISE [mm²·s] | SSE [mm] | overshoot [mm] | "
-                "settling [s] | effort [V] | u/y viol. | note |")
-        lines = [head, "|" + "---|" * 12]
-        n = len(self.rows)
+        return (self.table().to_markdown() + f"\n\n{len(self.rows)} DMC trials ranked by IAE; "
+                "SSE = worst plateau's mean |e| over its last 0.5 s.")
 
-        def fmt(rank: str, row: TrialRow) -> str:
-            m, s = row.metrics, row.setting
-            note = []
-            if s == PAPER_BEST:
-                note.append("paper's best")
-            if s == PAPER_WORST:
-                note.append("paper's worst")
-            pml = (str(s.p), str(s.m), f"{s.lam:g}") if s is not None else ("PD", "", "")
-            return (f"| {rank} | {pml[0]} | {pml[1]} | {pml[2]} | {m.iae:.1f} | {m.ise:.0f} | "
-                    f"{m.sse:.3f} | {m.overshoot:.1f} | {m.settling_time:.2f} | {m.effort:.1f} | "
-                    f"{m.u_violations}/{m.y_violations} | {', '.join(note) or (row.label if s is None else '')} |")
 
-        lines += [fmt(str(i), r) for i, r in enumerate(self.rows, 1)]
-        if self.baseline is not None:
-            lines.append(fmt("-", self.baseline))
-        lines.append("")
-        lines.append(f"{n} DMC trials ranked by IAE; SSE = worst plateau's mean |e| over its last 0.5 s.")
-        return "\n".join(lines)
+_RANK_COLUMNS = tuple(Column(h, f) for h, f in (
+    ("rank", None), ("p", None), ("m", None), ("λ", None), ("IAE [mm·s]", ".1f"), ("ISE [mm²·s]", ".0f"),
+    ("SSE [mm]", ".3f"), ("overshoot [mm]", ".1f"), ("settling [s]", ".2f"), ("effort [V]", ".1f"),
+    ("u/y viol.", None), ("note", None)))
+_METRIC_KEYS = ("iae", "ise", "itae", "sse", "overshoot", "overshoot_pct", "settling_time", "effort",
+                "u_violations", "y_violations", "solve_time_median", "solve_time_p99")
+
+
+def _rank_cells(rank: str, row: TrialRow) -> tuple:
+    m, s = row.metrics, row.setting
+    note = [text for setting, text in ((PAPER_BEST, "paper's best"), (PAPER_WORST, "paper's worst"))
+            if s == setting]
+    pml = (str(s.p), str(s.m), f"{s.lam:g}") if s is not None else ("PD", "", "")
+    return (rank, *pml, m.iae, m.ise, m.sse, m.overshoot, m.settling_time, m.effort,
+            f"{m.u_violations}/{m.y_violations}", ", ".join(note) or (row.label if s is None else ""))
 
 
 def _default_model(seed: int, Ts: float) -> tuple[StepResponse, float]:
-
     ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
     return ident.step_response, float(getattr(ident, "fit_percent", math.nan))
 
 
 def _default_plant_factory() -> Any:
-
     return PneumaticCylinder(CylinderParams(), x0=0.1)
 
 

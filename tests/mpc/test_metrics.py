@@ -95,3 +95,17 @@ def test_metrics_reject_mismatched_or_non_finite_arrays():
     y[3] = np.nan
     with pytest.raises(MPCValueError, match="y"):
         compute_metrics(t, y, u, w)
+
+
+def test_slew_violations_are_counted_from_the_initial_command():
+    t = np.arange(6) * 0.01
+    u = np.array([5.6, 5.6, 6.2, 6.7, 6.0, 6.0])   # moves from 5.0: +0.6, 0, +0.6, +0.5, -0.7, 0
+    w = np.zeros(6)
+    m = compute_metrics(t, np.zeros(6), u, w, u_init=5.0)
+    du = np.diff(np.r_[5.0, u])
+    assert m.du_violations == int(np.sum(np.abs(du) > 0.5 + 1e-9)) == 3    # 0.5 itself is allowed
+    assert compute_metrics(t, np.zeros(6), u, w, u_init=5.0, du_limits=(-1.0, 0.55)).du_violations == 2
+    assert compute_metrics(t, np.zeros(6), u, w, u_init=5.0, du_limits=(-math.inf, math.inf)).du_violations == 0
+    assert m.as_dict()["du_violations"] == 3
+    with pytest.raises(MPCValueError, match="du_limits"):
+        compute_metrics(t, np.zeros(6), u, w, du_limits=(0.5, -0.5))

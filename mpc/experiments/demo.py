@@ -1,0 +1,306 @@
+"""The report of ``pneumatic-mpc demo`` and the pieces the other reports share.
+
+:func:`write_demo_report` turns the results of the demo's stages (the identification, the
+controller comparison on the paper's reference, the limits jump) into a report folder:
+figures, CSV data and ``summary.md``. The command line runs the stages (with progress bars)
+and prints; everything written to disk is assembled here, from :class:`~mpc.report.Table`
+and the results' own ``plot`` methods.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure  # no pyplot: no backend or global state
+
+from identification.plotting import plot_io, plot_residuals, plot_step_response, plot_validation
+from plant.demo import run_bench_demo
+
+from ..report import Column, Table
+from ..step_response import StepResponse
+from .comparison import ComparisonResult
+from .limits import LimitsDemoResult
+
+__all__ = [
+    "DemoReport", "write_demo_report", "new_figure", "save_figure", "slug", "step_response_table",
+    "model_name", "identification_summary", "write_identification_figures", "plot_errors", "paper_claim",
+]
+
+_SSE_NOTE = (
+    "SSE: the worst plateau's mean |w − y| over its last 0.5 s. Step times are the wall-clock "
+    "time of one controller step on this machine (for the NMPC including the EKF or the state "
+    "read). Violations count samples outside 0-10 V, above 0.5 V per sample, outside 0-500 mm "
+    "(`mpc.experiments.compare_controllers`).")
+
+
+def new_figure(**kw: Any) -> Figure:
+    """A matplotlib Figure without pyplot (no backend or global state); ``kw`` go to Figure.
+
+    Parameters
+    ----------
+    **kw
+        Keyword arguments of :class:`matplotlib.figure.Figure` (``figsize``, ``dpi``...).
+    """
+    return Figure(**kw)
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 100) -> Path:
+    """Write ``fig`` to ``path`` (format from the suffix) and return the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : pathlib.Path
+        Destination file.
+    dpi : int, optional
+        Resolution. Default 100.
+    """
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def slug(label: str) -> str:
+    """``label`` as a file-name part: lower-case letters and digits joined by ``_``.
+
+    Parameters
+    ----------
+    label : str
+        A controller label such as ``"paper DMC (p=m=20, λ=80)"``.
+    """
+    keep = "".join(c.lower() if c.isalnum() else "_" for c in label)
+    while "__" in keep:
+        keep = keep.replace("__", "_")
+    return keep.strip("_") or "run"
+
+
+def step_response_table(sr: StepResponse) -> Table:
+    """The coefficients of ``sr`` (paper eq 11) with their increments, one row per sample.
+
+    Parameters
+    ----------
+    sr : StepResponse
+        The model.
+    """
+    k = np.arange(1, sr.N + 1)
+    cols = (Column("k"), Column("t_s", csv_fmt=".6g"), Column("g_mm_per_V", csv_fmt=lambda v: repr(float(v))),
+            Column("h_mm_per_V", csv_fmt=lambda v: repr(float(v))))
+    return Table(cols, zip((int(i) for i in k), k * sr.Ts, sr.g, sr.increments))
+
+
+def model_name(model: Any) -> str:
+    """``"OE(nb=3, nf=3)"`` or ``"ARX(na=3, nb=3)"`` for a polynomial model (``na`` without
+    the integrator of the increment form).
+
+    Parameters
+    ----------
+    model : identification.PolynomialModel
+        The identified model.
+    """
+    na = model.na - 1 if model.integrating_factor else model.na
+    if model.method == "oe":
+        return f"OE(nb={model.nb}, nf={model.nf})"
+    return f"{model.method.upper()}(na={na}, nb={model.nb})"
+
+
+def identification_summary(ident: Any) -> list[str]:
+    """Markdown bullet lines describing an :class:`identification.IdentificationResult`.
+
+    Parameters
+    ----------
+    ident : identification.IdentificationResult
+        Result of :func:`identification.identify_plant`.
+    """
+    m = ident.model
+    return [
+        f"- model: {model_name(m)}, delay nk = {m.nk}"
+        f"{', increment form (exact pole at 1: the bench integrates)' if m.integrating_factor else ''}",
+        f"- validation fit (simulation, Fig 4): {ident.fit_percent:.1f} %",
+        f"- validation fit of the increments Δy: {ident.fit_increments:.1f} %",
+        f"- {ident.prediction_horizon}-step prediction fit: {ident.fit_prediction:.1f} %",
+        f"- residual whiteness test: {'pass' if ident.residuals.whiteness_pass else 'fail'}, "
+        f"input independence: {'pass' if ident.residuals.independence_pass else 'fail'}",
+        f"- step response: N = {ident.step_response.N} coefficients, Ts = {ident.step_response.Ts:g} s",
+    ]
+
+
+def write_identification_figures(ident: Any, out: Path) -> list[Path]:
+    """Figs 3-5 of the paper and the residual tests of ``ident`` as PNG files in ``out``.
+
+    Parameters
+    ----------
+    ident : identification.IdentificationResult
+        Result of :func:`identification.identify_plant`.
+    out : pathlib.Path
+        Existing output folder.
+    """
+    return [
+        save_figure(plot_io(ident.data.estimation, "Fig 3: excitation and response (estimation experiment)"),
+                    out / "identification_io.png"),
+        save_figure(plot_validation(ident.model, ident.data.validation,
+                                    "Fig 4: measured and simulated position (validation experiment)"),
+                    out / "identification_validation.png"),
+        save_figure(plot_step_response(ident.step_response, title="Fig 5: unit step response of the model"),
+                    out / "step_response.png"),
+        save_figure(plot_residuals(ident.residuals), out / "identification_residuals.png"),
+    ]
+
+
+def plot_errors(labels: Sequence[str], trajectories: Sequence[Any]) -> Figure:
+    """Tracking error near zero: the steady-state error of PD against DMC (the paper's claim).
+
+    Parameters
+    ----------
+    labels : sequence of str
+        One legend entry per trajectory.
+    trajectories : sequence of Trajectory
+        Closed-loop runs (their ``t`` and ``e``).
+    """
+    fig = new_figure(figsize=(10, 3.5))
+    ax = fig.subplots()
+    for label, tr in zip(labels, trajectories):
+        ax.plot(tr.t, tr.e, lw=0.9, label=label)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_ylim(-10, 10)
+    ax.set_ylabel("error w − y [mm]")
+    ax.set_xlabel("time [s]")
+    ax.set_title("Tracking error (zoom to ±10 mm: steady-state error)", fontsize="medium")
+    ax.legend(loc="upper right", fontsize="small", ncol=2)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+@dataclass(frozen=True)
+class DemoReport:
+    """What :func:`write_demo_report` wrote.
+
+    Attributes
+    ----------
+    files : tuple of pathlib.Path
+        Every file written, ``summary.md`` last.
+    summary : pathlib.Path
+        The Markdown summary.
+    claim : tuple of str
+        The paper's claim checked on this run (PD against DMC steady-state error), empty if
+        either controller is missing.
+    """
+
+    files: tuple[Path, ...]
+    summary: Path
+    claim: tuple[str, ...]
+
+
+def paper_claim(comparison: ComparisonResult) -> tuple[str, ...]:
+    """The paper's claim (DMC removes the PD steady-state error) measured on ``comparison``.
+
+    Parameters
+    ----------
+    comparison : ComparisonResult
+        Rows whose names start with ``"PD"`` and contain ``"DMC"`` (not ``"constrained"``).
+    """
+    pd_row = next((r for r in comparison.rows if r.name.startswith("PD")), None)
+    dmc_row = next((r for r in comparison.rows if "DMC" in r.name and "constrained" not in r.name), None)
+    if pd_row is None or dmc_row is None:
+        return ()
+    ratio = dmc_row.sse / pd_row.sse if pd_row.sse > 0 else math.nan
+    return (f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_row.sse:.2f} mm "
+            f"(PD) against {dmc_row.sse:.2f} mm (DMC), ratio {ratio:.2f}.",)
+
+
+def _limits_section(limits: LimitsDemoResult | None) -> list[str]:
+    if limits is None:
+        return []
+    return ["## Where limits matter", "",
+            f"A jump to {limits.target:g} mm with a slew limit of {limits.constraints.du_max:g} V per sample "
+            f"and a stroke bound at {limits.constraints.y_max:g} mm "
+            "(`mpc.experiments.run_limits_demo`):", "", limits.to_markdown(), "",
+            "![where limits matter](limits.png)", ""]
+
+
+def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,
+             claim: Sequence[str], seed: int, Ts: float, reference: Any, elapsed: float) -> str:
+    return "\n".join([
+        "# pneumatic-mpc demo report",
+        "",
+        f"Seed {seed}, Ts = {Ts:g} s, reference {len(reference.levels)} plateaus of "
+        f"{reference.durations[0]:g} s ({reference.duration:g} s), levels "
+        f"{', '.join(f'{v:g}' for v in reference.levels)} mm. Wall time {elapsed:.1f} s.",
+        "",
+        "## Identification (paper §4, Figs 3-5)",
+        "",
+        *identification_summary(ident),
+        "",
+        "## Closed loop on the paper's reference",
+        "",
+        comparison.to_markdown(),
+        "",
+        _SSE_NOTE,
+        "",
+        *claim,
+        "",
+        *_limits_section(limits),
+        "## Figures",
+        "",
+        "![comparison](comparison.png)",
+        "",
+        "![tracking error](tracking_error.png)",
+        "",
+        "![validation](identification_validation.png)",
+        "",
+        "![step response](step_response.png)",
+        "",
+    ])
+
+
+def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,
+                      *, seed: int, Ts: float, reference: Any, elapsed: float,
+                      bench_plot: bool = True) -> DemoReport:
+    """Write the demo's report folder: figures, trajectories and metrics as CSV, ``summary.md``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Existing output folder; files in it are overwritten.
+    ident : identification.IdentificationResult
+        The identification the DMCs' model came from.
+    comparison : ComparisonResult
+        The controllers on the paper's reference.
+    limits : LimitsDemoResult or None
+        The limits jump, if it was run.
+    seed : int
+        Identification seed (for the summary).
+    Ts : float
+        Sampling period [s].
+    reference : StepReference
+        The reference of the comparison (levels, plateau durations).
+    elapsed : float
+        Wall time of the stages [s], reported in the summary.
+    bench_plot : bool, optional
+        Also write the open-loop bench figure (:func:`plant.demo.run_bench_demo`). Default True.
+
+    Returns
+    -------
+    DemoReport
+    """
+    labels = [r.name for r in comparison.rows]
+    files = write_identification_figures(ident, out)
+    files.append(step_response_table(ident.step_response).to_csv(out / "step_response.csv"))
+    files.append(save_figure(comparison.plot(fig=new_figure(figsize=(10, 7))), out / "comparison.png"))
+    files.append(save_figure(plot_errors(labels, comparison.trajectories), out / "tracking_error.png"))
+    files += [tr.to_csv(out / f"trajectory_{slug(label)}.csv")
+              for label, tr in zip(labels, comparison.trajectories)]
+    files.append(comparison.table().to_csv(out / "metrics.csv"))
+    if limits is not None:
+        files.append(save_figure(limits.plot(fig=new_figure(figsize=(9, 6))), out / "limits.png"))
+    if bench_plot:
+        files.append(run_bench_demo(out))
+    claim = paper_claim(comparison)
+    summary = out / "summary.md"
+    summary.write_text(_summary(ident, comparison, limits, claim, seed, Ts, reference, elapsed), encoding="utf-8")
+    files.append(summary)
+    return DemoReport(files=tuple(files), summary=summary, claim=claim)

@@ -1,0 +1,75 @@
+"""mpc.report.Table: one table, three renderings (Markdown, CSV, terminal text)."""
+
+import csv
+import io
+import math
+
+import numpy as np
+import pytest
+
+from mpc import Constraints
+from mpc.errors import MPCTypeError, MPCValueError
+from mpc.experiments.comparison import ComparisonResult, ComparisonRow
+from mpc.report import Column, Table, number
+
+
+def _table():
+    cols = (Column("controller"), Column("IAE mm·s", ".1f", csv_header="iae"),
+            Column("settling s", number(".2f"), csv_header="settling_time"), Column("viol.", "d"))
+    return Table(cols, [("PD", 163.7149, math.inf, 3), ("paper DMC", np.float64(106.44), math.nan, 0)])
+
+
+def test_markdown_has_a_header_a_rule_and_one_formatted_line_per_row():
+    assert _table().to_markdown().splitlines() == [
+        "| controller | IAE mm·s | settling s | viol. |",
+        "|---|---|---|---|",
+        "| PD | 163.7 | ∞ | 3 |",
+        "| paper DMC | 106.4 | n/a | 0 |",
+    ]
+
+
+def test_csv_uses_machine_names_and_full_precision_values():
+    rows = list(csv.reader(io.StringIO(_table().to_csv_text())))
+    assert rows[0] == ["controller", "iae", "settling_time", "viol."]
+    assert rows[1] == ["PD", "163.7149", "inf", "3"]
+    assert rows[2] == ["paper DMC", "106.44", "nan", "0"]      # numpy scalar written as a number
+    assert float(rows[1][1]) == 163.7149
+
+
+def test_csv_file_round_trips(tmp_path):
+    path = _table().to_csv(tmp_path / "t.csv")
+    assert path.read_bytes().decode("utf-8") == _table().to_csv_text()
+
+
+def test_text_aligns_the_first_column_left_and_the_others_right():
+    lines = _table().to_text().splitlines()
+    assert lines[0].startswith("controller") and lines[1].startswith("----------")
+    widths = [len(line) for line in lines]
+    assert len(set(widths)) == 1                               # every line equally wide
+    assert lines[2].startswith("PD ") and lines[2].endswith("3")
+    assert lines[3].split() == ["paper", "DMC", "106.4", "n/a", "0"]
+
+
+def test_number_formatter_words_for_nan_and_infinities():
+    f = number(".1f")
+    assert (f(1.25), f(math.nan), f(math.inf), f(-math.inf), f(3)) == ("1.2", "n/a", "∞", "-∞", "3.0")
+
+
+def test_bad_tables_are_refused():
+    with pytest.raises(MPCTypeError, match="columns"):
+        Table([], [])
+    with pytest.raises(MPCTypeError, match="columns"):
+        Table(["name"], [])
+    with pytest.raises(MPCValueError, match=r"rows\[1\] has 1 values for 2 columns"):
+        Table([Column("a"), Column("b")], [(1, 2), (3,)])
+
+
+def test_the_comparison_renders_markdown_csv_and_text_from_the_same_rows():
+    rows = (ComparisonRow("PD", 163.71, 13884.4, 6.7312, 0.0, math.inf, 49.33, 0, 25, 0, 0.00213, 0.0031, 0),)
+    res = ComparisonResult(rows, (), Constraints(), 93.1, 0, 15.0)
+    md = res.to_markdown().splitlines()
+    assert md[2] == "| PD | 163.7 | 13884 | 6.73 | 0.0 | inf | 49.3 | 0 | 25 | 0 | 0.002 | 0.003 | 0 |"
+    head, line = list(csv.reader(io.StringIO(res.table().to_csv_text())))
+    assert head[0] == "controller" and head[1:] == [f for f in ComparisonRow.__dataclass_fields__ if f != "name"]
+    assert line[:2] == ["PD", "163.71"]
+    assert "0/25/0" in res.to_text() and "∞" in res.to_text()
