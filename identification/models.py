@@ -521,9 +521,7 @@ def oe(
     loop.
     """
     data = _check_data(data)
-    nb = check_nonneg_int("nb", nb)
-    if nb < 1:
-        raise IdentificationValueError(f"nb must be an integer >= 1, got {nb}")
+    nb = check_positive_int("nb", nb)
     nf = check_nonneg_int("nf", nf)
     nk = check_nonneg_int("nk", nk)
     if integrating:
@@ -532,83 +530,117 @@ def oe(
         z, u = np.concatenate([[0.0], np.diff(data.y)]), data.u
     else:
         z, u = data.y, data.u
-    # offset: increment form -> input offset δ (ŷ = B/F (u - δ), the plant rests at
-    # u = δ from the start); stable -> output constant c (ŷ = B/F u + c)
-    oc = int(bool(offset))
-    theta0, _, _, _, rows = _arx_fit(z, u, nf, nb, nk, intercept=bool(offset))
-    f0 = stabilize(np.concatenate([[1.0], theta0[:nf]]))
-    c0: list[float] = []
-    if offset:
-        a_gain, b_gain = float(np.sum(theta0[:nf]) + 1.0), float(np.sum(theta0[nf : nf + nb]))
-        try:
-            uo0, yo0 = _offsets(float(theta0[-1]), b_gain, a_gain, bool(integrating))
-        except IdentificationValueError:
-            uo0 = yo0 = 0.0
-        c0 = [uo0 if integrating else yo0]
-    x0 = np.concatenate([theta0[nf : nf + nb], f0[1:], c0])
-    n = z.size
-    ones = np.ones(n)
-
-    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        bfull = np.concatenate([np.zeros(nk), x[:nb]])
-        f = stabilize(np.concatenate([[1.0], x[nb : nb + nf]]))
-        return bfull, f, float(x[-1]) if offset else 0.0
-
-    def shifted(c: float) -> tuple[np.ndarray, float]:
-        return (u - c, 0.0) if integrating else (u, c)
-
-    def resid(x: np.ndarray) -> np.ndarray:
-        bfull, f, c = unpack(x)
-        uu, yc = shifted(c)
-        return z - lfilter(bfull, f, uu) - yc
-
-    def jac(x: np.ndarray) -> np.ndarray:
-        bfull, f, c = unpack(x)
-        uu, _ = shifted(c)
-        yhat = lfilter(bfull, f, uu)
-        uf = lfilter([1.0], f, uu)
-        yf = lfilter([1.0], f, yhat)
-        J = np.zeros((n, nb + nf + oc))
-        for i in range(nb):
-            s = nk + i
-            J[s:, i] = -uf[: n - s]
-        for i in range(1, nf + 1):
-            J[i:, nb + i - 1] = yf[: n - i]
-        if offset:
-            J[:, -1] = lfilter(bfull, f, ones) if integrating else -1.0
-        return J
-
-    if rows <= nb + nf + oc:
+    prob = _OEProblem(z, u, nb, nf, nk, bool(integrating), bool(offset))
+    x0, rows = prob.arx_start()
+    if rows <= prob.n_params:
         raise IdentificationValueError(f"data has too few samples ({data.n}) for nb={nb}, nf={nf}, nk={nk}")
-    sol = least_squares(resid, x0, jac=jac, method="trf", max_nfev=max_nfev, x_scale="jac")
+    sol = prob.fit(x0, max_nfev)
     if nested and nb >= 2 and nf >= 2:
         # second start: the optimum one order lower, padded (the same model with a zero
         # coefficient in B and in F), so the loss never exceeds the lower order's; the
         # prediction-error surface of OE is not convex and the ARX start can end in a
         # local minimum
         low = oe(data, nb - 1, nf - 1, nk, integrating=integrating, max_nfev=max_nfev, offset=offset)
-        x1 = np.concatenate([low.b, [0.0], low.f[1:], [0.0], [low.u_offset if integrating else low.y_offset] * oc])
-        sol1 = least_squares(resid, x1, jac=jac, method="trf", max_nfev=max_nfev, x_scale="jac")
+        sol1 = prob.fit(prob.padded(low), max_nfev)
         if sol1.cost < sol.cost:
             sol = sol1
     if not sol.success:
         log.warning("oe: least_squares did not converge: %s", sol.message)
-    bfull, f, c = unpack(sol.x)
-    x = np.concatenate([bfull[nk:], f[1:], [c] * oc])
-    r = resid(x)
-    rss = float(r @ r)
-    d = nb + nf + oc
-    uo = c if (offset and integrating) else 0.0
-    yo = c if (offset and not integrating) else 0.0
-    sigma2 = rss / (n - d)
-    J = jac(x)
-    try:
-        cov = sigma2 * np.linalg.inv(J.T @ J)
-    except np.linalg.LinAlgError:
-        cov = None
-    a = _INTEGRATOR.copy() if integrating else np.ones(1)
-    return PolynomialModel(
-        a=a, b=bfull[nk:], nk=nk, Ts=data.Ts, f=f, covariance=cov, noise_variance=sigma2,
-        loss=rss / n, n_params=d, n_samples=n, method="oe", integrating_factor=bool(integrating),
-        u_offset=uo, y_offset=yo,
-    )
+    return prob.model(sol.x, data.Ts)
+
+
+@dataclass(frozen=True)
+class _OEProblem:
+    """The prediction-error problem of :func:`oe`: ``z = B/F u (+ c)`` with the parameters
+    ``x = [b_1..b_nb, f_1..f_nf, (offset)]``; ``z`` is ``y`` or ``Δy`` (``integrating``)."""
+
+    z: np.ndarray
+    u: np.ndarray
+    nb: int
+    nf: int
+    nk: int
+    integrating: bool
+    offset: bool
+
+    @property
+    def n_params(self) -> int:
+        return self.nb + self.nf + int(self.offset)
+
+    def arx_start(self) -> tuple[np.ndarray, int]:
+        """The start value from ``arx(na=nf, nb, nk)`` (F stabilised) and the rows of that fit."""
+        nb, nf = self.nb, self.nf
+        # offset: increment form -> input offset δ (ŷ = B/F (u - δ), the plant rests at
+        # u = δ from the start); stable -> output constant c (ŷ = B/F u + c)
+        theta0, _, _, _, rows = _arx_fit(self.z, self.u, nf, nb, self.nk, intercept=self.offset)
+        f0 = stabilize(np.concatenate([[1.0], theta0[:nf]]))
+        c0: list[float] = []
+        if self.offset:
+            a_gain, b_gain = float(np.sum(theta0[:nf]) + 1.0), float(np.sum(theta0[nf : nf + nb]))
+            try:
+                uo0, yo0 = _offsets(float(theta0[-1]), b_gain, a_gain, self.integrating)
+            except IdentificationValueError:
+                uo0 = yo0 = 0.0
+            c0 = [uo0 if self.integrating else yo0]
+        return np.concatenate([theta0[nf : nf + nb], f0[1:], c0]), rows
+
+    def padded(self, low: "PolynomialModel") -> np.ndarray:
+        """Parameters of the one-order-lower model ``low`` padded with a zero in B and in F."""
+        c = [low.u_offset if self.integrating else low.y_offset] * int(self.offset)
+        return np.concatenate([low.b, [0.0], low.f[1:], [0.0], c])
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        bfull = np.concatenate([np.zeros(self.nk), x[: self.nb]])
+        f = stabilize(np.concatenate([[1.0], x[self.nb : self.nb + self.nf]]))
+        return bfull, f, float(x[-1]) if self.offset else 0.0
+
+    def _shifted(self, c: float) -> tuple[np.ndarray, float]:
+        return (self.u - c, 0.0) if self.integrating else (self.u, c)
+
+    def resid(self, x: np.ndarray) -> np.ndarray:
+        bfull, f, c = self.unpack(x)
+        uu, yc = self._shifted(c)
+        return self.z - lfilter(bfull, f, uu) - yc
+
+    def jac(self, x: np.ndarray) -> np.ndarray:
+        """``∂resid/∂x``: ``-q^-(nk+i-1) u/F`` for ``b_i``, ``q^-i ŷ/F`` for ``f_i``."""
+        bfull, f, c = self.unpack(x)
+        uu, _ = self._shifted(c)
+        n, nb = self.z.size, self.nb
+        yhat = lfilter(bfull, f, uu)
+        uf = lfilter([1.0], f, uu)
+        yf = lfilter([1.0], f, yhat)
+        J = np.zeros((n, self.n_params))
+        for i in range(nb):
+            s = self.nk + i
+            J[s:, i] = -uf[: n - s]
+        for i in range(1, self.nf + 1):
+            J[i:, nb + i - 1] = yf[: n - i]
+        if self.offset:
+            J[:, -1] = lfilter(bfull, f, np.ones(n)) if self.integrating else -1.0
+        return J
+
+    def fit(self, x0: np.ndarray, max_nfev: int | None) -> Any:
+        return least_squares(self.resid, x0, jac=self.jac, method="trf", max_nfev=max_nfev, x_scale="jac")
+
+    def model(self, x: np.ndarray, Ts: float) -> "PolynomialModel":
+        """The :class:`PolynomialModel` at the optimum ``x`` (F stabilised), with the
+        parameter covariance of the Gauss-Newton approximation."""
+        bfull, f, c = self.unpack(x)
+        oc = int(self.offset)
+        x = np.concatenate([bfull[self.nk :], f[1:], [c] * oc])
+        r = self.resid(x)
+        n, d = self.z.size, self.n_params
+        rss = float(r @ r)
+        sigma2 = rss / (n - d)
+        J = self.jac(x)
+        try:
+            cov = sigma2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            cov = None
+        return PolynomialModel(
+            a=_INTEGRATOR.copy() if self.integrating else np.ones(1), b=bfull[self.nk :], nk=self.nk, Ts=Ts, f=f,
+            covariance=cov, noise_variance=sigma2, loss=rss / n, n_params=d, n_samples=n, method="oe",
+            integrating_factor=self.integrating,
+            u_offset=c if (self.offset and self.integrating) else 0.0,
+            y_offset=c if (self.offset and not self.integrating) else 0.0,
+        )

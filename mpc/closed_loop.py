@@ -177,7 +177,7 @@ class Trajectory:
         return path
 
 
-def _reference_sampler(reference: Any, n: int, Ts: float) -> Callable[[int], float]:
+def _reference_sampler(reference: Any, Ts: float) -> Callable[[int], float]:
     if callable(reference):
         def at(k: int) -> float:
             return check_real("reference(t)", float(reference(k * Ts)))
@@ -265,7 +265,7 @@ def run_closed_loop(
         raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
     Ts = check_positive("Ts", Ts, unit="s")
     n = _resolve_duration(reference, duration, Ts)
-    ref = _reference_sampler(reference, n, Ts)
+    ref = _reference_sampler(reference, Ts)
     if u_init is None:
         u_init = getattr(controller, "u_prev", getattr(controller, "u0", 5.0))
     u_init = check_real("u_init", u_init)

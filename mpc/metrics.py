@@ -97,6 +97,36 @@ def _as_1d(name: str, a: ArrayLike, n: int | None) -> np.ndarray:
     return arr
 
 
+def _plateau_figures(y: np.ndarray, w: np.ndarray, ae: np.ndarray, win: int, Ts: float, settle_frac: float,
+                     settle_abs: float) -> tuple[list[float], float, float, float]:
+    """Per plateau of ``w``: the mean ``|e|`` over its last ``win`` samples; over the steps:
+    the largest overshoot (mm and %) and settling time (s)."""
+    sse_list: list[float] = []
+    over, over_pct, settle = 0.0, 0.0, 0.0
+    prev_level = y[0]
+    for a, b in plateau_segments(w):
+        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= win else math.nan)
+        level = w[a]
+        step = level - prev_level
+        prev_level = level
+        if step == 0.0:
+            continue
+        s = math.copysign(1.0, step)
+        exc = max(0.0, float(np.max(s * (y[a:b] - level))))
+        over = max(over, exc)
+        over_pct = max(over_pct, 100.0 * exc / abs(step))
+        band = max(settle_frac * abs(step), settle_abs)
+        outside = np.flatnonzero(ae[a:b] > band)
+        if outside.size == 0:
+            ts = 0.0
+        elif outside[-1] == b - a - 1:
+            ts = math.inf
+        else:
+            ts = float(outside[-1] + 1) * Ts
+        settle = max(settle, ts)
+    return sse_list, over, over_pct, settle
+
+
 def compute_metrics(
     t: ArrayLike,
     y: ArrayLike,
@@ -166,29 +196,7 @@ def compute_metrics(
     itae = float(np.sum((t - t[0]) * ae) * Ts)
 
     win = max(1, int(round(sse_window / Ts)))
-    sse_list: list[float] = []
-    over, over_pct, settle = 0.0, 0.0, 0.0
-    prev_level = y[0]
-    for a, b in plateau_segments(w):
-        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= win else math.nan)
-        level = w[a]
-        step = level - prev_level
-        prev_level = level
-        if step == 0.0:
-            continue
-        s = math.copysign(1.0, step)
-        exc = max(0.0, float(np.max(s * (y[a:b] - level))))
-        over = max(over, exc)
-        over_pct = max(over_pct, 100.0 * exc / abs(step))
-        band = max(settle_frac * abs(step), settle_abs)
-        outside = np.flatnonzero(ae[a:b] > band)
-        if outside.size == 0:
-            ts = 0.0
-        elif outside[-1] == b - a - 1:
-            ts = math.inf
-        else:
-            ts = float(outside[-1] + 1) * Ts
-        settle = max(settle, ts)
+    sse_list, over, over_pct, settle = _plateau_figures(y, w, ae, win, Ts, settle_frac, settle_abs)
     finite = [v for v in sse_list if not math.isnan(v)]
     sse = max(finite) if finite else math.nan
 

@@ -9,7 +9,7 @@ function in :mod:`plant.physics`; the ``I_*`` index constants into it are define
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
@@ -238,6 +238,3 @@ class CylinderParams:
         the CasADi binding of :mod:`plant.physics`)."""
         return tuple(float(v) for v in self.as_array())
 
-
-# keep the field list next to the documentation (plant-parameters.md)
-FIELD_NAMES: Tuple[str, ...] = tuple(f.name for f in fields(CylinderParams))

@@ -28,7 +28,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -378,97 +378,124 @@ def run_solver_benchmark(
     -------
     SolverBenchmarkResult
     """
-
     repeats = check_positive_int("repeats", repeats)
+    for scen in scenarios:
+        if scen not in ("bench", "linear"):
+            raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
     backends = tuple(available_backends() if backends is None else backends)
     ref = StepReference(tuple(l for l, _ in reference), tuple(d for _, d in reference))
     notes: list[str] = []
     rows: list[BenchmarkRow] = []
     targets: list[TargetCheck] = []
-    c = constraints
     have_dompc = include_dompc and dompc_available()
     if include_dompc and not have_dompc:
         notes.append("do-mpc is not installed (pip install do-mpc, the `peers` extra): its row and ratios are skipped")
     y0 = float(reference[0][0])
     for scen in scenarios:
-        if scen == "bench":
-            model, how = _bench_model(seed, Ts, identify)
-
-            def make_plant() -> Any:
-                return PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0)
-            peer_model = fit_lagged_integrator(model)
-            notes.append(f"bench: model {how}; do-mpc model: lagged integrator fitted to it "
-                         f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V)")
-        elif scen == "linear":
-            model = LINEAR_MODEL.step_response(100, Ts)
-            peer_model = LINEAR_MODEL
-
-            def make_plant() -> Any:
-                return _LinearPlant(LINEAR_MODEL, y0)
-        else:
-
-            raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
+        model, peer_model, make_plant, note = _scenario(scen, y0, seed, Ts, identify)
+        notes += [note] if note else []
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
-        entries: list[tuple[str, Any, bool]] = [
-            ("unconstrained (eq 21, clipped)",
-             lambda: DMC(model, p, m, lam, u0=5.0, u_min=c.u_min, u_max=c.u_max), False),   # bare: the floor
-        ]
-        for name in backends:
-            st = (solver_settings or {}).get(name)
-            entries.append((name, lambda name=name, st=st: ConstrainedDMC(model, p, m, lam, c, solver=name, u0=5.0,
-                                                                          solver_settings=st), True))
-        if "osqp" in backends:
-            st = (solver_settings or {}).get("osqp")
-            entries.append(("osqp, eq 21 first", lambda st=st: ConstrainedDMC(
-                model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=True), True))
-        if have_dompc:
-            entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
-        runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
-        for _ in range(repeats):   # rounds interleave the controllers, so drifts of the machine hit all alike
-            for name, factory, wrap in entries:
-                ctl = factory()
-                if isinstance(ctl, ConstrainedDMC):
-                    ctl.step(y0, y0)   # one untimed step: first-call setup (OSQP factorisation)
-                    ctl.reset(5.0)
-                rec = _Recorder(ctl) if wrap else None
-                traj = run_closed_loop(rec if wrap else ctl, make_plant(), ref, Ts)
-                runs[name].append((traj, rec, ctl))
-        for name, _, _ in entries:
-            row = _row(scen, name, runs[name], c)
-            rows.append(row)
-            if name == "osqp":
-                s2 = sum(getattr(ctl.backend, "stage2_count", 0) for _, _, ctl in runs[name])
-                notes.append(f"{scen}: OSQP needed its tighter stages in {s2} of {row.steps} steps")
-            reasons = sorted({sol.status for _, rec, _ in runs[name] if rec is not None
-                              for sol, _ in rec.records if sol is not None and sol.fallback})
-            if reasons:
-                notes.append(f"{scen}: {name} fallbacks: {'; '.join(reasons)}")
-        by = {r.controller: r for r in rows if r.scenario == scen}
-        unc = by["unconstrained (eq 21, clipped)"]
-        targets.append(TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10",
-                                   unc.median_us <= 10.0))
-        if "osqp" in by:
-            o = by["osqp"]
-            targets.append(TargetCheck(scen, "OSQP p99 / own median", o.p99_us / o.median_us, "<= 5",
-                                       o.p99_us / o.median_us <= 5.0))
-            targets.append(TargetCheck(scen, "OSQP p99 / own median, CPU time (no preemption)",
-                                       o.cpu_p99_us / o.cpu_median_us, "<= 5 (diagnostic)",
-                                       o.cpu_p99_us / o.cpu_median_us <= 5.0))
-        if have_dompc:
-            d = by["do-mpc (IPOPT)"]
-            if "osqp" in by:
-                r = d.median_us / by["osqp"].median_us
-                targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 50", r >= 50.0))
-            if "osqp, eq 21 first" in by:
-                r = d.median_us / by["osqp, eq 21 first"].median_us
-                targets.append(TargetCheck(scen, "do-mpc median / (OSQP, eq 21 first) median", r, ">= 50 (variant)",
-                                           r >= 50.0))
-            qp_rows = [by[b] for b in backends if b in by]
-            if qp_rows:
-                fastest = min(qp_rows, key=lambda r: r.median_us)
-                r = d.median_us / fastest.median_us
-                targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
-                                           r, ">= 100", r >= 100.0))
-    settings = dict(p=p, m=m, lam=lam, Ts=Ts, constraints=repr(c), reference=tuple(reference), seed=seed,
-                    backends=backends, repeats=repeats, time=time.strftime("%Y-%m-%d %H:%M:%S"))
+        entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings)
+        runs = _run_rounds(entries, make_plant, ref, Ts, y0, repeats)
+        scen_rows, scen_notes = _scenario_rows(scen, entries, runs, constraints)
+        rows += scen_rows
+        notes += scen_notes
+        targets += _targets(scen, {r.controller: r for r in scen_rows}, backends, have_dompc)
+    settings = dict(p=p, m=m, lam=lam, Ts=Ts, constraints=repr(constraints), reference=tuple(reference),
+                    seed=seed, backends=backends, repeats=repeats, time=time.strftime("%Y-%m-%d %H:%M:%S"))
     return SolverBenchmarkResult(tuple(rows), tuple(targets), tuple(notes), settings)
+
+
+def _scenario(scen: str, y0: float, seed: int, Ts: float,
+              identify: bool) -> tuple[StepResponse, Any, Callable[[], Any], str]:
+    """The model of the DMCs, the model of do-mpc, a plant factory and a note for one loop."""
+    if scen == "bench":
+        model, how = _bench_model(seed, Ts, identify)
+        peer_model = fit_lagged_integrator(model)
+        note = (f"bench: model {how}; do-mpc model: lagged integrator fitted to it "
+                f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V)")
+        return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note
+    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), ""
+
+
+def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have_dompc: bool, p: int, m: int,
+             lam: float, Ts: float, c: Constraints,
+             solver_settings: dict | None) -> list[tuple[str, Callable[[], Any], bool]]:
+    """(row label, controller factory, whether to record its solves) for every controller timed."""
+    settings = solver_settings or {}
+    entries: list[tuple[str, Callable[[], Any], bool]] = [
+        ("unconstrained (eq 21, clipped)",
+         lambda: DMC(model, p, m, lam, u0=5.0, u_min=c.u_min, u_max=c.u_max), False),   # bare: the floor
+    ]
+    for name in backends:
+        entries.append((name, lambda name=name, st=settings.get(name): ConstrainedDMC(
+            model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st), True))
+    if "osqp" in backends:
+        entries.append(("osqp, eq 21 first", lambda st=settings.get("osqp"): ConstrainedDMC(
+            model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=True), True))
+    if have_dompc:
+        entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
+    return entries
+
+
+def _run_rounds(entries: list[tuple[str, Callable[[], Any], bool]], make_plant: Callable[[], Any], ref: Any,
+                Ts: float, y0: float, repeats: int) -> dict[str, list[tuple[Any, Any, Any]]]:
+    """``repeats`` rounds of every controller in turn: (trajectory, recorder, controller) per run."""
+    runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
+    for _ in range(repeats):   # rounds interleave the controllers, so drifts of the machine hit all alike
+        for name, factory, wrap in entries:
+            ctl = factory()
+            if isinstance(ctl, ConstrainedDMC):
+                ctl.step(y0, y0)   # one untimed step: first-call setup (OSQP factorisation)
+                ctl.reset(5.0)
+            rec = _Recorder(ctl) if wrap else None
+            traj = run_closed_loop(rec if wrap else ctl, make_plant(), ref, Ts)
+            runs[name].append((traj, rec, ctl))
+    return runs
+
+
+def _scenario_rows(scen: str, entries: list[tuple[str, Callable[[], Any], bool]],
+                   runs: dict[str, list[tuple[Any, Any, Any]]], c: Constraints) -> tuple[list[BenchmarkRow], list[str]]:
+    """One row per controller of a loop, and the notes on OSQP's stages and on fallbacks."""
+    rows, notes = [], []
+    for name, _, _ in entries:
+        row = _row(scen, name, runs[name], c)
+        rows.append(row)
+        if name == "osqp":
+            s2 = sum(getattr(ctl.backend, "stage2_count", 0) for _, _, ctl in runs[name])
+            notes.append(f"{scen}: OSQP needed its tighter stages in {s2} of {row.steps} steps")
+        reasons = sorted({sol.status for _, rec, _ in runs[name] if rec is not None
+                          for sol, _ in rec.records if sol is not None and sol.fallback})
+        if reasons:
+            notes.append(f"{scen}: {name} fallbacks: {'; '.join(reasons)}")
+    return rows, notes
+
+
+def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], have_dompc: bool) -> list[TargetCheck]:
+    """The ratio targets of one loop, measured on its rows (keyed by controller label)."""
+    unc = by["unconstrained (eq 21, clipped)"]
+    targets = [TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10", unc.median_us <= 10.0)]
+    if "osqp" in by:
+        o = by["osqp"]
+        targets.append(TargetCheck(scen, "OSQP p99 / own median", o.p99_us / o.median_us, "<= 5",
+                                   o.p99_us / o.median_us <= 5.0))
+        targets.append(TargetCheck(scen, "OSQP p99 / own median, CPU time (no preemption)",
+                                   o.cpu_p99_us / o.cpu_median_us, "<= 5 (diagnostic)",
+                                   o.cpu_p99_us / o.cpu_median_us <= 5.0))
+    if not have_dompc:
+        return targets
+    d = by["do-mpc (IPOPT)"]
+    if "osqp" in by:
+        r = d.median_us / by["osqp"].median_us
+        targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 50", r >= 50.0))
+    if "osqp, eq 21 first" in by:
+        r = d.median_us / by["osqp, eq 21 first"].median_us
+        targets.append(TargetCheck(scen, "do-mpc median / (OSQP, eq 21 first) median", r, ">= 50 (variant)",
+                                   r >= 50.0))
+    qp_rows = [by[b] for b in backends if b in by]
+    if qp_rows:
+        fastest = min(qp_rows, key=lambda r: r.median_us)
+        r = d.median_us / fastest.median_us
+        targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
+                                   r, ">= 100", r >= 100.0))
+    return targets

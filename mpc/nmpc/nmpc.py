@@ -592,7 +592,6 @@ class NonlinearMPC:
     def _accept(self, status: str, stats: Mapping[str, Any]) -> bool:
         if self.solver == "ipopt":
             return status in _IPOPT_OK
-        if self.solver == "rti":
-            # one SQP iteration by design: accept whenever the QP step was taken
-            return bool(stats.get("success", False)) or status in ("Maximum_Iterations_Exceeded",)
-        return bool(stats.get("success", False))
+        # rti (the only other of SOLVERS): one SQP iteration by design, accepted whenever
+        # the QP step was taken
+        return bool(stats.get("success", False)) or status == "Maximum_Iterations_Exceeded"
