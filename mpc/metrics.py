@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_real
+from ._validation import check_positive, check_real
 from .errors import MPCValueError
 
 __all__ = ["Metrics", "compute_metrics", "plateau_segments"]
@@ -52,6 +52,9 @@ class Metrics:
         ready (s); NaN otherwise.
     deadline_misses : int
         Real-time runs only: samples whose work ended after the next sample's start.
+    du_violations : int
+        Samples whose move ``Δu`` (from the initial command for the first) lies outside
+        ``du_limits`` (the slew limit).
     """
 
     iae: float
@@ -70,6 +73,7 @@ class Metrics:
     latency_median: float = math.nan
     latency_p99: float = math.nan
     deadline_misses: int = 0
+    du_violations: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -93,75 +97,10 @@ def _as_1d(name: str, a: ArrayLike, n: int | None) -> np.ndarray:
     return arr
 
 
-def compute_metrics(
-    t: ArrayLike,
-    y: ArrayLike,
-    u: ArrayLike,
-    w: ArrayLike,
-    *,
-    Ts: float | None = None,
-    u_init: float | None = None,
-    solve_time: ArrayLike | None = None,
-    latency: ArrayLike | None = None,
-    deadline_misses: int = 0,
-    sse_window: float = 0.5,
-    settle_frac: float = 0.02,
-    settle_abs: float = 0.0,
-    u_limits: tuple[float, float] = (0.0, 10.0),
-    y_limits: tuple[float, float] = (0.0, 500.0),
-) -> Metrics:
-    """Compute :class:`Metrics` from sampled arrays.
-
-    Parameters
-    ----------
-    t, y, u, w : array_like
-        Sample times (s), measurements (mm), commands (V) and setpoints (mm), equal lengths.
-    Ts : float, optional
-        Sampling period; default ``t[1] - t[0]`` (1.0 for a single sample).
-    u_init : float, optional
-        Command before the first sample, for the effort; default ``u[0]`` (no first move).
-    solve_time, latency : array_like, optional
-        Per-step controller time and real-time latency (s).
-    deadline_misses : int, optional
-        Count reported by a real-time run.
-    sse_window : float, optional
-        Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
-    settle_frac, settle_abs : float, optional
-        Settling band ``max(settle_frac·|step|, settle_abs)``; defaults 2 % and 0 mm.
-    u_limits, y_limits : (float, float), optional
-        Limits counted as violations; defaults the bench's 0-10 V and 0-500 mm.
-    """
-    t = _as_1d("t", t, None)
-    n = t.size
-    if n == 0:
-        raise MPCValueError("t must hold at least one sample")
-    y, u, w = _as_1d("y", y, n), _as_1d("u", u, n), _as_1d("w", w, n)
-    for name, arr in (("t", t), ("y", y), ("u", u), ("w", w)):
-        if not np.all(np.isfinite(arr)):
-            raise MPCValueError(f"{name} must contain only finite values")
-    if Ts is None:
-        Ts = float(t[1] - t[0]) if n > 1 else 1.0
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0.0:
-        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
-    sse_window = check_real("sse_window", sse_window)
-    if sse_window <= 0.0:
-        raise MPCValueError(f"sse_window must be > 0 s, got {sse_window}")
-    settle_frac = check_real("settle_frac", settle_frac)
-    settle_abs = check_real("settle_abs", settle_abs)
-    if settle_frac < 0.0 or settle_abs < 0.0 or settle_frac == settle_abs == 0.0:
-        raise MPCValueError("settle_frac and settle_abs must be >= 0 and not both 0")
-    for name, lim in (("u_limits", u_limits), ("y_limits", y_limits)):
-        if len(lim) != 2 or not lim[0] < lim[1]:
-            raise MPCValueError(f"{name} must be a pair (low, high) with low < high, got {lim!r}")
-
-    e = w - y
-    ae = np.abs(e)
-    iae = float(np.sum(ae) * Ts)
-    ise = float(np.sum(e * e) * Ts)
-    itae = float(np.sum((t - t[0]) * ae) * Ts)
-
-    win = max(1, int(round(sse_window / Ts)))
+def _plateau_figures(y: np.ndarray, w: np.ndarray, ae: np.ndarray, win: int, Ts: float, settle_frac: float,
+                     settle_abs: float) -> tuple[list[float], float, float, float]:
+    """Per plateau of ``w``: the mean ``|e|`` over its last ``win`` samples; over the steps:
+    the largest overshoot (mm and %) and settling time (s)."""
     sse_list: list[float] = []
     over, over_pct, settle = 0.0, 0.0, 0.0
     prev_level = y[0]
@@ -185,12 +124,87 @@ def compute_metrics(
         else:
             ts = float(outside[-1] + 1) * Ts
         settle = max(settle, ts)
+    return sse_list, over, over_pct, settle
+
+
+def compute_metrics(
+    t: ArrayLike,
+    y: ArrayLike,
+    u: ArrayLike,
+    w: ArrayLike,
+    *,
+    Ts: float | None = None,
+    u_init: float | None = None,
+    solve_time: ArrayLike | None = None,
+    latency: ArrayLike | None = None,
+    deadline_misses: int = 0,
+    sse_window: float = 0.5,
+    settle_frac: float = 0.02,
+    settle_abs: float = 0.0,
+    u_limits: tuple[float, float] = (0.0, 10.0),
+    y_limits: tuple[float, float] = (0.0, 500.0),
+    du_limits: tuple[float, float] = (-0.5, 0.5),
+) -> Metrics:
+    """Compute :class:`Metrics` from sampled arrays.
+
+    Parameters
+    ----------
+    t, y, u, w : array_like
+        Sample times (s), measurements (mm), commands (V) and setpoints (mm), equal lengths.
+    Ts : float, optional
+        Sampling period; default ``t[1] - t[0]`` (1.0 for a single sample).
+    u_init : float, optional
+        Command before the first sample, for the effort; default ``u[0]`` (no first move).
+    solve_time, latency : array_like, optional
+        Per-step controller time and real-time latency (s).
+    deadline_misses : int, optional
+        Count reported by a real-time run.
+    sse_window : float, optional
+        Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
+    settle_frac, settle_abs : float, optional
+        Settling band ``max(settle_frac·|step|, settle_abs)``; defaults 2 % and 0 mm.
+    u_limits, y_limits : (float, float), optional
+        Limits counted as violations; defaults the bench's 0-10 V and 0-500 mm.
+    du_limits : (float, float), optional
+        Slew limits of the move ``Δu`` per sample counted as violations (V); default the
+        bench's ±0.5 V. ``(-inf, inf)`` counts none.
+    """
+    t = _as_1d("t", t, None)
+    n = t.size
+    if n == 0:
+        raise MPCValueError("t must hold at least one sample")
+    y, u, w = _as_1d("y", y, n), _as_1d("u", u, n), _as_1d("w", w, n)
+    for name, arr in (("t", t), ("y", y), ("u", u), ("w", w)):
+        if not np.all(np.isfinite(arr)):
+            raise MPCValueError(f"{name} must contain only finite values")
+    if Ts is None:
+        Ts = float(t[1] - t[0]) if n > 1 else 1.0
+    Ts = check_positive("Ts", Ts, unit="s")
+    sse_window = check_positive("sse_window", sse_window, unit="s")
+    settle_frac = check_real("settle_frac", settle_frac)
+    settle_abs = check_real("settle_abs", settle_abs)
+    if settle_frac < 0.0 or settle_abs < 0.0 or settle_frac == settle_abs == 0.0:
+        raise MPCValueError("settle_frac and settle_abs must be >= 0 and not both 0")
+    for name, lim in (("u_limits", u_limits), ("y_limits", y_limits), ("du_limits", du_limits)):
+        if len(lim) != 2 or not lim[0] < lim[1]:
+            raise MPCValueError(f"{name} must be a pair (low, high) with low < high, got {lim!r}")
+
+    e = w - y
+    ae = np.abs(e)
+    iae = float(np.sum(ae) * Ts)
+    ise = float(np.sum(e * e) * Ts)
+    itae = float(np.sum((t - t[0]) * ae) * Ts)
+
+    win = max(1, int(round(sse_window / Ts)))
+    sse_list, over, over_pct, settle = _plateau_figures(y, w, ae, win, Ts, settle_frac, settle_abs)
     finite = [v for v in sse_list if not math.isnan(v)]
     sse = max(finite) if finite else math.nan
 
     u0 = u[0] if u_init is None else check_real("u_init", u_init)
-    effort = float(np.sum(np.abs(np.diff(np.concatenate([[u0], u])))))
+    du = np.diff(np.concatenate([[u0], u]))
+    effort = float(np.sum(np.abs(du)))
     tol = 1e-9
+    du_viol = int(np.sum((du < du_limits[0] - tol) | (du > du_limits[1] + tol)))
     u_viol = int(np.sum((u < u_limits[0] - tol) | (u > u_limits[1] + tol)))
     y_viol = int(np.sum((y < y_limits[0] - tol) | (y > y_limits[1] + tol)))
 
@@ -206,5 +220,5 @@ def compute_metrics(
         u_violations=u_viol, y_violations=y_viol,
         solve_time_median=pct(solve_time, 50), solve_time_p99=pct(solve_time, 99),
         latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
-        deadline_misses=int(deadline_misses),
+        deadline_misses=int(deadline_misses), du_violations=du_viol,
     )

@@ -44,14 +44,20 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_positive_int, check_real
+from identification import identify_plant
+from plant import CylinderParams, PneumaticCylinder
+
+from .._validation import check_positive, check_positive_int
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
-from ..errors import MPCTypeError, MPCValueError
+from ..errors import MPCTypeError
+from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
+from ..report import Column, Table, number
 from ..step_response import StepResponse
 
 __all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers", "EKFConvergence", "ekf_convergence"]
@@ -99,6 +105,21 @@ class ComparisonRow:
     fallbacks: int
 
 
+_FIELDS = ("name", "iae", "ise", "sse", "overshoot", "settling_time", "effort", "u_violations",
+           "du_violations", "y_violations", "step_median_ms", "step_p99_ms", "fallbacks")
+_COLUMNS = tuple(
+    Column(head, fmt, csv_header="controller" if f == "name" else f)
+    for f, head, fmt in zip(_FIELDS, (
+        "controller", "IAE mm·s", "ISE mm²·s", "SSE mm", "overshoot mm", "settling s", "effort V",
+        "u viol.", "Δu viol.", "y viol.", "step median ms", "step p99 ms", "fallbacks"), (
+        None, ".1f", ".0f", ".2f", ".1f", ".2f", ".1f", "d", "d", "d", ".3f", ".3f", "d")))
+_TEXT_COLUMNS = (
+    Column("controller"), Column("IAE", number(".1f")), Column("SSE", number(".2f")),
+    Column("overshoot", number(".1f")), Column("settling", number(".2f")), Column("effort", number(".1f")),
+    Column("u/Δu/y viol."), Column("med ms", number(".3f")), Column("p99 ms", number(".3f")),
+    Column("fallbacks", number("d")))
+
+
 @dataclass(frozen=True)
 class ComparisonResult:
     """Result of :func:`compare_controllers`.
@@ -124,17 +145,21 @@ class ComparisonResult:
     seed: int
     duration: float
 
+    def table(self) -> Table:
+        """The rows as a :class:`~mpc.report.Table` (Markdown headers with units, CSV headers
+        the :class:`ComparisonRow` field names, values at full precision in CSV)."""
+        return Table(_COLUMNS, [tuple(getattr(r, f) for f in _FIELDS) for r in self.rows])
+
     def to_markdown(self) -> str:
         """The table as GitHub Markdown."""
-        head = ("| controller | IAE mm·s | ISE mm²·s | SSE mm | overshoot mm | settling s | effort V "
-                "| u viol. | Δu viol. | y viol. | step median ms | step p99 ms | fallbacks |")
-        lines = [head, "|" + "---|" * 13]
-        for r in self.rows:
-            lines.append(
-                f"| {r.name} | {r.iae:.1f} | {r.ise:.0f} | {r.sse:.2f} | {r.overshoot:.1f} | "
-                f"{r.settling_time:.2f} | {r.effort:.1f} | {r.u_violations} | {r.du_violations} | "
-                f"{r.y_violations} | {r.step_median_ms:.3f} | {r.step_p99_ms:.3f} | {r.fallbacks} |")
-        return "\n".join(lines)
+        return self.table().to_markdown()
+
+    def to_text(self) -> str:
+        """A compact table for the terminal (violations as u/Δu/y, NaN as n/a, inf as ∞)."""
+        rows = [(r.name, r.iae, r.sse, r.overshoot, r.settling_time, r.effort,
+                 f"{r.u_violations}/{r.du_violations}/{r.y_violations}", r.step_median_ms,
+                 r.step_p99_ms, r.fallbacks) for r in self.rows]
+        return Table(_TEXT_COLUMNS, rows).to_text()
 
     def plot(self, fig: Any = None) -> Any:
         """Positions over the reference and commands of all controllers.
@@ -172,14 +197,12 @@ class ComparisonResult:
 
 
 def _row(name: str, tr: Trajectory, c: Constraints, fallbacks: int) -> ComparisonRow:
-    m = tr.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
-    du = np.diff(np.concatenate([[tr.u_init], np.asarray(tr.u)]))
-    du_viol = int(np.sum((du > c.du_max + 1e-9) | (du < c.du_min - 1e-9)))
+    m = tr.metrics(u_limits=(c.u_min, c.u_max), du_limits=(c.du_min, c.du_max), y_limits=(c.y_min, c.y_max))
     st = np.asarray(tr.solve_time)
     return ComparisonRow(
         name=name, iae=m.iae, ise=m.ise, sse=m.sse, overshoot=m.overshoot,
         settling_time=m.settling_time, effort=m.effort, u_violations=m.u_violations,
-        du_violations=du_viol, y_violations=m.y_violations,
+        du_violations=m.du_violations, y_violations=m.y_violations,
         step_median_ms=float(np.median(st)) * 1e3, step_p99_ms=float(np.percentile(st, 99)) * 1e3,
         fallbacks=int(fallbacks))
 
@@ -245,31 +268,21 @@ def compare_controllers(
     -------
     ComparisonResult
     """
-    from plant import CylinderParams, PneumaticCylinder
 
-    from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
-    from ..nmpc.model import SmoothCylinderModel
 
     seed = check_positive_int("seed", seed, minimum=0)
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0.0:
-        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    Ts = check_positive("Ts", Ts, unit="s")
     if duration is not None:
-        duration = check_real("duration", duration)
-        if duration <= 0.0:
-            raise MPCValueError(f"duration must be > 0 s, got {duration}")
+        duration = check_positive("duration", duration, unit="s")
     if not isinstance(constraints, Constraints):
         raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
     if not isinstance(offset_free, bool):
         raise MPCTypeError(f"offset_free must be a bool, got {type(offset_free).__name__}")
-    disturbance_std = check_real("disturbance_std", disturbance_std)
-    if disturbance_std <= 0.0:
-        raise MPCValueError(f"disturbance_std must be > 0 N, got {disturbance_std}")
+    disturbance_std = check_positive("disturbance_std", disturbance_std, unit="N")
     params = CylinderParams() if params is None else params
     ref = paper_reference() if reference is None else reference
     fit = math.nan
     if model is None:
-        from identification import identify_plant  # lazy: mpc does not depend on it
 
         ident = identify_plant(PneumaticCylinder(params), Ts=Ts, seed=seed)
         model, fit = ident.step_response, float(getattr(ident, "fit_percent", math.nan))
@@ -391,13 +404,9 @@ def ekf_convergence(duration: float = 1.0, *, Ts: float = 0.01, x0: float = 0.2,
     params : plant.CylinderParams, optional
         Bench parameters.
     """
-    from plant import CylinderParams, PneumaticCylinder
 
-    from ..nmpc import ExtendedKalmanFilter
 
-    duration = check_real("duration", duration)
-    if duration <= 0.0:
-        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    duration = check_positive("duration", duration, unit="s")
     params = CylinderParams() if params is None else params
     cyl = PneumaticCylinder(params, x0=x0)
     s0 = cyl.state
