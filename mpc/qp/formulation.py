@@ -165,7 +165,13 @@ class KKTResiduals:
     complementarity: float
 
     def worst(self, scale: float = 1.0) -> float:
-        """The largest of the three, the primal one divided by ``scale`` (a row scale)."""
+        """The largest of the three, the primal one divided by ``scale`` (a row scale).
+
+        Parameters
+        ----------
+        scale : float, default 1.0
+            Divides the primal residual (e.g. ``max(1, ‖Ax‖∞)``, making it relative).
+        """
         return max(self.primal / scale, self.dual, self.complementarity)
 
 
@@ -505,7 +511,13 @@ class DenseQP:
         return QPProblem(self.structure, q, self._l0 - d, self._u0 - d)
 
     def unconstrained_plan(self, problem: QPProblem) -> np.ndarray:
-        """The minimiser with every limit ignored, ``−P⁻¹q``: eq 21's plan for this step."""
+        """The minimiser with every limit ignored, ``−P⁻¹q``: eq 21's plan for this step.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The QP of this step.
+        """
         return -(self.structure.P_inv @ problem.q)
 
     def unconstrained_solution(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray] | None:
