@@ -1,0 +1,138 @@
+"""What a controller sees when a measurement is missing or invalid: :class:`MeasurementGuard`.
+
+A lost, late or invalid (NaN, infinite, implausible) sample never reaches the controller.
+In its place the guard gives an estimate and counts the substitution:
+
+* controllers of the DMC family (anything with ``free_response``, ``du_past`` and a
+  step-response ``model``): the model's one-step prediction of ``y(t)``, i.e. the free
+  response computed at ``t − 1`` (paper eq 15, or the increment form for an integrating
+  model, with the disturbance of ``t − 1`` held, eq 13) plus the effect ``g₁·Δu(t−1)`` of
+  the move applied at ``t − 1``;
+* any other controller: the last value it was given (hold).
+
+After ``max_losses`` consecutive bad samples the guard *trips*: the caller must stop
+calling the controller and command the safe neutral (5 V holds the piston on the bench).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+from ._validation import check_positive_int, check_real
+from .errors import MPCValueError
+
+__all__ = ["MeasurementGuard"]
+
+
+def _has_model_prediction(controller: Any) -> bool:
+    return (callable(getattr(controller, "free_response", None)) and hasattr(controller, "du_past")
+            and hasattr(getattr(controller, "model", None), "g"))
+
+
+class MeasurementGuard:
+    """Substitute and count bad measurements; trip after ``max_losses`` in a row.
+
+    Parameters
+    ----------
+    controller : object or None, optional
+        The controller fed; a DMC-family controller enables the model prediction (module
+        docstring). None (default): hold the last value.
+    max_losses : int, optional
+        Consecutive bad samples that trip the guard, ``>= 1``. Default 10.
+    y_range : (float, float) or None, optional
+        Plausible measurements (mm); a value outside is invalid. Default None (only
+        non-finite values are invalid).
+
+    Attributes
+    ----------
+    counts : collections.Counter
+        Bad samples by reason: ``missing`` (none arrived in time) and ``invalid``.
+    substituted : int
+        Samples where an estimate was given in place of the measurement.
+    consecutive : int
+        Current run of bad samples.
+    tripped : bool
+        Whether the guard tripped (stays tripped until :meth:`reset`).
+    """
+
+    def __init__(self, controller: Any = None, max_losses: int = 10,
+                 y_range: tuple[float, float] | None = None) -> None:
+        self.max_losses = check_positive_int("max_losses", max_losses)
+        if y_range is not None:
+            lo, hi = (check_real("y_range[0]", y_range[0], allow_inf=True),
+                      check_real("y_range[1]", y_range[1], allow_inf=True))
+            if not lo < hi:
+                raise MPCValueError(f"y_range must be (low, high) with low < high, got {y_range!r}")
+            y_range = (lo, hi)
+        self.y_range = y_range
+        self.controller = controller
+        self._predict = _has_model_prediction(controller)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the counters, forget the history and clear a trip."""
+        self.counts: Counter[str] = Counter()
+        self.substituted = 0
+        self.consecutive = 0
+        self.tripped = False
+        self._y1: float | None = None   # value given at t-1
+        self._y2: float | None = None   # value given at t-2
+
+    def is_valid(self, y: float | None) -> bool:
+        """Whether ``y`` may be passed to the controller as it is.
+
+        Parameters
+        ----------
+        y : float or None
+            The measurement (None: nothing arrived).
+        """
+        if y is None or not math.isfinite(y):
+            return False
+        return self.y_range is None or self.y_range[0] <= y <= self.y_range[1]
+
+    def admit(self, y: float | None) -> float | None:
+        """The value to give the controller for this sample.
+
+        Parameters
+        ----------
+        y : float or None
+            What arrived for this sample (None: nothing in time).
+
+        Returns
+        -------
+        float or None
+            ``y`` itself if valid, else an estimate. None when there is nothing to give:
+            the guard has tripped (command the safe neutral) or no valid sample has been
+            seen yet (hold the command).
+        """
+        if self.is_valid(y):
+            self.consecutive = 0
+            return self._remember(float(y))  # type: ignore[arg-type]
+        self.counts["missing" if y is None else "invalid"] += 1
+        self.consecutive += 1
+        if self.consecutive >= self.max_losses:
+            self.tripped = True
+        if self.tripped or self._y1 is None:
+            return None
+        self.substituted += 1
+        return self._remember(self.estimate())
+
+    def estimate(self) -> float:
+        """The estimate of this sample's measurement from the history (module docstring)."""
+        if self._y1 is None:
+            raise MPCValueError("no valid measurement seen yet: nothing to estimate from")
+        if not self._predict:
+            return self._y1
+        c = self.controller
+        d = c.du_past
+        if len(d) == 0:
+            return self._y1
+        f = c.free_response(self._y1, d[1:], self._y2)
+        est = float(f[0]) + float(c.model.g[0]) * float(d[0])
+        return est if math.isfinite(est) else self._y1
+
+    def _remember(self, y: float) -> float:
+        self._y2, self._y1 = self._y1, y
+        return y

@@ -1,0 +1,339 @@
+"""The closed loop over a UDP link to a bench server (hardware in the loop):
+:func:`run_remote`, the remote counterpart of :func:`mpc.run_closed_loop`.
+
+The server (:class:`plant.hil_server.BenchServer`, or real hardware speaking
+:mod:`plant.hil_protocol`) sets the clock: it sends one measurement per sample. The client
+pairs with a ``HELLO``, takes the first finite measurement as sample 0 and from then on
+expects sample ``j`` at ``anchor + j·Ts`` (the anchor is the earliest arrival seen,
+``arrival − j·Ts``: a drift-free schedule that a late first packet does not shift). For each
+sample it waits at most ``wait·Ts`` past the expected arrival; then
+
+1. the measurement (or its absence) goes through a :class:`~mpc.measurement_guard.MeasurementGuard`:
+   a missing or invalid sample is replaced by the model's prediction (DMC family) or the
+   last value, and counted;
+2. ``u = controller.step(y, w)``; a non-finite ``u`` is never sent: the last command is
+   held and the event counted;
+3. the command goes out (``COMMAND``, answering that sample's index).
+
+After ``max_losses`` bad samples in a row the guard trips: the client sends the safe
+neutral ``u_safe`` (5 V holds the piston) and a ``BYE`` and ends the run with a safe stop.
+Packets from any other address than the server's, failing their CRC/HMAC, or with a
+sequence number not above the last one are dropped and counted; so is a measurement that
+arrives after its sample's wait (``late``).
+
+Latency is the time from a sample's expected arrival to its command being sent; a
+*deadline miss* is a command sent after the next sample's expected arrival.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from plant.hil_protocol import DropCounters, Kind, PacketCodec, PacketError, SequenceFilter
+
+from ._validation import check_positive_int, check_real
+from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
+from .errors import MPCTypeError, MPCValueError
+from .measurement_guard import MeasurementGuard
+
+__all__ = ["run_remote", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
+
+
+class LinkTimeoutError(TimeoutError):
+    """The bench server did not answer (no measurement within ``connect_timeout``)."""
+
+
+@dataclass(frozen=True)
+class LinkReport:
+    """What the link and the guard did during a :func:`run_remote`.
+
+    Attributes
+    ----------
+    drops : dict
+        Datagrams dropped by the client, by reason (``foreign``, ``crc``, ``auth``,
+        ``stale``, ``late``, ``kind``, ``length``, ...).
+    bad_samples : dict
+        Samples the guard replaced, by reason (``missing``, ``invalid``).
+    substituted : int
+        Samples given to the controller as an estimate.
+    nonfinite_commands : int
+        Controller outputs that were not finite (the last command was sent instead).
+    safe_stop : bool
+        Whether the run ended in a safe stop.
+    safe_stop_sample : int or None
+        Sample (trajectory index) of the safe stop.
+    first_index : int
+        Server sample number of trajectory sample 0.
+    """
+
+    drops: dict[str, int]
+    bad_samples: dict[str, int]
+    substituted: int
+    nonfinite_commands: int
+    safe_stop: bool
+    safe_stop_sample: int | None
+    first_index: int
+
+
+@dataclass(frozen=True)
+class RemoteTrajectory(Trajectory):
+    """A :class:`~mpc.Trajectory` of a remote run; ``y`` is what the controller was given.
+
+    Attributes
+    ----------
+    substituted : numpy.ndarray or None
+        Per sample: whether ``y`` is the guard's estimate rather than a measurement.
+    link : LinkReport or None
+        Counters of the link and the guard.
+    """
+
+    substituted: np.ndarray | None = None
+    link: LinkReport | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.substituted is not None:
+            s = np.array(self.substituted, dtype=bool)
+            s.setflags(write=False)
+            object.__setattr__(self, "substituted", s)
+
+
+class _Link:
+    """The client's socket: pairing, the measurement buffer, the anchor and the counters."""
+
+    def __init__(self, address: tuple[str, int], key: bytes | None, Ts: float) -> None:
+        self.server = (str(address[0]), int(address[1]))
+        self.codec = PacketCodec(key)
+        self.seq = SequenceFilter()
+        self.drops = DropCounters()
+        self.Ts_ns = int(round(Ts * 1e9))
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((self.server[0] if self.server[0].startswith("127.") else "0.0.0.0", 0))
+        self.sock.setblocking(False)
+        self.k0: int | None = None
+        self.anchor = 0
+        self.current = 0                       # trajectory index being waited for
+        self.buffer: dict[int, float] = {}
+
+    def send(self, kind: Kind, index: int = 0, value: float = 0.0) -> int:
+        try:
+            self.sock.sendto(self.codec.encode(kind, index=index, value=value), self.server)
+        except OSError:
+            self.drops.add("send_error")
+        return time.monotonic_ns()
+
+    def connect(self, timeout: float) -> None:
+        """HELLO every 20 ms until the first finite measurement arrives."""
+        end = time.monotonic_ns() + int(timeout * 1e9)
+        while self.k0 is None:
+            now = self.send(Kind.HELLO)
+            if now >= end:
+                raise LinkTimeoutError(f"no measurement from {self.server[0]}:{self.server[1]} "
+                                       f"within connect_timeout = {timeout} s")
+            self.poll(min(end, now + 20_000_000))
+
+    def wait_for(self, j: int, deadline_ns: int) -> float | None:
+        """The value of sample ``j`` if it arrives before ``deadline_ns``, else None."""
+        self.current = j
+        self.poll(deadline_ns, want=j)
+        return self.buffer.pop(j, None)
+
+    def poll(self, until_ns: int, want: int | None = None) -> None:
+        while True:
+            self._drain()
+            if want is not None and want in self.buffer:
+                return
+            remaining = until_ns - time.monotonic_ns()
+            if remaining <= 0:
+                return
+            select.select([self.sock], [], [], remaining / 1e9)
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:          # ICMP port unreachable while the server is not up
+                self.drops.add("socket_error")
+                return
+            self._accept(data, (str(addr[0]), int(addr[1])), time.monotonic_ns())
+
+    def _accept(self, data: bytes, addr: tuple[str, int], now: int) -> None:
+        if addr != self.server:
+            self.drops.add("foreign")
+            return
+        try:
+            pkt = self.codec.decode(data)
+        except PacketError as exc:
+            self.drops.add(exc.reason)
+            return
+        if pkt.kind is not Kind.MEASUREMENT:
+            self.drops.add("kind")
+            return
+        if not self.seq.accept(pkt.sequence):
+            self.drops.add("stale")
+            return
+        if self.k0 is None:
+            if not math.isfinite(pkt.value):
+                return
+            self.k0, self.anchor = pkt.index, now
+        j = pkt.index - self.k0
+        if j < self.current:
+            self.drops.add("late")
+            return
+        self.anchor = min(self.anchor, now - j * self.Ts_ns)
+        self.buffer[j] = pkt.value
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _check_args(controller: Any, Ts: Any, wait: Any, u_safe: Any, max_losses: Any,
+                connect_timeout: Any) -> tuple[float, float, float, int, float]:
+    if not callable(getattr(controller, "step", None)):
+        raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
+    Ts = check_real("Ts", Ts)
+    if Ts <= 0.0:
+        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    wait = check_real("wait", wait)
+    if not 0.0 < wait < 1.0:
+        raise MPCValueError(f"wait must be a fraction of Ts in (0, 1), got {wait}")
+    connect_timeout = check_real("connect_timeout", connect_timeout)
+    if connect_timeout <= 0.0:
+        raise MPCValueError(f"connect_timeout must be > 0 s, got {connect_timeout}")
+    return Ts, wait, check_real("u_safe", u_safe), check_positive_int("max_losses", max_losses), connect_timeout
+
+
+def run_remote(
+    controller: Any,
+    address: tuple[str, int],
+    reference: Any,
+    duration: float | None = None,
+    *,
+    Ts: float = 0.01,
+    key: bytes | None = None,
+    max_losses: int = 10,
+    wait: float = 0.5,
+    u_safe: float = 5.0,
+    y_range: tuple[float, float] | None = None,
+    preview: bool = False,
+    connect_timeout: float = 2.0,
+    label: str | None = None,
+) -> RemoteTrajectory:
+    """Run ``controller`` against the bench server at ``address`` (module docstring).
+
+    Parameters
+    ----------
+    controller : object
+        Anything with ``step(y, w) -> u`` (``PD``, ``DMC``, ``ConstrainedDMC``, the NMPC
+        adapters that work from the measurement, e.g. ``EstimatedStateNMPC``).
+    address : tuple of (str, int)
+        The server's (or fault proxy's) UDP address.
+    reference : callable, float or array_like
+        As for :func:`mpc.run_closed_loop`.
+    duration : float, optional
+        Length of the run (s); default ``reference.duration`` or the array's length.
+    Ts : float, optional
+        The server's sampling period (s). Default 0.01.
+    key : bytes or None, optional
+        Shared key of an authenticated link. Default None (CRC32).
+    max_losses : int, optional
+        Consecutive bad samples before the safe stop, ``>= 1``. Default 10.
+    wait : float, optional
+        How long past its expected arrival a sample is waited for, as a fraction of ``Ts``
+        in (0, 1). Default 0.5.
+    u_safe : float, optional
+        Safe neutral command (V). Default 5.0.
+    y_range : (float, float) or None, optional
+        Plausible measurements (mm) for the guard; default only non-finite values are bad.
+    preview : bool, optional
+        Pass the future setpoints to a controller with a horizon ``p``
+        (:func:`mpc.run_closed_loop`). Default False.
+    connect_timeout : float, optional
+        Seconds to wait for the first measurement, ``> 0``. Default 2.
+    label : str, optional
+        Name for plots; default ``repr(controller)``.
+
+    Returns
+    -------
+    RemoteTrajectory
+        Ends early (at the stop sample) after a safe stop.
+
+    Raises
+    ------
+    LinkTimeoutError
+        No measurement within ``connect_timeout``.
+    """
+    Ts, wait, u_safe, max_losses, connect_timeout = _check_args(
+        controller, Ts, wait, u_safe, max_losses, connect_timeout)
+    n = _resolve_duration(reference, duration, Ts)
+    ref = _reference_sampler(reference, n, Ts)
+    horizon = getattr(controller, "p", None) if preview else None
+    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
+        horizon = None
+    guard = MeasurementGuard(controller, max_losses=max_losses, y_range=y_range)
+    u_init = check_real("u_init", getattr(controller, "u_prev", getattr(controller, "u0", u_safe)))
+    link = _Link(address, key, Ts)
+    try:
+        link.connect(connect_timeout)
+        rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
+        for _ in range(3):                          # UDP: say it more than once
+            link.send(Kind.BYE)
+    finally:
+        link.close()
+    m = len(rec["u"])
+    report = LinkReport(drops=link.drops.as_dict(), bad_samples=dict(guard.counts),
+                        substituted=guard.substituted, nonfinite_commands=rec["nonfinite"],
+                        safe_stop=stop is not None, safe_stop_sample=stop, first_index=int(link.k0 or 0))
+    return RemoteTrajectory(
+        t=np.arange(m) * Ts, y=rec["y"], u=rec["u"], w=rec["w"], solve_time=rec["st"], Ts=Ts, u_init=u_init,
+        label=repr(controller) if label is None else str(label), realtime=True, latency=rec["lat"],
+        deadline_misses=rec["misses"], substituted=rec["sub"], link=report)
+
+
+def _loop(controller: Any, link: _Link, guard: MeasurementGuard, ref: Any, n: int, horizon: int | None,
+          u_init: float, u_safe: float, wait: float) -> tuple[dict[str, Any], int | None]:
+    """The sample loop of :func:`run_remote`; returns the records and the safe-stop sample."""
+    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub")}
+    rec["nonfinite"] = rec["misses"] = 0
+    Ts_ns = link.Ts_ns
+    u_prev, y_last = u_init, math.nan
+    for j in range(n):
+        y_raw = link.wait_for(j, link.anchor + j * Ts_ns + int(wait * Ts_ns))
+        y = guard.admit(y_raw)
+        wk = ref(j)
+        if guard.tripped:
+            for _ in range(3):                      # UDP: say it more than once
+                t_sent = link.send(Kind.COMMAND, link.k0 + j, u_safe)
+            _record(rec, y_last, u_safe, wk, 0.0, t_sent - link.anchor - j * Ts_ns, True)
+            return rec, j
+        st = 0.0
+        u = u_prev
+        if y is not None:
+            w_arg: Any = wk if horizon is None else np.array([ref(j + i) for i in range(1, horizon + 1)])
+            c0 = time.perf_counter()
+            u = float(controller.step(y, w_arg))
+            st = time.perf_counter() - c0
+            if not math.isfinite(u):
+                rec["nonfinite"] += 1
+                u = u_prev
+            y_last = y
+        t_sent = link.send(Kind.COMMAND, link.k0 + j, u)
+        late = t_sent - (link.anchor + (j + 1) * Ts_ns)
+        rec["misses"] += int(late > 0)
+        _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw))
+        u_prev = u
+    return rec, None
+
+
+def _record(rec: dict[str, Any], y: float, u: float, w: float, st: float, lat_ns: int, sub: bool) -> None:
+    for key, v in (("y", y), ("u", u), ("w", w), ("st", st), ("lat", lat_ns / 1e9), ("sub", sub)):
+        rec[key].append(v)

@@ -1,0 +1,277 @@
+"""A seeded, fault-injecting UDP relay between a controller and the bench server.
+
+:class:`FaultProxy` listens on one socket for the controller (the *client*: the last
+address that sent to it) and talks to the server from a second socket, so the server pairs
+with the proxy. Each direction draws its faults from its own generator, seeded from
+``seed``, with a fixed number of draws per packet: given the seed, the fault applied to
+the n-th packet of a direction is fixed (only the OS timing of the packets is not).
+
+Faults (:class:`Faults`, each with a rate in [0, 1] per packet):
+
+* ``loss`` — the packet is dropped;
+* ``delay_ms`` + ``jitter_ms`` — every packet waits ``delay_ms`` plus a uniform
+  ``[0, jitter_ms]``;
+* ``duplicate`` — sent twice;
+* ``reorder`` — held back ``reorder_ms`` more, so later packets overtake it;
+* ``corrupt`` — one random bit flipped (the receiver's CRC or HMAC rejects it);
+* ``nan`` (measurements only) — the position replaced by NaN, re-encoded validly (a sensor
+  fault, not a link fault: it passes the CRC);
+* ``stuck`` (measurements only) — the sensor freezes: this and the next
+  ``stuck_samples − 1`` measurements carry the value of this one.
+
+Rewriting a measurement (``nan``, ``stuck``) needs the link's ``key`` when it is
+authenticated. :meth:`FaultProxy.cut` drops everything from then on (a cut cable).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import logging
+import math
+import select
+import socket
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from .errors import PlantValueError
+from .hil_protocol import Kind, PacketCodec, PacketError
+
+__all__ = ["Faults", "FaultProxy"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Fault rates of one direction (module docstring); the defaults inject nothing.
+
+    Attributes
+    ----------
+    loss, duplicate, reorder, corrupt, nan, stuck : float
+        Per-packet probabilities in [0, 1].
+    delay_ms, jitter_ms, reorder_ms : float
+        Fixed delay, uniform extra delay bound and hold-back of a reordered packet (ms, >= 0).
+    stuck_samples : int
+        Length of a stuck-sensor episode (measurements, >= 1).
+    """
+
+    loss: float = 0.0
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    reorder_ms: float = 12.0
+    corrupt: float = 0.0
+    nan: float = 0.0
+    stuck: float = 0.0
+    stuck_samples: int = 5
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise PlantValueError(f"{f.name} must be a finite number >= 0, got {v!r}")
+            if f.name in ("loss", "duplicate", "reorder", "corrupt", "nan", "stuck") and v > 1:
+                raise PlantValueError(f"{f.name} must be a rate in [0, 1], got {v!r}")
+        if not isinstance(self.stuck_samples, int) or self.stuck_samples < 1:
+            raise PlantValueError(f"stuck_samples must be an integer >= 1, got {self.stuck_samples!r}")
+
+
+_NDRAWS = 8
+
+
+class _Direction:
+    """Fault decisions for one direction; ``rewrite`` is True for server -> client."""
+
+    def __init__(self, faults: Faults, rng: np.random.Generator, codec: PacketCodec, rewrite: bool) -> None:
+        self.f, self.rng, self.codec, self.rewrite = faults, rng, codec, rewrite
+        self.counts: Counter[str] = Counter()
+        self.stuck_left = 0
+        self.stuck_value = 0.0
+
+    def plan(self, data: bytes) -> list[tuple[float, bytes]]:
+        """The copies to send and their delays (s) for one packet."""
+        f = self.f
+        r = self.rng.random(_NDRAWS)        # fixed draws per packet: decisions depend on order only
+        self.counts["packets"] += 1
+        if r[0] < f.loss:
+            self.counts["lost"] += 1
+            return []
+        if self.rewrite:
+            data = self._sensor(data, r[5])
+        if r[1] < f.corrupt:
+            self.counts["corrupted"] += 1
+            bit = int(r[6] * len(data) * 8) % (len(data) * 8)
+            b = bytearray(data)
+            b[bit // 8] ^= 1 << (bit % 8)
+            data = bytes(b)
+        delay = (f.delay_ms + r[2] * f.jitter_ms) / 1e3
+        if r[3] < f.reorder:
+            self.counts["reordered"] += 1
+            delay += f.reorder_ms / 1e3
+        out = [(delay, data)]
+        if r[4] < f.duplicate:
+            self.counts["duplicated"] += 1
+            out.append((delay + r[7] * f.jitter_ms / 1e3, data))
+        return out
+
+    def _sensor(self, data: bytes, draw: float) -> bytes:
+        """NaN and stuck-sensor faults: decode a measurement, replace its value, re-encode."""
+        f = self.f
+        if f.nan == 0.0 and f.stuck == 0.0:
+            return data
+        try:
+            pkt = self.codec.decode(data)
+        except PacketError:
+            return data
+        if pkt.kind is not Kind.MEASUREMENT:
+            return data
+        value, changed = pkt.value, True
+        if self.stuck_left > 0:
+            self.stuck_left -= 1
+            value = self.stuck_value
+            self.counts["stuck"] += 1
+        elif draw < f.stuck:
+            self.stuck_left, self.stuck_value = f.stuck_samples - 1, value
+            self.counts["stuck"] += 1
+        elif draw < f.stuck + f.nan:
+            value = math.nan
+            self.counts["nan"] += 1
+        else:
+            changed = False
+        if not changed:
+            return data
+        return self.codec.encode(Kind.MEASUREMENT, index=pkt.index, value=value, sequence=pkt.sequence,
+                                 timestamp_ns=pkt.timestamp_ns)
+
+
+class FaultProxy:
+    """Seeded fault-injecting relay (module docstring).
+
+    Parameters
+    ----------
+    upstream : tuple of (str, int)
+        The server's address.
+    to_server, to_client : Faults, optional
+        Faults on commands (client -> server) and on measurements (server -> client).
+        Default: none.
+    seed : int, optional
+        Seed of the fault generators. Default 0.
+    key : bytes or None, optional
+        The link's shared key, needed to rewrite authenticated measurements. Default None.
+    host : str, optional
+        Address to listen on for the client. Default ``"127.0.0.1"``.
+    port : int, optional
+        Listening port; 0 (default) lets the OS choose (see :attr:`address`).
+    """
+
+    def __init__(self, upstream: tuple[str, int], to_server: Faults | None = None,
+                 to_client: Faults | None = None, *, seed: int = 0, key: bytes | None = None,
+                 host: str = "127.0.0.1", port: int = 0) -> None:
+        ss = np.random.SeedSequence(int(seed))
+        rs, rc = (np.random.default_rng(s) for s in ss.spawn(2))
+        codec = PacketCodec(key)
+        self.upstream = (str(upstream[0]), int(upstream[1]))
+        self._up = _Direction(to_server or Faults(), rs, codec, rewrite=False)
+        self._down = _Direction(to_client or Faults(), rc, codec, rewrite=True)
+        self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._front.bind((host, int(port)))
+            self._back.bind((host, 0))
+        except OSError:
+            self._front.close()
+            self._back.close()
+            raise
+        for s in (self._front, self._back):
+            s.setblocking(False)
+        self._client: tuple[str, int] | None = None
+        self._queue: list[tuple[float, int, socket.socket, bytes, str]] = []
+        self._tie = itertools.count()
+        self._cut = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """Where the client should send: the bound ``(host, port)``."""
+        host, port = self._front.getsockname()[:2]
+        return str(host), int(port)
+
+    @property
+    def counts(self) -> dict[str, dict[str, int]]:
+        """Faults applied per direction (``to_server``, ``to_client``)."""
+        return {"to_server": dict(self._up.counts), "to_client": dict(self._down.counts)}
+
+    def cut(self) -> None:
+        """Drop every packet from now on (a cut link)."""
+        self._cut.set()
+
+    def start(self) -> "FaultProxy":
+        """Relay in a daemon thread until :meth:`stop`."""
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="fault-proxy", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the relay thread and close both sockets.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Seconds to wait for the thread. Default 2.
+        """
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+        self._front.close()
+        self._back.close()
+
+    def __enter__(self) -> "FaultProxy":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            while self._queue and self._queue[0][0] <= now:
+                _, _, sock, data, dest = heapq.heappop(self._queue)
+                target = self.upstream if dest == "server" else self._client
+                if target is not None and not self._cut.is_set():
+                    try:
+                        sock.sendto(data, target)
+                    except OSError:
+                        pass
+            wait = 0.02 if not self._queue else max(0.0, min(0.02, self._queue[0][0] - now))
+            ready, _, _ = select.select([self._front, self._back], [], [], wait)
+            for sock in ready:
+                self._receive(sock)
+
+    def _receive(self, sock: socket.socket) -> None:
+        while True:
+            try:
+                data, addr = sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError, OSError):
+                return
+            if self._cut.is_set():
+                continue
+            if sock is self._front:
+                self._client = (str(addr[0]), int(addr[1]))
+                direction, out, dest = self._up, self._back, "server"
+            else:
+                if (str(addr[0]), int(addr[1])) != self.upstream:
+                    continue
+                direction, out, dest = self._down, self._front, "client"
+            now = time.monotonic()
+            for delay, payload in direction.plan(data):
+                heapq.heappush(self._queue, (now + delay, next(self._tie), out, payload, dest))
