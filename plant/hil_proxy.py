@@ -20,7 +20,9 @@ Faults (:class:`Faults`, each with a rate in [0, 1] per packet):
   ``stuck_samples − 1`` measurements carry the value of this one.
 
 Rewriting a measurement (``nan``, ``stuck``) needs the link's ``key`` when it is
-authenticated. :meth:`FaultProxy.cut` drops everything from then on (a cut cable).
+authenticated. The client is the first address that sends to the proxy; datagrams from
+other addresses are not relayed (counted as ``foreign``). :meth:`FaultProxy.cut` drops
+everything from then on (a cut cable).
 """
 
 from __future__ import annotations
@@ -266,7 +268,12 @@ class FaultProxy:
             if self._cut.is_set():
                 continue
             if sock is self._front:
-                self._client = (str(addr[0]), int(addr[1]))
+                sender = (str(addr[0]), int(addr[1]))
+                if self._client is None:
+                    self._client = sender
+                elif sender != self._client:
+                    self._up.counts["foreign"] += 1
+                    continue
                 direction, out, dest = self._up, self._back, "server"
             else:
                 if (str(addr[0]), int(addr[1])) != self.upstream:

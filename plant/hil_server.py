@@ -66,6 +66,9 @@ class ServerReport:
         The peer's address, if one paired.
     ended_by : str
         ``"samples"``, ``"duration"``, ``"bye"`` or ``"stop"``.
+    start_ns : int
+        The schedule's origin on the monotonic clock: sample ``k`` is due at
+        ``start_ns + k·Ts``.
     """
 
     y: np.ndarray
@@ -76,6 +79,7 @@ class ServerReport:
     late_wakeups: int
     peer: tuple[str, int] | None
     ended_by: str
+    start_ns: int = 0
 
     @property
     def samples(self) -> int:
@@ -256,7 +260,7 @@ class _Run:
         self.u = srv.u_neutral
         return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
                             drops=self.drops.as_dict(), watchdog_trips=self.trips, late_wakeups=self.late,
-                            peer=self.peer, ended_by=self.ended_by)
+                            peer=self.peer, ended_by=self.ended_by, start_ns=self.start)
 
     def _wait(self, k: int, deadline: int) -> bool:
         """Handle packets until ``deadline`` (ns); False when a BYE ended the run."""

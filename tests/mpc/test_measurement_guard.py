@@ -1,0 +1,120 @@
+"""MeasurementGuard: what the controller is given when a sample is missing or invalid."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc import DMC, PD, ConstrainedDMC, Constraints
+from mpc.errors import MPCValueError
+from mpc.measurement_guard import MeasurementGuard
+
+from _mpc_linear_plant import integrating_plant, stable_plant
+
+
+def test_valid_samples_pass_unchanged_and_reset_the_run():
+    g = MeasurementGuard(PD(kp=0.1), max_losses=3)
+    assert g.admit(10.0) == 10.0
+    assert g.admit(None) == 10.0 and g.admit(math.nan) == 10.0
+    assert g.consecutive == 2 and g.admit(11.0) == 11.0 and g.consecutive == 0
+    assert dict(g.counts) == {"missing": 1, "invalid": 1} and g.substituted == 2
+
+
+def test_trips_exactly_at_max_losses_and_stays_tripped():
+    g = MeasurementGuard(max_losses=4)
+    g.admit(1.0)
+    got = [g.admit(None) for _ in range(4)]
+    assert got == [1.0, 1.0, 1.0, None] and g.tripped
+    assert g.admit(2.0) == 2.0 and g.tripped          # a trip is not undone by a good sample
+    g.reset()
+    assert not g.tripped and g.substituted == 0
+
+
+def test_infinite_and_implausible_values_are_invalid():
+    g = MeasurementGuard(max_losses=10, y_range=(0.0, 500.0))
+    g.admit(250.0)
+    for bad in (math.inf, -math.inf, 900.0, -3.0):
+        assert g.admit(bad) == 250.0
+    assert g.counts["invalid"] == 4
+
+
+def test_nothing_to_give_before_the_first_valid_sample():
+    g = MeasurementGuard(max_losses=5)
+    assert g.admit(None) is None and not g.tripped
+    with pytest.raises(MPCValueError, match="no valid measurement"):
+        g.estimate()
+
+
+def test_bad_arguments_are_refused_by_name():
+    with pytest.raises(MPCValueError, match="max_losses"):
+        MeasurementGuard(max_losses=0)
+    with pytest.raises(MPCValueError, match="y_range"):
+        MeasurementGuard(y_range=(5.0, 1.0))
+
+
+def _prediction_errors(make_plant, ctl_factory, disturb, n=80):
+    """Run the loop on the exact linear plant; at each sample compare the guard's estimate
+    (computed before the measurement is admitted) with the true measurement."""
+    plant = make_plant()
+    ctl = ctl_factory(plant.model(N=120))
+    guard = MeasurementGuard(ctl, max_losses=5)
+    y = plant.measure()
+    errs = []
+    for k in range(n):
+        if k >= 2:
+            errs.append(guard.estimate() - y)
+        u = ctl.step(guard.admit(y), 10.0 if k < 40 else -5.0)
+        if k == 20:
+            disturb(plant)
+        y = plant.step(u, 0.01)
+    return np.array(errs)
+
+
+FACTORIES = [
+    lambda sr: DMC(sr, p=15, m=5, lam=1.0),
+    lambda sr: ConstrainedDMC(sr, p=15, m=5, lam=1.0, constraints=Constraints(du_max=0.3)),
+]
+
+
+@pytest.mark.parametrize("factory", FACTORIES)
+def test_dmc_prediction_is_exact_on_an_integrating_plant_but_at_an_output_jump(factory):
+    # a jump of the position is one increment disturbance: unforeseen at its sample, held
+    # (wrongly) once at the next, exact again afterwards
+    def jump(plant):
+        plant.d_out = 2.0
+
+    e = _prediction_errors(integrating_plant, factory, jump)
+    wrong = np.flatnonzero(np.abs(e) > 1e-9) + 2
+    assert wrong.tolist() == [21, 22]
+    assert e[21 - 2] == pytest.approx(-2.0) and e[22 - 2] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("factory", FACTORIES)
+def test_dmc_prediction_error_after_an_input_offset_decays_with_the_plant_lag(factory):
+    # an input offset on 1/((z-1)(z-0.8)) gives increments that settle as 0.8^k: the held
+    # disturbance lags them, so the error is exactly geometric with ratio 0.8
+    def offset(plant):
+        plant.d_in = 0.3
+
+    e = _prediction_errors(integrating_plant, factory, offset)
+    assert np.max(np.abs(e[:19])) < 1e-9
+    tail = e[21:40]
+    assert np.all(np.abs(tail) > 1e-9)
+    np.testing.assert_allclose(tail[1:] / tail[:-1], 0.8, rtol=1e-6)
+
+
+def test_dmc_prediction_is_exact_on_a_stable_plant_with_an_output_step():
+    def step(plant):
+        plant.d_out = 2.0
+
+    e = _prediction_errors(stable_plant, lambda sr: DMC(sr, p=10, m=3, lam=0.5), step)
+    assert np.max(np.abs(e[:18])) < 1e-9 and np.max(np.abs(e[21:])) < 1e-9
+
+
+def test_other_controllers_hold_the_last_value():
+    g = MeasurementGuard(PD(kp=0.1, kd=0.01), max_losses=5)
+    g.admit(3.0)
+    g.admit(4.0)
+    assert g.estimate() == 4.0

@@ -1,0 +1,107 @@
+"""The HIL packet codec: layout as documented, every corruption rejected with its reason."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import math
+import struct
+import zlib
+
+import pytest
+
+from plant.errors import PlantTypeError, PlantValueError
+from plant.hil_protocol import (MAGIC, VERSION, DropCounters, Kind, PacketCodec, PacketError,
+                                SequenceFilter)
+
+KEY = b"k" * 32
+
+
+def _reason(codec, data):
+    with pytest.raises(PacketError) as info:
+        codec.decode(data)
+    return info.value.reason
+
+
+@pytest.mark.parametrize("key", [None, KEY])
+@pytest.mark.parametrize("kind", list(Kind))
+def test_round_trip_keeps_every_field(kind, key):
+    c = PacketCodec(key)
+    pkt = c.decode(c.encode(kind, index=12345678901, value=-3.25, sequence=7, timestamp_ns=99))
+    assert (pkt.kind, pkt.sequence, pkt.timestamp_ns, pkt.index, pkt.value) == (kind, 7, 99, 12345678901, -3.25)
+    assert pkt.authenticated is (key is not None)
+
+
+def test_layout_matches_the_documented_offsets():
+    data = PacketCodec().encode(Kind.COMMAND, index=5, value=6.5, sequence=3, timestamp_ns=42)
+    assert len(data) == 56
+    assert data[0:4] == MAGIC and data[4] == VERSION and data[5] == 2 and data[6] == 0
+    assert struct.unpack("!QQQI", data[8:36]) == (3, 42, 5, 16)
+    assert struct.unpack("!d", data[36:44]) == (6.5,)
+    assert struct.unpack("!I", data[52:56])[0] == zlib.crc32(data[:52])
+    signed = PacketCodec(KEY).encode(Kind.COMMAND, index=5, value=6.5, sequence=3, timestamp_ns=42)
+    assert len(signed) == 84 and signed[6] == 1
+    assert signed[52:] == hmac.new(KEY, signed[:52], hashlib.sha256).digest()
+
+
+def test_nan_is_carried_as_data_the_receiver_decides():
+    c = PacketCodec()
+    assert math.isnan(c.decode(c.encode(Kind.MEASUREMENT, value=math.nan)).value)
+
+
+def test_sequence_numbers_increase_from_one():
+    c = PacketCodec()
+    seqs = [c.decode(c.encode(Kind.HELLO)).sequence for _ in range(3)]
+    assert seqs == [1, 2, 3]
+
+
+@pytest.mark.parametrize("key", [None, KEY])
+def test_every_single_bit_flip_is_rejected(key):
+    c = PacketCodec(key)
+    data = c.encode(Kind.COMMAND, index=1, value=7.0)
+    for bit in range(len(data) * 8):
+        b = bytearray(data)
+        b[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(PacketError):
+            c.decode(bytes(b))
+
+
+def test_each_defect_has_its_reason():
+    c = PacketCodec()
+    good = c.encode(Kind.COMMAND, value=1.0)
+    assert _reason(c, good[:20]) == "length"
+    assert _reason(c, good + b"x") == "length"
+    assert _reason(c, b"XXXX" + good[4:]) == "magic"
+    assert _reason(c, good[:4] + bytes([2]) + good[5:]) == "version"
+    body = bytearray(good[:52])
+    body[5] = 9                                       # unknown kind with a valid CRC
+    assert _reason(c, bytes(body) + struct.pack("!I", zlib.crc32(bytes(body)))) == "kind"
+    assert _reason(c, good[:52] + b"\0\0\0\0") == "crc"
+
+
+def test_wrong_key_missing_key_and_unexpected_key_are_auth_failures():
+    keyed, other, plain = PacketCodec(KEY), PacketCodec(b"x" * 32), PacketCodec()
+    assert _reason(keyed, other.encode(Kind.COMMAND, value=9.0)) == "auth"
+    assert _reason(keyed, plain.encode(Kind.COMMAND, value=9.0)) == "auth"
+    assert _reason(plain, keyed.encode(Kind.COMMAND, value=9.0)) == "auth"
+
+
+def test_bad_keys_are_refused_by_name():
+    with pytest.raises(PlantValueError, match="key"):
+        PacketCodec(b"short")
+    with pytest.raises(PlantTypeError, match="key"):
+        PacketCodec("a string key of some length")   # type: ignore[arg-type]
+
+
+def test_sequence_filter_rejects_duplicates_and_replays():
+    f = SequenceFilter()
+    assert [f.accept(s) for s in (1, 2, 2, 5, 3, 6)] == [True, True, False, True, False, True]
+
+
+def test_drop_counters_count_by_reason():
+    d = DropCounters()
+    d.add("crc")
+    d.add("crc")
+    d.add("stale", 3)
+    assert d["crc"] == 2 and d["foreign"] == 0 and d.total == 5
+    assert d.as_dict() == {"crc": 2, "stale": 3}
