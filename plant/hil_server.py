@@ -56,6 +56,8 @@ class ServerReport:
         Command in force at the end of each sample (V).
     applied : tuple of float
         Every command value accepted from the peer, in order.
+    applied_at : tuple of int
+        For each of them, the index into ``u`` of the first sample it acted on.
     drops : dict
         Dropped datagrams by reason (module docstring).
     watchdog_trips : int
@@ -74,6 +76,7 @@ class ServerReport:
     y: np.ndarray
     u: np.ndarray
     applied: tuple[float, ...]
+    applied_at: tuple[int, ...]
     drops: dict[str, int]
     watchdog_trips: int
     late_wakeups: int
@@ -230,6 +233,7 @@ class _Run:
         self.u = srv.u_neutral
         self.pending: float | None = None
         self.applied: list[float] = []
+        self.applied_at: list[int] = []
         self.ys: list[float] = []
         self.us: list[float] = []
         self.sim_t = 0.0           # plant time within the run (s)
@@ -259,6 +263,7 @@ class _Run:
             self._sample(k)
         self.u = srv.u_neutral
         return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
+                            applied_at=tuple(self.applied_at),
                             drops=self.drops.as_dict(), watchdog_trips=self.trips, late_wakeups=self.late,
                             peer=self.peer, ended_by=self.ended_by, start_ns=self.start)
 
@@ -324,7 +329,9 @@ class _Run:
         t_arr = min(max(now, self.sim_t), edge)
         if edge - t_arr <= _MIN_SPLIT:
             self.pending = u        # takes effect from the next sample
+            self.applied_at.append(k + 1)
             return
+        self.applied_at.append(k)
         if t_arr - self.sim_t > _MIN_SPLIT:
             self.srv.plant.step(self.u, t_arr - self.sim_t)
             self.sim_t = t_arr

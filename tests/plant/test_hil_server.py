@@ -141,6 +141,8 @@ def test_watchdog_commands_neutral_after_the_configured_samples():
         sock.close()
     held = [u for u in rep.u if u == 7.0]
     assert len(held) == 4                      # exactly `watchdog` samples, then neutral
+    a = rep.applied_at[0]
+    assert list(rep.u[a:a + 4]) == [7.0] * 4 and rep.u[a + 4] == 5.0
     assert rep.u[-1] == 5.0 and rep.watchdog_trips == 1
 
 

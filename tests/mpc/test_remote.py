@@ -1,0 +1,196 @@
+"""run_remote against the bench server on loopback, with and without the fault proxy.
+
+Assertions are on counts and values, never on wall-clock latencies; every server, proxy
+and thread is stopped in a ``finally``; every loop is bounded.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from mpc import PD, ConstrainedDMC, StepResponse, BENCH_CONSTRAINTS
+from mpc.errors import MPCTypeError, MPCValueError
+from mpc.remote import LinkTimeoutError, RemoteTrajectory, run_remote
+from plant import CylinderParams, PneumaticCylinder
+from plant.hil_protocol import Kind, PacketCodec
+from plant.hil_proxy import FaultProxy, Faults
+from plant.hil_server import BenchServer
+
+TS = 0.01
+KEY = b"r" * 32
+
+
+def _ref(t):
+    return 100.0 if t < 0.2 else 160.0
+
+
+def _bench_model():
+    """A rough increment model of the bench near neutral (~2 mm/sample/V, 50 ms lag)."""
+    i = np.arange(1, 61)
+    return StepResponse(np.cumsum(2.0 * (1.0 - 0.8 ** i)), Ts=TS, integrating=True)
+
+
+def _cdmc():
+    return ConstrainedDMC(_bench_model(), p=20, m=5, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
+
+
+class Recorder:
+    """Wraps a controller and records every measurement it is given."""
+
+    def __init__(self, inner, on_step=None):
+        self.inner, self.seen, self.on_step = inner, [], on_step
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def step(self, y, w):
+        self.seen.append(y)
+        if self.on_step is not None:
+            self.on_step(len(self.seen))
+        return self.inner.step(y, w)
+
+
+@contextlib.contextmanager
+def _server(key=None, watchdog=10, max_samples=600):
+    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=0.1), TS, key=key, watchdog=watchdog)
+    srv.start(max_samples=max_samples)
+    try:
+        yield srv
+    finally:
+        srv.stop(timeout=3.0)
+
+
+@contextlib.contextmanager
+def _proxy(srv, up=None, down=None, key=None, seed=3):
+    p = FaultProxy(srv.address, up, down, seed=seed, key=key).start()
+    try:
+        yield p
+    finally:
+        p.stop()
+
+
+def test_every_command_sent_is_applied_in_order_without_faults():
+    with _server() as srv:
+        tr = run_remote(PD(kp=0.1, kd=0.002), srv.address, _ref, duration=1.0, Ts=TS)
+    rep = srv.report
+    assert isinstance(tr, RemoteTrajectory) and tr.t.size == 100 and tr.realtime
+    assert rep.ended_by == "bye"
+    assert rep.applied == tuple(tr.u)                       # loopback: nothing lost
+    assert tr.link.safe_stop is False and tr.link.nonfinite_commands == 0
+    assert tr.latency.size == 100 and np.all(tr.latency > 0)
+    assert tr.y[-1] > 130.0                                  # it moved towards 160 mm
+    m = tr.metrics()
+    assert m.deadline_misses == tr.deadline_misses >= 0 and math.isfinite(m.latency_p99)
+
+
+def test_faults_never_reach_the_controller_or_the_valve_as_nan():
+    ctl = Recorder(_cdmc())
+    down = Faults(loss=0.1, jitter_ms=3.0, nan=0.05, corrupt=0.03, duplicate=0.05, reorder=0.05, stuck=0.02)
+    up = Faults(loss=0.1, jitter_ms=3.0, corrupt=0.03, duplicate=0.05)
+    with _server() as srv, _proxy(srv, up, down) as prx:
+        tr = run_remote(ctl, prx.address, _ref, duration=1.5, Ts=TS, max_losses=10)
+    rep = srv.report
+    assert np.all(np.isfinite(ctl.seen)) and np.all(np.isfinite(tr.u))
+    assert all(math.isfinite(u) for u in rep.applied)
+    c = BENCH_CONSTRAINTS
+    du = np.diff(np.concatenate([[tr.u_init], tr.u]))
+    assert np.all((tr.u >= c.u_min) & (tr.u <= c.u_max)) and np.all(np.abs(du) <= c.du_max + 1e-9)
+    assert not tr.link.safe_stop and tr.t.size == 150
+    counts = prx.counts["to_client"]
+    assert counts["nan"] >= 1 and counts["lost"] >= 1
+    assert tr.link.bad_samples["invalid"] >= 1 and tr.link.bad_samples["missing"] >= 1
+    assert tr.link.substituted == int(np.sum(tr.substituted))
+    assert tr.link.drops.get("crc", 0) + rep.drops.get("crc", 0) >= 1
+
+
+def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
+    holder = {}
+
+    def cut_at(k):
+        if k == 30:
+            holder["proxy"].cut()
+
+    ctl = Recorder(PD(kp=0.1, u0=5.0), on_step=cut_at)
+    with _server(watchdog=5) as srv, _proxy(srv) as prx:
+        holder["proxy"] = prx
+        tr = run_remote(ctl, prx.address, lambda t: 200.0, duration=3.0, Ts=TS, max_losses=5)
+    rep = srv.report
+    assert tr.link.safe_stop and tr.link.safe_stop_sample == tr.t.size - 1
+    last_valid = int(np.flatnonzero(~tr.substituted)[-1])
+    assert tr.link.safe_stop_sample - last_valid == 5
+    assert tr.u[-1] == 5.0 and len(ctl.seen) == last_valid + 5  # no controller call at the stop
+    # the bench, which hears nothing more, goes neutral on its own after `watchdog` samples
+    assert rep.watchdog_trips == 1
+    a = rep.applied_at[-1]
+    assert np.all(rep.u[a + 5:] == 5.0) and rep.u[a + 4] == rep.applied[-1]
+
+
+def test_a_second_sender_and_a_wrong_key_never_change_the_command():
+    stop = threading.Event()
+    sent = []
+
+    def intrude(address):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        forged, plain = PacketCodec(b"x" * 32), PacketCodec()
+        try:
+            for i in range(200):
+                if stop.wait(0.004):
+                    break
+                codec = forged if i % 2 else plain
+                s.sendto(codec.encode(Kind.HELLO if i < 2 else Kind.COMMAND, value=9.9), address)
+                sent.append(i)
+        finally:
+            s.close()
+
+    with _server(key=KEY) as srv:
+        t = threading.Thread(target=intrude, args=(srv.address,), daemon=True)
+        t.start()
+        try:
+            tr = run_remote(PD(kp=0.1), srv.address, _ref, duration=0.6, Ts=TS, key=KEY)
+        finally:
+            stop.set()
+            t.join(2.0)
+    rep = srv.report
+    assert 9.9 not in rep.applied and 9.9 not in rep.u
+    assert rep.applied == tuple(tr.u)
+    assert rep.drops.get("foreign", 0) + rep.drops.get("auth", 0) + rep.drops.get("unpaired", 0) >= 1
+    assert len(sent) >= 1
+
+
+def test_a_non_finite_command_is_never_sent():
+    class Flaky(PD):
+        def step(self, y, w):
+            u = super().step(y, w)
+            self.n = getattr(self, "n", 0) + 1
+            return math.nan if self.n % 10 == 0 else u
+
+    with _server() as srv:
+        tr = run_remote(Flaky(kp=0.1), srv.address, _ref, duration=0.5, Ts=TS)
+    assert tr.link.nonfinite_commands == 5
+    assert np.all(np.isfinite(tr.u)) and all(math.isfinite(u) for u in srv.report.applied)
+
+
+def test_no_server_is_a_timeout_not_a_hang():
+    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    silent.bind(("127.0.0.1", 0))
+    try:
+        with pytest.raises(LinkTimeoutError, match="connect_timeout"):
+            run_remote(PD(kp=0.1), silent.getsockname(), 100.0, duration=0.1, connect_timeout=0.2)
+    finally:
+        silent.close()
+
+
+def test_bad_arguments_are_refused_by_name():
+    with pytest.raises(MPCValueError, match="wait"):
+        run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1, wait=1.5)
+    with pytest.raises(MPCValueError, match="max_losses"):
+        run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1, max_losses=0)
+    with pytest.raises(MPCTypeError, match="controller"):
+        run_remote(object(), ("127.0.0.1", 9), 100.0, duration=0.1)
