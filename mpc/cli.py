@@ -521,6 +521,165 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- hil (issue 14)
+
+
+def _rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1], got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1], got {text!r}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not math.isfinite(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _hil_key(path: str | None) -> bytes | None:
+    """The shared key from a file (never from the command line, where `ps` would show it)."""
+    if path is None:
+        return None
+    try:
+        return Path(path).read_bytes().strip()
+    except OSError as exc:
+        raise ValueError(f"--key-file: cannot read {path}: {exc.strerror or exc}") from exc
+
+
+def _hil_faults(args: argparse.Namespace) -> tuple[Any, Any]:
+    from plant.hil_proxy import Faults
+
+    link = dict(loss=args.loss, delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, duplicate=args.duplicate,
+                reorder=args.reorder, corrupt=args.corrupt)
+    return Faults(**link), Faults(**link, nan=args.nan, stuck=args.stuck)
+
+
+def _hil_factory(args: argparse.Namespace) -> Callable[[], Any]:
+    from .experiments.hil import make_controller
+
+    model = None
+    if args.controller in ("dmc", "cdmc"):
+        with _Progress(_ident_steps(), "identification", args.quiet) as prog:
+            model = _identify(args.seed, args.Ts, progress=prog).step_response
+    jit = _use_jit(args.jit) if args.controller == "nmpc" else False
+    return lambda: make_controller(args.controller, model, Ts=args.Ts, jit=jit)
+
+
+def _hil_finish(result: Any, args: argparse.Namespace, title: str, t0: float) -> int:
+    from .experiments.hil import write_report
+
+    files = write_report(result, _out_dir(args.out), title=title)
+    print(result.to_markdown())
+    print("\n".join(result.summary_lines()))
+    print(f"report written to {Path(args.out).resolve()}/ ({len(files)} files; {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _cmd_hil_serve(args: argparse.Namespace) -> int:
+    from .experiments.hil import serve_bench
+
+    def ready(addr: tuple[str, int]) -> None:
+        print(f"bench served on {addr[0]}:{addr[1]} (Ts = {args.Ts:g} s); waiting for a HELLO ...", flush=True)
+
+    rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=_hil_key(args.key_file), watchdog=args.watchdog,
+                      on_ready=ready)
+    print(f"served {rep.samples} samples, ended by {rep.ended_by}; peer {rep.peer}; drops {rep.drops}; "
+          f"watchdog trips {rep.watchdog_trips}; late wake-ups {rep.late_wakeups}")
+    return 0
+
+
+def _cmd_hil_run(args: argparse.Namespace) -> int:
+    from .experiments.hil import run_over_link
+
+    t0 = time.perf_counter()
+    factory = _hil_factory(args)
+    up, down = _hil_faults(args)
+    res = run_over_link(factory, ("127.0.0.1", args.port), _reference(args.duration), args.duration, Ts=args.Ts,
+                        to_server=up, to_client=down, seed=args.fault_seed, key=_hil_key(args.key_file),
+                        max_losses=args.max_losses, baseline=not args.no_baseline)
+    return _hil_finish(res, args, f"Hardware in the loop: {args.controller} over UDP to port {args.port}", t0)
+
+
+def _cmd_hil_demo(args: argparse.Namespace) -> int:
+    from .experiments.hil import run_hil
+
+    t0 = time.perf_counter()
+    factory = _hil_factory(args)
+    up, down = _hil_faults(args)
+    if not args.quiet:
+        print(f"bench server, fault proxy and {args.controller} on 127.0.0.1 for {args.duration:g} s "
+              "(real time), then the same controller in process ...", file=sys.stderr)
+    res = run_hil(factory, _reference(args.duration), args.duration, Ts=args.Ts, to_server=up, to_client=down,
+                  seed=args.fault_seed, key=_hil_key(args.key_file), max_losses=args.max_losses,
+                  baseline=not args.no_baseline)
+    return _hil_finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
+
+
+def _hil_client_options(p: argparse.ArgumentParser, demo: bool) -> None:
+    _common(p, "report/hil", None)
+    p.add_argument("--duration", type=_positive_float, default=15.0, metavar="SECONDS",
+                   help="length of the run in s (real time); the paper's reference is scaled to it (default: 15)")
+    p.add_argument("--controller", choices=("pd", "dmc", "cdmc", "nmpc"), default="cdmc",
+                   help="controller (default: cdmc); dmc/cdmc identify the bench first (--seed)")
+    faults = (("--loss", _rate, 0.1 if demo else 0.0, "packet loss rate, both directions"),
+              ("--delay-ms", _nonneg_float, 0.0, "fixed delay in ms, both directions"),
+              ("--jitter-ms", _nonneg_float, 3.0 if demo else 0.0, "uniform extra delay bound in ms"),
+              ("--duplicate", _rate, 0.0, "duplication rate"), ("--reorder", _rate, 0.0, "reordering rate"),
+              ("--corrupt", _rate, 0.0, "bit-flip rate"),
+              ("--nan", _rate, 0.01 if demo else 0.0, "NaN measurement rate"),
+              ("--stuck", _rate, 0.0, "stuck-sensor episode rate (5 samples each)"))
+    for flag, kind, default, text in faults:
+        p.add_argument(flag, type=kind, default=default, help=f"{text} (default: {default:g})")
+    p.add_argument("--fault-seed", type=_nonneg_int, default=0, help="seed of the fault proxy (default: 0)")
+    p.add_argument("--max-losses", type=_positive_int, default=10,
+                   help="consecutive bad samples before the safe stop at 5 V (default: 10)")
+    p.add_argument("--key-file", default=None, metavar="PATH",
+                   help="shared key (>= 16 bytes) for HMAC-SHA256 authentication (default: CRC32 only)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the in-process comparison run")
+    p.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
+                   help="compile the NMPC with CasADi's JIT (default: when gcc is found)")
+
+
+def _add_hil_parser(sub: Any) -> None:
+    """``pneumatic-mpc hil {serve,run,demo}``."""
+    hil = sub.add_parser("hil", help="hardware in the loop over UDP on loopback",
+                         description="The bench as a real-time UDP server, a fault-injecting proxy and "
+                                     "controllers over the link (issue 14; docs/hil.md).")
+    hsub = hil.add_subparsers(dest="hil_command", required=True, metavar="HIL_COMMAND")
+    serve = hsub.add_parser("serve", help="serve the simulated bench on 127.0.0.1:PORT",
+                            description="Serve the default bench in real time until --duration or the "
+                                        "client's BYE.")
+    serve.add_argument("--port", type=_nonneg_int, required=True, help="UDP port (0: chosen by the OS)")
+    serve.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
+                       help="stop after this many seconds (default: at the client's BYE)")
+    serve.add_argument("--Ts", type=_positive_float, default=0.01, metavar="SECONDS",
+                       help="sampling period (default: 0.01)")
+    serve.add_argument("--watchdog", type=_positive_int, default=10,
+                       help="samples without a command before commanding 5 V (default: 10)")
+    serve.add_argument("--key-file", default=None, metavar="PATH", help="shared key file (default: none)")
+    serve.set_defaults(func=_cmd_hil_serve)
+    run = hsub.add_parser("run", help="run a controller against a served bench, through the fault proxy",
+                          description="Connect to a bench served on 127.0.0.1:PORT through a local fault "
+                                      "proxy, run the controller in real time and write a report.")
+    run.add_argument("--port", type=_positive_int, required=True, help="the server's UDP port")
+    _hil_client_options(run, demo=False)
+    run.set_defaults(func=_cmd_hil_run)
+    demo = hsub.add_parser("demo", help="server, fault proxy and controller on loopback in one command",
+                           description="Serve the bench, relay through the fault proxy (defaults: 10 % loss, "
+                                       "3 ms jitter, 1 % NaN samples), run the controller and compare with "
+                                       "the same controller in process.")
+    _hil_client_options(demo, demo=True)
+    demo.set_defaults(func=_cmd_hil_demo)
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -597,6 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_positive_int, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
     bench.set_defaults(func=_cmd_bench)
+    _add_hil_parser(sub)
     return parser
 
 

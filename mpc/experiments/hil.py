@@ -1,0 +1,427 @@
+"""Hardware in the loop on loopback (issue 14): the bench server, the fault proxy and
+:func:`mpc.remote.run_remote` in one process, compared with the same controller in process.
+
+:func:`run_hil` starts a :class:`plant.hil_server.BenchServer` and a
+:class:`plant.hil_proxy.FaultProxy` in threads on 127.0.0.1 (ports from the OS unless
+given), runs the controller over the link, stops both and runs a fresh controller of the
+same kind against a fresh bench with :func:`mpc.run_closed_loop` (the in-process
+baseline). The bench's own log gives the truth the controller could not see: the position
+measured at each sample (``bench.y``, where the controller may have had an estimate) and
+the command in force (``bench.u``, where a lost command was held).
+
+The figures of the targets are in ``docs/hil.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .._validation import check_real
+from ..closed_loop import Trajectory, run_closed_loop
+from ..constrained_dmc import ConstrainedDMC
+from ..constraints import BENCH_CONSTRAINTS, Constraints
+from ..dmc import DMC
+from ..errors import MPCValueError
+from ..pd import PD
+from ..remote import RemoteTrajectory, run_remote
+from .comparison import ComparisonRow, _row
+
+__all__ = ["CONTROLLERS", "make_controller", "HILResult", "run_hil", "run_over_link", "serve_bench",
+           "write_report"]
+
+CONTROLLERS = ("pd", "dmc", "cdmc", "nmpc")
+
+
+def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool = False,
+                    params: Any = None) -> Any:
+    """A fresh controller of the project that works from the measured position.
+
+    Parameters
+    ----------
+    name : {"pd", "dmc", "cdmc", "nmpc"}
+        PD (kp = 0.1, kd = 0.002), the paper's DMC (p = m = 20, λ = 80, clipped to 0-10 V),
+        the constrained DMC (:data:`mpc.BENCH_CONSTRAINTS`, OSQP) or the NMPC on an EKF
+        estimate (position only: the link carries no state).
+    model : StepResponse, optional
+        Step response for ``dmc``/``cdmc`` (required for them).
+    Ts : float, optional
+        Sampling period (s). Default 0.01.
+    jit : bool, optional
+        JIT-compile the NMPC. Default False.
+    params : plant.CylinderParams, optional
+        Bench parameters of the NMPC and EKF; default ``CylinderParams()``.
+    """
+    if name == "pd":
+        return PD(kp=0.1, kd=0.002, u0=5.0, u_min=0.0, u_max=10.0, Ts=Ts)
+    if name in ("dmc", "cdmc"):
+        if model is None:
+            raise MPCValueError(f"controller {name!r} needs a step-response model")
+        if name == "dmc":
+            return DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
+        return ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
+    if name == "nmpc":
+        from plant import CylinderParams
+
+        from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
+        from ..nmpc.model import SmoothCylinderModel
+
+        params = CylinderParams() if params is None else params
+        smooth = SmoothCylinderModel(params)
+        nm = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti",
+                          jit=jit, model=smooth)
+        ekf = ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=10.0)
+        return EstimatedStateNMPC(nm, ekf)
+    raise MPCValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+
+
+@dataclass(frozen=True)
+class HILResult:
+    """One remote run, the bench's log of it and the in-process baseline.
+
+    Attributes
+    ----------
+    remote : RemoteTrajectory
+        What the controller saw and sent.
+    bench : Trajectory or None
+        The same samples as the bench saw them: measured position and the command in force
+        (None when the server ran in another process).
+    baseline : Trajectory or None
+        The same controller in process (:func:`mpc.run_closed_loop`).
+    server : plant.hil_server.ServerReport or None
+        The server's counters and log (None when it ran in another process).
+    proxy : dict
+        Faults the proxy applied, per direction.
+    constraints : Constraints
+        Limits the violations are counted against.
+    """
+
+    remote: RemoteTrajectory
+    bench: Trajectory | None
+    baseline: Trajectory | None
+    server: Any
+    proxy: dict
+    constraints: Constraints
+
+    def rows(self) -> list[ComparisonRow]:
+        """Tracking and violation figures: in process, remote (controller's view), bench."""
+        c = self.constraints
+        out = [] if self.baseline is None else [_row("in process", self.baseline, c, 0)]
+        out.append(_row("remote (controller's view)", self.remote, c, 0))
+        if self.bench is not None:
+            out.append(_row("remote (bench: measured y, applied u)", self.bench, c, 0))
+        return out
+
+    def summary_lines(self) -> list[str]:
+        """The link and timing figures as Markdown bullet lines."""
+        r, lk = self.remote, self.remote.link
+        m = r.metrics()
+        lines = [
+            f"- samples: {r.t.size} at Ts = {r.Ts * 1e3:g} ms; safe stop: "
+            + (f"yes, at sample {lk.safe_stop_sample}" if lk.safe_stop else "no"),
+            f"- NaN commands sent: {int(np.sum(~np.isfinite(r.u)))}; non-finite controller outputs "
+            f"replaced: {lk.nonfinite_commands}",
+            f"- samples replaced by the guard: {lk.substituted} ({dict(lk.bad_samples)})",
+            f"- client drops: {lk.drops}",
+            f"- proxy faults: {self.proxy}",
+            f"- latency (expected arrival -> command sent): median {m.latency_median * 1e3:.2f} ms, "
+            f"p99 {m.latency_p99 * 1e3:.2f} ms, max {float(np.max(r.latency)) * 1e3:.2f} ms; "
+            f"deadline misses {r.deadline_misses}",
+        ]
+        if self.server is not None:
+            s = self.server
+            lines.append(f"- server: {s.samples} samples, drops {s.drops}, late wake-ups {s.late_wakeups}, "
+                         f"watchdog trips {s.watchdog_trips}, ended by {s.ended_by}")
+        if self.baseline is not None:
+            b, h = self.baseline.metrics(), (self.bench or self.remote).metrics()
+            view = "bench truth" if self.bench is not None else "controller's view"
+            lines.append(f"- degradation against in process ({view}): IAE {h.iae:.1f} vs {b.iae:.1f} mm·s "
+                         f"(x{h.iae / b.iae:.2f}), SSE {h.sse:.2f} vs {b.sse:.2f} mm")
+        return lines
+
+    def to_markdown(self) -> str:
+        """The rows as a GitHub Markdown table."""
+        head = ("| run | IAE mm·s | SSE mm | overshoot mm | u viol. | Δu viol. | y viol. "
+                "| step median ms | step p99 ms |")
+        lines = [head, "|" + "---|" * 9]
+        for r in self.rows():
+            lines.append(f"| {r.name} | {r.iae:.1f} | {r.sse:.2f} | {r.overshoot:.1f} | {r.u_violations} | "
+                         f"{r.du_violations} | {r.y_violations} | {r.step_median_ms:.3f} | {r.step_p99_ms:.3f} |")
+        return "\n".join(lines)
+
+    def plot_latency(self, fig: Any) -> Any:
+        """Histogram of the per-sample latency and of the controller's step time.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure
+            Empty figure to draw on.
+        """
+        ax = fig.subplots()
+        lat = np.asarray(self.remote.latency) * 1e3
+        ax.hist(lat, bins=50, alpha=0.8, label="expected arrival -> command sent")
+        ax.hist(np.asarray(self.remote.solve_time) * 1e3, bins=50, alpha=0.6, label="controller step")
+        ax.axvline(self.remote.Ts * 1e3, color="k", ls="--", lw=1, label="Ts (deadline)")
+        ax.set_xlabel("time [ms]")
+        ax.set_ylabel("samples")
+        ax.set_title(f"HIL latency ({self.remote.deadline_misses} deadline misses)", fontsize="medium")
+        ax.legend(fontsize="small")
+        fig.tight_layout()
+        return fig
+
+    def plot_trajectory(self, fig: Any) -> Any:
+        """Bench position and commands, remote against in process.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure
+            Empty figure to draw on.
+        """
+        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        r = self.remote
+        ax_y.plot(r.t, r.w, "k--", lw=1, label="reference")
+        if self.baseline is not None:
+            ax_y.plot(self.baseline.t, self.baseline.y, lw=1, label="in process")
+            ax_u.plot(self.baseline.t, self.baseline.u, lw=0.8, label="in process")
+        shown = self.bench if self.bench is not None else r
+        ax_y.plot(shown.t, shown.y, lw=1, label="remote (bench)" if self.bench is not None else "remote")
+        sub = np.asarray(r.substituted)
+        ax_y.plot(r.t[sub], r.y[sub], "x", ms=3, color="tab:red", label="guard's estimate")
+        ax_u.plot(shown.t, shown.u, lw=0.8, label="remote")
+        ax_y.set_ylabel("position [mm]")
+        ax_u.set_ylabel("command [V]")
+        ax_u.set_xlabel("time [s]")
+        ax_y.legend(fontsize="small", loc="best")
+        fig.tight_layout()
+        return fig
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Columns ``t, y, u, w`` (the controller's view) then ``y_bench, u_applied,
+        substituted, latency`` (the bench columns are NaN when the server ran elsewhere).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            Destination, overwritten.
+        """
+        path = Path(path)
+        r = self.remote
+        b = self.bench if self.bench is not None else Trajectory(
+            t=r.t, y=np.full(r.t.size, np.nan), u=np.full(r.t.size, np.nan), w=r.w,
+            solve_time=r.solve_time, Ts=r.Ts, u_init=r.u_init)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", "y", "u", "w", "y_bench", "u_applied", "substituted", "latency"])
+            for row in zip(r.t, r.y, r.u, r.w, b.y, b.u, np.asarray(r.substituted, dtype=int), r.latency):
+                w.writerow([repr(float(v)) if isinstance(v, float) else int(v) for v in row])
+        return path
+
+
+def _bench_trajectory(remote: RemoteTrajectory, server: Any) -> Trajectory:
+    """The remote samples as the bench logged them (see :class:`HILResult`)."""
+    k0, n = remote.link.first_index, remote.t.size
+    ys, us = np.asarray(server.y), np.asarray(server.u)
+    idx = np.arange(n) + k0
+    y = ys[np.clip(idx - 1, 0, ys.size - 1)]
+    u = np.where(idx < us.size, us[np.clip(idx, 0, us.size - 1)], np.asarray(remote.u))
+    return Trajectory(t=remote.t, y=y, u=u, w=remote.w, solve_time=remote.solve_time, Ts=remote.Ts,
+                      u_init=remote.u_init, label="bench", realtime=True, latency=remote.latency,
+                      deadline_misses=remote.deadline_misses)
+
+
+def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int], reference: Any,
+                  duration: float, *, Ts: float = 0.01, to_server: Any = None, to_client: Any = None,
+                  seed: int = 0, key: bytes | None = None, max_losses: int = 10, x0: float = 0.1,
+                  baseline: bool = True) -> HILResult:
+    """Relay through a fault proxy to a running server, run the controller remotely, then
+    (optionally) in process.
+
+    Parameters
+    ----------
+    controller_factory : callable
+        ``() -> controller``; called once for the remote run and once for the baseline.
+    server : tuple of (str, int)
+        The bench server's address.
+    reference : callable, float or array_like
+        Setpoints (mm), as for :func:`mpc.run_closed_loop`.
+    duration : float
+        Length of the run (s), ``> 0``.
+    Ts : float, optional
+        Sampling period (s). Default 0.01.
+    to_server, to_client : plant.hil_proxy.Faults, optional
+        Faults on commands and on measurements. Default none.
+    seed : int, optional
+        Seed of the proxy's faults. Default 0.
+    key : bytes or None, optional
+        Shared key of the link. Default None (CRC32).
+    max_losses : int, optional
+        Consecutive bad samples before the client's safe stop. Default 10.
+    x0 : float, optional
+        Initial position of the baseline's bench (m). Default 0.1.
+    baseline : bool, optional
+        Also run in process. Default True.
+    """
+    from plant import CylinderParams, PneumaticCylinder
+    from plant.hil_proxy import FaultProxy
+
+    duration = check_real("duration", duration)
+    if duration <= 0:
+        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    proxy = FaultProxy(server, to_server, to_client, seed=seed, key=key).start()
+    try:
+        remote = run_remote(controller_factory(), proxy.address, reference, duration, Ts=Ts, key=key,
+                            max_losses=max_losses, label="remote")
+    finally:
+        proxy.stop()
+    base = None
+    if baseline:
+        base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
+                               Ts=Ts, duration=duration, label="in process")
+    return HILResult(remote=remote, bench=None, baseline=base, server=None, proxy=proxy.counts,
+                     constraints=BENCH_CONSTRAINTS)
+
+
+def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: float, *, Ts: float = 0.01,
+            to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
+            max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True) -> HILResult:
+    """Serve a fresh bench in a thread and :func:`run_over_link` to it; add the bench's log.
+
+    Parameters
+    ----------
+    controller_factory : callable
+        ``() -> controller``; called once for the remote run and once for the baseline.
+    reference : callable, float or array_like
+        Setpoints (mm).
+    duration : float
+        Length of the run (s), ``> 0``.
+    Ts : float, optional
+        Sampling period (s). Default 0.01.
+    to_server, to_client : plant.hil_proxy.Faults, optional
+        Faults on commands and on measurements. Default none.
+    seed : int, optional
+        Seed of the proxy's faults. Default 0.
+    key : bytes or None, optional
+        Shared key of the link. Default None (CRC32).
+    max_losses : int, optional
+        Consecutive bad samples before the client's safe stop. Default 10.
+    watchdog : int, optional
+        Samples without a command before the server goes neutral. Default 10.
+    x0 : float, optional
+        Initial position of both benches (m). Default 0.1.
+    baseline : bool, optional
+        Also run in process. Default True.
+    """
+    from plant import CylinderParams, PneumaticCylinder
+    from plant.hil_server import BenchServer
+
+    duration = check_real("duration", duration)
+    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, key=key, watchdog=watchdog)
+    srv.start(max_samples=int(round(duration / Ts)) + 1000)
+    try:
+        res = run_over_link(controller_factory, srv.address, reference, duration, Ts=Ts, to_server=to_server,
+                            to_client=to_client, seed=seed, key=key, max_losses=max_losses, x0=x0,
+                            baseline=False)
+    finally:
+        report = srv.stop(timeout=5.0)
+    base = None
+    if baseline:
+        base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
+                               Ts=Ts, duration=duration, label="in process")
+    return HILResult(remote=res.remote, bench=_bench_trajectory(res.remote, report), baseline=base,
+                     server=report, proxy=res.proxy, constraints=BENCH_CONSTRAINTS)
+
+
+def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, key: bytes | None = None,
+                x0: float = 0.1, watchdog: int = 10, host: str = "127.0.0.1",
+                on_ready: Callable[[tuple[str, int]], None] | None = None) -> Any:
+    """Serve a fresh default bench until ``duration`` or the peer's ``BYE`` (blocking).
+
+    Parameters
+    ----------
+    port : int
+        UDP port (0: from the OS; ``on_ready`` learns it).
+    duration : float or None, optional
+        Seconds to serve; None until ``BYE``.
+    Ts : float, optional
+        Sampling period (s). Default 0.01.
+    key : bytes or None, optional
+        Shared key. Default None.
+    x0 : float, optional
+        Initial position (m). Default 0.1.
+    watchdog : int, optional
+        Samples without a command before going neutral. Default 10.
+    host : str, optional
+        Address to bind. Default ``"127.0.0.1"``.
+    on_ready : callable, optional
+        Called with the bound address before serving.
+
+    Returns
+    -------
+    plant.hil_server.ServerReport
+    """
+    from plant import CylinderParams, PneumaticCylinder
+    from plant.hil_server import BenchServer
+
+    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
+                      watchdog=watchdog)
+    try:
+        if on_ready is not None:
+            on_ready(srv.address)
+        return srv.serve(duration=duration)
+    finally:
+        srv.stop()
+
+
+
+def write_report(result: HILResult, out: str | Path, title: str = "Hardware in the loop") -> list[Path]:
+    """Write ``trajectory.csv``, ``metrics.csv``, ``summary.md``, ``latency.png`` and
+    ``trajectory.png`` into ``out`` (created if missing).
+
+    Parameters
+    ----------
+    result : HILResult
+        A finished run.
+    out : str or pathlib.Path
+        Folder.
+    title : str, optional
+        Heading of ``summary.md``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    from dataclasses import asdict
+
+    from matplotlib.figure import Figure
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [result.write_csv(out / "trajectory.csv")]
+    rows = result.rows()
+    with (out / "metrics.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        keys = [k for k in asdict(rows[0]) if k != "name"]
+        w.writerow(["run"] + keys + ["latency_median_s", "latency_p99_s", "deadline_misses"])
+        for r in rows:
+            tr = result.baseline if r.name == "in process" else result.remote
+            m = tr.metrics()
+            w.writerow([r.name] + [asdict(r)[k] for k in keys] + [m.latency_median, m.latency_p99,
+                                                                   m.deadline_misses])
+    files.append(out / "metrics.csv")
+    files.append(_save(result.plot_latency(Figure(figsize=(7, 4))), out / "latency.png"))
+    files.append(_save(result.plot_trajectory(Figure(figsize=(10, 6))), out / "trajectory.png"))
+    text = "\n".join([f"# {title}", "", result.to_markdown(), "", *result.summary_lines(), "",
+                      "![trajectory](trajectory.png)", "", "![latency](latency.png)", ""])
+    (out / "summary.md").write_text(text, encoding="utf-8")
+    files.append(out / "summary.md")
+    return files
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.savefig(path, dpi=100)
+    return path
