@@ -604,7 +604,7 @@ def _cmd_hil_run(args: argparse.Namespace) -> int:
     up, down = _hil_faults(args)
     res = run_over_link(factory, ("127.0.0.1", args.port), _reference(args.duration), args.duration, Ts=args.Ts,
                         to_server=up, to_client=down, seed=args.fault_seed, key=_hil_key(args.key_file),
-                        max_losses=args.max_losses, baseline=not args.no_baseline)
+                        max_losses=args.max_losses, baseline=not args.no_baseline, cut_after=args.cut_after)
     return _hil_finish(res, args, f"Hardware in the loop: {args.controller} over UDP to port {args.port}", t0)
 
 
@@ -619,7 +619,7 @@ def _cmd_hil_demo(args: argparse.Namespace) -> int:
               "(real time), then the same controller in process ...", file=sys.stderr)
     res = run_hil(factory, _reference(args.duration), args.duration, Ts=args.Ts, to_server=up, to_client=down,
                   seed=args.fault_seed, key=_hil_key(args.key_file), max_losses=args.max_losses,
-                  baseline=not args.no_baseline)
+                  baseline=not args.no_baseline, cut_after=args.cut_after)
     return _hil_finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
 
 
@@ -644,6 +644,8 @@ def _hil_client_options(p: argparse.ArgumentParser, demo: bool) -> None:
     p.add_argument("--key-file", default=None, metavar="PATH",
                    help="shared key (>= 16 bytes) for HMAC-SHA256 authentication (default: CRC32 only)")
     p.add_argument("--no-baseline", action="store_true", help="skip the in-process comparison run")
+    p.add_argument("--cut-after", type=_nonneg_float, default=None, metavar="SECONDS",
+                   help="cut the link this many seconds into the run (shows the safe stop; default: never)")
     p.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
                    help="compile the NMPC with CasADi's JIT (default: when gcc is found)")
 

@@ -15,6 +15,11 @@ sample it waits at most ``wait·Ts`` past the expected arrival; then
    held and the event counted;
 3. the command goes out (``COMMAND``, answering that sample's index).
 
+A client slower than ``Ts`` does not fall further and further behind: when a newer sample
+has already arrived, the older ones are skipped (the command held over them, each counted
+as ``skipped`` and as a deadline miss). A controller with internal state (DMC, EKF) then
+sees one step spanning several samples: a slow controller is a mistake this only limits.
+
 After ``max_losses`` bad samples in a row the guard trips: the client sends the safe
 neutral ``u_safe`` (5 V holds the piston) and a ``BYE`` and ends the run with a safe stop.
 Packets from any other address than the server's, failing their CRC/HMAC, or with a
@@ -65,6 +70,9 @@ class LinkReport:
         Samples given to the controller as an estimate.
     nonfinite_commands : int
         Controller outputs that were not finite (the last command was sent instead).
+    skipped : int
+        Samples skipped because a newer one had already arrived (the controller was
+        slower than ``Ts``); the command was held over them.
     safe_stop : bool
         Whether the run ended in a safe stop.
     safe_stop_sample : int or None
@@ -77,6 +85,7 @@ class LinkReport:
     bad_samples: dict[str, int]
     substituted: int
     nonfinite_commands: int
+    skipped: int
     safe_stop: bool
     safe_stop_sample: int | None
     first_index: int
@@ -89,20 +98,28 @@ class RemoteTrajectory(Trajectory):
     Attributes
     ----------
     substituted : numpy.ndarray or None
-        Per sample: whether ``y`` is the guard's estimate rather than a measurement.
+        Per sample: whether ``y`` is the guard's estimate (or held value) rather than a
+        measurement.
+    skipped : numpy.ndarray or None
+        Per sample: skipped because a newer sample had arrived (no controller call, no
+        command sent; ``y`` is the measurement that was not used).
     link : LinkReport or None
         Counters of the link and the guard.
     """
 
     substituted: np.ndarray | None = None
+    skipped: np.ndarray | None = None
     link: LinkReport | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.substituted is not None:
-            s = np.array(self.substituted, dtype=bool)
-            s.setflags(write=False)
-            object.__setattr__(self, "substituted", s)
+        for name in ("substituted", "skipped"):
+            if getattr(self, name) is not None:
+                s = np.array(getattr(self, name), dtype=bool)
+                if s.size != self.t.size:
+                    raise MPCValueError(f"{name} must have the same length as t ({self.t.size})")
+                s.setflags(write=False)
+                object.__setattr__(self, name, s)
 
 
 class _Link:
@@ -137,7 +154,7 @@ class _Link:
             if now >= end:
                 raise LinkTimeoutError(f"no measurement from {self.server[0]}:{self.server[1]} "
                                        f"within connect_timeout = {timeout} s")
-            self.poll(min(end, now + 20_000_000))
+            self.poll(min(end, now + 20_000_000), want=0)
 
     def wait_for(self, j: int, deadline_ns: int) -> float | None:
         """The value of sample ``j`` if it arrives before ``deadline_ns``, else None."""
@@ -291,22 +308,26 @@ def run_remote(
         link.close()
     m = len(rec["u"])
     report = LinkReport(drops=link.drops.as_dict(), bad_samples=dict(guard.counts),
-                        substituted=guard.substituted, nonfinite_commands=rec["nonfinite"],
+                        substituted=guard.substituted, nonfinite_commands=rec["nonfinite"], skipped=rec["skipped"],
                         safe_stop=stop is not None, safe_stop_sample=stop, first_index=int(link.k0 or 0))
     return RemoteTrajectory(
         t=np.arange(m) * Ts, y=rec["y"], u=rec["u"], w=rec["w"], solve_time=rec["st"], Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label), realtime=True, latency=rec["lat"],
-        deadline_misses=rec["misses"], substituted=rec["sub"], link=report)
+        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], link=report)
 
 
 def _loop(controller: Any, link: _Link, guard: MeasurementGuard, ref: Any, n: int, horizon: int | None,
           u_init: float, u_safe: float, wait: float) -> tuple[dict[str, Any], int | None]:
     """The sample loop of :func:`run_remote`; returns the records and the safe-stop sample."""
-    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub")}
-    rec["nonfinite"] = rec["misses"] = 0
+    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip")}
+    rec["nonfinite"] = rec["misses"] = rec["skipped"] = 0
     Ts_ns = link.Ts_ns
-    u_prev, y_last = u_init, math.nan
-    for j in range(n):
+    u_prev, y_last = u_init, link.buffer[0]      # connect() left the first (finite) sample
+    j = 0
+    while j < n:
+        j = _catch_up(link, rec, j, n, ref, y_last, u_prev)
+        if j >= n:
+            break
         y_raw = link.wait_for(j, link.anchor + j * Ts_ns + int(wait * Ts_ns))
         y = guard.admit(y_raw)
         wk = ref(j)
@@ -331,9 +352,29 @@ def _loop(controller: Any, link: _Link, guard: MeasurementGuard, ref: Any, n: in
         rec["misses"] += int(late > 0)
         _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw))
         u_prev = u
+        j += 1
     return rec, None
 
 
-def _record(rec: dict[str, Any], y: float, u: float, w: float, st: float, lat_ns: int, sub: bool) -> None:
-    for key, v in (("y", y), ("u", u), ("w", w), ("st", st), ("lat", lat_ns / 1e9), ("sub", sub)):
+def _catch_up(link: _Link, rec: dict[str, Any], j: int, n: int, ref: Any, y_last: float, u_prev: float) -> int:
+    """Behind the bench (a newer sample already arrived): skip to the newest, holding the
+    command over the skipped samples (recorded as substituted, counted as ``skipped``)."""
+    link.poll(0)
+    newest = max(link.buffer, default=-1)
+    if newest <= j:
+        return j
+    now = time.monotonic_ns()
+    for s in range(j, min(newest, n)):
+        y = link.buffer.pop(s, y_last)
+        y_last = y if math.isfinite(y) else y_last
+        rec["skipped"] += 1
+        rec["misses"] += 1
+        _record(rec, y_last, u_prev, ref(s), 0.0, now - link.anchor - s * link.Ts_ns, False, True)
+    return newest
+
+
+def _record(rec: dict[str, Any], y: float, u: float, w: float, st: float, lat_ns: int, sub: bool,
+            skip: bool = False) -> None:
+    for key, v in (("y", y), ("u", u), ("w", w), ("st", st), ("lat", lat_ns / 1e9), ("sub", sub),
+                   ("skip", skip)):
         rec[key].append(v)

@@ -171,11 +171,18 @@ class FaultProxy:
         Address to listen on for the client. Default ``"127.0.0.1"``.
     port : int, optional
         Listening port; 0 (default) lets the OS choose (see :attr:`address`).
+    cut_after : float or None, optional
+        Cut the link this many seconds after the first packet from the server is relayed
+        (None: never). Default None.
     """
 
     def __init__(self, upstream: tuple[str, int], to_server: Faults | None = None,
                  to_client: Faults | None = None, *, seed: int = 0, key: bytes | None = None,
-                 host: str = "127.0.0.1", port: int = 0) -> None:
+                 host: str = "127.0.0.1", port: int = 0, cut_after: float | None = None) -> None:
+        if cut_after is not None and not (isinstance(cut_after, (int, float)) and cut_after >= 0):
+            raise PlantValueError(f"cut_after must be a number of seconds >= 0 or None, got {cut_after!r}")
+        self._cut_after = cut_after
+        self._cut_at = math.inf
         ss = np.random.SeedSequence(int(seed))
         rs, rc = (np.random.default_rng(s) for s in ss.spawn(2))
         codec = PacketCodec(key)
@@ -223,7 +230,8 @@ class FaultProxy:
         return self
 
     def stop(self, timeout: float = 2.0) -> None:
-        """Stop the relay thread and close both sockets.
+        """Deliver the packets in flight (for at most 0.1 s), stop the relay thread and close
+        both sockets.
 
         Parameters
         ----------
@@ -244,8 +252,15 @@ class FaultProxy:
         self.stop()
 
     def _loop(self) -> None:
-        while not self._stop.is_set():
+        flush_until = math.inf
+        while True:
+            if self._stop.is_set():        # deliver what is in flight (a BYE), for at most 0.1 s
+                flush_until = min(flush_until, time.monotonic() + 0.1)
+                if not self._queue or time.monotonic() > flush_until:
+                    return
             now = time.monotonic()
+            if now >= self._cut_at:
+                self._cut.set()
             while self._queue and self._queue[0][0] <= now:
                 _, _, sock, data, dest = heapq.heappop(self._queue)
                 target = self.upstream if dest == "server" else self._client
@@ -280,5 +295,7 @@ class FaultProxy:
                     continue
                 direction, out, dest = self._down, self._front, "client"
             now = time.monotonic()
+            if dest == "client" and self._cut_after is not None and self._cut_at == math.inf:
+                self._cut_at = now + float(self._cut_after)
             for delay, payload in direction.plan(data):
                 heapq.heappush(self._queue, (now + delay, next(self._tie), out, payload, dest))

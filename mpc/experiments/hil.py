@@ -15,6 +15,7 @@ The figures of the targets are in ``docs/hil.md``.
 from __future__ import annotations
 
 import csv
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -132,6 +133,16 @@ class HILResult:
             f"p99 {m.latency_p99 * 1e3:.2f} ms, max {float(np.max(r.latency)) * 1e3:.2f} ms; "
             f"deadline misses {r.deadline_misses}",
         ]
+        if lk.safe_stop:
+            ok = np.flatnonzero(~np.asarray(r.substituted) & ~np.asarray(r.skipped))
+            lines.append(f"- safe stop {lk.safe_stop_sample - int(ok[-1])} samples after the last valid "
+                         f"measurement (sample {int(ok[-1])})")
+        if self.server is not None and self.server.applied_at and self.server.watchdog_trips:
+            a = self.server.applied_at[-1]
+            neutral = np.flatnonzero(np.asarray(self.server.u)[a:] == 5.0)
+            if neutral.size:
+                lines.append(f"- the bench went neutral by its watchdog {int(neutral[0])} samples after "
+                             "the last command it received")
         if self.server is not None:
             s = self.server
             lines.append(f"- server: {s.samples} samples, drops {s.drops}, late wake-ups {s.late_wakeups}, "
@@ -236,7 +247,7 @@ def _bench_trajectory(remote: RemoteTrajectory, server: Any) -> Trajectory:
 def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int], reference: Any,
                   duration: float, *, Ts: float = 0.01, to_server: Any = None, to_client: Any = None,
                   seed: int = 0, key: bytes | None = None, max_losses: int = 10, x0: float = 0.1,
-                  baseline: bool = True) -> HILResult:
+                  baseline: bool = True, cut_after: float | None = None) -> HILResult:
     """Relay through a fault proxy to a running server, run the controller remotely, then
     (optionally) in process.
 
@@ -264,6 +275,8 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
         Initial position of the baseline's bench (m). Default 0.1.
     baseline : bool, optional
         Also run in process. Default True.
+    cut_after : float or None, optional
+        Cut the link this many seconds into the run (None: never). Default None.
     """
     from plant import CylinderParams, PneumaticCylinder
     from plant.hil_proxy import FaultProxy
@@ -271,9 +284,10 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
     duration = check_real("duration", duration)
     if duration <= 0:
         raise MPCValueError(f"duration must be > 0 s, got {duration}")
-    proxy = FaultProxy(server, to_server, to_client, seed=seed, key=key).start()
+    ctl = controller_factory()
+    proxy = FaultProxy(server, to_server, to_client, seed=seed, key=key, cut_after=cut_after).start()
     try:
-        remote = run_remote(controller_factory(), proxy.address, reference, duration, Ts=Ts, key=key,
+        remote = run_remote(ctl, proxy.address, reference, duration, Ts=Ts, key=key,
                             max_losses=max_losses, label="remote")
     finally:
         proxy.stop()
@@ -287,7 +301,8 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
 
 def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: float, *, Ts: float = 0.01,
             to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
-            max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True) -> HILResult:
+            max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
+            cut_after: float | None = None) -> HILResult:
     """Serve a fresh bench in a thread and :func:`run_over_link` to it; add the bench's log.
 
     Parameters
@@ -314,17 +329,22 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         Initial position of both benches (m). Default 0.1.
     baseline : bool, optional
         Also run in process. Default True.
+    cut_after : float or None, optional
+        Cut the link this many seconds into the run (None: never). Default None.
     """
     from plant import CylinderParams, PneumaticCylinder
     from plant.hil_server import BenchServer
 
     duration = check_real("duration", duration)
+    ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, key=key, watchdog=watchdog)
     srv.start(max_samples=int(round(duration / Ts)) + 1000)
     try:
-        res = run_over_link(controller_factory, srv.address, reference, duration, Ts=Ts, to_server=to_server,
+        res = run_over_link(lambda: ctl, srv.address, reference, duration, Ts=Ts, to_server=to_server,
                             to_client=to_client, seed=seed, key=key, max_losses=max_losses, x0=x0,
-                            baseline=False)
+                            baseline=False, cut_after=cut_after)
+        if res.remote.link.safe_stop:     # let the bench's own watchdog show on its log
+            threading.Event().wait((watchdog + 5) * Ts)
     finally:
         report = srv.stop(timeout=5.0)
     base = None

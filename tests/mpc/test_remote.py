@@ -81,7 +81,8 @@ def test_every_command_sent_is_applied_in_order_without_faults():
     rep = srv.report
     assert isinstance(tr, RemoteTrajectory) and tr.t.size == 100 and tr.realtime
     assert rep.ended_by == "bye"
-    assert rep.applied == tuple(tr.u)                       # loopback: nothing lost
+    assert rep.applied == tuple(tr.u[~tr.skipped])          # loopback: nothing lost
+    assert tr.link.skipped == int(np.sum(tr.skipped))      # (a loaded host may skip samples)
     assert tr.link.safe_stop is False and tr.link.nonfinite_commands == 0
     assert tr.latency.size == 100 and np.all(tr.latency > 0)
     assert tr.y[-1] > 130.0                                  # it moved towards 160 mm
@@ -122,9 +123,10 @@ def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
         tr = run_remote(ctl, prx.address, lambda t: 200.0, duration=3.0, Ts=TS, max_losses=5)
     rep = srv.report
     assert tr.link.safe_stop and tr.link.safe_stop_sample == tr.t.size - 1
-    last_valid = int(np.flatnonzero(~tr.substituted)[-1])
+    last_valid = int(np.flatnonzero(~tr.substituted & ~tr.skipped)[-1])
     assert tr.link.safe_stop_sample - last_valid == 5
-    assert tr.u[-1] == 5.0 and len(ctl.seen) == last_valid + 5  # no controller call at the stop
+    assert np.all(tr.substituted[-5:])
+    assert tr.u[-1] == 5.0 and len(ctl.seen) == int(np.sum(~tr.skipped)) - 1  # no call at the stop
     # the bench, which hears nothing more, goes neutral on its own after `watchdog` samples
     assert rep.watchdog_trips == 1
     a = rep.applied_at[-1]
@@ -159,7 +161,7 @@ def test_a_second_sender_and_a_wrong_key_never_change_the_command():
             t.join(2.0)
     rep = srv.report
     assert 9.9 not in rep.applied and 9.9 not in rep.u
-    assert rep.applied == tuple(tr.u)
+    assert rep.applied == tuple(tr.u[~tr.skipped])
     assert rep.drops.get("foreign", 0) + rep.drops.get("auth", 0) + rep.drops.get("unpaired", 0) >= 1
     assert len(sent) >= 1
 
@@ -171,9 +173,10 @@ def test_a_non_finite_command_is_never_sent():
             self.n = getattr(self, "n", 0) + 1
             return math.nan if self.n % 10 == 0 else u
 
+    flaky = Flaky(kp=0.1)
     with _server() as srv:
-        tr = run_remote(Flaky(kp=0.1), srv.address, _ref, duration=0.5, Ts=TS)
-    assert tr.link.nonfinite_commands == 5
+        tr = run_remote(flaky, srv.address, _ref, duration=0.5, Ts=TS)
+    assert flaky.n == int(np.sum(~tr.skipped)) and tr.link.nonfinite_commands == flaky.n // 10 >= 4
     assert np.all(np.isfinite(tr.u)) and all(math.isfinite(u) for u in srv.report.applied)
 
 
@@ -194,3 +197,19 @@ def test_bad_arguments_are_refused_by_name():
         run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1, max_losses=0)
     with pytest.raises(MPCTypeError, match="controller"):
         run_remote(object(), ("127.0.0.1", 9), 100.0, duration=0.1)
+
+
+def test_a_controller_slower_than_ts_skips_to_the_newest_sample_instead_of_lagging():
+    class Slow(PD):
+        def step(self, y, w):
+            threading.Event().wait(0.025)                   # 2.5 samples per step
+            return super().step(y, w)
+
+    with _server() as srv:
+        tr = run_remote(Slow(kp=0.1), srv.address, _ref, duration=0.4, Ts=TS)
+    rep = srv.report
+    assert tr.t.size == 40 and tr.link.skipped == int(np.sum(tr.skipped)) > 0
+    assert rep.applied == tuple(tr.u[~tr.skipped])
+    assert tr.deadline_misses >= tr.link.skipped
+    # the commands answer recent samples: the bench did not run far past the client's end
+    assert rep.samples < tr.link.first_index + 40 + 10

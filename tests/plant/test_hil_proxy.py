@@ -136,3 +136,8 @@ def _last_sender(server, client, proxy):
         if data == b"probe":
             return addr
     raise AssertionError("probe never relayed")
+
+
+def test_cut_after_is_checked():
+    with pytest.raises(PlantValueError, match="cut_after"):
+        FaultProxy(("127.0.0.1", 9), cut_after=-1.0)

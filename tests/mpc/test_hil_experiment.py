@@ -1,0 +1,53 @@
+"""The HIL experiment: server, proxy and client in one process; the bench's log aligned
+with what the controller saw; the report files."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from mpc.errors import MPCValueError
+from mpc.experiments.hil import make_controller, run_hil, write_report
+from plant.hil_proxy import Faults
+
+
+def _ref(t):
+    return 100.0 if t < 0.2 else 150.0
+
+
+def test_bench_log_is_aligned_with_what_the_controller_saw():
+    res = run_hil(lambda: make_controller("pd"), _ref, 0.6, to_client=Faults(loss=0.1, nan=0.05), seed=2)
+    r, b = res.remote, res.bench
+    assert b.t.size == r.t.size == 60 and res.baseline.t.size == 60
+    used = ~r.substituted & ~r.skipped
+    np.testing.assert_array_equal(r.y[used], b.y[used])     # same sample, same value
+    assert np.sum(~used) >= 1                              # and the faults did bite
+    names = [row.name for row in res.rows()]
+    assert names == ["in process", "remote (controller's view)", "remote (bench: measured y, applied u)"]
+    assert any("degradation" in line for line in res.summary_lines())
+
+
+def test_report_files_and_csv_columns(tmp_path):
+    res = run_hil(lambda: make_controller("pd"), _ref, 0.3, baseline=False)
+    files = write_report(res, tmp_path / "r")
+    assert sorted(f.name for f in files) == ["latency.png", "metrics.csv", "summary.md", "trajectory.csv",
+                                             "trajectory.png"]
+    with (tmp_path / "r" / "trajectory.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:4] == ["t", "y", "u", "w"] and len(rows) == 31
+    assert all(np.isfinite(float(x)) for row in rows[1:] for x in row[:4])
+
+
+def test_nmpc_plugs_in_over_the_link():
+    res = run_hil(lambda: make_controller("nmpc"), 120.0, 0.3, baseline=False)
+    assert res.remote.t.size == 30 and np.all(np.isfinite(res.remote.u))
+    assert not res.remote.link.safe_stop
+
+
+def test_controller_names_and_models_are_checked():
+    with pytest.raises(MPCValueError, match="controller must be one of"):
+        make_controller("lqr")
+    with pytest.raises(MPCValueError, match="model"):
+        make_controller("cdmc")
