@@ -53,14 +53,21 @@ class NMPCCounters:
     steps : int
         Calls of ``step``.
     failures : int
-        Solves not accepted (non-converged, infeasible, exception or non-finite result).
-    fallbacks : int
-        Moves taken from the previous plan (equals ``failures``).
+        Solves not accepted (non-converged, infeasible, exception or non-finite result);
+        each one's move is a fallback (see :attr:`fallbacks`).
     total_iterations : int
         Sum of solver iterations.
+    holds : int, optional
+        Fallbacks with no accepted plan left: the command returned to ``u0`` and held,
+        which does not control the piston. Default 0.
     """
 
     steps: int
     failures: int
-    fallbacks: int
     total_iterations: int
+    holds: int = 0
+
+    @property
+    def fallbacks(self) -> int:
+        """Moves taken from the fallback: one per failure (an alias of :attr:`failures`)."""
+        return self.failures
