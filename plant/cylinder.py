@@ -7,6 +7,7 @@ compiled RK4 kernel of :mod:`plant.integrator` (internal step <= ``H_MAX`` = 0.2
 from __future__ import annotations
 
 import math
+from numbers import Real
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
@@ -19,13 +20,19 @@ from .params import CylinderParams
 __all__ = ["PneumaticCylinder", "SimulationResult"]
 
 
+def _is_real_scalar(v: object) -> bool:
+    """A real number (Python or numpy, or a 0-d numeric array), not a bool, str or bytes."""
+    if isinstance(v, (bool, np.bool_)):
+        return False
+    if isinstance(v, Real):
+        return True
+    return isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "iuf"
+
+
 def _check_Ts(Ts: object, name: str = "Ts") -> float:
-    if isinstance(Ts, bool):
+    if not _is_real_scalar(Ts):
         raise PlantTypeError(f"{name} must be a real number of seconds, got {Ts!r}")
-    try:
-        t = float(Ts)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise PlantTypeError(f"{name} must be a real number of seconds, got {Ts!r}") from None
+    t = float(Ts)  # type: ignore[arg-type]
     if not (t > 0.0 and math.isfinite(t)):
         raise PlantValueError(f"{name} must be a finite number > 0 s, got {Ts!r}")
     return t
@@ -191,13 +198,14 @@ class PneumaticCylinder:
         PlantValueError
             ``u`` not finite, or ``Ts`` not finite and > 0 (the state is unchanged).
         PlantTypeError
-            ``u`` or ``Ts`` not a real number.
+            ``u`` or ``Ts`` not a real number (``"7.5"``, ``b"7"`` and ``True`` are
+            refused, not converted: a voltage read as text or a flag is a mistake).
         """
         # kept lean: this is the per-sample hot path of every closed loop
-        try:
-            uf = float(u)
-        except (TypeError, ValueError):
-            raise PlantTypeError(f"u must be a real number of volts, got {u!r}") from None
+        if type(u) is not float and not _is_real_scalar(u):
+            raise PlantTypeError(f"u must be a real number of volts (not a string, bytes or "
+                                 f"bool), got {type(u).__name__} {u!r}")
+        uf = float(u)
         if uf - uf != 0.0:  # NaN or ±inf
             raise PlantValueError(f"u must be a finite voltage (saturated into [0, "
                                   f"{self._u_max!r}] V), got {u!r}")

@@ -107,8 +107,12 @@ class CylinderParams:
 
     Notes
     -----
-    Also required: P_ref(u_max) = valve_offset + valve_gain·u_max <= P_supply, otherwise
-    Table I (filling with P_d = 0.9·P_i) would drive a chamber above the supply pressure.
+    The reference pressure of eq 10 saturates at the supply, P_ref = min(a_i + b_i·u_i,
+    P_supply) (:func:`plant.physics.reference_pressure`), as on a real proportional
+    pressure valve. So ``P_supply`` can be lowered without changing ``valve_gain``: with
+    ``valve_gain·(u_max − valve_deadzone) > P_supply − P_atm`` the valve reaches the supply
+    pressure before ``u_max`` and commands above that point change nothing. (With the
+    defaults, P_ref(u_max) = 7.80e5 Pa < P_supply = 8.013e5 Pa: no saturation.)
     """
 
     D: float = 0.032
@@ -180,12 +184,6 @@ class CylinderParams:
             raise PlantValueError(
                 f"valve_deadzone must be in [0, u_max = {self.u_max!r}) V, "
                 f"got {self.valve_deadzone!r}")
-        p_ref_max = self.P_atm + self.valve_gain * (self.u_max - self.valve_deadzone)
-        if p_ref_max > self.P_supply:
-            raise PlantValueError(
-                "valve_gain must be <= (P_supply - P_atm)/(u_max - valve_deadzone) = "
-                f"{(self.P_supply - self.P_atm) / (self.u_max - self.valve_deadzone)!r} Pa/V "
-                f"so that P_ref(u_max) <= P_supply, got {self.valve_gain!r}")
         object.__setattr__(self, "friction_bumps", self._checked_bumps(self.friction_bumps))
 
     @staticmethod

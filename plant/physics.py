@@ -59,7 +59,7 @@ The plain module-level functions use float primitives (``math``) and work in pur
 Equation functions (signatures)
 -------------------------------
 ``valve_commands(u, p) -> (u1, u2)``                 SISO mapping u1 = u, u2 = u_max − u
-``reference_pressure(u_i, p) -> P_ref``              eq 10
+``reference_pressure(u_i, p) -> P_ref``              eq 10, saturated at P_supply
 ``valve_area(P_ref, P_i, p) -> S_i``                 eq 9, clipped at ±S_max
 ``port_pressures(S_i, P_i, p) -> (P_u, P_d)``        Table I (filling if S_i >= 0)
 ``flow_coefficient(r, p) -> Y``                      eq 8
@@ -183,9 +183,14 @@ def reference_pressure(u_i, p):
     """Eq 10: reference pressure of valve i [Pa] for its input voltage ``u_i`` [V].
 
     P_ref = a_i + b_i·u_i for u_i > a_oi (10a), P_atm for 0 <= u_i <= a_oi (10b), with
-    a_i = P_atm − b_i·a_oi (``valve_offset``) so the map is continuous.
+    a_i = P_atm − b_i·a_oi (``valve_offset``) so the map is continuous; then saturated at
+    P_supply, as a real proportional pressure valve's reference is: it cannot regulate to
+    more than the pressure it is fed. With the default parameters eq 10 stays below the
+    supply over the whole command range and the saturation is never active; it lets a user
+    lower ``P_supply`` without retuning ``valve_gain`` (the valve then reaches full
+    pressure before ``u_max``).
     """
-    return if_else(u_i > p[I_VDZ], p[I_VOFF] + p[I_VGAIN] * u_i, p[I_PATM])
+    return fmin(if_else(u_i > p[I_VDZ], p[I_VOFF] + p[I_VGAIN] * u_i, p[I_PATM]), p[I_PSUP])
 
 
 def valve_area(P_ref, P_i, p):

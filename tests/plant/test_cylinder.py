@@ -179,6 +179,27 @@ def test_non_numeric_arguments_raise_type_errors():
         cyl.simulate([5.0, math.nan], TS)
 
 
+@pytest.mark.parametrize("u", ["7.5", b"7", True, np.bool_(False)])
+def test_text_and_flags_are_not_accepted_as_voltages(u):
+    cyl = PneumaticCylinder()
+    before = cyl.state
+    with pytest.raises(TypeError, match=r"^u must be a real number"):
+        cyl.step(u, TS)
+    with pytest.raises(PlantTypeError, match=r"^Ts must be a real number"):
+        cyl.step(5.0, "0.01")
+    assert cyl.state == before
+    assert cyl.step(np.float32(5.0), TS) == pytest.approx(cyl.step(5, TS), abs=1e-3)
+
+
+def test_a_lower_supply_runs_and_keeps_the_chambers_at_or_below_it():
+    P = CylinderParams(P_supply=101325 + 0.6e6)
+    cyl = PneumaticCylinder(P, x0=0.25)
+    r = cyl.simulate([10.0] * 30, TS)   # full command: valve 1 saturates at the supply
+    assert np.all(r.P1 <= P.P_supply) and np.all(r.P2 <= P.P_supply)
+    assert r.P1[-1] > 0.9 * P.P_supply      # filled towards the (lower) supply
+    assert r.x[-1] > 0.25                   # and the piston moves towards +x
+
+
 def test_bad_internal_step_is_rejected():
     with pytest.raises(PlantValueError, match="h_max"):
         PneumaticCylinder(h_max=0.0)

@@ -87,11 +87,13 @@ def test_deadzone_must_be_inside_the_command_range():
         CylinderParams(valve_deadzone=10.0)
 
 
-def test_reference_pressure_above_supply_is_rejected():
-    # P_ref(u_max) = P_atm + b (u_max - a_o) must not exceed P_supply (else Table I's
-    # filling law would push a chamber above the supply)
-    with pytest.raises(PlantValueError, match="valve_gain"):
-        CylinderParams(valve_gain=0.1e6)
+def test_a_lower_supply_is_accepted_without_retuning_the_valve_gain():
+    # issue 18: 0.6 MPa gauge used to be refused because b·(u_max − a_o) > P_supply − P_atm;
+    # the reference pressure now saturates at the supply (plant.physics.reference_pressure)
+    P = CylinderParams(P_supply=101325 + 0.6e6)
+    assert P.P_supply == 101325 + 0.6e6
+    assert P.valve_gain == CylinderParams().valve_gain
+    CylinderParams(valve_gain=0.1e6)  # the same case, reached by a larger gain
 
 
 @pytest.mark.parametrize("bumps,match", [

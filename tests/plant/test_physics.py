@@ -21,6 +21,23 @@ def test_eq10_reference_pressure_is_atmospheric_in_dead_zone_and_affine_above():
     assert ph.reference_pressure(P.valve_deadzone + eps, p) == pytest.approx(P.P_atm, abs=1e-3)
 
 
+def test_eq10_reference_pressure_saturates_at_the_supply():
+    low = CylinderParams(P_supply=101325 + 0.6e6)
+    q = low.as_array()
+    # eq 10 reaches the supply at u* = a_o + (P_supply − P_atm)/b (= 8.87 V here)
+    u_star = low.valve_deadzone + (low.P_supply - low.P_atm) / low.valve_gain
+    assert u_star == pytest.approx(8.8714, abs=1e-3)
+    assert ph.reference_pressure(u_star - 0.5, q) == pytest.approx(
+        low.P_atm + low.valve_gain * (u_star - 0.5 - low.valve_deadzone))
+    assert ph.reference_pressure(u_star - 0.5, q) < low.P_supply
+    for u in (u_star + 1e-6, 9.5, low.u_max):
+        assert ph.reference_pressure(u, q) == low.P_supply
+    # the default bench never reaches the saturation (eq 10 unchanged over 0..u_max)
+    assert ph.reference_pressure(P.u_max, p) == pytest.approx(
+        P.P_atm + P.valve_gain * (P.u_max - P.valve_deadzone))
+    assert ph.reference_pressure(P.u_max, p) < P.P_supply
+
+
 def test_siso_mapping_drives_valves_in_opposition():
     assert ph.valve_commands(6.5, p) == (6.5, 3.5)
     u1, u2 = ph.valve_commands(5.0, p)
