@@ -12,6 +12,7 @@ from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
+from .measurement import BadMeasurementError, MeasurementGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .pd import PD
@@ -25,6 +26,8 @@ __all__ = [
     "StateFeedbackNMPC",
     "EstimatedStateNMPC",
     "run_closed_loop",
+    "MeasurementGuard",
+    "BadMeasurementError",
     "paper_reference",
     "compute_metrics",
     "Trajectory",

@@ -15,6 +15,16 @@ The trajectory records ``(t_k, y_k, u_k, w_k)`` for ``k = 0 .. n-1``.
 Initial measurement: ``y0`` if given; otherwise ``plant.measure()`` if the plant has it,
 otherwise its ``position_mm`` attribute; otherwise one sample is spent holding the initial
 command, ``y_0 = plant.step(u_init, Ts)`` (that sample happens before ``t = 0``).
+
+Bad samples: every measurement goes through a :class:`~mpc.measurement.MeasurementGuard`
+before step 3. A NaN, an infinity or a value outside ``y_range`` is counted and replaced by
+the controller's ``predict_output()`` (the DMC family: its model's prediction) or else the
+last good measurement, and the run goes on; ``y`` of the trajectory holds the value the
+controller was given and ``bad`` marks the samples. ``on_bad_sample="raise"`` raises.
+
+Sampling period: a controller whose model carries a sampling period (``controller.model.Ts``,
+the DMC family; ``controller.nmpc.Ts``, the NMPC adapters) must match the loop's ``Ts``:
+a step-response model identified at another period predicts the wrong samples.
 """
 
 from __future__ import annotations
@@ -30,9 +40,10 @@ import numpy as np
 
 from ._validation import check_real
 from .errors import MPCTypeError, MPCValueError
+from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard
 from .metrics import Metrics, compute_metrics
 
-__all__ = ["Trajectory", "run_closed_loop"]
+__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period"]
 
 
 def _readonly(a: Any) -> np.ndarray:
@@ -64,6 +75,9 @@ class Trajectory:
     deadline_misses : int
         Real-time runs: samples whose work (controller and plant) ended after the next
         sample's scheduled start.
+    bad : numpy.ndarray or None
+        Boolean mask of the bad samples (not finite or implausible measurements, replaced
+        by an estimate in ``y``); None: no screening recorded (all good).
     """
 
     t: np.ndarray
@@ -77,6 +91,7 @@ class Trajectory:
     realtime: bool = False
     latency: np.ndarray | None = None
     deadline_misses: int = 0
+    bad: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "u", "w", "solve_time"):
@@ -87,6 +102,17 @@ class Trajectory:
         for name in ("y", "u", "w", "solve_time"):
             if getattr(self, name).size != n:
                 raise MPCValueError(f"{name} must have the same length as t ({n})")
+        if self.bad is not None:
+            mask = np.array(self.bad, dtype=bool)
+            if mask.size != n:
+                raise MPCValueError(f"bad must have the same length as t ({n})")
+            mask.setflags(write=False)
+            object.__setattr__(self, "bad", mask)
+
+    @property
+    def bad_samples(self) -> int:
+        """Number of bad samples (replaced by an estimate) in the run."""
+        return 0 if self.bad is None else int(np.count_nonzero(self.bad))
 
     @property
     def e(self) -> np.ndarray:
@@ -102,7 +128,7 @@ class Trajectory:
         **kwargs
             Keyword-only options of :func:`mpc.metrics.compute_metrics` other than the
             ones taken from the trajectory (``Ts``, ``u_init``, ``solve_time``,
-            ``latency``, ``deadline_misses``): ``sse_window`` [s, default 0.5],
+            ``latency``, ``deadline_misses``, ``bad_samples``): ``sse_window`` [s, default 0.5],
             ``settle_frac`` [default 0.02], ``settle_abs`` [mm, default 0],
             ``u_limits`` [V, default (0, 10)] and ``y_limits`` [mm, default (0, 500)].
 
@@ -113,7 +139,7 @@ class Trajectory:
         return compute_metrics(
             self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
             solve_time=self.solve_time, latency=self.latency,
-            deadline_misses=self.deadline_misses, **kwargs,
+            deadline_misses=self.deadline_misses, bad_samples=self.bad_samples, **kwargs,
         )
 
     def plot(self, fig: Any = None, title: str | None = None) -> Any:
@@ -156,8 +182,9 @@ class Trajectory:
         ----------
         path : str or pathlib.Path
             Destination CSV file, overwritten if it exists. The header row names the
-            columns with their units: ``t_s, y_mm, u_V, w_mm, solve_time_s`` and
-            ``latency_s``.
+            columns with their units: ``t_s, y_mm, u_V, w_mm, solve_time_s``, then
+            ``latency_s`` (real-time runs) and ``bad`` (1 for a bad sample; only when the
+            run had any).
 
         Returns
         -------
@@ -170,6 +197,9 @@ class Trajectory:
         if self.latency is not None:
             cols.append(self.latency)
             names.append("latency_s")
+        if self.bad_samples:
+            cols.append(self.bad.astype(float))
+            names.append("bad")
         with path.open("w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(names)
@@ -205,14 +235,51 @@ def _resolve_duration(reference: Any, duration: float | None, Ts: float) -> int:
     return max(1, int(round(duration / Ts)))
 
 
-def _initial_measurement(plant: Any, y0: float | None, u_init: float, Ts: float) -> float:
+def _initial_measurement(plant: Any, y0: float | None, u_init: float, Ts: float) -> Any:
+    """The measurement of sample 0, unchecked (the guard screens it like any other)."""
     if y0 is not None:
         return check_real("y0", y0)
     if callable(getattr(plant, "measure", None)):
-        return check_real("plant.measure()", plant.measure())
+        return plant.measure()
     if hasattr(plant, "position_mm"):
-        return check_real("plant.position_mm", plant.position_mm)
-    return check_real("plant.step(u_init, Ts)", plant.step(u_init, Ts))
+        return plant.position_mm
+    return plant.step(u_init, Ts)
+
+
+def _model_periods(controller: Any) -> list[tuple[str, Any]]:
+    """``(name, Ts)`` of the sampling periods the controller's models were built for."""
+    found = []
+    for owner, attr in (("model", "controller.model.Ts"), ("nmpc", "controller.nmpc.Ts")):
+        Ts = getattr(getattr(controller, owner, None), "Ts", None)
+        if Ts is not None:
+            found.append((attr, Ts))
+    return found
+
+
+def check_sampling_period(controller: Any, Ts: float) -> None:
+    """Raise if ``controller`` carries a model of another sampling period than ``Ts``.
+
+    Parameters
+    ----------
+    controller : object
+        A controller; its ``model.Ts`` (DMC family) and ``nmpc.Ts`` (NMPC adapters) are
+        compared when present. A controller without a model (PD) passes.
+    Ts : float
+        Sampling period of the loop (s).
+
+    Raises
+    ------
+    MPCValueError
+        The periods differ (relative tolerance 1e-9): a model identified at one period
+        predicts the wrong samples at another, silently.
+    """
+    for name, model_Ts in _model_periods(controller):
+        model_Ts = check_real(name, model_Ts)
+        if abs(model_Ts - Ts) > 1e-9 * max(abs(model_Ts), abs(Ts)):
+            raise MPCValueError(
+                f"Ts = {Ts:g} s of the loop differs from the sampling period of the "
+                f"controller's model, {name} = {model_Ts:g} s: run the loop at {model_Ts:g} s "
+                "or build the controller on a model identified at the loop's Ts")
 
 
 def run_closed_loop(
@@ -227,6 +294,10 @@ def run_closed_loop(
     y0: float | None = None,
     u_init: float | None = None,
     label: str | None = None,
+    on_bad_sample: str = "hold",
+    y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM,
+    clock: Callable[[], float] | None = None,
+    sleep: Callable[[float], None] | None = None,
 ) -> Trajectory:
     """Run ``controller`` against ``plant`` on ``reference`` (order in the module docstring).
 
@@ -256,10 +327,31 @@ def run_closed_loop(
         ``controller.u0``, else 5.0 V (neutral on the bench).
     label : str, optional
         Name for plots; default ``repr(controller)``.
+    on_bad_sample : {"hold", "raise"}, optional
+        What a bad measurement (NaN, inf, outside ``y_range``) does: ``"hold"`` (default)
+        counts it and steps the controller with its ``predict_output()`` or the last good
+        measurement (module docstring); ``"raise"`` raises
+        :class:`~mpc.measurement.BadMeasurementError`.
+    y_range : (float, float), optional
+        Plausible measurements (mm); default :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
+        (±1e5 mm, beyond any stroke).
+    clock : callable, optional
+        ``() -> seconds``, the time source of ``solve_time``, the pacing and the latency;
+        default :func:`time.perf_counter`. A simulated clock makes a real-time run
+        deterministic (tests).
+    sleep : callable, optional
+        ``(seconds) -> None`` used to wait for a sample's start in a real-time run; default
+        :func:`time.sleep`. Give it together with a simulated ``clock``.
 
     Returns
     -------
     Trajectory
+
+    Raises
+    ------
+    MPCValueError
+        Bad arguments, a controller whose model has another sampling period than ``Ts``
+        (:func:`check_sampling_period`), or a non-finite command.
     """
     if not callable(getattr(controller, "step", None)):
         raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
@@ -268,6 +360,8 @@ def run_closed_loop(
     Ts = check_real("Ts", Ts)
     if Ts <= 0.0:
         raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    check_sampling_period(controller, Ts)
+    guard = MeasurementGuard(y_range, on_bad_sample)
     n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, n, Ts)
     if u_init is None:
@@ -280,16 +374,19 @@ def run_closed_loop(
     t = np.arange(n) * Ts
     ys, us, ws, st = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     lat = np.empty(n) if realtime else None
+    bad = np.zeros(n, dtype=bool)
     misses = 0
     y = _initial_measurement(plant, y0, u_init, Ts)
-    clock = time.perf_counter
+    clock = time.perf_counter if clock is None else clock
+    sleep = time.sleep if sleep is None else sleep
     t_start = clock()
     for k in range(n):
         if realtime:
             scheduled = t_start + k * Ts
             delay = scheduled - clock()
             if delay > 0:
-                time.sleep(delay)
+                sleep(delay)
+        y, bad[k] = guard.screen(y, controller, k)
         wk = ref(k)
         w_arg: Any = wk if horizon is None else np.array([ref(k + j) for j in range(1, horizon + 1)])
         c0 = clock()
@@ -301,11 +398,11 @@ def run_closed_loop(
         ys[k], us[k], ws[k], st[k] = y, u, wk, c1 - c0
         if lat is not None:
             lat[k] = c1 - (t_start + k * Ts)
-        y = float(plant.step(u, Ts))
+        y = plant.step(u, Ts)
         if realtime and clock() > t_start + (k + 1) * Ts:
             misses += 1
     return Trajectory(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),
-        realtime=bool(realtime), latency=lat, deadline_misses=misses,
+        realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
     )

@@ -45,7 +45,10 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from ._validation import check_command_range, check_positive_int, check_real
 from .errors import MPCTypeError, MPCValueError
+from .measurement import PLAUSIBLE_RANGE_MM, check_measurement
 from .step_response import StepResponse
+
+_Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
 
 __all__ = [
     "DMC",
@@ -315,6 +318,26 @@ class DMC:
         """The last measurement passed to :meth:`step`, or None."""
         return self._y_prev
 
+    def predict_output(self) -> float | None:
+        """The model's prediction of the current measurement ``y(t)``, or None before the
+        first step (and after :meth:`reset`).
+
+        From the last measurement ``y(t−1)`` and the moves applied up to ``t−1``, with the
+        disturbance held constant (paper eq 13): ``y(t−1) + M_0`` for an integrating model
+        (the model's own increment), ``y(t−1) − M_0(t−1) + M_0(t)`` for a stable one
+        (``M_0``: the model's output from the past moves). Passing it to :meth:`step` in
+        place of a bad measurement leaves the disturbance estimate unchanged, which is
+        what :func:`mpc.run_closed_loop` does with a bad sample.
+
+        Returns
+        -------
+        float or None
+            Predicted ``y(t)`` in mm.
+        """
+        if self._y_prev is None:
+            return None
+        return self._y_offset + float(self._M[0])
+
     # ------------------------------------------------------------------ stateless
     def free_response(self, y: float, du_past: ArrayLike, y_prev: float | None = None) -> np.ndarray:
         """Free response ``f(t+1..t+p)`` from a measurement and a move history (stateless).
@@ -376,6 +399,7 @@ class DMC:
         self._M = self._Mbufs[0][1]
         self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
+        self._y_offset = 0.0
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample of the receding-horizon loop; returns the absolute command ``u(t)``.
@@ -383,13 +407,17 @@ class DMC:
         Parameters
         ----------
         y : float
-            Measured output at this sample (mm), finite; otherwise ``ValueError`` and the
-            state is unchanged.
+            Measured output at this sample (mm), finite and within
+            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
+            :class:`~mpc.measurement.BadMeasurementError` (a ``ValueError``) and the state
+            is unchanged. A measurement that far outside any stroke is a unit mistake or a
+            sensor glitch, not a position to act on; :func:`mpc.run_closed_loop` counts
+            such samples and steps the controller with :meth:`predict_output` instead.
         w : float or array_like
             Setpoint, a scalar held over the horizon, or ``w(t+1..t+p)`` (length ``p``).
         """
-        if not (type(y) is float and math.isfinite(y)):
-            y = check_real("y", y)
+        if not (type(y) is float and _Y_LO <= y <= _Y_HI):   # False for NaN
+            y = check_measurement("y", y)
         if self._fused:
             du = self._fused_move(y, w)
         else:
@@ -462,6 +490,8 @@ class DMC:
         du = u_new - self._u
         # M_k <- M_{k+1} + c_{k+1} du for k = 0..L (M_{L+1} = M_L), into the other buffer
         old = self._Mbufs[self._Mlive]
+        # predict_output() = _y_offset + new M_0 (disturbance held, eq 13)
+        self._y_offset = y if self._integrating else y - float(old[1][0])
         live = 1 - self._Mlive
         new = self._Mbufs[live]
         cdu = self._cdu

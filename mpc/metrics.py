@@ -52,6 +52,9 @@ class Metrics:
         ready (s); NaN otherwise.
     deadline_misses : int
         Real-time runs only: samples whose work ended after the next sample's start.
+    bad_samples : int
+        Samples whose measurement was bad (not finite or implausible) and replaced by an
+        estimate (see :mod:`mpc.measurement`); the figures above use the estimates there.
     """
 
     iae: float
@@ -70,6 +73,7 @@ class Metrics:
     latency_median: float = math.nan
     latency_p99: float = math.nan
     deadline_misses: int = 0
+    bad_samples: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -104,6 +108,7 @@ def compute_metrics(
     solve_time: ArrayLike | None = None,
     latency: ArrayLike | None = None,
     deadline_misses: int = 0,
+    bad_samples: int = 0,
     sse_window: float = 0.5,
     settle_frac: float = 0.02,
     settle_abs: float = 0.0,
@@ -124,6 +129,8 @@ def compute_metrics(
         Per-step controller time and real-time latency (s).
     deadline_misses : int, optional
         Count reported by a real-time run.
+    bad_samples : int, optional
+        Count of bad measurements reported by the run (:attr:`Trajectory.bad_samples`).
     sse_window : float, optional
         Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
     settle_frac, settle_abs : float, optional
@@ -206,5 +213,5 @@ def compute_metrics(
         u_violations=u_viol, y_violations=y_viol,
         solve_time_median=pct(solve_time, 50), solve_time_p99=pct(solve_time, 99),
         latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
-        deadline_misses=int(deadline_misses),
+        deadline_misses=int(deadline_misses), bad_samples=int(bad_samples),
     )

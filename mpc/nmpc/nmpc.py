@@ -507,7 +507,8 @@ class NonlinearMPC:
         ----------
         state : sequence of 4 floats
             (x [m], v [m/s], P1 [Pa], P2 [Pa]), e.g. ``PneumaticCylinder.state`` or an
-            :class:`ExtendedKalmanFilter` estimate.
+            :class:`ExtendedKalmanFilter` estimate; x within the stroke [0, L] (with a
+            margin of 0.1·L for an estimate), else ``MPCValueError``.
         w : float or sequence of ``horizon`` floats
             Setpoint(s) in mm for samples t+1..t+N.
         disturbance : float, optional
@@ -523,6 +524,9 @@ class NonlinearMPC:
             the next move of the last accepted plan projected onto the limits (counted).
         """
         s = self._check_state(state)
+        if not -0.1 * self.params.L <= s[0] <= 1.1 * self.params.L:  # a mm position, or lost
+            raise MPCValueError(f"state x = {float(s[0])!r} m is outside the stroke [0, {self.params.L!r}] m "
+                                f"(10 % margin allowed): the state is in SI units, x in m, not mm")
         wv = self._check_w(w)
         d = check_real("disturbance", disturbance)  # finite force, N
         z0 = self.model.to_scaled(s)
