@@ -61,11 +61,11 @@ def plot_step_response(sr: StepResponse | PolynomialModel, N: int = 100, title: 
     fig = Figure(figsize=(8, 4 if not sr.integrating else 6))
     axes = fig.subplots(2 if sr.integrating else 1, 1, sharex=True, squeeze=False)[:, 0]
     axes[0].step(k * sr.Ts, sr.g, where="post")
-    axes[0].set_ylabel("g")
+    axes[0].set_ylabel("g [mm/V]")
     axes[0].set_title(title)
     if sr.integrating:
         axes[1].step(k * sr.Ts, sr.increments, where="post", color="C1")
-        axes[1].set_ylabel("h = Δg")
+        axes[1].set_ylabel("h = Δg [mm/V per sample]")
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return fig

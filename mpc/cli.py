@@ -61,9 +61,29 @@ def _nonneg_int(text: str) -> int:
 
 
 def _positive_int(text: str) -> int:
-    value = _nonneg_int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+#: Sampling periods the commands accept (s): the bench's chamber pressures answer a command
+#: step in 50-70 ms and the piston crosses the 500 mm stroke in under a second, so a longer
+#: sample leaves nothing to identify or control; a much shorter one makes the 100-sample
+#: step response and the 20-sample horizons cover only milliseconds.
+TS_RANGE = (0.002, 0.05)
+
+
+def _sampling_period(text: str) -> float:
+    value = _positive_float(text)
+    lo, hi = TS_RANGE
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(
+            f"expected a sampling period in [{lo:g}, {hi:g}] s (the bench's pressures answer in "
+            f"50-70 ms, the paper samples at 0.01 s), got {text!r}")
     return value
 
 
@@ -78,6 +98,13 @@ class _Progress:
 
         self.bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, disable=quiet,
                         leave=False, dynamic_ncols=True, mininterval=0.25)
+
+    def callback(self, done: int, total: int) -> None:
+        """``progress(done, total)`` of the experiment runners (:mod:`mpc.experiments._progress`)."""
+        if self.bar.total != total:
+            self.bar.total = total
+        self.bar.n = done
+        self.bar.refresh()
 
     def plant(self, plant: Any) -> "_ProgressPlant":
         return _ProgressPlant(plant, self.bar)
@@ -104,6 +131,10 @@ class _ProgressPlant:
 
     def step(self, u: float, Ts: float) -> float:
         y = self._plant.step(u, Ts)
+        if self._bar.n == 0:
+            # the first sample includes numba's compilation (or cache load): restart the clock
+            # so that the rate, and the ETA, come from the samples that follow
+            self._bar.reset(total=self._bar.total)
         self._bar.update(1)
         return y
 
@@ -385,6 +416,23 @@ def _use_jit(requested: bool | None) -> bool:
     return shutil.which("gcc") is not None
 
 
+def _paper_claim(pd_row: Any, dmc_row: Any, ref: Any) -> list[str]:
+    """The paper's claim (SSE of PD against DMC), or why this run cannot check it."""
+    if pd_row is None or dmc_row is None:
+        return []
+    if not (math.isfinite(pd_row.sse) and math.isfinite(dmc_row.sse)):
+        from .metrics import SSE_PLATEAU_FACTOR
+
+        need = SSE_PLATEAU_FACTOR * 0.5
+        return [f"The paper's claim (DMC removes the PD steady-state error) cannot be checked on this "
+                f"run: its plateaus of {min(ref.durations):g} s are shorter than {need:g} s (two 0.5 s "
+                f"steady-state windows), so no steady-state error can be computed; use --duration "
+                f">= {need * len(ref.durations):g}."]
+    ratio = dmc_row.sse / pd_row.sse if pd_row.sse > 0 else math.nan
+    return [f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_row.sse:.2f} mm "
+            f"(PD) against {dmc_row.sse:.2f} mm (DMC), ratio {ratio:.2f}."]
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     ref = _reference(args.duration)
@@ -396,14 +444,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               file=sys.stderr)
     from .experiments import compare_controllers
 
-    comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
-                                     jit=_use_jit(args.jit))
+    with _Progress(5, "closed loops (PD, DMCs, NMPCs)", args.quiet) as prog:
+        comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
+                                         jit=_use_jit(args.jit), progress=prog.callback)
     runs = [_Run(r.name, tr, r) for r, tr in zip(comparison.rows, comparison.trajectories)]
     limits = None
     if not args.no_limits:
         from .experiments import run_limits_demo
 
-        limits = run_limits_demo(model=ident.step_response, Ts=args.Ts)
+        with _Progress(4, "limits demo", args.quiet) as prog:
+            limits = run_limits_demo(model=ident.step_response, Ts=args.Ts, progress=prog.callback)
     elapsed = time.perf_counter() - t0
 
     files = _identification_figures(ident, out)
@@ -418,23 +468,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         fig = _new_figure(figsize=(9, 6))
         files.append(_save(limits.plot(fig=fig), out / "limits.png"))
         limits_md = ["## Where limits matter", "",
-                     f"A jump to {limits.target:g} mm with a slew limit of {limits.constraints.du_max:g} V per sample "
-                     f"and a stroke bound at {limits.constraints.y_max:g} mm "
-                     "(`mpc.experiments.run_limits_demo`):", "", limits.to_markdown(), "",
-                     "![where limits matter](limits.png)", ""]
+                     "`mpc.experiments.run_limits_demo`: clipped against constrained DMC.", "",
+                     limits.to_markdown(), "", "![where limits matter](limits.png)", ""]
+    extra_figures: list[str] = []
     if not args.no_bench_plot:
         from plant.demo import run_bench_demo
 
         files.append(run_bench_demo(out))
+        extra_figures += [f"![open-loop bench]({files[-1].name})", ""]
 
     table = comparison.to_markdown()
     pd_row = next((r for r in comparison.rows if r.name.startswith("PD")), None)
     dmc_row = next((r for r in comparison.rows if "DMC" in r.name and "constrained" not in r.name), None)
-    claim = []
-    if pd_row is not None and dmc_row is not None:
-        ratio = dmc_row.sse / pd_row.sse if pd_row.sse > 0 else math.nan
-        claim.append(f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_row.sse:.2f} mm "
-                     f"(PD) against {dmc_row.sse:.2f} mm (DMC), ratio {ratio:.2f}.")
+    claim = _paper_claim(pd_row, dmc_row, ref)
     summary = "\n".join([
         "# pneumatic-mpc demo report",
         "",
@@ -468,6 +514,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         "",
         "![step response](step_response.png)",
         "",
+        "![identification experiment (Fig 3)](identification_io.png)",
+        "",
+        "![identification residuals](identification_residuals.png)",
+        "",
+        *extra_figures,
     ])
     (out / "summary.md").write_text(summary, encoding="utf-8")
     files.append(out / "summary.md")
@@ -490,6 +541,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
 
     out = _out_dir(args.out)
+    from .qp import make_backend
+
+    for name in args.backends or ():   # an unknown backend fails before any work or output
+        make_backend(name)
     reference = BENCHMARK_REFERENCE
     if args.duration is not None:
         total = sum(d for _, d in reference)
@@ -500,8 +555,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
               f"{'' if args.no_dompc else ' and the do-mpc peer'} ...", file=sys.stderr)
     t0 = time.perf_counter()
     kw: dict[str, Any] = {} if args.repeats is None else {"repeats": args.repeats}
-    res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
-                               reference=reference, seed=args.seed, Ts=args.Ts, **kw)
+    with _Progress(1, "closed loops", args.quiet) as prog:
+        res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
+                                   reference=reference, seed=args.seed, Ts=args.Ts, progress=prog.callback, **kw)
     table = res.to_markdown()
     (out / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table + "\n",
                                             encoding="utf-8")
@@ -532,9 +588,11 @@ def _common(p: argparse.ArgumentParser, out_default: str, duration_help: str | N
     if duration_help is not None:
         p.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
                        help=duration_help)
-    p.add_argument("--Ts", type=_positive_float, default=0.01, metavar="SECONDS",
-                   help="sampling period (default: 0.01)")
+    p.add_argument("--Ts", type=_sampling_period, default=0.01, metavar="SECONDS",
+                   help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default: 0.01)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                   help="log progress at INFO level and show tracebacks on failure")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -17,7 +17,11 @@ from numpy.typing import ArrayLike
 from ._validation import check_real
 from .errors import MPCValueError
 
-__all__ = ["Metrics", "compute_metrics", "plateau_segments"]
+__all__ = ["Metrics", "compute_metrics", "plateau_segments", "SSE_PLATEAU_FACTOR"]
+
+#: A plateau enters the steady-state error only if it is at least this many ``sse_window``
+#: long: the window is then its last half at most, the first half left to the transient.
+SSE_PLATEAU_FACTOR = 2
 
 
 @dataclass(frozen=True)
@@ -30,9 +34,12 @@ class Metrics:
         ``Σ|e|·Ts`` (mm·s), ``Σe²·Ts`` (mm²·s), ``Σ t|e|·Ts`` (mm·s²), with ``e = w − y``.
     sse : float
         Steady-state error: for each plateau the mean ``|e|`` over its last ``sse_window``
-        seconds, the maximum over plateaus (mm). NaN if no plateau is that long.
+        seconds, the maximum over plateaus (mm). Only plateaus at least
+        :data:`SSE_PLATEAU_FACTOR` (2) windows long count: on a shorter one the window would
+        reach into the transient and the figure would not be a steady-state error. NaN
+        (cannot be computed) if no plateau is that long.
     sse_per_plateau : tuple of float
-        The per-plateau values behind ``sse`` (NaN for plateaus shorter than the window).
+        The per-plateau values behind ``sse`` (NaN for plateaus shorter than two windows).
     overshoot : float
         Largest excursion past the new level in the direction of the step, over all steps (mm).
     overshoot_pct : float
@@ -133,6 +140,8 @@ def compute_metrics(
         Count of bad measurements reported by the run (:attr:`Trajectory.bad_samples`).
     sse_window : float, optional
         Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
+        Plateaus shorter than ``SSE_PLATEAU_FACTOR · sse_window`` give NaN (see
+        :class:`Metrics`).
     settle_frac, settle_abs : float, optional
         Settling band ``max(settle_frac·|step|, settle_abs)``; defaults 2 % and 0 mm.
     u_limits, y_limits : (float, float), optional
@@ -173,7 +182,7 @@ def compute_metrics(
     over, over_pct, settle = 0.0, 0.0, 0.0
     prev_level = y[0]
     for a, b in plateau_segments(w):
-        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= win else math.nan)
+        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= SSE_PLATEAU_FACTOR * win else math.nan)
         level = w[a]
         step = level - prev_level
         prev_level = level

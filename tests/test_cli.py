@@ -4,6 +4,7 @@ subcommand writes (short runs)."""
 from __future__ import annotations
 
 import csv
+import re
 import subprocess
 import sys
 
@@ -40,7 +41,10 @@ def test_help_exits_zero_and_describes_the_options(argv, capsys):
         (["demo", "--duration", "-1"], "--duration"),
         (["demo", "--duration", "nan"], "--duration"),
         (["trials", "--seed", "x"], "--seed"),
-        (["identify", "--order", "0"], "--order"),
+        (["identify", "--order", "0"], "argument --order: expected an integer >= 1, got '0'"),
+        (["identify", "--order", "-3"], "argument --order: expected an integer >= 1, got '-3'"),
+        (["demo", "--Ts", "5"], "argument --Ts: expected a sampling period in [0.002, 0.05] s"),
+        (["identify", "--Ts", "0.0001"], "argument --Ts: expected a sampling period in"),
         (["identify", "--method", "nls"], "--method"),
         (["nosuch"], "invalid choice"),
         ([], "required"),
@@ -50,6 +54,13 @@ def test_bad_options_exit_2_with_a_message(argv, word, capsys):
     assert _exit_code(argv) == 2
     err = capsys.readouterr().err
     assert "usage:" in err and word in err
+
+
+def test_verbose_is_accepted_before_and_after_the_subcommand():
+    parser = build_parser()
+    for argv in (["-v", "identify"], ["identify", "-v"], ["identify", "--verbose"]):
+        assert parser.parse_args(argv).verbose is True, argv
+    assert parser.parse_args(["identify"]).verbose is False
 
 
 def test_an_argument_the_library_rejects_exits_2_with_its_message(tmp_path, capsys):
@@ -101,6 +112,16 @@ def test_demo_runs_end_to_end_and_says_where_the_report_is(tmp_path, capsys):
     assert f"report written to {out.resolve()}" in text
     summary = (out / "summary.md").read_text(encoding="utf-8")
     assert "| controller |" in summary and "PD" in summary and "DMC" in summary
+    # 2 s: plateaus of 1/3 s are shorter than two 0.5 s windows, so no "paper's claim" figures
+    assert not re.search(r"\bratio\b", text) and not re.search(r"\bratio\b", summary)
+    assert "cannot be checked on this run: its plateaus of 0.333333 s are shorter than 1 s" in text
+    assert "use --duration >= 6" in summary
+    # every figure the demo writes is linked from the summary, and no sentence is repeated
+    for png in out.glob("*.png"):
+        assert f"]({png.name})" in summary, png.name
+    sentences = [x.strip() for x in summary.replace("\n", " ").split(". ") if len(x.strip()) > 30]
+    assert len(sentences) == len(set(sentences))
+    assert summary.lower().count("jump to") == 1        # the limits run is described once
     for name in ("comparison.png", "tracking_error.png", "identification_validation.png",
                  "step_response.png", "metrics.csv", "step_response.csv"):
         assert (out / name).stat().st_size > 0, name
@@ -136,10 +157,12 @@ def test_bench_times_the_requested_backends_and_writes_its_table(tmp_path, capsy
 
 
 def test_bench_with_an_unknown_backend_exits_2_naming_the_available_ones(tmp_path, capsys):
-    argv = ["bench", "--scenarios", "linear", "--backends", "nosuch", "--no-dompc", "--out", str(tmp_path), "-q"]
+    argv = ["bench", "--scenarios", "linear", "--backends", "nosuch", "--no-dompc", "--out", str(tmp_path)]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "nosuch" in err and "osqp" in err
+    # the error comes before any work: no "timing nosuch ..." line first
+    assert err.startswith("pneumatic-mpc bench: error: unknown QP backend 'nosuch'; available backends:")
+    assert "osqp" in err and "timing" not in err
 
 
 def test_demo_jit_follows_the_flag_else_the_presence_of_gcc(monkeypatch):

@@ -53,6 +53,7 @@ from ..errors import MPCTypeError, MPCValueError
 from ..pd import PD
 from ..reference import paper_reference
 from ..step_response import StepResponse
+from ._progress import ProgressCallback, progress_counter
 
 __all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers", "EKFConvergence", "ekf_convergence"]
 
@@ -201,6 +202,7 @@ def compare_controllers(
     reference: Any = None,
     offset_free: bool = True,
     disturbance_std: float = 10.0,
+    progress: ProgressCallback | None = None,
 ) -> ComparisonResult:
     """Run PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on one bench.
 
@@ -240,6 +242,9 @@ def compare_controllers(
         False runs them on the nominal model.
     disturbance_std : float, optional
         Random-walk std of that disturbance per sample, N, > 0. Default 10.
+    progress : callable, optional
+        ``progress(done, total)`` after each closed loop (4, or 5 with ``include_ekf``;
+        :mod:`mpc.experiments._progress`). Default None.
 
     Returns
     -------
@@ -282,10 +287,12 @@ def compare_controllers(
         return PneumaticCylinder(params, x0=x0)
 
     runs: list[tuple[str, Trajectory, int]] = []
+    tick = progress_counter(progress, 5 if include_ekf else 4)
 
     def run(name: str, ctl: Any, plant: Any, fallbacks: Any = None) -> None:
         tr = run_closed_loop(ctl, plant, ref, Ts=Ts, duration=dur, preview=preview, label=name)
         runs.append((name, tr, 0 if fallbacks is None else fallbacks()))
+        tick()
 
     run("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=0.0, u_max=10.0, Ts=Ts), bench())
     run("paper DMC (p=m=20, λ=80, clip 0-10 V)",

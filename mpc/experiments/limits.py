@@ -24,6 +24,7 @@ from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
 from ..reference import StepReference
 from ..step_response import StepResponse
+from ._progress import ProgressCallback, progress_counter
 
 __all__ = ["LimitsDemoResult", "LimitsRow", "run_limits_demo"]
 
@@ -141,9 +142,14 @@ class LimitsDemoResult:
         ax_y.plot(t, self.trajectories[0].w, "k--", lw=1, label="setpoint")
         ax_y.axhline(self.constraints.y_max, color="tab:red", lw=1, ls=":", label="stroke bound y_max")
         ax_y.axhline(self.stroke_end, color="0.4", lw=1.5, label="stroke end")
-        for tr in self.trajectories:
-            ax_y.plot(tr.t, tr.y, lw=1.3, label=tr.label)
-            ax_u.plot(tr.t, tr.u, lw=1.0, label=tr.label)
+        styles = ("-", "--", "-.", ":")     # identical runs (e.g. two exact QP backends) stay visible
+        for i, tr in enumerate(self.trajectories):
+            same = [o.label for o in self.trajectories[:i]
+                    if o.y.shape == tr.y.shape and np.allclose(o.y, tr.y, atol=1e-6) and np.allclose(o.u, tr.u, atol=1e-6)]
+            label = tr.label + (f" (coincides with {same[0]})" if same else "")
+            ls = styles[i % len(styles)]
+            ax_y.plot(tr.t, tr.y, lw=1.3 if i == 0 else 1.6, ls=ls, label=label)
+            ax_u.plot(tr.t, tr.u, lw=1.0 if i == 0 else 1.3, ls=ls, label=label)
         ax_y.set_ylabel("position [mm]")
         ax_y.legend(fontsize="small", loc="lower right")
         ax_y.set_title("Where limits matter: large jump, tight slew limit, stroke bound beyond the target")
@@ -187,6 +193,7 @@ def run_limits_demo(
     solvers: tuple[str, ...] = ("daqp", "osqp"),
     seed: int = 0,
     Ts: float = 0.01,
+    progress: ProgressCallback | None = None,
 ) -> LimitsDemoResult:
     """Run the clipped unconstrained DMC and the constrained DMC on the same jump.
 
@@ -214,7 +221,10 @@ def run_limits_demo(
         are deterministic).
     Ts : float, optional
         Sampling period [s], ``> 0``, of the identification and of the closed loops
-        (default 0.01 s, the paper's); a given ``model`` should have the same ``Ts``.
+        (default 0.01 s, the paper's); a given ``model`` must have the same ``Ts``.
+    progress : callable, optional
+        ``progress(done, total)`` after each closed loop (``len(solvers) + 2`` of them;
+        :mod:`mpc.experiments._progress`). Default None.
 
     Returns
     -------
@@ -236,8 +246,10 @@ def run_limits_demo(
     ctls.append((f"constrained DMC ({solvers[0]}, p=20, m=20)",
                  ConstrainedDMC(model, 20, 20, lam, c, solver=solvers[0], u0=5.0)))
     rows, trajs = [], []
+    tick = progress_counter(progress, len(ctls))
     for name, ctl in ctls:
         tr = run_closed_loop(ctl, PneumaticCylinder(params, x0=start / 1000.0), ref, Ts, label=name)
         rows.append(_row(name, tr, c, target, start, end, int(getattr(ctl, "fallback_count", 0))))
         trajs.append(tr)
+        tick()
     return LimitsDemoResult(tuple(rows), tuple(trajs), c, float(target), float(end))

@@ -36,8 +36,9 @@ from ..closed_loop import run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
 from ..dmc import DMC
-from ..qp import active_set, available_backends
+from ..qp import active_set, available_backends, make_backend
 from ..step_response import StepResponse
+from ._progress import ProgressCallback, progress_counter
 from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
 
 __all__ = [
@@ -325,6 +326,7 @@ def run_solver_benchmark(
     seed: int = 0,
     solver_settings: dict | None = None,
     repeats: int = 3,
+    progress: ProgressCallback | None = None,
 ) -> SolverBenchmarkResult:
     """Run every backend, the unconstrained closed form and do-mpc in the same loops.
 
@@ -351,6 +353,9 @@ def run_solver_benchmark(
     repeats : int, optional
         Rounds; each round runs every controller once, in turn, and the per-step figures
         pool all rounds (steps = repeats × samples). Default 3.
+    progress : callable, optional
+        ``progress(done, total)`` after each closed loop (every controller, round and
+        scenario; :mod:`mpc.experiments._progress`). Default None.
 
     Returns
     -------
@@ -361,6 +366,8 @@ def run_solver_benchmark(
 
     repeats = check_positive_int("repeats", repeats)
     backends = tuple(available_backends() if backends is None else backends)
+    for name in backends:   # an unknown name fails now, not after the identification
+        make_backend(name)
     ref = StepReference(tuple(l for l, _ in reference), tuple(d for _, d in reference))
     notes: list[str] = []
     rows: list[BenchmarkRow] = []
@@ -370,6 +377,8 @@ def run_solver_benchmark(
     if include_dompc and not have_dompc:
         notes.append("do-mpc is not installed (pip install do-mpc, the `peers` extra): its row and ratios are skipped")
     y0 = float(reference[0][0])
+    per_round = 1 + len(backends) + ("osqp" in backends) + bool(have_dompc)
+    tick = progress_counter(progress, len(scenarios) * repeats * per_round)
     for scen in scenarios:
         if scen == "bench":
             model, how = _bench_model(seed, Ts, identify)
@@ -415,6 +424,7 @@ def run_solver_benchmark(
                 rec = _Recorder(ctl) if wrap else None
                 traj = run_closed_loop(rec if wrap else ctl, make_plant(), ref, Ts)
                 runs[name].append((traj, rec, ctl))
+                tick()
         for name, _, _ in entries:
             row = _row(scen, name, runs[name], c)
             rows.append(row)

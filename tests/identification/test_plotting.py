@@ -15,3 +15,7 @@ def test_plots_return_figures_with_the_expected_panels():
         assert isinstance(fig, Figure) and len(fig.axes) == n_axes
     assert len(f4.axes[0].lines) == 2 and "fit" in f4.axes[0].get_legend().get_texts()[1].get_text()
     assert isinstance(plot_step_response(res.model, N=30), Figure)
+    # issue 18: the axes carry the units of the controller boundary (mm per V, seconds)
+    assert f5.axes[0].get_ylabel() == "g [mm/V]"
+    assert f5.axes[1].get_ylabel() == "h = Δg [mm/V per sample]"
+    assert f5.axes[1].get_xlabel() == "t [s]"

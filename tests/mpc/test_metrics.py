@@ -76,6 +76,20 @@ def test_short_plateaus_give_nan_sse():
     assert math.isnan(m.sse)
 
 
+def test_a_plateau_shorter_than_two_windows_has_no_steady_state_error():
+    # issue 18: 0.5 s plateaus with a 0.5 s window measured the transient as "SSE"
+    t, y, u, w = make()                      # two 2 s plateaus
+    m = compute_metrics(t, y, u, w, sse_window=1.0)          # exactly two windows: counted
+    assert m.sse_per_plateau == pytest.approx((np.mean([0, 0, 0, 0, 0, 0, 1, 1, 1, 1]),
+                                               np.mean([0] * 7 + [0.5] * 3)))
+    m = compute_metrics(t, y, u, w, sse_window=1.1)          # one sample more: cannot be computed
+    assert all(math.isnan(v) for v in m.sse_per_plateau) and math.isnan(m.sse)
+    # one long plateau and one short one: only the long one counts
+    w2 = np.where(t < 3.5, 10.0, 0.0)       # 3.5 s then 0.5 s
+    m = compute_metrics(t, y, u, w2, sse_window=0.5)
+    assert math.isnan(m.sse_per_plateau[1]) and m.sse == pytest.approx(m.sse_per_plateau[0])
+
+
 @pytest.mark.parametrize(
     "kw, match",
     [(dict(sse_window=0.0), "sse_window"), (dict(settle_frac=0.0, settle_abs=0.0), "settle"),
