@@ -26,11 +26,41 @@ def test_the_quick_start_is_install_plus_demo_and_the_tests():
     ]
 
 
+def _check_api_block(lines: list[str]) -> None:
+    """The API block: PD, DMC, ConstrainedDMC on the paper's reference, then one NMPC move."""
+    rows = [re.fullmatch(r"\s*(\w+): IAE\s+([\d.]+) mm·s, SSE ([\d.]+) mm, violations (\d+)", ln)
+            for ln in lines[:3]]
+    assert all(rows), lines[:3]
+    names = [r.group(1) for r in rows]
+    iae, sse, viol = ([float(r.group(k)) for r in rows] for k in (2, 3, 4))
+    assert names == ["PD", "DMC", "ConstrainedDMC"]
+    assert viol == [0.0, 0.0, 0.0]                   # no command outside 0-10 V
+    assert sse[1] < 0.5 * sse[0] and sse[2] < 0.5 * sse[0]   # the paper's claim: DMC removes PD's SSE
+    assert all(50.0 < v < 400.0 for v in iae)        # tracked the 15 s reference (no blow-up)
+    nmpc = re.fullmatch(r"NMPC from the state \(0\.1, 0\.0, [\d.]+, [\d.]+\): u = ([\d.]+) V", lines[3])
+    assert nmpc, lines[3]
+    assert 5.0 < float(nmpc.group(1)) <= 10.0       # 100 mm below a 250 mm setpoint: drive towards +x
+    assert len(lines) == 4
+
+
+def _check_protocol_block(lines: list[str]) -> None:
+    """The plant-protocol block: a DMC brings the stand-in integrator to 200 mm."""
+    m = re.fullmatch(r"final position ([\d.]+) mm for a 200 mm setpoint", lines[0])
+    assert m and len(lines) == 1, lines
+    assert abs(float(m.group(1)) - 200.0) <= 0.5
+
+
 @pytest.mark.parametrize("index", range(len(_blocks("python"))))
-def test_python_block_runs(index, capsys):
+def test_python_block_runs_and_prints_what_the_readme_says(index, capsys):
     code = _blocks("python")[index]
     exec(compile(code, f"README.md python block {index}", "exec"), {"__name__": "__readme__"})
-    assert capsys.readouterr().out.strip(), "the block prints its result"
+    lines = capsys.readouterr().out.strip().splitlines()
+    if "identify_plant" in code:
+        _check_api_block(lines)
+    elif "class IntegratorBench" in code:
+        _check_protocol_block(lines)
+    else:
+        pytest.fail(f"README python block {index} has no check of its output: add one here")
 
 
 def test_there_is_an_api_block_and_a_plant_protocol_block():

@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
+import plant
 from identification import identify_plant
-
-plant = pytest.importorskip("plant")
 
 
 @pytest.fixture(scope="module")

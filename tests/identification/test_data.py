@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 
@@ -11,9 +13,9 @@ def make(n=100):
 
 def test_iodata_is_frozen_and_read_only():
     d = make()
-    with pytest.raises(AttributeError):
+    with pytest.raises(AttributeError, match="'Ts'"):
         d.Ts = 0.02  # type: ignore[misc]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         d.u[0] = 1.0
 
 
@@ -30,7 +32,7 @@ def test_iodata_is_frozen_and_read_only():
     ],
 )
 def test_invalid_iodata_raises_value_error_naming_the_argument(kwargs, name):
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=rf"\b{re.escape(name)}\b"):
         IOData(**kwargs)
 
 
@@ -50,9 +52,9 @@ def test_split_partitions_the_samples_in_order():
     assert (a.n, b.n) == (70, 30)
     assert np.array_equal(np.concatenate([a.u, b.u]), d.u)
     assert a.Ts == d.Ts
-    with pytest.raises(ValueError, match="fraction"):
+    with pytest.raises(ValueError, match=r"\bfraction\b"):
         d.split(1.0)
-    with pytest.raises(ValueError, match="fraction"):
+    with pytest.raises(ValueError, match=r"\bfraction\b"):
         d.split(0.001)
 
 

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -60,7 +62,7 @@ def test_prbs_is_balanced_maximum_length_sequence():
     ],
 )
 def test_bad_excitation_arguments_raise_value_error_naming_them(call, name):
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=rf"\b{re.escape(name)}\b"):
         call()
 
 

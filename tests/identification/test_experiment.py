@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 
@@ -36,7 +38,9 @@ def test_stroke_guard_keeps_the_output_in_range_and_commands_in_limits():
     # the lag of the plant carries it past the guard by a bounded overshoot
     assert d.y.min() > 150.0 - 60.0 and d.y.max() < 350.0 + 60.0
     assert np.all((d.u >= 0.0) & (d.u <= 10.0))
-    assert log.n_clipped > 0 or np.abs(d.u - 5).max() <= 5
+    # the 3 V noise drives commands past the range: each clipped one sits exactly on a limit
+    assert log.n_clipped > 0
+    assert log.n_clipped == int(np.sum((d.u == 0.0) | (d.u == 10.0)))
     assert "guarded=" in d.description
 
 
@@ -65,12 +69,12 @@ def test_time_varying_setpoint_is_followed():
 def test_bad_experiment_arguments_raise_value_error(kwargs, name):
     kw = dict(excitation=np.zeros(10), Ts=0.01)
     kw.update(kwargs)
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=rf"\b{re.escape(name)}\b"):
         run_experiment(LinearPlant(A_STABLE, B_STABLE), **kw)
 
 
 def test_object_without_step_is_rejected():
-    with pytest.raises(TypeError, match="plant"):
+    with pytest.raises(TypeError, match=r"\bplant\b"):
         run_experiment(object(), np.zeros(10))
 
 

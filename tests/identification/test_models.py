@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -160,20 +162,20 @@ def test_oe_keeps_f_stable_and_stabilize_reflects_roots():
     ],
 )
 def test_bad_orders_and_short_data_raise_value_error_naming_the_argument(call, name):
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=rf"\b{re.escape(name)}\b"):
         call(record(A_STABLE, B_STABLE, n=200))
 
 
 def test_non_exciting_input_is_reported():
     d = IOData(np.zeros(100), np.zeros(100), Ts)
-    with pytest.raises(ValueError, match="excite"):
+    with pytest.raises(ValueError, match=r"\bexcite\b"):
         arx(d, 2, 2, 1)
 
 
 def test_wrong_types_raise_type_error():
-    with pytest.raises(TypeError, match="data"):
+    with pytest.raises(TypeError, match=r"\bdata\b"):
         arx([1, 2, 3], 1, 1, 1)  # type: ignore[arg-type]
-    with pytest.raises(TypeError, match="na"):
+    with pytest.raises(TypeError, match=r"\bna\b"):
         arx(record(A_STABLE, B_STABLE), 2.5, 2, 1)  # type: ignore[arg-type]
 
 

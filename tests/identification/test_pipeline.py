@@ -50,9 +50,9 @@ def test_pipeline_on_a_stable_plant_uses_the_direct_form():
 
 def test_pipeline_rejects_bad_arguments():
     plant = LinearPlant(A_INT, B_INC)
-    with pytest.raises(ValueError, match="order"):
+    with pytest.raises(ValueError, match=r"\border\b"):
         identify_plant(plant, order=0)
-    with pytest.raises(ValueError, match="validation_seed"):
+    with pytest.raises(ValueError, match=r"\bvalidation_seed\b"):
         identify_plant(plant, seed=3, validation_seed=3)
-    with pytest.raises(ValueError, match="method"):
+    with pytest.raises(ValueError, match=r"\bmethod\b"):
         identify_plant(plant, method="armax")

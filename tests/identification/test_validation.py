@@ -59,9 +59,9 @@ def test_residual_test_passes_for_the_true_order_and_fails_underfitted():
 def test_residual_test_arguments_are_checked():
     d = arx_record(A_STABLE, B_STABLE, 100, 1)
     m = arx(d, 2, 2, 1)
-    with pytest.raises(ValueError, match="max_lag"):
+    with pytest.raises(ValueError, match=r"\bmax_lag\b"):
         residual_test(m, d, max_lag=60)
-    with pytest.raises(ValueError, match="min_cross_lag"):
+    with pytest.raises(ValueError, match=r"\bmin_cross_lag\b"):
         residual_test(m, d, max_lag=5, min_cross_lag=6)
 
 
@@ -86,7 +86,7 @@ def test_select_order_with_triples_and_oe():
     sel = select_order(est, val, orders=[(1, 1, 1), (2, 2, 1), (2, 2, 2)], method="oe")
     assert sel.order == (2, 2, 1)
     assert sel.chosen.fit > 99.9
-    with pytest.raises(ValueError, match="criterion"):
+    with pytest.raises(ValueError, match=r"\bcriterion\b"):
         select_order(est, val, [1], criterion="bic")
-    with pytest.raises(ValueError, match="orders"):
+    with pytest.raises(ValueError, match=r"\borders\b"):
         select_order(est, val, [])

@@ -72,7 +72,7 @@ def test_array_and_scalar_references_and_durations():
     ref = paper_reference(plateau=0.05)
     traj = run_closed_loop(Recorder(), Echo(), ref, y0=0.0)
     assert traj.t.size == round(ref.duration / 0.01)
-    with pytest.raises(MPCValueError, match="duration"):
+    with pytest.raises(MPCValueError, match=r"\bduration\b"):
         run_closed_loop(Recorder(), Echo(), 5.0, y0=0.0)
 
 
@@ -241,7 +241,7 @@ def test_trajectory_is_frozen_read_only_and_exports(tmp_path):
     traj = run_closed_loop(Recorder(), Echo(), [1.0, 2.0], y0=0.0, label="rec")
     with pytest.raises(dataclasses.FrozenInstanceError):
         traj.Ts = 1.0
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         traj.y[0] = 3.0
     path = traj.to_csv(tmp_path / "t.csv")
     rows = list(csv.reader(path.open()))
@@ -253,15 +253,15 @@ def test_trajectory_is_frozen_read_only_and_exports(tmp_path):
 
 
 def test_runner_validation():
-    with pytest.raises(MPCTypeError, match="controller"):
+    with pytest.raises(MPCTypeError, match=r"\bcontroller\b"):
         run_closed_loop(object(), Echo(), 0.0, duration=1.0)
-    with pytest.raises(MPCTypeError, match="plant"):
+    with pytest.raises(MPCTypeError, match=r"\bplant\b"):
         run_closed_loop(Recorder(), object(), 0.0, duration=1.0)
-    with pytest.raises(MPCValueError, match="Ts"):
+    with pytest.raises(MPCValueError, match=r"\bTs\b"):
         run_closed_loop(Recorder(), Echo(), 0.0, Ts=0.0, duration=1.0)
-    with pytest.raises(MPCValueError, match="duration"):
+    with pytest.raises(MPCValueError, match=r"\bduration\b"):
         run_closed_loop(Recorder(), Echo(), 0.0, duration=-1.0)
-    with pytest.raises(MPCValueError, match="reference"):
+    with pytest.raises(MPCValueError, match=r"\breference\b"):
         run_closed_loop(Recorder(), Echo(), [np.nan], y0=0.0)
 
     class NaNController:

@@ -5,8 +5,6 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("casadi")
-
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.experiments.comparison import ComparisonResult, compare_controllers
 from mpc.reference import StepReference
@@ -16,7 +14,11 @@ from mpc.reference import StepReference
 def result():
     # 100 mm -> 250 mm at 0.5 s, 2.5 s in all; horizon 10 keeps it cheap without JIT
     ref = StepReference(levels=(100.0, 250.0), durations=(0.5, 2.0))
-    return compare_controllers(seed=0, duration=2.5, horizon=10, reference=ref)
+    calls = []
+    res = compare_controllers(seed=0, duration=2.5, horizon=10, reference=ref,
+                              progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(k, 5) for k in range(6)]      # one report per closed loop
+    return res
 
 
 def test_comparison_runs_every_controller_on_the_same_reference(result):
@@ -33,9 +35,13 @@ def test_comparison_runs_every_controller_on_the_same_reference(result):
 def test_limit_respecting_controllers_have_no_hard_violations(result):
     for r in result.rows[2:]:  # constrained DMC and both NMPCs
         assert r.u_violations == 0 and r.du_violations == 0, r
-    for r in result.rows:
-        assert r.step_median_ms > 0.0 and r.step_p99_ms >= r.step_median_ms
-        assert math.isfinite(r.iae)
+    for r, tr in zip(result.rows, result.trajectories):
+        # the row's figures are the trajectory's, recomputed here independently
+        st_ms = np.asarray(tr.solve_time) * 1e3
+        assert r.step_median_ms == pytest.approx(np.median(st_ms))
+        assert r.step_p99_ms == pytest.approx(np.percentile(st_ms, 99))
+        assert r.iae == pytest.approx(np.sum(np.abs(np.asarray(tr.w) - np.asarray(tr.y))) * 0.01)
+        assert r.du_violations == int(np.sum(np.abs(np.diff(np.r_[tr.u_init, tr.u])) > 0.5 + 1e-9))
 
 
 def test_nmpc_reaches_the_new_level(result):
@@ -53,13 +59,13 @@ def test_table_and_figure(result):
 
 
 def test_bad_arguments():
-    with pytest.raises(MPCValueError, match="duration"):
+    with pytest.raises(MPCValueError, match=r"\bduration\b"):
         compare_controllers(duration=-1.0)
-    with pytest.raises(MPCValueError, match="seed"):
+    with pytest.raises(MPCValueError, match=r"\bseed\b"):
         compare_controllers(seed=-1)
-    with pytest.raises(MPCValueError, match="disturbance_std"):
+    with pytest.raises(MPCValueError, match=r"\bdisturbance_std\b"):
         compare_controllers(disturbance_std=0.0)
-    with pytest.raises(MPCTypeError, match="offset_free"):
+    with pytest.raises(MPCTypeError, match=r"\boffset_free\b"):
         compare_controllers(offset_free="yes")
 
 

@@ -24,10 +24,15 @@ def test_clipped_dmc_applies_eq_21_projected_on_the_hard_limits():
     model = BENCH_LIKE.step_response(60)
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.2)
     ctl = ClippedDMC(model, 20, 5, 80.0, c, u0=5.0)
-    f = ctl._predict_free(100.0)
-    raw = float(ctl.K[0] @ (np.full(20, 400.0) - f))
-    assert raw > 0.2                                   # the slew limit is what binds
-    assert ctl.step(100.0, 400.0) == pytest.approx(5.0 + c.clip_move(raw, 5.0))
+    # independent eq 18/21: G built by hand from the coefficients, K by a plain solve; at rest
+    # with no past moves the free response is the measurement itself, f = 100 mm
+    g = np.asarray(model.g)
+    G = np.array([[g[i - j] if i >= j else 0.0 for j in range(5)] for i in range(20)])
+    K = np.linalg.solve(G.T @ G + 80.0 * np.eye(5), G.T)
+    raw = float(K[0] @ np.full(20, 400.0 - 100.0))
+    assert raw > 1.0                                   # eq 21 asks for far more than the slew allows
+    assert ctl.step(100.0, 400.0) == pytest.approx(5.2, abs=1e-12)   # 5 V + du_max
+    assert ctl.step(101.0, 400.0) == pytest.approx(5.4, abs=1e-12)   # and again: slew-limited
     with pytest.raises(MPCTypeError, match="constraints"):
         ClippedDMC(model, 20, 5, 80.0, None)
 

@@ -1,6 +1,7 @@
 """Constraints: validation, defaults and the projection of a move onto the hard limits."""
 
 import math
+import re
 
 import pytest
 
@@ -42,12 +43,12 @@ def test_bench_constraints_match_plant_parameters():
     ],
 )
 def test_invalid_limits_raise_naming_the_argument(kwargs, word):
-    with pytest.raises(MPCValueError, match=word):
+    with pytest.raises(MPCValueError, match=rf"\b{re.escape(word)}\b"):
         Constraints(**kwargs)
 
 
 def test_non_numeric_limit_raises_type_error():
-    with pytest.raises(MPCTypeError, match="u_max"):
+    with pytest.raises(MPCTypeError, match=r"\bu_max\b"):
         Constraints(u_max="10")
 
 

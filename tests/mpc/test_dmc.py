@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -55,9 +56,9 @@ def test_dynamic_matrix_and_gain_match_eqs_18_and_21(kind, seed):
     K = np.linalg.inv(G.T @ G + lam * np.eye(m)) @ G.T
     np.testing.assert_allclose(dmc.K, K, rtol=1e-8, atol=1e-10)
     assert dmc.G.shape == (p, m) and dmc.K.shape == (m, p)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         dmc.G[0, 0] = 1.0
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         dmc.K[0, 0] = 1.0
 
 
@@ -277,10 +278,10 @@ def test_non_finite_measurement_raises_and_leaves_state_unchanged():
     dmc.step(1.0, 2.0)
     snap = (dmc.u_prev, dmc.du_past, dmc.y_prev, dmc._M.copy())
     for bad in (math.nan, math.inf, -math.inf):
-        with pytest.raises(ValueError, match="y"):
+        with pytest.raises(ValueError, match=r"\by\b"):
             dmc.step(bad, 2.0)
     for w in ([1.0, 2.0], math.nan, np.full(10, np.inf)):
-        with pytest.raises(ValueError, match="w"):
+        with pytest.raises(ValueError, match=r"\bw\b"):
             dmc.step(1.0, w)
     assert dmc.u_prev == snap[0] and dmc.y_prev == snap[2]
     np.testing.assert_array_equal(dmc.du_past, snap[1])
@@ -332,18 +333,18 @@ def test_setpoint_vector_accepts_scalar_and_length_p():
 def test_invalid_arguments_raise_clear_errors(kwargs, exc, match):
     model = random_stable(np.random.default_rng(0))
     args = dict(model=model, p=10, m=3, lam=1.0) | kwargs
-    with pytest.raises(exc, match=match):
+    with pytest.raises(exc, match=rf"\b{re.escape(match)}\b"):
         DMC(**args)
 
 
 def test_model_must_be_a_step_response():
-    with pytest.raises(MPCTypeError, match="model"):
+    with pytest.raises(MPCTypeError, match=r"\bmodel\b"):
         DMC([1.0, 2.0], p=3, m=1, lam=1.0)
 
 
 def test_lam_zero_with_singular_gtg_is_a_clear_error():
     model = StepResponse([0.0, 0.0, 1.0, 2.0, 3.0], integrating=True)   # two samples of dead time
-    with pytest.raises(MPCValueError, match="singular"):
+    with pytest.raises(MPCValueError, match=r"\bsingular\b"):
         DMC(model, p=4, m=4, lam=0.0)
     DMC(model, p=4, m=2, lam=0.0)        # full column rank: fine
     DMC(model, p=4, m=4, lam=1.0)        # λ > 0 regularises
@@ -351,9 +352,9 @@ def test_lam_zero_with_singular_gtg_is_a_clear_error():
 
 def test_free_response_rejects_bad_history():
     dmc = DMC(random_stable(np.random.default_rng(0)), p=5, m=2, lam=1.0)
-    with pytest.raises(MPCValueError, match="du_past"):
+    with pytest.raises(MPCValueError, match=r"\bdu_past\b"):
         dmc.free_response(0.0, np.zeros((2, 2)))
-    with pytest.raises(MPCValueError, match="du_past"):
+    with pytest.raises(MPCValueError, match=r"\bdu_past\b"):
         dmc.free_response(0.0, [np.nan])
-    with pytest.raises(MPCValueError, match="y"):
+    with pytest.raises(MPCValueError, match=r"\by\b"):
         dmc.free_response(np.inf, [0.0])

@@ -1,6 +1,7 @@
 """Metrics on hand-made trajectories."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -92,20 +93,20 @@ def test_a_plateau_shorter_than_two_windows_has_no_steady_state_error():
 
 @pytest.mark.parametrize(
     "kw, match",
-    [(dict(sse_window=0.0), "sse_window"), (dict(settle_frac=0.0, settle_abs=0.0), "settle"),
+    [(dict(sse_window=0.0), "sse_window"), (dict(settle_frac=0.0, settle_abs=0.0), "settle_frac and settle_abs"),
      (dict(u_limits=(1.0, 0.0)), "u_limits"), (dict(Ts=-1.0), "Ts")],
 )
 def test_metrics_validation(kw, match):
     t, y, u, w = make()
-    with pytest.raises(MPCValueError, match=match):
+    with pytest.raises(MPCValueError, match=rf"\b{re.escape(match)}\b"):
         compute_metrics(t, y, u, w, **kw)
 
 
 def test_metrics_reject_mismatched_or_non_finite_arrays():
     t, y, u, w = make()
-    with pytest.raises(MPCValueError, match="y"):
+    with pytest.raises(MPCValueError, match=r"\by\b"):
         compute_metrics(t, y[:-1], u, w)
     y = y.copy()
     y[3] = np.nan
-    with pytest.raises(MPCValueError, match="y"):
+    with pytest.raises(MPCValueError, match=r"\by\b"):
         compute_metrics(t, y, u, w)

@@ -1,6 +1,7 @@
 """PD baseline: law, clipping, derivative modes, validation."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -55,9 +56,9 @@ def test_pd_non_finite_input_raises_and_keeps_state():
     pd = PD(kp=0.1, kd=0.01)
     pd.step(1.0, 2.0)
     u = pd.u_prev
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match=r"\by\b"):
         pd.step(math.nan, 2.0)
-    with pytest.raises(ValueError, match="w"):
+    with pytest.raises(ValueError, match=r"\bw\b"):
         pd.step(1.0, math.inf)
     assert pd.u_prev == u
     assert pd.step(1.0, 2.0) == pytest.approx(5.0 + 0.1)       # derivative from the kept sample
@@ -72,7 +73,7 @@ def test_pd_non_finite_input_raises_and_keeps_state():
     ],
 )
 def test_pd_invalid_arguments(kwargs, match):
-    with pytest.raises(MPCValueError, match=match):
+    with pytest.raises(MPCValueError, match=rf"\b{re.escape(match)}\b"):
         PD(**kwargs)
 
 

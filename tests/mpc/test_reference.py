@@ -1,6 +1,7 @@
 """paper_reference and StepReference."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -38,10 +39,10 @@ def test_step_reference_is_callable_on_scalars_and_arrays():
      ((float("nan"),), (1.0,), "levels")],
 )
 def test_step_reference_validation(levels, durations, match):
-    with pytest.raises(MPCValueError, match=match):
+    with pytest.raises(MPCValueError, match=rf"\b{re.escape(match)}\b"):
         StepReference(levels=levels, durations=durations)
 
 
 def test_paper_reference_rejects_bad_plateau():
-    with pytest.raises(MPCValueError, match="plateau"):
+    with pytest.raises(MPCValueError, match=r"\bplateau\b"):
         paper_reference(plateau=-1.0)

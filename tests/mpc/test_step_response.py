@@ -50,9 +50,9 @@ def test_validation(g, kw, exc):
 
 
 def test_constructor_validation():
-    with pytest.raises(MPCValueError, match="causal"):
+    with pytest.raises(MPCValueError, match=r"\bcausal\b"):
         StepResponse.from_tf([1.0, 0.0, 0.0], [1.0, 0.5])
-    with pytest.raises(MPCValueError, match="dlti"):
+    with pytest.raises(MPCValueError, match=r"\bdlti\b"):
         StepResponse.from_dlti("not a system")
-    with pytest.raises(MPCValueError, match="n"):
+    with pytest.raises(MPCValueError, match=r"\bn\b"):
         StepResponse([1.0]).extended(0)

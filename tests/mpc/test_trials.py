@@ -66,19 +66,19 @@ def test_table_and_plot(linear_result):
     assert "paper's best" in md and "paper's worst" in md and "| - | PD |" in md
     fig = plot_best_worst(linear_result)
     assert isinstance(fig, matplotlib.figure.Figure) and len(fig.axes) == 2
-    with pytest.raises(MPCTypeError):
+    with pytest.raises(MPCTypeError, match=r"^result must be a TrialsResult, got str"):
         plot_best_worst("not a result")
 
 
 def test_runner_validation():
     model = StepResponse(np.cumsum(np.ones(10)), integrating=True)
-    with pytest.raises(MPCTypeError, match="model"):
+    with pytest.raises(MPCTypeError, match=r"\bmodel\b"):
         run_paper_trials(model=[1.0])
-    with pytest.raises(MPCValueError, match="settings"):
+    with pytest.raises(MPCValueError, match=r"\bsettings\b"):
         run_paper_trials(model=model, plant_factory=integrating_plant, settings=[])
-    with pytest.raises(MPCTypeError, match="TrialSetting"):
+    with pytest.raises(MPCTypeError, match=r"\bTrialSetting\b"):
         run_paper_trials(model=model, plant_factory=integrating_plant, settings=[(20, 20, 80)])
-    with pytest.raises(MPCTypeError, match="pd"):
+    with pytest.raises(MPCTypeError, match=r"\bpd\b"):
         run_paper_trials(model=model, plant_factory=integrating_plant, settings=[PAPER_BEST], pd="yes")
 
 

@@ -8,7 +8,7 @@ from plant import CylinderParams
 from plant import physics as ph
 from plant.errors import PlantTypeError, PlantValueError
 
-ca = pytest.importorskip("casadi")
+import casadi as ca
 
 P = CylinderParams()
 p_arr = P.as_array()
@@ -133,9 +133,9 @@ def test_override_is_seen_by_casadi_bound_callers():
 
 
 @pytest.mark.parametrize("overrides, exc, match", [
-    ({"valve_trm": abs}, PlantValueError, r"unknown equation names \['valve_trm'\].*valve_term"),
-    ({"karnopp_substep": abs}, PlantValueError, "unknown equation names"),  # kernels=False
-    ({"valve_term": 3.0}, PlantTypeError, "callable"),
+    ({"valve_trm": abs}, PlantValueError, r"^overrides has unknown equation names \['valve_trm'\].*valve_term"),
+    ({"karnopp_substep": abs}, PlantValueError, r"^overrides has unknown equation names"),  # kernels=False
+    ({"valve_term": 3.0}, PlantTypeError, r"^overrides\['valve_term'\] must be callable"),
 ])
 def test_override_bad_names_and_values_raise(overrides, exc, match):
     with pytest.raises(exc, match=match):

@@ -173,9 +173,9 @@ def test_non_numeric_arguments_raise_type_errors():
         cyl.step(None, TS)
     with pytest.raises(PlantTypeError, match="Ts must be"):
         cyl.step(5.0, "fast")
-    with pytest.raises(PlantTypeError, match="params"):
+    with pytest.raises(PlantTypeError, match=r"\bparams\b"):
         PneumaticCylinder(params={"M": 2.0})
-    with pytest.raises(PlantValueError, match="u_sequence"):
+    with pytest.raises(PlantValueError, match=r"\bu_sequence\b"):
         cyl.simulate([5.0, math.nan], TS)
 
 
@@ -201,16 +201,16 @@ def test_a_lower_supply_runs_and_keeps_the_chambers_at_or_below_it():
 
 
 def test_bad_internal_step_is_rejected():
-    with pytest.raises(PlantValueError, match="h_max"):
+    with pytest.raises(PlantValueError, match=r"\bh_max\b"):
         PneumaticCylinder(h_max=0.0)
 
 
 @pytest.mark.parametrize("x0", [-0.01, 0.51, math.nan])
 def test_initial_position_outside_stroke_is_rejected(x0):
-    with pytest.raises(PlantValueError, match="x0"):
+    with pytest.raises(PlantValueError, match=r"\bx0\b"):
         PneumaticCylinder(x0=x0)
     cyl = PneumaticCylinder()
-    with pytest.raises(PlantValueError, match="x0"):
+    with pytest.raises(PlantValueError, match=r"\bx0\b"):
         cyl.reset(x0)
 
 

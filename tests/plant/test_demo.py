@@ -28,5 +28,5 @@ def test_plot_bench_draws_position_pressures_and_command():
 
 
 def test_plot_bench_rejects_mismatched_lengths():
-    with pytest.raises(PlantValueError, match="P2"):
+    with pytest.raises(PlantValueError, match=r"\bP2\b"):
         plot_bench([0, 1], [0, 1], [1, 2], [1], [5, 5])

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -61,13 +62,13 @@ BAD_VALUES = [
 
 @pytest.mark.parametrize("field,value", BAD_VALUES)
 def test_out_of_range_field_raises_value_error_naming_it(field, value):
-    with pytest.raises(PlantValueError, match=field):
+    with pytest.raises(PlantValueError, match=rf"\b{re.escape(field)}\b"):
         CylinderParams(**{field: value})
 
 
 @pytest.mark.parametrize("field,value", [("M", "2"), ("L", None), ("B", True)])
 def test_non_numeric_field_raises_type_error_naming_it(field, value):
-    with pytest.raises(PlantTypeError, match=field):
+    with pytest.raises(PlantTypeError, match=rf"\b{re.escape(field)}\b"):
         CylinderParams(**{field: value})
 
 
@@ -83,7 +84,7 @@ def test_supply_not_above_atmosphere_is_rejected():
 
 
 def test_deadzone_must_be_inside_the_command_range():
-    with pytest.raises(PlantValueError, match="valve_deadzone"):
+    with pytest.raises(PlantValueError, match=r"\bvalve_deadzone\b"):
         CylinderParams(valve_deadzone=10.0)
 
 
@@ -104,12 +105,12 @@ def test_a_lower_supply_is_accepted_without_retuning_the_valve_gain():
     ((("a", 0.02, 0.4),), "centre"),
 ])
 def test_malformed_friction_bumps_are_rejected(bumps, match):
-    with pytest.raises((PlantValueError, PlantTypeError), match=match):
+    with pytest.raises((PlantValueError, PlantTypeError), match=rf"\b{re.escape(match)}\b"):
         CylinderParams(friction_bumps=bumps)
 
 
 def test_friction_bumps_must_be_a_sequence():
-    with pytest.raises(PlantTypeError, match="friction_bumps"):
+    with pytest.raises(PlantTypeError, match=r"\bfriction_bumps\b"):
         CylinderParams(friction_bumps=3.0)
     with pytest.raises(PlantTypeError, match=r"friction_bumps\[0\]"):
         CylinderParams(friction_bumps=(1.0,))

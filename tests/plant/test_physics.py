@@ -130,5 +130,5 @@ def test_eq3_4_piston_acceleration_balances_forces():
 def test_bind_rejects_unknown_primitive_names():
     from plant import PlantValueError
 
-    with pytest.raises(PlantValueError, match="unknown"):
+    with pytest.raises(PlantValueError, match=r"\bunknown\b"):
         ph.bind({"cos": math.cos})
