@@ -80,9 +80,29 @@ def _nonneg_int(text: str) -> int:
 
 
 def _positive_int(text: str) -> int:
-    value = _nonneg_int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+#: Sampling periods the commands accept (s): the bench's chamber pressures answer a command
+#: step in 50-70 ms and the piston crosses the 500 mm stroke in under a second, so a longer
+#: sample leaves nothing to identify or control; a much shorter one makes the 100-sample
+#: step response and the 20-sample horizons cover only milliseconds.
+TS_RANGE = (0.002, 0.05)
+
+
+def _sampling_period(text: str) -> float:
+    value = _positive_float(text)
+    lo, hi = TS_RANGE
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(
+            f"expected a sampling period in [{lo:g}, {hi:g}] s (the bench's pressures answer in "
+            f"50-70 ms, the paper samples at 0.01 s), got {text!r}")
     return value
 
 
@@ -95,6 +115,13 @@ class _Progress:
     def __init__(self, total: int, desc: str, quiet: bool) -> None:
         self.bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, disable=quiet,
                         leave=False, dynamic_ncols=True, mininterval=0.25)
+
+    def callback(self, done: int, total: int) -> None:
+        """``progress(done, total)`` of the experiment runners (:mod:`mpc.experiments._progress`)."""
+        if self.bar.total != total:
+            self.bar.total = total
+        self.bar.n = done
+        self.bar.refresh()
 
     def plant(self, plant: Any) -> "_ProgressPlant":
         return _ProgressPlant(plant, self.bar)
@@ -121,6 +148,10 @@ class _ProgressPlant:
 
     def step(self, u: float, Ts: float) -> float:
         y = self._plant.step(u, Ts)
+        if self._bar.n == 0:
+            # the first sample includes numba's compilation (or cache load): restart the clock
+            # so that the rate, and the ETA, come from the samples that follow
+            self._bar.reset(total=self._bar.total)
         self._bar.update(1)
         return y
 
@@ -248,9 +279,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
               file=sys.stderr)
-    comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
-                                     jit=_use_jit(args.jit))
-    limits = None if args.no_limits else run_limits_demo(model=ident.step_response, Ts=args.Ts)
+    with _Progress(5, "closed loops (PD, DMCs, NMPCs)", args.quiet) as prog:
+        comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
+                                         jit=_use_jit(args.jit), progress=prog.callback)
+    limits = None
+    if not args.no_limits:
+        with _Progress(4, "limits demo", args.quiet) as prog:
+            limits = run_limits_demo(model=ident.step_response, Ts=args.Ts, progress=prog.callback)
     report = write_demo_report(out, ident, comparison, limits, seed=args.seed, Ts=args.Ts, reference=ref,
                                elapsed=time.perf_counter() - t0, bench_plot=not args.no_bench_plot)
     print(f"Identified the bench: {model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")
@@ -269,6 +304,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
+    from .qp import make_backend
+
+    for name in args.backends or ():   # an unknown backend fails before any work or output
+        make_backend(name)
     reference = BENCHMARK_REFERENCE
     if args.duration is not None:
         total = sum(d for _, d in reference)
@@ -279,8 +318,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
               f"{'' if args.no_dompc else ' and the do-mpc peer'} ...", file=sys.stderr)
     t0 = time.perf_counter()
     kw: dict[str, Any] = {} if args.repeats is None else {"repeats": args.repeats}
-    res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
-                               reference=reference, seed=args.seed, Ts=args.Ts, **kw)
+    with _Progress(1, "closed loops", args.quiet) as prog:
+        res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
+                                   reference=reference, seed=args.seed, Ts=args.Ts, progress=prog.callback, **kw)
     table = res.to_markdown()
     (out / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table + "\n",
                                             encoding="utf-8")
@@ -465,9 +505,11 @@ def _common(p: argparse.ArgumentParser, out_default: str, duration_help: str | N
     if duration_help is not None:
         p.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
                        help=duration_help)
-    p.add_argument("--Ts", type=_positive_float, default=0.01, metavar="SECONDS",
-                   help="sampling period (default: 0.01)")
+    p.add_argument("--Ts", type=_sampling_period, default=0.01, metavar="SECONDS",
+                   help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default: 0.01)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                   help="log progress at INFO level and show tracebacks on failure")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -44,7 +44,9 @@ from ..errors import MPCValueError
 from ..qp import active_set, available_backends
 from ..reference import StepReference
 from ..report import Column, Table
+from ..qp import active_set, available_backends, make_backend
 from ..step_response import StepResponse
+from ._progress import ProgressCallback, progress_counter
 from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
 
 __all__ = [
@@ -346,6 +348,7 @@ def run_solver_benchmark(
     seed: int = 0,
     solver_settings: dict | None = None,
     repeats: int = 3,
+    progress: ProgressCallback | None = None,
 ) -> SolverBenchmarkResult:
     """Run every backend, the unconstrained closed form and do-mpc in the same loops.
 
@@ -372,6 +375,9 @@ def run_solver_benchmark(
     repeats : int, optional
         Rounds; each round runs every controller once, in turn, and the per-step figures
         pool all rounds (steps = repeats × samples). Default 3.
+    progress : callable, optional
+        ``progress(done, total)`` after each closed loop (every controller, round and
+        scenario; :mod:`mpc.experiments._progress`). Default None.
 
     Returns
     -------
@@ -382,6 +388,8 @@ def run_solver_benchmark(
         if scen not in ("bench", "linear"):
             raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
     backends = tuple(available_backends() if backends is None else backends)
+    for name in backends:   # an unknown name fails now, not after the identification
+        make_backend(name)
     ref = StepReference(tuple(l for l, _ in reference), tuple(d for _, d in reference))
     notes: list[str] = []
     rows: list[BenchmarkRow] = []
@@ -390,12 +398,14 @@ def run_solver_benchmark(
     if include_dompc and not have_dompc:
         notes.append("do-mpc is not installed (pip install do-mpc, the `peers` extra): its row and ratios are skipped")
     y0 = float(reference[0][0])
+    per_round = 1 + len(backends) + ("osqp" in backends) + bool(have_dompc)
+    tick = progress_counter(progress, len(scenarios) * repeats * per_round)
     for scen in scenarios:
         model, peer_model, make_plant, note = _scenario(scen, y0, seed, Ts, identify)
         notes += [note] if note else []
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
         entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings)
-        runs = _run_rounds(entries, make_plant, ref, Ts, y0, repeats)
+        runs = _run_rounds(entries, make_plant, ref, Ts, y0, repeats, tick)
         scen_rows, scen_notes = _scenario_rows(scen, entries, runs, constraints)
         rows += scen_rows
         notes += scen_notes
@@ -438,7 +448,7 @@ def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have
 
 
 def _run_rounds(entries: list[tuple[str, Callable[[], Any], bool]], make_plant: Callable[[], Any], ref: Any,
-                Ts: float, y0: float, repeats: int) -> dict[str, list[tuple[Any, Any, Any]]]:
+                Ts: float, y0: float, repeats: int, tick: Callable[[], None] = lambda: None) -> dict[str, list[tuple[Any, Any, Any]]]:
     """``repeats`` rounds of every controller in turn: (trajectory, recorder, controller) per run."""
     runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
     for _ in range(repeats):   # rounds interleave the controllers, so drifts of the machine hit all alike
@@ -449,6 +459,7 @@ def _run_rounds(entries: list[tuple[str, Callable[[], Any], bool]], make_plant: 
                 ctl.reset(5.0)
             rec = _Recorder(ctl) if wrap else None
             traj = run_closed_loop(rec if wrap else ctl, make_plant(), ref, Ts)
+            tick()
             runs[name].append((traj, rec, ctl))
     return runs
 
