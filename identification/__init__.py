@@ -13,12 +13,16 @@ from .validation import (
     OrderRow,
     OrderSelection,
     ResidualTest,
+    dmc_prediction_errors,
     fit_percent,
+    prediction_margins,
     residual_test,
     select_order,
 )
 
 __all__ = [
+    "dmc_prediction_errors",
+    "prediction_margins",
     "FIT_MODES",
     "ExperimentLog",
     "ExperimentPair",

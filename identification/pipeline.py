@@ -8,7 +8,7 @@ import logging
 from dataclasses import dataclass, replace
 from typing import Any, Iterable, Sequence
 
-from .step_response import StepResponse
+import numpy as np
 
 from ._checks import check_nonneg_int, check_positive, check_positive_int
 from .data import IOData
@@ -16,7 +16,8 @@ from .errors import IdentificationValueError
 from .excitation import prbs, white_noise
 from .experiment import run_experiment
 from .models import PolynomialModel, arx, oe
-from .validation import OrderSelection, ResidualTest, fit_percent, residual_test, select_order
+from .step_response import StepResponse
+from .validation import OrderSelection, ResidualTest, fit_percent, prediction_margins, residual_test, select_order
 
 __all__ = ["ExperimentPair", "IdentificationResult", "identify_plant"]
 
@@ -84,6 +85,20 @@ class IdentificationResult:
     data: ExperimentPair
     selection: OrderSelection | None
     fit_mode: str = "simulation"
+
+    def prediction_margins(self, horizon: int, quantile: float = 0.99) -> np.ndarray:
+        """Stroke margins (mm per prediction step 1..horizon) from the DMC predictor's
+        errors on the validation experiment (:func:`identification.prediction_margins`),
+        for ``ConstrainedDMC(..., y_margin=...)``.
+
+        Parameters
+        ----------
+        horizon : int
+            Prediction horizon p, ``>= 1``.
+        quantile : float, default 0.99
+            Quantile of the absolute errors, in ``(0, 1]``.
+        """
+        return prediction_margins(self.model, self.data.validation, horizon, quantile)
 
 
 def _reset(plant: Any, x0: Any) -> None:

@@ -16,12 +16,14 @@ from typing import Iterable, Sequence
 import numpy as np
 from scipy.stats import chi2, norm
 
-from ._checks import check_nonneg, check_nonneg_int, check_positive_int
+from ._checks import check_fraction, check_nonneg, check_nonneg_int, check_positive_int
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 from .models import PolynomialModel, arx, oe
 
 __all__ = [
+    "dmc_prediction_errors",
+    "prediction_margins",
     "FIT_MODES",
     "fit_percent",
     "ResidualTest",
@@ -46,6 +48,65 @@ def _nrmse_fit(y: np.ndarray, yhat: np.ndarray, what: str) -> float:
     if den == 0.0:
         raise IdentificationValueError(f"data.y is constant ({what}): the fit is undefined")
     return 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / den)
+
+
+def dmc_prediction_errors(model: PolynomialModel, data: IOData, horizon: int) -> np.ndarray:
+    """Errors of the DMC predictor ``k = 1..horizon`` steps ahead on a record, mm.
+
+    DMC predicts ``ŷ(t+k|t) = y(t) + [y_m(t+k) − y_m(t)]``: the measured output now plus the
+    model's own change driven by the inputs (eqs 13-15: the disturbance ``y − y_m`` held
+    constant over the horizon). The error is ``e_k(t) = y(t+k) − ŷ(t+k|t)`` with ``y_m``
+    the model simulated over the whole record.
+
+    Parameters
+    ----------
+    model : PolynomialModel
+        Identified model.
+    data : IOData
+        A record the model was not fitted on (e.g. the validation experiment).
+    horizon : int
+        Largest ``k``, ``>= 1`` and shorter than the record.
+
+    Returns
+    -------
+    numpy.ndarray, shape (horizon, n − horizon)
+        Row ``k − 1`` holds ``e_k(t)`` for ``t = 0 … n − horizon − 1``.
+    """
+    _check_model_data(model, data)
+    horizon = check_positive_int("horizon", horizon)
+    n = data.n
+    if horizon >= n:
+        raise IdentificationValueError(f"horizon must be shorter than the record ({n} samples), got {horizon}")
+    ym = model.simulate_record(data)
+    y = data.y
+    t = np.arange(n - horizon)
+    return np.array([(y[t + k] - y[t]) - (ym[t + k] - ym[t]) for k in range(1, horizon + 1)])
+
+
+def prediction_margins(model: PolynomialModel, data: IOData, horizon: int, quantile: float = 0.99) -> np.ndarray:
+    """Per-step stroke margins from the DMC predictor's errors: the ``quantile`` of
+    ``|e_k|`` for ``k = 1..horizon`` (mm), non-decreasing in k.
+
+    Tightening the stroke limits by these margins (``ConstrainedDMC(..., y_margin=...)``)
+    keeps the true position inside them whenever the prediction errors stay within the
+    quantile seen on the record.
+
+    Parameters
+    ----------
+    model : PolynomialModel
+        Identified model.
+    data : IOData
+        A record the model was not fitted on.
+    horizon : int
+        Prediction horizon p, ``>= 1``.
+    quantile : float, default 0.99
+        In ``(0, 1]``.
+    """
+    q = check_fraction("quantile", quantile, closed_high=True)
+    if q <= 0.0:
+        raise IdentificationValueError(f"quantile must be in (0, 1], got {quantile}")
+    e = dmc_prediction_errors(model, data, horizon)
+    return np.maximum.accumulate(np.quantile(np.abs(e), q, axis=1))
 
 
 def fit_percent(model: PolynomialModel, data: IOData, mode: str = "simulation", k: int = 1) -> float:

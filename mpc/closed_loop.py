@@ -78,6 +78,9 @@ class Trajectory:
     bad : numpy.ndarray or None
         Boolean mask of the bad samples (not finite or implausible measurements, replaced
         by an estimate in ``y``); None: no screening recorded (all good).
+    fallbacks : int
+        Steps on which the controller used a fallback (its ``fallback_count`` at the end of
+        the run, 0 for a controller without one).
     """
 
     t: np.ndarray
@@ -92,6 +95,7 @@ class Trajectory:
     latency: np.ndarray | None = None
     deadline_misses: int = 0
     bad: np.ndarray | None = None
+    fallbacks: int = 0
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "u", "w", "solve_time"):
@@ -128,7 +132,7 @@ class Trajectory:
         **kwargs
             Keyword-only options of :func:`mpc.metrics.compute_metrics` other than the
             ones taken from the trajectory (``Ts``, ``u_init``, ``solve_time``,
-            ``latency``, ``deadline_misses``, ``bad_samples``): ``sse_window`` [s, default 0.5],
+            ``latency``, ``deadline_misses``, ``bad_samples``, ``fallbacks``): ``sse_window`` [s, default 0.5],
             ``settle_frac`` [default 0.02], ``settle_abs`` [mm, default 0],
             ``u_limits`` [V, default (0, 10)] and ``y_limits`` [mm, default (0, 500)].
 
@@ -139,7 +143,8 @@ class Trajectory:
         return compute_metrics(
             self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
             solve_time=self.solve_time, latency=self.latency,
-            deadline_misses=self.deadline_misses, bad_samples=self.bad_samples, **kwargs,
+            deadline_misses=self.deadline_misses, bad_samples=self.bad_samples, fallbacks=self.fallbacks,
+            **kwargs,
         )
 
     def plot(self, fig: Any = None, title: str | None = None) -> Any:
@@ -401,4 +406,5 @@ def run_closed_loop(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),
         realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
+        fallbacks=int(getattr(controller, "fallback_count", 0) or 0),
     )

@@ -65,6 +65,11 @@ class Metrics:
     bad_samples : int
         Samples whose measurement was bad (not finite or implausible) and replaced by an
         estimate (see :mod:`mpc.measurement`); the figures above use the estimates there.
+    y_excess_max, y_excess_min : float
+        Worst excursion beyond each stroke bound of ``y_limits``: ``max(y − y_max)`` and
+        ``max(y_min − y)`` over the run, 0 when the bound was never passed (mm).
+    fallbacks : int
+        Steps on which the controller used a fallback (reported by the run).
     """
 
     iae: float
@@ -85,6 +90,9 @@ class Metrics:
     deadline_misses: int = 0
     du_violations: int = 0
     bad_samples: int = 0
+    y_excess_max: float = 0.0
+    y_excess_min: float = 0.0
+    fallbacks: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -150,6 +158,7 @@ def compute_metrics(
     latency: ArrayLike | None = None,
     deadline_misses: int = 0,
     bad_samples: int = 0,
+    fallbacks: int = 0,
     sse_window: float = 0.5,
     settle_frac: float = 0.02,
     settle_abs: float = 0.0,
@@ -173,6 +182,8 @@ def compute_metrics(
         Count reported by a real-time run.
     bad_samples : int, optional
         Count of bad measurements reported by the run (:attr:`Trajectory.bad_samples`).
+    fallbacks : int, optional
+        Count of fallback steps reported by the run (:attr:`Trajectory.fallbacks`).
     sse_window : float, optional
         Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
     settle_frac, settle_abs : float, optional
@@ -235,4 +246,6 @@ def compute_metrics(
         solve_time_median=pct(solve_time, 50), solve_time_p99=pct(solve_time, 99),
         latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
         deadline_misses=int(deadline_misses), du_violations=du_viol, bad_samples=int(bad_samples),
+        y_excess_max=max(0.0, float(np.max(y)) - y_limits[1]), y_excess_min=max(0.0, y_limits[0] - float(np.min(y))),
+        fallbacks=int(fallbacks),
     )

@@ -124,3 +124,12 @@ def test_slew_violations_are_counted_from_the_initial_command():
     assert m.as_dict()["du_violations"] == 3
     with pytest.raises(MPCValueError, match="du_limits"):
         compute_metrics(t, np.zeros(6), u, w, du_limits=(0.5, -0.5))
+
+
+def test_worst_excursion_beyond_each_bound_and_fallbacks_are_reported():
+    t = np.arange(6) * 0.01
+    y = np.array([10.0, 12.0, 503.5, 501.0, -2.25, 5.0])
+    m = compute_metrics(t, y, np.full(6, 5.0), np.full(6, 5.0), y_limits=(0.0, 500.0), fallbacks=3)
+    assert m.y_excess_max == 3.5 and m.y_excess_min == 2.25 and m.fallbacks == 3 and m.y_violations == 3
+    inside = compute_metrics(t, np.full(6, 50.0), np.full(6, 5.0), np.full(6, 5.0))
+    assert inside.y_excess_max == 0.0 and inside.y_excess_min == 0.0 and inside.fallbacks == 0
