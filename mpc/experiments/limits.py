@@ -22,6 +22,7 @@ import numpy as np
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
+from ..errors import MPCValueError
 from ..reference import StepReference
 from ..report import Column, Table
 from ..step_response import StepResponse
@@ -195,6 +196,7 @@ def run_limits_demo(
     seed: int = 0,
     Ts: float = 0.01,
     progress: ProgressCallback | None = None,
+    y_margin: Any = "identified",
 ) -> LimitsDemoResult:
     """Run the clipped unconstrained DMC and the constrained DMC on the same jump.
 
@@ -226,6 +228,12 @@ def run_limits_demo(
     progress : callable, optional
         ``progress(done, total)`` after each closed loop (``len(solvers) + 2`` of them;
         :mod:`mpc.experiments._progress`). Default None.
+    y_margin : float, array_like, None or "identified", optional
+        Stroke margins of the constrained rows against model mismatch (mm per prediction
+        step, ``ConstrainedDMC(y_margin=...)``). ``"identified"`` (default): the 99 %
+        quantiles of the identified model's k-step prediction errors
+        (:meth:`identification.IdentificationResult.prediction_margins`) when ``model`` is
+        identified here, none when a ``model`` is given; None: no margin.
 
     Returns
     -------
@@ -236,16 +244,24 @@ def run_limits_demo(
     if model is None:
         from identification import identify_plant
 
-        model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed).step_response
+        ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+        model = ident.step_response
+        if isinstance(y_margin, str):
+            y_margin = ident.prediction_margins(max(p, 20))
+    if isinstance(y_margin, str):
+        if y_margin != "identified":
+            raise MPCValueError(f"y_margin must be a number, an array, None or 'identified', got {y_margin!r}")
+        y_margin = None
     params = CylinderParams()
     end = params.L * 1000.0
     c = Constraints(u_min=0.0, u_max=10.0, du_max=du_max, y_min=0.0, y_max=y_max)
     ref = StepReference((start, target), (0.3, duration - 0.3))
     ctls: list[tuple[str, Any]] = [(f"clipped DMC (eq 21 + clip, p={p}, m={m})", ClippedDMC(model, p, m, lam, c, u0=5.0))]
     for s in solvers:
-        ctls.append((f"constrained DMC ({s}, p={p}, m={m})", ConstrainedDMC(model, p, m, lam, c, solver=s, u0=5.0)))
+        ctls.append((f"constrained DMC ({s}, p={p}, m={m})",
+                     ConstrainedDMC(model, p, m, lam, c, solver=s, u0=5.0, y_margin=y_margin)))
     ctls.append((f"constrained DMC ({solvers[0]}, p=20, m=20)",
-                 ConstrainedDMC(model, 20, 20, lam, c, solver=solvers[0], u0=5.0)))
+                 ConstrainedDMC(model, 20, 20, lam, c, solver=solvers[0], u0=5.0, y_margin=y_margin)))
     rows, trajs = [], []
     tick = progress_counter(progress, len(ctls))
     for name, ctl in ctls:

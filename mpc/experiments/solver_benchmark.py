@@ -322,15 +322,13 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
                         t_us, its[: traj.t.size] if its.size else its)
 
 
-def _bench_model(seed: int, Ts: float, identify: bool) -> tuple[StepResponse, str]:
+def _bench_model(seed: int, Ts: float, identify: bool, p: int) -> tuple[StepResponse, str, Any]:
+    """The DMCs' model of the bench, how it was had, and its stroke margins (mm per step)."""
     if identify:
-        try:
-
-            ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
-            return ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)"
-        except ImportError as exc:   # pragma: no cover - identification is part of the distribution
-            logger.warning("identification not available (%s); using the linear model", exc)
-    return LINEAR_MODEL.step_response(100, Ts), "linear lagged integrator"
+        ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+        return (ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)",
+                ident.prediction_margins(p))
+    return LINEAR_MODEL.step_response(100, Ts), "linear lagged integrator", None
 
 
 def run_solver_benchmark(
@@ -401,10 +399,11 @@ def run_solver_benchmark(
     per_round = 1 + len(backends) + ("osqp" in backends) + bool(have_dompc)
     tick = progress_counter(progress, len(scenarios) * repeats * per_round)
     for scen in scenarios:
-        model, peer_model, make_plant, note = _scenario(scen, y0, seed, Ts, identify)
+        model, peer_model, make_plant, note, margins = _scenario(scen, y0, seed, Ts, identify, p)
         notes += [note] if note else []
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
-        entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings)
+        entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings,
+                           margins)
         runs = _run_rounds(entries, make_plant, ref, Ts, y0, repeats, tick)
         scen_rows, scen_notes = _scenario_rows(scen, entries, runs, constraints)
         rows += scen_rows
@@ -415,21 +414,23 @@ def run_solver_benchmark(
     return SolverBenchmarkResult(tuple(rows), tuple(targets), tuple(notes), settings)
 
 
-def _scenario(scen: str, y0: float, seed: int, Ts: float,
-              identify: bool) -> tuple[StepResponse, Any, Callable[[], Any], str]:
-    """The model of the DMCs, the model of do-mpc, a plant factory and a note for one loop."""
+def _scenario(scen: str, y0: float, seed: int, Ts: float, identify: bool,
+              p: int) -> tuple[StepResponse, Any, Callable[[], Any], str, Any]:
+    """The model of the DMCs, the model of do-mpc, a plant factory, a note and the stroke
+    margins of the constrained DMCs for one loop (none on the linear plant: model = plant)."""
     if scen == "bench":
-        model, how = _bench_model(seed, Ts, identify)
+        model, how, margins = _bench_model(seed, Ts, identify, p)
         peer_model = fit_lagged_integrator(model)
         note = (f"bench: model {how}; do-mpc model: lagged integrator fitted to it "
-                f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V)")
-        return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note
-    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), ""
+                f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V); constrained DMCs with the "
+                f"identification's 99 % prediction margins" if margins is not None else "")
+        return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note, margins
+    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), "", None
 
 
 def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have_dompc: bool, p: int, m: int,
-             lam: float, Ts: float, c: Constraints,
-             solver_settings: dict | None) -> list[tuple[str, Callable[[], Any], bool]]:
+             lam: float, Ts: float, c: Constraints, solver_settings: dict | None,
+             y_margin: Any = None) -> list[tuple[str, Callable[[], Any], bool]]:
     """(row label, controller factory, whether to record its solves) for every controller timed."""
     settings = solver_settings or {}
     entries: list[tuple[str, Callable[[], Any], bool]] = [
@@ -438,10 +439,11 @@ def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have
     ]
     for name in backends:
         entries.append((name, lambda name=name, st=settings.get(name): ConstrainedDMC(
-            model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st), True))
+            model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st, y_margin=y_margin), True))
     if "osqp" in backends:
         entries.append(("osqp, QP at every step", lambda st=settings.get("osqp"): ConstrainedDMC(
-            model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=False), True))
+            model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=False,
+            y_margin=y_margin), True))
     if have_dompc:
         entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
     return entries
