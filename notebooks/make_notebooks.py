@@ -239,7 +239,9 @@ print("QP backends installed:", available_backends())"""),
 ## One QP
 
 `solve(f, w, u_prev)` takes a free response, the setpoints and the previous command and
-returns a `Solution`: the planned moves, status, iterations, solve time, the stroke slack.
+returns a `Solution`: the planned moves, status (with its `cause` and the `path` through the
+controller's chain), iterations, solve time, and the stroke relaxation (`slack`, 0 when the
+hard problem is feasible).
 Far from the setpoint the unconstrained plan asks for more than the slew allows; the QP's
 plan respects 0.5 V per sample.
 """),
@@ -250,7 +252,7 @@ f = np.full(20, 100.0)          # at rest at 100 mm
 w = 250.0                       # a 150 mm step
 sol = cdmc.solve(f, w, u_prev=5.0)
 plan_eq21 = dmc.K @ (np.full(20, w) - f)
-print(f"status {sol.status}, {sol.iterations} iterations, {sol.solve_time * 1e6:.0f} µs, slack {sol.slack:.3g} mm")
+print(f"status {sol.status}, path {sol.path}, {sol.iterations} iterations, {sol.solve_time * 1e6:.0f} µs, slack {sol.slack:.3g} mm")
 fig, ax = plt.subplots(figsize=(8, 3.5))
 ax.step(np.arange(20), 5.0 + np.cumsum(plan_eq21), where="post", label="eq 21 plan (unconstrained)")
 ax.step(np.arange(20), 5.0 + np.cumsum(sol.du), where="post", label="QP plan (0-10 V, 0.5 V/sample)")
@@ -310,9 +312,33 @@ covers the braking distance (`mpc.experiments.run_limits_demo`).
 from mpc.experiments import run_limits_demo
 from IPython.display import Markdown, display
 
-lim = run_limits_demo(model=sr)
+lim = run_limits_demo(model=sr, y_margin=ident.prediction_margins(40))
 display(Markdown(lim.to_markdown()))
 fig = lim.plot(plt.figure(figsize=(9, 6)))"""),
+    md("""
+## A reference far beyond the stroke limit
+
+A long horizon (p = 39) and a reference at 600 mm against a 341 mm limit. The stroke limits
+are softened *lexicographically*: the QP is the hard problem, and only when no plan within
+the voltage and slew limits keeps the prediction inside the limits does the controller use
+the plan of least predicted violation (then the best tracking within it). So the plan is the
+hard-constrained one whenever that exists, whatever the horizon or reference; a fixed
+penalty weight (1e4, used before) was too small here and let the piston settle at 466.8 mm.
+With the identification's prediction margins (`ident.prediction_margins`) the limit also
+holds against the model's mismatch.
+"""),
+    code("""
+far = Constraints(u_min=0.3, u_max=7.0, du_max=1.31, y_min=60, y_max=341)
+fig, ax = plt.subplots(figsize=(9, 3.5))
+for label, margin in (("no margin", None), ("99 % prediction margins", ident.prediction_margins(39))):
+    ctl = ConstrainedDMC(sr, p=39, m=13, lam=50.0, constraints=far, solver="daqp", u0=5.0, y_margin=margin)
+    tr = run_closed_loop(ctl, PneumaticCylinder(CylinderParams(), x0=0.2), 600.0, Ts=Ts, duration=4.0)
+    m = tr.metrics(y_limits=(far.y_min, far.y_max))
+    print(f"{label:>24}: final {tr.y[-1]:.2f} mm, worst excess over 341 mm {m.y_excess_max:.2f} mm, "
+          f"fallbacks {m.fallbacks}, paths {dict(ctl.path_counts)}")
+    ax.plot(tr.t, tr.y, label=label)
+ax.axhline(341.0, color="k", ls=":", lw=0.8, label="y_max")
+ax.set_xlabel("t [s]"); ax.set_ylabel("position [mm]"); ax.legend(); ax.grid(alpha=0.3)"""),
 ]
 # --------------------------------------------------------------------------------- 05
 NOTEBOOKS["05_nmpc_vs_dmc"] = [
