@@ -1,5 +1,9 @@
 """Property tests: whatever the model, setpoints and limits, the constrained DMC never returns
-NaN or a command outside the hard limits, also when the stroke limits cannot be met."""
+NaN or a command outside the hard limits, also when the stroke limits cannot be met; then its
+plan is one of least predicted violation (checked against an independent CVXPY model).
+
+Hypothesis runs derandomized (the same examples on every run) and keeps no example database
+(nothing is written into the working tree)."""
 
 import math
 
@@ -10,7 +14,9 @@ from hypothesis import strategies as st
 from mpc import Constraints, StepResponse
 from mpc.constrained_dmc import ConstrainedDMC
 
-DET = {"time_limit": 10.0}
+from _mpc_cvx_reference import minimum_violation, plan_violation
+
+PROFILE = dict(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @st.composite
@@ -42,7 +48,17 @@ def setups(draw, unreachable=False):
 
 
 def _run(model, p, m, lam, c, u0, y0, w, solver):
-    ctl = ConstrainedDMC(model, p, m, lam, c, solver=solver, u0=u0, solver_settings=DET if solver == "osqp" else None)
+    ctl = ConstrainedDMC(model, p, m, lam, c, solver=solver, u0=u0)
+    seen = []
+    solve = ctl.chain.solve
+
+    def recorded(problem, u_prev, warm):
+        sol = solve(problem, u_prev, warm)
+        seen.append((problem, u_prev, sol))
+        return sol
+
+    ctl.chain.solve = recorded
+    ctl.seen = seen
     # a crude integrating/lagged "plant" driven by the commands: outputs move, limits get hit
     y, v, u_prev = y0, 0.0, u0
     for k in range(12):
@@ -56,16 +72,28 @@ def _run(model, p, m, lam, c, u0, y0, w, solver):
     return ctl
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, **PROFILE)
 @given(setups())
 def test_commands_always_respect_the_hard_limits(args):
     _run(*args)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, **PROFILE)
 @given(setups(unreachable=True))
-def test_unreachable_stroke_limits_still_give_a_command_within_the_hard_limits(args):
+def test_unreachable_stroke_limits_give_the_least_violation_within_the_hard_limits(args):
     ctl = _run(*args)
-    sol = ctl.last_solution
-    assert np.all(np.isfinite(sol.du))
-    assert sol.fallback or sol.status == "solved"
+    problem, u_prev, sol = ctl.seen[0]       # the first step: the output sits beyond y_max
+    assert np.all(np.isfinite(sol.du)) and ctl.qp.hard_violation(sol.du, u_prev) <= 1e-4
+    assert sol.slack > 0.0 and sol.path in ("relaxed", "exact_fallback", "min_violation")
+    # the plan's predicted violation is the least any admissible plan has (independent model)
+    c = ctl.constraints
+    rs = problem.structure.rows.stroke
+    f = np.full(ctl.p, np.nan)
+    f[ctl.qp.stroke_steps] = c.y_max - problem.u[rs]        # the free response behind the stroke rows
+    keep = ctl.qp.stroke_steps
+    G = np.zeros_like(ctl.G)
+    G[keep] = ctl.G[keep]
+    f = np.where(np.isnan(f), 0.0, f)
+    least = minimum_violation(G, c, f, u_prev)
+    tol = 1e-3 if ctl.solver != "osqp" else 0.05 * ctl.p
+    assert least - 1e-4 <= plan_violation(G, c, f, sol.du) <= least + tol
