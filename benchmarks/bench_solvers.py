@@ -9,7 +9,7 @@ in the same run: OSQP ≥ 50× faster than do-mpc at the median with p99 ≤ 5×
 the fastest backend ≥ 100× faster than do-mpc, the unconstrained step ≤ 10 µs.
 
 Run: ``/work/venv/bin/python benchmarks/bench_solvers.py [--out DIR] [--backends osqp daqp]
-[--scenarios bench linear] [--no-dompc] [--repeats 3]``. Writes ``solver_benchmark.md`` and
+[--scenarios bench linear] [--no-dompc] [--repeats 3] [--horizon-sweep]``. Writes ``solver_benchmark.md`` and
 ``solver_benchmark.png`` to ``--out`` (default ``/tmp/bench_out``) and prints the table.
 """
 
@@ -31,6 +31,7 @@ import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 
+from mpc.experiments.horizon_sweep import run_horizon_sweep  # noqa: E402
 from mpc.experiments.solver_benchmark import run_solver_benchmark  # noqa: E402
 
 
@@ -42,6 +43,8 @@ def main() -> None:
     ap.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per controller (default 3)")
+    ap.add_argument("--horizon-sweep", action="store_true",
+                    help="also run the linear scenario at p = 20, 40, 80, 160 (m = 20, 20, 40, 40)")
     args = ap.parse_args()
     res = run_solver_benchmark(args.backends, scenarios=args.scenarios, include_dompc=not args.no_dompc,
                                seed=args.seed, repeats=args.repeats)
@@ -51,6 +54,10 @@ def main() -> None:
     (out / "solver_benchmark.md").write_text(md + "\n")
     res.plot().savefig(out / "solver_benchmark.png", dpi=120)
     print(md)
+    if args.horizon_sweep:
+        sweep = run_horizon_sweep(args.backends, repeats=1).to_markdown()
+        (out / "horizon_sweep.md").write_text(sweep + "\n")
+        print("\n## Cost as the horizon grows\n\n" + sweep)
     print(f"\nBLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     print(f"\nwritten: {out / 'solver_benchmark.md'}, {out / 'solver_benchmark.png'}")
 

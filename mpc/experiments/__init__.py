@@ -5,6 +5,7 @@ They sit above the :mod:`mpc` core and below :mod:`mpc.cli` (import contracts in
 """
 
 from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence
+from .horizon_sweep import HorizonSweepResult, run_horizon_sweep
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
 from .trials import (
@@ -24,8 +25,10 @@ __all__ = [
     "compare_controllers",
     "EKFConvergence",
     "ekf_convergence",
+    "HorizonSweepResult",
     "LimitsDemoResult",
     "SolverBenchmarkResult",
+    "run_horizon_sweep",
     "run_limits_demo",
     "run_solver_benchmark",
     "PAPER_BEST",

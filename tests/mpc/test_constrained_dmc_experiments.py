@@ -106,3 +106,18 @@ def test_do_mpc_peer_respects_the_limits():
         y += v
         u_prev = u
     assert u_prev > 5.0   # it drives towards the setpoint
+
+
+def test_horizon_sweep_reports_each_horizon_and_its_growth():
+    from mpc.experiments.horizon_sweep import iteration_histogram, run_horizon_sweep
+
+    res = run_horizon_sweep(("daqp",), horizons=((10, 5), (30, 10)))
+    assert [(p, m, r.controller) for p, m, r in res.rows] == [
+        (10, 5, "unconstrained (eq 21, clipped)"), (10, 5, "daqp"),
+        (30, 10, "unconstrained (eq 21, clipped)"), (30, 10, "daqp")]
+    g = res.growth("daqp")
+    assert g[10] == 1.0 and g[30] == res.rows[3][2].median_us / res.rows[1][2].median_us
+    names = [t[0] for t in res.targets()]
+    assert names[0].startswith("fallbacks") and res.targets()[0][3] == (sum(r.fallbacks for *_, r in res.rows) == 0)
+    assert "p=30, m=10, daqp:" in res.to_markdown()
+    assert iteration_histogram(np.array([0, 0, 3, 30, -1])) == "0: 2, 1-10: 1, 26-50: 1"
