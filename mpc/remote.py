@@ -292,7 +292,7 @@ def run_remote(
     Ts, wait, u_safe, max_losses, connect_timeout = _check_args(
         controller, Ts, wait, u_safe, max_losses, connect_timeout)
     n = _resolve_duration(reference, duration, Ts)
-    ref = _reference_sampler(reference, n, Ts)
+    ref = _reference_sampler(reference, Ts)
     horizon = getattr(controller, "p", None) if preview else None
     if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
         horizon = None
