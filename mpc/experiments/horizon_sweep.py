@@ -17,9 +17,9 @@ import numpy as np
 
 from ..report import Column, Table
 from ._progress import ProgressCallback, progress_counter
-from .solver_benchmark import BenchmarkRow, run_solver_benchmark
+from .solver_benchmark import BenchmarkRow, iteration_histogram, run_solver_benchmark
 
-__all__ = ["HORIZONS", "HorizonSweepResult", "iteration_histogram", "run_horizon_sweep"]
+__all__ = ["HORIZONS", "HorizonSweepResult", "run_horizon_sweep"]
 
 HORIZONS: tuple[tuple[int, int], ...] = ((20, 20), (40, 20), (80, 40), (160, 40))
 """(p, m) pairs of the sweep."""
@@ -27,27 +27,6 @@ HORIZONS: tuple[tuple[int, int], ...] = ((20, 20), (40, 20), (80, 40), (160, 40)
 _COLUMNS = tuple(Column(h, f) for h, f in (
     ("p", "d"), ("m", "d"), ("controller", None), ("median µs", ".1f"), ("p99 µs", ".1f"), ("max µs", ".0f"),
     ("CPU p99 µs", ".0f"), ("iter p99", ".0f"), ("fallbacks", "d"), ("median / median at first p", ".2f")))
-
-
-def iteration_histogram(iterations: np.ndarray, edges: Sequence[int] = (0, 1, 11, 26, 51, 101, 251, 1001)) -> str:
-    """Counts of steps per iteration bin, e.g. ``"0: 632, 1-10: 150, 11-25: 18"``.
-
-    Parameters
-    ----------
-    iterations : numpy.ndarray
-        Iterations per step (-1 where unknown; those are left out).
-    edges : sequence of int
-        Bin edges ``[edges[i], edges[i+1])``; the last bin is open-ended.
-    """
-    it = np.asarray(iterations)
-    it = it[it >= 0]
-    parts = []
-    for lo, hi in zip(edges, list(edges[1:]) + [None]):
-        n = int(np.sum((it >= lo) & (it < hi))) if hi is not None else int(np.sum(it >= lo))
-        if n:
-            label = f"{lo}" if hi == lo + 1 else (f"{lo}-{hi - 1}" if hi is not None else f">= {lo}")
-            parts.append(f"{label}: {n}")
-    return ", ".join(parts) if parts else "no iterations reported"
 
 
 @dataclass(frozen=True)

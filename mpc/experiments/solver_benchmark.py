@@ -166,6 +166,27 @@ _TARGET_COLUMNS = (Column("scenario"), Column("target"), Column("measured", ".3g
                    Column("met", lambda met: "yes" if met else "NO"))
 
 
+def iteration_histogram(iterations: np.ndarray, edges: Sequence[int] = (0, 1, 11, 26, 51, 101, 251, 1001)) -> str:
+    """Counts of steps per iteration bin, e.g. ``"0: 632, 1-10: 150, 11-25: 18"``.
+
+    Parameters
+    ----------
+    iterations : numpy.ndarray
+        Iterations per step (-1 where unknown; those are left out).
+    edges : sequence of int
+        Bin edges ``[edges[i], edges[i+1])``; the last bin is open-ended.
+    """
+    it = np.asarray(iterations)
+    it = it[it >= 0]
+    parts = []
+    for lo, hi in zip(edges, list(edges[1:]) + [None]):
+        n = int(np.sum((it >= lo) & (it < hi))) if hi is not None else int(np.sum(it >= lo))
+        if n:
+            label = f"{lo}" if hi == lo + 1 else (f"{lo}-{hi - 1}" if hi is not None else f">= {lo}")
+            parts.append(f"{label}: {n}")
+    return ", ".join(parts) if parts else "no iterations reported"
+
+
 @dataclass(frozen=True)
 class SolverBenchmarkResult:
     """Rows, target checks and notes of :func:`run_solver_benchmark`.
@@ -239,6 +260,9 @@ class SolverBenchmarkResult:
         lines = [self.table().to_markdown(), "", self.targets_table().to_markdown()]
         if self.notes:
             lines += [""] + [f"- {n}" for n in self.notes]
+        lines += ["", "Iterations per step (histogram):", ""]
+        lines += [f"- {r.scenario}, {r.controller}: {iteration_histogram(r.iterations)}" for r in self.rows
+                  if r.controller != "unconstrained (eq 21, clipped)"]
         return "\n".join(lines)
 
     def plot(self, fig: Any = None) -> Any:

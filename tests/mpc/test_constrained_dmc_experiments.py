@@ -109,7 +109,8 @@ def test_do_mpc_peer_respects_the_limits():
 
 
 def test_horizon_sweep_reports_each_horizon_and_its_growth():
-    from mpc.experiments.horizon_sweep import iteration_histogram, run_horizon_sweep
+    from mpc.experiments.horizon_sweep import run_horizon_sweep
+    from mpc.experiments.solver_benchmark import iteration_histogram
 
     res = run_horizon_sweep(("daqp",), horizons=((10, 5), (30, 10)))
     assert [(p, m, r.controller) for p, m, r in res.rows] == [
