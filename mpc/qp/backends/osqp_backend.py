@@ -7,12 +7,14 @@ ADMM converges fast to a rough point and slowly to an accurate one, so a solve i
 0. With a dual warm start (the previous solution shifted), its active set is tried first by
    the project's active-set polish (below): on consecutive steps the active set rarely
    changes, and a verified point needs no ADMM iteration at all.
-1. ``eps_abs = eps_rel = 1e-3`` with OSQP's polishing. The result is accepted only if it
-   passes an independent KKT check (:meth:`QPProblem.is_optimal`, tolerance
+1. ``eps_abs = eps_rel = 1e-3``. The ADMM point is accepted only if it passes an
+   independent KKT check (:meth:`QPProblem.is_optimal`, tolerance
    :data:`~mpc.qp.polish.KKT_TOL`).
 2. Otherwise the project's active-set polish (:mod:`mpc.qp.polish`, robust to the
    degenerate active sets of slew-limited runs that end at a voltage limit, where OSQP's
-   own polish fails) is tried on the ADMM point, accepted under the same check.
+   own polish fails) is tried on the ADMM point, accepted under the same check. OSQP's own
+   polishing is off by default: it prints "Polishing not needed" from its C code whatever
+   ``verbose`` says, and the project's polish does its job.
 3. Otherwise the tolerances tighten (``stage_eps``: 1e-5, then 1e-7), each stage continuing
    from the previous iterate, with both polishes after each. If nothing verifies, the
    tightest stage that OSQP reports converged is returned as ``SOLVED`` (OSQP's own
@@ -51,8 +53,7 @@ NAME = "osqp"
 DEFAULT_SETTINGS: dict[str, Any] = {
     "eps_abs": 1e-3,
     "eps_rel": 1e-3,
-    "polishing": True,
-    "polish_refine_iter": 3,
+    "polishing": False,
     "max_iter": 1000,
     "check_termination": 5,
     "adaptive_rho": True,
