@@ -1,0 +1,212 @@
+/* pmpc_polish.c - the KKT check and the active-set polish of an approximate QP solution
+ * (mirrors mpc/qp/formulation.py QPProblem.is_optimal and mpc/qp/polish.py).
+ *
+ * OSQP's generated code runs ADMM with a fixed rho (no refactorisation in embedded mode 1)
+ * and no polishing; the polish makes an approximate point exact: guess the active set,
+ * solve the equality-constrained QP through its dual system (A_a P^-1 A_a^T) nu =
+ * -(b_a + A_a P^-1 q) by Cholesky with a relative regularisation of 1e-12 and two steps of
+ * iterative refinement, correct the active set up to PMPC_ROUNDS times, and return a point
+ * only when the KKT check accepts it. Unlike Python, multipliers of a wrong sign on
+ * linearly dependent rows are not refitted by NNLS: such a row is dropped and the system
+ * solved again (the primal point is the same). */
+#include <math.h>
+#include <string.h>
+#include "pmpc_internal.h"
+
+#define M PMPC_M
+#define NR PMPC_NR
+
+int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double *x, const double *y)
+{
+    double Px[M], r[M], ax, ax_max = 0.0, q_max = 0.0, px_max = 0.0, y_max = 0.0;
+    double primal = 0.0, dual = 0.0, comp = 0.0, tg;
+    static double Ax[NR];
+    int i, k;
+    pmpc_matvec(pmpc_Pd, x, Px, M, M);
+    for (i = 0; i < M; ++i)
+        r[i] = Px[i] + q[i];
+    for (k = 0; k < NR; ++k) {
+        ax = Ax[k] = pmpc_dot(pmpc_A + k * M, x, M);
+        for (i = 0; i < M; ++i)
+            r[i] += y[k] * pmpc_A[k * M + i];
+        ax_max = fmax(ax_max, fabs(ax));
+        y_max = fmax(y_max, fabs(y[k]));
+        primal = fmax(primal, fmax(ax - u[k], l[k] - ax));
+    }
+    for (i = 0; i < M; ++i) {
+        dual = fmax(dual, fabs(r[i]));
+        q_max = fmax(q_max, fabs(q[i]));
+        px_max = fmax(px_max, fabs(Px[i]));
+    }
+    dual /= fmax(1.0, fmax(q_max, px_max));
+    tg = 1e-7 * fmax(1.0, ax_max);
+    for (k = 0; k < NR; ++k) {
+        const int off = y[k] > 0.0 ? (u[k] - Ax[k] > tg) : (Ax[k] - l[k] > tg);
+        if (off && y[k] != 0.0)
+            comp = fmax(comp, fabs(y[k]));
+    }
+    comp /= fmax(1.0, y_max);
+    if (!(isfinite(primal) && isfinite(dual) && isfinite(ax_max)))
+        return 0;
+    return primal / fmax(1.0, ax_max) <= PMPC_KKT_TOL && dual <= PMPC_KKT_TOL && comp <= PMPC_KKT_TOL;
+}
+
+/* in-place Cholesky of the n x n matrix S (row-major, lower triangle); 0 if not PD */
+static int cholesky(double *S, int n)
+{
+    int i, j, k;
+    for (j = 0; j < n; ++j) {
+        double d = S[j * n + j];
+        for (k = 0; k < j; ++k)
+            d -= S[j * n + k] * S[j * n + k];
+        if (!(d > 0.0))
+            return 0;
+        d = sqrt(d);
+        S[j * n + j] = d;
+        for (i = j + 1; i < n; ++i) {
+            double s = S[i * n + j];
+            for (k = 0; k < j; ++k)
+                s -= S[i * n + k] * S[j * n + k];
+            S[i * n + j] = s / d;
+        }
+    }
+    return 1;
+}
+
+static void chol_solve(const double *L, int n, double *b)
+{
+    int i, k;
+    for (i = 0; i < n; ++i) {
+        for (k = 0; k < i; ++k)
+            b[i] -= L[i * n + k] * b[k];
+        b[i] /= L[i * n + i];
+    }
+    for (i = n - 1; i >= 0; --i) {
+        for (k = i + 1; k < n; ++k)
+            b[i] -= L[k * n + i] * b[k];
+        b[i] /= L[i * n + i];
+    }
+}
+
+/* of two identical rows both in the guess, keep the one whose active bound binds */
+static void one_of_identical_rows(char *active, const char *upper, const double *l, const double *u)
+{
+    int k;
+    for (k = 0; k < PMPC_NDUP; ++k) {
+        const int i = pmpc_dup[2 * k], j = pmpc_dup[2 * k + 1];
+        if (!(active[i] && active[j]))
+            continue;
+        if (upper[i] && upper[j])
+            active[u[i] <= u[j] ? j : i] = 0;
+        else if (!upper[i] && !upper[j])
+            active[l[i] >= l[j] ? j : i] = 0;
+    }
+}
+
+/* x = -(P^-1 q + sum_k nu_k (A P^-1)_{act_k}) */
+static void primal_from(const double *Pq, const int *act, const double *nu, int na, double *x)
+{
+    int i, k;
+    for (i = 0; i < M; ++i)
+        x[i] = -Pq[i];
+    for (k = 0; k < na; ++k)
+        for (i = 0; i < M; ++i)
+            x[i] -= nu[k] * pmpc_AP[act[k] * M + i];
+}
+
+static double Sa[NR * NR];
+
+/* the equality-constrained QP on the rows act: x, nu; 0 if the system is singular */
+static int solve_on(const double *l, const double *u, const int *act, const char *upper, int na,
+                    const double *Pq, const double *APq, double *x, double *nu)
+{
+    double res[NR], dmax = 0.0;
+    int a, b, it;
+    for (a = 0; a < na; ++a)
+        for (b = 0; b < na; ++b)
+            Sa[a * na + b] = pmpc_S[act[a] * NR + act[b]];
+    for (a = 0; a < na; ++a)
+        dmax = fmax(dmax, Sa[a * na + a]);
+    for (a = 0; a < na; ++a)
+        Sa[a * na + a] += 1e-12 * dmax;
+    if (!cholesky(Sa, na))
+        return 0;
+    for (a = 0; a < na; ++a)
+        nu[a] = -((upper[act[a]] ? u[act[a]] : l[act[a]]) + APq[act[a]]);
+    chol_solve(Sa, na, nu);
+    for (it = 0; it < 2; ++it) {   /* iterative refinement of A_a x = b_a */
+        primal_from(Pq, act, nu, na, x);
+        for (a = 0; a < na; ++a)
+            res[a] = (upper[act[a]] ? u[act[a]] : l[act[a]]) - pmpc_dot(pmpc_A + act[a] * M, x, M);
+        chol_solve(Sa, na, res);
+        for (a = 0; a < na; ++a)
+            nu[a] -= res[a];
+    }
+    primal_from(Pq, act, nu, na, x);
+    return 1;
+}
+
+int pmpc_polish(const double *q, const double *l, const double *u, const double *x, const double *y,
+                int from_multipliers, double *xo, double *yo)
+{
+    static char active[NR], upper[NR], vu[NR], vl[NR];
+    static int act[NR];
+    static double Pq[M], APq[NR], xk[M], nu[NR], yk[NR], Axk[NR];
+    int k, round, na;
+    for (k = 0; k < NR; ++k) {
+        if (from_multipliers) {
+            upper[k] = y[k] > 0.0;
+            active[k] = y[k] != 0.0;
+        } else {
+            const double ax = pmpc_dot(pmpc_A + k * M, x, M);
+            upper[k] = (u[k] - ax) < y[k];
+            active[k] = ((ax - l[k]) < -y[k]) || upper[k];
+        }
+    }
+    pmpc_matvec(pmpc_Pinv, q, Pq, M, M);
+    pmpc_matvec(pmpc_AP, q, APq, NR, M);
+    for (round = 0; round < PMPC_ROUNDS; ++round) {
+        double amax = 0.0, tol;
+        int violated = 0, wrong = 0;
+        one_of_identical_rows(active, upper, l, u);
+        for (na = 0, k = 0; k < NR; ++k)
+            if (active[k])
+                act[na++] = k;
+        if (!na || !solve_on(l, u, act, upper, na, Pq, APq, xk, nu))
+            return 0;
+        for (k = 0; k < NR; ++k) {
+            Axk[k] = pmpc_dot(pmpc_A + k * M, xk, M);
+            amax = fmax(amax, fabs(Axk[k]));
+        }
+        tol = 1e-9 * fmax(1.0, amax);
+        for (k = 0; k < NR; ++k) {
+            vu[k] = Axk[k] - u[k] > tol;
+            vl[k] = l[k] - Axk[k] > tol;
+            violated |= vu[k] | vl[k];
+        }
+        memset(yk, 0, sizeof yk);
+        for (k = 0; k < na; ++k) {
+            yk[act[k]] = nu[k];
+            if ((upper[act[k]] ? nu[k] : -nu[k]) < 0.0) {
+                active[act[k]] = 0;   /* wrong-sign multiplier: drop the row */
+                wrong = 1;
+            }
+        }
+        if (!violated) {
+            if (pmpc_kkt_ok(q, l, u, xk, yk)) {
+                memcpy(xo, xk, sizeof xk);
+                memcpy(yo, yk, sizeof yk);
+                return 1;
+            }
+            if (!wrong)
+                return 0;
+        }
+        for (k = 0; k < NR; ++k) {
+            if (vu[k] || vl[k]) {
+                active[k] = 1;
+                upper[k] = vu[k] ? 1 : (vl[k] ? 0 : upper[k]);
+            }
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,245 @@
+/* pmpc_qp.c - the constrained DMC's step after the free response: the QP vectors, the
+ * chain from QP to applicable plan, OSQP (generated code) warm-started, the active-set
+ * polish that makes its point exact, the acceptance checks and the fallbacks.
+ *
+ * Mirrors mpc/qp/formulation.py (DenseQP.problem, shift, hard_violation), mpc/qp/chain.py
+ * (links 1, 2 and the last link) and mpc/qp/polish.py / backends/osqp_backend.py (stages).
+ * Differs from Python where Python has a solver C does not: when OSQP's plan is rejected,
+ * Python tries the minimum-violation relaxation (HiGHS LP) and an exact second solver
+ * (DAQP); C goes directly to the chain's last link (brake with stroke limits, eq 21
+ * projected without). */
+#include <math.h>
+#include <string.h>
+#include "pmpc.h"
+#include "pmpc_internal.h"
+#include "osqp.h"
+#include "pmpc_workspace.h"
+
+#define M PMPC_M
+#define P PMPC_P
+#define NR PMPC_NR
+
+static double q[M], lo[NR], hi[NR], lo_c[NR], hi_c[NR];
+static double wx[M], wy[NR];   /* warm start: the previous plan shifted */
+static int warm;               /* 0 none, 1 primal only, 2 primal and dual */
+static double xs[M], ys[NR];   /* this step's plan and multipliers */
+
+void pmpc_qp_reset(void) { warm = 0; }
+
+double pmpc_dot(const double *a, const double *b, int n)
+{
+    double s = 0.0;
+    int i;
+    for (i = 0; i < n; ++i)
+        s += a[i] * b[i];
+    return s;
+}
+
+void pmpc_matvec(const double *A, const double *x, double *out, int rows, int cols)
+{
+    int i;
+    for (i = 0; i < rows; ++i)
+        out[i] = pmpc_dot(A + i * cols, x, cols);
+}
+
+/* DenseQP.problem: q = 2 G^T (f - w), l = l0 - d, u = u0 - d (d: f on the stroke rows,
+ * u(t-1) on the voltage rows) */
+static void build(const double *f, const double *w, double u_prev)
+{
+    double e[P];
+    int k, r;
+    for (k = 0; k < P; ++k)
+        e[k] = f[k] - w[k];
+    pmpc_matvec(pmpc_Gt2, e, q, M, P);
+    for (r = 0; r < NR; ++r) {
+        double d = 0.0;
+        if (r >= PMPC_VOLT0 && r < PMPC_VOLT0 + PMPC_NVOLT)
+            d = u_prev;
+        else if (r >= PMPC_STRK0 && r < PMPC_STRK0 + PMPC_NSTROKE)
+            d = f[pmpc_stroke_step[r - PMPC_STRK0]];
+        lo[r] = pmpc_l0[r] - d;
+        hi[r] = pmpc_h0[r] - d;
+        lo_c[r] = fmax(lo[r], -OSQP_INFTY);   /* OSQP's representation of an absent side */
+        hi_c[r] = fmin(hi[r], OSQP_INFTY);
+    }
+}
+
+/* QPProblem.violation on rows [r0, r1): max(l - Ax, Ax - u, 0), inf for NaN */
+static double violation(const double *x, int r0, int r1)
+{
+    double v = 0.0;
+    int r;
+    for (r = r0; r < r1; ++r) {
+        const double ax = pmpc_dot(pmpc_A + r * M, x, M);
+        if (isnan(ax))
+            return INFINITY;
+        v = fmax(v, fmax(lo[r] - ax, ax - hi[r]));
+    }
+    return v;
+}
+
+/* DenseQP.hard_violation: excess over the voltage and slew limits of a plan [V] */
+static double hard_violation(const double *du, double u_prev)
+{
+    double v = 0.0, u = u_prev;
+    int j;
+    for (j = 0; j < M; ++j) {
+        if (!isfinite(du[j]))
+            return INFINITY;
+        u += du[j];
+        v = fmax(v, fmax(pmpc_du_min - du[j], du[j] - pmpc_du_max));
+        v = fmax(v, fmax(pmpc_u_min - u, u - pmpc_u_max));
+    }
+    return v;
+}
+
+static void unconstrained_plan(double *x)
+{
+    int i;
+    pmpc_matvec(pmpc_Pinv, q, x, M, M);
+    for (i = 0; i < M; ++i)
+        x[i] = -x[i];
+}
+
+
+/* one OSQP run with tolerance eps and an iteration budget; its status */
+static int osqp_run(double eps, int max_iter, int *iters)
+{
+    OSQPSettings s = *pmpc_solver.settings;
+    s.eps_abs = eps;
+    s.eps_rel = eps;
+    s.max_iter = max_iter;
+    osqp_update_settings(&pmpc_solver, &s);
+    osqp_solve(&pmpc_solver);
+    *iters += (int)pmpc_solver.info->iter;
+    return (int)pmpc_solver.info->status_val;
+}
+
+static int usable(int st)
+{
+    return st == OSQP_SOLVED || st == OSQP_SOLVED_INACCURATE || st == OSQP_MAX_ITER_REACHED;
+}
+
+/* the OSQP backend (osqp_backend.Backend.solve): the warm start's active set first, then
+ * staged tolerances, each point accepted after the KKT check or the polish. 1 with a plan
+ * in xs/ys (verified, or the tightest converged stage), 0 when none. */
+static int solve_qp(int *iters)
+{
+    static const double stage_eps[PMPC_NSTAGES] = PMPC_STAGE_EPS;
+    int k, converged = 0;
+    *iters = 0;
+    osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
+    if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys))
+        return 1;
+    if (warm)
+        osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
+    for (k = 0; k < PMPC_NSTAGES; ++k) {
+        const int st = osqp_run(stage_eps[k], PMPC_MAX_ITER - *iters, iters);
+        const double *x = pmpc_solver.solution->x, *y = pmpc_solver.solution->y;
+        if (usable(st)) {
+            if (pmpc_kkt_ok(q, lo, hi, x, y)) {
+                memcpy(xs, x, sizeof xs);
+                memcpy(ys, y, sizeof ys);
+                return 1;
+            }
+            if (pmpc_polish(q, lo, hi, x, y, 0, xs, ys))
+                return 1;
+        }
+        if (st == OSQP_SOLVED) {
+            memcpy(xs, x, sizeof xs);
+            memcpy(ys, y, sizeof ys);
+            converged = 1;
+        }
+        if (st != OSQP_SOLVED || *iters >= PMPC_MAX_ITER)
+            break;
+    }
+    return converged;
+}
+
+/* chain._reject: hard limits within HARD_TOL, stroke rows within STROKE_TOL */
+static int acceptable(double u_prev)
+{
+    return hard_violation(xs, u_prev) <= PMPC_HARD_TOL
+        && violation(xs, PMPC_STRK0, PMPC_STRK0 + PMPC_NSTROKE) <= PMPC_STROKE_TOL;
+}
+
+/* projected_plan: each move through clip_move from the command the previous ones reach */
+static void projected(const double *plan, double u_prev, double *du)
+{
+    double u = u_prev;
+    int j;
+    for (j = 0; j < M; ++j) {
+        du[j] = pmpc_clip_move(isfinite(plan[j]) ? plan[j] : 0.0, u);
+        u += du[j];
+    }
+}
+
+/* SolveChain._brake: hold, full slew down, full slew up (each projected), least stroke
+ * violation; the first on a tie */
+static void brake(double u_prev)
+{
+    const double steps[3] = {0.0, -PMPC_BRAKE_STEP, PMPC_BRAKE_STEP};
+    double plan[M], du[M], best = INFINITY;
+    int i, j;
+    for (i = 0; i < 3; ++i) {
+        double v;
+        for (j = 0; j < M; ++j)
+            plan[j] = steps[i];
+        projected(plan, u_prev, du);
+        v = violation(du, PMPC_STRK0, PMPC_STRK0 + PMPC_NSTROKE);
+        if (v < best) {
+            best = v;
+            memcpy(xs, du, sizeof xs);
+        }
+    }
+}
+
+/* DenseQP.shift: moves one step ahead, last move 0; each row block's multipliers likewise */
+static void shift_warm(int with_dual)
+{
+    int j, b;
+    static const int starts[3] = {PMPC_VOLT0, PMPC_SLEW0, PMPC_STRK0};
+    static const int sizes[3] = {PMPC_NVOLT, PMPC_NSLEW, PMPC_NSTROKE};
+    for (j = 0; j + 1 < M; ++j)
+        wx[j] = xs[j + 1];
+    wx[M - 1] = 0.0;
+    warm = with_dual ? 2 : 1;
+    if (!with_dual)
+        return;
+    for (b = 0; b < 3; ++b)
+        for (j = 0; j < sizes[b]; ++j)
+            wy[starts[b] + j] = ys[starts[b] + (j + 1 < sizes[b] ? j + 1 : j)];
+}
+
+double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations)
+{
+    int ok;
+    build(f, w, u_prev);
+    *iterations = 0;
+    if (PMPC_UNCONSTRAINED_FIRST) {
+        unconstrained_plan(xs);
+        if (violation(xs, 0, NR) <= 0.0) {
+            memset(ys, 0, sizeof ys);
+            shift_warm(1);
+            *path = PMPC_PATH_UNCONSTRAINED;
+            return xs[0];
+        }
+    }
+    ok = solve_qp(iterations);
+    if (ok && acceptable(u_prev)) {
+        shift_warm(1);
+        *path = PMPC_PATH_QP;
+        return xs[0];
+    }
+    if (PMPC_HAS_Y_LIMITS) {
+        brake(u_prev);
+        *path = PMPC_PATH_BRAKE;
+    } else {
+        double plan[M];
+        unconstrained_plan(plan);
+        projected(plan, u_prev, xs);
+        *path = PMPC_PATH_EQ21_PROJECTED;
+    }
+    shift_warm(0);
+    return xs[0];
+}
