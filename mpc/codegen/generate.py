@@ -23,12 +23,13 @@ import numpy as np
 
 from ..constrained_dmc import ConstrainedDMC
 from ..dmc import DMC
+from .._validation import check_positive_int
 from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
 from ..qp.polish import KKT_TOL, ROUNDS, _identical_row_pairs
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "C_MAX_ITER", "COMMON_SOURCES", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
@@ -39,7 +40,14 @@ QP_SOURCES = ("pmpc_qp.c", "pmpc_polish.c")
 """Hand-written sources of the constrained step (the chain, the polish)."""
 
 
-def generate(controller: DMC | ConstrainedDMC, folder: str | Path) -> Path:
+C_MAX_ITER = 4000
+"""Default OSQP iteration budget of the C step (all stages together). The generated ADMM
+runs with a fixed ρ (embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ)
+and needs more iterations than Python's adaptive one to reach a point the polish can make
+exact; Python's budget (1000) starved it on degenerate active sets."""
+
+
+def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None) -> Path:
     """Write the C code of ``controller`` (its settings as constructed) into ``folder``.
 
     Parameters
@@ -51,6 +59,9 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path) -> Path:
         from ``pmpc_init()`` (``u0``).
     folder : str or pathlib.Path
         Output folder, created if needed; files of an earlier generation are overwritten.
+    max_iter : int or None, optional
+        OSQP iteration budget per step of the C code, ``>= 1``; default the larger of
+        :data:`C_MAX_ITER` and the controller's ``max_iter`` setting.
 
     Returns
     -------
@@ -64,6 +75,8 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path) -> Path:
     MPCValueError
         A constrained controller with another backend than OSQP or without any limit.
     """
+    if max_iter is not None:
+        max_iter = check_positive_int("max_iter", max_iter)
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
@@ -73,7 +86,7 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path) -> Path:
     sources = ["pmpc_dmc.c", "pmpc_data.c"]
     includes = ["-I."]
     if isinstance(controller, ConstrainedDMC):
-        qdef, qdata = _qp_constants(controller)
+        qdef, qdata = _qp_constants(controller, max_iter)
         defines.update(qdef)
         data += qdata
         osqp_sources = _osqp_codegen(controller, folder / "osqp")
@@ -118,7 +131,7 @@ def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
     return defines, data
 
 
-def _qp_constants(ctl: ConstrainedDMC) -> tuple[dict[str, Any], str]:
+def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, Any], str]:
     """Defines and constants of the QP (fixed matrices, constant bounds, row blocks)."""
     if ctl.solver != "osqp":
         raise MPCValueError(f"the generated QP solver is OSQP: controller.solver must be 'osqp', got {ctl.solver!r}")
@@ -140,7 +153,7 @@ def _qp_constants(ctl: ConstrainedDMC) -> tuple[dict[str, Any], str]:
         "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
         "PMPC_NSTAGES": len(eps), "PMPC_STAGE_EPS": "{" + ", ".join(c_double(e) for e in eps) + "}",
-        "PMPC_MAX_ITER": int(ctl.backend.settings["max_iter"]), "PMPC_KKT_TOL": float(KKT_TOL),
+        "PMPC_MAX_ITER": max_iter or max(C_MAX_ITER, int(ctl.backend.settings["max_iter"])), "PMPC_KKT_TOL": float(KKT_TOL),
         "PMPC_ROUNDS": int(ROUNDS), "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
         "PMPC_BRAKE_STEP": float(brake),
     }

@@ -4,11 +4,12 @@
  * OSQP's generated code runs ADMM with a fixed rho (no refactorisation in embedded mode 1)
  * and no polishing; the polish makes an approximate point exact: guess the active set,
  * solve the equality-constrained QP through its dual system (A_a P^-1 A_a^T) nu =
- * -(b_a + A_a P^-1 q) by Cholesky with a relative regularisation of 1e-12 and two steps of
+ * -(b_a + A_a P^-1 q) by Cholesky with two steps of
  * iterative refinement, correct the active set up to PMPC_ROUNDS times, and return a point
- * only when the KKT check accepts it. Unlike Python, multipliers of a wrong sign on
- * linearly dependent rows are not refitted by NNLS: such a row is dropped and the system
- * solved again (the primal point is the same). */
+ * only when the KKT check accepts it. Unlike Python (a relative regularisation of 1e-12
+ * and an NNLS refit of wrong-sign multipliers on linearly dependent rows), a row that
+ * depends linearly on the active rows before it is left out of the system (the primal point
+ * is the same), and a wrong-sign multiplier drops its row for the next round. */
 #include <math.h>
 #include <string.h>
 #include "pmpc_internal.h"
@@ -51,16 +52,19 @@ int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double 
     return primal / fmax(1.0, ax_max) <= PMPC_KKT_TOL && dual <= PMPC_KKT_TOL && comp <= PMPC_KKT_TOL;
 }
 
-/* in-place Cholesky of the n x n matrix S (row-major, lower triangle); 0 if not PD */
+/* in-place Cholesky of the n x n matrix S (row-major, lower triangle). -1 when done; else
+ * the index of the first row that depends linearly on the rows before it (its pivot is
+ * below 1e-10 of its diagonal) or whose pivot is not positive */
 static int cholesky(double *S, int n)
 {
     int i, j, k;
     for (j = 0; j < n; ++j) {
         double d = S[j * n + j];
+        const double diag = d;
         for (k = 0; k < j; ++k)
             d -= S[j * n + k] * S[j * n + k];
-        if (!(d > 0.0))
-            return 0;
+        if (!(d > 1e-10 * diag))
+            return j;
         d = sqrt(d);
         S[j * n + j] = d;
         for (i = j + 1; i < n; ++i) {
@@ -70,7 +74,7 @@ static int cholesky(double *S, int n)
             S[i * n + j] = s / d;
         }
     }
-    return 1;
+    return -1;
 }
 
 static void chol_solve(const double *L, int n, double *b)
@@ -116,21 +120,30 @@ static void primal_from(const double *Pq, const int *act, const double *nu, int 
 
 static double Sa[NR * NR];
 
-/* the equality-constrained QP on the rows act: x, nu; 0 if the system is singular */
-static int solve_on(const double *l, const double *u, const int *act, const char *upper, int na,
+/* the equality-constrained QP on the rows act (na of them): x, nu. A row that depends
+ * linearly on earlier active rows is taken out of act (and of active): its value is fixed
+ * by the others, so x is the same; when it is then violated, the caller adds it back in
+ * place of another. 0 if nothing is left. */
+static int solve_on(const double *l, const double *u, int *act, char *active, const char *upper, int *nap,
                     const double *Pq, const double *APq, double *x, double *nu)
 {
-    double res[NR], dmax = 0.0;
-    int a, b, it;
-    for (a = 0; a < na; ++a)
-        for (b = 0; b < na; ++b)
-            Sa[a * na + b] = pmpc_S[act[a] * NR + act[b]];
-    for (a = 0; a < na; ++a)
-        dmax = fmax(dmax, Sa[a * na + a]);
-    for (a = 0; a < na; ++a)
-        Sa[a * na + a] += 1e-12 * dmax;
-    if (!cholesky(Sa, na))
-        return 0;
+    double res[NR];
+    int a, b, it, na = *nap, dep;
+    for (;;) {
+        if (!na)
+            return 0;
+        for (a = 0; a < na; ++a)
+            for (b = 0; b < na; ++b)
+                Sa[a * na + b] = pmpc_S[act[a] * NR + act[b]];
+        dep = cholesky(Sa, na);
+        if (dep < 0)
+            break;
+        active[act[dep]] = 0;
+        for (a = dep; a + 1 < na; ++a)
+            act[a] = act[a + 1];
+        --na;
+    }
+    *nap = na;
     for (a = 0; a < na; ++a)
         nu[a] = -((upper[act[a]] ? u[act[a]] : l[act[a]]) + APq[act[a]]);
     chol_solve(Sa, na, nu);
@@ -172,7 +185,7 @@ int pmpc_polish(const double *q, const double *l, const double *u, const double 
         for (na = 0, k = 0; k < NR; ++k)
             if (active[k])
                 act[na++] = k;
-        if (!na || !solve_on(l, u, act, upper, na, Pq, APq, xk, nu))
+        if (!na || !solve_on(l, u, act, active, upper, &na, Pq, APq, xk, nu))
             return 0;
         for (k = 0; k < NR; ++k) {
             Axk[k] = pmpc_dot(pmpc_A + k * M, xk, M);

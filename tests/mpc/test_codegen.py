@@ -1,0 +1,164 @@
+"""The generated C controllers against the Python ones, on recorded closed loops of the
+solver-benchmark scenarios (limits active part of the time); the folder's own build and
+replay driver; input errors. Needs gcc and make (skipped with the reason otherwise)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+from mpc import ClippedDMC, ConstrainedDMC, Constraints, DMC, MPCTypeError, MPCValueError, StepResponse
+from mpc.codegen import CompiledController, build, generate
+from mpc.codegen.build import compiler_missing
+from mpc.codegen.equivalence import compare, record_loop, replay
+from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
+                                              _LinearPlant)
+from mpc.reference import StepReference
+
+pytestmark = pytest.mark.skipif(compiler_missing() is not None,
+                                reason=f"the generated C needs the system compiler: {compiler_missing()}")
+
+TS = 0.01
+REF = StepReference(tuple(l for l, _ in BENCHMARK_REFERENCE), tuple(d for _, d in BENCHMARK_REFERENCE))
+Y0 = BENCHMARK_REFERENCE[0][0]
+
+
+@pytest.fixture(scope="module")
+def bench_model() -> StepResponse:
+    from identification import identify_plant
+    from plant import CylinderParams, PneumaticCylinder
+    return identify_plant(PneumaticCylinder(CylinderParams()), Ts=TS, seed=0).step_response
+
+
+def _scenario(name, bench_model):
+    if name == "linear":
+        return LINEAR_MODEL.step_response(100, TS), lambda: _LinearPlant(LINEAR_MODEL, Y0)
+    from plant import CylinderParams, PneumaticCylinder
+    return bench_model, lambda: PneumaticCylinder(CylinderParams(), x0=Y0 / 1000.0)
+
+
+def _compiled(ctl, tmp_path, name="ctl"):
+    return CompiledController(generate(ctl, tmp_path / name))
+
+
+@pytest.mark.parametrize("scenario", ["linear", "bench"])
+def test_compiled_dmc_commands_equal_python_within_1e_6(scenario, bench_model, tmp_path):
+    model, plant = _scenario(scenario, bench_model)
+    make = lambda: DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)   # noqa: E731
+    cc = _compiled(make(), tmp_path)
+    rec = record_loop(make(), plant(), REF, TS)
+    u, _ = replay(cc, rec)
+    cmp = compare(rec, u)
+    assert cmp.compared == rec.u.size and cmp.max_diff <= 1e-6
+    assert np.mean((rec.u <= 1e-9) | (rec.u >= 10.0 - 1e-9)) > 0.02   # the command range is hit
+
+
+@pytest.mark.parametrize("scenario", ["linear", "bench"])
+def test_compiled_constrained_dmc_commands_equal_python_within_1e_3(scenario, bench_model, tmp_path,
+                                                                     record_property):
+    model, plant = _scenario(scenario, bench_model)
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
+    cc = _compiled(make(), tmp_path)
+    rec = record_loop(make(), plant(), REF, TS)
+    u, paths = replay(cc, rec)
+    cmp = compare(rec, u)
+    record_property("python_only_steps", cmp.python_only)
+    record_property("max_diff_V", cmp.max_diff)
+    assert cmp.max_diff <= 1e-3
+    assert cmp.compared >= 0.95 * rec.u.size         # Python's extra solvers: a few steps at most
+    assert paths.count("qp") >= 50 and paths.count("unconstrained") >= 50   # limits active part of the time
+    assert np.all((u >= 0.0) & (u <= 10.0)) and np.max(np.abs(np.diff(np.r_[5.0, u]))) <= 0.5 + 1e-12
+
+
+def test_preview_setpoints_and_a_stable_model_match_python(tmp_path):
+    a = math.exp(-1.0 / 8.0)
+    g = 3.0 * (1.0 - a ** np.arange(1, 61))            # a stable first-order lag: position form
+    stable = StepResponse(g, Ts=TS, integrating=False)
+    c = Constraints(u_min=-2.0, u_max=2.0, du_max=0.3, y_min=-4.0, y_max=5.5)
+
+    class Lag:
+        def __init__(self):
+            self.y = 0.0
+
+        def step(self, u, Ts):
+            self.y = a * self.y + 3.0 * (1.0 - a) * u
+            return self.y
+
+    ref = StepReference((0.0, 5.0, -5.0, 2.0), (0.2, 1.0, 1.0, 1.0))
+    for i, make in enumerate((lambda: DMC(stable, 15, 5, 2.0, u_min=-2.0, u_max=2.0),
+                              lambda: ConstrainedDMC(stable, 15, 5, 2.0, c))):
+        cc = _compiled(make(), tmp_path, f"c{i}")
+        rec = record_loop(make(), Lag(), ref, TS, preview=True)
+        assert isinstance(rec.w[0], np.ndarray) and rec.w[0].shape == (15,)
+        cmp = compare(rec, replay(cc, rec)[0])
+        assert cmp.max_diff <= (1e-6 if i == 0 else 1e-3) and cmp.python_only == 0
+
+
+def test_fallback_plans_equal_the_python_chains_last_link(tmp_path):
+    """OSQP starved (2 iterations): where the C step falls back, its move is the Python
+    chain's braking plan (stroke limits) resp. eq 21 projected (none), on the same state."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    for i, c in enumerate((BENCHMARK_CONSTRAINTS, Constraints(u_min=0.0, u_max=10.0, du_max=0.5))):
+        py = ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0, solver_settings={"max_iter": 2})
+        cc = CompiledController(generate(ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0), tmp_path / f"f{i}",
+                                         max_iter=2))
+        plant, fallbacks, y = _LinearPlant(LINEAR_MODEL, Y0), 0, Y0
+        for k in range(500):
+            w = float(REF(k * TS))
+            f = py._predict_free(y)
+            problem = py.qp.problem(f, py._setpoint_vector(w), py.u_prev)
+            u_c = cc.step(y, w)
+            if cc.last_path in ("brake", "eq21_projected"):
+                fallbacks += 1
+                if c.has_y_limits:
+                    plan = py.chain._brake(problem, py.u_prev)
+                else:
+                    from mpc.qp.chain import projected_plan
+                    plan = projected_plan(py.qp.unconstrained_plan(problem), py.u_prev, c)
+                assert abs(u_c - (py.u_prev + c.clip_move(plan[0], py.u_prev))) <= 1e-9
+            py._commit(y, u_c - py.u_prev)      # keep the Python state on the compiled command
+            y = plant.step(u_c, TS)
+        assert fallbacks >= 5
+
+
+def test_the_folder_builds_with_make_and_its_replay_driver_gives_the_bindings_commands(tmp_path):
+    model = LINEAR_MODEL.step_response(100, TS)
+    ctl = ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)
+    folder = build(generate(ctl, tmp_path / "g"))
+    assert {"libpmpc.a", "libpmpc.so", "replay", "README.md", "pmpc.h"} <= {p.name for p in folder.iterdir()}
+    rec = record_loop(ctl, _LinearPlant(LINEAR_MODEL, Y0), REF, TS)
+    (tmp_path / "in.txt").write_text("".join(f"{float(y)!r} {float(w)!r}\n" for y, w in zip(rec.y, rec.w)))
+    subprocess.run([str(folder / "replay"), str(tmp_path / "in.txt"), str(tmp_path / "out.txt"), "5.0"],
+                   check=True, capture_output=True, timeout=60)
+    out = np.loadtxt(tmp_path / "out.txt")
+    u_bind, _ = replay(CompiledController(folder), rec)
+    assert out.shape == (rec.u.size, 2) and np.array_equal(out[:, 0], u_bind) and np.all(out[:, 1] > 0)
+
+
+def test_bad_input_raises_and_leaves_the_state_unchanged(tmp_path):
+    model = LINEAR_MODEL.step_response(100, TS)
+    cc = _compiled(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0), tmp_path)
+    twin = _compiled(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0), tmp_path, "twin")
+    for ctl in (cc, twin):
+        ctl.step(100.0, 300.0)
+    for y, w in ((math.nan, 300.0), (100.0, math.inf), (100.0, np.ones(7)), (100.0, np.full(20, math.nan))):
+        with pytest.raises(MPCValueError):
+            cc.step(y, w)
+    assert cc.u_prev == twin.u_prev and cc.step(102.0, 300.0) == twin.step(102.0, 300.0)
+    with pytest.raises(MPCValueError, match="u0"):
+        cc.reset(11.0)
+    cc.reset()
+    assert cc.u_prev == 5.0
+
+
+def test_generate_rejects_what_c_does_not_implement(tmp_path):
+    model = LINEAR_MODEL.step_response(100, TS)
+    with pytest.raises(MPCTypeError, match="DMC or a ConstrainedDMC"):
+        generate(ClippedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS), tmp_path / "a")
+    with pytest.raises(MPCValueError, match="osqp"):
+        generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, solver="daqp"), tmp_path / "b")
+    with pytest.raises(MPCValueError, match="no generated controller"):
+        CompiledController(tmp_path)
