@@ -13,6 +13,8 @@ module does):
     The paper's twelve DMC trials ranked by IAE, with the best/worst plot (Figs 7-8).
 ``bench``
     The QP solver timing benchmark.
+``codegen``
+    C code of a DMC / constrained DMC for a target (:mod:`mpc.codegen`).
 
 Exit codes: 0 on success, 2 for bad options or arguments rejected by the library
 (``ValueError``/``TypeError``), 1 for any other failure.
@@ -46,7 +48,8 @@ from .experiments.demo import (
     write_demo_report,
     write_identification_figures,
 )
-from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
+from .codegen.controller import CONSTRAINT_PRESETS, generate_controller
+from .experiments.solver_benchmark import BENCHMARK_REFERENCE, LINEAR_MODEL, run_solver_benchmark
 from .reference import PAPER_LEVELS_MM, paper_reference
 
 __all__ = ["main", "build_parser"]
@@ -293,6 +296,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    if args.model == "linear":
+        model = LINEAR_MODEL.step_response(100, args.Ts)
+    else:
+        model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=args.Ts, seed=args.seed).step_response
+    folder = generate_controller(model, args.out, p=args.p, m=args.m, lam=args.lam, constraints=args.constraints)
+    print(f"C code written to {Path(folder).resolve()}: `make` there builds it; README.md says how to call it")
+    return 0
+
+
 # --------------------------------------------------------------------------- hil (issue 14)
 
 
@@ -530,6 +543,20 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_positive_int, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
     bench.set_defaults(func=_cmd_bench)
+    cg = sub.add_parser("codegen", help="write the C code of a DMC controller",
+                        description="Write a folder of C sources (make + gcc) of the paper's DMC or the "
+                                    "constrained DMC (OSQP), with a README on calling it from C.")
+    cg.add_argument("--out", required=True, help="output folder")
+    cg.add_argument("--p", type=_positive_int, default=20, help="prediction horizon (default 20)")
+    cg.add_argument("--m", type=_positive_int, default=20, help="control horizon (default 20)")
+    cg.add_argument("--lam", type=float, default=80.0, help="move weight lambda (default 80)")
+    cg.add_argument("--constraints", choices=sorted(CONSTRAINT_PRESETS), default="bench",
+                    help="none: DMC (eq 21, clipped to 0-10 V); bench: constrained DMC with the bench limits")
+    cg.add_argument("--model", choices=("bench", "linear"), default="bench",
+                    help="bench: identify the simulated bench (default); linear: the lagged integrator")
+    cg.add_argument("--Ts", type=float, default=0.01, help="sampling period in s (default 0.01)")
+    cg.add_argument("--seed", type=int, default=0, help="seed of the identification experiment")
+    cg.set_defaults(func=_cmd_codegen)
     _add_hil_parser(sub)
     return parser
 

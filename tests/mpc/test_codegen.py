@@ -135,7 +135,7 @@ def test_the_folder_builds_with_make_and_its_replay_driver_gives_the_bindings_co
                    check=True, capture_output=True, timeout=60)
     out = np.loadtxt(tmp_path / "out.txt")
     u_bind, _ = replay(CompiledController(folder), rec)
-    assert out.shape == (rec.u.size, 2) and np.array_equal(out[:, 0], u_bind) and np.all(out[:, 1] > 0)
+    assert out.shape == (rec.u.size, 3) and np.array_equal(out[:, 0], u_bind) and np.all(out[:, 1] > 0)
 
 
 def test_bad_input_raises_and_leaves_the_state_unchanged(tmp_path):
@@ -162,3 +162,13 @@ def test_generate_rejects_what_c_does_not_implement(tmp_path):
         generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, solver="daqp"), tmp_path / "b")
     with pytest.raises(MPCValueError, match="no generated controller"):
         CompiledController(tmp_path)
+
+
+def test_cli_codegen_writes_a_folder_that_builds_and_a_readme_on_calling_it(tmp_path, capsys):
+    from mpc.cli import main
+    assert main(["codegen", "--out", str(tmp_path / "x"), "--model", "linear", "--constraints", "none",
+                 "--p", "12", "--m", "4"]) == 0
+    readme = (tmp_path / "x" / "README.md").read_text()
+    assert "pmpc_step(" in readme and "p = 12, m = 4" in readme
+    cc = CompiledController(tmp_path / "x")
+    assert cc.p == 12 and cc.kind == "DMC" and 0.0 <= cc.step(100.0, 150.0) <= 10.0

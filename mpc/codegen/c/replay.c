@@ -3,18 +3,20 @@
  *
  *   ./replay IN OUT [u0]
  *
- * IN: one sample a line, "y w" (mm). OUT: one line per sample, "u ns" (the command [V] and
- * the step's wall-clock time [ns]). The controller is reset to u0 (default: the generated
+ * IN: one sample a line, "y w" (mm). OUT: one line per sample, "u ns cpu_ns" (the command
+ * [V], the step's wall-clock time and its thread CPU time [ns]; the CPU time leaves out
+ * the time the process was preempted). The controller is reset to u0 (default: the generated
  * u0) before the first sample. Exit status 0, or 1 for a bad file or argument. */
+#define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 #include "pmpc.h"
 
-static long long now_ns(void)
+static long long now_ns(clockid_t clock)
 {
     struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
+    clock_gettime(clock, &t);
     return (long long)t.tv_sec * 1000000000LL + t.tv_nsec;
 }
 
@@ -22,7 +24,7 @@ int main(int argc, char **argv)
 {
     FILE *in, *out;
     double y, w, u;
-    long long t0, t1;
+    long long t0, t1, c0, c1;
     if (argc < 3) {
         fprintf(stderr, "usage: %s IN OUT [u0]\n", argv[0]);
         return 1;
@@ -38,13 +40,15 @@ int main(int argc, char **argv)
         return 1;
     }
     while (fscanf(in, "%lf %lf", &y, &w) == 2) {
-        t0 = now_ns();
+        c0 = now_ns(CLOCK_THREAD_CPUTIME_ID);
+        t0 = now_ns(CLOCK_MONOTONIC);
         if (pmpc_step(y, w, &u) != PMPC_OK) {
             fprintf(stderr, "step rejected y = %g, w = %g\n", y, w);
             return 1;
         }
-        t1 = now_ns();
-        fprintf(out, "%.17g %lld\n", u, t1 - t0);
+        t1 = now_ns(CLOCK_MONOTONIC);
+        c1 = now_ns(CLOCK_THREAD_CPUTIME_ID);
+        fprintf(out, "%.17g %lld %lld\n", u, t1 - t0, c1 - c0);
     }
     fclose(in);
     fclose(out);

@@ -1,0 +1,149 @@
+"""Time per step of the generated C controllers against the Python ones, in the same run.
+
+The solver-benchmark scenarios (p = m = 20, λ = 80, ``BENCHMARK_CONSTRAINTS``, the
+staircase reference; ``linear``: the lagged integrator as model and plant, ``bench``: the
+simulated bench with its identified model). For DMC and ConstrainedDMC (OSQP):
+
+``python``
+    the Python controller's ``step`` in the recorded closed loop.
+``compiled, binding``
+    :class:`mpc.codegen.CompiledController.step` replaying the recorded measurements
+    (ctypes call and its argument checks included).
+``compiled, C loop``
+    the folder's ``replay`` driver: the same measurements read from a file and stepped in a
+    C loop, each step timed with ``CLOCK_MONOTONIC``.
+
+Prints median, p99 and max in µs, the ratio Python median / compiled median, the largest
+command difference, and the targets (compiled constrained step >= 20x faster than Python's
+at the median, its max below 5 % of Ts). Times are wall clock on a possibly loaded machine:
+read the ratios.
+
+Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_codegen.py [--scenario linear] [--repeats 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mpc import ConstrainedDMC, DMC
+from mpc.codegen import CompiledController, build, generate
+from mpc.codegen.equivalence import compare, record_loop
+from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
+                                              _LinearPlant)
+from mpc.reference import StepReference
+from mpc.report import Column, Table
+
+TS = 0.01
+REF = StepReference(tuple(l for l, _ in BENCHMARK_REFERENCE), tuple(d for _, d in BENCHMARK_REFERENCE))
+Y0 = BENCHMARK_REFERENCE[0][0]
+
+
+class _Timed:
+    def __init__(self, ctl):
+        self.ctl, self.u0, self.p, self.t = ctl, ctl.u0, ctl.p, []
+
+    @property
+    def u_prev(self):
+        return self.ctl.u_prev
+
+    @property
+    def last_solution(self):
+        return getattr(self.ctl, "last_solution", None)
+
+    def step(self, y, w):
+        t0 = time.perf_counter()
+        u = self.ctl.step(y, w)
+        self.t.append(time.perf_counter() - t0)
+        return u
+
+
+def _scenario(name):
+    if name == "linear":
+        return LINEAR_MODEL.step_response(100, TS), lambda: _LinearPlant(LINEAR_MODEL, Y0)
+    from identification import identify_plant
+    from plant import CylinderParams, PneumaticCylinder
+    model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=TS, seed=0).step_response
+    return model, lambda: PneumaticCylinder(CylinderParams(), x0=Y0 / 1000.0)
+
+
+def _stats(t_s):
+    a = np.asarray(t_s) * 1e6
+    return float(np.median(a)), float(np.percentile(a, 99)), float(a.max())
+
+
+def _one(label, make, plant, folder, repeats):
+    """Rows (python, binding, C loop) of one controller; the largest command difference."""
+    build(generate(make(), folder))
+    cc = CompiledController(folder)
+    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp = [], [], [], [], [], 0, []
+    for _ in range(repeats):
+        timed = _Timed(make())
+        rec = record_loop(timed, plant(), REF, TS)
+        py_t += timed.t
+        qp += [p == "qp" for p in rec.path]
+        cc.reset(5.0)
+        u = np.empty(rec.y.size)
+        for k, (y, w) in enumerate(zip(rec.y.tolist(), rec.w)):
+            t0 = time.perf_counter()
+            u[k] = cc.step_raw(y, float(w))
+            bind_t.append(time.perf_counter() - t0)
+        cmp = compare(rec, u)
+        diffs.append(cmp.max_diff)
+        py_only = cmp.python_only
+        inp, out = Path(folder) / "in.txt", Path(folder) / "out.txt"
+        inp.write_text("".join(f"{y!r} {float(w)!r}\n" for y, w in zip(rec.y.tolist(), rec.w)))
+        subprocess.run([str(Path(folder) / "replay"), str(inp), str(out), "5.0"], check=True)
+        got = np.loadtxt(out)
+        c_t += list(got[:, 1] * 1e-9)
+        c_cpu += list(got[:, 2] * 1e-9)
+    qp_mask = np.array(qp, dtype=bool)
+    rows = [(label, "python", *_stats(py_t)), (label, "compiled, binding", *_stats(bind_t)),
+            (label, "compiled, C loop", *_stats(c_t)), (label, "compiled, C loop, CPU time", *_stats(c_cpu))]
+    if qp_mask.any():
+        rows += [(label, "python, QP steps only", *_stats(np.array(py_t)[qp_mask])),
+                 (label, "compiled, binding, QP steps only", *_stats(np.array(bind_t)[qp_mask]))]
+    return rows, max(diffs), py_only
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", choices=("linear", "bench"), action="append")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    table, targets = [], []
+    with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
+        for scen in args.scenario or ["linear", "bench"]:
+            model, plant = _scenario(scen)
+            for label, make in (
+                ("DMC", lambda: DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
+                ("ConstrainedDMC", lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)),
+            ):
+                rows, diff, py_only = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
+                py_med = rows[0][2]
+                for r in rows:
+                    base = rows[4][2] if "QP steps" in r[1] else py_med
+                    table.append((scen, *r, base / r[2], diff if not r[1].startswith("python") else float("nan"),
+                                  py_only))
+                if label == "ConstrainedDMC":
+                    targets += [
+                        (scen, "Python median / compiled (binding) median, all steps", py_med / rows[1][2], ">= 20"),
+                        (scen, "the same on QP steps only", rows[4][2] / rows[5][2], ">= 20"),
+                        (scen, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
+                        (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05")]
+    cols = [Column("scenario"), Column("controller"), Column("run"), Column("median µs", ".2f"),
+            Column("p99 µs", ".2f"), Column("max µs", ".1f"), Column("Python median / median (same steps)", ".1f"),
+            Column("max |Δu| V", ".2g"), Column("steps on Python-only paths", "d")]
+    print(Table(cols, table).to_markdown())
+    print()
+    print(Table([Column("scenario"), Column("target"), Column("measured", ".3g"), Column("required")],
+                targets).to_markdown())
+
+
+if __name__ == "__main__":
+    main()

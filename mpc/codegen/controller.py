@@ -1,0 +1,46 @@
+"""The controller the command line generates: one function from options to a controller
+and its folder (the CLI only parses and prints)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..constrained_dmc import ConstrainedDMC
+from ..constraints import BENCH_CONSTRAINTS
+from ..dmc import DMC
+from ..errors import MPCValueError
+from ..step_response import StepResponse
+from .generate import generate
+
+__all__ = ["CONSTRAINT_PRESETS", "generate_controller"]
+
+CONSTRAINT_PRESETS = {"none": None, "bench": BENCH_CONSTRAINTS}
+"""``--constraints`` choices: ``none`` gives the paper's DMC (eq 21, clipped into 0-10 V),
+``bench`` a ConstrainedDMC with :data:`mpc.constraints.BENCH_CONSTRAINTS`."""
+
+
+def generate_controller(model: StepResponse, out: str | Path, p: int = 20, m: int = 20, lam: float = 80.0,
+                        constraints: str = "bench", u0: float = 5.0) -> Path:
+    """Build the DMC or ConstrainedDMC of the options and write its C code into ``out``.
+
+    Parameters
+    ----------
+    model : StepResponse
+        Step-response model of the plant.
+    out : str or pathlib.Path
+        Output folder (:func:`mpc.codegen.generate`).
+    p, m : int, optional
+        Prediction and control horizons (default 20, 20: the paper's best trial).
+    lam : float, optional
+        Move weight λ (default 80).
+    constraints : {"none", "bench"}, optional
+        :data:`CONSTRAINT_PRESETS` key.
+    u0 : float, optional
+        Command before the first step [V] (default 5.0, neutral).
+    """
+    if constraints not in CONSTRAINT_PRESETS:
+        raise MPCValueError(f"constraints must be one of {sorted(CONSTRAINT_PRESETS)}, got {constraints!r}")
+    c = CONSTRAINT_PRESETS[constraints]
+    ctl = (DMC(model, p, m, lam, u0=u0, u_min=0.0, u_max=10.0) if c is None
+           else ConstrainedDMC(model, p, m, lam, c, u0=u0))
+    return generate(ctl, out)
