@@ -30,7 +30,13 @@ def test_the_quick_start_is_install_plus_demo_and_the_tests():
 def test_python_block_runs(index, capsys):
     code = _blocks("python")[index]
     exec(compile(code, f"README.md python block {index}", "exec"), {"__name__": "__readme__"})
-    assert capsys.readouterr().out.strip(), "the block prints its result"
+    out = capsys.readouterr().out
+    assert out.strip(), "the block prints its result"
+    if "NonlinearMPC(" in code:
+        # 150 mm below the setpoint, from rest at u0 = 5 V: the converged first move climbs at
+        # BENCH_CONSTRAINTS' slew limit, 5 + 0.5 V (the printed value must be that move)
+        moves = re.findall(r"NMPC first move: u = ([0-9.]+) V", out)
+        assert moves == ["5.50"], out
 
 
 def test_there_is_an_api_block_and_a_plant_protocol_block():

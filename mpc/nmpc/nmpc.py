@@ -37,7 +37,9 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
+import weakref
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -65,8 +67,17 @@ _COLD_GN_STEPS = 3
 """Gauss-Newton SQP steps of a cold start before IPOPT (module docstring)."""
 _COLD_IPOPT_ITER = 300
 """Iteration budget of the cold-start IPOPT solve (no time budget: deterministic)."""
+_IPOPT_ITER = 150
+"""Default iteration budget of a warm-started IPOPT solve: with an active stroke limit a
+solve takes up to about a hundred iterations (docs/nmpc-benchmarks.md)."""
 _HESS_REG = 1e-3
 """Levenberg-Marquardt term of the Gauss-Newton Hessian."""
+
+
+_COLD_CACHE: "weakref.WeakKeyDictionary[SmoothCylinderModel, dict]" = weakref.WeakKeyDictionary()
+"""Cold-start solvers per model and problem (they hold no state of a controller, so the
+controllers of one model and problem share them); each entry carries a lock, held over a
+cold start, since a solver's ``stats()`` are those of its last call."""
 
 
 def _is_power_of_ten(n: int) -> bool:
@@ -158,7 +169,7 @@ class NonlinearMPC:
         RK4 steps per sample (the pressure dynamics are stiff near the ends), >= 1.
         Default 4.
     max_iter : int or None, optional
-        Iteration budget of one solve (default 50 for ipopt, 1 for rti). The cold start
+        Iteration budget of one solve (default 150 for ipopt, 1 for rti). The cold start
         (module docstring) has its own budget.
     max_cpu_time : float or None, optional
         CPU- and wall-time budget of one IPOPT solve in s. Default None: no time budget,
@@ -251,10 +262,7 @@ class NonlinearMPC:
         self._nlp_solver = self._make_solver(ca, self._ocp, solver, hessian, max_iter, max_cpu_time,
                                              qpsol, dict(solver_options or {}))
         self._qpsol = qpsol
-        # the RTI's solver is the Gauss-Newton step of the cold start when it is plain SX
-        self._gn_reusable = (solver == "rti" and not use_mx and not jit and max_iter in (None, 1)
-                             and not solver_options)
-        self._cold: tuple[Any, Any] | None = None  # (Gauss-Newton step, IPOPT), built on first use
+        self._cold: tuple[Any, Any, Any] | None = None  # (Gauss-Newton step, IPOPT, lock), on first use
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -265,7 +273,7 @@ class NonlinearMPC:
         build = JitBuild(self, ["-O2"]) if jit else None
         opts: dict[str, Any] = {} if build is None else build.options()
         if solver == "ipopt":
-            opts.update(ipopt_options(50 if max_iter is None else max_iter, max_cpu_time))
+            opts.update(ipopt_options(_IPOPT_ITER if max_iter is None else max_iter, max_cpu_time))
         else:
             opts.update(rti_options(qpsol, 1 if max_iter is None else max_iter))
         if hessian == "gauss-newton":
@@ -280,22 +288,24 @@ class NonlinearMPC:
     def _cold_solvers(self) -> tuple[Any, Any]:
         """The cold-start pair (Gauss-Newton SQP step, exact-Hessian IPOPT), interpreted SX.
 
-        The RTI's own solver serves as the Gauss-Newton step when it is an SX one. Built on
-        the first cold start, since a controller that is never reset needs them once.
+        Built on the first cold start and shared through :data:`_COLD_CACHE` by the
+        controllers of the same model and problem.
         """
         if self._cold is None:
-            import casadi as ca
+            key = (self.horizon, self.Ts, self.substeps, self.constraints, self.q_y, self.lam,
+                   self._qpsol)
+            entry = _COLD_CACHE.setdefault(self.model, {})
+            if key not in entry:
+                import casadi as ca
 
-            sx = self._ocp if not self._use_mx else build_ocp(
-                ca, self._F, self.model, self.params, self.horizon, self.constraints, self.q_y,
-                self.lam, use_mx=False)
-            if self._gn_reusable:
-                gn = self._nlp_solver
-            else:
+                sx = self._ocp if not self._use_mx else build_ocp(
+                    ca, self._F, self.model, self.params, self.horizon, self.constraints, self.q_y,
+                    self.lam, use_mx=False)
                 gn = self._make_solver(ca, sx, "rti", "gauss-newton", 1, None, self._qpsol, {}, jit=False)
-            ip = self._make_solver(ca, sx, "ipopt", "exact", _COLD_IPOPT_ITER, None, self._qpsol, {},
-                                   jit=False)
-            self._cold = (gn, ip)
+                ip = self._make_solver(ca, sx, "ipopt", "exact", _COLD_IPOPT_ITER, None, self._qpsol, {},
+                                       jit=False)
+                entry[key] = (gn, ip, threading.Lock())
+            self._cold = entry[key]
         return self._cold
 
     # ------------------------------------------------------------------ public API
@@ -406,16 +416,17 @@ class NonlinearMPC:
     def _cold_start(self, x0: np.ndarray, p: np.ndarray) -> tuple[Any, str, int, bool]:
         """Solve to convergence from the trivial guess (module docstring): Gauss-Newton
         steps out of the valve's dead zone, then IPOPT with the exact Hessian."""
-        gn, ipopt = self._cold_solvers()
+        gn, ipopt, lock = self._cold_solvers()
         x, lg, lx, iters = x0, None, None, 0
-        for _ in range(_COLD_GN_STEPS):
-            sol, stats = self._call(gn, x, p, lg, lx)
-            if sol is None or not np.all(np.isfinite(np.asarray(sol["x"]))):
-                x, lg, lx = x0, None, None  # the Gauss-Newton steps went astray: IPOPT alone
-                break
-            x, lg, lx = (np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x"))
-            iters += 1
-        sol, stats = self._call(ipopt, x, p, None, None)
+        with lock:
+            for _ in range(_COLD_GN_STEPS):
+                sol, stats = self._call(gn, x, p, lg, lx)
+                if sol is None or not np.all(np.isfinite(np.asarray(sol["x"]))):
+                    x, lg, lx = x0, None, None  # the Gauss-Newton steps went astray: IPOPT alone
+                    break
+                x, lg, lx = (np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x"))
+                iters += 1
+            sol, stats = self._call(ipopt, x, p, None, None)
         status = str(stats.get("return_status", "unknown"))
         iters += max(int(stats.get("iter_count", -1)), 0)
         return sol, f"{status} (cold start)", iters, sol is not None and status in _IPOPT_OK

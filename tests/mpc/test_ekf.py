@@ -1,9 +1,9 @@
 """ExtendedKalmanFilter: convergence on the simulator from a wrong guess, bad arguments."""
 
+import re
+
 import numpy as np
 import pytest
-
-pytest.importorskip("casadi")
 
 from plant import CylinderParams, PneumaticCylinder
 
@@ -80,16 +80,16 @@ def test_ekf_without_guess_starts_at_the_first_measurement(model):
     ],
 )
 def test_bad_arguments_raise_named_errors(model, kwargs, exc, name):
-    with pytest.raises((exc, MPCTypeError), match=name):
+    with pytest.raises((exc, MPCTypeError), match=rf"^{re.escape(name)} "):
         ExtendedKalmanFilter(PARAMS, **{"Ts": TS, "model": model, **kwargs})
 
 
 def test_bad_update_leaves_the_estimate_unchanged(model):
     ekf = ExtendedKalmanFilter(PARAMS, TS, x0_guess=(0.2, 0.0, 4e5, 4e5), model=model)
     before = ekf.state.copy()
-    with pytest.raises(MPCValueError, match="y_mm"):
+    with pytest.raises(MPCValueError, match=r"^y_mm "):
         ekf.update(float("nan"), 5.0)
-    with pytest.raises(MPCTypeError, match="u_applied"):
+    with pytest.raises(MPCTypeError, match=r"^u_applied "):
         ekf.update(200.0, "5 V")
     np.testing.assert_array_equal(ekf.state, before)
     assert ekf.n_updates == 0
@@ -132,7 +132,7 @@ def test_filter_without_disturbance_state_reports_zero(model):
     ekf = ExtendedKalmanFilter(PARAMS, TS, model=model)
     ekf.update(200.0)
     assert not ekf.has_disturbance and ekf.disturbance == 0.0 and ekf.covariance.shape == (4, 4)
-    with pytest.raises(MPCValueError, match="disturbance_std"):
+    with pytest.raises(MPCValueError, match=r"^disturbance_std "):
         ExtendedKalmanFilter(PARAMS, TS, model=model, disturbance_std=0.0)
-    with pytest.raises(MPCValueError, match="state"):
+    with pytest.raises(MPCValueError, match=r"^state "):
         ekf.update_state((0.1, 0.0, 4e5))

@@ -5,8 +5,6 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("casadi")
-
 from plant import CylinderParams, PneumaticCylinder
 from plant import physics as ph
 
@@ -88,15 +86,15 @@ def test_scaling_round_trip_and_output(model):
 
 
 def test_bad_arguments_raise_named_errors(model):
-    with pytest.raises(MPCValueError, match="v_friction"):
+    with pytest.raises(MPCValueError, match=r"^v_friction "):
         Smoothing(v_friction=0.0)
-    with pytest.raises(MPCTypeError, match="area"):
+    with pytest.raises(MPCTypeError, match=r"^area "):
         Smoothing(area="wide")
-    with pytest.raises(MPCTypeError, match="params"):
+    with pytest.raises(MPCTypeError, match=r"^params "):
         SmoothCylinderModel({"M": 2.0})
-    with pytest.raises(MPCValueError, match="Ts"):
+    with pytest.raises(MPCValueError, match=r"^Ts "):
         model.discretize(-0.01)
-    with pytest.raises(MPCValueError, match="substeps"):
+    with pytest.raises(MPCValueError, match=r"^substeps "):
         model.discretize(0.01, substeps=0)
 
 
@@ -111,5 +109,5 @@ def test_force_disturbance_enters_the_acceleration_only(model):
     F0 = model.discretize(0.01)
     z = model.to_scaled(s)
     np.testing.assert_allclose(np.asarray(F(z, 6.0, 0.0)).ravel(), np.asarray(F0(z, 6.0)).ravel(), rtol=1e-12)
-    with pytest.raises(MPCTypeError, match="disturbance"):
+    with pytest.raises(MPCTypeError, match=r"^disturbance "):
         model.discretize(0.01, disturbance="yes")
