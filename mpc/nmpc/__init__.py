@@ -1,9 +1,11 @@
-"""Nonlinear MPC of the pneumatic bench with CasADi (issue 6).
+"""Nonlinear MPC of the pneumatic bench with CasADi.
 
 * :mod:`.model` — the smooth CasADi model built from :mod:`plant.physics` (one source of
   truth for eqs 1-10) and its RK4 discretisation;
-* :mod:`.nmpc` — :class:`NonlinearMPC`, multiple shooting with IPOPT or real-time
-  iterations, warm starts and a counted fallback;
+* :mod:`.nmpc` — :class:`NonlinearMPC`, multiple shooting with real-time iterations
+  (default) or IPOPT, a cold start solved to convergence, warm starts and a counted fallback;
+* :mod:`.ocp` — the optimal control problem as a CasADi NLP, its bounds and shifts;
+* :mod:`.solvers` — the CasADi solver and JIT options;
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter`, velocity and pressures from the position;
 * :mod:`.adapters` — ``step(y, w)`` controllers for :func:`mpc.run_closed_loop`;
 * :mod:`.records` — per-solve records and counters.
