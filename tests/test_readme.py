@@ -37,10 +37,9 @@ def _check_api_block(lines: list[str]) -> None:
     assert viol == [0.0, 0.0, 0.0]                   # no command outside 0-10 V
     assert sse[1] < 0.5 * sse[0] and sse[2] < 0.5 * sse[0]   # the paper's claim: DMC removes PD's SSE
     assert all(50.0 < v < 400.0 for v in iae)        # tracked the 15 s reference (no blow-up)
-    nmpc = re.fullmatch(r"NMPC from the state \(0\.1, 0\.0, [\d.]+, [\d.]+\): u = ([\d.]+) V", lines[3])
-    assert nmpc, lines[3]
-    assert 5.0 < float(nmpc.group(1)) <= 10.0       # 100 mm below a 250 mm setpoint: drive towards +x
-    assert len(lines) == 4
+    nmpc = re.match(r"NMPC first move: u = ([\d.]+) V", lines[-1])
+    assert nmpc, lines[-1]
+    assert 5.0 < float(nmpc.group(1)) <= 10.0       # below a 250 mm setpoint: drive towards +x
 
 
 def _check_protocol_block(lines: list[str]) -> None:
@@ -54,7 +53,13 @@ def _check_protocol_block(lines: list[str]) -> None:
 def test_python_block_runs_and_prints_what_the_readme_says(index, capsys):
     code = _blocks("python")[index]
     exec(compile(code, f"README.md python block {index}", "exec"), {"__name__": "__readme__"})
-    lines = capsys.readouterr().out.strip().splitlines()
+    out = capsys.readouterr().out
+    lines = out.strip().splitlines()
+    if "NonlinearMPC(" in code:
+        # 150 mm below the setpoint, from rest at u0 = 5 V: the converged first move climbs at
+        # BENCH_CONSTRAINTS' slew limit, 5 + 0.5 V (the printed value must be that move)
+        moves = re.findall(r"NMPC first move: u = ([0-9.]+) V", out)
+        assert moves == ["5.50"], out
     if "identify_plant" in code:
         _check_api_block(lines)
     elif "class IntegratorBench" in code:
