@@ -12,11 +12,13 @@ from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
+from .measurement_guard import MeasurementGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
+from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
 from .step_response import StepResponse
 
 __all__ = [
@@ -25,6 +27,11 @@ __all__ = [
     "StateFeedbackNMPC",
     "EstimatedStateNMPC",
     "run_closed_loop",
+    "run_remote",
+    "RemoteTrajectory",
+    "LinkReport",
+    "LinkTimeoutError",
+    "MeasurementGuard",
     "paper_reference",
     "compute_metrics",
     "Trajectory",

@@ -590,7 +590,7 @@ def _cmd_hil_serve(args: argparse.Namespace) -> int:
         print(f"bench served on {addr[0]}:{addr[1]} (Ts = {args.Ts:g} s); waiting for a HELLO ...", flush=True)
 
     rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=_hil_key(args.key_file), watchdog=args.watchdog,
-                      on_ready=ready)
+                      du_max=args.bench_slew, on_ready=ready)
     print(f"served {rep.samples} samples, ended by {rep.ended_by}; peer {rep.peer}; drops {rep.drops}; "
           f"watchdog trips {rep.watchdog_trips}; late wake-ups {rep.late_wakeups}")
     return 0
@@ -619,7 +619,7 @@ def _cmd_hil_demo(args: argparse.Namespace) -> int:
               "(real time), then the same controller in process ...", file=sys.stderr)
     res = run_hil(factory, _reference(args.duration), args.duration, Ts=args.Ts, to_server=up, to_client=down,
                   seed=args.fault_seed, key=_hil_key(args.key_file), max_losses=args.max_losses,
-                  baseline=not args.no_baseline, cut_after=args.cut_after)
+                  baseline=not args.no_baseline, cut_after=args.cut_after, bench_du_max=args.bench_slew)
     return _hil_finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
 
 
@@ -667,6 +667,8 @@ def _add_hil_parser(sub: Any) -> None:
     serve.add_argument("--watchdog", type=_positive_int, default=10,
                        help="samples without a command before commanding 5 V (default: 10)")
     serve.add_argument("--key-file", default=None, metavar="PATH", help="shared key file (default: none)")
+    serve.add_argument("--bench-slew", type=_positive_float, default=None, metavar="VOLTS",
+                       help="slew limit of the valve driver per sample (default: none)")
     serve.set_defaults(func=_cmd_hil_serve)
     run = hsub.add_parser("run", help="run a controller against a served bench, through the fault proxy",
                           description="Connect to a bench served on 127.0.0.1:PORT through a local fault "
@@ -679,6 +681,9 @@ def _add_hil_parser(sub: Any) -> None:
                                        "3 ms jitter, 1 % NaN samples), run the controller and compare with "
                                        "the same controller in process.")
     _hil_client_options(demo, demo=True)
+    demo.add_argument("--bench-slew", type=_positive_float, default=None, metavar="VOLTS",
+                      help="slew limit of the bench's valve driver per sample, against jumps after a lost "
+                           "command (default: none)")
     demo.set_defaults(func=_cmd_hil_demo)
 
 

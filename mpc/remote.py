@@ -97,6 +97,9 @@ class RemoteTrajectory(Trajectory):
 
     Attributes
     ----------
+    t, y, u, w, solve_time, Ts, u_init, label, realtime, latency, deadline_misses
+        As for :class:`~mpc.Trajectory` (``y``: the measurement, or the guard's estimate
+        where ``substituted``; ``latency``: expected arrival to command sent).
     substituted : numpy.ndarray or None
         Per sample: whether ``y`` is the guard's estimate (or held value) rather than a
         measurement.

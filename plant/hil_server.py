@@ -55,7 +55,7 @@ class ServerReport:
     u : numpy.ndarray
         Command in force at the end of each sample (V).
     applied : tuple of float
-        Every command value accepted from the peer, in order.
+        Every command value accepted from the peer, in order (after the ``du_max`` limit).
     applied_at : tuple of int
         For each of them, the index into ``u`` of the first sample it acted on.
     drops : dict
@@ -71,6 +71,8 @@ class ServerReport:
     start_ns : int
         The schedule's origin on the monotonic clock: sample ``k`` is due at
         ``start_ns + k·Ts``.
+    slew_limited : int
+        Accepted commands the ``du_max`` limit clipped.
     """
 
     y: np.ndarray
@@ -83,6 +85,7 @@ class ServerReport:
     peer: tuple[str, int] | None
     ended_by: str
     start_ns: int = 0
+    slew_limited: int = 0
 
     @property
     def samples(self) -> int:
@@ -113,11 +116,16 @@ class BenchServer:
     watchdog : int or None, optional
         Samples without a valid command before commanding ``u_neutral``, ``>= 1``;
         None disables it. Default 10.
+    du_max : float or None, optional
+        Slew limit of the valve driver (V per sample, ``> 0``): an accepted command is
+        clipped to within ``du_max`` of the command in force over the previous sample, so a
+        lost command followed by the next one does not jump by two moves. The watchdog's and
+        a ``BYE``'s return to neutral are not limited. Default None (no limit).
     """
 
     def __init__(self, plant: Any, Ts: float = 0.01, *, host: str = "127.0.0.1", port: int = 0,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
-                 u_neutral: float = 5.0, watchdog: int | None = 10) -> None:
+                 u_neutral: float = 5.0, watchdog: int | None = 10, du_max: float | None = None) -> None:
         if not callable(getattr(plant, "step", None)):
             raise PlantTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
         if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not (math.isfinite(Ts) and Ts > 0):
@@ -126,6 +134,10 @@ class BenchServer:
             raise PlantValueError(f"watchdog must be an integer >= 1 or None, got {watchdog!r}")
         if not math.isfinite(float(u_neutral)):
             raise PlantValueError(f"u_neutral must be a finite voltage, got {u_neutral!r}")
+        if du_max is not None and (isinstance(du_max, bool) or not isinstance(du_max, (int, float))
+                                   or not (math.isfinite(du_max) and du_max > 0)):
+            raise PlantValueError(f"du_max must be a finite number > 0 (V per sample) or None, got {du_max!r}")
+        self.du_max = None if du_max is None else float(du_max)
         self.plant, self.Ts = plant, float(Ts)
         self.u_neutral, self.watchdog = float(u_neutral), watchdog
         self._codec = PacketCodec(key)
@@ -240,6 +252,7 @@ class _Run:
         self.since_cmd = 0
         self.trips = 0
         self.late = 0
+        self.limited = 0
         self.ended_by = ""
 
     def loop(self) -> ServerReport:
@@ -265,6 +278,7 @@ class _Run:
         return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
                             applied_at=tuple(self.applied_at),
                             drops=self.drops.as_dict(), watchdog_trips=self.trips, late_wakeups=self.late,
+                            slew_limited=self.limited,
                             peer=self.peer, ended_by=self.ended_by, start_ns=self.start)
 
     def _wait(self, k: int, deadline: int) -> bool:
@@ -321,13 +335,15 @@ class _Run:
 
     def _command(self, u: float, k: int) -> None:
         """Apply ``u`` at its arrival: advance the plant to now with the old command first."""
-        self.applied.append(u)
         self.since_cmd = 0
         Ts = self.srv.Ts
         now = (time.monotonic_ns() - self.start) / 1e9
         edge = (k + 1) * Ts
         t_arr = min(max(now, self.sim_t), edge)
-        if edge - t_arr <= _MIN_SPLIT:
+        defer = edge - t_arr <= _MIN_SPLIT
+        u = self._limit(u, self.u if defer else (self.us[-1] if self.us else self.srv.u_neutral))
+        self.applied.append(u)
+        if defer:
             self.pending = u        # takes effect from the next sample
             self.applied_at.append(k + 1)
             return
@@ -337,6 +353,13 @@ class _Run:
             self.sim_t = t_arr
         self.u = u
         self.pending = None
+
+    def _limit(self, u: float, ref: float) -> float:
+        du = self.srv.du_max
+        if du is None or abs(u - ref) <= du:
+            return u
+        self.limited += 1
+        return min(max(u, ref - du), ref + du)
 
     def _sample(self, k: int) -> None:
         srv = self.srv

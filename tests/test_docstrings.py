@@ -28,6 +28,11 @@ PACKAGES = (
     "mpc.experiments",
     "mpc.qp",
     "mpc.nmpc",
+    # hardware in the loop (issue 14): modules not re-exported by their package
+    "plant.hil_protocol",
+    "plant.hil_server",
+    "plant.hil_proxy",
+    "mpc.experiments.hil",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "mpc")

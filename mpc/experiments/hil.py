@@ -146,7 +146,8 @@ class HILResult:
         if self.server is not None:
             s = self.server
             lines.append(f"- server: {s.samples} samples, drops {s.drops}, late wake-ups {s.late_wakeups}, "
-                         f"watchdog trips {s.watchdog_trips}, ended by {s.ended_by}")
+                         f"watchdog trips {s.watchdog_trips}, commands slew-limited {s.slew_limited}, "
+                         f"ended by {s.ended_by}")
         if self.baseline is not None:
             b, h = self.baseline.metrics(), (self.bench or self.remote).metrics()
             view = "bench truth" if self.bench is not None else "controller's view"
@@ -302,7 +303,7 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
 def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: float, *, Ts: float = 0.01,
             to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
             max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
-            cut_after: float | None = None) -> HILResult:
+            cut_after: float | None = None, bench_du_max: float | None = None) -> HILResult:
     """Serve a fresh bench in a thread and :func:`run_over_link` to it; add the bench's log.
 
     Parameters
@@ -331,13 +332,16 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         Also run in process. Default True.
     cut_after : float or None, optional
         Cut the link this many seconds into the run (None: never). Default None.
+    bench_du_max : float or None, optional
+        The server's slew limit (``BenchServer(du_max=...)``). Default None.
     """
     from plant import CylinderParams, PneumaticCylinder
     from plant.hil_server import BenchServer
 
     duration = check_real("duration", duration)
     ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
-    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, key=key, watchdog=watchdog)
+    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, key=key, watchdog=watchdog,
+                      du_max=bench_du_max)
     srv.start(max_samples=int(round(duration / Ts)) + 1000)
     try:
         res = run_over_link(lambda: ctl, srv.address, reference, duration, Ts=Ts, to_server=to_server,
@@ -356,7 +360,7 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
 
 
 def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, key: bytes | None = None,
-                x0: float = 0.1, watchdog: int = 10, host: str = "127.0.0.1",
+                x0: float = 0.1, watchdog: int = 10, host: str = "127.0.0.1", du_max: float | None = None,
                 on_ready: Callable[[tuple[str, int]], None] | None = None) -> Any:
     """Serve a fresh default bench until ``duration`` or the peer's ``BYE`` (blocking).
 
@@ -376,6 +380,8 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
         Samples without a command before going neutral. Default 10.
     host : str, optional
         Address to bind. Default ``"127.0.0.1"``.
+    du_max : float or None, optional
+        Slew limit of the valve driver (V per sample). Default None.
     on_ready : callable, optional
         Called with the bound address before serving.
 
@@ -387,7 +393,7 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
     from plant.hil_server import BenchServer
 
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
-                      watchdog=watchdog)
+                      watchdog=watchdog, du_max=du_max)
     try:
         if on_ready is not None:
             on_ready(srv.address)

@@ -159,3 +159,21 @@ def test_bye_from_the_peer_ends_the_run():
         rep = srv.stop()
         sock.close()
     assert rep is not None and rep.ended_by == "bye" and rep.samples < 10_000
+
+
+def test_slew_limit_clips_each_command_against_the_previous_sample():
+    codec, sock = PacketCodec(), _socket()
+    srv = BenchServer(_bench(), TS, du_max=0.5).start(max_samples=40)
+    try:
+        m = _paired(srv, codec, sock)
+        sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=7.0), srv.address)
+        _measurements(sock, codec, 3)
+        sock.sendto(codec.encode(Kind.COMMAND, index=m.index + 3, value=5.7), srv.address)
+        _measurements(sock, codec, 3)
+    finally:
+        rep = srv.stop()
+        sock.close()
+    assert rep.applied == (5.5, 5.7) and rep.slew_limited == 1
+    assert max(abs(b - a) for a, b in zip(rep.u[:-1], rep.u[1:])) <= 0.5 + 1e-12
+    with pytest.raises(PlantValueError, match="du_max"):
+        BenchServer(_bench(), du_max=0.0)
