@@ -33,6 +33,7 @@ PACKAGES = (
     "plant.hil_server",
     "plant.hil_proxy",
     "mpc.experiments.hil",
+    "mpc.experiments.hil_process",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "mpc")

@@ -22,6 +22,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from plant.hil_protocol import PacketCodec
+
 from .._validation import check_real
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
@@ -303,8 +305,10 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
 def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: float, *, Ts: float = 0.01,
             to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
             max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
-            cut_after: float | None = None, bench_du_max: float | None = None) -> HILResult:
-    """Serve a fresh bench in a thread and :func:`run_over_link` to it; add the bench's log.
+            cut_after: float | None = None, bench_du_max: float | None = None,
+            isolate: bool = True) -> HILResult:
+    """Serve a fresh bench behind the fault proxy, run the controller over the link, and
+    add the bench's log (and, optionally, the in-process baseline).
 
     Parameters
     ----------
@@ -334,29 +338,79 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         Cut the link this many seconds into the run (None: never). Default None.
     bench_du_max : float or None, optional
         The server's slew limit (``BenchServer(du_max=...)``). Default None.
+    isolate : bool, optional
+        Run server and proxy in a child process (:mod:`mpc.experiments.hil_process`), so
+        that the controller does not share the interpreter lock with the bench. Default
+        True; False runs them as threads of this process (faster to start).
     """
-    from plant import CylinderParams, PneumaticCylinder
-    from plant.hil_server import BenchServer
-
     duration = check_real("duration", duration)
+    if duration <= 0:
+        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    PacketCodec(key)                      # a bad key fails here, not in the child process
     ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
-    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, key=key, watchdog=watchdog,
-                      du_max=bench_du_max)
-    srv.start(max_samples=int(round(duration / Ts)) + 1000)
+    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max)
+    proxy_kw = dict(to_server=to_server, to_client=to_client, seed=seed, key=key, cut_after=cut_after)
+    bench = (_ProcessBench if isolate else _ThreadBench)(server_kw, proxy_kw, int(round(duration / Ts)) + 1000)
     try:
-        res = run_over_link(lambda: ctl, srv.address, reference, duration, Ts=Ts, to_server=to_server,
-                            to_client=to_client, seed=seed, key=key, max_losses=max_losses, x0=x0,
-                            baseline=False, cut_after=cut_after)
-        if res.remote.link.safe_stop:     # let the bench's own watchdog show on its log
+        address = bench.start()
+        remote = run_remote(ctl, address, reference, duration, Ts=Ts, key=key, max_losses=max_losses,
+                            label="remote")
+        if remote.link.safe_stop:        # let the bench's own watchdog show on its log
             threading.Event().wait((watchdog + 5) * Ts)
     finally:
-        report = srv.stop(timeout=5.0)
+        report, counts = bench.stop()
     base = None
     if baseline:
+        from plant import CylinderParams, PneumaticCylinder
+
         base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
                                Ts=Ts, duration=duration, label="in process")
-    return HILResult(remote=res.remote, bench=_bench_trajectory(res.remote, report), baseline=base,
-                     server=report, proxy=res.proxy, constraints=BENCH_CONSTRAINTS)
+    return HILResult(remote=remote, bench=_bench_trajectory(remote, report), baseline=base,
+                     server=report, proxy=counts, constraints=BENCH_CONSTRAINTS)
+
+
+class _ThreadBench:
+    """Server and proxy as threads of this process."""
+
+    def __init__(self, server_kw: dict, proxy_kw: dict, max_samples: int) -> None:
+        from plant import CylinderParams, PneumaticCylinder
+        from plant.hil_proxy import FaultProxy
+        from plant.hil_server import BenchServer
+
+        kw = dict(server_kw)
+        self.srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=kw.pop("x0")), **kw)
+        self.proxy = FaultProxy(self.srv.address, **proxy_kw)
+        self.max_samples = max_samples
+
+    def start(self) -> tuple[str, int]:
+        self.srv.start(max_samples=self.max_samples)
+        self.proxy.start()
+        return self.proxy.address
+
+    def stop(self) -> tuple[Any, dict]:
+        try:
+            self.proxy.stop()
+        finally:
+            report = self.srv.stop(timeout=5.0)
+        return report, self.proxy.counts
+
+
+class _ProcessBench:
+    """Server and proxy in a child process (:class:`~mpc.experiments.hil_process.BenchProcess`)."""
+
+    def __init__(self, server_kw: dict, proxy_kw: dict, max_samples: int) -> None:
+        from .hil_process import BenchProcess
+
+        self.proc = BenchProcess(server_kw, proxy_kw, max_samples)
+
+    def start(self) -> tuple[str, int]:
+        return self.proc.wait_ready()
+
+    def stop(self) -> tuple[Any, dict]:
+        result = self.proc.stop()
+        if result is None:
+            raise RuntimeError("the bench process ended without a report")
+        return result
 
 
 def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, key: bytes | None = None,

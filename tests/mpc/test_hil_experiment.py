@@ -18,7 +18,9 @@ def _ref(t):
 
 
 def test_bench_log_is_aligned_with_what_the_controller_saw():
+    # the bench in a child process (the default)
     res = run_hil(lambda: make_controller("pd"), _ref, 0.6, to_client=Faults(loss=0.1, nan=0.05), seed=2)
+    assert res.server.ended_by in ("bye", "stop") and res.server.samples >= 60
     r, b = res.remote, res.bench
     assert b.t.size == r.t.size == 60 and res.baseline.t.size == 60
     used = ~r.substituted & ~r.skipped
@@ -30,7 +32,7 @@ def test_bench_log_is_aligned_with_what_the_controller_saw():
 
 
 def test_report_files_and_csv_columns(tmp_path):
-    res = run_hil(lambda: make_controller("pd"), _ref, 0.3, baseline=False)
+    res = run_hil(lambda: make_controller("pd"), _ref, 0.3, baseline=False, isolate=False)
     files = write_report(res, tmp_path / "r")
     assert sorted(f.name for f in files) == ["latency.png", "metrics.csv", "summary.md", "trajectory.csv",
                                              "trajectory.png"]
@@ -41,7 +43,7 @@ def test_report_files_and_csv_columns(tmp_path):
 
 
 def test_nmpc_plugs_in_over_the_link():
-    res = run_hil(lambda: make_controller("nmpc"), 120.0, 0.3, baseline=False)
+    res = run_hil(lambda: make_controller("nmpc"), 120.0, 0.3, baseline=False, isolate=False)
     assert res.remote.t.size == 30 and np.all(np.isfinite(res.remote.u))
     assert not res.remote.link.safe_stop
 
