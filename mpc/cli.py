@@ -654,7 +654,9 @@ def _add_hil_parser(sub: Any) -> None:
     """``pneumatic-mpc hil {serve,run,demo}``."""
     hil = sub.add_parser("hil", help="hardware in the loop over UDP on loopback",
                          description="The bench as a real-time UDP server, a fault-injecting proxy and "
-                                     "controllers over the link (issue 14; docs/hil.md).")
+                                     "controllers over the link (issue 14; docs/hil.md).",
+                         epilog="run and demo write a report folder (--out DIR) and take --quiet; "
+                                "see `pneumatic-mpc hil demo --help` for the fault options.")
     hsub = hil.add_subparsers(dest="hil_command", required=True, metavar="HIL_COMMAND")
     serve = hsub.add_parser("serve", help="serve the simulated bench on 127.0.0.1:PORT",
                             description="Serve the default bench in real time until --duration or the "

@@ -264,8 +264,8 @@ class _Run:
             if k >= self.limit:
                 self.ended_by = "samples" if self.by_count else "duration"
                 break
-            if srv._stop.is_set():
-                self.ended_by = "stop"
+            if srv._stop.is_set():   # what arrived before the stop is still handled
+                self.ended_by = "stop" if self._drain(k) else "bye"
                 break
             deadline = self.start + (k + 1) * self.Ts_ns
             if not self._wait(k, deadline):
@@ -293,16 +293,22 @@ class _Run:
                 if self.srv._stop.is_set():
                     return True
                 continue
-            while True:
-                try:
-                    data, addr = sock.recvfrom(2048)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:      # e.g. ICMP port unreachable reported on Linux
-                    break
-                if not self._handle(data, (str(addr[0]), int(addr[1])), k):
-                    self.ended_by = "bye"
-                    return False
+            if not self._drain(k):
+                self.ended_by = "bye"
+                return False
+
+    def _drain(self, k: int) -> bool:
+        """Handle every datagram waiting in the socket; False when one was the peer's BYE."""
+        sock = self.srv._sock
+        while True:
+            try:
+                data, addr = sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                return True
+            except OSError:      # e.g. ICMP port unreachable reported on Linux
+                return True
+            if not self._handle(data, (str(addr[0]), int(addr[1])), k):
+                return False
 
     def _handle(self, data: bytes, addr: tuple[str, int], k: int) -> bool:
         if self.peer is not None and addr != self.peer:
