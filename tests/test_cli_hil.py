@@ -54,8 +54,16 @@ def test_keys_come_from_a_file_and_a_short_one_is_refused(tmp_path, capsys):
     assert rc == 2 and "key" in capsys.readouterr().err
     good = tmp_path / "good.key"
     good.write_bytes(b"0123456789abcdef0123456789abcdef\n")
-    assert main(["hil", "demo", "--controller", "pd", "--duration", "0.3", "--key-file", str(good),
-                 "--no-baseline", "--out", str(tmp_path / "k"), "-q"]) == 0
+    srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=0.1), 0.01, key=good.read_bytes().strip())
+    t = threading.Thread(target=srv.serve, kwargs={"duration": 10.0}, daemon=True)
+    t.start()
+    try:
+        rc = main(["hil", "run", "--port", str(srv.address[1]), "--controller", "pd", "--duration", "0.3",
+                   "--key-file", str(good), "--no-baseline", "--out", str(tmp_path / "k"), "-q"])
+        t.join(3.0)
+    finally:
+        srv.stop()
+    assert rc == 0 and srv.report.ended_by == "bye" and srv.report.drops.get("auth", 0) == 0
 
 
 @pytest.mark.parametrize("bad", [["--loss", "1.5"], ["--jitter-ms", "-1"], ["--controller", "lqr"]])
