@@ -14,11 +14,13 @@ from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .measurement import BadMeasurementError, MeasurementGuard
+from .measurement_guard import LinkGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
+from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
 from .step_response import StepResponse
 
 __all__ = [
@@ -29,6 +31,11 @@ __all__ = [
     "run_closed_loop",
     "MeasurementGuard",
     "BadMeasurementError",
+    "LinkGuard",
+    "run_remote",
+    "RemoteTrajectory",
+    "LinkReport",
+    "LinkTimeoutError",
     "paper_reference",
     "compute_metrics",
     "Trajectory",

@@ -8,7 +8,7 @@ expects sample ``j`` at ``anchor + j·Ts`` (the anchor is the earliest arrival s
 ``arrival − j·Ts``: a drift-free schedule that a late first packet does not shift). For each
 sample it waits at most ``wait·Ts`` past the expected arrival; then
 
-1. the measurement (or its absence) goes through a :class:`~mpc.measurement_guard.MeasurementGuard`:
+1. the measurement (or its absence) goes through a :class:`~mpc.measurement_guard.LinkGuard`:
    a missing or invalid sample is replaced by the model's prediction (DMC family) or the
    last value, and counted;
 2. ``u = controller.step(y, w)``; a non-finite ``u`` is never sent: the last command is
@@ -46,7 +46,7 @@ from plant.hil_protocol import DropCounters, Kind, PacketCodec, PacketError, Seq
 from ._validation import check_positive_int, check_real
 from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
 from .errors import MPCTypeError, MPCValueError
-from .measurement_guard import MeasurementGuard
+from .measurement_guard import LinkGuard
 
 __all__ = ["run_remote", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
 
@@ -97,6 +97,9 @@ class RemoteTrajectory(Trajectory):
 
     Attributes
     ----------
+    t, y, u, w, solve_time, Ts, u_init, label, realtime, latency, deadline_misses
+        As for :class:`~mpc.Trajectory` (``y``: the measurement, or the guard's estimate
+        where ``substituted``; ``latency``: expected arrival to command sent).
     substituted : numpy.ndarray or None
         Per sample: whether ``y`` is the guard's estimate (or held value) rather than a
         measurement.
@@ -296,7 +299,7 @@ def run_remote(
     horizon = getattr(controller, "p", None) if preview else None
     if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
         horizon = None
-    guard = MeasurementGuard(controller, max_losses=max_losses, y_range=y_range)
+    guard = LinkGuard(controller, max_losses=max_losses, y_range=y_range)
     u_init = check_real("u_init", getattr(controller, "u_prev", getattr(controller, "u0", u_safe)))
     link = _Link(address, key, Ts)
     try:
@@ -316,7 +319,7 @@ def run_remote(
         deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], link=report)
 
 
-def _loop(controller: Any, link: _Link, guard: MeasurementGuard, ref: Any, n: int, horizon: int | None,
+def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
           u_init: float, u_safe: float, wait: float) -> tuple[dict[str, Any], int | None]:
     """The sample loop of :func:`run_remote`; returns the records and the safe-stop sample."""
     rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip")}

@@ -1,4 +1,4 @@
-"""MeasurementGuard: what the controller is given when a sample is missing or invalid."""
+"""LinkGuard: what the controller is given when a sample is missing or invalid."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import pytest
 
 from mpc import DMC, PD, ConstrainedDMC, Constraints
 from mpc.errors import MPCValueError
-from mpc.measurement_guard import MeasurementGuard
+from mpc.measurement_guard import LinkGuard
 
 from _mpc_linear_plant import integrating_plant, stable_plant
 
 
 def test_valid_samples_pass_unchanged_and_reset_the_run():
-    g = MeasurementGuard(PD(kp=0.1), max_losses=3)
+    g = LinkGuard(PD(kp=0.1), max_losses=3)
     assert g.admit(10.0) == 10.0
     assert g.admit(None) == 10.0 and g.admit(math.nan) == 10.0
     assert g.consecutive == 2 and g.admit(11.0) == 11.0 and g.consecutive == 0
@@ -23,7 +23,7 @@ def test_valid_samples_pass_unchanged_and_reset_the_run():
 
 
 def test_trips_exactly_at_max_losses_and_stays_tripped():
-    g = MeasurementGuard(max_losses=4)
+    g = LinkGuard(max_losses=4)
     g.admit(1.0)
     got = [g.admit(None) for _ in range(4)]
     assert got == [1.0, 1.0, 1.0, None] and g.tripped
@@ -33,7 +33,7 @@ def test_trips_exactly_at_max_losses_and_stays_tripped():
 
 
 def test_infinite_and_implausible_values_are_invalid():
-    g = MeasurementGuard(max_losses=10, y_range=(0.0, 500.0))
+    g = LinkGuard(max_losses=10, y_range=(0.0, 500.0))
     g.admit(250.0)
     for bad in (math.inf, -math.inf, 900.0, -3.0):
         assert g.admit(bad) == 250.0
@@ -41,7 +41,7 @@ def test_infinite_and_implausible_values_are_invalid():
 
 
 def test_nothing_to_give_before_the_first_valid_sample():
-    g = MeasurementGuard(max_losses=5)
+    g = LinkGuard(max_losses=5)
     assert g.admit(None) is None and not g.tripped
     with pytest.raises(MPCValueError, match="no valid measurement"):
         g.estimate()
@@ -49,9 +49,9 @@ def test_nothing_to_give_before_the_first_valid_sample():
 
 def test_bad_arguments_are_refused_by_name():
     with pytest.raises(MPCValueError, match="max_losses"):
-        MeasurementGuard(max_losses=0)
+        LinkGuard(max_losses=0)
     with pytest.raises(MPCValueError, match="y_range"):
-        MeasurementGuard(y_range=(5.0, 1.0))
+        LinkGuard(y_range=(5.0, 1.0))
 
 
 def _prediction_errors(make_plant, ctl_factory, disturb, n=80):
@@ -59,7 +59,7 @@ def _prediction_errors(make_plant, ctl_factory, disturb, n=80):
     (computed before the measurement is admitted) with the true measurement."""
     plant = make_plant()
     ctl = ctl_factory(plant.model(N=120))
-    guard = MeasurementGuard(ctl, max_losses=5)
+    guard = LinkGuard(ctl, max_losses=5)
     y = plant.measure()
     errs = []
     for k in range(n):
@@ -114,7 +114,7 @@ def test_dmc_prediction_is_exact_on_a_stable_plant_with_an_output_step():
 
 
 def test_other_controllers_hold_the_last_value():
-    g = MeasurementGuard(PD(kp=0.1, kd=0.01), max_losses=5)
+    g = LinkGuard(PD(kp=0.1, kd=0.01), max_losses=5)
     g.admit(3.0)
     g.admit(4.0)
     assert g.estimate() == 4.0
