@@ -5,8 +5,15 @@ A lost, late or invalid (NaN, infinite, implausible) sample never reaches the co
 In its place the guard gives an estimate and counts the substitution, as
 :class:`mpc.measurement.MeasurementGuard` does for the in-process loop:
 
-* a controller with ``predict_output()`` (the DMC family): the model's prediction of
-  ``y(t)`` from the moves applied up to ``t − 1`` with the disturbance held (paper eq 13);
+* controllers of the DMC family (anything with ``free_response``, ``du_past`` and a
+  step-response ``model``): the model's one-step prediction of ``y(t)``, i.e. the free
+  response computed at ``t − 1`` (paper eq 15, or the increment form for an integrating
+  model, with the disturbance of ``t − 1`` held, eq 13) plus the effect ``g₁·Δu(t−1)`` of
+  the move applied at ``t − 1``. This is the prediction the controller itself made: for an
+  integrating model it carries the measured increment ``y(t−1) − y(t−2)`` forward, where
+  ``DMC.predict_output`` (used by :class:`mpc.measurement.MeasurementGuard` in process)
+  holds the position disturbance instead; on a link, where several samples in a row may
+  be lost, the controller's own free response is the consistent choice;
 * any other controller: the last value it was given (hold).
 
 After ``max_losses`` consecutive bad samples the guard *trips*: the caller must stop
@@ -23,6 +30,11 @@ from ._validation import check_positive_int, check_real
 from .errors import MPCValueError
 
 __all__ = ["LinkGuard"]
+
+
+def _has_model_prediction(controller: Any) -> bool:
+    return (callable(getattr(controller, "free_response", None)) and hasattr(controller, "du_past")
+            and hasattr(getattr(controller, "model", None), "g"))
 
 
 class LinkGuard:
@@ -62,6 +74,7 @@ class LinkGuard:
             y_range = (lo, hi)
         self.y_range = y_range
         self.controller = controller
+        self._predict = _has_model_prediction(controller)
         self.reset()
 
     def reset(self) -> None:
@@ -71,6 +84,7 @@ class LinkGuard:
         self.consecutive = 0
         self.tripped = False
         self._y1: float | None = None   # value given at t-1
+        self._y2: float | None = None   # value given at t-2
 
     def is_valid(self, y: float | None) -> bool:
         """Whether ``y`` may be passed to the controller as it is.
@@ -112,13 +126,19 @@ class LinkGuard:
         return self._remember(self.estimate())
 
     def estimate(self) -> float:
-        """The estimate of this sample's measurement (module docstring)."""
+        """The estimate of this sample's measurement from the history (module docstring)."""
         if self._y1 is None:
             raise MPCValueError("no valid measurement seen yet: nothing to estimate from")
-        predict = getattr(self.controller, "predict_output", None)
-        est = predict() if callable(predict) else None
-        return float(est) if est is not None and math.isfinite(est) else self._y1
+        if not self._predict:
+            return self._y1
+        c = self.controller
+        d = c.du_past
+        if len(d) == 0:
+            return self._y1
+        f = c.free_response(self._y1, d[1:], self._y2)
+        est = float(f[0]) + float(c.model.g[0]) * float(d[0])
+        return est if math.isfinite(est) else self._y1
 
     def _remember(self, y: float) -> float:
-        self._y1 = y
+        self._y2, self._y1 = self._y1, y
         return y
