@@ -97,7 +97,7 @@ class RemoteTrajectory(Trajectory):
 
     Attributes
     ----------
-    t, y, u, w, solve_time, Ts, u_init, label, realtime, latency, deadline_misses
+    t, y, u, w, solve_time, Ts, u_init, label, realtime, latency, deadline_misses, bad, fallbacks
         As for :class:`~mpc.Trajectory` (``y``: the measurement, or the guard's estimate
         where ``substituted``; ``latency``: expected arrival to command sent).
     substituted : numpy.ndarray or None
@@ -316,7 +316,8 @@ def run_remote(
     return RemoteTrajectory(
         t=np.arange(m) * Ts, y=rec["y"], u=rec["u"], w=rec["w"], solve_time=rec["st"], Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label), realtime=True, latency=rec["lat"],
-        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], link=report)
+        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], link=report,
+        fallbacks=int(getattr(controller, "fallback_count", 0) or 0))
 
 
 def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
