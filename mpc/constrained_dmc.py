@@ -203,6 +203,33 @@ class ConstrainedDMC(DMC):
         self.last_problem: QPProblem | None = None
         self._warm: WarmStart | None = None
 
+    def replace_model(self, model: StepResponse) -> None:
+        """Swap the step response keeping the history (:meth:`DMC.replace_model`), and the
+        QP with it: :meth:`DenseQP.replace_G` keeps the rows and the sparsity pattern, and
+        a backend that can (OSQP: ``update_structure``) takes the new matrix values into
+        its set-up problem in place, without a new setup.
+
+        Parameters
+        ----------
+        model : StepResponse
+            The new model, same ``Ts`` and form as the current one.
+
+        Raises
+        ------
+        MPCTypeError, MPCValueError
+            As :meth:`DMC.replace_model`; the controller is unchanged.
+        """
+        old = self.model
+        super().replace_model(model)
+        try:
+            in_place = self.qp.replace_G(self.G)
+        except MPCValueError:
+            super().replace_model(old)
+            raise
+        update = getattr(self.backend, "update_structure", None)
+        if in_place and callable(update):
+            update(self.qp.structure)
+
     # ------------------------------------------------------------------ one QP
     def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float) -> Solution:
         """Solve one step's QP for a free response, setpoints and previous command.

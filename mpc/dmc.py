@@ -247,28 +247,38 @@ class DMC:
         lam = check_nonneg("lam", lam)
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
         N = model.N if N is None else check_positive_int("N", N)
-        work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)
-
-        G = dynamic_matrix(work, p, m)
-        K = dmc_gain(G, lam)
-        G.setflags(write=False)
-        K.setflags(write=False)
-
-        self.model = model
         self.p, self.m, self.lam, self.N = p, m, lam, N
         self.u0, self.u_min, self.u_max = u0, u_min, u_max
+        self._L = max(p, N)
+        self._install(model)
+        self._cdu = np.empty(self._L + 1)             # c * du, scratch of _commit
+        self._ones_p = np.ones(p)
+        self._kvec = np.arange(1.0, p + 1.0)
+        self._kvec.setflags(write=False)
+        self._ones_p.setflags(write=False)
+        # step() may skip the hooks only when none of them is overridden
+        cls = type(self)
+        self._fused = all(getattr(cls, h) is getattr(DMC, h)
+                          for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
+        self.reset(u0)
+
+    def _install(self, model: StepResponse) -> None:
+        """Everything that depends on the model: ``G`` (eq 18), ``K`` (eq 21), the
+        coefficients of the recursion and the constants of :meth:`_fused_move`."""
+        p, m, N = self.p, self.m, self.N
+        work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)
+        G = dynamic_matrix(work, p, m)
+        K = dmc_gain(G, self.lam)
+        G.setflags(write=False)
+        K.setflags(write=False)
+        self.model = model
         self._work = work
         self._G, self._K = G, K
         self._k0 = K[0].copy()
-        self._L = max(p, N)
         # coefficients c_1..c_{L+1} of the recursion (g: position form, h: increment form)
-        if model.integrating:
-            self._c = work.extended_increments(self._L + 1)
-        else:
-            self._c = work.extended(self._L + 1)
-        self._c.setflags(write=False)
-        self._cdu = np.empty(self._L + 1)             # c * du, scratch of _commit
         self._integrating = bool(model.integrating)
+        self._c = self._coefficients(self._L + 1)
+        self._c.setflags(write=False)
         # the first move k0 @ (w - f) without forming f (see _fused_move):
         #   k0 @ f = s0 y + s1 a + r @ M_1..p
         k0 = self._k0
@@ -279,15 +289,65 @@ class DMC:
         else:
             self._s1 = self._s0
             self._r = k0
-        self._ones_p = np.ones(p)
-        self._kvec = np.arange(1.0, p + 1.0)
-        self._kvec.setflags(write=False)
-        self._ones_p.setflags(write=False)
-        # step() may skip the hooks only when none of them is overridden
-        cls = type(self)
-        self._fused = all(getattr(cls, h) is getattr(DMC, h)
-                          for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
-        self.reset(u0)
+
+    def _coefficients(self, n: int) -> np.ndarray:
+        """``c_1..c_n`` of the recursion: ``h`` (increment form) or ``g`` (position form)."""
+        w = self._work
+        return w.extended_increments(n) if self._integrating else w.extended(n)
+
+    def replace_model(self, model: StepResponse) -> None:
+        """Swap in another step response, keeping the history (self-tuning DMC).
+
+        ``G`` (eq 18) and ``K`` (eq 21) are recomputed, and the recursive free-response
+        state ``M_0..M_L`` is rebuilt from the applied moves under the new model (the last
+        ``N`` moves, and the sum of the older ones, which all carry the settled
+        coefficient ``c_N``). The next :meth:`step` then predicts as if the new model had
+        been used from the start.
+
+        Parameters
+        ----------
+        model : StepResponse
+            The new model: same ``Ts`` and the same form (``integrating``) as the current one.
+
+        Raises
+        ------
+        MPCTypeError
+            ``model`` is not a :class:`StepResponse`.
+        MPCValueError
+            Another ``Ts`` or form, or a model whose ``GᵀG + λI`` is singular; the
+            controller is unchanged.
+        """
+        if not isinstance(model, StepResponse):
+            raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
+        if model.Ts != self.model.Ts or bool(model.integrating) != self._integrating:
+            raise MPCValueError(
+                f"model must have Ts = {self.model.Ts} and integrating = {self._integrating} like the current "
+                f"one, got Ts = {model.Ts}, integrating = {model.integrating}")
+        old = (self.model, self._work, self._G, self._K, self._k0, self._integrating, self._c,
+               self._s0, self._s1, self._r)
+        try:
+            self._install(model)
+        except MPCValueError:
+            (self.model, self._work, self._G, self._K, self._k0, self._integrating, self._c,
+             self._s0, self._s1, self._r) = old
+            raise
+        self._rebuild_state()
+
+    def _rebuild_state(self) -> None:
+        """``M_0..M_L`` (and ``predict_output``'s offset) from the move history under the
+        current model (:meth:`replace_model`)."""
+        N, L = self.N, self._L
+        d = self.du_past                                   # du(t-1), ..., du(t-N)
+        older = (self._u - self._u_reset) - float(d.sum())  # sum of the moves before t-N
+        c = self._coefficients(L + N + 1)
+        M = np.lib.stride_tricks.sliding_window_view(c, N)[: L + 1] @ d + c[-1] * older
+        buf = self._Mbufs[self._Mlive][0]
+        buf[: L + 1] = M
+        buf[L + 1] = M[L]
+        if not self._integrating and self._y_prev is not None:
+            # M_0(t-1) = sum_i c_i du(t-1-i): the moves before the last one
+            m0 = float(c[: N - 1] @ d[1:]) + c[-1] * older
+            self._y_offset = self._y_prev - m0
 
     # ------------------------------------------------------------------ properties
     @property
@@ -383,6 +443,7 @@ class DMC:
         if not self.u_min <= u <= self.u_max:
             raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {u}")
         self._u = u
+        self._u_reset = u
         # past moves in a ring of length 2N holding every move twice, so the last N moves
         # are always the contiguous slice [head, head + N) (no shift per step)
         self._du_ring = np.zeros(2 * self.N)

@@ -409,6 +409,18 @@ def _row_blocks(G: np.ndarray, c: Constraints, margins: np.ndarray,
     return blocks, lo, hi, RowBlocks(**slices)
 
 
+def _on_pattern(pattern: sp.csc_matrix, dense: np.ndarray) -> sp.csc_matrix | None:
+    """``dense`` as a CSC matrix with exactly the sparsity pattern of ``pattern`` (explicit
+    zeros kept), or None when ``dense`` has a nonzero outside it."""
+    if pattern.shape != dense.shape:
+        return None
+    cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
+    vals = dense[pattern.indices, cols]
+    if np.count_nonzero(vals) != np.count_nonzero(dense):
+        return None
+    return sp.csc_matrix((vals, pattern.indices.copy(), pattern.indptr.copy()), shape=pattern.shape)
+
+
 def _readonly(*arrays: np.ndarray) -> None:
     for a in arrays:
         a.setflags(write=False)
@@ -457,14 +469,26 @@ class DenseQP:
             raise MPCValueError(
                 f"y_margin leaves no room between y_min = {constraints.y_min} and y_max = {constraints.y_max} "
                 f"(largest margin {margins.max():.3g} mm)")
-        self.G, self.lam, self.constraints, self.p, self.m = G, lam, constraints, p, m
+        self.lam, self.constraints, self.p, self.m = lam, constraints, p, m
         self.margins = margins
-        self.stroke_steps = np.flatnonzero(np.any(G != 0.0, axis=1))
-        P = _hessian(G, lam)
-        blocks, lo, hi, rows = _row_blocks(G, constraints, margins, self.stroke_steps)
+        self._build(G, np.flatnonzero(np.any(G != 0.0, axis=1)))
+
+    def _build(self, G: np.ndarray, steps: np.ndarray) -> None:
+        """Build the structure and the per-step maps for ``G`` with stroke rows at ``steps``
+        (0-based). A stroke row whose row of G is zero (only after :meth:`replace_G`) is
+        identically 0: it gets the bounds ``[-1, 1]`` and no shift by ``f``, so it always
+        holds and never binds (finite on both sides like its block, which
+        :mod:`mpc.qp.min_violation` relies on)."""
+        p, m, constraints = self.p, self.m, self.constraints
+        self.G, self.stroke_steps = G, steps
+        P = _hessian(G, self.lam)
+        blocks, lo, hi, rows = _row_blocks(G, constraints, self.margins, steps)
         A = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, m))
         self._l0 = np.concatenate(lo) if lo else np.zeros(0)
         self._u0 = np.concatenate(hi) if hi else np.zeros(0)
+        idle = rows.stroke.start + np.flatnonzero(~np.any(A[rows.stroke] != 0.0, axis=1))
+        self._l0[idle] = np.where(np.isfinite(self._l0[idle]), -1.0, -math.inf)
+        self._u0[idle] = np.where(np.isfinite(self._u0[idle]), 1.0, math.inf)
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
         G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
         P_inv = np.linalg.inv(P)
@@ -476,7 +500,8 @@ class DenseQP:
         nr = A.shape[0]
         B = np.zeros((nr, p + 1))
         if rows.stroke.stop > rows.stroke.start:
-            B[rows.stroke, :p] = np.eye(p)[self.stroke_steps]
+            B[rows.stroke, :p] = np.eye(p)[steps]
+        B[idle, :p] = 0.0
         B[rows.voltage, p] = 1.0
         self._B = B
         self._fu = np.zeros(p + 1)
@@ -486,6 +511,51 @@ class DenseQP:
             if sl.stop - sl.start > 1:
                 iy[sl.start : sl.stop - 1] = np.arange(sl.start + 1, sl.stop)
         self._shift_y = iy
+
+    def replace_G(self, G: ArrayLike) -> bool:
+        """Take a new dynamic matrix (a new model, self-tuning DMC) with the same ``λ``,
+        limits and margins, keeping the row set and the sparsity pattern of ``P`` and ``A``
+        when the new matrices fit in them, so a backend can update the values of its
+        set-up problem in place (OSQP's ``update(Px=, Ax=)``).
+
+        The stroke rows stay at :attr:`stroke_steps`; a step whose new row of G is zero
+        keeps a row that always holds (:meth:`_build`). Only when the new G has a nonzero row at a step
+        without a row (less dead time than the model the QP was built for) is the row set
+        rebuilt.
+
+        Parameters
+        ----------
+        G : array_like, shape (p, m)
+            The new dynamic matrix of eq 18, finite.
+
+        Returns
+        -------
+        bool
+            True when :attr:`structure` has the same rows and pattern as before (values
+            only changed); False when it had to be rebuilt (a backend then sets up anew).
+
+        Raises
+        ------
+        MPCValueError
+            ``G`` not finite or of another shape, or ``lam = 0`` with a rank-deficient G
+            (the QP is unchanged).
+        """
+        G = _as_matrix("G", G)
+        if G.shape != (self.p, self.m):
+            raise MPCValueError(f"G must have shape (p, m) = {(self.p, self.m)}, got {G.shape}")
+        _hessian(G, self.lam)                 # raises before anything changes
+        old = self.structure
+        nonzero = np.flatnonzero(np.any(G != 0.0, axis=1))
+        keep = not self.constraints.has_y_limits or bool(np.isin(nonzero, self.stroke_steps).all())
+        self._build(G, self.stroke_steps if keep else nonzero)
+        if not keep:
+            return False
+        st = self.structure
+        P, A = _on_pattern(old.P, np.triu(st.P_dense)), _on_pattern(old.A, st.A_dense)
+        if P is None or A is None:
+            return False
+        self.structure = replace(st, P=P, A=A)
+        return True
 
     def problem(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> QPProblem:
         """The QP of one step.

@@ -116,6 +116,8 @@ class Backend:
     ----------
     setups : int
         How many times the solver was set up.
+    matrix_updates : int
+        How many times :meth:`update_structure` replaced the matrix values in place.
     stage_counts : list of int
         How many solves were accepted at stage 1, 2, ... (and, last, how many verified none).
     """
@@ -142,6 +144,7 @@ class Backend:
         self._structure: QPStructure | None = None
         self._polish: ActiveSetPolish | None = None
         self.setups = 0
+        self.matrix_updates = 0
         self.stage_counts = [0] * (len(self.stage_eps) + 2)
 
     def _setup(self, problem: QPProblem) -> None:
@@ -150,6 +153,34 @@ class Backend:
         self._solver, self._structure = s, problem.structure
         self._polish = ActiveSetPolish(problem.structure)
         self.setups += 1
+
+    def update_structure(self, structure: QPStructure) -> bool:
+        """Take the matrices of ``structure`` into the set-up problem in place, with OSQP's
+        public ``update(Px=, Ax=)`` (values only: OSQP keeps its scaling and refactors the
+        KKT matrix), instead of a new setup at the next solve (self-tuning DMC,
+        :meth:`mpc.qp.formulation.DenseQP.replace_G`).
+
+        Parameters
+        ----------
+        structure : QPStructure
+            The new fixed part; its ``P`` and ``A`` must have the sparsity pattern (shape,
+            ``indptr``, ``indices``) of the set-up problem's.
+
+        Returns
+        -------
+        bool
+            True when updated in place; False when nothing is set up yet or the pattern
+            differs (the next :meth:`solve` then sets up, counted in :attr:`setups`).
+        """
+        old = self._structure
+        if self._solver is None or old is None or not (_same_pattern(old.P, structure.P)
+                                                       and _same_pattern(old.A, structure.A)):
+            return False
+        self._solver.update(Px=np.asarray(structure.P.data, dtype=float), Ax=np.asarray(structure.A.data, dtype=float))
+        self._structure = structure
+        self._polish = ActiveSetPolish(structure)
+        self.matrix_updates += 1
+        return True
 
     def _accept(self, problem: QPProblem, res: Any) -> tuple[np.ndarray, np.ndarray] | None:
         """The verified exact solution from one stage's result, or None."""
@@ -233,3 +264,9 @@ class Backend:
                          y=np.array(res.y, dtype=float), status=status)
             return sol
         return failed(problem, status, NAME, t0, iters, cause=str(res.info.status))
+
+
+def _same_pattern(a: Any, b: Any) -> bool:
+    """Whether two CSC matrices have the same shape and sparsity pattern."""
+    return (a.shape == b.shape and a.nnz == b.nnz and np.array_equal(a.indptr, b.indptr)
+            and np.array_equal(a.indices, b.indices))
