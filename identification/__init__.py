@@ -1,5 +1,5 @@
 """System identification from experiment data: excitation, experiments, ARX/OE models,
-order selection, validation, the step-response model type of DMC (paper eq 11) and its extraction (paper §4)."""
+order selection, validation, recursive (on-line) ARX, the step-response model type of DMC (paper eq 11) and its extraction (paper §4)."""
 
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
@@ -7,6 +7,7 @@ from .excitation import prbs, white_noise
 from .experiment import ExperimentLog, run_experiment
 from .models import PolynomialModel, arx, oe, stabilize
 from .step_response import StepResponse
+from .recursive import RecursiveARX, RLSSettings, arx_from_step_response
 from .pipeline import ExperimentPair, IdentificationResult, identify_plant
 from .validation import (
     FIT_MODES,
@@ -35,6 +36,9 @@ __all__ = [
     "PolynomialModel",
     "ResidualTest",
     "arx",
+    "arx_from_step_response",
+    "RecursiveARX",
+    "RLSSettings",
     "fit_percent",
     "identify_plant",
     "oe",

@@ -19,6 +19,7 @@ from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateF
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
+from .self_tuning import SelfTuningDMC
 from .step_response import StepResponse
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "Solution",
     "available_backends",
     "DMC",
+    "SelfTuningDMC",
     "MPCTypeError",
     "MPCValueError",
     "SolverNotAvailableError",

@@ -144,6 +144,42 @@ class PneumaticCylinder:
         """P_ref(u_max/2) [Pa] (eq 10), the initial pressure of both chambers."""
         return self._P0
 
+    def set_params(self, params: CylinderParams) -> None:
+        """Change the physical parameters mid-run, keeping the state (a payload put on, the
+        supply pressure dropping, friction growing), the clock and the counters.
+
+        The state ``(x, v, P1, P2)`` carries over; the chamber pressures are clipped into
+        the new ``[0.9·P_atm, P_supply]`` band the simulator keeps (a supply drop vents
+        the chambers down to it at once), and a position beyond a new stroke is refused.
+        Later :meth:`reset` calls start at the new neutral pressure.
+
+        Parameters
+        ----------
+        params : CylinderParams
+            The new parameters.
+
+        Raises
+        ------
+        PlantTypeError
+            ``params`` is not a :class:`CylinderParams` (nothing changes).
+        PlantValueError
+            The current position lies outside the new stroke ``[0, L]`` (nothing changes).
+        """
+        if not isinstance(params, CylinderParams):
+            raise PlantTypeError(f"params must be a CylinderParams, got {type(params).__name__}")
+        if not 0.0 <= float(self._s[0]) <= params.L:
+            raise PlantValueError(f"the position {float(self._s[0])!r} m lies outside the new stroke "
+                                  f"[0, L = {params.L!r}] m")
+        self._params = params
+        self._p = params.as_array()
+        self._u_max = params.u_max
+        self._P0 = float(_ph.reference_pressure(0.5 * params.u_max, self._p))  # eq 10
+        self._noise_mm = params.noise_std
+        self._res = params.resolution
+        lo = 0.9 * params.P_atm
+        for i in (2, 3):
+            self._s[i] = min(max(float(self._s[i]), lo), params.P_supply)
+
     def reset(self, x0: Optional[float] = None) -> None:
         """Return to rest at ``x0`` [m] (default: the constructor's) with both chambers at
         the neutral pressure; reset the counters, the clock and the noise generator.

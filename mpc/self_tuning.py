@@ -1,0 +1,299 @@
+"""Self-tuning DMC: the paper's DMC (eqs 11-21) whose step response is re-estimated on line
+(the future work the paper names in §6).
+
+:class:`SelfTuningDMC` runs a :class:`~mpc.dmc.DMC` (or, with limits, a
+:class:`~mpc.constrained_dmc.ConstrainedDMC`) on the model it is given and, beside it, an
+:class:`identification.RecursiveARX` in the same form (increment form for an integrating
+model), started from the ARX model closest to the given step response. Every
+``check_every`` samples, when the estimator has learnt something since the last check, the
+estimate's step response competes with the controller's on the last ``window`` samples:
+the criterion is the mean squared error of the DMC predictor itself
+(:func:`predictor_cost`, eq 13's disturbance held, in the form the controller uses), over
+the steps ``k = 1..p`` ahead. The candidate replaces the current model only when it
+predicts that window better by the fraction ``improvement``: a swap is a decision on
+evidence, not on every wobble of the estimate. A swap recomputes ``G`` and the closed-form
+gain ``K`` (eqs 18, 21) and rebuilds the free response from the move history
+(:meth:`DMC.replace_model`); with limits it also replaces the QP's matrices in place
+(:meth:`DenseQP.replace_G`, OSQP's ``update`` of the set-up problem, no new setup).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from identification import RecursiveARX, RLSSettings, arx_from_step_response
+
+from ._validation import check_command_range, check_positive_int, check_real
+from .constrained_dmc import ConstrainedDMC
+from .constraints import Constraints
+from .dmc import DMC
+from .errors import MPCTypeError, MPCValueError
+from .step_response import StepResponse
+
+__all__ = ["SelfTuningDMC", "predictor_cost"]
+
+
+def predictor_cost(model: StepResponse, u: ArrayLike, y: ArrayLike, horizon: int, window: int) -> float:
+    """Mean squared error of the DMC predictor of ``model`` on the last ``window`` origins.
+
+    With ``y_m`` the model's output from the moves of the record (from rest at its start),
+    the predictor of the controller is ``ŷ(t+k|t) = y(t) + [y_m(t+k) − y_m(t)]`` for a
+    stable model (eq 13: the disturbance ``y − y_m`` held) and, for an integrating one, that
+    plus ``k·[Δy(t) − Δy_m(t)]`` (the increment form: the unexplained slope held). Moves
+    before the record add a constant (stable) or a constant slope (integrating) to
+    ``y_m``, which both forms cancel once the model horizon has passed, so the record
+    should hold ``model.N`` samples before the window.
+
+    Parameters
+    ----------
+    model : StepResponse
+        Step-response model (eq 11).
+    u : array_like
+        Commands [V]; ``u[t]`` is applied after ``y[t]`` is measured.
+    y : array_like
+        Measurements [mm], same length as ``u``.
+    horizon : int
+        Steps ahead ``k = 1..horizon`` (the DMC prediction horizon p), ``>= 1``.
+    window : int
+        Number of prediction origins, the last ones that have ``horizon`` samples after
+        them, ``>= 1``; the record needs at least ``window + horizon + 1`` samples.
+
+    Returns
+    -------
+    float
+        Mean of ``e_k(t)²`` over ``k`` and the origins, mm².
+    """
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    horizon = check_positive_int("horizon", horizon)
+    window = check_positive_int("window", window)
+    n = y.size
+    if u.shape != y.shape or u.ndim != 1 or n < window + horizon + 1:
+        raise MPCValueError(f"u and y must be 1-D of the same length >= window + horizon + 1 = "
+                            f"{window + horizon + 1}, got shapes {u.shape} and {y.shape}")
+    du = np.diff(u, prepend=u[0])
+    ym = np.convolve(du, np.concatenate([[0.0], model.extended(n)]))[:n]    # ym(t) = Σ g_i du(t-i)
+    t = np.arange(n - horizon - window, n - horizon)
+    k = np.arange(1, horizon + 1)[:, None]
+    e = (y[t + k] - y[t]) - (ym[t + k] - ym[t])
+    if model.integrating:
+        e -= k * ((y[t] - y[t - 1]) - (ym[t] - ym[t - 1]))
+    return float(np.mean(e * e))
+
+
+def _dead_time(model: StepResponse) -> int:
+    """Samples before the step shows, plus one: the ``nk`` of the matching ARX model."""
+    return int(np.flatnonzero(model.g != 0.0)[0]) + 1
+
+
+class SelfTuningDMC:
+    """DMC whose step response is re-estimated on line and swapped in on evidence.
+
+    Parameters
+    ----------
+    model : StepResponse
+        The initial step-response model (eq 11), e.g. from
+        :func:`identification.identify_plant`; the estimator starts from its closest ARX
+        model (:func:`identification.arx_from_step_response`).
+    p, m : int
+        Prediction and control horizons, ``1 <= m <= p``.
+    lam : float
+        Move weight λ of eq 20, ``>= 0``.
+    u0 : float, default 0.0
+        Command before the first step [V] (5.0 on the bench), also the estimator's input
+        operating point.
+    u_min, u_max : float, optional
+        Command range [V] of the unconstrained DMC (default unbounded). With
+        ``constraints`` its voltage limits are used; ``u_min``/``u_max`` must then be left
+        unbounded or equal them.
+    constraints : Constraints or None, optional
+        Limits: a :class:`~mpc.constrained_dmc.ConstrainedDMC` is run instead of eq 21.
+    solver : str, default "osqp"
+        QP backend of the constrained DMC.
+    solver_settings : mapping or None, optional
+        Its settings.
+    N : int or None, optional
+        Model horizon of the controller (default ``model.N``); candidates have ``N``
+        coefficients.
+    na, nb : int, optional
+        Orders of the estimator (default ``A*`` of degree 1 and 2 ``B`` coefficients: on
+        the bench they beat (2, 3) and (3, 3) in docs/self-tuning.md).
+    nk : int or None, optional
+        Its input delay; default the dead time of ``model`` plus one.
+    forgetting : float, default 0.995
+        Forgetting factor of the estimator, in (0, 1].
+    rls_settings : RLSSettings or None, optional
+        The estimator's safeguards (:class:`identification.RLSSettings`).
+    window : int, default 300
+        Prediction origins of the swap test (3 s at 10 ms), ``>= 1``.
+    check_every : int, default 25
+        Samples between swap tests, ``>= 1``.
+    improvement : float, default 0.1
+        Fraction by which a candidate must lower the predictor cost, in ``[0, 1)``.
+
+    Attributes
+    ----------
+    controller : DMC or ConstrainedDMC
+        The controller running the current model.
+    estimator : identification.RecursiveARX
+        The on-line estimator.
+    swaps : int
+        Models swapped in since construction or :meth:`reset`.
+    swap_log : list of (int, float, float)
+        ``(sample, current cost, candidate cost)`` of each swap.
+    """
+
+    def __init__(self, model: StepResponse, p: int, m: int, lam: float, u0: float = 0.0,
+                 u_min: float = -math.inf, u_max: float = math.inf, constraints: Constraints | None = None,
+                 solver: str = "osqp", *, solver_settings: Mapping[str, Any] | None = None,
+                 N: int | None = None, na: int = 1, nb: int = 2, nk: int | None = None,
+                 forgetting: float = 0.995, rls_settings: RLSSettings | None = None,
+                 window: int = 300, check_every: int = 25, improvement: float = 0.1) -> None:
+        if not isinstance(model, StepResponse):
+            raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
+        self.controller = self._controller(model, p, m, lam, u0, u_min, u_max, constraints, solver,
+                                           solver_settings, N)
+        self.window = check_positive_int("window", window)
+        self.check_every = check_positive_int("check_every", check_every)
+        imp = check_real("improvement", improvement)
+        if not 0.0 <= imp < 1.0:
+            raise MPCValueError(f"improvement must lie in [0, 1), got {improvement!r}")
+        self.improvement = imp
+        nk = _dead_time(model) if nk is None else nk
+        self._arx = dict(na=na, nb=nb, nk=nk)
+        initial = arx_from_step_response(model, na, nb, nk)
+        self.estimator = RecursiveARX(na, nb, nk, forgetting, settings=rls_settings, Ts=model.Ts,
+                                      integrating=model.integrating, u_offset=self.controller.u0,
+                                      initial=initial)
+        self._initial = model
+        self.reset()
+
+    @staticmethod
+    def _controller(model: StepResponse, p: int, m: int, lam: float, u0: float, u_min: float, u_max: float,
+                    constraints: Constraints | None, solver: str, solver_settings: Mapping[str, Any] | None,
+                    N: int | None) -> DMC:
+        if constraints is None:
+            return DMC(model, p, m, lam, u0=u0, u_min=u_min, u_max=u_max, N=N)
+        if not isinstance(constraints, Constraints):
+            raise MPCTypeError(f"constraints must be a Constraints or None, got {type(constraints).__name__}")
+        lo, hi, _ = check_command_range(u_min, u_max, u0)
+        if (lo, hi) not in ((-math.inf, math.inf), (constraints.u_min, constraints.u_max)):
+            raise MPCValueError(
+                f"u_min/u_max = ({lo}, {hi}) disagree with the voltage limits of constraints "
+                f"({constraints.u_min}, {constraints.u_max}): leave them unbounded or equal")
+        return ConstrainedDMC(model, p, m, lam, constraints=constraints, solver=solver, u0=u0,
+                              solver_settings=solver_settings, N=N)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, u0: float | None = None) -> None:
+        """Back to the initial model and estimate; forget the history and the swaps.
+
+        Parameters
+        ----------
+        u0 : float or None, optional
+            Command [V] before the next step (default the constructor's), within the
+            command range.
+        """
+        if self.controller.model is not self._initial:
+            self.controller.replace_model(self._initial)
+        self.controller.reset(u0)
+        self.estimator.reset()
+        n = self.window + self.p + self.controller.N + 1
+        self._u_hist: deque[float] = deque(maxlen=n)
+        self._y_hist: deque[float] = deque(maxlen=n)
+        self._k = 0
+        self._updates_at_check = 0
+        self.swaps = 0
+        self.swap_log: list[tuple[int, float, float]] = []
+        self.last_costs: tuple[float, float] | None = None
+
+    @property
+    def model(self) -> StepResponse:
+        """The step response the controller runs on now."""
+        return self.controller.model
+
+    @property
+    def p(self) -> int:
+        """Prediction horizon."""
+        return self.controller.p
+
+    @property
+    def m(self) -> int:
+        """Control horizon."""
+        return self.controller.m
+
+    @property
+    def u0(self) -> float:
+        """Command before the first step [V]."""
+        return self.controller.u0
+
+    @property
+    def u_prev(self) -> float:
+        """The last applied command [V]."""
+        return self.controller.u_prev
+
+    @property
+    def fallback_count(self) -> int:
+        """Fallbacks of the constrained DMC (0 for the unconstrained one)."""
+        return int(getattr(self.controller, "fallback_count", 0))
+
+    def predict_output(self) -> float | None:
+        """The controller's prediction of the current measurement (:meth:`DMC.predict_output`)."""
+        return self.controller.predict_output()
+
+    # ------------------------------------------------------------------ the loop
+    def step(self, y: float, w: float | ArrayLike) -> float:
+        """One sample: the controller's move on the current model, then the estimator's
+        update with this sample and, every ``check_every`` samples, the swap test.
+
+        Parameters
+        ----------
+        y : float
+            Measured output [mm] (as :meth:`DMC.step`).
+        w : float or array_like
+            Setpoint, scalar or length ``p`` [mm].
+
+        Returns
+        -------
+        float
+            The command applied from now on [V].
+        """
+        u = self.controller.step(y, w)
+        y = float(y)
+        self.estimator.update(u, y)
+        self._u_hist.append(u)
+        self._y_hist.append(y)
+        self._k += 1
+        if self._k % self.check_every == 0:
+            self._maybe_swap()
+        return u
+
+    def _maybe_swap(self) -> None:
+        """The swap test of the module docstring."""
+        est = self.estimator
+        if est.n_updates == self._updates_at_check or len(self._y_hist) < self._y_hist.maxlen:
+            return
+        self._updates_at_check = est.n_updates
+        cand = est.step_response(self.controller.N)
+        if cand.integrating != self.model.integrating:
+            return
+        u, y = np.fromiter(self._u_hist, float), np.fromiter(self._y_hist, float)
+        cur = predictor_cost(self.model, u, y, self.p, self.window)
+        new = predictor_cost(cand, u, y, self.p, self.window)
+        self.last_costs = (cur, new)
+        if new < (1.0 - self.improvement) * cur:
+            try:
+                self.controller.replace_model(cand)
+            except MPCValueError:
+                return
+            self.swaps += 1
+            self.swap_log.append((self._k, cur, new))
+
+    def __repr__(self) -> str:
+        return (f"SelfTuningDMC(p={self.p}, m={self.m}, lam={self.controller.lam}, "
+                f"{type(self.controller).__name__}, swaps={self.swaps}, estimator={self.estimator!r})")
