@@ -373,15 +373,17 @@ class RecursiveARX:
                 break
         else:
             return False
-        self.shortened += int(j > 0)
         self.theta = cand
+        self.n_updates += 1
+        if j > 0:       # a shortened step has not used the sample's information: P is kept
+            self.shortened += 1
+            return True
         P = (self.P - np.outer(k, Pphi)) / s.forgetting
         P = 0.5 * (P + P.T)
         tr = float(np.trace(P))
         if tr > s.p_max:
             P *= s.p_max / tr
         self.P = P
-        self.n_updates += 1
         return True
 
     def _push(self, u: float, z: float, y: float) -> None:
