@@ -37,6 +37,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .experiments import PAPER_BEST, PAPER_WORST, compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
+from .experiments.adaptation import run_adaptation_demo
 from .experiments.demo import (
     identification_summary,
     model_name,
@@ -494,6 +495,20 @@ def _add_hil_parser(sub: Any) -> None:
     demo.set_defaults(func=_cmd_hil_demo)
 
 
+def _cmd_adapt(args: argparse.Namespace) -> int:
+    """``pneumatic-mpc adapt``: :func:`mpc.experiments.run_adaptation_demo`, a report folder."""
+    out = _out_dir(args.out)
+    res = run_adaptation_demo(seed=args.seed, Ts=args.Ts, include_nmpc=not args.no_nmpc)
+    table = res.table()
+    (out / "adaptation.md").write_text(
+        "# Self-tuning DMC on a bench that changes (issue 12)\n\n" + table.to_markdown()
+        + "\n\n![runs](adaptation.png)\n", encoding="utf-8")
+    table.to_csv(out / "adaptation.csv")
+    save_figure(res.plot(fig=new_figure(figsize=(11, 4.5))), out / "adaptation.png")
+    print(table.to_text())
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -572,6 +587,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_positive_int, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
     bench.set_defaults(func=_cmd_bench)
+    adapt = sub.add_parser("adapt", help="self-tuning DMC when payload and supply change (issue 12)",
+                           description="One pass of the paper's reference on the default bench, then "
+                                       "12 kg and 4 bar gauge, then two passes: fixed, self-tuning and "
+                                       "oracle DMC and the nominal NMPC.")
+    _common(adapt, "report/adapt", None)
+    adapt.add_argument("--no-nmpc", action="store_true", help="skip the NMPC row")
+    adapt.set_defaults(func=_cmd_adapt)
     _add_hil_parser(sub)
     return parser
 

@@ -4,6 +4,7 @@ They sit above the :mod:`mpc` core and below :mod:`mpc.cli` (import contracts in
 ``pyproject.toml``), and import :mod:`identification` and :mod:`plant` like any other module.
 """
 
+from .adaptation import AdaptationResult, StudyResult, changed_params, run_adaptation_demo, run_adaptation_study
 from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
@@ -19,6 +20,11 @@ from .trials import (
 )
 
 __all__ = [
+    "AdaptationResult",
+    "StudyResult",
+    "changed_params",
+    "run_adaptation_demo",
+    "run_adaptation_study",
     "ComparisonResult",
     "ComparisonRow",
     "compare_controllers",

@@ -186,7 +186,17 @@ class AdaptationResult:
         return Table(cols, rows)
 
     def plot(self, fig: Any = None) -> Any:
-        """Positions of every row over the run, the change marked; the axes' figure."""
+        """Positions of every row over the run, the change marked.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or None
+            Figure to draw into (default a new 10 x 4 in figure).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         import matplotlib.pyplot as plt
 
         fig = plt.figure(figsize=(10, 4)) if fig is None else fig
