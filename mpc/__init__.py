@@ -21,6 +21,7 @@ from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
 from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
+from .self_tuning import SelfTuningDMC
 from .step_response import StepResponse
 
 __all__ = [
@@ -50,6 +51,7 @@ __all__ = [
     "Solution",
     "available_backends",
     "DMC",
+    "SelfTuningDMC",
     "MPCTypeError",
     "MPCValueError",
     "SolverNotAvailableError",
