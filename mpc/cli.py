@@ -285,11 +285,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               file=sys.stderr)
     with _Progress(5, "closed loops (PD, DMCs, NMPCs)", args.quiet) as prog:
         comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
+                                         y_margin=ident.prediction_margins(20),
                                          jit=_use_jit(args.jit), progress=prog.callback)
     limits = None
     if not args.no_limits:
         with _Progress(4, "limits demo", args.quiet) as prog:
-            limits = run_limits_demo(model=ident.step_response, Ts=args.Ts, progress=prog.callback)
+            limits = run_limits_demo(model=ident.step_response, Ts=args.Ts, progress=prog.callback,
+                                     y_margin=ident.prediction_margins(40))
     report = write_demo_report(out, ident, comparison, limits, seed=args.seed, Ts=args.Ts, reference=ref,
                                elapsed=time.perf_counter() - t0, bench_plot=not args.no_bench_plot)
     print(f"Identified the bench: {model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")

@@ -226,6 +226,7 @@ def compare_controllers(
     offset_free: bool = True,
     disturbance_std: float = 10.0,
     progress: ProgressCallback | None = None,
+    y_margin: Any = None,
 ) -> ComparisonResult:
     """Run PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on one bench.
 
@@ -268,6 +269,9 @@ def compare_controllers(
     progress : callable, optional
         ``progress(done, total)`` after each closed loop (4, or 5 with ``include_ekf``;
         :mod:`mpc.experiments._progress`). Default None.
+    y_margin : float, array_like or None, optional
+        Stroke margins (mm per prediction step) of the constrained DMC against model
+        mismatch, e.g. ``IdentificationResult.prediction_margins(20)``. Default None.
 
     Returns
     -------
@@ -310,7 +314,7 @@ def compare_controllers(
     run("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=0.0, u_max=10.0, Ts=Ts), bench())
     run("paper DMC (p=m=20, λ=80, clip 0-10 V)",
         DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0), bench())
-    cdmc = ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0)
+    cdmc = ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0, y_margin=y_margin)
     run("constrained DMC (OSQP)", cdmc, bench(), lambda: int(cdmc.fallback_count))
 
     smooth = SmoothCylinderModel(params)

@@ -6,7 +6,8 @@ The model is the two-state lagged-velocity form of an integrating step response,
 state holding the previous command so that the slew limit is a constraint on
 ``u − u_prev``. The cost is the paper's eq 20 (``(y − w)²`` over the horizon, do-mpc's
 ``rterm`` λ·Δu²), the voltage limits are bounds, the slew limits hard nonlinear constraints
-and the stroke limits soft ones with do-mpc's slack (penalty ``slack_l1``). The state is
+and the stroke limits soft ones with do-mpc's slack (penalty ``slack_l1``, 1e4 by default: do-mpc
+softens by a penalty, the project's DMC lexicographically). The state is
 estimated from the measurement as ``v = y − y_prev``.
 
 do-mpc is optional (the ``peers`` extra); :func:`dompc_available` tells whether it imports.

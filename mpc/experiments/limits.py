@@ -6,9 +6,10 @@ brake at once; the slew limit then stops it from braking in time and it runs pas
 stroke bound. The constrained DMC (:class:`~mpc.constrained_dmc.ConstrainedDMC`) knows the
 slew limit over its control horizon and the stroke bound over its prediction horizon and
 starts braking early enough, provided the horizon covers the braking distance (the same QP
-with p = m = 20, 0.2 s, does not quite). Unreachable stroke limits make the slack active,
-which is where OSQP needs the most iterations; when it exceeds its budget the fallback is
-the clipped closed form, and the table counts those steps. :func:`run_limits_demo` returns the metrics table
+with p = m = 20, 0.2 s, does not quite; the identification's prediction margins bring it
+within half a millimetre). When the bound cannot be kept the controller uses the plan of
+least predicted violation (:mod:`mpc.qp.min_violation`); solver trouble goes down the
+fallback chain of :mod:`mpc.qp.chain`, and the table counts those steps. :func:`run_limits_demo` returns the metrics table
 and draws the figure.
 """
 
@@ -94,8 +95,8 @@ class LimitsDemoResult:
         The closed-loop runs (labels as in ``rows``), all with the same reference.
     constraints : Constraints
         The limits of the run: u in [0, 10] V, ``|Δu| <= du_max`` V per sample and the
-        stroke bounds ``[0, y_max]`` mm, soft in the QP (one slack, see
-        :mod:`mpc.qp.formulation`) and unknown to the clipped DMC.
+        stroke bounds ``[0, y_max]`` mm, softened lexicographically in the constrained DMC
+        (:mod:`mpc.qp.min_violation`) and unknown to the clipped DMC.
     target : float
         Setpoint after the jump [mm].
     stroke_end : float
@@ -217,7 +218,7 @@ def run_limits_demo(
     solvers : tuple of str, optional
         QP backends of the constrained DMC, one row each; the first one also runs the
         p = m = 20 row. daqp (exact active set) shows the formulation; OSQP shows the same
-        with its iteration budget (a fallback when a slack-active QP exceeds it).
+        with its iteration budget (a counted fallback when it exceeds it).
     seed : int, optional
         Seed of the identification experiment behind the default ``model`` (default 0);
         unused when ``model`` is given (the plant is noise-free, so the runs themselves
