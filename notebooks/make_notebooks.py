@@ -438,6 +438,90 @@ def build(names: list[str] | None = None) -> list[Path]:
     return written
 
 
+# --------------------------------------------------------------------------------- 07
+NOTEBOOKS["07_self_tuning"] = [
+    md("""
+# 07 · Self-tuning DMC: adaptation in pictures
+
+The paper computes its step response off-line and names self-tuning DMC as its future work.
+`SelfTuningDMC` runs a recursive least-squares estimator (`identification.RecursiveARX`, in
+the increment form with the exact pole at 1, updated only when the data excite) beside the
+DMC, and swaps in a new step response when it predicts the recent data better than the
+current one. Here the bench changes mid-run (`PneumaticCylinder.set_params`): the payload
+grows from 2 to 12 kg and the supply drops from 7 to 4 bar gauge. A short reference keeps
+the notebook light; `pneumatic-mpc adapt` runs the full experiment.
+"""),
+    code(SETUP + """
+from plant import CylinderParams, PneumaticCylinder
+from identification import identify_plant
+from mpc import DMC, SelfTuningDMC, paper_reference
+from mpc.experiments.adaptation import changed_params
+
+nominal = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0).step_response
+after = changed_params()
+print(f"payload {CylinderParams().M} -> {after.M} kg, supply {CylinderParams().P_supply / 1e5:.2f} -> "
+      f"{after.P_supply / 1e5:.2f} bar abs")"""),
+    md("""
+## One run through the change
+
+The reference is stepped twice before the change and four times after it (1.5 s plateaus).
+The estimator's parameters and the controller's model are recorded at every sample.
+"""),
+    code("""
+ref = paper_reference(plateau=1.5)
+levels = list(ref.levels) * 2
+n_per = int(round(1.5 / Ts))
+w = np.repeat(levels, n_per)
+change_at = 2 * n_per
+runs = {}
+for name, make in (("fixed DMC", lambda: DMC(nominal, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
+                   ("self-tuning DMC", lambda: SelfTuningDMC(nominal, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))):
+    ctl = make()
+    cyl = PneumaticCylinder(CylinderParams(), x0=0.1)
+    y = cyl.step(5.0, Ts)
+    ys, thetas, gains = [], [], []
+    for k, wk in enumerate(w):
+        if k == change_at:
+            cyl.set_params(after)
+        u = ctl.step(y, wk)
+        y = cyl.step(u, Ts)
+        ys.append(y)
+        if isinstance(ctl, SelfTuningDMC):
+            thetas.append(ctl.estimator.theta.copy())
+            gains.append(ctl.controller.model.extended_increments(100)[-1])
+    runs[name] = (np.array(ys), ctl, np.array(thetas), np.array(gains))
+t = np.arange(len(w)) * Ts
+fig, ax = plt.subplots(figsize=(9, 4))
+ax.plot(t, w, "k--", lw=1, label="reference")
+for name, (ys, ctl, _, _) in runs.items():
+    ax.plot(t, ys, label=name)
+ax.axvline(change_at * Ts, color="r", lw=0.8, label="12 kg, 4 bar")
+ax.set_xlabel("t [s]"); ax.set_ylabel("position [mm]"); ax.legend(fontsize="small"); ax.grid(alpha=0.3)
+st = runs["self-tuning DMC"][1]
+print(f"swaps: {st.swaps}; swap log (sample, current cost, candidate cost): {st.swap_log[:5]}")"""),
+    md("""
+## What the estimator learnt
+
+Left: the estimator's parameters over time (the A and B coefficients of the increment
+model). Right: the steady speed per volt (the settled increment of the step response, mm
+per sample per V) of the model the DMC is running, which changes only at a swap.
+"""),
+    code("""
+_, st, thetas, gains = runs["self-tuning DMC"]
+fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.5))
+a1.plot(t, thetas)
+a1.axvline(change_at * Ts, color="r", lw=0.8)
+a1.set_xlabel("t [s]"); a1.set_ylabel("estimator parameters"); a1.grid(alpha=0.3)
+a2.plot(t, gains)
+a2.axvline(change_at * Ts, color="r", lw=0.8)
+a2.set_xlabel("t [s]"); a2.set_ylabel("model speed per volt [mm/sample/V]"); a2.grid(alpha=0.3)
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.plot(nominal.g[:60], label="nominal model")
+ax.plot(st.controller.model.g[:60], label="self-tuning model at the end")
+ax.set_xlabel("sample"); ax.set_ylabel("step response [mm/V]"); ax.legend(); ax.grid(alpha=0.3)"""),
+]
+
+
 if __name__ == "__main__":
     for p in build(sys.argv[1:] or None):
         print(p)
