@@ -622,6 +622,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="bench: identify the simulated bench (default); linear: the lagged integrator")
     cg.add_argument("--Ts", type=float, default=0.01, help="sampling period in s (default 0.01)")
     cg.add_argument("--seed", type=int, default=0, help="seed of the identification experiment")
+    cg.add_argument("-q", "--quiet", action="store_true", help="print only where the folder is")
     cg.set_defaults(func=_cmd_codegen)
     adapt = sub.add_parser("adapt", help="self-tuning DMC when payload and supply change",
                            description="One pass of the paper's reference on the default bench, then "

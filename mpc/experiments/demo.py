@@ -228,14 +228,29 @@ def _limits_section(limits: LimitsDemoResult | None) -> list[str]:
     if limits is None:
         return []
     return ["## Where limits matter", "",
-            f"A jump to {limits.target:g} mm with a slew limit of {limits.constraints.du_max:g} V per sample "
-            f"and a stroke bound at {limits.constraints.y_max:g} mm "
-            "(`mpc.experiments.run_limits_demo`):", "", limits.to_markdown(), "",
+            "`mpc.experiments.run_limits_demo`: clipped against constrained DMC.", "", limits.to_markdown(), "",
             "![where limits matter](limits.png)", ""]
 
 
+_CAPTIONS = {
+    "comparison.png": "comparison", "tracking_error.png": "tracking error",
+    "identification_validation.png": "validation", "step_response.png": "step response",
+    "identification_io.png": "identification experiment (Fig 3)",
+    "identification_residuals.png": "identification residuals",
+}
+
+
+def _figure_links(figures: Sequence[str]) -> list[str]:
+    """A Markdown image link per figure file, each followed by a blank line."""
+    out: list[str] = []
+    for name in figures:
+        out += [f"![{_CAPTIONS.get(name, Path(name).stem.replace('_', ' '))}]({name})", ""]
+    return out
+
+
 def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,
-             claim: Sequence[str], seed: int, Ts: float, reference: Any, elapsed: float) -> str:
+             claim: Sequence[str], seed: int, Ts: float, reference: Any, elapsed: float,
+             figures: Sequence[str] = ()) -> str:
     return "\n".join([
         "# pneumatic-mpc demo report",
         "",
@@ -258,14 +273,7 @@ def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult 
         *_limits_section(limits),
         "## Figures",
         "",
-        "![comparison](comparison.png)",
-        "",
-        "![tracking error](tracking_error.png)",
-        "",
-        "![validation](identification_validation.png)",
-        "",
-        "![step response](step_response.png)",
-        "",
+        *_figure_links(figures),
     ])
 
 
@@ -313,6 +321,10 @@ def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limit
         files.append(run_bench_demo(out))
     claim = paper_claim(comparison, reference)
     summary = out / "summary.md"
-    summary.write_text(_summary(ident, comparison, limits, claim, seed, Ts, reference, elapsed), encoding="utf-8")
+    order = ["comparison.png", "tracking_error.png"]
+    pngs = [f.name for f in files if f.suffix == ".png" and f.name != "limits.png"]   # limits: its own section
+    figures = sorted(pngs, key=lambda n: (order.index(n) if n in order else len(order), pngs.index(n)))
+    summary.write_text(_summary(ident, comparison, limits, claim, seed, Ts, reference, elapsed, figures),
+                       encoding="utf-8")
     files.append(summary)
     return DemoReport(files=tuple(files), summary=summary, claim=claim)

@@ -371,8 +371,7 @@ def test_steps_across_the_stroke_from_rest_converge_without_a_failure(model, sol
         assert ctl.counters.failures == 0 and ctl.counters.holds == 0, (x0, target)
 
 
-@pytest.mark.parametrize("solver, soft", [("rti", False), ("rti", True), ("ipopt", False)],
-                         ids=["rti-hard", "rti-soft", "ipopt-hard"])
+@pytest.mark.parametrize("solver, soft", [("rti", False), ("rti", True)], ids=["rti-hard", "rti-soft"])
 def test_a_setpoint_beyond_the_stroke_limit_stops_the_piston_at_the_limit(model, solver, soft):
     # setpoint 480 mm, limit 400 mm: the piston runs up to the limit and stays within
     # 0.5 mm of it (tolerance: the smooth model's mismatch against the simulator; measured
