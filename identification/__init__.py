@@ -2,6 +2,7 @@
 order selection, validation, the step-response model type of DMC (paper eq 11) and its extraction (paper §4)."""
 
 from .data import IOData
+from .dead_band import DeadBand, breakaway_events, dead_band_from_data, estimate_dead_band
 from .errors import IdentificationTypeError, IdentificationValueError
 from .excitation import prbs, white_noise
 from .experiment import ExperimentLog, run_experiment
@@ -21,6 +22,10 @@ from .validation import (
 )
 
 __all__ = [
+    "DeadBand",
+    "breakaway_events",
+    "dead_band_from_data",
+    "estimate_dead_band",
     "dmc_prediction_errors",
     "prediction_margins",
     "FIT_MODES",

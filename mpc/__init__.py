@@ -8,6 +8,7 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 :mod:`mpc.cli`; the core never imports either (contracts in ``pyproject.toml``).
 """
 
+from .compensation import StickSlipCompensation
 from .closed_loop import Trajectory, run_closed_loop
 from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
@@ -22,6 +23,7 @@ from .reference import StepReference, paper_reference
 from .step_response import StepResponse
 
 __all__ = [
+    "StickSlipCompensation",
     "NonlinearMPC",
     "ExtendedKalmanFilter",
     "StateFeedbackNMPC",

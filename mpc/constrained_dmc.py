@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_real
+from .compensation import StickSlipCompensation
 from .constraints import Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
@@ -128,6 +129,10 @@ class ConstrainedDMC(DMC):
         Tightening of the stroke limits per prediction step (mm) against model mismatch,
         e.g. :meth:`identification.IdentificationResult.prediction_margins`; a number for
         every step, an array for steps 1.. (:func:`mpc.qp.formulation.stroke_margins`).
+    compensation : StickSlipCompensation or None, optional
+        Stick-slip compensation around the chain's move (:mod:`mpc.compensation`): the QP
+        plans the model command within all limits, the compensated command is clipped
+        again to the voltage and slew limits of ``constraints``. Default None.
 
     Attributes
     ----------
@@ -165,6 +170,7 @@ class ConstrainedDMC(DMC):
         N: int | None = None,
         unconstrained_first: bool = True,
         y_margin: float | ArrayLike | None = None,
+        compensation: StickSlipCompensation | None = None,
     ) -> None:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
@@ -172,13 +178,18 @@ class ConstrainedDMC(DMC):
             raise MPCTypeError(f"unconstrained_first must be a bool, got {type(unconstrained_first).__name__}")
         if solver_settings is not None and not isinstance(solver_settings, Mapping):
             raise MPCTypeError(f"solver_settings must be a mapping or None, got {type(solver_settings).__name__}")
-        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N)
         self.constraints = constraints
+        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N,
+                         compensation=compensation)
         self.solver = solver
         self.backend: QPBackend = make_backend(solver, solver_settings)
         self.qp = DenseQP(self.G, self.lam, constraints, y_margin=y_margin)
         self.chain = SolveChain(self.qp, self.backend, unconstrained_first=unconstrained_first)
         self.unconstrained_first = unconstrained_first
+
+    def _slew_limits(self) -> tuple[float, float]:
+        """The slew limits of ``constraints`` (for the compensated command)."""
+        return self.constraints.du_min, self.constraints.du_max
 
     def reset(self, u0: float | None = None) -> None:
         """Forget the history and the warm start; zero the counters.

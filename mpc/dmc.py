@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from ._validation import check_command_range, check_nonneg, check_positive_int, check_real
+from .compensation import CompensationState, StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, check_measurement
 from .step_response import StepResponse
@@ -193,6 +194,10 @@ class DMC:
         Model horizon: number of past moves kept, ``>= 1``. Default ``model.N``. A larger
         ``N`` extends the model by :meth:`StepResponse.extended`; a smaller one truncates it
         (the response is then assumed settled at sample ``N``).
+    compensation : StickSlipCompensation or None, optional
+        Stick-slip compensation (:mod:`mpc.compensation`): dead-band inverse on the
+        command, hold band, Coulomb feed-forward. The history then records the model
+        command (see there why); :attr:`u_prev` is the applied one. Default None.
 
     Attributes
     ----------
@@ -237,7 +242,11 @@ class DMC:
         u_min: float = -math.inf,
         u_max: float = math.inf,
         N: int | None = None,
+        compensation: StickSlipCompensation | None = None,
     ) -> None:
+        if compensation is not None and not isinstance(compensation, StickSlipCompensation):
+            raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(compensation).__name__}")
+        self.compensation = compensation
         if not isinstance(model, StepResponse):
             raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
         p = check_positive_int("p", p)
@@ -285,8 +294,9 @@ class DMC:
         self._ones_p.setflags(write=False)
         # step() may skip the hooks only when none of them is overridden
         cls = type(self)
-        self._fused = all(getattr(cls, h) is getattr(DMC, h)
-                          for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
+        self._fused = compensation is None and all(
+            getattr(cls, h) is getattr(DMC, h)
+            for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
         self.reset(u0)
 
     # ------------------------------------------------------------------ properties
@@ -302,7 +312,13 @@ class DMC:
 
     @property
     def u_prev(self) -> float:
-        """The last applied command (``u0`` before the first step)."""
+        """The last applied command (``u0`` before the first step); with a compensation the
+        compensated one (the history holds the model command, :attr:`u_model`)."""
+        return self._u if self._comp is None else self._comp.u_applied
+
+    @property
+    def u_model(self) -> float:
+        """The last command of the model history (equal to :attr:`u_prev` without compensation)."""
         return self._u
 
     @property
@@ -398,6 +414,12 @@ class DMC:
         self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
         self._y_offset = 0.0
+        self._comp: CompensationState | None = (None if self.compensation is None else self.compensation.new_state(
+            u, self.u_min, self.u_max, *self._slew_limits()))
+
+    def _slew_limits(self) -> tuple[float, float]:
+        """The hard slew limits ``(du_min, du_max)`` of the applied command (none here)."""
+        return -math.inf, math.inf
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample of the receding-horizon loop; returns the absolute command ``u(t)``.
@@ -416,6 +438,8 @@ class DMC:
         """
         if not (type(y) is float and _Y_LO <= y <= _Y_HI):   # False for NaN
             y = check_measurement("y", y)
+        if self._comp is not None:
+            return self._compensated_step(y, w)
         if self._fused:
             du = self._fused_move(y, w)
         else:
@@ -426,6 +450,21 @@ class DMC:
             raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
         self._commit(y, du)
         return self._u
+
+    def _compensated_step(self, y: float, w: Any) -> float:
+        """:meth:`step` through the compensation: the hooks choose the model command outside
+        the hold band, the history records the model command of the applied one."""
+        wv = self._setpoint_vector(w)
+
+        def propose() -> float:
+            du = float(self._choose_move(self._predict_free(y), wv))
+            if not math.isfinite(du):
+                raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
+            return self._u + du
+
+        u_a, u_c = self._comp.command(y, float(wv[0]), propose)
+        self._commit(y, u_c - self._u)
+        return u_a
 
     def _fused_move(self, y: float, w: Any) -> float:
         """Hooks 1-3 of :class:`DMC` in one: the clipped first move of eq 21 without

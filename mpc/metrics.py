@@ -17,7 +17,11 @@ from numpy.typing import ArrayLike
 from ._validation import check_positive, check_real
 from .errors import MPCValueError
 
-__all__ = ["Metrics", "compute_metrics", "plateau_segments", "SSE_PLATEAU_FACTOR"]
+__all__ = ["Metrics", "compute_metrics", "plateau_segments", "settle_figures", "SSE_PLATEAU_FACTOR",
+           "REVERSAL_MOVE"]
+
+#: Moves of the command smaller than this (V) do not count as reversals in ``Metrics.reversals``.
+REVERSAL_MOVE = 0.01
 
 #: A plateau enters the steady-state error only if it is at least this many ``sse_window``
 #: long: the window is then its last half at most, the first half left to the transient.
@@ -70,6 +74,14 @@ class Metrics:
         ``max(y_min − y)`` over the run, 0 when the bound was never passed (mm).
     fallbacks : int
         Steps on which the controller used a fallback (reported by the run).
+    hunting : float
+        Peak-to-peak position over each plateau's settle window (the ``sse`` window), the
+        worst plateau (mm): a friction limit cycle shows here even when the mean error is
+        small. NaN where ``sse`` is.
+    reversals : int
+        Sign changes of the command's moves larger than :data:`REVERSAL_MOVE` (10 mV) in
+        each plateau's settle window, the worst plateau: a controller hunting against
+        stiction reverses its push again and again.
     """
 
     iae: float
@@ -93,6 +105,8 @@ class Metrics:
     y_excess_max: float = 0.0
     y_excess_min: float = 0.0
     fallbacks: int = 0
+    hunting: float = math.nan
+    reversals: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -114,6 +128,31 @@ def _as_1d(name: str, a: ArrayLike, n: int | None) -> np.ndarray:
     if n is not None and arr.size != n:
         raise MPCValueError(f"{name} must have the same length as t ({n}), got {arr.size}")
     return arr
+
+
+def settle_figures(y: np.ndarray, w: np.ndarray, du: np.ndarray, win: int) -> tuple[float, int]:
+    """Hunting and reversals: over the settle windows (the last ``win`` samples) of the
+    plateaus at least :data:`SSE_PLATEAU_FACTOR` windows long, the worst peak-to-peak
+    position (mm; NaN if no plateau counts) and the most sign changes of the moves ``du``
+    larger than :data:`REVERSAL_MOVE`.
+
+    Parameters
+    ----------
+    y, w, du : numpy.ndarray
+        Positions (mm), setpoints (mm) and the command's moves (V), equal lengths.
+    win : int
+        Samples of the settle window, ``>= 1``.
+    """
+    hunt, rev = math.nan, 0
+    for a, b in plateau_segments(w):
+        if b - a < SSE_PLATEAU_FACTOR * win:
+            continue
+        p2p = float(np.ptp(y[b - win : b]))
+        hunt = p2p if math.isnan(hunt) else max(hunt, p2p)
+        moves = du[b - win : b]
+        signs = np.sign(moves[np.abs(moves) > REVERSAL_MOVE])
+        rev = max(rev, int(np.count_nonzero(np.diff(signs) != 0)))
+    return hunt, rev
 
 
 def _plateau_figures(y: np.ndarray, w: np.ndarray, ae: np.ndarray, win: int, Ts: float, settle_frac: float,
@@ -228,6 +267,7 @@ def compute_metrics(
     u0 = u[0] if u_init is None else check_real("u_init", u_init)
     du = np.diff(np.concatenate([[u0], u]))
     effort = float(np.sum(np.abs(du)))
+    hunting, reversals = settle_figures(y, w, du, win)
     tol = 1e-9
     du_viol = int(np.sum((du < du_limits[0] - tol) | (du > du_limits[1] + tol)))
     u_viol = int(np.sum((u < u_limits[0] - tol) | (u > u_limits[1] + tol)))
@@ -247,5 +287,5 @@ def compute_metrics(
         latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
         deadline_misses=int(deadline_misses), du_violations=du_viol, bad_samples=int(bad_samples),
         y_excess_max=max(0.0, float(np.max(y)) - y_limits[1]), y_excess_min=max(0.0, y_limits[0] - float(np.min(y))),
-        fallbacks=int(fallbacks),
+        fallbacks=int(fallbacks), hunting=hunting, reversals=reversals,
     )

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_command_range, check_nonneg, check_positive, check_real
-from .errors import MPCValueError
+from .compensation import StickSlipCompensation
+from .errors import MPCTypeError, MPCValueError
 
 __all__ = ["PD"]
 
@@ -36,6 +37,10 @@ class PD:
     derivative : {"measurement", "error"}, optional
         Differentiate the measurement (default: no derivative kick at setpoint steps) or the
         error ``e = w − y``. With a constant setpoint both are the same.
+    compensation : StickSlipCompensation or None, optional
+        Stick-slip compensation (:mod:`mpc.compensation`): the PD's offset ``u − u0`` from
+        its bias is the model offset of the dead-band inverse (``u0`` should be the band's
+        neutral), the hold band sets the command to neutral near the setpoint. Default None.
 
     Notes
     -----
@@ -53,7 +58,11 @@ class PD:
         u_max: float = 10.0,
         Ts: float = 0.01,
         derivative: str = "measurement",
+        compensation: StickSlipCompensation | None = None,
     ) -> None:
+        if compensation is not None and not isinstance(compensation, StickSlipCompensation):
+            raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(compensation).__name__}")
+        self.compensation = compensation
         kp = check_nonneg("kp", kp, unit="V/mm")
         kd = check_nonneg("kd", kd, unit="V·s/mm")
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
@@ -90,6 +99,8 @@ class PD:
             self.u0 = u0
         self._u = self.u0
         self._prev: float | None = None     # previous y or e, per ``derivative``
+        self._comp = (None if self.compensation is None
+                      else self.compensation.new_state(self.u0, self.u_min, self.u_max))
 
     def step(self, y: float, w: Any) -> float:
         """Return the clipped command for measurement ``y`` (mm) and setpoint ``w`` (mm).
@@ -124,6 +135,8 @@ class PD:
             rate = -rate
         u = self.u0 + self.kp * e + self.kd * rate
         u = min(max(u, self.u_min), self.u_max)
+        if self._comp is not None:
+            u = self._comp.command(y, w, lambda: u)[0]
         self._prev = track
         self._u = u
         return u

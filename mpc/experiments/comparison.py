@@ -44,11 +44,12 @@ from typing import Any
 
 import numpy as np
 
-from identification import identify_plant
+from identification import estimate_dead_band, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_positive, check_positive_int
 from ..closed_loop import Trajectory, run_closed_loop
+from ..compensation import StickSlipCompensation
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
@@ -89,6 +90,11 @@ class ComparisonRow:
         Median and 99th percentile of the controller's time per step, in ms.
     fallbacks : int
         Steps where the controller applied its fallback move.
+    hunting : float
+        Worst plateau's peak-to-peak position over its settle window, in mm
+        (:attr:`mpc.Metrics.hunting`).
+    reversals : int
+        Worst plateau's sign changes of the command's moves above 10 mV in that window.
     """
 
     name: str
@@ -104,18 +110,22 @@ class ComparisonRow:
     step_median_ms: float
     step_p99_ms: float
     fallbacks: int
+    hunting: float = math.nan
+    reversals: int = 0
 
 
-_FIELDS = ("name", "iae", "ise", "sse", "overshoot", "settling_time", "effort", "u_violations",
-           "du_violations", "y_violations", "step_median_ms", "step_p99_ms", "fallbacks")
+_FIELDS = ("name", "iae", "ise", "sse", "hunting", "reversals", "overshoot", "settling_time", "effort",
+           "u_violations", "du_violations", "y_violations", "step_median_ms", "step_p99_ms", "fallbacks")
 _COLUMNS = tuple(
     Column(head, fmt, csv_header="controller" if f == "name" else f)
     for f, head, fmt in zip(_FIELDS, (
-        "controller", "IAE mm·s", "ISE mm²·s", "SSE mm", "overshoot mm", "settling s", "effort V",
-        "u viol.", "Δu viol.", "y viol.", "step median ms", "step p99 ms", "fallbacks"), (
-        None, ".1f", ".0f", ".2f", ".1f", ".2f", ".1f", "d", "d", "d", ".3f", ".3f", "d")))
+        "controller", "IAE mm·s", "ISE mm²·s", "SSE mm", "hunting mm", "reversals", "overshoot mm", "settling s",
+        "effort V", "u viol.", "Δu viol.", "y viol.", "step median ms", "step p99 ms", "fallbacks"), (
+        None, ".1f", ".0f", number(".3f"), number(".3f"), "d", ".1f", ".2f", ".1f", "d", "d", "d", ".3f", ".3f",
+        "d")))
 _TEXT_COLUMNS = (
-    Column("controller"), Column("IAE", number(".1f")), Column("SSE", number(".2f")),
+    Column("controller"), Column("IAE", number(".1f")), Column("SSE", number(".3f")),
+    Column("hunt", number(".3f")), Column("rev.", number("d")),
     Column("overshoot", number(".1f")), Column("settling", number(".2f")), Column("effort", number(".1f")),
     Column("u/Δu/y viol."), Column("med ms", number(".3f")), Column("p99 ms", number(".3f")),
     Column("fallbacks", number("d")))
@@ -157,7 +167,7 @@ class ComparisonResult:
 
     def to_text(self) -> str:
         """A compact table for the terminal (violations as u/Δu/y, NaN as n/a, inf as ∞)."""
-        rows = [(r.name, r.iae, r.sse, r.overshoot, r.settling_time, r.effort,
+        rows = [(r.name, r.iae, r.sse, r.hunting, r.reversals, r.overshoot, r.settling_time, r.effort,
                  f"{r.u_violations}/{r.du_violations}/{r.y_violations}", r.step_median_ms,
                  r.step_p99_ms, r.fallbacks) for r in self.rows]
         return Table(_TEXT_COLUMNS, rows).to_text()
@@ -205,7 +215,7 @@ def _row(name: str, tr: Trajectory, c: Constraints, fallbacks: int) -> Compariso
         settling_time=m.settling_time, effort=m.effort, u_violations=m.u_violations,
         du_violations=m.du_violations, y_violations=m.y_violations,
         step_median_ms=float(np.median(st)) * 1e3, step_p99_ms=float(np.percentile(st, 99)) * 1e3,
-        fallbacks=int(fallbacks))
+        fallbacks=int(fallbacks), hunting=m.hunting, reversals=m.reversals)
 
 
 def compare_controllers(
@@ -226,6 +236,7 @@ def compare_controllers(
     offset_free: bool = True,
     disturbance_std: float = 10.0,
     progress: ProgressCallback | None = None,
+    compensation: bool = False,
 ) -> ComparisonResult:
     """Run PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on one bench.
 
@@ -267,7 +278,12 @@ def compare_controllers(
         Random-walk std of that disturbance per sample, N, > 0. Default 10.
     progress : callable, optional
         ``progress(done, total)`` after each closed loop (4, or 5 with ``include_ekf``;
-        :mod:`mpc.experiments._progress`). Default None.
+        :mod:`mpc.experiments._progress`; 3 more with ``compensation``). Default None.
+    compensation : bool, optional
+        Also run PD, the paper DMC and the constrained DMC with a
+        :class:`mpc.StickSlipCompensation` on the dead band measured on a fresh bench by
+        :func:`identification.estimate_dead_band` (seed ``seed``), appended as three more
+        rows. Default False.
 
     Returns
     -------
@@ -300,7 +316,9 @@ def compare_controllers(
         return PneumaticCylinder(params, x0=x0)
 
     runs: list[tuple[str, Trajectory, int]] = []
-    tick = progress_counter(progress, 5 if include_ekf else 4)
+    if not isinstance(compensation, bool):
+        raise MPCTypeError(f"compensation must be a bool, got {type(compensation).__name__}")
+    tick = progress_counter(progress, (5 if include_ekf else 4) + (3 if compensation else 0))
 
     def run(name: str, ctl: Any, plant: Any, fallbacks: Any = None) -> None:
         tr = run_closed_loop(ctl, plant, ref, Ts=Ts, duration=dur, preview=preview, label=name)
@@ -328,6 +346,14 @@ def compare_controllers(
         ekf = ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
         run(f"NMPC {nmpc_solver}, EKF (position only)", EstimatedStateNMPC(nm2, ekf), bench(),
             lambda: nm2.counters.failures)
+    if compensation:
+        comp = StickSlipCompensation(estimate_dead_band(bench(), Ts=Ts, seed=seed))
+        run("PD + stick-slip compensation", PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=c.u_min, u_max=c.u_max, Ts=Ts,
+                                               compensation=comp), bench())
+        run("paper DMC + stick-slip compensation", DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0,
+                                                       compensation=comp), bench())
+        cdmc2 = ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0, compensation=comp)
+        run("constrained DMC + stick-slip compensation", cdmc2, bench(), lambda: int(cdmc2.fallback_count))
     return ComparisonResult(
         rows=tuple(_row(n, tr, c, fb) for n, tr, fb in runs),
         trajectories=tuple(tr for _, tr, _ in runs),

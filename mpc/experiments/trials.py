@@ -23,6 +23,7 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from ..closed_loop import Trajectory, run_closed_loop
+from ..compensation import StickSlipCompensation
 from ..dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
@@ -138,12 +139,16 @@ class TrialsResult:
         The step-response model the DMC used.
     fit_percent : float
         Validation fit of the identified model (NaN if a model was given).
+    compensated : tuple of TrialRow
+        The paper's best DMC and the PD baseline with the stick-slip compensation, when
+        asked for (:func:`run_paper_trials`); not ranked.
     """
 
     rows: tuple[TrialRow, ...]
     baseline: TrialRow | None
     model: StepResponse = field(repr=False)
     fit_percent: float = math.nan
+    compensated: tuple[TrialRow, ...] = ()
 
     @property
     def best(self) -> TrialRow:
@@ -183,12 +188,13 @@ class TrialsResult:
         ranked = [(str(i), r) for i, r in enumerate(self.rows, 1)]
         if self.baseline is not None:
             ranked.append(("-", self.baseline))
+        ranked += [("-", r) for r in self.compensated]
         return Table(_RANK_COLUMNS, [_rank_cells(rank, row) for rank, row in ranked])
 
     def metrics_table(self) -> Table:
         """Every run's :class:`~mpc.metrics.Metrics` at full precision (the CSV file), the
         PD baseline last."""
-        runs = list(self.rows) + ([self.baseline] if self.baseline is not None else [])
+        runs = list(self.rows) + ([self.baseline] if self.baseline is not None else []) + list(self.compensated)
         return Table([Column("controller")] + [Column(k) for k in _METRIC_KEYS],
                      [[r.label] + [getattr(r.metrics, k) for k in _METRIC_KEYS] for r in runs])
 
@@ -200,9 +206,11 @@ class TrialsResult:
 
 _RANK_COLUMNS = tuple(Column(h, f) for h, f in (
     ("rank", None), ("p", None), ("m", None), ("λ", None), ("IAE [mm·s]", ".1f"), ("ISE [mm²·s]", ".0f"),
-    ("SSE [mm]", ".3f"), ("overshoot [mm]", ".1f"), ("settling [s]", ".2f"), ("effort [V]", ".1f"),
+    ("SSE [mm]", ".3f"), ("hunting [mm]", ".3f"), ("reversals", None), ("overshoot [mm]", ".1f"),
+    ("settling [s]", ".2f"), ("effort [V]", ".1f"),
     ("u/y viol.", None), ("note", None)))
-_METRIC_KEYS = ("iae", "ise", "itae", "sse", "overshoot", "overshoot_pct", "settling_time", "effort",
+_METRIC_KEYS = ("iae", "ise", "itae", "sse", "hunting", "reversals", "du_violations", "overshoot", "overshoot_pct",
+                "settling_time", "effort",
                 "u_violations", "y_violations", "solve_time_median", "solve_time_p99")
 
 
@@ -211,7 +219,9 @@ def _rank_cells(rank: str, row: TrialRow) -> tuple:
     note = [text for setting, text in ((PAPER_BEST, "paper's best"), (PAPER_WORST, "paper's worst"))
             if s == setting]
     pml = (str(s.p), str(s.m), f"{s.lam:g}") if s is not None else ("PD", "", "")
-    return (rank, *pml, m.iae, m.ise, m.sse, m.overshoot, m.settling_time, m.effort,
+    if "compensation" in row.label:
+        note = [row.label]
+    return (rank, *pml, m.iae, m.ise, m.sse, m.hunting, m.reversals, m.overshoot, m.settling_time, m.effort,
             f"{m.u_violations}/{m.y_violations}", ", ".join(note) or (row.label if s is None else ""))
 
 
@@ -238,6 +248,7 @@ def run_paper_trials(
     pd: PD | None | bool = True,
     preview: bool = False,
     metrics_kwargs: dict[str, Any] | None = None,
+    compensation: StickSlipCompensation | None = None,
 ) -> TrialsResult:
     """Run the paper's twelve trials and rank them by IAE.
 
@@ -265,6 +276,9 @@ def run_paper_trials(
         Pass future setpoints to the DMC (default False: held setpoint, as in the paper).
     metrics_kwargs : dict, optional
         Passed to :meth:`Trajectory.metrics`.
+    compensation : StickSlipCompensation or None, optional
+        Also run the paper's best DMC and the PD baseline with this compensation
+        (:attr:`TrialsResult.compensated`). Default None.
 
     Returns
     -------
@@ -304,7 +318,27 @@ def run_paper_trials(
         baseline = TrialRow(label=repr(pd), setting=None, metrics=traj.metrics(**mk), trajectory=traj)
     elif pd not in (None, False):
         raise MPCTypeError(f"pd must be a PD, True, False or None, got {type(pd).__name__}")
-    return TrialsResult(rows=tuple(rows), baseline=baseline, model=model, fit_percent=fit)
+    comp_rows = _compensated_rows(compensation, model, plant_factory, reference, Ts, u0, u_min, u_max, mk)
+    return TrialsResult(rows=tuple(rows), baseline=baseline, model=model, fit_percent=fit, compensated=comp_rows)
+
+
+def _compensated_rows(comp: Any, model: StepResponse, plant_factory: Callable[[], Any], reference: Any, Ts: float,
+                      u0: float, u_min: float, u_max: float, mk: dict[str, Any]) -> tuple[TrialRow, ...]:
+    """The paper's best DMC and the PD baseline with the stick-slip compensation ``comp``."""
+    if comp is None:
+        return ()
+    if not isinstance(comp, StickSlipCompensation):
+        raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(comp).__name__}")
+    s = PAPER_BEST
+    runs = ((f"DMC {s} + compensation", s, DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max,
+                                               compensation=comp)),
+            ("PD + compensation", None, PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts,
+                                           compensation=comp)))
+    out = []
+    for label, setting, ctl in runs:
+        traj = run_closed_loop(ctl, plant_factory(), reference, Ts=Ts, label=label)
+        out.append(TrialRow(label=label, setting=setting, metrics=traj.metrics(**mk), trajectory=traj))
+    return tuple(out)
 
 
 def plot_best_worst(result: TrialsResult, fig: Any = None) -> Any:
