@@ -279,9 +279,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
               file=sys.stderr)
-    with _Progress(5, "closed loops (PD, DMCs, NMPCs)", args.quiet) as prog:
+    with _Progress(8, "closed loops (PD, DMCs, NMPCs, compensated)", args.quiet) as prog:
         comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
-                                         jit=_use_jit(args.jit), progress=prog.callback)
+                                         jit=_use_jit(args.jit), progress=prog.callback, compensation=True)
     limits = None
     if not args.no_limits:
         with _Progress(4, "limits demo", args.quiet) as prog:

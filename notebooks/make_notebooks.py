@@ -359,6 +359,53 @@ fig = conv.plot(plt.figure(figsize=(9, 7)))"""),
 
 
 # --------------------------------------------------------------------------------- 06
+NOTEBOOKS["07_precision"] = [
+    md("""
+# 07 · Precision positioning: stick-slip compensation
+
+Every controller with integral action hunts on this bench: its static friction (80 N) exceeds the
+Coulomb friction (60 N), so the command ramps through the dead band, the piston breaks away and
+slips past the target. `identification.estimate_dead_band` measures the band by slow ramps from
+rest; `mpc.StickSlipCompensation` adds a dead-band inverse, a hold band and (optionally) Coulomb
+feed-forward to DMC, the constrained DMC and PD. One 100 → 250 mm step here (short, to stay fast);
+`benchmarks/precision.py` and `docs/precision.md` have the paper's reference over ten seeds.
+"""),
+    code(SETUP + """
+from identification import estimate_dead_band, identify_plant
+from mpc import DMC, PD, ConstrainedDMC, BENCH_CONSTRAINTS, StepReference, StickSlipCompensation, run_closed_loop
+from plant import CylinderParams, PneumaticCylinder
+
+params = CylinderParams()
+sr = identify_plant(PneumaticCylinder(params), Ts=Ts, seed=0).step_response
+band = estimate_dead_band(PneumaticCylinder(params), Ts=Ts, seed=0)
+print(f"dead band {band.lower:.3f} .. {band.upper:.3f} V (spread {band.upper_spread:.3f} V); "
+      f"analytic F_s/(2bA) = {params.F_s / (2 * params.valve_gain * params.A):.3f} V")"""),
+    code("""
+comp = StickSlipCompensation(band)
+ref = StepReference(levels=(100.0, 250.0), durations=(0.3, 2.5))
+runs = {
+    "PD": PD(0.1, 0.002), "PD + comp.": PD(0.1, 0.002, compensation=comp),
+    "DMC": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0),
+    "DMC + comp.": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp),
+    "constrained DMC + comp.": ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp),
+}
+trajs = {k: run_closed_loop(c, PneumaticCylinder(params, x0=0.1), ref, Ts=Ts, label=k) for k, c in runs.items()}
+for k, tr in trajs.items():
+    m = tr.metrics()
+    print(f"{k:>24}: SSE {m.sse:.3f} mm, hunting {m.hunting:.3f} mm, reversals {m.reversals}, "
+          f"overshoot {m.overshoot:.1f} mm")"""),
+    code("""
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.5))
+for k, tr in trajs.items():
+    ax1.plot(tr.t, tr.y, lw=1, label=k)
+    ax2.plot(tr.t[-100:], tr.e[-100:], lw=1, label=k)
+ax1.plot(tr.t, tr.w, "k--", lw=0.8)
+ax1.set_xlabel("t [s]"); ax1.set_ylabel("y [mm]"); ax1.legend(fontsize="small")
+ax2.set_ylim(-2, 2); ax2.axhline(0, color="k", lw=0.6)
+ax2.set_xlabel("t [s]"); ax2.set_ylabel("w − y [mm]"); ax2.set_title("last 1 s, zoomed", fontsize="small")
+fig.tight_layout()"""),
+]
+
 NOTEBOOKS["06_solver_timing"] = [
     md("""
 # 06 · Solver timing

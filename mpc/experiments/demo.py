@@ -29,6 +29,7 @@ from .limits import LimitsDemoResult
 __all__ = [
     "DemoReport", "write_demo_report", "new_figure", "save_figure", "slug", "step_response_table",
     "model_name", "identification_summary", "write_identification_figures", "plot_errors", "paper_claim",
+    "plot_steady_state",
 ]
 
 _SSE_NOTE = (
@@ -149,6 +150,41 @@ def write_identification_figures(ident: Any, out: Path) -> list[Path]:
                     out / "step_response.png"),
         save_figure(plot_residuals(ident.residuals), out / "identification_residuals.png"),
     ]
+
+
+def plot_steady_state(labels: Sequence[str], trajectories: Sequence[Any], window: float = 0.5) -> Figure:
+    """The settle window of every plateau, zoomed to ±2 mm: hunting and residual error of
+    plain against compensated controllers (:mod:`mpc.compensation`), one panel per plateau.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        One legend entry per trajectory.
+    trajectories : sequence of Trajectory
+        Closed-loop runs on the same reference.
+    window : float, optional
+        Length of the zoom before each plateau's end (s). Default 0.5 (the SSE window).
+    """
+    from ..metrics import plateau_segments
+
+    w = np.asarray(trajectories[0].w)
+    segs = [(a, b) for a, b in plateau_segments(w) if b - a >= SSE_PLATEAU_FACTOR * int(round(window / trajectories[0].Ts))]
+    fig = new_figure(figsize=(11, 3.2))
+    axes = fig.subplots(1, max(1, len(segs)), sharey=True, squeeze=False)[0]
+    for ax, (a, b) in zip(axes, segs):
+        lo = b - int(round(window / trajectories[0].Ts))
+        for label, tr in zip(labels, trajectories):
+            ax.plot(tr.t[lo:b], tr.e[lo:b], lw=1.0, label=label)
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_title(f"w = {w[a]:.0f} mm", fontsize="small")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("time [s]")
+    axes[0].set_ylim(-2, 2)
+    axes[0].set_ylabel("error w − y [mm]")
+    axes[-1].legend(loc="lower right", fontsize="x-small")
+    fig.suptitle("Settle windows (last 0.5 s of each plateau), zoom ±2 mm", fontsize="medium")
+    fig.tight_layout()
+    return fig
 
 
 def plot_errors(labels: Sequence[str], trajectories: Sequence[Any]) -> Figure:
@@ -304,6 +340,11 @@ def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limit
     files.append(step_response_table(ident.step_response).to_csv(out / "step_response.csv"))
     files.append(save_figure(comparison.plot(fig=new_figure(figsize=(10, 7))), out / "comparison.png"))
     files.append(save_figure(plot_errors(labels, comparison.trajectories), out / "tracking_error.png"))
+    precise = [i for i, r in enumerate(comparison.rows) if "compensation" in r.name or r.name.startswith("PD")
+               or ("DMC" in r.name)]
+    files.append(save_figure(plot_steady_state([labels[i] for i in precise],
+                                               [comparison.trajectories[i] for i in precise]),
+                             out / "steady_state.png"))
     files += [tr.to_csv(out / f"trajectory_{slug(label)}.csv")
               for label, tr in zip(labels, comparison.trajectories)]
     files.append(comparison.table().to_csv(out / "metrics.csv"))
