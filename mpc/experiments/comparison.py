@@ -121,7 +121,7 @@ _COLUMNS = tuple(
     for f, head, fmt in zip(_FIELDS, (
         "controller", "IAE mm·s", "ISE mm²·s", "SSE mm", "hunting mm", "reversals", "overshoot mm", "settling s",
         "effort V", "u viol.", "Δu viol.", "y viol.", "step median ms", "step p99 ms", "fallbacks"), (
-        None, ".1f", ".0f", number(".3f"), number(".3f"), "d", ".1f", ".2f", ".1f", "d", "d", "d", ".3f", ".3f",
+        None, ".1f", ".0f", number(".2f"), number(".3f"), "d", ".1f", ".2f", ".1f", "d", "d", "d", ".3f", ".3f",
         "d")))
 _TEXT_COLUMNS = (
     Column("controller"), Column("IAE", number(".1f")), Column("SSE", number(".3f")),

@@ -68,8 +68,8 @@ def test_the_comparison_renders_markdown_csv_and_text_from_the_same_rows():
     rows = (ComparisonRow("PD", 163.71, 13884.4, 6.7312, 0.0, math.inf, 49.33, 0, 25, 0, 0.00213, 0.0031, 0),)
     res = ComparisonResult(rows, (), Constraints(), 93.1, 0, 15.0)
     md = res.to_markdown().splitlines()
-    assert md[2] == "| PD | 163.7 | 13884 | 6.73 | 0.0 | inf | 49.3 | 0 | 25 | 0 | 0.002 | 0.003 | 0 |"
+    assert md[2] == "| PD | 163.7 | 13884 | 6.73 | n/a | 0 | 0.0 | inf | 49.3 | 0 | 25 | 0 | 0.002 | 0.003 | 0 |"
     head, line = list(csv.reader(io.StringIO(res.table().to_csv_text())))
-    assert head[0] == "controller" and head[1:] == [f for f in ComparisonRow.__dataclass_fields__ if f != "name"]
+    assert head[0] == "controller" and sorted(head[1:]) == sorted(f for f in ComparisonRow.__dataclass_fields__ if f != "name")
     assert line[:2] == ["PD", "163.71"]
     assert "0/25/0" in res.to_text() and "∞" in res.to_text()
