@@ -297,6 +297,7 @@ def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult 
         "![comparison](comparison.png)",
         "",
         "![tracking error](tracking_error.png)",
+        "![settle windows, zoomed: plain against stick-slip compensated controllers](steady_state.png)",
         "",
         "![validation](identification_validation.png)",
         "",
