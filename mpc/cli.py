@@ -283,9 +283,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
               file=sys.stderr)
-    with _Progress(5, "closed loops (PD, DMCs, NMPCs)", args.quiet) as prog:
+    with _Progress(8, "closed loops (PD, DMCs, NMPCs, compensated)", args.quiet) as prog:
         comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
-                                         y_margin=ident.prediction_margins(20),
+                                         y_margin=ident.prediction_margins(20), compensation=True,
                                          jit=_use_jit(args.jit), progress=prog.callback)
     limits = None
     if not args.no_limits:
