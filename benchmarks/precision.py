@@ -1,4 +1,4 @@
-"""Precision positioning figures of docs/precision.md (issue 11): SSE, hunting, reversals and
+"""Precision positioning figures of docs/precision.md: SSE, hunting, reversals and
 overshoot of the paper's DMC and the constrained DMC, plain and with the stick-slip
 compensation, over identification seeds, on the default bench and on a heavier, stickier
 bench with a lower supply. The dead band is always estimated (estimate_dead_band, same seed).

@@ -349,7 +349,7 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
-# --------------------------------------------------------------------------- hil (issue 14)
+# --------------------------------------------------------------------------- hil
 
 
 def _rate(text: str) -> float:
@@ -482,7 +482,7 @@ def _add_hil_parser(sub: Any) -> None:
     """``pneumatic-mpc hil {serve,run,demo}``."""
     hil = sub.add_parser("hil", help="hardware in the loop over UDP on loopback",
                          description="The bench as a real-time UDP server, a fault-injecting proxy and "
-                                     "controllers over the link (issue 14; docs/hil.md).",
+                                     "controllers over the link (docs/hil.md).",
                          epilog="run and demo write a report folder (--out DIR) and take --quiet; "
                                 "see `pneumatic-mpc hil demo --help` for the fault options.")
     hsub = hil.add_subparsers(dest="hil_command", required=True, metavar="HIL_COMMAND")
@@ -523,7 +523,7 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
     res = run_adaptation_demo(seed=args.seed, Ts=args.Ts, include_nmpc=not args.no_nmpc)
     table = res.table()
     (out / "adaptation.md").write_text(
-        "# Self-tuning DMC on a bench that changes (issue 12)\n\n" + table.to_markdown()
+        "# Self-tuning DMC on a bench that changes\n\n" + table.to_markdown()
         + "\n\n![runs](adaptation.png)\n", encoding="utf-8")
     table.to_csv(out / "adaptation.csv")
     save_figure(res.plot(fig=new_figure(figsize=(11, 4.5))), out / "adaptation.png")

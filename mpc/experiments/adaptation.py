@@ -1,4 +1,4 @@
-"""Adaptation (issue 12): the bench changes under load and the self-tuning DMC follows.
+"""Adaptation: the bench changes under load and the self-tuning DMC follows.
 
 :func:`run_adaptation_demo` runs one pass of :func:`mpc.paper_reference` on the default
 bench, then changes the bench in the middle of the run (:meth:`PneumaticCylinder.set_params`,

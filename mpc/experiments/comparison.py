@@ -1,4 +1,4 @@
-"""All controllers on the same bench, reference and limits (issue 6).
+"""All controllers on the same bench, reference and limits.
 
 :func:`compare_controllers` identifies the simulated bench (``identification.identify_plant``,
 imported lazily) and runs, each against a fresh :class:`plant.PneumaticCylinder` from the

@@ -1,4 +1,4 @@
-"""Hardware in the loop on loopback (issue 14): the bench server, the fault proxy and
+"""Hardware in the loop on loopback: the bench server, the fault proxy and
 :func:`mpc.remote.run_remote` in one process, compared with the same controller in process.
 
 :func:`run_hil` starts a :class:`plant.hil_server.BenchServer` and a
