@@ -36,10 +36,12 @@ from tqdm import tqdm
 
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
+from plant.hil_proxy import Faults
 
 from .experiments import PAPER_BEST, PAPER_WORST, compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
 from .experiments.adaptation import run_adaptation_demo
+from .experiments.hil import make_controller, run_hil, run_over_link, serve_bench, write_report
 from .experiments.demo import (
     identification_summary,
     model_name,
@@ -51,6 +53,7 @@ from .experiments.demo import (
 )
 from .codegen.controller import CONSTRAINT_PRESETS, generate_controller
 from .experiments.solver_benchmark import BENCHMARK_REFERENCE, LINEAR_MODEL, run_solver_benchmark
+from .qp import make_backend
 from .reference import PAPER_LEVELS_MM, paper_reference
 
 __all__ = ["main", "build_parser"]
@@ -310,7 +313,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
-    from .qp import make_backend
 
     for name in args.backends or ():   # an unknown backend fails before any work or output
         make_backend(name)
@@ -383,7 +385,6 @@ def _hil_key(path: str | None) -> bytes | None:
 
 
 def _hil_faults(args: argparse.Namespace) -> tuple[Any, Any]:
-    from plant.hil_proxy import Faults
 
     link = dict(loss=args.loss, delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, duplicate=args.duplicate,
                 reorder=args.reorder, corrupt=args.corrupt)
@@ -391,7 +392,6 @@ def _hil_faults(args: argparse.Namespace) -> tuple[Any, Any]:
 
 
 def _hil_factory(args: argparse.Namespace) -> Callable[[], Any]:
-    from .experiments.hil import make_controller
 
     model = None
     if args.controller in ("dmc", "cdmc"):
@@ -402,7 +402,6 @@ def _hil_factory(args: argparse.Namespace) -> Callable[[], Any]:
 
 
 def _hil_finish(result: Any, args: argparse.Namespace, title: str, t0: float) -> int:
-    from .experiments.hil import write_report
 
     files = write_report(result, _out_dir(args.out), title=title)
     print(result.to_markdown())
@@ -412,7 +411,6 @@ def _hil_finish(result: Any, args: argparse.Namespace, title: str, t0: float) ->
 
 
 def _cmd_hil_serve(args: argparse.Namespace) -> int:
-    from .experiments.hil import serve_bench
 
     def ready(addr: tuple[str, int]) -> None:
         print(f"bench served on {addr[0]}:{addr[1]} (Ts = {args.Ts:g} s); waiting for a HELLO ...", flush=True)
@@ -425,7 +423,6 @@ def _cmd_hil_serve(args: argparse.Namespace) -> int:
 
 
 def _cmd_hil_run(args: argparse.Namespace) -> int:
-    from .experiments.hil import run_over_link
 
     t0 = time.perf_counter()
     factory = _hil_factory(args)
@@ -437,7 +434,6 @@ def _cmd_hil_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_hil_demo(args: argparse.Namespace) -> int:
-    from .experiments.hil import run_hil
 
     t0 = time.perf_counter()
     factory = _hil_factory(args)

@@ -20,7 +20,7 @@ from matplotlib.figure import Figure  # no pyplot: no backend or global state
 from identification.plotting import plot_io, plot_residuals, plot_step_response, plot_validation
 from plant.demo import run_bench_demo
 
-from ..metrics import SSE_PLATEAU_FACTOR
+from ..metrics import SSE_PLATEAU_FACTOR, plateau_segments
 from ..report import Column, Table
 from ..step_response import StepResponse
 from .comparison import ComparisonResult
@@ -165,7 +165,6 @@ def plot_steady_state(labels: Sequence[str], trajectories: Sequence[Any], window
     window : float, optional
         Length of the zoom before each plateau's end (s). Default 0.5 (the SSE window).
     """
-    from ..metrics import plateau_segments
 
     w = np.asarray(trajectories[0].w)
     segs = [(a, b) for a, b in plateau_segments(w) if b - a >= SSE_PLATEAU_FACTOR * int(round(window / trajectories[0].Ts))]

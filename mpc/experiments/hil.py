@@ -22,7 +22,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from plant import CylinderParams, PneumaticCylinder
 from plant.hil_protocol import PacketCodec
+from plant.hil_proxy import FaultProxy
+from plant.hil_server import BenchServer
 
 from .._validation import check_real
 from ..closed_loop import Trajectory, run_closed_loop
@@ -30,9 +33,12 @@ from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
 from ..errors import MPCValueError
+from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
+from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
+from .hil_process import BenchProcess
 
 __all__ = ["CONTROLLERS", "make_controller", "HILResult", "run_hil", "run_over_link", "serve_bench",
            "write_report"]
@@ -68,11 +74,6 @@ def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool
             return DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
         return ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
     if name == "nmpc":
-        from plant import CylinderParams
-
-        from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
-        from ..nmpc.model import SmoothCylinderModel
-
         params = CylinderParams() if params is None else params
         smooth = SmoothCylinderModel(params)
         nm = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti",
@@ -281,8 +282,6 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
     cut_after : float or None, optional
         Cut the link this many seconds into the run (None: never). Default None.
     """
-    from plant import CylinderParams, PneumaticCylinder
-    from plant.hil_proxy import FaultProxy
 
     duration = check_real("duration", duration)
     if duration <= 0:
@@ -361,8 +360,6 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         report, counts = bench.stop()
     base = None
     if baseline:
-        from plant import CylinderParams, PneumaticCylinder
-
         base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
                                Ts=Ts, duration=duration, label="in process")
     return HILResult(remote=remote, bench=_bench_trajectory(remote, report), baseline=base,
@@ -373,10 +370,6 @@ class _ThreadBench:
     """Server and proxy as threads of this process."""
 
     def __init__(self, server_kw: dict, proxy_kw: dict, max_samples: int) -> None:
-        from plant import CylinderParams, PneumaticCylinder
-        from plant.hil_proxy import FaultProxy
-        from plant.hil_server import BenchServer
-
         kw = dict(server_kw)
         self.srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=kw.pop("x0")), **kw)
         self.proxy = FaultProxy(self.srv.address, **proxy_kw)
@@ -399,8 +392,6 @@ class _ProcessBench:
     """Server and proxy in a child process (:class:`~mpc.experiments.hil_process.BenchProcess`)."""
 
     def __init__(self, server_kw: dict, proxy_kw: dict, max_samples: int) -> None:
-        from .hil_process import BenchProcess
-
         self.proc = BenchProcess(server_kw, proxy_kw, max_samples)
 
     def start(self) -> tuple[str, int]:
@@ -443,9 +434,6 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
     -------
     plant.hil_server.ServerReport
     """
-    from plant import CylinderParams, PneumaticCylinder
-    from plant.hil_server import BenchServer
-
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
                       watchdog=watchdog, du_max=du_max)
     try:

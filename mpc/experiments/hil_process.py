@@ -22,6 +22,10 @@ import time
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from plant import CylinderParams, PneumaticCylinder
+from plant.hil_proxy import FaultProxy
+from plant.hil_server import BenchServer
+
 __all__ = ["BenchProcess"]
 
 _LEN = struct.Struct("!I")
@@ -41,10 +45,6 @@ def _recv(stream: BinaryIO) -> Any:
 
 
 def _child() -> None:
-    from plant import CylinderParams, PneumaticCylinder
-    from plant.hil_proxy import FaultProxy
-    from plant.hil_server import BenchServer
-
     cfg = _recv(sys.stdin.buffer)
     server_kw = dict(cfg["server_kw"])
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=server_kw.pop("x0")), **server_kw)

@@ -20,6 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from identification import identify_plant
+from plant import CylinderParams, PneumaticCylinder
+
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
@@ -240,11 +243,7 @@ def run_limits_demo(
     -------
     LimitsDemoResult
     """
-    from plant import CylinderParams, PneumaticCylinder
-
     if model is None:
-        from identification import identify_plant
-
         ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
         model = ident.step_response
         if isinstance(y_margin, str):

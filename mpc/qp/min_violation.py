@@ -89,7 +89,6 @@ def minimum_violation(problem: QPProblem) -> MinimumViolation | None:
     has_lo = p > 0 and bool(np.isfinite(l[rs]).all())
     has_up = p > 0 and bool(np.isfinite(u[rs]).all())
     nlo, nup = (p if has_lo else 0), (p if has_up else 0)
-    nz = m + nlo + nup
     rows, rhs = [], []
     for sel, bound, sign in ((hard & np.isfinite(u), u, 1.0), (hard & np.isfinite(l), l, -1.0)):
         if sel.any():
