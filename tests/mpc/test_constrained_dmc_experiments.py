@@ -65,8 +65,17 @@ def test_solver_benchmark_reports_every_controller_and_every_target():
     names = [r.controller for r in res.rows]
     assert names == ["unconstrained (eq 21, clipped)", "osqp", "daqp", "osqp, QP at every step"]
     for r in res.rows:
-        assert r.steps == 160 and 0 < r.median_us <= r.p99_us <= r.max_us
+        # the figures are those of the recorded per-step times (two rounds of 80 steps)
+        assert r.steps == 160 == r.times_us.size
+        assert r.median_us == np.median(r.times_us) and r.max_us == r.times_us.max()
+        assert r.p99_us == np.percentile(r.times_us, 99)
         assert r.u_violations == 0
+    # the same closed loop for every QP row: the plans are exact, so the IAEs agree
+    qp_rows = [r for r in res.rows if r.controller != "unconstrained (eq 21, clipped)"]
+    assert max(r.iae for r in qp_rows) - min(r.iae for r in qp_rows) < 1e-3
+    # eq 21 first skips the solver on the steps without an active limit; every step solves otherwise
+    every = res.row("linear", "osqp, QP at every step").iterations
+    assert np.all(every >= 0) and (res.row("linear", "osqp").iterations == 0).sum() > (every == 0).sum()
     assert res.row("linear", "daqp").active_frac > 0.2            # limits are active part of the time
     assert {t.name for t in res.targets} >= {"unconstrained step median [µs]", "OSQP p99 / own median"}
     md = res.to_markdown()
