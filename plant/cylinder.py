@@ -34,7 +34,8 @@ class SimulationResult:
         Sample times [s] at the end of each held command (the bench clock, so a run after
         earlier steps continues from :attr:`PneumaticCylinder.time`).
     u : ndarray
-        Commands actually applied (saturated into [0, u_max]) [V].
+        Commands actually applied to the valves (saturated into [0, u_max], and delayed by
+        ``delay_samples``) [V].
     y : ndarray
         Measured positions [mm] (quantised, with noise if ``noise_std > 0``).
     x, v, P1, P2 : ndarray
@@ -93,6 +94,10 @@ class PneumaticCylinder:
         self._params = params
         self._p = params.as_array()
         self._h_max = _ig.H_MAX if h_max is None else _check_Ts(h_max, "h_max")
+        if 0.0 < params.valve_tau < self._h_max:
+            raise PlantValueError(
+                f"h_max must be <= valve_tau = {params.valve_tau!r} s (the RK4 step must "
+                f"resolve the valve lag), got {self._h_max!r}")
         self._u_max = params.u_max
         self._P0 = float(_ph.reference_pressure(0.5 * params.u_max, self._p))  # eq 10
         self._x0 = self._check_x0(x0)
@@ -103,6 +108,7 @@ class PneumaticCylinder:
         self._Ts_cache = (math.nan, 1, 0.0)  # (Ts, n, h); NaN never matches
         self._advance = _ig.advance
         self._s = _ig.initial_state(self._x0, self._P0)
+        self._pending = self._neutral_queue()
         self.saturated_steps = 0
         self.pressure_clip_events = 0
         self.time = 0.0
@@ -117,6 +123,18 @@ class PneumaticCylinder:
             raise PlantValueError(f"x0 must be in [0, L = {self._params.L!r}] m, got {x0!r}")
         return x
 
+    def _neutral_queue(self) -> list:
+        """Commands in flight (transport delay): neutral u_max/2 until the first arrive."""
+        return [0.5 * self._u_max] * self._params.delay_samples
+
+    def _delayed(self, uf: float) -> float:
+        """The command that reaches the valves this sample, ``uf`` queued behind it."""
+        q = self._pending
+        if not q:
+            return uf
+        q.append(uf)
+        return q.pop(0)
+
     # ------------------------------------------------------------------ public API
     @property
     def params(self) -> CylinderParams:
@@ -130,13 +148,26 @@ class PneumaticCylinder:
         return (float(s[0]), float(s[1]), float(s[2]), float(s[3]))
 
     @property
+    def valve_references(self) -> Tuple[float, float]:
+        """Reference pressures ``(R1, R2)`` [Pa] the valves regulate to: the lag states
+        when ``params.valve_tau`` > 0, else P_ref(u_i) of eq 10 for the last command."""
+        return (float(self._s[4]), float(self._s[5]))
+
+    @property
+    def pending_commands(self) -> Tuple[float, ...]:
+        """Commands given but not yet at the valves (``params.delay_samples`` of them),
+        oldest first [V]."""
+        return tuple(self._pending)
+
+    @property
     def neutral_pressure(self) -> float:
         """P_ref(u_max/2) [Pa] (eq 10), the initial pressure of both chambers."""
         return self._P0
 
     def reset(self, x0: Optional[float] = None) -> None:
         """Return to rest at ``x0`` [m] (default: the constructor's) with both chambers at
-        the neutral pressure; reset the counters, the clock and the noise generator.
+        the neutral pressure; reset the counters, the clock, the noise generator and the
+        commands in flight (transport delay).
 
         Parameters
         ----------
@@ -155,6 +186,7 @@ class PneumaticCylinder:
         x = self._x0 if x0 is None else self._check_x0(x0)
         self._x0 = x
         self._s = self._ig.initial_state(x, self._P0)
+        self._pending = self._neutral_queue()
         self._rng = np.random.default_rng(self._seed)
         self.saturated_steps = 0
         self.pressure_clip_events = 0
@@ -169,7 +201,8 @@ class PneumaticCylinder:
         u : float
             Command voltage [V]; values outside [0, ``u_max``] are saturated (and counted in
             ``saturated_steps``). One voltage drives both valves: u1 = u, u2 = u_max - u,
-            so 5 V is neutral on the default bench.
+            so 5 V is neutral on the default bench. With ``params.delay_samples`` = d > 0
+            it reaches the valves d samples later (transport delay).
         Ts : float
             Sampling period [s], finite and > 0 (the bench uses 0.01 s); the integrator
             splits it into equal substeps no longer than the configured maximum.
@@ -205,6 +238,8 @@ class PneumaticCylinder:
         elif uf > self._u_max:
             uf = self._u_max
             self.saturated_steps += 1
+        if self._pending:
+            uf = self._delayed(uf)
         s = self._s
         clips = self._advance(s, uf, cache[2], cache[1], self._p)
         if clips:
@@ -239,6 +274,9 @@ class PneumaticCylinder:
             raise PlantValueError("u_sequence must contain only finite voltages")
         sat = (u < 0.0) | (u > self._u_max)
         u = np.clip(u, 0.0, self._u_max)
+        if self._pending:  # transport delay: the queue first, the newest d commands stay queued
+            full = np.concatenate([np.asarray(self._pending, dtype=np.float64), u])
+            u, self._pending = full[:u.size], [float(c) for c in full[u.size:]]
         n = self._ig.n_substeps(Ts, self._h_max)
         h = Ts / n
         states = np.empty((u.size, 4), dtype=np.float64)

@@ -11,7 +11,10 @@ Scheme
 ------
 Classical RK4 with a fixed internal step ``h = Ts/n``, ``n = ceil(Ts/H_MAX)``, Karnopp
 stick-slip friction decided at the start of every internal step, inelastic end stops after
-it (:func:`plant.physics.karnopp_substep`).
+it (:func:`plant.physics.karnopp_substep`). The state is ``[x, v, P1, P2, R1, R2]``; the
+valves' reference pressures R1, R2 are integrated only when ``valve_tau`` > 0 (valve lag),
+with the same RK4 step (h <= valve_tau is enforced by :class:`~plant.cylinder.PneumaticCylinder`,
+so h/τ <= 1, well inside RK4's stability limit of 2.78 for the linear lag).
 
 Pressure bounds. The valve terms keep each chamber pressure in [0.9·P_atm, P_supply] by
 construction: eq 10 gives P_atm <= P_ref <= P_supply (the latter is validated by
@@ -65,5 +68,6 @@ def n_substeps(Ts: float, h_max: float = H_MAX) -> int:
 
 
 def initial_state(x0: float, P0: float) -> np.ndarray:
-    """State array ``[x0, 0, P0, P0]``: at rest, both chambers at ``P0`` [Pa]."""
-    return np.array([x0, 0.0, P0, P0], dtype=np.float64)
+    """State array ``[x0, 0, P0, P0, P0, P0]``: at rest, both chambers and both valve
+    references (the lag states of :func:`plant.physics.rhs_valve_lag`) at ``P0`` [Pa]."""
+    return np.array([x0, 0.0, P0, P0, P0, P0], dtype=np.float64)

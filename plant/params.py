@@ -23,22 +23,25 @@ __all__ = [
     "N_FIXED",
     "I_A", "I_X01", "I_X02", "I_L", "I_M", "I_B", "I_FS", "I_FC", "I_VSTICK",
     "I_PSUP", "I_PATM", "I_T", "I_R", "I_GAMMA", "I_RCRIT", "I_DF",
-    "I_VGAIN", "I_VDZ", "I_VOFF", "I_SMAX", "I_KV", "I_UMAX", "I_NBUMPS", "I_BUMPS",
+    "I_VGAIN", "I_VDZ", "I_VOFF", "I_SMAX", "I_KV", "I_UMAX", "I_VTAU", "I_NBUMPS", "I_BUMPS",
 ]
 
 # Layout of the flat parameter array ``p``: the index constants are defined in
 # plant/physics.py (the file numba's cache is keyed on, so a layout change recompiles).
 from .physics import (  # noqa: E402,F401
     I_A, I_B, I_BUMPS, I_DF, I_FC, I_FS, I_GAMMA, I_KV, I_L, I_M, I_NBUMPS, I_PATM,
-    I_PSUP, I_R, I_RCRIT, I_SMAX, I_T, I_UMAX, I_VDZ, I_VGAIN, I_VOFF, I_VSTICK, I_X01,
-    I_X02, N_FIXED,
+    I_PSUP, I_R, I_RCRIT, I_SMAX, I_T, I_UMAX, I_VDZ, I_VGAIN, I_VOFF, I_VSTICK, I_VTAU,
+    I_X01, I_X02, N_FIXED,
 )
 
 PARAM_NAMES: Tuple[str, ...] = (
     "A", "x01", "x02", "L", "M", "B", "F_s", "F_c", "v_stick", "P_supply", "P_atm", "T",
     "R", "gamma", "r_crit", "downstream_factor", "valve_gain", "valve_deadzone",
-    "valve_offset", "S_max", "k_valve", "u_max", "n_bumps",
+    "valve_offset", "S_max", "k_valve", "u_max", "valve_tau", "n_bumps",
 )
+
+#: Smallest valve time constant accepted [s] besides 0 (see ``CylinderParams.valve_tau``).
+VALVE_TAU_MIN = 1e-3
 
 Bump = Tuple[float, float, float]
 
@@ -94,7 +97,19 @@ class CylinderParams:
     resolution : float
         Scale resolution [mm], >= 0 (0: no quantisation).
     noise_std : float
-        Standard deviation of the Gaussian measurement noise [mm], >= 0.
+        Standard deviation of the Gaussian measurement noise [mm], >= 0: the scale's
+        electrical noise and vibration.
+    valve_tau : float
+        Time constant τ [s] of each valve's first-order lag (0 or in [1e-3, 1] s; default 0,
+        the paper's ideal valves). Real proportional pressure valves answer a step of the
+        command with their own response; with τ > 0 the reference pressure each valve
+        regulates to is a state of the integrator (:func:`plant.physics.valve_lag_rate`).
+    delay_samples : int
+        Transport delay [whole samples], >= 0 (default 0): a command given to
+        ``PneumaticCylinder.step`` reaches the valves this many samples later (until then
+        the valves hold the earlier commands, neutral u_max/2 at the start). It stands for
+        acquisition and computation time on a real bench; in the loop a measurement delay
+        of the same length is indistinguishable from it.
 
     Notes
     -----
@@ -126,6 +141,8 @@ class CylinderParams:
     u_max: float = 10.0
     resolution: float = 1e-3
     noise_std: float = 0.0
+    valve_tau: float = 0.0
+    delay_samples: int = 0
 
     def __post_init__(self) -> None:
         checks = {
@@ -178,6 +195,21 @@ class CylinderParams:
                 f"{(self.P_supply - self.P_atm) / (self.u_max - self.valve_deadzone)!r} Pa/V "
                 f"so that P_ref(u_max) <= P_supply, got {self.valve_gain!r}")
         object.__setattr__(self, "friction_bumps", self._checked_bumps(self.friction_bumps))
+        self._check_realism()
+
+    def _check_realism(self) -> None:
+        tau = check_real("valve_tau", self.valve_tau)
+        if tau != 0.0 and not VALVE_TAU_MIN <= tau <= 1.0:
+            raise PlantValueError(
+                f"valve_tau must be 0 (ideal valves) or in [{VALVE_TAU_MIN:g}, 1] s, got {tau!r}")
+        object.__setattr__(self, "valve_tau", tau)
+        d = self.delay_samples
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)):
+            raise PlantTypeError(
+                f"delay_samples must be an int number of samples, got {type(d).__name__}")
+        if d < 0:
+            raise PlantValueError(f"delay_samples must be >= 0 samples, got {d!r}")
+        object.__setattr__(self, "delay_samples", int(d))
 
     @staticmethod
     def _checked_bumps(bumps: object) -> Tuple[Bump, ...]:
@@ -226,7 +258,7 @@ class CylinderParams:
             self.A, self.x01, self.x02, self.L, self.M, self.B, self.F_s, self.F_c,
             self.v_stick, self.P_supply, self.P_atm, self.T, self.R, self.gamma,
             self.r_crit, self.downstream_factor, self.valve_gain, self.valve_deadzone,
-            self.valve_offset, self.S_max, self.k_valve, self.u_max,
+            self.valve_offset, self.S_max, self.k_valve, self.u_max, self.valve_tau,
             float(len(self.friction_bumps)),
         ]
         for b in self.friction_bumps:

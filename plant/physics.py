@@ -64,8 +64,13 @@ Equation functions (signatures)
 ``port_pressures(S_i, P_i, p) -> (P_u, P_d)``        Table I (filling if S_i >= 0)
 ``flow_coefficient(r, p) -> Y``                      eq 8
 ``flow_function(P_u, P_d, p) -> f_i``                eq 7
+``valve_flow(P_ref, P_i, p) -> f_i·S_i``            eqs 7-9 and Table I for a reference P_ref
 ``valve_term(u_i, P_i, p) -> f_i·S_i``               eqs 7-10 and Table I together
+``chamber_rates(x, v, P1, P2, q1, q2, p)``           eqs 5-6 for valve terms q1, q2
 ``pressure_rates(x, v, P1, P2, u, p) -> (dP1, dP2)`` eqs 5-6
+``valve_lag_rate(P_ref, P_lag, p) -> dP_lag``        first-order valve lag (not in the paper)
+``lagged_reference_rates(u, R1, R2, p)``             the lag for both valves of command u
+``lagged_pressure_rates(x, v, P1, P2, R1, R2, p)``   eqs 5-6 with lagged references R1, R2
 ``friction_factor(x, p) -> 1 + Σ g·exp(−((x−c)/w)²)`` position-dependent dry friction
 ``static_friction_limit(x, p) -> F_s·factor``        breakaway force (Karnopp, eqs 1, 4)
 ``coulomb_friction(v, x, p) -> F_c·factor·sign(v)``  sliding dry friction F_df
@@ -73,6 +78,15 @@ Equation functions (signatures)
 ``pressure_force(P1, P2, p) -> A(P1 − P2)``
 ``piston_acceleration(v, P1, P2, F_df, p) -> dv``    eqs 3-4
 ``rhs(x, v, P1, P2, u, F_df, p) -> (dx, dv, dP1, dP2)``  eqs 1-10, given the dry friction
+``rhs_valve_lag(x, v, P1, P2, R1, R2, u, F_df, p)``  the same with the valve lag (6 states)
+
+Valve dynamics (off by default)
+-------------------------------
+The paper's valves are pressure servos whose reference follows the command at once (eq 10).
+Real proportional pressure valves answer with their own lag. With ``valve_tau`` = τ > 0 the
+reference pressure R_i each valve regulates to is a state, dR_i/dt = (P_ref(u_i) − R_i)/τ,
+and eqs 9 and 7 use R_i in place of P_ref(u_i). τ = 0 (default) is the paper's model: the
+simulator then never evaluates the lag and its results are those of eqs 1-10 unchanged.
 
 The stick/slip switching of the Karnopp model and the end stops are *not* smooth: they are
 the float-only :data:`KERNELS` (``karnopp_substep``, ``advance``, ``simulate_run``) at the
@@ -123,18 +137,21 @@ I_VOFF = 18      # valve offset a_i [Pa] (eq 10)
 I_SMAX = 19      # orifice limit S_max [m^2] (eq 9)
 I_KV = 20        # valve coefficient k_i [m^2/Pa] (eq 9)
 I_UMAX = 21      # command range maximum [V]
-I_NBUMPS = 22    # number of friction bumps (as a float)
-I_BUMPS = 23     # then (centre [m], width [m], gain) per bump
-N_FIXED = 23
+I_VTAU = 22      # valve time constant tau [s] (0: ideal valves, the paper's model)
+I_NBUMPS = 23    # number of friction bumps (as a float)
+I_BUMPS = 24     # then (centre [m], width [m], gain) per bump
+N_FIXED = 24
 
 __all__ = [
     "EQUATIONS", "KERNELS", "PRIMITIVE_NAMES", "FLOAT_PRIMITIVES", "bind", "casadi_primitives",
     "bind_casadi", "numba_primitives",
     "valve_commands", "reference_pressure", "valve_area", "port_pressures",
-    "flow_coefficient", "flow_function", "valve_term", "pressure_rates", "friction_factor",
-    "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
-    "pressure_force", "piston_acceleration", "rhs",
-    "karnopp_substep", "advance", "simulate_run",
+    "flow_coefficient", "flow_function", "valve_flow", "valve_term", "chamber_rates",
+    "pressure_rates", "valve_lag_rate", "lagged_reference_rates", "lagged_pressure_rates",
+    "friction_factor", "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
+    "pressure_force", "piston_acceleration", "rhs", "rhs_valve_lag",
+    "friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
+    "advance", "simulate_run",
 ]
 
 
@@ -228,26 +245,62 @@ def flow_function(Pu, Pd, p):
     return p[I_GAMMA] * T / p[I_A] * sqrt(2.0 * p[I_R] / T) * Pu * flow_coefficient(Pd / Pu, p)
 
 
-def valve_term(u_i, P_i, p):
-    """f_i·S_i of eq 5 for valve i: eqs 10, 9, Table I and eqs 7-8 chained [Pa·m/s]."""
-    S = valve_area(reference_pressure(u_i, p), P_i, p)
+def valve_flow(P_ref, P_i, p):
+    """f_i·S_i of eq 5 for valve i regulating to the reference pressure ``P_ref`` [Pa]:
+    eq 9, Table I and eqs 7-8 chained [Pa·m/s]."""
+    S = valve_area(P_ref, P_i, p)
     Pu, Pd = port_pressures(S, P_i, p)
     return flow_function(Pu, Pd, p) * S
 
 
-def pressure_rates(x, v, P1, P2, u, p):
-    """Eqs 5-6: chamber pressure rates ``(dP1/dt, dP2/dt)`` [Pa/s].
+def valve_term(u_i, P_i, p):
+    """f_i·S_i of eq 5 for valve i: eqs 10, 9, Table I and eqs 7-8 chained [Pa·m/s]."""
+    return valve_flow(reference_pressure(u_i, p), P_i, p)
 
-    dP1 = f1 S1/(x01 + x) − γ P1 v/(x01 + x)  (5a),
-    dP2 = f2 S2/(L + x02 − x) + γ P2 v/(L + x02 − x)  (5b).
+
+def chamber_rates(x, v, P1, P2, q1, q2, p):
+    """Eqs 5-6 for given valve terms ``q_i = f_i·S_i`` [Pa·m/s]: ``(dP1/dt, dP2/dt)`` [Pa/s].
+
+    dP1 = q1/(x01 + x) − γ P1 v/(x01 + x)  (5a),
+    dP2 = q2/(L + x02 − x) + γ P2 v/(L + x02 − x)  (5b).
     """
-    u1, u2 = valve_commands(u, p)
     l1 = p[I_X01] + x
     l2 = p[I_L] + p[I_X02] - x
     g = p[I_GAMMA]
-    dP1 = valve_term(u1, P1, p) / l1 - g * P1 * v / l1
-    dP2 = valve_term(u2, P2, p) / l2 + g * P2 * v / l2
+    dP1 = q1 / l1 - g * P1 * v / l1
+    dP2 = q2 / l2 + g * P2 * v / l2
     return dP1, dP2
+
+
+def pressure_rates(x, v, P1, P2, u, p):
+    """Eqs 5-6: chamber pressure rates ``(dP1/dt, dP2/dt)`` [Pa/s] for command ``u`` [V]
+    (ideal valves: the reference pressure of eq 10 acts at once)."""
+    u1, u2 = valve_commands(u, p)
+    return chamber_rates(x, v, P1, P2, valve_term(u1, P1, p), valve_term(u2, P2, p), p)
+
+
+def valve_lag_rate(P_ref, P_lag, p):
+    """Valve dynamics (not in the paper): dR/dt = (P_ref − R)/τ [Pa/s], τ = ``valve_tau``.
+
+    The reference pressure R [Pa] a proportional pressure valve regulates to follows the
+    commanded P_ref of eq 10 with a first-order lag (the valve spool and its pilot stage
+    take time); only defined for τ > 0.
+    """
+    return (P_ref - P_lag) / p[I_VTAU]
+
+
+def lagged_reference_rates(u, R1, R2, p):
+    """``(dR1/dt, dR2/dt)`` [Pa/s]: :func:`valve_lag_rate` of both valves towards the eq 10
+    references of command ``u`` [V] (one command in opposition, :func:`valve_commands`)."""
+    u1, u2 = valve_commands(u, p)
+    return (valve_lag_rate(reference_pressure(u1, p), R1, p),
+            valve_lag_rate(reference_pressure(u2, p), R2, p))
+
+
+def lagged_pressure_rates(x, v, P1, P2, R1, R2, p):
+    """Eqs 5-6 with lagged valves: :func:`chamber_rates` with each valve regulating to its
+    lagged reference R_i [Pa] instead of P_ref(u_i) [Pa/s]."""
+    return chamber_rates(x, v, P1, P2, valve_flow(R1, P1, p), valve_flow(R2, P2, p), p)
 
 
 def friction_factor(x, p):
@@ -300,12 +353,22 @@ def rhs(x, v, P1, P2, u, F_df, p):
     return v, dv, dP1, dP2
 
 
+def rhs_valve_lag(x, v, P1, P2, R1, R2, u, F_df, p):
+    """Right-hand side ``(dx, dv, dP1, dP2, dR1, dR2)`` of eqs 1-9 with lagged valves
+    (:func:`valve_lag_rate`, τ > 0) for a given dry friction F_df [N]."""
+    dv = piston_acceleration(v, P1, P2, F_df, p)
+    dP1, dP2 = lagged_pressure_rates(x, v, P1, P2, R1, R2, p)
+    dR1, dR2 = lagged_reference_rates(u, R1, R2, p)
+    return v, dv, dP1, dP2, dR1, dR2
+
+
 #: Names of the equation functions re-bound by :func:`bind`.
 EQUATIONS = (
     "valve_commands", "reference_pressure", "valve_area", "port_pressures",
-    "flow_coefficient", "flow_function", "valve_term", "pressure_rates", "friction_factor",
-    "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
-    "pressure_force", "piston_acceleration", "rhs",
+    "flow_coefficient", "flow_function", "valve_flow", "valve_term", "chamber_rates",
+    "pressure_rates", "valve_lag_rate", "lagged_reference_rates", "lagged_pressure_rates",
+    "friction_factor", "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
+    "pressure_force", "piston_acceleration", "rhs", "rhs_valve_lag",
 )
 
 
@@ -316,41 +379,25 @@ EQUATIONS = (
 # in :mod:`plant.integrator`, and also runs (slowly) in pure Python with the float
 # primitives.
 
-def karnopp_substep(s, u, h, p):
-    """One RK4 step of length ``h`` [s] of eqs 1-10 with Karnopp stick-slip friction and
-    inelastic end stops; ``s = [x, v, P1, P2]`` is updated in place.
+def friction_mode(x, v, P1, P2, p):
+    """Karnopp friction mode at the start of a step: ``(stuck, d)``.
 
-    1. Friction mode at the start of the step: with F_e = A(P1 − P2) the piston is stuck
-       if |v| < v_stick and |F_e| <= F_s·factor(x), or if it rests at an end stop with
-       F_e pushing into it. Stuck: v = 0, only the pressures are integrated.
-       Sliding: F_df = F_c·factor(x)·d, d = sign(v) (sign(F_e) at breakaway), held over
-       the step.
-    2. Classical RK4 on (x, v, P1, P2) with :func:`rhs`.
-    3. Velocity reversal (v·d < 0) sets v = 0: the next step decides stick or breakaway.
-    4. End stops: x clipped into [0, L], the velocity into the stop set to zero.
-    5. Clip of P1, P2 into [0.9·P_atm, P_supply]: an ideal relief / anti-vacuum valve,
-       active only in violent full-range reversals (see :mod:`plant.integrator`).
-
-    Returns 1 if the pressure safety clip acted, else 0.
+    With F_e = A(P1 − P2) the piston is stuck if |v| < v_stick and |F_e| <= F_s·factor(x),
+    or if it rests at an end stop with F_e pushing into it (d = 0). Sliding: d = sign(v),
+    sign(F_e) at breakaway; the dry friction over the step is F_c·factor(x)·d.
     """
-    x = s[0]
-    v = s[1]
-    P1 = s[2]
-    P2 = s[3]
-    L = p[I_L]
     Fe = pressure_force(P1, P2, p)
-    fac = friction_factor(x, p)
     stuck = False
     if abs(v) < p[I_VSTICK]:
-        if abs(Fe) <= p[I_FS] * fac:
+        if abs(Fe) <= static_friction_limit(x, p):
             stuck = True
         elif x <= 0.0 and Fe <= 0.0:
             stuck = True
-        elif x >= L and Fe >= 0.0:
+        elif x >= p[I_L] and Fe >= 0.0:
             stuck = True
     d = 0.0
     if stuck:
-        v = 0.0
+        d = 0.0
     elif v > 0.0:
         d = 1.0
     elif v < 0.0:
@@ -359,8 +406,12 @@ def karnopp_substep(s, u, h, p):
         d = 1.0
     else:
         d = -1.0
-    F_df = p[I_FC] * fac * d
-    m = 0.0 if stuck else 1.0
+    return stuck, d
+
+
+def rk4_ideal(x, v, P1, P2, u, F_df, m, h, p):
+    """Classical RK4 step of length ``h`` [s] of :func:`rhs` (ideal valves); ``m`` = 0
+    freezes x and v (stuck piston). Returns the new ``(x, v, P1, P2)``."""
     hh = 0.5 * h
     k1x, k1v, k1a, k1b = rhs(x, v, P1, P2, u, F_df, p)
     k1x *= m
@@ -378,20 +429,84 @@ def karnopp_substep(s, u, h, p):
     k4x *= m
     k4v *= m
     h6 = h / 6.0
-    x = x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-    v = v + h6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-    P1 = P1 + h6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-    P2 = P2 + h6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+    return (x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+            v + h6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+            P1 + h6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a),
+            P2 + h6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b))
+
+
+def rk4_valve_lag(s, u, F_df, m, h, p):
+    """Classical RK4 step of :func:`rhs_valve_lag` on ``s = [x, v, P1, P2, R1, R2]``
+    (valve lag τ > 0); ``m`` = 0 freezes x and v. Writes R1, R2 into ``s`` and returns
+    the new ``(x, v, P1, P2)``."""
+    x, v, P1, P2, R1, R2 = s[0], s[1], s[2], s[3], s[4], s[5]
+    hh = 0.5 * h
+    k1 = rhs_valve_lag(x, v, P1, P2, R1, R2, u, F_df, p)
+    k2 = rhs_valve_lag(x + hh * m * k1[0], v + hh * m * k1[1], P1 + hh * k1[2],
+                       P2 + hh * k1[3], R1 + hh * k1[4], R2 + hh * k1[5], u, F_df, p)
+    k3 = rhs_valve_lag(x + hh * m * k2[0], v + hh * m * k2[1], P1 + hh * k2[2],
+                       P2 + hh * k2[3], R1 + hh * k2[4], R2 + hh * k2[5], u, F_df, p)
+    k4 = rhs_valve_lag(x + h * m * k3[0], v + h * m * k3[1], P1 + h * k3[2],
+                       P2 + h * k3[3], R1 + h * k3[4], R2 + h * k3[5], u, F_df, p)
+    h6 = h / 6.0
+    s[4] = R1 + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+    s[5] = R2 + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+    return (x + h6 * m * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            v + h6 * m * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            P1 + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            P2 + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
+
+
+def end_stops(x, v, stuck, d, p):
+    """Velocity reversal (v·d < 0 while sliding sets v = 0: the next step decides stick or
+    breakaway) and inelastic end stops (x clipped into [0, L], the velocity into the stop
+    set to zero). Returns ``(x, v)``."""
     if (not stuck) and v * d < 0.0:
         v = 0.0
     if x <= 0.0:
         x = 0.0
         if v < 0.0:
             v = 0.0
-    elif x >= L:
-        x = L
+    elif x >= p[I_L]:
+        x = p[I_L]
         if v > 0.0:
             v = 0.0
+    return x, v
+
+
+def karnopp_substep(s, u, h, p):
+    """One RK4 step of length ``h`` [s] of eqs 1-10 with Karnopp stick-slip friction and
+    inelastic end stops; ``s = [x, v, P1, P2, R1, R2]`` is updated in place (R1, R2: the
+    valves' reference pressures, states of the valve lag when ``valve_tau`` > 0, else set
+    to P_ref(u_i) of eq 10).
+
+    1. Friction mode at the start of the step (:func:`friction_mode`); stuck: v = 0, only
+       the pressures (and valve references) are integrated. Sliding: F_df = F_c·factor(x)·d
+       held over the step.
+    2. Classical RK4 with :func:`rhs` (:func:`rk4_ideal`) or, with a valve lag,
+       :func:`rhs_valve_lag` (:func:`rk4_valve_lag`).
+    3. Velocity reversal and end stops (:func:`end_stops`).
+    4. Clip of P1, P2 into [0.9·P_atm, P_supply]: an ideal relief / anti-vacuum valve,
+       active only in violent full-range reversals (see :mod:`plant.integrator`).
+
+    Returns 1 if the pressure safety clip acted, else 0.
+    """
+    x = s[0]
+    v = s[1]
+    stuck, d = friction_mode(x, v, s[2], s[3], p)
+    if stuck:
+        v = 0.0
+    F_df = p[I_FC] * friction_factor(x, p) * d
+    m = 0.0 if stuck else 1.0
+    if p[I_VTAU] > 0.0:
+        s[1] = v
+        x, v, P1, P2 = rk4_valve_lag(s, u, F_df, m, h, p)
+    else:
+        x, v, P1, P2 = rk4_ideal(x, v, s[2], s[3], u, F_df, m, h, p)
+        u1, u2 = valve_commands(u, p)
+        s[4] = reference_pressure(u1, p)
+        s[5] = reference_pressure(u2, p)
+    x, v = end_stops(x, v, stuck, d, p)
     clipped = 0
     lo = 0.9 * p[I_PATM]
     hi = p[I_PSUP]
@@ -438,7 +553,8 @@ def simulate_run(s, u_seq, h, n, p, states):
 
 
 #: Float-only hybrid-stepping functions, re-bound by ``bind(..., kernels=True)``.
-KERNELS = ("karnopp_substep", "advance", "simulate_run")
+KERNELS = ("friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
+           "advance", "simulate_run")
 
 
 # --------------------------------------------------------------------------- binding

@@ -15,6 +15,8 @@ DOC_DEFAULTS = dict(
     P_atm=1.01325e5, T=293.15, R=287.0, gamma=1.4, r_crit=0.528, downstream_factor=0.9,
     valve_gain=0.07e6, valve_deadzone=0.3, S_max=5e-6, k_valve=1e-10, u_max=10.0,
     resolution=1e-3, noise_std=0.0,
+    # bench realism beyond the paper (issue 13), off by default: the paper's model
+    valve_tau=0.0, delay_samples=0,
 )
 
 
