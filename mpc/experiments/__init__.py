@@ -7,6 +7,9 @@ They sit above the :mod:`mpc` core and below :mod:`mpc.cli` (import contracts in
 from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
+from .sweep import SweepResult, run_sweep
+from .sweep_grid import Scatter
+from .sweep_stats import RobustAnswer, probability_beats, rank_distribution, robust_tuning
 from .trials import (
     PAPER_BEST,
     PAPER_WORST,
@@ -28,6 +31,13 @@ __all__ = [
     "SolverBenchmarkResult",
     "run_limits_demo",
     "run_solver_benchmark",
+    "Scatter",
+    "SweepResult",
+    "run_sweep",
+    "RobustAnswer",
+    "probability_beats",
+    "rank_distribution",
+    "robust_tuning",
     "PAPER_BEST",
     "PAPER_WORST",
     "TrialRow",
