@@ -35,7 +35,7 @@ from tqdm import tqdm
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
-from .experiments import PAPER_BEST, PAPER_WORST, compare_controllers, paper_trials, plot_best_worst
+from .experiments import compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
 from .experiments.demo import (
     identification_summary,
@@ -47,6 +47,11 @@ from .experiments.demo import (
     write_identification_figures,
 )
 from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
+from .experiments.sweep import run_sweep
+from .experiments.sweep_grid import Scatter
+from .experiments.sweep_report import write_sweep_report
+from .experiments.sweep_stats import robust_tuning
+from .experiments.trial_benches import TRIAL_BENCHES, trials_verdict
 from .reference import PAPER_LEVELS_MM, paper_reference
 
 __all__ = ["main", "build_parser"]
@@ -195,38 +200,82 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- trials
 
 
+def _trials_on(label: str, params: CylinderParams, args: argparse.Namespace, ref: Any) -> tuple[Any, list[str]]:
+    """Identify ``params`` and run the twelve trials + PD on fresh copies of that bench."""
+    steps = int(round(ref.duration / args.Ts)) + 1
+    with _Progress(_ident_steps(), f"identification, {label}", args.quiet) as prog:
+        ident = identify_plant(prog.plant(PneumaticCylinder(params, x0=0.25)), Ts=args.Ts, seed=args.seed)
+    with _Progress((len(paper_trials()) + 1) * steps, f"twelve trials + PD, {label}", args.quiet) as prog:
+        res = run_paper_trials(seed=args.seed, model=ident.step_response, reference=ref, Ts=args.Ts,
+                               plant_factory=prog.factory(lambda: PneumaticCylinder(params, x0=0.1)))
+    return res, trials_verdict(res, ident.fit_percent)
+
+
 def _cmd_trials(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     ref = _reference(args.duration)
-    steps = int(round(ref.duration / args.Ts)) + 1
     t0 = time.perf_counter()
-    with _Progress(_ident_steps(), "identification", args.quiet) as prog:
-        ident = _identify(args.seed, args.Ts, progress=prog)
-    with _Progress((len(paper_trials()) + 1) * steps, "twelve trials + PD", args.quiet) as prog:
-        res = run_paper_trials(seed=args.seed, model=ident.step_response, reference=ref, Ts=args.Ts,
-                               plant_factory=prog.factory(_bench))
-    best, worst = res.rank_of(PAPER_BEST), res.rank_of(PAPER_WORST)
-    n = len(res.rows)
-    verdict = [
-        f"Identified model: validation fit {ident.fit_percent:.1f} %.",
-        f"Paper's best setting ({PAPER_BEST}) ranks {best} of {n} here"
-        + (" (reproduced)." if best == 1 else "."),
-        f"Paper's worst setting ({PAPER_WORST}) ranks {worst} of {n} here"
-        + (" (reproduced)." if worst == n else "."),
-        f"Best here: {res.best.setting}, worst here: {res.worst.setting}.",
-    ]
-    table = res.to_markdown()
-    (out / "trials.md").write_text(
-        "# The paper's twelve DMC trials (ranked by IAE)\n\n" + table + "\n\n" + "\n".join(verdict) + "\n"
-        + "\n![best and worst](trials_best_worst.png)\n", encoding="utf-8")
-    res.metrics_table().to_csv(out / "trials_metrics.csv")
-    save_figure(plot_best_worst(res, fig=new_figure(figsize=(11, 4.5))), out / "trials_best_worst.png")
-    print(table)
-    print()
-    print("\n".join(verdict))
-    print(f"report written to {out.resolve()} (trials.md, trials_metrics.csv, trials_best_worst.png; "
+    sections = []
+    for k, (label, suffix, params) in enumerate(TRIAL_BENCHES):
+        res, verdict = _trials_on(label, params, args, ref)
+        if k:  # README's verdict (docs/make_figures.py) quotes the ideal bench's lines alone
+            verdict = [f"{label[0].upper()}{label[1:]}: {line}" for line in verdict]
+        table = res.to_markdown()
+        sections.append(f"## {label[0].upper()}{label[1:]}\n\n{table}\n\n" + "\n".join(verdict)
+                        + f"\n\n![best and worst](trials{suffix}_best_worst.png)\n")
+        res.metrics_table().to_csv(out / f"trials{suffix}_metrics.csv")
+        save_figure(plot_best_worst(res, fig=new_figure(figsize=(11, 4.5))), out / f"trials{suffix}_best_worst.png")
+        print(f"{label}:\n{table}\n\n" + "\n".join(verdict) + "\n")
+    (out / "trials.md").write_text("# The paper's twelve DMC trials (ranked by IAE)\n\n"
+                                   + "\n".join(sections), encoding="utf-8")
+    print(f"report written to {out.resolve()} (trials.md, trials[_valve]_metrics.csv, "
+          f"trials[_valve]_best_worst.png; {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+# --------------------------------------------------------------------------- sweep
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    out = _out_dir(args.out)
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError("--workers sets up a local cluster; it cannot be combined with --scheduler")
+    t0 = time.perf_counter()
+    with tqdm(desc="closed loops", unit="loop", file=sys.stderr, disable=args.quiet, leave=False,
+              dynamic_ncols=True) as bar:
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        res = run_sweep(paper_trials(), Scatter(samples=args.samples, seed=args.seed), seeds=args.seeds,
+                        client=args.scheduler, workers=args.workers, root_seed=args.seed,
+                        reference=_reference(args.duration), Ts=args.Ts, progress=progress)
+    files = write_sweep_report(res, out, title="The paper's twelve trials as a robustness study")
+    print(robust_tuning(res.to_frame()).text())
+    print(f"wrote {len(files)} files to {out.resolve()} ({', '.join(f.name for f in files)}; "
           f"{time.perf_counter() - t0:.1f} s)")
     return 0
+
+
+def _add_sweep_parser(sub: Any) -> None:
+    sweep = sub.add_parser("sweep", help="the twelve trials over a scatter of benches, on Dask",
+                           description="Run the paper's twelve DMC settings on K benches drawn "
+                                       "around the default one (friction, mass, supply, valve lag, "
+                                       "delay, noise) and S seeds each, on a local Dask cluster or "
+                                       "a running scheduler; write the table, rank statistics, "
+                                       "heat maps and the robust tuning.")
+    _common(sweep, "report/sweep", "length of the paper's reference in s (default: 15)")
+    sweep.add_argument("--workers", type=_nonneg_int, default=None, metavar="N",
+                       help="worker processes of the local cluster (default: one per core; 0: "
+                            "serial, in this process)")
+    sweep.add_argument("--samples", type=_positive_int, default=8, metavar="K",
+                       help="benches drawn from the scatter (default: 8)")
+    sweep.add_argument("--seeds", type=_positive_int, default=1, metavar="S",
+                       help="seeds per bench (default: 1)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
+                            "(default: start a local cluster)")
+    sweep.set_defaults(func=_cmd_sweep)
 
 
 # --------------------------------------------------------------------------- demo
@@ -531,6 +580,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
     bench.set_defaults(func=_cmd_bench)
     _add_hil_parser(sub)
+    _add_sweep_parser(sub)
     return parser
 
 

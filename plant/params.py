@@ -14,7 +14,7 @@ from typing import Tuple
 
 import numpy as np
 
-from ._validation import check_nonneg, check_positive, check_real
+from ._validation import check_nonneg, check_nonneg_int, check_positive, check_real
 from .errors import PlantTypeError, PlantValueError
 
 __all__ = [
@@ -203,13 +203,8 @@ class CylinderParams:
             raise PlantValueError(
                 f"valve_tau must be 0 (ideal valves) or in [{VALVE_TAU_MIN:g}, 1] s, got {tau!r}")
         object.__setattr__(self, "valve_tau", tau)
-        d = self.delay_samples
-        if isinstance(d, bool) or not isinstance(d, (int, np.integer)):
-            raise PlantTypeError(
-                f"delay_samples must be an int number of samples, got {type(d).__name__}")
-        if d < 0:
-            raise PlantValueError(f"delay_samples must be >= 0 samples, got {d!r}")
-        object.__setattr__(self, "delay_samples", int(d))
+        object.__setattr__(self, "delay_samples",
+                           check_nonneg_int("delay_samples", self.delay_samples))
 
     @staticmethod
     def _checked_bumps(bumps: object) -> Tuple[Bump, ...]:
