@@ -393,6 +393,59 @@ for r in res.rows:
 ]
 
 
+# --------------------------------------------------------------------------------- 07
+NOTEBOOKS["07_robustness_sweep"] = [
+    md("""
+# 07 · The paper's twelve trials as a robustness study
+
+The paper ran twelve real-time trials on one bench and called (p, m, λ) = (20, 20, 80) the
+best and (20, 10, 20) the worst. One run on one simulated bench cannot say which tuning is
+*robust*: on the ideal bench the twelve IAEs lie within a few per cent and the ranking moves
+with the seed. `mpc.experiments.run_sweep` runs every setting on every scenario, a bench
+drawn from a scatter (friction, mass, supply, valve lag, transport delay, noise) and a seed,
+identifying each bench once. It runs on Dask distributed (`client=None`: a local cluster, one
+worker per core; a `Client` or a scheduler address: that cluster). This notebook keeps it
+tiny and serial (`workers=0`, the same rows as on any cluster) with a short reference and
+short identification experiments.
+"""),
+    code(SETUP + """
+from IPython.display import Markdown, display
+from mpc.experiments import PAPER_BEST, PAPER_WORST, Scatter, paper_trials, probability_beats, robust_tuning, run_sweep
+from mpc.experiments.sweep_report import plot_heatmaps, plot_rank_distribution, rank_table
+from mpc.reference import paper_reference
+
+fast = dict(reference=paper_reference(plateau=1.5), identify_kwargs={"n": 1000}, workers=0)
+ideal = run_sweep(paper_trials(), None, seeds=3, **fast).to_frame()
+print(robust_tuning(ideal).text())
+ideal[["p", "m", "lam", "seed", "valve_tau", "fit_percent", "iae", "sse", "overshoot"]].head(6)"""),
+    md("""
+## Benches with valve dynamics, delay and noise
+
+Four benches drawn around the default one: dry friction and mass ±25 %, supply ±5 %, a valve
+lag τ of 10-50 ms, 0-2 samples of transport delay and up to 0.02 mm of noise. Each row of the
+tidy frame is one closed loop, with the bench it ran on.
+"""),
+    code("""
+scatter = Scatter(samples=4, seed=0)
+result = run_sweep(paper_trials(), scatter, seeds=1, **fast)
+frame = result.to_frame()
+frame.groupby("bench")[["F_s", "M", "P_supply", "valve_tau", "delay_samples", "noise_std", "fit_percent"]].first()"""),
+    code("""
+answer = robust_tuning(frame)
+p, n = probability_beats(frame, PAPER_BEST, PAPER_WORST)
+display(Markdown(answer.text() + f"\\n\\nP(paper's best beats paper's worst) = {p:.2f} over {n} scenarios."))
+display(Markdown(rank_table(frame).to_markdown()))"""),
+    md("""
+## Rank distribution and IAE heat maps
+
+For each setting, the share of scenarios in which it took each rank (sorted by mean rank),
+and the median IAE over (m, λ) for each prediction horizon p.
+"""),
+    code("""fig = plot_rank_distribution(frame, fig=plt.figure(figsize=(9, 4.5)))"""),
+    code("""fig = plot_heatmaps(frame, fig=plt.figure(figsize=(12, 3.6)))"""),
+]
+
+
 def build(names: list[str] | None = None) -> list[Path]:
     """Write the notebooks (all, or those named) and return their paths."""
     written = []
