@@ -240,6 +240,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     if args.scheduler is not None and args.workers is not None:
         raise ValueError("--workers sets up a local cluster; it cannot be combined with --scheduler")
+    if not args.verbose:  # distributed logs its cluster's life at INFO on its own loggers
+        logging.getLogger("distributed").setLevel(logging.WARNING)
     t0 = time.perf_counter()
     with tqdm(desc="closed loops", unit="loop", file=sys.stderr, disable=args.quiet, leave=False,
               dynamic_ncols=True) as bar:

@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import MPCTypeError
 from ..report import Column, Table, number
 from .sweep import SweepResult
-from .sweep_stats import iae_heatmaps, rank_distribution, robust_tuning
+from .sweep_stats import iae_heatmaps, rank_distribution, ranked, robust_tuning, setting_label
 
 __all__ = ["plot_heatmaps", "plot_rank_distribution", "rank_table", "summary_markdown",
            "write_sweep_report"]
@@ -98,7 +98,8 @@ def _colours(n: int) -> list:
 
 
 def rank_table(frame: Any) -> Table:
-    """Mean rank, share of wins (rank 1) and of last places per setting, as a :class:`Table`.
+    """Per setting: mean rank, share of wins (rank 1) and of last places, and the median and
+    worst excess of its IAE over each scenario's best (the regret − 1), as a :class:`Table`.
 
     Parameters
     ----------
@@ -106,11 +107,17 @@ def rank_table(frame: Any) -> Table:
         A sweep frame.
     """
     dist = rank_distribution(frame)
+    r = ranked(frame)
+    r["setting"] = [setting_label(p, m, lam) for p, m, lam in zip(r["p"], r["m"], r["lam"])]
+    regret = r.groupby("setting")["regret"]
+    med, worst = regret.median(), regret.max()
     n = dist.shape[1] - 1
     pct = number(".0f")
     cols = [Column("setting (p, m, λ)"), Column("mean rank", ".2f"), Column("rank 1 [%]", pct),
-            Column(f"rank {n} [%]", pct)]
-    return Table(cols, [(s, r["mean rank"], 100 * r[1], 100 * r[n]) for s, r in dist.iterrows()])
+            Column(f"rank {n} [%]", pct), Column("IAE over best, median [%]", number(".1f")),
+            Column("IAE over best, worst [%]", number(".1f"))]
+    return Table(cols, [(s, d["mean rank"], 100 * d[1], 100 * d[n], 100 * (med[s] - 1),
+                         100 * (worst[s] - 1)) for s, d in dist.iterrows()])
 
 
 def summary_markdown(result: SweepResult, title: str = "Sweep") -> str:
