@@ -5,7 +5,7 @@ The sweep is the paper's twelve settings × 2 scattered benches × 2 seeds = 48 
 alternate serial (``workers=0``) and distributed (a 2-worker ``LocalCluster`` started once,
 outside the timing, its workers warmed by one small sweep) so that load on the machine hits
 both alike; the median and worst round of each are reported, and the speed-up is the ratio
-of the medians. The rows of every round are checked equal (wall-clock columns aside).
+of the medians (and, less sensitive to load that drifts, the median of the per-round ratios). The rows of every round are checked equal (wall-clock columns aside).
 
 Per-task overhead, two ways:
 
@@ -67,7 +67,7 @@ def main() -> None:
     from distributed import Client, LocalCluster
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     rounds = ap.parse_args().rounds
     t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
@@ -99,6 +99,9 @@ def main() -> None:
     print(f"serial (workers=0):      median {ms:6.2f} s, worst {max(serial):6.2f} s")
     print(f"LocalCluster, {WORKERS} workers: median {md:6.2f} s, worst {max(dist):6.2f} s")
     print(f"speed-up (median serial / median distributed): {ms / md:.2f}")
+    pairs = sorted(a / b for a, b in zip(serial, dist))
+    print(f"speed-up per round (serial / the distributed round after it): median "
+          f"{statistics.median(pairs):.2f}, range {pairs[0]:.2f}-{pairs[-1]:.2f}")
     print(f"rows identical serial/distributed in every round: {same}")
     print(f"per-task overhead, empty task round trip: {rt * WORKERS * 1e3:.2f} ms of worker time")
     print(f"per-task overhead, sweep: ({WORKERS} x {md:.2f} - {ms:.2f}) / {n} = "

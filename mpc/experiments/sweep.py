@@ -116,7 +116,9 @@ def loop_task(identified: tuple[Any, float, str], setting: TrialSetting, params:
     if model is None:
         row.update({k: math.nan for k in METRIC_COLUMNS})
         return row
-    dmc = DMC(model, p=setting.p, m=setting.m, lam=setting.lam, u0=5.0, u_min=0.0, u_max=10.0)
+    # the bench's command range, neutral (u_max/2) at the start, as in the paper's trials
+    dmc = DMC(model, p=setting.p, m=setting.m, lam=setting.lam, u0=0.5 * params.u_max,
+              u_min=0.0, u_max=params.u_max)
     plant = PneumaticCylinder(params, x0=x0, seed=seeds.loop_noise)
     metrics = run_closed_loop(dmc, plant, reference, Ts=Ts).metrics()
     row.update({k: getattr(metrics, k) for k in METRIC_COLUMNS})
