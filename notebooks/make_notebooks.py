@@ -394,9 +394,9 @@ for r in res.rows:
 
 
 # --------------------------------------------------------------------------------- 07
-NOTEBOOKS["07_robustness_sweep"] = [
+NOTEBOOKS["08_robustness_sweep"] = [
     md("""
-# 07 · The paper's twelve trials as a robustness study
+# 08 · The paper's twelve trials as a robustness study
 
 The paper ran twelve real-time trials on one bench and called (p, m, λ) = (20, 20, 80) the
 best and (20, 10, 20) the worst. One run on one simulated bench cannot say which tuning is
