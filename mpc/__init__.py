@@ -13,11 +13,15 @@ from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
+from .measurement import BadMeasurementError, MeasurementGuard
+from .measurement_guard import LinkGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
+from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
+from .self_tuning import SelfTuningDMC
 from .step_response import StepResponse
 
 __all__ = [
@@ -26,6 +30,13 @@ __all__ = [
     "StateFeedbackNMPC",
     "EstimatedStateNMPC",
     "run_closed_loop",
+    "MeasurementGuard",
+    "BadMeasurementError",
+    "LinkGuard",
+    "run_remote",
+    "RemoteTrajectory",
+    "LinkReport",
+    "LinkTimeoutError",
     "paper_reference",
     "compute_metrics",
     "Trajectory",
@@ -40,6 +51,7 @@ __all__ = [
     "Solution",
     "available_backends",
     "DMC",
+    "SelfTuningDMC",
     "MPCTypeError",
     "MPCValueError",
     "SolverNotAvailableError",

@@ -13,6 +13,8 @@ module does):
     The paper's twelve DMC trials ranked by IAE, with the best/worst plot (Figs 7-8).
 ``bench``
     The QP solver timing benchmark.
+``codegen``
+    C code of a DMC / constrained DMC for a target (:mod:`mpc.codegen`).
 
 Exit codes: 0 on success, 2 for bad options or arguments rejected by the library
 (``ValueError``/``TypeError``), 1 for any other failure.
@@ -37,6 +39,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .experiments import compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
+from .experiments.adaptation import run_adaptation_demo
 from .experiments.demo import (
     identification_summary,
     model_name,
@@ -46,7 +49,8 @@ from .experiments.demo import (
     write_demo_report,
     write_identification_figures,
 )
-from .experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
+from .codegen.controller import CONSTRAINT_PRESETS, generate_controller
+from .experiments.solver_benchmark import BENCHMARK_REFERENCE, LINEAR_MODEL, run_solver_benchmark
 from .experiments.sweep import run_sweep
 from .experiments.sweep_grid import Scatter
 from .experiments.sweep_report import write_sweep_report
@@ -85,9 +89,29 @@ def _nonneg_int(text: str) -> int:
 
 
 def _positive_int(text: str) -> int:
-    value = _nonneg_int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+#: Sampling periods the commands accept (s): the bench's chamber pressures answer a command
+#: step in 50-70 ms and the piston crosses the 500 mm stroke in under a second, so a longer
+#: sample leaves nothing to identify or control; a much shorter one makes the 100-sample
+#: step response and the 20-sample horizons cover only milliseconds.
+TS_RANGE = (0.002, 0.05)
+
+
+def _sampling_period(text: str) -> float:
+    value = _positive_float(text)
+    lo, hi = TS_RANGE
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(
+            f"expected a sampling period in [{lo:g}, {hi:g}] s (the bench's pressures answer in "
+            f"50-70 ms, the paper samples at 0.01 s), got {text!r}")
     return value
 
 
@@ -100,6 +124,13 @@ class _Progress:
     def __init__(self, total: int, desc: str, quiet: bool) -> None:
         self.bar = tqdm(total=total, desc=desc, unit="step", file=sys.stderr, disable=quiet,
                         leave=False, dynamic_ncols=True, mininterval=0.25)
+
+    def callback(self, done: int, total: int) -> None:
+        """``progress(done, total)`` of the experiment runners (:mod:`mpc.experiments._progress`)."""
+        if self.bar.total != total:
+            self.bar.total = total
+        self.bar.n = done
+        self.bar.refresh()
 
     def plant(self, plant: Any) -> "_ProgressPlant":
         return _ProgressPlant(plant, self.bar)
@@ -126,6 +157,10 @@ class _ProgressPlant:
 
     def step(self, u: float, Ts: float) -> float:
         y = self._plant.step(u, Ts)
+        if self._bar.n == 0:
+            # the first sample includes numba's compilation (or cache load): restart the clock
+            # so that the rate, and the ETA, come from the samples that follow
+            self._bar.reset(total=self._bar.total)
         self._bar.update(1)
         return y
 
@@ -243,15 +278,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if not args.verbose:  # distributed logs its cluster's life at INFO on its own loggers
         logging.getLogger("distributed").setLevel(logging.WARNING)
     t0 = time.perf_counter()
-    with tqdm(desc="closed loops", unit="loop", file=sys.stderr, disable=args.quiet, leave=False,
-              dynamic_ncols=True) as bar:
-        def progress(done: int, total: int) -> None:
-            bar.total = total
-            bar.update(done - bar.n)
-
+    with _Progress(0, "closed loops", args.quiet) as prog:
         res = run_sweep(paper_trials(), Scatter(samples=args.samples, seed=args.seed), seeds=args.seeds,
                         client=args.scheduler, workers=args.workers, root_seed=args.seed,
-                        reference=_reference(args.duration), Ts=args.Ts, progress=progress)
+                        reference=_reference(args.duration), Ts=args.Ts, progress=prog.callback)
     files = write_sweep_report(res, out, title="The paper's twelve trials as a robustness study")
     print(robust_tuning(res.to_frame()).text())
     print(f"wrote {len(files)} files to {out.resolve()} ({', '.join(f.name for f in files)}; "
@@ -299,9 +329,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
               file=sys.stderr)
-    comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
-                                     jit=_use_jit(args.jit))
-    limits = None if args.no_limits else run_limits_demo(model=ident.step_response, Ts=args.Ts)
+    with _Progress(5, "closed loops (PD, DMCs, NMPCs)", args.quiet) as prog:
+        comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
+                                         y_margin=ident.prediction_margins(20),
+                                         jit=_use_jit(args.jit), progress=prog.callback)
+    limits = None
+    if not args.no_limits:
+        with _Progress(4, "limits demo", args.quiet) as prog:
+            limits = run_limits_demo(model=ident.step_response, Ts=args.Ts, progress=prog.callback,
+                                     y_margin=ident.prediction_margins(40))
     report = write_demo_report(out, ident, comparison, limits, seed=args.seed, Ts=args.Ts, reference=ref,
                                elapsed=time.perf_counter() - t0, bench_plot=not args.no_bench_plot)
     print(f"Identified the bench: {model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")
@@ -320,6 +356,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
+    from .qp import make_backend
+
+    for name in args.backends or ():   # an unknown backend fails before any work or output
+        make_backend(name)
     reference = BENCHMARK_REFERENCE
     if args.duration is not None:
         total = sum(d for _, d in reference)
@@ -330,8 +370,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
               f"{'' if args.no_dompc else ' and the do-mpc peer'} ...", file=sys.stderr)
     t0 = time.perf_counter()
     kw: dict[str, Any] = {} if args.repeats is None else {"repeats": args.repeats}
-    res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
-                               reference=reference, seed=args.seed, Ts=args.Ts, **kw)
+    with _Progress(1, "closed loops", args.quiet) as prog:
+        res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
+                                   reference=reference, seed=args.seed, Ts=args.Ts, progress=prog.callback, **kw)
     table = res.to_markdown()
     (out / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table + "\n",
                                             encoding="utf-8")
@@ -341,6 +382,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     print(table)
     print(f"report written to {out.resolve()} (solver_benchmark.md, .csv, .png; "
           f"{time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    if args.model == "linear":
+        model = LINEAR_MODEL.step_response(100, args.Ts)
+    else:
+        model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=args.Ts, seed=args.seed).step_response
+    folder = generate_controller(model, args.out, p=args.p, m=args.m, lam=args.lam, constraints=args.constraints)
+    print(f"C code written to {Path(folder).resolve()}: `make` there builds it; README.md says how to call it")
     return 0
 
 
@@ -413,7 +464,7 @@ def _cmd_hil_serve(args: argparse.Namespace) -> int:
         print(f"bench served on {addr[0]}:{addr[1]} (Ts = {args.Ts:g} s); waiting for a HELLO ...", flush=True)
 
     rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=_hil_key(args.key_file), watchdog=args.watchdog,
-                      on_ready=ready)
+                      du_max=args.bench_slew, on_ready=ready)
     print(f"served {rep.samples} samples, ended by {rep.ended_by}; peer {rep.peer}; drops {rep.drops}; "
           f"watchdog trips {rep.watchdog_trips}; late wake-ups {rep.late_wakeups}")
     return 0
@@ -442,7 +493,7 @@ def _cmd_hil_demo(args: argparse.Namespace) -> int:
               "(real time), then the same controller in process ...", file=sys.stderr)
     res = run_hil(factory, _reference(args.duration), args.duration, Ts=args.Ts, to_server=up, to_client=down,
                   seed=args.fault_seed, key=_hil_key(args.key_file), max_losses=args.max_losses,
-                  baseline=not args.no_baseline, cut_after=args.cut_after)
+                  baseline=not args.no_baseline, cut_after=args.cut_after, bench_du_max=args.bench_slew)
     return _hil_finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
 
 
@@ -477,7 +528,9 @@ def _add_hil_parser(sub: Any) -> None:
     """``pneumatic-mpc hil {serve,run,demo}``."""
     hil = sub.add_parser("hil", help="hardware in the loop over UDP on loopback",
                          description="The bench as a real-time UDP server, a fault-injecting proxy and "
-                                     "controllers over the link (issue 14; docs/hil.md).")
+                                     "controllers over the link (issue 14; docs/hil.md).",
+                         epilog="run and demo write a report folder (--out DIR) and take --quiet; "
+                                "see `pneumatic-mpc hil demo --help` for the fault options.")
     hsub = hil.add_subparsers(dest="hil_command", required=True, metavar="HIL_COMMAND")
     serve = hsub.add_parser("serve", help="serve the simulated bench on 127.0.0.1:PORT",
                             description="Serve the default bench in real time until --duration or the "
@@ -490,6 +543,8 @@ def _add_hil_parser(sub: Any) -> None:
     serve.add_argument("--watchdog", type=_positive_int, default=10,
                        help="samples without a command before commanding 5 V (default: 10)")
     serve.add_argument("--key-file", default=None, metavar="PATH", help="shared key file (default: none)")
+    serve.add_argument("--bench-slew", type=_positive_float, default=None, metavar="VOLTS",
+                       help="slew limit of the valve driver per sample (default: none)")
     serve.set_defaults(func=_cmd_hil_serve)
     run = hsub.add_parser("run", help="run a controller against a served bench, through the fault proxy",
                           description="Connect to a bench served on 127.0.0.1:PORT through a local fault "
@@ -502,7 +557,24 @@ def _add_hil_parser(sub: Any) -> None:
                                        "3 ms jitter, 1 % NaN samples), run the controller and compare with "
                                        "the same controller in process.")
     _hil_client_options(demo, demo=True)
+    demo.add_argument("--bench-slew", type=_positive_float, default=None, metavar="VOLTS",
+                      help="slew limit of the bench's valve driver per sample, against jumps after a lost "
+                           "command (default: none)")
     demo.set_defaults(func=_cmd_hil_demo)
+
+
+def _cmd_adapt(args: argparse.Namespace) -> int:
+    """``pneumatic-mpc adapt``: :func:`mpc.experiments.run_adaptation_demo`, a report folder."""
+    out = _out_dir(args.out)
+    res = run_adaptation_demo(seed=args.seed, Ts=args.Ts, include_nmpc=not args.no_nmpc)
+    table = res.table()
+    (out / "adaptation.md").write_text(
+        "# Self-tuning DMC on a bench that changes (issue 12)\n\n" + table.to_markdown()
+        + "\n\n![runs](adaptation.png)\n", encoding="utf-8")
+    table.to_csv(out / "adaptation.csv")
+    save_figure(res.plot(fig=new_figure(figsize=(11, 4.5))), out / "adaptation.png")
+    print(table.to_text())
+    return 0
 
 
 # --------------------------------------------------------------------------- parser
@@ -516,9 +588,11 @@ def _common(p: argparse.ArgumentParser, out_default: str, duration_help: str | N
     if duration_help is not None:
         p.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
                        help=duration_help)
-    p.add_argument("--Ts", type=_positive_float, default=0.01, metavar="SECONDS",
-                   help="sampling period (default: 0.01)")
+    p.add_argument("--Ts", type=_sampling_period, default=0.01, metavar="SECONDS",
+                   help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default: 0.01)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                   help="log progress at INFO level and show tracebacks on failure")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -581,6 +655,28 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_positive_int, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
     bench.set_defaults(func=_cmd_bench)
+    cg = sub.add_parser("codegen", help="write the C code of a DMC controller",
+                        description="Write a folder of C sources (make + gcc) of the paper's DMC or the "
+                                    "constrained DMC (OSQP), with a README on calling it from C.")
+    cg.add_argument("--out", required=True, help="output folder")
+    cg.add_argument("--p", type=_positive_int, default=20, help="prediction horizon (default 20)")
+    cg.add_argument("--m", type=_positive_int, default=20, help="control horizon (default 20)")
+    cg.add_argument("--lam", type=float, default=80.0, help="move weight lambda (default 80)")
+    cg.add_argument("--constraints", choices=sorted(CONSTRAINT_PRESETS), default="bench",
+                    help="none: DMC (eq 21, clipped to 0-10 V); bench: constrained DMC with the bench limits")
+    cg.add_argument("--model", choices=("bench", "linear"), default="bench",
+                    help="bench: identify the simulated bench (default); linear: the lagged integrator")
+    cg.add_argument("--Ts", type=float, default=0.01, help="sampling period in s (default 0.01)")
+    cg.add_argument("--seed", type=int, default=0, help="seed of the identification experiment")
+    cg.add_argument("-q", "--quiet", action="store_true", help="print only where the folder is")
+    cg.set_defaults(func=_cmd_codegen)
+    adapt = sub.add_parser("adapt", help="self-tuning DMC when payload and supply change",
+                           description="One pass of the paper's reference on the default bench, then "
+                                       "12 kg and 4 bar gauge, then two passes: fixed, self-tuning and "
+                                       "oracle DMC and the nominal NMPC.")
+    _common(adapt, "report/adapt", None)
+    adapt.add_argument("--no-nmpc", action="store_true", help="skip the NMPC row")
+    adapt.set_defaults(func=_cmd_adapt)
     _add_hil_parser(sub)
     _add_sweep_parser(sub)
     return parser

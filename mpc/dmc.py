@@ -45,7 +45,10 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from ._validation import check_command_range, check_nonneg, check_positive_int, check_real
 from .errors import MPCTypeError, MPCValueError
+from .measurement import PLAUSIBLE_RANGE_MM, check_measurement
 from .step_response import StepResponse
+
+_Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
 
 __all__ = [
     "DMC",
@@ -244,28 +247,38 @@ class DMC:
         lam = check_nonneg("lam", lam)
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
         N = model.N if N is None else check_positive_int("N", N)
-        work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)
-
-        G = dynamic_matrix(work, p, m)
-        K = dmc_gain(G, lam)
-        G.setflags(write=False)
-        K.setflags(write=False)
-
-        self.model = model
         self.p, self.m, self.lam, self.N = p, m, lam, N
         self.u0, self.u_min, self.u_max = u0, u_min, u_max
+        self._L = max(p, N)
+        self._install(model)
+        self._cdu = np.empty(self._L + 1)             # c * du, scratch of _commit
+        self._ones_p = np.ones(p)
+        self._kvec = np.arange(1.0, p + 1.0)
+        self._kvec.setflags(write=False)
+        self._ones_p.setflags(write=False)
+        # step() may skip the hooks only when none of them is overridden
+        cls = type(self)
+        self._fused = all(getattr(cls, h) is getattr(DMC, h)
+                          for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
+        self.reset(u0)
+
+    def _install(self, model: StepResponse) -> None:
+        """Everything that depends on the model: ``G`` (eq 18), ``K`` (eq 21), the
+        coefficients of the recursion and the constants of :meth:`_fused_move`."""
+        p, m, N = self.p, self.m, self.N
+        work = model if N >= model.N else StepResponse(model.g[:N], Ts=model.Ts, integrating=model.integrating)
+        G = dynamic_matrix(work, p, m)
+        K = dmc_gain(G, self.lam)
+        G.setflags(write=False)
+        K.setflags(write=False)
+        self.model = model
         self._work = work
         self._G, self._K = G, K
         self._k0 = K[0].copy()
-        self._L = max(p, N)
         # coefficients c_1..c_{L+1} of the recursion (g: position form, h: increment form)
-        if model.integrating:
-            self._c = work.extended_increments(self._L + 1)
-        else:
-            self._c = work.extended(self._L + 1)
-        self._c.setflags(write=False)
-        self._cdu = np.empty(self._L + 1)             # c * du, scratch of _commit
         self._integrating = bool(model.integrating)
+        self._c = self._coefficients(self._L + 1)
+        self._c.setflags(write=False)
         # the first move k0 @ (w - f) without forming f (see _fused_move):
         #   k0 @ f = s0 y + s1 a + r @ M_1..p
         k0 = self._k0
@@ -276,15 +289,65 @@ class DMC:
         else:
             self._s1 = self._s0
             self._r = k0
-        self._ones_p = np.ones(p)
-        self._kvec = np.arange(1.0, p + 1.0)
-        self._kvec.setflags(write=False)
-        self._ones_p.setflags(write=False)
-        # step() may skip the hooks only when none of them is overridden
-        cls = type(self)
-        self._fused = all(getattr(cls, h) is getattr(DMC, h)
-                          for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
-        self.reset(u0)
+
+    def _coefficients(self, n: int) -> np.ndarray:
+        """``c_1..c_n`` of the recursion: ``h`` (increment form) or ``g`` (position form)."""
+        w = self._work
+        return w.extended_increments(n) if self._integrating else w.extended(n)
+
+    def replace_model(self, model: StepResponse) -> None:
+        """Swap in another step response, keeping the history (self-tuning DMC).
+
+        ``G`` (eq 18) and ``K`` (eq 21) are recomputed, and the recursive free-response
+        state ``M_0..M_L`` is rebuilt from the applied moves under the new model (the last
+        ``N`` moves, and the sum of the older ones, which all carry the settled
+        coefficient ``c_N``). The next :meth:`step` then predicts as if the new model had
+        been used from the start.
+
+        Parameters
+        ----------
+        model : StepResponse
+            The new model: same ``Ts`` and the same form (``integrating``) as the current one.
+
+        Raises
+        ------
+        MPCTypeError
+            ``model`` is not a :class:`StepResponse`.
+        MPCValueError
+            Another ``Ts`` or form, or a model whose ``GᵀG + λI`` is singular; the
+            controller is unchanged.
+        """
+        if not isinstance(model, StepResponse):
+            raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
+        if model.Ts != self.model.Ts or bool(model.integrating) != self._integrating:
+            raise MPCValueError(
+                f"model must have Ts = {self.model.Ts} and integrating = {self._integrating} like the current "
+                f"one, got Ts = {model.Ts}, integrating = {model.integrating}")
+        old = (self.model, self._work, self._G, self._K, self._k0, self._integrating, self._c,
+               self._s0, self._s1, self._r)
+        try:
+            self._install(model)
+        except MPCValueError:
+            (self.model, self._work, self._G, self._K, self._k0, self._integrating, self._c,
+             self._s0, self._s1, self._r) = old
+            raise
+        self._rebuild_state()
+
+    def _rebuild_state(self) -> None:
+        """``M_0..M_L`` (and ``predict_output``'s offset) from the move history under the
+        current model (:meth:`replace_model`)."""
+        N, L = self.N, self._L
+        d = self.du_past                                   # du(t-1), ..., du(t-N)
+        older = (self._u - self._u_reset) - float(d.sum())  # sum of the moves before t-N
+        c = self._coefficients(L + N + 1)
+        M = np.lib.stride_tricks.sliding_window_view(c, N)[: L + 1] @ d + c[-1] * older
+        buf = self._Mbufs[self._Mlive][0]
+        buf[: L + 1] = M
+        buf[L + 1] = M[L]
+        if not self._integrating and self._y_prev is not None:
+            # M_0(t-1) = sum_i c_i du(t-1-i): the moves before the last one
+            m0 = float(c[: N - 1] @ d[1:]) + c[-1] * older
+            self._y_offset = self._y_prev - m0
 
     # ------------------------------------------------------------------ properties
     @property
@@ -312,6 +375,26 @@ class DMC:
     def y_prev(self) -> float | None:
         """The last measurement passed to :meth:`step`, or None."""
         return self._y_prev
+
+    def predict_output(self) -> float | None:
+        """The model's prediction of the current measurement ``y(t)``, or None before the
+        first step (and after :meth:`reset`).
+
+        From the last measurement ``y(t−1)`` and the moves applied up to ``t−1``, with the
+        disturbance held constant (paper eq 13): ``y(t−1) + M_0`` for an integrating model
+        (the model's own increment), ``y(t−1) − M_0(t−1) + M_0(t)`` for a stable one
+        (``M_0``: the model's output from the past moves). Passing it to :meth:`step` in
+        place of a bad measurement leaves the disturbance estimate unchanged, which is
+        what :func:`mpc.run_closed_loop` does with a bad sample.
+
+        Returns
+        -------
+        float or None
+            Predicted ``y(t)`` in mm.
+        """
+        if self._y_prev is None:
+            return None
+        return self._y_offset + float(self._M[0])
 
     # ------------------------------------------------------------------ stateless
     def free_response(self, y: float, du_past: ArrayLike, y_prev: float | None = None) -> np.ndarray:
@@ -360,6 +443,7 @@ class DMC:
         if not self.u_min <= u <= self.u_max:
             raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {u}")
         self._u = u
+        self._u_reset = u
         # past moves in a ring of length 2N holding every move twice, so the last N moves
         # are always the contiguous slice [head, head + N) (no shift per step)
         self._du_ring = np.zeros(2 * self.N)
@@ -374,6 +458,7 @@ class DMC:
         self._M = self._Mbufs[0][1]
         self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
+        self._y_offset = 0.0
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample of the receding-horizon loop; returns the absolute command ``u(t)``.
@@ -381,13 +466,17 @@ class DMC:
         Parameters
         ----------
         y : float
-            Measured output at this sample (mm), finite; otherwise ``ValueError`` and the
-            state is unchanged.
+            Measured output at this sample (mm), finite and within
+            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
+            :class:`~mpc.measurement.BadMeasurementError` (a ``ValueError``) and the state
+            is unchanged. A measurement that far outside any stroke is a unit mistake or a
+            sensor glitch, not a position to act on; :func:`mpc.run_closed_loop` counts
+            such samples and steps the controller with :meth:`predict_output` instead.
         w : float or array_like
             Setpoint, a scalar held over the horizon, or ``w(t+1..t+p)`` (length ``p``).
         """
-        if not (type(y) is float and math.isfinite(y)):
-            y = check_real("y", y)
+        if not (type(y) is float and _Y_LO <= y <= _Y_HI):   # False for NaN
+            y = check_measurement("y", y)
         if self._fused:
             du = self._fused_move(y, w)
         else:
@@ -460,6 +549,8 @@ class DMC:
         du = u_new - self._u
         # M_k <- M_{k+1} + c_{k+1} du for k = 0..L (M_{L+1} = M_L), into the other buffer
         old = self._Mbufs[self._Mlive]
+        # predict_output() = _y_offset + new M_0 (disturbance held, eq 13)
+        self._y_offset = y if self._integrating else y - float(old[1][0])
         live = 1 - self._Mlive
         new = self._Mbufs[live]
         cdu = self._cdu

@@ -1,13 +1,19 @@
-"""What a controller sees when a measurement is missing or invalid: :class:`MeasurementGuard`.
+"""What a controller sees over a link when a measurement is missing or invalid:
+:class:`LinkGuard`.
 
 A lost, late or invalid (NaN, infinite, implausible) sample never reaches the controller.
-In its place the guard gives an estimate and counts the substitution:
+In its place the guard gives an estimate and counts the substitution, as
+:class:`mpc.measurement.MeasurementGuard` does for the in-process loop:
 
 * controllers of the DMC family (anything with ``free_response``, ``du_past`` and a
   step-response ``model``): the model's one-step prediction of ``y(t)``, i.e. the free
   response computed at ``t − 1`` (paper eq 15, or the increment form for an integrating
   model, with the disturbance of ``t − 1`` held, eq 13) plus the effect ``g₁·Δu(t−1)`` of
-  the move applied at ``t − 1``;
+  the move applied at ``t − 1``. This is the prediction the controller itself made: for an
+  integrating model it carries the measured increment ``y(t−1) − y(t−2)`` forward, where
+  ``DMC.predict_output`` (used by :class:`mpc.measurement.MeasurementGuard` in process)
+  holds the position disturbance instead; on a link, where several samples in a row may
+  be lost, the controller's own free response is the consistent choice;
 * any other controller: the last value it was given (hold).
 
 After ``max_losses`` consecutive bad samples the guard *trips*: the caller must stop
@@ -23,7 +29,7 @@ from typing import Any
 from ._validation import check_positive_int, check_real
 from .errors import MPCValueError
 
-__all__ = ["MeasurementGuard"]
+__all__ = ["LinkGuard"]
 
 
 def _has_model_prediction(controller: Any) -> bool:
@@ -31,7 +37,7 @@ def _has_model_prediction(controller: Any) -> bool:
             and hasattr(getattr(controller, "model", None), "g"))
 
 
-class MeasurementGuard:
+class LinkGuard:
     """Substitute and count bad measurements; trip after ``max_losses`` in a row.
 
     Parameters

@@ -17,7 +17,11 @@ from numpy.typing import ArrayLike
 from ._validation import check_positive, check_real
 from .errors import MPCValueError
 
-__all__ = ["Metrics", "compute_metrics", "plateau_segments"]
+__all__ = ["Metrics", "compute_metrics", "plateau_segments", "SSE_PLATEAU_FACTOR"]
+
+#: A plateau enters the steady-state error only if it is at least this many ``sse_window``
+#: long: the window is then its last half at most, the first half left to the transient.
+SSE_PLATEAU_FACTOR = 2
 
 
 @dataclass(frozen=True)
@@ -30,9 +34,12 @@ class Metrics:
         ``Σ|e|·Ts`` (mm·s), ``Σe²·Ts`` (mm²·s), ``Σ t|e|·Ts`` (mm·s²), with ``e = w − y``.
     sse : float
         Steady-state error: for each plateau the mean ``|e|`` over its last ``sse_window``
-        seconds, the maximum over plateaus (mm). NaN if no plateau is that long.
+        seconds, the maximum over plateaus (mm). Only plateaus at least
+        :data:`SSE_PLATEAU_FACTOR` (2) windows long count: on a shorter one the window would
+        reach into the transient and the figure would not be a steady-state error. NaN
+        (cannot be computed) if no plateau is that long.
     sse_per_plateau : tuple of float
-        The per-plateau values behind ``sse`` (NaN for plateaus shorter than the window).
+        The per-plateau values behind ``sse`` (NaN for plateaus shorter than two windows).
     overshoot : float
         Largest excursion past the new level in the direction of the step, over all steps (mm).
     overshoot_pct : float
@@ -55,6 +62,14 @@ class Metrics:
     du_violations : int
         Samples whose move ``Δu`` (from the initial command for the first) lies outside
         ``du_limits`` (the slew limit).
+    bad_samples : int
+        Samples whose measurement was bad (not finite or implausible) and replaced by an
+        estimate (see :mod:`mpc.measurement`); the figures above use the estimates there.
+    y_excess_max, y_excess_min : float
+        Worst excursion beyond each stroke bound of ``y_limits``: ``max(y − y_max)`` and
+        ``max(y_min − y)`` over the run, 0 when the bound was never passed (mm).
+    fallbacks : int
+        Steps on which the controller used a fallback (reported by the run).
     """
 
     iae: float
@@ -74,6 +89,10 @@ class Metrics:
     latency_p99: float = math.nan
     deadline_misses: int = 0
     du_violations: int = 0
+    bad_samples: int = 0
+    y_excess_max: float = 0.0
+    y_excess_min: float = 0.0
+    fallbacks: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -105,7 +124,7 @@ def _plateau_figures(y: np.ndarray, w: np.ndarray, ae: np.ndarray, win: int, Ts:
     over, over_pct, settle = 0.0, 0.0, 0.0
     prev_level = y[0]
     for a, b in plateau_segments(w):
-        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= win else math.nan)
+        sse_list.append(float(np.mean(ae[b - win : b])) if b - a >= SSE_PLATEAU_FACTOR * win else math.nan)
         level = w[a]
         step = level - prev_level
         prev_level = level
@@ -138,6 +157,8 @@ def compute_metrics(
     solve_time: ArrayLike | None = None,
     latency: ArrayLike | None = None,
     deadline_misses: int = 0,
+    bad_samples: int = 0,
+    fallbacks: int = 0,
     sse_window: float = 0.5,
     settle_frac: float = 0.02,
     settle_abs: float = 0.0,
@@ -159,6 +180,10 @@ def compute_metrics(
         Per-step controller time and real-time latency (s).
     deadline_misses : int, optional
         Count reported by a real-time run.
+    bad_samples : int, optional
+        Count of bad measurements reported by the run (:attr:`Trajectory.bad_samples`).
+    fallbacks : int, optional
+        Count of fallback steps reported by the run (:attr:`Trajectory.fallbacks`).
     sse_window : float, optional
         Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
     settle_frac, settle_abs : float, optional
@@ -220,5 +245,7 @@ def compute_metrics(
         u_violations=u_viol, y_violations=y_viol,
         solve_time_median=pct(solve_time, 50), solve_time_p99=pct(solve_time, 99),
         latency_median=pct(latency, 50), latency_p99=pct(latency, 99),
-        deadline_misses=int(deadline_misses), du_violations=du_viol,
+        deadline_misses=int(deadline_misses), du_violations=du_viol, bad_samples=int(bad_samples),
+        y_excess_max=max(0.0, float(np.max(y)) - y_limits[1]), y_excess_min=max(0.0, y_limits[0] - float(np.min(y))),
+        fallbacks=int(fallbacks),
     )

@@ -239,7 +239,9 @@ print("QP backends installed:", available_backends())"""),
 ## One QP
 
 `solve(f, w, u_prev)` takes a free response, the setpoints and the previous command and
-returns a `Solution`: the planned moves, status, iterations, solve time, the stroke slack.
+returns a `Solution`: the planned moves, status (with its `cause` and the `path` through the
+controller's chain), iterations, solve time, and the stroke relaxation (`slack`, 0 when the
+hard problem is feasible).
 Far from the setpoint the unconstrained plan asks for more than the slew allows; the QP's
 plan respects 0.5 V per sample.
 """),
@@ -250,7 +252,7 @@ f = np.full(20, 100.0)          # at rest at 100 mm
 w = 250.0                       # a 150 mm step
 sol = cdmc.solve(f, w, u_prev=5.0)
 plan_eq21 = dmc.K @ (np.full(20, w) - f)
-print(f"status {sol.status}, {sol.iterations} iterations, {sol.solve_time * 1e6:.0f} µs, slack {sol.slack:.3g} mm")
+print(f"status {sol.status}, path {sol.path}, {sol.iterations} iterations, {sol.solve_time * 1e6:.0f} µs, slack {sol.slack:.3g} mm")
 fig, ax = plt.subplots(figsize=(8, 3.5))
 ax.step(np.arange(20), 5.0 + np.cumsum(plan_eq21), where="post", label="eq 21 plan (unconstrained)")
 ax.step(np.arange(20), 5.0 + np.cumsum(sol.du), where="post", label="QP plan (0-10 V, 0.5 V/sample)")
@@ -310,9 +312,33 @@ covers the braking distance (`mpc.experiments.run_limits_demo`).
 from mpc.experiments import run_limits_demo
 from IPython.display import Markdown, display
 
-lim = run_limits_demo(model=sr)
+lim = run_limits_demo(model=sr, y_margin=ident.prediction_margins(40))
 display(Markdown(lim.to_markdown()))
 fig = lim.plot(plt.figure(figsize=(9, 6)))"""),
+    md("""
+## A reference far beyond the stroke limit
+
+A long horizon (p = 39) and a reference at 600 mm against a 341 mm limit. The stroke limits
+are softened *lexicographically*: the QP is the hard problem, and only when no plan within
+the voltage and slew limits keeps the prediction inside the limits does the controller use
+the plan of least predicted violation (then the best tracking within it). So the plan is the
+hard-constrained one whenever that exists, whatever the horizon or reference; a fixed
+penalty weight (1e4, used before) was too small here and let the piston settle at 466.8 mm.
+With the identification's prediction margins (`ident.prediction_margins`) the limit also
+holds against the model's mismatch.
+"""),
+    code("""
+far = Constraints(u_min=0.3, u_max=7.0, du_max=1.31, y_min=60, y_max=341)
+fig, ax = plt.subplots(figsize=(9, 3.5))
+for label, margin in (("no margin", None), ("99 % prediction margins", ident.prediction_margins(39))):
+    ctl = ConstrainedDMC(sr, p=39, m=13, lam=50.0, constraints=far, solver="daqp", u0=5.0, y_margin=margin)
+    tr = run_closed_loop(ctl, PneumaticCylinder(CylinderParams(), x0=0.2), 600.0, Ts=Ts, duration=4.0)
+    m = tr.metrics(y_limits=(far.y_min, far.y_max))
+    print(f"{label:>24}: final {tr.y[-1]:.2f} mm, worst excess over 341 mm {m.y_excess_max:.2f} mm, "
+          f"fallbacks {m.fallbacks}, paths {dict(ctl.path_counts)}")
+    ax.plot(tr.t, tr.y, label=label)
+ax.axhline(341.0, color="k", ls=":", lw=0.8, label="y_max")
+ax.set_xlabel("t [s]"); ax.set_ylabel("position [mm]"); ax.legend(); ax.grid(alpha=0.3)"""),
 ]
 # --------------------------------------------------------------------------------- 05
 NOTEBOOKS["05_nmpc_vs_dmc"] = [
@@ -463,6 +489,90 @@ def build(names: list[str] | None = None) -> list[Path]:
         nbformat.write(nb, path)
         written.append(path)
     return written
+
+
+# --------------------------------------------------------------------------------- 07
+NOTEBOOKS["07_self_tuning"] = [
+    md("""
+# 07 · Self-tuning DMC: adaptation in pictures
+
+The paper computes its step response off-line and names self-tuning DMC as its future work.
+`SelfTuningDMC` runs a recursive least-squares estimator (`identification.RecursiveARX`, in
+the increment form with the exact pole at 1, updated only when the data excite) beside the
+DMC, and swaps in a new step response when it predicts the recent data better than the
+current one. Here the bench changes mid-run (`PneumaticCylinder.set_params`): the payload
+grows from 2 to 12 kg and the supply drops from 7 to 4 bar gauge. A short reference keeps
+the notebook light; `pneumatic-mpc adapt` runs the full experiment.
+"""),
+    code(SETUP + """
+from plant import CylinderParams, PneumaticCylinder
+from identification import identify_plant
+from mpc import DMC, SelfTuningDMC, paper_reference
+from mpc.experiments.adaptation import changed_params
+
+nominal = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0).step_response
+after = changed_params()
+print(f"payload {CylinderParams().M} -> {after.M} kg, supply {CylinderParams().P_supply / 1e5:.2f} -> "
+      f"{after.P_supply / 1e5:.2f} bar abs")"""),
+    md("""
+## One run through the change
+
+The reference is stepped twice before the change and four times after it (1.5 s plateaus).
+The estimator's parameters and the controller's model are recorded at every sample.
+"""),
+    code("""
+ref = paper_reference(plateau=1.5)
+levels = list(ref.levels) * 2
+n_per = int(round(1.5 / Ts))
+w = np.repeat(levels, n_per)
+change_at = 2 * n_per
+runs = {}
+for name, make in (("fixed DMC", lambda: DMC(nominal, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
+                   ("self-tuning DMC", lambda: SelfTuningDMC(nominal, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))):
+    ctl = make()
+    cyl = PneumaticCylinder(CylinderParams(), x0=0.1)
+    y = cyl.step(5.0, Ts)
+    ys, thetas, gains = [], [], []
+    for k, wk in enumerate(w):
+        if k == change_at:
+            cyl.set_params(after)
+        u = ctl.step(y, wk)
+        y = cyl.step(u, Ts)
+        ys.append(y)
+        if isinstance(ctl, SelfTuningDMC):
+            thetas.append(ctl.estimator.theta.copy())
+            gains.append(ctl.controller.model.extended_increments(100)[-1])
+    runs[name] = (np.array(ys), ctl, np.array(thetas), np.array(gains))
+t = np.arange(len(w)) * Ts
+fig, ax = plt.subplots(figsize=(9, 4))
+ax.plot(t, w, "k--", lw=1, label="reference")
+for name, (ys, ctl, _, _) in runs.items():
+    ax.plot(t, ys, label=name)
+ax.axvline(change_at * Ts, color="r", lw=0.8, label="12 kg, 4 bar")
+ax.set_xlabel("t [s]"); ax.set_ylabel("position [mm]"); ax.legend(fontsize="small"); ax.grid(alpha=0.3)
+st = runs["self-tuning DMC"][1]
+print(f"swaps: {st.swaps}; swap log (sample, current cost, candidate cost): {st.swap_log[:5]}")"""),
+    md("""
+## What the estimator learnt
+
+Left: the estimator's parameters over time (the A and B coefficients of the increment
+model). Right: the steady speed per volt (the settled increment of the step response, mm
+per sample per V) of the model the DMC is running, which changes only at a swap.
+"""),
+    code("""
+_, st, thetas, gains = runs["self-tuning DMC"]
+fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.5))
+a1.plot(t, thetas)
+a1.axvline(change_at * Ts, color="r", lw=0.8)
+a1.set_xlabel("t [s]"); a1.set_ylabel("estimator parameters"); a1.grid(alpha=0.3)
+a2.plot(t, gains)
+a2.axvline(change_at * Ts, color="r", lw=0.8)
+a2.set_xlabel("t [s]"); a2.set_ylabel("model speed per volt [mm/sample/V]"); a2.grid(alpha=0.3)
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.plot(nominal.g[:60], label="nominal model")
+ax.plot(st.controller.model.g[:60], label="self-tuning model at the end")
+ax.set_xlabel("sample"); ax.set_ylabel("step response [mm/V]"); ax.legend(); ax.grid(alpha=0.3)"""),
+]
 
 
 if __name__ == "__main__":

@@ -31,6 +31,12 @@ PACKAGES = (
     "mpc.report",
     "mpc.experiments.demo",
     "plant.checks",
+    # hardware in the loop: modules not re-exported by their package
+    "plant.hil_protocol",
+    "plant.hil_server",
+    "plant.hil_proxy",
+    "mpc.experiments.hil",
+    "mpc.experiments.hil_process",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "mpc")

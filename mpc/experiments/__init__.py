@@ -4,7 +4,9 @@ They sit above the :mod:`mpc` core and below :mod:`mpc.cli` (import contracts in
 ``pyproject.toml``), and import :mod:`identification` and :mod:`plant` like any other module.
 """
 
+from .adaptation import AdaptationResult, StudyResult, changed_params, run_adaptation_demo, run_adaptation_study
 from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence
+from .horizon_sweep import HorizonSweepResult, run_horizon_sweep
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
 from .sweep import SweepResult, run_sweep
@@ -22,13 +24,20 @@ from .trials import (
 )
 
 __all__ = [
+    "AdaptationResult",
+    "StudyResult",
+    "changed_params",
+    "run_adaptation_demo",
+    "run_adaptation_study",
     "ComparisonResult",
     "ComparisonRow",
     "compare_controllers",
     "EKFConvergence",
     "ekf_convergence",
+    "HorizonSweepResult",
     "LimitsDemoResult",
     "SolverBenchmarkResult",
+    "run_horizon_sweep",
     "run_limits_demo",
     "run_solver_benchmark",
     "Scatter",

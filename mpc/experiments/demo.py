@@ -20,6 +20,7 @@ from matplotlib.figure import Figure  # no pyplot: no backend or global state
 from identification.plotting import plot_io, plot_residuals, plot_step_response, plot_validation
 from plant.demo import run_bench_demo
 
+from ..metrics import SSE_PLATEAU_FACTOR
 from ..report import Column, Table
 from ..step_response import StepResponse
 from .comparison import ComparisonResult
@@ -195,18 +196,29 @@ class DemoReport:
     claim: tuple[str, ...]
 
 
-def paper_claim(comparison: ComparisonResult) -> tuple[str, ...]:
+def paper_claim(comparison: ComparisonResult, reference: Any = None) -> tuple[str, ...]:
     """The paper's claim (DMC removes the PD steady-state error) measured on ``comparison``.
 
     Parameters
     ----------
     comparison : ComparisonResult
         Rows whose names start with ``"PD"`` and contain ``"DMC"`` (not ``"constrained"``).
+    reference : StepReference or None, optional
+        The reference of the run, to say why the claim cannot be checked when its plateaus
+        are too short for a steady-state window.
     """
     pd_row = next((r for r in comparison.rows if r.name.startswith("PD")), None)
     dmc_row = next((r for r in comparison.rows if "DMC" in r.name and "constrained" not in r.name), None)
     if pd_row is None or dmc_row is None:
         return ()
+    if not (math.isfinite(pd_row.sse) and math.isfinite(dmc_row.sse)):
+        need = SSE_PLATEAU_FACTOR * 0.5
+        durations = getattr(reference, "durations", None)
+        plateaus = f"its plateaus of {min(durations):g} s" if durations else "its plateaus"
+        n = len(durations) if durations else 6
+        return (f"The paper's claim (DMC removes the PD steady-state error) cannot be checked on this "
+                f"run: {plateaus} are shorter than {need:g} s (two 0.5 s steady-state windows), so no "
+                f"steady-state error can be computed; use --duration >= {need * n:g}.",)
     ratio = dmc_row.sse / pd_row.sse if pd_row.sse > 0 else math.nan
     return (f"The paper's claim (DMC removes the PD steady-state error): SSE {pd_row.sse:.2f} mm "
             f"(PD) against {dmc_row.sse:.2f} mm (DMC), ratio {ratio:.2f}.",)
@@ -216,14 +228,29 @@ def _limits_section(limits: LimitsDemoResult | None) -> list[str]:
     if limits is None:
         return []
     return ["## Where limits matter", "",
-            f"A jump to {limits.target:g} mm with a slew limit of {limits.constraints.du_max:g} V per sample "
-            f"and a stroke bound at {limits.constraints.y_max:g} mm "
-            "(`mpc.experiments.run_limits_demo`):", "", limits.to_markdown(), "",
+            "`mpc.experiments.run_limits_demo`: clipped against constrained DMC.", "", limits.to_markdown(), "",
             "![where limits matter](limits.png)", ""]
 
 
+_CAPTIONS = {
+    "comparison.png": "comparison", "tracking_error.png": "tracking error",
+    "identification_validation.png": "validation", "step_response.png": "step response",
+    "identification_io.png": "identification experiment (Fig 3)",
+    "identification_residuals.png": "identification residuals",
+}
+
+
+def _figure_links(figures: Sequence[str]) -> list[str]:
+    """A Markdown image link per figure file, each followed by a blank line."""
+    out: list[str] = []
+    for name in figures:
+        out += [f"![{_CAPTIONS.get(name, Path(name).stem.replace('_', ' '))}]({name})", ""]
+    return out
+
+
 def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,
-             claim: Sequence[str], seed: int, Ts: float, reference: Any, elapsed: float) -> str:
+             claim: Sequence[str], seed: int, Ts: float, reference: Any, elapsed: float,
+             figures: Sequence[str] = ()) -> str:
     return "\n".join([
         "# pneumatic-mpc demo report",
         "",
@@ -246,14 +273,7 @@ def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult 
         *_limits_section(limits),
         "## Figures",
         "",
-        "![comparison](comparison.png)",
-        "",
-        "![tracking error](tracking_error.png)",
-        "",
-        "![validation](identification_validation.png)",
-        "",
-        "![step response](step_response.png)",
-        "",
+        *_figure_links(figures),
     ])
 
 
@@ -299,8 +319,12 @@ def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limit
         files.append(save_figure(limits.plot(fig=new_figure(figsize=(9, 6))), out / "limits.png"))
     if bench_plot:
         files.append(run_bench_demo(out))
-    claim = paper_claim(comparison)
+    claim = paper_claim(comparison, reference)
     summary = out / "summary.md"
-    summary.write_text(_summary(ident, comparison, limits, claim, seed, Ts, reference, elapsed), encoding="utf-8")
+    order = ["comparison.png", "tracking_error.png"]
+    pngs = [f.name for f in files if f.suffix == ".png" and f.name != "limits.png"]   # limits: its own section
+    figures = sorted(pngs, key=lambda n: (order.index(n) if n in order else len(order), pngs.index(n)))
+    summary.write_text(_summary(ident, comparison, limits, claim, seed, Ts, reference, elapsed, figures),
+                       encoding="utf-8")
     files.append(summary)
     return DemoReport(files=tuple(files), summary=summary, claim=claim)

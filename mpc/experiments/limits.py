@@ -6,9 +6,10 @@ brake at once; the slew limit then stops it from braking in time and it runs pas
 stroke bound. The constrained DMC (:class:`~mpc.constrained_dmc.ConstrainedDMC`) knows the
 slew limit over its control horizon and the stroke bound over its prediction horizon and
 starts braking early enough, provided the horizon covers the braking distance (the same QP
-with p = m = 20, 0.2 s, does not quite). Unreachable stroke limits make the slack active,
-which is where OSQP needs the most iterations; when it exceeds its budget the fallback is
-the clipped closed form, and the table counts those steps. :func:`run_limits_demo` returns the metrics table
+with p = m = 20, 0.2 s, does not quite; the identification's prediction margins bring it
+within half a millimetre). When the bound cannot be kept the controller uses the plan of
+least predicted violation (:mod:`mpc.qp.min_violation`); solver trouble goes down the
+fallback chain of :mod:`mpc.qp.chain`, and the table counts those steps. :func:`run_limits_demo` returns the metrics table
 and draws the figure.
 """
 
@@ -22,9 +23,11 @@ import numpy as np
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
+from ..errors import MPCValueError
 from ..reference import StepReference
 from ..report import Column, Table
 from ..step_response import StepResponse
+from ._progress import ProgressCallback, progress_counter
 
 __all__ = ["LimitsDemoResult", "LimitsRow", "run_limits_demo"]
 
@@ -92,8 +95,8 @@ class LimitsDemoResult:
         The closed-loop runs (labels as in ``rows``), all with the same reference.
     constraints : Constraints
         The limits of the run: u in [0, 10] V, ``|Δu| <= du_max`` V per sample and the
-        stroke bounds ``[0, y_max]`` mm, soft in the QP (one slack, see
-        :mod:`mpc.qp.formulation`) and unknown to the clipped DMC.
+        stroke bounds ``[0, y_max]`` mm, softened lexicographically in the constrained DMC
+        (:mod:`mpc.qp.min_violation`) and unknown to the clipped DMC.
     target : float
         Setpoint after the jump [mm].
     stroke_end : float
@@ -142,9 +145,14 @@ class LimitsDemoResult:
         ax_y.plot(t, self.trajectories[0].w, "k--", lw=1, label="setpoint")
         ax_y.axhline(self.constraints.y_max, color="tab:red", lw=1, ls=":", label="stroke bound y_max")
         ax_y.axhline(self.stroke_end, color="0.4", lw=1.5, label="stroke end")
-        for tr in self.trajectories:
-            ax_y.plot(tr.t, tr.y, lw=1.3, label=tr.label)
-            ax_u.plot(tr.t, tr.u, lw=1.0, label=tr.label)
+        styles = ("-", "--", "-.", ":")     # identical runs (e.g. two exact QP backends) stay visible
+        for i, tr in enumerate(self.trajectories):
+            same = [o.label for o in self.trajectories[:i]
+                    if o.y.shape == tr.y.shape and np.allclose(o.y, tr.y, atol=1e-6) and np.allclose(o.u, tr.u, atol=1e-6)]
+            label = tr.label + (f" (coincides with {same[0]})" if same else "")
+            ls = styles[i % len(styles)]
+            ax_y.plot(tr.t, tr.y, lw=1.3 if i == 0 else 1.6, ls=ls, label=label)
+            ax_u.plot(tr.t, tr.u, lw=1.0 if i == 0 else 1.3, ls=ls, label=label)
         ax_y.set_ylabel("position [mm]")
         ax_y.legend(fontsize="small", loc="lower right")
         ax_y.set_title("Where limits matter: large jump, tight slew limit, stroke bound beyond the target")
@@ -188,6 +196,8 @@ def run_limits_demo(
     solvers: tuple[str, ...] = ("daqp", "osqp"),
     seed: int = 0,
     Ts: float = 0.01,
+    progress: ProgressCallback | None = None,
+    y_margin: Any = "identified",
 ) -> LimitsDemoResult:
     """Run the clipped unconstrained DMC and the constrained DMC on the same jump.
 
@@ -208,14 +218,23 @@ def run_limits_demo(
     solvers : tuple of str, optional
         QP backends of the constrained DMC, one row each; the first one also runs the
         p = m = 20 row. daqp (exact active set) shows the formulation; OSQP shows the same
-        with its iteration budget (a fallback when a slack-active QP exceeds it).
+        with its iteration budget (a counted fallback when it exceeds it).
     seed : int, optional
         Seed of the identification experiment behind the default ``model`` (default 0);
         unused when ``model`` is given (the plant is noise-free, so the runs themselves
         are deterministic).
     Ts : float, optional
         Sampling period [s], ``> 0``, of the identification and of the closed loops
-        (default 0.01 s, the paper's); a given ``model`` should have the same ``Ts``.
+        (default 0.01 s, the paper's); a given ``model`` must have the same ``Ts``.
+    progress : callable, optional
+        ``progress(done, total)`` after each closed loop (``len(solvers) + 2`` of them;
+        :mod:`mpc.experiments._progress`). Default None.
+    y_margin : float, array_like, None or "identified", optional
+        Stroke margins of the constrained rows against model mismatch (mm per prediction
+        step, ``ConstrainedDMC(y_margin=...)``). ``"identified"`` (default): the 99 %
+        quantiles of the identified model's k-step prediction errors
+        (:meth:`identification.IdentificationResult.prediction_margins`) when ``model`` is
+        identified here, none when a ``model`` is given; None: no margin.
 
     Returns
     -------
@@ -226,19 +245,29 @@ def run_limits_demo(
     if model is None:
         from identification import identify_plant
 
-        model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed).step_response
+        ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+        model = ident.step_response
+        if isinstance(y_margin, str):
+            y_margin = ident.prediction_margins(max(p, 20))
+    if isinstance(y_margin, str):
+        if y_margin != "identified":
+            raise MPCValueError(f"y_margin must be a number, an array, None or 'identified', got {y_margin!r}")
+        y_margin = None
     params = CylinderParams()
     end = params.L * 1000.0
     c = Constraints(u_min=0.0, u_max=10.0, du_max=du_max, y_min=0.0, y_max=y_max)
     ref = StepReference((start, target), (0.3, duration - 0.3))
     ctls: list[tuple[str, Any]] = [(f"clipped DMC (eq 21 + clip, p={p}, m={m})", ClippedDMC(model, p, m, lam, c, u0=5.0))]
     for s in solvers:
-        ctls.append((f"constrained DMC ({s}, p={p}, m={m})", ConstrainedDMC(model, p, m, lam, c, solver=s, u0=5.0)))
+        ctls.append((f"constrained DMC ({s}, p={p}, m={m})",
+                     ConstrainedDMC(model, p, m, lam, c, solver=s, u0=5.0, y_margin=y_margin)))
     ctls.append((f"constrained DMC ({solvers[0]}, p=20, m=20)",
-                 ConstrainedDMC(model, 20, 20, lam, c, solver=solvers[0], u0=5.0)))
+                 ConstrainedDMC(model, 20, 20, lam, c, solver=solvers[0], u0=5.0, y_margin=y_margin)))
     rows, trajs = [], []
+    tick = progress_counter(progress, len(ctls))
     for name, ctl in ctls:
         tr = run_closed_loop(ctl, PneumaticCylinder(params, x0=start / 1000.0), ref, Ts, label=name)
         rows.append(_row(name, tr, c, target, start, end, int(getattr(ctl, "fallback_count", 0))))
         trajs.append(tr)
+        tick()
     return LimitsDemoResult(tuple(rows), tuple(trajs), c, float(target), float(end))

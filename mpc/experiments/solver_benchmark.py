@@ -44,7 +44,9 @@ from ..errors import MPCValueError
 from ..qp import active_set, available_backends
 from ..reference import StepReference
 from ..report import Column, Table
+from ..qp import active_set, available_backends, make_backend
 from ..step_response import StepResponse
+from ._progress import ProgressCallback, progress_counter
 from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
 
 __all__ = [
@@ -164,6 +166,27 @@ _TARGET_COLUMNS = (Column("scenario"), Column("target"), Column("measured", ".3g
                    Column("met", lambda met: "yes" if met else "NO"))
 
 
+def iteration_histogram(iterations: np.ndarray, edges: Sequence[int] = (0, 1, 11, 26, 51, 101, 251, 1001)) -> str:
+    """Counts of steps per iteration bin, e.g. ``"0: 632, 1-10: 150, 11-25: 18"``.
+
+    Parameters
+    ----------
+    iterations : numpy.ndarray
+        Iterations per step (-1 where unknown; those are left out).
+    edges : sequence of int
+        Bin edges ``[edges[i], edges[i+1])``; the last bin is open-ended.
+    """
+    it = np.asarray(iterations)
+    it = it[it >= 0]
+    parts = []
+    for lo, hi in zip(edges, list(edges[1:]) + [None]):
+        n = int(np.sum((it >= lo) & (it < hi))) if hi is not None else int(np.sum(it >= lo))
+        if n:
+            label = f"{lo}" if hi == lo + 1 else (f"{lo}-{hi - 1}" if hi is not None else f">= {lo}")
+            parts.append(f"{label}: {n}")
+    return ", ".join(parts) if parts else "no iterations reported"
+
+
 @dataclass(frozen=True)
 class SolverBenchmarkResult:
     """Rows, target checks and notes of :func:`run_solver_benchmark`.
@@ -237,6 +260,9 @@ class SolverBenchmarkResult:
         lines = [self.table().to_markdown(), "", self.targets_table().to_markdown()]
         if self.notes:
             lines += [""] + [f"- {n}" for n in self.notes]
+        lines += ["", "Iterations per step (histogram):", ""]
+        lines += [f"- {r.scenario}, {r.controller}: {iteration_histogram(r.iterations)}" for r in self.rows
+                  if r.controller != "unconstrained (eq 21, clipped)"]
         return "\n".join(lines)
 
     def plot(self, fig: Any = None) -> Any:
@@ -320,15 +346,13 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
                         t_us, its[: traj.t.size] if its.size else its)
 
 
-def _bench_model(seed: int, Ts: float, identify: bool) -> tuple[StepResponse, str]:
+def _bench_model(seed: int, Ts: float, identify: bool, p: int) -> tuple[StepResponse, str, Any]:
+    """The DMCs' model of the bench, how it was had, and its stroke margins (mm per step)."""
     if identify:
-        try:
-
-            ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
-            return ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)"
-        except ImportError as exc:   # pragma: no cover - identification is part of the distribution
-            logger.warning("identification not available (%s); using the linear model", exc)
-    return LINEAR_MODEL.step_response(100, Ts), "linear lagged integrator"
+        ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+        return (ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)",
+                ident.prediction_margins(p))
+    return LINEAR_MODEL.step_response(100, Ts), "linear lagged integrator", None
 
 
 def run_solver_benchmark(
@@ -346,6 +370,7 @@ def run_solver_benchmark(
     seed: int = 0,
     solver_settings: dict | None = None,
     repeats: int = 3,
+    progress: ProgressCallback | None = None,
 ) -> SolverBenchmarkResult:
     """Run every backend, the unconstrained closed form and do-mpc in the same loops.
 
@@ -372,6 +397,9 @@ def run_solver_benchmark(
     repeats : int, optional
         Rounds; each round runs every controller once, in turn, and the per-step figures
         pool all rounds (steps = repeats × samples). Default 3.
+    progress : callable, optional
+        ``progress(done, total)`` after each closed loop (every controller, round and
+        scenario; :mod:`mpc.experiments._progress`). Default None.
 
     Returns
     -------
@@ -382,6 +410,8 @@ def run_solver_benchmark(
         if scen not in ("bench", "linear"):
             raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")
     backends = tuple(available_backends() if backends is None else backends)
+    for name in backends:   # an unknown name fails now, not after the identification
+        make_backend(name)
     ref = StepReference(tuple(l for l, _ in reference), tuple(d for _, d in reference))
     notes: list[str] = []
     rows: list[BenchmarkRow] = []
@@ -390,12 +420,15 @@ def run_solver_benchmark(
     if include_dompc and not have_dompc:
         notes.append("do-mpc is not installed (pip install do-mpc, the `peers` extra): its row and ratios are skipped")
     y0 = float(reference[0][0])
+    per_round = 1 + len(backends) + ("osqp" in backends) + bool(have_dompc)
+    tick = progress_counter(progress, len(scenarios) * repeats * per_round)
     for scen in scenarios:
-        model, peer_model, make_plant, note = _scenario(scen, y0, seed, Ts, identify)
+        model, peer_model, make_plant, note, margins = _scenario(scen, y0, seed, Ts, identify, p)
         notes += [note] if note else []
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
-        entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings)
-        runs = _run_rounds(entries, make_plant, ref, Ts, y0, repeats)
+        entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings,
+                           margins)
+        runs = _run_rounds(entries, make_plant, ref, Ts, y0, repeats, tick)
         scen_rows, scen_notes = _scenario_rows(scen, entries, runs, constraints)
         rows += scen_rows
         notes += scen_notes
@@ -405,21 +438,23 @@ def run_solver_benchmark(
     return SolverBenchmarkResult(tuple(rows), tuple(targets), tuple(notes), settings)
 
 
-def _scenario(scen: str, y0: float, seed: int, Ts: float,
-              identify: bool) -> tuple[StepResponse, Any, Callable[[], Any], str]:
-    """The model of the DMCs, the model of do-mpc, a plant factory and a note for one loop."""
+def _scenario(scen: str, y0: float, seed: int, Ts: float, identify: bool,
+              p: int) -> tuple[StepResponse, Any, Callable[[], Any], str, Any]:
+    """The model of the DMCs, the model of do-mpc, a plant factory, a note and the stroke
+    margins of the constrained DMCs for one loop (none on the linear plant: model = plant)."""
     if scen == "bench":
-        model, how = _bench_model(seed, Ts, identify)
+        model, how, margins = _bench_model(seed, Ts, identify, p)
         peer_model = fit_lagged_integrator(model)
         note = (f"bench: model {how}; do-mpc model: lagged integrator fitted to it "
-                f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V)")
-        return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note
-    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), ""
+                f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V); constrained DMCs with the "
+                f"identification's 99 % prediction margins" if margins is not None else "")
+        return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note, margins
+    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), "", None
 
 
 def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have_dompc: bool, p: int, m: int,
-             lam: float, Ts: float, c: Constraints,
-             solver_settings: dict | None) -> list[tuple[str, Callable[[], Any], bool]]:
+             lam: float, Ts: float, c: Constraints, solver_settings: dict | None,
+             y_margin: Any = None) -> list[tuple[str, Callable[[], Any], bool]]:
     """(row label, controller factory, whether to record its solves) for every controller timed."""
     settings = solver_settings or {}
     entries: list[tuple[str, Callable[[], Any], bool]] = [
@@ -428,17 +463,18 @@ def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have
     ]
     for name in backends:
         entries.append((name, lambda name=name, st=settings.get(name): ConstrainedDMC(
-            model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st), True))
+            model, p, m, lam, c, solver=name, u0=5.0, solver_settings=st, y_margin=y_margin), True))
     if "osqp" in backends:
         entries.append(("osqp, QP at every step", lambda st=settings.get("osqp"): ConstrainedDMC(
-            model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=False), True))
+            model, p, m, lam, c, solver="osqp", u0=5.0, solver_settings=st, unconstrained_first=False,
+            y_margin=y_margin), True))
     if have_dompc:
         entries.append(("do-mpc (IPOPT)", lambda: DoMPCController(peer_model, p, lam, c, Ts=Ts, u0=5.0), True))
     return entries
 
 
 def _run_rounds(entries: list[tuple[str, Callable[[], Any], bool]], make_plant: Callable[[], Any], ref: Any,
-                Ts: float, y0: float, repeats: int) -> dict[str, list[tuple[Any, Any, Any]]]:
+                Ts: float, y0: float, repeats: int, tick: Callable[[], None] = lambda: None) -> dict[str, list[tuple[Any, Any, Any]]]:
     """``repeats`` rounds of every controller in turn: (trajectory, recorder, controller) per run."""
     runs: dict[str, list[tuple[Any, Any, Any]]] = {e[0]: [] for e in entries}
     for _ in range(repeats):   # rounds interleave the controllers, so drifts of the machine hit all alike
@@ -449,6 +485,7 @@ def _run_rounds(entries: list[tuple[str, Callable[[], Any], bool]], make_plant: 
                 ctl.reset(5.0)
             rec = _Recorder(ctl) if wrap else None
             traj = run_closed_loop(rec if wrap else ctl, make_plant(), ref, Ts)
+            tick()
             runs[name].append((traj, rec, ctl))
     return runs
 

@@ -62,9 +62,9 @@ class Scatter:
     mass : float
         Relative half-width of the moving mass scatter (payloads), in [0, 1).
     supply : float
-        Relative half-width of the supply pressure scatter (compressor), in [0, 1). When a
-        drawn supply is below the valve's full-scale reference, the valve gain is lowered
-        so that full scale meets the supply.
+        Relative half-width of the supply pressure scatter (compressor), in [0, 1). The
+        valve gain is kept: below the valve's full-scale reference the valves saturate at
+        the supply (eq 10, :func:`plant.physics.reference_pressure`).
     valve_tau : (float, float)
         Range of the valve time constant [s]: (0, 0) for ideal valves, else within
         [1e-3, 1] s (:attr:`plant.CylinderParams.valve_tau`).
@@ -102,17 +102,6 @@ class Scatter:
         object.__setattr__(self, "noise_std", _interval("noise_std", self.noise_std, 0.0, 1.0))
 
 
-def _with_supply(base: CylinderParams, P_supply: float, **changes: object) -> CylinderParams:
-    """``base`` with the changes and ``P_supply``; a valve gain whose full-scale reference
-    would exceed that supply is lowered to meet it."""
-    try:
-        return dataclasses.replace(base, P_supply=P_supply, **changes)
-    except ValueError:
-        gain = (P_supply - base.P_atm) / (base.u_max - base.valve_deadzone)
-        return dataclasses.replace(base, P_supply=P_supply, valve_gain=min(base.valve_gain, gain),
-                                   **changes)
-
-
 def draw_benches(scatter: Scatter | None, base: CylinderParams) -> Tuple[CylinderParams, ...]:
     """The benches of a sweep: ``(base,)`` without scatter, else ``scatter.samples`` draws.
 
@@ -141,8 +130,9 @@ def draw_benches(scatter: Scatter | None, base: CylinderParams) -> Tuple[Cylinde
         tau = float(rng.uniform(*scatter.valve_tau))
         delay = int(rng.integers(scatter.delay_samples[0], scatter.delay_samples[1] + 1))
         noise = float(rng.uniform(*scatter.noise_std))
-        out.append(_with_supply(base, base.P_supply * sp, F_s=base.F_s * fr, F_c=base.F_c * fr,
-                                M=base.M * ms, valve_tau=tau, delay_samples=delay, noise_std=noise))
+        out.append(dataclasses.replace(base, P_supply=base.P_supply * sp, F_s=base.F_s * fr,
+                                       F_c=base.F_c * fr, M=base.M * ms, valve_tau=tau,
+                                       delay_samples=delay, noise_std=noise))
     return tuple(out)
 
 

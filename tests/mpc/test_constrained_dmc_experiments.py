@@ -24,10 +24,15 @@ def test_clipped_dmc_applies_eq_21_projected_on_the_hard_limits():
     model = BENCH_LIKE.step_response(60)
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.2)
     ctl = ClippedDMC(model, 20, 5, 80.0, c, u0=5.0)
-    f = ctl._predict_free(100.0)
-    raw = float(ctl.K[0] @ (np.full(20, 400.0) - f))
-    assert raw > 0.2                                   # the slew limit is what binds
-    assert ctl.step(100.0, 400.0) == pytest.approx(5.0 + c.clip_move(raw, 5.0))
+    # independent eq 18/21: G built by hand from the coefficients, K by a plain solve; at rest
+    # with no past moves the free response is the measurement itself, f = 100 mm
+    g = np.asarray(model.g)
+    G = np.array([[g[i - j] if i >= j else 0.0 for j in range(5)] for i in range(20)])
+    K = np.linalg.solve(G.T @ G + 80.0 * np.eye(5), G.T)
+    raw = float(K[0] @ np.full(20, 400.0 - 100.0))
+    assert raw > 1.0                                   # eq 21 asks for far more than the slew allows
+    assert ctl.step(100.0, 400.0) == pytest.approx(5.2, abs=1e-12)   # 5 V + du_max
+    assert ctl.step(101.0, 400.0) == pytest.approx(5.4, abs=1e-12)   # and again: slew-limited
     with pytest.raises(MPCTypeError, match="constraints"):
         ClippedDMC(model, 20, 5, 80.0, None)
 
@@ -101,3 +106,19 @@ def test_do_mpc_peer_respects_the_limits():
         y += v
         u_prev = u
     assert u_prev > 5.0   # it drives towards the setpoint
+
+
+def test_horizon_sweep_reports_each_horizon_and_its_growth():
+    from mpc.experiments.horizon_sweep import run_horizon_sweep
+    from mpc.experiments.solver_benchmark import iteration_histogram
+
+    res = run_horizon_sweep(("daqp",), horizons=((10, 5), (30, 10)))
+    assert [(p, m, r.controller) for p, m, r in res.rows] == [
+        (10, 5, "unconstrained (eq 21, clipped)"), (10, 5, "daqp"),
+        (30, 10, "unconstrained (eq 21, clipped)"), (30, 10, "daqp")]
+    g = res.growth("daqp")
+    assert g[10] == 1.0 and g[30] == res.rows[3][2].median_us / res.rows[1][2].median_us
+    names = [t[0] for t in res.targets()]
+    assert names[0].startswith("fallbacks") and res.targets()[0][3] == (sum(r.fallbacks for *_, r in res.rows) == 0)
+    assert "p=30, m=10, daqp:" in res.to_markdown()
+    assert iteration_histogram(np.array([0, 0, 3, 30, -1])) == "0: 2, 1-10: 1, 26-50: 1"

@@ -1,6 +1,7 @@
 """Metrics on hand-made trajectories."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -76,24 +77,38 @@ def test_short_plateaus_give_nan_sse():
     assert math.isnan(m.sse)
 
 
+def test_a_plateau_shorter_than_two_windows_has_no_steady_state_error():
+    # issue 18: 0.5 s plateaus with a 0.5 s window measured the transient as "SSE"
+    t, y, u, w = make()                      # two 2 s plateaus
+    m = compute_metrics(t, y, u, w, sse_window=1.0)          # exactly two windows: counted
+    assert m.sse_per_plateau == pytest.approx((np.mean([0, 0, 0, 0, 0, 0, 1, 1, 1, 1]),
+                                               np.mean([0] * 7 + [0.5] * 3)))
+    m = compute_metrics(t, y, u, w, sse_window=1.1)          # one sample more: cannot be computed
+    assert all(math.isnan(v) for v in m.sse_per_plateau) and math.isnan(m.sse)
+    # one long plateau and one short one: only the long one counts
+    w2 = np.where(t < 3.5, 10.0, 0.0)       # 3.5 s then 0.5 s
+    m = compute_metrics(t, y, u, w2, sse_window=0.5)
+    assert math.isnan(m.sse_per_plateau[1]) and m.sse == pytest.approx(m.sse_per_plateau[0])
+
+
 @pytest.mark.parametrize(
     "kw, match",
-    [(dict(sse_window=0.0), "sse_window"), (dict(settle_frac=0.0, settle_abs=0.0), "settle"),
+    [(dict(sse_window=0.0), "sse_window"), (dict(settle_frac=0.0, settle_abs=0.0), "settle_frac and settle_abs"),
      (dict(u_limits=(1.0, 0.0)), "u_limits"), (dict(Ts=-1.0), "Ts")],
 )
 def test_metrics_validation(kw, match):
     t, y, u, w = make()
-    with pytest.raises(MPCValueError, match=match):
+    with pytest.raises(MPCValueError, match=rf"\b{re.escape(match)}\b"):
         compute_metrics(t, y, u, w, **kw)
 
 
 def test_metrics_reject_mismatched_or_non_finite_arrays():
     t, y, u, w = make()
-    with pytest.raises(MPCValueError, match="y"):
+    with pytest.raises(MPCValueError, match=r"\by\b"):
         compute_metrics(t, y[:-1], u, w)
     y = y.copy()
     y[3] = np.nan
-    with pytest.raises(MPCValueError, match="y"):
+    with pytest.raises(MPCValueError, match=r"\by\b"):
         compute_metrics(t, y, u, w)
 
 
@@ -109,3 +124,12 @@ def test_slew_violations_are_counted_from_the_initial_command():
     assert m.as_dict()["du_violations"] == 3
     with pytest.raises(MPCValueError, match="du_limits"):
         compute_metrics(t, np.zeros(6), u, w, du_limits=(0.5, -0.5))
+
+
+def test_worst_excursion_beyond_each_bound_and_fallbacks_are_reported():
+    t = np.arange(6) * 0.01
+    y = np.array([10.0, 12.0, 503.5, 501.0, -2.25, 5.0])
+    m = compute_metrics(t, y, np.full(6, 5.0), np.full(6, 5.0), y_limits=(0.0, 500.0), fallbacks=3)
+    assert m.y_excess_max == 3.5 and m.y_excess_min == 2.25 and m.fallbacks == 3 and m.y_violations == 3
+    inside = compute_metrics(t, np.full(6, 50.0), np.full(6, 5.0), np.full(6, 5.0))
+    assert inside.y_excess_max == 0.0 and inside.y_excess_min == 0.0 and inside.fallbacks == 0

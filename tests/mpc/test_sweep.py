@@ -90,7 +90,8 @@ def test_benches_are_drawn_deterministically_inside_the_scatter():
         assert p.F_c / p.F_s == pytest.approx(base.F_c / base.F_s)
         assert 0.7 * base.M <= p.M <= 1.3 * base.M
         assert 0.01 <= p.valve_tau <= 0.04 and p.delay_samples in (1, 2)
-        assert p.valve_gain * (p.u_max - p.valve_deadzone) + p.P_atm <= p.P_supply * (1 + 1e-12)
+        assert 0.95 * base.P_supply <= p.P_supply <= 1.05 * base.P_supply
+        assert p.valve_gain == base.valve_gain  # eq 10 saturates at the supply instead
     assert {p.delay_samples for p in a} == {1, 2}
     assert draw_benches(None, base) == (base,)
     assert draw_benches(Scatter(samples=3, seed=10), base) != draw_benches(Scatter(samples=3), base)

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -63,13 +64,13 @@ BAD_VALUES = [
 
 @pytest.mark.parametrize("field,value", BAD_VALUES)
 def test_out_of_range_field_raises_value_error_naming_it(field, value):
-    with pytest.raises(PlantValueError, match=field):
+    with pytest.raises(PlantValueError, match=rf"\b{re.escape(field)}\b"):
         CylinderParams(**{field: value})
 
 
 @pytest.mark.parametrize("field,value", [("M", "2"), ("L", None), ("B", True)])
 def test_non_numeric_field_raises_type_error_naming_it(field, value):
-    with pytest.raises(PlantTypeError, match=field):
+    with pytest.raises(PlantTypeError, match=rf"\b{re.escape(field)}\b"):
         CylinderParams(**{field: value})
 
 
@@ -85,15 +86,17 @@ def test_supply_not_above_atmosphere_is_rejected():
 
 
 def test_deadzone_must_be_inside_the_command_range():
-    with pytest.raises(PlantValueError, match="valve_deadzone"):
+    with pytest.raises(PlantValueError, match=r"\bvalve_deadzone\b"):
         CylinderParams(valve_deadzone=10.0)
 
 
-def test_reference_pressure_above_supply_is_rejected():
-    # P_ref(u_max) = P_atm + b (u_max - a_o) must not exceed P_supply (else Table I's
-    # filling law would push a chamber above the supply)
-    with pytest.raises(PlantValueError, match="valve_gain"):
-        CylinderParams(valve_gain=0.1e6)
+def test_a_lower_supply_is_accepted_without_retuning_the_valve_gain():
+    # issue 18: 0.6 MPa gauge used to be refused because b·(u_max − a_o) > P_supply − P_atm;
+    # the reference pressure now saturates at the supply (plant.physics.reference_pressure)
+    P = CylinderParams(P_supply=101325 + 0.6e6)
+    assert P.P_supply == 101325 + 0.6e6
+    assert P.valve_gain == CylinderParams().valve_gain
+    CylinderParams(valve_gain=0.1e6)  # the same case, reached by a larger gain
 
 
 @pytest.mark.parametrize("bumps,match", [
@@ -104,12 +107,12 @@ def test_reference_pressure_above_supply_is_rejected():
     ((("a", 0.02, 0.4),), "centre"),
 ])
 def test_malformed_friction_bumps_are_rejected(bumps, match):
-    with pytest.raises((PlantValueError, PlantTypeError), match=match):
+    with pytest.raises((PlantValueError, PlantTypeError), match=rf"\b{re.escape(match)}\b"):
         CylinderParams(friction_bumps=bumps)
 
 
 def test_friction_bumps_must_be_a_sequence():
-    with pytest.raises(PlantTypeError, match="friction_bumps"):
+    with pytest.raises(PlantTypeError, match=r"\bfriction_bumps\b"):
         CylinderParams(friction_bumps=3.0)
     with pytest.raises(PlantTypeError, match=r"friction_bumps\[0\]"):
         CylinderParams(friction_bumps=(1.0,))
