@@ -23,14 +23,21 @@ Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_sweep.py [--rounds 3]
 
 from __future__ import annotations
 
-import argparse
 import os
-import resource
-import statistics
-import time
 
-from mpc.experiments import Scatter, paper_trials, run_sweep
-from mpc.experiments.sweep import TIMING_COLUMNS
+# One BLAS/OpenMP thread in this process, as Dask's nanny sets for its workers
+# (distributed.nanny.pre-spawn-environ): a serial baseline that spins extra BLAS threads on
+# the same cores would use more than one core and hide part of the speed-up.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import resource  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+
+from mpc.experiments import Scatter, paper_trials, run_sweep  # noqa: E402
+from mpc.experiments.sweep import TIMING_COLUMNS  # noqa: E402
 
 GRID = dict(scatter=Scatter(samples=2, seed=1), seeds=2)
 WORKERS = 2

@@ -206,18 +206,24 @@ def _run_dask(grid: _Grid, args: tuple, tick: Any, client: Any) -> list[dict[str
     from distributed import as_completed
 
     Ts, ident_kw, reference, x0 = args
-    ident = {(b, j): client.submit(identify_task, grid.benches[b], grid.seeds[j], Ts, ident_kw,
-                                   pure=False) for b, j in grid.scenarios()}
-    futures = {}
-    for i, b, j in grid.tasks():
-        fut = client.submit(loop_task, ident[b, j], grid.settings[i], grid.benches[b],
-                            grid.seeds[j], reference, Ts, x0, pure=False)
-        futures[fut] = (i, b, j)
-    results: dict[tuple[int, int, int], dict[str, Any]] = {}
-    for fut in as_completed(list(futures)):
-        results[futures[fut]] = fut.result()
+    # two client.map calls: one graph update each, not one per task (submit per task costs
+    # the scheduler a message per closed loop)
+    scen = grid.scenarios()
+    ident = dict(zip(scen, client.map(identify_task, [grid.benches[b] for b, _ in scen],
+                                      [grid.seeds[j] for _, j in scen], [Ts] * len(scen),
+                                      [ident_kw] * len(scen), pure=False)))
+    tasks = grid.tasks()
+    n = len(tasks)
+    futures = client.map(loop_task, [ident[b, j] for _, b, j in tasks],
+                         [grid.settings[i] for i, _, _ in tasks],
+                         [grid.benches[b] for _, b, _ in tasks], [grid.seeds[j] for _, _, j in tasks],
+                         [reference] * n, [Ts] * n, [x0] * n, pure=False)
+    index = {f.key: k for k, f in enumerate(futures)}
+    results: list[Any] = [None] * n
+    for fut in as_completed(futures):
+        results[index[fut.key]] = fut.result()
         tick()
-    return [grid.row(i, b, j, results[i, b, j]) for i, b, j in grid.tasks()]
+    return [grid.row(i, b, j, results[k]) for k, (i, b, j) in enumerate(tasks)]
 
 
 def _local_cluster(workers: int | None) -> tuple[Any, Any]:

@@ -47,13 +47,15 @@ def test_distributed_rows_equal_serial_rows_on_a_two_worker_cluster(cluster, ser
         dist = run_sweep(SETTINGS, SCATTER, seeds=2, client=client,
                          progress=lambda d, t: seen.append((d, t)), **SMALL)
         assert client.status == "running"  # a given client is left open
-    pd.testing.assert_frame_equal(_deterministic(dist.to_frame()), _deterministic(serial.to_frame()))
+    pd.testing.assert_frame_equal(_deterministic(dist.to_frame()), _deterministic(serial.to_frame()),
+                                  check_exact=True)
     assert seen[0] == (0, 8) and seen[-1] == (8, 8) and len(seen) == 9
     # a scheduler address reaches the same cluster, with the same rows
     by_address = run_sweep(SETTINGS[:1], SCATTER, seeds=2, client=cluster.scheduler_address, **SMALL)
     expected = serial.to_frame()
     expected = expected[expected["lam"] == PAPER_BEST.lam].reset_index(drop=True)
-    pd.testing.assert_frame_equal(_deterministic(by_address.to_frame()), _deterministic(expected))
+    pd.testing.assert_frame_equal(_deterministic(by_address.to_frame()), _deterministic(expected),
+                                  check_exact=True)
 
 
 def test_frame_is_tidy_one_row_per_loop_with_bench_and_metric_columns(serial, tmp_path):
