@@ -7,7 +7,11 @@ outside the timing, its workers warmed by one small sweep) so that load on the m
 both alike; the median and worst round of each are reported, and the speed-up is the ratio
 of the medians (and, less sensitive to load that drifts, the median of the per-round ratios). The rows of every round are checked equal (wall-clock columns aside).
 
-Per-task overhead, two ways:
+The machine's own parallel ceiling is measured in every round too (two CPU-bound spinning
+processes against one; 2.0 on an idle 2-core machine), so the speed-up can be read against
+what the load left available.
+
+Per-task overhead, three ways:
 
 * round trip of an empty task on the same cluster (``submit`` + result, 200 tasks at once,
   total time / 200 × workers: the scheduler's and the transport's cost per task);
@@ -32,9 +36,11 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import multiprocessing as mp  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
+from typing import Any  # noqa: E402
 
 from mpc.experiments import Scatter, paper_trials, run_sweep  # noqa: E402
 from mpc.experiments.sweep import TIMING_COLUMNS  # noqa: E402
@@ -45,6 +51,28 @@ WORKERS = 2
 
 def _noop() -> None:
     return None
+
+
+def _noop_arg(_: int) -> None:
+    return None
+
+
+def _spin(n: int = 20_000_000) -> None:
+    x = 0
+    for i in range(n):
+        x += i
+
+
+def _parallel_ceiling(pool: Any) -> float:
+    """What 2 processes can get on this machine now: 2 × (time of one CPU-bound spin here) /
+    (time of two spins in the 2 started processes of ``pool`` at once). 2.0 on an idle
+    2-core machine."""
+    t0 = time.perf_counter()
+    _spin()
+    one = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pool.map(_spin, [20_000_000] * WORKERS, chunksize=1)
+    return WORKERS * one / (time.perf_counter() - t0)
 
 
 def _cpu_seconds() -> float:
@@ -81,13 +109,16 @@ def main() -> None:
                            dashboard_address=None)
     client = Client(cluster)
     startup = time.perf_counter() - t0
+    pool = mp.get_context("spawn").Pool(WORKERS)
+    pool.map(_noop_arg, range(WORKERS))  # started and imported before any timing
     try:
         t0 = time.perf_counter()
         run_sweep(paper_trials()[:2], scatter=Scatter(samples=2), seeds=1, client=client,
                   identify_kwargs={"n": 300})  # imports and numba cache load on each worker
         warm = time.perf_counter() - t0
-        serial, dist, cpu_s, cpu_d, frames = [], [], [], [], []
+        serial, dist, cpu_s, cpu_d, frames, ceiling = [], [], [], [], [], []
         for _ in range(rounds):
+            ceiling.append(_parallel_ceiling(pool))
             ts, cs, fs = _timed(workers=0)
             td, cd, fd = _timed(client=client)
             serial.append(ts)
@@ -97,6 +128,8 @@ def main() -> None:
             frames += [fs, fd]
         rt = _task_round_trip(client)
     finally:
+        pool.close()
+        pool.join()
         client.close()
         cluster.close()
     n = len(frames[0])
@@ -109,6 +142,10 @@ def main() -> None:
     pairs = sorted(a / b for a, b in zip(serial, dist))
     print(f"speed-up per round (serial / the distributed round after it): median "
           f"{statistics.median(pairs):.2f}, range {pairs[0]:.2f}-{pairs[-1]:.2f}")
+    cmed = statistics.median(ceiling)
+    print(f"parallel ceiling of the machine in the same rounds (2 spinning processes vs 1): "
+          f"median {cmed:.2f}, range {min(ceiling):.2f}-{max(ceiling):.2f}; sweep speed-up / "
+          f"ceiling = {ms / md / cmed:.2f}")
     print(f"rows identical serial/distributed in every round: {same}")
     print(f"per-task overhead, empty task round trip: {rt * WORKERS * 1e3:.2f} ms of worker time")
     print(f"per-task overhead, sweep: ({WORKERS} x {md:.2f} - {ms:.2f}) / {n} = "
