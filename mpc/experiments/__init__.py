@@ -9,6 +9,9 @@ from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare
 from .horizon_sweep import HorizonSweepResult, run_horizon_sweep
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark
+from .sweep import SweepResult, run_sweep
+from .sweep_grid import Scatter
+from .sweep_stats import RobustAnswer, probability_beats, rank_distribution, robust_tuning
 from .trials import (
     PAPER_BEST,
     PAPER_WORST,
@@ -37,6 +40,13 @@ __all__ = [
     "run_horizon_sweep",
     "run_limits_demo",
     "run_solver_benchmark",
+    "Scatter",
+    "SweepResult",
+    "run_sweep",
+    "RobustAnswer",
+    "probability_beats",
+    "rank_distribution",
+    "robust_tuning",
     "PAPER_BEST",
     "PAPER_WORST",
     "TrialRow",
