@@ -139,8 +139,12 @@ def test_hard_limits_that_cannot_be_met_are_counted_and_logged_once_per_decade(c
         us = _loop(ctl, plant, np.full(120, 400.0))
     n = ctl.fallback_causes["infeasible"]
     assert n >= 10 and n == ctl.fallback_count
-    logged = [r for r in caplog.records if "infeasible" in r.getMessage()]
+    logged = [r.getMessage() for r in caplog.records if "infeasible" in r.getMessage()]
     assert len(logged) == 1 + int(math.log10(n))    # the 1st, 10th, 100th, ...
+    assert [int(msg.split("#")[1].split()[0]) for msg in logged] == [10 ** k for k in range(len(logged))]
+    # each warning names the cause, the full reason and where the plan came from
+    assert all("'infeasible' (infeasible: hard stroke limits cannot be met)" in msg and "'relaxed'" in msg
+               for msg in logged)
     assert plant.y > 300.0      # the minimum-violation plan drives it into the band: not eq 21 blindly
     assert np.all((us >= 0.0) & (us <= 10.0)) and np.all(np.abs(np.diff(np.r_[5.0, us])) <= 0.3 + 1e-12)
 
@@ -267,6 +271,24 @@ def test_without_output_limits_the_last_link_is_eq21_projected():
     first = float(np.clip((K @ (w - f))[0], -0.3, 0.3))
     u = ctl.step(plant.y, 120.0)
     assert ctl.last_solution.path == "eq21_projected" and u == pytest.approx(5.0 + first, abs=1e-12)
+
+
+def test_fallbacks_are_counted_under_the_first_word_of_their_cause():
+    # the cause of a crashed backend holds two colons: "error: RuntimeError: solver crashed"
+    plant, ctl = _failing("raise", c=Constraints(u_min=0.0, u_max=10.0, du_max=0.3))
+    ctl.step(plant.y, 120.0)
+    ctl.step(plant.y, 120.0)
+    assert ctl.last_solution.cause == "error: RuntimeError: solver crashed"
+    assert dict(ctl.fallback_causes) == {"error": 2} and ctl.fallback_count == 2
+    assert dict(ctl.path_counts) == {"eq21_projected": 2}
+
+
+def test_a_fallback_without_a_cause_is_counted_as_unknown():
+    plant, ctl = _failing("raise")
+    bare = Solution(du=np.zeros(5), status=SolveStatus.FALLBACK, backend="stub", path="brake")
+    ctl.chain.solve = lambda problem, u_prev, warm: bare
+    assert ctl.step(plant.y, 120.0) == pytest.approx(5.0)
+    assert dict(ctl.fallback_causes) == {"unknown": 1} and ctl.fallback_count == 1
 
 
 @pytest.mark.parametrize("over, rejected", [(2e-4, True), (5e-5, False)])
