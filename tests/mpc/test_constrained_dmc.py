@@ -291,6 +291,15 @@ def test_a_fallback_without_a_cause_is_counted_as_unknown():
     assert dict(ctl.fallback_causes) == {"unknown": 1} and ctl.fallback_count == 1
 
 
+def test_a_non_finite_first_move_from_the_chain_holds_the_command():
+    # the last guard of step(): whatever reaches it, the applied move is finite and no move at all for NaN
+    plant, ctl = _failing("raise")
+    bad = Solution(du=np.full(5, np.nan), status=SolveStatus.SOLVED, backend="stub", path="qp")
+    ctl.chain.solve = lambda problem, u_prev, warm: bad
+    assert ctl.step(plant.y, 120.0) == 5.0
+    assert ctl.u_prev == 5.0
+
+
 @pytest.mark.parametrize("over, rejected", [(2e-4, True), (5e-5, False)])
 def test_a_plan_over_a_hard_limit_by_more_than_the_tolerance_is_rejected(over, rejected):
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3)

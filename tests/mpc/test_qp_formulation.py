@@ -107,6 +107,25 @@ def test_structure_is_shared_between_steps_and_vectors_change():
     assert not np.allclose(pr1.u, pr2.u) and not np.allclose(pr1.q, pr2.q)
 
 
+def test_relaxed_problem_widens_only_the_stroke_rows_by_their_own_slack():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=-20.0, y_max=100.0))
+    pr = qp.problem(np.full(6, 10.0), np.zeros(6), 5.0)
+    s_lo = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
+    s_up = np.array([6.0, 0.0, 0.5, 0.0, 0.25, 7.0])
+    rx = pr.relaxed(s_lo, s_up)
+    r = pr.structure.rows
+    # stroke rows of the step: y_min - f = -30 and y_max - f = 90 mm, widened outwards
+    np.testing.assert_array_equal(rx.l[r.stroke], -30.0 - s_lo)
+    np.testing.assert_array_equal(rx.u[r.stroke], 90.0 + s_up)
+    for block in (r.voltage, r.slew):   # the hard rows keep their bounds
+        np.testing.assert_array_equal(rx.l[block], pr.l[block])
+        np.testing.assert_array_equal(rx.u[block], pr.u[block])
+    assert rx.structure is pr.structure and rx.q is pr.q
+    np.testing.assert_array_equal(pr.l[r.stroke], np.full(6, -30.0))   # the hard problem is left as it was
+    np.testing.assert_array_equal(pr.u[r.stroke], np.full(6, 90.0))
+
+
 def test_shift_moves_the_plan_by_one_sample():
     G = np.tril(np.ones((6, 4)))
     qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
