@@ -1,6 +1,8 @@
 """The dense QP: matrices of the formulation, dropped infinite rows, finite-row export,
 warm-start shift."""
 
+import math
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -8,6 +10,7 @@ import scipy.sparse as sp
 from mpc import Constraints
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import DenseQP
+from mpc.qp.formulation import KKTResiduals
 
 from _mpc_qp_cases import problem_of, random_case
 
@@ -144,3 +147,70 @@ def test_bad_arguments_raise():
         DenseQP(np.ones((3, 2)), -1.0, Constraints())
     with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints"):
         DenseQP(np.ones((3, 2)), 1.0, {"u_max": 1.0})
+
+
+# A QP small enough to solve by hand: G = [[1, 0], [1, 1]], λ = 1, f = 0, w = 1 gives
+# P = 2(GᵀG + I) = [[6, 2], [2, 4]] and q = 2Gᵀ(f − w) = [−4, −2]; with the slew limit
+# |Δu| <= 0.5 the optimum is x* = [0.5, 0.25] (eq 21's [0.6, 0.2] clipped, then x1 from
+# ∂J/∂x1 = 0), the gradient there is [−0.5, 0], so y* = [0.5, 0] (OSQP's sign: upper row).
+_G2 = np.array([[1.0, 0.0], [1.0, 1.0]])
+_X_STAR, _Y_STAR = np.array([0.5, 0.25]), np.array([0.5, 0.0])
+
+
+def _hand_qp(c=Constraints(du_max=0.5), w=1.0):
+    return DenseQP(_G2, 1.0, c).problem(np.zeros(2), np.full(2, w), 5.0)
+
+
+def test_residuals_of_the_hand_solved_optimum_are_zero_and_it_is_optimal():
+    pr = _hand_qp()
+    np.testing.assert_allclose(pr.structure.P_dense, [[6.0, 2.0], [2.0, 4.0]])
+    np.testing.assert_allclose(pr.q, [-4.0, -2.0])
+    res = pr.residuals(_X_STAR, _Y_STAR)
+    assert (res.primal, res.dual, res.complementarity) == (0.0, 0.0, 0.0)
+    assert pr.is_optimal(_X_STAR, _Y_STAR)
+
+
+def test_residuals_measure_each_kkt_condition_against_hand_values():
+    pr = _hand_qp()
+    # a multiplier on a row away from its bound: x1 = 0.25 is 0.25 below du_max
+    res = pr.residuals(_X_STAR, np.array([0.5, 0.3]))
+    assert res.dual == pytest.approx(0.3 / 4.0)            # ‖Px + q + Aᵀy‖∞ / max(1, ‖q‖∞ = 4, ‖Px‖∞ = 3.5)
+    assert res.complementarity == pytest.approx(0.3)       # 0.3 / max(1, ‖y‖∞ = 0.5)
+    # the multiplier of the active row with the wrong sign (it would hold a lower bound)
+    res = pr.residuals(_X_STAR, np.array([-0.5, 0.0]))
+    assert res.dual == pytest.approx(1.0 / 4.0) and res.complementarity == pytest.approx(0.5)
+    # a primal point 0.2 V over the slew limit
+    assert pr.residuals(np.array([0.7, 0.25]), _Y_STAR).primal == pytest.approx(0.2)
+    # the dual scale: ‖Px‖∞ = 60 dominates at x = [10, 0] (r = [56, 18])
+    assert pr.residuals(np.array([10.0, 0.0]), np.zeros(2)).dual == pytest.approx(56.0 / 60.0)
+    # ... and 1 when q and Px are small: w = 0.1 gives q = [−0.4, −0.2]
+    assert _hand_qp(w=0.1).residuals(np.zeros(2), np.zeros(2)).dual == pytest.approx(0.4)
+
+
+def test_residuals_without_rows_have_only_the_dual_part():
+    pr = _hand_qp(c=Constraints())
+    assert pr.structure.n_rows == 0
+    res = pr.residuals(np.zeros(2), np.zeros(0))
+    assert (res.primal, res.dual, res.complementarity) == (0.0, 1.0, 0.0)   # ‖q‖∞ / ‖q‖∞
+    assert pr.residuals(np.array([np.nan, 0.0]), np.zeros(0)).dual == math.inf
+    assert pr.is_optimal(np.array([0.6, 0.2]), np.zeros(0))                   # eq 21 by hand
+
+
+def test_worst_residual_scales_only_the_primal_part():
+    res = KKTResiduals(primal=3.0, dual=1.0, complementarity=0.5)
+    assert res.worst() == 3.0 and res.worst(2.0) == 1.5 and res.worst(10.0) == 1.0
+    assert KKTResiduals(0.1, 0.2, 0.7).worst() == 0.7
+
+
+def test_is_optimal_uses_the_tolerance_and_a_primal_scale_of_the_rows():
+    pr = _hand_qp()
+    off = _Y_STAR + np.array([0.0, 1e-6])       # complementarity 1e-6
+    assert not pr.is_optimal(_X_STAR, off) and pr.is_optimal(_X_STAR, off, tol=2e-6)
+    # rows in the hundreds: both moves at du_max = 100 (x0 5e-6 V over it), y = −(Px + q) > 0
+    # on both upper rows, so only the primal residual is not zero: 5e-6 / max(1, ‖Ax‖∞) = 5e-8
+    big = DenseQP(_G2, 1.0, Constraints(du_max=100.0)).problem(np.zeros(2), np.full(2, 1e4), 5.0)
+    x = np.array([100.0 + 5e-6, 100.0])
+    y = -(big.structure.P_dense @ x + big.q)
+    res = big.residuals(x, y)
+    assert res.primal == pytest.approx(5e-6) and res.dual < 1e-12 and res.complementarity == 0.0
+    assert big.is_optimal(x, y) and not big.is_optimal(x, y, tol=1e-8)
