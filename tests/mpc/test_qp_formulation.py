@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from mpc import Constraints
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import DenseQP
-from mpc.qp.formulation import KKTResiduals
+from mpc.qp.formulation import KKTResiduals, stroke_margins
 
 from _mpc_qp_cases import problem_of, random_case
 
@@ -214,3 +214,53 @@ def test_is_optimal_uses_the_tolerance_and_a_primal_scale_of_the_rows():
     res = big.residuals(x, y)
     assert res.primal == pytest.approx(5e-6) and res.dual < 1e-12 and res.complementarity == 0.0
     assert big.is_optimal(x, y) and not big.is_optimal(x, y, tol=1e-8)
+
+
+@pytest.mark.parametrize("du, u_prev, excess", [
+    ([0.3, -0.1, 0.0], 5.0, 0.0),          # admissible
+    ([0.5, 0.5, 0.5], 9.0, 0.5),           # commands 9.5, 10, 10.5 V: 0.5 V over u_max
+    ([0.7, 0.0, 0.0], 5.0, 0.2),           # 0.2 V over du_max = 0.5
+    ([0.0, -0.45, 0.0], 5.0, 0.25),        # 0.25 V under du_min = -0.2
+    ([-0.2, -0.2, -0.2], 0.3, 0.3),        # commands 0.1, -0.1, -0.3 V: 0.3 V under u_min
+    ([-0.2, -0.2, 0.0], 12.0, 1.8),        # u_prev (12 V) is not a planned command: 11.8 V, not 2 V
+    ([0.1, 0.6, 0.1], 9.9, 0.7),           # the larger of the du (0.1 V) and u (0.7 V) excesses
+    ([0.0, np.nan, 0.0], 5.0, math.inf),
+    ([0.0, 0.0, math.inf], 5.0, math.inf),
+])
+def test_hard_violation_is_the_largest_excess_over_the_voltage_and_slew_ranges(du, u_prev, excess):
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, du_min=-0.2, y_max=1.0)
+    qp = DenseQP(np.tril(np.ones((4, 3))), 1.0, c)
+    assert qp.hard_violation(np.array(du), u_prev) == pytest.approx(excess, abs=1e-12)
+
+
+def test_shift_moves_every_row_block_of_the_dual_and_handles_one_move():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    y = np.arange(qp.structure.n_rows, dtype=float) + 1.0
+    ws = qp.shift(np.array([1.0, 2.0, 3.0, 4.0]), y)
+    for block in qp.structure.rows.all():
+        np.testing.assert_array_equal(ws.y[block], np.r_[y[block][1:], y[block][-1]])
+    assert qp.shift(np.array([1.0, 2.0, 3.0, 4.0])).y is None
+    one = DenseQP(G[:, :1], 1.0, Constraints(du_max=0.5))
+    ws = one.shift(np.array([0.4]), np.array([0.7]))
+    np.testing.assert_array_equal(ws.x, [0.0])
+    np.testing.assert_array_equal(ws.y, [0.7])
+
+
+def test_stroke_margins_from_none_a_number_or_an_array():
+    np.testing.assert_array_equal(stroke_margins(None, 3), [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(stroke_margins(0.5, 3), [0.5, 0.5, 0.5])
+    np.testing.assert_array_equal(stroke_margins(0, 2), [0.0, 0.0])
+    np.testing.assert_array_equal(stroke_margins([0.1, 0.2, 0.3, 0.4], 2), [0.1, 0.2])     # cut
+    np.testing.assert_array_equal(stroke_margins(np.array([0.1, 0.2]), 4), [0.1, 0.2, 0.2, 0.2])
+    np.testing.assert_array_equal(stroke_margins([0.0], 1), [0.0])
+
+
+@pytest.mark.parametrize("bad, error", [
+    (-0.1, MPCValueError), (math.nan, MPCValueError), (math.inf, MPCValueError), ("1", MPCTypeError),
+    ([], MPCValueError), ([[0.1, 0.2]], MPCValueError), ([0.1, -0.1], MPCValueError),
+    ([0.1, math.nan], MPCValueError), ([math.inf], MPCValueError),
+])
+def test_bad_stroke_margins_raise_naming_y_margin(bad, error):
+    with pytest.raises(error, match=r"^y_margin\b"):
+        stroke_margins(bad, 3)
