@@ -179,8 +179,13 @@ def test_residuals_measure_each_kkt_condition_against_hand_values():
     # the multiplier of the active row with the wrong sign (it would hold a lower bound)
     res = pr.residuals(_X_STAR, np.array([-0.5, 0.0]))
     assert res.dual == pytest.approx(1.0 / 4.0) and res.complementarity == pytest.approx(0.5)
-    # a primal point 0.2 V over the slew limit
+    # a primal point 0.2 V over the slew limit; an interior one has no primal residual (not a negative one)
     assert pr.residuals(np.array([0.7, 0.25]), _Y_STAR).primal == pytest.approx(0.2)
+    assert pr.residuals(np.zeros(2), np.zeros(2)).primal == 0.0
+    # "at its bound" means within 1e-7·max(1, ‖Ax‖∞): here ‖Ax‖∞ = 0.5, so 1e-7
+    near = np.array([0.5, 0.5 - 1.5e-7])
+    assert pr.residuals(near, np.array([0.5, 1e-3])).complementarity == pytest.approx(1e-3)   # / max(1, ‖y‖∞)
+    assert pr.residuals(np.array([0.5, 0.5 - 0.5e-7]), np.array([0.5, 1e-3])).complementarity == 0.0
     # the dual scale: ‖Px‖∞ = 60 dominates at x = [10, 0] (r = [56, 18])
     assert pr.residuals(np.array([10.0, 0.0]), np.zeros(2)).dual == pytest.approx(56.0 / 60.0)
     # ... and 1 when q and Px are small: w = 0.1 gives q = [−0.4, −0.2]
@@ -206,6 +211,14 @@ def test_is_optimal_uses_the_tolerance_and_a_primal_scale_of_the_rows():
     pr = _hand_qp()
     off = _Y_STAR + np.array([0.0, 1e-6])       # complementarity 1e-6
     assert not pr.is_optimal(_X_STAR, off) and pr.is_optimal(_X_STAR, off, tol=2e-6)
+    assert pr.is_optimal(_X_STAR, off, tol=1e-6)   # within: the residual equals the tolerance
+    # rows below 1 V: the primal residual is relative to 1, not to ‖Ax‖∞ = 0.5 (both moves at
+    # du_max, x0 1.5e-7 V over it; w = 10 mm puts y = −(Px + q) > 0 on both upper rows)
+    far = _hand_qp(w=10.0)
+    x = np.array([0.5 + 1.5e-7, 0.5])
+    y = -(far.structure.P_dense @ x + far.q)
+    assert (y > 0).all() and far.residuals(x, y).primal == pytest.approx(1.5e-7)
+    assert not far.is_optimal(x, y) and far.is_optimal(x, y, tol=2e-7)
     # rows in the hundreds: both moves at du_max = 100 (x0 5e-6 V over it), y = −(Px + q) > 0
     # on both upper rows, so only the primal residual is not zero: 5e-6 / max(1, ‖Ax‖∞) = 5e-8
     big = DenseQP(_G2, 1.0, Constraints(du_max=100.0)).problem(np.zeros(2), np.full(2, 1e4), 5.0)
@@ -214,6 +227,9 @@ def test_is_optimal_uses_the_tolerance_and_a_primal_scale_of_the_rows():
     res = big.residuals(x, y)
     assert res.primal == pytest.approx(5e-6) and res.dual < 1e-12 and res.complementarity == 0.0
     assert big.is_optimal(x, y) and not big.is_optimal(x, y, tol=1e-8)
+    # ... and "at its bound" is relative too: 5e-6 V below du_max = 100 counts as at it (1e-7·100 = 1e-5)
+    x = np.array([100.0 - 5e-6, 100.0])
+    assert big.residuals(x, -(big.structure.P_dense @ x + big.q)).complementarity == 0.0
 
 
 @pytest.mark.parametrize("du, u_prev, excess", [
