@@ -179,6 +179,11 @@ def test_residuals_measure_each_kkt_condition_against_hand_values():
     # the multiplier of the active row with the wrong sign (it would hold a lower bound)
     res = pr.residuals(_X_STAR, np.array([-0.5, 0.0]))
     assert res.dual == pytest.approx(1.0 / 4.0) and res.complementarity == pytest.approx(0.5)
+    # a large multiplier away from its bound, relative to max(1, ‖y‖∞ = 2)
+    assert pr.residuals(_X_STAR, np.array([2.0, 1.0])).complementarity == pytest.approx(0.5)
+    # a NaN point is never optimal: its residuals are inf, not NaN (max() would skip a NaN)
+    nan = np.array([np.nan, 0.25])
+    assert pr.residuals(nan, _Y_STAR).dual == math.inf and not pr.is_optimal(nan, _Y_STAR)
     # a primal point 0.2 V over the slew limit; an interior one has no primal residual (not a negative one)
     assert pr.residuals(np.array([0.7, 0.25]), _Y_STAR).primal == pytest.approx(0.2)
     assert pr.residuals(np.zeros(2), np.zeros(2)).primal == 0.0
@@ -190,6 +195,11 @@ def test_residuals_measure_each_kkt_condition_against_hand_values():
     assert pr.residuals(np.array([10.0, 0.0]), np.zeros(2)).dual == pytest.approx(56.0 / 60.0)
     # ... and 1 when q and Px are small: w = 0.1 gives q = [−0.4, −0.2]
     assert _hand_qp(w=0.1).residuals(np.zeros(2), np.zeros(2)).dual == pytest.approx(0.4)
+
+
+def test_objective_is_eq_20_without_its_constant():
+    # at x* the prediction is G x* = [0.5, 0.75] for w = 1: ‖Gx − w‖² + λ‖x‖² − ‖w‖² = 0.3125 + 0.3125 − 2
+    assert _hand_qp().objective(_X_STAR) == pytest.approx(-1.375)
 
 
 def test_residuals_without_rows_have_only_the_dual_part():
