@@ -129,6 +129,22 @@ def test_relaxed_problem_widens_only_the_stroke_rows_by_their_own_slack():
     np.testing.assert_array_equal(pr.u[r.stroke], np.full(6, 90.0))
 
 
+def test_violation_of_a_row_block_counts_only_that_block():
+    G = np.tril(np.ones((3, 2)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    pr = qp.problem(np.full(3, 99.0), np.zeros(3), 9.8)     # 1 mm of stroke, 0.2 V of command left
+    r = pr.structure.rows
+    x = np.array([0.5, 0.0])                                # command 10.3 V (0.3 over), ŷ ≤ 99.5 mm
+    assert pr.violation(x) == pytest.approx(0.3)
+    assert pr.violation(x, rows=r.voltage) == pytest.approx(0.3)
+    assert pr.violation(x, rows=r.stroke) == 0.0 and pr.violation(x, rows=r.slew) == 0.0
+    pr = qp.problem(np.full(3, 101.0), np.zeros(3), 5.0)    # the free response is 1 mm over
+    assert pr.violation(np.zeros(2), rows=r.stroke) == pytest.approx(1.0)
+    assert pr.violation(np.zeros(2), rows=r.voltage) == 0.0
+    assert pr.violation(np.array([np.nan, 0.0])) == math.inf
+    assert DenseQP(G, 1.0, Constraints()).problem(np.zeros(3), np.zeros(3), 5.0).violation(np.ones(2)) == 0.0
+
+
 def test_shift_moves_the_plan_by_one_sample():
     G = np.tril(np.ones((6, 4)))
     qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
