@@ -306,3 +306,13 @@ def test_stroke_margins_from_none_a_number_or_an_array():
 def test_bad_stroke_margins_raise_naming_y_margin(bad, error):
     with pytest.raises(error, match=r"^y_margin\b"):
         stroke_margins(bad, 3)
+
+
+def test_lam_zero_is_accepted_only_with_a_full_rank_dynamic_matrix():
+    G = np.tril(np.ones((4, 2)))
+    P = DenseQP(G, 0.0, Constraints()).structure.P_dense          # eq 21 without move weight: P = 2GᵀG
+    np.testing.assert_allclose(P, 2.0 * np.array([[4.0, 3.0], [3.0, 3.0]]))
+    dead = np.c_[G[:, :1], np.zeros(4)]                            # the second move changes nothing
+    with pytest.raises(MPCValueError, match=r"^lam = 0 with a rank-deficient G"):
+        DenseQP(dead, 0.0, Constraints())
+    assert DenseQP(dead, 1e-3, Constraints()).structure.n == 2    # any λ > 0 makes it strictly convex
