@@ -316,3 +316,68 @@ def test_lam_zero_is_accepted_only_with_a_full_rank_dynamic_matrix():
     with pytest.raises(MPCValueError, match=r"^lam = 0 with a rank-deficient G"):
         DenseQP(dead, 0.0, Constraints())
     assert DenseQP(dead, 1e-3, Constraints()).structure.n == 2    # any λ > 0 makes it strictly convex
+
+
+def test_fixed_matrices_are_read_only():
+    qp = DenseQP(np.tril(np.ones((4, 2))), 1.0, Constraints(u_max=10.0, du_max=0.5, y_max=100.0))
+    st = qp.structure
+    for a in (st.P_dense, st.A_dense, st.finite_l, st.finite_u, st.G_ineq, st.P_inv):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0
+
+
+def test_a_single_prediction_step_that_a_move_can_change_gets_its_stroke_row():
+    G = np.zeros((4, 2))
+    G[3] = [1.0, 0.5]                              # dead time: only the last step depends on the plan
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    np.testing.assert_array_equal(qp.stroke_steps, [3])
+    pr = qp.problem(np.array([0.0, 0.0, 0.0, 90.0]), np.zeros(4), 5.0)
+    np.testing.assert_allclose(pr.u, [10.0])      # y_max − f_4
+    np.testing.assert_allclose(pr.structure.A_dense, [[1.0, 0.5]])
+
+
+def test_replace_g_keeps_the_rows_and_pattern_and_a_new_zero_row_always_holds():
+    G = np.tril(np.ones((4, 2)))
+    qp = DenseQP(G, 1.0, Constraints(u_max=10.0, y_min=0.0, y_max=100.0))
+    A_before = qp.structure.A
+    G2 = 2.0 * G
+    G2[0] = 0.0                                    # one more step of dead time
+    assert qp.replace_G(G2) is True
+    st = qp.structure
+    np.testing.assert_array_equal(qp.stroke_steps, [0, 1, 2, 3])
+    np.testing.assert_array_equal(st.A.indices, A_before.indices)        # same pattern: update in place
+    np.testing.assert_array_equal(st.A.indptr, A_before.indptr)
+    np.testing.assert_allclose(st.A.toarray(), st.A_dense)
+    np.testing.assert_allclose(st.P_dense, 2.0 * (G2.T @ G2 + np.eye(2)))
+    np.testing.assert_allclose(st.P.toarray(), np.triu(st.P_dense))
+    f = np.array([150.0, 50.0, 60.0, 70.0])        # the past alone drives step 1 beyond y_max
+    pr = qp.problem(f, np.zeros(4), 5.0)
+    rs = st.rows.stroke
+    np.testing.assert_allclose(pr.l[rs], [-1.0, -50.0, -60.0, -70.0])    # step 1: [-1, 1], never binding
+    np.testing.assert_allclose(pr.u[rs], [1.0, 50.0, 40.0, 30.0])
+    np.testing.assert_allclose(pr.u[st.rows.voltage], 5.0)
+
+
+def test_replace_g_rebuilds_the_rows_for_less_dead_time_and_refuses_bad_matrices():
+    G = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0], [3.0, 2.0]])     # one step of dead time, full rank
+    qp = DenseQP(G, 0.0, Constraints(y_max=100.0))
+    np.testing.assert_array_equal(qp.stroke_steps, [1, 2, 3])
+    assert qp.replace_G(np.tril(np.ones((4, 2)))) is False
+    np.testing.assert_array_equal(qp.stroke_steps, [0, 1, 2, 3])
+    assert qp.structure.n_rows == 4
+    before = qp.structure
+    with pytest.raises(MPCValueError, match=r"^G must have shape \(p, m\) = \(4, 2\)"):
+        qp.replace_G(np.ones((3, 2)))
+    with pytest.raises(MPCValueError, match=r"^lam = 0"):
+        qp.replace_G(np.c_[np.ones(4), np.zeros(4)])
+    with pytest.raises(MPCValueError, match=r"^G must be finite"):
+        qp.replace_G(np.full((4, 2), np.nan))
+    assert qp.structure is before                                       # unchanged
+
+
+def test_replace_g_reports_a_new_pattern_when_a_zero_of_a_becomes_nonzero():
+    G = np.tril(np.ones((4, 2)))                   # A's stroke rows have zeros above the diagonal
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    assert qp.replace_G(np.ones((4, 2))) is False
+    np.testing.assert_allclose(qp.structure.A.toarray(), np.ones((4, 2)))
+    assert qp.replace_G(np.ones((4, 2))) is True   # the same values again fit the pattern
