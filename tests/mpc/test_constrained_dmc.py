@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from mpc import Constraints, SolverNotAvailableError
-from mpc.constrained_dmc import ConstrainedDMC
+from mpc import Constraints, SolverNotAvailableError, StepResponse
+from mpc.constrained_dmc import ClippedDMC, ConstrainedDMC
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import HARD_TOL, Solution, SolveStatus, available_backends
 
@@ -375,3 +375,47 @@ def test_qp_at_every_step_gives_the_same_loop_as_eq21_first(make):
     np.testing.assert_allclose(u_first, u_every, atol=1e-8)
     assert first.path_counts["unconstrained"] > 0 and first.path_counts["qp"] > 0
     assert every.path_counts["unconstrained"] == 0
+
+
+def test_clipped_dmc_moves_by_eq_21_when_no_limit_binds_and_takes_its_range_from_the_constraints():
+    model = stable_plant().model()
+    c = Constraints(u_min=-1.0, u_max=10.0, du_max=0.5)
+    ctl = ClippedDMC(model, 15, 5, 10.0, c)
+    assert ctl.u_prev == 0.0                               # the documented default u0
+    _, K = _gain(model.extended(15), 15, 5, 10.0)
+    # at rest with no past moves the free response is the measurement: f = 40 mm everywhere
+    first = float(K[0] @ np.full(15, 0.5))
+    assert 0.0 < first < 0.5                               # eq 21's move, inside the slew limit
+    assert ctl.step(40.0, 40.5) == pytest.approx(first, abs=1e-12)
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[-1.0, 10.0\]"):
+        ClippedDMC(model, 15, 5, 10.0, c, u0=-2.0)
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in"):
+        ClippedDMC(model, 15, 5, 10.0, c, u0=11.0)
+    assert ClippedDMC(model, 15, 5, 10.0, c, N=20).N == 20
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints, got dict"):
+        ClippedDMC(model, 15, 5, 10.0, {"u_max": 10.0})
+
+
+def _dead_time_model(d):
+    """A first-order step response with d samples of dead time (g_1 = ... = g_d = 0)."""
+    g = np.r_[np.zeros(d), 2.0 * (1.0 - 0.8 ** np.arange(1, 41))]
+    return StepResponse(g)
+
+
+def test_replace_model_that_the_qp_refuses_leaves_the_controller_unchanged():
+    # λ = 0 needs a full-rank G: 10 samples of dead time leave the last moves without effect
+    ctl = ConstrainedDMC(_dead_time_model(0), 8, 3, 0.0, BENCH, solver="daqp", u0=5.0)
+    old, G = ctl.model, ctl.G.copy()
+    with pytest.raises(MPCValueError, match=r"^lam = 0"):
+        ctl.replace_model(_dead_time_model(10))
+    assert ctl.model is old
+    np.testing.assert_array_equal(ctl.G, G)
+    np.testing.assert_array_equal(ctl.qp.G, G)
+
+
+def test_replace_model_works_for_a_backend_without_in_place_updates():
+    ctl = ConstrainedDMC(_dead_time_model(0), 8, 3, 1.0, BENCH, solver="daqp", u0=5.0)
+    new = _dead_time_model(1)
+    ctl.replace_model(new)
+    assert ctl.model is new
+    np.testing.assert_allclose(ctl.qp.structure.P_dense, 2.0 * (ctl.G.T @ ctl.G + np.eye(3)))

@@ -36,6 +36,7 @@ def test_bench_constraints_match_plant_parameters():
         (dict(du_max=-1.0), "du_max"),
         (dict(du_max=1.0, du_min=0.5), "du_min"),
         (dict(y_min=10.0, y_max=0.0), "y_min"),
+        (dict(y_min=5.0, y_max=5.0), "y_min"),
         (dict(u_max=math.nan), "u_max"),
         (dict(y_min=math.inf), "y_min"),
         (dict(slack_l1=0.0), "slack_l1"),
@@ -96,6 +97,8 @@ def test_limits_at_the_edge_of_their_range_raise_naming_the_argument(kwargs, wor
 def test_edge_values_that_are_allowed():
     with pytest.warns(DeprecationWarning):                                # >= 0 is allowed, not the default
         assert Constraints(slack_l2=0.0).slack_l2 == 0.0
+    with pytest.warns(DeprecationWarning):                                # any weight > 0
+        assert Constraints(slack_l1=0.5).slack_l1 == 0.5
     c = Constraints(du_max=math.inf, du_min=-0.1)
     assert c.du_min == -0.1 and c.du_max == math.inf
 

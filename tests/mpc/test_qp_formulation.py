@@ -381,3 +381,15 @@ def test_replace_g_reports_a_new_pattern_when_a_zero_of_a_becomes_nonzero():
     assert qp.replace_G(np.ones((4, 2))) is False
     np.testing.assert_allclose(qp.structure.A.toarray(), np.ones((4, 2)))
     assert qp.replace_G(np.ones((4, 2))) is True   # the same values again fit the pattern
+
+
+def test_replace_g_keeps_an_entry_of_p_that_becomes_zero_in_the_pattern():
+    G = np.tril(np.ones((4, 2)))
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    P_before = qp.structure.P
+    G2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])   # orthogonal columns: P[0, 1] = 0
+    assert qp.replace_G(G2) is True
+    P = qp.structure.P
+    np.testing.assert_array_equal(P.indices, P_before.indices)           # the zero stays an explicit entry
+    np.testing.assert_array_equal(P.indptr, P_before.indptr)
+    np.testing.assert_allclose(P.toarray(), [[4.0, 0.0], [0.0, 4.0]])
