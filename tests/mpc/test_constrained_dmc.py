@@ -419,3 +419,19 @@ def test_replace_model_works_for_a_backend_without_in_place_updates():
     ctl.replace_model(new)
     assert ctl.model is new
     np.testing.assert_allclose(ctl.qp.structure.P_dense, 2.0 * (ctl.G.T @ ctl.G + np.eye(3)))
+
+
+def test_each_qp_is_warm_started_from_the_previous_plan_shifted_by_one_sample():
+    model = integrating_plant().model()
+    ctl = ConstrainedDMC(model, 15, 5, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.3), u0=5.0,
+                         solver="daqp", unconstrained_first=False)
+    seen = []
+    solve = ctl.backend.solve
+    ctl.backend.solve = ctl.chain.backend.solve = lambda problem, warm=None: seen.append(warm) or solve(problem, warm)
+    first = ctl.solve(np.zeros(15), 300.0, 5.0)            # slew-limited: [0.3, 0.3, 0.3, 0.3, 0.3]
+    ctl.solve(np.zeros(15), 300.0, 5.3)
+    assert seen[0] is None
+    np.testing.assert_allclose(seen[1].x, np.r_[first.du[1:], 0.0])
+    ctl.reset()
+    ctl.solve(np.zeros(15), 300.0, 5.0)
+    assert seen[2] is None                                  # reset forgets the warm start
