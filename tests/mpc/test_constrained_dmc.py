@@ -298,6 +298,7 @@ def test_a_non_finite_first_move_from_the_chain_holds_the_command():
     ctl.chain.solve = lambda problem, u_prev, warm: bad
     assert ctl.step(plant.y, 120.0) == 5.0
     assert ctl.u_prev == 5.0
+    assert ctl.last_problem is not None and ctl.last_problem.q.shape == (5,)   # the step's QP, not None
 
 
 @pytest.mark.parametrize("over, rejected", [(2e-4, True), (5e-5, False)])
@@ -342,15 +343,17 @@ def test_default_budget_is_iterations_not_wall_clock():
 
 def test_bad_arguments_raise_and_leave_state_unchanged():
     model = integrating_plant().model()
-    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints"):
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints, got dict"):
         ConstrainedDMC(model, 15, 5, 10.0, {"u_max": 10.0})
     with pytest.raises(SolverNotAvailableError, match=r"available backends"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, solver="gurobi")
     with pytest.raises(MPCValueError, match=r"^u0 must lie in"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=11.0)
-    with pytest.raises(MPCTypeError, match=r"^solver_settings must be a mapping"):
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[0.0, 10.0\]"):
+        ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=-1.0)
+    with pytest.raises(MPCTypeError, match=r"^solver_settings must be a mapping or None, got list"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, solver_settings=[("max_iter", 3)])
-    with pytest.raises(MPCTypeError, match=r"^unconstrained_first must be a bool"):
+    with pytest.raises(MPCTypeError, match=r"^unconstrained_first must be a bool, got int"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, unconstrained_first=1)
     ctl = ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=5.0)
     with pytest.raises(MPCValueError, match=r"^f must be a finite array of length p = 15"):
@@ -432,6 +435,31 @@ def test_each_qp_is_warm_started_from_the_previous_plan_shifted_by_one_sample():
     ctl.solve(np.zeros(15), 300.0, 5.3)
     assert seen[0] is None
     np.testing.assert_allclose(seen[1].x, np.r_[first.du[1:], 0.0])
+    y = first.y                                             # 5 voltage rows, then 5 slew rows
+    np.testing.assert_allclose(seen[1].y, np.r_[y[1:5], y[4], y[6:10], y[9]])
     ctl.reset()
     ctl.solve(np.zeros(15), 300.0, 5.0)
     assert seen[2] is None                                  # reset forgets the warm start
+
+
+def test_constructor_arguments_reach_the_controller_and_its_qp():
+    model = integrating_plant().model()
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_max=500.0)
+    ctl = ConstrainedDMC(model, 15, 5, 10.0, c, solver="daqp", N=25, unconstrained_first=False, y_margin=2.0)
+    assert ctl.u_prev == 0.0 and ctl.N == 25 and ctl.solver == "daqp" and ctl.unconstrained_first is False
+    np.testing.assert_array_equal(ctl.qp.margins, np.full(15, 2.0))
+    assert "solver='daqp'" in repr(ctl)
+    ctl.reset(7.0)
+    assert ctl.u_prev == 7.0
+
+
+def test_last_problem_is_the_relaxed_qp_when_the_stroke_limits_cannot_be_met():
+    plant = integrating_plant(u_ref=5.0, y0=100.0)
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_min=300.0, y_max=500.0)
+    ctl = ConstrainedDMC(plant.model(), 20, 5, 10.0, c, u0=5.0, solver="daqp")
+    f, w = np.full(20, 100.0), np.full(20, 400.0)
+    sol = ctl.solve(f, w, 5.0)
+    hard = ctl.qp.problem(f, w, 5.0)
+    rs = hard.structure.rows.stroke
+    assert sol.path == "relaxed" and ctl.last_problem is sol.problem
+    assert np.all(ctl.last_problem.l[rs] <= hard.l[rs]) and np.any(ctl.last_problem.l[rs] < hard.l[rs] - 1.0)
