@@ -362,7 +362,7 @@ def test_bad_arguments_raise_and_leave_state_unchanged():
         ctl.solve(np.full(15, np.nan), 1.0, 5.0)
     with pytest.raises(MPCValueError, match=r"^u_prev must be a finite real number"):
         ctl.solve(np.zeros(15), 1.0, math.nan)
-    assert ctl.u_prev == 5.0 and ctl.last_solution is None
+    assert ctl.u_prev == 5.0 and ctl.last_solution is None and ctl.last_problem is None
 
 
 @pytest.mark.parametrize("make", [stable_plant, integrating_plant])

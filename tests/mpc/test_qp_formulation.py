@@ -64,6 +64,9 @@ def test_stroke_margins_tighten_each_prediction_step():
     np.testing.assert_allclose(pr.l[r.stroke], np.array([0.5, 1.0, 2.0, 2.0, 2.0, 2.0]))
     with pytest.raises(MPCValueError, match=r"y_margin leaves no room"):
         DenseQP(G, 1.0, c, y_margin=50.5)
+    pr = DenseQP(G, 1.0, c, y_margin=50.0).problem(np.zeros(6), np.zeros(6), 5.0)   # a band of one point
+    np.testing.assert_allclose(pr.l[r.stroke], 50.0)
+    np.testing.assert_allclose(pr.u[r.stroke], 50.0)
     with pytest.raises(MPCValueError, match=r"y_margin must be >= 0"):
         DenseQP(G, 1.0, c, y_margin=-1.0)
 
@@ -161,8 +164,18 @@ def test_bad_arguments_raise():
         DenseQP(np.ones(3), 1.0, Constraints())
     with pytest.raises(MPCValueError, match=r"^lam must be >= 0"):
         DenseQP(np.ones((3, 2)), -1.0, Constraints())
-    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints"):
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints, got dict"):
         DenseQP(np.ones((3, 2)), 1.0, {"u_max": 1.0})
+    with pytest.raises(MPCTypeError, match=r"^lam must be a real number"):
+        DenseQP(np.ones((3, 2)), "1", Constraints())
+    with pytest.raises(MPCValueError, match=r"^lam must be a finite"):
+        DenseQP(np.ones((3, 2)), np.nan, Constraints())
+    with pytest.raises(MPCValueError, match=r"^G must be a non-empty 2-D array"):
+        DenseQP(np.ones((0, 2)), 1.0, Constraints())
+    with pytest.raises(MPCValueError, match=r"^G must be finite"):
+        DenseQP(np.array([[1.0, np.inf]]), 1.0, Constraints())
+    qp = DenseQP(np.array([[2.0]]), 1.0, Constraints(y_max=10.0))            # p = m = 1 is a QP too
+    np.testing.assert_allclose(qp.structure.P_dense, [[2.0 * (4.0 + 1.0)]])
 
 
 # A QP small enough to solve by hand: G = [[1, 0], [1, 1]], λ = 1, f = 0, w = 1 gives
@@ -341,7 +354,7 @@ def test_replace_g_keeps_the_rows_and_pattern_and_a_new_zero_row_always_holds():
     qp = DenseQP(G, 1.0, Constraints(u_max=10.0, y_min=0.0, y_max=100.0))
     A_before = qp.structure.A
     G2 = 2.0 * G
-    G2[0] = 0.0                                    # one more step of dead time
+    G2[1] = 0.0                                    # the model now says step 2 does not depend on the plan
     assert qp.replace_G(G2) is True
     st = qp.structure
     np.testing.assert_array_equal(qp.stroke_steps, [0, 1, 2, 3])
@@ -350,12 +363,19 @@ def test_replace_g_keeps_the_rows_and_pattern_and_a_new_zero_row_always_holds():
     np.testing.assert_allclose(st.A.toarray(), st.A_dense)
     np.testing.assert_allclose(st.P_dense, 2.0 * (G2.T @ G2 + np.eye(2)))
     np.testing.assert_allclose(st.P.toarray(), np.triu(st.P_dense))
-    f = np.array([150.0, 50.0, 60.0, 70.0])        # the past alone drives step 1 beyond y_max
+    f = np.array([50.0, 150.0, 60.0, 70.0])        # the past alone drives step 2 beyond y_max
     pr = qp.problem(f, np.zeros(4), 5.0)
     rs = st.rows.stroke
-    np.testing.assert_allclose(pr.l[rs], [-1.0, -50.0, -60.0, -70.0])    # step 1: [-1, 1], never binding
-    np.testing.assert_allclose(pr.u[rs], [1.0, 50.0, 40.0, 30.0])
+    np.testing.assert_allclose(pr.l[rs], [-50.0, -1.0, -60.0, -70.0])    # step 2: [-1, 1], never binding
+    np.testing.assert_allclose(pr.u[rs], [50.0, 1.0, 40.0, 30.0])
     np.testing.assert_allclose(pr.u[st.rows.voltage], 5.0)
+    one_sided = DenseQP(G, 1.0, Constraints(y_max=100.0))    # no y_min: the idle row stays open below
+    G3 = G.copy()
+    G3[2] = 0.0
+    one_sided.replace_G(G3)
+    pr = one_sided.problem(f, np.zeros(4), 5.0)
+    np.testing.assert_array_equal(pr.l, [-np.inf] * 4)
+    np.testing.assert_allclose(pr.u, [50.0, -50.0, 1.0, 30.0])
 
 
 def test_replace_g_rebuilds_the_rows_for_less_dead_time_and_refuses_bad_matrices():
