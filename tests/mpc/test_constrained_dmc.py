@@ -405,8 +405,8 @@ def _dead_time_model(d):
     return StepResponse(g)
 
 
-def test_replace_model_that_the_qp_refuses_leaves_the_controller_unchanged():
-    # λ = 0 needs a full-rank G: 10 samples of dead time leave the last moves without effect
+def test_a_refused_model_leaves_the_controller_and_its_qp_unchanged():
+    # λ = 0 needs a full-rank G: 10 samples of dead time (more than p) leave no move any effect
     ctl = ConstrainedDMC(_dead_time_model(0), 8, 3, 0.0, BENCH, solver="daqp", u0=5.0)
     old, G = ctl.model, ctl.G.copy()
     with pytest.raises(MPCValueError, match=r"^lam = 0"):
