@@ -296,6 +296,10 @@ def test_shift_moves_every_row_block_of_the_dual_and_handles_one_move():
     for block in qp.structure.rows.all():
         np.testing.assert_array_equal(ws.y[block], np.r_[y[block][1:], y[block][-1]])
     assert qp.shift(np.array([1.0, 2.0, 3.0, 4.0])).y is None
+    two = DenseQP(G[:, :2], 1.0, Constraints(u_max=10.0, du_max=0.5))     # blocks of two rows
+    ws = two.shift(np.array([0.3, 0.2]), np.array([1.0, 2.0, 3.0, 4.0]))
+    np.testing.assert_array_equal(ws.x, [0.2, 0.0])
+    np.testing.assert_array_equal(ws.y, [2.0, 2.0, 4.0, 4.0])
     one = DenseQP(G[:, :1], 1.0, Constraints(du_max=0.5))
     ws = one.shift(np.array([0.4]), np.array([0.7]))
     np.testing.assert_array_equal(ws.x, [0.0])
@@ -376,6 +380,11 @@ def test_replace_g_keeps_the_rows_and_pattern_and_a_new_zero_row_always_holds():
     pr = one_sided.problem(f, np.zeros(4), 5.0)
     np.testing.assert_array_equal(pr.l, [-np.inf] * 4)
     np.testing.assert_allclose(pr.u, [50.0, -50.0, 1.0, 30.0])
+    lower_only = DenseQP(G, 1.0, Constraints(y_min=0.0))    # no y_max: open above
+    lower_only.replace_G(G3)
+    pr = lower_only.problem(f, np.zeros(4), 5.0)
+    np.testing.assert_array_equal(pr.u, [np.inf] * 4)
+    np.testing.assert_allclose(pr.l, [-50.0, -150.0, -1.0, -70.0])
 
 
 def test_replace_g_rebuilds_the_rows_for_less_dead_time_and_refuses_bad_matrices():
