@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from mpc import Constraints, SolverNotAvailableError
-from mpc.constrained_dmc import ConstrainedDMC
+from mpc import Constraints, SolverNotAvailableError, StepResponse
+from mpc.constrained_dmc import ClippedDMC, ConstrainedDMC
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import HARD_TOL, Solution, SolveStatus, available_backends
 
@@ -139,8 +139,12 @@ def test_hard_limits_that_cannot_be_met_are_counted_and_logged_once_per_decade(c
         us = _loop(ctl, plant, np.full(120, 400.0))
     n = ctl.fallback_causes["infeasible"]
     assert n >= 10 and n == ctl.fallback_count
-    logged = [r for r in caplog.records if "infeasible" in r.getMessage()]
+    logged = [r.getMessage() for r in caplog.records if "infeasible" in r.getMessage()]
     assert len(logged) == 1 + int(math.log10(n))    # the 1st, 10th, 100th, ...
+    assert [int(msg.split("#")[1].split()[0]) for msg in logged] == [10 ** k for k in range(len(logged))]
+    # each warning names the cause, the full reason and where the plan came from
+    assert all("'infeasible' (infeasible: hard stroke limits cannot be met)" in msg and "'relaxed'" in msg
+               for msg in logged)
     assert plant.y > 300.0      # the minimum-violation plan drives it into the band: not eq 21 blindly
     assert np.all((us >= 0.0) & (us <= 10.0)) and np.all(np.abs(np.diff(np.r_[5.0, us])) <= 0.3 + 1e-12)
 
@@ -269,6 +273,34 @@ def test_without_output_limits_the_last_link_is_eq21_projected():
     assert ctl.last_solution.path == "eq21_projected" and u == pytest.approx(5.0 + first, abs=1e-12)
 
 
+def test_fallbacks_are_counted_under_the_first_word_of_their_cause():
+    # the cause of a crashed backend holds two colons: "error: RuntimeError: solver crashed"
+    plant, ctl = _failing("raise", c=Constraints(u_min=0.0, u_max=10.0, du_max=0.3))
+    ctl.step(plant.y, 120.0)
+    ctl.step(plant.y, 120.0)
+    assert ctl.last_solution.cause == "error: RuntimeError: solver crashed"
+    assert dict(ctl.fallback_causes) == {"error": 2} and ctl.fallback_count == 2
+    assert dict(ctl.path_counts) == {"eq21_projected": 2}
+
+
+def test_a_fallback_without_a_cause_is_counted_as_unknown():
+    plant, ctl = _failing("raise")
+    bare = Solution(du=np.zeros(5), status=SolveStatus.FALLBACK, backend="stub", path="brake")
+    ctl.chain.solve = lambda problem, u_prev, warm: bare
+    assert ctl.step(plant.y, 120.0) == pytest.approx(5.0)
+    assert dict(ctl.fallback_causes) == {"unknown": 1} and ctl.fallback_count == 1
+
+
+def test_a_non_finite_first_move_from_the_chain_holds_the_command():
+    # the last guard of step(): whatever reaches it, the applied move is finite and no move at all for NaN
+    plant, ctl = _failing("raise")
+    bad = Solution(du=np.full(5, np.nan), status=SolveStatus.SOLVED, backend="stub", path="qp")
+    ctl.chain.solve = lambda problem, u_prev, warm: bad
+    assert ctl.step(plant.y, 120.0) == 5.0
+    assert ctl.u_prev == 5.0
+    assert ctl.last_problem is not None and ctl.last_problem.q.shape == (5,)   # the step's QP, not None
+
+
 @pytest.mark.parametrize("over, rejected", [(2e-4, True), (5e-5, False)])
 def test_a_plan_over_a_hard_limit_by_more_than_the_tolerance_is_rejected(over, rejected):
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3)
@@ -311,15 +343,17 @@ def test_default_budget_is_iterations_not_wall_clock():
 
 def test_bad_arguments_raise_and_leave_state_unchanged():
     model = integrating_plant().model()
-    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints"):
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints, got dict"):
         ConstrainedDMC(model, 15, 5, 10.0, {"u_max": 10.0})
     with pytest.raises(SolverNotAvailableError, match=r"available backends"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, solver="gurobi")
     with pytest.raises(MPCValueError, match=r"^u0 must lie in"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=11.0)
-    with pytest.raises(MPCTypeError, match=r"^solver_settings must be a mapping"):
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[0.0, 10.0\]"):
+        ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=-1.0)
+    with pytest.raises(MPCTypeError, match=r"^solver_settings must be a mapping or None, got list"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, solver_settings=[("max_iter", 3)])
-    with pytest.raises(MPCTypeError, match=r"^unconstrained_first must be a bool"):
+    with pytest.raises(MPCTypeError, match=r"^unconstrained_first must be a bool, got int"):
         ConstrainedDMC(model, 15, 5, 10.0, BENCH, unconstrained_first=1)
     ctl = ConstrainedDMC(model, 15, 5, 10.0, BENCH, u0=5.0)
     with pytest.raises(MPCValueError, match=r"^f must be a finite array of length p = 15"):
@@ -328,7 +362,7 @@ def test_bad_arguments_raise_and_leave_state_unchanged():
         ctl.solve(np.full(15, np.nan), 1.0, 5.0)
     with pytest.raises(MPCValueError, match=r"^u_prev must be a finite real number"):
         ctl.solve(np.zeros(15), 1.0, math.nan)
-    assert ctl.u_prev == 5.0 and ctl.last_solution is None
+    assert ctl.u_prev == 5.0 and ctl.last_solution is None and ctl.last_problem is None
 
 
 @pytest.mark.parametrize("make", [stable_plant, integrating_plant])
@@ -344,3 +378,88 @@ def test_qp_at_every_step_gives_the_same_loop_as_eq21_first(make):
     np.testing.assert_allclose(u_first, u_every, atol=1e-8)
     assert first.path_counts["unconstrained"] > 0 and first.path_counts["qp"] > 0
     assert every.path_counts["unconstrained"] == 0
+
+
+def test_clipped_dmc_moves_by_eq_21_when_no_limit_binds_and_takes_its_range_from_the_constraints():
+    model = stable_plant().model()
+    c = Constraints(u_min=-1.0, u_max=10.0, du_max=0.5)
+    ctl = ClippedDMC(model, 15, 5, 10.0, c)
+    assert ctl.u_prev == 0.0                               # the documented default u0
+    _, K = _gain(model.extended(15), 15, 5, 10.0)
+    # at rest with no past moves the free response is the measurement: f = 40 mm everywhere
+    first = float(K[0] @ np.full(15, 0.5))
+    assert 0.0 < first < 0.5                               # eq 21's move, inside the slew limit
+    assert ctl.step(40.0, 40.5) == pytest.approx(first, abs=1e-12)
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[-1.0, 10.0\]"):
+        ClippedDMC(model, 15, 5, 10.0, c, u0=-2.0)
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in"):
+        ClippedDMC(model, 15, 5, 10.0, c, u0=11.0)
+    assert ClippedDMC(model, 15, 5, 10.0, c, N=20).N == 20
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints, got dict"):
+        ClippedDMC(model, 15, 5, 10.0, {"u_max": 10.0})
+
+
+def _dead_time_model(d):
+    """A first-order step response with d samples of dead time (g_1 = ... = g_d = 0)."""
+    g = np.r_[np.zeros(d), 2.0 * (1.0 - 0.8 ** np.arange(1, 41))]
+    return StepResponse(g)
+
+
+def test_a_refused_model_leaves_the_controller_and_its_qp_unchanged():
+    # λ = 0 needs a full-rank G: 10 samples of dead time (more than p) leave no move any effect
+    ctl = ConstrainedDMC(_dead_time_model(0), 8, 3, 0.0, BENCH, solver="daqp", u0=5.0)
+    old, G = ctl.model, ctl.G.copy()
+    with pytest.raises(MPCValueError, match=r"^lam = 0"):
+        ctl.replace_model(_dead_time_model(10))
+    assert ctl.model is old
+    np.testing.assert_array_equal(ctl.G, G)
+    np.testing.assert_array_equal(ctl.qp.G, G)
+
+
+def test_replace_model_works_for_a_backend_without_in_place_updates():
+    ctl = ConstrainedDMC(_dead_time_model(0), 8, 3, 1.0, BENCH, solver="daqp", u0=5.0)
+    new = _dead_time_model(1)
+    ctl.replace_model(new)
+    assert ctl.model is new
+    np.testing.assert_allclose(ctl.qp.structure.P_dense, 2.0 * (ctl.G.T @ ctl.G + np.eye(3)))
+
+
+def test_each_qp_is_warm_started_from_the_previous_plan_shifted_by_one_sample():
+    model = integrating_plant().model()
+    ctl = ConstrainedDMC(model, 15, 5, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.3), u0=5.0,
+                         solver="daqp", unconstrained_first=False)
+    seen = []
+    solve = ctl.backend.solve
+    ctl.backend.solve = ctl.chain.backend.solve = lambda problem, warm=None: seen.append(warm) or solve(problem, warm)
+    first = ctl.solve(np.zeros(15), 300.0, 5.0)            # slew-limited: [0.3, 0.3, 0.3, 0.3, 0.3]
+    ctl.solve(np.zeros(15), 300.0, 5.3)
+    assert seen[0] is None
+    np.testing.assert_allclose(seen[1].x, np.r_[first.du[1:], 0.0])
+    y = first.y                                             # 5 voltage rows, then 5 slew rows
+    np.testing.assert_allclose(seen[1].y, np.r_[y[1:5], y[4], y[6:10], y[9]])
+    ctl.reset()
+    ctl.solve(np.zeros(15), 300.0, 5.0)
+    assert seen[2] is None                                  # reset forgets the warm start
+
+
+def test_constructor_arguments_reach_the_controller_and_its_qp():
+    model = integrating_plant().model()
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_max=500.0)
+    ctl = ConstrainedDMC(model, 15, 5, 10.0, c, solver="daqp", N=25, unconstrained_first=False, y_margin=2.0)
+    assert ctl.u_prev == 0.0 and ctl.N == 25 and ctl.solver == "daqp" and ctl.unconstrained_first is False
+    np.testing.assert_array_equal(ctl.qp.margins, np.full(15, 2.0))
+    assert "solver='daqp'" in repr(ctl)
+    ctl.reset(7.0)
+    assert ctl.u_prev == 7.0
+
+
+def test_last_problem_is_the_relaxed_qp_when_the_stroke_limits_cannot_be_met():
+    plant = integrating_plant(u_ref=5.0, y0=100.0)
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_min=300.0, y_max=500.0)
+    ctl = ConstrainedDMC(plant.model(), 20, 5, 10.0, c, u0=5.0, solver="daqp")
+    f, w = np.full(20, 100.0), np.full(20, 400.0)
+    sol = ctl.solve(f, w, 5.0)
+    hard = ctl.qp.problem(f, w, 5.0)
+    rs = hard.structure.rows.stroke
+    assert sol.path == "relaxed" and ctl.last_problem is sol.problem
+    assert np.all(ctl.last_problem.l[rs] <= hard.l[rs]) and np.any(ctl.last_problem.l[rs] < hard.l[rs] - 1.0)

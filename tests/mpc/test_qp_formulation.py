@@ -1,6 +1,8 @@
 """The dense QP: matrices of the formulation, dropped infinite rows, finite-row export,
 warm-start shift."""
 
+import math
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -8,6 +10,7 @@ import scipy.sparse as sp
 from mpc import Constraints
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import DenseQP
+from mpc.qp.formulation import KKTResiduals, stroke_margins
 
 from _mpc_qp_cases import problem_of, random_case
 
@@ -61,6 +64,9 @@ def test_stroke_margins_tighten_each_prediction_step():
     np.testing.assert_allclose(pr.l[r.stroke], np.array([0.5, 1.0, 2.0, 2.0, 2.0, 2.0]))
     with pytest.raises(MPCValueError, match=r"y_margin leaves no room"):
         DenseQP(G, 1.0, c, y_margin=50.5)
+    pr = DenseQP(G, 1.0, c, y_margin=50.0).problem(np.zeros(6), np.zeros(6), 5.0)   # a band of one point
+    np.testing.assert_allclose(pr.l[r.stroke], 50.0)
+    np.testing.assert_allclose(pr.u[r.stroke], 50.0)
     with pytest.raises(MPCValueError, match=r"y_margin must be >= 0"):
         DenseQP(G, 1.0, c, y_margin=-1.0)
 
@@ -107,6 +113,41 @@ def test_structure_is_shared_between_steps_and_vectors_change():
     assert not np.allclose(pr1.u, pr2.u) and not np.allclose(pr1.q, pr2.q)
 
 
+def test_relaxed_problem_widens_only_the_stroke_rows_by_their_own_slack():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=-20.0, y_max=100.0))
+    pr = qp.problem(np.full(6, 10.0), np.zeros(6), 5.0)
+    s_lo = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
+    s_up = np.array([6.0, 0.0, 0.5, 0.0, 0.25, 7.0])
+    rx = pr.relaxed(s_lo, s_up)
+    r = pr.structure.rows
+    # stroke rows of the step: y_min - f = -30 and y_max - f = 90 mm, widened outwards
+    np.testing.assert_array_equal(rx.l[r.stroke], -30.0 - s_lo)
+    np.testing.assert_array_equal(rx.u[r.stroke], 90.0 + s_up)
+    for block in (r.voltage, r.slew):   # the hard rows keep their bounds
+        np.testing.assert_array_equal(rx.l[block], pr.l[block])
+        np.testing.assert_array_equal(rx.u[block], pr.u[block])
+    assert rx.structure is pr.structure and rx.q is pr.q
+    np.testing.assert_array_equal(pr.l[r.stroke], np.full(6, -30.0))   # the hard problem is left as it was
+    np.testing.assert_array_equal(pr.u[r.stroke], np.full(6, 90.0))
+
+
+def test_violation_of_a_row_block_counts_only_that_block():
+    G = np.tril(np.ones((3, 2)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    pr = qp.problem(np.full(3, 99.0), np.zeros(3), 9.8)     # 1 mm of stroke, 0.2 V of command left
+    r = pr.structure.rows
+    x = np.array([0.5, 0.0])                                # command 10.3 V (0.3 over), ŷ ≤ 99.5 mm
+    assert pr.violation(x) == pytest.approx(0.3)
+    assert pr.violation(x, rows=r.voltage) == pytest.approx(0.3)
+    assert pr.violation(x, rows=r.stroke) == 0.0 and pr.violation(x, rows=r.slew) == 0.0
+    pr = qp.problem(np.full(3, 101.0), np.zeros(3), 5.0)    # the free response is 1 mm over
+    assert pr.violation(np.zeros(2), rows=r.stroke) == pytest.approx(1.0)
+    assert pr.violation(np.zeros(2), rows=r.voltage) == 0.0
+    assert pr.violation(np.array([np.nan, 0.0])) == math.inf
+    assert DenseQP(G, 1.0, Constraints()).problem(np.zeros(3), np.zeros(3), 5.0).violation(np.ones(2)) == 0.0
+
+
 def test_shift_moves_the_plan_by_one_sample():
     G = np.tril(np.ones((6, 4)))
     qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
@@ -123,5 +164,261 @@ def test_bad_arguments_raise():
         DenseQP(np.ones(3), 1.0, Constraints())
     with pytest.raises(MPCValueError, match=r"^lam must be >= 0"):
         DenseQP(np.ones((3, 2)), -1.0, Constraints())
-    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints"):
+    with pytest.raises(MPCTypeError, match=r"^constraints must be a Constraints, got dict"):
         DenseQP(np.ones((3, 2)), 1.0, {"u_max": 1.0})
+    with pytest.raises(MPCTypeError, match=r"^lam must be a real number"):
+        DenseQP(np.ones((3, 2)), "1", Constraints())
+    with pytest.raises(MPCValueError, match=r"^lam must be a finite"):
+        DenseQP(np.ones((3, 2)), np.nan, Constraints())
+    with pytest.raises(MPCValueError, match=r"^G must be a non-empty 2-D array"):
+        DenseQP(np.ones((0, 2)), 1.0, Constraints())
+    with pytest.raises(MPCValueError, match=r"^G must be finite"):
+        DenseQP(np.array([[1.0, np.inf]]), 1.0, Constraints())
+    qp = DenseQP(np.array([[2.0]]), 1.0, Constraints(y_max=10.0))            # p = m = 1 is a QP too
+    np.testing.assert_allclose(qp.structure.P_dense, [[2.0 * (4.0 + 1.0)]])
+
+
+# A QP small enough to solve by hand: G = [[1, 0], [1, 1]], λ = 1, f = 0, w = 1 gives
+# P = 2(GᵀG + I) = [[6, 2], [2, 4]] and q = 2Gᵀ(f − w) = [−4, −2]; with the slew limit
+# |Δu| <= 0.5 the optimum is x* = [0.5, 0.25] (eq 21's [0.6, 0.2] clipped, then x1 from
+# ∂J/∂x1 = 0), the gradient there is [−0.5, 0], so y* = [0.5, 0] (OSQP's sign: upper row).
+_G2 = np.array([[1.0, 0.0], [1.0, 1.0]])
+_X_STAR, _Y_STAR = np.array([0.5, 0.25]), np.array([0.5, 0.0])
+
+
+def _hand_qp(c=Constraints(du_max=0.5), w=1.0):
+    return DenseQP(_G2, 1.0, c).problem(np.zeros(2), np.full(2, w), 5.0)
+
+
+def test_residuals_of_the_hand_solved_optimum_are_zero_and_it_is_optimal():
+    pr = _hand_qp()
+    np.testing.assert_allclose(pr.structure.P_dense, [[6.0, 2.0], [2.0, 4.0]])
+    np.testing.assert_allclose(pr.q, [-4.0, -2.0])
+    res = pr.residuals(_X_STAR, _Y_STAR)
+    assert (res.primal, res.dual, res.complementarity) == (0.0, 0.0, 0.0)
+    assert pr.is_optimal(_X_STAR, _Y_STAR)
+
+
+def test_residuals_measure_each_kkt_condition_against_hand_values():
+    pr = _hand_qp()
+    # a multiplier on a row away from its bound: x1 = 0.25 is 0.25 below du_max
+    res = pr.residuals(_X_STAR, np.array([0.5, 0.3]))
+    assert res.dual == pytest.approx(0.3 / 4.0)            # ‖Px + q + Aᵀy‖∞ / max(1, ‖q‖∞ = 4, ‖Px‖∞ = 3.5)
+    assert res.complementarity == pytest.approx(0.3)       # 0.3 / max(1, ‖y‖∞ = 0.5)
+    # the multiplier of the active row with the wrong sign (it would hold a lower bound)
+    res = pr.residuals(_X_STAR, np.array([-0.5, 0.0]))
+    assert res.dual == pytest.approx(1.0 / 4.0) and res.complementarity == pytest.approx(0.5)
+    # a large multiplier away from its bound, relative to max(1, ‖y‖∞ = 2)
+    assert pr.residuals(_X_STAR, np.array([2.0, 1.0])).complementarity == pytest.approx(0.5)
+    # a NaN point is never optimal: its residuals are inf, not NaN (max() would skip a NaN)
+    nan = np.array([np.nan, 0.25])
+    assert pr.residuals(nan, _Y_STAR).dual == math.inf and not pr.is_optimal(nan, _Y_STAR)
+    # a primal point 0.2 V over the slew limit; an interior one has no primal residual (not a negative one)
+    assert pr.residuals(np.array([0.7, 0.25]), _Y_STAR).primal == pytest.approx(0.2)
+    assert pr.residuals(np.zeros(2), np.zeros(2)).primal == 0.0
+    # "at its bound" means within 1e-7·max(1, ‖Ax‖∞): here ‖Ax‖∞ = 0.5, so 1e-7
+    near = np.array([0.5, 0.5 - 1.5e-7])
+    assert pr.residuals(near, np.array([0.5, 1e-3])).complementarity == pytest.approx(1e-3)   # / max(1, ‖y‖∞)
+    assert pr.residuals(np.array([0.5, 0.5 - 0.5e-7]), np.array([0.5, 1e-3])).complementarity == 0.0
+    # the dual scale: ‖Px‖∞ = 60 dominates at x = [10, 0] (r = [56, 18])
+    assert pr.residuals(np.array([10.0, 0.0]), np.zeros(2)).dual == pytest.approx(56.0 / 60.0)
+    # ... and 1 when q and Px are small: w = 0.1 gives q = [−0.4, −0.2]
+    assert _hand_qp(w=0.1).residuals(np.zeros(2), np.zeros(2)).dual == pytest.approx(0.4)
+
+
+def test_objective_is_eq_20_without_its_constant():
+    # at x* the prediction is G x* = [0.5, 0.75] for w = 1: ‖Gx − w‖² + λ‖x‖² − ‖w‖² = 0.3125 + 0.3125 − 2
+    assert _hand_qp().objective(_X_STAR) == pytest.approx(-1.375)
+
+
+def test_residuals_without_rows_have_only_the_dual_part():
+    pr = _hand_qp(c=Constraints())
+    assert pr.structure.n_rows == 0
+    res = pr.residuals(np.zeros(2), np.zeros(0))
+    assert (res.primal, res.dual, res.complementarity) == (0.0, 1.0, 0.0)   # ‖q‖∞ / ‖q‖∞
+    assert pr.residuals(np.array([np.nan, 0.0]), np.zeros(0)).dual == math.inf
+    assert pr.is_optimal(np.array([0.6, 0.2]), np.zeros(0))                   # eq 21 by hand
+
+
+def test_worst_residual_scales_only_the_primal_part():
+    res = KKTResiduals(primal=3.0, dual=1.0, complementarity=0.5)
+    assert res.worst() == 3.0 and res.worst(2.0) == 1.5 and res.worst(10.0) == 1.0
+    assert KKTResiduals(0.1, 0.2, 0.7).worst() == 0.7
+
+
+def test_is_optimal_uses_the_tolerance_and_a_primal_scale_of_the_rows():
+    pr = _hand_qp()
+    off = _Y_STAR + np.array([0.0, 1e-6])       # complementarity 1e-6
+    assert not pr.is_optimal(_X_STAR, off) and pr.is_optimal(_X_STAR, off, tol=2e-6)
+    assert pr.is_optimal(_X_STAR, off, tol=1e-6)   # within: the residual equals the tolerance
+    # rows below 1 V: the primal residual is relative to 1, not to ‖Ax‖∞ = 0.5 (both moves at
+    # du_max, x0 1.5e-7 V over it; w = 10 mm puts y = −(Px + q) > 0 on both upper rows)
+    far = _hand_qp(w=10.0)
+    x = np.array([0.5 + 1.5e-7, 0.5])
+    y = -(far.structure.P_dense @ x + far.q)
+    assert (y > 0).all() and far.residuals(x, y).primal == pytest.approx(1.5e-7)
+    assert not far.is_optimal(x, y) and far.is_optimal(x, y, tol=2e-7)
+    # rows in the hundreds: both moves at du_max = 100 (x0 5e-6 V over it), y = −(Px + q) > 0
+    # on both upper rows, so only the primal residual is not zero: 5e-6 / max(1, ‖Ax‖∞) = 5e-8
+    big = DenseQP(_G2, 1.0, Constraints(du_max=100.0)).problem(np.zeros(2), np.full(2, 1e4), 5.0)
+    x = np.array([100.0 + 5e-6, 100.0])
+    y = -(big.structure.P_dense @ x + big.q)
+    res = big.residuals(x, y)
+    assert res.primal == pytest.approx(5e-6) and res.dual < 1e-12 and res.complementarity == 0.0
+    assert big.is_optimal(x, y) and not big.is_optimal(x, y, tol=1e-8)
+    # ... and "at its bound" is relative too: 5e-6 V below du_max = 100 counts as at it (1e-7·100 = 1e-5)
+    x = np.array([100.0 - 5e-6, 100.0])
+    assert big.residuals(x, -(big.structure.P_dense @ x + big.q)).complementarity == 0.0
+
+
+@pytest.mark.parametrize("du, u_prev, excess", [
+    ([0.3, -0.1, 0.0], 5.0, 0.0),          # admissible
+    ([0.5, 0.5, 0.5], 9.0, 0.5),           # commands 9.5, 10, 10.5 V: 0.5 V over u_max
+    ([0.7, 0.0, 0.0], 5.0, 0.2),           # 0.2 V over du_max = 0.5
+    ([0.0, -0.45, 0.0], 5.0, 0.25),        # 0.25 V under du_min = -0.2
+    ([-0.2, -0.2, -0.2], 0.3, 0.3),        # commands 0.1, -0.1, -0.3 V: 0.3 V under u_min
+    ([-0.2, -0.2, 0.0], 12.0, 1.8),        # u_prev (12 V) is not a planned command: 11.8 V, not 2 V
+    ([0.1, 0.6, 0.1], 9.9, 0.7),           # the larger of the du (0.1 V) and u (0.7 V) excesses
+    ([0.0, np.nan, 0.0], 5.0, math.inf),
+    ([0.0, 0.0, math.inf], 5.0, math.inf),
+])
+def test_hard_violation_is_the_largest_excess_over_the_voltage_and_slew_ranges(du, u_prev, excess):
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, du_min=-0.2, y_max=1.0)
+    qp = DenseQP(np.tril(np.ones((4, 3))), 1.0, c)
+    assert qp.hard_violation(np.array(du), u_prev) == pytest.approx(excess, abs=1e-12)
+
+
+def test_shift_moves_every_row_block_of_the_dual_and_handles_one_move():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    y = np.arange(qp.structure.n_rows, dtype=float) + 1.0
+    ws = qp.shift(np.array([1.0, 2.0, 3.0, 4.0]), y)
+    for block in qp.structure.rows.all():
+        np.testing.assert_array_equal(ws.y[block], np.r_[y[block][1:], y[block][-1]])
+    assert qp.shift(np.array([1.0, 2.0, 3.0, 4.0])).y is None
+    two = DenseQP(G[:, :2], 1.0, Constraints(u_max=10.0, du_max=0.5))     # blocks of two rows
+    ws = two.shift(np.array([0.3, 0.2]), np.array([1.0, 2.0, 3.0, 4.0]))
+    np.testing.assert_array_equal(ws.x, [0.2, 0.0])
+    np.testing.assert_array_equal(ws.y, [2.0, 2.0, 4.0, 4.0])
+    one = DenseQP(G[:, :1], 1.0, Constraints(du_max=0.5))
+    ws = one.shift(np.array([0.4]), np.array([0.7]))
+    np.testing.assert_array_equal(ws.x, [0.0])
+    np.testing.assert_array_equal(ws.y, [0.7])
+
+
+def test_stroke_margins_from_none_a_number_or_an_array():
+    np.testing.assert_array_equal(stroke_margins(None, 3), [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(stroke_margins(0.5, 3), [0.5, 0.5, 0.5])
+    np.testing.assert_array_equal(stroke_margins(0, 2), [0.0, 0.0])
+    np.testing.assert_array_equal(stroke_margins([0.1, 0.2, 0.3, 0.4], 2), [0.1, 0.2])     # cut
+    np.testing.assert_array_equal(stroke_margins(np.array([0.1, 0.2]), 4), [0.1, 0.2, 0.2, 0.2])
+    np.testing.assert_array_equal(stroke_margins([0.0], 1), [0.0])
+
+
+@pytest.mark.parametrize("bad, error", [
+    (-0.1, MPCValueError), (math.nan, MPCValueError), (math.inf, MPCValueError), ("1", MPCTypeError),
+    ([], MPCValueError), ([[0.1, 0.2]], MPCValueError), ([0.1, -0.1], MPCValueError),
+    ([0.1, math.nan], MPCValueError), ([math.inf], MPCValueError),
+])
+def test_bad_stroke_margins_raise_naming_y_margin(bad, error):
+    with pytest.raises(error, match=r"^y_margin\b"):
+        stroke_margins(bad, 3)
+
+
+def test_lam_zero_is_accepted_only_with_a_full_rank_dynamic_matrix():
+    G = np.tril(np.ones((4, 2)))
+    P = DenseQP(G, 0.0, Constraints()).structure.P_dense          # eq 21 without move weight: P = 2GᵀG
+    np.testing.assert_allclose(P, 2.0 * np.array([[4.0, 3.0], [3.0, 3.0]]))
+    dead = np.c_[G[:, :1], np.zeros(4)]                            # the second move changes nothing
+    with pytest.raises(MPCValueError, match=r"^lam = 0 with a rank-deficient G"):
+        DenseQP(dead, 0.0, Constraints())
+    assert DenseQP(dead, 1e-3, Constraints()).structure.n == 2    # any λ > 0 makes it strictly convex
+
+
+def test_fixed_matrices_are_read_only():
+    qp = DenseQP(np.tril(np.ones((4, 2))), 1.0, Constraints(u_max=10.0, du_max=0.5, y_max=100.0))
+    st = qp.structure
+    for a in (st.P_dense, st.A_dense, st.finite_l, st.finite_u, st.G_ineq, st.P_inv):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0
+
+
+def test_a_single_prediction_step_that_a_move_can_change_gets_its_stroke_row():
+    G = np.zeros((4, 2))
+    G[3] = [1.0, 0.5]                              # dead time: only the last step depends on the plan
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    np.testing.assert_array_equal(qp.stroke_steps, [3])
+    pr = qp.problem(np.array([0.0, 0.0, 0.0, 90.0]), np.zeros(4), 5.0)
+    np.testing.assert_allclose(pr.u, [10.0])      # y_max − f_4
+    np.testing.assert_allclose(pr.structure.A_dense, [[1.0, 0.5]])
+
+
+def test_replace_g_keeps_the_rows_and_pattern_and_a_new_zero_row_always_holds():
+    G = np.tril(np.ones((4, 2)))
+    qp = DenseQP(G, 1.0, Constraints(u_max=10.0, y_min=0.0, y_max=100.0))
+    A_before = qp.structure.A
+    G2 = 2.0 * G
+    G2[1] = 0.0                                    # the model now says step 2 does not depend on the plan
+    assert qp.replace_G(G2) is True
+    st = qp.structure
+    np.testing.assert_array_equal(qp.stroke_steps, [0, 1, 2, 3])
+    np.testing.assert_array_equal(st.A.indices, A_before.indices)        # same pattern: update in place
+    np.testing.assert_array_equal(st.A.indptr, A_before.indptr)
+    np.testing.assert_allclose(st.A.toarray(), st.A_dense)
+    np.testing.assert_allclose(st.P_dense, 2.0 * (G2.T @ G2 + np.eye(2)))
+    np.testing.assert_allclose(st.P.toarray(), np.triu(st.P_dense))
+    f = np.array([50.0, 150.0, 60.0, 70.0])        # the past alone drives step 2 beyond y_max
+    pr = qp.problem(f, np.zeros(4), 5.0)
+    rs = st.rows.stroke
+    np.testing.assert_allclose(pr.l[rs], [-50.0, -1.0, -60.0, -70.0])    # step 2: [-1, 1], never binding
+    np.testing.assert_allclose(pr.u[rs], [50.0, 1.0, 40.0, 30.0])
+    np.testing.assert_allclose(pr.u[st.rows.voltage], 5.0)
+    one_sided = DenseQP(G, 1.0, Constraints(y_max=100.0))    # no y_min: the idle row stays open below
+    G3 = G.copy()
+    G3[2] = 0.0
+    one_sided.replace_G(G3)
+    pr = one_sided.problem(f, np.zeros(4), 5.0)
+    np.testing.assert_array_equal(pr.l, [-np.inf] * 4)
+    np.testing.assert_allclose(pr.u, [50.0, -50.0, 1.0, 30.0])
+    lower_only = DenseQP(G, 1.0, Constraints(y_min=0.0))    # no y_max: open above
+    lower_only.replace_G(G3)
+    pr = lower_only.problem(f, np.zeros(4), 5.0)
+    np.testing.assert_array_equal(pr.u, [np.inf] * 4)
+    np.testing.assert_allclose(pr.l, [-50.0, -150.0, -1.0, -70.0])
+
+
+def test_replace_g_rebuilds_the_rows_for_less_dead_time_and_refuses_bad_matrices():
+    G = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0], [3.0, 2.0]])     # one step of dead time, full rank
+    qp = DenseQP(G, 0.0, Constraints(y_max=100.0))
+    np.testing.assert_array_equal(qp.stroke_steps, [1, 2, 3])
+    assert qp.replace_G(np.tril(np.ones((4, 2)))) is False
+    np.testing.assert_array_equal(qp.stroke_steps, [0, 1, 2, 3])
+    assert qp.structure.n_rows == 4
+    before = qp.structure
+    with pytest.raises(MPCValueError, match=r"^G must have shape \(p, m\) = \(4, 2\)"):
+        qp.replace_G(np.ones((3, 2)))
+    with pytest.raises(MPCValueError, match=r"^lam = 0"):
+        qp.replace_G(np.c_[np.ones(4), np.zeros(4)])
+    with pytest.raises(MPCValueError, match=r"^G must be finite"):
+        qp.replace_G(np.full((4, 2), np.nan))
+    assert qp.structure is before                                       # unchanged
+
+
+def test_replace_g_reports_a_new_pattern_when_a_zero_of_a_becomes_nonzero():
+    G = np.tril(np.ones((4, 2)))                   # A's stroke rows have zeros above the diagonal
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    assert qp.replace_G(np.ones((4, 2))) is False
+    np.testing.assert_allclose(qp.structure.A.toarray(), np.ones((4, 2)))
+    assert qp.replace_G(np.ones((4, 2))) is True   # the same values again fit the pattern
+
+
+def test_replace_g_keeps_an_entry_of_p_that_becomes_zero_in_the_pattern():
+    G = np.tril(np.ones((4, 2)))
+    qp = DenseQP(G, 1.0, Constraints(y_max=100.0))
+    P_before = qp.structure.P
+    G2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])   # orthogonal columns: P[0, 1] = 0
+    assert qp.replace_G(G2) is True
+    P = qp.structure.P
+    np.testing.assert_array_equal(P.indices, P_before.indices)           # the zero stays an explicit entry
+    np.testing.assert_array_equal(P.indptr, P_before.indptr)
+    np.testing.assert_allclose(P.toarray(), [[4.0, 0.0], [0.0, 4.0]])
