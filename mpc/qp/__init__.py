@@ -10,7 +10,8 @@ solution on a given active set.
 
 from .backends import available_backends, make_backend, solve_qp
 from .chain import HARD_TOL, SolveChain, projected_plan
-from .formulation import DenseQP, KKTResiduals, QPProblem, QPStructure, WarmStart, stroke_margins
+from .formulation import (DenseQP, KKTResiduals, QPProblem, QPStructure, WarmStart, stroke_margins,
+                          stroke_multiplier_sum)
 from .kkt import active_set, solve_kkt
 from .min_violation import MinimumViolation, minimum_violation
 from .solution import SOLVED, Solution, SolveStatus
@@ -35,4 +36,5 @@ __all__ = [
     "solve_kkt",
     "solve_qp",
     "stroke_margins",
+    "stroke_multiplier_sum",
 ]

@@ -82,6 +82,7 @@ __all__ = [
     "RowBlocks",
     "WarmStart",
     "stroke_margins",
+    "stroke_multiplier_sum",
 ]
 
 
@@ -360,6 +361,23 @@ def stroke_margins(y_margin: float | ArrayLike | None, p: int) -> np.ndarray:
     if not np.all(np.isfinite(a)) or np.any(a < 0.0):
         raise MPCValueError("y_margin must hold finite values >= 0 mm")
     return np.concatenate([a[:p], np.full(max(0, p - a.size), a[-1])])
+
+
+def stroke_multiplier_sum(problem: QPProblem, y: np.ndarray) -> float:
+    """Sum of the absolute multipliers of the stroke rows of a dual solution ``y``.
+
+    The smallest weight an L1 penalty on one shared slack would need to reproduce this
+    hard solution: kept from the earlier penalty formulation, for analysis (the
+    lexicographic softening of :mod:`mpc.qp.min_violation` needs no weight).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The QP the dual belongs to.
+    y : numpy.ndarray, shape (n_rows,)
+        Dual solution (e.g. ``Solution.y``).
+    """
+    return float(np.abs(np.asarray(y, dtype=float)[problem.structure.rows.stroke]).sum())
 
 
 def _as_matrix(name: str, value: object) -> np.ndarray:

@@ -422,3 +422,17 @@ def test_replace_g_keeps_an_entry_of_p_that_becomes_zero_in_the_pattern():
     np.testing.assert_array_equal(P.indices, P_before.indices)           # the zero stays an explicit entry
     np.testing.assert_array_equal(P.indptr, P_before.indptr)
     np.testing.assert_allclose(P.toarray(), [[4.0, 0.0], [0.0, 4.0]])
+
+
+def test_names_kept_from_the_penalty_formulation_still_answer():
+    from mpc.qp import stroke_multiplier_sum
+    from mpc.qp.backends.osqp_backend import kkt_residuals
+
+    G = np.tril(np.ones((4, 2)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=10.0))
+    pr = qp.problem(np.full(4, 9.0), np.full(4, 40.0), 5.0)
+    y = np.zeros(pr.structure.n_rows)
+    y[pr.structure.rows.stroke] = [0.5, -1.5, 0.0, 2.0]
+    assert stroke_multiplier_sum(pr, y) == 4.0
+    x = np.zeros(2)
+    assert kkt_residuals(pr, x, np.zeros_like(y)) == pr.residuals(x, np.zeros_like(y)).worst(1.0)

@@ -95,6 +95,22 @@ SETTING_RULES = {
 """Accepted settings -> (check, what is allowed)."""
 
 
+def kkt_residuals(problem: QPProblem, x: np.ndarray, y: np.ndarray) -> float:
+    """Largest relative KKT residual of ``(x, y)``: :meth:`QPProblem.residuals` reduced to one
+    number (the primal part relative to ``max(1, ‖Ax‖∞)``). Kept under its earlier name.
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The QP.
+    x, y : numpy.ndarray
+        Primal and dual points (OSQP's sign convention).
+    """
+    A = problem.structure.A_dense
+    scale = max(1.0, float(np.abs(A @ x).max())) if A.shape[0] else 1.0
+    return problem.residuals(x, y).worst(scale)
+
+
 def is_available() -> bool:
     """Whether ``osqp`` 1.x can be imported."""
     try:
