@@ -2,6 +2,7 @@
 order selection, validation, recursive (on-line) ARX, the step-response model type of DMC (paper eq 11) and its extraction (paper §4)."""
 
 from .data import IOData
+from .braking import braking_experiment
 from .dead_band import DeadBand, breakaway_events, dead_band_from_data, estimate_dead_band
 from .errors import IdentificationTypeError, IdentificationValueError
 from .excitation import prbs, white_noise
@@ -9,6 +10,7 @@ from .experiment import ExperimentLog, run_experiment
 from .models import PolynomialModel, arx, oe, stabilize
 from .step_response import StepResponse
 from .recursive import RecursiveARX, RLSSettings, arx_from_step_response
+from .margins import SpeedMargins, predictor_errors, speed_margins
 from .pipeline import ExperimentPair, IdentificationResult, identify_plant
 from .validation import (
     FIT_MODES,
@@ -23,6 +25,10 @@ from .validation import (
 )
 
 __all__ = [
+    "braking_experiment",
+    "SpeedMargins",
+    "predictor_errors",
+    "speed_margins",
     "DeadBand",
     "breakaway_events",
     "dead_band_from_data",

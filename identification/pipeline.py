@@ -17,6 +17,7 @@ from .excitation import prbs, white_noise
 from .experiment import run_experiment
 from .models import PolynomialModel, arx, oe
 from .step_response import StepResponse
+from .margins import SpeedMargins, speed_margins
 from .validation import OrderSelection, ResidualTest, fit_percent, prediction_margins, residual_test, select_order
 
 __all__ = ["ExperimentPair", "IdentificationResult", "identify_plant"]
@@ -99,6 +100,27 @@ class IdentificationResult:
             Quantile of the absolute errors, in ``(0, 1]``.
         """
         return prediction_margins(self.model, self.data.validation, horizon, quantile)
+
+    def speed_margins(self, horizon: int, records: IOData | Sequence[IOData] = (),
+                      quantile: float = 0.99) -> SpeedMargins:
+        """Speed-dependent stroke margins (:func:`identification.speed_margins`) fitted on
+        the validation experiment and ``records``, for ``ConstrainedDMC(y_margin=...)``.
+
+        The validation experiment moves at PRBS speeds only; pass a
+        :func:`identification.braking_experiment` record made with the controller's slew
+        limit so that the margins know how the plant brakes from full speed.
+
+        Parameters
+        ----------
+        horizon : int
+            Prediction horizon p, ``>= 1``.
+        records : IOData or sequence of IOData, optional
+            Further records the model was not fitted on. Default none.
+        quantile : float, default 0.99
+            Quantile of the errors per speed bin and step, in ``(0, 1]``.
+        """
+        extra = [records] if isinstance(records, IOData) else list(records)
+        return speed_margins(self.model, [self.data.validation, *extra], horizon, quantile)
 
 
 def _reset(plant: Any, x0: Any) -> None:

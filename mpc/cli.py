@@ -41,6 +41,7 @@ from plant.hil_proxy import Faults
 from .experiments import compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
 from .experiments.adaptation import run_adaptation_demo
+from .experiments.margins import bench_speed_margins
 from .experiments.hil import make_controller, run_hil, run_over_link, serve_bench, write_report
 from .experiments.demo import (
     identification_summary,
@@ -58,6 +59,7 @@ from .experiments.sweep_grid import Scatter
 from .experiments.sweep_report import write_sweep_report
 from .experiments.sweep_stats import robust_tuning
 from .experiments.trial_benches import TRIAL_BENCHES, trials_verdict
+from .constraints import BENCH_CONSTRAINTS
 from .qp import make_backend
 from .reference import PAPER_LEVELS_MM, paper_reference
 
@@ -334,13 +336,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               file=sys.stderr)
     with _Progress(8, "closed loops (PD, DMCs, NMPCs, compensated)", args.quiet) as prog:
         comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
-                                         y_margin=ident.prediction_margins(20), compensation=True,
+                                         y_margin=bench_speed_margins(ident, 20, BENCH_CONSTRAINTS.du_max,
+                                                                      seed=args.seed),
+                                         compensation=True,
                                          jit=_use_jit(args.jit), progress=prog.callback)
     limits = None
     if not args.no_limits:
         with _Progress(4, "limits demo", args.quiet) as prog:
-            limits = run_limits_demo(model=ident.step_response, Ts=args.Ts, progress=prog.callback,
-                                     y_margin=ident.prediction_margins(40))
+            limits = run_limits_demo(ident=ident, Ts=args.Ts, seed=args.seed, progress=prog.callback)
     report = write_demo_report(out, ident, comparison, limits, seed=args.seed, Ts=args.Ts, reference=ref,
                                elapsed=time.perf_counter() - t0, bench_plot=not args.no_bench_plot)
     print(f"Identified the bench: {model_name(ident.model)}, validation fit {ident.fit_percent:.1f} %")

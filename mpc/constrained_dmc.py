@@ -32,6 +32,7 @@ from .qp.chain import HARD_TOL, SolveChain, projected_plan
 from .qp.formulation import DenseQP, QPProblem, WarmStart
 from .qp.solution import Solution
 from .step_response import StepResponse
+from identification.margins import SpeedMargins
 
 __all__ = ["ClippedDMC", "ConstrainedDMC", "HARD_TOL", "projected_plan"]
 
@@ -125,10 +126,13 @@ class ConstrainedDMC(DMC):
         Use eq 21's plan without calling the backend when it breaks no limit (default True:
         it is then exactly the QP's solution, :mod:`mpc.qp.chain`). False calls the
         backend at every step (for benchmarks of the backend itself).
-    y_margin : float, array_like or None, optional
+    y_margin : float, array_like, SpeedMargins or None, optional
         Tightening of the stroke limits per prediction step (mm) against model mismatch,
         e.g. :meth:`identification.IdentificationResult.prediction_margins`; a number for
-        every step, an array for steps 1.. (:func:`mpc.qp.formulation.stroke_margins`).
+        every step, an array for steps 1.. (:func:`mpc.qp.formulation.stroke_margins`);
+        or :class:`identification.SpeedMargins` (:func:`identification.speed_margins`),
+        looked up at each step with the measured speed ``y(t) − y(t−1)``: tight at rest,
+        wide on a fast approach that the linear model brakes too early.
     compensation : StickSlipCompensation or None, optional
         Stick-slip compensation around the chain's move (:mod:`mpc.compensation`): the QP
         plans the model command within all limits, the compensated command is clipped
@@ -169,7 +173,7 @@ class ConstrainedDMC(DMC):
         solver_settings: Mapping[str, Any] | None = None,
         N: int | None = None,
         unconstrained_first: bool = True,
-        y_margin: float | ArrayLike | None = None,
+        y_margin: float | ArrayLike | SpeedMargins | None = None,
         compensation: StickSlipCompensation | None = None,
     ) -> None:
         if not isinstance(constraints, Constraints):
@@ -213,6 +217,7 @@ class ConstrainedDMC(DMC):
         self.last_solution: Solution | None = None
         self.last_problem: QPProblem | None = None
         self._warm: WarmStart | None = None
+        self._speed = 0.0
 
     def replace_model(self, model: StepResponse) -> None:
         """Swap the step response keeping the history (:meth:`DMC.replace_model`), and the
@@ -242,7 +247,7 @@ class ConstrainedDMC(DMC):
             update(self.qp.structure)
 
     # ------------------------------------------------------------------ one QP
-    def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float) -> Solution:
+    def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float, speed: float = 0.0) -> Solution:
         """Solve one step's QP for a free response, setpoints and previous command.
 
         Parameters
@@ -253,6 +258,9 @@ class ConstrainedDMC(DMC):
             Setpoint, scalar or length ``p`` (mm), finite.
         u_prev : float
             Command applied at the previous sample (V), finite.
+        speed : float, optional
+            Measured ``y(t) − y(t−1)`` (mm per sample) for speed-dependent ``y_margin``
+            (ignored otherwise), finite. Default 0 (at rest).
 
         Returns
         -------
@@ -265,10 +273,10 @@ class ConstrainedDMC(DMC):
             raise MPCValueError(f"f must be a finite array of length p = {self.p}, got shape {fv.shape}")
         wv = self._setpoint_vector(w)
         u_prev = check_real("u_prev", u_prev)
-        return self._solve(fv, wv, u_prev)
+        return self._solve(fv, wv, u_prev, check_real("speed", speed))
 
-    def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> Solution:
-        problem = self.qp.problem(f, w, u_prev)
+    def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float, speed: float = 0.0) -> Solution:
+        problem = self.qp.problem(f, w, u_prev, speed)
         warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
         sol = self.chain.solve(problem, u_prev, warm)
         self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
@@ -289,10 +297,16 @@ class ConstrainedDMC(DMC):
             logger.warning("constrained DMC: fallback #%d for cause %r (%s), plan from %r", n, cause, sol.cause,
                            sol.path)
 
-    # ------------------------------------------------------------------ DMC hook
+    # ------------------------------------------------------------------ DMC hooks
+    def _predict_free(self, y: float) -> np.ndarray:
+        """The free response (:meth:`DMC._predict_free`); also keeps the measured speed
+        ``y(t) − y(t−1)`` for speed-dependent margins (0 at the first step)."""
+        self._speed = 0.0 if self._y_prev is None else y - self._y_prev
+        return super()._predict_free(y)
+
     def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
         """First move of the chain's plan, through ``clip_move``."""
-        sol = self._solve(f, w, self._u)
+        sol = self._solve(f, w, self._u, self._speed)
         self._count(sol)
         d = float(sol.du[0])
         if not math.isfinite(d):  # cannot happen after the chain; kept as the last guard

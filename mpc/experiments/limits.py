@@ -20,17 +20,18 @@ from typing import Any
 
 import numpy as np
 
-from identification import identify_plant
+from identification import IdentificationResult, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
-from ..errors import MPCValueError
+from ..errors import MPCTypeError, MPCValueError
 from ..reference import StepReference
 from ..report import Column, Table
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
+from .margins import bench_speed_margins
 
 __all__ = ["LimitsDemoResult", "LimitsRow", "run_limits_demo"]
 
@@ -188,6 +189,7 @@ def _row(name: str, tr: Trajectory, c: Constraints, target: float, y0: float, en
 def run_limits_demo(
     model: StepResponse | None = None,
     *,
+    ident: IdentificationResult | None = None,
     start: float = 100.0,
     target: float = 450.0,
     y_max: float = 460.0,
@@ -207,8 +209,11 @@ def run_limits_demo(
     Parameters
     ----------
     model : StepResponse, optional
-        Step-response model; default identified from the bench
+        Step-response model; default that of ``ident``, else identified from the bench
         (``identification.identify_plant``, ``seed``).
+    ident : IdentificationResult or None, optional
+        An identification of the default bench to take the model and the ``"identified"``
+        margins from when ``model`` is None (the demo's, to identify once). Default None.
     start, target : float, optional
         Initial position and setpoint after 0.3 s (mm).
     y_max, du_max : float, optional
@@ -234,20 +239,24 @@ def run_limits_demo(
         :mod:`mpc.experiments._progress`). Default None.
     y_margin : float, array_like, None or "identified", optional
         Stroke margins of the constrained rows against model mismatch (mm per prediction
-        step, ``ConstrainedDMC(y_margin=...)``). ``"identified"`` (default): the 99 %
-        quantiles of the identified model's k-step prediction errors
-        (:meth:`identification.IdentificationResult.prediction_margins`) when ``model`` is
-        identified here, none when a ``model`` is given; None: no margin.
+        step, ``ConstrainedDMC(y_margin=...)``), or :class:`identification.SpeedMargins`.
+        ``"identified"`` (default): the identified model's speed-dependent 99 % margins,
+        fitted on its validation experiment and a braking experiment at ``du_max``
+        (:func:`mpc.experiments.margins.bench_speed_margins`), when ``model`` is identified
+        here; none when a ``model`` is given; None: no margin.
 
     Returns
     -------
     LimitsDemoResult
     """
     if model is None:
-        ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+        if ident is None:
+            ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
+        elif not isinstance(ident, IdentificationResult):
+            raise MPCTypeError(f"ident must be an IdentificationResult or None, got {type(ident).__name__}")
         model = ident.step_response
-        if isinstance(y_margin, str):
-            y_margin = ident.prediction_margins(max(p, 20))
+        if isinstance(y_margin, str) and y_margin == "identified":
+            y_margin = bench_speed_margins(ident, max(p, 20), du_max, seed=seed)
     if isinstance(y_margin, str):
         if y_margin != "identified":
             raise MPCValueError(f"y_margin must be a number, an array, None or 'identified', got {y_margin!r}")

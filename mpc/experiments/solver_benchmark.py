@@ -41,12 +41,12 @@ from ..constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
 from ..dmc import DMC
 from ..errors import MPCValueError
-from ..qp import active_set, available_backends
 from ..reference import StepReference
 from ..report import Column, Table
 from ..qp import active_set, available_backends, make_backend
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
+from .margins import bench_speed_margins
 from .dompc_peer import DoMPCController, LaggedIntegrator, dompc_available, fit_lagged_integrator
 
 __all__ = [
@@ -346,12 +346,14 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
                         t_us, its[: traj.t.size] if its.size else its)
 
 
-def _bench_model(seed: int, Ts: float, identify: bool, p: int) -> tuple[StepResponse, str, Any]:
-    """The DMCs' model of the bench, how it was had, and its stroke margins (mm per step)."""
+def _bench_model(seed: int, Ts: float, identify: bool, p: int,
+                 du_max: float) -> tuple[StepResponse, str, Any]:
+    """The DMCs' model of the bench, how it was had, and its stroke margins (speed margins
+    for the slew limit ``du_max``, :func:`mpc.experiments.margins.bench_speed_margins`)."""
     if identify:
         ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)
         return (ident.step_response, f"identified (seed {seed}, fit {ident.fit_percent:.1f} %)",
-                ident.prediction_margins(p))
+                bench_speed_margins(ident, p, du_max, seed=seed))
     return LINEAR_MODEL.step_response(100, Ts), "linear lagged integrator", None
 
 
@@ -423,7 +425,7 @@ def run_solver_benchmark(
     per_round = 1 + len(backends) + ("osqp" in backends) + bool(have_dompc)
     tick = progress_counter(progress, len(scenarios) * repeats * per_round)
     for scen in scenarios:
-        model, peer_model, make_plant, note, margins = _scenario(scen, y0, seed, Ts, identify, p)
+        model, peer_model, make_plant, note, margins = _scenario(scen, y0, seed, Ts, identify, p, constraints.du_max)
         notes += [note] if note else []
         make_plant()   # warm-up (numba compilation of the bench) outside the timed loops
         entries = _entries(model, peer_model, backends, have_dompc, p, m, lam, Ts, constraints, solver_settings,
@@ -439,15 +441,15 @@ def run_solver_benchmark(
 
 
 def _scenario(scen: str, y0: float, seed: int, Ts: float, identify: bool,
-              p: int) -> tuple[StepResponse, Any, Callable[[], Any], str, Any]:
+              p: int, du_max: float) -> tuple[StepResponse, Any, Callable[[], Any], str, Any]:
     """The model of the DMCs, the model of do-mpc, a plant factory, a note and the stroke
     margins of the constrained DMCs for one loop (none on the linear plant: model = plant)."""
     if scen == "bench":
-        model, how, margins = _bench_model(seed, Ts, identify, p)
+        model, how, margins = _bench_model(seed, Ts, identify, p, du_max)
         peer_model = fit_lagged_integrator(model)
         note = (f"bench: model {how}; do-mpc model: lagged integrator fitted to it "
                 f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V); constrained DMCs with the "
-                f"identification's 99 % prediction margins" if margins is not None else "")
+                f"speed-dependent 99 % margins (validation + braking experiment)" if margins is not None else "")
         return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note, margins
     return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), "", None
 

@@ -26,6 +26,10 @@ Constraints (OSQP form ``l ≤ A x ≤ u``), row blocks in this order
 3. **Stroke** on the prediction over the prediction horizon (if a stroke limit is finite):
    ``y_min + δ_k − f_k ≤ (G·Δu)_k ≤ y_max − δ_k − f_k``, where ``δ_k ≥ 0`` is the optional
    margin for model mismatch (``y_margin``), for the steps k whose row of G is not zero.
+   With speed-dependent margins (:class:`identification.SpeedMargins`) the upper and the
+   lower margin of each step are looked up at every step from the measured speed
+   (:meth:`DenseQP.problem`'s ``speed``); where the two would leave no room between the
+   limits they are scaled down together until the band is a single value.
    The first steps of a plant with dead time (``g_1 = … = g_d = 0``) are fixed by the past
    moves: no plan changes them, so a row for them could only make the problem infeasible
    (when the past already drives the prediction beyond a limit), never change the plan.
@@ -69,6 +73,8 @@ from itertools import accumulate
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
+
+from identification.margins import SpeedMargins
 
 from .._validation import check_real
 from ..constraints import Constraints
@@ -455,9 +461,10 @@ class DenseQP:
         Move weight λ of eq 20, ``>= 0``.
     constraints : Constraints
         Voltage, slew and stroke limits.
-    y_margin : float, array_like or None, optional
-        Tightening of the stroke limits per prediction step, mm (:func:`stroke_margins`).
-        The tightened band must stay non-empty at every step.
+    y_margin : float, array_like, SpeedMargins or None, optional
+        Tightening of the stroke limits per prediction step, mm (:func:`stroke_margins`),
+        or speed-dependent margins looked up at each step (module docstring). The
+        tightened band must stay non-empty at every step (at rest for SpeedMargins).
 
     Attributes
     ----------
@@ -465,7 +472,9 @@ class DenseQP:
         The prediction steps (0-based) that have a stroke row: those whose row of G is not
         zero (module docstring).
     margins : numpy.ndarray, shape (p,)
-        The stroke margins δ per prediction step, mm.
+        The constant stroke margins δ per prediction step, mm (zero with SpeedMargins).
+    speed_margins : SpeedMargins or None
+        The speed-dependent margins, if given.
 
     Notes
     -----
@@ -474,7 +483,7 @@ class DenseQP:
     """
 
     def __init__(self, G: ArrayLike, lam: float, constraints: Constraints,
-                 y_margin: float | ArrayLike | None = None) -> None:
+                 y_margin: float | ArrayLike | SpeedMargins | None = None) -> None:
         G = _as_matrix("G", G)
         lam = check_real("lam", lam)
         if lam < 0.0:
@@ -482,11 +491,13 @@ class DenseQP:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
         p, m = G.shape
-        margins = stroke_margins(y_margin, p)
-        if constraints.has_y_limits and np.any(constraints.y_min + margins > constraints.y_max - margins):
+        self.speed_margins = y_margin if isinstance(y_margin, SpeedMargins) else None
+        margins = stroke_margins(None if self.speed_margins is not None else y_margin, p)
+        up, lo = (margins, margins) if self.speed_margins is None else self.speed_margins.at(0.0, p)
+        if constraints.has_y_limits and np.any(constraints.y_min + lo > constraints.y_max - up):
             raise MPCValueError(
                 f"y_margin leaves no room between y_min = {constraints.y_min} and y_max = {constraints.y_max} "
-                f"(largest margin {margins.max():.3g} mm)")
+                f"(largest margin {max(up.max(), lo.max()):.3g} mm{' at rest' if self.speed_margins else ''})")
         self.lam, self.constraints, self.p, self.m = lam, constraints, p, m
         self.margins = margins
         self._build(G, np.flatnonzero(np.any(G != 0.0, axis=1)))
@@ -505,6 +516,8 @@ class DenseQP:
         self._l0 = np.concatenate(lo) if lo else np.zeros(0)
         self._u0 = np.concatenate(hi) if hi else np.zeros(0)
         idle = rows.stroke.start + np.flatnonzero(~np.any(A[rows.stroke] != 0.0, axis=1))
+        live = np.setdiff1d(np.arange(rows.stroke.start, rows.stroke.stop), idle)
+        self._stroke_live = (live, steps[live - rows.stroke.start])   # rows of A, their steps
         self._l0[idle] = np.where(np.isfinite(self._l0[idle]), -1.0, -math.inf)
         self._u0[idle] = np.where(np.isfinite(self._u0[idle]), 1.0, math.inf)
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
@@ -575,7 +588,7 @@ class DenseQP:
         self.structure = replace(st, P=P, A=A)
         return True
 
-    def problem(self, f: np.ndarray, w: np.ndarray, u_prev: float) -> QPProblem:
+    def problem(self, f: np.ndarray, w: np.ndarray, u_prev: float, speed: float = 0.0) -> QPProblem:
         """The QP of one step.
 
         Parameters
@@ -586,6 +599,9 @@ class DenseQP:
             Setpoints over the prediction horizon, mm.
         u_prev : float
             Command applied at the previous sample, V.
+        speed : float, optional
+            Measured ``y(t) − y(t−1)`` (mm per sample), for :attr:`speed_margins` only
+            (ignored otherwise). Default 0 (at rest).
 
         Returns
         -------
@@ -596,7 +612,26 @@ class DenseQP:
         fu[: self.p] = f
         fu[self.p] = u_prev
         d = self._B @ fu
-        return QPProblem(self.structure, q, self._l0 - d, self._u0 - d)
+        l, u = self._l0 - d, self._u0 - d
+        if self.speed_margins is not None and self._stroke_live[0].size:
+            self._tighten(l, u, speed)
+        return QPProblem(self.structure, q, l, u)
+
+    def _tighten(self, l: np.ndarray, u: np.ndarray, speed: float) -> None:
+        """Move the live stroke rows' bounds in by the speed margins (module docstring)."""
+        rows, steps = self._stroke_live
+        up, lo = self.speed_margins.at(speed, self.p)
+        up, lo = up[steps], lo[steps]
+        c = self.constraints
+        band = c.y_max - c.y_min
+        total = up + lo
+        if np.isfinite(band) and np.any(total > band):
+            scale = np.where(total > band, band * (1.0 - 1e-9) / np.maximum(total, 1e-300), 1.0)
+            up, lo = up * scale, lo * scale
+        if math.isfinite(c.y_max):
+            u[rows] -= up
+        if math.isfinite(c.y_min):
+            l[rows] += lo
 
     def unconstrained_plan(self, problem: QPProblem) -> np.ndarray:
         """The minimiser with every limit ignored, ``−P⁻¹q``: eq 21's plan for this step.
