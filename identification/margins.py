@@ -6,11 +6,19 @@ cover the worst case everywhere: the large errors of a fast approach braked at t
 limit (:mod:`identification.braking`) then tighten the limits by the same amount at rest,
 where the prediction is good, and a setpoint near a limit becomes unreachable. The errors
 depend on the state: at rest the bench stays put (or lags the model out of the dead band),
-at full speed it decelerates later than the linear model says. :class:`SpeedMargins`
-keeps, for each signed speed bin ``v`` (the last measured increment, mm per sample) and
-each step ``k``, the ``quantile`` of the error above the prediction (``e_k > 0``: the upper
-margin) and below it (the lower margin) seen on records; the controller looks the
-margins up with the speed it measures at each step (``ConstrainedDMC(y_margin=...)``).
+at full speed it decelerates later than the linear model says, and the error grows with
+how far the prediction travels. :class:`SpeedMargins` models the error ``e_k`` beyond a
+prediction that moves by ``D_k = ŷ(t+k|t) − y(t)`` towards a side as
+``e_k <= max(a_k, c_k·D_k)``: an offset ``a_k`` (mm) for plans that barely move and a
+relative overrun ``c_k`` for plans that travel, both per signed speed bin ``v`` (the last
+measured increment, mm per sample) and step, the ``quantile`` of what records show
+(``a_k`` over samples with ``D_k`` below ``small_mm``, ``c_k`` of ``e_k / D_k`` over the
+others). The constraint ``ŷ + max(a, c·(ŷ − y)) <= y_max`` is two linear bounds on the same
+prediction, so it stays one stroke row with the bound ``min(y_max − a, y + (y_max − y) /
+(1 + c))``: the margin :meth:`SpeedMargins.margins` returns is ``max(a, c/(1+c)·(y_max −
+y))``, small near the limit at rest (so a setpoint next to a limit stays reachable) and
+wide on a fast approach from afar. The controller looks it up at each step with the
+speed and position it measures (``ConstrainedDMC(y_margin=...)``).
 
 Only errors in the direction the prediction moves count: a sample enters the upper table
 at step k when the predicted displacement ``ŷ(t+k|t) − y(t)`` is ``>= 0`` (the prediction
@@ -25,10 +33,11 @@ increment form (the measured slope held: ``ŷ(t+k|t) = y(t) + k·(Δy(t) − Δy
 y_m(t+k) − y_m(t)``, :mod:`mpc.dmc`), else the position form (eq 13-15, the offset held),
 with ``y_m`` the model simulated over each record from its input.
 
-Both tables are made non-decreasing in k and, on each side of rest, in ``|v|`` (a faster
-speed never gets a smaller margin than a slower one in the same direction: the fastest bin
-covers every faster speed), and bins with fewer than ``min_samples`` samples take the
-values of their slower neighbour.
+The offsets are made non-decreasing in k; offsets and gains are made non-decreasing in
+``|v|`` on the side they guard (the upper tables for upward speeds, the lower for
+downward: a faster approach never gets a smaller margin than a slower one, and the
+fastest bin covers every faster speed); cells (bin and step) with fewer than
+``min_samples`` samples take the values of their slower neighbour.
 """
 
 from __future__ import annotations
@@ -38,7 +47,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ._checks import check_fraction, check_positive_int
+from ._checks import check_fraction, check_positive, check_positive_int
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 from .models import PolynomialModel
@@ -101,8 +110,10 @@ class SpeedMargins:
         Increasing positive bin edges of ``|Δy|`` (mm per sample); the signed bins are
         ``(−∞, −e_nb), …, (−e_1, −e_0]``, rest ``(−e_0, e_0)``, ``[e_0, e_1), …, [e_nb, ∞)``.
     upper, lower : numpy.ndarray, shape (2·nb + 1, horizon)
-        Margins (mm, ``>= 0``) of the upper and the lower stroke limit per signed bin
+        Offsets ``a`` (mm, ``>= 0``) of the upper and the lower stroke limit per signed bin
         (row ``nb`` is rest) and prediction step.
+    upper_gain, lower_gain : numpy.ndarray, shape (2·nb + 1, horizon)
+        Relative overruns ``c`` (``>= 0``), same layout.
     quantile : float
         The quantile the tables were fitted at.
     samples : numpy.ndarray of int, shape (2·nb + 1,)
@@ -112,28 +123,32 @@ class SpeedMargins:
     edges: np.ndarray
     upper: np.ndarray
     lower: np.ndarray
+    upper_gain: np.ndarray
+    lower_gain: np.ndarray
     quantile: float
     samples: np.ndarray
 
     def __post_init__(self) -> None:
         e = np.asarray(self.edges, dtype=float)
-        up, lo = np.asarray(self.upper, dtype=float), np.asarray(self.lower, dtype=float)
         nbin = 2 * e.size + 1
         if e.ndim != 1 or e.size == 0 or not np.all(np.isfinite(e)) or e[0] <= 0 or np.any(np.diff(e) <= 0):
             raise IdentificationValueError(f"edges must be increasing positive speeds, got {self.edges!r}")
-        for name, a in (("upper", up), ("lower", lo)):
+        object.__setattr__(self, "edges", e)
+        e.setflags(write=False)
+        shape = None
+        for name in ("upper", "lower", "upper_gain", "lower_gain"):
+            a = np.array(getattr(self, name), dtype=float)
             if a.ndim != 2 or a.shape[0] != nbin or a.shape[1] == 0:
                 raise IdentificationValueError(f"{name} must have shape (2·len(edges) + 1, horizon) = ({nbin}, h), "
                                                f"got {a.shape}")
             if not np.all(np.isfinite(a)) or np.any(a < 0.0):
-                raise IdentificationValueError(f"{name} must hold finite margins >= 0 mm")
-        if up.shape != lo.shape:
-            raise IdentificationValueError(f"upper and lower must have the same shape, got {up.shape} and {lo.shape}")
-        for a in (e, up, lo):
+                raise IdentificationValueError(f"{name} must hold finite values >= 0")
+            if shape is not None and a.shape != shape:
+                raise IdentificationValueError(f"upper, lower and the gains must have the same shape, got {a.shape} "
+                                               f"and {shape}")
+            shape = a.shape
             a.setflags(write=False)
-        object.__setattr__(self, "edges", e)
-        object.__setattr__(self, "upper", up)
-        object.__setattr__(self, "lower", lo)
+            object.__setattr__(self, name, a)
 
     @property
     def horizon(self) -> int:
@@ -166,39 +181,105 @@ class SpeedMargins:
             Steps wanted; beyond :attr:`horizon` the last value is held. Default
             :attr:`horizon`.
         """
-        i = self.bin(speed)
-        up, lo = self.upper[i], self.lower[i]
-        if p is None or p == up.size:
-            return up, lo
+        return self._rows(self.bin(speed), p, self.upper, self.lower)
+
+    def gains(self, speed: float, p: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The upper and lower relative overruns ``c_1..c_p`` at a measured speed.
+
+        Parameters
+        ----------
+        speed : float
+            ``y(t) − y(t − 1)``, mm per sample.
+        p : int or None, optional
+            Steps wanted, as for :meth:`at`.
+        """
+        return self._rows(self.bin(speed), p, self.upper_gain, self.lower_gain)
+
+    def _rows(self, i: int, p: int | None, up: np.ndarray, lo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if p is None or p == up.shape[1]:
+            return up[i], lo[i]
         p = check_positive_int("p", p)
-        idx = np.minimum(np.arange(p), up.size - 1)
-        return up[idx], lo[idx]
+        idx = np.minimum(np.arange(p), up.shape[1] - 1)
+        return up[i, idx], lo[i, idx]
+
+    def margins(self, speed: float, y: float, y_min: float, y_max: float,
+                p: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The margins ``δ_1..δ_p`` (mm) of the upper and the lower limit at a measured
+        speed and position: ``max(a, c/(1+c)·d)`` with ``d`` the distance to that limit
+        (``>= 0``; 0 for an infinite limit's margin, module docstring). A relative overrun
+    needs the prediction to travel at least ``small_mm``: where the records never saw
+    that from rest within k steps, ``c_k`` at rest is 0.
+
+        Parameters
+        ----------
+        speed : float
+            ``y(t) − y(t − 1)``, mm per sample.
+        y : float
+            Measured position ``y(t)``, mm.
+        y_min, y_max : float
+            The stroke limits, mm (``±inf`` when absent).
+        p : int or None, optional
+            Steps wanted, as for :meth:`at`.
+        """
+        i = self.bin(speed)
+        a_up, a_lo = self._rows(i, p, self.upper, self.lower)
+        c_up, c_lo = self._rows(i, p, self.upper_gain, self.lower_gain)
+        d_up = max(y_max - y, 0.0) if np.isfinite(y_max) else 0.0
+        d_lo = max(y - y_min, 0.0) if np.isfinite(y_min) else 0.0
+        return (np.maximum(a_up, c_up / (1.0 + c_up) * d_up), np.maximum(a_lo, c_lo / (1.0 + c_lo) * d_lo))
 
     def largest(self) -> float:
-        """The largest margin in either table (mm)."""
+        """The largest offset ``a`` in either table (mm)."""
         return float(max(self.upper.max(), self.lower.max()))
 
 
-def _monotone(table: np.ndarray, counts: np.ndarray, min_samples: int) -> np.ndarray:
+def _monotone(table: np.ndarray, counts: np.ndarray, min_samples: int, ahead: int,
+              in_k: bool = True, fill_rest: bool = True) -> np.ndarray:
     """Fill thin cells (fewer than ``min_samples``, per bin and step) from the slower
-    neighbour and make ``table`` non-decreasing outwards from rest (row ``nb``) on each
-    side and in k. A thin cell at rest takes the largest value of its column."""
+    neighbour, make ``table`` non-decreasing outwards from rest (row ``nb``) on the side
+    ``ahead`` (+1: moving up, the upper table; −1: the lower) and, with ``in_k``, in k.
+    With ``fill_rest`` a thin cell at rest takes the largest value of its column; without,
+    it keeps its own value (0 when empty)."""
     t = table.copy()
     nb = (t.shape[0] - 1) // 2
     thin = counts < min_samples
-    rest_thin = thin[nb]
-    t[nb, rest_thin] = t[:, rest_thin].max(axis=0)
-    for side in (range(nb + 1, 2 * nb + 1), range(nb - 1, -1, -1)):
+    if fill_rest:
+        rest_thin = thin[nb]
+        t[nb, rest_thin] = t[:, rest_thin].max(axis=0)
+    for direction, side in ((1, range(nb + 1, 2 * nb + 1)), (-1, range(nb - 1, -1, -1))):
         prev = nb
         for i in side:
-            t[i] = np.where(thin[i], t[prev], np.maximum(t[i], t[prev]))
+            grown = np.maximum(t[i], t[prev]) if direction == ahead else t[i]
+            t[i] = np.where(thin[i], t[prev], grown)
             prev = i
-    return np.maximum.accumulate(t, axis=1)
+    return np.maximum.accumulate(t, axis=1) if in_k else t
+
+
+def _cells(e: np.ndarray, disp: np.ndarray, bins: np.ndarray, nbin: int, q: float,
+           small: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per bin and step: the ``q``-quantile offset over samples whose displacement towards
+    the side is in ``[0, small)``, the ``q``-quantile of ``e / D`` over those with ``D >=
+    small``, and the sample counts of each (errors and displacements already signed
+    towards the side)."""
+    horizon = e.shape[0]
+    a, c = np.zeros((nbin, horizon)), np.zeros((nbin, horizon))
+    na, nc = np.zeros((nbin, horizon), dtype=int), np.zeros((nbin, horizon), dtype=int)
+    for i in np.unique(bins):
+        ei, di = e[:, bins == i], disp[:, bins == i]
+        for k in range(horizon):
+            near = (di[k] >= 0.0) & (di[k] < small)
+            far = di[k] >= small
+            na[i, k], nc[i, k] = int(near.sum()), int(far.sum())
+            if na[i, k]:
+                a[i, k] = max(float(np.quantile(ei[k, near], q)), 0.0)
+            if nc[i, k]:
+                c[i, k] = max(float(np.quantile(ei[k, far] / di[k, far], q)), 0.0)
+    return a, c, na, nc
 
 
 def speed_margins(model: PolynomialModel, records: IOData | Sequence[IOData], horizon: int,
                   quantile: float = 0.99, *, edges: Sequence[float] = DEFAULT_SPEED_EDGES,
-                  min_samples: int = 20) -> SpeedMargins:
+                  min_samples: int = 20, small_mm: float = 2.0) -> SpeedMargins:
     """Fit :class:`SpeedMargins` on records (e.g. the validation experiment and a
     :func:`identification.braking_experiment`).
 
@@ -215,7 +296,10 @@ def speed_margins(model: PolynomialModel, records: IOData | Sequence[IOData], ho
     edges : sequence of float, optional
         Increasing positive bin edges of ``|Δy|``, mm per sample.
     min_samples : int, optional
-        Fewest samples for a bin to have its own values, ``>= 1``. Default 20.
+        Fewest samples for a cell to have its own values, ``>= 1``. Default 20.
+    small_mm : float, optional
+        Predicted displacement (mm, ``> 0``) below which a sample counts towards the
+        offset ``a`` rather than the relative overrun ``c``. Default 2.
 
     Returns
     -------
@@ -224,31 +308,27 @@ def speed_margins(model: PolynomialModel, records: IOData | Sequence[IOData], ho
     Raises
     ------
     IdentificationValueError
-        Bad arguments, or fewer than ``min_samples`` samples at rest in the records.
+        Bad arguments, or fewer than ``min_samples`` near-still samples at rest.
     """
     q = check_fraction("quantile", quantile, closed_high=True)
     min_samples = check_positive_int("min_samples", min_samples)
+    small = check_positive("small_mm", small_mm, unit="mm")
     recs = [records] if isinstance(records, IOData) else list(records)
     if not recs:
         raise IdentificationValueError("records must hold at least one IOData")
     e_all, d_all, v_all = zip(*(predictor_errors(model, r, horizon) for r in recs))
     e, disp, v = np.concatenate(e_all, axis=1), np.concatenate(d_all, axis=1), np.concatenate(v_all)
-    proto = SpeedMargins(np.asarray(edges, dtype=float), np.zeros((2 * len(edges) + 1, 1)),
-                         np.zeros((2 * len(edges) + 1, 1)), q, np.zeros(0))
+    nbin = 2 * len(edges) + 1
+    zeros = np.zeros((nbin, 1))
+    proto = SpeedMargins(np.asarray(edges, dtype=float), zeros, zeros, zeros, zeros, q, np.zeros(0))
     bins = np.array([proto.bin(s) for s in v])
-    nbin = 2 * proto.edges.size + 1
-    counts = np.bincount(bins, minlength=nbin)
-    tables = []
+    out = []
     for sign in (1.0, -1.0):           # upper side: e where the prediction moves up; lower: −e, down
-        table, cells = np.zeros((nbin, horizon)), np.zeros((nbin, horizon), dtype=int)
-        for i in np.flatnonzero(counts):
-            ei, di = sign * e[:, bins == i], sign * disp[:, bins == i]
-            for k in range(horizon):
-                sel = ei[k, di[k] >= 0.0]
-                cells[i, k] = sel.size
-                table[i, k] = max(float(np.quantile(sel, q)), 0.0) if sel.size else 0.0
-        if cells[nbin // 2].max() < min_samples:
-            raise IdentificationValueError(
-                f"the records hold {counts[nbin // 2]} samples at rest, fewer than min_samples = {min_samples}")
-        tables.append(_monotone(table, cells, min_samples))
-    return SpeedMargins(proto.edges, tables[0], tables[1], q, counts)
+        a, c, na, nc = _cells(sign * e, sign * disp, bins, nbin, q, small)
+        if na[nbin // 2].max() < min_samples:
+            raise IdentificationValueError(f"the records hold {int(na[nbin // 2].max())} near-still samples at rest, "
+                                           f"fewer than min_samples = {min_samples}")
+        out.append((_monotone(a, na, min_samples, int(sign)),
+                    _monotone(c, nc, min_samples, int(sign), in_k=False, fill_rest=False)))
+    return SpeedMargins(proto.edges, out[0][0], out[1][0], out[0][1], out[1][1], q,
+                        np.bincount(bins, minlength=nbin))

@@ -218,6 +218,7 @@ class ConstrainedDMC(DMC):
         self.last_problem: QPProblem | None = None
         self._warm: WarmStart | None = None
         self._speed = 0.0
+        self._y_now: float | None = None
 
     def replace_model(self, model: StepResponse) -> None:
         """Swap the step response keeping the history (:meth:`DMC.replace_model`), and the
@@ -247,7 +248,8 @@ class ConstrainedDMC(DMC):
             update(self.qp.structure)
 
     # ------------------------------------------------------------------ one QP
-    def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float, speed: float = 0.0) -> Solution:
+    def solve(self, f: ArrayLike, w: float | ArrayLike, u_prev: float, speed: float = 0.0,
+              y: float | None = None) -> Solution:
         """Solve one step's QP for a free response, setpoints and previous command.
 
         Parameters
@@ -261,6 +263,8 @@ class ConstrainedDMC(DMC):
         speed : float, optional
             Measured ``y(t) − y(t−1)`` (mm per sample) for speed-dependent ``y_margin``
             (ignored otherwise), finite. Default 0 (at rest).
+        y : float or None, optional
+            Measured position (mm) for speed-dependent ``y_margin``; default ``f[0]``.
 
         Returns
         -------
@@ -273,10 +277,12 @@ class ConstrainedDMC(DMC):
             raise MPCValueError(f"f must be a finite array of length p = {self.p}, got shape {fv.shape}")
         wv = self._setpoint_vector(w)
         u_prev = check_real("u_prev", u_prev)
-        return self._solve(fv, wv, u_prev, check_real("speed", speed))
+        y = None if y is None else check_real("y", y)
+        return self._solve(fv, wv, u_prev, check_real("speed", speed), y)
 
-    def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float, speed: float = 0.0) -> Solution:
-        problem = self.qp.problem(f, w, u_prev, speed)
+    def _solve(self, f: np.ndarray, w: np.ndarray, u_prev: float, speed: float = 0.0,
+               y: float | None = None) -> Solution:
+        problem = self.qp.problem(f, w, u_prev, speed, y)
         warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
         sol = self.chain.solve(problem, u_prev, warm)
         self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
@@ -300,13 +306,15 @@ class ConstrainedDMC(DMC):
     # ------------------------------------------------------------------ DMC hooks
     def _predict_free(self, y: float) -> np.ndarray:
         """The free response (:meth:`DMC._predict_free`); also keeps the measured speed
-        ``y(t) − y(t−1)`` for speed-dependent margins (0 at the first step)."""
+        ``y(t) − y(t−1)`` and the position for speed-dependent margins (speed 0 at the
+        first step)."""
         self._speed = 0.0 if self._y_prev is None else y - self._y_prev
+        self._y_now = y
         return super()._predict_free(y)
 
     def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
         """First move of the chain's plan, through ``clip_move``."""
-        sol = self._solve(f, w, self._u, self._speed)
+        sol = self._solve(f, w, self._u, self._speed, self._y_now)
         self._count(sol)
         d = float(sol.du[0])
         if not math.isfinite(d):  # cannot happen after the chain; kept as the last guard

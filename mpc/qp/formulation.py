@@ -493,7 +493,7 @@ class DenseQP:
         p, m = G.shape
         self.speed_margins = y_margin if isinstance(y_margin, SpeedMargins) else None
         margins = stroke_margins(None if self.speed_margins is not None else y_margin, p)
-        up, lo = (margins, margins) if self.speed_margins is None else self.speed_margins.at(0.0, p)
+        up, lo = (margins, margins) if self.speed_margins is None else self.speed_margins.at(0.0, p)   # offsets
         if constraints.has_y_limits and np.any(constraints.y_min + lo > constraints.y_max - up):
             raise MPCValueError(
                 f"y_margin leaves no room between y_min = {constraints.y_min} and y_max = {constraints.y_max} "
@@ -588,7 +588,8 @@ class DenseQP:
         self.structure = replace(st, P=P, A=A)
         return True
 
-    def problem(self, f: np.ndarray, w: np.ndarray, u_prev: float, speed: float = 0.0) -> QPProblem:
+    def problem(self, f: np.ndarray, w: np.ndarray, u_prev: float, speed: float = 0.0,
+                y: float | None = None) -> QPProblem:
         """The QP of one step.
 
         Parameters
@@ -602,6 +603,10 @@ class DenseQP:
         speed : float, optional
             Measured ``y(t) − y(t−1)`` (mm per sample), for :attr:`speed_margins` only
             (ignored otherwise). Default 0 (at rest).
+        y : float or None, optional
+            Measured ``y(t)`` (mm), for :attr:`speed_margins` only (the margins grow with
+            the distance to each limit: :meth:`identification.SpeedMargins.margins`).
+            Default ``f[0]``.
 
         Returns
         -------
@@ -614,15 +619,15 @@ class DenseQP:
         d = self._B @ fu
         l, u = self._l0 - d, self._u0 - d
         if self.speed_margins is not None and self._stroke_live[0].size:
-            self._tighten(l, u, speed)
+            self._tighten(l, u, speed, float(f[0]) if y is None else y)
         return QPProblem(self.structure, q, l, u)
 
-    def _tighten(self, l: np.ndarray, u: np.ndarray, speed: float) -> None:
+    def _tighten(self, l: np.ndarray, u: np.ndarray, speed: float, y: float) -> None:
         """Move the live stroke rows' bounds in by the speed margins (module docstring)."""
         rows, steps = self._stroke_live
-        up, lo = self.speed_margins.at(speed, self.p)
-        up, lo = up[steps], lo[steps]
         c = self.constraints
+        up, lo = self.speed_margins.margins(speed, y, c.y_min, c.y_max, self.p)
+        up, lo = up[steps], lo[steps]
         band = c.y_max - c.y_min
         total = up + lo
         if np.isfinite(band) and np.any(total > band):

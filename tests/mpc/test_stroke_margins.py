@@ -1,0 +1,89 @@
+"""Speed-dependent stroke margins in the QP and in closed loop (issue 10): the bounds the
+QP gets are the hand-computed ones, and on the solver benchmark's bench scenario (a full-
+speed approach to 470 mm under a 480 mm bound, 0.5 V per sample slew) the identified
+model with margins from a braking experiment keeps the bench within 1 mm of the bound,
+where the PRBS margins let it run to ~488 mm."""
+
+import numpy as np
+import pytest
+
+from identification import SpeedMargins, identify_plant
+from mpc import ConstrainedDMC, Constraints, run_closed_loop
+from mpc.experiments.margins import bench_speed_margins
+from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE
+from mpc.qp.formulation import DenseQP
+from mpc.reference import StepReference
+from plant import CylinderParams, PneumaticCylinder
+
+
+def margins_table(a_up, a_lo, c_up, c_lo, p):
+    one = np.ones((3, p))
+    return SpeedMargins(edges=np.array([1.0]), upper=a_up * one, lower=a_lo * one, upper_gain=c_up * one,
+                        lower_gain=c_lo * one, quantile=0.99, samples=np.ones(3))
+
+
+def test_the_stroke_rows_get_the_margins_of_the_measured_speed_and_position():
+    rng = np.random.default_rng(0)
+    G = np.tril(np.ones((6, 3)))[:, :3] * 2.0
+    G[0] = 0.0                                            # dead time: no row at step 1
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=100.0)
+    sm = SpeedMargins(edges=np.array([1.0]), upper=np.tile([[1.0], [2.0], [3.0]], (1, 6)),
+                      lower=np.full((3, 6), 0.5), upper_gain=np.full((3, 6), 0.25),
+                      lower_gain=np.zeros((3, 6)), quantile=0.99, samples=np.ones(3))
+    qp = DenseQP(G, 1.0, c, y_margin=sm)
+    f = 40.0 + rng.normal(size=6)
+    pr = qp.problem(f, np.full(6, 50.0), 5.0, speed=3.0, y=40.0)
+    rows = qp.structure.rows.stroke
+    steps = qp.stroke_steps
+    assert list(steps) == [1, 2, 3, 4, 5]
+    # moving up (bin 2): offset 3, overrun 0.25 -> max(3, 0.2·(100 - 40)) = 12 mm off the top
+    assert np.allclose(pr.u[rows], 100.0 - 12.0 - f[steps])
+    assert np.allclose(pr.l[rows], 0.0 + 0.5 - f[steps])
+    near = qp.problem(f, np.full(6, 50.0), 5.0, speed=3.0, y=99.0)
+    assert np.allclose(near.u[rows], 100.0 - 3.0 - f[steps])
+    plain = DenseQP(G, 1.0, c).problem(f, np.full(6, 50.0), 5.0)
+    assert np.array_equal(pr.l[:rows.start], plain.l[:rows.start])   # voltage and slew rows untouched
+
+
+def test_margins_wider_than_the_band_shrink_together_to_a_single_value():
+    G = np.tril(np.ones((4, 2)))[:, :2]
+    c = Constraints(u_min=0.0, u_max=10.0, y_min=0.0, y_max=10.0)
+    a = np.array([[6.0], [1.0], [6.0]]) * np.ones((3, 4))   # 6 + 6 mm of a 10 mm band when moving
+    z = np.zeros((3, 4))
+    sm = SpeedMargins(edges=np.array([1.0]), upper=a, lower=a, upper_gain=z, lower_gain=z, quantile=0.99,
+                      samples=np.ones(3))
+    qp = DenseQP(G, 1.0, c, y_margin=sm)
+    f = np.full(4, 5.0)
+    rows = qp.structure.rows.stroke
+    at_rest = qp.problem(f, f, 5.0, speed=0.0, y=5.0)
+    assert np.allclose(at_rest.l[rows], 1.0 - 5.0) and np.allclose(at_rest.u[rows], 9.0 - 5.0)
+    moving = qp.problem(f, f, 5.0, speed=-3.0, y=5.0)
+    assert np.all(moving.l[rows] <= moving.u[rows])
+    assert np.allclose(moving.l[rows], 0.0, atol=1e-6) and np.allclose(moving.u[rows], 0.0, atol=1e-6)
+
+
+def test_margins_that_leave_no_room_at_rest_are_refused():
+    G = np.tril(np.ones((4, 2)))[:, :2]
+    c = Constraints(u_min=0.0, u_max=10.0, y_min=0.0, y_max=10.0)
+    with pytest.raises(ValueError, match="y_margin leaves no room.*at rest"):
+        DenseQP(G, 1.0, c, y_margin=margins_table(6.0, 6.0, 0.0, 0.0, 4))
+
+
+@pytest.fixture(scope="module")
+def identified():
+    return identify_plant(PneumaticCylinder(CylinderParams()), Ts=0.01, seed=0)
+
+
+@pytest.mark.parametrize("p, m", [(20, 20), (40, 10)])
+def test_bench_scenario_stays_within_one_mm_of_the_bound_with_speed_margins(identified, p, m):
+    c = BENCHMARK_CONSTRAINTS
+    sm = bench_speed_margins(identified, p, c.du_max)
+    ref = StepReference(tuple(lv for lv, _ in BENCHMARK_REFERENCE), tuple(d for _, d in BENCHMARK_REFERENCE))
+    ctl = ConstrainedDMC(identified.step_response, p, m, 80.0, c, solver="daqp", u0=5.0, y_margin=sm)
+    tr = run_closed_loop(ctl, PneumaticCylinder(CylinderParams(), x0=0.1), ref, Ts=0.01)
+    assert tr.y.max() <= c.y_max + 1.0
+    assert tr.y.min() >= c.y_min - 1.0
+    # and the setpoints next to the bound stay reachable: 470 mm reached within 1.5 mm
+    t_end = sum(d for _, d in BENCHMARK_REFERENCE[:4])
+    assert float(np.interp(t_end - 0.02, tr.t, tr.y)) == pytest.approx(470.0, abs=1.5)
+    assert np.all(np.isfinite(tr.u)) and np.all(np.abs(np.diff(tr.u)) <= c.du_max + 1e-9)
