@@ -306,13 +306,16 @@ a tight slew limit (0.2 V per sample) and a stroke bound at 460 mm, just beyond 
 the clipped DMC plans as if it could brake at once, the slew limit stops it from braking in
 time and it runs past the bound; the constrained DMC sees the slew limit over its control
 horizon and the bound over its prediction horizon and brakes early, provided the horizon
-covers the braking distance (`mpc.experiments.run_limits_demo`).
+covers the braking distance (`mpc.experiments.run_limits_demo`). Its stroke rows are
+tightened by speed-dependent margins (`ident.speed_margins`, fitted on the validation record
+and a braking experiment at the controller's slew limit): a fast approach from afar gets a
+wide margin, a piston at rest beside the bound a small one.
 """),
     code("""
 from mpc.experiments import run_limits_demo
 from IPython.display import Markdown, display
 
-lim = run_limits_demo(model=sr, y_margin=ident.prediction_margins(40))
+lim = run_limits_demo(ident=ident)
 display(Markdown(lim.to_markdown()))
 fig = lim.plot(plt.figure(figsize=(9, 6)))"""),
     md("""
@@ -324,13 +327,15 @@ the voltage and slew limits keeps the prediction inside the limits does the cont
 the plan of least predicted violation (then the best tracking within it). So the plan is the
 hard-constrained one whenever that exists, whatever the horizon or reference; a fixed
 penalty weight (1e4, used before) was too small here and let the piston settle at 466.8 mm.
-With the identification's prediction margins (`ident.prediction_margins`) the limit also
-holds against the model's mismatch.
+With speed-dependent margins (`mpc.experiments.margins.bench_speed_margins`: the validation
+record and a braking experiment at this slew limit) the limit also holds against the
+model's mismatch.
 """),
     code("""
 far = Constraints(u_min=0.3, u_max=7.0, du_max=1.31, y_min=60, y_max=341)
 fig, ax = plt.subplots(figsize=(9, 3.5))
-for label, margin in (("no margin", None), ("99 % prediction margins", ident.prediction_margins(39))):
+from mpc.experiments.margins import bench_speed_margins
+for label, margin in (("no margin", None), ("99 % speed margins", bench_speed_margins(ident, 39, far.du_max))):
     ctl = ConstrainedDMC(sr, p=39, m=13, lam=50.0, constraints=far, solver="daqp", u0=5.0, y_margin=margin)
     tr = run_closed_loop(ctl, PneumaticCylinder(CylinderParams(), x0=0.2), 600.0, Ts=Ts, duration=4.0)
     m = tr.metrics(y_limits=(far.y_min, far.y_max))

@@ -6,8 +6,9 @@ brake at once; the slew limit then stops it from braking in time and it runs pas
 stroke bound. The constrained DMC (:class:`~mpc.constrained_dmc.ConstrainedDMC`) knows the
 slew limit over its control horizon and the stroke bound over its prediction horizon and
 starts braking early enough, provided the horizon covers the braking distance (the same QP
-with p = m = 20, 0.2 s, does not quite; the identification's prediction margins bring it
-within half a millimetre). When the bound cannot be kept the controller uses the plan of
+with p = m = 20, 0.2 s, does not quite on the model alone). The stroke rows are tightened by
+the identified model's speed-dependent margins (:func:`mpc.experiments.margins.bench_speed_margins`):
+wide on the fast approach, small at rest beside the bound, so the target stays reachable. When the bound cannot be kept the controller uses the plan of
 least predicted violation (:mod:`mpc.qp.min_violation`); solver trouble goes down the
 fallback chain of :mod:`mpc.qp.chain`, and the table counts those steps. :func:`run_limits_demo` returns the metrics table
 and draws the figure.

@@ -62,7 +62,8 @@ class Episode:
 
 
 def episode(model, solver: str, seed: int, margins) -> Episode:
-    """Draw and run one episode."""
+    """Draw and run one episode; ``margins`` is an array (mm per step) or a callable
+    ``margins(constraints, p)`` returning the controller's ``y_margin``."""
     rng = np.random.default_rng(seed)
     y_min = float(rng.uniform(20.0, 150.0))
     y_max = float(rng.uniform(y_min + 120.0, 480.0))
@@ -76,7 +77,8 @@ def episode(model, solver: str, seed: int, margins) -> Episode:
     levels = [float(rng.choice([rng.uniform(y_min, y_max), y_max + rng.uniform(50.0, 300.0),
                                 y_min - rng.uniform(50.0, 200.0)])) for _ in range(2)]
     ref = StepReference(levels=tuple(levels), durations=(STEPS * TS / 2,) * 2)
-    ctl = ConstrainedDMC(model, p, m, lam, c, solver=solver, u0=5.0, y_margin=margins[:p])
+    y_margin = margins(c, p) if callable(margins) else margins[:p]
+    ctl = ConstrainedDMC(model, p, m, lam, c, solver=solver, u0=5.0, y_margin=y_margin)
     plant = NoisyPlant(PneumaticCylinder(CylinderParams(), x0=start / 1000.0), rng,
                        noise=float(rng.uniform(0.0, 0.1)), nan_rate=0.02)
     slack = _SlackRecorder(ctl)

@@ -1,5 +1,6 @@
-"""Fuzz: 200 closed-loop episodes of the constrained DMC on the bench (100 each for OSQP and
-DAQP) with random limit sets, horizons up to 60, references inside and far outside the
+"""Fuzz: 260 closed-loop episodes of the constrained DMC on the bench (100 each for OSQP and
+DAQP with the PRBS record's constant margins, 60 with DAQP and speed-dependent margins
+fitted on a braking experiment at each episode's slew limit) with random limit sets, horizons up to 60, references inside and far outside the
 stroke bounds, sensor noise and NaN samples (episodes in :mod:`_limits_fuzz`).
 
 How "could not brake" is decided: the controller itself reports it. Whenever no plan within
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 from identification import identify_plant
+from mpc.experiments.margins import bench_speed_margins
 from plant import CylinderParams, PneumaticCylinder
 
 from _limits_fuzz import episode
@@ -28,10 +30,15 @@ def identified():
     return identify_plant(PneumaticCylinder(CylinderParams()), Ts=0.01, seed=0)
 
 
-@pytest.mark.parametrize("solver", ["daqp", "osqp"])
-def test_limits_hold_in_200_fuzzed_closed_loops(identified, solver):
-    margins = identified.prediction_margins(60)
-    eps = [episode(identified.step_response, solver, 1000 + s, margins) for s in range(EPISODES)]
+@pytest.mark.parametrize("solver, kind, n", [("daqp", "constant", EPISODES), ("osqp", "constant", EPISODES),
+                                             ("daqp", "speed", 60)])
+def test_limits_hold_in_fuzzed_closed_loops(identified, solver, kind, n):
+    if kind == "constant":
+        margins = identified.prediction_margins(60)
+    else:
+        def margins(c, p):
+            return bench_speed_margins(identified, p, c.du_max)
+    eps = [episode(identified.step_response, solver, 1000 + s, margins) for s in range(n)]
     for e in eps:
         c = e.constraints
         assert not np.isnan(e.u).any()
@@ -45,6 +52,6 @@ def test_limits_hold_in_200_fuzzed_closed_loops(identified, solver):
     inside = [e for e in eps if not e.started_outside]
     could_brake = [e for e in inside if e.peak_slack == 0.0]
     # the draws cover both kinds, NaN samples and references beyond the bounds
-    assert len(could_brake) >= 5 and len(inside) - len(could_brake) >= 20
-    assert sum(e.bad_samples for e in eps) >= 50
+    assert len(could_brake) >= 5 and len(inside) - len(could_brake) >= n // 5
+    assert sum(e.bad_samples for e in eps) >= n // 2
     assert sum(e.started_outside for e in eps) >= 3
