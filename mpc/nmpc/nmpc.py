@@ -35,6 +35,7 @@ this problem from rest (docs/nmpc-benchmarks.md); the RTI follows the optimum ov
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -67,6 +68,12 @@ _COLD_GN_STEPS = 3
 """Gauss-Newton SQP steps of a cold start before IPOPT (module docstring)."""
 _COLD_IPOPT_ITER = 300
 """Iteration budget of the cold-start IPOPT solve (no time budget: deterministic)."""
+_RELAX_TOL_MM = 1e-3
+"""Slack (mm) above which a rescued plan counts as violating the hard stroke limits, so the
+next sample starts with the rescue (:meth:`NonlinearMPC._solve_hard_or_relaxed`)."""
+_RESCUE_ITER = 1000
+"""Iteration budget of the minimum-violation rescue of hard stroke limits (rare; the
+softened problem with its large L1 weight needs up to several hundred iterations)."""
 _IPOPT_ITER = 150
 """Default iteration budget of a warm-started IPOPT solve: with an active stroke limit a
 solve takes up to about a hundred iterations (docs/nmpc-benchmarks.md)."""
@@ -263,6 +270,7 @@ class NonlinearMPC:
                                              qpsol, dict(solver_options or {}))
         self._qpsol = qpsol
         self._cold: tuple[Any, Any, Any] | None = None  # (Gauss-Newton step, IPOPT, lock), on first use
+        self._soft: tuple[OCP, Any] | None = None        # minimum-violation rescue, on first use
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -331,14 +339,15 @@ class NonlinearMPC:
         self._plan: np.ndarray | None = None
         self._plan_age = 0
         self.last_record: SolveRecord | None = None
-        self._steps = self._failures = self._iters = self._holds = 0
+        self._steps = self._failures = self._iters = self._holds = self._relaxed = 0
+        self._relaxing = False
         self._hold_streak = 0
 
     @property
     def counters(self) -> NMPCCounters:
         """Totals since construction or :meth:`reset`."""
         return NMPCCounters(steps=self._steps, failures=self._failures,
-                            total_iterations=self._iters, holds=self._holds)
+                            total_iterations=self._iters, holds=self._holds, relaxed=self._relaxed)
 
     @property
     def plan(self) -> np.ndarray | None:
@@ -398,9 +407,11 @@ class NonlinearMPC:
             x[4:o.nZ] = np.clip(Z, o.lbx[4:o.nZ], o.ubx[4:o.nZ])
         return x, lg, lx
 
-    def _call(self, nlp: Any, x0: np.ndarray, p: np.ndarray, lam_g0: Any, lam_x0: Any) -> tuple[Any, dict]:
-        """Call ``nlp`` from the guess; (solution or None on a crash, stats with the status)."""
-        o = self._ocp
+    def _call(self, nlp: Any, x0: np.ndarray, p: np.ndarray, lam_g0: Any, lam_x0: Any,
+              ocp: OCP | None = None) -> tuple[Any, dict]:
+        """Call ``nlp`` (on ``ocp``, default the controller's) from the guess; (solution or
+        None on a crash, stats with the status)."""
+        o = self._ocp if ocp is None else ocp
         args: dict[str, Any] = {"x0": x0, "p": p, "lbx": o.lbx, "ubx": o.ubx, "lbg": o.lbg, "ubg": o.ubg}
         if lam_g0 is not None:
             args["lam_g0"] = lam_g0
@@ -471,13 +482,7 @@ class NonlinearMPC:
         x0, lam_g0, lam_x0 = self._initial_guess(z0, d)
         p = np.concatenate([z0, [self.u_prev], wv, [d]])
         t0 = time.perf_counter()
-        if self._guess is None:
-            sol, status, iters, ok = self._cold_start(x0, p)
-        else:
-            sol, stats = self._call(self._nlp_solver, x0, p, lam_g0, lam_x0)
-            status = str(stats.get("return_status", "unknown"))
-            iters = int(stats.get("iter_count", -1))
-            ok = sol is not None and self._accept(status, stats)
+        sol, status, iters, ok = self._solve_hard_or_relaxed(x0, p, lam_g0, lam_x0)
         dt = time.perf_counter() - t0
         self._steps += 1
         self._iters += max(iters, 0)
@@ -488,6 +493,78 @@ class NonlinearMPC:
                                        solve_time=dt, fallback=not ok, u=u, cost=cost)
         return u
 
+    def _solve_hard_or_relaxed(self, x0: np.ndarray, p: np.ndarray, lam_g0: Any,
+                               lam_x0: Any) -> tuple[Any, str, int, bool]:
+        """The step's solve: a cold start or the per-sample solver; with hard stroke limits
+        the minimum-violation rescue (:meth:`_relax`) when that fails, or first while the
+        last rescue still needed a violation (the hard problem is then infeasible again,
+        almost surely: trying it first would only spend its iteration budget)."""
+        rescue = self.constraints.has_y_limits and not self.constraints.soft_output
+        if rescue and self._relaxing and self._guess is not None:
+            relaxed = self._relax(x0, p, "the last plan violated them")
+            if relaxed is not None:
+                sol, status, ok, iters = relaxed
+                return sol, status, iters, ok
+        if self._guess is None:
+            sol, status, iters, ok = self._cold_start(x0, p)
+        else:
+            sol, stats = self._call(self._nlp_solver, x0, p, lam_g0, lam_x0)
+            status = str(stats.get("return_status", "unknown"))
+            iters = int(stats.get("iter_count", -1))
+            ok = sol is not None and self._accept(status, stats)
+        if ok or not rescue:
+            return sol, status, iters, ok
+        starts = [x0]
+        if sol is not None and np.all(np.isfinite(np.asarray(sol["x"]))):
+            starts.insert(0, np.asarray(sol["x"]).ravel())   # the unfinished iterate first: closer
+        for start in starts:
+            relaxed = self._relax(start, p, status)
+            if relaxed is not None:
+                sol, status, ok, extra = relaxed
+                return sol, status, max(iters, 0) + extra, ok
+        return sol, status, iters, ok
+
+    def _relax(self, x0: np.ndarray, p: np.ndarray, status: str) -> tuple[dict, str, bool, int] | None:
+        """The minimum-violation rescue of hard stroke limits (:attr:`NMPCCounters.relaxed`).
+
+        The hard problem has no solution when no admissible command sequence keeps the
+        predicted positions inside the stroke limits (a piston past a limit, or too fast
+        to stop before it): IPOPT then reports infeasibility and a fallback that ignores
+        the limit, or holds, is worse than a plan that returns as fast as the limits allow.
+        As :class:`~mpc.constrained_dmc.ConstrainedDMC` does with ``soft_output=False``,
+        the move then comes from the same problem with the stroke limits softened (slack
+        weights of ``constraints``), solved by IPOPT to convergence from the hard guess;
+        it is counted and logged. Returns None when the rescue does not converge either.
+        """
+        import casadi as ca
+
+        if self._soft is None:
+            c_soft = dataclasses.replace(self.constraints, soft_output=True)
+            ocp = build_ocp(ca, self._F, self.model, self.params, self.horizon, c_soft, self.q_y, self.lam,
+                            use_mx=False)
+            self._soft = (ocp, self._make_solver(ca, ocp, "ipopt", "exact", _RESCUE_ITER, None,
+                                                 self._qpsol, {}, jit=False))
+        ocp, nlp = self._soft
+        n_hard = self._ocp.nlp["x"].shape[0]
+        y = np.asarray(self.model.output_mm(x0[4:self._ocp.nZ].reshape(-1, 4).T)).ravel()
+        c = self.constraints
+        slack = np.maximum(0.0, np.maximum(y - c.y_max, c.y_min - y))
+        sol, stats = self._call(nlp, np.concatenate([x0[:n_hard], slack]), p, None, None, ocp=ocp)
+        st = str(stats.get("return_status", "unknown"))
+        if sol is None or st not in _IPOPT_OK:
+            _log.debug("NMPC (%s): the minimum-violation rescue did not converge either (%s)", self.solver, st)
+            return None
+        xs = np.asarray(sol["x"]).ravel()
+        x = xs[:n_hard]
+        self._relaxing = bool(xs[n_hard:].max(initial=0.0) > _RELAX_TOL_MM)
+        self._relaxed += 1
+        if _is_power_of_ten(self._relaxed):
+            _log.warning("NMPC (%s): the hard stroke limits cannot be met (%s); %d moves so far from the "
+                         "minimum-violation problem", self.solver, status, self._relaxed)
+        # in the hard problem's layout; its multipliers do not fit: the next solve starts without
+        return ({"x": x, "lam_g": None, "lam_x": None, "f": sol["f"]}, f"relaxed after {status}", True,
+                max(int(stats.get("iter_count", 0)), 0))
+
     def _use_solution(self, sol: Any, status: str, ok: bool) -> tuple[float, bool, str, float]:
         """Store an accepted, finite solution as warm start and plan, else fall back.
 
@@ -495,8 +572,8 @@ class NonlinearMPC:
         """
         finite, xo, lg, lx = False, None, None, None
         if sol is not None:
-            xo, lg, lx = (np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x"))
-            finite = bool(np.all(np.isfinite(xo)) and np.all(np.isfinite(lg)) and np.all(np.isfinite(lx)))
+            xo, lg, lx = (None if sol[k] is None else np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x"))
+            finite = bool(all(a is None or np.all(np.isfinite(a)) for a in (xo, lg, lx)) and xo is not None)
         if ok and not finite:
             ok, status = False, status + " (non-finite result)"
         if ok:

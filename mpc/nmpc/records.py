@@ -60,12 +60,18 @@ class NMPCCounters:
     holds : int, optional
         Fallbacks with no accepted plan left: the command returned to ``u0`` and held,
         which does not control the piston. Default 0.
+    relaxed : int, optional
+        Steps with hard stroke limits whose hard problem had no accepted solution (the
+        limits cannot be met from this state, e.g. the piston already past one) and whose
+        move came from the minimum-violation problem (the stroke limits softened) instead;
+        not failures: the move is an optimised plan. Default 0.
     """
 
     steps: int
     failures: int
     total_iterations: int
     holds: int = 0
+    relaxed: int = 0
 
     @property
     def fallbacks(self) -> int:

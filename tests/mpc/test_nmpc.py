@@ -371,7 +371,8 @@ def test_steps_across_the_stroke_from_rest_converge_without_a_failure(model, sol
         assert ctl.counters.failures == 0 and ctl.counters.holds == 0, (x0, target)
 
 
-@pytest.mark.parametrize("solver, soft", [("rti", False), ("rti", True)], ids=["rti-hard", "rti-soft"])
+@pytest.mark.parametrize("solver, soft", [("rti", False), ("rti", True), ("ipopt", False)],
+                         ids=["rti-hard", "rti-soft", "ipopt-hard"])
 def test_a_setpoint_beyond_the_stroke_limit_stops_the_piston_at_the_limit(model, solver, soft):
     # setpoint 480 mm, limit 400 mm: the piston runs up to the limit and stays within
     # 0.5 mm of it (tolerance: the smooth model's mismatch against the simulator; measured
@@ -383,6 +384,20 @@ def test_a_setpoint_beyond_the_stroke_limit_stops_the_piston_at_the_limit(model,
     assert y.max() <= 400.5
     assert y[-10:].min() > 398.0  # it did approach the limit: the limit, not the model, stopped it
     assert ctl.counters.failures == 0
+
+
+@pytest.mark.parametrize("solver", ["rti", "ipopt"])
+def test_a_start_past_a_hard_stroke_limit_is_relaxed_not_held_and_returns_inside(model, solver):
+    # from 410 mm with a hard limit at 400 mm no plan meets the limit at the first nodes: the
+    # hard problem is infeasible, the move comes from the minimum-violation problem (counted
+    # as relaxed, not as a failure or a hold) and the piston comes back inside
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=400.0, soft_output=False)
+    ctl = _nmpc(model, horizon=10, constraints=c, solver=solver)
+    tr, _ = _loop(ctl, 0.41, 480.0, 0.15)
+    y = np.asarray(tr.y)
+    assert y[0] > 409.0 and y[-5:].max() <= 400.5          # back inside within 0.1 s
+    assert ctl.counters.relaxed >= 1
+    assert ctl.counters.failures == 0 and ctl.counters.holds == 0
 
 
 def test_a_downward_step_runs_on_u_min_and_never_below_it(model):
