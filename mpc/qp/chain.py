@@ -9,11 +9,17 @@ gives a plan that passes the hard-limit check (voltage and slew within :data:`HA
    approximation.
 2. **The requested backend** on the hard problem, warm-started (``path="qp"``).
 3. When its answer is rejected and stroke limits exist: phase 1 of the lexicographic
-   softening (:func:`~mpc.qp.min_violation.minimum_violation`) decides whether the hard
-   problem is feasible. If it is not, the backend solves the minimum-violation relaxation
-   (``path="relaxed"``; ``slack`` is the largest widening). With ``soft_output=True`` that
-   is the designed answer (status ``SOLVED``); with hard limits it is a fallback with cause
-   ``infeasible``.
+   softening (:class:`~mpc.qp.min_violation.MinimumViolationLP`, its LP model kept for the
+   structure) decides whether the hard problem is feasible. If it is not, the backend
+   solves the minimum-violation relaxation (``path="relaxed"``; ``slack`` is the largest
+   widening). With ``soft_output=True`` that is the designed answer (status ``SOLVED``);
+   with hard limits it is a fallback with cause ``infeasible``. After a step whose stroke
+   limits could not be met (and while the warm start carries on), phase 1 runs *before*
+   link 2: a run of infeasible steps then skips the backend's attempt on a hard problem
+   it cannot solve (an ADMM solver spends its whole iteration budget on it). Phase 1
+   decides between the hard and the relaxed problem either way; the orders differ only
+   where the least violation is below :data:`STROKE_TOL` (a backend's hard plan within
+   that tolerance is accepted in the default order, the relaxation solved in this one).
 4. **An exact second solver** (DAQP, or quadprog when DAQP was the first) on the same
    problem (hard or relaxed), when the backend fails or its plan is rejected
    (``path="exact_fallback"``).
@@ -37,7 +43,7 @@ import numpy as np
 from ..constraints import Constraints
 from .backends import QPBackend, available_backends, make_backend
 from .formulation import DenseQP, QPProblem, WarmStart
-from .min_violation import MinimumViolation, minimum_violation
+from .min_violation import MinimumViolation, MinimumViolationLP
 from .solution import Solution, SolveStatus
 
 __all__ = ["HARD_TOL", "STROKE_TOL", "SolveChain", "projected_plan"]
@@ -113,6 +119,9 @@ class SolveChain:
         self.second: QPBackend | None = make_backend(second) if second else None
         c = qp.constraints
         self._soft = c.soft_output
+        # phase 1's LP model, built now (not at the first step whose limits cannot be met)
+        self._lp = MinimumViolationLP(qp.structure) if c.has_y_limits else None
+        self._infeasible_before = False
 
     # ------------------------------------------------------------------ links
     def solve(self, problem: QPProblem, u_prev: float, warm: WarmStart | None) -> Solution:
@@ -127,23 +136,36 @@ class SolveChain:
         warm : WarmStart or None
             The previous plan shifted by one step.
         """
+        infeasible_before, self._infeasible_before = self._infeasible_before and warm is not None, False
         got = self.qp.unconstrained_solution(problem) if self.unconstrained_first else None
         if got is not None:
             return Solution(du=got[0].copy(), status=SolveStatus.SOLVED, iterations=0, objective=problem.objective(got[0]),
                             backend="eq21", x=got[0], y=got[1], path="unconstrained", problem=problem)
-        sol = _call(self.backend, problem, warm)
-        why = self._reject(sol, problem, u_prev)
-        if why is None:
-            return sol
-        mv = minimum_violation(problem) if self.qp.constraints.has_y_limits else None
+        mv = None
+        if infeasible_before:   # the last step's stroke limits could not be met: phase 1 first
+            mv = self._phase1(problem)
         if mv is None or mv.feasible:
-            return self._fallback(problem, u_prev, warm, mv, False, why, sol)
+            sol = _call(self.backend, problem, warm)
+            why = self._reject(sol, problem, u_prev)
+            if why is None:
+                return sol
+            if mv is None and self.qp.constraints.has_y_limits:
+                mv = self._phase1(problem)
+            if mv is None or mv.feasible:
+                return self._fallback(problem, u_prev, warm, mv, False, why, sol)
+        self._infeasible_before = True
         target = problem.relaxed(mv.s_lower + 1e-6, mv.s_upper + 1e-6)
-        sol = _call(self.backend, target, warm)
-        why = self._reject(sol, target, u_prev)
+        relaxed = _call(self.backend, target, warm)
+        why = self._reject(relaxed, target, u_prev)
         if why is None:
-            return self._as_accepted(sol, mv, True)
-        return self._fallback(target, u_prev, warm, mv, True, why, sol)
+            return self._as_accepted(relaxed, mv, True)
+        return self._fallback(target, u_prev, warm, mv, True, why, relaxed)
+
+    def _phase1(self, problem: QPProblem) -> MinimumViolation | None:
+        """Phase 1 of the softening for this step, by the LP model kept for the structure."""
+        if self._lp is None or self._lp.structure is not problem.structure:
+            self._lp = MinimumViolationLP(problem.structure)
+        return self._lp.solve(problem)
 
     def _reject(self, sol: Solution, target: QPProblem, u_prev: float) -> str | None:
         """Why a backend's solution may not be applied (None if it may)."""
@@ -180,7 +202,7 @@ class SolveChain:
                              slack=mv.peak if (mv is not None and relaxed) else 0.0)
         c = self.qp.constraints
         if c.has_y_limits:
-            mv = mv if mv is not None else minimum_violation(problem)
+            mv = mv if mv is not None else self._phase1(problem)
             if mv is not None and self.qp.hard_violation(mv.x, u_prev) <= HARD_TOL:
                 return self._plan(problem, mv.x, why, "min_violation", failed, slack=mv.peak)
             return self._plan(problem, self._brake(problem, u_prev), why, "brake", failed)

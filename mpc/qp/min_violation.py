@@ -11,14 +11,25 @@ can brake, hard limits that contradict each other), the controller solves
     y_{min} + δ_k - s^{lo}_k \le \hat y_k \le y_{max} - δ_k + s^{up}_k,\;
     s \ge 0,\; \text{voltage and slew rows of the QP},
 
-a linear programme in m + (up to) 2p variables, here by HiGHS through
-:func:`scipy.optimize.linprog` (simplex: an exact vertex, deterministic), and then phase 2:
-the tracking QP with each stroke row widened by its own ``s_k`` (:meth:`QPProblem.relaxed`).
-Lexicographic (violation first, tracking second) is exact by construction: when the hard
-problem is feasible the minimum violation is 0, no row is widened and the answer is the
-hard solution, whatever the horizon, weights or reference, with no penalty weight that
-could be too small. One slack per row (not one for all) makes the plan return inside the
-limits as early as it can, instead of spreading the largest violation over the horizon.
+a linear programme in m + (up to) 2p variables, and then phase 2: the tracking QP with each
+stroke row widened by its own ``s_k`` (:meth:`QPProblem.relaxed`). Lexicographic (violation
+first, tracking second) is exact by construction: when the hard problem is feasible the
+minimum violation is 0, no row is widened and the answer is the hard solution, whatever the
+horizon, weights or reference, with no penalty weight that could be too small. One slack
+per row (not one for all) makes the plan return inside the limits as early as it can,
+instead of spreading the largest violation over the horizon.
+
+The LP is solved by HiGHS' dual simplex (an exact vertex, deterministic: no time limit, one
+thread, a fixed seed) through highspy, with the model of a :class:`QPStructure` built once
+(:class:`MinimumViolationLP`) and only the row and column bounds changed per step; the
+simplex starts from the previous step's optimal basis, which after a small change of the
+bounds is a few pivots from the new optimum. The slew rows (``Δu`` itself) are column
+bounds, not rows. Measured on the solver benchmark (``docs/solver-benchmark.md``), this is
+an order of magnitude faster than :func:`scipy.optimize.linprog`, whose per-call input
+checks and option handling cost more than the simplex. highspy's core class ``_Highs`` is
+used, not its ``Highs`` subclass: the subclass only adds Python callbacks, and its
+constructor writes HiGHS' banner to the C-level stdout before any option can switch the
+output off (library code prints nothing).
 """
 
 from __future__ import annotations
@@ -26,15 +37,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
+import scipy.sparse as sp
+from highspy import HighsLp, HighsModelStatus, MatrixFormat, _Highs, kHighsInf
 
-from .formulation import QPProblem
+from .formulation import QPProblem, QPStructure
 
-__all__ = ["FEASIBILITY_TOL", "MinimumViolation", "minimum_violation"]
+__all__ = ["FEASIBILITY_TOL", "MinimumViolation", "MinimumViolationLP", "minimum_violation"]
 
 FEASIBILITY_TOL = 1e-6
 """Total predicted violation (mm) below which the hard problem counts as feasible (HiGHS'
 primal feasibility tolerance is 1e-7)."""
+
+HIGHS_OPTIONS = {"output_flag": False, "presolve": "off", "solver": "simplex", "simplex_strategy": 1,
+                 "threads": 1, "random_seed": 0}
+"""HiGHS options of phase 1: silent, dual simplex without presolve (which would discard the
+previous basis), one thread, fixed seed."""
 
 
 @dataclass(frozen=True)
@@ -46,7 +63,8 @@ class MinimumViolation:
     x : numpy.ndarray, shape (m,)
         A plan of least total predicted violation within the voltage and slew limits.
     s_lower, s_upper : numpy.ndarray, shape (k,)
-        Its violation of each lower / upper stroke row, mm (zeros for an absent side).
+        Its violation of each lower / upper stroke row, mm (zeros for an absent side),
+        computed from ``x`` itself (``max(l − Gx, 0)``, ``max(Gx − u, 0)``).
     """
 
     x: np.ndarray
@@ -69,46 +87,108 @@ class MinimumViolation:
         return self.total <= FEASIBILITY_TOL
 
 
+class MinimumViolationLP:
+    """Phase 1 (module docstring) for the QPs of one :class:`QPStructure`, the HiGHS model
+    built once.
+
+    Columns: the m moves (bounded by the slew rows, which are ``Δu`` itself), then one
+    slack per stroke row and finite side. Rows: the voltage rows, then one ranged row per
+    stroke row, ``l_k ≤ (G Δu)_k + s^{lo}_k − s^{up}_k ≤ u_k`` (at the optimum at most one
+    of the two slacks is positive, so their sum is the row's violation: the LP of the
+    module docstring with half its rows). A side of the stroke block is finite on all its
+    rows or on none (one ``y_min`` / ``y_max``), fixed by the limits alone.
+
+    Parameters
+    ----------
+    structure : QPStructure
+        The fixed matrices.
+
+    Attributes
+    ----------
+    structure : QPStructure
+        What the model was built for.
+    solves : int
+        LPs solved since construction.
+    """
+
+    def __init__(self, structure: QPStructure) -> None:
+        self.structure, self.solves = structure, 0
+        rows = structure.rows
+        m, rs, vr = structure.n_du, rows.stroke, rows.voltage
+        p, nv = rs.stop - rs.start, vr.stop - vr.start
+        nlo = p if (p and bool(structure.finite_l[rs].all())) else 0
+        nup = p if (p and bool(structure.finite_u[rs].all())) else 0
+        M = np.zeros((nv + p, m + nlo + nup))
+        M[:nv, :m] = structure.A_dense[vr]
+        M[nv:, :m] = structure.A_dense[rs]
+        M[nv:, m : m + nlo] = np.eye(p)[:, :nlo]
+        M[nv:, m + nlo :] = -np.eye(p)[:, :nup]
+        self._m, self._nv = m, nv
+        self._rows_idx = np.arange(nv + p, dtype=np.int32)
+        self._cols_idx = np.arange(m, dtype=np.int32)
+        self._row_lo, self._row_up = np.full(nv + p, -kHighsInf), np.full(nv + p, kHighsInf)
+        self._h = _Highs()
+        for key, value in HIGHS_OPTIONS.items():   # output_flag first: nothing is ever printed
+            self._h.setOptionValue(key, value)
+        self._h.passModel(_lp(M, m, self._row_lo, self._row_up))
+
+    def solve(self, problem: QPProblem) -> MinimumViolation | None:
+        """Phase 1 for one QP of :attr:`structure`; None if HiGHS finds no optimum (the
+        voltage and slew rows alone are infeasible, which a controller whose last command
+        lies within its limits never meets).
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The hard QP of this step; its stroke rows are softened, the others kept.
+        """
+        st = problem.structure
+        l, u = problem.l, problem.u
+        rows = st.rows
+        rs, nv = rows.stroke, self._nv
+        lo, up = self._row_lo, self._row_up
+        lo[:nv], up[:nv] = l[rows.voltage], u[rows.voltage]
+        lo[nv:], up[nv:] = l[rs], u[rs]
+        h = self._h
+        h.changeRowsBounds(lo.size, self._rows_idx, lo, up)
+        if rows.slew.stop > rows.slew.start:
+            h.changeColsBounds(self._m, self._cols_idx, l[rows.slew], u[rows.slew])
+        h.run()
+        self.solves += 1
+        if h.getModelStatus() != HighsModelStatus.kOptimal:
+            h.clearSolver()   # the next solve starts from scratch
+            return None
+        x = np.array(h.getSolution().col_value[: self._m], dtype=float)
+        Gx = st.A_dense[rs] @ x
+        s_lo = np.maximum(l[rs] - Gx, 0.0)   # 0 where the side is absent (l = -inf)
+        s_up = np.maximum(Gx - u[rs], 0.0)
+        return MinimumViolation(x, s_lo, s_up)
+
+
 def minimum_violation(problem: QPProblem) -> MinimumViolation | None:
-    """Solve phase 1 (module docstring) for one QP; None if HiGHS finds no solution (the
-    voltage and slew rows alone are infeasible, which a controller whose last command lies
-    within its limits never meets).
+    """Solve phase 1 (module docstring) for one QP, from scratch (:class:`MinimumViolationLP`
+    keeps its model between steps); None if HiGHS finds no solution (the voltage and slew
+    rows alone are infeasible).
 
     Parameters
     ----------
     problem : QPProblem
         The hard QP of this step; its stroke rows are softened, the others kept.
     """
-    st = problem.structure
-    A, l, u = st.A_dense, problem.l, problem.u
-    rs, m = st.rows.stroke, st.n_du
-    p = rs.stop - rs.start
-    hard = np.ones(st.n_rows, dtype=bool)
-    hard[rs] = False
-    # a side of the stroke block is finite on all its rows or on none (the same y_min/y_max)
-    has_lo = p > 0 and bool(np.isfinite(l[rs]).all())
-    has_up = p > 0 and bool(np.isfinite(u[rs]).all())
-    nlo, nup = (p if has_lo else 0), (p if has_up else 0)
-    rows, rhs = [], []
-    for sel, bound, sign in ((hard & np.isfinite(u), u, 1.0), (hard & np.isfinite(l), l, -1.0)):
-        if sel.any():
-            rows.append(np.hstack([sign * A[sel], np.zeros((int(sel.sum()), nlo + nup))]))
-            rhs.append(sign * bound[sel])
-    G = A[rs]
-    if has_lo:   # -(G x) - s_lo <= -l
-        rows.append(np.hstack([-G, -np.eye(p), np.zeros((p, nup))]))
-        rhs.append(-l[rs])
-    if has_up:   # G x - s_up <= u
-        rows.append(np.hstack([G, np.zeros((p, nlo)), -np.eye(p)]))
-        rhs.append(u[rs])
-    c = np.r_[np.zeros(m), np.ones(nlo + nup)]
-    bounds = [(None, None)] * m + [(0.0, None)] * (nlo + nup)
-    res = linprog(c, A_ub=np.vstack(rows) if rows else None, b_ub=np.concatenate(rhs) if rhs else None,
-                  bounds=bounds, method="highs")
-    if res.status != 0 or res.x is None:
-        return None
-    z = np.asarray(res.x, dtype=float)
-    zeros = np.zeros(p)
-    s_lo = np.maximum(z[m : m + nlo], 0.0) if has_lo else zeros
-    s_up = np.maximum(z[m + nlo :], 0.0) if has_up else zeros
-    return MinimumViolation(z[:m].copy(), s_lo, s_up)
+    return MinimumViolationLP(problem.structure).solve(problem)
+
+
+def _lp(M: np.ndarray, m: int, row_lo: np.ndarray, row_up: np.ndarray) -> HighsLp:
+    """The HiGHS model of :class:`MinimumViolationLP`: matrix ``M`` (columns: m moves, then
+    slacks of cost 1 and lower bound 0), rows within ``row_lo``/``row_up``."""
+    n = M.shape[1]
+    Mc = sp.csc_matrix(M)
+    lp = HighsLp()
+    lp.num_col_, lp.num_row_ = n, M.shape[0]
+    lp.col_cost_ = np.r_[np.zeros(m), np.ones(n - m)]
+    lp.col_lower_ = np.r_[np.full(m, -kHighsInf), np.zeros(n - m)]
+    lp.col_upper_ = np.full(n, kHighsInf)
+    lp.row_lower_, lp.row_upper_ = row_lo, row_up
+    lp.a_matrix_.format_ = MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = Mc.indptr, Mc.indices, Mc.data
+    return lp
