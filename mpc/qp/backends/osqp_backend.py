@@ -7,7 +7,9 @@ ADMM converges fast to a rough point and slowly to an accurate one, so a solve i
 0. With a dual warm start (the previous solution shifted), its active set is tried first by
    the project's active-set polish (below): on consecutive steps the active set rarely
    changes, and a verified point needs no ADMM iteration at all.
-1. ``eps_abs = eps_rel = 1e-3``. The ADMM point is accepted only if it passes an
+1. ``eps_abs = eps_rel = 1e-2``: a rough point, which is all the polish needs to find the
+   active set (measured on the solver benchmark: about half the iterations of 1e-3 for the
+   same verified solutions). The ADMM point is accepted only if it passes an
    independent KKT check (:meth:`QPProblem.is_optimal`, tolerance
    :data:`~mpc.qp.polish.KKT_TOL`).
 2. Otherwise the project's active-set polish (:mod:`mpc.qp.polish`, robust to the
@@ -15,7 +17,7 @@ ADMM converges fast to a rough point and slowly to an accurate one, so a solve i
    own polish fails) is tried on the ADMM point, accepted under the same check. OSQP's own
    polishing is off by default: it prints "Polishing not needed" from its C code whatever
    ``verbose`` says, and the project's polish does its job.
-3. Otherwise the tolerances tighten (``stage_eps``: 1e-5, then 1e-7), each stage continuing
+3. Otherwise the tolerances tighten (``stage_eps``: 1e-3, 1e-5, then 1e-7), each stage continuing
    from the previous iterate, with both polishes after each. If nothing verifies, the
    tightest stage that OSQP reports converged is returned as ``SOLVED`` (OSQP's own
    criterion: :meth:`Solution.is_optimal` then tells it is not exact); when no stage
@@ -51,8 +53,8 @@ from ._common import check_settings, failed, is_bool, is_int, is_real, solved, w
 NAME = "osqp"
 
 DEFAULT_SETTINGS: dict[str, Any] = {
-    "eps_abs": 1e-3,
-    "eps_rel": 1e-3,
+    "eps_abs": 1e-2,
+    "eps_rel": 1e-2,
     "polishing": False,
     "max_iter": 1000,
     "check_termination": 5,
@@ -64,7 +66,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 }
 """OSQP settings of stage 1 (module docstring)."""
 
-STAGE_EPS = (1e-5, 1e-7)
+STAGE_EPS = (1e-3, 1e-5, 1e-7)
 """``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
 
 SETTING_RULES = {
