@@ -13,7 +13,7 @@ from .chain import HARD_TOL, SolveChain, projected_plan
 from .formulation import (DenseQP, KKTResiduals, QPProblem, QPStructure, WarmStart, stroke_margins,
                           stroke_multiplier_sum)
 from .kkt import active_set, solve_kkt
-from .min_violation import MinimumViolation, minimum_violation
+from .min_violation import MinimumViolation, MinimumViolationLP, minimum_violation
 from .solution import SOLVED, Solution, SolveStatus
 
 __all__ = [
@@ -21,6 +21,7 @@ __all__ = [
     "HARD_TOL",
     "KKTResiduals",
     "MinimumViolation",
+    "MinimumViolationLP",
     "QPProblem",
     "QPStructure",
     "SOLVED",

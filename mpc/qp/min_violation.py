@@ -24,9 +24,9 @@ thread, a fixed seed) through highspy, with the model of a :class:`QPStructure` 
 (:class:`MinimumViolationLP`) and only the row and column bounds changed per step; the
 simplex starts from the previous step's optimal basis, which after a small change of the
 bounds is a few pivots from the new optimum. The slew rows (``Δu`` itself) are column
-bounds, not rows. Measured on the solver benchmark (``docs/solver-benchmark.md``), this is
-an order of magnitude faster than :func:`scipy.optimize.linprog`, whose per-call input
-checks and option handling cost more than the simplex. highspy's core class ``_Highs`` is
+bounds, not rows. :func:`scipy.optimize.linprog` (used before) runs the same HiGHS, but its
+per-call input checks, option handling and a fresh model cost far more than the simplex on
+LPs of this size. highspy's core class ``_Highs`` is
 used, not its ``Highs`` subclass: the subclass only adds Python callbacks, and its
 constructor writes HiGHS' banner to the C-level stdout before any option can switch the
 output off (library code prints nothing).
