@@ -344,6 +344,24 @@ class RecursiveARX:
         self._push(u, z, y)
         return changed
 
+    def replace_last_input(self, u: float) -> None:
+        """Replace the command of the last :meth:`update` by the one the plant really got
+        (a command lost on its way: the plant held the one before). ``θ`` is not
+        re-estimated; the regressors of the coming updates use ``u``.
+
+        Parameters
+        ----------
+        u : float
+            The command really applied at the last sample [V], finite.
+        """
+        u = check_real("u", u)
+        if not self._n_seen:
+            return
+        delta = (u - self.u_offset) - self._u[-1]
+        self._u[-1] += delta
+        if self._n_seen > 1:
+            self._du[-1] += delta
+
     def _skip_reason(self, z: float) -> str | None:
         s = self.settings
         if self._n_seen < self.na + self.nk + self.nb:

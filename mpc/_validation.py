@@ -29,3 +29,12 @@ def check_command_range(u_min: object, u_max: object, u0: object) -> tuple[float
     if not lo <= start <= hi:
         raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{lo}, {hi}], got {start}")
     return lo, hi, start
+
+
+def check_applied(u: object, u_min: float, u_max: float) -> float:
+    """Return ``u`` (the command a plant reports as applied, ``set_applied``) as a float,
+    finite and in ``[u_min, u_max]``, or raise naming the argument."""
+    value = check_real("u", u)
+    if not u_min <= value <= u_max:
+        raise MPCValueError(f"u (the applied command) must lie in [u_min, u_max] = [{u_min}, {u_max}], got {value}")
+    return value

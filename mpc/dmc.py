@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_command_range, check_nonneg, check_positive_int, check_real
+from ._validation import check_applied, check_command_range, check_nonneg, check_positive_int, check_real
 from .compensation import CompensationState, StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, check_measurement
@@ -477,6 +477,58 @@ class DMC:
         self._y_offset = 0.0
         self._comp: CompensationState | None = (None if self.compensation is None else self.compensation.new_state(
             u, self.u_min, self.u_max, *self._slew_limits()))
+
+    def set_applied(self, u: float) -> None:
+        """Tell the controller the command the plant really has, when it is not the one
+        the last :meth:`step` returned (a lost command over a link: the plant held the
+        one before).
+
+        The last move of the history becomes the one that brings the command to ``u``
+        and the recursive free-response state is corrected by ``c·δ`` (``δ`` the
+        difference; the state is linear in the moves, eqs 15-16), so the next
+        :meth:`step` predicts from what the plant received and departs from ``u`` (the
+        slew limit of a constrained DMC included). Before the first step ``u`` becomes the
+        initial command. With a compensation ``u`` is the applied (compensated) command;
+        the history records the model command it stands for
+        (:meth:`StickSlipCompensation.forward`, at the last measurement, piston at rest).
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V), finite and in ``[u_min, u_max]``.
+
+        Raises
+        ------
+        MPCValueError, MPCTypeError
+            ``u`` not a finite real in ``[u_min, u_max]``; the state is unchanged.
+        """
+        u = check_applied(u, self.u_min, self.u_max)
+        u_model = u
+        if self._comp is not None:
+            if u == self._comp.u_applied:
+                return
+            comp, s = self._comp, self.compensation
+            if self._y_prev is not None:
+                y = comp.y_prev if comp.y_prev is not None else self._y_prev
+                u_model = min(max(s.neutral + s.forward(u - s.neutral, y, 0.0), self.u_min), self.u_max)
+            comp.u_applied = u
+        self._correct_last_move(u_model)
+
+    def _correct_last_move(self, u_new: float) -> None:
+        """Make the last recorded move end at ``u_new``; correct the recursive state it entered."""
+        delta = u_new - self._u
+        if delta == 0.0:
+            return
+        if self._y_prev is None:                 # no move recorded yet: a new initial command
+            self._u = self._u_reset = u_new
+            return
+        self._M += self._c * delta               # M_k = ... + c_{k+1} du(t-1), k = 0..L
+        buf = self._Mbufs[self._Mlive][0]
+        buf[-1] = buf[-2]
+        h = self._du_head
+        self._du_ring[h] += delta
+        self._du_ring[h + self.N] += delta
+        self._u = u_new
 
     def _slew_limits(self) -> tuple[float, float]:
         """The hard slew limits ``(du_min, du_max)`` of the applied command (none here)."""

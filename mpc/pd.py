@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_command_range, check_nonneg, check_positive, check_real
+from ._validation import check_applied, check_command_range, check_nonneg, check_positive, check_real
 from .compensation import StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
 
@@ -101,6 +101,25 @@ class PD:
         self._prev: float | None = None     # previous y or e, per ``derivative``
         self._comp = (None if self.compensation is None
                       else self.compensation.new_state(self.u0, self.u_min, self.u_max))
+
+    def set_applied(self, u: float) -> None:
+        """Tell the controller the command the plant really has (a lost command over a
+        link); PD's command does not depend on its last one, only :attr:`u_prev` and a
+        compensation's slew reference change.
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V), finite and in ``[u_min, u_max]``.
+
+        Raises
+        ------
+        MPCValueError, MPCTypeError
+            ``u`` not a finite real in ``[u_min, u_max]``; the state is unchanged.
+        """
+        self._u = check_applied(u, self.u_min, self.u_max)
+        if self._comp is not None:
+            self._comp.u_applied = self._u
 
     def step(self, y: float, w: Any) -> float:
         """Return the clipped command for measurement ``y`` (mm) and setpoint ``w`` (mm).

@@ -8,12 +8,21 @@ expects sample ``j`` at ``anchor + j·Ts`` (the anchor is the earliest arrival s
 ``arrival − j·Ts``: a drift-free schedule that a late first packet does not shift). For each
 sample it waits at most ``wait·Ts`` past the expected arrival; then
 
-1. the measurement (or its absence) goes through a :class:`~mpc.measurement_guard.LinkGuard`:
+1. the command the bench echoes as in force (protocol version 2: every measurement
+   carries it, even one whose position is NaN) is fed back to the controller through its
+   ``set_applied(u)`` hook before anything else, when it differs from the controller's own
+   last command: a lost or refused command then corrupts neither the slew limit (taken
+   from what the valve has) nor the model history (DMC's free response records what the
+   plant received);
+2. the measurement (or its absence) goes through a :class:`~mpc.measurement_guard.LinkGuard`:
    a missing or invalid sample is replaced by the model's prediction (DMC family) or the
    last value, and counted;
-2. ``u = controller.step(y, w)``; a non-finite ``u`` is never sent: the last command is
+3. ``u = controller.step(y, w)``; a non-finite ``u`` is never sent: the command in force is
    held and the event counted;
-3. the command goes out (``COMMAND``, answering that sample's index).
+4. the command goes out (``COMMAND``, answering that sample's index, with its *basis*: the
+   command in force the move was computed from, the controller's ``u_prev``). The bench
+   applies it only if the basis is what it has (:mod:`plant.hil_valve`), so the valve
+   never jumps by more than one of the controller's moves.
 
 A client slower than ``Ts`` does not fall further and further behind: when a newer sample
 has already arrived, the older ones are skipped (the command held over them, each counted
@@ -32,6 +41,7 @@ Latency is the time from a sample's expected arrival to its command being sent; 
 
 from __future__ import annotations
 
+import logging
 import math
 import select
 import socket
@@ -41,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from plant.hil_protocol import DropCounters, Kind, PacketCodec, PacketError, SequenceFilter
+from plant.hil_protocol import DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status
 
 from ._validation import check_positive_int, check_real
 from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
@@ -49,6 +59,8 @@ from .errors import MPCTypeError, MPCValueError
 from .measurement_guard import LinkGuard
 
 __all__ = ["run_remote", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
+
+logger = logging.getLogger(__name__)
 
 
 class LinkTimeoutError(TimeoutError):
@@ -79,6 +91,12 @@ class LinkReport:
         Sample (trajectory index) of the safe stop.
     first_index : int
         Server sample number of trajectory sample 0.
+    echo_corrections : int
+        Samples where the bench's echo differed from the controller's last command and was
+        fed back (``set_applied``).
+    commands_not_applied : int
+        Echoes showing that the previous command did not reach the valve (lost, late, or
+        refused by the bench's rule).
     """
 
     drops: dict[str, int]
@@ -89,6 +107,8 @@ class LinkReport:
     safe_stop: bool
     safe_stop_sample: int | None
     first_index: int
+    echo_corrections: int = 0
+    commands_not_applied: int = 0
 
 
 @dataclass(frozen=True)
@@ -106,16 +126,26 @@ class RemoteTrajectory(Trajectory):
     skipped : numpy.ndarray or None
         Per sample: skipped because a newer sample had arrived (no controller call, no
         command sent; ``y`` is the measurement that was not used).
+    applied : numpy.ndarray or None
+        Per sample: the command the bench echoed as in force when it measured (V), NaN
+        where no measurement arrived.
     link : LinkReport or None
         Counters of the link and the guard.
     """
 
     substituted: np.ndarray | None = None
     skipped: np.ndarray | None = None
+    applied: np.ndarray | None = None
     link: LinkReport | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.applied is not None:
+            a = np.array(self.applied, dtype=float)
+            if a.shape != self.t.shape:
+                raise MPCValueError(f"applied must have the same length as t ({self.t.size})")
+            a.setflags(write=False)
+            object.__setattr__(self, "applied", a)
         for name in ("substituted", "skipped"):
             if getattr(self, name) is not None:
                 s = np.array(getattr(self, name), dtype=bool)
@@ -140,11 +170,13 @@ class _Link:
         self.k0: int | None = None
         self.anchor = 0
         self.current = 0                       # trajectory index being waited for
-        self.buffer: dict[int, float] = {}
+        self.buffer: dict[int, Packet] = {}
 
-    def send(self, kind: Kind, index: int = 0, value: float = 0.0) -> int:
+    def send(self, kind: Kind, index: int = 0, value: float = 0.0, basis: float = 0.0,
+             status: int = 0) -> int:
         try:
-            self.sock.sendto(self.codec.encode(kind, index=index, value=value), self.server)
+            self.sock.sendto(self.codec.encode(kind, index=index, value=value, aux=basis, status=status),
+                             self.server)
         except OSError:
             self.drops.add("send_error")
         return time.monotonic_ns()
@@ -159,8 +191,8 @@ class _Link:
                                        f"within connect_timeout = {timeout} s")
             self.poll(min(end, now + 20_000_000), want=0)
 
-    def wait_for(self, j: int, deadline_ns: int) -> float | None:
-        """The value of sample ``j`` if it arrives before ``deadline_ns``, else None."""
+    def wait_for(self, j: int, deadline_ns: int) -> Packet | None:
+        """The measurement of sample ``j`` if it arrives before ``deadline_ns``, else None."""
         self.current = j
         self.poll(deadline_ns, want=j)
         return self.buffer.pop(j, None)
@@ -210,7 +242,7 @@ class _Link:
             self.drops.add("late")
             return
         self.anchor = min(self.anchor, now - j * self.Ts_ns)
-        self.buffer[j] = pkt.value
+        self.buffer[j] = pkt
 
     def close(self) -> None:
         self.sock.close()
@@ -254,7 +286,10 @@ def run_remote(
     ----------
     controller : object
         Anything with ``step(y, w) -> u`` (``PD``, ``DMC``, ``ConstrainedDMC``, the NMPC
-        adapters that work from the measurement, e.g. ``EstimatedStateNMPC``).
+        adapters that work from the measurement, e.g. ``EstimatedStateNMPC``). With a
+        ``set_applied(u)`` method (every controller of the project but the compiled one)
+        it learns the command the bench really has; without one, a move computed against a
+        command the bench does not have is refused by the bench (held, counted there).
     address : tuple of (str, int)
         The server's (or fault proxy's) UDP address.
     reference : callable, float or array_like
@@ -312,36 +347,79 @@ def run_remote(
     m = len(rec["u"])
     report = LinkReport(drops=link.drops.as_dict(), bad_samples=dict(guard.counts),
                         substituted=guard.substituted, nonfinite_commands=rec["nonfinite"], skipped=rec["skipped"],
-                        safe_stop=stop is not None, safe_stop_sample=stop, first_index=int(link.k0 or 0))
+                        safe_stop=stop is not None, safe_stop_sample=stop, first_index=int(link.k0 or 0),
+                        echo_corrections=rec["feedback"].corrections,
+                        commands_not_applied=rec["feedback"].not_applied)
     return RemoteTrajectory(
         t=np.arange(m) * Ts, y=rec["y"], u=rec["u"], w=rec["w"], solve_time=rec["st"], Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label), realtime=True, latency=rec["lat"],
-        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], link=report,
+        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], applied=rec["app"], link=report,
         fallbacks=int(getattr(controller, "fallback_count", 0) or 0))
+
+
+class _Feedback:
+    """The command in force as the client knows it (the bench's echo, else the last command
+    sent) and the feedback of the echo to the controller's ``set_applied`` hook."""
+
+    def __init__(self, controller: Any, u_init: float) -> None:
+        self.controller = controller
+        hook = getattr(controller, "set_applied", None)
+        self.hook = hook if callable(hook) else None
+        self.belief = u_init
+        self.sent_seq: int | None = None          # the last command sent, until an echo answers it
+        self.corrections = self.not_applied = 0
+
+    def receive(self, pkt: Packet | None) -> float:
+        """Take the echo of a measurement (None: none arrived); returns it (NaN if none)."""
+        if pkt is None or not math.isfinite(pkt.aux):
+            return math.nan
+        if self.sent_seq is not None and pkt.ref != self.sent_seq:
+            self.not_applied += 1
+        self.sent_seq, self.belief = None, float(pkt.aux)
+        if self.hook is not None and self.belief != self.basis():
+            try:
+                self.hook(self.belief)
+                self.corrections += 1
+            except (MPCValueError, MPCTypeError) as exc:
+                logger.warning("controller refused the echoed command %r: %s", self.belief, exc)
+        return self.belief
+
+    def basis(self) -> float:
+        """The command in force the controller's next move departs from (its ``u_prev``)."""
+        u = getattr(self.controller, "u_prev", None)
+        if isinstance(u, (int, float, np.floating)) and not isinstance(u, bool) and math.isfinite(u):
+            return float(u)
+        return self.belief
+
+    def sent(self, u: float, sequence: int) -> None:
+        self.belief, self.sent_seq = u, sequence
 
 
 def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
           u_init: float, u_safe: float, wait: float) -> tuple[dict[str, Any], int | None]:
     """The sample loop of :func:`run_remote`; returns the records and the safe-stop sample."""
-    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip")}
+    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip", "app")}
     rec["nonfinite"] = rec["misses"] = rec["skipped"] = 0
     Ts_ns = link.Ts_ns
-    u_prev, y_last = u_init, link.buffer[0]      # connect() left the first (finite) sample
+    fb = rec["feedback"] = _Feedback(controller, u_init)
+    y_last = link.buffer[0].value                 # connect() left the first (finite) sample
     j = 0
     while j < n:
-        j = _catch_up(link, rec, j, n, ref, y_last, u_prev)
+        j = _catch_up(link, rec, j, n, ref, y_last, fb.belief)
         if j >= n:
             break
-        y_raw = link.wait_for(j, link.anchor + j * Ts_ns + int(wait * Ts_ns))
+        pkt = link.wait_for(j, link.anchor + j * Ts_ns + int(wait * Ts_ns))
+        applied = fb.receive(pkt)                 # before the guard: its estimate uses the history
+        y_raw = None if pkt is None else pkt.value
         y = guard.admit(y_raw)
         wk = ref(j)
         if guard.tripped:
             for _ in range(3):                      # UDP: say it more than once
-                t_sent = link.send(Kind.COMMAND, link.k0 + j, u_safe)
-            _record(rec, y_last, u_safe, wk, 0.0, t_sent - link.anchor - j * Ts_ns, True)
+                t_sent = link.send(Kind.COMMAND, link.k0 + j, u_safe, fb.basis(), Status.SAFE)
+            _record(rec, y_last, u_safe, wk, 0.0, t_sent - link.anchor - j * Ts_ns, True, applied=applied)
             return rec, j
-        st = 0.0
-        u = u_prev
+        st, basis = 0.0, fb.basis()
+        u = basis
         if y is not None:
             w_arg: Any = wk if horizon is None else np.array([ref(j + i) for i in range(1, horizon + 1)])
             c0 = time.perf_counter()
@@ -349,13 +427,14 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
             st = time.perf_counter() - c0
             if not math.isfinite(u):
                 rec["nonfinite"] += 1
-                u = u_prev
+                u = basis
             y_last = y
-        t_sent = link.send(Kind.COMMAND, link.k0 + j, u)
+        t_sent = link.send(Kind.COMMAND, link.k0 + j, u, basis)
+        fb.sent(u, link.codec.last_sequence)
         late = t_sent - (link.anchor + (j + 1) * Ts_ns)
         rec["misses"] += int(late > 0)
-        _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw))
-        u_prev = u
+        _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw),
+                applied=applied)
         j += 1
     return rec, None
 
@@ -369,16 +448,18 @@ def _catch_up(link: _Link, rec: dict[str, Any], j: int, n: int, ref: Any, y_last
         return j
     now = time.monotonic_ns()
     for s in range(j, min(newest, n)):
-        y = link.buffer.pop(s, y_last)
+        pkt = link.buffer.pop(s, None)
+        y = y_last if pkt is None else pkt.value
         y_last = y if math.isfinite(y) else y_last
         rec["skipped"] += 1
         rec["misses"] += 1
-        _record(rec, y_last, u_prev, ref(s), 0.0, now - link.anchor - s * link.Ts_ns, False, True)
+        _record(rec, y_last, u_prev, ref(s), 0.0, now - link.anchor - s * link.Ts_ns, False, True,
+                applied=math.nan if pkt is None else pkt.aux)
     return newest
 
 
 def _record(rec: dict[str, Any], y: float, u: float, w: float, st: float, lat_ns: int, sub: bool,
-            skip: bool = False) -> None:
+            skip: bool = False, applied: float = math.nan) -> None:
     for key, v in (("y", y), ("u", u), ("w", w), ("st", st), ("lat", lat_ns / 1e9), ("sub", sub),
-                   ("skip", skip)):
+                   ("skip", skip), ("app", applied)):
         rec[key].append(v)

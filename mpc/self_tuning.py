@@ -246,6 +246,27 @@ class SelfTuningDMC:
         """The controller's prediction of the current measurement (:meth:`DMC.predict_output`)."""
         return self.controller.predict_output()
 
+    def set_applied(self, u: float) -> None:
+        """Tell the controller the command the plant really has (:meth:`DMC.set_applied`);
+        the estimator's regressor and the swap test's record take it too, so that neither
+        the model history nor the identification data hold a command the plant never got.
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V), within the command range.
+
+        Raises
+        ------
+        MPCValueError, MPCTypeError
+            As :meth:`DMC.set_applied`; the state is unchanged.
+        """
+        self.controller.set_applied(u)
+        if self._u_hist:
+            u = self.controller.u_prev
+            self._u_hist[-1] = u
+            self.estimator.replace_last_input(u)
+
     # ------------------------------------------------------------------ the loop
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample: the controller's move on the current model, then the estimator's

@@ -1,10 +1,10 @@
-"""Packet format of the hardware-in-the-loop link (UDP, one datagram per packet), version 1.
+"""Packet format of the hardware-in-the-loop link (UDP, one datagram per packet), version 2.
 
-Every packet is a 36-byte header, a 16-byte payload and a trailer, all big-endian::
+Every packet is a 36-byte header, a 32-byte payload and a trailer, all big-endian::
 
     offset size field
     0      4    magic          b"PMPC"
-    4      1    version        1 (VERSION)
+    4      1    version        2 (VERSION)
     5      1    kind           1 HELLO, 2 COMMAND, 3 MEASUREMENT, 4 BYE
     6      1    flags          bit 0: authenticated (HMAC trailer instead of CRC)
     7      1    reserved       0
@@ -12,11 +12,26 @@ Every packet is a 36-byte header, a 16-byte payload and a trailer, all big-endia
     16     8    timestamp_ns   uint64, the sender's monotonic clock (time.monotonic_ns)
     24     8    index          uint64, sample number (MEASUREMENT: the sample measured;
                                COMMAND: the measurement answered; HELLO/BYE: 0)
-    32     4    payload_len    uint32, 16 in version 1
+    32     4    payload_len    uint32, 32 in version 2
     36     8    value          float64 (MEASUREMENT: position in mm; COMMAND: command in V)
-    44     8    aux            float64 (reserved for version 1, sent as 0.0)
-    52     4|32 trailer        CRC32 of bytes 0..51 (no key), or HMAC-SHA256 of bytes
-                               0..51 under the shared key
+    44     8    aux            float64 (MEASUREMENT: the command in force at the bench when
+                               it measured, V; COMMAND: the *basis*, the command in force
+                               the move was computed from, V; HELLO/BYE: 0.0)
+    52     8    ref            uint64 (MEASUREMENT: sequence number of the COMMAND packet
+                               the command in force came from, 0 when it is the bench's own
+                               neutral; COMMAND: the sequence number the sender believes
+                               the basis came from, informative; HELLO/BYE: 0)
+    60     4    status         uint32 bit field (:class:`Status`): HELD (no command took
+                               effect during the sample just measured), NEUTRAL (the
+                               command in force is the bench's neutral: before the first
+                               command, watchdog, BYE), SAFE (COMMAND: the sender's safe
+                               neutral, applied whatever its basis)
+    64     4    reserved       0
+    68     4|32 trailer        CRC32 of bytes 0..67 (no key), or HMAC-SHA256 of bytes
+                               0..67 under the shared key
+
+Version 2 replaced version 1 (the same header with a 16-byte payload without the echo),
+which nothing speaks any more: a version-1 datagram is dropped as ``version`` like any other.
 
 A receiver rejects, and counts by reason (:class:`DropCounters`), a datagram that is too
 short or too long (``length``), has another magic (``magic``) or version (``version``), an
@@ -36,30 +51,40 @@ import time
 import zlib
 from collections import Counter
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 
 from .errors import PlantTypeError, PlantValueError
 
-__all__ = ["MAGIC", "VERSION", "Kind", "Packet", "PacketError", "PacketCodec", "SequenceFilter",
+__all__ = ["MAGIC", "VERSION", "Kind", "Status", "Packet", "PacketError", "PacketCodec", "SequenceFilter",
            "DropCounters"]
 
 MAGIC = b"PMPC"
-VERSION = 1
+VERSION = 2
 _HEADER = struct.Struct("!4sBBBBQQQI")
-_PAYLOAD = struct.Struct("!dd")
+_PAYLOAD = struct.Struct("!ddQI4x")
 _BODY_LEN = _HEADER.size + _PAYLOAD.size
 _CRC = struct.Struct("!I")
 _MAC_LEN = hashlib.sha256().digest_size
 _FLAG_AUTH = 0x01
+_STATUS_MASK = 0x07
 
 
 class Kind(IntEnum):
-    """Packet kinds of version 1."""
+    """Packet kinds of version 2 (as in version 1)."""
 
     HELLO = 1
     COMMAND = 2
     MEASUREMENT = 3
     BYE = 4
+
+
+class Status(IntFlag):
+    """The ``status`` bits of a packet (module docstring)."""
+
+    NONE = 0
+    HELD = 1
+    NEUTRAL = 2
+    SAFE = 4
 
 
 @dataclass(frozen=True)
@@ -80,6 +105,13 @@ class Packet:
         Position (mm) or command (V); may be NaN or infinite.
     authenticated : bool
         Whether the packet carried a valid HMAC.
+    aux : float
+        MEASUREMENT: the command in force at the bench (V); COMMAND: the basis (V).
+    ref : int
+        MEASUREMENT: sequence number of the command in force (0: the bench's neutral);
+        COMMAND: the sequence number the basis is believed to come from.
+    status : Status
+        Status bits.
     """
 
     kind: Kind
@@ -88,6 +120,9 @@ class Packet:
     index: int
     value: float
     authenticated: bool = False
+    aux: float = 0.0
+    ref: int = 0
+    status: Status = Status.NONE
 
 
 class PacketError(PlantValueError):
@@ -187,8 +222,13 @@ class PacketCodec:
         """Whether this codec signs and requires HMACs."""
         return self._key is not None
 
-    def encode(self, kind: Kind, index: int = 0, value: float = 0.0, *,
-               sequence: int | None = None, timestamp_ns: int | None = None) -> bytes:
+    @property
+    def last_sequence(self) -> int:
+        """Sequence number of the last packet this codec numbered (0 before the first)."""
+        return self._seq
+
+    def encode(self, kind: Kind, index: int = 0, value: float = 0.0, *, aux: float = 0.0, ref: int = 0,
+               status: int = 0, sequence: int | None = None, timestamp_ns: int | None = None) -> bytes:
         """One datagram.
 
         Parameters
@@ -199,6 +239,12 @@ class PacketCodec:
             Sample number, ``>= 0``. Default 0.
         value : float, optional
             Position (mm) or command (V). Default 0.0. NaN is encoded as given.
+        aux : float, optional
+            Echoed command in force (MEASUREMENT) or basis (COMMAND), V. Default 0.0.
+        ref : int, optional
+            Sequence-number reference (module docstring), ``>= 0``. Default 0.
+        status : int, optional
+            :class:`Status` bits. Default 0.
         sequence : int or None, optional
             Override the codec's own numbering (tests and the fault proxy); default next.
         timestamp_ns : int or None, optional
@@ -211,7 +257,7 @@ class PacketCodec:
         flags = _FLAG_AUTH if self._key is not None else 0
         body = (_HEADER.pack(MAGIC, VERSION, int(Kind(kind)), flags, 0, int(sequence), ts, int(index),
                              _PAYLOAD.size)
-                + _PAYLOAD.pack(float(value), 0.0))
+                + _PAYLOAD.pack(float(value), float(aux), int(ref), int(status)))
         if self._key is not None:
             return body + hmac.new(self._key, body, hashlib.sha256).digest()
         return body + _CRC.pack(zlib.crc32(body))
@@ -247,6 +293,7 @@ class PacketCodec:
             k = Kind(kind)
         except ValueError:
             raise PacketError("kind", f"unknown kind {kind}") from None
-        value, _aux = _PAYLOAD.unpack_from(data, _HEADER.size)
-        return Packet(kind=k, sequence=seq, timestamp_ns=ts, index=index, value=value, authenticated=auth)
+        value, aux, ref, status = _PAYLOAD.unpack_from(data, _HEADER.size)
+        return Packet(kind=k, sequence=seq, timestamp_ns=ts, index=index, value=value, authenticated=auth,
+                      aux=aux, ref=ref, status=Status(status & _STATUS_MASK))
 

@@ -15,7 +15,7 @@ Faults (:class:`Faults`, each with a rate in [0, 1] per packet):
 * ``reorder`` — held back ``reorder_ms`` more, so later packets overtake it;
 * ``corrupt`` — one random bit flipped (the receiver's CRC or HMAC rejects it);
 * ``nan`` (measurements only) — the position replaced by NaN, re-encoded validly (a sensor
-  fault, not a link fault: it passes the CRC);
+  fault, not a link fault: it passes the CRC; the echo of the command in force is kept);
 * ``stuck`` (measurements only) — the sensor freezes: this and the next
   ``stuck_samples − 1`` measurements carry the value of this one.
 
@@ -149,8 +149,8 @@ class _Direction:
             changed = False
         if not changed:
             return data
-        return self.codec.encode(Kind.MEASUREMENT, index=pkt.index, value=value, sequence=pkt.sequence,
-                                 timestamp_ns=pkt.timestamp_ns)
+        return self.codec.encode(Kind.MEASUREMENT, index=pkt.index, value=value, aux=pkt.aux, ref=pkt.ref,
+                                 status=pkt.status, sequence=pkt.sequence, timestamp_ns=pkt.timestamp_ns)
 
 
 class FaultProxy:

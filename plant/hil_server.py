@@ -6,11 +6,16 @@ on a drift-free schedule: sample ``k`` is due at ``start + k·Ts`` on the monoto
 (never ``sleep(Ts)`` after the work, which would accumulate the work's time). At each
 deadline it measures the position and sends it (``MEASUREMENT``, ``index = k``) to its peer.
 One sample holding ``u_neutral`` is spent before the clock starts (it loads the plant's compiled
-code, which may take a second, outside the schedule). Between deadlines it waits for packets; a valid ``COMMAND`` takes effect when it arrives:
-the plant is advanced to the arrival instant with the command held so far, then holds the
-new one (as a valve driven by an analogue output would). When no command arrives the last
-one is held; after ``watchdog`` samples without a valid command the server commands
-``u_neutral`` (5 V holds the piston) and counts a watchdog trip.
+code, which may take a second, outside the schedule). Between deadlines it waits for
+packets. Which command the valve gets is :class:`plant.hil_valve.CommandRule`'s decision
+(protocol version 2): a ``COMMAND`` is applied only if it answers the latest measurement
+and was computed from the command actually in force (its *basis*); every measurement
+echoes the command in force, so the controller always knows what the valve has. An
+applied command takes effect when it arrives: the plant is advanced to the arrival instant
+with the command held so far, then holds the new one (as a valve driven by an analogue
+output would). When no command arrives the last one is held; after ``watchdog`` samples
+without an applied command the server commands ``u_neutral`` (5 V holds the piston) and
+counts a watchdog trip.
 
 Who may drive the bench: the socket binds 127.0.0.1 unless another host is given; the
 peer is the configured ``peer`` address or the sender of the first valid ``HELLO``.
@@ -35,7 +40,8 @@ from typing import Any
 import numpy as np
 
 from .errors import PlantTypeError, PlantValueError
-from .hil_protocol import DropCounters, Kind, PacketCodec, PacketError, SequenceFilter
+from .hil_protocol import DropCounters, Kind, PacketCodec, PacketError, SequenceFilter, Status
+from .hil_valve import CommandRule
 
 __all__ = ["BenchServer", "ServerReport"]
 
@@ -55,11 +61,12 @@ class ServerReport:
     u : numpy.ndarray
         Command in force at the end of each sample (V).
     applied : tuple of float
-        Every command value accepted from the peer, in order (after the ``du_max`` limit).
+        Every command value applied from the peer, in order (after the ``du_max`` limit).
     applied_at : tuple of int
         For each of them, the index into ``u`` of the first sample it acted on.
     drops : dict
-        Dropped datagrams by reason (module docstring).
+        Dropped datagrams by reason (module docstring; :mod:`plant.hil_valve` for
+        ``late_command``, ``index`` and ``basis``).
     watchdog_trips : int
         Times the watchdog commanded neutral.
     late_wakeups : int
@@ -117,10 +124,11 @@ class BenchServer:
         Samples without a valid command before commanding ``u_neutral``, ``>= 1``;
         None disables it. Default 10.
     du_max : float or None, optional
-        Slew limit of the valve driver (V per sample, ``> 0``): an accepted command is
-        clipped to within ``du_max`` of the command in force over the previous sample, so a
-        lost command followed by the next one does not jump by two moves. The watchdog's and
-        a ``BYE``'s return to neutral are not limited. Default None (no limit).
+        Slew limit of the valve driver (V per sample, ``> 0``): an applied command is
+        clipped to within ``du_max`` of the command in force over the previous sample. An
+        extra safety layer: the application rule alone keeps the valve within the
+        controller's own slew limit. The watchdog's, a ``BYE``'s and a ``SAFE`` command's
+        return to neutral are not limited. Default None (no limit).
     """
 
     def __init__(self, plant: Any, Ts: float = 0.01, *, host: str = "127.0.0.1", port: int = 0,
@@ -242,7 +250,8 @@ class _Run:
         self.peer = srv._configured_peer
         self.seq = SequenceFilter()
         self.drops = DropCounters()
-        self.u = srv.u_neutral
+        self.u = srv.u_neutral                  # the command the plant holds now
+        self.rule = CommandRule(srv.u_neutral, srv.du_max)
         self.pending: float | None = None
         self.applied: list[float] = []
         self.applied_at: list[int] = []
@@ -252,7 +261,6 @@ class _Run:
         self.since_cmd = 0
         self.trips = 0
         self.late = 0
-        self.limited = 0
         self.ended_by = ""
 
     def loop(self) -> ServerReport:
@@ -275,10 +283,13 @@ class _Run:
             k += 1
             self._sample(k)
         self.u = srv.u_neutral
+        self.rule.to_neutral()
+        for reason, n in self.rule.drops.items():
+            self.drops.add(reason, n)
         return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
                             applied_at=tuple(self.applied_at),
                             drops=self.drops.as_dict(), watchdog_trips=self.trips, late_wakeups=self.late,
-                            slew_limited=self.limited,
+                            slew_limited=self.rule.slew_limited,
                             peer=self.peer, ended_by=self.ended_by, start_ns=self.start)
 
     def _wait(self, k: int, deadline: int) -> bool:
@@ -334,22 +345,24 @@ class _Run:
             if not math.isfinite(pkt.value):
                 self.drops.add("value")
                 return True
-            self._command(pkt.value, k)
+            self._command(pkt, k)
         elif pkt.kind is not Kind.HELLO:
             self.drops.add("kind")
         return True
 
-    def _command(self, u: float, k: int) -> None:
-        """Apply ``u`` at its arrival: advance the plant to now with the old command first."""
-        self.since_cmd = 0
+    def _command(self, pkt: Any, k: int) -> None:
+        """Offer the command to the rule; an applied one takes effect at its arrival (the
+        plant is advanced to now with the old command first)."""
         Ts = self.srv.Ts
         now = (time.monotonic_ns() - self.start) / 1e9
         edge = (k + 1) * Ts
         t_arr = min(max(now, self.sim_t), edge)
-        defer = edge - t_arr <= _MIN_SPLIT
-        u = self._limit(u, self.u if defer else (self.us[-1] if self.us else self.srv.u_neutral))
+        u = self.rule.offer(pkt.value, pkt.aux, pkt.index, pkt.sequence, k, safe=bool(pkt.status & Status.SAFE))
+        if u is None:
+            return
+        self.since_cmd = 0
         self.applied.append(u)
-        if defer:
+        if edge - t_arr <= _MIN_SPLIT:
             self.pending = u        # takes effect from the next sample
             self.applied_at.append(k + 1)
             return
@@ -359,13 +372,6 @@ class _Run:
             self.sim_t = t_arr
         self.u = u
         self.pending = None
-
-    def _limit(self, u: float, ref: float) -> float:
-        du = self.srv.du_max
-        if du is None or abs(u - ref) <= du:
-            return u
-        self.limited += 1
-        return min(max(u, ref - du), ref + du)
 
     def _sample(self, k: int) -> None:
         srv = self.srv
@@ -377,12 +383,15 @@ class _Run:
             self.u, self.pending = self.pending, None
         else:
             self.since_cmd += 1
-        if srv.watchdog is not None and self.since_cmd >= srv.watchdog and self.u != srv.u_neutral:
+        if srv.watchdog is not None and self.since_cmd >= srv.watchdog and not self.rule.neutral:
             self.u = srv.u_neutral
+            self.rule.to_neutral()
             self.trips += 1
+        u_echo, seq, status = self.rule.tick()
         if self.peer is not None:
             try:
-                srv._sock.sendto(srv._codec.encode(Kind.MEASUREMENT, index=k, value=y), self.peer)
+                srv._sock.sendto(srv._codec.encode(Kind.MEASUREMENT, index=k, value=y, aux=u_echo, ref=seq,
+                                                   status=status), self.peer)
             except OSError as exc:
                 self.drops.add("send_error")
                 logger.debug("send to %s failed: %s", self.peer, exc)

@@ -47,6 +47,17 @@ class _Adapter:
     def u_prev(self) -> float:
         return self.nmpc.u_prev
 
+    def set_applied(self, u: float) -> None:
+        """The command the plant really has (:meth:`NonlinearMPC.set_applied`); the
+        estimator's next prediction (EKF, disturbance filter) then uses it too.
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V).
+        """
+        self.nmpc.set_applied(u)
+
     @property
     def u0(self) -> float:
         return self.nmpc.u0

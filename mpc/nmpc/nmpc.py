@@ -44,7 +44,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .._validation import check_positive_int, check_real
+from .._validation import check_applied, check_positive_int, check_real
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCTypeError, MPCValueError
 from .model import SmoothCylinderModel, Smoothing
@@ -430,6 +430,24 @@ class NonlinearMPC:
         status = str(stats.get("return_status", "unknown"))
         iters += max(int(stats.get("iter_count", -1)), 0)
         return sol, f"{status} (cold start)", iters, sol is not None and status in _IPOPT_OK
+
+    def set_applied(self, u: float) -> None:
+        """Tell the controller the command the plant really has, when it is not the one
+        the last :meth:`step` returned (a lost command over a link): the next OCP starts
+        from it (model input and slew limit).
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V), finite and within the voltage limits
+            of ``constraints``.
+
+        Raises
+        ------
+        MPCValueError, MPCTypeError
+            ``u`` not a finite real within the limits; the state is unchanged.
+        """
+        self.u_prev = check_applied(u, self.constraints.u_min, self.constraints.u_max)
 
     def step(self, state: Sequence[float], w: float | Sequence[float],
              disturbance: float = 0.0) -> float:

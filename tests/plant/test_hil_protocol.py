@@ -12,7 +12,7 @@ import pytest
 
 from plant.errors import PlantTypeError, PlantValueError
 from plant.hil_protocol import (MAGIC, VERSION, DropCounters, Kind, PacketCodec, PacketError,
-                                SequenceFilter)
+                                SequenceFilter, Status)
 
 KEY = b"k" * 32
 
@@ -33,15 +33,43 @@ def test_round_trip_keeps_every_field(kind, key):
 
 
 def test_layout_matches_the_documented_offsets():
-    data = PacketCodec().encode(Kind.COMMAND, index=5, value=6.5, sequence=3, timestamp_ns=42)
-    assert len(data) == 56
-    assert data[0:4] == MAGIC and data[4] == VERSION and data[5] == 2 and data[6] == 0
-    assert struct.unpack("!QQQI", data[8:36]) == (3, 42, 5, 16)
-    assert struct.unpack("!d", data[36:44]) == (6.5,)
-    assert struct.unpack("!I", data[52:56])[0] == zlib.crc32(data[:52])
+    data = PacketCodec().encode(Kind.MEASUREMENT, index=5, value=6.5, aux=4.25, ref=77,
+                                status=Status.HELD | Status.NEUTRAL, sequence=3, timestamp_ns=42)
+    assert len(data) == 72
+    assert data[0:4] == MAGIC and data[4] == VERSION == 2 and data[5] == 3 and data[6] == 0
+    assert struct.unpack("!QQQI", data[8:36]) == (3, 42, 5, 32)
+    assert struct.unpack("!ddQII", data[36:68]) == (6.5, 4.25, 77, 3, 0)
+    assert struct.unpack("!I", data[68:72])[0] == zlib.crc32(data[:68])
     signed = PacketCodec(KEY).encode(Kind.COMMAND, index=5, value=6.5, sequence=3, timestamp_ns=42)
-    assert len(signed) == 84 and signed[6] == 1
-    assert signed[52:] == hmac.new(KEY, signed[:52], hashlib.sha256).digest()
+    assert len(signed) == 100 and signed[6] == 1
+    assert signed[68:] == hmac.new(KEY, signed[:68], hashlib.sha256).digest()
+
+
+@pytest.mark.parametrize("key", [None, KEY])
+def test_the_echo_of_the_applied_command_round_trips(key):
+    c = PacketCodec(key)
+    for status in (Status.NONE, Status.HELD, Status.HELD | Status.NEUTRAL, Status.SAFE):
+        pkt = c.decode(c.encode(Kind.MEASUREMENT, index=9, value=math.nan, aux=5.123456789012345,
+                                ref=2**63 + 5, status=status))
+        assert (pkt.aux, pkt.ref, pkt.status) == (5.123456789012345, 2**63 + 5, status)
+        assert math.isnan(pkt.value)            # a NaN position still carries its echo
+    cmd = c.decode(c.encode(Kind.COMMAND, index=3, value=5.4, aux=5.0))
+    assert (cmd.value, cmd.aux, cmd.ref, cmd.status) == (5.4, 5.0, 0, Status.NONE)
+
+
+def test_a_version_1_datagram_is_dropped_as_version():
+    body = (struct.pack("!4sBBBBQQQI", MAGIC, 1, int(Kind.COMMAND), 0, 0, 1, 0, 0, 16)
+            + struct.pack("!dd", 6.0, 0.0))
+    v1 = body + struct.pack("!I", zlib.crc32(body))
+    assert _reason(PacketCodec(), v1) == "version"
+
+
+def test_the_codec_tells_its_last_sequence_number():
+    c = PacketCodec()
+    assert c.last_sequence == 0
+    c.encode(Kind.HELLO)
+    c.encode(Kind.COMMAND, sequence=1000)          # an override does not move the numbering
+    assert c.last_sequence == 1
 
 
 def test_nan_is_carried_as_data_the_receiver_decides():
@@ -72,11 +100,11 @@ def test_each_defect_has_its_reason():
     assert _reason(c, good[:20]) == "length"
     assert _reason(c, good + b"x") == "length"
     assert _reason(c, b"XXXX" + good[4:]) == "magic"
-    assert _reason(c, good[:4] + bytes([2]) + good[5:]) == "version"
-    body = bytearray(good[:52])
+    assert _reason(c, good[:4] + bytes([3]) + good[5:]) == "version"
+    body = bytearray(good[:68])
     body[5] = 9                                       # unknown kind with a valid CRC
     assert _reason(c, bytes(body) + struct.pack("!I", zlib.crc32(bytes(body)))) == "kind"
-    assert _reason(c, good[:52] + b"\0\0\0\0") == "crc"
+    assert _reason(c, good[:68] + b"\0\0\0\0") == "crc"
 
 
 def test_wrong_key_missing_key_and_unexpected_key_are_auth_failures():

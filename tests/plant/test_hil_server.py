@@ -13,7 +13,7 @@ import pytest
 
 from plant import CylinderParams, PneumaticCylinder
 from plant.errors import PlantTypeError, PlantValueError
-from plant.hil_protocol import Kind, PacketCodec, PacketError
+from plant.hil_protocol import Kind, PacketCodec, PacketError, Status
 from plant.hil_server import BenchServer
 
 KEY = b"s" * 32
@@ -55,6 +55,24 @@ def _paired(server, codec, sock):
     return first[0]
 
 
+def _drive(server, codec, sock, m, value, basis, tries=8):
+    """Send ``value`` (computed from ``basis``) answering the latest measurement until an
+    echo shows it in force; return ``(that measurement, the datagram applied)``. A command
+    that reaches the bench after its next measurement is refused (late): the next try
+    answers the newer one. Bounded in tries, not in time."""
+    sent = {}
+    for _ in range(tries):
+        data = codec.encode(Kind.COMMAND, index=m.index, value=value, aux=basis)
+        sent[codec.last_sequence] = data
+        sock.sendto(data, server.address)
+        nxt = _measurements(sock, codec, 1)
+        assert nxt, "the server stopped answering"
+        m = nxt[0]
+        if m.ref in sent:
+            return m, sent[m.ref]
+    raise AssertionError(f"no command applied in {tries} tries")
+
+
 def test_binds_loopback_with_an_os_port_and_refuses_bad_arguments():
     with BenchServer(_bench()) as srv:
         host, port = srv.address
@@ -93,7 +111,8 @@ def test_only_the_paired_peer_drives_the_bench():
     try:
         intruder.sendto(codec.encode(Kind.COMMAND, value=9.0), srv.address)   # before pairing
         m = _paired(srv, codec, sock)
-        sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=6.0), srv.address)
+        assert m.aux == 5.0 and m.ref == 0 and m.status == Status.HELD | Status.NEUTRAL
+        _drive(srv, codec, sock, m, 6.0, 5.0)
         other = PacketCodec()
         for _ in range(5):                                  # a second sender, valid packets
             intruder.sendto(other.encode(Kind.HELLO), srv.address)
@@ -114,12 +133,11 @@ def test_wrong_key_replays_and_nan_commands_never_change_the_command():
     try:
         sock.sendto(PacketCodec().encode(Kind.HELLO), srv.address)        # unsigned hello: no pairing
         m = _paired(srv, good, sock)
-        cmd = good.encode(Kind.COMMAND, index=m.index, value=6.0)
-        sock.sendto(cmd, srv.address)
+        m, cmd = _drive(srv, good, sock, m, 6.0, 5.0)
         for _ in range(4):
             sock.sendto(forger.encode(Kind.COMMAND, value=9.0, sequence=10**6), srv.address)  # same address, wrong key
             sock.sendto(cmd, srv.address)                                  # replay
-        sock.sendto(good.encode(Kind.COMMAND, value=math.nan), srv.address)
+        sock.sendto(good.encode(Kind.COMMAND, index=m.index, value=math.nan, aux=6.0), srv.address)
         _measurements(sock, good, 5)
     finally:
         rep = srv.stop()
@@ -134,11 +152,12 @@ def test_watchdog_commands_neutral_after_the_configured_samples():
     srv = BenchServer(_bench(), TS, watchdog=4).start(max_samples=40)
     try:
         m = _paired(srv, codec, sock)
-        sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=7.0), srv.address)
-        _measurements(sock, codec, 12)
+        _drive(srv, codec, sock, m, 7.0, 5.0)
+        after = _measurements(sock, codec, 12)
     finally:
         rep = srv.stop()
         sock.close()
+    assert [p.status for p in after[-3:]] == [Status.HELD | Status.NEUTRAL] * 3   # the echo says neutral
     held = [u for u in rep.u if u == 7.0]
     assert len(held) == 4                      # exactly `watchdog` samples, then neutral
     a = rep.applied_at[0]
@@ -166,10 +185,9 @@ def test_slew_limit_clips_each_command_against_the_previous_sample():
     srv = BenchServer(_bench(), TS, du_max=0.5).start(max_samples=40)
     try:
         m = _paired(srv, codec, sock)
-        sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=7.0), srv.address)
-        _measurements(sock, codec, 3)
-        sock.sendto(codec.encode(Kind.COMMAND, index=m.index + 3, value=5.7), srv.address)
-        _measurements(sock, codec, 3)
+        m, _ = _drive(srv, codec, sock, m, 7.0, 5.0)
+        assert m.aux == 5.5                                    # the echo tells the clipped value
+        _drive(srv, codec, sock, m, 5.7, m.aux)
     finally:
         rep = srv.stop()
         sock.close()
@@ -177,3 +195,26 @@ def test_slew_limit_clips_each_command_against_the_previous_sample():
     assert max(abs(b - a) for a, b in zip(rep.u[:-1], rep.u[1:])) <= 0.5 + 1e-12
     with pytest.raises(PlantValueError, match="du_max"):
         BenchServer(_bench(), du_max=0.0)
+
+
+def test_a_command_from_another_basis_or_answering_an_old_sample_is_refused():
+    codec, sock = PacketCodec(), _socket()
+    srv = BenchServer(_bench(), TS).start(max_samples=60)
+    try:
+        m = _paired(srv, codec, sock)
+        m, _ = _drive(srv, codec, sock, m, 6.0, 5.0)
+        assert m.aux == 6.0 and m.status == Status.NONE       # applied during the last sample
+        sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=5.6, aux=5.0), srv.address)   # stale basis
+        sock.sendto(codec.encode(Kind.COMMAND, index=m.index - 1, value=6.3, aux=6.0), srv.address)  # late
+        sock.sendto(codec.encode(Kind.COMMAND, index=m.index + 50, value=6.3, aux=6.0), srv.address)  # future
+        after = _measurements(sock, codec, 3)
+        safe = codec.encode(Kind.COMMAND, index=0, value=5.0, aux=1.0, status=Status.SAFE)
+        sock.sendto(safe, srv.address)                         # the safe neutral passes any check
+        last = _measurements(sock, codec, 3)
+    finally:
+        rep = srv.stop()
+        sock.close()
+    assert rep.applied == (6.0, 5.0)
+    assert rep.drops["basis"] == 1 and rep.drops["late_command"] == 1 and rep.drops["index"] == 1
+    assert all(p.aux == 6.0 and p.status == Status.HELD for p in after[1:])
+    assert last[-1].aux == 5.0 and last[-1].ref == codec.last_sequence
