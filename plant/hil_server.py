@@ -47,7 +47,8 @@ __all__ = ["BenchServer", "ServerReport"]
 
 logger = logging.getLogger(__name__)
 
-_MIN_SPLIT = 1e-4  # s: a command arriving closer than this to a sample edge is not split
+_MIN_SPLIT = 1e-4  # s: the plant is never advanced by less than this (a command arriving later
+#                    than edge - _MIN_SPLIT acts over the last _MIN_SPLIT of its sample)
 
 
 @dataclass(frozen=True)
@@ -252,7 +253,6 @@ class _Run:
         self.drops = DropCounters()
         self.u = srv.u_neutral                  # the command the plant holds now
         self.rule = CommandRule(srv.u_neutral, srv.du_max)
-        self.pending: float | None = None
         self.applied: list[float] = []
         self.applied_at: list[int] = []
         self.ys: list[float] = []
@@ -356,22 +356,17 @@ class _Run:
         Ts = self.srv.Ts
         now = (time.monotonic_ns() - self.start) / 1e9
         edge = (k + 1) * Ts
-        t_arr = min(max(now, self.sim_t), edge)
+        t_arr = min(max(now, self.sim_t), edge - _MIN_SPLIT)    # the rest of the sample holds it
         u = self.rule.offer(pkt.value, pkt.aux, pkt.index, pkt.sequence, k, safe=bool(pkt.status & Status.SAFE))
         if u is None:
             return
         self.since_cmd = 0
         self.applied.append(u)
-        if edge - t_arr <= _MIN_SPLIT:
-            self.pending = u        # takes effect from the next sample
-            self.applied_at.append(k + 1)
-            return
         self.applied_at.append(k)
         if t_arr - self.sim_t > _MIN_SPLIT:
             self.srv.plant.step(self.u, t_arr - self.sim_t)
             self.sim_t = t_arr
         self.u = u
-        self.pending = None
 
     def _sample(self, k: int) -> None:
         srv = self.srv
@@ -379,10 +374,7 @@ class _Run:
         self.sim_t = k * srv.Ts
         self.ys.append(y)
         self.us.append(self.u)
-        if self.pending is not None:
-            self.u, self.pending = self.pending, None
-        else:
-            self.since_cmd += 1
+        self.since_cmd += 1
         if srv.watchdog is not None and self.since_cmd >= srv.watchdog and not self.rule.neutral:
             self.u = srv.u_neutral
             self.rule.to_neutral()

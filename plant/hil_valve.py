@@ -6,19 +6,19 @@ The bench holds one *command in force*: its value, the sequence number of the ``
 packet it came from (0 for the bench's own neutral) and whether it is that neutral. Every
 measurement echoes it (``aux``, ``ref``, ``status``), so the controller knows what the valve
 has, whatever the link lost. A ``COMMAND`` answering measurement ``k`` (``index = k``) is
-applied only if
+applied only if its *basis* (``aux``: the command in force the controller computed its
+move from) equals the command in force, exactly (float64 equality: the basis is a value
+the bench echoed or the controller itself sent, never a recomputed one). Otherwise the
+move was computed against a command the valve does not have (a lost command whose echo was
+lost too, or a command that overtook it) and is dropped as ``basis``: applying it could
+jump by two moves. At most one command takes effect per sample (a slew limit is a limit
+per sample): a second one is dropped as ``second_in_sample``. A command that answers an
+older measurement than the latest one (it arrived after the bench had sent the next
+measurement) but whose basis is still in force is applied and counted (``late_applied``):
+nothing has changed at the valve since it was computed, and a controller slower than
+``Ts`` still drives the bench. An index not sent yet is dropped as ``index``.
 
-1. it answers the latest measurement: ``index`` equals the sample the bench is in. A
-   command that arrives after the bench has sent the next measurement (whose echo already
-   told the controller the old command is still in force) is dropped as ``late_command``;
-   an index from the future as ``index``;
-2. its *basis* (``aux``: the command in force the controller computed its move from)
-   equals the command in force, exactly (float64 equality: the basis is a value the bench
-   echoed or the controller itself sent, never a recomputed one). Otherwise the move was
-   computed against a command the valve does not have (a lost command whose echo was lost
-   too) and is dropped as ``basis``: applying it could jump by two moves.
-
-(A command failing both is counted as ``basis``.) So the applied sequence moves from one value to the next by exactly the move a controller
+So the applied sequence moves from one value to the next by exactly the move a controller
 chose relative to it: if the controller keeps its moves within ``du_max``, so does the
 valve, whatever is lost, late or reordered. A command flagged ``SAFE`` (the client's safe
 stop) is applied whatever its index and basis, as the watchdog's and a ``BYE``'s neutral
@@ -53,7 +53,9 @@ class CommandRule:
     sequence : int
         Sequence number of the packet it came from; 0 for the bench's neutral.
     drops : collections.Counter
-        Commands refused, by reason (``late_command``, ``index``, ``basis``).
+        Commands refused, by reason (``basis``, ``index``, ``second_in_sample``).
+    late_applied : int
+        Commands applied although they answered an older measurement than the latest.
     slew_limited : int
         Accepted commands the ``du_max`` limit clipped.
     """
@@ -65,6 +67,7 @@ class CommandRule:
         self.sequence = 0
         self.drops: Counter[str] = Counter()
         self.slew_limited = 0
+        self.late_applied = 0
         self._changed = False
         self._previous = self.u_neutral     # in force over the previous sample (the clamp's reference)
 
@@ -94,11 +97,12 @@ class CommandRule:
             The sender's safe neutral: skip the index and basis checks. Default False.
         """
         if not safe:
-            reason = ("basis" if basis != self.value else "late_command" if index < sample
-                      else "index" if index > sample else None)
+            reason = ("basis" if basis != self.value else "index" if index > sample
+                      else "second_in_sample" if self._changed else None)
             if reason is not None:
                 self.drops[reason] += 1
                 return None
+            self.late_applied += index < sample
         self.value = value if safe else self._limit(value)
         self.sequence = int(sequence)
         self._changed = True

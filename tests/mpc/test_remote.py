@@ -75,13 +75,21 @@ def _proxy(srv, up=None, down=None, key=None, seed=3):
         p.stop()
 
 
+def _in_order(sub, seq):
+    """Whether ``sub`` is a subsequence of ``seq``."""
+    it = iter(seq)
+    return all(any(x == y for y in it) for x in sub)
+
+
 def test_every_command_sent_is_applied_in_order_without_faults():
     with _server() as srv:
         tr = run_remote(PD(kp=0.1, kd=0.002), srv.address, _ref, duration=1.0, Ts=TS)
     rep = srv.report
     assert isinstance(tr, RemoteTrajectory) and tr.t.size == 100 and tr.realtime
     assert rep.ended_by == "bye"
-    assert rep.applied == tuple(tr.u[~tr.skipped])          # loopback: nothing lost
+    sent = tuple(tr.u[~tr.skipped])                         # loopback: nothing lost, but a late
+    refused = sum(rep.drops.get(r, 0) for r in ("basis", "second_in_sample"))   # command may be refused
+    assert len(rep.applied) == len(sent) - refused and _in_order(rep.applied, sent)
     assert tr.link.skipped == int(np.sum(tr.skipped))      # (a loaded host may skip samples)
     assert tr.link.safe_stop is False and tr.link.nonfinite_commands == 0
     assert tr.latency.size == 100 and np.all(tr.latency > 0)
@@ -100,8 +108,10 @@ def test_faults_never_reach_the_controller_or_the_valve_as_nan():
     assert np.all(np.isfinite(ctl.seen)) and np.all(np.isfinite(tr.u))
     assert all(math.isfinite(u) for u in rep.applied)
     c = BENCH_CONSTRAINTS
-    du = np.diff(np.concatenate([[tr.u_init], tr.u]))
-    assert np.all((tr.u >= c.u_min) & (tr.u <= c.u_max)) and np.all(np.abs(du) <= c.du_max + 1e-9)
+    echoed = np.isfinite(tr.applied)                        # each move departs from the echoed command
+    assert np.all((tr.u >= c.u_min) & (tr.u <= c.u_max))
+    assert np.all(np.abs(tr.u - tr.applied)[echoed] <= c.du_max + 1e-9) and echoed.sum() > 100
+    assert np.max(np.abs(np.diff(rep.u))) <= c.du_max + 1e-9          # and so does the valve
     assert not tr.link.safe_stop and tr.t.size == 150
     counts = prx.counts["to_client"]
     assert counts["nan"] >= 1 and counts["lost"] >= 1
@@ -209,7 +219,32 @@ def test_a_controller_slower_than_ts_skips_to_the_newest_sample_instead_of_laggi
         tr = run_remote(Slow(kp=0.1), srv.address, _ref, duration=0.4, Ts=TS)
     rep = srv.report
     assert tr.t.size == 40 and tr.link.skipped == int(np.sum(tr.skipped)) > 0
-    assert rep.applied == tuple(tr.u[~tr.skipped])
+    sent = tuple(tr.u[~tr.skipped])                 # late commands from an unchanged basis are applied
+    assert _in_order(rep.applied, sent) and len(rep.applied) >= len(sent) // 2
     assert tr.deadline_misses >= tr.link.skipped
     # the commands answer recent samples: the bench did not run far past the client's end
     assert rep.samples < tr.link.first_index + 40 + 10
+
+
+def test_with_commands_lost_the_valve_keeps_the_slew_limit_and_the_history_is_what_it_got():
+    """30 % of the commands and 10 % of the measurements lost (seeded proxy): the bench's
+    applied sequence never moves by more than du_max, the echo is the bench's own log, and
+    the controller's move history is the echoed (applied) commands."""
+    ctl = _cdmc()
+    with _server() as srv, _proxy(srv, Faults(loss=0.3), Faults(loss=0.1), seed=11) as prx:
+        tr = run_remote(ctl, prx.address, _ref, duration=1.5, Ts=TS)
+    rep, k0 = srv.report, tr.link.first_index
+    c = BENCH_CONSTRAINTS
+    assert np.max(np.abs(np.diff(rep.u))) <= c.du_max + 1e-9
+    assert tr.link.commands_not_applied > 10 and tr.link.echo_corrections > 10
+    j = np.flatnonzero(np.isfinite(tr.applied))
+    assert np.array_equal(tr.applied[j], rep.u[k0 + j - 1])             # the echo is the bench's log
+    steps = np.flatnonzero(~tr.skipped)
+    u_hist = ctl.u_prev - np.concatenate([[0.0], np.cumsum(ctl.du_past)])   # u of the last N + 1 steps
+    checked = 0
+    for i in range(1, min(ctl.N, steps.size - 1)):
+        s = steps[-1 - i]                                   # the step i before the last one
+        if steps[-i] == s + 1 and np.isfinite(tr.applied[s + 1]):
+            assert u_hist[i] == pytest.approx(tr.applied[s + 1], abs=1e-12)
+            checked += 1
+    assert checked > ctl.N // 2

@@ -197,24 +197,26 @@ def test_slew_limit_clips_each_command_against_the_previous_sample():
         BenchServer(_bench(), du_max=0.0)
 
 
-def test_a_command_from_another_basis_or_answering_an_old_sample_is_refused():
+def test_a_command_from_another_basis_is_refused_a_late_one_from_the_same_applied():
     codec, sock = PacketCodec(), _socket()
-    srv = BenchServer(_bench(), TS).start(max_samples=60)
+    srv = BenchServer(_bench(), TS).start(max_samples=80)
     try:
         m = _paired(srv, codec, sock)
         m, _ = _drive(srv, codec, sock, m, 6.0, 5.0)
         assert m.aux == 6.0 and m.status == Status.NONE       # applied during the last sample
         sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=5.6, aux=5.0), srv.address)   # stale basis
-        sock.sendto(codec.encode(Kind.COMMAND, index=m.index - 1, value=6.3, aux=6.0), srv.address)  # late
         sock.sendto(codec.encode(Kind.COMMAND, index=m.index + 50, value=6.3, aux=6.0), srv.address)  # future
         after = _measurements(sock, codec, 3)
+        sock.sendto(codec.encode(Kind.COMMAND, index=m.index - 1, value=6.3, aux=6.0), srv.address)  # late
+        late = _measurements(sock, codec, 3)
         safe = codec.encode(Kind.COMMAND, index=0, value=5.0, aux=1.0, status=Status.SAFE)
         sock.sendto(safe, srv.address)                         # the safe neutral passes any check
         last = _measurements(sock, codec, 3)
     finally:
         rep = srv.stop()
         sock.close()
-    assert rep.applied == (6.0, 5.0)
-    assert rep.drops["basis"] == 1 and rep.drops["late_command"] == 1 and rep.drops["index"] == 1
+    assert rep.applied == (6.0, 6.3, 5.0)
+    assert rep.drops["basis"] == 1 and rep.drops["index"] == 1
     assert all(p.aux == 6.0 and p.status == Status.HELD for p in after[1:])
+    assert late[-1].aux == 6.3
     assert last[-1].aux == 5.0 and last[-1].ref == codec.last_sequence
