@@ -129,6 +129,11 @@ class RemoteTrajectory(Trajectory):
     applied : numpy.ndarray or None
         Per sample: the command the bench echoed as in force when it measured (V), NaN
         where no measurement arrived.
+    basis : numpy.ndarray or None
+        Per sample: the command in force the move sent departs from (V; the echo when it
+        arrived, else the controller's own last command). A controller that keeps its
+        limits sends ``|u − basis| <= du_max``; consecutive *sent* commands may differ by
+        more when one was not applied.
     link : LinkReport or None
         Counters of the link and the guard.
     """
@@ -136,16 +141,18 @@ class RemoteTrajectory(Trajectory):
     substituted: np.ndarray | None = None
     skipped: np.ndarray | None = None
     applied: np.ndarray | None = None
+    basis: np.ndarray | None = None
     link: LinkReport | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.applied is not None:
-            a = np.array(self.applied, dtype=float)
-            if a.shape != self.t.shape:
-                raise MPCValueError(f"applied must have the same length as t ({self.t.size})")
-            a.setflags(write=False)
-            object.__setattr__(self, "applied", a)
+        for name in ("applied", "basis"):
+            if getattr(self, name) is not None:
+                a = np.array(getattr(self, name), dtype=float)
+                if a.shape != self.t.shape:
+                    raise MPCValueError(f"{name} must have the same length as t ({self.t.size})")
+                a.setflags(write=False)
+                object.__setattr__(self, name, a)
         for name in ("substituted", "skipped"):
             if getattr(self, name) is not None:
                 s = np.array(getattr(self, name), dtype=bool)
@@ -353,7 +360,7 @@ def run_remote(
     return RemoteTrajectory(
         t=np.arange(m) * Ts, y=rec["y"], u=rec["u"], w=rec["w"], solve_time=rec["st"], Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label), realtime=True, latency=rec["lat"],
-        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], applied=rec["app"], link=report,
+        deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], applied=rec["app"], basis=rec["basis"], link=report,
         fallbacks=int(getattr(controller, "fallback_count", 0) or 0))
 
 
@@ -398,7 +405,7 @@ class _Feedback:
 def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
           u_init: float, u_safe: float, wait: float) -> tuple[dict[str, Any], int | None]:
     """The sample loop of :func:`run_remote`; returns the records and the safe-stop sample."""
-    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip", "app")}
+    rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip", "app", "basis")}
     rec["nonfinite"] = rec["misses"] = rec["skipped"] = 0
     Ts_ns = link.Ts_ns
     fb = rec["feedback"] = _Feedback(controller, u_init)
@@ -416,7 +423,8 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
         if guard.tripped:
             for _ in range(3):                      # UDP: say it more than once
                 t_sent = link.send(Kind.COMMAND, link.k0 + j, u_safe, fb.basis(), Status.SAFE)
-            _record(rec, y_last, u_safe, wk, 0.0, t_sent - link.anchor - j * Ts_ns, True, applied=applied)
+            _record(rec, y_last, u_safe, wk, 0.0, t_sent - link.anchor - j * Ts_ns, True, applied=applied,
+                    basis=fb.basis())
             return rec, j
         st, basis = 0.0, fb.basis()
         u = basis
@@ -434,7 +442,7 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
         late = t_sent - (link.anchor + (j + 1) * Ts_ns)
         rec["misses"] += int(late > 0)
         _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw),
-                applied=applied)
+                applied=applied, basis=basis)
         j += 1
     return rec, None
 
@@ -454,12 +462,12 @@ def _catch_up(link: _Link, rec: dict[str, Any], j: int, n: int, ref: Any, y_last
         rec["skipped"] += 1
         rec["misses"] += 1
         _record(rec, y_last, u_prev, ref(s), 0.0, now - link.anchor - s * link.Ts_ns, False, True,
-                applied=math.nan if pkt is None else pkt.aux)
+                applied=math.nan if pkt is None else pkt.aux, basis=u_prev)
     return newest
 
 
 def _record(rec: dict[str, Any], y: float, u: float, w: float, st: float, lat_ns: int, sub: bool,
-            skip: bool = False, applied: float = math.nan) -> None:
+            skip: bool = False, applied: float = math.nan, basis: float = math.nan) -> None:
     for key, v in (("y", y), ("u", u), ("w", w), ("st", st), ("lat", lat_ns / 1e9), ("sub", sub),
-                   ("skip", skip), ("app", applied)):
+                   ("skip", skip), ("app", applied), ("basis", basis)):
         rec[key].append(v)

@@ -81,6 +81,9 @@ class ServerReport:
         ``start_ns + k·Ts``.
     slew_limited : int
         Accepted commands the ``du_max`` limit clipped.
+    late_applied : int
+        Commands applied although they answered an older measurement than the latest
+        (:mod:`plant.hil_valve`).
     """
 
     y: np.ndarray
@@ -94,6 +97,7 @@ class ServerReport:
     ended_by: str
     start_ns: int = 0
     slew_limited: int = 0
+    late_applied: int = 0
 
     @property
     def samples(self) -> int:
@@ -289,7 +293,7 @@ class _Run:
         return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
                             applied_at=tuple(self.applied_at),
                             drops=self.drops.as_dict(), watchdog_trips=self.trips, late_wakeups=self.late,
-                            slew_limited=self.rule.slew_limited,
+                            slew_limited=self.rule.slew_limited, late_applied=self.rule.late_applied,
                             peer=self.peer, ended_by=self.ended_by, start_ns=self.start)
 
     def _wait(self, k: int, deadline: int) -> bool:

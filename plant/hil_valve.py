@@ -16,7 +16,9 @@ per sample): a second one is dropped as ``second_in_sample``. A command that ans
 older measurement than the latest one (it arrived after the bench had sent the next
 measurement) but whose basis is still in force is applied and counted (``late_applied``):
 nothing has changed at the valve since it was computed, and a controller slower than
-``Ts`` still drives the bench. An index not sent yet is dropped as ``index``.
+``Ts`` still drives the bench. So is a command answering a measurement the bench has not
+sent yet (a client that gave up waiting for a lost measurement while the bench woke late):
+the index is informative, the basis decides.
 
 So the applied sequence moves from one value to the next by exactly the move a controller
 chose relative to it: if the controller keeps its moves within ``du_max``, so does the
@@ -53,7 +55,7 @@ class CommandRule:
     sequence : int
         Sequence number of the packet it came from; 0 for the bench's neutral.
     drops : collections.Counter
-        Commands refused, by reason (``basis``, ``index``, ``second_in_sample``).
+        Commands refused, by reason (``basis``, ``second_in_sample``).
     late_applied : int
         Commands applied although they answered an older measurement than the latest.
     slew_limited : int
@@ -88,7 +90,8 @@ class CommandRule:
         basis : float
             The command in force the move was computed from (V).
         index : int
-            The measurement it answers.
+            The measurement it answers (counted as ``late_applied`` when older than
+            ``sample``).
         sequence : int
             Its packet's sequence number.
         sample : int
@@ -97,8 +100,7 @@ class CommandRule:
             The sender's safe neutral: skip the index and basis checks. Default False.
         """
         if not safe:
-            reason = ("basis" if basis != self.value else "index" if index > sample
-                      else "second_in_sample" if self._changed else None)
+            reason = "basis" if basis != self.value else "second_in_sample" if self._changed else None
             if reason is not None:
                 self.drops[reason] += 1
                 return None

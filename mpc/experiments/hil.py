@@ -131,6 +131,9 @@ class HILResult:
             f"replaced: {lk.nonfinite_commands}",
             f"- samples replaced by the guard: {lk.substituted} ({dict(lk.bad_samples)})",
             f"- client drops: {lk.drops}",
+            f"- echo of the applied command (protocol v2): {lk.echo_corrections} fed back to the controller "
+            f"(it differed from its last command); {lk.commands_not_applied} commands shown not applied; "
+            f"moves sent beyond du_max from their basis: {self._moves_beyond_limit()}",
             f"- proxy faults: {self.proxy}",
             f"- latency (expected arrival -> command sent): median {m.latency_median * 1e3:.2f} ms, "
             f"p99 {m.latency_p99 * 1e3:.2f} ms, max {float(np.max(r.latency)) * 1e3:.2f} ms; "
@@ -150,13 +153,21 @@ class HILResult:
             s = self.server
             lines.append(f"- server: {s.samples} samples, drops {s.drops}, late wake-ups {s.late_wakeups}, "
                          f"watchdog trips {s.watchdog_trips}, commands slew-limited {s.slew_limited}, "
-                         f"ended by {s.ended_by}")
+                         f"late commands applied {s.late_applied}, ended by {s.ended_by}")
         if self.baseline is not None:
             b, h = self.baseline.metrics(), (self.bench or self.remote).metrics()
             view = "bench truth" if self.bench is not None else "controller's view"
             lines.append(f"- degradation against in process ({view}): IAE {h.iae:.1f} vs {b.iae:.1f} mm·s "
                          f"(x{h.iae / b.iae:.2f}), SSE {h.sse:.2f} vs {b.sse:.2f} mm")
         return lines
+
+    def _moves_beyond_limit(self) -> int:
+        """Commands sent more than ``du_max`` away from the command they departed from."""
+        r = self.remote
+        if r.basis is None:
+            return 0
+        move = np.abs(np.asarray(r.u) - np.asarray(r.basis))
+        return int(np.sum(move > self.constraints.du_max + 1e-9))
 
     def to_markdown(self) -> str:
         """The rows as a GitHub Markdown table."""

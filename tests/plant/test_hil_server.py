@@ -205,7 +205,6 @@ def test_a_command_from_another_basis_is_refused_a_late_one_from_the_same_applie
         m, _ = _drive(srv, codec, sock, m, 6.0, 5.0)
         assert m.aux == 6.0 and m.status == Status.NONE       # applied during the last sample
         sock.sendto(codec.encode(Kind.COMMAND, index=m.index, value=5.6, aux=5.0), srv.address)   # stale basis
-        sock.sendto(codec.encode(Kind.COMMAND, index=m.index + 50, value=6.3, aux=6.0), srv.address)  # future
         after = _measurements(sock, codec, 3)
         sock.sendto(codec.encode(Kind.COMMAND, index=m.index - 1, value=6.3, aux=6.0), srv.address)  # late
         late = _measurements(sock, codec, 3)
@@ -216,7 +215,7 @@ def test_a_command_from_another_basis_is_refused_a_late_one_from_the_same_applie
         rep = srv.stop()
         sock.close()
     assert rep.applied == (6.0, 6.3, 5.0)
-    assert rep.drops["basis"] == 1 and rep.drops["index"] == 1
+    assert rep.drops["basis"] == 1
     assert all(p.aux == 6.0 and p.status == Status.HELD for p in after[1:])
     assert late[-1].aux == 6.3
     assert last[-1].aux == 5.0 and last[-1].ref == codec.last_sequence

@@ -23,8 +23,7 @@ def test_echo_says_neutral_and_held_until_a_command_takes_effect():
 
 @pytest.mark.parametrize("value, basis, index, reason", [
     (5.9, 5.0, 3, "basis"),          # computed against a command the valve does not have
-    (5.9, 5.4, 4, "index"),          # answers a measurement not sent yet
-    (5.9, 5.0, 2, "basis"),          # both: counted once, as basis
+    (5.9, 5.0, 2, "basis"),          # and late: counted once, as basis
 ])
 def test_a_refused_command_changes_nothing_and_is_counted(value, basis, index, reason):
     r = CommandRule(5.0)
