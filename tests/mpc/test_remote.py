@@ -108,9 +108,10 @@ def test_faults_never_reach_the_controller_or_the_valve_as_nan():
     assert np.all(np.isfinite(ctl.seen)) and np.all(np.isfinite(tr.u))
     assert all(math.isfinite(u) for u in rep.applied)
     c = BENCH_CONSTRAINTS
-    echoed = np.isfinite(tr.applied)                        # each move departs from the echoed command
-    assert np.all((tr.u >= c.u_min) & (tr.u <= c.u_max))
-    assert np.all(np.abs(tr.u - tr.applied)[echoed] <= c.du_max + 1e-9) and echoed.sum() > 100
+    echoed = np.isfinite(tr.applied)                        # each move departs from its basis: the
+    assert np.all((tr.u >= c.u_min) & (tr.u <= c.u_max))   # echoed command where one arrived
+    assert np.all(np.abs(tr.u - tr.basis) <= c.du_max + 1e-9)
+    assert np.array_equal(tr.basis[echoed & ~tr.skipped], tr.applied[echoed & ~tr.skipped]) and echoed.sum() > 100
     assert np.max(np.abs(np.diff(rep.u))) <= c.du_max + 1e-9          # and so does the valve
     assert not tr.link.safe_stop and tr.t.size == 150
     counts = prx.counts["to_client"]
