@@ -26,19 +26,24 @@ simplex starts from the previous step's optimal basis, which after a small chang
 bounds is a few pivots from the new optimum. The slew rows (``Δu`` itself) are column
 bounds, not rows. :func:`scipy.optimize.linprog` (used before) runs the same HiGHS, but its
 per-call input checks, option handling and a fresh model cost far more than the simplex on
-LPs of this size. highspy's core class ``_Highs`` is
-used, not its ``Highs`` subclass: the subclass only adds Python callbacks, and its
-constructor writes HiGHS' banner to the C-level stdout before any option can switch the
-output off (library code prints nothing).
+LPs of this size. highspy's public ``Highs`` constructor calls a HiGHS method (it enables
+its callbacks) before any option can switch the output off, so HiGHS writes its banner to
+the C-level stdout then (upstream: ERGO-Code/HiGHS#1932, #2749); library code prints
+nothing, so the constructor runs with file descriptor 1 sent to ``os.devnull``
+(:func:`_quiet_highs`), once per QP structure, and ``output_flag`` is off before the model
+is passed.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from highspy import HighsLp, HighsModelStatus, MatrixFormat, _Highs, kHighsInf
+from highspy import Highs, HighsLp, HighsModelStatus, MatrixFormat, kHighsInf
 
 from .formulation import QPProblem, QPStructure
 
@@ -127,7 +132,7 @@ class MinimumViolationLP:
         self._rows_idx = np.arange(nv + p, dtype=np.int32)
         self._cols_idx = np.arange(m, dtype=np.int32)
         self._row_lo, self._row_up = np.full(nv + p, -kHighsInf), np.full(nv + p, kHighsInf)
-        self._h = _Highs()
+        self._h = _quiet_highs()
         for key, value in HIGHS_OPTIONS.items():   # output_flag first: nothing is ever printed
             self._h.setOptionValue(key, value)
         self._h.passModel(_lp(M, m, self._row_lo, self._row_up))
@@ -176,6 +181,26 @@ def minimum_violation(problem: QPProblem) -> MinimumViolation | None:
         The hard QP of this step; its stroke rows are softened, the others kept.
     """
     return MinimumViolationLP(problem.structure).solve(problem)
+
+
+_FD_LOCK = threading.Lock()
+
+
+def _quiet_highs() -> Highs:
+    """A ``highspy.Highs`` whose construction banner goes to ``os.devnull`` (module
+    docstring): file descriptor 1 is redirected for the constructor only, under a lock.
+    Output of another thread in those microseconds would be lost too."""
+    with _FD_LOCK:
+        sys.stdout.flush()
+        saved = os.dup(1)
+        try:
+            with open(os.devnull, "wb") as null:
+                os.dup2(null.fileno(), 1)
+                h = Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+    return h
 
 
 def _lp(M: np.ndarray, m: int, row_lo: np.ndarray, row_up: np.ndarray) -> HighsLp:
