@@ -434,7 +434,7 @@ def run_solver_benchmark(
         scen_rows, scen_notes = _scenario_rows(scen, entries, runs, constraints)
         rows += scen_rows
         notes += scen_notes
-        targets += _targets(scen, {r.controller: r for r in scen_rows}, backends, have_dompc)
+        targets += _targets(scen, {r.controller: r for r in scen_rows}, backends, have_dompc, constraints, Ts)
     settings = dict(p=p, m=m, lam=lam, Ts=Ts, constraints=repr(constraints), reference=tuple(reference),
                     seed=seed, backends=backends, repeats=repeats, time=time.strftime("%Y-%m-%d %H:%M:%S"))
     return SolverBenchmarkResult(tuple(rows), tuple(targets), tuple(notes), settings)
@@ -509,19 +509,43 @@ def _scenario_rows(scen: str, entries: list[tuple[str, Callable[[], Any], bool]]
     return rows, notes
 
 
-def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], have_dompc: bool) -> list[TargetCheck]:
-    """The ratio targets of one loop, measured on its rows (keyed by controller label)."""
+def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], have_dompc: bool,
+             c: Constraints, Ts: float) -> list[TargetCheck]:
+    """The targets of one loop (issues 10 and 17), measured on its rows (keyed by controller
+    label): the stroke bound kept within 1 mm by every constrained DMC; OSQP's max step
+    within Ts/4; with do-mpc, OSQP's median >= 100x faster and its p99 <= 10 % of do-mpc's
+    median; diagnostics (no target of an issue) are marked so."""
     unc = by["unconstrained (eq 21, clipped)"]
-    targets = [TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10", unc.median_us <= 10.0)]
+    targets = [TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10 (diagnostic)",
+                           unc.median_us <= 10.0)]
+    qp = [r for name, r in by.items() if name in backends or name.startswith("osqp")]
+    if qp and c.has_y_limits:
+        worst = max(r.y_max for r in qp) - c.y_max
+        targets.append(TargetCheck(scen, "constrained DMCs' highest position beyond y_max [mm]", worst, "<= 1",
+                                   worst <= 1.0))
     if "osqp" in by:
         o = by["osqp"]
-        targets.append(TargetCheck(scen, "OSQP p99 / own median", o.p99_us / o.median_us, "<= 5",
-                                   o.p99_us / o.median_us <= 5.0))
+        targets.append(TargetCheck(scen, "OSQP max step [µs]", o.max_us, f"<= Ts/4 = {Ts / 4 * 1e6:.0f}",
+                                   o.max_us <= Ts / 4 * 1e6))
         targets.append(TargetCheck(scen, "OSQP p99 / own median, CPU time (no preemption)",
                                    o.cpu_p99_us / o.cpu_median_us, "<= 5 (diagnostic)",
                                    o.cpu_p99_us / o.cpu_median_us <= 5.0))
     if not have_dompc:
         return targets
+    d = by["do-mpc (IPOPT)"]
+    if "osqp" in by:
+        o = by["osqp"]
+        r = d.median_us / o.median_us
+        targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 100", r >= 100.0))
+        f = o.p99_us / d.median_us
+        targets.append(TargetCheck(scen, "OSQP p99 / do-mpc median", f, "<= 0.10", f <= 0.10))
+    qp_rows = [by[b] for b in backends if b in by]
+    if qp_rows:
+        fastest = min(qp_rows, key=lambda r: r.median_us)
+        r = d.median_us / fastest.median_us
+        targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
+                                   r, ">= 100 (diagnostic)", r >= 100.0))
+    return targets
     d = by["do-mpc (IPOPT)"]
     if "osqp" in by:
         r = d.median_us / by["osqp"].median_us

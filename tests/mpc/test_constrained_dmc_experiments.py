@@ -77,7 +77,10 @@ def test_solver_benchmark_reports_every_controller_and_every_target():
     every = res.row("linear", "osqp, QP at every step").iterations
     assert np.all(every >= 0) and (res.row("linear", "osqp").iterations == 0).sum() > (every == 0).sum()
     assert res.row("linear", "daqp").active_frac > 0.2            # limits are active part of the time
-    assert {t.name for t in res.targets} >= {"unconstrained step median [µs]", "OSQP p99 / own median"}
+    assert {t.name for t in res.targets} >= {"unconstrained step median [µs]", "OSQP max step [µs]",
+                                             "constrained DMCs' highest position beyond y_max [mm]"}
+    stroke = next(t for t in res.targets if t.name.startswith("constrained DMCs' highest"))
+    assert stroke.value == pytest.approx(max(r.y_max for r in qp_rows) - 480.0)
     md = res.to_markdown()
     assert "| linear | osqp |" in md and "| met |" in md
     assert len(res.plot().axes) == 2
