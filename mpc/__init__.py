@@ -9,6 +9,7 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 """
 
 from .compensation import StickSlipCompensation
+from .pulse import PulsePositioner
 from .closed_loop import Trajectory, run_closed_loop
 from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
@@ -27,6 +28,7 @@ from .step_response import StepResponse
 
 __all__ = [
     "StickSlipCompensation",
+    "PulsePositioner",
     "NonlinearMPC",
     "ExtendedKalmanFilter",
     "StateFeedbackNMPC",

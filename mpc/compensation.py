@@ -56,6 +56,7 @@ from identification.dead_band import DeadBand
 from ._validation import check_positive, check_real
 from .constraints import Constraints
 from .errors import MPCTypeError, MPCValueError
+from .pulse import PulsePositioner, PulseState
 
 __all__ = ["StickSlipCompensation", "CompensationState"]
 
@@ -92,6 +93,10 @@ class StickSlipCompensation:
     du_max : float or None, optional
         Slew limit of the applied command (V per sample, ``> 0``); None (default) takes the
         controller's (the constrained DMC's constraints; none for DMC and PD).
+    pulse : PulsePositioner or None, optional
+        Fine positioning by breakaway pulses (:mod:`mpc.pulse`) once the piston rests near
+        the setpoint; it replaces the hold band (it holds within its tolerance, ``hold`` by
+        default). None (default): the hold band alone.
     """
 
     dead_band: Any
@@ -103,6 +108,7 @@ class StickSlipCompensation:
     scale: float = 1.0
     rest_mm: float = 0.002
     du_max: float | None = None
+    pulse: PulsePositioner | None = None
     _band: DeadBand = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -134,6 +140,8 @@ class StickSlipCompensation:
             raise MPCValueError(f"rest_mm must be >= 0 mm, got {rest}")
         if self.du_max is not None:
             check_positive("du_max", self.du_max, unit="V")
+        if self.pulse is not None and not isinstance(self.pulse, PulsePositioner):
+            raise MPCTypeError(f"pulse must be a PulsePositioner or None, got {type(self.pulse).__name__}")
         for name, v in (("hold", hold), ("release", release), ("blend", blend), ("scale", scale), ("rest_mm", rest)):
             object.__setattr__(self, name, v)
 
@@ -199,7 +207,8 @@ class StickSlipCompensation:
         return delta_a - math.copysign(w, delta_a)
 
     def new_state(self, u0: float, u_min: float, u_max: float, du_min: float = -math.inf,
-                  du_max: float = math.inf) -> "CompensationState":
+                  du_max: float = math.inf, y_min: float = -math.inf,
+                  y_max: float = math.inf) -> "CompensationState":
         """A fresh run-time state for one controller (called from its ``reset``).
 
         Parameters
@@ -211,11 +220,14 @@ class StickSlipCompensation:
         du_min, du_max : float, optional
             The controller's slew limits (V per sample); ``du_max`` of these settings, when
             given, overrides both (symmetric).
+        y_min, y_max : float, optional
+            Stroke limits (mm) the pulse stage must not push across. Default unbounded.
         """
         if self.du_max is not None:
             du_min, du_max = -self.du_max, self.du_max
         limits = Constraints(u_min=u_min, u_max=u_max, du_max=du_max, du_min=du_min)
-        return CompensationState(self, limits, float(u0))
+        fine = None if self.pulse is None else self.pulse.new_state(self.hold, y_min, y_max)
+        return CompensationState(self, limits, float(u0), fine)
 
 
 class CompensationState:
@@ -230,9 +242,12 @@ class CompensationState:
         The hard command and slew limits of the applied command.
     u0 : float
         The command applied before the first step (V).
+    fine : PulseState or None, optional
+        The pulse stage's state, when the settings have one.
     """
 
-    def __init__(self, settings: StickSlipCompensation, limits: Constraints, u0: float) -> None:
+    def __init__(self, settings: StickSlipCompensation, limits: Constraints, u0: float,
+                 fine: PulseState | None = None) -> None:
         self.settings = settings
         self.limits = limits
         self.u_applied = u0
@@ -240,19 +255,36 @@ class CompensationState:
         self.hold_setpoint = math.nan
         self.y_prev: float | None = None
         self.holds = 0
+        self.fine = fine
 
-    def _update_hold(self, y: float, w: float) -> tuple[bool, float]:
-        """Hysteresis of the hold band; returns ``(holding, direction of motion)``."""
-        s = self.settings
+    def _motion(self, y: float) -> float:
+        """Direction of motion since the last sample (``±1``), 0 at rest or at the first."""
         dy = 0.0 if self.y_prev is None else y - self.y_prev
-        moving = 0.0 if abs(dy) <= s.rest_mm else math.copysign(1.0, dy)
+        return 0.0 if abs(dy) <= self.settings.rest_mm else math.copysign(1.0, dy)
+
+    def _update_hold(self, y: float, w: float, moving: float) -> bool:
+        """Hysteresis of the hold band; returns whether the controller is held."""
+        s = self.settings
         e = abs(w - y)
         if self.holding and (w != self.hold_setpoint or e > s.release):
             self.holding = False
         elif not self.holding and e <= s.hold and not moving and self.y_prev is not None:
             self.holding, self.hold_setpoint = True, w
             self.holds += 1
-        return self.holding, moving
+        return self.holding
+
+    def _target(self, y: float, w: float, moving: float, propose: Callable[[], float]) -> float:
+        """The applied command wanted before the hard limits: the pulse stage's, the hold's
+        neutral, or the dead-band inverse of the controller's proposal."""
+        s = self.settings
+        u_n = s.neutral
+        if self.fine is not None:
+            offset = self.fine.target(y, w, moving if self.y_prev is not None else 1.0, s.widths)
+            if offset is not None:
+                return u_n + offset
+        elif self._update_hold(y, w, moving):
+            return u_n
+        return u_n + s.inverse(propose() - u_n, y, moving)
 
     def command(self, y: float, w: float, propose: Callable[[], float]) -> tuple[float, float]:
         """One sample: the applied command and the model command it stands for (V).
@@ -274,9 +306,9 @@ class CompensationState:
             command it corresponds to (:meth:`StickSlipCompensation.forward`).
         """
         s = self.settings
-        holding, moving = self._update_hold(y, w)
+        moving = self._motion(y)
         u_n = s.neutral
-        target = u_n if holding else u_n + s.inverse(propose() - u_n, y, moving)
+        target = self._target(y, w, moving, propose)
         u_a = self.u_applied + self.limits.clip_move(target - self.u_applied, self.u_applied)
         u_c = u_n + s.forward(u_a - u_n, y, moving)
         self.u_applied, self.y_prev = u_a, y

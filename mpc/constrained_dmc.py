@@ -191,6 +191,10 @@ class ConstrainedDMC(DMC):
         """The slew limits of ``constraints`` (for the compensated command)."""
         return self.constraints.du_min, self.constraints.du_max
 
+    def _stroke_limits(self) -> tuple[float, float]:
+        """The stroke limits of ``constraints`` (for the compensation's pulse stage)."""
+        return self.constraints.y_min, self.constraints.y_max
+
     def reset(self, u0: float | None = None) -> None:
         """Forget the history and the warm start; zero the counters.
 

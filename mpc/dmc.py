@@ -476,10 +476,14 @@ class DMC:
         self._y_prev: float | None = None
         self._y_offset = 0.0
         self._comp: CompensationState | None = (None if self.compensation is None else self.compensation.new_state(
-            u, self.u_min, self.u_max, *self._slew_limits()))
+            u, self.u_min, self.u_max, *self._slew_limits(), *self._stroke_limits()))
 
     def _slew_limits(self) -> tuple[float, float]:
         """The hard slew limits ``(du_min, du_max)`` of the applied command (none here)."""
+        return -math.inf, math.inf
+
+    def _stroke_limits(self) -> tuple[float, float]:
+        """The stroke limits ``(y_min, y_max)`` the compensation's pulses respect (none here)."""
         return -math.inf, math.inf
 
     def step(self, y: float, w: float | ArrayLike) -> float:

@@ -1,0 +1,353 @@
+"""Fine positioning by breakaway pulses, the last stage of :mod:`mpc.compensation`.
+
+Why: with static friction above Coulomb friction every breakaway ends in a slip whose
+length a smooth command cannot control (0.4-1 mm on the bench): the force that breaks the
+piston loose exceeds the sliding friction, and the chamber pressures follow the command
+only with a lag of 50-70 ms. A short pulse of the command beyond the breakaway level,
+followed at once by a counter-command (a brake), cuts the time the force stays above the
+sliding friction, so the slip becomes short and, above a threshold, grows about linearly
+with the pulse's height (impulsive control of stick-slip: Yang & Tomizuka, ASME JDSMC
+1988; pneumatic precision positioning: Zhu & Barth, IJFP 2010).
+
+The stage takes over from the controller once the piston rests within ``capture`` of the
+setpoint. Each cycle:
+
+1. **settle** at the neutral command until the piston has been at rest ``rest`` samples;
+   if a pulse was fired, its displacement is observed now and the map is adapted;
+   if ``|e|`` is within the tolerance (the hold band) nothing more is fired;
+2. **preload** at ``u_n + s·preload·w(y)`` for ``preload_samples`` (``s`` the direction of
+   the error, ``w(y)`` the band's half-width on that side at the position, from the
+   dead band): inside the band, so nothing moves, and the pulse starts from a known force;
+3. **pulse** at ``u_n + s·(w(y) + a)`` for ``width`` samples, ``a`` the excess over the
+   band's edge chosen from the jump map for the jump ``|e|``;
+4. **brake** at ``u_n − s·brake·w(y)`` for one sample, then back to 1.
+
+The jump map, one per direction: ``jump(a) = jump0 + k·(a − a_thr)`` for ``a >= a_thr``,
+none below. It is adapted by a bounded rule after every pulse: no breakaway raises the
+threshold ``a_thr`` above the excess tried (by ``step_up``, doubled per failure in a row);
+a breakaway at the threshold lowers ``a_thr`` to what the slope explains; any other
+breakaway sets the slope ``k`` from the observation, by at most a factor 2 per pulse and
+within ``[k_min, k_max]``. The smallest jump seen on a side sets an effective tolerance
+``max(tolerance, smallest/2)``: an error below it cannot be reduced by a pulse, so the stage
+does not ping-pong around the setpoint.
+
+The stage only returns target commands; the caller passes them through
+:meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
+widens the pulse and slows the brake, which makes the smallest jump larger
+(docs/precision.md has the measured figures). Pulses towards a stroke limit fire only when
+twice the planned jump stays inside it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+from ._validation import check_positive, check_positive_int, check_real
+from .errors import MPCValueError
+
+__all__ = ["PulsePositioner", "PulseState"]
+
+
+@dataclass(frozen=True)
+class PulsePositioner:
+    """Settings of the pulse stage (module docstring); given to
+    :class:`mpc.StickSlipCompensation` as ``pulse=``.
+
+    Parameters
+    ----------
+    capture : float, optional
+        Take over when the piston rests within this distance of the setpoint (mm, ``> 0``);
+        hand back to the controller beyond ``1.5·capture`` or on a new setpoint. Default 3.
+    tolerance : float or None, optional
+        Stop pulsing within this error (mm, ``> 0``); None (default) uses the
+        compensation's ``hold``.
+    preload : float, optional
+        Command offset before a pulse as a fraction of the band's half-width (``0 <= preload
+        < 1``). Default 0.8.
+    brake : float, optional
+        Counter-command after a pulse as a fraction of the band's half-width (``0 <= brake
+        < 1``: inside the band, it cannot start a slip the other way). Default 0.7.
+    width : int, optional
+        Samples of the pulse (``>= 1``). Default 1.
+    rest : int, optional
+        Samples at rest before the next cycle (``>= 1``). Default 8.
+    preload_samples : int, optional
+        Samples at the preload before the pulse (``>= 1``). Default 10.
+    threshold0 : float, optional
+        Initial excess over the band's edge at which a pulse breaks away (V, ``>= 0``).
+        Default 0.1.
+    slope0 : float, optional
+        Initial slope of the map (mm per V of excess, ``> 0``). Default 3.
+    jump0 : float, optional
+        The jump at the threshold in the map (mm, ``>= 0``). Default 0.05.
+    max_excess : float, optional
+        Largest excess a pulse uses (V, ``> 0``). Default 1.0.
+    step_up : float, optional
+        Raise of the threshold after a pulse that did not break away (V, ``> 0``), doubled
+        per failure in a row. Default 0.02.
+    k_min, k_max : float, optional
+        Bounds of the slope (mm/V, ``0 < k_min < k_max``). Defaults 0.3 and 30.
+    max_pulses : int, optional
+        Pulses per setpoint at most (``>= 1``); then the stage holds. Default 20.
+    """
+
+    capture: float = 3.0
+    tolerance: float | None = None
+    preload: float = 0.8
+    brake: float = 0.7
+    width: int = 1
+    rest: int = 8
+    preload_samples: int = 10
+    threshold0: float = 0.1
+    slope0: float = 3.0
+    jump0: float = 0.05
+    max_excess: float = 1.0
+    step_up: float = 0.02
+    k_min: float = 0.3
+    k_max: float = 30.0
+    max_pulses: int = 20
+
+    def __post_init__(self) -> None:
+        for name in ("capture", "slope0", "max_excess", "step_up", "k_min", "k_max"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        if self.tolerance is not None:
+            object.__setattr__(self, "tolerance", check_positive("tolerance", self.tolerance, unit="mm"))
+        for name in ("preload", "brake"):
+            v = check_real(name, getattr(self, name))
+            if not 0.0 <= v < 1.0:
+                raise MPCValueError(f"{name} must be in [0, 1) (a fraction of the band's half-width), got {v}")
+            object.__setattr__(self, name, v)
+        for name in ("threshold0", "jump0"):
+            v = check_real(name, getattr(self, name))
+            if v < 0.0:
+                raise MPCValueError(f"{name} must be >= 0, got {v}")
+            object.__setattr__(self, name, v)
+        for name in ("width", "rest", "preload_samples", "max_pulses"):
+            object.__setattr__(self, name, check_positive_int(name, getattr(self, name)))
+        if not self.k_min < self.k_max:
+            raise MPCValueError(f"k_min must be < k_max, got {self.k_min} and {self.k_max}")
+        if not self.k_min <= self.slope0 <= self.k_max:
+            raise MPCValueError(f"slope0 must lie in [k_min, k_max] = [{self.k_min}, {self.k_max}], got {self.slope0}")
+        if self.threshold0 > self.max_excess:
+            raise MPCValueError(f"threshold0 must be <= max_excess = {self.max_excess} V, got {self.threshold0}")
+
+    def new_state(self, tolerance: float, y_min: float = -math.inf, y_max: float = math.inf) -> "PulseState":
+        """A fresh run-time state (learnt map at its initial values).
+
+        Parameters
+        ----------
+        tolerance : float
+            The tolerance to use when ``tolerance`` is None here (the hold band, mm).
+        y_min, y_max : float, optional
+            Stroke limits a pulse must not cross (mm). Default unbounded.
+        """
+        tol = self.tolerance if self.tolerance is not None else tolerance
+        return PulseState(self, tol, y_min, y_max)
+
+
+@dataclass
+class JumpMap:
+    """The learnt jump map of one direction (module docstring).
+
+    A local secant model: the last breakaway ``(a1, j1)`` (excess in V, jump in mm) and the
+    slope ``k`` (mm/V) from the last two, with ``lo`` the largest excess that did not
+    break away (a lower bound of the threshold).
+
+    Parameters
+    ----------
+    k : float
+        Slope (mm/V).
+    preload : float
+        Preload fraction of this side (lowered when a preload itself broke away).
+    """
+
+    k: float
+    preload: float
+    a1: float = math.nan
+    j1: float = math.nan
+    lo: float = -math.inf
+    fails: int = 0
+
+    def plan(self, d: float, st: "PulsePositioner") -> float:
+        """The excess for a jump ``d`` (mm), above ``lo`` and at most ``max_excess`` (V).
+
+        Parameters
+        ----------
+        d : float
+            Wanted jump (mm).
+        st : PulsePositioner
+            The settings.
+        """
+        if math.isnan(self.a1):
+            a = st.threshold0 + max(d - st.jump0, 0.0) / self.k
+        else:
+            a = self.a1 + (d - self.j1) / self.k
+        floor = self.lo + st.step_up * 2.0 ** min(self.fails, 5)
+        return min(max(a, floor, 0.0), st.max_excess)
+
+    def smallest(self, st: "PulsePositioner") -> float:
+        """The jump the map expects just above ``lo`` (mm; 0 while ``lo`` is unknown)."""
+        if not math.isfinite(self.lo) or math.isnan(self.a1):
+            return 0.0
+        return max(self.j1 + self.k * (self.lo + st.step_up - self.a1), 0.0)
+
+    def learn(self, a: float, jump: float, moved: bool, st: "PulsePositioner") -> None:
+        """Adapt to the jump ``jump`` (mm, signed along the pulse) of a pulse of excess ``a``.
+
+        Parameters
+        ----------
+        a : float
+            Excess the pulse used (V).
+        jump : float
+            Observed displacement in the pulse's direction (mm).
+        moved : bool
+            Whether the pulse broke the piston away.
+        st : PulsePositioner
+            The settings (bounds of the rule).
+        """
+        if not moved:
+            self.lo = max(self.lo, a)
+            self.fails += 1
+            if not math.isnan(self.a1) and self.a1 <= self.lo:
+                self.a1 = self.j1 = math.nan     # stale: the friction here is higher
+            return
+        self.fails = 0
+        j = max(jump, 0.0)
+        if not math.isnan(self.a1) and abs(a - self.a1) > 2e-3 and (j - self.j1) / (a - self.a1) > 0.0:
+            k_obs = (j - self.j1) / (a - self.a1)
+            self.k = min(max(k_obs, 0.5 * self.k, st.k_min), 2.0 * self.k, st.k_max)
+        self.a1, self.j1 = a, j
+        self.lo = min(self.lo, a - 1e-3)
+
+    def forget(self, st: "PulsePositioner") -> None:
+        """Loosen the threshold's bound at a new setpoint (the friction may be lower there).
+
+        Parameters
+        ----------
+        st : PulsePositioner
+            The settings.
+        """
+        self.lo -= 2.0 * st.step_up
+        self.fails = 0
+
+
+class PulseState:
+    """Run-time state of the pulse stage for one controller: the phase, the learnt jump
+    maps (one per direction) and the pulse in flight.
+
+    Parameters
+    ----------
+    settings : PulsePositioner
+        The settings.
+    tolerance : float
+        Stop pulsing within this error (mm).
+    y_min, y_max : float
+        Stroke limits (mm).
+    """
+
+    def __init__(self, settings: PulsePositioner, tolerance: float, y_min: float, y_max: float) -> None:
+        self.settings = settings
+        self.tolerance = tolerance
+        self.y_min, self.y_max = y_min, y_max
+        self.maps = {1.0: JumpMap(settings.slope0, settings.preload),
+                     -1.0: JumpMap(settings.slope0, settings.preload)}
+        self.engaged = False
+        self.setpoint = math.nan
+        self.pulses = 0          # pulses fired since engaged
+        self.total_pulses = 0
+        self._idle()
+
+    def _idle(self) -> None:
+        self.phase, self.count, self.rest_count = "settle", 0, 0
+        self.in_flight: tuple[float, float, float] | None = None   # (direction, excess, y at start)
+
+    def _engage(self, y: float, w: float, at_rest: bool) -> bool:
+        """Take over, keep or hand back; True while the stage drives the command."""
+        e = abs(w - y)
+        if self.engaged and (w != self.setpoint or e > 1.5 * self.settings.capture):
+            self.engaged = False
+        elif not self.engaged and at_rest and e <= self.settings.capture:
+            self.engaged, self.setpoint, self.pulses = True, w, 0
+            for jm in self.maps.values():
+                jm.forget(self.settings)
+            self._idle()
+        return self.engaged
+
+    def effective_tolerance(self, s: float) -> float:
+        """The tolerance towards direction ``s``: ``max(tolerance, smallest jump / 2)`` (mm).
+
+        Parameters
+        ----------
+        s : float
+            Direction (``+1`` or ``−1``).
+        """
+        return max(self.tolerance, 0.5 * self.maps[s].smallest(self.settings))
+
+    def target(self, y: float, w: float, moving: float, widths: Callable[[float], tuple[float, float]]) -> float | None:
+        """The target offset from neutral for this sample (V), or None when the controller
+        drives (outside the capture band, or moving before the stage took over).
+
+        Parameters
+        ----------
+        y : float
+            Measured position (mm).
+        w : float
+            Setpoint (mm).
+        moving : float
+            Direction of motion since the last sample (``±1``) or 0 at rest.
+        widths : callable
+            ``y -> (below, above)``: the band's half-widths at a position (V).
+        """
+        if not self._engage(y, w, not moving):
+            return None
+        st = self.settings
+        if self.phase == "settle":
+            return self._settle(y, w, moving)
+        s, a, _ = self.in_flight  # type: ignore[misc]
+        wb = widths(y)[0 if s < 0 else 1]
+        self.count += 1
+        jm = self.maps[s]
+        if self.phase == "preload":
+            if moving:      # the preload itself broke away: the band is narrower here
+                jm.preload = max(jm.preload - 0.05, 0.0)
+                self.in_flight = None
+                self.phase, self.count, self.rest_count = "settle", 0, 0
+                return 0.0
+            if self.count >= st.preload_samples:
+                self.phase, self.count = "pulse", 0
+            return s * jm.preload * wb
+        if self.phase == "pulse":
+            if self.count >= st.width:
+                self.phase, self.count = "brake", 0
+            return s * (wb + a)
+        self.phase, self.count, self.rest_count = "settle", 0, 0   # brake: one sample
+        return -s * st.brake * wb
+
+    def _settle(self, y: float, w: float, moving: float) -> float:
+        """Phase 1: neutral until at rest; then observe, and plan the next pulse."""
+        st = self.settings
+        self.rest_count = 0 if moving else self.rest_count + 1
+        if self.rest_count < st.rest:
+            return 0.0
+        if self.in_flight is not None:
+            s, a, y0 = self.in_flight
+            jump = s * (y - y0)
+            self.maps[s].learn(a, jump, abs(y - y0) > 2e-3, st)
+            self.in_flight = None
+        e = w - y
+        s = 1.0 if e > 0.0 else -1.0
+        if abs(e) <= self.effective_tolerance(s) or self.pulses >= st.max_pulses:
+            return 0.0
+        jm = self.maps[s]
+        a = jm.plan(abs(e), st)
+        room = (self.y_max - y) if s > 0 else (y - self.y_min)
+        expect = st.jump0 + jm.k * a if math.isnan(jm.a1) else jm.j1 + jm.k * (a - jm.a1)
+        if 2.0 * max(expect, st.jump0) > room:
+            return 0.0
+        self.in_flight = (s, a, y)
+        self.phase, self.count = "preload", 0
+        self.pulses += 1
+        self.total_pulses += 1
+        return 0.0
