@@ -163,8 +163,20 @@ class StickSlipCompensation:
         y : float
             Measured position (mm).
         """
+        lo, hi = self.band_widths(y)
+        return self.scale * lo, self.scale * hi
+
+    def band_widths(self, y: float) -> tuple[float, float]:
+        """Half-widths ``(below, above)`` of the band at position ``y`` (V, not scaled: the
+        pulse stage's breakaway levels).
+
+        Parameters
+        ----------
+        y : float
+            Measured position (mm).
+        """
         lo, hi = self._band.at(y) if self.position_dependent else self._band.widths
-        return self.scale * max(lo, 0.0), self.scale * max(hi, 0.0)
+        return max(lo, 0.0), max(hi, 0.0)
 
     def inverse(self, delta: float, y: float, moving: float) -> float:
         """The applied offset from neutral for the model offset ``delta`` (V).
@@ -279,7 +291,7 @@ class CompensationState:
         s = self.settings
         u_n = s.neutral
         if self.fine is not None:
-            offset = self.fine.target(y, w, moving if self.y_prev is not None else 1.0, s.widths)
+            offset = self.fine.target(y, w, moving if self.y_prev is not None else 1.0, s.band_widths)
             if offset is not None:
                 return u_n + offset
         elif self._update_hold(y, w, moving):

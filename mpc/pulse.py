@@ -41,7 +41,7 @@ twice the planned jump stays inside it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 from ._validation import check_positive, check_positive_int, check_real
@@ -65,7 +65,7 @@ class PulsePositioner:
         compensation's ``hold``.
     preload : float, optional
         Command offset before a pulse as a fraction of the band's half-width (``0 <= preload
-        < 1``). Default 0.8.
+        < 1``). Default 0.9.
     brake : float, optional
         Counter-command after a pulse as a fraction of the band's half-width (``0 <= brake
         < 1``: inside the band, it cannot start a slip the other way). Default 0.7.
@@ -95,7 +95,7 @@ class PulsePositioner:
 
     capture: float = 3.0
     tolerance: float | None = None
-    preload: float = 0.8
+    preload: float = 0.9
     brake: float = 0.7
     width: int = 1
     rest: int = 8
@@ -147,90 +147,124 @@ class PulsePositioner:
         return PulseState(self, tol, y_min, y_max)
 
 
+#: Observations of a jump map that count as local: within this distance of the position (mm,
+#: the width of the bench's friction bumps).
+LOCAL_MM = 20.0
+
+#: Observations a jump map keeps (the most recent).
+MEMORY = 12
+
+
 @dataclass
 class JumpMap:
     """The learnt jump map of one direction (module docstring).
 
-    A local secant model: the last breakaway ``(a1, j1)`` (excess in V, jump in mm) and the
-    slope ``k`` (mm/V) from the last two, with ``lo`` the largest excess that did not
-    break away (a lower bound of the threshold).
+    The most recent pulses ``(y, a, jump, moved)`` (position in mm, excess in V, jump in mm);
+    those within :data:`LOCAL_MM` of the position count. The largest local excess that did
+    not break away bounds the threshold from below (``lo``); the two local breakaways whose
+    jumps lie nearest the wanted one give the local slope (bounded), the slope ``k`` of the
+    last such pair stands in where there are fewer.
 
     Parameters
     ----------
     k : float
-        Slope (mm/V).
+        Slope (mm/V) used where the local observations give none.
     preload : float
         Preload fraction of this side (lowered when a preload itself broke away).
     """
 
     k: float
     preload: float
-    a1: float = math.nan
-    j1: float = math.nan
-    lo: float = -math.inf
+    obs: list = field(default_factory=list)
     fails: int = 0
 
-    def plan(self, d: float, st: "PulsePositioner") -> float:
-        """The excess for a jump ``d`` (mm), above ``lo`` and at most ``max_excess`` (V).
+    def _local(self, y: float) -> tuple[float, list]:
+        """``(lo, breakaways)`` near ``y``: the largest failed excess below every local
+        breakaway, and the local breakaways ``(a, jump)`` sorted by excess."""
+        near = [(a, j, moved) for (yo, a, j, moved) in self.obs if abs(yo - y) <= LOCAL_MM]
+        breaks = sorted((a, j) for a, j, moved in near if moved)
+        a_min = breaks[0][0] if breaks else math.inf
+        fails = [a for a, _, moved in near if not moved and a < a_min]
+        return (max(fails) if fails else -math.inf), breaks
+
+    def plan(self, d: float, y: float, st: "PulsePositioner") -> float:
+        """The excess for a jump ``d`` (mm) at ``y`` (mm), above ``lo`` and at most
+        ``max_excess`` (V).
 
         Parameters
         ----------
         d : float
             Wanted jump (mm).
+        y : float
+            Position (mm).
         st : PulsePositioner
             The settings.
         """
-        if math.isnan(self.a1):
+        lo, breaks = self._local(y)
+        if not breaks:
             a = st.threshold0 + max(d - st.jump0, 0.0) / self.k
         else:
-            a = self.a1 + (d - self.j1) / self.k
-        floor = self.lo + st.step_up * 2.0 ** min(self.fails, 5)
+            pair = sorted(breaks, key=lambda b: abs(b[1] - d))[:2]
+            k = self.k
+            if len(pair) == 2 and abs(pair[1][0] - pair[0][0]) > 2e-3:
+                k_loc = (pair[1][1] - pair[0][1]) / (pair[1][0] - pair[0][0])
+                if k_loc > 0.0:
+                    k = self.k = min(max(k_loc, st.k_min), st.k_max)
+            a = pair[0][0] + (d - pair[0][1]) / k
+        floor = lo + st.step_up * 2.0 ** min(self.fails, 5)
         return min(max(a, floor, 0.0), st.max_excess)
 
-    def smallest(self, st: "PulsePositioner") -> float:
-        """The jump the map expects just above ``lo`` (mm; 0 while ``lo`` is unknown)."""
-        if not math.isfinite(self.lo) or math.isnan(self.a1):
-            return 0.0
-        return max(self.j1 + self.k * (self.lo + st.step_up - self.a1), 0.0)
-
-    def learn(self, a: float, jump: float, moved: bool, st: "PulsePositioner") -> None:
-        """Adapt to the jump ``jump`` (mm, signed along the pulse) of a pulse of excess ``a``.
+    def smallest(self, y: float, st: "PulsePositioner") -> float:
+        """The smallest jump seen near ``y`` from a pulse just above ``lo`` (within two
+        ``step_up``), mm; 0 while there is none: what a pulse cannot undercut here.
 
         Parameters
         ----------
+        y : float
+            Position (mm).
+        st : PulsePositioner
+            The settings.
+        """
+        lo, breaks = self._local(y)
+        near = [j for a, j in breaks if a <= lo + 2.0 * st.step_up + 1e-9]
+        return min(near) if near else 0.0
+
+    def expect(self, a: float, y: float, st: "PulsePositioner") -> float:
+        """The jump the map expects from excess ``a`` at ``y`` (mm, at least ``jump0``).
+
+        Parameters
+        ----------
+        a : float
+            Excess (V).
+        y : float
+            Position (mm).
+        st : PulsePositioner
+            The settings.
+        """
+        _, breaks = self._local(y)
+        if not breaks:
+            return st.jump0 + self.k * max(a - st.threshold0, 0.0)
+        a1, j1 = min(breaks, key=lambda b: abs(b[0] - a))
+        return max(j1 + self.k * (a - a1), st.jump0)
+
+    def learn(self, y: float, a: float, jump: float, moved: bool) -> None:
+        """Record a pulse of excess ``a`` (V) fired at ``y`` (mm) that moved the piston by
+        ``jump`` along the pulse (mm).
+
+        Parameters
+        ----------
+        y : float
+            Position the pulse started from (mm).
         a : float
             Excess the pulse used (V).
         jump : float
             Observed displacement in the pulse's direction (mm).
         moved : bool
             Whether the pulse broke the piston away.
-        st : PulsePositioner
-            The settings (bounds of the rule).
         """
-        if not moved:
-            self.lo = max(self.lo, a)
-            self.fails += 1
-            if not math.isnan(self.a1) and self.a1 <= self.lo:
-                self.a1 = self.j1 = math.nan     # stale: the friction here is higher
-            return
-        self.fails = 0
-        j = max(jump, 0.0)
-        if not math.isnan(self.a1) and abs(a - self.a1) > 2e-3 and (j - self.j1) / (a - self.a1) > 0.0:
-            k_obs = (j - self.j1) / (a - self.a1)
-            self.k = min(max(k_obs, 0.5 * self.k, st.k_min), 2.0 * self.k, st.k_max)
-        self.a1, self.j1 = a, j
-        self.lo = min(self.lo, a - 1e-3)
-
-    def forget(self, st: "PulsePositioner") -> None:
-        """Loosen the threshold's bound at a new setpoint (the friction may be lower there).
-
-        Parameters
-        ----------
-        st : PulsePositioner
-            The settings.
-        """
-        self.lo -= 2.0 * st.step_up
-        self.fails = 0
+        self.fails = 0 if moved else self.fails + 1
+        self.obs.append((y, a, max(jump, 0.0), moved))
+        del self.obs[:-MEMORY]
 
 
 class PulseState:
@@ -271,7 +305,7 @@ class PulseState:
         elif not self.engaged and at_rest and e <= self.settings.capture:
             self.engaged, self.setpoint, self.pulses = True, w, 0
             for jm in self.maps.values():
-                jm.forget(self.settings)
+                jm.fails = 0
             self._idle()
         return self.engaged
 
@@ -283,7 +317,7 @@ class PulseState:
         s : float
             Direction (``+1`` or ``−1``).
         """
-        return max(self.tolerance, 0.5 * self.maps[s].smallest(self.settings))
+        return max(self.tolerance, 0.5 * self.maps[s].smallest(self.setpoint, self.settings))
 
     def target(self, y: float, w: float, moving: float, widths: Callable[[float], tuple[float, float]]) -> float | None:
         """The target offset from neutral for this sample (V), or None when the controller
@@ -334,17 +368,16 @@ class PulseState:
         if self.in_flight is not None:
             s, a, y0 = self.in_flight
             jump = s * (y - y0)
-            self.maps[s].learn(a, jump, abs(y - y0) > 2e-3, st)
+            self.maps[s].learn(y0, a, jump, abs(y - y0) > 2e-3)
             self.in_flight = None
         e = w - y
         s = 1.0 if e > 0.0 else -1.0
         if abs(e) <= self.effective_tolerance(s) or self.pulses >= st.max_pulses:
             return 0.0
         jm = self.maps[s]
-        a = jm.plan(abs(e), st)
+        a = jm.plan(abs(e), y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
-        expect = st.jump0 + jm.k * a if math.isnan(jm.a1) else jm.j1 + jm.k * (a - jm.a1)
-        if 2.0 * max(expect, st.jump0) > room:
+        if 2.0 * jm.expect(a, y, st) > room:
             return 0.0
         self.in_flight = (s, a, y)
         self.phase, self.count = "preload", 0
