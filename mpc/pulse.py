@@ -154,6 +154,9 @@ LOCAL_MM = 20.0
 #: Observations a jump map keeps (the most recent).
 MEMORY = 12
 
+#: The threshold counts as found when a breakaway lies this close above a failed pulse (V).
+RESOLVED = 0.003
+
 
 @dataclass
 class JumpMap:
@@ -202,21 +205,29 @@ class JumpMap:
         """
         lo, breaks = self._local(y)
         if not breaks:
-            a = st.threshold0 + max(d - st.jump0, 0.0) / self.k
+            a = max(st.threshold0, lo + st.step_up * 2.0 ** min(self.fails, 5)) + max(d - st.jump0, 0.0) / self.k
+        elif d <= breaks[0][1]:
+            # below the smallest jump seen: towards the threshold, bisecting [lo, a_b0]
+            a_b0, j_b0 = breaks[0]
+            a = a_b0 - (j_b0 - d) / self.k
+            if math.isfinite(lo):
+                # up from lo by step_up (doubled per failure in a row), past the bracket's midpoint never
+                probe = lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
+                a = a_b0 if a_b0 - lo <= RESOLVED else min(max(a, probe), 0.5 * (lo + a_b0))
         else:
             pair = sorted(breaks, key=lambda b: abs(b[1] - d))[:2]
             k = self.k
-            if len(pair) == 2 and abs(pair[1][0] - pair[0][0]) > 2e-3:
+            if len(pair) == 2 and abs(pair[1][0] - pair[0][0]) > RESOLVED:
                 k_loc = (pair[1][1] - pair[0][1]) / (pair[1][0] - pair[0][0])
                 if k_loc > 0.0:
                     k = self.k = min(max(k_loc, st.k_min), st.k_max)
             a = pair[0][0] + (d - pair[0][1]) / k
-        floor = lo + st.step_up * 2.0 ** min(self.fails, 5)
-        return min(max(a, floor, 0.0), st.max_excess)
+        return min(max(a, lo + 0.5 * RESOLVED, 0.0), st.max_excess)
 
     def smallest(self, y: float, st: "PulsePositioner") -> float:
-        """The smallest jump seen near ``y`` from a pulse just above ``lo`` (within two
-        ``step_up``), mm; 0 while there is none: what a pulse cannot undercut here.
+        """The smallest jump seen near ``y`` from a pulse at the threshold (within
+        :data:`RESOLVED` above ``lo``), mm; 0 while the threshold is not resolved: what a
+        pulse cannot undercut here.
 
         Parameters
         ----------
@@ -226,7 +237,7 @@ class JumpMap:
             The settings.
         """
         lo, breaks = self._local(y)
-        near = [j for a, j in breaks if a <= lo + 2.0 * st.step_up + 1e-9]
+        near = [j for a, j in breaks if a <= lo + RESOLVED + 1e-9]
         return min(near) if near else 0.0
 
     def expect(self, a: float, y: float, st: "PulsePositioner") -> float:
