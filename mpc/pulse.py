@@ -22,14 +22,24 @@ setpoint. Each cycle:
    band's edge chosen from the jump map for the jump ``|e|``;
 4. **brake** at ``u_n − s·brake·w(y)`` for one sample, then back to 1.
 
-The jump map, one per direction: ``jump(a) = jump0 + k·(a − a_thr)`` for ``a >= a_thr``,
-none below. It is adapted by a bounded rule after every pulse: no breakaway raises the
-threshold ``a_thr`` above the excess tried (by ``step_up``, doubled per failure in a row);
-a breakaway at the threshold lowers ``a_thr`` to what the slope explains; any other
-breakaway sets the slope ``k`` from the observation, by at most a factor 2 per pulse and
-within ``[k_min, k_max]``. The smallest jump seen on a side sets an effective tolerance
-``max(tolerance, smallest/2)``: an error below it cannot be reduced by a pulse, so the stage
-does not ping-pong around the setpoint.
+The jump map, one per direction (:class:`JumpMap`), is learnt online from the pulses
+themselves: the last :data:`MEMORY` pulses ``(position, excess, jump, broke away?)``, of
+which those within :data:`LOCAL_MM` of the position count (friction varies along the
+stroke). The rule is simple and bounded:
+
+* a wanted jump inside the range seen is interpolated between the two observed jumps
+  nearest to it (their slope, within ``[k_min, k_max]``, is kept for later);
+* a pulse that did not break away is a lower bound of the threshold; the next excess
+  grows from it by ``step_up`` (doubled per failure in a row), never past half-way to the
+  lowest excess that did break away, so a jump below the smallest seen is searched for
+  by bisection from both sides;
+* the newest pulse wins over older local ones it contradicts (a breakaway at or below a
+  failed excess, or the reverse): the bench drifts and the band estimate is local;
+* an error smaller than the smallest jump seen towards it (less the tolerance) is not
+  approached directly when the other side knows a small jump (at most ``capture/4``):
+  the pulse aims past the setpoint by that jump, and the other side's known pulse lands
+  (an overshoot on purpose instead of a ping-pong of pulses that cannot land);
+* the excess stays within ``±max_excess`` and, at most ``max_pulses`` per setpoint.
 
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
@@ -72,9 +82,9 @@ class PulsePositioner:
     width : int, optional
         Samples of the pulse (``>= 1``). Default 1.
     rest : int, optional
-        Samples at rest before the next cycle (``>= 1``). Default 8.
+        Samples at rest before the next cycle (``>= 1``). Default 6.
     preload_samples : int, optional
-        Samples at the preload before the pulse (``>= 1``). Default 10.
+        Samples at the preload before the pulse (``>= 1``). Default 6.
     threshold0 : float, optional
         Initial excess over the band's edge at which a pulse breaks away (V, ``>= 0``).
         Default 0.1.
@@ -98,8 +108,8 @@ class PulsePositioner:
     preload: float = 0.9
     brake: float = 0.7
     width: int = 1
-    rest: int = 8
-    preload_samples: int = 10
+    rest: int = 6
+    preload_samples: int = 6
     threshold0: float = 0.1
     slope0: float = 3.0
     jump0: float = 0.05
@@ -154,8 +164,9 @@ LOCAL_MM = 20.0
 #: Observations a jump map keeps (the most recent).
 MEMORY = 12
 
-#: The threshold counts as found when a breakaway lies this close above a failed pulse (V).
-RESOLVED = 0.003
+#: Excesses closer than this count as the same (V): a bracket of the threshold this narrow
+#: is resolved, and two breakaways this close give no slope.
+RESOLVED = 0.01
 
 
 @dataclass
@@ -222,23 +233,18 @@ class JumpMap:
                 if k_loc > 0.0:
                     k = self.k = min(max(k_loc, st.k_min), st.k_max)
             a = pair[0][0] + (d - pair[0][1]) / k
-        return min(max(a, lo + 0.5 * RESOLVED, 0.0), st.max_excess)
+        return min(max(a, lo + 0.5 * RESOLVED, -st.max_excess), st.max_excess)
 
-    def smallest(self, y: float, st: "PulsePositioner") -> float:
-        """The smallest jump seen near ``y`` from a pulse at the threshold (within
-        :data:`RESOLVED` above ``lo``), mm; 0 while the threshold is not resolved: what a
-        pulse cannot undercut here.
+    def least_seen(self, y: float) -> float:
+        """The smallest breakaway jump seen near ``y`` (mm; 0 if none).
 
         Parameters
         ----------
         y : float
             Position (mm).
-        st : PulsePositioner
-            The settings.
         """
-        lo, breaks = self._local(y)
-        near = [j for a, j in breaks if a <= lo + RESOLVED + 1e-9]
-        return min(near) if near else 0.0
+        _, breaks = self._local(y)
+        return min((j for _, j in breaks), default=0.0)
 
     def expect(self, a: float, y: float, st: "PulsePositioner") -> float:
         """The jump the map expects from excess ``a`` at ``y`` (mm, at least ``jump0``).
@@ -274,6 +280,10 @@ class JumpMap:
             Whether the pulse broke the piston away.
         """
         self.fails = 0 if moved else self.fails + 1
+        # the newest pulse wins over older local ones it contradicts (a breakaway at or
+        # below a failed excess, a failure at or above a breaking one)
+        self.obs = [o for o in self.obs if abs(o[0] - y) > LOCAL_MM or o[3] == moved
+                    or (o[1] < a if moved else o[1] > a)]
         self.obs.append((y, a, max(jump, 0.0), moved))
         del self.obs[:-MEMORY]
 
@@ -320,15 +330,28 @@ class PulseState:
             self._idle()
         return self.engaged
 
-    def effective_tolerance(self, s: float) -> float:
-        """The tolerance towards direction ``s``: ``max(tolerance, smallest jump / 2)`` (mm).
+    def wanted_jump(self, e: float, y: float) -> tuple[float, float]:
+        """The direction and size of the next jump for the error ``e`` at ``y`` (mm).
+
+        Towards the setpoint, by ``|e|``; but when the threshold on that side is found and
+        its jump exceeds ``|e|`` by more than the tolerance, the pulse cannot land there:
+        it is aimed past the setpoint by the other side's smallest jump, from where that
+        side's threshold pulse lands (an overshoot on purpose, instead of a ping-pong of
+        threshold pulses).
 
         Parameters
         ----------
-        s : float
-            Direction (``+1`` or ``−1``).
+        e : float
+            Error ``w − y`` (mm).
+        y : float
+            Position (mm).
         """
-        return max(self.tolerance, 0.5 * self.maps[s].smallest(self.setpoint, self.settings))
+        s = 1.0 if e > 0.0 else -1.0
+        d, j_min = abs(e), self.maps[s].least_seen(y)
+        other = self.maps[-s].least_seen(y)
+        if 0.0 < other <= 0.25 * self.settings.capture and d < j_min - self.tolerance:
+            return s, d + other
+        return s, d
 
     def target(self, y: float, w: float, moving: float, widths: Callable[[float], tuple[float, float]]) -> float | None:
         """The target offset from neutral for this sample (V), or None when the controller
@@ -366,7 +389,7 @@ class PulseState:
         if self.phase == "pulse":
             if self.count >= st.width:
                 self.phase, self.count = "brake", 0
-            return s * (wb + a)
+            return s * max(wb + a, jm.preload * wb)    # a < 0: the band is narrower than estimated
         self.phase, self.count, self.rest_count = "settle", 0, 0   # brake: one sample
         return -s * st.brake * wb
 
@@ -382,11 +405,11 @@ class PulseState:
             self.maps[s].learn(y0, a, jump, abs(y - y0) > 2e-3)
             self.in_flight = None
         e = w - y
-        s = 1.0 if e > 0.0 else -1.0
-        if abs(e) <= self.effective_tolerance(s) or self.pulses >= st.max_pulses:
+        if abs(e) <= self.tolerance or self.pulses >= st.max_pulses:
             return 0.0
+        s, d = self.wanted_jump(e, y)
         jm = self.maps[s]
-        a = jm.plan(abs(e), y, st)
+        a = jm.plan(d, y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
         if 2.0 * jm.expect(a, y, st) > room:
             return 0.0
