@@ -1,9 +1,16 @@
 """Precision positioning figures of docs/precision.md: SSE, hunting, reversals and
-overshoot of the paper's DMC and the constrained DMC, plain and with the stick-slip
-compensation, over identification seeds, on the default bench and on a heavier, stickier
-bench with a lower supply. The dead band is always estimated (estimate_dead_band, same seed).
+overshoot of the paper's DMC and the constrained DMC, plain, with the stick-slip
+compensation (hold band) and with its pulse stage, over identification seeds, on the
+default bench and on a heavier, stickier bench with a lower supply. The dead band is always
+estimated (estimate_dead_band, same seed).
 
     PYTHONPATH=$PWD python benchmarks/precision.py [--seeds 10]
+    PYTHONPATH=$PWD python benchmarks/precision.py --jump-map     # open-loop pulse jumps
+
+``--jump-map`` measures, open loop from rest, the displacement of one pulse of the pulse
+stage's shape (preload, one-sample pulse, one-sample brake, neutral) against the pulse's
+excess over the estimated band's edge, at several positions, without and with the
+constrained DMC's slew limit: the numbers the pulse stage's design rests on.
 """
 
 from __future__ import annotations
@@ -13,47 +20,102 @@ import argparse
 import numpy as np
 
 from identification import estimate_dead_band, identify_plant
-from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, StickSlipCompensation, paper_reference, run_closed_loop
+from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, PulsePositioner, StickSlipCompensation, paper_reference,
+                 run_closed_loop)
 from mpc.report import Column, Table, number
 from plant import CylinderParams, PneumaticCylinder
 
 HEAVY = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
+TS = 0.01
 
 
-def controllers(sr, comp):
-    yield "paper DMC", DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)
-    yield "paper DMC + comp.", DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
-    yield "constrained DMC", ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0)
-    yield "constrained DMC + comp.", ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+def controllers(sr, db):
+    hold = StickSlipCompensation(db)
+    pulse = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
+    for name, comp in (("", None), (" + comp.", hold), (" + comp. + pulse", pulse)):
+        yield "paper DMC" + name, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+    for name, comp in (("", None), (" + comp.", hold), (" + comp. + pulse", pulse)):
+        yield "constrained DMC" + name, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, default=10)
-    args = ap.parse_args()
+def closed_loop_table(seeds: int) -> Table:
     rows = []
     for bench_name, prm in (("default", CylinderParams()), ("heavy", HEAVY)):
         runs: dict[str, list] = {}
-        for seed in range(args.seeds):
-            sr = identify_plant(PneumaticCylinder(prm), Ts=0.01, seed=seed).step_response
-            db = estimate_dead_band(PneumaticCylinder(prm), Ts=0.01, seed=seed)
-            comp = StickSlipCompensation(db)
-            for name, ctl in controllers(sr, comp):
-                m = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=0.01).metrics()
+        for seed in range(seeds):
+            sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
+            db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed)
+            for name, ctl in controllers(sr, db):
+                m = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS).metrics()
                 runs.setdefault(name, []).append((m.sse, m.hunting, m.reversals, m.overshoot, m.du_violations,
                                                   db.lower, db.upper))
         for name, v in runs.items():
             a = np.array(v)
             rows.append((bench_name, name, np.median(a[:, 0]), a[:, 0].max(), np.median(a[:, 1]), a[:, 1].max(),
-                         int(a[:, 2].max()), np.median(a[:, 3]), a[:, 3].max(), int(a[:, 4].max()),
+                         int(np.median(a[:, 2])), int(a[:, 2].max()), np.median(a[:, 3]), a[:, 3].max(),
+                         int(a[:, 4].max()),
                          f"{a[:, 5].min():.3f}-{a[:, 5].max():.3f} / {a[:, 6].min():.3f}-{a[:, 6].max():.3f}"))
     f3 = number(".3f")
     cols = [Column("bench"), Column("controller"), Column("SSE median mm", f3), Column("SSE worst mm", f3),
-            Column("hunting median mm", f3), Column("hunting worst mm", f3), Column("reversals worst"),
-            Column("overshoot median mm", number(".1f")), Column("overshoot worst mm", number(".1f")),
-            Column("Δu viol. worst"), Column("estimated band lower / upper V")]
+            Column("hunting median mm", f3), Column("hunting worst mm", f3), Column("reversals median"),
+            Column("reversals worst"), Column("overshoot median mm", number(".1f")),
+            Column("overshoot worst mm", number(".1f")), Column("Δu viol. worst"),
+            Column("estimated band lower / upper V")]
+    return Table(cols, rows)
+
+
+def pulse_jump(prm: CylinderParams, x0_mm: float, w: float, excess: float, du_max: float | None,
+               st: PulsePositioner) -> float:
+    """Displacement (mm) of one upward pulse of the stage's shape from rest at ``x0_mm``."""
+    cyl = PneumaticCylinder(prm, x0=x0_mm / 1000.0)
+    u = 5.0
+    for _ in range(30):
+        y0 = cyl.step(u, TS)
+    targets = ([5.0 + st.preload * w] * st.preload_samples + [5.0 + max(w + excess, st.preload * w)] * st.width
+               + [5.0 - st.brake * w] + [5.0] * 60)
+    for target in targets:
+        d = target - u
+        if du_max is not None:
+            d = min(max(d, -du_max), du_max)
+        u += d
+        y = cyl.step(u, TS)
+    return y - y0
+
+
+def jump_map_table() -> Table:
+    st = PulsePositioner()
+    prm = CylinderParams()
+    db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=0)
+    offsets = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+    rows = []
+    for x0 in (100.0, 120.0, 250.0, 380.0, 400.0):
+        w = db.at(x0)[1]
+        for du_max in (None, BENCH_CONSTRAINTS.du_max):
+            grid = np.arange(-0.2, 0.8, 0.0025)
+            jumps = np.array([pulse_jump(prm, x0, w, e, du_max, st) for e in grid])
+            moved = np.flatnonzero(jumps > 0.002)
+            thr = grid[moved[0]] if moved.size else np.nan      # nan: no pulse in the grid breaks away
+            at = [pulse_jump(prm, x0, w, thr + o, du_max, st) if moved.size else np.nan for o in offsets]
+            rows.append((x0, w, "none" if du_max is None else f"{du_max} V", thr, *at))
+    f3 = number(".3f")
+    cols = ([Column("position mm", number(".0f")), Column("band half-width est. V", f3), Column("slew limit"),
+             Column("threshold excess V", f3)]
+            + [Column(f"jump at +{o * 1000:.0f} mV mm", f3) for o in offsets])
+    return Table(cols, rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--jump-map", action="store_true", help="open-loop pulse jumps instead of the closed loops")
+    args = ap.parse_args()
+    if args.jump_map:
+        print("one pulse of the stage's shape (PulsePositioner defaults), upwards, from rest; band from "
+              "estimate_dead_band(seed=0); threshold on a 2.5 mV grid")
+        print(jump_map_table().to_markdown())
+        return
     print(f"{args.seeds} identification seeds (0-{args.seeds - 1}), paper reference, worst plateau per run")
-    print(Table(cols, rows).to_markdown())
+    print(closed_loop_table(args.seeds).to_markdown())
 
 
 if __name__ == "__main__":
