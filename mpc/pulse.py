@@ -215,15 +215,16 @@ class JumpMap:
             The settings.
         """
         lo, breaks = self._local(y)
+        # up from lo by step_up, doubled per failure in a row
+        probe = lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
         if not breaks:
-            a = max(st.threshold0, lo + st.step_up * 2.0 ** min(self.fails, 5)) + max(d - st.jump0, 0.0) / self.k
+            a = max(st.threshold0, probe) + max(d - st.jump0, 0.0) / self.k
         elif d <= breaks[0][1]:
             # below the smallest jump seen: towards the threshold, bisecting [lo, a_b0]
             a_b0, j_b0 = breaks[0]
             a = a_b0 - (j_b0 - d) / self.k
             if math.isfinite(lo):
-                # up from lo by step_up (doubled per failure in a row), past the bracket's midpoint never
-                probe = lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
+                # never past the bracket's midpoint
                 a = a_b0 if a_b0 - lo <= RESOLVED else min(max(a, probe), 0.5 * (lo + a_b0))
         else:
             pair = sorted(breaks, key=lambda b: abs(b[1] - d))[:2]
