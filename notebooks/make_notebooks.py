@@ -393,12 +393,17 @@ Every controller with integral action hunts on this bench: its static friction (
 Coulomb friction (60 N), so the command ramps through the dead band, the piston breaks away and
 slips past the target. `identification.estimate_dead_band` measures the band by slow ramps from
 rest; `mpc.StickSlipCompensation` adds a dead-band inverse, a hold band and (optionally) Coulomb
-feed-forward to DMC, the constrained DMC and PD. One 100 → 250 mm step here (short, to stay fast);
-`benchmarks/precision.py` and `docs/precision.md` have the paper's reference over ten seeds.
+feed-forward to DMC, the constrained DMC and PD. Its smooth moves still end in slips of 0.4-1 mm,
+so `StickSlipCompensation(..., pulse=PulsePositioner())` adds a fine-positioning stage: once the
+piston rests within 3 mm of the setpoint the controller stops choosing moves and short breakaway
+pulses (preload, one-sample pulse, brake), sized from a jump map learnt online, walk it into the
+0.04 mm hold band. One 100 → 250 mm step here (short, to stay fast); `benchmarks/precision.py`
+and `docs/precision.md` have the paper's reference over ten seeds.
 """),
     code(SETUP + """
 from identification import estimate_dead_band, identify_plant
-from mpc import DMC, PD, ConstrainedDMC, BENCH_CONSTRAINTS, StepReference, StickSlipCompensation, run_closed_loop
+from mpc import (DMC, PD, ConstrainedDMC, BENCH_CONSTRAINTS, PulsePositioner, StepReference, StickSlipCompensation,
+                 run_closed_loop)
 from plant import CylinderParams, PneumaticCylinder
 
 params = CylinderParams()
@@ -408,12 +413,15 @@ print(f"dead band {band.lower:.3f} .. {band.upper:.3f} V (spread {band.upper_spr
       f"analytic F_s/(2bA) = {params.F_s / (2 * params.valve_gain * params.A):.3f} V")"""),
     code("""
 comp = StickSlipCompensation(band)
+pulse = StickSlipCompensation(band, scale=0.5, pulse=PulsePositioner())
 ref = StepReference(levels=(100.0, 250.0), durations=(0.3, 2.5))
 runs = {
     "PD": PD(0.1, 0.002), "PD + comp.": PD(0.1, 0.002, compensation=comp),
     "DMC": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0),
     "DMC + comp.": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp),
+    "DMC + comp. + pulse": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=pulse),
     "constrained DMC + comp.": ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp),
+    "constrained DMC + pulse": ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=pulse),
 }
 trajs = {k: run_closed_loop(c, PneumaticCylinder(params, x0=0.1), ref, Ts=Ts, label=k) for k, c in runs.items()}
 for k, tr in trajs.items():
@@ -427,7 +435,8 @@ for k, tr in trajs.items():
     ax2.plot(tr.t[-100:], tr.e[-100:], lw=1, label=k)
 ax1.plot(tr.t, tr.w, "k--", lw=0.8)
 ax1.set_xlabel("t [s]"); ax1.set_ylabel("y [mm]"); ax1.legend(fontsize="small")
-ax2.set_ylim(-2, 2); ax2.axhline(0, color="k", lw=0.6)
+ax2.set_ylim(-1, 1); ax2.axhline(0, color="k", lw=0.6)
+ax2.axhspan(-0.05, 0.05, color="0.85", zorder=0)       # the 0.05 mm target
 ax2.set_xlabel("t [s]"); ax2.set_ylabel("w − y [mm]"); ax2.set_title("last 1 s, zoomed", fontsize="small")
 fig.tight_layout()"""),
 ]
