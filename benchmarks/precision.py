@@ -20,13 +20,14 @@ import argparse
 import numpy as np
 
 from identification import estimate_dead_band, identify_plant
-from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, PulsePositioner, StickSlipCompensation, paper_reference,
+from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, Constraints, PulsePositioner, StickSlipCompensation, paper_reference,
                  run_closed_loop)
 from mpc.report import Column, Table, number
 from plant import CylinderParams, PneumaticCylinder
 
 HEAVY = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
 TS = 0.01
+FAST_SLEW = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=500.0)
 
 
 def controllers(sr, db):
@@ -36,6 +37,10 @@ def controllers(sr, db):
         yield "paper DMC" + name, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
     for name, comp in (("", None), (" + comp.", hold), (" + comp. + pulse", pulse)):
         yield "constrained DMC" + name, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+    # the same with a faster slew limit: what the bench's 0.5 V per sample costs the pulse stage
+    for name, comp in (("", None), (" + comp. + pulse", pulse)):
+        yield ("constrained DMC, 1 V/sample" + name,
+               ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0, compensation=comp))
 
 
 def closed_loop_table(seeds: int) -> Table:
