@@ -22,13 +22,22 @@ band, breaks away, slips past the target and repeats: a friction limit cycle
   controller stops choosing moves, so its disturbance estimate is not integrated; it
   resumes when the setpoint changes or the error exceeds ``release``.
 
+* **Pulse stage** (optional, ``pulse``, :mod:`mpc.pulse`). The smooth command still ends
+  every breakaway in a slip longer than the hold band; once the piston rests near the
+  setpoint, short breakaway pulses sized from a jump map learnt online replace the
+  controller's moves and stop within the tolerance. It takes the hold band's place.
+
 What the model history records
 ------------------------------
 The DMC's history holds the *model* command ``u_c`` (the controller's own moves), not the
 applied one: with the inverse in front, the bench seen from ``u_c`` is the linear
 integrating plant the step response describes, whereas the applied command jumps by the
 band's width ``2·w`` at each reversal without any corresponding motion; recording those
-jumps would make the free response (eqs 15-16) predict motion that friction eats. When a
+jumps would make the free response (eqs 15-16) predict motion that friction eats. During the
+hold and the pulse stage the controller chooses no move and the history records the model
+command of the applied one, as for a cut command: a pulse returns to neutral, so its moves
+sum to zero and enter the prediction only through a transient that fades within the model
+horizon ``N``. When a
 hard limit cuts the applied command (range, slew), the history records the model command
 that the *applied* one corresponds to (the exact inverse of the map), so the prediction
 stays consistent with what reached the bench and nothing winds up.

@@ -1,7 +1,7 @@
 """Fine positioning by breakaway pulses, the last stage of :mod:`mpc.compensation`.
 
 Why: with static friction above Coulomb friction every breakaway ends in a slip whose
-length a smooth command cannot control (0.4-1 mm on the bench): the force that breaks the
+length a smooth command cannot control (docs/precision.md): the force that breaks the
 piston loose exceeds the sliding friction, and the chamber pressures follow the command
 only with a lag of 50-70 ms. A short pulse of the command beyond the breakaway level,
 followed at once by a counter-command (a brake), cuts the time the force stays above the
@@ -185,6 +185,10 @@ class JumpMap:
         Slope (mm/V) used where the local observations give none.
     preload : float
         Preload fraction of this side (lowered when a preload itself broke away).
+    obs : list of (float, float, float, bool), optional
+        The pulses ``(y, a, jump, moved)`` remembered, oldest first.
+    fails : int, optional
+        Pulses in a row that did not break away.
     """
 
     k: float
