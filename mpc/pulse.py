@@ -1,0 +1,425 @@
+"""Fine positioning by breakaway pulses, the last stage of :mod:`mpc.compensation`.
+
+Why: with static friction above Coulomb friction every breakaway ends in a slip whose
+length a smooth command cannot control (docs/precision.md): the force that breaks the
+piston loose exceeds the sliding friction, and the chamber pressures follow the command
+only with a lag of 50-70 ms. A short pulse of the command beyond the breakaway level,
+followed at once by a counter-command (a brake), cuts the time the force stays above the
+sliding friction, so the slip becomes short and, above a threshold, grows about linearly
+with the pulse's height (impulsive control of stick-slip: Yang & Tomizuka, ASME JDSMC
+1988; pneumatic precision positioning: Zhu & Barth, IJFP 2010).
+
+The stage takes over from the controller once the piston rests within ``capture`` of the
+setpoint. Each cycle:
+
+1. **settle** at the neutral command until the piston has been at rest ``rest`` samples;
+   if a pulse was fired, its displacement is observed now and the map is adapted;
+   if ``|e|`` is within the tolerance (the hold band) nothing more is fired;
+2. **preload** at ``u_n + s·preload·w(y)`` for ``preload_samples`` (``s`` the direction of
+   the error, ``w(y)`` the band's half-width on that side at the position, from the
+   dead band): inside the band, so nothing moves, and the pulse starts from a known force;
+3. **pulse** at ``u_n + s·(w(y) + a)`` for ``width`` samples, ``a`` the excess over the
+   band's edge chosen from the jump map for the jump ``|e|``;
+4. **brake** at ``u_n − s·brake·w(y)`` for one sample, then back to 1.
+
+The jump map, one per direction (:class:`JumpMap`), is learnt online from the pulses
+themselves: the last :data:`MEMORY` pulses ``(position, excess, jump, broke away?)``, of
+which those within :data:`LOCAL_MM` of the position count (friction varies along the
+stroke). The rule is simple and bounded:
+
+* a wanted jump inside the range seen is interpolated between the two observed jumps
+  nearest to it (their slope, within ``[k_min, k_max]``, is kept for later);
+* a pulse that did not break away is a lower bound of the threshold; the next excess
+  grows from it by ``step_up`` (doubled per failure in a row), never past half-way to the
+  lowest excess that did break away, so a jump below the smallest seen is searched for
+  by bisection from both sides;
+* the newest pulse wins over older local ones it contradicts (a breakaway at or below a
+  failed excess, or the reverse): the bench drifts and the band estimate is local;
+* an error smaller than the smallest jump seen towards it (less the tolerance) is not
+  approached directly when the other side knows a small jump (at most ``capture/4``):
+  the pulse aims past the setpoint by that jump, and the other side's known pulse lands
+  (an overshoot on purpose instead of a ping-pong of pulses that cannot land);
+* the excess stays within ``±max_excess`` and, at most ``max_pulses`` per setpoint.
+
+The stage only returns target commands; the caller passes them through
+:meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
+widens the pulse and slows the brake, which makes the smallest jump larger
+(docs/precision.md has the measured figures). Pulses towards a stroke limit fire only when
+twice the planned jump stays inside it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+from ._validation import check_positive, check_positive_int, check_real
+from .errors import MPCValueError
+
+__all__ = ["PulsePositioner", "PulseState"]
+
+
+@dataclass(frozen=True)
+class PulsePositioner:
+    """Settings of the pulse stage (module docstring); given to
+    :class:`mpc.StickSlipCompensation` as ``pulse=``.
+
+    Parameters
+    ----------
+    capture : float, optional
+        Take over when the piston rests within this distance of the setpoint (mm, ``> 0``);
+        hand back to the controller beyond ``1.5·capture`` or on a new setpoint. Default 3.
+    tolerance : float or None, optional
+        Stop pulsing within this error (mm, ``> 0``); None (default) uses the
+        compensation's ``hold``.
+    preload : float, optional
+        Command offset before a pulse as a fraction of the band's half-width (``0 <= preload
+        < 1``). Default 0.9.
+    brake : float, optional
+        Counter-command after a pulse as a fraction of the band's half-width (``0 <= brake
+        < 1``: inside the band, it cannot start a slip the other way). Default 0.7.
+    width : int, optional
+        Samples of the pulse (``>= 1``). Default 1.
+    rest : int, optional
+        Samples at rest before the next cycle (``>= 1``). Default 6.
+    preload_samples : int, optional
+        Samples at the preload before the pulse (``>= 1``). Default 6.
+    threshold0 : float, optional
+        Initial excess over the band's edge at which a pulse breaks away (V, ``>= 0``).
+        Default 0.1.
+    slope0 : float, optional
+        Initial slope of the map (mm per V of excess, ``> 0``). Default 3.
+    jump0 : float, optional
+        The jump at the threshold in the map (mm, ``>= 0``). Default 0.05.
+    max_excess : float, optional
+        Largest excess a pulse uses (V, ``> 0``). Default 1.0.
+    step_up : float, optional
+        Raise of the threshold after a pulse that did not break away (V, ``> 0``), doubled
+        per failure in a row. Default 0.02.
+    k_min, k_max : float, optional
+        Bounds of the slope (mm/V, ``0 < k_min < k_max``). Defaults 0.3 and 30.
+    max_pulses : int, optional
+        Pulses per setpoint at most (``>= 1``); then the stage holds. Default 20.
+    """
+
+    capture: float = 3.0
+    tolerance: float | None = None
+    preload: float = 0.9
+    brake: float = 0.7
+    width: int = 1
+    rest: int = 6
+    preload_samples: int = 6
+    threshold0: float = 0.1
+    slope0: float = 3.0
+    jump0: float = 0.05
+    max_excess: float = 1.0
+    step_up: float = 0.02
+    k_min: float = 0.3
+    k_max: float = 30.0
+    max_pulses: int = 20
+
+    def __post_init__(self) -> None:
+        for name in ("capture", "slope0", "max_excess", "step_up", "k_min", "k_max"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        if self.tolerance is not None:
+            object.__setattr__(self, "tolerance", check_positive("tolerance", self.tolerance, unit="mm"))
+        for name in ("preload", "brake"):
+            v = check_real(name, getattr(self, name))
+            if not 0.0 <= v < 1.0:
+                raise MPCValueError(f"{name} must be in [0, 1) (a fraction of the band's half-width), got {v}")
+            object.__setattr__(self, name, v)
+        for name in ("threshold0", "jump0"):
+            v = check_real(name, getattr(self, name))
+            if v < 0.0:
+                raise MPCValueError(f"{name} must be >= 0, got {v}")
+            object.__setattr__(self, name, v)
+        for name in ("width", "rest", "preload_samples", "max_pulses"):
+            object.__setattr__(self, name, check_positive_int(name, getattr(self, name)))
+        if not self.k_min < self.k_max:
+            raise MPCValueError(f"k_min must be < k_max, got {self.k_min} and {self.k_max}")
+        if not self.k_min <= self.slope0 <= self.k_max:
+            raise MPCValueError(f"slope0 must lie in [k_min, k_max] = [{self.k_min}, {self.k_max}], got {self.slope0}")
+        if self.threshold0 > self.max_excess:
+            raise MPCValueError(f"threshold0 must be <= max_excess = {self.max_excess} V, got {self.threshold0}")
+
+    def new_state(self, tolerance: float, y_min: float = -math.inf, y_max: float = math.inf) -> "PulseState":
+        """A fresh run-time state (learnt map at its initial values).
+
+        Parameters
+        ----------
+        tolerance : float
+            The tolerance to use when ``tolerance`` is None here (the hold band, mm).
+        y_min, y_max : float, optional
+            Stroke limits a pulse must not cross (mm). Default unbounded.
+        """
+        tol = self.tolerance if self.tolerance is not None else tolerance
+        return PulseState(self, tol, y_min, y_max)
+
+
+#: Observations of a jump map that count as local: within this distance of the position (mm,
+#: the width of the bench's friction bumps).
+LOCAL_MM = 20.0
+
+#: Observations a jump map keeps (the most recent).
+MEMORY = 12
+
+#: Excesses closer than this count as the same (V): a bracket of the threshold this narrow
+#: is resolved, and two breakaways this close give no slope.
+RESOLVED = 0.01
+
+
+@dataclass
+class JumpMap:
+    """The learnt jump map of one direction (module docstring).
+
+    The most recent pulses ``(y, a, jump, moved)`` (position in mm, excess in V, jump in mm);
+    those within :data:`LOCAL_MM` of the position count. The largest local excess that did
+    not break away bounds the threshold from below (``lo``); the two local breakaways whose
+    jumps lie nearest the wanted one give the local slope (bounded), the slope ``k`` of the
+    last such pair stands in where there are fewer.
+
+    Parameters
+    ----------
+    k : float
+        Slope (mm/V) used where the local observations give none.
+    preload : float
+        Preload fraction of this side (lowered when a preload itself broke away).
+    obs : list of (float, float, float, bool), optional
+        The pulses ``(y, a, jump, moved)`` remembered, oldest first.
+    fails : int, optional
+        Pulses in a row that did not break away.
+    """
+
+    k: float
+    preload: float
+    obs: list = field(default_factory=list)
+    fails: int = 0
+
+    def _local(self, y: float) -> tuple[float, list]:
+        """``(lo, breakaways)`` near ``y``: the largest failed excess below every local
+        breakaway, and the local breakaways ``(a, jump)`` sorted by excess."""
+        near = [(a, j, moved) for (yo, a, j, moved) in self.obs if abs(yo - y) <= LOCAL_MM]
+        breaks = sorted((a, j) for a, j, moved in near if moved)
+        a_min = breaks[0][0] if breaks else math.inf
+        fails = [a for a, _, moved in near if not moved and a < a_min]
+        return (max(fails) if fails else -math.inf), breaks
+
+    def plan(self, d: float, y: float, st: "PulsePositioner") -> float:
+        """The excess for a jump ``d`` (mm) at ``y`` (mm), above ``lo`` and at most
+        ``max_excess`` (V).
+
+        Parameters
+        ----------
+        d : float
+            Wanted jump (mm).
+        y : float
+            Position (mm).
+        st : PulsePositioner
+            The settings.
+        """
+        lo, breaks = self._local(y)
+        # up from lo by step_up, doubled per failure in a row
+        probe = lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
+        if not breaks:
+            a = max(st.threshold0, probe) + max(d - st.jump0, 0.0) / self.k
+        elif d <= breaks[0][1]:
+            # below the smallest jump seen: towards the threshold, bisecting [lo, a_b0]
+            a_b0, j_b0 = breaks[0]
+            a = a_b0 - (j_b0 - d) / self.k
+            if math.isfinite(lo):
+                # never past the bracket's midpoint
+                a = a_b0 if a_b0 - lo <= RESOLVED else min(max(a, probe), 0.5 * (lo + a_b0))
+        else:
+            pair = sorted(breaks, key=lambda b: abs(b[1] - d))[:2]
+            k = self.k
+            if len(pair) == 2 and abs(pair[1][0] - pair[0][0]) > RESOLVED:
+                k_loc = (pair[1][1] - pair[0][1]) / (pair[1][0] - pair[0][0])
+                if k_loc > 0.0:
+                    k = self.k = min(max(k_loc, st.k_min), st.k_max)
+            a = pair[0][0] + (d - pair[0][1]) / k
+        return min(max(a, lo + 0.5 * RESOLVED, -st.max_excess), st.max_excess)
+
+    def least_seen(self, y: float) -> float:
+        """The smallest breakaway jump seen near ``y`` (mm; 0 if none).
+
+        Parameters
+        ----------
+        y : float
+            Position (mm).
+        """
+        _, breaks = self._local(y)
+        return min((j for _, j in breaks), default=0.0)
+
+    def expect(self, a: float, y: float, st: "PulsePositioner") -> float:
+        """The jump the map expects from excess ``a`` at ``y`` (mm, at least ``jump0``).
+
+        Parameters
+        ----------
+        a : float
+            Excess (V).
+        y : float
+            Position (mm).
+        st : PulsePositioner
+            The settings.
+        """
+        _, breaks = self._local(y)
+        if not breaks:
+            return st.jump0 + self.k * max(a - st.threshold0, 0.0)
+        a1, j1 = min(breaks, key=lambda b: abs(b[0] - a))
+        return max(j1 + self.k * (a - a1), st.jump0)
+
+    def learn(self, y: float, a: float, jump: float, moved: bool) -> None:
+        """Record a pulse of excess ``a`` (V) fired at ``y`` (mm) that moved the piston by
+        ``jump`` along the pulse (mm).
+
+        Parameters
+        ----------
+        y : float
+            Position the pulse started from (mm).
+        a : float
+            Excess the pulse used (V).
+        jump : float
+            Observed displacement in the pulse's direction (mm).
+        moved : bool
+            Whether the pulse broke the piston away.
+        """
+        self.fails = 0 if moved else self.fails + 1
+        # the newest pulse wins over older local ones it contradicts (a breakaway at or
+        # below a failed excess, a failure at or above a breaking one)
+        self.obs = [o for o in self.obs if abs(o[0] - y) > LOCAL_MM or o[3] == moved
+                    or (o[1] < a if moved else o[1] > a)]
+        self.obs.append((y, a, max(jump, 0.0), moved))
+        del self.obs[:-MEMORY]
+
+
+class PulseState:
+    """Run-time state of the pulse stage for one controller: the phase, the learnt jump
+    maps (one per direction) and the pulse in flight.
+
+    Parameters
+    ----------
+    settings : PulsePositioner
+        The settings.
+    tolerance : float
+        Stop pulsing within this error (mm).
+    y_min, y_max : float
+        Stroke limits (mm).
+    """
+
+    def __init__(self, settings: PulsePositioner, tolerance: float, y_min: float, y_max: float) -> None:
+        self.settings = settings
+        self.tolerance = tolerance
+        self.y_min, self.y_max = y_min, y_max
+        self.maps = {1.0: JumpMap(settings.slope0, settings.preload),
+                     -1.0: JumpMap(settings.slope0, settings.preload)}
+        self.engaged = False
+        self.setpoint = math.nan
+        self.pulses = 0          # pulses fired since engaged
+        self.total_pulses = 0
+        self._idle()
+
+    def _idle(self) -> None:
+        self.phase, self.count, self.rest_count = "settle", 0, 0
+        self.in_flight: tuple[float, float, float] | None = None   # (direction, excess, y at start)
+
+    def _engage(self, y: float, w: float, at_rest: bool) -> bool:
+        """Take over, keep or hand back; True while the stage drives the command."""
+        e = abs(w - y)
+        if self.engaged and (w != self.setpoint or e > 1.5 * self.settings.capture):
+            self.engaged = False
+        elif not self.engaged and at_rest and e <= self.settings.capture:
+            self.engaged, self.setpoint, self.pulses = True, w, 0
+            for jm in self.maps.values():
+                jm.fails = 0
+            self._idle()
+        return self.engaged
+
+    def wanted_jump(self, e: float, y: float) -> tuple[float, float]:
+        """The direction and size of the next jump for the error ``e`` at ``y`` (mm).
+
+        Towards the setpoint, by ``|e|``; but when the threshold on that side is found and
+        its jump exceeds ``|e|`` by more than the tolerance, the pulse cannot land there:
+        it is aimed past the setpoint by the other side's smallest jump, from where that
+        side's threshold pulse lands (an overshoot on purpose, instead of a ping-pong of
+        threshold pulses).
+
+        Parameters
+        ----------
+        e : float
+            Error ``w − y`` (mm).
+        y : float
+            Position (mm).
+        """
+        s = 1.0 if e > 0.0 else -1.0
+        d, j_min = abs(e), self.maps[s].least_seen(y)
+        other = self.maps[-s].least_seen(y)
+        if 0.0 < other <= 0.25 * self.settings.capture and d < j_min - self.tolerance:
+            return s, d + other
+        return s, d
+
+    def target(self, y: float, w: float, moving: float, widths: Callable[[float], tuple[float, float]]) -> float | None:
+        """The target offset from neutral for this sample (V), or None when the controller
+        drives (outside the capture band, or moving before the stage took over).
+
+        Parameters
+        ----------
+        y : float
+            Measured position (mm).
+        w : float
+            Setpoint (mm).
+        moving : float
+            Direction of motion since the last sample (``±1``) or 0 at rest.
+        widths : callable
+            ``y -> (below, above)``: the band's half-widths at a position (V).
+        """
+        if not self._engage(y, w, not moving):
+            return None
+        st = self.settings
+        if self.phase == "settle":
+            return self._settle(y, w, moving)
+        s, a, _ = self.in_flight  # type: ignore[misc]
+        wb = widths(y)[0 if s < 0 else 1]
+        self.count += 1
+        jm = self.maps[s]
+        if self.phase == "preload":
+            if moving:      # the preload itself broke away: the band is narrower here
+                jm.preload = max(jm.preload - 0.05, 0.0)
+                self.in_flight = None
+                self.phase, self.count, self.rest_count = "settle", 0, 0
+                return 0.0
+            if self.count >= st.preload_samples:
+                self.phase, self.count = "pulse", 0
+            return s * jm.preload * wb
+        if self.phase == "pulse":
+            if self.count >= st.width:
+                self.phase, self.count = "brake", 0
+            return s * max(wb + a, jm.preload * wb)    # a < 0: the band is narrower than estimated
+        self.phase, self.count, self.rest_count = "settle", 0, 0   # brake: one sample
+        return -s * st.brake * wb
+
+    def _settle(self, y: float, w: float, moving: float) -> float:
+        """Phase 1: neutral until at rest; then observe, and plan the next pulse."""
+        st = self.settings
+        self.rest_count = 0 if moving else self.rest_count + 1
+        if self.rest_count < st.rest:
+            return 0.0
+        if self.in_flight is not None:
+            s, a, y0 = self.in_flight
+            jump = s * (y - y0)
+            self.maps[s].learn(y0, a, jump, abs(y - y0) > 2e-3)
+            self.in_flight = None
+        e = w - y
+        if abs(e) <= self.tolerance or self.pulses >= st.max_pulses:
+            return 0.0
+        s, d = self.wanted_jump(e, y)
+        jm = self.maps[s]
+        a = jm.plan(d, y, st)
+        room = (self.y_max - y) if s > 0 else (y - self.y_min)
+        if 2.0 * jm.expect(a, y, st) > room:
+            return 0.0
+        self.in_flight = (s, a, y)
+        self.phase, self.count = "preload", 0
+        self.pulses += 1
+        self.total_pulses += 1
+        return 0.0
