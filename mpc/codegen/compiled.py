@@ -36,7 +36,8 @@ def _load_private_copy(so: Path) -> ctypes.CDLL:
     d, pd, i = ctypes.c_double, ctypes.POINTER(ctypes.c_double), ctypes.c_int
     for name, res, args in (("pmpc_init", i, []), ("pmpc_reset", i, [d]), ("pmpc_step", i, [d, d, pd]),
                             ("pmpc_step_preview", i, [d, pd, pd]), ("pmpc_u_prev", d, []),
-                            ("pmpc_horizon", i, []), ("pmpc_last_path", i, []), ("pmpc_last_iterations", i, [])):
+                            ("pmpc_horizon", i, []), ("pmpc_last_path", i, []), ("pmpc_last_iterations", i, []),
+                            ("pmpc_last_as_steps", i, [])):
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
     return lib
@@ -106,6 +107,13 @@ class CompiledController:
     def last_iterations(self) -> int:
         """OSQP iterations of the last step (0 without a solver call)."""
         return int(self._lib.pmpc_last_iterations())
+
+    @property
+    def last_as_steps(self) -> int:
+        """Active-set steps of the last step (equality-constrained solves of the polish and
+        the dual active-set method; 0 without a QP): with :attr:`last_iterations`, the
+        deterministic measure of the step's work."""
+        return int(self._lib.pmpc_last_as_steps())
 
     def reset(self, u0: float | None = None) -> None:
         """Forget the history; take ``u0`` (default: the generated one) as the last command.

@@ -23,31 +23,39 @@ import numpy as np
 
 from ..constrained_dmc import ConstrainedDMC
 from ..dmc import DMC
-from .._validation import check_positive_int
+from .._validation import check_nonneg_int, check_positive_int
 from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
 from ..qp.polish import KKT_TOL, ROUNDS, _identical_row_pairs
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "C_MAX_ITER", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "C_AS_MAX_ITER", "C_MAX_ITER", "COMMON_SOURCES", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
 COMMON_SOURCES = ("pmpc.h", "pmpc_internal.h", "pmpc_dmc.c", "replay.c")
 """Hand-written sources copied into every folder."""
 
-QP_SOURCES = ("pmpc_qp.c", "pmpc_polish.c")
-"""Hand-written sources of the constrained step (the chain, the polish)."""
+QP_SOURCES = ("pmpc_qp.c", "pmpc_polish.c", "pmpc_dual.c")
+"""Hand-written sources of the constrained step (the chain, the polish, the dual active-set
+method)."""
 
 
-C_MAX_ITER = 4000
-"""Default OSQP iteration budget of the C step (all stages together). The generated ADMM
-runs with a fixed ρ (embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ)
-and needs more iterations than Python's adaptive one to reach a point the polish can make
-exact; Python's budget (1000) starved it on degenerate active sets."""
+C_MAX_ITER = 50
+"""Default OSQP iteration budget of the C step. The generated ADMM runs with a fixed ρ
+(embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ): it finds a good
+active-set guess fast and an accurate point slowly, so the C step runs it briefly and lets
+the polish and then the dual active-set method (``pmpc_dual.c``) make the point exact."""
+
+C_AS_MAX_ITER = 60
+"""Default cap on the working-set steps of the dual active-set method per step: the
+bound on the C step's worst case. Each step is one Cholesky factorisation of at most
+m x m; the method needs about one step per active row (m = 20 moves: at most 20
+independent rows), plus one per row it drops."""
 
 
-def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None) -> Path:
+def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None,
+             as_max_iter: int | None = None) -> Path:
     """Write the C code of ``controller`` (its settings as constructed) into ``folder``.
 
     Parameters
@@ -60,8 +68,12 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     folder : str or pathlib.Path
         Output folder, created if needed; files of an earlier generation are overwritten.
     max_iter : int or None, optional
-        OSQP iteration budget per step of the C code, ``>= 1``; default the larger of
-        :data:`C_MAX_ITER` and the controller's ``max_iter`` setting.
+        OSQP iteration budget per step of the C code, ``>= 0`` (0: no ADMM, the dual
+        active-set method starts from the previous step's active set); default
+        :data:`C_MAX_ITER`.
+    as_max_iter : int or None, optional
+        Cap on the dual active-set method's working-set steps per step, ``>= 1``; default
+        :data:`C_AS_MAX_ITER`. A step that reaches it takes the chain's last link.
 
     Returns
     -------
@@ -75,8 +87,8 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     MPCValueError
         A constrained controller with another backend than OSQP or without any limit.
     """
-    if max_iter is not None:
-        max_iter = check_positive_int("max_iter", max_iter)
+    max_iter = C_MAX_ITER if max_iter is None else check_nonneg_int("max_iter", max_iter)
+    as_max_iter = C_AS_MAX_ITER if as_max_iter is None else check_positive_int("as_max_iter", as_max_iter)
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
@@ -86,10 +98,10 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     sources = ["pmpc_dmc.c", "pmpc_data.c"]
     includes = ["-I."]
     if isinstance(controller, ConstrainedDMC):
-        qdef, qdata = _qp_constants(controller, max_iter)
+        qdef, qdata = _qp_constants(controller, max_iter, as_max_iter)
         defines.update(qdef)
         data += qdata
-        osqp_sources = _osqp_codegen(controller, folder / "osqp")
+        osqp_sources = _osqp_codegen(controller, folder / "osqp", max_iter)
         sources += list(QP_SOURCES) + osqp_sources
         includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
     names = COMMON_SOURCES + (QP_SOURCES if isinstance(controller, ConstrainedDMC) else ())
@@ -131,7 +143,7 @@ def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
     return defines, data
 
 
-def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, Any], str]:
+def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple[dict[str, Any], str]:
     """Defines and constants of the QP (fixed matrices, constant bounds, row blocks)."""
     if ctl.solver != "osqp":
         raise MPCValueError(f"the generated QP solver is OSQP: controller.solver must be 'osqp', got {ctl.solver!r}")
@@ -143,7 +155,6 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, 
     A, Pinv = st.A_dense, st.P_inv
     AP = A @ Pinv
     dup = _identical_row_pairs(A)
-    eps = (float(ctl.backend.settings["eps_abs"]),) + tuple(ctl.backend.stage_eps)
     brake = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
     n_stroke = rows.stroke.stop - rows.stroke.start
     defines = {
@@ -152,8 +163,7 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, 
         "PMPC_STRK0": rows.stroke.start, "PMPC_NSTROKE": n_stroke, "PMPC_NSTROKE_ALLOC": max(1, n_stroke),
         "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
-        "PMPC_NSTAGES": len(eps), "PMPC_STAGE_EPS": "{" + ", ".join(c_double(e) for e in eps) + "}",
-        "PMPC_MAX_ITER": max_iter or max(C_MAX_ITER, int(ctl.backend.settings["max_iter"])), "PMPC_KKT_TOL": float(KKT_TOL),
+        "PMPC_MAX_ITER": max_iter, "PMPC_AS_MAX_ITER": as_max_iter, "PMPC_KKT_TOL": float(KKT_TOL),
         "PMPC_ROUNDS": int(ROUNDS), "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
         "PMPC_BRAKE_STEP": float(brake),
     }
@@ -166,13 +176,15 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, 
     return defines, data
 
 
-def _osqp_codegen(ctl: ConstrainedDMC, folder: Path) -> list[str]:
-    """OSQP's embedded solver for the controller's QP (vectors as parameters) in ``folder``;
+def _osqp_codegen(ctl: ConstrainedDMC, folder: Path, max_iter: int) -> list[str]:
+    """OSQP's embedded solver for the controller's QP (vectors as parameters) in ``folder``,
+    with the budget ``max_iter`` (its first-stage tolerances otherwise the controller's);
     the C sources to compile, relative to the controller's folder."""
     import osqp
 
     problem = ctl.qp.problem(np.zeros(ctl.p), np.zeros(ctl.p), ctl.u0)
     settings = {k: v for k, v in ctl.backend.settings.items() if k != "time_limit"}
+    settings["max_iter"] = max(1, max_iter)   # 0: the C step never calls OSQP
     solver = osqp.OSQP()
     solver.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **settings)
     if folder.exists():

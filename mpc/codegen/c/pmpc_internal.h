@@ -30,12 +30,27 @@ double pmpc_dot(const double *a, const double *b, int n);
 void pmpc_matvec(const double *A, const double *x, double *out, int rows, int cols);
 /* QPProblem.is_optimal(x, y, KKT_TOL) for the QP (q, l, u) of this step */
 int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double *x, const double *y);
-/* ActiveSetPolish.polish: 1 and the exact (x, y) in xo, yo, or 0 (xo, yo untouched) */
+/* ActiveSetPolish's guess of the active set: OSQP's rule on (x, y), or y's signs alone */
+void pmpc_guess_active(const double *l, const double *u, const double *x, const double *y, int from_multipliers,
+                       char *active, char *upper);
+/* ActiveSetPolish.polish: 1 and the exact (x, y) in xo, yo, or 0 (xo, yo untouched);
+ * adds the rounds it ran (one equality-constrained solve each) to *rounds */
 int pmpc_polish(const double *q, const double *l, const double *u, const double *x, const double *y,
-                int from_multipliers, double *xo, double *yo);
+                int from_multipliers, double *xo, double *yo, int *rounds);
+/* in-place Cholesky (row-major n x n, lower): -1, or the first dependent row; its solve */
+int pmpc_cholesky(double *S, int n);
+void pmpc_chol_solve(const double *L, int n, double *b);
+/* pmpc_dual.c: the dual active-set method hot-started from a guessed active set; one of
+ * PMPC_DUAL_*, the exact (x, y) in xo, yo when SOLVED; *steps: its working-set steps */
+#define PMPC_DUAL_SOLVED 1
+#define PMPC_DUAL_INFEASIBLE 2
+#define PMPC_DUAL_LIMIT 3
+#define PMPC_DUAL_FAILED 4
+int pmpc_dual_solve(const double *q, const double *l, const double *u, const char *active, const char *upper,
+                    double *xo, double *yo, int *steps);
 void pmpc_qp_reset(void);
 /* the first move of the chain's plan for free response f and setpoints w (mpc/qp/chain.py) */
-double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations);
+double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations, int *steps);
 #endif
 
 #endif /* PMPC_INTERNAL_H */

@@ -55,7 +55,7 @@ int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double 
 /* in-place Cholesky of the n x n matrix S (row-major, lower triangle). -1 when done; else
  * the index of the first row that depends linearly on the rows before it (its pivot is
  * below 1e-10 of its diagonal) or whose pivot is not positive */
-static int cholesky(double *S, int n)
+int pmpc_cholesky(double *S, int n)
 {
     int i, j, k;
     for (j = 0; j < n; ++j) {
@@ -77,7 +77,7 @@ static int cholesky(double *S, int n)
     return -1;
 }
 
-static void chol_solve(const double *L, int n, double *b)
+void pmpc_chol_solve(const double *L, int n, double *b)
 {
     int i, k;
     for (i = 0; i < n; ++i) {
@@ -135,7 +135,7 @@ static int solve_on(const double *l, const double *u, int *act, char *active, co
         for (a = 0; a < na; ++a)
             for (b = 0; b < na; ++b)
                 Sa[a * na + b] = pmpc_S[act[a] * NR + act[b]];
-        dep = cholesky(Sa, na);
+        dep = pmpc_cholesky(Sa, na);
         if (dep < 0)
             break;
         active[act[dep]] = 0;
@@ -146,12 +146,12 @@ static int solve_on(const double *l, const double *u, int *act, char *active, co
     *nap = na;
     for (a = 0; a < na; ++a)
         nu[a] = -((upper[act[a]] ? u[act[a]] : l[act[a]]) + APq[act[a]]);
-    chol_solve(Sa, na, nu);
+    pmpc_chol_solve(Sa, na, nu);
     for (it = 0; it < 2; ++it) {   /* iterative refinement of A_a x = b_a */
         primal_from(Pq, act, nu, na, x);
         for (a = 0; a < na; ++a)
             res[a] = (upper[act[a]] ? u[act[a]] : l[act[a]]) - pmpc_dot(pmpc_A + act[a] * M, x, M);
-        chol_solve(Sa, na, res);
+        pmpc_chol_solve(Sa, na, res);
         for (a = 0; a < na; ++a)
             nu[a] -= res[a];
     }
@@ -159,13 +159,10 @@ static int solve_on(const double *l, const double *u, int *act, char *active, co
     return 1;
 }
 
-int pmpc_polish(const double *q, const double *l, const double *u, const double *x, const double *y,
-                int from_multipliers, double *xo, double *yo)
+void pmpc_guess_active(const double *l, const double *u, const double *x, const double *y, int from_multipliers,
+                       char *active, char *upper)
 {
-    static char active[NR], upper[NR], vu[NR], vl[NR];
-    static int act[NR];
-    static double Pq[M], APq[NR], xk[M], nu[NR], yk[NR], Axk[NR];
-    int k, round, na;
+    int k;
     for (k = 0; k < NR; ++k) {
         if (from_multipliers) {
             upper[k] = y[k] > 0.0;
@@ -176,11 +173,22 @@ int pmpc_polish(const double *q, const double *l, const double *u, const double 
             active[k] = ((ax - l[k]) < -y[k]) || upper[k];
         }
     }
+}
+
+int pmpc_polish(const double *q, const double *l, const double *u, const double *x, const double *y,
+                int from_multipliers, double *xo, double *yo, int *rounds)
+{
+    static char active[NR], upper[NR], vu[NR], vl[NR];
+    static int act[NR];
+    static double Pq[M], APq[NR], xk[M], nu[NR], yk[NR], Axk[NR];
+    int k, round, na;
+    pmpc_guess_active(l, u, x, y, from_multipliers, active, upper);
     pmpc_matvec(pmpc_Pinv, q, Pq, M, M);
     pmpc_matvec(pmpc_AP, q, APq, NR, M);
     for (round = 0; round < PMPC_ROUNDS; ++round) {
         double amax = 0.0, tol;
         int violated = 0, wrong = 0;
+        ++*rounds;
         one_of_identical_rows(active, upper, l, u);
         for (na = 0, k = 0; k < NR; ++k)
             if (active[k])

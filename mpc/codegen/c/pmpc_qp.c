@@ -102,14 +102,10 @@ static void unconstrained_plan(double *x)
 }
 
 
-/* one OSQP run with tolerance eps and an iteration budget; its status */
-static int osqp_run(double eps, int max_iter, int *iters)
+/* OSQP's ADMM (generated code, fixed rho) from the warm start, PMPC_MAX_ITER iterations at
+ * most, at the tolerance of the Python backend's first stage; its status */
+static int osqp_run(int *iters)
 {
-    OSQPSettings s = *pmpc_solver.settings;
-    s.eps_abs = eps;
-    s.eps_rel = eps;
-    s.max_iter = max_iter;
-    osqp_update_settings(&pmpc_solver, &s);
     osqp_solve(&pmpc_solver);
     *iters += (int)pmpc_solver.info->iter;
     return (int)pmpc_solver.info->status_val;
@@ -120,40 +116,51 @@ static int usable(int st)
     return st == OSQP_SOLVED || st == OSQP_SOLVED_INACCURATE || st == OSQP_MAX_ITER_REACHED;
 }
 
-/* the OSQP backend (osqp_backend.Backend.solve): the warm start's active set first, then
- * staged tolerances, each point accepted after the KKT check or the polish. 1 with a plan
- * in xs/ys (verified, or the tightest converged stage), 0 when none. */
-static int solve_qp(int *iters)
+/* The QP of this step, exactly or not at all, in bounded work: (1) the previous step's
+ * active set, shifted, by the polish; (2) a short ADMM run warm-started from the shifted
+ * plan, its point accepted after the KKT check or the polish (the Python backend's stage
+ * 1 and 2); (3) the dual active-set method hot-started from the ADMM point's active-set
+ * guess (or from the shifted multipliers without ADMM), which ends at the exact solution or
+ * proves the QP infeasible. 1 with the verified plan in xs/ys; 0 when none (*infeasible
+ * says whether the QP was proved infeasible). */
+static int solve_qp(int *iters, int *steps, int *infeasible)
 {
-    static const double stage_eps[PMPC_NSTAGES] = PMPC_STAGE_EPS;
-    int k, converged = 0;
-    *iters = 0;
-    osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
-    if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys))
+    static char active[NR], upper[NR];
+    const double *gx = wx, *gy = wy;
+    int from_multipliers = 1, got;
+    *iters = *steps = *infeasible = 0;
+    if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys, steps))
         return 1;
-    if (warm)
-        osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
-    for (k = 0; k < PMPC_NSTAGES; ++k) {
-        const int st = osqp_run(stage_eps[k], PMPC_MAX_ITER - *iters, iters);
-        const double *x = pmpc_solver.solution->x, *y = pmpc_solver.solution->y;
+    if (PMPC_MAX_ITER > 0) {
+        int st;
+        osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
+        if (warm)
+            osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
+        st = osqp_run(iters);
+        gx = pmpc_solver.solution->x;
+        gy = pmpc_solver.solution->y;
+        from_multipliers = 0;
         if (usable(st)) {
-            if (pmpc_kkt_ok(q, lo, hi, x, y)) {
-                memcpy(xs, x, sizeof xs);
-                memcpy(ys, y, sizeof ys);
+            if (pmpc_kkt_ok(q, lo, hi, gx, gy)) {
+                memcpy(xs, gx, sizeof xs);
+                memcpy(ys, gy, sizeof ys);
                 return 1;
             }
-            if (pmpc_polish(q, lo, hi, x, y, 0, xs, ys))
+            if (pmpc_polish(q, lo, hi, gx, gy, 0, xs, ys, steps))
                 return 1;
         }
-        if (st == OSQP_SOLVED) {
-            memcpy(xs, x, sizeof xs);
-            memcpy(ys, y, sizeof ys);
-            converged = 1;
-        }
-        if (st != OSQP_SOLVED || *iters >= PMPC_MAX_ITER)
-            break;
     }
-    return converged;
+    if (warm == 2 || !from_multipliers)
+        pmpc_guess_active(lo, hi, gx, gy, from_multipliers, active, upper);
+    else
+        memset(active, 0, sizeof active);
+    {
+        int gi = 0;
+        got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
+        *steps += gi;
+    }
+    *infeasible = got == PMPC_DUAL_INFEASIBLE;
+    return got == PMPC_DUAL_SOLVED;
 }
 
 /* chain._reject: hard limits within HARD_TOL, stroke rows within STROKE_TOL */
@@ -211,11 +218,11 @@ static void shift_warm(int with_dual)
             wy[starts[b] + j] = ys[starts[b] + (j + 1 < sizes[b] ? j + 1 : j)];
 }
 
-double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations)
+double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations, int *steps)
 {
-    int ok;
+    int ok, infeasible;
     build(f, w, u_prev);
-    *iterations = 0;
+    *iterations = *steps = 0;
     if (PMPC_UNCONSTRAINED_FIRST) {
         unconstrained_plan(xs);
         if (violation(xs, 0, NR) <= 0.0) {
@@ -225,7 +232,7 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
             return xs[0];
         }
     }
-    ok = solve_qp(iterations);
+    ok = solve_qp(iterations, steps, &infeasible);
     if (ok && acceptable(u_prev)) {
         shift_warm(1);
         *path = PMPC_PATH_QP;
@@ -240,6 +247,7 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
         projected(plan, u_prev, xs);
         *path = PMPC_PATH_EQ21_PROJECTED;
     }
+    (void)infeasible;
     shift_warm(0);
     return xs[0];
 }
