@@ -26,10 +26,10 @@ from ..dmc import DMC
 from .._validation import check_nonneg_int, check_positive_int
 from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
-from ..qp.polish import KKT_TOL, ROUNDS, _identical_row_pairs
+from ..qp.polish import KKT_TOL, _identical_row_pairs
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "C_AS_MAX_ITER", "C_MAX_ITER", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "C_AS_MAX_ITER", "C_MAX_ITER", "C_POLISH_ROUNDS", "COMMON_SOURCES", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
@@ -42,16 +42,22 @@ method)."""
 
 
 C_MAX_ITER = 50
-"""Default OSQP iteration budget of the C step. The generated ADMM runs with a fixed ρ
-(embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ): it finds a good
-active-set guess fast and an accurate point slowly, so the C step runs it briefly and lets
-the polish and then the dual active-set method (``pmpc_dual.c``) make the point exact."""
+"""Default OSQP iteration budget of the C step's rescue run. The C step solves its QP by a
+dual active-set method (``pmpc_dual.c``), exact in finitely many steps; OSQP's generated
+ADMM (fixed ρ: embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ) runs
+only when that method reaches its step cap or its point fails the KKT check, warm-started,
+for this many iterations, its point accepted after the KKT check or the polish."""
 
-C_AS_MAX_ITER = 60
-"""Default cap on the working-set steps of the dual active-set method per step: the
-bound on the C step's worst case. Each step is one Cholesky factorisation of at most
-m x m; the method needs about one step per active row (m = 20 moves: at most 20
-independent rows), plus one per row it drops."""
+C_AS_MAX_ITER = 100
+"""Default cap on the working-set steps of the dual active-set method per step (with
+:data:`C_MAX_ITER`, the bound on the C step's work). A step is one Cholesky factorisation
+of at most m x m; from a cold start the method needs about one step per active row plus
+one per row it drops (up to 50 on the benchmark loops, m = 20)."""
+
+C_POLISH_ROUNDS = 2
+"""Active-set correction rounds of the C polish (Python: :data:`mpc.qp.polish.ROUNDS`): it
+only confirms the previous step's active set cheaply; the dual active-set method after it
+corrects any active set exactly."""
 
 
 def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None,
@@ -68,8 +74,7 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     folder : str or pathlib.Path
         Output folder, created if needed; files of an earlier generation are overwritten.
     max_iter : int or None, optional
-        OSQP iteration budget per step of the C code, ``>= 0`` (0: no ADMM, the dual
-        active-set method starts from the previous step's active set); default
+        OSQP iteration budget of the C step's rescue run, ``>= 0`` (0: no rescue); default
         :data:`C_MAX_ITER`.
     as_max_iter : int or None, optional
         Cap on the dual active-set method's working-set steps per step, ``>= 1``; default
@@ -164,7 +169,7 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple
         "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
         "PMPC_MAX_ITER": max_iter, "PMPC_AS_MAX_ITER": as_max_iter, "PMPC_KKT_TOL": float(KKT_TOL),
-        "PMPC_ROUNDS": int(ROUNDS), "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
+        "PMPC_ROUNDS": C_POLISH_ROUNDS, "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
         "PMPC_BRAKE_STEP": float(brake),
     }
     data = (c_array("pmpc_Gt2", 2.0 * ctl.G.T, "PMPC_M * PMPC_P") + c_array("pmpc_Pd", st.P_dense, "PMPC_M * PMPC_M")

@@ -27,11 +27,11 @@
 #define M PMPC_M
 #define NR PMPC_NR
 
-static int wr[M];            /* working set: rows, */
-static signed char ws[M];    /* sides (+1 upper, -1 lower), */
-static double wu[M];         /* multipliers (>= 0) */
+static int wr[NR];           /* working set: rows, */
+static signed char ws[NR];   /* sides (+1 upper, -1 lower), */
+static double wu[NR];        /* multipliers (>= 0); at most M once independent */
 static int nw;
-static double Lw[M * M];     /* Cholesky factor of the signed A_W P^-1 A_W' */
+static double Lw[NR * NR];   /* Cholesky factor of the signed A_W P^-1 A_W' */
 static double xw[M];
 
 /* the signed Gram matrix of the working set, factorised; -1, or the first dependent index */
@@ -61,7 +61,7 @@ static double bound(const double *l, const double *u, int r, int s) { return s >
  * of iterative refinement; the multipliers in GI's sign (>= 0 when dual feasible) */
 static void equality_solution(const double *l, const double *u, const double *Pq, const double *APq)
 {
-    double nu[M], res[M];
+    double nu[NR], res[NR];
     int a, i, it;
     for (a = 0; a < nw; ++a)   /* A_W x = b_W with x = -P^-1 (q + A_W' y): S_WW y = -(b + A P^-1 q) */
         nu[a] = -(bound(l, u, wr[a], ws[a]) + APq[wr[a]]) * ws[a];
@@ -88,21 +88,21 @@ static void equality_solution(const double *l, const double *u, const double *Pq
 static int hot_start(const double *l, const double *u, const char *active, const char *upper,
                      const double *Pq, const double *APq)
 {
-    int r, a, steps = 0;
+    int r, a, dep, steps = 0;
     nw = 0;
-    for (r = 0; r < NR && nw < M; ++r) {
+    for (r = 0; r < NR; ++r) {
         if (!active[r] || !isfinite(upper[r] ? u[r] : l[r]))
             continue;
         wr[nw] = r;
         ws[nw] = upper[r] ? 1 : -1;
         ++nw;
-        if (factor() >= 0)
-            --nw;   /* depends on the rows before it */
     }
     for (;;) {
         int worst = -1;
-        if (factor() >= 0)
-            return steps;   /* cannot happen: W was built independent */
+        while (nw > M)
+            drop(nw - 1);   /* more rows than moves: dependent whatever the factorisation says */
+        while ((dep = factor()) >= 0)
+            drop(dep);      /* depends on the rows before it */
         equality_solution(l, u, Pq, APq);
         ++steps;
         for (a = 0; a < nw; ++a)

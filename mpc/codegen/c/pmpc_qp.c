@@ -116,51 +116,53 @@ static int usable(int st)
     return st == OSQP_SOLVED || st == OSQP_SOLVED_INACCURATE || st == OSQP_MAX_ITER_REACHED;
 }
 
+/* the previous step's plan (and multipliers) shifted, as OSQP's warm start */
+static void osqp_from_warm(void)
+{
+    osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
+    if (warm)
+        osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
+}
+
+/* OSQP's rescue: PMPC_MAX_ITER iterations from the warm start, the point accepted after
+ * the KKT check or the polish (the Python backend's stages 1 and 2). 1 with xs/ys. */
+static int osqp_rescue(int *iters, int *steps)
+{
+    const double *x = pmpc_solver.solution->x, *y = pmpc_solver.solution->y;
+    osqp_from_warm();
+    if (!usable(osqp_run(iters)))
+        return 0;
+    if (pmpc_kkt_ok(q, lo, hi, x, y)) {
+        memcpy(xs, x, sizeof xs);
+        memcpy(ys, y, sizeof ys);
+        return 1;
+    }
+    return pmpc_polish(q, lo, hi, x, y, 0, xs, ys, steps);
+}
+
 /* The QP of this step, exactly or not at all, in bounded work: (1) the previous step's
- * active set, shifted, by the polish; (2) a short ADMM run warm-started from the shifted
- * plan, its point accepted after the KKT check or the polish (the Python backend's stage
- * 1 and 2); (3) the dual active-set method hot-started from the ADMM point's active-set
- * guess (or from the shifted multipliers without ADMM), which ends at the exact solution or
- * proves the QP infeasible. 1 with the verified plan in xs/ys; 0 when none (*infeasible
- * says whether the QP was proved infeasible). */
+ * active set, shifted, by the polish (the Python backend's stage 0); (2) the dual
+ * active-set method hot-started from the same guess, which ends at the exact solution or
+ * proves the QP infeasible within PMPC_AS_MAX_ITER steps; (3) only when it neither solves
+ * nor proves infeasibility (step cap, rounding): OSQP's short rescue run. 1 with the
+ * verified plan in xs/ys; 0 when none (*infeasible: the QP was proved infeasible). */
 static int solve_qp(int *iters, int *steps, int *infeasible)
 {
     static char active[NR], upper[NR];
-    const double *gx = wx, *gy = wy;
-    int from_multipliers = 1, got;
+    int got, gi = 0;
     *iters = *steps = *infeasible = 0;
     if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys, steps))
         return 1;
-    if (PMPC_MAX_ITER > 0) {
-        int st;
-        osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
-        if (warm)
-            osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
-        st = osqp_run(iters);
-        gx = pmpc_solver.solution->x;
-        gy = pmpc_solver.solution->y;
-        from_multipliers = 0;
-        if (usable(st)) {
-            if (pmpc_kkt_ok(q, lo, hi, gx, gy)) {
-                memcpy(xs, gx, sizeof xs);
-                memcpy(ys, gy, sizeof ys);
-                return 1;
-            }
-            if (pmpc_polish(q, lo, hi, gx, gy, 0, xs, ys, steps))
-                return 1;
-        }
-    }
-    if (warm == 2 || !from_multipliers)
-        pmpc_guess_active(lo, hi, gx, gy, from_multipliers, active, upper);
+    if (warm == 2)
+        pmpc_guess_active(lo, hi, wx, wy, 1, active, upper);
     else
         memset(active, 0, sizeof active);
-    {
-        int gi = 0;
-        got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
-        *steps += gi;
-    }
+    got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
+    *steps += gi;
+    if (got == PMPC_DUAL_SOLVED)
+        return 1;
     *infeasible = got == PMPC_DUAL_INFEASIBLE;
-    return got == PMPC_DUAL_SOLVED;
+    return !*infeasible && PMPC_MAX_ITER > 0 && osqp_rescue(iters, steps);
 }
 
 /* chain._reject: hard limits within HARD_TOL, stroke rows within STROKE_TOL */
