@@ -37,7 +37,8 @@ def _load_private_copy(so: Path) -> ctypes.CDLL:
     for name, res, args in (("pmpc_init", i, []), ("pmpc_reset", i, [d]), ("pmpc_step", i, [d, d, pd]),
                             ("pmpc_step_preview", i, [d, pd, pd]), ("pmpc_u_prev", d, []),
                             ("pmpc_horizon", i, []), ("pmpc_last_path", i, []), ("pmpc_last_iterations", i, []),
-                            ("pmpc_last_as_steps", i, [])):
+                            ("pmpc_last_as_steps", i, []), ("pmpc_step_value", d, [d, d]),
+                            ("pmpc_path_count", ctypes.c_long, [i])):
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
     return lib
@@ -61,10 +62,6 @@ class CompiledController:
         The command the controller was generated with (``reset()`` default).
     kind : str
         ``"DMC"`` or ``"ConstrainedDMC"``.
-    path_counts : collections.Counter
-        Steps since construction or :meth:`reset` by the way their plan was found
-        (:data:`PATHS` names: ``"closed_form"``, ``"unconstrained"``, ``"qp"``, ``"brake"``,
-        ``"eq21_projected"``).
 
     Raises
     ------
@@ -90,8 +87,16 @@ class CompiledController:
         self.u0: float = float(meta["u0"])
         self._lib = _load_private_copy(so)
         self._u = ctypes.c_double(0.0)
-        self._w = np.zeros(self.p)
+        self._step_value = self._lib.pmpc_step_value   # bound once: the per-step call is this alone
         self.reset()
+
+    @property
+    def path_counts(self) -> Counter[str]:
+        """Steps since construction or :meth:`reset` by the way their plan was found
+        (:data:`PATHS` names: ``"closed_form"``, ``"unconstrained"``, ``"qp"``, ``"brake"``,
+        ``"eq21_projected"``), counted by the C code."""
+        counts = {name: int(self._lib.pmpc_path_count(code)) for code, name in PATHS.items() if code}
+        return Counter({k: v for k, v in counts.items() if v})
 
     @property
     def u_prev(self) -> float:
@@ -131,7 +136,6 @@ class CompiledController:
         u = self.u0 if u0 is None else check_real("u0", u0)
         if self._lib.pmpc_reset(u) != _OK:
             raise MPCValueError(f"u0 must be finite and within the controller's command limits, got {u}")
-        self.path_counts: Counter[str] = Counter()
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample: measurement ``y`` [mm], setpoint ``w`` (scalar or length ``p``) [mm];
@@ -150,6 +154,13 @@ class CompiledController:
             A non-finite ``y`` or ``w``, a ``w`` of another length than ``p``, or a move that
             is not finite; the state is unchanged.
         """
+        if isinstance(y, float) and isinstance(w, float):   # the common case: one C call
+            u = self._step_value(y, w)
+            if u == u:
+                return u
+            check_real("y", y)
+            check_real("w", w)
+            raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
         y = check_real("y", y)
         if np.isscalar(w) or (isinstance(w, np.ndarray) and w.ndim == 0):
             rc = self._lib.pmpc_step(y, check_real("w", float(w)), ctypes.byref(self._u))
@@ -163,7 +174,6 @@ class CompiledController:
                                              ctypes.byref(self._u))
         if rc != _OK:
             raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
-        self.path_counts[self.last_path] += 1
         return float(self._u.value)
 
     def step_raw(self, y: float, w: float) -> float:
@@ -177,9 +187,10 @@ class CompiledController:
         w : float
             Setpoint held over the horizon [mm].
         """
-        if self._lib.pmpc_step(y, w, ctypes.byref(self._u)) != _OK:
+        u = self._step_value(y, w)
+        if u != u:
             raise MPCValueError(f"step rejected y = {y!r}, w = {w!r} (not finite)")
-        return self._u.value
+        return u
 
     def __repr__(self) -> str:
         return f"CompiledController({str(self.folder)!r}, kind={self.kind}, p={self.p}, u_prev={self.u_prev})"

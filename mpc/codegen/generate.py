@@ -172,7 +172,12 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple
         "PMPC_ROUNDS": C_POLISH_ROUNDS, "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
         "PMPC_BRAKE_STEP": float(brake),
     }
+    nz = A != 0.0
+    j0 = [int(np.argmax(r)) if r.any() else 0 for r in nz]
+    j1 = [int(r.size - np.argmax(r[::-1])) if r.any() else 0 for r in nz]
     data = (c_array("pmpc_Gt2", 2.0 * ctl.G.T, "PMPC_M * PMPC_P") + c_array("pmpc_Pd", st.P_dense, "PMPC_M * PMPC_M")
+            + c_array("pmpc_K", -Pinv @ (2.0 * ctl.G.T), "PMPC_M * PMPC_P")
+            + c_int_array("pmpc_A_j0", j0, "PMPC_NR") + c_int_array("pmpc_A_j1", j1, "PMPC_NR")
             + c_array("pmpc_Pinv", Pinv, "PMPC_M * PMPC_M") + c_array("pmpc_A", A, "PMPC_NR * PMPC_M")
             + c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")
             + c_array("pmpc_l0", zero.l, "PMPC_NR") + c_array("pmpc_h0", zero.u, "PMPC_NR")

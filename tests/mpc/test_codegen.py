@@ -98,13 +98,14 @@ def test_preview_setpoints_and_a_stable_model_match_python(tmp_path):
 
 
 def test_fallback_plans_equal_the_python_chains_last_link(tmp_path):
-    """OSQP starved (2 iterations): where the C step falls back, its move is the Python
-    chain's braking plan (stroke limits) resp. eq 21 projected (none), on the same state."""
+    """Both QP methods starved (one active-set step, 2 OSQP iterations): where the C step
+    falls back, its move is the Python chain's braking plan (stroke limits) resp. eq 21
+    projected (none), on the same state."""
     model = LINEAR_MODEL.step_response(100, TS)
     for i, c in enumerate((BENCHMARK_CONSTRAINTS, Constraints(u_min=0.0, u_max=10.0, du_max=0.5))):
         py = ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0, solver_settings={"max_iter": 2})
         cc = CompiledController(generate(ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0), tmp_path / f"f{i}",
-                                         max_iter=2))
+                                         max_iter=2, as_max_iter=1))
         plant, fallbacks, y = _LinearPlant(LINEAR_MODEL, Y0), 0, Y0
         for k in range(500):
             w = float(REF(k * TS))

@@ -9,6 +9,8 @@
  *   pmpc_step(y, w, &u)             one sample: measurement y, setpoint w held over the
  *                                   horizon; writes the absolute command u(t)
  *   pmpc_step_preview(y, w, &u)     the same with w[0..PMPC_P-1] = w(t+1..t+p)
+ *   pmpc_step_value(y, w)           pmpc_step returning u, or NaN when it rejects its
+ *                                   arguments (one call, no pointer: for bindings)
  *
  * Every call returns PMPC_OK, or PMPC_EBADARG for a non-finite argument (or u0 outside
  * the command range) and then leaves the state unchanged.
@@ -35,11 +37,13 @@ int pmpc_init(void);
 int pmpc_reset(double u0);
 int pmpc_step(double y, double w, double *u);
 int pmpc_step_preview(double y, const double *w, double *u);
+double pmpc_step_value(double y, double w);
 
 double pmpc_u_prev(void);      /* the last applied command [V] */
 int pmpc_horizon(void);        /* prediction horizon p (length of w in pmpc_step_preview) */
 int pmpc_last_path(void);      /* PMPC_PATH_* of the last step */
 int pmpc_last_iterations(void);/* OSQP iterations of the last step (0 without a solver call) */
+long pmpc_path_count(int path);/* steps since the last reset whose plan took PMPC_PATH_* path */
 int pmpc_last_as_steps(void);  /* active-set steps of the last step: equality-constrained
                                   solves of the polish and the dual active-set method */
 

@@ -13,6 +13,7 @@ static int live;
 static double u_now, y_prev;
 static int has_prev;
 static int last_path, last_iter, last_steps;
+static long path_count[PMPC_PATH_EQ21_PROJECTED + 1];
 
 double pmpc_clip_move(double du, double u_prev)
 {   /* Constraints.clip_move: slew first, then the command range */
@@ -32,6 +33,7 @@ int pmpc_reset(double u0)
     has_prev = 0;
     last_path = PMPC_PATH_NONE;
     last_iter = last_steps = 0;
+    memset(path_count, 0, sizeof path_count);
 #if PMPC_CONSTRAINED
     pmpc_qp_reset();
 #endif
@@ -44,6 +46,7 @@ int pmpc_horizon(void) { return PMPC_P; }
 int pmpc_last_path(void) { return last_path; }
 int pmpc_last_iterations(void) { return last_iter; }
 int pmpc_last_as_steps(void) { return last_steps; }
+long pmpc_path_count(int path) { return path >= 0 && path <= PMPC_PATH_EQ21_PROJECTED ? path_count[path] : 0; }
 
 /* a = dy - M_0 (increment form; 0 at the first step) or -M_0 (position form) */
 static double slope_term(double y)
@@ -124,6 +127,7 @@ static int finish(double y, double du, double *u)
     if (!isfinite(du))
         return PMPC_EBADARG;   /* setpoint or measurement too large; state unchanged */
     commit(y, du);
+    ++path_count[last_path];
     *u = u_now;
     return PMPC_OK;
 }
@@ -143,6 +147,12 @@ int pmpc_step(double y, double w, double *u)
 #else
     return finish(y, closed_form_move(y, pmpc_s0 * w), u);
 #endif
+}
+
+double pmpc_step_value(double y, double w)
+{
+    double u;
+    return pmpc_step(y, w, &u) == PMPC_OK ? u : NAN;
 }
 
 int pmpc_step_preview(double y, const double *w, double *u)

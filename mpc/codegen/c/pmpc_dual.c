@@ -75,7 +75,7 @@ static void equality_solution(const double *l, const double *u, const double *Pq
         if (it == 2)
             break;
         for (a = 0; a < nw; ++a)
-            res[a] = (bound(l, u, wr[a], ws[a]) - pmpc_dot(pmpc_A + wr[a] * M, xw, M)) * ws[a];
+            res[a] = (bound(l, u, wr[a], ws[a]) - pmpc_arow(wr[a], xw)) * ws[a];
         pmpc_chol_solve(Lw, nw, res);
         for (a = 0; a < nw; ++a)
             nu[a] -= res[a];
@@ -120,7 +120,7 @@ static int most_violated(const double *l, const double *u, const char *inw, int 
     double best = 0.0, amax = 0.0, ax[NR], tol;
     int r;
     for (r = 0; r < NR; ++r) {
-        ax[r] = pmpc_dot(pmpc_A + r * M, xw, M);
+        ax[r] = pmpc_arow(r, xw);
         amax = fmax(amax, fabs(ax[r]));
     }
     tol = 1e-9 * fmax(1.0, amax);
@@ -161,7 +161,7 @@ static int gi_step(const double *l, const double *u, int p, int sp, double *up)
             t1 = wu[a] / r[a];
             k = a;
         }
-    c = -sp * (pmpc_dot(pmpc_A + p * M, xw, M) - bound(l, u, p, sp));   /* slack, < 0 */
+    c = -sp * (pmpc_arow(p, xw) - bound(l, u, p, sp));   /* slack, < 0 */
     if (!dependent)
         t2 = -c / ztn;
     t = fmin(t1, t2);

@@ -20,6 +20,8 @@ extern const double pmpc_Gt2[PMPC_M * PMPC_P];   /* 2 G^T, row-major (m, p) */
 extern const double pmpc_Pd[PMPC_M * PMPC_M];    /* P = 2 (G^T G + lam I) */
 extern const double pmpc_Pinv[PMPC_M * PMPC_M];
 extern const double pmpc_A[PMPC_NR * PMPC_M];    /* rows: voltage, slew, stroke */
+extern const int pmpc_A_j0[PMPC_NR], pmpc_A_j1[PMPC_NR];   /* row r's nonzeros lie in [j0, j1) */
+extern const double pmpc_K[PMPC_M * PMPC_P];     /* -P^-1 2 G^T: eq 21's plan is K (f - w) */
 extern const double pmpc_AP[PMPC_NR * PMPC_M];   /* A P^-1 */
 extern const double pmpc_S[PMPC_NR * PMPC_NR];   /* A P^-1 A^T */
 extern const double pmpc_l0[PMPC_NR], pmpc_h0[PMPC_NR];
@@ -27,6 +29,15 @@ extern const int pmpc_stroke_step[PMPC_NSTROKE_ALLOC];
 extern const int pmpc_dup[PMPC_NDUP_ALLOC * 2];  /* pairs of identical rows of A */
 
 double pmpc_dot(const double *a, const double *b, int n);
+/* A_r x over row r's nonzeros (the same sum as over the whole row: the zeros add nothing) */
+static inline double pmpc_arow(int r, const double *x)
+{
+    double s = 0.0;
+    int j;
+    for (j = pmpc_A_j0[r]; j < pmpc_A_j1[r]; ++j)
+        s += pmpc_A[r * PMPC_M + j] * x[j];
+    return s;
+}
 void pmpc_matvec(const double *A, const double *x, double *out, int rows, int cols);
 /* QPProblem.is_optimal(x, y, KKT_TOL) for the QP (q, l, u) of this step */
 int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double *x, const double *y);

@@ -27,8 +27,8 @@ int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double 
     for (i = 0; i < M; ++i)
         r[i] = Px[i] + q[i];
     for (k = 0; k < NR; ++k) {
-        ax = Ax[k] = pmpc_dot(pmpc_A + k * M, x, M);
-        for (i = 0; i < M; ++i)
+        ax = Ax[k] = pmpc_arow(k, x);
+        for (i = pmpc_A_j0[k]; i < pmpc_A_j1[k]; ++i)
             r[i] += y[k] * pmpc_A[k * M + i];
         ax_max = fmax(ax_max, fabs(ax));
         y_max = fmax(y_max, fabs(y[k]));
@@ -150,7 +150,7 @@ static int solve_on(const double *l, const double *u, int *act, char *active, co
     for (it = 0; it < 2; ++it) {   /* iterative refinement of A_a x = b_a */
         primal_from(Pq, act, nu, na, x);
         for (a = 0; a < na; ++a)
-            res[a] = (upper[act[a]] ? u[act[a]] : l[act[a]]) - pmpc_dot(pmpc_A + act[a] * M, x, M);
+            res[a] = (upper[act[a]] ? u[act[a]] : l[act[a]]) - pmpc_arow(act[a], x);
         pmpc_chol_solve(Sa, na, res);
         for (a = 0; a < na; ++a)
             nu[a] -= res[a];
@@ -168,7 +168,7 @@ void pmpc_guess_active(const double *l, const double *u, const double *x, const 
             upper[k] = y[k] > 0.0;
             active[k] = y[k] != 0.0;
         } else {
-            const double ax = pmpc_dot(pmpc_A + k * M, x, M);
+            const double ax = pmpc_arow(k, x);
             upper[k] = (u[k] - ax) < y[k];
             active[k] = ((ax - l[k]) < -y[k]) || upper[k];
         }
@@ -196,7 +196,7 @@ int pmpc_polish(const double *q, const double *l, const double *u, const double 
         if (!na || !solve_on(l, u, act, active, upper, &na, Pq, APq, xk, nu))
             return 0;
         for (k = 0; k < NR; ++k) {
-            Axk[k] = pmpc_dot(pmpc_A + k * M, xk, M);
+            Axk[k] = pmpc_arow(k, xk);
             amax = fmax(amax, fabs(Axk[k]));
         }
         tol = 1e-9 * fmax(1.0, amax);

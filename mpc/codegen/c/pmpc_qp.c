@@ -19,7 +19,7 @@
 #define P PMPC_P
 #define NR PMPC_NR
 
-static double q[M], lo[NR], hi[NR], lo_c[NR], hi_c[NR];
+static double e[P], q[M], lo[NR], hi[NR], lo_c[NR], hi_c[NR];
 static double wx[M], wy[NR];   /* warm start: the previous plan shifted */
 static int warm;               /* 0 none, 1 primal only, 2 primal and dual */
 static double xs[M], ys[NR];   /* this step's plan and multipliers */
@@ -42,15 +42,13 @@ void pmpc_matvec(const double *A, const double *x, double *out, int rows, int co
         out[i] = pmpc_dot(A + i * cols, x, cols);
 }
 
-/* DenseQP.problem: q = 2 G^T (f - w), l = l0 - d, u = u0 - d (d: f on the stroke rows,
- * u(t-1) on the voltage rows) */
+/* DenseQP.problem: e = f - w, l = l0 - d, u = u0 - d (d: f on the stroke rows, u(t-1) on
+ * the voltage rows); q = 2 G^T e only when a QP is solved (gradient) */
 static void build(const double *f, const double *w, double u_prev)
 {
-    double e[P];
     int k, r;
     for (k = 0; k < P; ++k)
         e[k] = f[k] - w[k];
-    pmpc_matvec(pmpc_Gt2, e, q, M, P);
     for (r = 0; r < NR; ++r) {
         double d = 0.0;
         if (r >= PMPC_VOLT0 && r < PMPC_VOLT0 + PMPC_NVOLT)
@@ -59,9 +57,21 @@ static void build(const double *f, const double *w, double u_prev)
             d = f[pmpc_stroke_step[r - PMPC_STRK0]];
         lo[r] = pmpc_l0[r] - d;
         hi[r] = pmpc_h0[r] - d;
-        lo_c[r] = fmax(lo[r], -OSQP_INFTY);   /* OSQP's representation of an absent side */
-        hi_c[r] = fmin(hi[r], OSQP_INFTY);
     }
+}
+
+static void gradient(void) { pmpc_matvec(pmpc_Gt2, e, q, M, P); }
+
+/* DenseQP.unconstrained_solution's test: the plan breaks no row (NaN breaks one) */
+static int breaks_no_row(const double *x)
+{
+    int r;
+    for (r = 0; r < NR; ++r) {
+        const double ax = pmpc_arow(r, x);
+        if (!(ax >= lo[r] && ax <= hi[r]))
+            return 0;
+    }
+    return 1;
 }
 
 /* QPProblem.violation on rows [r0, r1): max(l - Ax, Ax - u, 0), inf for NaN */
@@ -70,7 +80,7 @@ static double violation(const double *x, int r0, int r1)
     double v = 0.0;
     int r;
     for (r = r0; r < r1; ++r) {
-        const double ax = pmpc_dot(pmpc_A + r * M, x, M);
+        const double ax = pmpc_arow(r, x);
         if (isnan(ax))
             return INFINITY;
         v = fmax(v, fmax(lo[r] - ax, ax - hi[r]));
@@ -93,13 +103,8 @@ static double hard_violation(const double *du, double u_prev)
     return v;
 }
 
-static void unconstrained_plan(double *x)
-{
-    int i;
-    pmpc_matvec(pmpc_Pinv, q, x, M, M);
-    for (i = 0; i < M; ++i)
-        x[i] = -x[i];
-}
+/* eq 21's plan, -P^-1 q = K (f - w) */
+static void unconstrained_plan(double *x) { pmpc_matvec(pmpc_K, e, x, M, P); }
 
 
 /* OSQP's ADMM (generated code, fixed rho) from the warm start, PMPC_MAX_ITER iterations at
@@ -119,6 +124,11 @@ static int usable(int st)
 /* the previous step's plan (and multipliers) shifted, as OSQP's warm start */
 static void osqp_from_warm(void)
 {
+    int r;
+    for (r = 0; r < NR; ++r) {
+        lo_c[r] = fmax(lo[r], -OSQP_INFTY);   /* OSQP's representation of an absent side */
+        hi_c[r] = fmin(hi[r], OSQP_INFTY);
+    }
     osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
     if (warm)
         osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
@@ -227,13 +237,14 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
     *iterations = *steps = 0;
     if (PMPC_UNCONSTRAINED_FIRST) {
         unconstrained_plan(xs);
-        if (violation(xs, 0, NR) <= 0.0) {
+        if (breaks_no_row(xs)) {
             memset(ys, 0, sizeof ys);
             shift_warm(1);
             *path = PMPC_PATH_UNCONSTRAINED;
             return xs[0];
         }
     }
+    gradient();
     ok = solve_qp(iterations, steps, &infeasible);
     if (ok && acceptable(u_prev)) {
         shift_warm(1);
