@@ -20,7 +20,7 @@ from .build import build
 
 __all__ = ["CompiledController", "PATHS"]
 
-PATHS = {0: "none", 1: "closed_form", 2: "unconstrained", 3: "qp", 4: "brake", 5: "eq21_projected"}
+PATHS = {0: "none", 1: "closed_form", 2: "unconstrained", 3: "qp", 4: "brake", 5: "eq21_projected", 6: "relaxed"}
 """``pmpc_last_path()`` codes (``PMPC_PATH_*`` of ``pmpc.h``) -> the Python chain's path names."""
 
 _OK = 0

@@ -19,9 +19,11 @@ from ..closed_loop import run_closed_loop
 
 __all__ = ["PYTHON_ONLY_PATHS", "Comparison", "Recording", "compare", "record_loop", "replay"]
 
-PYTHON_ONLY_PATHS = frozenset({"relaxed", "exact_fallback", "min_violation"})
-"""Paths of :mod:`mpc.qp.chain` that need a solver the C code does not have (the
-minimum-violation LP, a second QP solver): there the C step takes the chain's last link."""
+PYTHON_ONLY_PATHS = frozenset({"min_violation"})
+"""Paths of :mod:`mpc.qp.chain` that need a solver the C code does not have: the phase-1
+plan of the minimum-violation LP, applied when neither QP solver solves the relaxation.
+(C's own exact QP method stands in for the chain's second solver, ``exact_fallback``, and
+C widens the stroke rows without an LP, ``relaxed``: those steps are compared.)"""
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import pytest
 from mpc import ClippedDMC, ConstrainedDMC, Constraints, DMC, MPCTypeError, MPCValueError, StepResponse
 from mpc.codegen import CompiledController, build, generate
 from mpc.codegen.build import compiler_missing
-from mpc.codegen.equivalence import compare, record_loop, replay
+from mpc.codegen.equivalence import PYTHON_ONLY_PATHS, compare, record_loop, replay
 from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
                                               _LinearPlant)
 from mpc.reference import StepReference
@@ -173,3 +174,81 @@ def test_cli_codegen_writes_a_folder_that_builds_and_a_readme_on_calling_it(tmp_
     assert "pmpc_step(" in readme and "p = 12, m = 4" in readme
     cc = CompiledController(tmp_path / "x")
     assert cc.p == 12 and cc.kind == "DMC" and 0.0 <= cc.step(100.0, 150.0) <= 10.0
+
+
+def _replay_work(cc, rec):
+    """Commands, paths, active-set steps and OSQP iterations of the compiled controller."""
+    u, paths, steps, iters = np.empty(rec.y.size), [], [], []
+    for k, (y, w) in enumerate(zip(rec.y, rec.w)):
+        u[k] = cc.step(float(y), w)
+        paths.append(cc.last_path)
+        steps.append(cc.last_as_steps)
+        iters.append(cc.last_iterations)
+    return u, paths, np.array(steps), np.array(iters)
+
+
+@pytest.mark.parametrize("scenario", ["linear", "bench"])
+def test_compiled_qp_work_is_bounded_and_exact_without_admm_on_the_benchmark_loops(scenario, bench_model, tmp_path,
+                                                                                  record_property):
+    """The deterministic stand-in for the time bound: every QP step ends within 80 active-set
+    steps (the generated cap is 100 per QP; a relaxed step solves two), with no OSQP rescue,
+    on the path Python's chain took (C's exact method where Python needed its second solver)
+    and its plan."""
+    from mpc.codegen.generate import C_AS_MAX_ITER
+    model, plant = _scenario(scenario, bench_model)
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
+    cc = _compiled(make(), tmp_path)
+    rec = record_loop(make(), plant(), REF, TS)
+    u, paths, steps, iters = _replay_work(cc, rec)
+    record_property("max_as_steps", int(steps.max()))
+    assert C_AS_MAX_ITER == 100 and steps.max() <= 80 and not iters.any()
+    qp = np.array([p == "qp" for p in paths])
+    assert qp.sum() >= 50 and np.all(steps[qp] >= 1) and np.all(steps[~qp & (np.array(paths) == "unconstrained")] == 0)
+    for py_path, c_path in zip(rec.path, paths):
+        assert c_path == py_path or (py_path == "exact_fallback" and c_path in ("qp", "relaxed"))
+    assert np.max(np.abs(u - rec.u)) <= 1e-5
+    assert cc.path_counts == Counter(paths)
+
+
+def test_an_infeasible_start_is_relaxed_as_python_relaxes_it(tmp_path):
+    """A start 15 mm beyond y_max, moving out: no plan within the voltage and slew limits
+    keeps the prediction inside. The dual active-set method proves it (no OSQP rescue) and
+    the C step solves the QP with the stroke rows widened, as Python's chain does after its
+    minimum-violation LP; the commands agree there and after the piston is back inside.
+    Python's state follows the compiled commands."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=8.0)   # noqa: E731
+    cc, py = _compiled(make(), tmp_path), make()
+    c = BENCHMARK_CONSTRAINTS
+    plant = _LinearPlant(LINEAR_MODEL, 495.0)
+    y, relaxed = 495.0, 0
+    for k in range(300):
+        w = 470.0 if k < 150 else 300.0
+        sol = py.solve(py._predict_free(y), w, py.u_prev)
+        u_c = cc.step(y, w)
+        assert cc.last_as_steps <= 100 and cc.last_iterations == 0 and 0.0 <= u_c <= 10.0
+        assert cc.last_path == sol.path or (sol.path == "exact_fallback" and cc.last_path in ("qp", "relaxed"))
+        relaxed += cc.last_path == "relaxed"
+        assert abs(u_c - (py.u_prev + c.clip_move(float(sol.du[0]), py.u_prev))) <= 1e-5
+        py._commit(y, u_c - py.u_prev)
+        y = plant.step(u_c, TS)
+    assert relaxed >= 3
+
+
+def test_long_horizon_small_weight_and_a_reference_beyond_the_stroke_limit_match_an_exact_solver(tmp_path):
+    """Hostile settings: p = 60, m = 30 (150 rows), λ = 0.5, a reference 40 mm beyond
+    y_max so the stroke limit is ridden for seconds. The Python controller here uses DAQP
+    (an exact dual active-set solver of its own, independent of the C code and of OSQP);
+    the compiled controller (generated from the OSQP twin) gives its commands."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    c = BENCHMARK_CONSTRAINTS
+    ref = StepReference((100.0, 520.0, 60.0, 400.0), (0.3, 2.0, 1.5, 1.0))
+    cc = _compiled(ConstrainedDMC(model, 60, 30, 0.5, c, u0=5.0), tmp_path)
+    rec = record_loop(ConstrainedDMC(model, 60, 30, 0.5, c, u0=5.0, solver="daqp"), _LinearPlant(LINEAR_MODEL, Y0),
+                      ref, TS)
+    u, paths, steps, iters = _replay_work(cc, rec)
+    cmp = compare(rec, u)
+    assert cmp.python_only == 0 and cmp.max_diff <= 1e-6
+    assert paths.count("qp") >= 200 and steps.max() <= 100 and not iters.any()
+    riding = (rec.y > c.y_max - 5.0).sum()
+    assert riding >= 100   # the stroke limit is ridden, not merely touched

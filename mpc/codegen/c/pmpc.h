@@ -32,6 +32,8 @@ extern "C" {
 #define PMPC_PATH_QP 3            /* constrained: OSQP's plan, accepted */
 #define PMPC_PATH_BRAKE 4         /* fallback with stroke limits: braking plan */
 #define PMPC_PATH_EQ21_PROJECTED 5 /* fallback without stroke limits: eq 21 projected */
+#define PMPC_PATH_RELAXED 6       /* stroke limits proved infeasible: the QP with each stroke
+                                     row widened by the braking plan's violation of it */
 
 int pmpc_init(void);
 int pmpc_reset(double u0);

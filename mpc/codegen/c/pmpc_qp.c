@@ -156,9 +156,10 @@ static int osqp_rescue(int *iters, int *steps)
  * proves the QP infeasible within PMPC_AS_MAX_ITER steps; (3) only when it neither solves
  * nor proves infeasibility (step cap, rounding): OSQP's short rescue run. 1 with the
  * verified plan in xs/ys; 0 when none (*infeasible: the QP was proved infeasible). */
+static char active[NR], upper[NR];   /* the warm start's active-set guess */
+
 static int solve_qp(int *iters, int *steps, int *infeasible)
 {
-    static char active[NR], upper[NR];
     int got, gi = 0;
     *iters = *steps = *infeasible = 0;
     if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys, steps))
@@ -213,6 +214,27 @@ static void brake(double u_prev)
     }
 }
 
+/* The chain's phase 2 where the hard QP is proved infeasible (mpc/qp/min_violation.py):
+ * each stroke row widened by its own violation s_k + 1e-6 (QPProblem.relaxed), then the
+ * dual active-set method on the widened QP. C takes s from the braking plan (brake(), in
+ * xs), not from an LP: it is the LP's least violation whenever that plan minimises every
+ * row's violation at once (a monotone step response pushed out over one side, full slew
+ * back: the benchmark loops' case), and a widening the braking plan meets otherwise, so the
+ * widened QP is feasible. 1 with the plan in xs/ys. */
+static int relaxed(double u_prev, int *steps)
+{
+    int r, got, gi = 0;
+    brake(u_prev);
+    for (r = PMPC_STRK0; r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
+        const double ax = pmpc_arow(r, xs);
+        lo[r] -= fmax(lo[r] - ax, 0.0) + 1e-6;   /* an absent side stays -inf / inf */
+        hi[r] += fmax(ax - hi[r], 0.0) + 1e-6;
+    }
+    got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
+    *steps += gi;
+    return got == PMPC_DUAL_SOLVED && acceptable(u_prev);
+}
+
 /* DenseQP.shift: moves one step ahead, last move 0; each row block's multipliers likewise */
 static void shift_warm(int with_dual)
 {
@@ -251,6 +273,11 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
         *path = PMPC_PATH_QP;
         return xs[0];
     }
+    if (infeasible && PMPC_HAS_Y_LIMITS && relaxed(u_prev, steps)) {
+        shift_warm(1);
+        *path = PMPC_PATH_RELAXED;
+        return xs[0];
+    }
     if (PMPC_HAS_Y_LIMITS) {
         brake(u_prev);
         *path = PMPC_PATH_BRAKE;
@@ -260,7 +287,6 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
         projected(plan, u_prev, xs);
         *path = PMPC_PATH_EQ21_PROJECTED;
     }
-    (void)infeasible;
     shift_warm(0);
     return xs[0];
 }
