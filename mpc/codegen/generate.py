@@ -99,6 +99,7 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    _remove_build_products(folder)
     defines, data = _dmc_constants(controller)
     sources = ["pmpc_dmc.c", "pmpc_data.c"]
     includes = ["-I."]
@@ -129,6 +130,19 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
                                                     limits=_limits_text(controller)))
     logger.info("generated %s C code into %s", kind.__name__, folder)
     return folder
+
+
+BUILD_PRODUCTS = ("libpmpc.a", "libpmpc.so", "replay")
+"""What ``make`` builds in a folder (with the object files)."""
+
+
+def _remove_build_products(folder: Path) -> None:
+    """Delete an earlier generation's build, so that a library compiled from other constants
+    is never loaded with this generation's metadata (``make`` does not track the headers)."""
+    for name in BUILD_PRODUCTS:
+        (folder / name).unlink(missing_ok=True)
+    for obj in folder.rglob("*.o"):
+        obj.unlink()
 
 
 def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
@@ -166,6 +180,7 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple
         "PMPC_NR": st.n_rows, "PMPC_VOLT0": rows.voltage.start, "PMPC_NVOLT": rows.voltage.stop - rows.voltage.start,
         "PMPC_SLEW0": rows.slew.start, "PMPC_NSLEW": rows.slew.stop - rows.slew.start,
         "PMPC_STRK0": rows.stroke.start, "PMPC_NSTROKE": n_stroke, "PMPC_NSTROKE_ALLOC": max(1, n_stroke),
+        "PMPC_STROKE_MONOTONE": _stroke_rows_monotone(A[rows.stroke]),
         "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
         "PMPC_MAX_ITER": max_iter, "PMPC_AS_MAX_ITER": as_max_iter, "PMPC_KKT_TOL": float(KKT_TOL),
@@ -184,6 +199,15 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple
             + c_int_array("pmpc_stroke_step", ctl.qp.stroke_steps, "PMPC_NSTROKE_ALLOC")
             + c_int_array("pmpc_dup", dup.ravel(), "PMPC_NDUP_ALLOC * 2"))
     return defines, data
+
+
+def _stroke_rows_monotone(rows: np.ndarray) -> bool:
+    """Whether each stroke row's coefficients are nonincreasing along the moves and end
+    >= 0: a prediction is then a nonnegative combination of the planned commands (the C
+    relaxation's condition, ``pmpc_qp.c``)."""
+    if not rows.size:
+        return False
+    return bool(np.all(np.diff(rows, axis=1) <= 0.0) and np.all(rows[:, -1] >= 0.0))
 
 
 def _osqp_codegen(ctl: ConstrainedDMC, folder: Path, max_iter: int) -> list[str]:

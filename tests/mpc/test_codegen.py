@@ -252,3 +252,34 @@ def test_long_horizon_small_weight_and_a_reference_beyond_the_stroke_limit_match
     assert paths.count("qp") >= 200 and steps.max() <= 100 and not iters.any()
     riding = (rec.y > c.y_max - 5.0).sum()
     assert riding >= 100   # the stroke limit is ridden, not merely touched
+
+
+def test_generating_again_into_a_folder_replaces_its_build(tmp_path):
+    """A second generation into the same folder is what CompiledController loads: the first
+    generation's library is not kept with the second one's metadata."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    first = CompiledController(generate(DMC(model, 12, 4, 80.0, u_min=0.0, u_max=10.0), tmp_path / "g"))
+    assert first._lib.pmpc_horizon() == 12
+    second = CompiledController(generate(DMC(model, 8, 4, 80.0, u_min=0.0, u_max=10.0), tmp_path / "g"))
+    assert second.p == 8 and second._lib.pmpc_horizon() == 8
+
+
+def test_where_the_least_violation_needs_an_lp_the_compiled_step_brakes_like_pythons_last_link(tmp_path):
+    """A start beyond y_max with a 40 mm stroke window and p = 60: full slew down, the plan
+    that would prove each row's least violation, crosses y_min further ahead, so C cannot
+    know phase 1's widening without an LP. It does not guess one: it brakes, with the
+    Python chain's braking plan on the same state (Python relaxes through HiGHS)."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=440.0, y_max=480.0)
+    make = lambda: ConstrainedDMC(model, 60, 30, 80.0, c, u0=8.0)   # noqa: E731
+    cc, py = _compiled(make(), tmp_path), make()
+    plant, y = _LinearPlant(LINEAR_MODEL, 495.0), 495.0
+    for k in range(20):
+        f = py._predict_free(y)
+        sol = py.solve(f, 470.0, py.u_prev)
+        u_c = cc.step(y, 470.0)
+        assert sol.path in ("relaxed", "exact_fallback") and cc.last_path == "brake" and cc.last_as_steps <= 100
+        hard = py.qp.problem(f, py._setpoint_vector(470.0), py.u_prev)
+        assert u_c == pytest.approx(py.u_prev + c.clip_move(py.chain._brake(hard, py.u_prev)[0], py.u_prev), abs=1e-9)
+        py._commit(y, u_c - py.u_prev)
+        y = plant.step(u_c, TS)

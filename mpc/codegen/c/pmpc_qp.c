@@ -214,19 +214,56 @@ static void brake(double u_prev)
     }
 }
 
+/* Full slew down (side -1) or up (+1) through clip_move. When every stroke row's
+ * coefficients fall (or stay) along the horizon and end >= 0 (PMPC_STROKE_MONOTONE: a
+ * prediction is a nonnegative combination of the commands u(t+i), each of which this plan
+ * makes least / greatest at once), this plan gives every stroke row its least / greatest
+ * predicted value over all plans within the voltage and slew limits. */
+static int extreme_plan(int side, double u_prev, double *du)
+{
+    double u = u_prev;
+    int j;
+    for (j = 0; j < M; ++j) {
+        du[j] = pmpc_clip_move(side * INFINITY, u);
+        if (!isfinite(du[j]))
+            return 0;
+        u += du[j];
+    }
+    return 1;
+}
+
+/* The minimum-violation LP's answer where it is provable without an LP: if the full-slew
+ * plan towards one side violates no row on the other side, its violation of each row is
+ * the least any plan reaches, so it is phase 1's unique s. 1 with that plan in du. */
+static int least_violation(double u_prev, double *du)
+{
+    int side, r;
+    if (!PMPC_STROKE_MONOTONE)
+        return 0;
+    for (side = -1; side <= 1; side += 2) {
+        int clean = extreme_plan(side, u_prev, du);
+        for (r = PMPC_STRK0; clean && r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
+            const double ax = pmpc_arow(r, du);
+            clean = side < 0 ? ax >= lo[r] : ax <= hi[r];
+        }
+        if (clean)
+            return 1;
+    }
+    return 0;
+}
+
 /* The chain's phase 2 where the hard QP is proved infeasible (mpc/qp/min_violation.py):
- * each stroke row widened by its own violation s_k + 1e-6 (QPProblem.relaxed), then the
- * dual active-set method on the widened QP. C takes s from the braking plan (brake(), in
- * xs), not from an LP: it is the LP's least violation whenever that plan minimises every
- * row's violation at once (a monotone step response pushed out over one side, full slew
- * back: the benchmark loops' case), and a widening the braking plan meets otherwise, so the
- * widened QP is feasible. 1 with the plan in xs/ys. */
+ * each stroke row widened by its own least violation s_k + 1e-6 (QPProblem.relaxed), then
+ * the dual active-set method on the widened QP. Only where least_violation proves s; else
+ * 0 and the step takes the chain's last link. 1 with the plan in xs/ys. */
 static int relaxed(double u_prev, int *steps)
 {
+    double du[M];
     int r, got, gi = 0;
-    brake(u_prev);
+    if (!least_violation(u_prev, du))
+        return 0;
     for (r = PMPC_STRK0; r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
-        const double ax = pmpc_arow(r, xs);
+        const double ax = pmpc_arow(r, du);
         lo[r] -= fmax(lo[r] - ax, 0.0) + 1e-6;   /* an absent side stays -inf / inf */
         hi[r] += fmax(ax - hi[r], 0.0) + 1e-6;
     }
