@@ -8,13 +8,14 @@ simulated bench with its identified model). For DMC and ConstrainedDMC (OSQP):
     the Python controller's ``step`` in the recorded closed loop.
 ``compiled, binding``
     :class:`mpc.codegen.CompiledController.step` replaying the recorded measurements
-    (ctypes call and its argument checks included).
+    (the public call: float arguments go to ``pmpc_step_value`` in one ctypes call).
 ``compiled, C loop``
     the folder's ``replay`` driver: the same measurements read from a file and stepped in a
     C loop, each step timed with ``CLOCK_MONOTONIC``.
 
 Prints median, p99 and max in µs, the ratio Python median / compiled median, the largest
-command difference, and the targets (compiled constrained step >= 20x faster than Python's
+command difference, the compiled QP's work (most active-set steps and OSQP iterations in
+one step: the deterministic measure behind the maximum), and the targets (compiled constrained step >= 20x faster than Python's
 at the median, its max below 5 % of Ts). Times are wall clock on a possibly loaded machine:
 read the ratios.
 
@@ -81,7 +82,7 @@ def _one(label, make, plant, folder, repeats):
     """Rows (python, binding, C loop) of one controller; the largest command difference."""
     build(generate(make(), folder))
     cc = CompiledController(folder)
-    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp = [], [], [], [], [], 0, []
+    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp, work = [], [], [], [], [], 0, [], (0, 0)
     for _ in range(repeats):
         timed = _Timed(make())
         rec = record_loop(timed, plant(), REF, TS)
@@ -90,9 +91,11 @@ def _one(label, make, plant, folder, repeats):
         cc.reset(5.0)
         u = np.empty(rec.y.size)
         for k, (y, w) in enumerate(zip(rec.y.tolist(), rec.w)):
+            w = float(w)
             t0 = time.perf_counter()
-            u[k] = cc.step_raw(y, float(w))
+            u[k] = cc.step(y, w)
             bind_t.append(time.perf_counter() - t0)
+            work = (max(work[0], cc.last_as_steps), max(work[1], cc.last_iterations))
         cmp = compare(rec, u)
         diffs.append(cmp.max_diff)
         py_only = cmp.python_only
@@ -108,7 +111,7 @@ def _one(label, make, plant, folder, repeats):
     if qp_mask.any():
         rows += [(label, "python, QP steps only", *_stats(np.array(py_t)[qp_mask])),
                  (label, "compiled, binding, QP steps only", *_stats(np.array(bind_t)[qp_mask]))]
-    return rows, max(diffs), py_only
+    return rows, max(diffs), py_only, work
 
 
 def main() -> None:
@@ -124,7 +127,7 @@ def main() -> None:
                 ("DMC", lambda: DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
                 ("ConstrainedDMC", lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)),
             ):
-                rows, diff, py_only = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
+                rows, diff, py_only, work = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
                 py_med = rows[0][2]
                 for r in rows:
                     base = rows[4][2] if "QP steps" in r[1] else py_med
@@ -135,7 +138,9 @@ def main() -> None:
                         (scen, "Python median / compiled (binding) median, all steps", py_med / rows[1][2], ">= 20"),
                         (scen, "the same on QP steps only", rows[4][2] / rows[5][2], ">= 20"),
                         (scen, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
-                        (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05")]
+                        (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05"),
+                        (scen, "most active-set steps in one step (cap 100 per QP)", work[0], "bounded"),
+                        (scen, "most OSQP iterations in one step (rescue only)", work[1], "bounded")]
     cols = [Column("scenario"), Column("controller"), Column("run"), Column("median µs", ".2f"),
             Column("p99 µs", ".2f"), Column("max µs", ".1f"), Column("Python median / median (same steps)", ".1f"),
             Column("max |Δu| V", ".2g"), Column("steps on Python-only paths", "d")]

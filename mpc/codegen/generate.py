@@ -124,6 +124,7 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     (folder / "Makefile").write_text(makefile.replace("@SOURCES@", " ".join(sources))
                                      .replace("@INCLUDES@", " ".join(includes)))
     meta = _metadata(controller)
+    meta.update(as_cap=as_max_iter, osqp_iter=max_iter)
     (folder / "pmpc.json").write_text(json.dumps(meta, indent=2))
     readme = src.joinpath("README.md.in").read_text()
     (folder / "README.md").write_text(readme.format(**{k: v for k, v in meta.items() if k != "constraints"},
