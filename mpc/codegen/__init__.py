@@ -3,8 +3,9 @@ builds with ``make`` and gcc alone, :class:`CompiledController` builds and loads
 same ``step(y, w)`` as the Python controllers.
 
 ``DMC`` becomes pure C (eq 21's first row, the recursive free response); ``ConstrainedDMC``
-gets OSQP's generated solver for its QP (fixed matrices, vectors per step) and this
-project's C for the rest of the step (:mod:`mpc.codegen.generate`). Equivalence with the
+gets this project's C for its step, with its QP solved exactly in bounded work by a dual
+active-set method on the fixed matrices, and OSQP's generated solver (fixed matrices,
+vectors per step) as a rescue (:mod:`mpc.codegen.generate`). Equivalence with the
 Python controllers and the timing are in ``docs/codegen.md``.
 """
 

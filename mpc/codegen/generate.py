@@ -1,12 +1,13 @@
 """Write a controller's C code: :func:`generate` for :class:`~mpc.dmc.DMC` (closed form,
-pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` (the QP through OSQP's code
-generation, the rest of the step in this project's C).
+pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` (the step in this project's C:
+the QP by the polish and a dual active-set method on the fixed matrices, emitted as static
+data; OSQP's code generation as the rescue solver).
 
 The folder holds the hand-written sources of ``mpc/codegen/c`` (the step, the chain, the
-polish, a replay driver), two generated files with this controller's constants
-(``pmpc_config.h``, ``pmpc_data.c``), OSQP's generated solver in ``osqp/`` (constrained
-only; ``OSQP.codegen(parameters="vectors")``: the matrices fixed, the vectors updated per
-step), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
+polish, the dual active-set method, a replay driver), two generated files with this
+controller's constants (``pmpc_config.h``, ``pmpc_data.c``), OSQP's generated solver in
+``osqp/`` (constrained only; ``OSQP.codegen(parameters="vectors")``: the matrices fixed,
+the vectors updated per step), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
 ``pmpc.json`` (what :class:`~mpc.codegen.CompiledController` reads).
 """
 

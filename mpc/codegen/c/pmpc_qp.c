@@ -1,13 +1,15 @@
 /* pmpc_qp.c - the constrained DMC's step after the free response: the QP vectors, the
- * chain from QP to applicable plan, OSQP (generated code) warm-started, the active-set
- * polish that makes its point exact, the acceptance checks and the fallbacks.
+ * chain from QP to applicable plan, the acceptance checks and the fallbacks. The QP is
+ * solved exactly in bounded work: the previous active set by the polish (pmpc_polish.c),
+ * then the dual active-set method (pmpc_dual.c); OSQP's generated ADMM only as a short
+ * rescue when that method stops without a verified point.
  *
- * Mirrors mpc/qp/formulation.py (DenseQP.problem, shift, hard_violation), mpc/qp/chain.py
- * (links 1, 2 and the last link) and mpc/qp/polish.py / backends/osqp_backend.py (stages).
- * Differs from Python where Python has a solver C does not: when OSQP's plan is rejected,
- * Python tries the minimum-violation relaxation (HiGHS LP) and an exact second solver
- * (DAQP); C goes directly to the chain's last link (brake with stroke limits, eq 21
- * projected without). */
+ * Mirrors mpc/qp/formulation.py (DenseQP.problem, shift, hard_violation, relaxed),
+ * mpc/qp/chain.py (links 1, 2, 3 and the last link) and mpc/qp/polish.py (stage 0).
+ * Differs from Python where Python has a solver C does not: the exact second solver is
+ * C's own dual active-set method, and the minimum-violation relaxation of infeasible
+ * stroke limits needs no LP where its answer is provable (relaxed() below); elsewhere C
+ * takes the chain's last link (brake with stroke limits, eq 21 projected without). */
 #include <math.h>
 #include <string.h>
 #include "pmpc.h"
