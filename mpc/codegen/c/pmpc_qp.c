@@ -234,44 +234,39 @@ static int extreme_plan(int side, double u_prev, double *du)
     return 1;
 }
 
-/* The minimum-violation LP's answer where it is provable without an LP: if the full-slew
- * plan towards one side violates no row on the other side, its violation of each row is
- * the least any plan reaches, so it is phase 1's unique s. 1 with that plan in du. */
-static int least_violation(double u_prev, double *du)
-{
-    int side, r;
-    if (!PMPC_STROKE_MONOTONE)
-        return 0;
-    for (side = -1; side <= 1; side += 2) {
-        int clean = extreme_plan(side, u_prev, du);
-        for (r = PMPC_STRK0; clean && r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
-            const double ax = pmpc_arow(r, du);
-            clean = side < 0 ? ax >= lo[r] : ax <= hi[r];
-        }
-        if (clean)
-            return 1;
-    }
-    return 0;
-}
-
-/* The chain's phase 2 where the hard QP is proved infeasible (mpc/qp/min_violation.py):
- * each stroke row widened by its own least violation s_k + 1e-6 (QPProblem.relaxed), then
- * the dual active-set method on the widened QP. Only where least_violation proves s; else
- * 0 and the step takes the chain's last link. 1 with the plan in xs/ys. */
+/* The chain's phase 2 where the hard QP is proved infeasible (mpc/qp/min_violation.py),
+ * where phase 1's answer is provable without an LP. The full-slew plan towards one side
+ * gives every row of the other side its least violation s_k (extreme_plan); no plan has a
+ * smaller violation of any row, so if the QP with those rows widened by s_k + 1e-6 and the
+ * rows of this side by 1e-6 (QPProblem.relaxed) is feasible, s is phase 1's unique answer
+ * and that QP is the one Python solves. The dual active-set method solves it or proves it
+ * infeasible; then the other side is tried; else 0 (the hard bounds back in lo/hi) and the
+ * step takes the chain's last link. 1 with the plan in xs/ys. */
 static int relaxed(double u_prev, int *steps)
 {
-    double du[M];
-    int r, got, gi = 0;
-    if (!least_violation(u_prev, du))
+    double du[M], lo_h[NR], hi_h[NR];
+    int side, r, got = PMPC_DUAL_INFEASIBLE;
+    if (!PMPC_STROKE_MONOTONE)
         return 0;
-    for (r = PMPC_STRK0; r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
-        const double ax = pmpc_arow(r, du);
-        lo[r] -= fmax(lo[r] - ax, 0.0) + 1e-6;   /* an absent side stays -inf / inf */
-        hi[r] += fmax(ax - hi[r], 0.0) + 1e-6;
+    memcpy(lo_h, lo, sizeof lo);
+    memcpy(hi_h, hi, sizeof hi);
+    for (side = -1; side <= 1 && got == PMPC_DUAL_INFEASIBLE; side += 2) {
+        int gi = 0;
+        if (!extreme_plan(side, u_prev, du))
+            continue;
+        for (r = PMPC_STRK0; r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
+            const double ax = pmpc_arow(r, du);   /* an absent side stays -inf / inf */
+            lo[r] = lo_h[r] - ((side > 0 ? fmax(lo_h[r] - ax, 0.0) : 0.0) + 1e-6);
+            hi[r] = hi_h[r] + ((side < 0 ? fmax(ax - hi_h[r], 0.0) : 0.0) + 1e-6);
+        }
+        got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
+        *steps += gi;
+        if (got == PMPC_DUAL_SOLVED && acceptable(u_prev))
+            return 1;
     }
-    got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
-    *steps += gi;
-    return got == PMPC_DUAL_SOLVED && acceptable(u_prev);
+    memcpy(lo, lo_h, sizeof lo);
+    memcpy(hi, hi_h, sizeof hi);
+    return 0;
 }
 
 /* DenseQP.shift: moves one step ahead, last move 0; each row block's multipliers likewise */
