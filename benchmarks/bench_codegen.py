@@ -19,7 +19,15 @@ one step: the deterministic measure behind the maximum), and the targets (compil
 at the median, its max below 5 % of Ts). Times are wall clock on a possibly loaded machine:
 read the ratios.
 
-Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_codegen.py [--scenario linear] [--repeats 3]``.
+``--survey N`` instead compares the compiled constrained step with the Python one (DAQP,
+exact) on N random settings of the linear scenario (horizons, weight, limits, reference,
+a start up to 30 mm outside the stroke window; seeded), side by side: the Python state
+follows the compiled commands, so each step compares both answers to the same QP. It
+prints the steps by (Python path, C path) and the largest command difference on the steps
+where C did not brake.
+
+Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_codegen.py [--scenario linear] [--repeats 3]``
+or ``... bench_codegen.py --survey 24``.
 """
 
 from __future__ import annotations
@@ -28,11 +36,12 @@ import argparse
 import subprocess
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from mpc import ConstrainedDMC, DMC
+from mpc import ConstrainedDMC, Constraints, DMC
 from mpc.codegen import CompiledController, build, generate
 from mpc.codegen.equivalence import compare, record_loop
 from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
@@ -114,11 +123,49 @@ def _one(label, make, plant, folder, repeats):
     return rows, max(diffs), py_only, work
 
 
+def _random_case(rng, model):
+    p = int(rng.integers(5, 50))
+    m, lam = int(rng.integers(1, min(p, 30) + 1)), float(10 ** rng.uniform(-1, 2.5))
+    y_min = float(rng.uniform(0, 200))
+    c = Constraints(u_min=float(rng.uniform(0, 3)), u_max=float(rng.uniform(7, 10)), du_max=float(rng.uniform(0.05, 2)),
+                    y_min=y_min, y_max=y_min + float(rng.uniform(30, 400)))
+    ref = StepReference(tuple(float(v) for v in rng.uniform(c.y_min - 50, c.y_max + 50, 4)), (0.5,) * 4)
+    return (lambda solver="osqp": ConstrainedDMC(model, p, m, lam, c, u0=5.0, solver=solver)), c, ref, \
+        float(rng.uniform(c.y_min - 30, c.y_max + 30)), f"p={p} m={m} λ={lam:.3g} du_max={c.du_max:.2f}"
+
+
+def survey(n: int, folder: Path, seed: int = 0, steps: int = 200) -> list[tuple]:
+    """Rows (case, settings, steps by (Python path, C path), max |Δu| where C did not brake)."""
+    rng, model, rows = np.random.default_rng(seed), LINEAR_MODEL.step_response(100, TS), []
+    for case in range(n):
+        make, c, ref, y0, text = _random_case(rng, model)
+        cc = CompiledController(generate(make(), folder / f"s{case}"))
+        py, plant, y, pairs, diff = make("daqp"), _LinearPlant(LINEAR_MODEL, y0), y0, Counter(), 0.0
+        for k in range(steps):
+            w = float(ref(k * TS))
+            sol = py.solve(py._predict_free(y), w, py.u_prev)
+            u_c = cc.step(y, w)
+            pairs[f"{sol.path}/{cc.last_path}"] += 1
+            if cc.last_path != "brake":
+                diff = max(diff, abs(u_c - (py.u_prev + c.clip_move(float(sol.du[0]), py.u_prev))))
+            py._commit(y, u_c - py.u_prev)
+            y = plant.step(u_c, TS)
+        rows.append((case, text, ", ".join(f"{k} {v}" for k, v in sorted(pairs.items())), diff))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", choices=("linear", "bench"), action="append")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--survey", type=int, default=0)
     args = ap.parse_args()
+    if args.survey:
+        with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
+            rows = survey(args.survey, Path(tmp))
+        print(Table([Column("case", "d"), Column("settings"), Column("steps (Python path/C path)"),
+                     Column("max |Δu| V, C not braking", ".2g")], rows).to_markdown())
+        return
     table, targets = [], []
     with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
         for scen in args.scenario or ["linear", "bench"]:

@@ -62,6 +62,10 @@ class CompiledController:
         The command the controller was generated with (``reset()`` default).
     kind : str
         ``"DMC"`` or ``"ConstrainedDMC"``.
+    as_step_budget : int or None
+        The budget of active-set steps per control step the code was generated with
+        (None for a DMC): :attr:`last_as_steps` never exceeds it by more than the guessed
+        active set's size.
 
     Raises
     ------
@@ -85,6 +89,7 @@ class CompiledController:
         self.p: int = int(meta["p"])
         self.m: int = int(meta["m"])
         self.u0: float = float(meta["u0"])
+        self.as_step_budget: int | None = meta.get("as_step_budget")
         self._lib = _load_private_copy(so)
         self._u = ctypes.c_double(0.0)
         self._step_value = self._lib.pmpc_step_value   # bound once: the per-step call is this alone

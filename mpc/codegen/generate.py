@@ -30,7 +30,7 @@ from ..qp.chain import HARD_TOL, STROKE_TOL
 from ..qp.polish import KKT_TOL, _identical_row_pairs
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "C_AS_MAX_ITER", "C_MAX_ITER", "C_POLISH_ROUNDS", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "C_AS_MIN_STEPS", "C_AS_STEPS_PER_ROW", "C_MAX_ITER", "C_POLISH_ROUNDS", "COMMON_SOURCES", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
@@ -49,11 +49,16 @@ ADMM (fixed ρ: embedded mode 1 cannot refactorise its KKT matrix, so no adaptiv
 only when that method reaches its step cap or its point fails the KKT check, warm-started,
 for this many iterations, its point accepted after the KKT check or the polish."""
 
-C_AS_MAX_ITER = 100
-"""Default cap on the working-set steps of the dual active-set method per step (with
-:data:`C_MAX_ITER`, the bound on the C step's work). A step is one Cholesky factorisation
-of at most m x m; from a cold start the method needs about one step per active row plus
-one per row it drops (up to 50 on the benchmark loops, m = 20)."""
+C_AS_STEPS_PER_ROW = 2
+"""Default budget of active-set steps per control step: this many per row of the QP, at
+least :data:`C_AS_MIN_STEPS` (with :data:`C_MAX_ITER`, the bound on the C step's work). One
+budget for all QPs of a control step (the hard one, the relaxed ones). A step is one
+Cholesky factorisation of at most m x m; from a cold start the dual active-set method
+needs about one step per active row plus one per row it drops."""
+
+C_AS_MIN_STEPS = 100
+"""The least default budget of active-set steps (small QPs)."""
+
 
 C_POLISH_ROUNDS = 2
 """Active-set correction rounds of the C polish (Python: :data:`mpc.qp.polish.ROUNDS`): it
@@ -78,8 +83,10 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         OSQP iteration budget of the C step's rescue run, ``>= 0`` (0: no rescue); default
         :data:`C_MAX_ITER`.
     as_max_iter : int or None, optional
-        Cap on the dual active-set method's working-set steps per step, ``>= 1``; default
-        :data:`C_AS_MAX_ITER`. A step that reaches it takes the chain's last link.
+        Budget of active-set steps per control step (polish rounds and the dual active-set
+        method's working-set steps), ``>= 1``; default :data:`C_AS_STEPS_PER_ROW` per QP row,
+        at least :data:`C_AS_MIN_STEPS`. A step that exhausts it goes to OSQP's rescue,
+        then to the chain's last link.
 
     Returns
     -------
@@ -94,7 +101,8 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         A constrained controller with another backend than OSQP or without any limit.
     """
     max_iter = C_MAX_ITER if max_iter is None else check_nonneg_int("max_iter", max_iter)
-    as_max_iter = C_AS_MAX_ITER if as_max_iter is None else check_positive_int("as_max_iter", as_max_iter)
+    if as_max_iter is not None:
+        as_max_iter = check_positive_int("as_max_iter", as_max_iter)
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
@@ -125,10 +133,11 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     (folder / "Makefile").write_text(makefile.replace("@SOURCES@", " ".join(sources))
                                      .replace("@INCLUDES@", " ".join(includes)))
     meta = _metadata(controller)
-    meta.update(as_cap=as_max_iter, osqp_iter=max_iter)
+    if isinstance(controller, ConstrainedDMC):
+        meta.update(as_step_budget=defines["PMPC_AS_MAX_ITER"], osqp_rescue_iter=max_iter)
     (folder / "pmpc.json").write_text(json.dumps(meta, indent=2))
     readme = src.joinpath("README.md.in").read_text()
-    (folder / "README.md").write_text(readme.format(**{k: v for k, v in meta.items() if k != "constraints"},
+    (folder / "README.md").write_text(readme.format(**{"as_step_budget": "-", "osqp_rescue_iter": 0, **meta},
                                                     limits=_limits_text(controller)))
     logger.info("generated %s C code into %s", kind.__name__, folder)
     return folder
@@ -164,7 +173,7 @@ def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
     return defines, data
 
 
-def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple[dict[str, Any], str]:
+def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -> tuple[dict[str, Any], str]:
     """Defines and constants of the QP (fixed matrices, constant bounds, row blocks)."""
     if ctl.solver != "osqp":
         raise MPCValueError(f"the generated QP solver is OSQP: controller.solver must be 'osqp', got {ctl.solver!r}")
@@ -178,6 +187,8 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int) -> tuple
     dup = _identical_row_pairs(A)
     brake = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
     n_stroke = rows.stroke.stop - rows.stroke.start
+    if as_max_iter is None:
+        as_max_iter = max(C_AS_MIN_STEPS, C_AS_STEPS_PER_ROW * st.n_rows)
     defines = {
         "PMPC_NR": st.n_rows, "PMPC_VOLT0": rows.voltage.start, "PMPC_NVOLT": rows.voltage.stop - rows.voltage.start,
         "PMPC_SLEW0": rows.slew.start, "PMPC_NSLEW": rows.slew.stop - rows.slew.start,

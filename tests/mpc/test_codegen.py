@@ -190,18 +190,17 @@ def _replay_work(cc, rec):
 @pytest.mark.parametrize("scenario", ["linear", "bench"])
 def test_compiled_qp_work_is_bounded_and_exact_without_admm_on_the_benchmark_loops(scenario, bench_model, tmp_path,
                                                                                   record_property):
-    """The deterministic stand-in for the time bound: every QP step ends within 80 active-set
-    steps (the generated cap is 100 per QP; a relaxed step solves two), with no OSQP rescue,
-    on the path Python's chain took (C's exact method where Python needed its second solver)
+    """The deterministic stand-in for the time bound: every QP step ends within 60 active-set
+    steps (the generated budget is 120 a control step: 2 per row), with no OSQP rescue, on
+    the path Python's chain took (C's exact method where Python needed its second solver)
     and its plan."""
-    from mpc.codegen.generate import C_AS_MAX_ITER
     model, plant = _scenario(scenario, bench_model)
     make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
     cc = _compiled(make(), tmp_path)
     rec = record_loop(make(), plant(), REF, TS)
     u, paths, steps, iters = _replay_work(cc, rec)
     record_property("max_as_steps", int(steps.max()))
-    assert C_AS_MAX_ITER == 100 and steps.max() <= 80 and not iters.any()
+    assert cc.as_step_budget == 120 and steps.max() <= 60 and not iters.any()
     qp = np.array([p == "qp" for p in paths])
     assert qp.sum() >= 50 and np.all(steps[qp] >= 1) and np.all(steps[~qp & (np.array(paths) == "unconstrained")] == 0)
     for py_path, c_path in zip(rec.path, paths):
@@ -226,7 +225,7 @@ def test_an_infeasible_start_is_relaxed_as_python_relaxes_it(tmp_path):
         w = 470.0 if k < 150 else 300.0
         sol = py.solve(py._predict_free(y), w, py.u_prev)
         u_c = cc.step(y, w)
-        assert cc.last_as_steps <= 100 and cc.last_iterations == 0 and 0.0 <= u_c <= 10.0
+        assert cc.last_as_steps <= 60 and cc.last_iterations == 0 and 0.0 <= u_c <= 10.0
         assert cc.last_path == sol.path or (sol.path == "exact_fallback" and cc.last_path in ("qp", "relaxed"))
         relaxed += cc.last_path == "relaxed"
         assert abs(u_c - (py.u_prev + c.clip_move(float(sol.du[0]), py.u_prev))) <= 1e-5
@@ -278,7 +277,7 @@ def test_where_the_least_violation_needs_an_lp_the_compiled_step_brakes_like_pyt
         f = py._predict_free(y)
         sol = py.solve(f, 470.0, py.u_prev)
         u_c = cc.step(y, 470.0)
-        assert sol.path in ("relaxed", "exact_fallback") and cc.last_path == "brake" and cc.last_as_steps <= 100
+        assert sol.path in ("relaxed", "exact_fallback") and cc.last_path == "brake" and cc.last_as_steps <= cc.as_step_budget
         hard = py.qp.problem(f, py._setpoint_vector(470.0), py.u_prev)
         assert u_c == pytest.approx(py.u_prev + c.clip_move(py.chain._brake(hard, py.u_prev)[0], py.u_prev), abs=1e-9)
         py._commit(y, u_c - py.u_prev)

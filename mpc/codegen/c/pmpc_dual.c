@@ -18,8 +18,9 @@
  * constraints with a multiplier of the wrong sign are dropped, most negative first, until
  * the equality-constrained minimiser is dual feasible, the method's starting condition.
  *
- * The step count is capped (PMPC_AS_MAX_ITER, the controller's worst-case time); the point
- * found is refined on its final working set and returned only if pmpc_kkt_ok accepts it. */
+ * The steps are capped by the caller's budget (what is left of PMPC_AS_MAX_ITER in this
+ * control step: the bound on its work); the point found is refined on its final working
+ * set and returned only if pmpc_kkt_ok accepts it. */
 #include <math.h>
 #include <string.h>
 #include "pmpc_internal.h"
@@ -98,19 +99,20 @@ static int hot_start(const double *l, const double *u, const char *active, const
         ++nw;
     }
     for (;;) {
-        int worst = -1;
+        int dropped = 0;
         while (nw > M)
             drop(nw - 1);   /* more rows than moves: dependent whatever the factorisation says */
         while ((dep = factor()) >= 0)
             drop(dep);      /* depends on the rows before it */
         equality_solution(l, u, Pq, APq);
         ++steps;
-        for (a = 0; a < nw; ++a)
-            if (wu[a] < 0.0 && (worst < 0 || wu[a] < wu[worst]))
-                worst = a;
-        if (worst < 0)
+        for (a = nw - 1; a >= 0; --a)
+            if (wu[a] < 0.0) {
+                drop(a);
+                dropped = 1;
+            }
+        if (!dropped)
             return steps;
-        drop(worst);
     }
 }
 
@@ -206,7 +208,7 @@ static int finish(const double *q, const double *l, const double *u, const doubl
 }
 
 int pmpc_dual_solve(const double *q, const double *l, const double *u, const char *active, const char *upper,
-                    double *xo, double *yo, int *steps)
+                    int budget, double *xo, double *yo, int *steps)
 {
     static double Pq[M], APq[NR];
     static char inw[NR];
@@ -214,7 +216,7 @@ int pmpc_dual_solve(const double *q, const double *l, const double *u, const cha
     pmpc_matvec(pmpc_Pinv, q, Pq, M, M);
     pmpc_matvec(pmpc_AP, q, APq, NR, M);
     *steps = hot_start(l, u, active, upper, Pq, APq);
-    while (*steps < PMPC_AS_MAX_ITER) {
+    while (*steps < budget) {
         int p = -1, sp = 0, got;
         double up = 0.0;
         memset(inw, 0, sizeof inw);
@@ -229,7 +231,7 @@ int pmpc_dual_solve(const double *q, const double *l, const double *u, const cha
             ++*steps;
             if (got < 0)
                 return PMPC_DUAL_INFEASIBLE;
-        } while (got == 0 && *steps < PMPC_AS_MAX_ITER);
+        } while (got == 0 && *steps < budget);
     }
     return PMPC_DUAL_LIMIT;
 }

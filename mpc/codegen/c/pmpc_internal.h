@@ -51,14 +51,15 @@ int pmpc_polish(const double *q, const double *l, const double *u, const double 
 /* in-place Cholesky (row-major n x n, lower): -1, or the first dependent row; its solve */
 int pmpc_cholesky(double *S, int n);
 void pmpc_chol_solve(const double *L, int n, double *b);
-/* pmpc_dual.c: the dual active-set method hot-started from a guessed active set; one of
- * PMPC_DUAL_*, the exact (x, y) in xo, yo when SOLVED; *steps: its working-set steps */
+/* pmpc_dual.c: the dual active-set method hot-started from a guessed active set, at most
+ * budget working-set steps (*steps: how many it took); one of PMPC_DUAL_*, the exact
+ * (x, y) in xo, yo when SOLVED */
 #define PMPC_DUAL_SOLVED 1
 #define PMPC_DUAL_INFEASIBLE 2
 #define PMPC_DUAL_LIMIT 3
 #define PMPC_DUAL_FAILED 4
 int pmpc_dual_solve(const double *q, const double *l, const double *u, const char *active, const char *upper,
-                    double *xo, double *yo, int *steps);
+                    int budget, double *xo, double *yo, int *steps);
 void pmpc_qp_reset(void);
 /* the first move of the chain's plan for free response f and setpoints w (mpc/qp/chain.py) */
 double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations, int *steps);

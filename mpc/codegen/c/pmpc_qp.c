@@ -155,7 +155,8 @@ static int osqp_rescue(int *iters, int *steps)
 /* The QP of this step, exactly or not at all, in bounded work: (1) the previous step's
  * active set, shifted, by the polish (the Python backend's stage 0); (2) the dual
  * active-set method hot-started from the same guess, which ends at the exact solution or
- * proves the QP infeasible within PMPC_AS_MAX_ITER steps; (3) only when it neither solves
+ * proves the QP infeasible within the step budget PMPC_AS_MAX_ITER (shared by every QP of
+ * the control step, the relaxed ones included); (3) only when it neither solves
  * nor proves infeasibility (step cap, rounding): OSQP's short rescue run. 1 with the
  * verified plan in xs/ys; 0 when none (*infeasible: the QP was proved infeasible). */
 static char active[NR], upper[NR];   /* the warm start's active-set guess */
@@ -170,7 +171,7 @@ static int solve_qp(int *iters, int *steps, int *infeasible)
         pmpc_guess_active(lo, hi, wx, wy, 1, active, upper);
     else
         memset(active, 0, sizeof active);
-    got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
+    got = pmpc_dual_solve(q, lo, hi, active, upper, PMPC_AS_MAX_ITER - *steps, xs, ys, &gi);
     *steps += gi;
     if (got == PMPC_DUAL_SOLVED)
         return 1;
@@ -259,7 +260,7 @@ static int relaxed(double u_prev, int *steps)
             lo[r] = lo_h[r] - ((side > 0 ? fmax(lo_h[r] - ax, 0.0) : 0.0) + 1e-6);
             hi[r] = hi_h[r] + ((side < 0 ? fmax(ax - hi_h[r], 0.0) : 0.0) + 1e-6);
         }
-        got = pmpc_dual_solve(q, lo, hi, active, upper, xs, ys, &gi);
+        got = pmpc_dual_solve(q, lo, hi, active, upper, PMPC_AS_MAX_ITER - *steps, xs, ys, &gi);
         *steps += gi;
         if (got == PMPC_DUAL_SOLVED && acceptable(u_prev))
             return 1;
