@@ -27,7 +27,7 @@ prints the steps by (Python path, C path) and the largest command difference on 
 where C did not brake.
 
 Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_codegen.py [--scenario linear] [--repeats 3]``
-or ``... bench_codegen.py --survey 24``.
+or ``... bench_codegen.py --survey 24 [--seed 0]``.
 """
 
 from __future__ import annotations
@@ -159,10 +159,11 @@ def main() -> None:
     ap.add_argument("--scenario", choices=("linear", "bench"), action="append")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--survey", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="of the survey's random settings")
     args = ap.parse_args()
     if args.survey:
         with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
-            rows = survey(args.survey, Path(tmp))
+            rows = survey(args.survey, Path(tmp), seed=args.seed)
         print(Table([Column("case", "d"), Column("settings"), Column("steps (Python path/C path)"),
                      Column("max |Δu| V, C not braking", ".2g")], rows).to_markdown())
         return
