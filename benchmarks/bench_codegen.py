@@ -187,8 +187,8 @@ def main() -> None:
                         (scen, "the same on QP steps only", rows[4][2] / rows[5][2], ">= 20"),
                         (scen, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
                         (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05"),
-                        (scen, "most active-set steps in one step (cap 100 per QP)", work[0], "bounded"),
-                        (scen, "most OSQP iterations in one step (rescue only)", work[1], "bounded")]
+                        (scen, "most active-set steps in one step (budget 2 per QP row: 120)", work[0], "<= budget"),
+                        (scen, "most OSQP iterations in one step (rescue only)", work[1], "<= 50")]
     cols = [Column("scenario"), Column("controller"), Column("run"), Column("median µs", ".2f"),
             Column("p99 µs", ".2f"), Column("max µs", ".1f"), Column("Python median / median (same steps)", ".1f"),
             Column("max |Δu| V", ".2g"), Column("steps on Python-only paths", "d")]

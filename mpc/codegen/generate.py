@@ -194,6 +194,8 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -
         "PMPC_SLEW0": rows.slew.start, "PMPC_NSLEW": rows.slew.stop - rows.slew.start,
         "PMPC_STRK0": rows.stroke.start, "PMPC_NSTROKE": n_stroke, "PMPC_NSTROKE_ALLOC": max(1, n_stroke),
         "PMPC_STROKE_MONOTONE": _stroke_rows_monotone(A[rows.stroke]),
+        "PMPC_VOLT_CUMSUM": bool(A[rows.voltage].shape == (ctl.m, ctl.m)
+                                 and np.array_equal(A[rows.voltage], np.tril(np.ones((ctl.m, ctl.m))))),
         "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
         "PMPC_MAX_ITER": max_iter, "PMPC_AS_MAX_ITER": as_max_iter, "PMPC_KKT_TOL": float(KKT_TOL),
@@ -204,7 +206,7 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -
     j0 = [int(np.argmax(r)) if r.any() else 0 for r in nz]
     j1 = [int(r.size - np.argmax(r[::-1])) if r.any() else 0 for r in nz]
     data = (c_array("pmpc_Gt2", 2.0 * ctl.G.T, "PMPC_M * PMPC_P") + c_array("pmpc_Pd", st.P_dense, "PMPC_M * PMPC_M")
-            + c_array("pmpc_K", -Pinv @ (2.0 * ctl.G.T), "PMPC_M * PMPC_P")
+            + c_array("pmpc_Kt", (-Pinv @ (2.0 * ctl.G.T)).T, "PMPC_P * PMPC_M")
             + c_int_array("pmpc_A_j0", j0, "PMPC_NR") + c_int_array("pmpc_A_j1", j1, "PMPC_NR")
             + c_array("pmpc_Pinv", Pinv, "PMPC_M * PMPC_M") + c_array("pmpc_A", A, "PMPC_NR * PMPC_M")
             + c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")

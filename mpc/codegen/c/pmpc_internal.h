@@ -21,7 +21,7 @@ extern const double pmpc_Pd[PMPC_M * PMPC_M];    /* P = 2 (G^T G + lam I) */
 extern const double pmpc_Pinv[PMPC_M * PMPC_M];
 extern const double pmpc_A[PMPC_NR * PMPC_M];    /* rows: voltage, slew, stroke */
 extern const int pmpc_A_j0[PMPC_NR], pmpc_A_j1[PMPC_NR];   /* row r's nonzeros lie in [j0, j1) */
-extern const double pmpc_K[PMPC_M * PMPC_P];     /* -P^-1 2 G^T: eq 21's plan is K (f - w) */
+extern const double pmpc_Kt[PMPC_P * PMPC_M];    /* K' with K = -P^-1 2 G^T: eq 21's plan is K (f - w) */
 extern const double pmpc_AP[PMPC_NR * PMPC_M];   /* A P^-1 */
 extern const double pmpc_S[PMPC_NR * PMPC_NR];   /* A P^-1 A^T */
 extern const double pmpc_l0[PMPC_NR], pmpc_h0[PMPC_NR];

@@ -51,25 +51,35 @@ static void build(const double *f, const double *w, double u_prev)
     int k, r;
     for (k = 0; k < P; ++k)
         e[k] = f[k] - w[k];
-    for (r = 0; r < NR; ++r) {
-        double d = 0.0;
-        if (r >= PMPC_VOLT0 && r < PMPC_VOLT0 + PMPC_NVOLT)
-            d = u_prev;
-        else if (r >= PMPC_STRK0 && r < PMPC_STRK0 + PMPC_NSTROKE)
-            d = f[pmpc_stroke_step[r - PMPC_STRK0]];
-        lo[r] = pmpc_l0[r] - d;
-        hi[r] = pmpc_h0[r] - d;
+    for (r = 0; r < NR; ++r) {   /* d = 0: the slew rows */
+        lo[r] = pmpc_l0[r];
+        hi[r] = pmpc_h0[r];
+    }
+    for (r = PMPC_VOLT0; r < PMPC_VOLT0 + PMPC_NVOLT; ++r) {
+        lo[r] = pmpc_l0[r] - u_prev;
+        hi[r] = pmpc_h0[r] - u_prev;
+    }
+    for (k = 0; k < PMPC_NSTROKE; ++k) {
+        const double d = f[pmpc_stroke_step[k]];
+        lo[PMPC_STRK0 + k] = pmpc_l0[PMPC_STRK0 + k] - d;
+        hi[PMPC_STRK0 + k] = pmpc_h0[PMPC_STRK0 + k] - d;
     }
 }
 
 static void gradient(void) { pmpc_matvec(pmpc_Gt2, e, q, M, P); }
 
-/* DenseQP.unconstrained_solution's test: the plan breaks no row (NaN breaks one) */
+/* DenseQP.unconstrained_solution's test: the plan breaks no row (NaN breaks one). With
+ * PMPC_VOLT_CUMSUM the voltage rows are the running sums of the moves (A's lower triangle
+ * of ones, checked at generation): the same sums, in the same order, as pmpc_arow */
 static int breaks_no_row(const double *x)
 {
+    double ax = 0.0;
     int r;
     for (r = 0; r < NR; ++r) {
-        const double ax = pmpc_arow(r, x);
+        if (PMPC_VOLT_CUMSUM && r >= PMPC_VOLT0 && r < PMPC_VOLT0 + PMPC_NVOLT)
+            ax += x[r - PMPC_VOLT0];
+        else
+            ax = pmpc_arow(r, x);
         if (!(ax >= lo[r] && ax <= hi[r]))
             return 0;
     }
@@ -105,8 +115,17 @@ static double hard_violation(const double *du, double u_prev)
     return v;
 }
 
-/* eq 21's plan, -P^-1 q = K (f - w) */
-static void unconstrained_plan(double *x) { pmpc_matvec(pmpc_K, e, x, M, P); }
+/* eq 21's plan, -P^-1 q = K (f - w), column by column (K stored transposed): each x_i
+ * sums K_ik e_k in the order of a row's dot product, and the loop over i vectorises */
+static void unconstrained_plan(double *x)
+{
+    int i, k;
+    for (i = 0; i < M; ++i)
+        x[i] = 0.0;
+    for (k = 0; k < P; ++k)
+        for (i = 0; i < M; ++i)
+            x[i] += pmpc_Kt[k * M + i] * e[k];
+}
 
 
 /* OSQP's ADMM (generated code, fixed rho) from the warm start, PMPC_MAX_ITER iterations at
