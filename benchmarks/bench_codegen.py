@@ -11,7 +11,10 @@ simulated bench with its identified model). For DMC and ConstrainedDMC (OSQP):
     (the public call: float arguments go to ``pmpc_step_value`` in one ctypes call).
 ``compiled, C loop``
     the folder's ``replay`` driver: the same measurements read from a file and stepped in a
-    C loop, each step timed with ``CLOCK_MONOTONIC``.
+    C loop, each step timed with ``CLOCK_MONOTONIC`` (and its thread CPU time); the C loop
+    is replayed :data:`C_RUNS` times per recording, and the per-step minimum over those
+    replays (a step does the same work in each) is its cost without the machine's
+    interruptions.
 
 Prints median, p99 and max in µs, the ratio Python median / compiled median, the largest
 command difference, the compiled QP's work (most active-set steps and OSQP iterations in
@@ -50,6 +53,10 @@ from mpc.reference import StepReference
 from mpc.report import Column, Table
 
 TS = 0.01
+C_RUNS = 10
+"""Replays of each recording by the C driver; the per-step minimum over them is the step's
+own cost with the machine's interruptions filtered out (the same step does the same work
+in every replay)."""
 REF = StepReference(tuple(l for l, _ in BENCHMARK_REFERENCE), tuple(d for _, d in BENCHMARK_REFERENCE))
 Y0 = BENCHMARK_REFERENCE[0][0]
 
@@ -92,6 +99,7 @@ def _one(label, make, plant, folder, repeats):
     build(generate(make(), folder))
     cc = CompiledController(folder)
     py_t, bind_t, c_t, c_cpu, diffs, py_only, qp, work = [], [], [], [], [], 0, [], (0, 0)
+    cpu_runs = []
     for _ in range(repeats):
         timed = _Timed(make())
         rec = record_loop(timed, plant(), REF, TS)
@@ -110,13 +118,17 @@ def _one(label, make, plant, folder, repeats):
         py_only = cmp.python_only
         inp, out = Path(folder) / "in.txt", Path(folder) / "out.txt"
         inp.write_text("".join(f"{y!r} {float(w)!r}\n" for y, w in zip(rec.y.tolist(), rec.w)))
-        subprocess.run([str(Path(folder) / "replay"), str(inp), str(out), "5.0"], check=True)
-        got = np.loadtxt(out)
-        c_t += list(got[:, 1] * 1e-9)
-        c_cpu += list(got[:, 2] * 1e-9)
+        for run in range(C_RUNS):
+            subprocess.run([str(Path(folder) / "replay"), str(inp), str(out), "5.0"], check=True)
+            got = np.loadtxt(out)
+            cpu_runs.append(got[:, 2] * 1e-9)
+            if run == 0:
+                c_t += list(got[:, 1] * 1e-9)
+                c_cpu += list(got[:, 2] * 1e-9)
     qp_mask = np.array(qp, dtype=bool)
     rows = [(label, "python", *_stats(py_t)), (label, "compiled, binding", *_stats(bind_t)),
-            (label, "compiled, C loop", *_stats(c_t)), (label, "compiled, C loop, CPU time", *_stats(c_cpu))]
+            (label, "compiled, C loop", *_stats(c_t)), (label, "compiled, C loop, CPU time", *_stats(c_cpu)),
+            (label, f"compiled, C loop, CPU time, per-step min of {C_RUNS * repeats} runs", *_stats(np.min(cpu_runs, axis=0)))]
     if qp_mask.any():
         rows += [(label, "python, QP steps only", *_stats(np.array(py_t)[qp_mask])),
                  (label, "compiled, binding, QP steps only", *_stats(np.array(bind_t)[qp_mask]))]
@@ -178,15 +190,16 @@ def main() -> None:
                 rows, diff, py_only, work = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
                 py_med = rows[0][2]
                 for r in rows:
-                    base = rows[4][2] if "QP steps" in r[1] else py_med
+                    base = rows[5][2] if "QP steps" in r[1] else py_med
                     table.append((scen, *r, base / r[2], diff if not r[1].startswith("python") else float("nan"),
                                   py_only))
                 if label == "ConstrainedDMC":
                     targets += [
                         (scen, "Python median / compiled (binding) median, all steps", py_med / rows[1][2], ">= 20"),
-                        (scen, "the same on QP steps only", rows[4][2] / rows[5][2], ">= 20"),
+                        (scen, "the same on QP steps only", rows[5][2] / rows[6][2], ">= 20"),
                         (scen, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
                         (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05"),
+                        (scen, "the same, per-step min over the replays", rows[4][4] / (TS * 1e6), "< 0.05"),
                         (scen, "most active-set steps in one step (budget 2 per QP row: 120)", work[0], "<= budget"),
                         (scen, "most OSQP iterations in one step (rescue only)", work[1], "<= 50")]
     cols = [Column("scenario"), Column("controller"), Column("run"), Column("median µs", ".2f"),
