@@ -164,6 +164,13 @@ def test_generate_rejects_what_c_does_not_implement(tmp_path):
         generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, solver="daqp"), tmp_path / "b")
     with pytest.raises(MPCValueError, match="no generated controller"):
         CompiledController(tmp_path)
+    ok = ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS)
+    with pytest.raises(MPCValueError, match="as_max_iter"):
+        generate(ok, tmp_path / "c", as_max_iter=0)
+    with pytest.raises(MPCValueError, match="max_iter"):
+        generate(ok, tmp_path / "d", max_iter=-1)
+    with pytest.raises(MPCTypeError, match="max_iter"):
+        generate(ok, tmp_path / "e", max_iter=2.5)
 
 
 def test_cli_codegen_writes_a_folder_that_builds_and_a_readme_on_calling_it(tmp_path, capsys):
@@ -251,6 +258,19 @@ def test_long_horizon_small_weight_and_a_reference_beyond_the_stroke_limit_match
     assert paths.count("qp") >= 200 and steps.max() <= 100 and not iters.any()
     riding = (rec.y > c.y_max - 5.0).sum()
     assert riding >= 100   # the stroke limit is ridden, not merely touched
+
+
+def test_without_the_osqp_rescue_and_with_a_tight_budget_the_commands_are_still_pythons(tmp_path):
+    """max_iter=0 (no ADMM at all) and a budget of 60 active-set steps a control step (the
+    bench loop's most is 44): the dual active-set method alone gives Python's commands, and
+    no step goes past its budget."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
+    cc = CompiledController(generate(make(), tmp_path / "n", max_iter=0, as_max_iter=60))
+    rec = record_loop(make(), _LinearPlant(LINEAR_MODEL, Y0), REF, TS)
+    u, paths, steps, iters = _replay_work(cc, rec)
+    assert cc.as_step_budget == 60 and steps.max() <= 60 and not iters.any()
+    assert compare(rec, u).max_diff <= 1e-9 and paths.count("qp") >= 100
 
 
 def test_generating_again_into_a_folder_replaces_its_build(tmp_path):
