@@ -8,17 +8,29 @@ simulated bench with its identified model). For DMC and ConstrainedDMC (OSQP):
     the Python controller's ``step`` in the recorded closed loop.
 ``compiled, binding``
     :class:`mpc.codegen.CompiledController.step` replaying the recorded measurements
-    (ctypes call and its argument checks included).
+    (the public call: float arguments go to ``pmpc_step_value`` in one ctypes call).
 ``compiled, C loop``
     the folder's ``replay`` driver: the same measurements read from a file and stepped in a
-    C loop, each step timed with ``CLOCK_MONOTONIC``.
+    C loop, each step timed with ``CLOCK_MONOTONIC`` (and its thread CPU time); the C loop
+    is replayed :data:`C_RUNS` times per recording, and the per-step minimum over those
+    replays (a step does the same work in each) is its cost without the machine's
+    interruptions.
 
 Prints median, p99 and max in µs, the ratio Python median / compiled median, the largest
-command difference, and the targets (compiled constrained step >= 20x faster than Python's
+command difference, the compiled QP's work (most active-set steps and OSQP iterations in
+one step: the deterministic measure behind the maximum), and the targets (compiled constrained step >= 20x faster than Python's
 at the median, its max below 5 % of Ts). Times are wall clock on a possibly loaded machine:
 read the ratios.
 
-Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_codegen.py [--scenario linear] [--repeats 3]``.
+``--survey N`` instead compares the compiled constrained step with the Python one (DAQP,
+exact) on N random settings of the linear scenario (horizons, weight, limits, reference,
+a start up to 30 mm outside the stroke window; seeded), side by side: the Python state
+follows the compiled commands, so each step compares both answers to the same QP. It
+prints the steps by (Python path, C path) and the largest command difference on the steps
+where C did not brake.
+
+Run: ``PYTHONPATH=. /work/venv/bin/python benchmarks/bench_codegen.py [--scenario linear] [--repeats 3]``
+or ``... bench_codegen.py --survey 24 [--seed 0]``.
 """
 
 from __future__ import annotations
@@ -27,11 +39,12 @@ import argparse
 import subprocess
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from mpc import ConstrainedDMC, DMC
+from mpc import ConstrainedDMC, Constraints, DMC
 from mpc.codegen import CompiledController, build, generate
 from mpc.codegen.equivalence import compare, record_loop
 from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
@@ -40,6 +53,10 @@ from mpc.reference import StepReference
 from mpc.report import Column, Table
 
 TS = 0.01
+C_RUNS = 10
+"""Replays of each recording by the C driver; the per-step minimum over them is the step's
+own cost with the machine's interruptions filtered out (the same step does the same work
+in every replay)."""
 REF = StepReference(tuple(l for l, _ in BENCHMARK_REFERENCE), tuple(d for _, d in BENCHMARK_REFERENCE))
 Y0 = BENCHMARK_REFERENCE[0][0]
 
@@ -81,7 +98,8 @@ def _one(label, make, plant, folder, repeats):
     """Rows (python, binding, C loop) of one controller; the largest command difference."""
     build(generate(make(), folder))
     cc = CompiledController(folder)
-    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp = [], [], [], [], [], 0, []
+    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp, work = [], [], [], [], [], 0, [], (0, 0)
+    cpu_runs = []
     for _ in range(repeats):
         timed = _Timed(make())
         rec = record_loop(timed, plant(), REF, TS)
@@ -90,32 +108,77 @@ def _one(label, make, plant, folder, repeats):
         cc.reset(5.0)
         u = np.empty(rec.y.size)
         for k, (y, w) in enumerate(zip(rec.y.tolist(), rec.w)):
+            w = float(w)
             t0 = time.perf_counter()
-            u[k] = cc.step_raw(y, float(w))
+            u[k] = cc.step(y, w)
             bind_t.append(time.perf_counter() - t0)
+            work = (max(work[0], cc.last_as_steps), max(work[1], cc.last_iterations))
         cmp = compare(rec, u)
         diffs.append(cmp.max_diff)
         py_only = cmp.python_only
         inp, out = Path(folder) / "in.txt", Path(folder) / "out.txt"
         inp.write_text("".join(f"{y!r} {float(w)!r}\n" for y, w in zip(rec.y.tolist(), rec.w)))
-        subprocess.run([str(Path(folder) / "replay"), str(inp), str(out), "5.0"], check=True)
-        got = np.loadtxt(out)
-        c_t += list(got[:, 1] * 1e-9)
-        c_cpu += list(got[:, 2] * 1e-9)
+        for run in range(C_RUNS):
+            subprocess.run([str(Path(folder) / "replay"), str(inp), str(out), "5.0"], check=True)
+            got = np.loadtxt(out)
+            cpu_runs.append(got[:, 2] * 1e-9)
+            if run == 0:
+                c_t += list(got[:, 1] * 1e-9)
+                c_cpu += list(got[:, 2] * 1e-9)
     qp_mask = np.array(qp, dtype=bool)
     rows = [(label, "python", *_stats(py_t)), (label, "compiled, binding", *_stats(bind_t)),
-            (label, "compiled, C loop", *_stats(c_t)), (label, "compiled, C loop, CPU time", *_stats(c_cpu))]
+            (label, "compiled, C loop", *_stats(c_t)), (label, "compiled, C loop, CPU time", *_stats(c_cpu)),
+            (label, f"compiled, C loop, CPU time, per-step min of {C_RUNS * repeats} runs", *_stats(np.min(cpu_runs, axis=0)))]
     if qp_mask.any():
         rows += [(label, "python, QP steps only", *_stats(np.array(py_t)[qp_mask])),
                  (label, "compiled, binding, QP steps only", *_stats(np.array(bind_t)[qp_mask]))]
-    return rows, max(diffs), py_only
+    return rows, max(diffs), py_only, work
+
+
+def _random_case(rng, model):
+    p = int(rng.integers(5, 50))
+    m, lam = int(rng.integers(1, min(p, 30) + 1)), float(10 ** rng.uniform(-1, 2.5))
+    y_min = float(rng.uniform(0, 200))
+    c = Constraints(u_min=float(rng.uniform(0, 3)), u_max=float(rng.uniform(7, 10)), du_max=float(rng.uniform(0.05, 2)),
+                    y_min=y_min, y_max=y_min + float(rng.uniform(30, 400)))
+    ref = StepReference(tuple(float(v) for v in rng.uniform(c.y_min - 50, c.y_max + 50, 4)), (0.5,) * 4)
+    return (lambda solver="osqp": ConstrainedDMC(model, p, m, lam, c, u0=5.0, solver=solver)), c, ref, \
+        float(rng.uniform(c.y_min - 30, c.y_max + 30)), f"p={p} m={m} λ={lam:.3g} du_max={c.du_max:.2f}"
+
+
+def survey(n: int, folder: Path, seed: int = 0, steps: int = 200) -> list[tuple]:
+    """Rows (case, settings, steps by (Python path, C path), max |Δu| where C did not brake)."""
+    rng, model, rows = np.random.default_rng(seed), LINEAR_MODEL.step_response(100, TS), []
+    for case in range(n):
+        make, c, ref, y0, text = _random_case(rng, model)
+        cc = CompiledController(generate(make(), folder / f"s{case}"))
+        py, plant, y, pairs, diff = make("daqp"), _LinearPlant(LINEAR_MODEL, y0), y0, Counter(), 0.0
+        for k in range(steps):
+            w = float(ref(k * TS))
+            sol = py.solve(py._predict_free(y), w, py.u_prev)
+            u_c = cc.step(y, w)
+            pairs[f"{sol.path}/{cc.last_path}"] += 1
+            if cc.last_path != "brake":
+                diff = max(diff, abs(u_c - (py.u_prev + c.clip_move(float(sol.du[0]), py.u_prev))))
+            py._commit(y, u_c - py.u_prev)
+            y = plant.step(u_c, TS)
+        rows.append((case, text, ", ".join(f"{k} {v}" for k, v in sorted(pairs.items())), diff))
+    return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", choices=("linear", "bench"), action="append")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--survey", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="of the survey's random settings")
     args = ap.parse_args()
+    if args.survey:
+        with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
+            rows = survey(args.survey, Path(tmp), seed=args.seed)
+        print(Table([Column("case", "d"), Column("settings"), Column("steps (Python path/C path)"),
+                     Column("max |Δu| V, C not braking", ".2g")], rows).to_markdown())
+        return
     table, targets = [], []
     with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
         for scen in args.scenario or ["linear", "bench"]:
@@ -124,18 +187,21 @@ def main() -> None:
                 ("DMC", lambda: DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
                 ("ConstrainedDMC", lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)),
             ):
-                rows, diff, py_only = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
+                rows, diff, py_only, work = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
                 py_med = rows[0][2]
                 for r in rows:
-                    base = rows[4][2] if "QP steps" in r[1] else py_med
+                    base = rows[5][2] if "QP steps" in r[1] else py_med
                     table.append((scen, *r, base / r[2], diff if not r[1].startswith("python") else float("nan"),
                                   py_only))
                 if label == "ConstrainedDMC":
                     targets += [
                         (scen, "Python median / compiled (binding) median, all steps", py_med / rows[1][2], ">= 20"),
-                        (scen, "the same on QP steps only", rows[4][2] / rows[5][2], ">= 20"),
+                        (scen, "the same on QP steps only", rows[5][2] / rows[6][2], ">= 20"),
                         (scen, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
-                        (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05")]
+                        (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05"),
+                        (scen, "the same, per-step min over the replays", rows[4][4] / (TS * 1e6), "< 0.05"),
+                        (scen, "most active-set steps in one step (budget 2 per QP row: 120)", work[0], "<= budget"),
+                        (scen, "most OSQP iterations in one step (rescue only)", work[1], "<= 50")]
     cols = [Column("scenario"), Column("controller"), Column("run"), Column("median µs", ".2f"),
             Column("p99 µs", ".2f"), Column("max µs", ".1f"), Column("Python median / median (same steps)", ".1f"),
             Column("max |Δu| V", ".2g"), Column("steps on Python-only paths", "d")]

@@ -1,12 +1,13 @@
 """Write a controller's C code: :func:`generate` for :class:`~mpc.dmc.DMC` (closed form,
-pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` (the QP through OSQP's code
-generation, the rest of the step in this project's C).
+pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` (the step in this project's C:
+the QP by the polish and a dual active-set method on the fixed matrices, emitted as static
+data; OSQP's code generation as the rescue solver).
 
 The folder holds the hand-written sources of ``mpc/codegen/c`` (the step, the chain, the
-polish, a replay driver), two generated files with this controller's constants
-(``pmpc_config.h``, ``pmpc_data.c``), OSQP's generated solver in ``osqp/`` (constrained
-only; ``OSQP.codegen(parameters="vectors")``: the matrices fixed, the vectors updated per
-step), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
+polish, the dual active-set method, a replay driver), two generated files with this
+controller's constants (``pmpc_config.h``, ``pmpc_data.c``), OSQP's generated solver in
+``osqp/`` (constrained only; ``OSQP.codegen(parameters="vectors")``: the matrices fixed,
+the vectors updated per step), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
 ``pmpc.json`` (what :class:`~mpc.codegen.CompiledController` reads).
 """
 
@@ -23,31 +24,50 @@ import numpy as np
 
 from ..constrained_dmc import ConstrainedDMC
 from ..dmc import DMC
-from .._validation import check_positive_int
+from .._validation import check_nonneg_int, check_positive_int
 from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
-from ..qp.polish import KKT_TOL, ROUNDS, _identical_row_pairs
+from ..qp.polish import KKT_TOL, _identical_row_pairs
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "C_MAX_ITER", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "C_AS_MIN_STEPS", "C_AS_STEPS_PER_ROW", "C_MAX_ITER", "C_POLISH_ROUNDS", "COMMON_SOURCES", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
 COMMON_SOURCES = ("pmpc.h", "pmpc_internal.h", "pmpc_dmc.c", "replay.c")
 """Hand-written sources copied into every folder."""
 
-QP_SOURCES = ("pmpc_qp.c", "pmpc_polish.c")
-"""Hand-written sources of the constrained step (the chain, the polish)."""
+QP_SOURCES = ("pmpc_qp.c", "pmpc_polish.c", "pmpc_dual.c")
+"""Hand-written sources of the constrained step (the chain, the polish, the dual active-set
+method)."""
 
 
-C_MAX_ITER = 4000
-"""Default OSQP iteration budget of the C step (all stages together). The generated ADMM
-runs with a fixed ρ (embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ)
-and needs more iterations than Python's adaptive one to reach a point the polish can make
-exact; Python's budget (1000) starved it on degenerate active sets."""
+C_MAX_ITER = 50
+"""Default OSQP iteration budget of the C step's rescue run. The C step solves its QP by a
+dual active-set method (``pmpc_dual.c``), exact in finitely many steps; OSQP's generated
+ADMM (fixed ρ: embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ) runs
+only when that method reaches its step cap or its point fails the KKT check, warm-started,
+for this many iterations, its point accepted after the KKT check or the polish."""
+
+C_AS_STEPS_PER_ROW = 2
+"""Default budget of active-set steps per control step: this many per row of the QP, at
+least :data:`C_AS_MIN_STEPS` (with :data:`C_MAX_ITER`, the bound on the C step's work). One
+budget for all QPs of a control step (the hard one, the relaxed ones). A step is one
+Cholesky factorisation of at most m x m; from a cold start the dual active-set method
+needs about one step per active row plus one per row it drops."""
+
+C_AS_MIN_STEPS = 100
+"""The least default budget of active-set steps (small QPs)."""
 
 
-def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None) -> Path:
+C_POLISH_ROUNDS = 2
+"""Active-set correction rounds of the C polish (Python: :data:`mpc.qp.polish.ROUNDS`): it
+only confirms the previous step's active set cheaply; the dual active-set method after it
+corrects any active set exactly."""
+
+
+def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None,
+             as_max_iter: int | None = None) -> Path:
     """Write the C code of ``controller`` (its settings as constructed) into ``folder``.
 
     Parameters
@@ -60,8 +80,13 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     folder : str or pathlib.Path
         Output folder, created if needed; files of an earlier generation are overwritten.
     max_iter : int or None, optional
-        OSQP iteration budget per step of the C code, ``>= 1``; default the larger of
-        :data:`C_MAX_ITER` and the controller's ``max_iter`` setting.
+        OSQP iteration budget of the C step's rescue run, ``>= 0`` (0: no rescue); default
+        :data:`C_MAX_ITER`.
+    as_max_iter : int or None, optional
+        Budget of active-set steps per control step (polish rounds and the dual active-set
+        method's working-set steps), ``>= 1``; default :data:`C_AS_STEPS_PER_ROW` per QP row,
+        at least :data:`C_AS_MIN_STEPS`. A step that exhausts it goes to OSQP's rescue,
+        then to the chain's last link.
 
     Returns
     -------
@@ -75,21 +100,23 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     MPCValueError
         A constrained controller with another backend than OSQP or without any limit.
     """
-    if max_iter is not None:
-        max_iter = check_positive_int("max_iter", max_iter)
+    max_iter = C_MAX_ITER if max_iter is None else check_nonneg_int("max_iter", max_iter)
+    if as_max_iter is not None:
+        as_max_iter = check_positive_int("as_max_iter", as_max_iter)
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    _remove_build_products(folder)
     defines, data = _dmc_constants(controller)
     sources = ["pmpc_dmc.c", "pmpc_data.c"]
     includes = ["-I."]
     if isinstance(controller, ConstrainedDMC):
-        qdef, qdata = _qp_constants(controller, max_iter)
+        qdef, qdata = _qp_constants(controller, max_iter, as_max_iter)
         defines.update(qdef)
         data += qdata
-        osqp_sources = _osqp_codegen(controller, folder / "osqp")
+        osqp_sources = _osqp_codegen(controller, folder / "osqp", max_iter)
         sources += list(QP_SOURCES) + osqp_sources
         includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
     names = COMMON_SOURCES + (QP_SOURCES if isinstance(controller, ConstrainedDMC) else ())
@@ -106,12 +133,27 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     (folder / "Makefile").write_text(makefile.replace("@SOURCES@", " ".join(sources))
                                      .replace("@INCLUDES@", " ".join(includes)))
     meta = _metadata(controller)
+    if isinstance(controller, ConstrainedDMC):
+        meta.update(as_step_budget=defines["PMPC_AS_MAX_ITER"], osqp_rescue_iter=max_iter)
     (folder / "pmpc.json").write_text(json.dumps(meta, indent=2))
     readme = src.joinpath("README.md.in").read_text()
-    (folder / "README.md").write_text(readme.format(**{k: v for k, v in meta.items() if k != "constraints"},
+    (folder / "README.md").write_text(readme.format(**{"as_step_budget": "-", "osqp_rescue_iter": 0, **meta},
                                                     limits=_limits_text(controller)))
     logger.info("generated %s C code into %s", kind.__name__, folder)
     return folder
+
+
+BUILD_PRODUCTS = ("libpmpc.a", "libpmpc.so", "replay")
+"""What ``make`` builds in a folder (with the object files)."""
+
+
+def _remove_build_products(folder: Path) -> None:
+    """Delete an earlier generation's build, so that a library compiled from other constants
+    is never loaded with this generation's metadata (``make`` does not track the headers)."""
+    for name in BUILD_PRODUCTS:
+        (folder / name).unlink(missing_ok=True)
+    for obj in folder.rglob("*.o"):
+        obj.unlink()
 
 
 def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
@@ -131,7 +173,7 @@ def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
     return defines, data
 
 
-def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, Any], str]:
+def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -> tuple[dict[str, Any], str]:
     """Defines and constants of the QP (fixed matrices, constant bounds, row blocks)."""
     if ctl.solver != "osqp":
         raise MPCValueError(f"the generated QP solver is OSQP: controller.solver must be 'osqp', got {ctl.solver!r}")
@@ -143,21 +185,29 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, 
     A, Pinv = st.A_dense, st.P_inv
     AP = A @ Pinv
     dup = _identical_row_pairs(A)
-    eps = (float(ctl.backend.settings["eps_abs"]),) + tuple(ctl.backend.stage_eps)
     brake = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
     n_stroke = rows.stroke.stop - rows.stroke.start
+    if as_max_iter is None:
+        as_max_iter = max(C_AS_MIN_STEPS, C_AS_STEPS_PER_ROW * st.n_rows)
     defines = {
         "PMPC_NR": st.n_rows, "PMPC_VOLT0": rows.voltage.start, "PMPC_NVOLT": rows.voltage.stop - rows.voltage.start,
         "PMPC_SLEW0": rows.slew.start, "PMPC_NSLEW": rows.slew.stop - rows.slew.start,
         "PMPC_STRK0": rows.stroke.start, "PMPC_NSTROKE": n_stroke, "PMPC_NSTROKE_ALLOC": max(1, n_stroke),
+        "PMPC_STROKE_MONOTONE": _stroke_rows_monotone(A[rows.stroke]),
+        "PMPC_VOLT_CUMSUM": bool(A[rows.voltage].shape == (ctl.m, ctl.m)
+                                 and np.array_equal(A[rows.voltage], np.tril(np.ones((ctl.m, ctl.m))))),
         "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
-        "PMPC_NSTAGES": len(eps), "PMPC_STAGE_EPS": "{" + ", ".join(c_double(e) for e in eps) + "}",
-        "PMPC_MAX_ITER": max_iter or max(C_MAX_ITER, int(ctl.backend.settings["max_iter"])), "PMPC_KKT_TOL": float(KKT_TOL),
-        "PMPC_ROUNDS": int(ROUNDS), "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
+        "PMPC_MAX_ITER": max_iter, "PMPC_AS_MAX_ITER": as_max_iter, "PMPC_KKT_TOL": float(KKT_TOL),
+        "PMPC_ROUNDS": C_POLISH_ROUNDS, "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
         "PMPC_BRAKE_STEP": float(brake),
     }
+    nz = A != 0.0
+    j0 = [int(np.argmax(r)) if r.any() else 0 for r in nz]
+    j1 = [int(r.size - np.argmax(r[::-1])) if r.any() else 0 for r in nz]
     data = (c_array("pmpc_Gt2", 2.0 * ctl.G.T, "PMPC_M * PMPC_P") + c_array("pmpc_Pd", st.P_dense, "PMPC_M * PMPC_M")
+            + c_array("pmpc_Kt", (-Pinv @ (2.0 * ctl.G.T)).T, "PMPC_P * PMPC_M")
+            + c_int_array("pmpc_A_j0", j0, "PMPC_NR") + c_int_array("pmpc_A_j1", j1, "PMPC_NR")
             + c_array("pmpc_Pinv", Pinv, "PMPC_M * PMPC_M") + c_array("pmpc_A", A, "PMPC_NR * PMPC_M")
             + c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")
             + c_array("pmpc_l0", zero.l, "PMPC_NR") + c_array("pmpc_h0", zero.u, "PMPC_NR")
@@ -166,13 +216,24 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int | None) -> tuple[dict[str, 
     return defines, data
 
 
-def _osqp_codegen(ctl: ConstrainedDMC, folder: Path) -> list[str]:
-    """OSQP's embedded solver for the controller's QP (vectors as parameters) in ``folder``;
+def _stroke_rows_monotone(rows: np.ndarray) -> bool:
+    """Whether each stroke row's coefficients are nonincreasing along the moves and end
+    >= 0: a prediction is then a nonnegative combination of the planned commands (the C
+    relaxation's condition, ``pmpc_qp.c``)."""
+    if not rows.size:
+        return False
+    return bool(np.all(np.diff(rows, axis=1) <= 0.0) and np.all(rows[:, -1] >= 0.0))
+
+
+def _osqp_codegen(ctl: ConstrainedDMC, folder: Path, max_iter: int) -> list[str]:
+    """OSQP's embedded solver for the controller's QP (vectors as parameters) in ``folder``,
+    with the budget ``max_iter`` (its first-stage tolerances otherwise the controller's);
     the C sources to compile, relative to the controller's folder."""
     import osqp
 
     problem = ctl.qp.problem(np.zeros(ctl.p), np.zeros(ctl.p), ctl.u0)
     settings = {k: v for k, v in ctl.backend.settings.items() if k != "time_limit"}
+    settings["max_iter"] = max(1, max_iter)   # 0: the C step never calls OSQP
     solver = osqp.OSQP()
     solver.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **settings)
     if folder.exists():
