@@ -98,7 +98,10 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     MPCTypeError
         ``controller`` is not a DMC or ConstrainedDMC.
     MPCValueError
-        A constrained controller with another backend than OSQP or without any limit.
+        A constrained controller with another backend than OSQP or without any limit, or
+        with speed-dependent stroke margins (:class:`identification.SpeedMargins`: the C
+        step keeps constant margins per prediction step only), or a controller with a
+        stick-slip compensation (not in C).
     """
     max_iter = C_MAX_ITER if max_iter is None else check_nonneg_int("max_iter", max_iter)
     if as_max_iter is not None:
@@ -106,6 +109,12 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
+    if controller.compensation is not None:
+        raise MPCValueError("controller has a stick-slip compensation (compensation=...), which the C step does "
+                            "not implement; generate the controller without it")
+    if isinstance(controller, ConstrainedDMC) and controller.qp.speed_margins is not None:
+        raise MPCValueError("controller has speed-dependent y_margin (SpeedMargins), which the C step does not "
+                            "implement; generate it with constant margins (a number or an array per step)")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     _remove_build_products(folder)

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from mpc import ClippedDMC, ConstrainedDMC, Constraints, DMC, MPCTypeError, MPCValueError, StepResponse
+from identification import DeadBand, SpeedMargins
+from mpc import StickSlipCompensation
 from mpc.codegen import CompiledController, build, generate
 from mpc.codegen.build import compiler_missing
 from mpc.codegen.equivalence import PYTHON_ONLY_PATHS, compare, record_loop, replay
@@ -171,6 +173,15 @@ def test_generate_rejects_what_c_does_not_implement(tmp_path):
         generate(ok, tmp_path / "d", max_iter=-1)
     with pytest.raises(MPCTypeError, match="max_iter"):
         generate(ok, tmp_path / "e", max_iter=2.5)
+    one = np.ones((3, 20))
+    speed = SpeedMargins(edges=np.array([1.0]), upper=one, lower=one, upper_gain=0 * one, lower_gain=0 * one,
+                         quantile=0.99, samples=np.ones(3))
+    with pytest.raises(MPCValueError, match="speed-dependent y_margin"):
+        generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, y_margin=speed), tmp_path / "f")
+    comp = StickSlipCompensation(DeadBand(lower=4.3, upper=5.7, neutral=5.0))
+    with pytest.raises(MPCValueError, match="stick-slip compensation"):
+        generate(DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp), tmp_path / "g")
+    assert not (tmp_path / "f").exists() and not (tmp_path / "g").exists()
 
 
 def test_cli_codegen_writes_a_folder_that_builds_and_a_readme_on_calling_it(tmp_path, capsys):
