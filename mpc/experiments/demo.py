@@ -180,7 +180,8 @@ def plot_steady_state(labels: Sequence[str], trajectories: Sequence[Any], window
         ax.set_xlabel("time [s]")
     axes[0].set_ylim(-2, 2)
     axes[0].set_ylabel("error w − y [mm]")
-    axes[-1].legend(loc="lower right", fontsize="x-small")
+    if segs:    # a run shorter than two settle windows has no plateau to show
+        axes[-1].legend(loc="lower right", fontsize="x-small")
     fig.suptitle("Settle windows (last 0.5 s of each plateau), zoom ±2 mm", fontsize="medium")
     fig.tight_layout()
     return fig
