@@ -284,7 +284,8 @@ def test_osqp_iteration_budget_bounds_all_stages_together():
     rng = np.random.default_rng(7)
     G, K, lam, c, f, w, u_prev = random_case(rng)
     qp = DenseQP(G, lam, c)
-    be = make_backend("osqp", {"max_iter": 10})   # below what these steps need
+    # below what these steps need; a one-step active-set finish cannot end them either
+    be = make_backend("osqp", {"max_iter": 10, "finish_iter": 4, "finish_steps": 1})
     warm, statuses = None, set()
     for k in range(30):
         sol = be.solve(qp.problem(f + 2.0 * k, w + 30.0 * math.sin(k / 3.0), u_prev), warm)

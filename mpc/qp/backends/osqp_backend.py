@@ -2,36 +2,48 @@
 :class:`~mpc.qp.formulation.QPStructure`, then per step ``update(q=, l=, u=)``,
 ``warm_start(x=, y=)`` and ``solve()``, with ``update_settings`` between the stages below.
 
-ADMM converges fast to a rough point and slowly to an accurate one, so a solve is staged:
+The backend is **OSQP + an exact active-set finish**: ADMM converges fast to a rough point
+and slowly to an accurate one, and a rough point is all an active-set method needs to start
+near the answer. The project's dual active-set method
+(:class:`~mpc.qp.dual_active_set.DualActiveSet`, Goldfarb-Idnani, hot-started, at most
+:meth:`~mpc.qp.dual_active_set.DualActiveSet.default_steps` steps) ends at the exact,
+verified solution or proves the QP infeasible. A solve is staged:
 
-0. With a dual warm start (the previous solution shifted), its active set is tried first by
-   the project's active-set polish (below): on consecutive steps the active set rarely
-   changes, and a verified point needs no ADMM iteration at all.
-1. ``eps_abs = eps_rel = 1e-2``: a rough point, which is all the polish needs to find the
-   active set (measured on the solver benchmark: about half the iterations of 1e-3 for the
-   same verified solutions). The ADMM point is accepted only if it passes an
-   independent KKT check (:meth:`QPProblem.is_optimal`, tolerance
-   :data:`~mpc.qp.polish.KKT_TOL`).
-2. Otherwise the project's active-set polish (:mod:`mpc.qp.polish`, robust to the
-   degenerate active sets of slew-limited runs that end at a voltage limit, where OSQP's
-   own polish fails) is tried on the ADMM point, accepted under the same check. OSQP's own
-   polishing is off by default: it prints "Polishing not needed" from its C code whatever
-   ``verbose`` says, and the project's polish does its job.
-3. Otherwise the tolerances tighten (``stage_eps``: 1e-3, 1e-5, then 1e-7), each stage continuing
-   from the previous iterate, with both polishes after each. If nothing verifies, the
-   tightest stage that OSQP reports converged is returned as ``SOLVED`` (OSQP's own
-   criterion: :meth:`Solution.is_optimal` then tells it is not exact); when no stage
-   converged, the last point is returned as ``INACCURATE`` or ``ITERATION_LIMIT`` (the
-   controller's chain then checks it and falls back).
+0. With a dual warm start (the previous solution shifted) that has a nonzero multiplier, the
+   dual method starts from its active set, **without any ADMM iteration**: on consecutive
+   steps the active set rarely changes, so it usually ends in one or two steps. On those
+   steps OSQP itself does not run (``Solution.iterations`` is 0; the active-set steps are in
+   ``Solution.active_set_steps``, the counts per stage in :attr:`Backend.finish_counts`).
+1. Otherwise (a first constrained step, or stage 0 not verified) a **short** ADMM run
+   (``eps_abs = eps_rel = 1e-2``, at most ``finish_iter`` iterations, default
+   :data:`FINISH_ITER`), then the dual method from the rows OSQP's iterate sees as active
+   (OSQP's own rule: row i at its lower bound if ``A_i x − l_i < −y_i``, at its upper one if
+   ``u_i − A_i x < y_i``). ``finish_iter = 0`` skips ADMM: the dual method starts cold from
+   eq 21's plan. ``finish_steps`` caps the dual method's steps per attempt (default its
+   :meth:`~mpc.qp.dual_active_set.DualActiveSet.default_steps`).
+   When the dual method proves the hard QP infeasible (stage 0 or 1), the solve returns
+   ``INFEASIBLE`` (the controller's chain then runs phase 1 of the softening).
+2. Only when the dual method hits its step cap or rounding breaks it (not seen on the
+   solver benchmark): the earlier ADMM schedule as a backup, continuing from the iterate:
+   ``eps`` 1e-2 (the rest of the stage-1 budget), then ``stage_eps`` (1e-3, 1e-5, 1e-7),
+   each point accepted only if it passes the KKT check (:meth:`QPProblem.is_optimal`,
+   tolerance :data:`~mpc.qp.polish.KKT_TOL`), else after the project's active-set polish
+   (:mod:`mpc.qp.polish`). If nothing verifies, the tightest stage that OSQP reports
+   converged is returned as ``SOLVED`` (OSQP's own criterion: :meth:`Solution.is_optimal`
+   then tells it is not exact); when no stage converged, the last point is returned as
+   ``INACCURATE`` or ``ITERATION_LIMIT`` (the controller's chain then checks it and falls
+   back). OSQP's own polishing is off by default: it prints "Polishing not needed" from its
+   C code whatever ``verbose`` says.
 
-Determinism: the budget is an **iteration count** (``max_iter`` for all stages together,
-default 1000). OSQP's wall-clock ``time_limit`` is off unless given explicitly (for paced
+Determinism: the budgets are **counts** (``max_iter`` ADMM iterations for all stages
+together, default 1000, and the dual method's step cap). OSQP's wall-clock ``time_limit`` is off unless given explicitly (for paced
 real-time runs), and ρ adapts at a fixed interval (``adaptive_rho_interval = 25``): OSQP's
 automatic interval (0) is chosen from the measured setup time, so a busy machine would
 change the iterates. The same inputs give the same moves on an idle and a loaded machine.
 
 ``verbose = False``: OSQP's C code prints nothing. Settings are checked at construction
-against :data:`SETTING_RULES` (OSQP's own validation rules, plus ``stage_eps``); an unknown
+against :data:`SETTING_RULES` (OSQP's own validation rules, plus ``stage_eps``,
+``finish_iter`` and ``finish_steps``); an unknown
 key or a bad value raises :class:`~mpc.errors.MPCValueError` naming it.
 
 Absent limits arrive as ``±inf`` in ``l``/``u``; osqp's ``setup`` and ``update`` clamp them
@@ -41,11 +53,13 @@ to ``±OSQP_INFTY``, its representation of an absent side.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..formulation import QPProblem, QPStructure, WarmStart
+from ..dual_active_set import DualActiveSet, DualResult, DualStatus
 from ..polish import KKT_TOL, ActiveSetPolish
 from ..solution import Solution, SolveStatus
 from ._common import check_settings, failed, is_bool, is_int, is_real, solved, without_rows
@@ -65,6 +79,9 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "verbose": False,
 }
 """OSQP settings of stage 1 (module docstring)."""
+
+FINISH_ITER = 25
+"""ADMM iterations of stage 1 before the dual active-set finish (setting ``finish_iter``)."""
 
 STAGE_EPS = (1e-3, 1e-5, 1e-7)
 """``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
@@ -92,6 +109,8 @@ SETTING_RULES = {
     "check_dualgap": (is_bool, "a bool"),
     "verbose": (lambda v: v is False or v == 0, "False (library code prints nothing)"),
     "time_limit": (is_real(0.0, open_lo=True), "a real > 0 (seconds, for paced real-time runs)"),
+    "finish_iter": (is_int(0), "an int >= 0 (ADMM iterations before the active-set finish)"),
+    "finish_steps": (is_int(1), "an int >= 1 (the active-set finish's step cap per attempt)"),
     "stage_eps": (lambda v: all(is_real(0.0, open_lo=True)(e) for e in v), "a sequence of reals > 0"),
 }
 """Accepted settings -> (check, what is allowed)."""
@@ -123,7 +142,7 @@ def is_available() -> bool:
 
 
 class Backend:
-    """OSQP, staged as in the module docstring.
+    """OSQP with the exact active-set finish, staged as in the module docstring.
 
     Parameters
     ----------
@@ -136,8 +155,13 @@ class Backend:
         How many times the solver was set up.
     matrix_updates : int
         How many times :meth:`update_structure` replaced the matrix values in place.
+    finish_counts : dict of str to int
+        How many solves ended where: ``"shifted"`` (stage 0, no ADMM), ``"short"`` (stage 1),
+        ``"backup"`` (stage 2 verified a point), ``"infeasible"`` (the dual method proved
+        the QP infeasible), ``"unverified"`` (nothing verified).
     stage_counts : list of int
-        How many solves were accepted at stage 1, 2, ... (and, last, how many verified none).
+        How many solves were verified without the backup (stages 0-1), at each backup
+        stage (eps 1e-2, then ``stage_eps``), and, last, how many verified none.
     """
 
     name = NAME
@@ -148,6 +172,8 @@ class Backend:
         self._osqp = osqp
         user = check_settings(NAME, settings, SETTING_RULES)
         self.stage_eps = tuple(float(e) for e in user.pop("stage_eps", STAGE_EPS))
+        self.finish_iter = int(user.pop("finish_iter", FINISH_ITER))
+        self.finish_steps: int | None = user.pop("finish_steps", None)
         self.settings = {**DEFAULT_SETTINGS, **user}
         S = osqp.SolverStatus
         self._status = {
@@ -161,15 +187,18 @@ class Backend:
         self._solver: Any = None
         self._structure: QPStructure | None = None
         self._polish: ActiveSetPolish | None = None
+        self._dual: DualActiveSet | None = None
         self.setups = 0
         self.matrix_updates = 0
-        self.stage_counts = [0] * (len(self.stage_eps) + 2)
+        self.finish_counts = {k: 0 for k in ("shifted", "short", "backup", "infeasible", "unverified")}
+        self.stage_counts = [0] * (len(self.stage_eps) + 3)
 
     def _setup(self, problem: QPProblem) -> None:
         s = self._osqp.OSQP()
         s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **self.settings)
         self._solver, self._structure = s, problem.structure
         self._polish = ActiveSetPolish(problem.structure)
+        self._dual = DualActiveSet(problem.structure)
         self.setups += 1
 
     def update_structure(self, structure: QPStructure) -> bool:
@@ -197,11 +226,12 @@ class Backend:
         self._solver.update(Px=np.asarray(structure.P.data, dtype=float), Ax=np.asarray(structure.A.data, dtype=float))
         self._structure = structure
         self._polish = ActiveSetPolish(structure)
+        self._dual = DualActiveSet(structure)
         self.matrix_updates += 1
         return True
 
     def _accept(self, problem: QPProblem, res: Any) -> tuple[np.ndarray, np.ndarray] | None:
-        """The verified exact solution from one stage's result, or None."""
+        """The verified exact solution from one backup stage's result, or None."""
         x = np.array(res.x, dtype=float)
         y = np.array(res.y, dtype=float)
         if not (np.isfinite(x).all() and np.isfinite(y).all()):
@@ -210,23 +240,25 @@ class Backend:
             return x, y
         return self._polish.polish(problem, x, y) if self._polish is not None else None
 
-    def _stages(self, problem: QPProblem) -> tuple[tuple[np.ndarray, np.ndarray] | None, Any, int, bool]:
-        """Run the stages (module docstring): the verified solution (or None), the result to
-        report otherwise, the iterations used and whether that result converged."""
+    def _stages(self, problem: QPProblem, iters: int) -> tuple[tuple[np.ndarray, np.ndarray] | None, Any, int, bool]:
+        """The backup (stage 2 of the module docstring), after ``iters`` ADMM iterations:
+        the verified solution (or None), the result to report otherwise, the iterations used
+        and whether that result converged."""
         solver, budget = self._solver, int(self.settings["max_iter"])
-        iters, res, got, converged = 0, None, None, None
+        res, got, converged = None, None, None
         eps_list = (float(self.settings["eps_abs"]),) + self.stage_eps
         try:
             for k, eps in enumerate(eps_list):
-                if k:
-                    solver.update_settings(eps_abs=eps, eps_rel=eps, max_iter=budget - iters)
+                if iters >= budget:
+                    break
+                solver.update_settings(eps_abs=eps, eps_rel=eps, max_iter=budget - iters)
                 run = solver.solve(raise_error=False)
                 iters += int(run.info.iter)
                 status = self._status.get(int(run.info.status_val))
                 if status in (SolveStatus.SOLVED, SolveStatus.INACCURATE, SolveStatus.ITERATION_LIMIT):
                     got = self._accept(problem, run)
                 if got is not None:
-                    self.stage_counts[k] += 1
+                    self.stage_counts[k + 1] += 1
                     break
                 if status is SolveStatus.SOLVED:
                     converged = run
@@ -235,12 +267,64 @@ class Backend:
                 if status is not SolveStatus.SOLVED or iters >= budget:
                     break   # infeasible, out of budget or broken: tighter stages cannot help
         finally:
-            if iters and len(eps_list) > 1:
-                solver.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"],
-                                       max_iter=budget)
+            self._restore()
         if got is None:
             self.stage_counts[-1] += 1
         return got, (converged if converged is not None else res), iters, converged is not None
+
+    def _restore(self) -> None:
+        """Stage 1's settings back (the next solve starts with them)."""
+        self._solver.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"],
+                                     max_iter=int(self.settings["max_iter"]))
+
+    def _short_run(self, problem: QPProblem) -> tuple[DualResult, int]:
+        """Stage 1: ``finish_iter`` ADMM iterations, then the dual method from the rows the
+        iterate sees as active (cold from eq 21's plan when ``finish_iter`` is 0)."""
+        if not self.finish_iter:
+            return self._dual.solve(problem, max_steps=self.finish_steps), 0
+        self._solver.update_settings(max_iter=min(self.finish_iter, int(self.settings["max_iter"])))
+        try:
+            run = self._solver.solve(raise_error=False)
+        finally:
+            self._restore()
+        x, y = np.asarray(run.x, dtype=float), np.asarray(run.y, dtype=float)
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
+            return self._dual.solve(problem, max_steps=self.finish_steps), int(run.info.iter)
+        Ax = problem.structure.A_dense @ x
+        upper = (problem.u - Ax) < y
+        active = ((Ax - problem.l) < -y) | upper
+        return self._dual.solve(problem, active, upper, self.finish_steps), int(run.info.iter)
+
+    def _finish(self, problem: QPProblem, warm: WarmStart | None, t0: float) -> tuple[Solution | None, int, int]:
+        """Stages 0 and 1: the verified or infeasible answer (None if neither), the ADMM
+        iterations and the active-set steps used."""
+        st = problem.structure
+        y = warm.y if (warm is not None and warm.y is not None and warm.y.shape == (st.n_rows,)) else None
+        steps = 0
+        if y is not None and np.any(y != 0.0):
+            got = self._dual.solve(problem, y != 0.0, y > 0.0, self.finish_steps)
+            steps += got.steps
+            if got.ok or got.status is DualStatus.INFEASIBLE:
+                return self._finished(problem, got, "shifted", 0, steps, t0), 0, steps
+        if warm is not None:
+            self._solver.warm_start(x=warm.x, y=y)
+        got, iters = self._short_run(problem)
+        steps += got.steps
+        if got.ok or got.status is DualStatus.INFEASIBLE:
+            return self._finished(problem, got, "short", iters, steps, t0), iters, steps
+        return None, iters, steps
+
+    def _finished(self, problem: QPProblem, got: DualResult, where: str, iters: int, steps: int,
+                  t0: float) -> Solution:
+        """The Solution of a dual-method result that solved or proved infeasibility."""
+        if got.ok:
+            self.finish_counts[where] += 1
+            self.stage_counts[0] += 1
+            return replace(solved(problem, got.x, NAME, t0, iters, y=got.y), active_set_steps=steps)
+        self.finish_counts["infeasible"] += 1
+        return replace(failed(problem, SolveStatus.INFEASIBLE, NAME, t0, iters,
+                              cause="primal infeasible (proved by the dual active-set method)"),
+                       active_set_steps=steps)
 
     def solve(self, problem: QPProblem, warm: WarmStart | None = None) -> Solution:
         """Solve one QP; never raises for solver trouble (the status says what happened).
@@ -261,27 +345,22 @@ class Backend:
                 self._setup(problem)
             else:
                 self._solver.update(q=problem.q, l=problem.l, u=problem.u)
-            y = warm.y if (warm is not None and warm.y is not None and warm.y.shape == (st.n_rows,)) else None
-            if y is not None and self._polish is not None:
-                # the previous step's active set, shifted, is usually this step's: try it first
-                got = self._polish.polish(problem, warm.x, y, from_multipliers=True)
-                if got is not None:
-                    self.stage_counts[0] += 1
-                    return solved(problem, got[0], NAME, t0, 0, y=got[1])
-            if warm is not None:
-                self._solver.warm_start(x=warm.x, y=y)
-            got, res, iters, converged = self._stages(problem)
+            done, iters, steps = self._finish(problem, warm, t0)
+            if done is not None:
+                return done
+            got, res, iters, converged = self._stages(problem, iters)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
             self._solver = None
             return failed(problem, SolveStatus.ERROR, NAME, t0, cause=f"{type(exc).__name__}: {exc}")
+        self.finish_counts["backup" if got is not None else "unverified"] += 1
         if got is not None:
-            return solved(problem, got[0], NAME, t0, iters, y=got[1])
+            return replace(solved(problem, got[0], NAME, t0, iters, y=got[1]), active_set_steps=steps)
         status = SolveStatus.SOLVED if converged else self._status.get(int(res.info.status_val), SolveStatus.ERROR)
         if status in (SolveStatus.SOLVED, SolveStatus.INACCURATE, SolveStatus.ITERATION_LIMIT):
             sol = solved(problem, np.array(res.x, dtype=float), NAME, t0, iters,
                          y=np.array(res.y, dtype=float), status=status)
-            return sol
-        return failed(problem, status, NAME, t0, iters, cause=str(res.info.status))
+            return replace(sol, active_set_steps=steps)
+        return replace(failed(problem, status, NAME, t0, iters, cause=str(res.info.status)), active_set_steps=steps)
 
 
 def _same_pattern(a: Any, b: Any) -> bool:
