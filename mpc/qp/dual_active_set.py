@@ -49,7 +49,7 @@ from numba import njit
 from .formulation import QPProblem, QPStructure
 from .polish import KKT_TOL
 
-__all__ = ["DualActiveSet", "DualResult", "DualStatus", "MIN_STEPS", "STEPS_PER_ROW"]
+__all__ = ["DualActiveSet", "DualResult", "DualStatus", "MIN_STEPS", "STEPS_PER_ROW", "load_kernel"]
 
 STEPS_PER_ROW = 2
 """Default cap on the active-set steps per row of ``A`` (module docstring)."""
@@ -168,6 +168,16 @@ class DualActiveSet:
         if problem.is_optimal(x, y, KKT_TOL):
             return DualResult(DualStatus.SOLVED, x, y, int(steps))
         return DualResult(DualStatus.FAILED, None, None, int(steps))
+
+
+def load_kernel() -> None:
+    """Compile (or load from numba's cache) the compiled kernel now, on a 1 × 1 QP, so that
+    the first control step does not pay for it (a backend calls this at construction)."""
+    one = np.ones((1, 1))
+    b = _Buffers(1, 1)
+    _solve_kernel(one, one, one, np.zeros(1), np.zeros(1), np.full(1, -1.0), np.ones(1),
+                  np.zeros(1, dtype=np.bool_), np.ones(1, dtype=np.bool_), 4,
+                  b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
 
 
 class _Buffers:

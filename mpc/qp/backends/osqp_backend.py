@@ -59,7 +59,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..formulation import QPProblem, QPStructure, WarmStart
-from ..dual_active_set import DualActiveSet, DualResult, DualStatus
+from ..dual_active_set import DualActiveSet, DualResult, DualStatus, load_kernel
 from ..polish import KKT_TOL, ActiveSetPolish
 from ..solution import Solution, SolveStatus
 from ._common import check_settings, failed, is_bool, is_int, is_real, solved, without_rows
@@ -171,6 +171,7 @@ class Backend:
 
         self._osqp = osqp
         user = check_settings(NAME, settings, SETTING_RULES)
+        load_kernel()   # numba's compilation or cache load here, not in the first control step
         self.stage_eps = tuple(float(e) for e in user.pop("stage_eps", STAGE_EPS))
         self.finish_iter = int(user.pop("finish_iter", FINISH_ITER))
         self.finish_steps: int | None = user.pop("finish_steps", None)
