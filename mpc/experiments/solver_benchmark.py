@@ -501,12 +501,26 @@ def _scenario_rows(scen: str, entries: list[tuple[str, Callable[[], Any], bool]]
         rows.append(row)
         if name == "osqp":
             s2 = sum(sum(getattr(ctl.backend, "stage_counts", [0])[1:]) for _, _, ctl in runs[name])
-            notes.append(f"{scen}: OSQP needed its tighter stages (or verified none) in {s2} of {row.steps} steps")
+            notes.append(f"{scen}: OSQP needed its ADMM backup stages (or verified none) in {s2} of {row.steps} steps")
+            notes.append(f"{scen}: OSQP's exact active-set finish: {_finish_note(runs[name])}")
         reasons = sorted({sol.cause for _, rec, _ in runs[name] if rec is not None
                           for sol, _ in rec.records if sol is not None and sol.fallback})
         if reasons:
             notes.append(f"{scen}: {name} fallbacks: {'; '.join(reasons)}")
     return rows, notes
+
+
+def _finish_note(runs: list[tuple[Any, Any, Any]]) -> str:
+    """Where OSQP's solves ended (its ``finish_counts``) and the histogram of the dual
+    active-set steps per QP solve (``Solution.active_set_steps``), over all rounds."""
+    counts: dict[str, int] = {}
+    for _, _, ctl in runs:
+        for k, v in getattr(ctl.backend, "finish_counts", {}).items():
+            counts[k] = counts.get(k, 0) + v
+    steps = np.array([s.active_set_steps for _, rec, _ in runs if rec is not None
+                      for s, _ in rec.records if s is not None and s.path != "unconstrained"], dtype=float)
+    where = ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+    return f"solves ended {where}; active-set steps per QP step: {iteration_histogram(steps)}"
 
 
 def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], have_dompc: bool,
