@@ -134,3 +134,25 @@ def test_without_rows_is_eq21():
     got = DualActiveSet(qp.structure).solve(pr)
     assert got.ok
     np.testing.assert_allclose(got.x, qp.unconstrained_plan(pr), atol=1e-12)
+
+
+def test_osqp_backend_finishes_exactly_and_counts_where():
+    """Through the OSQP backend: a sequence of related QPs (warm-started by the shift) is
+    solved exactly, ended by the active-set finish, with the steps reported."""
+    rng = np.random.default_rng(8)
+    G, lam, c, f, w, u_prev = _case(rng, 40, 20)
+    qp = DenseQP(G, lam, c)
+    be, daqp = make_backend("osqp"), make_backend("daqp")
+    warm = None
+    for k in range(25):
+        pr = qp.problem(f + 1.5 * k, w + 40.0 * np.sin(k / 4.0), u_prev)
+        sol, ref = be.solve(pr, warm), daqp.solve(pr)
+        assert sol.ok == ref.ok
+        if ref.ok:
+            assert sol.is_optimal(1e-7) and sol.active_set_steps >= 1
+            np.testing.assert_allclose(sol.x, ref.x, atol=1e-7, rtol=0)
+            warm = qp.shift(sol.x, sol.y)
+        else:
+            assert sol.status == "infeasible"
+    fc = be.finish_counts
+    assert fc["shifted"] + fc["short"] + fc["infeasible"] == 25 and fc["shifted"] >= 10
