@@ -35,6 +35,7 @@ Links 4-6 give status ``FALLBACK`` with the first failure as ``cause``.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import replace
 
@@ -45,6 +46,8 @@ from .backends import QPBackend, available_backends, make_backend
 from .formulation import DenseQP, QPProblem, WarmStart
 from .min_violation import MinimumViolation, MinimumViolationLP
 from .solution import Solution, SolveStatus
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["HARD_TOL", "STROKE_TOL", "SolveChain", "projected_plan"]
 
@@ -122,6 +125,24 @@ class SolveChain:
         # phase 1's LP model, built now (not at the first step whose limits cannot be met)
         self._lp = MinimumViolationLP(qp.structure) if c.has_y_limits else None
         self._infeasible_before = False
+        self.prepare()
+
+    def prepare(self) -> None:
+        """Set the backends up for the QP's current structure now (OSQP's setup and
+        factorisation, DAQP's model), not in the first control step that needs them; after
+        :meth:`DenseQP.replace_G` rebuilt the structure, call it again (or the next solve
+        sets up). Solver trouble here is left to that solve, which reports it."""
+        c = self.qp.constraints
+        u = 0.5 * (c.u_min + c.u_max) if math.isfinite(c.u_min + c.u_max) else 0.0
+        zeros = np.zeros(self.qp.p)
+        probe = self.qp.problem(zeros, zeros, u)
+        for b in (self.backend, self.second):
+            prepare = getattr(b, "prepare", None)
+            if callable(prepare):
+                try:
+                    prepare(probe)
+                except Exception:    # noqa: BLE001 - the first solve sets up again and reports it
+                    logger.debug("backend %s: setup ahead of the first step failed", b.name, exc_info=True)
 
     # ------------------------------------------------------------------ links
     def solve(self, problem: QPProblem, u_prev: float, warm: WarmStart | None) -> Solution:

@@ -118,7 +118,10 @@ class DualActiveSet:
 
     def __init__(self, structure: QPStructure) -> None:
         self.structure = structure
-        A = np.ascontiguousarray(structure.A_dense, dtype=float)
+        # a writable C copy: the structure's arrays are read-only, and numba types a read-only
+        # array differently, so the kernel loaded by load_kernel() would not serve them and
+        # the first control step would compile (measured: 20-36 ms on the first QP step)
+        A = np.array(structure.A_dense, dtype=float, order="C")
         self._A = A
         self._AP = np.ascontiguousarray(A @ structure.P_inv)
         self._S = np.ascontiguousarray(self._AP @ A.T)

@@ -38,6 +38,9 @@ class QPBackend(Protocol):
         """Solve one QP, optionally from a warm start."""
         ...
 
+    # optional: ``prepare(problem)`` sets the solver up for the problem's structure ahead of
+    # the first solve (osqp, daqp, quadprog have it; :class:`mpc.qp.chain.SolveChain` calls it)
+
 
 def _module(name: str) -> Any:
     return importlib.import_module(f"{__name__}.{BACKEND_MODULES[name]}")

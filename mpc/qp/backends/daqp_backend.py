@@ -102,6 +102,19 @@ class Backend:
         self._keep_step: tuple[np.ndarray, ...] = ()
         self.setups = 0
 
+    def prepare(self, problem: QPProblem) -> None:
+        """Set the solver up for ``problem``'s structure now (the controller calls this at
+        construction), so that the first control step that needs the solver does not pay
+        for the setup; nothing happens when it is already set up for that structure.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            Any QP of the structure (its vectors only need ``l <= u``).
+        """
+        if self._model is None or self._structure is not problem.structure:
+            self._setup(problem)
+
     def _setup(self, problem: QPProblem) -> None:
         st = problem.structure
         model = self._daqp.Model()

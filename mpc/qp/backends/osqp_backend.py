@@ -194,6 +194,19 @@ class Backend:
         self.finish_counts = {k: 0 for k in ("shifted", "short", "backup", "infeasible", "unverified")}
         self.stage_counts = [0] * (len(self.stage_eps) + 3)
 
+    def prepare(self, problem: QPProblem) -> None:
+        """Set the solver up for ``problem``'s structure now (the controller calls this at
+        construction), so that the first control step that needs the solver does not pay
+        for the setup; nothing happens when it is already set up for that structure.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            Any QP of the structure (its vectors only need ``l <= u``).
+        """
+        if self._solver is None or self._structure is not problem.structure:
+            self._setup(problem)
+
     def _setup(self, problem: QPProblem) -> None:
         s = self._osqp.OSQP()
         s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **self.settings)

@@ -54,6 +54,19 @@ class Backend:
         self._solve_qp = quadprog.solve_qp
         self._structure: QPStructure | None = None
 
+    def prepare(self, problem: QPProblem) -> None:
+        """Set the solver up for ``problem``'s structure now (the controller calls this at
+        construction), so that the first control step that needs the solver does not pay
+        for the setup; nothing happens when it is already set up for that structure.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            Any QP of the structure (its vectors only need ``l <= u``).
+        """
+        if self._structure is not problem.structure:
+            self._setup(problem.structure)
+
     def _setup(self, st: QPStructure) -> None:
         R = np.linalg.cholesky(st.P_dense).T          # P = RᵀR, R upper triangular
         self._Rinv = np.linalg.solve(R, np.eye(st.n))  # R⁻¹ (upper triangular)
