@@ -42,7 +42,8 @@ fastest bin covers every faster speed); cells (bin and step) with fewer than
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from bisect import bisect_right
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -127,6 +128,9 @@ class SpeedMargins:
     lower_gain: np.ndarray
     quantile: float
     samples: np.ndarray
+    _edge_list: tuple = field(init=False, repr=False, compare=False)
+    _k_upper: np.ndarray = field(init=False, repr=False, compare=False)
+    _k_lower: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         e = np.asarray(self.edges, dtype=float)
@@ -149,6 +153,12 @@ class SpeedMargins:
             shape = a.shape
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        # derived, for the per-step lookup: the edges as a tuple (bisect), c/(1+c)
+        object.__setattr__(self, "_edge_list", tuple(float(v) for v in e))
+        for name, gain in (("_k_upper", self.upper_gain), ("_k_lower", self.lower_gain)):
+            k = gain / (1.0 + gain)
+            k.setflags(write=False)
+            object.__setattr__(self, name, k)
 
     @property
     def horizon(self) -> int:
@@ -164,10 +174,10 @@ class SpeedMargins:
             ``y(t) − y(t − 1)``, mm per sample.
         """
         s = float(speed)
-        if not np.isfinite(s):
+        if s != s or s in (np.inf, -np.inf):
             s = 0.0
-        i = int(np.searchsorted(self.edges, abs(s), side="right"))
-        nb = self.edges.size
+        i = bisect_right(self._edge_list, abs(s))
+        nb = len(self._edge_list)
         return nb + (i if s > 0 else -i)
 
     def at(self, speed: float, p: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -206,7 +216,8 @@ class SpeedMargins:
                 p: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The margins ``δ_1..δ_p`` (mm) of the upper and the lower limit at a measured
         speed and position: ``max(a, c/(1+c)·d)`` with ``d`` the distance to that limit
-        (``>= 0``; 0 for an infinite limit's margin, module docstring). A relative overrun
+        (``>= 0``, at most ``y_max − y_min``; 0 for an infinite limit's margin, module
+        docstring). A relative overrun
     needs the prediction to travel at least ``small_mm``: where the records never saw
     that from rest within k steps, ``c_k`` at rest is 0.
 
@@ -223,10 +234,28 @@ class SpeedMargins:
         """
         i = self.bin(speed)
         a_up, a_lo = self._rows(i, p, self.upper, self.lower)
-        c_up, c_lo = self._rows(i, p, self.upper_gain, self.lower_gain)
-        d_up = max(y_max - y, 0.0) if np.isfinite(y_max) else 0.0
-        d_lo = max(y - y_min, 0.0) if np.isfinite(y_min) else 0.0
-        return (np.maximum(a_up, c_up / (1.0 + c_up) * d_up), np.maximum(a_lo, c_lo / (1.0 + c_lo) * d_lo))
+        k_up, k_lo = self._rows(i, p, self._k_upper, self._k_lower)
+        finite = abs(y_max - y_min) != np.inf
+        band = y_max - y_min if finite else np.inf
+        d_up = min(max(y_max - y, 0.0), band) if abs(y_max) != np.inf else 0.0
+        d_lo = min(max(y - y_min, 0.0), band) if abs(y_min) != np.inf else 0.0
+        return np.maximum(a_up, k_up * d_up), np.maximum(a_lo, k_lo * d_lo)
+
+    def columns(self, steps: Sequence[int] | np.ndarray) -> "SpeedMargins":
+        """The margins of the prediction steps ``steps`` only (0-based; beyond
+        :attr:`horizon` the last step's), so that :meth:`margins` with ``p=None`` returns
+        exactly the values a QP's stroke rows need (computed once, not per step).
+
+        Parameters
+        ----------
+        steps : sequence of int
+            Prediction steps (0-based), ``>= 0``.
+        """
+        idx = np.minimum(np.asarray(steps, dtype=int), self.horizon - 1)
+        if idx.size == 0 or idx.min() < 0:
+            raise IdentificationValueError(f"steps must be a non-empty sequence of steps >= 0, got {steps!r}")
+        return SpeedMargins(self.edges, self.upper[:, idx], self.lower[:, idx], self.upper_gain[:, idx],
+                            self.lower_gain[:, idx], self.quantile, self.samples)
 
     def largest(self) -> float:
         """The largest offset ``a`` in either table (mm)."""

@@ -386,6 +386,20 @@ def stroke_multiplier_sum(problem: QPProblem, y: np.ndarray) -> float:
     return float(np.abs(np.asarray(y, dtype=float)[problem.structure.rows.stroke]).sum())
 
 
+def _margins_may_cross(sm: SpeedMargins, c: Constraints) -> bool:
+    """Whether speed margins can ever leave no room between the stroke limits: an offset
+    plus the other side's largest margin (its offset, or its relative overrun times a
+    distance of at most the band, :meth:`identification.SpeedMargins.margins`) beyond
+    the band. False lets :meth:`DenseQP.problem` skip the per-step check."""
+    band = c.y_max - c.y_min
+    if not math.isfinite(band):
+        return False
+    k_up, k_lo = sm.upper_gain / (1.0 + sm.upper_gain), sm.lower_gain / (1.0 + sm.lower_gain)
+    up = np.maximum(sm.upper, k_up * band).max()
+    lo = np.maximum(sm.lower, k_lo * band).max()
+    return bool(up + lo > band)
+
+
 def _as_matrix(name: str, value: object) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.ndim != 2 or a.size == 0:
@@ -518,6 +532,13 @@ class DenseQP:
         idle = rows.stroke.start + np.flatnonzero(~np.any(A[rows.stroke] != 0.0, axis=1))
         live = np.setdiff1d(np.arange(rows.stroke.start, rows.stroke.stop), idle)
         self._stroke_live = (live, steps[live - rows.stroke.start])   # rows of A, their steps
+        self._speed_cols = (None if self.speed_margins is None or not live.size
+                            else self.speed_margins.columns(self._stroke_live[1]))
+        self._may_cross = self._speed_cols is not None and _margins_may_cross(self._speed_cols, self.constraints)
+        if live.size and np.array_equal(live, np.arange(live[0], live[0] + live.size)):
+            self._live_index: slice | np.ndarray = slice(int(live[0]), int(live[0]) + live.size)
+        else:
+            self._live_index = live
         self._l0[idle] = np.where(np.isfinite(self._l0[idle]), -1.0, -math.inf)
         self._u0[idle] = np.where(np.isfinite(self._u0[idle]), 1.0, math.inf)
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
@@ -618,24 +639,23 @@ class DenseQP:
         fu[self.p] = u_prev
         d = self._B @ fu
         l, u = self._l0 - d, self._u0 - d
-        if self.speed_margins is not None and self._stroke_live[0].size:
+        if self._speed_cols is not None:
             self._tighten(l, u, speed, float(f[0]) if y is None else y)
         return QPProblem(self.structure, q, l, u)
 
     def _tighten(self, l: np.ndarray, u: np.ndarray, speed: float, y: float) -> None:
         """Move the live stroke rows' bounds in by the speed margins (module docstring)."""
-        rows, steps = self._stroke_live
+        rows = self._live_index
         c = self.constraints
-        up, lo = self.speed_margins.margins(speed, y, c.y_min, c.y_max, self.p)
-        up, lo = up[steps], lo[steps]
-        band = c.y_max - c.y_min
-        total = up + lo
-        if np.isfinite(band) and np.any(total > band):
+        up, lo = self._speed_cols.margins(speed, y, c.y_min, c.y_max)
+        if self._may_cross and up.max() + lo.max() > c.y_max - c.y_min:
+            band = c.y_max - c.y_min
+            total = up + lo
             scale = np.where(total > band, band * (1.0 - 1e-9) / np.maximum(total, 1e-300), 1.0)
             up, lo = up * scale, lo * scale
-        if math.isfinite(c.y_max):
+        if c.y_max != math.inf:
             u[rows] -= up
-        if math.isfinite(c.y_min):
+        if c.y_min != -math.inf:
             l[rows] += lo
 
     def unconstrained_plan(self, problem: QPProblem) -> np.ndarray:

@@ -144,3 +144,17 @@ def test_bad_fit_arguments_are_refused():
         speed_margins(model, moving, 10)
     with pytest.raises(ValueError, match="small_mm"):
         speed_margins(model, d, 10, small_mm=0.0)
+
+
+def test_columns_keep_only_the_steps_asked_for_and_hold_the_last_beyond_the_horizon():
+    up = np.arange(15.0).reshape(5, 3)
+    sm = SpeedMargins(edges=np.array([0.1, 2.0]), upper=up, lower=up + 1, upper_gain=up / 100,
+                      lower_gain=up / 50, quantile=0.9, samples=np.ones(5))
+    cols = sm.columns([1, 2, 7])
+    assert cols.horizon == 3 and np.array_equal(cols.upper[:, 0], up[:, 1])
+    assert np.array_equal(cols.upper[:, 2], up[:, 2])                # step 7: the last column
+    a, b = cols.margins(1.0, 50.0, 0.0, 100.0)
+    c, d = sm.margins(1.0, 50.0, 0.0, 100.0, p=8)
+    assert np.allclose(a, c[[1, 2, 7]]) and np.allclose(b, d[[1, 2, 7]])
+    with pytest.raises(ValueError, match="steps"):
+        sm.columns([])
