@@ -136,6 +136,7 @@ class BenchmarkRow:
     u_violations: int
     times_us: np.ndarray = field(repr=False, compare=False)
     iterations: np.ndarray = field(repr=False, compare=False)
+    cpu_max_us: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -339,11 +340,11 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
     valid = its[its >= 0]
     im, ip, ix = _percentiles(valid)
     cpu = np.concatenate([np.asarray(rec.cpu) for rec in recs]) * 1e6 if recs else np.zeros(0)
-    cm, cp, _ = _percentiles(cpu)
+    cm, cp, cx = _percentiles(cpu)
     act = _active(recs[0].records) if recs and sols else math.nan
     return BenchmarkRow(scenario, name, int(t_us.size), med, p99, mx, im, ip, ix, int(fb), cm, cp, act,
                         float(met.iae), float(np.max(traj.y)), int(met.y_violations), int(met.u_violations),
-                        t_us, its[: traj.t.size] if its.size else its)
+                        t_us, its[: traj.t.size] if its.size else its, cx)
 
 
 def _bench_model(seed: int, Ts: float, identify: bool, p: int,
@@ -541,6 +542,8 @@ def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], ha
         o = by["osqp"]
         targets.append(TargetCheck(scen, "OSQP max step [µs]", o.max_us, f"<= Ts/4 = {Ts / 4 * 1e6:.0f}",
                                    o.max_us <= Ts / 4 * 1e6))
+        targets.append(TargetCheck(scen, "OSQP max step, CPU time (no preemption) [µs]", o.cpu_max_us,
+                                   f"<= Ts/4 = {Ts / 4 * 1e6:.0f} (diagnostic)", o.cpu_max_us <= Ts / 4 * 1e6))
         targets.append(TargetCheck(scen, "OSQP p99 / own median, CPU time (no preemption)",
                                    o.cpu_p99_us / o.cpu_median_us, "<= 5 (diagnostic)",
                                    o.cpu_p99_us / o.cpu_median_us <= 5.0))
