@@ -40,6 +40,7 @@ import numpy as np
 
 from ._validation import check_positive, check_real
 from .errors import MPCTypeError, MPCValueError
+from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard
 from .metrics import Metrics, compute_metrics
 
@@ -381,27 +382,28 @@ def run_closed_loop(
     clock = time.perf_counter if clock is None else clock
     sleep = time.sleep if sleep is None else sleep
     t_start = clock()
-    for k in range(n):
-        if realtime:
-            scheduled = t_start + k * Ts
-            delay = scheduled - clock()
-            if delay > 0:
-                sleep(delay)
-        y, bad[k] = guard.screen(y, controller, k)
-        wk = ref(k)
-        w_arg: Any = wk if horizon is None else np.array([ref(k + j) for j in range(1, horizon + 1)])
-        c0 = clock()
-        u = controller.step(y, w_arg)
-        c1 = clock()
-        u = float(u)
-        if not math.isfinite(u):
-            raise MPCValueError(f"controller returned a non-finite command {u} at sample {k}")
-        ys[k], us[k], ws[k], st[k] = y, u, wk, c1 - c0
-        if lat is not None:
-            lat[k] = c1 - (t_start + k * Ts)
-        y = plant.step(u, Ts)
-        if realtime and clock() > t_start + (k + 1) * Ts:
-            misses += 1
+    with frozen_heap():    # no full collection of the whole heap inside the loop (mpc.heap)
+        for k in range(n):
+            if realtime:
+                scheduled = t_start + k * Ts
+                delay = scheduled - clock()
+                if delay > 0:
+                    sleep(delay)
+            y, bad[k] = guard.screen(y, controller, k)
+            wk = ref(k)
+            w_arg: Any = wk if horizon is None else np.array([ref(k + j) for j in range(1, horizon + 1)])
+            c0 = clock()
+            u = controller.step(y, w_arg)
+            c1 = clock()
+            u = float(u)
+            if not math.isfinite(u):
+                raise MPCValueError(f"controller returned a non-finite command {u} at sample {k}")
+            ys[k], us[k], ws[k], st[k] = y, u, wk, c1 - c0
+            if lat is not None:
+                lat[k] = c1 - (t_start + k * Ts)
+            y = plant.step(u, Ts)
+            if realtime and clock() > t_start + (k + 1) * Ts:
+                misses += 1
     return Trajectory(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),

@@ -53,6 +53,7 @@ import numpy as np
 
 from plant.hil_protocol import DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status
 
+from .heap import frozen_heap
 from ._validation import check_positive_int, check_real
 from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
 from .errors import MPCTypeError, MPCValueError
@@ -346,7 +347,8 @@ def run_remote(
     link = _Link(address, key, Ts)
     try:
         link.connect(connect_timeout)
-        rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
+        with frozen_heap():   # no full collection of the whole heap inside the loop (mpc.heap)
+            rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
         for _ in range(3):                          # UDP: say it more than once
             link.send(Kind.BYE)
     finally:
