@@ -131,6 +131,8 @@ class SpeedMargins:
     _edge_list: tuple = field(init=False, repr=False, compare=False)
     _k_upper: np.ndarray = field(init=False, repr=False, compare=False)
     _k_lower: np.ndarray = field(init=False, repr=False, compare=False)
+    _a2: np.ndarray = field(init=False, repr=False, compare=False)
+    _k2: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         e = np.asarray(self.edges, dtype=float)
@@ -159,6 +161,9 @@ class SpeedMargins:
             k = gain / (1.0 + gain)
             k.setflags(write=False)
             object.__setattr__(self, name, k)
+        # both sides stacked per bin, (nbin, 2, horizon): one multiply and one maximum a step
+        object.__setattr__(self, "_a2", np.stack([self.upper, self.lower], axis=1))
+        object.__setattr__(self, "_k2", np.stack([self._k_upper, self._k_lower], axis=1))
 
     @property
     def horizon(self) -> int:
@@ -233,12 +238,16 @@ class SpeedMargins:
             Steps wanted, as for :meth:`at`.
         """
         i = self.bin(speed)
-        a_up, a_lo = self._rows(i, p, self.upper, self.lower)
-        k_up, k_lo = self._rows(i, p, self._k_upper, self._k_lower)
         finite = abs(y_max - y_min) != np.inf
         band = y_max - y_min if finite else np.inf
         d_up = min(max(y_max - y, 0.0), band) if abs(y_max) != np.inf else 0.0
         d_lo = min(max(y - y_min, 0.0), band) if abs(y_min) != np.inf else 0.0
+        if p is None or p == self.horizon:
+            both = self._k2[i] * np.array(((d_up,), (d_lo,)))
+            np.maximum(both, self._a2[i], out=both)
+            return both[0], both[1]
+        a_up, a_lo = self._rows(i, p, self.upper, self.lower)
+        k_up, k_lo = self._rows(i, p, self._k_upper, self._k_lower)
         return np.maximum(a_up, k_up * d_up), np.maximum(a_lo, k_lo * d_lo)
 
     def columns(self, steps: Sequence[int] | np.ndarray) -> "SpeedMargins":
