@@ -317,7 +317,7 @@ def _cells(e: np.ndarray, disp: np.ndarray, bins: np.ndarray, nbin: int, q: floa
 
 def speed_margins(model: PolynomialModel, records: IOData | Sequence[IOData], horizon: int,
                   quantile: float = 0.99, *, edges: Sequence[float] = DEFAULT_SPEED_EDGES,
-                  min_samples: int = 20, small_mm: float = 2.0) -> SpeedMargins:
+                  min_samples: int = 20, small_mm: float = 20.0) -> SpeedMargins:
     """Fit :class:`SpeedMargins` on records (e.g. the validation experiment and a
     :func:`identification.braking_experiment`).
 
@@ -337,7 +337,12 @@ def speed_margins(model: PolynomialModel, records: IOData | Sequence[IOData], ho
         Fewest samples for a cell to have its own values, ``>= 1``. Default 20.
     small_mm : float, optional
         Predicted displacement (mm, ``> 0``) below which a sample counts towards the
-        offset ``a`` rather than the relative overrun ``c``. Default 2.
+        offset ``a`` rather than the relative overrun ``c``. Default 20: the relative
+        error of short predicted travels is large (a 2 mm plan overrun by 2 mm is 100 %),
+        and multiplied by the distance to a limit it would tighten the limits by tens of
+        millimetres far from them (on the limits demo, p = 40: IAE 168 with 2 mm, 121 with
+        20 mm, 137 with 50 mm and the target no longer reached; bench scenario within the
+        bound for all three).
 
     Returns
     -------
