@@ -129,13 +129,16 @@ class SolveChain:
 
     def prepare(self) -> None:
         """Set the backends up for the QP's current structure now (OSQP's setup and
-        factorisation, DAQP's model), not in the first control step that needs them; after
+        factorisation, DAQP's model, a first solve of phase 1's LP), not in the first
+        control step that needs them; after
         :meth:`DenseQP.replace_G` rebuilt the structure, call it again (or the next solve
         sets up). Solver trouble here is left to that solve, which reports it."""
         c = self.qp.constraints
         u = 0.5 * (c.u_min + c.u_max) if math.isfinite(c.u_min + c.u_max) else 0.0
         zeros = np.zeros(self.qp.p)
         probe = self.qp.problem(zeros, zeros, u)
+        if self._lp is not None:
+            self._lp.solve(probe)   # HiGHS' first solve allocates and factors: not in a control step
         for b in (self.backend, self.second):
             prepare = getattr(b, "prepare", None)
             if callable(prepare):
