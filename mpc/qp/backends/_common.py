@@ -116,3 +116,29 @@ def without_rows(problem: QPProblem, name: str, t0: float) -> Solution:
     """A QP without any finite row: the linear system ``P x = −q`` (eq 21), by numpy."""
     x = -(problem.structure.P_inv @ problem.q)
     return solved(problem, x, name, t0, 0, y=np.zeros(0))
+
+
+class SetUpAhead:
+    """Mixin of the backends that set their solver up once per QP structure (osqp, daqp,
+    quadprog): :meth:`prepare` runs that setup ahead of the first solve. A backend says
+    whether it is set up for a structure (:meth:`_is_set_up_for`) and how to set up
+    (:meth:`_set_up`)."""
+
+    def prepare(self, problem: QPProblem) -> None:
+        """Set the solver up for ``problem``'s structure now (the controller's chain calls
+        this at construction), so that the first control step that needs the solver does
+        not pay for the setup; nothing happens when it is already set up for it.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            Any QP of the structure (its vectors only need ``l <= u``).
+        """
+        if not self._is_set_up_for(problem.structure):
+            self._set_up(problem)
+
+    def _is_set_up_for(self, structure: Any) -> bool:   # pragma: no cover - each backend's
+        raise NotImplementedError
+
+    def _set_up(self, problem: QPProblem) -> None:      # pragma: no cover - each backend's
+        raise NotImplementedError

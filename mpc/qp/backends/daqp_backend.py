@@ -33,7 +33,7 @@ import numpy as np
 from ...errors import MPCValueError
 from ..formulation import QPProblem, QPStructure, WarmStart
 from ..solution import Solution, SolveStatus
-from ._common import check_settings, failed, is_int, is_real, solved, without_rows
+from ._common import SetUpAhead, check_settings, failed, is_int, is_real, solved, without_rows
 
 NAME = "daqp"
 DEFAULT_SETTINGS: dict[str, Any] = {"iter_limit": 1000}
@@ -80,7 +80,7 @@ def _simple_bound_rows(A: np.ndarray) -> np.ndarray | None:
     return rows if (rows >= 0).all() else None
 
 
-class Backend:
+class Backend(SetUpAhead):
     """DAQP behind the common backend interface (module docstring).
 
     Attributes
@@ -102,18 +102,11 @@ class Backend:
         self._keep_step: tuple[np.ndarray, ...] = ()
         self.setups = 0
 
-    def prepare(self, problem: QPProblem) -> None:
-        """Set the solver up for ``problem``'s structure now (the controller calls this at
-        construction), so that the first control step that needs the solver does not pay
-        for the setup; nothing happens when it is already set up for that structure.
+    def _is_set_up_for(self, structure: QPStructure) -> bool:
+        return self._model is not None and self._structure is structure
 
-        Parameters
-        ----------
-        problem : QPProblem
-            Any QP of the structure (its vectors only need ``l <= u``).
-        """
-        if self._model is None or self._structure is not problem.structure:
-            self._setup(problem)
+    def _set_up(self, problem: QPProblem) -> None:
+        self._setup(problem)
 
     def _setup(self, problem: QPProblem) -> None:
         st = problem.structure

@@ -62,7 +62,7 @@ from ..formulation import QPProblem, QPStructure, WarmStart
 from ..dual_active_set import DualActiveSet, DualResult, DualStatus, load_kernel
 from ..polish import KKT_TOL, ActiveSetPolish
 from ..solution import Solution, SolveStatus
-from ._common import check_settings, failed, is_bool, is_int, is_real, solved, without_rows
+from ._common import SetUpAhead, check_settings, failed, is_bool, is_int, is_real, solved, without_rows
 
 NAME = "osqp"
 
@@ -141,7 +141,7 @@ def is_available() -> bool:
     return int(str(getattr(osqp, "__version__", "0")).split(".")[0]) >= 1
 
 
-class Backend:
+class Backend(SetUpAhead):
     """OSQP with the exact active-set finish, staged as in the module docstring.
 
     Parameters
@@ -194,18 +194,11 @@ class Backend:
         self.finish_counts = {k: 0 for k in ("shifted", "short", "backup", "infeasible", "unverified")}
         self.stage_counts = [0] * (len(self.stage_eps) + 3)
 
-    def prepare(self, problem: QPProblem) -> None:
-        """Set the solver up for ``problem``'s structure now (the controller calls this at
-        construction), so that the first control step that needs the solver does not pay
-        for the setup; nothing happens when it is already set up for that structure.
+    def _is_set_up_for(self, structure: QPStructure) -> bool:
+        return self._solver is not None and self._structure is structure
 
-        Parameters
-        ----------
-        problem : QPProblem
-            Any QP of the structure (its vectors only need ``l <= u``).
-        """
-        if self._solver is None or self._structure is not problem.structure:
-            self._setup(problem)
+    def _set_up(self, problem: QPProblem) -> None:
+        self._setup(problem)
 
     def _setup(self, problem: QPProblem) -> None:
         s = self._osqp.OSQP()

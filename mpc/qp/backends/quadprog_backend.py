@@ -27,7 +27,7 @@ import numpy as np
 
 from ..formulation import QPProblem, QPStructure, WarmStart
 from ..solution import Solution, SolveStatus
-from ._common import check_settings, failed, solved, without_rows
+from ._common import SetUpAhead, check_settings, failed, solved, without_rows
 
 NAME = "quadprog"
 DEFAULT_SETTINGS: dict[str, Any] = {}
@@ -42,7 +42,7 @@ def is_available() -> bool:
     return True
 
 
-class Backend:
+class Backend(SetUpAhead):
     """quadprog behind the common backend interface (module docstring)."""
 
     name = NAME
@@ -54,18 +54,11 @@ class Backend:
         self._solve_qp = quadprog.solve_qp
         self._structure: QPStructure | None = None
 
-    def prepare(self, problem: QPProblem) -> None:
-        """Set the solver up for ``problem``'s structure now (the controller calls this at
-        construction), so that the first control step that needs the solver does not pay
-        for the setup; nothing happens when it is already set up for that structure.
+    def _is_set_up_for(self, structure: QPStructure) -> bool:
+        return self._structure is structure
 
-        Parameters
-        ----------
-        problem : QPProblem
-            Any QP of the structure (its vectors only need ``l <= u``).
-        """
-        if self._structure is not problem.structure:
-            self._setup(problem.structure)
+    def _set_up(self, problem: QPProblem) -> None:
+        self._setup(problem.structure)
 
     def _setup(self, st: QPStructure) -> None:
         R = np.linalg.cholesky(st.P_dense).T          # P = RᵀR, R upper triangular
