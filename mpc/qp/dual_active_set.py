@@ -113,19 +113,17 @@ class DualActiveSet:
     Parameters
     ----------
     structure : QPStructure
-        The fixed matrices; ``A P⁻¹`` and ``A P⁻¹ Aᵀ`` are computed once here.
+        The fixed matrices, with ``A P⁻¹`` and ``A P⁻¹ Aᵀ`` (``AP_inv``, ``S``).
     """
 
     def __init__(self, structure: QPStructure) -> None:
         self.structure = structure
-        # a writable C copy: the structure's arrays are read-only, and numba types a read-only
+        # writable C copies: the structure's arrays are read-only, and numba types a read-only
         # array differently, so the kernel loaded by load_kernel() would not serve them and
         # the first control step would compile (measured: 20-36 ms on the first QP step)
-        A = np.array(structure.A_dense, dtype=float, order="C")
-        self._A = A
-        self._AP = np.ascontiguousarray(A @ structure.P_inv)
-        self._S = np.ascontiguousarray(self._AP @ A.T)
-        self._work = _Buffers(A.shape[0], A.shape[1])
+        self._A, self._AP, self._S = (np.array(a, dtype=float, order="C")
+                                      for a in (structure.A_dense, structure.AP_inv, structure.S))
+        self._work = _Buffers(*self._A.shape)
 
     def default_steps(self) -> int:
         """The default step cap: :data:`STEPS_PER_ROW` per row, at least :data:`MIN_STEPS`."""

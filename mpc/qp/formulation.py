@@ -127,6 +127,9 @@ class QPStructure:
         ``[A[finite_u]; −A[finite_l]]``, the matrix of :meth:`QPProblem.inequalities`.
     P_inv : numpy.ndarray
         ``P⁻¹`` (eq 21's gain is ``−P⁻¹ q`` per step).
+    AP_inv, S : numpy.ndarray
+        ``A P⁻¹`` and ``A P⁻¹ Aᵀ``, the products every active-set method on this structure
+        needs (:mod:`mpc.qp.polish`, :mod:`mpc.qp.dual_active_set`), computed once here.
     """
 
     P: sp.csc_matrix
@@ -139,6 +142,8 @@ class QPStructure:
     finite_u: np.ndarray = field(repr=False)
     G_ineq: np.ndarray = field(repr=False)
     P_inv: np.ndarray = field(repr=False)
+    AP_inv: np.ndarray = field(repr=False)
+    S: np.ndarray = field(repr=False)
 
     @property
     def n(self) -> int:
@@ -544,9 +549,12 @@ class DenseQP:
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
         G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
         P_inv = np.linalg.inv(P)
-        _readonly(P, A, fin_l, fin_u, G_ineq, P_inv)
+        AP_inv = A @ P_inv
+        S = AP_inv @ A.T
+        _readonly(P, A, fin_l, fin_u, G_ineq, P_inv, AP_inv, S)
         self.structure = QPStructure(P=sp.csc_matrix(np.triu(P)), A=sp.csc_matrix(A), P_dense=P, A_dense=A,
-                                     n_du=m, rows=rows, finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv)
+                                     n_du=m, rows=rows, finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv,
+                                     AP_inv=AP_inv, S=S)
         self._Gt2 = 2.0 * G.T
         # per-step shift of the bounds: l = l0 - d, u = u0 - d with d = B [f; u(t-1)]
         nr = A.shape[0]

@@ -47,19 +47,19 @@ def _identical_row_pairs(A: np.ndarray) -> np.ndarray:
 
 
 class ActiveSetPolish:
-    """The polish (module docstring) for one :class:`QPStructure`, its products cached.
+    """The polish (module docstring) for one :class:`QPStructure`.
 
     Parameters
     ----------
     structure : QPStructure
-        The fixed matrices; ``A P⁻¹`` and ``A P⁻¹ Aᵀ`` are computed once here.
+        The fixed matrices, with ``A P⁻¹`` and ``A P⁻¹ Aᵀ`` (``AP_inv``, ``S``).
     """
 
     def __init__(self, structure: QPStructure) -> None:
         self.structure = structure
         A = structure.A_dense
-        self._AP = A @ structure.P_inv
-        self._S = self._AP @ A.T
+        self._AP = structure.AP_inv
+        self._S = structure.S
         self._dup = _identical_row_pairs(A) if A.shape[0] else np.zeros((0, 2), dtype=int)
 
     def polish(self, problem: QPProblem, x: np.ndarray, y: np.ndarray,
