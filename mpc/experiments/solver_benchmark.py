@@ -563,18 +563,3 @@ def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], ha
         targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
                                    r, ">= 100 (diagnostic)", r >= 100.0))
     return targets
-    d = by["do-mpc (IPOPT)"]
-    if "osqp" in by:
-        r = d.median_us / by["osqp"].median_us
-        targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 50", r >= 50.0))
-    if "osqp, QP at every step" in by:
-        r = d.median_us / by["osqp, QP at every step"].median_us
-        targets.append(TargetCheck(scen, "do-mpc median / (OSQP, QP at every step) median", r, ">= 50 (variant)",
-                                   r >= 50.0))
-    qp_rows = [by[b] for b in backends if b in by]
-    if qp_rows:
-        fastest = min(qp_rows, key=lambda r: r.median_us)
-        r = d.median_us / fastest.median_us
-        targets.append(TargetCheck(scen, f"do-mpc median / fastest backend ({fastest.controller}) median",
-                                   r, ">= 100", r >= 100.0))
-    return targets
