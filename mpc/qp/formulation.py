@@ -79,6 +79,7 @@ from identification.margins import SpeedMargins
 from .._validation import check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
+from .kkt_kernel import kkt_residuals
 
 __all__ = [
     "DenseQP",
@@ -271,23 +272,7 @@ class QPProblem:
         y : numpy.ndarray, shape (n_rows,)
             Dual point, OSQP's sign convention (``y > 0`` at an upper bound).
         """
-        st = self.structure
-        A = st.A_dense
-        Px = st.P_dense @ x
-        r = Px + self.q
-        if A.shape[0]:
-            r = r + y @ A
-        dual = float(abs(r).max()) / max(1.0, float(abs(self.q).max()), float(abs(Px).max()))
-        if not A.shape[0]:
-            return KKTResiduals(0.0, dual if dual == dual else math.inf, 0.0)
-        Ax = A @ x
-        du, dl = self.u - Ax, Ax - self.l
-        primal = max(0.0, float(-du.min()), float(-dl.min()))
-        tg = 1e-7 * max(1.0, float(abs(Ax).max()))
-        bad = np.where(y > 0.0, du > tg, dl > tg) & (y != 0.0)
-        comp = float(abs(y[bad]).max()) / max(1.0, float(abs(y).max())) if bad.any() else 0.0
-        vals = [v if v == v else math.inf for v in (primal, dual, comp)]
-        return KKTResiduals(*vals)
+        return KKTResiduals(*self._kkt(x, y)[:3])
 
     def is_optimal(self, x: np.ndarray, y: np.ndarray, tol: float = 1e-7) -> bool:
         """Whether ``(x, y)`` satisfies the KKT conditions within ``tol`` (relative; the
@@ -302,9 +287,18 @@ class QPProblem:
         tol : float, default 1e-7
             Tolerance.
         """
-        A = self.structure.A_dense
-        scale = max(1.0, float(abs(A @ x).max())) if A.shape[0] else 1.0
-        return self.residuals(x, y).worst(scale) <= tol
+        primal, dual, comp, ax = self._kkt(x, y)
+        return max(primal / max(1.0, ax), dual, comp) <= tol
+
+    def _kkt(self, x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
+        """:func:`~mpc.qp.kkt_kernel.kkt_residuals` of ``(x, y)`` for this QP."""
+        st = self.structure
+        x, y, q, l, u = (np.asarray(v, dtype=float) for v in (x, y, self.q, self.l, self.u))
+        n, k = (st.n,), (st.n_rows,)
+        if x.shape != n or y.shape != k or q.shape != n or l.shape != k or u.shape != k:
+            raise MPCValueError(f"x and q must have shape {n}, y, l and u shape {k}; got x {x.shape}, "
+                                f"y {y.shape}, q {q.shape}, l {l.shape}, u {u.shape}")
+        return kkt_residuals(st.P_dense, st.A_dense, q, l, u, x, y)
 
     def relaxed(self, s_lower: np.ndarray, s_upper: np.ndarray) -> "QPProblem":
         """The same QP with the stroke rows widened by ``s_lower``/``s_upper`` (mm, ``>= 0``,

@@ -436,3 +436,44 @@ def test_names_kept_from_the_penalty_formulation_still_answer():
     assert stroke_multiplier_sum(pr, y) == 4.0
     x = np.zeros(2)
     assert kkt_residuals(pr, x, np.zeros_like(y)) == pr.residuals(x, np.zeros_like(y)).worst(1.0)
+
+
+def _numpy_residuals(pr, x, y):
+    """The residuals written out with numpy (the definitions of KKTResiduals), the
+    independent answer for the compiled kernel."""
+    st = pr.structure
+    Px = st.P_dense @ x
+    r = Px + pr.q + y @ st.A_dense
+    dual = np.abs(r).max() / max(1.0, np.abs(pr.q).max(), np.abs(Px).max())
+    Ax = st.A_dense @ x
+    du, dl = pr.u - Ax, Ax - pr.l
+    primal = max(0.0, -du.min(), -dl.min())
+    tg = 1e-7 * max(1.0, np.abs(Ax).max())
+    bad = np.where(y > 0.0, du > tg, dl > tg) & (y != 0.0)
+    comp = np.abs(y[bad]).max() / max(1.0, np.abs(y).max()) if bad.any() else 0.0
+    return primal, dual, comp, max(1.0, np.abs(Ax).max())
+
+
+def test_compiled_residuals_match_the_numpy_definitions_on_random_points():
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        _, pr = problem_of(random_case(rng))
+        st = pr.structure
+        for _ in range(5):
+            x = rng.normal(scale=rng.choice([1e-3, 1.0, 30.0]), size=st.n)
+            y = rng.normal(size=st.n_rows) * (rng.random(st.n_rows) < 0.4)
+            want = _numpy_residuals(pr, x, y)
+            got = pr.residuals(x, y)
+            np.testing.assert_allclose([got.primal, got.dual, got.complementarity], want[:3], rtol=1e-9, atol=1e-12)
+            assert pr.is_optimal(x, y, 1e-3) == (max(want[0] / want[3], want[1], want[2]) <= 1e-3)
+
+
+def test_residuals_refuse_points_of_the_wrong_shape_instead_of_reading_past_them():
+    pr = _hand_qp()
+    with pytest.raises(MPCValueError, match="shape"):
+        pr.residuals(np.zeros(3), _Y_STAR)
+    with pytest.raises(MPCValueError, match="shape"):
+        pr.is_optimal(_X_STAR, np.zeros(5))
+    # a NaN multiplier makes the check fail, never pass
+    assert pr.residuals(_X_STAR, np.array([np.nan, 0.0])).dual == math.inf
+    assert not pr.is_optimal(_X_STAR, np.array([np.nan, 0.0]))
