@@ -316,3 +316,28 @@ def test_osqp_solves_a_degenerate_active_set_exactly_without_its_tighter_stages(
     np.testing.assert_allclose(sol.du, ref.du, atol=1e-7)
     # the multipliers it returns certify optimality (right signs, complementary, stationary)
     assert sol.is_optimal(1e-7) and sol.dual_residual() <= 1e-7
+
+
+@pytest.mark.parametrize("finish_iter", [0, 25])
+def test_osqp_admm_sees_the_current_vectors_after_solves_that_never_touched_it(finish_iter):
+    # stage 0 answers without sending q, l, u to OSQP; a later solve that needs ADMM (here
+    # its backup: a one-step active-set finish cannot end) must run on that solve's vectors
+    rng = np.random.default_rng(11)
+    G, K, lam, c, f, w, u_prev = random_case(rng, soft=False)
+    qp = DenseQP(G, lam, c)
+    be = make_backend("osqp", {"finish_iter": finish_iter, "finish_steps": 1, "stage_eps": (1e-5, 1e-8)})
+    full = make_backend("osqp")
+    ref_warm, checked = None, 0
+    for k in range(25):
+        pr = qp.problem(f - 0.5 * k, w + 40.0 * math.sin(k / 2.0), u_prev)   # x = 0 stays feasible
+        ref = full.solve(pr, ref_warm)   # the exact answer, with shifted warm starts (stage 0 mostly)
+        assert ref.status == "solved", ref.cause
+        ref_warm = qp.shift(ref.x, ref.y)
+        if k % 3 == 2:   # cold: stage 0 cannot run, so ADMM must start from this step's vectors
+            sol = be.solve(pr, None)
+            assert sol.status == "solved"
+            np.testing.assert_allclose(sol.du, ref.du, atol=2e-4)
+            checked += 1
+        else:
+            be.solve(pr, ref_warm)
+    assert checked == 8 and full.finish_counts["shifted"] >= 5

@@ -1,6 +1,9 @@
 """OSQP (ADMM, sparse), used through its public Python API (osqp 1.x): ``setup`` once per
-:class:`~mpc.qp.formulation.QPStructure`, then per step ``update(q=, l=, u=)``,
-``warm_start(x=, y=)`` and ``solve()``, with ``update_settings`` between the stages below.
+:class:`~mpc.qp.formulation.QPStructure`, then, on a step where ADMM runs,
+``update(q=, l=, u=)``, ``warm_start(x=, y=)`` and ``solve()`` (a step that stage 0 below
+answers never calls OSQP: its vectors are sent when ADMM next runs). Between solves OSQP
+keeps stage 1's settings; only the backup stages change them (``update_settings``) and
+put them back.
 
 The backend is **OSQP + an exact active-set finish**: ADMM converges fast to a rough point
 and slowly to an accurate one, and a rough point is all an active-set method needs to start
@@ -189,6 +192,7 @@ class Backend(SetUpAhead):
         self._structure: QPStructure | None = None
         self._polish: ActiveSetPolish | None = None
         self._dual: DualActiveSet | None = None
+        self._stale = False   # OSQP holds an older step's q, l, u (sent only before ADMM runs)
         self.setups = 0
         self.matrix_updates = 0
         self.finish_counts = {k: 0 for k in ("shifted", "short", "backup", "infeasible", "unverified")}
@@ -202,8 +206,8 @@ class Backend(SetUpAhead):
 
     def _setup(self, problem: QPProblem) -> None:
         s = self._osqp.OSQP()
-        s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **self.settings)
-        self._solver, self._structure = s, problem.structure
+        s.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **{**self.settings, "max_iter": self._stage1_cap()})
+        self._solver, self._structure, self._stale = s, problem.structure, False
         self._polish = ActiveSetPolish(problem.structure)
         self._dual = DualActiveSet(problem.structure)
         self.setups += 1
@@ -234,6 +238,7 @@ class Backend(SetUpAhead):
         self._structure = structure
         self._polish = ActiveSetPolish(structure)
         self._dual = DualActiveSet(structure)
+        self._stale = True
         self.matrix_updates += 1
         return True
 
@@ -279,21 +284,31 @@ class Backend(SetUpAhead):
             self.stage_counts[-1] += 1
         return got, (converged if converged is not None else res), iters, converged is not None
 
+    def _stage1_cap(self) -> int:
+        """OSQP's ``max_iter`` between solves: stage 1's ``finish_iter`` (the whole budget
+        when stage 1 runs no ADMM), so that stage 1 changes no setting."""
+        budget = int(self.settings["max_iter"])
+        return min(self.finish_iter, budget) if self.finish_iter else budget
+
     def _restore(self) -> None:
-        """Stage 1's settings back (the next solve starts with them)."""
+        """Stage 1's settings back after the backup (the next solve starts with them)."""
         self._solver.update_settings(eps_abs=self.settings["eps_abs"], eps_rel=self.settings["eps_rel"],
-                                     max_iter=int(self.settings["max_iter"]))
+                                     max_iter=self._stage1_cap())
+
+    def _sync(self, problem: QPProblem) -> None:
+        """Send this step's vectors to OSQP (``update(q=, l=, u=)``) before ADMM runs: a
+        solve that stage 0 answers never touches OSQP (its update costs 80-170 µs inside
+        the closed loop, measured on the solver benchmark)."""
+        if self._stale:
+            self._solver.update(q=problem.q, l=problem.l, u=problem.u)
+            self._stale = False
 
     def _short_run(self, problem: QPProblem) -> tuple[DualResult, int]:
         """Stage 1: ``finish_iter`` ADMM iterations, then the dual method from the rows the
         iterate sees as active (cold from eq 21's plan when ``finish_iter`` is 0)."""
         if not self.finish_iter:
             return self._dual.solve(problem, max_steps=self.finish_steps), 0
-        self._solver.update_settings(max_iter=min(self.finish_iter, int(self.settings["max_iter"])))
-        try:
-            run = self._solver.solve(raise_error=False)
-        finally:
-            self._restore()
+        run = self._solver.solve(raise_error=False)   # max_iter is stage 1's between solves
         x, y = np.asarray(run.x, dtype=float), np.asarray(run.y, dtype=float)
         if not (np.isfinite(x).all() and np.isfinite(y).all()):
             return self._dual.solve(problem, max_steps=self.finish_steps), int(run.info.iter)
@@ -305,21 +320,26 @@ class Backend(SetUpAhead):
     def _finish(self, problem: QPProblem, warm: WarmStart | None, t0: float) -> tuple[Solution | None, int, int]:
         """Stages 0 and 1: the verified or infeasible answer (None if neither), the ADMM
         iterations and the active-set steps used."""
-        st = problem.structure
-        y = warm.y if (warm is not None and warm.y is not None and warm.y.shape == (st.n_rows,)) else None
+        y = _warm_dual(warm, problem.structure)
         steps = 0
         if y is not None and np.any(y != 0.0):
             got = self._dual.solve(problem, y != 0.0, y > 0.0, self.finish_steps)
             steps += got.steps
             if got.ok or got.status is DualStatus.INFEASIBLE:
                 return self._finished(problem, got, "shifted", 0, steps, t0), 0, steps
-        if warm is not None:
-            self._solver.warm_start(x=warm.x, y=y)
+        if self.finish_iter:
+            self._admm_start(problem, warm)
         got, iters = self._short_run(problem)
         steps += got.steps
         if got.ok or got.status is DualStatus.INFEASIBLE:
             return self._finished(problem, got, "short", iters, steps, t0), iters, steps
         return None, iters, steps
+
+    def _admm_start(self, problem: QPProblem, warm: WarmStart | None) -> None:
+        """This step's vectors and the warm start into OSQP, before its first ADMM iteration."""
+        self._sync(problem)
+        if warm is not None:
+            self._solver.warm_start(x=warm.x, y=_warm_dual(warm, problem.structure))
 
     def _finished(self, problem: QPProblem, got: DualResult, where: str, iters: int, steps: int,
                   t0: float) -> Solution:
@@ -351,10 +371,12 @@ class Backend(SetUpAhead):
             if self._solver is None or self._structure is not st:
                 self._setup(problem)
             else:
-                self._solver.update(q=problem.q, l=problem.l, u=problem.u)
+                self._stale = True
             done, iters, steps = self._finish(problem, warm, t0)
             if done is not None:
                 return done
+            if not self.finish_iter:
+                self._admm_start(problem, warm)
             got, res, iters, converged = self._stages(problem, iters)
         except Exception as exc:  # noqa: BLE001 - a backend failure must not stop the loop
             self._solver = None
@@ -368,6 +390,13 @@ class Backend(SetUpAhead):
                          y=np.array(res.y, dtype=float), status=status)
             return replace(sol, active_set_steps=steps)
         return replace(failed(problem, status, NAME, t0, iters, cause=str(res.info.status)), active_set_steps=steps)
+
+
+def _warm_dual(warm: WarmStart | None, structure: QPStructure) -> np.ndarray | None:
+    """The warm start's dual point when it fits the structure's rows, else None."""
+    if warm is None or warm.y is None or warm.y.shape != (structure.n_rows,):
+        return None
+    return warm.y
 
 
 def _same_pattern(a: Any, b: Any) -> bool:
