@@ -20,6 +20,10 @@ gives a plan that passes the hard-limit check (voltage and slew within :data:`HA
    decides between the hard and the relaxed problem either way; the orders differ only
    where the least violation is below :data:`STROKE_TOL` (a backend's hard plan within
    that tolerance is accepted in the default order, the relaxation solved in this one).
+   A backend that says ``proves_infeasibility`` (an active-set method: osqp with its
+   dual finish, daqp, quadprog) keeps the default order: it proves an infeasible hard
+   problem in a few steps, so trying it first costs little, and when the hard problem is
+   feasible again it saves phase 1's LP (measured on the solver benchmark: 0.3-0.7 ms).
 4. **An exact second solver** (DAQP, or quadprog when DAQP was the first) on the same
    problem (hard or relaxed), when the backend fails or its plan is rejected
    (``path="exact_fallback"``).
@@ -120,6 +124,7 @@ class SolveChain:
         self.unconstrained_first = unconstrained_first
         second = _exact_second(backend.name)
         self.second: QPBackend | None = make_backend(second) if second else None
+        self._proves = bool(getattr(backend, "proves_infeasibility", False))
         c = qp.constraints
         self._soft = c.soft_output
         # phase 1's LP model, built now (not at the first step whose limits cannot be met)
@@ -161,6 +166,7 @@ class SolveChain:
             The previous plan shifted by one step.
         """
         infeasible_before, self._infeasible_before = self._infeasible_before and warm is not None, False
+        infeasible_before = infeasible_before and not self._proves
         got = self.qp.unconstrained_solution(problem) if self.unconstrained_first else None
         if got is not None:
             return Solution(du=got[0].copy(), status=SolveStatus.SOLVED, iterations=0, objective=problem.objective(got[0]),

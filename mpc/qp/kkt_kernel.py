@@ -93,3 +93,15 @@ def kkt_residuals(P, A, q, l, u, x, y):  # pragma: no cover - compiled
             worst = max(worst, -ya)
     comp = worst if worst == np.inf else worst / max(1.0, ymax)
     return primal, dual, comp, axmax
+
+
+def _first_call() -> None:
+    """Run the kernel once on a 1 × 1 QP: numba's first call of a compiled function sets up
+    its argument conversions (measured: about 0.5 ms), which belongs to the import, not
+    to the first control step that checks a solution."""
+    one = np.ones((1, 1))
+    z = np.zeros(1)
+    kkt_residuals(one, one, z, z, z, z, z)
+
+
+_first_call()

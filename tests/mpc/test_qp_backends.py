@@ -124,7 +124,7 @@ def test_osqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers(
 
     G = np.tril(np.ones((6, 4)))
     pr = DenseQP(G, 1.0, Constraints(u_max=10.0, y_max=100.0)).problem(np.zeros(6), np.ones(6), 5.0)
-    be = make_backend("osqp")
+    be = make_backend("osqp", {"finish_iter": 5})   # ADMM in stage 1: the vectors go to OSQP
     be.solve(pr)
     seen = {}
     class Spy:   # around the extension object that osqp's public update() hands the vectors to

@@ -40,6 +40,10 @@ class QPBackend(Protocol):
 
     # optional: ``prepare(problem)`` sets the solver up for the problem's structure ahead of
     # the first solve (osqp, daqp, quadprog have it; :class:`mpc.qp.chain.SolveChain` calls it)
+    # optional: ``proves_infeasibility = True`` says that an infeasible hard QP costs the
+    # backend no more than a feasible one (an active-set method proves it in a few steps,
+    # where an ADMM or interior-point solver spends its whole budget); the chain then tries
+    # the backend before phase 1 even after an infeasible step (osqp, daqp, quadprog)
 
 
 def _module(name: str) -> Any:

@@ -90,6 +90,7 @@ class Backend(SetUpAhead):
     """
 
     name = NAME
+    proves_infeasibility = True   # an active-set method (the chain tries it before phase 1)
 
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
         import daqp

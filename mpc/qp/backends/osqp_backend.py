@@ -5,29 +5,35 @@ answers never calls OSQP: its vectors are sent when ADMM next runs). Between sol
 keeps stage 1's settings; only the backup stages change them (``update_settings``) and
 put them back.
 
-The backend is **OSQP + an exact active-set finish**: ADMM converges fast to a rough point
-and slowly to an accurate one, and a rough point is all an active-set method needs to start
-near the answer. The project's dual active-set method
+The backend is **the project's exact dual active-set method with OSQP as its backup**
+(it began as OSQP + an active-set finish: ADMM converges fast to a rough point, and a rough
+point is all an active-set method needs to start near the answer; measured in the control
+loop, starting the active-set method directly is faster on this QP, so that is the default
+now, and ADMM runs only where the active-set method cannot end). The dual active-set method
 (:class:`~mpc.qp.dual_active_set.DualActiveSet`, Goldfarb-Idnani, hot-started, at most
 :meth:`~mpc.qp.dual_active_set.DualActiveSet.default_steps` steps) ends at the exact,
-verified solution or proves the QP infeasible. A solve is staged:
+verified solution or proves the QP infeasible. Whether OSQP's ADMM ran on a step is in
+``Solution.iterations`` (0: it did not), and how often each stage answered in
+:attr:`Backend.finish_counts`; the solver benchmark reports both. A solve is staged:
 
 0. With a dual warm start (the previous solution shifted) that has a nonzero multiplier, the
    dual method starts from its active set, **without any ADMM iteration**: on consecutive
    steps the active set rarely changes, so it usually ends in one or two steps. On those
    steps OSQP itself does not run (``Solution.iterations`` is 0; the active-set steps are in
    ``Solution.active_set_steps``, the counts per stage in :attr:`Backend.finish_counts`).
-1. Otherwise (a first constrained step, or stage 0 not verified) a **short** ADMM run
-   (``eps_abs = eps_rel = 1e-2``, at most ``finish_iter`` iterations, default
-   :data:`FINISH_ITER`), then the dual method from the rows OSQP's iterate sees as active
-   (OSQP's own rule: row i at its lower bound if ``A_i x − l_i < −y_i``, at its upper one if
-   ``u_i − A_i x < y_i``). ``finish_iter = 0`` skips ADMM: the dual method starts cold from
-   eq 21's plan. ``finish_steps`` caps the dual method's steps per attempt (default its
+1. Otherwise (a first constrained step, or stage 0 not verified), by default
+   (``finish_iter = 0``, :data:`FINISH_ITER`) the dual method **cold** from eq 21's plan
+   (no multiplier: always a valid start). With ``finish_iter > 0`` a short ADMM run first
+   (``eps_abs = eps_rel = 1e-2``, at most ``finish_iter`` iterations), then the dual method
+   from the rows OSQP's iterate sees as active (OSQP's own rule: row i at its lower bound if
+   ``A_i x − l_i < −y_i``, at its upper one if ``u_i − A_i x < y_i``). ``finish_steps`` caps
+   the dual method's steps per attempt (default its
    :meth:`~mpc.qp.dual_active_set.DualActiveSet.default_steps`).
    When the dual method proves the hard QP infeasible (stage 0 or 1), the solve returns
    ``INFEASIBLE`` (the controller's chain then runs phase 1 of the softening).
 2. Only when the dual method hits its step cap or rounding breaks it (not seen on the
-   solver benchmark): the earlier ADMM schedule as a backup, continuing from the iterate:
+   solver benchmark): OSQP's ADMM as the backup, warm-started from the shifted previous
+   solution (or continuing from stage 1's iterate):
    ``eps`` 1e-2 (the rest of the stage-1 budget), then ``stage_eps`` (1e-3, 1e-5, 1e-7),
    each point accepted only if it passes the KKT check (:meth:`QPProblem.is_optimal`,
    tolerance :data:`~mpc.qp.polish.KKT_TOL`), else after the project's active-set polish
@@ -83,8 +89,14 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 }
 """OSQP settings of stage 1 (module docstring)."""
 
-FINISH_ITER = 25
-"""ADMM iterations of stage 1 before the dual active-set finish (setting ``finish_iter``)."""
+FINISH_ITER = 0
+"""ADMM iterations of stage 1 before the dual active-set finish (setting ``finish_iter``).
+
+0: stage 1 starts the dual method cold from eq 21's plan. Measured on the solver benchmark's
+bench scenario (setpoint jumps, where no multiplier of the previous step exists): 39-45
+active-set steps, 0.3-0.6 ms for the whole control step in the loop, against 1.0-1.2 ms with
+25 ADMM iterations first (OSQP's update, its iterations and the finish from the rows its
+iterate sees as active). ADMM then runs only in the backup (stage 2)."""
 
 STAGE_EPS = (1e-3, 1e-5, 1e-7)
 """``eps_abs = eps_rel`` of the later stages (override with the setting ``stage_eps``)."""
@@ -168,6 +180,7 @@ class Backend(SetUpAhead):
     """
 
     name = NAME
+    proves_infeasibility = True   # an active-set method (the chain tries it before phase 1)
 
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
         import osqp

@@ -46,6 +46,7 @@ class Backend(SetUpAhead):
     """quadprog behind the common backend interface (module docstring)."""
 
     name = NAME
+    proves_infeasibility = True   # an active-set method (the chain tries it before phase 1)
 
     def __init__(self, settings: Mapping[str, Any] | None = None) -> None:
         import quadprog
