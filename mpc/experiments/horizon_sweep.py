@@ -17,7 +17,7 @@ import numpy as np
 
 from ..report import Column, Table
 from ._progress import ProgressCallback, progress_counter
-from .solver_benchmark import BenchmarkRow, iteration_histogram, run_solver_benchmark
+from .solver_benchmark import BenchmarkRow, run_solver_benchmark
 
 __all__ = ["HORIZONS", "HorizonSweepResult", "run_horizon_sweep"]
 
@@ -81,7 +81,7 @@ class HorizonSweepResult:
         lines += [f"- {name}: {value:.4g} (required {req}): {'met' if ok else 'NOT met'}"
                   for name, value, req, ok in self.targets()]
         lines += ["", "Iterations per step (histogram):", ""]
-        lines += [f"- p={p}, m={m}, {r.controller}: {iteration_histogram(r.iterations)}"
+        lines += [f"- p={p}, m={m}, {r.controller}: {r.histograms()}"
                   for p, m, r in self.rows if r.controller not in ("unconstrained (eq 21, clipped)",)]
         return "\n".join(lines)
 

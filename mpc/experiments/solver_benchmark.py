@@ -137,6 +137,16 @@ class BenchmarkRow:
     times_us: np.ndarray = field(repr=False, compare=False)
     iterations: np.ndarray = field(repr=False, compare=False)
     cpu_max_us: float = math.nan
+    active_set_steps: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False, compare=False)
+
+    def histograms(self) -> str:
+        """The iteration histogram of the row (:func:`iteration_histogram`), and, for a
+        backend whose answers come from the dual active-set method (osqp: its ADMM
+        iterations are then 0), the histogram of those active-set steps too."""
+        text = iteration_histogram(self.iterations)
+        if self.active_set_steps.size and bool(np.any(self.active_set_steps > 0)):
+            text = f"ADMM iterations {text}; active-set steps {iteration_histogram(self.active_set_steps)}"
+        return text
 
 
 @dataclass(frozen=True)
@@ -262,7 +272,7 @@ class SolverBenchmarkResult:
         if self.notes:
             lines += [""] + [f"- {n}" for n in self.notes]
         lines += ["", "Iterations per step (histogram):", ""]
-        lines += [f"- {r.scenario}, {r.controller}: {iteration_histogram(r.iterations)}" for r in self.rows
+        lines += [f"- {r.scenario}, {r.controller}: {r.histograms()}" for r in self.rows
                   if r.controller != "unconstrained (eq 21, clipped)"]
         return "\n".join(lines)
 
@@ -333,6 +343,7 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
     recs = [rec for _, rec, _ in runs if rec is not None]
     sols = [s for rec in recs for s, _ in rec.records if s is not None]
     its = np.array([s.iterations for s in sols], dtype=float)
+    steps = np.array([s.active_set_steps for s in sols], dtype=float)
     fb = sum(1 for s in sols if s.fallback)
     traj = runs[0][0]
     met = traj.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
@@ -344,7 +355,7 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
     act = _active(recs[0].records) if recs and sols else math.nan
     return BenchmarkRow(scenario, name, int(t_us.size), med, p99, mx, im, ip, ix, int(fb), cm, cp, act,
                         float(met.iae), float(np.max(traj.y)), int(met.y_violations), int(met.u_violations),
-                        t_us, its[: traj.t.size] if its.size else its, cx)
+                        t_us, its[: traj.t.size] if its.size else its, cx, steps[: traj.t.size])
 
 
 def _bench_model(seed: int, Ts: float, identify: bool, p: int,
