@@ -123,6 +123,7 @@ class DualActiveSet:
         # the first control step would compile (measured: 20-36 ms on the first QP step)
         self._A, self._AP, self._S = (np.array(a, dtype=float, order="C")
                                       for a in (structure.A_dense, structure.AP_inv, structure.S))
+        self._AT = np.ascontiguousarray(self._A.T)
         self._work = _Buffers(*self._A.shape)
 
     def default_steps(self) -> int:
@@ -159,7 +160,7 @@ class DualActiveSet:
         b = self._work
         l = np.ascontiguousarray(problem.l, dtype=float)
         u = np.ascontiguousarray(problem.u, dtype=float)
-        code, steps, nw = _solve_kernel(self._S, self._AP, self._A, Pq, APq, l, u, act, up, cap,
+        code, steps, nw = _solve_kernel(self._S, self._AP, self._A, self._AT, Pq, APq, l, u, act, up, cap,
                                         b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
         if code != _SOLVED:
             return DualResult(_CODES[code], None, None, int(steps))
@@ -176,7 +177,7 @@ def load_kernel() -> None:
     the first control step does not pay for it (a backend calls this at construction)."""
     one = np.ones((1, 1))
     b = _Buffers(1, 1)
-    _solve_kernel(one, one, one, np.zeros(1), np.zeros(1), np.full(1, -1.0), np.ones(1),
+    _solve_kernel(one, one, one, one, np.zeros(1), np.zeros(1), np.full(1, -1.0), np.ones(1),
                   np.zeros(1, dtype=np.bool_), np.ones(1, dtype=np.bool_), 4,
                   b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
 
@@ -191,7 +192,7 @@ class _Buffers:
         self.mult = np.zeros(k)
         self.L = np.zeros((m + 1, m + 1))
         self.x = np.zeros(m)
-        self.scratch = np.zeros((4, max(nr, m) + 1))
+        self.scratch = np.zeros((5, max(nr, m) + 1))
 
 
 # ---------------------------------------------------------------------------- compiled kernel
@@ -219,18 +220,30 @@ def _factor(S, rows, sides, nw, L):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _chol_solve(L, n, b):  # pragma: no cover - compiled
-    """Solve L Lᵀ z = b in place (first n entries)."""
+def _forward(L, n, b):  # pragma: no cover - compiled
+    """Solve L z = b in place (first n entries)."""
     for i in range(n):
         s = b[i]
         for k in range(i):
             s -= L[i, k] * b[k]
         b[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _backward(L, n, b):  # pragma: no cover - compiled
+    """Solve Lᵀ z = b in place (first n entries)."""
     for i in range(n - 1, -1, -1):
         s = b[i]
         for k in range(i + 1, n):
             s -= L[k, i] * b[k]
         b[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _chol_solve(L, n, b):  # pragma: no cover - compiled
+    """Solve L Lᵀ z = b in place (first n entries)."""
+    _forward(L, n, b)
+    _backward(L, n, b)
 
 
 @njit(cache=True)
@@ -314,20 +327,26 @@ def _hot_start(S, A, AP, Pq, APq, l, u, active, upper, cap, rows, sides, mult, L
 
 
 @njit(cache=True)
-def _most_violated(S, A, l, u, rows, sides, nw, x, inw):  # pragma: no cover - compiled
+def _most_violated(S, A, AT, l, u, rows, sides, nw, x, inw, ax_all):  # pragma: no cover - compiled
     """The most violated constraint not in W by scaled violation: (row or -1, side)."""
     nr = A.shape[0]
     for r in range(nr):
         inw[r] = 0.0
     for a in range(nw):
         inw[rows[a]] = sides[a]
+    for r in range(nr):
+        ax_all[r] = 0.0
+    for i in range(x.size):   # A x by columns of Aᵀ: independent sums, which the compiler vectorises
+        xi = x[i]
+        for r in range(nr):
+            ax_all[r] += AT[i, r] * xi
     amax = 0.0
     for r in range(nr):
-        amax = max(amax, abs(_row_dot(A, r, x)))
+        amax = max(amax, abs(ax_all[r]))
     tol = 1e-9 * max(1.0, amax)
     best, bp, bs = 0.0, -1, 0.0
     for r in range(nr):
-        ax = _row_dot(A, r, x)
+        ax = ax_all[r]
         sc = np.sqrt(S[r, r])
         v = ax - u[r]
         if inw[r] <= 0.0 and v > tol and v / sc > best:
@@ -340,15 +359,18 @@ def _most_violated(S, A, l, u, rows, sides, nw, x, inw):  # pragma: no cover - c
 
 @njit(cache=True)
 def _gi_step(S, A, AP, l, u, rows, sides, mult, nw, L, x, p, sp, up, v, r, z):  # pragma: no cover
-    """One step towards constraint (p, sp): (1 full | 0 partial | -1 none, nw, up)."""
+    """One step towards constraint (p, sp): (1 full | 0 partial | -1 none, nw, up). On a
+    full step L is extended by the new row in O(nw²) (the forward solve ``L⁻¹v`` is that
+    row, ``sqrt(ztn)`` its diagonal), so only a drop needs a new factorisation."""
     m = x.size
     for a in range(nw):
         v[a] = sides[a] * sp * S[rows[a], p]
-        r[a] = v[a]
-    _chol_solve(L, nw, r)
+    _forward(L, nw, v)          # v <- L⁻¹ v
     ztn = S[p, p]
     for a in range(nw):
-        ztn -= v[a] * r[a]
+        r[a] = v[a]
+        ztn -= v[a] * v[a]
+    _backward(L, nw, r)         # r <- S_WW⁻¹ (signed column of p)
     dependent = nw >= m or ztn <= _DEPENDENT * S[p, p]
     t1, k = np.inf, -1
     for a in range(nw):
@@ -376,27 +398,33 @@ def _gi_step(S, A, AP, l, u, rows, sides, mult, nw, L, x, p, sp, up, v, r, z):  
         rows[nw] = p
         sides[nw] = sp
         mult[nw] = up
+        for c in range(nw):
+            L[nw, c] = v[c]
+        L[nw, nw] = np.sqrt(ztn)
         return 1, nw + 1, up
     return 0, _drop(rows, sides, mult, nw, k), up
 
 
 @njit(cache=True)
-def _solve_kernel(S, AP, A, Pq, APq, l, u, active, upper, cap, rows, sides, mult, L, x, scratch):  # pragma: no cover
+def _solve_kernel(S, AP, A, AT, Pq, APq, l, u, active, upper, cap, rows, sides, mult, L, x, scratch):  # pragma: no cover
     """The whole method: (code, steps, nw); x, rows[:nw], sides, mult hold the answer."""
     nw, steps = _hot_start(S, A, AP, Pq, APq, l, u, active, upper, cap, rows, sides, mult, L, x, scratch)
+    fresh = False   # whether L is the factor of the current working set (kept over full steps)
     while steps < cap:
-        p, sp = _most_violated(S, A, l, u, rows, sides, nw, x, scratch[3])
+        p, sp = _most_violated(S, A, AT, l, u, rows, sides, nw, x, scratch[3], scratch[4])
         if p < 0:
+            # a fresh factor for the final point: rounding of the updates does not reach it
             if _factor(S, rows, sides, nw, L) >= 0:
                 return _FAILED, steps, nw
             _equality_point(A, AP, Pq, APq, l, u, rows, sides, mult, nw, L, x, scratch[0], scratch[1])
             return _SOLVED, steps, nw
         up = 0.0
         while True:
-            if _factor(S, rows, sides, nw, L) >= 0:
+            if not fresh and _factor(S, rows, sides, nw, L) >= 0:
                 return _FAILED, steps, nw
             got, nw, up = _gi_step(S, A, AP, l, u, rows, sides, mult, nw, L, x, p, sp, up,
                                    scratch[0], scratch[1], scratch[2])
+            fresh = got == 1    # a drop (partial step) needs a new factorisation
             steps += 1
             if got < 0:
                 return _INFEASIBLE, steps, nw
