@@ -101,6 +101,12 @@ class PulsePositioner:
         Bounds of the slope (mm/V, ``0 < k_min < k_max``). Defaults 0.3 and 30.
     max_pulses : int, optional
         Pulses per setpoint at most (``>= 1``); then the stage holds. Default 20.
+    margin : float, optional
+        The stopping rule (module docstring): a pulse fires only when its expected landing
+        error is below the current error by at least this (mm, ``>= 0``). Default 0.01.
+    max_worse : int, optional
+        Hold for good after this many breakaways per setpoint that ended farther from it
+        than they started (unplanned; ``>= 1``). Default 2.
     """
 
     capture: float = 3.0
@@ -118,6 +124,8 @@ class PulsePositioner:
     k_min: float = 0.3
     k_max: float = 30.0
     max_pulses: int = 20
+    margin: float = 0.01
+    max_worse: int = 2
 
     def __post_init__(self) -> None:
         for name in ("capture", "slope0", "max_excess", "step_up", "k_min", "k_max"):
@@ -129,12 +137,12 @@ class PulsePositioner:
             if not 0.0 <= v < 1.0:
                 raise MPCValueError(f"{name} must be in [0, 1) (a fraction of the band's half-width), got {v}")
             object.__setattr__(self, name, v)
-        for name in ("threshold0", "jump0"):
+        for name in ("threshold0", "jump0", "margin"):
             v = check_real(name, getattr(self, name))
             if v < 0.0:
                 raise MPCValueError(f"{name} must be >= 0, got {v}")
             object.__setattr__(self, name, v)
-        for name in ("width", "rest", "preload_samples", "max_pulses"):
+        for name in ("width", "rest", "preload_samples", "max_pulses", "max_worse"):
             object.__setattr__(self, name, check_positive_int(name, getattr(self, name)))
         if not self.k_min < self.k_max:
             raise MPCValueError(f"k_min must be < k_max, got {self.k_min} and {self.k_max}")
@@ -316,12 +324,14 @@ class PulseState:
         self.engaged = False
         self.setpoint = math.nan
         self.pulses = 0          # pulses fired since engaged
+        self.worse = 0           # unplanned breakaways since engaged that ended farther away
         self.total_pulses = 0
         self._idle()
 
     def _idle(self) -> None:
         self.phase, self.count, self.rest_count = "settle", 0, 0
-        self.in_flight: tuple[float, float, float] | None = None   # (direction, excess, y at start)
+        # (direction, excess, y at start, |error| at start, expected jump, planned overshoot?)
+        self.in_flight: tuple[float, float, float, float, float, bool] | None = None
 
     def _engage(self, y: float, w: float, at_rest: bool) -> bool:
         """Take over, keep or hand back; True while the stage drives the command."""
@@ -329,7 +339,7 @@ class PulseState:
         if self.engaged and (w != self.setpoint or e > 1.5 * self.settings.capture):
             self.engaged = False
         elif not self.engaged and at_rest and e <= self.settings.capture:
-            self.engaged, self.setpoint, self.pulses = True, w, 0
+            self.engaged, self.setpoint, self.pulses, self.worse = True, w, 0, 0
             for jm in self.maps.values():
                 jm.fails = 0
             self._idle()
@@ -378,7 +388,7 @@ class PulseState:
         st = self.settings
         if self.phase == "settle":
             return self._settle(y, w, moving)
-        s, a, _ = self.in_flight  # type: ignore[misc]
+        s, a = self.in_flight[:2]  # type: ignore[index]
         wb = widths(y)[0 if s < 0 else 1]
         self.count += 1
         jm = self.maps[s]
@@ -405,21 +415,54 @@ class PulseState:
         if self.rest_count < st.rest:
             return 0.0
         if self.in_flight is not None:
-            s, a, y0 = self.in_flight
-            jump = s * (y - y0)
-            self.maps[s].learn(y0, a, jump, abs(y - y0) > 2e-3)
-            self.in_flight = None
+            self._observe(y, w)
         e = w - y
-        if abs(e) <= self.tolerance or self.pulses >= st.max_pulses:
+        if abs(e) <= self.tolerance or self.pulses >= st.max_pulses or self.worse >= st.max_worse:
             return 0.0
         s, d = self.wanted_jump(e, y)
         jm = self.maps[s]
         a = jm.plan(d, y, st)
+        expected = jm.expect(a, y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
-        if 2.0 * jm.expect(a, y, st) > room:
+        if 2.0 * expected > room or not self.worth_firing(abs(e), d, expected):
             return 0.0
-        self.in_flight = (s, a, y)
+        self.in_flight = (s, a, y, abs(e), expected, d > abs(e))
         self.phase, self.count = "preload", 0
         self.pulses += 1
         self.total_pulses += 1
         return 0.0
+
+    def _observe(self, y: float, w: float) -> None:
+        """The pulse in flight has ended: learn its jump and count an unplanned breakaway
+        that ended farther from ``w``."""
+        s, a, y0, e0, _, overshoot = self.in_flight  # type: ignore[misc]
+        moved = abs(y - y0) > 2e-3
+        jump = s * (y - y0)
+        self.maps[s].learn(y0, a, jump, moved)
+        self.in_flight = None
+        if moved and not overshoot and abs(w - y) > e0:
+            self.worse += 1
+
+    def worth_firing(self, e: float, d: float, expected: float) -> bool:
+        """The stopping rule: fire only when the expected landing error is below the
+        current error ``e`` by ``margin``.
+
+        A pulse that cannot be expected to land closer than the piston already is would
+        only trade one error for another (a ping-pong of jumps larger than the error), so
+        the stage holds instead: the remaining error is then bounded by about the smallest
+        jump the pulses can make. An overshoot on purpose (``d > e``) is judged by its
+        plan: the other side's known pulse lands it. Weighting the landing by the observed
+        spread of the map's predictions was measured and dropped (docs/precision.md): the
+        early misses of a cold map are model error, not noise, and froze the stage.
+
+        Parameters
+        ----------
+        e : float
+            Current ``|error|`` (mm).
+        d : float
+            Planned jump (mm; ``> e`` for an overshoot on purpose).
+        expected : float
+            The jump the map expects from the planned excess (mm).
+        """
+        landing = abs(d - expected)
+        return landing < e - self.settings.margin
