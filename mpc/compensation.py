@@ -247,7 +247,8 @@ class StickSlipCompensation:
         if self.du_max is not None:
             du_min, du_max = -self.du_max, self.du_max
         limits = Constraints(u_min=u_min, u_max=u_max, du_max=du_max, du_min=du_min)
-        fine = None if self.pulse is None else self.pulse.new_state(self.hold, y_min, y_max)
+        fine = None if self.pulse is None else self.pulse.new_state(
+            self.hold, y_min, y_max, du=min(-du_min, du_max), w=max(self._band.widths))
         return CompensationState(self, limits, float(u0), fine)
 
 

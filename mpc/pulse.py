@@ -51,11 +51,11 @@ twice the planned jump stays inside it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from ._validation import check_positive, check_positive_int, check_real
-from .errors import MPCValueError
+from .errors import MPCTypeError, MPCValueError
 
 __all__ = ["PulsePositioner", "PulseState"]
 
@@ -104,6 +104,10 @@ class PulsePositioner:
     margin : float, optional
         The stopping rule (module docstring): a pulse fires only when its expected landing
         error is below the current error by at least this (mm, ``>= 0``). Default 0.01.
+    stop_rule : bool or None, optional
+        Use the stopping rule and ``max_worse``; None (default) uses them only under a
+        tight slew limit (:meth:`tight`), with the priors :data:`SLEW_JUMP0` and
+        :data:`SLEW_SLOPE0` in place of ``jump0`` and ``slope0`` unless those were changed.
     max_worse : int, optional
         Hold for good after this many breakaways per setpoint that ended farther from it
         than they started (unplanned; ``>= 1``). Default 2.
@@ -126,6 +130,7 @@ class PulsePositioner:
     max_pulses: int = 20
     margin: float = 0.01
     max_worse: int = 2
+    stop_rule: bool | None = None
 
     def __post_init__(self) -> None:
         for name in ("capture", "slope0", "max_excess", "step_up", "k_min", "k_max"):
@@ -144,6 +149,8 @@ class PulsePositioner:
             object.__setattr__(self, name, v)
         for name in ("width", "rest", "preload_samples", "max_pulses", "max_worse"):
             object.__setattr__(self, name, check_positive_int(name, getattr(self, name)))
+        if self.stop_rule is not None and not isinstance(self.stop_rule, bool):
+            raise MPCTypeError(f"stop_rule must be a bool or None, got {type(self.stop_rule).__name__}")
         if not self.k_min < self.k_max:
             raise MPCValueError(f"k_min must be < k_max, got {self.k_min} and {self.k_max}")
         if not self.k_min <= self.slope0 <= self.k_max:
@@ -151,7 +158,23 @@ class PulsePositioner:
         if self.threshold0 > self.max_excess:
             raise MPCValueError(f"threshold0 must be <= max_excess = {self.max_excess} V, got {self.threshold0}")
 
-    def new_state(self, tolerance: float, y_min: float = -math.inf, y_max: float = math.inf) -> "PulseState":
+    def tight(self, du: float, w: float) -> bool:
+        """Whether the slew limit ``du`` (V per sample) is tight for a band of half-width
+        ``w`` (V): the brake from the band's edge to ``−brake·w`` takes more than two
+        samples, so the smallest jump is several times larger (docs/precision.md: 0.12-0.19
+        mm at 0.5 V per sample against 0.03-0.09 mm without a slew limit).
+
+        Parameters
+        ----------
+        du : float
+            The smaller of the slew limits' magnitudes (V per sample; ``inf`` for none).
+        w : float
+            The band's half-width (V).
+        """
+        return (1.0 + self.brake) * w > 2.0 * du
+
+    def new_state(self, tolerance: float, y_min: float = -math.inf, y_max: float = math.inf,
+                  du: float = math.inf, w: float = 0.0) -> "PulseState":
         """A fresh run-time state (learnt map at its initial values).
 
         Parameters
@@ -160,9 +183,33 @@ class PulsePositioner:
             The tolerance to use when ``tolerance`` is None here (the hold band, mm).
         y_min, y_max : float, optional
             Stroke limits a pulse must not cross (mm). Default unbounded.
+        du : float, optional
+            The smaller magnitude of the controller's slew limits (V per sample). Default none.
+        w : float, optional
+            The band's half-width (V), for :meth:`tight`. Default 0.
         """
         tol = self.tolerance if self.tolerance is not None else tolerance
-        return PulseState(self, tol, y_min, y_max)
+        settings = self
+        tight = self.tight(du, w)
+        if tight and self.stop_rule is None:
+            changed = {}
+            if self.jump0 == PulsePositioner.jump0:
+                changed["jump0"] = SLEW_JUMP0
+            if self.slope0 == PulsePositioner.slope0:
+                changed["slope0"] = min(max(SLEW_SLOPE0, self.k_min), self.k_max)
+            settings = replace(self, stop_rule=True, **changed)
+        elif self.stop_rule is None:
+            settings = replace(self, stop_rule=False)
+        return PulseState(settings, tol, y_min, y_max)
+
+
+#: Prior jump at the threshold under a tight slew limit (mm): the smallest jump measured at
+#: 0.5 V per sample is 0.12-0.19 mm (docs/precision.md, ``--jump-map``).
+SLEW_JUMP0 = 0.15
+
+#: Prior slope of the jump map under a tight slew limit (mm/V): 6-8 mm/V measured at 0.5 V
+#: per sample above the threshold (docs/precision.md), against about 3 without.
+SLEW_SLOPE0 = 6.5
 
 
 #: Observations of a jump map that count as local: within this distance of the position (mm,
@@ -417,14 +464,15 @@ class PulseState:
         if self.in_flight is not None:
             self._observe(y, w)
         e = w - y
-        if abs(e) <= self.tolerance or self.pulses >= st.max_pulses or self.worse >= st.max_worse:
+        if (abs(e) <= self.tolerance or self.pulses >= st.max_pulses
+                or (st.stop_rule and self.worse >= st.max_worse)):
             return 0.0
         s, d = self.wanted_jump(e, y)
         jm = self.maps[s]
         a = jm.plan(d, y, st)
         expected = jm.expect(a, y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
-        if 2.0 * expected > room or not self.worth_firing(abs(e), d, expected):
+        if 2.0 * expected > room or (st.stop_rule and not self.worth_firing(abs(e), d, expected)):
             return 0.0
         self.in_flight = (s, a, y, abs(e), expected, d > abs(e))
         self.phase, self.count = "preload", 0
