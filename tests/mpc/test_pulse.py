@@ -167,3 +167,73 @@ def test_bad_settings_are_rejected_naming_the_argument(kwargs, match):
 def test_pulse_must_be_a_pulse_positioner():
     with pytest.raises(MPCTypeError, match="pulse must be a PulsePositioner"):
         StickSlipCompensation((4.3, 5.7), pulse=dict(capture=3.0))
+
+
+def slew_limited(band, y_max=500.0, **pulse):
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=y_max)   # the bench's slew limit
+    comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
+    return ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+
+
+@pytest.mark.parametrize("x0, dw", [(250.0, 0.1), (250.0, 1.3), (100.0, -0.6), (380.0, 0.4), (150.0, -0.08)])
+def test_under_the_bench_slew_limit_the_stage_stops_instead_of_ping_ponging(band, x0, dw):
+    # 0.5 V per sample: the smallest jump is 0.12-0.19 mm (0.48 at the 380 mm bump), so an
+    # error below it cannot be closed by a direct pulse; from a cold map the stopping rule
+    # must end in a hold (no slip, no reversal) within a bounded error, not a ping-pong
+    ctl = slew_limited(band)
+    w = x0 + dw
+    y, u = run(ctl, x0, w, 400)
+    du = np.diff(np.r_[5.0, u])
+    assert np.max(np.abs(du)) <= 0.5 + 1e-12
+    hunting, reversals = settle_figures(y, np.full(400, w), du, 100)
+    assert hunting <= 0.002 and reversals == 0                     # the last second: at rest, no pulse
+    assert abs(w - y[-1]) <= max(abs(dw), 0.5)                      # never left farther than it started
+    fine = ctl._comp.fine
+    assert fine.settings.stop_rule and fine.total_pulses <= 20
+
+
+def test_without_the_stopping_rule_the_same_start_keeps_pulsing(band):
+    # the independent answer: from 100 mm to 101.3 mm the old stage (stop_rule off) is still
+    # ping-ponging by pulses in the last 2 s (measured: 0.85 mm, 11 reversals); the rule holds
+    w = 101.3
+    figures = []
+    for rule in (None, False):
+        y, u = run(slew_limited(band, stop_rule=rule), 100.0, w, 400)
+        figures.append(settle_figures(y, np.full(400, w), np.diff(np.r_[5.0, u]), 200))
+    assert figures[0] == (0.0, 0)
+    assert figures[1][0] > 0.1 and figures[1][1] > 2
+
+
+def test_a_stroke_limit_near_the_target_is_not_crossed_under_the_slew_limit(band):
+    ctl = slew_limited(band, y_max=250.5)
+    y, _ = run(ctl, 250.0, 250.3, 300)
+    assert np.max(y) <= 250.5
+
+
+def test_tight_slew_limit_picks_the_rule_and_the_slew_priors():
+    from mpc.pulse import SLEW_JUMP0, SLEW_SLOPE0
+    st = PulsePositioner()
+    assert st.tight(0.5, 0.715) and not st.tight(1.0, 0.715) and not st.tight(math.inf, 0.715)
+    tight = st.new_state(0.04, du=0.5, w=0.715).settings
+    assert tight.stop_rule and tight.jump0 == SLEW_JUMP0 and tight.slope0 == SLEW_SLOPE0
+    loose = st.new_state(0.04, du=1.0, w=0.715).settings
+    assert loose.stop_rule is False and loose.jump0 == st.jump0 and loose.slope0 == st.slope0
+    mine = PulsePositioner(jump0=0.3).new_state(0.04, du=0.5, w=0.715).settings
+    assert mine.jump0 == 0.3 and mine.slope0 == SLEW_SLOPE0            # a prior the user set is kept
+    forced = PulsePositioner(stop_rule=True).new_state(0.04).settings
+    assert forced.stop_rule and forced.jump0 == st.jump0
+
+
+def test_stopping_rule_fires_only_when_the_landing_beats_the_error():
+    state = PulsePositioner(margin=0.01).new_state(0.04)
+    assert state.worth_firing(0.1, 0.1, 0.2) is False           # lands 0.1 off: not better than 0.1 by 0.01
+    assert state.worth_firing(0.1, 0.1, 0.195) is False         # 0.095: better, but not by the margin
+    assert state.worth_firing(0.1, 0.1, 0.12) is True           # lands 0.02 off
+    assert state.worth_firing(0.3, 0.45, 0.45) is True          # an overshoot on purpose, as planned
+
+
+@pytest.mark.parametrize("kwargs, match", [(dict(margin=-0.01), "margin"), (dict(max_worse=0), "max_worse"),
+                                           (dict(stop_rule="yes"), "stop_rule")])
+def test_bad_stopping_rule_settings_are_rejected(kwargs, match):
+    with pytest.raises((MPCValueError, MPCTypeError), match=match):
+        PulsePositioner(**kwargs)
