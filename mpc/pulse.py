@@ -41,6 +41,19 @@ stroke). The rule is simple and bounded:
   (an overshoot on purpose instead of a ping-pong of pulses that cannot land);
 * the excess stays within ``±max_excess`` and, at most ``max_pulses`` per setpoint.
 
+**Stopping rule** (``stop_rule``; by default on only under a tight slew limit,
+:meth:`PulsePositioner.tight`). A slew limit that keeps the brake from acting within two
+samples makes the smallest jump larger than the tolerance by a factor of 3-5, so an error
+below it can only be crossed, not closed: the stage then fires a pulse only when the map
+expects it to land closer than the piston already is (by ``margin``), and holds for good
+after ``max_worse`` unplanned breakaways that ended farther away. That bounds the hunting
+(no pulse, no slip) and the reversals at the price of a remaining error of about the
+smallest jump. It is the dead band on the error that the friction survey of
+Armstrong-Hélouvry, Dupont & Canudas de Wit (Automatica 1994) names as the usual cure of
+hunting, sized by the jump the pulses can make instead of a fixed width. Under such
+a limit the map also starts from priors measured for it (:data:`SLEW_JUMP0`,
+:data:`SLEW_SLOPE0`) instead of ``jump0``/``slope0``.
+
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
 widens the pulse and slows the brake, which makes the smallest jump larger
