@@ -41,6 +41,19 @@ stroke). The rule is simple and bounded:
   (an overshoot on purpose instead of a ping-pong of pulses that cannot land);
 * the excess stays within ``±max_excess`` and, at most ``max_pulses`` per setpoint.
 
+**Stopping rule** (``stop_rule``; by default on only under a tight slew limit,
+:meth:`PulsePositioner.tight`). A slew limit that keeps the brake from acting within two
+samples makes the smallest jump larger than the tolerance by a factor of 3-5, so an error
+below it can only be crossed, not closed: the stage then fires a pulse only when the map
+expects it to land closer than the piston already is (by ``margin``), and holds for good
+after ``max_worse`` unplanned breakaways that ended farther away. That bounds the hunting
+(no pulse, no slip) and the reversals at the price of a remaining error of about the
+smallest jump. It is the dead band on the error that the friction survey of
+Armstrong-Hélouvry, Dupont & Canudas de Wit (Automatica 1994) names as the usual cure of
+hunting, sized by the jump the pulses can make instead of a fixed width. Under such
+a limit the map also starts from priors measured for it (:data:`SLEW_JUMP0`,
+:data:`SLEW_SLOPE0`) instead of ``jump0``/``slope0``.
+
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
 widens the pulse and slows the brake, which makes the smallest jump larger
@@ -51,11 +64,11 @@ twice the planned jump stays inside it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from ._validation import check_positive, check_positive_int, check_real
-from .errors import MPCValueError
+from .errors import MPCTypeError, MPCValueError
 
 __all__ = ["PulsePositioner", "PulseState"]
 
@@ -101,6 +114,16 @@ class PulsePositioner:
         Bounds of the slope (mm/V, ``0 < k_min < k_max``). Defaults 0.3 and 30.
     max_pulses : int, optional
         Pulses per setpoint at most (``>= 1``); then the stage holds. Default 20.
+    margin : float, optional
+        The stopping rule (module docstring): a pulse fires only when its expected landing
+        error is below the current error by at least this (mm, ``>= 0``). Default 0.01.
+    stop_rule : bool or None, optional
+        Use the stopping rule and ``max_worse``; None (default) uses them only under a
+        tight slew limit (:meth:`tight`), with the priors :data:`SLEW_JUMP0` and
+        :data:`SLEW_SLOPE0` in place of ``jump0`` and ``slope0`` unless those were changed.
+    max_worse : int, optional
+        Hold for good after this many breakaways per setpoint that ended farther from it
+        than they started (unplanned; ``>= 1``). Default 2.
     """
 
     capture: float = 3.0
@@ -118,6 +141,9 @@ class PulsePositioner:
     k_min: float = 0.3
     k_max: float = 30.0
     max_pulses: int = 20
+    margin: float = 0.01
+    max_worse: int = 2
+    stop_rule: bool | None = None
 
     def __post_init__(self) -> None:
         for name in ("capture", "slope0", "max_excess", "step_up", "k_min", "k_max"):
@@ -129,13 +155,15 @@ class PulsePositioner:
             if not 0.0 <= v < 1.0:
                 raise MPCValueError(f"{name} must be in [0, 1) (a fraction of the band's half-width), got {v}")
             object.__setattr__(self, name, v)
-        for name in ("threshold0", "jump0"):
+        for name in ("threshold0", "jump0", "margin"):
             v = check_real(name, getattr(self, name))
             if v < 0.0:
                 raise MPCValueError(f"{name} must be >= 0, got {v}")
             object.__setattr__(self, name, v)
-        for name in ("width", "rest", "preload_samples", "max_pulses"):
+        for name in ("width", "rest", "preload_samples", "max_pulses", "max_worse"):
             object.__setattr__(self, name, check_positive_int(name, getattr(self, name)))
+        if self.stop_rule is not None and not isinstance(self.stop_rule, bool):
+            raise MPCTypeError(f"stop_rule must be a bool or None, got {type(self.stop_rule).__name__}")
         if not self.k_min < self.k_max:
             raise MPCValueError(f"k_min must be < k_max, got {self.k_min} and {self.k_max}")
         if not self.k_min <= self.slope0 <= self.k_max:
@@ -143,7 +171,23 @@ class PulsePositioner:
         if self.threshold0 > self.max_excess:
             raise MPCValueError(f"threshold0 must be <= max_excess = {self.max_excess} V, got {self.threshold0}")
 
-    def new_state(self, tolerance: float, y_min: float = -math.inf, y_max: float = math.inf) -> "PulseState":
+    def tight(self, du: float, w: float) -> bool:
+        """Whether the slew limit ``du`` (V per sample) is tight for a band of half-width
+        ``w`` (V): the brake from the band's edge to ``−brake·w`` takes more than two
+        samples, so the smallest jump is several times larger (docs/precision.md: 0.12-0.19
+        mm at 0.5 V per sample against 0.03-0.09 mm without a slew limit).
+
+        Parameters
+        ----------
+        du : float
+            The smaller of the slew limits' magnitudes (V per sample; ``inf`` for none).
+        w : float
+            The band's half-width (V).
+        """
+        return (1.0 + self.brake) * w > 2.0 * du
+
+    def new_state(self, tolerance: float, y_min: float = -math.inf, y_max: float = math.inf,
+                  du: float = math.inf, w: float = 0.0) -> "PulseState":
         """A fresh run-time state (learnt map at its initial values).
 
         Parameters
@@ -152,9 +196,33 @@ class PulsePositioner:
             The tolerance to use when ``tolerance`` is None here (the hold band, mm).
         y_min, y_max : float, optional
             Stroke limits a pulse must not cross (mm). Default unbounded.
+        du : float, optional
+            The smaller magnitude of the controller's slew limits (V per sample). Default none.
+        w : float, optional
+            The band's half-width (V), for :meth:`tight`. Default 0.
         """
         tol = self.tolerance if self.tolerance is not None else tolerance
-        return PulseState(self, tol, y_min, y_max)
+        settings = self
+        tight = self.tight(du, w)
+        if tight and self.stop_rule is None:
+            changed = {}
+            if self.jump0 == PulsePositioner.jump0:
+                changed["jump0"] = SLEW_JUMP0
+            if self.slope0 == PulsePositioner.slope0:
+                changed["slope0"] = min(max(SLEW_SLOPE0, self.k_min), self.k_max)
+            settings = replace(self, stop_rule=True, **changed)
+        elif self.stop_rule is None:
+            settings = replace(self, stop_rule=False)
+        return PulseState(settings, tol, y_min, y_max)
+
+
+#: Prior jump at the threshold under a tight slew limit (mm): the smallest jump measured at
+#: 0.5 V per sample is 0.12-0.19 mm (docs/precision.md, ``--jump-map``).
+SLEW_JUMP0 = 0.15
+
+#: Prior slope of the jump map under a tight slew limit (mm/V): 6-8 mm/V measured at 0.5 V
+#: per sample above the threshold (docs/precision.md), against about 3 without.
+SLEW_SLOPE0 = 6.5
 
 
 #: Observations of a jump map that count as local: within this distance of the position (mm,
@@ -316,12 +384,14 @@ class PulseState:
         self.engaged = False
         self.setpoint = math.nan
         self.pulses = 0          # pulses fired since engaged
+        self.worse = 0           # unplanned breakaways since engaged that ended farther away
         self.total_pulses = 0
         self._idle()
 
     def _idle(self) -> None:
         self.phase, self.count, self.rest_count = "settle", 0, 0
-        self.in_flight: tuple[float, float, float] | None = None   # (direction, excess, y at start)
+        # (direction, excess, y at start, |error| at start, expected jump, planned overshoot?)
+        self.in_flight: tuple[float, float, float, float, float, bool] | None = None
 
     def _engage(self, y: float, w: float, at_rest: bool) -> bool:
         """Take over, keep or hand back; True while the stage drives the command."""
@@ -329,7 +399,7 @@ class PulseState:
         if self.engaged and (w != self.setpoint or e > 1.5 * self.settings.capture):
             self.engaged = False
         elif not self.engaged and at_rest and e <= self.settings.capture:
-            self.engaged, self.setpoint, self.pulses = True, w, 0
+            self.engaged, self.setpoint, self.pulses, self.worse = True, w, 0, 0
             for jm in self.maps.values():
                 jm.fails = 0
             self._idle()
@@ -378,7 +448,7 @@ class PulseState:
         st = self.settings
         if self.phase == "settle":
             return self._settle(y, w, moving)
-        s, a, _ = self.in_flight  # type: ignore[misc]
+        s, a = self.in_flight[:2]  # type: ignore[index]
         wb = widths(y)[0 if s < 0 else 1]
         self.count += 1
         jm = self.maps[s]
@@ -405,21 +475,55 @@ class PulseState:
         if self.rest_count < st.rest:
             return 0.0
         if self.in_flight is not None:
-            s, a, y0 = self.in_flight
-            jump = s * (y - y0)
-            self.maps[s].learn(y0, a, jump, abs(y - y0) > 2e-3)
-            self.in_flight = None
+            self._observe(y, w)
         e = w - y
-        if abs(e) <= self.tolerance or self.pulses >= st.max_pulses:
+        if (abs(e) <= self.tolerance or self.pulses >= st.max_pulses
+                or (st.stop_rule and self.worse >= st.max_worse)):
             return 0.0
         s, d = self.wanted_jump(e, y)
         jm = self.maps[s]
         a = jm.plan(d, y, st)
+        expected = jm.expect(a, y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
-        if 2.0 * jm.expect(a, y, st) > room:
+        if 2.0 * expected > room or (st.stop_rule and not self.worth_firing(abs(e), d, expected)):
             return 0.0
-        self.in_flight = (s, a, y)
+        self.in_flight = (s, a, y, abs(e), expected, d > abs(e))
         self.phase, self.count = "preload", 0
         self.pulses += 1
         self.total_pulses += 1
         return 0.0
+
+    def _observe(self, y: float, w: float) -> None:
+        """The pulse in flight has ended: learn its jump and count an unplanned breakaway
+        that ended farther from ``w``."""
+        s, a, y0, e0, _, overshoot = self.in_flight  # type: ignore[misc]
+        moved = abs(y - y0) > 2e-3
+        jump = s * (y - y0)
+        self.maps[s].learn(y0, a, jump, moved)
+        self.in_flight = None
+        if moved and not overshoot and abs(w - y) > e0:
+            self.worse += 1
+
+    def worth_firing(self, e: float, d: float, expected: float) -> bool:
+        """The stopping rule: fire only when the expected landing error is below the
+        current error ``e`` by ``margin``.
+
+        A pulse that cannot be expected to land closer than the piston already is would
+        only trade one error for another (a ping-pong of jumps larger than the error), so
+        the stage holds instead: the remaining error is then bounded by about the smallest
+        jump the pulses can make. An overshoot on purpose (``d > e``) is judged by its
+        plan: the other side's known pulse lands it. Weighting the landing by the observed
+        spread of the map's predictions was measured and dropped (docs/precision.md): the
+        early misses of a cold map are model error, not noise, and froze the stage.
+
+        Parameters
+        ----------
+        e : float
+            Current ``|error|`` (mm).
+        d : float
+            Planned jump (mm; ``> e`` for an overshoot on purpose).
+        expected : float
+            The jump the map expects from the planned excess (mm).
+        """
+        landing = abs(d - expected)
+        return landing < e - self.settings.margin
