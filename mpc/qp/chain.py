@@ -167,9 +167,9 @@ class SolveChain:
         """
         infeasible_before, self._infeasible_before = self._infeasible_before and warm is not None, False
         infeasible_before = infeasible_before and not self._proves
-        got = self.qp.unconstrained_solution(problem) if self.unconstrained_first else None
+        got = self.qp.unconstrained_step(problem) if self.unconstrained_first else None
         if got is not None:
-            return Solution(du=got[0].copy(), status=SolveStatus.SOLVED, iterations=0, objective=problem.objective(got[0]),
+            return Solution(du=got[0].copy(), status=SolveStatus.SOLVED, iterations=0, objective=got[2],
                             backend="eq21", x=got[0], y=got[1], path="unconstrained", problem=problem)
         mv = None
         if infeasible_before:   # the last step's stroke limits could not be met: phase 1 first

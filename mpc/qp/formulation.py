@@ -80,6 +80,7 @@ from .._validation import check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from .kkt_kernel import kkt_residuals
+from .step_kernel import step_vectors
 
 __all__ = [
     "DenseQP",
@@ -531,13 +532,10 @@ class DenseQP:
         idle = rows.stroke.start + np.flatnonzero(~np.any(A[rows.stroke] != 0.0, axis=1))
         live = np.setdiff1d(np.arange(rows.stroke.start, rows.stroke.stop), idle)
         self._stroke_live = (live, steps[live - rows.stroke.start])   # rows of A, their steps
+        self._live_rows = np.ascontiguousarray(live, dtype=np.int64)
         self._speed_cols = (None if self.speed_margins is None or not live.size
                             else self.speed_margins.columns(self._stroke_live[1]))
         self._may_cross = self._speed_cols is not None and _margins_may_cross(self._speed_cols, self.constraints)
-        if live.size and np.array_equal(live, np.arange(live[0], live[0] + live.size)):
-            self._live_index: slice | np.ndarray = slice(int(live[0]), int(live[0]) + live.size)
-        else:
-            self._live_index = live
         self._l0[idle] = np.where(np.isfinite(self._l0[idle]), -1.0, -math.inf)
         self._u0[idle] = np.where(np.isfinite(self._u0[idle]), 1.0, math.inf)
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
@@ -558,7 +556,8 @@ class DenseQP:
         B[idle, :p] = 0.0
         B[rows.voltage, p] = 1.0
         self._B = B
-        self._fu = np.zeros(p + 1)
+        self._no_margin = np.zeros(0)
+        self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None   # last problem() and its plan
         self._shift_x = np.r_[np.arange(1, m), m - 1] if m > 1 else np.arange(m)
         iy = np.arange(nr)
         for sl in rows.all():
@@ -635,19 +634,22 @@ class DenseQP:
         -------
         QPProblem
         """
-        q = self._Gt2 @ (f - w)              # 2Gᵀ(f − w)
-        fu = self._fu
-        fu[: self.p] = f
-        fu[self.p] = u_prev
-        d = self._B @ fu
-        l, u = self._l0 - d, self._u0 - d
+        f, w = np.asarray(f, dtype=float), np.asarray(w, dtype=float)
+        if f.shape != (self.p,) or w.shape != (self.p,):
+            raise MPCValueError(f"f and w must have shape ({self.p},), got {f.shape} and {w.shape}")
+        up, lo = self._no_margin, self._no_margin
         if self._speed_cols is not None:
-            self._tighten(l, u, speed, float(f[0]) if y is None else y)
-        return QPProblem(self.structure, q, l, u)
+            up, lo = self._tightening(speed, float(f[0]) if y is None else y)
+        # 2Gᵀ(f − w), l0 − B[f; u(t−1)], u0 − B[f; u(t−1)] and eq 21's plan, in one pass
+        q, l, u, x, obj, ok = step_vectors(self._Gt2, self._B, self._l0, self._u0, self.structure.P_inv,
+                                           self.structure.A_dense, f, w, float(u_prev), up, lo, self._live_rows)
+        problem = QPProblem(self.structure, q, l, u)
+        self._plan = (problem, x, obj, ok)
+        return problem
 
-    def _tighten(self, l: np.ndarray, u: np.ndarray, speed: float, y: float) -> None:
-        """Move the live stroke rows' bounds in by the speed margins (module docstring)."""
-        rows = self._live_index
+    def _tightening(self, speed: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """The speed margins of the live stroke rows (upper, lower; empty for an absent
+        limit), scaled down together where they would leave no room (module docstring)."""
         c = self.constraints
         up, lo = self._speed_cols.margins(speed, y, c.y_min, c.y_max)
         if self._may_cross and up.max() + lo.max() > c.y_max - c.y_min:
@@ -655,10 +657,7 @@ class DenseQP:
             total = up + lo
             scale = np.where(total > band, band * (1.0 - 1e-9) / np.maximum(total, 1e-300), 1.0)
             up, lo = up * scale, lo * scale
-        if c.y_max != math.inf:
-            u[rows] -= up
-        if c.y_min != -math.inf:
-            l[rows] += lo
+        return (up if c.y_max != math.inf else self._no_margin), (lo if c.y_min != -math.inf else self._no_margin)
 
     def unconstrained_plan(self, problem: QPProblem) -> np.ndarray:
         """The minimiser with every limit ignored, ``−P⁻¹q``: eq 21's plan for this step.
@@ -679,10 +678,29 @@ class DenseQP:
         problem : QPProblem
             The QP of this step (or its relaxation).
         """
-        x = self.unconstrained_plan(problem)
-        if problem.violation(x) > 0.0:
+        got = self.unconstrained_step(problem)
+        return None if got is None else got[:2]
+
+    def unconstrained_step(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """:meth:`unconstrained_solution` with the plan's objective ``½xᵀPx + qᵀx``; for the
+        problem :meth:`problem` built last, the numbers its compiled pass computed
+        (:mod:`mpc.qp.step_kernel`), not computed again.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The QP of this step (or its relaxation).
+        """
+        cached = self._plan
+        if cached is not None and cached[0] is problem:
+            _, x, obj, ok = cached
+            x = x.copy()
+        else:
+            x = self.unconstrained_plan(problem)
+            ok, obj = not problem.violation(x) > 0.0, problem.objective(x)
+        if not ok:
             return None
-        return x, np.zeros(self.structure.n_rows)
+        return x, np.zeros(self.structure.n_rows), float(obj)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
         """The solution of the previous step shifted by one sample (module docstring).

@@ -477,3 +477,44 @@ def test_residuals_refuse_points_of_the_wrong_shape_instead_of_reading_past_them
     # a NaN multiplier makes the check fail, never pass
     assert pr.residuals(_X_STAR, np.array([np.nan, 0.0])).dual == math.inf
     assert not pr.is_optimal(_X_STAR, np.array([np.nan, 0.0]))
+
+
+def test_compiled_step_vectors_match_numpy_and_the_cached_plan_matches_a_fresh_one():
+    # DenseQP.problem builds q, l, u and eq 21's plan in one compiled pass (mpc.qp.step_kernel):
+    # against the formulas in numpy, and the plan/feasibility it caches for the chain against
+    # the same computed afresh for an equal problem that is not the cached object
+    from mpc.qp.formulation import QPProblem
+
+    rng = np.random.default_rng(5)
+    feasible_seen = infeasible_seen = 0
+    for k in range(60):
+        case = random_case(rng)
+        qp, _ = problem_of(case)
+        G, f, w, u_prev = qp.G, case[4], case[5], case[6]
+        if k % 2:   # a small tracking error: eq 21's plan usually breaks no row
+            w = f + rng.normal(0.0, 0.05, qp.p)
+        got = qp.problem(f, w, u_prev)
+        np.testing.assert_allclose(got.q, 2.0 * G.T @ (f - w), rtol=1e-12, atol=1e-9)
+        d = qp._B @ np.r_[f, u_prev]
+        np.testing.assert_array_equal(np.isinf(got.l), np.isinf(qp._l0))
+        np.testing.assert_allclose(got.l, qp._l0 - d, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(got.u, qp._u0 - d, rtol=1e-12, atol=1e-9)
+        fresh = QPProblem(got.structure, got.q.copy(), got.l.copy(), got.u.copy())
+        a, b = qp.unconstrained_step(got), qp.unconstrained_step(fresh)
+        assert (a is None) == (b is None)
+        if a is None:
+            infeasible_seen += 1
+            continue
+        feasible_seen += 1
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=1e-12)
+        assert a[2] == pytest.approx(b[2], rel=1e-9, abs=1e-9) and a[2] == pytest.approx(got.objective(a[0]), rel=1e-9, abs=1e-9)
+        assert not np.shares_memory(a[0], qp.unconstrained_step(got)[0])   # callers get their own copy
+    assert feasible_seen >= 5 and infeasible_seen >= 5
+
+
+def test_problem_refuses_vectors_of_the_wrong_length():
+    qp = DenseQP(_G2, 1.0, Constraints(du_max=0.5))
+    with pytest.raises(MPCValueError, match="shape"):
+        qp.problem(np.zeros(3), np.ones(2), 5.0)
+    with pytest.raises(MPCValueError, match="shape"):
+        qp.problem(np.zeros(2), np.ones(1), 5.0)

@@ -1,0 +1,103 @@
+r"""One step's QP vectors and eq 21's plan in one compiled pass.
+
+:meth:`DenseQP.problem <mpc.qp.formulation.DenseQP.problem>` needs, every sample,
+
+.. math::
+
+    q = 2G^T(f - w), \qquad d = B\,[f;\,u(t-1)], \qquad l = l_0 - d,\quad u = u_0 - d,
+
+with the live stroke rows moved in by the speed margins, and the chain's first link needs
+eq 21's plan ``x = −P⁻¹q`` and whether it breaks a row (then, and only then, the QP must be
+solved: :meth:`~mpc.qp.formulation.DenseQP.unconstrained_solution`). Written with numpy
+that is about fifteen small array operations; inside the closed loop each costs several
+microseconds (the plant's simulation runs in between), which made these two calls most
+of a step on which no limit is active, the common step. One compiled pass computes the
+same numbers (and the plan's objective ``½xᵀPx + qᵀx = ½qᵀx``, exact at ``x = −P⁻¹q``).
+
+The signature is explicit (read-only, any layout, float64 / int64): one compiled version
+for every caller, loaded from numba's cache at import.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import boolean, float64, int64, njit, types
+
+__all__ = ["step_vectors"]
+
+_VEC = types.Array(float64, 1, "A", readonly=True)
+_MAT = types.Array(float64, 2, "A", readonly=True)
+_IDX = types.Array(int64, 1, "A", readonly=True)
+_OUT = types.Array(float64, 1, "C")
+
+
+@njit(types.Tuple((_OUT, _OUT, _OUT, _OUT, float64, boolean))(
+    _MAT, _MAT, _VEC, _VEC, _MAT, _MAT, _VEC, _VEC, float64, _VEC, _VEC, _IDX), cache=True)
+def step_vectors(Gt2, B, l0, u0, P_inv, A, f, w, u_prev, up, lo, live):  # pragma: no cover - compiled
+    """``(q, l, u, x, objective, feasible)`` of one step (module docstring).
+
+    Parameters
+    ----------
+    Gt2 : numpy.ndarray, shape (m, p)
+        ``2Gᵀ``.
+    B : numpy.ndarray, shape (k, p + 1)
+        Shift of the bounds by ``[f; u(t−1)]``.
+    l0, u0 : numpy.ndarray, shape (k,)
+        Fixed parts of the bounds (``±inf`` for absent sides).
+    P_inv, A : numpy.ndarray
+        ``P⁻¹`` (m × m) and the rows (k × m).
+    f, w : numpy.ndarray, shape (p,)
+        Free response and setpoints, mm.
+    u_prev : float
+        Command applied at the previous sample, V.
+    up, lo : numpy.ndarray, shape (len(live),) or (0,)
+        Speed margins of the live stroke rows for the upper / lower side (empty: none); a
+        side whose limit is absent gets an empty array.
+    live : numpy.ndarray of int, shape (len(live),)
+        The rows of ``A`` that ``up``/``lo`` apply to.
+
+    Returns
+    -------
+    q, l, u, x : numpy.ndarray
+    objective : float
+        ``½xᵀPx + qᵀx`` of ``x`` (``½qᵀx``).
+    feasible : bool
+        Whether ``l ≤ Ax ≤ u`` holds on every row (False when a NaN appears).
+    """
+    m, p = Gt2.shape
+    k = A.shape[0]
+    q = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(p):
+            s += Gt2[i, j] * (f[j] - w[j])
+        q[i] = s
+    l = np.empty(k)
+    u = np.empty(k)
+    for r in range(k):
+        d = B[r, p] * u_prev
+        for j in range(p):
+            d += B[r, j] * f[j]
+        l[r] = l0[r] - d
+        u[r] = u0[r] - d
+    for a in range(up.size):
+        u[live[a]] -= up[a]
+    for a in range(lo.size):
+        l[live[a]] += lo[a]
+    x = np.empty(m)
+    obj = 0.0
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s -= P_inv[i, j] * q[j]
+        x[i] = s
+        obj += 0.5 * q[i] * s
+    feasible = True
+    for r in range(k):
+        ax = 0.0
+        for i in range(m):
+            ax += A[r, i] * x[i]
+        if not (l[r] - ax <= 0.0 and ax - u[r] <= 0.0):   # a NaN fails both
+            feasible = False
+            break
+    return q, l, u, x, obj, feasible
