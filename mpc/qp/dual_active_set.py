@@ -40,13 +40,16 @@ The method is deterministic (no clock).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 from numba import njit
 
+from ..errors import MPCValueError
 from .formulation import QPProblem, QPStructure
+from .kkt_kernel import kkt_residuals
 from .polish import KKT_TOL
 
 __all__ = ["DualActiveSet", "DualResult", "DualStatus", "MIN_STEPS", "STEPS_PER_ROW", "load_kernel"]
@@ -94,12 +97,15 @@ class DualResult:
         bound), only when ``status`` is ``SOLVED``.
     steps : int
         Active-set steps taken (hot-start equality solves included), ``<= max_steps``.
+    objective : float
+        ``½xᵀPx + qᵀx`` at ``x`` (NaN unless ``SOLVED``).
     """
 
     status: DualStatus
     x: np.ndarray | None
     y: np.ndarray | None
     steps: int
+    objective: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -121,8 +127,9 @@ class DualActiveSet:
         # writable C copies: the structure's arrays are read-only, and numba types a read-only
         # array differently, so the kernel loaded by load_kernel() would not serve them and
         # the first control step would compile (measured: 20-36 ms on the first QP step)
-        self._A, self._AP, self._S = (np.array(a, dtype=float, order="C")
-                                      for a in (structure.A_dense, structure.AP_inv, structure.S))
+        self._A, self._AP, self._S, self._P, self._P_inv = (
+            np.array(a, dtype=float, order="C")
+            for a in (structure.A_dense, structure.AP_inv, structure.S, structure.P_dense, structure.P_inv))
         self._AT = np.ascontiguousarray(self._A.T)
         self._work = _Buffers(*self._A.shape)
 
@@ -155,21 +162,18 @@ class DualActiveSet:
         cap = self.default_steps() if max_steps is None else int(max_steps)
         act = np.zeros(nr, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         up = np.ones(nr, dtype=np.bool_) if upper is None else np.asarray(upper, dtype=np.bool_)
-        Pq = st.P_inv @ problem.q
-        APq = self._AP @ problem.q
         b = self._work
+        q = np.ascontiguousarray(problem.q, dtype=float)
         l = np.ascontiguousarray(problem.l, dtype=float)
         u = np.ascontiguousarray(problem.u, dtype=float)
-        code, steps, nw = _solve_kernel(self._S, self._AP, self._A, self._AT, Pq, APq, l, u, act, up, cap,
-                                        b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
+        if q.shape != (st.n,) or l.shape != (nr,) or u.shape != (nr,) or act.shape != (nr,) or up.shape != (nr,):
+            raise MPCValueError(f"q must have shape ({st.n},), l, u, active and upper ({nr},)")
+        code, steps, x, y, obj = _solve_verified(self._S, self._AP, self._A, self._AT, self._P, self._P_inv,
+                                                 q, l, u, act, up, cap, KKT_TOL,
+                                                 b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
         if code != _SOLVED:
             return DualResult(_CODES[code], None, None, int(steps))
-        x = b.x.copy()
-        y = np.zeros(nr)
-        y[b.rows[:nw]] = b.sides[:nw] * b.mult[:nw]
-        if problem.is_optimal(x, y, KKT_TOL):
-            return DualResult(DualStatus.SOLVED, x, y, int(steps))
-        return DualResult(DualStatus.FAILED, None, None, int(steps))
+        return DualResult(DualStatus.SOLVED, x, y, int(steps), float(obj))
 
 
 def load_kernel() -> None:
@@ -177,9 +181,9 @@ def load_kernel() -> None:
     the first control step does not pay for it (a backend calls this at construction)."""
     one = np.ones((1, 1))
     b = _Buffers(1, 1)
-    _solve_kernel(one, one, one, one, np.zeros(1), np.zeros(1), np.full(1, -1.0), np.ones(1),
-                  np.zeros(1, dtype=np.bool_), np.ones(1, dtype=np.bool_), 4,
-                  b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
+    _solve_verified(one, one, one, one, one, one, np.zeros(1), np.full(1, -1.0), np.ones(1),
+                    np.zeros(1, dtype=np.bool_), np.ones(1, dtype=np.bool_), 4, KKT_TOL,
+                    b.rows, b.sides, b.mult, b.L, b.x, b.scratch)
 
 
 class _Buffers:
@@ -403,6 +407,43 @@ def _gi_step(S, A, AP, l, u, rows, sides, mult, nw, L, x, p, sp, up, v, r, z):  
         L[nw, nw] = np.sqrt(ztn)
         return 1, nw + 1, up
     return 0, _drop(rows, sides, mult, nw, k), up
+
+
+@njit(cache=True)
+def _solve_verified(S, AP, A, AT, P, P_inv, q, l, u, active, upper, cap, tol,
+                    rows, sides, mult, L, x, scratch):  # pragma: no cover - compiled
+    """:func:`_solve_kernel` for ``q``, then, when it solved, the answer ``(x, y)`` checked
+    against the KKT conditions at ``tol`` (:func:`~mpc.qp.kkt_kernel.kkt_residuals`, the
+    check of :meth:`QPProblem.is_optimal`) and its objective: ``(code, steps, x, y, obj)``,
+    code ``_FAILED`` when the check rejects it. One call: the wrapper's numpy work was
+    most of a solve's time inside the closed loop (measured on the solver benchmark)."""
+    m = q.size
+    nr = A.shape[0]
+    Pq = np.zeros(m)
+    APq = np.zeros(nr)
+    for i in range(m):
+        for j in range(m):
+            Pq[i] += P_inv[i, j] * q[j]
+    for r in range(nr):
+        for j in range(m):
+            APq[r] += AP[r, j] * q[j]
+    code, steps, nw = _solve_kernel(S, AP, A, AT, Pq, APq, l, u, active, upper, cap, rows, sides, mult, L, x, scratch)
+    xs = x.copy()
+    y = np.zeros(nr)
+    if code != _SOLVED:
+        return code, steps, xs, y, np.nan
+    for a in range(nw):
+        y[rows[a]] = sides[a] * mult[a]
+    primal, dual, comp, ax = kkt_residuals(P, A, q, l, u, xs, y)
+    if not max(primal / max(1.0, ax), dual, comp) <= tol:
+        return _FAILED, steps, xs, y, np.nan
+    obj = 0.0
+    for i in range(m):
+        px = 0.0
+        for j in range(m):
+            px += P[i, j] * xs[j]
+        obj += xs[i] * (0.5 * px + q[i])
+    return code, steps, xs, y, obj
 
 
 @njit(cache=True)

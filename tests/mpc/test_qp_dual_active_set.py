@@ -57,6 +57,7 @@ def test_cold_start_gives_daqps_solution_within_the_step_cap(seed):
         assert got.steps <= d.default_steps()
         np.testing.assert_allclose(got.x, ref.x, atol=1e-7, rtol=0)
         assert pr.is_optimal(got.x, got.y, 1e-7)
+        assert got.objective == pytest.approx(pr.objective(got.x), rel=1e-10, abs=1e-10)
         active_seen += bool(np.any(got.y != 0.0))
     assert active_seen >= 8   # the limits were active: the method had work to do
 

@@ -360,7 +360,8 @@ class Backend(SetUpAhead):
         if got.ok:
             self.finish_counts[where] += 1
             self.stage_counts[0] += 1
-            return replace(solved(problem, got.x, NAME, t0, iters, y=got.y), active_set_steps=steps)
+            return replace(solved(problem, got.x, NAME, t0, iters, objective=got.objective, y=got.y),
+                           active_set_steps=steps)
         self.finish_counts["infeasible"] += 1
         return replace(failed(problem, SolveStatus.INFEASIBLE, NAME, t0, iters,
                               cause="primal infeasible (proved by the dual active-set method)"),
