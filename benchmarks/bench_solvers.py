@@ -2,14 +2,18 @@
 
 p = m = 20 on the simulated bench (identified model) and on a linear integrating model,
 with voltage, slew and stroke limits active part of the time; for each backend the median,
-p99 and max time per ``controller.step`` (µs), iterations and fallback count, with the
-unconstrained closed form (eq 21) as the floor and do-mpc (CasADi + IPOPT, the optional
-``peers`` extra; skipped with a message if absent) as the peer. Targets are ratios measured
-in the same run: OSQP ≥ 50× faster than do-mpc at the median with p99 ≤ 5× its own median,
-the fastest backend ≥ 100× faster than do-mpc, the unconstrained step ≤ 10 µs.
+p99 and max time per ``controller.step`` (µs), iterations (OSQP's ADMM iterations and the
+dual active-set steps) and fallback count, with the unconstrained closed form (eq 21) as
+the floor and do-mpc (CasADi + IPOPT, the optional ``peers`` extra; skipped with a message
+if absent) as the peer. Targets (issue 17), ratios measured in the same run: OSQP's median
+>= 100x faster than do-mpc's, its p99 <= 10 % of do-mpc's median, its max <= Ts/4; with
+``--horizon-sweep`` no fallback at any horizon and OSQP's p99 <= Ts/4 up to p = 160. Five
+interleaved rounds by default: a slow period of the machine (a few seconds on a shared VM)
+can hit one controller's loop, and with fewer rounds it moves that controller's median
+(docs/solver-benchmark.md has a run with two rounds that missed a target that way).
 
 Run: ``/work/venv/bin/python benchmarks/bench_solvers.py [--out DIR] [--backends osqp daqp]
-[--scenarios bench linear] [--no-dompc] [--repeats 3] [--horizon-sweep]``. Writes ``solver_benchmark.md`` and
+[--scenarios bench linear] [--no-dompc] [--repeats 5] [--horizon-sweep]``. Writes ``solver_benchmark.md`` and
 ``solver_benchmark.png`` to ``--out`` (default ``/tmp/bench_out``) and prints the table.
 """
 
@@ -42,7 +46,7 @@ def main() -> None:
     ap.add_argument("--scenarios", nargs="*", default=["bench", "linear"])
     ap.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds per controller (default 3)")
+    ap.add_argument("--repeats", type=int, default=5, help="interleaved rounds per controller (default 5)")
     ap.add_argument("--horizon-sweep", action="store_true",
                     help="also run the linear scenario at p = 20, 40, 80, 160 (m = 20, 20, 40, 40)")
     args = ap.parse_args()
