@@ -640,8 +640,9 @@ class DenseQP:
         up, lo = self._no_margin, self._no_margin
         if self._speed_cols is not None:
             up, lo = self._tightening(speed, float(f[0]) if y is None else y)
-            if max(up.size, lo.size) > self._live_rows.size:   # the kernel would read past live
-                raise MPCValueError(f"speed margins for {max(up.size, lo.size)} rows, the QP has {self._live_rows.size}")
+            n = self._live_rows.size
+            if up.size not in (0, n) or lo.size not in (0, n):   # the kernel would read past the rows
+                raise MPCValueError(f"speed margins for {up.size} / {lo.size} rows, the QP has {n} live stroke rows")
         # 2Gᵀ(f − w), l0 − B[f; u(t−1)], u0 − B[f; u(t−1)] and eq 21's plan, in one pass
         q, l, u, x, obj, ok = step_vectors(self._Gt2, self._B, self._l0, self._u0, self.structure.P_inv,
                                            self.structure.A_dense, f, w, float(u_prev), up, lo, self._live_rows)
