@@ -52,7 +52,23 @@ smallest jump. It is the dead band on the error that the friction survey of
 Armstrong-Hélouvry, Dupont & Canudas de Wit (Automatica 1994) names as the usual cure of
 hunting, sized by the jump the pulses can make instead of a fixed width. Under such
 a limit the map also starts from priors measured for it (:data:`SLEW_JUMP0`,
-:data:`SLEW_SLOPE0`) instead of ``jump0``/``slope0``.
+:data:`SLEW_SLOPE0`) instead of ``jump0``/``slope0``, and four rules of the map change
+so that its expectations do not stop the stage early (docs/precision.md has the per-seed
+diagnosis they answer):
+
+* inside a bracket of the threshold (a failed excess ``lo`` below the smallest breakaway
+  ``(a_b0, j_b0)``) the jump is interpolated between ``(lo, jump0)`` and ``(a_b0, j_b0)``,
+  in the plan and in the expectation, instead of extrapolated down from ``a_b0`` with the
+  slope (which expects far too large a jump: the map is steeper near the threshold); after
+  failures in a row the excess is still at least the doubling probe (never past the
+  bracket's midpoint), so the search does not creep up by a few millivolts per pulse;
+* a cold local map (no breakaway near the position) expects its jump from the threshold
+  the search has reached (at least the doubling probe above the failures), as it plans;
+* the threshold jump found along the stroke in a direction (:attr:`JumpMap.jump_thr`)
+  stands in for the smallest jump seen where the position has none yet, so an error
+  below it is crossed on purpose (the overshoot rule above) from the first plateau on;
+* a negative excess (the band narrower than estimated) lowers the preload with the pulse,
+  so the preload stays below the pulse and does not itself break away.
 
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
@@ -257,12 +273,18 @@ class JumpMap:
         The pulses ``(y, a, jump, moved)`` remembered, oldest first.
     fails : int, optional
         Pulses in a row that did not break away.
+    jump_thr : float, optional
+        The jump (mm) of the last breakaway within ``2·RESOLVED`` above a failed local
+        excess anywhere along the stroke: the threshold jump of this direction, found by
+        the search; NaN (default) until then. Under the stopping rule it stands in for the
+        smallest jump seen where the position has none yet (:meth:`PulseState.wanted_jump`).
     """
 
     k: float
     preload: float
     obs: list = field(default_factory=list)
     fails: int = 0
+    jump_thr: float = math.nan
 
     def _local(self, y: float) -> tuple[float, list]:
         """``(lo, breakaways)`` near ``y``: the largest failed excess below every local
@@ -287,10 +309,17 @@ class JumpMap:
             The settings.
         """
         lo, breaks = self._local(y)
-        # up from lo by step_up, doubled per failure in a row
-        probe = lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
+        probe = self._probe(lo, st)
         if not breaks:
             a = max(st.threshold0, probe) + max(d - st.jump0, 0.0) / self.k
+        elif st.stop_rule and d <= breaks[0][1] and math.isfinite(lo):
+            # inside the bracket [lo, a_b0]: between (lo, jump0) and (a_b0, j_b0), but after
+            # failures in a row at least the doubling probe (never past the midpoint)
+            a_b0, j_b0 = breaks[0]
+            frac = (d - st.jump0) / (j_b0 - st.jump0) if j_b0 > st.jump0 else 0.0
+            a = lo + (a_b0 - lo) * min(max(frac, 0.0), 1.0)
+            if self.fails:
+                a = max(a, min(probe, 0.5 * (lo + a_b0)))
         elif d <= breaks[0][1]:
             # below the smallest jump seen: towards the threshold, bisecting [lo, a_b0]
             a_b0, j_b0 = breaks[0]
@@ -331,11 +360,21 @@ class JumpMap:
         st : PulsePositioner
             The settings.
         """
-        _, breaks = self._local(y)
+        lo, breaks = self._local(y)
         if not breaks:
-            return st.jump0 + self.k * max(a - st.threshold0, 0.0)
+            # under the stopping rule the threshold assumed moves up with the failures, as
+            # in plan (else a cold map expects far too large a jump after two failures)
+            a0 = max(st.threshold0, self._probe(lo, st)) if st.stop_rule else st.threshold0
+            return st.jump0 + self.k * max(a - a0, 0.0)
+        a_b0, j_b0 = breaks[0]
+        if st.stop_rule and math.isfinite(lo) and lo < a <= a_b0 and j_b0 > st.jump0:
+            return st.jump0 + (j_b0 - st.jump0) * (a - lo) / (a_b0 - lo)
         a1, j1 = min(breaks, key=lambda b: abs(b[0] - a))
         return max(j1 + self.k * (a - a1), st.jump0)
+
+    def _probe(self, lo: float, st: "PulsePositioner") -> float:
+        """Up from the failed excess ``lo`` by ``step_up``, doubled per failure in a row."""
+        return lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
 
     def learn(self, y: float, a: float, jump: float, moved: bool) -> None:
         """Record a pulse of excess ``a`` (V) fired at ``y`` (mm) that moved the piston by
@@ -352,6 +391,9 @@ class JumpMap:
         moved : bool
             Whether the pulse broke the piston away.
         """
+        lo, _ = self._local(y)
+        if moved and a - lo <= 2.0 * RESOLVED:  # a breakaway just above a failure: the threshold
+            self.jump_thr = max(jump, 0.0)
         self.fails = 0 if moved else self.fails + 1
         # the newest pulse wins over older local ones it contradicts (a breakaway at or
         # below a failed excess, a failure at or above a breaking one)
@@ -359,6 +401,10 @@ class JumpMap:
                     or (o[1] < a if moved else o[1] > a)]
         self.obs.append((y, a, max(jump, 0.0), moved))
         del self.obs[:-MEMORY]
+
+
+def _finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
 
 
 class PulseState:
@@ -412,7 +458,8 @@ class PulseState:
         its jump exceeds ``|e|`` by more than the tolerance, the pulse cannot land there:
         it is aimed past the setpoint by the other side's smallest jump, from where that
         side's threshold pulse lands (an overshoot on purpose, instead of a ping-pong of
-        threshold pulses).
+        threshold pulses). Under the stopping rule a side without a jump seen near ``y``
+        uses the threshold jump its search found elsewhere (:attr:`JumpMap.jump_thr`).
 
         Parameters
         ----------
@@ -424,6 +471,10 @@ class PulseState:
         s = 1.0 if e > 0.0 else -1.0
         d, j_min = abs(e), self.maps[s].least_seen(y)
         other = self.maps[-s].least_seen(y)
+        if self.settings.stop_rule:
+            # a cold local map: the threshold jump found elsewhere along the stroke stands in
+            j_min = j_min or _finite_or_zero(self.maps[s].jump_thr)
+            other = other or _finite_or_zero(self.maps[-s].jump_thr)
         if 0.0 < other <= 0.25 * self.settings.capture and d < j_min - self.tolerance:
             return s, d + other
         return s, d
@@ -460,10 +511,14 @@ class PulseState:
                 return 0.0
             if self.count >= st.preload_samples:
                 self.phase, self.count = "pulse", 0
+            if st.stop_rule:    # a < 0 (the band is narrower here): the preload moves down with it
+                return s * max(jm.preload * wb + min(a, 0.0), 0.0)
             return s * jm.preload * wb
         if self.phase == "pulse":
             if self.count >= st.width:
                 self.phase, self.count = "brake", 0
+            if st.stop_rule:
+                return s * max(wb + a, 0.0)
             return s * max(wb + a, jm.preload * wb)    # a < 0: the band is narrower than estimated
         self.phase, self.count, self.rest_count = "settle", 0, 0   # brake: one sample
         return -s * st.brake * wb
