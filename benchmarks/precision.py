@@ -6,22 +6,29 @@ estimated (estimate_dead_band, same seed).
 
     PYTHONPATH=$PWD python benchmarks/precision.py [--seeds 10]
     PYTHONPATH=$PWD python benchmarks/precision.py --jump-map     # open-loop pulse jumps
+    PYTHONPATH=$PWD python benchmarks/precision.py --plateaus     # where the constrained DMC's worst cases are
 
 ``--jump-map`` measures, open loop from rest, the displacement of one pulse of the pulse
 stage's shape (preload, one-sample pulse, one-sample brake, neutral) against the pulse's
 excess over the estimated band's edge, at several positions, without and with the
 constrained DMC's slew limit: the numbers the pulse stage's design rests on.
+
+``--plateaus`` diagnoses the constrained DMC + comp. + pulse per plateau over the seeds:
+SSE, pulses fired and how the pulse stage ended (``PulseState.stopped`` at the plateau's
+end: within the tolerance, no pulse expected to land closer, max_worse, ...).
 """
 
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 
 import numpy as np
 
 from identification import estimate_dead_band, identify_plant
 from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, Constraints, PulsePositioner, StickSlipCompensation, paper_reference,
                  run_closed_loop)
+from mpc.metrics import plateau_segments
 from mpc.report import Column, Table, number
 from plant import CylinderParams, PneumaticCylinder
 
@@ -69,6 +76,47 @@ def closed_loop_table(seeds: int) -> Table:
     return Table(cols, rows)
 
 
+class _Recorder:
+    """A controller wrapper that records the pulse stage's count and state after each step."""
+
+    def __init__(self, ctl):
+        self.ctl, self.log = ctl, []
+
+    def step(self, y, w):
+        u = self.ctl.step(y, w)
+        fine = self.ctl._comp.fine     # the stage's run-time state (diagnosis only)
+        self.log.append((fine.total_pulses, fine.stopped if fine.engaged else "not engaged"))
+        return u
+
+
+def plateau_table(seeds: int) -> Table:
+    rows = []
+    for bench_name, prm in (("default", CylinderParams()), ("heavy", HEAVY)):
+        per_level: dict[float, list] = {}
+        for seed in range(seeds):
+            sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
+            db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed)
+            comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
+            rec = _Recorder(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp))
+            tr = run_closed_loop(rec, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS)
+            for a, b in plateau_segments(tr.w):
+                sse = float(np.mean(np.abs(tr.w[b - 50:b] - tr.y[b - 50:b])))
+                pulses = rec.log[b - 1][0] - (rec.log[a - 1][0] if a else 0)
+                per_level.setdefault(float(tr.w[a]), []).append((sse, pulses, rec.log[b - 1][1] or "pulsing", seed))
+        for level, v in per_level.items():
+            sse = np.array([x[0] for x in v])
+            ends = Counter(x[2] for x in v)
+            rows.append((bench_name, level, np.median(sse), sse.max(), v[int(np.argmax(sse))][3],
+                         int(np.sum(sse <= 0.05)), int(np.median([x[1] for x in v])),
+                         ", ".join(f"{k} {n}" for k, n in ends.most_common()),
+                         ", ".join(f"{x[3]}: {x[0]:.3f} ({x[2]})" for x in v if x[0] > 0.05) or "-"))
+    f3 = number(".3f")
+    cols = [Column("bench"), Column("plateau mm", number(".0f")), Column("SSE median mm", f3),
+            Column("SSE worst mm", f3), Column("worst seed"), Column("seeds <= 0.05 mm"), Column("pulses median"),
+            Column("how the stage ended (seeds)"), Column("seeds above 0.05 mm: SSE (end)")]
+    return Table(cols, rows)
+
+
 def pulse_jump(prm: CylinderParams, x0_mm: float, w: float, excess: float, du_max: float | None,
                st: PulsePositioner) -> float:
     """Displacement (mm) of one upward pulse of the stage's shape from rest at ``x0_mm``."""
@@ -113,7 +161,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--jump-map", action="store_true", help="open-loop pulse jumps instead of the closed loops")
+    ap.add_argument("--plateaus", action="store_true",
+                    help="per-plateau diagnosis of the constrained DMC + comp. + pulse instead")
     args = ap.parse_args()
+    if args.plateaus:
+        print(f"constrained DMC + comp. + pulse (BENCH_CONSTRAINTS), seeds 0-{args.seeds - 1}, per plateau")
+        print(plateau_table(args.seeds).to_markdown())
+        return
     if args.jump_map:
         print("one pulse of the stage's shape (PulsePositioner defaults), upwards, from rest; band from "
               "estimate_dead_band(seed=0); threshold on a 2.5 mV grid")

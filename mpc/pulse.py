@@ -411,6 +411,12 @@ class PulseState:
     """Run-time state of the pulse stage for one controller: the phase, the learnt jump
     maps (one per direction) and the pulse in flight.
 
+    ``stopped`` says why the stage holds at the current setpoint (for diagnosis, e.g.
+    ``benchmarks/precision.py --plateaus``): ``"tolerance"``, ``"max_pulses"``,
+    ``"max_worse"`` (the stopping rule's count), ``"stroke"`` (the pulse would reach a
+    stroke limit) or ``"no closer landing"`` (the stopping rule: no pulse is expected to
+    land closer); None while it pulses or before it took over.
+
     Parameters
     ----------
     settings : PulsePositioner
@@ -432,6 +438,7 @@ class PulseState:
         self.pulses = 0          # pulses fired since engaged
         self.worse = 0           # unplanned breakaways since engaged that ended farther away
         self.total_pulses = 0
+        self.stopped: str | None = None   # why the stage holds, None while it pulses
         self._idle()
 
     def _idle(self) -> None:
@@ -445,7 +452,7 @@ class PulseState:
         if self.engaged and (w != self.setpoint or e > 1.5 * self.settings.capture):
             self.engaged = False
         elif not self.engaged and at_rest and e <= self.settings.capture:
-            self.engaged, self.setpoint, self.pulses, self.worse = True, w, 0, 0
+            self.engaged, self.setpoint, self.pulses, self.worse, self.stopped = True, w, 0, 0, None
             for jm in self.maps.values():
                 jm.fails = 0
             self._idle()
@@ -532,15 +539,20 @@ class PulseState:
         if self.in_flight is not None:
             self._observe(y, w)
         e = w - y
-        if (abs(e) <= self.tolerance or self.pulses >= st.max_pulses
-                or (st.stop_rule and self.worse >= st.max_worse)):
+        self.stopped = ("tolerance" if abs(e) <= self.tolerance else "max_pulses" if self.pulses >= st.max_pulses
+                        else "max_worse" if st.stop_rule and self.worse >= st.max_worse else None)
+        if self.stopped:
             return 0.0
         s, d = self.wanted_jump(e, y)
         jm = self.maps[s]
         a = jm.plan(d, y, st)
         expected = jm.expect(a, y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
-        if 2.0 * expected > room or (st.stop_rule and not self.worth_firing(abs(e), d, expected)):
+        if 2.0 * expected > room:
+            self.stopped = "stroke"
+        elif st.stop_rule and not self.worth_firing(abs(e), d, expected):
+            self.stopped = "no closer landing"
+        if self.stopped:
             return 0.0
         self.in_flight = (s, a, y, abs(e), expected, d > abs(e))
         self.phase, self.count = "preload", 0
