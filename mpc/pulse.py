@@ -68,7 +68,11 @@ diagnosis they answer):
   stands in for the smallest jump seen where the position has none yet, so an error
   below it is crossed on purpose (the overshoot rule above) from the first plateau on;
 * a negative excess (the band narrower than estimated) lowers the preload with the pulse,
-  so the preload stays below the pulse and does not itself break away.
+  so the preload stays below the pulse and does not itself break away;
+* where pulses failed at the largest excess one sample can reach from the preload (the slew
+  limit caps the peak at ``preload·w + du``: the band is under-estimated there, as at the
+  friction bumps), the preload of the next pulse is raised so that its peak reaches the
+  planned level, up to :data:`PRELOAD_MAX` of the band.
 
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
@@ -229,7 +233,7 @@ class PulsePositioner:
             settings = replace(self, stop_rule=True, **changed)
         elif self.stop_rule is None:
             settings = replace(self, stop_rule=False)
-        return PulseState(settings, tol, y_min, y_max)
+        return PulseState(settings, tol, y_min, y_max, du)
 
 
 #: Prior jump at the threshold under a tight slew limit (mm): the smallest jump measured at
@@ -240,6 +244,12 @@ SLEW_JUMP0 = 0.15
 #: per sample above the threshold (docs/precision.md), against about 3 without.
 SLEW_SLOPE0 = 6.5
 
+
+#: Highest preload (fraction of the band's estimated half-width) the stage raises to when
+#: the slew limit caps its pulses below the breakaway level: held 100 samples at 0.5 V per
+#: sample it stays put at 100-400 mm on both benches, 0.99 slides 66-100 mm at 100 and
+#: 400 mm (docs/precision.md).
+PRELOAD_MAX = 0.95
 
 #: Observations of a jump map that count as local: within this distance of the position (mm,
 #: the width of the bench's friction bumps).
@@ -425,12 +435,16 @@ class PulseState:
         Stop pulsing within this error (mm).
     y_min, y_max : float
         Stroke limits (mm).
+    du : float, optional
+        The smaller magnitude of the controller's slew limits (V per sample). Default none.
     """
 
-    def __init__(self, settings: PulsePositioner, tolerance: float, y_min: float, y_max: float) -> None:
+    def __init__(self, settings: PulsePositioner, tolerance: float, y_min: float, y_max: float,
+                 du: float = math.inf) -> None:
         self.settings = settings
         self.tolerance = tolerance
         self.y_min, self.y_max = y_min, y_max
+        self.du = du
         self.maps = {1.0: JumpMap(settings.slope0, settings.preload),
                      -1.0: JumpMap(settings.slope0, settings.preload)}
         self.engaged = False
@@ -519,7 +533,12 @@ class PulseState:
             if self.count >= st.preload_samples:
                 self.phase, self.count = "pulse", 0
             if st.stop_rule:    # a < 0 (the band is narrower here): the preload moves down with it
-                return s * max(jm.preload * wb + min(a, 0.0), 0.0)
+                level = max(jm.preload * wb + min(a, 0.0), 0.0)
+                reach = level + self.du - wb       # the largest excess one sample can reach
+                lo, _ = jm._local(self.in_flight[2])  # type: ignore[index]
+                if a > reach and lo >= reach - RESOLVED:   # pulses failed at the cap: start higher
+                    level = min(wb + a - self.du, PRELOAD_MAX * wb)
+                return s * level
             return s * jm.preload * wb
         if self.phase == "pulse":
             if self.count >= st.width:
