@@ -3,6 +3,7 @@ the tolerance from a stuck start on the bench (friction bumps included), keeps e
 is deterministic, hands back to the controller on a new setpoint, and rejects bad settings."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -190,6 +191,8 @@ def test_under_the_bench_slew_limit_the_stage_stops_instead_of_ping_ponging(band
     assert abs(w - y[-1]) <= max(abs(dw), 0.5)                      # never left farther than it started
     fine = ctl._comp.fine
     assert fine.settings.stop_rule and fine.total_pulses <= 20
+    assert fine.stopped in ("tolerance", "no closer landing", "max_worse")     # why it holds
+    assert (fine.stopped == "tolerance") == (abs(w - y[-1]) <= 0.04)
 
 
 def test_without_the_stopping_rule_the_same_start_keeps_pulsing(band):
@@ -237,3 +240,142 @@ def test_stopping_rule_fires_only_when_the_landing_beats_the_error():
 def test_bad_stopping_rule_settings_are_rejected(kwargs, match):
     with pytest.raises((MPCValueError, MPCTypeError), match=match):
         PulsePositioner(**kwargs)
+
+
+# --- the map's rules under a tight slew limit (stop_rule) and the preload's -----------------
+
+def tight_settings():
+    st = PulsePositioner()
+    return st.new_state(0.04, du=0.5, w=0.715).settings      # stop_rule, SLEW_JUMP0, SLEW_SLOPE0
+
+
+def test_inside_the_threshold_bracket_the_jump_is_interpolated_not_extrapolated():
+    # default bench, 400 mm, seed 0 (docs/precision.md): failed at 0.068 V, 0.508 mm at 0.106 V,
+    # 0.179 mm left. Extrapolated down with the slope the map expected 0.38 mm at the bracket's
+    # midpoint and the stopping rule held; under the rule the jump inside the bracket is
+    # interpolated between (lo, jump0) and the smallest breakaway
+    tight = tight_settings()
+    m = JumpMap(k=tight.slope0, preload=tight.preload)
+    m.learn(400.0, 0.068, 0.0, False)
+    m.learn(400.0, 0.106, 0.508, True)
+    a = m.plan(0.179, 400.0, tight)
+    assert a == pytest.approx(0.068 + 0.005)         # interpolated 0.0711, at least lo + RESOLVED/2
+    assert m.expect(a, 400.0, tight) == pytest.approx(tight.jump0 + 0.358 * 0.005 / 0.038)   # 0.197 mm
+    loose = replace(tight, stop_rule=False)           # the rule of the paper DMC, unchanged
+    assert m.plan(0.179, 400.0, loose) == pytest.approx(0.087)                  # bisection
+    assert m.expect(0.087, 400.0, loose) == pytest.approx(0.508 + tight.slope0 * (0.087 - 0.106))   # 0.38
+    # a wider bracket: the plan lands on the wanted jump by the interpolation
+    m = JumpMap(k=tight.slope0, preload=tight.preload)
+    m.learn(250.0, 0.05, 0.0, False)
+    m.learn(250.0, 0.15, 0.60, True)
+    a = m.plan(0.30, 250.0, tight)
+    assert a == pytest.approx(0.05 + 0.1 * (0.30 - tight.jump0) / (0.60 - tight.jump0))
+    assert m.expect(a, 250.0, tight) == pytest.approx(0.30)
+    # after a failure in a row: at least the doubling probe, never past the bracket's midpoint
+    m.learn(250.0, a, 0.0, False)
+    interp = a + (0.15 - a) * (0.30 - tight.jump0) / (0.60 - tight.jump0)
+    assert m.plan(0.30, 250.0, tight) == pytest.approx(max(interp, min(a + tight.step_up, 0.5 * (a + 0.15))))
+    m.learn(250.0, 0.14, 0.0, False)                  # a second one: the probe (doubled) wins, capped
+    assert m.plan(0.30, 250.0, tight) == pytest.approx(0.145)     # at the midpoint of [0.14, 0.15]
+
+
+def test_a_cold_map_expects_from_the_threshold_its_failures_reached():
+    # heavy bench, 150 mm: two failures (0.133, 0.186 V); the plan assumes the threshold at the
+    # doubling probe above them, and under the rule the expectation does the same (before: 1.18 mm
+    # expected for a planned 0.365 mm, and the stage held 0.365 mm away)
+    tight = tight_settings()
+    m = JumpMap(k=tight.slope0, preload=tight.preload)
+    m.learn(150.0, 0.133, 0.0, False)
+    m.learn(150.0, 0.186, 0.0, False)
+    a = m.plan(0.365, 150.0, tight)
+    assert a == pytest.approx(0.186 + 2 * tight.step_up + (0.365 - tight.jump0) / tight.slope0)
+    assert m.expect(a, 150.0, tight) == pytest.approx(0.365)
+    loose = replace(tight, stop_rule=False)
+    assert m.expect(a, 150.0, loose) == pytest.approx(tight.jump0 + tight.slope0 * (a - tight.threshold0))
+
+
+def test_the_threshold_jump_found_elsewhere_lets_an_error_below_it_be_crossed_on_purpose():
+    state = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
+    down, up = state.maps[-1.0], state.maps[1.0]
+    down.learn(300.0, 0.10, 0.0, False)
+    down.learn(300.0, 0.11, 0.17, True)            # a breakaway 10 mV above a failure: the threshold
+    assert down.jump_thr == pytest.approx(0.17)
+    up.learn(150.0, 0.42, 2.2, True)               # 150 mm: one big jump upwards, 0.064 mm short
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.17))
+    loose = PulsePositioner().new_state(0.04)      # no slew limit: the local rule only
+    loose.maps[-1.0].learn(300.0, 0.10, 0.0, False)
+    loose.maps[-1.0].learn(300.0, 0.11, 0.17, True)
+    loose.maps[1.0].learn(150.0, 0.42, 2.2, True)
+    assert loose.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
+
+
+def drive_one_pulse(state, y, w, wb):
+    """Offsets the stage asks for from rest until its pulse has been fired (the piston held)."""
+    offsets = []
+    for _ in range(40):
+        offsets.append(state.target(y, w, 0.0, lambda _y: (wb, wb)))
+        if state.phase == "brake":
+            offsets.append(state.target(y, w, 0.0, lambda _y: (wb, wb)))
+            return offsets
+    raise AssertionError("no pulse fired")
+
+
+def test_a_negative_excess_lowers_the_preload_with_the_pulse():
+    # the band is narrower than estimated here: a breakaway at -0.1 V, a failure at -0.2 V.
+    # Under the rule the preload moves down with the excess, so the pulse stays above it
+    wb = 0.715
+    for tight, expect_preload, expect_peak in ((True, None, None), (False, 0.9 * wb, 0.9 * wb)):
+        state = (PulsePositioner().new_state(0.04, du=0.5, w=wb) if tight else PulsePositioner().new_state(0.04))
+        state.maps[1.0].learn(250.0, -0.2, 0.0, False)
+        state.maps[1.0].learn(250.0, -0.1, 0.5, True)
+        offsets = drive_one_pulse(state, 250.0, 250.3, wb)
+        a = state.in_flight[1]
+        assert a < 0.0
+        preload, peak, brake = offsets[-3], offsets[-2], offsets[-1]
+        if tight:
+            assert preload == pytest.approx(0.9 * wb + a) and peak == pytest.approx(wb + a)
+            assert preload < peak < wb                          # inside the estimated band, above the preload
+        else:                                                   # as before: the pulse no higher than the preload
+            assert preload == pytest.approx(expect_preload) and peak == pytest.approx(expect_peak)
+        assert brake == pytest.approx(-0.7 * wb)
+
+
+def held_command_moves(offset, x0_mm, du=0.5, n=100):
+    cyl = PneumaticCylinder(x0=x0_mm / 1000.0)
+    u = 5.0
+    for _ in range(30):
+        y0 = cyl.step(u, TS)
+    for _ in range(n):
+        u += min(max(5.0 + offset - u, -du), du)
+        y = cyl.step(u, TS)
+    return y - y0
+
+
+def test_at_the_120_mm_bump_the_raised_preload_lets_a_pulse_break_away_under_the_bench_slew_limit(band):
+    wb = band.at(120.0)[1]
+    # the independent answer: from the 0.9 preload a one-sample pulse reaches at most
+    # preload + 0.5 V, which does not break the piston away at the bump ...
+    cyl = PneumaticCylinder(x0=0.12)
+    u = 5.0
+    for _ in range(30):
+        y0 = cyl.step(u, TS)
+    for target in [5.0 + 0.9 * wb] * 6 + [5.0 + 0.9 * wb + 0.5] + [5.0] * 40:
+        u += min(max(target - u, -0.5), 0.5)
+        y = cyl.step(u, TS)
+    assert abs(y - y0) <= 2e-3
+    # ... and the highest preload the stage raises to is safe: held, it does not move
+    from mpc.pulse import PRELOAD_MAX
+    for x0 in (100.0, 120.0, 250.0, 400.0):
+        for side in (0, 1):
+            w = band.at(x0)[side]
+            assert abs(held_command_moves((1 if side else -1) * PRELOAD_MAX * w, x0)) <= 2e-3, (x0, side)
+    # closed loop, stuck at 120 mm, 0.5 mm below the setpoint: before, 20 pulses that never
+    # broke away (0.5 mm left); with the raised preload a pulse breaks away and lands closer
+    w = 120.5
+    y, u = run(slew_limited(band), 120.0, w, 400)
+    du = np.diff(np.r_[5.0, u])
+    assert np.max(np.abs(du)) <= 0.5 + 1e-12
+    assert abs(w - y[-1]) <= 0.1
+    hunting, reversals = settle_figures(y, np.full(400, w), du, 100)
+    assert hunting <= 0.002 and reversals == 0
+    assert np.max(u) <= 5.0 + wb + 0.5 + 1e-9 and np.max(u) > 5.0 + 0.9 * wb + 0.5
