@@ -52,7 +52,27 @@ smallest jump. It is the dead band on the error that the friction survey of
 Armstrong-Hélouvry, Dupont & Canudas de Wit (Automatica 1994) names as the usual cure of
 hunting, sized by the jump the pulses can make instead of a fixed width. Under such
 a limit the map also starts from priors measured for it (:data:`SLEW_JUMP0`,
-:data:`SLEW_SLOPE0`) instead of ``jump0``/``slope0``.
+:data:`SLEW_SLOPE0`) instead of ``jump0``/``slope0``, and four rules of the map change
+so that its expectations do not stop the stage early (docs/precision.md has the per-seed
+diagnosis they answer):
+
+* inside a bracket of the threshold (a failed excess ``lo`` below the smallest breakaway
+  ``(a_b0, j_b0)``) the jump is interpolated between ``(lo, jump0)`` and ``(a_b0, j_b0)``,
+  in the plan and in the expectation, instead of extrapolated down from ``a_b0`` with the
+  slope (which expects far too large a jump: the map is steeper near the threshold); after
+  failures in a row the excess is still at least the doubling probe (never past the
+  bracket's midpoint), so the search does not creep up by a few millivolts per pulse;
+* a cold local map (no breakaway near the position) expects its jump from the threshold
+  the search has reached (at least the doubling probe above the failures), as it plans;
+* the threshold jump found along the stroke in a direction (:attr:`JumpMap.jump_thr`)
+  stands in for the smallest jump seen where the position has none yet, so an error
+  below it is crossed on purpose (the overshoot rule above) from the first plateau on;
+* a negative excess (the band narrower than estimated) lowers the preload with the pulse,
+  so the preload stays below the pulse and does not itself break away;
+* where pulses failed at the largest excess one sample can reach from the preload (the slew
+  limit caps the peak at ``preload·w + du``: the band is under-estimated there, as at the
+  friction bumps), the preload of the next pulse is raised so that its peak reaches the
+  planned level, up to :data:`PRELOAD_MAX` of the band.
 
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
@@ -213,7 +233,7 @@ class PulsePositioner:
             settings = replace(self, stop_rule=True, **changed)
         elif self.stop_rule is None:
             settings = replace(self, stop_rule=False)
-        return PulseState(settings, tol, y_min, y_max)
+        return PulseState(settings, tol, y_min, y_max, du)
 
 
 #: Prior jump at the threshold under a tight slew limit (mm): the smallest jump measured at
@@ -224,6 +244,12 @@ SLEW_JUMP0 = 0.15
 #: per sample above the threshold (docs/precision.md), against about 3 without.
 SLEW_SLOPE0 = 6.5
 
+
+#: Highest preload (fraction of the band's estimated half-width) the stage raises to when
+#: the slew limit caps its pulses below the breakaway level: held 100 samples at 0.5 V per
+#: sample it stays put at 100-400 mm on both benches, 0.99 slides 66-100 mm at 100 and
+#: 400 mm (docs/precision.md).
+PRELOAD_MAX = 0.95
 
 #: Observations of a jump map that count as local: within this distance of the position (mm,
 #: the width of the bench's friction bumps).
@@ -257,12 +283,18 @@ class JumpMap:
         The pulses ``(y, a, jump, moved)`` remembered, oldest first.
     fails : int, optional
         Pulses in a row that did not break away.
+    jump_thr : float, optional
+        The jump (mm) of the last breakaway within ``2·RESOLVED`` above a failed local
+        excess anywhere along the stroke: the threshold jump of this direction, found by
+        the search; NaN (default) until then. Under the stopping rule it stands in for the
+        smallest jump seen where the position has none yet (:meth:`PulseState.wanted_jump`).
     """
 
     k: float
     preload: float
     obs: list = field(default_factory=list)
     fails: int = 0
+    jump_thr: float = math.nan
 
     def _local(self, y: float) -> tuple[float, list]:
         """``(lo, breakaways)`` near ``y``: the largest failed excess below every local
@@ -287,10 +319,17 @@ class JumpMap:
             The settings.
         """
         lo, breaks = self._local(y)
-        # up from lo by step_up, doubled per failure in a row
-        probe = lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
+        probe = self._probe(lo, st)
         if not breaks:
             a = max(st.threshold0, probe) + max(d - st.jump0, 0.0) / self.k
+        elif st.stop_rule and d <= breaks[0][1] and math.isfinite(lo):
+            # inside the bracket [lo, a_b0]: between (lo, jump0) and (a_b0, j_b0), but after
+            # failures in a row at least the doubling probe (never past the midpoint)
+            a_b0, j_b0 = breaks[0]
+            frac = (d - st.jump0) / (j_b0 - st.jump0) if j_b0 > st.jump0 else 0.0
+            a = lo + (a_b0 - lo) * min(max(frac, 0.0), 1.0)
+            if self.fails:
+                a = max(a, min(probe, 0.5 * (lo + a_b0)))
         elif d <= breaks[0][1]:
             # below the smallest jump seen: towards the threshold, bisecting [lo, a_b0]
             a_b0, j_b0 = breaks[0]
@@ -331,11 +370,21 @@ class JumpMap:
         st : PulsePositioner
             The settings.
         """
-        _, breaks = self._local(y)
+        lo, breaks = self._local(y)
         if not breaks:
-            return st.jump0 + self.k * max(a - st.threshold0, 0.0)
+            # under the stopping rule the threshold assumed moves up with the failures, as
+            # in plan (else a cold map expects far too large a jump after two failures)
+            a0 = max(st.threshold0, self._probe(lo, st)) if st.stop_rule else st.threshold0
+            return st.jump0 + self.k * max(a - a0, 0.0)
+        a_b0, j_b0 = breaks[0]
+        if st.stop_rule and math.isfinite(lo) and lo < a <= a_b0 and j_b0 > st.jump0:
+            return st.jump0 + (j_b0 - st.jump0) * (a - lo) / (a_b0 - lo)
         a1, j1 = min(breaks, key=lambda b: abs(b[0] - a))
         return max(j1 + self.k * (a - a1), st.jump0)
+
+    def _probe(self, lo: float, st: "PulsePositioner") -> float:
+        """Up from the failed excess ``lo`` by ``step_up``, doubled per failure in a row."""
+        return lo + st.step_up * 2.0 ** min(max(self.fails - 1, 0), 5)
 
     def learn(self, y: float, a: float, jump: float, moved: bool) -> None:
         """Record a pulse of excess ``a`` (V) fired at ``y`` (mm) that moved the piston by
@@ -352,6 +401,9 @@ class JumpMap:
         moved : bool
             Whether the pulse broke the piston away.
         """
+        lo, _ = self._local(y)
+        if moved and a - lo <= 2.0 * RESOLVED:  # a breakaway just above a failure: the threshold
+            self.jump_thr = max(jump, 0.0)
         self.fails = 0 if moved else self.fails + 1
         # the newest pulse wins over older local ones it contradicts (a breakaway at or
         # below a failed excess, a failure at or above a breaking one)
@@ -361,9 +413,19 @@ class JumpMap:
         del self.obs[:-MEMORY]
 
 
+def _finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
+
+
 class PulseState:
     """Run-time state of the pulse stage for one controller: the phase, the learnt jump
     maps (one per direction) and the pulse in flight.
+
+    ``stopped`` says why the stage holds at the current setpoint (for diagnosis, e.g.
+    ``benchmarks/precision.py --plateaus``): ``"tolerance"``, ``"max_pulses"``,
+    ``"max_worse"`` (the stopping rule's count), ``"stroke"`` (the pulse would reach a
+    stroke limit) or ``"no closer landing"`` (the stopping rule: no pulse is expected to
+    land closer); None while it pulses or before it took over.
 
     Parameters
     ----------
@@ -373,12 +435,16 @@ class PulseState:
         Stop pulsing within this error (mm).
     y_min, y_max : float
         Stroke limits (mm).
+    du : float, optional
+        The smaller magnitude of the controller's slew limits (V per sample). Default none.
     """
 
-    def __init__(self, settings: PulsePositioner, tolerance: float, y_min: float, y_max: float) -> None:
+    def __init__(self, settings: PulsePositioner, tolerance: float, y_min: float, y_max: float,
+                 du: float = math.inf) -> None:
         self.settings = settings
         self.tolerance = tolerance
         self.y_min, self.y_max = y_min, y_max
+        self.du = du
         self.maps = {1.0: JumpMap(settings.slope0, settings.preload),
                      -1.0: JumpMap(settings.slope0, settings.preload)}
         self.engaged = False
@@ -386,6 +452,7 @@ class PulseState:
         self.pulses = 0          # pulses fired since engaged
         self.worse = 0           # unplanned breakaways since engaged that ended farther away
         self.total_pulses = 0
+        self.stopped: str | None = None   # why the stage holds, None while it pulses
         self._idle()
 
     def _idle(self) -> None:
@@ -399,7 +466,7 @@ class PulseState:
         if self.engaged and (w != self.setpoint or e > 1.5 * self.settings.capture):
             self.engaged = False
         elif not self.engaged and at_rest and e <= self.settings.capture:
-            self.engaged, self.setpoint, self.pulses, self.worse = True, w, 0, 0
+            self.engaged, self.setpoint, self.pulses, self.worse, self.stopped = True, w, 0, 0, None
             for jm in self.maps.values():
                 jm.fails = 0
             self._idle()
@@ -412,7 +479,8 @@ class PulseState:
         its jump exceeds ``|e|`` by more than the tolerance, the pulse cannot land there:
         it is aimed past the setpoint by the other side's smallest jump, from where that
         side's threshold pulse lands (an overshoot on purpose, instead of a ping-pong of
-        threshold pulses).
+        threshold pulses). Under the stopping rule a side without a jump seen near ``y``
+        uses the threshold jump its search found elsewhere (:attr:`JumpMap.jump_thr`).
 
         Parameters
         ----------
@@ -424,6 +492,10 @@ class PulseState:
         s = 1.0 if e > 0.0 else -1.0
         d, j_min = abs(e), self.maps[s].least_seen(y)
         other = self.maps[-s].least_seen(y)
+        if self.settings.stop_rule:
+            # a cold local map: the threshold jump found elsewhere along the stroke stands in
+            j_min = j_min or _finite_or_zero(self.maps[s].jump_thr)
+            other = other or _finite_or_zero(self.maps[-s].jump_thr)
         if 0.0 < other <= 0.25 * self.settings.capture and d < j_min - self.tolerance:
             return s, d + other
         return s, d
@@ -460,10 +532,19 @@ class PulseState:
                 return 0.0
             if self.count >= st.preload_samples:
                 self.phase, self.count = "pulse", 0
+            if st.stop_rule:    # a < 0 (the band is narrower here): the preload moves down with it
+                level = max(jm.preload * wb + min(a, 0.0), 0.0)
+                reach = level + self.du - wb       # the largest excess one sample can reach
+                lo, _ = jm._local(self.in_flight[2])  # type: ignore[index]
+                if a > reach and lo >= reach - RESOLVED:   # pulses failed at the cap: start higher
+                    level = min(wb + a - self.du, PRELOAD_MAX * wb)
+                return s * level
             return s * jm.preload * wb
         if self.phase == "pulse":
             if self.count >= st.width:
                 self.phase, self.count = "brake", 0
+            if st.stop_rule:
+                return s * max(wb + a, 0.0)
             return s * max(wb + a, jm.preload * wb)    # a < 0: the band is narrower than estimated
         self.phase, self.count, self.rest_count = "settle", 0, 0   # brake: one sample
         return -s * st.brake * wb
@@ -477,15 +558,20 @@ class PulseState:
         if self.in_flight is not None:
             self._observe(y, w)
         e = w - y
-        if (abs(e) <= self.tolerance or self.pulses >= st.max_pulses
-                or (st.stop_rule and self.worse >= st.max_worse)):
+        self.stopped = ("tolerance" if abs(e) <= self.tolerance else "max_pulses" if self.pulses >= st.max_pulses
+                        else "max_worse" if st.stop_rule and self.worse >= st.max_worse else None)
+        if self.stopped:
             return 0.0
         s, d = self.wanted_jump(e, y)
         jm = self.maps[s]
         a = jm.plan(d, y, st)
         expected = jm.expect(a, y, st)
         room = (self.y_max - y) if s > 0 else (y - self.y_min)
-        if 2.0 * expected > room or (st.stop_rule and not self.worth_firing(abs(e), d, expected)):
+        if 2.0 * expected > room:
+            self.stopped = "stroke"
+        elif st.stop_rule and not self.worth_firing(abs(e), d, expected):
+            self.stopped = "no closer landing"
+        if self.stopped:
             return 0.0
         self.in_flight = (s, a, y, abs(e), expected, d > abs(e))
         self.phase, self.count = "preload", 0
