@@ -236,15 +236,32 @@ def _event_positions(data: IOData, rest_samples: int, move_mm: float) -> list[fl
 
 
 def _move_to(plant: Any, target: float, Ts: float, neutral: float, u_lim: tuple[float, float],
-             kp: float = 0.05, push: float = 1.5, max_samples: int = 800) -> float:
+             kp: float = 0.05, push: float = 1.5, max_samples: int = 800, unstick: bool = False,
+             stall_samples: int = 20, boost_step: float = 0.25, max_boost: float = 2.0) -> float:
     """Drive the plant to about ``target`` (mm) with a saturated proportional command,
-    then hold neutral until it rests; returns the last measurement."""
+    then hold neutral until it rests; returns the last measurement.
+
+    With ``unstick``, where the piston stalls on the way (no motion of 0.01 mm for
+    ``stall_samples``: a friction bump whose band exceeds the push, 1.49 V at 120 mm on a
+    heavy bench against a 1 V push), the push grows by ``boost_step`` per stall, up to ``max_boost``, until the
+    piston is 2 mm past the stall point. Without it the move ends on the bump, the band is
+    measured there instead of at the planned position, and interpolated from there over
+    the neighbouring positions it reads the bump's band far from it."""
     y = float(plant.step(neutral, Ts))
+    anchor, still, boost, stuck_at = y, 0, 0.0, None
     for _ in range(max_samples):
         e = target - y
         if abs(e) < 2.0:
             break
-        u = neutral + math.copysign(min(push, max(1.0, kp * abs(e))), e)
+        if abs(y - anchor) >= 0.01:
+            anchor, still = y, 0
+        else:
+            still += 1
+        if unstick and still >= stall_samples:
+            boost, stuck_at, still = min(boost + boost_step, max_boost), y, 0
+        elif stuck_at is not None and abs(y - stuck_at) > 2.0:
+            boost, stuck_at = 0.0, None
+        u = neutral + math.copysign(min(push, max(1.0, kp * abs(e))) + boost, e)
         y = float(plant.step(min(max(u, u_lim[0]), u_lim[1]), Ts))
     for _ in range(int(round(0.5 / Ts))):
         y = float(plant.step(neutral, Ts))
@@ -280,7 +297,7 @@ def _ramp(plant: Any, Ts: float, neutral: float, sign: float, rate: float, max_o
 def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions: Sequence[float] | None = None,
                        neutral: float = 5.0, rate: float = 0.25, max_offset: float = 3.0,
                        u_limits: tuple[float, float] = (0.0, 10.0), jitter_mm: float = 5.0,
-                       move_mm: float = 0.005) -> DeadBand:
+                       move_mm: float = 0.005, unstick: bool = False) -> DeadBand:
     """Measure the dead band by slow ramps from rest at several positions along the stroke.
 
     At each position (visited in a random order, each jittered by up to ``jitter_mm``) the
@@ -311,6 +328,14 @@ def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions
         Random shift of each position, uniform in ``±jitter_mm`` (mm, ``>= 0``). Default 5.
     move_mm : float, optional
         Displacement that counts as a breakaway (mm, ``> 0``). Default 0.005.
+    unstick : bool, optional
+        Push harder where the move to a position stalls on the way (a friction bump whose
+        band exceeds the move's 1-1.5 V push: 1.49 V at 120 and 380 mm on a heavy bench),
+        so each position is measured where it was planned. Without it such a move ends on
+        the bump: the band is measured there, the positions on either side of the bump may
+        merge into one, and :meth:`DeadBand.at` interpolates the bump's band over the
+        neighbouring positions. Default False (the estimate the controllers' figures in
+        docs/precision.md were measured with; where nothing stalls both are identical).
 
     Returns
     -------
@@ -328,6 +353,8 @@ def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions
     pos = np.arange(50.0, 451.0, 50.0) if positions is None else np.asarray(positions, dtype=float).ravel()
     if pos.size == 0 or not np.all(np.isfinite(pos)):
         raise IdentificationValueError("positions must be a non-empty sequence of finite positions in mm")
+    if not isinstance(unstick, (bool, np.bool_)):
+        raise IdentificationTypeError(f"unstick must be a bool, got {type(unstick).__name__}")
     if not callable(getattr(plant, "step", None)):
         raise IdentificationTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
     rng = np.random.default_rng(int(seed))
@@ -336,7 +363,7 @@ def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions
     rest = int(round(0.5 / Ts))
     records = []
     for i in order:
-        _move_to(plant, float(pos[i] + shifts[i]), Ts, neutral, u_limits)
+        _move_to(plant, float(pos[i] + shifts[i]), Ts, neutral, u_limits, unstick=bool(unstick))
         for sign in (1.0, -1.0):
             records.append(_ramp(plant, Ts, neutral, sign, rate, max_offset, rest, u_limits))
     return dead_band_from_data(records, neutral, rest_samples=rest // 2, move_mm=move_mm)

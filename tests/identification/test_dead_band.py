@@ -79,3 +79,37 @@ def test_bad_arguments_are_refused():
     with pytest.raises(IdentificationValueError, match="surround neutral"):
         DeadBand(lower=5.2, upper=5.7, neutral=5.0)
     assert math.isfinite(DeadBand(lower=4.3, upper=5.7, neutral=5.0).at(100.0)[0])
+
+
+HEAVY = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
+
+
+def test_unstick_measures_past_a_bump_the_move_stalls_on():
+    # heavy bench: its 1.49 V band on the 120 mm bump stops the estimate's 1 V move there, so the
+    # positions 100 and 150 are both measured on the bump (one merged entry near 126 mm) and at
+    # 150 mm the band is interpolated from the bump's (1.33 V against the analytic 1.11 V)
+    nominal = np.arange(50.0, 451.0, 50.0)      # the default positions
+    stuck = estimate_dead_band(PneumaticCylinder(HEAVY), seed=3)
+    db = estimate_dead_band(PneumaticCylinder(HEAVY), seed=3, unstick=True)
+    w150 = analytic_half_width(HEAVY, 0.150)
+    assert len(stuck.positions) < len(nominal) and stuck.at(150.0)[1] > 1.15 * w150, stuck   # the defect
+    assert len(db.positions) == len(nominal)
+    assert all(abs(p - n) <= 5.0 + 2.5 for p, n in zip(db.positions, nominal)), db.positions
+    for p, lo, hi in zip(db.positions, db.lower_per_position, db.upper_per_position):
+        w = analytic_half_width(HEAVY, p / 1e3)
+        assert w - 0.01 <= hi - db.neutral <= w + 0.03 and w - 0.01 <= db.neutral - lo <= w + 0.03, (p, w, db)
+    # between the bump's neighbour (about 100 mm, 1.24 V) and 150 mm, no longer inflated by the bump
+    for y in (125.0, 150.0):
+        assert max(db.at(y)) <= 1.12 * analytic_half_width(HEAVY, 0.150) + 0.03, (y, db.at(y))
+    assert max(db.at(150.0)) == pytest.approx(w150, rel=0.06)
+
+
+def test_unstick_changes_nothing_where_no_move_stalls():
+    a = estimate_dead_band(PneumaticCylinder(CylinderParams()), seed=0)
+    b = estimate_dead_band(PneumaticCylinder(CylinderParams()), seed=0, unstick=True)
+    assert a == b
+
+
+def test_unstick_must_be_a_bool():
+    with pytest.raises(IdentificationTypeError, match="unstick"):
+        estimate_dead_band(PneumaticCylinder(), unstick="yes")
