@@ -49,7 +49,7 @@ from numba import njit
 
 from ..errors import MPCValueError
 from .formulation import QPProblem, QPStructure
-from .kkt_kernel import kkt_residuals
+from .kkt_kernel import kkt_worst
 from .polish import KKT_TOL
 
 __all__ = ["DualActiveSet", "DualResult", "DualStatus", "MIN_STEPS", "STEPS_PER_ROW", "load_kernel"]
@@ -413,7 +413,7 @@ def _gi_step(S, A, AP, l, u, rows, sides, mult, nw, L, x, p, sp, up, v, r, z):  
 def _solve_verified(S, AP, A, AT, P, P_inv, q, l, u, active, upper, cap, tol,
                     rows, sides, mult, L, x, scratch):  # pragma: no cover - compiled
     """:func:`_solve_kernel` for ``q``, then, when it solved, the answer ``(x, y)`` checked
-    against the KKT conditions at ``tol`` (:func:`~mpc.qp.kkt_kernel.kkt_residuals`, the
+    against the KKT conditions at ``tol`` (:func:`~mpc.qp.kkt_kernel.kkt_worst`, the
     check of :meth:`QPProblem.is_optimal`) and its objective: ``(code, steps, x, y, obj)``,
     code ``_FAILED`` when the check rejects it. One call: the wrapper's numpy work was
     most of a solve's time inside the closed loop (measured on the solver benchmark)."""
@@ -434,8 +434,7 @@ def _solve_verified(S, AP, A, AT, P, P_inv, q, l, u, active, upper, cap, tol,
         return code, steps, xs, y, np.nan
     for a in range(nw):
         y[rows[a]] = sides[a] * mult[a]
-    primal, dual, comp, ax = kkt_residuals(P, A, q, l, u, xs, y)
-    if not max(primal / max(1.0, ax), dual, comp) <= tol:
+    if not kkt_worst(P, A, q, l, u, xs, y) <= tol:
         return _FAILED, steps, xs, y, np.nan
     obj = 0.0
     for i in range(m):

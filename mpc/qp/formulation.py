@@ -69,6 +69,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from itertools import accumulate
+from typing import Any, Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -79,7 +80,7 @@ from identification.margins import SpeedMargins
 from .._validation import check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
-from .kkt_kernel import kkt_residuals
+from .kkt_kernel import kkt_residuals, kkt_worst
 from .step_kernel import step_vectors
 
 __all__ = [
@@ -288,18 +289,18 @@ class QPProblem:
         tol : float, default 1e-7
             Tolerance.
         """
-        primal, dual, comp, ax = self._kkt(x, y)
-        return max(primal / max(1.0, ax), dual, comp) <= tol
+        return self._kkt(x, y, kkt_worst) <= tol
 
-    def _kkt(self, x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
-        """:func:`~mpc.qp.kkt_kernel.kkt_residuals` of ``(x, y)`` for this QP."""
+    def _kkt(self, x: np.ndarray, y: np.ndarray, kernel: Callable[..., Any] = kkt_residuals) -> Any:
+        """``kernel`` (:func:`~mpc.qp.kkt_kernel.kkt_residuals` or
+        :func:`~mpc.qp.kkt_kernel.kkt_worst`) of ``(x, y)`` for this QP, shapes checked."""
         st = self.structure
         x, y, q, l, u = (np.asarray(v, dtype=float) for v in (x, y, self.q, self.l, self.u))
         n, k = (st.n,), (st.n_rows,)
         if x.shape != n or y.shape != k or q.shape != n or l.shape != k or u.shape != k:
             raise MPCValueError(f"x and q must have shape {n}, y, l and u shape {k}; got x {x.shape}, "
                                 f"y {y.shape}, q {q.shape}, l {l.shape}, u {u.shape}")
-        return kkt_residuals(st.P_dense, st.A_dense, q, l, u, x, y)
+        return kernel(st.P_dense, st.A_dense, q, l, u, x, y)
 
     def relaxed(self, s_lower: np.ndarray, s_upper: np.ndarray) -> "QPProblem":
         """The same QP with the stroke rows widened by ``s_lower``/``s_upper`` (mm, ``>= 0``,

@@ -11,7 +11,8 @@ scenario: 100-240 µs per check in the loop against 20 µs when repeated in isol
 compiled pass over ``P``, ``A`` and the vectors costs a few microseconds either way.
 
 The signature is explicit (read-only, any layout, float64), so every caller, whatever the
-flags of its arrays, uses the one compiled version, loaded from numba's cache at import.
+flags of its arrays, uses the one compiled version (compiled, or loaded from numba's cache, at
+import).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import float64, njit, types
 
-__all__ = ["COMPLEMENTARITY_GAP", "kkt_residuals"]
+__all__ = ["COMPLEMENTARITY_GAP", "kkt_residuals", "kkt_worst"]
 
 COMPLEMENTARITY_GAP = 1e-7
 """A row counts as at its bound within this fraction of ``max(1, ‖Ax‖∞)`` (complementarity)."""
@@ -95,13 +96,17 @@ def kkt_residuals(P, A, q, l, u, x, y):  # pragma: no cover - compiled
     return primal, dual, comp, axmax
 
 
-def _first_call() -> None:
-    """Run the kernel once on a 1 × 1 QP: numba's first call of a compiled function sets up
-    its argument conversions (measured: about 0.5 ms), which belongs to the import, not
-    to the first control step that checks a solution."""
-    one = np.ones((1, 1))
-    z = np.zeros(1)
-    kkt_residuals(one, one, z, z, z, z, z)
 
+@njit(float64(_MAT, _MAT, _VEC, _VEC, _VEC, _VEC, _VEC), cache=True)
+def kkt_worst(P, A, q, l, u, x, y):  # pragma: no cover - compiled
+    """The largest residual of :func:`kkt_residuals`, the primal one relative to
+    ``max(1, ‖Ax‖∞)``: the number :meth:`QPProblem.is_optimal
+    <mpc.qp.formulation.QPProblem.is_optimal>` compares with its tolerance.
 
-_first_call()
+    Parameters
+    ----------
+    P, A, q, l, u, x, y : numpy.ndarray
+        As for :func:`kkt_residuals`.
+    """
+    primal, dual, comp, ax = kkt_residuals(P, A, q, l, u, x, y)
+    return max(primal / max(1.0, ax), dual, comp)
