@@ -7,7 +7,8 @@ estimated (estimate_dead_band, same seed).
     PYTHONPATH=$PWD python benchmarks/precision.py [--seeds 10]
     PYTHONPATH=$PWD python benchmarks/precision.py --jump-map     # open-loop pulse jumps
     PYTHONPATH=$PWD python benchmarks/precision.py --plateaus     # where the constrained DMC's worst cases are
-    PYTHONPATH=$PWD python benchmarks/precision.py --unstick      # the band with estimate_dead_band(unstick=True)
+    PYTHONPATH=$PWD python benchmarks/precision.py --stalled      # the band with estimate_dead_band(unstick=False)
+    PYTHONPATH=$PWD python benchmarks/precision.py --first-seed 10   # seeds 10-19: out of sample
 
 ``--jump-map`` measures, open loop from rest, the displacement of one pulse of the pulse
 stage's shape (preload, one-sample pulse, one-sample brake, neutral) against the pulse's
@@ -51,11 +52,11 @@ def controllers(sr, db):
                ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0, compensation=comp))
 
 
-def closed_loop_table(seeds: int, unstick: bool = False) -> Table:
+def closed_loop_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
     rows = []
     for bench_name, prm in (("default", CylinderParams()), ("heavy", HEAVY)):
         runs: dict[str, list] = {}
-        for seed in range(seeds):
+        for seed in range(first, first + seeds):
             sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
             db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed, unstick=unstick)
             for name, ctl in controllers(sr, db):
@@ -90,11 +91,11 @@ class _Recorder:
         return u
 
 
-def plateau_table(seeds: int, unstick: bool = False) -> Table:
+def plateau_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
     rows = []
     for bench_name, prm in (("default", CylinderParams()), ("heavy", HEAVY)):
         per_level: dict[float, list] = {}
-        for seed in range(seeds):
+        for seed in range(first, first + seeds):
             sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
             db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed, unstick=unstick)
             comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
@@ -164,21 +165,24 @@ def main() -> None:
     ap.add_argument("--jump-map", action="store_true", help="open-loop pulse jumps instead of the closed loops")
     ap.add_argument("--plateaus", action="store_true",
                     help="per-plateau diagnosis of the constrained DMC + comp. + pulse instead")
-    ap.add_argument("--unstick", action="store_true",
-                    help="estimate the dead band with estimate_dead_band(..., unstick=True) (closed loops, plateaus)")
+    ap.add_argument("--stalled", action="store_true",
+                    help="estimate the dead band with estimate_dead_band(..., unstick=False) (closed loops, plateaus)")
+    ap.add_argument("--first-seed", type=int, default=0, help="first identification seed (default 0)")
     args = ap.parse_args()
-    note = "; dead band estimated with unstick=True" if args.unstick else ""
+    unstick, first = not args.stalled, args.first_seed
+    seeds = f"{first}-{first + args.seeds - 1}"
+    note = "; dead band estimated with unstick=False" if args.stalled else ""
     if args.plateaus:
-        print(f"constrained DMC + comp. + pulse (BENCH_CONSTRAINTS), seeds 0-{args.seeds - 1}, per plateau{note}")
-        print(plateau_table(args.seeds, args.unstick).to_markdown())
+        print(f"constrained DMC + comp. + pulse (BENCH_CONSTRAINTS), seeds {seeds}, per plateau{note}")
+        print(plateau_table(args.seeds, unstick, first).to_markdown())
         return
     if args.jump_map:
         print("one pulse of the stage's shape (PulsePositioner defaults), upwards, from rest; band from "
               "estimate_dead_band(seed=0); threshold on a 2.5 mV grid")
         print(jump_map_table().to_markdown())
         return
-    print(f"{args.seeds} identification seeds (0-{args.seeds - 1}), paper reference, worst plateau per run{note}")
-    print(closed_loop_table(args.seeds, args.unstick).to_markdown())
+    print(f"{args.seeds} identification seeds ({seeds}), paper reference, worst plateau per run{note}")
+    print(closed_loop_table(args.seeds, unstick, first).to_markdown())
 
 
 if __name__ == "__main__":

@@ -297,7 +297,7 @@ def _ramp(plant: Any, Ts: float, neutral: float, sign: float, rate: float, max_o
 def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions: Sequence[float] | None = None,
                        neutral: float = 5.0, rate: float = 0.25, max_offset: float = 3.0,
                        u_limits: tuple[float, float] = (0.0, 10.0), jitter_mm: float = 5.0,
-                       move_mm: float = 0.005, unstick: bool = False) -> DeadBand:
+                       move_mm: float = 0.005, unstick: bool = True) -> DeadBand:
     """Measure the dead band by slow ramps from rest at several positions along the stroke.
 
     At each position (visited in a random order, each jittered by up to ``jitter_mm``) the
@@ -334,8 +334,9 @@ def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions
         so each position is measured where it was planned. Without it such a move ends on
         the bump: the band is measured there, the positions on either side of the bump may
         merge into one, and :meth:`DeadBand.at` interpolates the bump's band over the
-        neighbouring positions. Default False (the estimate the controllers' figures in
-        docs/precision.md were measured with; where nothing stalls both are identical).
+        neighbouring positions. Default True (the controllers' figures in docs/precision.md
+        are measured with it; ``False`` gives the earlier estimate, identical where nothing
+        stalls, as on the default bench).
 
     Returns
     -------

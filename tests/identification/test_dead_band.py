@@ -89,8 +89,8 @@ def test_unstick_measures_past_a_bump_the_move_stalls_on():
     # positions 100 and 150 are both measured on the bump (one merged entry near 126 mm) and at
     # 150 mm the band is interpolated from the bump's (1.33 V against the analytic 1.11 V)
     nominal = np.arange(50.0, 451.0, 50.0)      # the default positions
-    stuck = estimate_dead_band(PneumaticCylinder(HEAVY), seed=3)
-    db = estimate_dead_band(PneumaticCylinder(HEAVY), seed=3, unstick=True)
+    stuck = estimate_dead_band(PneumaticCylinder(HEAVY), seed=3, unstick=False)
+    db = estimate_dead_band(PneumaticCylinder(HEAVY), seed=3)            # unstick=True, the default
     w150 = analytic_half_width(HEAVY, 0.150)
     assert len(stuck.positions) < len(nominal) and stuck.at(150.0)[1] > 1.15 * w150, stuck   # the defect
     assert len(db.positions) == len(nominal)
@@ -105,8 +105,8 @@ def test_unstick_measures_past_a_bump_the_move_stalls_on():
 
 
 def test_unstick_changes_nothing_where_no_move_stalls():
-    a = estimate_dead_band(PneumaticCylinder(CylinderParams()), seed=0)
-    b = estimate_dead_band(PneumaticCylinder(CylinderParams()), seed=0, unstick=True)
+    a = estimate_dead_band(PneumaticCylinder(CylinderParams()), seed=0, unstick=False)
+    b = estimate_dead_band(PneumaticCylinder(CylinderParams()), seed=0)
     assert a == b
 
 
