@@ -74,6 +74,21 @@ diagnosis they answer):
   friction bumps), the preload of the next pulse is raised so that its peak reaches the
   planned level, up to :data:`PRELOAD_MAX` of the band.
 
+And three rules decide an overshoot on purpose (a *crossing*) under the stopping rule, where
+an error below the smallest jump can only be closed from the other side:
+
+* a side without a jump seen near the position nor a threshold jump found anywhere takes the
+  other side's smallest jump seen there (the friction is the same both ways), so an error
+  below it is crossed instead of searched for with failures and unplanned slips;
+* an other side without a jump seen near the position nor a threshold found takes its
+  smallest jump seen anywhere along the stroke as the landing it plans with;
+* a crossing fires only when the error exceeds ``cross_precision`` times the landing
+  precision the stage has shown (:attr:`PulseState.precision`: the median miss ``|jump −
+  expected|`` of its last :data:`PRECISION_MEMORY` breakaways planned from a local map): two
+  legs that each miss by about that cannot be expected to end closer, and on the heavy bench
+  (jumps of 0.5-1 mm, misses of 0.05-0.2 mm) crossings of errors below it went on as a
+  ping-pong into the settle window (docs/precision.md).
+
 The stage only returns target commands; the caller passes them through
 :meth:`mpc.Constraints.clip_move` (voltage and slew limits). A tight slew limit lowers and
 widens the pulse and slows the brake, which makes the smallest jump larger
@@ -144,6 +159,12 @@ class PulsePositioner:
     max_worse : int, optional
         Hold for good after this many breakaways per setpoint that ended farther from it
         than they started (unplanned; ``>= 1``). Default 2.
+    cross_precision : float, optional
+        Under the stopping rule, an overshoot on purpose fires only when the error exceeds
+        this multiple of the landing precision the stage has shown (``>= 0``; 0 turns the
+        check off). Default 0.7 (docs/precision.md: 0.5-0.6 let the heavy bench's crossings
+        ping-pong on one seed, 0.7-0.85 meet both benches' targets, 1.0 leaves 0.37 mm on one
+        heavy seed).
     """
 
     capture: float = 3.0
@@ -164,6 +185,7 @@ class PulsePositioner:
     margin: float = 0.01
     max_worse: int = 2
     stop_rule: bool | None = None
+    cross_precision: float = 0.7
 
     def __post_init__(self) -> None:
         for name in ("capture", "slope0", "max_excess", "step_up", "k_min", "k_max"):
@@ -175,7 +197,7 @@ class PulsePositioner:
             if not 0.0 <= v < 1.0:
                 raise MPCValueError(f"{name} must be in [0, 1) (a fraction of the band's half-width), got {v}")
             object.__setattr__(self, name, v)
-        for name in ("threshold0", "jump0", "margin"):
+        for name in ("threshold0", "jump0", "margin", "cross_precision"):
             v = check_real(name, getattr(self, name))
             if v < 0.0:
                 raise MPCValueError(f"{name} must be >= 0, got {v}")
@@ -257,6 +279,10 @@ LOCAL_MM = 20.0
 
 #: Observations a jump map keeps (the most recent).
 MEMORY = 12
+
+#: Misses ``|jump − expected|`` the landing precision of :class:`PulseState` is the median of
+#: (the most recent breakaways planned from a local map).
+PRECISION_MEMORY = 3
 
 #: Excesses closer than this count as the same (V): a bracket of the threshold this narrow
 #: is resolved, and two breakaways this close give no slope.
@@ -358,6 +384,20 @@ class JumpMap:
         _, breaks = self._local(y)
         return min((j for _, j in breaks), default=0.0)
 
+    def least_anywhere(self) -> float:
+        """The smallest breakaway jump remembered at any position (mm; 0 if none)."""
+        return min((j for (_, _, j, moved) in self.obs if moved), default=0.0)
+
+    def is_local(self, y: float) -> bool:
+        """Whether a breakaway near ``y`` is remembered (the map is warm there).
+
+        Parameters
+        ----------
+        y : float
+            Position (mm).
+        """
+        return bool(self._local(y)[1])
+
     def expect(self, a: float, y: float, st: "PulsePositioner") -> float:
         """The jump the map expects from excess ``a`` at ``y`` (mm, at least ``jump0``).
 
@@ -452,13 +492,15 @@ class PulseState:
         self.pulses = 0          # pulses fired since engaged
         self.worse = 0           # unplanned breakaways since engaged that ended farther away
         self.total_pulses = 0
+        self.misses: list[float] = []   # |jump − expected| of the last breakaways planned from a local map
         self.stopped: str | None = None   # why the stage holds, None while it pulses
         self._idle()
 
     def _idle(self) -> None:
         self.phase, self.count, self.rest_count = "settle", 0, 0
-        # (direction, excess, y at start, |error| at start, expected jump, planned overshoot?)
-        self.in_flight: tuple[float, float, float, float, float, bool] | None = None
+        # (direction, excess, y at start, |error| at start, expected jump, planned overshoot?,
+        #  planned from a local map?)
+        self.in_flight: tuple[float, float, float, float, float, bool, bool] | None = None
 
     def _engage(self, y: float, w: float, at_rest: bool) -> bool:
         """Take over, keep or hand back; True while the stage drives the command."""
@@ -480,7 +522,10 @@ class PulseState:
         it is aimed past the setpoint by the other side's smallest jump, from where that
         side's threshold pulse lands (an overshoot on purpose, instead of a ping-pong of
         threshold pulses). Under the stopping rule a side without a jump seen near ``y``
-        uses the threshold jump its search found elsewhere (:attr:`JumpMap.jump_thr`).
+        uses the threshold jump its search found elsewhere (:attr:`JumpMap.jump_thr`), then
+        the other side's smallest jump seen near ``y``; an other side with neither uses its
+        smallest jump seen anywhere; and the crossing fires only when ``|e|`` exceeds
+        ``cross_precision`` times :attr:`precision` (module docstring).
 
         Parameters
         ----------
@@ -492,13 +537,25 @@ class PulseState:
         s = 1.0 if e > 0.0 else -1.0
         d, j_min = abs(e), self.maps[s].least_seen(y)
         other = self.maps[-s].least_seen(y)
-        if self.settings.stop_rule:
-            # a cold local map: the threshold jump found elsewhere along the stroke stands in
-            j_min = j_min or _finite_or_zero(self.maps[s].jump_thr)
-            other = other or _finite_or_zero(self.maps[-s].jump_thr)
-        if 0.0 < other <= 0.25 * self.settings.capture and d < j_min - self.tolerance:
+        st = self.settings
+        if st.stop_rule:
+            # a cold local map: the threshold jump found elsewhere along the stroke stands in,
+            # then the other side's jump here (this side) or its jump seen anywhere (the other)
+            j_min = j_min or _finite_or_zero(self.maps[s].jump_thr) or other
+            other = other or _finite_or_zero(self.maps[-s].jump_thr) or self.maps[-s].least_anywhere()
+        if 0.0 < other <= 0.25 * st.capture and d < j_min - self.tolerance:
+            if st.stop_rule and d <= st.cross_precision * self.precision:
+                return s, d     # two legs that miss by about the precision: not expected closer
             return s, d + other
         return s, d
+
+    @property
+    def precision(self) -> float:
+        """The landing precision the stage has shown (mm): the median miss ``|jump −
+        expected|`` of its last :data:`PRECISION_MEMORY` breakaways planned from a local map,
+        0 until there are two."""
+        last = sorted(self.misses[-PRECISION_MEMORY:])
+        return last[len(last) // 2] if len(last) >= 2 else 0.0
 
     def target(self, y: float, w: float, moving: float, widths: Callable[[float], tuple[float, float]]) -> float | None:
         """The target offset from neutral for this sample (V), or None when the controller
@@ -573,7 +630,7 @@ class PulseState:
             self.stopped = "no closer landing"
         if self.stopped:
             return 0.0
-        self.in_flight = (s, a, y, abs(e), expected, d > abs(e))
+        self.in_flight = (s, a, y, abs(e), expected, d > abs(e), jm.is_local(y))
         self.phase, self.count = "preload", 0
         self.pulses += 1
         self.total_pulses += 1
@@ -582,11 +639,14 @@ class PulseState:
     def _observe(self, y: float, w: float) -> None:
         """The pulse in flight has ended: learn its jump and count an unplanned breakaway
         that ended farther from ``w``."""
-        s, a, y0, e0, _, overshoot = self.in_flight  # type: ignore[misc]
+        s, a, y0, e0, expected, overshoot, warm = self.in_flight  # type: ignore[misc]
         moved = abs(y - y0) > 2e-3
         jump = s * (y - y0)
         self.maps[s].learn(y0, a, jump, moved)
         self.in_flight = None
+        if moved and warm:
+            self.misses.append(abs(jump - expected))
+            del self.misses[:-PRECISION_MEMORY]
         if moved and not overshoot and abs(w - y) > e0:
             self.worse += 1
 

@@ -236,7 +236,9 @@ def test_stopping_rule_fires_only_when_the_landing_beats_the_error():
 
 
 @pytest.mark.parametrize("kwargs, match", [(dict(margin=-0.01), "margin"), (dict(max_worse=0), "max_worse"),
-                                           (dict(stop_rule="yes"), "stop_rule")])
+                                           (dict(stop_rule="yes"), "stop_rule"),
+                                           (dict(cross_precision=-0.1), "cross_precision"),
+                                           (dict(cross_precision=math.nan), "cross_precision")])
 def test_bad_stopping_rule_settings_are_rejected(kwargs, match):
     with pytest.raises((MPCValueError, MPCTypeError), match=match):
         PulsePositioner(**kwargs)
@@ -379,3 +381,76 @@ def test_at_the_120_mm_bump_the_raised_preload_lets_a_pulse_break_away_under_the
     hunting, reversals = settle_figures(y, np.full(400, w), du, 100)
     assert hunting <= 0.002 and reversals == 0
     assert np.max(u) <= 5.0 + wb + 0.5 + 1e-9 and np.max(u) > 5.0 + 0.9 * wb + 0.5
+
+
+# --- the crossing rules under the stopping rule (docs/precision.md) ----------------------------
+
+def test_a_cold_side_takes_the_other_sides_jump_seen_here_and_crosses():
+    # heavy bench, 300 mm, seed 4: a downward pulse overshot to +0.32 mm; upwards nothing known
+    # anywhere, so the stage searched upwards from a cold map (two failures, then 0.87 mm: an
+    # unplanned slip, max_worse, 0.55 mm left). The downward jump seen here (0.565 mm) stands
+    # in for the upward one: 0.32 mm is below it, so the pulse aims past by that jump
+    state = PulsePositioner().new_state(0.04, du=0.5, w=1.07)
+    state.maps[-1.0].learn(300.0, 0.21, 0.565, True)
+    assert state.wanted_jump(0.32, 299.68) == (1.0, pytest.approx(0.32 + 0.565))
+    loose = PulsePositioner().new_state(0.04)             # no slew limit: unchanged
+    loose.maps[-1.0].learn(300.0, 0.21, 0.565, True)
+    assert loose.wanted_jump(0.32, 299.68) == (1.0, pytest.approx(0.32))
+
+
+def test_an_other_side_known_only_elsewhere_lands_the_crossing_with_its_jump_seen_there():
+    # default bench, 150 mm, seed 7: one upward pulse of 2.2 mm left 0.064 mm, below the smallest
+    # upward jump; downwards no jump near 150 mm and no threshold found, but a 0.40 mm jump at
+    # 300 mm: that is the landing the crossing plans with (before: held 0.064 mm away)
+    state = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
+    state.maps[1.0].learn(150.0, 0.42, 2.2, True)
+    state.maps[-1.0].learn(300.0, 0.20, 0.40, True)
+    assert math.isnan(state.maps[-1.0].jump_thr)
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.40))
+    state.maps[-1.0].learn(320.0, 0.30, 0.90, True)       # the smallest one counts
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.40))
+    big = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
+    big.maps[1.0].learn(150.0, 0.42, 2.2, True)
+    big.maps[-1.0].learn(300.0, 0.40, 0.80, True)        # beyond capture/4 = 0.75 mm: no crossing
+    assert big.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
+
+
+def crossing_state(**settings):
+    # heavy bench, 400 mm, seed 4: upwards 0.72 mm at 0.28 V, downwards 0.99 mm at 0.34 V; the
+    # piston 0.059 mm above the setpoint, so a downward pulse cannot land: cross by the 0.72 mm
+    state = PulsePositioner(**settings).new_state(0.04, du=0.5, w=1.2)
+    state.maps[1.0].learn(400.0, 0.276, 0.724, True)
+    state.maps[-1.0].learn(400.0, 0.338, 0.986, True)
+    return state
+
+
+def test_a_crossing_fires_only_when_the_error_exceeds_the_landing_precision_shown():
+    # the pulses so far missed their expected jumps by 0.06-0.14 mm; a crossing of 0.059 mm (two
+    # legs, each missing by about that) went on as a ping-pong of 0.7-1.3 mm jumps into the
+    # settle window (hunting 0.90 mm). Under cross_precision x precision the stage does not cross
+    state = crossing_state()
+    assert state.precision == 0.0                             # nothing shown yet: cross
+    assert state.wanted_jump(-0.059, 400.059) == (-1.0, pytest.approx(0.059 + 0.724))
+    state.misses = [0.06]
+    assert state.precision == 0.0                             # one miss is not a precision yet
+    state.misses = [0.06, 0.14, 0.10]
+    assert state.precision == pytest.approx(0.10)             # the median of the last three
+    assert state.wanted_jump(-0.059, 400.059) == (-1.0, pytest.approx(0.059))     # 0.059 <= 0.07
+    assert state.wanted_jump(-0.075, 400.075) == (-1.0, pytest.approx(0.075 + 0.724))   # above it
+    off = crossing_state(cross_precision=0.0)
+    off.misses = [0.06, 0.14, 0.10]
+    assert off.wanted_jump(-0.059, 400.059) == (-1.0, pytest.approx(0.059 + 0.724))
+
+
+def test_the_precision_is_learnt_from_breakaways_planned_from_a_local_map():
+    state = PulsePositioner().new_state(0.04, du=0.5, w=1.2)
+    # a cold plan (nothing near 400 mm): its miss is the prior's error, not the precision
+    state.in_flight = (1.0, 0.2, 400.0, 1.0, 0.8, False, False)
+    state._observe(401.2, 401.0)
+    assert state.misses == []
+    for jump, expected in ((0.70, 0.66), (0.0, 0.5), (0.90, 0.78), (0.50, 0.52), (0.61, 0.60)):
+        state.in_flight = (1.0, 0.25, 400.0, 1.0, expected, False, True)
+        state._observe(400.0 + jump, 401.0)
+    # the failure (no breakaway) is no miss; the last PRECISION_MEMORY are kept
+    assert state.misses == pytest.approx([0.12, 0.02, 0.01])
+    assert state.precision == pytest.approx(0.02)
