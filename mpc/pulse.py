@@ -162,9 +162,9 @@ class PulsePositioner:
     cross_precision : float, optional
         Under the stopping rule, an overshoot on purpose fires only when the error exceeds
         this multiple of the landing precision the stage has shown (``>= 0``; 0 turns the
-        check off). Default 0.7 (docs/precision.md: 0.5-0.6 let the heavy bench's crossings
-        ping-pong on one seed, 0.7-0.85 meet both benches' targets, 1.0 leaves 0.37 mm on one
-        heavy seed).
+        check off). Default 0.7 (docs/precision.md, seeds 0-9: with 0.5 and 0.6 the heavy
+        bench's crossings ping-pong on one seed, hunting 0.90 / 0.78 mm; 0.7-0.85 meet both
+        benches' targets; 1.0 blocks crossings the default bench needs, 0.119 mm on one seed).
     """
 
     capture: float = 3.0
