@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from identification import estimate_dead_band, identify_plant
-from mpc import (DMC, Constraints, ConstrainedDMC, MPCTypeError, MPCValueError, PulsePositioner,
-                 StepResponse, StickSlipCompensation)
+from mpc import (BENCH_CONSTRAINTS, DMC, Constraints, ConstrainedDMC, MPCTypeError, MPCValueError, PulsePositioner,
+                 StepResponse, StickSlipCompensation, paper_reference, run_closed_loop)
 from mpc.metrics import settle_figures
 from mpc.pulse import JumpMap
 from plant import CylinderParams, PneumaticCylinder
@@ -454,3 +454,21 @@ def test_the_precision_is_learnt_from_breakaways_planned_from_a_local_map():
     # the failure (no breakaway) is no miss; the last PRECISION_MEMORY are kept
     assert state.misses == pytest.approx([0.12, 0.02, 0.01])
     assert state.precision == pytest.approx(0.02)
+
+
+def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_crossings():
+    # the independent answer: the same run (heavy bench, identification seed 4, paper reference,
+    # bench slew limit) with the check off (cross_precision=0) ping-pongs by crossings at 400 mm
+    # into the settle window (measured: SSE 0.53 mm, hunting 0.90 mm); with it the stage holds
+    # within the heavy target, 0.2 mm, on every plateau
+    heavy = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
+    sr = identify_plant(PneumaticCylinder(heavy), Ts=TS, seed=4).step_response
+    db = estimate_dead_band(PneumaticCylinder(heavy), Ts=TS, seed=4)
+    figures = {}
+    for cp in (0.7, 0.0):
+        comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner(cross_precision=cp))
+        ctl = ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+        figures[cp] = run_closed_loop(ctl, PneumaticCylinder(heavy, x0=0.1), paper_reference(), Ts=TS).metrics()
+    on, off = figures[0.7], figures[0.0]
+    assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2 and on.du_violations == 0
+    assert off.sse > 0.4 and off.hunting > 0.5
