@@ -32,10 +32,10 @@ from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, Constraints, PulsePosit
                  run_closed_loop)
 from mpc.metrics import plateau_segments
 from mpc.report import Column, Table, number
-from plant import CylinderParams, PneumaticCylinder
+from plant import HEAVY_BENCH as HEAVY, CylinderParams, PneumaticCylinder
 
-HEAVY = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
 TS = 0.01
+BENCHES = (("default", CylinderParams()), ("heavy", HEAVY))
 FAST_SLEW = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=500.0)
 
 
@@ -52,13 +52,18 @@ def controllers(sr, db):
                ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0, compensation=comp))
 
 
+def identified(prm: CylinderParams, seeds: int, unstick: bool, first: int):
+    """``(seed, step response, dead band)`` for the seeds ``first, ..., first + seeds - 1``."""
+    for seed in range(first, first + seeds):
+        sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
+        yield seed, sr, estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed, unstick=unstick)
+
+
 def closed_loop_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
     rows = []
-    for bench_name, prm in (("default", CylinderParams()), ("heavy", HEAVY)):
+    for bench_name, prm in BENCHES:
         runs: dict[str, list] = {}
-        for seed in range(first, first + seeds):
-            sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
-            db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed, unstick=unstick)
+        for _, sr, db in identified(prm, seeds, unstick, first):
             for name, ctl in controllers(sr, db):
                 m = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS).metrics()
                 runs.setdefault(name, []).append((m.sse, m.hunting, m.reversals, m.overshoot, m.du_violations,
@@ -93,11 +98,9 @@ class _Recorder:
 
 def plateau_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
     rows = []
-    for bench_name, prm in (("default", CylinderParams()), ("heavy", HEAVY)):
+    for bench_name, prm in BENCHES:
         per_level: dict[float, list] = {}
-        for seed in range(first, first + seeds):
-            sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
-            db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed, unstick=unstick)
+        for seed, sr, db in identified(prm, seeds, unstick, first):
             comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
             rec = _Recorder(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp))
             tr = run_closed_loop(rec, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS)

@@ -7,7 +7,7 @@ simulator (numba is imported on first construction, so ``import plant`` stays ch
 
 from .cylinder import PneumaticCylinder, SimulationResult
 from .errors import PlantTypeError, PlantValueError
-from .params import CylinderParams
+from .params import HEAVY_BENCH, CylinderParams
 
-__all__ = ["CylinderParams", "PneumaticCylinder", "SimulationResult", "PlantTypeError",
+__all__ = ["CylinderParams", "HEAVY_BENCH", "PneumaticCylinder", "SimulationResult", "PlantTypeError",
            "PlantValueError"]

@@ -7,7 +7,7 @@ import pytest
 
 from identification import DeadBand, IOData, IdentificationValueError, dead_band_from_data, estimate_dead_band
 from identification.errors import IdentificationTypeError
-from plant import CylinderParams, PneumaticCylinder
+from plant import HEAVY_BENCH as HEAVY, CylinderParams, PneumaticCylinder
 from plant.physics import friction_factor
 
 
@@ -79,9 +79,6 @@ def test_bad_arguments_are_refused():
     with pytest.raises(IdentificationValueError, match="surround neutral"):
         DeadBand(lower=5.2, upper=5.7, neutral=5.0)
     assert math.isfinite(DeadBand(lower=4.3, upper=5.7, neutral=5.0).at(100.0)[0])
-
-
-HEAVY = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
 
 
 def test_unstick_measures_past_a_bump_the_move_stalls_on():

@@ -13,7 +13,7 @@ from mpc import (BENCH_CONSTRAINTS, DMC, Constraints, ConstrainedDMC, MPCTypeErr
                  StepResponse, StickSlipCompensation, paper_reference, run_closed_loop)
 from mpc.metrics import settle_figures
 from mpc.pulse import JumpMap
-from plant import CylinderParams, PneumaticCylinder
+from plant import HEAVY_BENCH, CylinderParams, PneumaticCylinder
 
 TS = 0.01
 
@@ -461,14 +461,15 @@ def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_cross
     # bench slew limit) with the check off (cross_precision=0) ping-pongs by crossings at 400 mm
     # into the settle window (measured: SSE 0.53 mm, hunting 0.90 mm); with it the stage holds
     # within the heavy target, 0.2 mm, on every plateau
-    heavy = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
+    heavy = HEAVY_BENCH
     sr = identify_plant(PneumaticCylinder(heavy), Ts=TS, seed=4).step_response
     db = estimate_dead_band(PneumaticCylinder(heavy), Ts=TS, seed=4)
     figures = {}
-    for cp in (0.7, 0.0):
+    default = PulsePositioner().cross_precision
+    for cp in (default, 0.0):
         comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner(cross_precision=cp))
         ctl = ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
         figures[cp] = run_closed_loop(ctl, PneumaticCylinder(heavy, x0=0.1), paper_reference(), Ts=TS).metrics()
-    on, off = figures[0.7], figures[0.0]
+    on, off = figures[default], figures[0.0]
     assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2 and on.du_violations == 0
     assert off.sse > 0.4 and off.hunting > 0.5
