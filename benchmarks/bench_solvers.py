@@ -2,11 +2,13 @@
 
 p = m = 20 on the simulated bench (identified model) and on a linear integrating model,
 with voltage, slew and stroke limits active part of the time; for each backend the median,
-p99 and max time per ``controller.step`` (µs), iterations (OSQP's ADMM iterations and the
-dual active-set steps) and fallback count, with the unconstrained closed form (eq 21) as
-the floor and do-mpc (CasADi + IPOPT, the optional ``peers`` extra; skipped with a message
-if absent) as the peer. Targets (issue 17), ratios measured in the same run: OSQP's median
->= 100x faster than do-mpc's, its p99 <= 10 % of do-mpc's median, its max <= Ts/4; with
+p99 and max time per ``controller.step`` (µs), the backend's own iterations (OSQP's ADMM
+iterations, DAQP's working-set changes) and fallback count, with the unconstrained closed form
+(eq 21) as the floor and do-mpc (CasADi + IPOPT, the optional ``peers`` extra; skipped with a
+message if absent) as the peer. Targets (issues 17 and 25), ratios measured in the same run:
+OSQP's median >= 100x faster than do-mpc's, its p99 <= 10 % of do-mpc's median, its max
+<= Ts/4 (wall clock and CPU time), no step where the chain refused its answer, DAQP's p99
+<= 5 % of do-mpc's median; with
 ``--horizon-sweep`` no fallback at any horizon and OSQP's p99 <= Ts/4 up to p = 160. Five
 interleaved rounds by default: a slow period of the machine (a few seconds on a shared VM)
 can hit one controller's loop, and with fewer rounds it moves that controller's median

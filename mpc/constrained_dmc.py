@@ -1,5 +1,5 @@
 """Constrained DMC: the paper's DMC (eqs 11-21) with voltage, slew and stroke limits, one
-dense QP per sample (formulation in :mod:`mpc.qp.formulation`).
+dense QP per sample (built by :mod:`mpc.qp.dense_dmc`).
 
 :class:`ConstrainedDMC` inherits the dynamic matrix, the free response and the history of
 :class:`mpc.dmc.DMC` and replaces only the choice of the move: instead of eq 21 it goes down
@@ -29,7 +29,8 @@ from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
 from .qp.backends import QPBackend, make_backend
 from .qp.chain import HARD_TOL, SolveChain, projected_plan
-from .qp.formulation import DenseQP, QPProblem, WarmStart
+from .qp.dense_dmc import DenseQP
+from .qp.problem import QPProblem, WarmStart
 from .qp.solution import Solution
 from .step_response import StepResponse
 from identification.margins import SpeedMargins
@@ -95,7 +96,7 @@ class ClippedDMC(DMC):
 
 
 class ConstrainedDMC(DMC):
-    """DMC with limits, solving the dense QP of :mod:`mpc.qp.formulation` when a limit is active.
+    """DMC with limits, solving the dense QP of :mod:`mpc.qp.dense_dmc` when a limit is active.
 
     Parameters
     ----------
@@ -129,7 +130,7 @@ class ConstrainedDMC(DMC):
     y_margin : float, array_like, SpeedMargins or None, optional
         Tightening of the stroke limits per prediction step (mm) against model mismatch,
         e.g. :meth:`identification.IdentificationResult.prediction_margins`; a number for
-        every step, an array for steps 1.. (:func:`mpc.qp.formulation.stroke_margins`);
+        every step, an array for steps 1.. (:func:`mpc.qp.dense_dmc.stroke_margins`);
         or :class:`identification.SpeedMargins` (:func:`identification.speed_margins`),
         looked up at each step with the measured speed ``y(t) − y(t−1)``: tight at rest,
         wide on a fast approach that the linear model brakes too early.

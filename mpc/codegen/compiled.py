@@ -37,7 +37,7 @@ def _load_private_copy(so: Path) -> ctypes.CDLL:
     for name, res, args in (("pmpc_init", i, []), ("pmpc_reset", i, [d]), ("pmpc_step", i, [d, d, pd]),
                             ("pmpc_step_preview", i, [d, pd, pd]), ("pmpc_u_prev", d, []),
                             ("pmpc_horizon", i, []), ("pmpc_last_path", i, []), ("pmpc_last_iterations", i, []),
-                            ("pmpc_last_as_steps", i, []), ("pmpc_step_value", d, [d, d]),
+                            ("pmpc_step_value", d, [d, d]),
                             ("pmpc_path_count", ctypes.c_long, [i])):
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
@@ -62,10 +62,8 @@ class CompiledController:
         The command the controller was generated with (``reset()`` default).
     kind : str
         ``"DMC"`` or ``"ConstrainedDMC"``.
-    as_step_budget : int or None
-        The budget of active-set steps per control step the code was generated with
-        (None for a DMC): :attr:`last_as_steps` never exceeds it by more than the guessed
-        active set's size.
+    osqp_max_iter : int or None
+        OSQP's iteration budget per QP the code was generated with (None for a DMC).
 
     Raises
     ------
@@ -89,7 +87,7 @@ class CompiledController:
         self.p: int = int(meta["p"])
         self.m: int = int(meta["m"])
         self.u0: float = float(meta["u0"])
-        self.as_step_budget: int | None = meta.get("as_step_budget")
+        self.osqp_max_iter: int | None = meta.get("osqp_max_iter")
         self._lib = _load_private_copy(so)
         self._u = ctypes.c_double(0.0)
         self._step_value = self._lib.pmpc_step_value   # bound once: the per-step call is this alone
@@ -115,15 +113,9 @@ class CompiledController:
 
     @property
     def last_iterations(self) -> int:
-        """OSQP iterations of the last step (0 without a solver call)."""
-        return int(self._lib.pmpc_last_iterations())
-
-    @property
-    def last_as_steps(self) -> int:
-        """Active-set steps of the last step (equality-constrained solves of the polish and
-        the dual active-set method; 0 without a QP): with :attr:`last_iterations`, the
+        """OSQP's ADMM iterations of the last step (0 without a solver call): the
         deterministic measure of the step's work."""
-        return int(self._lib.pmpc_last_as_steps())
+        return int(self._lib.pmpc_last_iterations())
 
     def reset(self, u0: float | None = None) -> None:
         """Forget the history; take ``u0`` (default: the generated one) as the last command.

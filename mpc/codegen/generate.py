@@ -1,13 +1,13 @@
 """Write a controller's C code: :func:`generate` for :class:`~mpc.dmc.DMC` (closed form,
-pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` (the step in this project's C:
-the QP by the polish and a dual active-set method on the fixed matrices, emitted as static
-data; OSQP's code generation as the rescue solver).
+pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` with ``solver="osqp"`` (the
+chain in this project's C, the QP solved by OSQP's own generated code).
 
-The folder holds the hand-written sources of ``mpc/codegen/c`` (the step, the chain, the
-polish, the dual active-set method, a replay driver), two generated files with this
-controller's constants (``pmpc_config.h``, ``pmpc_data.c``), OSQP's generated solver in
-``osqp/`` (constrained only; ``OSQP.codegen(parameters="vectors")``: the matrices fixed,
-the vectors updated per step), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
+The folder holds the hand-written sources of ``mpc/codegen/c`` (the step, the chain, a
+replay driver), two generated files with this controller's constants (``pmpc_config.h``,
+``pmpc_data.c``), OSQP's generated solver in ``osqp/`` (constrained only;
+``OSQP.codegen(parameters="matrices")``: set up with the controller's matrices and the
+backend's settings, the vectors updated per step; embedded mode 2, so that ρ adapts as in
+the Python backend), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
 ``pmpc.json`` (what :class:`~mpc.codegen.CompiledController` reads).
 """
 
@@ -24,50 +24,23 @@ import numpy as np
 
 from ..constrained_dmc import ConstrainedDMC
 from ..dmc import DMC
-from .._validation import check_nonneg_int, check_positive_int
+from .._validation import check_positive_int
 from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
-from ..qp.polish import KKT_TOL, _identical_row_pairs
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "C_AS_MIN_STEPS", "C_AS_STEPS_PER_ROW", "C_MAX_ITER", "C_POLISH_ROUNDS", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "COMMON_SOURCES", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
 COMMON_SOURCES = ("pmpc.h", "pmpc_internal.h", "pmpc_dmc.c", "replay.c")
 """Hand-written sources copied into every folder."""
 
-QP_SOURCES = ("pmpc_qp.c", "pmpc_polish.c", "pmpc_dual.c")
-"""Hand-written sources of the constrained step (the chain, the polish, the dual active-set
-method)."""
+QP_SOURCES = ("pmpc_qp.c",)
+"""Hand-written sources of the constrained step (the chain)."""
 
 
-C_MAX_ITER = 50
-"""Default OSQP iteration budget of the C step's rescue run. The C step solves its QP by a
-dual active-set method (``pmpc_dual.c``), exact in finitely many steps; OSQP's generated
-ADMM (fixed ρ: embedded mode 1 cannot refactorise its KKT matrix, so no adaptive ρ) runs
-only when that method reaches its step cap or its point fails the KKT check, warm-started,
-for this many iterations, its point accepted after the KKT check or the polish."""
-
-C_AS_STEPS_PER_ROW = 2
-"""Default budget of active-set steps per control step: this many per row of the QP, at
-least :data:`C_AS_MIN_STEPS` (with :data:`C_MAX_ITER`, the bound on the C step's work). One
-budget for all QPs of a control step (the hard one, the relaxed ones). A step is one
-Cholesky factorisation of at most m x m; from a cold start the dual active-set method
-needs about one step per active row plus one per row it drops."""
-
-C_AS_MIN_STEPS = 100
-"""The least default budget of active-set steps (small QPs)."""
-
-
-C_POLISH_ROUNDS = 2
-"""Active-set correction rounds of the C polish (Python: :data:`mpc.qp.polish.ROUNDS`): it
-only confirms the previous step's active set cheaply; the dual active-set method after it
-corrects any active set exactly."""
-
-
-def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None,
-             as_max_iter: int | None = None) -> Path:
+def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None) -> Path:
     """Write the C code of ``controller`` (its settings as constructed) into ``folder``.
 
     Parameters
@@ -80,13 +53,8 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     folder : str or pathlib.Path
         Output folder, created if needed; files of an earlier generation are overwritten.
     max_iter : int or None, optional
-        OSQP iteration budget of the C step's rescue run, ``>= 0`` (0: no rescue); default
-        :data:`C_MAX_ITER`.
-    as_max_iter : int or None, optional
-        Budget of active-set steps per control step (polish rounds and the dual active-set
-        method's working-set steps), ``>= 1``; default :data:`C_AS_STEPS_PER_ROW` per QP row,
-        at least :data:`C_AS_MIN_STEPS`. A step that exhausts it goes to OSQP's rescue,
-        then to the chain's last link.
+        OSQP's ADMM iteration budget per QP in C, ``>= 1``; default the controller's
+        backend setting ``max_iter`` (the same budget as the Python controller).
 
     Returns
     -------
@@ -103,9 +71,8 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         step keeps constant margins per prediction step only), or a controller with a
         stick-slip compensation (not in C).
     """
-    max_iter = C_MAX_ITER if max_iter is None else check_nonneg_int("max_iter", max_iter)
-    if as_max_iter is not None:
-        as_max_iter = check_positive_int("as_max_iter", as_max_iter)
+    if max_iter is not None:
+        max_iter = check_positive_int("max_iter", max_iter)
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
@@ -122,9 +89,10 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     sources = ["pmpc_dmc.c", "pmpc_data.c"]
     includes = ["-I."]
     if isinstance(controller, ConstrainedDMC):
-        qdef, qdata = _qp_constants(controller, max_iter, as_max_iter)
+        qdef, qdata = _qp_constants(controller)
         defines.update(qdef)
         data += qdata
+        max_iter = int(controller.backend.settings["max_iter"]) if max_iter is None else max_iter
         osqp_sources = _osqp_codegen(controller, folder / "osqp", max_iter)
         sources += list(QP_SOURCES) + osqp_sources
         includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
@@ -143,10 +111,10 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
                                      .replace("@INCLUDES@", " ".join(includes)))
     meta = _metadata(controller)
     if isinstance(controller, ConstrainedDMC):
-        meta.update(as_step_budget=defines["PMPC_AS_MAX_ITER"], osqp_rescue_iter=max_iter)
+        meta.update(osqp_max_iter=max_iter)
     (folder / "pmpc.json").write_text(json.dumps(meta, indent=2))
     readme = src.joinpath("README.md.in").read_text()
-    (folder / "README.md").write_text(readme.format(**{"as_step_budget": "-", "osqp_rescue_iter": 0, **meta},
+    (folder / "README.md").write_text(readme.format(**{"osqp_max_iter": "-", **meta},
                                                     limits=_limits_text(controller)))
     logger.info("generated %s C code into %s", kind.__name__, folder)
     return folder
@@ -182,7 +150,7 @@ def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
     return defines, data
 
 
-def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -> tuple[dict[str, Any], str]:
+def _qp_constants(ctl: ConstrainedDMC) -> tuple[dict[str, Any], str]:
     """Defines and constants of the QP (fixed matrices, constant bounds, row blocks)."""
     if ctl.solver != "osqp":
         raise MPCValueError(f"the generated QP solver is OSQP: controller.solver must be 'osqp', got {ctl.solver!r}")
@@ -192,12 +160,8 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -
     rows, c = st.rows, ctl.constraints
     zero = ctl.qp.problem(np.zeros(ctl.p), np.zeros(ctl.p), 0.0)   # l0, u0 before the per-step shift
     A, Pinv = st.A_dense, st.P_inv
-    AP = A @ Pinv
-    dup = _identical_row_pairs(A)
     brake = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
     n_stroke = rows.stroke.stop - rows.stroke.start
-    if as_max_iter is None:
-        as_max_iter = max(C_AS_MIN_STEPS, C_AS_STEPS_PER_ROW * st.n_rows)
     defines = {
         "PMPC_NR": st.n_rows, "PMPC_VOLT0": rows.voltage.start, "PMPC_NVOLT": rows.voltage.stop - rows.voltage.start,
         "PMPC_SLEW0": rows.slew.start, "PMPC_NSLEW": rows.slew.stop - rows.slew.start,
@@ -205,10 +169,8 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -
         "PMPC_STROKE_MONOTONE": _stroke_rows_monotone(A[rows.stroke]),
         "PMPC_VOLT_CUMSUM": bool(A[rows.voltage].shape == (ctl.m, ctl.m)
                                  and np.array_equal(A[rows.voltage], np.tril(np.ones((ctl.m, ctl.m))))),
-        "PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
-        "PMPC_MAX_ITER": max_iter, "PMPC_AS_MAX_ITER": as_max_iter, "PMPC_KKT_TOL": float(KKT_TOL),
-        "PMPC_ROUNDS": C_POLISH_ROUNDS, "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
+        "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
         "PMPC_BRAKE_STEP": float(brake),
     }
     nz = A != 0.0
@@ -218,10 +180,8 @@ def _qp_constants(ctl: ConstrainedDMC, max_iter: int, as_max_iter: int | None) -
             + c_array("pmpc_Kt", (-Pinv @ (2.0 * ctl.G.T)).T, "PMPC_P * PMPC_M")
             + c_int_array("pmpc_A_j0", j0, "PMPC_NR") + c_int_array("pmpc_A_j1", j1, "PMPC_NR")
             + c_array("pmpc_Pinv", Pinv, "PMPC_M * PMPC_M") + c_array("pmpc_A", A, "PMPC_NR * PMPC_M")
-            + c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")
             + c_array("pmpc_l0", zero.l, "PMPC_NR") + c_array("pmpc_h0", zero.u, "PMPC_NR")
-            + c_int_array("pmpc_stroke_step", ctl.qp.stroke_steps, "PMPC_NSTROKE_ALLOC")
-            + c_int_array("pmpc_dup", dup.ravel(), "PMPC_NDUP_ALLOC * 2"))
+            + c_int_array("pmpc_stroke_step", ctl.qp.stroke_steps, "PMPC_NSTROKE_ALLOC"))
     return defines, data
 
 
@@ -235,19 +195,20 @@ def _stroke_rows_monotone(rows: np.ndarray) -> bool:
 
 
 def _osqp_codegen(ctl: ConstrainedDMC, folder: Path, max_iter: int) -> list[str]:
-    """OSQP's embedded solver for the controller's QP (vectors as parameters) in ``folder``,
-    with the budget ``max_iter`` (its first-stage tolerances otherwise the controller's);
-    the C sources to compile, relative to the controller's folder."""
+    """OSQP's embedded solver for the controller's QP in ``folder``, set up with the
+    backend's settings (``max_iter`` as given; no wall-clock limit, no polish: embedded code
+    has none); the C sources to compile, relative to the controller's folder."""
     import osqp
 
     problem = ctl.qp.problem(np.zeros(ctl.p), np.zeros(ctl.p), ctl.u0)
-    settings = {k: v for k, v in ctl.backend.settings.items() if k != "time_limit"}
-    settings["max_iter"] = max(1, max_iter)   # 0: the C step never calls OSQP
+    settings = {k: v for k, v in ctl.backend.settings.items() if k not in ("time_limit", "polishing",
+                                                                            "polish_refine_iter")}
+    settings["max_iter"] = max_iter
     solver = osqp.OSQP()
     solver.setup(problem.P, problem.q, problem.A, problem.l, problem.u, **settings)
     if folder.exists():
         shutil.rmtree(folder)
-    solver.codegen(str(folder), parameters="vectors", extension_name=None, prefix="pmpc_", force_rewrite=True)
+    solver.codegen(str(folder), parameters="matrices", extension_name=None, prefix="pmpc_", force_rewrite=True)
     (folder / "emosqp.c").unlink(missing_ok=True)   # OSQP's sample main(); the folder has its own driver
     (folder / "Makefile").unlink(missing_ok=True)   # the controller's Makefile builds everything
     srcs = sorted(p.relative_to(folder.parent).as_posix() for p in (folder / "src").glob("*.c"))

@@ -137,16 +137,11 @@ class BenchmarkRow:
     times_us: np.ndarray = field(repr=False, compare=False)
     iterations: np.ndarray = field(repr=False, compare=False)
     cpu_max_us: float = math.nan
-    active_set_steps: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False, compare=False)
 
     def histograms(self) -> str:
-        """The iteration histogram of the row (:func:`iteration_histogram`), and, for a
-        backend whose answers come from the dual active-set method (osqp: its ADMM
-        iterations are then 0), the histogram of those active-set steps too."""
-        text = iteration_histogram(self.iterations)
-        if self.active_set_steps.size and bool(np.any(self.active_set_steps > 0)):
-            text = f"ADMM iterations {text}; active-set steps {iteration_histogram(self.active_set_steps)}"
-        return text
+        """The histogram of the backend's own iterations per step (:func:`iteration_histogram`:
+        OSQP's ADMM iterations, DAQP's active-set changes, ...)."""
+        return iteration_histogram(self.iterations)
 
 
 @dataclass(frozen=True)
@@ -213,7 +208,7 @@ class SolverBenchmarkResult:
         the do-mpc ratios are absent when do-mpc is not installed.
     notes : tuple of str
         What the figures need to be read with: how the bench model was obtained, skipped
-        peers, OSQP's tighter stages, the reasons of fallbacks.
+        peers, how OSQP's polish ended, the reasons of fallbacks.
     settings : dict
         The run's configuration: ``p``, ``m``, ``lam``, ``Ts`` [s], ``constraints``
         (repr), ``reference`` ((level mm, duration s) pairs), ``seed``, ``backends``,
@@ -343,7 +338,6 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
     recs = [rec for _, rec, _ in runs if rec is not None]
     sols = [s for rec in recs for s, _ in rec.records if s is not None]
     its = np.array([s.iterations for s in sols], dtype=float)
-    steps = np.array([s.active_set_steps for s in sols], dtype=float)
     fb = sum(1 for s in sols if s.fallback)
     traj = runs[0][0]
     met = traj.metrics(u_limits=(c.u_min, c.u_max), y_limits=(c.y_min, c.y_max))
@@ -355,7 +349,7 @@ def _row(scenario: str, name: str, runs: list[tuple[Any, Any, Any]], c: Constrai
     act = _active(recs[0].records) if recs and sols else math.nan
     return BenchmarkRow(scenario, name, int(t_us.size), med, p99, mx, im, ip, ix, int(fb), cm, cp, act,
                         float(met.iae), float(np.max(traj.y)), int(met.y_violations), int(met.u_violations),
-                        t_us, its[: traj.t.size] if its.size else its, cx, steps[: traj.t.size])
+                        t_us, its[: traj.t.size] if its.size else its, cx)
 
 
 def _bench_model(seed: int, Ts: float, identify: bool, p: int,
@@ -506,15 +500,13 @@ def _run_rounds(entries: list[tuple[str, Callable[[], Any], bool]], make_plant: 
 
 def _scenario_rows(scen: str, entries: list[tuple[str, Callable[[], Any], bool]],
                    runs: dict[str, list[tuple[Any, Any, Any]]], c: Constraints) -> tuple[list[BenchmarkRow], list[str]]:
-    """One row per controller of a loop, and the notes on OSQP's stages and on fallbacks."""
+    """One row per controller of a loop, and the notes on OSQP's polish and on fallbacks."""
     rows, notes = [], []
     for name, _, _ in entries:
         row = _row(scen, name, runs[name], c)
         rows.append(row)
-        if name == "osqp":
-            s2 = sum(sum(getattr(ctl.backend, "stage_counts", [0])[1:]) for _, _, ctl in runs[name])
-            notes.append(f"{scen}: OSQP needed its ADMM backup stages (or verified none) in {s2} of {row.steps} steps")
-            notes.append(f"{scen}: OSQP's exact active-set finish: {_finish_note(runs[name])}")
+        if name.startswith("osqp"):
+            notes.append(f"{scen}: {name}: {_polish_note(runs[name])}")
         reasons = sorted({sol.cause for _, rec, _ in runs[name] if rec is not None
                           for sol, _ in rec.records if sol is not None and sol.fallback})
         if reasons:
@@ -522,17 +514,21 @@ def _scenario_rows(scen: str, entries: list[tuple[str, Callable[[], Any], bool]]
     return rows, notes
 
 
-def _finish_note(runs: list[tuple[Any, Any, Any]]) -> str:
-    """Where OSQP's solves ended (its ``finish_counts``) and the histogram of the dual
-    active-set steps per QP solve (``Solution.active_set_steps``), over all rounds."""
-    counts: dict[str, int] = {}
+_POLISH = {1: "polished", -1: "polish failed", 2: "no active set (not polished)", 0: "polish off"}
+"""OSQP's ``info.status_polish`` values, as the notes say them."""
+
+
+def _polish_note(runs: list[tuple[Any, Any, Any]]) -> str:
+    """How OSQP's own polish ended over the solves of all rounds (its ``polish_counts``)."""
+    counts: dict[int, int] = {}
     for _, _, ctl in runs:
-        for k, v in getattr(ctl.backend, "finish_counts", {}).items():
+        for k, v in getattr(ctl.backend, "polish_counts", {}).items():
             counts[k] = counts.get(k, 0) + v
-    steps = np.array([s.active_set_steps for _, rec, _ in runs if rec is not None
-                      for s, _ in rec.records if s is not None and s.path != "unconstrained"], dtype=float)
-    where = ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
-    return f"solves ended {where}; active-set steps per QP step: {iteration_histogram(steps)}"
+    total = sum(counts.values())
+    if not total:
+        return "OSQP was not called"
+    parts = ", ".join(f"{_POLISH.get(k, f'status {k}')} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+    return f"{total} OSQP solves: {parts}"
 
 
 def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], have_dompc: bool,
@@ -554,7 +550,9 @@ def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], ha
         targets.append(TargetCheck(scen, "OSQP max step [µs]", o.max_us, f"<= Ts/4 = {Ts / 4 * 1e6:.0f}",
                                    o.max_us <= Ts / 4 * 1e6))
         targets.append(TargetCheck(scen, "OSQP max step, CPU time (no preemption) [µs]", o.cpu_max_us,
-                                   f"<= Ts/4 = {Ts / 4 * 1e6:.0f} (diagnostic)", o.cpu_max_us <= Ts / 4 * 1e6))
+                                   f"<= Ts/4 = {Ts / 4 * 1e6:.0f}", o.cpu_max_us <= Ts / 4 * 1e6))
+        targets.append(TargetCheck(scen, "OSQP steps whose answer the chain refused", float(o.fallbacks), "0",
+                                   o.fallbacks == 0))
         targets.append(TargetCheck(scen, "OSQP p99 / own median, CPU time (no preemption)",
                                    o.cpu_p99_us / o.cpu_median_us, "<= 5 (diagnostic)",
                                    o.cpu_p99_us / o.cpu_median_us <= 5.0))
@@ -567,6 +565,9 @@ def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], ha
         targets.append(TargetCheck(scen, "do-mpc median / OSQP median", r, ">= 100", r >= 100.0))
         f = o.p99_us / d.median_us
         targets.append(TargetCheck(scen, "OSQP p99 / do-mpc median", f, "<= 0.10", f <= 0.10))
+    if "daqp" in by:
+        f = by["daqp"].p99_us / d.median_us
+        targets.append(TargetCheck(scen, "DAQP p99 / do-mpc median", f, "<= 0.05", f <= 0.05))
     qp_rows = [by[b] for b in backends if b in by]
     if qp_rows:
         fastest = min(qp_rows, key=lambda r: r.median_us)

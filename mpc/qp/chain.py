@@ -20,10 +20,10 @@ gives a plan that passes the hard-limit check (voltage and slew within :data:`HA
    decides between the hard and the relaxed problem either way; the orders differ only
    where the least violation is below :data:`STROKE_TOL` (a backend's hard plan within
    that tolerance is accepted in the default order, the relaxation solved in this one).
-   A backend that says ``proves_infeasibility`` (an active-set method: osqp with its
-   dual finish, daqp, quadprog) keeps the default order: it proves an infeasible hard
-   problem in a few steps, so trying it first costs little, and when the hard problem is
-   feasible again it saves phase 1's LP (measured on the solver benchmark: 0.3-0.7 ms).
+   A backend that says ``proves_infeasibility`` (an active-set method: daqp, quadprog)
+   keeps the default order: it proves an infeasible hard problem in a few steps, so trying
+   it first costs little, and when the hard problem is feasible again it saves phase 1's
+   LP.
 4. **An exact second solver** (DAQP, or quadprog when DAQP was the first) on the same
    problem (hard or relaxed), when the backend fails or its plan is rejected
    (``path="exact_fallback"``).
@@ -47,7 +47,8 @@ import numpy as np
 
 from ..constraints import Constraints
 from .backends import QPBackend, available_backends, make_backend
-from .formulation import DenseQP, QPProblem, WarmStart
+from .dense_dmc import DenseQP
+from .problem import QPProblem, WarmStart
 from .min_violation import MinimumViolation, MinimumViolationLP
 from .solution import Solution, SolveStatus
 
@@ -184,7 +185,7 @@ class SolveChain:
             if mv is None or mv.feasible:
                 return self._fallback(problem, u_prev, warm, mv, False, why, sol)
         self._infeasible_before = True
-        target = problem.relaxed(mv.s_lower + 1e-6, mv.s_upper + 1e-6)
+        target = self.qp.relaxed(problem, mv.s_lower + 1e-6, mv.s_upper + 1e-6)
         relaxed = _call(self.backend, target, warm)
         why = self._reject(relaxed, target, u_prev)
         if why is None:

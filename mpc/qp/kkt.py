@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import nnls
 
-from .formulation import QPProblem
+from .problem import QPProblem
 
 __all__ = ["ActiveSet", "KKTSolution", "active_set", "solve_kkt"]
 

@@ -1,7 +1,7 @@
 r"""The KKT residuals of a primal-dual pair in one compiled pass.
 
-:meth:`QPProblem.residuals <mpc.qp.formulation.QPProblem.residuals>` and
-:meth:`~mpc.qp.formulation.QPProblem.is_optimal` (the check every exact answer of the
+:meth:`QPProblem.residuals <mpc.qp.problem.QPProblem.residuals>` and
+:meth:`~mpc.qp.problem.QPProblem.is_optimal` (the check every exact answer of the
 constrained DMC passes before it is applied) both come from :func:`kkt_residuals`, so the
 definitions live in one place. Why compiled: written with numpy the check is about fifteen
 array operations on vectors of 20-240 entries; each costs a few microseconds of interpreter
@@ -33,7 +33,7 @@ _MAT = types.Array(float64, 2, "A", readonly=True)
 def kkt_residuals(P, A, q, l, u, x, y):  # pragma: no cover - compiled
     """``(primal, dual, complementarity, ‖Ax‖∞)`` of ``(x, y)`` for ``min ½xᵀPx + qᵀx``
     s.t. ``l ≤ Ax ≤ u`` (OSQP's sign convention for ``y``); the definitions are those of
-    :class:`~mpc.qp.formulation.KKTResiduals`. A NaN anywhere makes the residual it
+    :class:`~mpc.qp.problem.KKTResiduals`. A NaN anywhere makes the residual it
     enters infinite.
 
     Parameters
@@ -101,7 +101,7 @@ def kkt_residuals(P, A, q, l, u, x, y):  # pragma: no cover - compiled
 def kkt_worst(P, A, q, l, u, x, y):  # pragma: no cover - compiled
     """The largest residual of :func:`kkt_residuals`, the primal one relative to
     ``max(1, ‖Ax‖∞)``: the number :meth:`QPProblem.is_optimal
-    <mpc.qp.formulation.QPProblem.is_optimal>` compares with its tolerance.
+    <mpc.qp.problem.QPProblem.is_optimal>` compares with its tolerance.
 
     Parameters
     ----------

@@ -12,7 +12,7 @@ can brake, hard limits that contradict each other), the controller solves
     s \ge 0,\; \text{voltage and slew rows of the QP},
 
 a linear programme in m + (up to) 2p variables, and then phase 2: the tracking QP with each
-stroke row widened by its own ``s_k`` (:meth:`QPProblem.relaxed`). Lexicographic (violation
+stroke row widened by its own ``s_k`` (:meth:`~mpc.qp.dense_dmc.DenseQP.relaxed`). Lexicographic (violation
 first, tracking second) is exact by construction: when the hard problem is feasible the
 minimum violation is 0, no row is widened and the answer is the hard solution, whatever the
 horizon, weights or reference, with no penalty weight that could be too small. One slack
@@ -30,22 +30,20 @@ LPs of this size. highspy's public ``Highs`` constructor calls a HiGHS method (i
 its callbacks) before any option can switch the output off, so HiGHS writes its banner to
 the C-level stdout then (upstream: ERGO-Code/HiGHS#1932, #2749); library code prints
 nothing, so the constructor runs with file descriptor 1 sent to ``os.devnull``
-(:func:`_quiet_highs`), once per QP structure, and ``output_flag`` is off before the model
-is passed.
+(:func:`~mpc.qp._c_stdout.c_stdout_silenced`), once per QP structure, and ``output_flag`` is
+off before the model is passed.
 """
 
 from __future__ import annotations
 
-import os
-import sys
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from highspy import Highs, HighsLp, HighsModelStatus, MatrixFormat, kHighsInf
 
-from .formulation import QPProblem, QPStructure
+from ._c_stdout import c_stdout_silenced
+from .problem import QPProblem, QPStructure
 
 __all__ = ["FEASIBILITY_TOL", "MinimumViolation", "MinimumViolationLP", "minimum_violation"]
 
@@ -132,7 +130,8 @@ class MinimumViolationLP:
         self._rows_idx = np.arange(nv + p, dtype=np.int32)
         self._cols_idx = np.arange(m, dtype=np.int32)
         self._row_lo, self._row_up = np.full(nv + p, -kHighsInf), np.full(nv + p, kHighsInf)
-        self._h = _quiet_highs()
+        with c_stdout_silenced():
+            self._h = Highs()
         for key, value in HIGHS_OPTIONS.items():   # output_flag first: nothing is ever printed
             self._h.setOptionValue(key, value)
         self._h.passModel(_lp(M, m, self._row_lo, self._row_up))
@@ -181,26 +180,6 @@ def minimum_violation(problem: QPProblem) -> MinimumViolation | None:
         The hard QP of this step; its stroke rows are softened, the others kept.
     """
     return MinimumViolationLP(problem.structure).solve(problem)
-
-
-_FD_LOCK = threading.Lock()
-
-
-def _quiet_highs() -> Highs:
-    """A ``highspy.Highs`` whose construction banner goes to ``os.devnull`` (module
-    docstring): file descriptor 1 is redirected for the constructor only, under a lock.
-    Output of another thread in those microseconds would be lost too."""
-    with _FD_LOCK:
-        sys.stdout.flush()
-        saved = os.dup(1)
-        try:
-            with open(os.devnull, "wb") as null:
-                os.dup2(null.fileno(), 1)
-                h = Highs()
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-    return h
 
 
 def _lp(M: np.ndarray, m: int, row_lo: np.ndarray, row_up: np.ndarray) -> HighsLp:

@@ -8,7 +8,7 @@ from enum import Enum
 
 import numpy as np
 
-from .formulation import KKTResiduals, QPProblem
+from .problem import KKTResiduals, QPProblem
 
 __all__ = ["SOLVED", "Solution", "SolveStatus"]
 
@@ -76,10 +76,6 @@ class Solution:
         ``"qp"`` for a bare backend call.
     problem : QPProblem or None
         The QP this solution belongs to (for :meth:`residuals`).
-    active_set_steps : int
-        Steps of the project's dual active-set finish
-        (:mod:`mpc.qp.dual_active_set`) on top of :attr:`iterations` (0 when it did not
-        run; the OSQP backend runs it).
     """
 
     du: np.ndarray
@@ -94,7 +90,6 @@ class Solution:
     cause: str = ""
     path: str = "qp"
     problem: QPProblem | None = None
-    active_set_steps: int = 0
 
     @property
     def fallback(self) -> bool:

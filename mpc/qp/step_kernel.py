@@ -1,6 +1,6 @@
 r"""One step's QP vectors and eq 21's plan in one compiled pass.
 
-:meth:`DenseQP.problem <mpc.qp.formulation.DenseQP.problem>` needs, every sample,
+:meth:`DenseQP.problem <mpc.qp.dense_dmc.DenseQP.problem>` needs, every sample,
 
 .. math::
 
@@ -8,7 +8,7 @@ r"""One step's QP vectors and eq 21's plan in one compiled pass.
 
 with the live stroke rows moved in by the speed margins, and the chain's first link needs
 eq 21's plan ``x = −P⁻¹q`` and whether it breaks a row (then, and only then, the QP must be
-solved: :meth:`~mpc.qp.formulation.DenseQP.unconstrained_solution`). Written with numpy
+solved: :meth:`~mpc.qp.dense_dmc.DenseQP.unconstrained_solution`). Written with numpy
 that is about fifteen small array operations; inside the closed loop each costs several
 microseconds (the plant's simulation runs in between), which made these two calls most
 of a step on which no limit is active, the common step. One compiled pass computes the

@@ -47,6 +47,46 @@ def _compiled(ctl, tmp_path, name="ctl"):
     return CompiledController(generate(ctl, tmp_path / name))
 
 
+def _follow(cc, py, plant, y0, setpoint, steps):
+    """The compiled controller in closed loop; at every step the Python controller ``py``
+    plans on the same state (its history follows the compiled commands). Returns the
+    compiled commands, their paths, the Python plans' first commands and their paths."""
+    c = py.constraints
+    y, out = y0, []
+    _follow.y = []
+    for k in range(steps):
+        w = setpoint(k)
+        sol = py.solve(py._predict_free(y), w, py.u_prev)
+        u_py = py.u_prev + c.clip_move(float(sol.du[0]), py.u_prev)
+        problem = py.qp.problem(py._predict_free(y), py._setpoint_vector(w), py.u_prev)
+        brake = py.u_prev + c.clip_move(py.chain._brake(problem, py.u_prev)[0], py.u_prev)
+        u_c = cc.step(y, w)
+        out.append((u_c, cc.last_path, u_py, sol.path, brake, cc.last_iterations))
+        py._commit(y, u_c - py.u_prev)
+        y = plant.step(u_c, TS)
+        _follow.y.append(y)
+    u_c, p_c, u_py, p_py, brake, iters = zip(*out)
+    return np.array(u_c), list(p_c), np.array(u_py), list(p_py), np.array(brake), np.array(iters)
+
+
+_follow.y = []   # the positions of the last followed loop
+
+
+def _check_followed(cc, c, u_c, p_c, u_py, brake, iters, tol=1e-3):
+    """What the compiled step promises on any loop: every command within the hard limits,
+    OSQP within its budget; an accepted QP plan within ``tol`` [V] of the Python plan on the
+    same state; a refused one replaced by the Python chain's braking plan (stroke limits)."""
+    du = np.diff(np.r_[cc.u0, u_c])
+    assert np.all((u_c >= c.u_min) & (u_c <= c.u_max)) and np.all((du >= c.du_min - 1e-12) & (du <= c.du_max + 1e-12))
+    assert iters.max() <= cc.osqp_max_iter
+    p_c = np.array(p_c)
+    qp = np.isin(p_c, ("qp", "relaxed", "unconstrained"))
+    assert np.max(np.abs(u_c[qp] - u_py[qp])) <= tol
+    br = p_c == "brake"
+    assert np.array_equal(u_c[br], brake[br])
+    return qp, br
+
+
 @pytest.mark.parametrize("scenario", ["linear", "bench"])
 def test_compiled_dmc_commands_equal_python_within_1e_6(scenario, bench_model, tmp_path):
     model, plant = _scenario(scenario, bench_model)
@@ -77,6 +117,10 @@ def test_compiled_constrained_dmc_commands_equal_python_within_1e_3(scenario, be
 
 
 def test_preview_setpoints_and_a_stable_model_match_python(tmp_path):
+    """A stable first-order lag (position form) and preview setpoints, a reference beyond
+    both stroke limits: the DMC's commands equal Python's within 1e-6 V on the recorded
+    loop; the constrained one's, followed on the same state, within 1e-3 V of an exact
+    solver's (DAQP) wherever OSQP's answer is accepted, Python's braking plan elsewhere."""
     a = math.exp(-1.0 / 8.0)
     g = 3.0 * (1.0 - a ** np.arange(1, 61))            # a stable first-order lag: position form
     stable = StepResponse(g, Ts=TS, integrating=False)
@@ -91,24 +135,28 @@ def test_preview_setpoints_and_a_stable_model_match_python(tmp_path):
             return self.y
 
     ref = StepReference((0.0, 5.0, -5.0, 2.0), (0.2, 1.0, 1.0, 1.0))
-    for i, make in enumerate((lambda: DMC(stable, 15, 5, 2.0, u_min=-2.0, u_max=2.0),
-                              lambda: ConstrainedDMC(stable, 15, 5, 2.0, c))):
-        cc = _compiled(make(), tmp_path, f"c{i}")
-        rec = record_loop(make(), Lag(), ref, TS, preview=True)
-        assert isinstance(rec.w[0], np.ndarray) and rec.w[0].shape == (15,)
-        cmp = compare(rec, replay(cc, rec)[0])
-        assert cmp.max_diff <= (1e-6 if i == 0 else 1e-3) and cmp.python_only == 0
+    make = lambda: DMC(stable, 15, 5, 2.0, u_min=-2.0, u_max=2.0)   # noqa: E731
+    cc = _compiled(make(), tmp_path, "c0")
+    rec = record_loop(make(), Lag(), ref, TS, preview=True)
+    assert isinstance(rec.w[0], np.ndarray) and rec.w[0].shape == (15,)
+    cmp = compare(rec, replay(cc, rec)[0])
+    assert cmp.max_diff <= 1e-6 and cmp.python_only == 0
+    cc = _compiled(ConstrainedDMC(stable, 15, 5, 2.0, c), tmp_path, "c1")
+    py = ConstrainedDMC(stable, 15, 5, 2.0, c, solver="daqp")
+    preview = lambda k: np.array([float(ref((k + i) * TS)) for i in range(1, 16)])   # noqa: E731
+    u_c, p_c, u_py, p_py, brake, iters = _follow(cc, py, Lag(), 0.0, preview, 320)
+    qp, br = _check_followed(cc, c, u_c, p_c, u_py, brake, iters)
+    assert p_c.count("qp") >= 100 and br.sum() <= 0.1 * len(p_c)
 
 
 def test_fallback_plans_equal_the_python_chains_last_link(tmp_path):
-    """Both QP methods starved (one active-set step, 2 OSQP iterations): where the C step
-    falls back, its move is the Python chain's braking plan (stroke limits) resp. eq 21
-    projected (none), on the same state."""
+    """OSQP starved (2 ADMM iterations): where the C step falls back, its move is the Python
+    chain's braking plan (stroke limits) resp. eq 21 projected (none), on the same state."""
     model = LINEAR_MODEL.step_response(100, TS)
     for i, c in enumerate((BENCHMARK_CONSTRAINTS, Constraints(u_min=0.0, u_max=10.0, du_max=0.5))):
         py = ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0, solver_settings={"max_iter": 2})
         cc = CompiledController(generate(ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0), tmp_path / f"f{i}",
-                                         max_iter=2, as_max_iter=1))
+                                         max_iter=2))
         plant, fallbacks, y = _LinearPlant(LINEAR_MODEL, Y0), 0, Y0
         for k in range(500):
             w = float(REF(k * TS))
@@ -167,8 +215,8 @@ def test_generate_rejects_what_c_does_not_implement(tmp_path):
     with pytest.raises(MPCValueError, match="no generated controller"):
         CompiledController(tmp_path)
     ok = ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS)
-    with pytest.raises(MPCValueError, match="as_max_iter"):
-        generate(ok, tmp_path / "c", as_max_iter=0)
+    with pytest.raises(MPCValueError, match="max_iter"):
+        generate(ok, tmp_path / "c", max_iter=0)
     with pytest.raises(MPCValueError, match="max_iter"):
         generate(ok, tmp_path / "d", max_iter=-1)
     with pytest.raises(MPCTypeError, match="max_iter"):
@@ -195,93 +243,77 @@ def test_cli_codegen_writes_a_folder_that_builds_and_a_readme_on_calling_it(tmp_
 
 
 def _replay_work(cc, rec):
-    """Commands, paths, active-set steps and OSQP iterations of the compiled controller."""
-    u, paths, steps, iters = np.empty(rec.y.size), [], [], []
+    """Commands, paths and OSQP iterations of the compiled controller."""
+    u, paths, iters = np.empty(rec.y.size), [], []
     for k, (y, w) in enumerate(zip(rec.y, rec.w)):
         u[k] = cc.step(float(y), w)
         paths.append(cc.last_path)
-        steps.append(cc.last_as_steps)
         iters.append(cc.last_iterations)
-    return u, paths, np.array(steps), np.array(iters)
+    return u, paths, np.array(iters)
 
 
 @pytest.mark.parametrize("scenario", ["linear", "bench"])
-def test_compiled_qp_work_is_bounded_and_exact_without_admm_on_the_benchmark_loops(scenario, bench_model, tmp_path,
-                                                                                  record_property):
-    """The deterministic stand-in for the time bound: every QP step ends within 60 active-set
-    steps (the generated budget is 120 a control step: 2 per row), with no OSQP rescue, on
-    the path Python's chain took (C's exact method where Python needed its second solver)
-    and its plan."""
+def test_compiled_qp_runs_osqps_generated_code_within_its_budget_on_pythons_paths(scenario, bench_model, tmp_path,
+                                                                                 record_property):
+    """Every QP step of the C loop is OSQP's generated ADMM (iterations > 0, within the
+    budget it was generated with), on the path Python's chain took, with Python's plan."""
     model, plant = _scenario(scenario, bench_model)
     make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
     cc = _compiled(make(), tmp_path)
     rec = record_loop(make(), plant(), REF, TS)
-    u, paths, steps, iters = _replay_work(cc, rec)
-    record_property("max_as_steps", int(steps.max()))
-    assert cc.as_step_budget == 120 and steps.max() <= 60 and not iters.any()
+    u, paths, iters = _replay_work(cc, rec)
+    record_property("max_osqp_iterations", int(iters.max()))
+    assert cc.osqp_max_iter == make().backend.settings["max_iter"] and iters.max() <= cc.osqp_max_iter
     qp = np.array([p == "qp" for p in paths])
-    assert qp.sum() >= 50 and np.all(steps[qp] >= 1) and np.all(steps[~qp & (np.array(paths) == "unconstrained")] == 0)
+    unc = np.array([p == "unconstrained" for p in paths])
+    assert qp.sum() >= 50 and np.all(iters[qp] >= 1) and np.all(iters[unc] == 0)
+    # C's chain has no second solver and no LP: where Python needed one, C's plan is its own
+    # (the QP answered, or the relaxation provable without an LP) or the braking plan
+    same = np.array([c_path == py_path for py_path, c_path in zip(rec.path, paths)])
     for py_path, c_path in zip(rec.path, paths):
-        assert c_path == py_path or (py_path == "exact_fallback" and c_path in ("qp", "relaxed"))
-    assert np.max(np.abs(u - rec.u)) <= 1e-5
+        assert c_path == py_path or (py_path == "exact_fallback" and c_path in ("qp", "relaxed", "brake")) \
+            or (py_path == "relaxed" and c_path == "brake")
+    assert same.mean() >= 0.99
+    assert np.max(np.abs(u - rec.u)[same]) <= 1e-3
     assert cc.path_counts == Counter(paths)
 
 
 def test_an_infeasible_start_is_relaxed_as_python_relaxes_it(tmp_path):
     """A start 15 mm beyond y_max, moving out: no plan within the voltage and slew limits
-    keeps the prediction inside. The dual active-set method proves it (no OSQP rescue) and
-    the C step solves the QP with the stroke rows widened, as Python's chain does after its
-    minimum-violation LP; the commands agree there and after the piston is back inside.
-    Python's state follows the compiled commands."""
+    keeps the prediction inside. The C step proves it without an LP (the full-slew plan's
+    least violations) and solves the QP with the stroke rows widened by them with OSQP, as
+    Python's chain does after its minimum-violation LP; followed on the same state, the
+    commands agree with an exact solver's (DAQP) there and after the piston is back inside."""
     model = LINEAR_MODEL.step_response(100, TS)
-    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=8.0)   # noqa: E731
-    cc, py = _compiled(make(), tmp_path), make()
     c = BENCHMARK_CONSTRAINTS
-    plant = _LinearPlant(LINEAR_MODEL, 495.0)
-    y, relaxed = 495.0, 0
-    for k in range(300):
-        w = 470.0 if k < 150 else 300.0
-        sol = py.solve(py._predict_free(y), w, py.u_prev)
-        u_c = cc.step(y, w)
-        assert cc.last_as_steps <= 60 and cc.last_iterations == 0 and 0.0 <= u_c <= 10.0
-        assert cc.last_path == sol.path or (sol.path == "exact_fallback" and cc.last_path in ("qp", "relaxed"))
-        relaxed += cc.last_path == "relaxed"
-        assert abs(u_c - (py.u_prev + c.clip_move(float(sol.du[0]), py.u_prev))) <= 1e-5
-        py._commit(y, u_c - py.u_prev)
-        y = plant.step(u_c, TS)
-    assert relaxed >= 3
+    cc = _compiled(ConstrainedDMC(model, 20, 20, 80.0, c, u0=8.0), tmp_path)
+    py = ConstrainedDMC(model, 20, 20, 80.0, c, u0=8.0, solver="daqp")
+    u_c, p_c, u_py, p_py, brake, iters = _follow(cc, py, _LinearPlant(LINEAR_MODEL, 495.0), 495.0,
+                                                 lambda k: 470.0 if k < 150 else 300.0, 300)
+    qp, br = _check_followed(cc, c, u_c, p_c, u_py, brake, iters)
+    relaxed = [k for k, p in enumerate(p_c) if p == "relaxed"]
+    assert len(relaxed) >= 3 and all(p_py[k] == "relaxed" for k in relaxed)
+    assert br.sum() <= 0.05 * len(p_c)
 
 
 def test_long_horizon_small_weight_and_a_reference_beyond_the_stroke_limit_match_an_exact_solver(tmp_path):
     """Hostile settings: p = 60, m = 30 (150 rows), λ = 0.5, a reference 40 mm beyond
-    y_max so the stroke limit is ridden for seconds. The Python controller here uses DAQP
-    (an exact dual active-set solver of its own, independent of the C code and of OSQP);
-    the compiled controller (generated from the OSQP twin) gives its commands."""
+    y_max so the stroke limit is ridden for seconds. Followed on the same state, the
+    compiled step (OSQP's generated ADMM) agrees within 1e-3 V with DAQP (exact, independent
+    of the C code and of OSQP) wherever OSQP's answer is accepted, and brakes with Python's
+    braking plan where it is refused; it never breaks a hard limit. On this ill-conditioned
+    QP, ADMM's answer at the controller's tolerances is up to 14 mV from the exact one (no
+    polish in OSQP's embedded code): the bound here is 20 mV, the benchmark loops' 1 mV. How
+    often OSQP is refused here, and what braking then costs, is in docs/codegen.md."""
     model = LINEAR_MODEL.step_response(100, TS)
     c = BENCHMARK_CONSTRAINTS
     ref = StepReference((100.0, 520.0, 60.0, 400.0), (0.3, 2.0, 1.5, 1.0))
     cc = _compiled(ConstrainedDMC(model, 60, 30, 0.5, c, u0=5.0), tmp_path)
-    rec = record_loop(ConstrainedDMC(model, 60, 30, 0.5, c, u0=5.0, solver="daqp"), _LinearPlant(LINEAR_MODEL, Y0),
-                      ref, TS)
-    u, paths, steps, iters = _replay_work(cc, rec)
-    cmp = compare(rec, u)
-    assert cmp.python_only == 0 and cmp.max_diff <= 1e-6
-    assert paths.count("qp") >= 200 and steps.max() <= 100 and not iters.any()
-    riding = (rec.y > c.y_max - 5.0).sum()
-    assert riding >= 100   # the stroke limit is ridden, not merely touched
-
-
-def test_without_the_osqp_rescue_and_with_a_tight_budget_the_commands_are_still_pythons(tmp_path):
-    """max_iter=0 (no ADMM at all) and a budget of 60 active-set steps a control step (the
-    bench loop's most is 44): the dual active-set method alone gives Python's commands, and
-    no step goes past its budget."""
-    model = LINEAR_MODEL.step_response(100, TS)
-    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
-    cc = CompiledController(generate(make(), tmp_path / "n", max_iter=0, as_max_iter=60))
-    rec = record_loop(make(), _LinearPlant(LINEAR_MODEL, Y0), REF, TS)
-    u, paths, steps, iters = _replay_work(cc, rec)
-    assert cc.as_step_budget == 60 and steps.max() <= 60 and not iters.any()
-    assert compare(rec, u).max_diff <= 1e-9 and paths.count("qp") >= 100
+    py = ConstrainedDMC(model, 60, 30, 0.5, c, u0=5.0, solver="daqp")
+    plant = _LinearPlant(LINEAR_MODEL, Y0)
+    u_c, p_c, u_py, p_py, brake, iters = _follow(cc, py, plant, Y0, lambda k: float(ref(k * TS)), 480)
+    qp, br = _check_followed(cc, c, u_c, p_c, u_py, brake, iters, tol=2e-2)
+    assert p_c.count("qp") >= 100
 
 
 def test_generating_again_into_a_folder_replaces_its_build(tmp_path):
@@ -308,7 +340,7 @@ def test_where_the_least_violation_needs_an_lp_the_compiled_step_brakes_like_pyt
         f = py._predict_free(y)
         sol = py.solve(f, 470.0, py.u_prev)
         u_c = cc.step(y, 470.0)
-        assert sol.path in ("relaxed", "exact_fallback") and cc.last_path == "brake" and cc.last_as_steps <= cc.as_step_budget
+        assert sol.path in ("relaxed", "exact_fallback") and cc.last_path == "brake"
         hard = py.qp.problem(f, py._setpoint_vector(470.0), py.u_prev)
         assert u_c == pytest.approx(py.u_prev + c.clip_move(py.chain._brake(hard, py.u_prev)[0], py.u_prev), abs=1e-9)
         py._commit(y, u_c - py.u_prev)

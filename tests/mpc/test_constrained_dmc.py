@@ -120,7 +120,10 @@ def test_infeasible_stroke_limits_get_the_minimum_violation_plan(solver):
             assert ctl.qp.hard_violation(sol.du, u_prev) <= HARD_TOL
             rows = G.shape[0]
             tol = 1e-3 if solver != "osqp" else 0.05 * rows   # OSQP: STROKE_TOL per row at most
-            assert least - 1e-4 <= plan_violation(G, cc, f, sol.du) <= least + tol
+            # an ADMM plan may be HARD_TOL outside a slew or voltage limit, which can lower
+            # the predicted violation by at most HARD_TOL x sum |G|
+            below = 1e-4 + (HARD_TOL * np.abs(G).sum() if solver == "osqp" else 0.0)
+            assert least - below <= plan_violation(G, cc, f, sol.du) <= least + tol
             assert sol.slack > 0 and sol.path in ("relaxed", "exact_fallback", "min_violation")
             if soft:
                 assert sol.status in (SolveStatus.SOLVED, SolveStatus.FALLBACK)

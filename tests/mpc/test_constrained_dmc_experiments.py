@@ -73,13 +73,11 @@ def test_solver_benchmark_reports_every_controller_and_every_target():
     # the same closed loop for every QP row: the plans are exact, so the IAEs agree
     qp_rows = [r for r in res.rows if r.controller != "unconstrained (eq 21, clipped)"]
     assert max(r.iae for r in qp_rows) - min(r.iae for r in qp_rows) < 1e-3
-    # eq 21 first skips the solver on the steps without an active limit; every step solves otherwise
-    # (the osqp backend answers with its dual active-set method: >= 1 step per QP solve, and
-    # OSQP's ADMM iterations are 0 where that method ended)
-    every = res.row("linear", "osqp, QP at every step").active_set_steps
-    first = res.row("linear", "osqp").active_set_steps
+    # eq 21 first skips the solver on the steps without an active limit (0 iterations there);
+    # every step runs OSQP's ADMM otherwise (>= 1 iteration per step)
+    every = res.row("linear", "osqp, QP at every step").iterations
+    first = res.row("linear", "osqp").iterations
     assert every.size == first.size == 80 and np.all(every >= 1) and 0 < np.sum(first >= 1) < 80   # first round
-    assert np.all(res.row("linear", "osqp").iterations == 0)
     assert res.row("linear", "daqp").active_frac > 0.2            # limits are active part of the time
     assert {t.name for t in res.targets} >= {"unconstrained step median [µs]", "OSQP max step [µs]",
                                              "constrained DMCs' highest position beyond y_max [mm]"}
@@ -87,7 +85,7 @@ def test_solver_benchmark_reports_every_controller_and_every_target():
     assert stroke.value == pytest.approx(max(r.y_max for r in qp_rows) - 480.0)
     md = res.to_markdown()
     assert "| linear | osqp |" in md and "| met |" in md
-    assert "linear, osqp: ADMM iterations 0: 80; active-set steps" in md
+    assert "linear, osqp: " in md and "OSQP solves: polished" in md
     assert len(res.plot().axes) == 2
 
 

@@ -124,7 +124,7 @@ def test_osqp_receives_its_own_infinity_for_absent_sides_not_other_huge_numbers(
 
     G = np.tril(np.ones((6, 4)))
     pr = DenseQP(G, 1.0, Constraints(u_max=10.0, y_max=100.0)).problem(np.zeros(6), np.ones(6), 5.0)
-    be = make_backend("osqp", {"finish_iter": 5})   # ADMM in stage 1: the vectors go to OSQP
+    be = make_backend("osqp")
     be.solve(pr)
     seen = {}
     class Spy:   # around the extension object that osqp's public update() hands the vectors to
@@ -284,8 +284,7 @@ def test_osqp_iteration_budget_bounds_all_stages_together():
     rng = np.random.default_rng(7)
     G, K, lam, c, f, w, u_prev = random_case(rng)
     qp = DenseQP(G, lam, c)
-    # below what these steps need; a one-step active-set finish cannot end them either
-    be = make_backend("osqp", {"max_iter": 10, "finish_iter": 4, "finish_steps": 1})
+    be = make_backend("osqp", {"max_iter": 10})   # below what these steps need
     warm, statuses = None, set()
     for k in range(30):
         sol = be.solve(qp.problem(f + 2.0 * k, w + 30.0 * math.sin(k / 3.0), u_prev), warm)
@@ -305,39 +304,71 @@ def _degenerate_jump_problem():
     return DenseQP(G, 80.0, BENCHMARK_CONSTRAINTS).problem(np.full(20, 100.0), np.full(20, 400.0), 5.0)
 
 
-def test_osqp_solves_a_degenerate_active_set_exactly_without_its_tighter_stages():
+def test_osqp_on_a_degenerate_active_set_stays_within_the_hard_tolerance_when_its_polish_fails():
+    # more active rows than variables: OSQP's polish (the reduced KKT system on the active set
+    # ADMM found) fails here; the ADMM answer at the default tolerances is what is returned,
+    # and it must still keep the hard rows within the chain's tolerance
+    from mpc.qp.chain import HARD_TOL
+
     pr = _degenerate_jump_problem()
     ref = solve_qp(pr, "daqp")
     act = active_set(pr, ref.x, tol=1e-6 * np.abs(pr.structure.A_dense @ ref.x).max())
     assert act.rows.size > np.linalg.matrix_rank(pr.structure.A_dense[act.rows])   # degenerate
     be = make_backend("osqp")
     sol = be.solve(pr)
-    assert sol.status == "solved"
-    np.testing.assert_allclose(sol.du, ref.du, atol=1e-7)
-    # the multipliers it returns certify optimality (right signs, complementary, stationary)
-    assert sol.is_optimal(1e-7) and sol.dual_residual() <= 1e-7
+    assert sol.status == "solved" and sol.iterations > 0      # OSQP's ADMM ran
+    assert be.polish_counts[-1] == 1                         # its polish failed
+    assert pr.violation(sol.x) < HARD_TOL
+    np.testing.assert_allclose(sol.du, ref.du, atol=1e-4)
+    tight = make_backend("osqp", {"eps_abs": 1e-7, "eps_rel": 1e-7}).solve(pr)
+    np.testing.assert_allclose(tight.du, ref.du, atol=1e-6)   # converges to DAQP's answer
 
 
-@pytest.mark.parametrize("finish_iter", [0, 25])
-def test_osqp_admm_sees_the_current_vectors_after_solves_that_never_touched_it(finish_iter):
-    # stage 0 answers without sending q, l, u to OSQP; a later solve that needs ADMM (here
-    # its backup: a one-step active-set finish cannot end) must run on that solve's vectors
+def test_osqp_each_solve_runs_on_its_own_vectors_and_warm_start():
+    # a cold solve after a run of warm-started ones gives what a fresh OSQP gives: nothing of
+    # the earlier steps (vectors, iterate) leaks into it
     rng = np.random.default_rng(11)
     G, K, lam, c, f, w, u_prev = random_case(rng, soft=False)
     qp = DenseQP(G, lam, c)
-    be = make_backend("osqp", {"finish_iter": finish_iter, "finish_steps": 1, "stage_eps": (1e-5, 1e-8)})
-    full = make_backend("osqp")
-    ref_warm, checked = None, 0
+    be = make_backend("osqp")
+    warm, checked = None, 0
     for k in range(25):
         pr = qp.problem(f - 0.5 * k, w + 40.0 * math.sin(k / 2.0), u_prev)   # x = 0 stays feasible
-        ref = full.solve(pr, ref_warm)   # the exact answer, with shifted warm starts (stage 0 mostly)
-        assert ref.status == "solved", ref.cause
-        ref_warm = qp.shift(ref.x, ref.y)
-        if k % 3 == 2:   # cold: stage 0 cannot run, so ADMM must start from this step's vectors
-            sol = be.solve(pr, None)
-            assert sol.status == "solved"
-            np.testing.assert_allclose(sol.du, ref.du, atol=2e-4)
+        if k % 3 == 2:
+            sol, fresh = be.solve(pr, None), make_backend("osqp").solve(pr, None)
+            assert sol.status == fresh.status == "solved"
+            np.testing.assert_allclose(sol.du, fresh.du, atol=1e-5)   # ρ may differ: OSQP adapts it
             checked += 1
         else:
-            be.solve(pr, ref_warm)
-    assert checked == 8 and full.finish_counts["shifted"] >= 5
+            sol = be.solve(pr, warm)
+            assert sol.status == "solved", sol.cause
+        warm = qp.shift(sol.x, sol.y)
+    assert checked == 8 and be.setups == 1
+
+
+def test_osqp_dual_warm_start_is_used():
+    # the exact primal-dual answer as the warm start: OSQP stops at its first termination check
+    pr = _degenerate_jump_problem()
+    ref = solve_qp(pr, "daqp")
+    be = make_backend("osqp", {"polishing": False})
+    cold = be.solve(pr, None)
+    from mpc.qp import WarmStart
+    hot = be.solve(pr, WarmStart(ref.x, ref.y))
+    assert cold.status == hot.status == "solved"
+    assert hot.iterations < cold.iterations
+    no_dual = be.solve(pr, WarmStart(ref.x, None))
+    assert hot.iterations < no_dual.iterations
+
+
+def test_osqp_prints_nothing_even_where_its_polish_finds_no_active_set(capfd):
+    # OSQP's C polish prints "Polishing not needed" whatever verbose says (osqp/osqp#785)
+    qp = DenseQP(np.tril(np.ones((6, 4))), 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5))
+    be = make_backend("osqp")
+    for _ in range(3):
+        sol = be.solve(qp.problem(np.zeros(6), np.full(6, 0.1), 5.0))   # no limit active
+        assert sol.status == "solved"
+    assert be.polish_counts[1] == 0 and sum(be.polish_counts.values()) == 3
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    print("after")   # the real standard output is back
+    assert capfd.readouterr().out == "after\n"

@@ -44,7 +44,7 @@ def _steps(qp):
     return qp.problem(over, np.full(p, 420.0), 5.0), qp.problem(inside, np.full(p, 210.0), 5.0)
 
 
-@pytest.mark.parametrize("name", ["osqp", "daqp", "quadprog"])
+@pytest.mark.parametrize("name", ["daqp", "quadprog"])
 def test_an_active_set_backend_is_tried_before_phase_1_after_an_infeasible_step(name):
     qp = _qp()
     bad, good = _steps(qp)
@@ -57,6 +57,10 @@ def test_an_active_set_backend_is_tried_before_phase_1_after_an_infeasible_step(
     assert chain._lp.solves == lp_before   # the feasible step needed no LP
     ref = make_backend("daqp").solve(good)
     np.testing.assert_allclose(sol.du, ref.du, atol=1e-6)
+
+
+def test_osqp_admm_does_not_claim_to_prove_infeasibility():
+    assert make_backend("osqp").proves_infeasibility is False
 
 
 def test_a_backend_that_proves_nothing_gets_phase_1_first_after_an_infeasible_step():

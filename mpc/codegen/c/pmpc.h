@@ -46,8 +46,6 @@ int pmpc_horizon(void);        /* prediction horizon p (length of w in pmpc_step
 int pmpc_last_path(void);      /* PMPC_PATH_* of the last step */
 int pmpc_last_iterations(void);/* OSQP iterations of the last step (0 without a solver call) */
 long pmpc_path_count(int path);/* steps since the last reset whose plan took PMPC_PATH_* path */
-int pmpc_last_as_steps(void);  /* active-set steps of the last step: equality-constrained
-                                  solves of the polish and the dual active-set method */
 
 #ifdef __cplusplus
 }

@@ -12,7 +12,7 @@ static double Mb[2][PMPC_L + 2];
 static int live;
 static double u_now, y_prev;
 static int has_prev;
-static int last_path, last_iter, last_steps;
+static int last_path, last_iter;
 static long path_count[PMPC_PATH_RELAXED + 1];
 
 double pmpc_clip_move(double du, double u_prev)
@@ -32,7 +32,7 @@ int pmpc_reset(double u0)
     y_prev = 0.0;
     has_prev = 0;
     last_path = PMPC_PATH_NONE;
-    last_iter = last_steps = 0;
+    last_iter = 0;
     memset(path_count, 0, sizeof path_count);
 #if PMPC_CONSTRAINED
     pmpc_qp_reset();
@@ -45,7 +45,6 @@ double pmpc_u_prev(void) { return u_now; }
 int pmpc_horizon(void) { return PMPC_P; }
 int pmpc_last_path(void) { return last_path; }
 int pmpc_last_iterations(void) { return last_iter; }
-int pmpc_last_as_steps(void) { return last_steps; }
 long pmpc_path_count(int path) { return path >= 0 && path <= PMPC_PATH_RELAXED ? path_count[path] : 0; }
 
 /* a = dy - M_0 (increment form; 0 at the first step) or -M_0 (position form) */
@@ -87,7 +86,7 @@ static double closed_form_move(double y, double kw)
         kf += pmpc_r[k] * M1[k];
     u = fmin(fmax(u_now + (kw - kf), pmpc_u_min), pmpc_u_max);
     last_path = PMPC_PATH_CLOSED_FORM;
-    last_iter = last_steps = 0;
+    last_iter = 0;
     return u - u_now;
 }
 #else
@@ -115,7 +114,7 @@ static double constrained_move(double y, const double *w)
     double f[PMPC_P];
     double d;
     free_response(y, f);
-    d = pmpc_qp_move(f, w, u_now, &last_path, &last_iter, &last_steps);
+    d = pmpc_qp_move(f, w, u_now, &last_path, &last_iter);
     if (!isfinite(d))
         d = 0.0;   /* cannot happen after the chain; the last guard, as in Python */
     return pmpc_clip_move(d, u_now);

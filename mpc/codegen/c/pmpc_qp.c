@@ -1,15 +1,15 @@
 /* pmpc_qp.c - the constrained DMC's step after the free response: the QP vectors, the
  * chain from QP to applicable plan, the acceptance checks and the fallbacks. The QP is
- * solved exactly in bounded work: the previous active set by the polish (pmpc_polish.c),
- * then the dual active-set method (pmpc_dual.c); OSQP's generated ADMM only as a short
- * rescue when that method stops without a verified point.
+ * solved by OSQP's own generated code (OSQP.codegen, osqp/), warm-started from the
+ * previous plan shifted, as the Python backend solves it (mpc/qp/backends/osqp_backend.py).
  *
- * Mirrors mpc/qp/formulation.py (DenseQP.problem, shift, hard_violation, relaxed),
- * mpc/qp/chain.py (links 1, 2, 3 and the last link) and mpc/qp/polish.py (stage 0).
- * Differs from Python where Python has a solver C does not: the exact second solver is
- * C's own dual active-set method, and the minimum-violation relaxation of infeasible
- * stroke limits needs no LP where its answer is provable (relaxed() below); elsewhere C
- * takes the chain's last link (brake with stroke limits, eq 21 projected without). */
+ * Mirrors mpc/qp/dense_dmc.py (DenseQP.problem, shift, hard_violation, relaxed) and
+ * mpc/qp/chain.py (links 1, 2, 3 and the last link). Differs from Python where Python has
+ * a solver C does not: OSQP's embedded code has no polish (its answer is ADMM's, at the
+ * controller's tolerances), there is no exact second solver (a refused answer takes the
+ * chain's last link: brake with stroke limits, eq 21 projected without), and the
+ * minimum-violation relaxation of infeasible stroke limits needs no LP where its answer
+ * is provable (relaxed() below). */
 #include <math.h>
 #include <string.h>
 #include "pmpc.h"
@@ -128,74 +128,37 @@ static void unconstrained_plan(double *x)
 }
 
 
-/* OSQP's ADMM (generated code, fixed rho) from the warm start, PMPC_MAX_ITER iterations at
- * most, at the tolerance of the Python backend's first stage; its status */
-static int osqp_run(int *iters)
-{
-    osqp_solve(&pmpc_solver);
-    *iters += (int)pmpc_solver.info->iter;
-    return (int)pmpc_solver.info->status_val;
-}
+/* OSQP's representation of an absent side, and the step's vectors into the generated
+ * solver; the warm start as the Python backend gives it: the previous plan shifted, with
+ * its multipliers when it had them, else zero multipliers; zeros after a reset */
+static double zx[M], zy[NR];
 
-static int usable(int st)
-{
-    return st == OSQP_SOLVED || st == OSQP_SOLVED_INACCURATE || st == OSQP_MAX_ITER_REACHED;
-}
-
-/* the previous step's plan (and multipliers) shifted, as OSQP's warm start */
 static void osqp_from_warm(void)
 {
     int r;
     for (r = 0; r < NR; ++r) {
-        lo_c[r] = fmax(lo[r], -OSQP_INFTY);   /* OSQP's representation of an absent side */
+        lo_c[r] = fmax(lo[r], -OSQP_INFTY);
         hi_c[r] = fmin(hi[r], OSQP_INFTY);
     }
     osqp_update_data_vec(&pmpc_solver, q, lo_c, hi_c);
-    if (warm)
-        osqp_warm_start(&pmpc_solver, wx, warm == 2 ? wy : OSQP_NULL);
+    osqp_warm_start(&pmpc_solver, warm ? wx : zx, warm == 2 ? wy : zy);
 }
 
-/* OSQP's rescue: PMPC_MAX_ITER iterations from the warm start, the point accepted after
- * the KKT check or the polish (the Python backend's stages 1 and 2). 1 with xs/ys. */
-static int osqp_rescue(int *iters, int *steps)
+/* OSQP on this step's QP (q, lo, hi): 1 with its plan and multipliers in xs/ys when it
+ * reports the QP solved; *infeasible when it reports it primal infeasible */
+static int solve_qp(int *iters, int *infeasible)
 {
-    const double *x = pmpc_solver.solution->x, *y = pmpc_solver.solution->y;
+    OSQPInt st;
     osqp_from_warm();
-    if (!usable(osqp_run(iters)))
+    osqp_solve(&pmpc_solver);
+    *iters += (int)pmpc_solver.info->iter;
+    st = pmpc_solver.info->status_val;
+    *infeasible = st == OSQP_PRIMAL_INFEASIBLE || st == OSQP_PRIMAL_INFEASIBLE_INACCURATE;
+    if (st != OSQP_SOLVED)
         return 0;
-    if (pmpc_kkt_ok(q, lo, hi, x, y)) {
-        memcpy(xs, x, sizeof xs);
-        memcpy(ys, y, sizeof ys);
-        return 1;
-    }
-    return pmpc_polish(q, lo, hi, x, y, 0, xs, ys, steps);
-}
-
-/* The QP of this step, exactly or not at all, in bounded work: (1) the previous step's
- * active set, shifted, by the polish (the Python backend's stage 0); (2) the dual
- * active-set method hot-started from the same guess, which ends at the exact solution or
- * proves the QP infeasible within the step budget PMPC_AS_MAX_ITER (shared by every QP of
- * the control step, the relaxed ones included); (3) only when it neither solves
- * nor proves infeasibility (step cap, rounding): OSQP's short rescue run. 1 with the
- * verified plan in xs/ys; 0 when none (*infeasible: the QP was proved infeasible). */
-static char active[NR], upper[NR];   /* the warm start's active-set guess */
-
-static int solve_qp(int *iters, int *steps, int *infeasible)
-{
-    int got, gi = 0;
-    *iters = *steps = *infeasible = 0;
-    if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys, steps))
-        return 1;
-    if (warm == 2)
-        pmpc_guess_active(lo, hi, wx, wy, 1, active, upper);
-    else
-        memset(active, 0, sizeof active);
-    got = pmpc_dual_solve(q, lo, hi, active, upper, PMPC_AS_MAX_ITER - *steps, xs, ys, &gi);
-    *steps += gi;
-    if (got == PMPC_DUAL_SOLVED)
-        return 1;
-    *infeasible = got == PMPC_DUAL_INFEASIBLE;
-    return !*infeasible && PMPC_MAX_ITER > 0 && osqp_rescue(iters, steps);
+    memcpy(xs, pmpc_solver.solution->x, sizeof xs);
+    memcpy(ys, pmpc_solver.solution->y, sizeof ys);
+    return 1;
 }
 
 /* chain._reject: hard limits within HARD_TOL, stroke rows within STROKE_TOL */
@@ -259,19 +222,18 @@ static int extreme_plan(int side, double u_prev, double *du)
  * gives every row of the other side its least violation s_k (extreme_plan); no plan has a
  * smaller violation of any row, so if the QP with those rows widened by s_k + 1e-6 and the
  * rows of this side by 1e-6 (QPProblem.relaxed) is feasible, s is phase 1's unique answer
- * and that QP is the one Python solves. The dual active-set method solves it or proves it
- * infeasible; then the other side is tried; else 0 (the hard bounds back in lo/hi) and the
- * step takes the chain's last link. 1 with the plan in xs/ys. */
-static int relaxed(double u_prev, int *steps)
+ * and that QP is the one Python solves. OSQP solves it or reports it infeasible; then the
+ * other side is tried; else 0 (the hard bounds back in lo/hi) and the step takes the
+ * chain's last link. 1 with the plan in xs/ys. */
+static int relaxed(double u_prev, int *iters)
 {
     double du[M], lo_h[NR], hi_h[NR];
-    int side, r, got = PMPC_DUAL_INFEASIBLE;
+    int side, r, infeasible = 1;
     if (!PMPC_STROKE_MONOTONE)
         return 0;
     memcpy(lo_h, lo, sizeof lo);
     memcpy(hi_h, hi, sizeof hi);
-    for (side = -1; side <= 1 && got == PMPC_DUAL_INFEASIBLE; side += 2) {
-        int gi = 0;
+    for (side = -1; side <= 1 && infeasible; side += 2) {
         if (!extreme_plan(side, u_prev, du))
             continue;
         for (r = PMPC_STRK0; r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
@@ -279,13 +241,34 @@ static int relaxed(double u_prev, int *steps)
             lo[r] = lo_h[r] - ((side > 0 ? fmax(lo_h[r] - ax, 0.0) : 0.0) + 1e-6);
             hi[r] = hi_h[r] + ((side < 0 ? fmax(ax - hi_h[r], 0.0) : 0.0) + 1e-6);
         }
-        got = pmpc_dual_solve(q, lo, hi, active, upper, PMPC_AS_MAX_ITER - *steps, xs, ys, &gi);
-        *steps += gi;
-        if (got == PMPC_DUAL_SOLVED && acceptable(u_prev))
+        if (solve_qp(iters, &infeasible) && acceptable(u_prev))
             return 1;
     }
     memcpy(lo, lo_h, sizeof lo);
     memcpy(hi, hi_h, sizeof hi);
+    return 0;
+}
+
+/* Whether phase 1 would find the hard stroke rows infeasible, decided without an LP where
+ * that is provable (PMPC_STROKE_MONOTONE, as relaxed() above): some row's least violation
+ * over all plans within the voltage and slew limits is positive. Python's chain (after an
+ * infeasible step, for a backend that proves nothing) asks phase 1 before the backend too;
+ * either order gives the same plan, this one spares OSQP a hard QP it cannot solve. */
+static int provably_infeasible(double u_prev)
+{
+    double du[M];
+    int side, r;
+    if (!PMPC_STROKE_MONOTONE)
+        return 0;
+    for (side = -1; side <= 1; side += 2) {
+        if (!extreme_plan(side, u_prev, du))
+            return 0;
+        for (r = PMPC_STRK0; r < PMPC_STRK0 + PMPC_NSTROKE; ++r) {
+            const double ax = pmpc_arow(r, du);
+            if (side < 0 ? ax > hi[r] : ax < lo[r])
+                return 1;
+        }
+    }
     return 0;
 }
 
@@ -306,11 +289,11 @@ static void shift_warm(int with_dual)
             wy[starts[b] + j] = ys[starts[b] + (j + 1 < sizes[b] ? j + 1 : j)];
 }
 
-double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations, int *steps)
+double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations)
 {
     int ok, infeasible;
     build(f, w, u_prev);
-    *iterations = *steps = 0;
+    *iterations = 0;
     if (PMPC_UNCONSTRAINED_FIRST) {
         unconstrained_plan(xs);
         if (breaks_no_row(xs)) {
@@ -321,16 +304,24 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
         }
     }
     gradient();
-    ok = solve_qp(iterations, steps, &infeasible);
-    if (ok && acceptable(u_prev)) {
-        shift_warm(1);
-        *path = PMPC_PATH_QP;
-        return xs[0];
-    }
-    if (infeasible && PMPC_HAS_Y_LIMITS && relaxed(u_prev, steps)) {
-        shift_warm(1);
-        *path = PMPC_PATH_RELAXED;
-        return xs[0];
+    if (PMPC_HAS_Y_LIMITS && provably_infeasible(u_prev)) {
+        if (relaxed(u_prev, iterations)) {
+            shift_warm(1);
+            *path = PMPC_PATH_RELAXED;
+            return xs[0];
+        }
+    } else {
+        ok = solve_qp(iterations, &infeasible);
+        if (ok && acceptable(u_prev)) {
+            shift_warm(1);
+            *path = PMPC_PATH_QP;
+            return xs[0];
+        }
+        if (infeasible && PMPC_HAS_Y_LIMITS && relaxed(u_prev, iterations)) {
+            shift_warm(1);
+            *path = PMPC_PATH_RELAXED;
+            return xs[0];
+        }
     }
     if (PMPC_HAS_Y_LIMITS) {
         brake(u_prev);

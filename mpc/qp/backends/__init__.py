@@ -13,7 +13,7 @@ import importlib
 from typing import Any, Mapping, Protocol
 
 from ...errors import SolverNotAvailableError
-from ..formulation import QPProblem, WarmStart
+from ..problem import QPProblem, WarmStart
 from ..solution import Solution
 
 __all__ = ["BACKEND_MODULES", "QPBackend", "available_backends", "make_backend", "solve_qp"]

@@ -11,7 +11,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ...errors import MPCTypeError, MPCValueError
-from ..formulation import QPProblem
+from ..problem import QPProblem
 from ..solution import SolveStatus, Solution
 
 __all__ = ["SettingRule", "check_settings", "failed", "solved", "without_rows"]

@@ -1,4 +1,4 @@
-"""Shared adapter from :class:`~mpc.qp.formulation.QPProblem` to ``qpsolvers.solve_problem``.
+"""Shared adapter from :class:`~mpc.qp.problem.QPProblem` to ``qpsolvers.solve_problem``.
 
 The constraints go to qpsolvers as ``G x ≤ h`` with only the finite rows
 (:meth:`QPProblem.inequalities`, selected per step from the actual ``l``/``u``), no ``lb``/
@@ -17,7 +17,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..formulation import QPProblem, WarmStart
+from ..problem import QPProblem, WarmStart
 from ..solution import Solution, SolveStatus
 from ._common import SettingRule, check_settings, failed, solved, without_rows
 

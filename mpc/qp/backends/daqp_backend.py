@@ -1,6 +1,6 @@
 """DAQP (dual active-set, dense), used natively through its reusable ``daqp.Model``.
 
-Set up once per :class:`~mpc.qp.formulation.QPStructure` (``H``, the constraint matrix and
+Set up once per :class:`~mpc.qp.problem.QPStructure` (``H``, the constraint matrix and
 DAQP's factorisations), then per step only ``Model.update(f=, bupper=, blower=)`` and
 ``solve()``. The model keeps its working set from the previous solve, which is DAQP's warm
 start (the ``warm`` argument is not needed). What it gets:
@@ -31,7 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ...errors import MPCValueError
-from ..formulation import QPProblem, QPStructure, WarmStart
+from ..problem import QPProblem, QPStructure, WarmStart
 from ..solution import Solution, SolveStatus
 from ._common import SetUpAhead, check_settings, failed, is_int, is_real, solved, without_rows
 

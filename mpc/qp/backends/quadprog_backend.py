@@ -1,6 +1,6 @@
 """quadprog (Goldfarb-Idnani dual active set, dense), called natively (``quadprog.solve_qp``).
 
-Per :class:`~mpc.qp.formulation.QPStructure`, once: the inverse ``R⁻¹`` of the Cholesky
+Per :class:`~mpc.qp.problem.QPStructure`, once: the inverse ``R⁻¹`` of the Cholesky
 factor of the Hessian (``P = RᵀR``), passed with ``factorized=True`` so quadprog does not
 factorise ``P`` at every step, and the constraint matrix in quadprog's form
 ``Cᵀx ≥ b`` with only the finite sides: ``C = [A_l; −A_u]ᵀ`` for the rows with a finite
@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..formulation import QPProblem, QPStructure, WarmStart
+from ..problem import QPProblem, QPStructure, WarmStart
 from ..solution import Solution, SolveStatus
 from ._common import SetUpAhead, check_settings, failed, solved, without_rows
 

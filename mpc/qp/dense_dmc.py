@@ -1,5 +1,6 @@
-r"""The dense QP of constrained DMC: the paper's cost (eq 20) over the m future moves with
-voltage, slew and stroke limits, in OSQP form.
+r"""The dense QP of constrained DMC (the builder): the paper's cost (eq 20) over the m future
+moves with voltage, slew and stroke limits, as an application-free
+:class:`~mpc.qp.problem.QPProblem` in OSQP form.
 
 Decision variable
 -----------------
@@ -38,8 +39,8 @@ Constraints (OSQP form ``l ≤ A x ≤ u``), row blocks in this order
 The QP is always the **hard** problem. How the controller keeps going when the stroke rows
 cannot be met (the lexicographic minimum-violation relaxation) is in
 :mod:`mpc.qp.min_violation` and :class:`mpc.constrained_dmc.ConstrainedDMC`: the relaxed
-problem (:meth:`QPProblem.relaxed`) has the same matrices and only wider stroke bounds, so
-OSQP's set-up problem is reused.
+problem (:meth:`DenseQP.relaxed`) has the same matrices and only wider stroke bounds, so
+a backend's set-up problem is reused.
 
 Absent limits are ``±inf`` in ``l``/``u`` (OSQP clamps them to its ``OSQP_INFTY``); a block
 whose two sides are both infinite is not built at all. Backends that take ``G x ≤ h`` get
@@ -67,9 +68,8 @@ their cumulative sums are the old ones minus the applied move.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from itertools import accumulate
-from typing import Any, Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -80,261 +80,11 @@ from identification.margins import SpeedMargins
 from .._validation import check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
-from .kkt_kernel import kkt_residuals, kkt_worst
+from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
 from .step_kernel import step_vectors
 
-__all__ = [
-    "DenseQP",
-    "KKTResiduals",
-    "QPProblem",
-    "QPStructure",
-    "RowBlocks",
-    "WarmStart",
-    "stroke_margins",
-    "stroke_multiplier_sum",
-]
+__all__ = ["DenseQP", "stroke_margins", "stroke_multiplier_sum"]
 
-
-@dataclass(frozen=True)
-class RowBlocks:
-    """Slices of the row blocks of ``A`` (an empty slice for an absent block)."""
-
-    voltage: slice
-    slew: slice
-    stroke: slice
-
-    def all(self) -> tuple[slice, ...]:
-        """All blocks in row order."""
-        return (self.voltage, self.slew, self.stroke)
-
-
-@dataclass(frozen=True)
-class QPStructure:
-    """The part of the QP that does not change between steps.
-
-    Attributes
-    ----------
-    P : scipy.sparse.csc_matrix
-        Upper triangle of the Hessian (n, n), CSC, as OSQP wants it.
-    A : scipy.sparse.csc_matrix
-        Constraint matrix (n_rows, n), CSC.
-    P_dense, A_dense : numpy.ndarray
-        The full symmetric Hessian and the constraint matrix as dense arrays (read-only).
-    n_du : int
-        Number of moves m (= n).
-    rows : RowBlocks
-        Where each row block lies.
-    finite_l, finite_u : numpy.ndarray of bool
-        Which sides of the rows are finite (fixed by the limits alone).
-    G_ineq : numpy.ndarray
-        ``[A[finite_u]; −A[finite_l]]``, the matrix of :meth:`QPProblem.inequalities`.
-    P_inv : numpy.ndarray
-        ``P⁻¹`` (eq 21's gain is ``−P⁻¹ q`` per step).
-    AP_inv, S : numpy.ndarray
-        ``A P⁻¹`` and ``A P⁻¹ Aᵀ``, the products every active-set method on this structure
-        needs (:mod:`mpc.qp.polish`, :mod:`mpc.qp.dual_active_set`), computed once here.
-    """
-
-    P: sp.csc_matrix
-    A: sp.csc_matrix
-    P_dense: np.ndarray
-    A_dense: np.ndarray
-    n_du: int
-    rows: RowBlocks
-    finite_l: np.ndarray = field(repr=False)
-    finite_u: np.ndarray = field(repr=False)
-    G_ineq: np.ndarray = field(repr=False)
-    P_inv: np.ndarray = field(repr=False)
-    AP_inv: np.ndarray = field(repr=False)
-    S: np.ndarray = field(repr=False)
-
-    @property
-    def n(self) -> int:
-        """Number of variables."""
-        return self.n_du
-
-    @property
-    def n_rows(self) -> int:
-        """Number of constraint rows."""
-        return int(self.A.shape[0])
-
-
-@dataclass(frozen=True)
-class KKTResiduals:
-    """Residuals of a primal-dual pair ``(x, y)`` of a QP (OSQP's sign convention for ``y``).
-
-    Attributes
-    ----------
-    primal : float
-        ``max(l − Ax, Ax − u, 0)``, absolute, in the rows' units (V, mm).
-    dual : float
-        ``‖Px + q + Aᵀy‖∞`` relative to ``max(1, ‖q‖∞, ‖Px‖∞)``.
-    complementarity : float
-        The largest multiplier, relative to ``max(1, ‖y‖∞)``, that sits on a row away from
-        its bound (``y_i > 0`` needs row i at its upper bound, ``y_i < 0`` at its lower
-        one, within ``1e-7·max(1, ‖Ax‖∞)``).
-    """
-
-    primal: float
-    dual: float
-    complementarity: float
-
-    def worst(self, scale: float = 1.0) -> float:
-        """The largest of the three, the primal one divided by ``scale`` (a row scale).
-
-        Parameters
-        ----------
-        scale : float, default 1.0
-            Divides the primal residual (e.g. ``max(1, ‖Ax‖∞)``, making it relative).
-        """
-        return max(self.primal / scale, self.dual, self.complementarity)
-
-
-@dataclass(frozen=True)
-class QPProblem:
-    """One QP ``min ½xᵀPx + qᵀx  s.t.  l ≤ Ax ≤ u`` (P and A from :attr:`structure`).
-
-    Attributes
-    ----------
-    structure : QPStructure
-        Fixed matrices.
-    q, l, u : numpy.ndarray
-        The vectors of this step; ``l``/``u`` may hold ``±inf`` for absent sides.
-    """
-
-    structure: QPStructure
-    q: np.ndarray
-    l: np.ndarray
-    u: np.ndarray
-
-    @property
-    def P(self) -> sp.csc_matrix:
-        """Upper triangle of the Hessian (CSC)."""
-        return self.structure.P
-
-    @property
-    def A(self) -> sp.csc_matrix:
-        """Constraint matrix (CSC)."""
-        return self.structure.A
-
-    def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
-        """The constraints as ``G x ≤ h`` with only the finite rows.
-
-        Returns
-        -------
-        G : numpy.ndarray, shape (k, n)
-        h : numpy.ndarray, shape (k,)
-            Rows ``A_i x ≤ u_i`` for finite ``u_i`` followed by ``−A_i x ≤ −l_i`` for finite
-            ``l_i``; infinite sides are left out (never replaced by large numbers).
-        """
-        st = self.structure
-        return st.G_ineq, np.concatenate([self.u[st.finite_u], -self.l[st.finite_l]])
-
-    def objective(self, x: np.ndarray) -> float:
-        """``½xᵀPx + qᵀx`` (the constant ``‖f − w‖²`` of eq 20 left out).
-
-        Parameters
-        ----------
-        x : numpy.ndarray, shape (n,)
-            The moves ``[Δu(t), …, Δu(t+m−1)]`` [V per sample].
-        """
-        return float(0.5 * x @ self.structure.P_dense @ x + self.q @ x)
-
-    def violation(self, x: np.ndarray, rows: slice | None = None) -> float:
-        """Largest violation of ``l ≤ Ax ≤ u`` by ``x`` (0 when feasible).
-
-        Parameters
-        ----------
-        x : numpy.ndarray, shape (n,)
-            The moves [V per sample].
-        rows : slice or None, optional
-            Only these rows (e.g. ``structure.rows.stroke``); default all.
-
-        Returns
-        -------
-        float
-            ``max(l − Ax, Ax − u, 0)`` over the rows, in each row's units (V for the
-            voltage and slew rows, mm for the stroke rows); ``inf`` when ``Ax`` has a NaN.
-        """
-        sl = slice(None) if rows is None else rows
-        l, u = self.l[sl], self.u[sl]
-        if not l.size:
-            return 0.0
-        Ax = self.structure.A_dense[sl] @ x
-        v = max((l - Ax).max(), (Ax - u).max(), 0.0)
-        return float(v) if v == v else math.inf
-
-    def residuals(self, x: np.ndarray, y: np.ndarray) -> KKTResiduals:
-        """Primal, dual and complementarity residuals of ``(x, y)`` (:class:`KKTResiduals`).
-
-        Parameters
-        ----------
-        x : numpy.ndarray, shape (n,)
-            Primal point (the moves).
-        y : numpy.ndarray, shape (n_rows,)
-            Dual point, OSQP's sign convention (``y > 0`` at an upper bound).
-        """
-        return KKTResiduals(*self._kkt(x, y)[:3])
-
-    def is_optimal(self, x: np.ndarray, y: np.ndarray, tol: float = 1e-7) -> bool:
-        """Whether ``(x, y)`` satisfies the KKT conditions within ``tol`` (relative; the
-        primal residual relative to ``max(1, ‖Ax‖∞)``).
-
-        Parameters
-        ----------
-        x : numpy.ndarray, shape (n,)
-            Primal point.
-        y : numpy.ndarray, shape (n_rows,)
-            Dual point (OSQP's sign convention).
-        tol : float, default 1e-7
-            Tolerance.
-        """
-        return self._kkt(x, y, kkt_worst) <= tol
-
-    def _kkt(self, x: np.ndarray, y: np.ndarray, kernel: Callable[..., Any] = kkt_residuals) -> Any:
-        """``kernel`` (:func:`~mpc.qp.kkt_kernel.kkt_residuals` or
-        :func:`~mpc.qp.kkt_kernel.kkt_worst`) of ``(x, y)`` for this QP, shapes checked."""
-        st = self.structure
-        x, y, q, l, u = (np.asarray(v, dtype=float) for v in (x, y, self.q, self.l, self.u))
-        n, k = (st.n,), (st.n_rows,)
-        if x.shape != n or y.shape != k or q.shape != n or l.shape != k or u.shape != k:
-            raise MPCValueError(f"x and q must have shape {n}, y, l and u shape {k}; got x {x.shape}, "
-                                f"y {y.shape}, q {q.shape}, l {l.shape}, u {u.shape}")
-        return kernel(st.P_dense, st.A_dense, q, l, u, x, y)
-
-    def relaxed(self, s_lower: np.ndarray, s_upper: np.ndarray) -> "QPProblem":
-        """The same QP with the stroke rows widened by ``s_lower``/``s_upper`` (mm, ``>= 0``,
-        one per prediction step): the phase-2 problem of the minimum-violation relaxation.
-
-        Parameters
-        ----------
-        s_lower, s_upper : numpy.ndarray, shape (k,)
-            How far each stroke row's lower bound moves down and its upper bound up (one
-            per row of the stroke block).
-        """
-        rs = self.structure.rows.stroke
-        l, u = self.l.copy(), self.u.copy()
-        l[rs] -= s_lower
-        u[rs] += s_upper
-        return replace(self, l=l, u=u)
-
-
-@dataclass(frozen=True)
-class WarmStart:
-    """A primal (and optionally dual) starting point, in the variables and rows of a QP.
-
-    Attributes
-    ----------
-    x : numpy.ndarray, shape (n,)
-        Primal start: the m moves [V per sample]; :meth:`DenseQP.shift` makes it from the
-        previous solution.
-    y : numpy.ndarray or None, shape (k,), optional
-        Dual start, one multiplier per row of ``A`` in the row order of the module
-        docstring; ``None`` (default) for a primal-only start.
-    """
-
-    x: np.ndarray
-    y: np.ndarray | None = None
 
 
 def stroke_margins(y_margin: float | ArrayLike | None, p: int) -> np.ndarray:
@@ -542,12 +292,9 @@ class DenseQP:
         fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
         G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
         P_inv = np.linalg.inv(P)
-        AP_inv = A @ P_inv
-        S = AP_inv @ A.T
-        _readonly(P, A, fin_l, fin_u, G_ineq, P_inv, AP_inv, S)
+        _readonly(P, A, fin_l, fin_u, G_ineq, P_inv)
         self.structure = QPStructure(P=sp.csc_matrix(np.triu(P)), A=sp.csc_matrix(A), P_dense=P, A_dense=A,
-                                     n_du=m, rows=rows, finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv,
-                                     AP_inv=AP_inv, S=S)
+                                     n_du=m, rows=rows, finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv)
         self._Gt2 = 2.0 * G.T
         # per-step shift of the bounds: l = l0 - d, u = u0 - d with d = B [f; u(t-1)]
         nr = A.shape[0]
@@ -705,6 +452,25 @@ class DenseQP:
         if not ok:
             return None
         return x, np.zeros(self.structure.n_rows), float(obj)
+
+    @property
+    def rows(self) -> RowBlocks:
+        """The row blocks ``voltage``, ``slew`` and ``stroke`` of :attr:`structure`."""
+        return self.structure.rows
+
+    def relaxed(self, problem: QPProblem, s_lower: np.ndarray, s_upper: np.ndarray) -> QPProblem:
+        """``problem`` with its stroke rows widened by ``s_lower``/``s_upper`` (mm, ``>= 0``,
+        one per stroke row): the phase-2 problem of the minimum-violation relaxation
+        (:mod:`mpc.qp.min_violation`), with the same matrices.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            A QP of this builder.
+        s_lower, s_upper : numpy.ndarray, shape (k,)
+            How far each stroke row's lower bound moves down and its upper bound up.
+        """
+        return problem.widened(problem.structure.rows.stroke, s_lower, s_upper)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
         """The solution of the previous step shifted by one sample (module docstring).

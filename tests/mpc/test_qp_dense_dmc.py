@@ -10,7 +10,8 @@ import scipy.sparse as sp
 from mpc import Constraints
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import DenseQP
-from mpc.qp.formulation import KKTResiduals, stroke_margins
+from mpc.qp.dense_dmc import stroke_margins
+from mpc.qp.problem import KKTResiduals
 
 from _mpc_qp_cases import problem_of, random_case
 
@@ -119,7 +120,7 @@ def test_relaxed_problem_widens_only_the_stroke_rows_by_their_own_slack():
     pr = qp.problem(np.full(6, 10.0), np.zeros(6), 5.0)
     s_lo = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     s_up = np.array([6.0, 0.0, 0.5, 0.0, 0.25, 7.0])
-    rx = pr.relaxed(s_lo, s_up)
+    rx = qp.relaxed(pr, s_lo, s_up)
     r = pr.structure.rows
     # stroke rows of the step: y_min - f = -30 and y_max - f = 90 mm, widened outwards
     np.testing.assert_array_equal(rx.l[r.stroke], -30.0 - s_lo)
@@ -424,18 +425,16 @@ def test_replace_g_keeps_an_entry_of_p_that_becomes_zero_in_the_pattern():
     np.testing.assert_allclose(P.toarray(), [[4.0, 0.0], [0.0, 4.0]])
 
 
-def test_names_kept_from_the_penalty_formulation_still_answer():
+def test_stroke_multiplier_sum_adds_the_absolute_multipliers_of_the_stroke_rows_only():
     from mpc.qp import stroke_multiplier_sum
-    from mpc.qp.backends.osqp_backend import kkt_residuals
 
     G = np.tril(np.ones((4, 2)))
     qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=10.0))
     pr = qp.problem(np.full(4, 9.0), np.full(4, 40.0), 5.0)
     y = np.zeros(pr.structure.n_rows)
     y[pr.structure.rows.stroke] = [0.5, -1.5, 0.0, 2.0]
+    y[pr.structure.rows.slew] = 7.0   # not a stroke row: not counted
     assert stroke_multiplier_sum(pr, y) == 4.0
-    x = np.zeros(2)
-    assert kkt_residuals(pr, x, np.zeros_like(y)) == pr.residuals(x, np.zeros_like(y)).worst(1.0)
 
 
 def _numpy_residuals(pr, x, y):
@@ -483,7 +482,7 @@ def test_compiled_step_vectors_match_numpy_and_the_cached_plan_matches_a_fresh_o
     # DenseQP.problem builds q, l, u and eq 21's plan in one compiled pass (mpc.qp.step_kernel):
     # against the formulas in numpy, and the plan/feasibility it caches for the chain against
     # the same computed afresh for an equal problem that is not the cached object
-    from mpc.qp.formulation import QPProblem
+    from mpc.qp.problem import QPProblem
 
     rng = np.random.default_rng(5)
     feasible_seen = infeasible_seen = 0
