@@ -17,10 +17,11 @@ simulated bench with its identified model). For DMC and ConstrainedDMC (OSQP):
     interruptions.
 
 Prints median, p99 and max in µs, the ratio Python median / compiled median, the largest
-command difference, the compiled QP's work (most active-set steps and OSQP iterations in
-one step: the deterministic measure behind the maximum), and the targets (compiled constrained step >= 20x faster than Python's
-at the median, its max below 5 % of Ts). Times are wall clock on a possibly loaded machine:
-read the ratios.
+command difference, the compiled QP's work (most OSQP iterations in one step: the
+deterministic measure behind the maximum), and the targets (compiled constrained step >= 20x
+faster than Python's at the median, its max below 5 % of Ts, commands within 1e-3 V of the
+Python controller with the same solver). Times are wall clock on a possibly loaded machine:
+read the ratios. The constrained C step runs OSQP's own generated code (``OSQP.codegen``).
 
 ``--survey N`` instead compares the compiled constrained step with the Python one (DAQP,
 exact) on N random settings of the linear scenario (horizons, weight, limits, reference,
@@ -94,11 +95,12 @@ def _stats(t_s):
     return float(np.median(a)), float(np.percentile(a, 99)), float(a.max())
 
 
-def _one(label, make, plant, folder, repeats):
+def _one(label, make, plant, folder, repeats, qp_solver="osqp"):
     """Rows (python, binding, C loop) of one controller; the largest command difference."""
-    build(generate(make(), folder))
+    build(generate(make(), folder, qp_solver=qp_solver) if isinstance(make(), ConstrainedDMC)
+          else generate(make(), folder))
     cc = CompiledController(folder)
-    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp, work = [], [], [], [], [], 0, [], (0, 0)
+    py_t, bind_t, c_t, c_cpu, diffs, py_only, qp, work = [], [], [], [], [], 0, [], 0
     cpu_runs = []
     for _ in range(repeats):
         timed = _Timed(make())
@@ -112,7 +114,7 @@ def _one(label, make, plant, folder, repeats):
             t0 = time.perf_counter()
             u[k] = cc.step(y, w)
             bind_t.append(time.perf_counter() - t0)
-            work = (max(work[0], cc.last_as_steps), max(work[1], cc.last_iterations))
+            work = max(work, cc.last_iterations)
         cmp = compare(rec, u)
         diffs.append(cmp.max_diff)
         py_only = cmp.python_only
@@ -183,25 +185,32 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
         for scen in args.scenario or ["linear", "bench"]:
             model, plant = _scenario(scen)
-            for label, make in (
-                ("DMC", lambda: DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
-                ("ConstrainedDMC", lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)),
+            for label, make, qp_solver in (
+                ("DMC", lambda: DMC(model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0), "osqp"),
+                ("ConstrainedDMC, C backend osqp (Python: osqp)",
+                 lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0), "osqp"),
+                ("ConstrainedDMC, C backend dual_active_set (Python: daqp)",
+                 lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0, solver="daqp"),
+                 "dual_active_set"),
             ):
-                rows, diff, py_only, work = _one(label, make, plant, Path(tmp) / f"{scen}_{label}", args.repeats)
+                rows, diff, py_only, work = _one(label, make, plant, Path(tmp) / f"{scen}_{len(table)}", args.repeats,
+                                                 qp_solver)
                 py_med = rows[0][2]
                 for r in rows:
                     base = rows[5][2] if "QP steps" in r[1] else py_med
                     table.append((scen, *r, base / r[2], diff if not r[1].startswith("python") else float("nan"),
                                   py_only))
-                if label == "ConstrainedDMC":
+                if label.startswith("ConstrainedDMC"):
+                    scen_l = f"{scen}, {qp_solver}"
                     targets += [
-                        (scen, "Python median / compiled (binding) median, all steps", py_med / rows[1][2], ">= 20"),
-                        (scen, "the same on QP steps only", rows[5][2] / rows[6][2], ">= 20"),
-                        (scen, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
-                        (scen, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05"),
-                        (scen, "the same, per-step min over the replays", rows[4][4] / (TS * 1e6), "< 0.05"),
-                        (scen, "most active-set steps in one step (budget 2 per QP row: 120)", work[0], "<= budget"),
-                        (scen, "most OSQP iterations in one step (rescue only)", work[1], "<= 50")]
+                        (scen_l, "Python median / compiled (binding) median, all steps", py_med / rows[1][2], ">= 20"),
+                        (scen_l, "the same on QP steps only", rows[5][2] / rows[6][2], ">= 20"),
+                        (scen_l, "compiled max / Ts, C loop wall clock", rows[2][4] / (TS * 1e6), "< 0.05"),
+                        (scen_l, "compiled max / Ts, C loop CPU time", rows[3][4] / (TS * 1e6), "< 0.05"),
+                        (scen_l, "the same, per-step min over the replays", rows[4][4] / (TS * 1e6), "< 0.05"),
+                        (scen_l, "command difference to the Python twin [V]", diff, "<= 1e-3"),
+                        (scen_l, "most QP iterations in one step (OSQP: ADMM; dual: active-set steps)", work,
+                         "<= budget")]
     cols = [Column("scenario"), Column("controller"), Column("run"), Column("median µs", ".2f"),
             Column("p99 µs", ".2f"), Column("max µs", ".1f"), Column("Python median / median (same steps)", ".1f"),
             Column("max |Δu| V", ".2g"), Column("steps on Python-only paths", "d")]

@@ -62,8 +62,11 @@ class CompiledController:
         The command the controller was generated with (``reset()`` default).
     kind : str
         ``"DMC"`` or ``"ConstrainedDMC"``.
-    osqp_max_iter : int or None
-        OSQP's iteration budget per QP the code was generated with (None for a DMC).
+    qp_solver : str or None
+        The C QP backend the code was generated with (``"osqp"``, ``"dual_active_set"``;
+        None for a DMC).
+    qp_max_iter : int or None
+        Its budget (OSQP's iterations per QP, resp. active-set steps per control step).
 
     Raises
     ------
@@ -87,7 +90,8 @@ class CompiledController:
         self.p: int = int(meta["p"])
         self.m: int = int(meta["m"])
         self.u0: float = float(meta["u0"])
-        self.osqp_max_iter: int | None = meta.get("osqp_max_iter")
+        self.qp_solver: str | None = meta.get("qp_solver")
+        self.qp_max_iter: int | None = meta.get("qp_max_iter")
         self._lib = _load_private_copy(so)
         self._u = ctypes.c_double(0.0)
         self._step_value = self._lib.pmpc_step_value   # bound once: the per-step call is this alone
@@ -113,7 +117,8 @@ class CompiledController:
 
     @property
     def last_iterations(self) -> int:
-        """OSQP's ADMM iterations of the last step (0 without a solver call): the
+        """The C QP backend's iterations in the last step (OSQP's ADMM iterations, resp. the
+        active-set steps of ``dual_active_set``; 0 without a solver call): the
         deterministic measure of the step's work."""
         return int(self._lib.pmpc_last_iterations())
 

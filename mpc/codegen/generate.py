@@ -1,14 +1,24 @@
 """Write a controller's C code: :func:`generate` for :class:`~mpc.dmc.DMC` (closed form,
-pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` with ``solver="osqp"`` (the
-chain in this project's C, the QP solved by OSQP's own generated code).
+pure C) and :class:`~mpc.constrained_dmc.ConstrainedDMC` (the chain in this project's C,
+the QP solved by one of two C backends, :data:`QP_SOLVERS`):
+
+``"osqp"`` (the default, for a controller with ``solver="osqp"``)
+    OSQP's own generated code (``OSQP.codegen(parameters="matrices")`` in ``osqp/``: set up
+    with the controller's matrices and the backend's settings, the vectors updated per
+    step; embedded mode 2, so that ρ adapts as in the Python backend; no polish: embedded
+    OSQP has none).
+``"dual_active_set"`` (for a controller with ``solver="daqp"``)
+    This project's C dual active-set method (Goldfarb-Idnani, hot-started from the previous
+    step's active set, ``pmpc_dual.c`` and ``pmpc_polish.c``): exact in a bounded number of
+    active-set steps. It exists in C only; its Python twin is the DAQP controller, the exact
+    solver it is verified against. Kept because it measures faster than OSQP's generated
+    code in the C loop (``benchmarks/bench_codegen.py``, ``docs/codegen.md``).
 
 The folder holds the hand-written sources of ``mpc/codegen/c`` (the step, the chain, a
-replay driver), two generated files with this controller's constants (``pmpc_config.h``,
-``pmpc_data.c``), OSQP's generated solver in ``osqp/`` (constrained only;
-``OSQP.codegen(parameters="matrices")``: set up with the controller's matrices and the
-backend's settings, the vectors updated per step; embedded mode 2, so that ρ adapts as in
-the Python backend), a ``Makefile`` for gcc alone, a ``README.md`` on calling it from C and
-``pmpc.json`` (what :class:`~mpc.codegen.CompiledController` reads).
+replay driver, the backend's sources), two generated files with this controller's
+constants (``pmpc_config.h``, ``pmpc_data.c``), a ``Makefile`` for gcc alone, a
+``README.md`` on calling it from C and ``pmpc.json`` (what
+:class:`~mpc.codegen.CompiledController` reads).
 """
 
 from __future__ import annotations
@@ -29,7 +39,7 @@ from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
 from ._emit import c_array, c_defines, c_double, c_int_array
 
-__all__ = ["generate", "COMMON_SOURCES", "QP_SOURCES"]
+__all__ = ["generate", "COMMON_SOURCES", "QP_SOLVERS", "QP_SOURCES"]
 
 logger = logging.getLogger(__name__)
 
@@ -39,8 +49,31 @@ COMMON_SOURCES = ("pmpc.h", "pmpc_internal.h", "pmpc_dmc.c", "replay.c")
 QP_SOURCES = ("pmpc_qp.c",)
 """Hand-written sources of the constrained step (the chain)."""
 
+QP_SOLVERS: dict[str, str] = {"osqp": "osqp", "dual_active_set": "daqp"}
+"""C QP backend -> the Python controller's ``solver`` it is generated from."""
 
-def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None) -> Path:
+DUAL_SOURCES = ("pmpc_dual.c", "pmpc_polish.c")
+"""Hand-written sources of the ``dual_active_set`` backend."""
+
+C_AS_STEPS_PER_ROW = 2
+"""``dual_active_set``: budget of active-set steps per control step, this many per QP row
+(at least :data:`C_AS_MIN_STEPS`), shared by all QPs of the step. A step is one Cholesky
+factorisation of at most m x m."""
+
+C_AS_MIN_STEPS = 100
+"""``dual_active_set``: the least budget of active-set steps per control step."""
+
+C_POLISH_ROUNDS = 2
+"""``dual_active_set``: active-set correction rounds of the polish (it only confirms the
+previous step's active set cheaply; the dual method after it corrects any active set)."""
+
+C_KKT_TOL = 1e-7
+"""``dual_active_set``: relative KKT tolerance an answer must meet
+(:meth:`mpc.qp.problem.QPProblem.is_optimal`)."""
+
+
+def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None,
+             qp_solver: str = "osqp") -> Path:
     """Write the C code of ``controller`` (its settings as constructed) into ``folder``.
 
     Parameters
@@ -53,8 +86,14 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     folder : str or pathlib.Path
         Output folder, created if needed; files of an earlier generation are overwritten.
     max_iter : int or None, optional
-        OSQP's ADMM iteration budget per QP in C, ``>= 1``; default the controller's
-        backend setting ``max_iter`` (the same budget as the Python controller).
+        The C backend's budget, ``>= 1``: OSQP's ADMM iterations per QP (default the
+        controller's backend setting ``max_iter``, the Python controller's budget), or the
+        active-set steps per control step of ``dual_active_set`` (default
+        :data:`C_AS_STEPS_PER_ROW` per QP row, at least :data:`C_AS_MIN_STEPS`). A QP that
+        exhausts it takes the chain's last link.
+    qp_solver : {"osqp", "dual_active_set"}, optional
+        The C QP backend (:data:`QP_SOLVERS`, module docstring); the controller's ``solver``
+        must be the one it is generated from (``"osqp"``, resp. ``"daqp"``).
 
     Returns
     -------
@@ -66,13 +105,16 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     MPCTypeError
         ``controller`` is not a DMC or ConstrainedDMC.
     MPCValueError
-        A constrained controller with another backend than OSQP or without any limit, or
+        An unknown ``qp_solver``, a constrained controller whose ``solver`` does not match
+        it, or one without any limit, or
         with speed-dependent stroke margins (:class:`identification.SpeedMargins`: the C
         step keeps constant margins per prediction step only), or a controller with a
         stick-slip compensation (not in C).
     """
     if max_iter is not None:
         max_iter = check_positive_int("max_iter", max_iter)
+    if not isinstance(qp_solver, str) or qp_solver not in QP_SOLVERS:
+        raise MPCValueError(f"qp_solver must be one of {', '.join(map(repr, QP_SOLVERS))}, got {qp_solver!r}")
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
@@ -89,14 +131,24 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     sources = ["pmpc_dmc.c", "pmpc_data.c"]
     includes = ["-I."]
     if isinstance(controller, ConstrainedDMC):
-        qdef, qdata = _qp_constants(controller)
+        qdef, qdata = _qp_constants(controller, qp_solver)
         defines.update(qdef)
         data += qdata
-        max_iter = int(controller.backend.settings["max_iter"]) if max_iter is None else max_iter
-        osqp_sources = _osqp_codegen(controller, folder / "osqp", max_iter)
-        sources += list(QP_SOURCES) + osqp_sources
-        includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
-    names = COMMON_SOURCES + (QP_SOURCES if isinstance(controller, ConstrainedDMC) else ())
+        if qp_solver == "osqp":
+            max_iter = int(controller.backend.settings["max_iter"]) if max_iter is None else max_iter
+            sources += list(QP_SOURCES) + _osqp_codegen(controller, folder / "osqp", max_iter)
+            includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
+        else:
+            if max_iter is None:
+                max_iter = max(C_AS_MIN_STEPS, C_AS_STEPS_PER_ROW * controller.qp.structure.n_rows)
+            defines["PMPC_AS_MAX_ITER"] = max_iter
+            sources += list(QP_SOURCES + DUAL_SOURCES)
+            shutil.rmtree(folder / "osqp", ignore_errors=True)
+    qp_names = (QP_SOURCES + (DUAL_SOURCES if qp_solver == "dual_active_set" else ())
+                if isinstance(controller, ConstrainedDMC) else ())
+    for stale in DUAL_SOURCES:
+        (folder / stale).unlink(missing_ok=True)
+    names = COMMON_SOURCES + qp_names
     src = resources.files("mpc.codegen").joinpath("c")
     for name in names:
         (folder / name).write_text(src.joinpath(name).read_text())
@@ -111,10 +163,10 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
                                      .replace("@INCLUDES@", " ".join(includes)))
     meta = _metadata(controller)
     if isinstance(controller, ConstrainedDMC):
-        meta.update(osqp_max_iter=max_iter)
+        meta.update(qp_solver=qp_solver, qp_max_iter=max_iter)
     (folder / "pmpc.json").write_text(json.dumps(meta, indent=2))
     readme = src.joinpath("README.md.in").read_text()
-    (folder / "README.md").write_text(readme.format(**{"osqp_max_iter": "-", **meta},
+    (folder / "README.md").write_text(readme.format(**{"qp_max_iter": "-", "qp_solver": "-", **meta},
                                                     limits=_limits_text(controller)))
     logger.info("generated %s C code into %s", kind.__name__, folder)
     return folder
@@ -150,10 +202,12 @@ def _dmc_constants(ctl: DMC) -> tuple[dict[str, Any], str]:
     return defines, data
 
 
-def _qp_constants(ctl: ConstrainedDMC) -> tuple[dict[str, Any], str]:
-    """Defines and constants of the QP (fixed matrices, constant bounds, row blocks)."""
-    if ctl.solver != "osqp":
-        raise MPCValueError(f"the generated QP solver is OSQP: controller.solver must be 'osqp', got {ctl.solver!r}")
+def _qp_constants(ctl: ConstrainedDMC, qp_solver: str) -> tuple[dict[str, Any], str]:
+    """Defines and constants of the QP (fixed matrices, constant bounds, row blocks; the
+    products the ``dual_active_set`` backend needs)."""
+    if ctl.solver != QP_SOLVERS[qp_solver]:
+        raise MPCValueError(f"qp_solver={qp_solver!r} is generated from a controller with solver="
+                            f"{QP_SOLVERS[qp_solver]!r}, got controller.solver = {ctl.solver!r}")
     st = ctl.qp.structure
     if not st.n_rows:
         raise MPCValueError("controller.constraints has no finite limit: generate a DMC instead")
@@ -171,6 +225,7 @@ def _qp_constants(ctl: ConstrainedDMC) -> tuple[dict[str, Any], str]:
                                  and np.array_equal(A[rows.voltage], np.tril(np.ones((ctl.m, ctl.m))))),
         "PMPC_HAS_Y_LIMITS": c.has_y_limits, "PMPC_UNCONSTRAINED_FIRST": ctl.unconstrained_first,
         "PMPC_HARD_TOL": float(HARD_TOL), "PMPC_STROKE_TOL": float(STROKE_TOL),
+        "PMPC_QP_DUAL": qp_solver == "dual_active_set",
         "PMPC_BRAKE_STEP": float(brake),
     }
     nz = A != 0.0
@@ -182,7 +237,24 @@ def _qp_constants(ctl: ConstrainedDMC) -> tuple[dict[str, Any], str]:
             + c_array("pmpc_Pinv", Pinv, "PMPC_M * PMPC_M") + c_array("pmpc_A", A, "PMPC_NR * PMPC_M")
             + c_array("pmpc_l0", zero.l, "PMPC_NR") + c_array("pmpc_h0", zero.u, "PMPC_NR")
             + c_int_array("pmpc_stroke_step", ctl.qp.stroke_steps, "PMPC_NSTROKE_ALLOC"))
+    if qp_solver == "dual_active_set":
+        AP = A @ Pinv
+        dup = _identical_row_pairs(A)
+        defines.update({"PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)), "PMPC_KKT_TOL": C_KKT_TOL,
+                        "PMPC_ROUNDS": C_POLISH_ROUNDS})
+        data += (c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")
+                 + c_int_array("pmpc_dup", dup.ravel(), "PMPC_NDUP_ALLOC * 2"))
     return defines, data
+
+
+def _identical_row_pairs(A: np.ndarray) -> np.ndarray:
+    """Pairs of identical rows of ``A`` (the first voltage row and the first slew row are
+    both Δu(t)): the polish keeps one of each pair active."""
+    _, group = np.unique(A, axis=0, return_inverse=True)
+    group = np.asarray(group).ravel()
+    pairs = [(int(r[0]), int(j)) for g in np.unique(group)
+             if (r := np.flatnonzero(group == g)).size > 1 for j in r[1:]]
+    return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
 def _stroke_rows_monotone(rows: np.ndarray) -> bool:

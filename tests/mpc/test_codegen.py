@@ -78,7 +78,7 @@ def _check_followed(cc, c, u_c, p_c, u_py, brake, iters, tol=1e-3):
     same state; a refused one replaced by the Python chain's braking plan (stroke limits)."""
     du = np.diff(np.r_[cc.u0, u_c])
     assert np.all((u_c >= c.u_min) & (u_c <= c.u_max)) and np.all((du >= c.du_min - 1e-12) & (du <= c.du_max + 1e-12))
-    assert iters.max() <= cc.osqp_max_iter
+    assert iters.max() <= cc.qp_max_iter
     p_c = np.array(p_c)
     qp = np.isin(p_c, ("qp", "relaxed", "unconstrained"))
     assert np.max(np.abs(u_c[qp] - u_py[qp])) <= tol
@@ -212,6 +212,10 @@ def test_generate_rejects_what_c_does_not_implement(tmp_path):
         generate(ClippedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS), tmp_path / "a")
     with pytest.raises(MPCValueError, match="osqp"):
         generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, solver="daqp"), tmp_path / "b")
+    with pytest.raises(MPCValueError, match="daqp"):
+        generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS), tmp_path / "b", qp_solver="dual_active_set")
+    with pytest.raises(MPCValueError, match="qp_solver must be one of"):
+        generate(ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS), tmp_path / "b", qp_solver="qpoases")
     with pytest.raises(MPCValueError, match="no generated controller"):
         CompiledController(tmp_path)
     ok = ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS)
@@ -263,7 +267,7 @@ def test_compiled_qp_runs_osqps_generated_code_within_its_budget_on_pythons_path
     rec = record_loop(make(), plant(), REF, TS)
     u, paths, iters = _replay_work(cc, rec)
     record_property("max_osqp_iterations", int(iters.max()))
-    assert cc.osqp_max_iter == make().backend.settings["max_iter"] and iters.max() <= cc.osqp_max_iter
+    assert cc.qp_max_iter == make().backend.settings["max_iter"] and iters.max() <= cc.qp_max_iter
     qp = np.array([p == "qp" for p in paths])
     unc = np.array([p == "unconstrained" for p in paths])
     assert qp.sum() >= 50 and np.all(iters[qp] >= 1) and np.all(iters[unc] == 0)
@@ -345,3 +349,55 @@ def test_where_the_least_violation_needs_an_lp_the_compiled_step_brakes_like_pyt
         assert u_c == pytest.approx(py.u_prev + c.clip_move(py.chain._brake(hard, py.u_prev)[0], py.u_prev), abs=1e-9)
         py._commit(y, u_c - py.u_prev)
         y = plant.step(u_c, TS)
+
+
+# --------------------------------------------------------------------------- dual_active_set
+def _dual(make_daqp, tmp_path, name="dual", **kw):
+    return CompiledController(generate(make_daqp(), tmp_path / name, qp_solver="dual_active_set", **kw))
+
+
+@pytest.mark.parametrize("scenario", ["linear", "bench"])
+def test_the_c_dual_active_set_backend_gives_daqps_commands_in_bounded_work(scenario, bench_model, tmp_path):
+    """The C-only backend against its Python twin (DAQP, exact and independent of it) on the
+    benchmark loops: the same commands to round-off, every QP step within 60 active-set
+    steps (the budget is 2 per row: 120), no OSQP code in the folder."""
+    model, plant = _scenario(scenario, bench_model)
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0, solver="daqp")   # noqa: E731
+    cc = _dual(make, tmp_path)
+    assert cc.qp_solver == "dual_active_set" and cc.qp_max_iter == 120 and not (tmp_path / "dual" / "osqp").exists()
+    rec = record_loop(make(), plant(), REF, TS)
+    u, paths, iters = _replay_work(cc, rec)
+    assert iters.max() <= 60 and paths.count("qp") >= 50
+    for py_path, c_path in zip(rec.path, paths):
+        assert c_path == py_path or (py_path == "exact_fallback" and c_path in ("qp", "relaxed"))
+    assert np.max(np.abs(u - rec.u)) <= 1e-6
+
+
+def test_the_c_dual_active_set_backend_matches_daqp_on_a_long_horizon_beyond_the_stroke_limit(tmp_path):
+    """Hostile settings (p = 60, m = 30, λ = 0.5, a reference 40 mm beyond y_max): the C
+    dual active-set method gives DAQP's commands to 1e-6 V on the recorded loop, within its
+    step budget, riding the stroke limit."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    c = BENCHMARK_CONSTRAINTS
+    ref = StepReference((100.0, 520.0, 60.0, 400.0), (0.3, 2.0, 1.5, 1.0))
+    make = lambda: ConstrainedDMC(model, 60, 30, 0.5, c, u0=5.0, solver="daqp")   # noqa: E731
+    cc = _dual(make, tmp_path)
+    rec = record_loop(make(), _LinearPlant(LINEAR_MODEL, Y0), ref, TS)
+    u, paths, iters = _replay_work(cc, rec)
+    cmp = compare(rec, u)
+    assert cmp.python_only == 0 and cmp.max_diff <= 1e-6
+    assert paths.count("qp") >= 200 and iters.max() <= cc.qp_max_iter
+    assert (rec.y > c.y_max - 5.0).sum() >= 100
+
+
+def test_the_c_dual_active_set_backend_relaxes_an_infeasible_start_as_python_does(tmp_path):
+    """A start 15 mm beyond y_max moving out: the dual method proves the hard QP infeasible
+    and the step solves the relaxation, DAQP's commands on the same state to 1e-6 V."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    c = BENCHMARK_CONSTRAINTS
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, c, u0=8.0, solver="daqp")   # noqa: E731
+    cc, py = _dual(make, tmp_path), make()
+    u_c, p_c, u_py, p_py, brake, iters = _follow(cc, py, _LinearPlant(LINEAR_MODEL, 495.0), 495.0,
+                                                 lambda k: 470.0 if k < 150 else 300.0, 300)
+    _check_followed(cc, c, u_c, p_c, u_py, brake, iters, tol=1e-6)
+    assert p_c.count("relaxed") >= 3 and p_c.count("brake") == 0

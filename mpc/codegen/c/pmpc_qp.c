@@ -1,7 +1,12 @@
 /* pmpc_qp.c - the constrained DMC's step after the free response: the QP vectors, the
  * chain from QP to applicable plan, the acceptance checks and the fallbacks. The QP is
- * solved by OSQP's own generated code (OSQP.codegen, osqp/), warm-started from the
- * previous plan shifted, as the Python backend solves it (mpc/qp/backends/osqp_backend.py).
+ * solved by the backend the code was generated with (PMPC_QP_DUAL):
+ *   0 "osqp": OSQP's own generated code (OSQP.codegen, osqp/), warm-started from the
+ *     previous plan shifted, as the Python backend solves it
+ *     (mpc/qp/backends/osqp_backend.py);
+ *   1 "dual_active_set": this project's C dual active-set method (pmpc_dual.c, with the
+ *     polish of pmpc_polish.c trying the previous active set first), exact in bounded
+ *     work; C only, verified against DAQP (the Python twin's solver).
  *
  * Mirrors mpc/qp/dense_dmc.py (DenseQP.problem, shift, hard_violation, relaxed) and
  * mpc/qp/chain.py (links 1, 2, 3 and the last link). Differs from Python where Python has
@@ -14,8 +19,10 @@
 #include <string.h>
 #include "pmpc.h"
 #include "pmpc_internal.h"
+#if !PMPC_QP_DUAL
 #include "osqp.h"
 #include "pmpc_workspace.h"
+#endif
 
 #define M PMPC_M
 #define P PMPC_P
@@ -128,6 +135,7 @@ static void unconstrained_plan(double *x)
 }
 
 
+#if !PMPC_QP_DUAL
 /* OSQP's representation of an absent side, and the step's vectors into the generated
  * solver; the warm start as the Python backend gives it: the previous plan shifted, with
  * its multipliers when it had them, else zero multipliers; zeros after a reset */
@@ -145,7 +153,8 @@ static void osqp_from_warm(void)
 }
 
 /* OSQP on this step's QP (q, lo, hi): 1 with its plan and multipliers in xs/ys when it
- * reports the QP solved; *infeasible when it reports it primal infeasible */
+ * reports the QP solved; *infeasible when it reports it primal infeasible. *iters grows by
+ * its ADMM iterations. */
 static int solve_qp(int *iters, int *infeasible)
 {
     OSQPInt st;
@@ -160,6 +169,33 @@ static int solve_qp(int *iters, int *infeasible)
     memcpy(ys, pmpc_solver.solution->y, sizeof ys);
     return 1;
 }
+#else
+/* The QP of this step exactly or not at all, in bounded work: (1) the previous step's
+ * active set, shifted, by the polish; (2) the dual active-set method hot-started from the
+ * same guess, which ends at the exact solution or proves the QP infeasible within what is
+ * left of the step budget PMPC_AS_MAX_ITER (shared by every QP of the control step). 1 with
+ * the verified plan in xs/ys; 0 when none (*infeasible: the QP was proved infeasible).
+ * *iters grows by the active-set steps (equality-constrained solves). */
+static char active[NR], upper[NR];   /* the warm start's active-set guess */
+
+static int solve_qp(int *iters, int *infeasible)
+{
+    int got, gi = 0, left = PMPC_AS_MAX_ITER - *iters;
+    *infeasible = 0;
+    if (left <= 0)
+        return 0;
+    if (warm == 2 && pmpc_polish(q, lo, hi, wx, wy, 1, xs, ys, iters))
+        return 1;
+    if (warm == 2)
+        pmpc_guess_active(lo, hi, wx, wy, 1, active, upper);
+    else
+        memset(active, 0, sizeof active);
+    got = pmpc_dual_solve(q, lo, hi, active, upper, PMPC_AS_MAX_ITER - *iters, xs, ys, &gi);
+    *iters += gi;
+    *infeasible = got == PMPC_DUAL_INFEASIBLE;
+    return got == PMPC_DUAL_SOLVED;
+}
+#endif
 
 /* chain._reject: hard limits within HARD_TOL, stroke rows within STROKE_TOL */
 static int acceptable(double u_prev)
@@ -222,8 +258,8 @@ static int extreme_plan(int side, double u_prev, double *du)
  * gives every row of the other side its least violation s_k (extreme_plan); no plan has a
  * smaller violation of any row, so if the QP with those rows widened by s_k + 1e-6 and the
  * rows of this side by 1e-6 (QPProblem.relaxed) is feasible, s is phase 1's unique answer
- * and that QP is the one Python solves. OSQP solves it or reports it infeasible; then the
- * other side is tried; else 0 (the hard bounds back in lo/hi) and the step takes the
+ * and that QP is the one Python solves. The backend solves it or reports it infeasible;
+ * then the other side is tried; else 0 (the hard bounds back in lo/hi) and the step takes the
  * chain's last link. 1 with the plan in xs/ys. */
 static int relaxed(double u_prev, int *iters)
 {
