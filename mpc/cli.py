@@ -395,7 +395,8 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
         model = LINEAR_MODEL.step_response(100, args.Ts)
     else:
         model = identify_plant(PneumaticCylinder(CylinderParams()), Ts=args.Ts, seed=args.seed).step_response
-    folder = generate_controller(model, args.out, p=args.p, m=args.m, lam=args.lam, constraints=args.constraints)
+    folder = generate_controller(model, args.out, p=args.p, m=args.m, lam=args.lam, constraints=args.constraints,
+                                 qp_solver=args.qp_solver)
     print(f"C code written to {Path(folder).resolve()}: `make` there builds it; README.md says how to call it")
     return 0
 
@@ -656,13 +657,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=_cmd_bench)
     cg = sub.add_parser("codegen", help="write the C code of a DMC controller",
                         description="Write a folder of C sources (make + gcc) of the paper's DMC or the "
-                                    "constrained DMC (OSQP), with a README on calling it from C.")
+                                    "constrained DMC, with a README on calling it from C.")
     cg.add_argument("--out", required=True, help="output folder")
     cg.add_argument("--p", type=_positive_int, default=20, help="prediction horizon (default 20)")
     cg.add_argument("--m", type=_positive_int, default=20, help="control horizon (default 20)")
     cg.add_argument("--lam", type=float, default=80.0, help="move weight lambda (default 80)")
     cg.add_argument("--constraints", choices=sorted(CONSTRAINT_PRESETS), default="bench",
                     help="none: DMC (eq 21, clipped to 0-10 V); bench: constrained DMC with the bench limits")
+    cg.add_argument("--qp-solver", choices=("osqp", "dual_active_set"), default="osqp",
+                    help="the constrained step's QP in C: osqp (OSQP's generated code, default) or "
+                         "dual_active_set (this project's C dual active-set method, exact; its Python twin is DAQP)")
     cg.add_argument("--model", choices=("bench", "linear"), default="bench",
                     help="bench: identify the simulated bench (default); linear: the lagged integrator")
     cg.add_argument("--Ts", type=float, default=0.01, help="sampling period in s (default 0.01)")

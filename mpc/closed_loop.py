@@ -82,6 +82,12 @@ class Trajectory:
     fallbacks : int
         Steps on which the controller used a fallback (its ``fallback_count`` at the end of
         the run, 0 for a controller without one).
+    relaxed_steps : int
+        Steps whose plan relaxed a stroke limit (the controller's ``relaxed_count``: no plan
+        within the hard limits kept the prediction inside), 0 for a controller without one.
+    relaxed_excursion : float
+        The largest predicted excursion beyond a stroke limit of those plans, mm (the
+        controller's ``relaxed_excursion_max``).
     """
 
     t: np.ndarray
@@ -97,6 +103,8 @@ class Trajectory:
     deadline_misses: int = 0
     bad: np.ndarray | None = None
     fallbacks: int = 0
+    relaxed_steps: int = 0
+    relaxed_excursion: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "u", "w", "solve_time"):
@@ -133,7 +141,8 @@ class Trajectory:
         **kwargs
             Keyword-only options of :func:`mpc.metrics.compute_metrics` other than the
             ones taken from the trajectory (``Ts``, ``u_init``, ``solve_time``,
-            ``latency``, ``deadline_misses``, ``bad_samples``, ``fallbacks``): ``sse_window`` [s, default 0.5],
+            ``latency``, ``deadline_misses``, ``bad_samples``, ``fallbacks``, ``relaxed_steps``,
+            ``relaxed_excursion``): ``sse_window`` [s, default 0.5],
             ``settle_frac`` [default 0.02], ``settle_abs`` [mm, default 0],
             ``u_limits`` [V, default (0, 10)] and ``y_limits`` [mm, default (0, 500)].
 
@@ -145,7 +154,7 @@ class Trajectory:
             self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
             solve_time=self.solve_time, latency=self.latency,
             deadline_misses=self.deadline_misses, bad_samples=self.bad_samples, fallbacks=self.fallbacks,
-            **kwargs,
+            relaxed_steps=self.relaxed_steps, relaxed_excursion=self.relaxed_excursion, **kwargs,
         )
 
     def plot(self, fig: Any = None, title: str | None = None) -> Any:
@@ -409,4 +418,6 @@ def run_closed_loop(
         label=repr(controller) if label is None else str(label),
         realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
         fallbacks=int(getattr(controller, "fallback_count", 0) or 0),
+        relaxed_steps=int(getattr(controller, "relaxed_count", 0) or 0),
+        relaxed_excursion=float(getattr(controller, "relaxed_excursion_max", 0.0) or 0.0),
     )

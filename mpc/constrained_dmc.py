@@ -39,6 +39,14 @@ __all__ = ["ClippedDMC", "ConstrainedDMC", "HARD_TOL", "projected_plan"]
 
 logger = logging.getLogger(__name__)
 
+RELAXED_OUTSIDE = "outside the stroke limits"
+"""Cause of a relaxed stroke limit: the measured position is already beyond one."""
+
+RELAXED_CANNOT_HOLD = "hard limits cannot keep the prediction inside"
+"""Cause of a relaxed stroke limit: the position is inside, but no plan within the voltage
+and slew limits keeps the prediction inside (a slew limit too slow to brake, a command
+range that cannot hold the position)."""
+
 
 class ClippedDMC(DMC):
     """Unconstrained DMC (eq 21) whose move is projected onto the hard limits afterwards.
@@ -155,6 +163,19 @@ class ConstrainedDMC(DMC):
         ``"error"``, ...).
     path_counts : collections.Counter
         Steps by the way their plan came (:attr:`Solution.path`).
+    relaxed_count : int
+        Steps since construction or :meth:`reset` whose plan relaxed a stroke limit (the
+        hard voltage and slew limits could not keep the prediction inside the stroke
+        limits: the plan of least predicted violation was used), whether ``soft_output``
+        made that the designed answer or a fallback. Each is logged (a warning at the 1st,
+        10th, 100th, ... of each cause) with its predicted excursion.
+    relaxed_causes : collections.Counter
+        Those steps by cause: :data:`RELAXED_OUTSIDE` (the measured position is already
+        beyond a stroke limit) or :data:`RELAXED_CANNOT_HOLD` (inside, but no plan within
+        the voltage and slew limits keeps the prediction inside: too slow a slew limit to
+        brake, a command range that cannot hold the position).
+    relaxed_excursion_max : float
+        The largest predicted excursion beyond a stroke limit of those plans (mm; 0 if none).
     last_solution : Solution or None
         The solution of the last :meth:`solve` (and so of the last :meth:`step`).
     last_problem : QPProblem or None
@@ -219,6 +240,9 @@ class ConstrainedDMC(DMC):
         self.fallback_count = 0
         self.fallback_causes: Counter[str] = Counter()
         self.path_counts: Counter[str] = Counter()
+        self.relaxed_count = 0
+        self.relaxed_causes: Counter[str] = Counter()
+        self.relaxed_excursion_max = 0.0
         self.last_solution: Solution | None = None
         self.last_problem: QPProblem | None = None
         self._warm: WarmStart | None = None
@@ -295,9 +319,12 @@ class ConstrainedDMC(DMC):
         return sol
 
     def _count(self, sol: Solution) -> None:
-        """Count the step's path and, for a fallback, its cause; warn at the 1st, 10th,
-        100th, ... fallback of a cause (deterministic rate limit)."""
+        """Count the step's path, a relaxed stroke limit and, for a fallback, its cause;
+        warn at the 1st, 10th, 100th, ... relaxation and fallback of a cause (deterministic
+        rate limit)."""
         self.path_counts[sol.path] += 1
+        if sol.slack > 0.0:
+            self._count_relaxed(sol)
         if not sol.fallback:
             return
         self.fallback_count += 1
@@ -307,6 +334,20 @@ class ConstrainedDMC(DMC):
         if n == 10 ** int(round(math.log10(n))):
             logger.warning("constrained DMC: fallback #%d for cause %r (%s), plan from %r", n, cause, sol.cause,
                            sol.path)
+
+    def _count_relaxed(self, sol: Solution) -> None:
+        """Count and log a plan that relaxes a stroke limit by ``sol.slack`` (mm)."""
+        c, y = self.constraints, self._y_now
+        outside = y is not None and not (c.y_min <= y <= c.y_max)
+        cause = RELAXED_OUTSIDE if outside else RELAXED_CANNOT_HOLD
+        self.relaxed_count += 1
+        self.relaxed_causes[cause] += 1
+        self.relaxed_excursion_max = max(self.relaxed_excursion_max, float(sol.slack))
+        n = self.relaxed_causes[cause]
+        if n == 10 ** int(round(math.log10(n))):
+            logger.warning("constrained DMC: stroke limit relaxed #%d (%s): predicted excursion %.3g mm beyond "
+                           "[%g, %g] mm at y = %s mm (plan from %r)", n, cause, sol.slack, c.y_min, c.y_max,
+                           "?" if y is None else f"{y:.3f}", sol.path)
 
     # ------------------------------------------------------------------ DMC hooks
     def _predict_free(self, y: float) -> np.ndarray:

@@ -74,6 +74,12 @@ class Metrics:
         ``max(y_min − y)`` over the run, 0 when the bound was never passed (mm).
     fallbacks : int
         Steps on which the controller used a fallback (reported by the run).
+    relaxed_steps : int
+        Steps whose plan relaxed a stroke limit (reported by the run): the hard limits could
+        not keep the prediction inside; ``y_excess_max`` / ``y_excess_min`` give the actual
+        excursion.
+    relaxed_excursion : float
+        The worst predicted excursion of those plans beyond a stroke limit (mm).
     hunting : float
         Peak-to-peak position over each plateau's settle window (the ``sse`` window), the
         worst plateau (mm): a friction limit cycle shows here even when the mean error is
@@ -107,6 +113,8 @@ class Metrics:
     fallbacks: int = 0
     hunting: float = math.nan
     reversals: int = 0
+    relaxed_steps: int = 0
+    relaxed_excursion: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -198,6 +206,8 @@ def compute_metrics(
     deadline_misses: int = 0,
     bad_samples: int = 0,
     fallbacks: int = 0,
+    relaxed_steps: int = 0,
+    relaxed_excursion: float = 0.0,
     sse_window: float = 0.5,
     settle_frac: float = 0.02,
     settle_abs: float = 0.0,
@@ -223,6 +233,9 @@ def compute_metrics(
         Count of bad measurements reported by the run (:attr:`Trajectory.bad_samples`).
     fallbacks : int, optional
         Count of fallback steps reported by the run (:attr:`Trajectory.fallbacks`).
+    relaxed_steps, relaxed_excursion : int, float, optional
+        Steps whose plan relaxed a stroke limit and their worst predicted excursion (mm),
+        reported by the run (:attr:`Trajectory.relaxed_steps`).
     sse_window : float, optional
         Length of the end window of each plateau for ``sse`` (s), ``> 0``. Default 0.5.
     settle_frac, settle_abs : float, optional
@@ -288,4 +301,5 @@ def compute_metrics(
         deadline_misses=int(deadline_misses), du_violations=du_viol, bad_samples=int(bad_samples),
         y_excess_max=max(0.0, float(np.max(y)) - y_limits[1]), y_excess_min=max(0.0, y_limits[0] - float(np.min(y))),
         fallbacks=int(fallbacks), hunting=hunting, reversals=reversals,
+        relaxed_steps=int(relaxed_steps), relaxed_excursion=float(relaxed_excursion),
     )

@@ -10,7 +10,7 @@ from ..constraints import BENCH_CONSTRAINTS
 from ..dmc import DMC
 from ..errors import MPCValueError
 from ..step_response import StepResponse
-from .generate import generate
+from .generate import QP_SOLVERS, generate
 
 __all__ = ["CONSTRAINT_PRESETS", "generate_controller"]
 
@@ -20,7 +20,7 @@ CONSTRAINT_PRESETS = {"none": None, "bench": BENCH_CONSTRAINTS}
 
 
 def generate_controller(model: StepResponse, out: str | Path, p: int = 20, m: int = 20, lam: float = 80.0,
-                        constraints: str = "bench", u0: float = 5.0) -> Path:
+                        constraints: str = "bench", u0: float = 5.0, qp_solver: str = "osqp") -> Path:
     """Build the DMC or ConstrainedDMC of the options and write its C code into ``out``.
 
     Parameters
@@ -37,10 +37,16 @@ def generate_controller(model: StepResponse, out: str | Path, p: int = 20, m: in
         :data:`CONSTRAINT_PRESETS` key.
     u0 : float, optional
         Command before the first step [V] (default 5.0, neutral).
+    qp_solver : {"osqp", "dual_active_set"}, optional
+        The C QP backend of a constrained controller (:data:`mpc.codegen.generate.QP_SOLVERS`):
+        the controller is built with the Python solver it is generated from.
     """
     if constraints not in CONSTRAINT_PRESETS:
         raise MPCValueError(f"constraints must be one of {sorted(CONSTRAINT_PRESETS)}, got {constraints!r}")
     c = CONSTRAINT_PRESETS[constraints]
-    ctl = (DMC(model, p, m, lam, u0=u0, u_min=0.0, u_max=10.0) if c is None
-           else ConstrainedDMC(model, p, m, lam, c, u0=u0))
-    return generate(ctl, out)
+    if qp_solver not in QP_SOLVERS:
+        raise MPCValueError(f"qp_solver must be one of {', '.join(map(repr, QP_SOLVERS))}, got {qp_solver!r}")
+    if c is None:
+        return generate(DMC(model, p, m, lam, u0=u0, u_min=0.0, u_max=10.0), out)
+    ctl = ConstrainedDMC(model, p, m, lam, c, u0=u0, solver=QP_SOLVERS[qp_solver])
+    return generate(ctl, out, qp_solver=qp_solver)

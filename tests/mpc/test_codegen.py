@@ -244,6 +244,12 @@ def test_cli_codegen_writes_a_folder_that_builds_and_a_readme_on_calling_it(tmp_
     assert "pmpc_step(" in readme and "p = 12, m = 4" in readme
     cc = CompiledController(tmp_path / "x")
     assert cc.p == 12 and cc.kind == "DMC" and 0.0 <= cc.step(100.0, 150.0) <= 10.0
+    for qp_solver in ("osqp", "dual_active_set"):
+        assert main(["codegen", "--out", str(tmp_path / qp_solver), "--model", "linear", "--p", "12", "--m", "4",
+                     "--qp-solver", qp_solver]) == 0
+        cc = CompiledController(tmp_path / qp_solver)
+        assert cc.kind == "ConstrainedDMC" and cc.qp_solver == qp_solver
+        assert f"QP backend `{qp_solver}`" in (tmp_path / qp_solver / "README.md").read_text()
 
 
 def _replay_work(cc, rec):
