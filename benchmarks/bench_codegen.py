@@ -23,8 +23,8 @@ faster than Python's at the median, its max below 5 % of Ts, commands within 1e-
 Python controller with the same solver). Times are wall clock on a possibly loaded machine:
 read the ratios. The constrained C step runs OSQP's own generated code (``OSQP.codegen``).
 
-``--survey N`` instead compares the compiled constrained step with the Python one (DAQP,
-exact) on N random settings of the linear scenario (horizons, weight, limits, reference,
+``--survey N`` instead compares the compiled constrained step (each C backend in turn) with
+the Python one (DAQP, exact) on N random settings of the linear scenario (horizons, weight, limits, reference,
 a start up to 30 mm outside the stroke window; seeded), side by side: the Python state
 follows the compiled commands, so each step compares both answers to the same QP. It
 prints the steps by (Python path, C path) and the largest command difference on the steps
@@ -148,12 +148,14 @@ def _random_case(rng, model):
         float(rng.uniform(c.y_min - 30, c.y_max + 30)), f"p={p} m={m} λ={lam:.3g} du_max={c.du_max:.2f}"
 
 
-def survey(n: int, folder: Path, seed: int = 0, steps: int = 200) -> list[tuple]:
-    """Rows (case, settings, steps by (Python path, C path), max |Δu| where C did not brake)."""
+def survey(n: int, folder: Path, seed: int = 0, steps: int = 200, qp_solver: str = "osqp") -> list[tuple]:
+    """Rows (case, settings, steps by (Python path, C path), max |Δu| where C did not brake)
+    for the C backend ``qp_solver``; the same random settings for every backend."""
     rng, model, rows = np.random.default_rng(seed), LINEAR_MODEL.step_response(100, TS), []
     for case in range(n):
         make, c, ref, y0, text = _random_case(rng, model)
-        cc = CompiledController(generate(make(), folder / f"s{case}"))
+        twin = make("osqp" if qp_solver == "osqp" else "daqp")
+        cc = CompiledController(generate(twin, folder / f"s{qp_solver}{case}", qp_solver=qp_solver))
         py, plant, y, pairs, diff = make("daqp"), _LinearPlant(LINEAR_MODEL, y0), y0, Counter(), 0.0
         for k in range(steps):
             w = float(ref(k * TS))
@@ -176,10 +178,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="of the survey's random settings")
     args = ap.parse_args()
     if args.survey:
-        with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
-            rows = survey(args.survey, Path(tmp), seed=args.seed)
-        print(Table([Column("case", "d"), Column("settings"), Column("steps (Python path/C path)"),
-                     Column("max |Δu| V, C not braking", ".2g")], rows).to_markdown())
+        for qp_solver in ("osqp", "dual_active_set"):
+            with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:
+                rows = survey(args.survey, Path(tmp), seed=args.seed, qp_solver=qp_solver)
+            print(f"C backend {qp_solver} against DAQP on the same state:\n")
+            print(Table([Column("case", "d"), Column("settings"), Column("steps (Python path/C path)"),
+                         Column("max |Δu| V, C not braking", ".2g")], rows).to_markdown())
+            brakes = sum(int(part.split()[-1]) for r in rows for part in r[2].split(", ") if part.split()[0].endswith("/brake"))
+            print(f"\n{qp_solver}: braking steps {brakes} of {len(rows) * 200}; worst |Δu| where not braking "
+                  f"{max(r[3] for r in rows):.2g} V\n")
         return
     table, targets = [], []
     with tempfile.TemporaryDirectory(prefix="bench_codegen_") as tmp:

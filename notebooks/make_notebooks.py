@@ -457,6 +457,13 @@ integrating model, with the unconstrained closed form (eq 21) as the floor and, 
 user would otherwise pick. A short loop and one round keep this notebook light; the full
 benchmark is `pneumatic-mpc bench` (or `benchmarks/bench_solvers.py`). Times are wall clock
 on this machine, per controller step.
+
+Each row is named for the solver that produced it: `osqp` is OSQP's ADMM through its public
+API (set up once, `update` and `warm_start` per step, OSQP's own polish), `daqp` DAQP's dual
+active-set method (its `Model` kept, hot-started from its working set), the others their
+solvers through qpsolvers; "QP at every step" calls OSQP even where eq 21's plan breaks no
+limit. A row's iterations are its solver's own (OSQP: ADMM iterations; DAQP: working-set
+changes), and the notes under the table say how OSQP's polish ended.
 """),
     code(SETUP + """
 from IPython.display import Markdown, display
@@ -467,9 +474,9 @@ display(Markdown(res.to_markdown()))"""),
     md("""
 ## Distribution of the step time
 
-Box plots on a log scale (whiskers p1-p99), and OSQP's iterations per step over the run:
-its slow steps are those with many iterations, at the setpoint jumps, where the limits start
-or stop binding.
+Box plots on a log scale (whiskers p1-p99), and OSQP's ADMM iterations per step over the
+run: its slow steps are those with many iterations, at the setpoint jumps, where the limits
+start or stop binding.
 """),
     code("""fig = res.plot(plt.figure(figsize=(7, 8)))"""),
     code("""

@@ -66,8 +66,8 @@ plan that misses a limit by a few µV is accepted (the applied move is projected
 STROKE_TOL = 0.05
 """Tolerance (mm) of the check of a plan's predicted stroke rows.
 
-50 µm on a prediction: an ADMM point that OSQP reports converged at ``eps_rel = 1e-5`` on
-rows of magnitude ~500 mm misses them by up to ~0.015 mm (measured); the model's own
+50 µm on a prediction: an ADMM point that OSQP reports converged misses rows of magnitude
+~500 mm by a few hundredths of a millimetre at its default tolerances; the model's own
 prediction error is of the order of a millimetre (``y_margin`` covers that). A plan that
 misses a predicted stroke bound by more is rejected."""
 

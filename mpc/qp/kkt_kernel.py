@@ -1,14 +1,11 @@
 r"""The KKT residuals of a primal-dual pair in one compiled pass.
 
 :meth:`QPProblem.residuals <mpc.qp.problem.QPProblem.residuals>` and
-:meth:`~mpc.qp.problem.QPProblem.is_optimal` (the check every exact answer of the
-constrained DMC passes before it is applied) both come from :func:`kkt_residuals`, so the
+:meth:`~mpc.qp.problem.QPProblem.is_optimal` both come from :func:`kkt_residuals`, so the
 definitions live in one place. Why compiled: written with numpy the check is about fifteen
-array operations on vectors of 20-240 entries; each costs a few microseconds of interpreter
-and dispatch work, and inside a closed loop, where the plant's simulation and the rest of
-the step have run in between, several times that (measured on the solver benchmark's bench
-scenario: 100-240 µs per check in the loop against 20 µs when repeated in isolation). One
-compiled pass over ``P``, ``A`` and the vectors costs a few microseconds either way.
+array operations on short vectors, each paying the interpreter's and numpy's dispatch, and
+inside a closed loop (the plant's simulation and the rest of the step run in between) that
+overhead grows several times; one compiled pass over ``P``, ``A`` and the vectors does not.
 
 The signature is explicit (read-only, any layout, float64), so every caller, whatever the
 flags of its arrays, uses the one compiled version (compiled, or loaded from numba's cache, at

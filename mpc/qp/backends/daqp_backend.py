@@ -19,8 +19,7 @@ settings (an unknown key raises :class:`~mpc.errors.MPCValueError` naming the ac
 After a failure the model is set up again from scratch at the next call.
 
 Calling the model directly instead of ``qpsolvers.solve_problem`` removes the per-call
-conversion and the setup of a new workspace (~100 µs per step measured before, ~10 µs after
-on the benchmark's p = m = 20 problem).
+conversion and the setup of a new workspace at every step.
 """
 
 from __future__ import annotations
