@@ -372,3 +372,21 @@ def test_osqp_prints_nothing_even_where_its_polish_finds_no_active_set(capfd):
     assert out == "" and err == ""
     print("after")   # the real standard output is back
     assert capfd.readouterr().out == "after\n"
+
+
+def test_setting_predicates_accept_exactly_their_documented_ranges():
+    from mpc.qp.backends._common import is_bool, is_int, is_real
+
+    closed, open_ = is_real(0.0, 2.0), is_real(0.0, 2.0, open_lo=True, open_hi=True)
+    assert closed(0.0) and closed(2.0) and closed(1) and closed(np.float64(1.5)) and closed(np.int64(1))
+    assert not open_(0.0) and not open_(2.0) and open_(1e-12) and open_(2.0 - 1e-12)
+    for bad in (-1e-12, 2.0 + 1e-12, math.nan, math.inf, True, "1", None, [1.0]):
+        assert not closed(bad), bad
+    assert is_real(1.0)(1e300) and not is_real(1.0)(0.999)            # no upper end by default
+    ints = is_int(1, 5)
+    assert ints(1) and ints(5) and ints(np.int32(3))
+    for bad in (0, 6, 2.0, True, "3", None):
+        assert not ints(bad), bad
+    assert is_int(0)(10 ** 12) and not is_int(0)(-1)
+    assert is_bool(True) and is_bool(False) and is_bool(0) and is_bool(1) and is_bool(np.bool_(True))
+    assert not is_bool(2) and not is_bool("True") and not is_bool(None)

@@ -75,3 +75,62 @@ def test_a_backend_that_proves_nothing_gets_phase_1_first_after_an_infeasible_st
     assert sol.path == "relaxed"
     assert chain._lp.solves == lp_before + 1 and be.calls == calls + 1   # LP, then only the relaxed QP
     np.testing.assert_allclose(sol.du, first.du, atol=1e-6)
+
+
+def _braking_reference(qp, problem, u_prev):
+    """The three braking plans written out move by move (hold, full slew down, full slew up,
+    each projected by ``clip_move``), and their predicted stroke violations."""
+    c = qp.constraints
+    plans = []
+    for d in (0.0, -min(abs(c.du_min), abs(c.du_max), 10.0), min(abs(c.du_min), abs(c.du_max), 10.0)):
+        u, plan = u_prev, []
+        for _ in range(qp.m):
+            step = c.clip_move(d, u)
+            plan.append(step)
+            u += step
+        plans.append(np.array(plan))
+    rs = problem.structure.rows.stroke
+    A = problem.structure.A_dense[rs]
+    viol = [max(0.0, float(np.max(np.r_[A @ x - problem.u[rs], problem.l[rs] - A @ x]))) for x in plans]
+    return plans, viol
+
+
+@pytest.mark.parametrize("u_prev, f_level", [(5.0, 470.0), (9.8, 470.0), (0.2, -30.0), (5.0, 200.0)])
+def test_the_braking_plan_is_the_one_of_least_predicted_stroke_violation(u_prev, f_level):
+    qp = _qp()
+    problem = qp.problem(np.linspace(f_level - 20.0, f_level + 30.0, qp.p), np.full(qp.p, f_level), u_prev)
+    chain = SolveChain(qp, make_backend("daqp"))
+    got = chain._brake(problem, u_prev)
+    plans, viol = _braking_reference(qp, problem, u_prev)
+    best = int(np.argmin(viol))            # the first on a tie, as min() keeps it
+    np.testing.assert_allclose(got, plans[best], atol=1e-12)
+    assert qp.hard_violation(got, u_prev) <= 1e-12
+
+
+def test_where_phase_1_fails_too_the_chain_brakes_and_counts_it_as_a_fallback(monkeypatch):
+    qp = _qp()
+    bad, _ = _steps(qp)
+
+    class Failing:
+        name = "failing"
+
+        def solve(self, problem, warm=None):
+            from mpc.qp.backends._common import failed
+            return failed(problem, SolveStatus.ERROR, "failing", 0.0, cause="broken on purpose")
+
+    chain = SolveChain(qp, Failing())
+    chain.second = None
+    monkeypatch.setattr(chain._lp, "solve", lambda problem: None)   # HiGHS finds nothing
+    sol = chain.solve(bad, 5.0, None)
+    assert sol.path == "brake" and sol.status is SolveStatus.FALLBACK and sol.cause.startswith("error")
+    plans, viol = _braking_reference(qp, bad, 5.0)
+    np.testing.assert_allclose(sol.du, plans[int(np.argmin(viol))], atol=1e-12)
+    assert sol.objective == pytest.approx(bad.objective(sol.du))
+
+
+def test_without_a_slew_limit_the_braking_plans_move_one_volt_per_sample():
+    c = Constraints(u_min=0.0, u_max=10.0, y_min=0.0, y_max=400.0)
+    qp = DenseQP(dynamic_matrix(random_model(np.random.default_rng(3)), 15, 5), 10.0, c)
+    problem = qp.problem(np.linspace(450.0, 500.0, qp.p), np.full(qp.p, 450.0), 5.0)
+    got = SolveChain(qp, make_backend("daqp"))._brake(problem, 5.0)
+    np.testing.assert_allclose(got, [-1.0] * 5)          # full "slew" down: 1 V per sample

@@ -517,3 +517,41 @@ def test_problem_refuses_vectors_of_the_wrong_length():
         qp.problem(np.zeros(3), np.ones(2), 5.0)
     with pytest.raises(MPCValueError, match="shape"):
         qp.problem(np.zeros(2), np.ones(1), 5.0)
+
+
+def test_row_blocks_are_named_immutable_slices_in_row_order():
+    import copy
+    import pickle
+
+    from mpc.qp import RowBlocks
+
+    rows = RowBlocks(bounds=slice(0, 3), outputs=slice(3, 5))
+    assert rows.bounds == slice(0, 3) and rows.outputs == slice(3, 5)
+    assert rows.names() == ("bounds", "outputs") and rows.all() == (slice(0, 3), slice(3, 5))
+    assert repr(rows) == "RowBlocks(bounds=slice(0, 3, None), outputs=slice(3, 5, None))"
+    same, other = RowBlocks(bounds=slice(0, 3), outputs=slice(3, 5)), RowBlocks(bounds=slice(0, 3))
+    assert rows == same and hash(rows) == hash(same) and rows != other and rows != (slice(0, 3), slice(3, 5))
+    assert hash(rows) != hash(RowBlocks(outputs=slice(3, 5), bounds=slice(0, 3)))   # the order is part of it
+    assert pickle.loads(pickle.dumps(rows)) == rows and copy.deepcopy(rows) == rows
+    with pytest.raises(AttributeError, match="no row block 'stroke'"):
+        rows.stroke
+    with pytest.raises(AttributeError, match="immutable"):
+        rows.bounds = slice(0, 1)
+    with pytest.raises(TypeError, match="row block 'bounds' must be a slice"):
+        RowBlocks(bounds=(0, 3))
+
+
+def test_unconstrained_solution_is_eq_21_with_zero_multipliers_only_where_it_breaks_no_row():
+    G = np.tril(np.ones((6, 4)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    inside = qp.problem(np.full(6, 10.0), np.full(6, 10.2), 5.0)     # a small move: no row binds
+    x, y = qp.unconstrained_solution(inside)
+    np.testing.assert_allclose(x, np.linalg.solve(G.T @ G + np.eye(4), G.T @ np.full(6, 0.2)), atol=1e-12)
+    assert y.shape == (inside.structure.n_rows,) and not y.any()
+    assert inside.is_optimal(x, y)
+    far = qp.problem(np.full(6, 10.0), np.full(6, 400.0), 5.0)        # eq 21 would slew far too fast
+    assert qp.unconstrained_solution(far) is None
+    other = qp.problem(np.full(6, 10.0), np.full(6, 10.2), 5.0)       # not the last problem built
+    qp.problem(np.full(6, 10.0), np.full(6, 400.0), 5.0)
+    x2, _ = qp.unconstrained_solution(other)
+    np.testing.assert_allclose(x2, x, atol=1e-12)

@@ -3,8 +3,11 @@
 
 Every backend module defines ``NAME``, ``is_available() -> bool`` and a class ``Backend``
 with ``Backend(settings: Mapping | None)`` and ``Backend.solve(problem, warm) -> Solution``.
-A backend may keep state between calls (OSQP sets its matrices up once and afterwards only
-updates the vectors); :func:`solve_qp` is the one-shot form of the same signature.
+A backend translates and nothing else: it hands the problem to its solver's public API and
+the answer back (status, ``x``, ``y``, iterations); verifying and falling back happen once, in
+:class:`mpc.qp.chain.SolveChain`. A backend may keep state between calls (OSQP and DAQP set
+their matrices up once and afterwards only update the vectors); :func:`solve_qp` is the
+one-shot form of the same signature.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ class QPBackend(Protocol):
     # optional: ``proves_infeasibility = True`` says that an infeasible hard QP costs the
     # backend no more than a feasible one (an active-set method proves it in a few steps,
     # where an ADMM or interior-point solver spends its whole budget); the chain then tries
-    # the backend before phase 1 even after an infeasible step (osqp, daqp, quadprog)
+    # the backend before phase 1 even after an infeasible step (daqp, quadprog)
 
 
 def _module(name: str) -> Any:
