@@ -189,7 +189,7 @@ class SolveChain:
         relaxed = _call(self.backend, target, warm)
         why = self._reject(relaxed, target, u_prev)
         if why is None:
-            return self._as_accepted(relaxed, mv, True)
+            return self._as_relaxed(relaxed, mv)
         return self._fallback(target, u_prev, warm, mv, True, why, relaxed)
 
     def _phase1(self, problem: QPProblem) -> MinimumViolation | None:
@@ -213,10 +213,9 @@ class SolveChain:
             return f"error: stroke rows violated by {s:.3g} mm"
         return None
 
-    def _as_accepted(self, sol: Solution, mv: MinimumViolation | None, relaxed: bool) -> Solution:
-        """The backend's accepted solution, marked as a relaxation when it is one."""
-        if not relaxed or mv is None:
-            return sol
+    def _as_relaxed(self, sol: Solution, mv: MinimumViolation) -> Solution:
+        """The backend's accepted answer to the relaxed QP, marked as a relaxation (and, with
+        hard stroke limits, as a fallback)."""
         if self._soft:
             return _with(sol, path="relaxed", slack=mv.peak)
         return _with(sol, status=SolveStatus.FALLBACK, cause="infeasible: hard stroke limits cannot be met",

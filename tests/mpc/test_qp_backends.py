@@ -390,3 +390,37 @@ def test_setting_predicates_accept_exactly_their_documented_ranges():
     assert is_int(0)(10 ** 12) and not is_int(0)(-1)
     assert is_bool(True) and is_bool(False) and is_bool(0) and is_bool(1) and is_bool(np.bool_(True))
     assert not is_bool(2) and not is_bool("True") and not is_bool(None)
+
+
+def test_osqp_takes_a_new_model_s_matrices_in_place_and_solves_the_new_qp():
+    from mpc.dmc import dynamic_matrix
+    from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
+
+    sr = LINEAR_MODEL.step_response(100, 0.01)
+    qp = DenseQP(dynamic_matrix(sr, 20, 10), 80.0, BENCHMARK_CONSTRAINTS)
+    be = make_backend("osqp")
+    assert be.update_structure(qp.structure) is False                 # nothing set up yet
+    f, w = np.full(20, 100.0), np.full(20, 106.0)                      # a small move: no limit binds
+    be.solve(qp.problem(f, w, 5.0))
+    assert qp.replace_G(1.7 * qp.G) is True                            # same pattern, new values
+    assert be.update_structure(qp.structure) is True and be.matrix_updates == 1 and be.setups == 1
+    pr = qp.problem(f, w, 5.0)
+    got, ref = be.solve(pr), solve_qp(pr, "daqp")
+    assert be.setups == 1 and got.status == "solved"
+    np.testing.assert_allclose(got.du, ref.du, atol=1e-4)              # the new QP, not the old one
+    old = DenseQP(dynamic_matrix(sr, 20, 10), 80.0, BENCHMARK_CONSTRAINTS).problem(f, w, 5.0)
+    assert np.abs(solve_qp(old, "daqp").du - ref.du).max() > 1e-2      # ... which differs from it
+    near = (np.full(20, 470.0), np.full(20, 520.0))                     # the stroke rows (G) bind
+    pr = qp.problem(*near, 5.0)
+    got, ref = be.solve(pr), solve_qp(pr, "daqp")
+    np.testing.assert_allclose(got.du, ref.du, atol=1e-4)
+    assert np.abs(solve_qp(DenseQP(dynamic_matrix(sr, 20, 10), 80.0, BENCHMARK_CONSTRAINTS).problem(*near, 5.0),
+                           "daqp").du - ref.du).max() > 1e-2
+    other = DenseQP(dynamic_matrix(sr, 20, 5), 80.0, BENCHMARK_CONSTRAINTS)   # another pattern
+    assert be.update_structure(other.structure) is False and be.matrix_updates == 1
+    pa = qp.structure
+    import dataclasses
+    import scipy.sparse as sp
+    A2 = sp.csc_matrix(pa.A_dense + np.eye(*pa.A_dense.shape) * 0.0)
+    A2.eliminate_zeros()
+    assert be.update_structure(dataclasses.replace(pa, A=A2[:, ::-1].tocsc())) is False   # same P, other A

@@ -134,3 +134,56 @@ def test_without_a_slew_limit_the_braking_plans_move_one_volt_per_sample():
     problem = qp.problem(np.linspace(450.0, 500.0, qp.p), np.full(qp.p, 450.0), 5.0)
     got = SolveChain(qp, make_backend("daqp"))._brake(problem, 5.0)
     np.testing.assert_allclose(got, [-1.0] * 5)          # full "slew" down: 1 V per sample
+
+
+def test_projected_plan_accumulates_the_command_and_zeroes_non_finite_moves():
+    from mpc.qp.chain import projected_plan
+
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5)
+    got = projected_plan(np.array([0.4, 0.9, np.nan, 0.5, 0.5, -np.inf, -2.0]), 9.0, c)
+    # 9.0 -> 9.4 -> 9.9 (slew 0.5) -> 9.9 (NaN: hold) -> 10.0 (range) -> 10.0 -> 10.0 (-inf: hold) -> 9.5
+    np.testing.assert_allclose(got, [0.4, 0.5, 0.0, 0.1, 0.0, 0.0, -0.5], atol=1e-12)
+    assert projected_plan(np.array([3.0]), 5.0, c)[0] == 0.5
+
+
+def test_a_fallback_plan_carries_its_objective_problem_and_the_failed_solve_s_counts(monkeypatch):
+    qp = _qp()
+    bad, _ = _steps(qp)
+
+    class Failing:
+        name = "failing"
+
+        def solve(self, problem, warm=None):
+            from dataclasses import replace
+            from mpc.qp.backends._common import failed
+            return replace(failed(problem, SolveStatus.ITERATION_LIMIT, "failing", 0.0, iterations=77,
+                                  cause="out of budget"), solve_time=0.25)
+
+    chain = SolveChain(qp, Failing())
+    chain.second = None
+    monkeypatch.setattr(chain._lp, "solve", lambda problem: None)
+    sol = chain.solve(bad, 5.0, None)
+    assert sol.path == sol.backend == "brake" and sol.iterations == 77 and sol.solve_time == 0.25
+    assert sol.slack == 0.0 and sol.problem is bad and sol.x is not None
+    assert sol.x.dtype == np.float64 and np.array_equal(sol.x, sol.du) and sol.x is not sol.du
+    assert sol.objective == pytest.approx(bad.objective(sol.du)) and sol.cause.startswith("iteration_limit")
+
+
+def test_the_exact_second_solver_s_answer_keeps_the_relaxation_s_slack_only_when_relaxed():
+    qp = _qp()
+    bad, good = _steps(qp)
+
+    class Refused:   # an answer the chain must refuse: it breaks the slew limit
+        name = "refused"
+
+        def solve(self, problem, warm=None):
+            from mpc.qp.backends._common import solved
+            return solved(problem, np.full(problem.structure.n, 5.0), "refused", 0.0, 1)
+
+    chain = SolveChain(qp, Refused())
+    relaxed = chain.solve(bad, 5.0, None)
+    assert relaxed.path == "exact_fallback" and relaxed.slack > 0.0 and relaxed.cause.startswith("error")
+    chain = SolveChain(qp, Refused())
+    active = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0)   # feasible, the slew limit binds
+    hard = chain.solve(active, 5.0, None)
+    assert hard.path == "exact_fallback" and hard.slack == 0.0
