@@ -424,3 +424,26 @@ def test_osqp_takes_a_new_model_s_matrices_in_place_and_solves_the_new_qp():
     A2 = sp.csc_matrix(pa.A_dense + np.eye(*pa.A_dense.shape) * 0.0)
     A2.eliminate_zeros()
     assert be.update_structure(dataclasses.replace(pa, A=A2[:, ::-1].tocsc())) is False   # same P, other A
+
+
+@pytest.mark.parametrize("name", ["osqp", "daqp", "quadprog", "proxqp"])
+def test_a_qp_without_rows_is_eq_21_named_for_the_backend_with_an_empty_dual(name):
+    qp = DenseQP(np.tril(np.ones((6, 4))), 2.0, Constraints())
+    pr = qp.problem(np.zeros(6), np.full(6, 3.0), 0.0)
+    assert pr.structure.n_rows == 0
+    sol = make_backend(name).solve(pr)
+    assert sol.status == "solved" and sol.backend == name and sol.iterations == 0
+    assert sol.y is not None and sol.y.shape == (0,)
+    np.testing.assert_allclose(sol.du, qp.unconstrained_plan(pr), atol=1e-12)
+
+
+def test_same_pattern_needs_equal_shape_column_pointers_and_row_indices():
+    import scipy.sparse as sp
+    from mpc.qp.backends.osqp_backend import _same_pattern
+
+    a = sp.csc_matrix(np.array([[1.0, 0.0], [0.0, 2.0]]))
+    assert _same_pattern(a, sp.csc_matrix(np.array([[3.0, 0.0], [0.0, 4.0]])))
+    assert not _same_pattern(a, sp.csc_matrix(np.array([[0.0, 2.0], [1.0, 0.0]])))    # same indptr, other rows
+    assert not _same_pattern(a, sp.csc_matrix(np.array([[1.0, 1.0], [0.0, 2.0]])))    # another indptr
+    tall = sp.csc_matrix((a.data, a.indices, a.indptr), shape=(3, 2))                  # same arrays, other shape
+    assert not _same_pattern(a, tall)

@@ -555,3 +555,18 @@ def test_unconstrained_solution_is_eq_21_with_zero_multipliers_only_where_it_bre
     qp.problem(np.full(6, 10.0), np.full(6, 400.0), 5.0)
     x2, _ = qp.unconstrained_solution(other)
     np.testing.assert_allclose(x2, x, atol=1e-12)
+
+
+def test_residuals_take_integer_lists_and_refuse_vectors_of_the_wrong_length():
+    import dataclasses
+
+    G = np.tril(np.ones((4, 2)))
+    qp = DenseQP(G, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=10.0))
+    pr = qp.problem(np.full(4, 9.0), np.full(4, 40.0), 5.0)
+    k = pr.structure.n_rows
+    r = pr.residuals([0, 0], [0] * k)                       # ints: converted, the compiled kernel's types
+    assert r == pr.residuals(np.zeros(2), np.zeros(k)) and pr.is_optimal([0, 0], [0] * k) is False
+    for bad in (dataclasses.replace(pr, u=pr.u[:-1]), dataclasses.replace(pr, l=pr.l[:-1]),
+                dataclasses.replace(pr, q=pr.q[:-1])):
+        with pytest.raises(MPCValueError, match="must have shape"):
+            bad.residuals(np.zeros(2), np.zeros(k))

@@ -87,3 +87,48 @@ def test_bench_scenario_stays_within_one_mm_of_the_bound_with_speed_margins(iden
     t_end = sum(d for _, d in BENCHMARK_REFERENCE[:4])
     assert float(np.interp(t_end - 0.02, tr.t, tr.y)) == pytest.approx(470.0, abs=1.5)
     assert np.all(np.isfinite(tr.u)) and np.all(np.abs(np.diff(tr.u)) <= c.du_max + 1e-9)
+
+
+def _sm(rest, up_moving, lo_moving, gain_up=0.0, gain_lo=0.0):
+    """Speed margins for 4 steps: ``rest`` (upper and lower) at rest, the given upper and lower
+    offsets per step when moving up (speed > 1 mm per sample), constant relative gains."""
+    p = 4
+    upper = np.vstack([np.full(p, rest), np.full(p, rest), up_moving])
+    lower = np.vstack([np.full(p, rest), np.full(p, rest), lo_moving])
+    return SpeedMargins(edges=np.array([1.0]), upper=upper, lower=lower, upper_gain=np.full((3, p), gain_up),
+                        lower_gain=np.full((3, p), gain_lo), quantile=0.99, samples=np.ones(3))
+
+
+@pytest.mark.parametrize("y_min, y_max, up, lo", [
+    (100.0, 110.0, [7.0, 2.0, 5.0, 7.0], [5.0, 5.0, 5.0, 5.0]),      # totals 12, 7, 10 (= band), 12
+    (100.0, 100.5, [0.3, 0.1, 0.3, 0.3], [0.5, 0.1, 0.2, 0.5]),      # a band below 1 mm
+])
+def test_only_the_steps_whose_margins_cross_shrink_in_proportion(y_min, y_max, up, lo):
+    G = np.tril(np.ones((4, 2)))
+    c = Constraints(u_min=0.0, u_max=10.0, y_min=y_min, y_max=y_max)
+    qp = DenseQP(G, 1.0, c, y_margin=_sm(0.05, np.array(up), np.array(lo)))
+    f = np.full(4, y_min + 0.25 * (y_max - y_min))
+    pr = qp.problem(f, f, 5.0, speed=3.0, y=float(f[0]))
+    rows = qp.structure.rows.stroke
+    band = y_max - y_min
+    up, lo = np.array(up), np.array(lo)
+    total = up + lo
+    scale = np.where(total > band, band * (1.0 - 1e-9) / total, 1.0)
+    np.testing.assert_allclose(pr.u[rows], y_max - up * scale - f, rtol=0, atol=1e-12)   # (1e-9 of the band
+    np.testing.assert_allclose(pr.l[rows], y_min + lo * scale - f, rtol=0, atol=1e-12)   # tells a step apart)
+    assert np.all(pr.l[rows] <= pr.u[rows])
+
+
+def test_whether_margins_may_cross_counts_offsets_and_relative_overruns_over_the_band():
+    from mpc.qp.dense_dmc import _margins_may_cross
+
+    c = Constraints(y_min=1000.0, y_max=1010.0)                       # band 10 mm, far from 0
+    small = np.full(4, 1.0)
+    assert not _margins_may_cross(_sm(0.5, small, small), c)          # offsets 1 + 1 < 10
+    assert _margins_may_cross(_sm(0.5, np.full(4, 6.0), np.full(4, 5.0)), c)   # 6 + 5 > 10
+    # relative overruns c/(1+c)·band: 0.5/1.5·10 + 1 = 4.3 (no), 3/4·10 + 1/2·10 = 12.5 (yes)
+    assert not _margins_may_cross(_sm(0.5, small, small, gain_up=0.5), c)
+    assert _margins_may_cross(_sm(0.5, small, small, gain_up=3.0, gain_lo=1.0), c)
+    assert not _margins_may_cross(_sm(0.5, small, small, gain_lo=9.0), c)    # 1 + 9/10·10 = 10: not more
+    assert _margins_may_cross(_sm(0.5, small, small, gain_lo=9.5), c)        # 1 + 9.5/10.5·10 > 10
+    assert not _margins_may_cross(_sm(0.5, small, small), Constraints(y_max=1010.0))  # one limit: no band
