@@ -447,3 +447,75 @@ def test_same_pattern_needs_equal_shape_column_pointers_and_row_indices():
     assert not _same_pattern(a, sp.csc_matrix(np.array([[1.0, 1.0], [0.0, 2.0]])))    # another indptr
     tall = sp.csc_matrix((a.data, a.indices, a.indptr), shape=(3, 2))                  # same arrays, other shape
     assert not _same_pattern(a, tall)
+
+
+class _FakeOSQP:
+    """Stands in for the set-up ``osqp.OSQP`` object: raises, or answers with a given status."""
+
+    def __init__(self, status_val=None, raises=None):
+        self.status_val, self.raises = status_val, raises
+
+    def update(self, **kw):
+        pass
+
+    def warm_start(self, **kw):
+        pass
+
+    def solve(self, raise_error=True):
+        import types
+        assert raise_error is False        # the backend never lets osqp raise for a failed solve
+        if self.raises is not None:
+            raise self.raises
+        info = types.SimpleNamespace(status_val=self.status_val, status="fake status", status_polish=0, iter=7,
+                                     obj_val=0.0)
+        return types.SimpleNamespace(info=info, x=np.zeros(4), y=None)
+
+
+def _osqp_with(fake):
+    qp = DenseQP(np.tril(np.ones((6, 4))), 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    pr = qp.problem(np.full(6, 10.0), np.full(6, 400.0), 5.0)
+    be = make_backend("osqp")
+    be.prepare(pr)
+    be._solver = fake
+    return be, pr
+
+
+def test_an_exception_inside_osqp_becomes_an_error_solution_and_the_next_solve_sets_up_afresh():
+    be, pr = _osqp_with(_FakeOSQP(raises=RuntimeError("workspace broken")))
+    sol = be.solve(pr)
+    assert sol.status is SolveStatus.ERROR and sol.backend == "osqp" and sol.problem is pr
+    assert sol.cause == "RuntimeError: workspace broken" and np.isnan(sol.du).all() and sol.du.shape == (4,)
+    assert be._solver is None and be.setups == 1
+    again = be.solve(pr)
+    assert again.status is SolveStatus.SOLVED and be.setups == 2
+
+
+def test_osqp_statuses_map_to_the_solution_status_and_an_unknown_one_is_an_error():
+    import osqp
+
+    S = osqp.SolverStatus
+    for val, status in ((S.OSQP_MAX_ITER_REACHED, SolveStatus.ITERATION_LIMIT),
+                        (S.OSQP_SOLVED_INACCURATE, SolveStatus.INACCURATE),
+                        (S.OSQP_PRIMAL_INFEASIBLE, SolveStatus.INFEASIBLE),
+                        (S.OSQP_TIME_LIMIT_REACHED, SolveStatus.TIME_LIMIT),
+                        (S.OSQP_DUAL_INFEASIBLE, SolveStatus.ERROR)):
+        be, pr = _osqp_with(_FakeOSQP(status_val=int(val)))
+        sol = be.solve(pr)
+        assert sol.status is status and sol.backend == "osqp" and sol.iterations == 7
+        assert sol.cause == "fake status" and np.isnan(sol.du).all()
+
+
+def test_osqp_starts_from_the_given_primal_point_not_from_its_last_iterate():
+    # solve A, then B from B's exact answer: at once; from zeros (or A's answer): many iterations
+    from mpc.qp import WarmStart
+
+    qp = DenseQP(np.tril(np.ones((8, 4))) * 3.0, 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_max=100.0))
+    a = qp.problem(np.full(8, 90.0), np.full(8, 140.0), 5.0)
+    b = qp.problem(np.full(8, 10.0), np.full(8, 12.0), 5.0)
+    ref = solve_qp(b, "daqp")
+    be = make_backend("osqp", {"polishing": False})
+    be.solve(a)
+    hot = be.solve(b, WarmStart(ref.x, ref.y))
+    be.solve(a)
+    cold = be.solve(b, WarmStart(np.zeros(4), ref.y))
+    assert hot.iterations < cold.iterations

@@ -187,3 +187,31 @@ def test_the_exact_second_solver_s_answer_keeps_the_relaxation_s_slack_only_when
     active = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0)   # feasible, the slew limit binds
     hard = chain.solve(active, 5.0, None)
     assert hard.path == "exact_fallback" and hard.slack == 0.0
+
+
+class _Failing:
+    name = "failing"
+
+    def solve(self, problem, warm=None):
+        from mpc.qp.backends._common import failed
+        return failed(problem, SolveStatus.ERROR, "failing", 0.0, cause="broken on purpose")
+
+
+def test_where_both_solvers_fail_the_phase_1_plan_is_applied_with_its_violation_as_slack():
+    qp = _qp()
+    bad, _ = _steps(qp)
+    chain = SolveChain(qp, _Failing())
+    chain.second = _Failing()
+    sol = chain.solve(bad, 5.0, None)
+    mv = chain._lp.solve(qp.relaxed(bad, np.zeros(qp.p), np.zeros(qp.p)))
+    assert sol.path == "min_violation" and sol.status is SolveStatus.FALLBACK and sol.cause.startswith("error")
+    np.testing.assert_allclose(sol.du, mv.x, atol=1e-9)
+    assert sol.slack == pytest.approx(mv.peak) and sol.slack > 0.0
+    # a feasible step where both fail: phase 1 says the hard problem is feasible; its plan then
+    # breaks no stroke row and the slack is that plan's (zero) violation
+    feasible = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0)
+    sol = SolveChain(qp, _Failing())
+    sol.second = _Failing()
+    got = sol.solve(feasible, 5.0, None)
+    assert got.path == "min_violation" and got.slack == pytest.approx(0.0, abs=1e-6)
+    assert qp.hard_violation(got.du, 5.0) <= 1e-9
