@@ -513,9 +513,54 @@ def test_osqp_starts_from_the_given_primal_point_not_from_its_last_iterate():
     a = qp.problem(np.full(8, 90.0), np.full(8, 140.0), 5.0)
     b = qp.problem(np.full(8, 10.0), np.full(8, 12.0), 5.0)
     ref = solve_qp(b, "daqp")
-    be = make_backend("osqp", {"polishing": False})
-    be.solve(a)
-    hot = be.solve(b, WarmStart(ref.x, ref.y))
-    be.solve(a)
-    cold = be.solve(b, WarmStart(np.zeros(4), ref.y))
-    assert hot.iterations < cold.iterations
+    runs = []
+    for x0 in (ref.x, np.zeros(4), None):
+        be = make_backend("osqp", {"polishing": False})   # the same history for each start
+        be.solve(a)
+        runs.append(be.solve(b, WarmStart(ref.x, ref.y) if x0 is None else WarmStart(x0, ref.y)))
+    hot, cold, again = runs
+    assert hot.iterations < cold.iterations and again.iterations == hot.iterations
+    assert hot.objective == pytest.approx(b.objective(hot.x), rel=1e-9)   # OSQP's own objective, at its x
+    assert hot.y is not None and hot.y.shape == (b.structure.n_rows,) and hot.x.dtype == np.float64
+
+
+def test_daqp_reports_its_iterations_and_recovers_from_a_failed_update():
+    from mpc.dmc import dynamic_matrix
+    from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
+
+    qp = DenseQP(dynamic_matrix(LINEAR_MODEL.step_response(100, 0.01), 20, 10), 80.0, BENCHMARK_CONSTRAINTS)
+    pr = qp.problem(np.full(20, 100.0), np.full(20, 400.0), 5.0)
+    be = make_backend("daqp")
+    first = be.solve(pr)
+    assert first.status == "solved" and isinstance(first.iterations, int) and first.iterations >= 1
+    model = be._model
+
+    class Refusing:   # the kept model refuses its update once (a negative DAQP flag)
+        def __init__(self, inner):
+            self.inner = inner
+
+        def update(self, **kw):
+            return -3
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    be._model = Refusing(model)
+    bad = be.solve(pr)
+    assert bad.status is SolveStatus.ERROR and bad.backend == "daqp" and "DAQP update failed (exitflag -3)" in bad.cause
+    assert be._model is None                                  # set up afresh next time
+    again = be.solve(pr)
+    assert again.status == "solved" and be.setups == 2
+    np.testing.assert_allclose(again.du, first.du, atol=1e-12)
+
+
+def test_a_failed_solution_has_nan_moves_no_cause_by_default_and_its_elapsed_time():
+    import time
+    from mpc.qp.backends._common import failed
+
+    qp = DenseQP(np.tril(np.ones((4, 2))), 1.0, Constraints(u_min=0.0, u_max=10.0))
+    pr = qp.problem(np.zeros(4), np.zeros(4), 5.0)
+    t0 = time.perf_counter()
+    sol = failed(pr, SolveStatus.ERROR, "x", t0)
+    assert sol.cause == "" and sol.iterations == -1 and np.isnan(sol.du).all() and sol.problem is pr
+    assert 0.0 <= sol.solve_time <= time.perf_counter() - t0

@@ -9,6 +9,7 @@ from mpc import Constraints
 from mpc.dmc import dynamic_matrix
 from mpc.qp import DenseQP, SolveStatus, make_backend
 from mpc.qp.chain import SolveChain
+from mpc.qp.min_violation import MinimumViolationLP
 
 from _mpc_qp_cases import random_model
 
@@ -215,3 +216,27 @@ def test_where_both_solvers_fail_the_phase_1_plan_is_applied_with_its_violation_
     got = sol.solve(feasible, 5.0, None)
     assert got.path == "min_violation" and got.slack == pytest.approx(0.0, abs=1e-6)
     assert qp.hard_violation(got.du, 5.0) <= 1e-9
+
+
+@pytest.mark.parametrize("du_min, du_max, step", [(-0.2, 0.4, 0.2), (-0.4, 0.2, 0.2), (-20.0, 20.0, 10.0)])
+def test_the_braking_plans_slew_at_the_smaller_slew_limit_and_at_most_10_v(du_min, du_max, step):
+    c = Constraints(u_min=-100.0, u_max=100.0, du_min=du_min, du_max=du_max, y_min=0.0, y_max=400.0)
+    qp = DenseQP(dynamic_matrix(random_model(np.random.default_rng(3)), 15, 5), 10.0, c)
+    high = qp.problem(np.linspace(450.0, 500.0, qp.p), np.full(qp.p, 450.0), 0.0)
+    low = qp.problem(np.linspace(-50.0, -10.0, qp.p), np.full(qp.p, -40.0), 0.0)
+    chain = SolveChain(qp, make_backend("daqp"))
+    np.testing.assert_allclose(chain._brake(high, 0.0), [-step] * 5)
+    np.testing.assert_allclose(chain._brake(low, 0.0), [step] * 5)
+
+
+def test_phase_1_follows_a_rebuilt_structure():
+    qp = _qp()
+    chain = SolveChain(qp, make_backend("daqp"))
+    old = chain._lp
+    G = qp.G.copy()
+    assert qp.replace_G(np.vstack([G[1:], G[-1:]])) in (True, False)   # another model
+    bad, _ = _steps(qp)
+    mv = chain._phase1(bad)
+    assert chain._lp.structure is bad.structure and (chain._lp is not old) == (old.structure is not bad.structure)
+    ref = MinimumViolationLP(bad.structure).solve(bad)
+    np.testing.assert_allclose(mv.x, ref.x, atol=1e-9)

@@ -131,4 +131,6 @@ def test_whether_margins_may_cross_counts_offsets_and_relative_overruns_over_the
     assert _margins_may_cross(_sm(0.5, small, small, gain_up=3.0, gain_lo=1.0), c)
     assert not _margins_may_cross(_sm(0.5, small, small, gain_lo=9.0), c)    # 1 + 9/10·10 = 10: not more
     assert _margins_may_cross(_sm(0.5, small, small, gain_lo=9.5), c)        # 1 + 9.5/10.5·10 > 10
+    assert _margins_may_cross(_sm(0.5, small, small, gain_up=9.5), c)        # the same from above
+    assert not _margins_may_cross(_sm(0.5, small, small, gain_up=2.0), c)    # 2/3·10 + 1 < 10
     assert not _margins_may_cross(_sm(0.5, small, small), Constraints(y_max=1010.0))  # one limit: no band
