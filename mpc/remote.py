@@ -59,7 +59,7 @@ from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
 from .errors import MPCTypeError, MPCValueError
 from .measurement_guard import LinkGuard
 
-__all__ = ["run_remote", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
+__all__ = ["run_remote", "run_link", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
 
 logger = logging.getLogger(__name__)
 
@@ -252,6 +252,11 @@ class _Link:
         self.anchor = min(self.anchor, now - j * self.Ts_ns)
         self.buffer[j] = pkt
 
+    @property
+    def last_sequence(self) -> int:
+        """Sequence number of the last packet sent (the bench echoes it as ``ref``)."""
+        return self.codec.last_sequence
+
     def close(self) -> None:
         self.sock.close()
 
@@ -335,8 +340,59 @@ def run_remote(
     LinkTimeoutError
         No measurement within ``connect_timeout``.
     """
+    Ts = _check_args(controller, Ts, wait, u_safe, max_losses, connect_timeout)[0]
+    link = _Link(address, key, Ts)
+    try:
+        return run_link(controller, link, reference, duration, Ts=Ts, max_losses=max_losses, wait=wait,
+                        u_safe=u_safe, y_range=y_range, preview=preview, connect_timeout=connect_timeout,
+                        label=label)
+    finally:
+        link.close()
+
+
+def run_link(
+    controller: Any,
+    link: Any,
+    reference: Any,
+    duration: float | None = None,
+    *,
+    Ts: float = 0.01,
+    max_losses: int = 10,
+    wait: float = 0.5,
+    u_safe: float = 5.0,
+    y_range: tuple[float, float] | None = None,
+    preview: bool = False,
+    connect_timeout: float = 2.0,
+    label: str | None = None,
+) -> RemoteTrajectory:
+    """:func:`run_remote`'s loop, guard, safe stop and statistics over any link.
+
+    The link (the UDP one of :func:`run_remote`, or :class:`link.opcua.OpcUaLink`) is an
+    object with ``connect(timeout)`` (pair, wait for the first finite measurement and buffer
+    it as sample 0), ``wait_for(j, deadline_ns)`` and ``poll(until_ns)``, a ``buffer`` of
+    :class:`plant.hil_protocol.Packet` measurements keyed by trajectory sample, ``k0`` (the
+    bench's sample number of trajectory sample 0), ``anchor`` and ``Ts_ns`` (the schedule),
+    ``send(kind, index, value, basis, status) -> ns``, ``last_sequence`` (the number the
+    bench will echo for the last command sent, or None if it cannot be known) and ``drops``
+    (:class:`plant.hil_protocol.DropCounters`). The caller opens and closes it.
+
+    Parameters
+    ----------
+    controller : object
+        As for :func:`run_remote`.
+    link : object
+        The link (above).
+    reference, duration, Ts, max_losses, wait, u_safe, y_range, preview, connect_timeout, label
+        As for :func:`run_remote`; ``Ts`` must be the link's period.
+
+    Returns
+    -------
+    RemoteTrajectory
+    """
     Ts, wait, u_safe, max_losses, connect_timeout = _check_args(
         controller, Ts, wait, u_safe, max_losses, connect_timeout)
+    if getattr(link, "Ts_ns", None) != int(round(Ts * 1e9)):
+        raise MPCValueError(f"Ts = {Ts:g} s differs from the link's sampling period")
     n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
     horizon = getattr(controller, "p", None) if preview else None
@@ -344,15 +400,11 @@ def run_remote(
         horizon = None
     guard = LinkGuard(controller, max_losses=max_losses, y_range=y_range)
     u_init = check_real("u_init", getattr(controller, "u_prev", getattr(controller, "u0", u_safe)))
-    link = _Link(address, key, Ts)
-    try:
-        link.connect(connect_timeout)
-        with frozen_heap():   # no full collection of the whole heap inside the loop (mpc.heap)
-            rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
-        for _ in range(3):                          # UDP: say it more than once
-            link.send(Kind.BYE)
-    finally:
-        link.close()
+    link.connect(connect_timeout)
+    with frozen_heap():   # no full collection of the whole heap inside the loop (mpc.heap)
+        rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
+    for _ in range(3):                          # UDP: say it more than once
+        link.send(Kind.BYE)
     m = len(rec["u"])
     report = LinkReport(drops=link.drops.as_dict(), bad_samples=dict(guard.counts),
                         substituted=guard.substituted, nonfinite_commands=rec["nonfinite"], skipped=rec["skipped"],
@@ -440,7 +492,7 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
                 u = basis
             y_last = y
         t_sent = link.send(Kind.COMMAND, link.k0 + j, u, basis)
-        fb.sent(u, link.codec.last_sequence)
+        fb.sent(u, link.last_sequence)
         late = t_sent - (link.anchor + (j + 1) * Ts_ns)
         rec["misses"] += int(late > 0)
         _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw),

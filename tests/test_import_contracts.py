@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("plant", "identification", "mpc")
+PACKAGES = ("plant", "identification", "link", "mpc")
 LINT = "from importlinter.cli import lint_imports; raise SystemExit(lint_imports(no_cache=True, no_logo=True))"
 
 
@@ -27,7 +27,7 @@ def _lint(folder: Path) -> subprocess.CompletedProcess:
 def test_the_repository_keeps_every_import_contract():
     res = _lint(ROOT)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "0 broken" in res.stdout and "3 kept" in res.stdout
+    assert "0 broken" in res.stdout and "4 kept" in res.stdout
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +48,9 @@ def copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("mpc/dmc.py", "from .experiments import compare_controllers\n", "Inside mpc"),
         ("mpc/experiments/trials.py", "from .. import cli\n", "Inside mpc"),
         ("mpc/closed_loop.py", "from plant.cylinder import PneumaticCylinder\n", "plant protocol"),
+        ("plant/hil_valve.py", "from link.opcua import model\n", "Packages are layered"),
+        ("link/opcua/bench.py", "from mpc.remote import run_link\n", "link package imports only plant"),
+        ("link/opcua/model.py", "import identification\n", "link package imports only plant"),
     ],
 )
 def test_a_wrong_way_import_breaks_a_contract(copy, module, line, broken):
