@@ -261,13 +261,24 @@ class OpcUaBenchServer:
             raise _REFUSAL_STATUS[exc.counter]() from None
         node_data.attributes[attr].value = value
 
-    def _on_reset(self, parent: Any) -> None:
+    async def _on_reset(self, parent: Any) -> None:
         logger.info("Reset called")
         self.bench.reset(self._now())
+        await self._publish_command_state()
 
-    def _on_safe_stop(self, parent: Any) -> None:
+    async def _on_safe_stop(self, parent: Any) -> None:
         logger.info("SafeStop called")
         self.bench.safe_stop(self._now())
+        await self._publish_command_state()
+
+    async def _publish_command_state(self) -> None:
+        """``Status`` and ``CommandInForce`` at once (a method changed them between samples)."""
+        snap = self.bench.snapshot()
+        ts = datetime.now(timezone.utc)
+        for name, v, vt in (("CommandInForce", snap.command_in_force, ua.VariantType.Double),
+                            ("Status", snap.status.value, ua.VariantType.String)):
+            await self._server.write_attribute_value(
+                self._nodes[name].nodeid, ua.DataValue(ua.Variant(v, vt), SourceTimestamp=ts, ServerTimestamp=ts))
 
     # ------------------------------------------------------------------ running
     async def _publish(self, snap: Any) -> None:
@@ -343,8 +354,27 @@ class OpcUaBenchServer:
                 pass
             self._task = None
         if self._server is not None:
-            await self._server.stop()
-            self._server = None
+            server, self._server = self._server, None
+            stopped = asyncio.Event()
+            closer = asyncio.create_task(self._close_connections(server, stopped))
+            try:
+                await server.stop()
+            finally:
+                stopped.set()
+                await closer
+
+    @staticmethod
+    async def _close_connections(server: Server, stopped: asyncio.Event) -> None:
+        """Close client connections until ``server.stop()`` returns: a client that
+        reconnects at once (``auto_reconnect``) would otherwise keep its listening socket
+        waiting for that connection to end."""
+        while not stopped.is_set():
+            for transport in list(server.iserver.asyncio_transports):
+                transport.close()
+            try:
+                await asyncio.wait_for(stopped.wait(), 0.05)
+            except asyncio.TimeoutError:
+                pass
 
     def start(self, max_samples: int | None = None, timeout: float = 30.0) -> "OpcUaBenchServer":
         """Serve in a daemon thread with its own event loop; return once listening.
