@@ -43,6 +43,7 @@ from .experiments import run_limits_demo, run_paper_trials
 from .experiments.adaptation import run_adaptation_demo
 from .experiments.margins import bench_speed_margins
 from .experiments.hil import make_controller, run_hil, run_over_link, serve_bench, write_report
+from .cli_opcua import CliHelpers, add_opcua_parser
 from .experiments.demo import (
     identification_summary,
     model_name,
@@ -677,6 +678,9 @@ def build_parser() -> argparse.ArgumentParser:
     adapt.add_argument("--no-nmpc", action="store_true", help="skip the NMPC row")
     adapt.set_defaults(func=_cmd_adapt)
     _add_hil_parser(sub)
+    add_opcua_parser(sub, CliHelpers(common=_common, controller_factory=_hil_factory, finish=_hil_finish,
+                                     reference=_reference, positive_float=_positive_float,
+                                     positive_int=_positive_int, nonneg_int=_nonneg_int))
     _add_sweep_parser(sub)
     return parser
 

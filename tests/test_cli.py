@@ -26,7 +26,7 @@ def test_the_parser_offers_the_documented_subcommands():
     assert {"demo", "identify", "trials", "bench"} <= set(SUBCOMMANDS)
 
 
-@pytest.mark.parametrize("argv", [["--help"]] + [[c, "--help"] if c != "hil" else ["hil", "run", "--help"]
+@pytest.mark.parametrize("argv", [["--help"]] + [[c, "--help"] if c not in ("hil", "opcua") else [c, "run", "--help"]
                                                   for c in SUBCOMMANDS])
 def test_help_exits_zero_and_describes_the_options(argv, capsys):
     assert _exit_code(argv) == 0

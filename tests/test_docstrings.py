@@ -37,9 +37,14 @@ PACKAGES = (
     "plant.hil_proxy",
     "mpc.experiments.hil",
     "mpc.experiments.hil_process",
+    # the OPC UA link (issue 29)
+    "link",
+    "link.opcua",
+    "mpc.experiments.opcua",
+    "mpc.cli_opcua",
 )
 
-_PROJECT_ROOTS = ("plant", "identification", "mpc")
+_PROJECT_ROOTS = ("plant", "identification", "link", "mpc")
 _ENTRY_SECTIONS_FUNC = ("Parameters", "Other Parameters")
 _ENTRY_SECTIONS_FROZEN = ("Parameters", "Other Parameters", "Attributes")
 
