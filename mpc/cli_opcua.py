@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -74,11 +73,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     creds = credentials_from(args.user, args.password_file, allow_anonymous=not args.no_anonymous)
     settings = ServerSettings(args.pki, creds, port=args.port, host=args.host, insecure=args.insecure)
     bench = BenchSettings(Ts=args.Ts, watchdog=args.watchdog, du_max=args.bench_slew)
-    try:
-        rep = serve_opcua(settings, args.duration, bench=bench, on_ready=_print_ready)
-    except KeyboardInterrupt:
-        print("stopped", file=sys.stderr)
-        return 0
+    rep = serve_opcua(settings, args.duration, bench=bench, on_ready=_print_ready)
     print(f"served {rep.samples} samples; commands applied {rep.applied}; faults {rep.faults}; "
           f"refused certificates {rep.refused_certificates}, refused users {rep.refused_users}")
     return 0

@@ -447,7 +447,10 @@ class OpcUaBenchServer:
             finally:
                 await self.stop_async()
 
-        asyncio.run(main())
+        try:
+            asyncio.run(main())
+        except KeyboardInterrupt:     # Ctrl-C / SIGINT ends a blocking serve (the loop stopped the server)
+            logger.info("interrupted")
         return self.report()
 
     def __enter__(self) -> "OpcUaBenchServer":
