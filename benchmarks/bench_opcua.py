@@ -70,7 +70,9 @@ class OpcUaServerProcess:
                "--user", USER, "--password-file", str(root / "password"), "--Ts", repr(Ts),
                "--duration", repr(duration)]
         env = dict(os.environ, PYTHONPATH=str(ROOT))
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+        # SIGINT ends the server as Ctrl-C does (reset to the default: a shell's background job ignores it)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
+                                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         for line in self.proc.stdout:                 # until it listens
             if line.startswith("serving until"):
                 break
