@@ -289,6 +289,8 @@ class OpcUaBenchServer:
             return ua.DataValue(ua.Variant(v, vt), SourceTimestamp=ts, ServerTimestamp=ts)
 
         D = ua.VariantType.Double
+        # Sample first: the controller's notification leaves before the variables for people
+        await server.write_attribute_value(self._nodes["Sample"].nodeid, dv(snap.sample_array(), D))
         for name, v in (("Position", snap.position_mm), ("Velocity", snap.velocity_mm_s),
                         ("PressureA", snap.pressure_a_pa), ("PressureB", snap.pressure_b_pa),
                         ("CommandInForce", snap.command_in_force)):
@@ -298,7 +300,6 @@ class OpcUaBenchServer:
             if self._published_faults.get(c) != n:
                 await server.write_attribute_value(self._nodes[f"Faults.{c}"].nodeid, dv(n, ua.VariantType.UInt32))
                 self._published_faults[c] = n
-        await server.write_attribute_value(self._nodes["Sample"].nodeid, dv(snap.sample_array(), D))
 
     async def _schedule(self) -> None:
         bench = self.bench
