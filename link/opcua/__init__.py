@@ -5,7 +5,9 @@
 * :mod:`link.opcua.bench`: which command the valve gets (watchdog, slew limit, refusals),
   sample by sample;
 * :mod:`link.opcua.pki`, :mod:`link.opcua.access`: certificates and trust, users and roles;
+* :mod:`link.opcua.nodes`: the axis in an asyncua address space, written at each sample;
 * :mod:`link.opcua.server`: :class:`OpcUaBenchServer` (asyncua), SignAndEncrypt by default;
+* :mod:`link.opcua.samples`: the client's buffer of measurements and what a fresh one is;
 * :mod:`link.opcua.client`: :class:`OpcUaLink`, the controller's end (plant protocol and the
   link interface of :func:`mpc.remote.run_link`).
 

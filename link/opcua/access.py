@@ -101,9 +101,24 @@ class BenchUsers(UserManager):
     def __init__(self, credentials: Credentials) -> None:
         self.credentials = credentials
         self.refused = 0
+        self.closing = False     # a stopping server activates no session (not even a reused one)
 
     def get_user(self, iserver: Any, username: str | None = None, password: str | None = None,
                  certificate: Any = None) -> User | None:
+        """The user of a session being activated, or None (refused).
+
+        Parameters
+        ----------
+        iserver : asyncua.server.internal_server.InternalServer
+            The server (unused).
+        username, password : str or None
+            What the client sent; both None for an anonymous session.
+        certificate : object, optional
+            The client's certificate (unused: the channel's certificate is checked by
+            :mod:`link.opcua.pki`).
+        """
+        if self.closing:
+            return None
         if username is None and password is None:
             if self.credentials.allow_anonymous:
                 return User(role=UserRole.Anonymous)
@@ -132,6 +147,17 @@ class BenchPermissions(PermissionRuleset):
         self._allowed = {UserRole.User: user, UserRole.Anonymous: anonymous, UserRole.Admin: user}
 
     def check_validity(self, user: Any, action_type_id: Any, body: Any) -> bool:
+        """Whether ``user`` may send a request of type ``action_type_id``.
+
+        Parameters
+        ----------
+        user : asyncua.crypto.permission_rules.User or None
+            The session's user.
+        action_type_id : asyncua.ua.NodeId
+            The request's encoding id.
+        body : object
+            The request (unused).
+        """
         if user is None:        # a session not activated yet
             return False
         return action_type_id in self._allowed.get(user.role, set())

@@ -4,16 +4,16 @@ One asyncua :class:`~asyncua.Client` runs in a thread with its own event loop; t
 loop runs in the caller's thread and never waits on the event loop except for data:
 
 * measurements: a data-change subscription on ``Sample`` with a publishing interval of 0
-  (the server publishes each sample as soon as it is taken); each notification becomes a
-  :class:`plant.hil_protocol.Packet` (``value``: position, ``aux``: command in force,
-  ``ref``: its number) in a buffer keyed by sample, with its arrival time;
+  (the server publishes each sample as soon as it is taken) into a
+  :class:`link.opcua.samples.SampleBuffer` (packets keyed by sample, with their arrival
+  times);
 * commands: a write of ``Command`` handed to the event loop without waiting for the answer
   (the latency is the hand-off); a refused write is counted by its status code
   (``drops``), and the bench's echo in the next sample shows what the valve has;
 * a connection lost (the link cut, the server restarted) is re-established by asyncua's
-  ``auto_reconnect``; the buffer is emptied when the loss is seen, and the first
-  notification after the reconnection (the current value a new monitored item always
-  reports) is discarded: the loop resumes only on a sample taken after it reconnected.
+  ``auto_reconnect``; the buffer is emptied when the loss is seen and keeps only samples
+  taken after the reconnection (:mod:`link.opcua.samples`): the loop resumes only on a
+  fresh measurement.
 
 :class:`OpcUaLink` has the link interface of :func:`mpc.remote.run_link` (``connect``,
 ``wait_for``, ``poll``, ``send``, ...), so the UDP runner's loop, guard, safe stop and
@@ -40,6 +40,8 @@ from plant.hil_protocol import DropCounters, Kind, Packet, Status
 
 from .model import NAMESPACE_URI, node_id
 from .pki import Pki
+from .samples import SampleBuffer
+from .threads import cancel_pending
 from ..errors import CHECKS, LinkTimeoutError, LinkTypeError, LinkValueError
 
 __all__ = ["ClientSettings", "OpcUaLink", "POLICIES"]
@@ -54,6 +56,7 @@ POLICIES = {"Basic256Sha256": security_policies.SecurityPolicyBasic256Sha256,
 
 _SESSION_TIMEOUT_MS = 600_000   # asyncua's server maximum: asking for more only logs a warning
 _KEEPALIVE = 5000               # what asyncua's server revises a keep-alive count of 0 to
+_RECONNECT_DELAY_S = 1.0        # retry every second (asyncua's default backs off to 30 s)
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,7 @@ class _Handler:
         self.link = link
 
     def datachange_notification(self, node: Any, val: Any, data: Any) -> None:
-        self.link._receive(val, time.monotonic_ns())
+        self.link.samples.receive(val, time.monotonic_ns())
 
     def status_change_notification(self, status: Any) -> None:
         logger.info("subscription status change: %s", status)
@@ -134,23 +137,39 @@ class OpcUaLink:
         self.pki = Pki(settings.pki, "client")
         self.Ts_ns = int(round(settings.Ts * 1e9))
         self.drops = DropCounters()
-        self.buffer: dict[int, Packet] = {}
-        self.k0: int | None = None
-        self.anchor = 0
-        self.current = 0
-        self.reconnections = 0
-        self.latest: Packet | None = None
+        self.samples = SampleBuffer(self.Ts_ns, self.drops)
         self.namespace_index = 0
-        self._cond = threading.Condition()
-        self._skip_next = True
-        self._rebase = False
-        self._seq = 0
+        self.last_sequence = None   # writes carry no sequence: the bench numbers what it applies
         self._safe_sent = False
         self._client: Client | None = None
         self._nodes: dict[str, Any] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
-        self.last_sequence = None   # writes carry no sequence: the bench numbers what it applies
+
+    @property
+    def buffer(self) -> dict[int, Packet]:
+        """Measurements received and not yet used, by trajectory sample."""
+        return self.samples.buffer
+
+    @property
+    def k0(self) -> int | None:
+        """Bench sample number of trajectory sample 0."""
+        return self.samples.k0
+
+    @property
+    def anchor(self) -> int:
+        """Expected arrival of trajectory sample 0 (monotonic ns)."""
+        return self.samples.anchor
+
+    @property
+    def latest(self) -> Packet | None:
+        """The last fresh measurement (None after a loss, until the next)."""
+        return self.samples.latest
+
+    @property
+    def reconnections(self) -> int:
+        """Connection losses seen (each followed by asyncua's reconnection)."""
+        return self.samples.reconnections
 
     # ------------------------------------------------------------------ event loop
     def _run(self, coro: Any, timeout: float | None = None) -> Any:
@@ -174,7 +193,8 @@ class OpcUaLink:
 
     async def _open(self) -> None:
         s = self.settings
-        client = Client(s.endpoint, timeout=s.request_timeout, auto_reconnect=s.reconnect)
+        client = Client(s.endpoint, timeout=s.request_timeout, auto_reconnect=s.reconnect,
+                        reconnect_max_delay=_RECONNECT_DELAY_S)
         client.application_uri = self.pki.application_uri
         client.name = client.description = "pneumatic-mpc controller"
         policy = POLICIES[s.policy]
@@ -201,14 +221,8 @@ class OpcUaLink:
 
     async def _lost(self, exc: Exception) -> None:
         logger.warning("OPC UA link lost (%r); reconnecting", exc)
-        with self._cond:
-            self.buffer.clear()
-            self.latest = None
-            self._skip_next = True
-            self._rebase = True
-            self._safe_sent = False
-            self.drops.add("link_lost")
-            self.reconnections += 1
+        self._safe_sent = False
+        self.samples.lost()
 
     def close(self) -> None:
         """Disconnect and stop the event loop."""
@@ -222,6 +236,7 @@ class OpcUaLink:
             logger.info("disconnect: %r", exc)
         finally:
             self._client = None
+            cancel_pending(loop)
             loop.call_soon_threadsafe(loop.stop)
             if self._thread is not None:
                 self._thread.join(5.0)
@@ -232,38 +247,6 @@ class OpcUaLink:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
-
-    # ------------------------------------------------------------------ measurements (loop thread)
-    def _receive(self, val: Any, now: int) -> None:
-        try:
-            index, y, u_force, number, status = (float(v) for v in val)
-        except (TypeError, ValueError):
-            self.drops.add("length")
-            return
-        with self._cond:
-            if self._skip_next:            # the value a new monitored item reports: not a fresh sample
-                self._skip_next = False
-                return
-            self._seq += 1
-            flags = Status.NEUTRAL if number == 0 else Status.NONE
-            pkt = Packet(kind=Kind.MEASUREMENT, sequence=self._seq, timestamp_ns=now, index=int(index), value=y,
-                         authenticated=True, aux=u_force, ref=int(number), status=flags)
-            self.latest = pkt
-            if self.k0 is None:
-                if not math.isfinite(y):
-                    return
-                self.k0, self.anchor = pkt.index, now
-            elif self._rebase:             # first sample after a reconnection: map it to the one awaited
-                self._rebase = False
-                self.k0 = pkt.index - self.current
-                self.anchor = now - self.current * self.Ts_ns
-            j = pkt.index - self.k0
-            if j < self.current:
-                self.drops.add("late")
-                return
-            self.anchor = min(self.anchor, now - j * self.Ts_ns)
-            self.buffer[j] = pkt
-            self._cond.notify_all()
 
     # ------------------------------------------------------------------ the runner's link interface
     def connect(self, timeout: float) -> None:
@@ -282,15 +265,9 @@ class OpcUaLink:
         """
         timeout = CHECKS.positive("timeout", timeout, unit="s")
         self.open()
-        end = time.monotonic_ns() + int(timeout * 1e9)
-        with self._cond:
-            self.buffer.clear()
-            self.k0, self.current, self._rebase = None, 0, False
-            while 0 not in self.buffer:
-                remaining = end - time.monotonic_ns()
-                if remaining <= 0:
-                    raise LinkTimeoutError(f"no measurement from {self.settings.endpoint} within {timeout} s")
-                self._cond.wait(remaining / 1e9)
+        self.samples.restart()
+        if not self.samples.wait(time.monotonic_ns() + int(timeout * 1e9), want=0):
+            raise LinkTimeoutError(f"no measurement from {self.settings.endpoint} within {timeout} s")
 
     def poll(self, until_ns: int, want: int | None = None) -> None:
         """Wait until sample ``want`` is buffered or ``until_ns`` (monotonic ns).
@@ -302,12 +279,7 @@ class OpcUaLink:
         want : int or None, optional
             Trajectory sample waited for; None: just the deadline.
         """
-        with self._cond:
-            while want is None or want not in self.buffer:
-                remaining = until_ns - time.monotonic_ns()
-                if remaining <= 0:
-                    return
-                self._cond.wait(remaining / 1e9)
+        self.samples.wait(until_ns, want)
 
     def wait_for(self, j: int, deadline_ns: int) -> Packet | None:
         """The measurement of trajectory sample ``j`` if it arrives before ``deadline_ns``.
@@ -319,10 +291,9 @@ class OpcUaLink:
         deadline_ns : int
             Monotonic deadline (ns).
         """
-        self.current = j
-        self.poll(deadline_ns, want=j)
-        with self._cond:
-            return self.buffer.pop(j, None)
+        self.samples.current = j
+        self.samples.wait(deadline_ns, want=j)
+        return self.samples.pop(j)
 
     def send(self, kind: Kind, index: int = 0, value: float = 0.0, basis: float = 0.0, status: int = 0) -> int:
         """Hand a command to the event loop; return the monotonic time (ns) of the hand-off.
@@ -418,11 +389,8 @@ class OpcUaLink:
         """The latest position received (mm; NaN before the first), waiting up to one
         request timeout for the first."""
         self.open()
-        deadline = time.monotonic_ns() + int(self.settings.request_timeout * 1e9)
-        with self._cond:
-            while self.latest is None and time.monotonic_ns() < deadline:
-                self._cond.wait(self.settings.Ts)
-            return math.nan if self.latest is None else float(self.latest.value)
+        pkt = self.samples.newer_than(-1, time.monotonic_ns() + int(self.settings.request_timeout * 1e9))
+        return math.nan if pkt is None else float(pkt.value)
 
     def step(self, u: float, Ts: float) -> float:
         """Plant protocol: command ``u`` now and return the position of the next sample
@@ -439,17 +407,10 @@ class OpcUaLink:
         if abs(Ts - self.settings.Ts) > 1e-9 * Ts:
             raise LinkValueError(f"Ts must be the bench's sampling period {self.settings.Ts:g} s, got {Ts:g}")
         self.open()
-        with self._cond:
-            last = -1 if self.latest is None else self.latest.index
+        last = self.samples.latest_index
         self.send(Kind.COMMAND, 0, u)
-        deadline = time.monotonic_ns() + 2 * self.Ts_ns
-        with self._cond:
-            while self.latest is None or self.latest.index <= last:
-                remaining = deadline - time.monotonic_ns()
-                if remaining <= 0:
-                    return math.nan
-                self._cond.wait(remaining / 1e9)
-            return float(self.latest.value)
+        pkt = self.samples.newer_than(last, time.monotonic_ns() + 2 * self.Ts_ns)
+        return math.nan if pkt is None else float(pkt.value)
 
     def reset(self) -> None:
         """Plant protocol: call the bench's ``Reset`` (leave safe stop, neutral, initial state)."""

@@ -8,7 +8,7 @@
   (logged as a warning); the server's certificate and key come from ``PKI/own/`` (generated at
   first start), client certificates are checked against ``PKI/trusted/``
   (:mod:`link.opcua.pki`); users and roles as :mod:`link.opcua.access` says;
-* a write of ``Command`` goes to :meth:`Bench.offer`; a refused one answers with a Bad
+* the address space is :class:`link.opcua.nodes.AxisNodes`; a write of ``Command`` goes to :meth:`Bench.offer`; a refused one answers with a Bad
   status code (``BadOutOfRange`` for a non-finite or out-of-range value,
   ``BadTooManyOperations`` for a second command in one sample, ``BadInvalidState`` in safe
   stop) and changes nothing but its fault counter;
@@ -29,18 +29,17 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
 from asyncua import Server, ua
-from asyncua.common.methods import uamethod
 
 from .access import BenchPermissions, BenchUsers, Credentials
 from .bench import Bench, BenchSettings, CommandRefused
-from .model import (AXIS, FAULT_COUNTERS, NAMESPACE_URI, RANGES, SAMPLE_FIELDS, UNECE_NAMESPACE, UNITS, VARIABLES,
-                    node_id, unece_unit_id)
+from .model import FAULT_COUNTERS, NAMESPACE_URI, VARIABLES, node_id
+from .nodes import AxisNodes
 from .pki import Pki
+from .threads import cancel_pending
 from ..errors import CHECKS, LinkTypeError, LinkValueError
 
 __all__ = ["ServerSettings", "OpcUaBenchServer", "ServerReport", "SECURE_POLICIES"]
@@ -151,14 +150,13 @@ class OpcUaBenchServer:
         self._users = BenchUsers(settings.credentials)
         self._validator = self.pki.validator("client")
         self._server: Server | None = None
-        self._nodes: dict[str, Any] = {}
+        self._axis: AxisNodes | None = None
         self._start_ns = 0
         self._task: asyncio.Task | None = None
         self._limit: int | None = None
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._error: BaseException | None = None
-        self._published_faults: dict[str, int] = {}
 
     # ------------------------------------------------------------------ facts
     @property
@@ -206,46 +204,9 @@ class OpcUaBenchServer:
         server.set_identity_tokens(tokens)
         server.set_certificate_validator(self._validator)
         self.namespace_index = idx = await server.register_namespace(NAMESPACE_URI)
-        await self._address_space(server, idx)
+        self._axis = await AxisNodes.build(server, idx, self.bench.snapshot(), self._on_command,
+                                           {"Reset": self._on_reset, "SafeStop": self._on_safe_stop})
         self._server = server
-
-    async def _address_space(self, server: Server, idx: int) -> None:
-        bench = await server.nodes.objects.add_object(ua.NodeId("Bench", idx), ua.QualifiedName("Bench", idx))
-        axis = await bench.add_object(ua.NodeId(AXIS, idx), ua.QualifiedName("Axis1", idx))
-        for name in VARIABLES:
-            self._nodes[name] = await self._analog(axis, idx, name)
-        self._nodes["Status"] = await axis.add_variable(ua.NodeId(f"{AXIS}.Status", idx), ua.QualifiedName("Status", idx),
-                                                        ua.Variant(self.bench.status.value, ua.VariantType.String))
-        empty = [0.0, float("nan"), self.bench.settings.u_neutral, 0.0, float(self.bench.status.code)]
-        sample = await axis.add_variable(ua.NodeId(f"{AXIS}.Sample", idx), ua.QualifiedName("Sample", idx),
-                                         ua.Variant(empty, ua.VariantType.Double))
-        await sample.write_value_rank(1)
-        await sample.write_array_dimensions([len(SAMPLE_FIELDS)])
-        self._nodes["Sample"] = sample
-        faults = await axis.add_object(ua.NodeId(f"{AXIS}.Faults", idx), ua.QualifiedName("Faults", idx))
-        for c in FAULT_COUNTERS:
-            self._nodes[f"Faults.{c}"] = await faults.add_variable(
-                ua.NodeId(f"{AXIS}.Faults.{c}", idx), ua.QualifiedName(c, idx), ua.Variant(0, ua.VariantType.UInt32))
-        await self._nodes["Command"].set_writable()
-        server.set_attribute_value_setter(self._nodes["Command"].nodeid, self._on_command)
-        await axis.add_method(ua.NodeId(f"{AXIS}.Reset", idx), ua.QualifiedName("Reset", idx), uamethod(self._on_reset),
-                              [], [])
-        await axis.add_method(ua.NodeId(f"{AXIS}.SafeStop", idx), ua.QualifiedName("SafeStop", idx),
-                              uamethod(self._on_safe_stop), [], [])
-
-    async def _analog(self, axis: Any, idx: int, name: str) -> Any:
-        initial = self.bench.settings.u_neutral if name.startswith("Command") else float("nan")
-        var = await axis.add_variable(ua.NodeId(f"{AXIS}.{name}", idx), ua.QualifiedName(name, idx),
-                                      ua.Variant(initial, ua.VariantType.Double))
-        code, shown, text = UNITS[name]
-        eu = ua.EUInformation(NamespaceUri=UNECE_NAMESPACE, UnitId=unece_unit_id(code),
-                              DisplayName=ua.LocalizedText(shown), Description=ua.LocalizedText(text))
-        await var.add_property(ua.NodeId(f"{AXIS}.{name}.EngineeringUnits", idx), ua.QualifiedName("EngineeringUnits", 0),
-                               eu, datatype=ua.NodeId(ua.ObjectIds.EUInformation))
-        lo, hi = RANGES[name]
-        await var.add_property(ua.NodeId(f"{AXIS}.{name}.EURange", idx), ua.QualifiedName("EURange", 0),
-                               ua.Range(Low=lo, High=hi), datatype=ua.NodeId(ua.ObjectIds.Range))
-        return var
 
     # ------------------------------------------------------------------ callbacks (in the loop)
     def _now(self) -> float:
@@ -264,42 +225,12 @@ class OpcUaBenchServer:
     async def _on_reset(self, parent: Any) -> None:
         logger.info("Reset called")
         self.bench.reset(self._now())
-        await self._publish_command_state()
+        await self._axis.publish_command_state(self.bench.snapshot())
 
     async def _on_safe_stop(self, parent: Any) -> None:
         logger.info("SafeStop called")
         self.bench.safe_stop(self._now())
-        await self._publish_command_state()
-
-    async def _publish_command_state(self) -> None:
-        """``Status`` and ``CommandInForce`` at once (a method changed them between samples)."""
-        snap = self.bench.snapshot()
-        ts = datetime.now(timezone.utc)
-        for name, v, vt in (("CommandInForce", snap.command_in_force, ua.VariantType.Double),
-                            ("Status", snap.status.value, ua.VariantType.String)):
-            await self._server.write_attribute_value(
-                self._nodes[name].nodeid, ua.DataValue(ua.Variant(v, vt), SourceTimestamp=ts, ServerTimestamp=ts))
-
-    # ------------------------------------------------------------------ running
-    async def _publish(self, snap: Any) -> None:
-        server = self._server
-        ts = datetime.now(timezone.utc)
-
-        def dv(v: Any, vt: ua.VariantType) -> ua.DataValue:
-            return ua.DataValue(ua.Variant(v, vt), SourceTimestamp=ts, ServerTimestamp=ts)
-
-        D = ua.VariantType.Double
-        # Sample first: the controller's notification leaves before the variables for people
-        await server.write_attribute_value(self._nodes["Sample"].nodeid, dv(snap.sample_array(), D))
-        for name, v in (("Position", snap.position_mm), ("Velocity", snap.velocity_mm_s),
-                        ("PressureA", snap.pressure_a_pa), ("PressureB", snap.pressure_b_pa),
-                        ("CommandInForce", snap.command_in_force)):
-            await server.write_attribute_value(self._nodes[name].nodeid, dv(v, D))
-        await server.write_attribute_value(self._nodes["Status"].nodeid, dv(snap.status.value, ua.VariantType.String))
-        for c, n in self.bench.faults.items():
-            if self._published_faults.get(c) != n:
-                await server.write_attribute_value(self._nodes[f"Faults.{c}"].nodeid, dv(n, ua.VariantType.UInt32))
-                self._published_faults[c] = n
+        await self._axis.publish_command_state(self.bench.snapshot())
 
     async def _schedule(self) -> None:
         bench = self.bench
@@ -315,7 +246,7 @@ class OpcUaBenchServer:
             if time.monotonic_ns() - deadline > Ts_ns // 2:
                 bench.faults["LateWakeups"] += 1
             k += 1
-            await self._publish(bench.sample())
+            await self._axis.publish(bench.sample(), bench.faults)
 
     async def start_async(self, max_samples: int | None = None) -> None:
         """Build the address space, listen and start the schedule (in the running loop).
@@ -354,6 +285,7 @@ class OpcUaBenchServer:
             except (asyncio.CancelledError, Exception):  # noqa: BLE001 - reported by _task_done
                 pass
             self._task = None
+        self._users.closing = True          # a reconnecting client waits for the next server
         if self._server is not None:
             server, self._server = self._server, None
             stopped = asyncio.Event()
@@ -411,6 +343,7 @@ class OpcUaBenchServer:
             try:
                 asyncio.run_coroutine_threadsafe(self.stop_async(), loop).result(timeout)
             finally:
+                cancel_pending(loop)
                 loop.call_soon_threadsafe(loop.stop)
                 if self._thread is not None:
                     self._thread.join(timeout)

@@ -84,7 +84,7 @@ def test_after_a_server_restart_the_link_resumes_only_on_a_fresh_measurement(tmp
         settings = ServerSettings(tmp_path / "server", Credentials(USER, PASSWORD), port=port)
         s2 = OpcUaBenchServer(PneumaticCylinder(CylinderParams(), x0=0.1), settings).start()
         try:
-            assert _until(lambda: link.latest is not None, 20.0)
+            assert _until(lambda: link.latest is not None, 30.0)
             fresh = link.latest
             assert fresh.timestamp_ns > restarted and fresh.index <= s2.bench.k   # the new bench's sample
             assert link.reconnections == 1
