@@ -118,7 +118,8 @@ class RemoteTrajectory(Trajectory):
 
     Attributes
     ----------
-    t, y, u, w, solve_time, Ts, u_init, label, realtime, latency, deadline_misses, bad, fallbacks, relaxed_steps, relaxed_excursion
+    t, y, u, w, solve_time, Ts, u_init, label, realtime, latency, deadline_misses, bad, fallbacks,
+    relaxed_steps, relaxed_excursion
         As for :class:`~mpc.Trajectory` (``y``: the measurement, or the guard's estimate
         where ``substituted``; ``latency``: expected arrival to command sent).
     substituted : numpy.ndarray or None
