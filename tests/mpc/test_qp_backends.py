@@ -564,3 +564,50 @@ def test_a_failed_solution_has_nan_moves_no_cause_by_default_and_its_elapsed_tim
     sol = failed(pr, SolveStatus.ERROR, "x", t0)
     assert sol.cause == "" and sol.iterations == -1 and np.isnan(sol.du).all() and sol.problem is pr
     assert 0.0 <= sol.solve_time <= time.perf_counter() - t0
+
+
+@pytest.mark.parametrize("flag, status", [(-1, SolveStatus.INFEASIBLE), (-4, SolveStatus.ITERATION_LIMIT),
+                                          (-6, SolveStatus.ERROR)])
+def test_daqp_exit_flags_become_statuses_with_the_flag_in_the_cause(flag, status):
+    from mpc.dmc import dynamic_matrix
+    from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
+
+    qp = DenseQP(dynamic_matrix(LINEAR_MODEL.step_response(100, 0.01), 20, 10), 80.0, BENCHMARK_CONSTRAINTS)
+    pr = qp.problem(np.full(20, 100.0), np.full(20, 400.0), 5.0)
+    be = make_backend("daqp")
+    be.solve(pr)
+
+    class Flagging:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def update(self, **kw):
+            return self.inner.update(**kw)
+
+        def solve(self):
+            return np.zeros(10), 0.0, flag, {"iterations": 9, "lam": np.zeros(pr.structure.n_rows)}
+
+    be._model = Flagging(be._model)
+    sol = be.solve(pr)
+    assert sol.status is status and sol.backend == "daqp" and sol.iterations == 9 and sol.problem is pr
+    assert sol.cause == f"DAQP exit flag {flag}" and np.isnan(sol.du).all() and be._model is None
+
+
+def test_daqp_is_set_up_once_per_structure_ahead_of_the_first_solve():
+    from mpc.dmc import dynamic_matrix
+    from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
+
+    sr = LINEAR_MODEL.step_response(100, 0.01)
+    a = DenseQP(dynamic_matrix(sr, 20, 10), 80.0, BENCHMARK_CONSTRAINTS)
+    b = DenseQP(dynamic_matrix(sr, 20, 5), 80.0, BENCHMARK_CONSTRAINTS)
+    be = make_backend("daqp")
+    pa = a.problem(np.full(20, 100.0), np.full(20, 400.0), 5.0)
+    be.prepare(pa)
+    be.prepare(pa)
+    assert be.setups == 1
+    sol = be.solve(pa)
+    assert be.setups == 1 and sol.status == "solved"
+    be.prepare(b.problem(np.full(20, 100.0), np.full(20, 400.0), 5.0))
+    assert be.setups == 2
+    np.testing.assert_allclose(be.solve(pa).du, sol.du, atol=1e-12)   # back to a: set up again, same answer
+    assert be.setups == 3

@@ -240,3 +240,76 @@ def test_phase_1_follows_a_rebuilt_structure():
     assert chain._lp.structure is bad.structure and (chain._lp is not old) == (old.structure is not bad.structure)
     ref = MinimumViolationLP(bad.structure).solve(bad)
     np.testing.assert_allclose(mv.x, ref.x, atol=1e-9)
+
+
+def test_the_unconstrained_link_answers_eq_21_with_zero_multipliers_and_no_solver():
+    qp = _qp()
+    be = _Counting()
+    chain = SolveChain(qp, be)
+    pr = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 201.0), 5.0)    # a small move: nothing binds
+    sol = chain.solve(pr, 5.0, None)
+    assert be.calls == 0 and sol.path == "unconstrained" and sol.backend == "eq21" and sol.iterations == 0
+    assert sol.problem is pr and sol.status is SolveStatus.SOLVED
+    np.testing.assert_allclose(sol.x, qp.unconstrained_plan(pr), atol=1e-12)
+    assert np.array_equal(sol.du, sol.x) and sol.y.shape == (pr.structure.n_rows,) and not sol.y.any()
+    assert sol.objective == pytest.approx(pr.objective(sol.x), rel=1e-12)
+
+
+def test_feasible_steps_after_feasible_steps_never_run_phase_1():
+    qp = _qp()
+    chain = SolveChain(qp, _Counting())
+    lp_before = chain._lp.solves
+    warm = None
+    for k in range(6):   # constrained (the slew limit binds), always feasible
+        pr = qp.problem(np.full(qp.p, 200.0 + k), np.full(qp.p, 390.0), 5.0)
+        sol = chain.solve(pr, 5.0, warm)
+        assert sol.path == "qp"
+        warm = qp.shift(sol.x, sol.y)
+    assert chain._lp.solves == lp_before
+
+
+def test_why_an_answer_is_refused_is_said_in_the_cause():
+    from mpc.qp import Solution
+    qp = _qp()
+    pr = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0)
+    chain = SolveChain(qp, make_backend("daqp"))
+    nan = np.full(qp.m, np.nan)
+    cases = [
+        (Solution(du=nan, status=SolveStatus.ITERATION_LIMIT, cause="maximum iterations reached"),
+         "iteration_limit: maximum iterations reached"),
+        (Solution(du=nan, status=SolveStatus.ERROR), "error"),
+        (Solution(du=np.zeros(qp.m), status=SolveStatus.SOLVED, x=None), "error: no plan"),
+        (Solution(du=np.zeros(qp.m + 1), status=SolveStatus.SOLVED, x=np.zeros(qp.m + 1)), "error: no plan"),
+        (Solution(du=nan, status=SolveStatus.SOLVED, x=nan), "error: non-finite plan"),
+        (Solution(du=np.full(qp.m, 0.4), status=SolveStatus.SOLVED, x=np.full(qp.m, 0.4)),
+         "error: hard limits violated by 0.1 V"),
+    ]
+    for sol, why in cases:
+        assert chain._reject(sol, pr, 5.0) == why
+    ok = make_backend("daqp").solve(pr)
+    assert chain._reject(ok, pr, 5.0) is None
+
+
+def test_a_backend_that_raises_gives_an_error_solution_named_for_it():
+    from mpc.qp.chain import _call
+
+    class Raising:
+        name = "raising"
+
+        def solve(self, problem, warm=None):
+            raise ZeroDivisionError("inside the solver")
+
+    qp = _qp()
+    pr = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0)
+    sol = _call(Raising(), pr, None)
+    assert sol.status is SolveStatus.ERROR and sol.backend == "raising" and sol.problem is pr
+    assert sol.cause == "ZeroDivisionError: inside the solver" and sol.du.shape == (qp.m,) and np.isnan(sol.du).all()
+    anonymous = type("Anonymous", (), {"solve": Raising.solve})()
+    assert _call(anonymous, pr, None).backend == "?"
+
+
+def test_the_exact_second_solver_is_daqp_or_quadprog_when_daqp_asked_first():
+    qp = _qp()
+    assert SolveChain(qp, make_backend("osqp")).second.name == "daqp"
+    assert SolveChain(qp, make_backend("daqp")).second.name == "quadprog"
+    assert SolveChain(qp, make_backend("quadprog")).second.name == "daqp"

@@ -570,3 +570,11 @@ def test_residuals_take_integer_lists_and_refuse_vectors_of_the_wrong_length():
                 dataclasses.replace(pr, q=pr.q[:-1])):
         with pytest.raises(MPCValueError, match="must have shape"):
             bad.residuals(np.zeros(2), np.zeros(k))
+
+
+def test_the_shifted_warm_start_is_float_whatever_it_was_given():
+    qp = DenseQP(np.tril(np.ones((4, 3))), 1.0, Constraints(u_min=0.0, u_max=10.0, du_max=0.5))
+    k = qp.structure.n_rows
+    warm = qp.shift([1, 2, 3], list(range(k)))
+    assert warm.x.dtype == np.float64 and warm.y.dtype == np.float64
+    np.testing.assert_array_equal(warm.x, [2.0, 3.0, 0.0])
