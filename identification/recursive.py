@@ -181,7 +181,8 @@ class RecursiveARX:
         Samples that updated ``θ``.
     skipped : collections.Counter
         Samples without update by reason: ``"warmup"``, ``"excitation"``, ``"stick"``,
-        ``"error"``, ``"projection"`` (projection: no admissible step at all).
+        ``"error"``, ``"projection"`` (projection: no admissible step at all),
+        ``"untrusted"`` (a stand-in in the regressor or target, :meth:`update`).
     shortened : int
         Updates the projection shortened.
     """
@@ -250,6 +251,7 @@ class RecursiveARX:
         self._u: deque[float] = deque([0.0] * hist, maxlen=hist)
         self._du: deque[float] = deque([0.0] * s.excitation_window, maxlen=s.excitation_window)
         self._n_seen = 0
+        self._untrusted = 0     # samples to come whose regressor or target holds a stand-in
         self.n_updates = 0
         self.shortened = 0
         self.skipped: Counter[str] = Counter()
@@ -306,7 +308,7 @@ class RecursiveARX:
         return float(th[self.na : self.na + self.nb].sum()) / float(a.sum()) >= s.min_gain
 
     # ------------------------------------------------------------------ the update
-    def update(self, u: float, y: float) -> bool:
+    def update(self, u: float, y: float, trusted: bool = True) -> bool:
         """Take one sample: ``y`` measured at sample t and ``u`` the command applied from t on
         (so ``y`` depends on the inputs up to ``u(t − nk)``, as in :class:`IOData`).
 
@@ -316,6 +318,12 @@ class RecursiveARX:
             Command of this sample [V], finite.
         y : float
             Measurement of this sample [mm], finite.
+        trusted : bool, optional
+            False for a stand-in (an estimate in place of a rejected measurement): the
+            sample enters the history, so that the regressor stays aligned, but nothing is
+            learnt from any sample whose regressor or target holds it (the next
+            ``na + 1`` samples, ``na + 2`` in increment form; counted as ``untrusted`` in
+            :attr:`skipped`). Default True.
 
         Returns
         -------
@@ -324,6 +332,8 @@ class RecursiveARX:
         """
         u = check_real("u", u)
         y = check_real("y", y)
+        if not trusted:
+            self._untrusted = self.na + (2 if self.integrating else 1)
         if self._y_prev is None and self.integrating:
             self._y_prev = y
             self._push(u, 0.0, y)
@@ -364,6 +374,8 @@ class RecursiveARX:
 
     def _skip_reason(self, z: float) -> str | None:
         s = self.settings
+        if self._untrusted > 0:
+            return "untrusted"
         if self._n_seen < self.na + self.nk + self.nb:
             return "warmup"
         if max(map(abs, self._du)) <= s.du_dead:
@@ -413,6 +425,7 @@ class RecursiveARX:
         self._dz.append(abs(z))
         self._y_prev = y
         self._n_seen += 1
+        self._untrusted = max(0, self._untrusted - 1)
 
     def __repr__(self) -> str:
         form = "increment" if self.integrating else "position"

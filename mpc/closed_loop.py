@@ -17,10 +17,12 @@ otherwise its ``position_mm`` attribute; otherwise one sample is spent holding t
 command, ``y_0 = plant.step(u_init, Ts)`` (that sample happens before ``t = 0``).
 
 Bad samples: every measurement goes through a :class:`~mpc.measurement.MeasurementGuard`
-before step 3. A NaN, an infinity or a value outside ``y_range`` is counted and replaced by
-the controller's ``predict_output()`` (the DMC family: its model's prediction) or else the
-last good measurement, and the run goes on; ``y`` of the trajectory holds the value the
-controller was given and ``bad`` marks the samples. ``on_bad_sample="raise"`` raises.
+before step 3, with the controller's rule (:func:`mpc.measurement.plausibility_of`: its
+``plausibility`` from the physics or its model). A NaN, an infinity, a value outside the
+range or a jump no piston can make is counted and replaced by the controller's
+``predict_output()`` (the DMC family: its model's prediction) or else the last good
+measurement, and the run goes on; ``y`` of the trajectory holds the value the controller
+was given and ``bad`` marks the samples. ``on_bad_sample="raise"`` raises.
 
 Sampling period: a controller whose model carries a sampling period (``controller.model.Ts``,
 the DMC family; ``controller.nmpc.Ts``, the NMPC adapters) must match the loop's ``Ts``:
@@ -41,7 +43,7 @@ import numpy as np
 from ._validation import check_positive, check_real
 from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
-from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard
+from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
 
 __all__ = ["Trajectory", "run_closed_loop", "check_sampling_period"]
@@ -300,6 +302,7 @@ def run_closed_loop(
     label: str | None = None,
     on_bad_sample: str = "hold",
     y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM,
+    plausibility: Plausibility | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
 ) -> Trajectory:
@@ -338,7 +341,11 @@ def run_closed_loop(
         :class:`~mpc.measurement.BadMeasurementError`.
     y_range : (float, float), optional
         Plausible measurements (mm); default :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
-        (±1e5 mm, beyond any stroke).
+        (±1e5 mm, beyond any stroke). It narrows the range of the rule.
+    plausibility : Plausibility or None, optional
+        The rule that judges the measurements (:class:`mpc.measurement.Plausibility`);
+        default None: the controller's own (``controller.plausibility``), else the range
+        alone.
     clock : callable, optional
         ``() -> seconds``, the time source of ``solve_time``, the pacing and the latency;
         default :func:`time.perf_counter`. A simulated clock makes a real-time run
@@ -363,7 +370,8 @@ def run_closed_loop(
         raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
     Ts = check_positive("Ts", Ts, unit="s")
     check_sampling_period(controller, Ts)
-    guard = MeasurementGuard(y_range, on_bad_sample)
+    guard = MeasurementGuard(y_range, on_bad_sample,
+                             rule=plausibility_of(controller) if plausibility is None else plausibility)
     n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
     if u_init is None:

@@ -46,7 +46,7 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve
 from ._validation import check_applied, check_command_range, check_nonneg, check_positive_int, check_real
 from .compensation import CompensationState, StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
-from .measurement import PLAUSIBLE_RANGE_MM, check_measurement
+from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from .step_response import StepResponse
 
 _Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
@@ -391,6 +391,18 @@ class DMC:
     def y_prev(self) -> float | None:
         """The last measurement passed to :meth:`step`, or None."""
         return self._y_prev
+
+    @property
+    def plausibility(self) -> Plausibility:
+        """The rule the loop's guards judge this controller's measurements by
+        (:meth:`mpc.measurement.Plausibility.from_model`): the largest jump the model can
+        make per sample with commands in ``[u_min, u_max]``; no jump bound when the range
+        is unbounded."""
+        cached = getattr(self, "_plausibility", None)
+        if cached is None or cached[0] is not self.model:
+            cached = (self.model, Plausibility.from_model(self.model, self.u_min, self.u_max))
+            self._plausibility = cached
+        return cached[1]
 
     def predict_output(self) -> float | None:
         """The model's prediction of the current measurement ``y(t)``, or None before the

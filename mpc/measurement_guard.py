@@ -1,8 +1,11 @@
 """What a controller sees over a link when a measurement is missing or invalid:
 :class:`LinkGuard`.
 
-A lost, late or invalid (NaN, infinite, implausible) sample never reaches the controller.
-In its place the guard gives an estimate and counts the substitution, as
+A lost, late or invalid sample never reaches the controller. Invalid is judged by the rule
+of the in-process loop, :class:`mpc.measurement.Plausibility` (NaN, infinite, outside the
+range, or a jump no piston can make from the last valid sample; the controller's own rule,
+:func:`mpc.measurement.plausibility_of`). In its place the guard gives an estimate, counts
+the substitution and tells the controller (``note_bad_sample()``), as
 :class:`mpc.measurement.MeasurementGuard` does for the in-process loop:
 
 * controllers of the DMC family (anything with ``free_response``, ``du_past`` and a
@@ -26,8 +29,9 @@ import math
 from collections import Counter
 from typing import Any
 
-from ._validation import check_positive_int, check_real
+from ._validation import check_positive_int
 from .errors import MPCValueError
+from .measurement import note_bad_sample, plausibility_of
 
 __all__ = ["LinkGuard"]
 
@@ -48,8 +52,8 @@ class LinkGuard:
     max_losses : int, optional
         Consecutive bad samples that trip the guard, ``>= 1``. Default 10.
     y_range : (float, float) or None, optional
-        Plausible measurements (mm); a value outside is invalid. Default None (only
-        non-finite values are invalid).
+        Plausible measurements (mm); a value outside is invalid. Default None: the range of
+        the controller's rule (:func:`mpc.measurement.plausibility_of`).
 
     Attributes
     ----------
@@ -66,13 +70,8 @@ class LinkGuard:
     def __init__(self, controller: Any = None, max_losses: int = 10,
                  y_range: tuple[float, float] | None = None) -> None:
         self.max_losses = check_positive_int("max_losses", max_losses)
-        if y_range is not None:
-            lo, hi = (check_real("y_range[0]", y_range[0], allow_inf=True),
-                      check_real("y_range[1]", y_range[1], allow_inf=True))
-            if not lo < hi:
-                raise MPCValueError(f"y_range must be (low, high) with low < high, got {y_range!r}")
-            y_range = (lo, hi)
-        self.y_range = y_range
+        self.rule = plausibility_of(controller, y_range)
+        self.y_range = (self.rule.y_min, self.rule.y_max)
         self.controller = controller
         self._predict = _has_model_prediction(controller)
         self.reset()
@@ -85,6 +84,8 @@ class LinkGuard:
         self.tripped = False
         self._y1: float | None = None   # value given at t-1
         self._y2: float | None = None   # value given at t-2
+        self._last_valid: float | None = None
+        self._gap = 1                   # samples since the last valid one
 
     def is_valid(self, y: float | None) -> bool:
         """Whether ``y`` may be passed to the controller as it is.
@@ -94,9 +95,7 @@ class LinkGuard:
         y : float or None
             The measurement (None: nothing arrived).
         """
-        if y is None or not math.isfinite(y):
-            return False
-        return self.y_range is None or self.y_range[0] <= y <= self.y_range[1]
+        return y is not None and self.rule.reason(y, self._last_valid, self._gap) is None
 
     def admit(self, y: float | None) -> float | None:
         """The value to give the controller for this sample.
@@ -113,16 +112,19 @@ class LinkGuard:
             the guard has tripped (command the safe neutral) or no valid sample has been
             seen yet (hold the command).
         """
-        if self.is_valid(y):
+        if y is not None and self.is_valid(y):
             self.consecutive = 0
-            return self._remember(float(y))  # type: ignore[arg-type]
+            self._last_valid, self._gap = float(y), 1
+            return self._remember(float(y))
         self.counts["missing" if y is None else "invalid"] += 1
         self.consecutive += 1
+        self._gap += 1
         if self.consecutive >= self.max_losses:
             self.tripped = True
         if self.tripped or self._y1 is None:
             return None
         self.substituted += 1
+        note_bad_sample(self.controller)
         return self._remember(self.estimate())
 
     def estimate(self) -> float:

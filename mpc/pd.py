@@ -12,9 +12,12 @@ from typing import Any
 
 import numpy as np
 
+from plant.params import CylinderParams
+
 from ._validation import check_applied, check_command_range, check_nonneg, check_positive, check_real
 from .compensation import StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
+from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 
 __all__ = ["PD"]
 
@@ -41,6 +44,11 @@ class PD:
         Stick-slip compensation (:mod:`mpc.compensation`): the PD's offset ``u − u0`` from
         its bias is the model offset of the dead-band inverse (``u0`` should be the band's
         neutral), the hold band sets the command to neutral near the setpoint. Default None.
+    plausibility : Plausibility or None, optional
+        The rule the loop's guards judge the measurements by
+        (:class:`mpc.measurement.Plausibility`); default None: the default bench's,
+        ``Plausibility.from_bench(CylinderParams(), Ts)`` (its stroke and top speed). Give
+        ``Plausibility.from_bench(params, Ts)`` for another bench.
 
     Notes
     -----
@@ -59,6 +67,7 @@ class PD:
         Ts: float = 0.01,
         derivative: str = "measurement",
         compensation: StickSlipCompensation | None = None,
+        plausibility: Plausibility | None = None,
     ) -> None:
         if compensation is not None and not isinstance(compensation, StickSlipCompensation):
             raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(compensation).__name__}")
@@ -71,6 +80,9 @@ class PD:
             raise MPCValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
         self.kp, self.kd, self.u0, self.u_min, self.u_max, self.Ts = kp, kd, u0, u_min, u_max, Ts
         self.derivative = derivative
+        if plausibility is not None and not isinstance(plausibility, Plausibility):
+            raise MPCTypeError(f"plausibility must be a Plausibility or None, got {type(plausibility).__name__}")
+        self.plausibility = Plausibility.from_bench(CylinderParams(), Ts) if plausibility is None else plausibility
         self.reset()
 
     @property
@@ -129,7 +141,10 @@ class PD:
         Parameters
         ----------
         y : float
-            Measured position [mm], finite.
+            Measured position [mm], finite and within
+            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
+            :class:`~mpc.measurement.BadMeasurementError` (a ``ValueError``), as
+            :meth:`mpc.DMC.step`.
         w : float or array_like
             Setpoint [mm]: a finite scalar, or a non-empty setpoint window (as passed to
             :meth:`mpc.DMC.step`) of which the first element ``w(t+1)`` is used.
@@ -139,7 +154,7 @@ class PD:
         float
             Command [V] in ``[u_min, u_max]``.
         """
-        y = check_real("y", y)
+        y = check_measurement("y", y, PLAUSIBLE_RANGE_MM)
         if np.isscalar(w):
             w = check_real("w", w)
         else:

@@ -15,6 +15,13 @@ evidence, not on every wobble of the estimate. A swap recomputes ``G`` and the c
 gain ``K`` (eqs 18, 21) and rebuilds the free response from the move history
 (:meth:`DMC.replace_model`); with limits it also replaces the QP's matrices in place
 (:meth:`DenseQP.replace_G`, OSQP's ``update`` of the set-up problem, no new setup).
+
+Glitches: every measurement is judged, before the estimator sees it, by the rule of the
+*initial* model (:attr:`SelfTuningDMC.plausibility`; a model swapped in never widens it). A
+rejected sample, or one a loop's guard replaced (``note_bad_sample()``), is a stand-in: the
+controller steps on its own prediction, the estimator learns nothing from it
+(``RecursiveARX.update(..., trusted=False)``), and no model is swapped in while the swap
+test's record holds it.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from .constrained_dmc import ConstrainedDMC
 from .constraints import Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
+from .measurement import Plausibility
 from .step_response import StepResponse
 
 __all__ = ["SelfTuningDMC", "predictor_cost"]
@@ -146,6 +154,8 @@ class SelfTuningDMC:
         Models swapped in since construction or :meth:`reset`.
     swap_log : list of (int, float, float)
         ``(sample, current cost, candidate cost)`` of each swap.
+    held_samples : int
+        Samples stepped on a stand-in (rejected here or replaced by a guard).
     """
 
     def __init__(self, model: StepResponse, p: int, m: int, lam: float, u0: float = 0.0,
@@ -171,6 +181,7 @@ class SelfTuningDMC:
                                       integrating=model.integrating, u_offset=self.controller.u0,
                                       initial=initial)
         self._initial = model
+        self._rule = Plausibility.from_model(model, self.controller.u_min, self.controller.u_max)
         self.reset()
 
     @staticmethod
@@ -211,6 +222,11 @@ class SelfTuningDMC:
         self.swaps = 0
         self.swap_log: list[tuple[int, float, float]] = []
         self.last_costs: tuple[float, float] | None = None
+        self.held_samples = 0
+        self._held_next = False
+        self._last_held = -n          # sample index of the last stand-in
+        self._last_good: float | None = None
+        self._gap = 1
 
     @property
     def model(self) -> StepResponse:
@@ -246,6 +262,17 @@ class SelfTuningDMC:
         """The controller's prediction of the current measurement (:meth:`DMC.predict_output`)."""
         return self.controller.predict_output()
 
+    @property
+    def plausibility(self) -> Plausibility:
+        """The rule of the initial model (:meth:`mpc.measurement.Plausibility.from_model`),
+        by which this controller and the loop's guards judge the measurements."""
+        return self._rule
+
+    def note_bad_sample(self) -> None:
+        """The next measurement passed to :meth:`step` is a stand-in for a bad sample (the
+        loop's guard calls this): it is not learnt from (module docstring)."""
+        self._held_next = True
+
     def set_applied(self, u: float) -> None:
         """Tell the controller the command the plant really has (:meth:`DMC.set_applied`);
         the estimator's regressor and the swap test's record take it too, so that neither
@@ -272,6 +299,10 @@ class SelfTuningDMC:
         """One sample: the controller's move on the current model, then the estimator's
         update with this sample and, every ``check_every`` samples, the swap test.
 
+        A measurement the rule :attr:`plausibility` rejects (an impossible jump from the
+        last good one) is replaced by the controller's prediction and, like a sample after
+        :meth:`note_bad_sample`, not learnt from (module docstring).
+
         Parameters
         ----------
         y : float
@@ -284,9 +315,13 @@ class SelfTuningDMC:
         float
             The command applied from now on [V].
         """
+        y, held = self._screen(y)
         u = self.controller.step(y, w)
         y = float(y)
-        self.estimator.update(u, y)
+        self.estimator.update(u, y, trusted=not held)
+        if held:
+            self.held_samples += 1
+            self._last_held = self._k
         self._u_hist.append(u)
         self._y_hist.append(y)
         self._k += 1
@@ -294,10 +329,27 @@ class SelfTuningDMC:
             self._maybe_swap()
         return u
 
+    def _screen(self, y: Any) -> tuple[Any, bool]:
+        """``(value to step on, whether it is a stand-in)`` for the measurement ``y``."""
+        held, self._held_next = self._held_next, False
+        if held:
+            self._gap += 1
+            return y, True
+        if self._rule.reason(y, self._last_good, self._gap) is None:
+            self._last_good, self._gap = float(y), 1
+            return y, False
+        est = self.controller.predict_output()
+        if est is None or not math.isfinite(est):
+            return y, False         # nothing to stand in: the controller's own check decides
+        self._gap += 1
+        return est, True
+
     def _maybe_swap(self) -> None:
         """The swap test of the module docstring."""
         est = self.estimator
         if est.n_updates == self._updates_at_check or len(self._y_hist) < self._y_hist.maxlen:
+            return
+        if self._k - self._last_held <= self._y_hist.maxlen:   # the record holds a stand-in
             return
         self._updates_at_check = est.n_updates
         cand = est.step_response(self.controller.N)

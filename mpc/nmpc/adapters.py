@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MPCTypeError, MPCValueError
+from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from .ekf import ExtendedKalmanFilter
 from .nmpc import NonlinearMPC
 
@@ -37,6 +38,7 @@ class _Adapter:
         if not isinstance(nmpc, NonlinearMPC):
             raise MPCTypeError(f"nmpc must be a NonlinearMPC, got {type(nmpc).__name__}")
         self.nmpc = nmpc
+        self._rule: Plausibility | None = None
 
     @property
     def p(self) -> int:
@@ -61,6 +63,14 @@ class _Adapter:
     @property
     def u0(self) -> float:
         return self.nmpc.u0
+
+    @property
+    def plausibility(self) -> Plausibility:
+        """The rule the loop's guards judge the measurements by: the NMPC's bench
+        (:meth:`mpc.measurement.Plausibility.from_bench` of its parameters and ``Ts``)."""
+        if self._rule is None:
+            self._rule = Plausibility.from_bench(self.nmpc.params, self.nmpc.Ts)
+        return self._rule
 
     @property
     def last_record(self) -> Any:
@@ -156,6 +166,10 @@ class EstimatedStateNMPC(_Adapter):
     disturbances : list of float
         The F_d estimate (N) passed at each step (0 when the filter has no disturbance
         state).
+    rejected : int
+        Measurements the EKF was not corrected with: rejected by :attr:`plausibility` (a
+        jump the bench cannot make from the last good one) or stand-ins a guard announced
+        (``note_bad_sample``); the filter only predicts on those.
     """
 
     def __init__(self, nmpc: NonlinearMPC, ekf: ExtendedKalmanFilter) -> None:
@@ -166,6 +180,24 @@ class EstimatedStateNMPC(_Adapter):
         self._started = False
         self.estimates: list[np.ndarray] = []
         self.disturbances: list[float] = []
+        self.rejected = 0
+        self._held_next = False
+        self._last_good: float | None = None
+        self._gap = 1
+
+    def note_bad_sample(self) -> None:
+        """The next measurement passed to :meth:`step` is a stand-in for a bad sample: the
+        EKF only predicts on it."""
+        self._held_next = True
+
+    def _trusted(self, y: float) -> bool:
+        """Whether to correct the EKF with ``y`` (the rule and the guard's notice)."""
+        held, self._held_next = self._held_next, False
+        if not held and self.plausibility.reason(y, self._last_good, self._gap) is None:
+            self._last_good, self._gap = y, 1
+            return True
+        self._gap += 1
+        return False
 
     def step(self, y: float, w: Any) -> float:
         """Update the EKF with the measurement and the last command, then solve the NMPC.
@@ -173,7 +205,9 @@ class EstimatedStateNMPC(_Adapter):
         Parameters
         ----------
         y : float
-            Measured position in mm.
+            Measured position in mm, within :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
+            (else :class:`~mpc.measurement.BadMeasurementError`). One the rule
+            :attr:`plausibility` rejects is not used: the EKF predicts only.
         w : float or array_like
             Setpoint in mm, scalar or a length-``horizon`` preview.
 
@@ -182,7 +216,12 @@ class EstimatedStateNMPC(_Adapter):
         float
             The command in V, within the hard limits.
         """
-        est = self.ekf.update(y, self.nmpc.u_prev if self._started else None)
+        y = check_measurement("y", y, PLAUSIBLE_RANGE_MM)
+        if self._trusted(y) or not self._started:
+            est = self.ekf.update(y, self.nmpc.u_prev if self._started else None)
+        else:
+            self.rejected += 1
+            est = self.ekf.predict(self.nmpc.u_prev)
         self._started = True
         self.estimates.append(est.copy())
         d = self.ekf.disturbance

@@ -255,6 +255,31 @@ class ExtendedKalmanFilter:
         z, P = self._predict(u_applied)
         return self._correct(z, P, self._H, np.array([[self.R]]), np.array([y]))
 
+    def predict(self, u_applied: float) -> np.ndarray:
+        """Advance the estimate by one sample without a measurement (a lost or rejected
+        sample): the model's prediction, its covariance grown by ``Q``.
+
+        Parameters
+        ----------
+        u_applied : float
+            Command held over the sample that just ended, V.
+
+        Returns
+        -------
+        numpy.ndarray
+            The predicted estimate (x [m], v [m/s], P1 [Pa], P2 [Pa]).
+
+        Raises
+        ------
+        MPCValueError
+            No estimate yet (no ``x0_guess`` and no :meth:`update` before).
+        """
+        u_applied = check_real("u_applied", u_applied)
+        if self._z is None:
+            raise MPCValueError("predict needs an estimate: give x0_guess or call update first")
+        self._z, self._P = self._predict(u_applied)
+        return self._z[:4] * STATE_SCALE
+
     def update_state(self, state: Sequence[float], u_applied: float | None = None) -> np.ndarray:
         """Like :meth:`update`, corrected with a measurement of the full state.
 
