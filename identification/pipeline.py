@@ -10,7 +10,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ._checks import check_nonneg_int, check_positive, check_positive_int
+from ._checks import MAX_HORIZON, MAX_ORDER, MAX_SAMPLES, check_int_at_most, check_nonneg_int, check_positive
 from .data import IOData
 from .errors import IdentificationValueError
 from .excitation import prbs, white_noise
@@ -182,9 +182,9 @@ def identify_plant(
     seed : int
         Seed of the estimation excitation.
     order : int
-        Model order, ``>= 1`` (the paper: 3).
+        Model order, in ``[1, MAX_ORDER]`` (10; the paper: 3).
     n : int
-        Samples per experiment.
+        Samples per experiment, in ``[1, MAX_SAMPLES]`` (2·10⁶).
     method : {"arx", "oe"}
         Estimator, default OE. On the simulated bench the output is noise-free (1 µm
         quantisation) and the loop weak (``kp`` = 0.003 V/mm), so OE's closed-loop bias
@@ -228,7 +228,8 @@ def identify_plant(
         Argument of ``plant.reset`` (the bench: piston position in m); ``None`` calls
         ``reset()``.
     N : int
-        Step-response length (100 covers the DMC horizons p = m = 20 with room).
+        Step-response length, in ``[1, MAX_HORIZON]`` (1000; 100 covers the DMC horizons
+        p = m = 20 with room).
     validation_seed : int or None
         Seed of the validation excitation, must differ from ``seed``.
     orders : iterable or None
@@ -240,11 +241,11 @@ def identify_plant(
         ``k`` of ``fit_prediction``.
     """
     Ts = check_positive("Ts", Ts, unit="s")
-    order = check_positive_int("order", order)
-    n = check_positive_int("n", n)
+    order = check_int_at_most("order", order, MAX_ORDER)
+    n = check_int_at_most("n", n, MAX_SAMPLES)
     nk = check_nonneg_int("nk", nk)
-    N = check_positive_int("N", N)
-    k_pred = check_positive_int("prediction_horizon", prediction_horizon)
+    N = check_int_at_most("N", N, MAX_HORIZON)
+    k_pred = check_int_at_most("prediction_horizon", prediction_horizon, MAX_HORIZON)
     if method not in ("arx", "oe"):
         raise IdentificationValueError(f"method must be 'arx' or 'oe', got {method!r}")
     if excitation not in ("prbs", "white"):

@@ -10,12 +10,12 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 
 from .compensation import StickSlipCompensation
 from .pulse import PulsePositioner
-from .closed_loop import Trajectory, run_closed_loop
+from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
 from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
-from .measurement import BadMeasurementError, MeasurementGuard
+from .measurement import BadMeasurementError, MeasurementGuard, Plausibility
 from .measurement_guard import LinkGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
@@ -35,6 +35,8 @@ __all__ = [
     "EstimatedStateNMPC",
     "run_closed_loop",
     "MeasurementGuard",
+    "Plausibility",
+    "OverrunWarning",
     "BadMeasurementError",
     "LinkGuard",
     "run_remote",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from identification._checks import MAX_HORIZON, MAX_SAMPLES
 from plant.checks import ArgumentChecks
 
 from .errors import MPCTypeError, MPCValueError
@@ -38,3 +39,130 @@ def check_applied(u: object, u_min: float, u_max: float) -> float:
     if not u_min <= value <= u_max:
         raise MPCValueError(f"u (the applied command) must lie in [u_min, u_max] = [{u_min}, {u_max}], got {value}")
     return value
+
+
+# --------------------------------------------------------------------------- bounded sizes
+# Ranges that keep every call finite in time and memory (issue 31), checked before any work.
+
+#: Sampling periods (s) of what models the bench's physics (the NMPC, its EKF, the command
+#: line): the chamber pressures answer a command step in 50-70 ms and the piston crosses the
+#: 500 mm stroke in under a second, so a longer sample leaves nothing to identify or control
+#: (and the NMPC's integration of the valves goes unstable); a much shorter one makes the
+#: 100-sample step response and the 20-sample horizons cover only milliseconds.
+SAMPLING_PERIOD_RANGE: tuple[float, float] = (0.002, 0.05)
+
+#: Sampling periods (s) of a loop or controller that knows nothing of the bench (the runner,
+#: PD, the step-response models): from 10 µs to a minute.
+LOOP_PERIOD_RANGE: tuple[float, float] = (1e-5, 60.0)
+
+# MAX_HORIZON (a controller's horizon or model length: G is p × m and the QP grows with m²)
+# and MAX_SAMPLES (one run) are identification's (identification._checks), one definition.
+
+
+def check_in_range(name: str, value: object, low: float, high: float, *, unit: str = "") -> float:
+    """Return ``value`` as a float in the closed range ``[low, high]``, or raise naming
+    ``name`` and the range.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        Value to check: a finite real number.
+    low, high : float
+        The range.
+    unit : str, optional
+        Unit shown in the message. Default none.
+    """
+    v = check_real(name, value)
+    if not low <= v <= high:
+        raise MPCValueError(f"{name} must lie in [{low:g}, {high:g}]{' ' + unit if unit else ''}, got {value!r}")
+    return v
+
+
+def check_int_in_range(name: str, value: object, low: int, high: int) -> int:
+    """Return ``value`` as an int in ``[low, high]``, or raise naming ``name`` and the range.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        Value to check: a Python or numpy integer, not a bool.
+    low, high : int
+        The range.
+    """
+    v = _CHECKS.integer(name, value, minimum=low)
+    if v > high:
+        raise MPCValueError(f"{name} must be an integer in [{low}, {high}], got {value}")
+    return v
+
+
+def check_duration(name: str, value: object, high: float) -> float:
+    """Return a duration (s) in ``(0, high]``, or raise naming ``name`` and the range.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The duration (s).
+    high : float
+        The longest allowed (s).
+    """
+    v = check_real(name, value)
+    if not 0.0 < v <= high:
+        raise MPCValueError(f"{name} must be > 0 and at most {high:g} s, got {value!r}")
+    return v
+
+
+def check_period(name: str, value: object, period_range: tuple[float, float] = SAMPLING_PERIOD_RANGE) -> float:
+    """Return a sampling period (s) in ``period_range`` (default :data:`SAMPLING_PERIOD_RANGE`).
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The period (s).
+    period_range : (float, float), optional
+        The allowed range; :data:`LOOP_PERIOD_RANGE` for what does not model the bench.
+    """
+    check_positive(name, value, unit="s")
+    return check_in_range(name, value, *period_range, unit="s")
+
+
+def check_horizon(name: str, value: object, low: int = 1) -> int:
+    """Return a horizon or model length (samples) in ``[low, MAX_HORIZON]``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in the error message.
+    value : object
+        The horizon (an integer).
+    low : int, optional
+        Smallest allowed value. Default 1.
+    """
+    return check_int_in_range(name, value, low, MAX_HORIZON)
+
+
+def check_run_length(duration: object, Ts: float, name: str = "duration") -> int:
+    """Return the number of samples ``max(1, round(duration / Ts))`` of a run, at most
+    :data:`MAX_SAMPLES`, or raise naming ``name`` and the longest duration at this ``Ts``.
+
+    Parameters
+    ----------
+    duration : object
+        Length of the run (s), ``> 0``.
+    Ts : float
+        Sampling period (s), ``> 0``, already checked.
+    name : str, optional
+        Argument name used in the error message. Default ``"duration"``.
+    """
+    d = check_positive(name, duration, unit="s")
+    n = d / Ts
+    if n > MAX_SAMPLES + 0.5:
+        raise MPCValueError(
+            f"{name} must be at most {MAX_SAMPLES * Ts:g} s at Ts = {Ts:g} s ({MAX_SAMPLES} samples), got {duration!r}")
+    return max(1, int(round(n)))

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import logging
-import math
 import shutil
 import sys
 import time
@@ -59,9 +58,14 @@ from .experiments.sweep_grid import Scatter
 from .experiments.sweep_report import write_sweep_report
 from .experiments.sweep_stats import robust_tuning
 from .experiments.trial_benches import TRIAL_BENCHES, trials_verdict
+from ._validation import (
+    SAMPLING_PERIOD_RANGE, check_duration, check_horizon, check_in_range, check_int_in_range, check_nonneg, check_nonneg_int,
+    check_period, check_positive, check_positive_int,
+)
 from .constraints import BENCH_CONSTRAINTS
 from .qp import make_backend
 from .reference import PAPER_LEVELS_MM, paper_reference
+from .report import ReportFolder, writable_folder
 
 __all__ = ["main", "build_parser"]
 
@@ -71,53 +75,54 @@ PROG = "pneumatic-mpc"
 
 
 # --------------------------------------------------------------------------- option types
+# Built on the library's checks (mpc._validation): one message and one range per kind of
+# argument; argparse names the option ("argument --Ts: ...").
+
+#: Sampling periods the commands accept (s): the bench's physics (:mod:`mpc._validation`).
+TS_RANGE = SAMPLING_PERIOD_RANGE
+
+#: Longest run or experiment a command accepts (s): an hour of simulated bench.
+MAX_DURATION = 3600.0
+
+#: Largest count (benches, seeds per bench, rounds) a command accepts.
+MAX_COUNT = 10_000
+
+#: Largest number of worker processes of a local cluster.
+MAX_WORKERS = 256
+
+#: Largest model order of the identification (the paper's is 3).
+MAX_ORDER = 10
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
+def _option(check: Callable[[str, Any], Any], convert: Callable[[str], Any], expected: str) -> Callable[[str], Any]:
+    """An argparse type: ``convert`` the text, then ``check("the value", value)``."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        try:
+            return check("the value", value)
+        except (ValueError, TypeError) as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = expected       # argparse's "invalid <name> value" for a failed conversion
+    return parse
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
-#: Sampling periods the commands accept (s): the bench's chamber pressures answer a command
-#: step in 50-70 ms and the piston crosses the 500 mm stroke in under a second, so a longer
-#: sample leaves nothing to identify or control; a much shorter one makes the 100-sample
-#: step response and the 20-sample horizons cover only milliseconds.
-TS_RANGE = (0.002, 0.05)
-
-
-def _sampling_period(text: str) -> float:
-    value = _positive_float(text)
-    lo, hi = TS_RANGE
-    if not lo <= value <= hi:
-        raise argparse.ArgumentTypeError(
-            f"expected a sampling period in [{lo:g}, {hi:g}] s (the bench's pressures answer in "
-            f"50-70 ms, the paper samples at 0.01 s), got {text!r}")
-    return value
+_positive_float = _option(check_positive, float, "a number > 0")
+_nonneg_float = _option(check_nonneg, float, "a number >= 0")
+_rate = _option(lambda n, v: check_in_range(n, v, 0.0, 1.0), float, "a rate in [0, 1]")
+_nonneg_int = _option(check_nonneg_int, int, "an integer >= 0")
+_positive_int = _option(check_positive_int, int, "an integer >= 1")
+_count = _option(lambda n, v: check_int_in_range(n, v, 1, MAX_COUNT), int, "a count, an integer >= 1")
+_workers = _option(lambda n, v: check_int_in_range(n, v, 0, MAX_WORKERS), int, "a number of workers")
+_order = _option(lambda n, v: check_int_in_range(n, v, 1, MAX_ORDER), int, "a model order")
+_horizon = _option(check_horizon, int, "a horizon in samples")
+_sampling_period = _option(check_period, float, "a sampling period in s")
+_duration = _option(lambda n, v: check_duration(n, v, MAX_DURATION), float, "a duration in s")
+_seed = _option(lambda n, v: check_int_in_range(n, v, 0, 2**32 - 1), int, "a seed, an integer >= 0")
 
 
 # --------------------------------------------------------------------------- progress
@@ -188,12 +193,8 @@ def _reference(duration: float | None) -> Any:
 
 
 def _out_dir(path: str) -> Path:
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OSError(f"cannot create output folder {out}: {exc.strerror or exc}") from exc
-    return out
+    """The output folder, created and checked for writing before any work."""
+    return writable_folder(path)
 
 
 # --------------------------------------------------------------------------- identification
@@ -227,13 +228,15 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     with _Progress(total, "identification experiments", args.quiet) as prog:
         ident = _identify(args.seed, args.Ts, order=args.order, n=n, method=args.method, progress=prog)
     lines = identification_summary(ident)
-    files = write_identification_figures(ident, out)
-    files.append(step_response_table(ident.step_response).to_csv(out / "step_response.csv"))
-    (out / "identification.md").write_text(
-        "# Identification of the simulated bench\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
+    folder = ReportFolder(out, "identification.md")
+    with folder as stage:
+        write_identification_figures(ident, stage)
+        step_response_table(ident.step_response).to_csv(stage / "step_response.csv")
+        (stage / "identification.md").write_text(
+            "# Identification of the simulated bench\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
     print("Identification of the default bench (paper §4)")
     print("\n".join(lines))
-    print(f"wrote {len(files) + 1} files to {out.resolve()} ({time.perf_counter() - t0:.1f} s)")
+    print(f"wrote {len(folder.published)} files to {out.resolve()} ({time.perf_counter() - t0:.1f} s)")
     return 0
 
 
@@ -256,18 +259,20 @@ def _cmd_trials(args: argparse.Namespace) -> int:
     ref = _reference(args.duration)
     t0 = time.perf_counter()
     sections = []
-    for k, (label, suffix, params) in enumerate(TRIAL_BENCHES):
-        res, verdict = _trials_on(label, params, args, ref)
-        if k:  # README's verdict (docs/make_figures.py) quotes the ideal bench's lines alone
-            verdict = [f"{label[0].upper()}{label[1:]}: {line}" for line in verdict]
-        table = res.to_markdown()
-        sections.append(f"## {label[0].upper()}{label[1:]}\n\n{table}\n\n" + "\n".join(verdict)
-                        + f"\n\n![best and worst](trials{suffix}_best_worst.png)\n")
-        res.metrics_table().to_csv(out / f"trials{suffix}_metrics.csv")
-        save_figure(plot_best_worst(res, fig=new_figure(figsize=(11, 4.5))), out / f"trials{suffix}_best_worst.png")
-        print(f"{label}:\n{table}\n\n" + "\n".join(verdict) + "\n")
-    (out / "trials.md").write_text("# The paper's twelve DMC trials (ranked by IAE)\n\n"
-                                   + "\n".join(sections), encoding="utf-8")
+    with ReportFolder(out, "trials.md") as stage:
+        for k, (label, suffix, params) in enumerate(TRIAL_BENCHES):
+            res, verdict = _trials_on(label, params, args, ref)
+            if k:  # README's verdict (docs/make_figures.py) quotes the ideal bench's lines alone
+                verdict = [f"{label[0].upper()}{label[1:]}: {line}" for line in verdict]
+            table = res.to_markdown()
+            sections.append(f"## {label[0].upper()}{label[1:]}\n\n{table}\n\n" + "\n".join(verdict)
+                            + f"\n\n![best and worst](trials{suffix}_best_worst.png)\n")
+            res.metrics_table().to_csv(stage / f"trials{suffix}_metrics.csv")
+            save_figure(plot_best_worst(res, fig=new_figure(figsize=(11, 4.5))),
+                        stage / f"trials{suffix}_best_worst.png")
+            print(f"{label}:\n{table}\n\n" + "\n".join(verdict) + "\n")
+        (stage / "trials.md").write_text("# The paper's twelve DMC trials (ranked by IAE)\n\n"
+                                         + "\n".join(sections), encoding="utf-8")
     print(f"report written to {out.resolve()} (trials.md, trials[_valve]_metrics.csv, "
           f"trials[_valve]_best_worst.png; {time.perf_counter() - t0:.1f} s)")
     return 0
@@ -302,12 +307,12 @@ def _add_sweep_parser(sub: Any) -> None:
                                        "a running scheduler; write the table, rank statistics, "
                                        "heat maps and the robust tuning.")
     _common(sweep, "report/sweep", "length of the paper's reference in s (default: 15)")
-    sweep.add_argument("--workers", type=_nonneg_int, default=None, metavar="N",
+    sweep.add_argument("--workers", type=_workers, default=None, metavar="N",
                        help="worker processes of the local cluster (default: one per core; 0: "
                             "serial, in this process)")
-    sweep.add_argument("--samples", type=_positive_int, default=8, metavar="K",
+    sweep.add_argument("--samples", type=_count, default=8, metavar="K",
                        help="benches drawn from the scatter (default: 8)")
-    sweep.add_argument("--seeds", type=_positive_int, default=1, metavar="S",
+    sweep.add_argument("--seeds", type=_count, default=1, metavar="S",
                        help="seeds per bench (default: 1)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
@@ -379,11 +384,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         res = run_solver_benchmark(args.backends, scenarios=tuple(args.scenarios), include_dompc=not args.no_dompc,
                                    reference=reference, seed=args.seed, Ts=args.Ts, progress=prog.callback, **kw)
     table = res.to_markdown()
-    (out / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table + "\n",
-                                            encoding="utf-8")
-    res.data_table().to_csv(out / "solver_benchmark.csv")
-    n_scen = len(set(r.scenario for r in res.rows))
-    save_figure(res.plot(fig=new_figure(figsize=(6 * n_scen, 8))), out / "solver_benchmark.png")
+    with ReportFolder(out, "solver_benchmark.md") as stage:
+        (stage / "solver_benchmark.md").write_text("# QP solver timing in closed loop (p = m = 20)\n\n" + table
+                                                   + "\n", encoding="utf-8")
+        res.data_table().to_csv(stage / "solver_benchmark.csv")
+        n_scen = len(set(r.scenario for r in res.rows))
+        save_figure(res.plot(fig=new_figure(figsize=(6 * n_scen, 8))), stage / "solver_benchmark.png")
     print(table)
     print(f"report written to {out.resolve()} (solver_benchmark.md, .csv, .png; "
           f"{time.perf_counter() - t0:.1f} s)")
@@ -391,6 +397,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
+    if args.m > args.p:   # before the identification
+        raise ValueError(f"--m must be <= --p (the control horizon within the prediction horizon), "
+                         f"got --m {args.m} and --p {args.p}")
+    _out_dir(args.out)
     if args.model == "linear":
         model = LINEAR_MODEL.step_response(100, args.Ts)
     else:
@@ -401,26 +411,6 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- hil
-
-
-def _rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1], got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1], got {text!r}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not math.isfinite(value) or value < 0.0:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
 
 
 def _hil_key(path: str | None) -> bytes | None:
@@ -567,11 +557,12 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     res = run_adaptation_demo(seed=args.seed, Ts=args.Ts, include_nmpc=not args.no_nmpc)
     table = res.table()
-    (out / "adaptation.md").write_text(
-        "# Self-tuning DMC on a bench that changes\n\n" + table.to_markdown()
-        + "\n\n![runs](adaptation.png)\n", encoding="utf-8")
-    table.to_csv(out / "adaptation.csv")
-    save_figure(res.plot(fig=new_figure(figsize=(11, 4.5))), out / "adaptation.png")
+    with ReportFolder(out, "adaptation.md") as stage:
+        (stage / "adaptation.md").write_text(
+            "# Self-tuning DMC on a bench that changes\n\n" + table.to_markdown()
+            + "\n\n![runs](adaptation.png)\n", encoding="utf-8")
+        table.to_csv(stage / "adaptation.csv")
+        save_figure(res.plot(fig=new_figure(figsize=(11, 4.5))), stage / "adaptation.png")
     print(table.to_text())
     return 0
 
@@ -582,11 +573,11 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
 def _common(p: argparse.ArgumentParser, out_default: str, duration_help: str | None) -> None:
     p.add_argument("--out", default=out_default, metavar="DIR",
                    help=f"output folder, created if missing (default: {out_default})")
-    p.add_argument("--seed", type=_nonneg_int, default=0,
+    p.add_argument("--seed", type=_seed, default=0,
                    help="seed of the identification experiment (default: 0)")
     if duration_help is not None:
-        p.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
-                       help=duration_help)
+        p.add_argument("--duration", type=_duration, default=None, metavar="SECONDS",
+                       help=f"{duration_help}; at most {MAX_DURATION:g} s")
     p.add_argument("--Ts", type=_sampling_period, default=0.01, metavar="SECONDS",
                    help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default: 0.01)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
@@ -626,7 +617,7 @@ def build_parser() -> argparse.ArgumentParser:
                                        "PRBS experiments, an ARX/OE fit in increment form, "
                                        "validation, and the step response for DMC.")
     _common(ident, "report/identify", "length of each experiment in s (default: 60)")
-    ident.add_argument("--order", type=_positive_int, default=None,
+    ident.add_argument("--order", type=_order, default=None,
                        help="model order (default: identify_plant's, 3 as in the paper)")
     ident.add_argument("--method", choices=("arx", "oe"), default=None,
                        help="estimator (default: identify_plant's)")
@@ -651,22 +642,23 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--scenarios", nargs="+", choices=("bench", "linear"), default=["bench", "linear"],
                        help="loops to run (default: bench linear)")
     bench.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
-    bench.add_argument("--repeats", type=_positive_int, default=None,
+    bench.add_argument("--repeats", type=_count, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
     bench.set_defaults(func=_cmd_bench)
     cg = sub.add_parser("codegen", help="write the C code of a DMC controller",
                         description="Write a folder of C sources (make + gcc) of the paper's DMC or the "
                                     "constrained DMC (OSQP), with a README on calling it from C.")
     cg.add_argument("--out", required=True, help="output folder")
-    cg.add_argument("--p", type=_positive_int, default=20, help="prediction horizon (default 20)")
-    cg.add_argument("--m", type=_positive_int, default=20, help="control horizon (default 20)")
-    cg.add_argument("--lam", type=float, default=80.0, help="move weight lambda (default 80)")
+    cg.add_argument("--p", type=_horizon, default=20, help="prediction horizon (default 20)")
+    cg.add_argument("--m", type=_horizon, default=20, help="control horizon (default 20)")
+    cg.add_argument("--lam", type=_nonneg_float, default=80.0, help="move weight lambda (default 80)")
     cg.add_argument("--constraints", choices=sorted(CONSTRAINT_PRESETS), default="bench",
                     help="none: DMC (eq 21, clipped to 0-10 V); bench: constrained DMC with the bench limits")
     cg.add_argument("--model", choices=("bench", "linear"), default="bench",
                     help="bench: identify the simulated bench (default); linear: the lagged integrator")
-    cg.add_argument("--Ts", type=float, default=0.01, help="sampling period in s (default 0.01)")
-    cg.add_argument("--seed", type=int, default=0, help="seed of the identification experiment")
+    cg.add_argument("--Ts", type=_sampling_period, default=0.01,
+                    help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default 0.01)")
+    cg.add_argument("--seed", type=_seed, default=0, help="seed of the identification experiment (default 0)")
     cg.add_argument("-q", "--quiet", action="store_true", help="print only where the folder is")
     cg.set_defaults(func=_cmd_codegen)
     adapt = sub.add_parser("adapt", help="self-tuning DMC when payload and supply change",

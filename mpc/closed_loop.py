@@ -34,19 +34,24 @@ from __future__ import annotations
 import csv
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from ._validation import check_positive, check_real
+from ._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
 from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
 
-__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period"]
+__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
+
+class OverrunWarning(UserWarning):
+    """A controller's worst step took longer than the sampling period: on a real bench it
+    would miss its deadline."""
 
 
 def _readonly(a: Any) -> np.ndarray:
@@ -234,11 +239,13 @@ def _resolve_duration(reference: Any, duration: float | None, Ts: float) -> int:
         if hasattr(reference, "duration"):
             duration = reference.duration
         elif not callable(reference) and not np.isscalar(reference):
-            return int(np.asarray(reference).size)
+            n = int(np.asarray(reference).size)
+            if n > MAX_SAMPLES:
+                raise MPCValueError(f"reference must hold at most {MAX_SAMPLES} samples, got {n}")
+            return n
         else:
             raise MPCValueError("duration must be given when the reference has no .duration and is not an array")
-    duration = check_positive("duration", duration, unit="s")
-    return max(1, int(round(duration / Ts)))
+    return check_run_length(duration, Ts)
 
 
 def _initial_measurement(plant: Any, y0: float | None, u_init: float, Ts: float) -> Any:
@@ -288,6 +295,21 @@ def check_sampling_period(controller: Any, Ts: float) -> None:
                 "or build the controller on a model identified at the loop's Ts")
 
 
+def _warn_overrun(controller: Any, solve_time: np.ndarray, Ts: float) -> None:
+    """Say once (an :class:`OverrunWarning`) that the worst step of the run
+    took longer than the sampling period, with the figure."""
+    if solve_time.size == 0:
+        return
+    k = int(np.argmax(solve_time))
+    worst = float(solve_time[k])
+    if worst <= Ts:
+        return
+    over = int(np.count_nonzero(solve_time > Ts))
+    msg = (f"{controller!r}: its worst step took {worst * 1e3:.1f} ms (sample {k}), longer than the "
+           f"sampling period Ts = {Ts * 1e3:g} ms; {over} of {solve_time.size} steps overran")
+    warnings.warn(msg, OverrunWarning, stacklevel=3)
+
+
 def run_closed_loop(
     controller: Any,
     plant: Any,
@@ -317,9 +339,11 @@ def run_closed_loop(
     reference : callable, float or array_like
         ``t ↦ w`` (mm), a constant, or one setpoint per sample (last one held).
     Ts : float, optional
-        Sampling period (s), ``> 0``. Default 0.01.
+        Sampling period (s), within :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to
+        60 s). Default 0.01.
     duration : float, optional
-        Length of the run (s); default ``reference.duration`` or the array's length.
+        Length of the run (s), ``> 0`` and at most :data:`mpc._validation.MAX_SAMPLES`
+        samples; default ``reference.duration`` or the array's length.
     realtime : bool, optional
         Pace every sample to wall-clock ``Ts`` (sleeping until its scheduled start) and
         record latency and deadline misses. Default False (as fast as possible).
@@ -363,12 +387,18 @@ def run_closed_loop(
     MPCValueError
         Bad arguments, a controller whose model has another sampling period than ``Ts``
         (:func:`check_sampling_period`), or a non-finite command.
+
+    Warns
+    -----
+    OverrunWarning
+        Once per run, when the controller's worst step (``solve_time``) took longer than
+        ``Ts``, with the figure.
     """
     if not callable(getattr(controller, "step", None)):
         raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
     if not callable(getattr(plant, "step", None)):
         raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
-    Ts = check_positive("Ts", Ts, unit="s")
+    Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
     check_sampling_period(controller, Ts)
     guard = MeasurementGuard(y_range, on_bad_sample,
                              rule=plausibility_of(controller) if plausibility is None else plausibility)
@@ -412,6 +442,7 @@ def run_closed_loop(
             y = plant.step(u, Ts)
             if realtime and clock() > t_start + (k + 1) * Ts:
                 misses += 1
+    _warn_overrun(controller, st, Ts)
     return Trajectory(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),

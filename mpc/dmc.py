@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_applied, check_command_range, check_nonneg, check_positive_int, check_real
+from ._validation import check_applied, check_command_range, check_horizon, check_nonneg, check_real
 from .compensation import CompensationState, StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
@@ -177,7 +177,7 @@ class DMC:
         Step-response model (eq 11). An integrating model (``model.integrating``) uses the
         increment form of the free response (see the module docstring); a stable one eq 15.
     p : int
-        Prediction horizon, ``>= 1``.
+        Prediction horizon, in ``[1, MAX_HORIZON]`` (1000, :mod:`mpc._validation`).
     m : int
         Control horizon, ``1 <= m <= p``.
     lam : float
@@ -191,7 +191,7 @@ class DMC:
         The closed-form move is clipped into it and the history records the move actually
         applied, so saturation does not wind the controller up.
     N : int or None, optional
-        Model horizon: number of past moves kept, ``>= 1``. Default ``model.N``. A larger
+        Model horizon: number of past moves kept, in ``[1, MAX_HORIZON]``. Default ``model.N``. A larger
         ``N`` extends the model by :meth:`StepResponse.extended`; a smaller one truncates it
         (the response is then assumed settled at sample ``N``).
     compensation : StickSlipCompensation or None, optional
@@ -249,13 +249,13 @@ class DMC:
         self.compensation = compensation
         if not isinstance(model, StepResponse):
             raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
-        p = check_positive_int("p", p)
-        m = check_positive_int("m", m)
+        p = check_horizon("p", p)
+        m = check_horizon("m", m)
         if m > p:
             raise MPCValueError(f"m (control horizon) must satisfy 1 <= m <= p = {p}, got m = {m}")
         lam = check_nonneg("lam", lam)
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
-        N = model.N if N is None else check_positive_int("N", N)
+        N = check_horizon("N", model.N if N is None else N)
         self.p, self.m, self.lam, self.N = p, m, lam, N
         self.u0, self.u_min, self.u_max = u0, u_min, u_max
         self._L = max(p, N)

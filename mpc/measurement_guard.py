@@ -85,16 +85,21 @@ class LinkGuard:
         self._y1: float | None = None   # value given at t-1
         self._y2: float | None = None   # value given at t-2
         self._last_valid: float | None = None
+        self._verdict: tuple[float | None, bool] | None = None   # (sample, verdict) of the last admit
         self._gap = 1                   # samples since the last valid one
 
     def is_valid(self, y: float | None) -> bool:
-        """Whether ``y`` may be passed to the controller as it is.
+        """Whether ``y`` may be passed to the controller as it is (the rule, judged from the
+        last valid sample; for the sample :meth:`admit` has just taken, the verdict it gave).
 
         Parameters
         ----------
         y : float or None
             The measurement (None: nothing arrived).
         """
+        last = self._verdict
+        if last is not None and (y is last[0] or y == last[0]):
+            return last[1]          # the sample just admitted: the verdict admit gave it
         return y is not None and self.rule.reason(y, self._last_valid, self._gap) is None
 
     def admit(self, y: float | None) -> float | None:
@@ -112,7 +117,10 @@ class LinkGuard:
             the guard has tripped (command the safe neutral) or no valid sample has been
             seen yet (hold the command).
         """
-        if y is not None and self.is_valid(y):
+        self._verdict = None
+        valid = self.is_valid(y)
+        self._verdict = (y, valid)
+        if valid and y is not None:
             self.consecutive = 0
             self._last_valid, self._gap = float(y), 1
             return self._remember(float(y))

@@ -14,7 +14,7 @@ import numpy as np
 
 from plant.params import CylinderParams
 
-from ._validation import check_applied, check_command_range, check_nonneg, check_positive, check_real
+from ._validation import LOOP_PERIOD_RANGE, check_applied, check_command_range, check_nonneg, check_period, check_real
 from .compensation import StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
@@ -36,7 +36,8 @@ class PD:
     u_min, u_max : float, optional
         Command range (default the bench's 0-10 V), ``u_min < u_max``.
     Ts : float, optional
-        Sampling period in s (``> 0``) for the backward difference of the derivative.
+        Sampling period in s, within :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to
+        60 s), for the backward difference of the derivative.
     derivative : {"measurement", "error"}, optional
         Differentiate the measurement (default: no derivative kick at setpoint steps) or the
         error ``e = w − y``. With a constant setpoint both are the same.
@@ -75,7 +76,7 @@ class PD:
         kp = check_nonneg("kp", kp, unit="V/mm")
         kd = check_nonneg("kd", kd, unit="V·s/mm")
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
-        Ts = check_positive("Ts", Ts, unit="s")
+        Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
         if derivative not in ("measurement", "error"):
             raise MPCValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
         self.kp, self.kd, self.u0, self.u_min, self.u_max, self.Ts = kp, kd, u0, u_min, u_max, Ts

@@ -1,9 +1,16 @@
-"""The one report layer: a table of rows rendered as GitHub Markdown, CSV or terminal text.
+"""The one report layer: a table of rows rendered as GitHub Markdown, CSV or terminal text,
+and the report folder that holds them.
 
 Every table the project writes (the comparison, the paper's trials, the limits demo, the
 solver benchmark, the command line's metrics and step-response files) is a :class:`Table`:
 columns say how a value is shown, rows hold the values, and the three renderings share
 them, so a column added once appears in all of them.
+
+Every report folder is written through :class:`ReportFolder`: the files go to a staging
+folder inside it and are published together at the end, the summary last, so that a report
+that failed half-way never looks complete; files the previous report listed (its manifest,
+:data:`MANIFEST`) that the new one does not write are removed, so no stale figure is left
+beside a new report. Files the reports did not write are never touched.
 """
 
 from __future__ import annotations
@@ -11,13 +18,20 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from types import TracebackType
 from typing import Any, Callable, Iterable, Sequence, Union
 
 from .errors import MPCTypeError, MPCValueError
 
-__all__ = ["Column", "Table", "number"]
+__all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder"]
+
+#: Name of the file, in a report folder, that lists the files of the report published there.
+MANIFEST = ".report-files"
 
 Format = Union[str, Callable[[Any], str]]
 
@@ -171,3 +185,129 @@ class Table:
         with path.open("w", newline="", encoding="utf-8") as fh:
             fh.write(self.to_csv_text())
         return path
+
+
+def writable_folder(path: str | Path) -> Path:
+    """Create ``path`` (and its parents) if missing and check that files can be written in
+    it, before any work.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The folder.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    OSError
+        The folder cannot be created or written to; the message names it.
+    """
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OSError(f"cannot create output folder {out}: {exc.strerror or exc}") from exc
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OSError(f"cannot write to output folder {out}: {exc.strerror or exc}") from exc
+    return out
+
+
+class ReportFolder:
+    """Stage the files of one report and publish them together (module docstring).
+
+    Use as a context manager: it yields the staging folder to write the report's files
+    into (flat, by name); leaving the block normally publishes them into ``out``, the
+    ``summary`` last, and an exception discards them and leaves ``out`` as it was.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The report folder, created if missing.
+    summary : str
+        Name of the file that makes the report complete (e.g. ``"summary.md"``); it is
+        removed first and published last.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The report folder.
+    published : tuple of pathlib.Path
+        The files published (after the block).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> root = pathlib.Path(tempfile.mkdtemp())
+    >>> with ReportFolder(root, "summary.md") as stage:
+    ...     _ = (stage / "summary.md").write_text("done")
+    >>> sorted(p.name for p in root.iterdir())
+    ['.report-files', 'summary.md']
+    """
+
+    def __init__(self, out: str | Path, summary: str) -> None:
+        if not isinstance(summary, str) or not summary or Path(summary).name != summary:
+            raise MPCValueError(f"summary must be a file name, got {summary!r}")
+        self.out = Path(out)
+        self.summary = summary
+        self.published: tuple[Path, ...] = ()
+        self._stage: Path | None = None
+
+    def __enter__(self) -> Path:
+        writable_folder(self.out)
+        self._stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=self.out))
+        return self._stage
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        stage, self._stage = self._stage, None
+        if stage is None:
+            return
+        try:
+            if exc_type is None:
+                self._publish(stage)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+
+    def final(self, path: str | Path) -> Path:
+        """Where a file written into the staging folder is published.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            A file of the staging folder (or its name).
+
+        Returns
+        -------
+        pathlib.Path
+        """
+        return self.out / Path(path).name
+
+    def _previous(self) -> set[str]:
+        try:
+            text = (self.out / MANIFEST).read_text(encoding="utf-8")
+        except OSError:
+            return set()
+        return {name for name in text.splitlines() if name and Path(name).name == name}
+
+    def _publish(self, stage: Path) -> None:
+        names = sorted(p.name for p in stage.iterdir() if p.is_file())
+        if self.summary not in names:
+            raise MPCValueError(f"the report wrote no {self.summary}: nothing published to {self.out}")
+        (self.out / self.summary).unlink(missing_ok=True)        # the old report is no longer complete
+        for stale in sorted(self._previous() - set(names)):
+            (self.out / stale).unlink(missing_ok=True)
+        for name in names:
+            if name != self.summary:
+                os.replace(stage / name, self.out / name)
+        manifest = stage / MANIFEST
+        manifest.write_text("".join(f"{n}\n" for n in names), encoding="utf-8")
+        os.replace(manifest, self.out / MANIFEST)
+        os.replace(stage / self.summary, self.out / self.summary)
+        self.published = tuple(self.out / n for n in names)

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike
 
 from identification import RecursiveARX, RLSSettings, arx_from_step_response
 
-from ._validation import check_command_range, check_positive_int, check_real
+from ._validation import MAX_SAMPLES, check_command_range, check_horizon, check_int_in_range, check_real
 from .constrained_dmc import ConstrainedDMC
 from .constraints import Constraints
 from .dmc import DMC
@@ -44,6 +44,10 @@ from .measurement import Plausibility
 from .step_response import StepResponse
 
 __all__ = ["SelfTuningDMC", "predictor_cost"]
+
+#: Largest swap-test window and check interval (samples): ten times the 3 s default window
+#: at 1 ms; the record is kept in memory and the swap test costs O(window·p).
+MAX_WINDOW = 100_000
 
 
 def predictor_cost(model: StepResponse, u: ArrayLike, y: ArrayLike, horizon: int, window: int) -> float:
@@ -69,7 +73,7 @@ def predictor_cost(model: StepResponse, u: ArrayLike, y: ArrayLike, horizon: int
         Steps ahead ``k = 1..horizon`` (the DMC prediction horizon p), ``>= 1``.
     window : int
         Number of prediction origins, the last ones that have ``horizon`` samples after
-        them, ``>= 1``; the record needs at least ``window + horizon + 1`` samples.
+        them, in ``[1, MAX_SAMPLES]``; the record needs at least ``window + horizon + 1`` samples.
 
     Returns
     -------
@@ -78,8 +82,8 @@ def predictor_cost(model: StepResponse, u: ArrayLike, y: ArrayLike, horizon: int
     """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
-    horizon = check_positive_int("horizon", horizon)
-    window = check_positive_int("window", window)
+    horizon = check_horizon("horizon", horizon)
+    window = check_int_in_range("window", window, 1, MAX_SAMPLES)
     n = y.size
     if u.shape != y.shape or u.ndim != 1 or n < window + horizon + 1:
         raise MPCValueError(f"u and y must be 1-D of the same length >= window + horizon + 1 = "
@@ -138,9 +142,9 @@ class SelfTuningDMC:
     rls_settings : RLSSettings or None, optional
         The estimator's safeguards (:class:`identification.RLSSettings`).
     window : int, default 300
-        Prediction origins of the swap test (3 s at 10 ms), ``>= 1``.
+        Prediction origins of the swap test (3 s at 10 ms), in ``[1, MAX_WINDOW]``.
     check_every : int, default 25
-        Samples between swap tests, ``>= 1``.
+        Samples between swap tests, in ``[1, MAX_WINDOW]``.
     improvement : float, default 0.1
         Fraction by which a candidate must lower the predictor cost, in ``[0, 1)``.
 
@@ -168,8 +172,8 @@ class SelfTuningDMC:
             raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
         self.controller = self._controller(model, p, m, lam, u0, u_min, u_max, constraints, solver,
                                            solver_settings, N)
-        self.window = check_positive_int("window", window)
-        self.check_every = check_positive_int("check_every", check_every)
+        self.window = check_int_in_range("window", window, 1, MAX_WINDOW)
+        self.check_every = check_int_in_range("check_every", check_every, 1, MAX_WINDOW)
         imp = check_real("improvement", improvement)
         if not 0.0 <= imp < 1.0:
             raise MPCValueError(f"improvement must lie in [0, 1), got {improvement!r}")

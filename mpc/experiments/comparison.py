@@ -47,7 +47,7 @@ import numpy as np
 from identification import estimate_dead_band, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
-from .._validation import check_positive, check_positive_int
+from .._validation import check_period, check_positive, check_positive_int, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
 from ..compensation import StickSlipCompensation
 from ..constrained_dmc import ConstrainedDMC
@@ -248,7 +248,7 @@ def compare_controllers(
     duration : float, optional
         Run length in s; default the whole reference (15 s for ``paper_reference()``).
     Ts : float, optional
-        Sampling period, s. Default 0.01.
+        Sampling period, s, within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`. Default 0.01.
     model : StepResponse, optional
         Step response for the DMCs; default identified from the bench with ``seed``.
     params : plant.CylinderParams, optional
@@ -297,9 +297,10 @@ def compare_controllers(
 
 
     seed = check_positive_int("seed", seed, minimum=0)
-    Ts = check_positive("Ts", Ts, unit="s")
+    Ts = check_period("Ts", Ts)
     if duration is not None:
-        duration = check_positive("duration", duration, unit="s")
+        check_run_length(duration, Ts)
+        duration = float(duration)
     if not isinstance(constraints, Constraints):
         raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
     if not isinstance(offset_free, bool):

@@ -21,7 +21,7 @@ from identification.plotting import plot_io, plot_residuals, plot_step_response,
 from plant.demo import run_bench_demo
 
 from ..metrics import SSE_PLATEAU_FACTOR, plateau_segments
-from ..report import Column, Table
+from ..report import Column, ReportFolder, Table
 from ..step_response import StepResponse
 from .comparison import ComparisonResult
 from .limits import LimitsDemoResult
@@ -318,10 +318,14 @@ def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limit
                       bench_plot: bool = True) -> DemoReport:
     """Write the demo's report folder: figures, trajectories and metrics as CSV, ``summary.md``.
 
+    The files are staged and published together, ``summary.md`` last, and the files of the
+    previous report that this one does not write are removed
+    (:class:`mpc.report.ReportFolder`).
+
     Parameters
     ----------
     out : pathlib.Path
-        Existing output folder; files in it are overwritten.
+        Output folder, created if missing; the files of a previous report in it are replaced.
     ident : identification.IdentificationResult
         The identification the DMCs' model came from.
     comparison : ComparisonResult
@@ -343,6 +347,17 @@ def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limit
     -------
     DemoReport
     """
+    folder = ReportFolder(out, "summary.md")
+    with folder as stage:
+        files, claim = _write_demo_files(stage, ident, comparison, limits, seed=seed, Ts=Ts, reference=reference,
+                                         elapsed=elapsed, bench_plot=bench_plot)
+    return DemoReport(files=tuple(folder.final(f) for f in files), summary=folder.final("summary.md"), claim=claim)
+
+
+def _write_demo_files(out: Path, ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,
+                      *, seed: int, Ts: float, reference: Any, elapsed: float,
+                      bench_plot: bool) -> tuple[list[Path], tuple[str, ...]]:
+    """The files of :func:`write_demo_report`, written into ``out`` (its staging folder)."""
     labels = [r.name for r in comparison.rows]
     files = write_identification_figures(ident, out)
     files.append(step_response_table(ident.step_response).to_csv(out / "step_response.csv"))
@@ -368,4 +383,4 @@ def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limit
     summary.write_text(_summary(ident, comparison, limits, claim, seed, Ts, reference, elapsed, figures),
                        encoding="utf-8")
     files.append(summary)
-    return DemoReport(files=tuple(files), summary=summary, claim=claim)
+    return files, claim

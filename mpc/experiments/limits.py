@@ -24,6 +24,7 @@ import numpy as np
 from identification import IdentificationResult, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
+from .._validation import check_period
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
@@ -233,7 +234,8 @@ def run_limits_demo(
         unused when ``model`` is given (the plant is noise-free, so the runs themselves
         are deterministic).
     Ts : float, optional
-        Sampling period [s], ``> 0``, of the identification and of the closed loops
+        Sampling period [s], within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`, of the
+        identification and of the closed loops
         (default 0.01 s, the paper's); a given ``model`` must have the same ``Ts``.
     progress : callable, optional
         ``progress(done, total)`` after each closed loop (``len(solvers) + 2`` of them;
@@ -250,6 +252,7 @@ def run_limits_demo(
     -------
     LimitsDemoResult
     """
+    Ts = check_period("Ts", Ts)
     if model is None:
         if ident is None:
             ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=seed)

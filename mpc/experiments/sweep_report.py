@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MPCTypeError
-from ..report import Column, Table, number
+from ..report import Column, ReportFolder, Table, number
 from .sweep import SweepResult
 from .sweep_stats import iae_heatmaps, rank_distribution, ranked, robust_tuning, setting_label
 
@@ -152,7 +152,9 @@ def write_sweep_report(result: SweepResult, out: str | Path, title: str = "Sweep
     result : SweepResult
         The sweep.
     out : str or Path
-        Existing folder to write into.
+        Folder to write into, created if missing; the files are staged and published
+        together, ``summary.md`` last, and a previous report's files this one does not
+        write are removed (:class:`mpc.report.ReportFolder`).
     title : str, optional
         Heading of ``summary.md``.
 
@@ -161,14 +163,15 @@ def write_sweep_report(result: SweepResult, out: str | Path, title: str = "Sweep
     list of Path
         The files written.
     """
-    out = Path(out)
     frame = result.to_frame()
-    files = [result.to_csv(out / "sweep.csv")]
-    summary = out / "summary.md"
-    summary.write_text(summary_markdown(result, title), encoding="utf-8")
-    files.append(summary)
-    for name, plot in (("rank_distribution.png", plot_rank_distribution),
-                       ("iae_heatmaps.png", plot_heatmaps)):
-        plot(frame).savefig(out / name, dpi=100)
-        files.append(out / name)
-    return files
+    folder = ReportFolder(out, "summary.md")
+    with folder as stage:
+        files = [result.to_csv(stage / "sweep.csv")]
+        summary = stage / "summary.md"
+        summary.write_text(summary_markdown(result, title), encoding="utf-8")
+        files.append(summary)
+        for name, plot in (("rank_distribution.png", plot_rank_distribution),
+                           ("iae_heatmaps.png", plot_heatmaps)):
+            plot(frame).savefig(stage / name, dpi=100)
+            files.append(stage / name)
+    return [folder.final(f) for f in files]

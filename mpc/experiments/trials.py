@@ -22,6 +22,7 @@ from typing import Any, Callable, Sequence
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
+from .._validation import check_period, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
 from ..compensation import StickSlipCompensation
 from ..dmc import DMC
@@ -266,7 +267,7 @@ def run_paper_trials(
     settings : sequence of TrialSetting, optional
         Default :func:`paper_trials`.
     Ts : float, optional
-        Sampling period (s).
+        Sampling period (s), within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`.
     u0, u_min, u_max : float, optional
         Initial command and command range of the DMC (bench: 5 V neutral, 0-10 V).
     pd : PD, bool or None, optional
@@ -284,6 +285,10 @@ def run_paper_trials(
     -------
     TrialsResult
     """
+    Ts = check_period("Ts", Ts)
+    reference = paper_reference() if reference is None else reference
+    if hasattr(reference, "duration"):
+        check_run_length(reference.duration, Ts, "reference.duration")
     if model is None:
         model, fit = _default_model(seed, Ts)
     else:

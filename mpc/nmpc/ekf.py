@@ -33,9 +33,9 @@ import numpy as np
 
 from plant import physics as ph
 
-from .._validation import check_positive, check_positive_int, check_real
+from .._validation import check_int_in_range, check_period, check_positive, check_real
 from ..errors import MPCTypeError, MPCValueError
-from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing
+from .model import DISTURBANCE_SCALE, MAX_SUBSTEPS, STATE_SCALE, SmoothCylinderModel, Smoothing
 
 __all__ = ["ExtendedKalmanFilter"]
 
@@ -68,7 +68,8 @@ class ExtendedKalmanFilter:
     params : plant.CylinderParams
         Bench parameters of the model.
     Ts : float, optional
-        Sampling period in s, > 0. Default 0.01.
+        Sampling period in s, within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`
+        (0.002-0.05 s). Default 0.01.
     Q : array_like, optional
         Process-noise covariance per sample in SI units: 4 variances
         (m², (m/s)², Pa², Pa²) or a 4×4 matrix. Default std (1e-5 m, 5e-3 m/s, 2 kPa, 2 kPa).
@@ -81,7 +82,7 @@ class ExtendedKalmanFilter:
         Initial covariance in SI units (4 variances or 4×4). Default std
         (1 mm, 0.05 m/s, 1 bar, 1 bar).
     substeps : int, optional
-        RK4 steps per sample of the model, >= 1. Default 4.
+        RK4 steps per sample of the model, in ``[1, MAX_SUBSTEPS]`` (100). Default 4.
     smoothing : Smoothing, optional
         Widths of the smooth model.
     model : SmoothCylinderModel, optional
@@ -104,8 +105,8 @@ class ExtendedKalmanFilter:
                  state_R: Any = None) -> None:
         import casadi as ca
 
-        Ts = check_positive("Ts", Ts, unit="s")
-        substeps = check_positive_int("substeps", substeps)
+        Ts = check_period("Ts", Ts)
+        substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         Qsi = _cov("Q", Q, _DEFAULT_Q_STD)
         R = 2.5e-3 if R is None else check_positive("R", R, unit="mm² (a variance)")
         P0si = _cov("P0", P0, _DEFAULT_P0_STD)

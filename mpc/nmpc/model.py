@@ -47,16 +47,20 @@ import numpy as np
 from plant import physics as ph
 from plant.params import CylinderParams
 
-from .._validation import check_positive, check_positive_int
+from .._validation import check_int_in_range, check_positive
 from ..errors import MPCTypeError
 
-__all__ = ["STATE_SCALE", "DISTURBANCE_SCALE", "Smoothing", "SmoothCylinderModel", "smooth_primitives"]
+__all__ = ["STATE_SCALE", "DISTURBANCE_SCALE", "MAX_SUBSTEPS", "Smoothing", "SmoothCylinderModel", "smooth_primitives"]
 
 STATE_SCALE = np.array([0.1, 0.1, 1.0e5, 1.0e5])
 """Scale of the model state: z = (x [m], v [m/s], P1 [Pa], P2 [Pa]) / STATE_SCALE."""
 
 DISTURBANCE_SCALE = 10.0
 """Scale of the force disturbance F_d [N] where it is a filter state (d = F_d / 10 N)."""
+
+#: Largest number of integration steps per sample (RK4) of :meth:`SmoothCylinderModel.discretize`:
+#: beyond it the CasADi expression (and its build time) grows with no gain in accuracy.
+MAX_SUBSTEPS = 100
 
 
 @dataclass(frozen=True)
@@ -242,7 +246,7 @@ class SmoothCylinderModel:
         import casadi as ca
 
         Ts = check_positive("Ts", Ts, unit="s")
-        n = check_positive_int("substeps", substeps)
+        n = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         if not isinstance(disturbance, bool):
             raise MPCTypeError(f"disturbance must be a bool, got {type(disturbance).__name__}")
         z = ca.SX.sym("z", 4)

@@ -45,10 +45,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .._validation import check_applied, check_positive_int, check_real
+from .._validation import check_applied, check_horizon, check_int_in_range, check_period, check_positive_int, check_real
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCTypeError, MPCValueError
-from .model import SmoothCylinderModel, Smoothing
+from .model import MAX_SUBSTEPS, SmoothCylinderModel, Smoothing
 from .ocp import OCP, build_ocp, gauss_newton_hessian
 from .records import NMPCCounters, SolveRecord
 from .solvers import JitBuild, compiler_available, ipopt_options, rti_options
@@ -157,9 +157,12 @@ class NonlinearMPC:
     params : plant.CylinderParams
         Bench parameters; the prediction model is :class:`SmoothCylinderModel` of them.
     horizon : int, optional
-        Prediction and control horizon N in samples, >= 1. Default 20 (the paper's p = m).
+        Prediction and control horizon N in samples, in ``[1, MAX_HORIZON]`` (1000). Default 20
+        (the paper's p = m).
     Ts : float, optional
-        Sampling period in s, > 0. Default 0.01.
+        Sampling period in s, within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`
+        (0.002-0.05 s: the bench's physics; the integration of the valves fails beyond).
+        Default 0.01.
     constraints : Constraints, optional
         Voltage, slew and stroke limits. Default :data:`mpc.constraints.BENCH_CONSTRAINTS`.
         The command range must be finite (the valve model is defined on it).
@@ -173,8 +176,8 @@ class NonlinearMPC:
         NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the real-time iteration, which
         with the JIT meets a 10 ms sample); ``"ipopt"`` solves to convergence every sample.
     substeps : int, optional
-        RK4 steps per sample (the pressure dynamics are stiff near the ends), >= 1.
-        Default 4.
+        RK4 steps per sample (the pressure dynamics are stiff near the ends), in
+        ``[1, MAX_SUBSTEPS]`` (100). Default 4.
     max_iter : int or None, optional
         Iteration budget of one solve (default 150 for ipopt, 1 for rti). The cold start
         (module docstring) has its own budget.
@@ -248,13 +251,11 @@ class NonlinearMPC:
     ) -> None:
         import casadi as ca
 
-        N = check_positive_int("horizon", horizon)
-        Ts = check_real("Ts", Ts)
-        if Ts <= 0.0:
-            raise MPCValueError(f"Ts must be > 0 (seconds), got {Ts}")
+        N = check_horizon("horizon", horizon)
+        Ts = check_period("Ts", Ts)
         c = BENCH_CONSTRAINTS if constraints is None else constraints
         q_y, lam, u0 = _check_options(c, q_y, lam, u0, solver)
-        substeps = check_positive_int("substeps", substeps)
+        substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         max_iter, max_cpu_time = _check_budgets(max_iter, max_cpu_time)
         jit, hessian, use_mx = _check_method(ca, solver, qpsol, jit, hessian, formulation, solver_options)
 

@@ -11,7 +11,7 @@ from _mpc_linear_plant import integrating_plant, stable_plant
 
 from mpc import (
     BENCH_CONSTRAINTS, DMC, PD, BadMeasurementError, ClippedDMC, ConstrainedDMC, MPCTypeError,
-    MPCValueError, Trajectory, paper_reference, run_closed_loop,
+    MPCValueError, OverrunWarning, Trajectory, paper_reference, run_closed_loop,
 )
 
 
@@ -133,8 +133,9 @@ def test_realtime_pacing_reports_latency_and_misses():
             clock.now += 0.03 if len(self.calls) == 2 else 0.001
             return super().step(y, w)
 
-    traj = run_closed_loop(Slow(), Echo(), 0.0, Ts=0.01, duration=0.1, y0=0.0, realtime=True,
-                           clock=clock, sleep=clock.sleep)
+    with pytest.warns(OverrunWarning, match=r"worst step took 30\.0 ms \(sample 2\)"):
+        traj = run_closed_loop(Slow(), Echo(), 0.0, Ts=0.01, duration=0.1, y0=0.0, realtime=True,
+                               clock=clock, sleep=clock.sleep)
     assert traj.realtime and traj.latency.shape == (10,)
     # latency = command ready − scheduled start: 1 ms, then 30 ms, then the backlog 21, 12, 3 ms
     np.testing.assert_allclose(traj.latency, [0.001, 0.001, 0.030, 0.021, 0.012, 0.003,
