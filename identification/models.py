@@ -388,7 +388,8 @@ def _arx_fit(z: np.ndarray, u: np.ndarray, na: int, nb: int, nk: int, intercept:
     if diag.min() <= 1e-12 * max(diag.max(), 1e-300):
         raise IdentificationValueError(
             "data do not excite the requested orders: the regressor matrix is rank deficient "
-            "(the input is not persistently exciting, or the data are constant)"
+            "(the input is not persistently exciting, the data are constant, or noise-free data of a "
+            "lower order than the one requested)"
         )
     theta = np.linalg.solve(r, q.T @ target)
     resid = target - phi @ theta

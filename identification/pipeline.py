@@ -129,6 +129,32 @@ def _reset(plant: Any, x0: Any) -> None:
         reset() if x0 is None else reset(x0)
 
 
+#: Growth of the output's magnitude over an experiment (last tenth against first tenth) that
+#: no stable or integrating plant under a bounded excitation shows: an unstable plant.
+RUNAWAY_GROWTH = 1e6
+
+
+def _check_not_runaway(data: IOData, n_guarded: int, guard: tuple[float, float] | None, which: str) -> None:
+    """Raise when the ``which`` experiment's output ran away (an unstable plant): it ended
+    outside the stroke guard after the guard held the command for most of the record, or
+    its magnitude grew by :data:`RUNAWAY_GROWTH`. The fit would otherwise fail later as a
+    rank-deficient regression, which blames the excitation."""
+    y = np.abs(data.y)
+    n = y.size
+    k = max(1, n // 10)
+    first, last = float(y[:k].max()), float(y[-k:].max())
+    why = None
+    if guard is not None and 2 * n_guarded > n and not guard[0] <= data.y[-1] <= guard[1]:
+        why = (f"its output left the guard range [{guard[0]:g}, {guard[1]:g}] and kept going under the guard's "
+               f"push (guard active in {n_guarded} of {n} samples, last output {data.y[-1]:.3g})")
+    elif last > RUNAWAY_GROWTH * max(first, 1e-300):
+        why = f"its output grew from {first:.3g} to {last:.3g} over the record"
+    if why is not None:
+        raise IdentificationValueError(
+            f"the plant is unstable in the {which} experiment: {why}; identify_plant needs a stable or "
+            "integrating plant (or a stabilising loop, kp and guard, that holds it)")
+
+
 def identify_plant(
     plant: Any,
     Ts: float = 0.01,
@@ -262,9 +288,13 @@ def identify_plant(
 
     exp_kw = dict(Ts=Ts, u0=u0, kp=kp, setpoint=setpoint, guard=guard)
     _reset(plant, x0)
-    est = run_experiment(plant, signal(seed), description=f"estimation, {excitation} seed={seed}", **exp_kw)
+    est, est_log = run_experiment(plant, signal(seed), description=f"estimation, {excitation} seed={seed}",
+                                  return_log=True, **exp_kw)
+    _check_not_runaway(est, est_log.n_guarded, guard, "estimation")
     _reset(plant, x0)
-    val = run_experiment(plant, signal(vseed), description=f"validation, {excitation} seed={vseed}", **exp_kw)
+    val, val_log = run_experiment(plant, signal(vseed), description=f"validation, {excitation} seed={vseed}",
+                                  return_log=True, **exp_kw)
+    _check_not_runaway(val, val_log.n_guarded, guard, "validation")
 
     y_off = 0.0 if integrating else float(est.y[0])
     est_dev, _ = est.detrend(u_offset=u0, y_offset=y_off)

@@ -14,7 +14,7 @@ import math
 
 from plant import CylinderParams
 
-from .trials import PAPER_BEST, PAPER_WORST, TrialsResult
+from .trials import PAPER_BEST, PAPER_WORST, TrialSetting, TrialsResult
 
 __all__ = ["VALVE_TAU", "TRIAL_BENCHES", "trials_verdict"]
 
@@ -32,6 +32,9 @@ TRIAL_BENCHES = (
 def trials_verdict(result: TrialsResult, fit_percent: float = math.nan) -> list[str]:
     """Where the paper's best and worst settings rank, and the best and worst here.
 
+    Tied settings share a rank and a tie never counts as reproduced; a run too short to
+    rank (:attr:`TrialsResult.too_short`) says so and ranks nothing.
+
     Parameters
     ----------
     result : TrialsResult
@@ -44,12 +47,32 @@ def trials_verdict(result: TrialsResult, fit_percent: float = math.nan) -> list[
     list of str
         One sentence per line.
     """
-    best, worst, n = result.rank_of(PAPER_BEST), result.rank_of(PAPER_WORST), len(result.rows)
+    n = len(result.rows)
     lines = [] if math.isnan(fit_percent) else [f"Identified model: validation fit {fit_percent:.1f} %."]
-    return lines + [
-        f"Paper's best setting ({PAPER_BEST}) ranks {best} of {n} here"
-        + (" (reproduced)." if best == 1 else "."),
-        f"Paper's worst setting ({PAPER_WORST}) ranks {worst} of {n} here"
-        + (" (reproduced)." if worst == n else "."),
-        f"Best here: {result.best.setting}, worst here: {result.worst.setting}.",
-    ]
+    if result.too_short:
+        return lines + [f"The run is too short to rank the {n} settings: {result.too_short}. No ranking is "
+                        "claimed."]
+    placed = [_placed("best", PAPER_BEST, result), _placed("worst", PAPER_WORST, result)]
+    if len(set(result.ranks)) == 1 and n > 1:
+        return lines + placed + [f"All {n} settings tie: this run does not tell them apart."]
+    return lines + placed + [
+        f"Best here: {_group(result, result.ranks[0])}, worst here: {_group(result, result.ranks[-1])}."]
+
+
+def _placed(which: str, setting: TrialSetting, result: TrialsResult) -> str:
+    """Where the paper's ``which`` setting ranks; reproduced only when alone first (best) or
+    alone last (worst)."""
+    rank, ties, n = result.rank_of(setting), result.tied_with(setting), len(result.rows)
+    text = f"Paper's {which} setting ({setting}) ranks {rank} of {n} here"
+    if ties:
+        return text + f", tied with {len(ties)} other setting{'s' if len(ties) > 1 else ''} (a tie: not reproduced)."
+    alone_last = which == "worst" and rank == n
+    return text + (" (reproduced)." if (which == "best" and rank == 1) or alone_last else ".")
+
+
+def _group(result: TrialsResult, rank: int) -> str:
+    """The setting of ``rank``, or the tie of settings that share it."""
+    group = [r.setting for r, k in zip(result.rows, result.ranks) if k == rank]
+    if len(group) == 1:
+        return str(group[0])
+    return f"a tie of {len(group)} settings ({'; '.join(str(g) for g in group)})"

@@ -10,6 +10,12 @@ those two, and the ranking here is by IAE.
 imported lazily, so :mod:`mpc` itself does not depend on :mod:`identification`), runs the
 twelve DMC settings and a PD controller (the paper's earlier baseline) against a fresh bench
 each, and returns a :class:`TrialsResult`.
+
+Ranks are competition ranks: runs whose IAEs agree within :data:`TIE_RTOL` share a rank (a
+tie is a tie, not a win). A run whose shortest plateau is shorter than the longest
+prediction horizon of the trials cannot tell the settings apart (each run ends before its
+horizon has seen the plateau): :attr:`TrialsResult.too_short` says so, and the verdict
+(:func:`mpc.experiments.trial_benches.trials_verdict`) ranks nothing.
 """
 
 from __future__ import annotations
@@ -71,6 +77,9 @@ class TrialSetting:
     def __str__(self) -> str:
         return f"p={self.p}, m={self.m}, λ={self.lam:g}"
 
+
+#: IAEs whose relative difference is at most this tie (the same rank).
+TIE_RTOL = 1e-6
 
 PAPER_BEST = TrialSetting(20, 20, 80.0)
 """The paper's optimal response (Figure 7)."""
@@ -143,6 +152,9 @@ class TrialsResult:
     compensated : tuple of TrialRow
         The paper's best DMC and the PD baseline with the stick-slip compensation, when
         asked for (:func:`run_paper_trials`); not ranked.
+    too_short : str
+        Why the run is too short to rank the settings (module docstring); empty when it
+        is long enough.
     """
 
     rows: tuple[TrialRow, ...]
@@ -150,6 +162,32 @@ class TrialsResult:
     model: StepResponse = field(repr=False)
     fit_percent: float = math.nan
     compensated: tuple[TrialRow, ...] = ()
+    too_short: str = ""
+
+    @property
+    def ranks(self) -> tuple[int, ...]:
+        """Competition rank of each row (1 + the runs with a lower IAE beyond
+        :data:`TIE_RTOL`; tied runs share it)."""
+        iae = [r.metrics.iae for r in self.rows]
+        return tuple(1 + sum(1 for b in iae if b < a and not math.isclose(a, b, rel_tol=TIE_RTOL, abs_tol=0.0))
+                     for a in iae)
+
+    def tied_with(self, setting: TrialSetting) -> tuple[TrialSetting, ...]:
+        """The other settings whose IAE ties with ``setting``'s.
+
+        Parameters
+        ----------
+        setting : TrialSetting
+            A DMC tuning that was run.
+
+        Returns
+        -------
+        tuple of TrialSetting
+        """
+        i = self._index(setting)
+        rank = self.ranks
+        return tuple(r.setting for j, r in enumerate(self.rows)
+                     if r.setting is not None and j != i and rank[j] == rank[i])
 
     @property
     def best(self) -> TrialRow:
@@ -172,21 +210,25 @@ class TrialsResult:
         Returns
         -------
         int
-            1 for the lowest IAE up to ``len(rows)``; the PD baseline is not ranked.
+            1 for the lowest IAE up to ``len(rows)``, tied runs sharing the best rank of
+            their tie (:attr:`ranks`); the PD baseline is not ranked.
 
         Raises
         ------
         MPCValueError
             No DMC run has this setting.
         """
-        for i, row in enumerate(self.rows, 1):
+        return self.ranks[self._index(setting)]
+
+    def _index(self, setting: TrialSetting) -> int:
+        for i, row in enumerate(self.rows):
             if row.setting == setting:
                 return i
         raise MPCValueError(f"setting {setting} was not among the trials")
 
     def table(self) -> Table:
         """The ranking as a :class:`~mpc.report.Table` (PD baseline last, ranked "-")."""
-        ranked = [(str(i), r) for i, r in enumerate(self.rows, 1)]
+        ranked = [(str(k), r) for k, r in zip(self.ranks, self.rows)]
         if self.baseline is not None:
             ranked.append(("-", self.baseline))
         ranked += [("-", r) for r in self.compensated]
@@ -324,7 +366,21 @@ def run_paper_trials(
     elif pd not in (None, False):
         raise MPCTypeError(f"pd must be a PD, True, False or None, got {type(pd).__name__}")
     comp_rows = _compensated_rows(compensation, model, plant_factory, reference, Ts, u0, u_min, u_max, mk)
-    return TrialsResult(rows=tuple(rows), baseline=baseline, model=model, fit_percent=fit, compensated=comp_rows)
+    return TrialsResult(rows=tuple(rows), baseline=baseline, model=model, fit_percent=fit, compensated=comp_rows,
+                        too_short=_too_short(reference, settings, Ts))
+
+
+def _too_short(reference: Any, settings: Sequence[TrialSetting], Ts: float) -> str:
+    """Why ``reference`` is too short to rank ``settings`` (module docstring), or ``""``."""
+    durations = getattr(reference, "durations", None)
+    if not durations:
+        return ""
+    need = max(s.p for s in settings) * Ts
+    if min(durations) >= need - 1e-12:
+        return ""
+    return (f"its plateaus of {min(durations):g} s are shorter than the longest prediction horizon "
+            f"({max(s.p for s in settings)} samples, {need:g} s; a run of at least {need * len(durations):g} s "
+            "is needed)")
 
 
 def _compensated_rows(comp: Any, model: StepResponse, plant_factory: Callable[[], Any], reference: Any, Ts: float,

@@ -56,3 +56,27 @@ def test_pipeline_rejects_bad_arguments():
         identify_plant(plant, seed=3, validation_seed=3)
     with pytest.raises(ValueError, match=r"\bmethod\b"):
         identify_plant(plant, method="armax")
+
+
+class _Unstable:
+    """``y(t+1) = 1.05·y(t) + (u − 5)``: a pole at 1.05, which no loop of kp = 0.003 holds."""
+
+    def __init__(self):
+        self.y = 100.0
+
+    def reset(self, *args):
+        self.y = 100.0
+
+    def step(self, u, Ts):
+        self.y = 1.05 * self.y + (u - 5.0)
+        return self.y
+
+
+def test_an_unstable_plant_is_reported_as_unstable_not_as_poor_excitation():
+    from identification import IdentificationValueError
+
+    with pytest.raises(IdentificationValueError, match=r"^the plant is unstable in the estimation experiment: "
+                                                       r"its output left the guard range \[60, 440\]"):
+        identify_plant(_Unstable(), Ts=0.01, seed=0, n=600)
+    with pytest.raises(IdentificationValueError, match=r"^the plant is unstable .*grew from"):
+        identify_plant(_Unstable(), Ts=0.01, seed=0, n=600, guard=None)

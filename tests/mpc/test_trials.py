@@ -94,3 +94,32 @@ def test_on_the_bench_dmc_reduces_the_pd_steady_state_error():
         m = row.metrics
         assert m.u_violations == 0 and m.y_violations == 0
         assert m.sse < 0.3 * pd.sse, row.label
+
+
+def _linear_trials(reference):
+    def factory():
+        return integrating_plant(u_ref=5.0, y0=100.0)
+    return run_paper_trials(model=integrating_plant(u_ref=5.0, y0=100.0).model(N=60), plant_factory=factory,
+                            reference=reference, pd=False)
+
+
+def test_a_tie_is_a_tie_not_a_reproduced_ranking():
+    from mpc.experiments.trial_benches import trials_verdict
+
+    res = _linear_trials(paper_reference(levels=(100.0,) * 6, plateau=0.5))   # nothing to do: all IAE 0
+    assert res.ranks == (1,) * 12 and not res.too_short
+    assert len(res.tied_with(PAPER_BEST)) == 11
+    verdict = " ".join(trials_verdict(res))
+    assert "(reproduced)" not in verdict
+    assert "ranks 1 of 12 here, tied with 11 other settings (a tie: not reproduced)" in verdict
+    assert verdict.endswith("All 12 settings tie: this run does not tell them apart.")
+    assert set(res.table().cells()[i][0] for i in range(12)) == {"1"}
+
+
+def test_a_run_too_short_for_the_horizons_says_it_cannot_rank():
+    from mpc.experiments.trial_benches import trials_verdict
+
+    res = _linear_trials(paper_reference(plateau=0.01))           # a 0.06 s run
+    assert "shorter than the longest prediction horizon (40 samples, 0.4 s" in res.too_short
+    verdict = trials_verdict(res)
+    assert verdict == [f"The run is too short to rank the 12 settings: {res.too_short}. No ranking is claimed."]
