@@ -26,6 +26,10 @@ from .errors import IdentificationTypeError, IdentificationValueError
 
 __all__ = ["StepResponse"]
 
+#: Largest magnitude of a step-response coefficient: no plant in mm and V comes near it, and
+#: beyond it the DMC's ``GᵀG`` (paper eq 21) overflows for long horizons.
+G_MAX = 1e12
+
 
 @dataclass(frozen=True)
 class StepResponse:
@@ -35,9 +39,10 @@ class StepResponse:
     ----------
     g : array_like
         ``[g1, ..., gN]``: output at samples 1..N after a unit input step at sample 0.
-        A scalar or a 1-D array, finite, non-empty, not all zero. A leading zero is a
-        sample of dead time (``g1 = 0``: the step shows from sample 2 on); the output of
-        ``scipy.signal.dstep``, which starts at sample 0, goes through :meth:`from_dstep`.
+        A scalar or a 1-D array, finite, non-empty, not all zero, within ``±G_MAX``
+        (1e12). A leading zero is a sample of dead time (``g1 = 0``: the step shows from
+        sample 2 on); the output of ``scipy.signal.dstep``, which starts at sample 0, goes
+        through :meth:`from_dstep`.
     Ts : float, optional
         Sampling period in seconds, ``> 0``. Default 0.01.
     integrating : bool, optional
@@ -79,6 +84,10 @@ class StepResponse:
             raise IdentificationValueError("g must contain only finite values (no NaN or inf)")
         if not np.any(g != 0.0):
             raise IdentificationValueError("g must not be all zero: such a plant cannot be controlled")
+        if np.max(np.abs(g)) > G_MAX:
+            raise IdentificationValueError(
+                f"g must have coefficients within ±{G_MAX:g} (output units per input unit), got "
+                f"max |g| = {np.max(np.abs(g)):g}: a unit mistake? (the dynamic matrix would overflow)")
         Ts = check_positive("Ts", self.Ts, unit="s")
         if not isinstance(self.integrating, (bool, np.bool_)):
             raise IdentificationValueError(f"integrating must be a bool, got {self.integrating!r}")

@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import re
 import threading
 import time
 import weakref
@@ -147,6 +148,27 @@ def _check_method(ca: Any, solver: str, qpsol: Any, jit: Any, hessian: Any, form
     jit = compiler_available() if jit is None else jit
     use_mx = (formulation or ("mx" if jit else "sx")) == "mx"
     return jit, hessian, use_mx
+
+
+_OPTION_ERRORS = (
+    re.compile(r"Unknown option: (\S+)"),
+    re.compile(r"No such IPOPT option: (\S+)"),
+    re.compile(r"Illegal type for (\S+): ([^\n|]+)"),
+)
+
+
+def _option_error(message: str) -> str | None:
+    """The option CasADi refused, in a sentence, from its error ``message``; None when the
+    error is not about an option."""
+    for pattern in _OPTION_ERRORS:
+        m = pattern.search(message)
+        if m is None:
+            continue
+        if len(m.groups()) == 2:
+            return f"option {m.group(1)!r} has the wrong type ({m.group(2).strip().rstrip('.')})"
+        hint = re.search(r'Did you mean one of the following\?\s*>\s*"([^"]+)"', message)
+        return f"unknown option {m.group(1)!r}" + (f" (did you mean {hint.group(1)!r}?)" if hint else "")
+    return None
 
 
 class NonlinearMPC:
@@ -290,6 +312,14 @@ class NonlinearMPC:
         opts.update(extra)
         try:
             return ca.nlpsol("nmpc", "ipopt" if solver == "ipopt" else "sqpmethod", ocp.nlp, opts)
+        except RuntimeError as exc:
+            if build is not None and build.interrupted():
+                raise KeyboardInterrupt("the JIT build of the NMPC was interrupted") from None
+            bad = _option_error(str(exc)) if extra else None
+            if bad is None:
+                raise
+            raise MPCValueError(f"solver_options: {bad} (options of the {solver!r} solver; an IPOPT option "
+                                f"is given as 'ipopt.<name>')") from None
         finally:
             if build is not None:
                 build.clean()

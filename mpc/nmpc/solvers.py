@@ -9,6 +9,7 @@ from __future__ import annotations
 import glob
 import logging
 import os
+import shlex
 import shutil
 import tempfile
 from typing import Any
@@ -20,6 +21,16 @@ _said_no_compiler = False
 
 COMPILER = "gcc"
 """The C compiler CasADi's ``shell`` JIT calls (its default on Linux)."""
+
+# The compiler wrapper of JitBuild: runs the compiler, leaves a marker if it died of a signal
+# (exit status above 128) or the wrapper itself got SIGINT.
+_WRAPPER = """#!/bin/sh
+trap ': > {marker}; exit 130' INT
+{compiler} "$@"
+status=$?
+if [ "$status" -gt 128 ]; then : > {marker}; fi
+exit "$status"
+"""
 
 
 def compiler_available() -> bool:
@@ -131,6 +142,11 @@ class JitBuild:
     to the working directory: the name is unique to the owner, and :meth:`clean` removes
     those files too.
 
+    CasADi runs the compiler through ``system()``, which ignores Ctrl-C in the caller: an
+    interrupted build would surface as a compiler failure. The compiler is therefore called
+    through a small shell wrapper in the build directory that leaves a marker when the
+    compiler dies of a signal (or the wrapper gets SIGINT); :meth:`interrupted` reads it.
+
     Parameters
     ----------
     owner : object
@@ -143,6 +159,15 @@ class JitBuild:
         self.directory = tempfile.mkdtemp(prefix="mpc_nmpc_jit_")
         self.name = f"mpc_nmpc_jit_{os.getpid()}_{id(owner):x}_"
         self.flags = list(flags)
+        self._marker = os.path.join(self.directory, "interrupted")
+        self.wrapper = os.path.join(self.directory, "cc.sh")
+        with open(self.wrapper, "w", encoding="utf-8") as fh:
+            fh.write(_WRAPPER.format(marker=shlex.quote(self._marker), compiler=shlex.quote(COMPILER)))
+        os.chmod(self.wrapper, 0o700)
+
+    def interrupted(self) -> bool:
+        """Whether the compiler was interrupted (Ctrl-C, or killed by another signal)."""
+        return os.path.exists(self._marker)
 
     def options(self) -> dict[str, Any]:
         """The ``nlpsol`` options that switch the JIT on.
@@ -153,7 +178,8 @@ class JitBuild:
         """
         return {"jit": True, "compiler": "shell", "jit_name": self.name, "jit_cleanup": False,
                 "jit_options": {"flags": self.flags, "verbose": False, "cleanup": False,
-                                "directory": self.directory + "/"}}
+                                "directory": self.directory + "/", "compiler": self.wrapper,
+                                "linker": self.wrapper}}
 
     def clean(self) -> None:
         """Remove the build directory and the generated sources left in the working directory."""

@@ -409,3 +409,31 @@ def test_a_downward_step_runs_on_u_min_and_never_below_it(model):
     assert np.sum(np.abs(u - 3.5) < 1e-6) >= 10  # the limit was active for a while
     assert abs(150.0 - tr.y[-1]) < 3.0
     assert ctl.counters.failures == 0
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"max_iterr": 3}, r"^solver_options: unknown option 'max_iterr' \(did you mean 'max_iter'\?\)"),
+    ({"max_iter": "x"}, r"^solver_options: option 'max_iter' has the wrong type"),
+])
+def test_a_solver_options_typo_is_a_named_error_not_a_casadi_traceback(model, options, match):
+    with pytest.raises(MPCValueError, match=match):
+        _nmpc(model, horizon=2, solver="rti", solver_options=options)
+
+
+def _fake_compiler(tmp_path, body):
+    fake = tmp_path / "fake-gcc"
+    fake.write_text(f"#!/bin/sh\n{body}\n")
+    fake.chmod(0o755)
+    return str(fake)
+
+
+def test_an_interrupted_jit_build_is_an_interrupt_not_a_compiler_failure(model, tmp_path, monkeypatch):
+    from mpc.nmpc import solvers
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(solvers, "COMPILER", _fake_compiler(tmp_path, "kill -INT $$"))   # Ctrl-C hits gcc
+    with pytest.raises(KeyboardInterrupt, match="JIT build of the NMPC was interrupted"):
+        _nmpc(model, horizon=2, solver="rti", jit=True)
+    monkeypatch.setattr(solvers, "COMPILER", _fake_compiler(tmp_path, "exit 1"))          # gcc fails
+    with pytest.raises(RuntimeError):
+        _nmpc(model, horizon=2, solver="rti", jit=True)
