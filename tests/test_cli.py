@@ -189,3 +189,54 @@ def test_demo_jit_follows_the_flag_else_the_presence_of_gcc(monkeypatch):
     monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/" + name)
     assert _use_jit(None) is True
     assert _use_jit(False) is False
+
+
+# --------------------------------------------------------------------------- issue 31: honest answers
+
+
+def test_a_demo_into_an_unwritable_folder_fails_before_any_work(tmp_path, monkeypatch, capsys):
+    import tempfile
+
+    import mpc.cli as cli
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the identification ran before the folder was checked")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(cli, "_identify", no_work)
+    assert main(["demo", "--out", str(tmp_path / "ro"), "-q"]) == 1
+    assert "cannot write to output folder" in capsys.readouterr().err
+
+
+def test_identify_replaces_the_previous_report_whole(tmp_path, monkeypatch, capsys):
+    import mpc.cli as cli
+
+    out = tmp_path / "ident"
+    assert main(["identify", "--duration", "6", "--out", str(out), "-q"]) == 0
+    (out / "old_figure.png").write_bytes(b"stale")        # a file the previous report listed ...
+    with (out / ".report-files").open("a") as fh:
+        fh.write("old_figure.png\n")
+    (out / "mine.txt").write_text("kept")                  # ... and one it did not
+    before = (out / "identification.md").read_text(encoding="utf-8")
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(cli, "step_response_table", fail)   # half-way through the writing
+    assert main(["identify", "--duration", "6", "--seed", "1", "--out", str(out), "-q"]) == 1
+    assert (out / "identification.md").read_text(encoding="utf-8") == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".staging")]
+    monkeypatch.undo()
+    assert main(["identify", "--duration", "6", "--seed", "1", "--out", str(out), "-q"]) == 0
+    assert not (out / "old_figure.png").exists() and (out / "mine.txt").read_text() == "kept"
+    assert "wrote 6 files" in capsys.readouterr().out
+
+
+def test_trials_too_short_to_rank_say_so_and_claim_nothing(tmp_path, capsys):
+    assert main(["trials", "--duration", "0.06", "--out", str(tmp_path / "t"), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "too short to rank the 12 settings" in text
+    assert "reproduced" not in text and "ranks 1 of 12" not in text

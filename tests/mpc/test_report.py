@@ -73,3 +73,49 @@ def test_the_comparison_renders_markdown_csv_and_text_from_the_same_rows():
     assert head[0] == "controller" and sorted(head[1:]) == sorted(f for f in ComparisonRow.__dataclass_fields__ if f != "name")
     assert line[:2] == ["PD", "163.71"]
     assert "0/25/0" in res.to_text() and "∞" in res.to_text()
+
+
+# --------------------------------------------------------------------------- report folders (issue 31)
+
+from mpc.report import MANIFEST, ReportFolder, writable_folder  # noqa: E402
+
+
+def _publish(out, files, summary="summary.md"):
+    with ReportFolder(out, summary) as stage:
+        for name, text in files.items():
+            (stage / name).write_text(text)
+
+
+def test_a_report_is_published_whole_and_clears_the_files_only_the_previous_one_wrote(tmp_path):
+    out = tmp_path / "report"
+    _publish(out, {"summary.md": "one", "a.png": "a", "bench.png": "b"})
+    (out / "notes.txt").write_text("the user's")
+    _publish(out, {"summary.md": "two", "a.png": "a2"})
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "a.png", "notes.txt", "summary.md"]
+    assert (out / "summary.md").read_text() == "two" and (out / "a.png").read_text() == "a2"
+    assert (out / MANIFEST).read_text().split() == ["a.png", "summary.md"]
+
+
+def test_a_report_that_fails_half_way_leaves_the_previous_one_untouched(tmp_path):
+    out = tmp_path / "report"
+    _publish(out, {"summary.md": "one", "a.png": "a"})
+    with pytest.raises(RuntimeError, match="boom"):
+        with ReportFolder(out, "summary.md") as stage:
+            (stage / "a.png").write_text("half")
+            raise RuntimeError("boom")
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "a.png", "summary.md"]   # no staging left
+    assert (out / "a.png").read_text() == "a" and (out / "summary.md").read_text() == "one"
+    with pytest.raises(MPCValueError, match="wrote no summary.md"):
+        _publish(out, {"b.png": "b"})
+    assert (out / "summary.md").read_text() == "one"
+
+
+def test_an_unwritable_folder_is_refused_by_name(tmp_path, monkeypatch):
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(OSError, match=r"^cannot write to output folder .*ro: Permission denied"):
+        writable_folder(tmp_path / "ro")
