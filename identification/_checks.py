@@ -18,8 +18,9 @@ MAX_SAMPLES = 2_000_000
 #: Largest horizon or step-response length (samples): 10 s at the bench's 10 ms.
 MAX_HORIZON = 1000
 
-#: Largest model order of the identification (the paper's is 3).
-MAX_ORDER = 10
+#: Largest polynomial order of a model (the paper's is 3): the regressor matrix holds
+#: ``n × (na + nb)`` numbers.
+MAX_ORDER = 50
 
 
 _CHECKS = ArgumentChecks(IdentificationValueError, IdentificationTypeError)

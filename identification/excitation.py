@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy.signal import butter, max_len_seq, sosfiltfilt
 
-from ._checks import check_fraction, check_nonneg, check_positive_int, check_real
+from ._checks import MAX_SAMPLES, check_fraction, check_int_at_most, check_nonneg, check_positive_int, check_real
 from .errors import IdentificationValueError
 
 __all__ = ["white_noise", "prbs"]
@@ -68,7 +68,7 @@ def white_noise(
     numpy.ndarray
         Shape ``(n,)``.
     """
-    n = check_positive_int("n", n)
+    n = check_int_at_most("n", n, MAX_SAMPLES)
     std = check_nonneg("std", std)
     mean = check_real("mean", mean)
     rng = np.random.default_rng(seed)
@@ -129,8 +129,8 @@ def prbs(
     numpy.ndarray
         Shape ``(n,)``.
     """
-    n = check_positive_int("n", n)
-    clock_period = check_positive_int("clock_period", clock_period)
+    n = check_int_at_most("n", n, MAX_SAMPLES)
+    clock_period = check_int_at_most("clock_period", clock_period, MAX_SAMPLES)
     amplitude = check_nonneg("amplitude", amplitude)
     mean = check_real("mean", mean)
     nbits_needed = math.ceil(n / (2 * clock_period if balanced else clock_period))

@@ -31,7 +31,10 @@ from scipy.signal import dlti, lfilter, lfiltic
 
 from .step_response import StepResponse
 
-from ._checks import check_nonneg_int, check_positive, check_positive_int, check_real, check_signal
+from ._checks import (
+    MAX_HORIZON, MAX_ORDER, check_int_at_most, check_nonneg_int, check_positive, check_positive_int, check_real,
+    check_signal,
+)
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 
@@ -336,7 +339,7 @@ class PolynomialModel:
         mpc.MPCValueError, mpc.MPCTypeError
             ``N`` not an integer ``>= 1`` (the shared check of :mod:`mpc._validation`).
         """
-        N = check_positive_int("N", N)
+        N = check_int_at_most("N", N, MAX_HORIZON)
         g = lfilter(self.b_full, self.denominator, np.ones(N + 1))[1:]
         return StepResponse(g, Ts=self.Ts, integrating=self.is_integrating(tol))
 
@@ -453,11 +456,12 @@ def arx(
     coloured); :func:`oe` is not.
     """
     data = _check_data(data)
-    na = check_nonneg_int("na", na)
+    na = check_int_at_most("na", na, MAX_ORDER, low=0)
     nb = check_nonneg_int("nb", nb)
     if nb < 1:
         raise IdentificationValueError(f"nb must be an integer >= 1, got {nb}")
-    nk = check_nonneg_int("nk", nk)
+    nb = check_int_at_most("nb", nb, MAX_ORDER)
+    nk = check_int_at_most("nk", nk, MAX_HORIZON, low=0)
     z, u = _target(data, bool(integrating))
     theta, cov, loss, sigma2, rows = _arx_fit(z, u, na, nb, nk, intercept=bool(offset))
     a = np.concatenate([[1.0], theta[:na]])
@@ -522,9 +526,9 @@ def oe(
     loop.
     """
     data = _check_data(data)
-    nb = check_positive_int("nb", nb)
-    nf = check_nonneg_int("nf", nf)
-    nk = check_nonneg_int("nk", nk)
+    nb = check_int_at_most("nb", nb, MAX_ORDER)
+    nf = check_int_at_most("nf", nf, MAX_ORDER, low=0)
+    nk = check_int_at_most("nk", nk, MAX_HORIZON, low=0)
     if integrating:
         # Δy(0) = 0: the record starts at rest, as the zero initial state of the
         # simulation assumes; keeping u(0) lets it drive Δy(nk).

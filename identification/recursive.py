@@ -40,7 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import check_nonneg, check_nonneg_int, check_positive, check_positive_int, check_real
+from ._checks import (
+    MAX_HORIZON, MAX_ORDER, MAX_SAMPLES, check_int_at_most, check_nonneg, check_positive, check_positive_int, check_real,
+)
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError
 from .excitation import prbs
@@ -134,7 +136,7 @@ def arx_from_step_response(sr: StepResponse, na: int, nb: int, nk: int = 1, n: i
     """
     if not isinstance(sr, StepResponse):
         raise IdentificationTypeError(f"sr must be a StepResponse, got {type(sr).__name__}")
-    n = check_positive_int("n", n)
+    n = check_int_at_most("n", n, MAX_SAMPLES)
     u = prbs(n, amplitude=1.0, clock_period=5, seed=seed, balanced=False)
     imp = np.diff(sr.increments if sr.integrating else sr.g, prepend=0.0)   # impulse response of z
     z = np.convolve(u, np.concatenate([[0.0], imp]))[:n]    # z(t) = sum_i imp_i u(t - i)
@@ -191,9 +193,9 @@ class RecursiveARX:
                  settings: RLSSettings | None = None, Ts: float = 0.01, integrating: bool = True,
                  offset: bool = True, u_offset: float = 0.0, y_offset: float = 0.0,
                  initial: PolynomialModel | None = None) -> None:
-        self.na = check_nonneg_int("na", na)
-        self.nb = check_positive_int("nb", nb)
-        self.nk = check_positive_int("nk", nk)
+        self.na = check_int_at_most("na", na, MAX_ORDER, low=0)
+        self.nb = check_int_at_most("nb", nb, MAX_ORDER)
+        self.nk = check_int_at_most("nk", nk, MAX_HORIZON)
         if settings is None:
             settings = RLSSettings()
         if not isinstance(settings, RLSSettings):

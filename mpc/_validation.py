@@ -1,11 +1,12 @@
-"""The project's argument checks (:mod:`plant.checks`) bound to the :mod:`mpc` errors, and the
-one check only :mod:`mpc` needs (a command range)."""
+"""The project's argument checks (:mod:`plant.checks`) bound to the :mod:`mpc` errors, the
+checks only :mod:`mpc` needs (a command range), and the ranges that keep every call finite
+in time and memory (sampling periods, horizons, run lengths; issue 31)."""
 
 from __future__ import annotations
 
 import math
 
-from identification._checks import MAX_HORIZON, MAX_SAMPLES
+from identification._checks import MAX_HORIZON, MAX_ORDER, MAX_SAMPLES  # noqa: F401 (MAX_ORDER re-exported)
 from plant.checks import ArgumentChecks
 
 from .errors import MPCTypeError, MPCValueError
@@ -55,8 +56,13 @@ SAMPLING_PERIOD_RANGE: tuple[float, float] = (0.002, 0.05)
 #: PD, the step-response models): from 10 µs to a minute.
 LOOP_PERIOD_RANGE: tuple[float, float] = (1e-5, 60.0)
 
-# MAX_HORIZON (a controller's horizon or model length: G is p × m and the QP grows with m²)
-# and MAX_SAMPLES (one run) are identification's (identification._checks), one definition.
+# MAX_HORIZON (a controller's horizon or model length: G is p × m and the QP grows with m²),
+# MAX_ORDER (a model's polynomial order) and MAX_SAMPLES (one run) are identification's
+# (identification._checks): one definition for both packages.
+
+
+#: Largest count of an experiment (benches, seeds per bench, passes, rounds).
+MAX_COUNT = 10_000
 
 
 def check_in_range(name: str, value: object, low: float, high: float, *, unit: str = "") -> float:

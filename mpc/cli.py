@@ -53,13 +53,13 @@ from .experiments.demo import (
 )
 from .codegen.controller import CONSTRAINT_PRESETS, generate_controller
 from .experiments.solver_benchmark import BENCHMARK_REFERENCE, LINEAR_MODEL, run_solver_benchmark
-from .experiments.sweep import run_sweep
+from .experiments.sweep import MAX_WORKERS, run_sweep
 from .experiments.sweep_grid import Scatter
 from .experiments.sweep_report import write_sweep_report
 from .experiments.sweep_stats import robust_tuning
 from .experiments.trial_benches import TRIAL_BENCHES, trials_verdict
 from ._validation import (
-    SAMPLING_PERIOD_RANGE, check_duration, check_horizon, check_in_range, check_int_in_range, check_nonneg, check_nonneg_int,
+    MAX_COUNT, MAX_ORDER, SAMPLING_PERIOD_RANGE, check_duration, check_horizon, check_in_range, check_int_in_range, check_nonneg, check_nonneg_int,
     check_period, check_positive, check_positive_int,
 )
 from .constraints import BENCH_CONSTRAINTS
@@ -84,14 +84,7 @@ TS_RANGE = SAMPLING_PERIOD_RANGE
 #: Longest run or experiment a command accepts (s): an hour of simulated bench.
 MAX_DURATION = 3600.0
 
-#: Largest count (benches, seeds per bench, rounds) a command accepts.
-MAX_COUNT = 10_000
 
-#: Largest number of worker processes of a local cluster.
-MAX_WORKERS = 256
-
-#: Largest model order of the identification (the paper's is 3).
-MAX_ORDER = 10
 
 
 def _option(check: Callable[[str, Any], Any], convert: Callable[[str], Any], expected: str) -> Callable[[str], Any]:

@@ -44,7 +44,7 @@ def test_help_exits_zero_and_describes_the_options(argv, capsys):
         (["trials", "--seed", "x"], "--seed"),
         (["identify", "--order", "0"], "argument --order: the value must be an integer >= 1, got 0"),
         (["identify", "--order", "-3"], "argument --order: the value must be an integer >= 1, got -3"),
-        (["identify", "--order", "11"], "argument --order: the value must be an integer in [1, 10], got 11"),
+        (["identify", "--order", "51"], "argument --order: the value must be an integer in [1, 50], got 51"),
         (["demo", "--Ts", "5"], "argument --Ts: the value must lie in [0.002, 0.05] s, got 5.0"),
         (["identify", "--Ts", "0.0001"], "argument --Ts: the value must lie in [0.002, 0.05] s"),
         (["demo", "--duration", "1e12"], "argument --duration: the value must be > 0 and at most 3600 s"),

@@ -28,7 +28,7 @@ import numpy as np
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
-from .._validation import check_positive_int
+from .._validation import MAX_COUNT, check_int_in_range
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
 from ..dmc import DMC
@@ -287,7 +287,7 @@ def run_adaptation_demo(seed: int = 0, *, after: CylinderParams | None = None, n
     -------
     AdaptationResult
     """
-    n_passes = check_positive_int("n_passes", n_passes, minimum=2)
+    n_passes = check_int_in_range("n_passes", n_passes, 2, MAX_COUNT)
     before = CylinderParams()
     after = changed_params(before) if after is None else after
     ref1 = paper_reference() if reference is None else reference
@@ -381,8 +381,8 @@ def run_adaptation_study(n: int = 20, seed: int = 0, *, nominal: StepResponse | 
     progress : callable or None
         ``progress(done, total)`` after each change.
     """
-    n = check_positive_int("n", n)
-    n_passes = check_positive_int("n_passes", n_passes, minimum=2)
+    n = check_int_in_range("n", n, 1, MAX_COUNT)
+    n_passes = check_int_in_range("n_passes", n_passes, 2, MAX_COUNT)
     before = CylinderParams()
     ref1 = paper_reference() if reference is None else reference
     ref, n_per = _repeated(ref1, n_passes), int(round(ref1.duration / Ts))

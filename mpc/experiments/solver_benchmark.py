@@ -35,7 +35,7 @@ import numpy as np
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
-from .._validation import check_positive_int
+from .._validation import MAX_COUNT, check_int_in_range
 from ..closed_loop import run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
@@ -419,7 +419,7 @@ def run_solver_benchmark(
     -------
     SolverBenchmarkResult
     """
-    repeats = check_positive_int("repeats", repeats)
+    repeats = check_int_in_range("repeats", repeats, 1, MAX_COUNT)
     for scen in scenarios:
         if scen not in ("bench", "linear"):
             raise MPCValueError(f"scenarios must be drawn from ('bench', 'linear'), got {scen!r}")

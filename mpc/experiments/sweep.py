@@ -29,7 +29,7 @@ from typing import Any, Mapping, Sequence
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
-from .._validation import check_nonneg_int, check_positive, check_real
+from .._validation import check_int_in_range, check_period, check_real
 from ..closed_loop import run_closed_loop
 from ..dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
@@ -282,6 +282,10 @@ def _checked_x0(x0: object, benches: Sequence[CylinderParams]) -> float:
     return x
 
 
+#: Largest number of worker processes of the local cluster.
+MAX_WORKERS = 256
+
+
 def run_sweep(
     settings: Sequence[TrialSetting] | None = None,
     scatter: Scatter | None = None,
@@ -340,8 +344,8 @@ def run_sweep(
     grid = _Grid(settings, draw_benches(scatter, CylinderParams() if bench is None else bench),
                  scenario_seeds(seeds, root_seed))
     if workers is not None:
-        workers = check_nonneg_int("workers", workers)
-    args = (check_positive("Ts", Ts, unit="s"), _checked_identify_kwargs(identify_kwargs),
+        workers = check_int_in_range("workers", workers, 0, MAX_WORKERS)
+    args = (check_period("Ts", Ts), _checked_identify_kwargs(identify_kwargs),
             paper_reference() if reference is None else reference, _checked_x0(x0, grid.benches))
     tick = progress_counter(progress, len(grid.tasks()))
     if workers == 0 and client is None:

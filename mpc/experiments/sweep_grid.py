@@ -18,7 +18,7 @@ import numpy as np
 from plant import CylinderParams
 from plant.params import VALVE_TAU_MIN
 
-from .._validation import check_nonneg_int, check_positive_int
+from .._validation import MAX_COUNT, check_int_in_range, check_nonneg_int
 from ..errors import MPCTypeError, MPCValueError
 
 __all__ = ["Scatter", "ScenarioSeeds", "BENCH_COLUMNS", "bench_row", "draw_benches", "scenario_seeds"]
@@ -86,7 +86,7 @@ class Scatter:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "samples", check_positive_int("samples", self.samples))
+        object.__setattr__(self, "samples", check_int_in_range("samples", self.samples, 1, MAX_COUNT))
         object.__setattr__(self, "seed", check_nonneg_int("seed", self.seed))
         for name in ("friction", "mass", "supply"):
             object.__setattr__(self, name, _relative(name, getattr(self, name)))
@@ -170,7 +170,7 @@ def scenario_seeds(seeds: int, root_seed: int) -> Tuple[ScenarioSeeds, ...]:
     -------
     tuple of ScenarioSeeds
     """
-    seeds = check_positive_int("seeds", seeds)
+    seeds = check_int_in_range("seeds", seeds, 1, MAX_COUNT)
     root_seed = check_nonneg_int("root_seed", root_seed)
     out = []
     for child in np.random.SeedSequence(root_seed).spawn(seeds):

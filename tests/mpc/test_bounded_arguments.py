@@ -45,8 +45,8 @@ def test_out_of_range_arguments_are_refused_before_any_work(call, match):
 def test_identify_plant_refuses_an_experiment_too_long_to_hold():
     with pytest.raises(IdentificationValueError, match=r"^n must be an integer in \[1, 2000000\]"):
         identify_plant(PneumaticCylinder(CylinderParams()), n=10**12)
-    with pytest.raises(IdentificationValueError, match=r"^order must be an integer in \[1, 10\]"):
-        identify_plant(PneumaticCylinder(CylinderParams()), order=50)
+    with pytest.raises(IdentificationValueError, match=r"^order must be an integer in \[1, 50\]"):
+        identify_plant(PneumaticCylinder(CylinderParams()), order=60)
 
 
 class _Clock:
@@ -90,3 +90,17 @@ def test_a_controller_within_its_sample_says_nothing():
     with warnings.catch_warnings():
         warnings.simplefilter("error", OverrunWarning)
         run_closed_loop(_Slow(clock, lambda k: 0.0099), _Echo(), 100.0, Ts=0.01, duration=0.2, y0=100.0, clock=clock)
+
+
+def test_identification_orders_and_lengths_are_bounded():
+    from identification import IOData, RecursiveARX, arx, prbs, white_noise
+
+    data = IOData(np.zeros(10), np.zeros(10), 0.01)
+    with pytest.raises(IdentificationValueError, match=r"^na must be an integer in \[0, 50\]"):
+        arx(data, 10**6, 2, 1)
+    with pytest.raises(IdentificationValueError, match=r"^nb must be an integer in \[1, 50\]"):
+        RecursiveARX(1, 10**6, 1)
+    with pytest.raises(IdentificationValueError, match=r"^n must be an integer in \[1, 2000000\]"):
+        prbs(10**12, 1.0)
+    with pytest.raises(IdentificationValueError, match=r"^n must be an integer in \[1, 2000000\]"):
+        white_noise(10**12, 1.0)

@@ -18,7 +18,7 @@ from mpc import (
     MPCValueError, NonlinearMPC, SelfTuningDMC, run_closed_loop,
 )
 from mpc.measurement import Plausibility, SPEED_SAFETY, TOLERANCE_MM, bench_max_speed
-from plant import CylinderParams, PneumaticCylinder
+from plant import CylinderParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_self_tuning import KW, REF, _Plant, _sr  # noqa: E402  (the linear plant of the self-tuning tests)
