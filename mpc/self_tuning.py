@@ -303,9 +303,10 @@ class SelfTuningDMC:
         """One sample: the controller's move on the current model, then the estimator's
         update with this sample and, every ``check_every`` samples, the swap test.
 
-        A measurement the rule :attr:`plausibility` rejects (an impossible jump from the
-        last good one) is replaced by the controller's prediction and, like a sample after
-        :meth:`note_bad_sample`, not learnt from (module docstring).
+        A measurement that jumps further from the last good one than the rule
+        :attr:`plausibility` allows is replaced by the controller's prediction and, like a
+        sample after :meth:`note_bad_sample`, not learnt from (module docstring); one that
+        is not finite or outside the plausible range raises, as :meth:`DMC.step`.
 
         Parameters
         ----------
@@ -339,6 +340,8 @@ class SelfTuningDMC:
         if held:
             self._gap += 1
             return y, True
+        if self._rule.reason(y) is not None:
+            return y, False         # not a number or out of range: the controller's own check raises
         if self._rule.reason(y, self._last_good, self._gap) is None:
             self._last_good, self._gap = float(y), 1
             return y, False

@@ -172,3 +172,13 @@ def test_the_ekf_adapter_predicts_only_on_a_jump_the_bench_cannot_make(ekf_nmpc)
     assert ctl.rejected == 1 and ekf.n_updates == n and abs(ctl.estimates[-1][0] - 0.25) < 0.01
     with pytest.raises(BadMeasurementError):
         ctl.step(1e300, 250.0)
+
+
+def test_self_tuning_still_refuses_a_measurement_outside_the_plausible_range():
+    st = SelfTuningDMC(_sr(1.0), **KW)
+    st.step(250.0, 250.0)
+    with pytest.raises(BadMeasurementError):
+        st.step(math.nan, 250.0)
+    with pytest.raises(BadMeasurementError):
+        st.step(1e9, 250.0)
+    assert st.held_samples == 0
