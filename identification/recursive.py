@@ -41,7 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import (
-    MAX_HORIZON, MAX_ORDER, MAX_SAMPLES, check_int_at_most, check_nonneg, check_positive, check_positive_int, check_real,
+    MAX_HORIZON, MAX_ORDER, MAX_SAMPLES, check_int_at_most, check_nonneg, check_positive, check_positive_int,
+    check_real,
 )
 from .data import IOData
 from .errors import IdentificationTypeError, IdentificationValueError

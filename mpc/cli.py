@@ -59,8 +59,8 @@ from .experiments.sweep_report import write_sweep_report
 from .experiments.sweep_stats import robust_tuning
 from .experiments.trial_benches import TRIAL_BENCHES, trials_verdict
 from ._validation import (
-    MAX_COUNT, MAX_ORDER, SAMPLING_PERIOD_RANGE, check_duration, check_horizon, check_in_range, check_int_in_range, check_nonneg, check_nonneg_int,
-    check_period, check_positive, check_positive_int,
+    MAX_COUNT, MAX_ORDER, SAMPLING_PERIOD_RANGE, check_duration, check_horizon, check_in_range, check_int_in_range,
+    check_nonneg, check_nonneg_int, check_period, check_positive, check_positive_int,
 )
 from .constraints import BENCH_CONSTRAINTS
 from .qp import make_backend
@@ -83,8 +83,6 @@ TS_RANGE = SAMPLING_PERIOD_RANGE
 
 #: Longest run or experiment a command accepts (s): an hour of simulated bench.
 MAX_DURATION = 3600.0
-
-
 
 
 def _option(check: Callable[[str, Any], Any], convert: Callable[[str], Any], expected: str) -> Callable[[str], Any]:

@@ -142,7 +142,8 @@ class Plausibility:
         object.__setattr__(self, "max_step", check_positive("max_step", self.max_step, unit="mm", allow_inf=True))
 
     @classmethod
-    def from_speed(cls, max_speed: float, Ts: float, y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM) -> "Plausibility":
+    def from_speed(cls, max_speed: float, Ts: float,
+                   y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM) -> "Plausibility":
         """The rule for a piston no faster than ``max_speed``.
 
         Parameters

@@ -123,6 +123,7 @@ def test_coefficients_too_large_for_any_plant_are_a_named_error():
     from identification.step_response import G_MAX
 
     g = np.linspace(0.1, 10.0, 50)
-    with pytest.raises(IdentificationValueError, match=r"^g must have coefficients within ±1e\+12 .*max \|g\| = 1e\+201"):
+    with pytest.raises(IdentificationValueError,
+                       match=r"^g must have coefficients within ±1e\+12 .*max \|g\| = 1e\+201"):
         StepResponse(g * 1e200)
     assert StepResponse(g * (G_MAX / 10.0)).N == 50
