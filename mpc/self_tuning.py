@@ -21,7 +21,9 @@ Glitches: every measurement is judged, before the estimator sees it, by the rule
 rejected sample, or one a loop's guard replaced (``note_bad_sample()``), is a stand-in: the
 controller steps on its own prediction, the estimator learns nothing from it
 (``RecursiveARX.update(..., trusted=False)``), and no model is swapped in while the swap
-test's record holds it.
+test's record holds it. The jump bound needs a bounded command range (``u_min``/``u_max``
+or ``constraints``; the bench's is 0-10 V): with the default unbounded one only the range
+check of :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` applies.
 """
 
 from __future__ import annotations
