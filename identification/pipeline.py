@@ -10,7 +10,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ._checks import check_nonneg_int, check_positive, check_positive_int
+from ._checks import MAX_HORIZON, MAX_ORDER, MAX_SAMPLES, check_int_at_most, check_nonneg_int, check_positive
 from .data import IOData
 from .errors import IdentificationValueError
 from .excitation import prbs, white_noise
@@ -129,6 +129,32 @@ def _reset(plant: Any, x0: Any) -> None:
         reset() if x0 is None else reset(x0)
 
 
+#: Growth of the output's magnitude over an experiment (last tenth against first tenth) that
+#: no stable or integrating plant under a bounded excitation shows: an unstable plant.
+RUNAWAY_GROWTH = 1e6
+
+
+def _check_not_runaway(data: IOData, n_guarded: int, guard: tuple[float, float] | None, which: str) -> None:
+    """Raise when the ``which`` experiment's output ran away (an unstable plant): it ended
+    outside the stroke guard after the guard held the command for most of the record, or
+    its magnitude grew by :data:`RUNAWAY_GROWTH`. The fit would otherwise fail later as a
+    rank-deficient regression, which blames the excitation."""
+    y = np.abs(data.y)
+    n = y.size
+    k = max(1, n // 10)
+    first, last = float(y[:k].max()), float(y[-k:].max())
+    why = None
+    if guard is not None and 2 * n_guarded > n and not guard[0] <= data.y[-1] <= guard[1]:
+        why = (f"its output left the guard range [{guard[0]:g}, {guard[1]:g}] and kept going under the guard's "
+               f"push (guard active in {n_guarded} of {n} samples, last output {data.y[-1]:.3g})")
+    elif last > RUNAWAY_GROWTH * max(first, 1e-300):
+        why = f"its output grew from {first:.3g} to {last:.3g} over the record"
+    if why is not None:
+        raise IdentificationValueError(
+            f"the plant is unstable in the {which} experiment: {why}; identify_plant needs a stable or "
+            "integrating plant (or a stabilising loop, kp and guard, that holds it)")
+
+
 def identify_plant(
     plant: Any,
     Ts: float = 0.01,
@@ -182,9 +208,9 @@ def identify_plant(
     seed : int
         Seed of the estimation excitation.
     order : int
-        Model order, ``>= 1`` (the paper: 3).
+        Model order, in ``[1, MAX_ORDER]`` (10; the paper: 3).
     n : int
-        Samples per experiment.
+        Samples per experiment, in ``[1, MAX_SAMPLES]`` (2·10⁶).
     method : {"arx", "oe"}
         Estimator, default OE. On the simulated bench the output is noise-free (1 µm
         quantisation) and the loop weak (``kp`` = 0.003 V/mm), so OE's closed-loop bias
@@ -228,7 +254,8 @@ def identify_plant(
         Argument of ``plant.reset`` (the bench: piston position in m); ``None`` calls
         ``reset()``.
     N : int
-        Step-response length (100 covers the DMC horizons p = m = 20 with room).
+        Step-response length, in ``[1, MAX_HORIZON]`` (1000; 100 covers the DMC horizons
+        p = m = 20 with room).
     validation_seed : int or None
         Seed of the validation excitation, must differ from ``seed``.
     orders : iterable or None
@@ -240,11 +267,11 @@ def identify_plant(
         ``k`` of ``fit_prediction``.
     """
     Ts = check_positive("Ts", Ts, unit="s")
-    order = check_positive_int("order", order)
-    n = check_positive_int("n", n)
+    order = check_int_at_most("order", order, MAX_ORDER)
+    n = check_int_at_most("n", n, MAX_SAMPLES)
     nk = check_nonneg_int("nk", nk)
-    N = check_positive_int("N", N)
-    k_pred = check_positive_int("prediction_horizon", prediction_horizon)
+    N = check_int_at_most("N", N, MAX_HORIZON)
+    k_pred = check_int_at_most("prediction_horizon", prediction_horizon, MAX_HORIZON)
     if method not in ("arx", "oe"):
         raise IdentificationValueError(f"method must be 'arx' or 'oe', got {method!r}")
     if excitation not in ("prbs", "white"):
@@ -261,9 +288,13 @@ def identify_plant(
 
     exp_kw = dict(Ts=Ts, u0=u0, kp=kp, setpoint=setpoint, guard=guard)
     _reset(plant, x0)
-    est = run_experiment(plant, signal(seed), description=f"estimation, {excitation} seed={seed}", **exp_kw)
+    est, est_log = run_experiment(plant, signal(seed), description=f"estimation, {excitation} seed={seed}",
+                                  return_log=True, **exp_kw)
+    _check_not_runaway(est, est_log.n_guarded, guard, "estimation")
     _reset(plant, x0)
-    val = run_experiment(plant, signal(vseed), description=f"validation, {excitation} seed={vseed}", **exp_kw)
+    val, val_log = run_experiment(plant, signal(vseed), description=f"validation, {excitation} seed={vseed}",
+                                  return_log=True, **exp_kw)
+    _check_not_runaway(val, val_log.n_guarded, guard, "validation")
 
     y_off = 0.0 if integrating else float(est.y[0])
     est_dev, _ = est.detrend(u_offset=u0, y_offset=y_off)

@@ -17,10 +17,12 @@ otherwise its ``position_mm`` attribute; otherwise one sample is spent holding t
 command, ``y_0 = plant.step(u_init, Ts)`` (that sample happens before ``t = 0``).
 
 Bad samples: every measurement goes through a :class:`~mpc.measurement.MeasurementGuard`
-before step 3. A NaN, an infinity or a value outside ``y_range`` is counted and replaced by
-the controller's ``predict_output()`` (the DMC family: its model's prediction) or else the
-last good measurement, and the run goes on; ``y`` of the trajectory holds the value the
-controller was given and ``bad`` marks the samples. ``on_bad_sample="raise"`` raises.
+before step 3, with the controller's rule (:func:`mpc.measurement.plausibility_of`: its
+``plausibility`` from the physics or its model). A NaN, an infinity, a value outside the
+range or a jump no piston can make is counted and replaced by the controller's
+``predict_output()`` (the DMC family: its model's prediction) or else the last good
+measurement, and the run goes on; ``y`` of the trajectory holds the value the controller
+was given and ``bad`` marks the samples. ``on_bad_sample="raise"`` raises.
 
 Sampling period: a controller whose model carries a sampling period (``controller.model.Ts``,
 the DMC family; ``controller.nmpc.Ts``, the NMPC adapters) must match the loop's ``Ts``:
@@ -32,19 +34,24 @@ from __future__ import annotations
 import csv
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from ._validation import check_positive, check_real
+from ._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
 from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
-from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard
+from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
 
-__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period"]
+__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
+
+class OverrunWarning(UserWarning):
+    """A controller's worst step took longer than the sampling period: on a real bench it
+    would miss its deadline."""
 
 
 def _readonly(a: Any) -> np.ndarray:
@@ -241,11 +248,13 @@ def _resolve_duration(reference: Any, duration: float | None, Ts: float) -> int:
         if hasattr(reference, "duration"):
             duration = reference.duration
         elif not callable(reference) and not np.isscalar(reference):
-            return int(np.asarray(reference).size)
+            n = int(np.asarray(reference).size)
+            if n > MAX_SAMPLES:
+                raise MPCValueError(f"reference must hold at most {MAX_SAMPLES} samples, got {n}")
+            return n
         else:
             raise MPCValueError("duration must be given when the reference has no .duration and is not an array")
-    duration = check_positive("duration", duration, unit="s")
-    return max(1, int(round(duration / Ts)))
+    return check_run_length(duration, Ts)
 
 
 def _initial_measurement(plant: Any, y0: float | None, u_init: float, Ts: float) -> Any:
@@ -295,6 +304,21 @@ def check_sampling_period(controller: Any, Ts: float) -> None:
                 "or build the controller on a model identified at the loop's Ts")
 
 
+def _warn_overrun(controller: Any, solve_time: np.ndarray, Ts: float) -> None:
+    """Say once (an :class:`OverrunWarning`) that the worst step of the run
+    took longer than the sampling period, with the figure."""
+    if solve_time.size == 0:
+        return
+    k = int(np.argmax(solve_time))
+    worst = float(solve_time[k])
+    if worst <= Ts:
+        return
+    over = int(np.count_nonzero(solve_time > Ts))
+    msg = (f"{controller!r}: its worst step took {worst * 1e3:.1f} ms (sample {k}), longer than the "
+           f"sampling period Ts = {Ts * 1e3:g} ms; {over} of {solve_time.size} steps overran")
+    warnings.warn(msg, OverrunWarning, stacklevel=3)
+
+
 def run_closed_loop(
     controller: Any,
     plant: Any,
@@ -309,6 +333,7 @@ def run_closed_loop(
     label: str | None = None,
     on_bad_sample: str = "hold",
     y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM,
+    plausibility: Plausibility | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
 ) -> Trajectory:
@@ -323,9 +348,11 @@ def run_closed_loop(
     reference : callable, float or array_like
         ``t ↦ w`` (mm), a constant, or one setpoint per sample (last one held).
     Ts : float, optional
-        Sampling period (s), ``> 0``. Default 0.01.
+        Sampling period (s), within :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to
+        60 s). Default 0.01.
     duration : float, optional
-        Length of the run (s); default ``reference.duration`` or the array's length.
+        Length of the run (s), ``> 0`` and at most :data:`mpc._validation.MAX_SAMPLES`
+        samples; default ``reference.duration`` or the array's length.
     realtime : bool, optional
         Pace every sample to wall-clock ``Ts`` (sleeping until its scheduled start) and
         record latency and deadline misses. Default False (as fast as possible).
@@ -347,7 +374,11 @@ def run_closed_loop(
         :class:`~mpc.measurement.BadMeasurementError`.
     y_range : (float, float), optional
         Plausible measurements (mm); default :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
-        (±1e5 mm, beyond any stroke).
+        (±1e5 mm, beyond any stroke). It narrows the range of the rule.
+    plausibility : Plausibility or None, optional
+        The rule that judges the measurements (:class:`mpc.measurement.Plausibility`);
+        default None: the controller's own (``controller.plausibility``), else the range
+        alone.
     clock : callable, optional
         ``() -> seconds``, the time source of ``solve_time``, the pacing and the latency;
         default :func:`time.perf_counter`. A simulated clock makes a real-time run
@@ -365,14 +396,21 @@ def run_closed_loop(
     MPCValueError
         Bad arguments, a controller whose model has another sampling period than ``Ts``
         (:func:`check_sampling_period`), or a non-finite command.
+
+    Warns
+    -----
+    OverrunWarning
+        Once per run, when the controller's worst step (``solve_time``) took longer than
+        ``Ts``, with the figure.
     """
     if not callable(getattr(controller, "step", None)):
         raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
     if not callable(getattr(plant, "step", None)):
         raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
-    Ts = check_positive("Ts", Ts, unit="s")
+    Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
     check_sampling_period(controller, Ts)
-    guard = MeasurementGuard(y_range, on_bad_sample)
+    guard = MeasurementGuard(y_range, on_bad_sample,
+                             rule=plausibility_of(controller) if plausibility is None else plausibility)
     n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
     if u_init is None:
@@ -413,6 +451,7 @@ def run_closed_loop(
             y = plant.step(u, Ts)
             if realtime and clock() > t_start + (k + 1) * Ts:
                 misses += 1
+    _warn_overrun(controller, st, Ts)
     return Trajectory(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),

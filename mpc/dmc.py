@@ -43,10 +43,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_applied, check_command_range, check_nonneg, check_positive_int, check_real
+from ._validation import check_applied, check_command_range, check_horizon, check_nonneg, check_real
 from .compensation import CompensationState, StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
-from .measurement import PLAUSIBLE_RANGE_MM, check_measurement
+from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from .step_response import StepResponse
 
 _Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
@@ -177,7 +177,7 @@ class DMC:
         Step-response model (eq 11). An integrating model (``model.integrating``) uses the
         increment form of the free response (see the module docstring); a stable one eq 15.
     p : int
-        Prediction horizon, ``>= 1``.
+        Prediction horizon, in ``[1, MAX_HORIZON]`` (1000, :mod:`mpc._validation`).
     m : int
         Control horizon, ``1 <= m <= p``.
     lam : float
@@ -191,7 +191,7 @@ class DMC:
         The closed-form move is clipped into it and the history records the move actually
         applied, so saturation does not wind the controller up.
     N : int or None, optional
-        Model horizon: number of past moves kept, ``>= 1``. Default ``model.N``. A larger
+        Model horizon: number of past moves kept, in ``[1, MAX_HORIZON]``. Default ``model.N``. A larger
         ``N`` extends the model by :meth:`StepResponse.extended`; a smaller one truncates it
         (the response is then assumed settled at sample ``N``).
     compensation : StickSlipCompensation or None, optional
@@ -249,13 +249,13 @@ class DMC:
         self.compensation = compensation
         if not isinstance(model, StepResponse):
             raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
-        p = check_positive_int("p", p)
-        m = check_positive_int("m", m)
+        p = check_horizon("p", p)
+        m = check_horizon("m", m)
         if m > p:
             raise MPCValueError(f"m (control horizon) must satisfy 1 <= m <= p = {p}, got m = {m}")
         lam = check_nonneg("lam", lam)
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
-        N = model.N if N is None else check_positive_int("N", N)
+        N = check_horizon("N", model.N if N is None else N)
         self.p, self.m, self.lam, self.N = p, m, lam, N
         self.u0, self.u_min, self.u_max = u0, u_min, u_max
         self._L = max(p, N)
@@ -391,6 +391,18 @@ class DMC:
     def y_prev(self) -> float | None:
         """The last measurement passed to :meth:`step`, or None."""
         return self._y_prev
+
+    @property
+    def plausibility(self) -> Plausibility:
+        """The rule the loop's guards judge this controller's measurements by
+        (:meth:`mpc.measurement.Plausibility.from_model`): the largest jump the model can
+        make per sample with commands in ``[u_min, u_max]``; no jump bound when the range
+        is unbounded."""
+        cached = getattr(self, "_plausibility", None)
+        if cached is None or cached[0] is not self.model:
+            cached = (self.model, Plausibility.from_model(self.model, self.u_min, self.u_max))
+            self._plausibility = cached
+        return cached[1]
 
     def predict_output(self) -> float | None:
         """The model's prediction of the current measurement ``y(t)``, or None before the

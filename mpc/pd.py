@@ -12,9 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_applied, check_command_range, check_nonneg, check_positive, check_real
+from plant.params import CylinderParams
+
+from ._validation import LOOP_PERIOD_RANGE, check_applied, check_command_range, check_nonneg, check_period, check_real
 from .compensation import StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
+from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 
 __all__ = ["PD"]
 
@@ -33,7 +36,8 @@ class PD:
     u_min, u_max : float, optional
         Command range (default the bench's 0-10 V), ``u_min < u_max``.
     Ts : float, optional
-        Sampling period in s (``> 0``) for the backward difference of the derivative.
+        Sampling period in s, within :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to
+        60 s), for the backward difference of the derivative.
     derivative : {"measurement", "error"}, optional
         Differentiate the measurement (default: no derivative kick at setpoint steps) or the
         error ``e = w − y``. With a constant setpoint both are the same.
@@ -41,6 +45,11 @@ class PD:
         Stick-slip compensation (:mod:`mpc.compensation`): the PD's offset ``u − u0`` from
         its bias is the model offset of the dead-band inverse (``u0`` should be the band's
         neutral), the hold band sets the command to neutral near the setpoint. Default None.
+    plausibility : Plausibility or None, optional
+        The rule the loop's guards judge the measurements by
+        (:class:`mpc.measurement.Plausibility`); default None: the default bench's,
+        ``Plausibility.from_bench(CylinderParams(), Ts)`` (its stroke and top speed). Give
+        ``Plausibility.from_bench(params, Ts)`` for another bench.
 
     Notes
     -----
@@ -59,6 +68,7 @@ class PD:
         Ts: float = 0.01,
         derivative: str = "measurement",
         compensation: StickSlipCompensation | None = None,
+        plausibility: Plausibility | None = None,
     ) -> None:
         if compensation is not None and not isinstance(compensation, StickSlipCompensation):
             raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(compensation).__name__}")
@@ -66,11 +76,14 @@ class PD:
         kp = check_nonneg("kp", kp, unit="V/mm")
         kd = check_nonneg("kd", kd, unit="V·s/mm")
         u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
-        Ts = check_positive("Ts", Ts, unit="s")
+        Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
         if derivative not in ("measurement", "error"):
             raise MPCValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
         self.kp, self.kd, self.u0, self.u_min, self.u_max, self.Ts = kp, kd, u0, u_min, u_max, Ts
         self.derivative = derivative
+        if plausibility is not None and not isinstance(plausibility, Plausibility):
+            raise MPCTypeError(f"plausibility must be a Plausibility or None, got {type(plausibility).__name__}")
+        self.plausibility = Plausibility.from_bench(CylinderParams(), Ts) if plausibility is None else plausibility
         self.reset()
 
     @property
@@ -129,7 +142,10 @@ class PD:
         Parameters
         ----------
         y : float
-            Measured position [mm], finite.
+            Measured position [mm], finite and within
+            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
+            :class:`~mpc.measurement.BadMeasurementError` (a ``ValueError``), as
+            :meth:`mpc.DMC.step`.
         w : float or array_like
             Setpoint [mm]: a finite scalar, or a non-empty setpoint window (as passed to
             :meth:`mpc.DMC.step`) of which the first element ``w(t+1)`` is used.
@@ -139,7 +155,7 @@ class PD:
         float
             Command [V] in ``[u_min, u_max]``.
         """
-        y = check_real("y", y)
+        y = check_measurement("y", y, PLAUSIBLE_RANGE_MM)
         if np.isscalar(w):
             w = check_real("w", w)
         else:

@@ -42,10 +42,19 @@ def test_help_exits_zero_and_describes_the_options(argv, capsys):
         (["demo", "--duration", "-1"], "--duration"),
         (["demo", "--duration", "nan"], "--duration"),
         (["trials", "--seed", "x"], "--seed"),
-        (["identify", "--order", "0"], "argument --order: expected an integer >= 1, got '0'"),
-        (["identify", "--order", "-3"], "argument --order: expected an integer >= 1, got '-3'"),
-        (["demo", "--Ts", "5"], "argument --Ts: expected a sampling period in [0.002, 0.05] s"),
-        (["identify", "--Ts", "0.0001"], "argument --Ts: expected a sampling period in"),
+        (["identify", "--order", "0"], "argument --order: the value must be an integer >= 1, got 0"),
+        (["identify", "--order", "-3"], "argument --order: the value must be an integer >= 1, got -3"),
+        (["identify", "--order", "51"], "argument --order: the value must be an integer in [1, 50], got 51"),
+        (["demo", "--Ts", "5"], "argument --Ts: the value must lie in [0.002, 0.05] s, got 5.0"),
+        (["identify", "--Ts", "0.0001"], "argument --Ts: the value must lie in [0.002, 0.05] s"),
+        (["demo", "--duration", "1e12"], "argument --duration: the value must be > 0 and at most 3600 s"),
+        (["codegen", "--out", "x", "--Ts", "1e6"], "argument --Ts: the value must lie in [0.002, 0.05] s"),
+        (["codegen", "--out", "x", "--seed", "-1"], "argument --seed: the value must be an integer >= 0, got -1"),
+        (["codegen", "--out", "x", "--p", "5000"], "argument --p: the value must be an integer in [1, 1000]"),
+        (["codegen", "--out", "x", "--lam", "nan"], "argument --lam: the value must be a finite real number"),
+        (["sweep", "--samples", "100000"], "argument --samples: the value must be an integer in [1, 10000]"),
+        (["sweep", "--workers", "-1"], "argument --workers: the value must be an integer >= 0"),
+        (["bench", "--repeats", "1000000"], "argument --repeats: the value must be an integer in [1, 10000]"),
         (["identify", "--method", "nls"], "--method"),
         (["nosuch"], "invalid choice"),
         ([], "required"),
@@ -180,3 +189,54 @@ def test_demo_jit_follows_the_flag_else_the_presence_of_gcc(monkeypatch):
     monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/" + name)
     assert _use_jit(None) is True
     assert _use_jit(False) is False
+
+
+# --------------------------------------------------------------------------- issue 31: honest answers
+
+
+def test_a_demo_into_an_unwritable_folder_fails_before_any_work(tmp_path, monkeypatch, capsys):
+    import tempfile
+
+    import mpc.cli as cli
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the identification ran before the folder was checked")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(cli, "_identify", no_work)
+    assert main(["demo", "--out", str(tmp_path / "ro"), "-q"]) == 1
+    assert "cannot write to output folder" in capsys.readouterr().err
+
+
+def test_identify_replaces_the_previous_report_whole(tmp_path, monkeypatch, capsys):
+    import mpc.cli as cli
+
+    out = tmp_path / "ident"
+    assert main(["identify", "--duration", "6", "--out", str(out), "-q"]) == 0
+    (out / "old_figure.png").write_bytes(b"stale")        # a file the previous report listed ...
+    with (out / ".report-files").open("a") as fh:
+        fh.write("old_figure.png\n")
+    (out / "mine.txt").write_text("kept")                  # ... and one it did not
+    before = (out / "identification.md").read_text(encoding="utf-8")
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(cli, "step_response_table", fail)   # half-way through the writing
+    assert main(["identify", "--duration", "6", "--seed", "1", "--out", str(out), "-q"]) == 1
+    assert (out / "identification.md").read_text(encoding="utf-8") == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".staging")]
+    monkeypatch.undo()
+    assert main(["identify", "--duration", "6", "--seed", "1", "--out", str(out), "-q"]) == 0
+    assert not (out / "old_figure.png").exists() and (out / "mine.txt").read_text() == "kept"
+    assert "wrote 6 files" in capsys.readouterr().out
+
+
+def test_trials_too_short_to_rank_say_so_and_claim_nothing(tmp_path, capsys):
+    assert main(["trials", "--duration", "0.06", "--out", str(tmp_path / "t"), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "too short to rank the 12 settings" in text
+    assert "reproduced" not in text and "ranks 1 of 12" not in text

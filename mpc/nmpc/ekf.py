@@ -33,9 +33,9 @@ import numpy as np
 
 from plant import physics as ph
 
-from .._validation import check_positive, check_positive_int, check_real
+from .._validation import check_int_in_range, check_period, check_positive, check_real
 from ..errors import MPCTypeError, MPCValueError
-from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing
+from .model import DISTURBANCE_SCALE, MAX_SUBSTEPS, STATE_SCALE, SmoothCylinderModel, Smoothing
 
 __all__ = ["ExtendedKalmanFilter"]
 
@@ -68,7 +68,8 @@ class ExtendedKalmanFilter:
     params : plant.CylinderParams
         Bench parameters of the model.
     Ts : float, optional
-        Sampling period in s, > 0. Default 0.01.
+        Sampling period in s, within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`
+        (0.002-0.05 s). Default 0.01.
     Q : array_like, optional
         Process-noise covariance per sample in SI units: 4 variances
         (m², (m/s)², Pa², Pa²) or a 4×4 matrix. Default std (1e-5 m, 5e-3 m/s, 2 kPa, 2 kPa).
@@ -81,7 +82,7 @@ class ExtendedKalmanFilter:
         Initial covariance in SI units (4 variances or 4×4). Default std
         (1 mm, 0.05 m/s, 1 bar, 1 bar).
     substeps : int, optional
-        RK4 steps per sample of the model, >= 1. Default 4.
+        RK4 steps per sample of the model, in ``[1, MAX_SUBSTEPS]`` (100). Default 4.
     smoothing : Smoothing, optional
         Widths of the smooth model.
     model : SmoothCylinderModel, optional
@@ -104,8 +105,8 @@ class ExtendedKalmanFilter:
                  state_R: Any = None) -> None:
         import casadi as ca
 
-        Ts = check_positive("Ts", Ts, unit="s")
-        substeps = check_positive_int("substeps", substeps)
+        Ts = check_period("Ts", Ts)
+        substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         Qsi = _cov("Q", Q, _DEFAULT_Q_STD)
         R = 2.5e-3 if R is None else check_positive("R", R, unit="mm² (a variance)")
         P0si = _cov("P0", P0, _DEFAULT_P0_STD)
@@ -254,6 +255,31 @@ class ExtendedKalmanFilter:
                 np.array([y / 1000.0, 0.0, self._P_neutral, self._P_neutral]) / STATE_SCALE)
         z, P = self._predict(u_applied)
         return self._correct(z, P, self._H, np.array([[self.R]]), np.array([y]))
+
+    def predict(self, u_applied: float) -> np.ndarray:
+        """Advance the estimate by one sample without a measurement (a lost or rejected
+        sample): the model's prediction, its covariance grown by ``Q``.
+
+        Parameters
+        ----------
+        u_applied : float
+            Command held over the sample that just ended, V.
+
+        Returns
+        -------
+        numpy.ndarray
+            The predicted estimate (x [m], v [m/s], P1 [Pa], P2 [Pa]).
+
+        Raises
+        ------
+        MPCValueError
+            No estimate yet (no ``x0_guess`` and no :meth:`update` before).
+        """
+        u_applied = check_real("u_applied", u_applied)
+        if self._z is None:
+            raise MPCValueError("predict needs an estimate: give x0_guess or call update first")
+        self._z, self._P = self._predict(u_applied)
+        return self._z[:4] * STATE_SCALE
 
     def update_state(self, state: Sequence[float], u_applied: float | None = None) -> np.ndarray:
         """Like :meth:`update`, corrected with a measurement of the full state.

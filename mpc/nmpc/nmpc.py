@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import re
 import threading
 import time
 import weakref
@@ -45,10 +46,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .._validation import check_applied, check_positive_int, check_real
+from .._validation import check_applied, check_horizon, check_int_in_range, check_period, check_positive_int, check_real
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCTypeError, MPCValueError
-from .model import SmoothCylinderModel, Smoothing
+from .model import MAX_SUBSTEPS, SmoothCylinderModel, Smoothing
 from .ocp import OCP, build_ocp, gauss_newton_hessian
 from .records import NMPCCounters, SolveRecord
 from .solvers import JitBuild, compiler_available, ipopt_options, rti_options
@@ -149,6 +150,27 @@ def _check_method(ca: Any, solver: str, qpsol: Any, jit: Any, hessian: Any, form
     return jit, hessian, use_mx
 
 
+_OPTION_ERRORS = (
+    re.compile(r"Unknown option: (\S+)"),
+    re.compile(r"No such IPOPT option: (\S+)"),
+    re.compile(r"Illegal type for (\S+): ([^\n|]+)"),
+)
+
+
+def _option_error(message: str) -> str | None:
+    """The option CasADi refused, in a sentence, from its error ``message``; None when the
+    error is not about an option."""
+    for pattern in _OPTION_ERRORS:
+        m = pattern.search(message)
+        if m is None:
+            continue
+        if len(m.groups()) == 2:
+            return f"option {m.group(1)!r} has the wrong type ({m.group(2).strip().rstrip('.')})"
+        hint = re.search(r'Did you mean one of the following\?\s*>\s*"([^"]+)"', message)
+        return f"unknown option {m.group(1)!r}" + (f" (did you mean {hint.group(1)!r}?)" if hint else "")
+    return None
+
+
 class NonlinearMPC:
     """Nonlinear MPC with the smooth physics model of the bench (see module docstring).
 
@@ -157,9 +179,12 @@ class NonlinearMPC:
     params : plant.CylinderParams
         Bench parameters; the prediction model is :class:`SmoothCylinderModel` of them.
     horizon : int, optional
-        Prediction and control horizon N in samples, >= 1. Default 20 (the paper's p = m).
+        Prediction and control horizon N in samples, in ``[1, MAX_HORIZON]`` (1000). Default 20
+        (the paper's p = m).
     Ts : float, optional
-        Sampling period in s, > 0. Default 0.01.
+        Sampling period in s, within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`
+        (0.002-0.05 s: the bench's physics; the integration of the valves fails beyond).
+        Default 0.01.
     constraints : Constraints, optional
         Voltage, slew and stroke limits. Default :data:`mpc.constraints.BENCH_CONSTRAINTS`.
         The command range must be finite (the valve model is defined on it).
@@ -173,8 +198,8 @@ class NonlinearMPC:
         NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the real-time iteration, which
         with the JIT meets a 10 ms sample); ``"ipopt"`` solves to convergence every sample.
     substeps : int, optional
-        RK4 steps per sample (the pressure dynamics are stiff near the ends), >= 1.
-        Default 4.
+        RK4 steps per sample (the pressure dynamics are stiff near the ends), in
+        ``[1, MAX_SUBSTEPS]`` (100). Default 4.
     max_iter : int or None, optional
         Iteration budget of one solve (default 150 for ipopt, 1 for rti). The cold start
         (module docstring) has its own budget.
@@ -248,13 +273,11 @@ class NonlinearMPC:
     ) -> None:
         import casadi as ca
 
-        N = check_positive_int("horizon", horizon)
-        Ts = check_real("Ts", Ts)
-        if Ts <= 0.0:
-            raise MPCValueError(f"Ts must be > 0 (seconds), got {Ts}")
+        N = check_horizon("horizon", horizon)
+        Ts = check_period("Ts", Ts)
         c = BENCH_CONSTRAINTS if constraints is None else constraints
         q_y, lam, u0 = _check_options(c, q_y, lam, u0, solver)
-        substeps = check_positive_int("substeps", substeps)
+        substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         max_iter, max_cpu_time = _check_budgets(max_iter, max_cpu_time)
         jit, hessian, use_mx = _check_method(ca, solver, qpsol, jit, hessian, formulation, solver_options)
 
@@ -289,6 +312,14 @@ class NonlinearMPC:
         opts.update(extra)
         try:
             return ca.nlpsol("nmpc", "ipopt" if solver == "ipopt" else "sqpmethod", ocp.nlp, opts)
+        except RuntimeError as exc:
+            if build is not None and build.interrupted():
+                raise KeyboardInterrupt("the JIT build of the NMPC was interrupted") from None
+            bad = _option_error(str(exc)) if extra else None
+            if bad is None:
+                raise
+            raise MPCValueError(f"solver_options: {bad} (options of the {solver!r} solver; an IPOPT option "
+                                f"is given as 'ipopt.<name>')") from None
         finally:
             if build is not None:
                 build.clean()
