@@ -1,11 +1,13 @@
 """The simulated bench: :class:`PneumaticCylinder` (plant protocol ``step(u, Ts) -> mm``).
 
 The dynamics are those of :mod:`plant.physics` (paper eqs 1-10, Table I), integrated by the
-compiled RK4 kernel of :mod:`plant.integrator` (internal step <= ``H_MAX`` = 0.25 ms).
+compiled RK4 kernel of :mod:`plant.integrator` (internal step <= ``H_MAX`` = 0.25 ms, shorter
+when the parameters are stiffer: :mod:`plant.stiffness`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from numbers import Real
 from dataclasses import dataclass
@@ -17,8 +19,15 @@ from ._validation import check_positive
 from .errors import PlantTypeError, PlantValueError
 from . import physics as _ph
 from .params import CylinderParams
+from .stiffness import H_MIN
 
-__all__ = ["PneumaticCylinder", "SimulationResult"]
+__all__ = ["PneumaticCylinder", "SimulationResult", "TS_MAX"]
+
+logger = logging.getLogger(__name__)
+
+#: Longest sample one ``step``/``simulate`` call accepts [s]: at the smallest internal step
+#: (:data:`plant.stiffness.H_MIN`) one such sample is 1e6 RK4 steps, about half a second.
+TS_MAX = 1.0
 
 
 def _is_real_scalar(v: object) -> bool:
@@ -31,7 +40,18 @@ def _is_real_scalar(v: object) -> bool:
 
 
 def _check_Ts(Ts: object, name: str = "Ts") -> float:
-    return check_positive(name, Ts, unit="s")
+    v = check_positive(name, Ts, unit="s")
+    if v > TS_MAX:
+        raise PlantValueError(f"{name} must be in (0, {TS_MAX:g}] s (one call of at most "
+                              f"{TS_MAX:g} s of bench time), got {Ts!r}")
+    return v
+
+
+def _check_h_max(h_max: object) -> float:
+    v = check_positive("h_max", h_max, unit="s")
+    if not H_MIN <= v <= TS_MAX:
+        raise PlantValueError(f"h_max must be in [{H_MIN:g}, {TS_MAX:g}] s, got {h_max!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -79,7 +99,11 @@ class PneumaticCylinder:
     seed : int, optional
         Seed of the measurement-noise generator (used if ``params.noise_std > 0``).
     h_max : float, optional
-        Maximum internal RK4 step [s] (default :data:`plant.integrator.H_MAX`).
+        Maximum internal RK4 step [s], in [1e-6, 1] s. Default: the shorter of
+        :data:`plant.integrator.H_MAX` and the step the parameters' stiffness allows
+        (:attr:`CylinderParams.stiffness`), so that every accepted parameter set is integrated
+        stably and accurately. A given ``h_max`` is taken as it is (convergence studies); one
+        longer than the stiffness step logs a warning.
 
     Notes
     -----
@@ -103,11 +127,12 @@ class PneumaticCylinder:
         self._ig = _ig
         self._params = params
         self._p = params.as_array()
-        self._h_max = _ig.H_MAX if h_max is None else _check_Ts(h_max, "h_max")
-        if 0.0 < params.valve_tau < self._h_max:
+        self._h_given = None if h_max is None else _check_h_max(h_max)
+        if self._h_given is not None and 0.0 < params.valve_tau < self._h_given:
             raise PlantValueError(
                 f"h_max must be <= valve_tau = {params.valve_tau!r} s (the RK4 step must "
-                f"resolve the valve lag), got {self._h_max!r}")
+                f"resolve the valve lag), got {self._h_given!r}")
+        self._h_max = self._internal_step(params)
         self._u_max = params.u_max
         self._P0 = float(_ph.reference_pressure(0.5 * params.u_max, self._p))  # eq 10
         self._x0 = self._check_x0(x0)
@@ -124,6 +149,23 @@ class PneumaticCylinder:
         self.time = 0.0
 
     # ------------------------------------------------------------------ helpers
+    def _internal_step(self, params: CylinderParams) -> float:
+        """The longest internal step for ``params``: ``h_max`` if given, else the shorter of
+        ``H_MAX`` and the stiffness step (:mod:`plant.stiffness`)."""
+        stiff = params.stiffness.step
+        if self._h_given is None:
+            return min(self._ig.H_MAX, stiff)
+        if self._h_given > stiff:
+            logger.warning("h_max = %g s is longer than the %.3g s these parameters' stiffness allows "
+                           "(%s): the simulation may be inaccurate or unstable", self._h_given, stiff,
+                           params.stiffness.dominant[0])
+        return self._h_given
+
+    @property
+    def h_max(self) -> float:
+        """The longest internal RK4 step in use [s] (``h_max`` or the stiffness step)."""
+        return self._h_max
+
     def _check_x0(self, x0: object) -> float:
         try:
             x = float(x0)  # type: ignore[arg-type]
@@ -200,8 +242,13 @@ class PneumaticCylinder:
         if not 0.0 <= float(self._s[0]) <= params.L:
             raise PlantValueError(f"the position {float(self._s[0])!r} m lies outside the new stroke "
                                   f"[0, L = {params.L!r}] m")
+        if self._h_given is not None and 0.0 < params.valve_tau < self._h_given:
+            raise PlantValueError(f"params.valve_tau = {params.valve_tau!r} s is shorter than this bench's "
+                                  f"h_max = {self._h_given!r} s (the RK4 step must resolve the valve lag)")
         self._params = params
         self._p = params.as_array()
+        self._h_max = self._internal_step(params)
+        self._Ts_cache = (math.nan, 1, 0.0)
         self._u_max = params.u_max
         self._P0 = float(_ph.reference_pressure(0.5 * params.u_max, self._p))  # eq 10
         self._noise_mm = params.noise_std
@@ -250,8 +297,8 @@ class PneumaticCylinder:
             so 5 V is neutral on the default bench. With ``params.delay_samples`` = d > 0
             it reaches the valves d samples later (transport delay).
         Ts : float
-            Sampling period [s], finite and > 0 (the bench uses 0.01 s); the integrator
-            splits it into equal substeps no longer than the configured maximum.
+            Sampling period [s], in (0, 1] (the bench uses 0.01 s); the integrator
+            splits it into equal substeps no longer than :attr:`h_max`.
 
         Returns
         -------
@@ -261,7 +308,7 @@ class PneumaticCylinder:
         Raises
         ------
         PlantValueError
-            ``u`` not finite, or ``Ts`` not finite and > 0 (the state is unchanged).
+            ``u`` not finite, or ``Ts`` not in (0, 1] s (the state is unchanged).
         PlantTypeError
             ``u`` or ``Ts`` not a real number (``"7.5"``, ``b"7"`` and ``True`` are
             refused, not converted: a voltage read as text or a flag is a mistake).
@@ -310,7 +357,7 @@ class PneumaticCylinder:
         u_sequence : array_like, shape (N,)
             Commands [V]; must be finite (saturated into [0, u_max]).
         Ts : float
-            Sampling period [s], finite and > 0.
+            Sampling period [s], in (0, 1].
         """
         Ts = _check_Ts(Ts)
         try:

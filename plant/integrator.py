@@ -9,7 +9,7 @@ whenever it changes.
 
 Scheme
 ------
-Classical RK4 with a fixed internal step ``h = Ts/n``, ``n = ceil(Ts/H_MAX)``, Karnopp
+Classical RK4 with a fixed internal step ``h = Ts/n``, ``n = ceil(Ts/h_max)``, Karnopp
 stick-slip friction decided at the start of every internal step, inelastic end stops after
 it (:func:`plant.physics.karnopp_substep`). The state is ``[x, v, P1, P2, R1, R2]``; the
 valves' reference pressures R1, R2 are integrated only when ``valve_tau`` > 0 (valve lag),
@@ -28,7 +28,9 @@ that case; the number of internal steps where it acted is returned and counted i
 ``PneumaticCylinder.pressure_clip_events``. Tests check it stays 0 for commands in
 [1, 9] V and that the bounds hold for any command.
 
-Step size. The linearised pressure rate near an end stop is f·k/x01 ≈ 1.4e3 1/s, so
+Step size. :class:`~plant.cylinder.PneumaticCylinder` takes the shorter of ``H_MAX`` and the
+step the parameters' stiffness allows (:mod:`plant.stiffness`; figures over a grid of
+parameters in ``docs/simulator-accuracy.md``). For the default bench: the linearised pressure rate near an end stop is f·k/x01 ≈ 1.4e3 1/s, so
 h = 2.5e-4 s gives h·λ ≈ 0.35, well inside RK4's stability limit (2.78). Against a
 5e-6 s reference over 3 s of random 2-8 V steps with end-stop hits
 (``tests/plant/test_integrator.py``) the maximum errors are, for h = 2e-3 / 1e-3 / 5e-4 /

@@ -16,6 +16,7 @@ import numpy as np
 
 from ._validation import check_nonneg, check_nonneg_int, check_positive, check_real
 from .errors import PlantTypeError, PlantValueError
+from .stiffness import H_MIN, Stiffness, stiffness
 
 __all__ = [
     "CylinderParams",
@@ -42,6 +43,13 @@ PARAM_NAMES: Tuple[str, ...] = (
 
 #: Smallest valve time constant accepted [s] besides 0 (see ``CylinderParams.valve_tau``).
 VALVE_TAU_MIN = 1e-3
+
+#: Largest transport delay accepted [samples] (10 s at the bench's 10 ms): far beyond any
+#: horizon, and the queue of commands in flight stays small.
+DELAY_SAMPLES_MAX = 1000
+
+#: Most friction bumps accepted: each is evaluated at every RK4 stage.
+BUMPS_MAX = 16
 
 Bump = Tuple[float, float, float]
 
@@ -71,7 +79,7 @@ class CylinderParams:
         Karnopp stick window [m/s], > 0.
     friction_bumps : tuple of (centre [m], width [m], gain)
         Both friction levels are multiplied by 1 + Σ gain·exp(−((x − centre)/width)²);
-        width > 0, gain >= 0, centre finite.
+        width > 0, gain >= 0, centre finite; at most 16 bumps.
     P_supply, P_atm : float
         Supply (absolute) and atmospheric pressures [Pa], 0 < P_atm < P_supply.
     T : float
@@ -105,7 +113,7 @@ class CylinderParams:
         command with their own response; with τ > 0 the reference pressure each valve
         regulates to is a state of the integrator (:func:`plant.physics.valve_lag_rate`).
     delay_samples : int
-        Transport delay [whole samples], >= 0 (default 0): a command given to
+        Transport delay [whole samples], in [0, 1000] (default 0): a command given to
         ``PneumaticCylinder.step`` reaches the valves this many samples later (until then
         the valves hold the earlier commands, neutral u_max/2 at the start). It stands for
         acquisition and computation time on a real bench; in the loop a measurement delay
@@ -119,6 +127,12 @@ class CylinderParams:
     ``valve_gain·(u_max − valve_deadzone) > P_supply − P_atm`` the valve reaches the supply
     pressure before ``u_max`` and commands above that point change nothing. (With the
     defaults, P_ref(u_max) = 7.80e5 Pa < P_supply = 8.013e5 Pa: no saturation.)
+
+    Stiffness: the simulator's internal step adapts to the parameters
+    (:attr:`stiffness`, :mod:`plant.stiffness`); parameters so stiff that they would need
+    a step below :data:`plant.stiffness.H_MIN` (1e-6 s: a very large B/M, a very small mass
+    on the chambers' air, an extremely fast valve into tiny dead volumes) are refused here,
+    with the stiffest rate named.
     """
 
     D: float = 0.032
@@ -194,6 +208,23 @@ class CylinderParams:
                 f"got {self.valve_deadzone!r}")
         object.__setattr__(self, "friction_bumps", self._checked_bumps(self.friction_bumps))
         self._check_realism()
+        self._check_stiffness()
+
+    def _check_stiffness(self) -> None:
+        s = stiffness(self.as_array())
+        if not s.step >= H_MIN:
+            name, rate = s.dominant
+            raise PlantValueError(
+                f"these parameters need an internal RK4 step of {s.step:.3g} s, below H_MIN = "
+                f"{H_MIN:g} s, the smallest step the simulator takes: the stiffest rate is {name} = "
+                f"{rate:.3g} 1/s (plant.stiffness)")
+        object.__setattr__(self, "_stiffness", s)
+
+    @property
+    def stiffness(self) -> Stiffness:
+        """The rates of the linearised equations and the internal step they allow
+        (:mod:`plant.stiffness`)."""
+        return self._stiffness  # type: ignore[attr-defined]
 
     def _check_realism(self) -> None:
         tau = check_real("valve_tau", self.valve_tau)
@@ -201,8 +232,11 @@ class CylinderParams:
             raise PlantValueError(
                 f"valve_tau must be 0 (ideal valves) or in [{VALVE_TAU_MIN:g}, 1] s, got {tau!r}")
         object.__setattr__(self, "valve_tau", tau)
-        object.__setattr__(self, "delay_samples",
-                           check_nonneg_int("delay_samples", self.delay_samples))
+        d = check_nonneg_int("delay_samples", self.delay_samples)
+        if d > DELAY_SAMPLES_MAX:
+            raise PlantValueError(f"delay_samples must be an integer in [0, {DELAY_SAMPLES_MAX}] "
+                                  f"(samples), got {d}")
+        object.__setattr__(self, "delay_samples", d)
 
     @staticmethod
     def _checked_bumps(bumps: object) -> Tuple[Bump, ...]:
@@ -212,6 +246,8 @@ class CylinderParams:
             raise PlantTypeError(
                 "friction_bumps must be a sequence of (centre, width, gain) triples, "
                 f"got {type(bumps).__name__}") from None
+        if len(items) > BUMPS_MAX:
+            raise PlantValueError(f"friction_bumps must hold at most {BUMPS_MAX} bumps, got {len(items)}")
         out = []
         for k, b in enumerate(items):
             try:
