@@ -36,13 +36,17 @@ from tqdm import tqdm
 
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_proxy import Faults
+from plant.hil_key import default_key_path, fingerprint, load_or_create_key, read_key_file
+from plant.hil_protocol import MAX_SAMPLES
+from plant.hil_proxy import DELAY_MS_MAX, Faults
+from plant.hil_server import WATCHDOG_MAX
 
 from .experiments import compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
 from .experiments.adaptation import run_adaptation_demo
 from .experiments.margins import bench_speed_margins
-from .experiments.hil import make_controller, run_hil, run_over_link, serve_bench, write_report
+from .experiments.hil import check_hil_duration, make_controller, run_hil, run_over_link, serve_bench, write_report
+from .remote import MAX_LOSSES_MAX
 from .experiments.demo import (
     identification_summary,
     model_name,
@@ -423,14 +427,49 @@ def _nonneg_float(text: str) -> float:
     return value
 
 
-def _hil_key(path: str | None) -> bytes | None:
-    """The shared key from a file (never from the command line, where `ps` would show it)."""
-    if path is None:
+def _at_most(kind: Callable[[str], Any], hi: float, unit: str) -> Callable[[str], Any]:
+    """``kind`` with an upper bound, named in the message."""
+    def parse(text: str) -> Any:
+        value = kind(text)
+        if value > hi:
+            raise argparse.ArgumentTypeError(f"expected at most {hi:g} {unit}, got {text!r}")
+        return value
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _port(text: str) -> int:
+    value = _nonneg_int(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"expected a UDP port in [0, 65535], got {text!r}")
+    return value
+
+
+def _hil_key(args: argparse.Namespace, create: bool = False) -> bytes | None:
+    """The shared key (never from the command line, where `ps` would show it): None with
+    --insecure (and a warning); else the key file (--key-file, default the user's
+    plant.hil_key.default_key_path()), generated there with mode 0600 if ``create`` and missing."""
+    if args.insecure:
+        if args.key_file is not None:
+            raise ValueError("--key-file and --insecure contradict each other: pass one of them")
+        print(f"{PROG} hil: warning: --insecure: the link is not authenticated; any local process that "
+              "speaks first can drive the bench", file=sys.stderr)
         return None
-    try:
-        return Path(path).read_bytes().strip()
-    except OSError as exc:
-        raise ValueError(f"--key-file: cannot read {path}: {exc.strerror or exc}") from exc
+    path = Path(args.key_file) if args.key_file is not None else default_key_path()
+    if create:
+        key, created = load_or_create_key(path)
+        verb = "generated a new key into" if created else "key from"
+        print(f"{verb} {path} (mode 0600, fingerprint {fingerprint(key)}); give the client this file "
+              "(--key-file), or run it as this user", flush=True)
+        return key
+    return read_key_file(path)
+
+
+def _demo_key(args: argparse.Namespace) -> tuple[bytes | None, bool]:
+    """``(key, insecure)`` of `hil demo`: it starts both ends, so without --key-file a fresh key."""
+    if args.insecure:
+        return _hil_key(args), True
+    return (None if args.key_file is None else read_key_file(args.key_file)), False
 
 
 def _hil_faults(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -464,8 +503,11 @@ def _cmd_hil_serve(args: argparse.Namespace) -> int:
     def ready(addr: tuple[str, int]) -> None:
         print(f"bench served on {addr[0]}:{addr[1]} (Ts = {args.Ts:g} s); waiting for a HELLO ...", flush=True)
 
-    rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=_hil_key(args.key_file), watchdog=args.watchdog,
-                      du_max=args.bench_slew, on_ready=ready)
+    if args.duration is not None and args.duration / args.Ts > MAX_SAMPLES:
+        raise ValueError(f"--duration must be at most {MAX_SAMPLES * args.Ts:g} s at --Ts {args.Ts:g}")
+    key = _hil_key(args, create=True)
+    rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=key, watchdog=args.watchdog,
+                      du_max=args.bench_slew, on_ready=ready, insecure=key is None)
     print(f"served {rep.samples} samples, ended by {rep.ended_by}; peer {rep.peer}; drops {rep.drops}; "
           f"watchdog trips {rep.watchdog_trips}; late wake-ups {rep.late_wakeups}")
     return 0
@@ -474,24 +516,29 @@ def _cmd_hil_serve(args: argparse.Namespace) -> int:
 def _cmd_hil_run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
+    check_hil_duration(args.duration, args.Ts)          # before the identification
+    key = _hil_key(args)
     factory = _hil_factory(args)
     up, down = _hil_faults(args)
     res = run_over_link(factory, ("127.0.0.1", args.port), _reference(args.duration), args.duration, Ts=args.Ts,
-                        to_server=up, to_client=down, seed=args.fault_seed, key=_hil_key(args.key_file),
-                        max_losses=args.max_losses, baseline=not args.no_baseline, cut_after=args.cut_after)
+                        to_server=up, to_client=down, seed=args.fault_seed, key=key,
+                        max_losses=args.max_losses, baseline=not args.no_baseline, cut_after=args.cut_after,
+                        insecure=key is None)
     return _hil_finish(res, args, f"Hardware in the loop: {args.controller} over UDP to port {args.port}", t0)
 
 
 def _cmd_hil_demo(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
+    check_hil_duration(args.duration, args.Ts)          # before the identification
+    key, insecure = _demo_key(args)
     factory = _hil_factory(args)
     up, down = _hil_faults(args)
     if not args.quiet:
         print(f"bench server, fault proxy and {args.controller} on 127.0.0.1 for {args.duration:g} s "
               "(real time), then the same controller in process ...", file=sys.stderr)
     res = run_hil(factory, _reference(args.duration), args.duration, Ts=args.Ts, to_server=up, to_client=down,
-                  seed=args.fault_seed, key=_hil_key(args.key_file), max_losses=args.max_losses,
+                  seed=args.fault_seed, key=key, max_losses=args.max_losses, insecure=insecure,
                   baseline=not args.no_baseline, cut_after=args.cut_after, bench_du_max=args.bench_slew)
     return _hil_finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
 
@@ -502,9 +549,10 @@ def _hil_client_options(p: argparse.ArgumentParser, demo: bool) -> None:
                    help="length of the run in s (real time); the paper's reference is scaled to it (default: 15)")
     p.add_argument("--controller", choices=("pd", "dmc", "cdmc", "nmpc"), default="cdmc",
                    help="controller (default: cdmc); dmc/cdmc identify the bench first (--seed)")
+    delay = _at_most(_nonneg_float, DELAY_MS_MAX, "ms")
     faults = (("--loss", _rate, 0.1 if demo else 0.0, "packet loss rate, both directions"),
-              ("--delay-ms", _nonneg_float, 0.0, "fixed delay in ms, both directions"),
-              ("--jitter-ms", _nonneg_float, 3.0 if demo else 0.0, "uniform extra delay bound in ms"),
+              ("--delay-ms", delay, 0.0, "fixed delay in ms, both directions"),
+              ("--jitter-ms", delay, 3.0 if demo else 0.0, "uniform extra delay bound in ms"),
               ("--duplicate", _rate, 0.0, "duplication rate"), ("--reorder", _rate, 0.0, "reordering rate"),
               ("--corrupt", _rate, 0.0, "bit-flip rate"),
               ("--nan", _rate, 0.01 if demo else 0.0, "NaN measurement rate"),
@@ -512,10 +560,13 @@ def _hil_client_options(p: argparse.ArgumentParser, demo: bool) -> None:
     for flag, kind, default, text in faults:
         p.add_argument(flag, type=kind, default=default, help=f"{text} (default: {default:g})")
     p.add_argument("--fault-seed", type=_nonneg_int, default=0, help="seed of the fault proxy (default: 0)")
-    p.add_argument("--max-losses", type=_positive_int, default=10,
+    p.add_argument("--max-losses", type=_at_most(_positive_int, MAX_LOSSES_MAX, "samples"), default=10,
                    help="consecutive bad samples before the safe stop at 5 V (default: 10)")
-    p.add_argument("--key-file", default=None, metavar="PATH",
-                   help="shared key (>= 16 bytes) for HMAC-SHA256 authentication (default: CRC32 only)")
+    key_help = ("shared key file for HMAC-SHA256 authentication (default: a fresh key for both ends)" if demo else
+                f"the bench's shared key file (default: {default_key_path()}, written by `hil serve`)")
+    p.add_argument("--key-file", default=None, metavar="PATH", help=key_help)
+    p.add_argument("--insecure", action="store_true",
+                   help="no authentication (CRC32 only): any local process that speaks first can drive the bench")
     p.add_argument("--no-baseline", action="store_true", help="skip the in-process comparison run")
     p.add_argument("--cut-after", type=_nonneg_float, default=None, metavar="SECONDS",
                    help="cut the link this many seconds into the run (shows the safe stop; default: never)")
@@ -534,21 +585,25 @@ def _add_hil_parser(sub: Any) -> None:
     serve = hsub.add_parser("serve", help="serve the simulated bench on 127.0.0.1:PORT",
                             description="Serve the default bench in real time until --duration or the "
                                         "client's BYE.")
-    serve.add_argument("--port", type=_nonneg_int, required=True, help="UDP port (0: chosen by the OS)")
+    serve.add_argument("--port", type=_port, required=True, help="UDP port (0: chosen by the OS)")
     serve.add_argument("--duration", type=_positive_float, default=None, metavar="SECONDS",
                        help="stop after this many seconds (default: at the client's BYE)")
-    serve.add_argument("--Ts", type=_positive_float, default=0.01, metavar="SECONDS",
-                       help="sampling period (default: 0.01)")
-    serve.add_argument("--watchdog", type=_positive_int, default=10,
+    serve.add_argument("--Ts", type=_sampling_period, default=0.01, metavar="SECONDS",
+                       help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default: 0.01)")
+    serve.add_argument("--watchdog", type=_at_most(_positive_int, WATCHDOG_MAX, "samples"), default=10,
                        help="samples without a command before commanding 5 V (default: 10)")
-    serve.add_argument("--key-file", default=None, metavar="PATH", help="shared key file (default: none)")
+    serve.add_argument("--key-file", default=None, metavar="PATH",
+                       help=f"shared key file, generated (mode 0600) if missing (default: {default_key_path()})")
+    serve.add_argument("--insecure", action="store_true",
+                       help="no authentication (CRC32 only): the first local HELLO owns the bench")
     serve.add_argument("--bench-slew", type=_positive_float, default=None, metavar="VOLTS",
                        help="slew limit of the valve driver per sample (default: none)")
     serve.set_defaults(func=_cmd_hil_serve)
     run = hsub.add_parser("run", help="run a controller against a served bench, through the fault proxy",
                           description="Connect to a bench served on 127.0.0.1:PORT through a local fault "
                                       "proxy, run the controller in real time and write a report.")
-    run.add_argument("--port", type=_positive_int, required=True, help="the server's UDP port")
+    run.add_argument("--port", type=_at_most(_positive_int, 65535, "(a UDP port)"), required=True,
+                     help="the server's UDP port")
     _hil_client_options(run, demo=False)
     run.set_defaults(func=_cmd_hil_run)
     demo = hsub.add_parser("demo", help="server, fault proxy and controller on loopback in one command",

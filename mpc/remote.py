@@ -3,7 +3,8 @@
 
 The server (:class:`plant.hil_server.BenchServer`, or real hardware speaking
 :mod:`plant.hil_protocol`) sets the clock: it sends one measurement per sample. The client
-pairs with a ``HELLO``, takes the first finite measurement as sample 0 and from then on
+pairs with a ``HELLO`` (on an authenticated link, the default: answering the bench's
+challenge under the session key, :mod:`plant.hil_protocol`), takes the first finite measurement as sample 0 and from then on
 expects sample ``j`` at ``anchor + j·Ts`` (the anchor is the earliest arrival seen,
 ``arrival − j·Ts``: a drift-free schedule that a late first packet does not shift). For each
 sample it waits at most ``wait·Ts`` past the expected arrival; then
@@ -51,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from plant.hil_protocol import DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status
+from plant.hil_protocol import (DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status,
+                                check_link_period, check_link_samples)
 
 from .heap import frozen_heap
 from ._validation import check_positive_int, check_real
@@ -168,7 +170,8 @@ class _Link:
 
     def __init__(self, address: tuple[str, int], key: bytes | None, Ts: float) -> None:
         self.server = (str(address[0]), int(address[1]))
-        self.codec = PacketCodec(key)
+        self.master = self.codec = PacketCodec(key)
+        self.nonce: int | None = None          # the bench's challenge, once answered
         self.seq = SequenceFilter()
         self.drops = DropCounters()
         self.Ts_ns = int(round(Ts * 1e9))
@@ -182,15 +185,17 @@ class _Link:
 
     def send(self, kind: Kind, index: int = 0, value: float = 0.0, basis: float = 0.0,
              status: int = 0) -> int:
+        ref = self.nonce or 0 if kind is Kind.HELLO else 0
         try:
-            self.sock.sendto(self.codec.encode(kind, index=index, value=value, aux=basis, status=status),
+            self.sock.sendto(self.codec.encode(kind, index=index, value=value, aux=basis, ref=ref, status=status),
                              self.server)
         except OSError:
             self.drops.add("send_error")
         return time.monotonic_ns()
 
     def connect(self, timeout: float) -> None:
-        """HELLO every 20 ms until the first finite measurement arrives."""
+        """HELLO every 20 ms until the first finite measurement arrives (on a keyed link the
+        HELLOs answer the bench's challenge once it has arrived)."""
         end = time.monotonic_ns() + int(timeout * 1e9)
         while self.k0 is None:
             now = self.send(Kind.HELLO)
@@ -233,7 +238,10 @@ class _Link:
         try:
             pkt = self.codec.decode(data)
         except PacketError as exc:
-            self.drops.add(exc.reason)
+            if not self._challenge(data):
+                self.drops.add(exc.reason)
+            return
+        if pkt.kind is Kind.HELLO and self.codec is self.master and self._challenge(data):
             return
         if pkt.kind is not Kind.MEASUREMENT:
             self.drops.add("kind")
@@ -252,24 +260,59 @@ class _Link:
         self.anchor = min(self.anchor, now - j * self.Ts_ns)
         self.buffer[j] = pkt
 
+    def _challenge(self, data: bytes) -> bool:
+        """Whether ``data`` is the bench's challenge under the shared key (answered: from now
+        on this client signs with the session key)."""
+        if not self.master.authenticated:
+            return False
+        try:
+            pkt = self.master.decode(data)
+        except PacketError:
+            return False
+        if pkt.kind is not Kind.HELLO or pkt.ref == 0:
+            return False
+        if self.nonce is None:
+            self.nonce, self.codec = pkt.ref, self.master.for_session(pkt.ref)
+        return True
+
     def close(self) -> None:
         self.sock.close()
+
+
+#: Largest ``connect_timeout`` [s] and ``max_losses`` [samples] accepted.
+CONNECT_TIMEOUT_MAX = 600.0
+MAX_LOSSES_MAX = 100_000
 
 
 def _check_args(controller: Any, Ts: Any, wait: Any, u_safe: Any, max_losses: Any,
                 connect_timeout: Any) -> tuple[float, float, float, int, float]:
     if not callable(getattr(controller, "step", None)):
         raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
-    Ts = check_real("Ts", Ts)
-    if Ts <= 0.0:
-        raise MPCValueError(f"Ts must be > 0 s, got {Ts}")
+    Ts = check_link_period(check_real("Ts", Ts), MPCValueError)
     wait = check_real("wait", wait)
     if not 0.0 < wait < 1.0:
         raise MPCValueError(f"wait must be a fraction of Ts in (0, 1), got {wait}")
     connect_timeout = check_real("connect_timeout", connect_timeout)
-    if connect_timeout <= 0.0:
-        raise MPCValueError(f"connect_timeout must be > 0 s, got {connect_timeout}")
-    return Ts, wait, check_real("u_safe", u_safe), check_positive_int("max_losses", max_losses), connect_timeout
+    if not 0.0 < connect_timeout <= CONNECT_TIMEOUT_MAX:
+        raise MPCValueError(f"connect_timeout must be in (0, {CONNECT_TIMEOUT_MAX:g}] s, got {connect_timeout}")
+    max_losses = check_positive_int("max_losses", max_losses)
+    if max_losses > MAX_LOSSES_MAX:
+        raise MPCValueError(f"max_losses must be an integer in [1, {MAX_LOSSES_MAX}], got {max_losses}")
+    return Ts, wait, check_real("u_safe", u_safe), max_losses, connect_timeout
+
+
+def _check_key(key: Any, insecure: Any) -> bytes | None:
+    """The key of an authenticated link, or None with an explicit ``insecure=True``."""
+    if not isinstance(insecure, bool):
+        raise MPCTypeError(f"insecure must be a bool, got {type(insecure).__name__}")
+    if insecure and key is not None:
+        raise MPCValueError("key and insecure=True contradict each other: pass one of them")
+    if key is None and not insecure:
+        raise MPCValueError("key is required (the bench's shared key: BenchServer.key, or its key file, "
+                            "plant.hil_key.read_key_file); insecure=True runs without authentication")
+    if insecure:
+        logger.warning("run_remote without authentication (insecure=True)")
+    return key
 
 
 def run_remote(
@@ -287,6 +330,7 @@ def run_remote(
     preview: bool = False,
     connect_timeout: float = 2.0,
     label: str | None = None,
+    insecure: bool = False,
 ) -> RemoteTrajectory:
     """Run ``controller`` against the bench server at ``address`` (module docstring).
 
@@ -305,11 +349,11 @@ def run_remote(
     duration : float, optional
         Length of the run (s); default ``reference.duration`` or the array's length.
     Ts : float, optional
-        The server's sampling period (s). Default 0.01.
+        The server's sampling period (s), in [1e-3, 1]. Default 0.01.
     key : bytes or None, optional
-        Shared key of an authenticated link. Default None (CRC32).
+        Shared key of the authenticated link (required unless ``insecure``).
     max_losses : int, optional
-        Consecutive bad samples before the safe stop, ``>= 1``. Default 10.
+        Consecutive bad samples before the safe stop, in [1, 100000]. Default 10.
     wait : float, optional
         How long past its expected arrival a sample is waited for, as a fraction of ``Ts``
         in (0, 1). Default 0.5.
@@ -321,9 +365,12 @@ def run_remote(
         Pass the future setpoints to a controller with a horizon ``p``
         (:func:`mpc.run_closed_loop`). Default False.
     connect_timeout : float, optional
-        Seconds to wait for the first measurement, ``> 0``. Default 2.
+        Seconds to wait for the first measurement, in (0, 600]. Default 2.
     label : str, optional
         Name for plots; default ``repr(controller)``.
+    insecure : bool, optional
+        Run without authentication (CRC32 only, against a bench served with
+        ``insecure=True``); logs a warning. Default False: ``key`` is required.
 
     Returns
     -------
@@ -337,7 +384,8 @@ def run_remote(
     """
     Ts, wait, u_safe, max_losses, connect_timeout = _check_args(
         controller, Ts, wait, u_safe, max_losses, connect_timeout)
-    n = _resolve_duration(reference, duration, Ts)
+    key = _check_key(key, insecure)
+    n = check_link_samples("duration / Ts", _resolve_duration(reference, duration, Ts), MPCValueError)
     ref = _reference_sampler(reference, Ts)
     horizon = getattr(controller, "p", None) if preview else None
     if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:

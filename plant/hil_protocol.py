@@ -30,6 +30,16 @@ Every packet is a 36-byte header, a 32-byte payload and a trailer, all big-endia
     68     4|32 trailer        CRC32 of bytes 0..67 (no key), or HMAC-SHA256 of bytes
                                0..67 under the shared key
 
+Pairing (authenticated links). A keyed bench does not pair with the first valid ``HELLO``:
+it answers it with a challenge, a ``HELLO`` whose ``ref`` is a random 64-bit nonce drawn at
+the start of the run, and pairs with the sender of a ``HELLO`` that carries that nonce and is
+authenticated under the *session key* HMAC-SHA256(key, ``b"PMPC session"`` + nonce)
+(:func:`session_key`). From then on both ends sign every packet with the session key. So a
+packet captured in an earlier run (an old ``HELLO``, a whole old session of commands)
+fails authentication in this one: an intruder who speaks first cannot pair without the
+key, and cannot replay its way in. An unkeyed bench (``insecure``) pairs with the first
+valid ``HELLO``, as before.
+
 Version 2 replaced version 1 (the same header with a 16-byte payload without the echo),
 which nothing speaks any more: a version-1 datagram is dropped as ``version`` like any other.
 
@@ -46,6 +56,8 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import math
+import secrets
 import struct
 import time
 import zlib
@@ -56,7 +68,8 @@ from enum import IntEnum, IntFlag
 from .errors import PlantTypeError, PlantValueError
 
 __all__ = ["MAGIC", "VERSION", "Kind", "Status", "Packet", "PacketError", "PacketCodec", "SequenceFilter",
-           "DropCounters"]
+           "DropCounters", "new_key", "session_key", "TS_RANGE", "MAX_SAMPLES", "check_link_period",
+           "check_link_samples"]
 
 MAGIC = b"PMPC"
 VERSION = 2
@@ -67,6 +80,67 @@ _CRC = struct.Struct("!I")
 _MAC_LEN = hashlib.sha256().digest_size
 _FLAG_AUTH = 0x01
 _STATUS_MASK = 0x07
+_SESSION_LABEL = b"PMPC session"
+
+#: Sampling periods either end of the link accepts [s]: a bench sample needs a plant step,
+#: a packet each way and a controller step, which a host does not do in much less than a
+#: millisecond (``hil serve --Ts 1e-9`` never ended); longer than a second is no real time.
+TS_RANGE = (1e-3, 1.0)
+
+#: Most samples one run of either end logs (about 28 h at 10 ms; the logs grow with it).
+MAX_SAMPLES = 10_000_000
+
+
+def check_link_period(Ts: object, error: type = PlantValueError) -> float:
+    """Return ``Ts`` as a float in :data:`TS_RANGE`, or raise ``error`` naming it.
+
+    Parameters
+    ----------
+    Ts : object
+        Sampling period of the link [s].
+    error : type, optional
+        The ``ValueError`` subclass to raise (the caller's package's). Default
+        :class:`~plant.errors.PlantValueError`.
+    """
+    lo, hi = TS_RANGE
+    if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not lo <= float(Ts) <= hi:
+        raise error(f"Ts must be a sampling period in [{lo:g}, {hi:g}] s, got {Ts!r}")
+    return float(Ts)
+
+
+def check_link_samples(name: str, n: object, error: type = PlantValueError) -> int:
+    """Return ``n`` as an int in [1, :data:`MAX_SAMPLES`], or raise ``error`` naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name for the message.
+    n : object
+        A number of samples.
+    error : type, optional
+        The ``ValueError`` subclass to raise. Default :class:`~plant.errors.PlantValueError`.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, float)) or not math.isfinite(n) or not 1 <= n <= MAX_SAMPLES:
+        raise error(f"{name} must be a number of samples in [1, {MAX_SAMPLES}], got {n!r}")
+    return int(n)
+
+
+def new_key() -> bytes:
+    """A fresh random shared key: 64 hexadecimal characters (256 bits), as a key file holds it."""
+    return secrets.token_hex(32).encode("ascii")
+
+
+def session_key(key: bytes, nonce: int) -> bytes:
+    """The key both ends sign with once paired: HMAC-SHA256(``key``, label + ``nonce``).
+
+    Parameters
+    ----------
+    key : bytes
+        The shared key.
+    nonce : int
+        The bench's challenge of this run (64-bit, ``ref`` of its ``HELLO``).
+    """
+    return hmac.new(bytes(key), _SESSION_LABEL + int(nonce).to_bytes(8, "big"), hashlib.sha256).digest()
 
 
 class Kind(IntEnum):
@@ -221,6 +295,21 @@ class PacketCodec:
     def authenticated(self) -> bool:
         """Whether this codec signs and requires HMACs."""
         return self._key is not None
+
+    def for_session(self, nonce: int) -> "PacketCodec":
+        """The codec of the session the bench's challenge ``nonce`` opens: signing with
+        :func:`session_key`, numbering on from this codec's last sequence number.
+
+        Parameters
+        ----------
+        nonce : int
+            The bench's challenge.
+        """
+        if self._key is None:
+            raise PlantValueError("an unkeyed codec has no session (pass a key)")
+        codec = PacketCodec(session_key(self._key, nonce))
+        codec._seq = self._seq
+        return codec
 
     @property
     def last_sequence(self) -> int:

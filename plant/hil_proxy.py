@@ -20,8 +20,10 @@ Faults (:class:`Faults`, each with a rate in [0, 1] per packet):
   ``stuck_samples − 1`` measurements carry the value of this one.
 
 Rewriting a measurement (``nan``, ``stuck``) needs the link's ``key`` when it is
-authenticated. The client is the first address that sends to the proxy; datagrams from
-other addresses are not relayed (counted as ``foreign``). :meth:`FaultProxy.cut` drops
+authenticated (the proxy follows the bench's pairing challenge to sign with the session
+key, :mod:`plant.hil_protocol`). The client is the first address that sends to the proxy; datagrams from
+other addresses are not relayed (counted as ``foreign``); with the key, so are datagrams
+before the client's first verified one. :meth:`FaultProxy.cut` drops
 everything from then on (a cut cable).
 """
 
@@ -44,9 +46,16 @@ import numpy as np
 from .errors import PlantValueError
 from .hil_protocol import Kind, PacketCodec, PacketError
 
-__all__ = ["Faults", "FaultProxy"]
+__all__ = ["Faults", "FaultProxy", "DELAY_MS_MAX", "STUCK_SAMPLES_MAX"]
 
 logger = logging.getLogger(__name__)
+
+
+#: Longest delay, jitter bound or hold-back a fault may add [ms]: the packets in flight are
+#: queued meanwhile (a day-long delay would hold a day of packets).
+DELAY_MS_MAX = 10_000.0
+#: Longest stuck-sensor episode [measurements].
+STUCK_SAMPLES_MAX = 100_000
 
 
 @dataclass(frozen=True)
@@ -58,9 +67,10 @@ class Faults:
     loss, duplicate, reorder, corrupt, nan, stuck : float
         Per-packet probabilities in [0, 1].
     delay_ms, jitter_ms, reorder_ms : float
-        Fixed delay, uniform extra delay bound and hold-back of a reordered packet (ms, >= 0).
+        Fixed delay, uniform extra delay bound and hold-back of a reordered packet (ms, in
+        [0, 10000]).
     stuck_samples : int
-        Length of a stuck-sensor episode (measurements, >= 1).
+        Length of a stuck-sensor episode (measurements, in [1, 100000]).
     """
 
     loss: float = 0.0
@@ -81,8 +91,11 @@ class Faults:
                 raise PlantValueError(f"{f.name} must be a finite number >= 0, got {v!r}")
             if f.name in ("loss", "duplicate", "reorder", "corrupt", "nan", "stuck") and v > 1:
                 raise PlantValueError(f"{f.name} must be a rate in [0, 1], got {v!r}")
-        if not isinstance(self.stuck_samples, int) or self.stuck_samples < 1:
-            raise PlantValueError(f"stuck_samples must be an integer >= 1, got {self.stuck_samples!r}")
+            if f.name.endswith("_ms") and v > DELAY_MS_MAX:
+                raise PlantValueError(f"{f.name} must be in [0, {DELAY_MS_MAX:g}] ms, got {v!r}")
+        if not isinstance(self.stuck_samples, int) or not 1 <= self.stuck_samples <= STUCK_SAMPLES_MAX:
+            raise PlantValueError(f"stuck_samples must be an integer in [1, {STUCK_SAMPLES_MAX}], "
+                                  f"got {self.stuck_samples!r}")
 
 
 _NDRAWS = 8
@@ -96,6 +109,7 @@ class _Direction:
         self.counts: Counter[str] = Counter()
         self.stuck_left = 0
         self.stuck_value = 0.0
+        self.session: PacketCodec | None = None
 
     def plan(self, data: bytes) -> list[tuple[float, bytes]]:
         """The copies to send and their delays (s) for one packet."""
@@ -123,16 +137,28 @@ class _Direction:
             out.append((delay + r[7] * f.jitter_ms / 1e3, data))
         return out
 
+    def _decode(self, data: bytes) -> Any:
+        """The packet under the session codec, or the master's (a pairing challenge, which
+        opens the session); None if neither verifies it."""
+        for codec in (self.session, self.codec):
+            if codec is None:
+                continue
+            try:
+                pkt = codec.decode(data)
+            except PacketError:
+                continue
+            if codec is self.codec and self.codec.authenticated and pkt.kind is Kind.HELLO and pkt.ref:
+                self.session = self.codec.for_session(pkt.ref)
+            return pkt
+        return None
+
     def _sensor(self, data: bytes, draw: float) -> bytes:
         """NaN and stuck-sensor faults: decode a measurement, replace its value, re-encode."""
         f = self.f
         if f.nan == 0.0 and f.stuck == 0.0:
             return data
-        try:
-            pkt = self.codec.decode(data)
-        except PacketError:
-            return data
-        if pkt.kind is not Kind.MEASUREMENT:
+        pkt = self._decode(data)
+        if pkt is None or pkt.kind is not Kind.MEASUREMENT:
             return data
         value, changed = pkt.value, True
         if self.stuck_left > 0:
@@ -149,7 +175,7 @@ class _Direction:
             changed = False
         if not changed:
             return data
-        return self.codec.encode(Kind.MEASUREMENT, index=pkt.index, value=value, aux=pkt.aux, ref=pkt.ref,
+        return (self.session or self.codec).encode(Kind.MEASUREMENT, index=pkt.index, value=value, aux=pkt.aux, ref=pkt.ref,
                                  status=pkt.status, sequence=pkt.sequence, timestamp_ns=pkt.timestamp_ns)
 
 
@@ -179,8 +205,11 @@ class FaultProxy:
     def __init__(self, upstream: tuple[str, int], to_server: Faults | None = None,
                  to_client: Faults | None = None, *, seed: int = 0, key: bytes | None = None,
                  host: str = "127.0.0.1", port: int = 0, cut_after: float | None = None) -> None:
-        if cut_after is not None and not (isinstance(cut_after, (int, float)) and cut_after >= 0):
-            raise PlantValueError(f"cut_after must be a number of seconds >= 0 or None, got {cut_after!r}")
+        if cut_after is not None and (isinstance(cut_after, bool) or not isinstance(cut_after, (int, float))
+                                      or not (math.isfinite(cut_after) and cut_after >= 0)):
+            raise PlantValueError(f"cut_after must be a finite number of seconds >= 0 or None, got {cut_after!r}")
+        if not (isinstance(port, int) and not isinstance(port, bool) and 0 <= port <= 65535):
+            raise PlantValueError(f"port must be an integer in [0, 65535], got {port!r}")
         self._cut_after = cut_after
         self._cut_at = math.inf
         ss = np.random.SeedSequence(int(seed))
@@ -281,9 +310,13 @@ class FaultProxy:
             except (BlockingIOError, InterruptedError, OSError):
                 return
             if self._cut.is_set():
+                (self._up if sock is self._front else self._down).counts["cut"] += 1
                 continue
             if sock is self._front:
                 sender = (str(addr[0]), int(addr[1]))
+                if self._client is None and self._up.codec.authenticated and self._up._decode(data) is None:
+                    self._up.counts["foreign"] += 1          # with the key: the client is who signs
+                    continue
                 if self._client is None:
                     self._client = sender
                 elif sender != self._client:

@@ -17,13 +17,13 @@ output would). When no command arrives the last one is held; after ``watchdog`` 
 without an applied command the server commands ``u_neutral`` (5 V holds the piston) and
 counts a watchdog trip.
 
-Who may drive the bench: the socket binds 127.0.0.1 unless another host is given; the
-peer is the configured ``peer`` address or the sender of the first valid ``HELLO``.
-Datagrams from any other address are dropped (``foreign``) before they are decoded; with a
-``key`` only HMAC-authenticated packets are accepted, and a sequence number not above the
-peer's last one is dropped (``stale``: duplicates and replays). A non-finite command is
-dropped (``value``) and never reaches the plant. A ``BYE`` from the peer ends the run
-(command back to neutral).
+What each datagram does and what each sample sends is :class:`plant.hil_session.BenchSession`'s
+decision (this module is its socket and its clock). Who may drive the bench: the socket binds
+127.0.0.1 unless another host is given; the bench is **authenticated by default**: without a
+``key`` it generates one (:attr:`BenchServer.key`, to hand to the client), and pairs only
+through the challenge of :mod:`plant.hil_protocol`, so a local intruder who speaks first
+neither pairs nor replays its way in. ``insecure=True`` serves without authentication (the
+first valid ``HELLO`` pairs) and logs a warning.
 """
 
 from __future__ import annotations
@@ -34,75 +34,19 @@ import select
 import socket
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from .errors import PlantTypeError, PlantValueError
-from .hil_protocol import DropCounters, Kind, PacketCodec, PacketError, SequenceFilter, Status
+from .hil_protocol import MAX_SAMPLES, PacketCodec, check_link_period, check_link_samples, new_key
+from .hil_session import BenchSession, ServerReport
 from .hil_valve import CommandRule
 
-__all__ = ["BenchServer", "ServerReport"]
+__all__ = ["BenchServer", "ServerReport", "WATCHDOG_MAX"]
 
 logger = logging.getLogger(__name__)
 
-_MIN_SPLIT = 1e-4  # s: the plant is never advanced by less than this (a command arriving later
-#                    than edge - _MIN_SPLIT acts over the last _MIN_SPLIT of its sample)
-
-
-@dataclass(frozen=True)
-class ServerReport:
-    """What the bench did during :meth:`BenchServer.serve`.
-
-    Attributes
-    ----------
-    y : numpy.ndarray
-        Measured position at samples 1..n (mm), the values sent (or that would have been).
-    u : numpy.ndarray
-        Command in force at the end of each sample (V).
-    applied : tuple of float
-        Every command value applied from the peer, in order (after the ``du_max`` limit).
-    applied_at : tuple of int
-        For each of them, the index into ``u`` of the first sample it acted on.
-    drops : dict
-        Dropped datagrams by reason (module docstring; :mod:`plant.hil_valve` for
-        ``late_command``, ``index`` and ``basis``).
-    watchdog_trips : int
-        Times the watchdog commanded neutral.
-    late_wakeups : int
-        Samples taken more than ``Ts/2`` after their deadline (the host was busy).
-    peer : tuple or None
-        The peer's address, if one paired.
-    ended_by : str
-        ``"samples"``, ``"duration"``, ``"bye"`` or ``"stop"``.
-    start_ns : int
-        The schedule's origin on the monotonic clock: sample ``k`` is due at
-        ``start_ns + k·Ts``.
-    slew_limited : int
-        Accepted commands the ``du_max`` limit clipped.
-    late_applied : int
-        Commands applied although they answered an older measurement than the latest
-        (:mod:`plant.hil_valve`).
-    """
-
-    y: np.ndarray
-    u: np.ndarray
-    applied: tuple[float, ...]
-    applied_at: tuple[int, ...]
-    drops: dict[str, int]
-    watchdog_trips: int
-    late_wakeups: int
-    peer: tuple[str, int] | None
-    ended_by: str
-    start_ns: int = 0
-    slew_limited: int = 0
-    late_applied: int = 0
-
-    @property
-    def samples(self) -> int:
-        """Number of samples taken."""
-        return int(self.y.size)
+#: Largest watchdog accepted [samples].
+WATCHDOG_MAX = 100_000
 
 
 class BenchServer:
@@ -113,51 +57,73 @@ class BenchServer:
     plant : object
         Anything with ``step(u, Ts) -> y`` (mm), e.g. :class:`plant.PneumaticCylinder`.
     Ts : float, optional
-        Sampling period (s), ``> 0``. Default 0.01.
+        Sampling period (s), in [1e-3, 1] (:data:`plant.hil_protocol.TS_RANGE`). Default 0.01.
     host : str, optional
         Address to bind. Default ``"127.0.0.1"`` (loopback only).
     port : int, optional
-        UDP port; 0 (default) lets the OS choose (see :attr:`address`).
+        UDP port in [0, 65535]; 0 (default) lets the OS choose (see :attr:`address`).
     key : bytes or None, optional
-        Shared key: authenticate every packet (HMAC-SHA256). Default None (CRC32).
+        Shared key (>= 16 bytes): every packet is authenticated (HMAC-SHA256) and pairing is
+        the challenge of :mod:`plant.hil_protocol`. Default None: a fresh random key
+        (:attr:`key`), unless ``insecure``.
     peer : tuple of (str, int) or None, optional
-        The only address allowed to drive the bench; default: the first sender of a valid
-        ``HELLO``.
+        The only address allowed to drive the bench; default: whoever pairs first.
     u_neutral : float, optional
-        Command before the first one and on a watchdog trip or ``BYE`` (V). Default 5.0.
+        Command before the first one, and where a ``SAFE`` command, a watchdog trip and a
+        ``BYE`` send the valve (V), inside ``u_range``. Default 5.0.
     watchdog : int or None, optional
-        Samples without a valid command before commanding ``u_neutral``, ``>= 1``;
+        Samples without a valid command before heading for ``u_neutral``, in [1, 100000];
         None disables it. Default 10.
     du_max : float or None, optional
-        Slew limit of the valve driver (V per sample, ``> 0``): an applied command is
-        clipped to within ``du_max`` of the command in force over the previous sample. An
-        extra safety layer: the application rule alone keeps the valve within the
-        controller's own slew limit. The watchdog's, a ``BYE``'s and a ``SAFE`` command's
-        return to neutral are not limited. Default None (no limit).
+        Slew limit of the valve driver (V per sample, ``> 0``): every value the valve gets,
+        whatever its packet's flags (a safe stop's and the watchdog's return to neutral
+        included), lies within ``du_max`` of the value in force over the previous sample.
+        An extra safety layer: the application rule alone keeps the valve within the
+        controller's own slew limit. Default None (no limit).
+    u_range : tuple of float, optional
+        The bench's command range (V): a command outside is clipped into it and counted
+        (``range_limited``). Default ``(0.0, 10.0)``, the DAQ output.
+    insecure : bool, optional
+        Serve without authentication (CRC32 only; the first valid ``HELLO`` pairs); logs a
+        warning. Default False. Not together with ``key``.
     """
 
     def __init__(self, plant: Any, Ts: float = 0.01, *, host: str = "127.0.0.1", port: int = 0,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
-                 u_neutral: float = 5.0, watchdog: int | None = 10, du_max: float | None = None) -> None:
+                 u_neutral: float = 5.0, watchdog: int | None = 10, du_max: float | None = None,
+                 u_range: tuple[float, float] = (0.0, 10.0), insecure: bool = False) -> None:
         if not callable(getattr(plant, "step", None)):
             raise PlantTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
-        if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not (math.isfinite(Ts) and Ts > 0):
-            raise PlantValueError(f"Ts must be a finite number > 0 s, got {Ts!r}")
-        if watchdog is not None and (isinstance(watchdog, bool) or not isinstance(watchdog, int) or watchdog < 1):
-            raise PlantValueError(f"watchdog must be an integer >= 1 or None, got {watchdog!r}")
-        if not math.isfinite(float(u_neutral)):
-            raise PlantValueError(f"u_neutral must be a finite voltage, got {u_neutral!r}")
+        self.Ts = check_link_period(Ts)
+        if watchdog is not None and (isinstance(watchdog, bool) or not isinstance(watchdog, int)
+                                     or not 1 <= watchdog <= WATCHDOG_MAX):
+            raise PlantValueError(f"watchdog must be an integer in [1, {WATCHDOG_MAX}] or None, got {watchdog!r}")
         if du_max is not None and (isinstance(du_max, bool) or not isinstance(du_max, (int, float))
                                    or not (math.isfinite(du_max) and du_max > 0)):
             raise PlantValueError(f"du_max must be a finite number > 0 (V per sample) or None, got {du_max!r}")
+        lo, hi = (float(v) for v in u_range)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise PlantValueError(f"u_range must be finite (u_min, u_max) with u_min < u_max, got {u_range!r}")
+        if not (isinstance(port, int) and not isinstance(port, bool) and 0 <= port <= 65535):
+            raise PlantValueError(f"port must be an integer in [0, 65535], got {port!r}")
+        if insecure and key is not None:
+            raise PlantValueError("key and insecure=True contradict each other: pass one of them")
+        if not insecure:
+            key = new_key() if key is None else key
+            PacketCodec(key)                     # a bad key fails here
+        else:
+            logger.warning("bench server without authentication (insecure=True): the first local "
+                           "HELLO owns the bench")
         self.du_max = None if du_max is None else float(du_max)
-        self.plant, self.Ts = plant, float(Ts)
+        self.u_range = (lo, hi)
+        self.plant = plant
         self.u_neutral, self.watchdog = float(u_neutral), watchdog
-        self._codec = PacketCodec(key)
+        CommandRule(self.u_neutral, self.du_max, self.u_range)     # u_neutral inside u_range
+        self._key = None if insecure else bytes(key)              # type: ignore[arg-type]
         self._configured_peer = None if peer is None else (str(peer[0]), int(peer[1]))
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self._sock.bind((host, int(port)))
+            self._sock.bind((host, port))
         except OSError:
             self._sock.close()
             raise
@@ -166,6 +132,11 @@ class BenchServer:
         self._stop = threading.Event()
         self._report: ServerReport | None = None
         self._error: BaseException | None = None
+
+    @property
+    def key(self) -> bytes | None:
+        """The shared key the client needs (None when insecure)."""
+        return self._key
 
     @property
     def address(self) -> tuple[str, int]:
@@ -178,6 +149,12 @@ class BenchServer:
         """The report of the last finished :meth:`serve` (None while running)."""
         return self._report
 
+    def session(self) -> BenchSession:
+        """A fresh :class:`~plant.hil_session.BenchSession` with this server's settings (what
+        :meth:`serve` runs; also to drive the protocol one call at a time)."""
+        rule = CommandRule(self.u_neutral, self.du_max, self.u_range)
+        return BenchSession(self.plant, self.Ts, self._key, rule, self.watchdog, peer=self._configured_peer)
+
     # ------------------------------------------------------------------ running
     def serve(self, duration: float | None = None, max_samples: int | None = None) -> ServerReport:
         """Run until ``duration`` (s) or ``max_samples`` samples, a ``BYE`` or :meth:`stop`.
@@ -185,12 +162,22 @@ class BenchServer:
         Parameters
         ----------
         duration : float or None, optional
-            Wall-clock length (s); None: no limit from time.
+            Wall-clock length (s), at most ``MAX_SAMPLES·Ts``; None: no limit from time.
         max_samples : int or None, optional
-            Samples to take; None: no limit from the count. With both None only ``BYE`` or
-            :meth:`stop` ends the run.
+            Samples to take, in [1, :data:`plant.hil_protocol.MAX_SAMPLES`]; None: no limit
+            from the count. With both None a ``BYE``, :meth:`stop` or ``MAX_SAMPLES`` end
+            the run.
         """
-        run = _Run(self, duration, max_samples)
+        limit, by_count = MAX_SAMPLES, True
+        if max_samples is not None:
+            limit = check_link_samples("max_samples", max_samples)
+        if duration is not None:
+            if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0:
+                raise PlantValueError(f"duration must be a number of seconds > 0 or None, got {duration!r}")
+            n = check_link_samples("duration / Ts", max(1, round(float(duration) / self.Ts)))
+            if n < limit or max_samples is None:
+                limit, by_count = n, max_samples is not None and int(max_samples) <= n
+        run = _Run(self, self.session(), limit, by_count)
         self._report = run.loop()
         return self._report
 
@@ -241,35 +228,17 @@ class BenchServer:
 
 
 class _Run:
-    """One :meth:`BenchServer.serve`: the schedule, the held command and the counters."""
+    """One :meth:`BenchServer.serve`: the schedule and the socket around a session."""
 
-    def __init__(self, srv: BenchServer, duration: float | None, max_samples: int | None) -> None:
-        self.srv = srv
+    def __init__(self, srv: BenchServer, session: BenchSession, limit: int, by_count: bool) -> None:
+        self.srv, self.session, self.limit, self.by_count = srv, session, limit, by_count
         self.Ts_ns = int(round(srv.Ts * 1e9))
-        limit = math.inf if max_samples is None else int(max_samples)
-        if duration is not None:
-            limit = min(limit, int(round(float(duration) / srv.Ts)))
-        self.limit = limit
-        self.by_count = max_samples is not None and (duration is None or
-                                                     int(max_samples) <= round(float(duration) / srv.Ts))
-        self.peer = srv._configured_peer
-        self.seq = SequenceFilter()
-        self.drops = DropCounters()
-        self.u = srv.u_neutral                  # the command the plant holds now
-        self.rule = CommandRule(srv.u_neutral, srv.du_max)
-        self.applied: list[float] = []
-        self.applied_at: list[int] = []
-        self.ys: list[float] = []
-        self.us: list[float] = []
-        self.sim_t = 0.0           # plant time within the run (s)
-        self.since_cmd = 0
-        self.trips = 0
         self.late = 0
         self.ended_by = ""
 
     def loop(self) -> ServerReport:
         srv = self.srv
-        srv.plant.step(self.u, srv.Ts)   # sample 0, before the clock: loads compiled code (numba)
+        self.session.warm_up()
         self.start = time.monotonic_ns()
         k = 0
         while True:
@@ -285,16 +254,19 @@ class _Run:
             if time.monotonic_ns() - deadline > self.Ts_ns // 2:
                 self.late += 1
             k += 1
-            self._sample(k)
-        self.u = srv.u_neutral
-        self.rule.to_neutral()
-        for reason, n in self.rule.drops.items():
-            self.drops.add(reason, n)
-        return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
-                            applied_at=tuple(self.applied_at),
-                            drops=self.drops.as_dict(), watchdog_trips=self.trips, late_wakeups=self.late,
-                            slew_limited=self.rule.slew_limited, late_applied=self.rule.late_applied,
-                            peer=self.peer, ended_by=self.ended_by, start_ns=self.start)
+            self._send(self.session.sample(k))
+        return self.session.report(self.ended_by, self.start, self.late)
+
+    def _send(self, data: bytes | None) -> None:
+        if data is not None:
+            self._sendto(data, self.session.peer)
+
+    def _sendto(self, data: bytes, addr: Any) -> None:
+        try:
+            self.srv._sock.sendto(data, addr)
+        except OSError as exc:
+            self.session.drops.add("send_error")
+            logger.debug("send to %s failed: %s", addr, exc)
 
     def _wait(self, k: int, deadline: int) -> bool:
         """Handle packets until ``deadline`` (ns); False when a BYE ended the run."""
@@ -322,72 +294,10 @@ class _Run:
                 return True
             except OSError:      # e.g. ICMP port unreachable reported on Linux
                 return True
-            if not self._handle(data, (str(addr[0]), int(addr[1])), k):
+            now = (time.monotonic_ns() - self.start) / 1e9
+            alive = self.session.handle(data, (str(addr[0]), int(addr[1])), k, now)
+            for reply, to in self.session.outbox:
+                self._sendto(reply, to)
+            self.session.outbox.clear()
+            if not alive:
                 return False
-
-    def _handle(self, data: bytes, addr: tuple[str, int], k: int) -> bool:
-        if self.peer is not None and addr != self.peer:
-            self.drops.add("foreign")
-            return True
-        try:
-            pkt = self.srv._codec.decode(data)
-        except PacketError as exc:
-            self.drops.add(exc.reason)
-            return True
-        if self.peer is None:
-            if pkt.kind is not Kind.HELLO:
-                self.drops.add("unpaired")
-                return True
-            self.peer = addr
-            logger.info("bench paired with %s:%d", *addr)
-        if not self.seq.accept(pkt.sequence):
-            self.drops.add("stale")
-            return True
-        if pkt.kind is Kind.BYE:
-            return False
-        if pkt.kind is Kind.COMMAND:
-            if not math.isfinite(pkt.value):
-                self.drops.add("value")
-                return True
-            self._command(pkt, k)
-        elif pkt.kind is not Kind.HELLO:
-            self.drops.add("kind")
-        return True
-
-    def _command(self, pkt: Any, k: int) -> None:
-        """Offer the command to the rule; an applied one takes effect at its arrival (the
-        plant is advanced to now with the old command first)."""
-        Ts = self.srv.Ts
-        now = (time.monotonic_ns() - self.start) / 1e9
-        edge = (k + 1) * Ts
-        t_arr = min(max(now, self.sim_t), edge - _MIN_SPLIT)    # the rest of the sample holds it
-        u = self.rule.offer(pkt.value, pkt.aux, pkt.index, pkt.sequence, k, safe=bool(pkt.status & Status.SAFE))
-        if u is None:
-            return
-        self.since_cmd = 0
-        self.applied.append(u)
-        self.applied_at.append(k)
-        if t_arr - self.sim_t > _MIN_SPLIT:
-            self.srv.plant.step(self.u, t_arr - self.sim_t)
-            self.sim_t = t_arr
-        self.u = u
-
-    def _sample(self, k: int) -> None:
-        srv = self.srv
-        y = float(srv.plant.step(self.u, k * srv.Ts - self.sim_t))
-        self.sim_t = k * srv.Ts
-        self.ys.append(y)
-        self.us.append(self.u)
-        self.since_cmd += 1
-        if srv.watchdog is not None and self.since_cmd >= srv.watchdog and not self.rule.neutral:
-            self.u = srv.u_neutral
-            self.rule.to_neutral()
-            self.trips += 1
-        u_echo, seq, status = self.rule.tick()
-        if self.peer is not None:
-            try:
-                srv._sock.sendto(srv._codec.encode(Kind.MEASUREMENT, index=k, value=y, aux=u_echo, ref=seq,
-                                                   status=status), self.peer)
-            except OSError as exc:
-                self.drops.add("send_error")
-                logger.debug("send to %s failed: %s", self.peer, exc)

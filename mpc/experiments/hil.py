@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_protocol import PacketCodec
+from plant.hil_protocol import MAX_SAMPLES, PacketCodec, check_link_period, new_key
 from plant.hil_proxy import FaultProxy
 from plant.hil_server import BenchServer
 
@@ -40,8 +40,8 @@ from ..remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
 from .hil_process import BenchProcess
 
-__all__ = ["CONTROLLERS", "make_controller", "HILResult", "run_hil", "run_over_link", "serve_bench",
-           "write_report"]
+__all__ = ["CONTROLLERS", "MIN_SAMPLES", "check_hil_duration", "make_controller", "HILResult", "run_hil", "run_over_link",
+           "serve_bench", "write_report"]
 
 CONTROLLERS = ("pd", "dmc", "cdmc", "nmpc")
 
@@ -157,8 +157,9 @@ class HILResult:
         if self.baseline is not None:
             b, h = self.baseline.metrics(), (self.bench or self.remote).metrics()
             view = "bench truth" if self.bench is not None else "controller's view"
+            ratio = f"x{h.iae / b.iae:.2f}" if b.iae > 0 else "no ratio: the in-process IAE is 0"
             lines.append(f"- degradation against in process ({view}): IAE {h.iae:.1f} vs {b.iae:.1f} mm·s "
-                         f"(x{h.iae / b.iae:.2f}), SSE {h.sse:.2f} vs {b.sse:.2f} mm")
+                         f"({ratio}), SSE {h.sse:.2f} vs {b.sse:.2f} mm")
         return lines
 
     def _moves_beyond_limit(self) -> int:
@@ -259,10 +260,46 @@ def _bench_trajectory(remote: RemoteTrajectory, server: Any) -> Trajectory:
                       deadline_misses=remote.deadline_misses)
 
 
+#: Fewest samples a HIL run may have: fewer leave no plateau to compare and no room for the
+#: link's own guards (``max_losses`` and the bench's watchdog default to 10 samples).
+MIN_SAMPLES = 10
+
+
+def check_hil_duration(duration: Any, Ts: Any) -> float:
+    """``duration`` as a float covering at least :data:`MIN_SAMPLES` samples of ``Ts`` and, with
+    the bench's margin of 1000 samples, at most :data:`plant.hil_protocol.MAX_SAMPLES`, or raise.
+
+    Parameters
+    ----------
+    duration : float
+        Length of a HIL run (s).
+    Ts : float
+        Its sampling period (s).
+    """
+    duration, Ts = check_real("duration", duration), check_link_period(check_real("Ts", Ts), MPCValueError)
+    longest = (MAX_SAMPLES - 1000) * Ts
+    if not MIN_SAMPLES * Ts - 1e-12 <= duration <= longest:
+        raise MPCValueError(f"duration must be in [{MIN_SAMPLES * Ts:g}, {longest:g}] s ({MIN_SAMPLES} samples "
+                            f"at least, at Ts = {Ts:g} s), got {duration:g} s")
+    return duration
+
+
+def _link_key(key: bytes | None, insecure: bool) -> bytes | None:
+    """The key both ends of a run started here share: ``key``, else a fresh one, unless
+    ``insecure``."""
+    if insecure:
+        if key is not None:
+            raise MPCValueError("key and insecure=True contradict each other: pass one of them")
+        return None
+    key = new_key() if key is None else key
+    PacketCodec(key)                      # a bad key fails here, not in the child process
+    return key
+
+
 def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int], reference: Any,
                   duration: float, *, Ts: float = 0.01, to_server: Any = None, to_client: Any = None,
                   seed: int = 0, key: bytes | None = None, max_losses: int = 10, x0: float = 0.1,
-                  baseline: bool = True, cut_after: float | None = None) -> HILResult:
+                  baseline: bool = True, cut_after: float | None = None, insecure: bool = False) -> HILResult:
     """Relay through a fault proxy to a running server, run the controller remotely, then
     (optionally) in process.
 
@@ -275,7 +312,7 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
     reference : callable, float or array_like
         Setpoints (mm), as for :func:`mpc.run_closed_loop`.
     duration : float
-        Length of the run (s), ``> 0``.
+        Length of the run (s), at least 10 samples.
     Ts : float, optional
         Sampling period (s). Default 0.01.
     to_server, to_client : plant.hil_proxy.Faults, optional
@@ -283,7 +320,7 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
     seed : int, optional
         Seed of the proxy's faults. Default 0.
     key : bytes or None, optional
-        Shared key of the link. Default None (CRC32).
+        The bench's shared key (required unless ``insecure``).
     max_losses : int, optional
         Consecutive bad samples before the client's safe stop. Default 10.
     x0 : float, optional
@@ -292,16 +329,16 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
         Also run in process. Default True.
     cut_after : float or None, optional
         Cut the link this many seconds into the run (None: never). Default None.
+    insecure : bool, optional
+        The bench runs without authentication. Default False.
     """
 
-    duration = check_real("duration", duration)
-    if duration <= 0:
-        raise MPCValueError(f"duration must be > 0 s, got {duration}")
+    duration = check_hil_duration(duration, Ts)
     ctl = controller_factory()
     proxy = FaultProxy(server, to_server, to_client, seed=seed, key=key, cut_after=cut_after).start()
     try:
         remote = run_remote(ctl, proxy.address, reference, duration, Ts=Ts, key=key,
-                            max_losses=max_losses, label="remote")
+                            max_losses=max_losses, label="remote", insecure=insecure)
     finally:
         proxy.stop()
     base = None
@@ -316,7 +353,7 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
             to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
             max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
             cut_after: float | None = None, bench_du_max: float | None = None,
-            isolate: bool = True) -> HILResult:
+            isolate: bool = True, insecure: bool = False) -> HILResult:
     """Serve a fresh bench behind the fault proxy, run the controller over the link, and
     add the bench's log (and, optionally, the in-process baseline).
 
@@ -327,7 +364,7 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
     reference : callable, float or array_like
         Setpoints (mm).
     duration : float
-        Length of the run (s), ``> 0``.
+        Length of the run (s), at least 10 samples.
     Ts : float, optional
         Sampling period (s). Default 0.01.
     to_server, to_client : plant.hil_proxy.Faults, optional
@@ -335,7 +372,8 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
     seed : int, optional
         Seed of the proxy's faults. Default 0.
     key : bytes or None, optional
-        Shared key of the link. Default None (CRC32).
+        Shared key of the link; default None: a fresh random key both ends get (this
+        function starts both).
     max_losses : int, optional
         Consecutive bad samples before the client's safe stop. Default 10.
     watchdog : int, optional
@@ -352,19 +390,19 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         Run server and proxy in a child process (:mod:`mpc.experiments.hil_process`), so
         that the controller does not share the interpreter lock with the bench. Default
         True; False runs them as threads of this process (faster to start).
+    insecure : bool, optional
+        Run the link without authentication (``key`` must then be None). Default False.
     """
-    duration = check_real("duration", duration)
-    if duration <= 0:
-        raise MPCValueError(f"duration must be > 0 s, got {duration}")
-    PacketCodec(key)                      # a bad key fails here, not in the child process
+    duration = check_hil_duration(duration, Ts)
+    key = _link_key(key, insecure)
     ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
-    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max)
+    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max, insecure=insecure)
     proxy_kw = dict(to_server=to_server, to_client=to_client, seed=seed, key=key, cut_after=cut_after)
     bench = (_ProcessBench if isolate else _ThreadBench)(server_kw, proxy_kw, int(round(duration / Ts)) + 1000)
     try:
         address = bench.start()
         remote = run_remote(ctl, address, reference, duration, Ts=Ts, key=key, max_losses=max_losses,
-                            label="remote")
+                            label="remote", insecure=insecure)
         if remote.link.safe_stop:        # let the bench's own watchdog show on its log
             threading.Event().wait((watchdog + 5) * Ts)
     finally:
@@ -417,7 +455,7 @@ class _ProcessBench:
 
 def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, key: bytes | None = None,
                 x0: float = 0.1, watchdog: int = 10, host: str = "127.0.0.1", du_max: float | None = None,
-                on_ready: Callable[[tuple[str, int]], None] | None = None) -> Any:
+                on_ready: Callable[[tuple[str, int]], None] | None = None, insecure: bool = False) -> Any:
     """Serve a fresh default bench until ``duration`` or the peer's ``BYE`` (blocking).
 
     Parameters
@@ -429,7 +467,7 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
     Ts : float, optional
         Sampling period (s). Default 0.01.
     key : bytes or None, optional
-        Shared key. Default None.
+        Shared key (required unless ``insecure``: the client must have it).
     x0 : float, optional
         Initial position (m). Default 0.1.
     watchdog : int, optional
@@ -440,13 +478,18 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
         Slew limit of the valve driver (V per sample). Default None.
     on_ready : callable, optional
         Called with the bound address before serving.
+    insecure : bool, optional
+        Serve without authentication. Default False.
 
     Returns
     -------
     plant.hil_server.ServerReport
     """
+    if key is None and not insecure:
+        raise MPCValueError("key is required (the client needs it: plant.hil_key); insecure=True serves "
+                            "without authentication")
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
-                      watchdog=watchdog, du_max=du_max)
+                      watchdog=watchdog, du_max=du_max, insecure=insecure)
     try:
         if on_ready is not None:
             on_ready(srv.address)

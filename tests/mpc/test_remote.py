@@ -1,7 +1,8 @@
 """run_remote against the bench server on loopback, with and without the fault proxy.
 
-Assertions are on counts and values, never on wall-clock latencies; every server, proxy
-and thread is stopped in a ``finally``; every loop is bounded.
+Assertions are on counts and values, never on wall-clock latencies or on the order in which
+threads happen to run; every server, proxy and thread is stopped in a ``finally``; every loop
+is bounded. The links are authenticated (the default); the client gets the bench's key.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ class Recorder:
 
 
 @contextlib.contextmanager
-def _server(key=None, watchdog=10, max_samples=600):
+def _server(key=KEY, watchdog=10, max_samples=600):
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=0.1), TS, key=key, watchdog=watchdog)
     srv.start(max_samples=max_samples)
     try:
@@ -67,7 +68,7 @@ def _server(key=None, watchdog=10, max_samples=600):
 
 
 @contextlib.contextmanager
-def _proxy(srv, up=None, down=None, key=None, seed=3):
+def _proxy(srv, up=None, down=None, key=KEY, seed=3):
     p = FaultProxy(srv.address, up, down, seed=seed, key=key).start()
     try:
         yield p
@@ -83,7 +84,7 @@ def _in_order(sub, seq):
 
 def test_every_command_sent_is_applied_in_order_without_faults():
     with _server() as srv:
-        tr = run_remote(PD(kp=0.1, kd=0.002), srv.address, _ref, duration=1.0, Ts=TS)
+        tr = run_remote(PD(kp=0.1, kd=0.002), srv.address, _ref, duration=1.0, Ts=TS, key=KEY)
     rep = srv.report
     assert isinstance(tr, RemoteTrajectory) and tr.t.size == 100 and tr.realtime
     assert rep.ended_by == "bye"
@@ -103,7 +104,7 @@ def test_faults_never_reach_the_controller_or_the_valve_as_nan():
     down = Faults(loss=0.1, jitter_ms=3.0, nan=0.05, corrupt=0.03, duplicate=0.05, reorder=0.05, stuck=0.02)
     up = Faults(loss=0.1, jitter_ms=3.0, corrupt=0.03, duplicate=0.05)
     with _server() as srv, _proxy(srv, up, down) as prx:
-        tr = run_remote(ctl, prx.address, _ref, duration=1.5, Ts=TS, max_losses=10)
+        tr = run_remote(ctl, prx.address, _ref, duration=1.5, Ts=TS, key=KEY, max_losses=10)
     rep = srv.report
     assert np.all(np.isfinite(ctl.seen)) and np.all(np.isfinite(tr.u))
     assert all(math.isfinite(u) for u in rep.applied)
@@ -118,7 +119,7 @@ def test_faults_never_reach_the_controller_or_the_valve_as_nan():
     assert counts["nan"] >= 1 and counts["lost"] >= 1
     assert tr.link.bad_samples["invalid"] >= 1 and tr.link.bad_samples["missing"] >= 1
     assert tr.link.substituted == int(np.sum(tr.substituted))
-    assert tr.link.drops.get("crc", 0) + rep.drops.get("crc", 0) >= 1
+    assert tr.link.drops.get("auth", 0) + rep.drops.get("auth", 0) >= 1     # corrupted: HMAC fails
 
 
 def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
@@ -131,7 +132,7 @@ def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
     ctl = Recorder(PD(kp=0.1, u0=5.0), on_step=cut_at)
     with _server(watchdog=5) as srv, _proxy(srv) as prx:
         holder["proxy"] = prx
-        tr = run_remote(ctl, prx.address, lambda t: 200.0, duration=3.0, Ts=TS, max_losses=5)
+        tr = run_remote(ctl, prx.address, lambda t: 200.0, duration=3.0, Ts=TS, key=KEY, max_losses=5)
     rep = srv.report
     assert tr.link.safe_stop and tr.link.safe_stop_sample == tr.t.size - 1
     last_valid = int(np.flatnonzero(~tr.substituted & ~tr.skipped)[-1])
@@ -145,36 +146,41 @@ def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
 
 
 def test_a_second_sender_and_a_wrong_key_never_change_the_command():
-    stop = threading.Event()
+    """During a real run an intruder speaks first (unsigned and wrongly signed HELLOs, and a
+    correctly signed HELLO replayed from an earlier run) and then sends 9.9 V commands at
+    every controller step, from the client's own thread: each of its datagrams reaches the
+    server's queue before the client's next one and its BYE (one receive queue, in order),
+    so every one is judged before the run ends, however late the threads run. The promise
+    is asserted on the server's log and counters, not on timing."""
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    intruder.bind(("127.0.0.1", 0))
+    intruder_address = intruder.getsockname()
+    old_hello = PacketCodec(KEY).encode(Kind.HELLO, sequence=1)      # captured in an earlier run
+    plain, forged = PacketCodec(), PacketCodec(b"x" * 32)
     sent = []
 
-    def intrude(address):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        forged, plain = PacketCodec(b"x" * 32), PacketCodec()
-        try:
-            for i in range(200):
-                if stop.wait(0.004):
-                    break
-                codec = forged if i % 2 else plain
-                s.sendto(codec.encode(Kind.HELLO if i < 2 else Kind.COMMAND, value=9.9), address)
-                sent.append(i)
-        finally:
-            s.close()
+    def intrude(step):
+        codec = forged if step % 2 else plain
+        intruder.sendto(codec.encode(Kind.COMMAND, value=9.9, aux=5.0), srv.address)
+        intruder.sendto(PacketCodec(KEY).encode(Kind.COMMAND, value=9.9, aux=5.0), srv.address)
+        sent.append(step)
 
-    with _server(key=KEY) as srv:
-        t = threading.Thread(target=intrude, args=(srv.address,), daemon=True)
-        t.start()
-        try:
-            tr = run_remote(PD(kp=0.1), srv.address, _ref, duration=0.6, Ts=TS, key=KEY)
-        finally:
-            stop.set()
-            t.join(2.0)
+    try:
+        with _server() as srv:
+            for data in (plain.encode(Kind.HELLO), forged.encode(Kind.HELLO), old_hello):
+                intruder.sendto(data, srv.address)                    # it speaks first
+            tr = run_remote(Recorder(PD(kp=0.1), on_step=intrude), srv.address, _ref, duration=0.6, Ts=TS,
+                            key=KEY)
+    finally:
+        intruder.close()
     rep = srv.report
+    assert rep.ended_by == "bye" and rep.peer != intruder_address
     assert 9.9 not in rep.applied and 9.9 not in rep.u
-    assert rep.applied == tuple(tr.u[~tr.skipped])
-    assert rep.drops.get("foreign", 0) + rep.drops.get("auth", 0) + rep.drops.get("unpaired", 0) >= 1
-    assert len(sent) >= 1
+    assert _in_order(rep.applied, tuple(tr.u[~tr.skipped]))        # only the client's commands, in order
+    assert len(sent) == int(np.sum(~tr.skipped)) >= 1
+    # before pairing: the unsigned and forged HELLOs fail authentication, the replayed one
+    # only earns a challenge; after it: every intruder datagram is foreign
+    assert rep.drops["foreign"] == 2 * len(sent) and rep.challenges >= 2
 
 
 def test_a_non_finite_command_is_never_sent():
@@ -186,7 +192,7 @@ def test_a_non_finite_command_is_never_sent():
 
     flaky = Flaky(kp=0.1)
     with _server() as srv:
-        tr = run_remote(flaky, srv.address, _ref, duration=0.5, Ts=TS)
+        tr = run_remote(flaky, srv.address, _ref, duration=0.5, Ts=TS, key=KEY)
     assert flaky.n == int(np.sum(~tr.skipped)) and tr.link.nonfinite_commands == flaky.n // 10 >= 4
     assert np.all(np.isfinite(tr.u)) and all(math.isfinite(u) for u in srv.report.applied)
 
@@ -196,12 +202,20 @@ def test_no_server_is_a_timeout_not_a_hang():
     silent.bind(("127.0.0.1", 0))
     try:
         with pytest.raises(LinkTimeoutError, match="connect_timeout"):
-            run_remote(PD(kp=0.1), silent.getsockname(), 100.0, duration=0.1, connect_timeout=0.2)
+            run_remote(PD(kp=0.1), silent.getsockname(), 100.0, duration=0.1, connect_timeout=0.2, key=KEY)
     finally:
         silent.close()
 
 
 def test_bad_arguments_are_refused_by_name():
+    with pytest.raises(MPCValueError, match="key is required"):
+        run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1)
+    with pytest.raises(MPCValueError, match=r"Ts must be a sampling period in \[0.001, 1\] s"):
+        run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1, Ts=1e-9, key=KEY)
+    with pytest.raises(MPCValueError, match="duration"):
+        run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=1e12, key=KEY)
+    with pytest.raises(MPCValueError, match="connect_timeout"):
+        run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1, key=KEY, connect_timeout=1e9)
     with pytest.raises(MPCValueError, match="wait"):
         run_remote(PD(kp=0.1), ("127.0.0.1", 9), 100.0, duration=0.1, wait=1.5)
     with pytest.raises(MPCValueError, match="max_losses"):
@@ -217,7 +231,7 @@ def test_a_controller_slower_than_ts_skips_to_the_newest_sample_instead_of_laggi
             return super().step(y, w)
 
     with _server() as srv:
-        tr = run_remote(Slow(kp=0.1), srv.address, _ref, duration=0.4, Ts=TS)
+        tr = run_remote(Slow(kp=0.1), srv.address, _ref, duration=0.4, Ts=TS, key=KEY)
     rep = srv.report
     assert tr.t.size == 40 and tr.link.skipped == int(np.sum(tr.skipped)) > 0
     sent = tuple(tr.u[~tr.skipped])                 # late commands from an unchanged basis are applied
@@ -233,7 +247,7 @@ def test_with_commands_lost_the_valve_keeps_the_slew_limit_and_the_history_is_wh
     the controller's move history is the echoed (applied) commands."""
     ctl = _cdmc()
     with _server() as srv, _proxy(srv, Faults(loss=0.3), Faults(loss=0.1), seed=11) as prx:
-        tr = run_remote(ctl, prx.address, _ref, duration=1.5, Ts=TS)
+        tr = run_remote(ctl, prx.address, _ref, duration=1.5, Ts=TS, key=KEY)
     rep, k0 = srv.report, tr.link.first_index
     c = BENCH_CONSTRAINTS
     assert np.max(np.abs(np.diff(rep.u))) <= c.du_max + 1e-9

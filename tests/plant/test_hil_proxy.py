@@ -113,15 +113,27 @@ def test_relays_both_ways_until_cut():
         server.sendto(b"down", _last_sender(server, client, proxy))
         assert _recv(client, 1) == [b"down"]
         other.sendto(b"intruder", proxy.address)          # not the client: not relayed
-        assert _recv(server, 1, timeout=0.3) == []
+        assert _counted(proxy, "foreign")
         proxy.cut()
         client.sendto(b"after cut", proxy.address)
-        assert _recv(server, 1, timeout=0.3) == []
+        assert _counted(proxy, "cut")
+        server.setblocking(False)                          # both were judged: nothing was relayed
+        with pytest.raises(BlockingIOError):
+            server.recvfrom(2048)
     finally:
         proxy.stop()
         for s in (server, client, other):
             s.close()
-    assert proxy.counts["to_server"]["foreign"] == 1
+    assert proxy.counts["to_server"]["foreign"] == 1 and proxy.counts["to_server"]["cut"] == 1
+
+
+def _counted(proxy, reason, timeout=10.0):
+    """Wait (bounded, generously) until the proxy has counted one datagram as ``reason``: the
+    decision itself, not the absence of a packet within some milliseconds."""
+    end = time.monotonic() + timeout
+    while proxy.counts["to_server"].get(reason, 0) < 1 and time.monotonic() < end:
+        time.sleep(0.005)
+    return proxy.counts["to_server"].get(reason, 0) == 1
 
 
 def _last_sender(server, client, proxy):
