@@ -133,3 +133,32 @@ def test_drop_counters_count_by_reason():
     d.add("stale", 3)
     assert d["crc"] == 2 and d["foreign"] == 0 and d.total == 5
     assert d.as_dict() == {"crc": 2, "stale": 3}
+
+
+def test_the_session_key_is_bound_to_the_challenge_and_numbering_goes_on():
+    from plant.hil_protocol import session_key
+
+    master = PacketCodec(KEY)
+    master.encode(Kind.HELLO)
+    s1, s2 = master.for_session(7), master.for_session(8)
+    assert session_key(KEY, 7) != session_key(KEY, 8) != KEY
+    data = s1.encode(Kind.COMMAND, value=6.0)
+    assert s1.last_sequence == 2                          # continues the master's numbering
+    assert s1.decode(data).value == 6.0
+    for other in (s2, master):
+        with pytest.raises(PacketError) as info:
+            other.decode(data)
+        assert info.value.reason == "auth"
+    with pytest.raises(PlantValueError, match="unkeyed"):
+        PacketCodec().for_session(7)
+
+
+@pytest.mark.parametrize("Ts", [0.0, 1e-9, 5e-4, 2.0, float("nan"), True, "0.01"])
+def test_link_sampling_periods_and_run_lengths_are_bounded(Ts):
+    from plant.hil_protocol import check_link_period, check_link_samples
+
+    with pytest.raises(PlantValueError, match=r"Ts must be a sampling period in \[0.001, 1\] s"):
+        check_link_period(Ts)
+    assert check_link_period(0.01) == 0.01
+    with pytest.raises(PlantValueError, match=r"n must be a number of samples in \[1, 10000000\]"):
+        check_link_samples("n", 10**8)

@@ -153,3 +153,22 @@ def _last_sender(server, client, proxy):
 def test_cut_after_is_checked():
     with pytest.raises(PlantValueError, match="cut_after"):
         FaultProxy(("127.0.0.1", 9), cut_after=-1.0)
+
+
+def test_with_the_key_the_client_is_the_first_sender_whose_packet_verifies():
+    server, intruder, client = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3))
+    for s in (server, intruder, client):
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.1)
+    key = b"p" * 32
+    proxy = FaultProxy(server.getsockname(), key=key).start()
+    try:
+        intruder.sendto(PacketCodec().encode(Kind.HELLO), proxy.address)            # speaks first, unsigned
+        assert _counted(proxy, "foreign")
+        hello = PacketCodec(key).encode(Kind.HELLO)
+        client.sendto(hello, proxy.address)
+        assert _recv(server, 1) == [hello]
+    finally:
+        proxy.stop()
+        for s in (server, intruder, client):
+            s.close()
