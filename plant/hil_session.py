@@ -78,6 +78,8 @@ class ServerReport:
         Pairing challenges sent (authenticated runs).
     authenticated : bool
         Whether the run required the key.
+    watchdog_at : tuple of int
+        For each watchdog trip, the index into ``u`` of the first sample it acted on.
     """
 
     y: np.ndarray
@@ -95,6 +97,7 @@ class ServerReport:
     range_limited: int = 0
     challenges: int = 0
     authenticated: bool = False
+    watchdog_at: tuple[int, ...] = ()
 
     @property
     def samples(self) -> int:
@@ -147,7 +150,7 @@ class BenchSession:
         self.us: list[float] = []
         self.sim_t = 0.0                    # plant time within the run (s)
         self.since_cmd = 0
-        self.trips = 0
+        self.trips: list[int] = []
         self.challenges = 0
 
     @property
@@ -270,7 +273,7 @@ class BenchSession:
         self.since_cmd += 1
         if self.watchdog is not None and self.since_cmd >= self.watchdog and not self.rule.homing:
             self.rule.to_neutral()
-            self.trips += 1
+            self.trips.append(len(self.us))
         u_echo, seq, status = self.rule.tick()
         self.u = self.rule.value
         if self.peer is None:
@@ -299,8 +302,8 @@ class BenchSession:
         for reason, n in self.rule.drops.items():
             drops.add(reason, n)
         return ServerReport(y=np.array(self.ys), u=np.array(self.us), applied=tuple(self.applied),
-                            applied_at=tuple(self.applied_at), drops=drops.as_dict(), watchdog_trips=self.trips,
+                            applied_at=tuple(self.applied_at), drops=drops.as_dict(), watchdog_trips=len(self.trips),
                             late_wakeups=late_wakeups, peer=self.peer, ended_by=ended_by, start_ns=start_ns,
                             slew_limited=slew_limited, late_applied=r.late_applied,
                             range_limited=r.range_limited, challenges=self.challenges,
-                            authenticated=self.authenticated)
+                            authenticated=self.authenticated, watchdog_at=tuple(self.trips))
