@@ -80,6 +80,8 @@ class ServerReport:
         Whether the run required the key.
     watchdog_at : tuple of int
         For each watchdog trip, the index into ``u`` of the first sample it acted on.
+    safe_at : tuple of int
+        For each ``SAFE`` command applied, the index into ``u`` of the first sample it acted on.
     """
 
     y: np.ndarray
@@ -98,6 +100,7 @@ class ServerReport:
     challenges: int = 0
     authenticated: bool = False
     watchdog_at: tuple[int, ...] = ()
+    safe_at: tuple[int, ...] = ()
 
     @property
     def samples(self) -> int:
@@ -152,6 +155,7 @@ class BenchSession:
         self.since_cmd = 0
         self.trips: list[int] = []
         self.challenges = 0
+        self.safe_at: list[int] = []
 
     @property
     def authenticated(self) -> bool:
@@ -251,6 +255,8 @@ class BenchSession:
         self.since_cmd = 0
         self.applied.append(u)
         self.applied_at.append(k)
+        if safe:
+            self.safe_at.append(k)
         if t_arr - self.sim_t > MIN_SPLIT:
             self.plant.step(self.u, t_arr - self.sim_t)
             self.sim_t = t_arr
@@ -306,4 +312,5 @@ class BenchSession:
                             late_wakeups=late_wakeups, peer=self.peer, ended_by=ended_by, start_ns=start_ns,
                             slew_limited=slew_limited, late_applied=r.late_applied,
                             range_limited=r.range_limited, challenges=self.challenges,
-                            authenticated=self.authenticated, watchdog_at=tuple(self.trips))
+                            authenticated=self.authenticated, watchdog_at=tuple(self.trips),
+                            safe_at=tuple(self.safe_at))

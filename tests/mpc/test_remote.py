@@ -11,6 +11,7 @@ import contextlib
 import math
 import socket
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -78,10 +79,11 @@ def _proxy(srv, up=None, down=None, key=KEY, seed=3):
 
 def _assert_valve_keeps_the_slew_limit(rep, du_max):
     """Between consecutive samples the valve moves by at most ``du_max``, except where the
-    bench's own watchdog sent it to neutral (a host too loaded to answer for ``watchdog``
-    samples: the bench's safety, not the rule's promise)."""
+    bench went to neutral on its own watchdog or on the client's safe stop (a host too loaded
+    to keep up: the link's safety, not the rule's promise; a bench with its own slew limit
+    ramps even those)."""
     jumps = np.flatnonzero(np.abs(np.diff(rep.u)) > du_max + 1e-9) + 1
-    assert set(jumps.tolist()) <= set(rep.watchdog_at), (jumps, rep.watchdog_at)
+    assert set(jumps.tolist()) <= set(rep.watchdog_at) | set(rep.safe_at), (jumps, rep.watchdog_at, rep.safe_at)
 
 
 def _in_order(sub, seq):
@@ -125,7 +127,7 @@ def test_faults_never_reach_the_controller_or_the_valve_as_nan():
     assert np.array_equal(tr.basis[echoed & ~tr.skipped], tr.applied[echoed & ~tr.skipped]) and echoed.sum() >= 1
     _assert_valve_keeps_the_slew_limit(rep, c.du_max)                 # and so does the valve
     assert tr.link.safe_stop or tr.t.size == 150           # a host 10 samples behind is a safe stop
-    assert tr.link.substituted == int(np.sum(tr.substituted))
+    assert tr.link.substituted == int(np.sum(tr.substituted[moves]))
     counts = prx.counts["to_client"]
     if counts["packets"] >= 60:          # the seeded faults (fixed per packet) have bitten by then
         assert counts["nan"] >= 1 and counts["lost"] >= 1 and tr.link.bad_samples["missing"] >= 1
@@ -140,9 +142,12 @@ def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
             holder["proxy"].cut()
 
     ctl = Recorder(PD(kp=0.1, u0=5.0), on_step=cut_at)
-    with _server(watchdog=5) as srv, _proxy(srv) as prx:
+    with _server(watchdog=5, max_samples=300) as srv, _proxy(srv) as prx:
         holder["proxy"] = prx
         tr = run_remote(ctl, prx.address, lambda t: 200.0, duration=3.0, Ts=TS, key=KEY, max_losses=5)
+        end = time.monotonic() + 30.0            # the bench runs its 300 samples out on its own, so
+        while srv.report is None and time.monotonic() < end:    # that its watchdog has had the time
+            time.sleep(0.05)
     rep = srv.report
     assert tr.link.safe_stop and tr.link.safe_stop_sample == tr.t.size - 1
     last_valid = int(np.flatnonzero(~tr.substituted & ~tr.skipped)[-1])
