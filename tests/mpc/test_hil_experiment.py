@@ -20,10 +20,13 @@ def _ref(t):
 def test_bench_log_is_aligned_with_what_the_controller_saw():
     # the bench in a child process (the default)
     res = run_hil(lambda: make_controller("pd"), _ref, 0.6, to_client=Faults(loss=0.1, nan=0.05), seed=2)
-    assert res.server.ended_by in ("bye", "stop") and res.server.samples >= 60
     r, b = res.remote, res.bench
-    assert b.t.size == r.t.size == 60 and res.baseline.t.size == 60
+    assert b.t.size == r.t.size and (r.t.size == 60 or r.link.safe_stop) and res.baseline.t.size == 60
     used = ~r.substituted & ~r.skipped
+    # the bench measured every sample the controller used (a late bench may not have sent the
+    # last one before the client's BYE: it was then substituted)
+    assert res.server.ended_by in ("bye", "stop")
+    assert res.server.samples >= r.link.first_index + int(np.flatnonzero(used)[-1])
     np.testing.assert_array_equal(r.y[used], b.y[used])     # same sample, same value
     assert np.sum(~used) >= 1                              # and the faults did bite
     names = [row.name for row in res.rows()]
