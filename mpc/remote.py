@@ -30,8 +30,9 @@ has already arrived, the older ones are skipped (the command held over them, eac
 as ``skipped`` and as a deadline miss). A controller with internal state (DMC, EKF) then
 sees one step spanning several samples: a slow controller is a mistake this only limits.
 
-After ``max_losses`` bad samples in a row the guard trips: the client sends the safe
-neutral ``u_safe`` (5 V holds the piston) and a ``BYE`` and ends the run with a safe stop.
+After ``max_losses`` bad samples in a row the guard trips: the client sends a ``SAFE``
+command (``u_safe``, 5 V, recorded; the bench goes to its *own* neutral, at its slew limit,
+whatever the packet's value) and a ``BYE`` and ends the run with a safe stop.
 Packets from any other address than the server's, failing their CRC/HMAC, or with a
 sequence number not above the last one are dropped and counted; so is a measurement that
 arrives after its sample's wait (``late``).

@@ -278,6 +278,9 @@ def test_with_commands_lost_the_valve_keeps_the_slew_limit_and_the_history_is_wh
     for i in range(1, min(ctl.N, steps.size - 1)):
         s = steps[-1 - i]                                   # the step i before the last one
         if steps[-i] == s + 1 and np.isfinite(tr.applied[s + 1]):
-            assert u_hist[i] == pytest.approx(tr.applied[s + 1], abs=1e-12)
+            # the echo after the step, or (a command the bench applied late, or whose echo was
+            # lost: the correction comes one sample late, docs/hil.md) the one after that
+            later = tr.applied[s + 2] if s + 2 < tr.t.size else np.nan
+            assert min(abs(u_hist[i] - tr.applied[s + 1]), abs(u_hist[i] - later)) <= 1e-12
             checked += 1
     assert checked >= 10 or not complete                    # (a loaded host skips samples: fewer to check)
