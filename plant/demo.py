@@ -8,7 +8,9 @@ from typing import Optional
 
 import numpy as np
 
+from ._validation import check_positive
 from .cylinder import PneumaticCylinder
+from .errors import PlantValueError
 from .params import CylinderParams
 
 __all__ = ["run_bench_demo", "DEMO_SCHEDULE"]
@@ -31,7 +33,7 @@ def run_bench_demo(outdir: Path, params: Optional[CylinderParams] = None,
     params : CylinderParams, optional
         Bench parameters (defaults of ``shared/plant-parameters.md``).
     Ts : float, optional
-        Sampling period [s].
+        Sampling period [s], in [1e-4, 0.1] (the schedule is 2.7 s long). Default 0.01.
 
     Returns
     -------
@@ -42,6 +44,9 @@ def run_bench_demo(outdir: Path, params: Optional[CylinderParams] = None,
 
     from .plotting import plot_bench
 
+    Ts = check_positive("Ts", Ts, unit="s")
+    if not 1e-4 <= Ts <= 0.1:
+        raise PlantValueError(f"Ts must be in [0.0001, 0.1] s, got {Ts!r}")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     u = np.concatenate([np.full(int(round(d / Ts)), c) for c, d in DEMO_SCHEDULE])

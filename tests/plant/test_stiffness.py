@@ -153,3 +153,12 @@ def test_counts_that_size_the_simulator_are_bounded():
     with pytest.raises(PlantValueError, match="at most 16 bumps"):
         CylinderParams(friction_bumps=((0.1, 0.02, 0.1),) * 17)
     assert len(PneumaticCylinder(CylinderParams(delay_samples=1000)).pending_commands) == 1000
+
+
+@pytest.mark.parametrize("Ts", [1e-9, 0.5])
+def test_the_bench_demo_refuses_a_sampling_period_that_would_exhaust_memory_or_show_nothing(Ts, tmp_path):
+    from plant.demo import run_bench_demo
+
+    with pytest.raises(PlantValueError, match=r"Ts must be in \[0.0001, 0.1\] s"):
+        run_bench_demo(tmp_path, Ts=Ts)
+    assert not any(tmp_path.iterdir())
