@@ -113,15 +113,27 @@ def test_relays_both_ways_until_cut():
         server.sendto(b"down", _last_sender(server, client, proxy))
         assert _recv(client, 1) == [b"down"]
         other.sendto(b"intruder", proxy.address)          # not the client: not relayed
-        assert _recv(server, 1, timeout=0.3) == []
+        assert _counted(proxy, "foreign")
         proxy.cut()
         client.sendto(b"after cut", proxy.address)
-        assert _recv(server, 1, timeout=0.3) == []
+        assert _counted(proxy, "cut")
+        server.setblocking(False)                          # both were judged: nothing was relayed
+        with pytest.raises(BlockingIOError):
+            server.recvfrom(2048)
     finally:
         proxy.stop()
         for s in (server, client, other):
             s.close()
-    assert proxy.counts["to_server"]["foreign"] == 1
+    assert proxy.counts["to_server"]["foreign"] == 1 and proxy.counts["to_server"]["cut"] == 1
+
+
+def _counted(proxy, reason, timeout=10.0):
+    """Wait (bounded, generously) until the proxy has counted one datagram as ``reason``: the
+    decision itself, not the absence of a packet within some milliseconds."""
+    end = time.monotonic() + timeout
+    while proxy.counts["to_server"].get(reason, 0) < 1 and time.monotonic() < end:
+        time.sleep(0.005)
+    return proxy.counts["to_server"].get(reason, 0) == 1
 
 
 def _last_sender(server, client, proxy):
@@ -141,3 +153,22 @@ def _last_sender(server, client, proxy):
 def test_cut_after_is_checked():
     with pytest.raises(PlantValueError, match="cut_after"):
         FaultProxy(("127.0.0.1", 9), cut_after=-1.0)
+
+
+def test_with_the_key_the_client_is_the_first_sender_whose_packet_verifies():
+    server, intruder, client = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3))
+    for s in (server, intruder, client):
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.1)
+    key = b"p" * 32
+    proxy = FaultProxy(server.getsockname(), key=key).start()
+    try:
+        intruder.sendto(PacketCodec().encode(Kind.HELLO), proxy.address)            # speaks first, unsigned
+        assert _counted(proxy, "foreign")
+        hello = PacketCodec(key).encode(Kind.HELLO)
+        client.sendto(hello, proxy.address)
+        assert _recv(server, 1) == [hello]
+    finally:
+        proxy.stop()
+        for s in (server, intruder, client):
+            s.close()
