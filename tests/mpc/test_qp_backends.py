@@ -611,3 +611,63 @@ def test_daqp_is_set_up_once_per_structure_ahead_of_the_first_solve():
     assert be.setups == 2
     np.testing.assert_allclose(be.solve(pa).du, sol.du, atol=1e-12)   # back to a: set up again, same answer
     assert be.setups == 3
+
+
+def test_solved_refuses_a_misshaped_or_non_finite_point_and_drops_a_non_finite_dual():
+    import time
+    from mpc.qp.backends._common import solved
+
+    qp = DenseQP(np.tril(np.ones((4, 2))), 1.0, Constraints(u_min=0.0, u_max=10.0))
+    pr = qp.problem(np.zeros(4), np.ones(4), 5.0)
+    t0 = time.perf_counter()
+    for x in (np.zeros(3), np.array([0.0, np.nan]), np.array([np.inf, 0.0])):
+        sol = solved(pr, x, "b", t0, 4)
+        assert sol.status is SolveStatus.ERROR and sol.backend == "b" and sol.iterations == 4 and sol.problem is pr
+        assert sol.cause == "non-finite or misshaped solution" and sol.du.shape == (2,) and np.isnan(sol.du).all()
+        assert 0.0 <= sol.solve_time <= time.perf_counter() - t0
+    ok = solved(pr, [1, 2], "b", t0, 3, y=np.array([np.nan, 0.0]))
+    assert ok.status is SolveStatus.SOLVED and ok.x.dtype == np.float64 and ok.y is None
+    assert ok.objective == pr.objective(np.array([1.0, 2.0])) and 0.0 <= ok.solve_time <= time.perf_counter() - t0
+
+
+def test_settings_errors_name_the_key_the_type_and_what_is_allowed():
+    from mpc.errors import MPCTypeError
+    from mpc.qp.backends._common import check_settings, is_real
+
+    rules = {"a": (is_real(0.0), "a real >= 0"), "b": (lambda v: v + 1 < 4, "a small int")}
+    with pytest.raises(MPCTypeError, match="solver_settings must be a mapping or None, got list"):
+        check_settings("x", [1], rules)
+    with pytest.raises(MPCValueError, match=r"unknown x setting\(s\) \[1, 'zz'\]; accepted: a, b"):
+        check_settings("x", {"zz": 1, 1: 2}, rules)
+    with pytest.raises(MPCValueError, match="x setting 'b' must be a small int, got 'text'"):
+        check_settings("x", {"b": "text"}, rules)          # the rule itself raises: a bad value, named
+    assert check_settings("x", {"a": 1.0, "b": 2}, rules) == {"a": 1.0, "b": 2}
+    assert check_settings("x", None, rules) == {}
+
+
+def test_backends_say_they_are_unavailable_when_their_solver_is_missing_or_too_old(monkeypatch):
+    import sys
+    import types
+    from mpc.qp.backends import daqp_backend, osqp_backend
+
+    monkeypatch.setitem(sys.modules, "osqp", None)       # import osqp raises ImportError
+    monkeypatch.setitem(sys.modules, "daqp", None)
+    assert osqp_backend.is_available() is False and daqp_backend.is_available() is False
+    monkeypatch.setitem(sys.modules, "osqp", types.SimpleNamespace(__version__="0.6.7"))
+    assert osqp_backend.is_available() is False
+    monkeypatch.setitem(sys.modules, "osqp", types.SimpleNamespace(__version__="1.0.0"))
+    assert osqp_backend.is_available() is True
+    monkeypatch.setitem(sys.modules, "osqp", types.SimpleNamespace())
+    assert osqp_backend.is_available() is False           # no version: not 1.x
+    monkeypatch.setitem(sys.modules, "daqp", types.SimpleNamespace())
+    assert daqp_backend.is_available() is False           # no Model class
+
+
+def test_daqp_simple_bounds_are_unit_rows_one_per_variable():
+    from mpc.qp.backends.daqp_backend import _simple_bound_rows
+
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(_simple_bound_rows(A), [0, 1])
+    assert _simple_bound_rows(np.array([[2.0, 0.0], [0.0, 1.0]])) is None          # 2 x1: not a unit row
+    assert _simple_bound_rows(np.array([[1.0, 1.0], [0.0, 1.0]])) is None          # x0 has no unit row
+    np.testing.assert_array_equal(_simple_bound_rows(np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 0.0]])), [2, 1])

@@ -313,3 +313,48 @@ def test_the_exact_second_solver_is_daqp_or_quadprog_when_daqp_asked_first():
     assert SolveChain(qp, make_backend("osqp")).second.name == "daqp"
     assert SolveChain(qp, make_backend("daqp")).second.name == "quadprog"
     assert SolveChain(qp, make_backend("quadprog")).second.name == "daqp"
+
+
+def test_the_chain_sets_its_solvers_up_ahead_from_a_probe_inside_the_command_range():
+    seen = []
+
+    class Recording(_Counting):
+        def prepare(self, problem):
+            seen.append(problem)
+
+    c = Constraints(u_min=2.0, u_max=4.0, du_max=0.3, y_min=0.0, y_max=400.0)
+    qp = DenseQP(dynamic_matrix(random_model(np.random.default_rng(3)), 15, 5), 10.0, c)
+    chain = SolveChain(qp, Recording())
+    v = qp.rows.voltage
+    assert len(seen) == 1 and np.allclose(seen[0].u[v], 4.0 - 3.0) and np.allclose(seen[0].l[v], 2.0 - 3.0)
+    assert chain._lp.solves == 1 and chain.second.setups == 1     # HiGHS and DAQP set up too
+    one_sided = Constraints(u_max=4.0, du_max=0.3)
+    seen.clear()
+    chain = SolveChain(DenseQP(qp.G, 10.0, one_sided), Recording())
+    assert np.allclose(seen[0].u[qp.rows.voltage], 4.0) and chain._lp is None   # probe at 0 V; no stroke rows
+
+
+def test_a_backend_whose_setup_fails_ahead_is_logged_and_set_up_by_its_first_solve(caplog):
+    import logging
+
+    class FailingSetup(_Counting):
+        def prepare(self, problem):
+            raise RuntimeError("no memory")
+
+    qp = _qp()
+    with caplog.at_level(logging.DEBUG, logger="mpc.qp.chain"):
+        chain = SolveChain(qp, FailingSetup())
+    msg = [r for r in caplog.records if "setup ahead of the first step failed" in r.getMessage()]
+    assert msg and "counting" in msg[0].getMessage() and msg[0].exc_info is not None
+    sol = chain.solve(qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0), 5.0, None)
+    assert sol.path == "qp"
+
+
+def test_the_first_constrained_step_asks_the_backend_before_phase_1():
+    qp = _qp()
+    be = _Counting()
+    chain = SolveChain(qp, be)
+    solves = chain._lp.solves
+    sol = chain.solve(qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0), 5.0,
+                      qp.shift(np.zeros(qp.m), np.zeros(qp.structure.n_rows)))
+    assert sol.path == "qp" and be.calls == 1 and chain._lp.solves == solves
