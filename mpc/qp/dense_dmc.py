@@ -165,7 +165,12 @@ def _hessian(G: np.ndarray, lam: float) -> np.ndarray:
     m = G.shape[1]
     P = 2.0 * (G.T @ G + lam * np.eye(m))
     if lam == 0.0 and np.linalg.matrix_rank(P) < m:
-        raise MPCValueError("lam = 0 with a rank-deficient G gives a QP that is not strictly convex; use lam > 0")
+        cond = np.linalg.cond(P)
+        why = ("G is rank-deficient" if np.linalg.matrix_rank(G) < m else
+               f"G has full rank but GᵀG is numerically singular (condition number {cond:.3g}, beyond 1/eps "
+               f"= {1.0 / np.finfo(float).eps:.3g})")
+        raise MPCValueError(f"lam = 0: {why}, so the QP's Hessian P = 2GᵀG is not positive definite and the QP "
+                            "not strictly convex; use lam > 0 (e.g. 1e-6 · trace(GᵀG) / m)")
     return P
 
 

@@ -331,9 +331,18 @@ def test_lam_zero_is_accepted_only_with_a_full_rank_dynamic_matrix():
     P = DenseQP(G, 0.0, Constraints()).structure.P_dense          # eq 21 without move weight: P = 2GᵀG
     np.testing.assert_allclose(P, 2.0 * np.array([[4.0, 3.0], [3.0, 3.0]]))
     dead = np.c_[G[:, :1], np.zeros(4)]                            # the second move changes nothing
-    with pytest.raises(MPCValueError, match=r"^lam = 0 with a rank-deficient G"):
+    with pytest.raises(MPCValueError, match=r"^lam = 0: G is rank-deficient"):
         DenseQP(dead, 0.0, Constraints())
     assert DenseQP(dead, 1e-3, Constraints()).structure.n == 2    # any λ > 0 makes it strictly convex
+
+
+def test_lam_zero_with_a_full_rank_but_ill_conditioned_g_is_refused_for_what_it_is():
+    # issue 31: a full-rank G whose GᵀG is numerically singular was reported as "rank-deficient G"
+    G = np.array([[1.0, 1.0], [1.0, 1.0 + 1e-9], [0.0, 0.0]])
+    assert np.linalg.matrix_rank(G) == 2 and np.linalg.matrix_rank(G.T @ G) == 1
+    with pytest.raises(MPCValueError, match=r"^lam = 0: G has full rank but GᵀG is numerically singular "
+                                            r"\(condition number .*\), so the QP's Hessian"):
+        DenseQP(G, 0.0, Constraints())
 
 
 def test_fixed_matrices_are_read_only():
