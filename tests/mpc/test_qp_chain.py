@@ -31,6 +31,14 @@ class _Counting:
         return self.inner.solve(problem, warm)
 
 
+class _Failing:
+    name = "failing"
+
+    def solve(self, problem, warm=None):
+        from mpc.qp.backends._common import failed
+        return failed(problem, SolveStatus.ERROR, "failing", 0.0, cause="broken on purpose")
+
+
 def _qp():
     G = dynamic_matrix(random_model(np.random.default_rng(3)), 15, 5)
     return DenseQP(G, 10.0, _C)
@@ -111,15 +119,7 @@ def test_the_braking_plan_is_the_one_of_least_predicted_stroke_violation(u_prev,
 def test_where_phase_1_fails_too_the_chain_brakes_and_counts_it_as_a_fallback(monkeypatch):
     qp = _qp()
     bad, _ = _steps(qp)
-
-    class Failing:
-        name = "failing"
-
-        def solve(self, problem, warm=None):
-            from mpc.qp.backends._common import failed
-            return failed(problem, SolveStatus.ERROR, "failing", 0.0, cause="broken on purpose")
-
-    chain = SolveChain(qp, Failing())
+    chain = SolveChain(qp, _Failing())
     chain.second = None
     monkeypatch.setattr(chain._lp, "solve", lambda problem: None)   # HiGHS finds nothing
     sol = chain.solve(bad, 5.0, None)
@@ -188,14 +188,6 @@ def test_the_exact_second_solver_s_answer_keeps_the_relaxation_s_slack_only_when
     active = qp.problem(np.full(qp.p, 200.0), np.full(qp.p, 390.0), 5.0)   # feasible, the slew limit binds
     hard = chain.solve(active, 5.0, None)
     assert hard.path == "exact_fallback" and hard.slack == 0.0
-
-
-class _Failing:
-    name = "failing"
-
-    def solve(self, problem, warm=None):
-        from mpc.qp.backends._common import failed
-        return failed(problem, SolveStatus.ERROR, "failing", 0.0, cause="broken on purpose")
 
 
 def test_where_both_solvers_fail_the_phase_1_plan_is_applied_with_its_violation_as_slack():
