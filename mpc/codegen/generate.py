@@ -67,6 +67,10 @@ C_POLISH_ROUNDS = 2
 """``dual_active_set``: active-set correction rounds of the polish (it only confirms the
 previous step's active set cheaply; the dual method after it corrects any active set)."""
 
+OSQP_DEFAULT_RHO = 0.1
+"""OSQP's own default step size ρ (``osqp.OSQP().settings``), restored at a reset of the C
+controller when the backend's settings do not name one."""
+
 C_KKT_TOL = 1e-7
 """``dual_active_set``: relative KKT tolerance an answer must meet
 (:meth:`mpc.qp.problem.QPProblem.is_optimal`)."""
@@ -137,6 +141,7 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         if qp_solver == "osqp":
             max_iter = int(controller.backend.settings["max_iter"]) if max_iter is None else max_iter
             sources += list(QP_SOURCES) + _osqp_codegen(controller, folder / "osqp", max_iter)
+            defines["PMPC_OSQP_RHO"] = float(controller.backend.settings.get("rho", OSQP_DEFAULT_RHO))
             includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
         else:
             if max_iter is None:

@@ -407,3 +407,16 @@ def test_the_c_dual_active_set_backend_relaxes_an_infeasible_start_as_python_doe
                                                  lambda k: 470.0 if k < 150 else 300.0, 300)
     _check_followed(cc, c, u_c, p_c, u_py, brake, iters, tol=1e-6)
     assert p_c.count("relaxed") >= 3 and p_c.count("brake") == 0
+
+
+def test_a_reset_compiled_controller_answers_as_a_fresh_one(tmp_path):
+    """OSQP adapts its step size ρ as it solves; a reset puts it back, so a second replay
+    of a loop gives the first one's commands exactly."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    make = lambda: ConstrainedDMC(model, 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0)   # noqa: E731
+    cc = _compiled(make(), tmp_path)
+    rec = record_loop(make(), _LinearPlant(LINEAR_MODEL, Y0), REF, TS)
+    first, _ = replay(cc, rec)
+    cc.reset(5.0)
+    again, _ = replay(cc, rec)
+    assert np.array_equal(first, again)

@@ -33,7 +33,15 @@ static double wx[M], wy[NR];   /* warm start: the previous plan shifted */
 static int warm;               /* 0 none, 1 primal only, 2 primal and dual */
 static double xs[M], ys[NR];   /* this step's plan and multipliers */
 
-void pmpc_qp_reset(void) { warm = 0; }
+/* forget the warm start; with OSQP also the step size rho it adapted, so that a reset
+ * controller answers as a freshly generated one (the Python twin is a fresh controller) */
+void pmpc_qp_reset(void)
+{
+    warm = 0;
+#if !PMPC_QP_DUAL
+    osqp_update_rho(&pmpc_solver, PMPC_OSQP_RHO);
+#endif
+}
 
 double pmpc_dot(const double *a, const double *b, int n)
 {
