@@ -500,6 +500,7 @@ def _cmd_hil_run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     check_hil_duration(args.duration, args.Ts)          # before the identification
+    _out_dir(args.out)                                  # a folder that cannot be written: before the run
     key = _hil_key(args)
     factory = _hil_factory(args)
     up, down = _hil_faults(args)
@@ -514,6 +515,7 @@ def _cmd_hil_demo(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     check_hil_duration(args.duration, args.Ts)          # before the identification
+    _out_dir(args.out)                                  # a folder that cannot be written: before the run
     key, insecure = _demo_key(args)
     factory = _hil_factory(args)
     up, down = _hil_faults(args)

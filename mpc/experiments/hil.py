@@ -36,6 +36,7 @@ from ..errors import MPCValueError
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
+from ..report import ReportFolder
 from ..remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
 from .hil_process import BenchProcess
@@ -501,7 +502,9 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
 
 def write_report(result: HILResult, out: str | Path, title: str = "Hardware in the loop") -> list[Path]:
     """Write ``trajectory.csv``, ``metrics.csv``, ``summary.md``, ``latency.png`` and
-    ``trajectory.png`` into ``out`` (created if missing).
+    ``trajectory.png`` into ``out`` (created if missing), published whole
+    (:class:`mpc.report.ReportFolder`: staged, ``summary.md`` last; files an earlier report
+    listed and this one does not write are removed; a failure leaves the old report).
 
     Parameters
     ----------
@@ -521,27 +524,25 @@ def write_report(result: HILResult, out: str | Path, title: str = "Hardware in t
 
     from matplotlib.figure import Figure
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files = [result.write_csv(out / "trajectory.csv")]
-    rows = result.rows()
-    with (out / "metrics.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        keys = [k for k in asdict(rows[0]) if k != "name"]
-        w.writerow(["run"] + keys + ["latency_median_s", "latency_p99_s", "deadline_misses"])
-        for r in rows:
-            tr = result.baseline if r.name == "in process" else result.remote
-            m = tr.metrics()
-            w.writerow([r.name] + [asdict(r)[k] for k in keys] + [m.latency_median, m.latency_p99,
-                                                                   m.deadline_misses])
-    files.append(out / "metrics.csv")
-    files.append(_save(result.plot_latency(Figure(figsize=(7, 4))), out / "latency.png"))
-    files.append(_save(result.plot_trajectory(Figure(figsize=(10, 6))), out / "trajectory.png"))
-    text = "\n".join([f"# {title}", "", result.to_markdown(), "", *result.summary_lines(), "",
-                      "![trajectory](trajectory.png)", "", "![latency](latency.png)", ""])
-    (out / "summary.md").write_text(text, encoding="utf-8")
-    files.append(out / "summary.md")
-    return files
+    with ReportFolder(out, "summary.md") as stage:   # published whole, summary last; stale files cleared
+        result.write_csv(stage / "trajectory.csv")
+        rows = result.rows()
+        with (stage / "metrics.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            keys = [k for k in asdict(rows[0]) if k != "name"]
+            w.writerow(["run"] + keys + ["latency_median_s", "latency_p99_s", "deadline_misses"])
+            for r in rows:
+                tr = result.baseline if r.name == "in process" else result.remote
+                m = tr.metrics()
+                w.writerow([r.name] + [asdict(r)[k] for k in keys] + [m.latency_median, m.latency_p99,
+                                                                       m.deadline_misses])
+        _save(result.plot_latency(Figure(figsize=(7, 4))), stage / "latency.png")
+        _save(result.plot_trajectory(Figure(figsize=(10, 6))), stage / "trajectory.png")
+        text = "\n".join([f"# {title}", "", result.to_markdown(), "", *result.summary_lines(), "",
+                          "![trajectory](trajectory.png)", "", "![latency](latency.png)", ""])
+        (stage / "summary.md").write_text(text, encoding="utf-8")
+    return [Path(out) / name for name in ("trajectory.csv", "metrics.csv", "latency.png", "trajectory.png",
+                                          "summary.md")]
 
 
 def _save(fig: Any, path: Path) -> Path:

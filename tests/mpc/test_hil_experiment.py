@@ -45,6 +45,29 @@ def test_report_files_and_csv_columns(tmp_path):
     assert all(np.isfinite(float(x)) for row in rows[1:] for x in row[:4])
 
 
+def test_a_hil_report_is_published_whole_and_clears_what_the_last_one_listed(tmp_path, monkeypatch):
+    # issue 31: a half-written report never looks complete; a second run leaves no stale files
+    import mpc.experiments.hil as hil
+
+    res = run_hil(lambda: make_controller("pd"), _ref, 0.3, baseline=False, isolate=False)
+    out = tmp_path / "r"
+    write_report(res, out)
+    (out / "trajectory.png").rename(out / "old_figure.png")          # as if an earlier layout wrote it
+    manifest = (out / ".report-files").read_text()
+    (out / ".report-files").write_text(manifest + "old_figure.png\n")
+    write_report(res, out)
+    assert not (out / "old_figure.png").exists() and (out / "trajectory.png").exists()
+    before = (out / "summary.md").read_text()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(hil, "_save", broken)                      # the figures fail half-way
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_report(res, out)
+    assert (out / "summary.md").read_text() == before and (out / "trajectory.csv").exists()   # the old report
+
+
 def test_nmpc_plugs_in_over_the_link():
     res = run_hil(lambda: make_controller("nmpc"), 120.0, 0.3, baseline=False, isolate=False)
     assert res.remote.t.size == 30 and np.all(np.isfinite(res.remote.u))
