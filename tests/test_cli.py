@@ -240,3 +240,21 @@ def test_trials_too_short_to_rank_say_so_and_claim_nothing(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "too short to rank the 12 settings" in text
     assert "reproduced" not in text and "ranks 1 of 12" not in text
+
+
+def test_ctrl_c_while_the_cli_is_still_being_imported_exits_130_with_interrupted(monkeypatch, capsys):
+    # issue 31: Ctrl-C during the import of mpc.cli showed a traceback
+    import builtins
+
+    import pneumatic_mpc_entry
+
+    real_import = builtins.__import__
+
+    def interrupted(name, *args, **kwargs):
+        if name == "mpc.cli":
+            raise KeyboardInterrupt
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", interrupted)
+    assert pneumatic_mpc_entry.main(["demo"]) == 130
+    assert capsys.readouterr().err.strip() == "pneumatic-mpc: interrupted"
