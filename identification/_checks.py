@@ -47,7 +47,4 @@ def check_int_at_most(name: str, value: object, high: int, low: int = 1) -> int:
     low : int, optional
         Smallest allowed value. Default 1.
     """
-    v = _CHECKS.integer(name, value, minimum=low)
-    if v > high:
-        raise IdentificationValueError(f"{name} must be an integer in [{low}, {high}], got {value}")
-    return v
+    return _CHECKS.int_in_range(name, value, low, high)

@@ -13,6 +13,7 @@ from .errors import MPCTypeError, MPCValueError
 
 
 _CHECKS = ArgumentChecks(MPCValueError, MPCTypeError)
+check_int_in_range = _CHECKS.int_in_range
 check_real = _CHECKS.real
 check_positive = _CHECKS.positive
 check_nonneg = _CHECKS.nonneg
@@ -83,24 +84,6 @@ def check_in_range(name: str, value: object, low: float, high: float, *, unit: s
     v = check_real(name, value)
     if not low <= v <= high:
         raise MPCValueError(f"{name} must lie in [{low:g}, {high:g}]{' ' + unit if unit else ''}, got {value!r}")
-    return v
-
-
-def check_int_in_range(name: str, value: object, low: int, high: int) -> int:
-    """Return ``value`` as an int in ``[low, high]``, or raise naming ``name`` and the range.
-
-    Parameters
-    ----------
-    name : str
-        Argument name used in the error message.
-    value : object
-        Value to check: a Python or numpy integer, not a bool.
-    low, high : int
-        The range.
-    """
-    v = _CHECKS.integer(name, value, minimum=low)
-    if v > high:
-        raise MPCValueError(f"{name} must be an integer in [{low}, {high}], got {value}")
     return v
 
 

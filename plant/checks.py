@@ -125,6 +125,23 @@ class ArgumentChecks:
             raise self.value_error(f"{name} must be an integer >= {minimum}, got {value}")
         return int(value)
 
+    def int_in_range(self, name: str, value: object, low: int, high: int) -> int:
+        """Return ``value`` as an int in ``[low, high]``, or raise naming ``name`` and the range.
+
+        Parameters
+        ----------
+        name : str
+            Argument name used in the error message.
+        value : object
+            Value to check (see :meth:`integer`).
+        low, high : int
+            The range.
+        """
+        v = self.integer(name, value, minimum=low)
+        if v > high:
+            raise self.value_error(f"{name} must be an integer in [{low}, {high}], got {value}")
+        return v
+
     def positive_int(self, name: str, value: object, *, minimum: int = 1) -> int:
         """Return ``value`` as an int ``>= minimum`` (default 1), or raise naming ``name``.
 
