@@ -49,6 +49,7 @@ from .metrics import Metrics, compute_metrics
 
 __all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
+
 class OverrunWarning(UserWarning):
     """A controller's worst step took longer than the sampling period: on a real bench it
     would miss its deadline."""
