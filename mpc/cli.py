@@ -35,10 +35,10 @@ from tqdm import tqdm
 
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_key import default_key_path, fingerprint, load_or_create_key, read_key_file
-from plant.hil_protocol import MAX_SAMPLES
-from plant.hil_proxy import DELAY_MS_MAX, Faults
-from plant.hil_server import WATCHDOG_MAX
+from link.udp.key import default_key_path, fingerprint, load_or_create_key, read_key_file
+from link.udp.protocol import MAX_SAMPLES
+from link.udp.proxy import DELAY_MS_MAX, Faults
+from link.udp.server import WATCHDOG_MAX
 
 from .experiments import compare_controllers, paper_trials, plot_best_worst
 from .experiments import run_limits_demo, run_paper_trials
@@ -431,7 +431,7 @@ def _port(text: str) -> int:
 def _hil_key(args: argparse.Namespace, create: bool = False) -> bytes | None:
     """The shared key (never from the command line, where `ps` would show it): None with
     --insecure (and a warning); else the key file (--key-file, default the user's
-    plant.hil_key.default_key_path()), generated there with mode 0600 if ``create`` and missing."""
+    link.udp.key.default_key_path()), generated there with mode 0600 if ``create`` and missing."""
     if args.insecure:
         if args.key_file is not None:
             raise ValueError("--key-file and --insecure contradict each other: pass one of them")

@@ -1,10 +1,10 @@
 """The closed loop over a UDP link to a bench server (hardware in the loop):
 :func:`run_remote`, the remote counterpart of :func:`mpc.run_closed_loop`.
 
-The server (:class:`plant.hil_server.BenchServer`, or real hardware speaking
-:mod:`plant.hil_protocol`) sets the clock: it sends one measurement per sample. The client
+The server (:class:`link.udp.server.BenchServer`, or real hardware speaking
+:mod:`link.udp.protocol`) sets the clock: it sends one measurement per sample. The client
 pairs with a ``HELLO`` (on an authenticated link, the default: answering the bench's
-challenge under the session key, :mod:`plant.hil_protocol`), takes the first finite measurement as sample 0 and from then on
+challenge under the session key, :mod:`link.udp.protocol`), takes the first finite measurement as sample 0 and from then on
 expects sample ``j`` at ``anchor + j·Ts`` (the anchor is the earliest arrival seen,
 ``arrival − j·Ts``: a drift-free schedule that a late first packet does not shift). For each
 sample it waits at most ``wait·Ts`` past the expected arrival; then
@@ -22,7 +22,7 @@ sample it waits at most ``wait·Ts`` past the expected arrival; then
    held and the event counted;
 4. the command goes out (``COMMAND``, answering that sample's index, with its *basis*: the
    command in force the move was computed from, the controller's ``u_prev``). The bench
-   applies it only if the basis is what it has (:mod:`plant.hil_valve`), so the valve
+   applies it only if the basis is what it has (:mod:`link.udp.valve`), so the valve
    never jumps by more than one of the controller's moves.
 
 A client slower than ``Ts`` does not fall further and further behind: when a newer sample
@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from plant.hil_protocol import (DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status,
+from link.udp.protocol import (DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status,
                                 check_link_period, check_link_samples)
 
 from .heap import frozen_heap
@@ -316,7 +316,7 @@ def _check_key(key: Any, insecure: Any) -> bytes | None:
         raise MPCValueError("key and insecure=True contradict each other: pass one of them")
     if key is None and not insecure:
         raise MPCValueError("key is required (the bench's shared key: BenchServer.key, or its key file, "
-                            "plant.hil_key.read_key_file); insecure=True runs without authentication")
+                            "link.udp.key.read_key_file); insecure=True runs without authentication")
     if insecure:
         logger.warning("run_remote without authentication (insecure=True)")
     return key
@@ -421,11 +421,11 @@ def run_link(
     The link (the UDP one of :func:`run_remote`, or :class:`link.opcua.OpcUaLink`) is an
     object with ``connect(timeout)`` (pair, wait for the first finite measurement and buffer
     it as sample 0), ``wait_for(j, deadline_ns)`` and ``poll(until_ns)``, a ``buffer`` of
-    :class:`plant.hil_protocol.Packet` measurements keyed by trajectory sample, ``k0`` (the
+    :class:`link.udp.protocol.Packet` measurements keyed by trajectory sample, ``k0`` (the
     bench's sample number of trajectory sample 0), ``anchor`` and ``Ts_ns`` (the schedule),
     ``send(kind, index, value, basis, status) -> ns``, ``last_sequence`` (the number the
     bench will echo for the last command sent, or None if it cannot be known) and ``drops``
-    (:class:`plant.hil_protocol.DropCounters`). The caller opens and closes it.
+    (:class:`link.udp.protocol.DropCounters`). The caller opens and closes it.
 
     Parameters
     ----------

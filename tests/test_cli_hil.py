@@ -9,7 +9,7 @@ import pytest
 
 from mpc.cli import main
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_server import BenchServer
+from link.udp.server import BenchServer
 
 FILES = {"latency.png", "metrics.csv", "summary.md", "trajectory.csv", "trajectory.png"}
 

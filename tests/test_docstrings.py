@@ -32,9 +32,9 @@ PACKAGES = (
     "mpc.experiments.demo",
     "plant.checks",
     # hardware in the loop: modules not re-exported by their package
-    "plant.hil_protocol",
-    "plant.hil_server",
-    "plant.hil_proxy",
+    "link.udp.protocol",
+    "link.udp.server",
+    "link.udp.proxy",
     "mpc.experiments.hil",
     "mpc.experiments.hil_process",
     # the OPC UA link (issue 29)

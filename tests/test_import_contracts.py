@@ -27,7 +27,7 @@ def _lint(folder: Path) -> subprocess.CompletedProcess:
 def test_the_repository_keeps_every_import_contract():
     res = _lint(ROOT)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "0 broken" in res.stdout and "4 kept" in res.stdout
+    assert "0 broken" in res.stdout and "6 kept" in res.stdout
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,10 @@ def copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("mpc/dmc.py", "from .experiments import compare_controllers\n", "Inside mpc"),
         ("mpc/experiments/trials.py", "from .. import cli\n", "Inside mpc"),
         ("mpc/closed_loop.py", "from plant.cylinder import PneumaticCylinder\n", "plant protocol"),
-        ("plant/hil_valve.py", "from link.opcua import model\n", "Packages are layered"),
+        ("plant/params.py", "from link.opcua import model\n", "Packages are layered"),
+        ("plant/physics.py", "from link.udp import protocol\n", "plant imports no other package"),
+        ("mpc/remote.py", "from link.udp.server import BenchServer\n", "may import the link protocol only"),
+        ("mpc/closed_loop.py", "from link.udp import proxy\n", "may import the link protocol only"),
         ("link/opcua/bench.py", "from mpc.remote import run_link\n", "link package imports only plant"),
         ("link/opcua/model.py", "import identification\n", "link package imports only plant"),
     ],

@@ -1,8 +1,8 @@
 """The bench behind the OPC UA server, sample by sample and without sockets or clocks.
 
 :class:`Bench` holds a plant with the protocol ``step(u, Ts) -> mm`` and decides which
-command its valve gets, with the semantics of the UDP bench (:mod:`plant.hil_server`) and
-the same rule (:class:`plant.hil_valve.CommandRule`):
+command its valve gets, with the semantics of the UDP bench (:mod:`link.udp.server`) and
+the same rule (:class:`link.udp.valve.CommandRule`):
 
 * a written command is checked first: a non-finite value or one outside the command range
   (0-10 V) is refused (:class:`CommandRefused`, counted as ``NonFinite`` / ``OutOfRange``)
@@ -28,14 +28,14 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
-from plant.hil_valve import CommandRule
+from link.udp.valve import CommandRule
 
 from .model import FAULT_COUNTERS, RANGES, BenchStatus
 from ..errors import CHECKS, LinkTypeError, LinkValueError
 
 __all__ = ["BenchSettings", "Bench", "Snapshot", "CommandRefused"]
 
-_MIN_SPLIT = 1e-4  # s: the plant is never advanced by less than this (as plant.hil_server)
+_MIN_SPLIT = 1e-4  # s: the plant is never advanced by less than this (as link.udp.server)
 
 
 @dataclass(frozen=True)

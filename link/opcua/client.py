@@ -36,7 +36,7 @@ from typing import Any
 from asyncua import Client, ua
 from asyncua.crypto import security_policies
 
-from plant.hil_protocol import DropCounters, Kind, Packet, Status
+from link.udp.protocol import DropCounters, Kind, Packet, Status
 
 from .model import NAMESPACE_URI, node_id
 from .pki import Pki
@@ -304,7 +304,7 @@ class OpcUaLink:
 
         Parameters
         ----------
-        kind : plant.hil_protocol.Kind
+        kind : link.udp.protocol.Kind
             What to send.
         index : int, optional
             The measurement answered (informative).

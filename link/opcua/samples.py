@@ -2,7 +2,7 @@
 (control thread), and what a *fresh* sample is.
 
 Each ``Sample`` notification (:data:`link.opcua.model.SAMPLE_FIELDS`) becomes a
-:class:`plant.hil_protocol.Packet` (``value``: position, ``aux``: command in force, ``ref``:
+:class:`link.udp.protocol.Packet` (``value``: position, ``aux``: command in force, ``ref``:
 its number, ``NEUTRAL`` when the bench's own neutral is in force) stored under its trajectory
 sample ``j = index − k0``, where ``k0`` is the bench's sample number of trajectory sample 0.
 As :mod:`mpc.remote`'s UDP link does, the schedule's ``anchor`` is the earliest arrival seen,
@@ -21,7 +21,7 @@ import threading
 import time
 from typing import Any
 
-from plant.hil_protocol import DropCounters, Kind, Packet, Status
+from link.udp.protocol import DropCounters, Kind, Packet, Status
 
 __all__ = ["SampleBuffer"]
 
@@ -33,13 +33,13 @@ class SampleBuffer:
     ----------
     Ts_ns : int
         The bench's sampling period (ns).
-    drops : plant.hil_protocol.DropCounters
+    drops : link.udp.protocol.DropCounters
         Where ``late``, ``length`` and ``link_lost`` are counted.
 
     Attributes
     ----------
     buffer : dict
-        Trajectory sample -> :class:`plant.hil_protocol.Packet`.
+        Trajectory sample -> :class:`link.udp.protocol.Packet`.
     k0 : int or None
         Bench sample number of trajectory sample 0 (None before the first finite sample).
     anchor : int

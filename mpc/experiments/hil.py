@@ -1,8 +1,8 @@
 """Hardware in the loop on loopback: the bench server, the fault proxy and
 :func:`mpc.remote.run_remote` in one process, compared with the same controller in process.
 
-:func:`run_hil` starts a :class:`plant.hil_server.BenchServer` and a
-:class:`plant.hil_proxy.FaultProxy` in threads on 127.0.0.1 (ports from the OS unless
+:func:`run_hil` starts a :class:`link.udp.server.BenchServer` and a
+:class:`link.udp.proxy.FaultProxy` in threads on 127.0.0.1 (ports from the OS unless
 given), runs the controller over the link, stops both and runs a fresh controller of the
 same kind against a fresh bench with :func:`mpc.run_closed_loop` (the in-process
 baseline). The bench's own log gives the truth the controller could not see: the position
@@ -23,9 +23,9 @@ from typing import Any, Callable
 import numpy as np
 
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_protocol import MAX_SAMPLES, PacketCodec, check_link_period, new_key
-from plant.hil_proxy import FaultProxy
-from plant.hil_server import BenchServer
+from link.udp.protocol import MAX_SAMPLES, PacketCodec, check_link_period, new_key
+from link.udp.proxy import FaultProxy
+from link.udp.server import BenchServer
 
 from .._validation import check_real
 from ..closed_loop import Trajectory, run_closed_loop
@@ -97,7 +97,7 @@ class HILResult:
         (None when the server ran in another process).
     baseline : Trajectory or None
         The same controller in process (:func:`mpc.run_closed_loop`).
-    server : plant.hil_server.ServerReport or None
+    server : link.udp.server.ServerReport or None
         The server's counters and log (None when it ran in another process).
     proxy : dict
         Faults the proxy applied, per direction.
@@ -268,7 +268,7 @@ MIN_SAMPLES = 10
 
 def check_hil_duration(duration: Any, Ts: Any) -> float:
     """``duration`` as a float covering at least :data:`MIN_SAMPLES` samples of ``Ts`` and, with
-    the bench's margin of 1000 samples, at most :data:`plant.hil_protocol.MAX_SAMPLES`, or raise.
+    the bench's margin of 1000 samples, at most :data:`link.udp.protocol.MAX_SAMPLES`, or raise.
 
     Parameters
     ----------
@@ -316,7 +316,7 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
         Length of the run (s), at least 10 samples.
     Ts : float, optional
         Sampling period (s). Default 0.01.
-    to_server, to_client : plant.hil_proxy.Faults, optional
+    to_server, to_client : link.udp.proxy.Faults, optional
         Faults on commands and on measurements. Default none.
     seed : int, optional
         Seed of the proxy's faults. Default 0.
@@ -368,7 +368,7 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         Length of the run (s), at least 10 samples.
     Ts : float, optional
         Sampling period (s). Default 0.01.
-    to_server, to_client : plant.hil_proxy.Faults, optional
+    to_server, to_client : link.udp.proxy.Faults, optional
         Faults on commands and on measurements. Default none.
     seed : int, optional
         Seed of the proxy's faults. Default 0.
@@ -484,10 +484,10 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
 
     Returns
     -------
-    plant.hil_server.ServerReport
+    link.udp.server.ServerReport
     """
     if key is None and not insecure:
-        raise MPCValueError("key is required (the client needs it: plant.hil_key); insecure=True serves "
+        raise MPCValueError("key is required (the client needs it: link.udp.key); insecure=True serves "
                             "without authentication")
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
                       watchdog=watchdog, du_max=du_max, insecure=insecure)

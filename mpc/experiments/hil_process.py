@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_proxy import FaultProxy
-from plant.hil_server import BenchServer
+from link.udp.proxy import FaultProxy
+from link.udp.server import BenchServer
 
 __all__ = ["BenchProcess"]
 
@@ -74,10 +74,10 @@ class BenchProcess:
     Parameters
     ----------
     server_kw : dict
-        ``x0`` (m) and the keyword arguments of :class:`plant.hil_server.BenchServer`
+        ``x0`` (m) and the keyword arguments of :class:`link.udp.server.BenchServer`
         (``Ts``, ``key``, ``watchdog``, ``du_max``).
     proxy_kw : dict
-        Keyword arguments of :class:`plant.hil_proxy.FaultProxy` but ``upstream``.
+        Keyword arguments of :class:`link.udp.proxy.FaultProxy` but ``upstream``.
     max_samples : int
         Upper bound of the server's run (samples).
     """

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from link.opcua.samples import SampleBuffer
-from plant.hil_protocol import DropCounters
+from link.udp.protocol import DropCounters
 
 TS = 10_000_000   # 10 ms in ns
 

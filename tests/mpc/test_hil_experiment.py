@@ -10,7 +10,7 @@ import pytest
 
 from mpc.errors import MPCValueError
 from mpc.experiments.hil import make_controller, run_hil, write_report
-from plant.hil_proxy import Faults
+from link.udp.proxy import Faults
 
 
 def _ref(t):

@@ -20,9 +20,9 @@ from mpc import PD, ConstrainedDMC, StepResponse, BENCH_CONSTRAINTS
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.remote import LinkTimeoutError, RemoteTrajectory, run_remote
 from plant import CylinderParams, PneumaticCylinder
-from plant.hil_protocol import Kind, PacketCodec
-from plant.hil_proxy import FaultProxy, Faults
-from plant.hil_server import BenchServer
+from link.udp.protocol import Kind, PacketCodec
+from link.udp.proxy import FaultProxy, Faults
+from link.udp.server import BenchServer
 
 TS = 0.01
 KEY = b"r" * 32

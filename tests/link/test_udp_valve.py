@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant.hil_protocol import Status
-from plant.hil_valve import CommandRule
+from link.udp.protocol import Status
+from link.udp.valve import CommandRule
 
 DU = 0.5
 

@@ -1,7 +1,7 @@
 """The bench server: schedule, pairing, who may drive it, watchdog, BYE, what the valve gets.
 
 The security promises (an intruder that speaks first, wrong keys, replays, SAFE with any
-value) are asserted on a :class:`plant.hil_session.BenchSession` driven one call at a time:
+value) are asserted on a :class:`link.udp.session.BenchSession` driven one call at a time:
 no thread, socket or clock decides them. The socket tests are bounded in tries and time, and
 assert on what arrived (never on nothing arriving); ports come from the OS; servers are
 always stopped.
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from plant import CylinderParams, PneumaticCylinder
-from plant.errors import PlantTypeError, PlantValueError
-from plant.hil_protocol import Kind, PacketCodec, PacketError, Status
-from plant.hil_server import BenchServer
+from link.errors import LinkTypeError, LinkValueError
+from link.udp.protocol import Kind, PacketCodec, PacketError, Status
+from link.udp.server import BenchServer
 
 KEY = b"s" * 32
 TS = 0.01
@@ -103,20 +103,20 @@ def test_binds_loopback_with_an_os_port_authenticated_by_default_and_refuses_bad
     for bad in (dict(Ts=0.0), dict(Ts=1e-9), dict(Ts=5.0), dict(watchdog=0), dict(watchdog=10**9),
                 dict(port=70000), dict(u_range=(0.0, math.inf)), dict(u_neutral=11.0),
                 dict(key=KEY, insecure=True), dict(key=b"short")):
-        with pytest.raises(PlantValueError):
+        with pytest.raises(LinkValueError):
             BenchServer(_bench(), **bad)
-    with pytest.raises(PlantTypeError, match="plant"):
+    with pytest.raises(LinkTypeError, match="plant"):
         BenchServer(object())
 
 
 def test_run_lengths_are_bounded_before_any_work():
     # `hil serve --Ts 1e-9` used to run for ever; a run is at most MAX_SAMPLES samples
     with BenchServer(_bench()) as srv:
-        with pytest.raises(PlantValueError, match="max_samples"):
+        with pytest.raises(LinkValueError, match="max_samples"):
             srv.serve(max_samples=10**12)
-        with pytest.raises(PlantValueError, match="duration"):
+        with pytest.raises(LinkValueError, match="duration"):
             srv.serve(duration=1e12)
-        with pytest.raises(PlantValueError, match="duration"):
+        with pytest.raises(LinkValueError, match="duration"):
             srv.serve(duration=-1.0)
 
 
@@ -338,7 +338,7 @@ def test_slew_limit_clips_each_command_against_the_previous_sample():
         sock.close()
     assert rep.applied == (5.5, 5.7) and rep.slew_limited == 1
     assert max(abs(b - a) for a, b in zip(rep.u[:-1], rep.u[1:])) <= 0.5 + 1e-12
-    with pytest.raises(PlantValueError, match="du_max"):
+    with pytest.raises(LinkValueError, match="du_max"):
         BenchServer(_bench(), du_max=0.0)
 
 

@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from plant.errors import PlantValueError
-from plant.hil_protocol import Kind, PacketCodec, PacketError
-from plant.hil_proxy import FaultProxy, Faults, _Direction
+from link.errors import LinkValueError
+from link.udp.protocol import Kind, PacketCodec, PacketError
+from link.udp.proxy import FaultProxy, Faults, _Direction
 
 KEY = b"p" * 32
 
@@ -82,11 +82,11 @@ def test_duplicates_and_reorders_are_counted():
 
 
 def test_bad_rates_are_refused_by_name():
-    with pytest.raises(PlantValueError, match="loss"):
+    with pytest.raises(LinkValueError, match="loss"):
         Faults(loss=1.5)
-    with pytest.raises(PlantValueError, match="jitter_ms"):
+    with pytest.raises(LinkValueError, match="jitter_ms"):
         Faults(jitter_ms=-1.0)
-    with pytest.raises(PlantValueError, match="stuck_samples"):
+    with pytest.raises(LinkValueError, match="stuck_samples"):
         Faults(stuck_samples=0)
 
 
@@ -151,7 +151,7 @@ def _last_sender(server, client, proxy):
 
 
 def test_cut_after_is_checked():
-    with pytest.raises(PlantValueError, match="cut_after"):
+    with pytest.raises(LinkValueError, match="cut_after"):
         FaultProxy(("127.0.0.1", 9), cut_after=-1.0)
 
 

@@ -10,8 +10,8 @@ import zlib
 
 import pytest
 
-from plant.errors import PlantTypeError, PlantValueError
-from plant.hil_protocol import (MAGIC, VERSION, DropCounters, Kind, PacketCodec, PacketError,
+from link.errors import LinkTypeError, LinkValueError
+from link.udp.protocol import (MAGIC, VERSION, DropCounters, Kind, PacketCodec, PacketError,
                                 SequenceFilter, Status)
 
 KEY = b"k" * 32
@@ -115,9 +115,9 @@ def test_wrong_key_missing_key_and_unexpected_key_are_auth_failures():
 
 
 def test_bad_keys_are_refused_by_name():
-    with pytest.raises(PlantValueError, match="key"):
+    with pytest.raises(LinkValueError, match="key"):
         PacketCodec(b"short")
-    with pytest.raises(PlantTypeError, match="key"):
+    with pytest.raises(LinkTypeError, match="key"):
         PacketCodec("a string key of some length")   # type: ignore[arg-type]
 
 
@@ -136,7 +136,7 @@ def test_drop_counters_count_by_reason():
 
 
 def test_the_session_key_is_bound_to_the_challenge_and_numbering_goes_on():
-    from plant.hil_protocol import session_key
+    from link.udp.protocol import session_key
 
     master = PacketCodec(KEY)
     master.encode(Kind.HELLO)
@@ -149,16 +149,16 @@ def test_the_session_key_is_bound_to_the_challenge_and_numbering_goes_on():
         with pytest.raises(PacketError) as info:
             other.decode(data)
         assert info.value.reason == "auth"
-    with pytest.raises(PlantValueError, match="unkeyed"):
+    with pytest.raises(LinkValueError, match="unkeyed"):
         PacketCodec().for_session(7)
 
 
 @pytest.mark.parametrize("Ts", [0.0, 1e-9, 5e-4, 2.0, float("nan"), True, "0.01"])
 def test_link_sampling_periods_and_run_lengths_are_bounded(Ts):
-    from plant.hil_protocol import check_link_period, check_link_samples
+    from link.udp.protocol import check_link_period, check_link_samples
 
-    with pytest.raises(PlantValueError, match=r"Ts must be a sampling period in \[0.001, 1\] s"):
+    with pytest.raises(LinkValueError, match=r"Ts must be a sampling period in \[0.001, 1\] s"):
         check_link_period(Ts)
     assert check_link_period(0.01) == 0.01
-    with pytest.raises(PlantValueError, match=r"n must be a number of samples in \[1, 10000000\]"):
+    with pytest.raises(LinkValueError, match=r"n must be a number of samples in \[1, 10000000\]"):
         check_link_samples("n", 10**8)
