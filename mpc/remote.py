@@ -53,8 +53,8 @@ from typing import Any
 
 import numpy as np
 
-from link.udp.protocol import (DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status,
-                                check_link_period, check_link_samples)
+from link.udp.protocol import (DEFAULT_COPIES, DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter,
+                               Status, check_copies, check_link_period, check_link_samples)
 
 from .heap import frozen_heap
 from ._validation import check_positive_int, check_real
@@ -170,8 +170,9 @@ class RemoteTrajectory(Trajectory):
 class _Link:
     """The client's socket: pairing, the measurement buffer, the anchor and the counters."""
 
-    def __init__(self, address: tuple[str, int], key: bytes | None, Ts: float) -> None:
+    def __init__(self, address: tuple[str, int], key: bytes | None, Ts: float, copies: int = DEFAULT_COPIES) -> None:
         self.server = (str(address[0]), int(address[1]))
+        self.copies = copies
         self.master = self.codec = PacketCodec(key)
         self.nonce: int | None = None          # the bench's challenge, once answered
         self.seq = SequenceFilter()
@@ -188,11 +189,12 @@ class _Link:
     def send(self, kind: Kind, index: int = 0, value: float = 0.0, basis: float = 0.0,
              status: int = 0) -> int:
         ref = self.nonce or 0 if kind is Kind.HELLO else 0
-        try:
-            self.sock.sendto(self.codec.encode(kind, index=index, value=value, aux=basis, ref=ref, status=status),
-                             self.server)
-        except OSError:
-            self.drops.add("send_error")
+        data = self.codec.encode(kind, index=index, value=value, aux=basis, ref=ref, status=status)
+        for _ in range(self.copies):             # redundant sending (link.udp.protocol)
+            try:
+                self.sock.sendto(data, self.server)
+            except OSError:
+                self.drops.add("send_error")
         return time.monotonic_ns()
 
     def connect(self, timeout: float) -> None:
@@ -248,8 +250,9 @@ class _Link:
         if pkt.kind is not Kind.MEASUREMENT:
             self.drops.add("kind")
             return
-        if not self.seq.accept(pkt.sequence):
-            self.drops.add("stale")
+        rejected = self.seq.rejection(pkt.sequence)
+        if rejected is not None:
+            self.drops.add(rejected)         # "duplicate": a redundant copy
             return
         if self.k0 is None:
             if not math.isfinite(pkt.value):
@@ -338,6 +341,7 @@ def run_remote(
     connect_timeout: float = 2.0,
     label: str | None = None,
     insecure: bool = False,
+    copies: int = DEFAULT_COPIES,
 ) -> RemoteTrajectory:
     """Run ``controller`` against the bench server at ``address`` (module docstring).
 
@@ -378,6 +382,9 @@ def run_remote(
     insecure : bool, optional
         Run without authentication (CRC32 only, against a bench served with
         ``insecure=True``); logs a warning. Default False: ``key`` is required.
+    copies : int, optional
+        Copies of every packet sent, in [1, 8] (redundant sending,
+        :mod:`link.udp.protocol`). Default 2.
 
     Returns
     -------
@@ -391,8 +398,9 @@ def run_remote(
     """
     Ts = _check_args(controller, Ts, wait, u_safe, max_losses, connect_timeout)[0]
     key = _check_key(key, insecure)
+    copies = check_copies(copies, MPCValueError)
     check_link_samples("duration / Ts", _resolve_duration(reference, duration, Ts), MPCValueError)   # before the socket
-    link = _Link(address, key, Ts)
+    link = _Link(address, key, Ts, copies)
     try:
         return run_link(controller, link, reference, duration, Ts=Ts, max_losses=max_losses, wait=wait,
                         u_safe=u_safe, y_range=y_range, preview=preview, connect_timeout=connect_timeout,

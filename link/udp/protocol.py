@@ -48,8 +48,17 @@ short or too long (``length``), has another magic (``magic``) or version (``vers
 unknown kind (``kind``), a bad CRC (``crc``), a missing or wrong HMAC (``auth``: a keyed
 receiver accepts no CRC packet, an unkeyed one no HMAC packet), and, through
 :class:`SequenceFilter`, a sequence number not above the last accepted one from that sender
-(``stale``: duplicates and replays). Values are decoded as they are; whether a NaN may
-reach a valve or a controller is the receiver's decision.
+(``stale``: replays and copies overtaken; ``duplicate``: the last accepted one again).
+Values are decoded as they are; whether a NaN may reach a valve or a controller is the
+receiver's decision.
+
+Redundant sending. Either end sends every datagram ``copies`` times (default
+:data:`DEFAULT_COPIES`), the same bytes, so the same sequence number: the receiver takes
+the first copy that arrives and drops the others as ``duplicate``. On a link that loses
+packets independently at a rate ``q`` a sample's measurement or command is then lost at
+``q**copies``, and the first of the copies' delays counts. A lost command costs more than a
+late one: the valve holds the previous command for the whole sample and, under a slew
+limit, the move is never caught up (``docs/hil.md``).
 """
 
 from __future__ import annotations
@@ -69,7 +78,7 @@ from ..errors import LinkTypeError, LinkValueError
 
 __all__ = ["MAGIC", "VERSION", "Kind", "Status", "Packet", "PacketError", "PacketCodec", "SequenceFilter",
            "DropCounters", "new_key", "session_key", "TS_RANGE", "MAX_SAMPLES", "check_link_period",
-           "check_link_samples"]
+           "check_link_samples", "DEFAULT_COPIES", "MAX_COPIES", "check_copies"]
 
 MAGIC = b"PMPC"
 VERSION = 2
@@ -246,6 +255,27 @@ class DropCounters:
         return dict(sorted(self._c.items()))
 
 
+#: Copies of every datagram an end sends by default (redundant sending, module docstring),
+#: and the most accepted.
+DEFAULT_COPIES = 2
+MAX_COPIES = 8
+
+
+def check_copies(copies: object, error: type[ValueError] = LinkValueError) -> int:
+    """``copies`` as an int in [1, :data:`MAX_COPIES`], or raise ``error``.
+
+    Parameters
+    ----------
+    copies : int
+        Copies of every datagram to send.
+    error : type, optional
+        The ``ValueError`` subclass to raise. Default :class:`~link.errors.LinkValueError`.
+    """
+    if isinstance(copies, bool) or not isinstance(copies, int) or not 1 <= copies <= MAX_COPIES:
+        raise error(f"copies must be an integer in [1, {MAX_COPIES}], got {copies!r}")
+    return copies
+
+
 class SequenceFilter:
     """Accept a sequence number only if it is above the last accepted one (replay and
     duplicate rejection, per sender)."""
@@ -261,10 +291,22 @@ class SequenceFilter:
         sequence : int
             Sequence number of a decoded packet.
         """
+        return self.rejection(sequence) is None
+
+    def rejection(self, sequence: int) -> str | None:
+        """:meth:`accept` with the drop-counter reason: None (fresh, now the last accepted),
+        ``"duplicate"`` (the last accepted one again: a redundant copy, or a replay of it)
+        or ``"stale"`` (older: a replay or a copy overtaken).
+
+        Parameters
+        ----------
+        sequence : int
+            Sequence number of a decoded packet.
+        """
         if self.last is not None and sequence <= self.last:
-            return False
+            return "duplicate" if sequence == self.last else "stale"
         self.last = sequence
-        return True
+        return None
 
 
 class PacketCodec:

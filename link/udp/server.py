@@ -37,7 +37,8 @@ import time
 from typing import Any
 
 from ..errors import LinkTypeError, LinkValueError
-from .protocol import MAX_SAMPLES, PacketCodec, check_link_period, check_link_samples, new_key
+from .protocol import (DEFAULT_COPIES, MAX_SAMPLES, PacketCodec, check_copies, check_link_period, check_link_samples,
+                       new_key)
 from .session import BenchSession, ServerReport
 from .valve import CommandRule
 
@@ -86,12 +87,16 @@ class BenchServer:
     insecure : bool, optional
         Serve without authentication (CRC32 only; the first valid ``HELLO`` pairs); logs a
         warning. Default False. Not together with ``key``.
+    copies : int, optional
+        Copies of every measurement sent, in [1, 8] (redundant sending,
+        :mod:`link.udp.protocol`). Default 2.
     """
 
     def __init__(self, plant: Any, Ts: float = 0.01, *, host: str = "127.0.0.1", port: int = 0,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
                  u_neutral: float = 5.0, watchdog: int | None = 10, du_max: float | None = None,
-                 u_range: tuple[float, float] = (0.0, 10.0), insecure: bool = False) -> None:
+                 u_range: tuple[float, float] = (0.0, 10.0), insecure: bool = False,
+                 copies: int = DEFAULT_COPIES) -> None:
         if not callable(getattr(plant, "step", None)):
             raise LinkTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
         self.Ts = check_link_period(Ts)
@@ -114,6 +119,7 @@ class BenchServer:
         else:
             logger.warning("bench server without authentication (insecure=True): the first local "
                            "HELLO owns the bench")
+        self.copies = check_copies(copies)
         self.du_max = None if du_max is None else float(du_max)
         self.u_range = (lo, hi)
         self.plant = plant
@@ -259,7 +265,8 @@ class _Run:
 
     def _send(self, data: bytes | None) -> None:
         if data is not None:
-            self._sendto(data, self.session.peer)
+            for _ in range(self.srv.copies):         # redundant sending (link.udp.protocol)
+                self._sendto(data, self.session.peer)
 
     def _sendto(self, data: bytes, addr: Any) -> None:
         try:

@@ -12,7 +12,8 @@ run's nonce, and the sender of a ``HELLO`` that carries it under the session key
 peer; every later packet must be signed with the session key. Without a key (``insecure``)
 the sender of the first valid ``HELLO`` pairs. Datagrams from any other address than the
 peer's are dropped (``foreign``) before they are decoded; a sequence number not above the
-peer's last one is dropped (``stale``: duplicates and replays); a non-finite command that is
+peer's last one is dropped (``duplicate``: the last one again, a redundant copy; ``stale``:
+older, replays); a non-finite command that is
 not a safe stop is dropped (``value``) and never reaches the plant; which command the valve
 gets is :class:`link.udp.valve.CommandRule`'s decision. A ``BYE`` from the peer ends the run.
 """
@@ -188,8 +189,9 @@ class BenchSession:
         pkt = self._decode(data, addr)
         if pkt is None:
             return True
-        if not self.seq.accept(pkt.sequence):
-            self.drops.add("stale")
+        rejected = self.seq.rejection(pkt.sequence)
+        if rejected is not None:
+            self.drops.add(rejected)
             return True
         if pkt.kind is Kind.BYE:
             return False

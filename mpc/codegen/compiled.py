@@ -37,7 +37,7 @@ def _load_private_copy(so: Path) -> ctypes.CDLL:
     for name, res, args in (("pmpc_init", i, []), ("pmpc_reset", i, [d]), ("pmpc_step", i, [d, d, pd]),
                             ("pmpc_step_preview", i, [d, pd, pd]), ("pmpc_u_prev", d, []),
                             ("pmpc_horizon", i, []), ("pmpc_last_path", i, []), ("pmpc_last_iterations", i, []),
-                            ("pmpc_step_value", d, [d, d]),
+                            ("pmpc_step_value", d, [d, d]), ("pmpc_set_applied", i, [d]),
                             ("pmpc_path_count", ctypes.c_long, [i])):
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
@@ -60,6 +60,8 @@ class CompiledController:
         Prediction horizon (length of a setpoint vector ``w``).
     u0 : float
         The command the controller was generated with (``reset()`` default).
+    Ts : float
+        Sampling period of its model (s).
     kind : str
         ``"DMC"`` or ``"ConstrainedDMC"``.
     qp_solver : str or None
@@ -90,6 +92,7 @@ class CompiledController:
         self.p: int = int(meta["p"])
         self.m: int = int(meta["m"])
         self.u0: float = float(meta["u0"])
+        self.Ts: float = float(meta["Ts"])
         self.qp_solver: str | None = meta.get("qp_solver")
         self.qp_max_iter: int | None = meta.get("qp_max_iter")
         self._lib = _load_private_copy(so)
@@ -138,6 +141,30 @@ class CompiledController:
         u = self.u0 if u0 is None else check_real("u0", u0)
         if self._lib.pmpc_reset(u) != _OK:
             raise MPCValueError(f"u0 must be finite and within the controller's command limits, got {u}")
+
+    def set_applied(self, u: float) -> None:
+        """Tell the controller the command the plant really has, when it is not the one the
+        last :meth:`step` returned (a command lost over a link: the plant held the one
+        before); :meth:`mpc.DMC.set_applied` in C (``pmpc_set_applied``).
+
+        The last move of the history becomes the one that brings the command to ``u`` and
+        the recursive free-response state is corrected by ``c·δ`` (eqs 15-16), so the next
+        :meth:`step` predicts from what the plant received and departs from ``u`` (its slew
+        limit included). Before the first step ``u`` becomes the initial command.
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V), finite and within the command limits.
+
+        Raises
+        ------
+        MPCValueError
+            ``u`` not finite or outside the command limits; the state is unchanged.
+        """
+        u = check_real("u", u)
+        if self._lib.pmpc_set_applied(u) != _OK:
+            raise MPCValueError(f"u must be finite and within the controller's command limits, got {u}")
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample: measurement ``y`` [mm], setpoint ``w`` (scalar or length ``p``) [mm];

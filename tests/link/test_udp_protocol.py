@@ -11,7 +11,7 @@ import zlib
 import pytest
 
 from link.errors import LinkTypeError, LinkValueError
-from link.udp.protocol import (MAGIC, VERSION, DropCounters, Kind, PacketCodec, PacketError,
+from link.udp.protocol import (MAGIC, VERSION, DropCounters, check_copies, Kind, PacketCodec, PacketError,
                                 SequenceFilter, Status)
 
 KEY = b"k" * 32
@@ -124,6 +124,15 @@ def test_bad_keys_are_refused_by_name():
 def test_sequence_filter_rejects_duplicates_and_replays():
     f = SequenceFilter()
     assert [f.accept(s) for s in (1, 2, 2, 5, 3, 6)] == [True, True, False, True, False, True]
+    g = SequenceFilter()
+    assert [g.rejection(s) for s in (1, 2, 2, 5, 3, 5, 6)] == [None, None, "duplicate", None, "stale", "duplicate",
+                                                               None]
+
+
+@pytest.mark.parametrize("bad", [0, 9, 1.5, True, "2", None])
+def test_copies_outside_1_to_8_are_refused_by_name(bad):
+    with pytest.raises(LinkValueError, match="copies must be an integer in \\[1, 8\\]"):
+        check_copies(bad)
 
 
 def test_drop_counters_count_by_reason():

@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 import socket
 import time
+import weakref
 
 import numpy as np
 import pytest
 
 from plant import CylinderParams, PneumaticCylinder
 from link.errors import LinkTypeError, LinkValueError
-from link.udp.protocol import Kind, PacketCodec, PacketError, Status
+from link.udp.protocol import Kind, PacketCodec, PacketError, SequenceFilter, Status
 from link.udp.server import BenchServer
 
 KEY = b"s" * 32
@@ -34,9 +35,14 @@ def _socket():
     return s
 
 
+_FRESH: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # per codec: the server sends each datagram twice
+
+
 def _packets(sock, codec, n, kind=Kind.MEASUREMENT, timeout=5.0):
-    """Up to ``n`` decoded packets of ``kind``, within ``timeout`` seconds."""
+    """Up to ``n`` decoded packets of ``kind`` (each once: the redundant copies dropped, as
+    the client drops them), within ``timeout`` seconds (a guard against a hang only)."""
     out, end = [], time.monotonic() + timeout
+    fresh = _FRESH.setdefault(codec, SequenceFilter())
     while len(out) < n and time.monotonic() < end:
         try:
             data, _ = sock.recvfrom(2048)
@@ -46,7 +52,7 @@ def _packets(sock, codec, n, kind=Kind.MEASUREMENT, timeout=5.0):
             pkt = codec.decode(data)
         except PacketError:
             continue
-        if pkt.kind is kind:
+        if pkt.kind is kind and fresh.accept(pkt.sequence):
             out.append(pkt)
     return out
 
@@ -210,7 +216,7 @@ def test_every_command_the_valve_gets_lies_in_the_range_and_the_slew_limit():
 
 
 def test_replays_within_a_run_and_of_an_earlier_run_never_change_the_command():
-    """A replayed command is stale; a whole earlier run replayed (its HELLOs and commands,
+    """A replayed command is dropped (a copy of the last one: ``duplicate``); a whole earlier run replayed (its HELLOs and commands,
     correctly signed under that run's session key) pairs no one and applies nothing."""
     old = _session()
     old_codec, master = _pair(old), PacketCodec(KEY)
@@ -230,7 +236,7 @@ def test_replays_within_a_run_and_of_an_earlier_run_never_change_the_command():
     new.sample(2)
     rep = new.report("stop")
     assert rep.applied == (6.0,) and set(rep.u) == {6.0}
-    assert rep.drops == {"auth": 11, "stale": 1}          # the old run's packets fail this run's key
+    assert rep.drops == {"auth": 11, "duplicate": 1}      # the old run's packets fail this run's key
     assert rep.challenges == 2                            # the replayed HELLO got a challenge, nothing more
 
 

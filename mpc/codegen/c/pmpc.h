@@ -11,6 +11,10 @@
  *   pmpc_step_preview(y, w, &u)     the same with w[0..PMPC_P-1] = w(t+1..t+p)
  *   pmpc_step_value(y, w)           pmpc_step returning u, or NaN when it rejects its
  *                                   arguments (one call, no pointer: for bindings)
+ *   pmpc_set_applied(u)             the command the plant really has [V] when it is not
+ *                                   the last one returned (a command lost over a link):
+ *                                   the last move of the history ends at u, and the next
+ *                                   step departs from it (its slew limit included)
  *
  * Every call returns PMPC_OK, or PMPC_EBADARG for a non-finite argument (or u0 outside
  * the command range) and then leaves the state unchanged.
@@ -40,6 +44,7 @@ int pmpc_reset(double u0);
 int pmpc_step(double y, double w, double *u);
 int pmpc_step_preview(double y, const double *w, double *u);
 double pmpc_step_value(double y, double w);
+int pmpc_set_applied(double u);
 
 double pmpc_u_prev(void);      /* the last applied command [V] */
 int pmpc_horizon(void);        /* prediction horizon p (length of w in pmpc_step_preview) */

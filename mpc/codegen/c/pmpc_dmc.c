@@ -40,6 +40,25 @@ int pmpc_reset(double u0)
     return PMPC_OK;
 }
 
+int pmpc_set_applied(double u)
+{   /* DMC.set_applied: the last move ends at u; the state it entered corrected by c*delta */
+    double delta, *M;
+    int k;
+    if (!isfinite(u) || u < pmpc_u_min || u > pmpc_u_max)
+        return PMPC_EBADARG;
+    delta = u - u_now;
+    if (delta == 0.0)
+        return PMPC_OK;
+    if (has_prev) {   /* before the first step u is just the new initial command */
+        M = Mb[live];
+        for (k = 0; k <= PMPC_L; ++k)
+            M[k] += pmpc_c[k] * delta;
+        M[PMPC_L + 1] = M[PMPC_L];
+    }
+    u_now = u;
+    return PMPC_OK;
+}
+
 int pmpc_init(void) { return pmpc_reset(pmpc_u0); }
 double pmpc_u_prev(void) { return u_now; }
 int pmpc_horizon(void) { return PMPC_P; }
