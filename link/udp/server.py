@@ -206,6 +206,17 @@ class BenchServer:
         self._thread.start()
         return self
 
+    def join(self) -> ServerReport | None:
+        """Wait until a :meth:`start`-ed run ends by itself (its sample count or duration, or
+        the peer's ``BYE``) and return its report; :meth:`stop` then closes the socket. A run
+        started without a limit ends only on a ``BYE``: give it one.
+
+        A test waits here for a bounded count of samples rather than for a time.
+        """
+        if self._thread is not None:
+            self._thread.join()
+        return self._report
+
     def stop(self, timeout: float = 2.0) -> ServerReport | None:
         """End a running :meth:`serve`, join the thread, close the socket; return the report.
 
