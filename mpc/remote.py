@@ -14,7 +14,8 @@ sample it waits at most ``wait·Ts`` past the expected arrival; then
    ``set_applied(u)`` hook before anything else, when it differs from the controller's own
    last command: a lost or refused command then corrupts neither the slew limit (taken
    from what the valve has) nor the model history (DMC's free response records what the
-   plant received);
+   plant received). An echo in a measurement expected before the last command was sent
+   (the client behind its samples) predates that command and is not fed back;
 2. the measurement (or its absence) goes through a :class:`~mpc.measurement_guard.LinkGuard`:
    a missing or invalid sample is replaced by the model's prediction (DMC family) or the
    last value, and counted;
@@ -133,7 +134,8 @@ class RemoteTrajectory(Trajectory):
         command sent; ``y`` is the measurement that was not used).
     applied : numpy.ndarray or None
         Per sample: the command the bench echoed as in force when it measured (V), NaN
-        where no measurement arrived.
+        where no measurement arrived or where it was expected before the last command was
+        sent (the echo predates that command: not fed back).
     basis : numpy.ndarray or None
         Per sample: the command in force the move sent departs from (V; the echo when it
         arrived, else the controller's own last command). A controller that keeps its
@@ -487,11 +489,20 @@ class _Feedback:
         self.hook = hook if callable(hook) else None
         self.belief = u_init
         self.sent_seq: int | None = None          # the last command sent, until an echo answers it
+        self.sent_ns: int | None = None           # when it was sent
         self.corrections = self.not_applied = 0
 
-    def receive(self, pkt: Packet | None) -> float:
-        """Take the echo of a measurement (None: none arrived); returns it (NaN if none)."""
+    def receive(self, pkt: Packet | None, expected_ns: int) -> float:
+        """Take the echo of a measurement (None: none arrived) expected at ``expected_ns``;
+        returns it, or NaN if none arrived or it predates the last command sent.
+
+        A measurement expected before the last command was even sent was taken before that
+        command could reach the bench (a client behind its samples): its echo says nothing
+        about whether the command was applied, and is not fed back.
+        """
         if pkt is None or not math.isfinite(pkt.aux):
+            return math.nan
+        if self.sent_ns is not None and self.sent_ns >= expected_ns:
             return math.nan
         if self.sent_seq is not None and pkt.ref != self.sent_seq:
             self.not_applied += 1
@@ -511,8 +522,9 @@ class _Feedback:
             return float(u)
         return self.belief
 
-    def sent(self, u: float, sequence: int) -> None:
-        self.belief, self.sent_seq = u, sequence
+    def sent(self, u: float, sequence: int, t_ns: int) -> None:
+        """Record the command sent (``u``), its packet's sequence number and when."""
+        self.belief, self.sent_seq, self.sent_ns = u, sequence, t_ns
 
 
 def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
@@ -529,7 +541,7 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
         if j >= n:
             break
         pkt = link.wait_for(j, link.anchor + j * Ts_ns + int(wait * Ts_ns))
-        applied = fb.receive(pkt)                 # before the guard: its estimate uses the history
+        applied = fb.receive(pkt, link.anchor + j * Ts_ns)   # before the guard: its estimate uses the history
         y_raw = None if pkt is None else pkt.value
         y = guard.admit(y_raw)
         wk = ref(j)
@@ -551,7 +563,7 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
                 u = basis
             y_last = y
         t_sent = link.send(Kind.COMMAND, link.k0 + j, u, basis)
-        fb.sent(u, link.last_sequence)
+        fb.sent(u, link.last_sequence, t_sent)
         late = t_sent - (link.anchor + (j + 1) * Ts_ns)
         rec["misses"] += int(late > 0)
         _record(rec, y_last, u, wk, st, t_sent - link.anchor - j * Ts_ns, not guard.is_valid(y_raw),

@@ -83,7 +83,7 @@ def test_run_drives_a_served_bench_through_the_proxy(tmp_path, config_home):
     try:
         rc = main(["hil", "run", "--port", str(srv.address[1]), "--controller", "pd", "--duration", "0.5",
                    "--loss", "0.1", "--jitter-ms", "2", "--no-baseline", "--out", str(tmp_path), "-q"])
-        t.join(3.0)                                  # the client's BYE ends the server
+        t.join()               # the client's BYE ends the server (at the latest its 1000 samples)
     finally:
         srv.stop()
     assert rc == 0 and srv.report.ended_by == "bye"
@@ -107,7 +107,7 @@ def test_keys_come_from_a_private_file_and_a_short_or_readable_one_is_refused(tm
     try:
         rc = main(["hil", "run", "--port", str(srv.address[1]), "--controller", "pd", "--duration", "0.3",
                    "--key-file", str(good), "--no-baseline", "--out", str(tmp_path / "k"), "-q"])
-        t.join(3.0)
+        t.join()               # the client's BYE ends the server (at the latest its 1000 samples)
     finally:
         srv.stop()
     assert rc == 0 and srv.report.ended_by == "bye" and srv.report.drops.get("auth", 0) == 0

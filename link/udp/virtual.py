@@ -69,8 +69,8 @@ class VirtualLink:
     u_range : tuple of float, optional
         The bench's command range (V). Default ``(0.0, 10.0)``.
     compute : float, optional
-        The controller's computing time per command in virtual time (s), in [0, Ts).
-        Default 0.
+        The controller's computing time per command in virtual time (s), in [0, 1): more
+        than ``Ts`` makes the client fall behind (it skips to the newest sample). Default 0.
     transport : float, optional
         Delay of every datagram on top of the faults' (s), in [0, Ts). Default 0.
     copies : int, optional
@@ -93,9 +93,9 @@ class VirtualLink:
                  copies: int = DEFAULT_COPIES) -> None:
         Ts = check_link_period(Ts)
         self.copies = check_copies(copies)
-        for name, v in (("compute", compute), ("transport", transport)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < Ts:
-                raise LinkValueError(f"{name} must be a number of seconds in [0, Ts = {Ts:g}), got {v!r}")
+        for name, v, top in (("compute", compute, 1.0), ("transport", transport, Ts)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < top:
+                raise LinkValueError(f"{name} must be a number of seconds in [0, {top:g}), got {v!r}")
         self.Ts_ns = int(round(Ts * 1e9))
         self.compute_ns, self.transport_ns = int(round(compute * 1e9)), int(round(transport * 1e9))
         rule = CommandRule(u_neutral, du_max, u_range)
@@ -134,8 +134,9 @@ class VirtualLink:
         return self.buffer.pop(j, None)
 
     def poll(self, until_ns: int, want: int | None = None) -> None:
-        """Advance the clock event by event to ``until_ns`` (never back), or until sample
-        ``want`` has arrived."""
+        """Advance the clock event by event to ``until_ns`` (never back: what is due by now
+        is delivered whatever ``until_ns``), or until sample ``want`` has arrived."""
+        until_ns = max(until_ns, self.now_ns)
         while not (want is not None and want in self.buffer):
             nxt = self._next_event()
             if nxt > until_ns:

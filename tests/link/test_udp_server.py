@@ -322,9 +322,7 @@ def test_bye_from_the_peer_ends_the_run():
     try:
         codec, _ = _paired(srv, sock)
         sock.sendto(codec.encode(Kind.BYE), srv.address)
-        end = time.monotonic() + 5.0
-        while srv.report is None and time.monotonic() < end:
-            time.sleep(0.01)
+        srv.join()                       # bounded by max_samples, not by a time
     finally:
         rep = srv.stop()
         sock.close()

@@ -85,9 +85,23 @@ def test_copies_make_a_lost_command_rare_and_are_dropped_as_duplicates():
         assert np.all(moves <= BENCH_CONSTRAINTS.du_max + 1e-9)          # the valve keeps the slew limit
 
 
-@pytest.mark.parametrize("bad", [dict(compute=0.01), dict(transport=-1e-3), dict(copies=0), dict(copies=9),
+@pytest.mark.parametrize("bad", [dict(compute=1.0), dict(transport=0.01), dict(transport=-1e-3), dict(copies=0), dict(copies=9),
                                  dict(Ts=0.0)])
 def test_bad_settings_are_refused_by_name(bad):
     name = next(iter(bad))
     with pytest.raises(LinkValueError, match=name):
         VirtualLink(_bench(), **{"Ts": TS, **bad})
+
+
+def test_a_controller_slower_than_ts_skips_to_the_newest_sample_and_the_bench_does_not_run_ahead():
+    """2.5 samples of computing per command: the client skips to the newest measurement each
+    time, and its commands answer recent samples (the bench ends a few samples past the
+    client's last one; on the real link this depends on the host's load)."""
+    tr, rep = _run(lambda: PD(kp=0.1, u0=5.0, u_min=0.0, u_max=10.0, Ts=TS), duration=0.4, compute=0.025)
+    assert tr.t.size == 40
+    steps = np.flatnonzero(~tr.skipped)
+    assert set(np.diff(steps).tolist()) == {2, 3}      # a step every 2.5 samples, the others skipped
+    assert tr.link.skipped == int(np.sum(tr.skipped)) == 40 - steps.size
+    assert tr.deadline_misses >= tr.link.skipped
+    assert len(rep.applied) == steps.size and rep.drops.get("basis", 0) == 0     # late, from an unchanged basis
+    assert rep.samples <= tr.link.first_index + 40 + 3

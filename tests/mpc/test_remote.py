@@ -65,7 +65,8 @@ def _server(key=KEY, watchdog=10, max_samples=600):
     try:
         yield srv
     finally:
-        srv.stop(timeout=3.0)
+        srv.join()           # the run's own end (the client's BYE, or max_samples): no time limit
+        srv.stop()
 
 
 @contextlib.contextmanager
@@ -145,10 +146,8 @@ def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
     with _server(watchdog=5, max_samples=300) as srv, _proxy(srv) as prx:
         holder["proxy"] = prx
         tr = run_remote(ctl, prx.address, lambda t: 200.0, duration=3.0, Ts=TS, key=KEY, max_losses=5)
-        end = time.monotonic() + 30.0            # the bench runs its 300 samples out on its own, so
-        while srv.report is None and time.monotonic() < end:    # that its watchdog has had the time
-            time.sleep(0.05)
-    rep = srv.report
+        rep = srv.join()                 # the bench runs its 300 samples out on its own (no BYE reaches
+    # it through the cut link), so that its watchdog has acted
     assert tr.link.safe_stop and tr.link.safe_stop_sample == tr.t.size - 1
     last_valid = int(np.flatnonzero(~tr.substituted & ~tr.skipped)[-1])
     assert tr.link.safe_stop_sample - last_valid == 5
@@ -160,16 +159,49 @@ def test_a_cut_link_ends_in_a_safe_stop_within_max_losses_on_both_sides():
     assert np.all(rep.u[a + 5:] == 5.0) and rep.u[a + 4] == rep.applied[-1]
 
 
+class _Judged:
+    """Counts the datagrams the bench has judged from one address (wraps its session's
+    packet handler): a test waits for a count of packets, never for a time."""
+
+    def __init__(self, address):
+        self.address, self.n, self.cond = address, 0, threading.Condition()
+
+    def server(self, **kw):
+        judged = self
+
+        class Counting(BenchServer):
+            def session(self):
+                sess = super().session()
+                handle = sess.handle
+
+                def counted(data, addr, k, now=None):
+                    alive = handle(data, addr, k, now)
+                    if addr == judged.address:
+                        with judged.cond:
+                            judged.n += 1
+                            judged.cond.notify_all()
+                    return alive
+
+                sess.handle = counted
+                return sess
+
+        return Counting(PneumaticCylinder(CylinderParams(), x0=0.1), TS, **kw)
+
+    def wait(self, n):
+        with self.cond:                  # (the bound only keeps a broken bench from hanging the suite)
+            assert self.cond.wait_for(lambda: self.n >= n, timeout=120.0), f"{self.n} of {n} judged"
+
+
 def test_a_second_sender_and_a_wrong_key_never_change_the_command():
     """During a real run an intruder speaks first (unsigned and wrongly signed HELLOs, and a
     correctly signed HELLO replayed from an earlier run) and then sends 9.9 V commands at
-    every controller step, from the client's own thread: each of its datagrams reaches the
-    server's queue before the client's next one and its BYE (one receive queue, in order),
-    so every one is judged before the run ends, however late the threads run. The promise
-    is asserted on the server's log and counters, not on timing."""
+    every controller step. The test waits until the bench has judged each of the
+    intruder's datagrams (a count, not a time) before the client goes on, so every one is
+    judged during the run however the threads are scheduled; the promise is asserted on
+    the server's log and counters."""
     intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     intruder.bind(("127.0.0.1", 0))
-    intruder_address = intruder.getsockname()
+    judged = _Judged(intruder.getsockname())
     old_hello = PacketCodec(KEY).encode(Kind.HELLO, sequence=1)      # captured in an earlier run
     plain, forged = PacketCodec(), PacketCodec(b"x" * 32)
     sent = []
@@ -179,23 +211,26 @@ def test_a_second_sender_and_a_wrong_key_never_change_the_command():
         intruder.sendto(codec.encode(Kind.COMMAND, value=9.9, aux=5.0), srv.address)
         intruder.sendto(PacketCodec(KEY).encode(Kind.COMMAND, value=9.9, aux=5.0), srv.address)
         sent.append(step)
+        judged.wait(3 + 2 * len(sent))
 
+    srv = judged.server(key=KEY)
+    srv.start(max_samples=600)
     try:
-        with _server() as srv:
-            for data in (plain.encode(Kind.HELLO), forged.encode(Kind.HELLO), old_hello):
-                intruder.sendto(data, srv.address)                    # it speaks first
-            tr = run_remote(Recorder(PD(kp=0.1), on_step=intrude), srv.address, _ref, duration=0.6, Ts=TS,
-                            key=KEY)
+        for data in (plain.encode(Kind.HELLO), forged.encode(Kind.HELLO), old_hello):
+            intruder.sendto(data, srv.address)                        # it speaks first
+        judged.wait(3)
+        tr = run_remote(Recorder(PD(kp=0.1), on_step=intrude), srv.address, _ref, duration=0.6, Ts=TS, key=KEY)
     finally:
+        rep = srv.join()
+        srv.stop()
         intruder.close()
-    rep = srv.report
-    assert rep.ended_by == "bye" and rep.peer != intruder_address
+    assert rep.ended_by == "bye" and rep.peer != judged.address
     assert 9.9 not in rep.applied and 9.9 not in rep.u
     assert _in_order(rep.applied, tuple(tr.u[~tr.skipped]))        # only the client's commands, in order
     assert len(sent) == int(np.sum(~tr.skipped)) >= 1
     # before pairing: the unsigned and forged HELLOs fail authentication, the replayed one
     # only earns a challenge; after it: every intruder datagram is foreign
-    assert rep.drops["foreign"] == 2 * len(sent) and rep.challenges >= 2
+    assert rep.drops["foreign"] == 2 * len(sent) and rep.drops["auth"] == 2 and rep.challenges >= 2
 
 
 def test_a_non_finite_command_is_never_sent():
@@ -252,8 +287,8 @@ def test_a_controller_slower_than_ts_skips_to_the_newest_sample_instead_of_laggi
     sent = tuple(tr.u[~tr.skipped])                 # late commands from an unchanged basis are applied
     assert _in_order(rep.applied, sent) and len(rep.applied) >= len(sent) // 2
     assert tr.deadline_misses >= tr.link.skipped
-    # the commands answer recent samples: the bench did not run far past the client's end
-    assert rep.samples < tr.link.first_index + 40 + 10
+    # (that the commands answer recent samples, the bench ending a few samples past the
+    # client's last one, depends on the host's load here: tests/link/test_udp_virtual.py)
 
 
 def test_with_commands_lost_the_valve_keeps_the_slew_limit_and_the_history_is_what_it_got():
