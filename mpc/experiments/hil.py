@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from plant import CylinderParams, PneumaticCylinder
-from link.udp.protocol import MAX_SAMPLES, PacketCodec, check_link_period, new_key
+from link.udp.protocol import DEFAULT_COPIES, MAX_SAMPLES, PacketCodec, check_link_period, new_key
 from link.udp.proxy import FaultProxy
 from link.udp.server import BenchServer
 
@@ -354,7 +354,7 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
             to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
             max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
             cut_after: float | None = None, bench_du_max: float | None = None,
-            isolate: bool = True, insecure: bool = False) -> HILResult:
+            isolate: bool = True, insecure: bool = False, copies: int = DEFAULT_COPIES) -> HILResult:
     """Serve a fresh bench behind the fault proxy, run the controller over the link, and
     add the bench's log (and, optionally, the in-process baseline).
 
@@ -393,17 +393,20 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
         True; False runs them as threads of this process (faster to start).
     insecure : bool, optional
         Run the link without authentication (``key`` must then be None). Default False.
+    copies : int, optional
+        Copies of every datagram both ends send (redundant sending,
+        :mod:`link.udp.protocol`). Default 2.
     """
     duration = check_hil_duration(duration, Ts)
     key = _link_key(key, insecure)
     ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
-    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max, insecure=insecure)
+    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max, insecure=insecure, copies=copies)
     proxy_kw = dict(to_server=to_server, to_client=to_client, seed=seed, key=key, cut_after=cut_after)
     bench = (_ProcessBench if isolate else _ThreadBench)(server_kw, proxy_kw, int(round(duration / Ts)) + 1000)
     try:
         address = bench.start()
         remote = run_remote(ctl, address, reference, duration, Ts=Ts, key=key, max_losses=max_losses,
-                            label="remote", insecure=insecure)
+                            label="remote", insecure=insecure, copies=copies)
         if remote.link.safe_stop:        # let the bench's own watchdog show on its log
             threading.Event().wait((watchdog + 5) * Ts)
     finally:

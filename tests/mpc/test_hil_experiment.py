@@ -4,12 +4,14 @@ with what the controller saw; the report files."""
 from __future__ import annotations
 
 import csv
+from dataclasses import astuple
 
 import numpy as np
 import pytest
 
 from mpc.errors import MPCValueError
 from mpc.experiments.hil import make_controller, run_hil, write_report
+from mpc.experiments.hil_cost import link_cost, runs_table, summary_table
 from link.udp.proxy import Faults
 
 
@@ -79,3 +81,20 @@ def test_controller_names_and_models_are_checked():
         make_controller("lqr")
     with pytest.raises(MPCValueError, match="model"):
         make_controller("cdmc")
+
+
+def test_the_link_cost_of_a_clean_virtual_link_is_nothing_and_faults_are_figures_per_seed():
+    rows = link_cost({"pd": lambda: make_controller("pd")}, _ref, 1.5, seeds=(0, 1), links=("virtual",),
+                     copies=(1, 2))
+    assert [(r.faults, r.copies, r.seed) for r in rows] == [("standard", 1, 0), ("standard", 1, 1), ("none", 1, 0),
+                                                            ("standard", 2, 0), ("standard", 2, 1), ("none", 2, 0)]
+    clean = [r for r in rows if r.faults == "none"]
+    assert all(r.iae_ratio == 1.0 and r.max_distance == 0.0 and r.sse_delta == 0.0 for r in clean)
+    faulty = [r for r in rows if r.faults == "standard"]
+    assert all(np.isnan(r.deadline_miss_pct) for r in rows) and any(r.max_distance > 0 for r in faulty)
+    again = link_cost({"pd": lambda: make_controller("pd")}, _ref, 1.5, seeds=(0, 1), links=("virtual",),
+                      copies=(1, 2))
+    np.testing.assert_equal([astuple(r) for r in again], [astuple(r) for r in rows])     # deterministic
+    md = summary_table(rows).to_markdown()
+    assert md.count("\n") == 1 + 4 and "| pd | virtual | standard | 2 | 2 |" in md
+    assert runs_table(rows).to_markdown().count("\n") == 1 + 6

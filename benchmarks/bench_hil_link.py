@@ -1,0 +1,92 @@
+"""What the UDP link costs: the same controller over the link and in process, five fault seeds.
+
+For the constrained DMC (identified at Ts = 10 ms, seed 0), the compiled constrained DMC
+(its generated C; skipped without gcc) and the NMPC on its EKF (CasADi's JIT when gcc is
+found), on the paper's reference scaled to ``--duration`` seconds: one run without faults
+and one per fault seed (``--seeds``) with the standard faults (10 % loss and 3 ms jitter
+both ways, 1 % NaN measurements). Each run's figures are the bench's truth against the same
+controller in process (:mod:`mpc.experiments.hil_cost`): the IAE ratio, the differences of
+SSE and overshoot, the deadline misses, the largest distance between the trajectories.
+
+``--links udp`` runs the real link on loopback in real time (the bench in a child process);
+``--links virtual`` the same bench session and fault decisions in virtual time
+(deterministic; no deadline figures). ``--copies 1 2`` compares sending every datagram once
+and twice. ``--write-docs`` puts the tables between the markers of ``docs/hil.md``.
+
+Run (quiet machine; about 4 min per controller on the real link):
+``PYTHONPATH=. python benchmarks/bench_hil_link.py --write-docs``
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+from identification import identify_plant
+from mpc import paper_reference
+from mpc.codegen import CompiledController, generate
+from mpc.codegen.build import compiler_missing
+from mpc.experiments.hil import make_controller
+from mpc.experiments.hil_cost import link_cost, runs_table, summary_table
+from plant import CylinderParams, PneumaticCylinder
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "hil.md"
+BEGIN, END = "<!-- link-cost: begin (benchmarks/bench_hil_link.py --write-docs) -->", "<!-- link-cost: end -->"
+
+
+def _controllers(names: list[str], folder: Path) -> dict:
+    sr = identify_plant(PneumaticCylinder(CylinderParams(), x0=0.25), Ts=0.01, seed=0).step_response
+    jit = compiler_missing() is None
+    out = {}
+    for name in names:
+        if name == "cdmc":
+            out["constrained DMC"] = lambda: make_controller("cdmc", sr)
+        elif name == "compiled":
+            if compiler_missing() is not None:
+                print(f"compiled: skipped ({compiler_missing()})", file=sys.stderr)
+                continue
+            so = generate(make_controller("cdmc", sr), folder / "cdmc")
+            out["compiled constrained DMC"] = lambda: CompiledController(so)
+        elif name == "nmpc":
+            out["NMPC (EKF)"] = lambda: make_controller("nmpc", jit=jit)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controllers", nargs="+", default=["cdmc", "compiled", "nmpc"],
+                    choices=["cdmc", "compiled", "nmpc"])
+    ap.add_argument("--links", nargs="+", default=["udp"], choices=["udp", "virtual"])
+    ap.add_argument("--copies", nargs="+", type=int, default=[2])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    ap.add_argument("--duration", type=float, default=15.0)
+    ap.add_argument("--runs", action="store_true", help="also print every run")
+    ap.add_argument("--write-docs", action="store_true", help=f"write the tables into {DOCS.name}")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="bench_hil_") as tmp:
+        ctls = _controllers(args.controllers, Path(tmp))
+        rows = link_cost(ctls, paper_reference(plateau=args.duration / 6), args.duration, seeds=args.seeds,
+                         links=args.links, copies=args.copies,
+                         progress=lambda r: print(f"  {r.controller} {r.link} {r.faults} copies={r.copies} "
+                                                  f"seed={r.seed}: IAE x{r.iae_ratio:.3f}", file=sys.stderr))
+    summary = summary_table(rows).to_markdown()
+    print(summary)
+    every = runs_table(rows).to_markdown()
+    if args.runs:
+        print("\n" + every)
+    if args.write_docs:
+        cmd = " ".join(["PYTHONPATH=. python benchmarks/bench_hil_link.py", *(argv or sys.argv[1:])])
+        block = f"{BEGIN}\n`{cmd}`, {args.duration:g} s runs:\n\n{summary}\n\nEvery run:\n\n{every}\n{END}"
+        text = DOCS.read_text(encoding="utf-8")
+        pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
+        if not pattern.search(text):
+            raise SystemExit(f"{DOCS} has no {BEGIN} ... {END} block")
+        DOCS.write_text(pattern.sub(lambda _: block, text), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
