@@ -53,12 +53,14 @@ def _child() -> None:
     try:
         _send(out, (srv.address, proxy.address))
 
-        def watch() -> None:                 # "stop" or EOF from the parent ends the run
-            try:
-                _recv(sys.stdin.buffer)
-            except (EOFError, OSError):
+        def watch() -> None:                 # "stop" (any bytes) or EOF from the parent ends the run
+            try:                             # (unbuffered: a run ended by the client's BYE leaves this
+                os.read(stdin_fd, 4096)      # thread blocked, which a buffered read's lock would turn
+            except OSError:                  # into a fatal error at interpreter shutdown)
                 pass
             srv._stop.set()
+
+        stdin_fd = sys.stdin.buffer.fileno()
 
         threading.Thread(target=watch, daemon=True).start()
         report = srv.serve(max_samples=cfg["max_samples"])
