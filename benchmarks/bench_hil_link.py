@@ -11,10 +11,12 @@ SSE and overshoot, the deadline misses, the largest distance between the traject
 ``--links udp`` runs the real link on loopback in real time (the bench in a child process);
 ``--links virtual`` the same bench session and fault decisions in virtual time
 (deterministic; no deadline figures). ``--copies 1 2`` compares sending every datagram once
-and twice. ``--write-docs`` puts the tables between the markers of ``docs/hil.md``.
+and twice. ``--write-docs`` puts the tables between the markers of ``docs/hil.md`` for that set of links.
 
-Run (quiet machine; about 4 min per controller on the real link):
-``PYTHONPATH=. python benchmarks/bench_hil_link.py --write-docs``
+Run (quiet machine; about 3 min per controller on the real link):
+``PYTHONPATH=. python benchmarks/bench_hil_link.py --write-docs`` (real link, copies 2) and
+``PYTHONPATH=. python benchmarks/bench_hil_link.py --links virtual --copies 1 2 --write-docs``
+(deterministic, seconds; the NMPC builds first).
 """
 
 from __future__ import annotations
@@ -34,7 +36,13 @@ from mpc.experiments.hil_cost import link_cost, runs_table, summary_table
 from plant import CylinderParams, PneumaticCylinder
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "hil.md"
-BEGIN, END = "<!-- link-cost: begin (benchmarks/bench_hil_link.py --write-docs) -->", "<!-- link-cost: end -->"
+
+
+def _markers(links: list[str]) -> tuple[str, str]:
+    """The block of ``docs/hil.md`` a run over ``links`` fills (one per set of links)."""
+    name = "+".join(links)
+    return (f"<!-- link-cost {name}: begin (benchmarks/bench_hil_link.py --links {' '.join(links)} --write-docs) -->",
+            f"<!-- link-cost {name}: end -->")
 
 
 def _controllers(names: list[str], folder: Path) -> dict:
@@ -79,11 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         print("\n" + every)
     if args.write_docs:
         cmd = " ".join(["PYTHONPATH=. python benchmarks/bench_hil_link.py", *(argv or sys.argv[1:])])
-        block = f"{BEGIN}\n`{cmd}`, {args.duration:g} s runs:\n\n{summary}\n\nEvery run:\n\n{every}\n{END}"
+        begin, end = _markers(args.links)
+        block = f"{begin}\n`{cmd}`, {args.duration:g} s runs:\n\n{summary}\n\nEvery run:\n\n{every}\n{end}"
         text = DOCS.read_text(encoding="utf-8")
-        pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
+        pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
         if not pattern.search(text):
-            raise SystemExit(f"{DOCS} has no {BEGIN} ... {END} block")
+            raise SystemExit(f"{DOCS} has no {begin} ... {end} block")
         DOCS.write_text(pattern.sub(lambda _: block, text), encoding="utf-8")
     return 0
 

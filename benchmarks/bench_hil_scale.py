@@ -62,8 +62,11 @@ def _controller(cfg: dict):
 
 
 def worker(cfg: dict) -> None:
-    """Build the controller, say ``ready``, wait for the go (the bench's address), run, report."""
+    """Build the controller, warm it up, say ``ready``, wait for the go (the bench's address),
+    run, report. The warm-up is one step at the bench's start (at rest at 100 mm, setpoint
+    100 mm: no move), so that a first call's one-off cost (the NMPC's) is not in the run."""
     ctl = _controller(cfg)
+    ctl.step(100.0, 100.0)
     print("ready", flush=True)
     host, port = json.loads(sys.stdin.readline())
     tr = run_remote(ctl, (host, int(port)), paper_reference(plateau=cfg["duration"] / 6), cfg["duration"], Ts=TS,

@@ -120,7 +120,13 @@ class VirtualLink:
 
     # ------------------------------------------------------------------ the link interface
     def connect(self, timeout: float) -> None:
-        """Advance to the first finite measurement (buffered as trajectory sample 0)."""
+        """Advance to the first finite measurement (buffered as trajectory sample 0).
+
+        Parameters
+        ----------
+        timeout : float
+            Virtual seconds to wait before :class:`~link.errors.LinkTimeoutError`.
+        """
         end = self.now_ns + int(timeout * 1e9)
         while self.k0 is None:
             if self.now_ns >= end:
@@ -128,14 +134,30 @@ class VirtualLink:
             self._advance(min(end, self._next_event()))
 
     def wait_for(self, j: int, deadline_ns: int) -> Packet | None:
-        """The measurement of sample ``j`` if it arrives before ``deadline_ns``, else None."""
+        """The measurement of sample ``j`` if it arrives before ``deadline_ns``, else None.
+
+        Parameters
+        ----------
+        j : int
+            Trajectory sample awaited.
+        deadline_ns : int
+            Virtual time (ns) to wait until.
+        """
         self.current = j
         self.poll(deadline_ns, want=j)
         return self.buffer.pop(j, None)
 
     def poll(self, until_ns: int, want: int | None = None) -> None:
         """Advance the clock event by event to ``until_ns`` (never back: what is due by now
-        is delivered whatever ``until_ns``), or until sample ``want`` has arrived."""
+        is delivered whatever ``until_ns``), or until sample ``want`` has arrived.
+
+        Parameters
+        ----------
+        until_ns : int
+            Virtual time (ns).
+        want : int or None, optional
+            Trajectory sample to stop at once it has arrived. Default None.
+        """
         until_ns = max(until_ns, self.now_ns)
         while not (want is not None and want in self.buffer):
             nxt = self._next_event()
@@ -145,7 +167,21 @@ class VirtualLink:
             self._advance(nxt)
 
     def send(self, kind: Kind, index: int = 0, value: float = 0.0, basis: float = 0.0, status: int = 0) -> int:
-        """Send a packet to the bench after the controller's computing time; returns when."""
+        """Send a packet to the bench after the controller's computing time; returns when (ns).
+
+        Parameters
+        ----------
+        kind : Kind
+            Packet kind.
+        index : int, optional
+            The measurement answered. Default 0.
+        value : float, optional
+            The command (V). Default 0.
+        basis : float, optional
+            The command in force the move departs from (V). Default 0.
+        status : int, optional
+            :class:`~link.udp.protocol.Status` bits. Default 0.
+        """
         self.now_ns += self.compute_ns
         self._post(_SERVER, self.codec.encode(kind, index=index, value=value, aux=basis, status=status))
         return self.now_ns

@@ -114,7 +114,17 @@ class LinkCost:
 
     @classmethod
     def of(cls, result: HILResult, controller: str, link: str, faults: str, copies: int, seed: int) -> "LinkCost":
-        """The figures of one :class:`~mpc.experiments.hil.HILResult` with a baseline."""
+        """The figures of one :class:`~mpc.experiments.hil.HILResult` with a baseline.
+
+        Parameters
+        ----------
+        result : HILResult
+            The run (with ``bench`` and ``baseline``).
+        controller, link, faults : str
+            Its labels (class docstring).
+        copies, seed : int
+            Its copies and fault seed.
+        """
         b, h = result.baseline.metrics(), result.bench.metrics()
         n = min(result.bench.t.size, result.baseline.t.size)
         dist = float(np.max(np.abs(np.asarray(result.bench.y[:n]) - np.asarray(result.baseline.y[:n]))))
@@ -173,7 +183,13 @@ def _worst(values: np.ndarray, larger_is_worse: bool = True) -> float:
 
 
 def summary_table(rows: Sequence[LinkCost]) -> Table:
-    """Median and worst over the seeds of each (controller, link, faults, copies) group."""
+    """Median and worst over the seeds of each (controller, link, faults, copies) group.
+
+    Parameters
+    ----------
+    rows : sequence of LinkCost
+        The runs (:func:`link_cost`).
+    """
     groups: dict[tuple, list[LinkCost]] = {}
     for r in rows:
         groups.setdefault((r.controller, r.link, r.faults, r.copies), []).append(r)
@@ -197,7 +213,13 @@ def summary_table(rows: Sequence[LinkCost]) -> Table:
 
 
 def runs_table(rows: Sequence[LinkCost]) -> Table:
-    """Every run, one row each."""
+    """Every run, one row each.
+
+    Parameters
+    ----------
+    rows : sequence of LinkCost
+        The runs (:func:`link_cost`).
+    """
     f2, f3 = number(".2f"), number(".3f")
     cols = [Column("controller"), Column("link"), Column("faults"), Column("copies"), Column("seed"),
             Column("IAE ratio", f3, csv_header="iae_ratio"), Column("ΔSSE mm", f3, csv_header="sse_delta"),
