@@ -46,6 +46,8 @@ from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
+from .participants import as_controller, loop_period, plant_reader, plant_stepper, preview_horizon, solver_counts
+from .protocol import Controller, Plant
 
 __all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
@@ -258,35 +260,22 @@ def _resolve_duration(reference: Any, duration: float | None, Ts: float) -> int:
     return check_run_length(duration, Ts)
 
 
-def _initial_measurement(plant: Any, y0: float | None, u_init: float, Ts: float) -> Any:
+def _initial_measurement(plant: Any, y0: float | None, u_init: float, advance: Callable[[Any], Any]) -> Any:
     """The measurement of sample 0, unchecked (the guard screens it like any other)."""
     if y0 is not None:
         return check_real("y0", y0)
-    if callable(getattr(plant, "measure", None)):
-        return plant.measure()
-    if hasattr(plant, "position_mm"):
-        return plant.position_mm
-    return plant.step(u_init, Ts)
-
-
-def _model_periods(controller: Any) -> list[tuple[str, Any]]:
-    """``(name, Ts)`` of the sampling periods the controller's models were built for."""
-    found = []
-    for owner, attr in (("model", "controller.model.Ts"), ("nmpc", "controller.nmpc.Ts")):
-        Ts = getattr(getattr(controller, owner, None), "Ts", None)
-        if Ts is not None:
-            found.append((attr, Ts))
-    return found
+    measure = plant_reader(plant)
+    return advance(u_init) if measure is None else measure()
 
 
 def check_sampling_period(controller: Any, Ts: float) -> None:
-    """Raise if ``controller`` carries a model of another sampling period than ``Ts``.
+    """Raise if ``controller`` was built for another sampling period than ``Ts``.
 
     Parameters
     ----------
-    controller : object
-        A controller; its ``model.Ts`` (DMC family) and ``nmpc.Ts`` (NMPC adapters) are
-        compared when present. A controller without a model (PD) passes.
+    controller : Controller
+        A controller; its ``Ts`` (the model's for the DMC family, the NMPC's own) is
+        compared. A legacy controller without ``Ts`` passes.
     Ts : float
         Sampling period of the loop (s).
 
@@ -294,15 +283,9 @@ def check_sampling_period(controller: Any, Ts: float) -> None:
     ------
     MPCValueError
         The periods differ (relative tolerance 1e-9): a model identified at one period
-        predicts the wrong samples at another, silently.
+        predicts the wrong samples at another, silently (:func:`mpc.participants.loop_period`).
     """
-    for name, model_Ts in _model_periods(controller):
-        model_Ts = check_real(name, model_Ts)
-        if abs(model_Ts - Ts) > 1e-9 * max(abs(model_Ts), abs(Ts)):
-            raise MPCValueError(
-                f"Ts = {Ts:g} s of the loop differs from the sampling period of the "
-                f"controller's model, {name} = {model_Ts:g} s: run the loop at {model_Ts:g} s "
-                "or build the controller on a model identified at the loop's Ts")
+    loop_period(as_controller(controller), None, Ts)
 
 
 def _warn_overrun(controller: Any, solve_time: np.ndarray, Ts: float) -> None:
@@ -321,10 +304,10 @@ def _warn_overrun(controller: Any, solve_time: np.ndarray, Ts: float) -> None:
 
 
 def run_closed_loop(
-    controller: Any,
-    plant: Any,
+    controller: Controller,
+    plant: Plant,
     reference: Any,
-    Ts: float = 0.01,
+    Ts: float | None = None,
     duration: float | None = None,
     *,
     realtime: bool = False,
@@ -342,15 +325,21 @@ def run_closed_loop(
 
     Parameters
     ----------
-    controller : object
-        Anything with ``step(y, w) -> u`` (``DMC``, ``ConstrainedDMC``, ``PD``...).
-    plant : object
-        Anything with ``step(u, Ts) -> y`` (mm); optionally ``measure()``.
+    controller : Controller
+        Any :class:`mpc.protocol.Controller` (``DMC``, ``ConstrainedDMC``, ``PD``, the
+        NMPC, a friction wrapper...); an object with ``step(y, w)`` alone still runs, with a
+        ``DeprecationWarning`` (:class:`mpc.participants.LegacyController`).
+    plant : Plant
+        Any :class:`plant.protocol.Plant` (``step(u) -> y`` in mm at its own ``Ts``);
+        optionally ``measure()``. A plant with ``step(u, Ts)`` alone still runs, with a
+        ``DeprecationWarning``.
     reference : callable, float or array_like
         ``t ↦ w`` (mm), a constant, or one setpoint per sample (last one held).
-    Ts : float, optional
-        Sampling period (s), within :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to
-        60 s). Default 0.01.
+    Ts : float or None, optional
+        Sampling period (s). Default None: the controller's ``Ts`` (its one owner); a given
+        value must equal it. The plant's ``Ts`` must equal it too
+        (:func:`mpc.participants.loop_period`); within
+        :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to 60 s).
     duration : float, optional
         Length of the run (s), ``> 0`` and at most :data:`mpc._validation.MAX_SAMPLES`
         samples; default ``reference.duration`` or the array's length.
@@ -364,8 +353,7 @@ def run_closed_loop(
     y0 : float, optional
         Initial measurement (mm); see the module docstring for the default.
     u_init : float, optional
-        Command before the first sample; default ``controller.u_prev``, else
-        ``controller.u0``, else 5.0 V (neutral on the bench).
+        Command before the first sample; default ``controller.u_prev``.
     label : str, optional
         Name for plots; default ``repr(controller)``.
     on_bad_sample : {"hold", "raise"}, optional
@@ -395,8 +383,8 @@ def run_closed_loop(
     Raises
     ------
     MPCValueError
-        Bad arguments, a controller whose model has another sampling period than ``Ts``
-        (:func:`check_sampling_period`), or a non-finite command.
+        Bad arguments, a plant or an explicit ``Ts`` whose sampling period differs from the
+        controller's (:func:`mpc.participants.loop_period`), or a non-finite command.
 
     Warns
     -----
@@ -404,29 +392,22 @@ def run_closed_loop(
         Once per run, when the controller's worst step (``solve_time``) took longer than
         ``Ts``, with the figure.
     """
-    if not callable(getattr(controller, "step", None)):
-        raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
-    if not callable(getattr(plant, "step", None)):
-        raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
-    Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
-    check_sampling_period(controller, Ts)
+    controller = as_controller(controller)
+    Ts = loop_period(controller, plant, Ts)
+    advance = plant_stepper(plant, Ts)
     guard = MeasurementGuard(y_range, on_bad_sample,
                              rule=plausibility_of(controller) if plausibility is None else plausibility)
     n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
-    if u_init is None:
-        u_init = getattr(controller, "u_prev", getattr(controller, "u0", 5.0))
-    u_init = check_real("u_init", u_init)
-    horizon = getattr(controller, "p", None) if preview else None
-    if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1):
-        horizon = None
+    u_init = check_real("u_init", controller.u_prev if u_init is None else u_init)
+    horizon = preview_horizon(controller) if preview else None
 
     t = np.arange(n) * Ts
     ys, us, ws, st = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     lat = np.empty(n) if realtime else None
     bad = np.zeros(n, dtype=bool)
     misses = 0
-    y = _initial_measurement(plant, y0, u_init, Ts)
+    y = _initial_measurement(plant, y0, u_init, advance)
     clock = time.perf_counter if clock is None else clock
     sleep = time.sleep if sleep is None else sleep
     t_start = clock()
@@ -449,7 +430,7 @@ def run_closed_loop(
             ys[k], us[k], ws[k], st[k] = y, u, wk, c1 - c0
             if lat is not None:
                 lat[k] = c1 - (t_start + k * Ts)
-            y = plant.step(u, Ts)
+            y = advance(u)
             if realtime and clock() > t_start + (k + 1) * Ts:
                 misses += 1
     _warn_overrun(controller, st, Ts)
@@ -457,7 +438,5 @@ def run_closed_loop(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),
         realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
-        fallbacks=int(getattr(controller, "fallback_count", 0) or 0),
-        relaxed_steps=int(getattr(controller, "relaxed_count", 0) or 0),
-        relaxed_excursion=float(getattr(controller, "relaxed_excursion_max", 0.0) or 0.0),
+        **solver_counts(controller),
     )

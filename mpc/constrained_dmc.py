@@ -14,8 +14,10 @@ the 1st, 10th, 100th, ... of each cause).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
+import warnings
 from collections import Counter
 from typing import Any, Mapping
 
@@ -23,7 +25,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_real
-from .compensation import StickSlipCompensation
 from .constraints import Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
@@ -49,55 +50,36 @@ range that cannot hold the position)."""
 
 
 class ClippedDMC(DMC):
-    """Unconstrained DMC (eq 21) whose move is projected onto the hard limits afterwards.
+    """Deprecated: :class:`~mpc.dmc.DMC` with ``constraints=`` is the same controller.
 
-    What a practitioner gets by clipping the paper's controller to the DAQ range and a slew
-    limit: the same move as :class:`ConstrainedDMC`'s fallback. The stroke limits of
-    ``constraints`` are not used (eq 21 does not know them). Parameters as for
-    :class:`ConstrainedDMC`, without the solver.
+    The unconstrained DMC (eq 21) whose move is projected onto the hard limits afterwards
+    (:meth:`Constraints.clip_move`); the stroke limits of ``constraints`` are dropped (eq 21
+    does not know them). Construction warns (``DeprecationWarning``).
 
     Parameters
     ----------
     model : StepResponse
-        Step-response model (eq 11); an integrating one uses the increment form of the
-        free response, as in :class:`~mpc.dmc.DMC`.
-    p : int
-        Prediction horizon, ``>= 1`` (the paper's best trial: 20).
-    m : int
-        Control horizon, ``1 <= m <= p``.
+        Step-response model (eq 11).
+    p, m : int
+        Prediction and control horizons, ``1 <= m <= p``.
     lam : float
-        Move-suppression weight λ of eq 20, finite and ``>= 0`` (the paper's λ = 80 is for
-        mm and V).
+        Move weight λ of eq 20, ``>= 0``.
     constraints : Constraints
-        Hard limits applied to the eq 21 move by :meth:`Constraints.clip_move`: the
-        voltage range ``[u_min, u_max]`` [V] (it also bounds ``u0``) and the slew limits
-        ``du_min`` / ``du_max`` [V per sample]. Its stroke limits ``y_min`` / ``y_max`` are
-        ignored.
-    u0 : float, optional
-        Command [V] before the first step, within ``[u_min, u_max]``. Default 0.0 (the
-        bench's neutral is 5.0 V).
+        Its voltage range and slew limits are kept; its stroke limits are dropped.
+    u0 : float or None, optional
+        Command before the first step, as for :class:`~mpc.dmc.DMC`.
     N : int or None, optional
-        Model horizon (number of past moves kept), ``>= 1``; default ``model.N``, as for
-        :class:`~mpc.dmc.DMC`.
-
-    Raises
-    ------
-    MPCTypeError
-        ``constraints`` is not a :class:`Constraints` (or ``model`` not a StepResponse).
-    MPCValueError
-        A horizon, ``lam`` or ``u0`` outside its range.
+        Model horizon, as for :class:`~mpc.dmc.DMC`.
     """
 
     def __init__(self, model: StepResponse, p: int, m: int, lam: float, constraints: Constraints,
-                 u0: float = 0.0, N: int | None = None) -> None:
+                 u0: float | None = None, N: int | None = None) -> None:
+        warnings.warn("ClippedDMC is deprecated: DMC(model, p, m, lam, constraints=c) is the same controller",
+                      DeprecationWarning, stacklevel=2)
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
-        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N)
-        self.constraints = constraints
-
-    def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
-        """``K[0] @ (w − f)`` through :meth:`Constraints.clip_move`."""
-        return self.constraints.clip_move(float(self._k0 @ (w - f)), self._u)
+        super().__init__(model, p, m, lam, u0=u0, N=N,
+                         constraints=dataclasses.replace(constraints, y_min=-math.inf, y_max=math.inf))
 
     def __repr__(self) -> str:
         return f"ClippedDMC(p={self.p}, m={self.m}, lam={self.lam}, constraints={self.constraints!r})"
@@ -124,8 +106,9 @@ class ConstrainedDMC(DMC):
         QP backend (:func:`mpc.qp.available_backends`), default ``"osqp"``. An unknown or
         uninstalled one raises :class:`~mpc.errors.SolverNotAvailableError` naming the
         available ones.
-    u0 : float, optional
-        Command before the first step, within ``[u_min, u_max]``. Default 0.0.
+    u0 : float or None, optional
+        Command before the first step, within ``[u_min, u_max]``; default as for
+        :class:`~mpc.dmc.DMC` (5.0 V when the range holds it).
     solver_settings : mapping, optional
         Settings merged over the backend's defaults (see its module), checked here: an
         unknown key or a bad value raises :class:`~mpc.errors.MPCValueError` naming it.
@@ -143,9 +126,9 @@ class ConstrainedDMC(DMC):
         looked up at each step with the measured speed ``y(t) − y(t−1)``: tight at rest,
         wide on a fast approach that the linear model brakes too early.
     compensation : StickSlipCompensation or None, optional
-        Stick-slip compensation around the chain's move (:mod:`mpc.compensation`): the QP
-        plans the model command within all limits, the compensated command is clipped
-        again to the voltage and slew limits of ``constraints``. Default None.
+        Deprecated, as for :class:`~mpc.dmc.DMC`: wrap the controller instead,
+        ``compensation.wrap(ConstrainedDMC(...))`` (the QP plans the model command within all
+        limits; the compensated command is clipped again to the voltage and slew limits).
 
     Attributes
     ----------
@@ -191,12 +174,12 @@ class ConstrainedDMC(DMC):
         lam: float,
         constraints: Constraints,
         solver: str = "osqp",
-        u0: float = 0.0,
+        u0: float | None = None,
         solver_settings: Mapping[str, Any] | None = None,
         N: int | None = None,
         unconstrained_first: bool = True,
         y_margin: float | ArrayLike | SpeedMargins | None = None,
-        compensation: StickSlipCompensation | None = None,
+        compensation: Any = None,
     ) -> None:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
@@ -204,22 +187,16 @@ class ConstrainedDMC(DMC):
             raise MPCTypeError(f"unconstrained_first must be a bool, got {type(unconstrained_first).__name__}")
         if solver_settings is not None and not isinstance(solver_settings, Mapping):
             raise MPCTypeError(f"solver_settings must be a mapping or None, got {type(solver_settings).__name__}")
-        self.constraints = constraints
-        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N,
-                         compensation=compensation)
+        super().__init__(model, p, m, lam, u0=u0, N=N, compensation=compensation, constraints=constraints)
         self.solver = solver
         self.backend: QPBackend = make_backend(solver, solver_settings)
         self.qp = DenseQP(self.G, self.lam, constraints, y_margin=y_margin)
         self.chain = SolveChain(self.qp, self.backend, unconstrained_first=unconstrained_first)
         self.unconstrained_first = unconstrained_first
 
-    def _slew_limits(self) -> tuple[float, float]:
-        """The slew limits of ``constraints`` (for the compensated command)."""
-        return self.constraints.du_min, self.constraints.du_max
-
-    def _stroke_limits(self) -> tuple[float, float]:
-        """The stroke limits of ``constraints`` (for the compensation's pulse stage)."""
-        return self.constraints.y_min, self.constraints.y_max
+    def _limits(self, constraints: Constraints) -> Constraints:
+        """Every limit of ``constraints``: the QP plans for the stroke limits too."""
+        return constraints
 
     def reset(self, u0: float | None = None) -> None:
         """Forget the history and the warm start; zero the counters.

@@ -14,9 +14,9 @@ import warnings
 from dataclasses import dataclass
 
 from ._validation import check_real
-from .errors import MPCValueError
+from .errors import MPCTypeError, MPCValueError
 
-__all__ = ["Constraints"]
+__all__ = ["Constraints", "BENCH_CONSTRAINTS", "NEUTRAL_COMMAND", "command_limits", "initial_command"]
 
 
 @dataclass(frozen=True)
@@ -131,3 +131,62 @@ class Constraints:
 
 BENCH_CONSTRAINTS = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=500.0)
 """The default bench's limits: DAQ range 0-10 V, 0.5 V per sample slew, 0-500 mm stroke."""
+
+#: The command (V) that leaves both valves half open, u₁ = u₂ = 5 V (design.md): every
+#: controller's default ``u0`` (:func:`initial_command`).
+NEUTRAL_COMMAND = 5.0
+
+
+def command_limits(constraints: Constraints | None, u_min: float | None = None, u_max: float | None = None, *,
+                   default: tuple[float, float] = (-math.inf, math.inf)) -> Constraints:
+    """One :class:`Constraints` from a controller's ``constraints=`` and its ``u_min``/``u_max``
+    shorthand.
+
+    Parameters
+    ----------
+    constraints : Constraints or None
+        The limits, whole.
+    u_min, u_max : float or None, optional
+        The documented shorthand for the voltage limits; with ``constraints`` they must be
+        left None or equal its limits.
+    default : (float, float), optional
+        The voltage limits when neither is given (unbounded unless the controller has a
+        range of its own: PD's 0-10 V).
+
+    Raises
+    ------
+    MPCTypeError
+        ``constraints`` is not a Constraints or None.
+    MPCValueError
+        The shorthand disagrees with ``constraints``, or bad limits.
+    """
+    if constraints is None:
+        lo = default[0] if u_min is None else u_min
+        hi = default[1] if u_max is None else u_max
+        return Constraints(u_min=lo, u_max=hi)
+    if not isinstance(constraints, Constraints):
+        raise MPCTypeError(f"constraints must be a Constraints or None, got {type(constraints).__name__}")
+    for name, given, own in (("u_min", u_min, constraints.u_min), ("u_max", u_max, constraints.u_max)):
+        if given is not None and check_real(name, given, allow_inf=True) != own:
+            raise MPCValueError(f"{name} = {given} disagrees with constraints.{name} = {own}: give the limits "
+                                "once (constraints=, or the u_min/u_max shorthand)")
+    return constraints
+
+
+def initial_command(u0: float | None, constraints: Constraints) -> float:
+    """The command before the first step: ``u0``, or by default :data:`NEUTRAL_COMMAND` when
+    the voltage range holds it and the range's midpoint otherwise (the one default of every
+    controller).
+
+    Raises
+    ------
+    MPCValueError
+        ``u0`` not finite or outside the voltage range.
+    """
+    lo, hi = constraints.u_min, constraints.u_max
+    if u0 is None:
+        return NEUTRAL_COMMAND if lo <= NEUTRAL_COMMAND <= hi else 0.5 * (lo + hi)
+    u = check_real("u0", u0)
+    if not lo <= u <= hi:
+        raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{lo}, {hi}], got {u}")
+    return u

@@ -43,8 +43,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_applied, check_command_range, check_horizon, check_nonneg, check_real
-from .compensation import CompensationState, StickSlipCompensation
+from ._validation import check_applied, check_horizon, check_nonneg, check_real
+from ._compat import AcceptsCompensation
+from .constraints import Constraints, command_limits, initial_command
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from .step_response import StepResponse
@@ -168,7 +169,7 @@ def free_response_increment(
     return float(y) + np.cumsum(fz)
 
 
-class DMC:
+class DMC(AcceptsCompensation):
     """Unconstrained Dynamic Matrix Control of the paper (§3, eqs 11-21).
 
     Parameters
@@ -183,21 +184,27 @@ class DMC:
     lam : float
         Move-suppression weight λ of eq 20, finite and ``>= 0`` (the paper's λ = 80 is for
         mm and V).
-    u0 : float, optional
-        Command applied before the first step (5.0 V, neutral, on the bench). Finite and in
-        ``[u_min, u_max]``. Default 0.0.
-    u_min, u_max : float, optional
-        Saturation of the command (the DAQ range), ``u_min < u_max``; default unbounded.
-        The closed-form move is clipped into it and the history records the move actually
-        applied, so saturation does not wind the controller up.
+    u0 : float or None, optional
+        Command applied before the first step, finite and within the voltage limits.
+        Default :data:`mpc.constraints.NEUTRAL_COMMAND` (5.0 V, neutral on the bench) when
+        the range holds it, else the range's midpoint (:func:`mpc.constraints.initial_command`).
+    u_min, u_max : float or None, optional
+        Shorthand for ``constraints=Constraints(u_min=..., u_max=...)``: the saturation of
+        the command (the DAQ range). Default unbounded.
     N : int or None, optional
         Model horizon: number of past moves kept, in ``[1, MAX_HORIZON]``. Default ``model.N``. A larger
         ``N`` extends the model by :meth:`StepResponse.extended`; a smaller one truncates it
         (the response is then assumed settled at sample ``N``).
     compensation : StickSlipCompensation or None, optional
-        Stick-slip compensation (:mod:`mpc.compensation`): dead-band inverse on the
-        command, hold band, Coulomb feed-forward. The history then records the model
-        command (see there why); :attr:`u_prev` is the applied one. Default None.
+        Deprecated (``DeprecationWarning``): the construction then returns
+        ``compensation.wrap(DMC(...))``, the controller inside
+        :class:`mpc.friction.CompensatedController`; wrap it yourself instead.
+    constraints : Constraints or None, optional
+        Hard limits of the command: the eq 21 move is projected onto the voltage range and
+        the slew limits (:meth:`Constraints.clip_move`) and the history records the move
+        actually applied, so saturation does not wind the controller up. Eq 21 cannot plan
+        for stroke limits: finite ``y_min``/``y_max`` raise (use
+        :class:`~mpc.constrained_dmc.ConstrainedDMC`). Default: the shorthand's range.
 
     Attributes
     ----------
@@ -238,15 +245,15 @@ class DMC:
         p: int,
         m: int,
         lam: float,
-        u0: float = 0.0,
-        u_min: float = -math.inf,
-        u_max: float = math.inf,
+        u0: float | None = None,
+        u_min: float | None = None,
+        u_max: float | None = None,
         N: int | None = None,
-        compensation: StickSlipCompensation | None = None,
+        compensation: Any = None,
+        *,
+        constraints: Constraints | None = None,
     ) -> None:
-        if compensation is not None and not isinstance(compensation, StickSlipCompensation):
-            raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(compensation).__name__}")
-        self.compensation = compensation
+        self._refuse_in_place(compensation)
         if not isinstance(model, StepResponse):
             raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
         p = check_horizon("p", p)
@@ -254,10 +261,12 @@ class DMC:
         if m > p:
             raise MPCValueError(f"m (control horizon) must satisfy 1 <= m <= p = {p}, got m = {m}")
         lam = check_nonneg("lam", lam)
-        u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
+        limits = self._limits(command_limits(constraints, u_min, u_max))
+        u0 = initial_command(u0, limits)
         N = check_horizon("N", model.N if N is None else N)
         self.p, self.m, self.lam, self.N = p, m, lam, N
-        self.u0, self.u_min, self.u_max = u0, u_min, u_max
+        self.constraints = limits
+        self.u0, self.u_min, self.u_max = u0, limits.u_min, limits.u_max
         self._L = max(p, N)
         self._install(model)
         self._cdu = np.empty(self._L + 1)             # c * du, scratch of _commit
@@ -267,10 +276,24 @@ class DMC:
         self._ones_p.setflags(write=False)
         # step() may skip the hooks only when none of them is overridden
         cls = type(self)
-        self._fused = compensation is None and all(
+        self._fused = not limits.has_du_limits and all(
             getattr(cls, h) is getattr(DMC, h)
             for h in ("_setpoint_vector", "_predict_free", "_choose_move", "_commit"))
         self.reset(u0)
+
+    def _limits(self, constraints: Constraints) -> Constraints:
+        """The limits this controller keeps: eq 21 projects onto the voltage and slew limits
+        and cannot plan for stroke limits (a subclass that can overrides this)."""
+        if math.isfinite(constraints.y_min) or math.isfinite(constraints.y_max):
+            raise MPCValueError(
+                f"{type(self).__name__} cannot keep the stroke limits y_min = {constraints.y_min}, y_max = "
+                f"{constraints.y_max} (eq 21 is a closed form): use ConstrainedDMC, or Constraints without them")
+        return constraints
+
+    @property
+    def Ts(self) -> float:
+        """The sampling period (s): the model's, its one owner."""
+        return float(self.model.Ts)
 
     def _install(self, model: StepResponse) -> None:
         """Everything that depends on the model: ``G`` (eq 18), ``K`` (eq 21), the
@@ -372,13 +395,13 @@ class DMC:
 
     @property
     def u_prev(self) -> float:
-        """The last applied command (``u0`` before the first step); with a compensation the
-        compensated one (the history holds the model command, :attr:`u_model`)."""
-        return self._u if self._comp is None else self._comp.u_applied
+        """The last applied command (``u0`` before the first step)."""
+        return self._u
 
     @property
     def u_model(self) -> float:
-        """The last command of the model history (equal to :attr:`u_prev` without compensation)."""
+        """The last command of the model history (:attr:`u_prev`; a friction wrapper
+        around the controller applies another)."""
         return self._u
 
     @property
@@ -487,22 +510,18 @@ class DMC:
         self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
         self._y_offset = 0.0
-        self._comp: CompensationState | None = (None if self.compensation is None else self.compensation.new_state(
-            u, self.u_min, self.u_max, *self._slew_limits(), *self._stroke_limits()))
 
     def set_applied(self, u: float) -> None:
         """Tell the controller the command the plant really has, when it is not the one
         the last :meth:`step` returned (a lost command over a link: the plant held the
-        one before).
+        one before; a friction wrapper that applied another).
 
         The last move of the history becomes the one that brings the command to ``u``
         and the recursive free-response state is corrected by ``c·δ`` (``δ`` the
         difference; the state is linear in the moves, eqs 15-16), so the next
         :meth:`step` predicts from what the plant received and departs from ``u`` (the
         slew limit of a constrained DMC included). Before the first step ``u`` becomes the
-        initial command. With a compensation ``u`` is the applied (compensated) command;
-        the history records the model command it stands for
-        (:meth:`StickSlipCompensation.forward`, at the last measurement, piston at rest).
+        initial command.
 
         Parameters
         ----------
@@ -514,17 +533,7 @@ class DMC:
         MPCValueError, MPCTypeError
             ``u`` not a finite real in ``[u_min, u_max]``; the state is unchanged.
         """
-        u = check_applied(u, self.u_min, self.u_max)
-        u_model = u
-        if self._comp is not None:
-            if u == self._comp.u_applied:
-                return
-            comp, s = self._comp, self.compensation
-            if self._y_prev is not None:
-                y = comp.y_prev if comp.y_prev is not None else self._y_prev
-                u_model = min(max(s.neutral + s.forward(u - s.neutral, y, 0.0), self.u_min), self.u_max)
-            comp.u_applied = u
-        self._correct_last_move(u_model)
+        self._correct_last_move(check_applied(u, self.u_min, self.u_max))
 
     def _correct_last_move(self, u_new: float) -> None:
         """Make the last recorded move end at ``u_new``; correct the recursive state it entered."""
@@ -541,14 +550,6 @@ class DMC:
         self._du_ring[h] += delta
         self._du_ring[h + self.N] += delta
         self._u = u_new
-
-    def _slew_limits(self) -> tuple[float, float]:
-        """The hard slew limits ``(du_min, du_max)`` of the applied command (none here)."""
-        return -math.inf, math.inf
-
-    def _stroke_limits(self) -> tuple[float, float]:
-        """The stroke limits ``(y_min, y_max)`` the compensation's pulses respect (none here)."""
-        return -math.inf, math.inf
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample of the receding-horizon loop; returns the absolute command ``u(t)``.
@@ -567,8 +568,6 @@ class DMC:
         """
         if not (type(y) is float and _Y_LO <= y <= _Y_HI):   # False for NaN
             y = check_measurement("y", y)
-        if self._comp is not None:
-            return self._compensated_step(y, w)
         if self._fused:
             du = self._fused_move(y, w)
         else:
@@ -580,20 +579,35 @@ class DMC:
         self._commit(y, du)
         return self._u
 
-    def _compensated_step(self, y: float, w: Any) -> float:
-        """:meth:`step` through the compensation: the hooks choose the model command outside
-        the hold band, the history records the model command of the applied one."""
+    def propose(self, y: float, w: float | ArrayLike) -> float:
+        """The command :meth:`step` would return, recording nothing
+        (:class:`~mpc.protocol.TwoPhaseController`): hooks 1-3 of the class notes.
+
+        Parameters
+        ----------
+        y, w
+            As :meth:`step`.
+        """
+        y = check_measurement("y", y)
         wv = self._setpoint_vector(w)
+        du = float(self._choose_move(self._predict_free(y), wv))
+        if not math.isfinite(du):
+            raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
+        return self._u + du
 
-        def propose() -> float:
-            du = float(self._choose_move(self._predict_free(y), wv))
-            if not math.isfinite(du):
-                raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
-            return self._u + du
+    def observe(self, y: float, u: float) -> None:
+        """Record the measurement ``y`` of this sample and the command ``u`` applied after it
+        (hook 4; the move ``u − u_prev``, clipped into the command range).
 
-        u_a, u_c = self._comp.command(y, float(wv[0]), propose)
-        self._commit(y, u_c - self._u)
-        return u_a
+        Parameters
+        ----------
+        y : float
+            Measured output (mm), as :meth:`step`.
+        u : float
+            The command applied from this sample on (V), finite.
+        """
+        y = check_measurement("y", y)
+        self._commit(y, check_real("u", u) - self._u)
 
     def _fused_move(self, y: float, w: Any) -> float:
         """Hooks 1-3 of :class:`DMC` in one: the clipped first move of eq 21 without
@@ -646,9 +660,7 @@ class DMC:
 
     def _choose_move(self, f: np.ndarray, w: np.ndarray) -> float:
         """First move of eq 21, ``K[0] @ (w - f)``, clipped into the command range."""
-        du = float(self._k0 @ (w - f))
-        u = min(max(self._u + du, self.u_min), self.u_max)
-        return u - self._u
+        return self.constraints.clip_move(float(self._k0 @ (w - f)), self._u)
 
     def _commit(self, y: float, du: float) -> None:
         """Record the applied move ``du`` and measurement ``y``; advance the recursion."""

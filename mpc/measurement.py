@@ -41,6 +41,7 @@ from plant.params import CylinderParams
 
 from ._validation import check_positive, check_real
 from .errors import MPCTypeError, MPCValueError
+from .protocol import JudgesMeasurements, NotesBadSamples, PredictsOutput
 from .step_response import StepResponse
 
 __all__ = ["PLAUSIBLE_RANGE_MM", "SPEED_SAFETY", "BadMeasurementError", "MeasurementGuard", "Plausibility",
@@ -287,7 +288,7 @@ def plausibility_of(controller: Any, y_range: tuple[float, float] | None = None)
     -------
     Plausibility
     """
-    rule = getattr(controller, "plausibility", None)
+    rule = controller.plausibility if isinstance(controller, JudgesMeasurements) else None
     if not isinstance(rule, Plausibility):
         rule = Plausibility()
     return rule if y_range is None else rule.within(y_range)
@@ -302,9 +303,8 @@ def note_bad_sample(controller: Any) -> None:
     controller : object
         The controller about to be stepped with an estimate.
     """
-    note = getattr(controller, "note_bad_sample", None)
-    if callable(note):
-        note()
+    if isinstance(controller, NotesBadSamples):
+        controller.note_bad_sample()
 
 
 def check_measurement(name: str, y: object, y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM) -> float:
@@ -423,9 +423,8 @@ class MeasurementGuard:
         return est, True
 
     def _estimate(self, controller: Any) -> float | None:
-        predict = getattr(controller, "predict_output", None)
-        if callable(predict):
-            v = predict()
+        if isinstance(controller, PredictsOutput):
+            v = controller.predict_output()
             if v is not None and math.isfinite(v):
                 return float(v)
         return self._last_good

@@ -14,15 +14,16 @@ import numpy as np
 
 from plant.params import CylinderParams
 
-from ._validation import LOOP_PERIOD_RANGE, check_applied, check_command_range, check_nonneg, check_period, check_real
-from .compensation import StickSlipCompensation
+from ._compat import AcceptsCompensation
+from ._validation import LOOP_PERIOD_RANGE, check_applied, check_nonneg, check_period, check_real
+from .constraints import Constraints, command_limits, initial_command
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 
 __all__ = ["PD"]
 
 
-class PD:
+class PD(AcceptsCompensation):
     """Discrete PD controller ``u = u0 + kp·e − kd·dy/dt``, clipped to ``[u_min, u_max]``.
 
     Parameters
@@ -31,10 +32,12 @@ class PD:
         Proportional gain in V/mm, finite, ``>= 0``.
     kd : float
         Derivative gain in V·s/mm, finite, ``>= 0``.
-    u0 : float, optional
-        Bias command in V (5.0: neutral on the bench), in ``[u_min, u_max]``.
-    u_min, u_max : float, optional
-        Command range (default the bench's 0-10 V), ``u_min < u_max``.
+    u0 : float or None, optional
+        Bias command in V, in ``[u_min, u_max]``; default 5.0 V (neutral on the bench) when
+        the range holds it, else the range's midpoint (:func:`mpc.constraints.initial_command`).
+    u_min, u_max : float or None, optional
+        Shorthand for ``constraints=Constraints(u_min=..., u_max=...)``, the command range
+        (default the bench's 0-10 V).
     Ts : float, optional
         Sampling period in s, within :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to
         60 s), for the backward difference of the derivative.
@@ -42,9 +45,9 @@ class PD:
         Differentiate the measurement (default: no derivative kick at setpoint steps) or the
         error ``e = w − y``. With a constant setpoint both are the same.
     compensation : StickSlipCompensation or None, optional
-        Stick-slip compensation (:mod:`mpc.compensation`): the PD's offset ``u − u0`` from
-        its bias is the model offset of the dead-band inverse (``u0`` should be the band's
-        neutral), the hold band sets the command to neutral near the setpoint. Default None.
+        Deprecated (``DeprecationWarning``): construction then returns
+        ``compensation.wrap(PD(...))`` (:class:`mpc.friction.CompensatedController`: the PD's
+        offset ``u − u0`` from its bias is the model offset of the dead-band inverse).
     plausibility : Plausibility or None, optional
         The rule the loop's guards judge the measurements by
         (:class:`mpc.measurement.Plausibility`); default None: the default bench's,
@@ -62,20 +65,26 @@ class PD:
         self,
         kp: float,
         kd: float = 0.0,
-        u0: float = 5.0,
-        u_min: float = 0.0,
-        u_max: float = 10.0,
+        u0: float | None = None,
+        u_min: float | None = None,
+        u_max: float | None = None,
         Ts: float = 0.01,
         derivative: str = "measurement",
-        compensation: StickSlipCompensation | None = None,
+        compensation: Any = None,
         plausibility: Plausibility | None = None,
+        *,
+        constraints: Constraints | None = None,
     ) -> None:
-        if compensation is not None and not isinstance(compensation, StickSlipCompensation):
-            raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(compensation).__name__}")
-        self.compensation = compensation
+        self._refuse_in_place(compensation)
         kp = check_nonneg("kp", kp, unit="V/mm")
         kd = check_nonneg("kd", kd, unit="V·s/mm")
-        u_min, u_max, u0 = check_command_range(u_min, u_max, u0)
+        limits = command_limits(constraints, u_min, u_max, default=(0.0, 10.0))
+        if limits.has_du_limits or limits.has_y_limits:
+            raise MPCValueError("PD keeps only the voltage limits of constraints: give Constraints without "
+                                "du_max/du_min and y_min/y_max")
+        u0 = initial_command(u0, limits)
+        self.constraints = limits
+        u_min, u_max = limits.u_min, limits.u_max
         Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
         if derivative not in ("measurement", "error"):
             raise MPCValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
@@ -112,8 +121,6 @@ class PD:
             self.u0 = u0
         self._u = self.u0
         self._prev: float | None = None     # previous y or e, per ``derivative``
-        self._comp = (None if self.compensation is None
-                      else self.compensation.new_state(self.u0, self.u_min, self.u_max))
 
     def set_applied(self, u: float) -> None:
         """Tell the controller the command the plant really has (a lost command over a
@@ -131,8 +138,6 @@ class PD:
             ``u`` not a finite real in ``[u_min, u_max]``; the state is unchanged.
         """
         self._u = check_applied(u, self.u_min, self.u_max)
-        if self._comp is not None:
-            self._comp.u_applied = self._u
 
     def step(self, y: float, w: Any) -> float:
         """Return the clipped command for measurement ``y`` (mm) and setpoint ``w`` (mm).
@@ -170,8 +175,6 @@ class PD:
             rate = -rate
         u = self.u0 + self.kp * e + self.kd * rate
         u = min(max(u, self.u_min), self.u_max)
-        if self._comp is not None:
-            u = self._comp.command(y, w, lambda: u)[0]
         self._prev = track
         self._u = u
         return u

@@ -29,6 +29,7 @@ check of :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` applies.
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from typing import Any, Mapping
 
@@ -37,12 +38,13 @@ from numpy.typing import ArrayLike
 
 from identification import RecursiveARX, RLSSettings, arx_from_step_response
 
-from ._validation import MAX_SAMPLES, check_command_range, check_horizon, check_int_in_range, check_real
+from ._validation import MAX_SAMPLES, check_horizon, check_int_in_range, check_real
 from .constrained_dmc import ConstrainedDMC
 from .constraints import Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
 from .measurement import Plausibility
+from .protocol import CountsFallbacks
 from .step_response import StepResponse
 
 __all__ = ["SelfTuningDMC", "predictor_cost"]
@@ -106,34 +108,27 @@ def _dead_time(model: StepResponse) -> int:
 
 
 class SelfTuningDMC:
-    """DMC whose step response is re-estimated on line and swapped in on evidence.
+    """A DMC-family controller whose step response is re-estimated on line and swapped in on
+    evidence.
+
+    ``SelfTuningDMC(ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=c, y_margin=margins))``:
+    the controller is built as usual (any DMC-family controller, any limits, margins,
+    solver) and wrapped; a friction wrapper goes outside,
+    ``compensation.wrap(SelfTuningDMC(...))``, so the estimator learns the model command.
 
     Parameters
     ----------
-    model : StepResponse
-        The initial step-response model (eq 11), e.g. from
-        :func:`identification.identify_plant`; the estimator starts from its closest ARX
-        model (:func:`identification.arx_from_step_response`).
-    p, m : int
-        Prediction and control horizons, ``1 <= m <= p``.
-    lam : float
-        Move weight λ of eq 20, ``>= 0``.
-    u0 : float, default 0.0
-        Command before the first step [V] (5.0 on the bench), also the estimator's input
-        operating point.
-    u_min, u_max : float, optional
-        Command range [V] of the unconstrained DMC (default unbounded). With
-        ``constraints`` its voltage limits are used; ``u_min``/``u_max`` must then be left
-        unbounded or equal them.
-    constraints : Constraints or None, optional
-        Limits: a :class:`~mpc.constrained_dmc.ConstrainedDMC` is run instead of eq 21.
-    solver : str, default "osqp"
-        QP backend of the constrained DMC.
-    solver_settings : mapping or None, optional
-        Its settings.
-    N : int or None, optional
-        Model horizon of the controller (default ``model.N``); candidates have ``N``
-        coefficients.
+    controller : DMC
+        The controller to tune (:class:`~mpc.dmc.DMC` or a subclass such as
+        :class:`~mpc.constrained_dmc.ConstrainedDMC`); its model is the initial one
+        (eq 11), e.g. from :func:`identification.identify_plant`, and the estimator starts
+        from its closest ARX model (:func:`identification.arx_from_step_response`).
+        Deprecated (``DeprecationWarning``): a :class:`StepResponse` here, with the
+        controller's settings in ``p``, ``m``, ``lam``, ``u0``, ``u_min``, ``u_max``,
+        ``constraints``, ``solver``, ``solver_settings``, ``N`` (a constrained DMC when
+        ``constraints`` is given, eq 21 otherwise); with a controller they must be left out.
+    p, m, lam, u0, u_min, u_max, constraints, solver, solver_settings, N : optional
+        The deprecated form's controller settings (see ``controller``).
     na, nb : int, optional
         Orders of the estimator (default ``A*`` of degree 1 and 2 ``B`` coefficients: on
         the bench they beat (2, 3) and (3, 3) in docs/self-tuning.md).
@@ -164,16 +159,33 @@ class SelfTuningDMC:
         Samples stepped on a stand-in (rejected here or replaced by a guard).
     """
 
-    def __init__(self, model: StepResponse, p: int, m: int, lam: float, u0: float = 0.0,
-                 u_min: float = -math.inf, u_max: float = math.inf, constraints: Constraints | None = None,
-                 solver: str = "osqp", *, solver_settings: Mapping[str, Any] | None = None,
+    def __init__(self, controller: DMC | StepResponse, p: int | None = None, m: int | None = None,
+                 lam: float | None = None, u0: float | None = None, u_min: float | None = None,
+                 u_max: float | None = None, constraints: Constraints | None = None,
+                 solver: str | None = None, *, solver_settings: Mapping[str, Any] | None = None,
                  N: int | None = None, na: int = 1, nb: int = 2, nk: int | None = None,
                  forgetting: float = 0.995, rls_settings: RLSSettings | None = None,
                  window: int = 300, check_every: int = 25, improvement: float = 0.1) -> None:
-        if not isinstance(model, StepResponse):
-            raise MPCTypeError(f"model must be a StepResponse, got {type(model).__name__}")
-        self.controller = self._controller(model, p, m, lam, u0, u_min, u_max, constraints, solver,
-                                           solver_settings, N)
+        settings = dict(p=p, m=m, lam=lam, u0=u0, u_min=u_min, u_max=u_max, constraints=constraints,
+                        solver=solver, solver_settings=solver_settings, N=N)
+        if isinstance(controller, StepResponse):
+            warnings.warn("SelfTuningDMC(model, p, m, lam, ...) is deprecated: build the controller and wrap it, "
+                          "SelfTuningDMC(DMC(model, p, m, lam, ...)) or SelfTuningDMC(ConstrainedDMC(...))",
+                          DeprecationWarning, stacklevel=2)
+            if p is None or m is None or lam is None:
+                raise MPCValueError("SelfTuningDMC(model, p, m, lam, ...) needs p, m and lam")
+            controller = self._controller(controller, p, m, lam, u0, u_min, u_max, constraints,
+                                          "osqp" if solver is None else solver, solver_settings, N)
+        elif isinstance(controller, DMC):
+            given = [k for k, v in settings.items() if v is not None]
+            if given:
+                raise MPCValueError(f"{', '.join(given)} belong to the controller's constructor: with a controller, "
+                                    "SelfTuningDMC takes only the estimator's and the swap test's settings")
+        else:
+            raise MPCTypeError("controller must be a DMC-family controller (DMC, ConstrainedDMC) or, deprecated, "
+                               f"a model (StepResponse), got {type(controller).__name__}")
+        self.controller = controller
+        model = controller.model
         self.window = check_int_in_range("window", window, 1, MAX_WINDOW)
         self.check_every = check_int_in_range("check_every", check_every, 1, MAX_WINDOW)
         imp = check_real("improvement", improvement)
@@ -191,18 +203,20 @@ class SelfTuningDMC:
         self.reset()
 
     @staticmethod
-    def _controller(model: StepResponse, p: int, m: int, lam: float, u0: float, u_min: float, u_max: float,
-                    constraints: Constraints | None, solver: str, solver_settings: Mapping[str, Any] | None,
-                    N: int | None) -> DMC:
+    def _controller(model: StepResponse, p: int, m: int, lam: float, u0: float | None, u_min: float | None,
+                    u_max: float | None, constraints: Constraints | None, solver: str,
+                    solver_settings: Mapping[str, Any] | None, N: int | None) -> DMC:
+        """The deprecated form's controller: eq 21 without ``constraints``, the QP with them."""
         if constraints is None:
             return DMC(model, p, m, lam, u0=u0, u_min=u_min, u_max=u_max, N=N)
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints or None, got {type(constraints).__name__}")
-        lo, hi, _ = check_command_range(u_min, u_max, u0)
-        if (lo, hi) not in ((-math.inf, math.inf), (constraints.u_min, constraints.u_max)):
-            raise MPCValueError(
-                f"u_min/u_max = ({lo}, {hi}) disagree with the voltage limits of constraints "
-                f"({constraints.u_min}, {constraints.u_max}): leave them unbounded or equal")
+        unbounded = {None, -math.inf, math.inf}
+        for name, given, own in (("u_min", u_min, constraints.u_min), ("u_max", u_max, constraints.u_max)):
+            if given not in unbounded and check_real(name, given, allow_inf=True) != own:
+                raise MPCValueError(
+                    f"u_min/u_max = ({u_min}, {u_max}) disagree with the voltage limits of constraints "
+                    f"({constraints.u_min}, {constraints.u_max}): leave them unbounded or equal")
         return ConstrainedDMC(model, p, m, lam, constraints=constraints, solver=solver, u0=u0,
                               solver_settings=solver_settings, N=N)
 
@@ -260,9 +274,37 @@ class SelfTuningDMC:
         return self.controller.u_prev
 
     @property
+    def Ts(self) -> float:
+        """The sampling period (s): the controller's model's."""
+        return self.controller.Ts
+
+    @property
+    def constraints(self) -> Constraints:
+        """The controller's limits."""
+        return self.controller.constraints
+
+    @property
+    def u_model(self) -> float:
+        """The controller's last model command [V] (its :attr:`u_prev`)."""
+        return self.controller.u_model
+
+    @property
     def fallback_count(self) -> int:
         """Fallbacks of the constrained DMC (0 for the unconstrained one)."""
-        return int(getattr(self.controller, "fallback_count", 0))
+        ctl = self.controller
+        return int(ctl.fallback_count) if isinstance(ctl, CountsFallbacks) else 0
+
+    @property
+    def relaxed_count(self) -> int:
+        """Relaxed plans of the constrained DMC (0 for the unconstrained one)."""
+        ctl = self.controller
+        return int(ctl.relaxed_count) if isinstance(ctl, CountsFallbacks) else 0
+
+    @property
+    def relaxed_excursion_max(self) -> float:
+        """The constrained DMC's largest relaxed excursion (mm; 0 for the unconstrained one)."""
+        ctl = self.controller
+        return float(ctl.relaxed_excursion_max) if isinstance(ctl, CountsFallbacks) else 0.0
 
     def predict_output(self) -> float | None:
         """The controller's prediction of the current measurement (:meth:`DMC.predict_output`)."""

@@ -104,11 +104,15 @@ class PneumaticCylinder:
         (:attr:`CylinderParams.stiffness`), so that every accepted parameter set is integrated
         stably and accurately. A given ``h_max`` is taken as it is (convergence studies); one
         longer than the stiffness step logs a warning.
+    Ts : float, optional
+        The bench's sampling period [s], in (0, 1]: what :meth:`step` holds a command for
+        when called as ``step(u)`` (the plant protocol, :class:`plant.protocol.Plant`).
+        Default 0.01.
 
     Notes
     -----
-    Plant protocol: ``step(u, Ts)`` holds ``u`` [V] for ``Ts`` [s] and returns the
-    measured position [mm]. Commands outside [0, u_max] saturate, as a DAQ output does, and
+    Plant protocol (:class:`plant.protocol.Plant`): ``step(u)`` holds ``u`` [V] for
+    :attr:`Ts` [s] and returns the measured position [mm] (``step(u, Ts)`` for another period). Commands outside [0, u_max] saturate, as a DAQ output does, and
     are counted in :attr:`saturated_steps`. Pressures stay within [0.9·P_atm, P_supply];
     :attr:`pressure_clip_events` counts internal steps where the relief/anti-vacuum clip
     of :func:`plant.physics.karnopp_substep` acted (only full-range 0 <-> 10 V reversals
@@ -116,7 +120,7 @@ class PneumaticCylinder:
     """
 
     def __init__(self, params: Optional[CylinderParams] = None, x0: float = 0.25,
-                 seed: Optional[int] = None, h_max: Optional[float] = None) -> None:
+                 seed: Optional[int] = None, h_max: Optional[float] = None, *, Ts: float = 0.01) -> None:
         from . import integrator as _ig  # lazy: numba is imported on first construction
 
         if params is None:
@@ -141,6 +145,7 @@ class PneumaticCylinder:
         self._noise_mm = params.noise_std
         self._res = params.resolution
         self._Ts_cache = (math.nan, 1, 0.0)  # (Ts, n, h); NaN never matches
+        self._Ts = _check_Ts(Ts)
         self._advance = _ig.advance
         self._s = _ig.initial_state(self._x0, self._P0)
         self._pending = self._neutral_queue()
@@ -285,7 +290,13 @@ class PneumaticCylinder:
         self.pressure_clip_events = 0
         self.time = 0.0
 
-    def step(self, u: float, Ts: float) -> float:
+    @property
+    def Ts(self) -> float:
+        """The sampling period [s] one :meth:`step` holds the command for (the
+        constructor's ``Ts``; :class:`plant.protocol.Plant`)."""
+        return self._Ts
+
+    def step(self, u: float, Ts: Optional[float] = None) -> float:
         """Hold command ``u`` [V] for ``Ts`` [s] (zero-order hold); return the measured
         position [mm], quantised to ``resolution`` plus optional Gaussian noise.
 
@@ -296,9 +307,10 @@ class PneumaticCylinder:
             ``saturated_steps``). One voltage drives both valves: u1 = u, u2 = u_max - u,
             so 5 V is neutral on the default bench. With ``params.delay_samples`` = d > 0
             it reaches the valves d samples later (transport delay).
-        Ts : float
-            Sampling period [s], in (0, 1] (the bench uses 0.01 s); the integrator
-            splits it into equal substeps no longer than :attr:`h_max`.
+        Ts : float or None, optional
+            Sampling period [s], in (0, 1]; default the bench's own :attr:`Ts` (the plant
+            protocol's ``step(u)``). The integrator splits it into equal substeps no longer
+            than :attr:`h_max`.
 
         Returns
         -------
@@ -322,6 +334,8 @@ class PneumaticCylinder:
             raise PlantValueError(f"u must be a finite voltage (saturated into [0, "
                                   f"{self._u_max!r}] V), got {u!r}")
         cache = self._Ts_cache
+        if Ts is None:
+            Ts = self._Ts
         if Ts != cache[0]:
             Ts = _check_Ts(Ts)
             n = self._ig.n_substeps(Ts, self._h_max)

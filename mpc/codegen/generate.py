@@ -35,6 +35,7 @@ import numpy as np
 from ..constrained_dmc import ConstrainedDMC
 from ..dmc import DMC
 from .._validation import check_positive_int
+from ..friction import CompensatedController
 from ..errors import MPCTypeError, MPCValueError
 from ..qp.chain import HARD_TOL, STROKE_TOL
 from ._emit import c_array, c_defines, c_double, c_int_array
@@ -119,12 +120,12 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         max_iter = check_positive_int("max_iter", max_iter)
     if not isinstance(qp_solver, str) or qp_solver not in QP_SOLVERS:
         raise MPCValueError(f"qp_solver must be one of {', '.join(map(repr, QP_SOLVERS))}, got {qp_solver!r}")
+    if isinstance(controller, CompensatedController):
+        raise MPCValueError("controller has a stick-slip compensation (a CompensatedController), which the C step "
+                            "does not implement; generate the controller it wraps")
     kind = type(controller)
     if kind not in (DMC, ConstrainedDMC):
         raise MPCTypeError(f"controller must be a DMC or a ConstrainedDMC, got {kind.__name__}")
-    if controller.compensation is not None:
-        raise MPCValueError("controller has a stick-slip compensation (compensation=...), which the C step does "
-                            "not implement; generate the controller without it")
     if isinstance(controller, ConstrainedDMC) and controller.qp.speed_margins is not None:
         raise MPCValueError("controller has speed-dependent y_margin (SpeedMargins), which the C step does not "
                             "implement; generate it with constant margins (a number or an array per step)")

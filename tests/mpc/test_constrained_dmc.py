@@ -387,7 +387,7 @@ def test_clipped_dmc_moves_by_eq_21_when_no_limit_binds_and_takes_its_range_from
     model = stable_plant().model()
     c = Constraints(u_min=-1.0, u_max=10.0, du_max=0.5)
     ctl = ClippedDMC(model, 15, 5, 10.0, c)
-    assert ctl.u_prev == 0.0                               # the documented default u0
+    assert ctl.u_prev == 5.0                               # the documented default u0 (neutral)
     _, K = _gain(model.extended(15), 15, 5, 10.0)
     # at rest with no past moves the free response is the measurement: f = 40 mm everywhere
     first = float(K[0] @ np.full(15, 0.5))
@@ -449,7 +449,7 @@ def test_constructor_arguments_reach_the_controller_and_its_qp():
     model = integrating_plant().model()
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_max=500.0)
     ctl = ConstrainedDMC(model, 15, 5, 10.0, c, solver="daqp", N=25, unconstrained_first=False, y_margin=2.0)
-    assert ctl.u_prev == 0.0 and ctl.N == 25 and ctl.solver == "daqp" and ctl.unconstrained_first is False
+    assert ctl.u_prev == 5.0 and ctl.N == 25 and ctl.solver == "daqp" and ctl.unconstrained_first is False
     np.testing.assert_array_equal(ctl.qp.margins, np.full(15, 2.0))
     assert "solver='daqp'" in repr(ctl)
     ctl.reset(7.0)
