@@ -53,6 +53,10 @@ class PD(AcceptsCompensation):
         (:class:`mpc.measurement.Plausibility`); default None: the default bench's,
         ``Plausibility.from_bench(CylinderParams(), Ts)`` (its stroke and top speed). Give
         ``Plausibility.from_bench(params, Ts)`` for another bench.
+    constraints : Constraints or None, optional
+        The command range as a :class:`~mpc.constraints.Constraints` (voltage limits only:
+        slew and stroke limits raise, a PD cannot keep them); the ``u_min``/``u_max``
+        shorthand must then be left out or agree.
 
     Notes
     -----

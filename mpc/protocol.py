@@ -43,8 +43,15 @@ class Controller(Protocol):
         ...
 
     def step(self, y: Any, w: Any) -> Any:
-        """One sample: measurement ``y`` (mm) and setpoint ``w`` (mm; a scalar or the
-        previewed setpoints over the horizon) in, the command (V) to apply out."""
+        """One sample: the measurement in, the command (V) to apply out.
+
+        Parameters
+        ----------
+        y : float
+            Measured position (mm).
+        w : float or array_like
+            Setpoint (mm): a scalar, or the previewed setpoints over the horizon.
+        """
         ...
 
     def reset(self) -> None:
@@ -53,7 +60,13 @@ class Controller(Protocol):
 
     def set_applied(self, u: Any) -> None:
         """The command the plant really has, when it is not the last one :meth:`step`
-        returned (a lost packet over a link, a wrapper that changed it)."""
+        returned (a lost packet over a link, a wrapper that changed it).
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V).
+        """
         ...
 
 
@@ -76,12 +89,26 @@ class TwoPhaseController(Controller, Protocol):
     """
 
     def propose(self, y: Any, w: Any) -> Any:
-        """The command the controller would apply at this sample; nothing is recorded."""
+        """The command the controller would apply at this sample; nothing is recorded.
+
+        Parameters
+        ----------
+        y, w
+            As :meth:`Controller.step`.
+        """
         ...
 
     def observe(self, y: Any, u: Any) -> None:
-        """Record the measurement ``y`` of this sample and the command ``u`` applied after it
-        (within the command range); the model history takes ``u``."""
+        """Record this sample's measurement and the command applied after it.
+
+        Parameters
+        ----------
+        y : float
+            The measurement of this sample (mm).
+        u : float
+            The command applied after it (V), within the command range; the model history
+            takes it.
+        """
         ...
 
 
@@ -111,7 +138,13 @@ class WrapsController(Protocol):
     """Settings of a stage that wraps a controller (the stick-slip compensation)."""
 
     def wrap(self, controller: Controller) -> Controller:
-        """The controller with the stage around it."""
+        """The controller with the stage around it.
+
+        Parameters
+        ----------
+        controller : Controller
+            The controller to wrap.
+        """
         ...
 
 

@@ -30,8 +30,13 @@ class Plant(Protocol):
         ...
 
     def step(self, u: Any) -> Any:
-        """Hold ``u`` (V; one value per axis on a multi-axis bench) for one sample and
-        return the measurement after it (mm)."""
+        """Hold the command for one sample and return the measurement after it (mm).
+
+        Parameters
+        ----------
+        u : float or array_like
+            The command (V); one value per axis on a multi-axis bench.
+        """
         ...
 
     def reset(self) -> None:

@@ -113,7 +113,9 @@ def _params(func) -> list[str]:
 
 def _own_init(cls):
     """The constructor whose parameters the class documents, or None if it is inherited
-    from outside the project (exceptions, plain object)."""
+    from outside the project (exceptions, plain object, a typing.Protocol's placeholder)."""
+    if getattr(cls, "_is_protocol", False):
+        return None
     for klass in cls.__mro__:
         if "__init__" in vars(klass):
             init = vars(klass)["__init__"]

@@ -245,7 +245,9 @@ class StickSlipCompensation:
             The wrapped controller's limits, whole: its voltage range and slew limits bound
             the applied command (``du_max`` of these settings, when given, overrides the
             slew limits, symmetric), its stroke limits bound the pulse stage. Deprecated
-            (``DeprecationWarning``): the scalars ``u_min, u_max[, du_min, du_max, y_min, y_max]``.
+            (``DeprecationWarning``): the scalar ``u_min``, with the rest in ``legacy``.
+        *legacy : float
+            Deprecated: ``u_max[, du_min, du_max, y_min, y_max]`` after a scalar ``u_min``.
         """
         if isinstance(constraints, Constraints):
             if legacy:
@@ -266,7 +268,13 @@ class StickSlipCompensation:
 
     def wrap(self, controller: Controller) -> "Controller":
         """The controller with this compensation around it
-        (:class:`mpc.friction.CompensatedController`)."""
+        (:class:`mpc.friction.CompensatedController`).
+
+        Parameters
+        ----------
+        controller : Controller
+            Any controller with its limits as ``.constraints``.
+        """
         return CompensatedController(controller, self)
 
 
@@ -357,7 +365,14 @@ class CompensatedController:
         return float(self.controller.u0)     # type: ignore[attr-defined]
 
     def reset(self, u0: float | None = None) -> None:
-        """Reset the wrapped controller (to ``u0`` when given) and the compensation's state."""
+        """Reset the wrapped controller and the compensation's state.
+
+        Parameters
+        ----------
+        u0 : float or None, optional
+            Command before the next step (V), passed to the wrapped controller's ``reset``;
+            None (default) keeps its own.
+        """
         if u0 is None:
             self.controller.reset()
         else:
@@ -398,6 +413,11 @@ class CompensatedController:
         """The command the plant really has (a lost packet): the compensation takes it as
         applied and the controller the model command it stands for, at the last
         measurement with the piston at rest (before the first step: ``u`` itself).
+
+        Parameters
+        ----------
+        u : float
+            The command in force at the plant (V).
 
         Raises
         ------

@@ -230,12 +230,12 @@ def test_bad_samples_are_exported_to_csv(tmp_path):
 def test_a_controller_refuses_a_loop_at_another_sampling_period_than_its_model(make):
     ctrl = make(integrating_plant().model(N=30))            # model at Ts = 0.01 s
     assert ctrl.model.Ts == 0.01
-    with pytest.raises(MPCValueError, match=r"^Ts = 0\.02 s .*controller\.model\.Ts = 0\.01 s"):
+    with pytest.raises(MPCValueError, match=r"^Ts = 0\.02 s .*controller\.Ts = 0\.01 s"):
         run_closed_loop(ctrl, integrating_plant(), 100.0, Ts=0.02, duration=0.1)
     assert ctrl.u_prev == ctrl.u0                              # nothing ran
     traj = run_closed_loop(ctrl, integrating_plant(), 100.0, Ts=0.01, duration=0.1)
     assert traj.t.size == 10
-    run_closed_loop(PD(kp=0.1), integrating_plant(), 100.0, Ts=0.02, duration=0.1)  # no model
+    run_closed_loop(PD(kp=0.1, Ts=0.02), integrating_plant(), 100.0, Ts=0.02, duration=0.1)  # its own Ts
 
 
 def test_trajectory_is_frozen_read_only_and_exports(tmp_path):

@@ -392,7 +392,7 @@ def test_clipped_dmc_moves_by_eq_21_when_no_limit_binds_and_takes_its_range_from
     # at rest with no past moves the free response is the measurement: f = 40 mm everywhere
     first = float(K[0] @ np.full(15, 0.5))
     assert 0.0 < first < 0.5                               # eq 21's move, inside the slew limit
-    assert ctl.step(40.0, 40.5) == pytest.approx(first, abs=1e-12)
+    assert ctl.step(40.0, 40.5) == pytest.approx(5.0 + first, abs=1e-12)
     with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[-1.0, 10.0\]"):
         ClippedDMC(model, 15, 5, 10.0, c, u0=-2.0)
     with pytest.raises(MPCValueError, match=r"^u0 must lie in"):

@@ -26,7 +26,7 @@ def test_dmc_refuses_an_implausible_measurement_and_keeps_its_state(y):
 
 
 def test_the_plausible_range_names_the_value_and_the_range():
-    dmc = DMC(integrating_plant().model(N=40), p=10, m=3, lam=1.0)
+    dmc = DMC(integrating_plant().model(N=40), p=10, m=3, lam=1.0, u0=0.0)
     with pytest.raises(BadMeasurementError,
                        match=r"^y = 1000000000\.0 mm is outside the plausible range \[-100000, 100000\] mm"):
         dmc.step(1e9, 0.0)
@@ -38,7 +38,7 @@ def test_the_plausible_range_names_the_value_and_the_range():
 @pytest.mark.parametrize("make", [integrating_plant, stable_plant])
 def test_predict_output_equals_the_next_measurement_of_an_exact_model(make):
     plant = make(u_ref=0.0, y0=3.0)
-    dmc = DMC(plant.model(N=160), p=15, m=3, lam=0.5)
+    dmc = DMC(plant.model(N=160), p=15, m=3, lam=0.5, u0=0.0)
     assert dmc.predict_output() is None                       # no measurement yet
     y = plant.measure()
     rng = np.random.default_rng(1)
@@ -53,7 +53,7 @@ def test_predict_output_equals_the_next_measurement_of_an_exact_model(make):
 
 def test_predict_output_keeps_an_output_disturbance_in_a_stable_model():
     plant = stable_plant(y0=0.0)
-    dmc = DMC(plant.model(N=160), p=15, m=3, lam=0.5)
+    dmc = DMC(plant.model(N=160), p=15, m=3, lam=0.5, u0=0.0)
     plant.d_out = 7.0                  # a constant output offset the model does not know
     y = plant.measure() + 7.0
     for k in range(10):

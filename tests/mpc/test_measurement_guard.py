@@ -73,8 +73,8 @@ def _prediction_errors(make_plant, ctl_factory, disturb, n=80):
 
 
 FACTORIES = [
-    lambda sr: DMC(sr, p=15, m=5, lam=1.0),
-    lambda sr: ConstrainedDMC(sr, p=15, m=5, lam=1.0, constraints=Constraints(du_max=0.3)),
+    lambda sr: DMC(sr, p=15, m=5, lam=1.0, u0=0.0),
+    lambda sr: ConstrainedDMC(sr, p=15, m=5, lam=1.0, constraints=Constraints(du_max=0.3), u0=0.0),
 ]
 
 
@@ -109,7 +109,7 @@ def test_dmc_prediction_is_exact_on_a_stable_plant_with_an_output_step():
     def step(plant):
         plant.d_out = 2.0
 
-    e = _prediction_errors(stable_plant, lambda sr: DMC(sr, p=10, m=3, lam=0.5), step)
+    e = _prediction_errors(stable_plant, lambda sr: DMC(sr, p=10, m=3, lam=0.5, u0=0.0), step)
     assert np.max(np.abs(e[:18])) < 1e-9 and np.max(np.abs(e[21:])) < 1e-9
 
 
