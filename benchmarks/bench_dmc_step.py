@@ -32,7 +32,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mpc.dmc import DMC  # noqa: E402
+from mpc.controllers.dmc import DMC  # noqa: E402
 from mpc.experiments.solver_benchmark import LINEAR_MODEL  # noqa: E402
 
 

@@ -8,25 +8,28 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 :mod:`mpc.cli`; the core never imports either (contracts in ``pyproject.toml``).
 """
 
+from . import _moved
 from .friction import CompensatedController, StickSlipCompensation
 from .pulse import PulsePositioner
 from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
-from .constrained_dmc import ClippedDMC, ConstrainedDMC
+from .controllers.constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, NEUTRAL_COMMAND, Constraints
-from .dmc import DMC
+from .controllers.dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .measurement import BadMeasurementError, MeasurementGuard, Plausibility
 from .measurement_guard import LinkGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
-from .pd import PD
+from .controllers.pd import PD
 from .presets import PAPER_TUNING, DMCTuning, make_controller
 from .protocol import Controller, MeasuredPlant, Plant
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
 from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
-from .self_tuning import SelfTuningDMC
+from .controllers.self_tuning import SelfTuningDMC
 from .step_response import StepResponse
+
+_moved.install()
 
 __all__ = [
     "Controller",

@@ -45,7 +45,7 @@ def copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("plant/physics.py", "def _hidden():\n    from mpc import DMC  # an import inside a function is an import\n",
          "Packages are layered"),
         ("identification/models.py", "from mpc.errors import MPCValueError\n", "Packages are layered"),
-        ("mpc/dmc.py", "from .experiments import compare_controllers\n", "Inside mpc"),
+        ("mpc/controllers/dmc.py", "from ..experiments import compare_controllers\n", "Inside mpc"),
         ("mpc/experiments/trials.py", "from .. import cli\n", "Inside mpc"),
         ("mpc/closed_loop.py", "from plant.cylinder import PneumaticCylinder\n", "plant protocol"),
         ("plant/hil_valve.py", "from link.opcua import model\n", "Packages are layered"),

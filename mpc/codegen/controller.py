@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..constrained_dmc import ConstrainedDMC
+from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCValueError
 from ..step_response import StepResponse
 from .generate import QP_SOLVERS, generate

@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from ..constrained_dmc import ConstrainedDMC
-from ..dmc import DMC
+from ..controllers.constrained_dmc import ConstrainedDMC
+from ..controllers.dmc import DMC
 from .._validation import check_positive_int
 from ..friction import CompensatedController
 from ..errors import MPCTypeError, MPCValueError

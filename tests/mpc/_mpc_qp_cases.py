@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from mpc import Constraints, StepResponse
-from mpc.dmc import dmc_gain, dynamic_matrix
+from mpc.controllers.dmc import dmc_gain, dynamic_matrix
 from mpc.qp import DenseQP
 
 

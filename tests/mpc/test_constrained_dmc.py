@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mpc import Constraints, SolverNotAvailableError, StepResponse
-from mpc.constrained_dmc import ClippedDMC, ConstrainedDMC
+from mpc.controllers.constrained_dmc import ClippedDMC, ConstrainedDMC
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import HARD_TOL, Solution, SolveStatus, available_backends
 
@@ -138,7 +138,7 @@ def test_hard_limits_that_cannot_be_met_are_counted_and_logged_once_per_decade(c
     plant = integrating_plant(u_ref=5.0, y0=100.0)
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_min=300.0, y_max=500.0, soft_output=False)
     ctl = ConstrainedDMC(plant.model(), 20, 5, 10.0, c, u0=5.0, solver="daqp")
-    with caplog.at_level(logging.WARNING, logger="mpc.constrained_dmc"):
+    with caplog.at_level(logging.WARNING, logger="mpc.controllers.constrained_dmc"):
         us = _loop(ctl, plant, np.full(120, 400.0))
     n = ctl.fallback_causes["infeasible"]
     assert n >= 10 and n == ctl.fallback_count

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mpc import Constraints
-from mpc.constrained_dmc import ClippedDMC, projected_plan
+from mpc.controllers.constrained_dmc import ClippedDMC, projected_plan
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.experiments import dompc_peer
 from mpc.experiments.dompc_peer import LaggedIntegrator, fit_lagged_integrator

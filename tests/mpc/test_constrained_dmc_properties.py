@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpc import Constraints, StepResponse
-from mpc.constrained_dmc import ConstrainedDMC
+from mpc.controllers.constrained_dmc import ConstrainedDMC
 
 from _mpc_cvx_reference import minimum_violation, plan_violation
 

@@ -10,7 +10,7 @@ import pytest
 from _mpc_linear_plant import integrating_plant, stable_plant
 
 from mpc import DMC, MPCTypeError, MPCValueError, StepResponse
-from mpc.dmc import free_response_increment, free_response_position
+from mpc.controllers.dmc import free_response_increment, free_response_position
 
 
 # ----------------------------------------------------------------------------- models

@@ -188,13 +188,21 @@ def test_presets_build_the_papers_controllers_by_name():
         DMCTuning(p=5, m=6)
 
 
-def test_the_old_module_paths_still_import_with_a_warning():
+@pytest.mark.parametrize("old, new, name", [
+    ("mpc.compensation", "mpc.friction.compensation", "StickSlipCompensation"),
+    ("mpc.dmc", "mpc.controllers.dmc", "DMC"),
+    ("mpc.constrained_dmc", "mpc.controllers.constrained_dmc", "ConstrainedDMC"),
+    ("mpc.pd", "mpc.controllers.pd", "PD"),
+    ("mpc.self_tuning", "mpc.controllers.self_tuning", "SelfTuningDMC"),
+])
+def test_the_old_module_paths_still_import_with_a_warning(old, new, name):
     import importlib
     import sys
-    sys.modules.pop("mpc.compensation", None)
-    with pytest.warns(DeprecationWarning, match="mpc.compensation moved"):
-        mod = importlib.import_module("mpc.compensation")
-    assert mod.StickSlipCompensation is StickSlipCompensation
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=f"{old} moved to {new}"):
+        mod = importlib.import_module(old)
+    assert mod is importlib.import_module(new)          # the same module, so the same names
+    assert getattr(mod, name) is getattr(importlib.import_module("mpc"), name)
 
 
 def test_a_legacy_controller_and_plant_still_run_with_a_warning():

@@ -260,7 +260,7 @@ def test_backend_errors_become_failed_solutions_not_exceptions(monkeypatch):
 
 
 def test_osqp_closed_loop_moves_match_the_exact_kkt_solution_within_1_mV():
-    from mpc.constrained_dmc import ConstrainedDMC
+    from mpc.controllers.constrained_dmc import ConstrainedDMC
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL, _LinearPlant
 
     ctl = ConstrainedDMC(LINEAR_MODEL.step_response(100), 20, 20, 80.0, BENCHMARK_CONSTRAINTS, u0=5.0,
@@ -297,7 +297,7 @@ def test_osqp_iteration_budget_bounds_all_stages_together():
 def _degenerate_jump_problem():
     """A setpoint jump: 0.5 V slews up to the 10 V limit, where the slew rows of the first
     moves and the voltage row they reach are all active (more active rows than variables)."""
-    from mpc.dmc import dynamic_matrix
+    from mpc.controllers.dmc import dynamic_matrix
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
 
     G = dynamic_matrix(LINEAR_MODEL.step_response(100, 0.01), 20, 20)
@@ -393,7 +393,7 @@ def test_setting_predicates_accept_exactly_their_documented_ranges():
 
 
 def test_osqp_takes_a_new_model_s_matrices_in_place_and_solves_the_new_qp():
-    from mpc.dmc import dynamic_matrix
+    from mpc.controllers.dmc import dynamic_matrix
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
 
     sr = LINEAR_MODEL.step_response(100, 0.01)
@@ -525,7 +525,7 @@ def test_osqp_starts_from_the_given_primal_point_not_from_its_last_iterate():
 
 
 def test_daqp_reports_its_iterations_and_recovers_from_a_failed_update():
-    from mpc.dmc import dynamic_matrix
+    from mpc.controllers.dmc import dynamic_matrix
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
 
     qp = DenseQP(dynamic_matrix(LINEAR_MODEL.step_response(100, 0.01), 20, 10), 80.0, BENCHMARK_CONSTRAINTS)
@@ -569,7 +569,7 @@ def test_a_failed_solution_has_nan_moves_no_cause_by_default_and_its_elapsed_tim
 @pytest.mark.parametrize("flag, status", [(-1, SolveStatus.INFEASIBLE), (-4, SolveStatus.ITERATION_LIMIT),
                                           (-6, SolveStatus.ERROR)])
 def test_daqp_exit_flags_become_statuses_with_the_flag_in_the_cause(flag, status):
-    from mpc.dmc import dynamic_matrix
+    from mpc.controllers.dmc import dynamic_matrix
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
 
     qp = DenseQP(dynamic_matrix(LINEAR_MODEL.step_response(100, 0.01), 20, 10), 80.0, BENCHMARK_CONSTRAINTS)
@@ -594,7 +594,7 @@ def test_daqp_exit_flags_become_statuses_with_the_flag_in_the_cause(flag, status
 
 
 def test_daqp_is_set_up_once_per_structure_ahead_of_the_first_solve():
-    from mpc.dmc import dynamic_matrix
+    from mpc.controllers.dmc import dynamic_matrix
     from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, LINEAR_MODEL
 
     sr = LINEAR_MODEL.step_response(100, 0.01)

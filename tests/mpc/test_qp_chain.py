@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc import Constraints
-from mpc.dmc import dynamic_matrix
+from mpc.controllers.dmc import dynamic_matrix
 from mpc.qp import DenseQP, SolveStatus, make_backend
 from mpc.qp.chain import SolveChain
 from mpc.qp.min_violation import MinimumViolationLP

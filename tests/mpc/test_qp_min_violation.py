@@ -10,7 +10,7 @@ import pytest
 from scipy.optimize import linprog
 
 from mpc import Constraints
-from mpc.dmc import dynamic_matrix
+from mpc.controllers.dmc import dynamic_matrix
 from mpc.qp import DenseQP, MinimumViolation, minimum_violation
 from mpc.qp.min_violation import FEASIBILITY_TOL, MinimumViolationLP
 

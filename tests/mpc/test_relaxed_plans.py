@@ -9,7 +9,7 @@ import logging
 import numpy as np
 
 from mpc import ConstrainedDMC, Constraints, run_closed_loop
-from mpc.constrained_dmc import RELAXED_CANNOT_HOLD, RELAXED_OUTSIDE
+from mpc.controllers.constrained_dmc import RELAXED_CANNOT_HOLD, RELAXED_OUTSIDE
 from mpc.experiments.solver_benchmark import LINEAR_MODEL, _LinearPlant
 
 TS = 0.01
@@ -20,7 +20,7 @@ def test_a_slew_limit_too_slow_to_brake_is_counted_logged_and_reported(caplog):
     # 0.02 V per sample cannot brake a piston driven at full command towards y_max in time
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.02, y_min=0.0, y_max=300.0)
     ctl = ConstrainedDMC(MODEL, 20, 10, 80.0, c, u0=9.0, solver="daqp")
-    with caplog.at_level(logging.WARNING, logger="mpc.constrained_dmc"):
+    with caplog.at_level(logging.WARNING, logger="mpc.controllers.constrained_dmc"):
         traj = run_closed_loop(ctl, _LinearPlant(LINEAR_MODEL, 150.0), 290.0, Ts=TS, duration=1.5)
     m = traj.metrics(y_limits=(c.y_min, c.y_max), u_limits=(c.u_min, c.u_max), du_limits=(c.du_min, c.du_max))
     assert ctl.fallback_count == 0                                  # the designed answer, not a fallback ...

@@ -10,7 +10,7 @@ import pytest
 from scipy.signal import lfilter
 
 from mpc import DMC, BENCH_CONSTRAINTS, MPCTypeError, MPCValueError, SelfTuningDMC, StepResponse, run_closed_loop
-from mpc.self_tuning import predictor_cost
+from mpc.controllers.self_tuning import predictor_cost
 from plant import CylinderParams, PneumaticCylinder, PlantTypeError
 
 A_STAR = np.convolve([1.0, -0.8], [1.0, -0.3])

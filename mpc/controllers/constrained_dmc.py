@@ -24,16 +24,16 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_real
-from .constraints import Constraints
+from .._validation import check_real
+from ..constraints import Constraints
 from .dmc import DMC
-from .errors import MPCTypeError, MPCValueError
-from .qp.backends import QPBackend, make_backend
-from .qp.chain import HARD_TOL, SolveChain, projected_plan
-from .qp.dense_dmc import DenseQP
-from .qp.problem import QPProblem, WarmStart
-from .qp.solution import Solution
-from .step_response import StepResponse
+from ..errors import MPCTypeError, MPCValueError
+from ..qp.backends import QPBackend, make_backend
+from ..qp.chain import HARD_TOL, SolveChain, projected_plan
+from ..qp.dense_dmc import DenseQP
+from ..qp.problem import QPProblem, WarmStart
+from ..qp.solution import Solution
+from ..step_response import StepResponse
 from identification.margins import SpeedMargins
 
 __all__ = ["ClippedDMC", "ConstrainedDMC", "HARD_TOL", "projected_plan"]

@@ -14,11 +14,11 @@ import numpy as np
 
 from plant.params import CylinderParams
 
-from ._compat import AcceptsCompensation
-from ._validation import LOOP_PERIOD_RANGE, check_applied, check_nonneg, check_period, check_real
-from .constraints import Constraints, command_limits, initial_command
-from .errors import MPCTypeError, MPCValueError
-from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from .._compat import AcceptsCompensation
+from .._validation import LOOP_PERIOD_RANGE, check_applied, check_nonneg, check_period, check_real
+from ..constraints import Constraints, command_limits, initial_command
+from ..errors import MPCTypeError, MPCValueError
+from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 
 __all__ = ["PD"]
 

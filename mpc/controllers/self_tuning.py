@@ -38,14 +38,14 @@ from numpy.typing import ArrayLike
 
 from identification import RecursiveARX, RLSSettings, arx_from_step_response
 
-from ._validation import MAX_SAMPLES, check_horizon, check_int_in_range, check_real
+from .._validation import MAX_SAMPLES, check_horizon, check_int_in_range, check_real
 from .constrained_dmc import ConstrainedDMC
-from .constraints import Constraints
+from ..constraints import Constraints
 from .dmc import DMC
-from .errors import MPCTypeError, MPCValueError
-from .measurement import Plausibility
-from .protocol import CountsFallbacks
-from .step_response import StepResponse
+from ..errors import MPCTypeError, MPCValueError
+from ..measurement import Plausibility
+from ..protocol import CountsFallbacks
+from ..step_response import StepResponse
 
 __all__ = ["SelfTuningDMC", "predictor_cost"]
 

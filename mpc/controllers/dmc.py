@@ -43,12 +43,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._validation import check_applied, check_horizon, check_nonneg, check_real
-from ._compat import AcceptsCompensation
-from .constraints import Constraints, command_limits, initial_command
-from .errors import MPCTypeError, MPCValueError
-from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
-from .step_response import StepResponse
+from .._validation import check_applied, check_horizon, check_nonneg, check_real
+from .._compat import AcceptsCompensation
+from ..constraints import Constraints, command_limits, initial_command
+from ..errors import MPCTypeError, MPCValueError
+from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from ..step_response import StepResponse
 
 _Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
 
