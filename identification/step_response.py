@@ -1,4 +1,4 @@
-"""Step-response model of a SISO plant, the process model of DMC (paper eq 11).
+"""Step-response model of a plant, the process model of DMC (paper eq 11): SISO or ny x nu.
 
 ``g = [g1, g2, ..., gN]`` holds the output at samples 1..N after a unit step of the input
 applied at sample 0 (the project's convention: ``g`` starts at sample 1, so ``g[0] = 0``
@@ -11,6 +11,13 @@ form of the free response uses.
 discrete system): build from them with :meth:`StepResponse.from_dstep`, which drops ``y0``,
 rather than passing them to the constructor, which would read ``y0`` as one more sample
 of delay.
+
+A multivariable plant with ``ny`` outputs and ``nu`` inputs has ``g`` of shape
+``(N, ny, nu)``: ``g[k-1, i, j]`` is output ``i`` at sample ``k`` after a unit step of input
+``j`` alone (Cutler & Ramaker's DMC, the blocks of the dynamic matrix). Each pair keeps its
+own integrating flag (the pneumatic gantry integrates on its diagonal only) and is extended
+beyond ``N`` as the SISO model of that pair would be; :meth:`StepResponse.siso` returns one
+pair, :meth:`StepResponse.from_pairs` builds the model from SISO pairs.
 """
 
 from __future__ import annotations
@@ -21,39 +28,40 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._checks import check_positive, check_positive_int
-from .errors import IdentificationTypeError, IdentificationValueError
+from ._checks import MAX_HORIZON, check_int_at_most, check_positive, check_positive_int
+from ._step_response_checks import G_MAX, coefficients, pair_flags, pair_grid
+from .errors import IdentificationValueError
 
 __all__ = ["StepResponse"]
 
-#: Largest magnitude of a step-response coefficient: no plant in mm and V comes near it, and
-#: beyond it the DMC's ``GᵀG`` (paper eq 21) overflows for long horizons.
-G_MAX = 1e12
-
-
 @dataclass(frozen=True)
 class StepResponse:
-    """Step-response coefficients of a SISO plant (paper eq 11).
+    """Step-response coefficients of a SISO or a multivariable plant (paper eq 11).
 
     Parameters
     ----------
     g : array_like
-        ``[g1, ..., gN]``: output at samples 1..N after a unit input step at sample 0.
-        A scalar or a 1-D array, finite, non-empty, not all zero, within ``±G_MAX``
-        (1e12). A leading zero is a sample of dead time (``g1 = 0``: the step shows from
-        sample 2 on); the output of ``scipy.signal.dstep``, which starts at sample 0, goes
-        through :meth:`from_dstep`.
+        SISO: ``[g1, ..., gN]``, output at samples 1..N after a unit input step at sample 0,
+        a scalar or a 1-D array. Multivariable: a 3-D array of shape ``(N, ny, nu)``,
+        ``g[k-1, i, j]`` the output ``i`` at sample ``k`` after a unit step of input ``j``.
+        Finite, non-empty, not all zero (a multivariable pair may be all zero: no coupling),
+        within ``±G_MAX`` (1e12). A leading zero is a sample of dead time (``g1 = 0``: the
+        step shows from sample 2 on); the output of ``scipy.signal.dstep``, which starts at
+        sample 0, goes through :meth:`from_dstep`. A 2-D array is refused (is it ``(N, ny)``
+        or ``(N, nu)``?): reshape to ``(N, ny, nu)``.
     Ts : float, optional
-        Sampling period in seconds, ``> 0``. Default 0.01.
-    integrating : bool, optional
+        Sampling period in seconds, ``> 0``. Default 0.01. One period for every pair.
+    integrating : bool or array_like of bool, optional
         Whether the plant has a pole at z = 1, so that ``g`` ends in a ramp of slope
-        ``g_N - g_{N-1}`` instead of a constant. Default False.
+        ``g_N - g_{N-1}`` instead of a constant. Default False. A multivariable model takes
+        one bool for every pair or a ``(ny, nu)`` array of bools, one per (output, input)
+        pair, and stores it as a read-only ``(ny, nu)`` bool array.
 
     Raises
     ------
     IdentificationValueError
-        ``g`` is not 1-D, empty, not finite or all zero; ``Ts <= 0``; ``integrating`` is not
-        a bool.
+        ``g`` is not 1-D or 3-D, empty, not finite or all zero; ``Ts <= 0``; ``integrating``
+        is not a bool (SISO) or neither a bool nor a ``(ny, nu)`` bool array (multivariable).
     IdentificationTypeError
         ``g`` is not numeric or ``Ts`` is not a real number.
 
@@ -64,56 +72,70 @@ class StepResponse:
 
     g: np.ndarray
     Ts: float = 0.01
-    integrating: bool = False
+    integrating: bool | np.ndarray = False
     _h: np.ndarray = field(init=False, repr=False, compare=False)
+    _mask: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        try:
-            g = np.array(self.g, dtype=float)
-        except (TypeError, ValueError):
-            raise IdentificationTypeError(f"g must be an array of real numbers, got {self.g!r}") from None
-        if g.ndim > 1:
-            raise IdentificationValueError(
-                f"g must be 1-D [g1, ..., gN], got an array of shape {g.shape}; "
-                "for scipy.signal.dstep output use StepResponse.from_dstep"
-            )
-        g = g.reshape(-1)
-        if g.size == 0:
-            raise IdentificationValueError("g must be a non-empty array of step-response coefficients")
-        if not np.all(np.isfinite(g)):
-            raise IdentificationValueError("g must contain only finite values (no NaN or inf)")
-        if not np.any(g != 0.0):
-            raise IdentificationValueError("g must not be all zero: such a plant cannot be controlled")
-        if np.max(np.abs(g)) > G_MAX:
-            raise IdentificationValueError(
-                f"g must have coefficients within ±{G_MAX:g} (output units per input unit), got "
-                f"max |g| = {np.max(np.abs(g)):g}: a unit mistake? (the dynamic matrix would overflow)")
+        g = coefficients(self.g)
         Ts = check_positive("Ts", self.Ts, unit="s")
-        if not isinstance(self.integrating, (bool, np.bool_)):
-            raise IdentificationValueError(f"integrating must be a bool, got {self.integrating!r}")
+        if g.ndim == 1:
+            if not isinstance(self.integrating, (bool, np.bool_)):
+                raise IdentificationValueError(f"integrating must be a bool, got {self.integrating!r}")
+            integrating: bool | np.ndarray = bool(self.integrating)
+            mask = np.array(integrating)
+        else:
+            mask = pair_flags(self.integrating, g.shape[1:])
+            integrating = mask
         g.setflags(write=False)
-        h = np.diff(g, prepend=0.0)
+        mask.setflags(write=False)
+        h = np.diff(g, axis=0, prepend=np.zeros((1,) + g.shape[1:]))
         h.setflags(write=False)
         object.__setattr__(self, "g", g)
         object.__setattr__(self, "Ts", Ts)
-        object.__setattr__(self, "integrating", bool(self.integrating))
+        object.__setattr__(self, "integrating", integrating)
         object.__setattr__(self, "_h", h)
+        object.__setattr__(self, "_mask", mask)
 
     @property
     def N(self) -> int:
-        """Number of stored coefficients."""
-        return int(self.g.size)
+        """Number of stored coefficients (samples) of each pair."""
+        return int(self.g.shape[0])
+
+    @property
+    def multivariable(self) -> bool:
+        """Whether ``g`` is ``(N, ny, nu)`` (True) or the SISO ``(N,)`` (False)."""
+        return self.g.ndim == 3
+
+    @property
+    def ny(self) -> int:
+        """Number of outputs (1 for a SISO model)."""
+        return int(self.g.shape[1]) if self.multivariable else 1
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs (1 for a SISO model)."""
+        return int(self.g.shape[2]) if self.multivariable else 1
+
+    @property
+    def integrating_pairs(self) -> np.ndarray:
+        """The integrating flag of every (output, input) pair as a ``(ny, nu)`` bool array
+        (``[[integrating]]`` for a SISO model)."""
+        return self._mask.reshape(self.ny, self.nu).copy()
 
     @property
     def increments(self) -> np.ndarray:
-        """``h_i = g_i - g_{i-1}`` for i = 1..N with ``g_0 = 0`` (read-only)."""
+        """``h_i = g_i - g_{i-1}`` for i = 1..N with ``g_0 = 0`` (read-only; the shape of
+        ``g``)."""
         return self._h
 
     @property
-    def steady_state_gain(self) -> float:
+    def steady_state_gain(self) -> float | np.ndarray:
         """``g_N`` for a stable model; the final slope ``g_N - g_{N-1}`` per sample for an
-        integrating one."""
-        return float(self._h[-1] if self.integrating else self.g[-1])
+        integrating one. A float for a SISO model, a ``(ny, nu)`` array (per pair) for a
+        multivariable one."""
+        gain = np.where(self._mask, self._h[-1], self.g[-1])
+        return gain if self.multivariable else float(gain)
 
     def extended(self, n: int) -> np.ndarray:
         """Return ``[g1, ..., gn]``, extrapolating beyond ``N`` when ``n > N``.
@@ -126,19 +148,20 @@ class StepResponse:
         Returns
         -------
         numpy.ndarray
-            A stable model holds ``g_N``; an integrating model continues the ramp with
-            slope ``g_N - g_{N-1}`` (``g_1`` if ``N == 1``).
+            A stable model (pair) holds ``g_N``; an integrating model (pair) continues the
+            ramp with slope ``g_N - g_{N-1}`` (``g_1`` if ``N == 1``). Shape ``(n,)`` for a
+            SISO model, ``(n, ny, nu)`` for a multivariable one.
         """
         n = check_positive_int("n", n)
         if n <= self.N:
             return self.g[:n].copy()
-        k = np.arange(1, n - self.N + 1, dtype=float)
-        tail = self.g[-1] + (self._h[-1] * k if self.integrating else 0.0 * k)
+        k = np.arange(1, n - self.N + 1, dtype=float).reshape((-1,) + (1,) * (self.g.ndim - 1))
+        tail = self.g[-1] + np.where(self._mask, self._h[-1] * k, 0.0 * k)
         return np.concatenate([self.g, tail])
 
     def extended_increments(self, n: int) -> np.ndarray:
         """Return ``[h1, ..., hn]``, holding ``h_N`` for an integrating model and 0 for a
-        stable one beyond ``N``.
+        stable one beyond ``N`` (per pair for a multivariable model).
 
         Parameters
         ----------
@@ -150,13 +173,91 @@ class StepResponse:
         Returns
         -------
         numpy.ndarray
-            A new array of length ``n`` (output units per input unit, mm/V on the bench).
+            A new array of length ``n`` (output units per input unit, mm/V on the bench);
+            shape ``(n, ny, nu)`` for a multivariable model.
         """
         n = check_positive_int("n", n)
         if n <= self.N:
             return self._h[:n].copy()
-        fill = self._h[-1] if self.integrating else 0.0
-        return np.concatenate([self._h, np.full(n - self.N, fill)])
+        fill = np.where(self._mask, self._h[-1], 0.0)
+        return np.concatenate([self._h, np.broadcast_to(fill, (n - self.N,) + fill.shape)])
+
+    def siso(self, i: int, j: int) -> "StepResponse":
+        """The SISO model from input ``j`` to output ``i`` (same ``Ts``, that pair's flag).
+
+        Parameters
+        ----------
+        i : int
+            Output index in ``[0, ny - 1]``.
+        j : int
+            Input index in ``[0, nu - 1]``.
+
+        Returns
+        -------
+        StepResponse
+            ``g[:, i, j]`` as a SISO model; a SISO model returns itself for ``(0, 0)``.
+
+        Raises
+        ------
+        IdentificationValueError
+            ``i`` or ``j`` out of range, or the pair is all zero (no coupling: a SISO model
+            cannot be all zero; :meth:`extended` and :meth:`extended_increments` hold it).
+        """
+        i = check_int_at_most("i", i, self.ny - 1, low=0)
+        j = check_int_at_most("j", j, self.nu - 1, low=0)
+        if not self.multivariable:
+            return self
+        if not np.any(self.g[:, i, j] != 0.0):
+            raise IdentificationValueError(
+                f"pair (i={i}, j={j}) is all zero (input {j} does not move output {i}); "
+                "a SISO StepResponse cannot be all zero")
+        return StepResponse(self.g[:, i, j], Ts=self.Ts, integrating=bool(self._mask[i, j]))
+
+    def as_multivariable(self) -> "StepResponse":
+        """This model with ``g`` of shape ``(N, ny, nu)``: a SISO model becomes ``1 x 1``."""
+        if self.multivariable:
+            return self
+        return StepResponse(self.g.reshape(-1, 1, 1), Ts=self.Ts, integrating=self.integrating)
+
+    @classmethod
+    def from_pairs(cls, pairs: Sequence[Sequence["StepResponse | None"]], N: int | None = None) -> "StepResponse":
+        """Multivariable model from a grid of SISO models, ``pairs[i][j]`` from input ``j`` to
+        output ``i``.
+
+        Parameters
+        ----------
+        pairs : sequence of sequences of StepResponse or None
+            ``ny`` rows of ``nu`` SISO models, all with the same ``Ts``; ``None`` is a pair
+            with no coupling (all zero, stable). Not all ``None``.
+        N : int or None, optional
+            Number of coefficients, ``>= 1``; ``None`` (default) takes the longest pair.
+            Shorter pairs are extended as by :meth:`extended`, longer ones truncated.
+
+        Returns
+        -------
+        StepResponse
+            ``g`` of shape ``(N, ny, nu)``, each pair's ``integrating`` flag kept.
+
+        Raises
+        ------
+        IdentificationValueError
+            ``pairs`` is not a non-empty rectangular grid of SISO StepResponses or None, or
+            the pairs have different ``Ts``.
+        """
+        rows = pair_grid(pairs, cls)
+        given = [p for row in rows for p in row if p is not None]
+        N = max(p.N for p in given) if N is None else check_int_at_most("N", N, MAX_HORIZON)
+        periods = sorted({p.Ts for p in given})
+        if len(periods) > 1:
+            raise IdentificationValueError(f"pairs must share one Ts, got {periods}")
+        g = np.zeros((N, len(rows), len(rows[0])))
+        flags = np.zeros(g.shape[1:], dtype=bool)
+        for i, row in enumerate(rows):
+            for j, p in enumerate(row):
+                if p is not None:
+                    g[:, i, j] = p.extended(N)
+                    flags[i, j] = p.integrating
+        return cls(g, Ts=periods[0], integrating=flags)
 
     @classmethod
     def from_tf(
@@ -293,3 +394,4 @@ class StepResponse:
                 f"result's y[0] (the output at sample 0) must be 0, got {y[0]!r}: a direct "
                 "feed-through cannot be held by the step-response model g1..gN")
         return cls(y[1:], Ts=float(steps[0]), integrating=integrating)
+

@@ -69,7 +69,7 @@ def test_mpc_reexports_the_one_step_response_type():
     assert issubclass(IdentificationTypeError, TypeError)
 
 
-@pytest.mark.parametrize("shape", [(10, 2), (10, 1), (1, 10), (2, 3, 4)])
+@pytest.mark.parametrize("shape", [(10, 2), (10, 1), (1, 10), (2, 3, 4, 5)])
 def test_a_two_dimensional_g_is_refused_naming_g_not_flattened(shape):
     g = np.arange(1.0, 1.0 + np.prod(shape)).reshape(shape)
     with pytest.raises(IdentificationValueError, match=r"g must be 1-D.*" + re.escape(str(shape))):
