@@ -7,7 +7,8 @@ simulator (numba is imported on first construction, so ``import plant`` stays ch
 
 from .cylinder import PneumaticCylinder, SimulationResult
 from .errors import PlantTypeError, PlantValueError
-from .params import HEAVY_BENCH, CylinderParams
+from .gantry import GantryResult, PneumaticGantry
+from .params import HEAVY_BENCH, CylinderParams, SupplyParams
 
 __all__ = ["CylinderParams", "HEAVY_BENCH", "PneumaticCylinder", "SimulationResult", "PlantTypeError",
-           "PlantValueError"]
+           "PlantValueError", "PneumaticGantry", "GantryResult", "SupplyParams"]

@@ -20,6 +20,7 @@ from .stiffness import H_MIN, Stiffness, stiffness
 
 __all__ = [
     "CylinderParams",
+    "SupplyParams",
     "PARAM_NAMES",
     "N_FIXED",
     "I_A", "I_X01", "I_X02", "I_L", "I_M", "I_B", "I_FS", "I_FC", "I_VSTICK",
@@ -306,3 +307,59 @@ class CylinderParams:
 #: 0.5 MPa gauge supply. Its dead band is about 1.07 V (0.71 V on the default bench) and its
 #: smallest breakaway jump under the 0.5 V/sample slew limit about 0.5 mm.
 HEAVY_BENCH = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
+
+
+@dataclass(frozen=True)
+class SupplyParams:
+    """The shared supply of a multi-axis bench (:class:`plant.PneumaticGantry`): a receiver
+    of volume ``V_receiver`` fed through a supply line from the compressor, drained by the
+    filling flow of every valve (:func:`plant.physics.receiver_pressure_rate`).
+
+    The receiver's pressure is the supply pressure of eqs 7 and 10 (Table I's P_u when
+    filling) of every axis; it sags when the axes draw more than the line delivers.
+    Defaults (assumptions, as in ``shared/plant-parameters.md``): the bench's 0.7 MPa gauge
+    compressor, a 1 L receiver, a line restriction (regulator, 4 mm tube) of 2 mm²
+    effective area, less than the 10 mm² two fully open filling valves take.
+
+    Parameters
+    ----------
+    P_compressor : float
+        Compressor (upstream) pressure [Pa abs], > 0; each axis's ``P_supply`` must equal it.
+    V_receiver : float
+        Receiver volume [m³], > 0; ``math.inf`` is a constant supply at ``P_compressor``
+        (:meth:`constant`, the single cylinder's supply).
+    S_line : float
+        Effective area of the supply line [m²], > 0 (eqs 7-8 with P_u = ``P_compressor``).
+    """
+
+    P_compressor: float = 8.013e5
+    V_receiver: float = 1e-3
+    S_line: float = 2e-6
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "P_compressor", check_positive("P_compressor", self.P_compressor, unit="Pa"))
+        object.__setattr__(self, "V_receiver",
+                           check_positive("V_receiver", self.V_receiver, unit="m^3", allow_inf=True))
+        object.__setattr__(self, "S_line", check_positive("S_line", self.S_line, unit="m^2"))
+
+    @classmethod
+    def constant(cls, P_supply: float = 8.013e5) -> "SupplyParams":
+        """An ideal supply (infinite receiver): the constant supply the single cylinder sees.
+
+        Parameters
+        ----------
+        P_supply : float, optional
+            The pressure it holds [Pa abs], > 0; the axes' ``CylinderParams.P_supply``.
+            Default 8.013e5 (0.7 MPa gauge).
+        """
+        return cls(P_compressor=P_supply, V_receiver=math.inf)
+
+    @property
+    def is_constant(self) -> bool:
+        """Whether the supply pressure never sags (``V_receiver`` infinite)."""
+        return math.isinf(self.V_receiver)
+
+    def as_array(self) -> np.ndarray:
+        """The supply array ``[P_r, P_c, V_r, S_line]`` of :func:`plant.physics.gantry_substep`,
+        the receiver charged to the compressor pressure (``P_r = P_c``)."""
+        return np.array([self.P_compressor, self.P_compressor, self.V_receiver, self.S_line])

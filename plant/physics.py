@@ -111,6 +111,8 @@ import math
 import types
 from typing import Callable, Dict, Mapping, Optional
 
+import numpy as np
+
 from .errors import PlantTypeError, PlantValueError
 
 # Layout of the flat parameter array ``p`` (CylinderParams.as_array); defined here so
@@ -152,6 +154,8 @@ __all__ = [
     "pressure_force", "piston_acceleration", "rhs", "rhs_valve_lag",
     "friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
     "advance", "simulate_run",
+    "valve_mass_flow", "supply_draw", "axis_rates", "supply_line_flow", "receiver_pressure_rate",
+    "pressure_clip", "gantry_rates", "gantry_stage", "gantry_substep", "gantry_advance", "gantry_run",
 ]
 
 
@@ -367,6 +371,43 @@ def rhs_valve_lag(x, v, P1, P2, R1, R2, u, F_df, p):
     return v, dv, dP1, dP2, dR1, dR2
 
 
+def valve_mass_flow(q_i, p):
+    """Mass flow [kg/s] of a valve term ``q_i = f_i·S_i`` [Pa·m/s] of eq 5: eq 7 read back,
+    ṁ = q_i·A/(γ R T) (see the module docstring)."""
+    return q_i * p[I_A] / (p[I_GAMMA] * p[I_R] * p[I_T])
+
+
+def supply_draw(q1, q2, p):
+    """Mass flow [kg/s] both valves of one axis draw from the supply: the filling ones only
+    (q_i > 0, Table I's P_u = P_supply); venting flows go to the atmosphere."""
+    return valve_mass_flow(fmax(q1, 0.0) + fmax(q2, 0.0), p)
+
+
+def axis_rates(x, v, P1, P2, u, F_df, p):
+    """``(dx, dv, dP1, dP2, m_draw)``: :func:`rhs` (eqs 1-10) of one axis of a multi-axis
+    bench plus the mass flow :func:`supply_draw` [kg/s] its valves take from the supply,
+    whose pressure is ``p[I_PSUP]``."""
+    u1, u2 = valve_commands(u, p)
+    q1 = valve_term(u1, P1, p)
+    q2 = valve_term(u2, P2, p)
+    dv = piston_acceleration(v, P1, P2, F_df, p)
+    dP1, dP2 = chamber_rates(x, v, P1, P2, q1, q2, p)
+    return v, dv, dP1, dP2, supply_draw(q1, q2, p)
+
+
+def supply_line_flow(P_c, P_r, S_line, p):
+    """Mass flow [kg/s] from the compressor at ``P_c`` into the receiver at ``P_r`` [Pa]
+    through a supply line of effective area ``S_line`` [m²]: eqs 7-8 with P_u = P_c and
+    P_d = P_r (no flow back: r is clipped to 1)."""
+    return valve_mass_flow(flow_function(P_c, P_r, p) * S_line, p)
+
+
+def receiver_pressure_rate(m_in, m_out, V_r, p):
+    """dP_r/dt [Pa/s] of an isothermal receiver of volume ``V_r`` [m³] (the paper's
+    isothermal supply): R T (ṁ_in − ṁ_out)/V_r."""
+    return p[I_R] * p[I_T] * (m_in - m_out) / V_r
+
+
 #: Names of the equation functions re-bound by :func:`bind`.
 EQUATIONS = (
     "valve_commands", "reference_pressure", "valve_area", "port_pressures",
@@ -374,6 +415,7 @@ EQUATIONS = (
     "pressure_rates", "valve_lag_rate", "lagged_reference_rates", "lagged_pressure_rates",
     "friction_factor", "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
     "pressure_force", "piston_acceleration", "rhs", "rhs_valve_lag",
+    "valve_mass_flow", "supply_draw", "axis_rates", "supply_line_flow", "receiver_pressure_rate",
 )
 
 
@@ -479,6 +521,26 @@ def end_stops(x, v, stuck, d, p):
     return x, v
 
 
+def pressure_clip(P1, P2, lo, hi):
+    """Clip of both chamber pressures into ``[lo, hi]`` [Pa] (the ideal relief and
+    anti-vacuum valves of :func:`karnopp_substep`). Returns ``(P1, P2, clipped)``, clipped
+    1 if either moved, else 0."""
+    clipped = 0
+    if P1 < lo:
+        P1 = lo
+        clipped = 1
+    elif P1 > hi:
+        P1 = hi
+        clipped = 1
+    if P2 < lo:
+        P2 = lo
+        clipped = 1
+    elif P2 > hi:
+        P2 = hi
+        clipped = 1
+    return P1, P2, clipped
+
+
 def karnopp_substep(s, u, h, p):
     """One RK4 step of length ``h`` [s] of eqs 1-10 with Karnopp stick-slip friction and
     inelastic end stops; ``s = [x, v, P1, P2, R1, R2]`` is updated in place (R1, R2: the
@@ -512,21 +574,7 @@ def karnopp_substep(s, u, h, p):
         s[4] = reference_pressure(u1, p)
         s[5] = reference_pressure(u2, p)
     x, v = end_stops(x, v, stuck, d, p)
-    clipped = 0
-    lo = 0.9 * p[I_PATM]
-    hi = p[I_PSUP]
-    if P1 < lo:
-        P1 = lo
-        clipped = 1
-    elif P1 > hi:
-        P1 = hi
-        clipped = 1
-    if P2 < lo:
-        P2 = lo
-        clipped = 1
-    elif P2 > hi:
-        P2 = hi
-        clipped = 1
+    P1, P2, clipped = pressure_clip(P1, P2, 0.9 * p[I_PATM], p[I_PSUP])
     s[0] = x
     s[1] = v
     s[2] = P1
@@ -557,9 +605,112 @@ def simulate_run(s, u_seq, h, n, p, states):
     return clips
 
 
+# Multi-axis bench (plant.gantry): the axes of eqs 1-10 side by side, coupled through one
+# supply receiver (its pressure is each axis's p[I_PSUP] at every RK4 stage) and through the
+# carried masses (already in each carrier's p[I_M]). Layouts: S[k] = [x, v, P1, P2, R1, R2]
+# of axis k, P[k] its parameter array (padded to one length), sup = [P_r, P_c, V_r, S_line]
+# (receiver pressure, compressor pressure, receiver volume, line area; V_r = inf is a
+# constant supply at P_c), work an array (5, n_axes, 4) of RK4 stages.
+
+def gantry_rates(X, u, F, m, P_r, P, sup, out):
+    """Stage rates of every axis into ``out[k] = (dx, dv, dP1, dP2)`` (x, v frozen where
+    ``m[k]`` = 0) for states ``X[k] = (x, v, P1, P2)`` and receiver pressure ``P_r``;
+    returns dP_r/dt (0 for a constant supply)."""
+    m_out = 0.0
+    for k in range(X.shape[0]):
+        P[k, I_PSUP] = P_r
+        dx, dv, dP1, dP2, draw = axis_rates(X[k, 0], X[k, 1], X[k, 2], X[k, 3], u[k], F[k], P[k])
+        out[k, 0] = dx * m[k]
+        out[k, 1] = dv * m[k]
+        out[k, 2] = dP1
+        out[k, 3] = dP2
+        m_out += draw
+    if sup[2] == math.inf:
+        return 0.0
+    return receiver_pressure_rate(supply_line_flow(sup[1], P_r, sup[3], P[0]), m_out, sup[2], P[0])
+
+
+def gantry_stage(S, K, c, X):
+    """``X = S[:, :4] + c·K`` (one RK4 stage point)."""
+    for k in range(S.shape[0]):
+        for i in range(4):
+            X[k, i] = S[k, i] + c * K[k, i]
+
+
+def gantry_substep(S, u, h, P, sup, F, m, d, work):
+    """One RK4 step of length ``h`` [s] of every axis and the receiver, with each axis's
+    Karnopp stick-slip and end stops decided as :func:`karnopp_substep` does (``F``, ``m``,
+    ``d``: per-axis scratch of friction force, motion flag, direction). ``S`` and ``sup[0]``
+    in place; returns the number of axes whose pressure clip (at most P_c) acted."""
+    n = S.shape[0]
+    for k in range(n):
+        stuck, dk = friction_mode(S[k, 0], S[k, 1], S[k, 2], S[k, 3], P[k])
+        if stuck:
+            S[k, 1] = 0.0
+        F[k] = P[k, I_FC] * friction_factor(S[k, 0], P[k]) * dk
+        m[k] = 0.0 if stuck else 1.0
+        d[k] = dk
+    K1, K2, K3, K4, X = work[0], work[1], work[2], work[3], work[4]
+    hh = 0.5 * h
+    P_r = sup[0]
+    for k in range(n):
+        for i in range(4):
+            X[k, i] = S[k, i]
+    r1 = gantry_rates(X, u, F, m, P_r, P, sup, K1)
+    gantry_stage(S, K1, hh, X)
+    r2 = gantry_rates(X, u, F, m, P_r + hh * r1, P, sup, K2)
+    gantry_stage(S, K2, hh, X)
+    r3 = gantry_rates(X, u, F, m, P_r + hh * r2, P, sup, K3)
+    gantry_stage(S, K3, h, X)
+    r4 = gantry_rates(X, u, F, m, P_r + h * r3, P, sup, K4)
+    h6 = h / 6.0
+    sup[0] = fmin(P_r + h6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4), sup[1])
+    clips = 0
+    for k in range(n):
+        for i in range(4):
+            X[k, i] = S[k, i] + h6 * (K1[k, i] + 2.0 * K2[k, i] + 2.0 * K3[k, i] + K4[k, i])
+        x, v = end_stops(X[k, 0], X[k, 1], m[k] == 0.0, d[k], P[k])
+        P[k, I_PSUP] = sup[0]
+        P1, P2, clipped = pressure_clip(X[k, 2], X[k, 3], 0.9 * P[k, I_PATM], sup[1])
+        u1, u2 = valve_commands(u[k], P[k])
+        S[k, 0], S[k, 1], S[k, 2], S[k, 3] = x, v, P1, P2
+        S[k, 4] = reference_pressure(u1, P[k])
+        S[k, 5] = reference_pressure(u2, P[k])
+        clips += clipped
+    return clips
+
+
+def gantry_advance(S, u, h, n, P, sup, work):
+    """Hold the commands ``u[k]`` [V] (inside [0, u_max]) for ``n`` RK4 steps of ``h`` [s];
+    ``S`` and ``sup`` in place. Returns the number of pressure-clip events."""
+    na = S.shape[0]
+    F = np.zeros(na)
+    m = np.zeros(na)
+    d = np.zeros(na)
+    clips = 0
+    for _ in range(n):
+        clips += gantry_substep(S, u, h, P, sup, F, m, d, work)
+    return clips
+
+
+def gantry_run(S, U, h, n, P, sup, work, states, receiver):
+    """Run a command sequence ``U[j, k]`` (sample j, axis k), one sample of ``n·h`` seconds
+    per row; ``states[j, k, :]`` receives axis k's ``(x, v, P1, P2)`` after sample j and
+    ``receiver[j]`` the receiver pressure. Returns the number of pressure-clip events."""
+    clips = 0
+    for j in range(U.shape[0]):
+        clips += gantry_advance(S, U[j], h, n, P, sup, work)
+        for k in range(S.shape[0]):
+            for i in range(4):
+                states[j, k, i] = S[k, i]
+        receiver[j] = sup[0]
+    return clips
+
+
 #: Float-only hybrid-stepping functions, re-bound by ``bind(..., kernels=True)``.
-KERNELS = ("friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
-           "advance", "simulate_run")
+KERNELS = ("friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "pressure_clip",
+           "karnopp_substep", "advance", "simulate_run", "gantry_rates", "gantry_stage",
+           "gantry_substep", "gantry_advance", "gantry_run")
 
 
 # --------------------------------------------------------------------------- binding
