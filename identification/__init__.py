@@ -11,6 +11,9 @@ from .models import PolynomialModel, arx, oe, stabilize
 from .step_response import StepResponse
 from .recursive import RecursiveARX, RLSSettings, arx_from_step_response
 from .margins import SpeedMargins, predictor_errors, speed_margins
+from .multivariable import MultivariableIdentification, identify_multivariable
+from .multivariable_experiment import MultiIOData, excitation_records, run_multivariable_experiment
+from .multivariable_fir import FIRModel, fir_fit
 from .pipeline import ExperimentPair, IdentificationResult, identify_plant
 from .validation import (
     FIT_MODES,
@@ -38,6 +41,13 @@ __all__ = [
     "FIT_MODES",
     "ExperimentLog",
     "ExperimentPair",
+    "FIRModel",
+    "MultiIOData",
+    "MultivariableIdentification",
+    "excitation_records",
+    "fir_fit",
+    "identify_multivariable",
+    "run_multivariable_experiment",
     "IOData",
     "IdentificationResult",
     "IdentificationTypeError",

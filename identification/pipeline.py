@@ -18,6 +18,7 @@ from .experiment import run_experiment
 from .models import PolynomialModel, arx, oe
 from .step_response import StepResponse
 from .margins import SpeedMargins, speed_margins
+from .multivariable import MultivariableIdentification, identify_multivariable
 from .validation import OrderSelection, ResidualTest, fit_percent, prediction_margins, residual_test, select_order
 
 __all__ = ["ExperimentPair", "IdentificationResult", "identify_plant"]
@@ -180,8 +181,14 @@ def identify_plant(
     validation_seed: int | None = None,
     orders: Iterable[int | Sequence[int]] | None = None,
     prediction_horizon: int = 20,
-) -> IdentificationResult:
+) -> IdentificationResult | MultivariableIdentification:
     """Identify a SISO plant as in the paper's §4 and return its step response for DMC.
+
+    A multi-axis plant (one with ``n_axes``, such as :class:`plant.PneumaticGantry`) goes to
+    :func:`identification.multivariable.identify_multivariable` with ``Ts``, ``seed``,
+    ``n``, ``amplitude``, ``clock_period``, ``balanced``, ``u0``, ``kp``, ``guard``, ``x0``,
+    ``N``, ``nk`` and ``validation_seed``; its result's ``step_response.g`` has shape
+    ``(N, ny, nu)``. The other arguments are the SISO model's and are not used there.
 
     Fit definition: ``.fit_percent`` is :func:`fit_percent` in simulation mode on the
     validation record, i.e. for the integrating bench the *positions* simulated by the
@@ -202,7 +209,8 @@ def identify_plant(
     Parameters
     ----------
     plant : object
-        Plant protocol ``step(u, Ts) -> float`` (simulated or real).
+        Plant protocol ``step(u, Ts) -> float`` (simulated or real), or a multi-axis plant
+        (above).
     Ts : float
         Sampling period, s.
     seed : int
@@ -266,6 +274,10 @@ def identify_plant(
     prediction_horizon : int
         ``k`` of ``fit_prediction``.
     """
+    if hasattr(plant, "n_axes"):
+        return identify_multivariable(
+            plant, Ts, seed, n=n, amplitude=amplitude, clock_period=clock_period, balanced=balanced, u0=u0,
+            kp=kp, guard=guard, x0=x0, N=N, nk=nk, validation_seed=validation_seed)
     Ts = check_positive("Ts", Ts, unit="s")
     order = check_int_at_most("order", order, MAX_ORDER)
     n = check_int_at_most("n", n, MAX_SAMPLES)
