@@ -318,7 +318,7 @@ class SupplyParams:
     The receiver's pressure is the supply pressure of eqs 7 and 10 (Table I's P_u when
     filling) of every axis; it sags when the axes draw more than the line delivers.
     Defaults (assumptions, as in ``shared/plant-parameters.md``): the bench's 0.7 MPa gauge
-    compressor, a 1 L receiver, a line restriction (regulator, 4 mm tube) of 2 mm²
+    compressor, a 1 L receiver, a line restriction (regulator, 4 mm tube) of 4 mm²
     effective area, less than the 10 mm² two fully open filling valves take.
 
     Parameters
@@ -334,7 +334,7 @@ class SupplyParams:
 
     P_compressor: float = 8.013e5
     V_receiver: float = 1e-3
-    S_line: float = 2e-6
+    S_line: float = 4e-6
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "P_compressor", check_positive("P_compressor", self.P_compressor, unit="Pa"))
