@@ -13,9 +13,10 @@ are ``h_ij(k) = Σ_{l <= k} c_ij(l)`` and the step response (paper eq 11) is
 first sample are ``u0`` (every experiment starts at rest at ``u0``).
 
 The standard deviation of ``g`` is that of the least-squares estimate, ``σ_i²(ΦᵀΦ)⁻¹``
-mapped through the two sums: it holds for white residuals; the bench's are coloured by
-stiction, so it is a lower bound (``docs/gantry.md`` compares it with the spread between
-experiments).
+mapped through the two sums. It assumes white residuals; the bench's are coloured by
+stiction and the supply's sag, so ``docs/gantry.md`` compares it with the spread of the
+estimates over seeds (and ``tests/identification/test_multivariable.py`` on a linear plant
+with white disturbances, where it holds).
 """
 
 from __future__ import annotations

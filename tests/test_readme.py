@@ -49,6 +49,14 @@ def _check_protocol_block(lines: list[str]) -> None:
     assert abs(float(m.group(1)) - 200.0) <= 0.5
 
 
+def _check_gantry_block(lines: list[str]) -> None:
+    """The gantry block: a 2 x 2 model, integrating diagonal, fits per output."""
+    m = re.fullmatch(r"g \(100, 2, 2\), integrating \[\[True, False\], \[False, True\]\], X<-uY (-?[\d.]+) "
+                     r"± ([\d.]+) mm/V, fits \[([\d.]+), ([\d.]+)\] %", lines[0])
+    assert m and len(lines) == 1, lines
+    assert abs(float(m.group(1))) < 3 * float(m.group(2)) and min(float(m.group(3)), float(m.group(4))) > 80.0
+
+
 @pytest.mark.parametrize("index", range(len(_blocks("python"))))
 def test_python_block_runs_and_prints_what_the_readme_says(index, capsys):
     code = _blocks("python")[index]
@@ -60,7 +68,9 @@ def test_python_block_runs_and_prints_what_the_readme_says(index, capsys):
         # BENCH_CONSTRAINTS' slew limit, 5 + 0.5 V (the printed value must be that move)
         moves = re.findall(r"NMPC first move: u = ([0-9.]+) V", out)
         assert moves == ["5.50"], out
-    if "identify_plant" in code:
+    if "PneumaticGantry(" in code:
+        _check_gantry_block(lines)
+    elif "identify_plant" in code:
         _check_api_block(lines)
     elif "class IntegratorBench" in code:
         _check_protocol_block(lines)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from plant import CylinderParams, PlantTypeError, PlantValueError, PneumaticCylinder, PneumaticGantry, SupplyParams
+from plant.protocol import MeasuredPlant, Plant
 
 STICKY = CylinderParams(M=1.3, F_s=110.0, F_c=70.0, B=150.0, L=0.4, resolution=0.01,
                         friction_bumps=((0.2, 0.03, 0.6),))
@@ -108,7 +109,8 @@ def test_saturation_is_counted_per_axis_and_the_plant_protocol_holds():
     g.step([12.0, 5.0])
     g.step([-1.0, 11.0])
     assert g.saturated_steps.tolist() == [2, 1] and g.time == pytest.approx(0.04)
-    assert g.Ts == 0.02 and callable(g.measure) and g.measure().shape == (2,)
+    assert isinstance(g, Plant) and isinstance(g, MeasuredPlant)
+    assert g.Ts == 0.02 and g.measure().shape == (2,)
     g.reset(x0=[0.1, 0.3])
     assert g.time == 0.0 and g.saturated_steps.tolist() == [0, 0]
     np.testing.assert_allclose(g.measure(), [100.0, 300.0])
