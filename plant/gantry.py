@@ -17,7 +17,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import physics as _ph
-from .cylinder import _check_Ts
+from .cylinder import _check_h_max, _check_Ts
 from .errors import PlantTypeError, PlantValueError
 from .gantry_build import GantryLayout, layout
 from .params import CylinderParams, SupplyParams
@@ -91,7 +91,7 @@ class PneumaticGantry:
 
         self._ig = _ig
         self._layout: GantryLayout = layout(params, carried_by, supply, _ig.H_MAX)
-        self._h_max = self._layout.h_max if h_max is None else _check_Ts(h_max, "h_max")
+        self._h_max = self._layout.h_max if h_max is None else _check_h_max(h_max)
         self._Ts = _check_Ts(Ts)
         self._n = _ig.n_substeps(self._Ts, self._h_max)
         lay = self._layout
@@ -116,11 +116,11 @@ class PneumaticGantry:
         return x
 
     def _commands(self, u: object, shape: tuple) -> np.ndarray:
-        try:
-            arr = np.array(u, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise PlantTypeError(f"u must be real voltages, one per axis ({self.n_axes}), got {u!r}") from None
-        if arr.dtype.kind not in "f" or arr.shape != shape:
+        raw = np.asarray(u)
+        if raw.dtype.kind not in "iuf":     # text, bytes, bools and objects are mistakes, not volts
+            raise PlantTypeError(f"u must be real voltages, one per axis ({self.n_axes}), got {u!r}")
+        arr = raw.astype(np.float64)
+        if arr.shape != shape:
             raise PlantValueError(f"u must have shape {shape} (voltages, one per axis), got {np.shape(u)}")
         if not np.all(np.isfinite(arr)):
             raise PlantValueError("u must hold finite voltages (saturated into [0, u_max] V)")

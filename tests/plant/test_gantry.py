@@ -34,6 +34,20 @@ def test_one_axis_on_a_constant_supply_is_the_single_cylinder(params, x0, seed):
     assert np.ptp(y_cyl) > 0.5 * params.L * 1000.0          # the run crossed the stroke
 
 
+@pytest.mark.parametrize("draw", range(4))
+def test_one_axis_matches_the_cylinder_for_random_parameters(draw):
+    rng = np.random.default_rng(50 + draw)
+    F_s = rng.uniform(20.0, 150.0)
+    params = CylinderParams(M=rng.uniform(0.5, 6.0), B=rng.uniform(50.0, 400.0), F_s=F_s,
+                            F_c=F_s * rng.uniform(0.5, 1.0), L=rng.uniform(0.2, 0.8),
+                            friction_bumps=((rng.uniform(0.05, 0.2), 0.02, rng.uniform(0.0, 1.0)),))
+    u = _random_commands(60 + draw, n=300, hold=int(rng.integers(1, 15)))
+    cyl = PneumaticCylinder(params, x0=0.1)
+    gantry = PneumaticGantry([params], supply=SupplyParams.constant(params.P_supply), x0=0.1)
+    np.testing.assert_allclose(gantry.simulate(u[:, None]).y[:, 0], cyl.simulate(u, 0.01).y, rtol=0, atol=1e-9)
+    assert gantry.h_max == cyl.h_max
+
+
 def test_simulate_is_step_row_by_row_and_continues_the_clock():
     U = np.column_stack([_random_commands(1, 300), _random_commands(2, 300)])
     a = PneumaticGantry([CylinderParams(), CylinderParams(M=1.0)], carried_by=[None, 0])
@@ -140,7 +154,8 @@ def test_bad_construction_is_a_named_error(kwargs, exc, match):
 
 
 @pytest.mark.parametrize("u, exc", [([5.0], PlantValueError), ([5.0, math.nan], PlantValueError),
-                                    (["a", "b"], PlantTypeError), ([[5.0, 5.0]], PlantValueError)])
+                                    (["a", "b"], PlantTypeError), (["5", "5"], PlantTypeError),
+                                    ([True, False], PlantTypeError), ([[5.0, 5.0]], PlantValueError)])
 def test_bad_commands_are_refused_with_the_state_unchanged(u, exc):
     g = PneumaticGantry([CylinderParams()] * 2)
     g.step([7.0, 3.0])
