@@ -188,7 +188,8 @@ def identify_plant(
     :func:`identification.multivariable.identify_multivariable` with ``Ts``, ``seed``,
     ``n``, ``amplitude``, ``clock_period``, ``balanced``, ``u0``, ``kp``, ``guard``, ``x0``,
     ``N``, ``nk`` and ``validation_seed``; its result's ``step_response.g`` has shape
-    ``(N, ny, nu)``. The other arguments are the SISO model's and are not used there.
+    ``(N, ny, nu)``. The other arguments are the SISO model's: given another value than their
+    default for such a plant, they raise an :class:`IdentificationValueError`.
 
     Fit definition: ``.fit_percent`` is :func:`fit_percent` in simulation mode on the
     validation record, i.e. for the integrating bench the *positions* simulated by the
@@ -275,6 +276,15 @@ def identify_plant(
         ``k`` of ``fit_prediction``.
     """
     if hasattr(plant, "n_axes"):
+        siso_only = dict(order=(order, 3), method=(method, "oe"), integrating=(integrating, True),
+                         offset=(offset, False), excitation=(excitation, "prbs"), band=(band, None),
+                         setpoint=(setpoint, None), orders=(orders, None),
+                         prediction_horizon=(prediction_horizon, 20))
+        given = sorted(k for k, (v, default) in siso_only.items() if v is not default and v != default)
+        if given:
+            raise IdentificationValueError(
+                f"{', '.join(given)} belong to the SISO model and are not used for a multi-axis plant "
+                "(see identification.identify_multivariable for its arguments)")
         return identify_multivariable(
             plant, Ts, seed, n=n, amplitude=amplitude, clock_period=clock_period, balanced=balanced, u0=u0,
             kp=kp, guard=guard, x0=x0, N=N, nk=nk, validation_seed=validation_seed)

@@ -107,6 +107,10 @@ def test_identify_plant_dispatches_multi_axis_plants_and_keeps_the_siso_result()
     res = identify_plant(gantry, Ts=0.01, seed=0, n=600, N=50)
     assert isinstance(res, MultivariableIdentification) and res.step_response.g.shape == (50, 2, 2)
     assert isinstance(identify_plant(PneumaticCylinder(CylinderParams()), n=600), IdentificationResult)
+    with pytest.raises(IdentificationValueError, match="method, order belong to the SISO model"):
+        identify_plant(gantry, method="arx", order=2)
+    one = identify_plant(PneumaticGantry([CylinderParams()]), n=600, N=30)
+    assert one.step_response.g.shape == (30, 1, 1) and one.step_response.integrating.tolist() == [[True]]
 
 
 def test_designs_and_records_are_checked():
