@@ -155,7 +155,7 @@ __all__ = [
     "friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
     "advance", "simulate_run",
     "valve_mass_flow", "supply_draw", "axis_rates", "supply_line_flow", "receiver_pressure_rate",
-    "pressure_clip", "gantry_rates", "gantry_stage", "gantry_substep", "gantry_advance", "gantry_run",
+    "pressure_clip", "gantry_modes", "gantry_stages", "gantry_substep", "gantry_advance", "gantry_run",
 ]
 
 
@@ -610,68 +610,71 @@ def simulate_run(s, u_seq, h, n, p, states):
 # carried masses (already in each carrier's p[I_M]). Layouts: S[k] = [x, v, P1, P2, R1, R2]
 # of axis k, P[k] its parameter array (padded to one length), sup = [P_r, P_c, V_r, S_line]
 # (receiver pressure, compressor pressure, receiver volume, line area; V_r = inf is a
-# constant supply at P_c), work an array (5, n_axes, 4) of RK4 stages.
+# constant supply at P_c), work an array (5, n_axes, 4): the four RK4 stages' rates and the
+# new state. The stages run in one function (no array-passing call per stage: it doubled
+# the cost).
 
-def gantry_rates(X, u, F, m, P_r, P, sup, out):
-    """Stage rates of every axis into ``out[k] = (dx, dv, dP1, dP2)`` (x, v frozen where
-    ``m[k]`` = 0) for states ``X[k] = (x, v, P1, P2)`` and receiver pressure ``P_r``;
-    returns dP_r/dt (0 for a constant supply)."""
-    m_out = 0.0
-    for k in range(X.shape[0]):
-        P[k, I_PSUP] = P_r
-        dx, dv, dP1, dP2, draw = axis_rates(X[k, 0], X[k, 1], X[k, 2], X[k, 3], u[k], F[k], P[k])
-        out[k, 0] = dx * m[k]
-        out[k, 1] = dv * m[k]
-        out[k, 2] = dP1
-        out[k, 3] = dP2
-        m_out += draw
-    if sup[2] == math.inf:
-        return 0.0
-    return receiver_pressure_rate(supply_line_flow(sup[1], P_r, sup[3], P[0]), m_out, sup[2], P[0])
-
-
-def gantry_stage(S, K, c, X):
-    """``X = S[:, :4] + c·K`` (one RK4 stage point)."""
+def gantry_modes(S, P, F, m, d):
+    """Karnopp friction mode of every axis at the start of a step (:func:`friction_mode`):
+    a stuck axis's velocity set to 0, its dry friction ``F[k]``, motion flag ``m[k]`` (0:
+    x and v frozen) and direction ``d[k]``."""
     for k in range(S.shape[0]):
-        for i in range(4):
-            X[k, i] = S[k, i] + c * K[k, i]
-
-
-def gantry_substep(S, u, h, P, sup, F, m, d, work):
-    """One RK4 step of length ``h`` [s] of every axis and the receiver, with each axis's
-    Karnopp stick-slip and end stops decided as :func:`karnopp_substep` does (``F``, ``m``,
-    ``d``: per-axis scratch of friction force, motion flag, direction). ``S`` and ``sup[0]``
-    in place; returns the number of axes whose pressure clip (at most P_c) acted."""
-    n = S.shape[0]
-    for k in range(n):
         stuck, dk = friction_mode(S[k, 0], S[k, 1], S[k, 2], S[k, 3], P[k])
         if stuck:
             S[k, 1] = 0.0
         F[k] = P[k, I_FC] * friction_factor(S[k, 0], P[k]) * dk
         m[k] = 0.0 if stuck else 1.0
         d[k] = dk
-    K1, K2, K3, K4, X = work[0], work[1], work[2], work[3], work[4]
-    hh = 0.5 * h
+
+
+def gantry_stages(S, u, h, P, sup, F, m, work, r):
+    """The four classical RK4 stages of every axis and the receiver: ``work[s, k]`` the rates
+    ``(dx, dv, dP1, dP2)`` of axis k at stage s (x, v frozen where ``m[k]`` = 0), ``r[s]``
+    the receiver's dP_r/dt (0 for a constant supply); each axis sees the stage's receiver
+    pressure as its ``p[I_PSUP]``."""
     P_r = sup[0]
-    for k in range(n):
-        for i in range(4):
-            X[k, i] = S[k, i]
-    r1 = gantry_rates(X, u, F, m, P_r, P, sup, K1)
-    gantry_stage(S, K1, hh, X)
-    r2 = gantry_rates(X, u, F, m, P_r + hh * r1, P, sup, K2)
-    gantry_stage(S, K2, hh, X)
-    r3 = gantry_rates(X, u, F, m, P_r + hh * r2, P, sup, K3)
-    gantry_stage(S, K3, h, X)
-    r4 = gantry_rates(X, u, F, m, P_r + h * r3, P, sup, K4)
+    for stage in range(4):
+        c = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
+        P_s = P_r if stage == 0 else P_r + c * r[stage - 1]
+        m_out = 0.0
+        for k in range(S.shape[0]):
+            pk = P[k]
+            pk[I_PSUP] = P_s
+            if stage == 0:
+                x, v, P1, P2 = S[k, 0], S[k, 1], S[k, 2], S[k, 3]
+            else:
+                x = S[k, 0] + c * work[stage - 1, k, 0]
+                v = S[k, 1] + c * work[stage - 1, k, 1]
+                P1 = S[k, 2] + c * work[stage - 1, k, 2]
+                P2 = S[k, 3] + c * work[stage - 1, k, 3]
+            dx, dv, dP1, dP2, draw = axis_rates(x, v, P1, P2, u[k], F[k], pk)
+            work[stage, k, 0] = dx * m[k]
+            work[stage, k, 1] = dv * m[k]
+            work[stage, k, 2] = dP1
+            work[stage, k, 3] = dP2
+            m_out += draw
+        r[stage] = 0.0
+        if sup[2] != math.inf:
+            r[stage] = receiver_pressure_rate(supply_line_flow(sup[1], P_s, sup[3], P[0]), m_out, sup[2], P[0])
+
+
+def gantry_substep(S, u, h, P, sup, F, m, d, work, r):
+    """One RK4 step of length ``h`` [s] of every axis and the receiver, each axis's Karnopp
+    stick-slip, velocity reversal, end stops and pressure clip (at most P_c) as
+    :func:`karnopp_substep` does (``F``, ``m``, ``d``, ``work``, ``r``: scratch of
+    :func:`gantry_modes` and :func:`gantry_stages`). ``S`` and ``sup[0]`` in place; returns
+    the number of axes whose pressure clip acted."""
+    gantry_modes(S, P, F, m, d)
+    gantry_stages(S, u, h, P, sup, F, m, work, r)
     h6 = h / 6.0
-    sup[0] = fmin(P_r + h6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4), sup[1])
+    sup[0] = fmin(sup[0] + h6 * (r[0] + 2.0 * r[1] + 2.0 * r[2] + r[3]), sup[1])
     clips = 0
-    for k in range(n):
+    for k in range(S.shape[0]):
         for i in range(4):
-            X[k, i] = S[k, i] + h6 * (K1[k, i] + 2.0 * K2[k, i] + 2.0 * K3[k, i] + K4[k, i])
-        x, v = end_stops(X[k, 0], X[k, 1], m[k] == 0.0, d[k], P[k])
+            work[4, k, i] = S[k, i] + h6 * (work[0, k, i] + 2.0 * work[1, k, i] + 2.0 * work[2, k, i] + work[3, k, i])
+        x, v = end_stops(work[4, k, 0], work[4, k, 1], m[k] == 0.0, d[k], P[k])
         P[k, I_PSUP] = sup[0]
-        P1, P2, clipped = pressure_clip(X[k, 2], X[k, 3], 0.9 * P[k, I_PATM], sup[1])
+        P1, P2, clipped = pressure_clip(work[4, k, 2], work[4, k, 3], 0.9 * P[k, I_PATM], sup[1])
         u1, u2 = valve_commands(u[k], P[k])
         S[k, 0], S[k, 1], S[k, 2], S[k, 3] = x, v, P1, P2
         S[k, 4] = reference_pressure(u1, P[k])
@@ -687,9 +690,10 @@ def gantry_advance(S, u, h, n, P, sup, work):
     F = np.zeros(na)
     m = np.zeros(na)
     d = np.zeros(na)
+    r = np.zeros(4)
     clips = 0
     for _ in range(n):
-        clips += gantry_substep(S, u, h, P, sup, F, m, d, work)
+        clips += gantry_substep(S, u, h, P, sup, F, m, d, work, r)
     return clips
 
 
@@ -709,7 +713,7 @@ def gantry_run(S, U, h, n, P, sup, work, states, receiver):
 
 #: Float-only hybrid-stepping functions, re-bound by ``bind(..., kernels=True)``.
 KERNELS = ("friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "pressure_clip",
-           "karnopp_substep", "advance", "simulate_run", "gantry_rates", "gantry_stage",
+           "karnopp_substep", "advance", "simulate_run", "gantry_modes", "gantry_stages",
            "gantry_substep", "gantry_advance", "gantry_run")
 
 
