@@ -28,7 +28,8 @@ from typing import Any, Callable, Iterable, Sequence, Union
 
 from .errors import MPCTypeError, MPCValueError
 
-__all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder"]
+__all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder", "heading", "image", "markdown",
+           "write_markdown"]
 
 #: Name of the file, in a report folder, that lists the files of the report published there.
 MANIFEST = ".report-files"
@@ -185,6 +186,76 @@ class Table:
         with path.open("w", newline="", encoding="utf-8") as fh:
             fh.write(self.to_csv_text())
         return path
+
+
+def heading(text: str, level: int = 1) -> str:
+    """A Markdown heading: ``level`` hashes, then ``text``.
+
+    Parameters
+    ----------
+    text : str
+        The title.
+    level : int, optional
+        1 for the page's title, 2 for a section, ... Default 1.
+    """
+    if isinstance(level, bool) or not isinstance(level, int) or not 1 <= level <= 6:
+        raise MPCValueError(f"level must be an integer in [1, 6], got {level!r}")
+    return "#" * level + " " + text
+
+
+def image(caption: str, file: str) -> str:
+    """A Markdown image: ``![caption](file)``, ``file`` relative to the page.
+
+    Parameters
+    ----------
+    caption : str
+        The alternative text.
+    file : str
+        The image's path, relative to the page.
+    """
+    return f"![{caption}]({file})"
+
+
+def markdown(*blocks: str) -> str:
+    """A Markdown page: ``blocks`` (headings, tables, paragraphs, images) separated by one
+    blank line, ending with a newline.
+
+    Parameters
+    ----------
+    *blocks : str
+        The page's blocks, in order; an empty block leaves an empty paragraph.
+
+    Examples
+    --------
+    >>> print(markdown(heading("Runs"), Table([Column("n")], [(1,)]).to_markdown(), image("runs", "runs.png")))
+    # Runs
+    <BLANKLINE>
+    | n |
+    |---|
+    | 1 |
+    <BLANKLINE>
+    ![runs](runs.png)
+    <BLANKLINE>
+    """
+    for i, block in enumerate(blocks):
+        if not isinstance(block, str):
+            raise MPCTypeError(f"blocks[{i}] must be a str, got {type(block).__name__}")
+    return "\n\n".join(blocks) + "\n"
+
+
+def write_markdown(path: str | Path, *blocks: str) -> Path:
+    """Write :func:`markdown` of ``blocks`` to ``path`` (UTF-8, overwritten) and return it.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Destination file (in a report folder's staging folder).
+    *blocks : str
+        The page's blocks.
+    """
+    path = Path(path)
+    path.write_text(markdown(*blocks), encoding="utf-8")
+    return path
 
 
 def writable_folder(path: str | Path) -> Path:

@@ -178,7 +178,8 @@ def test_bench_with_an_unknown_backend_exits_2_naming_the_available_ones(tmp_pat
 def test_demo_jit_follows_the_flag_else_the_presence_of_gcc(monkeypatch):
     import shutil
 
-    from mpc.cli import _use_jit, build_parser
+    from mpc.cli import build_parser
+    from mpc.cli.common import use_jit as _use_jit
 
     assert build_parser().parse_args(["demo", "--jit"]).jit is True
     assert build_parser().parse_args(["demo", "--no-jit"]).jit is False
@@ -197,7 +198,7 @@ def test_demo_jit_follows_the_flag_else_the_presence_of_gcc(monkeypatch):
 def test_a_demo_into_an_unwritable_folder_fails_before_any_work(tmp_path, monkeypatch, capsys):
     import tempfile
 
-    import mpc.cli as cli
+    import mpc.cli.demo as cli
 
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
@@ -206,13 +207,13 @@ def test_a_demo_into_an_unwritable_folder_fails_before_any_work(tmp_path, monkey
         raise AssertionError("the identification ran before the folder was checked")
 
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
-    monkeypatch.setattr(cli, "_identify", no_work)
+    monkeypatch.setattr(cli, "identify_bench", no_work)
     assert main(["demo", "--out", str(tmp_path / "ro"), "-q"]) == 1
     assert "cannot write to output folder" in capsys.readouterr().err
 
 
 def test_identify_replaces_the_previous_report_whole(tmp_path, monkeypatch, capsys):
-    import mpc.cli as cli
+    import mpc.cli.identify as cli
 
     out = tmp_path / "ident"
     assert main(["identify", "--duration", "6", "--out", str(out), "-q"]) == 0
@@ -258,3 +259,42 @@ def test_ctrl_c_while_the_cli_is_still_being_imported_exits_130_with_interrupted
     monkeypatch.setattr(builtins, "__import__", interrupted)
     assert pneumatic_mpc_entry.main(["demo"]) == 130
     assert capsys.readouterr().err.strip() == "pneumatic-mpc: interrupted"
+
+
+# --------------------------------------------------------------------------- issue 27: the CLI as a package
+
+
+def test_the_old_opcua_module_still_works_and_warns():
+    import importlib
+    import sys
+
+    import mpc.cli.opcua as new
+
+    sys.modules.pop("mpc.cli_opcua", None)
+    with pytest.warns(DeprecationWarning, match="mpc.cli.opcua"):
+        old = importlib.import_module("mpc.cli_opcua")
+    assert old.add_opcua_parser is new.add_opcua_parser and old.CliHelpers is new.CliHelpers
+
+
+def test_every_subcommand_group_adds_its_parser_in_the_help_order():
+    from mpc.cli.app import SUBCOMMANDS
+
+    names = [a for a in build_parser()._subparsers._group_actions[0].choices]
+    assert names == ["demo", "identify", "trials", "bench", "codegen", "adapt", "hil", "opcua", "sweep"]
+    assert all(callable(group.add_parser) for group in SUBCOMMANDS)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["hil", "serve", "--port", "65536"], "argument --port: the value must be an integer in [0, 65535], got 65536"),
+        (["hil", "run", "--port", "0"], "argument --port: the value must be an integer >= 1, got 0"),
+        (["hil", "demo", "--delay-ms", "1e9"], "argument --delay-ms: the value must lie in [0, 10000] ms"),
+        (["hil", "serve", "--port", "1", "--watchdog", "0"], "argument --watchdog: the value must be an integer >= 1"),
+    ],
+)
+def test_bounded_options_answer_with_the_shared_checks_message(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err

@@ -41,7 +41,7 @@ PACKAGES = (
     "link",
     "link.opcua",
     "mpc.experiments.opcua",
-    "mpc.cli_opcua",
+    "mpc.cli.opcua",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "link", "mpc")

@@ -119,3 +119,17 @@ def test_an_unwritable_folder_is_refused_by_name(tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
     with pytest.raises(OSError, match=r"^cannot write to output folder .*ro: Permission denied"):
         writable_folder(tmp_path / "ro")
+
+
+def test_a_markdown_page_is_its_blocks_one_blank_line_apart(tmp_path):
+    from mpc.report import heading, image, markdown, write_markdown
+
+    table = Table([Column("n")], [(1,)]).to_markdown()
+    # the hand-written form the command line used before (issue 27)
+    expected = "# Title\n\n## Part\n\n" + table + "\n\n\n\n![runs](runs.png)\n"
+    assert markdown(heading("Title"), heading("Part", 2), table, "", image("runs", "runs.png")) == expected
+    assert write_markdown(tmp_path / "p.md", heading("Title"), "x").read_text(encoding="utf-8") == "# Title\n\nx\n"
+    with pytest.raises(MPCValueError, match="level"):
+        heading("x", 0)
+    with pytest.raises(MPCTypeError, match=r"blocks\[1\]"):
+        markdown("a", 3)
