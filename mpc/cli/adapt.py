@@ -14,14 +14,8 @@ from .options import add_common
 __all__ = ["add_parser"]
 
 
-def run(args: argparse.Namespace) -> int:
-    """:func:`mpc.experiments.run_adaptation_demo`, a report folder.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """:func:`mpc.experiments.run_adaptation_demo`, a report folder."""
     out = out_dir(args.out)
     res = run_adaptation_demo(seed=args.seed, Ts=args.Ts, include_nmpc=not args.no_nmpc)
     table = res.table()
@@ -35,17 +29,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``adapt`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``adapt`` to the subcommands ``sub`` of the main parser."""
     adapt = sub.add_parser("adapt", help="self-tuning DMC when payload and supply change",
                            description="One pass of the paper's reference on the default bench, then "
                                        "12 kg and 4 bar gauge, then two passes: fixed, self-tuning and "
                                        "oracle DMC and the nominal NMPC.")
     add_common(adapt, "report/adapt", None)
     adapt.add_argument("--no-nmpc", action="store_true", help="skip the NMPC row")
-    adapt.set_defaults(func=run)
+    adapt.set_defaults(func=_run)

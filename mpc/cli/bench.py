@@ -18,14 +18,8 @@ from .progress import Progress
 __all__ = ["add_parser"]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Time the backends and write the report folder.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """Time the backends and write the report folder."""
     out = out_dir(args.out)
 
     for name in args.backends or ():   # an unknown backend fails before any work or output
@@ -56,13 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``bench`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``bench`` to the subcommands ``sub`` of the main parser."""
     bench = sub.add_parser("bench", help="time the QP backends in closed loop",
                            description="Closed loops with p = m = 20 and limits active part of the "
                                        "time: per controller step median, p99 and max (µs), "
@@ -77,4 +65,4 @@ def add_parser(sub: Any) -> None:
     bench.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
     bench.add_argument("--repeats", type=count, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
-    bench.set_defaults(func=run)
+    bench.set_defaults(func=_run)

@@ -16,14 +16,8 @@ from .options import TS_RANGE, horizon, nonneg_float, sampling_period, seed
 __all__ = ["add_parser"]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Identify (or take the linear model) and write the C folder.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """Identify (or take the linear model) and write the C folder."""
     if args.m > args.p:   # before the identification
         raise ValueError(f"--m must be <= --p (the control horizon within the prediction horizon), "
                          f"got --m {args.m} and --p {args.p}")
@@ -39,13 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``codegen`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``codegen`` to the subcommands ``sub`` of the main parser."""
     cg = sub.add_parser("codegen", help="write the C code of a DMC controller",
                         description="Write a folder of C sources (make + gcc) of the paper's DMC or the "
                                     "constrained DMC, with a README on calling it from C.")
@@ -64,4 +52,4 @@ def add_parser(sub: Any) -> None:
                     help=f"sampling period, {TS_RANGE[0]:g}-{TS_RANGE[1]:g} s (default 0.01)")
     cg.add_argument("--seed", type=seed, default=0, help="seed of the identification experiment (default 0)")
     cg.add_argument("-q", "--quiet", action="store_true", help="print only where the folder is")
-    cg.set_defaults(func=run)
+    cg.set_defaults(func=_run)

@@ -20,14 +20,8 @@ from .progress import Progress, identification_steps
 __all__ = ["add_parser"]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Identify, run the controllers, write the report folder and print the table.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """Identify, run the controllers, write the report folder and print the table."""
     out = out_dir(args.out)
     ref = reference(args.duration)
     t0 = time.perf_counter()
@@ -60,13 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``demo`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``demo`` to the subcommands ``sub`` of the main parser."""
     demo = sub.add_parser("demo", help="the main job: identify, control, write a report folder",
                           description="Identify the default bench, run PD, the paper's DMC "
                                       "(p=20, m=20, λ=80), constrained DMC and NMPC on the paper's "
@@ -79,4 +67,4 @@ def add_parser(sub: Any) -> None:
     demo.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
                       help="compile the NMPC with CasADi's JIT so that its step fits well within the "
                            "10 ms sample (default: on when gcc is found; the build takes seconds per NMPC)")
-    demo.set_defaults(func=run)
+    demo.set_defaults(func=_run)

@@ -139,13 +139,7 @@ def _client_options(p: argparse.ArgumentParser, demo: bool) -> None:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``hil {serve,run,demo}`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``hil {serve,run,demo}`` to the subcommands ``sub`` of the main parser."""
     hil = sub.add_parser("hil", help="hardware in the loop over UDP on loopback",
                          description="The bench as a real-time UDP server, a fault-injecting proxy and "
                                      "controllers over the link (docs/hil.md).",

@@ -15,14 +15,8 @@ from .progress import Progress, identification_steps
 __all__ = ["add_parser"]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Identify the default bench and write the report folder.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """Identify the default bench and write the report folder."""
     out = out_dir(args.out)
     n = None if args.duration is None else max(1, int(round(args.duration / args.Ts)))
     t0 = time.perf_counter()
@@ -42,13 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``identify`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``identify`` to the subcommands ``sub`` of the main parser."""
     ident = sub.add_parser("identify", help="identify the bench (paper Figs 3-5)",
                            description="Run the paper's identification on the default bench: two "
                                        "PRBS experiments, an ARX/OE fit in increment form, "
@@ -58,4 +46,4 @@ def add_parser(sub: Any) -> None:
                        help="model order (default: identify_plant's, 3 as in the paper)")
     ident.add_argument("--method", choices=("arx", "oe"), default=None,
                        help="estimator (default: identify_plant's)")
-    ident.set_defaults(func=run)
+    ident.set_defaults(func=_run)

@@ -19,14 +19,8 @@ from .progress import Progress
 __all__ = ["add_parser"]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the sweep and write its report folder.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """Run the sweep and write its report folder."""
     out = out_dir(args.out)
     if args.scheduler is not None and args.workers is not None:
         raise ValueError("--workers sets up a local cluster; it cannot be combined with --scheduler")
@@ -45,13 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``sweep`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``sweep`` to the subcommands ``sub`` of the main parser."""
     sweep = sub.add_parser("sweep", help="the twelve trials over a scatter of benches, on Dask",
                            description="Run the paper's twelve DMC settings on K benches drawn "
                                        "around the default one (friction, mass, supply, valve lag, "
@@ -69,4 +57,4 @@ def add_parser(sub: Any) -> None:
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
                             "(default: start a local cluster)")
-    sweep.set_defaults(func=run)
+    sweep.set_defaults(func=_run)

@@ -31,14 +31,8 @@ def _trials_on(label: str, params: CylinderParams, args: argparse.Namespace, ref
     return res, trials_verdict(res, ident.fit_percent)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the trials on each bench of :data:`TRIAL_BENCHES` and write the report folder.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-    """
+def _run(args: argparse.Namespace) -> int:
+    """Run the trials on each bench of :data:`TRIAL_BENCHES` and write the report folder."""
     out = out_dir(args.out)
     ref = reference(args.duration)
     t0 = time.perf_counter()
@@ -63,16 +57,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``trials`` to the subcommands ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The subcommands of the main parser.
-    """
+    """Add ``trials`` to the subcommands ``sub`` of the main parser."""
     trials = sub.add_parser("trials", help="the paper's twelve DMC trials, ranked (Figs 7-8)",
                             description="Identify the bench, run the paper's twelve (p, m, λ) DMC "
                                         "trials and a PD baseline on the paper's reference, rank "
                                         "them by IAE and plot the best and the worst.")
     add_common(trials, "report/trials", REFERENCE_HELP)
-    trials.set_defaults(func=run)
+    trials.set_defaults(func=_run)
