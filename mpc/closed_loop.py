@@ -46,6 +46,7 @@ from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
+from .report import position_command_axes
 
 __all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
@@ -185,14 +186,11 @@ class Trajectory:
 
         if fig is None:
             fig = plt.figure(figsize=(8, 5))
-        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
         ax_y.plot(self.t, self.w, "k--", lw=1, label="reference w")
         ax_y.plot(self.t, self.y, lw=1.2, label=self.label or "position y")
-        ax_y.set_ylabel("position [mm]")
         ax_y.legend(loc="best", fontsize="small")
         ax_u.plot(self.t, self.u, lw=1)
-        ax_u.set_ylabel("command u [V]")
-        ax_u.set_xlabel("time [s]")
         if title or self.label:
             ax_y.set_title(title or self.label)
         fig.tight_layout()

@@ -29,7 +29,7 @@ from typing import Any, Callable, Iterable, Sequence, Union
 from .errors import MPCTypeError, MPCValueError
 
 __all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder", "heading", "image", "markdown",
-           "write_markdown"]
+           "write_markdown", "position_command_axes"]
 
 #: Name of the file, in a report folder, that lists the files of the report published there.
 MANIFEST = ".report-files"
@@ -256,6 +256,32 @@ def write_markdown(path: str | Path, *blocks: str) -> Path:
     path = Path(path)
     path.write_text(markdown(*blocks), encoding="utf-8")
     return path
+
+
+def position_command_axes(fig: Any, command_label: str = "command [V]") -> tuple[Any, Any]:
+    """The project's two-row figure of a closed loop: position above command, time shared.
+
+    Two stacked axes on ``fig``, the position [mm] two thirds of the height above the
+    command, sharing the time axis [s], labelled; the caller draws the lines, the legend and
+    the title.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        An empty figure to draw on.
+    command_label : str, optional
+        Label of the command axis. Default ``"command [V]"``.
+
+    Returns
+    -------
+    (matplotlib.axes.Axes, matplotlib.axes.Axes)
+        The position axes and the command axes.
+    """
+    ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    ax_y.set_ylabel("position [mm]")
+    ax_u.set_ylabel(command_label)
+    ax_u.set_xlabel("time [s]")
+    return ax_y, ax_u
 
 
 def writable_folder(path: str | Path) -> Path:

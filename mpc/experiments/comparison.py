@@ -58,7 +58,7 @@ from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, State
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
-from ..report import Column, Table, number
+from ..report import Column, Table, number, position_command_axes
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
 
@@ -188,7 +188,7 @@ class ComparisonResult:
 
         if fig is None:
             fig = plt.figure(figsize=(10, 7))
-        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        ax_y, ax_u = position_command_axes(fig)
         t0 = self.trajectories[0]
         ax_y.plot(t0.t, t0.w, "k--", lw=1, label="reference")
         for r, tr in zip(self.rows, self.trajectories):
@@ -198,9 +198,6 @@ class ComparisonResult:
         for v in (c.u_min, c.u_max):
             if math.isfinite(v):
                 ax_u.axhline(v, color="0.5", lw=0.6, ls=":")
-        ax_y.set_ylabel("position [mm]")
-        ax_u.set_ylabel("command [V]")
-        ax_u.set_xlabel("time [s]")
         ax_y.legend(loc="best", fontsize="small")
         ax_y.set_title(f"PD, DMC, constrained DMC and NMPC on the simulated bench (seed {self.seed})")
         fig.tight_layout()

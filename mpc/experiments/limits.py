@@ -30,7 +30,7 @@ from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..reference import StepReference
-from ..report import Column, Table
+from ..report import Column, Table, position_command_axes
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
 from .margins import bench_speed_margins
@@ -146,7 +146,7 @@ class LimitsDemoResult:
 
         if fig is None:
             fig = plt.figure(figsize=(9, 6))
-        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
         t = self.trajectories[0].t
         ax_y.plot(t, self.trajectories[0].w, "k--", lw=1, label="setpoint")
         ax_y.axhline(self.constraints.y_max, color="tab:red", lw=1, ls=":", label="stroke bound y_max")
@@ -159,11 +159,8 @@ class LimitsDemoResult:
             ls = styles[i % len(styles)]
             ax_y.plot(tr.t, tr.y, lw=1.3 if i == 0 else 1.6, ls=ls, label=label)
             ax_u.plot(tr.t, tr.u, lw=1.0 if i == 0 else 1.3, ls=ls, label=label)
-        ax_y.set_ylabel("position [mm]")
         ax_y.legend(fontsize="small", loc="lower right")
         ax_y.set_title("Where limits matter: large jump, tight slew limit, stroke bound beyond the target")
-        ax_u.set_ylabel("command u [V]")
-        ax_u.set_xlabel("time [s]")
         fig.tight_layout()
         return fig
 

@@ -133,3 +133,16 @@ def test_a_markdown_page_is_its_blocks_one_blank_line_apart(tmp_path):
         heading("x", 0)
     with pytest.raises(MPCTypeError, match=r"blocks\[1\]"):
         markdown("a", 3)
+
+
+def test_the_position_command_figure_stacks_two_labelled_axes_sharing_time():
+    from matplotlib.figure import Figure
+
+    from mpc.report import position_command_axes
+
+    fig = Figure(figsize=(8, 5))
+    ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
+    assert fig.axes == [ax_y, ax_u]
+    assert (ax_y.get_ylabel(), ax_u.get_ylabel(), ax_u.get_xlabel()) == ("position [mm]", "command u [V]", "time [s]")
+    assert ax_y.get_shared_x_axes().joined(ax_y, ax_u)
+    assert ax_y.get_position().height == pytest.approx(2 * ax_u.get_position().height, rel=1e-6)
