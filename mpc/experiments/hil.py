@@ -36,7 +36,7 @@ from ..errors import MPCValueError
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
-from ..report import ReportFolder
+from ..report import ReportFolder, position_command_axes
 from ..remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
 from .hil_process import BenchProcess
@@ -209,7 +209,7 @@ class HILResult:
         fig : matplotlib.figure.Figure
             Empty figure to draw on.
         """
-        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        ax_y, ax_u = position_command_axes(fig)
         r = self.remote
         ax_y.plot(r.t, r.w, "k--", lw=1, label="reference")
         if self.baseline is not None:
@@ -220,9 +220,6 @@ class HILResult:
         sub = np.asarray(r.substituted)
         ax_y.plot(r.t[sub], r.y[sub], "x", ms=3, color="tab:red", label="guard's estimate")
         ax_u.plot(shown.t, shown.u, lw=0.8, label="remote")
-        ax_y.set_ylabel("position [mm]")
-        ax_u.set_ylabel("command [V]")
-        ax_u.set_xlabel("time [s]")
         ax_y.legend(fontsize="small", loc="best")
         fig.tight_layout()
         return fig
