@@ -5,7 +5,8 @@ They sit above the :mod:`mpc` core and below :mod:`mpc.cli` (import contracts in
 """
 
 from .adaptation import AdaptationResult, StudyResult, changed_params, run_adaptation_demo, run_adaptation_study
-from .comparison import ComparisonResult, ComparisonRow, EKFConvergence, compare_controllers, ekf_convergence
+from .comparison import ComparisonResult, ComparisonRow, compare_controllers
+from .estimation import EKFConvergence, ekf_convergence
 from .horizon_sweep import HorizonSweepResult, run_horizon_sweep
 from .limits import LimitsDemoResult, run_limits_demo
 from .solver_benchmark import SolverBenchmarkResult, run_solver_benchmark

@@ -70,7 +70,7 @@ def test_bad_arguments():
 
 
 def test_ekf_convergence_run_and_figure():
-    from mpc.experiments.comparison import ekf_convergence
+    from mpc.experiments.estimation import ekf_convergence
 
     run = ekf_convergence(duration=0.6)
     err = np.abs(run.estimate - run.true)
