@@ -29,6 +29,7 @@ PACKAGES = (
     "mpc.qp",
     "mpc.nmpc",
     "mpc.report",
+    "mpc.experiments.report_pieces",
     "mpc.experiments.demo",
     "plant.checks",
     # hardware in the loop: modules not re-exported by their package

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from ..experiments.adaptation import run_adaptation_demo
-from ..experiments.demo import new_figure, save_figure
+from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir
 from .options import add_common

@@ -7,7 +7,7 @@ import sys
 import time
 from typing import Any
 
-from ..experiments.demo import new_figure, save_figure
+from ..experiments.report_pieces import new_figure, save_figure
 from ..experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_benchmark
 from ..qp import make_backend
 from ..report import ReportFolder, heading, write_markdown

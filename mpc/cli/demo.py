@@ -11,7 +11,8 @@ from typing import Any
 
 from ..constraints import BENCH_CONSTRAINTS
 from ..experiments import compare_controllers, run_limits_demo
-from ..experiments.demo import model_name, write_demo_report
+from ..experiments.demo import write_demo_report
+from ..experiments.report_pieces import model_name
 from ..experiments.margins import bench_speed_margins
 from .common import identify_bench, out_dir, reference, use_jit
 from .options import REFERENCE_HELP, add_common

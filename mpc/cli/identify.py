@@ -6,7 +6,7 @@ import argparse
 import time
 from typing import Any
 
-from ..experiments.demo import identification_summary, step_response_table, write_identification_figures
+from ..experiments.report_pieces import identification_summary, step_response_table, write_identification_figures
 from ..report import ReportFolder, heading, write_markdown
 from .common import identify_bench, out_dir
 from .options import add_common, order

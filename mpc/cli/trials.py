@@ -10,7 +10,7 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from ..experiments import paper_trials, plot_best_worst, run_paper_trials
-from ..experiments.demo import new_figure, save_figure
+from ..experiments.report_pieces import new_figure, save_figure
 from ..experiments.trial_benches import TRIAL_BENCHES, trials_verdict
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir, reference

@@ -1,4 +1,4 @@
-"""The report of ``pneumatic-mpc demo`` and the pieces the other reports share.
+"""The report of ``pneumatic-mpc demo``.
 
 :func:`write_demo_report` turns the results of the demo's stages (the identification, the
 controller comparison on the paper's reference, the limits jump) into a report folder:
@@ -17,14 +17,16 @@ from typing import Any, Sequence
 import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no backend or global state
 
-from identification.plotting import plot_io, plot_residuals, plot_step_response, plot_validation
 from plant.demo import run_bench_demo
 
 from ..metrics import SSE_PLATEAU_FACTOR, plateau_segments
-from ..report import Column, ReportFolder, Table
-from ..step_response import StepResponse
+from ..report import ReportFolder
 from .comparison import ComparisonResult
 from .limits import LimitsDemoResult
+from .report_pieces import (  # noqa: F401 (re-exported: they were defined here)
+    identification_summary, model_name, new_figure, save_figure, slug, step_response_table,
+    write_identification_figures,
+)
 
 __all__ = [
     "DemoReport", "write_demo_report", "new_figure", "save_figure", "slug", "step_response_table",
@@ -37,119 +39,6 @@ _SSE_NOTE = (
     "time of one controller step on this machine (for the NMPC including the EKF or the state "
     "read). Violations count samples outside 0-10 V, above 0.5 V per sample, outside 0-500 mm "
     "(`mpc.experiments.compare_controllers`).")
-
-
-def new_figure(**kw: Any) -> Figure:
-    """A matplotlib Figure without pyplot (no backend or global state); ``kw`` go to Figure.
-
-    Parameters
-    ----------
-    **kw
-        Keyword arguments of :class:`matplotlib.figure.Figure` (``figsize``, ``dpi``...).
-    """
-    return Figure(**kw)
-
-
-def save_figure(fig: Any, path: Path, dpi: int = 100) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix) and return the path.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        The figure.
-    path : pathlib.Path
-        Destination file.
-    dpi : int, optional
-        Resolution. Default 100.
-    """
-    fig.savefig(path, dpi=dpi)
-    return path
-
-
-def slug(label: str) -> str:
-    """``label`` as a file-name part: lower-case letters and digits joined by ``_``.
-
-    Parameters
-    ----------
-    label : str
-        A controller label such as ``"paper DMC (p=m=20, λ=80)"``.
-    """
-    keep = "".join(c.lower() if c.isalnum() else "_" for c in label)
-    while "__" in keep:
-        keep = keep.replace("__", "_")
-    return keep.strip("_") or "run"
-
-
-def step_response_table(sr: StepResponse) -> Table:
-    """The coefficients of ``sr`` (paper eq 11) with their increments, one row per sample.
-
-    Parameters
-    ----------
-    sr : StepResponse
-        The model.
-    """
-    k = np.arange(1, sr.N + 1)
-    cols = (Column("k"), Column("t_s", csv_fmt=".6g"), Column("g_mm_per_V", csv_fmt=lambda v: repr(float(v))),
-            Column("h_mm_per_V", csv_fmt=lambda v: repr(float(v))))
-    return Table(cols, zip((int(i) for i in k), k * sr.Ts, sr.g, sr.increments))
-
-
-def model_name(model: Any) -> str:
-    """``"OE(nb=3, nf=3)"`` or ``"ARX(na=3, nb=3)"`` for a polynomial model (``na`` without
-    the integrator of the increment form).
-
-    Parameters
-    ----------
-    model : identification.PolynomialModel
-        The identified model.
-    """
-    na = model.na - 1 if model.integrating_factor else model.na
-    if model.method == "oe":
-        return f"OE(nb={model.nb}, nf={model.nf})"
-    return f"{model.method.upper()}(na={na}, nb={model.nb})"
-
-
-def identification_summary(ident: Any) -> list[str]:
-    """Markdown bullet lines describing an :class:`identification.IdentificationResult`.
-
-    Parameters
-    ----------
-    ident : identification.IdentificationResult
-        Result of :func:`identification.identify_plant`.
-    """
-    m = ident.model
-    return [
-        f"- model: {model_name(m)}, delay nk = {m.nk}"
-        f"{', increment form (exact pole at 1: the bench integrates)' if m.integrating_factor else ''}",
-        f"- validation fit (simulation, Fig 4): {ident.fit_percent:.1f} %",
-        f"- validation fit of the increments Δy: {ident.fit_increments:.1f} %",
-        f"- {ident.prediction_horizon}-step prediction fit: {ident.fit_prediction:.1f} %",
-        f"- residual whiteness test: {'pass' if ident.residuals.whiteness_pass else 'fail'}, "
-        f"input independence: {'pass' if ident.residuals.independence_pass else 'fail'}",
-        f"- step response: N = {ident.step_response.N} coefficients, Ts = {ident.step_response.Ts:g} s",
-    ]
-
-
-def write_identification_figures(ident: Any, out: Path) -> list[Path]:
-    """Figs 3-5 of the paper and the residual tests of ``ident`` as PNG files in ``out``.
-
-    Parameters
-    ----------
-    ident : identification.IdentificationResult
-        Result of :func:`identification.identify_plant`.
-    out : pathlib.Path
-        Existing output folder.
-    """
-    return [
-        save_figure(plot_io(ident.data.estimation, "Fig 3: excitation and response (estimation experiment)"),
-                    out / "identification_io.png"),
-        save_figure(plot_validation(ident.model, ident.data.validation,
-                                    "Fig 4: measured and simulated position (validation experiment)"),
-                    out / "identification_validation.png"),
-        save_figure(plot_step_response(ident.step_response, title="Fig 5: unit step response of the model"),
-                    out / "step_response.png"),
-        save_figure(plot_residuals(ident.residuals), out / "identification_residuals.png"),
-    ]
 
 
 def plot_steady_state(labels: Sequence[str], trajectories: Sequence[Any], window: float = 0.5) -> Figure:

@@ -26,3 +26,12 @@ def test_an_unknown_name_of_the_comparison_module_is_still_an_attribute_error():
 @pytest.mark.parametrize("name", ["BenchmarkRow", "SolverBenchmarkResult", "TargetCheck", "iteration_histogram"])
 def test_the_benchmark_result_types_are_the_same_from_both_modules(name):
     assert getattr(solver_benchmark, name) is getattr(solver_benchmark_result, name)
+
+
+@pytest.mark.parametrize("name", ["new_figure", "save_figure", "slug", "step_response_table", "model_name",
+                                  "identification_summary", "write_identification_figures"])
+def test_the_shared_report_pieces_are_the_same_from_the_demo_module(name):
+    import mpc.experiments.demo as demo
+    import mpc.experiments.report_pieces as pieces
+
+    assert getattr(demo, name) is getattr(pieces, name) and name in demo.__all__
