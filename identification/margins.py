@@ -57,7 +57,7 @@ __all__ = ["SpeedMargins", "speed_margins", "predictor_errors"]
 
 DEFAULT_SPEED_EDGES: tuple[float, ...] = (0.05, 1.0, 3.0, 6.0, 9.0)
 """Bin edges of |Δy| (mm per sample): rest below 0.05 (50 sensor counts of 1 µm), then
-slow to full speed (~11.5 mm per sample at 10 V on the default bench)."""
+slow to the bench's full speed."""
 
 
 def predictor_errors(model: PolynomialModel, data: IOData,
@@ -340,9 +340,8 @@ def speed_margins(model: PolynomialModel, records: IOData | Sequence[IOData], ho
         offset ``a`` rather than the relative overrun ``c``. Default 20: the relative
         error of short predicted travels is large (a 2 mm plan overrun by 2 mm is 100 %),
         and multiplied by the distance to a limit it would tighten the limits by tens of
-        millimetres far from them (on the limits demo, p = 40: IAE 168 with 2 mm, 121 with
-        20 mm, 137 with 50 mm and the target no longer reached; bench scenario within the
-        bound for all three).
+        millimetres far from them; too large a threshold leaves fast approaches to the
+        offset alone.
 
     Returns
     -------

@@ -397,7 +397,7 @@ class ReportFolder:
         names = sorted(p.name for p in stage.iterdir() if p.is_file())
         if self.summary not in names:
             raise MPCValueError(f"the report wrote no {self.summary}: nothing published to {self.out}")
-        (self.out / self.summary).unlink(missing_ok=True)        # the old report is no longer complete
+        (self.out / self.summary).unlink(missing_ok=True)        # from here on the old report is incomplete
         for stale in sorted(self._previous() - set(names)):
             (self.out / stale).unlink(missing_ok=True)
         for name in names:

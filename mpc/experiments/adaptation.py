@@ -277,7 +277,7 @@ def run_adaptation_demo(seed: int = 0, *, after: CylinderParams | None = None, n
         The models identified on the default and on the changed bench; default by
         :func:`identification.identify_plant` with ``seed`` (a few seconds each).
     include_nmpc : bool, default True
-        Add the NMPC row (about 10 s more).
+        Add the NMPC row (the slowest of the runs).
     self_tuning : dict or None
         Keyword arguments of :class:`mpc.SelfTuningDMC` over the defaults.
     progress : callable or None

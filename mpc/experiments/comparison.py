@@ -17,18 +17,10 @@ force-disturbance state (``disturbance_std``) estimates what the smooth model mi
 stiction above all) and the NMPC holds the estimate over its horizon, as DMC's constant
 disturbance (paper eq 13). For state feedback the filter runs on the simulator's full state
 and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedbackNMPC`).
-Measured with ``compare_controllers(seed=0, jit=True)`` on the paper reference (SSE of
-:meth:`mpc.Trajectory.metrics`: the worst level's mean |w − y| over its last 0.5 s; for the
-nominal NMPC that is the final 300 -> 200 mm level), nominal
-(``offset_free=False``) -> offset-free: state feedback 2.62 -> 0.69 mm, EKF 2.37 -> 1.15 mm
-(paper DMC 0.85, constrained DMC 0.90). The price is a stick-slip hunting the integral
-action produces against the stiction: at each level the offset-free NMPC sticks, the
-estimate ramps until breakaway, it slips past by about a millimetre. The bias (signed mean
-error over the last 0.5 s of each level, state feedback, no JIT) falls from 0.43-0.57 mm
-(2.62 on the last level) to 0.05-0.35 mm, but the peak error there is 0.6-1.6 mm, and the
-command effort roughly doubles (state feedback
-64 -> 125 V, EKF 62 -> 167 V). On isolated steps where the nominal NMPC happens to stop
-within 0.1-0.5 mm the hunting makes the offset-free one worse (0.3-0.9 mm).
+The integral action removes the nominal NMPC's steady-state bias at a price: against the
+stiction it produces a stick-slip hunting (at each level the NMPC sticks, the estimate ramps
+until breakaway, the piston slips past), a larger command effort, and on steps where the
+nominal NMPC happens to stop close to the setpoint a larger error than the nominal one.
 
 The table reports tracking metrics (:meth:`mpc.Trajectory.metrics`), violations of the
 bench limits (command outside 0-10 V, slew above 0.5 V/sample, stroke outside 0-500 mm),
@@ -275,7 +267,7 @@ def compare_controllers(
         ``NonlinearMPC`` solver. Default ``"rti"`` (the one that meets Ts, see
         benchmarks/bench_nmpc.py).
     jit : bool, optional
-        JIT-compile the NMPC (adds 10-20 s of compile per NMPC). Default False.
+        JIT-compile the NMPC (a C build of some seconds per NMPC). Default False.
     include_ekf : bool, optional
         Also run the NMPC on the EKF estimate. Default True.
     preview : bool, optional

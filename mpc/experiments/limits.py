@@ -5,8 +5,8 @@ The clipped unconstrained DMC (eq 21, then :meth:`Constraints.clip_move`) plans 
 brake at once; the slew limit then stops it from braking in time and it runs past the
 stroke bound. The constrained DMC (:class:`~mpc.constrained_dmc.ConstrainedDMC`) knows the
 slew limit over its control horizon and the stroke bound over its prediction horizon and
-starts braking early enough, provided the horizon covers the braking distance (the same QP
-with p = m = 20, 0.2 s, does not quite on the model alone). The stroke rows are tightened by
+starts braking early enough, provided the horizon covers the braking distance (hence the
+demo's longer prediction horizon, ``p = 40``). The stroke rows are tightened by
 the identified model's speed-dependent margins (:func:`mpc.experiments.margins.bench_speed_margins`):
 wide on the fast approach, small at rest beside the bound, so the target stays reachable. When the bound cannot be kept the controller uses the plan of
 least predicted violation (:mod:`mpc.qp.min_violation`); solver trouble goes down the

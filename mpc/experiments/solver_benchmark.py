@@ -332,10 +332,10 @@ def _polish_note(runs: list[tuple[Any, Any, Any]]) -> str:
 
 def _targets(scen: str, by: dict[str, BenchmarkRow], backends: Sequence[str], have_dompc: bool,
              c: Constraints, Ts: float) -> list[TargetCheck]:
-    """The targets of one loop (issues 10 and 17), measured on its rows (keyed by controller
+    """The targets of one loop (issues 10 and 17), checked on its rows (keyed by controller
     label): the stroke bound kept within 1 mm by every constrained DMC; OSQP's max step
-    within Ts/4; with do-mpc, OSQP's median >= 100x faster and its p99 <= 10 % of do-mpc's
-    median; diagnostics (no target of an issue) are marked so."""
+    within Ts/4; with do-mpc, OSQP's median at most 1/100 of do-mpc's and its p99 <= 10 % of
+    do-mpc's median; diagnostics (no target of an issue) are marked so."""
     unc = by["unconstrained (eq 21, clipped)"]
     targets = [TargetCheck(scen, "unconstrained step median [µs]", unc.median_us, "<= 10 (diagnostic)",
                            unc.median_us <= 10.0)]
