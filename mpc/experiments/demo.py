@@ -20,7 +20,7 @@ from matplotlib.figure import Figure  # no pyplot: no backend or global state
 from plant.demo import run_bench_demo
 
 from ..metrics import SSE_PLATEAU_FACTOR, plateau_segments
-from ..report import ReportFolder
+from ..report import ReportFolder, heading, image, markdown
 from .comparison import ComparisonResult
 from .limits import LimitsDemoResult
 from .report_pieces import (  # noqa: F401 (re-exported: they were defined here)
@@ -152,9 +152,9 @@ def paper_claim(comparison: ComparisonResult, reference: Any = None) -> tuple[st
 def _limits_section(limits: LimitsDemoResult | None) -> list[str]:
     if limits is None:
         return []
-    return ["## Where limits matter", "",
-            "`mpc.experiments.run_limits_demo`: clipped against constrained DMC.", "", limits.to_markdown(), "",
-            "![where limits matter](limits.png)", ""]
+    return [heading("Where limits matter", 2),
+            "`mpc.experiments.run_limits_demo`: clipped against constrained DMC.", limits.to_markdown(),
+            image("where limits matter", "limits.png")]
 
 
 _CAPTIONS = {
@@ -166,40 +166,29 @@ _CAPTIONS = {
 
 
 def _figure_links(figures: Sequence[str]) -> list[str]:
-    """A Markdown image link per figure file, each followed by a blank line."""
-    out: list[str] = []
-    for name in figures:
-        out += [f"![{_CAPTIONS.get(name, Path(name).stem.replace('_', ' '))}]({name})", ""]
-    return out
+    """A Markdown image per figure file."""
+    return [image(_CAPTIONS.get(name, Path(name).stem.replace("_", " ")), name) for name in figures]
 
 
 def _summary(ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,
              claim: Sequence[str], seed: int, Ts: float, reference: Any, elapsed: float,
              figures: Sequence[str] = ()) -> str:
-    return "\n".join([
-        "# pneumatic-mpc demo report",
-        "",
+    claim_block = ["\n".join(claim)] if claim else []
+    return markdown(
+        heading("pneumatic-mpc demo report"),
         f"Seed {seed}, Ts = {Ts:g} s, reference {len(reference.levels)} plateaus of "
         f"{reference.durations[0]:g} s ({reference.duration:g} s), levels "
         f"{', '.join(f'{v:g}' for v in reference.levels)} mm. Wall time {elapsed:.1f} s.",
-        "",
-        "## Identification (paper §4, Figs 3-5)",
-        "",
-        *identification_summary(ident),
-        "",
-        "## Closed loop on the paper's reference",
-        "",
+        heading("Identification (paper §4, Figs 3-5)", 2),
+        "\n".join(identification_summary(ident)),
+        heading("Closed loop on the paper's reference", 2),
         comparison.to_markdown(),
-        "",
         _SSE_NOTE,
-        "",
-        *claim,
-        "",
+        *claim_block,
         *_limits_section(limits),
-        "## Figures",
-        "",
+        heading("Figures", 2),
         *_figure_links(figures),
-    ])
+    )
 
 
 def write_demo_report(out: Path, ident: Any, comparison: ComparisonResult, limits: LimitsDemoResult | None,

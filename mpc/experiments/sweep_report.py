@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MPCTypeError
-from ..report import Column, ReportFolder, Table, number
+from ..report import Column, ReportFolder, Table, heading, image, markdown, number
 from .sweep import SweepResult
 from .sweep_stats import iae_heatmaps, rank_distribution, ranked, robust_tuning, setting_label
 
@@ -134,14 +134,14 @@ def summary_markdown(result: SweepResult, title: str = "Sweep") -> str:
         raise MPCTypeError(f"result must be a SweepResult, got {type(result).__name__}")
     frame = result.to_frame()
     failed = int((frame["error"] != "").sum())
-    return "\n".join([
-        f"# {title}", "",
+    return markdown(
+        heading(title),
         f"{len(result.settings)} settings × {len(result.benches)} benches × {len(result.seeds)} "
-        f"seeds = {len(frame)} closed loops ({failed} without a model).", "",
-        robust_tuning(frame).text(), "",
-        rank_table(frame).to_markdown(), "",
-        "![rank distribution](rank_distribution.png)", "",
-        "![IAE heat maps](iae_heatmaps.png)", ""])
+        f"seeds = {len(frame)} closed loops ({failed} without a model).",
+        robust_tuning(frame).text(),
+        rank_table(frame).to_markdown(),
+        image("rank distribution", "rank_distribution.png"),
+        image("IAE heat maps", "iae_heatmaps.png"))
 
 
 def write_sweep_report(result: SweepResult, out: str | Path, title: str = "Sweep") -> list[Path]:
