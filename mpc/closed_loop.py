@@ -46,7 +46,7 @@ from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
-from .report import position_command_axes
+from .report import figure_or_new, position_command_axes
 
 __all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
@@ -182,10 +182,7 @@ class Trajectory:
         matplotlib.figure.Figure
             The figure drawn on.
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(8, 5))
+        fig = figure_or_new(fig, (8, 5))
         ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
         ax_y.plot(self.t, self.w, "k--", lw=1, label="reference w")
         ax_y.plot(self.t, self.y, lw=1.2, label=self.label or "position y")

@@ -29,7 +29,7 @@ from typing import Any, Callable, Iterable, Sequence, Union
 from .errors import MPCTypeError, MPCValueError
 
 __all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder", "heading", "image", "markdown",
-           "write_markdown", "position_command_axes"]
+           "write_markdown", "position_command_axes", "figure_or_new"]
 
 #: Name of the file, in a report folder, that lists the files of the report published there.
 MANIFEST = ".report-files"
@@ -256,6 +256,26 @@ def write_markdown(path: str | Path, *blocks: str) -> Path:
     path = Path(path)
     path.write_text(markdown(*blocks), encoding="utf-8")
     return path
+
+
+def figure_or_new(fig: Any, figsize: tuple[float, float]) -> Any:
+    """``fig``, or a new pyplot figure of ``figsize`` when it is None (a notebook shows it).
+
+    The one place the results' ``plot`` methods reach pyplot: it is imported on the first
+    new figure only, so that importing the library does not load matplotlib.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure or None
+        The figure to draw on, or None.
+    figsize : (float, float)
+        Width and height in inches of a new figure.
+    """
+    if fig is not None:
+        return fig
+    import matplotlib.pyplot as plt  # on the first new figure only (docstring)
+
+    return plt.figure(figsize=figsize)
 
 
 def position_command_axes(fig: Any, command_label: str = "command [V]") -> tuple[Any, Any]:

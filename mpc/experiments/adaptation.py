@@ -37,7 +37,7 @@ from ..metrics import Metrics, compute_metrics
 from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..reference import StepReference, paper_reference
-from ..report import Column, Table
+from ..report import Column, Table, figure_or_new
 from ..self_tuning import SelfTuningDMC
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
@@ -197,9 +197,7 @@ class AdaptationResult:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
-        fig = plt.figure(figsize=(10, 4)) if fig is None else fig
+        fig = figure_or_new(fig, (10, 4))
         ax = fig.add_subplot(1, 1, 1)
         tr0 = self.rows[0].trajectory
         ax.plot(tr0.t, tr0.w, "k--", lw=1, label="setpoint")

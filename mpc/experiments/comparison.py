@@ -51,7 +51,7 @@ from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, State
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
-from ..report import Column, Table, number, position_command_axes
+from ..report import Column, Table, figure_or_new, number, position_command_axes
 from ..step_response import StepResponse
 from . import estimation
 from ._progress import ProgressCallback, progress_counter
@@ -190,10 +190,7 @@ class ComparisonResult:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(10, 7))
+        fig = figure_or_new(fig, (10, 7))
         ax_y, ax_u = position_command_axes(fig)
         t0 = self.trajectories[0]
         ax_y.plot(t0.t, t0.w, "k--", lw=1, label="reference")

@@ -13,6 +13,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_positive
 from ..nmpc import ExtendedKalmanFilter
+from ..report import figure_or_new
 
 __all__ = ["EKFConvergence", "ekf_convergence"]
 
@@ -48,10 +49,7 @@ class EKFConvergence:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(9, 7))
+        fig = figure_or_new(fig, (9, 7))
         axes = fig.subplots(3, 1, sharex=True)
         axes[0].plot(self.t, self.true[:, 0] * 1e3, "k", lw=1.2, label="true")
         axes[0].plot(self.t, self.estimate[:, 0] * 1e3, "C1--", lw=1.2, label="EKF")

@@ -30,7 +30,7 @@ from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..reference import StepReference
-from ..report import Column, Table, position_command_axes
+from ..report import Column, Table, figure_or_new, position_command_axes
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
 from .margins import bench_speed_margins
@@ -142,10 +142,7 @@ class LimitsDemoResult:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(9, 6))
+        fig = figure_or_new(fig, (9, 6))
         ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
         t = self.trajectories[0].t
         ax_y.plot(t, self.trajectories[0].w, "k--", lw=1, label="setpoint")

@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..report import Column, Table
+from ..report import Column, Table, figure_or_new
 
 __all__ = ["BenchmarkRow", "SolverBenchmarkResult", "TargetCheck", "iteration_histogram"]
 
@@ -186,11 +186,8 @@ class SolverBenchmarkResult:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
         scen = list(dict.fromkeys(r.scenario for r in self.rows))
-        if fig is None:
-            fig = plt.figure(figsize=(6 * len(scen), 8))
+        fig = figure_or_new(fig, (6 * len(scen), 8))
         axes = fig.subplots(2, len(scen), squeeze=False)
         for j, s in enumerate(scen):
             rows = [r for r in self.rows if r.scenario == s]

@@ -36,7 +36,7 @@ from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
 from ..pd import PD
 from ..reference import StepReference, paper_reference
-from ..report import Column, Table
+from ..report import Column, Table, figure_or_new
 from ..step_response import StepResponse
 
 __all__ = [
@@ -424,12 +424,9 @@ def plot_best_worst(result: TrialsResult, fig: Any = None) -> Any:
     MPCTypeError
         ``result`` is not a :class:`TrialsResult`.
     """
-    import matplotlib.pyplot as plt
-
     if not isinstance(result, TrialsResult):
         raise MPCTypeError(f"result must be a TrialsResult, got {type(result).__name__}")
-    if fig is None:
-        fig = plt.figure(figsize=(11, 4.5))
+    fig = figure_or_new(fig, (11, 4.5))
     axes = fig.subplots(1, 2, sharey=True)
     for ax, row, name in ((axes[0], result.best, "Best"), (axes[1], result.worst, "Worst")):
         tr = row.trajectory

@@ -146,3 +146,19 @@ def test_the_position_command_figure_stacks_two_labelled_axes_sharing_time():
     assert (ax_y.get_ylabel(), ax_u.get_ylabel(), ax_u.get_xlabel()) == ("position [mm]", "command u [V]", "time [s]")
     assert ax_y.get_shared_x_axes().joined(ax_y, ax_u)
     assert ax_y.get_position().height == pytest.approx(2 * ax_u.get_position().height, rel=1e-6)
+
+
+def test_a_given_figure_is_drawn_on_and_none_makes_a_new_one_of_the_asked_size():
+    from matplotlib.figure import Figure
+
+    from mpc.report import figure_or_new
+
+    fig = Figure()
+    assert figure_or_new(fig, (3, 2)) is fig
+    new = figure_or_new(None, (3, 2))
+    try:
+        assert tuple(new.get_size_inches()) == (3.0, 2.0)
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(new)
