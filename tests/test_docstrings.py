@@ -43,6 +43,12 @@ PACKAGES = (
     "link.opcua",
     "mpc.experiments.opcua",
     "mpc.cli.opcua",
+    # the command line's shared pieces (issue 27)
+    "mpc.cli",
+    "mpc.cli.common",
+    "mpc.cli.progress",
+    "mpc.cli.link_run",
+    "mpc.cli.options",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "link", "mpc")

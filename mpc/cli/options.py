@@ -47,6 +47,13 @@ def option(check: Callable[[str, Any], Any], convert: Callable[[str], Any], expe
     """
 
     def parse(text: str) -> Any:
+        """The option's value, converted and checked, or argparse's error.
+
+        Parameters
+        ----------
+        text : str
+            The text given on the command line.
+        """
         try:
             value = convert(text)
         except ValueError:
