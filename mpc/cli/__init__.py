@@ -35,5 +35,7 @@ Exit codes: 0 on success, 2 for bad options or arguments rejected by the library
 from __future__ import annotations
 
 from .app import build_parser, main
+from .common import PROG  # noqa: F401 (the module mpc/cli.py's names, kept)
+from .options import MAX_DURATION, TS_RANGE  # noqa: F401
 
 __all__ = ["main", "build_parser"]
