@@ -298,3 +298,28 @@ def test_bounded_options_answer_with_the_shared_checks_message(argv, message, ca
         main(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_progress_proxy_steps_a_plant_of_either_protocol_and_ticks_once_per_sample():
+    from plant import CylinderParams, PneumaticCylinder
+    from plant.protocol import Plant
+
+    from mpc.cli.progress import Progress
+
+    class Old:                    # the older protocol: step(u, Ts), no Ts of its own
+        def __init__(self):
+            self.calls = []
+
+        def step(self, u, Ts):
+            self.calls.append((u, Ts))
+            return 1.0
+
+    with Progress(3, "test", quiet=False) as prog:
+        new = prog.plant(PneumaticCylinder(CylinderParams(), x0=0.1))
+        assert isinstance(new, Plant) and new.Ts == 0.01
+        new.step(5.0)
+        old = Old()
+        wrapped = prog.plant(old)
+        assert not isinstance(wrapped, Plant)
+        assert wrapped.step(6.0, 0.02) == 1.0 and old.calls == [(6.0, 0.02)]
+        assert prog.bar.n == 2

@@ -107,17 +107,18 @@ class ProgressPlant:
         self._plant = plant
         self._bar = bar
 
-    def step(self, u: float, Ts: float) -> float:
-        """The wrapped plant's ``step``, one tick.
+    def step(self, u: float, Ts: float | None = None) -> float:
+        """The wrapped plant's ``step``, one tick: ``step(u)`` (:class:`plant.protocol.Plant`,
+        the plant's own period) or, given ``Ts``, ``step(u, Ts)`` (the older protocol).
 
         Parameters
         ----------
         u : float
             Command, V.
-        Ts : float
-            Sampling period, s.
+        Ts : float or None, optional
+            Sampling period, s; None: the plant's own.
         """
-        y = self._plant.step(u, Ts)
+        y = self._plant.step(u) if Ts is None else self._plant.step(u, Ts)
         if self._bar.n == 0:
             # the first sample includes numba's compilation (or cache load): restart the clock
             # so that the rate, and the ETA, come from the samples that follow
