@@ -28,7 +28,8 @@ from typing import Any, Callable, Iterable, Sequence, Union
 
 from .errors import MPCTypeError, MPCValueError
 
-__all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder"]
+__all__ = ["Column", "Table", "number", "ReportFolder", "MANIFEST", "writable_folder", "heading", "image", "markdown",
+           "write_markdown", "position_command_axes", "figure_or_new"]
 
 #: Name of the file, in a report folder, that lists the files of the report published there.
 MANIFEST = ".report-files"
@@ -187,6 +188,122 @@ class Table:
         return path
 
 
+def heading(text: str, level: int = 1) -> str:
+    """A Markdown heading: ``level`` hashes, then ``text``.
+
+    Parameters
+    ----------
+    text : str
+        The title.
+    level : int, optional
+        1 for the page's title, 2 for a section, ... Default 1.
+    """
+    if isinstance(level, bool) or not isinstance(level, int) or not 1 <= level <= 6:
+        raise MPCValueError(f"level must be an integer in [1, 6], got {level!r}")
+    return "#" * level + " " + text
+
+
+def image(caption: str, file: str) -> str:
+    """A Markdown image: ``![caption](file)``, ``file`` relative to the page.
+
+    Parameters
+    ----------
+    caption : str
+        The alternative text.
+    file : str
+        The image's path, relative to the page.
+    """
+    return f"![{caption}]({file})"
+
+
+def markdown(*blocks: str) -> str:
+    """A Markdown page: ``blocks`` (headings, tables, paragraphs, images) separated by one
+    blank line, ending with a newline.
+
+    Parameters
+    ----------
+    *blocks : str
+        The page's blocks, in order; an empty block leaves an empty paragraph.
+
+    Examples
+    --------
+    >>> print(markdown(heading("Runs"), Table([Column("n")], [(1,)]).to_markdown(), image("runs", "runs.png")))
+    # Runs
+    <BLANKLINE>
+    | n |
+    |---|
+    | 1 |
+    <BLANKLINE>
+    ![runs](runs.png)
+    <BLANKLINE>
+    """
+    for i, block in enumerate(blocks):
+        if not isinstance(block, str):
+            raise MPCTypeError(f"blocks[{i}] must be a str, got {type(block).__name__}")
+    return "\n\n".join(blocks) + "\n"
+
+
+def write_markdown(path: str | Path, *blocks: str) -> Path:
+    """Write :func:`markdown` of ``blocks`` to ``path`` (UTF-8, overwritten) and return it.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Destination file (in a report folder's staging folder).
+    *blocks : str
+        The page's blocks.
+    """
+    path = Path(path)
+    path.write_text(markdown(*blocks), encoding="utf-8")
+    return path
+
+
+def figure_or_new(fig: Any, figsize: tuple[float, float]) -> Any:
+    """``fig``, or a new pyplot figure of ``figsize`` when it is None (a notebook shows it).
+
+    The one place the results' ``plot`` methods reach pyplot: it is imported on the first
+    new figure only, so that importing the library does not load matplotlib.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure or None
+        The figure to draw on, or None.
+    figsize : (float, float)
+        Width and height in inches of a new figure.
+    """
+    if fig is not None:
+        return fig
+    import matplotlib.pyplot as plt  # on the first new figure only (docstring)
+
+    return plt.figure(figsize=figsize)
+
+
+def position_command_axes(fig: Any, command_label: str = "command [V]") -> tuple[Any, Any]:
+    """The project's two-row figure of a closed loop: position above command, time shared.
+
+    Two stacked axes on ``fig``, the position [mm] two thirds of the height above the
+    command, sharing the time axis [s], labelled; the caller draws the lines, the legend and
+    the title.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        An empty figure to draw on.
+    command_label : str, optional
+        Label of the command axis. Default ``"command [V]"``.
+
+    Returns
+    -------
+    (matplotlib.axes.Axes, matplotlib.axes.Axes)
+        The position axes and the command axes.
+    """
+    ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    ax_y.set_ylabel("position [mm]")
+    ax_u.set_ylabel(command_label)
+    ax_u.set_xlabel("time [s]")
+    return ax_y, ax_u
+
+
 def writable_folder(path: str | Path) -> Path:
     """Create ``path`` (and its parents) if missing and check that files can be written in
     it, before any work.
@@ -300,7 +417,7 @@ class ReportFolder:
         names = sorted(p.name for p in stage.iterdir() if p.is_file())
         if self.summary not in names:
             raise MPCValueError(f"the report wrote no {self.summary}: nothing published to {self.out}")
-        (self.out / self.summary).unlink(missing_ok=True)        # the old report is no longer complete
+        (self.out / self.summary).unlink(missing_ok=True)        # from here on the old report is incomplete
         for stale in sorted(self._previous() - set(names)):
             (self.out / stale).unlink(missing_ok=True)
         for name in names:

@@ -119,3 +119,46 @@ def test_an_unwritable_folder_is_refused_by_name(tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
     with pytest.raises(OSError, match=r"^cannot write to output folder .*ro: Permission denied"):
         writable_folder(tmp_path / "ro")
+
+
+def test_a_markdown_page_is_its_blocks_one_blank_line_apart(tmp_path):
+    from mpc.report import heading, image, markdown, write_markdown
+
+    table = Table([Column("n")], [(1,)]).to_markdown()
+    # the hand-written form the command line used before (issue 27)
+    expected = "# Title\n\n## Part\n\n" + table + "\n\n\n\n![runs](runs.png)\n"
+    assert markdown(heading("Title"), heading("Part", 2), table, "", image("runs", "runs.png")) == expected
+    assert write_markdown(tmp_path / "p.md", heading("Title"), "x").read_text(encoding="utf-8") == "# Title\n\nx\n"
+    with pytest.raises(MPCValueError, match="level"):
+        heading("x", 0)
+    with pytest.raises(MPCTypeError, match=r"blocks\[1\]"):
+        markdown("a", 3)
+
+
+def test_the_position_command_figure_stacks_two_labelled_axes_sharing_time():
+    from matplotlib.figure import Figure
+
+    from mpc.report import position_command_axes
+
+    fig = Figure(figsize=(8, 5))
+    ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
+    assert fig.axes == [ax_y, ax_u]
+    assert (ax_y.get_ylabel(), ax_u.get_ylabel(), ax_u.get_xlabel()) == ("position [mm]", "command u [V]", "time [s]")
+    assert ax_y.get_shared_x_axes().joined(ax_y, ax_u)
+    assert ax_y.get_position().height == pytest.approx(2 * ax_u.get_position().height, rel=1e-6)
+
+
+def test_a_given_figure_is_drawn_on_and_none_makes_a_new_one_of_the_asked_size():
+    from matplotlib.figure import Figure
+
+    from mpc.report import figure_or_new
+
+    fig = Figure()
+    assert figure_or_new(fig, (3, 2)) is fig
+    new = figure_or_new(None, (3, 2))
+    try:
+        assert tuple(new.get_size_inches()) == (3.0, 2.0)
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(new)
