@@ -9,7 +9,7 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 """
 
 from .compensation import StickSlipCompensation
-from .pulse import PulsePositioner
+from .friction.pulse import PulsePositioner
 from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
 from .constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints

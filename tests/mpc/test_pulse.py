@@ -1,4 +1,4 @@
-"""PulsePositioner (mpc.pulse): the fine-positioning stage of StickSlipCompensation. It reaches
+"""PulsePositioner (mpc.friction.pulse): the fine-positioning stage of StickSlipCompensation. It reaches
 the tolerance from a stuck start on the bench (friction bumps included), keeps every hard limit,
 is deterministic, hands back to the controller on a new setpoint, and rejects bad settings."""
 
@@ -12,10 +12,15 @@ from identification import estimate_dead_band, identify_plant
 from mpc import (BENCH_CONSTRAINTS, DMC, Constraints, ConstrainedDMC, MPCTypeError, MPCValueError, PulsePositioner,
                  StepResponse, StickSlipCompensation, paper_reference, run_closed_loop)
 from mpc.metrics import settle_figures
-from mpc.pulse import JumpMap
+from mpc.friction.pulse import PRELOAD_MAX, SLEW_JUMP0, SLEW_SLOPE0, FreePolicy, InFlight, JumpMap, SlewLimitedPolicy
 from plant import HEAVY_BENCH, CylinderParams, PneumaticCylinder
 
 TS = 0.01
+
+
+def policy(settings):
+    """The policy the resolved settings select (the free one, or the one under a tight slew limit)."""
+    return (SlewLimitedPolicy if settings.stop_rule else FreePolicy)(settings)
 
 
 def integrating_model(gain=0.5, N=60):
@@ -135,23 +140,23 @@ def test_no_pulse_towards_a_stroke_limit_it_could_cross(band):
 def test_jump_map_rules():
     st = PulsePositioner()
     m = JumpMap(k=3.0, preload=st.preload)
-    assert m.plan(0.05, 250.0, st) == pytest.approx(st.threshold0)          # no data: the prior
+    assert policy(st).plan(m, 0.05, 250.0) == pytest.approx(st.threshold0)          # no data: the prior
     m.learn(250.0, 0.1, 0.0, False)                                           # failed at 0.1 V
-    assert m.plan(0.05, 250.0, st) == pytest.approx(0.1 + st.step_up)        # up by step_up
+    assert policy(st).plan(m, 0.05, 250.0) == pytest.approx(0.1 + st.step_up)        # up by step_up
     m.learn(250.0, 0.12, 0.0, False)
-    assert m.plan(0.05, 250.0, st) == pytest.approx(0.12 + 2 * st.step_up)   # doubled per failure
+    assert policy(st).plan(m, 0.05, 250.0) == pytest.approx(0.12 + 2 * st.step_up)   # doubled per failure
     m.learn(250.0, 0.2, 0.3, True)
     m.learn(250.0, 0.3, 0.6, True)
-    assert m.plan(0.45, 250.0, st) == pytest.approx(0.25)                   # interpolated
+    assert policy(st).plan(m, 0.45, 250.0) == pytest.approx(0.25)                   # interpolated
     assert m.k == pytest.approx(3.0)
-    assert m.plan(0.1, 250.0, st) == pytest.approx(0.14)                    # up from lo, below 0.2
+    assert policy(st).plan(m, 0.1, 250.0) == pytest.approx(0.14)                    # up from lo, below 0.2
     m.learn(250.0, 0.13, 0.0, False)
     m.learn(250.0, 0.14, 0.0, False)          # probe 0.14 + 2 step_up = 0.18, past the midpoint 0.17
-    assert m.plan(0.1, 250.0, st) == pytest.approx(0.17)                    # bisects [0.14, 0.2]
-    assert m.plan(0.05, 900.0, st) == pytest.approx(st.threshold0)          # far away: not local
+    assert policy(st).plan(m, 0.1, 250.0) == pytest.approx(0.17)                    # bisects [0.14, 0.2]
+    assert policy(st).plan(m, 0.05, 900.0) == pytest.approx(st.threshold0)          # far away: not local
     m.learn(250.0, 0.25, 0.0, False)          # newest wins: the breakaway at 0.2 V is dropped
-    assert [o[1] for o in m.obs if o[3]] == [0.3]
-    assert m.plan(50.0, 250.0, st) == st.max_excess and m.plan(-50.0, 250.0, st) >= -st.max_excess
+    assert [o.excess for o in m.obs if o.moved] == [0.3]
+    assert policy(st).plan(m, 50.0, 250.0) == st.max_excess and policy(st).plan(m, -50.0, 250.0) >= -st.max_excess
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -214,7 +219,6 @@ def test_a_stroke_limit_near_the_target_is_not_crossed_under_the_slew_limit(band
 
 
 def test_tight_slew_limit_picks_the_rule_and_the_slew_priors():
-    from mpc.pulse import SLEW_JUMP0, SLEW_SLOPE0
     st = PulsePositioner()
     assert st.tight(0.5, 0.715) and not st.tight(1.0, 0.715) and not st.tight(math.inf, 0.715)
     tight = st.new_state(0.04, du=0.5, w=0.715).settings
@@ -228,11 +232,11 @@ def test_tight_slew_limit_picks_the_rule_and_the_slew_priors():
 
 
 def test_stopping_rule_fires_only_when_the_landing_beats_the_error():
-    state = PulsePositioner(margin=0.01).new_state(0.04)
-    assert state.worth_firing(0.1, 0.1, 0.2) is False           # lands 0.1 off: not better than 0.1 by 0.01
-    assert state.worth_firing(0.1, 0.1, 0.195) is False         # 0.095: better, but not by the margin
-    assert state.worth_firing(0.1, 0.1, 0.12) is True           # lands 0.02 off
-    assert state.worth_firing(0.3, 0.45, 0.45) is True          # an overshoot on purpose, as planned
+    rule = SlewLimitedPolicy(PulsePositioner(margin=0.01))
+    assert rule.worth_firing(0.1, 0.1, 0.2) is False           # lands 0.1 off: not better than 0.1 by 0.01
+    assert rule.worth_firing(0.1, 0.1, 0.195) is False         # 0.095: better, but not by the margin
+    assert rule.worth_firing(0.1, 0.1, 0.12) is True           # lands 0.02 off
+    assert rule.worth_firing(0.3, 0.45, 0.45) is True          # an overshoot on purpose, as planned
 
 
 @pytest.mark.parametrize("kwargs, match", [(dict(margin=-0.01), "margin"), (dict(max_worse=0), "max_worse"),
@@ -260,25 +264,25 @@ def test_inside_the_threshold_bracket_the_jump_is_interpolated_not_extrapolated(
     m = JumpMap(k=tight.slope0, preload=tight.preload)
     m.learn(400.0, 0.068, 0.0, False)
     m.learn(400.0, 0.106, 0.508, True)
-    a = m.plan(0.179, 400.0, tight)
+    a = policy(tight).plan(m, 0.179, 400.0)
     assert a == pytest.approx(0.068 + 0.005)         # interpolated 0.0711, at least lo + RESOLVED/2
-    assert m.expect(a, 400.0, tight) == pytest.approx(tight.jump0 + 0.358 * 0.005 / 0.038)   # 0.197 mm
+    assert policy(tight).expect(m, a, 400.0) == pytest.approx(tight.jump0 + 0.358 * 0.005 / 0.038)   # 0.197 mm
     loose = replace(tight, stop_rule=False)           # the rule of the paper DMC, unchanged
-    assert m.plan(0.179, 400.0, loose) == pytest.approx(0.087)                  # bisection
-    assert m.expect(0.087, 400.0, loose) == pytest.approx(0.508 + tight.slope0 * (0.087 - 0.106))   # 0.38
+    assert policy(loose).plan(m, 0.179, 400.0) == pytest.approx(0.087)                  # bisection
+    assert policy(loose).expect(m, 0.087, 400.0) == pytest.approx(0.508 + tight.slope0 * (0.087 - 0.106))   # 0.38
     # a wider bracket: the plan lands on the wanted jump by the interpolation
     m = JumpMap(k=tight.slope0, preload=tight.preload)
     m.learn(250.0, 0.05, 0.0, False)
     m.learn(250.0, 0.15, 0.60, True)
-    a = m.plan(0.30, 250.0, tight)
+    a = policy(tight).plan(m, 0.30, 250.0)
     assert a == pytest.approx(0.05 + 0.1 * (0.30 - tight.jump0) / (0.60 - tight.jump0))
-    assert m.expect(a, 250.0, tight) == pytest.approx(0.30)
+    assert policy(tight).expect(m, a, 250.0) == pytest.approx(0.30)
     # after a failure in a row: at least the doubling probe, never past the bracket's midpoint
     m.learn(250.0, a, 0.0, False)
     interp = a + (0.15 - a) * (0.30 - tight.jump0) / (0.60 - tight.jump0)
-    assert m.plan(0.30, 250.0, tight) == pytest.approx(max(interp, min(a + tight.step_up, 0.5 * (a + 0.15))))
+    assert policy(tight).plan(m, 0.30, 250.0) == pytest.approx(max(interp, min(a + tight.step_up, 0.5 * (a + 0.15))))
     m.learn(250.0, 0.14, 0.0, False)                  # a second one: the probe (doubled) wins, capped
-    assert m.plan(0.30, 250.0, tight) == pytest.approx(0.145)     # at the midpoint of [0.14, 0.15]
+    assert policy(tight).plan(m, 0.30, 250.0) == pytest.approx(0.145)     # at the midpoint of [0.14, 0.15]
 
 
 def test_a_cold_map_expects_from_the_threshold_its_failures_reached():
@@ -289,11 +293,11 @@ def test_a_cold_map_expects_from_the_threshold_its_failures_reached():
     m = JumpMap(k=tight.slope0, preload=tight.preload)
     m.learn(150.0, 0.133, 0.0, False)
     m.learn(150.0, 0.186, 0.0, False)
-    a = m.plan(0.365, 150.0, tight)
+    a = policy(tight).plan(m, 0.365, 150.0)
     assert a == pytest.approx(0.186 + 2 * tight.step_up + (0.365 - tight.jump0) / tight.slope0)
-    assert m.expect(a, 150.0, tight) == pytest.approx(0.365)
+    assert policy(tight).expect(m, a, 150.0) == pytest.approx(0.365)
     loose = replace(tight, stop_rule=False)
-    assert m.expect(a, 150.0, loose) == pytest.approx(tight.jump0 + tight.slope0 * (a - tight.threshold0))
+    assert policy(loose).expect(m, a, 150.0) == pytest.approx(tight.jump0 + tight.slope0 * (a - tight.threshold0))
 
 
 def test_the_threshold_jump_found_elsewhere_lets_an_error_below_it_be_crossed_on_purpose():
@@ -331,7 +335,7 @@ def test_a_negative_excess_lowers_the_preload_with_the_pulse():
         state.maps[1.0].learn(250.0, -0.2, 0.0, False)
         state.maps[1.0].learn(250.0, -0.1, 0.5, True)
         offsets = drive_one_pulse(state, 250.0, 250.3, wb)
-        a = state.in_flight[1]
+        a = state.in_flight.excess
         assert a < 0.0
         preload, peak, brake = offsets[-3], offsets[-2], offsets[-1]
         if tight:
@@ -366,7 +370,6 @@ def test_at_the_120_mm_bump_the_raised_preload_lets_a_pulse_break_away_under_the
         y = cyl.step(u, TS)
     assert abs(y - y0) <= 2e-3
     # ... and the highest preload the stage raises to is safe: held, it does not move
-    from mpc.pulse import PRELOAD_MAX
     for x0 in (100.0, 120.0, 250.0, 400.0):
         for side in (0, 1):
             w = band.at(x0)[side]
@@ -445,12 +448,12 @@ def test_a_crossing_fires_only_when_the_error_exceeds_the_landing_precision_show
 def test_the_precision_is_learnt_from_breakaways_planned_from_a_local_map():
     state = PulsePositioner().new_state(0.04, du=0.5, w=1.2)
     # a cold plan (nothing near 400 mm): its miss is the prior's error, not the precision
-    state.in_flight = (1.0, 0.2, 400.0, 1.0, 0.8, False, False)
-    state._observe(401.2, 401.0)
+    state.in_flight = InFlight(1.0, 0.2, start=400.0, error=1.0, expected=0.8, crossing=False, warm=False)
+    state.observe(401.2, 401.0)
     assert state.misses == []
     for jump, expected in ((0.70, 0.66), (0.0, 0.5), (0.90, 0.78), (0.50, 0.52), (0.61, 0.60)):
-        state.in_flight = (1.0, 0.25, 400.0, 1.0, expected, False, True)
-        state._observe(400.0 + jump, 401.0)
+        state.in_flight = InFlight(1.0, 0.25, start=400.0, error=1.0, expected=expected, crossing=False, warm=True)
+        state.observe(400.0 + jump, 401.0)
     # the failure (no breakaway) is no miss; the last PRECISION_MEMORY are kept
     assert state.misses == pytest.approx([0.12, 0.02, 0.01])
     assert state.precision == pytest.approx(0.02)

@@ -4,7 +4,7 @@ commit aabb6ef): the old behaviour is the answer the package must reproduce bit 
 
 Re-recording is for a deliberate change of behaviour only, from the repository root::
 
-    PYTHONPATH=$PWD python tests/mpc/_pulse_cases.py
+    PYTHONPATH=$PWD python tests/mpc/_mpc_pulse_cases.py
 """
 
 from __future__ import annotations
