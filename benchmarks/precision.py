@@ -8,12 +8,20 @@ estimated (estimate_dead_band, same seed).
     PYTHONPATH=$PWD python benchmarks/precision.py --jump-map     # open-loop pulse jumps
     PYTHONPATH=$PWD python benchmarks/precision.py --plateaus     # where the constrained DMC's worst cases are
     PYTHONPATH=$PWD python benchmarks/precision.py --stalled      # the band with estimate_dead_band(unstick=False)
-    PYTHONPATH=$PWD python benchmarks/precision.py --first-seed 10   # seeds 10-19: out of sample
+    PYTHONPATH=$PWD python benchmarks/precision.py --first-seed 10 --seeds 20   # held-out seeds 10-29
+    PYTHONPATH=$PWD python benchmarks/precision.py --compensation   # which compensation meets the targets
 
 ``--jump-map`` measures, open loop from rest, the displacement of one pulse of the pulse
 stage's shape (preload, one-sample pulse, one-sample brake, neutral) against the pulse's
 excess over the estimated band's edge, at several positions, without and with the
 constrained DMC's slew limit: the numbers the pulse stage's design rests on.
+
+Targets: worst-plateau SSE <= 0.05 mm on the default bench and <= 0.2 mm on the heavy one, no
+hunting above 0.05 mm; the pulse stage was tuned on seeds 0-9 (and its rules judged on the
+development seeds 30-59, ``benchmarks/pulse_ablation.py``), so seeds 10-29 are held out.
+
+``--compensation`` compares the compensation's configurations (issue 26: which should be the
+default) on the paper DMC and the constrained DMC.
 
 ``--plateaus`` diagnoses the constrained DMC + comp. + pulse per plateau over the seeds:
 SSE, pulses fired and how the pulse stage ended (``PulseState.stopped`` at the plateau's
@@ -23,12 +31,13 @@ end: within the tolerance, no pulse expected to land closer, max_worse, ...).
 from __future__ import annotations
 
 import argparse
+import warnings
 from collections import Counter
 
 import numpy as np
 
 from identification import estimate_dead_band, identify_plant
-from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, Constraints, PulsePositioner, StickSlipCompensation, paper_reference,
+from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, Constraints, OverrunWarning, PulsePositioner, StickSlipCompensation, paper_reference,
                  run_closed_loop)
 from mpc.metrics import plateau_segments
 from mpc.report import Column, Table, number
@@ -37,6 +46,9 @@ from plant import HEAVY_BENCH as HEAVY, CylinderParams, PneumaticCylinder
 TS = 0.01
 BENCHES = (("default", CylinderParams()), ("heavy", HEAVY))
 FAST_SLEW = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=500.0)
+#: The precision targets (issues 11, 26, 27): worst-plateau SSE per bench (mm), and hunting.
+TARGETS = {"default": 0.05, "heavy": 0.2}
+HUNTING_TARGET = 0.05
 
 
 def controllers(sr, db):
@@ -59,28 +71,70 @@ def identified(prm: CylinderParams, seeds: int, unstick: bool, first: int):
         yield seed, sr, estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed, unstick=unstick)
 
 
-def closed_loop_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
+def summary_row(bench: str, name: str, metrics: list, bands: list) -> tuple:
+    """One row of :data:`SUMMARY_COLUMNS`: ``metrics`` of the runs (one per seed) of one
+    controller on one bench, ``bands`` their estimated dead bands."""
+    sse = np.array([m.sse for m in metrics])
+    hunt = np.array([m.hunting for m in metrics])
+    rev = np.array([m.reversals for m in metrics])
+    over = np.array([m.overshoot for m in metrics])
+    lo, hi = np.array([b.lower for b in bands]), np.array([b.upper for b in bands])
+    n = len(metrics)
+    return (bench, name, np.median(sse), sse.max(), f"{int(np.sum(sse <= TARGETS[bench]))} / {n}",
+            np.median(hunt), hunt.max(), f"{int(np.sum(hunt > HUNTING_TARGET))} / {n}",
+            int(np.median(rev)), int(rev.max()), np.median(over), over.max(),
+            max(m.du_violations for m in metrics),
+            f"{lo.min():.3f}-{lo.max():.3f} / {hi.min():.3f}-{hi.max():.3f}")
+
+
+_F3 = number(".3f")
+SUMMARY_COLUMNS = [Column("bench"), Column("controller"), Column("SSE median mm", _F3), Column("SSE worst mm", _F3),
+                   Column("seeds within target"), Column("hunting median mm", _F3), Column("hunting worst mm", _F3),
+                   Column("seeds hunting > 0.05 mm"), Column("reversals median"), Column("reversals worst"),
+                   Column("overshoot median mm", number(".1f")), Column("overshoot worst mm", number(".1f")),
+                   Column("Δu viol. worst"), Column("estimated band lower / upper V")]
+
+
+def summary_table(runs, unstick: bool, seeds: int, first: int) -> Table:
+    """The summary over seeds of ``runs(sr, db) -> [(name, controller), ...]`` on both benches."""
     rows = []
     for bench_name, prm in BENCHES:
-        runs: dict[str, list] = {}
+        metrics: dict[str, list] = {}
+        bands = []
         for _, sr, db in identified(prm, seeds, unstick, first):
-            for name, ctl in controllers(sr, db):
+            bands.append(db)
+            for name, ctl in runs(sr, db):
                 m = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS).metrics()
-                runs.setdefault(name, []).append((m.sse, m.hunting, m.reversals, m.overshoot, m.du_violations,
-                                                  db.lower, db.upper))
-        for name, v in runs.items():
-            a = np.array(v)
-            rows.append((bench_name, name, np.median(a[:, 0]), a[:, 0].max(), np.median(a[:, 1]), a[:, 1].max(),
-                         int(np.median(a[:, 2])), int(a[:, 2].max()), np.median(a[:, 3]), a[:, 3].max(),
-                         int(a[:, 4].max()),
-                         f"{a[:, 5].min():.3f}-{a[:, 5].max():.3f} / {a[:, 6].min():.3f}-{a[:, 6].max():.3f}"))
-    f3 = number(".3f")
-    cols = [Column("bench"), Column("controller"), Column("SSE median mm", f3), Column("SSE worst mm", f3),
-            Column("hunting median mm", f3), Column("hunting worst mm", f3), Column("reversals median"),
-            Column("reversals worst"), Column("overshoot median mm", number(".1f")),
-            Column("overshoot worst mm", number(".1f")), Column("Δu viol. worst"),
-            Column("estimated band lower / upper V")]
-    return Table(cols, rows)
+                metrics.setdefault(name, []).append(m)
+        rows += [summary_row(bench_name, name, v, bands) for name, v in metrics.items()]
+    return Table(SUMMARY_COLUMNS, rows)
+
+
+def closed_loop_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
+    return summary_table(controllers, unstick, seeds, first)
+
+
+#: The compensations compared for issue 26 (which one should be the default).
+COMPENSATIONS = (("StickSlipCompensation(band)", {}),
+                 ("StickSlipCompensation(band, scale=0.5)", dict(scale=0.5)),
+                 ("StickSlipCompensation(band, pulse=PulsePositioner())", dict(pulse=PulsePositioner())),
+                 ("StickSlipCompensation(band, scale=0.75, pulse=PulsePositioner())",
+                  dict(scale=0.75, pulse=PulsePositioner())),
+                 ("StickSlipCompensation(band, scale=0.5, pulse=PulsePositioner())",
+                  dict(scale=0.5, pulse=PulsePositioner())))
+
+
+def compensated(sr, db):
+    """The paper DMC and the constrained DMC with each of :data:`COMPENSATIONS`."""
+    for label, kwargs in COMPENSATIONS:
+        comp = StickSlipCompensation(db, **kwargs)
+        yield "paper DMC + " + label, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+        yield ("constrained DMC + " + label,
+               ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp))
+
+
+def compensation_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
+    return summary_table(compensated, unstick, seeds, first)
 
 
 class _Recorder:
@@ -170,14 +224,23 @@ def main() -> None:
                     help="per-plateau diagnosis of the constrained DMC + comp. + pulse instead")
     ap.add_argument("--stalled", action="store_true",
                     help="estimate the dead band with estimate_dead_band(..., unstick=False) (closed loops, plateaus)")
-    ap.add_argument("--first-seed", type=int, default=0, help="first identification seed (default 0)")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="first identification seed (default 0; --first-seed 10 --seeds 20: the held-out seeds)")
+    ap.add_argument("--compensation", action="store_true",
+                    help="the compensations of issue 26 (which should be the default) instead")
     args = ap.parse_args()
+    warnings.filterwarnings("ignore", category=OverrunWarning)     # timing is not what is measured here
     unstick, first = not args.stalled, args.first_seed
     seeds = f"{first}-{first + args.seeds - 1}"
     note = "; dead band estimated with unstick=False" if args.stalled else ""
     if args.plateaus:
         print(f"constrained DMC + comp. + pulse (BENCH_CONSTRAINTS), seeds {seeds}, per plateau{note}")
         print(plateau_table(args.seeds, unstick, first).to_markdown())
+        return
+    if args.compensation:
+        print(f"{args.seeds} identification seeds ({seeds}), paper reference, worst plateau per run, "
+              f"compensation configurations{note}")
+        print(compensation_table(args.seeds, unstick, first).to_markdown())
         return
     if args.jump_map:
         print("one pulse of the stage's shape (PulsePositioner defaults), upwards, from rest; band from "
