@@ -10,7 +10,7 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 
 from . import _moved
 from .friction import CompensatedController, StickSlipCompensation
-from .pulse import PulsePositioner
+from .friction.pulse import PulsePositioner
 from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
 from .controllers.constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, NEUTRAL_COMMAND, Constraints

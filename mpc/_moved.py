@@ -26,6 +26,7 @@ MOVED: dict[str, str] = {
     "mpc.constrained_dmc": "mpc.controllers.constrained_dmc",
     "mpc.pd": "mpc.controllers.pd",
     "mpc.self_tuning": "mpc.controllers.self_tuning",
+    "mpc.pulse": "mpc.friction.pulse",
 }
 
 
