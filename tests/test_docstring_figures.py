@@ -68,8 +68,6 @@ ALLOWED = {
 
 #: Files that still carry figures, and who cleans them (they are skipped until then).
 PENDING = {
-    # issue 27, the pulse stage as a package (pulse helper)
-    "mpc/pulse.py": "issue 27 (pulse stage)",
     # issue 27, the link out of plant (link helper)
     "plant/hil_session.py": "issue 27 (link)",
     "plant/hil_valve.py": "issue 27 (link)",
