@@ -2,13 +2,12 @@
 record from which speed-dependent stroke margins are fitted (:mod:`identification.margins`).
 
 The identification experiment of the paper (§4) excites the bench with a small PRBS
-(±1.5 V around neutral) inside a proportional loop: the model fits that range well (93 %),
-but a constrained DMC that approaches a stroke limit at full command (10 V, ~11 mm per
-sample on the default bench) and brakes at its slew limit leaves that range: the bench's
-chamber pressures lag more when it decelerates from high speed than the linear model says,
-so it stops later than predicted (12-15 mm after 10 samples in the solver benchmark's
-bench scenario, against 2.6 mm in the PRBS validation record). A margin fitted on the
-PRBS record cannot see that. This experiment records exactly the manoeuvre a constrained
+(±1.5 V around neutral) inside a proportional loop: the model fits that range well, but a
+constrained DMC that approaches a stroke limit at full command and brakes at its slew limit
+leaves that range: the bench's chamber pressures lag more when it decelerates from high
+speed than the linear model says, so it stops later than predicted, by far more than the
+prediction errors of the PRBS validation record (figures in ``docs/solver-benchmark.md``).
+A margin fitted on the PRBS record cannot see that. This experiment records exactly the manoeuvre a constrained
 DMC performs there: ramp the command at the slew limit to a level (random, seeded), run,
 and brake at the slew limit back to neutral when a simple stopping-distance estimate says
 the piston would otherwise pass a target position near the end of the travel range; rest;

@@ -242,8 +242,8 @@ def _move_to(plant: Any, target: float, Ts: float, neutral: float, u_lim: tuple[
     then hold neutral until it rests; returns the last measurement.
 
     With ``unstick``, where the piston stalls on the way (no motion of 0.01 mm for
-    ``stall_samples``: a friction bump whose band exceeds the push, 1.49 V at 120 mm on a
-    heavy bench against a 1 V push), the push grows by ``boost_step`` per stall, up to ``max_boost``, until the
+    ``stall_samples``: a friction bump whose band exceeds the push, as on the heavy
+    bench's bumps), the push grows by ``boost_step`` per stall, up to ``max_boost``, until the
     piston is 2 mm past the stall point. Without it the move ends on the bump, the band is
     measured there instead of at the planned position, and interpolated from there over
     the neighbouring positions it reads the bump's band far from it."""
@@ -330,8 +330,7 @@ def estimate_dead_band(plant: Any, Ts: float = 0.01, seed: int = 0, *, positions
         Displacement that counts as a breakaway (mm, ``> 0``). Default 0.005.
     unstick : bool, optional
         Push harder where the move to a position stalls on the way (a friction bump whose
-        band exceeds the move's 1-1.5 V push: 1.49 V at 120 and 380 mm on a heavy bench),
-        so each position is measured where it was planned. Without it such a move ends on
+        band exceeds the move's push, as on the heavy bench's bumps), so each position is measured where it was planned. Without it such a move ends on
         the bump: the band is measured there, the positions on either side of the bump may
         merge into one, and :meth:`DeadBand.at` interpolates the bump's band over the
         neighbouring positions. Default True (the controllers' figures in docs/precision.md

@@ -225,8 +225,7 @@ def identify_plant(
         quantisation) and the loop weak (``kp`` = 0.003 V/mm), so OE's closed-loop bias
         (it needs the input independent of the noise, see
         :mod:`identification.experiment`) does not arise, and OE fits the nonlinear bench
-        better than ARX (seed 0, order 3: validation increments fit 94.1 % against
-        89.7 %). With measurement noise and a stiffer loop prefer ``"arx"``, which stays
+        better than ARX on the validation increments. With measurement noise and a stiffer loop prefer ``"arx"``, which stays
         consistent under feedback when its noise model holds.
     integrating : bool
         Increment-form fit.

@@ -2,8 +2,8 @@
 solvers, CasADi functions, numba dispatchers: tens of thousands) are frozen out of the
 collector for the loop's duration (:func:`gc.freeze`), so that a full collection triggered
 inside the loop scans only what the loop itself allocates. Without it one sample in a few
-hundred pays a full collection of the whole heap: 2-8 ms of CPU time measured in the solver
-benchmark's loops, beyond a quarter of the 10 ms sample on its own."""
+hundred pays a full collection of the whole heap, a tail latency the solver benchmark's loops
+show (``docs/solver-benchmark.md``)."""
 
 from __future__ import annotations
 

@@ -30,14 +30,11 @@ that case; the number of internal steps where it acted is returned and counted i
 
 Step size. :class:`~plant.cylinder.PneumaticCylinder` takes the shorter of ``H_MAX`` and the
 step the parameters' stiffness allows (:mod:`plant.stiffness`; figures over a grid of
-parameters in ``docs/simulator-accuracy.md``). For the default bench: the linearised pressure rate near an end stop is f·k/x01 ≈ 1.4e3 1/s, so
-h = 2.5e-4 s gives h·λ ≈ 0.35, well inside RK4's stability limit (2.78). Against a
-5e-6 s reference over 3 s of random 2-8 V steps with end-stop hits
-(``tests/plant/test_integrator.py``) the maximum errors are, for h = 2e-3 / 1e-3 / 5e-4 /
-2.5e-4 / 1e-4 s: position 0.21 / 0.088 / 0.039 / 0.017 / 0.008 mm, pressure 7.3 / 1.4 /
-1.3 / 0.26 / 0.06 kPa. The remaining error is dominated by the O(h) timing of stick/slip
-events; at 2.5e-4 s it is far below the scale resolution that matters to the controller
-(~0.01 mm) while 1 s of bench time costs ~2 ms.
+parameters in ``docs/simulator-accuracy.md``). For the default bench the linearised pressure
+rate near an end stop, ``f·k/x01``, times ``H_MAX`` stays well inside RK4's stability limit
+(2.78); the error against a much finer reference is dominated by the O(h) timing of
+stick/slip events and is checked by ``tests/plant/test_integrator.py``; its figures per step
+size are in ``docs/simulator-accuracy.md``.
 """
 
 from __future__ import annotations
@@ -51,7 +48,7 @@ from . import physics as _ph
 
 __all__ = ["H_MAX", "NB", "n_substeps", "advance", "simulate_kernel", "initial_state"]
 
-#: Default maximum internal step [s] (Ts = 10 ms -> 40 RK4 steps).
+#: Default maximum internal step [s]: 40 RK4 steps per 10 ms sample.
 H_MAX = 2.5e-4
 
 #: Equations and stepping kernels of :mod:`plant.physics`, compiled by numba.

@@ -304,8 +304,8 @@ class CylinderParams:
 
 #: The heavier, stickier bench with a lower supply of the precision figures (issue 11,
 #: docs/precision.md): twice the moving mass, 1.5 times the static and Coulomb friction, a
-#: 0.5 MPa gauge supply. Its dead band is about 1.07 V (0.71 V on the default bench) and its
-#: smallest breakaway jump under the 0.5 V/sample slew limit about 0.5 mm.
+#: 0.5 MPa gauge supply: a wider dead band and a larger smallest breakaway jump than the
+#: default bench (their figures in docs/precision.md).
 HEAVY_BENCH = CylinderParams(M=4.0, F_s=120.0, F_c=90.0, P_supply=0.5e6 + 1.01325e5)
 
 

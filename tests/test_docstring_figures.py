@@ -71,13 +71,6 @@ PENDING = {
     # issue 27, the link out of plant (link helper)
     "plant/hil_session.py": "issue 27 (link)",
     "plant/hil_valve.py": "issue 27 (link)",
-    # issue 27, figures out of code (lead): the plant, identification and loop modules
-    "plant/integrator.py": "issue 27 (lead)",
-    "plant/params.py": "issue 27 (lead)",
-    "identification/braking.py": "issue 27 (lead)",
-    "identification/dead_band.py": "issue 27 (lead)",
-    "identification/pipeline.py": "issue 27 (lead)",
-    "mpc/heap.py": "issue 27 (lead)",
 }
 
 
