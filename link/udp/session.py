@@ -206,7 +206,7 @@ class BenchSession:
         return True
 
     def _decode(self, data: bytes, addr: tuple[str, int]) -> Packet | None:
-        """The packet, or None when it was dropped or answered (pairing)."""
+        """The packet, or None when the datagram is dropped or answered (pairing)."""
         try:
             pkt = self.codec.decode(data)
         except PacketError as exc:

@@ -17,7 +17,7 @@ older measurement than the latest one (it arrived after the bench had sent the n
 measurement) but whose basis is still in force is applied and counted (``late_applied``):
 nothing has changed at the valve since it was computed, and a controller slower than
 ``Ts`` still drives the bench. So is a command answering a measurement the bench has not
-sent yet (a client that gave up waiting for a lost measurement while the bench woke late):
+sent yet (a client that stopped waiting for a lost measurement while the bench woke late):
 the index is informative, the basis decides.
 
 So the applied sequence moves from one value to the next by exactly the move a controller

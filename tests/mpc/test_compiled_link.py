@@ -14,6 +14,7 @@ from link.udp.virtual import VirtualLink
 from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, MPCValueError, StepResponse
 from mpc.codegen import CompiledController, generate
 from mpc.codegen.build import compiler_missing
+from mpc.protocol import Controller
 from mpc.remote import run_link, run_remote
 from plant import CylinderParams, PneumaticCylinder
 
@@ -87,7 +88,7 @@ def test_set_applied_before_the_first_step_is_the_initial_command_and_bad_values
         with pytest.raises(MPCValueError, match="u must be"):
             cc.set_applied(bad)
         assert cc.u_prev == before
-    assert cc.Ts == TS
+    assert cc.Ts == TS and isinstance(cc, Controller)            # the protocol every controller keeps
 
 
 def test_the_compiled_controller_runs_over_the_real_link_with_lost_commands(twin):
