@@ -29,13 +29,13 @@ from link.udp.server import BenchServer
 
 from .._validation import check_real
 from ..closed_loop import Trajectory, run_closed_loop
-from ..constrained_dmc import ConstrainedDMC
+from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCValueError
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
 from ..nmpc.model import SmoothCylinderModel
-from ..pd import PD
+from ..controllers.pd import PD
 from ..report import ReportFolder, position_command_axes
 from ..remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
