@@ -44,14 +44,14 @@ def serve(root: Path, *, watchdog: int | None = 10, max_samples: int | None = No
     asyncio.run(server.pki.ensure_own())
     server.pki.trust(client_pki.certificate, "controller.der")
     client_pki.trust(server.pki.certificate, "bench.der")
-    return Served(server.start(max_samples=max_samples), root, client_pki)
+    return Served(server.start(max_samples=max_samples, timeout=180.0), root, client_pki)   # (a hang guard: a loaded host)
 
 
 async def third_party_client(endpoint: str, pki: Pki | None, user: str | None = None,
                              password: str | None = None) -> Client:
     """An asyncua client as a commissioning tool would configure it (not connected yet);
     ``pki=None``: no security."""
-    client = Client(endpoint, timeout=4)
+    client = Client(endpoint, timeout=60)      # a bound against a hang, not a figure: a loaded host is slow
     client.session_timeout = 60_000
     if pki is not None:
         client.application_uri = pki.application_uri

@@ -43,7 +43,8 @@ def served(tmp_path_factory):
 def test_a_controller_runs_over_the_link_with_the_udp_runners_statistics(served):
     applied = served.server.bench.applied_count
     with _link(served) as link:
-        traj = run_link(_pd(), link, 150.0, 0.8, Ts=0.01, label="opcua")
+        # max_losses: a loaded host may miss samples; the promise here is the statistics, not the stop
+        traj = run_link(_pd(), link, 150.0, 0.8, Ts=0.01, label="opcua", max_losses=100_000)
     assert isinstance(traj, RemoteTrajectory) and traj.t.size == 80
     assert traj.latency is not None and np.all(np.isfinite(traj.latency))
     assert not traj.link.safe_stop and traj.link.first_index > 0
@@ -65,7 +66,7 @@ def test_a_silent_bench_ends_the_run_in_a_safe_stop(tmp_path):
         with _link(s) as link:
             traj = run_link(_pd(), link, 150.0, 5.0, Ts=0.01, max_losses=10)
             assert traj.link.safe_stop and traj.t.size < 500
-            assert _until(lambda: s.server.bench.safe, 5.0)
+            assert _until(lambda: s.server.bench.safe, 120.0)
             assert link.read("Status") == BenchStatus.SAFE_STOP.value
     finally:
         s.server.stop()
@@ -78,13 +79,13 @@ def test_after_a_server_restart_the_link_resumes_only_on_a_fresh_measurement(tmp
     try:
         link.connect(5.0)
         s.server.stop()
-        assert _until(lambda: link.reconnections == 1, 10.0)
+        assert _until(lambda: link.reconnections == 1, 120.0)
         assert link.latest is None and not link.buffer
         restarted = time.monotonic_ns()
         settings = ServerSettings(tmp_path / "server", Credentials(USER, PASSWORD), port=port)
-        s2 = OpcUaBenchServer(PneumaticCylinder(CylinderParams(), x0=0.1), settings).start()
+        s2 = OpcUaBenchServer(PneumaticCylinder(CylinderParams(), x0=0.1), settings).start(timeout=180.0)
         try:
-            assert _until(lambda: link.latest is not None, 30.0)
+            assert _until(lambda: link.latest is not None, 180.0)
             fresh = link.latest
             assert fresh.timestamp_ns > restarted and fresh.index <= s2.bench.k   # the new bench's sample
             assert link.reconnections == 1

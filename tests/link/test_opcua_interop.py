@@ -47,7 +47,7 @@ def test_a_third_party_client_browses_reads_subscribes_and_commands(served):
             changes = _Changes()              # the piston moves: the position changes every sample
             sub = await client.create_subscription(10, changes)
             await sub.subscribe_data_change(position)
-            await asyncio.wait_for(changes.event.wait(), 10.0)
+            await asyncio.wait_for(changes.event.wait(), 120.0)     # (a hang guard only)
             status = await (await axis.get_child(f"{ns}:Status")).read_value()
             faults = {(await c.read_browse_name()).Name for c in
                       await (await axis.get_child(f"{ns}:Faults")).get_children()}

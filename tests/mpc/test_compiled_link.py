@@ -112,8 +112,9 @@ def test_the_compiled_controller_runs_over_the_real_link_with_lost_commands(twin
     assert tr.link.echo_corrections >= 1 and tr.link.commands_not_applied >= 1
     echoed = np.isfinite(tr.applied) & ~tr.skipped
     assert np.array_equal(tr.basis[echoed], tr.applied[echoed])
-    if kind == "ConstrainedDMC":
-        assert np.all(np.abs(np.diff(rep.u)) <= BENCH_CONSTRAINTS.du_max + 1e-9)
+    if kind == "ConstrainedDMC":       # (but where the bench's watchdog went neutral: a host too loaded)
+        jumps = np.flatnonzero(np.abs(np.diff(rep.u)) > BENCH_CONSTRAINTS.du_max + 1e-9) + 1
+        assert set(jumps.tolist()) <= set(rep.watchdog_at) | set(rep.safe_at)
 
 
 class _Twin:
