@@ -47,6 +47,7 @@ from ._validation import check_applied, check_command_range, check_horizon, chec
 from .compensation import CompensationState, StickSlipCompensation
 from .errors import MPCTypeError, MPCValueError
 from .measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from .multivariable import is_multivariable, multivariable_controller
 from .step_response import StepResponse
 
 _Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
@@ -231,6 +232,13 @@ class DMC:
     has no predecessor, so at the first step (and after :meth:`reset`) the measured
     increment is taken equal to the model's (no slope disturbance assumed).
     """
+
+    def __new__(cls, model: Any = None, *args: Any, **kwargs: Any) -> Any:
+        """A model of several inputs or outputs gets the multivariable controller
+        (:func:`mpc.multivariable.multivariable_controller`, issue 28)."""
+        if is_multivariable(model):
+            return multivariable_controller(cls, model, *args, **kwargs)
+        return super().__new__(cls)
 
     def __init__(
         self,

@@ -8,8 +8,8 @@ level (for the first plateau: minus the first measurement).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, replace
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from ._validation import check_positive, check_real
 from .errors import MPCValueError
 
-__all__ = ["Metrics", "compute_metrics", "plateau_segments", "settle_figures", "SSE_PLATEAU_FACTOR",
+__all__ = ["Metrics", "compute_metrics", "combine_axes", "plateau_segments", "settle_figures", "SSE_PLATEAU_FACTOR",
            "REVERSAL_MOVE"]
 
 #: Moves of the command smaller than this (V) do not count as reversals in ``Metrics.reversals``.
@@ -88,6 +88,12 @@ class Metrics:
         Sign changes of the command's moves larger than :data:`REVERSAL_MOVE` (10 mV) in
         each plateau's settle window, the worst plateau: a controller hunting against
         stiction reverses its push again and again.
+    tracking_max : tuple of float
+        Per axis, the largest ``|w − y|`` from ``after`` on (mm): after the first period
+        of a path (:mod:`mpc.paths`), from the start otherwise.
+    contour_rms, contour_max : float
+        Multi-axis path runs: RMS and largest distance to the path (the contour error) from
+        ``after`` on (mm); NaN for a run without a path of two or more axes.
     """
 
     iae: float
@@ -115,6 +121,9 @@ class Metrics:
     reversals: int = 0
     relaxed_steps: int = 0
     relaxed_excursion: float = 0.0
+    tracking_max: tuple[float, ...] = ()
+    contour_rms: float = math.nan
+    contour_max: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         """The figures as a plain dict."""
@@ -214,6 +223,8 @@ def compute_metrics(
     u_limits: tuple[float, float] = (0.0, 10.0),
     y_limits: tuple[float, float] = (0.0, 500.0),
     du_limits: tuple[float, float] = (-0.5, 0.5),
+    after: float = 0.0,
+    contour: ArrayLike | None = None,
 ) -> Metrics:
     """Compute :class:`Metrics` from sampled arrays.
 
@@ -245,6 +256,12 @@ def compute_metrics(
     du_limits : (float, float), optional
         Slew limits of the move ``Δu`` per sample counted as violations (V); default the
         bench's ±0.5 V. ``(-inf, inf)`` counts none.
+    after : float, optional
+        Time (s) from which ``tracking_max`` and the contour figures are taken (a path's
+        first period, its transient). Default 0: the whole run.
+    contour : array_like or None, optional
+        Per-sample distance to the path (mm) of a multi-axis path run, same length as ``t``;
+        gives ``contour_rms`` and ``contour_max``. Default None (NaN figures).
     """
     t = _as_1d("t", t, None)
     n = t.size
@@ -292,6 +309,9 @@ def compute_metrics(
         arr = np.asarray(a, dtype=float)
         return float(np.percentile(arr, q)) if arr.size else math.nan
 
+    late = t >= t[0] + check_real("after", after) - 1e-9 * Ts
+    tracking_max = (float(np.max(ae[late])) if late.any() else math.nan,)
+    c_rms, c_max = _contour_figures(contour, late)
     return Metrics(
         iae=iae, ise=ise, itae=itae, sse=sse, sse_per_plateau=tuple(sse_list),
         overshoot=over, overshoot_pct=over_pct, settling_time=settle, effort=effort,
@@ -302,4 +322,50 @@ def compute_metrics(
         y_excess_max=max(0.0, float(np.max(y)) - y_limits[1]), y_excess_min=max(0.0, y_limits[0] - float(np.min(y))),
         fallbacks=int(fallbacks), hunting=hunting, reversals=reversals,
         relaxed_steps=int(relaxed_steps), relaxed_excursion=float(relaxed_excursion),
+        tracking_max=tracking_max, contour_rms=c_rms, contour_max=c_max,
     )
+
+
+def _contour_figures(contour: ArrayLike | None, late: np.ndarray) -> tuple[float, float]:
+    """RMS and max of the contour error over the samples ``late`` (NaN without one)."""
+    if contour is None:
+        return math.nan, math.nan
+    c = _as_1d("contour", contour, late.size)
+    if not np.all(np.isfinite(c)) or np.any(c < 0.0):
+        raise MPCValueError("contour must hold finite distances >= 0 mm")
+    if not late.any():
+        return math.nan, math.nan
+    return float(np.sqrt(np.mean(c[late] ** 2))), float(np.max(c[late]))
+
+
+_SUMMED = ("iae", "ise", "itae", "effort", "u_violations", "y_violations", "du_violations", "bad_samples")
+_WORST = ("sse", "overshoot", "overshoot_pct", "settling_time", "y_excess_max", "y_excess_min", "hunting",
+          "reversals")
+
+
+def combine_axes(per_axis: Sequence[Metrics]) -> Metrics:
+    """One :class:`Metrics` of a multi-axis run from the figures of its axes.
+
+    Integrals, effort and counts of violations are summed over the axes; the steady-state
+    error, overshoot, settling time, excursions and hunting are the worst axis's;
+    ``tracking_max`` lists every axis; the run-wide figures (solve time, latency, misses,
+    fallbacks, relaxed steps, the contour) are the first axis's (each axis carries the
+    same). ``sse_per_plateau`` is the first axis's.
+
+    Parameters
+    ----------
+    per_axis : sequence of Metrics
+        The figures of each axis, at least one.
+    """
+    if not per_axis:
+        raise MPCValueError("per_axis must hold the figures of at least one axis")
+    first = per_axis[0]
+    out = {f: sum(getattr(m, f) for m in per_axis) for f in _SUMMED}
+    out.update({f: _nanmax([getattr(m, f) for m in per_axis]) for f in _WORST})
+    out["tracking_max"] = tuple(v for m in per_axis for v in m.tracking_max)
+    return replace(first, **out)
+
+
+def _nanmax(values: Sequence[float]) -> float:
+    finite = [v for v in values if not math.isnan(v)]
+    return max(finite) if finite else math.nan

@@ -45,9 +45,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..constraints import Constraints
 from .backends import QPBackend, available_backends, make_backend
-from .dense_dmc import DenseQP
+from .dense_dmc import DenseQP, projected_plan
 from .problem import QPProblem, WarmStart
 from .min_violation import MinimumViolation, MinimumViolationLP
 from .solution import Solution, SolveStatus
@@ -72,31 +71,6 @@ prediction error is of the order of a millimetre (``y_margin`` covers that). A p
 misses a predicted stroke bound by more is rejected."""
 
 
-def projected_plan(plan: np.ndarray, u_prev: float, constraints: Constraints) -> np.ndarray:
-    """Project a plan of moves (e.g. eq 21's) move by move onto the hard limits.
-
-    Each move goes through :meth:`Constraints.clip_move` from the command the previous
-    projected moves reach, so the result keeps ``u`` and ``Δu`` within their limits over
-    the whole horizon (non-finite moves become 0).
-
-    Parameters
-    ----------
-    plan : numpy.ndarray, shape (m,)
-        Moves [V per sample].
-    u_prev : float
-        Command before the first move [V].
-    constraints : Constraints
-        The voltage and slew limits.
-    """
-    du = np.empty(len(plan))
-    u = u_prev
-    for j, d in enumerate(plan):
-        dj = constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
-        du[j] = dj
-        u += dj
-    return du
-
-
 def _exact_second(name: str) -> str | None:
     """The exact solver of link 4 for a requested backend (None if none is installed)."""
     avail = available_backends()
@@ -111,8 +85,9 @@ class SolveChain:
 
     Parameters
     ----------
-    qp : DenseQP
-        The QP builder (fixed matrices).
+    qp : DenseQP or BlockQP
+        The QP builder (fixed matrices): :class:`~mpc.qp.dense_dmc.DenseQP`, or
+        :class:`~mpc.qp.block_dmc.BlockQP` for several inputs (the same methods).
     backend : QPBackend
         The requested backend object.
     unconstrained_first : bool, optional
@@ -139,10 +114,7 @@ class SolveChain:
         control step that needs them; after
         :meth:`DenseQP.replace_G` rebuilt the structure, call it again (or the next solve
         sets up). Solver trouble here is left to that solve, which reports it."""
-        c = self.qp.constraints
-        u = 0.5 * (c.u_min + c.u_max) if math.isfinite(c.u_min + c.u_max) else 0.0
-        zeros = np.zeros(self.qp.p)
-        probe = self.qp.problem(zeros, zeros, u)
+        probe = self.qp.probe()
         if self._lp is not None:
             self._lp.solve(probe)   # HiGHS' first solve allocates and factors: not in a control step
         for b in (self.backend, self.second):
@@ -194,7 +166,7 @@ class SolveChain:
 
     def _phase1(self, problem: QPProblem) -> MinimumViolation | None:
         """Phase 1 of the softening for this step, by the LP model kept for the structure."""
-        if self._lp is None or self._lp.structure is not problem.structure:
+        if self._lp is None or self._lp.structure.A_dense is not problem.structure.A_dense:
             self._lp = MinimumViolationLP(problem.structure)
         return self._lp.solve(problem)
 
@@ -202,7 +174,7 @@ class SolveChain:
         """Why a backend's solution may not be applied (None if it may)."""
         if sol.status is not SolveStatus.SOLVED:
             return f"{sol.status.value}{': ' + sol.cause if sol.cause else ''}"
-        if sol.x is None or sol.du.shape != (self.qp.m,):
+        if sol.x is None or sol.du.shape != (target.structure.n_du,):
             return "error: no plan"
         v = self.qp.hard_violation(sol.du, u_prev)
         if v > HARD_TOL:
@@ -236,15 +208,13 @@ class SolveChain:
             if mv is not None and self.qp.hard_violation(mv.x, u_prev) <= HARD_TOL:
                 return self._plan(problem, mv.x, why, "min_violation", failed, slack=mv.peak)
             return self._plan(problem, self._brake(problem, u_prev), why, "brake", failed)
-        du = projected_plan(self.qp.unconstrained_plan(problem), u_prev, c)
+        du = self.qp.projected(self.qp.unconstrained_plan(problem), u_prev)
         return self._plan(problem, du, why, "eq21_projected", failed)
 
     def _brake(self, problem: QPProblem, u_prev: float) -> np.ndarray:
         """Of holding the command and slewing fully down or up (each projected onto the
         hard limits), the plan of least predicted stroke violation."""
-        c, m = self.qp.constraints, self.qp.m
-        step = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
-        plans = [projected_plan(np.full(m, d), u_prev, c) for d in (0.0, -step, step)]
+        plans = self.qp.brake_plans(u_prev)
         rs = problem.structure.rows.stroke
         return min(plans, key=lambda x: problem.violation(x, rows=rs))
 

@@ -83,7 +83,7 @@ from ..errors import MPCTypeError, MPCValueError
 from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
 from .step_kernel import step_vectors
 
-__all__ = ["DenseQP", "stroke_margins", "stroke_multiplier_sum"]
+__all__ = ["DenseQP", "projected_plan", "stroke_margins", "stroke_multiplier_sum"]
 
 
 
@@ -213,6 +213,31 @@ def _on_pattern(pattern: sp.csc_matrix, dense: np.ndarray) -> sp.csc_matrix | No
     if np.count_nonzero(vals) != np.count_nonzero(dense):
         return None
     return sp.csc_matrix((vals, pattern.indices.copy(), pattern.indptr.copy()), shape=pattern.shape)
+
+
+def projected_plan(plan: np.ndarray, u_prev: float, constraints: Constraints) -> np.ndarray:
+    """Project a plan of moves (e.g. eq 21's) move by move onto the hard limits.
+
+    Each move goes through :meth:`Constraints.clip_move` from the command the previous
+    projected moves reach, so the result keeps ``u`` and ``Δu`` within their limits over
+    the whole horizon (non-finite moves become 0).
+
+    Parameters
+    ----------
+    plan : numpy.ndarray, shape (m,)
+        Moves [V per sample].
+    u_prev : float
+        Command before the first move [V].
+    constraints : Constraints
+        The voltage and slew limits.
+    """
+    du = np.empty(len(plan))
+    u = u_prev
+    for j, d in enumerate(plan):
+        dj = constraints.clip_move(float(d) if math.isfinite(d) else 0.0, u)
+        du[j] = dj
+        u += dj
+    return du
 
 
 def _readonly(*arrays: np.ndarray) -> None:
@@ -491,6 +516,39 @@ class DenseQP:
         xs[self.m - 1] = 0.0
         ys = None if y is None else np.asarray(y, dtype=float)[self._shift_y]
         return WarmStart(xs, ys)
+
+    def probe(self) -> QPProblem:
+        """A QP of the structure for setting backends up ahead: zero free response and
+        setpoints, the middle of the command range (0 where it is unbounded)."""
+        c = self.constraints
+        u = 0.5 * (c.u_min + c.u_max) if math.isfinite(c.u_min + c.u_max) else 0.0
+        zeros = np.zeros(self.p)
+        return self.problem(zeros, zeros, u)
+
+    def projected(self, plan: np.ndarray, u_prev: float) -> np.ndarray:
+        """``plan`` projected move by move onto the hard limits (:func:`projected_plan`).
+
+        Parameters
+        ----------
+        plan : numpy.ndarray, shape (m,)
+            Moves [V per sample].
+        u_prev : float
+            Command before the first move [V].
+        """
+        return projected_plan(plan, u_prev, self.constraints)
+
+    def brake_plans(self, u_prev: float) -> list[np.ndarray]:
+        """Holding the command, slewing fully down and fully up, each projected onto the
+        hard limits (the chain's braking fallback picks the least violating).
+
+        Parameters
+        ----------
+        u_prev : float
+            Command applied at the previous sample [V].
+        """
+        c, m = self.constraints, self.m
+        step = min(abs(c.du_min), abs(c.du_max), 10.0) if c.has_du_limits else 1.0
+        return [projected_plan(np.full(m, d), u_prev, c) for d in (0.0, -step, step)]
 
     def hard_violation(self, du: np.ndarray, u_prev: float) -> float:
         """Largest violation of the hard limits (command and slew) by a plan ``du`` (V).

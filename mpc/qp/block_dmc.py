@@ -1,0 +1,346 @@
+r"""The dense QP of multivariable constrained DMC (the block builder): the cost of eq 20 in
+block form over the moves of every input, with per-axis voltage, slew and stroke limits and
+joint limits on the inputs, as an application-free :class:`~mpc.qp.problem.QPProblem`.
+
+Decision variable: ``x = [Δu_1(t..t+m−1), …, Δu_nu(t..t+m−1)]`` (input by input, n = nu·m);
+predictions ``ŷ = G x + f`` output by output (``G``: ``ny·p × nu·m``,
+:mod:`mpc.multivariable.model`).
+
+Cost
+----
+``J = (ŷ − w)ᵀ W (ŷ − w) + xᵀ R x`` with ``W`` the output weights (``W = diag(q_i)`` for
+every prediction step, or a weight matrix given per step, such as the contour weight of
+:mod:`mpc.multivariable.contour`) and ``R = λ·diag(r_j)`` the move weights, so
+
+.. math::
+
+    P = 2(G^T W G + R),\qquad q = 2 G^T W (f − w),
+
+whose unconstrained minimiser ``(GᵀWG + R)⁻¹GᵀW(w − f)`` is eq 21 in block form. With the
+fixed ``W`` the structure is built once; a per-step ``W`` gives a per-step structure with the
+same ``A`` (the same arrays) and ``P`` on the same full upper-triangular pattern, so OSQP
+takes it by ``update(Px=)`` and phase 1 of the softening keeps its LP.
+
+Rows (``l ≤ A x ≤ u``), blocks in this order, as in :mod:`mpc.qp.dense_dmc`
+------------------------------------------------------------------------------
+1. **voltage**: per input j its m cumulative rows ``u_min,j − u_j(t−1) ≤ (C Δu_j)_s ≤
+   u_max,j − u_j(t−1)``, then the joint rows ``lower − A_J u(t−1) ≤ A_J (C Δu)_s ≤ upper −
+   A_J u(t−1)`` for every sample s of the control horizon (:class:`~mpc.constraints.JointLimits`).
+   Joint rows are hard limits on the commands like the voltage rows, so phase 1 of the
+   softening (:mod:`mpc.qp.min_violation`) keeps them as rows.
+2. **slew**: ``du_min,j ≤ Δu_j(t+s) ≤ du_max,j``.
+3. **stroke**: for every output with a stroke limit, ``y_min,i − f_i ≤ (G x)_i ≤ y_max,i − f_i``
+   over the prediction horizon (a step whose row of G is zero gets ``[−1, 1]``, never
+   binding, as in :mod:`mpc.qp.dense_dmc`). The limited outputs must have the same sides
+   finite (phase 1 softens a side on all stroke rows or on none).
+
+The warm start is the previous plan shifted by one sample input by input (primal only).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike
+
+from .._validation import check_real
+from ..constraints import Constraints, clip_moves
+from ..errors import MPCTypeError, MPCValueError
+from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
+
+__all__ = ["BlockQP"]
+
+
+def _full_triu(P: np.ndarray) -> sp.csc_matrix:
+    """The upper triangle of ``P`` in CSC with every entry ``i <= j`` stored (zeros too), so
+    all Hessians of a builder share one pattern."""
+    n = P.shape[0]
+    rows, cols = np.triu_indices(n)
+    order = np.lexsort((rows, cols))
+    rows, cols = rows[order], cols[order]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+    return sp.csc_matrix((P[rows, cols], rows, indptr), shape=(n, n))
+
+
+class BlockQP:
+    """Builds the QP of multivariable constrained DMC (module docstring).
+
+    Parameters
+    ----------
+    G : array_like, shape (ny·p, nu·m)
+        Block dynamic matrix.
+    ny, nu : int
+        Outputs and inputs.
+    lam : float
+        Move weight λ, ``>= 0``.
+    constraints : Constraints
+        Per-axis (or scalar) voltage, slew and stroke limits and the joint limits.
+    output_weights : array_like, shape (ny,)
+        ``q_i > 0``.
+    move_weights : array_like, shape (nu,)
+        ``r_j > 0``.
+
+    Attributes
+    ----------
+    p, m : int
+        Prediction and control horizons.
+    structure : QPStructure
+        The fixed structure (with ``W = diag(q)``).
+    """
+
+    def __init__(self, G: ArrayLike, ny: int, nu: int, lam: float, constraints: Constraints,
+                 output_weights: ArrayLike, move_weights: ArrayLike) -> None:
+        G = np.array(G, dtype=float)
+        if not isinstance(constraints, Constraints):
+            raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
+        if G.ndim != 2 or G.shape[0] % ny or G.shape[1] % nu or not np.all(np.isfinite(G)):
+            raise MPCValueError(f"G must be a finite (ny·p, nu·m) matrix, got shape {G.shape} for ny={ny}, nu={nu}")
+        if constraints.n_axes not in (None, nu) or (constraints.has_y_limits and constraints.n_axes not in (None, ny)):
+            raise MPCValueError(f"constraints are for {constraints.n_axes} axes, the model has {nu} inputs and {ny} outputs")
+        self.G, self.ny, self.nu = G, ny, nu
+        self.p, self.m = G.shape[0] // ny, G.shape[1] // nu
+        self.lam, self.constraints = check_real("lam", lam), constraints
+        self.q = np.asarray(output_weights, dtype=float)
+        self.R = lam * np.repeat(np.asarray(move_weights, dtype=float), self.m)
+        self.W0 = np.repeat(self.q, self.p)
+        A, self.rows, self._l0, self._u0, self._B = self._rows()
+        self._A = A
+        self.structure = self._structure(np.diag(self.W0))
+        self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None
+
+    # ------------------------------------------------------------------ build
+    def _rows(self) -> tuple[np.ndarray, RowBlocks, np.ndarray, np.ndarray, np.ndarray]:
+        """``A``, its blocks, the fixed bounds and the map ``B`` of ``[f; u(t−1)]`` to the
+        per-step shift of the bounds."""
+        c, ny, nu, p, m = self.constraints, self.ny, self.nu, self.p, self.m
+        n, nf = nu * m, ny * p
+        blocks, lo, hi, shifts = [], [], [], []
+        C = np.tril(np.ones((m, m)))
+        nv = 0
+        if c.has_u_limits or c.joint is not None:
+            umin, umax = c.vector("u_min", nu), c.vector("u_max", nu)
+            for j in range(nu):
+                blk = np.zeros((m, n))
+                blk[:, j * m : (j + 1) * m] = C
+                blocks.append(blk)
+                lo.append(np.full(m, umin[j]))
+                hi.append(np.full(m, umax[j]))
+                s = np.zeros((m, nf + nu))
+                s[:, nf + j] = 1.0
+                shifts.append(s)
+            if c.joint is not None:
+                J = c.joint
+                for srow in range(m):
+                    blk = np.kron(J.A, C[srow][None, :])
+                    blocks.append(blk)
+                    lo.append(J.lower.copy())
+                    hi.append(J.upper.copy())
+                    s = np.zeros((J.A.shape[0], nf + nu))
+                    s[:, nf:] = J.A
+                    shifts.append(s)
+            nv = sum(b.shape[0] for b in blocks)
+        ns = 0
+        if c.has_du_limits:
+            blocks.append(np.eye(n))
+            lo.append(np.repeat(c.vector("du_min", nu), m))
+            hi.append(np.repeat(c.vector("du_max", nu), m))
+            shifts.append(np.zeros((n, nf + nu)))
+            ns = n
+        nst = 0
+        if c.has_y_limits:
+            ymin, ymax = c.vector("y_min", ny), c.vector("y_max", ny)
+            limited = [i for i in range(ny) if math.isfinite(ymin[i]) or math.isfinite(ymax[i])]
+            sides = {(math.isfinite(ymin[i]), math.isfinite(ymax[i])) for i in limited}
+            if len(sides) != 1:
+                raise MPCValueError("stroke limits must have the same sides finite on every limited output, got "
+                                    f"y_min={ymin}, y_max={ymax}")
+            for i in limited:
+                Gi = self.G[i * p : (i + 1) * p]
+                live = np.any(Gi != 0.0, axis=1)
+                blocks.append(Gi)
+                lo.append(np.where(live, ymin[i], np.where(np.isfinite(ymin[i]), -1.0, -math.inf)))
+                hi.append(np.where(live, ymax[i], np.where(np.isfinite(ymax[i]), 1.0, math.inf)))
+                s = np.zeros((p, nf + nu))
+                s[np.flatnonzero(live), i * p + np.flatnonzero(live)] = 1.0
+                shifts.append(s)
+                nst += p
+        rows = RowBlocks(voltage=slice(0, nv), slew=slice(nv, nv + ns), stroke=slice(nv + ns, nv + ns + nst))
+        if not blocks:
+            return np.zeros((0, n)), rows, np.zeros(0), np.zeros(0), np.zeros((0, nf + nu))
+        return (np.concatenate(blocks), rows, np.concatenate(lo), np.concatenate(hi), np.concatenate(shifts))
+
+    def _structure(self, W: np.ndarray) -> QPStructure:
+        """The structure for the output weight matrix ``W`` (``ny·p`` square)."""
+        G = self.G
+        H = G.T @ W @ G
+        P = 2.0 * (0.5 * (H + H.T) + np.diag(self.R))
+        try:
+            P_inv = np.linalg.inv(P)
+        except np.linalg.LinAlgError:
+            raise MPCValueError("GᵀWG + R is singular: use lam > 0 or a smaller control horizon m") from None
+        if not np.all(np.isfinite(P_inv)):
+            raise MPCValueError("GᵀWG + R is numerically singular: use lam > 0")
+        old = getattr(self, "structure", None)
+        if old is not None:
+            P_csc = _full_triu(P)
+            P_dense, P_inv = P.copy(), P_inv
+            for a in (P_dense, P_inv):
+                a.setflags(write=False)
+            return QPStructure(P=P_csc, A=old.A, P_dense=P_dense, A_dense=old.A_dense, n_du=old.n_du,
+                               rows=old.rows, finite_l=old.finite_l, finite_u=old.finite_u, G_ineq=old.G_ineq,
+                               P_inv=P_inv)
+        A = self._A
+        fin_l, fin_u = np.isfinite(self._l0), np.isfinite(self._u0)
+        G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
+        for a in (P, A, fin_l, fin_u, G_ineq, P_inv):
+            a.setflags(write=False)
+        return QPStructure(P=_full_triu(P), A=sp.csc_matrix(A), P_dense=P, A_dense=A, n_du=A.shape[1], rows=self.rows,
+                           finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv)
+
+    # ------------------------------------------------------------------ per step
+    def problem(self, f: ArrayLike, w: ArrayLike, u_prev: ArrayLike, W: np.ndarray | None = None) -> QPProblem:
+        """The QP of one step.
+
+        Parameters
+        ----------
+        f, w : array_like, shape (ny·p,)
+            Free response and setpoints, output by output (mm).
+        u_prev : array_like, shape (nu,) or scalar
+            Commands applied at the previous sample (V); a scalar for every input.
+        W : numpy.ndarray or None, shape (ny·p, ny·p)
+            This step's output weight matrix (symmetric, positive semidefinite); None: the
+            fixed ``diag(q)``.
+        """
+        f, w = np.asarray(f, dtype=float), np.asarray(w, dtype=float)
+        nf = self.ny * self.p
+        if f.shape != (nf,) or w.shape != (nf,):
+            raise MPCValueError(f"f and w must have shape ({nf},), got {f.shape} and {w.shape}")
+        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,))
+        st = self.structure if W is None else self._structure(W)
+        e = f - w
+        q = 2.0 * (self.G.T @ ((self.W0 * e) if W is None else (W @ e)))
+        d = self._B @ np.concatenate([f, up])
+        problem = QPProblem(st, q, self._l0 - d, self._u0 - d)
+        x = -(st.P_inv @ q)
+        ok = not problem.violation(x) > 0.0
+        self._plan = (problem, x, problem.objective(x), ok)
+        return problem
+
+    def probe(self) -> QPProblem:
+        """A QP of the structure for setting backends up ahead (zero free response and
+        setpoints, the middle of each finite command range)."""
+        c = self.constraints
+        lo, hi = c.vector("u_min", self.nu), c.vector("u_max", self.nu)
+        both = np.isfinite(lo) & np.isfinite(hi)
+        mid = np.where(both, 0.5 * np.where(both, lo + hi, 0.0), 0.0)
+        z = np.zeros(self.ny * self.p)
+        return self.problem(z, z, mid)
+
+    def unconstrained_plan(self, problem: QPProblem) -> np.ndarray:
+        """``−P⁻¹q``: eq 21's plan in block form for this step.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The QP of this step.
+        """
+        return -(problem.structure.P_inv @ problem.q)
+
+    def unconstrained_step(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The unconstrained plan with zero multipliers and its objective when it breaks no
+        row of ``problem`` (then it is the QP's exact solution), else None.
+
+        Parameters
+        ----------
+        problem : QPProblem
+            The QP of this step (or its relaxation).
+        """
+        cached = self._plan
+        if cached is not None and cached[0] is problem:
+            _, x, obj, ok = cached
+            x = x.copy()
+        else:
+            x = self.unconstrained_plan(problem)
+            ok, obj = not problem.violation(x) > 0.0, problem.objective(x)
+        if not ok:
+            return None
+        return x, np.zeros(problem.structure.n_rows), float(obj)
+
+    def relaxed(self, problem: QPProblem, s_lower: np.ndarray, s_upper: np.ndarray) -> QPProblem:
+        """``problem`` with its stroke rows widened (phase 2 of :mod:`mpc.qp.min_violation`).
+
+        Parameters
+        ----------
+        problem : QPProblem
+            A QP of this builder.
+        s_lower, s_upper : numpy.ndarray
+            How far each stroke row's bounds move out (mm, ``>= 0``).
+        """
+        return problem.widened(problem.structure.rows.stroke, s_lower, s_upper)
+
+    def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
+        """The previous plan shifted by one sample, input by input, the last move 0
+        (primal only).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (nu·m,)
+            Previous primal solution.
+        y : numpy.ndarray or None
+            Previous dual solution (not used).
+        """
+        xs = np.asarray(x, dtype=float).reshape(self.nu, self.m)
+        out = np.zeros_like(xs)
+        out[:, :-1] = xs[:, 1:]
+        return WarmStart(out.reshape(-1), None)
+
+    def hard_violation(self, du: np.ndarray, u_prev: ArrayLike) -> float:
+        """Largest violation (V) of the voltage, slew and joint limits by a plan; ``inf``
+        for a non-finite plan.
+
+        Parameters
+        ----------
+        du : numpy.ndarray, shape (nu·m,)
+            Planned moves, input by input.
+        u_prev : array_like, shape (nu,) or scalar
+            Commands at the previous sample (V).
+        """
+        d = np.asarray(du, dtype=float).reshape(self.nu, self.m)
+        if not np.all(np.isfinite(d)):
+            return math.inf
+        c, nu = self.constraints, self.nu
+        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (nu,))
+        u = up[:, None] + np.cumsum(d, axis=1)
+        v = max(0.0, float(np.max(c.vector("du_min", nu)[:, None] - d)), float(np.max(d - c.vector("du_max", nu)[:, None])),
+                float(np.max(c.vector("u_min", nu)[:, None] - u)), float(np.max(u - c.vector("u_max", nu)[:, None])))
+        if c.joint is not None:
+            v = max(v, c.joint.violation(u.T))
+        return v
+
+    def projected(self, plan: np.ndarray, u_prev: ArrayLike) -> np.ndarray:
+        """A plan projected sample by sample onto the hard limits
+        (:func:`~mpc.constraints.clip_moves`), input by input as ``x``.
+
+        Parameters
+        ----------
+        plan : numpy.ndarray, shape (nu·m,)
+            Moves (V per sample).
+        u_prev : array_like, shape (nu,) or scalar
+            Commands before the first move (V).
+        """
+        d = np.asarray(plan, dtype=float).reshape(self.nu, self.m)
+        u = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,)).copy()
+        out = np.empty_like(d)
+        for s in range(self.m):
+            out[:, s] = clip_moves(self.constraints, d[:, s], u)
+            u += out[:, s]
+        return out.reshape(-1)
+
+    def brake_plans(self, u_prev: ArrayLike) -> list[np.ndarray]:
+        """Hold every command, slew every input fully down, fully up (each projected)."""
+        c, nu = self.constraints, self.nu
+        step = np.minimum(np.minimum(np.abs(c.vector("du_min", nu)), np.abs(c.vector("du_max", nu))), 10.0)
+        step = np.where(np.isfinite(step), step, 1.0) if c.has_du_limits else np.ones(nu)
+        return [self.projected(np.repeat(sign * step, self.m), u_prev) for sign in (0.0, -1.0, 1.0)]
