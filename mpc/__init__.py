@@ -12,13 +12,16 @@ from .compensation import StickSlipCompensation
 from .pulse import PulsePositioner
 from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
 from .constrained_dmc import ClippedDMC, ConstrainedDMC
-from .constraints import BENCH_CONSTRAINTS, Constraints
+from .constraints import BENCH_CONSTRAINTS, Constraints, JointLimits, supply_limit
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .measurement import BadMeasurementError, MeasurementGuard, Plausibility
 from .measurement_guard import LinkGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from .multi_axis_loop import MultiAxisTrajectory
+from .multivariable import ConstrainedMultivariableDMC, MultivariableDMC
+from .paths import CircleReference, SineReference
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
 from .reference import StepReference, paper_reference
@@ -62,4 +65,11 @@ __all__ = [
     "MPCValueError",
     "SolverNotAvailableError",
     "StepResponse",
+    "CircleReference",
+    "SineReference",
+    "MultiAxisTrajectory",
+    "MultivariableDMC",
+    "ConstrainedMultivariableDMC",
+    "JointLimits",
+    "supply_limit",
 ]

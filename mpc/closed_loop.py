@@ -46,6 +46,7 @@ from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
+from .multi_axis_loop import MultiAxisTrajectory, is_multi_axis, run_axes
 
 __all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
@@ -96,6 +97,9 @@ class Trajectory:
     relaxed_excursion : float
         The largest predicted excursion beyond a stroke limit of those plans, mm (the
         controller's ``relaxed_excursion_max``).
+    transient : float
+        Start-up left out of ``Metrics.tracking_max`` (a path's first period,
+        :mod:`mpc.paths`; 0 otherwise), s.
     """
 
     t: np.ndarray
@@ -113,6 +117,7 @@ class Trajectory:
     fallbacks: int = 0
     relaxed_steps: int = 0
     relaxed_excursion: float = 0.0
+    transient: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "u", "w", "solve_time"):
@@ -162,7 +167,8 @@ class Trajectory:
             self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
             solve_time=self.solve_time, latency=self.latency,
             deadline_misses=self.deadline_misses, bad_samples=self.bad_samples, fallbacks=self.fallbacks,
-            relaxed_steps=self.relaxed_steps, relaxed_excursion=self.relaxed_excursion, **kwargs,
+            relaxed_steps=self.relaxed_steps, relaxed_excursion=self.relaxed_excursion,
+            **{"after": self.transient, **kwargs},
         )
 
     def plot(self, fig: Any = None, title: str | None = None) -> Any:
@@ -328,7 +334,7 @@ def run_closed_loop(
     duration: float | None = None,
     *,
     realtime: bool = False,
-    preview: bool = False,
+    preview: bool | None = None,
     y0: float | None = None,
     u_init: float | None = None,
     label: str | None = None,
@@ -337,7 +343,7 @@ def run_closed_loop(
     plausibility: Plausibility | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
-) -> Trajectory:
+) -> Trajectory | MultiAxisTrajectory:
     """Run ``controller`` against ``plant`` on ``reference`` (order in the module docstring).
 
     Parameters
@@ -357,10 +363,11 @@ def run_closed_loop(
     realtime : bool, optional
         Pace every sample to wall-clock ``Ts`` (sleeping until its scheduled start) and
         record latency and deadline misses. Default False (as fast as possible).
-    preview : bool, optional
+    preview : bool or None, optional
         If the controller has an integer horizon ``p``, pass it the future setpoints
-        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default False
-        (the setpoint is held over the horizon, as in the paper).
+        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default None: the
+        reference's ``preview`` attribute (True for the paths of :mod:`mpc.paths`), else
+        False (the setpoint is held over the horizon, as in the paper).
     y0 : float, optional
         Initial measurement (mm); see the module docstring for the default.
     u_init : float, optional
@@ -388,9 +395,14 @@ def run_closed_loop(
         ``(seconds) -> None`` used to wait for a sample's start in a real-time run; default
         :func:`time.sleep`. Give it together with a simulated ``clock``.
 
+    Several axes (the reference's ``ny`` or the controller's ``nu`` above 1) run in
+    :func:`mpc.multi_axis_loop.run_axes` (vectors ``y`` and ``u``) and return a
+    :class:`~mpc.multi_axis_loop.MultiAxisTrajectory`; ``realtime``, the measurement guard
+    and ``sleep`` are single-axis only there.
+
     Returns
     -------
-    Trajectory
+    Trajectory or MultiAxisTrajectory
 
     Raises
     ------
@@ -410,9 +422,13 @@ def run_closed_loop(
         raise MPCTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
     Ts = check_period("Ts", Ts, LOOP_PERIOD_RANGE)
     check_sampling_period(controller, Ts)
+    n = _resolve_duration(reference, duration, Ts)
+    preview = bool(getattr(reference, "preview", False)) if preview is None else bool(preview)
+    if is_multi_axis(controller, reference):
+        return run_axes(controller, plant, reference, Ts, n, preview=preview, u_init=u_init, y0=y0, label=label,
+                        clock=clock)
     guard = MeasurementGuard(y_range, on_bad_sample,
                              rule=plausibility_of(controller) if plausibility is None else plausibility)
-    n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
     if u_init is None:
         u_init = getattr(controller, "u_prev", getattr(controller, "u0", 5.0))
@@ -460,4 +476,5 @@ def run_closed_loop(
         fallbacks=int(getattr(controller, "fallback_count", 0) or 0),
         relaxed_steps=int(getattr(controller, "relaxed_count", 0) or 0),
         relaxed_excursion=float(getattr(controller, "relaxed_excursion_max", 0.0) or 0.0),
+        transient=float(getattr(reference, "transient", 0.0) or 0.0),
     )

@@ -15,17 +15,17 @@ from ..errors import MPCTypeError
 from .constrained import ConstrainedMultivariableDMC
 from .contour import contour_weights, path_tangents
 from .dmc import MultivariableDMC
-from .model import BlockModel, pairs_of
+from .model import BlockModel, as_block
 
 __all__ = ["BlockModel", "ConstrainedMultivariableDMC", "MultivariableDMC", "contour_weights", "is_multivariable",
-           "multivariable_controller", "pairs_of", "path_tangents"]
+           "multivariable_controller", "as_block", "path_tangents"]
 
 _BY_NAME = {"DMC": MultivariableDMC, "ConstrainedDMC": ConstrainedMultivariableDMC}
 
 
 def is_multivariable(model: Any) -> bool:
-    """Whether ``model`` has more than one input or output (a multivariable step response
-    or a grid of SISO ones).
+    """Whether ``model`` is a multivariable step response (``g`` of shape ``(N, ny, nu)``,
+    a ``1 × 1`` one included) or a grid of SISO ones.
 
     Parameters
     ----------
@@ -34,7 +34,7 @@ def is_multivariable(model: Any) -> bool:
     """
     if isinstance(model, (list, tuple)):
         return True
-    return int(getattr(model, "ny", 1)) > 1 or int(getattr(model, "nu", 1)) > 1
+    return bool(getattr(model, "multivariable", False))
 
 
 def multivariable_controller(cls: type, model: Any, *args: Any, **kwargs: Any) -> Any:

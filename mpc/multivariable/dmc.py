@@ -25,7 +25,7 @@ from .._validation import check_horizon, check_nonneg, check_real
 from ..errors import MPCValueError
 from ..measurement import PLAUSIBLE_RANGE_MM
 from .contour import contour_weights
-from .model import BlockModel, check_weights, pairs_of
+from .model import BlockModel, as_block, check_weights
 
 __all__ = ["MultivariableDMC"]
 
@@ -48,8 +48,8 @@ class MultivariableDMC:
     Parameters
     ----------
     model : StepResponse or grid of StepResponse
-        Multivariable step response (``ny``, ``nu``, ``siso(i, j)``) or ``[[sr_11, …], …]``
-        (:func:`~mpc.multivariable.model.pairs_of`).
+        Multivariable step response (``g`` of shape ``(N, ny, nu)``) or ``[[sr_11, …], …]``
+        (:func:`~mpc.multivariable.model.as_block`).
     p : int
         Prediction horizon, ``>= 1``.
     m : int
@@ -62,7 +62,7 @@ class MultivariableDMC:
     u_min, u_max : float or array_like, optional
         Saturation of each command (V); the move is clipped into it. Default unbounded.
     N : int or None, optional
-        Model horizon (past moves kept per input), ``>= 1``; default the longest pair's N.
+        Model horizon (past moves kept per input), ``>= 1``; default the model's N.
     output_weights : float, array_like or None, optional
         ``q_i > 0`` per output (default 1).
     move_weights : float, array_like or None, optional
@@ -85,13 +85,13 @@ class MultivariableDMC:
                  u_min: ArrayLike = -math.inf, u_max: ArrayLike = math.inf, N: int | None = None,
                  output_weights: ArrayLike | None = None, move_weights: ArrayLike | None = None,
                  contour_weight: float = 0.0) -> None:
-        grid = pairs_of(model)
+        block = as_block(model)
         p, m = check_horizon("p", p), check_horizon("m", m)
         if m > p:
             raise MPCValueError(f"m (control horizon) must satisfy 1 <= m <= p = {p}, got m = {m}")
         self.lam = check_nonneg("lam", lam)
-        N = check_horizon("N", max(sr.N for row in grid for sr in row) if N is None else N)
-        self.block = BlockModel(grid, p, m, N)
+        N = check_horizon("N", block.N if N is None else N)
+        self.block = BlockModel(block, p, m, N)
         self.model, self.p, self.m, self.N = model, p, m, N
         self.ny, self.nu = self.block.ny, self.block.nu
         self.q = check_weights("output_weights", output_weights, self.ny)
@@ -108,7 +108,7 @@ class MultivariableDMC:
         self._first = np.arange(self.nu) * m
         self._K0 = self._K[self._first].copy()
         both = np.isfinite(self.u_min) & np.isfinite(self.u_max)
-        mid = np.where(both, 0.5 * np.where(both, self.u_min + self.u_max, 0.0), 0.0)
+        mid = 0.5 * (np.where(both, self.u_min, 0.0) + np.where(both, self.u_max, 0.0))
         self.u0 = mid if u0 is None else self._check_u(u0, "u0")
         self.reset()
 

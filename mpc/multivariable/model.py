@@ -33,43 +33,30 @@ import numpy as np
 from ..errors import MPCTypeError, MPCValueError
 from ..step_response import StepResponse
 
-__all__ = ["BlockModel", "check_weights", "pairs_of"]
+__all__ = ["BlockModel", "as_block", "check_weights"]
 
 
-def pairs_of(model: Any) -> tuple[tuple[StepResponse, ...], ...]:
-    """The ``ny × nu`` grid of SISO step responses of a multivariable model.
+def as_block(model: Any) -> StepResponse:
+    """A multivariable step response (``g`` of shape ``(N, ny, nu)``) from what a controller
+    was given.
 
     Parameters
     ----------
-    model : object
-        A multivariable step response with ``ny``, ``nu`` and ``siso(i, j)`` (the
-        ``StepResponse`` of :mod:`identification`), or a nested sequence ``[[sr_11, …], …]``
-        of SISO :class:`StepResponse` of one ``Ts``.
+    model : StepResponse or nested sequence
+        A :class:`StepResponse` (a SISO one becomes ``1 × 1``), or a grid
+        ``[[sr_11, …], …]`` of SISO ones (``None`` for an uncoupled pair), joined by
+        :meth:`StepResponse.from_pairs`.
 
     Raises
     ------
     MPCTypeError
         Neither form.
-    MPCValueError
-        Ragged rows or another sampling period in a pair.
     """
-    if callable(getattr(model, "siso", None)) and hasattr(model, "ny") and hasattr(model, "nu"):
-        grid = tuple(tuple(model.siso(i, j) for j in range(int(model.nu))) for i in range(int(model.ny)))
-    elif isinstance(model, Sequence) and model and all(isinstance(r, Sequence) for r in model):
-        grid = tuple(tuple(r) for r in model)
-    else:
-        raise MPCTypeError(f"model must be a multivariable StepResponse (ny, nu, siso) or a grid of StepResponse, "
-                           f"got {type(model).__name__}")
-    if len({len(r) for r in grid}) != 1 or not grid[0]:
-        raise MPCValueError("model's grid must have one StepResponse per (output, input) pair, rows of equal length")
-    for row in grid:
-        for sr in row:
-            if not isinstance(sr, StepResponse):
-                raise MPCTypeError(f"each pair of model must be a StepResponse, got {type(sr).__name__}")
-    Ts = {sr.Ts for row in grid for sr in row}
-    if len(Ts) != 1:
-        raise MPCValueError(f"every pair of model must have the same Ts, got {sorted(Ts)}")
-    return grid
+    if isinstance(model, StepResponse):
+        return model.as_multivariable()
+    if isinstance(model, Sequence) and model and all(isinstance(r, Sequence) for r in model):
+        return StepResponse.from_pairs(model)
+    raise MPCTypeError(f"model must be a StepResponse or a grid of them, got {type(model).__name__}")
 
 
 class BlockModel:
@@ -78,8 +65,8 @@ class BlockModel:
 
     Parameters
     ----------
-    grid : tuple of tuple of StepResponse
-        ``grid[i][j]``: the response of output i to input j (:func:`pairs_of`).
+    model : StepResponse
+        Multivariable step response, ``g`` of shape ``(N, ny, nu)`` (:func:`as_block`).
     p, m, N : int
         Prediction, control and model horizons (checked by the controller).
 
@@ -95,19 +82,20 @@ class BlockModel:
         The block dynamic matrix (read-only).
     """
 
-    def __init__(self, grid: tuple[tuple[StepResponse, ...], ...], p: int, m: int, N: int) -> None:
-        self.grid, self.p, self.m, self.N = grid, p, m, N
-        self.ny, self.nu = len(grid), len(grid[0])
-        self.Ts = float(grid[0][0].Ts)
-        self.integrating = np.array([any(sr.integrating for sr in row) for row in grid])
+    def __init__(self, model: StepResponse, p: int, m: int, N: int) -> None:
+        self.p, self.m, self.N = p, m, N
+        self.ny, self.nu = int(model.ny), int(model.nu)
+        self.Ts = float(model.Ts)
+        self.integrating = np.asarray(model.integrating, dtype=bool).reshape(self.ny, self.nu).any(axis=1)
         G = np.zeros((self.ny * p, self.nu * m))
         D = np.zeros((self.ny * p, self.nu * N))
-        for i, row in enumerate(grid):
-            for j, sr in enumerate(row):
-                g = sr.extended(p)
+        g_all, h_all = model.extended(max(p, N + p)), model.extended_increments(N + p)
+        for i in range(self.ny):
+            for j in range(self.nu):
+                g = g_all[:, i, j]
                 for col in range(m):
                     G[i * p + col : (i + 1) * p, j * m + col] = g[: p - col]
-                c = sr.extended_increments(N + p) if self.integrating[i] else sr.extended(N + p)
+                c = h_all[:, i, j] if self.integrating[i] else g[: N + p]
                 k = np.arange(1, p + 1)[:, None]
                 lag = np.arange(1, N + 1)[None, :]
                 D[i * p : (i + 1) * p, j * N : (j + 1) * N] = c[k + lag - 1] - c[lag - 1]

@@ -234,7 +234,7 @@ class BlockQP:
         c = self.constraints
         lo, hi = c.vector("u_min", self.nu), c.vector("u_max", self.nu)
         both = np.isfinite(lo) & np.isfinite(hi)
-        mid = np.where(both, 0.5 * np.where(both, lo + hi, 0.0), 0.0)
+        mid = 0.5 * (np.where(both, lo, 0.0) + np.where(both, hi, 0.0))
         z = np.zeros(self.ny * self.p)
         return self.problem(z, z, mid)
 
