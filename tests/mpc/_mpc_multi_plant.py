@@ -7,7 +7,7 @@ import numpy as np
 
 from mpc import StepResponse
 
-from ._mpc_linear_plant import LinearPlant, integrating_plant
+from _mpc_linear_plant import LinearPlant, integrating_plant
 
 
 class LinearMultiPlant:
