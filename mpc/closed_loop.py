@@ -48,7 +48,7 @@ from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, pla
 from .metrics import Metrics, compute_metrics
 from .multi_axis_loop import MultiAxisTrajectory, is_multi_axis, run_axes
 
-__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
+__all__ = ["Trajectory", "PathTrajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
 
 class OverrunWarning(UserWarning):
@@ -97,9 +97,6 @@ class Trajectory:
     relaxed_excursion : float
         The largest predicted excursion beyond a stroke limit of those plans, mm (the
         controller's ``relaxed_excursion_max``).
-    transient : float
-        Start-up left out of ``Metrics.tracking_max`` (a path's first period,
-        :mod:`mpc.paths`; 0 otherwise), s.
     """
 
     t: np.ndarray
@@ -117,7 +114,6 @@ class Trajectory:
     fallbacks: int = 0
     relaxed_steps: int = 0
     relaxed_excursion: float = 0.0
-    transient: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "u", "w", "solve_time"):
@@ -167,8 +163,7 @@ class Trajectory:
             self.t, self.y, self.u, self.w, Ts=self.Ts, u_init=self.u_init,
             solve_time=self.solve_time, latency=self.latency,
             deadline_misses=self.deadline_misses, bad_samples=self.bad_samples, fallbacks=self.fallbacks,
-            relaxed_steps=self.relaxed_steps, relaxed_excursion=self.relaxed_excursion,
-            **{"after": self.transient, **kwargs},
+            relaxed_steps=self.relaxed_steps, relaxed_excursion=self.relaxed_excursion, **kwargs,
         )
 
     def plot(self, fig: Any = None, title: str | None = None) -> Any:
@@ -234,6 +229,30 @@ class Trajectory:
             writer.writerow(names)
             writer.writerows(np.column_stack(cols).tolist())
         return path
+
+
+@dataclass(frozen=True)
+class PathTrajectory(Trajectory):
+    """A :class:`Trajectory` of one axis on a path (:mod:`mpc.paths`): its metrics leave the
+    path's first period out of ``tracking_max``.
+
+    Attributes
+    ----------
+    transient : float
+        Start-up left out of ``Metrics.tracking_max`` (the path's ``transient``), s.
+    """
+
+    transient: float = 0.0
+
+    def metrics(self, **kwargs: Any) -> Metrics:
+        """As :meth:`Trajectory.metrics`, with ``after`` the path's transient unless given.
+
+        Parameters
+        ----------
+        **kwargs
+            Options of :func:`mpc.metrics.compute_metrics`.
+        """
+        return super().metrics(**{"after": self.transient, **kwargs})
 
 
 def _reference_sampler(reference: Any, Ts: float) -> Callable[[int], float]:
@@ -469,12 +488,13 @@ def run_closed_loop(
             if realtime and clock() > t_start + (k + 1) * Ts:
                 misses += 1
     _warn_overrun(controller, st, Ts)
-    return Trajectory(
+    transient = getattr(reference, "transient", None)
+    extra = {} if transient is None else {"transient": float(transient)}
+    return (Trajectory if transient is None else PathTrajectory)(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),
         realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
         fallbacks=int(getattr(controller, "fallback_count", 0) or 0),
         relaxed_steps=int(getattr(controller, "relaxed_count", 0) or 0),
-        relaxed_excursion=float(getattr(controller, "relaxed_excursion_max", 0.0) or 0.0),
-        transient=float(getattr(reference, "transient", 0.0) or 0.0),
+        relaxed_excursion=float(getattr(controller, "relaxed_excursion_max", 0.0) or 0.0), **extra,
     )

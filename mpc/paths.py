@@ -172,7 +172,15 @@ class CircleReference:
         return np.abs(np.hypot(pts[:, 0] - self.center[0], pts[:, 1] - self.center[1]) - self.radius)
 
     def sampled(self, n: int = 2000) -> np.ndarray:
-        """The circle as a closed polyline of ``n`` segments, shape ``(n + 1, 2)``."""
+        """The circle as a closed polyline of ``n`` segments, shape ``(n + 1, 2)``.
+
+        Parameters
+        ----------
+        n : int, optional
+            Number of segments, ``>= 3``. Default 2000.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
+            raise MPCValueError(f"n must be an int >= 3, got {n!r}")
         return self(np.linspace(0.0, self.period, int(n) + 1))
 
 
