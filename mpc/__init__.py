@@ -21,6 +21,7 @@ from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .multi_axis_loop import MultiAxisTrajectory
 from .multivariable import ConstrainedMultivariableDMC, MultivariableDMC
+from .path_feedforward import PathFeedforward
 from .paths import CircleReference, SineReference
 from .pd import PD
 from .qp import QPProblem, Solution, available_backends
@@ -71,5 +72,6 @@ __all__ = [
     "MultivariableDMC",
     "ConstrainedMultivariableDMC",
     "JointLimits",
+    "PathFeedforward",
     "supply_limit",
 ]

@@ -166,6 +166,21 @@ class MultivariableDMC:
         self._du = np.zeros((self.nu, self.N))
         self._y_prev: np.ndarray | None = None
 
+    def set_applied(self, u: ArrayLike) -> None:
+        """Tell the controller the commands the plant really has (a wrapper that adds a
+        feed-forward, a lost command): the last recorded move of each input becomes the one
+        that brings it to ``u`` (before the first step ``u`` becomes the initial command).
+
+        Parameters
+        ----------
+        u : float or array_like
+            Commands in force (V), within ``[u_min, u_max]``.
+        """
+        v = MultivariableDMC._check_u(self, u, "u")
+        if self._y_prev is not None:
+            self._du[:, 0] += v - self._u
+        self._u = v
+
     # ------------------------------------------------------------------ one step
     def setpoints(self, w: float | ArrayLike) -> np.ndarray:
         """The ``(p, ny)`` setpoints over the horizon from a number, one per output

@@ -1,0 +1,124 @@
+"""Coulomb friction feed-forward from the previewed path, around a DMC-family controller.
+
+On a path the piston of every axis reverses again and again, and at each reversal the dry
+friction flips sign: the linear step-response model (paper eq 11) does not know it, so the
+command must first cross the friction band (about ±0.5 V on the bench, ``F_c/(2·b·A)``)
+before the axis follows, and the tracking error peaks there (the quadrant glitch of
+contouring). The path says in advance when each axis reverses: this wrapper adds
+``coulomb·tanh(v/speed_scale)`` to each axis's command, ``v`` the path's speed along the axis
+``lead`` samples ahead (from the preview the controller gets), and tells the controller the
+command its model stands for (:meth:`set_applied` with the applied command minus the
+feed-forward), so the model history holds the command that the friction-free linear plant
+answers, as :mod:`mpc.compensation` does for the measured direction.
+
+The applied command goes through the hard voltage and slew limits (and joint limits) of the
+controller's constraints last (:func:`mpc.constraints.clip_moves`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import check_horizon, check_positive
+from .constraints import Constraints, clip_moves
+from .errors import MPCTypeError, MPCValueError
+
+__all__ = ["PathFeedforward"]
+
+
+class PathFeedforward:
+    """A controller with Coulomb friction feed-forward from the previewed path (module
+    docstring). One axis (a float command) or several (a vector).
+
+    Parameters
+    ----------
+    controller : object
+        A DMC-family controller with ``step``, ``set_applied``, ``u_prev``, ``p`` and
+        ``constraints`` (:class:`~mpc.ConstrainedDMC` or its multivariable form).
+    coulomb : float or array_like
+        Feed-forward amplitude per axis (V, ``>= 0``): the command offset that balances the
+        sliding friction.
+    speed_scale : float, optional
+        Path speed (mm/s, ``> 0``) at which the feed-forward reaches ``tanh(1)`` of its
+        amplitude; a smooth sign. Default 5.
+    lead : int, optional
+        How many samples ahead the path's speed is read, ``1 <= lead < p`` (the pressure
+        lag of the valves). Default 1.
+
+    Attributes
+    ----------
+    p, model, nu
+        The controller's.
+    """
+
+    def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1) -> None:
+        for name in ("step", "set_applied"):
+            if not callable(getattr(controller, name, None)):
+                raise MPCTypeError(f"controller must have {name}(), got {type(controller).__name__}")
+        c = getattr(controller, "constraints", None)
+        if not isinstance(c, Constraints):
+            raise MPCTypeError("controller must carry its limits as constraints (a Constraints)")
+        self.controller, self.constraints = controller, c
+        self.nu = int(getattr(controller, "nu", 1))
+        amp = np.broadcast_to(np.asarray(coulomb, dtype=float), (self.nu,)).copy()
+        if not np.all(np.isfinite(amp)) or np.any(amp < 0.0):
+            raise MPCValueError(f"coulomb must be finite and >= 0 V per axis, got {coulomb!r}")
+        self.coulomb = amp
+        self.speed_scale = check_positive("speed_scale", speed_scale, unit="mm/s")
+        self.p = controller.p
+        self.lead = check_horizon("lead", lead)
+        if self.lead >= self.p:
+            raise MPCValueError(f"lead must be < p = {self.p}, got {self.lead}")
+        self.model = getattr(controller, "model", None)
+        self.Ts = float(self.model.Ts)
+        self._u = np.atleast_1d(np.asarray(controller.u_prev, dtype=float)).copy()
+
+    @property
+    def u_prev(self) -> float | np.ndarray:
+        """The last applied command(s) (V)."""
+        return float(self._u[0]) if self.nu == 1 else self._u.copy()
+
+    def feedforward(self, w: ArrayLike) -> np.ndarray:
+        """The feed-forward of each axis for the setpoints ``w`` (zero for a held setpoint).
+
+        Parameters
+        ----------
+        w : float or array_like
+            What the controller is given: the preview ``(p,)`` / ``(p, nu)``, or a held setpoint.
+        """
+        arr = np.asarray(w, dtype=float)
+        if arr.ndim == 0 or arr.shape[0] != self.p:
+            return np.zeros(self.nu)
+        arr = arr.reshape(self.p, -1)
+        v = (arr[self.lead] - arr[self.lead - 1]) / self.Ts
+        return self.coulomb * np.tanh(v / self.speed_scale)
+
+    def step(self, y: Any, w: Any) -> float | np.ndarray:
+        """The controller's command plus the feed-forward, within the hard limits.
+
+        Parameters
+        ----------
+        y : float or array_like
+            Measurement(s) (mm).
+        w : float or array_like
+            Setpoints or the preview (mm).
+        """
+        ff = self.feedforward(w)
+        u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
+        c = self.constraints
+        if self.nu == 1:
+            du = np.array([c.clip_move(float(u_model[0] + ff[0] - self._u[0]), float(self._u[0]))])
+        else:
+            du = clip_moves(c, u_model + ff - self._u, self._u)
+        u_app = self._u + du
+        lo, hi = c.vector("u_min", self.nu), c.vector("u_max", self.nu)
+        recorded = np.clip(u_app - ff, lo, hi)
+        self.controller.set_applied(float(recorded[0]) if self.nu == 1 else recorded)
+        self._u = u_app
+        return self.u_prev
+
+    def __repr__(self) -> str:
+        return f"PathFeedforward({self.controller!r}, coulomb={self.coulomb.tolist()}, lead={self.lead})"
