@@ -147,9 +147,10 @@ class MultiAxisTrajectory:
         return combine_axes(self.axis_metrics(**kwargs))
 
 
-def run_axes(controller: Any, plant: Any, reference: Any, Ts: float, n: int, *, preview: bool,
+def run_axes(controller: Any, advance: Callable[[Any], Any], reference: Any, Ts: float, n: int, *, preview: bool,
              u_init: Any = None, y0: Any = None, label: str | None = None,
-             clock: Callable[[], float] | None = None) -> MultiAxisTrajectory:
+             clock: Callable[[], float] | None = None,
+             measure: Callable[[], Any] | None = None) -> MultiAxisTrajectory:
     """Run a multi-axis loop of ``n`` samples (module docstring); the caller has checked
     ``Ts``, ``n`` and that the controller and the plant have a ``step``.
 
@@ -157,9 +158,9 @@ def run_axes(controller: Any, plant: Any, reference: Any, Ts: float, n: int, *, 
     ----------
     controller : object
         ``step(y, w) -> u`` with vectors; ``p`` (its horizon) for the preview.
-    plant : object
-        ``step(u, Ts) -> y`` with vectors; ``measure()`` for the first measurement, else
-        one sample holding ``u_init``.
+    advance : callable
+        ``u ↦ y`` for one sample of the plant, with vectors
+        (:func:`mpc.participants.plant_stepper`).
     reference : callable or array_like
         ``t ↦ w`` of shape ``(ny,)`` (a path), or fixed setpoints ``(ny,)``.
     Ts : float
@@ -176,13 +177,15 @@ def run_axes(controller: Any, plant: Any, reference: Any, Ts: float, n: int, *, 
         Name for plots; default ``repr(controller)``.
     clock : callable or None, optional
         ``() -> seconds`` for ``solve_time``; default :func:`time.perf_counter`.
+    measure : callable or None, optional
+        ``() -> y``, the plant's first measurement; None: one sample holding ``u_init``.
     """
     ref = reference if callable(reference) else (lambda t, _w=np.asarray(reference, dtype=float): _w)
     u0 = np.asarray(getattr(controller, "u_prev", 5.0) if u_init is None else u_init, dtype=float).reshape(-1)
     horizon = getattr(controller, "p", None) if preview else None
     clock = time.perf_counter if clock is None else clock
-    y = np.asarray(y0 if y0 is not None else (plant.measure() if callable(getattr(plant, "measure", None))
-                                              else plant.step(u0, Ts)), dtype=float).reshape(-1)
+    y = np.asarray(y0 if y0 is not None else (measure() if measure is not None else advance(u0)),
+                   dtype=float).reshape(-1)
     ny = y.size
     ys, ws, bad, st = np.empty((n, ny)), np.empty((n, ny)), np.zeros((n, ny), dtype=bool), np.empty(n)
     us = np.empty((n, u0.size))
@@ -199,7 +202,7 @@ def run_axes(controller: Any, plant: Any, reference: Any, Ts: float, n: int, *, 
             if u.shape != u0.shape or not np.all(np.isfinite(u)):
                 raise MPCValueError(f"controller returned {u} at sample {k}: {u0.size} finite commands expected")
             ys[k], ws[k], us[k] = good, wk, u
-            y = np.asarray(plant.step(u, Ts), dtype=float).reshape(-1)
+            y = np.asarray(advance(u), dtype=float).reshape(-1)
     has_path = callable(getattr(reference, "contour_error", None))
     return MultiAxisTrajectory(
         t=np.arange(n) * Ts, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u0,

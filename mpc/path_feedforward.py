@@ -73,8 +73,34 @@ class PathFeedforward:
         if self.lead >= self.p:
             raise MPCValueError(f"lead must be < p = {self.p}, got {self.lead}")
         self.model = getattr(controller, "model", None)
-        self.Ts = float(self.model.Ts)
+        self._Ts = float(controller.Ts)
         self._u = np.atleast_1d(np.asarray(controller.u_prev, dtype=float)).copy()
+        self._ff = np.zeros(self.nu)
+
+    @property
+    def Ts(self) -> float:
+        """Sampling period of the controller's model (s)."""
+        return self._Ts
+
+    def reset(self) -> None:
+        """Reset the controller; the applied command back to its ``u_prev``."""
+        self.controller.reset()
+        self._u = np.atleast_1d(np.asarray(self.controller.u_prev, dtype=float)).copy()
+
+    def set_applied(self, u: Any) -> None:
+        """The command(s) the plant really has: the controller is told the model command
+        they stand for (the feed-forward of the last step taken off).
+
+        Parameters
+        ----------
+        u : float or array_like
+            Commands in force (V).
+        """
+        v = np.atleast_1d(np.asarray(u, dtype=float))
+        lo, hi = self.constraints.vector("u_min", self.nu), self.constraints.vector("u_max", self.nu)
+        recorded = np.clip(v - self._ff, lo, hi)
+        self.controller.set_applied(float(recorded[0]) if self.nu == 1 else recorded)
+        self._u = v.copy()
 
     @property
     def u_prev(self) -> float | np.ndarray:
@@ -93,7 +119,7 @@ class PathFeedforward:
         if arr.ndim == 0 or arr.shape[0] != self.p:
             return np.zeros(self.nu)
         arr = arr.reshape(self.p, -1)
-        v = (arr[self.lead] - arr[self.lead - 1]) / self.Ts
+        v = (arr[self.lead] - arr[self.lead - 1]) / self._Ts
         return self.coulomb * np.tanh(v / self.speed_scale)
 
     def step(self, y: Any, w: Any) -> float | np.ndarray:
@@ -117,7 +143,7 @@ class PathFeedforward:
         lo, hi = c.vector("u_min", self.nu), c.vector("u_max", self.nu)
         recorded = np.clip(u_app - ff, lo, hi)
         self.controller.set_applied(float(recorded[0]) if self.nu == 1 else recorded)
-        self._u = u_app
+        self._u, self._ff = u_app, ff
         return self.u_prev
 
     def __repr__(self) -> str:

@@ -49,7 +49,8 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
     solver : str, optional
         QP backend (:func:`mpc.qp.available_backends`), default ``"osqp"``.
     u0 : float, array_like or None, optional
-        Commands before the first step (V). Default None: the middle of each finite range.
+        Commands before the first step (V). Default None: neutral (5 V) where the range
+        holds it, else the range's middle.
     solver_settings : mapping, optional
         Settings merged over the backend's defaults.
     N : int or None, optional
@@ -88,8 +89,8 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         if not isinstance(unconstrained_first, bool):
             raise MPCTypeError(f"unconstrained_first must be a bool, got {type(unconstrained_first).__name__}")
         self.constraints = constraints
-        super().__init__(model, p, m, lam, u0=u0, u_min=constraints.u_min, u_max=constraints.u_max, N=N,
-                         output_weights=output_weights, move_weights=move_weights, contour_weight=contour_weight)
+        super().__init__(model, p, m, lam, u0=u0, N=N, output_weights=output_weights, move_weights=move_weights,
+                         contour_weight=contour_weight, constraints=constraints)
         self.solver = solver
         self.backend: QPBackend = make_backend(solver, solver_settings)
         self.qp = BlockQP(self.G, self.ny, self.nu, self.lam, constraints, self.q, self.r)

@@ -21,13 +21,25 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from .._validation import check_horizon, check_nonneg, check_real
-from ..errors import MPCValueError
+from .._validation import check_horizon, check_nonneg
+from ..constraints import Constraints, initial_command
+from ..errors import MPCTypeError, MPCValueError
 from ..measurement import PLAUSIBLE_RANGE_MM
 from .contour import contour_weights
 from .model import BlockModel, as_block, check_weights
 
 __all__ = ["MultivariableDMC"]
+
+
+def _command_limits(constraints: Constraints | None, u_min: ArrayLike | None, u_max: ArrayLike | None) -> Constraints:
+    """The voltage limits from ``constraints=`` or the ``u_min``/``u_max`` shorthand (given once)."""
+    if constraints is None:
+        return Constraints(u_min=-math.inf if u_min is None else u_min, u_max=math.inf if u_max is None else u_max)
+    if not isinstance(constraints, Constraints):
+        raise MPCTypeError(f"constraints must be a Constraints or None, got {type(constraints).__name__}")
+    if u_min is not None or u_max is not None:
+        raise MPCValueError("give the voltage limits once: constraints=, or the u_min/u_max shorthand")
+    return constraints
 
 
 def _vector(name: str, value: Any, n: int, *, allow_inf: bool = False) -> np.ndarray:
@@ -58,9 +70,11 @@ class MultivariableDMC:
         Move weight λ, ``>= 0``.
     u0 : float, array_like or None, optional
         Commands before the first step (V), one per input or one for all, within
-        ``[u_min, u_max]``. Default None: the middle of each finite command range, else 0.
-    u_min, u_max : float or array_like, optional
-        Saturation of each command (V); the move is clipped into it. Default unbounded.
+        ``[u_min, u_max]``. Default None: neutral (5 V) where the range holds it, else the
+        range's middle (:func:`mpc.constraints.initial_command`, per input).
+    u_min, u_max : float, array_like or None, optional
+        Saturation of each command (V); the move is clipped into it. Default unbounded;
+        a shorthand for ``constraints``.
     N : int or None, optional
         Model horizon (past moves kept per input), ``>= 1``; default the model's N.
     output_weights : float, array_like or None, optional
@@ -70,6 +84,9 @@ class MultivariableDMC:
     contour_weight : float, optional
         κ ``>= 0``, the extra weight of the error normal to the previewed path
         (:mod:`mpc.multivariable.contour`); needs ``ny >= 2``. Default 0.
+    constraints : Constraints or None, optional
+        The voltage limits (per input or for all; the others are the constrained
+        controller's), in place of ``u_min``/``u_max``.
 
     Attributes
     ----------
@@ -82,9 +99,9 @@ class MultivariableDMC:
     """
 
     def __init__(self, model: Any, p: int, m: int, lam: float, u0: ArrayLike | None = None,
-                 u_min: ArrayLike = -math.inf, u_max: ArrayLike = math.inf, N: int | None = None,
+                 u_min: ArrayLike | None = None, u_max: ArrayLike | None = None, N: int | None = None,
                  output_weights: ArrayLike | None = None, move_weights: ArrayLike | None = None,
-                 contour_weight: float = 0.0) -> None:
+                 contour_weight: float = 0.0, *, constraints: Constraints | None = None) -> None:
         block = as_block(model)
         p, m = check_horizon("p", p), check_horizon("m", m)
         if m > p:
@@ -99,17 +116,14 @@ class MultivariableDMC:
         self.contour_weight = check_nonneg("contour_weight", contour_weight)
         if self.contour_weight > 0.0 and self.ny < 2:
             raise MPCValueError(f"contour_weight needs a path of ny >= 2 outputs, the model has ny = {self.ny}")
-        self.u_min = _vector("u_min", u_min, self.nu, allow_inf=True)
-        self.u_max = _vector("u_max", u_max, self.nu, allow_inf=True)
-        if np.any(self.u_min >= self.u_max) or np.any(self.u_min == math.inf) or np.any(self.u_max == -math.inf):
-            raise MPCValueError(f"u_min must be < u_max on every input, got {self.u_min} and {self.u_max}")
+        limits = _command_limits(constraints, u_min, u_max)
+        self.u_min, self.u_max = limits.vector("u_min", self.nu), limits.vector("u_max", self.nu)
         self._R = self.lam * np.repeat(self.r, m)
         self._K = self._gain(np.repeat(self.q, p))
         self._first = np.arange(self.nu) * m
         self._K0 = self._K[self._first].copy()
-        both = np.isfinite(self.u_min) & np.isfinite(self.u_max)
-        mid = 0.5 * (np.where(both, self.u_min, 0.0) + np.where(both, self.u_max, 0.0))
-        self.u0 = mid if u0 is None else self._check_u(u0, "u0")
+        neutral = np.array([initial_command(None, limits.axis(j)) for j in range(self.nu)])
+        self.u0 = neutral if u0 is None else self._check_u(u0, "u0")
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -132,6 +146,11 @@ class MultivariableDMC:
         if np.any(v < self.u_min) or np.any(v > self.u_max):
             raise MPCValueError(f"{name} must lie in [u_min, u_max] = [{self.u_min}, {self.u_max}], got {v}")
         return v
+
+    @property
+    def Ts(self) -> float:
+        """Sampling period of the model (s)."""
+        return self.block.Ts
 
     @property
     def G(self) -> np.ndarray:

@@ -13,6 +13,8 @@ from _mpc_linear_plant import LinearPlant, integrating_plant
 class LinearMultiPlant:
     """``y_i = Σ_j pair[i][j](u_j − u_ref) + y0_i``; a ``None`` pair is no coupling."""
 
+    Ts = 0.01
+
     def __init__(self, pairs, u_ref=5.0, y0=(0.0, 0.0)):
         self.pairs = pairs
         self.u_ref = float(u_ref)
@@ -29,7 +31,7 @@ class LinearMultiPlant:
     def measure(self):
         return self.y.copy()
 
-    def step(self, u, Ts):
+    def step(self, u, Ts=0.01):
         u = np.asarray(u, dtype=float)
         y = self.y0.copy()
         for i, row in enumerate(self.pairs):
