@@ -15,9 +15,10 @@ from ..errors import MPCTypeError
 from .constrained import ConstrainedMultivariableDMC
 from .contour import contour_weights, path_tangents
 from .dmc import MultivariableDMC
+from .independent import IndependentAxes
 from .model import BlockModel, as_block
 
-__all__ = ["BlockModel", "ConstrainedMultivariableDMC", "MultivariableDMC", "contour_weights", "is_multivariable",
+__all__ = ["BlockModel", "ConstrainedMultivariableDMC", "IndependentAxes", "MultivariableDMC", "contour_weights", "is_multivariable",
            "multivariable_controller", "as_block", "path_tangents"]
 
 _BY_NAME = {"DMC": MultivariableDMC, "ConstrainedDMC": ConstrainedMultivariableDMC}

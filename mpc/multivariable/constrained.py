@@ -60,7 +60,8 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
     output_weights, move_weights : float, array_like or None, optional
         Per-output and per-input weights (:class:`MultivariableDMC`).
     contour_weight : float, optional
-        Extra weight of the error normal to the previewed path (:mod:`mpc.multivariable.contour`).
+        κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
+        along it (:mod:`mpc.multivariable.contour`). Default 1 (none).
 
     Attributes
     ----------
@@ -83,7 +84,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
     def __init__(self, model: Any, p: int, m: int, lam: float, constraints: Constraints, solver: str = "osqp",
                  u0: ArrayLike | None = None, solver_settings: Mapping[str, Any] | None = None, N: int | None = None,
                  unconstrained_first: bool = True, output_weights: ArrayLike | None = None,
-                 move_weights: ArrayLike | None = None, contour_weight: float = 0.0) -> None:
+                 move_weights: ArrayLike | None = None, contour_weight: float = 1.0) -> None:
         if not isinstance(constraints, Constraints):
             raise MPCTypeError(f"constraints must be a Constraints, got {type(constraints).__name__}")
         if not isinstance(unconstrained_first, bool):

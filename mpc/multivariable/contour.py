@@ -9,14 +9,17 @@ ends), the error ``e_k = ŷ_k − w_k`` is weighted by
 
 .. math::
 
-    W_k = \operatorname{diag}(q) + κ\,(I − τ_k τ_k^T),
+    W_k = S\,\big(I − (1 − 1/κ)\, τ_k τ_k^T\big)\,S,\qquad S = \operatorname{diag}(\sqrt{q}),
 
-so the component normal to the path carries the extra ``contour_weight`` κ and the
-tangential lag only the output weights ``q``. A previewed setpoint that does not move (a
-held setpoint) has no tangent: every direction is normal to a point, and ``W_k = diag(q) +
-κ I``. The stacked ``W`` (output by output, :mod:`mpc.multivariable.model`) enters the cost
-of :mod:`mpc.qp.block_dmc`; it changes with the preview, so the controller forms the plan
-of each step anew.
+so the error normal to the path keeps the output weights ``q`` and the lag along it weighs
+``1/κ`` of them: the contour weight ``κ >= 1`` is how much more a deviation from the path
+counts than a lag along it. ``κ = 1`` is the plain block DMC. The weight normal to the path,
+and with it the controller's aggressiveness against a deviation, is the same for every κ
+(raising the normal weight instead makes the loop stiffer, which the friction of a
+pneumatic axis punishes). A previewed setpoint that does not move (a held setpoint) has no
+tangent: ``W_k = diag(q)``. The stacked ``W`` (output by output,
+:mod:`mpc.multivariable.model`) enters the cost of :mod:`mpc.qp.block_dmc`; it changes with
+the preview, so the controller forms the plan of each step anew.
 """
 
 from __future__ import annotations
@@ -54,11 +57,13 @@ def contour_weights(w: np.ndarray, q: np.ndarray, kappa: float) -> np.ndarray:
     q : numpy.ndarray, shape (ny,)
         Output weights.
     kappa : float
-        Contour weight ``κ >= 0``.
+        Contour weight ``κ >= 1``.
     """
     p, ny = w.shape
     tau = path_tangents(w)
-    Wk = np.diag(q)[None, :, :] + kappa * (np.eye(ny)[None, :, :] - tau[:, :, None] * tau[:, None, :])
+    proj = np.eye(ny)[None, :, :] - (1.0 - 1.0 / kappa) * tau[:, :, None] * tau[:, None, :]
+    sq = np.sqrt(q)
+    Wk = sq[None, :, None] * proj * sq[None, None, :]
     W = np.zeros((ny, p, ny, p))
     idx = np.arange(p)
     W[:, idx, :, idx] = Wk            # W[i, k, i', k] = W_k[i, i']

@@ -82,8 +82,9 @@ class MultivariableDMC:
     move_weights : float, array_like or None, optional
         ``r_j > 0`` per input; the move weight of input j is ``λ·r_j`` (default 1).
     contour_weight : float, optional
-        κ ``>= 0``, the extra weight of the error normal to the previewed path
-        (:mod:`mpc.multivariable.contour`); needs ``ny >= 2``. Default 0.
+        κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
+        along it (:mod:`mpc.multivariable.contour`); ``κ > 1`` needs ``ny >= 2``. Default
+        1 (the plain block DMC).
     constraints : Constraints or None, optional
         The voltage limits (per input or for all; the others are the constrained
         controller's), in place of ``u_min``/``u_max``.
@@ -101,7 +102,7 @@ class MultivariableDMC:
     def __init__(self, model: Any, p: int, m: int, lam: float, u0: ArrayLike | None = None,
                  u_min: ArrayLike | None = None, u_max: ArrayLike | None = None, N: int | None = None,
                  output_weights: ArrayLike | None = None, move_weights: ArrayLike | None = None,
-                 contour_weight: float = 0.0, *, constraints: Constraints | None = None) -> None:
+                 contour_weight: float = 1.0, *, constraints: Constraints | None = None) -> None:
         block = as_block(model)
         p, m = check_horizon("p", p), check_horizon("m", m)
         if m > p:
@@ -114,7 +115,9 @@ class MultivariableDMC:
         self.q = check_weights("output_weights", output_weights, self.ny)
         self.r = check_weights("move_weights", move_weights, self.nu)
         self.contour_weight = check_nonneg("contour_weight", contour_weight)
-        if self.contour_weight > 0.0 and self.ny < 2:
+        if not self.contour_weight >= 1.0:
+            raise MPCValueError(f"contour_weight must be >= 1 (1: no contour term), got {contour_weight}")
+        if self.contour_weight > 1.0 and self.ny < 2:
             raise MPCValueError(f"contour_weight needs a path of ny >= 2 outputs, the model has ny = {self.ny}")
         limits = _command_limits(constraints, u_min, u_max)
         self.u_min, self.u_max = limits.vector("u_min", self.nu), limits.vector("u_max", self.nu)
@@ -261,7 +264,7 @@ class MultivariableDMC:
 
     def _weights(self, w: np.ndarray) -> np.ndarray | None:
         """This step's stacked output weight matrix, or None for the fixed ``diag(q)``."""
-        if self.contour_weight == 0.0:
+        if self.contour_weight == 1.0:
             return None
         return contour_weights(w, self.q, self.contour_weight)
 
@@ -285,7 +288,7 @@ class MultivariableDMC:
 
     def _choose_move(self, f: np.ndarray, w: np.ndarray) -> np.ndarray:
         """The first move of every input, clipped into the command range."""
-        if self.contour_weight == 0.0:
+        if self.contour_weight == 1.0:
             du = self._K0 @ (w.T.reshape(-1) - f)
         else:
             du = self.unconstrained_plan(f, w)[self._first]

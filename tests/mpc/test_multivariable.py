@@ -76,7 +76,7 @@ def test_subclasses_without_a_multivariable_form_refuse_one(coupled):
 
 @pytest.mark.parametrize("kw, match", [
     ({"u0": [5, 5, 5]}, "u0"), ({"u0": [11, 5]}, "u0"), ({"output_weights": [1, -1]}, "output_weights"),
-    ({"move_weights": [0, 1]}, "move_weights"), ({"contour_weight": -1.0}, "contour_weight"),
+    ({"move_weights": [0, 1]}, "move_weights"), ({"contour_weight": 0.5}, "contour_weight"),
 ])
 def test_bad_arguments_are_refused_by_name(coupled, kw, match):
     with pytest.raises(MPCValueError, match=match):
@@ -96,7 +96,7 @@ def test_bad_measurement_or_setpoint_leaves_the_state_unchanged(coupled):
 
 def test_eq21_in_block_form_is_the_qp_solution_when_no_limit_is_active(coupled):
     wide = Constraints(u_min=[-1e3, -1e3], u_max=[1e3, 1e3], du_max=[1e3, 1e3], y_min=[-1e5, -1e5], y_max=[1e5, 1e5])
-    for kappa in (0.0, 3.0):
+    for kappa in (1.0, 3.0):
         free = MultivariableDMC(coupled, p=20, m=10, lam=80.0, u0=[5, 5], contour_weight=kappa)
         qp = ConstrainedMultivariableDMC(coupled, p=20, m=10, lam=80.0, constraints=wide, u0=[5, 5],
                                          unconstrained_first=False, solver="daqp", contour_weight=kappa)
@@ -141,6 +141,7 @@ def test_contour_weighted_plan_matches_cvxpy(coupled, seed):
     ctl = ConstrainedMultivariableDMC(coupled, p=20, m=10, lam=8.0, constraints=C2, solver="daqp", contour_weight=5.0)
     sol = ctl.solve(f.reshape(-1), w.T, u_prev)
     W = contour_weights(w.T, np.ones(2), 5.0)
+    assert np.all(np.linalg.eigvalsh(W) > 0.19)
     np.testing.assert_allclose(sol.du, block_plan(coupled, 20, 10, 8.0, C2, f, w, u_prev, W=W), atol=1e-5)
 
 
@@ -179,16 +180,20 @@ def test_fuzzed_limits_are_never_broken_in_closed_loop(seed):
 
 def test_contour_weight_is_normal_to_a_straight_previewed_path():
     w = np.column_stack([np.linspace(0, 19, 20), np.full(20, 3.0)])        # along x
-    W = contour_weights(w, np.array([1.0, 2.0]), 5.0)
+    W = contour_weights(w, np.array([4.0, 2.0]), 5.0)
     Wk = W.reshape(2, 20, 2, 20)[:, 7, :, 7]
-    np.testing.assert_allclose(Wk, [[1.0, 0.0], [0.0, 7.0]])
+    np.testing.assert_allclose(Wk, [[4.0 / 5.0, 0.0], [0.0, 2.0]])        # the lag weighs 1/5, the normal error q
     assert np.count_nonzero(W.reshape(2, 20, 2, 20)[:, 3, :, 4]) == 0     # no coupling across steps
+    diag = np.column_stack([np.arange(20.0), np.arange(20.0)])             # along the diagonal, q = 1
+    Wd = contour_weights(diag, np.ones(2), 3.0).reshape(2, 20, 2, 20)[:, 5, :, 5]
+    t, n = np.array([1.0, 1.0]) / math.sqrt(2), np.array([1.0, -1.0]) / math.sqrt(2)
+    assert t @ Wd @ t == pytest.approx(1.0 / 3.0) and n @ Wd @ n == pytest.approx(1.0) and t @ Wd @ n == pytest.approx(0.0)
     np.testing.assert_allclose(path_tangents(np.full((5, 2), 2.0)), 0.0)  # a held setpoint: no tangent
-    held = contour_weights(np.full((5, 2), 2.0), np.ones(2), 5.0).reshape(2, 5, 2, 5)[:, 0, :, 0]
-    np.testing.assert_allclose(held, 6.0 * np.eye(2))
+    held = contour_weights(np.full((5, 2), 2.0), np.array([1.0, 3.0]), 5.0).reshape(2, 5, 2, 5)[:, 0, :, 0]
+    np.testing.assert_allclose(held, np.diag([1.0, 3.0]))
 
 
 def test_contour_weight_needs_two_outputs():
     sr = StepResponse.from_pairs([[integrating_plant().model(40), stable_plant().model(40)]])
     with pytest.raises(MPCValueError, match="contour_weight"):
-        MultivariableDMC(sr, p=10, m=2, lam=1.0, contour_weight=1.0)
+        MultivariableDMC(sr, p=10, m=2, lam=1.0, contour_weight=2.0)
