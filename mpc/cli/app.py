@@ -8,7 +8,7 @@ import logging
 import sys
 from typing import Sequence
 
-from . import adapt, bench, codegen, demo, hil, identify, opcua, sweep, trials
+from . import adapt, bench, codegen, contour, demo, hil, identify, opcua, sweep, trials
 from .common import PROG
 
 __all__ = ["main", "build_parser", "SUBCOMMANDS"]
@@ -17,7 +17,7 @@ logger = logging.getLogger("mpc.cli")
 
 #: The subcommand groups, in the order of ``pneumatic-mpc --help``: each module's
 #: ``add_parser(sub)`` adds its subcommand(s), ``func`` being the command to run.
-SUBCOMMANDS = (demo, identify, trials, bench, codegen, adapt, hil, opcua, sweep)
+SUBCOMMANDS = (demo, identify, trials, bench, codegen, adapt, hil, opcua, sweep, contour)
 
 
 def build_parser() -> argparse.ArgumentParser:
