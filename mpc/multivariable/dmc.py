@@ -216,7 +216,8 @@ class MultivariableDMC:
         arr = np.asarray(w, dtype=float)
         p, ny = self.p, self.ny
         if arr.ndim == 0 or arr.shape == (ny,):
-            out = np.broadcast_to(arr, (p, ny)).copy()
+            out = np.empty((p, ny))
+            out[:] = arr
         elif arr.shape == (p, ny) or (ny == 1 and arr.shape == (p,)):
             out = arr.reshape(p, ny).copy()
         else:
@@ -252,12 +253,12 @@ class MultivariableDMC:
         """
         yv = np.asarray(y, dtype=float).reshape(-1)
         lo, hi = PLAUSIBLE_RANGE_MM
-        if yv.shape != (self.ny,) or not np.all(np.isfinite(yv)) or np.any(yv < lo) or np.any(yv > hi):
+        if yv.shape != (self.ny,) or not (lo <= yv.min() and yv.max() <= hi):   # False for NaN
             raise MPCValueError(f"y must be {self.ny} finite measurements within [{lo}, {hi}] mm, got {y!r}")
         wv = self.setpoints(w)
         f = self.free_response(yv)
         du = np.asarray(self._choose_move(f, wv), dtype=float)
-        if du.shape != (self.nu,) or not np.all(np.isfinite(du)):
+        if du.shape != (self.nu,) or not math.isfinite(du.sum()):
             raise MPCValueError("the computed move is not finite (setpoint or measurement too large)")
         self._commit(yv, du)
         return self._u.copy()

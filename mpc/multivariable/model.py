@@ -102,6 +102,7 @@ class BlockModel:
         for a in (G, D):
             a.setflags(write=False)
         self.G, self._D = G, D
+        self._integ_col = self.integrating[:, None]
 
     def free_response(self, y: np.ndarray, dy: np.ndarray, du_past: np.ndarray) -> np.ndarray:
         """``f`` stacked output by output, shape ``(ny·p,)`` (module docstring).
@@ -116,12 +117,8 @@ class BlockModel:
             ``du_past[j, l−1] = Δu_j(t−l)``.
         """
         delta = (self._D @ du_past.reshape(-1)).reshape(self.ny, self.p)
-        f = np.empty((self.ny, self.p))
-        for i in range(self.ny):
-            if self.integrating[i]:
-                f[i] = y[i] + np.cumsum(dy[i] + delta[i])
-            else:
-                f[i] = y[i] + delta[i]
+        f = np.where(self._integ_col, np.cumsum(delta + dy[:, None], axis=1), delta)
+        f += y[:, None]
         return f.reshape(-1)
 
 

@@ -53,14 +53,20 @@ from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
 __all__ = ["BlockQP"]
 
 
-def _full_triu(P: np.ndarray) -> sp.csc_matrix:
-    """The upper triangle of ``P`` in CSC with every entry ``i <= j`` stored (zeros too), so
-    all Hessians of a builder share one pattern."""
-    n = P.shape[0]
+def _triu_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row and column indices of every entry ``i <= j`` of an ``n × n`` matrix in CSC order,
+    and the CSC column pointers."""
     rows, cols = np.triu_indices(n)
     order = np.lexsort((rows, cols))
     rows, cols = rows[order], cols[order]
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+    return rows, cols, np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+
+
+def _full_triu(P: np.ndarray, pattern: tuple[np.ndarray, np.ndarray, np.ndarray]) -> sp.csc_matrix:
+    """The upper triangle of ``P`` in CSC with every entry ``i <= j`` stored (zeros too), so
+    all Hessians of a builder share one pattern (:func:`_triu_pattern`)."""
+    rows, cols, indptr = pattern
+    n = P.shape[0]
     return sp.csc_matrix((P[rows, cols], rows, indptr), shape=(n, n))
 
 
@@ -105,7 +111,9 @@ class BlockQP:
         self.q = np.asarray(output_weights, dtype=float)
         self.R = lam * np.repeat(np.asarray(move_weights, dtype=float), self.m)
         self.W0 = np.repeat(self.q, self.p)
+        self._Gt2W0 = 2.0 * self.G.T * self.W0
         A, self.rows, self._l0, self._u0, self._B = self._rows()
+        self._pattern = _triu_pattern(A.shape[1])
         self._A = A
         self.structure = self._structure(np.diag(self.W0))
         self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None
@@ -184,7 +192,7 @@ class BlockQP:
             raise MPCValueError("GᵀWG + R is numerically singular: use lam > 0")
         old = getattr(self, "structure", None)
         if old is not None:
-            P_csc = _full_triu(P)
+            P_csc = _full_triu(P, self._pattern)
             P_dense, P_inv = P.copy(), P_inv
             for a in (P_dense, P_inv):
                 a.setflags(write=False)
@@ -196,7 +204,7 @@ class BlockQP:
         G_ineq = np.concatenate([A[fin_u], -A[fin_l]], axis=0)
         for a in (P, A, fin_l, fin_u, G_ineq, P_inv):
             a.setflags(write=False)
-        return QPStructure(P=_full_triu(P), A=sp.csc_matrix(A), P_dense=P, A_dense=A, n_du=A.shape[1], rows=self.rows,
+        return QPStructure(P=_full_triu(P, self._pattern), A=sp.csc_matrix(A), P_dense=P, A_dense=A, n_du=A.shape[1], rows=self.rows,
                            finite_l=fin_l, finite_u=fin_u, G_ineq=G_ineq, P_inv=P_inv)
 
     # ------------------------------------------------------------------ per step
@@ -220,12 +228,12 @@ class BlockQP:
         up = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,))
         st = self.structure if W is None else self._structure(W)
         e = f - w
-        q = 2.0 * (self.G.T @ ((self.W0 * e) if W is None else (W @ e)))
+        q = self._Gt2W0 @ e if W is None else 2.0 * (self.G.T @ (W @ e))
         d = self._B @ np.concatenate([f, up])
         problem = QPProblem(st, q, self._l0 - d, self._u0 - d)
         x = -(st.P_inv @ q)
         ok = not problem.violation(x) > 0.0
-        self._plan = (problem, x, problem.objective(x), ok)
+        self._plan = (problem, x, -0.5 * float(q @ x), ok)        # ½xᵀPx + qᵀx with Px = −q
         return problem
 
     def probe(self) -> QPProblem:
