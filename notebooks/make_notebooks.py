@@ -539,6 +539,55 @@ and the median IAE over (m, λ) for each prediction horizon p.
     code("""fig = plot_heatmaps(frame, fig=plt.figure(figsize=(12, 3.6)))"""),
 ]
 
+# --------------------------------------------------------------------------------- 10
+NOTEBOOKS["10_contour"] = [
+    md("""
+# 10 · Many axes and moving targets: contour tracking on a two-axis gantry
+
+An XY gantry of two pneumatic cylinders (`plant.PneumaticGantry`: Y rides on X's carriage,
+both fed by one receiver whose pressure sags when both valves open) follows a 100 mm circle at
+0.5 Hz (about 157 mm/s). The multivariable DMC (the paper's eqs 11-21 in block form, with the
+identified cross terms) weighs the error normal to the path `contour_weight` times more than
+the lag along it; two independent single-axis DMCs cannot tell the two apart. All controllers
+see the path over their horizon (preview) and get the same Coulomb feed-forward from the
+path's direction (`mpc.PathFeedforward`). Simulation figures, not hardware.
+"""),
+    code(SETUP + """
+from mpc import CircleReference, SineReference
+from mpc.experiments.contour import ContourSettings, identify_models, run_contour_comparison
+
+models = identify_models(seed=1)          # the gantry's (N, 2, 2) step response and one cylinder's
+sr_gantry, sr_axis = models
+print("gantry model", sr_gantry.g.shape, "integrating pairs:", sr_gantry.integrating.tolist())
+res = run_contour_comparison(ContourSettings(cycles=2), circle_frequencies=(0.5,), sine_frequencies=(0.5,),
+                             models=models)
+print(res.table().to_text())
+print(f"max contour error {100 * res.reduction(0.5):.0f} % lower than the independent DMCs")"""),
+    md("""
+## The path, the contour error along it and the axes' commands
+
+Top: the circle (dashed) and the measured positions after the first revolution. Middle: the
+distance to the circle (the first revolution, left of the grey line, is not counted). Bottom:
+the two commands.
+"""),
+    code("""fig = res.plot(plt.figure(figsize=(12, 10)), 0.5)"""),
+    md("""
+## One axis on a 60 mm sine with preview
+
+The same DMC on one cylinder, with and without the path feed-forward: the tracking error
+peaks where the piston reverses and dry friction flips sign.
+"""),
+    code("""
+fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+for r in res.runs:
+    if r.bench == "one axis":
+        tr = r.trajectory
+        ax[0].plot(tr.t, tr.e, lw=0.8, label=r.controller)
+        ax[1].plot(tr.t, tr.u, lw=0.8)
+ax[0].axvline(2.0, color="0.6", lw=0.6); ax[0].set_ylabel("w − y [mm]"); ax[0].legend(fontsize="small")
+ax[1].set_ylabel("command [V]"); ax[1].set_xlabel("time [s]")"""),
+]
+
 
 def build(names: list[str] | None = None) -> list[Path]:
     """Write the notebooks (all, or those named) and return their paths."""
