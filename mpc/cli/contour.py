@@ -4,6 +4,7 @@ independent DMCs on the gantry's circle, and one axis on a sine, with preview (i
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from typing import Any
 
@@ -11,24 +12,31 @@ from ..experiments.contour import ContourSettings, run_contour_comparison
 from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir
-from .options import count, seed
+from .._validation import check_in_range
+from .options import count, option, positive_float, seed
 
 __all__ = ["add_parser"]
+
+
+at_least_one = option(lambda n, v: check_in_range(n, v, 1.0, math.inf), float, "a number >= 1")
 
 
 def _run(args: argparse.Namespace) -> int:
     """Run the comparison and write the report folder."""
     out = out_dir(args.out)
     t0 = time.perf_counter()
-    settings = ContourSettings(seed=args.seed, cycles=args.cycles)
+    settings = ContourSettings(seed=args.seed, cycles=args.cycles, lam=args.lam, lam_axis=args.lam_axis,
+                               contour_weight=args.contour_weight)
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine))
     table = res.table()
     blocks = [heading("Contour tracking: multivariable DMC against independent axes (simulation)"),
               table.to_markdown()]
     with ReportFolder(out, "contour.md") as stage:
         for f in args.circle:
-            blocks += [f"Max contour error {100 * res.reduction(f):.0f} % lower than the independent DMCs "
-                       f"at {f:g} Hz.", image(f"gantry, {f:g} Hz", f"contour_{f:g}hz.png")]
+            r = res.reduction(f)
+            blocks += [f"At {f:g} Hz the multivariable DMC's max contour error is {100 * abs(r):.0f} % "
+                       f"{'lower' if r >= 0 else 'higher'} than the independent DMCs'.",
+                       image(f"gantry, {f:g} Hz", f"contour_{f:g}hz.png")]
             save_figure(res.plot(new_figure(figsize=(12, 10)), f), stage / f"contour_{f:g}hz.png")
         table.to_csv(stage / "contour.csv")
         write_markdown(stage / "contour.md", *blocks)
@@ -49,9 +57,15 @@ def add_parser(sub: Any) -> None:
                    help="output folder, created if missing (default: report/contour)")
     p.add_argument("--seed", type=seed, default=1, help="seed of the identification experiments (default: 1)")
     p.add_argument("--cycles", type=count, default=3, help="periods per run, the first left out (default: 3)")
-    p.add_argument("--circle", type=float, nargs="+", default=[0.5], metavar="HZ",
+    d = ContourSettings()
+    p.add_argument("--lam", type=positive_float, default=d.lam, help=f"move weight of the gantry's controllers (default: {d.lam:g})")
+    p.add_argument("--lam-axis", type=positive_float, default=d.lam_axis,
+                   help=f"move weight of the one-axis DMC (default: {d.lam_axis:g})")
+    p.add_argument("--contour-weight", type=at_least_one, default=d.contour_weight,
+                   help=f"κ >= 1 of the multivariable DMC (default: {d.contour_weight:g})")
+    p.add_argument("--circle", type=positive_float, nargs="+", default=[0.5], metavar="HZ",
                    help="frequencies of the circle (default: 0.5)")
-    p.add_argument("--sine", type=float, nargs="+", default=[0.5, 1.0], metavar="HZ",
+    p.add_argument("--sine", type=positive_float, nargs="+", default=[0.5, 1.0], metavar="HZ",
                    help="frequencies of the one-axis sine (default: 0.5 1)")
     p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                    help="log progress at INFO level and show tracebacks on failure")

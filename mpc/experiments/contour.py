@@ -62,7 +62,10 @@ class ContourSettings:
     p, m : int
         Prediction and control horizons (m per input).
     lam : float
-        Move weight λ.
+        Move weight λ of the gantry's controllers (every one: chosen as the best of
+        150-3000 for both the independent DMCs and the multivariable DMC on seed 0).
+    lam_axis : float
+        Move weight λ of the one-axis DMC.
     contour_weight : float
         κ of the multivariable DMC (:mod:`mpc.multivariable.contour`).
     coulomb : float
@@ -77,7 +80,8 @@ class ContourSettings:
 
     p: int = 20
     m: int = 10
-    lam: float = 300.0
+    lam: float = 600.0
+    lam_axis: float = 300.0
     contour_weight: float = 3.0
     coulomb: float = 0.5
     lead: int = 3
@@ -235,7 +239,7 @@ def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Calla
 
 def _one_axis_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
     def dmc() -> Any:
-        return ConstrainedDMC(sr, p=s.p, m=s.m, lam=s.lam, constraints=BENCH_CONSTRAINTS, u0=5.0)
+        return ConstrainedDMC(sr, p=s.p, m=s.m, lam=s.lam_axis, constraints=BENCH_CONSTRAINTS, u0=5.0)
 
     return {"DMC with preview and path feed-forward": lambda: PathFeedforward(dmc(), s.coulomb, lead=s.lead),
             "DMC with preview": dmc}
