@@ -49,7 +49,7 @@ from .metrics import Metrics, compute_metrics
 from .multi_axis_loop import MultiAxisTrajectory, is_multi_axis, run_axes
 from .participants import as_controller, loop_period, plant_reader, plant_stepper, preview_horizon, solver_counts
 from .protocol import Controller, Plant
-from .report import position_command_axes
+from .report import figure_or_new, position_command_axes
 
 __all__ = ["Trajectory", "PathTrajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
@@ -185,10 +185,7 @@ class Trajectory:
         matplotlib.figure.Figure
             The figure drawn on.
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(8, 5))
+        fig = figure_or_new(fig, (8, 5))
         ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
         ax_y.plot(self.t, self.w, "k--", lw=1, label="reference w")
         ax_y.plot(self.t, self.y, lw=1.2, label=self.label or "position y")

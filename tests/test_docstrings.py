@@ -43,6 +43,12 @@ PACKAGES = (
     "link.opcua",
     "mpc.experiments.opcua",
     "mpc.cli.opcua",
+    # the command line's shared pieces (issue 27)
+    "mpc.cli",
+    "mpc.cli.common",
+    "mpc.cli.progress",
+    "mpc.cli.link_run",
+    "mpc.cli.options",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "link", "mpc")
@@ -114,7 +120,9 @@ def _params(func) -> list[str]:
 
 def _own_init(cls):
     """The constructor whose parameters the class documents, or None if it is inherited
-    from outside the project (exceptions, plain object)."""
+    from outside the project (exceptions, plain object, a typing.Protocol's placeholder)."""
+    if getattr(cls, "_is_protocol", False):
+        return None
     for klass in cls.__mro__:
         if "__init__" in vars(klass):
             init = vars(klass)["__init__"]

@@ -26,7 +26,7 @@ import numpy as np
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder, PneumaticGantry, SupplyParams
 
-from ..constrained_dmc import ConstrainedDMC
+from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..multi_axis_loop import MultiAxisTrajectory
 from ..multivariable import IndependentAxes

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from plant import CylinderParams, PlantTypeError, PlantValueError, PneumaticCylinder, PneumaticGantry, SupplyParams
+from plant.protocol import MeasuredPlant, Plant
 
 STICKY = CylinderParams(M=1.3, F_s=110.0, F_c=70.0, B=150.0, L=0.4, resolution=0.01,
                         friction_bumps=((0.2, 0.03, 0.6),))
@@ -31,6 +32,20 @@ def test_one_axis_on_a_constant_supply_is_the_single_cylinder(params, x0, seed):
     assert gantry.supply_pressure == params.P_supply
     assert gantry.saturated_steps[0] == cyl.saturated_steps == 0
     assert np.ptp(y_cyl) > 0.5 * params.L * 1000.0          # the run crossed the stroke
+
+
+@pytest.mark.parametrize("draw", range(4))
+def test_one_axis_matches_the_cylinder_for_random_parameters(draw):
+    rng = np.random.default_rng(50 + draw)
+    F_s = rng.uniform(20.0, 150.0)
+    params = CylinderParams(M=rng.uniform(0.5, 6.0), B=rng.uniform(50.0, 400.0), F_s=F_s,
+                            F_c=F_s * rng.uniform(0.5, 1.0), L=rng.uniform(0.2, 0.8),
+                            friction_bumps=((rng.uniform(0.05, 0.2), 0.02, rng.uniform(0.0, 1.0)),))
+    u = _random_commands(60 + draw, n=300, hold=int(rng.integers(1, 15)))
+    cyl = PneumaticCylinder(params, x0=0.1)
+    gantry = PneumaticGantry([params], supply=SupplyParams.constant(params.P_supply), x0=0.1)
+    np.testing.assert_allclose(gantry.simulate(u[:, None]).y[:, 0], cyl.simulate(u, 0.01).y, rtol=0, atol=1e-9)
+    assert gantry.h_max == cyl.h_max
 
 
 def test_simulate_is_step_row_by_row_and_continues_the_clock():
@@ -108,7 +123,8 @@ def test_saturation_is_counted_per_axis_and_the_plant_protocol_holds():
     g.step([12.0, 5.0])
     g.step([-1.0, 11.0])
     assert g.saturated_steps.tolist() == [2, 1] and g.time == pytest.approx(0.04)
-    assert g.Ts == 0.02 and callable(g.measure) and g.measure().shape == (2,)
+    assert isinstance(g, Plant) and isinstance(g, MeasuredPlant)
+    assert g.Ts == 0.02 and g.measure().shape == (2,)
     g.reset(x0=[0.1, 0.3])
     assert g.time == 0.0 and g.saturated_steps.tolist() == [0, 0]
     np.testing.assert_allclose(g.measure(), [100.0, 300.0])
@@ -138,7 +154,8 @@ def test_bad_construction_is_a_named_error(kwargs, exc, match):
 
 
 @pytest.mark.parametrize("u, exc", [([5.0], PlantValueError), ([5.0, math.nan], PlantValueError),
-                                    (["a", "b"], PlantTypeError), ([[5.0, 5.0]], PlantValueError)])
+                                    (["a", "b"], PlantTypeError), (["5", "5"], PlantTypeError),
+                                    ([True, False], PlantTypeError), ([[5.0, 5.0]], PlantValueError)])
 def test_bad_commands_are_refused_with_the_state_unchanged(u, exc):
     g = PneumaticGantry([CylinderParams()] * 2)
     g.step([7.0, 3.0])
