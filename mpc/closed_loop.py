@@ -47,6 +47,7 @@ from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
 from .multi_axis_loop import MultiAxisTrajectory, is_multi_axis, run_axes
+from .multi_axis_loop import readonly_array as _readonly
 from .participants import as_controller, loop_period, plant_reader, plant_stepper, preview_horizon, solver_counts
 from .protocol import Controller, Plant
 from .report import figure_or_new, position_command_axes
@@ -57,12 +58,6 @@ __all__ = ["Trajectory", "PathTrajectory", "run_closed_loop", "check_sampling_pe
 class OverrunWarning(UserWarning):
     """A controller's worst step took longer than the sampling period: on a real bench it
     would miss its deadline."""
-
-
-def _readonly(a: Any) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)

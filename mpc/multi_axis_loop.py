@@ -26,7 +26,7 @@ from .errors import MPCValueError
 from .heap import frozen_heap
 from .metrics import Metrics, combine_axes, compute_metrics
 
-__all__ = ["MultiAxisTrajectory", "is_multi_axis", "run_axes"]
+__all__ = ["MultiAxisTrajectory", "is_multi_axis", "readonly_array", "run_axes"]
 
 
 def is_multi_axis(controller: Any, reference: Any) -> bool:
@@ -42,7 +42,14 @@ def is_multi_axis(controller: Any, reference: Any) -> bool:
                for obj, name in ((reference, "ny"), (controller, "nu"), (controller, "ny")))
 
 
-def _ro(a: Any) -> np.ndarray:
+def readonly_array(a: Any) -> np.ndarray:
+    """``a`` as a read-only float array (a copy): the arrays of the trajectories.
+
+    Parameters
+    ----------
+    a : array_like
+        Values.
+    """
     arr = np.array(a, dtype=float)
     arr.setflags(write=False)
     return arr
@@ -98,7 +105,7 @@ class MultiAxisTrajectory:
 
     def __post_init__(self) -> None:
         for name in ("t", "y", "u", "w", "solve_time", "u_init"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
+            object.__setattr__(self, name, readonly_array(getattr(self, name)))
         n = self.t.size
         if self.y.shape[0] != n or self.u.shape[0] != n or self.w.shape != self.y.shape:
             raise MPCValueError(f"y, u and w must have one row per sample ({n}), w the shape of y")

@@ -27,14 +27,33 @@ from .errors import MPCValueError
 __all__ = ["SineReference", "CircleReference", "polyline_distance"]
 
 
-def _cycles(cycles: object) -> int:
-    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or not 1 <= cycles <= 10_000:
-        raise MPCValueError(f"cycles must be an int in [1, 10000], got {cycles!r}")
-    return int(cycles)
+class _Periodic:
+    """What every periodic path shares: ``period`` and ``cycles`` checked, the run's
+    ``duration`` and the ``transient`` (the first period) left out of the figures."""
+
+    period: float
+    cycles: int
+
+    def _check_period(self) -> None:
+        object.__setattr__(self, "period", check_positive("period", self.period, unit="s"))
+        c = self.cycles
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 1 <= c <= 10_000:
+            raise MPCValueError(f"cycles must be an int in [1, 10000], got {c!r}")
+        object.__setattr__(self, "cycles", int(c))
+
+    @property
+    def duration(self) -> float:
+        """``cycles`` periods, s."""
+        return self.cycles * self.period
+
+    @property
+    def transient(self) -> float:
+        """The first period (s), left out of the tracking and contour figures."""
+        return self.period
 
 
 @dataclass(frozen=True)
-class SineReference:
+class SineReference(_Periodic):
     """One axis following ``w(t) = center + amplitude·sin(2π t / period)``, with preview.
 
     Parameters
@@ -66,18 +85,7 @@ class SineReference:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", check_real("center", self.center))
         object.__setattr__(self, "amplitude", check_positive("amplitude", self.amplitude, unit="mm"))
-        object.__setattr__(self, "period", check_positive("period", self.period, unit="s"))
-        object.__setattr__(self, "cycles", _cycles(self.cycles))
-
-    @property
-    def duration(self) -> float:
-        """``cycles`` periods, s."""
-        return self.cycles * self.period
-
-    @property
-    def transient(self) -> float:
-        """The first period (s), left out of the tracking figures."""
-        return self.period
+        self._check_period()
 
     @property
     def peak_speed(self) -> float:
@@ -90,7 +98,7 @@ class SineReference:
 
 
 @dataclass(frozen=True)
-class CircleReference:
+class CircleReference(_Periodic):
     """Two axes following a circle at constant speed, with preview.
 
     ``w(t) = center + r·(cos θ, sin θ)``, ``θ = start_angle + 2π t / period`` (anticlockwise;
@@ -131,24 +139,13 @@ class CircleReference:
             raise MPCValueError(f"center must be a pair (x, y) in mm, got {self.center!r}")
         object.__setattr__(self, "center", (check_real("center[0]", c[0]), check_real("center[1]", c[1])))
         object.__setattr__(self, "diameter", check_positive("diameter", self.diameter, unit="mm"))
-        object.__setattr__(self, "period", check_positive("period", self.period, unit="s"))
-        object.__setattr__(self, "cycles", _cycles(self.cycles))
+        self._check_period()
         object.__setattr__(self, "start_angle", check_real("start_angle", self.start_angle))
 
     @property
     def radius(self) -> float:
         """``diameter / 2``, mm."""
         return 0.5 * self.diameter
-
-    @property
-    def duration(self) -> float:
-        """``cycles`` revolutions, s."""
-        return self.cycles * self.period
-
-    @property
-    def transient(self) -> float:
-        """The first revolution (s), left out of the tracking and contour figures."""
-        return self.period
 
     @property
     def feed_rate(self) -> float:

@@ -31,6 +31,11 @@ __all__ = ["ConstrainedMultivariableDMC"]
 logger = logging.getLogger(__name__)
 
 
+def _decade(n: int) -> bool:
+    """Whether ``n`` is 1, 10, 100, ... (the deterministic rate limit of the warnings)."""
+    return n == 10 ** int(round(math.log10(n)))
+
+
 class ConstrainedMultivariableDMC(MultivariableDMC):
     """Multivariable DMC with limits, one block QP per step when a limit is active.
 
@@ -173,15 +178,13 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         if sol.slack > 0.0:
             self.relaxed_count += 1
             self.relaxed_excursion_max = max(self.relaxed_excursion_max, float(sol.slack))
-        if not sol.fallback:
-            return
-        self.fallback_count += 1
-        cause = sol.cause.split(":", 1)[0] or "unknown"
-        self.fallback_causes[cause] += 1
-        n = self.fallback_causes[cause]
-        if n == 10 ** int(round(math.log10(n))):
-            logger.warning("multivariable DMC: fallback #%d for cause %r (%s), plan from %r", n, cause, sol.cause,
-                           sol.path)
+        if sol.fallback:
+            self.fallback_count += 1
+            cause = sol.cause.split(":", 1)[0] or "unknown"
+            self.fallback_causes[cause] += 1
+            if _decade(self.fallback_causes[cause]):
+                logger.warning("multivariable DMC: fallback #%d for cause %r (%s), plan from %r",
+                               self.fallback_causes[cause], cause, sol.cause, sol.path)
 
     def __repr__(self) -> str:
         return (f"ConstrainedMultivariableDMC(ny={self.ny}, nu={self.nu}, p={self.p}, m={self.m}, lam={self.lam}, "

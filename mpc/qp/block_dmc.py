@@ -48,6 +48,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_real
 from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
+from .dense_dmc import DenseQP
 from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
 
 __all__ = ["BlockQP"]
@@ -256,25 +257,9 @@ class BlockQP:
         """
         return -(problem.structure.P_inv @ problem.q)
 
-    def unconstrained_step(self, problem: QPProblem) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """The unconstrained plan with zero multipliers and its objective when it breaks no
-        row of ``problem`` (then it is the QP's exact solution), else None.
-
-        Parameters
-        ----------
-        problem : QPProblem
-            The QP of this step (or its relaxation).
-        """
-        cached = self._plan
-        if cached is not None and cached[0] is problem:
-            _, x, obj, ok = cached
-            x = x.copy()
-        else:
-            x = self.unconstrained_plan(problem)
-            ok, obj = not problem.violation(x) > 0.0, problem.objective(x)
-        if not ok:
-            return None
-        return x, np.zeros(problem.structure.n_rows), float(obj)
+    unconstrained_step = DenseQP.unconstrained_step
+    """The unconstrained plan, zero multipliers and its objective when the plan breaks no row
+    (then it is the QP's exact solution), else None: the same test as one axis's builder."""
 
     def relaxed(self, problem: QPProblem, s_lower: np.ndarray, s_upper: np.ndarray) -> QPProblem:
         """``problem`` with its stroke rows widened (phase 2 of :mod:`mpc.qp.min_violation`).

@@ -526,14 +526,15 @@ class DenseQP:
         return self.problem(zeros, zeros, u)
 
     def projected(self, plan: np.ndarray, u_prev: float) -> np.ndarray:
-        """``plan`` projected move by move onto the hard limits (:func:`projected_plan`).
+        """``plan`` projected move by move onto the hard limits (:func:`projected_plan`
+        with this builder's constraints).
 
         Parameters
         ----------
         plan : numpy.ndarray, shape (m,)
-            Moves [V per sample].
+            A plan of the control horizon, e.g. eq 21's.
         u_prev : float
-            Command before the first move [V].
+            The command ``u(t−1)`` the plan starts from [V].
         """
         return projected_plan(plan, u_prev, self.constraints)
 
