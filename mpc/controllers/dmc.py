@@ -245,7 +245,7 @@ class DMC(AcceptsCompensation):
         (:func:`mpc.multivariable.multivariable_controller`, issue 28)."""
         if is_multivariable(model):
             return multivariable_controller(cls, model, *args, **kwargs)
-        return super().__new__(cls)
+        return super().__new__(cls, model, *args, **kwargs)
 
     def __init__(
         self,
