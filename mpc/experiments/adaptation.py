@@ -97,11 +97,20 @@ class _ChangingBench:
     """The bench whose parameters change before sample ``at`` (``on_change`` called then)."""
 
     def __init__(self, before: CylinderParams, after: CylinderParams, at: int, x0: float,
-                 on_change: Callable[[], None] | None = None) -> None:
-        self.cyl = PneumaticCylinder(before, x0=x0)
-        self.after, self.at, self.on_change, self.k = after, at, on_change, 0
+                 on_change: Callable[[], None] | None = None, Ts: float = 0.01) -> None:
+        self.cyl = PneumaticCylinder(before, x0=x0, Ts=Ts)
+        self.before, self.after, self.at, self.on_change, self.k = before, after, at, on_change, 0
 
-    def step(self, u: float, Ts: float) -> float:
+    @property
+    def Ts(self) -> float:
+        return self.cyl.Ts
+
+    def reset(self) -> None:
+        self.cyl.set_params(self.before)
+        self.cyl.reset()
+        self.k = 0
+
+    def step(self, u: float, Ts: float | None = None) -> float:
         self.k += 1
         if self.k == self.at:
             self.cyl.set_params(self.after)
@@ -237,7 +246,7 @@ def _run(make: Callable[[Any], Any], before: CylinderParams, after: CylinderPara
     called at the change."""
     holder: list[Any] = []
     hook = None if on_change is None else (lambda: on_change(holder[0]))
-    bench = _ChangingBench(before, after, n_per, x0, hook)
+    bench = _ChangingBench(before, after, n_per, x0, hook, Ts=Ts)
     holder.append(make(bench.cyl))
     return holder[0], run_closed_loop(holder[0], bench, ref, Ts=Ts)
 
@@ -299,7 +308,7 @@ def run_adaptation_demo(seed: int = 0, *, after: CylinderParams | None = None, n
     _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0)
     rows.append(_row("fixed DMC (nominal model)", tr, n_passes, 0))
     tick()
-    st, tr = _run(lambda cyl: SelfTuningDMC(nominal, **DMC_TUNING, **(self_tuning or {})), before, after, ref,
+    st, tr = _run(lambda cyl: SelfTuningDMC(DMC(nominal, **DMC_TUNING), **(self_tuning or {})), before, after, ref,
                   n_per, Ts, x0)
     rows.append(_row("self-tuning DMC", tr, n_passes, st.swaps))
     tick()
@@ -393,7 +402,7 @@ def run_adaptation_study(n: int = 20, seed: int = 0, *, nominal: StepResponse | 
         after = random_change(rng, before)
         _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0)
         fixed.append(_row("fixed DMC", tr, n_passes, 0))
-        st, tr = _run(lambda cyl: SelfTuningDMC(nominal, **DMC_TUNING, **(self_tuning or {})), before, after,
+        st, tr = _run(lambda cyl: SelfTuningDMC(DMC(nominal, **DMC_TUNING), **(self_tuning or {})), before, after,
                       ref, n_per, Ts, x0)
         tuned.append(_row("self-tuning DMC", tr, n_passes, st.swaps))
         changes.append(after)

@@ -42,11 +42,11 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_positive, check_positive_int, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
-from ..compensation import StickSlipCompensation
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
 from ..errors import MPCTypeError
+from ..friction import StickSlipCompensation
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
@@ -354,11 +354,11 @@ def compare_controllers(
             lambda: nm2.counters.failures)
     if compensation:
         comp = StickSlipCompensation(estimate_dead_band(bench(), Ts=Ts, seed=seed))
-        run("PD + stick-slip compensation", PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=c.u_min, u_max=c.u_max, Ts=Ts,
-                                               compensation=comp), bench())
-        run("paper DMC + stick-slip compensation", DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0,
-                                                       compensation=comp), bench())
-        cdmc2 = ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0, compensation=comp)
+        run("PD + stick-slip compensation",
+            comp.wrap(PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=c.u_min, u_max=c.u_max, Ts=Ts)), bench())
+        run("paper DMC + stick-slip compensation",
+            comp.wrap(DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)), bench())
+        cdmc2 = comp.wrap(ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0))
         run("constrained DMC + stick-slip compensation", cdmc2, bench(), lambda: int(cdmc2.fallback_count))
     return ComparisonResult(
         rows=tuple(_row(n, tr, c, fb) for n, tr, fb in runs),

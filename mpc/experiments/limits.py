@@ -16,7 +16,8 @@ and draws the figure.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -26,8 +27,9 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period
 from ..closed_loop import Trajectory, run_closed_loop
-from ..constrained_dmc import ClippedDMC, ConstrainedDMC
+from ..constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
+from ..dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..reference import StepReference
 from ..report import Column, Table, figure_or_new, position_command_axes
@@ -263,7 +265,7 @@ def run_limits_demo(
     end = params.L * 1000.0
     c = Constraints(u_min=0.0, u_max=10.0, du_max=du_max, y_min=0.0, y_max=y_max)
     ref = StepReference((start, target), (0.3, duration - 0.3))
-    ctls: list[tuple[str, Any]] = [(f"clipped DMC (eq 21 + clip, p={p}, m={m})", ClippedDMC(model, p, m, lam, c, u0=5.0))]
+    ctls: list[tuple[str, Any]] = [(f"clipped DMC (eq 21 + clip, p={p}, m={m})", DMC(model, p, m, lam, u0=5.0, constraints=replace(c, y_min=-math.inf, y_max=math.inf)))]
     for s in solvers:
         ctls.append((f"constrained DMC ({s}, p={p}, m={m})",
                      ConstrainedDMC(model, p, m, lam, c, solver=s, u0=5.0, y_margin=y_margin)))

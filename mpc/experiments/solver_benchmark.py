@@ -71,10 +71,11 @@ LINEAR_MODEL = LaggedIntegrator(a=math.exp(-1.0 / 6.0), k_v=2.1)
 
 
 class _LinearPlant:
-    """Exact simulation of a :class:`LaggedIntegrator` (plant protocol)."""
+    """Exact simulation of a :class:`LaggedIntegrator` (:class:`plant.protocol.Plant`; one
+    sample per step whatever its period)."""
 
-    def __init__(self, model: LaggedIntegrator, y0: float, u_ref: float = 5.0) -> None:
-        self.m, self.y0, self.u_ref = model, float(y0), float(u_ref)
+    def __init__(self, model: LaggedIntegrator, y0: float, u_ref: float = 5.0, Ts: float = 0.01) -> None:
+        self.m, self.y0, self.u_ref, self.Ts = model, float(y0), float(u_ref), float(Ts)
         self.reset()
 
     def reset(self) -> None:
@@ -83,7 +84,7 @@ class _LinearPlant:
     def measure(self) -> float:
         return self.y
 
-    def step(self, u: float, Ts: float) -> float:
+    def step(self, u: float, Ts: float | None = None) -> float:
         self.v = self.m.a * self.v + (1.0 - self.m.a) * self.m.k_v * (u - self.u_ref)
         self.y += self.v
         return self.y
@@ -103,6 +104,18 @@ class _Recorder:
     @property
     def u_prev(self) -> float:
         return self.ctl.u_prev
+
+    @property
+    def Ts(self) -> float | None:
+        return getattr(self.ctl, "Ts", None)
+
+    def reset(self) -> None:
+        self.ctl.reset()
+
+    def set_applied(self, u: float) -> None:
+        hook = getattr(self.ctl, "set_applied", None)
+        if callable(hook):
+            hook(u)
 
     def step(self, y: float, w: Any) -> float:
         c0 = time.thread_time()
@@ -256,7 +269,7 @@ def _scenario(scen: str, y0: float, seed: int, Ts: float, identify: bool,
                 f"(a = {peer_model.a:.3f}, k_v = {peer_model.k_v:.3f} mm/sample/V); constrained DMCs with the "
                 f"speed-dependent 99 % margins (validation + braking experiment)" if margins is not None else "")
         return model, peer_model, lambda: PneumaticCylinder(CylinderParams(), x0=y0 / 1000.0), note, margins
-    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0), "", None
+    return LINEAR_MODEL.step_response(100, Ts), LINEAR_MODEL, lambda: _LinearPlant(LINEAR_MODEL, y0, Ts=Ts), "", None
 
 
 def _entries(model: StepResponse, peer_model: Any, backends: Sequence[str], have_dompc: bool, p: int, m: int,

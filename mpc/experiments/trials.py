@@ -30,7 +30,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
-from ..compensation import StickSlipCompensation
+from ..friction import StickSlipCompensation
 from ..dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
@@ -391,10 +391,10 @@ def _compensated_rows(comp: Any, model: StepResponse, plant_factory: Callable[[]
     if not isinstance(comp, StickSlipCompensation):
         raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(comp).__name__}")
     s = PAPER_BEST
-    runs = ((f"DMC {s} + compensation", s, DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max,
-                                               compensation=comp)),
-            ("PD + compensation", None, PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts,
-                                           compensation=comp)))
+    runs = ((f"DMC {s} + compensation", s,
+             comp.wrap(DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max))),
+            ("PD + compensation", None,
+             comp.wrap(PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts))))
     out = []
     for label, setting, ctl in runs:
         traj = run_closed_loop(ctl, plant_factory(), reference, Ts=Ts, label=label)
