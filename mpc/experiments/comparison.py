@@ -184,7 +184,7 @@ class ComparisonResult:
         Parameters
         ----------
         fig : matplotlib.figure.Figure or None, optional
-            Figure to draw into; a new one when ``None``.
+            Empty figure to draw on; ``None`` (default) creates a 10 x 7 inch one.
 
         Returns
         -------

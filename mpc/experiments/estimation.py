@@ -43,7 +43,7 @@ class EKFConvergence:
         Parameters
         ----------
         fig : matplotlib.figure.Figure or None, optional
-            Figure to draw into; a new one when ``None``.
+            Empty figure to draw on; ``None`` (default) creates a 9 x 7 inch one.
 
         Returns
         -------
