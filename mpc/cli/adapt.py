@@ -9,7 +9,7 @@ from ..experiments.adaptation import run_adaptation_demo
 from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir
-from .options import add_common
+from .options import add_report_command
 
 __all__ = ["add_parser"]
 
@@ -30,10 +30,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Add ``adapt`` to the subcommands ``sub`` of the main parser."""
-    adapt = sub.add_parser("adapt", help="self-tuning DMC when payload and supply change",
-                           description="One pass of the paper's reference on the default bench, then "
-                                       "12 kg and 4 bar gauge, then two passes: fixed, self-tuning and "
-                                       "oracle DMC and the nominal NMPC.")
-    add_common(adapt, "report/adapt", None)
+    adapt = add_report_command(
+        sub, "adapt", _run, help="self-tuning DMC when payload and supply change",
+        description="One pass of the paper's reference on the default bench, then 12 kg and 4 bar gauge, "
+                    "then two passes: fixed, self-tuning and oracle DMC and the nominal NMPC.",
+        out="report/adapt", duration_help=None)
     adapt.add_argument("--no-nmpc", action="store_true", help="skip the NMPC row")
-    adapt.set_defaults(func=_run)

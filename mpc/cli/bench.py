@@ -12,7 +12,7 @@ from ..experiments.solver_benchmark import BENCHMARK_REFERENCE, run_solver_bench
 from ..qp import make_backend
 from ..report import ReportFolder, heading, write_markdown
 from .common import out_dir
-from .options import add_common, count
+from .options import add_report_command, count
 from .progress import Progress
 
 __all__ = ["add_parser"]
@@ -51,13 +51,13 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Add ``bench`` to the subcommands ``sub`` of the main parser."""
-    bench = sub.add_parser("bench", help="time the QP backends in closed loop",
-                           description="Closed loops with p = m = 20 and limits active part of the "
-                                       "time: per controller step median, p99 and max (µs), "
-                                       "iterations and fallbacks for every QP backend, the "
-                                       "unconstrained closed form (the floor) and do-mpc (the peer).")
-    add_common(bench, "report/bench", "length of each closed loop in s; the benchmark's staircase is "
-                                      "scaled to fit (default: 8)")
+    bench = add_report_command(
+        sub, "bench", _run, help="time the QP backends in closed loop",
+        description="Closed loops with p = m = 20 and limits active part of the time: per controller "
+                    "step median, p99 and max (µs), iterations and fallbacks for every QP backend, the "
+                    "unconstrained closed form (the floor) and do-mpc (the peer).",
+        out="report/bench",
+        duration_help="length of each closed loop in s; the benchmark's staircase is scaled to fit (default: 8)")
     bench.add_argument("--backends", nargs="+", default=None, metavar="NAME",
                        help="QP backends to time (default: every installed one)")
     bench.add_argument("--scenarios", nargs="+", choices=("bench", "linear"), default=["bench", "linear"],
@@ -65,4 +65,3 @@ def add_parser(sub: Any) -> None:
     bench.add_argument("--no-dompc", action="store_true", help="skip the do-mpc peer")
     bench.add_argument("--repeats", type=count, default=None,
                        help="interleaved rounds per controller (default: the benchmark's, 3)")
-    bench.set_defaults(func=_run)

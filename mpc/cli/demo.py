@@ -15,7 +15,7 @@ from ..experiments.demo import write_demo_report
 from ..experiments.report_pieces import model_name
 from ..experiments.margins import bench_speed_margins
 from .common import identify_bench, out_dir, reference, use_jit
-from .options import REFERENCE_HELP, add_common
+from .options import REFERENCE_HELP, add_report_command
 from .progress import Progress, identification_steps
 
 __all__ = ["add_parser"]
@@ -56,16 +56,15 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Add ``demo`` to the subcommands ``sub`` of the main parser."""
-    demo = sub.add_parser("demo", help="the main job: identify, control, write a report folder",
-                          description="Identify the default bench, run PD, the paper's DMC "
-                                      "(p=20, m=20, λ=80), constrained DMC and NMPC on the paper's "
-                                      "reference, print a metrics table and write a report folder "
-                                      "(PNG figures, CSV data, summary.md).")
-    add_common(demo, "report", REFERENCE_HELP)
+    demo = add_report_command(
+        sub, "demo", _run, help="the main job: identify, control, write a report folder",
+        description="Identify the default bench, run PD, the paper's DMC (p=20, m=20, λ=80), constrained "
+                    "DMC and NMPC on the paper's reference, print a metrics table and write a report "
+                    "folder (PNG figures, CSV data, summary.md).",
+        out="report", duration_help=REFERENCE_HELP)
     demo.add_argument("--no-bench-plot", action="store_true", help="skip the open-loop bench figure")
     demo.add_argument("--no-limits", action="store_true",
                       help="skip the where-limits-matter jump (clipped against constrained DMC)")
     demo.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
                       help="compile the NMPC with CasADi's JIT so that its step fits well within the "
                            "10 ms sample (default: on when gcc is found; the build takes seconds per NMPC)")
-    demo.set_defaults(func=_run)

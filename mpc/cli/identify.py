@@ -9,7 +9,7 @@ from typing import Any
 from ..experiments.report_pieces import identification_summary, step_response_table, write_identification_figures
 from ..report import ReportFolder, heading, write_markdown
 from .common import identify_bench, out_dir
-from .options import add_common, order
+from .options import add_report_command, order
 from .progress import Progress, identification_steps
 
 __all__ = ["add_parser"]
@@ -37,13 +37,12 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Add ``identify`` to the subcommands ``sub`` of the main parser."""
-    ident = sub.add_parser("identify", help="identify the bench (paper Figs 3-5)",
-                           description="Run the paper's identification on the default bench: two "
-                                       "PRBS experiments, an ARX/OE fit in increment form, "
-                                       "validation, and the step response for DMC.")
-    add_common(ident, "report/identify", "length of each experiment in s (default: 60)")
+    ident = add_report_command(
+        sub, "identify", _run, help="identify the bench (paper Figs 3-5)",
+        description="Run the paper's identification on the default bench: two PRBS experiments, an "
+                    "ARX/OE fit in increment form, validation, and the step response for DMC.",
+        out="report/identify", duration_help="length of each experiment in s (default: 60)")
     ident.add_argument("--order", type=order, default=None,
                        help="model order (default: identify_plant's, 3 as in the paper)")
     ident.add_argument("--method", choices=("arx", "oe"), default=None,
                        help="estimator (default: identify_plant's)")
-    ident.set_defaults(func=_run)

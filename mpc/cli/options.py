@@ -19,7 +19,7 @@ from .._validation import (
 __all__ = [
     "TS_RANGE", "MAX_DURATION", "option", "int_at_most", "float_at_most", "positive_float", "nonneg_float", "rate",
     "nonneg_int", "positive_int", "count", "workers", "order", "horizon", "sampling_period", "duration", "seed",
-    "port", "add_common", "REFERENCE_HELP", "MAX_PORT",
+    "port", "add_common", "add_report_command", "REFERENCE_HELP", "MAX_PORT",
 ]
 
 #: Sampling periods the commands accept (s): the bench's physics (:mod:`mpc._validation`).
@@ -141,3 +141,29 @@ def add_common(p: argparse.ArgumentParser, out_default: str, duration_help: str 
 #: Help of ``--duration`` where it scales the paper's reference (demo, trials).
 REFERENCE_HELP = ("length of the paper's reference in s; its six plateaus are scaled to fit "
                   "(default: 15, i.e. 2.5 s plateaus)")
+
+
+def add_report_command(sub: Any, name: str, run: Callable[[argparse.Namespace], int], *, help: str,
+                       description: str, out: str, duration_help: str | None) -> argparse.ArgumentParser:
+    """Add a subcommand that writes a report folder: its parser, with the report options
+    (:func:`add_common`), run by ``run``; the caller adds its own options.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of the main parser.
+    name : str
+        The subcommand.
+    run : callable
+        ``run(args) -> exit code``.
+    help, description : str
+        One line for the command list; a paragraph for the subcommand's ``--help``.
+    out : str
+        Default output folder.
+    duration_help : str or None
+        Help of ``--duration``; None: no ``--duration`` option.
+    """
+    parser = sub.add_parser(name, help=help, description=description)
+    add_common(parser, out, duration_help)
+    parser.set_defaults(func=run)
+    return parser

@@ -13,7 +13,7 @@ from ..experiments.sweep_grid import Scatter
 from ..experiments.sweep_report import write_sweep_report
 from ..experiments.sweep_stats import robust_tuning
 from .common import out_dir, reference
-from .options import add_common, count, workers
+from .options import add_report_command, count, workers
 from .progress import Progress
 
 __all__ = ["add_parser"]
@@ -40,13 +40,13 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Add ``sweep`` to the subcommands ``sub`` of the main parser."""
-    sweep = sub.add_parser("sweep", help="the twelve trials over a scatter of benches, on Dask",
-                           description="Run the paper's twelve DMC settings on K benches drawn "
-                                       "around the default one (friction, mass, supply, valve lag, "
-                                       "delay, noise) and S seeds each, on a local Dask cluster or "
-                                       "a running scheduler; write the table, rank statistics, "
-                                       "heat maps and the robust tuning.")
-    add_common(sweep, "report/sweep", "length of the paper's reference in s (default: 15)")
+    sweep = add_report_command(
+        sub, "sweep", _run, help="the twelve trials over a scatter of benches, on Dask",
+        description="Run the paper's twelve DMC settings on K benches drawn around the default one "
+                    "(friction, mass, supply, valve lag, delay, noise) and S seeds each, on a local Dask "
+                    "cluster or a running scheduler; write the table, rank statistics, heat maps and the "
+                    "robust tuning.",
+        out="report/sweep", duration_help="length of the paper's reference in s (default: 15)")
     sweep.add_argument("--workers", type=workers, default=None, metavar="N",
                        help="worker processes of the local cluster (default: one per core; 0: "
                             "serial, in this process)")
@@ -57,4 +57,3 @@ def add_parser(sub: Any) -> None:
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
                             "(default: start a local cluster)")
-    sweep.set_defaults(func=_run)

@@ -14,7 +14,7 @@ from ..experiments.report_pieces import new_figure, save_figure
 from ..experiments.trial_benches import TRIAL_BENCHES, trials_verdict
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir, reference
-from .options import REFERENCE_HELP, add_common
+from .options import REFERENCE_HELP, add_report_command
 from .progress import Progress, identification_steps
 
 __all__ = ["add_parser"]
@@ -58,9 +58,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     """Add ``trials`` to the subcommands ``sub`` of the main parser."""
-    trials = sub.add_parser("trials", help="the paper's twelve DMC trials, ranked (Figs 7-8)",
-                            description="Identify the bench, run the paper's twelve (p, m, λ) DMC "
-                                        "trials and a PD baseline on the paper's reference, rank "
-                                        "them by IAE and plot the best and the worst.")
-    add_common(trials, "report/trials", REFERENCE_HELP)
-    trials.set_defaults(func=_run)
+    add_report_command(
+        sub, "trials", _run, help="the paper's twelve DMC trials, ranked (Figs 7-8)",
+        description="Identify the bench, run the paper's twelve (p, m, λ) DMC trials and a PD baseline on "
+                    "the paper's reference, rank them by IAE and plot the best and the worst.",
+        out="report/trials", duration_help=REFERENCE_HELP)
