@@ -111,6 +111,8 @@ import math
 import types
 from typing import Callable, Dict, Mapping, Optional
 
+import numpy as np
+
 from .errors import PlantTypeError, PlantValueError
 
 # Layout of the flat parameter array ``p`` (CylinderParams.as_array); defined here so
@@ -152,6 +154,8 @@ __all__ = [
     "pressure_force", "piston_acceleration", "rhs", "rhs_valve_lag",
     "friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
     "advance", "simulate_run",
+    "valve_mass_flow", "supply_draw", "axis_rates", "supply_line_flow", "receiver_pressure_rate",
+    "pressure_clip", "gantry_modes", "gantry_stages", "gantry_substep", "gantry_advance", "gantry_run",
 ]
 
 
@@ -367,6 +371,43 @@ def rhs_valve_lag(x, v, P1, P2, R1, R2, u, F_df, p):
     return v, dv, dP1, dP2, dR1, dR2
 
 
+def valve_mass_flow(q_i, p):
+    """Mass flow [kg/s] of a valve term ``q_i = f_i·S_i`` [Pa·m/s] of eq 5: eq 7 read back,
+    ṁ = q_i·A/(γ R T) (see the module docstring)."""
+    return q_i * p[I_A] / (p[I_GAMMA] * p[I_R] * p[I_T])
+
+
+def supply_draw(q1, q2, p):
+    """Mass flow [kg/s] both valves of one axis draw from the supply: the filling ones only
+    (q_i > 0, Table I's P_u = P_supply); venting flows go to the atmosphere."""
+    return valve_mass_flow(fmax(q1, 0.0) + fmax(q2, 0.0), p)
+
+
+def axis_rates(x, v, P1, P2, u, F_df, p):
+    """``(dx, dv, dP1, dP2, m_draw)``: :func:`rhs` (eqs 1-10) of one axis of a multi-axis
+    bench plus the mass flow :func:`supply_draw` [kg/s] its valves take from the supply,
+    whose pressure is ``p[I_PSUP]``."""
+    u1, u2 = valve_commands(u, p)
+    q1 = valve_term(u1, P1, p)
+    q2 = valve_term(u2, P2, p)
+    dv = piston_acceleration(v, P1, P2, F_df, p)
+    dP1, dP2 = chamber_rates(x, v, P1, P2, q1, q2, p)
+    return v, dv, dP1, dP2, supply_draw(q1, q2, p)
+
+
+def supply_line_flow(P_c, P_r, S_line, p):
+    """Mass flow [kg/s] from the compressor at ``P_c`` into the receiver at ``P_r`` [Pa]
+    through a supply line of effective area ``S_line`` [m²]: eqs 7-8 with P_u = P_c and
+    P_d = P_r (no flow back: r is clipped to 1)."""
+    return valve_mass_flow(flow_function(P_c, P_r, p) * S_line, p)
+
+
+def receiver_pressure_rate(m_in, m_out, V_r, p):
+    """dP_r/dt [Pa/s] of an isothermal receiver of volume ``V_r`` [m³] (the paper's
+    isothermal supply): R T (ṁ_in − ṁ_out)/V_r."""
+    return p[I_R] * p[I_T] * (m_in - m_out) / V_r
+
+
 #: Names of the equation functions re-bound by :func:`bind`.
 EQUATIONS = (
     "valve_commands", "reference_pressure", "valve_area", "port_pressures",
@@ -374,6 +415,7 @@ EQUATIONS = (
     "pressure_rates", "valve_lag_rate", "lagged_reference_rates", "lagged_pressure_rates",
     "friction_factor", "static_friction_limit", "coulomb_friction", "smooth_coulomb_friction",
     "pressure_force", "piston_acceleration", "rhs", "rhs_valve_lag",
+    "valve_mass_flow", "supply_draw", "axis_rates", "supply_line_flow", "receiver_pressure_rate",
 )
 
 
@@ -479,6 +521,26 @@ def end_stops(x, v, stuck, d, p):
     return x, v
 
 
+def pressure_clip(P1, P2, lo, hi):
+    """Clip of both chamber pressures into ``[lo, hi]`` [Pa] (the ideal relief and
+    anti-vacuum valves of :func:`karnopp_substep`). Returns ``(P1, P2, clipped)``, clipped
+    1 if either moved, else 0."""
+    clipped = 0
+    if P1 < lo:
+        P1 = lo
+        clipped = 1
+    elif P1 > hi:
+        P1 = hi
+        clipped = 1
+    if P2 < lo:
+        P2 = lo
+        clipped = 1
+    elif P2 > hi:
+        P2 = hi
+        clipped = 1
+    return P1, P2, clipped
+
+
 def karnopp_substep(s, u, h, p):
     """One RK4 step of length ``h`` [s] of eqs 1-10 with Karnopp stick-slip friction and
     inelastic end stops; ``s = [x, v, P1, P2, R1, R2]`` is updated in place (R1, R2: the
@@ -512,21 +574,7 @@ def karnopp_substep(s, u, h, p):
         s[4] = reference_pressure(u1, p)
         s[5] = reference_pressure(u2, p)
     x, v = end_stops(x, v, stuck, d, p)
-    clipped = 0
-    lo = 0.9 * p[I_PATM]
-    hi = p[I_PSUP]
-    if P1 < lo:
-        P1 = lo
-        clipped = 1
-    elif P1 > hi:
-        P1 = hi
-        clipped = 1
-    if P2 < lo:
-        P2 = lo
-        clipped = 1
-    elif P2 > hi:
-        P2 = hi
-        clipped = 1
+    P1, P2, clipped = pressure_clip(P1, P2, 0.9 * p[I_PATM], p[I_PSUP])
     s[0] = x
     s[1] = v
     s[2] = P1
@@ -557,9 +605,116 @@ def simulate_run(s, u_seq, h, n, p, states):
     return clips
 
 
+# Multi-axis bench (plant.gantry): the axes of eqs 1-10 side by side, coupled through one
+# supply receiver (its pressure is each axis's p[I_PSUP] at every RK4 stage) and through the
+# carried masses (already in each carrier's p[I_M]). Layouts: S[k] = [x, v, P1, P2, R1, R2]
+# of axis k, P[k] its parameter array (padded to one length), sup = [P_r, P_c, V_r, S_line]
+# (receiver pressure, compressor pressure, receiver volume, line area; V_r = inf is a
+# constant supply at P_c), work an array (5, n_axes, 4): the four RK4 stages' rates and the
+# new state. The stages run in one function (no array-passing call per stage: it doubled
+# the cost).
+
+def gantry_modes(S, P, F, m, d):
+    """Karnopp friction mode of every axis at the start of a step (:func:`friction_mode`):
+    a stuck axis's velocity set to 0, its dry friction ``F[k]``, motion flag ``m[k]`` (0:
+    x and v frozen) and direction ``d[k]``."""
+    for k in range(S.shape[0]):
+        stuck, dk = friction_mode(S[k, 0], S[k, 1], S[k, 2], S[k, 3], P[k])
+        if stuck:
+            S[k, 1] = 0.0
+        F[k] = P[k, I_FC] * friction_factor(S[k, 0], P[k]) * dk
+        m[k] = 0.0 if stuck else 1.0
+        d[k] = dk
+
+
+def gantry_stages(S, u, h, P, sup, F, m, work, r):
+    """The four classical RK4 stages of every axis and the receiver: ``work[s, k]`` the rates
+    ``(dx, dv, dP1, dP2)`` of axis k at stage s (x, v frozen where ``m[k]`` = 0), ``r[s]``
+    the receiver's dP_r/dt (0 for a constant supply); each axis sees the stage's receiver
+    pressure as its ``p[I_PSUP]``."""
+    P_r = sup[0]
+    for stage in range(4):
+        c = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
+        P_s = P_r if stage == 0 else P_r + c * r[stage - 1]
+        m_out = 0.0
+        for k in range(S.shape[0]):
+            pk = P[k]
+            pk[I_PSUP] = P_s
+            if stage == 0:
+                x, v, P1, P2 = S[k, 0], S[k, 1], S[k, 2], S[k, 3]
+            else:
+                x = S[k, 0] + c * work[stage - 1, k, 0]
+                v = S[k, 1] + c * work[stage - 1, k, 1]
+                P1 = S[k, 2] + c * work[stage - 1, k, 2]
+                P2 = S[k, 3] + c * work[stage - 1, k, 3]
+            dx, dv, dP1, dP2, draw = axis_rates(x, v, P1, P2, u[k], F[k], pk)
+            work[stage, k, 0] = dx * m[k]
+            work[stage, k, 1] = dv * m[k]
+            work[stage, k, 2] = dP1
+            work[stage, k, 3] = dP2
+            m_out += draw
+        r[stage] = 0.0
+        if sup[2] != math.inf:
+            r[stage] = receiver_pressure_rate(supply_line_flow(sup[1], P_s, sup[3], P[0]), m_out, sup[2], P[0])
+
+
+def gantry_substep(S, u, h, P, sup, F, m, d, work, r):
+    """One RK4 step of length ``h`` [s] of every axis and the receiver, each axis's Karnopp
+    stick-slip, velocity reversal, end stops and pressure clip (at most P_c) as
+    :func:`karnopp_substep` does (``F``, ``m``, ``d``, ``work``, ``r``: scratch of
+    :func:`gantry_modes` and :func:`gantry_stages`). ``S`` and ``sup[0]`` in place; returns
+    the number of axes whose pressure clip acted."""
+    gantry_modes(S, P, F, m, d)
+    gantry_stages(S, u, h, P, sup, F, m, work, r)
+    h6 = h / 6.0
+    sup[0] = fmin(sup[0] + h6 * (r[0] + 2.0 * r[1] + 2.0 * r[2] + r[3]), sup[1])
+    clips = 0
+    for k in range(S.shape[0]):
+        for i in range(4):
+            work[4, k, i] = S[k, i] + h6 * (work[0, k, i] + 2.0 * work[1, k, i] + 2.0 * work[2, k, i] + work[3, k, i])
+        x, v = end_stops(work[4, k, 0], work[4, k, 1], m[k] == 0.0, d[k], P[k])
+        P[k, I_PSUP] = sup[0]
+        P1, P2, clipped = pressure_clip(work[4, k, 2], work[4, k, 3], 0.9 * P[k, I_PATM], sup[1])
+        u1, u2 = valve_commands(u[k], P[k])
+        S[k, 0], S[k, 1], S[k, 2], S[k, 3] = x, v, P1, P2
+        S[k, 4] = reference_pressure(u1, P[k])
+        S[k, 5] = reference_pressure(u2, P[k])
+        clips += clipped
+    return clips
+
+
+def gantry_advance(S, u, h, n, P, sup, work):
+    """Hold the commands ``u[k]`` [V] (inside [0, u_max]) for ``n`` RK4 steps of ``h`` [s];
+    ``S`` and ``sup`` in place. Returns the number of pressure-clip events."""
+    na = S.shape[0]
+    F = np.zeros(na)
+    m = np.zeros(na)
+    d = np.zeros(na)
+    r = np.zeros(4)
+    clips = 0
+    for _ in range(n):
+        clips += gantry_substep(S, u, h, P, sup, F, m, d, work, r)
+    return clips
+
+
+def gantry_run(S, U, h, n, P, sup, work, states, receiver):
+    """Run a command sequence ``U[j, k]`` (sample j, axis k), one sample of ``n·h`` seconds
+    per row; ``states[j, k, :]`` receives axis k's ``(x, v, P1, P2)`` after sample j and
+    ``receiver[j]`` the receiver pressure. Returns the number of pressure-clip events."""
+    clips = 0
+    for j in range(U.shape[0]):
+        clips += gantry_advance(S, U[j], h, n, P, sup, work)
+        for k in range(S.shape[0]):
+            for i in range(4):
+                states[j, k, i] = S[k, i]
+        receiver[j] = sup[0]
+    return clips
+
+
 #: Float-only hybrid-stepping functions, re-bound by ``bind(..., kernels=True)``.
-KERNELS = ("friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "karnopp_substep",
-           "advance", "simulate_run")
+KERNELS = ("friction_mode", "rk4_ideal", "rk4_valve_lag", "end_stops", "pressure_clip",
+           "karnopp_substep", "advance", "simulate_run", "gantry_modes", "gantry_stages",
+           "gantry_substep", "gantry_advance", "gantry_run")
 
 
 # --------------------------------------------------------------------------- binding

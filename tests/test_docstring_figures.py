@@ -68,18 +68,9 @@ ALLOWED = {
 
 #: Files that still carry figures, and who cleans them (they are skipped until then).
 PENDING = {
-    # issue 27, the pulse stage as a package (pulse helper)
-    "mpc/pulse.py": "issue 27 (pulse stage)",
     # issue 27, the link out of plant (link helper)
     "plant/hil_session.py": "issue 27 (link)",
     "plant/hil_valve.py": "issue 27 (link)",
-    # issue 27, figures out of code (lead): the plant, identification and loop modules
-    "plant/integrator.py": "issue 27 (lead)",
-    "plant/params.py": "issue 27 (lead)",
-    "identification/braking.py": "issue 27 (lead)",
-    "identification/dead_band.py": "issue 27 (lead)",
-    "identification/pipeline.py": "issue 27 (lead)",
-    "mpc/heap.py": "issue 27 (lead)",
 }
 
 
