@@ -31,14 +31,14 @@ from plant import CylinderParams, PneumaticCylinder
 from .._validation import MAX_COUNT, check_int_in_range
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCTypeError
 from ..metrics import Metrics, compute_metrics
 from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
-from ..self_tuning import SelfTuningDMC
+from ..controllers.self_tuning import SelfTuningDMC
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
 

@@ -42,14 +42,14 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_positive, check_positive_int, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
-from ..constrained_dmc import ConstrainedDMC
+from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCTypeError
 from ..friction import StickSlipCompensation
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
-from ..pd import PD
+from ..controllers.pd import PD
 from ..reference import paper_reference
 from ..report import Column, Table, figure_or_new, number, position_command_axes
 from ..step_response import StepResponse

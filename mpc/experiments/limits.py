@@ -27,9 +27,9 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period
 from ..closed_loop import Trajectory, run_closed_loop
-from ..constrained_dmc import ConstrainedDMC
+from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..reference import StepReference
 from ..report import Column, Table, figure_or_new, position_command_axes

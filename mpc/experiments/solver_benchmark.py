@@ -36,9 +36,9 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import MAX_COUNT, check_int_in_range
 from ..closed_loop import run_closed_loop
-from ..constrained_dmc import ConstrainedDMC
+from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCValueError
 from ..reference import StepReference
 from ..qp import active_set, available_backends, make_backend

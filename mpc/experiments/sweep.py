@@ -31,7 +31,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_int_in_range, check_period, check_real
 from ..closed_loop import run_closed_loop
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
 from ..reference import StepReference, paper_reference

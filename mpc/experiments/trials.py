@@ -31,10 +31,10 @@ from plant import CylinderParams, PneumaticCylinder
 from .._validation import check_period, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
 from ..friction import StickSlipCompensation
-from ..dmc import DMC
+from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
-from ..pd import PD
+from ..controllers.pd import PD
 from ..reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
 from ..step_response import StepResponse
