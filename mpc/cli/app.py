@@ -1,5 +1,10 @@
 """The parser of ``pneumatic-mpc``, assembled from one module per subcommand group, and the
-dispatch with its exit codes."""
+dispatch with its exit codes.
+
+A new subcommand group is a module of this package with ``add_parser(sub)`` (a subcommand
+that writes a report folder: :func:`mpc.cli.options.add_report_command`), listed in
+:data:`SUBCOMMANDS`; its tables and pages go through :mod:`mpc.report`, its bars through
+:mod:`mpc.cli.progress`."""
 
 from __future__ import annotations
 
