@@ -4,8 +4,8 @@ cylinder measured in the same run as the baseline.
 Runs 1 s of simulated time (100 samples at Ts = 10 ms) repeatedly through ``step`` (one
 Python call per sample, the closed-loop path) and ``simulate`` (one compiled loop, the
 sweep path), under the moving profile of ``bench_plant.py`` on every axis (the second axis
-a quarter period behind), and reports the median and p90 as multiples of real time (1 s /
-compute time; higher is faster) and the gantry's cost relative to the cylinder's.
+a quarter period behind), and reports the median, p90 and best run as multiples of real time
+(1 s / compute time; higher is faster) and the gantry's cost relative to the cylinder's.
 
 Run: ``PYTHONPATH=$PWD /work/main/.venv/bin/python benchmarks/bench_gantry.py [--repeats 200]``
 """
@@ -63,13 +63,16 @@ def measure(repeats: int = 200) -> dict[str, np.ndarray]:
 
 
 def speed_table(times: dict[str, np.ndarray]) -> Table:
-    """Median and p90 real-time factors, and the median cost against the cylinder's."""
+    """Median, p90 and best real-time factors, and the cost against the cylinder's (median
+    and best: the best run is the one least disturbed by other load)."""
     rows = []
     for name, t in times.items():
         base = times["cylinder " + name.split()[1]]
-        rows.append((name, N * TS / np.median(t), N * TS / np.percentile(t, 90), np.median(t) / np.median(base)))
+        rows.append((name, N * TS / np.median(t), N * TS / np.percentile(t, 90), N * TS / np.min(t),
+                     np.median(t) / np.median(base), np.min(t) / np.min(base)))
     return Table([Column("path"), Column("real-time factor (median)", ".0f"), Column("real-time factor (p90)", ".0f"),
-                  Column("cost vs. the cylinder (median)", ".2f")], rows)
+                  Column("real-time factor (best)", ".0f"), Column("cost vs. the cylinder (median)", ".2f"),
+                  Column("cost vs. the cylinder (best)", ".2f")], rows)
 
 
 def main() -> None:

@@ -611,8 +611,8 @@ def simulate_run(s, u_seq, h, n, p, states):
 # of axis k, P[k] its parameter array (padded to one length), sup = [P_r, P_c, V_r, S_line]
 # (receiver pressure, compressor pressure, receiver volume, line area; V_r = inf is a
 # constant supply at P_c), work an array (5, n_axes, 4): the four RK4 stages' rates and the
-# new state. The stages run in one function (no array-passing call per stage: it doubled
-# the cost).
+# new state. The four stages run inside :func:`gantry_stages`, one call per step rather than
+# one array-passing call per stage.
 
 def gantry_modes(S, P, F, m, d):
     """Karnopp friction mode of every axis at the start of a step (:func:`friction_mode`):
