@@ -15,7 +15,7 @@ import numpy as np
 from . import physics as _ph
 from .errors import PlantTypeError, PlantValueError
 from .params import CylinderParams, SupplyParams
-from .stiffness import RK4_COURANT
+from .stiffness import H_MIN, RK4_COURANT
 
 __all__ = ["GantryLayout", "layout", "MAX_AXES"]
 
@@ -24,6 +24,9 @@ MAX_AXES = 16
 
 #: Receiver pressures of the grid on which the supply line's slope is bounded.
 _N_RECEIVER = 257
+
+#: Chamber (and receiver) pressures of the coarser grid of the valves' draw.
+_N_CHAMBER = 16
 
 #: The fields that describe the air, shared by every axis and the supply line (eqs 7-8).
 _AIR = ("P_atm", "T", "R", "gamma", "r_crit")
@@ -123,15 +126,31 @@ def _moving_masses(axes: Sequence[CylinderParams], links: Sequence[Optional[int]
     return tuple(mass)
 
 
-def _receiver_step(supply: SupplyParams, p: np.ndarray) -> float:
-    """The step the receiver allows [s]: ``RK4_COURANT`` over the largest slope
-    R T/V_r·|dṁ_line/dP_r| on a grid of receiver pressures below the compressor's."""
+def _draw_slope(p: np.ndarray, grid: np.ndarray) -> float:
+    """max |dṁ/dP_r| [kg/(s·Pa)] of one fully open filling valve of axis ``p`` over receiver
+    pressures ``grid`` and chamber pressures between 0.9·P_atm and the receiver's."""
+    q = p.copy()
+    slopes = [0.0]
+    for P_i in np.linspace(0.9 * p[_ph.I_PATM], grid[-1], _N_CHAMBER):
+        draw = []
+        for P_r in grid:
+            q[_ph.I_PSUP] = P_r
+            draw.append(_ph.supply_draw(_ph.valve_flow(P_r, P_i, q), 0.0, q))
+        slopes.append(float(np.max(np.abs(np.diff(draw) / np.diff(grid)))))
+    return max(slopes)
+
+
+def _receiver_step(supply: SupplyParams, rows: Sequence[np.ndarray]) -> float:
+    """The step the receiver allows [s]: ``RK4_COURANT`` over R T/V_r times the largest slope
+    of its net inflow in its own pressure (the supply line's, plus both filling valves of
+    every axis), on a grid of receiver pressures up to the compressor's."""
     if supply.is_constant:
         return math.inf
-    Pc = supply.P_compressor
-    grid = np.linspace(p[_ph.I_PATM], Pc, _N_RECEIVER)[:-1]
-    flow = np.array([_ph.supply_line_flow(Pc, P_r, supply.S_line, p) for P_r in np.append(grid, Pc)])
-    slope = np.max(np.abs(np.diff(flow) / np.diff(np.append(grid, Pc))))
+    p, Pc = rows[0], supply.P_compressor
+    grid = np.linspace(p[_ph.I_PATM], Pc, _N_RECEIVER)
+    flow = np.array([_ph.supply_line_flow(Pc, P_r, supply.S_line, p) for P_r in grid])
+    slope = float(np.max(np.abs(np.diff(flow) / np.diff(grid))))
+    slope += sum(2.0 * _draw_slope(r, grid[::_N_RECEIVER // _N_CHAMBER]) for r in rows)
     rate = p[_ph.I_R] * p[_ph.I_T] * slope / supply.V_receiver
     return math.inf if rate <= 0.0 else RK4_COURANT / rate
 
@@ -174,5 +193,10 @@ def layout(params: object, carried_by: object, supply: object, h_max_default: fl
     P = np.zeros((len(rows), max(r.size for r in rows)))
     for k, r in enumerate(rows):
         P[k, :r.size] = r
-    h = min([h_max_default, _receiver_step(supply, rows[0])] + [p.stiffness.step for p in loaded])
+    h_receiver = _receiver_step(supply, rows)
+    if h_receiver < H_MIN:
+        raise PlantValueError(
+            f"supply.V_receiver = {supply.V_receiver!r} m^3 is too small for its line and valves: the receiver "
+            f"would need an internal RK4 step of {h_receiver:.3g} s, below H_MIN = {H_MIN:g} s")
+    h = min([h_max_default, h_receiver] + [p.stiffness.step for p in loaded])
     return GantryLayout(params=axes, carried_by=links, moving_mass=mass, P=P, supply=supply, h_max=h)
