@@ -97,7 +97,10 @@ class PneumaticGantry:
         lay = self._layout
         self._u_max = np.array([p.u_max for p in lay.params])
         self._res = np.array([p.resolution for p in lay.params])
+        self._quantised = bool(np.all(self._res > 0.0))
+        self._res_safe = np.where(self._res > 0.0, self._res, 1.0)
         self._noise = np.array([p.noise_std for p in lay.params])
+        self._noisy = bool(np.any(self._noise > 0.0))
         self._P0 = np.array([_ph.reference_pressure(0.5 * p.u_max, p.as_array()) for p in lay.params])
         self._seed = seed
         self._x0 = self._check_x0(x0)
@@ -129,10 +132,11 @@ class PneumaticGantry:
     def _measured(self, x_m: np.ndarray) -> np.ndarray:
         """Positions [m] as the scales read them [mm]: noise, then quantisation."""
         y = x_m * 1000.0
-        if np.any(self._noise > 0.0):
+        if self._noisy:
             y = y + self._noise * self._rng.standard_normal(y.shape)
-        res = np.where(self._res > 0.0, self._res, 1.0)
-        return np.where(self._res > 0.0, np.round(y / res) * res, y)
+        if self._quantised:
+            return np.round(y / self._res) * self._res
+        return np.where(self._res > 0.0, np.round(y / self._res_safe) * self._res_safe, y)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -238,8 +242,10 @@ class PneumaticGantry:
         if Ts is not None and Ts != self._Ts:
             Ts_used = _check_Ts(Ts)
             n = self._ig.n_substeps(Ts_used, self._h_max)
-        self.saturated_steps += (arr < 0.0) | (arr > self._u_max)
-        arr = np.clip(arr, 0.0, self._u_max)
+        low, high = arr < 0.0, arr > self._u_max
+        if low.any() or high.any():
+            self.saturated_steps += low | high
+            arr = np.clip(arr, 0.0, self._u_max)
         self.pressure_clip_events += int(self._ig.NB.gantry_advance(self._S, arr, Ts_used / n, n, self._P,
                                                                self._sup, self._work))
         self.time += Ts_used
