@@ -58,12 +58,22 @@ class _Clock:
 
 
 class _Echo:
-    def step(self, u, Ts):
+    """A plant of the protocol that always measures 100 mm."""
+
+    Ts = 0.01
+
+    def step(self, u):
         return 100.0
+
+    def reset(self):
+        pass
 
 
 class _Slow:
     """A controller whose ``k``-th step takes ``cost(k)`` seconds of the fake clock."""
+
+    Ts = 0.01
+    u_prev = 5.0
 
     def __init__(self, clock, cost):
         self.clock, self.cost, self.k = clock, cost, 0
@@ -72,6 +82,12 @@ class _Slow:
         self.clock.now += self.cost(self.k)
         self.k += 1
         return 5.0
+
+    def reset(self):
+        self.k = 0
+
+    def set_applied(self, u):
+        pass
 
 
 def test_a_controller_slower_than_its_sample_says_so_once_with_the_figure():
