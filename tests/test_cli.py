@@ -280,7 +280,7 @@ def test_every_subcommand_group_adds_its_parser_in_the_help_order():
     from mpc.cli.app import SUBCOMMANDS
 
     names = [a for a in build_parser()._subparsers._group_actions[0].choices]
-    assert names == ["demo", "identify", "trials", "bench", "codegen", "adapt", "hil", "opcua", "sweep"]
+    assert names == ["demo", "identify", "trials", "bench", "codegen", "adapt", "hil", "opcua", "sweep", "contour"]
     assert all(callable(group.add_parser) for group in SUBCOMMANDS)
 
 

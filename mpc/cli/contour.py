@@ -40,7 +40,8 @@ def _run(args: argparse.Namespace) -> int:
             save_figure(res.plot(new_figure(figsize=(12, 10)), f), stage / f"contour_{f:g}hz.png")
         table.to_csv(stage / "contour.csv")
         write_markdown(stage / "contour.md", *blocks)
-    print(table.to_text())
+    if not args.quiet:
+        print(table.to_text())
     print(f"report written to {out.resolve()} (contour.md, contour.csv, contour_*hz.png; "
           f"{time.perf_counter() - t0:.1f} s)")
     return 0
@@ -67,6 +68,7 @@ def add_parser(sub: Any) -> None:
                    help="frequencies of the circle (default: 0.5)")
     p.add_argument("--sine", type=positive_float, nargs="+", default=[0.5, 1.0], metavar="HZ",
                    help="frequencies of the one-axis sine (default: 0.5 1)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print only where the report is, not the table")
     p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                    help="log progress at INFO level and show tracebacks on failure")
     p.set_defaults(func=_run)

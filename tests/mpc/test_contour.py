@@ -102,7 +102,8 @@ def test_multivariable_with_feedforward_runs_a_circle_within_the_joint_limit():
 
 
 def test_contour_command_writes_the_table_and_the_figure(tmp_path, capsys):
-    assert main(["contour", "--out", str(tmp_path), "--cycles", "2", "--sine", "0.5"]) == 0
+    assert main(["contour", "--out", str(tmp_path), "--cycles", "2", "--sine", "0.5", "--quiet"]) == 0
+    assert "report written to" in capsys.readouterr().out
     text = (tmp_path / "contour.md").read_text()
     assert "two independent DMCs" in text and "multivariable DMC, contour weight" in text
     assert (tmp_path / "contour_0.5hz.png").stat().st_size > 10_000
