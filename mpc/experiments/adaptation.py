@@ -31,11 +31,11 @@ from plant import CylinderParams, PneumaticCylinder
 from .._validation import MAX_COUNT, check_int_in_range
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
-from ..controllers.dmc import DMC
 from ..errors import MPCTypeError
 from ..metrics import Metrics, compute_metrics
 from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
+from ..presets import make_controller
 from ..reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
 from ..controllers.self_tuning import SelfTuningDMC
@@ -46,8 +46,6 @@ __all__ = ["AdaptationResult", "AdaptationRow", "StudyResult", "changed_params",
            "run_adaptation_demo", "run_adaptation_study"]
 
 BAR = 1e5
-DMC_TUNING = dict(p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
-"""The paper's best trial on the bench's 0-10 V (the rows' common tuning)."""
 
 
 def changed_params(base: CylinderParams | None = None, *, payload: float = 12.0, supply_gauge: float = 4.0,
@@ -305,14 +303,14 @@ def run_adaptation_demo(seed: int = 0, *, after: CylinderParams | None = None, n
         oracle = identify_plant(PneumaticCylinder(after), Ts=Ts, seed=seed).step_response
     tick = progress_counter(progress, 4 if include_nmpc else 3)
     rows = []
-    _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0)
+    _, tr = _run(lambda cyl: make_controller("dmc", nominal), before, after, ref, n_per, Ts, x0)
     rows.append(_row("fixed DMC (nominal model)", tr, n_passes, 0))
     tick()
-    st, tr = _run(lambda cyl: SelfTuningDMC(DMC(nominal, **DMC_TUNING), **(self_tuning or {})), before, after, ref,
+    st, tr = _run(lambda cyl: SelfTuningDMC(make_controller("dmc", nominal), **(self_tuning or {})), before, after, ref,
                   n_per, Ts, x0)
     rows.append(_row("self-tuning DMC", tr, n_passes, st.swaps))
     tick()
-    _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0,
+    _, tr = _run(lambda cyl: make_controller("dmc", nominal), before, after, ref, n_per, Ts, x0,
                  on_change=lambda ctl: ctl.replace_model(oracle))
     rows.append(_row("oracle DMC (re-identified off-line)", tr, n_passes, 1))
     tick()
@@ -400,9 +398,9 @@ def run_adaptation_study(n: int = 20, seed: int = 0, *, nominal: StepResponse | 
     changes, fixed, tuned = [], [], []
     for _ in range(n):
         after = random_change(rng, before)
-        _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0)
+        _, tr = _run(lambda cyl: make_controller("dmc", nominal), before, after, ref, n_per, Ts, x0)
         fixed.append(_row("fixed DMC", tr, n_passes, 0))
-        st, tr = _run(lambda cyl: SelfTuningDMC(DMC(nominal, **DMC_TUNING), **(self_tuning or {})), before, after,
+        st, tr = _run(lambda cyl: SelfTuningDMC(make_controller("dmc", nominal), **(self_tuning or {})), before, after,
                       ref, n_per, Ts, x0)
         tuned.append(_row("self-tuning DMC", tr, n_passes, st.swaps))
         changes.append(after)

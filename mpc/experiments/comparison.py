@@ -42,14 +42,12 @@ from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_positive, check_positive_int, check_run_length
 from ..closed_loop import Trajectory, run_closed_loop
-from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
-from ..controllers.dmc import DMC
 from ..errors import MPCTypeError
 from ..friction import StickSlipCompensation
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
-from ..controllers.pd import PD
+from ..presets import PAPER_TUNING, PD_BASELINE, make_controller
 from ..reference import paper_reference
 from ..report import Column, Table, figure_or_new, number, position_command_axes
 from ..step_response import StepResponse
@@ -331,10 +329,11 @@ def compare_controllers(
         runs.append((name, tr, 0 if fallbacks is None else fallbacks()))
         tick()
 
-    run("PD (kp=0.1, kd=0.002)", PD(kp=0.1, kd=0.002, u0=5.0, u_min=0.0, u_max=10.0, Ts=Ts), bench())
-    run("paper DMC (p=m=20, λ=80, clip 0-10 V)",
-        DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0), bench())
-    cdmc = ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0, y_margin=y_margin)
+    volts = f"{c.u_min:g}-{c.u_max:g} V"
+    run(f"PD (kp={PD_BASELINE.kp:g}, kd={PD_BASELINE.kd:g})", make_controller("pd", constraints=c, Ts=Ts), bench())
+    run(f"paper DMC (p=m={PAPER_TUNING.p}, λ={PAPER_TUNING.lam:g}, clip {volts})",
+        make_controller("dmc", model, constraints=c), bench())
+    cdmc = make_controller("cdmc", model, constraints=c, y_margin=y_margin)
     run("constrained DMC (OSQP)", cdmc, bench(), lambda: int(cdmc.fallback_count))
 
     smooth = SmoothCylinderModel(params)
@@ -355,10 +354,9 @@ def compare_controllers(
     if compensation:
         comp = StickSlipCompensation(estimate_dead_band(bench(), Ts=Ts, seed=seed))
         run("PD + stick-slip compensation",
-            comp.wrap(PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=c.u_min, u_max=c.u_max, Ts=Ts)), bench())
-        run("paper DMC + stick-slip compensation",
-            comp.wrap(DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)), bench())
-        cdmc2 = comp.wrap(ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=c, u0=5.0))
+            comp.wrap(make_controller("pd", constraints=c, Ts=Ts, u0=comp.neutral)), bench())
+        run("paper DMC + stick-slip compensation", comp.wrap(make_controller("dmc", model, constraints=c)), bench())
+        cdmc2 = comp.wrap(make_controller("cdmc", model, constraints=c))
         run("constrained DMC + stick-slip compensation", cdmc2, bench(), lambda: int(cdmc2.fallback_count))
     return ComparisonResult(
         rows=tuple(_row(n, tr, c, fb) for n, tr, fb in runs),

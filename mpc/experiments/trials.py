@@ -35,6 +35,7 @@ from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..metrics import Metrics
 from ..controllers.pd import PD
+from ..presets import PAPER_TUNING, PD_BASELINE
 from ..reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
 from ..step_response import StepResponse
@@ -81,7 +82,7 @@ class TrialSetting:
 #: IAEs whose relative difference is at most this tie (the same rank).
 TIE_RTOL = 1e-6
 
-PAPER_BEST = TrialSetting(20, 20, 80.0)
+PAPER_BEST = TrialSetting(PAPER_TUNING.p, PAPER_TUNING.m, PAPER_TUNING.lam)
 """The paper's optimal response (Figure 7)."""
 PAPER_WORST = TrialSetting(20, 10, 20.0)
 """The paper's worst response (Figure 8)."""
@@ -358,7 +359,7 @@ def run_paper_trials(
 
     baseline = None
     if pd is True:
-        pd = PD(kp=0.1, kd=0.002, u0=u0, u_min=u_min, u_max=u_max, Ts=Ts)
+        pd = PD(kp=PD_BASELINE.kp, kd=PD_BASELINE.kd, u0=u0, u_min=u_min, u_max=u_max, Ts=Ts)
     if isinstance(pd, PD):
         pd.reset()
         traj = run_closed_loop(pd, plant_factory(), reference, Ts=Ts, label=repr(pd))
@@ -394,7 +395,7 @@ def _compensated_rows(comp: Any, model: StepResponse, plant_factory: Callable[[]
     runs = ((f"DMC {s} + compensation", s,
              comp.wrap(DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max))),
             ("PD + compensation", None,
-             comp.wrap(PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts))))
+             comp.wrap(PD(kp=PD_BASELINE.kp, kd=PD_BASELINE.kd, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts))))
     out = []
     for label, setting, ctl in runs:
         traj = run_closed_loop(ctl, plant_factory(), reference, Ts=Ts, label=label)
