@@ -14,7 +14,6 @@ on purpose), the paper DMC too. docs/pulse.md keeps the tables (``docs/make_puls
 from __future__ import annotations
 
 import argparse
-import math
 import warnings
 
 from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, OverrunWarning, PulsePositioner, StickSlipCompensation,
@@ -25,41 +24,11 @@ from plant import PneumaticCylinder
 from precision import BENCHES, SUMMARY_COLUMNS, TS, identified, summary_row
 
 
-def _threshold(jm):
-    """The threshold jump the map's search found (0 before)."""
-    return jm.jump_thr if math.isfinite(jm.jump_thr) else 0.0
+class WithJumpSeenAnywhere(SlewLimitedPolicy):
+    """The dropped rule: the other side takes its smallest jump seen anywhere along the stroke."""
 
-
-class NoBracketPlan(SlewLimitedPolicy):
-    below_smallest = FreePolicy.below_smallest
-
-
-class NoBracketExpectation(SlewLimitedPolicy):
-    expect_in_bracket = FreePolicy.expect_in_bracket
-
-
-class NoColdSearchExpectation(SlewLimitedPolicy):
-    cold_threshold = FreePolicy.cold_threshold
-
-
-class NoThresholdStandIn(SlewLimitedPolicy):
     def stand_ins(self, this, opposite, y, j_min, other):
-        return (j_min or other, other or _threshold(opposite) or opposite.least_anywhere())
-
-
-class NoOtherSidesJumpHere(SlewLimitedPolicy):
-    def stand_ins(self, this, opposite, y, j_min, other):
-        return (j_min or _threshold(this), other or _threshold(opposite) or opposite.least_anywhere())
-
-
-class NoOtherSidesThreshold(SlewLimitedPolicy):
-    def stand_ins(self, this, opposite, y, j_min, other):
-        return (j_min or _threshold(this) or other, other or opposite.least_anywhere())
-
-
-class NoJumpSeenAnywhere(SlewLimitedPolicy):
-    def stand_ins(self, this, opposite, y, j_min, other):
-        return (j_min or _threshold(this) or other, other or _threshold(opposite))
+        return j_min or other, other or opposite.least_anywhere()
 
 
 class NoStandIns(SlewLimitedPolicy):
@@ -110,11 +79,8 @@ SLEW_VARIANTS = {
     "no bracket interpolation in the plan": PulsePositioner(policy=NoBracketPlan),
     "no bracket interpolation in the expectation": PulsePositioner(policy=NoBracketExpectation),
     "no cold expectation from the search": PulsePositioner(policy=NoColdSearchExpectation),
-    "no stand-ins at all": PulsePositioner(policy=NoStandIns),
-    "no threshold jump found elsewhere (this side)": PulsePositioner(policy=NoThresholdStandIn),
-    "no other side's jump seen here (this side)": PulsePositioner(policy=NoOtherSidesJumpHere),
-    "no threshold jump of the other side": PulsePositioner(policy=NoOtherSidesThreshold),
-    "no other side's jump seen anywhere": PulsePositioner(policy=NoJumpSeenAnywhere),
+    "no stand-in (the other side's jump seen here)": PulsePositioner(policy=NoStandIns),
+    "with the other side's jump seen anywhere (dropped)": PulsePositioner(policy=WithJumpSeenAnywhere),
     "no precision check (cross_precision=0)": PulsePositioner(policy=NoPrecisionCheck),
     "cross_precision=0.5": PulsePositioner(cross_precision=0.5),
     "cross_precision=0.85": PulsePositioner(cross_precision=0.85),

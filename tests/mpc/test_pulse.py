@@ -300,21 +300,6 @@ def test_a_cold_map_expects_from_the_threshold_its_failures_reached():
     assert policy(loose).expect(m, a, 150.0) == pytest.approx(tight.jump0 + tight.slope0 * (a - tight.threshold0))
 
 
-def test_the_threshold_jump_found_elsewhere_lets_an_error_below_it_be_crossed_on_purpose():
-    state = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
-    down, up = state.maps[-1.0], state.maps[1.0]
-    down.learn(300.0, 0.10, 0.0, False)
-    down.learn(300.0, 0.11, 0.17, True)            # a breakaway 10 mV above a failure: the threshold
-    assert down.jump_thr == pytest.approx(0.17)
-    up.learn(150.0, 0.42, 2.2, True)               # 150 mm: one big jump upwards, 0.064 mm short
-    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.17))
-    loose = PulsePositioner().new_state(0.04)      # no slew limit: the local rule only
-    loose.maps[-1.0].learn(300.0, 0.10, 0.0, False)
-    loose.maps[-1.0].learn(300.0, 0.11, 0.17, True)
-    loose.maps[1.0].learn(150.0, 0.42, 2.2, True)
-    assert loose.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
-
-
 def drive_one_pulse(state, y, w, wb):
     """Offsets the stage asks for from rest until its pulse has been fired (the piston held)."""
     offsets = []
@@ -401,21 +386,17 @@ def test_a_cold_side_takes_the_other_sides_jump_seen_here_and_crosses():
     assert loose.wanted_jump(0.32, 299.68) == (1.0, pytest.approx(0.32))
 
 
-def test_an_other_side_known_only_elsewhere_lands_the_crossing_with_its_jump_seen_there():
-    # default bench, 150 mm, seed 7: one upward pulse of 2.2 mm left 0.064 mm, below the smallest
-    # upward jump; downwards no jump near 150 mm and no threshold found, but a 0.40 mm jump at
-    # 300 mm: that is the landing the crossing plans with (before: held 0.064 mm away)
+def test_jumps_seen_only_elsewhere_along_the_stroke_do_not_start_a_crossing():
+    # two rules were dropped (docs/pulse.md: they helped only the tuning seeds): the threshold
+    # jump a search found elsewhere and the other side's jump seen anywhere no longer stand in
+    # for a jump seen near the position; only a jump seen there starts a crossing
     state = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
-    state.maps[1.0].learn(150.0, 0.42, 2.2, True)
-    state.maps[-1.0].learn(300.0, 0.20, 0.40, True)
-    assert math.isnan(state.maps[-1.0].jump_thr)
-    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.40))
-    state.maps[-1.0].learn(320.0, 0.30, 0.90, True)       # the smallest one counts
-    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.40))
-    big = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
-    big.maps[1.0].learn(150.0, 0.42, 2.2, True)
-    big.maps[-1.0].learn(300.0, 0.40, 0.80, True)        # beyond capture/4 = 0.75 mm: no crossing
-    assert big.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
+    state.maps[-1.0].learn(300.0, 0.10, 0.0, False)
+    state.maps[-1.0].learn(300.0, 0.11, 0.17, True)      # downwards: the threshold found at 300 mm
+    state.maps[1.0].learn(150.0, 0.42, 2.2, True)         # 150 mm: one big jump upwards, 0.064 mm short
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
+    state.maps[-1.0].learn(155.0, 0.12, 0.17, True)      # a downward jump seen near 150 mm
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.17))
 
 
 def crossing_state(**settings):

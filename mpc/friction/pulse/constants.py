@@ -33,9 +33,6 @@ RESOLVED = 0.01
 #: A plan stays at least this far above the largest failed excess (V): half the resolution.
 ABOVE_FAILURE = 0.5 * RESOLVED
 
-#: A breakaway at most this far above a failed excess found the threshold (V).
-THRESHOLD_FOUND = 2.0 * RESOLVED
-
 #: The threshold search doubles its step per failure in a row at most this many times.
 MAX_DOUBLINGS = 5
 

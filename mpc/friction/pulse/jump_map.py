@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .constants import LOCAL_MM, MAX_DOUBLINGS, MEMORY, THRESHOLD_FOUND
+from .constants import LOCAL_MM, MAX_DOUBLINGS, MEMORY
 from .records import Breakaway, LocalView, Observation
 
 
@@ -33,17 +33,12 @@ class JumpMap:
         The pulses remembered, oldest first (at most :data:`~.constants.MEMORY`).
     fails : int, optional
         Pulses in a row that did not break away.
-    jump_thr : float, optional
-        The jump (mm) of the last breakaway within :data:`~.constants.THRESHOLD_FOUND` above a
-        failed local excess anywhere along the stroke: the threshold jump of this direction
-        found by the search; NaN (default) until then.
     """
 
     k: float
     preload: float
     obs: list[Observation] = field(default_factory=list)
     fails: int = 0
-    jump_thr: float = math.nan
 
     def local(self, y: float) -> LocalView:
         """What the map knows within :data:`~.constants.LOCAL_MM` of ``y`` (mm).
@@ -114,8 +109,6 @@ class JumpMap:
         moved : bool
             Whether the pulse broke the piston away.
         """
-        if moved and a - self.local(y).lo <= THRESHOLD_FOUND:
-            self.jump_thr = max(jump, 0.0)
         self.fails = 0 if moved else self.fails + 1
         self.obs = [o for o in self.obs if abs(o.position - y) > LOCAL_MM or o.moved == moved
                     or (o.excess < a if moved else o.excess > a)]

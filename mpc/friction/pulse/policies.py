@@ -37,10 +37,6 @@ def _midpoint(a: float, b: float) -> float:
     return 0.5 * (a + b)
 
 
-def _finite_or_zero(x: float) -> float:
-    return x if math.isfinite(x) else 0.0
-
-
 class FreePolicy:
     """The pulse stage's policy without a tight slew limit (module docstring).
 
@@ -331,10 +327,9 @@ class SlewLimitedPolicy(FreePolicy):
 
     def stand_ins(self, this: JumpMap, opposite: JumpMap, y: float, j_min: float,
                   other: float) -> tuple[float, float]:
-        """Where a side has no jump seen near ``y``: this side takes the threshold jump its
-        search found elsewhere, then the other side's jump seen here (the friction is the same
-        both ways); the other side takes its threshold jump, then its smallest jump seen
-        anywhere along the stroke.
+        """A side without a jump seen near ``y`` takes the other side's jump seen there (the
+        friction is the same both ways), so an error below it is crossed instead of searched
+        for with failures and unplanned slips.
 
         Parameters
         ----------
@@ -345,8 +340,7 @@ class SlewLimitedPolicy(FreePolicy):
         j_min, other : float
             The smallest jumps seen near ``y`` on this side and the other (mm; 0 for none).
         """
-        return (j_min or _finite_or_zero(this.jump_thr) or other,
-                other or _finite_or_zero(opposite.jump_thr) or opposite.least_anywhere())
+        return j_min or other, other
 
     def blocks_crossing(self, d: float, precision: float) -> bool:
         """A crossing fires only when the error exceeds ``cross_precision`` times the landing
