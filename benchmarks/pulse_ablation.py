@@ -24,6 +24,18 @@ from plant import PneumaticCylinder
 from precision import BENCHES, SUMMARY_COLUMNS, TS, identified, summary_row
 
 
+class NoBracketPlan(SlewLimitedPolicy):
+    below_smallest = FreePolicy.below_smallest
+
+
+class NoBracketExpectation(SlewLimitedPolicy):
+    expect_in_bracket = FreePolicy.expect_in_bracket
+
+
+class NoColdSearchExpectation(SlewLimitedPolicy):
+    cold_threshold = FreePolicy.cold_threshold
+
+
 class WithJumpSeenAnywhere(SlewLimitedPolicy):
     """The dropped rule: the other side takes its smallest jump seen anywhere along the stroke."""
 
