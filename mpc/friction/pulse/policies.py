@@ -11,7 +11,7 @@ command levels of preload and pulse, and when it stops.
   not closed. The policy adds the stopping rule (fire only when the landing is expected closer
   than the piston already is) and the map and crossing rules that keep its expectations from
   stopping the stage early. Each rule is one method, so a rule can be measured by turning it
-  off in a subclass (``benchmarks/precision.py --ablate``; docs/pulse.md has the rules and
+  off in a subclass (``benchmarks/pulse_ablation.py``; docs/pulse.md has the rules and
   their figures).
 
 The stopping rule is the dead band on the error that Armstrong-Hélouvry, Dupont & Canudas de
