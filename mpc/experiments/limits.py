@@ -5,8 +5,8 @@ The clipped unconstrained DMC (eq 21, then :meth:`Constraints.clip_move`) plans 
 brake at once; the slew limit then stops it from braking in time and it runs past the
 stroke bound. The constrained DMC (:class:`~mpc.constrained_dmc.ConstrainedDMC`) knows the
 slew limit over its control horizon and the stroke bound over its prediction horizon and
-starts braking early enough, provided the horizon covers the braking distance (the same QP
-with p = m = 20, 0.2 s, does not quite on the model alone). The stroke rows are tightened by
+starts braking early enough, provided the horizon covers the braking distance (hence the
+demo's longer prediction horizon, ``p = 40``). The stroke rows are tightened by
 the identified model's speed-dependent margins (:func:`mpc.experiments.margins.bench_speed_margins`):
 wide on the fast approach, small at rest beside the bound, so the target stays reachable. When the bound cannot be kept the controller uses the plan of
 least predicted violation (:mod:`mpc.qp.min_violation`); solver trouble goes down the
@@ -30,7 +30,7 @@ from ..constrained_dmc import ClippedDMC, ConstrainedDMC
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..reference import StepReference
-from ..report import Column, Table
+from ..report import Column, Table, figure_or_new, position_command_axes
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
 from .margins import bench_speed_margins
@@ -142,11 +142,8 @@ class LimitsDemoResult:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(9, 6))
-        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        fig = figure_or_new(fig, (9, 6))
+        ax_y, ax_u = position_command_axes(fig, command_label="command u [V]")
         t = self.trajectories[0].t
         ax_y.plot(t, self.trajectories[0].w, "k--", lw=1, label="setpoint")
         ax_y.axhline(self.constraints.y_max, color="tab:red", lw=1, ls=":", label="stroke bound y_max")
@@ -159,11 +156,8 @@ class LimitsDemoResult:
             ls = styles[i % len(styles)]
             ax_y.plot(tr.t, tr.y, lw=1.3 if i == 0 else 1.6, ls=ls, label=label)
             ax_u.plot(tr.t, tr.u, lw=1.0 if i == 0 else 1.3, ls=ls, label=label)
-        ax_y.set_ylabel("position [mm]")
         ax_y.legend(fontsize="small", loc="lower right")
         ax_y.set_title("Where limits matter: large jump, tight slew limit, stroke bound beyond the target")
-        ax_u.set_ylabel("command u [V]")
-        ax_u.set_xlabel("time [s]")
         fig.tight_layout()
         return fig
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mpc import Constraints, SolverNotAvailableError, StepResponse
-from mpc.constrained_dmc import ClippedDMC, ConstrainedDMC
+from mpc.controllers.constrained_dmc import ClippedDMC, ConstrainedDMC
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.qp import HARD_TOL, Solution, SolveStatus, available_backends
 
@@ -138,7 +138,7 @@ def test_hard_limits_that_cannot_be_met_are_counted_and_logged_once_per_decade(c
     plant = integrating_plant(u_ref=5.0, y0=100.0)
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_min=300.0, y_max=500.0, soft_output=False)
     ctl = ConstrainedDMC(plant.model(), 20, 5, 10.0, c, u0=5.0, solver="daqp")
-    with caplog.at_level(logging.WARNING, logger="mpc.constrained_dmc"):
+    with caplog.at_level(logging.WARNING, logger="mpc.controllers.constrained_dmc"):
         us = _loop(ctl, plant, np.full(120, 400.0))
     n = ctl.fallback_causes["infeasible"]
     assert n >= 10 and n == ctl.fallback_count
@@ -387,12 +387,12 @@ def test_clipped_dmc_moves_by_eq_21_when_no_limit_binds_and_takes_its_range_from
     model = stable_plant().model()
     c = Constraints(u_min=-1.0, u_max=10.0, du_max=0.5)
     ctl = ClippedDMC(model, 15, 5, 10.0, c)
-    assert ctl.u_prev == 0.0                               # the documented default u0
+    assert ctl.u_prev == 5.0                               # the documented default u0 (neutral)
     _, K = _gain(model.extended(15), 15, 5, 10.0)
     # at rest with no past moves the free response is the measurement: f = 40 mm everywhere
     first = float(K[0] @ np.full(15, 0.5))
     assert 0.0 < first < 0.5                               # eq 21's move, inside the slew limit
-    assert ctl.step(40.0, 40.5) == pytest.approx(first, abs=1e-12)
+    assert ctl.step(40.0, 40.5) == pytest.approx(5.0 + first, abs=1e-12)
     with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[-1.0, 10.0\]"):
         ClippedDMC(model, 15, 5, 10.0, c, u0=-2.0)
     with pytest.raises(MPCValueError, match=r"^u0 must lie in"):
@@ -449,7 +449,7 @@ def test_constructor_arguments_reach_the_controller_and_its_qp():
     model = integrating_plant().model()
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.3, y_max=500.0)
     ctl = ConstrainedDMC(model, 15, 5, 10.0, c, solver="daqp", N=25, unconstrained_first=False, y_margin=2.0)
-    assert ctl.u_prev == 0.0 and ctl.N == 25 and ctl.solver == "daqp" and ctl.unconstrained_first is False
+    assert ctl.u_prev == 5.0 and ctl.N == 25 and ctl.solver == "daqp" and ctl.unconstrained_first is False
     np.testing.assert_array_equal(ctl.qp.margins, np.full(15, 2.0))
     assert "solver='daqp'" in repr(ctl)
     ctl.reset(7.0)
