@@ -51,17 +51,22 @@ TARGETS = {"default": 0.05, "heavy": 0.2}
 HUNTING_TARGET = 0.05
 
 
+def wrapped(comp, controller):
+    """``controller`` inside the compensation ``comp`` (None: as it is)."""
+    return controller if comp is None else comp.wrap(controller)
+
+
 def controllers(sr, db):
     hold = StickSlipCompensation(db)
     pulse = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
     for name, comp in (("", None), (" + comp.", hold), (" + comp. + pulse", pulse)):
-        yield "paper DMC" + name, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+        yield "paper DMC" + name, wrapped(comp, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     for name, comp in (("", None), (" + comp.", hold), (" + comp. + pulse", pulse)):
-        yield "constrained DMC" + name, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+        yield "constrained DMC" + name, wrapped(comp, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0))
     # the same with a faster slew limit: what the bench's 0.5 V per sample costs the pulse stage
     for name, comp in (("", None), (" + comp. + pulse", pulse)):
         yield ("constrained DMC, 1 V/sample" + name,
-               ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0, compensation=comp))
+               wrapped(comp, ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0)))
 
 
 def identified(prm: CylinderParams, seeds: int, unstick: bool, first: int):
@@ -128,9 +133,9 @@ def compensated(sr, db):
     """The paper DMC and the constrained DMC with each of :data:`COMPENSATIONS`."""
     for label, kwargs in COMPENSATIONS:
         comp = StickSlipCompensation(db, **kwargs)
-        yield "paper DMC + " + label, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+        yield "paper DMC + " + label, wrapped(comp, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
         yield ("constrained DMC + " + label,
-               ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp))
+               wrapped(comp, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0)))
 
 
 def compensation_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
@@ -156,7 +161,7 @@ def plateau_table(seeds: int, unstick: bool = True, first: int = 0) -> Table:
         per_level: dict[float, list] = {}
         for seed, sr, db in identified(prm, seeds, unstick, first):
             comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
-            rec = _Recorder(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp))
+            rec = _Recorder(wrapped(comp, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0)))
             tr = run_closed_loop(rec, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS)
             for a, b in plateau_segments(tr.w):
                 sse = float(np.mean(np.abs(tr.w[b - 50:b] - tr.y[b - 50:b])))

@@ -112,10 +112,10 @@ FREE_VARIANTS = {
 def variants(sr, db):
     for name, pulse in SLEW_VARIANTS.items():
         comp = StickSlipCompensation(db, scale=0.5, pulse=pulse)
-        yield "constrained DMC: " + name, ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+        yield "constrained DMC: " + name, comp.wrap(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0))
     for name, pulse in FREE_VARIANTS.items():
         comp = StickSlipCompensation(db, scale=0.5, pulse=pulse)
-        yield "paper DMC: " + name, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+        yield "paper DMC: " + name, comp.wrap(DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
 
 
 def ablation_table(seeds: int, first: int) -> Table:

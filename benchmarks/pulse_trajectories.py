@@ -34,9 +34,9 @@ def trajectories(seeds: int, first: int = 0):
             sr = identify_plant(PneumaticCylinder(prm), Ts=TS, seed=seed).step_response
             db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=seed)
             comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
-            ctls = (("paper", DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)),
-                    ("constrained", ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)),
-                    ("fast", ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0, compensation=comp)))
+            ctls = (("paper", comp.wrap(DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))),
+                    ("constrained", comp.wrap(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0))),
+                    ("fast", comp.wrap(ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0))))
             for name, ctl in ctls:
                 tr = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS)
                 yield f"{bench}/{seed}/{name}", np.asarray(tr.u), np.asarray(tr.y)

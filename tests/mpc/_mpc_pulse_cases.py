@@ -45,9 +45,9 @@ def run_case(name: str, band) -> tuple[np.ndarray, np.ndarray]:
     params = HEAVY_BENCH if bench == "heavy" else CylinderParams()
     comp = StickSlipCompensation(band if bench == "default" else (3.93, 6.07), pulse=PulsePositioner())
     if policy == "free":
-        ctl = DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+        ctl = comp.wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     else:
-        ctl = ConstrainedDMC(integrating_model(), 20, 5, 80.0, SLEW, solver="daqp", u0=5.0, compensation=comp)
+        ctl = comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, SLEW, solver="daqp", u0=5.0))
     cyl = PneumaticCylinder(params, x0=x0 / 1000.0)
     y, ys, us = x0, [], []
     for _ in range(n):

@@ -53,7 +53,7 @@ def run(ctl, x0_mm, w, n, params=None):
 
 def dmc(band, **pulse):
     comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
-    return DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+    return comp.wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
 
 
 @pytest.mark.parametrize("x0, dw, n", [(250.0, 1.3, 250), (100.0, -2.0, 250), (400.0, 0.12, 250),
@@ -73,15 +73,14 @@ def test_reaches_the_tolerance_from_a_stuck_start_and_stops_pulsing(band, x0, dw
 
 def test_plain_dmc_from_the_same_stuck_start_misses_the_tolerance(band):
     # the independent answer the stage is measured against: the DMC alone does not get there
-    ctl = DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0,
-              compensation=StickSlipCompensation(band))
+    ctl = StickSlipCompensation(band).wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     y, _ = run(ctl, 250.0, 251.3, 250)
     assert np.max(np.abs(251.3 - y[-50:])) > 0.04
 
 
 def test_hands_back_to_the_controller_on_a_new_setpoint_and_takes_over_again(band, bench_model):
     comp = StickSlipCompensation(band, pulse=PulsePositioner())
-    ctl = DMC(bench_model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+    ctl = comp.wrap(DMC(bench_model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     cyl = PneumaticCylinder(x0=0.25)
     y, trace = 250.0, []
     for k in range(700):
@@ -118,7 +117,7 @@ def test_every_hard_limit_is_kept_under_random_targets_slew_limits_and_stroke_li
         w = x0 + float(rng.uniform(-3.0, 3.0))
         c = Constraints(u_min=u_lo, u_max=u_hi, du_max=du_max, y_min=0.0, y_max=max(w, x0) + 0.3)
         comp = StickSlipCompensation(band, pulse=PulsePositioner(max_excess=float(rng.uniform(0.2, 1.0))))
-        ctl = ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+        ctl = comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
         y, u = run(ctl, x0, w, 300)
         du = np.diff(np.r_[5.0, u])
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(y))
@@ -132,7 +131,7 @@ def test_no_pulse_towards_a_stroke_limit_it_could_cross(band):
     # jump (>= jump0, doubled) would reach past it, so the stage holds instead
     c = Constraints(u_min=0.0, u_max=10.0, du_max=10.0, y_min=0.0, y_max=250.6)
     comp = StickSlipCompensation(band, pulse=PulsePositioner(jump0=0.3))
-    ctl = ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+    ctl = comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
     y, _ = run(ctl, 250.0, 250.5, 200)
     assert ctl._comp.fine.total_pulses == 0 and np.max(y) <= 250.6
 
@@ -178,7 +177,7 @@ def test_pulse_must_be_a_pulse_positioner():
 def slew_limited(band, y_max=500.0, **pulse):
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=y_max)   # the bench's slew limit
     comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
-    return ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+    return comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
 
 
 @pytest.mark.parametrize("x0, dw", [(250.0, 0.1), (250.0, 1.3), (100.0, -0.6), (380.0, 0.4), (150.0, -0.08)])
@@ -452,7 +451,7 @@ def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_cross
     default = PulsePositioner().cross_precision
     for cp in (default, 0.0):
         comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner(cross_precision=cp))
-        ctl = ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+        ctl = comp.wrap(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0))
         figures[cp] = run_closed_loop(ctl, PneumaticCylinder(heavy, x0=0.1), paper_reference(), Ts=TS).metrics()
     on, off = figures[default], figures[0.0]
     assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2 and on.du_violations == 0
