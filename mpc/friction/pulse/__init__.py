@@ -16,13 +16,14 @@ through :meth:`mpc.Constraints.clip_move`. docs/pulse.md describes every rule an
 number comes from.
 
 Modules: :mod:`.settings` (:class:`PulsePositioner`), :mod:`.jump_map` (:class:`JumpMap`),
-:mod:`.policies` (:class:`FreePolicy`, :class:`SlewLimitedPolicy`), :mod:`.state`
+:mod:`.policies` (:class:`FreePolicy`), :mod:`.slew_limited` (:class:`SlewLimitedPolicy`), :mod:`.state`
 (:class:`PulseState`), :mod:`.records` (the named records) and :mod:`.constants`.
 """
 
 from .constants import LOCAL_MM, MEMORY, PRECISION_MEMORY, PRELOAD_MAX, RESOLVED, SLEW_JUMP0, SLEW_SLOPE0
 from .jump_map import JumpMap
-from .policies import FreePolicy, SlewLimitedPolicy
+from .policies import FreePolicy
+from .slew_limited import SlewLimitedPolicy
 from .records import Breakaway, InFlight, LocalView, Observation
 from .settings import PulsePositioner
 from .state import Phase, PulseState, Stop

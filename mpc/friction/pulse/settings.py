@@ -58,14 +58,14 @@ class PulsePositioner:
         Pulses per setpoint at most (``>= 1``); then the stage holds. Default 20.
     margin : float, optional
         The stopping rule (:meth:`SlewLimitedPolicy.worth_firing
-        <mpc.friction.pulse.policies.SlewLimitedPolicy.worth_firing>`): a pulse fires only when
+        <mpc.friction.pulse.slew_limited.SlewLimitedPolicy.worth_firing>`): a pulse fires only when
         its expected landing error is below the current error by at least this (mm, ``>= 0``).
         Default 0.01.
     max_worse : int, optional
         Under the stopping rule, hold for good after this many breakaways per setpoint that
         ended farther from it than they started (unplanned; ``>= 1``). Default 2.
     stop_rule : bool or None, optional
-        Use the stopping rule (the :class:`~mpc.friction.pulse.policies.SlewLimitedPolicy`);
+        Use the stopping rule (the :class:`~mpc.friction.pulse.slew_limited.SlewLimitedPolicy`);
         None (default) uses it only under a tight slew limit (:meth:`tight`), with the priors
         :data:`~mpc.friction.pulse.constants.SLEW_JUMP0` and
         :data:`~mpc.friction.pulse.constants.SLEW_SLOPE0` in place of ``jump0`` and ``slope0``

@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING, Callable
 
 from .constants import CROSSING_REACH, PRECISION_MEMORY, PRELOAD_STEP, RELEASE, REST_MM, STROKE_SAFETY
 from .jump_map import JumpMap
-from .policies import FreePolicy, SlewLimitedPolicy
+from .policies import FreePolicy
+from .slew_limited import SlewLimitedPolicy
 from .records import InFlight
 
 if TYPE_CHECKING:
