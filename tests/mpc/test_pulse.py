@@ -53,7 +53,7 @@ def run(ctl, x0_mm, w, n, params=None):
 
 def dmc(band, **pulse):
     comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
-    return DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+    return comp.wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
 
 
 @pytest.mark.parametrize("x0, dw, n", [(250.0, 1.3, 250), (100.0, -2.0, 250), (400.0, 0.12, 250),
@@ -73,15 +73,14 @@ def test_reaches_the_tolerance_from_a_stuck_start_and_stops_pulsing(band, x0, dw
 
 def test_plain_dmc_from_the_same_stuck_start_misses_the_tolerance(band):
     # the independent answer the stage is measured against: the DMC alone does not get there
-    ctl = DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0,
-              compensation=StickSlipCompensation(band))
+    ctl = StickSlipCompensation(band).wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     y, _ = run(ctl, 250.0, 251.3, 250)
     assert np.max(np.abs(251.3 - y[-50:])) > 0.04
 
 
 def test_hands_back_to_the_controller_on_a_new_setpoint_and_takes_over_again(band, bench_model):
     comp = StickSlipCompensation(band, pulse=PulsePositioner())
-    ctl = DMC(bench_model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
+    ctl = comp.wrap(DMC(bench_model, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     cyl = PneumaticCylinder(x0=0.25)
     y, trace = 250.0, []
     for k in range(700):
@@ -118,7 +117,7 @@ def test_every_hard_limit_is_kept_under_random_targets_slew_limits_and_stroke_li
         w = x0 + float(rng.uniform(-3.0, 3.0))
         c = Constraints(u_min=u_lo, u_max=u_hi, du_max=du_max, y_min=0.0, y_max=max(w, x0) + 0.3)
         comp = StickSlipCompensation(band, pulse=PulsePositioner(max_excess=float(rng.uniform(0.2, 1.0))))
-        ctl = ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+        ctl = comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
         y, u = run(ctl, x0, w, 300)
         du = np.diff(np.r_[5.0, u])
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(y))
@@ -132,7 +131,7 @@ def test_no_pulse_towards_a_stroke_limit_it_could_cross(band):
     # jump (>= jump0, doubled) would reach past it, so the stage holds instead
     c = Constraints(u_min=0.0, u_max=10.0, du_max=10.0, y_min=0.0, y_max=250.6)
     comp = StickSlipCompensation(band, pulse=PulsePositioner(jump0=0.3))
-    ctl = ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+    ctl = comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
     y, _ = run(ctl, 250.0, 250.5, 200)
     assert ctl._comp.fine.total_pulses == 0 and np.max(y) <= 250.6
 
@@ -178,7 +177,7 @@ def test_pulse_must_be_a_pulse_positioner():
 def slew_limited(band, y_max=500.0, **pulse):
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=y_max)   # the bench's slew limit
     comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
-    return ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0, compensation=comp)
+    return comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
 
 
 @pytest.mark.parametrize("x0, dw", [(250.0, 0.1), (250.0, 1.3), (100.0, -0.6), (380.0, 0.4), (150.0, -0.08)])
@@ -300,21 +299,6 @@ def test_a_cold_map_expects_from_the_threshold_its_failures_reached():
     assert policy(loose).expect(m, a, 150.0) == pytest.approx(tight.jump0 + tight.slope0 * (a - tight.threshold0))
 
 
-def test_the_threshold_jump_found_elsewhere_lets_an_error_below_it_be_crossed_on_purpose():
-    state = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
-    down, up = state.maps[-1.0], state.maps[1.0]
-    down.learn(300.0, 0.10, 0.0, False)
-    down.learn(300.0, 0.11, 0.17, True)            # a breakaway 10 mV above a failure: the threshold
-    assert down.jump_thr == pytest.approx(0.17)
-    up.learn(150.0, 0.42, 2.2, True)               # 150 mm: one big jump upwards, 0.064 mm short
-    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.17))
-    loose = PulsePositioner().new_state(0.04)      # no slew limit: the local rule only
-    loose.maps[-1.0].learn(300.0, 0.10, 0.0, False)
-    loose.maps[-1.0].learn(300.0, 0.11, 0.17, True)
-    loose.maps[1.0].learn(150.0, 0.42, 2.2, True)
-    assert loose.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
-
-
 def drive_one_pulse(state, y, w, wb):
     """Offsets the stage asks for from rest until its pulse has been fired (the piston held)."""
     offsets = []
@@ -401,21 +385,17 @@ def test_a_cold_side_takes_the_other_sides_jump_seen_here_and_crosses():
     assert loose.wanted_jump(0.32, 299.68) == (1.0, pytest.approx(0.32))
 
 
-def test_an_other_side_known_only_elsewhere_lands_the_crossing_with_its_jump_seen_there():
-    # default bench, 150 mm, seed 7: one upward pulse of 2.2 mm left 0.064 mm, below the smallest
-    # upward jump; downwards no jump near 150 mm and no threshold found, but a 0.40 mm jump at
-    # 300 mm: that is the landing the crossing plans with (before: held 0.064 mm away)
+def test_jumps_seen_only_elsewhere_along_the_stroke_do_not_start_a_crossing():
+    # two rules were dropped (docs/pulse.md: they helped only the tuning seeds): the threshold
+    # jump a search found elsewhere and the other side's jump seen anywhere no longer stand in
+    # for a jump seen near the position; only a jump seen there starts a crossing
     state = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
-    state.maps[1.0].learn(150.0, 0.42, 2.2, True)
-    state.maps[-1.0].learn(300.0, 0.20, 0.40, True)
-    assert math.isnan(state.maps[-1.0].jump_thr)
-    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.40))
-    state.maps[-1.0].learn(320.0, 0.30, 0.90, True)       # the smallest one counts
-    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.40))
-    big = PulsePositioner().new_state(0.04, du=0.5, w=0.715)
-    big.maps[1.0].learn(150.0, 0.42, 2.2, True)
-    big.maps[-1.0].learn(300.0, 0.40, 0.80, True)        # beyond capture/4 = 0.75 mm: no crossing
-    assert big.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
+    state.maps[-1.0].learn(300.0, 0.10, 0.0, False)
+    state.maps[-1.0].learn(300.0, 0.11, 0.17, True)      # downwards: the threshold found at 300 mm
+    state.maps[1.0].learn(150.0, 0.42, 2.2, True)         # 150 mm: one big jump upwards, 0.064 mm short
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064))
+    state.maps[-1.0].learn(155.0, 0.12, 0.17, True)      # a downward jump seen near 150 mm
+    assert state.wanted_jump(0.064, 149.936) == (1.0, pytest.approx(0.064 + 0.17))
 
 
 def crossing_state(**settings):
@@ -471,7 +451,7 @@ def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_cross
     default = PulsePositioner().cross_precision
     for cp in (default, 0.0):
         comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner(cross_precision=cp))
-        ctl = ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp)
+        ctl = comp.wrap(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0))
         figures[cp] = run_closed_loop(ctl, PneumaticCylinder(heavy, x0=0.1), paper_reference(), Ts=TS).metrics()
     on, off = figures[default], figures[0.0]
     assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2 and on.du_violations == 0
