@@ -57,7 +57,7 @@ def wrapped(comp, controller):
 
 
 def controllers(sr, db):
-    hold = StickSlipCompensation(db)
+    hold = StickSlipCompensation(db, scale=1.0, pulse=None)
     pulse = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner())
     for name, comp in (("", None), (" + comp.", hold), (" + comp. + pulse", pulse)):
         yield "paper DMC" + name, wrapped(comp, DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
@@ -120,13 +120,13 @@ def closed_loop_table(seeds: int, unstick: bool = True, first: int = 0) -> Table
 
 
 #: The compensations compared for issue 26 (which one should be the default).
-COMPENSATIONS = (("StickSlipCompensation(band)", {}),
-                 ("StickSlipCompensation(band, scale=0.5)", dict(scale=0.5)),
-                 ("StickSlipCompensation(band, pulse=PulsePositioner())", dict(pulse=PulsePositioner())),
+COMPENSATIONS = (("StickSlipCompensation(band, scale=1.0, pulse=None)", dict(scale=1.0, pulse=None)),
+                 ("StickSlipCompensation(band, scale=0.5, pulse=None)", dict(scale=0.5, pulse=None)),
+                 ("StickSlipCompensation(band, scale=1.0, pulse=PulsePositioner())",
+                  dict(scale=1.0, pulse=PulsePositioner())),
                  ("StickSlipCompensation(band, scale=0.75, pulse=PulsePositioner())",
                   dict(scale=0.75, pulse=PulsePositioner())),
-                 ("StickSlipCompensation(band, scale=0.5, pulse=PulsePositioner())",
-                  dict(scale=0.5, pulse=PulsePositioner())))
+                 ("StickSlipCompensation(band) (the default: scale=0.5, pulse=PulsePositioner())", {}))
 
 
 def compensated(sr, db):

@@ -74,7 +74,10 @@ from ..protocol import Controller, CountsFallbacks, PredictsOutput, TwoPhaseCont
 from .pulse import PulsePositioner
 from .state import CompensationState
 
-__all__ = ["StickSlipCompensation", "CompensatedController", "CompensationState"]
+__all__ = ["StickSlipCompensation", "CompensatedController", "CompensationState", "DEFAULT_PULSE"]
+
+#: The pulse stage of the default compensation (its default settings).
+DEFAULT_PULSE = PulsePositioner()
 
 
 @dataclass(frozen=True)
@@ -102,7 +105,8 @@ class StickSlipCompensation:
         medians. Default True.
     scale : float, optional
         Fraction of the band the inverse adds (``0 < scale <= 1.5``); below 1 leaves margin
-        against an over-estimated band. Default 1.0.
+        against an over-estimated band. Default 0.5: with the pulse stage the configuration
+        that reaches the precision targets (``docs/pulse.md``); 1.0 adds the whole band.
     rest_mm : float, optional
         A sample-to-sample change at most this counts as at rest (mm, ``>= 0``; above the
         sensor's resolution and noise). Default 0.002.
@@ -112,7 +116,8 @@ class StickSlipCompensation:
     pulse : PulsePositioner or None, optional
         Fine positioning by breakaway pulses (:mod:`mpc.friction.pulse`) once the piston rests near
         the setpoint; it replaces the hold band (it holds within its tolerance, ``hold`` by
-        default). None (default): the hold band alone.
+        default). Default ``PulsePositioner()``, the configuration that reaches the precision
+        targets (``docs/pulse.md``); None: the hold band alone.
     """
 
     dead_band: Any
@@ -121,10 +126,10 @@ class StickSlipCompensation:
     blend: float = 0.05
     coulomb: float | None = None
     position_dependent: bool = True
-    scale: float = 1.0
+    scale: float = 0.5
     rest_mm: float = 0.002
     du_max: float | None = None
-    pulse: PulsePositioner | None = None
+    pulse: PulsePositioner | None = DEFAULT_PULSE
     _band: DeadBand = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -263,7 +268,8 @@ class StickSlipCompensation:
             limits = Constraints(u_min=limits.u_min, u_max=limits.u_max, du_max=self.du_max,
                                  y_min=limits.y_min, y_max=limits.y_max)
         fine = None if self.pulse is None else self.pulse.new_state(
-            self.hold, limits.y_min, limits.y_max, du=min(-limits.du_min, limits.du_max), w=max(self._band.widths))
+            self.hold, limits.y_min, limits.y_max, du=min(-limits.du_min, limits.du_max), w=max(self._band.widths),
+            rest_mm=self.rest_mm)
         return CompensationState(self, limits, float(u0), fine)
 
     def wrap(self, controller: Controller) -> "Controller":

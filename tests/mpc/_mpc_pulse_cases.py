@@ -43,7 +43,7 @@ def run_case(name: str, band) -> tuple[np.ndarray, np.ndarray]:
     """``(u, y)`` of one case; ``band`` is :func:`default_band` (the heavy case uses a pair)."""
     policy, bench, x0, w, n = CASES[name]
     params = HEAVY_BENCH if bench == "heavy" else CylinderParams()
-    comp = StickSlipCompensation(band if bench == "default" else (3.93, 6.07), pulse=PulsePositioner())
+    comp = StickSlipCompensation(band if bench == "default" else (3.93, 6.07), scale=1.0, pulse=PulsePositioner())
     if policy == "free":
         ctl = comp.wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     else:

@@ -25,7 +25,7 @@ def integrating_model(gain=0.5, N=60):
 
 @pytest.mark.parametrize("coulomb", [None, 0.4])
 def test_forward_inverts_the_inverse_exactly_and_the_map_is_continuous_and_monotone(coulomb):
-    comp = StickSlipCompensation(BAND, coulomb=coulomb)
+    comp = StickSlipCompensation(BAND, coulomb=coulomb, scale=1.0, pulse=None)
     for y in (50.0, 100.0, 200.0, 300.0, 400.0):
         for moving in (0.0, 1.0, -1.0):
             d = np.linspace(-3, 3, 6001)
@@ -36,11 +36,11 @@ def test_forward_inverts_the_inverse_exactly_and_the_map_is_continuous_and_monot
     # at rest the inverse adds the band's side at the position, interpolated
     assert comp.inverse(0.5, 200.0, 0.0) == pytest.approx(0.5 + 0.9)
     assert comp.inverse(-0.5, 300.0, 0.0) == pytest.approx(-0.5 - 1.0)
-    assert StickSlipCompensation(BAND, position_dependent=False).inverse(0.5, 300.0, 0.0) == pytest.approx(1.3)
+    assert StickSlipCompensation(BAND, position_dependent=False, scale=1.0).inverse(0.5, 300.0, 0.0) == pytest.approx(1.3)
 
 
 def test_hold_sets_neutral_and_asks_the_controller_nothing_until_release():
-    comp = StickSlipCompensation(BAND, hold=0.05, release=0.2)
+    comp = StickSlipCompensation(BAND, hold=0.05, release=0.2, scale=1.0, pulse=None)
     st = comp.new_state(5.0, 0.0, 10.0)
     calls = []
 
@@ -79,7 +79,7 @@ def test_compensated_command_obeys_voltage_and_slew_with_hostile_requests():
 
 
 def test_dmc_history_records_the_model_command_of_the_applied_one():
-    comp = StickSlipCompensation(BAND, du_max=0.5)
+    comp = StickSlipCompensation(BAND, du_max=0.5, scale=1.0, pulse=None)
     dmc = DMC(integrating_model(), p=20, m=5, lam=1.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp)
     y = 100.0
     for k in range(30):

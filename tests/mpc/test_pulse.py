@@ -52,7 +52,7 @@ def run(ctl, x0_mm, w, n, params=None):
 
 
 def dmc(band, **pulse):
-    comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
+    comp = StickSlipCompensation(band, scale=1.0, pulse=PulsePositioner(**pulse))
     return comp.wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
 
 
@@ -73,7 +73,8 @@ def test_reaches_the_tolerance_from_a_stuck_start_and_stops_pulsing(band, x0, dw
 
 def test_plain_dmc_from_the_same_stuck_start_misses_the_tolerance(band):
     # the independent answer the stage is measured against: the DMC alone does not get there
-    ctl = StickSlipCompensation(band).wrap(DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
+    ctl = StickSlipCompensation(band, scale=1.0, pulse=None).wrap(
+        DMC(integrating_model(), 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
     y, _ = run(ctl, 250.0, 251.3, 250)
     assert np.max(np.abs(251.3 - y[-50:])) > 0.04
 
@@ -176,7 +177,7 @@ def test_pulse_must_be_a_pulse_positioner():
 
 def slew_limited(band, y_max=500.0, **pulse):
     c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=y_max)   # the bench's slew limit
-    comp = StickSlipCompensation(band, pulse=PulsePositioner(**pulse))
+    comp = StickSlipCompensation(band, scale=1.0, pulse=PulsePositioner(**pulse))
     return comp.wrap(ConstrainedDMC(integrating_model(), 20, 5, 80.0, c, solver="daqp", u0=5.0))
 
 
