@@ -27,6 +27,7 @@ MOVED: dict[str, str] = {
     "mpc.pd": "mpc.controllers.pd",
     "mpc.self_tuning": "mpc.controllers.self_tuning",
     "mpc.pulse": "mpc.friction.pulse",
+    "mpc.cli_opcua": "mpc.cli.opcua",
 }
 
 
