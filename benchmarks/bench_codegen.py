@@ -50,7 +50,7 @@ from mpc.codegen import CompiledController, build, generate
 from mpc.codegen.equivalence import compare, record_loop
 from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
                                               _LinearPlant)
-from mpc.reference import StepReference
+from mpc.loop.reference import StepReference
 from mpc.report import Column, Table
 
 TS = 0.01

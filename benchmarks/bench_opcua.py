@@ -41,7 +41,7 @@ from identification import identify_plant
 from link.opcua import ClientSettings, Pki
 from mpc.experiments.hil import make_controller, run_hil
 from mpc.experiments.opcua import run_over_opcua
-from mpc.reference import PAPER_LEVELS_MM, paper_reference
+from mpc.loop.reference import PAPER_LEVELS_MM, paper_reference
 from mpc.report import Column, Table
 from plant import CylinderParams, PneumaticCylinder
 

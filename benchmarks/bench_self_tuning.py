@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 from identification import identify_plant  # noqa: E402
 from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, SelfTuningDMC  # noqa: E402
 from mpc.experiments.adaptation import DMC_TUNING, _repeated, _run, changed_params  # noqa: E402
-from mpc.reference import paper_reference  # noqa: E402
+from mpc.loop.reference import paper_reference  # noqa: E402
 from plant import CylinderParams, PneumaticCylinder  # noqa: E402
 
 

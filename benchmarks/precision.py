@@ -39,7 +39,7 @@ import numpy as np
 from identification import estimate_dead_band, identify_plant
 from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, Constraints, OverrunWarning, PulsePositioner, StickSlipCompensation, paper_reference,
                  run_closed_loop)
-from mpc.metrics import plateau_segments
+from mpc.loop.metrics import plateau_segments
 from mpc.report import Column, Table, number
 from plant import HEAVY_BENCH as HEAVY, CylinderParams, PneumaticCylinder
 

@@ -11,24 +11,25 @@ imports nothing of ``mpc``) and is re-exported here. The orchestration of whole 
 from . import _moved
 from .friction import CompensatedController, StickSlipCompensation
 from .friction.pulse import PulsePositioner
-from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
+from .loop.closed_loop import OverrunWarning, Trajectory, run_closed_loop
 from .controllers.constrained_dmc import ClippedDMC, ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, NEUTRAL_COMMAND, Constraints, JointLimits, supply_limit
 from .controllers.dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
-from .measurement import BadMeasurementError, MeasurementGuard, Plausibility
+from .loop.guards import MeasurementGuard
+from .plausibility import BadMeasurementError, Plausibility
 from .measurement_guard import LinkGuard
-from .metrics import Metrics, compute_metrics
+from .loop.metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
-from .multi_axis_loop import MultiAxisTrajectory
-from .multivariable import ConstrainedMultivariableDMC, MultivariableDMC
-from .path_feedforward import PathFeedforward
-from .paths import CircleReference, SineReference
+from .loop.multi_axis import MultiAxisTrajectory
+from .controllers.multivariable import ConstrainedMultivariableDMC, MultivariableDMC
+from .friction.path_feedforward import PathFeedforward
+from .loop.paths import CircleReference, SineReference
 from .controllers.pd import PD
-from .presets import PAPER_TUNING, DMCTuning, make_controller
+from .loop.presets import PAPER_TUNING, DMCTuning, make_controller
 from .protocol import Controller, MeasuredPlant, Plant
 from .qp import QPProblem, Solution, available_backends
-from .reference import StepReference, paper_reference
+from .loop.reference import StepReference, paper_reference
 from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
 from .controllers.self_tuning import SelfTuningDMC
 from .step_response import StepResponse

@@ -19,8 +19,9 @@ from typing import Sequence
 
 __all__ = ["MOVED", "install"]
 
-#: old module path -> new module path
-MOVED: dict[str, str] = {
+#: old module path -> new module path (a tuple: a module split in several; the old path then
+#: gets a module holding the public names, ``__all__``, of each)
+MOVED: dict[str, str | tuple[str, ...]] = {
     "mpc.compensation": "mpc.friction.compensation",
     "mpc.dmc": "mpc.controllers.dmc",
     "mpc.constrained_dmc": "mpc.controllers.constrained_dmc",
@@ -28,6 +29,17 @@ MOVED: dict[str, str] = {
     "mpc.self_tuning": "mpc.controllers.self_tuning",
     "mpc.pulse": "mpc.friction.pulse",
     "mpc.cli_opcua": "mpc.cli.opcua",
+    "mpc.closed_loop": "mpc.loop.closed_loop",
+    "mpc.multi_axis_loop": "mpc.loop.multi_axis",
+    "mpc.participants": "mpc.loop.participants",
+    "mpc.metrics": "mpc.loop.metrics",
+    "mpc.reference": "mpc.loop.reference",
+    "mpc.paths": "mpc.loop.paths",
+    "mpc.heap": "mpc.loop.heap",
+    "mpc.presets": "mpc.loop.presets",
+    "mpc.path_feedforward": "mpc.friction.path_feedforward",
+    "mpc.multivariable": "mpc.controllers.multivariable",
+    "mpc.measurement": ("mpc.plausibility", "mpc.loop.guards"),
 }
 
 
@@ -35,7 +47,7 @@ class _Alias(importlib.abc.Loader):
     """Loads an old name as the module at its new home (``sys.modules`` gets the new module
     object, which the import system returns)."""
 
-    def __init__(self, new: str) -> None:
+    def __init__(self, new: str | tuple[str, ...]) -> None:
         self.new = new
 
     def create_module(self, spec: importlib.machinery.ModuleSpec) -> None:
@@ -43,10 +55,21 @@ class _Alias(importlib.abc.Loader):
         return None
 
     def exec_module(self, module: ModuleType) -> None:
-        """Warn, import the new module and put it in the old name's place."""
-        warnings.warn(f"{module.__name__} moved to {self.new}; the old path is kept one release",
+        """Warn, import the new module and put it in the old name's place (a split module:
+        fill the placeholder with the public names of its parts)."""
+        where = self.new if isinstance(self.new, str) else " and ".join(self.new)
+        warnings.warn(f"{module.__name__} moved to {where}; the old path is kept one release",
                       DeprecationWarning, stacklevel=2)
-        sys.modules[module.__name__] = importlib.import_module(self.new)
+        if isinstance(self.new, str):
+            sys.modules[module.__name__] = importlib.import_module(self.new)
+            return
+        names: list[str] = []
+        for part in self.new:
+            new = importlib.import_module(part)
+            for name in new.__all__:
+                setattr(module, name, getattr(new, name))
+            names.extend(new.__all__)
+        module.__all__ = names
 
 
 class _MovedFinder(importlib.abc.MetaPathFinder):

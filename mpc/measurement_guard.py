@@ -2,11 +2,11 @@
 :class:`LinkGuard`.
 
 A lost, late or invalid sample never reaches the controller. Invalid is judged by the rule
-of the in-process loop, :class:`mpc.measurement.Plausibility` (NaN, infinite, outside the
+of the in-process loop, :class:`mpc.plausibility.Plausibility` (NaN, infinite, outside the
 range, or a jump no piston can make from the last valid sample; the controller's own rule,
-:func:`mpc.measurement.plausibility_of`). In its place the guard gives an estimate, counts
+:func:`mpc.plausibility.plausibility_of`). In its place the guard gives an estimate, counts
 the substitution and tells the controller (``note_bad_sample()``), as
-:class:`mpc.measurement.MeasurementGuard` does for the in-process loop:
+:class:`mpc.plausibility.MeasurementGuard` does for the in-process loop:
 
 * controllers of the DMC family (anything with ``free_response``, ``du_past`` and a
   step-response ``model``): the model's one-step prediction of ``y(t)``, i.e. the free
@@ -14,7 +14,7 @@ the substitution and tells the controller (``note_bad_sample()``), as
   model, with the disturbance of ``t − 1`` held, eq 13) plus the effect ``g₁·Δu(t−1)`` of
   the move applied at ``t − 1``. This is the prediction the controller itself made: for an
   integrating model it carries the measured increment ``y(t−1) − y(t−2)`` forward, where
-  ``DMC.predict_output`` (used by :class:`mpc.measurement.MeasurementGuard` in process)
+  ``DMC.predict_output`` (used by :class:`mpc.plausibility.MeasurementGuard` in process)
   holds the position disturbance instead; on a link, where several samples in a row may
   be lost, the controller's own free response is the consistent choice;
 * any other controller: the last value it was given (hold).
@@ -31,7 +31,7 @@ from typing import Any
 
 from ._validation import check_positive_int
 from .errors import MPCValueError
-from .measurement import note_bad_sample, plausibility_of
+from .plausibility import note_bad_sample, plausibility_of
 
 __all__ = ["LinkGuard"]
 
@@ -53,7 +53,7 @@ class LinkGuard:
         Consecutive bad samples that trip the guard, ``>= 1``. Default 10.
     y_range : (float, float) or None, optional
         Plausible measurements (mm); a value outside is invalid. Default None: the range of
-        the controller's rule (:func:`mpc.measurement.plausibility_of`).
+        the controller's rule (:func:`mpc.plausibility.plausibility_of`).
 
     Attributes
     ----------

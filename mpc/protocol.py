@@ -155,7 +155,7 @@ class JudgesMeasurements(Protocol):
 
     @property
     def plausibility(self) -> Any:
-        """The rule (a :class:`mpc.measurement.Plausibility`)."""
+        """The rule (a :class:`mpc.plausibility.Plausibility`)."""
         ...
 
 

@@ -56,9 +56,9 @@ import numpy as np
 from plant.hil_protocol import (DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status,
                                 check_link_period, check_link_samples)
 
-from .heap import frozen_heap
+from .loop.heap import frozen_heap
 from ._validation import check_positive_int, check_real
-from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
+from .loop.closed_loop import Trajectory, _reference_sampler, _resolve_duration
 from .errors import MPCTypeError, MPCValueError
 from .measurement_guard import LinkGuard
 
@@ -452,7 +452,7 @@ def run_link(
     guard = LinkGuard(controller, max_losses=max_losses, y_range=y_range)
     u_init = check_real("u_init", getattr(controller, "u_prev", getattr(controller, "u0", u_safe)))
     link.connect(connect_timeout)
-    with frozen_heap():   # no full collection of the whole heap inside the loop (mpc.heap)
+    with frozen_heap():   # no full collection of the whole heap inside the loop (mpc.loop.heap)
         rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
     for _ in range(3):                          # UDP: say it more than once
         link.send(Kind.BYE)

@@ -506,7 +506,7 @@ short identification experiments.
 from IPython.display import Markdown, display
 from mpc.experiments import PAPER_BEST, PAPER_WORST, Scatter, paper_trials, probability_beats, robust_tuning, run_sweep
 from mpc.experiments.sweep_report import plot_heatmaps, plot_rank_distribution, rank_table
-from mpc.reference import paper_reference
+from mpc.loop.reference import paper_reference
 
 fast = dict(reference=paper_reference(plateau=1.5), identify_kwargs={"n": 1000}, workers=0)
 ideal = run_sweep(paper_trials(), None, seeds=3, **fast).to_frame()

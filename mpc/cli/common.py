@@ -10,7 +10,7 @@ from typing import Any
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
-from ..reference import PAPER_LEVELS_MM, paper_reference
+from ..loop.reference import PAPER_LEVELS_MM, paper_reference
 from ..report import writable_folder
 from .progress import Progress
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..closed_loop import run_closed_loop
+from ..loop.closed_loop import run_closed_loop
 
 __all__ = ["PYTHON_ONLY_PATHS", "Comparison", "Recording", "compare", "record_loop", "replay"]
 

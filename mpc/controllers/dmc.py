@@ -47,8 +47,8 @@ from .._validation import check_applied, check_horizon, check_nonneg, check_real
 from .._compat import AcceptsCompensation
 from ..constraints import Constraints, command_limits, initial_command
 from ..errors import MPCTypeError, MPCValueError
-from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
-from ..multivariable import is_multivariable, multivariable_controller
+from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from .multivariable import is_multivariable, multivariable_controller
 from ..step_response import StepResponse
 
 _Y_LO, _Y_HI = PLAUSIBLE_RANGE_MM
@@ -242,7 +242,7 @@ class DMC(AcceptsCompensation):
 
     def __new__(cls, model: Any = None, *args: Any, **kwargs: Any) -> Any:
         """A model of several inputs or outputs gets the multivariable controller
-        (:func:`mpc.multivariable.multivariable_controller`, issue 28)."""
+        (:func:`mpc.controllers.multivariable.multivariable_controller`, issue 28)."""
         if is_multivariable(model):
             return multivariable_controller(cls, model, *args, **kwargs)
         return super().__new__(cls, model, *args, **kwargs)
@@ -426,7 +426,7 @@ class DMC(AcceptsCompensation):
     @property
     def plausibility(self) -> Plausibility:
         """The rule the loop's guards judge this controller's measurements by
-        (:meth:`mpc.measurement.Plausibility.from_model`): the largest jump the model can
+        (:meth:`mpc.plausibility.Plausibility.from_model`): the largest jump the model can
         make per sample with commands in ``[u_min, u_max]``; no jump bound when the range
         is unbounded."""
         cached = getattr(self, "_plausibility", None)
@@ -566,8 +566,8 @@ class DMC(AcceptsCompensation):
         ----------
         y : float
             Measured output at this sample (mm), finite and within
-            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
-            :class:`~mpc.measurement.BadMeasurementError` (a ``ValueError``) and the state
+            :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
+            :class:`~mpc.plausibility.BadMeasurementError` (a ``ValueError``) and the state
             is unchanged. A measurement that far outside any stroke is a unit mistake or a
             sensor glitch, not a position to act on; :func:`mpc.run_closed_loop` counts
             such samples and steps the controller with :meth:`predict_output` instead.

@@ -18,7 +18,7 @@ from .._compat import AcceptsCompensation
 from .._validation import LOOP_PERIOD_RANGE, check_applied, check_nonneg, check_period, check_real
 from ..constraints import Constraints, command_limits, initial_command
 from ..errors import MPCTypeError, MPCValueError
-from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 
 __all__ = ["PD"]
 
@@ -50,7 +50,7 @@ class PD(AcceptsCompensation):
         offset ``u − u0`` from its bias is the model offset of the dead-band inverse).
     plausibility : Plausibility or None, optional
         The rule the loop's guards judge the measurements by
-        (:class:`mpc.measurement.Plausibility`); default None: the default bench's,
+        (:class:`mpc.plausibility.Plausibility`); default None: the default bench's,
         ``Plausibility.from_bench(CylinderParams(), Ts)`` (its stroke and top speed). Give
         ``Plausibility.from_bench(params, Ts)`` for another bench.
     constraints : Constraints or None, optional
@@ -152,8 +152,8 @@ class PD(AcceptsCompensation):
         ----------
         y : float
             Measured position [mm], finite and within
-            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
-            :class:`~mpc.measurement.BadMeasurementError` (a ``ValueError``), as
+            :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM` (±1e5 mm); otherwise
+            :class:`~mpc.plausibility.BadMeasurementError` (a ``ValueError``), as
             :meth:`mpc.DMC.step`.
         w : float or array_like
             Setpoint [mm]: a finite scalar, or a non-empty setpoint window (as passed to

@@ -23,7 +23,7 @@ controller steps on its own prediction, the estimator learns nothing from it
 (``RecursiveARX.update(..., trusted=False)``), and no model is swapped in while the swap
 test's record holds it. The jump bound needs a bounded command range (``u_min``/``u_max``
 or ``constraints``; the bench's is 0-10 V): with the default unbounded one only the range
-check of :data:`mpc.measurement.PLAUSIBLE_RANGE_MM` applies.
+check of :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM` applies.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from .constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
 from .dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
-from ..measurement import Plausibility
+from ..plausibility import Plausibility
 from ..protocol import CountsFallbacks
 from ..step_response import StepResponse
 
@@ -312,7 +312,7 @@ class SelfTuningDMC:
 
     @property
     def plausibility(self) -> Plausibility:
-        """The rule of the initial model (:meth:`mpc.measurement.Plausibility.from_model`),
+        """The rule of the initial model (:meth:`mpc.plausibility.Plausibility.from_model`),
         by which this controller and the loop's guards judge the measurements."""
         return self._rule
 

@@ -29,14 +29,14 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import MAX_COUNT, check_int_in_range
-from ..closed_loop import Trajectory, run_closed_loop
+from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
 from ..errors import MPCTypeError
-from ..metrics import Metrics, compute_metrics
+from ..loop.metrics import Metrics, compute_metrics
 from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
-from ..presets import make_controller
-from ..reference import StepReference, paper_reference
+from ..loop.presets import make_controller
+from ..loop.reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
 from ..controllers.self_tuning import SelfTuningDMC
 from ..step_response import StepResponse

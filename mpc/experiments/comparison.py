@@ -41,14 +41,14 @@ from identification import estimate_dead_band, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_positive, check_positive_int, check_run_length
-from ..closed_loop import Trajectory, run_closed_loop
+from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCTypeError
 from ..friction import StickSlipCompensation
 from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from ..nmpc.model import SmoothCylinderModel
-from ..presets import PAPER_TUNING, PD_BASELINE, make_controller
-from ..reference import paper_reference
+from ..loop.presets import PAPER_TUNING, PD_BASELINE, make_controller
+from ..loop.reference import paper_reference
 from ..report import Column, Table, figure_or_new, number, position_command_axes
 from ..step_response import StepResponse
 from . import estimation

@@ -28,13 +28,13 @@ from plant import CylinderParams, PneumaticCylinder, PneumaticGantry, SupplyPara
 
 from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
-from ..multi_axis_loop import MultiAxisTrajectory
-from ..multivariable import IndependentAxes
-from ..path_feedforward import PathFeedforward
-from ..paths import CircleReference, SineReference
+from ..loop.multi_axis import MultiAxisTrajectory
+from ..controllers.multivariable import IndependentAxes
+from ..friction.path_feedforward import PathFeedforward
+from ..loop.paths import CircleReference, SineReference
 from ..report import Column, Table, number
 from ..step_response import StepResponse
-from ..closed_loop import run_closed_loop
+from ..loop.closed_loop import run_closed_loop
 
 __all__ = ["ContourSettings", "ContourRun", "ContourComparison", "gantry_bench", "gantry_constraints",
            "identify_models", "run_contour_comparison"]
@@ -67,7 +67,7 @@ class ContourSettings:
     lam_axis : float
         Move weight λ of the one-axis DMC.
     contour_weight : float
-        κ of the multivariable DMC (:mod:`mpc.multivariable.contour`).
+        κ of the multivariable DMC (:mod:`mpc.controllers.multivariable.contour`).
     coulomb : float
         Coulomb feed-forward (V) of every axis (:class:`mpc.PathFeedforward`).
     lead : int
@@ -102,7 +102,7 @@ class ContourRun:
     frequency : float
         The path's frequency (Hz).
     trajectory : object
-        The run (:class:`~mpc.multi_axis_loop.MultiAxisTrajectory` or a one-axis trajectory).
+        The run (:class:`~mpc.loop.multi_axis.MultiAxisTrajectory` or a one-axis trajectory).
     """
 
     bench: str

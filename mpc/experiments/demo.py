@@ -19,7 +19,7 @@ from matplotlib.figure import Figure  # no pyplot: no backend or global state
 
 from plant.demo import run_bench_demo
 
-from ..metrics import SSE_PLATEAU_FACTOR, plateau_segments
+from ..loop.metrics import SSE_PLATEAU_FACTOR, plateau_segments
 from ..report import ReportFolder, heading, image, markdown
 from .comparison import ComparisonResult
 from .limits import LimitsDemoResult

@@ -28,7 +28,7 @@ from plant.hil_proxy import FaultProxy
 from plant.hil_server import BenchServer
 
 from .._validation import check_real
-from ..closed_loop import Trajectory, run_closed_loop
+from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC

@@ -26,12 +26,12 @@ from identification import IdentificationResult, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period
-from ..closed_loop import Trajectory, run_closed_loop
+from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
 from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
-from ..reference import StepReference
+from ..loop.reference import StepReference
 from ..report import Column, Table, figure_or_new, position_command_axes
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
@@ -65,7 +65,7 @@ class LimitsRow:
     iae : float
         Integral of the absolute tracking error [mm·s].
     settling_time : float
-        Settling time of :func:`mpc.metrics.compute_metrics` [s].
+        Settling time of :func:`mpc.loop.metrics.compute_metrics` [s].
     fallbacks : int
         Steps where the QP backend failed and the clipped eq 21 move was applied (0 for
         the clipped DMC).

@@ -17,7 +17,7 @@ from link.opcua import (BenchSettings, ClientSettings, Credentials, OpcUaBenchSe
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_real
-from ..closed_loop import run_closed_loop
+from ..loop.closed_loop import run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
 from ..errors import MPCValueError
 from ..remote import run_link

@@ -35,12 +35,12 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import MAX_COUNT, check_int_in_range
-from ..closed_loop import run_closed_loop
+from ..loop.closed_loop import run_closed_loop
 from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
 from ..controllers.dmc import DMC
 from ..errors import MPCValueError
-from ..reference import StepReference
+from ..loop.reference import StepReference
 from ..qp import active_set, available_backends, make_backend
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter

@@ -30,11 +30,11 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_int_in_range, check_period, check_real
-from ..closed_loop import run_closed_loop
+from ..loop.closed_loop import run_closed_loop
 from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
-from ..metrics import Metrics
-from ..reference import StepReference, paper_reference
+from ..loop.metrics import Metrics
+from ..loop.reference import StepReference, paper_reference
 from ._progress import ProgressCallback, progress_counter
 from .sweep_grid import BENCH_COLUMNS, Scatter, ScenarioSeeds, bench_row, draw_benches, scenario_seeds
 from .trials import TrialSetting, paper_trials
@@ -43,7 +43,7 @@ __all__ = ["SweepResult", "run_sweep", "METRIC_COLUMNS", "TIMING_COLUMNS", "KEY_
 
 logger = logging.getLogger(__name__)
 
-#: The scalar fields of :class:`~mpc.metrics.Metrics`, one column each.
+#: The scalar fields of :class:`~mpc.loop.metrics.Metrics`, one column each.
 METRIC_COLUMNS = tuple(f.name for f in dataclasses.fields(Metrics)
                        if f.name != "sse_per_plateau")  # its worst plateau is ``sse``
 #: Columns measured on the wall clock (they differ from run to run, nothing else does).
@@ -325,7 +325,7 @@ def run_sweep(
     root_seed : int, optional
         Entropy of the root ``SeedSequence``, >= 0.
     reference : StepReference, optional
-        The setpoint; default :func:`~mpc.reference.paper_reference`.
+        The setpoint; default :func:`~mpc.loop.reference.paper_reference`.
     Ts : float, optional
         Sampling period [s], > 0.
     x0 : float, optional

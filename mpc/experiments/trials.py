@@ -29,14 +29,14 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_run_length
-from ..closed_loop import Trajectory, run_closed_loop
+from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..friction import StickSlipCompensation
 from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
-from ..metrics import Metrics
+from ..loop.metrics import Metrics
 from ..controllers.pd import PD
-from ..presets import PAPER_TUNING, PD_BASELINE
-from ..reference import StepReference, paper_reference
+from ..loop.presets import PAPER_TUNING, PD_BASELINE
+from ..loop.reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
 from ..step_response import StepResponse
 
@@ -236,7 +236,7 @@ class TrialsResult:
         return Table(_RANK_COLUMNS, [_rank_cells(rank, row) for rank, row in ranked])
 
     def metrics_table(self) -> Table:
-        """Every run's :class:`~mpc.metrics.Metrics` at full precision (the CSV file), the
+        """Every run's :class:`~mpc.loop.metrics.Metrics` at full precision (the CSV file), the
         PD baseline last."""
         runs = list(self.rows) + ([self.baseline] if self.baseline is not None else []) + list(self.compensated)
         return Table([Column("controller")] + [Column(k) for k in _METRIC_KEYS],

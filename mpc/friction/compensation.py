@@ -69,7 +69,7 @@ from identification.dead_band import DeadBand
 from .._validation import check_positive, check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
-from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from ..protocol import Controller, CountsFallbacks, PredictsOutput, TwoPhaseController
 from .pulse import PulsePositioner
 from .state import CompensationState

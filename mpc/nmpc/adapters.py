@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MPCTypeError, MPCValueError
-from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
+from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from .ekf import ExtendedKalmanFilter
 from .nmpc import NonlinearMPC
 
@@ -67,7 +67,7 @@ class _Adapter:
     @property
     def plausibility(self) -> Plausibility:
         """The rule the loop's guards judge the measurements by: the NMPC's bench
-        (:meth:`mpc.measurement.Plausibility.from_bench` of its parameters and ``Ts``)."""
+        (:meth:`mpc.plausibility.Plausibility.from_bench` of its parameters and ``Ts``)."""
         if self._rule is None:
             self._rule = Plausibility.from_bench(self.nmpc.params, self.nmpc.Ts)
         return self._rule
@@ -205,8 +205,8 @@ class EstimatedStateNMPC(_Adapter):
         Parameters
         ----------
         y : float
-            Measured position in mm, within :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
-            (else :class:`~mpc.measurement.BadMeasurementError`). One the rule
+            Measured position in mm, within :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM`
+            (else :class:`~mpc.plausibility.BadMeasurementError`). One the rule
             :attr:`plausibility` rejects is not used: the EKF predicts only.
         w : float or array_like
             Setpoint in mm, scalar or a length-``horizon`` preview.

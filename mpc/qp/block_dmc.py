@@ -4,13 +4,13 @@ joint limits on the inputs, as an application-free :class:`~mpc.qp.problem.QPPro
 
 Decision variable: ``x = [Δu_1(t..t+m−1), …, Δu_nu(t..t+m−1)]`` (input by input, n = nu·m);
 predictions ``ŷ = G x + f`` output by output (``G``: ``ny·p × nu·m``,
-:mod:`mpc.multivariable.model`).
+:mod:`mpc.controllers.multivariable.model`).
 
 Cost
 ----
 ``J = (ŷ − w)ᵀ W (ŷ − w) + xᵀ R x`` with ``W`` the output weights (``W = diag(q_i)`` for
 every prediction step, or a weight matrix given per step, such as the contour weight of
-:mod:`mpc.multivariable.contour`) and ``R = λ·diag(r_j)`` the move weights, so
+:mod:`mpc.controllers.multivariable.contour`) and ``R = λ·diag(r_j)`` the move weights, so
 
 .. math::
 

@@ -19,7 +19,7 @@ from mpc.codegen.build import compiler_missing
 from mpc.codegen.equivalence import PYTHON_ONLY_PATHS, compare, record_loop, replay
 from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
                                               _LinearPlant)
-from mpc.reference import StepReference
+from mpc.loop.reference import StepReference
 
 pytestmark = pytest.mark.skipif(compiler_missing() is not None,
                                 reason=f"the generated C needs the system compiler: {compiler_missing()}")

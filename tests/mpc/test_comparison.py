@@ -7,7 +7,7 @@ import pytest
 
 from mpc.errors import MPCTypeError, MPCValueError
 from mpc.experiments.comparison import ComparisonResult, compare_controllers
-from mpc.reference import StepReference
+from mpc.loop.reference import StepReference
 
 
 @pytest.fixture(scope="module")

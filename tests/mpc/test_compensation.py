@@ -9,7 +9,7 @@ import pytest
 from identification import DeadBand
 from mpc import (DMC, PD, Constraints, ConstrainedDMC, MPCTypeError, MPCValueError, StepReference,
                  StickSlipCompensation, StepResponse, run_closed_loop)
-from mpc.metrics import compute_metrics
+from mpc.loop.metrics import compute_metrics
 from plant import CylinderParams, PneumaticCylinder
 
 BAND = DeadBand(lower=4.3, upper=5.8, neutral=5.0, positions=(100.0, 300.0), lower_per_position=(4.3, 4.0),

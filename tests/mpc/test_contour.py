@@ -10,7 +10,7 @@ import pytest
 from mpc import (BENCH_CONSTRAINTS, CircleReference, ConstrainedDMC, Constraints, MPCTypeError, MPCValueError, PathFeedforward,
                  SineReference, run_closed_loop, supply_limit)
 from mpc.cli import main
-from mpc.multivariable import IndependentAxes
+from mpc.controllers.multivariable import IndependentAxes
 
 from _mpc_linear_plant import integrating_plant
 from _mpc_multi_plant import two_axis_plant

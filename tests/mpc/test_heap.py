@@ -1,9 +1,9 @@
-"""mpc.heap: the heap is frozen out of the collector inside a control loop and handed back."""
+"""mpc.loop.heap: the heap is frozen out of the collector inside a control loop and handed back."""
 
 import gc
 
 from mpc import PD, run_closed_loop
-from mpc.heap import frozen_heap
+from mpc.loop.heap import frozen_heap
 
 
 def test_frozen_inside_handed_back_after_also_on_error():

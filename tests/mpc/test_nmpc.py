@@ -231,7 +231,7 @@ def test_bad_step_arguments_raise_and_leave_state_unchanged(model):
 def test_rti_settles_a_downward_step_without_excursions(model):
     # regression: the 300 -> 200 mm step of the paper reference once sent the RTI iterate
     # astray (before the gap-free re-simulated warm start)
-    from mpc.reference import StepReference
+    from mpc.loop.reference import StepReference
 
     ref = StepReference(levels=(300.0, 200.0), durations=(0.3, 1.2))
     ctl = _nmpc(model, horizon=20, solver="rti")

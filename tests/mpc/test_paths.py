@@ -11,7 +11,7 @@ import pytest
 from mpc import (DMC, CircleReference, ConstrainedDMC, Constraints, MPCValueError, MultiAxisTrajectory, SineReference,
                  compute_metrics, run_closed_loop, supply_limit)
 from mpc.constraints import clip_moves
-from mpc.paths import polyline_distance
+from mpc.loop.paths import polyline_distance
 
 from _mpc_linear_plant import integrating_plant
 from _mpc_multi_plant import two_axis_plant

@@ -1,4 +1,4 @@
-"""Measurements judged by the physics (issue 31): one rule (:class:`mpc.measurement.Plausibility`)
+"""Measurements judged by the physics (issue 31): one rule (:class:`mpc.plausibility.Plausibility`)
 for every controller family and both guards; spikes inside the old ±1e5 mm range are bad
 samples, and no estimator learns from them."""
 
@@ -17,7 +17,7 @@ from mpc import (
     BENCH_CONSTRAINTS, DMC, PD, BadMeasurementError, ExtendedKalmanFilter, EstimatedStateNMPC, LinkGuard,
     MPCValueError, NonlinearMPC, SelfTuningDMC, run_closed_loop,
 )
-from mpc.measurement import Plausibility, SPEED_SAFETY, TOLERANCE_MM, bench_max_speed
+from mpc.plausibility import Plausibility, SPEED_SAFETY, TOLERANCE_MM, bench_max_speed
 from plant import CylinderParams
 
 sys.path.insert(0, str(Path(__file__).parent))

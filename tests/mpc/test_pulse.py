@@ -11,7 +11,7 @@ import pytest
 from identification import estimate_dead_band, identify_plant
 from mpc import (BENCH_CONSTRAINTS, DMC, Constraints, ConstrainedDMC, MPCTypeError, MPCValueError, PulsePositioner,
                  StepResponse, StickSlipCompensation, paper_reference, run_closed_loop)
-from mpc.metrics import settle_figures
+from mpc.loop.metrics import settle_figures
 from mpc.friction.pulse import PRELOAD_MAX, SLEW_JUMP0, SLEW_SLOPE0, FreePolicy, InFlight, JumpMap, SlewLimitedPolicy
 from plant import HEAVY_BENCH, CylinderParams, PneumaticCylinder
 

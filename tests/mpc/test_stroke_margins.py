@@ -12,7 +12,7 @@ from mpc import ConstrainedDMC, Constraints, run_closed_loop
 from mpc.experiments.margins import bench_speed_margins
 from mpc.experiments.solver_benchmark import BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE
 from mpc.qp.dense_dmc import DenseQP
-from mpc.reference import StepReference
+from mpc.loop.reference import StepReference
 from plant import CylinderParams, PneumaticCylinder
 
 

@@ -10,7 +10,7 @@ from mpc.errors import MPCTypeError, MPCValueError
 from mpc.experiments import PAPER_BEST, PAPER_WORST, Scatter, TrialSetting, run_sweep
 from mpc.experiments.sweep import KEY_COLUMNS, METRIC_COLUMNS, TIMING_COLUMNS
 from mpc.experiments.sweep_grid import BENCH_COLUMNS, draw_benches, scenario_seeds
-from mpc.reference import paper_reference
+from mpc.loop.reference import paper_reference
 from plant import CylinderParams
 
 SETTINGS = (PAPER_BEST, PAPER_WORST)

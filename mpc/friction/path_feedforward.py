@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_horizon, check_positive
-from .constraints import Constraints, clip_moves
-from .errors import MPCTypeError, MPCValueError
+from .._validation import check_horizon, check_positive
+from ..constraints import Constraints, clip_moves
+from ..errors import MPCTypeError, MPCValueError
 
 __all__ = ["PathFeedforward"]
 

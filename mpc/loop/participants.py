@@ -18,10 +18,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ._validation import LOOP_PERIOD_RANGE, check_period, check_real
-from .constraints import NEUTRAL_COMMAND
-from .errors import MPCTypeError, MPCValueError
-from .protocol import Controller, CountsFallbacks, MeasuredPlant, Plant, Previews
+from .._validation import LOOP_PERIOD_RANGE, check_period, check_real
+from ..constraints import NEUTRAL_COMMAND
+from ..errors import MPCTypeError, MPCValueError
+from ..protocol import Controller, CountsFallbacks, MeasuredPlant, Plant, Previews
 
 __all__ = ["LegacyController", "as_controller", "loop_period", "plant_reader", "plant_stepper", "preview_horizon", "same_period",
            "solver_counts"]

@@ -16,8 +16,8 @@ Initial measurement: ``y0`` if given; otherwise ``plant.measure()`` if the plant
 otherwise its ``position_mm`` attribute; otherwise one sample is spent holding the initial
 command, ``y_0 = plant.step(u_init, Ts)`` (that sample happens before ``t = 0``).
 
-Bad samples: every measurement goes through a :class:`~mpc.measurement.MeasurementGuard`
-before step 3, with the controller's rule (:func:`mpc.measurement.plausibility_of`: its
+Bad samples: every measurement goes through a :class:`~mpc.plausibility.MeasurementGuard`
+before step 3, with the controller's rule (:func:`mpc.plausibility.plausibility_of`: its
 ``plausibility`` from the physics or its model). A NaN, an infinity, a value outside the
 range or a jump no piston can make is counted and replaced by the controller's
 ``predict_output()`` (the DMC family: its model's prediction) or else the last good
@@ -41,16 +41,17 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
-from .errors import MPCTypeError, MPCValueError
+from .._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
+from ..errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
-from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
+from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, plausibility_of
+from .guards import MeasurementGuard
 from .metrics import Metrics, compute_metrics
-from .multi_axis_loop import MultiAxisTrajectory, is_multi_axis, run_axes
-from .multi_axis_loop import readonly_array as _readonly
+from .multi_axis import MultiAxisTrajectory, is_multi_axis, run_axes
+from .multi_axis import readonly_array as _readonly
 from .participants import as_controller, loop_period, plant_reader, plant_stepper, preview_horizon, solver_counts
-from .protocol import Controller, Plant
-from .report import figure_or_new, position_command_axes
+from ..protocol import Controller, Plant
+from ..report import figure_or_new, position_command_axes
 
 __all__ = ["Trajectory", "PathTrajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
@@ -140,13 +141,13 @@ class Trajectory:
         return self.w - self.y
 
     def metrics(self, **kwargs: Any) -> Metrics:
-        """Performance figures; keyword arguments go to :func:`mpc.metrics.compute_metrics`
+        """Performance figures; keyword arguments go to :func:`mpc.loop.metrics.compute_metrics`
         (e.g. ``u_limits``, ``y_limits``, ``sse_window``).
 
         Parameters
         ----------
         **kwargs
-            Keyword-only options of :func:`mpc.metrics.compute_metrics` other than the
+            Keyword-only options of :func:`mpc.loop.metrics.compute_metrics` other than the
             ones taken from the trajectory (``Ts``, ``u_init``, ``solve_time``,
             ``latency``, ``deadline_misses``, ``bad_samples``, ``fallbacks``, ``relaxed_steps``,
             ``relaxed_excursion``): ``sse_window`` [s, default 0.5],
@@ -225,7 +226,7 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class PathTrajectory(Trajectory):
-    """A :class:`Trajectory` of one axis on a path (:mod:`mpc.paths`): its metrics leave the
+    """A :class:`Trajectory` of one axis on a path (:mod:`mpc.loop.paths`): its metrics leave the
     path's first period out of ``tracking_max``.
 
     Attributes
@@ -242,7 +243,7 @@ class PathTrajectory(Trajectory):
         Parameters
         ----------
         **kwargs
-            Options of :func:`mpc.metrics.compute_metrics`.
+            Options of :func:`mpc.loop.metrics.compute_metrics`.
         """
         return super().metrics(**{"after": self.transient, **kwargs})
 
@@ -298,7 +299,7 @@ def check_sampling_period(controller: Any, Ts: float) -> None:
     ------
     MPCValueError
         The periods differ (relative tolerance 1e-9): a model identified at one period
-        predicts the wrong samples at another, silently (:func:`mpc.participants.loop_period`).
+        predicts the wrong samples at another, silently (:func:`mpc.loop.participants.loop_period`).
     """
     loop_period(as_controller(controller), None, Ts)
 
@@ -343,7 +344,7 @@ def run_closed_loop(
     controller : Controller
         Any :class:`mpc.protocol.Controller` (``DMC``, ``ConstrainedDMC``, ``PD``, the
         NMPC, a friction wrapper...); an object with ``step(y, w)`` alone still runs, with a
-        ``DeprecationWarning`` (:class:`mpc.participants.LegacyController`).
+        ``DeprecationWarning`` (:class:`mpc.loop.participants.LegacyController`).
     plant : Plant
         Any :class:`plant.protocol.Plant` (``step(u) -> y`` in mm at its own ``Ts``);
         optionally ``measure()``. A plant with ``step(u, Ts)`` alone still runs, with a
@@ -353,7 +354,7 @@ def run_closed_loop(
     Ts : float or None, optional
         Sampling period (s). Default None: the controller's ``Ts`` (its one owner); a given
         value must equal it. The plant's ``Ts`` must equal it too
-        (:func:`mpc.participants.loop_period`); within
+        (:func:`mpc.loop.participants.loop_period`); within
         :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to 60 s).
     duration : float, optional
         Length of the run (s), ``> 0`` and at most :data:`mpc._validation.MAX_SAMPLES`
@@ -364,7 +365,7 @@ def run_closed_loop(
     preview : bool or None, optional
         If the controller has an integer horizon ``p``, pass it the future setpoints
         ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default None: the
-        reference's ``preview`` attribute (True for the paths of :mod:`mpc.paths`), else
+        reference's ``preview`` attribute (True for the paths of :mod:`mpc.loop.paths`), else
         False (the setpoint is held over the horizon, as in the paper).
     y0 : float, optional
         Initial measurement (mm); see the module docstring for the default.
@@ -376,12 +377,12 @@ def run_closed_loop(
         What a bad measurement (NaN, inf, outside ``y_range``) does: ``"hold"`` (default)
         counts it and steps the controller with its ``predict_output()`` or the last good
         measurement (module docstring); ``"raise"`` raises
-        :class:`~mpc.measurement.BadMeasurementError`.
+        :class:`~mpc.plausibility.BadMeasurementError`.
     y_range : (float, float), optional
-        Plausible measurements (mm); default :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
+        Plausible measurements (mm); default :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM`
         (±1e5 mm, beyond any stroke). It narrows the range of the rule.
     plausibility : Plausibility or None, optional
-        The rule that judges the measurements (:class:`mpc.measurement.Plausibility`);
+        The rule that judges the measurements (:class:`mpc.plausibility.Plausibility`);
         default None: the controller's own (``controller.plausibility``), else the range
         alone.
     clock : callable, optional
@@ -393,8 +394,8 @@ def run_closed_loop(
         :func:`time.sleep`. Give it together with a simulated ``clock``.
 
     Several axes (the reference's ``ny`` or the controller's ``nu`` above 1) run in
-    :func:`mpc.multi_axis_loop.run_axes` (vectors ``y`` and ``u``) and return a
-    :class:`~mpc.multi_axis_loop.MultiAxisTrajectory`; ``realtime``, the measurement guard
+    :func:`mpc.loop.multi_axis.run_axes` (vectors ``y`` and ``u``) and return a
+    :class:`~mpc.loop.multi_axis.MultiAxisTrajectory`; ``realtime``, the measurement guard
     and ``sleep`` are single-axis only there.
 
     Returns
@@ -405,7 +406,7 @@ def run_closed_loop(
     ------
     MPCValueError
         Bad arguments, a plant or an explicit ``Ts`` whose sampling period differs from the
-        controller's (:func:`mpc.participants.loop_period`), or a non-finite command.
+        controller's (:func:`mpc.loop.participants.loop_period`), or a non-finite command.
 
     Warns
     -----
@@ -436,7 +437,7 @@ def run_closed_loop(
     clock = time.perf_counter if clock is None else clock
     sleep = time.sleep if sleep is None else sleep
     t_start = clock()
-    with frozen_heap():    # no full collection of the whole heap inside the loop (mpc.heap)
+    with frozen_heap():    # no full collection of the whole heap inside the loop (mpc.loop.heap)
         for k in range(n):
             if realtime:
                 scheduled = t_start + k * Ts

@@ -18,7 +18,7 @@ and with it the controller's aggressiveness against a deviation, is the same for
 (raising the normal weight instead makes the loop stiffer, which the friction of a
 pneumatic axis punishes). A previewed setpoint that does not move (a held setpoint) has no
 tangent: ``W_k = diag(q)``. The stacked ``W`` (output by output,
-:mod:`mpc.multivariable.model`) enters the cost of :mod:`mpc.qp.block_dmc`; it changes with
+:mod:`mpc.controllers.multivariable.model`) enters the cost of :mod:`mpc.qp.block_dmc`; it changes with
 the preview, so the controller forms the plan of each step anew.
 """
 

@@ -1,8 +1,8 @@
 """Unconstrained multivariable DMC: eq 21 in block form, with per-output weights, per-input
-move weights and an optional contour weight (:mod:`mpc.multivariable.contour`).
+move weights and an optional contour weight (:mod:`mpc.controllers.multivariable.contour`).
 
 One call of :meth:`MultivariableDMC.step`: the setpoints over the horizon (a number, one per
-output, or the preview ``(p, ny)``), the free response of :mod:`mpc.multivariable.model`,
+output, or the preview ``(p, ny)``), the free response of :mod:`mpc.controllers.multivariable.model`,
 the first move of every input from :meth:`MultivariableDMC._choose_move`, the history
 advanced. The unconstrained plan is
 
@@ -21,10 +21,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from .._validation import check_horizon, check_nonneg
-from ..constraints import Constraints, initial_command
-from ..errors import MPCTypeError, MPCValueError
-from ..measurement import PLAUSIBLE_RANGE_MM
+from ..._validation import check_horizon, check_nonneg
+from ...constraints import Constraints, initial_command
+from ...errors import MPCTypeError, MPCValueError
+from ...plausibility import PLAUSIBLE_RANGE_MM
 from .contour import contour_weights
 from .model import BlockModel, as_block, check_weights
 
@@ -61,7 +61,7 @@ class MultivariableDMC:
     ----------
     model : StepResponse or grid of StepResponse
         Multivariable step response (``g`` of shape ``(N, ny, nu)``) or ``[[sr_11, …], …]``
-        (:func:`~mpc.multivariable.model.as_block`).
+        (:func:`~mpc.controllers.multivariable.model.as_block`).
     p : int
         Prediction horizon, ``>= 1``.
     m : int
@@ -83,7 +83,7 @@ class MultivariableDMC:
         ``r_j > 0`` per input; the move weight of input j is ``λ·r_j`` (default 1).
     contour_weight : float, optional
         κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
-        along it (:mod:`mpc.multivariable.contour`); ``κ > 1`` needs ``ny >= 2``. Default
+        along it (:mod:`mpc.controllers.multivariable.contour`); ``κ > 1`` needs ``ny >= 2``. Default
         1 (the plain block DMC).
     constraints : Constraints or None, optional
         The voltage limits (per input or for all; the others are the constrained
@@ -228,7 +228,7 @@ class MultivariableDMC:
 
     def free_response(self, y: np.ndarray) -> np.ndarray:
         """Free response ``f`` stacked output by output ``(ny·p,)`` at this sample from the
-        stored history (module docstring of :mod:`mpc.multivariable.model`); ``dy = 0`` at
+        stored history (module docstring of :mod:`mpc.controllers.multivariable.model`); ``dy = 0`` at
         the first step.
 
         Parameters
@@ -246,7 +246,7 @@ class MultivariableDMC:
         ----------
         y : array_like, shape (ny,)
             Measured outputs (mm), finite and within
-            :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`; otherwise
+            :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM`; otherwise
             :class:`~mpc.errors.MPCValueError` and the state is unchanged.
         w : float or array_like
             Setpoints (:meth:`setpoints`).

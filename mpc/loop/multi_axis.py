@@ -3,14 +3,14 @@ against a plant with ``step(u_vector, Ts) -> y_vector``, on a path or a setpoint
 
 :func:`mpc.run_closed_loop` hands a run here when the controller or the reference has more
 than one axis (:func:`is_multi_axis`), after its own checks of the arguments; the order of a
-sample is the one of :mod:`mpc.closed_loop` (measure, read the setpoints, with ``preview``
+sample is the one of :mod:`mpc.loop.closed_loop` (measure, read the setpoints, with ``preview``
 the window ``w(t_{k+1}) … w(t_{k+p})`` of shape ``(p, ny)``, step the controller, step the
 plant). A measurement of an axis that is not finite is counted as a bad sample and
 replaced by that axis's last good one.
 
 The trajectory (:class:`MultiAxisTrajectory`) holds one column per axis; its
 :meth:`~MultiAxisTrajectory.metrics` are each axis's figures combined
-(:func:`mpc.metrics.combine_axes`), with the tracking error after the path's first period
+(:func:`mpc.loop.metrics.combine_axes`), with the tracking error after the path's first period
 per axis and, for a path that measures it, the contour error.
 """
 
@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import MPCValueError
+from ..errors import MPCValueError
 from .heap import frozen_heap
 from .metrics import Metrics, combine_axes, compute_metrics
 
@@ -121,12 +121,12 @@ class MultiAxisTrajectory:
         return None if self.path is None else np.asarray(self.path.contour_error(self.y), dtype=float)
 
     def axis_metrics(self, **kwargs: Any) -> list[Metrics]:
-        """Each axis's figures (:func:`mpc.metrics.compute_metrics`), axis j with input j.
+        """Each axis's figures (:func:`mpc.loop.metrics.compute_metrics`), axis j with input j.
 
         Parameters
         ----------
         **kwargs
-            Options of :func:`~mpc.metrics.compute_metrics` (``u_limits``, ``y_limits``,
+            Options of :func:`~mpc.loop.metrics.compute_metrics` (``u_limits``, ``y_limits``,
             ``du_limits``, ``sse_window`` …), the same for every axis.
         """
         contour = self.contour
@@ -143,7 +143,7 @@ class MultiAxisTrajectory:
         return out
 
     def metrics(self, **kwargs: Any) -> Metrics:
-        """The axes' figures combined (:func:`mpc.metrics.combine_axes`): ``tracking_max``
+        """The axes' figures combined (:func:`mpc.loop.metrics.combine_axes`): ``tracking_max``
         per axis, ``contour_rms`` / ``contour_max`` of the path.
 
         Parameters
@@ -167,7 +167,7 @@ def run_axes(controller: Any, advance: Callable[[Any], Any], reference: Any, Ts:
         ``step(y, w) -> u`` with vectors; ``p`` (its horizon) for the preview.
     advance : callable
         ``u ↦ y`` for one sample of the plant, with vectors
-        (:func:`mpc.participants.plant_stepper`).
+        (:func:`mpc.loop.participants.plant_stepper`).
     reference : callable or array_like
         ``t ↦ w`` of shape ``(ny,)`` (a path), or fixed setpoints ``(ny,)``.
     Ts : float

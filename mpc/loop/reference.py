@@ -8,8 +8,8 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_positive, check_real
-from .errors import MPCValueError
+from .._validation import check_positive, check_real
+from ..errors import MPCValueError
 
 __all__ = ["StepReference", "paper_reference", "PAPER_LEVELS_MM"]
 

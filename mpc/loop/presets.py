@@ -14,16 +14,16 @@ from typing import Any
 
 from plant.params import CylinderParams
 
-from ._validation import check_horizon, check_nonneg
-from .controllers.constrained_dmc import ConstrainedDMC
-from .constraints import BENCH_CONSTRAINTS, Constraints
-from .controllers.dmc import DMC
-from .errors import MPCTypeError, MPCValueError
-from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
-from .nmpc.model import SmoothCylinderModel
-from .controllers.pd import PD
-from .controllers.self_tuning import SelfTuningDMC
-from .step_response import StepResponse
+from .._validation import check_horizon, check_nonneg
+from ..controllers.constrained_dmc import ConstrainedDMC
+from ..constraints import BENCH_CONSTRAINTS, Constraints
+from ..controllers.dmc import DMC
+from ..errors import MPCTypeError, MPCValueError
+from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
+from ..nmpc.model import SmoothCylinderModel
+from ..controllers.pd import PD
+from ..controllers.self_tuning import SelfTuningDMC
+from ..step_response import StepResponse
 
 __all__ = ["DMCTuning", "PAPER_TUNING", "PDTuning", "PD_BASELINE", "NEUTRAL_COMMAND", "BENCH_CONSTRAINTS",
            "CONTROLLERS", "make_controller"]

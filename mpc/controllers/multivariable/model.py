@@ -30,8 +30,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..errors import MPCTypeError, MPCValueError
-from ..step_response import StepResponse
+from ...errors import MPCTypeError, MPCValueError
+from ...step_response import StepResponse
 
 __all__ = ["BlockModel", "as_block", "check_weights"]
 

@@ -8,7 +8,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import MPCTypeError, MPCValueError
+from ...errors import MPCTypeError, MPCValueError
 
 __all__ = ["IndependentAxes"]
 

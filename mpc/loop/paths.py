@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_positive, check_real
-from .errors import MPCValueError
+from .._validation import check_positive, check_real
+from ..errors import MPCValueError
 
 __all__ = ["SineReference", "CircleReference", "polyline_distance"]
 

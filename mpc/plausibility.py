@@ -1,5 +1,6 @@
-"""Screening of measurements at the controller boundary: what counts as a bad sample, and
-what the closed loop does with one.
+"""What counts as a bad sample at the controller boundary: the plausibility rule of the
+measurements, shared by the controllers (which refuse the implausible) and the loop's guards
+(:mod:`mpc.loop.guards`, which stand in for it).
 
 One rule judges every sample, :class:`Plausibility`: a measurement is *bad* when it is not a
 finite number, lies outside a plausible range (mm), or jumps from the last good measurement
@@ -19,7 +20,7 @@ glitch or a unit mistake, never a position. The absolute range :data:`PLAUSIBLE_
 ±100 m, far outside any stroke, is what every controller's ``step`` refuses on its own (no
 history needed).
 
-:class:`MeasurementGuard` is the one mechanism :func:`mpc.run_closed_loop` uses, and
+:class:`mpc.loop.guards.MeasurementGuard` is the one mechanism :func:`mpc.run_closed_loop` uses, and
 :class:`mpc.measurement_guard.LinkGuard` judges by the same rule on a link: a bad sample is
 counted and replaced by the controller's own estimate of the output
 (``controller.predict_output()``, which the DMC family has: its model's prediction of
@@ -41,10 +42,10 @@ from plant.params import CylinderParams
 
 from ._validation import check_positive, check_real
 from .errors import MPCTypeError, MPCValueError
-from .protocol import JudgesMeasurements, NotesBadSamples, PredictsOutput
+from .protocol import JudgesMeasurements, NotesBadSamples
 from .step_response import StepResponse
 
-__all__ = ["PLAUSIBLE_RANGE_MM", "SPEED_SAFETY", "BadMeasurementError", "MeasurementGuard", "Plausibility",
+__all__ = ["PLAUSIBLE_RANGE_MM", "SPEED_SAFETY", "TOLERANCE_MM", "BadMeasurementError", "Plausibility",
            "bench_max_speed", "check_measurement", "note_bad_sample", "plausibility_of"]
 
 #: Measurements outside this range (mm) are refused by the controllers and counted as bad
@@ -58,8 +59,6 @@ SPEED_SAFETY = 2.0
 #: Allowance (mm) added to the jump bound and to the stroke for the scale's resolution
 #: and small glitches of no consequence.
 TOLERANCE_MM = 1.0
-
-_POLICIES = ("hold", "raise")
 
 
 class BadMeasurementError(MPCValueError):
@@ -336,95 +335,3 @@ def check_measurement(name: str, y: object, y_range: tuple[float, float] = PLAUS
             f"{name} = {v!r} mm is outside the plausible range [{lo:g}, {hi:g}] mm "
             "(a unit mistake or a sensor glitch?)")
     return v
-
-
-class MeasurementGuard:
-    """Screens the measurements of one closed-loop run and stands in for the bad ones.
-
-    Parameters
-    ----------
-    y_range : (float, float), optional
-        Plausible measurements (mm), ``low < high``; default :data:`PLAUSIBLE_RANGE_MM`.
-        Narrows ``rule``'s range.
-    on_bad_sample : {"hold", "raise"}, optional
-        ``"hold"`` (default): a bad sample is counted and replaced by
-        ``controller.predict_output()`` when the controller has it (and it returns a finite
-        number), otherwise by the last good measurement. ``"raise"``: raise
-        :class:`BadMeasurementError` naming the sample.
-    rule : Plausibility or None, optional
-        The rule (module docstring); default None: the range alone.
-
-    Attributes
-    ----------
-    bad_samples : int
-        Number of bad samples screened so far.
-    rule : Plausibility
-        The rule applied, range narrowed to ``y_range``.
-    """
-
-    def __init__(self, y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM,
-                 on_bad_sample: str = "hold", rule: Plausibility | None = None) -> None:
-        if rule is not None and not isinstance(rule, Plausibility):
-            raise MPCTypeError(f"rule must be a Plausibility or None, got {type(rule).__name__}")
-        self.rule = (Plausibility() if rule is None else rule).within(y_range)
-        if on_bad_sample not in _POLICIES:
-            raise MPCValueError(f"on_bad_sample must be one of {_POLICIES}, got {on_bad_sample!r}")
-        self.y_range = (self.rule.y_min, self.rule.y_max)
-        self.on_bad_sample = on_bad_sample
-        self.bad_samples = 0
-        self._last_good: float | None = None
-        self._gap = 1
-
-    def is_good(self, y: Any) -> bool:
-        """Whether ``y`` passes the rule (a finite real number inside the range, within the
-        jump bound of the last good measurement).
-
-        Parameters
-        ----------
-        y : object
-            The measurement (mm).
-        """
-        return self.rule.reason(y, self._last_good, self._gap) is None
-
-    def screen(self, y: Any, controller: Any, k: int) -> tuple[float, bool]:
-        """Return ``(value for the controller, whether the sample was bad)``.
-
-        Parameters
-        ----------
-        y : object
-            The measurement of sample ``k`` (mm).
-        controller : object
-            The controller about to be stepped; its ``predict_output()``, if any, gives the
-            estimate for a bad sample, and its ``note_bad_sample()``, if any, is called.
-        k : int
-            Sample index, for the error message.
-
-        Raises
-        ------
-        BadMeasurementError
-            A bad sample with ``on_bad_sample="raise"``, or one with no estimate at all
-            (no prediction and no good measurement before it).
-        """
-        why = self.rule.reason(y, self._last_good, self._gap)
-        if why is None:
-            v = float(y)
-            self._last_good, self._gap = v, 1
-            return v, False
-        if self.on_bad_sample == "raise":
-            raise BadMeasurementError(f"measurement at sample {k} is {y!r}: {why} (on_bad_sample='raise')")
-        self.bad_samples += 1
-        self._gap += 1
-        est = self._estimate(controller)
-        if est is None:
-            raise BadMeasurementError(
-                f"measurement at sample {k} is {y!r} ({why}) and there is no estimate to hold "
-                "(no good measurement before it and the controller has no predict_output())")
-        note_bad_sample(controller)
-        return est, True
-
-    def _estimate(self, controller: Any) -> float | None:
-        if isinstance(controller, PredictsOutput):
-            v = controller.predict_output()
-            if v is not None and math.isfinite(v):
-                return float(v)
-        return self._last_good

@@ -17,13 +17,13 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..constraints import Constraints, clip_moves
-from ..errors import MPCTypeError, MPCValueError
-from ..qp.backends import QPBackend, make_backend
-from ..qp.block_dmc import BlockQP
-from ..qp.chain import SolveChain
-from ..qp.problem import QPProblem, WarmStart
-from ..qp.solution import Solution
+from ...constraints import Constraints, clip_moves
+from ...errors import MPCTypeError, MPCValueError
+from ...qp.backends import QPBackend, make_backend
+from ...qp.block_dmc import BlockQP
+from ...qp.chain import SolveChain
+from ...qp.problem import QPProblem, WarmStart
+from ...qp.solution import Solution
 from .dmc import MultivariableDMC
 
 __all__ = ["ConstrainedMultivariableDMC"]
@@ -66,7 +66,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         Per-output and per-input weights (:class:`MultivariableDMC`).
     contour_weight : float, optional
         κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
-        along it (:mod:`mpc.multivariable.contour`). Default 1 (none).
+        along it (:mod:`mpc.controllers.multivariable.contour`). Default 1 (none).
 
     Attributes
     ----------

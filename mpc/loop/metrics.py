@@ -14,8 +14,8 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_positive, check_real
-from .errors import MPCValueError
+from .._validation import check_positive, check_real
+from ..errors import MPCValueError
 
 __all__ = ["Metrics", "compute_metrics", "combine_axes", "plateau_segments", "settle_figures", "SSE_PLATEAU_FACTOR",
            "REVERSAL_MOVE"]
@@ -68,7 +68,7 @@ class Metrics:
         ``du_limits`` (the slew limit).
     bad_samples : int
         Samples whose measurement was bad (not finite or implausible) and replaced by an
-        estimate (see :mod:`mpc.measurement`); the figures above use the estimates there.
+        estimate (see :mod:`mpc.plausibility`); the figures above use the estimates there.
     y_excess_max, y_excess_min : float
         Worst excursion beyond each stroke bound of ``y_limits``: ``max(y − y_max)`` and
         ``max(y_min − y)`` over the run, 0 when the bound was never passed (mm).
@@ -90,7 +90,7 @@ class Metrics:
         stiction reverses its push again and again.
     tracking_max : tuple of float
         Per axis, the largest ``|w − y|`` from ``after`` on (mm): after the first period
-        of a path (:mod:`mpc.paths`), from the start otherwise.
+        of a path (:mod:`mpc.loop.paths`), from the start otherwise.
     contour_rms, contour_max : float
         Multi-axis path runs: RMS and largest distance to the path (the contour error) from
         ``after`` on (mm); NaN for a run without a path of two or more axes.

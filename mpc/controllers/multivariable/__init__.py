@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..errors import MPCTypeError
+from ...errors import MPCTypeError
 from .constrained import ConstrainedMultivariableDMC
 from .contour import contour_weights, path_tangents
 from .dmc import MultivariableDMC
