@@ -1,5 +1,10 @@
 """The parser of ``pneumatic-mpc``, assembled from one module per subcommand group, and the
-dispatch with its exit codes."""
+dispatch with its exit codes.
+
+A new subcommand group is a module of this package with ``add_parser(sub)`` (a subcommand
+that writes a report folder: :func:`mpc.cli.options.add_report_command`), listed in
+:data:`SUBCOMMANDS`; its tables and pages go through :mod:`mpc.report`, its bars through
+:mod:`mpc.cli.progress`."""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ import logging
 import sys
 from typing import Sequence
 
-from . import adapt, bench, codegen, demo, hil, identify, opcua, sweep, trials
+from . import adapt, bench, codegen, contour, demo, hil, identify, opcua, sweep, trials
 from .common import PROG
 
 __all__ = ["main", "build_parser", "SUBCOMMANDS"]
@@ -17,7 +22,7 @@ logger = logging.getLogger("mpc.cli")
 
 #: The subcommand groups, in the order of ``pneumatic-mpc --help``: each module's
 #: ``add_parser(sub)`` adds its subcommand(s), ``func`` being the command to run.
-SUBCOMMANDS = (demo, identify, trials, bench, codegen, adapt, hil, opcua, sweep)
+SUBCOMMANDS = (demo, identify, trials, bench, codegen, adapt, hil, opcua, sweep, contour)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -28,7 +28,7 @@ from link.udp.proxy import FaultProxy
 from link.udp.server import BenchServer
 
 from .._validation import check_real
-from ..closed_loop import Trajectory, run_closed_loop
+from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..controllers.dmc import DMC

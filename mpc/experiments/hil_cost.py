@@ -22,7 +22,7 @@ from link.udp.proxy import Faults
 from link.udp.virtual import VirtualLink
 from plant import CylinderParams, PneumaticCylinder
 
-from ..closed_loop import run_closed_loop
+from ..loop.closed_loop import run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
 from ..remote import run_link
 from ..report import Column, Table, number

@@ -29,13 +29,14 @@ from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period, check_run_length
-from ..closed_loop import Trajectory, run_closed_loop
-from ..compensation import StickSlipCompensation
-from ..dmc import DMC
+from ..loop.closed_loop import Trajectory, run_closed_loop
+from ..friction import StickSlipCompensation
+from ..controllers.dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
-from ..metrics import Metrics
-from ..pd import PD
-from ..reference import StepReference, paper_reference
+from ..loop.metrics import Metrics
+from ..controllers.pd import PD
+from ..loop.presets import PAPER_TUNING, PD_BASELINE
+from ..loop.reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
 from ..step_response import StepResponse
 
@@ -81,7 +82,7 @@ class TrialSetting:
 #: IAEs whose relative difference is at most this tie (the same rank).
 TIE_RTOL = 1e-6
 
-PAPER_BEST = TrialSetting(20, 20, 80.0)
+PAPER_BEST = TrialSetting(PAPER_TUNING.p, PAPER_TUNING.m, PAPER_TUNING.lam)
 """The paper's optimal response (Figure 7)."""
 PAPER_WORST = TrialSetting(20, 10, 20.0)
 """The paper's worst response (Figure 8)."""
@@ -235,7 +236,7 @@ class TrialsResult:
         return Table(_RANK_COLUMNS, [_rank_cells(rank, row) for rank, row in ranked])
 
     def metrics_table(self) -> Table:
-        """Every run's :class:`~mpc.metrics.Metrics` at full precision (the CSV file), the
+        """Every run's :class:`~mpc.loop.metrics.Metrics` at full precision (the CSV file), the
         PD baseline last."""
         runs = list(self.rows) + ([self.baseline] if self.baseline is not None else []) + list(self.compensated)
         return Table([Column("controller")] + [Column(k) for k in _METRIC_KEYS],
@@ -358,7 +359,7 @@ def run_paper_trials(
 
     baseline = None
     if pd is True:
-        pd = PD(kp=0.1, kd=0.002, u0=u0, u_min=u_min, u_max=u_max, Ts=Ts)
+        pd = PD(kp=PD_BASELINE.kp, kd=PD_BASELINE.kd, u0=u0, u_min=u_min, u_max=u_max, Ts=Ts)
     if isinstance(pd, PD):
         pd.reset()
         traj = run_closed_loop(pd, plant_factory(), reference, Ts=Ts, label=repr(pd))
@@ -391,10 +392,10 @@ def _compensated_rows(comp: Any, model: StepResponse, plant_factory: Callable[[]
     if not isinstance(comp, StickSlipCompensation):
         raise MPCTypeError(f"compensation must be a StickSlipCompensation or None, got {type(comp).__name__}")
     s = PAPER_BEST
-    runs = ((f"DMC {s} + compensation", s, DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max,
-                                               compensation=comp)),
-            ("PD + compensation", None, PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts,
-                                           compensation=comp)))
+    runs = ((f"DMC {s} + compensation", s,
+             comp.wrap(DMC(model, p=s.p, m=s.m, lam=s.lam, u0=u0, u_min=u_min, u_max=u_max))),
+            ("PD + compensation", None,
+             comp.wrap(PD(kp=PD_BASELINE.kp, kd=PD_BASELINE.kd, u0=comp.neutral, u_min=u_min, u_max=u_max, Ts=Ts))))
     out = []
     for label, setting, ctl in runs:
         traj = run_closed_loop(ctl, plant_factory(), reference, Ts=Ts, label=label)

@@ -16,8 +16,8 @@ Initial measurement: ``y0`` if given; otherwise ``plant.measure()`` if the plant
 otherwise its ``position_mm`` attribute; otherwise one sample is spent holding the initial
 command, ``y_0 = plant.step(u_init, Ts)`` (that sample happens before ``t = 0``).
 
-Bad samples: every measurement goes through a :class:`~mpc.measurement.MeasurementGuard`
-before step 3, with the controller's rule (:func:`mpc.measurement.plausibility_of`: its
+Bad samples: every measurement goes through a :class:`~mpc.plausibility.MeasurementGuard`
+before step 3, with the controller's rule (:func:`mpc.plausibility.plausibility_of`: its
 ``plausibility`` from the physics or its model). A NaN, an infinity, a value outside the
 range or a jump no piston can make is counted and replaced by the controller's
 ``predict_output()`` (the DMC family: its model's prediction) or else the last good
@@ -41,27 +41,24 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
-from .errors import MPCTypeError, MPCValueError
+from .._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
+from ..errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
-from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
+from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, plausibility_of
+from .guards import MeasurementGuard
 from .metrics import Metrics, compute_metrics
+from .multi_axis import MultiAxisTrajectory, is_multi_axis, run_axes
+from .multi_axis import readonly_array as _readonly
 from .participants import as_controller, loop_period, plant_reader, plant_stepper, preview_horizon, solver_counts
-from .protocol import Controller, Plant
-from .report import figure_or_new, position_command_axes
+from ..protocol import Controller, Plant
+from ..report import figure_or_new, position_command_axes
 
-__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
+__all__ = ["Trajectory", "PathTrajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
 
 class OverrunWarning(UserWarning):
     """A controller's worst step took longer than the sampling period: on a real bench it
     would miss its deadline."""
-
-
-def _readonly(a: Any) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)
@@ -144,13 +141,13 @@ class Trajectory:
         return self.w - self.y
 
     def metrics(self, **kwargs: Any) -> Metrics:
-        """Performance figures; keyword arguments go to :func:`mpc.metrics.compute_metrics`
+        """Performance figures; keyword arguments go to :func:`mpc.loop.metrics.compute_metrics`
         (e.g. ``u_limits``, ``y_limits``, ``sse_window``).
 
         Parameters
         ----------
         **kwargs
-            Keyword-only options of :func:`mpc.metrics.compute_metrics` other than the
+            Keyword-only options of :func:`mpc.loop.metrics.compute_metrics` other than the
             ones taken from the trajectory (``Ts``, ``u_init``, ``solve_time``,
             ``latency``, ``deadline_misses``, ``bad_samples``, ``fallbacks``, ``relaxed_steps``,
             ``relaxed_excursion``): ``sse_window`` [s, default 0.5],
@@ -227,6 +224,30 @@ class Trajectory:
         return path
 
 
+@dataclass(frozen=True)
+class PathTrajectory(Trajectory):
+    """A :class:`Trajectory` of one axis on a path (:mod:`mpc.loop.paths`): its metrics leave the
+    path's first period out of ``tracking_max``.
+
+    Attributes
+    ----------
+    transient : float
+        Start-up left out of ``Metrics.tracking_max`` (the path's ``transient``), s.
+    """
+
+    transient: float = 0.0
+
+    def metrics(self, **kwargs: Any) -> Metrics:
+        """As :meth:`Trajectory.metrics`, with ``after`` the path's transient unless given.
+
+        Parameters
+        ----------
+        **kwargs
+            Options of :func:`mpc.loop.metrics.compute_metrics`.
+        """
+        return super().metrics(**{"after": self.transient, **kwargs})
+
+
 def _reference_sampler(reference: Any, Ts: float) -> Callable[[int], float]:
     if callable(reference):
         def at(k: int) -> float:
@@ -278,7 +299,7 @@ def check_sampling_period(controller: Any, Ts: float) -> None:
     ------
     MPCValueError
         The periods differ (relative tolerance 1e-9): a model identified at one period
-        predicts the wrong samples at another, silently (:func:`mpc.participants.loop_period`).
+        predicts the wrong samples at another, silently (:func:`mpc.loop.participants.loop_period`).
     """
     loop_period(as_controller(controller), None, Ts)
 
@@ -306,7 +327,7 @@ def run_closed_loop(
     duration: float | None = None,
     *,
     realtime: bool = False,
-    preview: bool = False,
+    preview: bool | None = None,
     y0: float | None = None,
     u_init: float | None = None,
     label: str | None = None,
@@ -315,7 +336,7 @@ def run_closed_loop(
     plausibility: Plausibility | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
-) -> Trajectory:
+) -> Trajectory | MultiAxisTrajectory:
     """Run ``controller`` against ``plant`` on ``reference`` (order in the module docstring).
 
     Parameters
@@ -323,7 +344,7 @@ def run_closed_loop(
     controller : Controller
         Any :class:`mpc.protocol.Controller` (``DMC``, ``ConstrainedDMC``, ``PD``, the
         NMPC, a friction wrapper...); an object with ``step(y, w)`` alone still runs, with a
-        ``DeprecationWarning`` (:class:`mpc.participants.LegacyController`).
+        ``DeprecationWarning`` (:class:`mpc.loop.participants.LegacyController`).
     plant : Plant
         Any :class:`plant.protocol.Plant` (``step(u) -> y`` in mm at its own ``Ts``);
         optionally ``measure()``. A plant with ``step(u, Ts)`` alone still runs, with a
@@ -333,7 +354,7 @@ def run_closed_loop(
     Ts : float or None, optional
         Sampling period (s). Default None: the controller's ``Ts`` (its one owner); a given
         value must equal it. The plant's ``Ts`` must equal it too
-        (:func:`mpc.participants.loop_period`); within
+        (:func:`mpc.loop.participants.loop_period`); within
         :data:`mpc._validation.LOOP_PERIOD_RANGE` (10 µs to 60 s).
     duration : float, optional
         Length of the run (s), ``> 0`` and at most :data:`mpc._validation.MAX_SAMPLES`
@@ -341,10 +362,11 @@ def run_closed_loop(
     realtime : bool, optional
         Pace every sample to wall-clock ``Ts`` (sleeping until its scheduled start) and
         record latency and deadline misses. Default False (as fast as possible).
-    preview : bool, optional
+    preview : bool or None, optional
         If the controller has an integer horizon ``p``, pass it the future setpoints
-        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default False
-        (the setpoint is held over the horizon, as in the paper).
+        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default None: the
+        reference's ``preview`` attribute (True for the paths of :mod:`mpc.loop.paths`), else
+        False (the setpoint is held over the horizon, as in the paper).
     y0 : float, optional
         Initial measurement (mm); see the module docstring for the default.
     u_init : float, optional
@@ -355,12 +377,12 @@ def run_closed_loop(
         What a bad measurement (NaN, inf, outside ``y_range``) does: ``"hold"`` (default)
         counts it and steps the controller with its ``predict_output()`` or the last good
         measurement (module docstring); ``"raise"`` raises
-        :class:`~mpc.measurement.BadMeasurementError`.
+        :class:`~mpc.plausibility.BadMeasurementError`.
     y_range : (float, float), optional
-        Plausible measurements (mm); default :data:`mpc.measurement.PLAUSIBLE_RANGE_MM`
+        Plausible measurements (mm); default :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM`
         (±1e5 mm, beyond any stroke). It narrows the range of the rule.
     plausibility : Plausibility or None, optional
-        The rule that judges the measurements (:class:`mpc.measurement.Plausibility`);
+        The rule that judges the measurements (:class:`mpc.plausibility.Plausibility`);
         default None: the controller's own (``controller.plausibility``), else the range
         alone.
     clock : callable, optional
@@ -371,15 +393,20 @@ def run_closed_loop(
         ``(seconds) -> None`` used to wait for a sample's start in a real-time run; default
         :func:`time.sleep`. Give it together with a simulated ``clock``.
 
+    Several axes (the reference's ``ny`` or the controller's ``nu`` above 1) run in
+    :func:`mpc.loop.multi_axis.run_axes` (vectors ``y`` and ``u``) and return a
+    :class:`~mpc.loop.multi_axis.MultiAxisTrajectory`; ``realtime``, the measurement guard
+    and ``sleep`` are single-axis only there.
+
     Returns
     -------
-    Trajectory
+    Trajectory or MultiAxisTrajectory
 
     Raises
     ------
     MPCValueError
         Bad arguments, a plant or an explicit ``Ts`` whose sampling period differs from the
-        controller's (:func:`mpc.participants.loop_period`), or a non-finite command.
+        controller's (:func:`mpc.loop.participants.loop_period`), or a non-finite command.
 
     Warns
     -----
@@ -389,10 +416,14 @@ def run_closed_loop(
     """
     controller = as_controller(controller)
     Ts = loop_period(controller, plant, Ts)
+    n = _resolve_duration(reference, duration, Ts)
+    preview = bool(getattr(reference, "preview", False)) if preview is None else bool(preview)
     advance = plant_stepper(plant, Ts)
+    if is_multi_axis(controller, reference):
+        return run_axes(controller, advance, reference, Ts, n, preview=preview, u_init=u_init, y0=y0, label=label,
+                        clock=clock, measure=plant_reader(plant))
     guard = MeasurementGuard(y_range, on_bad_sample,
                              rule=plausibility_of(controller) if plausibility is None else plausibility)
-    n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
     u_init = check_real("u_init", controller.u_prev if u_init is None else u_init)
     horizon = preview_horizon(controller) if preview else None
@@ -406,7 +437,7 @@ def run_closed_loop(
     clock = time.perf_counter if clock is None else clock
     sleep = time.sleep if sleep is None else sleep
     t_start = clock()
-    with frozen_heap():    # no full collection of the whole heap inside the loop (mpc.heap)
+    with frozen_heap():    # no full collection of the whole heap inside the loop (mpc.loop.heap)
         for k in range(n):
             if realtime:
                 scheduled = t_start + k * Ts
@@ -429,9 +460,11 @@ def run_closed_loop(
             if realtime and clock() > t_start + (k + 1) * Ts:
                 misses += 1
     _warn_overrun(controller, st, Ts)
-    return Trajectory(
+    transient = getattr(reference, "transient", None)
+    extra = {} if transient is None else {"transient": float(transient)}
+    return (Trajectory if transient is None else PathTrajectory)(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),
         realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
-        **solver_counts(controller),
+        **solver_counts(controller), **extra,
     )
