@@ -3,7 +3,7 @@
 Each link's bench runs in a child process, as a real bench would (the UDP bench through
 :func:`mpc.experiments.run_hil`'s child, no faults injected; the OPC UA bench as
 ``python -m mpc opcua serve``, SignAndEncrypt with the policy named). The controller runs
-here, in :func:`mpc.remote.run_link`: the same loop, guard and statistics over both links.
+here, in :func:`mpc.loop.remote.run_link`: the same loop, guard and statistics over both links.
 
 Part 1, at 100 Hz on the paper's reference for ``--duration`` seconds: for PD and the
 constrained DMC (identified at Ts = 10 ms, seed 0), per link: samples, deadline misses (a

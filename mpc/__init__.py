@@ -18,7 +18,7 @@ from .controllers.dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .loop.guards import MeasurementGuard
 from .plausibility import BadMeasurementError, Plausibility
-from .measurement_guard import LinkGuard
+from .loop.link_guard import LinkGuard
 from .loop.metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .loop.multi_axis import MultiAxisTrajectory
@@ -30,7 +30,7 @@ from .loop.presets import PAPER_TUNING, DMCTuning, make_controller
 from .protocol import Controller, MeasuredPlant, Plant
 from .qp import QPProblem, Solution, available_backends
 from .loop.reference import StepReference, paper_reference
-from .remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
+from .loop.remote import LinkReport, LinkTimeoutError, RemoteTrajectory, run_remote
 from .controllers.self_tuning import SelfTuningDMC
 from .step_response import StepResponse
 

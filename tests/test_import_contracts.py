@@ -52,7 +52,7 @@ def copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("plant/physics.py", "from link.udp import protocol\n", "plant imports no other package"),
         ("mpc/remote.py", "from link.udp.server import BenchServer\n", "may import the link protocol only"),
         ("mpc/loop/closed_loop.py", "from link.udp import proxy\n", "may import the link protocol only"),
-        ("link/opcua/bench.py", "from mpc.remote import run_link\n", "link package imports only plant"),
+        ("link/opcua/bench.py", "from mpc.loop.remote import run_link\n", "link package imports only plant"),
         ("link/opcua/model.py", "import identification\n", "link package imports only plant"),
     ],
 )

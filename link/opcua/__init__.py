@@ -9,7 +9,7 @@
 * :mod:`link.opcua.server`: :class:`OpcUaBenchServer` (asyncua), SignAndEncrypt by default;
 * :mod:`link.opcua.samples`: the client's buffer of measurements and what a fresh one is;
 * :mod:`link.opcua.client`: :class:`OpcUaLink`, the controller's end (plant protocol and the
-  link interface of :func:`mpc.remote.run_link`).
+  link interface of :func:`mpc.loop.remote.run_link`).
 
 ``docs/opcua.md`` describes the information model, the security setup and how to connect a
 client such as UaExpert.

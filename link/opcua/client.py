@@ -15,7 +15,7 @@ loop runs in the caller's thread and never waits on the event loop except for da
   taken after the reconnection (:mod:`link.opcua.samples`): the loop resumes only on a
   fresh measurement.
 
-:class:`OpcUaLink` has the link interface of :func:`mpc.remote.run_link` (``connect``,
+:class:`OpcUaLink` has the link interface of :func:`mpc.loop.remote.run_link` (``connect``,
 ``wait_for``, ``poll``, ``send``, ...), so the UDP runner's loop, guard, safe stop and
 statistics run over it, and the plant protocol (``step(u, Ts) -> mm``, ``measure()``,
 ``reset()``), so any code written for a plant runs against the served bench.

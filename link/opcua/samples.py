@@ -5,7 +5,7 @@ Each ``Sample`` notification (:data:`link.opcua.model.SAMPLE_FIELDS`) becomes a
 :class:`link.udp.protocol.Packet` (``value``: position, ``aux``: command in force, ``ref``:
 its number, ``NEUTRAL`` when the bench's own neutral is in force) stored under its trajectory
 sample ``j = index − k0``, where ``k0`` is the bench's sample number of trajectory sample 0.
-As :mod:`mpc.remote`'s UDP link does, the schedule's ``anchor`` is the earliest arrival seen,
+As :mod:`mpc.loop.remote`'s UDP link does, the schedule's ``anchor`` is the earliest arrival seen,
 ``arrival − j·Ts``, and a sample older than the one awaited is dropped as ``late``.
 
 Freshness: the first notification of a (re)created monitored item is the value the item had,

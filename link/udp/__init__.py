@@ -2,7 +2,7 @@
 
 * :mod:`link.udp.protocol`: the packet format (version 2), the codec, the pairing challenge,
   the sequence filter and drop counters: the one module both ends import (the controller's
-  end is :mod:`mpc.remote`);
+  end is :mod:`mpc.loop.remote`);
 * :mod:`link.udp.valve`: which command the valve gets (:class:`CommandRule`), apart from
   sockets and clocks;
 * :mod:`link.udp.session`: what each datagram does and what each sample sends

@@ -1,7 +1,7 @@
 """The UDP link in virtual time: the bench's session and the fault proxy's decisions without
 sockets or clocks (:class:`VirtualLink`).
 
-:func:`mpc.remote.run_link` drives any object with the link interface; this one runs the
+:func:`mpc.loop.remote.run_link` drives any object with the link interface; this one runs the
 bench's own :class:`~link.udp.session.BenchSession` (the application rule, the watchdog, a
 command taking effect at its arrival within the sample) behind the fault proxy's own
 per-packet decisions (:class:`~link.udp.proxy.FaultProxy`: the same draws per packet, so
@@ -47,7 +47,7 @@ _SERVER, _CLIENT = 0, 1          # where a datagram in flight goes
 
 class VirtualLink:
     """A bench behind a fault proxy on a simulated clock, with the link interface of
-    :func:`mpc.remote.run_link` (module docstring).
+    :func:`mpc.loop.remote.run_link` (module docstring).
 
     Parameters
     ----------

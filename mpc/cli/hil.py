@@ -16,7 +16,7 @@ from link.udp.proxy import DELAY_MS_MAX, Faults
 from link.udp.server import WATCHDOG_MAX
 
 from ..experiments.hil import check_hil_duration, run_hil, run_over_link, serve_bench
-from ..remote import MAX_LOSSES_MAX
+from ..loop.remote import MAX_LOSSES_MAX
 from .common import PROG, out_dir, reference
 from .link_run import CONTROLLERS, controller_factory, finish
 from .options import (

@@ -1,5 +1,5 @@
 """Hardware in the loop on loopback: the bench server, the fault proxy and
-:func:`mpc.remote.run_remote` in one process, compared with the same controller in process.
+:func:`mpc.loop.remote.run_remote` in one process, compared with the same controller in process.
 
 :func:`run_hil` starts a :class:`link.udp.server.BenchServer` and a
 :class:`link.udp.proxy.FaultProxy` in threads on 127.0.0.1 (ports from the OS unless
@@ -37,7 +37,7 @@ from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..controllers.pd import PD
 from ..report import ReportFolder, position_command_axes
-from ..remote import RemoteTrajectory, run_remote
+from ..loop.remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
 from .hil_process import BenchProcess
 

@@ -24,7 +24,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from ..loop.closed_loop import run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
-from ..remote import run_link
+from ..loop.remote import run_link
 from ..report import Column, Table, number
 from .hil import HILResult, _bench_trajectory, check_hil_duration, run_hil
 

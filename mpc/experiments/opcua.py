@@ -3,7 +3,7 @@ bench (:func:`run_over_opcua`), with the report of the UDP link (:class:`HILResu
 :func:`mpc.experiments.hil.write_report`).
 
 The link itself is :mod:`link.opcua`; the loop, guard, safe stop and statistics are those of
-the UDP runner (:func:`mpc.remote.run_link`). ``docs/opcua.md`` has the information model,
+the UDP runner (:func:`mpc.loop.remote.run_link`). ``docs/opcua.md`` has the information model,
 the security setup and the figures.
 """
 
@@ -20,7 +20,7 @@ from .._validation import check_real
 from ..loop.closed_loop import run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
 from ..errors import MPCValueError
-from ..remote import run_link
+from ..loop.remote import run_link
 from .hil import HILResult
 
 __all__ = ["serve_opcua", "run_over_opcua", "credentials_from"]

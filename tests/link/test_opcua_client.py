@@ -11,7 +11,7 @@ import pytest
 from _link_cases import PASSWORD, USER, serve
 from link.opcua import BenchStatus, ClientSettings, Credentials, OpcUaBenchServer, OpcUaLink, ServerSettings
 from mpc import PD, run_closed_loop
-from mpc.remote import RemoteTrajectory, run_link
+from mpc.loop.remote import RemoteTrajectory, run_link
 from plant import CylinderParams, PneumaticCylinder
 
 

@@ -1,5 +1,5 @@
 """The UDP link in virtual time (:class:`link.udp.virtual.VirtualLink`) behind the real client
-loop (:func:`mpc.remote.run_link`): deterministic, and without faults or latency the same
+loop (:func:`mpc.loop.remote.run_link`): deterministic, and without faults or latency the same
 closed loop as in process, sample for sample."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from link.errors import LinkValueError
 from link.udp.proxy import Faults
 from link.udp.virtual import VirtualLink
 from mpc import BENCH_CONSTRAINTS, PD, ConstrainedDMC, StepResponse, run_closed_loop
-from mpc.remote import run_link
+from mpc.loop.remote import run_link
 from plant import CylinderParams, PneumaticCylinder
 
 TS = 0.01

@@ -15,7 +15,7 @@ from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, MPCValueError, StepRespo
 from mpc.codegen import CompiledController, generate
 from mpc.codegen.build import compiler_missing
 from mpc.protocol import Controller
-from mpc.remote import run_link, run_remote
+from mpc.loop.remote import run_link, run_remote
 from plant import CylinderParams, PneumaticCylinder
 
 pytestmark = pytest.mark.skipif(compiler_missing() is not None,

@@ -18,7 +18,7 @@ import pytest
 
 from mpc import PD, ConstrainedDMC, StepResponse, BENCH_CONSTRAINTS
 from mpc.errors import MPCTypeError, MPCValueError
-from mpc.remote import LinkTimeoutError, RemoteTrajectory, run_remote
+from mpc.loop.remote import LinkTimeoutError, RemoteTrajectory, run_remote
 from plant import CylinderParams, PneumaticCylinder
 from link.udp.protocol import Kind, PacketCodec
 from link.udp.proxy import FaultProxy, Faults

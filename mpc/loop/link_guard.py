@@ -29,9 +29,9 @@ import math
 from collections import Counter
 from typing import Any
 
-from ._validation import check_positive_int
-from .errors import MPCValueError
-from .plausibility import note_bad_sample, plausibility_of
+from .._validation import check_positive_int
+from ..errors import MPCValueError
+from ..plausibility import note_bad_sample, plausibility_of
 
 __all__ = ["LinkGuard"]
 
