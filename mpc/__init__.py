@@ -18,7 +18,7 @@ from .controllers.dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .loop.guards import MeasurementGuard
 from .plausibility import BadMeasurementError, Plausibility
-from .loop.link_guard import LinkGuard
+from .loop.guards import LinkGuard
 from .loop.metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
 from .loop.multi_axis import MultiAxisTrajectory

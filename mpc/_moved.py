@@ -40,6 +40,8 @@ MOVED: dict[str, str | tuple[str, ...]] = {
     "mpc.path_feedforward": "mpc.friction.path_feedforward",
     "mpc.multivariable": "mpc.controllers.multivariable",
     "mpc.measurement": ("mpc.plausibility", "mpc.loop.guards"),
+    "mpc.remote": "mpc.loop.remote",
+    "mpc.measurement_guard": "mpc.loop.guards",
 }
 
 

@@ -21,7 +21,7 @@ glitch or a unit mistake, never a position. The absolute range :data:`PLAUSIBLE_
 history needed).
 
 :class:`mpc.loop.guards.MeasurementGuard` is the one mechanism :func:`mpc.run_closed_loop` uses, and
-:class:`mpc.loop.link_guard.LinkGuard` judges by the same rule on a link: a bad sample is
+:class:`mpc.loop.guards.LinkGuard` judges by the same rule on a link: a bad sample is
 counted and replaced by the controller's own estimate of the output
 (``controller.predict_output()``, which the DMC family has: its model's prediction of
 ``y(t)`` from the last good measurement and the moves applied since), or, for a controller

@@ -45,15 +45,22 @@ def copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("plant/physics.py", "def _hidden():\n    from mpc import DMC  # an import inside a function is an import\n",
          "Packages are layered"),
         ("identification/models.py", "from mpc.errors import MPCValueError\n", "Packages are layered"),
+        ("identification/models.py", "from plant.cylinder import PneumaticCylinder\n", "identification may import"),
         ("mpc/controllers/dmc.py", "from ..experiments import compare_controllers\n", "Inside mpc"),
         ("mpc/experiments/trials.py", "from .. import cli\n", "Inside mpc"),
-        ("mpc/loop/closed_loop.py", "from plant.cylinder import PneumaticCylinder\n", "plant protocol"),
+        # the core's layers are ordered: the QP layer below the controllers, friction above them
+        ("mpc/qp/chain.py", "from ..controllers import dmc\n", "Inside mpc"),
+        ("mpc/controllers/pd.py", "from ..friction import compensation\n", "Inside mpc"),
+        ("mpc/friction/compensation.py", "from ..loop import closed_loop\n", "Inside mpc"),
+        # the core's allow-list: the simulator, the bench server, OPC UA and the gantry are out
+        ("mpc/loop/closed_loop.py", "from plant.cylinder import PneumaticCylinder\n", "The mpc core may import"),
+        ("mpc/nmpc/model.py", "from plant.gantry import PneumaticGantry\n", "The mpc core may import"),
+        ("mpc/loop/remote.py", "from link.udp.server import BenchServer\n", "The mpc core may import"),
+        ("mpc/loop/closed_loop.py", "from link.udp import proxy\n", "The mpc core may import"),
         ("plant/params.py", "from link.opcua import model\n", "Packages are layered"),
         ("plant/physics.py", "from link.udp import protocol\n", "plant imports no other package"),
-        ("mpc/remote.py", "from link.udp.server import BenchServer\n", "may import the link protocol only"),
-        ("mpc/loop/closed_loop.py", "from link.udp import proxy\n", "may import the link protocol only"),
-        ("link/opcua/bench.py", "from mpc.loop.remote import run_link\n", "link package imports only plant"),
-        ("link/opcua/model.py", "import identification\n", "link package imports only plant"),
+        ("link/opcua/bench.py", "from mpc.loop.remote import run_link\n", "link package may import plant only"),
+        ("link/opcua/model.py", "import identification\n", "link package may import plant only"),
     ],
 )
 def test_a_wrong_way_import_breaks_a_contract(copy, module, line, broken):

@@ -16,7 +16,7 @@ sample it waits at most ``wait·Ts`` past the expected arrival; then
    from what the valve has) nor the model history (DMC's free response records what the
    plant received). An echo in a measurement expected before the last command was sent
    (the client behind its samples) predates that command and is not fed back;
-2. the measurement (or its absence) goes through a :class:`~mpc.loop.link_guard.LinkGuard`:
+2. the measurement (or its absence) goes through a :class:`~mpc.loop.guards.LinkGuard`:
    a missing or invalid sample is replaced by the model's prediction (DMC family) or the
    last value, and counted;
 3. ``u = controller.step(y, w)``; a non-finite ``u`` is never sent: the command in force is
@@ -61,7 +61,7 @@ from .heap import frozen_heap
 from .._validation import check_positive_int, check_real
 from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
 from ..errors import MPCTypeError, MPCValueError
-from .link_guard import LinkGuard
+from .guards import LinkGuard
 
 __all__ = ["run_remote", "run_link", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
 

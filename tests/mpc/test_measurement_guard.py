@@ -9,7 +9,7 @@ import pytest
 
 from mpc import DMC, PD, ConstrainedDMC, Constraints
 from mpc.errors import MPCValueError
-from mpc.loop.link_guard import LinkGuard
+from mpc.loop.guards import LinkGuard
 
 from _mpc_linear_plant import integrating_plant, stable_plant
 
