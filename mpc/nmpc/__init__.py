@@ -5,7 +5,9 @@
 * :mod:`.nmpc` — :class:`NonlinearMPC`, multiple shooting with real-time iterations
   (default) or IPOPT, a cold start solved to convergence, warm starts and a counted fallback;
 * :mod:`.ocp` — the optimal control problem as a CasADi NLP, its bounds and shifts;
-* :mod:`.solvers` — the CasADi solver and JIT options;
+* :mod:`.solvers` — the CasADi solver options and the compiler lookup;
+* :mod:`.jit_cache`, :mod:`.compiled` — the compiled code cached on disk by the hash of its
+  generated C source, and the solvers loaded from it;
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter`, velocity and pressures from the position;
 * :mod:`.adapters` — ``step(y, w)`` controllers for :func:`mpc.run_closed_loop`;
 * :mod:`.records` — per-solve records and counters.
@@ -16,6 +18,7 @@ this package (and :mod:`mpc`) stays cheap.
 
 from .adapters import EstimatedStateNMPC, StateFeedbackNMPC
 from .ekf import ExtendedKalmanFilter
+from .jit_cache import NMPCCompileError, clear_cache, default_cache_dir
 from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
 from .nmpc import SOLVERS, NonlinearMPC
 from .records import NMPCCounters, SolveRecord
@@ -33,4 +36,7 @@ __all__ = [
     "EstimatedStateNMPC",
     "SolveRecord",
     "NMPCCounters",
+    "clear_cache",
+    "NMPCCompileError",
+    "default_cache_dir",
 ]

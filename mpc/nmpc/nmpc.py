@@ -12,13 +12,16 @@ with ``y_k`` the position of ``z_k`` in mm and ``w_k`` the setpoints in mm. Deci
 variables are the scaled states ``z_0..z_N`` (multiple shooting), the commands ``u_0..u_{N-1}``
 and the slacks (:mod:`.ocp` builds the NLP). ``F`` also takes the estimated force
 disturbance ``F_d`` (a parameter, constant over the horizon; :meth:`NonlinearMPC.step`),
-which makes the NMPC offset-free.
+which makes the NMPC offset-free. With move blocking (``block`` > 1, the RTI's default) the
+commands are held over intervals of ``block`` samples and the sums run over the interval
+ends, the tracking weight multiplied by ``block`` (:mod:`.ocp`).
 
 Solvers
 -------
 ``"rti"`` (default): the real-time iteration, one Gauss-Newton SQP step of CasADi's
-``sqpmethod`` per sample from the shifted previous solution, compiled with CasADi's JIT
-whenever gcc is found: the configuration that meets a 10 ms sample. ``"ipopt"``: IPOPT to
+``sqpmethod`` per sample from the shifted previous solution, compiled with gcc whenever it
+is found, the libraries cached on disk (:mod:`.jit_cache`): the configuration that meets a
+10 ms sample. ``"ipopt"``: IPOPT to
 convergence at every sample, accurate but slower than the sample.
 
 Cold start. From the trivial guess (the command held, the piston at rest) the valve sits in
@@ -38,6 +41,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import os
 import re
 import threading
 import time
@@ -50,9 +54,11 @@ from .._validation import check_applied, check_horizon, check_int_in_range, chec
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCTypeError, MPCValueError
 from .model import MAX_SUBSTEPS, SmoothCylinderModel, Smoothing
-from .ocp import OCP, build_ocp, gauss_newton_hessian
+from .ocp import OCP, block_function, build_ocp, gauss_newton_hessian
 from .records import NMPCCounters, SolveRecord
-from .solvers import JitBuild, compiler_available, ipopt_options, rti_options
+from .compiled import build_compiled, jit_flags, strip_jit_options
+from .jit_cache import CacheEntry, CompiledCache, resolve_cache_dir
+from .solvers import COMPILER, compiler_available, ipopt_options, rti_options
 
 __all__ = ["NonlinearMPC", "SOLVERS"]
 
@@ -80,6 +86,8 @@ _IPOPT_ITER = 150
 solve takes up to about a hundred iterations (docs/nmpc-benchmarks.md)."""
 _HESS_REG = 1e-3
 """Levenberg-Marquardt term of the Gauss-Newton Hessian."""
+_JIT_FLAGS = ("-O2",)
+"""Compiler flags of the JIT (``solver_options={"jit_options": {"flags": [...]}}`` replaces them)."""
 
 
 _COLD_CACHE: "weakref.WeakKeyDictionary[SmoothCylinderModel, dict]" = weakref.WeakKeyDictionary()
@@ -113,6 +121,18 @@ def _check_options(c: Constraints, q_y: Any, lam: Any, u0: Any, solver: Any) -> 
     if not isinstance(solver, str) or solver not in SOLVERS:
         raise MPCValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     return q_y, lam, u0
+
+
+def _check_block(block: Any, N: int, c: Constraints, solver: str) -> int:
+    """Samples per shooting interval: a divisor of the horizon; None: 2 for the RTI with an
+    even N and soft or no stroke limits, else 1."""
+    if block is None:
+        hard = c.has_y_limits and not c.soft_output
+        return 2 if solver == "rti" and N % 2 == 0 and not hard else 1
+    block = check_positive_int("block", block)
+    if N % block:
+        raise MPCValueError(f"block must divide horizon={N} (samples per shooting interval), got {block}")
+    return block
 
 
 def _check_budgets(max_iter: Any, max_cpu_time: Any) -> tuple[int | None, float | None]:
@@ -191,7 +211,12 @@ class NonlinearMPC:
     q_y : float, optional
         Weight of the squared tracking error in mm², >= 0. Default 1.0.
     lam : float, optional
-        Weight λ of the squared moves in V², >= 0. Default 80.0 (the paper's λ).
+        Weight λ of the squared moves in V², >= 0. Default 3.0, not the paper's 80 (which is
+        tuned for DMC's linear model): with λ = 80 the optimum itself overshoots a step by
+        about 1.5 mm, even on its own model, and on the bench the stiction the smooth model
+        lacks then holds the piston there, since the move back costs more in λ·Δu² than the
+        remaining error saves; with λ = 3 the move back is cheap and the piston settles
+        within a fraction of a millimetre (docs/nmpc-benchmarks.md).
     u0 : float, optional
         Command before the first step in V, within the command range. Default 5.0.
     solver : {"rti", "ipopt"}, optional
@@ -213,9 +238,15 @@ class NonlinearMPC:
     smoothing : Smoothing, optional
         Widths of the smooth approximations of the model.
     jit : bool or None, optional
-        Compile the NLP functions with CasADi's JIT and gcc (seconds at construction, several
-        times faster evaluations). Default None: whenever gcc is found (said once through
-        :mod:`logging` when it is not).
+        Compile the functions the solvers evaluate (the NLP's derivatives for the per-sample
+        solver and the cold start, the warm-start simulation) with gcc, through the on-disk
+        cache of :mod:`mpc.nmpc.jit_cache`: the first construction of a problem compiles
+        (tens of seconds), every later one, in any process, loads the libraries; the
+        evaluations are several times faster than interpreted. Default None: whenever gcc is
+        found (said once through :mod:`logging` when it is not). The compiler flags (default
+        ``-O2``, part of the cache key) can be set with
+        ``solver_options={"jit_options": {"flags": [...]}}``; CasADi's own JIT options
+        (``jit``, ``compiler``, ``jit_options``, ...) are not passed on.
     formulation : {"sx", "mx", None}, optional
         Expression graph of the NLP: ``"sx"`` (fully expanded, fastest interpreted) or
         ``"mx"`` (the RK4 stage function mapped over the horizon, small enough to JIT).
@@ -233,6 +264,23 @@ class NonlinearMPC:
     model : SmoothCylinderModel, optional
         A prebuilt model of ``params`` to share between controllers and filters
         (``smoothing`` is then ignored).
+    block : int or None, optional
+        Move blocking: samples per shooting interval, a divisor of ``horizon``; the command
+        is held over each interval, the cost and the stroke limits still see every sample.
+        Default None: 2 for ``solver="rti"`` when ``horizon`` is even and the stroke limits
+        are soft or absent (10 intervals for the default 20: about a third of the QP time of
+        one interval per sample, which is what meets the sample time,
+        docs/nmpc-benchmarks.md), else 1. Hard stroke limits get 1: the plan's slew limit
+        applies between intervals, so a blocked plan brakes at half the rate the bench can,
+        and near a hard limit its QP would have no solution where the bench could still
+        stop. IPOPT gets 1: it does not meet the sample either way, and its warm start
+        suffers from a plan shifted only every other sample.
+    cache_dir : str, os.PathLike or None, optional
+        Folder of the compiled libraries (with the JIT). Default None:
+        :func:`mpc.nmpc.jit_cache.default_cache_dir` (``$PNEUMATIC_MPC_NMPC_CACHE``, else
+        ``$XDG_CACHE_HOME/pneumatic-mpc/nmpc``, else ``~/.cache/pneumatic-mpc/nmpc``).
+        Created if missing; an existing file or a folder that cannot be written raises
+        ``MPCValueError``, another type ``MPCTypeError``.
 
     Attributes
     ----------
@@ -242,6 +290,10 @@ class NonlinearMPC:
         Totals since construction or ``reset``.
     jit : bool
         Whether the per-sample solver is JIT-compiled.
+    cache_entries : dict of str to CacheEntry
+        With the JIT, the libraries loaded (``"rti"``: the Gauss-Newton SQP's functions and
+        the simulation, ``"ipopt"``: the exact-Hessian ones), each with whether this
+        construction compiled it; empty without the JIT.
 
     Notes
     -----
@@ -256,7 +308,7 @@ class NonlinearMPC:
         Ts: float = 0.01,
         constraints: Constraints | None = None,
         q_y: float = 1.0,
-        lam: float = 80.0,
+        lam: float = 3.0,
         u0: float = 5.0,
         solver: str = "rti",
         *,
@@ -270,6 +322,8 @@ class NonlinearMPC:
         model: SmoothCylinderModel | None = None,
         formulation: str | None = None,
         hessian: str | None = None,
+        cache_dir: str | os.PathLike | None = None,
+        block: int | None = None,
     ) -> None:
         import casadi as ca
 
@@ -278,6 +332,7 @@ class NonlinearMPC:
         c = BENCH_CONSTRAINTS if constraints is None else constraints
         q_y, lam, u0 = _check_options(c, q_y, lam, u0, solver)
         substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
+        block = _check_block(block, N, c, solver)
         max_iter, max_cpu_time = _check_budgets(max_iter, max_cpu_time)
         jit, hessian, use_mx = _check_method(ca, solver, qpsol, jit, hessian, formulation, solver_options)
 
@@ -287,22 +342,26 @@ class NonlinearMPC:
         self._use_mx = use_mx
         self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
         self._F = self.model.discretize(Ts, substeps, disturbance=True)
-        self._sim = self._F.mapaccum("sim", N)
-        self._ocp = build_ocp(ca, self._F, self.model, params, N, c, q_y, lam, use_mx)
-        self._nlp_solver = self._make_solver(ca, self._ocp, solver, hessian, max_iter, max_cpu_time,
-                                             qpsol, dict(solver_options or {}))
+        self.block = block
+        self._sim = block_function(ca, self._F, block).mapaccum("sim", N // block)
+        self._ocp = build_ocp(ca, self._F, self.model, params, N, c, q_y, lam, use_mx, block)
         self._qpsol = qpsol
         self._cold: tuple[Any, Any, Any] | None = None  # (Gauss-Newton step, IPOPT, lock), on first use
+        self.cache_entries: dict[str, CacheEntry] = {}
+        if jit:
+            self._cache = CompiledCache(resolve_cache_dir(cache_dir), COMPILER,
+                                        jit_flags(solver_options, _JIT_FLAGS))
+        elif cache_dir is not None:
+            resolve_cache_dir(cache_dir)  # checked even when unused
+        self._build_solvers(ca, max_iter, max_cpu_time, dict(solver_options or {}))
         self._soft: tuple[OCP, Any] | None = None        # minimum-violation rescue, on first use
         self.reset()
 
     # ------------------------------------------------------------------ construction
-    def _make_solver(self, ca: Any, ocp: OCP, solver: str, hessian: str, max_iter: int | None,
-                     max_cpu_time: float | None, qpsol: str, extra: dict, jit: bool | None = None) -> Any:
-        """One CasADi ``nlpsol`` on ``ocp``: IPOPT or the one-step SQP of the RTI."""
-        jit = self.jit if jit is None else jit
-        build = JitBuild(self, ["-O2"]) if jit else None
-        opts: dict[str, Any] = {} if build is None else build.options()
+    def _solver_options(self, ca: Any, ocp: OCP, solver: str, hessian: str, max_iter: int | None,
+                        max_cpu_time: float | None, qpsol: str, extra: dict) -> dict[str, Any]:
+        """The CasADi options of one ``nlpsol`` on ``ocp``: IPOPT or the one-step SQP of the RTI."""
+        opts: dict[str, Any] = {}
         if solver == "ipopt":
             opts.update(ipopt_options(_IPOPT_ITER if max_iter is None else max_iter, max_cpu_time))
         else:
@@ -310,19 +369,47 @@ class NonlinearMPC:
         if hessian == "gauss-newton":
             opts["hess_lag"] = gauss_newton_hessian(ca, ocp, _HESS_REG, upper=solver == "ipopt")
         opts.update(extra)
+        return opts
+
+    def _make_solver(self, ca: Any, ocp: OCP, solver: str, hessian: str, max_iter: int | None,
+                     max_cpu_time: float | None, qpsol: str, extra: dict) -> Any:
+        """One interpreted CasADi ``nlpsol`` on ``ocp``: IPOPT or the one-step SQP of the RTI."""
+        opts = self._solver_options(ca, ocp, solver, hessian, max_iter, max_cpu_time, qpsol, extra)
+        return ca.nlpsol("nmpc", "ipopt" if solver == "ipopt" else "sqpmethod", ocp.nlp, opts)
+
+    def _build_solvers(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
+                       extra: dict) -> None:
+        """The per-sample solver; with the JIT also the cold-start pair and the warm-start
+        simulation, all loaded from the on-disk cache (:mod:`.jit_cache`, built on a miss).
+
+        A CasADi error about one of ``extra``'s options becomes an ``MPCValueError`` naming it
+        (:func:`_option_error`); Ctrl-C during a compile surfaces as ``KeyboardInterrupt``
+        from the cache's own compiler call (:meth:`.jit_cache.CompiledCache.entries`).
+        """
         try:
-            return ca.nlpsol("nmpc", "ipopt" if solver == "ipopt" else "sqpmethod", ocp.nlp, opts)
+            self._build_solvers_unchecked(ca, max_iter, max_cpu_time, extra)
         except RuntimeError as exc:
-            if build is not None and build.interrupted():
-                raise KeyboardInterrupt("the JIT build of the NMPC was interrupted") from None
-            bad = _option_error(str(exc)) if extra else None
+            bad = _option_error(str(exc)) if strip_jit_options(extra) else None
             if bad is None:
                 raise
-            raise MPCValueError(f"solver_options: {bad} (options of the {solver!r} solver; an IPOPT option "
-                                f"is given as 'ipopt.<name>')") from None
-        finally:
-            if build is not None:
-                build.clean()
+            raise MPCValueError(f"solver_options: {bad} (options of the {self.solver!r} solver; an IPOPT "
+                                f"option is given as 'ipopt.<name>')") from None
+
+    def _build_solvers_unchecked(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
+                                 extra: dict) -> None:
+        solver, hessian, qpsol, ocp = self.solver, self.hessian, self._qpsol, self._ocp
+        if not self.jit:
+            self._nlp_solver = self._make_solver(ca, ocp, solver, hessian, max_iter, max_cpu_time, qpsol,
+                                                 strip_jit_options(extra))
+            return
+        per_sample = self._solver_options(ca, ocp, solver, hessian, max_iter, max_cpu_time, qpsol,
+                                          strip_jit_options(extra))
+        gn = self._solver_options(ca, ocp, "rti", "gauss-newton", 1, None, qpsol, {})
+        ip = self._solver_options(ca, ocp, "ipopt", "exact", _COLD_IPOPT_ITER, None, qpsol, {})
+        built = build_compiled(ca, self._cache, ocp, self._sim, per_sample, solver, gn, ip)
+        self._nlp_solver, self._sim = built.solver, built.sim
+        self._cold = (built.cold_gauss_newton, built.cold_ipopt, threading.Lock())
+        self.cache_entries = built.entries
 
     def _cold_solvers(self) -> tuple[Any, Any]:
         """The cold-start pair (Gauss-Newton SQP step, exact-Hessian IPOPT), interpreted SX.
@@ -332,17 +419,16 @@ class NonlinearMPC:
         """
         if self._cold is None:
             key = (self.horizon, self.Ts, self.substeps, self.constraints, self.q_y, self.lam,
-                   self._qpsol)
+                   self._qpsol, self.block)
             entry = _COLD_CACHE.setdefault(self.model, {})
             if key not in entry:
                 import casadi as ca
 
                 sx = self._ocp if not self._use_mx else build_ocp(
                     ca, self._F, self.model, self.params, self.horizon, self.constraints, self.q_y,
-                    self.lam, use_mx=False)
-                gn = self._make_solver(ca, sx, "rti", "gauss-newton", 1, None, self._qpsol, {}, jit=False)
-                ip = self._make_solver(ca, sx, "ipopt", "exact", _COLD_IPOPT_ITER, None, self._qpsol, {},
-                                       jit=False)
+                    self.lam, use_mx=False, block=self.block)
+                gn = self._make_solver(ca, sx, "rti", "gauss-newton", 1, None, self._qpsol, {})
+                ip = self._make_solver(ca, sx, "ipopt", "exact", _COLD_IPOPT_ITER, None, self._qpsol, {})
                 entry[key] = (gn, ip, threading.Lock())
             self._cold = entry[key]
         return self._cold
@@ -369,6 +455,7 @@ class NonlinearMPC:
         self._lam_x: np.ndarray | None = None
         self._plan: np.ndarray | None = None
         self._plan_age = 0
+        self._phase = 0  # samples since the warm start was last shifted by an interval
         self.last_record: SolveRecord | None = None
         self._steps = self._failures = self._iters = self._holds = self._relaxed = 0
         self._relaxing = False
@@ -421,18 +508,22 @@ class NonlinearMPC:
         multiple-shooting gaps (a single RTI/SQP step from a gap-free guess is much more
         reliable than from accumulated gaps).
         """
-        N, o = self.horizon, self._ocp
+        o = self._ocp
+        M = o.nodes
         if self._guess is None:
-            x = np.concatenate([np.tile(z0, N + 1), np.full(N, self.u_prev),
-                                np.zeros(N) if o.soft else np.zeros(0)])
+            x = np.concatenate([np.tile(z0, M + 1), np.full(M, self.u_prev),
+                                np.zeros(M) if o.soft else np.zeros(0)])
             lg = lx = None
         else:
-            x = self._guess[o.wshift]
-            lg = None if self._lam_g is None else self._lam_g[o.gshift]
-            lx = None if self._lam_x is None else self._lam_x[o.wshift]
+            # one interval (block samples) later the first interval is used up: shift then
+            self._phase = (self._phase + 1) % self.block
+            ws, gs = (o.wshift, o.gshift) if self._phase == 0 else (slice(None), slice(None))
+            x = self._guess[ws].copy()
+            lg = None if self._lam_g is None else self._lam_g[gs]
+            lx = None if self._lam_x is None else self._lam_x[ws]
         U = np.clip(x[o.iU], self.constraints.u_min, self.constraints.u_max)
         x[o.iU] = U
-        Z = np.asarray(self._sim(z0, U.reshape(1, -1), np.full((1, N), d))).T.ravel()
+        Z = np.asarray(self._sim(z0, U.reshape(1, -1), np.full((1, M), d))).T.ravel()
         x[:4] = z0
         if np.all(np.isfinite(Z)):
             x[4:o.nZ] = np.clip(Z, o.lbx[4:o.nZ], o.ubx[4:o.nZ])
@@ -590,9 +681,9 @@ class NonlinearMPC:
         if self._soft is None:
             c_soft = dataclasses.replace(self.constraints, soft_output=True)
             ocp = build_ocp(ca, self._F, self.model, self.params, self.horizon, c_soft, self.q_y, self.lam,
-                            use_mx=False)
+                            use_mx=False, block=self.block)
             self._soft = (ocp, self._make_solver(ca, ocp, "ipopt", "exact", _RESCUE_ITER, None,
-                                                 self._qpsol, {}, jit=False))
+                                                 self._qpsol, {}))
         ocp, nlp = self._soft
         n_hard = self._ocp.nlp["x"].shape[0]
         y = np.asarray(self.model.output_mm(x0[4:self._ocp.nZ].reshape(-1, 4).T)).ravel()
@@ -627,7 +718,7 @@ class NonlinearMPC:
             ok, status = False, status + " (non-finite result)"
         if ok:
             self._guess, self._lam_g, self._lam_x = xo, lg, lx
-            self._plan = xo[self._ocp.iU].copy()
+            self._plan = np.repeat(xo[self._ocp.iU], self.block)  # one command per sample
             self._plan_age = self._hold_streak = 0
             return self.constraints.clip_move(self._plan[0] - self.u_prev, self.u_prev), True, status, float(sol["f"])
         if finite and status in _ITERATION_LIMIT:

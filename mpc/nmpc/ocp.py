@@ -6,10 +6,20 @@ module only builds: the NLP expression, its bounds, the index sets of the comman
 shift permutations of the warm start, and the constant Gauss-Newton Hessian. It holds no
 solver and no state.
 
-Decision vector ``x = (vec Z, U, S)``: the scaled states ``z_0..z_N`` (4 per stage), the
-commands ``u_0..u_{N-1}`` and, with soft stroke limits, the slacks ``s_1..s_N``. Parameter
-vector ``p = (z0, u_prev, w_1..w_N, F_d)``. Constraint vector ``g = (z_0 − z0, gaps of the
-dynamics, Δu, [y + s, y − s] or [y])``.
+Move blocking: the ``N`` samples are ``M = N / block`` shooting intervals of ``block``
+samples each, the command held over an interval (``block = 1``: one interval per sample).
+The dynamics are integrated sample by sample (RK4, ``substeps`` per sample); the cost and
+the stroke limits see the positions at the nodes, every ``block`` samples (the tracking
+weight multiplied by ``block``, the setpoints ``w_block, w_2·block, ...``), so the cost stays
+quadratic in the decision variables and its Gauss-Newton Hessian constant. The QP has
+about ``1/block`` of the variables and rows of one interval per sample.
+
+Decision vector ``x = (vec Z, U, S)``: the scaled states ``z_0..z_M`` at the nodes (4 per
+node), the commands ``u_0..u_{M-1}`` of the intervals and, with soft stroke limits, the
+slacks ``s_1..s_M`` of the nodes. Parameter vector ``p = (z0, u_prev, w_1..w_N, F_d)``.
+Constraint vector ``g = (z_0 − z0, gaps of the dynamics, Δu, [y + s, y − s] or [y])``. Every Δu, between intervals too, is bounded by the
+slew limit per sample: the plan brakes more slowly than the bench can, which errs on the
+safe side with soft stroke limits (and is why hard ones get ``block = 1`` by default).
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ import numpy as np
 from ..constraints import Constraints
 from .model import STATE_SCALE, SmoothCylinderModel
 
-__all__ = ["OCP", "build_ocp", "gauss_newton_hessian", "state_box"]
+__all__ = ["OCP", "block_function", "build_ocp", "gauss_newton_hessian", "state_box"]
 
 NZ = 4
 """Number of (scaled) model states per shooting node."""
@@ -49,7 +59,10 @@ class OCP:
         Whether the stroke limits are soft (slack variables present).
     wshift, gshift : numpy.ndarray
         Permutations of ``x`` and ``g`` (and their multipliers) that shift the stages by one
-        sample, the last stage repeated (warm start).
+        interval, the last stage repeated (warm start; with ``block > 1`` the controller
+        shifts once every ``block`` samples and keeps the plan as it is in between).
+    block : int
+        Samples per shooting interval (move blocking).
     """
 
     nlp: dict
@@ -62,33 +75,66 @@ class OCP:
     soft: bool
     wshift: np.ndarray
     gshift: np.ndarray
+    block: int = 1
+
+    @property
+    def nodes(self) -> int:
+        """Shooting intervals M (commands in ``x``)."""
+        return int(self.iU.size)
+
+
+def block_function(ca: Any, F: Any, block: int) -> Any:
+    """One shooting interval: ``block`` samples of ``F`` with the command held.
+
+    Parameters
+    ----------
+    ca : module
+        The ``casadi`` module.
+    F : casadi.Function
+        One sample, ``F(z, u, F_d) -> z+``.
+    block : int
+        Samples per interval, >= 1.
+
+    Returns
+    -------
+    casadi.Function
+        ``F_block(z, u, F_d) -> z after the interval``.
+    """
+    z, u, d = ca.SX.sym("z", NZ), ca.SX.sym("u"), ca.SX.sym("F_d")
+    zk = z
+    for _ in range(block):
+        zk = F(zk, u, d)
+    return ca.Function("F_block", [z, u, d], [zk], ["z", "u", "F_d"], ["z_next"])
 
 
 def _expressions(ca: Any, F: Any, model: SmoothCylinderModel, N: int, c: Constraints,
-                 q_y: float, lam: float, use_mx: bool) -> tuple[Any, Any, Any, list, list, list]:
+                 q_y: float, lam: float, use_mx: bool, block: int = 1) -> tuple[Any, Any, Any, list, list, list]:
     """Symbols, cost and constraint blocks (with their bounds) of the multiple-shooting OCP."""
     soft = c.has_y_limits and c.soft_output
+    M = N // block
     Sym = ca.MX if use_mx else ca.SX
-    Z = Sym.sym("Z", NZ, N + 1)
-    U = Sym.sym("U", N)
-    S = Sym.sym("S", N) if soft else Sym(0, 1)
+    Z = Sym.sym("Z", NZ, M + 1)
+    U = Sym.sym("U", M)
+    S = Sym.sym("S", M) if soft else Sym(0, 1)
     z0, u_prev, w, dist = Sym.sym("z0", NZ), Sym.sym("u_prev"), Sym.sym("w", N), Sym.sym("F_d")
-    F_map = F.map(N, "serial") if use_mx else F.map(N)
-    Znext = F_map(Z[:, :N], U.T, ca.repmat(dist, 1, N))
-    du = U - ca.vertcat(u_prev, U[:-1])
-    y = model.output_mm(Z[:, 1:]).T
-    J = q_y * ca.sumsqr(y - w) + lam * ca.sumsqr(du)
-    nx_dyn = NZ * (N + 1)
+    Fb = block_function(ca, F, block)
+    F_map = Fb.map(M, "serial") if use_mx else Fb.map(M)
+    Znext = F_map(Z[:, :M], U.T, ca.repmat(dist, 1, M))
+    du = U - (ca.vertcat(u_prev, U[:-1]) if M > 1 else u_prev)  # (a 1-long U[:-1] is 1x0)
+    y = model.output_mm(Z[:, 1:]).T                 # the positions at the nodes (linear in x)
+    w_nodes = w[block - 1::block]
+    J = block * q_y * ca.sumsqr(y - w_nodes) + lam * ca.sumsqr(du)
+    nx_dyn = NZ * (M + 1)
     g = [Z[:, 0] - z0, ca.vec(Znext - Z[:, 1:]), du]
-    lbg = [np.zeros(nx_dyn), np.full(N, c.du_min)]
-    ubg = [np.zeros(nx_dyn), np.full(N, c.du_max)]
+    lbg = [np.zeros(nx_dyn), np.full(M, c.du_min)]
+    ubg = [np.zeros(nx_dyn), np.full(M, c.du_max)]
     if c.has_y_limits:
-        lo, hi = np.full(N, c.y_min), np.full(N, c.y_max)
+        lo, hi = np.full(M, c.y_min), np.full(M, c.y_max)
         if soft:
-            J = J + c.slack_l1 * ca.sum1(S) + c.slack_l2 * ca.sumsqr(S)
+            J = J + block * (c.slack_l1 * ca.sum1(S) + c.slack_l2 * ca.sumsqr(S))
             g += [y + S, y - S]
-            lbg += [lo, np.full(N, -np.inf)]
-            ubg += [np.full(N, np.inf), hi]
+            lbg += [lo, np.full(M, -np.inf)]
+            ubg += [np.full(M, np.inf), hi]
         else:
             g += [y]
             lbg += [lo]
@@ -144,7 +190,7 @@ def _shifts(N: int, c: Constraints, soft: bool) -> tuple[np.ndarray, np.ndarray]
 
 
 def build_ocp(ca: Any, F: Any, model: SmoothCylinderModel, params: Any, N: int, c: Constraints,
-              q_y: float, lam: float, use_mx: bool) -> OCP:
+              q_y: float, lam: float, use_mx: bool, block: int = 1) -> OCP:
     """Build the NLP, its bounds and the warm-start shifts.
 
     Parameters
@@ -165,24 +211,28 @@ def build_ocp(ca: Any, F: Any, model: SmoothCylinderModel, params: Any, N: int, 
         Weights of the tracking error and of the moves (paper eq 20).
     use_mx : bool
         MX graph with the stage function mapped (small, for the JIT) instead of SX.
+    block : int, optional
+        Samples per shooting interval (move blocking), a divisor of ``N``. Default 1.
 
     Returns
     -------
     OCP
     """
     soft = c.has_y_limits and c.soft_output
-    x, p, J, g, lbg, ubg = _expressions(ca, F, model, N, c, q_y, lam, use_mx)
-    nw, nx_dyn = x.shape[0], NZ * (N + 1)
-    iU = np.arange(nx_dyn, nx_dyn + N)
+    M = N // block
+    x, p, J, g, lbg, ubg = _expressions(ca, F, model, N, c, q_y, lam, use_mx, block)
+    nw, nx_dyn = x.shape[0], NZ * (M + 1)
+    iU = np.arange(nx_dyn, nx_dyn + M)
     lbx, ubx = np.full(nw, -np.inf), np.full(nw, np.inf)
     lbx[iU], ubx[iU] = c.u_min, c.u_max
-    lbx[:nx_dyn], ubx[:nx_dyn] = state_box(params, N)
+    lbx[:nx_dyn], ubx[:nx_dyn] = state_box(params, M)
     if soft:
-        lbx[nx_dyn + N:] = 0.0
-    wshift, gshift = _shifts(N, c, soft)
-    return OCP(nlp={"x": x, "p": p, "f": J, "g": ca.vertcat(*g)}, lbg=np.concatenate(lbg),
+        lbx[nx_dyn + M:] = 0.0
+    g_all = ca.vertcat(*g)
+    wshift, gshift = _shifts(M, c, soft)
+    return OCP(nlp={"x": x, "p": p, "f": J, "g": g_all}, lbg=np.concatenate(lbg),
                ubg=np.concatenate(ubg), lbx=lbx, ubx=ubx, iU=iU, nZ=nx_dyn, soft=soft,
-               wshift=wshift, gshift=gshift)
+               wshift=wshift, gshift=gshift, block=block)
 
 
 def gauss_newton_hessian(ca: Any, ocp: OCP, reg: float, upper: bool) -> Any:

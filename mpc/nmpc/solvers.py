@@ -1,36 +1,23 @@
 """CasADi solver options of :class:`mpc.nmpc.NonlinearMPC`: IPOPT, the real-time iteration
-(``sqpmethod`` limited to one Gauss-Newton SQP step) and CasADi's JIT with the system's gcc.
+(``sqpmethod`` limited to one Gauss-Newton SQP step), and the lookup of the system's gcc
+that compiles them (:mod:`.jit_cache`).
 
 Only option dictionaries and the compiler lookup live here; the NLP is in :mod:`.ocp`.
 """
 
 from __future__ import annotations
 
-import glob
 import logging
-import os
-import shlex
 import shutil
-import tempfile
 from typing import Any
 
-__all__ = ["compiler_available", "ipopt_options", "rti_options", "JitBuild"]
+__all__ = ["COMPILER", "compiler_available", "ipopt_options", "rti_options"]
 
 _log = logging.getLogger(__name__)
 _said_no_compiler = False
 
 COMPILER = "gcc"
-"""The C compiler CasADi's ``shell`` JIT calls (its default on Linux)."""
-
-# The compiler wrapper of JitBuild: runs the compiler, leaves a marker if it died of a signal
-# (exit status above 128) or the wrapper itself got SIGINT.
-_WRAPPER = """#!/bin/sh
-trap ': > {marker}; exit 130' INT
-{compiler} "$@"
-status=$?
-if [ "$status" -gt 128 ]; then : > {marker}; fi
-exit "$status"
-"""
+"""The C compiler of the NMPC's compiled functions (:mod:`.jit_cache`)."""
 
 
 def compiler_available() -> bool:
@@ -130,62 +117,3 @@ def rti_options(qpsol: str, max_iter: int) -> dict[str, Any]:
         "tol_du": 1e-2,
         "max_iter_ls": 0,
     }
-
-
-class JitBuild:
-    """CasADi JIT options for one controller, and the clean-up of what the build leaves.
-
-    The objects go to a private temporary directory that :meth:`clean` removes right after
-    the build: the compiled library is loaded by then (an unlinked file stays mapped), and
-    CasADi's own clean-up at destruction is switched off, since it would leave the empty
-    directory behind. CasADi 3.8 also writes the generated source ``<jit_name><suffix>.c``
-    to the working directory: the name is unique to the owner, and :meth:`clean` removes
-    those files too.
-
-    CasADi runs the compiler through ``system()``, which ignores Ctrl-C in the caller: an
-    interrupted build would surface as a compiler failure. The compiler is therefore called
-    through a small shell wrapper in the build directory that leaves a marker when the
-    compiler dies of a signal (or the wrapper gets SIGINT); :meth:`interrupted` reads it.
-
-    Parameters
-    ----------
-    owner : object
-        The controller whose lifetime bounds the compiled objects' directory.
-    flags : list of str
-        Compiler flags.
-    """
-
-    def __init__(self, owner: Any, flags: list[str]) -> None:
-        self.directory = tempfile.mkdtemp(prefix="mpc_nmpc_jit_")
-        self.name = f"mpc_nmpc_jit_{os.getpid()}_{id(owner):x}_"
-        self.flags = list(flags)
-        self._marker = os.path.join(self.directory, "interrupted")
-        self.wrapper = os.path.join(self.directory, "cc.sh")
-        with open(self.wrapper, "w", encoding="utf-8") as fh:
-            fh.write(_WRAPPER.format(marker=shlex.quote(self._marker), compiler=shlex.quote(COMPILER)))
-        os.chmod(self.wrapper, 0o700)
-
-    def interrupted(self) -> bool:
-        """Whether the compiler was interrupted (Ctrl-C, or killed by another signal)."""
-        return os.path.exists(self._marker)
-
-    def options(self) -> dict[str, Any]:
-        """The ``nlpsol`` options that switch the JIT on.
-
-        Returns
-        -------
-        dict
-        """
-        return {"jit": True, "compiler": "shell", "jit_name": self.name, "jit_cleanup": False,
-                "jit_options": {"flags": self.flags, "verbose": False, "cleanup": False,
-                                "directory": self.directory + "/", "compiler": self.wrapper,
-                                "linker": self.wrapper}}
-
-    def clean(self) -> None:
-        """Remove the build directory and the generated sources left in the working directory."""
-        shutil.rmtree(self.directory, ignore_errors=True)
-        for leftover in glob.glob(glob.escape(self.name) + "*.c"):
-            try:
-                os.remove(leftover)
-            except OSError:  # pragma: no cover - removed meanwhile
-                pass

@@ -206,6 +206,8 @@ def test_preview_and_reset(model):
         ({"jit": "yes"}, MPCTypeError, r"^jit must be a bool"),
         ({"formulation": "dae"}, MPCValueError, r"^formulation must be"),
         ({"solver_options": [1]}, MPCTypeError, r"^solver_options must be a mapping"),
+        ({"block": 3}, MPCValueError, r"^block must divide horizon=20"),
+        ({"block": 0}, MPCValueError, r"^block must be an integer >= 1"),
     ],
 )
 def test_bad_constructor_arguments_raise_named_errors(model, kwargs, exc, name):
@@ -305,25 +307,24 @@ def test_jit_build_leaves_no_generated_source_in_the_working_directory(model, tm
     monkeypatch.chdir(tmp_path)
     private = tmp_path_factory.mktemp("private_tmp")
     monkeypatch.setattr(tempfile, "tempdir", str(private))
-    # -O0: the build, not the speed, is under test (the objects' directory as the default)
-    build = tmp_path_factory.mktemp("jit_objects")
-    ctl = _nmpc(model, horizon=2, solver="rti", jit=True,
-                       solver_options={"jit_options": {"flags": ["-O0"], "verbose": False,
-                                                       "directory": f"{build}/"}})
+    # -O0 and one RK4 substep: the build, not the speed, is under test
+    cache = tmp_path_factory.mktemp("jit_cache")
+    ctl = _nmpc(model, horizon=2, substeps=1, solver="rti", jit=True, cache_dir=cache,
+                solver_options={"jit_options": {"flags": ["-O0"], "verbose": False}})
     u = ctl.step(PneumaticCylinder(PARAMS, x0=0.2).state, 210.0)
     assert math.isfinite(u) and ctl.last_record.success and ctl.jit
     assert list(tmp_path.iterdir()) == []
-    assert list(private.iterdir()) == []  # the private build directory is gone too
-    # the compiled solver still runs after its files are removed (the library stays mapped)
-    ctl.step(PneumaticCylinder(PARAMS, x0=0.2).state, 210.0)
-    assert ctl.last_record.success
+    assert list(private.iterdir()) == []  # nothing in the temporary folder either
+    # only the entries (library, manifest, lock) are in the cache, no sources or temporaries
+    assert sorted({p.suffix for p in cache.iterdir()}) == [".json", ".lock", ".so"]
+    assert len(list(cache.iterdir())) == 7  # two entries of three files, one index
 
 
 def test_defaults_are_rti_with_the_jit_whenever_gcc_is_found(model, monkeypatch, caplog):
     from mpc.nmpc import solvers
 
     fast = {"jit_options": {"flags": ["-O0"], "verbose": False}}
-    ctl = NonlinearMPC(PARAMS, horizon=2, model=model, solver_options=fast)
+    ctl = NonlinearMPC(PARAMS, horizon=2, substeps=1, model=model, solver_options=fast)
     assert ctl.solver == "rti" and ctl.hessian == "gauss-newton"
     assert ctl.jit is (shutil.which("gcc") is not None)
     monkeypatch.setattr(solvers.shutil, "which", lambda name: None)
@@ -375,10 +376,13 @@ def test_steps_across_the_stroke_from_rest_converge_without_a_failure(model, sol
                          ids=["rti-hard", "rti-soft", "ipopt-hard"])
 def test_a_setpoint_beyond_the_stroke_limit_stops_the_piston_at_the_limit(model, solver, soft):
     # setpoint 480 mm, limit 400 mm: the piston runs up to the limit and stays within
-    # 0.5 mm of it (tolerance: the smooth model's mismatch against the simulator; measured
-    # at most 0.03 mm over)
+    # 0.5 mm of it (tolerance: the smooth model's mismatch against the simulator). With the
+    # default lam = 3 the approach is fast and a 10-sample horizon does not see the braking
+    # distance (a hard limit is then overrun by about 15 mm): the RTI runs with the default
+    # horizon 20; IPOPT (interpreted, slow at 20) with horizon 10 and the paper's lam = 80
     c = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=400.0, soft_output=soft)
-    ctl = _nmpc(model, horizon=10, constraints=c, solver=solver)
+    kw = {"horizon": 20} if solver == "rti" else {"horizon": 10, "lam": 80.0}
+    ctl = _nmpc(model, constraints=c, solver=solver, **kw)
     tr, _ = _loop(ctl, 0.3, 480.0, 0.8)
     y = np.asarray(tr.y)
     assert y.max() <= 400.5
@@ -428,12 +432,51 @@ def _fake_compiler(tmp_path, body):
 
 
 def test_an_interrupted_jit_build_is_an_interrupt_not_a_compiler_failure(model, tmp_path, monkeypatch):
-    from mpc.nmpc import solvers
+    from mpc.nmpc import NMPCCompileError, nmpc
 
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(solvers, "COMPILER", _fake_compiler(tmp_path, "kill -INT $$"))   # Ctrl-C hits gcc
+    cache = tmp_path / "cache"
+    monkeypatch.setattr(nmpc, "COMPILER", _fake_compiler(tmp_path, "kill -INT $$"))   # Ctrl-C hits gcc
     with pytest.raises(KeyboardInterrupt, match="JIT build of the NMPC was interrupted"):
-        _nmpc(model, horizon=2, solver="rti", jit=True)
-    monkeypatch.setattr(solvers, "COMPILER", _fake_compiler(tmp_path, "exit 1"))          # gcc fails
-    with pytest.raises(RuntimeError):
-        _nmpc(model, horizon=2, solver="rti", jit=True)
+        _nmpc(model, horizon=2, solver="rti", jit=True, cache_dir=cache)
+    monkeypatch.setattr(nmpc, "COMPILER", _fake_compiler(tmp_path, "exit 1"))          # gcc fails
+    with pytest.raises(NMPCCompileError, match="failed"):
+        _nmpc(model, horizon=2, solver="rti", jit=True, cache_dir=cache)
+    assert not [f for f in cache.iterdir() if f.suffix == ".so"]     # nothing half-built left behind
+
+
+@pytest.mark.parametrize("x0, target", [(0.10, 250.0), (0.30, 150.0)], ids=["up", "down"])
+@pytest.mark.parametrize("feedback", ["state", "ekf"])
+def test_a_150_mm_move_from_rest_settles_within_1_mm_within_1_5_s(model, feedback, x0, target):
+    # the default weights (lam = 3): with the paper's lam = 80 the optimum overshoots by about
+    # 1.5 mm and the bench's stiction holds the piston there (1.9 mm off after 2 s)
+    from mpc.nmpc import EstimatedStateNMPC, ExtendedKalmanFilter
+
+    ctl = _nmpc(model, constraints=STEP_LIMITS)
+    assert ctl.horizon == 20 and ctl.lam == 3.0
+    cyl = PneumaticCylinder(PARAMS, x0=x0)
+    adapter = (StateFeedbackNMPC(ctl, cyl) if feedback == "state"
+               else EstimatedStateNMPC(ctl, ExtendedKalmanFilter(PARAMS, 0.01, model=model)))
+    tr = run_closed_loop(adapter, cyl, target, Ts=0.01, duration=2.0)
+    e = np.abs(target - np.asarray(tr.y))
+    t = np.asarray(tr.t)
+    assert e[0] > 149.0
+    assert np.max(e[t >= 1.5 - 1e-9]) < 1.0
+    assert ctl.counters.failures == 0 and ctl.counters.holds == 0
+
+
+@pytest.mark.parametrize("kwargs, block", [
+    ({}, 2),
+    ({"horizon": 5}, 1),
+    ({"solver": "ipopt"}, 1),
+    ({"constraints": Constraints(u_min=0.0, u_max=10.0, du_max=0.5, y_min=0.0, y_max=500.0,
+                                 soft_output=False)}, 1),
+    ({"block": 4}, 4),
+], ids=["rti-soft", "odd-horizon", "ipopt", "hard-stroke", "given"])
+def test_move_blocking_defaults_to_two_samples_for_the_rti_with_soft_limits(model, kwargs, block):
+    ctl = _nmpc(model, **kwargs)
+    assert ctl.block == block and ctl._ocp.nodes == ctl.horizon // block
+    u = ctl.step(PneumaticCylinder(PARAMS, x0=0.2).state, 230.0)
+    # the plan has one command per sample, held over each interval
+    plan = ctl.plan
+    assert plan.shape == (ctl.horizon,) and math.isfinite(u)
+    np.testing.assert_array_equal(plan.reshape(-1, block), np.repeat(plan[::block], block).reshape(-1, block))
