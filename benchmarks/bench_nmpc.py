@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from mpc import BENCH_CONSTRAINTS, DMC, Constraints, StepResponse, paper_reference, run_closed_loop
-from mpc.nmpc import NonlinearMPC, StateFeedbackNMPC, SmoothCylinderModel
+from mpc.nmpc import NonlinearMPC, SmoothCylinderModel, StateFeedback, clear_cache
 from plant import CylinderParams, PneumaticCylinder
 
 TS = 0.01
@@ -67,6 +67,29 @@ def _make(cfg: str, params: CylinderParams, model: SmoothCylinderModel,
                         model=model, **kw)
 
 
+class CPUClock:
+    """Records the CPU time of the calling thread in each ``step`` of a controller (an
+    instance attribute wraps the method for the ``with`` block; the class is untouched)."""
+
+    def __init__(self, ctl: NonlinearMPC) -> None:
+        self.ctl, self.cpu, self.solve, self.iters = ctl, [], [], []
+        self._step = ctl.step
+
+    def __enter__(self) -> "CPUClock":
+        def step(y: Any, w: Any) -> float:
+            c0 = time.thread_time()
+            u = self._step(y, w)
+            self.cpu.append(time.thread_time() - c0)
+            self.solve.append(self.ctl.last_record.solve_time)
+            self.iters.append(self.ctl.last_record.iterations)
+            return u
+        self.ctl.step = step
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        del self.ctl.step
+
+
 def run(configs: list[str], duration: float, progress: Any = None) -> list[dict]:
     params = CylinderParams()
     model = SmoothCylinderModel(params)
@@ -87,19 +110,10 @@ def run(configs: list[str], duration: float, progress: Any = None) -> list[dict]
         ctl = _make(cfg, params, model)
         build = time.perf_counter() - t0
         cyl = PneumaticCylinder(params, x0=0.1)
-        st, it, cpu = [], [], []
-
-        class Rec(StateFeedbackNMPC):
-            def step(self, y, w):
-                c0 = time.thread_time()
-                u = super().step(y, w)
-                cpu.append(time.thread_time() - c0)
-                st.append(self.nmpc.last_record.solve_time)
-                it.append(self.nmpc.last_record.iterations)
-                return u
-
-        tr = run_closed_loop(Rec(ctl, cyl), cyl, ref, Ts=TS, duration=duration, preview=True)
-        st_a = np.array(st)
+        ctl.estimator = StateFeedback(cyl)
+        with CPUClock(ctl) as clock:
+            tr = run_closed_loop(ctl, cyl, ref, Ts=TS, duration=duration, preview=True)
+        st_a, it, cpu = np.array(clock.solve), clock.iters, clock.cpu
         m = tr.metrics()
         rows.append({"config": f"{cfg} ({'jit' if ctl.jit else 'no jit'})", "build_s": build,
                      "first_ms": st_a[0] * 1e3, "median_ms": float(np.median(st_a)) * 1e3,
@@ -122,9 +136,10 @@ def run_steps(configs: list[str], duration: float = 1.5) -> list[dict]:
     for cfg in configs:
         ctl = _make(cfg, params, model, c)
         for x0, target in STEP_CASES:
-            ctl.reset()
             cyl = PneumaticCylinder(params, x0=x0)
-            tr = run_closed_loop(StateFeedbackNMPC(ctl, cyl), cyl, target, Ts=TS, duration=duration)
+            ctl.estimator = StateFeedback(cyl)
+            ctl.reset()
+            tr = run_closed_loop(ctl, cyl, target, Ts=TS, duration=duration)
             st = np.asarray(tr.solve_time[1:])  # the cold start left out
             rows.append({"config": cfg, "x0_mm": x0 * 1e3, "target_mm": target,
                          "median_ts": float(np.median(st)) / TS, "p99_ts": float(np.percentile(st, 99)) / TS,
@@ -144,7 +159,7 @@ t1 = time.perf_counter()
 ctl = NonlinearMPC(CylinderParams(), horizon=20, Ts=0.01, constraints=BENCH_CONSTRAINTS,
                    cache_dir=sys.argv[1] or None)
 t2 = time.perf_counter()
-ctl.step(PneumaticCylinder(CylinderParams(), x0=0.1).state, 250.0)
+ctl.step_state(PneumaticCylinder(CylinderParams(), x0=0.1).state, 250.0)
 t3 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "build_s": t2 - t1, "first_s": t3 - t2, "jit": ctl.jit,
                   "compiled": any(e.built for e in ctl.cache_entries.values()),
@@ -155,8 +170,6 @@ print(json.dumps({"import_s": t1 - t0, "build_s": t2 - t1, "first_s": t3 - t2, "
 def run_startup(runs: int, cache_dir: str | None, cold: bool) -> list[dict]:
     """Construct the default NMPC and make its first call in ``runs`` fresh processes."""
     if cold:
-        from mpc.nmpc.jit_cache import clear_cache
-
         clear_cache(cache_dir)
     rows = []
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd(), os.environ.get("PYTHONPATH", "")]))

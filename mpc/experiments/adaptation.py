@@ -34,7 +34,7 @@ from ..constraints import BENCH_CONSTRAINTS
 from ..dmc import DMC
 from ..errors import MPCTypeError
 from ..metrics import Metrics, compute_metrics
-from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedback
 from ..nmpc.model import SmoothCylinderModel
 from ..reference import StepReference, paper_reference
 from ..report import Column, Table
@@ -247,9 +247,9 @@ def _run(make: Callable[[Any], Any], before: CylinderParams, after: CylinderPara
 def _nmpc(params: CylinderParams, cyl: PneumaticCylinder, Ts: float) -> Any:
     """The offset-free NMPC on the true state with the nominal parameters."""
     smooth = SmoothCylinderModel(params)
-    nm = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti", jit=False,
-                      model=smooth)
-    return StateFeedbackNMPC(nm, cyl, ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=10.0))
+    filt = ExtendedKalmanFilter(params, model=smooth, disturbance_std=10.0)
+    return NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti", jit=False,
+                        model=smooth, estimator=StateFeedback(cyl, filt))
 
 
 def run_adaptation_demo(seed: int = 0, *, after: CylinderParams | None = None, n_passes: int = 3,

@@ -16,7 +16,7 @@ Both NMPCs are offset-free by default (``offset_free=True``): an EKF with a rand
 force-disturbance state (``disturbance_std``) estimates what the smooth model misses (the
 stiction above all) and the NMPC holds the estimate over its horizon, as DMC's constant
 disturbance (paper eq 13). For state feedback the filter runs on the simulator's full state
-and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedbackNMPC`).
+and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedback`).
 Measured with ``compare_controllers(seed=0, jit=True)`` on the paper reference (SSE of
 :meth:`mpc.Trajectory.metrics`: the worst level's mean |w − y| over its last 0.5 s; for the
 nominal NMPC that is the final 300 -> 200 mm level), nominal
@@ -54,7 +54,7 @@ from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
 from ..errors import MPCTypeError
-from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedback
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
@@ -338,20 +338,17 @@ def compare_controllers(
     run("constrained DMC (OSQP)", cdmc, bench(), lambda: int(cdmc.fallback_count))
 
     smooth = SmoothCylinderModel(params)
-    nm = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
-                      model=smooth)
     d_std = disturbance_std if offset_free else None
     plant = bench()
-    dist_filter = (ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
-                   if offset_free else None)
-    run(f"NMPC {nmpc_solver}, state feedback", StateFeedbackNMPC(nm, plant, dist_filter), plant,
-        lambda: nm.counters.failures)
+    dist_filter = ExtendedKalmanFilter(params, model=smooth, disturbance_std=d_std) if offset_free else None
+    nm = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
+                      model=smooth, estimator=StateFeedback(plant, dist_filter))
+    run(f"NMPC {nmpc_solver}, state feedback", nm, plant, lambda: nm.counters.failures)
     if include_ekf:
+        ekf = ExtendedKalmanFilter(params, model=smooth, disturbance_std=d_std)
         nm2 = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver,
-                           jit=jit, model=smooth)
-        ekf = ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
-        run(f"NMPC {nmpc_solver}, EKF (position only)", EstimatedStateNMPC(nm2, ekf), bench(),
-            lambda: nm2.counters.failures)
+                           jit=jit, model=smooth, estimator=ekf)
+        run(f"NMPC {nmpc_solver}, EKF (position only)", nm2, bench(), lambda: nm2.counters.failures)
     if compensation:
         comp = StickSlipCompensation(estimate_dead_band(bench(), Ts=Ts, seed=seed))
         run("PD + stick-slip compensation", PD(kp=0.1, kd=0.002, u0=comp.neutral, u_min=c.u_min, u_max=c.u_max, Ts=Ts,

@@ -33,7 +33,7 @@ from ..constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..dmc import DMC
 from ..errors import MPCValueError
-from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
+from ..nmpc import ExtendedKalmanFilter, NonlinearMPC
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..report import ReportFolder
@@ -77,10 +77,9 @@ def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool
     if name == "nmpc":
         params = CylinderParams() if params is None else params
         smooth = SmoothCylinderModel(params)
-        nm = NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti",
-                          jit=jit, model=smooth)
-        ekf = ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=10.0)
-        return EstimatedStateNMPC(nm, ekf)
+        ekf = ExtendedKalmanFilter(params, model=smooth, disturbance_std=10.0)
+        return NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti",
+                            jit=jit, model=smooth, estimator=ekf)
     raise MPCValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 

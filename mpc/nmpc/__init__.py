@@ -9,7 +9,9 @@
 * :mod:`.jit_cache`, :mod:`.compiled` — the compiled code cached on disk by the hash of its
   generated C source, and the solvers loaded from it;
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter`, velocity and pressures from the position;
-* :mod:`.adapters` — ``step(y, w)`` controllers for :func:`mpc.run_closed_loop`;
+* :mod:`.estimators` — the NMPC's estimator, its peer (``NonlinearMPC(..., estimator=...)``):
+  :class:`StateFeedback` from a plant that exposes its state, :class:`EKFEstimator`;
+* :mod:`.adapters` — the deprecated ``StateFeedbackNMPC``/``EstimatedStateNMPC`` factories;
 * :mod:`.records` — per-solve records and counters.
 
 CasADi is imported only when a model, controller or filter is constructed, so importing
@@ -18,6 +20,7 @@ this package (and :mod:`mpc`) stays cheap.
 
 from .adapters import EstimatedStateNMPC, StateFeedbackNMPC
 from .ekf import ExtendedKalmanFilter
+from .estimators import EKFEstimator, Estimator, StateFeedback
 from .jit_cache import NMPCCompileError, clear_cache, default_cache_dir
 from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
 from .nmpc import SOLVERS, NonlinearMPC
@@ -32,6 +35,9 @@ __all__ = [
     "STATE_SCALE",
     "DISTURBANCE_SCALE",
     "smooth_primitives",
+    "Estimator",
+    "StateFeedback",
+    "EKFEstimator",
     "StateFeedbackNMPC",
     "EstimatedStateNMPC",
     "SolveRecord",

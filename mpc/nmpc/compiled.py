@@ -6,7 +6,7 @@ module docstring of :mod:`.nmpc`) and the warm-start simulation. They come from 
 libraries of one problem: ``"rti"`` (what ``sqpmethod`` with the fixed Gauss-Newton Hessian
 evaluates, and the simulation) and ``"ipopt"`` (what IPOPT with the exact Hessian evaluates).
 The per-sample solver loads the one that fits its method, the cold-start pair one each.
-Generating the sources needs the solvers built interpreted first (most of a second); a
+Generating the sources needs the solvers built interpreted first (the slow part); a
 warm construction skips that through the cache's index, keyed by a fingerprint of what the
 sources are generated from (the serialized NLP, simulation and options), and checks the
 entries by their source keys as ever.
@@ -129,7 +129,7 @@ def _canonical(value: Any) -> Any:
 
 def _fingerprint(ca: Any, ocp: OCP, sim: Any, solver: str, gn_opts: Mapping[str, Any],
                  ip_opts: Mapping[str, Any]) -> str:
-    """A cheap stand-in for the sources (milliseconds): everything they are generated from."""
+    """A cheap stand-in for the sources: everything they are generated from."""
     nlp = ca.Function("nlp", [ocp.nlp["x"], ocp.nlp["p"]], [ocp.nlp["f"], ocp.nlp["g"]])
     return json.dumps({"index": 1, "nlp": nlp.serialize(), "sim": sim.serialize(), "solver": solver,
                        "gn": _canonical(gn_opts), "ip": _canonical(ip_opts)}, sort_keys=True)

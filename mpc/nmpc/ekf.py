@@ -42,6 +42,8 @@ __all__ = ["ExtendedKalmanFilter"]
 _DEFAULT_Q_STD = (1e-5, 5e-3, 2e3, 2e3)       # m, m/s, Pa, Pa per sample
 _DEFAULT_P0_STD = (1e-3, 0.05, 1e5, 1e5)      # m, m/s, Pa, Pa
 _DEFAULT_STATE_R_STD = (1e-5, 1e-3, 200.0, 200.0)  # m, m/s, Pa, Pa (update_state)
+_DEFAULT_TS = 0.01
+"""Sampling period (s) of a filter used alone, built without ``Ts``."""
 
 
 def _cov(name: str, value: Any, default_std: Sequence[float]) -> np.ndarray:
@@ -67,9 +69,11 @@ class ExtendedKalmanFilter:
     ----------
     params : plant.CylinderParams
         Bench parameters of the model.
-    Ts : float, optional
+    Ts : float or None, optional
         Sampling period in s, within :data:`mpc._validation.SAMPLING_PERIOD_RANGE`
-        (0.002-0.05 s). Default 0.01.
+        (0.002-0.05 s). Default None: the period of the :class:`~mpc.nmpc.NonlinearMPC` the
+        filter is given to (its ``estimator``; :meth:`bind_period`), 0.01 s when used alone.
+        Given and different from that controller's, the controller refuses it.
     Q : array_like, optional
         Process-noise covariance per sample in SI units: 4 variances
         (m², (m/s)², Pa², Pa²) or a 4×4 matrix. Default std (1e-5 m, 5e-3 m/s, 2 kPa, 2 kPa).
@@ -97,15 +101,14 @@ class ExtendedKalmanFilter:
         4×4). Default std (1e-5 m, 1e-3 m/s, 200 Pa, 200 Pa).
     """
 
-    def __init__(self, params: Any, Ts: float = 0.01, Q: Any = None, R: float | None = None,
+    def __init__(self, params: Any, Ts: float | None = None, Q: Any = None, R: float | None = None,
                  x0_guess: Sequence[float] | None = None, P0: Any = None, *, substeps: int = 4,
                  smoothing: Smoothing | None = None,
                  model: SmoothCylinderModel | None = None,
                  disturbance_std: float | None = None, disturbance_p0_std: float = 50.0,
                  state_R: Any = None) -> None:
-        import casadi as ca
-
-        Ts = check_period("Ts", Ts)
+        self._Ts_given = Ts is not None
+        Ts = check_period("Ts", _DEFAULT_TS if Ts is None else Ts)
         substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         Qsi = _cov("Q", Q, _DEFAULT_Q_STD)
         R = 2.5e-3 if R is None else check_positive("R", R, unit="mm² (a variance)")
@@ -121,8 +124,8 @@ class ExtendedKalmanFilter:
         self._n = n
         self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
         self.params = params
-        self.Ts = Ts
         self.R = R
+        self.substeps = substeps
         self._scale = np.concatenate([STATE_SCALE, [DISTURBANCE_SCALE]])[:n]
         D = np.diag(1.0 / STATE_SCALE)
         self._Q = np.zeros((n, n))
@@ -136,14 +139,7 @@ class ExtendedKalmanFilter:
         self._H[0, 0] = STATE_SCALE[0] * 1000.0
         self._H_state = np.eye(4, n)
         self._R_state = D @ Rsi @ D
-        F = self.model.discretize(Ts, substeps, disturbance=True)
-        z = ca.SX.sym("z", n)
-        u = ca.SX.sym("u")
-        if self.has_disturbance:  # random walk: the disturbance is held over the sample
-            zn = ca.vertcat(F(z[:4], u, z[4] * DISTURBANCE_SCALE), z[4])
-        else:
-            zn = F(z, u, 0.0)
-        self._FA = ca.Function("FA", [z, u], [zn, ca.jacobian(zn, z)])
+        self._discretize(Ts)
         pp = params.as_tuple()
         self._P_lo = 0.9 * params.P_atm / STATE_SCALE[2]
         self._P_hi = params.P_supply / STATE_SCALE[2]
@@ -152,6 +148,46 @@ class ExtendedKalmanFilter:
         self._d_max = params.A * params.P_supply / DISTURBANCE_SCALE
         self._x0_guess = None if x0_guess is None else self._check_state("x0_guess", x0_guess)
         self.reset()
+
+    def _discretize(self, Ts: float) -> None:
+        """The one-sample transition and its Jacobian at the sampling period ``Ts``."""
+        import casadi as ca
+
+        F = self.model.discretize(Ts, self.substeps, disturbance=True)
+        z = ca.SX.sym("z", self._n)
+        u = ca.SX.sym("u")
+        if self.has_disturbance:  # random walk: the disturbance is held over the sample
+            zn = ca.vertcat(F(z[:4], u, z[4] * DISTURBANCE_SCALE), z[4])
+        else:
+            zn = F(z, u, 0.0)
+        self._FA = ca.Function("FA", [z, u], [zn, ca.jacobian(zn, z)])
+        self.Ts = Ts
+
+    def bind_period(self, Ts: float, owner: str = "the controller") -> None:
+        """Take the sampling period of the controller this filter serves.
+
+        The controller owns the period: a filter built without ``Ts`` adopts it; one built
+        with the same ``Ts`` is kept; one built with another is refused.
+
+        Parameters
+        ----------
+        Ts : float
+            The controller's sampling period in s.
+        owner : str, optional
+            The controller's name, for the error message.
+
+        Raises
+        ------
+        MPCValueError
+            The filter was built with another explicit ``Ts``; its state is unchanged.
+        """
+        Ts = check_period("Ts", Ts)
+        if abs(Ts - self.Ts) <= 1e-12 * Ts:
+            return
+        if self._Ts_given:
+            raise MPCValueError(f"ExtendedKalmanFilter Ts = {self.Ts:g} s differs from {owner} Ts = {Ts:g} s: "
+                                f"build the filter without Ts (it takes {owner}'s) or with Ts = {Ts:g}")
+        self._discretize(Ts)
 
     @staticmethod
     def _check_state(name: str, s: Any) -> np.ndarray:

@@ -20,13 +20,13 @@ Solvers
 -------
 ``"rti"`` (default): the real-time iteration, one Gauss-Newton SQP step of CasADi's
 ``sqpmethod`` per sample from the shifted previous solution, compiled with gcc whenever it
-is found, the libraries cached on disk (:mod:`.jit_cache`): the configuration that meets a
-10 ms sample. ``"ipopt"``: IPOPT to
-convergence at every sample, accurate but slower than the sample.
+is found, the libraries cached on disk (:mod:`.jit_cache`): the configuration meant to
+meet the bench's sample (docs/nmpc.md measures it). ``"ipopt"``: IPOPT to convergence at
+every sample, accurate but slower than the sample.
 
 Cold start. From the trivial guess (the command held, the piston at rest) the valve sits in
 its dead zone, where the model's sensitivity to the command vanishes: a single RTI step then
-hardly moves (or moves the wrong way), and IPOPT needs 40-300 iterations or none converge
+hardly moves (or moves the wrong way), and IPOPT needs many iterations or does not converge
 (docs/nmpc-benchmarks.md). So the first call after construction or :meth:`~NonlinearMPC.reset`
 (and the call after a solver error) solves to convergence: three Gauss-Newton steps, which
 leave the dead zone, then IPOPT with the exact Hessian and an iteration budget only. The RTI
@@ -42,32 +42,32 @@ import dataclasses
 import logging
 import math
 import os
-import re
 import threading
 import time
+import warnings
 import weakref
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .._validation import check_applied, check_horizon, check_int_in_range, check_period, check_positive_int, check_real
-from ..constraints import BENCH_CONSTRAINTS, Constraints
+from .._validation import check_applied, check_horizon, check_int_in_range, check_period, check_real
+from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
+from ..measurement import Plausibility
+from .arguments import (SOLVERS, check_block, check_budgets, check_method, check_options, is_ekf_name,
+                        is_scalar, option_error, resolve_constraints)
+from .compiled import build_compiled, jit_flags, strip_jit_options
+from .ekf import ExtendedKalmanFilter
+from .estimators import EKFEstimator, Estimator, as_estimator
+from .jit_cache import CacheEntry, CompiledCache, resolve_cache_dir
 from .model import MAX_SUBSTEPS, SmoothCylinderModel, Smoothing
 from .ocp import OCP, block_function, build_ocp, gauss_newton_hessian
 from .records import NMPCCounters, SolveRecord
-from .compiled import build_compiled, jit_flags, strip_jit_options
-from .jit_cache import CacheEntry, CompiledCache, resolve_cache_dir
-from .solvers import COMPILER, compiler_available, ipopt_options, rti_options
+from .solvers import COMPILER, ipopt_options, rti_options
 
 __all__ = ["NonlinearMPC", "SOLVERS"]
 
 _log = logging.getLogger(__name__)
-
-SOLVERS = ("rti", "ipopt")
-"""Solver options of :class:`NonlinearMPC`: real-time iterations (``sqpmethod`` limited to
-one Gauss-Newton SQP iteration per sample, warm-started; the default) and IPOPT (interior
-point, to convergence). ``sqpmethod`` to convergence is not offered (module docstring)."""
 
 _IPOPT_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 _ITERATION_LIMIT = {"Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded"}
@@ -80,10 +80,10 @@ _RELAX_TOL_MM = 1e-3
 next sample starts with the rescue (:meth:`NonlinearMPC._solve_hard_or_relaxed`)."""
 _RESCUE_ITER = 1000
 """Iteration budget of the minimum-violation rescue of hard stroke limits (rare; the
-softened problem with its large L1 weight needs up to several hundred iterations)."""
+softened problem with its large L1 weight needs far more iterations than a warm solve)."""
 _IPOPT_ITER = 150
 """Default iteration budget of a warm-started IPOPT solve: with an active stroke limit a
-solve takes up to about a hundred iterations (docs/nmpc-benchmarks.md)."""
+solve needs many more than without (docs/nmpc-benchmarks.md)."""
 _HESS_REG = 1e-3
 """Levenberg-Marquardt term of the Gauss-Newton Hessian."""
 _JIT_FLAGS = ("-O2",)
@@ -99,96 +99,6 @@ cold start, since a solver's ``stats()`` are those of its last call."""
 def _is_power_of_ten(n: int) -> bool:
     """Rate limit of the warnings: the 1st, 10th, 100th, ... occurrence."""
     return n >= 1 and str(n).rstrip("0") == "1"
-
-
-def _check_options(c: Constraints, q_y: Any, lam: Any, u0: Any, solver: Any) -> tuple[float, float, float]:
-    if not isinstance(c, Constraints):
-        raise MPCTypeError(f"constraints must be a Constraints, got {type(c).__name__}")
-    if not (math.isfinite(c.u_min) and math.isfinite(c.u_max)):
-        raise MPCValueError("constraints must have a finite command range u_min..u_max (V)")
-    q_y, lam = check_real("q_y", q_y), check_real("lam", lam)
-    if q_y < 0.0:
-        raise MPCValueError(f"q_y must be >= 0, got {q_y}")
-    if lam < 0.0:
-        raise MPCValueError(f"lam must be >= 0, got {lam}")
-    u0 = check_real("u0", u0)
-    if not c.u_min <= u0 <= c.u_max:
-        raise MPCValueError(f"u0 must be within [{c.u_min}, {c.u_max}] V, got {u0}")
-    if solver == "sqp":
-        raise MPCValueError(
-            "solver='sqp' (sqpmethod to convergence) is not offered: its iterates cycle on "
-            "this problem (see the mpc.nmpc.nmpc module docstring); use 'rti' or 'ipopt'")
-    if not isinstance(solver, str) or solver not in SOLVERS:
-        raise MPCValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
-    return q_y, lam, u0
-
-
-def _check_block(block: Any, N: int, c: Constraints, solver: str) -> int:
-    """Samples per shooting interval: a divisor of the horizon; None: 2 for the RTI with an
-    even N and soft or no stroke limits, else 1."""
-    if block is None:
-        hard = c.has_y_limits and not c.soft_output
-        return 2 if solver == "rti" and N % 2 == 0 and not hard else 1
-    block = check_positive_int("block", block)
-    if N % block:
-        raise MPCValueError(f"block must divide horizon={N} (samples per shooting interval), got {block}")
-    return block
-
-
-def _check_budgets(max_iter: Any, max_cpu_time: Any) -> tuple[int | None, float | None]:
-    if max_iter is not None:
-        max_iter = check_positive_int("max_iter", max_iter, minimum=0)
-    if max_cpu_time is not None:
-        max_cpu_time = check_real("max_cpu_time", max_cpu_time)
-        if max_cpu_time <= 0.0:
-            raise MPCValueError(f"max_cpu_time must be > 0 (s), got {max_cpu_time}")
-    return max_iter, max_cpu_time
-
-
-def _check_method(ca: Any, solver: str, qpsol: Any, jit: Any, hessian: Any, formulation: Any,
-                  solver_options: Any) -> tuple[bool, str, bool]:
-    """Validate the solver choices; return (jit, hessian, use_mx) with the defaults resolved."""
-    if not isinstance(qpsol, str) or not ca.has_conic(qpsol):
-        raise MPCValueError(f"qpsol must name an installed CasADi QP solver, got {qpsol!r}")
-    if jit is not None and not isinstance(jit, bool):
-        raise MPCTypeError(f"jit must be a bool or None, got {type(jit).__name__}")
-    if solver_options is not None and not isinstance(solver_options, Mapping):
-        raise MPCTypeError("solver_options must be a mapping of CasADi options")
-    if hessian is None:
-        hessian = "exact" if solver == "ipopt" else "gauss-newton"
-    if hessian not in ("gauss-newton", "exact"):
-        raise MPCValueError(f"hessian must be 'gauss-newton' or 'exact', got {hessian!r}")
-    if solver != "ipopt" and hessian == "exact":
-        raise MPCValueError(
-            f"hessian='exact' is only available with solver='ipopt', not {solver!r} "
-            "(one regularised exact-Hessian SQP step per sample goes astray on this "
-            "problem); use 'gauss-newton'")
-    if formulation not in ("mx", "sx", None):
-        raise MPCValueError(f"formulation must be 'mx', 'sx' or None, got {formulation!r}")
-    jit = compiler_available() if jit is None else jit
-    use_mx = (formulation or ("mx" if jit else "sx")) == "mx"
-    return jit, hessian, use_mx
-
-
-_OPTION_ERRORS = (
-    re.compile(r"Unknown option: (\S+)"),
-    re.compile(r"No such IPOPT option: (\S+)"),
-    re.compile(r"Illegal type for (\S+): ([^\n|]+)"),
-)
-
-
-def _option_error(message: str) -> str | None:
-    """The option CasADi refused, in a sentence, from its error ``message``; None when the
-    error is not about an option."""
-    for pattern in _OPTION_ERRORS:
-        m = pattern.search(message)
-        if m is None:
-            continue
-        if len(m.groups()) == 2:
-            return f"option {m.group(1)!r} has the wrong type ({m.group(2).strip().rstrip('.')})"
-        hint = re.search(r'Did you mean one of the following\?\s*>\s*"([^"]+)"', message)
-        return f"unknown option {m.group(1)!r}" + (f" (did you mean {hint.group(1)!r}?)" if hint else "")
-    return None
 
 
 class NonlinearMPC:
@@ -212,16 +122,15 @@ class NonlinearMPC:
         Weight of the squared tracking error in mm², >= 0. Default 1.0.
     lam : float, optional
         Weight λ of the squared moves in V², >= 0. Default 3.0, not the paper's 80 (which is
-        tuned for DMC's linear model): with λ = 80 the optimum itself overshoots a step by
-        about 1.5 mm, even on its own model, and on the bench the stiction the smooth model
-        lacks then holds the piston there, since the move back costs more in λ·Δu² than the
-        remaining error saves; with λ = 3 the move back is cheap and the piston settles
-        within a fraction of a millimetre (docs/nmpc-benchmarks.md).
+        tuned for DMC's linear model): with λ = 80 the optimum itself overshoots a step, even
+        on its own model, and on the bench the stiction the smooth model lacks then holds
+        the piston there, since the move back costs more in λ·Δu² than the remaining error
+        saves; with λ = 3 the move back is cheap (figures: docs/nmpc.md).
     u0 : float, optional
         Command before the first step in V, within the command range. Default 5.0.
     solver : {"rti", "ipopt"}, optional
-        NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the real-time iteration, which
-        with the JIT meets a 10 ms sample); ``"ipopt"`` solves to convergence every sample.
+        NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the real-time iteration, the
+        configuration meant to meet the sample); ``"ipopt"`` solves to convergence every sample.
     substeps : int, optional
         RK4 steps per sample (the pressure dynamics are stiff near the ends), in
         ``[1, MAX_SUBSTEPS]`` (100). Default 4.
@@ -241,8 +150,8 @@ class NonlinearMPC:
         Compile the functions the solvers evaluate (the NLP's derivatives for the per-sample
         solver and the cold start, the warm-start simulation) with gcc, through the on-disk
         cache of :mod:`mpc.nmpc.jit_cache`: the first construction of a problem compiles
-        (tens of seconds), every later one, in any process, loads the libraries; the
-        evaluations are several times faster than interpreted. Default None: whenever gcc is
+        (the times: docs/nmpc.md), every later one, in any process, loads the libraries; the
+        evaluations are faster than interpreted. Default None: whenever gcc is
         found (said once through :mod:`logging` when it is not). The compiler flags (default
         ``-O2``, part of the cache key) can be set with
         ``solver_options={"jit_options": {"flags": [...]}}``; CasADi's own JIT options
@@ -268,9 +177,9 @@ class NonlinearMPC:
         Move blocking: samples per shooting interval, a divisor of ``horizon``; the command
         is held over each interval, the cost and the stroke limits still see every sample.
         Default None: 2 for ``solver="rti"`` when ``horizon`` is even and the stroke limits
-        are soft or absent (10 intervals for the default 20: about a third of the QP time of
-        one interval per sample, which is what meets the sample time,
-        docs/nmpc-benchmarks.md), else 1. Hard stroke limits get 1: the plan's slew limit
+        are soft or absent (10 intervals for the default 20: a smaller QP than one interval
+        per sample, what the default needs to meet the sample time, docs/nmpc-benchmarks.md),
+        else 1. Hard stroke limits get 1: the plan's slew limit
         applies between intervals, so a blocked plan brakes at half the rate the bench can,
         and near a hard limit its QP would have no solution where the bench could still
         stop. IPOPT gets 1: it does not meet the sample either way, and its warm start
@@ -281,6 +190,20 @@ class NonlinearMPC:
         ``$XDG_CACHE_HOME/pneumatic-mpc/nmpc``, else ``~/.cache/pneumatic-mpc/nmpc``).
         Created if missing; an existing file or a folder that cannot be written raises
         ``MPCValueError``, another type ``MPCTypeError``.
+    estimator : "ekf", Estimator, ExtendedKalmanFilter or None, optional
+        Where the state the OCP starts from comes from, when :meth:`step` is given the
+        measured position (:mod:`mpc.nmpc.estimators`): ``"ekf"`` (default), an
+        :class:`~mpc.nmpc.ExtendedKalmanFilter` of ``params`` on this controller's model,
+        period and substeps, without a disturbance state;
+        :class:`~mpc.nmpc.estimators.StateFeedback` ``(plant)`` for a plant that exposes its
+        state; :class:`~mpc.nmpc.estimators.EKFEstimator` or a bare
+        :class:`~mpc.nmpc.ExtendedKalmanFilter` (e.g. one with ``disturbance_std``, for
+        offset-free control); None: no estimator, the controller is stepped with state
+        vectors only (:meth:`step_state`). A filter takes this controller's ``Ts``; one built
+        with another ``Ts`` raises ``MPCValueError`` naming both.
+    u_min, u_max : float or None, optional
+        Shorthand for ``constraints=Constraints(u_min=u_min, u_max=u_max)`` (the command
+        range only, as for :class:`mpc.DMC`); not together with ``constraints``.
 
     Attributes
     ----------
@@ -290,6 +213,10 @@ class NonlinearMPC:
         Totals since construction or ``reset``.
     jit : bool
         Whether the per-sample solver is JIT-compiled.
+    estimator : Estimator or None
+        The estimator of :meth:`step` (settable: a new one is bound to ``Ts`` and reset).
+    u_prev : float
+        The command in force at the plant (the last move, or :meth:`set_applied`'s).
     cache_entries : dict of str to CacheEntry
         With the JIT, the libraries loaded (``"rti"``: the Gauss-Newton SQP's functions and
         the simulation, ``"ipopt"``: the exact-Hessian ones), each with whether this
@@ -297,8 +224,9 @@ class NonlinearMPC:
 
     Notes
     -----
-    Timings and closed-loop figures of each configuration, with the commands that measure
-    them: docs/nmpc-benchmarks.md.
+    The default's start-up, time per sample and 150 mm move against issue 30's targets:
+    docs/nmpc.md (``benchmarks/bench_nmpc_targets.py``); the other configurations:
+    docs/nmpc-benchmarks.md.
     """
 
     def __init__(
@@ -324,17 +252,21 @@ class NonlinearMPC:
         hessian: str | None = None,
         cache_dir: str | os.PathLike | None = None,
         block: int | None = None,
+        estimator: Any = "ekf",
+        u_min: float | None = None,
+        u_max: float | None = None,
     ) -> None:
         import casadi as ca
 
         N = check_horizon("horizon", horizon)
         Ts = check_period("Ts", Ts)
-        c = BENCH_CONSTRAINTS if constraints is None else constraints
-        q_y, lam, u0 = _check_options(c, q_y, lam, u0, solver)
+        c = resolve_constraints(constraints, u_min, u_max)
+        estimator = as_estimator(estimator) if not is_ekf_name(estimator) else estimator
+        q_y, lam, u0 = check_options(c, q_y, lam, u0, solver)
         substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
-        block = _check_block(block, N, c, solver)
-        max_iter, max_cpu_time = _check_budgets(max_iter, max_cpu_time)
-        jit, hessian, use_mx = _check_method(ca, solver, qpsol, jit, hessian, formulation, solver_options)
+        block = check_block(block, N, c, solver)
+        max_iter, max_cpu_time = check_budgets(max_iter, max_cpu_time)
+        jit, hessian, use_mx = check_method(ca, solver, qpsol, jit, hessian, formulation, solver_options)
 
         self.params, self.horizon, self.Ts, self.constraints = params, N, Ts, c
         self.q_y, self.lam, self.u0, self.solver = q_y, lam, u0, solver
@@ -355,6 +287,10 @@ class NonlinearMPC:
             resolve_cache_dir(cache_dir)  # checked even when unused
         self._build_solvers(ca, max_iter, max_cpu_time, dict(solver_options or {}))
         self._soft: tuple[OCP, Any] | None = None        # minimum-violation rescue, on first use
+        self._rule: Plausibility | None = None
+        self._estimator: Estimator | None = None
+        self.estimator = (EKFEstimator(ExtendedKalmanFilter(params, Ts, substeps=substeps, model=self.model))
+                          if is_ekf_name(estimator) else estimator)
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -383,13 +319,13 @@ class NonlinearMPC:
         simulation, all loaded from the on-disk cache (:mod:`.jit_cache`, built on a miss).
 
         A CasADi error about one of ``extra``'s options becomes an ``MPCValueError`` naming it
-        (:func:`_option_error`); Ctrl-C during a compile surfaces as ``KeyboardInterrupt``
+        (:func:`option_error`); Ctrl-C during a compile surfaces as ``KeyboardInterrupt``
         from the cache's own compiler call (:meth:`.jit_cache.CompiledCache.entries`).
         """
         try:
             self._build_solvers_unchecked(ca, max_iter, max_cpu_time, extra)
         except RuntimeError as exc:
-            bad = _option_error(str(exc)) if strip_jit_options(extra) else None
+            bad = option_error(str(exc)) if strip_jit_options(extra) else None
             if bad is None:
                 raise
             raise MPCValueError(f"solver_options: {bad} (options of the {self.solver!r} solver; an IPOPT "
@@ -460,12 +396,73 @@ class NonlinearMPC:
         self._steps = self._failures = self._iters = self._holds = self._relaxed = 0
         self._relaxing = False
         self._hold_streak = 0
+        self._excursion = 0.0
+        if self._estimator is not None:
+            self._estimator.reset()
+
+    @property
+    def estimator(self) -> Estimator | None:
+        """The estimator :meth:`step` turns measurements into states with (or None)."""
+        return self._estimator
+
+    @estimator.setter
+    def estimator(self, estimator: Any) -> None:
+        est = as_estimator(estimator)
+        if est is not None:
+            est.bind(self.params, self.Ts)
+            est.reset()
+        self._estimator = est
+
+    @property
+    def nmpc(self) -> "NonlinearMPC":
+        """The controller itself: where the deprecated adapters kept it (``adapter.nmpc``), which
+        code written for them, and the runner's sampling-period check, still read."""
+        return self
+
+    @property
+    def p(self) -> int:
+        """Horizon, so that ``run_closed_loop(..., preview=True)`` passes a preview."""
+        return self.horizon
+
+    @property
+    def plausibility(self) -> Plausibility:
+        """The rule the loop's guards judge the measurements by: the NMPC's bench
+        (:meth:`mpc.measurement.Plausibility.from_bench` of its parameters and ``Ts``)."""
+        if self._rule is None:
+            self._rule = Plausibility.from_bench(self.params, self.Ts)
+        return self._rule
+
+    def note_bad_sample(self) -> None:
+        """The next measurement given to :meth:`step` is a guard's stand-in for a bad
+        sample: the estimator only predicts on it."""
+        if self._estimator is not None:
+            self._estimator.note_bad_sample()
+
+    def __repr__(self) -> str:
+        return f"NMPC({self.solver}, {self._estimator!r})" if self._estimator is not None else f"NMPC({self.solver})"
 
     @property
     def counters(self) -> NMPCCounters:
         """Totals since construction or :meth:`reset`."""
         return NMPCCounters(steps=self._steps, failures=self._failures,
                             total_iterations=self._iters, holds=self._holds, relaxed=self._relaxed)
+
+    @property
+    def fallback_count(self) -> int:
+        """Steps whose move came from the fallback since construction or :meth:`reset`
+        (``counters.failures``; :class:`mpc.protocol.CountsFallbacks`)."""
+        return self._failures
+
+    @property
+    def relaxed_count(self) -> int:
+        """Steps whose move came from the minimum-violation rescue of hard stroke limits
+        (``counters.relaxed``)."""
+        return self._relaxed
+
+    @property
+    def relaxed_excursion_max(self) -> float:
+        """The largest slack (mm) beyond a stroke limit of the rescued plans (0 without one)."""
+        return self._excursion
 
     @property
     def plan(self) -> np.ndarray | None:
@@ -582,9 +579,59 @@ class NonlinearMPC:
         """
         self.u_prev = check_applied(u, self.constraints.u_min, self.constraints.u_max)
 
-    def step(self, state: Sequence[float], w: float | Sequence[float],
-             disturbance: float = 0.0) -> float:
-        """One sample of the controller: solve the OCP from ``state`` and return u(t).
+    def step(self, y: Any, w: float | Sequence[float], disturbance: float | None = None) -> float:
+        """One sample of the controller (:class:`mpc.Controller`): the measured position
+        ``y`` through the :attr:`estimator` to a state, then :meth:`step_state`.
+
+        How a measurement is told from a state vector: a real scalar (a Python or NumPy
+        number, or a 0-d array) is the measured position in mm; anything else is taken as
+        the state vector of the earlier API (``nmpc.step(cyl.state, w)``), which still works
+        with a ``DeprecationWarning`` (use :meth:`step_state`).
+
+        Parameters
+        ----------
+        y : float
+            Measured position in mm (see :meth:`EKFEstimator.estimate
+            <mpc.nmpc.estimators.EKFEstimator.estimate>` for its range).
+        w : float or sequence of ``horizon`` floats
+            Setpoint(s) in mm for samples t+1..t+N.
+        disturbance : float or None, optional
+            Only with a state vector (deprecated path): F_d in N, as in :meth:`step_state`.
+            With a measurement the estimator gives it; passing one is an error.
+
+        Returns
+        -------
+        float
+            The command in V, within the hard command and slew limits (:meth:`step_state`).
+
+        Raises
+        ------
+        MPCValueError
+            A measurement without an estimator (``estimator=None``), or with ``disturbance``.
+        """
+        if isinstance(y, (str, bytes)) or y is None:
+            raise MPCTypeError(f"y must be the measured position in mm (a real number), got {type(y).__name__}")
+        if not is_scalar(y):
+            warnings.warn("NonlinearMPC.step(state, w) with a state vector is deprecated: step(y, w) takes the "
+                          "measured position in mm (the estimator gives the state); call step_state(state, w)",
+                          DeprecationWarning, stacklevel=2)
+            return self.step_state(y, w, 0.0 if disturbance is None else disturbance)
+        if disturbance is not None:
+            raise MPCValueError("disturbance is given by the estimator when step gets a measurement; "
+                                "pass it to step_state(state, w, disturbance) instead")
+        if self._estimator is None:
+            raise MPCValueError("step(y, w) with a measured position needs an estimator (NonlinearMPC(..., "
+                                "estimator='ekf' or StateFeedback(plant))); with a state vector call step_state")
+        wv = self._check_w(w)  # before the estimator moves on
+        state, d = self._estimator.estimate(y, self.u_prev)
+        return self.step_state(state, wv, d)
+
+    def step_state(self, state: Sequence[float], w: float | Sequence[float],
+                   disturbance: float = 0.0) -> float:
+        """One sample from a known state: solve the OCP from ``state`` and return u(t).
+
+        For code that owns the state (a simulator's, its own estimator's); the estimator of
+        :attr:`estimator` is not used.
 
         The first call after construction or :meth:`reset` (and the call after a solver
         error) is a cold start, solved to convergence (module docstring): it takes longer
@@ -696,8 +743,10 @@ class NonlinearMPC:
             return None
         xs = np.asarray(sol["x"]).ravel()
         x = xs[:n_hard]
-        self._relaxing = bool(xs[n_hard:].max(initial=0.0) > _RELAX_TOL_MM)
+        excursion = float(xs[n_hard:].max(initial=0.0))
+        self._relaxing = excursion > _RELAX_TOL_MM
         self._relaxed += 1
+        self._excursion = max(self._excursion, excursion)
         if _is_power_of_ten(self._relaxed):
             _log.warning("NMPC (%s): the hard stroke limits cannot be met (%s); %d moves so far from the "
                          "minimum-violation problem", self.solver, status, self._relaxed)

@@ -24,7 +24,7 @@ def compiler_available() -> bool:
     """Whether CasADi's JIT can compile here: the ``gcc`` of CasADi's shell compiler is found.
 
     When it is not, say so once per process through :mod:`logging` (the NMPC then runs its
-    functions interpreted, several times slower).
+    functions interpreted, slower).
 
     Returns
     -------
@@ -34,8 +34,8 @@ def compiler_available() -> bool:
     found = shutil.which(COMPILER) is not None
     if not found and not _said_no_compiler:
         _said_no_compiler = True
-        _log.warning("no C compiler (%s) found: the NMPC runs without CasADi's JIT, several "
-                     "times slower, and may not meet its sample time", COMPILER)
+        _log.warning("no C compiler (%s) found: the NMPC runs without CasADi's JIT, slower, "
+                     "and may not meet its sample time", COMPILER)
     return found
 
 

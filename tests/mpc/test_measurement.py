@@ -9,8 +9,9 @@ from _mpc_linear_plant import integrating_plant, stable_plant
 
 from mpc import (
     BENCH_CONSTRAINTS, DMC, BadMeasurementError, MeasurementGuard, MPCTypeError, MPCValueError,
-    NonlinearMPC, StateFeedbackNMPC, run_closed_loop,
+    NonlinearMPC, run_closed_loop,
 )
+from mpc.nmpc import StateFeedback
 from plant import CylinderParams, PneumaticCylinder
 
 
@@ -82,15 +83,16 @@ def test_nmpc_refuses_a_state_with_the_position_in_mm(nmpc):
     cyl = PneumaticCylinder(CylinderParams(), x0=0.25)
     x, v, P1, P2 = cyl.state
     with pytest.raises(MPCValueError, match=r"^state x = 250\.0 m is outside the stroke \[0, 0\.5\] m"):
-        nmpc.step((x * 1000.0, v, P1, P2), 250.0)
+        nmpc.step_state((x * 1000.0, v, P1, P2), 250.0)
     with pytest.raises(MPCValueError, match=r"^state x = -0\.06 m is outside the stroke"):
-        nmpc.step((-0.06, v, P1, P2), 250.0)
-    u = nmpc.step((-0.04, v, P1, P2), 250.0)    # within the margin an estimate may need
+        nmpc.step_state((-0.06, v, P1, P2), 250.0)
+    u = nmpc.step_state((-0.04, v, P1, P2), 250.0)    # within the margin an estimate may need
     assert 0.0 <= u <= 10.0
 
 
 def test_nmpc_adapter_refuses_a_loop_at_another_sampling_period(nmpc):
     cyl = PneumaticCylinder(CylinderParams(), x0=0.25)
-    ctrl = StateFeedbackNMPC(nmpc, cyl)
+    nmpc.estimator = StateFeedback(cyl)
+    ctrl = nmpc
     with pytest.raises(MPCValueError, match=r"^Ts = 0\.02 s .*controller\.nmpc\.Ts = 0\.01 s"):
         run_closed_loop(ctrl, cyl, 250.0, Ts=0.02, duration=0.1)

@@ -15,7 +15,7 @@ from plant import CylinderParams, PneumaticCylinder
 
 from mpc import Constraints, run_closed_loop
 from mpc.errors import MPCTypeError, MPCValueError
-from mpc.nmpc import NonlinearMPC, SmoothCylinderModel, StateFeedbackNMPC
+from mpc.nmpc import ExtendedKalmanFilter, NonlinearMPC, SmoothCylinderModel, StateFeedback
 
 PARAMS = CylinderParams()
 TIGHT = Constraints(u_min=2.0, u_max=8.0, du_max=0.3, y_min=0.0, y_max=260.0)
@@ -37,7 +37,8 @@ def _nmpc(model, **kw):
 
 def _loop(ctl, x0, reference, duration):
     cyl = PneumaticCylinder(PARAMS, x0=x0)
-    tr = run_closed_loop(StateFeedbackNMPC(ctl, cyl), cyl, reference, Ts=0.01, duration=duration)
+    ctl.estimator = StateFeedback(cyl)
+    tr = run_closed_loop(ctl, cyl, reference, Ts=0.01, duration=duration)
     return tr, cyl
 
 
@@ -75,7 +76,7 @@ def test_ipopt_converges_and_warm_start_cuts_iterations(model):
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
     iters = []
     for _ in range(6):
-        u = ctl.step(cyl.state, 220.0)
+        u = ctl.step_state(cyl.state, 220.0)
         rec = ctl.last_record
         assert rec.success and not rec.fallback
         assert rec.status.split(" (")[0] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -88,7 +89,7 @@ def test_ipopt_converges_and_warm_start_cuts_iterations(model):
 def test_forced_solver_failure_falls_back_to_the_next_move_of_the_plan(model):
     ctl = _nmpc(model, horizon=10, solver="ipopt")
     cyl = PneumaticCylinder(PARAMS, x0=0.1)
-    u0 = ctl.step(cyl.state, 250.0)
+    u0 = ctl.step_state(cyl.state, 250.0)
     plan = ctl.plan
     assert ctl.last_record.success and u0 == pytest.approx(plan[0], abs=1e-6)
     # the accepted plan keeps the limits, so replaying it needs no clipping: the fallback
@@ -102,7 +103,7 @@ def test_forced_solver_failure_falls_back_to_the_next_move_of_the_plan(model):
     ctl._nlp_solver = broken
     ctl._cold = (broken, broken, threading.Lock())  # the cold start after a crash fails as well
     for k in range(1, 4):
-        u = ctl.step(cyl.state, 250.0)
+        u = ctl.step_state(cyl.state, 250.0)
         rec = ctl.last_record
         assert rec.fallback and not rec.success and rec.status.startswith("exception")
         assert u == pytest.approx(plan[k], abs=1e-5)
@@ -116,12 +117,12 @@ def test_non_converged_solve_is_counted_and_replays_the_plan(model):
     # setpoint reversed from 250 to 50 mm: every later solve hits the iteration limit
     ctl = _nmpc(model, horizon=10, solver="ipopt", max_iter=1)
     cyl = PneumaticCylinder(PARAMS, x0=0.1)
-    u = ctl.step(cyl.state, 250.0)
+    u = ctl.step_state(cyl.state, 250.0)
     assert ctl.last_record.success and ctl.last_record.status.endswith("(cold start)")
     plan = ctl.plan
     cyl.step(u, 0.01)
     for k in range(1, 5):
-        u = ctl.step(cyl.state, 50.0)
+        u = ctl.step_state(cyl.state, 50.0)
         rec = ctl.last_record
         assert rec.status == "Maximum_Iterations_Exceeded" and rec.fallback and not rec.success
         assert math.isnan(rec.cost) and u == pytest.approx(plan[k], abs=1e-5)
@@ -139,7 +140,7 @@ def test_without_any_plan_the_fallback_holds_u0_and_warns_rate_limited(model, ca
     ctl._cold = (broken, broken, threading.Lock())
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
     with caplog.at_level(logging.WARNING, logger="mpc.nmpc.nmpc"):
-        us = [ctl.step(cyl.state, 300.0) for _ in range(12)]
+        us = [ctl.step_state(cyl.state, 300.0) for _ in range(12)]
     assert us == [6.0] * 12  # held at u0: the piston is not controlled
     assert ctl.counters.holds == 12 and ctl.counters.failures == 12
     holds = [r for r in caplog.records if "NOT controlled" in r.getMessage()]
@@ -152,7 +153,7 @@ def test_without_any_plan_the_fallback_holds_u0_and_warns_rate_limited(model, ca
 def test_nan_solution_is_rejected(model):
     ctl = _nmpc(model, horizon=5, solver="rti")
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
-    u1 = ctl.step(cyl.state, 300.0)  # the cold start, accepted
+    u1 = ctl.step_state(cyl.state, 300.0)  # the cold start, accepted
     plan = ctl.plan
     cyl.step(u1, 0.01)
     real = ctl._nlp_solver
@@ -167,7 +168,7 @@ def test_nan_solution_is_rejected(model):
             return real.stats()
 
     ctl._nlp_solver = NaNSolver()
-    u = ctl.step(cyl.state, 300.0)
+    u = ctl.step_state(cyl.state, 300.0)
     assert ctl.last_record.fallback and "non-finite" in ctl.last_record.status
     assert u == pytest.approx(plan[1], abs=1e-5)
 
@@ -175,12 +176,12 @@ def test_nan_solution_is_rejected(model):
 def test_preview_and_reset(model):
     ctl = _nmpc(model, horizon=5, solver="rti", u0=4.0)
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
-    u = ctl.step(cyl.state, np.linspace(200, 260, 5))
+    u = ctl.step_state(cyl.state, np.linspace(200, 260, 5))
     assert 3.5 <= u <= 4.5
-    assert ctl.step(cyl.state, 250.0) and not ctl.last_record.status.endswith("(cold start)")
+    assert ctl.step_state(cyl.state, 250.0) and not ctl.last_record.status.endswith("(cold start)")
     ctl.reset(u0=6.0)
     assert ctl.u_prev == 6.0 and ctl.counters.steps == 0 and ctl.plan is None
-    ctl.step(cyl.state, 250.0)
+    ctl.step_state(cyl.state, 250.0)
     assert ctl.last_record.status.endswith("(cold start)")
 
 
@@ -226,7 +227,7 @@ def test_bad_step_arguments_raise_and_leave_state_unchanged(model):
                            (good, float("inf"), r"^w must be a finite"), (good, "far", r"^w must be a real"),
                            (good, [1.0, "x", 2.0, 3.0, 4.0], r"^w must be a number or a sequence")]:
         with pytest.raises((MPCValueError, MPCTypeError), match=name):
-            ctl.step(state, w)
+            ctl.step_state(state, w)
     assert ctl.counters.steps == 0 and ctl.u_prev == 5.0 and ctl.last_record is None
 
 
@@ -256,7 +257,7 @@ def test_hard_and_absent_stroke_limits_build_and_move_towards_the_setpoint(model
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
     us = []
     for _ in range(10):
-        u = ctl.step(cyl.state, 260.0)
+        u = ctl.step_state(cyl.state, 260.0)
         us.append(u)
         cyl.step(u, 0.01)
     assert ctl.counters.failures == 0
@@ -270,34 +271,32 @@ def test_disturbance_parameter_shifts_the_prediction_and_the_move(model):
     peaks = []
     for d in (-60.0, 0.0, 60.0):
         ctl = _nmpc(model, horizon=10, solver="ipopt")
-        ctl.step(cyl.state, 205.0, disturbance=d)
+        ctl.step_state(cyl.state, 205.0, disturbance=d)
         assert ctl.last_record.success
         peaks.append(ctl.plan.max())
     assert peaks[0] > peaks[1] + 0.2 and peaks[1] > peaks[2] + 0.2
     ctl = _nmpc(model, horizon=10, solver="rti")
     for bad, exc in ((float("nan"), MPCValueError), ("10 N", MPCTypeError)):
         with pytest.raises(exc, match=r"^disturbance must be"):
-            ctl.step(cyl.state, 205.0, disturbance=bad)
+            ctl.step_state(cyl.state, 205.0, disturbance=bad)
     assert ctl.counters.steps == 0
 
 
 def test_state_feedback_with_a_disturbance_filter_estimates_and_uses_it(model):
-    from mpc.nmpc import ExtendedKalmanFilter
-
-    ctl = _nmpc(model, horizon=10, solver="rti")
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
-    filt = ExtendedKalmanFilter(PARAMS, 0.01, model=model, disturbance_std=10.0)
-    adapter = StateFeedbackNMPC(ctl, cyl, filt)
-    tr = run_closed_loop(adapter, cyl, 240.0, Ts=0.01, duration=1.0)
-    d = np.asarray(adapter.disturbances)
+    filt = ExtendedKalmanFilter(PARAMS, model=model, disturbance_std=10.0)
+    est = StateFeedback(cyl, filt)
+    ctl = _nmpc(model, horizon=10, solver="rti", estimator=est)
+    tr = run_closed_loop(ctl, cyl, 240.0, Ts=0.01, duration=1.0)
+    d = np.asarray(est.disturbances)
     assert d.size == len(tr.t) and np.all(np.isfinite(d))
     # the stiction the smooth model lacks shows up as a force against the motion
     assert np.max(np.abs(d)) > 20.0
     assert ctl.counters.failures == 0 and np.all(np.isfinite(tr.u))
     with pytest.raises(MPCValueError, match=r"^disturbance_filter must have a disturbance state"):
-        StateFeedbackNMPC(ctl, cyl, ExtendedKalmanFilter(PARAMS, 0.01, model=model))
+        StateFeedback(cyl, ExtendedKalmanFilter(PARAMS, model=model))
     with pytest.raises(MPCTypeError, match=r"^disturbance_filter must be an ExtendedKalmanFilter"):
-        StateFeedbackNMPC(ctl, cyl, "ekf")
+        StateFeedback(cyl, "ekf")
 
 
 def test_jit_build_leaves_no_generated_source_in_the_working_directory(model, tmp_path, tmp_path_factory,
@@ -311,7 +310,7 @@ def test_jit_build_leaves_no_generated_source_in_the_working_directory(model, tm
     cache = tmp_path_factory.mktemp("jit_cache")
     ctl = _nmpc(model, horizon=2, substeps=1, solver="rti", jit=True, cache_dir=cache,
                 solver_options={"jit_options": {"flags": ["-O0"], "verbose": False}})
-    u = ctl.step(PneumaticCylinder(PARAMS, x0=0.2).state, 210.0)
+    u = ctl.step_state(PneumaticCylinder(PARAMS, x0=0.2).state, 210.0)
     assert math.isfinite(u) and ctl.last_record.success and ctl.jit
     assert list(tmp_path.iterdir()) == []
     assert list(private.iterdir()) == []  # nothing in the temporary folder either
@@ -348,7 +347,7 @@ def test_first_moves_after_construction_go_at_the_slew_limit_towards_the_setpoin
     cyl = PneumaticCylinder(PARAMS, x0=x0)
     us = []
     for _ in range(4):
-        us.append(ctl.step(cyl.state, target))
+        us.append(ctl.step_state(cyl.state, target))
         cyl.step(us[-1], 0.01)
     np.testing.assert_allclose(np.diff([5.0] + us), sign * 1.0, atol=1e-4)
     assert ctl.counters.failures == 0
@@ -402,6 +401,11 @@ def test_a_start_past_a_hard_stroke_limit_is_relaxed_not_held_and_returns_inside
     assert y[0] > 409.0 and y[-5:].max() <= 400.5          # back inside within 0.1 s
     assert ctl.counters.relaxed >= 1
     assert ctl.counters.failures == 0 and ctl.counters.holds == 0
+    # the runners' counts (mpc.protocol.CountsFallbacks): the plan predicted the start's excursion
+    assert ctl.relaxed_count == ctl.counters.relaxed and ctl.fallback_count == 0
+    assert 5.0 < ctl.relaxed_excursion_max < 100.0
+    ctl.reset()
+    assert ctl.relaxed_count == 0 and ctl.relaxed_excursion_max == 0.0
 
 
 def test_a_downward_step_runs_on_u_min_and_never_below_it(model):
@@ -447,16 +451,12 @@ def test_an_interrupted_jit_build_is_an_interrupt_not_a_compiler_failure(model, 
 @pytest.mark.parametrize("x0, target", [(0.10, 250.0), (0.30, 150.0)], ids=["up", "down"])
 @pytest.mark.parametrize("feedback", ["state", "ekf"])
 def test_a_150_mm_move_from_rest_settles_within_1_mm_within_1_5_s(model, feedback, x0, target):
-    # the default weights (lam = 3): with the paper's lam = 80 the optimum overshoots by about
-    # 1.5 mm and the bench's stiction holds the piston there (1.9 mm off after 2 s)
-    from mpc.nmpc import EstimatedStateNMPC, ExtendedKalmanFilter
-
-    ctl = _nmpc(model, constraints=STEP_LIMITS)
-    assert ctl.horizon == 20 and ctl.lam == 3.0
+    # the default weights (lam = 3): with the paper's lam = 80 the optimum overshoots and the
+    # bench's stiction holds the piston there (docs/nmpc.md)
     cyl = PneumaticCylinder(PARAMS, x0=x0)
-    adapter = (StateFeedbackNMPC(ctl, cyl) if feedback == "state"
-               else EstimatedStateNMPC(ctl, ExtendedKalmanFilter(PARAMS, 0.01, model=model)))
-    tr = run_closed_loop(adapter, cyl, target, Ts=0.01, duration=2.0)
+    ctl = _nmpc(model, constraints=STEP_LIMITS, estimator=StateFeedback(cyl) if feedback == "state" else "ekf")
+    assert ctl.horizon == 20 and ctl.lam == 3.0 and repr(ctl) == f"NMPC(rti, {'state feedback' if feedback == 'state' else 'EKF'})"
+    tr = run_closed_loop(ctl, cyl, target, Ts=0.01, duration=2.0)
     e = np.abs(target - np.asarray(tr.y))
     t = np.asarray(tr.t)
     assert e[0] > 149.0
@@ -475,7 +475,7 @@ def test_a_150_mm_move_from_rest_settles_within_1_mm_within_1_5_s(model, feedbac
 def test_move_blocking_defaults_to_two_samples_for_the_rti_with_soft_limits(model, kwargs, block):
     ctl = _nmpc(model, **kwargs)
     assert ctl.block == block and ctl._ocp.nodes == ctl.horizon // block
-    u = ctl.step(PneumaticCylinder(PARAMS, x0=0.2).state, 230.0)
+    u = ctl.step_state(PneumaticCylinder(PARAMS, x0=0.2).state, 230.0)
     # the plan has one command per sample, held over each interval
     plan = ctl.plan
     assert plan.shape == (ctl.horizon,) and math.isfinite(u)

@@ -12,7 +12,6 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from plant import CylinderParams, PneumaticCylinder
@@ -44,7 +43,7 @@ def built(model, tmp_path_factory):
     folder = tmp_path_factory.mktemp("nmpc_cache")
     ctl = _build(model, folder)
     assert ctl.jit and all(e.built for e in ctl.cache_entries.values())
-    return folder, ctl.step(STATE, 210.0), {k: e.key for k, e in ctl.cache_entries.items()}
+    return folder, ctl.step_state(STATE, 210.0), {k: e.key for k, e in ctl.cache_entries.items()}
 
 
 @pytest.fixture
@@ -78,7 +77,7 @@ def test_a_second_construction_loads_the_cached_libraries_without_the_compiler(m
     assert {k: e.built for k, e in ctl.cache_entries.items()} == {"rti": False, "ipopt": False}
     assert {k: e.key for k, e in ctl.cache_entries.items()} == keys
     assert all(e.path.parent == cache_copy for e in ctl.cache_entries.values())
-    assert ctl.step(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
+    assert ctl.step_state(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
     assert ctl.last_record.success
 
 
@@ -94,7 +93,7 @@ def test_a_warm_construction_skips_generating_the_sources_through_the_index(mode
     monkeypatch.setattr(compiled, "_sources", no_sources)
     ctl = _build(model, cache_copy)
     assert compiles == [] and {k: e.key for k, e in ctl.cache_entries.items()} == keys
-    assert ctl.step(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
+    assert ctl.step_state(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
     # without the index the entries are found by the hash of the regenerated sources
     monkeypatch.undo()
     for index in cache_copy.glob("*.index.json"):
@@ -132,7 +131,7 @@ def test_a_corrupt_entry_is_rebuilt_and_the_others_reused(model, built, cache_co
     assert compiles == [{keys["rti"]}]  # only the damaged entry
     assert ctl.cache_entries["rti"].built and not ctl.cache_entries["ipopt"].built
     assert CompiledCache(cache_copy, flags=("-O0",)).is_valid(keys["rti"])
-    assert ctl.step(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
+    assert ctl.step_state(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
 
 
 def test_a_library_that_does_not_load_is_rebuilt(model, built, cache_copy, compiles, caplog):
@@ -146,7 +145,7 @@ def test_a_library_that_does_not_load_is_rebuilt(model, built, cache_copy, compi
     ctl = _build(model, cache_copy)
     assert compiles == [{keys["ipopt"]}]
     assert "failed to load" in caplog.text
-    assert ctl.step(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
+    assert ctl.step_state(STATE, 210.0) == pytest.approx(u_first, abs=1e-9)
 
 
 SOURCE = "int pneumatic_mpc_cache_test(void) { return 42; }\n"
@@ -226,3 +225,16 @@ def test_a_bad_cache_folder_raises_a_named_error(model, tmp_path):
 def test_clear_cache_removes_the_entries(cache_copy):
     n = len(list(cache_copy.iterdir()))
     assert clear_cache(cache_copy) == n and list(cache_copy.iterdir()) == []
+
+
+def test_the_cache_command_prints_the_folder_and_clears_it(cache_copy, capsys):
+    from mpc.nmpc.__main__ import main
+
+    n = len(list(cache_copy.iterdir()))
+    assert n > 0
+    assert main(["cache", "--cache-dir", str(cache_copy)]) == 0
+    assert capsys.readouterr().out.strip() == str(cache_copy.absolute())
+    assert len(list(cache_copy.iterdir())) == n                  # --where touches nothing
+    assert main(["cache", "--clear", "--cache-dir", str(cache_copy)]) == 0
+    assert capsys.readouterr().out.strip() == f"removed {n} files from {cache_copy.absolute()}"
+    assert list(cache_copy.iterdir()) == []

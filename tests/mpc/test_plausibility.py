@@ -14,7 +14,7 @@ import pytest
 
 from identification import RecursiveARX
 from mpc import (
-    BENCH_CONSTRAINTS, DMC, PD, BadMeasurementError, ExtendedKalmanFilter, EstimatedStateNMPC, LinkGuard,
+    BENCH_CONSTRAINTS, DMC, PD, BadMeasurementError, ExtendedKalmanFilter, LinkGuard,
     MPCValueError, NonlinearMPC, SelfTuningDMC, run_closed_loop,
 )
 from mpc.measurement import Plausibility, SPEED_SAFETY, TOLERANCE_MM, bench_max_speed
@@ -164,12 +164,13 @@ def test_the_ekf_adapter_predicts_only_on_a_jump_the_bench_cannot_make(ekf_nmpc)
     nmpc, ekf = ekf_nmpc
     nmpc.reset(5.0)
     ekf.reset()
-    ctl = EstimatedStateNMPC(nmpc, ekf)
+    nmpc.estimator = ekf
+    ctl = nmpc
     assert ctl.plausibility == Plausibility.from_bench(CylinderParams(), 0.01)
     ctl.step(250.0, 250.0)
     n = ekf.n_updates
     ctl.step(250.0 + 200.0, 250.0)
-    assert ctl.rejected == 1 and ekf.n_updates == n and abs(ctl.estimates[-1][0] - 0.25) < 0.01
+    assert ctl.estimator.rejected == 1 and ekf.n_updates == n and abs(ctl.estimator.estimates[-1][0] - 0.25) < 0.01
     with pytest.raises(BadMeasurementError):
         ctl.step(1e300, 250.0)
 

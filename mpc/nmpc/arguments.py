@@ -1,0 +1,134 @@
+"""Argument checks of :class:`~mpc.nmpc.NonlinearMPC`: weights, limits, solver choices, move
+blocking, the ``estimator`` and ``u_min``/``u_max`` shorthand, and CasADi's option errors in a
+sentence."""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any, Mapping
+
+import numpy as np
+
+from .._validation import check_positive_int, check_real
+from ..constraints import BENCH_CONSTRAINTS, Constraints
+from ..errors import MPCTypeError, MPCValueError
+from .solvers import compiler_available
+
+__all__ = ["SOLVERS", "check_block", "check_budgets", "check_method", "check_options", "is_ekf_name",
+           "is_scalar", "option_error", "resolve_constraints"]
+
+SOLVERS = ("rti", "ipopt")
+"""Solver options of :class:`NonlinearMPC`: real-time iterations (``sqpmethod`` limited to
+one Gauss-Newton SQP iteration per sample, warm-started; the default) and IPOPT (interior
+point, to convergence). ``sqpmethod`` to convergence is not offered (module docstring)."""
+
+
+def check_options(c: Constraints, q_y: Any, lam: Any, u0: Any, solver: Any) -> tuple[float, float, float]:
+    if not isinstance(c, Constraints):
+        raise MPCTypeError(f"constraints must be a Constraints, got {type(c).__name__}")
+    if not (math.isfinite(c.u_min) and math.isfinite(c.u_max)):
+        raise MPCValueError("constraints must have a finite command range u_min..u_max (V)")
+    q_y, lam = check_real("q_y", q_y), check_real("lam", lam)
+    if q_y < 0.0:
+        raise MPCValueError(f"q_y must be >= 0, got {q_y}")
+    if lam < 0.0:
+        raise MPCValueError(f"lam must be >= 0, got {lam}")
+    u0 = check_real("u0", u0)
+    if not c.u_min <= u0 <= c.u_max:
+        raise MPCValueError(f"u0 must be within [{c.u_min}, {c.u_max}] V, got {u0}")
+    if solver == "sqp":
+        raise MPCValueError(
+            "solver='sqp' (sqpmethod to convergence) is not offered: its iterates cycle on "
+            "this problem (see the mpc.nmpc.nmpc module docstring); use 'rti' or 'ipopt'")
+    if not isinstance(solver, str) or solver not in SOLVERS:
+        raise MPCValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    return q_y, lam, u0
+
+
+def is_ekf_name(estimator: Any) -> bool:
+    return isinstance(estimator, str) and estimator == "ekf"
+
+
+def is_scalar(y: Any) -> bool:
+    """Whether ``y`` is a measurement (a real scalar), not a state vector (:meth:`~mpc.nmpc.NonlinearMPC.step`)."""
+    return isinstance(y, (int, float, np.integer, np.floating)) or (isinstance(y, np.ndarray) and y.ndim == 0)
+
+
+def resolve_constraints(constraints: Any, u_min: Any, u_max: Any) -> Any:
+    """``constraints``, or the ``u_min``/``u_max`` shorthand, or the bench's."""
+    if u_min is None and u_max is None:
+        return BENCH_CONSTRAINTS if constraints is None else constraints
+    if constraints is not None:
+        raise MPCValueError("give either constraints or the u_min/u_max shorthand, not both")
+    if u_min is None or u_max is None:
+        raise MPCValueError("the u_min/u_max shorthand needs both (a finite command range, V)")
+    return Constraints(u_min=u_min, u_max=u_max)
+
+
+def check_block(block: Any, N: int, c: Constraints, solver: str) -> int:
+    """Samples per shooting interval: a divisor of the horizon; None: 2 for the RTI with an
+    even N and soft or no stroke limits, else 1."""
+    if block is None:
+        hard = c.has_y_limits and not c.soft_output
+        return 2 if solver == "rti" and N % 2 == 0 and not hard else 1
+    block = check_positive_int("block", block)
+    if N % block:
+        raise MPCValueError(f"block must divide horizon={N} (samples per shooting interval), got {block}")
+    return block
+
+
+def check_budgets(max_iter: Any, max_cpu_time: Any) -> tuple[int | None, float | None]:
+    if max_iter is not None:
+        max_iter = check_positive_int("max_iter", max_iter, minimum=0)
+    if max_cpu_time is not None:
+        max_cpu_time = check_real("max_cpu_time", max_cpu_time)
+        if max_cpu_time <= 0.0:
+            raise MPCValueError(f"max_cpu_time must be > 0 (s), got {max_cpu_time}")
+    return max_iter, max_cpu_time
+
+
+def check_method(ca: Any, solver: str, qpsol: Any, jit: Any, hessian: Any, formulation: Any,
+                  solver_options: Any) -> tuple[bool, str, bool]:
+    """Validate the solver choices; return (jit, hessian, use_mx) with the defaults resolved."""
+    if not isinstance(qpsol, str) or not ca.has_conic(qpsol):
+        raise MPCValueError(f"qpsol must name an installed CasADi QP solver, got {qpsol!r}")
+    if jit is not None and not isinstance(jit, bool):
+        raise MPCTypeError(f"jit must be a bool or None, got {type(jit).__name__}")
+    if solver_options is not None and not isinstance(solver_options, Mapping):
+        raise MPCTypeError("solver_options must be a mapping of CasADi options")
+    if hessian is None:
+        hessian = "exact" if solver == "ipopt" else "gauss-newton"
+    if hessian not in ("gauss-newton", "exact"):
+        raise MPCValueError(f"hessian must be 'gauss-newton' or 'exact', got {hessian!r}")
+    if solver != "ipopt" and hessian == "exact":
+        raise MPCValueError(
+            f"hessian='exact' is only available with solver='ipopt', not {solver!r} "
+            "(one regularised exact-Hessian SQP step per sample goes astray on this "
+            "problem); use 'gauss-newton'")
+    if formulation not in ("mx", "sx", None):
+        raise MPCValueError(f"formulation must be 'mx', 'sx' or None, got {formulation!r}")
+    jit = compiler_available() if jit is None else jit
+    use_mx = (formulation or ("mx" if jit else "sx")) == "mx"
+    return jit, hessian, use_mx
+
+
+_OPTION_ERRORS = (
+    re.compile(r"Unknown option: (\S+)"),
+    re.compile(r"No such IPOPT option: (\S+)"),
+    re.compile(r"Illegal type for (\S+): ([^\n|]+)"),
+)
+
+
+def option_error(message: str) -> str | None:
+    """The option CasADi refused, in a sentence, from its error ``message``; None when the
+    error is not about an option."""
+    for pattern in _OPTION_ERRORS:
+        m = pattern.search(message)
+        if m is None:
+            continue
+        if len(m.groups()) == 2:
+            return f"option {m.group(1)!r} has the wrong type ({m.group(2).strip().rstrip('.')})"
+        hint = re.search(r'Did you mean one of the following\?\s*>\s*"([^"]+)"', message)
+        return f"unknown option {m.group(1)!r}" + (f" (did you mean {hint.group(1)!r}?)" if hint else "")
+    return None
