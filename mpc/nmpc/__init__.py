@@ -20,7 +20,7 @@ this package (and :mod:`mpc`) stays cheap.
 
 from .adapters import EstimatedStateNMPC, StateFeedbackNMPC
 from .ekf import ExtendedKalmanFilter
-from .estimators import EKFEstimator, Estimator, StateFeedback
+from .estimators import EKFEstimator, StateFeedback
 from .jit_cache import NMPCCompileError, clear_cache, default_cache_dir
 from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
 from .nmpc import SOLVERS, NonlinearMPC
@@ -35,7 +35,6 @@ __all__ = [
     "STATE_SCALE",
     "DISTURBANCE_SCALE",
     "smooth_primitives",
-    "Estimator",
     "StateFeedback",
     "EKFEstimator",
     "StateFeedbackNMPC",

@@ -112,9 +112,15 @@ def test_the_ekf_takes_the_controllers_sampling_period(model):
         f.update(200.0)
         f.update(200.5, 7.0)
     np.testing.assert_allclose(ekf.state, ref.state, rtol=1e-12)
+    mine = ExtendedKalmanFilter(PARAMS, 0.02, model=model)
     with pytest.raises(MPCValueError, match=r"^ExtendedKalmanFilter Ts = 0.02 s differs from NonlinearMPC "
                                             r"Ts = 0.01 s"):
-        _nmpc(model, estimator=ExtendedKalmanFilter(PARAMS, 0.02, model=model))
+        _nmpc(model, estimator=mine)
+    assert mine.Ts == 0.02                                 # unchanged
+    ctl = _nmpc(model)
+    with pytest.raises(MPCValueError, match=r"^ExtendedKalmanFilter Ts = 0.02 s differs"):
+        ctl.estimator = mine
+    assert isinstance(ctl.estimator, EKFEstimator) and ctl.estimator.ekf is not mine     # kept its own
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
     filt = ExtendedKalmanFilter(PARAMS, 0.02, model=model, disturbance_std=5.0)
     with pytest.raises(MPCValueError, match=r"^ExtendedKalmanFilter Ts = 0.02 s differs from NonlinearMPC"):
