@@ -19,7 +19,7 @@ from .constrained_dmc import ConstrainedDMC
 from .constraints import BENCH_CONSTRAINTS, Constraints
 from .dmc import DMC
 from .errors import MPCTypeError, MPCValueError
-from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC
+from .nmpc import ExtendedKalmanFilter, NonlinearMPC
 from .nmpc.model import SmoothCylinderModel
 from .pd import PD
 from .self_tuning import SelfTuningDMC
@@ -149,9 +149,9 @@ def make_controller(name: str, model: StepResponse | None = None, *,
     if name == "nmpc":
         params = CylinderParams() if params is None else params
         smooth = SmoothCylinderModel(params)
-        nm = NonlinearMPC(params, horizon=tuning.p, Ts=Ts, constraints=constraints, solver="rti", jit=jit,
-                          model=smooth, u0=u0, **options)
-        return EstimatedStateNMPC(nm, ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=10.0))
+        ekf = ExtendedKalmanFilter(params, model=smooth, disturbance_std=10.0)   # takes the NMPC's Ts
+        return NonlinearMPC(params, horizon=tuning.p, Ts=Ts, constraints=constraints, solver="rti", jit=jit,
+                            model=smooth, u0=u0, estimator=ekf, **options)
     if not isinstance(model, StepResponse):
         raise MPCValueError(f"controller {name!r} needs a step-response model (a StepResponse), got "
                             f"{type(model).__name__}")

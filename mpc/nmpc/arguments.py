@@ -11,7 +11,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .._validation import check_positive_int, check_real
-from ..constraints import BENCH_CONSTRAINTS, Constraints
+from ..constraints import BENCH_CONSTRAINTS, Constraints, command_limits, initial_command
 from ..errors import MPCTypeError, MPCValueError
 from .solvers import compiler_available
 
@@ -34,9 +34,7 @@ def check_options(c: Constraints, q_y: Any, lam: Any, u0: Any, solver: Any) -> t
         raise MPCValueError(f"q_y must be >= 0, got {q_y}")
     if lam < 0.0:
         raise MPCValueError(f"lam must be >= 0, got {lam}")
-    u0 = check_real("u0", u0)
-    if not c.u_min <= u0 <= c.u_max:
-        raise MPCValueError(f"u0 must be within [{c.u_min}, {c.u_max}] V, got {u0}")
+    u0 = initial_command(u0, c)
     if solver == "sqp":
         raise MPCValueError(
             "solver='sqp' (sqpmethod to convergence) is not offered: its iterates cycle on "
@@ -55,15 +53,12 @@ def is_scalar(y: Any) -> bool:
     return isinstance(y, (int, float, np.integer, np.floating)) or (isinstance(y, np.ndarray) and y.ndim == 0)
 
 
-def resolve_constraints(constraints: Any, u_min: Any, u_max: Any) -> Any:
-    """``constraints``, or the ``u_min``/``u_max`` shorthand, or the bench's."""
-    if u_min is None and u_max is None:
-        return BENCH_CONSTRAINTS if constraints is None else constraints
-    if constraints is not None:
-        raise MPCValueError("give either constraints or the u_min/u_max shorthand, not both")
-    if u_min is None or u_max is None:
-        raise MPCValueError("the u_min/u_max shorthand needs both (a finite command range, V)")
-    return Constraints(u_min=u_min, u_max=u_max)
+def resolve_constraints(constraints: Any, u_min: Any, u_max: Any) -> Constraints:
+    """``constraints`` and the ``u_min``/``u_max`` shorthand as one :class:`Constraints`
+    (:func:`mpc.constraints.command_limits`); neither given: the bench's."""
+    if constraints is None and u_min is None and u_max is None:
+        return BENCH_CONSTRAINTS
+    return command_limits(constraints, u_min, u_max)
 
 
 def check_block(block: Any, N: int, c: Constraints, solver: str) -> int:

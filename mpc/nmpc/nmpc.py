@@ -51,7 +51,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .._validation import check_applied, check_horizon, check_int_in_range, check_period, check_real
-from ..constraints import Constraints
+from ..constraints import Constraints, initial_command
 from ..errors import MPCTypeError, MPCValueError
 from ..measurement import Plausibility
 from .arguments import (SOLVERS, check_block, check_budgets, check_method, check_options, is_ekf_name,
@@ -126,8 +126,10 @@ class NonlinearMPC:
         on its own model, and on the bench the stiction the smooth model lacks then holds
         the piston there, since the move back costs more in λ·Δu² than the remaining error
         saves; with λ = 3 the move back is cheap (figures: docs/nmpc.md).
-    u0 : float, optional
-        Command before the first step in V, within the command range. Default 5.0.
+    u0 : float or None, optional
+        Command before the first step in V, within the command range. Default None:
+        :data:`mpc.constraints.NEUTRAL_COMMAND` (5.0 V) when the range holds it, else the
+        range's middle (:func:`mpc.constraints.initial_command`, every controller's default).
     solver : {"rti", "ipopt"}, optional
         NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the real-time iteration, the
         configuration meant to meet the sample); ``"ipopt"`` solves to convergence every sample.
@@ -203,7 +205,8 @@ class NonlinearMPC:
         with another ``Ts`` raises ``MPCValueError`` naming both.
     u_min, u_max : float or None, optional
         Shorthand for ``constraints=Constraints(u_min=u_min, u_max=u_max)`` (the command
-        range only, as for :class:`mpc.DMC`); not together with ``constraints``.
+        range only, as for :class:`mpc.DMC`; :func:`mpc.constraints.command_limits`); with
+        ``constraints`` they must equal its limits. The NMPC needs a finite range.
 
     Attributes
     ----------
@@ -237,7 +240,7 @@ class NonlinearMPC:
         constraints: Constraints | None = None,
         q_y: float = 1.0,
         lam: float = 3.0,
-        u0: float = 5.0,
+        u0: float | None = None,
         solver: str = "rti",
         *,
         substeps: int = 4,
@@ -380,11 +383,7 @@ class NonlinearMPC:
             ``None`` keeps the current one.
         """
         if u0 is not None:
-            u0 = check_real("u0", u0)
-            if not self.constraints.u_min <= u0 <= self.constraints.u_max:
-                raise MPCValueError(
-                    f"u0 must be within [{self.constraints.u_min}, {self.constraints.u_max}] V, got {u0}")
-            self.u0 = u0
+            self.u0 = initial_command(u0, self.constraints)
         self.u_prev = self.u0
         self._guess: np.ndarray | None = None
         self._lam_g: np.ndarray | None = None
@@ -415,8 +414,8 @@ class NonlinearMPC:
 
     @property
     def nmpc(self) -> "NonlinearMPC":
-        """The controller itself: where the deprecated adapters kept it (``adapter.nmpc``), which
-        code written for them, and the runner's sampling-period check, still read."""
+        """The controller itself: where the deprecated adapters kept it (``adapter.nmpc``), for
+        code written for them (goes with the adapters)."""
         return self
 
     @property

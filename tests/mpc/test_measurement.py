@@ -90,9 +90,8 @@ def test_nmpc_refuses_a_state_with_the_position_in_mm(nmpc):
     assert 0.0 <= u <= 10.0
 
 
-def test_nmpc_adapter_refuses_a_loop_at_another_sampling_period(nmpc):
+def test_nmpc_refuses_a_loop_at_another_sampling_period(nmpc):
     cyl = PneumaticCylinder(CylinderParams(), x0=0.25)
     nmpc.estimator = StateFeedback(cyl)
-    ctrl = nmpc
-    with pytest.raises(MPCValueError, match=r"^Ts = 0\.02 s .*controller\.nmpc\.Ts = 0\.01 s"):
-        run_closed_loop(ctrl, cyl, 250.0, Ts=0.02, duration=0.1)
+    with pytest.raises(MPCValueError, match=r"^Ts = 0\.02 s .*controller\.Ts = 0\.01 s"):
+        run_closed_loop(nmpc, cyl, 250.0, Ts=0.02, duration=0.1)

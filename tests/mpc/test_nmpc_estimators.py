@@ -129,11 +129,15 @@ def test_the_ekf_takes_the_controllers_sampling_period(model):
 
 def test_u_min_u_max_are_the_shorthand_of_a_command_range(model):
     short = _nmpc(model, u_min=1.0, u_max=9.0)
-    assert short.constraints == Constraints(u_min=1.0, u_max=9.0)
-    with pytest.raises(MPCValueError, match=r"^give either constraints or the u_min/u_max shorthand"):
-        _nmpc(model, u_min=1.0, u_max=9.0, constraints=Constraints(u_min=0.0, u_max=10.0))
-    with pytest.raises(MPCValueError, match=r"^the u_min/u_max shorthand needs both"):
+    assert short.constraints == Constraints(u_min=1.0, u_max=9.0) and short.u0 == 5.0
+    c = Constraints(u_min=0.0, u_max=10.0, du_max=0.5)
+    assert _nmpc(model, u_min=0.0, u_max=10.0, constraints=c).constraints == c      # agreeing: the same
+    with pytest.raises(MPCValueError, match=r"^u_min = 1.0 disagrees with constraints.u_min = 0.0"):
+        _nmpc(model, u_min=1.0, u_max=10.0, constraints=c)
+    with pytest.raises(MPCValueError, match=r"^constraints must have a finite command range"):
         _nmpc(model, u_min=1.0)
+    # the one u0 default: neutral when the range holds it, else the range's middle
+    assert _nmpc(model, u_min=6.0, u_max=10.0).u0 == 8.0
 
 
 def test_the_deprecated_adapters_warn_and_build_the_nmpc_with_its_estimator(model):
@@ -157,3 +161,18 @@ def test_the_deprecated_adapters_warn_and_build_the_nmpc_with_its_estimator(mode
     cyl2 = PneumaticCylinder(PARAMS, x0=0.2)
     b = run_closed_loop(_nmpc(model, estimator=StateFeedback(cyl2)), cyl2, 230.0, Ts=0.01, duration=0.1)
     np.testing.assert_array_equal(a.u, b.u)
+
+
+def test_the_nmpc_is_a_controller_of_the_project_protocols(model):
+    from mpc import Controller, make_controller
+    from mpc.protocol import CountsFallbacks, JudgesMeasurements, NotesBadSamples, Previews
+
+    ctl = _nmpc(model)
+    for proto in (Controller, CountsFallbacks, JudgesMeasurements, NotesBadSamples, Previews):
+        assert isinstance(ctl, proto), proto.__name__
+    assert ctl.Ts == 0.01 and ctl.u_prev == 5.0 and ctl.p == ctl.horizon
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)        # the preset uses no deprecated name
+        preset = make_controller("nmpc", Ts=0.01)
+    assert isinstance(preset, NonlinearMPC) and isinstance(preset, Controller)
+    assert isinstance(preset.estimator, EKFEstimator) and preset.estimator.ekf.Ts == preset.Ts
