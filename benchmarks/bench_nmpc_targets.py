@@ -37,13 +37,14 @@ import datetime
 import os
 import subprocess
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
-from mpc import BENCH_CONSTRAINTS, Constraints, paper_reference, run_closed_loop
+from mpc import BENCH_CONSTRAINTS, Constraints, OverrunWarning, paper_reference, run_closed_loop
 from mpc.nmpc import NonlinearMPC, SmoothCylinderModel, StateFeedback, default_cache_dir
 from plant import CylinderParams, PneumaticCylinder
 
@@ -270,6 +271,7 @@ def main() -> None:
     ap.add_argument("--cold", action="store_true", help="empty the cache folder first (the first build is reported)")
     ap.add_argument("--write", type=Path, default=None, help="write the page (docs/nmpc.md) from the tables")
     args = ap.parse_args()
+    warnings.simplefilter("ignore", OverrunWarning)      # overruns are what the tables count
     cache_dir = args.cache_dir or str(default_cache_dir())
     m = measure(args.runs, args.loaded_runs, cache_dir, args.cold)
     print(report(m))

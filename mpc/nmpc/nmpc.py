@@ -292,8 +292,7 @@ class NonlinearMPC:
         self._soft: tuple[OCP, Any] | None = None        # minimum-violation rescue, on first use
         self._rule: Plausibility | None = None
         self._estimator: Estimator | None = None
-        self.estimator = (EKFEstimator(ExtendedKalmanFilter(params, Ts, substeps=substeps, model=self.model))
-                          if is_ekf_name(estimator) else estimator)
+        self.estimator = estimator
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -406,7 +405,8 @@ class NonlinearMPC:
 
     @estimator.setter
     def estimator(self, estimator: Any) -> None:
-        est = as_estimator(estimator)
+        est = (EKFEstimator(ExtendedKalmanFilter(self.params, self.Ts, substeps=self.substeps, model=self.model))
+               if is_ekf_name(estimator) else as_estimator(estimator))
         if est is not None:
             est.bind(self.params, self.Ts)
             est.reset()

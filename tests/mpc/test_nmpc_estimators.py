@@ -121,6 +121,9 @@ def test_the_ekf_takes_the_controllers_sampling_period(model):
     with pytest.raises(MPCValueError, match=r"^ExtendedKalmanFilter Ts = 0.02 s differs"):
         ctl.estimator = mine
     assert isinstance(ctl.estimator, EKFEstimator) and ctl.estimator.ekf is not mine     # kept its own
+    ctl.estimator = None
+    ctl.estimator = "ekf"                                  # the default, built again
+    assert isinstance(ctl.estimator, EKFEstimator) and ctl.estimator.ekf.Ts == 0.01
     cyl = PneumaticCylinder(PARAMS, x0=0.2)
     filt = ExtendedKalmanFilter(PARAMS, 0.02, model=model, disturbance_std=5.0)
     with pytest.raises(MPCValueError, match=r"^ExtendedKalmanFilter Ts = 0.02 s differs from NonlinearMPC"):
