@@ -29,6 +29,7 @@ PACKAGES = (
     "mpc.qp",
     "mpc.nmpc",
     "mpc.report",
+    "mpc.experiments.report_pieces",
     "mpc.experiments.demo",
     "plant.checks",
     # hardware in the loop: modules not re-exported by their package
@@ -41,7 +42,13 @@ PACKAGES = (
     "link",
     "link.opcua",
     "mpc.experiments.opcua",
-    "mpc.cli_opcua",
+    "mpc.cli.opcua",
+    # the command line's shared pieces (issue 27)
+    "mpc.cli",
+    "mpc.cli.common",
+    "mpc.cli.progress",
+    "mpc.cli.link_run",
+    "mpc.cli.options",
 )
 
 _PROJECT_ROOTS = ("plant", "identification", "link", "mpc")

@@ -17,18 +17,10 @@ force-disturbance state (``disturbance_std``) estimates what the smooth model mi
 stiction above all) and the NMPC holds the estimate over its horizon, as DMC's constant
 disturbance (paper eq 13). For state feedback the filter runs on the simulator's full state
 and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedback`).
-Measured with ``compare_controllers(seed=0, jit=True)`` on the paper reference (SSE of
-:meth:`mpc.Trajectory.metrics`: the worst level's mean |w − y| over its last 0.5 s; for the
-nominal NMPC that is the final 300 -> 200 mm level), nominal
-(``offset_free=False``) -> offset-free: state feedback 2.62 -> 0.69 mm, EKF 2.37 -> 1.15 mm
-(paper DMC 0.85, constrained DMC 0.90). The price is a stick-slip hunting the integral
-action produces against the stiction: at each level the offset-free NMPC sticks, the
-estimate ramps until breakaway, it slips past by about a millimetre. The bias (signed mean
-error over the last 0.5 s of each level, state feedback, no JIT) falls from 0.43-0.57 mm
-(2.62 on the last level) to 0.05-0.35 mm, but the peak error there is 0.6-1.6 mm, and the
-command effort roughly doubles (state feedback
-64 -> 125 V, EKF 62 -> 167 V). On isolated steps where the nominal NMPC happens to stop
-within 0.1-0.5 mm the hunting makes the offset-free one worse (0.3-0.9 mm).
+The integral action removes the nominal NMPC's steady-state bias at a price: against the
+stiction it produces a stick-slip hunting (at each level the NMPC sticks, the estimate ramps
+until breakaway, the piston slips past), a larger command effort, and on steps where the
+nominal NMPC happens to stop close to the setpoint a larger error than the nominal one.
 
 The table reports tracking metrics (:meth:`mpc.Trajectory.metrics`), violations of the
 bench limits (command outside 0-10 V, slew above 0.5 V/sample, stroke outside 0-500 mm),
@@ -39,6 +31,7 @@ for the NMPC it includes reading the state or running the EKF) and the NMPC fall
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,11 +51,24 @@ from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedback
 from ..nmpc.model import SmoothCylinderModel
 from ..pd import PD
 from ..reference import paper_reference
-from ..report import Column, Table, number
+from ..report import Column, Table, figure_or_new, number, position_command_axes
 from ..step_response import StepResponse
+from . import estimation
 from ._progress import ProgressCallback, progress_counter
 
-__all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers", "EKFConvergence", "ekf_convergence"]
+__all__ = ["ComparisonRow", "ComparisonResult", "compare_controllers"]
+
+#: Names that moved to :mod:`mpc.experiments.estimation` (issue 27): still importable from
+#: here for one release, with a DeprecationWarning.
+_MOVED = {"EKFConvergence", "ekf_convergence"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        warnings.warn(f"mpc.experiments.comparison.{name} moved to mpc.experiments.estimation.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(estimation, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -184,11 +190,8 @@ class ComparisonResult:
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(10, 7))
-        ax_y, ax_u = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        fig = figure_or_new(fig, (10, 7))
+        ax_y, ax_u = position_command_axes(fig)
         t0 = self.trajectories[0]
         ax_y.plot(t0.t, t0.w, "k--", lw=1, label="reference")
         for r, tr in zip(self.rows, self.trajectories):
@@ -198,9 +201,6 @@ class ComparisonResult:
         for v in (c.u_min, c.u_max):
             if math.isfinite(v):
                 ax_u.axhline(v, color="0.5", lw=0.6, ls=":")
-        ax_y.set_ylabel("position [mm]")
-        ax_u.set_ylabel("command [V]")
-        ax_u.set_xlabel("time [s]")
         ax_y.legend(loc="best", fontsize="small")
         ax_y.set_title(f"PD, DMC, constrained DMC and NMPC on the simulated bench (seed {self.seed})")
         fig.tight_layout()
@@ -264,7 +264,7 @@ def compare_controllers(
         ``NonlinearMPC`` solver. Default ``"rti"`` (the one that meets Ts, see
         benchmarks/bench_nmpc.py).
     jit : bool, optional
-        JIT-compile the NMPC (adds 10-20 s of compile per NMPC). Default False.
+        JIT-compile the NMPC (a C build of some seconds per NMPC). Default False.
     include_ekf : bool, optional
         Also run the NMPC on the EKF estimate. Default True.
     preview : bool, optional
@@ -361,101 +361,3 @@ def compare_controllers(
         rows=tuple(_row(n, tr, c, fb) for n, tr, fb in runs),
         trajectories=tuple(tr for _, tr, _ in runs),
         constraints=c, fit_percent=fit, seed=seed, duration=dur)
-
-
-@dataclass(frozen=True)
-class EKFConvergence:
-    """True and estimated states of an EKF run on the simulated bench (SI units).
-
-    Attributes
-    ----------
-    t : numpy.ndarray
-        Sample times, s.
-    true, estimate : numpy.ndarray
-        (n, 4) states (x [m], v [m/s], P1 [Pa], P2 [Pa]).
-    guess : tuple of float
-        The EKF's initial guess.
-    """
-
-    t: np.ndarray
-    true: np.ndarray
-    estimate: np.ndarray
-    guess: tuple[float, ...]
-
-    def plot(self, fig: Any = None) -> Any:
-        """Position, velocity and both pressures: true vs estimated.
-
-        Parameters
-        ----------
-        fig : matplotlib.figure.Figure or None, optional
-            Figure to draw into; a new one when ``None``.
-
-        Returns
-        -------
-        matplotlib.figure.Figure
-        """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(9, 7))
-        axes = fig.subplots(3, 1, sharex=True)
-        axes[0].plot(self.t, self.true[:, 0] * 1e3, "k", lw=1.2, label="true")
-        axes[0].plot(self.t, self.estimate[:, 0] * 1e3, "C1--", lw=1.2, label="EKF")
-        axes[0].set_ylabel("x [mm]")
-        axes[1].plot(self.t, self.true[:, 1], "k", lw=1.2)
-        axes[1].plot(self.t, self.estimate[:, 1], "C1--", lw=1.2)
-        axes[1].set_ylabel("v [m/s]")
-        for i, col in ((2, "C0"), (3, "C2")):
-            axes[2].plot(self.t, self.true[:, i] / 1e5, color="k", lw=1.2)
-            axes[2].plot(self.t, self.estimate[:, i] / 1e5, "--", color=col, lw=1.2,
-                         label=f"P{i - 1} EKF")
-        axes[2].set_ylabel("pressure [bar]")
-        axes[2].set_xlabel("time [s]")
-        axes[0].legend(loc="best", fontsize="small")
-        axes[2].legend(loc="best", fontsize="small")
-        axes[0].set_title("EKF from the position only, wrong initial guess "
-                          f"(x {self.guess[0] * 1e3:.0f} mm, P {self.guess[2] / 1e5:.1f} bar)")
-        fig.tight_layout()
-        return fig
-
-
-def ekf_convergence(duration: float = 1.0, *, Ts: float = 0.01, x0: float = 0.2,
-                    guess_offset_mm: float = 15.0, guess_pressure: float = 2.5e5,
-                    params: Any = None) -> EKFConvergence:
-    """Run the EKF on the simulator under a 1.5 Hz, ±1.5 V command from a wrong guess.
-
-    Parameters
-    ----------
-    duration : float, optional
-        Run length, s. Default 1.0.
-    Ts : float, optional
-        Sampling period, s. Default 0.01.
-    x0 : float, optional
-        True initial position, m. Default 0.2.
-    guess_offset_mm : float, optional
-        Error of the initial position guess, mm. Default 15.
-    guess_pressure : float, optional
-        Initial guess of both chamber pressures, Pa (the truth starts at the neutral
-        ~4.3 bar). Default 2.5e5.
-    params : plant.CylinderParams, optional
-        Bench parameters.
-    """
-
-
-    duration = check_positive("duration", duration, unit="s")
-    params = CylinderParams() if params is None else params
-    cyl = PneumaticCylinder(params, x0=x0)
-    s0 = cyl.state
-    guess = (s0[0] + guess_offset_mm / 1000.0, 0.0, float(guess_pressure), float(guess_pressure))
-    ekf = ExtendedKalmanFilter(params, Ts, x0_guess=guess)
-    n = int(round(duration / Ts))
-    t = np.arange(n) * Ts
-    us = 5.0 + 1.5 * np.sin(2 * np.pi * 1.5 * t)
-    est, true = [], []
-    y, u_prev = s0[0] * 1000.0, None
-    for u in us:
-        est.append(ekf.update(y, u_prev))
-        true.append(cyl.state)
-        y = cyl.step(float(u), Ts)
-        u_prev = float(u)
-    return EKFConvergence(t=t, true=np.array(true), estimate=np.array(est), guess=guess)

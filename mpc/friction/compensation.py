@@ -23,7 +23,7 @@ band, breaks away, slips past the target and repeats: a friction limit cycle
   controller stops choosing moves, so its disturbance estimate is not integrated; it
   resumes when the setpoint changes or the error exceeds ``release``.
 
-* **Pulse stage** (optional, ``pulse``, :mod:`mpc.pulse`). The smooth command still ends
+* **Pulse stage** (optional, ``pulse``, :mod:`mpc.friction.pulse`). The smooth command still ends
   every breakaway in a slip longer than the hold band; once the piston rests near the
   setpoint, short breakaway pulses sized from a jump map learnt online replace the
   controller's moves and stop within the tolerance. It takes the hold band's place.
@@ -71,7 +71,7 @@ from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..measurement import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from ..protocol import Controller, CountsFallbacks, PredictsOutput, TwoPhaseController
-from ..pulse import PulsePositioner
+from .pulse import PulsePositioner
 from .state import CompensationState
 
 __all__ = ["StickSlipCompensation", "CompensatedController", "CompensationState"]
@@ -110,7 +110,7 @@ class StickSlipCompensation:
         Slew limit of the applied command (V per sample, ``> 0``); None (default) takes the
         controller's (the constrained DMC's constraints; none for DMC and PD).
     pulse : PulsePositioner or None, optional
-        Fine positioning by breakaway pulses (:mod:`mpc.pulse`) once the piston rests near
+        Fine positioning by breakaway pulses (:mod:`mpc.friction.pulse`) once the piston rests near
         the setpoint; it replaces the hold band (it holds within its tolerance, ``hold`` by
         default). None (default): the hold band alone.
     """

@@ -7,7 +7,7 @@ import math
 from typing import TYPE_CHECKING, Callable
 
 from ..constraints import Constraints
-from ..pulse import PulseState
+from .pulse import PulseState
 
 if TYPE_CHECKING:
     from .compensation import StickSlipCompensation
