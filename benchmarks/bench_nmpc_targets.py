@@ -146,7 +146,7 @@ def measure(runs: int, loaded_runs: int, cache_dir: str, cold: bool) -> dict:
         loaded = k >= runs
         with _busy((os.cpu_count() or 1) if loaded else 0):
             start = run_startup(1, cache_dir, False)[0]
-            per_run.append({"run": k + 1, "loaded": loaded, **start, "reference": time_reference(ref_ctl, params),
+            per_run.append({**start, "run": k + 1, "loaded": loaded, "reference": time_reference(ref_ctl, params),
                             "steps": time_steps(step_ctl, params)})
     return {"fill": fill, "runs": per_run, "moves": moves(params, model, cache_dir),
             "load": (load_before, os.getloadavg()), "cpus": os.cpu_count(),
@@ -207,6 +207,11 @@ def report(m: dict) -> str:
             f"{b1:.2f} before and {a1:.2f} after. The process that filled the cache "
             f"{'compiled' if f['compiled'] else 'found it warm'}: construction {f['build_s']:.1f} s, first call "
             f"{f['first_s']:.2f} s.")
+    if max(b1, a1) > 0.5 * m["cpus"]:
+        head += (f" **The machine was loaded** (load average above half its {m['cpus']} cores): the wall-clock "
+                 "figures include the waits for a core and judge the machine, not the controller; the CPU "
+                 "columns (the loop thread's CPU time per step) show the controller's own work. The targets "
+                 "are for a quiet machine.")
     return "\n\n".join([head, targets_table(m), "Per run:", runs_table(m), "The 150 mm move:", moves_table(m)])
 
 
@@ -229,7 +234,7 @@ match its manifest, or that does not load, is rebuilt.
 
 The folder: `NonlinearMPC(..., cache_dir=...)` if given, else `$PNEUMATIC_MPC_NMPC_CACHE`,
 else `$XDG_CACHE_HOME/pneumatic-mpc/nmpc`, else `~/.cache/pneumatic-mpc/nmpc` (the figures
-below: `{cache_dir}`). Nothing else refers to it; to clear it:
+below used {cache_dir}). Nothing else refers to it; to clear it:
 
 ```
 python -m mpc.nmpc cache --clear      # or: --where (print the folder), --cache-dir DIR
@@ -276,8 +281,8 @@ def main() -> None:
     m = measure(args.runs, args.loaded_runs, cache_dir, args.cold)
     print(report(m))
     if args.write is not None:
-        command = "python benchmarks/bench_nmpc_targets.py " + " ".join(sys.argv[1:])
-        args.write.write_text(page(m, command, "the user's cache" if args.cache_dir is None else cache_dir))
+        command = "PYTHONPATH=. .venv/bin/python benchmarks/bench_nmpc_targets.py " + " ".join(sys.argv[1:])
+        args.write.write_text(page(m, command, "the user's cache" if args.cache_dir is None else f"`{cache_dir}`"))
 
 
 if __name__ == "__main__":
