@@ -31,14 +31,14 @@ from plant import CylinderParams, PneumaticCylinder
 from .._validation import MAX_COUNT, check_int_in_range
 from ..closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
-from ..dmc import DMC
 from ..errors import MPCTypeError
 from ..metrics import Metrics, compute_metrics
 from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedback
 from ..nmpc.model import SmoothCylinderModel
+from ..presets import make_controller
 from ..reference import StepReference, paper_reference
 from ..report import Column, Table, figure_or_new
-from ..self_tuning import SelfTuningDMC
+from ..controllers.self_tuning import SelfTuningDMC
 from ..step_response import StepResponse
 from ._progress import ProgressCallback, progress_counter
 
@@ -46,8 +46,6 @@ __all__ = ["AdaptationResult", "AdaptationRow", "StudyResult", "changed_params",
            "run_adaptation_demo", "run_adaptation_study"]
 
 BAR = 1e5
-DMC_TUNING = dict(p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
-"""The paper's best trial on the bench's 0-10 V (the rows' common tuning)."""
 
 
 def changed_params(base: CylinderParams | None = None, *, payload: float = 12.0, supply_gauge: float = 4.0,
@@ -97,11 +95,20 @@ class _ChangingBench:
     """The bench whose parameters change before sample ``at`` (``on_change`` called then)."""
 
     def __init__(self, before: CylinderParams, after: CylinderParams, at: int, x0: float,
-                 on_change: Callable[[], None] | None = None) -> None:
-        self.cyl = PneumaticCylinder(before, x0=x0)
-        self.after, self.at, self.on_change, self.k = after, at, on_change, 0
+                 on_change: Callable[[], None] | None = None, Ts: float = 0.01) -> None:
+        self.cyl = PneumaticCylinder(before, x0=x0, Ts=Ts)
+        self.before, self.after, self.at, self.on_change, self.k = before, after, at, on_change, 0
 
-    def step(self, u: float, Ts: float) -> float:
+    @property
+    def Ts(self) -> float:
+        return self.cyl.Ts
+
+    def reset(self) -> None:
+        self.cyl.set_params(self.before)
+        self.cyl.reset()
+        self.k = 0
+
+    def step(self, u: float, Ts: float | None = None) -> float:
         self.k += 1
         if self.k == self.at:
             self.cyl.set_params(self.after)
@@ -237,7 +244,7 @@ def _run(make: Callable[[Any], Any], before: CylinderParams, after: CylinderPara
     called at the change."""
     holder: list[Any] = []
     hook = None if on_change is None else (lambda: on_change(holder[0]))
-    bench = _ChangingBench(before, after, n_per, x0, hook)
+    bench = _ChangingBench(before, after, n_per, x0, hook, Ts=Ts)
     holder.append(make(bench.cyl))
     return holder[0], run_closed_loop(holder[0], bench, ref, Ts=Ts)
 
@@ -296,14 +303,14 @@ def run_adaptation_demo(seed: int = 0, *, after: CylinderParams | None = None, n
         oracle = identify_plant(PneumaticCylinder(after), Ts=Ts, seed=seed).step_response
     tick = progress_counter(progress, 4 if include_nmpc else 3)
     rows = []
-    _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0)
+    _, tr = _run(lambda cyl: make_controller("dmc", nominal), before, after, ref, n_per, Ts, x0)
     rows.append(_row("fixed DMC (nominal model)", tr, n_passes, 0))
     tick()
-    st, tr = _run(lambda cyl: SelfTuningDMC(nominal, **DMC_TUNING, **(self_tuning or {})), before, after, ref,
+    st, tr = _run(lambda cyl: SelfTuningDMC(make_controller("dmc", nominal), **(self_tuning or {})), before, after, ref,
                   n_per, Ts, x0)
     rows.append(_row("self-tuning DMC", tr, n_passes, st.swaps))
     tick()
-    _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0,
+    _, tr = _run(lambda cyl: make_controller("dmc", nominal), before, after, ref, n_per, Ts, x0,
                  on_change=lambda ctl: ctl.replace_model(oracle))
     rows.append(_row("oracle DMC (re-identified off-line)", tr, n_passes, 1))
     tick()
@@ -391,9 +398,9 @@ def run_adaptation_study(n: int = 20, seed: int = 0, *, nominal: StepResponse | 
     changes, fixed, tuned = [], [], []
     for _ in range(n):
         after = random_change(rng, before)
-        _, tr = _run(lambda cyl: DMC(nominal, **DMC_TUNING), before, after, ref, n_per, Ts, x0)
+        _, tr = _run(lambda cyl: make_controller("dmc", nominal), before, after, ref, n_per, Ts, x0)
         fixed.append(_row("fixed DMC", tr, n_passes, 0))
-        st, tr = _run(lambda cyl: SelfTuningDMC(nominal, **DMC_TUNING, **(self_tuning or {})), before, after,
+        st, tr = _run(lambda cyl: SelfTuningDMC(make_controller("dmc", nominal), **(self_tuning or {})), before, after,
                       ref, n_per, Ts, x0)
         tuned.append(_row("self-tuning DMC", tr, n_passes, st.swaps))
         changes.append(after)
