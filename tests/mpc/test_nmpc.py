@@ -193,7 +193,7 @@ def test_preview_and_reset(model):
         ({"Ts": -0.01}, MPCValueError, r"^Ts must be > 0"),
         ({"lam": -1.0}, MPCValueError, r"^lam must be >= 0"),
         ({"q_y": float("nan")}, MPCValueError, r"^q_y must be a finite"),
-        ({"u0": 11.0}, MPCValueError, r"^u0 must be within"),
+        ({"u0": 11.0}, MPCValueError, r"^u0 must lie in \[u_min, u_max\] = \[0.0, 10.0\], got 11.0"),
         ({"solver": "newton"}, MPCValueError, r"^solver must be one of"),
         ({"qpsol": "nope"}, MPCValueError, r"^qpsol must name"),
         ({"substeps": 0}, MPCValueError, r"^substeps must be an integer >= 1"),

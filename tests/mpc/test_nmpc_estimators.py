@@ -179,3 +179,10 @@ def test_the_nmpc_is_a_controller_of_the_project_protocols(model):
         preset = make_controller("nmpc", Ts=0.01)
     assert isinstance(preset, NonlinearMPC) and isinstance(preset, Controller)
     assert isinstance(preset.estimator, EKFEstimator) and preset.estimator.ekf.Ts == preset.Ts
+
+
+def test_reset_refuses_a_u0_outside_the_range_and_keeps_the_old_one(model):
+    ctl = _nmpc(model, u0=6.0)
+    with pytest.raises(MPCValueError, match=r"^u0 must lie in \[u_min, u_max\] = \[0.0, 10.0\], got 11.0"):
+        ctl.reset(u0=11.0)
+    assert ctl.u0 == 6.0 and ctl.u_prev == 6.0
