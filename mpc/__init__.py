@@ -13,13 +13,17 @@ from .friction import CompensatedController, StickSlipCompensation
 from .friction.pulse import PulsePositioner
 from .closed_loop import OverrunWarning, Trajectory, run_closed_loop
 from .controllers.constrained_dmc import ClippedDMC, ConstrainedDMC
-from .constraints import BENCH_CONSTRAINTS, NEUTRAL_COMMAND, Constraints
+from .constraints import BENCH_CONSTRAINTS, NEUTRAL_COMMAND, Constraints, JointLimits, supply_limit
 from .controllers.dmc import DMC
 from .errors import MPCTypeError, MPCValueError, SolverNotAvailableError
 from .measurement import BadMeasurementError, MeasurementGuard, Plausibility
 from .measurement_guard import LinkGuard
 from .metrics import Metrics, compute_metrics
 from .nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from .multi_axis_loop import MultiAxisTrajectory
+from .multivariable import ConstrainedMultivariableDMC, MultivariableDMC
+from .path_feedforward import PathFeedforward
+from .paths import CircleReference, SineReference
 from .controllers.pd import PD
 from .presets import PAPER_TUNING, DMCTuning, make_controller
 from .protocol import Controller, MeasuredPlant, Plant
@@ -75,4 +79,12 @@ __all__ = [
     "MPCValueError",
     "SolverNotAvailableError",
     "StepResponse",
+    "CircleReference",
+    "SineReference",
+    "MultiAxisTrajectory",
+    "MultivariableDMC",
+    "ConstrainedMultivariableDMC",
+    "JointLimits",
+    "PathFeedforward",
+    "supply_limit",
 ]

@@ -46,22 +46,18 @@ from .errors import MPCTypeError, MPCValueError
 from .heap import frozen_heap
 from .measurement import PLAUSIBLE_RANGE_MM, MeasurementGuard, Plausibility, plausibility_of
 from .metrics import Metrics, compute_metrics
+from .multi_axis_loop import MultiAxisTrajectory, is_multi_axis, run_axes
+from .multi_axis_loop import readonly_array as _readonly
 from .participants import as_controller, loop_period, plant_reader, plant_stepper, preview_horizon, solver_counts
 from .protocol import Controller, Plant
 from .report import figure_or_new, position_command_axes
 
-__all__ = ["Trajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
+__all__ = ["Trajectory", "PathTrajectory", "run_closed_loop", "check_sampling_period", "OverrunWarning"]
 
 
 class OverrunWarning(UserWarning):
     """A controller's worst step took longer than the sampling period: on a real bench it
     would miss its deadline."""
-
-
-def _readonly(a: Any) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)
@@ -227,6 +223,30 @@ class Trajectory:
         return path
 
 
+@dataclass(frozen=True)
+class PathTrajectory(Trajectory):
+    """A :class:`Trajectory` of one axis on a path (:mod:`mpc.paths`): its metrics leave the
+    path's first period out of ``tracking_max``.
+
+    Attributes
+    ----------
+    transient : float
+        Start-up left out of ``Metrics.tracking_max`` (the path's ``transient``), s.
+    """
+
+    transient: float = 0.0
+
+    def metrics(self, **kwargs: Any) -> Metrics:
+        """As :meth:`Trajectory.metrics`, with ``after`` the path's transient unless given.
+
+        Parameters
+        ----------
+        **kwargs
+            Options of :func:`mpc.metrics.compute_metrics`.
+        """
+        return super().metrics(**{"after": self.transient, **kwargs})
+
+
 def _reference_sampler(reference: Any, Ts: float) -> Callable[[int], float]:
     if callable(reference):
         def at(k: int) -> float:
@@ -306,7 +326,7 @@ def run_closed_loop(
     duration: float | None = None,
     *,
     realtime: bool = False,
-    preview: bool = False,
+    preview: bool | None = None,
     y0: float | None = None,
     u_init: float | None = None,
     label: str | None = None,
@@ -315,7 +335,7 @@ def run_closed_loop(
     plausibility: Plausibility | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
-) -> Trajectory:
+) -> Trajectory | MultiAxisTrajectory:
     """Run ``controller`` against ``plant`` on ``reference`` (order in the module docstring).
 
     Parameters
@@ -341,10 +361,11 @@ def run_closed_loop(
     realtime : bool, optional
         Pace every sample to wall-clock ``Ts`` (sleeping until its scheduled start) and
         record latency and deadline misses. Default False (as fast as possible).
-    preview : bool, optional
+    preview : bool or None, optional
         If the controller has an integer horizon ``p``, pass it the future setpoints
-        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default False
-        (the setpoint is held over the horizon, as in the paper).
+        ``w(t_{k+1}), ..., w(t_{k+p})`` instead of the scalar ``w(t_k)``. Default None: the
+        reference's ``preview`` attribute (True for the paths of :mod:`mpc.paths`), else
+        False (the setpoint is held over the horizon, as in the paper).
     y0 : float, optional
         Initial measurement (mm); see the module docstring for the default.
     u_init : float, optional
@@ -371,9 +392,14 @@ def run_closed_loop(
         ``(seconds) -> None`` used to wait for a sample's start in a real-time run; default
         :func:`time.sleep`. Give it together with a simulated ``clock``.
 
+    Several axes (the reference's ``ny`` or the controller's ``nu`` above 1) run in
+    :func:`mpc.multi_axis_loop.run_axes` (vectors ``y`` and ``u``) and return a
+    :class:`~mpc.multi_axis_loop.MultiAxisTrajectory`; ``realtime``, the measurement guard
+    and ``sleep`` are single-axis only there.
+
     Returns
     -------
-    Trajectory
+    Trajectory or MultiAxisTrajectory
 
     Raises
     ------
@@ -389,10 +415,14 @@ def run_closed_loop(
     """
     controller = as_controller(controller)
     Ts = loop_period(controller, plant, Ts)
+    n = _resolve_duration(reference, duration, Ts)
+    preview = bool(getattr(reference, "preview", False)) if preview is None else bool(preview)
     advance = plant_stepper(plant, Ts)
+    if is_multi_axis(controller, reference):
+        return run_axes(controller, advance, reference, Ts, n, preview=preview, u_init=u_init, y0=y0, label=label,
+                        clock=clock, measure=plant_reader(plant))
     guard = MeasurementGuard(y_range, on_bad_sample,
                              rule=plausibility_of(controller) if plausibility is None else plausibility)
-    n = _resolve_duration(reference, duration, Ts)
     ref = _reference_sampler(reference, Ts)
     u_init = check_real("u_init", controller.u_prev if u_init is None else u_init)
     horizon = preview_horizon(controller) if preview else None
@@ -429,9 +459,11 @@ def run_closed_loop(
             if realtime and clock() > t_start + (k + 1) * Ts:
                 misses += 1
     _warn_overrun(controller, st, Ts)
-    return Trajectory(
+    transient = getattr(reference, "transient", None)
+    extra = {} if transient is None else {"transient": float(transient)}
+    return (Trajectory if transient is None else PathTrajectory)(
         t=t, y=ys, u=us, w=ws, solve_time=st, Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label),
         realtime=bool(realtime), latency=lat, deadline_misses=misses, bad=bad,
-        **solver_counts(controller),
+        **solver_counts(controller), **extra,
     )
