@@ -16,7 +16,7 @@ Both NMPCs are offset-free by default (``offset_free=True``): an EKF with a rand
 force-disturbance state (``disturbance_std``) estimates what the smooth model misses (the
 stiction above all) and the NMPC holds the estimate over its horizon, as DMC's constant
 disturbance (paper eq 13). For state feedback the filter runs on the simulator's full state
-and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedbackNMPC`).
+and only its disturbance estimate is used (:class:`mpc.nmpc.StateFeedback`).
 The integral action removes the nominal NMPC's steady-state bias at a price: against the
 stiction it produces a stick-slip hunting (at each level the NMPC sticks, the estimate ramps
 until breakaway, the piston slips past), a larger command effort, and on steps where the
@@ -45,7 +45,7 @@ from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCTypeError
 from ..friction import StickSlipCompensation
-from ..nmpc import EstimatedStateNMPC, ExtendedKalmanFilter, NonlinearMPC, StateFeedbackNMPC
+from ..nmpc import ExtendedKalmanFilter, NonlinearMPC, StateFeedback
 from ..nmpc.model import SmoothCylinderModel
 from ..loop.presets import PAPER_TUNING, PD_BASELINE, make_controller
 from ..loop.reference import paper_reference
@@ -337,20 +337,17 @@ def compare_controllers(
     run("constrained DMC (OSQP)", cdmc, bench(), lambda: int(cdmc.fallback_count))
 
     smooth = SmoothCylinderModel(params)
-    nm = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
-                      model=smooth)
     d_std = disturbance_std if offset_free else None
     plant = bench()
-    dist_filter = (ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
-                   if offset_free else None)
-    run(f"NMPC {nmpc_solver}, state feedback", StateFeedbackNMPC(nm, plant, dist_filter), plant,
-        lambda: nm.counters.failures)
+    dist_filter = ExtendedKalmanFilter(params, model=smooth, disturbance_std=d_std) if offset_free else None
+    nm = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
+                      model=smooth, estimator=StateFeedback(plant, dist_filter))
+    run(f"NMPC {nmpc_solver}, state feedback", nm, plant, lambda: nm.counters.failures)
     if include_ekf:
+        ekf = ExtendedKalmanFilter(params, model=smooth, disturbance_std=d_std)
         nm2 = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver,
-                           jit=jit, model=smooth)
-        ekf = ExtendedKalmanFilter(params, Ts, model=smooth, disturbance_std=d_std)
-        run(f"NMPC {nmpc_solver}, EKF (position only)", EstimatedStateNMPC(nm2, ekf), bench(),
-            lambda: nm2.counters.failures)
+                           jit=jit, model=smooth, estimator=ekf)
+        run(f"NMPC {nmpc_solver}, EKF (position only)", nm2, bench(), lambda: nm2.counters.failures)
     if compensation:
         comp = StickSlipCompensation(estimate_dead_band(bench(), Ts=Ts, seed=seed))
         run("PD + stick-slip compensation",
