@@ -14,7 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 from plant.protocol import MeasuredPlant, Plant
 
 __all__ = ["Controller", "TwoPhaseController", "PredictsOutput", "CountsFallbacks", "WrapsController",
-           "JudgesMeasurements", "NotesBadSamples", "Previews", "Plant", "MeasuredPlant"]
+           "JudgesMeasurements", "NotesBadSamples", "Previews", "HasLimits", "ReportsSolutions", "Plant", "MeasuredPlant"]
 
 
 @runtime_checkable
@@ -177,4 +177,31 @@ class Previews(Protocol):
     @property
     def p(self) -> int:
         """Prediction horizon (samples)."""
+        ...
+
+
+@runtime_checkable
+class HasLimits(Protocol):
+    """A controller that carries its limits whole (a :class:`mpc.constraints.Constraints`),
+    which a wrapper around it (the friction stages) keeps too."""
+
+    @property
+    def constraints(self) -> Any:
+        """The limits (a :class:`mpc.constraints.Constraints`)."""
+        ...
+
+
+@runtime_checkable
+class ReportsSolutions(Protocol):
+    """A controller that keeps the QP and the solution of its last step (the constrained DMC),
+    which the solver benchmark checks."""
+
+    @property
+    def last_solution(self) -> Any:
+        """The last step's :class:`mpc.qp.Solution` (or None)."""
+        ...
+
+    @property
+    def last_problem(self) -> Any:
+        """The last step's :class:`mpc.qp.QPProblem` (or None)."""
         ...

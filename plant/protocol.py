@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any, Protocol, runtime_checkable
 
-__all__ = ["Plant", "MeasuredPlant"]
+__all__ = ["Plant", "MeasuredPlant", "ExposesState"]
 
 
 @runtime_checkable
@@ -50,4 +50,14 @@ class MeasuredPlant(Plant, Protocol):
 
     def measure(self) -> Any:
         """The current measurement (mm), without advancing time."""
+        ...
+
+
+@runtime_checkable
+class ExposesState(Protocol):
+    """A simulated plant whose full state can be read (state feedback for the NMPC)."""
+
+    @property
+    def state(self) -> Any:
+        """The state vector (SI units)."""
         ...

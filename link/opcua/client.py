@@ -392,7 +392,12 @@ class OpcUaLink:
         pkt = self.samples.newer_than(-1, time.monotonic_ns() + int(self.settings.request_timeout * 1e9))
         return math.nan if pkt is None else float(pkt.value)
 
-    def step(self, u: float, Ts: float) -> float:
+    @property
+    def Ts(self) -> float:
+        """The bench's sampling period (s; :class:`plant.protocol.Plant`)."""
+        return self.settings.Ts
+
+    def step(self, u: float, Ts: float | None = None) -> float:
         """Plant protocol: command ``u`` now and return the position of the next sample
         the bench takes (mm; NaN if none arrives within ``2·Ts``).
 
@@ -400,10 +405,11 @@ class OpcUaLink:
         ----------
         u : float
             Command (V).
-        Ts : float
-            Must equal the bench's sampling period: the bench sets the clock.
+        Ts : float or None, optional
+            None (default): the bench's own period, :attr:`Ts`; a given value must equal it
+            (the bench sets the clock).
         """
-        Ts = CHECKS.positive("Ts", Ts, unit="s")
+        Ts = self.settings.Ts if Ts is None else CHECKS.positive("Ts", Ts, unit="s")
         if abs(Ts - self.settings.Ts) > 1e-9 * Ts:
             raise LinkValueError(f"Ts must be the bench's sampling period {self.settings.Ts:g} s, got {Ts:g}")
         self.open()

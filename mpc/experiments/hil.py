@@ -28,14 +28,10 @@ from link.udp.proxy import FaultProxy
 from link.udp.server import BenchServer
 
 from .._validation import check_real
+from ..loop import presets
 from ..loop.closed_loop import Trajectory, run_closed_loop
-from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
-from ..controllers.dmc import DMC
 from ..errors import MPCValueError
-from ..nmpc import ExtendedKalmanFilter, NonlinearMPC
-from ..nmpc.model import SmoothCylinderModel
-from ..controllers.pd import PD
 from ..report import ReportFolder, position_command_axes
 from ..loop.remote import RemoteTrajectory, run_remote
 from .comparison import ComparisonRow, _row
@@ -54,9 +50,10 @@ def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool
     Parameters
     ----------
     name : {"pd", "dmc", "cdmc", "nmpc"}
-        PD (kp = 0.1, kd = 0.002), the paper's DMC (p = m = 20, λ = 80, clipped to 0-10 V),
-        the constrained DMC (:data:`mpc.BENCH_CONSTRAINTS`, OSQP) or the NMPC on an EKF
-        estimate (position only: the link carries no state).
+        The presets of :func:`mpc.loop.presets.make_controller`: the PD baseline, the paper's
+        DMC clipped to the bench's voltage range, the constrained DMC
+        (:data:`mpc.BENCH_CONSTRAINTS`, OSQP) or the NMPC on an EKF estimate (position only:
+        the link carries no state).
     model : StepResponse, optional
         Step response for ``dmc``/``cdmc`` (required for them).
     Ts : float, optional
@@ -66,21 +63,10 @@ def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool
     params : plant.CylinderParams, optional
         Bench parameters of the NMPC and EKF; default ``CylinderParams()``.
     """
-    if name == "pd":
-        return PD(kp=0.1, kd=0.002, u0=5.0, u_min=0.0, u_max=10.0, Ts=Ts)
-    if name in ("dmc", "cdmc"):
-        if model is None:
-            raise MPCValueError(f"controller {name!r} needs a step-response model")
-        if name == "dmc":
-            return DMC(model, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
-        return ConstrainedDMC(model, p=20, m=20, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
-    if name == "nmpc":
-        params = CylinderParams() if params is None else params
-        smooth = SmoothCylinderModel(params)
-        ekf = ExtendedKalmanFilter(params, model=smooth, disturbance_std=10.0)
-        return NonlinearMPC(params, horizon=20, Ts=Ts, constraints=BENCH_CONSTRAINTS, solver="rti",
-                            jit=jit, model=smooth, estimator=ekf)
-    raise MPCValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    if not isinstance(name, str) or name not in CONTROLLERS:
+        raise MPCValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    # the DMC family's period is its model's (its one owner); PD's and the NMPC's are given
+    return presets.make_controller(name, model, Ts=Ts if name in ("pd", "nmpc") else None, jit=jit, params=params)
 
 
 @dataclass(frozen=True)

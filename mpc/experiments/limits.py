@@ -26,6 +26,7 @@ from identification import IdentificationResult, identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
 from .._validation import check_period
+from ..loop.participants import solver_counts
 from ..loop.closed_loop import Trajectory, run_closed_loop
 from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import Constraints
@@ -275,7 +276,7 @@ def run_limits_demo(
     tick = progress_counter(progress, len(ctls))
     for name, ctl in ctls:
         tr = run_closed_loop(ctl, PneumaticCylinder(params, x0=start / 1000.0), ref, Ts, label=name)
-        rows.append(_row(name, tr, c, target, start, end, int(getattr(ctl, "fallback_count", 0))))
+        rows.append(_row(name, tr, c, target, start, end, solver_counts(ctl)["fallbacks"]))
         trajs.append(tr)
         tick()
     return LimitsDemoResult(tuple(rows), tuple(trajs), c, float(target), float(end))

@@ -34,6 +34,8 @@ import numpy as np
 from identification import identify_plant
 from plant import CylinderParams, PneumaticCylinder
 
+from ..loop.participants import preview_horizon
+from ..protocol import Controller, ReportsSolutions
 from .._validation import MAX_COUNT, check_int_in_range
 from ..loop.closed_loop import run_closed_loop
 from ..controllers.constrained_dmc import ConstrainedDMC
@@ -94,34 +96,33 @@ class _Recorder:
     """Wraps a controller; keeps what each step produced and its CPU time (thread time,
     which leaves out the time the process is preempted on a shared machine)."""
 
-    def __init__(self, ctl: Any) -> None:
+    def __init__(self, ctl: Controller) -> None:
         self.ctl = ctl
-        self.u0 = getattr(ctl, "u0", 5.0)
+        self.u0 = ctl.u_prev
         self.records: list[Any] = []
         self.cpu: list[float] = []
-        self.p = getattr(ctl, "p", None)
+        self.p = preview_horizon(ctl)
 
     @property
     def u_prev(self) -> float:
         return self.ctl.u_prev
 
     @property
-    def Ts(self) -> float | None:
-        return getattr(self.ctl, "Ts", None)
+    def Ts(self) -> float:
+        return self.ctl.Ts
 
     def reset(self) -> None:
         self.ctl.reset()
 
     def set_applied(self, u: float) -> None:
-        hook = getattr(self.ctl, "set_applied", None)
-        if callable(hook):
-            hook(u)
+        self.ctl.set_applied(u)
 
     def step(self, y: float, w: Any) -> float:
         c0 = time.thread_time()
         u = self.ctl.step(y, w)
         self.cpu.append(time.thread_time() - c0)
-        self.records.append((getattr(self.ctl, "last_solution", None), getattr(self.ctl, "last_problem", None)))
+        ctl = self.ctl
+        self.records.append((ctl.last_solution, ctl.last_problem) if isinstance(ctl, ReportsSolutions) else (None, None))
         return u
 
 

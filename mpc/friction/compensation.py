@@ -70,7 +70,7 @@ from .._validation import check_positive, check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
-from ..protocol import Controller, CountsFallbacks, PredictsOutput, TwoPhaseController
+from ..protocol import Controller, CountsFallbacks, HasLimits, JudgesMeasurements, PredictsOutput, TwoPhaseController
 from .pulse import PulsePositioner
 from .state import CompensationState
 
@@ -335,7 +335,7 @@ class CompensatedController:
         if not isinstance(controller, Controller):
             raise MPCTypeError("controller must satisfy mpc.Controller (step, reset, set_applied, Ts, u_prev), "
                                f"got {type(controller).__name__}")
-        limits = getattr(controller, "constraints", None)
+        limits = controller.constraints if isinstance(controller, HasLimits) else None
         if not isinstance(limits, Constraints):
             raise MPCTypeError(f"controller must carry its limits as .constraints (a Constraints), "
                                f"{type(controller).__name__} has {type(limits).__name__}")
@@ -454,7 +454,8 @@ class CompensatedController:
     @property
     def plausibility(self) -> Plausibility | None:
         """The wrapped controller's rule for its measurements (None if it has none)."""
-        rule = getattr(self.controller, "plausibility", None)
+        ctl = self.controller
+        rule = ctl.plausibility if isinstance(ctl, JudgesMeasurements) else None
         return rule if isinstance(rule, Plausibility) else None
 
     @property

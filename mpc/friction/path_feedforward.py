@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_horizon, check_positive
 from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
+from ..protocol import Controller, HasLimits
 
 __all__ = ["PathFeedforward"]
 
@@ -55,10 +56,10 @@ class PathFeedforward:
     """
 
     def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1) -> None:
-        for name in ("step", "set_applied"):
-            if not callable(getattr(controller, name, None)):
-                raise MPCTypeError(f"controller must have {name}(), got {type(controller).__name__}")
-        c = getattr(controller, "constraints", None)
+        if not isinstance(controller, Controller):
+            raise MPCTypeError("controller must satisfy mpc.Controller (step, reset, set_applied, Ts, u_prev), "
+                               f"got {type(controller).__name__}")
+        c = controller.constraints if isinstance(controller, HasLimits) else None
         if not isinstance(c, Constraints):
             raise MPCTypeError("controller must carry its limits as constraints (a Constraints)")
         self.controller, self.constraints = controller, c

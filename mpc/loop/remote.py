@@ -62,6 +62,8 @@ from .._validation import check_positive_int, check_real
 from .closed_loop import Trajectory, _reference_sampler, _resolve_duration
 from ..errors import MPCTypeError, MPCValueError
 from .guards import LinkGuard
+from .participants import as_controller, loop_period, preview_horizon, solver_counts
+from ..protocol import Controller
 
 __all__ = ["run_remote", "run_link", "RemoteTrajectory", "LinkReport", "LinkTimeoutError"]
 
@@ -169,8 +171,24 @@ class RemoteTrajectory(Trajectory):
                 object.__setattr__(self, name, s)
 
 
-class _Link:
-    """The client's socket: pairing, the measurement buffer, the anchor and the counters."""
+class UdpLink:
+    """The client's end of the UDP link: pairing, the measurement buffer, the anchor and the
+    counters; and the bench behind it as a :class:`plant.protocol.Plant` (:meth:`measure`,
+    :meth:`step`, :meth:`reset`, :attr:`Ts`), so :func:`mpc.run_closed_loop` runs over it as
+    over the simulator (without the link's own guard, safe stop and statistics, which
+    :func:`run_remote` adds).
+
+    Parameters
+    ----------
+    address : tuple of (str, int)
+        The bench server's (or fault proxy's) UDP address.
+    key : bytes or None
+        Shared key of the authenticated link (None: insecure, CRC32 only).
+    Ts : float
+        The bench's sampling period (s).
+    copies : int, optional
+        Copies of every packet sent (redundant sending, :mod:`link.udp.protocol`).
+    """
 
     def __init__(self, address: tuple[str, int], key: bytes | None, Ts: float, copies: int = DEFAULT_COPIES) -> None:
         self.server = (str(address[0]), int(address[1]))
@@ -187,6 +205,7 @@ class _Link:
         self.anchor = 0
         self.current = 0                       # trajectory index being waited for
         self.buffer: dict[int, Packet] = {}
+        self._j, self._u, self._y = 0, math.nan, math.nan   # the plant protocol's sample, command, measurement
 
     def send(self, kind: Kind, index: int = 0, value: float = 0.0, basis: float = 0.0,
              status: int = 0) -> int:
@@ -288,8 +307,66 @@ class _Link:
         return True
 
     def close(self) -> None:
+        """Close the socket."""
         self.sock.close()
 
+    # ------------------------------------------------------------------ plant protocol
+    @property
+    def Ts(self) -> float:
+        """The bench's sampling period (s)."""
+        return self.Ts_ns / 1e9
+
+    def measure(self) -> float:
+        """The measurement of the current sample (mm): pairs with the bench first (waiting up
+        to :data:`PLANT_CONNECT_TIMEOUT` for its first measurement)."""
+        if self.k0 is None:
+            self.connect(PLANT_CONNECT_TIMEOUT)
+            self._j, self._u = 0, math.nan
+            return float(self.buffer.pop(0).value)
+        return self._y
+
+    def step(self, u: float) -> float:
+        """Plant protocol: send ``u`` as the command of the current sample and return the
+        measurement of the next one (mm; NaN if it does not arrive within one sample after
+        it is due: the loop's guard stands in for it). The command departs from the one the
+        bench last echoed as in force (its basis rule).
+
+        Parameters
+        ----------
+        u : float
+            Command (V).
+        """
+        if self.k0 is None:
+            self.measure()
+        u = check_real("u", u)
+        basis = u if not math.isfinite(self._u) else self._u
+        self.send(Kind.COMMAND, self.k0 + self._j, u, basis)
+        self._u = u
+        self._j += 1
+        pkt = self.wait_for(self._j, self.anchor + (self._j + 1) * self.Ts_ns)
+        if pkt is None:
+            self._y = math.nan
+            return self._y
+        if math.isfinite(pkt.aux):
+            self._u = float(pkt.aux)               # the command the bench has in force
+        self._y = float(pkt.value)
+        return self._y
+
+    def reset(self) -> None:
+        """Plant protocol: end the session (BYE, the bench ends its run); the next
+        :meth:`measure` or :meth:`step` pairs again with a bench served anew. A UDP bench
+        cannot be put back to its initial state from the client."""
+        if self.k0 is not None:
+            for _ in range(3):                      # UDP: say it more than once
+                self.send(Kind.BYE)
+        self.k0, self.anchor, self.current, self.nonce = None, 0, 0, None
+        self.codec = self.master
+        self.seq = SequenceFilter()
+        self.buffer.clear()
+
+
+#: How long :meth:`UdpLink.measure` waits for the bench's first measurement (s).
+PLANT_CONNECT_TIMEOUT = 2.0
 
 #: Largest ``connect_timeout`` [s] and ``max_losses`` [samples] accepted.
 CONNECT_TIMEOUT_MAX = 600.0
@@ -297,10 +374,11 @@ MAX_LOSSES_MAX = 100_000
 
 
 def _check_args(controller: Any, Ts: Any, wait: Any, u_safe: Any, max_losses: Any,
-                connect_timeout: Any) -> tuple[float, float, float, int, float]:
-    if not callable(getattr(controller, "step", None)):
-        raise MPCTypeError(f"controller must have a step(y, w) method, got {type(controller).__name__}")
-    Ts = check_link_period(check_real("Ts", Ts), MPCValueError)
+                connect_timeout: Any) -> tuple[Controller, float, float, float, int, float]:
+    controller = as_controller(controller)
+    if Ts is not None:
+        Ts = check_link_period(check_real("Ts", Ts), MPCValueError)
+    Ts = check_link_period(loop_period(controller, None, Ts), MPCValueError)
     wait = check_real("wait", wait)
     if not 0.0 < wait < 1.0:
         raise MPCValueError(f"wait must be a fraction of Ts in (0, 1), got {wait}")
@@ -310,7 +388,7 @@ def _check_args(controller: Any, Ts: Any, wait: Any, u_safe: Any, max_losses: An
     max_losses = check_positive_int("max_losses", max_losses)
     if max_losses > MAX_LOSSES_MAX:
         raise MPCValueError(f"max_losses must be an integer in [1, {MAX_LOSSES_MAX}], got {max_losses}")
-    return Ts, wait, check_real("u_safe", u_safe), max_losses, connect_timeout
+    return controller, Ts, wait, check_real("u_safe", u_safe), max_losses, connect_timeout
 
 
 def _check_key(key: Any, insecure: Any) -> bytes | None:
@@ -333,7 +411,7 @@ def run_remote(
     reference: Any,
     duration: float | None = None,
     *,
-    Ts: float = 0.01,
+    Ts: float | None = None,
     key: bytes | None = None,
     max_losses: int = 10,
     wait: float = 0.5,
@@ -349,20 +427,21 @@ def run_remote(
 
     Parameters
     ----------
-    controller : object
-        Anything with ``step(y, w) -> u`` (``PD``, ``DMC``, ``ConstrainedDMC``, the NMPC
-        adapters that work from the measurement, e.g. ``EstimatedStateNMPC``). With a
-        ``set_applied(u)`` method (every controller of the project but the compiled one)
-        it learns the command the bench really has; without one, a move computed against a
-        command the bench does not have is refused by the bench (held, counted there).
+    controller : Controller
+        Any :class:`mpc.protocol.Controller` (every controller of the project: ``PD``, the DMC
+        family, the NMPC from the measured position, the compiled controller, the friction
+        wrappers); its ``set_applied(u)`` learns the command the bench really has. An
+        object with ``step(y, w)`` alone still runs, with a ``DeprecationWarning``; a move
+        it computes against a command the bench does not have is refused by the bench.
     address : tuple of (str, int)
         The server's (or fault proxy's) UDP address.
     reference : callable, float or array_like
         As for :func:`mpc.run_closed_loop`.
     duration : float, optional
         Length of the run (s); default ``reference.duration`` or the array's length.
-    Ts : float, optional
-        The server's sampling period (s), in [1e-3, 1]. Default 0.01.
+    Ts : float or None, optional
+        The loop's sampling period (s), in [1e-3, 1]: default None, the controller's ``Ts``
+        (its one owner; a given value must equal it). The server's must be the same.
     key : bytes or None, optional
         Shared key of the authenticated link (required unless ``insecure``).
     max_losses : int, optional
@@ -398,11 +477,11 @@ def run_remote(
     LinkTimeoutError
         No measurement within ``connect_timeout``.
     """
-    Ts = _check_args(controller, Ts, wait, u_safe, max_losses, connect_timeout)[0]
+    Ts = _check_args(controller, Ts, wait, u_safe, max_losses, connect_timeout)[1]
     key = _check_key(key, insecure)
     copies = check_copies(copies, MPCValueError)
     check_link_samples("duration / Ts", _resolve_duration(reference, duration, Ts), MPCValueError)   # before the socket
-    link = _Link(address, key, Ts, copies)
+    link = UdpLink(address, key, Ts, copies)
     try:
         return run_link(controller, link, reference, duration, Ts=Ts, max_losses=max_losses, wait=wait,
                         u_safe=u_safe, y_range=y_range, preview=preview, connect_timeout=connect_timeout,
@@ -417,7 +496,7 @@ def run_link(
     reference: Any,
     duration: float | None = None,
     *,
-    Ts: float = 0.01,
+    Ts: float | None = None,
     max_losses: int = 10,
     wait: float = 0.5,
     u_safe: float = 5.0,
@@ -439,7 +518,7 @@ def run_link(
 
     Parameters
     ----------
-    controller : object
+    controller : Controller
         As for :func:`run_remote`.
     link : object
         The link (above).
@@ -450,17 +529,16 @@ def run_link(
     -------
     RemoteTrajectory
     """
-    Ts, wait, u_safe, max_losses, connect_timeout = _check_args(
+    controller, Ts, wait, u_safe, max_losses, connect_timeout = _check_args(
         controller, Ts, wait, u_safe, max_losses, connect_timeout)
-    if getattr(link, "Ts_ns", None) != int(round(Ts * 1e9)):
-        raise MPCValueError(f"Ts = {Ts:g} s differs from the link's sampling period")
+    if link.Ts_ns != int(round(Ts * 1e9)):
+        raise MPCValueError(f"the controller's sampling period controller.Ts = {Ts:g} s differs from the link's, "
+                            f"{link.Ts_ns / 1e9:g} s")
     n = check_link_samples("duration / Ts", _resolve_duration(reference, duration, Ts), MPCValueError)
     ref = _reference_sampler(reference, Ts)
-    horizon = getattr(controller, "p", None) if preview else None
-    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
-        horizon = None
+    horizon = preview_horizon(controller) if preview else None
     guard = LinkGuard(controller, max_losses=max_losses, y_range=y_range)
-    u_init = check_real("u_init", getattr(controller, "u_prev", getattr(controller, "u0", u_safe)))
+    u_init = check_real("u_init", controller.u_prev)
     link.connect(connect_timeout)
     with frozen_heap():   # no full collection of the whole heap inside the loop (mpc.loop.heap)
         rec, stop = _loop(controller, link, guard, ref, n, horizon, u_init, u_safe, wait)
@@ -476,17 +554,15 @@ def run_link(
         t=np.arange(m) * Ts, y=rec["y"], u=rec["u"], w=rec["w"], solve_time=rec["st"], Ts=Ts, u_init=u_init,
         label=repr(controller) if label is None else str(label), realtime=True, latency=rec["lat"],
         deadline_misses=rec["misses"], substituted=rec["sub"], skipped=rec["skip"], applied=rec["app"], basis=rec["basis"], link=report,
-        fallbacks=int(getattr(controller, "fallback_count", 0) or 0))
+        **solver_counts(controller))
 
 
 class _Feedback:
     """The command in force as the client knows it (the bench's echo, else the last command
     sent) and the feedback of the echo to the controller's ``set_applied`` hook."""
 
-    def __init__(self, controller: Any, u_init: float) -> None:
+    def __init__(self, controller: Controller, u_init: float) -> None:
         self.controller = controller
-        hook = getattr(controller, "set_applied", None)
-        self.hook = hook if callable(hook) else None
         self.belief = u_init
         self.sent_seq: int | None = None          # the last command sent, until an echo answers it
         self.sent_ns: int | None = None           # when it was sent
@@ -507,9 +583,9 @@ class _Feedback:
         if self.sent_seq is not None and pkt.ref != self.sent_seq:
             self.not_applied += 1
         self.sent_seq, self.belief = None, float(pkt.aux)
-        if self.hook is not None and self.belief != self.basis():
+        if self.belief != self.basis():
             try:
-                self.hook(self.belief)
+                self.controller.set_applied(self.belief)
                 self.corrections += 1
             except (MPCValueError, MPCTypeError) as exc:
                 logger.warning("controller refused the echoed command %r: %s", self.belief, exc)
@@ -517,7 +593,7 @@ class _Feedback:
 
     def basis(self) -> float:
         """The command in force the controller's next move departs from (its ``u_prev``)."""
-        u = getattr(self.controller, "u_prev", None)
+        u = self.controller.u_prev
         if isinstance(u, (int, float, np.floating)) and not isinstance(u, bool) and math.isfinite(u):
             return float(u)
         return self.belief
@@ -527,7 +603,7 @@ class _Feedback:
         self.belief, self.sent_seq, self.sent_ns = u, sequence, t_ns
 
 
-def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
+def _loop(controller: Any, link: UdpLink, guard: LinkGuard, ref: Any, n: int, horizon: int | None,
           u_init: float, u_safe: float, wait: float) -> tuple[dict[str, Any], int | None]:
     """The sample loop of :func:`run_remote`; returns the records and the safe-stop sample."""
     rec: dict[str, Any] = {k: [] for k in ("y", "u", "w", "st", "lat", "sub", "skip", "app", "basis")}
@@ -572,7 +648,7 @@ def _loop(controller: Any, link: _Link, guard: LinkGuard, ref: Any, n: int, hori
     return rec, None
 
 
-def _catch_up(link: _Link, rec: dict[str, Any], j: int, n: int, ref: Any, y_last: float, u_prev: float) -> int:
+def _catch_up(link: UdpLink, rec: dict[str, Any], j: int, n: int, ref: Any, y_last: float, u_prev: float) -> int:
     """Behind the bench (a newer sample already arrived): skip to the newest, holding the
     command over the skipped samples (recorded as substituted, counted as ``skipped``)."""
     link.poll(0)

@@ -31,6 +31,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from plant.protocol import ExposesState
+
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
 from .ekf import ExtendedKalmanFilter
@@ -107,7 +109,7 @@ class StateFeedback:
     """
 
     def __init__(self, plant: Any, disturbance_filter: ExtendedKalmanFilter | None = None) -> None:
-        if not hasattr(plant, "state"):
+        if not isinstance(plant, ExposesState):
             raise MPCTypeError(f"plant must have a state attribute, got {type(plant).__name__}")
         if disturbance_filter is not None:
             _check_filter("disturbance_filter", disturbance_filter, need_disturbance=True)

@@ -319,3 +319,33 @@ def test_with_commands_lost_the_valve_keeps_the_slew_limit_and_the_history_is_wh
             assert min(abs(u_hist[i] - tr.applied[s + 1]), abs(u_hist[i] - later)) <= 1e-12
             checked += 1
     assert checked >= 10 or not complete                    # (a loaded host skips samples: fewer to check)
+
+
+def test_the_udp_link_is_a_plant_that_run_closed_loop_drives():
+    from mpc import Plant, run_closed_loop
+    from mpc.loop.remote import UdpLink
+
+    with _server(max_samples=400) as srv:
+        link = UdpLink(srv.address, KEY, TS)
+        try:
+            assert isinstance(link, Plant) and link.Ts == TS
+            traj = run_closed_loop(_cdmc(), link, _ref, duration=1.0)
+        finally:
+            link.reset()                       # BYE: the bench ends its run
+            link.close()
+    rep = srv.report
+    assert rep.ended_by == "bye" and traj.t.size == 100
+    # every command the loop sent was in force at the bench in order (lost ones are the guard's)
+    ok = np.isfinite(traj.y)
+    assert ok.sum() >= 90 and traj.y[-1] > 130.0     # it moved towards 160 mm
+    assert np.all((traj.u >= 0.0) & (traj.u <= 10.0))
+    assert np.max(np.abs(np.diff(np.r_[5.0, traj.u]))) <= 0.5 + 1e-9
+    applied = np.asarray(rep.applied)
+    assert applied.size >= 90 and np.all(np.isin(applied, traj.u))
+
+
+def test_the_link_runner_takes_the_period_from_the_controller_and_refuses_another():
+    slow = ConstrainedDMC(StepResponse(np.cumsum(np.ones(30)), Ts=0.02, integrating=True), p=10, m=3, lam=1.0,
+                          constraints=BENCH_CONSTRAINTS)
+    with pytest.raises(MPCValueError, match=r"controller\.Ts = 0\.02 s"):
+        run_remote(slow, ("127.0.0.1", 9), 100.0, duration=0.1, Ts=0.01, key=KEY)

@@ -9,9 +9,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...errors import MPCTypeError, MPCValueError
+from ...protocol import Controller, CountsFallbacks, Previews
 
 __all__ = ["IndependentAxes"]
 
+
+
+def _horizon(controller: Any, default: int) -> int:
+    """The controller's prediction horizon (:class:`mpc.protocol.Previews`), else ``default``."""
+    return int(controller.p) if isinstance(controller, Previews) else default
 
 class IndependentAxes:
     """One single-axis controller per axis behind the multi-axis controller interface.
@@ -36,15 +42,15 @@ class IndependentAxes:
         if len(ctls) < 2:
             raise MPCValueError(f"controllers must hold one controller per axis (>= 2), got {len(ctls)}")
         for c in ctls:
-            if not callable(getattr(c, "step", None)):
-                raise MPCTypeError(f"each controller must have step(y, w), got {type(c).__name__}")
+            if not isinstance(c, Controller):
+                raise MPCTypeError(f"each controller must satisfy mpc.Controller, got {type(c).__name__}")
         periods = {float(c.Ts) for c in ctls}
         if len(periods) != 1:
             raise MPCValueError(f"the controllers must share one Ts, got {sorted(periods)}")
         self.controllers = ctls
         self.nu = self.ny = len(ctls)
         self._Ts = periods.pop()
-        self.p = max(int(getattr(c, "p", 1)) for c in ctls)
+        self.p = max(_horizon(c, 1) for c in ctls)
 
     @property
     def Ts(self) -> float:
@@ -59,20 +65,20 @@ class IndependentAxes:
     @property
     def fallback_count(self) -> int:
         """Fallback steps summed over the axes."""
-        return sum(int(getattr(c, "fallback_count", 0) or 0) for c in self._inner())
+        return sum(int(c.fallback_count or 0) for c in self._counting())
 
     @property
     def relaxed_count(self) -> int:
         """Relaxed steps summed over the axes."""
-        return sum(int(getattr(c, "relaxed_count", 0) or 0) for c in self._inner())
+        return sum(int(c.relaxed_count or 0) for c in self._counting())
 
     @property
     def relaxed_excursion_max(self) -> float:
         """The worst predicted excursion of the axes' relaxed plans (mm)."""
-        return max(float(getattr(c, "relaxed_excursion_max", 0.0) or 0.0) for c in self._inner())
+        return max((float(c.relaxed_excursion_max or 0.0) for c in self._counting()), default=0.0)
 
-    def _inner(self) -> list[Any]:
-        return [getattr(c, "controller", c) for c in self.controllers]
+    def _counting(self) -> list[Any]:
+        return [c for c in self.controllers if isinstance(c, CountsFallbacks)]
 
     def step(self, y: ArrayLike, w: Any) -> np.ndarray:
         """Each axis's command from its own measurement and setpoints.
@@ -91,7 +97,7 @@ class IndependentAxes:
                                 f"got {yv.shape} and {wv.shape}")
         out = np.empty(self.nu)
         for j, c in enumerate(self.controllers):
-            wj = float(wv[j]) if wv.ndim == 1 else wv[: int(getattr(c, "p", self.p)), j]
+            wj = float(wv[j]) if wv.ndim == 1 else wv[: _horizon(c, self.p), j]
             out[j] = float(c.step(float(yv[j]), wj))
         return out
 
