@@ -173,7 +173,7 @@ bench, on a shortened reference (1.5 s plateaus instead of 2.5 s) to keep the no
     code(SETUP + """
 from plant import CylinderParams, PneumaticCylinder
 from identification import identify_plant
-from mpc import DMC, PD, run_closed_loop, paper_reference
+from mpc import make_controller, run_closed_loop, paper_reference
 from mpc.experiments import run_paper_trials, plot_best_worst, PAPER_BEST, PAPER_WORST
 
 ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0)
@@ -185,8 +185,8 @@ ax.set_title("Fig 6 shape: the reference")"""),
     md("## PD against the paper's DMC"),
     code("""
 bench = lambda: PneumaticCylinder(CylinderParams(), x0=0.1)
-pd = PD(kp=0.1, kd=0.002, u0=5.0, Ts=Ts)
-dmc = DMC(ident.step_response, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0)
+pd = make_controller("pd", Ts=Ts)                          # the paper's PD baseline (mpc.PD_BASELINE)
+dmc = make_controller("dmc", ident.step_response)          # eq 21, p = m = 20, λ = 80, clipped to 0-10 V
 runs = {"PD": run_closed_loop(pd, bench(), ref, Ts=Ts), "DMC (20, 20, 80)": run_closed_loop(dmc, bench(), ref, Ts=Ts)}
 fig, (ax_y, ax_e) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
 ax_y.plot(t, ref(t), "k--", lw=1, label="reference")
@@ -228,7 +228,7 @@ exactly.
     code(SETUP + """
 from plant import CylinderParams, PneumaticCylinder
 from identification import identify_plant
-from mpc import DMC, ConstrainedDMC, BENCH_CONSTRAINTS, Constraints, run_closed_loop, paper_reference, available_backends
+from mpc import DMC, ConstrainedDMC, BENCH_CONSTRAINTS, PAPER_TUNING, Constraints, make_controller, run_closed_loop, paper_reference, available_backends
 
 ident = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0)
 sr = ident.step_response
@@ -246,8 +246,8 @@ Far from the setpoint the unconstrained plan asks for more than the slew allows;
 plan respects 0.5 V per sample.
 """),
     code("""
-cdmc = ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, u0=5.0)
-dmc = DMC(sr, p=20, m=20, lam=80.0, u0=5.0)
+cdmc = make_controller("cdmc", sr, constraints=C)
+dmc = DMC(sr, **PAPER_TUNING.as_kwargs())                  # unbounded: eq 21 as the paper writes it
 f = np.full(20, 100.0)          # at rest at 100 mm
 w = 250.0                       # a 150 mm step
 sol = cdmc.solve(f, w, u_prev=5.0)
@@ -265,7 +265,7 @@ Every installed backend solves the same QP; the applied first move agrees to wel
 millivolt.
 """),
     code("""
-plans = {name: ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, solver=name, u0=5.0).solve(f, w, u_prev=5.0)
+plans = {name: make_controller("cdmc", sr, constraints=C, solver=name).solve(f, w, u_prev=5.0)
          for name in available_backends()}
 ref_plan = plans["osqp"].du
 for name, s in plans.items():
@@ -282,8 +282,8 @@ constrained one never moves more than 0.5 V per sample.
 ref = paper_reference(plateau=1.5)
 bench = lambda: PneumaticCylinder(CylinderParams(), x0=0.1)
 runs = {
-    "DMC, clipped to 0-10 V": run_closed_loop(DMC(sr, p=20, m=20, lam=80.0, u0=5.0, u_min=0.0, u_max=10.0), bench(), ref, Ts=Ts),
-    "constrained DMC (OSQP)": run_closed_loop(ConstrainedDMC(sr, p=20, m=20, lam=80.0, constraints=C, u0=5.0), bench(), ref, Ts=Ts),
+    "DMC, clipped to 0-10 V": run_closed_loop(make_controller("dmc", sr), bench(), ref),
+    "constrained DMC (OSQP)": run_closed_loop(make_controller("cdmc", sr, constraints=C), bench(), ref),
 }
 fig, (ax_y, ax_u, ax_du) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
 ax_y.plot(runs["DMC, clipped to 0-10 V"].t, runs["DMC, clipped to 0-10 V"].w, "k--", lw=1, label="reference")
@@ -397,9 +397,10 @@ NOTEBOOKS["08_precision"] = [
 Every controller with integral action hunts on this bench: its static friction (80 N) exceeds the
 Coulomb friction (60 N), so the command ramps through the dead band, the piston breaks away and
 slips past the target. `identification.estimate_dead_band` measures the band by slow ramps from
-rest; `mpc.StickSlipCompensation` adds a dead-band inverse, a hold band and (optionally) Coulomb
-feed-forward to DMC, the constrained DMC and PD. Its smooth moves still end in slips of 0.4-1 mm,
-so `StickSlipCompensation(..., pulse=PulsePositioner())` adds a fine-positioning stage: once the
+rest; `mpc.StickSlipCompensation` wraps any controller (`comp.wrap(controller)`) with a dead-band
+inverse, a hold band and (optionally) Coulomb feed-forward. Its smooth moves alone
+(`pulse=None`) still end in slips of 0.4-1 mm, so by default it adds a fine-positioning stage,
+`pulse=PulsePositioner()` (with the inverse at half the band, `scale=0.5`): once the
 piston rests within 3 mm of the setpoint the controller stops choosing moves and short breakaway
 pulses (preload, one-sample pulse, brake), sized from a jump map learnt online, walk it into the
 0.04 mm hold band. One 100 → 250 mm step here (short, to stay fast); `benchmarks/precision.py`
@@ -407,7 +408,7 @@ and `docs/precision.md` have the paper's reference over ten seeds.
 """),
     code(SETUP + """
 from identification import estimate_dead_band, identify_plant
-from mpc import (DMC, PD, ConstrainedDMC, BENCH_CONSTRAINTS, PulsePositioner, StepReference, StickSlipCompensation,
+from mpc import (StepReference, StickSlipCompensation, make_controller,
                  run_closed_loop)
 from plant import CylinderParams, PneumaticCylinder
 
@@ -417,16 +418,16 @@ band = estimate_dead_band(PneumaticCylinder(params), Ts=Ts, seed=0)
 print(f"dead band {band.lower:.3f} .. {band.upper:.3f} V (spread {band.upper_spread:.3f} V); "
       f"analytic F_s/(2bA) = {params.F_s / (2 * params.valve_gain * params.A):.3f} V")"""),
     code("""
-comp = StickSlipCompensation(band)
-pulse = StickSlipCompensation(band, scale=0.5, pulse=PulsePositioner())
+comp = StickSlipCompensation(band, scale=1.0, pulse=None)     # the hold band alone
+pulse = StickSlipCompensation(band)                            # the default: scale=0.5, pulse=PulsePositioner()
 ref = StepReference(levels=(100.0, 250.0), durations=(0.3, 2.5))
 runs = {
-    "PD": PD(0.1, 0.002), "PD + comp.": PD(0.1, 0.002, compensation=comp),
-    "DMC": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0),
-    "DMC + comp.": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=comp),
-    "DMC + comp. + pulse": DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0, compensation=pulse),
-    "constrained DMC + comp.": ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=comp),
-    "constrained DMC + pulse": ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0, compensation=pulse),
+    "PD": make_controller("pd"), "PD + comp.": comp.wrap(make_controller("pd")),
+    "DMC": make_controller("dmc", sr),
+    "DMC + comp.": comp.wrap(make_controller("dmc", sr)),
+    "DMC + comp. + pulse": pulse.wrap(make_controller("dmc", sr)),
+    "constrained DMC + comp.": comp.wrap(make_controller("cdmc", sr)),
+    "constrained DMC + pulse": pulse.wrap(make_controller("cdmc", sr)),
 }
 trajs = {k: run_closed_loop(c, PneumaticCylinder(params, x0=0.1), ref, Ts=Ts, label=k) for k, c in runs.items()}
 for k, tr in trajs.items():
@@ -624,7 +625,7 @@ the notebook light; `pneumatic-mpc adapt` runs the full experiment.
     code(SETUP + """
 from plant import CylinderParams, PneumaticCylinder
 from identification import identify_plant
-from mpc import DMC, SelfTuningDMC, paper_reference
+from mpc import SelfTuningDMC, make_controller, paper_reference
 from mpc.experiments.adaptation import changed_params
 
 nominal = identify_plant(PneumaticCylinder(CylinderParams()), Ts=Ts, seed=0).step_response
@@ -644,8 +645,8 @@ n_per = int(round(1.5 / Ts))
 w = np.repeat(levels, n_per)
 change_at = 2 * n_per
 runs = {}
-for name, make in (("fixed DMC", lambda: DMC(nominal, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0)),
-                   ("self-tuning DMC", lambda: SelfTuningDMC(nominal, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))):
+for name, make in (("fixed DMC", lambda: make_controller("dmc", nominal)),
+                   ("self-tuning DMC", lambda: SelfTuningDMC(make_controller("dmc", nominal)))):
     ctl = make()
     cyl = PneumaticCylinder(CylinderParams(), x0=0.1)
     y = cyl.step(5.0, Ts)

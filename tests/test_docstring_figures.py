@@ -59,9 +59,9 @@ PATTERNS: dict[str, re.Pattern[str]] = {
 #: (file, matched text): matches that are no measurement.
 ALLOWED = {
     # the paper's reference: its setpoint steps, not a before/after figure
-    ("mpc/reference.py", "100 → 250"),
-    ("mpc/reference.py", "400 → 150"),
-    ("mpc/reference.py", "300 → 200 mm"),
+    ("mpc/loop/reference.py", "100 → 250"),
+    ("mpc/loop/reference.py", "400 → 150"),
+    ("mpc/loop/reference.py", "300 → 200 mm"),
     # the bench's convention, not a measurement
     ("plant/cylinder.py", "5 V is neutral on the default bench"),
 }

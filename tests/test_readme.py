@@ -27,15 +27,17 @@ def test_the_quick_start_is_install_plus_demo_and_the_tests():
 
 
 def _check_api_block(lines: list[str]) -> None:
-    """The API block: PD, DMC, ConstrainedDMC on the paper's reference, then one NMPC move."""
+    """The API block: PD, DMC, ConstrainedDMC and the compensated constrained DMC on the paper's
+    reference, then one NMPC move."""
     rows = [re.fullmatch(r"\s*(\w+): IAE\s+([\d.]+) mm·s, SSE ([\d.]+) mm, violations (\d+)", ln)
-            for ln in lines[:3]]
-    assert all(rows), lines[:3]
+            for ln in lines[:4]]
+    assert all(rows), lines[:4]
     names = [r.group(1) for r in rows]
     iae, sse, viol = ([float(r.group(k)) for r in rows] for k in (2, 3, 4))
-    assert names == ["PD", "DMC", "ConstrainedDMC"]
-    assert viol == [0.0, 0.0, 0.0]                   # no command outside 0-10 V
+    assert names == ["PD", "DMC", "ConstrainedDMC", "CompensatedController"]
+    assert viol == [0.0, 0.0, 0.0, 0.0]              # no command outside 0-10 V
     assert sse[1] < 0.5 * sse[0] and sse[2] < 0.5 * sse[0]   # the paper's claim: DMC removes PD's SSE
+    assert sse[3] < 0.5 * sse[2]                     # the stick-slip compensation removes most of the rest
     assert all(50.0 < v < 400.0 for v in iae)        # tracked the 15 s reference (no blow-up)
     nmpc = re.match(r"NMPC first move: u = ([\d.]+) V", lines[-1])
     assert nmpc, lines[-1]
@@ -81,7 +83,7 @@ def test_python_block_runs_and_prints_what_the_readme_says(index, capsys):
 def test_there_is_an_api_block_and_a_plant_protocol_block():
     blocks = _blocks("python")
     assert any("identify_plant" in b and "ConstrainedDMC" in b for b in blocks)
-    assert any("def step(self, u: float, Ts: float)" in b for b in blocks)
+    assert any("def step(self, u: float) -> float" in b and "Ts = " in b for b in blocks)
 
 
 @pytest.mark.parametrize("index", range(len(_blocks("py"))))
