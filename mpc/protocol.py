@@ -14,7 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 from plant.protocol import MeasuredPlant, Plant
 
 __all__ = ["Controller", "TwoPhaseController", "PredictsOutput", "CountsFallbacks", "WrapsController",
-           "JudgesMeasurements", "NotesBadSamples", "Previews", "HasLimits", "ReportsSolutions", "Plant", "MeasuredPlant"]
+           "JudgesMeasurements", "NotesBadSamples", "Previews", "HasLimits", "ReportsSolutions", "ForwardsCounts", "Plant", "MeasuredPlant"]
 
 
 @runtime_checkable
@@ -205,3 +205,29 @@ class ReportsSolutions(Protocol):
     def last_problem(self) -> Any:
         """The last step's :class:`mpc.qp.QPProblem` (or None)."""
         ...
+
+
+class ForwardsCounts:
+    """Mixin of a wrapper around a controller (the self-tuning DMC, the friction wrappers): its
+    fallback and relaxed-plan counts (:class:`CountsFallbacks`) are those of the controller it
+    wraps, ``self.controller``, or zero when that one counts none."""
+
+    controller: Any
+
+    @property
+    def fallback_count(self) -> int:
+        """The wrapped controller's fallback steps (0 if it counts none)."""
+        ctl = self.controller
+        return int(ctl.fallback_count or 0) if isinstance(ctl, CountsFallbacks) else 0
+
+    @property
+    def relaxed_count(self) -> int:
+        """The wrapped controller's relaxed plans (0 if it counts none)."""
+        ctl = self.controller
+        return int(ctl.relaxed_count or 0) if isinstance(ctl, CountsFallbacks) else 0
+
+    @property
+    def relaxed_excursion_max(self) -> float:
+        """The wrapped controller's largest relaxed excursion (mm; 0 if it counts none)."""
+        ctl = self.controller
+        return float(ctl.relaxed_excursion_max or 0.0) if isinstance(ctl, CountsFallbacks) else 0.0

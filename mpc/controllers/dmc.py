@@ -385,13 +385,10 @@ class DMC(AcceptsCompensation):
         buf = self._Mbufs[self._Mlive][0]
         buf[: L + 1] = M
         buf[L + 1] = M[L]
-        if self._y_prev is not None:
+        if not self._integrating and self._y_prev is not None:
             # M_0(t-1) = sum_i c_i du(t-1-i): the moves before the last one
             m0 = float(c[: N - 1] @ d[1:]) + c[-1] * older
-            if not self._integrating:
-                self._y_offset = self._y_prev - m0
-            elif self._slope is not None:
-                self._y_offset = self._y_prev + (self._slope - m0)
+            self._y_offset = self._y_prev - m0
 
     # ------------------------------------------------------------------ properties
     @property
@@ -442,14 +439,14 @@ class DMC(AcceptsCompensation):
         """The model's prediction of the current measurement ``y(t)``, or None before the
         first step (and after :meth:`reset`).
 
-        It is the controller's own one-step prediction, the first element of the free response
-        computed at ``t−1`` plus the effect of the move applied then, with the disturbance held
-        constant (paper eq 13): ``y(t−1) − M_0(t−1) + M_0(t)`` for a stable model (``M_0``:
-        the model's output from the past moves) and, in the increment form of an integrating
-        model, ``y(t−1) + [Δy(t−1) − M_0(t−1)] + M_0(t)`` (the unexplained slope held; ``M_0``
-        the model's own increment). Passing it to :meth:`step` in place of a bad measurement
-        leaves the disturbance estimate unchanged, which is what the loop's guards do with a
-        bad sample, in process and on a link (:func:`mpc.loop.guards.stand_in`).
+        From the last measurement ``y(t−1)`` and the moves applied up to ``t−1``, with the
+        disturbance held constant (paper eq 13): ``y(t−1) + M_0`` for an integrating model
+        (the model's own increment; an unexplained slope is not carried forward, so a run of
+        stand-ins cannot drift away on it), ``y(t−1) − M_0(t−1) + M_0(t)`` for a stable one
+        (``M_0``: the model's output from the past moves). Passing it to :meth:`step` in
+        place of a bad measurement leaves the disturbance estimate unchanged, which is what
+        the loop's guards do with a bad sample, in process and on a link
+        (:func:`mpc.loop.guards.stand_in`).
 
         Returns
         -------
@@ -523,7 +520,6 @@ class DMC(AcceptsCompensation):
         self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
         self._y_offset = 0.0
-        self._slope: float | None = None      # Δy of the last step (increment form)
 
     def set_applied(self, u: float) -> None:
         """Tell the controller the command the plant really has, when it is not the one
@@ -682,13 +678,8 @@ class DMC(AcceptsCompensation):
         du = u_new - self._u
         # M_k <- M_{k+1} + c_{k+1} du for k = 0..L (M_{L+1} = M_L), into the other buffer
         old = self._Mbufs[self._Mlive]
-        # predict_output() = _y_offset + new M_0 (disturbance held, eq 13; the slope in the
-        # increment form)
-        if self._integrating:
-            self._slope = None if self._y_prev is None else y - self._y_prev
-            self._y_offset = y if self._slope is None else y + (self._slope - float(old[1][0]))
-        else:
-            self._y_offset = y - float(old[1][0])
+        # predict_output() = _y_offset + new M_0 (disturbance held, eq 13)
+        self._y_offset = y if self._integrating else y - float(old[1][0])
         live = 1 - self._Mlive
         new = self._Mbufs[live]
         cdu = self._cdu

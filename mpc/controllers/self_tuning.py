@@ -44,7 +44,7 @@ from ..constraints import Constraints
 from .dmc import DMC
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import Plausibility
-from ..protocol import CountsFallbacks
+from ..protocol import ForwardsCounts
 from ..step_response import StepResponse
 
 __all__ = ["SelfTuningDMC", "predictor_cost"]
@@ -107,7 +107,7 @@ def _dead_time(model: StepResponse) -> int:
     return int(np.flatnonzero(model.g != 0.0)[0]) + 1
 
 
-class SelfTuningDMC:
+class SelfTuningDMC(ForwardsCounts):
     """A DMC-family controller whose step response is re-estimated on line and swapped in on
     evidence.
 
@@ -287,24 +287,6 @@ class SelfTuningDMC:
     def u_model(self) -> float:
         """The controller's last model command [V] (its :attr:`u_prev`)."""
         return self.controller.u_model
-
-    @property
-    def fallback_count(self) -> int:
-        """Fallbacks of the constrained DMC (0 for the unconstrained one)."""
-        ctl = self.controller
-        return int(ctl.fallback_count) if isinstance(ctl, CountsFallbacks) else 0
-
-    @property
-    def relaxed_count(self) -> int:
-        """Relaxed plans of the constrained DMC (0 for the unconstrained one)."""
-        ctl = self.controller
-        return int(ctl.relaxed_count) if isinstance(ctl, CountsFallbacks) else 0
-
-    @property
-    def relaxed_excursion_max(self) -> float:
-        """The constrained DMC's largest relaxed excursion (mm; 0 for the unconstrained one)."""
-        ctl = self.controller
-        return float(ctl.relaxed_excursion_max) if isinstance(ctl, CountsFallbacks) else 0.0
 
     def predict_output(self) -> float | None:
         """The controller's prediction of the current measurement (:meth:`DMC.predict_output`)."""

@@ -70,7 +70,7 @@ from .._validation import check_positive, check_real
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
-from ..protocol import Controller, CountsFallbacks, HasLimits, JudgesMeasurements, PredictsOutput, TwoPhaseController
+from ..protocol import Controller, ForwardsCounts, HasLimits, JudgesMeasurements, PredictsOutput, TwoPhaseController
 from .pulse import PulsePositioner
 from .state import CompensationState
 
@@ -300,7 +300,7 @@ def first_setpoint(w: Any) -> float:
     return float(wv[0])
 
 
-class CompensatedController:
+class CompensatedController(ForwardsCounts):
     """Any controller with the stick-slip compensation around it (module docstring); itself a
     :class:`~mpc.protocol.Controller`.
 
@@ -457,24 +457,6 @@ class CompensatedController:
         ctl = self.controller
         rule = ctl.plausibility if isinstance(ctl, JudgesMeasurements) else None
         return rule if isinstance(rule, Plausibility) else None
-
-    @property
-    def fallback_count(self) -> int:
-        """The wrapped controller's fallbacks (0 if it counts none)."""
-        ctl = self.controller
-        return int(ctl.fallback_count) if isinstance(ctl, CountsFallbacks) else 0
-
-    @property
-    def relaxed_count(self) -> int:
-        """The wrapped controller's relaxed plans (0 if it counts none)."""
-        ctl = self.controller
-        return int(ctl.relaxed_count) if isinstance(ctl, CountsFallbacks) else 0
-
-    @property
-    def relaxed_excursion_max(self) -> float:
-        """The wrapped controller's largest relaxed excursion (mm; 0 if it counts none)."""
-        ctl = self.controller
-        return float(ctl.relaxed_excursion_max) if isinstance(ctl, CountsFallbacks) else 0.0
 
     def __getattr__(self, name: str) -> Any:
         # the wrapped controller's own attributes (its model, G, K, horizons, solver state)

@@ -80,29 +80,31 @@ FACTORIES = [
 
 @pytest.mark.parametrize("factory", FACTORIES)
 def test_dmc_prediction_is_exact_on_an_integrating_plant_but_at_an_output_jump(factory):
-    # a jump of the position is one increment disturbance: unforeseen at its sample, held
-    # (wrongly) once at the next, exact again afterwards
+    # the guard's stand-in is the controller's predict_output (one rule in process and on a
+    # link): a jump of the position is unforeseen at its sample and held afterwards
     def jump(plant):
         plant.d_out = 2.0
 
     e = _prediction_errors(integrating_plant, factory, jump)
     wrong = np.flatnonzero(np.abs(e) > 1e-9) + 2
-    assert wrong.tolist() == [21, 22]
-    assert e[21 - 2] == pytest.approx(-2.0) and e[22 - 2] == pytest.approx(2.0)
+    assert wrong.tolist() == [21]
+    assert e[21 - 2] == pytest.approx(-2.0)
 
 
 @pytest.mark.parametrize("factory", FACTORIES)
-def test_dmc_prediction_error_after_an_input_offset_decays_with_the_plant_lag(factory):
-    # an input offset on 1/((z-1)(z-0.8)) gives increments that settle as 0.8^k: the held
-    # disturbance lags them, so the error is exactly geometric with ratio 0.8
+def test_dmc_prediction_after_an_input_offset_misses_by_the_unexplained_increment(factory):
+    # an input offset on 1/((z-1)(z-0.8)) adds an increment that settles as 1 - 0.8^k to the
+    # model's: the stand-in holds the position, not that slope, so it misses by exactly the
+    # offset's own increment (bounded: a run of stand-ins cannot drift away on a slope)
     def offset(plant):
         plant.d_in = 0.3
 
     e = _prediction_errors(integrating_plant, factory, offset)
     assert np.max(np.abs(e[:19])) < 1e-9
-    tail = e[21:40]
-    assert np.all(np.abs(tail) > 1e-9)
-    np.testing.assert_allclose(tail[1:] / tail[:-1], 0.8, rtol=1e-6)
+    tail = -e[19:40]
+    gain = integrating_plant().model(N=120).extended_increments(200)[-1]     # the settled increment per V
+    k = np.arange(1, tail.size + 1)
+    np.testing.assert_allclose(tail, 0.3 * gain * (1.0 - 0.8 ** k), rtol=1e-6, atol=1e-9)
 
 
 def test_dmc_prediction_is_exact_on_a_stable_plant_with_an_output_step():

@@ -114,7 +114,7 @@ def _bench_run(ctl, w=250.0, duration=3.0):
 @pytest.mark.parametrize("kind", ["dmc", "cdmc", "pd"])
 def test_the_wrapper_reproduces_the_deprecated_compensation_keyword_exactly(kind):
     comp = StickSlipCompensation(BAND, scale=0.5)
-    sr = integrating_model(gain=0.12)
+    sr = integrating_model(gain=2.5)
 
     def build(**kw):
         if kind == "dmc":
@@ -134,8 +134,8 @@ def test_the_wrapper_reproduces_the_deprecated_compensation_keyword_exactly(kind
 
 def test_the_wrapper_takes_any_controller_and_keeps_its_hard_limits():
     comp = StickSlipCompensation(BAND, du_max=0.3)
-    for inner in (PD(kp=0.2), DMC(integrating_model(gain=0.12), 20, 20, 80.0, u_min=1.0, u_max=9.0),
-                  SelfTuningDMC(ConstrainedDMC(integrating_model(gain=0.12), 20, 20, 80.0, BENCH_CONSTRAINTS,
+    for inner in (PD(kp=0.2), DMC(integrating_model(gain=2.5), 20, 20, 80.0, u_min=1.0, u_max=9.0),
+                  SelfTuningDMC(ConstrainedDMC(integrating_model(gain=2.5), 20, 20, 80.0, BENCH_CONSTRAINTS,
                                                solver="daqp"))):
         ctl = comp.wrap(inner)
         traj = _bench_run(ctl, w=StepReference([0.0, 1.0], [120.0, 330.0]), duration=2.0)
@@ -172,7 +172,7 @@ def test_self_tuning_wraps_any_dmc_family_controller_with_its_margins():
 
 
 def test_presets_build_the_papers_controllers_by_name():
-    sr = integrating_model(gain=0.12)
+    sr = integrating_model(gain=2.5)
     dmc = make_controller("dmc", sr)
     assert (dmc.p, dmc.m, dmc.lam) == (20, 20, 80.0) and (dmc.u_min, dmc.u_max) == (0.0, 10.0)
     cdmc = make_controller("cdmc", sr, solver="daqp", tuning=DMCTuning(p=15, m=5, lam=10.0))
