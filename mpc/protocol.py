@@ -14,7 +14,8 @@ from typing import Any, Protocol, runtime_checkable
 from plant.protocol import MeasuredPlant, Plant
 
 __all__ = ["Controller", "TwoPhaseController", "PredictsOutput", "CountsFallbacks", "WrapsController",
-           "JudgesMeasurements", "NotesBadSamples", "Previews", "HasLimits", "ReportsSolutions", "ForwardsCounts", "Plant", "MeasuredPlant"]
+           "JudgesMeasurements", "NotesBadSamples", "Previews", "HasLimits", "ReportsSolutions", "ForwardsCounts", "HasInputs",
+           "HasOutputs", "HasModel", "Plant", "MeasuredPlant"]
 
 
 @runtime_checkable
@@ -231,3 +232,33 @@ class ForwardsCounts:
         """The wrapped controller's largest relaxed excursion (mm; 0 if it counts none)."""
         ctl = self.controller
         return float(ctl.relaxed_excursion_max or 0.0) if isinstance(ctl, CountsFallbacks) else 0.0
+
+
+@runtime_checkable
+class HasInputs(Protocol):
+    """A controller of several inputs (the multivariable DMC, the independent axes)."""
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs (axes commanded)."""
+        ...
+
+
+@runtime_checkable
+class HasOutputs(Protocol):
+    """A controller or a reference of several outputs (a two-axis path)."""
+
+    @property
+    def ny(self) -> int:
+        """Number of outputs (axes measured)."""
+        ...
+
+
+@runtime_checkable
+class HasModel(Protocol):
+    """A controller built on a step-response model (the DMC family)."""
+
+    @property
+    def model(self) -> Any:
+        """Its model (a :class:`mpc.step_response.StepResponse` or a block model)."""
+        ...

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_horizon, check_positive
 from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
-from ..protocol import Controller, HasLimits
+from ..protocol import Controller, HasInputs, HasLimits, HasModel
 
 __all__ = ["PathFeedforward"]
 
@@ -63,7 +63,7 @@ class PathFeedforward:
         if not isinstance(c, Constraints):
             raise MPCTypeError("controller must carry its limits as constraints (a Constraints)")
         self.controller, self.constraints = controller, c
-        self.nu = int(getattr(controller, "nu", 1))
+        self.nu = int(controller.nu) if isinstance(controller, HasInputs) else 1
         amp = np.broadcast_to(np.asarray(coulomb, dtype=float), (self.nu,)).copy()
         if not np.all(np.isfinite(amp)) or np.any(amp < 0.0):
             raise MPCValueError(f"coulomb must be finite and >= 0 V per axis, got {coulomb!r}")
@@ -73,7 +73,7 @@ class PathFeedforward:
         self.lead = check_horizon("lead", lead)
         if self.lead >= self.p:
             raise MPCValueError(f"lead must be < p = {self.p}, got {self.lead}")
-        self.model = getattr(controller, "model", None)
+        self.model = controller.model if isinstance(controller, HasModel) else None
         self._Ts = float(controller.Ts)
         self._u = np.atleast_1d(np.asarray(controller.u_prev, dtype=float)).copy()
         self._ff = np.zeros(self.nu)

@@ -23,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import MPCValueError
+from ..protocol import HasInputs, HasOutputs
 from .heap import frozen_heap
 from .metrics import Metrics, combine_axes, compute_metrics
 
@@ -38,8 +39,10 @@ def is_multi_axis(controller: Any, reference: Any) -> bool:
     controller, reference : object
         What :func:`mpc.run_closed_loop` was given.
     """
-    return any(int(getattr(obj, name, 1) or 1) > 1
-               for obj, name in ((reference, "ny"), (controller, "nu"), (controller, "ny")))
+    sizes = (reference.ny if isinstance(reference, HasOutputs) else 1,
+             controller.nu if isinstance(controller, HasInputs) else 1,
+             controller.ny if isinstance(controller, HasOutputs) else 1)
+    return any(int(n or 1) > 1 for n in sizes)
 
 
 def readonly_array(a: Any) -> np.ndarray:
