@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from identification._checks import MAX_HORIZON, MAX_ORDER, MAX_SAMPLES  # noqa: F401 (MAX_ORDER re-exported)
 from plant.checks import ArgumentChecks
 
@@ -32,6 +34,18 @@ def check_command_range(u_min: object, u_max: object, u0: object) -> tuple[float
     if not lo <= start <= hi:
         raise MPCValueError(f"u0 must lie in [u_min, u_max] = [{lo}, {hi}], got {start}")
     return lo, hi, start
+
+
+def first_setpoint(w: object) -> float:
+    """The setpoint of this sample (mm): ``w`` itself, or the first of a non-empty setpoint
+    window, finite; else raise naming ``w`` (PD and the friction wrappers, which act on the
+    current setpoint only)."""
+    if np.isscalar(w):
+        return check_real("w", w)
+    wv = np.asarray(w, dtype=float).ravel()
+    if wv.size == 0:
+        raise MPCValueError("w must be a scalar or a non-empty setpoint window")
+    return check_real("w", float(wv[0]))
 
 
 def check_applied(u: object, u_min: float, u_max: float) -> float:

@@ -10,12 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from plant.params import CylinderParams
 
 from .._compat import AcceptsCompensation
-from .._validation import LOOP_PERIOD_RANGE, check_applied, check_nonneg, check_period, check_real
+from .._validation import LOOP_PERIOD_RANGE, check_applied, check_nonneg, check_period, check_real, first_setpoint
 from ..constraints import Constraints, command_limits, initial_command
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
@@ -128,8 +126,8 @@ class PD(AcceptsCompensation):
 
     def set_applied(self, u: float) -> None:
         """Tell the controller the command the plant really has (a lost command over a
-        link); PD's command does not depend on its last one, only :attr:`u_prev` and a
-        compensation's slew reference change.
+        link, or a friction wrapper that applied another); PD's command does not depend on
+        its last one, so only :attr:`u_prev` changes.
 
         Parameters
         ----------
@@ -165,13 +163,7 @@ class PD(AcceptsCompensation):
             Command [V] in ``[u_min, u_max]``.
         """
         y = check_measurement("y", y, PLAUSIBLE_RANGE_MM)
-        if np.isscalar(w):
-            w = check_real("w", w)
-        else:
-            wv = np.asarray(w, dtype=float).ravel()
-            if wv.size == 0:
-                raise MPCValueError("w must be a scalar or a non-empty setpoint window")
-            w = check_real("w", float(wv[0]))
+        w = first_setpoint(w)
         e = w - y
         track = y if self.derivative == "measurement" else e
         rate = 0.0 if self._prev is None else (track - self._prev) / self.Ts

@@ -62,11 +62,9 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
-
 from identification.dead_band import DeadBand
 
-from .._validation import check_positive, check_real
+from .._validation import check_positive, check_real, first_setpoint
 from ..constraints import Constraints
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, check_measurement
@@ -282,22 +280,6 @@ class StickSlipCompensation:
             Any controller with its limits as ``.constraints``.
         """
         return CompensatedController(controller, self)
-
-
-def first_setpoint(w: Any) -> float:
-    """The setpoint of this sample: ``w`` itself, or the first of a setpoint window (mm).
-
-    Raises
-    ------
-    MPCValueError
-        ``w`` not finite, or an empty window.
-    """
-    if np.isscalar(w) or (isinstance(w, np.ndarray) and w.ndim == 0):
-        return check_real("w", float(w) if isinstance(w, np.ndarray) else w)
-    wv = np.asarray(w, dtype=float).ravel()
-    if wv.size == 0 or not np.all(np.isfinite(wv)):
-        raise MPCValueError("w must be a finite scalar or a non-empty window of finite setpoints")
-    return float(wv[0])
 
 
 class CompensatedController(ForwardsCounts):
