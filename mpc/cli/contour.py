@@ -13,7 +13,7 @@ from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir
 from .._validation import check_in_range
-from .options import count, option, positive_float, seed
+from .options import count, horizon, nonneg_float, option, positive_float, seed
 
 __all__ = ["add_parser"]
 
@@ -26,7 +26,8 @@ def _run(args: argparse.Namespace) -> int:
     out = out_dir(args.out)
     t0 = time.perf_counter()
     settings = ContourSettings(seed=args.seed, cycles=args.cycles, lam=args.lam, lam_axis=args.lam_axis,
-                               contour_weight=args.contour_weight)
+                               contour_weight=args.contour_weight, coulomb=args.coulomb, lead=args.lead,
+                               kick=args.kick, band=args.band)
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine))
     table = res.table()
     blocks = [heading("Contour tracking: multivariable DMC against independent axes (simulation)"),
@@ -64,6 +65,15 @@ def add_parser(sub: Any) -> None:
                    help=f"move weight of the one-axis DMC (default: {d.lam_axis:g})")
     p.add_argument("--contour-weight", type=at_least_one, default=d.contour_weight,
                    help=f"κ >= 1 of the multivariable DMC (default: {d.contour_weight:g})")
+    p.add_argument("--coulomb", type=nonneg_float, default=d.coulomb,
+                   help=f"Coulomb feed-forward of every axis, V (default: {d.coulomb:g})")
+    p.add_argument("--lead", type=horizon, default=d.lead,
+                   help=f"samples ahead the feed-forward reads the path (default: {d.lead})")
+    p.add_argument("--kick", type=nonneg_float, default=d.kick,
+                   help=f"breakaway pulse at each previewed reversal, V (default: {d.kick:g})")
+    p.add_argument("--band", type=nonneg_float, default=None,
+                   help="dead-zone inverse the models are identified through, V (default: the measured "
+                        "dead band's half-width; 0: the plain identification)")
     p.add_argument("--circle", type=positive_float, nargs="+", default=[0.5], metavar="HZ",
                    help="frequencies of the circle (default: 0.5)")
     p.add_argument("--sine", type=positive_float, nargs="+", default=[0.5, 1.0], metavar="HZ",

@@ -3,12 +3,17 @@ independent single-axis DMCs on the two-axis gantry's circle, and one axis on a 
 reference preview.
 
 Every controller is the constrained DMC of the same horizons, move weight and limits, and
-every one gets the same Coulomb feed-forward from the previewed path
-(:class:`mpc.PathFeedforward`): what differs between the gantry's controllers is only the
-model's cross terms and the contour weight. The models are identified on the simulated
-benches (:func:`identification.identify_plant`, seed :attr:`ContourSettings.seed`); the
-settings were chosen on the models of seed 0, the figures in ``docs/contour.md`` come from
-seed 1.
+every one gets the same friction feed-forward from the previewed path
+(:class:`mpc.PathFeedforward`: the Coulomb term and the breakaway kick at each previewed
+reversal): what differs between the gantry's controllers is only the model's cross terms and
+the contour weight. The models are identified on the simulated benches
+(:func:`identification.identify_plant`, seed :attr:`ContourSettings.seed`) seen through the
+inverse of their friction band (:class:`mpc.friction.dead_zone_inverse.DeadZoneInverse`, its
+amplitude the half-width of the band :func:`identification.estimate_dead_band` measures), so
+that the model is the one of the plant the feed-forward compensates. Two one-axis rows keep
+the plain identified model for comparison: the Coulomb feed-forward alone, and no
+feed-forward. The settings were chosen on the models of seed 0, the figures in
+``docs/contour.md`` come from seed 1.
 
 Figures (simulation, not hardware): ``contour_rms`` / ``contour_max`` (distance to the
 path) and ``tracking_max`` per axis, all after the first period; the limits are counted as
@@ -23,21 +28,22 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from identification import identify_plant
+from identification import estimate_dead_band, identify_plant
 from plant import CylinderParams, PneumaticCylinder, PneumaticGantry, SupplyParams
 
 from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..loop.multi_axis import MultiAxisTrajectory
 from ..controllers.multivariable import IndependentAxes
+from ..friction.dead_zone_inverse import DeadZoneInverse, band_half_width
 from ..friction.path_feedforward import PathFeedforward
 from ..loop.paths import CircleReference, SineReference
 from ..report import Column, Table, number
 from ..step_response import StepResponse
 from ..loop.closed_loop import run_closed_loop
 
-__all__ = ["ContourSettings", "ContourRun", "ContourComparison", "gantry_bench", "gantry_constraints",
-           "identify_models", "run_contour_comparison"]
+__all__ = ["ContourSettings", "ContourModels", "ContourRun", "ContourComparison", "gantry_bench",
+           "gantry_constraints", "measured_band", "identify_models", "run_contour_comparison"]
 
 GANTRY_CENTER = (250.0, 250.0)
 """Centre of the circle and of the sine (mm): the middle of both strokes."""
@@ -72,6 +78,12 @@ class ContourSettings:
         Coulomb feed-forward (V) of every axis (:class:`mpc.PathFeedforward`).
     lead : int
         Samples ahead the feed-forward reads the path's direction.
+    kick, kick_samples : float, int
+        Breakaway pulse (V) at each previewed reversal and its length (samples).
+    band : float or None
+        Amplitude (V) of the dead-zone inverse the models are identified through; None: the
+        half-width of the dead band measured on the cylinder (:func:`measured_band`); 0: the
+        plain identification.
     seed : int
         Seed of the identification experiments.
     cycles : int
@@ -81,12 +93,41 @@ class ContourSettings:
     p: int = 20
     m: int = 10
     lam: float = 600.0
-    lam_axis: float = 300.0
+    lam_axis: float = 30.0
     contour_weight: float = 3.0
-    coulomb: float = 0.5
-    lead: int = 3
+    coulomb: float = 0.6
+    lead: int = 1
+    kick: float = 0.2
+    kick_samples: int = 4
+    band: float | None = None
     seed: int = 1
     cycles: int = 3
+
+
+COULOMB_ONLY = {"lam": 300.0, "coulomb": 0.5, "lead": 3}
+"""The one-axis row on the plain model with the Coulomb feed-forward alone (chosen on seed 0
+before the compensated model: λ of 1-10000, the amplitude of 0.4-0.7 V, lead of 1, 3, 6)."""
+
+
+@dataclass(frozen=True)
+class ContourModels:
+    """The models of one identification seed.
+
+    Attributes
+    ----------
+    gantry, axis : StepResponse
+        The gantry's ``(N, 2, 2)`` and the cylinder's step responses, identified through the
+        dead-zone inverse of amplitude ``band``.
+    axis_plain : StepResponse
+        The cylinder's, identified on the bench as it is.
+    band : float
+        The inverse's amplitude (V).
+    """
+
+    gantry: StepResponse
+    axis: StepResponse
+    axis_plain: StepResponse
+    band: float
 
 
 @dataclass(frozen=True)
@@ -207,47 +248,78 @@ MULTIVARIABLE_PLAIN = "multivariable DMC, no contour weight"
 """Name of the multivariable DMC with κ = 1 (the cross terms alone)."""
 
 
-def identify_models(seed: int) -> tuple[StepResponse, StepResponse]:
+def measured_band() -> float:
+    """Half-width (V) of the dead band :func:`identification.estimate_dead_band` measures on the
+    default cylinder (slow ramps at several positions; no seed). Both gantry axes have the
+    cylinder's friction, bore and valves, hence its band ``F_s/(2·b·A)``."""
+    db = estimate_dead_band(PneumaticCylinder(CylinderParams()))
+    return band_half_width(db.lower, db.upper, db.neutral)
+
+
+def identify_models(seed: int, band: float | None = None) -> ContourModels:
     """The gantry's multivariable step response and the single cylinder's, identified on the
-    simulated benches with experiments of seed ``seed``.
+    simulated benches through the dead-zone inverse, and the cylinder's plain one, with
+    experiments of seed ``seed``.
 
     Parameters
     ----------
     seed : int
         Seed of the estimation experiments (validation: ``seed + 1``).
+    band : float or None, optional
+        The inverse's amplitude (V); default :func:`measured_band`.
     """
-    gantry = identify_plant(gantry_bench(), Ts=0.01, seed=seed).step_response
-    axis = identify_plant(PneumaticCylinder(CylinderParams()), Ts=0.01, seed=seed).step_response
-    return gantry, axis
+    amp = measured_band() if band is None else float(band)
+    gantry = identify_plant(DeadZoneInverse(gantry_bench(), amp), Ts=0.01, seed=seed).step_response
+    axis = identify_plant(DeadZoneInverse(PneumaticCylinder(CylinderParams()), amp), Ts=0.01, seed=seed).step_response
+    plain = identify_plant(PneumaticCylinder(CylinderParams()), Ts=0.01, seed=seed).step_response
+    return ContourModels(gantry, axis, plain, amp)
+
+
+def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedforward:
+    return PathFeedforward(controller, [s.coulomb] * nu, lead=s.lead, kick=[s.kick] * nu, kick_samples=s.kick_samples)
 
 
 def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
     c = gantry_constraints()
 
     def mimo(kappa: float) -> Any:
-        return PathFeedforward(ConstrainedDMC(sr, p=s.p, m=s.m, lam=s.lam, constraints=c, u0=[5.0, 5.0],
-                                              contour_weight=kappa), [s.coulomb] * 2, lead=s.lead)
+        return _feedforward(ConstrainedDMC(sr, p=s.p, m=s.m, lam=s.lam, constraints=c, u0=[5.0, 5.0],
+                                           contour_weight=kappa), s, nu=2)
 
     def independent() -> Any:
-        return IndependentAxes([PathFeedforward(ConstrainedDMC(sr.siso(i, i), p=s.p, m=s.m, lam=s.lam,
-                                                               constraints=BENCH_CONSTRAINTS, u0=5.0),
-                                                s.coulomb, lead=s.lead) for i in range(2)])
+        return IndependentAxes([_feedforward(ConstrainedDMC(sr.siso(i, i), p=s.p, m=s.m, lam=s.lam,
+                                                            constraints=BENCH_CONSTRAINTS, u0=5.0), s)
+                                for i in range(2)])
 
     return {MULTIVARIABLE: lambda: mimo(s.contour_weight), MULTIVARIABLE_PLAIN: lambda: mimo(1.0),
             INDEPENDENT: independent}
 
 
-def _one_axis_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
-    def dmc() -> Any:
-        return ConstrainedDMC(sr, p=s.p, m=s.m, lam=s.lam_axis, constraints=BENCH_CONSTRAINTS, u0=5.0)
+AXIS_COMPENSATED = "DMC, compensated model, friction feed-forward"
+"""Name of the one-axis DMC on the model identified through the dead-zone inverse, with the
+Coulomb feed-forward and the breakaway kick."""
+AXIS_COULOMB = "DMC with preview and path feed-forward"
+"""Name of the one-axis DMC on the plain model with the Coulomb feed-forward alone."""
+AXIS_PLAIN = "DMC with preview"
+"""Name of the one-axis DMC on the plain model without feed-forward."""
 
-    return {"DMC with preview and path feed-forward": lambda: PathFeedforward(dmc(), s.coulomb, lead=s.lead),
-            "DMC with preview": dmc}
+
+def _one_axis_controllers(models: ContourModels, s: ContourSettings) -> dict[str, Callable[[], Any]]:
+    def dmc(sr: StepResponse, lam: float) -> Any:
+        return ConstrainedDMC(sr, p=s.p, m=s.m, lam=lam, constraints=BENCH_CONSTRAINTS, u0=5.0)
+
+    def coulomb_only() -> Any:
+        return PathFeedforward(dmc(models.axis_plain, COULOMB_ONLY["lam"]), COULOMB_ONLY["coulomb"],
+                               lead=int(COULOMB_ONLY["lead"]))
+
+    return {AXIS_COMPENSATED: lambda: _feedforward(dmc(models.axis, s.lam_axis), s),
+            AXIS_COULOMB: coulomb_only,
+            AXIS_PLAIN: lambda: dmc(models.axis_plain, COULOMB_ONLY["lam"])}
 
 
 def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle_frequencies: Sequence[float] = (0.5,),
                            sine_frequencies: Sequence[float] = (0.5, 1.0),
-                           models: tuple[StepResponse, StepResponse] | None = None) -> ContourComparison:
+                           models: ContourModels | None = None) -> ContourComparison:
     """The comparison of the module docstring.
 
     Parameters
@@ -258,20 +330,19 @@ def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle
         Frequencies of the 100 mm circle on the gantry (Hz); default 0.5 (about 157 mm/s).
     sine_frequencies : sequence of float, optional
         Frequencies of the 60 mm sine on one axis (Hz); default 0.5 and 1.
-    models : (StepResponse, StepResponse) or None, optional
-        The gantry's and the cylinder's models; default :func:`identify_models` of
-        ``settings.seed``.
+    models : ContourModels or None, optional
+        The models; default :func:`identify_models` of ``settings.seed`` and ``settings.band``.
     """
-    sr_gantry, sr_axis = identify_models(settings.seed) if models is None else models
+    models = identify_models(settings.seed, settings.band) if models is None else models
     runs = []
     for f in circle_frequencies:
         ref = CircleReference(center=GANTRY_CENTER, diameter=100.0, period=1.0 / f, cycles=settings.cycles)
-        for name, make in _gantry_controllers(sr_gantry, settings).items():
+        for name, make in _gantry_controllers(models.gantry, settings).items():
             bench = gantry_bench()
             bench.reset(np.array([0.30, 0.25]))          # on the circle, at the path's start point
             runs.append(ContourRun("gantry", name, f, run_closed_loop(make(), bench, ref)))
     for f in sine_frequencies:
         ref1 = SineReference(center=GANTRY_CENTER[0], amplitude=60.0, period=1.0 / f, cycles=settings.cycles)
-        for name, make in _one_axis_controllers(sr_axis, settings).items():
+        for name, make in _one_axis_controllers(models, settings).items():
             runs.append(ContourRun("one axis", name, f, run_closed_loop(make(), PneumaticCylinder(CylinderParams(), x0=0.25), ref1)))
     return ContourComparison(tuple(runs), settings)

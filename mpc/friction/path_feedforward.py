@@ -11,6 +11,14 @@ command its model stands for (:meth:`set_applied` with the applied command minus
 feed-forward), so the model history holds the command that the friction-free linear plant
 answers, as :mod:`mpc.compensation` does for the measured direction.
 
+The static friction exceeds the sliding one (``F_s > F_c``, eqs 1 and 4): at a reversal the
+piston sticks until the pneumatic force has swung past ``F_s`` the other way, and the pressure
+lag makes that swing slow. ``kick`` adds the breakaway excess as a short pulse, ``kick`` volts
+in the new direction for ``kick_samples`` samples from the sample at which the previewed
+velocity (read ``lead`` samples ahead) changes sign: the quadrant-glitch compensation of CNC
+drives (Tung, Anwar & Tomizuka, 1993), timed by the preview instead of by the measured
+reversal.
+
 The applied command goes through the hard voltage and slew limits (and joint limits) of the
 controller's constraints last (:func:`mpc.constraints.clip_moves`).
 """
@@ -26,6 +34,7 @@ from .._validation import check_horizon, check_positive
 from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
 from ..protocol import Controller, HasInputs, HasLimits, HasModel
+from .dead_zone_inverse import per_axis_amplitudes
 
 __all__ = ["PathFeedforward"]
 
@@ -48,6 +57,11 @@ class PathFeedforward:
     lead : int, optional
         How many samples ahead the path's speed is read, ``1 <= lead < p`` (the pressure
         lag of the valves). Default 1.
+    kick : float or array_like, optional
+        Breakaway pulse per axis (V, ``>= 0``) at each previewed reversal: the static
+        friction's excess over the sliding one in command units. Default 0 (none).
+    kick_samples : int, optional
+        Length of the pulse (samples, ``>= 1``). Default 4.
 
     Attributes
     ----------
@@ -55,7 +69,8 @@ class PathFeedforward:
         The controller's.
     """
 
-    def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1) -> None:
+    def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1,
+                 kick: float | ArrayLike = 0.0, kick_samples: int = 4) -> None:
         if not isinstance(controller, Controller):
             raise MPCTypeError("controller must satisfy mpc.Controller (step, reset, set_applied, Ts, u_prev), "
                                f"got {type(controller).__name__}")
@@ -64,10 +79,9 @@ class PathFeedforward:
             raise MPCTypeError("controller must carry its limits as constraints (a Constraints)")
         self.controller, self.constraints = controller, c
         self.nu = int(controller.nu) if isinstance(controller, HasInputs) else 1
-        amp = np.broadcast_to(np.asarray(coulomb, dtype=float), (self.nu,)).copy()
-        if not np.all(np.isfinite(amp)) or np.any(amp < 0.0):
-            raise MPCValueError(f"coulomb must be finite and >= 0 V per axis, got {coulomb!r}")
-        self.coulomb = amp
+        self.coulomb = per_axis_amplitudes("coulomb", coulomb, self.nu)
+        self.kick = per_axis_amplitudes("kick", kick, self.nu)
+        self.kick_samples = check_horizon("kick_samples", kick_samples)
         self.speed_scale = check_positive("speed_scale", speed_scale, unit="mm/s")
         self.p = controller.p
         self.lead = check_horizon("lead", lead)
@@ -77,6 +91,8 @@ class PathFeedforward:
         self._Ts = float(controller.Ts)
         self._u = np.atleast_1d(np.asarray(controller.u_prev, dtype=float)).copy()
         self._ff = np.zeros(self.nu)
+        self._direction = np.zeros(self.nu)                 # sign of the previewed velocity
+        self._since = np.full(self.nu, self.kick_samples)   # samples since its last reversal
 
     @property
     def Ts(self) -> float:
@@ -87,6 +103,9 @@ class PathFeedforward:
         """Reset the controller; the applied command back to its ``u_prev``."""
         self.controller.reset()
         self._u = np.atleast_1d(np.asarray(self.controller.u_prev, dtype=float)).copy()
+        self._ff = np.zeros(self.nu)
+        self._direction = np.zeros(self.nu)
+        self._since = np.full(self.nu, self.kick_samples)
 
     def set_applied(self, u: Any) -> None:
         """The command(s) the plant really has: the controller is told the model command
@@ -108,6 +127,11 @@ class PathFeedforward:
         """The last applied command(s) (V)."""
         return float(self._u[0]) if self.nu == 1 else self._u.copy()
 
+    @property
+    def last_feedforward(self) -> float | np.ndarray:
+        """The feed-forward the last :meth:`step` added (V per axis): Coulomb term and kick."""
+        return float(self._ff[0]) if self.nu == 1 else self._ff.copy()
+
     def feedforward(self, w: ArrayLike) -> np.ndarray:
         """The feed-forward of each axis for the setpoints ``w`` (zero for a held setpoint).
 
@@ -116,12 +140,29 @@ class PathFeedforward:
         w : float or array_like
             What the controller is given: the preview ``(p,)`` / ``(p, nu)``, or a held setpoint.
         """
+        v = self._previewed_speed(w)
+        return np.zeros(self.nu) if v is None else self.coulomb * np.tanh(v / self.speed_scale)
+
+    def _previewed_speed(self, w: ArrayLike) -> np.ndarray | None:
+        """Each axis's path speed ``lead`` samples ahead (mm/s), None for a held setpoint."""
         arr = np.asarray(w, dtype=float)
         if arr.ndim == 0 or arr.shape[0] != self.p:
-            return np.zeros(self.nu)
+            return None
         arr = arr.reshape(self.p, -1)
-        v = (arr[self.lead] - arr[self.lead - 1]) / self._Ts
-        return self.coulomb * np.tanh(v / self.speed_scale)
+        return (arr[self.lead] - arr[self.lead - 1]) / self._Ts
+
+    def _breakaway(self, w: ArrayLike) -> np.ndarray:
+        """The breakaway pulse of this sample (V per axis); advances the reversal count.
+
+        An axis whose previewed speed changes sign starts a pulse of ``kick`` in the new
+        direction, held ``kick_samples`` samples; a zero speed or a held setpoint keeps the
+        last direction (no reversal)."""
+        v = self._previewed_speed(w)
+        new = self._direction.copy() if v is None else np.where(v != 0.0, np.sign(v), self._direction)
+        reversed_ = (new != self._direction) & (self._direction != 0.0)
+        self._since = np.where(reversed_, 0, np.minimum(self._since + 1, self.kick_samples))
+        self._direction = new
+        return np.where(self._since < self.kick_samples, self.kick * new, 0.0)
 
     def step(self, y: Any, w: Any) -> float | np.ndarray:
         """The controller's command plus the feed-forward, within the hard limits.
@@ -133,7 +174,7 @@ class PathFeedforward:
         w : float or array_like
             Setpoints or the preview (mm).
         """
-        ff = self.feedforward(w)
+        ff = self.feedforward(w) + self._breakaway(w)
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
         c = self.constraints
         if self.nu == 1:
@@ -148,4 +189,6 @@ class PathFeedforward:
         return self.u_prev
 
     def __repr__(self) -> str:
-        return f"PathFeedforward({self.controller!r}, coulomb={self.coulomb.tolist()}, lead={self.lead})"
+        return (f"PathFeedforward({self.controller!r}, coulomb={self.coulomb.tolist()}, lead={self.lead}, "
+                f"kick={self.kick.tolist()}, kick_samples={self.kick_samples})")
+
