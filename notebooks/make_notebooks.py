@@ -550,16 +550,20 @@ both fed by one receiver whose pressure sags when both valves open) follows a 10
 0.5 Hz (about 157 mm/s). The multivariable DMC (the paper's eqs 11-21 in block form, with the
 identified cross terms) weighs the error normal to the path `contour_weight` times more than
 the lag along it; two independent single-axis DMCs cannot tell the two apart. All controllers
-see the path over their horizon (preview) and get the same Coulomb feed-forward from the
-path's direction (`mpc.PathFeedforward`). Simulation figures, not hardware.
+see the path over their horizon (preview) and get the same friction feed-forward from the
+path (`mpc.PathFeedforward`: the Coulomb term from the previewed direction and a breakaway
+kick at each previewed reversal). The models are identified through the inverse of the
+friction band that `identification.estimate_dead_band` measures
+(`mpc.friction.dead_zone_inverse.DeadZoneInverse`), so each is the model of the plant the
+feed-forward compensates. Simulation figures, not hardware.
 """),
     code(SETUP + """
 from mpc import CircleReference, SineReference
 from mpc.experiments.contour import ContourSettings, identify_models, run_contour_comparison
 
 models = identify_models(seed=1)          # the gantry's (N, 2, 2) step response and one cylinder's
-sr_gantry, sr_axis = models
-print("gantry model", sr_gantry.g.shape, "integrating pairs:", sr_gantry.integrating.tolist())
+print(f"dead-zone inverse {models.band:.3f} V (the measured band's half-width)")
+print("gantry model", models.gantry.g.shape, "integrating pairs:", models.gantry.integrating.tolist())
 res = run_contour_comparison(ContourSettings(cycles=2), circle_frequencies=(0.5,), sine_frequencies=(0.5,),
                              models=models)
 print(res.table().to_text())
@@ -575,8 +579,9 @@ the two commands.
     md("""
 ## One axis on a 60 mm sine with preview
 
-The same DMC on one cylinder, with and without the path feed-forward: the tracking error
-peaks where the piston reverses and dry friction flips sign.
+The DMC on one cylinder: on the compensated model with the Coulomb feed-forward and the kick,
+on the plain model with the Coulomb feed-forward alone, and without feed-forward. The
+tracking error peaks where the piston reverses and dry friction flips sign.
 """),
     code("""
 fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)

@@ -25,8 +25,10 @@ def _run(args: argparse.Namespace) -> int:
     """Run the comparison and write the report folder."""
     out = out_dir(args.out)
     t0 = time.perf_counter()
-    settings = ContourSettings(seed=args.seed, cycles=args.cycles, lam=args.lam, lam_axis=args.lam_axis,
-                               contour_weight=args.contour_weight, coulomb=args.coulomb, lead=args.lead,
+    settings = ContourSettings(seed=args.seed, cycles=args.cycles, lam=args.lam, lam_independent=args.lam_independent,
+                               lam_axis=args.lam_axis,
+                               contour_weight=args.contour_weight, coulomb=args.coulomb,
+                               speed_scale=args.speed_scale, lead=args.lead,
                                kick=args.kick, band=args.band)
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine))
     table = res.table()
@@ -60,13 +62,18 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seed", type=seed, default=1, help="seed of the identification experiments (default: 1)")
     p.add_argument("--cycles", type=count, default=3, help="periods per run, the first left out (default: 3)")
     d = ContourSettings()
-    p.add_argument("--lam", type=positive_float, default=d.lam, help=f"move weight of the gantry's controllers (default: {d.lam:g})")
+    p.add_argument("--lam", type=positive_float, default=d.lam,
+                   help=f"move weight of the gantry's multivariable DMCs (default: {d.lam:g})")
+    p.add_argument("--lam-independent", type=positive_float, default=d.lam_independent,
+                   help=f"move weight of the two independent DMCs (default: {d.lam_independent:g})")
     p.add_argument("--lam-axis", type=positive_float, default=d.lam_axis,
                    help=f"move weight of the one-axis DMC (default: {d.lam_axis:g})")
     p.add_argument("--contour-weight", type=at_least_one, default=d.contour_weight,
                    help=f"κ >= 1 of the multivariable DMC (default: {d.contour_weight:g})")
     p.add_argument("--coulomb", type=nonneg_float, default=d.coulomb,
                    help=f"Coulomb feed-forward of every axis, V (default: {d.coulomb:g})")
+    p.add_argument("--speed-scale", type=positive_float, default=d.speed_scale,
+                   help=f"path speed at which the Coulomb term reaches tanh(1) of it, mm/s (default: {d.speed_scale:g})")
     p.add_argument("--lead", type=horizon, default=d.lead,
                    help=f"samples ahead the feed-forward reads the path (default: {d.lead})")
     p.add_argument("--kick", type=nonneg_float, default=d.kick,

@@ -68,14 +68,17 @@ class ContourSettings:
     p, m : int
         Prediction and control horizons (m per input).
     lam : float
-        Move weight λ of the gantry's controllers (every one: chosen as the best of
-        150-3000 for both the independent DMCs and the multivariable DMC on seed 0).
+        Move weight λ of the gantry's multivariable DMCs.
+    lam_independent : float
+        Move weight λ of the two independent DMCs (each kind tuned apart, on seed 0).
     lam_axis : float
         Move weight λ of the one-axis DMC.
     contour_weight : float
         κ of the multivariable DMC (:mod:`mpc.controllers.multivariable.contour`).
     coulomb : float
         Coulomb feed-forward (V) of every axis (:class:`mpc.PathFeedforward`).
+    speed_scale : float
+        Path speed (mm/s) at which the Coulomb term reaches ``tanh(1)`` of its amplitude.
     lead : int
         Samples ahead the feed-forward reads the path's direction.
     kick, kick_samples : float, int
@@ -92,12 +95,14 @@ class ContourSettings:
 
     p: int = 20
     m: int = 10
-    lam: float = 600.0
-    lam_axis: float = 30.0
+    lam: float = 150.0
+    lam_independent: float = 200.0
+    lam_axis: float = 100.0
     contour_weight: float = 3.0
     coulomb: float = 0.6
+    speed_scale: float = 15.0
     lead: int = 1
-    kick: float = 0.2
+    kick: float = 0.4
     kick_samples: int = 4
     band: float | None = None
     seed: int = 1
@@ -276,7 +281,8 @@ def identify_models(seed: int, band: float | None = None) -> ContourModels:
 
 
 def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedforward:
-    return PathFeedforward(controller, [s.coulomb] * nu, lead=s.lead, kick=[s.kick] * nu, kick_samples=s.kick_samples)
+    return PathFeedforward(controller, [s.coulomb] * nu, speed_scale=s.speed_scale, lead=s.lead, kick=[s.kick] * nu,
+                           kick_samples=s.kick_samples)
 
 
 def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
@@ -287,7 +293,7 @@ def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Calla
                                            contour_weight=kappa), s, nu=2)
 
     def independent() -> Any:
-        return IndependentAxes([_feedforward(ConstrainedDMC(sr.siso(i, i), p=s.p, m=s.m, lam=s.lam,
+        return IndependentAxes([_feedforward(ConstrainedDMC(sr.siso(i, i), p=s.p, m=s.m, lam=s.lam_independent,
                                                             constraints=BENCH_CONSTRAINTS, u0=5.0), s)
                                 for i in range(2)])
 
