@@ -151,8 +151,10 @@ class PathFeedforward:
         arr = arr.reshape(self.p, -1)
         return (arr[self.lead] - arr[self.lead - 1]) / self._Ts
 
-    def _breakaway(self, w: ArrayLike) -> np.ndarray:
-        """The breakaway pulse of this sample (V per axis); advances the reversal count.
+    def _breakaway(self, w: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The breakaway pulse of this sample (V per axis), with the direction and the count
+        of samples since a reversal it leaves (committed by :meth:`step` once the controller
+        has stepped, so a refused measurement changes nothing).
 
         An axis whose previewed speed changes sign starts a pulse of ``kick`` in the new
         direction, held ``kick_samples`` samples; a zero speed or a held setpoint keeps the
@@ -160,9 +162,8 @@ class PathFeedforward:
         v = self._previewed_speed(w)
         new = self._direction.copy() if v is None else np.where(v != 0.0, np.sign(v), self._direction)
         reversed_ = (new != self._direction) & (self._direction != 0.0)
-        self._since = np.where(reversed_, 0, np.minimum(self._since + 1, self.kick_samples))
-        self._direction = new
-        return np.where(self._since < self.kick_samples, self.kick * new, 0.0)
+        since = np.where(reversed_, 0, np.minimum(self._since + 1, self.kick_samples))
+        return np.where(since < self.kick_samples, self.kick * new, 0.0), new, since
 
     def step(self, y: Any, w: Any) -> float | np.ndarray:
         """The controller's command plus the feed-forward, within the hard limits.
@@ -174,8 +175,10 @@ class PathFeedforward:
         w : float or array_like
             Setpoints or the preview (mm).
         """
-        ff = self.feedforward(w) + self._breakaway(w)
+        pulse, direction, since = self._breakaway(w)
+        ff = self.feedforward(w) + pulse
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
+        self._direction, self._since = direction, since
         c = self.constraints
         if self.nu == 1:
             du = np.array([c.clip_move(float(u_model[0] + ff[0] - self._u[0]), float(self._u[0]))])

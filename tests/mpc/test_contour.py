@@ -93,6 +93,21 @@ def test_kick_starts_at_each_previewed_reversal_in_the_new_direction_and_lasts_k
     assert ff.last_feedforward == 0.0
 
 
+def test_a_refused_measurement_leaves_the_reversal_count_unchanged():
+    ref = SineReference(center=250, amplitude=20, period=0.5, cycles=2)
+    ff, fresh = (PathFeedforward(_dmc(), 0.2, lead=2, kick=0.3, kick_samples=1) for _ in range(2))
+    preview = lambda k: ref((k + np.arange(1, 21)) * 0.01)
+    k = 0
+    while preview(k + 1)[2] - preview(k + 1)[1] >= 0.0:    # the sine starts upwards
+        ff.step(250.0, preview(k)), fresh.step(250.0, preview(k))
+        k += 1
+    ff.step(250.0, preview(k)), fresh.step(250.0, preview(k))
+    with pytest.raises(ValueError):                       # the sample whose preview shows the reversal
+        ff.step(math.nan, preview(k + 1))
+    assert ff.step(250.0, preview(k + 1)) == fresh.step(250.0, preview(k + 1))
+    assert ff.last_feedforward == fresh.last_feedforward and abs(fresh.last_feedforward) > 0.3
+
+
 def test_the_feedforward_keeps_voltage_slew_and_stroke_limits_on_references_near_the_stroke_ends():
     """Fuzz: the bench's cylinder, tight random stroke limits, sines reaching from 3 mm short
     of a limit to 2 mm past it, random feed-forward and kick. Voltage and slew hold exactly
