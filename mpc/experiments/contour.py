@@ -23,6 +23,7 @@ violations.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -133,6 +134,27 @@ class ContourModels:
     axis: StepResponse
     axis_plain: StepResponse
     band: float
+
+    def __iter__(self) -> Any:
+        """Deprecated: ``gantry, axis = identify_models(seed)`` as when it returned a pair."""
+        warnings.warn("unpacking identify_models(...) as (gantry, axis) is deprecated: use its .gantry and "
+                      ".axis", DeprecationWarning, stacklevel=2)
+        return iter((self.gantry, self.axis))
+
+    @classmethod
+    def from_pair(cls, models: Sequence[StepResponse]) -> "ContourModels":
+        """Deprecated: a ``(gantry, axis)`` pair of plain models, as ``models=`` took before;
+        every row then uses them (no inverse, ``band = 0``).
+
+        Parameters
+        ----------
+        models : (StepResponse, StepResponse)
+            The gantry's and the cylinder's models.
+        """
+        warnings.warn("models=(gantry, axis) is deprecated: pass a ContourModels (identify_models)",
+                      DeprecationWarning, stacklevel=3)
+        gantry, axis = models
+        return cls(gantry, axis, axis, 0.0)
 
 
 @dataclass(frozen=True)
@@ -325,7 +347,7 @@ def _one_axis_controllers(models: ContourModels, s: ContourSettings) -> dict[str
 
 def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle_frequencies: Sequence[float] = (0.5,),
                            sine_frequencies: Sequence[float] = (0.5, 1.0),
-                           models: ContourModels | None = None) -> ContourComparison:
+                           models: ContourModels | Sequence[StepResponse] | None = None) -> ContourComparison:
     """The comparison of the module docstring.
 
     Parameters
@@ -338,8 +360,12 @@ def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle
         Frequencies of the 60 mm sine on one axis (Hz); default 0.5 and 1.
     models : ContourModels or None, optional
         The models; default :func:`identify_models` of ``settings.seed`` and ``settings.band``.
+        A ``(gantry, axis)`` pair (deprecated) is taken as plain models for every row.
     """
-    models = identify_models(settings.seed, settings.band) if models is None else models
+    if models is None:
+        models = identify_models(settings.seed, settings.band)
+    elif not isinstance(models, ContourModels):
+        models = ContourModels.from_pair(models)
     runs = []
     for f in circle_frequencies:
         ref = CircleReference(center=GANTRY_CENTER, diameter=100.0, period=1.0 / f, cycles=settings.cycles)

@@ -10,6 +10,7 @@ import pytest
 from mpc import (BENCH_CONSTRAINTS, CircleReference, ConstrainedDMC, Constraints, MPCTypeError, MPCValueError, PathFeedforward,
                  SineReference, run_closed_loop, supply_limit)
 from mpc.cli import main
+from mpc.experiments.contour import ContourModels
 from mpc.controllers.multivariable import IndependentAxes
 from identification import identify_plant
 from mpc.friction.dead_zone_inverse import DeadZoneInverse
@@ -173,3 +174,14 @@ def test_contour_command_writes_the_table_and_the_figure(tmp_path, capsys):
     assert (tmp_path / "contour_0.5hz.png").stat().st_size > 10_000
     rows = (tmp_path / "contour.csv").read_text().splitlines()
     assert len(rows) == 1 + 3 + 3 and "contour_max_mm" in rows[0]
+
+
+def test_the_pair_of_models_of_the_earlier_api_still_works_with_a_deprecation_warning():
+    g, a = two_axis_plant().model(60), integrating_plant().model(60)
+    models = ContourModels(g, a, a, 0.0)
+    with pytest.warns(DeprecationWarning):
+        gantry, axis = models
+    assert gantry is g and axis is a
+    with pytest.warns(DeprecationWarning):
+        old = ContourModels.from_pair((g, a))
+    assert (old.gantry, old.axis, old.axis_plain, old.band) == (g, a, a, 0.0)
