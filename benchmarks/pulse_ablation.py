@@ -5,7 +5,7 @@ them and outside the held-out seeds 10-29 (default 30-59). Each variant is a sub
 policy with one method replaced by the free policy's (or a setting changed), run as the
 constrained DMC + ``StickSlipCompensation(band, scale=0.5, pulse=...)`` (``BENCH_CONSTRAINTS``,
 0.5 V per sample: the slew-limited policy) and, for the rule both policies share (the crossing
-on purpose, and the precision check that may refuse it), the paper DMC too. docs/pulse.md keeps the tables (``docs/make_pulse.py``).
+on purpose), the paper DMC too. docs/pulse.md keeps the tables (``docs/make_pulse.py``).
 
     PYTHONPATH=$PWD python benchmarks/pulse_ablation.py                      # seeds 30-59
     PYTHONPATH=$PWD python benchmarks/pulse_ablation.py --first-seed 0 --seeds 10   # the tuning seeds
@@ -48,8 +48,7 @@ class NoStandIns(SlewLimitedPolicy):
 
 
 class NoPrecisionCheck(SlewLimitedPolicy):
-    def blocks_crossing(self, d, precision):
-        return False
+    blocks_crossing = FreePolicy.blocks_crossing
 
 
 class NoLoweredPreload(SlewLimitedPolicy):
@@ -107,7 +106,6 @@ SLEW_VARIANTS = {
 FREE_VARIANTS = {
     "all rules (kept)": PulsePositioner(),
     "no crossing on purpose": PulsePositioner(policy=NoCrossingFree),
-    "no precision check (cross_precision=0)": PulsePositioner(cross_precision=0.0),
 }
 
 

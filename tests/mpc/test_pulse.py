@@ -144,15 +144,7 @@ def test_jump_map_rules():
     m.learn(250.0, 0.1, 0.0, False)                                           # failed at 0.1 V
     assert policy(st).plan(m, 0.05, 250.0) == pytest.approx(0.1 + st.step_up)        # up by step_up
     m.learn(250.0, 0.12, 0.0, False)
-    # doubled per failure (a cold plan adds the wanted jump's excess over jump0 with the slope)
-    assert policy(st).plan(m, 0.2, 250.0) == pytest.approx(0.12 + 2 * st.step_up + (0.2 - st.jump0) / 3.0)
-    # ... but never past the excess whose jump, were the threshold at 0.12 V, lands farther
-    # past the setpoint than the piston is now: 0.12 + (2 d - jump0) / k, at least step_up
-    assert policy(st).plan(m, 0.05, 250.0) == pytest.approx(0.12 + st.step_up)
-    cap = 0.12 + (2 * 0.08 - st.jump0) / 3.0
-    assert policy(st).plan(m, 0.08, 250.0) == pytest.approx(cap + (0.08 - st.jump0) / 3.0)
-    slew = PulsePositioner(stop_rule=True)          # the stopping rule judges probes: not capped
-    assert policy(slew).plan(m, 0.05, 250.0) == pytest.approx(0.12 + 2 * st.step_up)
+    assert policy(st).plan(m, 0.05, 250.0) == pytest.approx(0.12 + 2 * st.step_up)   # doubled per failure
     m.learn(250.0, 0.2, 0.3, True)
     m.learn(250.0, 0.3, 0.6, True)
     assert policy(st).plan(m, 0.45, 250.0) == pytest.approx(0.25)                   # interpolated
@@ -432,26 +424,6 @@ def test_a_crossing_fires_only_when_the_error_exceeds_the_landing_precision_show
     off = crossing_state(cross_precision=0.0)
     off.misses = [0.06, 0.14, 0.10]
     assert off.wanted_jump(-0.059, 400.059) == (-1.0, pytest.approx(0.059 + 0.724))
-
-
-def test_without_a_tight_slew_limit_a_crossing_also_waits_for_the_landing_precision():
-    # the free policy (paper DMC, heavy bench, 400 mm): both sides know a jump of about 0.4-0.5
-    # mm there, and the piston rests 0.045 mm from the setpoint, below the upward jump: a
-    # crossing of two legs that each missed by about 0.07 mm cannot be expected to land closer
-    state = PulsePositioner().new_state(0.04)
-    assert isinstance(state.policy, FreePolicy) and not isinstance(state.policy, SlewLimitedPolicy)
-    state.maps[1.0].learn(400.0, 0.27, 0.466, True)
-    state.maps[-1.0].learn(400.0, 0.27, 0.43, True)
-    assert state.wanted_jump(0.045, 399.955) == (1.0, pytest.approx(0.045 + 0.43))   # nothing shown: cross
-    state.misses = [0.157, 0.073, 0.045]
-    assert state.precision == pytest.approx(0.073)
-    assert state.wanted_jump(0.045, 399.955) == (1.0, pytest.approx(0.045))         # 0.045 <= 0.7 x 0.073
-    assert state.wanted_jump(0.06, 399.94) == (1.0, pytest.approx(0.06 + 0.43))      # above it: cross
-    off = PulsePositioner(cross_precision=0.0).new_state(0.04)
-    off.maps[1.0].learn(400.0, 0.27, 0.466, True)
-    off.maps[-1.0].learn(400.0, 0.27, 0.43, True)
-    off.misses = [0.157, 0.073, 0.045]
-    assert off.wanted_jump(0.045, 399.955) == (1.0, pytest.approx(0.045 + 0.43))
 
 
 def test_the_precision_is_learnt_from_breakaways_planned_from_a_local_map():

@@ -4,9 +4,7 @@ command levels of preload and pulse, and when it stops.
 
 * :class:`FreePolicy`: without a tight slew limit the brake acts within two samples and the
   smallest jump is of the order of the tolerance; the stage aims every pulse at the setpoint
-  and stops only within the tolerance (or after ``max_pulses``). Its threshold search steps
-  no farther than a landing no worse than the error (:meth:`FreePolicy.search_probe`), and a
-  crossing on purpose waits for the landing precision shown (:meth:`FreePolicy.blocks_crossing`).
+  and stops only within the tolerance (or after ``max_pulses``).
 * :class:`SlewLimitedPolicy`: a tight slew limit (:meth:`PulsePositioner.tight
   <mpc.friction.pulse.settings.PulsePositioner.tight>`) keeps the brake from acting soon, so
   the smallest jump is several times the tolerance and an error below it can only be crossed,
@@ -76,7 +74,7 @@ class FreePolicy:
         """
         st = self.settings
         view = jm.local(y)
-        probe = self.search_probe(jm, view, d)
+        probe = jm.probe(view.lo, st.step_up)
         if not view.warm:
             a = max(st.threshold0, probe) + max(d - st.jump0, 0.0) / jm.k
         elif d <= view.smallest.jump:
@@ -84,31 +82,6 @@ class FreePolicy:
         else:
             a = self._interpolate(jm, view, d)
         return min(max(a, view.lo + ABOVE_FAILURE, -st.max_excess), st.max_excess)
-
-    def search_probe(self, jm: JumpMap, view: LocalView, d: float) -> float:
-        """The threshold search's next excess for a wanted jump ``d`` (V): the map's doubling
-        probe (:meth:`JumpMap.probe`), but at most the excess whose jump, were the threshold
-        right at the largest failure ``lo``, would land no farther past the setpoint than the
-        piston is now, ``lo + (2·d − jump0)/k``, and at least ``step_up`` above ``lo``.
-
-        Without a stopping rule nothing else judges a probe: a doubled step far past the
-        threshold ends in a slip several times the error, and the crossings back and forth it
-        starts are hunting (docs/pulse.md, "Held-out diagnosis").
-
-        Parameters
-        ----------
-        jm : JumpMap
-            The map of the pulse's direction.
-        view : LocalView
-            What it knows near the position.
-        d : float
-            Wanted jump (mm).
-        """
-        st = self.settings
-        probe = jm.probe(view.lo, st.step_up)
-        if math.isinf(view.lo):
-            return probe
-        return min(probe, view.lo + max((2.0 * d - st.jump0) / jm.k, st.step_up))
 
     def below_smallest(self, jm: JumpMap, view: LocalView, d: float, probe: float) -> float:
         """The excess for a jump ``d`` at most the smallest jump seen: down from it with the
@@ -207,10 +180,8 @@ class FreePolicy:
         return j_min, other
 
     def blocks_crossing(self, d: float, precision: float) -> bool:
-        """A crossing fires only when the error exceeds ``cross_precision`` times the landing
-        precision shown: two legs that each miss by about that cannot be expected closer (with
-        a tight slew limit or without: a ping-pong of crossings into the settle window is
-        hunting either way).
+        """Whether a crossing of the error ``d`` (mm) is refused given the landing precision
+        shown (mm): never here.
 
         Parameters
         ----------
@@ -219,7 +190,7 @@ class FreePolicy:
         precision : float
             :attr:`PulseState.precision` (mm).
         """
-        return d <= self.settings.cross_precision * precision
+        return False
 
     # --- command levels ----------------------------------------------------------------------
 

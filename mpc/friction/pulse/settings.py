@@ -71,7 +71,7 @@ class PulsePositioner:
         :data:`~mpc.friction.pulse.constants.SLEW_SLOPE0` in place of ``jump0`` and ``slope0``
         unless those were changed.
     cross_precision : float, optional
-        A crossing on purpose fires only when the error exceeds this
+        Under the stopping rule, a crossing on purpose fires only when the error exceeds this
         multiple of the landing precision the stage has shown (``>= 0``; 0 turns the check
         off). Default 0.7 (docs/pulse.md measures other values).
     policy : type or None, optional

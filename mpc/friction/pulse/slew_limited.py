@@ -27,23 +27,6 @@ class SlewLimitedPolicy(FreePolicy):
         The smaller magnitude of the slew limits (V per sample). Default none.
     """
 
-    def search_probe(self, jm: JumpMap, view: LocalView, d: float) -> float:
-        """The map's doubling probe (:meth:`JumpMap.probe`), not capped: the stopping rule
-        judges every probe by its expected landing already, and the cap measured with it let
-        the heavy bench's small jumps (several times the prior ``jump0``) start hunting
-        (docs/pulse.md).
-
-        Parameters
-        ----------
-        jm : JumpMap
-            The map.
-        view : LocalView
-            What it knows near the position.
-        d : float
-            Wanted jump (mm).
-        """
-        return jm.probe(view.lo, self.settings.step_up)
-
     def below_smallest(self, jm: JumpMap, view: LocalView, d: float, probe: float) -> float:
         """Inside a bracket of the threshold, interpolated between ``(lo, jump0)`` and the
         smallest breakaway instead of extrapolated down from it with the slope (the map is
@@ -117,6 +100,19 @@ class SlewLimitedPolicy(FreePolicy):
             The smallest jumps seen near ``y`` on this side and the other (mm; 0 for none).
         """
         return j_min or other, other
+
+    def blocks_crossing(self, d: float, precision: float) -> bool:
+        """A crossing fires only when the error exceeds ``cross_precision`` times the landing
+        precision shown: two legs that each miss by about that cannot be expected closer.
+
+        Parameters
+        ----------
+        d : float
+            ``|error|`` (mm).
+        precision : float
+            :attr:`PulseState.precision` (mm).
+        """
+        return d <= self.settings.cross_precision * precision
 
     def preload_level(self, jm: JumpMap, wb: float, a: float, start: float) -> float:
         """The preload moves down with a negative excess (the band narrower than estimated),

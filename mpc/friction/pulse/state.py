@@ -114,7 +114,7 @@ class PulseState:
         setpoint by the other side's smallest jump (at most ``capture/4``), from where that
         side's pulse lands (a crossing on purpose, instead of a ping-pong of pulses that cannot
         land). The policy supplies stand-ins for jumps not seen near ``y`` and may refuse the
-        crossing (:meth:`FreePolicy.blocks_crossing`).
+        crossing (:meth:`SlewLimitedPolicy.blocks_crossing`).
 
         Parameters
         ----------
