@@ -10,6 +10,7 @@ estimated (estimate_dead_band, same seed).
     PYTHONPATH=$PWD python benchmarks/precision.py --stalled      # the band with estimate_dead_band(unstick=False)
     PYTHONPATH=$PWD python benchmarks/precision.py --first-seed 10 --seeds 20   # held-out seeds 10-29
     PYTHONPATH=$PWD python benchmarks/precision.py --compensation   # which compensation meets the targets
+    PYTHONPATH=$PWD python benchmarks/precision.py --pulse-shapes   # the smallest jump per pulse shape
 
 ``--jump-map`` measures, open loop from rest, the displacement of one pulse of the pulse
 stage's shape (preload, one-sample pulse, one-sample brake, neutral) against the pulse's
@@ -221,6 +222,34 @@ def jump_map_table() -> Table:
     return Table(cols, rows)
 
 
+#: (preload, brake, preload samples) of the pulse shapes ``--pulse-shapes`` compares; the first
+#: is the stage's default.
+SHAPES = ((0.9, 0.7, 6), (0.95, 0.7, 6), (0.98, 0.7, 6), (0.9, 0.95, 6), (0.9, 0.7, 12))
+
+
+def pulse_shape_table() -> Table:
+    """The smallest jump of one pulse under the bench's slew limit for each of :data:`SHAPES`:
+    the first excess on a 2.5 mV grid that breaks away, and the jump it makes, per bench and
+    position (band from ``estimate_dead_band(seed=0)``)."""
+    rows = []
+    for bench_name, prm in BENCHES:
+        db = estimate_dead_band(PneumaticCylinder(prm), Ts=TS, seed=0)
+        for x0 in (150.0, 250.0, 400.0):
+            w = db.at(x0)[1]
+            for preload, brake, samples in SHAPES:
+                st = PulsePositioner(preload=preload, brake=brake, preload_samples=samples)
+                grid = np.arange(-0.2, 0.6, 0.0025)
+                jumps = np.array([pulse_jump(prm, x0, w, e, BENCH_CONSTRAINTS.du_max, st) for e in grid])
+                moved = np.flatnonzero(jumps > 0.002)
+                first = moved[0] if moved.size else None
+                rows.append((bench_name, x0, preload, brake, samples, grid[first] if moved.size else np.nan,
+                             jumps[first] if moved.size else np.nan))
+    f3 = number(".3f")
+    cols = [Column("bench"), Column("position mm", number(".0f")), Column("preload"), Column("brake"),
+            Column("preload samples"), Column("threshold excess V", number(".4f")), Column("smallest jump mm", f3)]
+    return Table(cols, rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
@@ -233,6 +262,8 @@ def main() -> None:
                     help="first identification seed (default 0; --first-seed 10 --seeds 20: the held-out seeds)")
     ap.add_argument("--compensation", action="store_true",
                     help="the compensations of issue 26 (which should be the default) instead")
+    ap.add_argument("--pulse-shapes", action="store_true",
+                    help="the smallest jump of one pulse under the slew limit for several pulse shapes instead")
     args = ap.parse_args()
     warnings.filterwarnings("ignore", category=OverrunWarning)     # timing is not what is measured here
     unstick, first = not args.stalled, args.first_seed
@@ -246,6 +277,11 @@ def main() -> None:
         print(f"{args.seeds} identification seeds ({seeds}), paper reference, worst plateau per run, "
               f"compensation configurations{note}")
         print(compensation_table(args.seeds, unstick, first).to_markdown())
+        return
+    if args.pulse_shapes:
+        print(f"one upward pulse from rest under the bench's slew limit ({BENCH_CONSTRAINTS.du_max} V per sample), "
+              "band from estimate_dead_band(seed=0), threshold on a 2.5 mV grid; the first shape is the default")
+        print(pulse_shape_table().to_markdown())
         return
     if args.jump_map:
         print("one pulse of the stage's shape (PulsePositioner defaults), upwards, from rest; band from "
