@@ -16,12 +16,15 @@ and twice. ``--write-docs`` puts the tables between the markers of ``docs/hil.md
 Run (quiet machine; about 3 min per controller on the real link):
 ``PYTHONPATH=. python benchmarks/bench_hil_link.py --write-docs`` (real link, copies 2) and
 ``PYTHONPATH=. python benchmarks/bench_hil_link.py --links virtual --copies 1 2 --write-docs``
-(deterministic, seconds; the NMPC builds first).
+(deterministic, seconds; the NMPC builds first). ``--offsets-ms 0 5`` compares the bench's
+actuation offsets (:mod:`link.udp.session`; each DMC's model knows its offset) and judges
+each run against the in-process loop without offset and with the same offset.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import tempfile
@@ -46,20 +49,28 @@ def _markers(links: list[str]) -> tuple[str, str]:
 
 
 def _controllers(names: list[str], folder: Path) -> dict:
+    """Name -> ``(offset) -> controller`` whose model knows the bench's actuation offset."""
     sr = identify_plant(PneumaticCylinder(CylinderParams(), x0=0.25), Ts=0.01, seed=0).step_response
     jit = compiler_missing() is None
     out = {}
+    libraries: dict[float, Path] = {}
+
+    def compiled(offset: float) -> CompiledController:
+        if offset not in libraries:
+            libraries[offset] = generate(make_controller("cdmc", sr, actuation_offset=offset),
+                                         folder / f"cdmc_{round(offset * 1e6)}us")
+        return CompiledController(libraries[offset])
+
     for name in names:
         if name == "cdmc":
-            out["constrained DMC"] = lambda: make_controller("cdmc", sr)
+            out["constrained DMC"] = lambda D: make_controller("cdmc", sr, actuation_offset=D)
         elif name == "compiled":
             if compiler_missing() is not None:
                 print(f"compiled: skipped ({compiler_missing()})", file=sys.stderr)
                 continue
-            so = generate(make_controller("cdmc", sr), folder / "cdmc")
-            out["compiled constrained DMC"] = lambda: CompiledController(so)
+            out["compiled constrained DMC"] = compiled
         elif name == "nmpc":
-            out["NMPC (EKF)"] = lambda: make_controller("nmpc", jit=jit)
+            out["NMPC (EKF)"] = lambda D: make_controller("nmpc", jit=jit, actuation_offset=D)
     return out
 
 
@@ -71,15 +82,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--copies", nargs="+", type=int, default=[2])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--duration", type=float, default=15.0)
+    ap.add_argument("--offsets-ms", nargs="+", type=float, default=[0.0],
+                    help="the bench's actuation offsets D (ms; 0: a command acts at its arrival)")
     ap.add_argument("--runs", action="store_true", help="also print every run")
     ap.add_argument("--write-docs", action="store_true", help=f"write the tables into {DOCS.name}")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench_hil_") as tmp:
         ctls = _controllers(args.controllers, Path(tmp))
         rows = link_cost(ctls, paper_reference(plateau=args.duration / 6), args.duration, seeds=args.seeds,
-                         links=args.links, copies=args.copies,
+                         links=args.links, copies=args.copies, offsets=[D / 1e3 for D in args.offsets_ms],
                          progress=lambda r: print(f"  {r.controller} {r.link} {r.faults} copies={r.copies} "
-                                                  f"seed={r.seed}: IAE x{r.iae_ratio:.3f}", file=sys.stderr))
+                                                  f"D={r.offset * 1e3:g} ms seed={r.seed}: IAE x{r.iae_ratio:.3f} "
+                                                  f"(same offset x{r.iae_ratio_same:.3f})", file=sys.stderr))
     summary = summary_table(rows).to_markdown()
     print(summary)
     every = runs_table(rows).to_markdown()
@@ -88,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.write_docs:
         cmd = " ".join(["PYTHONPATH=. python benchmarks/bench_hil_link.py", *(argv or sys.argv[1:])])
         begin, end = _markers(args.links)
-        block = f"{begin}\n`{cmd}`, {args.duration:g} s runs:\n\n{summary}\n\nEvery run:\n\n{every}\n{end}"
+        load = f", load average {os.getloadavg()[0]:.1f} at the end" if "udp" in args.links else ""
+        block = f"{begin}\n`{cmd}`, {args.duration:g} s runs{load}:\n\n{summary}\n\nEvery run:\n\n{every}\n{end}"
         text = DOCS.read_text(encoding="utf-8")
         pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
         if not pattern.search(text):

@@ -78,7 +78,7 @@ from ..errors import LinkTypeError, LinkValueError
 
 __all__ = ["MAGIC", "VERSION", "Kind", "Status", "Packet", "PacketError", "PacketCodec", "SequenceFilter",
            "DropCounters", "new_key", "session_key", "TS_RANGE", "MAX_SAMPLES", "check_link_period",
-           "check_link_samples", "DEFAULT_COPIES", "MAX_COPIES", "check_copies"]
+           "check_link_samples", "DEFAULT_COPIES", "MAX_COPIES", "check_copies", "MIN_SPLIT", "check_actuation_offset"]
 
 MAGIC = b"PMPC"
 VERSION = 2
@@ -98,6 +98,33 @@ TS_RANGE = (1e-3, 1.0)
 
 #: Most samples one run of either end logs (about 28 h at 10 ms; the logs grow with it).
 MAX_SAMPLES = 10_000_000
+
+
+#: The bench never advances its plant by less than this (s): a command arriving later than
+#: the sample's end minus ``MIN_SPLIT`` acts over its last ``MIN_SPLIT``.
+MIN_SPLIT = 1e-4
+
+
+def check_actuation_offset(offset: object, Ts: float, error: type = LinkValueError) -> float:
+    """Return the actuation offset as a float, 0 or in ``(MIN_SPLIT, Ts − MIN_SPLIT]``, or
+    raise ``error`` naming it.
+
+    Parameters
+    ----------
+    offset : object
+        The actuation offset ``D`` (s): a command answering measurement ``k`` acts at
+        ``k·Ts + D`` (:mod:`link.udp.session`).
+    Ts : float
+        Sampling period (s).
+    error : type, optional
+        The ``ValueError`` subclass to raise (the caller's package's). Default
+        :class:`~link.errors.LinkValueError`.
+    """
+    ok = not isinstance(offset, bool) and isinstance(offset, (int, float)) and math.isfinite(offset)
+    if not ok or not (float(offset) == 0.0 or MIN_SPLIT < float(offset) <= Ts - MIN_SPLIT):
+        raise error(f"actuation_offset must be 0 or a number of seconds in ({MIN_SPLIT:g}, Ts - {MIN_SPLIT:g} = "
+                    f"{Ts - MIN_SPLIT:g}], got {offset!r}")
+    return float(offset)
 
 
 def check_link_period(Ts: object, error: type = LinkValueError) -> float:

@@ -37,8 +37,8 @@ import time
 from typing import Any
 
 from ..errors import LinkTypeError, LinkValueError
-from .protocol import (DEFAULT_COPIES, MAX_SAMPLES, PacketCodec, check_copies, check_link_period, check_link_samples,
-                       new_key)
+from .protocol import (DEFAULT_COPIES, MAX_SAMPLES, PacketCodec, check_actuation_offset, check_copies,
+                       check_link_period, check_link_samples, new_key)
 from .session import BenchSession, ServerReport
 from .valve import CommandRule
 
@@ -90,13 +90,18 @@ class BenchServer:
     copies : int, optional
         Copies of every measurement sent, in [1, 8] (redundant sending,
         :mod:`link.udp.protocol`). Default 2.
+    actuation_offset : float, optional
+        The actuation offset ``D`` (s), in ``(0.1 ms, Ts − 0.1 ms]`` or 0: a command answering measurement
+        ``k`` that arrives by ``k·Ts + D`` acts at exactly ``k·Ts + D``
+        (:mod:`link.udp.session`); the controller's model must know it. Default 0: a
+        command acts at its arrival.
     """
 
     def __init__(self, plant: Any, Ts: float = 0.01, *, host: str = "127.0.0.1", port: int = 0,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
                  u_neutral: float = 5.0, watchdog: int | None = 10, du_max: float | None = None,
                  u_range: tuple[float, float] = (0.0, 10.0), insecure: bool = False,
-                 copies: int = DEFAULT_COPIES) -> None:
+                 copies: int = DEFAULT_COPIES, actuation_offset: float = 0.0) -> None:
         if not callable(getattr(plant, "step", None)):
             raise LinkTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
         self.Ts = check_link_period(Ts)
@@ -120,6 +125,7 @@ class BenchServer:
             logger.warning("bench server without authentication (insecure=True): the first local "
                            "HELLO owns the bench")
         self.copies = check_copies(copies)
+        self.actuation_offset = check_actuation_offset(actuation_offset, self.Ts)
         self.du_max = None if du_max is None else float(du_max)
         self.u_range = (lo, hi)
         self.plant = plant
@@ -159,7 +165,8 @@ class BenchServer:
         """A fresh :class:`~link.udp.session.BenchSession` with this server's settings (what
         :meth:`serve` runs; also to drive the protocol one call at a time)."""
         rule = CommandRule(self.u_neutral, self.du_max, self.u_range)
-        return BenchSession(self.plant, self.Ts, self._key, rule, self.watchdog, peer=self._configured_peer)
+        return BenchSession(self.plant, self.Ts, self._key, rule, self.watchdog, peer=self._configured_peer,
+                            offset=self.actuation_offset)
 
     # ------------------------------------------------------------------ running
     def serve(self, duration: float | None = None, max_samples: int | None = None) -> ServerReport:

@@ -16,6 +16,16 @@ peer's last one is dropped (``duplicate``: the last one again, a redundant copy;
 older, replays); a non-finite command that is
 not a safe stop is dropped (``value``) and never reaches the plant; which command the valve
 gets is :class:`link.udp.valve.CommandRule`'s decision. A ``BYE`` from the peer ends the run.
+
+When an applied command acts (:meth:`BenchSession.actuation_instant`): with no actuation
+offset (``offset = 0``), at its arrival (the plant is advanced to the arrival instant with the
+old command first). With an offset ``D > 0`` (logical execution time, as in time-triggered
+control): the command answering measurement ``k`` acts at exactly ``k·Ts + D`` when it
+arrives by then, whatever the link's latency, so the loop is deterministic and
+:func:`mpc.run_closed_loop` with ``actuation_offset = D`` reproduces it; a command that
+arrives after ``k·Ts + D`` (or answers an older measurement) is *late*: it acts at its
+arrival, as without an offset, and is counted (``late_actuations``). Holding it to the next
+sample instead would cost a whole sample; at its arrival it acts for most of the sample.
 """
 
 from __future__ import annotations
@@ -28,15 +38,15 @@ from typing import Any
 
 import numpy as np
 
-from .protocol import DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status
+from .protocol import (MIN_SPLIT, DropCounters, Kind, Packet, PacketCodec, PacketError, SequenceFilter, Status,
+                       check_actuation_offset)
 from .valve import CommandRule
 
 __all__ = ["BenchSession", "ServerReport"]
 
 logger = logging.getLogger(__name__)
 
-MIN_SPLIT = 1e-4  # s: the plant is never advanced by less than this (a command arriving later
-#                   than edge - MIN_SPLIT acts over the last MIN_SPLIT of its sample)
+
 
 
 @dataclass(frozen=True)
@@ -83,6 +93,11 @@ class ServerReport:
         For each watchdog trip, the index into ``u`` of the first sample it acted on.
     safe_at : tuple of int
         For each ``SAFE`` command applied, the index into ``u`` of the first sample it acted on.
+    actuation_offset : float
+        The actuation offset ``D`` of the run (s; 0: a command acts at its arrival).
+    late_actuations : int
+        With ``D > 0``: applied commands that arrived after their instant ``k·Ts + D`` (or
+        answered an older measurement) and acted at their arrival.
     """
 
     y: np.ndarray
@@ -102,6 +117,8 @@ class ServerReport:
     authenticated: bool = False
     watchdog_at: tuple[int, ...] = ()
     safe_at: tuple[int, ...] = ()
+    actuation_offset: float = 0.0
+    late_actuations: int = 0
 
     @property
     def samples(self) -> int:
@@ -128,6 +145,9 @@ class BenchSession:
         The only address allowed to drive the bench; default: whoever pairs first.
     nonce : int or None, optional
         The run's pairing challenge; default a fresh random 64-bit number.
+    offset : float, optional
+        The actuation offset ``D`` (s), in ``(0.1 ms, Ts − 0.1 ms]`` or 0 (module docstring). Default 0: a
+        command acts at its arrival.
 
     Attributes
     ----------
@@ -138,8 +158,10 @@ class BenchSession:
     """
 
     def __init__(self, plant: Any, Ts: float, key: bytes | None, rule: CommandRule, watchdog: int | None,
-                 peer: tuple[str, int] | None = None, nonce: int | None = None) -> None:
+                 peer: tuple[str, int] | None = None, nonce: int | None = None, offset: float = 0.0) -> None:
         self.plant, self.Ts, self.rule, self.watchdog = plant, float(Ts), rule, watchdog
+        self.offset = check_actuation_offset(offset, self.Ts)
+        self.late_actuations = 0
         self.master = PacketCodec(key)
         self.nonce = (secrets.randbits(64) | 1) if nonce is None else int(nonce)
         self.codec = self.master.for_session(self.nonce) if key is not None else self.master
@@ -152,7 +174,8 @@ class BenchSession:
         self.applied_at: list[int] = []
         self.ys: list[float] = []
         self.us: list[float] = []
-        self.sim_t = 0.0                    # plant time within the run (s)
+        self.k_start = 0                    # the sample the plant's time is in (the latest taken)
+        self.within = 0.0                   # plant time since that sample (s)
         self.since_cmd = 0
         self.trips: list[int] = []
         self.challenges = 0
@@ -180,8 +203,9 @@ class BenchSession:
         k : int
             The latest sample taken (measurement ``k`` was sent).
         now : float or None, optional
-            Arrival time within the run (s); a command takes effect at it. Default: the
-            plant's time (the start of the current sample).
+            Arrival time within the run (s); a command takes effect at it, or at its
+            actuation instant with an offset (:meth:`actuation_instant`). Default: the
+            plant's time.
         """
         if self.peer is not None and addr != self.peer:
             self.drops.add("foreign")
@@ -200,7 +224,7 @@ class BenchSession:
             if not safe and not math.isfinite(pkt.value):
                 self.drops.add("value")
                 return True
-            self._command(pkt, k, self.sim_t if now is None else now, safe)
+            self._command(pkt, k, now, safe)
         elif pkt.kind is not Kind.HELLO:
             self.drops.add("kind")
         return True
@@ -246,11 +270,40 @@ class BenchSession:
         self.challenges += 1
         return None
 
-    def _command(self, pkt: Packet, k: int, now: float, safe: bool) -> None:
-        """Offer the command to the rule; an applied one takes effect at its arrival (the
-        plant is advanced to then with the old command first)."""
-        edge = (k + 1) * self.Ts
-        t_arr = min(max(now, self.sim_t), edge - MIN_SPLIT)    # the rest of the sample holds it
+    @property
+    def sim_t(self) -> float:
+        """Plant time within the run (s)."""
+        return self.k_start * self.Ts + self.within
+
+    def actuation_instant(self, index: int, k: int, now: float | None, safe: bool = False) -> float:
+        """When, since the start of sample ``k``, a command applied now acts (s; module
+        docstring): ``D`` for one answering measurement ``k`` that arrived by ``k·Ts + D``,
+        else its arrival (late, counted when ``D > 0``). Never before the plant's time, never
+        later than ``MIN_SPLIT`` before the sample's end.
+
+        Parameters
+        ----------
+        index : int
+            The measurement the command answers.
+        k : int
+            The latest sample taken.
+        now : float or None
+            Arrival time within the run (s); None: the plant's time.
+        safe : bool, optional
+            A safe stop (acts at its arrival; never counted late). Default False.
+        """
+        arrival = self.within if now is None else now - self.k_start * self.Ts
+        at = arrival
+        if self.offset > 0.0 and not safe:
+            if index == k and arrival <= self.offset:
+                at = self.offset
+            else:
+                self.late_actuations += 1
+        return min(max(at, self.within), self.Ts - MIN_SPLIT)
+
+    def _command(self, pkt: Packet, k: int, now: float | None, safe: bool) -> None:
+        """Offer the command to the rule; an applied one takes effect at its actuation
+        instant (the plant is advanced to then with the old command first)."""
         u = self.rule.offer(pkt.value, pkt.aux, pkt.index, pkt.sequence, k, safe=safe)
         if u is None:
             return
@@ -259,9 +312,10 @@ class BenchSession:
         self.applied_at.append(k)
         if safe:
             self.safe_at.append(k)
-        if t_arr - self.sim_t > MIN_SPLIT:
-            self.plant.step(self.u, t_arr - self.sim_t)
-            self.sim_t = t_arr
+        at = self.actuation_instant(pkt.index, k, now, safe)
+        if at - self.within > MIN_SPLIT:
+            self.plant.step(self.u, at - self.within)
+            self.within = at
         self.u = u
 
     # ------------------------------------------------------------------ samples
@@ -274,8 +328,8 @@ class BenchSession:
         k : int
             Sample number, one more than the previous.
         """
-        y = float(self.plant.step(self.u, k * self.Ts - self.sim_t))
-        self.sim_t = k * self.Ts
+        y = float(self.plant.step(self.u, (k - self.k_start) * self.Ts - self.within))
+        self.k_start, self.within = k, 0.0
         self.ys.append(y)
         self.us.append(self.u)
         self.since_cmd += 1
@@ -315,4 +369,5 @@ class BenchSession:
                             slew_limited=slew_limited, late_applied=r.late_applied,
                             range_limited=r.range_limited, challenges=self.challenges,
                             authenticated=self.authenticated, watchdog_at=tuple(self.trips),
-                            safe_at=tuple(self.safe_at))
+                            safe_at=tuple(self.safe_at), actuation_offset=self.offset,
+                            late_actuations=self.late_actuations)

@@ -13,8 +13,11 @@ Time advances by events in order: the bench's samples at ``k·Ts`` and the datag
 arrivals (sent + the fault's delay + ``transport``). The controller computes in zero
 virtual time plus ``compute`` seconds per command (a fixed figure, not a measurement), so a
 command sent for sample ``k`` reaches the bench at ``k·Ts`` + (measurement delay) +
-``compute`` + ``transport`` + (command delay). With no faults and ``compute = transport =
-0`` each command acts from its sample's start, as in :func:`mpc.run_closed_loop`.
+``compute`` + ``transport`` + (command delay), and acts then, or at ``k·Ts + D`` with the
+bench's actuation offset ``D`` if it arrived by then. With no faults and ``compute =
+transport = 0`` each command acts from its sample's start, as in :func:`mpc.run_closed_loop`;
+with an offset ``D`` and every command on time, as in :func:`mpc.run_closed_loop` with
+``actuation_offset = D``.
 
 The session is insecure and paired from the start (the client's address is configured):
 authentication and pairing are the real link's, tested there; here the subject is what the
@@ -77,6 +80,9 @@ class VirtualLink:
         Copies of every datagram either end sends, in [1, :data:`~link.udp.protocol.MAX_COPIES`]
         (:mod:`link.udp.protocol`: redundant sending). Default
         :data:`~link.udp.protocol.DEFAULT_COPIES`.
+    actuation_offset : float, optional
+        The bench's actuation offset ``D`` (s), in ``(0.1 ms, Ts − 0.1 ms]`` or 0 (:mod:`link.udp.session`).
+        Default 0.
 
     Attributes
     ----------
@@ -90,7 +96,7 @@ class VirtualLink:
                  to_client: Faults | None = None, seed: int = 0, watchdog: int | None = 10,
                  du_max: float | None = None, u_neutral: float = 5.0,
                  u_range: tuple[float, float] = (0.0, 10.0), compute: float = 0.0, transport: float = 0.0,
-                 copies: int = DEFAULT_COPIES) -> None:
+                 copies: int = DEFAULT_COPIES, actuation_offset: float = 0.0) -> None:
         Ts = check_link_period(Ts)
         self.copies = check_copies(copies)
         for name, v, top in (("compute", compute, 1.0), ("transport", transport, Ts)):
@@ -99,7 +105,7 @@ class VirtualLink:
         self.Ts_ns = int(round(Ts * 1e9))
         self.compute_ns, self.transport_ns = int(round(compute * 1e9)), int(round(transport * 1e9))
         rule = CommandRule(u_neutral, du_max, u_range)
-        self.session = BenchSession(plant, Ts, None, rule, watchdog, peer=CLIENT)
+        self.session = BenchSession(plant, Ts, None, rule, watchdog, peer=CLIENT, offset=actuation_offset)
         codec = PacketCodec(None)
         rs, rc = (np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(2))
         self._faults = {_SERVER: _Direction(to_server or Faults(), rs, codec, rewrite=False),

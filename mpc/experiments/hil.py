@@ -29,7 +29,9 @@ from link.udp.server import BenchServer
 
 from .._validation import check_real
 from ..loop import presets
+from ..loop.actuation import check_offset
 from ..loop.closed_loop import Trajectory, run_closed_loop
+from ..step_response import delayed
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..errors import MPCValueError
 from ..report import ReportFolder, position_command_axes
@@ -38,13 +40,13 @@ from .comparison import ComparisonRow, _row
 from .hil_process import BenchProcess
 
 __all__ = ["CONTROLLERS", "MIN_SAMPLES", "check_hil_duration", "make_controller", "HILResult", "run_hil", "run_over_link",
-           "serve_bench", "write_report"]
+           "serve_bench", "write_report", "in_process_baselines"]
 
 CONTROLLERS = ("pd", "dmc", "cdmc", "nmpc")
 
 
 def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool = False,
-                    params: Any = None) -> Any:
+                    params: Any = None, actuation_offset: float = 0.0) -> Any:
     """A fresh controller of the project that works from the measured position.
 
     Parameters
@@ -62,9 +64,16 @@ def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool
         JIT-compile the NMPC. Default False.
     params : plant.CylinderParams, optional
         Bench parameters of the NMPC and EKF; default ``CylinderParams()``.
+    actuation_offset : float, optional
+        The bench's actuation offset ``D`` (s) the controller's model must know
+        (:mod:`mpc.loop.actuation`): the DMC family predicts with
+        :func:`mpc.step_response.delayed` of ``model``. Default 0. PD has no model; the NMPC
+        keeps its own (its first interval is not split here).
     """
     if not isinstance(name, str) or name not in CONTROLLERS:
         raise MPCValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    if actuation_offset and name in ("dmc", "cdmc") and model is not None:
+        model = delayed(model, check_offset(actuation_offset, model.Ts))
     # the DMC family's period is its model's (its one owner); PD's and the NMPC's are given
     return presets.make_controller(name, model, Ts=Ts if name in ("pd", "nmpc") else None, jit=jit, params=params)
 
@@ -88,6 +97,10 @@ class HILResult:
         Faults the proxy applied, per direction.
     constraints : Constraints
         Limits the violations are counted against.
+    baseline_offset : Trajectory or None
+        With an actuation offset ``D > 0``: the link's controller in process with the same
+        offset (:func:`mpc.run_closed_loop` ``actuation_offset = D``), what a deterministic
+        link reproduces; None otherwise.
     """
 
     remote: RemoteTrajectory
@@ -96,6 +109,7 @@ class HILResult:
     server: Any
     proxy: dict
     constraints: Constraints
+    baseline_offset: Trajectory | None = None
 
     def rows(self) -> list[ComparisonRow]:
         """Tracking and violation figures: in process, remote (controller's view), bench."""
@@ -336,7 +350,8 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
             to_server: Any = None, to_client: Any = None, seed: int = 0, key: bytes | None = None,
             max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
             cut_after: float | None = None, bench_du_max: float | None = None,
-            isolate: bool = True, insecure: bool = False, copies: int = DEFAULT_COPIES) -> HILResult:
+            isolate: bool = True, insecure: bool = False, copies: int = DEFAULT_COPIES,
+            actuation_offset: float = 0.0, baseline_factory: Callable[[], Any] | None = None) -> HILResult:
     """Serve a fresh bench behind the fault proxy, run the controller over the link, and
     add the bench's log (and, optionally, the in-process baseline).
 
@@ -378,11 +393,20 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
     copies : int, optional
         Copies of every datagram both ends send (redundant sending,
         :mod:`link.udp.protocol`). Default 2.
+    actuation_offset : float, optional
+        The bench's actuation offset ``D`` (s; :mod:`link.udp.session`). Default 0: a command
+        acts at its arrival. With ``D > 0`` the result also holds the in-process run with the
+        same offset (``baseline_offset``).
+    baseline_factory : callable or None, optional
+        ``() -> controller`` of the zero-offset in-process baseline (a model that knows no
+        offset); default ``controller_factory``.
     """
     duration = check_hil_duration(duration, Ts)
+    offset = check_offset(actuation_offset, check_link_period(Ts))
     key = _link_key(key, insecure)
     ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
-    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max, insecure=insecure, copies=copies)
+    server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max, insecure=insecure, copies=copies,
+                     actuation_offset=offset)
     proxy_kw = dict(to_server=to_server, to_client=to_client, seed=seed, key=key, cut_after=cut_after)
     bench = (_ProcessBench if isolate else _ThreadBench)(server_kw, proxy_kw, int(round(duration / Ts)) + 1000)
     try:
@@ -393,12 +417,37 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
             threading.Event().wait((watchdog + 5) * Ts)
     finally:
         report, counts = bench.stop()
-    base = None
-    if baseline:
-        base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
-                               Ts=Ts, duration=duration, label="in process")
+    base, same = in_process_baselines(controller_factory, baseline_factory, reference, duration, Ts, x0, offset,
+                                      baseline)
     return HILResult(remote=remote, bench=_bench_trajectory(remote, report), baseline=base,
-                     server=report, proxy=counts, constraints=BENCH_CONSTRAINTS)
+                     server=report, proxy=counts, constraints=BENCH_CONSTRAINTS, baseline_offset=same)
+
+
+def in_process_baselines(controller_factory: Callable[[], Any], baseline_factory: Callable[[], Any] | None,
+                         reference: Any, duration: float, Ts: float, x0: float, offset: float,
+                         baseline: bool = True) -> tuple[Trajectory | None, Trajectory | None]:
+    """The in-process runs a link run is judged against: ``baseline_factory``'s controller
+    (default ``controller_factory``) without offset, and with an offset ``D > 0`` the link's
+    controller with the same offset (None otherwise; both None without ``baseline``).
+
+    Parameters
+    ----------
+    controller_factory, baseline_factory : callable
+        ``() -> controller`` of the link run and of the zero-offset baseline (None: the first).
+    reference, duration, Ts, x0
+        As for :func:`run_hil`.
+    offset : float
+        The actuation offset (s).
+    baseline : bool, optional
+        Run them at all. Default True.
+    """
+    if not baseline:
+        return None, None
+    def run(factory: Callable[[], Any], D: float, label: str) -> Trajectory:
+        return run_closed_loop(factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference, Ts=Ts,
+                               duration=duration, label=label, actuation_offset=D)
+    base = run(baseline_factory or controller_factory, 0.0, "in process")
+    return base, (run(controller_factory, offset, "in process, same offset") if offset else None)
 
 
 class _ThreadBench:

@@ -8,11 +8,20 @@ deterministic) against the same controller with :func:`mpc.run_closed_loop`. Its
 are the bench's truth (measured position, the command the valve had) against the in-process
 run: the IAE ratio, the differences of the steady-state error and of the overshoot, the
 deadline misses (real link only), and the largest distance between the two trajectories.
+
+With an actuation offset ``D > 0`` (:mod:`link.udp.session`: a command acts at exactly
+``k·Ts + D``) each run is judged twice: against the in-process loop without offset (the
+controller with its plain model: what the link costs a user, the issue's comparison) and
+against the in-process loop with the same offset (the link's controller, whose model knows
+``D``: what the link's faults cost beyond the offset). Each controller is then a factory of
+the offset its model must know.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -22,11 +31,11 @@ from link.udp.proxy import Faults
 from link.udp.virtual import VirtualLink
 from plant import CylinderParams, PneumaticCylinder
 
-from ..loop.closed_loop import run_closed_loop
 from ..constraints import BENCH_CONSTRAINTS
 from ..loop.remote import run_link
 from ..report import Column, Table, number
-from .hil import HILResult, _bench_trajectory, check_hil_duration, run_hil
+from ..loop.actuation import check_offset
+from .hil import HILResult, _bench_trajectory, check_hil_duration, in_process_baselines, run_hil
 
 __all__ = ["STANDARD_FAULTS", "LinkCost", "run_virtual", "link_cost", "summary_table", "runs_table"]
 
@@ -38,7 +47,8 @@ STANDARD_FAULTS = (Faults(loss=0.1, jitter_ms=3.0), Faults(loss=0.1, jitter_ms=3
 def run_virtual(controller_factory: Callable[[], Any], reference: Any, duration: float, *, Ts: float = 0.01,
                 to_server: Faults | None = None, to_client: Faults | None = None, seed: int = 0,
                 copies: int = DEFAULT_COPIES, transport: float = 0.0, x0: float = 0.1,
-                baseline: bool = True) -> HILResult:
+                baseline: bool = True, actuation_offset: float = 0.0,
+                baseline_factory: Callable[[], Any] | None = None) -> HILResult:
     """:func:`~mpc.experiments.hil.run_hil` on the virtual link (deterministic, no clock).
 
     Parameters
@@ -63,18 +73,20 @@ def run_virtual(controller_factory: Callable[[], Any], reference: Any, duration:
         Initial position of both benches (m). Default 0.1.
     baseline : bool, optional
         Also run in process. Default True.
+    actuation_offset : float, optional
+        The bench's actuation offset (s). Default 0.
+    baseline_factory : callable or None, optional
+        As for :func:`~mpc.experiments.hil.run_hil`.
     """
     duration = check_hil_duration(duration, Ts)
     link = VirtualLink(PneumaticCylinder(CylinderParams(), x0=x0), Ts, to_server=to_server, to_client=to_client,
-                       seed=seed, copies=copies, transport=transport)
+                       seed=seed, copies=copies, transport=transport, actuation_offset=actuation_offset)
     remote = run_link(controller_factory(), link, reference, duration, Ts=Ts, label="virtual link")
     report = link.report()
-    base = None
-    if baseline:
-        base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
-                               Ts=Ts, duration=duration, label="in process")
+    base, same = in_process_baselines(controller_factory, baseline_factory, reference, duration, Ts, x0,
+                                      link.session.offset, baseline)
     return HILResult(remote=remote, bench=_bench_trajectory(remote, report), baseline=base, server=report,
-                     proxy={}, constraints=BENCH_CONSTRAINTS)
+                     proxy={}, constraints=BENCH_CONSTRAINTS, baseline_offset=same)
 
 
 @dataclass(frozen=True)
@@ -89,15 +101,23 @@ class LinkCost:
     copies, seed : int
         Redundant copies of every datagram; the fault seed.
     iae_ratio : float
-        IAE over the link (bench truth) / IAE in process.
+        IAE over the link (bench truth) / IAE in process without offset.
     sse_delta, overshoot_delta : float
-        Steady-state error and overshoot over the link minus in process (mm).
+        Steady-state error and overshoot over the link minus in process without offset (mm).
     deadline_miss_pct : float
         Deadline misses in % of the samples (NaN on the virtual link: no clock).
     max_distance : float
-        Largest ``|y_link − y_in_process|`` over the run (mm).
+        Largest ``|y_link − y_in_process|`` over the run (mm), without offset in process.
     latency_median : float
         Median latency, expected arrival to command sent (s; 0 on the virtual link).
+    offset : float, optional
+        The bench's actuation offset ``D`` (s). Default 0.
+    iae_ratio_same, sse_delta_same, overshoot_delta_same, max_distance_same : float, optional
+        The same figures against the in-process loop with the same offset (NaN without
+        offset).
+    late_pct : float, optional
+        Commands that acted after their instant ``k·Ts + D``, in % of the samples (NaN
+        without offset).
     """
 
     controller: str
@@ -111,6 +131,12 @@ class LinkCost:
     deadline_miss_pct: float
     max_distance: float
     latency_median: float
+    offset: float = 0.0
+    iae_ratio_same: float = np.nan
+    sse_delta_same: float = np.nan
+    overshoot_delta_same: float = np.nan
+    max_distance_same: float = np.nan
+    late_pct: float = np.nan
 
     @classmethod
     def of(cls, result: HILResult, controller: str, link: str, faults: str, copies: int, seed: int) -> "LinkCost":
@@ -119,31 +145,44 @@ class LinkCost:
         Parameters
         ----------
         result : HILResult
-            The run (with ``bench`` and ``baseline``).
+            The run (with ``bench`` and ``baseline``; ``baseline_offset`` with an offset).
         controller, link, faults : str
             Its labels (class docstring).
         copies, seed : int
             Its copies and fault seed.
         """
-        b, h = result.baseline.metrics(), result.bench.metrics()
-        n = min(result.bench.t.size, result.baseline.t.size)
-        dist = float(np.max(np.abs(np.asarray(result.bench.y[:n]) - np.asarray(result.baseline.y[:n]))))
         r = result.remote
         misses = np.nan if link == "virtual" else 100.0 * r.deadline_misses / max(r.t.size, 1)
-        return cls(controller, link, faults, copies, seed, h.iae / b.iae if b.iae > 0 else np.nan, h.sse - b.sse,
-                   h.overshoot - b.overshoot, misses, dist, float(np.median(r.latency)))
+        offset = float(getattr(result.server, "actuation_offset", 0.0) or 0.0)
+        same = (np.nan,) * 4 if result.baseline_offset is None else _against(result.bench, result.baseline_offset)
+        late = np.nan
+        if offset and result.server is not None:
+            late = 100.0 * result.server.late_actuations / max(r.t.size, 1)
+        iae, sse, over, dist = _against(result.bench, result.baseline)
+        return cls(controller, link, faults, copies, seed, iae, sse, over, misses, dist, float(np.median(r.latency)),
+                   offset, *same, late)
 
 
-def link_cost(controllers: dict[str, Callable[[], Any]], reference: Any, duration: float, *,
+def _against(link: Any, base: Any) -> tuple[float, float, float, float]:
+    """IAE ratio, ΔSSE, Δovershoot and the largest distance of ``link`` against ``base``."""
+    b, h = base.metrics(), link.metrics()
+    n = min(link.t.size, base.t.size)
+    dist = float(np.max(np.abs(np.asarray(link.y[:n]) - np.asarray(base.y[:n]))))
+    return h.iae / b.iae if b.iae > 0 else np.nan, h.sse - b.sse, h.overshoot - b.overshoot, dist
+
+
+def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, duration: float, *,
               seeds: Sequence[int] = (0, 1, 2, 3, 4), links: Sequence[str] = ("udp",),
               copies: Sequence[int] = (DEFAULT_COPIES,), faults: Sequence[str] = ("standard", "none"),
-              Ts: float = 0.01, progress: Callable[[LinkCost], None] | None = None) -> list[LinkCost]:
+              Ts: float = 0.01, offsets: Sequence[float] = (0.0,),
+              progress: Callable[[LinkCost], None] | None = None) -> list[LinkCost]:
     """Run every combination and return one :class:`LinkCost` each (module docstring).
 
     Parameters
     ----------
     controllers : dict
-        Name -> ``() -> controller``.
+        Name -> ``(offset) -> controller``: a fresh controller whose model knows the bench's
+        actuation offset (s; 0: none).
     reference : callable, float or array_like
         Setpoints (mm).
     duration : float
@@ -158,22 +197,25 @@ def link_cost(controllers: dict[str, Callable[[], Any]], reference: Any, duratio
         Fault sets. Default both.
     Ts : float, optional
         Sampling period (s). Default 0.01.
+    offsets : sequence of float, optional
+        The bench's actuation offsets to compare (s). Default ``(0.0,)``.
     progress : callable, optional
         Called with each finished row.
     """
+    for D in offsets:
+        check_offset(D, Ts)
     rows = []
     for name, factory in controllers.items():
         for link in links:
-            for c in copies:
-                for fault in faults:
-                    up, down = STANDARD_FAULTS if fault == "standard" else (None, None)
-                    for seed in (seeds if fault == "standard" else seeds[:1]):
-                        run = run_virtual if link == "virtual" else run_hil
-                        res = run(factory, reference, duration, Ts=Ts, to_server=up, to_client=down, seed=seed,
-                                  copies=c)
-                        rows.append(LinkCost.of(res, name, link, fault, c, seed))
-                        if progress is not None:
-                            progress(rows[-1])
+            for c, fault, D in itertools.product(copies, faults, offsets):
+                up, down = STANDARD_FAULTS if fault == "standard" else (None, None)
+                for seed in (seeds if fault == "standard" else seeds[:1]):
+                    run = run_virtual if link == "virtual" else run_hil
+                    res = run(partial(factory, D), reference, duration, Ts=Ts, to_server=up, to_client=down,
+                              seed=seed, copies=c, actuation_offset=D, baseline_factory=partial(factory, 0.0))
+                    rows.append(LinkCost.of(res, name, link, fault, c, seed))
+                    if progress is not None:
+                        progress(rows[-1])
     return rows
 
 
@@ -183,7 +225,8 @@ def _worst(values: np.ndarray, larger_is_worse: bool = True) -> float:
 
 
 def summary_table(rows: Sequence[LinkCost]) -> Table:
-    """Median and worst over the seeds of each (controller, link, faults, copies) group.
+    """Median and worst over the seeds of each (controller, link, faults, copies, offset)
+    group, against the in-process loop without offset and with the same offset.
 
     Parameters
     ----------
@@ -192,23 +235,35 @@ def summary_table(rows: Sequence[LinkCost]) -> Table:
     """
     groups: dict[tuple, list[LinkCost]] = {}
     for r in rows:
-        groups.setdefault((r.controller, r.link, r.faults, r.copies), []).append(r)
+        groups.setdefault((r.controller, r.link, r.faults, r.copies, r.offset), []).append(r)
     f2, f3 = number(".2f"), number(".3f")
-    cols = [Column("controller"), Column("link"), Column("faults"), Column("copies"), Column("seeds"),
+    cols = [Column("controller"), Column("link"), Column("faults"), Column("copies"),
+            Column("offset ms", f2, csv_header="offset_ms"), Column("seeds"),
             Column("IAE ratio median / worst", csv_header="iae_ratio"),
             Column("ΔSSE mm median / worst", csv_header="sse_delta"),
             Column("Δovershoot mm median / worst", csv_header="overshoot_delta"),
+            Column("same offset: IAE ratio", csv_header="iae_ratio_same"),
+            Column("same offset: ΔSSE mm", csv_header="sse_delta_same"),
+            Column("same offset: Δovershoot mm", csv_header="overshoot_delta_same"),
+            Column("late % worst", f2, csv_header="late_pct"),
             Column("deadline misses % worst", f2, csv_header="deadline_miss_pct"),
-            Column("max |y − y_in process| mm", f3, csv_header="max_distance"),
+            Column("max |y − y_in process| mm (same offset)", csv_header="max_distance"),
             Column("latency median ms", f2, csv_header="latency_median_ms")]
     body = []
-    for (ctl, link, faults, copies), g in groups.items():
+    for (ctl, link, faults, copies, offset), g in groups.items():
+        def col(attr: str) -> np.ndarray:
+            return np.array([getattr(r, attr) for r in g], dtype=float)
+
         def pair(attr: str) -> str:
-            v = np.array([getattr(r, attr) for r in g], dtype=float)
-            return f"{np.median(v):.2f} / {_worst(v):.2f}"
-        body.append((ctl, link, faults, copies, len(g), pair("iae_ratio"), pair("sse_delta"), pair("overshoot_delta"),
-                     _worst(np.array([r.deadline_miss_pct for r in g], dtype=float)),
-                     max(r.max_distance for r in g), 1e3 * float(np.median([r.latency_median for r in g]))))
+            v = col(attr)
+            return "n/a" if not np.isfinite(v).any() else f"{np.nanmedian(v):.2f} / {_worst(v):.2f}"
+        dist = f"{_worst(col('max_distance')):.3f}"
+        if np.isfinite(col("max_distance_same")).any():
+            dist += f" ({_worst(col('max_distance_same')):.3f})"
+        body.append((ctl, link, faults, copies, 1e3 * offset, len(g), pair("iae_ratio"), pair("sse_delta"),
+                     pair("overshoot_delta"), pair("iae_ratio_same"), pair("sse_delta_same"),
+                     pair("overshoot_delta_same"), _worst(col("late_pct")), _worst(col("deadline_miss_pct")), dist,
+                     1e3 * float(np.median(col("latency_median")))))
     return Table(cols, body)
 
 
@@ -221,10 +276,17 @@ def runs_table(rows: Sequence[LinkCost]) -> Table:
         The runs (:func:`link_cost`).
     """
     f2, f3 = number(".2f"), number(".3f")
-    cols = [Column("controller"), Column("link"), Column("faults"), Column("copies"), Column("seed"),
+    cols = [Column("controller"), Column("link"), Column("faults"), Column("copies"),
+            Column("offset ms", f2, csv_header="offset_ms"), Column("seed"),
             Column("IAE ratio", f3, csv_header="iae_ratio"), Column("ΔSSE mm", f3, csv_header="sse_delta"),
             Column("Δovershoot mm", f2, csv_header="overshoot_delta"),
+            Column("same offset: IAE ratio", f3, csv_header="iae_ratio_same"),
+            Column("same offset: ΔSSE mm", f3, csv_header="sse_delta_same"),
+            Column("same offset: Δovershoot mm", f2, csv_header="overshoot_delta_same"),
+            Column("late %", f2, csv_header="late_pct"),
             Column("deadline misses %", f2, csv_header="deadline_miss_pct"),
-            Column("max |Δy| mm", f3, csv_header="max_distance")]
-    return Table(cols, [(r.controller, r.link, r.faults, r.copies, r.seed, r.iae_ratio, r.sse_delta,
-                         r.overshoot_delta, r.deadline_miss_pct, r.max_distance) for r in rows])
+            Column("max |Δy| mm", f3, csv_header="max_distance"),
+            Column("max |Δy| mm, same offset", f3, csv_header="max_distance_same")]
+    return Table(cols, [(r.controller, r.link, r.faults, r.copies, 1e3 * r.offset, r.seed, r.iae_ratio, r.sse_delta,
+                         r.overshoot_delta, r.iae_ratio_same, r.sse_delta_same, r.overshoot_delta_same, r.late_pct,
+                         r.deadline_miss_pct, r.max_distance, r.max_distance_same) for r in rows])

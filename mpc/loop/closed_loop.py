@@ -43,6 +43,7 @@ import numpy as np
 
 from .._validation import LOOP_PERIOD_RANGE, MAX_SAMPLES, check_period, check_real, check_run_length
 from ..errors import MPCTypeError, MPCValueError
+from .actuation import check_offset, offset_stepper
 from .heap import frozen_heap
 from ..plausibility import PLAUSIBLE_RANGE_MM, Plausibility, plausibility_of
 from .guards import MeasurementGuard
@@ -336,6 +337,7 @@ def run_closed_loop(
     plausibility: Plausibility | None = None,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
+    actuation_offset: float = 0.0,
 ) -> Trajectory | MultiAxisTrajectory:
     """Run ``controller`` against ``plant`` on ``reference`` (order in the module docstring).
 
@@ -392,6 +394,11 @@ def run_closed_loop(
     sleep : callable, optional
         ``(seconds) -> None`` used to wait for a sample's start in a real-time run; default
         :func:`time.sleep`. Give it together with a simulated ``clock``.
+    actuation_offset : float, optional
+        Each command acts this long into its sample (s), 0 or in ``(0.1 ms, Ts − 0.1 ms]``: sample
+        ``k`` holds ``u_{k-1}`` for ``D`` and ``u_k`` for ``Ts - D``
+        (:mod:`mpc.loop.actuation`), as the UDP bench with the same offset applies it.
+        Single axis, a plant whose ``step(u, dt)`` takes the duration. Default 0.
 
     Several axes (the reference's ``ny`` or the controller's ``nu`` above 1) run in
     :func:`mpc.loop.multi_axis.run_axes` (vectors ``y`` and ``u``) and return a
@@ -419,6 +426,9 @@ def run_closed_loop(
     n = _resolve_duration(reference, duration, Ts)
     preview = bool(getattr(reference, "preview", False)) if preview is None else bool(preview)
     advance = plant_stepper(plant, Ts)
+    offset = check_offset(actuation_offset, Ts)
+    if offset and is_multi_axis(controller, reference):
+        raise MPCValueError("actuation_offset is single-axis only")
     if is_multi_axis(controller, reference):
         return run_axes(controller, advance, reference, Ts, n, preview=preview, u_init=u_init, y0=y0, label=label,
                         clock=clock, measure=plant_reader(plant))
@@ -427,6 +437,8 @@ def run_closed_loop(
     ref = _reference_sampler(reference, Ts)
     u_init = check_real("u_init", controller.u_prev if u_init is None else u_init)
     horizon = preview_horizon(controller) if preview else None
+    if offset:
+        advance = offset_stepper(plant, Ts, offset, u_init)
 
     t = np.arange(n) * Ts
     ys, us, ws, st = np.empty(n), np.empty(n), np.empty(n), np.empty(n)

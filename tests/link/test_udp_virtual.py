@@ -105,3 +105,38 @@ def test_a_controller_slower_than_ts_skips_to_the_newest_sample_and_the_bench_do
     assert tr.deadline_misses >= tr.link.skipped
     assert len(rep.applied) == steps.size and rep.drops.get("basis", 0) == 0     # late, from an unchanged basis
     assert rep.samples <= tr.link.first_index + 40 + 3
+
+
+OFFSET = 0.004
+
+
+def test_with_an_actuation_offset_the_link_is_the_in_process_loop_with_that_offset_exactly():
+    """Commands arrive 1-3 ms into their sample (transport and jitter both ways, nothing
+    lost): with the bench's offset D = 4 ms each acts at exactly k·Ts + D, so the run equals
+    ``run_closed_loop(actuation_offset=D)`` bit for bit, and the zero-offset run differs."""
+    jitter = Faults(jitter_ms=1.0)
+    tr, rep = _run(_cdmc, transport=0.0005, to_server=jitter, to_client=jitter, seed=3, actuation_offset=OFFSET)
+    same = run_closed_loop(_cdmc(), _bench(), _ref, Ts=TS, duration=1.2, actuation_offset=OFFSET)
+    plain = run_closed_loop(_cdmc(), _bench(), _ref, Ts=TS, duration=1.2)
+    assert np.array_equal(tr.y, same.y) and np.array_equal(tr.u, same.u)
+    k0 = tr.link.first_index
+    assert np.array_equal(rep.u[k0:], same.u[:119])
+    assert rep.late_actuations == 0 and rep.actuation_offset == OFFSET
+    assert np.max(np.abs(tr.y - plain.y)) > 0.5
+    jittered, _ = _run(_cdmc, transport=0.0005, to_server=jitter, to_client=jitter, seed=3)   # acting at arrival
+    assert not np.array_equal(jittered.y, same.y)
+
+
+def test_a_command_after_its_actuation_instant_is_late_counted_and_acts_at_arrival():
+    """Round trips of 0-6 ms against D = 4 ms: some commands are late (counted), the others
+    act at D; the valve still keeps the slew limit."""
+    jitter = Faults(jitter_ms=3.0)
+    tr, rep = _run(_cdmc, to_server=jitter, to_client=jitter, seed=1, copies=1, actuation_offset=OFFSET)
+    assert 0 < rep.late_actuations < len(rep.applied) / 2
+    assert np.all(np.abs(np.diff(rep.u)) <= BENCH_CONSTRAINTS.du_max + 1e-9)
+
+
+@pytest.mark.parametrize("bad", [-0.001, 0.01, 0.00005, float("nan"), True, "4 ms"])
+def test_a_bad_actuation_offset_is_refused_by_name(bad):
+    with pytest.raises(LinkValueError, match="actuation_offset"):
+        VirtualLink(_bench(), TS, actuation_offset=bad)

@@ -9,6 +9,7 @@ from dataclasses import astuple
 import numpy as np
 import pytest
 
+from mpc import StepResponse
 from mpc.errors import MPCValueError
 from mpc.experiments.hil import make_controller, run_hil, write_report
 from mpc.experiments.hil_cost import link_cost, runs_table, summary_table
@@ -17,6 +18,11 @@ from link.udp.proxy import Faults
 
 def _ref(t):
     return 100.0 if t < 0.2 else 150.0
+
+
+def _model():
+    i = np.arange(1, 61)
+    return StepResponse(np.cumsum(2.0 * (1.0 - 0.8 ** i)), Ts=0.01, integrating=True)
 
 
 def test_bench_log_is_aligned_with_what_the_controller_saw():
@@ -84,7 +90,7 @@ def test_controller_names_and_models_are_checked():
 
 
 def test_the_link_cost_of_a_clean_virtual_link_is_nothing_and_faults_are_figures_per_seed():
-    rows = link_cost({"pd": lambda: make_controller("pd")}, _ref, 1.5, seeds=(0, 1), links=("virtual",),
+    rows = link_cost({"pd": lambda D: make_controller("pd")}, _ref, 1.5, seeds=(0, 1), links=("virtual",),
                      copies=(1, 2))
     assert [(r.faults, r.copies, r.seed) for r in rows] == [("standard", 1, 0), ("standard", 1, 1), ("none", 1, 0),
                                                             ("standard", 2, 0), ("standard", 2, 1), ("none", 2, 0)]
@@ -92,9 +98,24 @@ def test_the_link_cost_of_a_clean_virtual_link_is_nothing_and_faults_are_figures
     assert all(r.iae_ratio == 1.0 and r.max_distance == 0.0 and r.sse_delta == 0.0 for r in clean)
     faulty = [r for r in rows if r.faults == "standard"]
     assert all(np.isnan(r.deadline_miss_pct) for r in rows) and any(r.max_distance > 0 for r in faulty)
-    again = link_cost({"pd": lambda: make_controller("pd")}, _ref, 1.5, seeds=(0, 1), links=("virtual",),
+    again = link_cost({"pd": lambda D: make_controller("pd")}, _ref, 1.5, seeds=(0, 1), links=("virtual",),
                       copies=(1, 2))
     np.testing.assert_equal([astuple(r) for r in again], [astuple(r) for r in rows])     # deterministic
     md = summary_table(rows).to_markdown()
-    assert md.count("\n") == 1 + 4 and "| pd | virtual | standard | 2 | 2 |" in md
+    assert md.count("\n") == 1 + 4 and "| pd | virtual | standard | 2 | 0.00 | 2 |" in md
     assert runs_table(rows).to_markdown().count("\n") == 1 + 6
+
+
+def test_with_an_actuation_offset_a_clean_virtual_link_costs_nothing_against_the_same_offset_in_process():
+    """The DMC's model knows the offset (delayed step response); the clean link with D = 4 ms
+    equals the in-process loop with D exactly, and is judged against the zero-offset one too."""
+    model = _model()
+    rows = link_cost({"cdmc": lambda D: make_controller("cdmc", model, actuation_offset=D)}, _ref, 1.5, seeds=(0,),
+                     links=("virtual",), faults=("none",), offsets=(0.0, 0.004))
+    zero, four = rows
+    assert (zero.offset, four.offset) == (0.0, 0.004) and np.isnan(zero.iae_ratio_same) and np.isnan(zero.late_pct)
+    assert four.iae_ratio_same == 1.0 and four.max_distance_same == 0.0 and four.late_pct == 0.0
+    assert four.max_distance > 0.1                  # the offset itself moves the trajectory
+    assert "| cdmc | virtual | none | 2 | 4.00 | 1 |" in summary_table(rows).to_markdown()
+    with pytest.raises(MPCValueError, match="actuation_offset"):
+        link_cost({"cdmc": lambda D: None}, _ref, 1.5, links=("virtual",), offsets=(0.02,))
