@@ -26,6 +26,24 @@ def test_demo_writes_the_report(tmp_path, capsys):
     assert "NaN commands sent: 0" in capsys.readouterr().out
 
 
+def test_demo_with_an_actuation_offset_compares_with_the_same_offset_in_process(tmp_path, capsys):
+    out = tmp_path / "offset"
+    assert main(["hil", "demo", "--controller", "pd", "--duration", "0.5", "--actuation-offset-ms", "5",
+                 "--out", str(out), "-q"]) == 0
+    with (out / "metrics.csv").open() as fh:
+        runs = [row[0] for row in csv.reader(fh)][1:]
+    assert runs[:2] == ["in process", "in process, same actuation offset"] and len(runs) == 4
+    text = capsys.readouterr().out
+    assert "actuation offset 5 ms:" in text and "degradation against in process, same offset" in text
+
+
+def test_an_actuation_offset_beyond_the_sample_is_refused_before_any_work(tmp_path, capsys):
+    out = tmp_path / "bad"
+    assert main(["hil", "demo", "--controller", "pd", "--duration", "0.5", "--actuation-offset-ms", "10",
+                 "--out", str(out), "-q"]) == 2
+    assert "actuation_offset must be 0 or" in capsys.readouterr().err and not out.exists()
+
+
 @pytest.fixture
 def config_home(tmp_path, monkeypatch):
     """The user's config folder (where the default key file lives), in a temporary folder."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from link.udp.proxy import DELAY_MS_MAX, Faults
 from link.udp.server import WATCHDOG_MAX
 
 from ..experiments.hil import check_hil_duration, run_hil, run_over_link, serve_bench
+from ..loop.actuation import check_offset
 from ..loop.remote import MAX_LOSSES_MAX
 from .common import PROG, out_dir, reference
 from .link_run import CONTROLLERS, controller_factory, finish
@@ -70,7 +72,8 @@ def _serve(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be at most {MAX_SAMPLES * args.Ts:g} s at --Ts {args.Ts:g}")
     key = _hil_key(args, create=True)
     rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=key, watchdog=args.watchdog,
-                      du_max=args.bench_slew, on_ready=ready, insecure=key is None)
+                      du_max=args.bench_slew, on_ready=ready, insecure=key is None,
+                      actuation_offset=args.actuation_offset_ms / 1e3)
     print(f"served {rep.samples} samples, ended by {rep.ended_by}; peer {rep.peer}; drops {rep.drops}; "
           f"watchdog trips {rep.watchdog_trips}; late wake-ups {rep.late_wakeups}")
     return 0
@@ -79,30 +82,33 @@ def _serve(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     check_hil_duration(args.duration, args.Ts)          # before the identification
+    check_offset(args.actuation_offset_ms / 1e3, args.Ts)
     out_dir(args.out)                                   # a folder that cannot be written: before the run
     key = _hil_key(args)
-    factory = controller_factory(args)
+    factory, offset = controller_factory(args), args.actuation_offset_ms / 1e3
     up, down = _hil_faults(args)
-    res = run_over_link(factory, ("127.0.0.1", args.port), reference(args.duration), args.duration, Ts=args.Ts,
-                        to_server=up, to_client=down, seed=args.fault_seed, key=key,
+    res = run_over_link(partial(factory, offset), ("127.0.0.1", args.port), reference(args.duration), args.duration,
+                        Ts=args.Ts, to_server=up, to_client=down, seed=args.fault_seed, key=key,
                         max_losses=args.max_losses, baseline=not args.no_baseline, cut_after=args.cut_after,
-                        insecure=key is None)
+                        insecure=key is None, actuation_offset=offset, baseline_factory=factory)
     return finish(res, args, f"Hardware in the loop: {args.controller} over UDP to port {args.port}", t0)
 
 
 def _demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     check_hil_duration(args.duration, args.Ts)          # before the identification
+    check_offset(args.actuation_offset_ms / 1e3, args.Ts)
     out_dir(args.out)                                   # a folder that cannot be written: before the run
     key, insecure = _demo_key(args)
-    factory = controller_factory(args)
+    factory, offset = controller_factory(args), args.actuation_offset_ms / 1e3
     up, down = _hil_faults(args)
     if not args.quiet:
         print(f"bench server, fault proxy and {args.controller} on 127.0.0.1 for {args.duration:g} s "
               "(real time), then the same controller in process ...", file=sys.stderr)
-    res = run_hil(factory, reference(args.duration), args.duration, Ts=args.Ts, to_server=up, to_client=down,
-                  seed=args.fault_seed, key=key, max_losses=args.max_losses, insecure=insecure,
-                  baseline=not args.no_baseline, cut_after=args.cut_after, bench_du_max=args.bench_slew)
+    res = run_hil(partial(factory, offset), reference(args.duration), args.duration, Ts=args.Ts, to_server=up,
+                  to_client=down, seed=args.fault_seed, key=key, max_losses=args.max_losses, insecure=insecure,
+                  baseline=not args.no_baseline, cut_after=args.cut_after, bench_du_max=args.bench_slew,
+                  actuation_offset=offset, baseline_factory=factory)
     return finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
 
 
@@ -136,6 +142,14 @@ def _client_options(p: argparse.ArgumentParser, demo: bool) -> None:
                    help="cut the link this many seconds into the run (shows the safe stop; default: never)")
     p.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
                    help="compile the NMPC with CasADi's JIT (default: when gcc is found)")
+    _offset_option(p, "the bench's actuation offset the controller's model knows; give `hil serve` the same"
+                   if not demo else "the bench's actuation offset, known to the controller's model")
+
+
+def _offset_option(p: argparse.ArgumentParser, text: str) -> None:
+    p.add_argument("--actuation-offset-ms", type=nonneg_float, default=0.0, metavar="MS",
+                   help=f"{text}: a command answering measurement k acts at k*Ts + D when it arrives by then "
+                        "(docs/hil.md; default: 0, a command acts at its arrival)")
 
 
 def add_parser(sub: Any) -> None:
@@ -162,6 +176,7 @@ def add_parser(sub: Any) -> None:
                        help="no authentication (CRC32 only): the first local HELLO owns the bench")
     serve.add_argument("--bench-slew", type=positive_float, default=None, metavar="VOLTS",
                        help="slew limit of the valve driver per sample (default: none)")
+    _offset_option(serve, "actuation offset D of the bench; give `hil run` the same")
     serve.set_defaults(func=_serve)
     run = hsub.add_parser("run", help="run a controller against a served bench, through the fault proxy",
                           description="Connect to a bench served on 127.0.0.1:PORT through a local fault "

@@ -18,8 +18,10 @@ __all__ = ["CONTROLLERS", "controller_factory", "finish"]
 CONTROLLERS = ("pd", "dmc", "cdmc", "nmpc")
 
 
-def controller_factory(args: argparse.Namespace) -> Callable[[], Any]:
-    """``() -> controller`` of ``--controller``; dmc/cdmc identify the bench first (``--seed``).
+def controller_factory(args: argparse.Namespace) -> Callable[..., Any]:
+    """``(offset=0.0) -> controller`` of ``--controller`` whose model knows the bench's
+    actuation offset (s; :func:`mpc.experiments.hil.make_controller`); dmc/cdmc identify the
+    bench first (``--seed``).
 
     Parameters
     ----------
@@ -31,7 +33,7 @@ def controller_factory(args: argparse.Namespace) -> Callable[[], Any]:
         with Progress(identification_steps(), "identification", args.quiet) as prog:
             model = identify_bench(args.seed, args.Ts, progress=prog).step_response
     jit = use_jit(args.jit) if args.controller == "nmpc" else False
-    return lambda: make_controller(args.controller, model, Ts=args.Ts, jit=jit)
+    return lambda offset=0.0: make_controller(args.controller, model, Ts=args.Ts, jit=jit, actuation_offset=offset)
 
 
 def finish(result: Any, args: argparse.Namespace, title: str, t0: float) -> int:

@@ -115,6 +115,8 @@ class HILResult:
         """Tracking and violation figures: in process, remote (controller's view), bench."""
         c = self.constraints
         out = [] if self.baseline is None else [_row("in process", self.baseline, c, 0)]
+        if self.baseline_offset is not None:
+            out.append(_row("in process, same actuation offset", self.baseline_offset, c, 0))
         out.append(_row("remote (controller's view)", self.remote, c, 0))
         if self.bench is not None:
             out.append(_row("remote (bench: measured y, applied u)", self.bench, c, 0))
@@ -154,12 +156,16 @@ class HILResult:
             lines.append(f"- server: {s.samples} samples, drops {s.drops}, late wake-ups {s.late_wakeups}, "
                          f"watchdog trips {s.watchdog_trips}, commands slew-limited {s.slew_limited}, "
                          f"late commands applied {s.late_applied}, ended by {s.ended_by}")
-        if self.baseline is not None:
-            b, h = self.baseline.metrics(), (self.bench or self.remote).metrics()
-            view = "bench truth" if self.bench is not None else "controller's view"
-            ratio = f"x{h.iae / b.iae:.2f}" if b.iae > 0 else "no ratio: the in-process IAE is 0"
-            lines.append(f"- degradation against in process ({view}): IAE {h.iae:.1f} vs {b.iae:.1f} mm·s "
-                         f"({ratio}), SSE {h.sse:.2f} vs {b.sse:.2f} mm")
+            if s.actuation_offset:
+                lines.append(f"- actuation offset {s.actuation_offset * 1e3:g} ms: {s.late_actuations} commands "
+                             "arrived after their instant and acted at their arrival")
+        for label, base in (("in process", self.baseline), ("in process, same offset", self.baseline_offset)):
+            if base is not None:
+                b, h = base.metrics(), (self.bench or self.remote).metrics()
+                view = "bench truth" if self.bench is not None else "controller's view"
+                ratio = f"x{h.iae / b.iae:.2f}" if b.iae > 0 else "no ratio: the in-process IAE is 0"
+                lines.append(f"- degradation against {label} ({view}): IAE {h.iae:.1f} vs {b.iae:.1f} mm·s "
+                             f"({ratio}), SSE {h.sse:.2f} vs {b.sse:.2f} mm")
         return lines
 
     def _moves_beyond_limit(self) -> int:
@@ -296,7 +302,8 @@ def _link_key(key: bytes | None, insecure: bool) -> bytes | None:
 def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int], reference: Any,
                   duration: float, *, Ts: float = 0.01, to_server: Any = None, to_client: Any = None,
                   seed: int = 0, key: bytes | None = None, max_losses: int = 10, x0: float = 0.1,
-                  baseline: bool = True, cut_after: float | None = None, insecure: bool = False) -> HILResult:
+                  baseline: bool = True, cut_after: float | None = None, insecure: bool = False,
+                  actuation_offset: float = 0.0, baseline_factory: Callable[[], Any] | None = None) -> HILResult:
     """Relay through a fault proxy to a running server, run the controller remotely, then
     (optionally) in process.
 
@@ -328,9 +335,15 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
         Cut the link this many seconds into the run (None: never). Default None.
     insecure : bool, optional
         The bench runs without authentication. Default False.
+    actuation_offset : float, optional
+        The served bench's actuation offset (s), which the controller's model knows: the
+        in-process runs use it (:func:`in_process_baselines`). Default 0.
+    baseline_factory : callable or None, optional
+        As for :func:`run_hil`.
     """
 
     duration = check_hil_duration(duration, Ts)
+    offset = check_offset(actuation_offset, check_link_period(Ts))
     ctl = controller_factory()
     proxy = FaultProxy(server, to_server, to_client, seed=seed, key=key, cut_after=cut_after).start()
     try:
@@ -338,12 +351,10 @@ def run_over_link(controller_factory: Callable[[], Any], server: tuple[str, int]
                             max_losses=max_losses, label="remote", insecure=insecure)
     finally:
         proxy.stop()
-    base = None
-    if baseline:
-        base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,
-                               Ts=Ts, duration=duration, label="in process")
+    base, same = in_process_baselines(controller_factory, baseline_factory, reference, duration, Ts, x0, offset,
+                                      baseline)
     return HILResult(remote=remote, bench=None, baseline=base, server=None, proxy=proxy.counts,
-                     constraints=BENCH_CONSTRAINTS)
+                     constraints=BENCH_CONSTRAINTS, baseline_offset=same)
 
 
 def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: float, *, Ts: float = 0.01,
@@ -490,7 +501,8 @@ class _ProcessBench:
 
 def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, key: bytes | None = None,
                 x0: float = 0.1, watchdog: int = 10, host: str = "127.0.0.1", du_max: float | None = None,
-                on_ready: Callable[[tuple[str, int]], None] | None = None, insecure: bool = False) -> Any:
+                on_ready: Callable[[tuple[str, int]], None] | None = None, insecure: bool = False,
+                actuation_offset: float = 0.0) -> Any:
     """Serve a fresh default bench until ``duration`` or the peer's ``BYE`` (blocking).
 
     Parameters
@@ -515,6 +527,8 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
         Called with the bound address before serving.
     insecure : bool, optional
         Serve without authentication. Default False.
+    actuation_offset : float, optional
+        The bench's actuation offset (s; :class:`~link.udp.server.BenchServer`). Default 0.
 
     Returns
     -------
@@ -524,7 +538,7 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
         raise MPCValueError("key is required (the client needs it: link.udp.key); insecure=True serves "
                             "without authentication")
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
-                      watchdog=watchdog, du_max=du_max, insecure=insecure)
+                      watchdog=watchdog, du_max=du_max, insecure=insecure, actuation_offset=actuation_offset)
     try:
         if on_ready is not None:
             on_ready(srv.address)

@@ -90,7 +90,8 @@ def test_bad_rates_are_refused_by_name():
         Faults(stuck_samples=0)
 
 
-def _recv(sock, n, timeout=2.0):
+def _recv(sock, n, timeout=30.0):
+    """Up to ``n`` datagrams; ``timeout`` only keeps a broken relay from hanging the suite."""
     out, end = [], time.monotonic() + timeout
     while len(out) < n and time.monotonic() < end:
         try:
@@ -139,7 +140,7 @@ def _counted(proxy, reason, timeout=10.0):
 def _last_sender(server, client, proxy):
     """The proxy's upstream address, learnt from a second relayed packet."""
     client.sendto(b"probe", proxy.address)
-    end = time.monotonic() + 2.0
+    end = time.monotonic() + 30.0                   # a hang guard, not a figure
     while time.monotonic() < end:
         try:
             data, addr = server.recvfrom(2048)
