@@ -118,6 +118,9 @@ class LinkCost:
     late_pct : float, optional
         Commands that acted after their instant ``k·Ts + D``, in % of the samples (NaN
         without offset).
+    safe_stop : bool, optional
+        The client stopped the run early (``max_losses`` bad samples in a row): its figures
+        cover a shorter run and do not compare. Default False.
     """
 
     controller: str
@@ -137,6 +140,7 @@ class LinkCost:
     overshoot_delta_same: float = np.nan
     max_distance_same: float = np.nan
     late_pct: float = np.nan
+    safe_stop: bool = False
 
     @classmethod
     def of(cls, result: HILResult, controller: str, link: str, faults: str, copies: int, seed: int) -> "LinkCost":
@@ -160,7 +164,7 @@ class LinkCost:
             late = 100.0 * result.server.late_actuations / max(r.t.size, 1)
         iae, sse, over, dist = _against(result.bench, result.baseline)
         return cls(controller, link, faults, copies, seed, iae, sse, over, misses, dist, float(np.median(r.latency)),
-                   offset, *same, late)
+                   offset, *same, late, bool(r.link.safe_stop))
 
 
 def _against(link: Any, base: Any) -> tuple[float, float, float, float]:
@@ -247,6 +251,7 @@ def summary_table(rows: Sequence[LinkCost]) -> Table:
             Column("same offset: Δovershoot mm", csv_header="overshoot_delta_same"),
             Column("late % worst", f2, csv_header="late_pct"),
             Column("deadline misses % worst", f2, csv_header="deadline_miss_pct"),
+            Column("safe stops", csv_header="safe_stops"),
             Column("max |y − y_in process| mm (same offset)", csv_header="max_distance"),
             Column("latency median ms", f2, csv_header="latency_median_ms")]
     body = []
@@ -262,7 +267,8 @@ def summary_table(rows: Sequence[LinkCost]) -> Table:
             dist += f" ({_worst(col('max_distance_same')):.3f})"
         body.append((ctl, link, faults, copies, 1e3 * offset, len(g), pair("iae_ratio"), pair("sse_delta"),
                      pair("overshoot_delta"), pair("iae_ratio_same"), pair("sse_delta_same"),
-                     pair("overshoot_delta_same"), _worst(col("late_pct")), _worst(col("deadline_miss_pct")), dist,
+                     pair("overshoot_delta_same"), _worst(col("late_pct")), _worst(col("deadline_miss_pct")),
+                     sum(r.safe_stop for r in g), dist,
                      1e3 * float(np.median(col("latency_median")))))
     return Table(cols, body)
 
@@ -285,8 +291,10 @@ def runs_table(rows: Sequence[LinkCost]) -> Table:
             Column("same offset: Δovershoot mm", f2, csv_header="overshoot_delta_same"),
             Column("late %", f2, csv_header="late_pct"),
             Column("deadline misses %", f2, csv_header="deadline_miss_pct"),
+            Column("safe stop", csv_header="safe_stop"),
             Column("max |Δy| mm", f3, csv_header="max_distance"),
             Column("max |Δy| mm, same offset", f3, csv_header="max_distance_same")]
     return Table(cols, [(r.controller, r.link, r.faults, r.copies, 1e3 * r.offset, r.seed, r.iae_ratio, r.sse_delta,
                          r.overshoot_delta, r.iae_ratio_same, r.sse_delta_same, r.overshoot_delta_same, r.late_pct,
-                         r.deadline_miss_pct, r.max_distance, r.max_distance_same) for r in rows])
+                         r.deadline_miss_pct, "yes" if r.safe_stop else "no", r.max_distance, r.max_distance_same)
+                        for r in rows])
