@@ -41,10 +41,12 @@ from plant import CylinderParams, PneumaticCylinder
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "hil.md"
 
 
-def _markers(links: list[str]) -> tuple[str, str]:
-    """The block of ``docs/hil.md`` a run over ``links`` fills (one per set of links)."""
-    name = "+".join(links)
-    return (f"<!-- link-cost {name}: begin (benchmarks/bench_hil_link.py --links {' '.join(links)} --write-docs) -->",
+def _markers(links: list[str], block: str | None = None) -> tuple[str, str]:
+    """The block of ``docs/hil.md`` a run over ``links`` fills (one per set of links, or the
+    one named ``block``)."""
+    name = block or "+".join(links)
+    how = f"--links {' '.join(links)}" + (f" --block {block}" if block else "")
+    return (f"<!-- link-cost {name}: begin (benchmarks/bench_hil_link.py {how} --write-docs) -->",
             f"<!-- link-cost {name}: end -->")
 
 
@@ -84,6 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=15.0)
     ap.add_argument("--offsets-ms", nargs="+", type=float, default=[0.0],
                     help="the bench's actuation offsets D (ms; 0: a command acts at its arrival)")
+    ap.add_argument("--faults", nargs="+", default=["standard", "none"], choices=["standard", "none"])
+    ap.add_argument("--compute-ms", type=float, default=0.0,
+                    help="virtual link: the controller's computing time per command in virtual time (ms)")
+    ap.add_argument("--block", default=None, help="the docs block to fill (default: the links' own)")
     ap.add_argument("--runs", action="store_true", help="also print every run")
     ap.add_argument("--write-docs", action="store_true", help=f"write the tables into {DOCS.name}")
     args = ap.parse_args(argv)
@@ -91,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         ctls = _controllers(args.controllers, Path(tmp))
         rows = link_cost(ctls, paper_reference(plateau=args.duration / 6), args.duration, seeds=args.seeds,
                          links=args.links, copies=args.copies, offsets=[D / 1e3 for D in args.offsets_ms],
+                         faults=args.faults, compute=args.compute_ms / 1e3,
                          progress=lambda r: print(f"  {r.controller} {r.link} {r.faults} copies={r.copies} "
                                                   f"D={r.offset * 1e3:g} ms seed={r.seed}: IAE x{r.iae_ratio:.3f} "
                                                   f"(same offset x{r.iae_ratio_same:.3f})", file=sys.stderr))
@@ -101,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n" + every)
     if args.write_docs:
         cmd = " ".join(["PYTHONPATH=. python benchmarks/bench_hil_link.py", *(argv or sys.argv[1:])])
-        begin, end = _markers(args.links)
+        begin, end = _markers(args.links, args.block)
         load = f", load average {os.getloadavg()[0]:.1f} at the end" if "udp" in args.links else ""
         block = f"{begin}\n`{cmd}`, {args.duration:g} s runs{load}:\n\n{summary}\n\nEvery run:\n\n{every}\n{end}"
         text = DOCS.read_text(encoding="utf-8")

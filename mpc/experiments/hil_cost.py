@@ -48,7 +48,7 @@ def run_virtual(controller_factory: Callable[[], Any], reference: Any, duration:
                 to_server: Faults | None = None, to_client: Faults | None = None, seed: int = 0,
                 copies: int = DEFAULT_COPIES, transport: float = 0.0, x0: float = 0.1,
                 baseline: bool = True, actuation_offset: float = 0.0,
-                baseline_factory: Callable[[], Any] | None = None) -> HILResult:
+                baseline_factory: Callable[[], Any] | None = None, compute: float = 0.0) -> HILResult:
     """:func:`~mpc.experiments.hil.run_hil` on the virtual link (deterministic, no clock).
 
     Parameters
@@ -77,10 +77,14 @@ def run_virtual(controller_factory: Callable[[], Any], reference: Any, duration:
         The bench's actuation offset (s). Default 0.
     baseline_factory : callable or None, optional
         As for :func:`~mpc.experiments.hil.run_hil`.
+    compute : float, optional
+        The controller's computing time per command in virtual time (s;
+        :class:`~link.udp.virtual.VirtualLink`). Default 0.
     """
     duration = check_hil_duration(duration, Ts)
     link = VirtualLink(PneumaticCylinder(CylinderParams(), x0=x0), Ts, to_server=to_server, to_client=to_client,
-                       seed=seed, copies=copies, transport=transport, actuation_offset=actuation_offset)
+                       seed=seed, copies=copies, transport=transport, actuation_offset=actuation_offset,
+                       compute=compute)
     remote = run_link(controller_factory(), link, reference, duration, Ts=Ts, label="virtual link")
     report = link.report()
     base, same = in_process_baselines(controller_factory, baseline_factory, reference, duration, Ts, x0,
@@ -178,7 +182,7 @@ def _against(link: Any, base: Any) -> tuple[float, float, float, float]:
 def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, duration: float, *,
               seeds: Sequence[int] = (0, 1, 2, 3, 4), links: Sequence[str] = ("udp",),
               copies: Sequence[int] = (DEFAULT_COPIES,), faults: Sequence[str] = ("standard", "none"),
-              Ts: float = 0.01, offsets: Sequence[float] = (0.0,),
+              Ts: float = 0.01, offsets: Sequence[float] = (0.0,), compute: float = 0.0,
               progress: Callable[[LinkCost], None] | None = None) -> list[LinkCost]:
     """Run every combination and return one :class:`LinkCost` each (module docstring).
 
@@ -203,6 +207,8 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
         Sampling period (s). Default 0.01.
     offsets : sequence of float, optional
         The bench's actuation offsets to compare (s). Default ``(0.0,)``.
+    compute : float, optional
+        Virtual link only: the controller's computing time per command (s). Default 0.
     progress : callable, optional
         Called with each finished row.
     """
@@ -214,7 +220,7 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
             for c, fault, D in itertools.product(copies, faults, offsets):
                 up, down = STANDARD_FAULTS if fault == "standard" else (None, None)
                 for seed in (seeds if fault == "standard" else seeds[:1]):
-                    run = run_virtual if link == "virtual" else run_hil
+                    run = partial(run_virtual, compute=compute) if link == "virtual" else run_hil
                     res = run(partial(factory, D), reference, duration, Ts=Ts, to_server=up, to_client=down,
                               seed=seed, copies=c, actuation_offset=D, baseline_factory=partial(factory, 0.0))
                     rows.append(LinkCost.of(res, name, link, fault, c, seed))

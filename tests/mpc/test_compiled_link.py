@@ -11,10 +11,11 @@ import pytest
 from link.udp.proxy import FaultProxy, Faults
 from link.udp.server import BenchServer
 from link.udp.virtual import VirtualLink
-from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, MPCValueError, StepResponse
+from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, MPCValueError, StepResponse, run_closed_loop
 from mpc.codegen import CompiledController, generate
 from mpc.codegen.build import compiler_missing
 from mpc.protocol import Controller
+from mpc.step_response import delayed
 from mpc.loop.remote import run_link, run_remote
 from plant import CylinderParams, PneumaticCylinder
 
@@ -150,3 +151,20 @@ def test_over_the_virtual_link_the_echo_reaches_it_as_it_reaches_the_python_cont
     tr = run_link(ctl, link, _ref, 1.5, Ts=TS)
     assert tr.link.echo_corrections == ctl.told >= 5
     assert ctl.gap <= (1e-9 if kind == "DMC" else 1e-3)
+
+
+def test_generated_from_the_delayed_model_it_runs_the_offset_link_as_in_process_with_the_offset(tmp_path):
+    """The compiled constrained DMC built from the delayed step response (D = 5 ms): over the
+    virtual link with jittered packets, each command on time, the run equals the in-process
+    loop with the same offset, bit for bit."""
+    D = 0.005
+    py = ConstrainedDMC(delayed(_model(), D), p=20, m=5, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0)
+    lib = generate(py, tmp_path / "delayed")
+    jitter = Faults(jitter_ms=1.5)
+    link = VirtualLink(PneumaticCylinder(CylinderParams(), x0=0.1), TS, to_server=jitter, to_client=jitter, seed=1,
+                       actuation_offset=D)
+    tr = run_link(CompiledController(lib), link, _ref, 1.0, Ts=TS)
+    assert link.report().late_actuations == 0
+    same = run_closed_loop(CompiledController(lib), PneumaticCylinder(CylinderParams(), x0=0.1), _ref, Ts=TS,
+                           duration=1.0, actuation_offset=D)
+    assert np.array_equal(tr.y, same.y) and np.array_equal(tr.u, same.u)
