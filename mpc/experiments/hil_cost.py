@@ -19,7 +19,9 @@ the offset its model must know.
 
 from __future__ import annotations
 
+import inspect
 import itertools
+import warnings
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, Callable, Sequence
@@ -34,6 +36,7 @@ from plant import CylinderParams, PneumaticCylinder
 from ..constraints import BENCH_CONSTRAINTS
 from ..loop.remote import run_link
 from ..report import Column, Table, number
+from ..errors import MPCValueError
 from ..loop.actuation import check_offset
 from .hil import HILResult, _bench_trajectory, check_hil_duration, in_process_baselines, run_hil
 
@@ -215,7 +218,8 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
     for D in offsets:
         check_offset(D, Ts)
     rows = []
-    for name, factory in controllers.items():
+    for name, given in controllers.items():
+        factory = _offset_factory(name, given, offsets)
         for link in links:
             for c, fault, D in itertools.product(copies, faults, offsets):
                 up, down = STANDARD_FAULTS if fault == "standard" else (None, None)
@@ -227,6 +231,22 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
                     if progress is not None:
                         progress(rows[-1])
     return rows
+
+
+def _offset_factory(name: str, factory: Callable[..., Any], offsets: Sequence[float]) -> Callable[[float], Any]:
+    """``factory`` as a factory of the offset; a factory without arguments (the earlier form of
+    :func:`link_cost`'s ``controllers``) still serves zero offsets, with a ``DeprecationWarning``."""
+    try:
+        takes_offset = len(inspect.signature(factory).parameters) >= 1
+    except (TypeError, ValueError):
+        takes_offset = True
+    if takes_offset:
+        return factory
+    if any(offsets):
+        raise MPCValueError(f"controllers[{name!r}] takes no offset: with actuation offsets give (offset) -> controller")
+    warnings.warn("link_cost's controllers take the actuation offset: (offset) -> controller; a factory without "
+                  "arguments is deprecated", DeprecationWarning, stacklevel=3)
+    return lambda _offset: factory()
 
 
 def _worst(values: np.ndarray, larger_is_worse: bool = True) -> float:

@@ -119,3 +119,12 @@ def test_with_an_actuation_offset_a_clean_virtual_link_costs_nothing_against_the
     assert "| cdmc | virtual | none | 2 | 4.00 | 1 |" in summary_table(rows).to_markdown()
     with pytest.raises(MPCValueError, match="actuation_offset"):
         link_cost({"cdmc": lambda D: None}, _ref, 1.5, links=("virtual",), offsets=(0.02,))
+
+
+def test_a_controller_factory_without_the_offset_still_serves_zero_offsets_with_a_deprecation_warning():
+    with pytest.warns(DeprecationWarning, match="actuation offset"):
+        rows = link_cost({"pd": lambda: make_controller("pd")}, _ref, 1.5, seeds=(0,), links=("virtual",),
+                         faults=("none",))
+    assert rows[0].iae_ratio == 1.0
+    with pytest.raises(MPCValueError, match="takes no offset"):
+        link_cost({"pd": lambda: make_controller("pd")}, _ref, 1.5, links=("virtual",), offsets=(0.0, 0.004))
