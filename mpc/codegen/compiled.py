@@ -20,7 +20,8 @@ from .build import build
 
 __all__ = ["CompiledController", "PATHS"]
 
-PATHS = {0: "none", 1: "closed_form", 2: "unconstrained", 3: "qp", 4: "brake", 5: "eq21_projected", 6: "relaxed"}
+PATHS = {0: "none", 1: "closed_form", 2: "unconstrained", 3: "qp", 4: "brake", 5: "eq21_projected", 6: "relaxed",
+         7: "exact_fallback"}
 """``pmpc_last_path()`` codes (``PMPC_PATH_*`` of ``pmpc.h``) -> the Python chain's path names."""
 
 _OK = 0
@@ -69,6 +70,11 @@ class CompiledController:
         None for a DMC).
     qp_max_iter : int or None
         Its budget (OSQP's iterations per QP, resp. active-set steps per control step).
+    exact_max_iter : int or None
+        With ``"osqp"``: the budget of the exact second solver (the dual active-set method,
+        active-set steps per control step) that solves a QP again when OSQP's answer is
+        refused (path ``"exact_fallback"``); a step's :attr:`last_iterations` then adds its
+        steps to OSQP's iterations. None otherwise.
 
     Raises
     ------
@@ -95,6 +101,7 @@ class CompiledController:
         self.Ts: float = float(meta["Ts"])
         self.qp_solver: str | None = meta.get("qp_solver")
         self.qp_max_iter: int | None = meta.get("qp_max_iter")
+        self.exact_max_iter: int | None = meta.get("exact_max_iter")
         self._lib = _load_private_copy(so)
         self._u = ctypes.c_double(0.0)
         self._step_value = self._lib.pmpc_step_value   # bound once: the per-step call is this alone
@@ -104,7 +111,7 @@ class CompiledController:
     def path_counts(self) -> Counter[str]:
         """Steps since construction or :meth:`reset` by the way their plan was found
         (:data:`PATHS` names: ``"closed_form"``, ``"unconstrained"``, ``"qp"``, ``"brake"``,
-        ``"eq21_projected"``), counted by the C code."""
+        ``"eq21_projected"``, ``"relaxed"``, ``"exact_fallback"``), counted by the C code."""
         counts = {name: int(self._lib.pmpc_path_count(code)) for code, name in PATHS.items() if code}
         return Counter({k: v for k, v in counts.items() if v})
 

@@ -19,12 +19,11 @@ from ..loop.closed_loop import run_closed_loop
 
 __all__ = ["PYTHON_ONLY_PATHS", "Comparison", "Recording", "compare", "record_loop", "replay"]
 
-PYTHON_ONLY_PATHS = frozenset({"min_violation", "exact_fallback"})
-"""Paths of :mod:`mpc.qp.chain` that need a solver the C code does not have: the chain's
-exact second solver (DAQP, ``exact_fallback``, where OSQP's answer was refused) and the
-phase-1 plan of the minimum-violation LP, applied when neither QP solver solves the
-relaxation. (C widens the stroke rows without an LP where that is provable, ``relaxed``:
-those steps are compared.)"""
+PYTHON_ONLY_PATHS = frozenset({"min_violation"})
+"""Paths of :mod:`mpc.qp.chain` that need a solver the C code does not have: the phase-1 plan
+of the minimum-violation LP, applied when neither QP solver solves the relaxation. (C widens
+the stroke rows without an LP where that is provable, ``relaxed``, and has an exact second
+solver of its own, ``exact_fallback``: those steps are compared.)"""
 
 
 @dataclass(frozen=True)

@@ -78,7 +78,7 @@ C_KKT_TOL = 1e-7
 
 
 def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int | None = None,
-             qp_solver: str = "osqp") -> Path:
+             qp_solver: str = "osqp", exact_max_iter: int | None = None) -> Path:
     """Write the C code of ``controller`` (its settings as constructed) into ``folder``.
 
     Parameters
@@ -99,6 +99,11 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
     qp_solver : {"osqp", "dual_active_set"}, optional
         The C QP backend (:data:`QP_SOLVERS`, module docstring); the controller's ``solver``
         must be the one it is generated from (``"osqp"``, resp. ``"daqp"``).
+    exact_max_iter : int or None, optional
+        With ``"osqp"``: the budget of the exact second solver (the dual active-set method,
+        active-set steps per control step, ``>= 1``) that solves the QP again when OSQP's
+        answer is refused, as Python's chain asks DAQP (default as ``max_iter`` of
+        ``dual_active_set``). Not allowed with ``"dual_active_set"`` (it has no second solver).
 
     Returns
     -------
@@ -120,6 +125,11 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         max_iter = check_positive_int("max_iter", max_iter)
     if not isinstance(qp_solver, str) or qp_solver not in QP_SOLVERS:
         raise MPCValueError(f"qp_solver must be one of {', '.join(map(repr, QP_SOLVERS))}, got {qp_solver!r}")
+    if exact_max_iter is not None:
+        exact_max_iter = check_positive_int("exact_max_iter", exact_max_iter)
+        if qp_solver != "osqp":
+            raise MPCValueError(f"exact_max_iter is the budget of the osqp backend's exact second solver; "
+                                f"qp_solver={qp_solver!r} has none, got exact_max_iter={exact_max_iter}")
     if isinstance(controller, CompensatedController):
         raise MPCValueError("controller has a stick-slip compensation (a CompensatedController), which the C step "
                             "does not implement; generate the controller it wraps")
@@ -141,17 +151,17 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
         data += qdata
         if qp_solver == "osqp":
             max_iter = int(controller.backend.settings["max_iter"]) if max_iter is None else max_iter
-            sources += list(QP_SOURCES) + _osqp_codegen(controller, folder / "osqp", max_iter)
+            sources += list(QP_SOURCES + DUAL_SOURCES) + _osqp_codegen(controller, folder / "osqp", max_iter)
             defines["PMPC_OSQP_RHO"] = float(controller.backend.settings.get("rho", OSQP_DEFAULT_RHO))
+            defines["PMPC_AS_MAX_ITER"] = (_active_set_budget(controller) if exact_max_iter is None
+                                           else exact_max_iter)   # the exact second solver's
             includes += ["-Iosqp", "-Iosqp/inc/public", "-Iosqp/inc/private"]
         else:
-            if max_iter is None:
-                max_iter = max(C_AS_MIN_STEPS, C_AS_STEPS_PER_ROW * controller.qp.structure.n_rows)
+            max_iter = _active_set_budget(controller) if max_iter is None else max_iter
             defines["PMPC_AS_MAX_ITER"] = max_iter
             sources += list(QP_SOURCES + DUAL_SOURCES)
             shutil.rmtree(folder / "osqp", ignore_errors=True)
-    qp_names = (QP_SOURCES + (DUAL_SOURCES if qp_solver == "dual_active_set" else ())
-                if isinstance(controller, ConstrainedDMC) else ())
+    qp_names = QP_SOURCES + DUAL_SOURCES if isinstance(controller, ConstrainedDMC) else ()
     for stale in DUAL_SOURCES:
         (folder / stale).unlink(missing_ok=True)
     names = COMMON_SOURCES + qp_names
@@ -169,7 +179,8 @@ def generate(controller: DMC | ConstrainedDMC, folder: str | Path, max_iter: int
                                      .replace("@INCLUDES@", " ".join(includes)))
     meta = _metadata(controller)
     if isinstance(controller, ConstrainedDMC):
-        meta.update(qp_solver=qp_solver, qp_max_iter=max_iter)
+        meta.update(qp_solver=qp_solver, qp_max_iter=max_iter,
+                    exact_max_iter=defines["PMPC_AS_MAX_ITER"] if qp_solver == "osqp" else None)
     (folder / "pmpc.json").write_text(json.dumps(meta, indent=2))
     readme = src.joinpath("README.md.in").read_text()
     (folder / "README.md").write_text(readme.format(**{"qp_max_iter": "-", "qp_solver": "-", **meta},
@@ -243,14 +254,20 @@ def _qp_constants(ctl: ConstrainedDMC, qp_solver: str) -> tuple[dict[str, Any], 
             + c_array("pmpc_Pinv", Pinv, "PMPC_M * PMPC_M") + c_array("pmpc_A", A, "PMPC_NR * PMPC_M")
             + c_array("pmpc_l0", zero.l, "PMPC_NR") + c_array("pmpc_h0", zero.u, "PMPC_NR")
             + c_int_array("pmpc_stroke_step", ctl.qp.stroke_steps, "PMPC_NSTROKE_ALLOC"))
-    if qp_solver == "dual_active_set":
-        AP = A @ Pinv
-        dup = _identical_row_pairs(A)
-        defines.update({"PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)), "PMPC_KKT_TOL": C_KKT_TOL,
-                        "PMPC_ROUNDS": C_POLISH_ROUNDS})
-        data += (c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")
-                 + c_int_array("pmpc_dup", dup.ravel(), "PMPC_NDUP_ALLOC * 2"))
+    # the dual active-set method: the backend of "dual_active_set", the exact second solver of "osqp"
+    AP = A @ Pinv
+    dup = _identical_row_pairs(A)
+    defines.update({"PMPC_NDUP": len(dup), "PMPC_NDUP_ALLOC": max(1, len(dup)), "PMPC_KKT_TOL": C_KKT_TOL,
+                    "PMPC_ROUNDS": C_POLISH_ROUNDS})
+    data += (c_array("pmpc_AP", AP, "PMPC_NR * PMPC_M") + c_array("pmpc_S", AP @ A.T, "PMPC_NR * PMPC_NR")
+             + c_int_array("pmpc_dup", dup.ravel(), "PMPC_NDUP_ALLOC * 2"))
     return defines, data
+
+
+def _active_set_budget(ctl: ConstrainedDMC) -> int:
+    """The dual active-set method's default budget per control step: :data:`C_AS_STEPS_PER_ROW`
+    per QP row, at least :data:`C_AS_MIN_STEPS`."""
+    return max(C_AS_MIN_STEPS, C_AS_STEPS_PER_ROW * ctl.qp.structure.n_rows)
 
 
 def _identical_row_pairs(A: np.ndarray) -> np.ndarray:

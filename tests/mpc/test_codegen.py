@@ -13,13 +13,15 @@ import pytest
 
 from mpc import ClippedDMC, ConstrainedDMC, Constraints, DMC, MPCTypeError, MPCValueError, StepResponse
 from identification import DeadBand, SpeedMargins
-from mpc import StickSlipCompensation
+from mpc import StickSlipCompensation, make_controller, run_closed_loop
 from mpc.codegen import CompiledController, build, generate
 from mpc.codegen.build import compiler_missing
 from mpc.codegen.equivalence import PYTHON_ONLY_PATHS, compare, record_loop, replay
 from mpc.experiments.solver_benchmark import (BENCHMARK_CONSTRAINTS, BENCHMARK_REFERENCE, LINEAR_MODEL,
                                               _LinearPlant)
-from mpc.loop.reference import StepReference
+from mpc.loop.reference import StepReference, paper_reference
+from plant import CylinderParams, PneumaticCylinder
+from mpc.qp.chain import projected_plan
 
 pytestmark = pytest.mark.skipif(compiler_missing() is not None,
                                 reason=f"the generated C needs the system compiler: {compiler_missing()}")
@@ -74,13 +76,18 @@ _follow.y = []   # the positions of the last followed loop
 
 def _check_followed(cc, c, u_c, p_c, u_py, brake, iters, tol=1e-3):
     """What the compiled step promises on any loop: every command within the hard limits,
-    OSQP within its budget; an accepted QP plan within ``tol`` [V] of the Python plan on the
-    same state; a refused one replaced by the Python chain's braking plan (stroke limits)."""
+    the backend within its budget (and the exact second solver within its own where OSQP's
+    answer was refused); an accepted QP plan, or the exact second solver's, within ``tol``
+    [V] of the Python plan on the same state; a refused one replaced by the Python chain's
+    braking plan (stroke limits)."""
     du = np.diff(np.r_[cc.u0, u_c])
     assert np.all((u_c >= c.u_min) & (u_c <= c.u_max)) and np.all((du >= c.du_min - 1e-12) & (du <= c.du_max + 1e-12))
-    assert iters.max() <= cc.qp_max_iter
     p_c = np.array(p_c)
-    qp = np.isin(p_c, ("qp", "relaxed", "unconstrained"))
+    second = p_c == "exact_fallback"
+    assert cc.exact_max_iter is not None or not second.any()
+    assert np.all(iters[~second] <= cc.qp_max_iter)
+    assert np.all(iters[second] <= cc.qp_max_iter + (cc.exact_max_iter or 0))
+    qp = np.isin(p_c, ("qp", "relaxed", "unconstrained", "exact_fallback"))
     assert np.max(np.abs(u_c[qp] - u_py[qp])) <= tol
     br = p_c == "brake"
     assert np.array_equal(u_c[br], brake[br])
@@ -149,14 +156,38 @@ def test_preview_setpoints_and_a_stable_model_match_python(tmp_path):
     assert p_c.count("qp") >= 100 and br.sum() <= 0.1 * len(p_c)
 
 
+def test_a_refused_osqp_answer_is_solved_again_exactly_as_pythons_chain_does(tmp_path):
+    """OSQP starved (2 ADMM iterations): where the C step's OSQP answer is refused, its exact
+    second solver (the dual active-set method) gives the plan DAQP, Python's second solver,
+    gives for the same QP on the same state, within 1e-6 V; none of them brakes."""
+    model = LINEAR_MODEL.step_response(100, TS)
+    c = BENCHMARK_CONSTRAINTS
+    py = ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0, solver_settings={"max_iter": 2})
+    cc = CompiledController(generate(ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0), tmp_path / "e", max_iter=2))
+    plant, second, y = _LinearPlant(LINEAR_MODEL, Y0), 0, Y0
+    for k in range(300):
+        w = float(REF(k * TS))
+        problem = py.qp.problem(py._predict_free(y), py._setpoint_vector(w), py.u_prev)
+        u_c = cc.step(y, w)
+        assert cc.last_path != "brake"
+        if cc.last_path == "exact_fallback":
+            second += 1
+            exact = py.chain.second.solve(problem)
+            assert abs(u_c - (py.u_prev + c.clip_move(float(exact.du[0]), py.u_prev))) <= 1e-6
+        py._commit(y, u_c - py.u_prev)      # keep the Python state on the compiled command
+        y = plant.step(u_c, TS)
+    assert second >= 5
+
+
 def test_fallback_plans_equal_the_python_chains_last_link(tmp_path):
-    """OSQP starved (2 ADMM iterations): where the C step falls back, its move is the Python
-    chain's braking plan (stroke limits) resp. eq 21 projected (none), on the same state."""
+    """OSQP and the exact second solver starved (2 ADMM iterations, 1 active-set step): where
+    the C step falls back, its move is the Python chain's braking plan (stroke limits) resp.
+    eq 21 projected (none), on the same state."""
     model = LINEAR_MODEL.step_response(100, TS)
     for i, c in enumerate((BENCHMARK_CONSTRAINTS, Constraints(u_min=0.0, u_max=10.0, du_max=0.5))):
         py = ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0, solver_settings={"max_iter": 2})
         cc = CompiledController(generate(ConstrainedDMC(model, 20, 20, 80.0, c, u0=5.0), tmp_path / f"f{i}",
-                                         max_iter=2))
+                                         max_iter=2, exact_max_iter=1))
         plant, fallbacks, y = _LinearPlant(LINEAR_MODEL, Y0), 0, Y0
         for k in range(500):
             w = float(REF(k * TS))
@@ -168,7 +199,6 @@ def test_fallback_plans_equal_the_python_chains_last_link(tmp_path):
                 if c.has_y_limits:
                     plan = py.chain._brake(problem, py.u_prev)
                 else:
-                    from mpc.qp.chain import projected_plan
                     plan = projected_plan(py.qp.unconstrained_plan(problem), py.u_prev, c)
                 assert abs(u_c - (py.u_prev + c.clip_move(plan[0], py.u_prev))) <= 1e-9
             py._commit(y, u_c - py.u_prev)      # keep the Python state on the compiled command
@@ -273,16 +303,20 @@ def test_compiled_qp_runs_osqps_generated_code_within_its_budget_on_pythons_path
     rec = record_loop(make(), plant(), REF, TS)
     u, paths, iters = _replay_work(cc, rec)
     record_property("max_osqp_iterations", int(iters.max()))
-    assert cc.qp_max_iter == make().backend.settings["max_iter"] and iters.max() <= cc.qp_max_iter
     qp = np.array([p == "qp" for p in paths])
     unc = np.array([p == "unconstrained" for p in paths])
+    second = np.array([p == "exact_fallback" for p in paths])
+    assert cc.qp_max_iter == make().backend.settings["max_iter"] and iters[~second].max() <= cc.qp_max_iter
+    assert np.all(iters[second] <= cc.qp_max_iter + cc.exact_max_iter)
     assert qp.sum() >= 50 and np.all(iters[qp] >= 1) and np.all(iters[unc] == 0)
-    # C's chain has no second solver and no LP: where Python needed one, C's plan is its own
-    # (the QP answered, or the relaxation provable without an LP) or the braking plan
+    # C's chain has no LP, and its OSQP has no polish: where Python needed its second solver,
+    # C's plan is its own (OSQP's answer, its exact second solver's, or the relaxation provable
+    # without an LP) or the braking plan; where Python's polished OSQP answer (of the hard or
+    # the relaxed QP) was accepted, C's embedded one may be refused and solved again exactly
     same = np.array([c_path == py_path for py_path, c_path in zip(rec.path, paths)])
     for py_path, c_path in zip(rec.path, paths):
         assert c_path == py_path or (py_path == "exact_fallback" and c_path in ("qp", "relaxed", "brake")) \
-            or (py_path == "relaxed" and c_path == "brake")
+            or (py_path == "relaxed" and c_path == "brake") or (py_path in ("qp", "relaxed") and c_path == "exact_fallback")
     assert same.mean() >= 0.99
     assert np.max(np.abs(u - rec.u)[same]) <= 1e-3
     assert cc.path_counts == Counter(paths)
@@ -420,3 +454,20 @@ def test_a_reset_compiled_controller_answers_as_a_fresh_one(tmp_path):
     cc.reset(5.0)
     again, _ = replay(cc, rec)
     assert np.array_equal(first, again)
+
+
+def test_the_compiled_preset_follows_the_python_controller_on_the_papers_reference(bench_model, tmp_path):
+    """The constrained DMC preset (paper tuning, the bench's limits) from 250 mm, the paper's
+    first steps: where C's embedded OSQP misses a slew row by more than the tolerance
+    (Python's OSQP too, at the first step), both chains solve the QP again exactly; C
+    never brakes, and tracks as Python does. (Without the exact second solver C braked
+    from that first step on and held 250 mm: IAE x5.)"""
+    cc = CompiledController(generate(make_controller("cdmc", bench_model), tmp_path / "preset"))
+    runs = {}
+    for name, ctl in (("python", make_controller("cdmc", bench_model)), ("c", cc)):
+        runs[name] = run_closed_loop(ctl, PneumaticCylinder(CylinderParams(), x0=0.25), paper_reference(),
+                                     duration=5.0)
+    assert "brake" not in cc.path_counts and cc.path_counts["qp"] + cc.path_counts["exact_fallback"] >= 10
+    iae = {k: r.metrics().iae for k, r in runs.items()}
+    assert abs(iae["c"] - iae["python"]) <= 0.02 * iae["python"]
+    assert abs(runs["c"].y[-1] - 250.0) <= 2.0

@@ -38,6 +38,9 @@ extern "C" {
 #define PMPC_PATH_EQ21_PROJECTED 5 /* fallback without stroke limits: eq 21 projected */
 #define PMPC_PATH_RELAXED 6       /* stroke limits proved infeasible: the QP with each stroke
                                      row widened by the braking plan's violation of it */
+#define PMPC_PATH_EXACT_FALLBACK 7 /* "osqp": OSQP's answer refused, the dual active-set
+                                      method's exact plan of the same QP (Python's DAQP link) */
+#define PMPC_PATH_LAST 7
 
 int pmpc_init(void);
 int pmpc_reset(double u0);

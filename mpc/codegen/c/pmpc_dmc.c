@@ -13,7 +13,7 @@ static int live;
 static double u_now, y_prev;
 static int has_prev;
 static int last_path, last_iter;
-static long path_count[PMPC_PATH_RELAXED + 1];
+static long path_count[PMPC_PATH_LAST + 1];
 
 double pmpc_clip_move(double du, double u_prev)
 {   /* Constraints.clip_move: slew first, then the command range */
@@ -64,7 +64,7 @@ double pmpc_u_prev(void) { return u_now; }
 int pmpc_horizon(void) { return PMPC_P; }
 int pmpc_last_path(void) { return last_path; }
 int pmpc_last_iterations(void) { return last_iter; }
-long pmpc_path_count(int path) { return path >= 0 && path <= PMPC_PATH_RELAXED ? path_count[path] : 0; }
+long pmpc_path_count(int path) { return path >= 0 && path <= PMPC_PATH_LAST ? path_count[path] : 0; }
 
 /* a = dy - M_0 (increment form; 0 at the first step) or -M_0 (position form) */
 static double slope_term(double y)

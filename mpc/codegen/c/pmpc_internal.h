@@ -24,11 +24,10 @@ extern const int pmpc_A_j0[PMPC_NR], pmpc_A_j1[PMPC_NR];   /* row r's nonzeros l
 extern const double pmpc_Kt[PMPC_P * PMPC_M];    /* K' with K = -P^-1 2 G^T: eq 21's plan is K (f - w) */
 extern const double pmpc_l0[PMPC_NR], pmpc_h0[PMPC_NR];
 extern const int pmpc_stroke_step[PMPC_NSTROKE_ALLOC];
-#if PMPC_QP_DUAL
+/* the dual active-set method's products (pmpc_dual.c, pmpc_polish.c) */
 extern const double pmpc_AP[PMPC_NR * PMPC_M];   /* A P^-1 */
 extern const double pmpc_S[PMPC_NR * PMPC_NR];   /* A P^-1 A^T */
 extern const int pmpc_dup[PMPC_NDUP_ALLOC * 2];  /* pairs of identical rows of A */
-#endif
 
 double pmpc_dot(const double *a, const double *b, int n);
 /* A_r x over row r's nonzeros (the same sum as over the whole row: the zeros add nothing) */
@@ -41,7 +40,6 @@ static inline double pmpc_arow(int r, const double *x)
     return s;
 }
 void pmpc_matvec(const double *A, const double *x, double *out, int rows, int cols);
-#if PMPC_QP_DUAL
 /* QPProblem.is_optimal(x, y, KKT_TOL) for the QP (q, l, u) of this step */
 int pmpc_kkt_ok(const double *q, const double *l, const double *u, const double *x, const double *y);
 /* the active-set guess from the previous step's multipliers (y's signs) */
@@ -63,7 +61,6 @@ void pmpc_chol_solve(const double *L, int n, double *b);
 #define PMPC_DUAL_FAILED 4
 int pmpc_dual_solve(const double *q, const double *l, const double *u, const char *active, const char *upper,
                     int budget, double *xo, double *yo, int *steps);
-#endif
 void pmpc_qp_reset(void);
 /* the first move of the chain's plan for free response f and setpoints w (mpc/qp/chain.py) */
 double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations);

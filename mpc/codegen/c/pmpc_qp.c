@@ -9,12 +9,15 @@
  *     work; C only, verified against DAQP (the Python twin's solver).
  *
  * Mirrors mpc/qp/dense_dmc.py (DenseQP.problem, shift, hard_violation, relaxed) and
- * mpc/qp/chain.py (links 1, 2, 3 and the last link). Differs from Python where Python has
- * a solver C does not: OSQP's embedded code has no polish (its answer is ADMM's, at the
- * controller's tolerances), there is no exact second solver (a refused answer takes the
- * chain's last link: brake with stroke limits, eq 21 projected without), and the
- * minimum-violation relaxation of infeasible stroke limits needs no LP where its answer
- * is provable (relaxed() below). */
+ * mpc/qp/chain.py (links 1-4 and the last link). With "osqp" the exact second solver of
+ * link 4 (Python's DAQP) is the dual active-set method: an OSQP answer refused by the
+ * acceptance checks (ADMM's iteration limit, a hard limit missed by more than HARD_TOL) is
+ * solved again exactly, as Python does, instead of braking. Differs from Python where
+ * Python has a solver C does not: OSQP's embedded code has no polish (its answer is ADMM's,
+ * at the controller's tolerances), and the minimum-violation relaxation of infeasible
+ * stroke limits needs no LP where its answer is provable (relaxed() below); where neither
+ * solver gives an acceptable plan the chain's last link brakes with stroke limits (Python:
+ * its LP's least-violation plan first) and projects eq 21 without. */
 #include <math.h>
 #include <string.h>
 #include "pmpc.h"
@@ -143,6 +146,9 @@ static void unconstrained_plan(double *x)
 }
 
 
+/* which solver solve_qp() runs: the backend (0) or, with "osqp", the exact second solver (1) */
+static int exact_second;
+
 #if !PMPC_QP_DUAL
 /* OSQP's representation of an absent side, and the step's vectors into the generated
  * solver; the warm start as the Python backend gives it: the previous plan shifted, with
@@ -163,7 +169,7 @@ static void osqp_from_warm(void)
 /* OSQP on this step's QP (q, lo, hi): 1 with its plan and multipliers in xs/ys when it
  * reports the QP solved; *infeasible when it reports it primal infeasible. *iters grows by
  * its ADMM iterations. */
-static int solve_qp(int *iters, int *infeasible)
+static int solve_osqp(int *iters, int *infeasible)
 {
     OSQPInt st;
     osqp_from_warm();
@@ -177,7 +183,8 @@ static int solve_qp(int *iters, int *infeasible)
     memcpy(ys, pmpc_solver.solution->y, sizeof ys);
     return 1;
 }
-#else
+#endif
+
 /* The QP of this step exactly or not at all, in bounded work: (1) the previous step's
  * active set, shifted, by the polish; (2) the dual active-set method hot-started from the
  * same guess, which ends at the exact solution or proves the QP infeasible within what is
@@ -186,7 +193,7 @@ static int solve_qp(int *iters, int *infeasible)
  * *iters grows by the active-set steps (equality-constrained solves). */
 static char active[NR], upper[NR];   /* the warm start's active-set guess */
 
-static int solve_qp(int *iters, int *infeasible)
+static int solve_dual(int *iters, int *infeasible)
 {
     int got, gi = 0, left = PMPC_AS_MAX_ITER - *iters;
     *infeasible = 0;
@@ -203,7 +210,16 @@ static int solve_qp(int *iters, int *infeasible)
     *infeasible = got == PMPC_DUAL_INFEASIBLE;
     return got == PMPC_DUAL_SOLVED;
 }
+
+/* This step's QP (q, lo, hi) by the backend, or by the exact second solver */
+static int solve_qp(int *iters, int *infeasible)
+{
+#if !PMPC_QP_DUAL
+    if (!exact_second)
+        return solve_osqp(iters, infeasible);
 #endif
+    return solve_dual(iters, infeasible);
+}
 
 /* chain._reject: hard limits within HARD_TOL, stroke rows within STROKE_TOL */
 static int acceptable(double u_prev)
@@ -333,9 +349,31 @@ static void shift_warm(int with_dual)
             wy[starts[b] + j] = ys[starts[b] + (j + 1 < sizes[b] ? j + 1 : j)];
 }
 
+/* Links 2-4 with the solver exact_second selects: the hard QP, accepted; the relaxed QP where
+ * the stroke rows are provably infeasible or the solver proved them so. 1 with the plan in
+ * xs/ys and *path set (any plan of the exact second solver is PMPC_PATH_EXACT_FALLBACK, as
+ * Python's chain names its second solver's plan of the hard or the relaxed QP). *iters grows
+ * by the solver's iterations. */
+static int solved(double u_prev, int *path, int *iters)
+{
+    int infeasible, found;
+    if (PMPC_HAS_Y_LIMITS && provably_infeasible(u_prev)) {
+        found = relaxed(u_prev, iters);
+        *path = PMPC_PATH_RELAXED;
+    } else if (solve_qp(iters, &infeasible) && acceptable(u_prev)) {
+        found = 1;
+        *path = PMPC_PATH_QP;
+    } else {
+        found = infeasible && PMPC_HAS_Y_LIMITS && relaxed(u_prev, iters);
+        *path = PMPC_PATH_RELAXED;
+    }
+    if (found && exact_second)
+        *path = PMPC_PATH_EXACT_FALLBACK;
+    return found;
+}
+
 double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, int *iterations)
 {
-    int ok, infeasible;
     build(f, w, u_prev);
     *iterations = 0;
     if (PMPC_UNCONSTRAINED_FIRST) {
@@ -348,25 +386,24 @@ double pmpc_qp_move(const double *f, const double *w, double u_prev, int *path, 
         }
     }
     gradient();
-    if (PMPC_HAS_Y_LIMITS && provably_infeasible(u_prev)) {
-        if (relaxed(u_prev, iterations)) {
+    exact_second = 0;
+    if (solved(u_prev, path, iterations)) {
+        shift_warm(1);
+        return xs[0];
+    }
+#if !PMPC_QP_DUAL
+    {   /* link 4: the exact second solver, with its own budget of active-set steps */
+        int steps = 0, found;
+        exact_second = 1;
+        found = solved(u_prev, path, &steps);
+        exact_second = 0;
+        *iterations += steps;
+        if (found) {
             shift_warm(1);
-            *path = PMPC_PATH_RELAXED;
-            return xs[0];
-        }
-    } else {
-        ok = solve_qp(iterations, &infeasible);
-        if (ok && acceptable(u_prev)) {
-            shift_warm(1);
-            *path = PMPC_PATH_QP;
-            return xs[0];
-        }
-        if (infeasible && PMPC_HAS_Y_LIMITS && relaxed(u_prev, iterations)) {
-            shift_warm(1);
-            *path = PMPC_PATH_RELAXED;
             return xs[0];
         }
     }
+#endif
     if (PMPC_HAS_Y_LIMITS) {
         brake(u_prev);
         *path = PMPC_PATH_BRAKE;
