@@ -362,9 +362,7 @@ class NonlinearMPC:
             if key not in entry:
                 import casadi as ca
 
-                sx = self._ocp if not self._use_mx else build_ocp(
-                    ca, self._F, self.model, self.params, self.horizon, self.constraints, self.q_y,
-                    self.lam, use_mx=False, block=self.block)
+                sx = self._ocp if not self._use_mx else self._build_ocp(ca, self.constraints, use_mx=False)
                 gn = self._make_solver(ca, sx, "rti", "gauss-newton", 1, None, self._qpsol, {})
                 ip = self._make_solver(ca, sx, "ipopt", "exact", _COLD_IPOPT_ITER, None, self._qpsol, {})
                 entry[key] = (gn, ip, threading.Lock())
@@ -667,13 +665,18 @@ class NonlinearMPC:
         z0 = self.model.to_scaled(s)
         x0, lam_g0, lam_x0 = self._initial_guess(z0, d)
         p = np.concatenate([z0, [self.u_prev], wv, [d]])
+        return self._solve_step(x0, p, lam_g0, lam_x0)
+
+    def _solve_step(self, x0: np.ndarray, p: np.ndarray, lam_g0: Any, lam_x0: Any) -> Any:
+        """The step after its checks: solve from the guess ``x0`` with parameters ``p``,
+        take the move (or the fallback's), record it; the new command."""
         t0 = time.perf_counter()
         sol, status, iters, ok = self._solve_hard_or_relaxed(x0, p, lam_g0, lam_x0)
         dt = time.perf_counter() - t0
         self._steps += 1
         self._iters += max(iters, 0)
         du, ok, status, cost = self._use_solution(sol, status, ok)
-        u = float(self.u_prev + du)
+        u = self._as_command(self.u_prev + du)
         self.u_prev = u
         self.last_record = SolveRecord(status=status, success=ok, iterations=iters,
                                        solve_time=dt, fallback=not ok, u=u, cost=cost)
@@ -726,8 +729,7 @@ class NonlinearMPC:
 
         if self._soft is None:
             c_soft = dataclasses.replace(self.constraints, soft_output=True)
-            ocp = build_ocp(ca, self._F, self.model, self.params, self.horizon, c_soft, self.q_y, self.lam,
-                            use_mx=False, block=self.block)
+            ocp = self._build_ocp(ca, c_soft, use_mx=False)
             self._soft = (ocp, self._make_solver(ca, ocp, "ipopt", "exact", _RESCUE_ITER, None,
                                                  self._qpsol, {}))
         ocp, nlp = self._soft
@@ -766,9 +768,9 @@ class NonlinearMPC:
             ok, status = False, status + " (non-finite result)"
         if ok:
             self._guess, self._lam_g, self._lam_x = xo, lg, lx
-            self._plan = np.repeat(xo[self._ocp.iU], self.block)  # one command per sample
+            self._plan = np.repeat(xo[self._ocp.iU], self.block, axis=0)  # one command per sample
             self._plan_age = self._hold_streak = 0
-            return self.constraints.clip_move(self._plan[0] - self.u_prev, self.u_prev), True, status, float(sol["f"])
+            return self._clip(self._plan[0] - self.u_prev), True, status, float(sol["f"])
         if finite and status in _ITERATION_LIMIT:
             # the unfinished iterate is the best warm start for the next sample, but the
             # move comes from the last accepted plan
@@ -787,16 +789,31 @@ class NonlinearMPC:
                          "the fallback", self.solver, self._failures, self._steps, status)
         if self._plan is not None and self._plan_age < self.horizon:
             k = self._plan_age
-            return self.constraints.clip_move(float(self._plan[k] - self._plan[k - 1]), self.u_prev)
+            return self._clip(self._plan[k] - self._plan[k - 1])
         # no plan left: return towards u0 (neutral on the bench: the valves hold the chamber
         # pressures and the piston stops) at the slew limit. That is not control: say so.
         self._holds += 1
         self._hold_streak += 1
         if _is_power_of_ten(self._hold_streak):
             _log.warning("NMPC (%s): no accepted plan for %d samples in a row: holding the command "
-                         "at u0 = %.3g V, the piston is NOT controlled (last status: %s)",
+                         "at u0 = %s V, the piston is NOT controlled (last status: %s)",
                          self.solver, self._hold_streak, self.u0, status)
-        return self.constraints.clip_move(self.u0 - self.u_prev, self.u_prev)
+        return self._clip(self.u0 - self.u_prev)
+
+    @staticmethod
+    def _as_command(u: Any) -> Any:
+        """The command as this controller returns it (a float; a vector of several axes)."""
+        return float(u)
+
+    def _clip(self, du: Any) -> Any:
+        """The move ``du`` projected onto the hard command and slew limits from ``u_prev``."""
+        return self.constraints.clip_move(float(du), self.u_prev)
+
+    def _build_ocp(self, ca: Any, c: Constraints, use_mx: bool) -> OCP:
+        """This controller's OCP with the limits ``c`` (the cold start's SX copy, the rescue's
+        softened one)."""
+        return build_ocp(ca, self._F, self.model, self.params, self.horizon, c, self.q_y, self.lam,
+                         use_mx=use_mx, block=self.block)
 
     def _accept(self, status: str, stats: Mapping[str, Any]) -> bool:
         if self.solver == "ipopt":

@@ -240,7 +240,8 @@ def gauss_newton_hessian(ca: Any, ocp: OCP, reg: float, upper: bool) -> Any:
 
     The objective is quadratic in the decision variables (the position is linear in z), so
     dropping the curvature of the dynamics leaves the constant Hessian of J: exact for the
-    cost, positive semidefinite, free to evaluate. A small Levenberg-Marquardt term ``reg``
+    cost, positive semidefinite, free to evaluate (a function of the parameters alone where
+    the weights are parameters). A small Levenberg-Marquardt term ``reg``
     makes it definite (v, P1, P2 carry no cost).
 
     Parameters
@@ -263,11 +264,17 @@ def gauss_newton_hessian(ca: Any, ocp: OCP, reg: float, upper: bool) -> Any:
     nw, npar = x.shape[0], p.shape[0]
     xs = ca.SX.sym("w", nw)
     Jfun = ca.Function("J", [x, p], [ocp.nlp["f"]])
-    H = ca.evalf(ca.hessian(Jfun(xs, ca.SX.sym("p", npar)), xs)[0]) + reg * ca.DM.eye(nw)
-    if upper:
-        H = ca.triu(H)
-    sig = ca.MX.sym("lam_f")
+    ps = ca.SX.sym("p", npar)
+    Hs = ca.hessian(Jfun(xs, ps), xs)[0]
+    sig, pm = ca.MX.sym("lam_f"), ca.MX.sym("p", npar)
+    if ca.depends_on(Hs, ps):
+        # weights that are parameters (the gantry's contour weight): H(p), still free of x
+        Hs = Hs + reg * ca.SX.eye(nw)
+        Hp = ca.Function("H", [ps], [ca.triu(Hs) if upper else Hs])(pm)
+    else:
+        H = ca.evalf(Hs) + reg * ca.DM.eye(nw)
+        Hp = ca.MX(ca.DM(ca.triu(H) if upper else H))
     return ca.Function(
         "nlp_hess_l",
-        [ca.MX.sym("x", nw), ca.MX.sym("p", npar), sig, ca.MX.sym("lam_g", g.shape[0])],
-        [sig * ca.MX(ca.DM(H))], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        [ca.MX.sym("x", nw), pm, sig, ca.MX.sym("lam_g", g.shape[0])],
+        [sig * Hp], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
