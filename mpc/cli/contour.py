@@ -8,7 +8,10 @@ import math
 import time
 from typing import Any
 
+import numpy as np
+
 from ..experiments.contour import ContourSettings, run_contour_comparison
+from ..experiments.contour_nmpc import NMPC_ROW, NMPCSettings
 from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
 from .common import out_dir
@@ -27,7 +30,10 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     settings = ContourSettings(seed=args.seed, cycles=args.cycles, lam=args.lam, lam_axis=args.lam_axis,
                                contour_weight=args.contour_weight)
-    res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine))
+    nmpc = NMPCSettings(lam=args.nmpc_lam, contour_weight=args.nmpc_contour_weight,
+                        jit=False if args.nmpc_interpreted else None) if args.nmpc else None
+    res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine),
+                                 nmpc=nmpc)
     table = res.table()
     blocks = [heading("Contour tracking: multivariable DMC against independent axes (simulation)"),
               table.to_markdown()]
@@ -38,6 +44,7 @@ def _run(args: argparse.Namespace) -> int:
                        f"{'lower' if r >= 0 else 'higher'} than the independent DMCs'.",
                        image(f"gantry, {f:g} Hz", f"contour_{f:g}hz.png")]
             save_figure(res.plot(new_figure(figsize=(12, 10)), f), stage / f"contour_{f:g}hz.png")
+        blocks += _nmpc_timing(res)
         table.to_csv(stage / "contour.csv")
         write_markdown(stage / "contour.md", *blocks)
     if not args.quiet:
@@ -45,6 +52,17 @@ def _run(args: argparse.Namespace) -> int:
     print(f"report written to {out.resolve()} (contour.md, contour.csv, contour_*hz.png; "
           f"{time.perf_counter() - t0:.1f} s)")
     return 0
+
+
+def _nmpc_timing(res: Any) -> list[str]:
+    """The NMPC's time per step in this run (median, p99 against Ts), one line per circle."""
+    lines = []
+    for r in res.gantry():
+        if r.controller == NMPC_ROW:
+            st, Ts = r.trajectory.solve_time[1:], r.trajectory.Ts   # the first step is the cold start
+            lines.append(f"NMPC step at {r.frequency:g} Hz (this run, as loaded as the machine was): median "
+                         f"{1e3 * np.median(st):.2f} ms, p99 {1e3 * np.percentile(st, 99):.2f} ms, Ts = {1e3 * Ts:g} ms.")
+    return lines
 
 
 def add_parser(sub: Any) -> None:
@@ -68,6 +86,15 @@ def add_parser(sub: Any) -> None:
                    help="frequencies of the circle (default: 0.5)")
     p.add_argument("--sine", type=positive_float, nargs="+", default=[0.5, 1.0], metavar="HZ",
                    help="frequencies of the one-axis sine (default: 0.5 1)")
+    n = NMPCSettings()
+    p.add_argument("--nmpc", action="store_true",
+                   help="also run the CasADi NMPC of the gantry on every circle (compiles on the first run)")
+    p.add_argument("--nmpc-lam", type=positive_float, default=n.lam,
+                   help=f"move weight of the NMPC (default: {n.lam:g})")
+    p.add_argument("--nmpc-contour-weight", type=at_least_one, default=n.contour_weight,
+                   help=f"κ >= 1 of the NMPC (default: {n.contour_weight:g})")
+    p.add_argument("--nmpc-interpreted", action="store_true",
+                   help="run the NMPC's solver interpreted, without compiling it (the same moves, slower steps)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the report is, not the table")
     p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                    help="log progress at INFO level and show tracebacks on failure")

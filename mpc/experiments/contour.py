@@ -30,6 +30,7 @@ from ..controllers.constrained_dmc import ConstrainedDMC
 from ..constraints import BENCH_CONSTRAINTS, Constraints
 from ..loop.multi_axis import MultiAxisTrajectory
 from ..controllers.multivariable import IndependentAxes
+from .contour_nmpc import NMPCSettings, NMPC_ROW, gantry_nmpc, gantry_nmpc_model
 from ..friction.path_feedforward import PathFeedforward
 from ..loop.paths import CircleReference, SineReference
 from ..report import Column, Table, number
@@ -247,7 +248,8 @@ def _one_axis_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Cal
 
 def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle_frequencies: Sequence[float] = (0.5,),
                            sine_frequencies: Sequence[float] = (0.5, 1.0),
-                           models: tuple[StepResponse, StepResponse] | None = None) -> ContourComparison:
+                           models: tuple[StepResponse, StepResponse] | None = None,
+                           nmpc: NMPCSettings | None = None) -> ContourComparison:
     """The comparison of the module docstring.
 
     Parameters
@@ -261,15 +263,24 @@ def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle
     models : (StepResponse, StepResponse) or None, optional
         The gantry's and the cylinder's models; default :func:`identify_models` of
         ``settings.seed``.
+    nmpc : NMPCSettings or None, optional
+        Also run the CasADi NMPC of the gantry (:mod:`mpc.experiments.contour_nmpc`) on every
+        circle; default None (it is slow to build: its solver compiles on the first run).
     """
     sr_gantry, sr_axis = identify_models(settings.seed) if models is None else models
-    runs = []
+    runs, nmpc_model = [], None
     for f in circle_frequencies:
         ref = CircleReference(center=GANTRY_CENTER, diameter=100.0, period=1.0 / f, cycles=settings.cycles)
         for name, make in _gantry_controllers(sr_gantry, settings).items():
             bench = gantry_bench()
             bench.reset(np.array([0.30, 0.25]))          # on the circle, at the path's start point
             runs.append(ContourRun("gantry", name, f, run_closed_loop(make(), bench, ref)))
+        if nmpc is not None:
+            bench = gantry_bench()
+            bench.reset(np.array([0.30, 0.25]))
+            nmpc_model = gantry_nmpc_model(bench) if nmpc_model is None else nmpc_model   # one model, every circle
+            ctl = gantry_nmpc(bench, nmpc_model, gantry_constraints(), nmpc)
+            runs.append(ContourRun("gantry", NMPC_ROW, f, run_closed_loop(ctl, bench, ref)))
     for f in sine_frequencies:
         ref1 = SineReference(center=GANTRY_CENTER[0], amplitude=60.0, period=1.0 / f, cycles=settings.cycles)
         for name, make in _one_axis_controllers(sr_axis, settings).items():
