@@ -11,6 +11,8 @@
 * :mod:`.ekf` — :class:`ExtendedKalmanFilter`, velocity and pressures from the position;
 * :mod:`.estimators` — the NMPC's estimator, its peer (``NonlinearMPC(..., estimator=...)``):
   :class:`StateFeedback` from a plant that exposes its state, :class:`EKFEstimator`;
+* :mod:`.gantry_model`, :mod:`.gantry_ocp`, :mod:`.gantry` — :class:`GantryNMPC`, the same
+  machinery on the multi-axis gantry (carried masses, shared receiver, the contour weight);
 * :mod:`.adapters` — the deprecated ``StateFeedbackNMPC``/``EstimatedStateNMPC`` factories;
 * :mod:`.records` — per-solve records and counters.
 
@@ -21,6 +23,8 @@ this package (and :mod:`mpc`) stays cheap.
 from .adapters import EstimatedStateNMPC, StateFeedbackNMPC
 from .ekf import ExtendedKalmanFilter
 from .estimators import EKFEstimator, StateFeedback
+from .gantry import GantryNMPC, GantryStateFeedback
+from .gantry_model import SmoothGantryModel
 from .jit_cache import NMPCCompileError, clear_cache, default_cache_dir
 from .model import DISTURBANCE_SCALE, STATE_SCALE, SmoothCylinderModel, Smoothing, smooth_primitives
 from .nmpc import SOLVERS, NonlinearMPC
@@ -28,6 +32,9 @@ from .records import NMPCCounters, SolveRecord
 
 __all__ = [
     "NonlinearMPC",
+    "GantryNMPC",
+    "GantryStateFeedback",
+    "SmoothGantryModel",
     "SOLVERS",
     "ExtendedKalmanFilter",
     "SmoothCylinderModel",
