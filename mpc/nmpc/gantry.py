@@ -63,7 +63,15 @@ class GantryStateFeedback:
         self.plant = plant
 
     def bind(self, params: Any, Ts: float) -> None:
-        """Nothing to bind: the state is read, not estimated."""
+        """Nothing to bind: the state is read, not estimated.
+
+        Parameters
+        ----------
+        params : object
+            The controller's bench (unused).
+        Ts : float
+            The controller's sampling period in s (unused).
+        """
 
     def reset(self) -> None:
         """Nothing to forget."""
@@ -72,7 +80,15 @@ class GantryStateFeedback:
         """Nothing to do: the measurement is not used."""
 
     def estimate(self, y: Any, u_applied: Any) -> tuple[np.ndarray, float]:
-        """The plant's axes' states ``(n_axes, 4)`` and receiver pressure (Pa)."""
+        """The plant's axes' states ``(n_axes, 4)`` and receiver pressure (Pa).
+
+        Parameters
+        ----------
+        y : array_like
+            Measured positions in mm (unused).
+        u_applied : array_like
+            Commands held over the last sample, V (unused).
+        """
         return np.asarray(self.plant.state, dtype=float).copy(), float(self.plant.supply_pressure)
 
     def __repr__(self) -> str:
@@ -265,7 +281,14 @@ class GantryNMPC(NonlinearMPC):
         self.u_prev = self.u0.copy()
 
     def set_applied(self, u: Any) -> None:
-        """The commands in force at the plant (V), finite and within the command and joint limits."""
+        """Tell the controller the commands the plant really has (:meth:`NonlinearMPC.set_applied`).
+
+        Parameters
+        ----------
+        u : float or sequence of float
+            The commands in force (V), finite and within the command and joint limits; else
+            ``MPCValueError``, the state unchanged.
+        """
         self.u_prev = self._check_u(u, "u")
 
     def step(self, y: Any, w: Any) -> np.ndarray:

@@ -201,7 +201,13 @@ class SmoothGantryModel:
 
     def state_box(self, nodes: int) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the scaled shooting states: each axis's :func:`.ocp.state_box`, the
-        receiver within 0.5 P_atm .. 1.2 P_compressor; repeated for ``nodes`` nodes."""
+        receiver within 0.5 P_atm .. 1.2 P_compressor.
+
+        Parameters
+        ----------
+        nodes : int
+            Shooting nodes; the box is repeated for each.
+        """
         lo, hi = zip(*(state_box(ax.params, 0) for ax in self.axes))
         lo, hi = list(lo), list(hi)
         if self.has_receiver:
