@@ -10,6 +10,8 @@ import pytest
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 TEXT = README.read_text(encoding="utf-8")
+#: The README's test command, run by CI (.ci/run) as written.
+TEST_COMMAND = ".venv/bin/python -m pytest -q -n 2"
 
 
 def _blocks(lang: str) -> list[str]:
@@ -22,8 +24,14 @@ def test_the_quick_start_is_install_plus_demo_and_the_tests():
     assert len(blocks) == 1
     assert blocks[0].splitlines() == [
         'python3 -m venv .venv && .venv/bin/pip install -e ".[all]" && .venv/bin/pneumatic-mpc demo',
-        ".venv/bin/python -m pytest -q",
+        TEST_COMMAND,
     ]
+
+
+def test_ci_runs_the_readmes_test_command():
+    ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert TEST_COMMAND in ci
+    assert [ln for ln in ci if "pytest" in ln and not ln.lstrip().startswith("#")] == [TEST_COMMAND]
 
 
 def _check_api_block(lines: list[str]) -> None:

@@ -1,20 +1,31 @@
-"""`pneumatic-mpc opcua pki|serve|run` on loopback: the setup a user follows in docs/opcua.md."""
+"""`pneumatic-mpc opcua pki|serve|run` on loopback: the setup a user follows in docs/opcua.md.
+
+The server runs as the user runs it, in a process of its own until interrupted (Ctrl-C, here
+SIGINT), so the test waits for what it needs (the server's "serving" line, the end of the
+run) instead of racing a served duration; the timeouts below are hang guards only."""
 
 from __future__ import annotations
 
-import socket
-import threading
-import time
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 from mpc.cli import main
 
 FILES = {"latency.png", "metrics.csv", "summary.md", "trajectory.csv", "trajectory.png"}
+ROOT = Path(__file__).resolve().parents[2]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _serve(server_dir: Path, password: Path, log) -> subprocess.Popen:
+    """``pneumatic-mpc opcua serve`` in a process of its own; its log to the file ``log`` (a pipe
+    nobody reads could fill and block the server)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.Popen([sys.executable, "-m", "mpc", "opcua", "serve", "--port", "0", "--pki", str(server_dir),
+                             "--user", "op", "--password-file", str(password)],
+                            stdout=subprocess.PIPE, stderr=log, text=True, env=env, cwd=ROOT)
 
 
 def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys):
@@ -26,30 +37,34 @@ def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys):
                  "--trust", str(server_dir / "own" / "server_cert.der")]) == 0
     assert main(["opcua", "pki", "--pki", str(server_dir), "--role", "server",
                  "--trust", str(client_dir / "own" / "client_cert.der")]) == 0
-    port = _free_port()
-    codes: list[int] = []
-    serve = threading.Thread(target=lambda: codes.append(main(
-        ["opcua", "serve", "--port", str(port), "--pki", str(server_dir), "--user", "op", "--password-file",
-         str(password), "--duration", "4"])), daemon=True)
-    serve.start()
-    deadline = time.monotonic() + 30
-    while True:                    # until the server listens (bounded; no timing is asserted)
-        time.sleep(0.1)
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
+    log_path = tmp_path / "serve.log"
+    with log_path.open("w") as log:
+        server = _serve(server_dir, password, log)
+    try:
+        served: list[str] = []
+        for line in server.stdout:       # until it listens; the loop ends early if the server dies
+            served.append(line)
+            if line.startswith("serving until interrupted"):
                 break
-        assert time.monotonic() < deadline, "the server did not listen"
-    out = tmp_path / "report"
-    rc = main(["opcua", "run", "--endpoint", f"opc.tcp://127.0.0.1:{port}/", "--controller", "pd", "--pki",
-               str(client_dir), "--user", "op", "--password-file", str(password), "--duration", "0.5",
-               "--no-baseline", "--out", str(out), "-q"])
-    serve.join(15)
-    text = capsys.readouterr().out
-    assert rc == 0 and codes == [0]
+        text = "".join(served)
+        ready = re.search(r"^bench served at (opc\.tcp://127\.0\.0\.1:(\d+)/)$", text, flags=re.M)
+        assert ready and int(ready.group(2)) > 0, text + log_path.read_text()   # --port 0: the OS's port, printed
+        out = tmp_path / "report"
+        # --max-losses: a loaded host may miss samples; the promise here is the setup, not the stop
+        rc = main(["opcua", "run", "--endpoint", ready.group(1), "--controller", "pd", "--pki", str(client_dir),
+                   "--user", "op", "--password-file", str(password), "--duration", "0.5", "--max-losses", "100000",
+                   "--no-baseline", "--out", str(out), "-q"])
+    finally:
+        server.send_signal(signal.SIGINT)
+        rest, _ = server.communicate(timeout=120)
+    assert rc == 0 and server.returncode == 0, log_path.read_text()
     assert FILES <= {p.name for p in out.iterdir()}
-    assert f"bench served at opc.tcp://127.0.0.1:{port}/" in text
     assert "Basic256Sha256_SignAndEncrypt" in text and "NoSecurity" not in text
     assert "s=Bench.Axis1.Command" in text and "s=Bench.Axis1.Position" in text
+    # the interrupted server reports what it served: the run's commands reached the bench
+    summary = re.search(r"served (\d+) samples; commands applied (\d+);", rest)
+    assert summary and int(summary.group(1)) > 0 and int(summary.group(2)) > 0, rest
+    capsys.readouterr()
 
 
 def test_a_missing_password_file_is_an_argument_error(tmp_path, capsys):

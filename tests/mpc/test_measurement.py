@@ -73,10 +73,13 @@ def test_measurement_guard_validates_its_arguments():
         [True, True, False, False, False, False, False]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def nmpc():
+    # jit=False: the checks of the state and of the loop's period come before any solve, so the
+    # compiled code (a build of tens of seconds) would test nothing more; one per test, as the
+    # second test sets its estimator
     return NonlinearMPC(CylinderParams(), horizon=10, Ts=0.01, constraints=BENCH_CONSTRAINTS,
-                        solver="rti")
+                        solver="rti", jit=False)
 
 
 def test_nmpc_refuses_a_state_with_the_position_in_mm(nmpc):
