@@ -35,3 +35,47 @@ def _nmpc_cache_in_a_temporary_folder(tmp_path_factory):
         os.environ.pop("PNEUMATIC_MPC_NMPC_CACHE", None)
     else:
         os.environ["PNEUMATIC_MPC_NMPC_CACHE"] = old
+
+
+#: Modules with tests of many seconds, started first so that on two workers they overlap the
+#: many short tests instead of ending the run alone (longest first; whole modules, so that a
+#: module's fixtures are built once per worker). Only the order of starting changes: every test
+#: is independent of the order, and xdist hands the tests out round-robin.
+LONG_FIRST = (
+    "tests/test_readme.py",            # its API block compiles the NMPC
+    "tests/test_notebooks.py",
+    "tests/mpc/test_nmpc.py",
+    "tests/plant/test_stiffness.py",
+    "tests/test_cli.py",
+    "tests/mpc/test_sweep.py",
+    "tests/test_cli_hil.py",
+    "tests/mpc/test_constrained_dmc_fuzz.py",
+)
+
+
+def _rank(nodeid: str) -> int:
+    return next((i for i, module in enumerate(LONG_FIRST) if nodeid.startswith(module + "::")), len(LONG_FIRST))
+
+
+#: Modules whose tests share a costly module fixture (an identification, a served OPC UA bench,
+#: a compiled cache, a Dask cluster): each runs on one worker (``--dist loadgroup`` in
+#: pyproject's addopts), so the fixture is built once, not once per worker.
+ONE_WORKER = (
+    "tests/identification/test_multivariable.py",
+    "tests/mpc/test_comparison.py",
+    "tests/mpc/test_nmpc_cache.py",
+    "tests/mpc/test_sweep.py",
+    "tests/link/test_opcua_client.py",
+    "tests/link/test_opcua_interop.py",
+    "tests/link/test_opcua_security.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Start the long modules first (a stable sort: every other test keeps its place); keep
+    each module of :data:`ONE_WORKER` on one worker."""
+    items.sort(key=lambda item: _rank(item.nodeid))
+    for item in items:
+        module = item.nodeid.split("::", 1)[0]
+        if module in ONE_WORKER:
+            item.add_marker(pytest.mark.xdist_group(module))
