@@ -1,10 +1,10 @@
 """Shared test configuration.
 
 The suite runs in parallel (``pytest -n 2``, pytest-xdist): every test is independent of the
-order and of the other worker. Shared state lives in per-test temporary folders; the one
-folder the workers share on purpose is the NMPC's cache of compiled code, which is built for
-concurrent builders (a lock per entry, ``mpc.nmpc.jit_cache``), so a problem compiled by one
-worker is loaded by the other.
+order and of the other worker. Files live in temporary folders (per test, or per worker for the
+user's config folder); the one folder the workers share on purpose is the NMPC's cache of
+compiled code, which is built for concurrent builders (a lock per entry, ``mpc.nmpc.jit_cache``),
+so a problem compiled by one worker is loaded by the other.
 """
 
 import os
@@ -24,17 +24,16 @@ def _session_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(autouse=True, scope="session")
-def _nmpc_cache_in_a_temporary_folder(tmp_path_factory):
-    """The NMPC's compiled code goes to a folder of the session, not the user's cache."""
-    folder = _session_folder(tmp_path_factory) / "nmpc_cache_shared"
-    folder.mkdir(exist_ok=True)
-    old = os.environ.get("PNEUMATIC_MPC_NMPC_CACHE")
-    os.environ["PNEUMATIC_MPC_NMPC_CACHE"] = str(folder)
-    yield
-    if old is None:
-        os.environ.pop("PNEUMATIC_MPC_NMPC_CACHE", None)
-    else:
-        os.environ["PNEUMATIC_MPC_NMPC_CACHE"] = old
+def _user_folders_in_temporary_folders(tmp_path_factory):
+    """No test reads or writes the user's own folders: the config folder (where ``hil serve``
+    keeps its key file) is one of this worker's, the NMPC's cache of compiled code one of the
+    session (shared by the workers, see the module docstring)."""
+    cache = _session_folder(tmp_path_factory) / "nmpc_cache_shared"
+    cache.mkdir(exist_ok=True)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_CONFIG_HOME", str(tmp_path_factory.mktemp("config")))
+        mp.setenv("PNEUMATIC_MPC_NMPC_CACHE", str(cache))
+        yield
 
 
 #: Modules with tests of many seconds, started first so that on two workers they overlap the
