@@ -6,6 +6,7 @@ run) instead of racing a served duration; the timeouts below are hang guards onl
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import signal
@@ -13,10 +14,26 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from link.opcua import ClientSettings
 from mpc.cli import main
+from mpc.cli import opcua as opcua_cli
+from mpc.experiments import opcua as opcua_experiment
+from mpc.loop.remote import run_link
 
 FILES = {"latency.png", "metrics.csv", "summary.md", "trajectory.csv", "trajectory.png"}
 ROOT = Path(__file__).resolve().parents[2]
+#: Bounds against a hang, not figures: `opcua run` has no option for its request timeout (4 s,
+#: 16 s to open the encrypted session) nor for the wait for the first measurement (2 s), and a
+#: loaded host may take longer
+HANG_GUARD_S = 60.0
+
+
+@pytest.fixture
+def hang_guards(monkeypatch):
+    monkeypatch.setattr(opcua_cli, "ClientSettings", functools.partial(ClientSettings, request_timeout=HANG_GUARD_S))
+    monkeypatch.setattr(opcua_experiment, "run_link", functools.partial(run_link, connect_timeout=HANG_GUARD_S))
 
 
 def _serve(server_dir: Path, password: Path, log) -> subprocess.Popen:
@@ -28,7 +45,7 @@ def _serve(server_dir: Path, password: Path, log) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=log, text=True, env=env, cwd=ROOT)
 
 
-def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys):
+def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys, hang_guards):
     server_dir, client_dir = tmp_path / "server", tmp_path / "client"
     password = tmp_path / "password"
     password.write_text("s3cret\n", encoding="utf-8")
