@@ -118,18 +118,22 @@ def variants(sr, db):
         yield "paper DMC: " + name, comp.wrap(DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
 
 
-def ablation_table(seeds: int, first: int) -> Table:
+def ablation_table(seeds: int, first: int, make=None, columns: int = 10) -> Table:
+    """Each bench's worst-plateau summary of every controller ``make(sr, band)`` yields (name,
+    controller), on identification seeds ``first`` .. ``first + seeds - 1`` (default
+    :func:`variants`), the first ``columns`` of :data:`SUMMARY_COLUMNS`."""
+    make = variants if make is None else make
     rows = []
     for bench_name, prm in BENCHES:
         metrics: dict[str, list] = {}
         bands = []
         for _, sr, db in identified(prm, seeds, True, first):
             bands.append(db)
-            for name, ctl in variants(sr, db):
+            for name, ctl in make(sr, db):
                 m = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS).metrics()
                 metrics.setdefault(name, []).append(m)
         rows += [summary_row(bench_name, name, v, bands) for name, v in metrics.items()]
-    return Table(SUMMARY_COLUMNS[:10], [r[:10] for r in rows])
+    return Table(SUMMARY_COLUMNS[:columns], [r[:columns] for r in rows])
 
 
 def main() -> None:

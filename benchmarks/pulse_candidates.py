@@ -26,14 +26,13 @@ import math
 import warnings
 from dataclasses import dataclass
 
-from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, OverrunWarning, PulsePositioner, StickSlipCompensation,
-                 paper_reference, run_closed_loop)
+from mpc import BENCH_CONSTRAINTS, DMC, ConstrainedDMC, OverrunWarning, PulsePositioner, StickSlipCompensation
 from mpc.friction.pulse import FreePolicy, PulseState, SlewLimitedPolicy
 from mpc.friction.pulse.constants import ABOVE_FAILURE, REST_MM
 from mpc.friction.pulse.policies import midpoint
 from mpc.report import Table
-from plant import PneumaticCylinder
-from precision import BENCHES, FAST_SLEW, SUMMARY_COLUMNS, TS, identified, summary_row
+from precision import FAST_SLEW
+from pulse_ablation import ablation_table
 
 #: Halvings of the bisection that shrinks a probe (far below the excess resolution).
 BISECTIONS = 30
@@ -117,17 +116,7 @@ def candidates(sr, db):
 
 
 def candidates_table(seeds: int, first: int) -> Table:
-    rows = []
-    for bench_name, prm in BENCHES:
-        metrics: dict[str, list] = {}
-        bands = []
-        for _, sr, db in identified(prm, seeds, True, first):
-            bands.append(db)
-            for name, ctl in candidates(sr, db):
-                m = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(), Ts=TS).metrics()
-                metrics.setdefault(name, []).append(m)
-        rows += [summary_row(bench_name, name, v, bands) for name, v in metrics.items()]
-    return Table(SUMMARY_COLUMNS[:8], [r[:8] for r in rows])
+    return ablation_table(seeds, first, make=candidates, columns=8)
 
 
 def main() -> None:

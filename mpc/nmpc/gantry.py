@@ -408,11 +408,7 @@ class GantryNMPC(NonlinearMPC):
             x = np.zeros(o.lbx.size)
             x[o.iU] = self.u_prev
         else:
-            self._phase = (self._phase + 1) % self.block
-            ws, gs = (o.wshift, o.gshift) if self._phase == 0 else (slice(None), slice(None))
-            x = self._guess[ws].copy()
-            lg = None if self._lam_g is None else self._lam_g[gs]
-            lx = None if self._lam_x is None else self._lam_x[ws]
+            x, lg, lx = self._shifted_guess()
         lo, hi = o.lbx[o.iU], o.ubx[o.iU]
         x[o.iU] = np.clip(x[o.iU], lo, hi)
         Z = np.asarray(self._sim(z0, x[o.iU].T)).T.ravel()

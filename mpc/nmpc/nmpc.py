@@ -493,6 +493,16 @@ class NonlinearMPC:
             raise MPCValueError("w must be finite (mm)")
         return wv
 
+    def _shifted_guess(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """The previous solution and its multipliers as the next step's guess: shifted by one
+        interval once its first interval (``block`` samples) is used up, else as it is."""
+        o = self._ocp
+        self._phase = (self._phase + 1) % self.block
+        ws, gs = (o.wshift, o.gshift) if self._phase == 0 else (slice(None), slice(None))
+        lg = None if self._lam_g is None else self._lam_g[gs]
+        lx = None if self._lam_x is None else self._lam_x[ws]
+        return self._guess[ws].copy(), lg, lx
+
     def _initial_guess(self, z0: np.ndarray, d: float = 0.0) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Shifted previous solution with the states re-simulated from the measured z0.
 
@@ -509,12 +519,7 @@ class NonlinearMPC:
                                 np.zeros(M) if o.soft else np.zeros(0)])
             lg = lx = None
         else:
-            # one interval (block samples) later the first interval is used up: shift then
-            self._phase = (self._phase + 1) % self.block
-            ws, gs = (o.wshift, o.gshift) if self._phase == 0 else (slice(None), slice(None))
-            x = self._guess[ws].copy()
-            lg = None if self._lam_g is None else self._lam_g[gs]
-            lx = None if self._lam_x is None else self._lam_x[ws]
+            x, lg, lx = self._shifted_guess()
         U = np.clip(x[o.iU], self.constraints.u_min, self.constraints.u_max)
         x[o.iU] = U
         Z = np.asarray(self._sim(z0, U.reshape(1, -1), np.full((1, M), d))).T.ravel()
