@@ -5,7 +5,7 @@
 With an offset ``D`` the command ``u_k`` computed from measurement ``y_k`` acts from
 ``t_k + D`` to ``t_{k+1} + D``: sample ``k`` holds ``u_{k-1}`` for ``D`` and ``u_k`` for
 ``Ts - D`` (two plant steps, the bench's own split). A controller whose model knows the
-offset (:meth:`mpc.StepResponse.delayed`) predicts it.
+offset (:func:`mpc.step_response.delayed`) predicts it.
 """
 
 from __future__ import annotations

@@ -427,9 +427,10 @@ def run_closed_loop(
     preview = bool(getattr(reference, "preview", False)) if preview is None else bool(preview)
     advance = plant_stepper(plant, Ts)
     offset = check_offset(actuation_offset, Ts)
-    if offset and is_multi_axis(controller, reference):
+    multi_axis = is_multi_axis(controller, reference)
+    if offset and multi_axis:
         raise MPCValueError("actuation_offset is single-axis only")
-    if is_multi_axis(controller, reference):
+    if multi_axis:
         return run_axes(controller, advance, reference, Ts, n, preview=preview, u_init=u_init, y0=y0, label=label,
                         clock=clock, measure=plant_reader(plant))
     guard = MeasurementGuard(y_range, on_bad_sample,
