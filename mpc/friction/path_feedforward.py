@@ -89,10 +89,7 @@ class PathFeedforward:
             raise MPCValueError(f"lead must be < p = {self.p}, got {self.lead}")
         self.model = controller.model if isinstance(controller, HasModel) else None
         self._Ts = float(controller.Ts)
-        self._u = np.atleast_1d(np.asarray(controller.u_prev, dtype=float)).copy()
-        self._ff = np.zeros(self.nu)
-        self._direction = np.zeros(self.nu)                 # sign of the previewed velocity
-        self._since = np.full(self.nu, self.kick_samples)   # samples since its last reversal
+        self._clear_state()
 
     @property
     def Ts(self) -> float:
@@ -102,10 +99,14 @@ class PathFeedforward:
     def reset(self) -> None:
         """Reset the controller; the applied command back to its ``u_prev``."""
         self.controller.reset()
+        self._clear_state()
+
+    def _clear_state(self) -> None:
+        """The applied command from the controller's ``u_prev``, no feed-forward, no reversal seen."""
         self._u = np.atleast_1d(np.asarray(self.controller.u_prev, dtype=float)).copy()
         self._ff = np.zeros(self.nu)
-        self._direction = np.zeros(self.nu)
-        self._since = np.full(self.nu, self.kick_samples)
+        self._direction = np.zeros(self.nu)                 # sign of the previewed velocity
+        self._since = np.full(self.nu, self.kick_samples)   # samples since its last reversal
 
     def set_applied(self, u: Any) -> None:
         """The command(s) the plant really has: the controller is told the model command
@@ -140,7 +141,10 @@ class PathFeedforward:
         w : float or array_like
             What the controller is given: the preview ``(p,)`` / ``(p, nu)``, or a held setpoint.
         """
-        v = self._previewed_speed(w)
+        return self._coulomb(self._previewed_speed(w))
+
+    def _coulomb(self, v: np.ndarray | None) -> np.ndarray:
+        """The Coulomb term for the previewed speeds ``v`` (zero for a held setpoint, None)."""
         return np.zeros(self.nu) if v is None else self.coulomb * np.tanh(v / self.speed_scale)
 
     def _previewed_speed(self, w: ArrayLike) -> np.ndarray | None:
@@ -151,15 +155,15 @@ class PathFeedforward:
         arr = arr.reshape(self.p, -1)
         return (arr[self.lead] - arr[self.lead - 1]) / self._Ts
 
-    def _breakaway(self, w: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The breakaway pulse of this sample (V per axis), with the direction and the count
+    def _breakaway(self, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The breakaway pulse of this sample (V per axis) for the previewed speeds ``v`` (None
+        for a held setpoint), with the direction and the count
         of samples since a reversal it leaves (committed by :meth:`step` once the controller
         has stepped, so a refused measurement changes nothing).
 
         An axis whose previewed speed changes sign starts a pulse of ``kick`` in the new
         direction, held ``kick_samples`` samples; a zero speed or a held setpoint keeps the
         last direction (no reversal)."""
-        v = self._previewed_speed(w)
         new = self._direction.copy() if v is None else np.where(v != 0.0, np.sign(v), self._direction)
         reversed_ = (new != self._direction) & (self._direction != 0.0)
         since = np.where(reversed_, 0, np.minimum(self._since + 1, self.kick_samples))
@@ -175,8 +179,9 @@ class PathFeedforward:
         w : float or array_like
             Setpoints or the preview (mm).
         """
-        pulse, direction, since = self._breakaway(w)
-        ff = self.feedforward(w) + pulse
+        v = self._previewed_speed(w)
+        pulse, direction, since = self._breakaway(v)
+        ff = self._coulomb(v) + pulse
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
         self._direction, self._since = direction, since
         c = self.constraints
