@@ -429,6 +429,9 @@ class CompiledCache:
                 if proc.returncode != 0:
                     raise NMPCCompileError(f"{self.compiler} failed ({proc.returncode}) on the NMPC's "
                                            f"generated source: {out[-2000:]}")
+                if not Path(so_file).is_file():
+                    raise NMPCCompileError(f"{self.compiler} reported success but wrote no library "
+                                           f"({so_file}) for the NMPC's generated source: {out[-2000:]}")
                 digest = _sha256_file(Path(so_file))
                 os.replace(so_file, self.path(key))
                 _write_atomic(self.directory, self.directory / f"{key}.json",

@@ -6,6 +6,7 @@ short horizons, except the tests of the defaults themselves."""
 import logging
 import math
 import shutil
+import sys
 import threading
 
 import numpy as np
@@ -439,11 +440,20 @@ def test_an_interrupted_jit_build_is_an_interrupt_not_a_compiler_failure(model, 
     from mpc.nmpc import NMPCCompileError, nmpc
 
     cache = tmp_path / "cache"
-    monkeypatch.setattr(nmpc, "COMPILER", _fake_compiler(tmp_path, "kill -INT $$"))   # Ctrl-C hits gcc
+    # Ctrl-C hits gcc: a compiler that dies of SIGINT whatever disposition it inherited (a shell
+    # started in the background inherits SIGINT ignored and cannot restore it)
+    fake = tmp_path / "interrupted-gcc"
+    fake.write_text(f"#!{sys.executable}\nimport os, signal\nsignal.signal(signal.SIGINT, signal.SIG_DFL)\n"
+                    "os.kill(os.getpid(), signal.SIGINT)\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(nmpc, "COMPILER", str(fake))
     with pytest.raises(KeyboardInterrupt, match="JIT build of the NMPC was interrupted"):
         _nmpc(model, horizon=2, solver="rti", jit=True, cache_dir=cache)
     monkeypatch.setattr(nmpc, "COMPILER", _fake_compiler(tmp_path, "exit 1"))          # gcc fails
     with pytest.raises(NMPCCompileError, match="failed"):
+        _nmpc(model, horizon=2, solver="rti", jit=True, cache_dir=cache)
+    monkeypatch.setattr(nmpc, "COMPILER", _fake_compiler(tmp_path, "exit 0"))          # gcc writes nothing
+    with pytest.raises(NMPCCompileError, match="wrote no library"):
         _nmpc(model, horizon=2, solver="rti", jit=True, cache_dir=cache)
     assert not [f for f in cache.iterdir() if f.suffix == ".so"]     # nothing half-built left behind
 
