@@ -24,7 +24,7 @@ from mpc import (BENCH_CONSTRAINTS, DMC, ConstrainedDMC, OverrunWarning, PulsePo
 from mpc.loop.metrics import plateau_segments
 from mpc.report import Column, Table, number
 from plant import PneumaticCylinder
-from precision import BENCHES, HUNTING_TARGET, TARGETS, TS
+from precision import BENCHES, FAST_SLEW, HUNTING_TARGET, TARGETS, TS
 
 #: The settle window of the metrics' SSE and hunting (their default 0.5 s), in samples.
 SETTLE_WINDOW = int(round(0.5 / TS))
@@ -32,6 +32,7 @@ SETTLE_WINDOW = int(round(0.5 / TS))
 CONTROLLERS = {
     "paper": lambda sr: DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0),
     "constrained": lambda sr: ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0),
+    "constrained-1V": lambda sr: ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0),
 }
 
 

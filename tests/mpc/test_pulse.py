@@ -12,7 +12,7 @@ from identification import estimate_dead_band, identify_plant
 from mpc import (BENCH_CONSTRAINTS, DMC, Constraints, ConstrainedDMC, MPCTypeError, MPCValueError, PulsePositioner,
                  StepResponse, StickSlipCompensation, paper_reference, run_closed_loop)
 from mpc.loop.metrics import settle_figures
-from mpc.friction.pulse import PRELOAD_MAX, SLEW_JUMP0, SLEW_SLOPE0, FreePolicy, InFlight, JumpMap, SlewLimitedPolicy
+from mpc.friction.pulse import PRELOAD_MAX, SLEW_JUMP0, SLEW_SLOPE0, FreePolicy, InFlight, JumpMap, SlewLimitedPolicy, Stop
 from plant import HEAVY_BENCH, CylinderParams, PneumaticCylinder
 
 TS = 0.01
@@ -457,3 +457,27 @@ def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_cross
     on, off = figures[default], figures[0.0]
     assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2 and on.du_violations == 0
     assert off.sse > 0.4 and off.hunting > 0.5
+
+
+def test_without_a_tight_slew_limit_a_refused_crossing_holds_instead_of_searching():
+    # the free policy (paper DMC) had no precision check: on the heavy bench a crossing of an
+    # error below the smallest jump seen (0.4-0.7 mm jumps, missing their aim by about 0.1 mm)
+    # went on as a ping-pong into the settle window. Now a crossing is refused as under the
+    # slew limit, and since the free policy has no stopping rule to judge the direct pulse
+    # that would replace it (a search below the smallest jump, with failures and slips), it holds
+    widths = lambda y: (0.8, 0.8)                   # noqa: E731 (the band's half-widths, V)
+    state = crossing_state()                          # under the slew limit: the stopping rule judges
+    loose = PulsePositioner().new_state(0.04)        # no slew limit: the free policy
+    loose.maps[1.0].learn(400.0, 0.276, 0.724, True)
+    loose.maps[-1.0].learn(400.0, 0.338, 0.986, True)
+    assert isinstance(loose.policy, FreePolicy) and not isinstance(loose.policy, SlewLimitedPolicy)
+    assert loose.aim(-0.059, 400.059) == (-1.0, pytest.approx(0.059 + 0.724), False)   # nothing shown: cross
+    for st in (state, loose):
+        st.misses = [0.06, 0.14, 0.10]             # precision 0.10 mm: 0.059 <= 0.7 x 0.10
+        assert st.aim(-0.059, 400.059) == (-1.0, pytest.approx(0.059), True)
+        assert st.aim(-0.075, 400.075) == (-1.0, pytest.approx(0.075 + 0.724), False)
+    offsets = [loose.target(400.059, 400.0, 0.0, widths) for _ in range(30)]
+    assert offsets == [0.0] * 30 and loose.pulses == 0 and loose.stopped is Stop.NO_CLOSER_LANDING
+    # a larger error is crossed by the free policy too
+    assert loose.target(400.075, 400.0, 0.0, widths) == 0.0          # planned at rest: preload next
+    assert loose.pulses == 1 and loose.in_flight is not None and loose.in_flight.crossing

@@ -181,7 +181,8 @@ class FreePolicy:
 
     def blocks_crossing(self, d: float, precision: float) -> bool:
         """Whether a crossing of the error ``d`` (mm) is refused given the landing precision
-        shown (mm): never here.
+        shown (mm): when ``d`` is at most ``cross_precision`` times it, since two legs that
+        each miss by about that cannot be expected to end closer.
 
         Parameters
         ----------
@@ -190,7 +191,15 @@ class FreePolicy:
         precision : float
             :attr:`PulseState.precision` (mm).
         """
-        return False
+        return d <= self.settings.cross_precision * precision
+
+    def holds_when_blocked(self) -> bool:
+        """Whether the stage holds when a crossing is refused (:meth:`blocks_crossing`): here
+        yes, since the error is below the smallest jump seen towards the setpoint and, without
+        the stopping rule, a direct pulse would search below that jump with failures and slips
+        that ping-pong across the setpoint.
+        """
+        return True
 
     # --- command levels ----------------------------------------------------------------------
 

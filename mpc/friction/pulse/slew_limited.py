@@ -101,18 +101,10 @@ class SlewLimitedPolicy(FreePolicy):
         """
         return j_min or other, other
 
-    def blocks_crossing(self, d: float, precision: float) -> bool:
-        """A crossing fires only when the error exceeds ``cross_precision`` times the landing
-        precision shown: two legs that each miss by about that cannot be expected closer.
-
-        Parameters
-        ----------
-        d : float
-            ``|error|`` (mm).
-        precision : float
-            :attr:`PulseState.precision` (mm).
-        """
-        return d <= self.settings.cross_precision * precision
+    def holds_when_blocked(self) -> bool:
+        """No: the stopping rule judges the direct pulse that replaces a refused crossing
+        (:meth:`worth_firing`)."""
+        return False
 
     def preload_level(self, jm: JumpMap, wb: float, a: float, start: float) -> float:
         """The preload moves down with a negative excess (the band narrower than estimated),

@@ -114,7 +114,23 @@ class PulseState:
         setpoint by the other side's smallest jump (at most ``capture/4``), from where that
         side's pulse lands (a crossing on purpose, instead of a ping-pong of pulses that cannot
         land). The policy supplies stand-ins for jumps not seen near ``y`` and may refuse the
-        crossing (:meth:`SlewLimitedPolicy.blocks_crossing`).
+        crossing (:meth:`FreePolicy.blocks_crossing`); then the jump is ``|e|`` (see
+        :meth:`aim`).
+
+        Parameters
+        ----------
+        e : float
+            Error ``w − y`` (mm).
+        y : float
+            Position (mm).
+        """
+        s, d, _ = self.aim(e, y)
+        return s, d
+
+    def aim(self, e: float, y: float) -> tuple[float, float, bool]:
+        """:meth:`wanted_jump`, and whether a crossing was wanted but refused by the policy's
+        precision check (the error cannot be closed directly, nor crossed with a landing
+        expected closer).
 
         Parameters
         ----------
@@ -129,9 +145,9 @@ class PulseState:
         j_min, other = self.policy.stand_ins(self.maps[s], self.maps[-s], y, j_min, other)
         if 0.0 < other <= CROSSING_REACH * self.settings.capture and d < j_min - self.tolerance:
             if self.policy.blocks_crossing(d, self.precision):
-                return s, d
-            return s, d + other
-        return s, d
+                return s, d, True
+            return s, d + other, False
+        return s, d, False
 
     @property
     def precision(self) -> float:
@@ -192,7 +208,10 @@ class PulseState:
         self.stopped = self._stop_reason(abs(e))
         if self.stopped:
             return 0.0
-        s, d = self.wanted_jump(e, y)
+        s, d, blocked = self.aim(e, y)
+        if blocked and self.policy.holds_when_blocked():
+            self.stopped = Stop.NO_CLOSER_LANDING
+            return 0.0
         jm = self.maps[s]
         a = self.policy.plan(jm, d, y)
         expected = self.policy.expect(jm, a, y)
