@@ -80,6 +80,9 @@ class NoCrossingFree(FreePolicy):
     def blocks_crossing(self, d, precision):
         return True
 
+    def holds_when_blocked(self):       # a refused crossing: the direct pulse, not a hold
+        return False
+
 
 #: name -> the pulse settings of the constrained DMC's variant
 SLEW_VARIANTS = {

@@ -84,9 +84,10 @@ class AimShortPositioner(PulsePositioner):
 
 
 class FreeWithPrecisionCheck(FreePolicy):
-    """The free policy with the slew-limited policy's precision check of a crossing."""
+    """The free policy with the slew-limited policy's precision check of a crossing, a refused
+    crossing replaced by the direct pulse (not a hold)."""
 
-    blocks_crossing = SlewLimitedPolicy.blocks_crossing
+    holds_when_blocked = SlewLimitedPolicy.holds_when_blocked
 
 
 #: name -> the pulse settings of the constrained DMC (BENCH_CONSTRAINTS: the slew-limited policy)

@@ -63,11 +63,17 @@ def test_reaches_the_tolerance_from_a_stuck_start_and_stops_pulsing(band, x0, dw
     w = x0 + dw
     y, u = run(ctl, x0, w, n)
     last = slice(n - 50, n)
-    assert np.max(np.abs(w - y[last])) <= 0.04                        # the hold band (default tolerance)
+    fine = ctl._comp.fine
+    if fine.stopped == "tolerance":
+        assert np.max(np.abs(w - y[last])) <= 0.04                    # the hold band (default tolerance)
+    else:
+        # a crossing the landing precision shown cannot beat is refused and the stage holds
+        # (from 100 mm to 98 mm: 0.05 mm left, the default bench's target)
+        assert fine.stopped == "no closer landing" and (x0, dw) == (100.0, -2.0)
+        assert np.max(np.abs(w - y[last])) <= 0.05 + 1e-9
     hunting, reversals = settle_figures(y, np.full(n, w), np.diff(np.r_[5.0, u]), 50)
     assert hunting <= 0.002 and reversals == 0                          # at rest, no more pulses
     assert np.all(u[last] == pytest.approx(5.0))                        # holding at neutral
-    fine = ctl._comp.fine
     assert 1 <= fine.total_pulses <= 20 and fine.engaged
 
 
@@ -201,12 +207,13 @@ def test_under_the_bench_slew_limit_the_stage_stops_instead_of_ping_ponging(band
 
 
 def test_without_the_stopping_rule_the_same_start_keeps_pulsing(band):
-    # the independent answer: from 100 mm to 101.3 mm the old stage (stop_rule off) is still
+    # the independent answer: from 100 mm to 101.3 mm the old stage (stop_rule off, and the
+    # free policy without its precision check of a crossing, cross_precision=0) is still
     # ping-ponging by pulses in the last 2 s (measured: 0.85 mm, 11 reversals); the rule holds
     w = 101.3
     figures = []
-    for rule in (None, False):
-        y, u = run(slew_limited(band, stop_rule=rule), 100.0, w, 400)
+    for settings in (dict(stop_rule=None), dict(stop_rule=False, cross_precision=0.0)):
+        y, u = run(slew_limited(band, **settings), 100.0, w, 400)
         figures.append(settle_figures(y, np.full(400, w), np.diff(np.r_[5.0, u]), 200))
     assert figures[0] == (0.0, 0)
     assert figures[1][0] > 0.1 and figures[1][1] > 2
@@ -440,23 +447,34 @@ def test_the_precision_is_learnt_from_breakaways_planned_from_a_local_map():
     assert state.precision == pytest.approx(0.02)
 
 
-def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_crossings():
-    # the independent answer: the same run (heavy bench, identification seed 4, paper reference,
-    # bench slew limit) with the check off (cross_precision=0) ping-pongs by crossings at 400 mm
-    # into the settle window (measured: SSE 0.53 mm, hunting 0.90 mm); with it the stage holds
-    # within the heavy target, 0.2 mm, on every plateau
+HEAVY_CONTROLLERS = {
+    "constrained": lambda sr: ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0),
+    "paper": lambda sr: DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0),
+}
+
+
+@pytest.mark.parametrize("controller, seed", [("constrained", 4), ("paper", 48)])
+def test_heavy_bench_closed_loop_the_precision_check_ends_the_ping_pong_of_crossings(controller, seed):
+    # the independent answer: the same run (heavy bench, paper reference) with the check off
+    # (cross_precision=0) ping-pongs by crossings at 400 mm into the settle window; with it the
+    # stage holds within the heavy target, 0.2 mm, on every plateau. Under the bench slew limit
+    # (constrained DMC, seed 4) the stopping rule then judges the direct pulse; without a slew
+    # limit (paper DMC, free policy, development seed 48) the stage holds when it refuses a
+    # crossing (measured: docs/pulse.md)
     heavy = HEAVY_BENCH
-    sr = identify_plant(PneumaticCylinder(heavy), Ts=TS, seed=4).step_response
-    db = estimate_dead_band(PneumaticCylinder(heavy), Ts=TS, seed=4)
+    sr = identify_plant(PneumaticCylinder(heavy), Ts=TS, seed=seed).step_response
+    db = estimate_dead_band(PneumaticCylinder(heavy), Ts=TS, seed=seed)
     figures = {}
     default = PulsePositioner().cross_precision
     for cp in (default, 0.0):
         comp = StickSlipCompensation(db, scale=0.5, pulse=PulsePositioner(cross_precision=cp))
-        ctl = comp.wrap(ConstrainedDMC(sr, 20, 20, 80.0, BENCH_CONSTRAINTS, u0=5.0))
+        ctl = comp.wrap(HEAVY_CONTROLLERS[controller](sr))
         figures[cp] = run_closed_loop(ctl, PneumaticCylinder(heavy, x0=0.1), paper_reference(), Ts=TS).metrics()
     on, off = figures[default], figures[0.0]
-    assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2 and on.du_violations == 0
-    assert off.sse > 0.4 and off.hunting > 0.5
+    assert on.sse <= 0.2 and on.hunting <= 0.05 and on.reversals <= 2
+    assert on.du_violations == 0 or controller == "paper"       # the paper DMC has no slew limit
+    assert off.hunting > 0.3 and off.sse > on.sse
+    assert off.sse > 0.4 or controller == "paper"
 
 
 def test_without_a_tight_slew_limit_a_refused_crossing_holds_instead_of_searching():

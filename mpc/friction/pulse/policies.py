@@ -4,7 +4,9 @@ command levels of preload and pulse, and when it stops.
 
 * :class:`FreePolicy`: without a tight slew limit the brake acts within two samples and the
   smallest jump is of the order of the tolerance; the stage aims every pulse at the setpoint
-  and stops only within the tolerance (or after ``max_pulses``).
+  (or crosses it on purpose) and stops within the tolerance, after ``max_pulses``, or when it
+  refuses a crossing the landing precision it has shown cannot beat (on a stickier bench the
+  jumps are several times the tolerance even so, and the searches below them ping-ponged).
 * :class:`SlewLimitedPolicy`: a tight slew limit (:meth:`PulsePositioner.tight
   <mpc.friction.pulse.settings.PulsePositioner.tight>`) keeps the brake from acting soon, so
   the smallest jump is several times the tolerance and an error below it can only be crossed,

@@ -71,9 +71,10 @@ class PulsePositioner:
         :data:`~mpc.friction.pulse.constants.SLEW_SLOPE0` in place of ``jump0`` and ``slope0``
         unless those were changed.
     cross_precision : float, optional
-        Under the stopping rule, a crossing on purpose fires only when the error exceeds this
-        multiple of the landing precision the stage has shown (``>= 0``; 0 turns the check
-        off). Default 0.7 (docs/pulse.md measures other values).
+        A crossing on purpose fires only when the error exceeds this multiple of the landing
+        precision the stage has shown (``>= 0``; 0 turns the check off); when it does not, the
+        stopping rule judges a direct pulse instead, and without the stopping rule the stage
+        holds. Default 0.7 (docs/pulse.md measures other values).
     policy : type or None, optional
         A policy class (a subclass of :class:`~mpc.friction.pulse.policies.FreePolicy`) to use
         instead of the one ``stop_rule`` selects, e.g. to measure a rule turned off; the

@@ -52,7 +52,8 @@ class PulseState:
     diagnosis, e.g. ``benchmarks/precision.py --plateaus``): within the tolerance, after
     ``max_pulses``, after ``max_worse`` unplanned breakaways (:class:`SlewLimitedPolicy`), a
     pulse would reach a stroke limit, or no pulse is expected to land closer (the stopping
-    rule); None while it pulses or before it took over.
+    rule, or a crossing refused by the free policy); None while it pulses or before it took
+    over.
 
     Parameters
     ----------
