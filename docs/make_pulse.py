@@ -1,7 +1,7 @@
 """Write the generated tables of docs/pulse.md: the ablation of the pulse stage's rules (the
 development seeds 30-59 and the tuning seeds 0-9), the held-out seeds 10-29, the compensation
-configurations of issue 26, and issue 27's candidate changes (development seeds 30-49) and pulse
-shapes. Each table is the output of one benchmark command, written between
+configurations of issue 26, and issue 27's candidate changes (development seeds 30-49), pulse
+shapes and the second pass's hunting variants (development seeds 30-49). Each table is the output of one benchmark command, written between
 its ``<!-- BEGIN name -->`` / ``<!-- END name -->`` marks together with the command.
 
 Run: ``PYTHONPATH=$PWD python docs/make_pulse.py [--only NAME ...]`` (about 10 minutes in all
@@ -27,6 +27,7 @@ TABLES = {
     "compensation": ("precision.py", ["--compensation", "--seeds", "10"]),
     "candidates": ("pulse_candidates.py", ["--first-seed", "30", "--seeds", "20"]),
     "shapes": ("precision.py", ["--pulse-shapes"]),
+    "hunting": ("pulse_hunting.py", ["--first-seed", "30", "--seeds", "20", "--jobs", "2"]),
 }
 
 
