@@ -132,9 +132,9 @@ def compensated(params: CylinderParams, model: SmoothCylinderModel, cache_dir: s
     rows = []
     ref = paper_reference()
     for seed in range(seeds):
-        comp = StickSlipCompensation(estimate_dead_band(PneumaticCylinder(params), Ts=TS, seed=seed))
+        comp = StickSlipCompensation(estimate_dead_band(PneumaticCylinder(params, x0=0.1), Ts=TS, seed=seed))
         for feedback in ("EKF", "state feedback"):
-            cyl = PneumaticCylinder(params)
+            cyl = PneumaticCylinder(params, x0=0.1)
             ctl = NonlinearMPC(params, horizon=20, Ts=TS, constraints=BENCH_CONSTRAINTS, model=model,
                                cache_dir=cache_dir, estimator=StateFeedback(cyl) if feedback == "state feedback" else "ekf")
             tr = run_closed_loop(comp.wrap(ctl), cyl, ref, Ts=TS, duration=ref.duration)

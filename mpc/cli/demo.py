@@ -31,7 +31,7 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print("running PD, paper DMC, constrained DMC and NMPC (state feedback, EKF) on the bench ...",
               file=sys.stderr)
-    with Progress(8, "closed loops (PD, DMCs, NMPCs, compensated)", args.quiet) as prog:
+    with Progress(9, "closed loops (PD, DMCs, NMPCs, compensated)", args.quiet) as prog:
         comparison = compare_controllers(seed=args.seed, Ts=args.Ts, model=ident.step_response, reference=ref,
                                          y_margin=bench_speed_margins(ident, 20, BENCH_CONSTRAINTS.du_max,
                                                                       seed=args.seed),

@@ -276,17 +276,16 @@ def compare_controllers(
     disturbance_std : float, optional
         Random-walk std of that disturbance per sample, N, > 0. Default 10.
     progress : callable, optional
-        ``progress(done, total)`` after each closed loop (4, or 5 with ``include_ekf``;
-        :mod:`mpc.experiments._progress`). Default None.
+        ``progress(done, total)`` after each closed loop (4, or 5 with ``include_ekf``; 4 more
+        with ``compensation``; :mod:`mpc.experiments._progress`). Default None.
     y_margin : float, array_like or None, optional
         Stroke margins (mm per prediction step) of the constrained DMC against model
         mismatch, e.g. ``IdentificationResult.prediction_margins(20)``. Default None.
-        :mod:`mpc.experiments._progress`; 3 more with ``compensation``). Default None.
     compensation : bool, optional
-        Also run PD, the paper DMC and the constrained DMC with a
+        Also run PD, the paper DMC, the constrained DMC and the NMPC (its default EKF) with a
         :class:`mpc.StickSlipCompensation` on the dead band measured on a fresh bench by
-        :func:`identification.estimate_dead_band` (seed ``seed``), appended as three more
-        rows. Default False.
+        :func:`identification.estimate_dead_band` (seed ``seed``), wrapped around each
+        (``band.wrap(controller)``), appended as four more rows. Default False.
 
     Returns
     -------
@@ -322,7 +321,7 @@ def compare_controllers(
     runs: list[tuple[str, Trajectory, int]] = []
     if not isinstance(compensation, bool):
         raise MPCTypeError(f"compensation must be a bool, got {type(compensation).__name__}")
-    tick = progress_counter(progress, (5 if include_ekf else 4) + (3 if compensation else 0))
+    tick = progress_counter(progress, (5 if include_ekf else 4) + (4 if compensation else 0))
 
     def run(name: str, ctl: Any, plant: Any, fallbacks: Any = None) -> None:
         tr = run_closed_loop(ctl, plant, ref, Ts=Ts, duration=dur, preview=preview, label=name)
@@ -355,6 +354,10 @@ def compare_controllers(
         run("paper DMC + stick-slip compensation", comp.wrap(make_controller("dmc", model, constraints=c)), bench())
         cdmc2 = comp.wrap(make_controller("cdmc", model, constraints=c))
         run("constrained DMC + stick-slip compensation", cdmc2, bench(), lambda: int(cdmc2.fallback_count))
+        nm3 = NonlinearMPC(params, horizon=horizon, Ts=Ts, constraints=c, solver=nmpc_solver, jit=jit,
+                           model=smooth)
+        run(f"NMPC {nmpc_solver}, EKF + stick-slip compensation", comp.wrap(nm3), bench(),
+            lambda: nm3.counters.failures)
     return ComparisonResult(
         rows=tuple(_row(n, tr, c, fb) for n, tr, fb in runs),
         trajectories=tuple(tr for _, tr, _ in runs),
