@@ -42,6 +42,7 @@ MOVED: dict[str, str | tuple[str, ...]] = {
     "mpc.measurement": ("mpc.plausibility", "mpc.loop.guards"),
     "mpc.remote": "mpc.loop.remote",
     "mpc.measurement_guard": "mpc.loop.guards",
+    "mpc.controllers.multivariable.contour": "mpc.contour_error",
 }
 
 

@@ -5,7 +5,7 @@ Unlike the DMCs, the NMPC is not identified: its model is the gantry's own physi
 (:class:`mpc.nmpc.gantry.GantryNMPC` on the bench's parameters, mounting and supply), smooth, and
 it reads the bench's state (state feedback, no estimator of the gantry). It sees the path over
 its horizon as the DMCs do, weighs the error normal to the path with the DMC's contour weight
-(:func:`mpc.controllers.multivariable.contour.contour_weights`) and keeps the same limits.
+(:func:`mpc.contour_error.contour_weights`) and keeps the same limits.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class NMPCSettings:
     lam : float
         Move weight λ of both axes (V⁻²; the tracking weight is 1 per mm²).
     contour_weight : float
-        κ >= 1 (:mod:`mpc.controllers.multivariable.contour`).
+        κ >= 1 (:mod:`mpc.contour_error`).
     jit : bool or None
         Compile the solver (None: whenever gcc is found; the first run compiles, for minutes).
     """

@@ -10,7 +10,7 @@ OCP of :mod:`.gantry_ocp`::
           y_min − s_k <= y_k <= y_max + s_k
 
 ``e_k = y_k − w_k`` against the previewed path, ``W_k`` the contour weight of
-:func:`mpc.controllers.multivariable.contour.contour_weights` (output weights ``q``, contour
+:func:`mpc.contour_error.contour_weights` (output weights ``q``, contour
 weight κ: the error normal to the path weighs κ times the lag along it), formed from the
 preview at every step. The stroke limits are soft (the one-axis NMPC's slack penalty); the
 command, slew and joint limits are hard, and the returned move is projected onto them
@@ -31,7 +31,7 @@ from plant.params import SupplyParams
 
 from .._validation import check_horizon, check_int_in_range, check_period, check_real
 from ..constraints import Constraints, clip_moves, initial_command
-from ..controllers.multivariable.contour import contour_weights
+from ..contour_error import contour_weights
 from ..errors import MPCTypeError, MPCValueError
 from .arguments import check_block, check_budgets, check_method
 from .compiled import _fingerprint, _loads, jit_flags
@@ -142,7 +142,7 @@ class GantryNMPC(NonlinearMPC):
     lam : float or sequence of float, optional
         Move weights λ_j (V⁻²), >= 0. Default 3 (the one-axis NMPC's).
     contour_weight : float, optional
-        κ >= 1 of :mod:`mpc.controllers.multivariable.contour`. Default 1 (the plain tracking cost).
+        κ >= 1 of :mod:`mpc.contour_error`. Default 1 (the plain tracking cost).
     u0 : float, sequence of float or None, optional
         Commands before the first step (V), each within its range. Default neutral.
     solver : {"rti", "ipopt"}, optional

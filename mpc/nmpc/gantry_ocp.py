@@ -5,7 +5,7 @@ DMC, paper eq 20) with vectors: the gantry's state z (:mod:`.gantry_model`), one
 axis, the per-axis voltage, slew and (soft) stroke limits of :class:`mpc.constraints.Constraints`
 and its joint limits ``lower <= A u_k <= upper`` at every interval. The tracking term of node k
 is ``block · e_kᵀ W_k e_k`` with ``e_k = y_k − w_k`` (mm) and ``W_k`` the node's block of the
-contour weight of :func:`mpc.controllers.multivariable.contour.contour_weights` (the error normal
+contour weight of :func:`mpc.contour_error.contour_weights` (the error normal
 to the path weighted apart from the lag along it), a parameter of the NLP: the cost stays
 quadratic in the decision variables, its Gauss-Newton Hessian a function of the parameters only
 (:func:`.ocp.gauss_newton_hessian`).

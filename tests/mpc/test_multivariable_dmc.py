@@ -12,7 +12,7 @@ import pytest
 from mpc import (DMC, ClippedDMC, ConstrainedDMC, ConstrainedMultivariableDMC, Constraints, MPCTypeError, MPCValueError,
                  MultivariableDMC, StepResponse, run_closed_loop, supply_limit)
 from mpc.dmc import dynamic_matrix
-from mpc.controllers.multivariable.contour import contour_weights, path_tangents
+from mpc.contour_error import contour_weights, path_tangents
 
 from _mpc_cvx_block import block_min_violation, block_plan
 from _mpc_linear_plant import integrating_plant, stable_plant

@@ -13,7 +13,7 @@ from typing import Any
 
 from ...errors import MPCTypeError
 from .constrained import ConstrainedMultivariableDMC
-from .contour import contour_weights, path_tangents
+from ...contour_error import contour_weights, path_tangents
 from .dmc import MultivariableDMC
 from .independent import IndependentAxes
 from .model import BlockModel, as_block

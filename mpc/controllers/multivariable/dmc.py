@@ -25,7 +25,7 @@ from ..._validation import check_horizon, check_nonneg
 from ...constraints import Constraints, initial_command
 from ...errors import MPCTypeError, MPCValueError
 from ...plausibility import PLAUSIBLE_RANGE_MM
-from .contour import contour_weights
+from ...contour_error import contour_weights
 from .model import BlockModel, as_block, check_weights
 
 __all__ = ["MultivariableDMC"]

@@ -1,5 +1,10 @@
 r"""The contour weight: the error normal to the path weighted apart from the lag along it.
 
+Shared by the multivariable DMC (:mod:`mpc.controllers.multivariable`) and the gantry NMPC
+(:mod:`mpc.nmpc.gantry`), so it sits below both; its old home
+``mpc.controllers.multivariable.contour`` still imports, with a ``DeprecationWarning``
+(:mod:`mpc._moved`).
+
 Two independent axis controllers weigh each axis's error alone; on a curve, a lag along the
 path (a setpoint that runs ahead) and a deviation from it (the contour error, which shapes
 the part) look the same to them. Contouring control (Koren 1980; Lam, Manzie & Good 2010)
