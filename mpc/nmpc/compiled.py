@@ -190,10 +190,10 @@ def build_compiled(ca: Any, cache: CompiledCache, ocp: OCP, sim: Any, per_sample
     return _load(ca, entries, sim.name(), per_sample, solver, gn_opts, ip_opts)
 
 
-def _loads(ca: Any, entry: CacheEntry) -> bool:
-    """Whether the library loads and has the NLP's functions (logged when it does not)."""
+def _loads(ca: Any, entry: CacheEntry, name: str = "nlp") -> bool:
+    """Whether the library loads and has the function ``name`` (logged when it does not)."""
     try:
-        ca.external("nlp", str(entry.path))
+        ca.external(name, str(entry.path))
     except RuntimeError as exc:
         _log.warning("NMPC: the cached library %s failed to load (%s); rebuilding it", entry.path.name,
                      str(exc).strip().splitlines()[-1] if str(exc).strip() else "no message")

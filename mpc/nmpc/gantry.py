@@ -37,11 +37,12 @@ from .arguments import check_block, check_budgets, check_method
 from .compiled import _fingerprint, _loads, jit_flags
 from .gantry_model import SmoothGantryModel, check_model
 from .gantry_ocp import build_gantry_ocp, interval_simulation
-from .jit_cache import CompiledCache, resolve_cache_dir, solver_source
+from .gantry_rti import CondensedRTI, DenseCall, linearisation
+from .jit_cache import CompiledCache, function_source, resolve_cache_dir
 from .model import MAX_SUBSTEPS, Smoothing
-from .nmpc import _JIT_FLAGS, NonlinearMPC
-from .ocp import OCP
-from .solvers import COMPILER
+from .nmpc import _HESS_REG, _JIT_FLAGS, NonlinearMPC
+from .ocp import OCP, gauss_newton_hessian
+from .solvers import COMPILER, condensed_qp_options
 
 __all__ = ["GantryNMPC", "GantryStateFeedback"]
 
@@ -199,7 +200,7 @@ class GantryNMPC(NonlinearMPC):
         self._lam_v, self._qpsol = lam_v, qpsol
         self._estimator = None
         self.estimator = estimator                           # checked before the (slow) build
-        self._F = self.model.discretize(Ts, self.substeps)
+        self._F = self.model.discretize(Ts, self.substeps, nested=self._use_mx)
         self._sim = interval_simulation(ca, self._F, self.model, self.block, N // self.block)
         self._ocp = self._build_ocp(ca, c, self._use_mx)
         self._cold, self.cache_entries, self._soft, self._rule = None, {}, None, None
@@ -208,6 +209,7 @@ class GantryNMPC(NonlinearMPC):
         elif cache_dir is not None:
             resolve_cache_dir(cache_dir)
         self._build_solvers(ca, max_iter, max_cpu_time, {})
+        self._sim_dense = DenseCall(self._sim)              # the warm start's simulation, zero-copy
         self.reset()
 
     # ------------------------------------------------------------------ hooks of NonlinearMPC
@@ -219,26 +221,28 @@ class GantryNMPC(NonlinearMPC):
 
     def _build_solvers_unchecked(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
                                  extra: dict) -> None:
-        """With the JIT, only the per-sample RTI and the warm-start simulation are compiled
-        (the cold start's exact-Hessian IPOPT of the gantry is too large a source to compile
-        in reasonable time; it runs interpreted, once per run), loaded from the on-disk cache
-        by a fingerprint of the problem as :func:`.compiled.build_compiled` does."""
-        if not self.jit:
+        """``solver="rti"``: the condensed real-time iteration (:class:`.gantry_rti.CondensedRTI`:
+        one evaluation of the linearisation per step, the states eliminated, a dense QP),
+        its linearisation and the warm-start simulation compiled into one library of the
+        on-disk cache with the JIT. ``"ipopt"`` runs interpreted, as the cold start's
+        exact-Hessian IPOPT does (its source is too large to compile in reasonable time)."""
+        if self.solver != "rti":
             super()._build_solvers_unchecked(ca, max_iter, max_cpu_time, extra)
             return
         ocp = self._ocp
-        opts = self._solver_options(ca, ocp, "rti", self.hessian, max_iter, max_cpu_time, self._qpsol, {})
-        index = self._cache.key(_fingerprint(ca, ocp, self._sim, "gantry-rti", opts, {}))
-        found = self._cache.lookup(index)
-        if found is None or not all(_loads(ca, e) for e in found.values()):
-            interpreted = ca.nlpsol("nmpc", "sqpmethod", ocp.nlp, dict(opts))
-            found = self._cache.entries({"rti": solver_source(ca, "gantry_rti", interpreted, ocp.nlp,
-                                                              extra=[self._sim], skip=("nlp_hess_l",))})
-            self._cache.record(index, found)
-        lib = str(found["rti"].path)
-        self._nlp_solver = ca.nlpsol("nmpc", "sqpmethod", lib, dict(opts))
-        self._sim = ca.external(self._sim.name(), lib)
-        self.cache_entries = dict(found)
+        lin = linearisation(ca, ocp)
+        if self.jit:
+            index = self._cache.key(_fingerprint(ca, ocp, self._sim, "gantry-condensed-rti", {}, {}))
+            found = self._cache.lookup(index)
+            if found is None or not all(_loads(ca, e, lin.name()) for e in found.values()):
+                found = self._cache.entries({"rti": function_source(ca, "gantry_rti", [lin, self._sim])})
+                self._cache.record(index, found)
+            lib = str(found["rti"].path)
+            lin, self._sim = ca.external(lin.name(), lib), ca.external(self._sim.name(), lib)
+            self.cache_entries = dict(found)
+        hess = gauss_newton_hessian(ca, ocp, _HESS_REG, upper=False)
+        self._nlp_solver = CondensedRTI(ca, ocp, lin, hess, self._qpsol, condensed_qp_options(self._qpsol),
+                                        _HESS_REG, 1 if max_iter is None else max(max_iter, 1))
 
     # ------------------------------------------------------------------ public API
     @property
@@ -411,7 +415,7 @@ class GantryNMPC(NonlinearMPC):
             x, lg, lx = self._shifted_guess()
         lo, hi = o.lbx[o.iU], o.ubx[o.iU]
         x[o.iU] = np.clip(x[o.iU], lo, hi)
-        Z = np.asarray(self._sim(z0, x[o.iU].T)).T.ravel()
+        Z = self._sim_dense(z0, x[o.iU].T)[0].T.ravel()
         x[:nz] = z0
         x[nz:o.nZ] = np.clip(Z, o.lbx[nz:o.nZ], o.ubx[nz:o.nZ]) if np.all(np.isfinite(Z)) else np.tile(z0, M)
         return x, lg, lx

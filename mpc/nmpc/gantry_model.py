@@ -170,7 +170,7 @@ class SmoothGantryModel:
         Z = np.asarray(Z, dtype=float)
         return Z[rows] * scale
 
-    def discretize(self, Ts: float, substeps: int = 4) -> Any:
+    def discretize(self, Ts: float, substeps: int = 4, nested: bool = False) -> Any:
         """Zero-order-hold discretisation by classical RK4 with ``substeps`` equal steps.
 
         Parameters
@@ -179,6 +179,12 @@ class SmoothGantryModel:
             Sample period, s, > 0.
         substeps : int, optional
             RK4 steps per sample, in ``[1, MAX_SUBSTEPS]``. Default 4.
+        nested : bool, optional
+            False (default): one SX function, every RK4 step inlined. True: an MX function
+            that calls one SX RK4 step ``substeps`` times; the same map, but its derivatives
+            (and their generated C) call that step's derivative instead of repeating it, so
+            the compiled code is several times smaller, faster to build and to run
+            (``F.expand()`` gives the inlined SX function back).
 
         Returns
         -------
@@ -190,13 +196,17 @@ class SmoothGantryModel:
         Ts = check_positive("Ts", Ts, unit="s")
         n = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         z, u = ca.SX.sym("z", self.nz), ca.SX.sym("u", self.n_axes)
-        h, zk = Ts / n, z
+        h = Ts / n
+        k1 = self.rhs(z, u)
+        k2 = self.rhs(z + h / 2 * k1, u)
+        k3 = self.rhs(z + h / 2 * k2, u)
+        k4 = self.rhs(z + h * k3, u)
+        rk4 = ca.Function("rk4", [z, u], [z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], ["z", "u"], ["z_next"])
+        Sym = ca.MX if nested else ca.SX
+        z, u = Sym.sym("z", self.nz), Sym.sym("u", self.n_axes)
+        zk = z
         for _ in range(n):
-            k1 = self.rhs(zk, u)
-            k2 = self.rhs(zk + h / 2 * k1, u)
-            k3 = self.rhs(zk + h / 2 * k2, u)
-            k4 = self.rhs(zk + h * k3, u)
-            zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            zk = rk4(zk, u)
         return ca.Function("F", [z, u], [zk], ["z", "u"], ["z_next"])
 
     def state_box(self, nodes: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,9 +30,14 @@ from .ocp import OCP, _stage_shift
 __all__ = ["build_gantry_ocp"]
 
 
-def _interval(ca: Any, F: Any, nz: int, nu: int, block: int) -> Any:
-    """``block`` samples of ``F`` with the commands held."""
-    z, u = ca.SX.sym("z", nz), ca.SX.sym("u", nu)
+def _interval(ca: Any, F: Any, nz: int, nu: int, block: int, use_mx: bool | None = None) -> Any:
+    """``block`` samples of ``F`` with the commands held: an MX function calling ``F`` when
+    ``F`` is one (:meth:`SmoothGantryModel.discretize` with ``nested``) unless ``use_mx`` is
+    False, else SX with ``F`` inlined (``F.expand()``)."""
+    mx = F.is_a("MXFunction") if use_mx is None else use_mx and F.is_a("MXFunction")
+    Sym = ca.MX if mx else ca.SX
+    F = F if mx or not F.is_a("MXFunction") else F.expand()
+    z, u = Sym.sym("z", nz), Sym.sym("u", nu)
     zk = z
     for _ in range(block):
         zk = F(zk, u)
@@ -84,7 +89,7 @@ def build_gantry_ocp(ca: Any, F: Any, model: SmoothGantryModel, N: int, c: Const
     Z, U = Sym.sym("Z", nz, M + 1), Sym.sym("U", n, M)
     S = Sym.sym("S", n, M) if soft else Sym(0, 1)
     z0, u_prev, w, Wp = Sym.sym("z0", nz), Sym.sym("u_prev", n), Sym.sym("w", n, N), Sym.sym("W", n * n, M)
-    Fb = _interval(ca, F, nz, n, block)
+    Fb = _interval(ca, F, nz, n, block, use_mx)
     Znext = (Fb.map(M, "serial") if use_mx else Fb.map(M))(Z[:, :M], U)
     du = U - ca.horzcat(u_prev, U[:, :M - 1])
     y = model.output_mm(Z[:, 1:])                    # (n, M): the positions at the nodes, mm

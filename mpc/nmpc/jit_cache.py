@@ -48,7 +48,7 @@ except ImportError:  # pragma: no cover - Windows
     fcntl = None  # type: ignore[assignment]
 
 __all__ = ["CACHE_ENV", "CACHE_FORMAT", "CacheEntry", "CompiledCache", "NMPCCompileError",
-           "clear_cache", "default_cache_dir", "resolve_cache_dir", "solver_source"]
+           "clear_cache", "default_cache_dir", "function_source", "resolve_cache_dir", "solver_source"]
 
 _log = logging.getLogger(__name__)
 
@@ -197,12 +197,30 @@ def solver_source(ca: Any, name: str, solver: Any, nlp: Mapping[str, Any],
     -------
     str
     """
+    functions = [ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])]
+    functions += [solver.get_function(fname) for fname in solver.get_function() if fname not in skip]
+    return function_source(ca, name, functions + list(extra))
+
+
+def function_source(ca: Any, name: str, functions: Sequence[Any]) -> str:
+    """C source of ``functions`` (with what they call) as one unit, loadable by
+    ``casadi.external(f.name(), lib)``, generated into a string (no file written).
+
+    Parameters
+    ----------
+    ca : module
+        The ``casadi`` module.
+    name : str
+        Name of the generated unit (a C identifier).
+    functions : sequence of casadi.Function
+        The functions.
+
+    Returns
+    -------
+    str
+    """
     cg = ca.CodeGenerator(name)
-    cg.add(ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"]))
-    for fname in solver.get_function():
-        if fname not in skip:
-            cg.add(solver.get_function(fname))
-    for f in extra:
+    for f in functions:
         cg.add(f)
     return cg.dump()
 

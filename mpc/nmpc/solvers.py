@@ -11,7 +11,7 @@ import logging
 import shutil
 from typing import Any
 
-__all__ = ["COMPILER", "compiler_available", "ipopt_options", "rti_options"]
+__all__ = ["COMPILER", "compiler_available", "condensed_qp_options", "ipopt_options", "rti_options"]
 
 _log = logging.getLogger(__name__)
 _said_no_compiler = False
@@ -117,3 +117,22 @@ def rti_options(qpsol: str, max_iter: int) -> dict[str, Any]:
         "tol_du": 1e-2,
         "max_iter_ls": 0,
     }
+
+
+def condensed_qp_options(qpsol: str) -> dict[str, Any]:
+    """Options of a dense QP (the gantry's condensed real-time iteration,
+    :mod:`.gantry_rti`): those of :func:`rti_options`'s QP, qpOASES in its dense mode.
+
+    Parameters
+    ----------
+    qpsol : str
+        CasADi conic plugin.
+
+    Returns
+    -------
+    dict
+    """
+    opts = _qp_options(qpsol)
+    if qpsol == "qpoases":
+        opts["sparse"] = False
+    return opts

@@ -1,0 +1,62 @@
+"""The gantry NMPC's condensed real-time iteration (``mpc.nmpc.gantry_rti``) against CasADi's
+``sqpmethod`` doing the same Gauss-Newton step on the uncondensed QP (the independent answer),
+with the slew, joint and stroke limits active and not."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from plant import CylinderParams, PneumaticGantry, SupplyParams
+
+from mpc import Constraints
+from mpc.constraints import supply_limit
+from mpc.nmpc.gantry import GantryNMPC
+from mpc.nmpc.gantry_model import SmoothGantryModel
+from mpc.nmpc.gantry_rti import CondensedRTI
+
+AXES = [CylinderParams(), CylinderParams(M=1.0)]
+LIMITS = Constraints(u_min=[1.0, 2.0], u_max=[9.0, 7.5], du_max=[0.3, 0.6], y_min=[20, 20], y_max=[480, 480],
+                     joint=supply_limit(3.5))
+
+
+@pytest.fixture(scope="module")
+def ctl():
+    model = SmoothGantryModel(AXES, [None, 0], SupplyParams())
+    return GantryNMPC(model=model, horizon=6, constraints=LIMITS, lam=1.0, contour_weight=3.0, jit=False)
+
+
+def _problem(ctl, rng, w_far):
+    g = PneumaticGantry(AXES, carried_by=[None, 0], supply=SupplyParams())
+    g.reset(rng.uniform(0.02, 0.48, 2))
+    for _ in range(5):
+        g.step(np.clip(5.0 + rng.uniform(-1.5, 1.5, 2), [2.0, 2.5], [8.0, 7.0]))
+    ctl.reset()
+    w = np.tile(rng.uniform(-100.0, 600.0, 2) if w_far else 1e3 * g.state[:, 0] + rng.uniform(-5, 5, 2), (6, 1))
+    ctl.step_state(g.state, w, g.supply_pressure)       # the cold start: a converged warm start
+    z0 = ctl.model.to_scaled(g.state, g.supply_pressure)
+    x0, _, _ = ctl._initial_guess(z0)
+    W = np.tile(np.eye(2).ravel(), ctl._ocp.iU.shape[0])
+    p = np.concatenate([z0, ctl.u_prev, w.ravel(), W])
+    o = ctl._ocp
+    return x0, p, {"x0": x0, "p": p, "lbx": o.lbx, "ubx": o.ubx, "lbg": o.lbg, "ubg": o.ubg}
+
+
+@pytest.mark.parametrize("w_far", [False, True], ids=["near", "far: limits active"])
+def test_the_condensed_step_is_sqpmethods_gauss_newton_step(ctl, w_far):
+    assert isinstance(ctl._nlp_solver, CondensedRTI)
+    sqp = ctl._make_solver(ca, ctl._ocp, "rti", "gauss-newton", 1, None, "qpoases", {})
+    rng = np.random.default_rng(5 if w_far else 6)
+    active = 0
+    for _ in range(3):
+        _, _, args = _problem(ctl, rng, w_far)
+        mine, ref = ctl._nlp_solver(**args), sqp(**args)
+        assert ctl._nlp_solver.stats()["success"]
+        xr = np.asarray(ref["x"]).ravel()
+        assert np.max(np.abs(mine["x"] - xr)) < 1e-6 * max(1.0, np.max(np.abs(xr)))
+        lg = np.asarray(ref["lam_g"]).ravel()
+        assert np.max(np.abs(mine["lam_g"] - lg)) < 1e-5 * max(1.0, np.max(np.abs(lg)))
+        assert np.max(np.abs(mine["lam_x"] - np.asarray(ref["lam_x"]).ravel())) < 1e-5 * max(1.0, np.max(np.abs(lg)))
+        o = ctl._ocp                # active rows and bounds: those with a multiplier
+        active += int(np.sum(np.abs(lg[o.nZ:]) > 1e-8) + np.sum(np.abs(np.asarray(ref["lam_x"]).ravel()[o.iU]) > 1e-8))
+    if w_far:
+        assert active > 0          # some inequality rows were at their bounds: the rows were exercised
