@@ -151,14 +151,18 @@ class GantryNMPC(NonlinearMPC):
     estimator : GantryStateFeedback, a gantry or None, optional
         Where :meth:`step` gets the state: a :class:`GantryStateFeedback`, or a plant with
         ``state`` and ``supply_pressure`` (wrapped in one). None: only :meth:`step_state`.
-    substeps, max_iter, max_cpu_time, qpsol, smoothing, formulation, cache_dir, block
+    substeps, max_iter, max_cpu_time, smoothing, formulation, cache_dir, block
         As :class:`~mpc.nmpc.NonlinearMPC` (``smoothing``: default
         :data:`mpc.nmpc.gantry_model.GANTRY_SMOOTHING`).
+    qpsol : str, optional
+        CasADi conic plugin of the real-time iteration's condensed QP (dense,
+        :mod:`.gantry_rti`) and of the cold start's Gauss-Newton steps. Default ``"qpoases"``
+        (an active-set method, warm in its dense mode on the small condensed QP).
     jit : bool or None, optional
-        Compile the per-sample RTI and the warm-start simulation through the on-disk cache
-        (default: whenever gcc is found). The cold start (IPOPT, exact Hessian) and
-        ``solver="ipopt"`` run interpreted. The first construction of a problem compiles
-        for many minutes (a large source); later ones load the library.
+        Compile the per-sample RTI's linearisation and the warm-start simulation through the
+        on-disk cache (default: whenever gcc is found). The cold start (IPOPT, exact Hessian)
+        and ``solver="ipopt"`` run interpreted. The first construction of a problem compiles
+        for about a minute; later ones load the library.
     model : SmoothGantryModel, optional
         A prebuilt model (``params``, ``carried_by``, ``supply`` and ``smoothing`` are then ignored).
     """
@@ -167,7 +171,7 @@ class GantryNMPC(NonlinearMPC):
                  supply: SupplyParams | None = None, horizon: int = 20, Ts: float = 0.01,
                  constraints: Constraints | None = None, q: Any = 1.0, lam: Any = 3.0, contour_weight: float = 1.0,
                  u0: Any = None, solver: str = "rti", *, estimator: Any = None, substeps: int = 4,
-                 max_iter: int | None = None, max_cpu_time: float | None = None, qpsol: str = "proxqp",
+                 max_iter: int | None = None, max_cpu_time: float | None = None, qpsol: str = "qpoases",
                  smoothing: Smoothing | None = None, jit: bool | None = None, formulation: str | None = None,
                  cache_dir: str | os.PathLike | None = None, block: int | None = None,
                  model: SmoothGantryModel | None = None) -> None:
