@@ -5,8 +5,9 @@ settings: real-time iterations, compiled through the on-disk cache, state feedba
 issue's gantry, three revolutions under :func:`mpc.run_closed_loop`. The step time is the loop's
 (``solve_time``: the state read, the contour weight and the solve, wall clock); the first step
 of each run (the cold start, solved to convergence) is left out. The construction that fills
-the cache (minutes, once) is timed apart. The thread's CPU time per step is given beside, for
-runs on a loaded machine.
+the cache (about a minute, once) is timed apart. The thread's CPU time of each controller step
+(the same steps) is given beside, for runs on a loaded machine, where preemption inflates the
+wall clock's tail.
 
 Usage::
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from typing import Any, Callable
 
 import numpy as np
 
@@ -45,18 +47,30 @@ def main() -> None:
         t0 = time.perf_counter()
         ctl = gantry_nmpc(bench, model, gantry_constraints(), s)
         build = time.perf_counter() - t0
-        c0 = time.thread_time()
+        step_cpu: list[float] = []
+        ctl.step = _cpu_timed(ctl.step, step_cpu)
         tr = run_closed_loop(ctl, bench, ref)
-        cpu.append((time.thread_time() - c0) / len(tr.t))
+        cpu.append(np.asarray(step_cpu[1:]))
         wall.append(tr.solve_time[1:])
         m = tr.metrics()
         print(f"run: construction {build:.2f} s, cold start {1e3 * tr.solve_time[0]:.0f} ms, "
               f"contour max {m.contour_max:.3f} mm, fallbacks {m.fallbacks}")
-    st, Ts = np.concatenate(wall), tr.Ts
+    st, ct, Ts = np.concatenate(wall), np.concatenate(cpu), tr.Ts
     print(f"step time over {st.size} steps: median {1e3 * np.median(st):.2f} ms "
           f"({np.median(st) / Ts:.2f} Ts), p99 {1e3 * np.percentile(st, 99):.2f} ms "
-          f"({np.percentile(st, 99) / Ts:.2f} Ts); loop CPU time per step (plant included) "
-          f"{1e3 * np.mean(cpu):.2f} ms; load average {os.getloadavg()[0]:.1f}")
+          f"({np.percentile(st, 99) / Ts:.2f} Ts); CPU time per step: median {1e3 * np.median(ct):.2f} ms "
+          f"({np.median(ct) / Ts:.2f} Ts), p99 {1e3 * np.percentile(ct, 99):.2f} ms "
+          f"({np.percentile(ct, 99) / Ts:.2f} Ts); load average {os.getloadavg()[0]:.1f}")
+
+
+def _cpu_timed(step: Callable[..., Any], times: list[float]) -> Callable[..., Any]:
+    """``step`` recording the thread's CPU time of each call in ``times``."""
+    def timed(*args: Any) -> Any:
+        c0 = time.thread_time()
+        out = step(*args)
+        times.append(time.thread_time() - c0)
+        return out
+    return timed
 
 
 if __name__ == "__main__":

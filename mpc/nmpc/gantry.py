@@ -1,7 +1,8 @@
 r"""Nonlinear MPC of the multi-axis gantry: :class:`GantryNMPC`.
 
-The NMPC of :mod:`.nmpc` (its solvers, real-time iteration, cold start, JIT cache, warm start,
-move blocking, fallback and counters are inherited, not copied) on the gantry's smooth model
+The NMPC of :mod:`.nmpc` (its cold start, JIT cache, warm start, move blocking, fallback and
+counters are inherited, not copied; its real-time iteration is the same Gauss-Newton step,
+condensed: :mod:`.gantry_rti`) on the gantry's smooth model
 (:mod:`.gantry_model`: N axes of eqs 1-10, the carried masses, the shared receiver) with the
 OCP of :mod:`.gantry_ocp`::
 
