@@ -247,7 +247,7 @@ class GantryNMPC(NonlinearMPC):
             self.cache_entries = dict(found)
         hess = gauss_newton_hessian(ca, ocp, _HESS_REG, upper=False)
         self._nlp_solver = CondensedRTI(ca, ocp, lin, hess, self._qpsol, condensed_qp_options(self._qpsol),
-                                        _HESS_REG, 1 if max_iter is None else max(max_iter, 1))
+                                        _HESS_REG, 1 if max_iter is None else max_iter)
 
     # ------------------------------------------------------------------ public API
     @property

@@ -72,7 +72,8 @@ class DenseCall:
         return dict(self._buf.stats())
 
     def __call__(self, *args: Any, **named: Any) -> list[np.ndarray]:
-        """The dense outputs for dense inputs, given in order or by name (those not given: 0)."""
+        """The dense outputs for dense inputs, given in order or by name (an input not given
+        keeps its last value, zero at first)."""
         for a, v in zip(self._args, args):
             a[:] = np.ravel(v, order="F")             # CasADi's nonzeros: column by column
         for name, v in named.items():

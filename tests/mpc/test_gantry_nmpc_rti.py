@@ -60,3 +60,26 @@ def test_the_condensed_step_is_sqpmethods_gauss_newton_step(ctl, w_far):
         active += int(np.sum(np.abs(lg[o.nZ:]) > 1e-8) + np.sum(np.abs(np.asarray(ref["lam_x"]).ravel()[o.iU]) > 1e-8))
     if w_far:
         assert active > 0          # some inequality rows were at their bounds: the rows were exercised
+
+
+def test_the_nested_discretisation_is_the_inlined_one():
+    model = SmoothGantryModel(AXES, [None, 0], SupplyParams())
+    flat, nested = model.discretize(0.01, 4), model.discretize(0.01, 4, nested=True)
+    assert nested.is_a("MXFunction") and not flat.is_a("MXFunction")
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        z = np.concatenate([np.tile([rng.uniform(0.5, 4.5), rng.uniform(-2, 2), 3.0, 2.5], 2), [6.0]])
+        u = rng.uniform(2.0, 8.0, 2)
+        a, b = np.asarray(flat(z, u)).ravel(), np.asarray(nested(z, u)).ravel()
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
+        assert not np.allclose(a, z)              # the state moved: the comparison is not idle
+    assert np.allclose(np.asarray(nested.expand()(z, u)).ravel(), a, rtol=1e-12, atol=1e-12)
+
+
+def test_a_budget_of_no_iteration_returns_the_guess(ctl):
+    model = ctl.model
+    none = GantryNMPC(model=model, horizon=6, constraints=LIMITS, lam=1.0, contour_weight=3.0, jit=False,
+                      max_iter=0)
+    _, _, args = _problem(ctl, np.random.default_rng(8), False)
+    sol = none._nlp_solver(**args)
+    assert np.array_equal(sol["x"], args["x0"]) and none._nlp_solver.stats()["iter_count"] == 0
