@@ -85,6 +85,10 @@ class ContourSettings:
         Samples ahead the feed-forward reads the path's direction.
     kick, kick_samples : float, int
         Breakaway pulse (V) at each previewed reversal and its length (samples).
+    time_scale : float or None
+        If given, the Coulomb term flips over this time (s) at every feed rate, its speed
+        scale the path's acceleration times it (:class:`mpc.PathFeedforward`), instead of
+        ``speed_scale``.
     band : float or None
         Amplitude (V) of the dead-zone inverse the models are identified through; None: the
         half-width of the dead band measured on the cylinder (:func:`measured_band`); 0: the
@@ -106,6 +110,7 @@ class ContourSettings:
     lead: int = 1
     kick: float = 0.4
     kick_samples: int = 4
+    time_scale: float | None = None
     band: float | None = None
     seed: int = 1
     cycles: int = 3
@@ -305,7 +310,7 @@ def identify_models(seed: int, band: float | None = None) -> ContourModels:
 
 def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedforward:
     return PathFeedforward(controller, [s.coulomb] * nu, speed_scale=s.speed_scale, lead=s.lead, kick=[s.kick] * nu,
-                           kick_samples=s.kick_samples)
+                           kick_samples=s.kick_samples, time_scale=s.time_scale)
 
 
 def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:

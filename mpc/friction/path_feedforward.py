@@ -19,6 +19,14 @@ velocity (read ``lead`` samples ahead) changes sign: the quadrant-glitch compens
 drives (Tung, Anwar & Tomizuka, 1993), timed by the preview instead of by the measured
 reversal.
 
+How sharply the Coulomb term flips is a matter of time, not of speed: a fixed
+``speed_scale`` makes the flip last ``speed_scale/|a|`` around a reversal (``a`` the path's
+acceleration there), so a slower path (smaller ``a``) spends longer with only part of the term
+and its axis sticks before the reversal. ``time_scale`` instead scales the speed by the path's
+previewed acceleration, ``tanh(v/(|a|·time_scale))``: near a reversal ``v ≈ a·(t − t_r)``, so
+the term flips over the same ``time_scale`` seconds at every feed rate, and away from the
+reversals (where ``|a|·time_scale`` is small against ``v``) it is the full amplitude.
+
 The applied command goes through the hard voltage and slew limits (and joint limits) of the
 controller's constraints last (:func:`mpc.constraints.clip_moves`).
 """
@@ -62,6 +70,11 @@ class PathFeedforward:
         friction's excess over the sliding one in command units. Default 0 (none).
     kick_samples : int, optional
         Length of the pulse (samples, ``>= 1``). Default 4.
+    time_scale : float or None, optional
+        If given (s, ``> 0``), the Coulomb term is ``tanh(v/(|a|·time_scale))`` with ``a`` the
+        path's acceleration read ``lead`` samples ahead (module docstring; the full amplitude
+        where the path moves without accelerating), and ``speed_scale`` is not used. Default
+        None: the fixed ``speed_scale``.
 
     Attributes
     ----------
@@ -70,7 +83,7 @@ class PathFeedforward:
     """
 
     def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1,
-                 kick: float | ArrayLike = 0.0, kick_samples: int = 4) -> None:
+                 kick: float | ArrayLike = 0.0, kick_samples: int = 4, time_scale: float | None = None) -> None:
         if not isinstance(controller, Controller):
             raise MPCTypeError("controller must satisfy mpc.Controller (step, reset, set_applied, Ts, u_prev), "
                                f"got {type(controller).__name__}")
@@ -83,10 +96,11 @@ class PathFeedforward:
         self.kick = per_axis_amplitudes("kick", kick, self.nu)
         self.kick_samples = check_horizon("kick_samples", kick_samples)
         self.speed_scale = check_positive("speed_scale", speed_scale, unit="mm/s")
+        self.time_scale = None if time_scale is None else check_positive("time_scale", time_scale, unit="s")
         self.p = controller.p
         self.lead = check_horizon("lead", lead)
-        if self.lead >= self.p:
-            raise MPCValueError(f"lead must be < p = {self.p}, got {self.lead}")
+        if self.lead >= self.p - (self.time_scale is not None):
+            raise MPCValueError(f"lead must be < p = {self.p} (< p - 1 with time_scale), got {self.lead}")
         self.model = controller.model if isinstance(controller, HasModel) else None
         self._Ts = float(controller.Ts)
         self._clear_state()
@@ -141,19 +155,29 @@ class PathFeedforward:
         w : float or array_like
             What the controller is given: the preview ``(p,)`` / ``(p, nu)``, or a held setpoint.
         """
-        return self._coulomb(self._previewed_speed(w))
+        return self._coulomb(*self._previewed_motion(w))
 
-    def _coulomb(self, v: np.ndarray | None) -> np.ndarray:
-        """The Coulomb term for the previewed speeds ``v`` (zero for a held setpoint, None)."""
-        return np.zeros(self.nu) if v is None else self.coulomb * np.tanh(v / self.speed_scale)
+    def _coulomb(self, v: np.ndarray | None, scale: np.ndarray | None) -> np.ndarray:
+        """The Coulomb term for the previewed speeds ``v`` and their scales (zero for a held
+        setpoint, None; the full amplitude where the scale is zero)."""
+        if v is None or scale is None:
+            return np.zeros(self.nu)
+        safe = np.where(scale > 0.0, scale, 1.0)
+        return self.coulomb * np.where(scale > 0.0, np.tanh(v / safe), np.sign(v))
 
-    def _previewed_speed(self, w: ArrayLike) -> np.ndarray | None:
-        """Each axis's path speed ``lead`` samples ahead (mm/s), None for a held setpoint."""
+    def _previewed_motion(self, w: ArrayLike) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Each axis's path speed ``lead`` samples ahead (mm/s) and the speed scale of its
+        Coulomb term (mm/s: ``speed_scale``, or ``|a|·time_scale``); None, None for a held
+        setpoint."""
         arr = np.asarray(w, dtype=float)
         if arr.ndim == 0 or arr.shape[0] != self.p:
-            return None
+            return None, None
         arr = arr.reshape(self.p, -1)
-        return (arr[self.lead] - arr[self.lead - 1]) / self._Ts
+        v = (arr[self.lead] - arr[self.lead - 1]) / self._Ts
+        if self.time_scale is None:
+            return v, np.full(self.nu, self.speed_scale)
+        a = (arr[self.lead + 1] - 2.0 * arr[self.lead] + arr[self.lead - 1]) / self._Ts ** 2
+        return v, np.minimum(np.abs(a) * self.time_scale, self.speed_scale)
 
     def _breakaway(self, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The breakaway pulse of this sample (V per axis) for the previewed speeds ``v`` (None
@@ -179,9 +203,9 @@ class PathFeedforward:
         w : float or array_like
             Setpoints or the preview (mm).
         """
-        v = self._previewed_speed(w)
+        v, scale = self._previewed_motion(w)
         pulse, direction, since = self._breakaway(v)
-        ff = self._coulomb(v) + pulse
+        ff = self._coulomb(v, scale) + pulse
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
         self._direction, self._since = direction, since
         c = self.constraints
@@ -198,5 +222,5 @@ class PathFeedforward:
 
     def __repr__(self) -> str:
         return (f"PathFeedforward({self.controller!r}, coulomb={self.coulomb.tolist()}, lead={self.lead}, "
-                f"kick={self.kick.tolist()}, kick_samples={self.kick_samples})")
+                f"time_scale={self.time_scale}, kick={self.kick.tolist()}, kick_samples={self.kick_samples})")
 
