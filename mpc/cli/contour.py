@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> int:
                                lam_axis=args.lam_axis,
                                contour_weight=args.contour_weight, coulomb=args.coulomb,
                                speed_scale=args.speed_scale, lead=args.lead,
-                               kick=args.kick, band=args.band)
+                               kick=args.kick, band=args.band, time_scale=args.time_scale or None)
     nmpc = NMPCSettings(lam=args.nmpc_lam, contour_weight=args.nmpc_contour_weight,
                         jit=False if args.nmpc_interpreted else None) if args.nmpc else None
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine),
@@ -92,6 +92,10 @@ def add_parser(sub: Any) -> None:
                    help=f"Coulomb feed-forward of every axis, V (default: {d.coulomb:g})")
     p.add_argument("--speed-scale", type=positive_float, default=d.speed_scale,
                    help=f"path speed at which the Coulomb term reaches tanh(1) of it, mm/s (default: {d.speed_scale:g})")
+    p.add_argument("--time-scale", type=nonneg_float, default=d.time_scale,
+                   help="the Coulomb term's speed scale is at most the path's acceleration times this, s, so "
+                        f"it flips over at most this time at any feed rate (default: {d.time_scale:g}; 0: the "
+                        "fixed speed scale alone)")
     p.add_argument("--lead", type=horizon, default=d.lead,
                    help=f"samples ahead the feed-forward reads the path (default: {d.lead})")
     p.add_argument("--kick", type=nonneg_float, default=d.kick,

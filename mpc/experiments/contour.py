@@ -86,9 +86,9 @@ class ContourSettings:
     kick, kick_samples : float, int
         Breakaway pulse (V) at each previewed reversal and its length (samples).
     time_scale : float or None
-        If given, the Coulomb term flips over this time (s) at every feed rate, its speed
-        scale the path's acceleration times it (:class:`mpc.PathFeedforward`), instead of
-        ``speed_scale``.
+        The Coulomb term's speed scale is at most the path's acceleration times this (s), so
+        it flips over at most this time at any feed rate (:class:`mpc.PathFeedforward`);
+        None: ``speed_scale`` alone.
     band : float or None
         Amplitude (V) of the dead-zone inverse the models are identified through; None: the
         half-width of the dead band measured on the cylinder (:func:`measured_band`); 0: the
@@ -110,7 +110,7 @@ class ContourSettings:
     lead: int = 1
     kick: float = 0.4
     kick_samples: int = 4
-    time_scale: float | None = None
+    time_scale: float | None = 0.04
     band: float | None = None
     seed: int = 1
     cycles: int = 3

@@ -23,9 +23,10 @@ How sharply the Coulomb term flips is a matter of time, not of speed: a fixed
 ``speed_scale`` makes the flip last ``speed_scale/|a|`` around a reversal (``a`` the path's
 acceleration there), so a slower path (smaller ``a``) spends longer with only part of the term
 and its axis sticks before the reversal. ``time_scale`` instead scales the speed by the path's
-previewed acceleration, ``tanh(v/(|a|·time_scale))``: near a reversal ``v ≈ a·(t − t_r)``, so
-the term flips over the same ``time_scale`` seconds at every feed rate, and away from the
-reversals (where ``|a|·time_scale`` is small against ``v``) it is the full amplitude.
+previewed acceleration where that is sharper, ``tanh(v/min(|a|·time_scale, speed_scale))``:
+near a reversal ``v ≈ a·(t − t_r)``, so the term flips within ``time_scale`` seconds at every
+feed rate (a fast path keeps ``speed_scale``), and away from the reversals (where
+``|a|·time_scale`` is small against ``v``) it is the full amplitude.
 
 The applied command goes through the hard voltage and slew limits (and joint limits) of the
 controller's constraints last (:func:`mpc.constraints.clip_moves`).
@@ -71,10 +72,10 @@ class PathFeedforward:
     kick_samples : int, optional
         Length of the pulse (samples, ``>= 1``). Default 4.
     time_scale : float or None, optional
-        If given (s, ``> 0``), the Coulomb term is ``tanh(v/(|a|·time_scale))`` with ``a`` the
-        path's acceleration read ``lead`` samples ahead (module docstring; the full amplitude
-        where the path moves without accelerating), and ``speed_scale`` is not used. Default
-        None: the fixed ``speed_scale``.
+        If given (s, ``> 0``), the Coulomb term is ``tanh(v/min(|a|·time_scale, speed_scale))``
+        with ``a`` the path's acceleration read ``lead`` samples ahead (module docstring; the
+        full amplitude where the path moves without accelerating). Default None: the fixed
+        ``speed_scale``.
 
     Attributes
     ----------
