@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..experiments.contour import ContourSettings, run_contour_comparison
+from ..experiments.contour_coupling import coupling_study, coupling_table
 from ..experiments.contour_nmpc import NMPC_ROW, NMPCSettings
 from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
@@ -48,6 +49,11 @@ def _run(args: argparse.Namespace) -> int:
                        image(f"gantry, {f:g} Hz", f"contour_{f:g}hz.png")]
             save_figure(res.plot(new_figure(figsize=(12, 10)), f), stage / f"contour_{f:g}hz.png")
         blocks += _nmpc_timing(res)
+        if args.coupling:
+            coupling = coupling_table(coupling_study(settings))
+            blocks += [heading("Where the contour error comes from: the axes or their coupling (0.5 Hz)", 2),
+                       coupling.to_markdown()]
+            coupling.to_csv(stage / "coupling.csv")
         table.to_csv(stage / "contour.csv")
         write_markdown(stage / "contour.md", *blocks)
     if not args.quiet:
@@ -116,6 +122,10 @@ def add_parser(sub: Any) -> None:
                    help=f"κ >= 1 of the NMPC (default: {n.contour_weight:g})")
     p.add_argument("--nmpc-interpreted", action="store_true",
                    help="run the NMPC's solver interpreted, without compiling it (the same moves, slower steps)")
+    p.add_argument("--coupling", action="store_true",
+                   help="also split the 0.5 Hz circle's contour error into the axes' own and the coupling's: "
+                        "each controller on the gantry and on its ideal-supply twin, for the nominal and a small "
+                        "supply (coupling.csv)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the report is, not the table")
     p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                    help="log progress at INFO level and show tracebacks on failure")

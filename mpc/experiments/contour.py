@@ -45,7 +45,7 @@ from ..step_response import StepResponse
 from ..loop.closed_loop import run_closed_loop
 
 __all__ = ["ContourSettings", "ContourModels", "ContourRun", "ContourComparison", "gantry_bench",
-           "gantry_constraints", "measured_band", "identify_models", "run_contour_comparison"]
+           "gantry_constraints", "gantry_controllers", "measured_band", "identify_models", "run_contour_comparison"]
 
 GANTRY_CENTER = (250.0, 250.0)
 """Centre of the circle and of the sine (mm): the middle of both strokes."""
@@ -313,7 +313,16 @@ def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedfo
                            kick_samples=s.kick_samples, time_scale=s.time_scale)
 
 
-def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
+def gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
+    """The gantry's controllers on the model ``sr``, by name: each a factory of a fresh one.
+
+    Parameters
+    ----------
+    sr : StepResponse
+        The gantry's ``(N, 2, 2)`` model.
+    s : ContourSettings
+        Horizons, move weights, contour weight and feed-forward.
+    """
     c = gantry_constraints()
 
     def mimo(kappa: float) -> Any:
@@ -379,7 +388,7 @@ def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle
     runs, nmpc_model = [], None
     for f in circle_frequencies:
         ref = CircleReference(center=GANTRY_CENTER, diameter=100.0, period=1.0 / f, cycles=settings.cycles)
-        for name, make in _gantry_controllers(models.gantry, settings).items():
+        for name, make in gantry_controllers(models.gantry, settings).items():
             bench = gantry_bench()
             bench.reset(np.array([0.30, 0.25]))          # on the circle, at the path's start point
             runs.append(ContourRun("gantry", name, f, run_closed_loop(make(), bench, ref)))
