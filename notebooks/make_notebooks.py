@@ -613,6 +613,21 @@ for r in res.runs:
         ax[1].plot(tr.t, tr.u, lw=0.8)
 ax[0].axvline(2.0, color="0.6", lw=0.6); ax[0].set_ylabel("w − y [mm]"); ax[0].legend(fontsize="small")
 ax[1].set_ylabel("command [V]"); ax[1].set_xlabel("time [s]")"""),
+    md("""
+## Where the contour error comes from: the axes or their coupling
+
+The gantry's only coupling is its shared receiver (the axes are orthogonal: the carried axis
+only adds its mass to the carrier's). `pneumatic-mpc contour --coupling` runs both gantry
+controllers on the gantry and on its twin with an ideal supply, for the nominal and a small
+supply (`mpc.experiments.contour_coupling`, docs/contour.md); its table, read from
+`docs/figures/contour_coupling/coupling.csv`: on the nominal gantry the coupling costs the
+independent DMCs about 0.002 mm of their 0.95 mm, so there is little for the contour term to win.
+"""),
+    code("""
+with open(Path("..") / "docs" / "figures" / "contour_coupling" / "coupling.csv") as fh:
+    for r in csv.DictReader(fh):
+        print(f"{r['model identified on']:24s} {r['bench run']:24s} {r['controller']:34s} "
+              f"contour max {float(r['contour_max_mm']):.3f} mm, receiver min {float(r['p_min_bar']):.2f} bar")"""),
 ]
 
 

@@ -40,7 +40,7 @@ def test_the_small_supply_sags_when_both_valves_open_and_the_ideal_one_does_not(
 
 
 def test_the_study_runs_each_controller_on_the_gantry_and_its_ideal_twin():
-    rows = coupling_study(ContourSettings(seed=0, cycles=2), frequency=2.0, supplies=("nominal",))
+    rows = coupling_study(ContourSettings(seed=0, cycles=2), frequency=1.0, supplies=("nominal",))
     assert [(r.supply, r.coupled, r.controller) for r in rows] == [
         ("nominal", True, MULTIVARIABLE), ("nominal", True, INDEPENDENT), ("nominal", False, MULTIVARIABLE),
         ("nominal", False, INDEPENDENT), ("ideal", False, MULTIVARIABLE), ("ideal", False, INDEPENDENT)]
