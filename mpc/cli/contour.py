@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..experiments.contour import ContourSettings, run_contour_comparison
+from ..experiments.contour_coupling import coupling_study, coupling_table
 from ..experiments.contour_nmpc import NMPC_ROW, NMPCSettings
 from ..experiments.report_pieces import new_figure, save_figure
 from ..report import ReportFolder, heading, image, write_markdown
@@ -32,7 +33,7 @@ def _run(args: argparse.Namespace) -> int:
                                lam_axis=args.lam_axis,
                                contour_weight=args.contour_weight, coulomb=args.coulomb,
                                speed_scale=args.speed_scale, lead=args.lead,
-                               kick=args.kick, band=args.band)
+                               kick=args.kick, band=args.band, time_scale=args.time_scale or None)
     nmpc = NMPCSettings(lam=args.nmpc_lam, contour_weight=args.nmpc_contour_weight,
                         jit=False if args.nmpc_interpreted else None) if args.nmpc else None
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine),
@@ -48,6 +49,11 @@ def _run(args: argparse.Namespace) -> int:
                        image(f"gantry, {f:g} Hz", f"contour_{f:g}hz.png")]
             save_figure(res.plot(new_figure(figsize=(12, 10)), f), stage / f"contour_{f:g}hz.png")
         blocks += _nmpc_timing(res)
+        if args.coupling:
+            coupling = coupling_table(coupling_study(settings))
+            blocks += [heading("Where the contour error comes from: the axes or their coupling (0.5 Hz)", 2),
+                       coupling.to_markdown()]
+            coupling.to_csv(stage / "coupling.csv")
         table.to_csv(stage / "contour.csv")
         write_markdown(stage / "contour.md", *blocks)
     if not args.quiet:
@@ -92,6 +98,10 @@ def add_parser(sub: Any) -> None:
                    help=f"Coulomb feed-forward of every axis, V (default: {d.coulomb:g})")
     p.add_argument("--speed-scale", type=positive_float, default=d.speed_scale,
                    help=f"path speed at which the Coulomb term reaches tanh(1) of it, mm/s (default: {d.speed_scale:g})")
+    p.add_argument("--time-scale", type=nonneg_float, default=d.time_scale,
+                   help="the Coulomb term's speed scale is at most the path's acceleration times this, s, so "
+                        f"it flips over at most this time at any feed rate (default: {d.time_scale:g}; 0: the "
+                        "fixed speed scale alone)")
     p.add_argument("--lead", type=horizon, default=d.lead,
                    help=f"samples ahead the feed-forward reads the path (default: {d.lead})")
     p.add_argument("--kick", type=nonneg_float, default=d.kick,
@@ -112,6 +122,10 @@ def add_parser(sub: Any) -> None:
                    help=f"κ >= 1 of the NMPC (default: {n.contour_weight:g})")
     p.add_argument("--nmpc-interpreted", action="store_true",
                    help="run the NMPC's solver interpreted, without compiling it (the same moves, slower steps)")
+    p.add_argument("--coupling", action="store_true",
+                   help="also split the 0.5 Hz circle's contour error into the axes' own and the coupling's: "
+                        "each controller on the gantry and on its ideal-supply twin, for the nominal and a small "
+                        "supply (coupling.csv)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the report is, not the table")
     p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                    help="log progress at INFO level and show tracebacks on failure")

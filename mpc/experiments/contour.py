@@ -45,7 +45,7 @@ from ..step_response import StepResponse
 from ..loop.closed_loop import run_closed_loop
 
 __all__ = ["ContourSettings", "ContourModels", "ContourRun", "ContourComparison", "gantry_bench",
-           "gantry_constraints", "measured_band", "identify_models", "run_contour_comparison"]
+           "gantry_constraints", "gantry_controllers", "measured_band", "identify_models", "run_contour_comparison"]
 
 GANTRY_CENTER = (250.0, 250.0)
 """Centre of the circle and of the sine (mm): the middle of both strokes."""
@@ -85,6 +85,10 @@ class ContourSettings:
         Samples ahead the feed-forward reads the path's direction.
     kick, kick_samples : float, int
         Breakaway pulse (V) at each previewed reversal and its length (samples).
+    time_scale : float or None
+        The Coulomb term's speed scale is at most the path's acceleration times this (s), so
+        it flips over at most this time at any feed rate (:class:`mpc.PathFeedforward`);
+        None: ``speed_scale`` alone.
     band : float or None
         Amplitude (V) of the dead-zone inverse the models are identified through; None: the
         half-width of the dead band measured on the cylinder (:func:`measured_band`); 0: the
@@ -106,6 +110,7 @@ class ContourSettings:
     lead: int = 1
     kick: float = 0.4
     kick_samples: int = 4
+    time_scale: float | None = 0.04
     band: float | None = None
     seed: int = 1
     cycles: int = 3
@@ -305,10 +310,19 @@ def identify_models(seed: int, band: float | None = None) -> ContourModels:
 
 def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedforward:
     return PathFeedforward(controller, [s.coulomb] * nu, speed_scale=s.speed_scale, lead=s.lead, kick=[s.kick] * nu,
-                           kick_samples=s.kick_samples)
+                           kick_samples=s.kick_samples, time_scale=s.time_scale)
 
 
-def _gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
+def gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
+    """The gantry's controllers on the model ``sr``, by name: each a factory of a fresh one.
+
+    Parameters
+    ----------
+    sr : StepResponse
+        The gantry's ``(N, 2, 2)`` model.
+    s : ContourSettings
+        Horizons, move weights, contour weight and feed-forward.
+    """
     c = gantry_constraints()
 
     def mimo(kappa: float) -> Any:
@@ -374,7 +388,7 @@ def run_contour_comparison(settings: ContourSettings = ContourSettings(), circle
     runs, nmpc_model = [], None
     for f in circle_frequencies:
         ref = CircleReference(center=GANTRY_CENTER, diameter=100.0, period=1.0 / f, cycles=settings.cycles)
-        for name, make in _gantry_controllers(models.gantry, settings).items():
+        for name, make in gantry_controllers(models.gantry, settings).items():
             bench = gantry_bench()
             bench.reset(np.array([0.30, 0.25]))          # on the circle, at the path's start point
             runs.append(ContourRun("gantry", name, f, run_closed_loop(make(), bench, ref)))
