@@ -1,7 +1,8 @@
 r"""Nonlinear MPC of the multi-axis gantry: :class:`GantryNMPC`.
 
-The NMPC of :mod:`.nmpc` (its solvers, real-time iteration, cold start, JIT cache, warm start,
-move blocking, fallback and counters are inherited, not copied) on the gantry's smooth model
+The NMPC of :mod:`.nmpc` (its cold start, JIT cache, warm start, move blocking, fallback and
+counters are inherited, not copied; its real-time iteration is the same Gauss-Newton step,
+condensed: :mod:`.gantry_rti`) on the gantry's smooth model
 (:mod:`.gantry_model`: N axes of eqs 1-10, the carried masses, the shared receiver) with the
 OCP of :mod:`.gantry_ocp`::
 
@@ -10,7 +11,7 @@ OCP of :mod:`.gantry_ocp`::
           y_min − s_k <= y_k <= y_max + s_k
 
 ``e_k = y_k − w_k`` against the previewed path, ``W_k`` the contour weight of
-:func:`mpc.controllers.multivariable.contour.contour_weights` (output weights ``q``, contour
+:func:`mpc.contour_error.contour_weights` (output weights ``q``, contour
 weight κ: the error normal to the path weighs κ times the lag along it), formed from the
 preview at every step. The stroke limits are soft (the one-axis NMPC's slack penalty); the
 command, slew and joint limits are hard, and the returned move is projected onto them
@@ -31,17 +32,18 @@ from plant.params import SupplyParams
 
 from .._validation import check_horizon, check_int_in_range, check_period, check_real
 from ..constraints import Constraints, clip_moves, initial_command
-from ..controllers.multivariable.contour import contour_weights
+from ..contour_error import contour_weights
 from ..errors import MPCTypeError, MPCValueError
 from .arguments import check_block, check_budgets, check_method
 from .compiled import _fingerprint, _loads, jit_flags
 from .gantry_model import SmoothGantryModel, check_model
 from .gantry_ocp import build_gantry_ocp, interval_simulation
-from .jit_cache import CompiledCache, resolve_cache_dir, solver_source
+from .gantry_rti import CondensedRTI, DenseCall, linearisation
+from .jit_cache import CompiledCache, function_source, resolve_cache_dir
 from .model import MAX_SUBSTEPS, Smoothing
-from .nmpc import _JIT_FLAGS, NonlinearMPC
-from .ocp import OCP
-from .solvers import COMPILER
+from .nmpc import _HESS_REG, _JIT_FLAGS, NonlinearMPC
+from .ocp import OCP, gauss_newton_hessian
+from .solvers import COMPILER, condensed_qp_options
 
 __all__ = ["GantryNMPC", "GantryStateFeedback"]
 
@@ -142,7 +144,7 @@ class GantryNMPC(NonlinearMPC):
     lam : float or sequence of float, optional
         Move weights λ_j (V⁻²), >= 0. Default 3 (the one-axis NMPC's).
     contour_weight : float, optional
-        κ >= 1 of :mod:`mpc.controllers.multivariable.contour`. Default 1 (the plain tracking cost).
+        κ >= 1 of :mod:`mpc.contour_error`. Default 1 (the plain tracking cost).
     u0 : float, sequence of float or None, optional
         Commands before the first step (V), each within its range. Default neutral.
     solver : {"rti", "ipopt"}, optional
@@ -150,14 +152,18 @@ class GantryNMPC(NonlinearMPC):
     estimator : GantryStateFeedback, a gantry or None, optional
         Where :meth:`step` gets the state: a :class:`GantryStateFeedback`, or a plant with
         ``state`` and ``supply_pressure`` (wrapped in one). None: only :meth:`step_state`.
-    substeps, max_iter, max_cpu_time, qpsol, smoothing, formulation, cache_dir, block
+    substeps, max_iter, max_cpu_time, smoothing, formulation, cache_dir, block
         As :class:`~mpc.nmpc.NonlinearMPC` (``smoothing``: default
         :data:`mpc.nmpc.gantry_model.GANTRY_SMOOTHING`).
+    qpsol : str, optional
+        CasADi conic plugin of the real-time iteration's condensed QP (dense,
+        :mod:`.gantry_rti`) and of the cold start's Gauss-Newton steps. Default ``"qpoases"``
+        (an active-set method, warm in its dense mode on the small condensed QP).
     jit : bool or None, optional
-        Compile the per-sample RTI and the warm-start simulation through the on-disk cache
-        (default: whenever gcc is found). The cold start (IPOPT, exact Hessian) and
-        ``solver="ipopt"`` run interpreted. The first construction of a problem compiles
-        for many minutes (a large source); later ones load the library.
+        Compile the per-sample RTI's linearisation and the warm-start simulation through the
+        on-disk cache (default: whenever gcc is found). The cold start (IPOPT, exact Hessian)
+        and ``solver="ipopt"`` run interpreted. The first construction of a problem compiles
+        for about a minute; later ones load the library.
     model : SmoothGantryModel, optional
         A prebuilt model (``params``, ``carried_by``, ``supply`` and ``smoothing`` are then ignored).
     """
@@ -166,7 +172,7 @@ class GantryNMPC(NonlinearMPC):
                  supply: SupplyParams | None = None, horizon: int = 20, Ts: float = 0.01,
                  constraints: Constraints | None = None, q: Any = 1.0, lam: Any = 3.0, contour_weight: float = 1.0,
                  u0: Any = None, solver: str = "rti", *, estimator: Any = None, substeps: int = 4,
-                 max_iter: int | None = None, max_cpu_time: float | None = None, qpsol: str = "proxqp",
+                 max_iter: int | None = None, max_cpu_time: float | None = None, qpsol: str = "qpoases",
                  smoothing: Smoothing | None = None, jit: bool | None = None, formulation: str | None = None,
                  cache_dir: str | os.PathLike | None = None, block: int | None = None,
                  model: SmoothGantryModel | None = None) -> None:
@@ -199,7 +205,7 @@ class GantryNMPC(NonlinearMPC):
         self._lam_v, self._qpsol = lam_v, qpsol
         self._estimator = None
         self.estimator = estimator                           # checked before the (slow) build
-        self._F = self.model.discretize(Ts, self.substeps)
+        self._F = self.model.discretize(Ts, self.substeps, nested=self._use_mx)
         self._sim = interval_simulation(ca, self._F, self.model, self.block, N // self.block)
         self._ocp = self._build_ocp(ca, c, self._use_mx)
         self._cold, self.cache_entries, self._soft, self._rule = None, {}, None, None
@@ -208,6 +214,7 @@ class GantryNMPC(NonlinearMPC):
         elif cache_dir is not None:
             resolve_cache_dir(cache_dir)
         self._build_solvers(ca, max_iter, max_cpu_time, {})
+        self._sim_dense = DenseCall(self._sim)              # the warm start's simulation, zero-copy
         self.reset()
 
     # ------------------------------------------------------------------ hooks of NonlinearMPC
@@ -219,26 +226,28 @@ class GantryNMPC(NonlinearMPC):
 
     def _build_solvers_unchecked(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
                                  extra: dict) -> None:
-        """With the JIT, only the per-sample RTI and the warm-start simulation are compiled
-        (the cold start's exact-Hessian IPOPT of the gantry is too large a source to compile
-        in reasonable time; it runs interpreted, once per run), loaded from the on-disk cache
-        by a fingerprint of the problem as :func:`.compiled.build_compiled` does."""
-        if not self.jit:
+        """``solver="rti"``: the condensed real-time iteration (:class:`.gantry_rti.CondensedRTI`:
+        one evaluation of the linearisation per step, the states eliminated, a dense QP),
+        its linearisation and the warm-start simulation compiled into one library of the
+        on-disk cache with the JIT. ``"ipopt"`` runs interpreted, as the cold start's
+        exact-Hessian IPOPT does (its source is too large to compile in reasonable time)."""
+        if self.solver != "rti":
             super()._build_solvers_unchecked(ca, max_iter, max_cpu_time, extra)
             return
         ocp = self._ocp
-        opts = self._solver_options(ca, ocp, "rti", self.hessian, max_iter, max_cpu_time, self._qpsol, {})
-        index = self._cache.key(_fingerprint(ca, ocp, self._sim, "gantry-rti", opts, {}))
-        found = self._cache.lookup(index)
-        if found is None or not all(_loads(ca, e) for e in found.values()):
-            interpreted = ca.nlpsol("nmpc", "sqpmethod", ocp.nlp, dict(opts))
-            found = self._cache.entries({"rti": solver_source(ca, "gantry_rti", interpreted, ocp.nlp,
-                                                              extra=[self._sim], skip=("nlp_hess_l",))})
-            self._cache.record(index, found)
-        lib = str(found["rti"].path)
-        self._nlp_solver = ca.nlpsol("nmpc", "sqpmethod", lib, dict(opts))
-        self._sim = ca.external(self._sim.name(), lib)
-        self.cache_entries = dict(found)
+        lin = linearisation(ca, ocp)
+        if self.jit:
+            index = self._cache.key(_fingerprint(ca, ocp, self._sim, "gantry-condensed-rti", {}, {}))
+            found = self._cache.lookup(index)
+            if found is None or not all(_loads(ca, e, lin.name()) for e in found.values()):
+                found = self._cache.entries({"rti": function_source(ca, "gantry_rti", [lin, self._sim])})
+                self._cache.record(index, found)
+            lib = str(found["rti"].path)
+            lin, self._sim = ca.external(lin.name(), lib), ca.external(self._sim.name(), lib)
+            self.cache_entries = dict(found)
+        hess = gauss_newton_hessian(ca, ocp, _HESS_REG, upper=False)
+        self._nlp_solver = CondensedRTI(ca, ocp, lin, hess, self._qpsol, condensed_qp_options(self._qpsol),
+                                        _HESS_REG, 1 if max_iter is None else max_iter)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -411,7 +420,7 @@ class GantryNMPC(NonlinearMPC):
             x, lg, lx = self._shifted_guess()
         lo, hi = o.lbx[o.iU], o.ubx[o.iU]
         x[o.iU] = np.clip(x[o.iU], lo, hi)
-        Z = np.asarray(self._sim(z0, x[o.iU].T)).T.ravel()
+        Z = self._sim_dense(z0, x[o.iU].T)[0].T.ravel()
         x[:nz] = z0
         x[nz:o.nZ] = np.clip(Z, o.lbx[nz:o.nZ], o.ubx[nz:o.nZ]) if np.all(np.isfinite(Z)) else np.tile(z0, M)
         return x, lg, lx
