@@ -229,13 +229,15 @@ class OpcUaLink:
         loop, self._loop = self._loop, None
         if loop is None:
             return
+        client, self._client = self._client, None
         try:
-            if self._client is not None:
-                asyncio.run_coroutine_threadsafe(self._client.disconnect(), loop).result(5.0)
+            if client is not None:
+                asyncio.run_coroutine_threadsafe(client.disconnect(), loop).result(self.settings.request_timeout * 2)
         except Exception as exc:  # noqa: BLE001 - closing: report, never raise
             logger.info("disconnect: %r", exc)
+            # a disconnect cut short leaves the socket open (until garbage collection): close it
+            loop.call_soon_threadsafe(client.disconnect_socket)
         finally:
-            self._client = None
             cancel_pending(loop)
             loop.call_soon_threadsafe(loop.stop)
             if self._thread is not None:

@@ -39,10 +39,11 @@ from .bench import Bench, BenchSettings, CommandRefused
 from .model import FAULT_COUNTERS, NAMESPACE_URI, VARIABLES, node_id
 from .nodes import AxisNodes
 from .pki import Pki
+from .shutdown import STOP_TIMEOUT_S, StopSignals, stop_server
 from .threads import cancel_pending
 from ..errors import CHECKS, LinkTypeError, LinkValueError
 
-__all__ = ["ServerSettings", "OpcUaBenchServer", "ServerReport", "SECURE_POLICIES"]
+__all__ = ["ServerSettings", "OpcUaBenchServer", "ServerReport", "SECURE_POLICIES", "STOP_TIMEOUT_S"]
 
 logger = logging.getLogger(__name__)
 
@@ -50,6 +51,9 @@ logger = logging.getLogger(__name__)
 SECURE_POLICIES = (ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
                    ua.SecurityPolicyType.Aes128Sha256RsaOaep_SignAndEncrypt,
                    ua.SecurityPolicyType.Aes256Sha256RsaPss_SignAndEncrypt)
+
+#: Seconds :meth:`OpcUaBenchServer.stop` waits beyond the stop's own bound.
+_UNWIND_S = 5.0
 
 _REFUSAL_STATUS = {"NonFinite": ua.uaerrors.BadOutOfRange, "OutOfRange": ua.uaerrors.BadOutOfRange,
                    "SecondInSample": ua.uaerrors.BadTooManyOperations,
@@ -111,6 +115,12 @@ class ServerReport:
         Sessions refused for their client certificate.
     refused_users : int
         Session activations refused for their user name or password (or anonymous).
+    clean_stop : bool
+        False if stopping took longer than its bound and the connections were aborted
+        (:meth:`OpcUaBenchServer.stop_async`). True while serving.
+    signal : str or None
+        The signal that ended :meth:`OpcUaBenchServer.serve` (``"SIGINT"``, ``"SIGTERM"``), or
+        None.
     """
 
     samples: int
@@ -118,6 +128,8 @@ class ServerReport:
     faults: dict[str, int]
     refused_certificates: int
     refused_users: int
+    clean_stop: bool = True
+    signal: str | None = None
 
 
 def _free_port(host: str) -> int:
@@ -157,6 +169,8 @@ class OpcUaBenchServer:
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._error: BaseException | None = None
+        self._clean_stop = True
+        self._signal: str | None = None
 
     # ------------------------------------------------------------------ facts
     @property
@@ -178,7 +192,8 @@ class OpcUaBenchServer:
     def report(self) -> ServerReport:
         """The counters so far."""
         return ServerReport(samples=self.bench.k, applied=self.bench.applied_count, faults=dict(self.bench.faults),
-                            refused_certificates=self._validator.refused, refused_users=self._users.refused)
+                            refused_certificates=self._validator.refused, refused_users=self._users.refused,
+                            clean_stop=self._clean_stop, signal=self._signal)
 
     def _policies(self) -> list[ua.SecurityPolicyType]:
         extra = [ua.SecurityPolicyType.NoSecurity] if self.settings.insecure else []
@@ -241,8 +256,9 @@ class OpcUaBenchServer:
         while self._limit is None or k < self._limit:
             deadline = self._start_ns + (k + 1) * Ts_ns
             delay = deadline - time.monotonic_ns()
-            if delay > 0:
-                await asyncio.sleep(delay / 1e9)
+            # a late sample still yields once to the event loop: sessions, a stop and a signal
+            # are served between samples even when the schedule cannot keep up (a loaded host)
+            await asyncio.sleep(max(delay, 0) / 1e9)
             if time.monotonic_ns() - deadline > Ts_ns // 2:
                 bench.faults["LateWakeups"] += 1
             k += 1
@@ -276,8 +292,23 @@ class OpcUaBenchServer:
             self._error = task.exception()
             logger.error("bench schedule failed: %r", self._error)
 
-    async def stop_async(self) -> None:
-        """Stop sampling and serving (in the running loop)."""
+    async def stop_async(self, timeout: float = STOP_TIMEOUT_S) -> bool:
+        """Stop sampling and serving (in the running loop) within a bounded wait
+        (:func:`link.opcua.shutdown.stop_server`: the client connections are closed, then
+        aborted).
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Seconds asyncua's ``Server.stop()`` may take. Default :data:`STOP_TIMEOUT_S`.
+
+        Returns
+        -------
+        bool
+            False if it took longer and the connections were aborted (also
+            :attr:`ServerReport.clean_stop`).
+        """
+        timeout = CHECKS.positive("timeout", timeout, unit="s")
         if self._task is not None:
             self._task.cancel()
             try:
@@ -288,26 +319,8 @@ class OpcUaBenchServer:
         self._users.closing = True          # a reconnecting client waits for the next server
         if self._server is not None:
             server, self._server = self._server, None
-            stopped = asyncio.Event()
-            closer = asyncio.create_task(self._close_connections(server, stopped))
-            try:
-                await server.stop()
-            finally:
-                stopped.set()
-                await closer
-
-    @staticmethod
-    async def _close_connections(server: Server, stopped: asyncio.Event) -> None:
-        """Close client connections until ``server.stop()`` returns: a client that
-        reconnects at once (``auto_reconnect``) would otherwise keep its listening socket
-        waiting for that connection to end."""
-        while not stopped.is_set():
-            for transport in list(server.iserver.asyncio_transports):
-                transport.close()
-            try:
-                await asyncio.wait_for(stopped.wait(), 0.05)
-            except asyncio.TimeoutError:
-                pass
+            self._clean_stop = await stop_server(server, timeout) and self._clean_stop
+        return self._clean_stop
 
     def start(self, max_samples: int | None = None, timeout: float = 30.0) -> "OpcUaBenchServer":
         """Serve in a daemon thread with its own event loop; return once listening.
@@ -330,18 +343,19 @@ class OpcUaBenchServer:
             raise
         return self
 
-    def stop(self, timeout: float = 10.0) -> ServerReport:
+    def stop(self, timeout: float = STOP_TIMEOUT_S) -> ServerReport:
         """Stop a :meth:`start`-ed server, join its thread; return the report.
 
         Parameters
         ----------
         timeout : float, optional
-            Seconds to wait. Default 10.
+            Seconds asyncua's ``Server.stop()`` may take (:meth:`stop_async`). Default
+            :data:`STOP_TIMEOUT_S`.
         """
         loop, self._loop = self._loop, None
         if loop is not None:
             try:
-                asyncio.run_coroutine_threadsafe(self.stop_async(), loop).result(timeout)
+                asyncio.run_coroutine_threadsafe(self.stop_async(timeout), loop).result(timeout + _UNWIND_S)
             finally:
                 cancel_pending(loop)
                 loop.call_soon_threadsafe(loop.stop)
@@ -353,37 +367,45 @@ class OpcUaBenchServer:
             raise err
         return self.report()
 
-    def serve(self, duration: float | None = None, on_ready: Callable[["OpcUaBenchServer"], None] | None = None
-              ) -> ServerReport:
-        """Serve until ``duration`` (s) or an interrupt (blocking); return the report.
+    def serve(self, duration: float | None = None, on_ready: Callable[["OpcUaBenchServer"], None] | None = None,
+              stop_timeout: float = STOP_TIMEOUT_S) -> ServerReport:
+        """Serve until ``duration`` (s), SIGINT (Ctrl-C) or SIGTERM (blocking); return the report.
+
+        A signal sets an event the serving coroutine waits for (the loop's own signal handler,
+        :class:`link.opcua.shutdown.StopSignals`), so the server stops as it does at the end of
+        ``duration``: sampling ends, the sessions are closed and the server stops within
+        ``stop_timeout`` (:meth:`stop_async`). ``report().signal`` names the signal,
+        ``report().clean_stop`` says whether the stop kept its bound.
 
         Parameters
         ----------
         duration : float or None, optional
-            Seconds to serve; None: until interrupted.
+            Seconds to serve; None: until a signal.
         on_ready : callable, optional
             Called with the server once it listens (to print the endpoint and node ids).
+        stop_timeout : float, optional
+            Seconds asyncua's ``Server.stop()`` may take. Default :data:`STOP_TIMEOUT_S`.
         """
         if duration is not None:
             duration = CHECKS.positive("duration", duration, unit="s")
+        stop_timeout = CHECKS.positive("stop_timeout", stop_timeout, unit="s")
 
         async def main() -> None:
-            await self.start_async()
-            try:
-                if on_ready is not None:
-                    on_ready(self)
-                if duration is None:
-                    await asyncio.Event().wait()
-                else:
-                    await asyncio.sleep(duration)
-                if self._error is not None:
-                    raise self._error
-            finally:
-                await self.stop_async()
+            with StopSignals() as signals:
+                try:
+                    await self.start_async()
+                    if on_ready is not None and not signals.event.is_set():
+                        on_ready(self)
+                    await signals.wait(duration)
+                    if self._error is not None:
+                        raise self._error
+                finally:
+                    await self.stop_async(stop_timeout)
+                    self._signal = signals.received
 
         try:
             asyncio.run(main())
-        except KeyboardInterrupt:     # Ctrl-C / SIGINT ends a blocking serve (the loop stopped the server)
+        except KeyboardInterrupt:     # Ctrl-C where the loop has no handler of its own (not the main thread)
             logger.info("interrupted")
         return self.report()
 

@@ -2,7 +2,10 @@
 
 ``serve`` serves the default bench at ``opc.tcp://127.0.0.1:PORT/`` (SignAndEncrypt; PKI
 folder, one user who may write) and prints what a commissioning tool needs: the endpoint,
-the security policies, the server certificate, the trusted folder and the node ids. ``run``
+the security policies, the server certificate, the trusted folder and the node ids. It serves
+until ``--duration`` or SIGINT (Ctrl-C) or SIGTERM, then closes the sessions, stops the server
+within a bounded wait and prints what it served; exit status 0, or 1 if the server did not stop
+within that bound (its connections were then aborted). ``run``
 connects a controller to a served bench and writes the report of the UDP link's ``hil run``.
 ``pki`` creates a folder's own certificate and trusts peer certificates (copies them into
 ``trusted/``). ``docs/opcua.md`` walks through the setup.
@@ -16,19 +19,27 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
 from link.opcua import POLICIES, BenchSettings, ClientSettings, OpcUaBenchServer, Pki, ServerSettings
 from link.opcua import read_password_file
+from link.opcua.shutdown import STOP_TIMEOUT_S
 
+from .._validation import check_duration
 from ..experiments.opcua import credentials_from, run_over_opcua, serve_opcua
+from ..loop.remote import CONNECT_TIMEOUT_MAX
 from .common import reference
 from .link_run import CONTROLLERS, controller_factory, finish
-from .options import add_common, nonneg_int, positive_float, positive_int
+from .options import add_common, nonneg_int, option, positive_float, positive_int
 
-__all__ = ["CliHelpers", "DEFAULT_HELPERS", "add_opcua_parser", "add_parser"]
+__all__ = ["CliHelpers", "DEFAULT_HELPERS", "add_opcua_parser", "add_parser", "timeout"]
+
+#: An argparse type for a timeout in s, in ``(0, CONNECT_TIMEOUT_MAX]`` (the runner's bound on
+#: ``connect_timeout``, :func:`mpc.loop.remote.run_link`).
+timeout = option(lambda n, v: check_duration(n, v, CONNECT_TIMEOUT_MAX), float, "a timeout in s")
 
 
 @dataclass(frozen=True)
@@ -48,6 +59,8 @@ class CliHelpers:
         ``(duration) -> reference``: the paper's reference scaled to the run.
     positive_float, positive_int, nonneg_int : callable
         The argument types (:mod:`mpc.cli.options`).
+    timeout : callable, optional
+        The type of ``--request-timeout`` and ``--connect-timeout``. Default :data:`timeout`.
     """
 
     common: Callable[..., None]
@@ -57,6 +70,7 @@ class CliHelpers:
     positive_float: Callable[[str], float]
     positive_int: Callable[[str], int]
     nonneg_int: Callable[[str], int]
+    timeout: Callable[[str], float] = timeout
 
 
 def _print_ready(server: OpcUaBenchServer) -> None:
@@ -77,8 +91,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     settings = ServerSettings(args.pki, creds, port=args.port, host=args.host, insecure=args.insecure)
     bench = BenchSettings(Ts=args.Ts, watchdog=args.watchdog, du_max=args.bench_slew)
     rep = serve_opcua(settings, args.duration, bench=bench, on_ready=_print_ready)
+    ended = f"; stopped by {rep.signal}" if rep.signal else ""
     print(f"served {rep.samples} samples; commands applied {rep.applied}; faults {rep.faults}; "
-          f"refused certificates {rep.refused_certificates}, refused users {rep.refused_users}")
+          f"refused certificates {rep.refused_certificates}, refused users {rep.refused_users}{ended}", flush=True)
+    if not rep.clean_stop:
+        print(f"pneumatic-mpc opcua serve: the server did not stop within {STOP_TIMEOUT_S:g} s; its client "
+              "connections were aborted", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -98,10 +117,12 @@ def _run_factory(helpers: CliHelpers) -> Callable[[argparse.Namespace], int]:
         user, password = None, None
         if args.user is not None:
             user, password = args.user, read_password_file(args.password_file)
-        settings = ClientSettings(args.endpoint, args.pki, user, password, policy=args.policy, Ts=args.Ts)
+        settings = ClientSettings(args.endpoint, args.pki, user, password, policy=args.policy, Ts=args.Ts,
+                                  request_timeout=args.request_timeout)
         factory = helpers.controller_factory(args)
         res = run_over_opcua(factory, settings, helpers.reference(args.duration), args.duration,
-                             max_losses=args.max_losses, baseline=not args.no_baseline)
+                             max_losses=args.max_losses, baseline=not args.no_baseline,
+                             connect_timeout=args.connect_timeout)
         return helpers.finish(res, args, f"{args.controller} over OPC UA ({args.policy}) to {args.endpoint}", t0)
     return run
 
@@ -174,6 +195,12 @@ def add_opcua_parser(sub: Any, helpers: CliHelpers = DEFAULT_HELPERS) -> None:
                           "an --insecure server)")
     run.add_argument("--max-losses", type=helpers.positive_int, default=10,
                      help="consecutive bad samples before the safe stop (default: 10)")
+    run.add_argument("--request-timeout", type=helpers.timeout, default=4.0, metavar="SECONDS",
+                     help="seconds an OPC UA request may take; opening the encrypted session may take four "
+                          f"times as long (default: 4; at most {CONNECT_TIMEOUT_MAX:g})")
+    run.add_argument("--connect-timeout", type=helpers.timeout, default=2.0, metavar="SECONDS",
+                     help="seconds to wait for the bench's first measurement once connected "
+                          f"(default: 2; at most {CONNECT_TIMEOUT_MAX:g})")
     run.add_argument("--no-baseline", action="store_true", help="skip the in-process comparison run")
     run.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
                      help="compile the NMPC with CasADi's JIT (default: when gcc is found)")

@@ -53,7 +53,7 @@ def serve_opcua(settings: ServerSettings, duration: float | None = None, *, benc
 
 def run_over_opcua(controller_factory: Callable[[], Any], settings: ClientSettings, reference: Any,
                    duration: float, *, max_losses: int = 10, x0: float = 0.1, baseline: bool = True,
-                   label: str = "remote (OPC UA)") -> HILResult:
+                   label: str = "remote (OPC UA)", connect_timeout: float = 2.0) -> HILResult:
     """Run a controller against a served bench over OPC UA, then (optionally) in process.
 
     Parameters
@@ -74,6 +74,9 @@ def run_over_opcua(controller_factory: Callable[[], Any], settings: ClientSettin
         Also run in process. Default True.
     label : str, optional
         Name of the remote run. Default ``"remote (OPC UA)"``.
+    connect_timeout : float, optional
+        Seconds to wait for the first measurement once connected, in ``(0, 600]``
+        (:func:`mpc.loop.remote.run_link`). Default 2.
 
     Returns
     -------
@@ -85,7 +88,8 @@ def run_over_opcua(controller_factory: Callable[[], Any], settings: ClientSettin
         raise MPCValueError(f"duration must be > 0 s, got {duration}")
     ctl = controller_factory()            # built before connecting (the NMPC takes seconds)
     with OpcUaLink(settings) as link:
-        remote = run_link(ctl, link, reference, duration, Ts=settings.Ts, max_losses=max_losses, label=label)
+        remote = run_link(ctl, link, reference, duration, Ts=settings.Ts, max_losses=max_losses, label=label,
+                          connect_timeout=connect_timeout)
     base = None
     if baseline:
         base = run_closed_loop(controller_factory(), PneumaticCylinder(CylinderParams(), x0=x0), reference,

@@ -6,7 +6,6 @@ run) instead of racing a served duration; the timeouts below are hang guards onl
 
 from __future__ import annotations
 
-import functools
 import os
 import re
 import signal
@@ -16,24 +15,14 @@ from pathlib import Path
 
 import pytest
 
-from link.opcua import ClientSettings
 from mpc.cli import main
 from mpc.cli import opcua as opcua_cli
-from mpc.experiments import opcua as opcua_experiment
-from mpc.loop.remote import run_link
 
 FILES = {"latency.png", "metrics.csv", "summary.md", "trajectory.csv", "trajectory.png"}
 ROOT = Path(__file__).resolve().parents[2]
-#: Bounds against a hang, not figures: `opcua run` has no option for its request timeout (4 s,
-#: 16 s to open the encrypted session) nor for the wait for the first measurement (2 s), and a
-#: loaded host may take longer
+#: Bounds against a hang, not figures (`opcua run --request-timeout/--connect-timeout`): a loaded
+#: host may be slow to open the encrypted session and to deliver the first measurement
 HANG_GUARD_S = 60.0
-
-
-@pytest.fixture
-def hang_guards(monkeypatch):
-    monkeypatch.setattr(opcua_cli, "ClientSettings", functools.partial(ClientSettings, request_timeout=HANG_GUARD_S))
-    monkeypatch.setattr(opcua_experiment, "run_link", functools.partial(run_link, connect_timeout=HANG_GUARD_S))
 
 
 def _serve(server_dir: Path, password: Path, log) -> subprocess.Popen:
@@ -45,7 +34,7 @@ def _serve(server_dir: Path, password: Path, log) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=log, text=True, env=env, cwd=ROOT)
 
 
-def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys, hang_guards):
+def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys):
     server_dir, client_dir = tmp_path / "server", tmp_path / "client"
     password = tmp_path / "password"
     password.write_text("s3cret\n", encoding="utf-8")
@@ -70,7 +59,8 @@ def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys, hang_guards):
         # --max-losses: a loaded host may miss samples; the promise here is the setup, not the stop
         rc = main(["opcua", "run", "--endpoint", ready.group(1), "--controller", "pd", "--pki", str(client_dir),
                    "--user", "op", "--password-file", str(password), "--duration", "0.5", "--max-losses", "100000",
-                   "--no-baseline", "--out", str(out), "-q"])
+                   "--no-baseline", "--out", str(out), "-q", "--request-timeout", str(HANG_GUARD_S),
+                   "--connect-timeout", str(HANG_GUARD_S)])
     finally:
         server.send_signal(signal.SIGINT)
         rest, _ = server.communicate(timeout=120)
@@ -88,3 +78,36 @@ def test_a_missing_password_file_is_an_argument_error(tmp_path, capsys):
     rc = main(["opcua", "serve", "--port", "0", "--pki", str(tmp_path), "--user", "op", "--password-file",
                str(tmp_path / "missing"), "--duration", "1"])
     assert rc == 2 and "password_file" in capsys.readouterr().err
+
+
+def _run_args(tmp_path, *extra: str) -> list[str]:
+    return ["opcua", "run", "--endpoint", "opc.tcp://127.0.0.1:4840/", "--controller", "pd", "--pki", str(tmp_path),
+            "--no-baseline", "--out", str(tmp_path / "report"), "-q", *extra]
+
+
+@pytest.mark.parametrize("option", ["--request-timeout", "--connect-timeout"])
+@pytest.mark.parametrize("value, message", [("0", "> 0 and at most 600 s, got 0.0"), ("-1", "> 0 and at most 600 s"),
+                                            ("600.5", "at most 600 s, got 600.5"), ("nan", "finite real number"),
+                                            ("soon", "expected a timeout in s, got 'soon'")])
+def test_run_refuses_a_timeout_out_of_range_naming_the_option(tmp_path, capsys, monkeypatch, option, value, message):
+    called = []
+    monkeypatch.setattr(opcua_cli, "run_over_opcua", lambda *a, **k: called.append(k))
+    with pytest.raises(SystemExit) as exc:
+        main(_run_args(tmp_path, option, value))
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and f"argument {option}" in err and message in err, err
+    assert called == []
+
+
+def test_run_passes_its_timeouts_to_the_link(tmp_path, monkeypatch):
+    seen = {}
+
+    def fake_run(factory, settings, reference, duration, **kw):
+        seen.update(request_timeout=settings.request_timeout, connect_timeout=kw["connect_timeout"])
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(opcua_cli, "run_over_opcua", fake_run)
+    assert main(_run_args(tmp_path, "--request-timeout", "7.5", "--connect-timeout", "12")) == 1
+    assert seen == {"request_timeout": 7.5, "connect_timeout": 12.0}
+    assert main(_run_args(tmp_path)) == 1
+    assert seen == {"request_timeout": 4.0, "connect_timeout": 2.0}       # the documented defaults
