@@ -15,7 +15,10 @@
 * the bench advances on a drift-free schedule (sample ``k`` due at ``start + k·Ts`` on the
   monotonic clock) in the server's event loop, and each sample updates the variables, so a
   data-change subscription with a publishing interval of 0 (as fast as possible) or ``Ts``
-  gets one notification per sample.
+  gets one notification per sample; a late sample still yields to the event loop, so a
+  schedule that cannot keep up still serves the sessions, a stop and a signal;
+* stopping is bounded (:mod:`link.opcua.shutdown`); :meth:`OpcUaBenchServer.serve` ends on
+  SIGINT or SIGTERM as at the end of its duration.
 
 :meth:`OpcUaBenchServer.start` runs the server in a thread with its own event loop (tests,
 experiments); :meth:`OpcUaBenchServer.serve` blocks (the CLI).

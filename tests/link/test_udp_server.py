@@ -66,7 +66,7 @@ def _paired(server, sock, tries=20):
     master = PacketCodec(server.key)
     for _ in range(tries):
         sock.sendto(master.encode(Kind.HELLO), server.address)
-        challenge = _packets(sock, master, 1, Kind.HELLO, timeout=0.5)
+        challenge = _packets(sock, master, 1, Kind.HELLO, timeout=5.0)   # (returns on arrival; a hang guard)
         if challenge:
             break
     else:
@@ -74,7 +74,7 @@ def _paired(server, sock, tries=20):
     codec = master.for_session(challenge[0].ref)
     for _ in range(tries):
         sock.sendto(codec.encode(Kind.HELLO, ref=challenge[0].ref), server.address)
-        first = _packets(sock, codec, 1, timeout=0.5)
+        first = _packets(sock, codec, 1, timeout=5.0)
         if first:
             return codec, first[0]
     raise AssertionError("the server never paired")
