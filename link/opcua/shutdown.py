@@ -89,8 +89,9 @@ class StopSignals:
     ``with`` block lasts (in the main thread; elsewhere, or where the loop cannot handle
     signals, nothing is installed and Ctrl-C stays a ``KeyboardInterrupt``).
 
-    A signal the process inherited as ignored (``SIG_IGN``, e.g. a job started in the
-    background by a shell) stays ignored.
+    Both are handled also where the process inherited them as ignored (``SIG_IGN``: a
+    non-interactive shell starts its background jobs with SIGINT ignored), so that SIGINT
+    always ends a served bench, however it was started.
 
     Attributes
     ----------
@@ -117,8 +118,6 @@ class StopSignals:
     def __enter__(self) -> "StopSignals":
         self._loop = loop = asyncio.get_running_loop()
         for sig in self.SIGNALS:
-            if signal.getsignal(sig) is signal.SIG_IGN:
-                continue
             try:
                 loop.add_signal_handler(sig, self._on_signal, sig)
             except (NotImplementedError, RuntimeError, ValueError):   # not the main thread, Windows

@@ -63,7 +63,12 @@ def test_pki_serve_and_run_as_the_docs_say(tmp_path, capsys):
                    "--connect-timeout", str(HANG_GUARD_S)])
     finally:
         server.send_signal(signal.SIGINT)
-        rest, _ = server.communicate(timeout=120)
+        try:
+            rest, _ = server.communicate(timeout=120)
+        finally:
+            if server.poll() is None:       # a hang: fail without leaving the server behind
+                server.kill()
+                server.communicate()
     assert rc == 0 and server.returncode == 0, log_path.read_text()
     assert FILES <= {p.name for p in out.iterdir()}
     assert "Basic256Sha256_SignAndEncrypt" in text and "NoSecurity" not in text
