@@ -5,7 +5,7 @@ DMC, paper eq 20) with vectors: the gantry's state z (:mod:`.gantry_model`), one
 axis, the per-axis voltage, slew and (soft) stroke limits of :class:`mpc.constraints.Constraints`
 and its joint limits ``lower <= A u_k <= upper`` at every interval. The tracking term of node k
 is ``block · e_kᵀ W_k e_k`` with ``e_k = y_k − w_k`` (mm) and ``W_k`` the node's block of the
-contour weight of :func:`mpc.controllers.multivariable.contour.contour_weights` (the error normal
+contour weight of :func:`mpc.contour_error.contour_weights` (the error normal
 to the path weighted apart from the lag along it), a parameter of the NLP: the cost stays
 quadratic in the decision variables, its Gauss-Newton Hessian a function of the parameters only
 (:func:`.ocp.gauss_newton_hessian`).
@@ -30,9 +30,14 @@ from .ocp import OCP, _stage_shift
 __all__ = ["build_gantry_ocp"]
 
 
-def _interval(ca: Any, F: Any, nz: int, nu: int, block: int) -> Any:
-    """``block`` samples of ``F`` with the commands held."""
-    z, u = ca.SX.sym("z", nz), ca.SX.sym("u", nu)
+def _interval(ca: Any, F: Any, nz: int, nu: int, block: int, use_mx: bool | None = None) -> Any:
+    """``block`` samples of ``F`` with the commands held: an MX function calling ``F`` when
+    ``F`` is one (:meth:`SmoothGantryModel.discretize` with ``nested``) unless ``use_mx`` is
+    False, else SX with ``F`` inlined (``F.expand()``)."""
+    mx = F.is_a("MXFunction") if use_mx is None else use_mx and F.is_a("MXFunction")
+    Sym = ca.MX if mx else ca.SX
+    F = F if mx or not F.is_a("MXFunction") else F.expand()
+    z, u = Sym.sym("z", nz), Sym.sym("u", nu)
     zk = z
     for _ in range(block):
         zk = F(zk, u)
@@ -84,7 +89,7 @@ def build_gantry_ocp(ca: Any, F: Any, model: SmoothGantryModel, N: int, c: Const
     Z, U = Sym.sym("Z", nz, M + 1), Sym.sym("U", n, M)
     S = Sym.sym("S", n, M) if soft else Sym(0, 1)
     z0, u_prev, w, Wp = Sym.sym("z0", nz), Sym.sym("u_prev", n), Sym.sym("w", n, N), Sym.sym("W", n * n, M)
-    Fb = _interval(ca, F, nz, n, block)
+    Fb = _interval(ca, F, nz, n, block, use_mx)
     Znext = (Fb.map(M, "serial") if use_mx else Fb.map(M))(Z[:, :M], U)
     du = U - ca.horzcat(u_prev, U[:, :M - 1])
     y = model.output_mm(Z[:, 1:])                    # (n, M): the positions at the nodes, mm
