@@ -97,6 +97,8 @@ class PathFeedforward:
         self.kick = per_axis_amplitudes("kick", kick, self.nu)
         self.kick_samples = check_horizon("kick_samples", kick_samples)
         self.speed_scale = check_positive("speed_scale", speed_scale, unit="mm/s")
+        self._fixed_scale = np.full(self.nu, self.speed_scale)      # every step's scale without time_scale
+        self._fixed_scale.setflags(write=False)
         self.time_scale = None if time_scale is None else check_positive("time_scale", time_scale, unit="s")
         self.p = controller.p
         self.lead = check_horizon("lead", lead)
@@ -176,7 +178,7 @@ class PathFeedforward:
         arr = arr.reshape(self.p, -1)
         v = (arr[self.lead] - arr[self.lead - 1]) / self._Ts
         if self.time_scale is None:
-            return v, np.full(self.nu, self.speed_scale)
+            return v, self._fixed_scale
         a = (arr[self.lead + 1] - 2.0 * arr[self.lead] + arr[self.lead - 1]) / self._Ts ** 2
         return v, np.minimum(np.abs(a) * self.time_scale, self.speed_scale)
 
