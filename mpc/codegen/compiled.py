@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import math
 import shutil
 import tempfile
 from collections import Counter
@@ -39,7 +40,7 @@ def _load_private_copy(so: Path) -> ctypes.CDLL:
                             ("pmpc_step_preview", i, [d, pd, pd]), ("pmpc_u_prev", d, []),
                             ("pmpc_horizon", i, []), ("pmpc_last_path", i, []), ("pmpc_last_iterations", i, []),
                             ("pmpc_step_value", d, [d, d]), ("pmpc_set_applied", i, [d]),
-                            ("pmpc_path_count", ctypes.c_long, [i])):
+                            ("pmpc_path_count", ctypes.c_long, [i]), ("pmpc_predict_output", d, [])):
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
     return lib
@@ -172,6 +173,19 @@ class CompiledController:
         u = check_real("u", u)
         if self._lib.pmpc_set_applied(u) != _OK:
             raise MPCValueError(f"u must be finite and within the controller's command limits, got {u}")
+
+    def predict_output(self) -> float | None:
+        """The model's prediction of the current measurement, or None before the first step
+        (:meth:`mpc.DMC.predict_output` in C, ``pmpc_predict_output``): what the loop's guards
+        put in place of a lost or implausible sample (:func:`mpc.loop.guards.stand_in`).
+
+        Returns
+        -------
+        float or None
+            Predicted ``y(t)`` in mm.
+        """
+        v = float(self._lib.pmpc_predict_output())
+        return v if math.isfinite(v) else None
 
     def step(self, y: float, w: float | ArrayLike) -> float:
         """One sample: measurement ``y`` [mm], setpoint ``w`` (scalar or length ``p``) [mm];

@@ -440,10 +440,15 @@ class DMC(AcceptsCompensation):
         first step (and after :meth:`reset`).
 
         From the last measurement ``y(t−1)`` and the moves applied up to ``t−1``, with the
-        disturbance held constant (paper eq 13): ``y(t−1) + M_0`` for an integrating model
-        (the model's own increment; an unexplained slope is not carried forward, so a run of
-        stand-ins cannot drift away on it), ``y(t−1) − M_0(t−1) + M_0(t)`` for a stable one
-        (``M_0``: the model's output from the past moves). Passing it to :meth:`step` in
+        disturbance held constant (paper eq 13): ``y(t−1) + M_0 + a`` for an integrating model,
+        whose disturbance is that of its increment model, the slope ``a = dy(t−1) − M_0(t−1)``
+        the measured increment had beyond the model's (the free response carries the same
+        ``a`` over its horizon, so this is its first sample: the controller's own expectation);
+        ``y(t−1) − M_0(t−1) + M_0(t)`` for a stable one (``M_0``: the model's output from the
+        past moves). On a moving piston the model's speed is off by the mismatch at that speed;
+        holding the position's increment at the model's instead would make the next true
+        sample's increment carry two samples' mismatch, taken by the free response as a slope
+        twice as large (a braking move lost on the link: docs/hil.md). Passing it to :meth:`step` in
         place of a bad measurement leaves the disturbance estimate unchanged, which is what
         the loop's guards do with a bad sample, in process and on a link
         (:func:`mpc.loop.guards.stand_in`).
@@ -455,7 +460,7 @@ class DMC(AcceptsCompensation):
         """
         if self._y_prev is None:
             return None
-        return self._y_offset + float(self._M[0])
+        return self._y_offset + float(self._M[0]) + self._slope
 
     # ------------------------------------------------------------------ stateless
     def free_response(self, y: float, du_past: ArrayLike, y_prev: float | None = None) -> np.ndarray:
@@ -520,6 +525,7 @@ class DMC(AcceptsCompensation):
         self._M1p = self._Mbufs[0][2]
         self._y_prev: float | None = None
         self._y_offset = 0.0
+        self._slope = 0.0
 
     def set_applied(self, u: float) -> None:
         """Tell the controller the command the plant really has, when it is not the one
@@ -679,6 +685,8 @@ class DMC(AcceptsCompensation):
         # M_k <- M_{k+1} + c_{k+1} du for k = 0..L (M_{L+1} = M_L), into the other buffer
         old = self._Mbufs[self._Mlive]
         # predict_output() = _y_offset + new M_0 (disturbance held, eq 13)
+        if self._integrating:     # the increment model's disturbance a (eq 13, held by predict_output)
+            self._slope = 0.0 if self._y_prev is None else y - self._y_prev - float(old[1][0])
         self._y_offset = y if self._integrating else y - float(old[1][0])
         live = 1 - self._Mlive
         new = self._Mbufs[live]

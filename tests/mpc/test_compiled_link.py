@@ -78,6 +78,34 @@ def test_told_the_applied_commands_it_gives_the_python_controllers_commands(twin
             assert max(diffs) <= tol and not np.allclose(us, told_us)
 
 
+def test_its_prediction_of_the_next_sample_is_the_python_controllers(twin):
+    """The stand-in the loop's guards take for a lost sample (``predict_output``, in C) is the
+    Python controller's, on the moving bench with commands lost and told, and a run of
+    stand-ins fed back keeps the two together; None before the first step."""
+    kind, cc = twin
+    cc.reset()
+    py, rng = _python(kind), np.random.default_rng(7)
+    assert cc.predict_output() is None and py.predict_output() is None
+    tol = 1e-9 if kind == "DMC" else 1e-2        # mm: the C QP's moves agree to 1e-3 V
+    plant = PneumaticCylinder(CylinderParams(), x0=0.1)
+    y, applied, diffs, moved = 100.0, 5.0, [], []
+    for k in range(150):
+        w = _ref(k * TS)
+        if k and rng.random() < 0.2:          # a lost sample: both take the compiled stand-in
+            y = cc.predict_output()
+        u_c, u_p = cc.step(float(y), w), py.step(float(y), w)
+        if rng.random() >= 0.2:
+            applied = u_c
+        else:
+            cc.set_applied(applied)
+            py.set_applied(applied)
+        diffs.append(abs(cc.predict_output() - py.predict_output()))
+        moved.append(abs(cc.predict_output() - y))
+        y = plant.step(applied, TS)
+    assert max(diffs) <= tol
+    assert max(moved) > 1.0                   # the prediction moves with the piston
+
+
 def test_set_applied_before_the_first_step_is_the_initial_command_and_bad_values_change_nothing(twin):
     kind, cc = twin
     cc.reset()

@@ -81,21 +81,24 @@ FACTORIES = [
 @pytest.mark.parametrize("factory", FACTORIES)
 def test_dmc_prediction_is_exact_on_an_integrating_plant_but_at_an_output_jump(factory):
     # the guard's stand-in is the controller's predict_output (one rule in process and on a
-    # link): a jump of the position is unforeseen at its sample and held afterwards
+    # link): a jump of the position is unforeseen at its sample, taken for one sample's slope
+    # at the next (the increment model's disturbance, held as the free response holds it), and
+    # exact from then on
     def jump(plant):
         plant.d_out = 2.0
 
     e = _prediction_errors(integrating_plant, factory, jump)
     wrong = np.flatnonzero(np.abs(e) > 1e-9) + 2
-    assert wrong.tolist() == [21]
-    assert e[21 - 2] == pytest.approx(-2.0)
+    assert wrong.tolist() == [21, 22]
+    assert e[21 - 2] == pytest.approx(-2.0) and e[22 - 2] == pytest.approx(2.0)
 
 
 @pytest.mark.parametrize("factory", FACTORIES)
 def test_dmc_prediction_after_an_input_offset_misses_by_the_unexplained_increment(factory):
     # an input offset on 1/((z-1)(z-0.8)) adds an increment that settles as 1 - 0.8^k to the
-    # model's: the stand-in holds the position, not that slope, so it misses by exactly the
-    # offset's own increment (bounded: a run of stand-ins cannot drift away on a slope)
+    # model's: the stand-in carries the last sample's extra increment, so it misses by that
+    # increment's change only, 0.2·0.8^(k-1) of the settled one, and becomes exact as it
+    # settles (holding the position instead missed by the whole settled increment forever)
     def offset(plant):
         plant.d_in = 0.3
 
@@ -104,7 +107,7 @@ def test_dmc_prediction_after_an_input_offset_misses_by_the_unexplained_incremen
     tail = -e[19:40]
     gain = integrating_plant().model(N=120).extended_increments(200)[-1]     # the settled increment per V
     k = np.arange(1, tail.size + 1)
-    np.testing.assert_allclose(tail, 0.3 * gain * (1.0 - 0.8 ** k), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(tail, 0.3 * gain * 0.2 * 0.8 ** (k - 1), rtol=1e-6, atol=1e-9)
 
 
 def test_dmc_prediction_is_exact_on_a_stable_plant_with_an_output_step():

@@ -15,6 +15,9 @@
  *                                   the last one returned (a command lost over a link):
  *                                   the last move of the history ends at u, and the next
  *                                   step departs from it (its slew limit included)
+ *   pmpc_predict_output()           the model's prediction of this sample's measurement
+ *                                   [mm] (NaN before the first step): the value a lost or
+ *                                   implausible measurement is replaced by
  *
  * Every call returns PMPC_OK, or PMPC_EBADARG for a non-finite argument (or u0 outside
  * the command range) and then leaves the state unchanged.
@@ -48,6 +51,7 @@ int pmpc_step(double y, double w, double *u);
 int pmpc_step_preview(double y, const double *w, double *u);
 double pmpc_step_value(double y, double w);
 int pmpc_set_applied(double u);
+double pmpc_predict_output(void);
 
 double pmpc_u_prev(void);      /* the last applied command [V] */
 int pmpc_horizon(void);        /* prediction horizon p (length of w in pmpc_step_preview) */

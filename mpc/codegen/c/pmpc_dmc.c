@@ -11,6 +11,7 @@
 static double Mb[2][PMPC_L + 2];
 static int live;
 static double u_now, y_prev;
+static double y_offset, slope;   /* pmpc_predict_output: DMC._y_offset, DMC._slope */
 static int has_prev;
 static int last_path, last_iter;
 static long path_count[PMPC_PATH_LAST + 1];
@@ -30,6 +31,8 @@ int pmpc_reset(double u0)
     live = 0;
     u_now = u0;
     y_prev = 0.0;
+    y_offset = 0.0;
+    slope = 0.0;
     has_prev = 0;
     last_path = PMPC_PATH_NONE;
     last_iter = 0;
@@ -88,10 +91,27 @@ static void commit(double y, double du)
     for (k = 0; k <= PMPC_L; ++k)
         nw[k] = old[k + 1] + pmpc_c[k] * du;
     nw[PMPC_L + 1] = nw[PMPC_L];
+#if PMPC_INTEGRATING   /* the increment model's disturbance, held by pmpc_predict_output */
+    slope = has_prev ? y - y_prev - old[0] : 0.0;
+    y_offset = y;
+#else
+    y_offset = y - old[0];
+#endif
     live = 1 - live;
     y_prev = y;
     has_prev = 1;
     u_now = un;
+}
+
+double pmpc_predict_output(void)
+{   /* DMC.predict_output: y(t-1) + M_0 + a (increment form) or y(t-1) - M_0(t-1) + M_0(t) */
+    if (!has_prev)
+        return NAN;
+#if PMPC_INTEGRATING
+    return y_offset + Mb[live][0] + slope;
+#else
+    return y_offset + Mb[live][0];
+#endif
 }
 
 #if !PMPC_CONSTRAINED
