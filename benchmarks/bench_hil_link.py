@@ -35,6 +35,7 @@ from mpc import paper_reference
 from mpc.codegen import CompiledController, generate
 from mpc.codegen.build import compiler_missing
 from mpc.experiments.hil import make_controller
+from link.udp.valve import DEFAULT_MISSING, MISSING_POLICIES
 from mpc.experiments.hil_cost import link_cost, runs_table, summary_table
 from plant import CylinderParams, PneumaticCylinder
 
@@ -89,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--faults", nargs="+", default=["standard", "none"], choices=["standard", "none"])
     ap.add_argument("--compute-ms", type=float, default=0.0,
                     help="virtual link: the controller's computing time per command in virtual time (ms)")
+    ap.add_argument("--missing", choices=MISSING_POLICIES, default=DEFAULT_MISSING,
+                    help="the bench valve's rule for a sample without a command by k·Ts + D "
+                         "(link.udp.valve.CommandRule)")
     ap.add_argument("--block", default=None, help="the docs block to fill (default: the links' own)")
     ap.add_argument("--runs", action="store_true", help="also print every run")
     ap.add_argument("--write-docs", action="store_true", help=f"write the tables into {DOCS.name}")
@@ -97,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         ctls = _controllers(args.controllers, Path(tmp))
         rows = link_cost(ctls, paper_reference(plateau=args.duration / 6), args.duration, seeds=args.seeds,
                          links=args.links, copies=args.copies, offsets=[D / 1e3 for D in args.offsets_ms],
-                         faults=args.faults, compute=args.compute_ms / 1e3,
+                         faults=args.faults, compute=args.compute_ms / 1e3, missing=args.missing,
                          progress=lambda r: print(f"  {r.controller} {r.link} {r.faults} copies={r.copies} "
                                                   f"D={r.offset * 1e3:g} ms seed={r.seed}: IAE x{r.iae_ratio:.3f} "
                                                   f"(same offset x{r.iae_ratio_same:.3f})", file=sys.stderr))
@@ -110,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
         cmd = " ".join(["PYTHONPATH=. python benchmarks/bench_hil_link.py", *(argv or sys.argv[1:])])
         begin, end = _markers(args.links, args.block)
         load = f", load average {os.getloadavg()[0]:.1f} at the end" if "udp" in args.links else ""
-        block = f"{begin}\n`{cmd}`, {args.duration:g} s runs{load}:\n\n{summary}\n\nEvery run:\n\n{every}\n{end}"
+        block = (f"{begin}\n`{cmd}`, {args.duration:g} s runs, the valve's rule `missing=\"{args.missing}\"`{load}:"
+                 f"\n\n{summary}\n\nEvery run:\n\n{every}\n{end}")
         text = DOCS.read_text(encoding="utf-8")
         pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
         if not pattern.search(text):

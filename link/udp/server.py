@@ -40,7 +40,7 @@ from ..errors import LinkTypeError, LinkValueError
 from .protocol import (DEFAULT_COPIES, MAX_SAMPLES, PacketCodec, check_actuation_offset, check_copies,
                        check_link_period, check_link_samples, new_key)
 from .session import BenchSession, ServerReport
-from .valve import CommandRule
+from .valve import DEFAULT_MISSING, CommandRule
 
 __all__ = ["BenchServer", "ServerReport", "WATCHDOG_MAX"]
 
@@ -95,13 +95,18 @@ class BenchServer:
         ``k`` that arrives by ``k·Ts + D`` acts at exactly ``k·Ts + D``
         (:mod:`link.udp.session`); the controller's model must know it. Default 0: a
         command acts at its arrival.
+    missing : {"hold", "continue"}, optional
+        What the valve does when no command has come by ``k·Ts + D``: hold the command in
+        force, or continue the last move once (:class:`~link.udp.valve.CommandRule`; acts
+        only with an actuation offset). Default :data:`~link.udp.valve.DEFAULT_MISSING`.
     """
 
     def __init__(self, plant: Any, Ts: float = 0.01, *, host: str = "127.0.0.1", port: int = 0,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
                  u_neutral: float = 5.0, watchdog: int | None = 10, du_max: float | None = None,
                  u_range: tuple[float, float] = (0.0, 10.0), insecure: bool = False,
-                 copies: int = DEFAULT_COPIES, actuation_offset: float = 0.0) -> None:
+                 copies: int = DEFAULT_COPIES, actuation_offset: float = 0.0,
+                 missing: str = DEFAULT_MISSING) -> None:
         if not callable(getattr(plant, "step", None)):
             raise LinkTypeError(f"plant must have a step(u, Ts) method, got {type(plant).__name__}")
         self.Ts = check_link_period(Ts)
@@ -130,7 +135,8 @@ class BenchServer:
         self.u_range = (lo, hi)
         self.plant = plant
         self.u_neutral, self.watchdog = float(u_neutral), watchdog
-        CommandRule(self.u_neutral, self.du_max, self.u_range)     # u_neutral inside u_range
+        self.missing = missing
+        CommandRule(self.u_neutral, self.du_max, self.u_range, missing)   # u_neutral inside u_range, missing known
         self._key = None if insecure else bytes(key)              # type: ignore[arg-type]
         self._configured_peer = None if peer is None else (str(peer[0]), int(peer[1]))
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -164,7 +170,7 @@ class BenchServer:
     def session(self) -> BenchSession:
         """A fresh :class:`~link.udp.session.BenchSession` with this server's settings (what
         :meth:`serve` runs; also to drive the protocol one call at a time)."""
-        rule = CommandRule(self.u_neutral, self.du_max, self.u_range)
+        rule = CommandRule(self.u_neutral, self.du_max, self.u_range, self.missing)
         return BenchSession(self.plant, self.Ts, self._key, rule, self.watchdog, peer=self._configured_peer,
                             offset=self.actuation_offset)
 

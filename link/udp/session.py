@@ -26,6 +26,9 @@ arrives by then, whatever the link's latency, so the loop is deterministic and
 arrives after ``k·Ts + D`` (or answers an older measurement) is *late*: it acts at its
 arrival, as without an offset, and is counted (``late_actuations``). Holding it to the next
 sample instead would cost a whole sample; at its arrival it acts for most of the sample.
+With an offset the bench also knows, at ``k·Ts + D``, that no command has come in time: the
+rule's ``missing`` policy decides what the valve does from then on (hold, or continue the
+last move once: :meth:`link.udp.valve.CommandRule.stand_in`), until a late command arrives.
 """
 
 from __future__ import annotations
@@ -176,6 +179,7 @@ class BenchSession:
         self.us: list[float] = []
         self.k_start = 0                    # the sample the plant's time is in (the latest taken)
         self.within = 0.0                   # plant time since that sample (s)
+        self._instant_passed = False        # this sample's actuation instant k·Ts + D is behind
         self.since_cmd = 0
         self.trips: list[int] = []
         self.challenges = 0
@@ -301,9 +305,26 @@ class BenchSession:
                 self.late_actuations += 1
         return min(max(at, self.within), self.Ts - MIN_SPLIT)
 
+    def _pass_actuation_instant(self, until: float) -> None:
+        """With an offset, once plant time ``until`` (s since the start of the sample) is past
+        ``D``: if no command took effect by then, the rule's stand-in acts at ``D`` exactly
+        (the plant is advanced to ``D`` with the old command first)."""
+        if self.offset <= 0.0 or self._instant_passed or until <= self.offset:
+            return
+        self._instant_passed = True
+        u = self.rule.stand_in()
+        if u is None:
+            return
+        if self.offset - self.within > MIN_SPLIT:
+            self.plant.step(self.u, self.offset - self.within)
+            self.within = self.offset
+        self.u = u
+
     def _command(self, pkt: Packet, k: int, now: float | None, safe: bool) -> None:
         """Offer the command to the rule; an applied one takes effect at its actuation
         instant (the plant is advanced to then with the old command first)."""
+        if now is not None:
+            self._pass_actuation_instant(now - self.k_start * self.Ts)
         u = self.rule.offer(pkt.value, pkt.aux, pkt.index, pkt.sequence, k, safe=safe)
         if u is None:
             return
@@ -328,8 +349,9 @@ class BenchSession:
         k : int
             Sample number, one more than the previous.
         """
+        self._pass_actuation_instant(self.Ts)
         y = float(self.plant.step(self.u, (k - self.k_start) * self.Ts - self.within))
-        self.k_start, self.within = k, 0.0
+        self.k_start, self.within, self._instant_passed = k, 0.0, False
         self.ys.append(y)
         self.us.append(self.u)
         self.since_cmd += 1

@@ -29,6 +29,18 @@ its flags, lies in the bench's command range (a value outside is clipped into it
 counted, ``range_limited``) and within the optional ``du_max`` of the valve driver of the
 value in force over the previous sample (``slew_limited``): a return to neutral that is
 farther than ``du_max`` ramps there, ``du_max`` per sample.
+
+A sample whose command is lost or late: by default the valve *holds* the command in force.
+With ``missing="continue"`` (and an actuation offset, which gives the bench an instant to
+decide at, :mod:`link.udp.session`) it continues the last move instead, once: the value in
+force plus the last move a controller chose, in the command range and within ``du_max``
+(:meth:`CommandRule.stand_in`). Under a slew limit a controller's moves come in ramps (a
+braking move is followed by another), so a lost braking move held is braking lost for the
+rest of the stop, while the move continued is what the controller would most likely have
+sent. Only one sample in a row is continued (a second lost sample holds), never the bench's
+own neutral or its ramp there. The echo reports the value, so the controller is told
+(``set_applied``) as for a held one, and a late command computed from the value before the
+continuation (its basis) still takes effect at its arrival, replacing it.
 """
 
 from __future__ import annotations
@@ -39,7 +51,12 @@ from collections import Counter
 from ..errors import LinkValueError
 from .protocol import Status
 
-__all__ = ["CommandRule"]
+__all__ = ["CommandRule", "DEFAULT_MISSING", "MISSING_POLICIES"]
+
+#: What the valve does in a sample whose command is lost or late (module docstring).
+MISSING_POLICIES = ("hold", "continue")
+#: The bench server's and the virtual link's default (docs/hil.md has both measured).
+DEFAULT_MISSING = "continue"
 
 
 class CommandRule:
@@ -56,6 +73,10 @@ class CommandRule:
     u_range : tuple of float, optional
         The bench's command range ``(u_min, u_max)`` (V), holding ``u_neutral``. Default
         ``(-inf, inf)``.
+    missing : {"hold", "continue"}, optional
+        A sample without a command in time: hold the command in force, or continue the last
+        move once (module docstring; needs the session's actuation offset to act). Default
+        :data:`DEFAULT_MISSING`.
 
     Attributes
     ----------
@@ -71,6 +92,8 @@ class CommandRule:
         Commands refused, by reason (``basis``, ``second_in_sample``).
     late_applied : int
         Commands applied although they answered an older measurement than the latest.
+    continued : int
+        Samples whose last move the valve continued (``missing="continue"``).
     slew_limited : int
         Values the ``du_max`` limit clipped (commands and steps of a return to neutral).
     range_limited : int
@@ -78,7 +101,10 @@ class CommandRule:
     """
 
     def __init__(self, u_neutral: float, du_max: float | None = None,
-                 u_range: tuple[float, float] = (-math.inf, math.inf)) -> None:
+                 u_range: tuple[float, float] = (-math.inf, math.inf), missing: str = DEFAULT_MISSING) -> None:
+        if missing not in MISSING_POLICIES:
+            raise LinkValueError(f"missing must be one of {MISSING_POLICIES}, got {missing!r}")
+        self.missing = missing
         self.u_neutral = float(u_neutral)
         self.du_max = du_max
         self.u_min, self.u_max = float(u_range[0]), float(u_range[1])
@@ -92,6 +118,10 @@ class CommandRule:
         self.slew_limited = 0
         self.range_limited = 0
         self.late_applied = 0
+        self.continued = 0
+        self._last_move = 0.0               # the last move a command made, relative to its basis
+        self._moved = False                 # a command took effect during the previous sample
+        self._continued_from: float | None = None   # this sample's value before a continuation
         self._changed = False               # the value changed during this sample (echo: not HELD)
         self._offered = False               # a peer's command took effect during this sample
         self._at_boundary = False           # to_neutral() took this sample end's step already
@@ -133,16 +163,34 @@ class CommandRule:
         """
         if safe:
             self._head_home()
+            self._last_move, self._continued_from = 0.0, None
         else:
-            reason = "basis" if basis != self.value else "second_in_sample" if self._offered else None
+            known = basis == self.value or basis == self._continued_from
+            reason = "basis" if not known else "second_in_sample" if self._offered else None
             if reason is not None:
                 self.drops[reason] += 1
                 return None
             self.late_applied += index < sample
             self.target = None
             self.value = self._limit(self._in_range(value))
+            self._last_move = self.value - basis
+            self._continued_from = None
         self.sequence = int(sequence)
         self._changed = self._offered = True
+        return self.value
+
+    def stand_in(self) -> float | None:
+        """At the actuation instant of a sample no command has reached in time: with
+        ``missing="continue"``, continue the last move (module docstring) and return the
+        value now in force; None when the valve holds (``"hold"``, no command took effect
+        in the previous sample, the bench's own neutral or its ramp in force, or a command
+        already took effect in this one)."""
+        if (self.missing != "continue" or not self._moved or self._offered or self.neutral
+                or self.target is not None or self._continued_from is not None):
+            return None
+        value = self._limit(self._in_range(self.value + self._last_move))
+        self._continued_from, self.value = self.value, value
+        self.continued += 1
         return self.value
 
     def _in_range(self, u: float) -> float:
@@ -152,11 +200,20 @@ class CommandRule:
         return min(max(u, self.u_min), self.u_max)
 
     def _limit(self, u: float) -> float:
+        """``u`` within ``du_max`` of the value in force over the previous sample and, after a
+        continuation in this sample, of the continued value too (every change the valve
+        sees stays within the driver's limit; the two ranges overlap, the continuation
+        having been limited itself)."""
         du, ref = self.du_max, self._previous
-        if du is None or abs(u - ref) <= du:
+        if du is None:
+            return u
+        lo, hi = ref - du, ref + du
+        if self._continued_from is not None:
+            lo, hi = max(lo, self.value - du), min(hi, self.value + du)
+        if lo <= u <= hi:
             return u
         self.slew_limited += 1
-        return min(max(u, ref - du), ref + du)
+        return min(max(u, lo), hi)
 
     def _head_home(self) -> None:
         """One step of the return to neutral, ``du_max`` at most; ``target`` until there."""
@@ -182,6 +239,8 @@ class CommandRule:
         status = Status.NONE if self._changed else Status.HELD
         if self.neutral and self.value == self.u_neutral:
             status |= Status.NEUTRAL
+        self._moved = self._offered and not self.neutral
+        self._continued_from = None
         self._changed = self._offered = self._at_boundary = False
         self._previous = self.value
         return self.value, self.sequence, status

@@ -38,7 +38,7 @@ from .protocol import (DEFAULT_COPIES, DropCounters, Kind, Packet, PacketCodec, 
                        check_copies, check_link_period)
 from .proxy import Faults, _Direction
 from .session import BenchSession, ServerReport
-from .valve import CommandRule
+from .valve import DEFAULT_MISSING, CommandRule
 
 __all__ = ["VirtualLink", "CLIENT"]
 
@@ -83,6 +83,9 @@ class VirtualLink:
     actuation_offset : float, optional
         The bench's actuation offset ``D`` (s), in ``(0.1 ms, Ts − 0.1 ms]`` or 0 (:mod:`link.udp.session`).
         Default 0.
+    missing : {"hold", "continue"}, optional
+        What the valve does when no command has come by ``k·Ts + D``
+        (:class:`~link.udp.valve.CommandRule`). Default :data:`~link.udp.valve.DEFAULT_MISSING`.
 
     Attributes
     ----------
@@ -96,7 +99,7 @@ class VirtualLink:
                  to_client: Faults | None = None, seed: int = 0, watchdog: int | None = 10,
                  du_max: float | None = None, u_neutral: float = 5.0,
                  u_range: tuple[float, float] = (0.0, 10.0), compute: float = 0.0, transport: float = 0.0,
-                 copies: int = DEFAULT_COPIES, actuation_offset: float = 0.0) -> None:
+                 copies: int = DEFAULT_COPIES, actuation_offset: float = 0.0, missing: str = DEFAULT_MISSING) -> None:
         Ts = check_link_period(Ts)
         self.copies = check_copies(copies)
         for name, v, top in (("compute", compute, 1.0), ("transport", transport, Ts)):
@@ -104,7 +107,7 @@ class VirtualLink:
                 raise LinkValueError(f"{name} must be a number of seconds in [0, {top:g}), got {v!r}")
         self.Ts_ns = int(round(Ts * 1e9))
         self.compute_ns, self.transport_ns = int(round(compute * 1e9)), int(round(transport * 1e9))
-        rule = CommandRule(u_neutral, du_max, u_range)
+        rule = CommandRule(u_neutral, du_max, u_range, missing)
         self.session = BenchSession(plant, Ts, None, rule, watchdog, peer=CLIENT, offset=actuation_offset)
         codec = PacketCodec(None)
         rs, rc = (np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(2))

@@ -15,6 +15,7 @@ from link.udp.key import default_key_path, fingerprint, load_or_create_key, read
 from link.udp.protocol import MAX_SAMPLES
 from link.udp.proxy import DELAY_MS_MAX, Faults
 from link.udp.server import WATCHDOG_MAX
+from link.udp.valve import DEFAULT_MISSING, MISSING_POLICIES
 
 from ..experiments.hil import check_hil_duration, run_hil, run_over_link, serve_bench
 from ..loop.actuation import check_offset
@@ -73,7 +74,7 @@ def _serve(args: argparse.Namespace) -> int:
     key = _hil_key(args, create=True)
     rep = serve_bench(args.port, args.duration, Ts=args.Ts, key=key, watchdog=args.watchdog,
                       du_max=args.bench_slew, on_ready=ready, insecure=key is None,
-                      actuation_offset=args.actuation_offset_ms / 1e3)
+                      actuation_offset=args.actuation_offset_ms / 1e3, missing=args.missing)
     print(f"served {rep.samples} samples, ended by {rep.ended_by}; peer {rep.peer}; drops {rep.drops}; "
           f"watchdog trips {rep.watchdog_trips}; late wake-ups {rep.late_wakeups}")
     return 0
@@ -108,7 +109,7 @@ def _demo(args: argparse.Namespace) -> int:
     res = run_hil(partial(factory, offset), reference(args.duration), args.duration, Ts=args.Ts, to_server=up,
                   to_client=down, seed=args.fault_seed, key=key, max_losses=args.max_losses, insecure=insecure,
                   baseline=not args.no_baseline, cut_after=args.cut_after, bench_du_max=args.bench_slew,
-                  actuation_offset=offset, baseline_factory=factory)
+                  actuation_offset=offset, baseline_factory=factory, missing=args.missing)
     return finish(res, args, f"Hardware in the loop on loopback: {args.controller}", t0)
 
 
@@ -152,6 +153,12 @@ def _offset_option(p: argparse.ArgumentParser, text: str) -> None:
                         "(docs/hil.md; default: 0, a command acts at its arrival)")
 
 
+def _missing_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--missing", choices=MISSING_POLICIES, default=DEFAULT_MISSING,
+                   help="with an actuation offset, what the valve does when no command has come by k*Ts + D: "
+                        f"hold the command in force or continue the last move once (default: {DEFAULT_MISSING})")
+
+
 def add_parser(sub: Any) -> None:
     """Add ``hil {serve,run,demo}`` to the subcommands ``sub`` of the main parser."""
     hil = sub.add_parser("hil", help="hardware in the loop over UDP on loopback",
@@ -177,6 +184,7 @@ def add_parser(sub: Any) -> None:
     serve.add_argument("--bench-slew", type=positive_float, default=None, metavar="VOLTS",
                        help="slew limit of the valve driver per sample (default: none)")
     _offset_option(serve, "actuation offset D of the bench; give `hil run` the same")
+    _missing_option(serve)
     serve.set_defaults(func=_serve)
     run = hsub.add_parser("run", help="run a controller against a served bench, through the fault proxy",
                           description="Connect to a bench served on 127.0.0.1:PORT through a local fault "
@@ -190,6 +198,7 @@ def add_parser(sub: Any) -> None:
                                        "3 ms jitter, 1 % NaN samples), run the controller and compare with "
                                        "the same controller in process.")
     _client_options(demo, demo=True)
+    _missing_option(demo)
     demo.add_argument("--bench-slew", type=positive_float, default=None, metavar="VOLTS",
                       help="slew limit of the bench's valve driver per sample, against jumps after a lost "
                            "command (default: none)")

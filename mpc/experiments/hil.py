@@ -26,6 +26,7 @@ from plant import CylinderParams, PneumaticCylinder
 from link.udp.protocol import DEFAULT_COPIES, MAX_SAMPLES, PacketCodec, check_link_period, new_key
 from link.udp.proxy import FaultProxy
 from link.udp.server import BenchServer
+from link.udp.valve import DEFAULT_MISSING
 
 from .._validation import check_real
 from ..loop import presets
@@ -362,7 +363,8 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
             max_losses: int = 10, watchdog: int = 10, x0: float = 0.1, baseline: bool = True,
             cut_after: float | None = None, bench_du_max: float | None = None,
             isolate: bool = True, insecure: bool = False, copies: int = DEFAULT_COPIES,
-            actuation_offset: float = 0.0, baseline_factory: Callable[[], Any] | None = None) -> HILResult:
+            actuation_offset: float = 0.0, baseline_factory: Callable[[], Any] | None = None,
+            missing: str = DEFAULT_MISSING) -> HILResult:
     """Serve a fresh bench behind the fault proxy, run the controller over the link, and
     add the bench's log (and, optionally, the in-process baseline).
 
@@ -411,13 +413,16 @@ def run_hil(controller_factory: Callable[[], Any], reference: Any, duration: flo
     baseline_factory : callable or None, optional
         ``() -> controller`` of the zero-offset in-process baseline (a model that knows no
         offset); default ``controller_factory``.
+    missing : {"hold", "continue"}, optional
+        What the bench's valve does when no command has come by ``k·Ts + D``
+        (``BenchServer(missing=...)``). Default :data:`link.udp.valve.DEFAULT_MISSING`.
     """
     duration = check_hil_duration(duration, Ts)
     offset = check_offset(actuation_offset, check_link_period(Ts))
     key = _link_key(key, insecure)
     ctl = controller_factory()            # built before the bench's clock starts (NMPC: seconds)
     server_kw = dict(x0=x0, Ts=Ts, key=key, watchdog=watchdog, du_max=bench_du_max, insecure=insecure, copies=copies,
-                     actuation_offset=offset)
+                     actuation_offset=offset, missing=missing)
     proxy_kw = dict(to_server=to_server, to_client=to_client, seed=seed, key=key, cut_after=cut_after)
     bench = (_ProcessBench if isolate else _ThreadBench)(server_kw, proxy_kw, int(round(duration / Ts)) + 1000)
     try:
@@ -502,7 +507,7 @@ class _ProcessBench:
 def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, key: bytes | None = None,
                 x0: float = 0.1, watchdog: int = 10, host: str = "127.0.0.1", du_max: float | None = None,
                 on_ready: Callable[[tuple[str, int]], None] | None = None, insecure: bool = False,
-                actuation_offset: float = 0.0) -> Any:
+                actuation_offset: float = 0.0, missing: str = DEFAULT_MISSING) -> Any:
     """Serve a fresh default bench until ``duration`` or the peer's ``BYE`` (blocking).
 
     Parameters
@@ -529,6 +534,9 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
         Serve without authentication. Default False.
     actuation_offset : float, optional
         The bench's actuation offset (s; :class:`~link.udp.server.BenchServer`). Default 0.
+    missing : {"hold", "continue"}, optional
+        The valve's rule for a sample without a command by ``k·Ts + D``
+        (:class:`~link.udp.server.BenchServer`). Default :data:`link.udp.valve.DEFAULT_MISSING`.
 
     Returns
     -------
@@ -538,7 +546,8 @@ def serve_bench(port: int, duration: float | None = None, *, Ts: float = 0.01, k
         raise MPCValueError("key is required (the client needs it: link.udp.key); insecure=True serves "
                             "without authentication")
     srv = BenchServer(PneumaticCylinder(CylinderParams(), x0=x0), Ts, host=host, port=port, key=key,
-                      watchdog=watchdog, du_max=du_max, insecure=insecure, actuation_offset=actuation_offset)
+                      watchdog=watchdog, du_max=du_max, insecure=insecure, actuation_offset=actuation_offset,
+                      missing=missing)
     try:
         if on_ready is not None:
             on_ready(srv.address)

@@ -30,6 +30,7 @@ import numpy as np
 
 from link.udp.protocol import DEFAULT_COPIES
 from link.udp.proxy import Faults
+from link.udp.valve import DEFAULT_MISSING, MISSING_POLICIES
 from link.udp.virtual import VirtualLink
 from plant import CylinderParams, PneumaticCylinder
 
@@ -51,7 +52,8 @@ def run_virtual(controller_factory: Callable[[], Any], reference: Any, duration:
                 to_server: Faults | None = None, to_client: Faults | None = None, seed: int = 0,
                 copies: int = DEFAULT_COPIES, transport: float = 0.0, x0: float = 0.1,
                 baseline: bool = True, actuation_offset: float = 0.0,
-                baseline_factory: Callable[[], Any] | None = None, compute: float = 0.0) -> HILResult:
+                baseline_factory: Callable[[], Any] | None = None, compute: float = 0.0,
+                missing: str = DEFAULT_MISSING) -> HILResult:
     """:func:`~mpc.experiments.hil.run_hil` on the virtual link (deterministic, no clock).
 
     Parameters
@@ -83,11 +85,14 @@ def run_virtual(controller_factory: Callable[[], Any], reference: Any, duration:
     compute : float, optional
         The controller's computing time per command in virtual time (s;
         :class:`~link.udp.virtual.VirtualLink`). Default 0.
+    missing : {"hold", "continue"}, optional
+        The bench valve's rule for a sample without a command in time
+        (:class:`~link.udp.valve.CommandRule`). Default :data:`~link.udp.valve.DEFAULT_MISSING`.
     """
     duration = check_hil_duration(duration, Ts)
     link = VirtualLink(PneumaticCylinder(CylinderParams(), x0=x0), Ts, to_server=to_server, to_client=to_client,
                        seed=seed, copies=copies, transport=transport, actuation_offset=actuation_offset,
-                       compute=compute)
+                       compute=compute, missing=missing)
     remote = run_link(controller_factory(), link, reference, duration, Ts=Ts, label="virtual link")
     report = link.report()
     base, same = in_process_baselines(controller_factory, baseline_factory, reference, duration, Ts, x0,
@@ -186,7 +191,7 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
               seeds: Sequence[int] = (0, 1, 2, 3, 4), links: Sequence[str] = ("udp",),
               copies: Sequence[int] = (DEFAULT_COPIES,), faults: Sequence[str] = ("standard", "none"),
               Ts: float = 0.01, offsets: Sequence[float] = (0.0,), compute: float = 0.0,
-              progress: Callable[[LinkCost], None] | None = None) -> list[LinkCost]:
+              progress: Callable[[LinkCost], None] | None = None, missing: str = DEFAULT_MISSING) -> list[LinkCost]:
     """Run every combination and return one :class:`LinkCost` each (module docstring).
 
     Parameters
@@ -214,7 +219,12 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
         Virtual link only: the controller's computing time per command (s). Default 0.
     progress : callable, optional
         Called with each finished row.
+    missing : {"hold", "continue"}, optional
+        The bench valve's rule for a sample without a command in time, on every link
+        (:class:`~link.udp.valve.CommandRule`). Default :data:`~link.udp.valve.DEFAULT_MISSING`.
     """
+    if missing not in MISSING_POLICIES:
+        raise MPCValueError(f"missing must be one of {MISSING_POLICIES}, got {missing!r}")
     for D in offsets:
         check_offset(D, Ts)
     rows = []
@@ -226,7 +236,8 @@ def link_cost(controllers: dict[str, Callable[[float], Any]], reference: Any, du
                 for seed in (seeds if fault == "standard" else seeds[:1]):
                     run = partial(run_virtual, compute=compute) if link == "virtual" else run_hil
                     res = run(partial(factory, D), reference, duration, Ts=Ts, to_server=up, to_client=down,
-                              seed=seed, copies=c, actuation_offset=D, baseline_factory=partial(factory, 0.0))
+                              seed=seed, copies=c, actuation_offset=D, baseline_factory=partial(factory, 0.0),
+                              missing=missing)
                     rows.append(LinkCost.of(res, name, link, fault, c, seed))
                     if progress is not None:
                         progress(rows[-1])

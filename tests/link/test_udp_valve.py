@@ -120,3 +120,33 @@ def test_one_command_per_sample_a_second_is_refused():
     assert dict(r.drops) == {"second_in_sample": 1} and r.late_applied == 1
     assert r.tick()[0] == 5.4
     assert r.offer(5.8, 5.4, index=3, sequence=3, sample=3) == 5.8    # the next sample moves on
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_with_continuations_every_change_the_valve_sees_stays_within_the_drivers_limit(seed):
+    """A lossy, late link and ``missing="continue"``: values on time, continued at the
+    actuation instant, replaced by late commands; every value the valve takes (within a
+    sample too) lies within ``du_max`` of the one before it, and continuations happened."""
+    rng = np.random.default_rng(seed)
+    r = CommandRule(5.0, du_max=DU, u_range=(0.0, 10.0), missing="continue")
+    belief, seen = 5.0, [5.0]
+    for k in range(1, 3000):
+        value, _, _ = r.tick()
+        seen.append(value)
+        if rng.random() >= 0.2:
+            belief = value
+        u = float(np.clip(belief + rng.uniform(-1.5 * DU, 1.5 * DU), 0.0, 10.0))   # asks beyond the limit
+        fate = rng.random()
+        if fate < 0.6:
+            got = r.offer(u, belief, index=k, sequence=k, sample=k)          # on time
+            seen.append(r.value if got is None else got)
+        cont = r.stand_in()                                                   # the actuation instant
+        if cont is not None:
+            seen.append(cont)
+        if 0.6 <= fate < 0.8:
+            got = r.offer(u, belief, index=k, sequence=k, sample=k)          # late
+            if got is not None:
+                seen.append(got)
+        belief = u
+    assert np.max(np.abs(np.diff(seen))) <= DU + 1e-12
+    assert r.continued > 200 and r.slew_limited > 200
