@@ -33,7 +33,8 @@ def _run(args: argparse.Namespace) -> int:
                                lam_axis=args.lam_axis,
                                contour_weight=args.contour_weight, coulomb=args.coulomb,
                                speed_scale=args.speed_scale, lead=args.lead,
-                               kick=args.kick, band=args.band, time_scale=args.time_scale or None)
+                               kick=args.kick, brake=args.brake, brake_gain=args.brake_gain,
+                               brake_samples=args.brake_samples, band=args.band, time_scale=args.time_scale or None)
     nmpc = NMPCSettings(lam=args.nmpc_lam, contour_weight=args.nmpc_contour_weight,
                         jit=False if args.nmpc_interpreted else None) if args.nmpc else None
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine),
@@ -106,6 +107,12 @@ def add_parser(sub: Any) -> None:
                    help=f"samples ahead the feed-forward reads the path (default: {d.lead})")
     p.add_argument("--kick", type=nonneg_float, default=d.kick,
                    help=f"breakaway pulse at each previewed reversal, V (default: {d.kick:g})")
+    p.add_argument("--brake", type=nonneg_float, default=d.brake,
+                   help=f"largest slip brake after each previewed reversal, V (default: {d.brake:g}; 0: none)")
+    p.add_argument("--brake-gain", type=positive_float, default=d.brake_gain,
+                   help=f"slip brake per mm/s of measured speed beyond the path's, V (default: {d.brake_gain:g})")
+    p.add_argument("--brake-samples", type=horizon, default=d.brake_samples,
+                   help=f"samples after a previewed reversal the slip brake may act (default: {d.brake_samples})")
     p.add_argument("--band", type=nonneg_float, default=None,
                    help="dead-zone inverse the models are identified through, V (default: the measured "
                         "dead band's half-width; 0: the plain identification)")

@@ -85,6 +85,10 @@ class ContourSettings:
         Samples ahead the feed-forward reads the path's direction.
     kick, kick_samples : float, int
         Breakaway pulse (V) at each previewed reversal and its length (samples).
+    brake, brake_gain, brake_samples : float, float, int
+        Slip brake after each previewed reversal (:class:`mpc.PathFeedforward`): at most
+        ``brake`` V, ``brake_gain`` V per mm/s of measured speed beyond the path's, for
+        ``brake_samples`` samples; ``brake = 0``: none.
     time_scale : float or None
         The Coulomb term's speed scale is at most the path's acceleration times this (s), so
         it flips over at most this time at any feed rate (:class:`mpc.PathFeedforward`);
@@ -110,6 +114,9 @@ class ContourSettings:
     lead: int = 1
     kick: float = 0.4
     kick_samples: int = 4
+    brake: float = 0.1
+    brake_gain: float = 0.003
+    brake_samples: int = 15
     time_scale: float | None = 0.04
     band: float | None = None
     seed: int = 1
@@ -310,7 +317,8 @@ def identify_models(seed: int, band: float | None = None) -> ContourModels:
 
 def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedforward:
     return PathFeedforward(controller, [s.coulomb] * nu, speed_scale=s.speed_scale, lead=s.lead, kick=[s.kick] * nu,
-                           kick_samples=s.kick_samples, time_scale=s.time_scale)
+                           kick_samples=s.kick_samples, time_scale=s.time_scale, brake=[s.brake] * nu,
+                           brake_gain=s.brake_gain, brake_samples=s.brake_samples)
 
 
 def gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:

@@ -28,6 +28,16 @@ near a reversal ``v ≈ a·(t − t_r)``, so the term flips within ``time_scale`
 feed rate (a fast path keeps ``speed_scale``), and away from the reversals (where
 ``|a|·time_scale`` is small against ``v``) it is the full amplitude.
 
+After the breakaway the pressure difference stored against the static friction makes the
+piston slip faster than the path (the force exceeds the sliding friction by ``F_s − F_c``,
+eqs 1 and 4, and the small moving mass turns the excess into speed within a sample). ``brake``
+damps that slip from the measurement: for ``brake_samples`` samples from each previewed
+reversal, an axis whose measured speed ``(y(t) − y(t−1))/Ts`` exceeds the path's previewed
+speed in the new direction gets ``min(brake, brake_gain·excess)`` volts against the new
+direction. The first slip after the breakaway is mostly over before a measured speed can act
+on it (the pressure lag); what the brake removes is the overshoot it leaves and the smaller
+stick-slip cycles after it.
+
 The applied command goes through the hard voltage and slew limits (and joint limits) of the
 controller's constraints last (:func:`mpc.constraints.clip_moves`).
 """
@@ -76,6 +86,13 @@ class PathFeedforward:
         with ``a`` the path's acceleration read ``lead`` samples ahead (module docstring; the
         full amplitude where the path moves without accelerating). Default None: the fixed
         ``speed_scale``.
+    brake : float or array_like, optional
+        Largest slip brake per axis (V, ``>= 0``; module docstring). Default 0 (none).
+    brake_gain : float, optional
+        Brake per unit of measured speed beyond the path's in the new direction (V per mm/s,
+        ``> 0``). Default 0.003.
+    brake_samples : int, optional
+        How long after a previewed reversal the brake may act (samples, ``>= 1``). Default 15.
 
     Attributes
     ----------
@@ -84,7 +101,8 @@ class PathFeedforward:
     """
 
     def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1,
-                 kick: float | ArrayLike = 0.0, kick_samples: int = 4, time_scale: float | None = None) -> None:
+                 kick: float | ArrayLike = 0.0, kick_samples: int = 4, time_scale: float | None = None,
+                 brake: float | ArrayLike = 0.0, brake_gain: float = 0.003, brake_samples: int = 15) -> None:
         if not isinstance(controller, Controller):
             raise MPCTypeError("controller must satisfy mpc.Controller (step, reset, set_applied, Ts, u_prev), "
                                f"got {type(controller).__name__}")
@@ -96,6 +114,9 @@ class PathFeedforward:
         self.coulomb = per_axis_amplitudes("coulomb", coulomb, self.nu)
         self.kick = per_axis_amplitudes("kick", kick, self.nu)
         self.kick_samples = check_horizon("kick_samples", kick_samples)
+        self.brake = per_axis_amplitudes("brake", brake, self.nu)
+        self.brake_gain = check_positive("brake_gain", brake_gain, unit="V per mm/s")
+        self.brake_samples = check_horizon("brake_samples", brake_samples)
         self.speed_scale = check_positive("speed_scale", speed_scale, unit="mm/s")
         self._fixed_scale = np.full(self.nu, self.speed_scale)      # every step's scale without time_scale
         self._fixed_scale.setflags(write=False)
@@ -124,6 +145,8 @@ class PathFeedforward:
         self._ff = np.zeros(self.nu)
         self._direction = np.zeros(self.nu)                 # sign of the previewed velocity
         self._since = np.full(self.nu, self.kick_samples)   # samples since its last reversal
+        self._since_brake = np.full(self.nu, self.brake_samples)   # the same, capped at the brake's window
+        self._y_prev: np.ndarray | None = None              # the last measurement, for the measured speed
 
     def set_applied(self, u: Any) -> None:
         """The command(s) the plant really has: the controller is told the model command
@@ -182,11 +205,11 @@ class PathFeedforward:
         a = (arr[self.lead + 1] - 2.0 * arr[self.lead] + arr[self.lead - 1]) / self._Ts ** 2
         return v, np.minimum(np.abs(a) * self.time_scale, self.speed_scale)
 
-    def _breakaway(self, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _breakaway(self, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The breakaway pulse of this sample (V per axis) for the previewed speeds ``v`` (None
-        for a held setpoint), with the direction and the count
-        of samples since a reversal it leaves (committed by :meth:`step` once the controller
-        has stepped, so a refused measurement changes nothing).
+        for a held setpoint), with the direction and the counts of samples since a reversal it
+        leaves, capped at ``kick_samples`` and at ``brake_samples`` (committed by :meth:`step`
+        once the controller has stepped, so a refused measurement changes nothing).
 
         An axis whose previewed speed changes sign starts a pulse of ``kick`` in the new
         direction, held ``kick_samples`` samples; a zero speed or a held setpoint keeps the
@@ -194,7 +217,20 @@ class PathFeedforward:
         new = self._direction.copy() if v is None else np.where(v != 0.0, np.sign(v), self._direction)
         reversed_ = (new != self._direction) & (self._direction != 0.0)
         since = np.where(reversed_, 0, np.minimum(self._since + 1, self.kick_samples))
-        return np.where(since < self.kick_samples, self.kick * new, 0.0), new, since
+        since_brake = np.where(reversed_, 0, np.minimum(self._since_brake + 1, self.brake_samples))
+        return np.where(since < self.kick_samples, self.kick * new, 0.0), new, since, since_brake
+
+    def _slip_brake(self, y: np.ndarray, v: np.ndarray | None, direction: np.ndarray,
+                    since_brake: np.ndarray) -> np.ndarray:
+        """The slip brake of this sample (V per axis, module docstring): against ``direction``
+        where, within ``brake_samples`` of a previewed reversal, the measured speed exceeds the
+        previewed one ``v`` in that direction; zero for a held setpoint (None) or at the first
+        measurement."""
+        if v is None or self._y_prev is None or not np.any(self.brake > 0.0):
+            return np.zeros(self.nu)
+        excess = ((y - self._y_prev) / self._Ts - v) * direction
+        amount = np.minimum(self.brake, self.brake_gain * np.maximum(excess, 0.0))
+        return np.where(since_brake < self.brake_samples, -amount * direction, 0.0)
 
     def step(self, y: Any, w: Any) -> float | np.ndarray:
         """The controller's command plus the feed-forward, within the hard limits.
@@ -207,10 +243,11 @@ class PathFeedforward:
             Setpoints or the preview (mm).
         """
         v, scale = self._previewed_motion(w)
-        pulse, direction, since = self._breakaway(v)
-        ff = self._coulomb(v, scale) + pulse
+        pulse, direction, since, since_brake = self._breakaway(v)
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
-        self._direction, self._since = direction, since
+        y_now = np.atleast_1d(np.asarray(y, dtype=float)).copy()   # the controller has accepted it
+        ff = self._coulomb(v, scale) + pulse + self._slip_brake(y_now, v, direction, since_brake)
+        self._direction, self._since, self._since_brake, self._y_prev = direction, since, since_brake, y_now
         c = self.constraints
         if self.nu == 1:
             du = np.array([c.clip_move(float(u_model[0] + ff[0] - self._u[0]), float(self._u[0]))])
@@ -225,5 +262,6 @@ class PathFeedforward:
 
     def __repr__(self) -> str:
         return (f"PathFeedforward({self.controller!r}, coulomb={self.coulomb.tolist()}, lead={self.lead}, "
-                f"time_scale={self.time_scale}, kick={self.kick.tolist()}, kick_samples={self.kick_samples})")
+                f"time_scale={self.time_scale}, kick={self.kick.tolist()}, kick_samples={self.kick_samples}, "
+                f"brake={self.brake.tolist()}, brake_gain={self.brake_gain}, brake_samples={self.brake_samples})")
 
