@@ -33,7 +33,7 @@ def _run(args: argparse.Namespace) -> int:
                                lam_axis=args.lam_axis,
                                contour_weight=args.contour_weight, coulomb=args.coulomb,
                                speed_scale=args.speed_scale, lead=args.lead,
-                               kick=args.kick, brake=args.brake, brake_gain=args.brake_gain,
+                               kick=args.kick, brake=args.brake, brake_axis=args.brake_axis, brake_gain=args.brake_gain,
                                brake_samples=args.brake_samples, band=args.band, time_scale=args.time_scale or None)
     nmpc = NMPCSettings(lam=args.nmpc_lam, contour_weight=args.nmpc_contour_weight,
                         jit=False if args.nmpc_interpreted else None) if args.nmpc else None
@@ -108,7 +108,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--kick", type=nonneg_float, default=d.kick,
                    help=f"breakaway pulse at each previewed reversal, V (default: {d.kick:g})")
     p.add_argument("--brake", type=nonneg_float, default=d.brake,
-                   help=f"largest slip brake after each previewed reversal, V (default: {d.brake:g}; 0: none)")
+                   help=f"largest slip brake after each previewed reversal on the gantry, V (default: {d.brake:g}; "
+                        "0: none)")
+    p.add_argument("--brake-axis", type=nonneg_float, default=d.brake_axis,
+                   help=f"the same for the one-axis DMC on the compensated model, V (default: {d.brake_axis:g})")
     p.add_argument("--brake-gain", type=positive_float, default=d.brake_gain,
                    help=f"slip brake per mm/s of measured speed beyond the path's, V (default: {d.brake_gain:g})")
     p.add_argument("--brake-samples", type=horizon, default=d.brake_samples,

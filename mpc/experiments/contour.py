@@ -5,9 +5,9 @@ reference preview.
 Every controller is the constrained DMC of the same horizons, move weight and limits, and
 every one gets the same friction feed-forward from the previewed path
 (:class:`mpc.PathFeedforward`: the Coulomb term and the breakaway kick at each previewed
-reversal): what differs between the gantry's controllers is only the model's cross terms and
-the contour weight. The models are identified on the simulated benches
-(:func:`identification.identify_plant`, seed :attr:`ContourSettings.seed`) seen through the
+reversal; on the one-axis DMC of the compensated model also the slip brake after it): what
+differs between the gantry's controllers is only the model's cross terms and the contour
+weight. The models are identified on the simulated benches (:func:`identification.identify_plant`, seed :attr:`ContourSettings.seed`) seen through the
 inverse of their friction band (:class:`mpc.friction.dead_zone_inverse.DeadZoneInverse`, its
 amplitude the half-width of the band :func:`identification.estimate_dead_band` measures), so
 that the model is the one of the plant the feed-forward compensates. Two one-axis rows keep
@@ -85,10 +85,13 @@ class ContourSettings:
         Samples ahead the feed-forward reads the path's direction.
     kick, kick_samples : float, int
         Breakaway pulse (V) at each previewed reversal and its length (samples).
-    brake, brake_gain, brake_samples : float, float, int
-        Slip brake after each previewed reversal (:class:`mpc.PathFeedforward`): at most
-        ``brake`` V, ``brake_gain`` V per mm/s of measured speed beyond the path's, for
-        ``brake_samples`` samples; ``brake = 0``: none.
+    brake, brake_axis : float
+        Largest slip brake after each previewed reversal (V, :class:`mpc.PathFeedforward`) of
+        the gantry's controllers and of the one-axis DMC on the compensated model (each
+        chosen apart, on seeds 0 and 2); 0: none.
+    brake_gain, brake_samples : float, int
+        The slip brake's volts per mm/s of measured speed beyond the path's, and how many
+        samples after a previewed reversal it may act.
     time_scale : float or None
         The Coulomb term's speed scale is at most the path's acceleration times this (s), so
         it flips over at most this time at any feed rate (:class:`mpc.PathFeedforward`);
@@ -114,7 +117,8 @@ class ContourSettings:
     lead: int = 1
     kick: float = 0.4
     kick_samples: int = 4
-    brake: float = 0.1
+    brake: float = 0.0
+    brake_axis: float = 0.1
     brake_gain: float = 0.003
     brake_samples: int = 15
     time_scale: float | None = 0.04
@@ -315,9 +319,12 @@ def identify_models(seed: int, band: float | None = None) -> ContourModels:
     return ContourModels(gantry, axis, plain, amp)
 
 
-def _feedforward(controller: Any, s: ContourSettings, nu: int = 1) -> PathFeedforward:
+def _feedforward(controller: Any, s: ContourSettings, nu: int = 1, brake: float | None = None) -> PathFeedforward:
+    """The settings' feed-forward around ``controller``; the slip brake ``brake`` (V; default
+    the gantry's ``s.brake``)."""
+    brake = s.brake if brake is None else brake
     return PathFeedforward(controller, [s.coulomb] * nu, speed_scale=s.speed_scale, lead=s.lead, kick=[s.kick] * nu,
-                           kick_samples=s.kick_samples, time_scale=s.time_scale, brake=[s.brake] * nu,
+                           kick_samples=s.kick_samples, time_scale=s.time_scale, brake=[brake] * nu,
                            brake_gain=s.brake_gain, brake_samples=s.brake_samples)
 
 
@@ -348,7 +355,7 @@ def gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callab
 
 AXIS_COMPENSATED = "DMC, compensated model, friction feed-forward"
 """Name of the one-axis DMC on the model identified through the dead-zone inverse, with the
-Coulomb feed-forward and the breakaway kick."""
+Coulomb feed-forward, the breakaway kick and the slip brake."""
 AXIS_COULOMB = "DMC with preview and path feed-forward"
 """Name of the one-axis DMC on the plain model with the Coulomb feed-forward alone."""
 AXIS_PLAIN = "DMC with preview"
@@ -363,7 +370,7 @@ def _one_axis_controllers(models: ContourModels, s: ContourSettings) -> dict[str
         return PathFeedforward(dmc(models.axis_plain, COULOMB_ONLY["lam"]), COULOMB_ONLY["coulomb"],
                                lead=int(COULOMB_ONLY["lead"]))
 
-    return {AXIS_COMPENSATED: lambda: _feedforward(dmc(models.axis, s.lam_axis), s),
+    return {AXIS_COMPENSATED: lambda: _feedforward(dmc(models.axis, s.lam_axis), s, brake=s.brake_axis),
             AXIS_COULOMB: coulomb_only,
             AXIS_PLAIN: lambda: dmc(models.axis_plain, COULOMB_ONLY["lam"])}
 
