@@ -7,7 +7,8 @@ every one gets the same friction feed-forward from the previewed path
 (:class:`mpc.PathFeedforward`: the Coulomb term and the breakaway kick at each previewed
 reversal; on the one-axis DMC of the compensated model also the slip brake after it): what
 differs between the gantry's controllers is only the model's cross terms and the contour
-weight. The models are identified on the simulated benches (:func:`identification.identify_plant`, seed :attr:`ContourSettings.seed`) seen through the
+weight. The models are identified on the simulated benches
+(:func:`identification.identify_plant`, seed :attr:`ContourSettings.seed`) seen through the
 inverse of their friction band (:class:`mpc.friction.dead_zone_inverse.DeadZoneInverse`, its
 amplitude the half-width of the band :func:`identification.estimate_dead_band` measures), so
 that the model is the one of the plant the feed-forward compensates. Two one-axis rows keep
