@@ -21,11 +21,13 @@ from ..protocol import PredictsOutput
 __all__ = ["MeasurementGuard", "LinkGuard", "stand_in"]
 
 
-def stand_in(controller: Any, last: float | None) -> float | None:
+def stand_in(controller: Any, last: float | None,
+             y_range: tuple[float, float] = PLAUSIBLE_RANGE_MM) -> float | None:
     """The value a bad sample is replaced by, in process and on a link alike: the controller's
     own prediction of the output (``predict_output()``, :class:`mpc.protocol.PredictsOutput`:
     the DMC family's model prediction from the last measurement and the moves applied since,
-    paper eqs 13-15), when it gives a finite one; else ``last``, the last good value (hold).
+    paper eqs 13-15), when it gives a finite one, within ``y_range``; else ``last``, the last
+    good value (hold).
 
     Parameters
     ----------
@@ -33,11 +35,15 @@ def stand_in(controller: Any, last: float | None) -> float | None:
         The controller fed.
     last : float or None
         The last good value (None: none yet).
+    y_range : (float, float), optional
+        The guard's plausible range (mm): a prediction is clipped into it, so a run of
+        stand-ins that carries a slope (:meth:`mpc.DMC.predict_output`) never leaves what the
+        guard would accept as a measurement. Default :data:`mpc.plausibility.PLAUSIBLE_RANGE_MM`.
     """
     if isinstance(controller, PredictsOutput):
         v = controller.predict_output()
         if v is not None and math.isfinite(v):
-            return float(v)
+            return min(max(float(v), y_range[0]), y_range[1])
     return last
 
 _POLICIES = ("hold", "raise")
@@ -128,7 +134,7 @@ class MeasurementGuard:
         return est, True
 
     def _estimate(self, controller: Any) -> float | None:
-        return stand_in(controller, self._last_good)
+        return stand_in(controller, self._last_good, self.y_range)
 
 
 class LinkGuard:
@@ -229,7 +235,7 @@ class LinkGuard:
         last value given (:func:`stand_in`, the rule of the in-process guard too)."""
         if self._y1 is None:
             raise MPCValueError("no valid measurement seen yet: nothing to estimate from")
-        est = stand_in(self.controller, self._y1)
+        est = stand_in(self.controller, self._y1, self.y_range)
         return self._y1 if est is None else est
 
     def _remember(self, y: float) -> float:

@@ -123,3 +123,23 @@ def test_other_controllers_hold_the_last_value():
     g.admit(3.0)
     g.admit(4.0)
     assert g.estimate() == 4.0
+
+
+def test_a_run_of_stand_ins_on_a_slope_stays_inside_the_guards_range():
+    # the stand-in carries the last increment's slope (DMC.predict_output): a long run of lost
+    # samples while the piston moves at its largest command drifts with it, but never past
+    # what the guard accepts as a measurement
+    plant = integrating_plant()
+    ctl = DMC(plant.model(N=120), p=15, m=5, lam=1.0, u0=0.0, u_min=-1.0, u_max=1.0)
+    guard = LinkGuard(ctl, max_losses=1000, y_range=(-50.0, 60.0))
+    y = plant.measure()
+    for k in range(10):                       # towards a setpoint out of reach, saturated
+        y = plant.step(ctl.step(guard.admit(y), 1000.0), 0.01)
+    assert 0.0 < y < 40.0
+    given = []
+    for k in range(100):                      # the sensor is gone: stand-ins only
+        v = guard.admit(None)
+        given.append(v)
+        ctl.step(v, 1000.0)
+    assert given[-1] == 60.0 and min(given) > 0.0 and max(given) == 60.0
+    assert ctl.predict_output() > 60.0        # the model has moved on: the guard clipped it
