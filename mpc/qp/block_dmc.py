@@ -113,19 +113,23 @@ class BlockQP:
         self.R = lam * np.repeat(np.asarray(move_weights, dtype=float), self.m)
         self.W0 = np.repeat(self.q, self.p)
         self._Gt2W0 = 2.0 * self.G.T * self.W0
-        A, self.rows, self._l0, self._u0, self._B = self._rows()
+        A, self.rows, self._l0, self._u0, self._B, self._shift_y = self._rows()
+        self._shift_x = (np.arange(self.nu * self.m).reshape(self.nu, self.m) + 1).reshape(-1)
+        self._last = np.arange(1, self.nu + 1) * self.m - 1
+        self._shift_x[self._last] = self._last
         self._pattern = _triu_pattern(A.shape[1])
         self._A = A
         self.structure = self._structure(np.diag(self.W0))
         self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None
 
     # ------------------------------------------------------------------ build
-    def _rows(self) -> tuple[np.ndarray, RowBlocks, np.ndarray, np.ndarray, np.ndarray]:
-        """``A``, its blocks, the fixed bounds and the map ``B`` of ``[f; u(t−1)]`` to the
-        per-step shift of the bounds."""
+    def _rows(self) -> tuple[np.ndarray, RowBlocks, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``A``, its blocks, the fixed bounds, the map ``B`` of ``[f; u(t−1)]`` to the
+        per-step shift of the bounds and the dual warm start's row map (:meth:`shift`)."""
         c, ny, nu, p, m = self.constraints, self.ny, self.nu, self.p, self.m
         n, nf = nu * m, ny * p
         blocks, lo, hi, shifts = [], [], [], []
+        series: list[np.ndarray] = []     # the rows of one limit at successive samples
         C = np.tril(np.ones((m, m)))
         nv = 0
         if c.has_u_limits or c.joint is not None:
@@ -139,8 +143,11 @@ class BlockQP:
                 s = np.zeros((m, nf + nu))
                 s[:, nf + j] = 1.0
                 shifts.append(s)
+                series.append(j * m + np.arange(m))
             if c.joint is not None:
                 J = c.joint
+                k = J.A.shape[0]
+                series += [nu * m + a + k * np.arange(m) for a in range(k)]
                 for srow in range(m):
                     blk = np.kron(J.A, C[srow][None, :])
                     blocks.append(blk)
@@ -156,6 +163,7 @@ class BlockQP:
             lo.append(np.repeat(c.vector("du_min", nu), m))
             hi.append(np.repeat(c.vector("du_max", nu), m))
             shifts.append(np.zeros((n, nf + nu)))
+            series += [nv + j * m + np.arange(m) for j in range(nu)]
             ns = n
         nst = 0
         if c.has_y_limits:
@@ -174,11 +182,15 @@ class BlockQP:
                 s = np.zeros((p, nf + nu))
                 s[np.flatnonzero(live), i * p + np.flatnonzero(live)] = 1.0
                 shifts.append(s)
+                series.append(nv + ns + nst + np.arange(p))
                 nst += p
         rows = RowBlocks(voltage=slice(0, nv), slew=slice(nv, nv + ns), stroke=slice(nv + ns, nv + ns + nst))
+        shift_y = np.arange(nv + ns + nst)
+        for r in series:
+            shift_y[r[:-1]] = r[1:]
         if not blocks:
-            return np.zeros((0, n)), rows, np.zeros(0), np.zeros(0), np.zeros((0, nf + nu))
-        return (np.concatenate(blocks), rows, np.concatenate(lo), np.concatenate(hi), np.concatenate(shifts))
+            return np.zeros((0, n)), rows, np.zeros(0), np.zeros(0), np.zeros((0, nf + nu)), shift_y
+        return (np.concatenate(blocks), rows, np.concatenate(lo), np.concatenate(hi), np.concatenate(shifts), shift_y)
 
     def _structure(self, W: np.ndarray) -> QPStructure:
         """The structure for the output weight matrix ``W`` (``ny·p`` square)."""
@@ -274,20 +286,22 @@ class BlockQP:
         return problem.widened(problem.structure.rows.stroke, s_lower, s_upper)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
-        """The previous plan shifted by one sample, input by input, the last move 0
-        (primal only).
+        """The previous plan shifted by one sample, input by input, the last move 0; the
+        dual likewise, the multipliers of each limit's rows (an input's voltage or slew rows,
+        a joint row, an output's stroke rows) moved one sample earlier, the last repeated
+        (as :meth:`DenseQP.shift <mpc.qp.dense_dmc.DenseQP.shift>` for one axis).
 
         Parameters
         ----------
         x : numpy.ndarray, shape (nu·m,)
             Previous primal solution.
-        y : numpy.ndarray or None
-            Previous dual solution (not used).
+        y : numpy.ndarray or None, shape (n_rows,)
+            Previous dual solution (OSQP's sign convention); None: a primal-only start.
         """
-        xs = np.asarray(x, dtype=float).reshape(self.nu, self.m)
-        out = np.zeros_like(xs)
-        out[:, :-1] = xs[:, 1:]
-        return WarmStart(out.reshape(-1), None)
+        xs = np.asarray(x, dtype=float)[self._shift_x]
+        xs[self._last] = 0.0
+        ys = None if y is None else np.asarray(y, dtype=float)[self._shift_y]
+        return WarmStart(xs, ys)
 
     def hard_violation(self, du: np.ndarray, u_prev: ArrayLike) -> float:
         """Largest violation (V) of the voltage, slew and joint limits by a plan; ``inf``

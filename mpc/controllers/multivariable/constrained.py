@@ -160,7 +160,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
             self.backend.update_structure(problem.structure)   # a contour-weighted P: OSQP's update(Px=)
         warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
         sol = self.chain.solve(problem, u_prev, warm)
-        self._warm = self.qp.shift(sol.x) if sol.x is not None else None
+        self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
         self.last_solution = sol
         return sol
 
