@@ -50,6 +50,7 @@ from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
 from .dense_dmc import DenseQP
 from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
+from .step_kernel import step_vectors
 
 __all__ = ["BlockQP"]
 
@@ -112,7 +113,7 @@ class BlockQP:
         self.q = np.asarray(output_weights, dtype=float)
         self.R = lam * np.repeat(np.asarray(move_weights, dtype=float), self.m)
         self.W0 = np.repeat(self.q, self.p)
-        self._Gt2W0 = 2.0 * self.G.T * self.W0
+        self._Gt2W0 = np.ascontiguousarray(2.0 * self.G.T * self.W0)
         A, self.rows, self._l0, self._u0, self._B, self._shift_y = self._rows()
         self._shift_x = (np.arange(self.nu * self.m).reshape(self.nu, self.m) + 1).reshape(-1)
         self._last = np.arange(1, self.nu + 1) * self.m - 1
@@ -121,6 +122,11 @@ class BlockQP:
         self._A = A
         self.structure = self._structure(np.diag(self.W0))
         self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None
+        self._u_prev = np.zeros(nu)
+        c = constraints   # the hard limits of hard_violation, (nu, 2m): the m moves, then the m commands
+        self._hard = tuple(np.repeat(np.column_stack([c.vector(a, nu), c.vector(b, nu)]), self.m, axis=1)
+                           for a, b in (("du_min", "u_min"), ("du_max", "u_max")))
+        self._no_margin, self._no_rows = np.zeros(0), np.zeros(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ build
     def _rows(self) -> tuple[np.ndarray, RowBlocks, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -238,15 +244,16 @@ class BlockQP:
         nf = self.ny * self.p
         if f.shape != (nf,) or w.shape != (nf,):
             raise MPCValueError(f"f and w must have shape ({nf},), got {f.shape} and {w.shape}")
-        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,))
-        st = self.structure if W is None else self._structure(W)
-        e = f - w
-        q = self._Gt2W0 @ e if W is None else 2.0 * (self.G.T @ (W @ e))
-        d = self._B @ np.concatenate([f, up])
-        problem = QPProblem(st, q, self._l0 - d, self._u0 - d)
-        x = -(st.P_inv @ q)
-        ok = not problem.violation(x) > 0.0
-        self._plan = (problem, x, -0.5 * float(q @ x), ok)        # ½xᵀPx + qᵀx with Px = −q
+        self._u_prev[:] = u_prev                 # a scalar for every input
+        if W is None:
+            st, Gt2W = self.structure, self._Gt2W0
+        else:
+            st, Gt2W = self._structure(W), np.ascontiguousarray(2.0 * (self.G.T @ W))
+        # 2GᵀW(f − w), l0 − B[f; u(t−1)], u0 − B[f; u(t−1)] and eq 21's plan, in one pass
+        q, l, u, x, obj, ok = step_vectors(Gt2W, self._B, self._l0, self._u0, st.P_inv, st.A_dense, f, w,
+                                           self._u_prev, self._no_margin, self._no_margin, self._no_rows)
+        problem = QPProblem(st, q, l, u)
+        self._plan = (problem, x, obj, ok)
         return problem
 
     def probe(self) -> QPProblem:
@@ -315,15 +322,17 @@ class BlockQP:
             Commands at the previous sample (V).
         """
         d = np.asarray(du, dtype=float).reshape(self.nu, self.m)
-        if not np.all(np.isfinite(d)):
+        if not math.isfinite(d.sum()):
             return math.inf
-        c, nu = self.constraints, self.nu
-        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (nu,))
-        u = up[:, None] + np.cumsum(d, axis=1)
-        v = max(0.0, float(np.max(c.vector("du_min", nu)[:, None] - d)), float(np.max(d - c.vector("du_max", nu)[:, None])),
-                float(np.max(c.vector("u_min", nu)[:, None] - u)), float(np.max(u - c.vector("u_max", nu)[:, None])))
-        if c.joint is not None:
-            v = max(v, c.joint.violation(u.T))
+        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,))
+        du_u = np.concatenate([d, np.cumsum(d, axis=1)], axis=1)      # the moves, then the commands
+        u = du_u[:, self.m :]
+        u += up[:, None]
+        lo, hi = self._hard
+        v = max(0.0, float(np.max(lo - du_u)), float(np.max(du_u - hi)))
+        jl = self.constraints.joint
+        if jl is not None:
+            v = max(v, jl.violation(u.T))
         return v
 
     def projected(self, plan: np.ndarray, u_prev: ArrayLike) -> np.ndarray:

@@ -335,6 +335,7 @@ class DenseQP:
         B[rows.voltage, p] = 1.0
         self._B = B
         self._no_margin = np.zeros(0)
+        self._u_prev = np.zeros(1)
         self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None   # last problem() and its plan
         self._shift_x = np.r_[np.arange(1, m), m - 1] if m > 1 else np.arange(m)
         iy = np.arange(nr)
@@ -422,8 +423,9 @@ class DenseQP:
             if up.size not in (0, n) or lo.size not in (0, n):   # the kernel would read past the rows
                 raise MPCValueError(f"speed margins for {up.size} / {lo.size} rows, the QP has {n} live stroke rows")
         # 2Gᵀ(f − w), l0 − B[f; u(t−1)], u0 − B[f; u(t−1)] and eq 21's plan, in one pass
+        self._u_prev[0] = u_prev        # the kernel's u(t−1) of nu = 1 inputs
         q, l, u, x, obj, ok = step_vectors(self._Gt2, self._B, self._l0, self._u0, self.structure.P_inv,
-                                           self.structure.A_dense, f, w, float(u_prev), up, lo, self._live_rows)
+                                           self.structure.A_dense, f, w, self._u_prev, up, lo, self._live_rows)
         problem = QPProblem(self.structure, q, l, u)
         self._plan = (problem, x, obj, ok)
         return problem
