@@ -197,3 +197,28 @@ def test_contour_weight_needs_two_outputs():
     sr = StepResponse.from_pairs([[integrating_plant().model(40), stable_plant().model(40)]])
     with pytest.raises(MPCValueError, match="contour_weight"):
         MultivariableDMC(sr, p=10, m=2, lam=1.0, contour_weight=2.0)
+
+
+def test_compiled_free_response_is_the_block_formula_for_integrating_and_stable_outputs():
+    # BlockModel.free_response (one compiled pass, mpc.controllers.multivariable.free_kernel)
+    # against the module docstring's formula in numpy: output 0 integrating (increment form),
+    # output 1 stable (position form)
+    from mpc.controllers.multivariable.model import BlockModel
+
+    plant = LinearMultiPlant([[integrating_plant(), stable_plant()], [None, stable_plant()]], y0=(100.0, 0.0))
+    sr = plant.model(50)
+    p, m, N = 15, 4, 50
+    bm = BlockModel(sr, p, m, N)
+    assert bm.integrating.tolist() == [True, False]
+    g, h = sr.extended(N + p), sr.extended_increments(N + p)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        du = rng.normal(0, 0.3, (2, N))
+        y, dy = rng.uniform(0, 400, 2), rng.normal(0, 2, 2)
+        want = np.empty((2, p))
+        for i in range(2):
+            c = h[:, i, :] if bm.integrating[i] else g[:, i, :]
+            inc = np.array([sum((c[k + lag - 1, j] - c[lag - 1, j]) * du[j, lag - 1] for j in range(2)
+                                for lag in range(1, N + 1)) for k in range(1, p + 1)])
+            want[i] = y[i] + (np.cumsum(inc + dy[i]) if bm.integrating[i] else inc)
+        np.testing.assert_allclose(bm.free_response(y, dy, du), want.reshape(-1), rtol=1e-12, atol=1e-9)

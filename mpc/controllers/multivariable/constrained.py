@@ -168,8 +168,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         """The first move of every input of the chain's plan, through ``clip_moves``."""
         sol = self._solve(f, w, self._u)
         self._count(sol)
-        d = np.asarray(sol.du, dtype=float).reshape(self.nu, self.m)[:, 0]
-        return clip_moves(self.constraints, d, self._u)
+        return clip_moves(self.constraints, sol.du[self._first], self._u)
 
     def _count(self, sol: Solution) -> None:
         """Count the step's path, a relaxed stroke limit and a fallback (logged at the 1st,

@@ -212,19 +212,27 @@ class MultivariableDMC:
         ----------
         w : float or array_like
             Setpoints (mm), finite.
+
+        Returns
+        -------
+        numpy.ndarray, shape (p, ny)
+            A new array, the transpose of one stacked output by output (``.T.reshape(-1)``
+            is the QP's setpoint vector without a copy).
         """
         arr = np.asarray(w, dtype=float)
         p, ny = self.p, self.ny
         if arr.ndim == 0 or arr.shape == (ny,):
-            out = np.empty((p, ny))
-            out[:] = arr
+            held = arr.tolist() if arr.ndim else [float(arr)] * ny
+            finite = all(math.isfinite(v) for v in held)
+            stacked = np.repeat(held, p)
         elif arr.shape == (p, ny) or (ny == 1 and arr.shape == (p,)):
-            out = arr.reshape(p, ny).copy()
+            stacked = arr.reshape(p, ny).T.flatten()        # a copy, output by output
+            finite = bool(np.isfinite(stacked).all())
         else:
             raise MPCValueError(f"w must be a number, {ny} setpoints or a ({p}, {ny}) preview, got shape {arr.shape}")
-        if not np.all(np.isfinite(out)):
+        if not finite:
             raise MPCValueError("w must contain only finite values")
-        return out
+        return stacked.reshape(ny, p).T
 
     def free_response(self, y: np.ndarray) -> np.ndarray:
         """Free response ``f`` stacked output by output ``(ny·p,)`` at this sample from the
@@ -236,7 +244,8 @@ class MultivariableDMC:
         y : numpy.ndarray, shape (ny,)
             Measured outputs (mm).
         """
-        dy = np.zeros(self.ny) if self._y_prev is None else y - self._y_prev
+        y = np.asarray(y, dtype=float)
+        dy = y - (y if self._y_prev is None else self._y_prev)
         return self.block.free_response(y, dy, self._du)
 
     def step(self, y: ArrayLike, w: float | ArrayLike) -> np.ndarray:
@@ -251,9 +260,9 @@ class MultivariableDMC:
         w : float or array_like
             Setpoints (:meth:`setpoints`).
         """
-        yv = np.asarray(y, dtype=float).reshape(-1)
+        yv = np.array(y, dtype=float).reshape(-1)     # a copy: kept as y(t-1)
         lo, hi = PLAUSIBLE_RANGE_MM
-        if yv.shape != (self.ny,) or not (lo <= yv.min() and yv.max() <= hi):   # False for NaN
+        if yv.shape != (self.ny,) or not all(lo <= v <= hi for v in yv.tolist()):   # False for NaN
             raise MPCValueError(f"y must be {self.ny} finite measurements within [{lo}, {hi}] mm, got {y!r}")
         wv = self.setpoints(w)
         f = self.free_response(yv)
@@ -297,11 +306,11 @@ class MultivariableDMC:
 
     def _commit(self, y: np.ndarray, du: np.ndarray) -> None:
         """Record the applied moves and the measurement."""
-        u_new = np.clip(self._u + du, self.u_min, self.u_max)
+        u_new = np.minimum(np.maximum(self._u + du, self.u_min), self.u_max)
         self._du[:, 1:] = self._du[:, :-1]
         self._du[:, 0] = u_new - self._u
         self._u = u_new
-        self._y_prev = y.copy()
+        self._y_prev = y          # step's own copy of the measurement
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(ny={self.ny}, nu={self.nu}, p={self.p}, m={self.m}, lam={self.lam}, "

@@ -32,6 +32,7 @@ import numpy as np
 
 from ...errors import MPCTypeError, MPCValueError
 from ...step_response import StepResponse
+from .free_kernel import free_response
 
 __all__ = ["BlockModel", "as_block", "check_weights"]
 
@@ -99,10 +100,10 @@ class BlockModel:
                 k = np.arange(1, p + 1)[:, None]
                 lag = np.arange(1, N + 1)[None, :]
                 D[i * p : (i + 1) * p, j * N : (j + 1) * N] = c[k + lag - 1] - c[lag - 1]
-        for a in (G, D):
+        D = np.asfortranarray(D)       # read down its columns (free_kernel)
+        for a in (G, D, self.integrating):
             a.setflags(write=False)
         self.G, self._D = G, D
-        self._integ_col = self.integrating[:, None]
 
     def free_response(self, y: np.ndarray, dy: np.ndarray, du_past: np.ndarray) -> np.ndarray:
         """``f`` stacked output by output, shape ``(ny·p,)`` (module docstring).
@@ -116,10 +117,7 @@ class BlockModel:
         du_past : numpy.ndarray, shape (nu, N)
             ``du_past[j, l−1] = Δu_j(t−l)``.
         """
-        delta = (self._D @ du_past.reshape(-1)).reshape(self.ny, self.p)
-        f = np.where(self._integ_col, np.cumsum(delta + dy[:, None], axis=1), delta)
-        f += y[:, None]
-        return f.reshape(-1)
+        return free_response(self._D, du_past, y, dy, self.integrating, self.p)
 
 
 def check_weights(name: str, weights: object, n: int) -> np.ndarray:
