@@ -11,8 +11,9 @@ Targets (issue 28): the two-axis median <= 3x the one-axis median, its p99 <= Ts
 A second table splits the steps by the way their plan came (``Solution.path``): the share and
 median of the steps eq 21 answered without a solver (``unconstrained``) and of those the
 backend solved (``qp``), and the backend's own time on those (``Solution.solve_time``: its
-update, warm start and solve), each against the one-axis figure of the same rounds: the
-solver-only ratio says how much of the step's ratio the QP's size itself costs.
+update, warm start and solve) and its iterations (deterministic: the same on a loaded
+machine), each against the one-axis figure of the same rounds: the solver-only ratio says how
+much of the step's ratio the QP's size itself costs.
 
 Run (from the repository root): ``python benchmarks/bench_multivariable.py [--repeats 5]
 [--backends osqp daqp] [--clock cpu]``; prints two Markdown tables. ``--clock cpu`` times the
@@ -54,25 +55,29 @@ def _staircase(t: float, axis: int) -> float:
     return LEVELS[(k + 2 * axis) % len(LEVELS)]
 
 
-Run = tuple[np.ndarray, list[str], np.ndarray]
-"""Per step: the time of ``controller.step`` (s), the path of its plan, the backend's time (s;
-NaN where no backend answered)."""
+Run = tuple[np.ndarray, list[str], np.ndarray, np.ndarray]
+"""Per step: the time of ``controller.step`` (s), the path of its plan, the backend's time (s)
+and iterations (NaN where the backend did not give the plan)."""
 
 
-def _recorded(ctl: Any) -> tuple[list[str], list[float]]:
-    """Record every step's path and backend time through the controller's counting hook
-    (``_count``, called once per step with the step's :class:`~mpc.qp.solution.Solution`)."""
+def _recorded(ctl: Any) -> tuple[list[str], list[float], list[float]]:
+    """Record every step's path, backend time and iterations through the controller's
+    counting hook (``_count``, called once per step with the step's
+    :class:`~mpc.qp.solution.Solution`)."""
     paths: list[str] = []
     solver: list[float] = []
+    iters: list[float] = []
     count = ctl._count
 
     def record(sol: Any) -> None:
         paths.append(sol.path)
-        solver.append(sol.solve_time if sol.path == "qp" else math.nan)
+        qp = sol.path == "qp"
+        solver.append(sol.solve_time if qp else math.nan)
+        iters.append(float(sol.iterations) if qp else math.nan)
         count(sol)
 
     ctl._count = record
-    return paths, solver
+    return paths, solver, iters
 
 
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
@@ -81,9 +86,9 @@ CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 def _one_axis(backend: str, clock: Callable[[], float]) -> Run:
     single = integrating_plant(u_ref=5.0, y0=250.0)
     ctl = ConstrainedDMC(single.model(100), p=20, m=10, lam=80.0, constraints=BENCH_CONSTRAINTS, u0=5.0, solver=backend)
-    paths, solver = _recorded(ctl)
+    paths, solver, iters = _recorded(ctl)
     st = run_closed_loop(ctl, single, lambda t: _staircase(t, 0), Ts=TS, duration=6.0, clock=clock).solve_time
-    return st, paths, np.array(solver)
+    return st, paths, np.array(solver), np.array(iters)
 
 
 def _two_axis(backend: str, circle: bool, clock: Callable[[], float]) -> Run:
@@ -91,21 +96,22 @@ def _two_axis(backend: str, circle: bool, clock: Callable[[], float]) -> Run:
     c = Constraints(u_min=[0, 0], u_max=[10, 10], du_max=[0.5, 0.5], y_min=[0, 0], y_max=[500, 500])
     ctl = ConstrainedDMC(plant.model(100), p=20, m=10, lam=80.0, constraints=c, u0=[5.0, 5.0], solver=backend,
                          contour_weight=3.0 if circle else 1.0)
-    paths, solver = _recorded(ctl)
+    paths, solver, iters = _recorded(ctl)
     if circle:
         plant.reset()
         plant.y0 = np.array([300.0, 250.0])
         plant.y = plant.y0.copy()
         ref = CircleReference(center=(250, 250), diameter=100, period=2.0)
-        return run_closed_loop(ctl, plant, ref, duration=6.0, clock=clock).solve_time, paths, np.array(solver)
+        return run_closed_loop(ctl, plant, ref, duration=6.0, clock=clock).solve_time, paths, np.array(solver), \
+            np.array(iters)
     st = run_closed_loop(ctl, plant, lambda t: np.array([_staircase(t, 0), _staircase(t, 1)]), Ts=TS,
                          duration=6.0, clock=clock).solve_time
-    return st, paths, np.array(solver)
+    return st, paths, np.array(solver), np.array(iters)
 
 
 def _by_path(runs: list[Run]) -> dict[str, float]:
     """Share and median step time of the unconstrained and the QP steps, the backend's median
-    and p99 on the QP steps."""
+    and p99 time and iterations on the QP steps."""
     st = np.concatenate([r[0] for r in runs])
     paths = np.concatenate([np.array(r[1]) for r in runs])
     solver = np.concatenate([r[2] for r in runs])
@@ -117,6 +123,10 @@ def _by_path(runs: list[Run]) -> dict[str, float]:
     qp = solver[np.isfinite(solver)]
     out["solver median"] = float(np.median(qp)) if qp.size else math.nan
     out["solver p99"] = float(np.percentile(qp, 99)) if qp.size else math.nan
+    it = np.concatenate([r[3] for r in runs])
+    it = it[np.isfinite(it)]
+    out["iterations median"] = float(np.median(it)) if it.size else math.nan
+    out["iterations p99"] = float(np.percentile(it, 99)) if it.size else math.nan
     return out
 
 
@@ -147,18 +157,20 @@ def main() -> None:
             print(f"| {name} | {med * 1e6:.0f} | {p99 * 1e6:.0f} | {p99 / (TS / 4):.2f} | {med / base:.2f} |")
     print()
     print("| controller | unconstrained steps | their median [µs] (/ one axis) | QP steps | their median [µs] "
-          "(/ one axis) | solver median [µs] (/ one axis) | solver p99 [µs] (/ one axis) |")
-    print("|---|---|---|---|---|---|---|")
+          "(/ one axis) | solver median [µs] (/ one axis) | solver p99 [µs] (/ one axis) | solver iterations "
+          "median, p99 (/ one axis) |")
+    print("|---|---|---|---|---|---|---|---|")
     for b in args.backends:
         one = _by_path(runs[f"one axis, staircase ({b})"])
         for name in [k for k in cases if k.endswith(f"({b})")]:
             d = _by_path(runs[name])
 
-            def us(key: str, d: dict[str, float] = d) -> str:
-                return f"{d[key] * 1e6:.0f} ({d[key] / one[key]:.2f})" if math.isfinite(d[key]) else "-"
+            def us(key: str, d: dict[str, float] = d, scale: float = 1e6) -> str:
+                return f"{d[key] * scale:.0f} ({d[key] / one[key]:.2f})" if math.isfinite(d[key]) else "-"
 
-            print(f"| {name} | {d['unconstrained share']:.0%} | {us('unconstrained median')} | {d['qp share']:.0%} | "
-                  f"{us('qp median')} | {us('solver median')} | {us('solver p99')} |")
+            print(f"| {name} | {d['unconstrained share']:.1%} | {us('unconstrained median')} | {d['qp share']:.1%} | "
+                  f"{us('qp median')} | {us('solver median')} | {us('solver p99')} | "
+                  f"{us('iterations median', scale=1.0)}, {us('iterations p99', scale=1.0)} |")
 
 
 if __name__ == "__main__":
