@@ -34,7 +34,9 @@ Rows (``l ≤ A x ≤ u``), blocks in this order, as in :mod:`mpc.qp.dense_dmc`
    binding, as in :mod:`mpc.qp.dense_dmc`). The limited outputs must have the same sides
    finite (phase 1 softens a side on all stroke rows or on none).
 
-The warm start is the previous plan shifted by one sample input by input (primal only).
+The warm start is the previous plan shifted by one sample input by input, and its dual the
+multipliers of each limit's rows one sample earlier (:meth:`BlockQP.shift`). One step's vectors
+and eq 21's plan come from the one-axis builder's compiled pass (:mod:`mpc.qp.step_kernel`).
 """
 
 from __future__ import annotations

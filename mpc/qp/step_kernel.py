@@ -8,7 +8,8 @@ vectors stacked output by output and input by input) need, every sample,
 
     q = 2G^T W_0 (f - w), \qquad d = B\,[f;\,u(t-1)], \qquad l = l_0 - d,\quad u = u_0 - d,
 
-(``W_0`` the fixed diagonal output weights, 1 for one axis; ``u(t−1)`` the ``nu`` previous
+(``W_0`` the output weights, 1 for one axis; the kernel takes the product ``2GᵀW_0``, so a
+block caller passes this step's weight matrix the same way; ``u(t−1)`` the ``nu`` previous
 commands) with the live stroke rows moved in by the speed margins, and the chain's first link needs
 eq 21's plan ``x = −P⁻¹q`` and whether it breaks a row (then, and only then, the QP must be
 solved: :meth:`~mpc.qp.dense_dmc.DenseQP.unconstrained_solution`). Written with numpy
