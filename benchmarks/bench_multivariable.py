@@ -16,7 +16,8 @@ machine), each against the one-axis figure of the same rounds: the solver-only r
 much of the step's ratio the QP's size itself costs.
 
 Run (from the repository root): ``python benchmarks/bench_multivariable.py [--repeats 5]
-[--backends osqp daqp] [--clock cpu]``; prints two Markdown tables. ``--clock cpu`` times the
+[--backends osqp daqp] [--clock cpu]``; prints two Markdown tables. ``--accuracy``: each
+backend's first moves on the two-axis QP steps against DAQP's exact ones instead. ``--clock cpu`` times the
 steps in this thread's CPU time (``time.thread_time``, run_closed_loop's ``clock``) instead of
 the wall clock: on a shared machine it leaves out the time the process waits preempted, not
 the slowdown of sharing a core; the backend's own time stays wall clock.
@@ -130,13 +131,46 @@ def _by_path(runs: list[Run]) -> dict[str, float]:
     return out
 
 
+def accuracy(backend: str) -> None:
+    """Print how far ``backend``'s first moves on the two-axis staircase's QP steps are from
+    DAQP's exact ones on the same problems (V): the backend's own accuracy, against which a
+    change of its iterates (a warm start) is judged."""
+    from mpc.qp.backends import make_backend
+
+    exact = make_backend("daqp")
+    plant = two_axis_plant(coupling=0.05, y0=(250.0, 250.0))
+    c = Constraints(u_min=[0, 0], u_max=[10, 10], du_max=[0.5, 0.5], y_min=[0, 0], y_max=[500, 500])
+    ctl = ConstrainedDMC(plant.model(100), p=20, m=10, lam=80.0, constraints=c, u0=[5.0, 5.0], solver=backend)
+    errors: list[float] = []
+    count = ctl._count
+
+    def record(sol: Any) -> None:
+        if sol.path == "qp":
+            ref = exact.solve(sol.problem, None)
+            errors.append(float(np.max(np.abs(ref.du[ctl._first] - sol.du[ctl._first]))))
+        count(sol)
+
+    ctl._count = record
+    run_closed_loop(ctl, plant, lambda t: np.array([_staircase(t, 0), _staircase(t, 1)]), Ts=TS, duration=6.0)
+    e = np.array(errors)
+    print(f"{backend} against DAQP, first moves of the {e.size} QP steps of the two-axis staircase: median "
+          f"{np.median(e):.2g} V, p99 {np.percentile(e, 99):.2g} V, max {e.max():.2g} V, {int(np.sum(e > 1e-3))} "
+          "steps over 1 mV")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="interleaved rounds (default 5)")
     ap.add_argument("--backends", nargs="*", default=["osqp", "daqp"])
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
                     help="time source of the step times: wall clock (default) or this thread's CPU time")
+    ap.add_argument("--accuracy", action="store_true",
+                    help="instead of the timing, each backend's first moves on the QP steps against DAQP's")
     args = ap.parse_args()
+    if args.accuracy:
+        for b in args.backends:
+            accuracy(b)
+        return
     clock = CLOCKS[args.clock]
     cases = {}
     for b in args.backends:
