@@ -222,9 +222,8 @@ class MultivariableDMC:
         arr = np.asarray(w, dtype=float)
         p, ny = self.p, self.ny
         if arr.ndim == 0 or arr.shape == (ny,):
-            held = arr.tolist() if arr.ndim else [float(arr)] * ny
-            finite = all(math.isfinite(v) for v in held)
-            stacked = np.repeat(held, p)
+            finite = all(math.isfinite(v) for v in (arr.tolist() if arr.ndim else [float(arr)]))
+            stacked = np.repeat(arr, p) if arr.ndim else np.full(ny * p, float(arr))
         elif arr.shape == (p, ny) or (ny == 1 and arr.shape == (p,)):
             stacked = arr.reshape(p, ny).T.flatten()        # a copy, output by output
             finite = bool(np.isfinite(stacked).all())
