@@ -42,6 +42,7 @@ and eq 21's plan come from the one-axis builder's compiled pass (:mod:`mpc.qp.st
 from __future__ import annotations
 
 import math
+from itertools import accumulate
 
 import numpy as np
 import scipy.sparse as sp
@@ -125,9 +126,8 @@ class BlockQP:
         self.structure = self._structure(np.diag(self.W0))
         self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None
         self._u_prev = np.zeros(nu)
-        c = constraints   # the hard limits of hard_violation, (nu, 2m): the m moves, then the m commands
-        self._hard = tuple(np.repeat(np.column_stack([c.vector(a, nu), c.vector(b, nu)]), self.m, axis=1)
-                           for a, b in (("du_min", "u_min"), ("du_max", "u_max")))
+        c = constraints   # per input (du_min, du_max, u_min, u_max), for hard_violation
+        self._hard = tuple(zip(*(c.vector(a, nu).tolist() for a in ("du_min", "du_max", "u_min", "u_max"))))
         self._no_margin, self._no_rows = np.zeros(0), np.zeros(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ build
@@ -209,7 +209,7 @@ class BlockQP:
             P_inv = np.linalg.inv(P)
         except np.linalg.LinAlgError:
             raise MPCValueError("GᵀWG + R is singular: use lam > 0 or a smaller control horizon m") from None
-        if not np.all(np.isfinite(P_inv)):
+        if not np.isfinite(P_inv).all():
             raise MPCValueError("GᵀWG + R is numerically singular: use lam > 0")
         old = getattr(self, "structure", None)
         if old is not None:
@@ -323,18 +323,23 @@ class BlockQP:
         u_prev : array_like, shape (nu,) or scalar
             Commands at the previous sample (V).
         """
-        d = np.asarray(du, dtype=float).reshape(self.nu, self.m)
-        if not math.isfinite(d.sum()):
-            return math.inf
-        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,))
-        du_u = np.concatenate([d, np.cumsum(d, axis=1)], axis=1)      # the moves, then the commands
-        u = du_u[:, self.m :]
-        u += up[:, None]
-        lo, hi = self._hard
-        v = max(0.0, float(np.max(lo - du_u)), float(np.max(du_u - hi)))
+        d = np.asarray(du, dtype=float).tolist()     # nu·m is small: Python floats beat numpy calls
+        if len(d) != self.nu * self.m:
+            raise MPCValueError(f"du must have nu·m = {self.nu * self.m} moves, got {len(d)}")
+        if not math.isfinite(sum(d)):
+            return math.inf                           # NaN or inf in du
+        up = np.asarray(u_prev, dtype=float)
+        up = up.tolist() if up.ndim else [float(up)] * self.nu
+        m, v, commands = self.m, 0.0, []
+        for j, (du_lo, du_hi, u_lo, u_hi) in enumerate(self._hard):
+            dj = d[j * m : (j + 1) * m]
+            u = list(accumulate(dj, initial=up[j]))
+            del u[0]
+            commands.append(u)
+            v = max(v, du_lo - min(dj), max(dj) - du_hi, u_lo - min(u), max(u) - u_hi)
         jl = self.constraints.joint
         if jl is not None:
-            v = max(v, jl.violation(u.T))
+            v = max(v, jl.violation(np.array(commands).T))
         return v
 
     def projected(self, plan: np.ndarray, u_prev: ArrayLike) -> np.ndarray:
