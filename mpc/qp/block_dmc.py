@@ -34,12 +34,15 @@ Rows (``l ≤ A x ≤ u``), blocks in this order, as in :mod:`mpc.qp.dense_dmc`
    binding, as in :mod:`mpc.qp.dense_dmc`). The limited outputs must have the same sides
    finite (phase 1 softens a side on all stroke rows or on none).
 
-The warm start is the previous plan shifted by one sample input by input (primal only).
+The warm start is the previous plan shifted by one sample input by input, and its dual the
+multipliers of each limit's rows one sample earlier (:meth:`BlockQP.shift`). One step's vectors
+and eq 21's plan come from the one-axis builder's compiled pass (:mod:`mpc.qp.step_kernel`).
 """
 
 from __future__ import annotations
 
 import math
+from itertools import accumulate
 
 import numpy as np
 import scipy.sparse as sp
@@ -50,6 +53,7 @@ from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
 from .dense_dmc import DenseQP
 from .problem import QPProblem, QPStructure, RowBlocks, WarmStart
+from .step_kernel import step_vectors
 
 __all__ = ["BlockQP"]
 
@@ -112,20 +116,28 @@ class BlockQP:
         self.q = np.asarray(output_weights, dtype=float)
         self.R = lam * np.repeat(np.asarray(move_weights, dtype=float), self.m)
         self.W0 = np.repeat(self.q, self.p)
-        self._Gt2W0 = 2.0 * self.G.T * self.W0
-        A, self.rows, self._l0, self._u0, self._B = self._rows()
+        self._Gt2W0 = np.ascontiguousarray(2.0 * self.G.T * self.W0)
+        A, self.rows, self._l0, self._u0, self._B, self._shift_y = self._rows()
+        self._shift_x = (np.arange(self.nu * self.m).reshape(self.nu, self.m) + 1).reshape(-1)
+        self._last = np.arange(1, self.nu + 1) * self.m - 1
+        self._shift_x[self._last] = self._last
         self._pattern = _triu_pattern(A.shape[1])
         self._A = A
         self.structure = self._structure(np.diag(self.W0))
         self._plan: tuple[QPProblem, np.ndarray, float, bool] | None = None
+        self._u_prev = np.zeros(nu)
+        c = constraints   # per input (du_min, du_max, u_min, u_max), for hard_violation
+        self._hard = tuple(zip(*(c.vector(a, nu).tolist() for a in ("du_min", "du_max", "u_min", "u_max"))))
+        self._no_margin, self._no_rows = np.zeros(0), np.zeros(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ build
-    def _rows(self) -> tuple[np.ndarray, RowBlocks, np.ndarray, np.ndarray, np.ndarray]:
-        """``A``, its blocks, the fixed bounds and the map ``B`` of ``[f; u(t−1)]`` to the
-        per-step shift of the bounds."""
+    def _rows(self) -> tuple[np.ndarray, RowBlocks, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``A``, its blocks, the fixed bounds, the map ``B`` of ``[f; u(t−1)]`` to the
+        per-step shift of the bounds and the dual warm start's row map (:meth:`shift`)."""
         c, ny, nu, p, m = self.constraints, self.ny, self.nu, self.p, self.m
         n, nf = nu * m, ny * p
         blocks, lo, hi, shifts = [], [], [], []
+        series: list[np.ndarray] = []     # the rows of one limit at successive samples
         C = np.tril(np.ones((m, m)))
         nv = 0
         if c.has_u_limits or c.joint is not None:
@@ -139,8 +151,11 @@ class BlockQP:
                 s = np.zeros((m, nf + nu))
                 s[:, nf + j] = 1.0
                 shifts.append(s)
+                series.append(j * m + np.arange(m))
             if c.joint is not None:
                 J = c.joint
+                k = J.A.shape[0]
+                series += [nu * m + a + k * np.arange(m) for a in range(k)]
                 for srow in range(m):
                     blk = np.kron(J.A, C[srow][None, :])
                     blocks.append(blk)
@@ -156,6 +171,7 @@ class BlockQP:
             lo.append(np.repeat(c.vector("du_min", nu), m))
             hi.append(np.repeat(c.vector("du_max", nu), m))
             shifts.append(np.zeros((n, nf + nu)))
+            series += [nv + j * m + np.arange(m) for j in range(nu)]
             ns = n
         nst = 0
         if c.has_y_limits:
@@ -174,11 +190,15 @@ class BlockQP:
                 s = np.zeros((p, nf + nu))
                 s[np.flatnonzero(live), i * p + np.flatnonzero(live)] = 1.0
                 shifts.append(s)
+                series.append(nv + ns + nst + np.arange(p))
                 nst += p
         rows = RowBlocks(voltage=slice(0, nv), slew=slice(nv, nv + ns), stroke=slice(nv + ns, nv + ns + nst))
+        shift_y = np.arange(nv + ns + nst)
+        for r in series:
+            shift_y[r[:-1]] = r[1:]
         if not blocks:
-            return np.zeros((0, n)), rows, np.zeros(0), np.zeros(0), np.zeros((0, nf + nu))
-        return (np.concatenate(blocks), rows, np.concatenate(lo), np.concatenate(hi), np.concatenate(shifts))
+            return np.zeros((0, n)), rows, np.zeros(0), np.zeros(0), np.zeros((0, nf + nu)), shift_y
+        return (np.concatenate(blocks), rows, np.concatenate(lo), np.concatenate(hi), np.concatenate(shifts), shift_y)
 
     def _structure(self, W: np.ndarray) -> QPStructure:
         """The structure for the output weight matrix ``W`` (``ny·p`` square)."""
@@ -189,7 +209,7 @@ class BlockQP:
             P_inv = np.linalg.inv(P)
         except np.linalg.LinAlgError:
             raise MPCValueError("GᵀWG + R is singular: use lam > 0 or a smaller control horizon m") from None
-        if not np.all(np.isfinite(P_inv)):
+        if not np.isfinite(P_inv).all():
             raise MPCValueError("GᵀWG + R is numerically singular: use lam > 0")
         old = getattr(self, "structure", None)
         if old is not None:
@@ -226,15 +246,16 @@ class BlockQP:
         nf = self.ny * self.p
         if f.shape != (nf,) or w.shape != (nf,):
             raise MPCValueError(f"f and w must have shape ({nf},), got {f.shape} and {w.shape}")
-        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (self.nu,))
-        st = self.structure if W is None else self._structure(W)
-        e = f - w
-        q = self._Gt2W0 @ e if W is None else 2.0 * (self.G.T @ (W @ e))
-        d = self._B @ np.concatenate([f, up])
-        problem = QPProblem(st, q, self._l0 - d, self._u0 - d)
-        x = -(st.P_inv @ q)
-        ok = not problem.violation(x) > 0.0
-        self._plan = (problem, x, -0.5 * float(q @ x), ok)        # ½xᵀPx + qᵀx with Px = −q
+        self._u_prev[:] = u_prev                 # a scalar for every input
+        if W is None:
+            st, Gt2W = self.structure, self._Gt2W0
+        else:
+            st, Gt2W = self._structure(W), np.ascontiguousarray(2.0 * (self.G.T @ W))
+        # 2GᵀW(f − w), l0 − B[f; u(t−1)], u0 − B[f; u(t−1)] and eq 21's plan, in one pass
+        q, l, u, x, obj, ok = step_vectors(Gt2W, self._B, self._l0, self._u0, st.P_inv, st.A_dense, f, w,
+                                           self._u_prev, self._no_margin, self._no_margin, self._no_rows)
+        problem = QPProblem(st, q, l, u)
+        self._plan = (problem, x, obj, ok)
         return problem
 
     def probe(self) -> QPProblem:
@@ -274,20 +295,22 @@ class BlockQP:
         return problem.widened(problem.structure.rows.stroke, s_lower, s_upper)
 
     def shift(self, x: np.ndarray, y: np.ndarray | None = None) -> WarmStart:
-        """The previous plan shifted by one sample, input by input, the last move 0
-        (primal only).
+        """The previous plan shifted by one sample, input by input, the last move 0; the
+        dual likewise, the multipliers of each limit's rows (an input's voltage or slew rows,
+        a joint row, an output's stroke rows) moved one sample earlier, the last repeated
+        (as :meth:`DenseQP.shift <mpc.qp.dense_dmc.DenseQP.shift>` for one axis).
 
         Parameters
         ----------
         x : numpy.ndarray, shape (nu·m,)
             Previous primal solution.
-        y : numpy.ndarray or None
-            Previous dual solution (not used).
+        y : numpy.ndarray or None, shape (n_rows,)
+            Previous dual solution (OSQP's sign convention); None: a primal-only start.
         """
-        xs = np.asarray(x, dtype=float).reshape(self.nu, self.m)
-        out = np.zeros_like(xs)
-        out[:, :-1] = xs[:, 1:]
-        return WarmStart(out.reshape(-1), None)
+        xs = np.asarray(x, dtype=float)[self._shift_x]
+        xs[self._last] = 0.0
+        ys = None if y is None else np.asarray(y, dtype=float)[self._shift_y]
+        return WarmStart(xs, ys)
 
     def hard_violation(self, du: np.ndarray, u_prev: ArrayLike) -> float:
         """Largest violation (V) of the voltage, slew and joint limits by a plan; ``inf``
@@ -300,16 +323,23 @@ class BlockQP:
         u_prev : array_like, shape (nu,) or scalar
             Commands at the previous sample (V).
         """
-        d = np.asarray(du, dtype=float).reshape(self.nu, self.m)
-        if not np.all(np.isfinite(d)):
-            return math.inf
-        c, nu = self.constraints, self.nu
-        up = np.broadcast_to(np.asarray(u_prev, dtype=float), (nu,))
-        u = up[:, None] + np.cumsum(d, axis=1)
-        v = max(0.0, float(np.max(c.vector("du_min", nu)[:, None] - d)), float(np.max(d - c.vector("du_max", nu)[:, None])),
-                float(np.max(c.vector("u_min", nu)[:, None] - u)), float(np.max(u - c.vector("u_max", nu)[:, None])))
-        if c.joint is not None:
-            v = max(v, c.joint.violation(u.T))
+        d = np.asarray(du, dtype=float).tolist()     # nu·m is small: Python floats beat numpy calls
+        if len(d) != self.nu * self.m:
+            raise MPCValueError(f"du must have nu·m = {self.nu * self.m} moves, got {len(d)}")
+        if not math.isfinite(sum(d)):
+            return math.inf                           # NaN or inf in du
+        up = np.asarray(u_prev, dtype=float)
+        up = up.tolist() if up.ndim else [float(up)] * self.nu
+        m, v, commands = self.m, 0.0, []
+        for j, (du_lo, du_hi, u_lo, u_hi) in enumerate(self._hard):
+            dj = d[j * m : (j + 1) * m]
+            u = list(accumulate(dj, initial=up[j]))
+            del u[0]
+            commands.append(u)
+            v = max(v, du_lo - min(dj), max(dj) - du_hi, u_lo - min(u), max(u) - u_hi)
+        jl = self.constraints.joint
+        if jl is not None:
+            v = max(v, jl.violation(np.array(commands).T))
         return v
 
     def projected(self, plan: np.ndarray, u_prev: ArrayLike) -> np.ndarray:
