@@ -10,7 +10,7 @@ Cost
 ----
 ``J = (ŷ − w)ᵀ W (ŷ − w) + xᵀ R x`` with ``W`` the output weights (``W = diag(q_i)`` for
 every prediction step, or a weight matrix given per step, such as the contour weight of
-:mod:`mpc.controllers.multivariable.contour`) and ``R = λ·diag(r_j)`` the move weights, so
+:mod:`mpc.contour_error`) and ``R = λ·diag(r_j)`` the move weights, so
 
 .. math::
 

@@ -66,7 +66,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         Per-output and per-input weights (:class:`MultivariableDMC`).
     contour_weight : float, optional
         κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
-        along it (:mod:`mpc.controllers.multivariable.contour`). Default 1 (none).
+        along it (:mod:`mpc.contour_error`). Default 1 (none).
 
     Attributes
     ----------

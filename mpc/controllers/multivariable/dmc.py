@@ -1,5 +1,5 @@
 """Unconstrained multivariable DMC: eq 21 in block form, with per-output weights, per-input
-move weights and an optional contour weight (:mod:`mpc.controllers.multivariable.contour`).
+move weights and an optional contour weight (:mod:`mpc.contour_error`).
 
 One call of :meth:`MultivariableDMC.step`: the setpoints over the horizon (a number, one per
 output, or the preview ``(p, ny)``), the free response of :mod:`mpc.controllers.multivariable.model`,
@@ -83,7 +83,7 @@ class MultivariableDMC:
         ``r_j > 0`` per input; the move weight of input j is ``λ·r_j`` (default 1).
     contour_weight : float, optional
         κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
-        along it (:mod:`mpc.controllers.multivariable.contour`); ``κ > 1`` needs ``ny >= 2``. Default
+        along it (:mod:`mpc.contour_error`); ``κ > 1`` needs ``ny >= 2``. Default
         1 (the plain block DMC).
     constraints : Constraints or None, optional
         The voltage limits (per input or for all; the others are the constrained
