@@ -1,8 +1,10 @@
 """Write the generated tables of docs/pulse.md: the ablation of the pulse stage's rules (the
 development seeds 30-59 and the tuning seeds 0-9), the held-out seeds 10-29, the compensation
 configurations of issue 26, and issue 27's candidate changes (development seeds 30-49), pulse
-shapes and the second pass's hunting variants (development seeds 30-49). Each table is the output of one benchmark command, written between
-its ``<!-- BEGIN name -->`` / ``<!-- END name -->`` marks together with the command.
+shapes and the second pass's hunting variants (development seeds 30-49), and the third pass's
+variants of the free policy's crossings (development seeds 30-59). Each table is the output of one
+benchmark command, written between its ``<!-- BEGIN name -->`` / ``<!-- END name -->`` marks
+together with the command.
 
 Run: ``PYTHONPATH=$PWD python docs/make_pulse.py [--only NAME ...]`` (about 10 minutes in all
 on a loaded 2-core machine).
@@ -28,6 +30,7 @@ TABLES = {
     "candidates": ("pulse_candidates.py", ["--first-seed", "30", "--seeds", "20"]),
     "shapes": ("precision.py", ["--pulse-shapes"]),
     "hunting": ("pulse_hunting.py", ["--first-seed", "30", "--seeds", "20", "--jobs", "2"]),
+    "chains": ("pulse_chains.py", ["--first-seed", "30", "--seeds", "30", "--jobs", "2"]),
 }
 
 
