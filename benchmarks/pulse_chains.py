@@ -22,8 +22,14 @@ Variants (each changes the free policy only; the paper DMC runs it):
 * a cold side's threshold search started just above the other side's failures at the position
   (the friction is the same both ways; :class:`OtherSideFloor`).
 
+``--start`` measures, for the paper DMC and the constrained DMC at 1 V per sample (which runs
+the same free policy), a cold position's threshold search started ``step_up`` below the smallest
+excess that broke away anywhere, in either direction (:class:`BreakawayStart`), against the
+stage as it is.
+
     PYTHONPATH=$PWD python benchmarks/pulse_chains.py                 # seeds 30-59
     PYTHONPATH=$PWD python benchmarks/pulse_chains.py --first-seed 0 --seeds 10 --jobs 2
+    PYTHONPATH=$PWD python benchmarks/pulse_chains.py --start --jobs 2   # the cold start
 """
 
 from __future__ import annotations
@@ -34,12 +40,12 @@ import warnings
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
-from mpc import DMC, OverrunWarning, PulsePositioner, StickSlipCompensation, paper_reference, run_closed_loop
+from mpc import DMC, ConstrainedDMC, OverrunWarning, PulsePositioner, StickSlipCompensation, paper_reference, run_closed_loop
 from mpc.friction.pulse import FreePolicy, PulseState
 from mpc.friction.pulse.constants import REST_MM
 from mpc.report import Table
 from plant import PneumaticCylinder
-from precision import BENCHES, SUMMARY_COLUMNS, TS, identified, summary_row
+from precision import BENCHES, FAST_SLEW, SUMMARY_COLUMNS, TS, identified, summary_row
 
 
 class NoChainState(PulseState):
@@ -117,6 +123,33 @@ class OtherSideFloorState(PulseState):
             self.policy.maps = self.maps
 
 
+class BreakawayStart(FreePolicy):
+    """A cold position without failures near it starts its threshold search ``step_up`` below
+    the smallest excess that broke away anywhere, in either direction (at least
+    ``threshold0``)."""
+
+    maps: dict = {}
+
+    def plan(self, jm, d, y):
+        st = self.settings
+        view = jm.local(y)
+        broke = [o.excess for m in self.maps.values() for o in m.obs if o.moved]
+        if not view.warm and not view.bracketed and broke:
+            a = max(st.threshold0, min(broke) - st.step_up) + max(d - st.jump0, 0.0) / jm.k
+            return min(max(a, -st.max_excess), st.max_excess)
+        return super().plan(jm, d, y)
+
+
+class BreakawayStartState(PulseState):
+    """:class:`BreakawayStart` in place of the free policy (it reads both maps)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if type(self.policy) is FreePolicy:
+            self.policy = BreakawayStart(self.settings, self.du)
+            self.policy.maps = self.maps
+
+
 def positioner(state: type[PulseState]) -> PulsePositioner:
     """The default settings with ``state`` as the run-time state."""
 
@@ -140,25 +173,40 @@ VARIANTS = {
 }
 
 
-def one_seed(bench: str, seed: int) -> tuple:
-    """``(band, {name: metrics})`` of every variant on one bench and identification seed."""
+#: name -> the pulse settings of ``--start``
+START = {
+    "the stage as it is": PulsePositioner(),
+    "cold search below the smallest breakaway seen": positioner(BreakawayStartState),
+}
+
+#: controller name -> its constructor from the step response (both run the free policy)
+CONTROLLERS = {
+    "paper DMC": lambda sr: DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0),
+    "constrained DMC, 1 V/sample": lambda sr: ConstrainedDMC(sr, 20, 20, 80.0, FAST_SLEW, u0=5.0),
+}
+
+
+def one_seed(bench: str, seed: int, start: bool = False) -> tuple:
+    """``(band, {name: metrics})`` of every variant on one bench and identification seed
+    (``start``: the cold-start variants, on both free-policy controllers)."""
     warnings.filterwarnings("ignore", category=OverrunWarning)     # timing is not what is measured here
     prm = dict(BENCHES)[bench]
     _, sr, db = next(identified(prm, 1, True, seed))
+    runs = ([(c, START) for c in CONTROLLERS] if start else [("paper DMC", VARIANTS)])
     out = {}
-    for name, pulse in VARIANTS.items():
-        ctl = StickSlipCompensation(db, scale=0.5, pulse=pulse).wrap(
-            DMC(sr, 20, 20, 80.0, u0=5.0, u_min=0.0, u_max=10.0))
-        out[f"paper DMC: {name}"] = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(),
-                                                    Ts=TS).metrics()
+    for label, variants in runs:
+        for name, pulse in variants.items():
+            ctl = StickSlipCompensation(db, scale=0.5, pulse=pulse).wrap(CONTROLLERS[label](sr))
+            out[f"{label}: {name}"] = run_closed_loop(ctl, PneumaticCylinder(prm, x0=0.1), paper_reference(),
+                                                      Ts=TS).metrics()
     return db, out
 
 
-def chains_table(seeds: int, first: int, jobs: int = 1) -> Table:
+def chains_table(seeds: int, first: int, jobs: int = 1, start: bool = False) -> Table:
     rows = []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         for bench, _ in BENCHES:
-            results = list(pool.map(one_seed, [bench] * seeds, range(first, first + seeds)))
+            results = list(pool.map(one_seed, [bench] * seeds, range(first, first + seeds), [start] * seeds))
             bands = [db for db, _ in results]
             for name in results[0][1]:
                 rows.append(summary_row(bench, name, [out[name] for _, out in results], bands)[:8])
@@ -170,10 +218,12 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=30)
     ap.add_argument("--first-seed", type=int, default=30)
     ap.add_argument("--jobs", type=int, default=1, help="processes (the figures do not depend on it)")
+    ap.add_argument("--start", action="store_true", help="the cold start of the threshold search instead")
     args = ap.parse_args()
-    print(f"chains of crossings: the free policy's variants (issue 27, third pass), identification seeds "
+    what = "the cold start of the threshold search" if args.start else "the free policy's variants"
+    print(f"chains of crossings: {what} (issue 27, third pass), identification seeds "
           f"{args.first_seed}-{args.first_seed + args.seeds - 1}, paper reference, worst plateau per run")
-    print(chains_table(args.seeds, args.first_seed, args.jobs).to_markdown())
+    print(chains_table(args.seeds, args.first_seed, args.jobs, args.start).to_markdown())
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ TABLES = {
     "shapes": ("precision.py", ["--pulse-shapes"]),
     "hunting": ("pulse_hunting.py", ["--first-seed", "30", "--seeds", "20", "--jobs", "2"]),
     "chains": ("pulse_chains.py", ["--first-seed", "30", "--seeds", "30", "--jobs", "2"]),
+    "chains-start": ("pulse_chains.py", ["--start", "--first-seed", "30", "--seeds", "30", "--jobs", "2"]),
 }
 
 
