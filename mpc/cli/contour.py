@@ -23,6 +23,8 @@ __all__ = ["add_parser"]
 
 
 at_least_one = option(lambda n, v: check_in_range(n, v, 1.0, math.inf), float, "a number >= 1")
+lead_offset = option(lambda n, v: check_in_range(n, v, -0.01, 0.01, unit="s"), float,
+                     "a time in [-0.01, 0.01] s (one sample of the bench either way)")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -34,7 +36,10 @@ def _run(args: argparse.Namespace) -> int:
                                contour_weight=args.contour_weight, coulomb=args.coulomb,
                                speed_scale=args.speed_scale, lead=args.lead,
                                kick=args.kick, brake=args.brake, brake_axis=args.brake_axis, brake_gain=args.brake_gain,
-                               brake_samples=args.brake_samples, band=args.band, time_scale=args.time_scale or None)
+                               brake_samples=args.brake_samples, stick_hold=args.stick_hold,
+                               stick_hold_axis=args.stick_hold_axis, stick_samples=args.stick_samples,
+                               lead_offset=args.lead_offset, lead_offset_axis=args.lead_offset_axis,
+                               band=args.band, time_scale=args.time_scale or None)
     nmpc = NMPCSettings(lam=args.nmpc_lam, contour_weight=args.nmpc_contour_weight,
                         jit=False if args.nmpc_interpreted else None) if args.nmpc else None
     res = run_contour_comparison(settings, circle_frequencies=tuple(args.circle), sine_frequencies=tuple(args.sine),
@@ -116,6 +121,18 @@ def add_parser(sub: Any) -> None:
                    help=f"slip brake per mm/s of measured speed beyond the path's, V (default: {d.brake_gain:g})")
     p.add_argument("--brake-samples", type=horizon, default=d.brake_samples,
                    help=f"samples after a previewed reversal the slip brake may act (default: {d.brake_samples})")
+    p.add_argument("--stick-hold", type=nonneg_float, default=d.stick_hold,
+                   help="least feed-forward in the new direction while the piston stands after a previewed "
+                        f"reversal, on the gantry, V (default: {d.stick_hold:g}; 0: none)")
+    p.add_argument("--stick-hold-axis", type=nonneg_float, default=d.stick_hold_axis,
+                   help=f"the same for the one-axis DMC on the compensated model, V (default: {d.stick_hold_axis:g})")
+    p.add_argument("--stick-samples", type=horizon, default=d.stick_samples,
+                   help=f"samples after a previewed reversal the stick hold may act (default: {d.stick_samples})")
+    p.add_argument("--lead-offset", type=lead_offset, default=d.lead_offset,
+                   help="where the Coulomb term reads the path, s beyond --lead samples ahead, within one "
+                        f"sample either way, on the gantry (default: {d.lead_offset:g})")
+    p.add_argument("--lead-offset-axis", type=lead_offset, default=d.lead_offset_axis,
+                   help=f"the same for the one-axis DMC on the compensated model (default: {d.lead_offset_axis:g})")
     p.add_argument("--band", type=nonneg_float, default=None,
                    help="dead-zone inverse the models are identified through, V (default: the measured "
                         "dead band's half-width; 0: the plain identification)")

@@ -93,6 +93,15 @@ class ContourSettings:
     brake_gain, brake_samples : float, int
         The slip brake's volts per mm/s of measured speed beyond the path's, and how many
         samples after a previewed reversal it may act.
+    stick_hold, stick_hold_axis : float
+        Least feed-forward (V) in the new direction while the piston stands after a previewed
+        reversal (:class:`mpc.PathFeedforward`), of the gantry's controllers and of the one-axis
+        DMC on the compensated model; 0: none.
+    stick_samples : int
+        How many samples after a previewed reversal the stick hold may act.
+    lead_offset, lead_offset_axis : float
+        Where the Coulomb term reads the path (s beyond ``lead`` samples ahead,
+        :class:`mpc.PathFeedforward`), on the gantry and on one axis.
     time_scale : float or None
         The Coulomb term's speed scale is at most the path's acceleration times this (s), so
         it flips over at most this time at any feed rate (:class:`mpc.PathFeedforward`);
@@ -122,6 +131,11 @@ class ContourSettings:
     brake_axis: float = 0.1
     brake_gain: float = 0.003
     brake_samples: int = 15
+    stick_hold: float = 0.0
+    stick_hold_axis: float = 0.68
+    stick_samples: int = 12
+    lead_offset: float = 0.0
+    lead_offset_axis: float = -0.002
     time_scale: float | None = 0.04
     band: float | None = None
     seed: int = 1
@@ -320,13 +334,15 @@ def identify_models(seed: int, band: float | None = None) -> ContourModels:
     return ContourModels(gantry, axis, plain, amp)
 
 
-def _feedforward(controller: Any, s: ContourSettings, nu: int = 1, brake: float | None = None) -> PathFeedforward:
-    """The settings' feed-forward around ``controller``; the slip brake ``brake`` (V; default
-    the gantry's ``s.brake``)."""
-    brake = s.brake if brake is None else brake
+def _feedforward(controller: Any, s: ContourSettings, nu: int = 1, axis: bool = False) -> PathFeedforward:
+    """The settings' feed-forward around ``controller``: the gantry's slip brake, stick hold and
+    lead offset, or with ``axis`` the one-axis DMC's."""
+    brake, hold, offset = ((s.brake_axis, s.stick_hold_axis, s.lead_offset_axis) if axis
+                           else (s.brake, s.stick_hold, s.lead_offset))
     return PathFeedforward(controller, [s.coulomb] * nu, speed_scale=s.speed_scale, lead=s.lead, kick=[s.kick] * nu,
                            kick_samples=s.kick_samples, time_scale=s.time_scale, brake=[brake] * nu,
-                           brake_gain=s.brake_gain, brake_samples=s.brake_samples)
+                           brake_gain=s.brake_gain, brake_samples=s.brake_samples, stick_hold=[hold] * nu,
+                           stick_samples=s.stick_samples, lead_offset=offset)
 
 
 def gantry_controllers(sr: StepResponse, s: ContourSettings) -> dict[str, Callable[[], Any]]:
@@ -371,7 +387,7 @@ def _one_axis_controllers(models: ContourModels, s: ContourSettings) -> dict[str
         return PathFeedforward(dmc(models.axis_plain, COULOMB_ONLY["lam"]), COULOMB_ONLY["coulomb"],
                                lead=int(COULOMB_ONLY["lead"]))
 
-    return {AXIS_COMPENSATED: lambda: _feedforward(dmc(models.axis, s.lam_axis), s, brake=s.brake_axis),
+    return {AXIS_COMPENSATED: lambda: _feedforward(dmc(models.axis, s.lam_axis), s, axis=True),
             AXIS_COULOMB: coulomb_only,
             AXIS_PLAIN: lambda: dmc(models.axis_plain, COULOMB_ONLY["lam"])}
 

@@ -38,6 +38,21 @@ direction. The first slip after the breakaway is mostly over before a measured s
 on it (the pressure lag); what the brake removes is the overshoot it leaves and the smaller
 stick-slip cycles after it.
 
+Between the previewed reversal and the breakaway the piston stands, and the pressure force
+must reach the static friction ``F_s`` in the new direction (eq 4); the kick is timed by the
+path, not by the piston, so it may end before the force gets there, the Coulomb term alone
+(sized for ``F_c``) then holds it short, and the piston stays stuck while the path moves
+away. ``stick_hold`` keeps the feed-forward (Coulomb term and kick) at least ``stick_hold``
+volts in the new direction from each previewed reversal for at most ``stick_samples``
+samples, until the measured speed ``(y(t) − y(t−1))/Ts`` in the new direction first exceeds
+``stick_speed``: the static level ``F_s/(2·b·A)`` of the dead band held while the piston is
+stuck, and released from the measured breakaway on (the slip brake takes over there).
+
+``lead_offset`` moves the instant at which the Coulomb term reads the path by a fraction of a
+sample, ``lead·Ts + lead_offset`` ahead (the speed extrapolated with the previewed
+acceleration, ``v + a·lead_offset``), to time the approach to each reversal finer than the
+sample; the kick's reversal stays the one ``lead`` samples ahead.
+
 The applied command goes through the hard voltage and slew limits (and joint limits) of the
 controller's constraints last (:func:`mpc.constraints.clip_moves`).
 """
@@ -49,7 +64,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import check_horizon, check_positive
+from .._validation import check_horizon, check_in_range, check_positive
 from ..constraints import Constraints, clip_moves
 from ..errors import MPCTypeError, MPCValueError
 from ..protocol import Controller, HasInputs, HasLimits, HasModel
@@ -93,6 +108,18 @@ class PathFeedforward:
         ``> 0``). Default 0.003.
     brake_samples : int, optional
         How long after a previewed reversal the brake may act (samples, ``>= 1``). Default 15.
+    stick_hold : float or array_like, optional
+        Least feed-forward per axis in the new direction while the piston stands after a
+        previewed reversal (V, ``>= 0``; module docstring). Default 0 (none).
+    stick_samples : int, optional
+        How long after a previewed reversal the hold may act (samples, ``>= 1``). Default 12.
+    stick_speed : float, optional
+        Measured speed in the new direction (mm/s, ``> 0``) that counts as the breakaway and
+        ends the hold until the next reversal. Default 1.
+    lead_offset : float, optional
+        Where the Coulomb term reads the path, in seconds beyond ``lead`` samples ahead,
+        ``-Ts <= lead_offset <= Ts`` (module docstring; with a nonzero offset
+        ``lead < p - 1``). Default 0.
 
     Attributes
     ----------
@@ -102,7 +129,9 @@ class PathFeedforward:
 
     def __init__(self, controller: Any, coulomb: float | ArrayLike, speed_scale: float = 5.0, lead: int = 1,
                  kick: float | ArrayLike = 0.0, kick_samples: int = 4, time_scale: float | None = None,
-                 brake: float | ArrayLike = 0.0, brake_gain: float = 0.003, brake_samples: int = 15) -> None:
+                 brake: float | ArrayLike = 0.0, brake_gain: float = 0.003, brake_samples: int = 15,
+                 stick_hold: float | ArrayLike = 0.0, stick_samples: int = 12, stick_speed: float = 1.0,
+                 lead_offset: float = 0.0) -> None:
         if not isinstance(controller, Controller):
             raise MPCTypeError("controller must satisfy mpc.Controller (step, reset, set_applied, Ts, u_prev), "
                                f"got {type(controller).__name__}")
@@ -117,16 +146,22 @@ class PathFeedforward:
         self.brake = per_axis_amplitudes("brake", brake, self.nu)
         self.brake_gain = check_positive("brake_gain", brake_gain, unit="V per mm/s")
         self.brake_samples = check_horizon("brake_samples", brake_samples)
+        self.stick_hold = per_axis_amplitudes("stick_hold", stick_hold, self.nu)
+        self.stick_samples = check_horizon("stick_samples", stick_samples)
+        self.stick_speed = check_positive("stick_speed", stick_speed, unit="mm/s")
         self.speed_scale = check_positive("speed_scale", speed_scale, unit="mm/s")
         self._fixed_scale = np.full(self.nu, self.speed_scale)      # every step's scale without time_scale
         self._fixed_scale.setflags(write=False)
         self.time_scale = None if time_scale is None else check_positive("time_scale", time_scale, unit="s")
         self.p = controller.p
         self.lead = check_horizon("lead", lead)
-        if self.lead >= self.p - (self.time_scale is not None):
-            raise MPCValueError(f"lead must be < p = {self.p} (< p - 1 with time_scale), got {self.lead}")
-        self.model = controller.model if isinstance(controller, HasModel) else None
         self._Ts = float(controller.Ts)
+        self.lead_offset = check_in_range("lead_offset", lead_offset, -self._Ts, self._Ts, unit="s")
+        self._needs_acceleration = self.time_scale is not None or self.lead_offset != 0.0
+        if self.lead >= self.p - self._needs_acceleration:
+            raise MPCValueError(f"lead must be < p = {self.p} (< p - 1 with time_scale or lead_offset), "
+                                f"got {self.lead}")
+        self.model = controller.model if isinstance(controller, HasModel) else None
         self._clear_state()
 
     @property
@@ -146,6 +181,8 @@ class PathFeedforward:
         self._direction = np.zeros(self.nu)                 # sign of the previewed velocity
         self._since = np.full(self.nu, self.kick_samples)   # samples since its last reversal
         self._since_brake = np.full(self.nu, self.brake_samples)   # the same, capped at the brake's window
+        self._since_stick = np.full(self.nu, self.stick_samples)   # the same, capped at the hold's window
+        self._moved = np.ones(self.nu, dtype=bool)          # measured moving in the new direction since it
         self._y_prev: np.ndarray | None = None              # the last measurement, for the measured speed
 
     def set_applied(self, u: Any) -> None:
@@ -170,18 +207,20 @@ class PathFeedforward:
 
     @property
     def last_feedforward(self) -> float | np.ndarray:
-        """The feed-forward the last :meth:`step` added (V per axis): Coulomb term and kick."""
+        """The feed-forward the last :meth:`step` added (V per axis): Coulomb term, kick, stick
+        hold and slip brake."""
         return float(self._ff[0]) if self.nu == 1 else self._ff.copy()
 
     def feedforward(self, w: ArrayLike) -> np.ndarray:
-        """The feed-forward of each axis for the setpoints ``w`` (zero for a held setpoint).
+        """The Coulomb term of each axis for the setpoints ``w`` (zero for a held setpoint).
 
         Parameters
         ----------
         w : float or array_like
             What the controller is given: the preview ``(p,)`` / ``(p, nu)``, or a held setpoint.
         """
-        return self._coulomb(*self._previewed_motion(w))
+        v, scale, v_coulomb = self._previewed_motion(w)
+        return self._coulomb(v_coulomb, scale)
 
     def _coulomb(self, v: np.ndarray | None, scale: np.ndarray | None) -> np.ndarray:
         """The Coulomb term for the previewed speeds ``v`` and their scales (zero for a held
@@ -191,19 +230,21 @@ class PathFeedforward:
         safe = np.where(scale > 0.0, scale, 1.0)
         return self.coulomb * np.where(scale > 0.0, np.tanh(v / safe), np.sign(v))
 
-    def _previewed_motion(self, w: ArrayLike) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Each axis's path speed ``lead`` samples ahead (mm/s) and the speed scale of its
-        Coulomb term (mm/s: ``speed_scale``, or ``|a|·time_scale``); None, None for a held
-        setpoint."""
+    def _previewed_motion(self, w: ArrayLike) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Each axis's path speed ``lead`` samples ahead (mm/s), the speed scale of its Coulomb
+        term (mm/s: ``speed_scale``, or ``|a|·time_scale``) and the speed the Coulomb term reads
+        (``v + a·lead_offset``); None for all three for a held setpoint."""
         arr = np.asarray(w, dtype=float)
         if arr.ndim == 0 or arr.shape[0] != self.p:
-            return None, None
+            return None, None, None
         arr = arr.reshape(self.p, -1)
         v = (arr[self.lead] - arr[self.lead - 1]) / self._Ts
-        if self.time_scale is None:
-            return v, self._fixed_scale
+        if not self._needs_acceleration:
+            return v, self._fixed_scale, v
         a = (arr[self.lead + 1] - 2.0 * arr[self.lead] + arr[self.lead - 1]) / self._Ts ** 2
-        return v, np.minimum(np.abs(a) * self.time_scale, self.speed_scale)
+        scale = self._fixed_scale if self.time_scale is None else np.minimum(np.abs(a) * self.time_scale,
+                                                                              self.speed_scale)
+        return v, scale, v + a * self.lead_offset if self.lead_offset != 0.0 else v
 
     def _breakaway(self, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The breakaway pulse of this sample (V per axis) for the previewed speeds ``v`` (None
@@ -232,6 +273,23 @@ class PathFeedforward:
         amount = np.minimum(self.brake, self.brake_gain * np.maximum(excess, 0.0))
         return np.where(since_brake < self.brake_samples, -amount * direction, 0.0)
 
+    def _stick(self, y: np.ndarray, v: np.ndarray | None, direction: np.ndarray, reversed_: np.ndarray,
+               base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stick hold of this sample (V per axis, module docstring) on top of the
+        feed-forward ``base`` (Coulomb term and kick), with the count of samples since the last
+        reversal and the breakaway flags it leaves (committed by :meth:`step`): the shortfall
+        of ``base`` below ``stick_hold`` along ``direction``, within ``stick_samples`` of a
+        previewed reversal (``reversed_`` marks one this sample) while the measured speed in
+        that direction has not exceeded ``stick_speed`` since; zero for a held setpoint (None)
+        or at the first measurement."""
+        since = np.where(reversed_, 0, np.minimum(self._since_stick + 1, self.stick_samples))
+        if v is None or self._y_prev is None or not np.any(self.stick_hold > 0.0):
+            return np.zeros(self.nu), since, self._moved
+        moving = (y - self._y_prev) / self._Ts * direction > self.stick_speed
+        moved = np.where(reversed_, moving, self._moved | moving)
+        shortfall = np.maximum(self.stick_hold - base * direction, 0.0) * direction
+        return np.where((since < self.stick_samples) & ~moved, shortfall, 0.0), since, moved
+
     def step(self, y: Any, w: Any) -> float | np.ndarray:
         """The controller's command plus the feed-forward, within the hard limits.
 
@@ -242,12 +300,15 @@ class PathFeedforward:
         w : float or array_like
             Setpoints or the preview (mm).
         """
-        v, scale = self._previewed_motion(w)
+        v, scale, v_coulomb = self._previewed_motion(w)
         pulse, direction, since, since_brake = self._breakaway(v)
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
         y_now = np.atleast_1d(np.asarray(y, dtype=float)).copy()   # the controller has accepted it
-        ff = self._coulomb(v, scale) + pulse + self._slip_brake(y_now, v, direction, since_brake)
+        base = self._coulomb(v_coulomb, scale) + pulse
+        hold, since_stick, moved = self._stick(y_now, v, direction, since_brake == 0, base)
+        ff = base + hold + self._slip_brake(y_now, v, direction, since_brake)
         self._direction, self._since, self._since_brake, self._y_prev = direction, since, since_brake, y_now
+        self._since_stick, self._moved = since_stick, moved
         c = self.constraints
         if self.nu == 1:
             du = np.array([c.clip_move(float(u_model[0] + ff[0] - self._u[0]), float(self._u[0]))])
@@ -263,5 +324,7 @@ class PathFeedforward:
     def __repr__(self) -> str:
         return (f"PathFeedforward({self.controller!r}, coulomb={self.coulomb.tolist()}, lead={self.lead}, "
                 f"time_scale={self.time_scale}, kick={self.kick.tolist()}, kick_samples={self.kick_samples}, "
-                f"brake={self.brake.tolist()}, brake_gain={self.brake_gain}, brake_samples={self.brake_samples})")
+                f"brake={self.brake.tolist()}, brake_gain={self.brake_gain}, brake_samples={self.brake_samples}, "
+                f"stick_hold={self.stick_hold.tolist()}, stick_samples={self.stick_samples}, "
+                f"stick_speed={self.stick_speed}, lead_offset={self.lead_offset})")
 
