@@ -220,3 +220,23 @@ def test_voltage_slew_and_stroke_hold_with_the_stick_hold_near_the_stroke_ends(c
 def test_bad_stick_and_offset_arguments_are_refused_naming_them(kw, err, name):
     with pytest.raises(err, match=name):
         PathFeedforward(_dmc(), 0.5, **kw)
+
+
+@pytest.mark.parametrize("argv, name", [(["--lead-offset-axis", "0.02"], "--lead-offset-axis"),
+                                        (["--lead-offset", "-0.011"], "--lead-offset"),
+                                        (["--stick-hold-axis", "-0.1"], "--stick-hold-axis"),
+                                        (["--stick-hold", "nan"], "--stick-hold"),
+                                        (["--stick-samples", "0"], "--stick-samples")])
+def test_the_contour_command_refuses_bad_stick_and_offset_options_naming_them(argv, name, capsys):
+    from mpc.cli import main
+    with pytest.raises(SystemExit):
+        main(["contour", *argv])
+    assert name in capsys.readouterr().err
+
+
+def test_the_one_axis_row_gets_the_settings_stick_hold_and_offset_and_the_gantry_its_own():
+    from mpc.experiments.contour import ContourSettings, _feedforward
+    s = ContourSettings(stick_hold=0.2, stick_hold_axis=0.5, lead_offset=0.001, lead_offset_axis=-0.003)
+    axis, gantry = _feedforward(_dmc(), s, axis=True), _feedforward(_dmc(), s)
+    assert axis.stick_hold.tolist() == [0.5] and axis.lead_offset == -0.003
+    assert gantry.stick_hold.tolist() == [0.2] and gantry.lead_offset == 0.001
