@@ -77,7 +77,7 @@ class ContourSettings:
     lam_axis : float
         Move weight λ of the one-axis DMC.
     contour_weight : float
-        κ of the multivariable DMC (:mod:`mpc.controllers.multivariable.contour`).
+        κ of the multivariable DMC (:mod:`mpc.contour_error`).
     coulomb : float
         Coulomb feed-forward (V) of every axis (:class:`mpc.PathFeedforward`).
     speed_scale : float
