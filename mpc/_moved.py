@@ -43,6 +43,7 @@ MOVED: dict[str, str | tuple[str, ...]] = {
     "mpc.remote": "mpc.loop.remote",
     "mpc.measurement_guard": "mpc.loop.guards",
     "mpc.controllers.multivariable.contour": "mpc.contour_error",
+    "mpc.nmpc.gantry_rti": "mpc.nmpc.condensed_rti",
 }
 
 

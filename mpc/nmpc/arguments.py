@@ -15,13 +15,17 @@ from ..constraints import BENCH_CONSTRAINTS, Constraints, command_limits, initia
 from ..errors import MPCTypeError, MPCValueError
 from .solvers import compiler_available
 
-__all__ = ["SOLVERS", "check_block", "check_budgets", "check_method", "check_options", "is_ekf_name",
-           "is_scalar", "option_error", "resolve_constraints"]
+__all__ = ["SOLVERS", "check_block", "check_budgets", "check_method", "check_options", "default_qpsol",
+           "is_ekf_name", "is_scalar", "option_error", "resolve_constraints"]
 
-SOLVERS = ("rti", "ipopt")
-"""Solver options of :class:`NonlinearMPC`: real-time iterations (``sqpmethod`` limited to
-one Gauss-Newton SQP iteration per sample, warm-started; the default) and IPOPT (interior
-point, to convergence). ``sqpmethod`` to convergence is not offered (module docstring)."""
+SOLVERS = ("rti", "rti-sqp", "ipopt")
+"""Solver options of :class:`NonlinearMPC`: real-time iterations, one Gauss-Newton SQP step per
+sample, warm-started, condensed (``"rti"``, the default: :mod:`.condensed_rti`) or taken by
+``sqpmethod`` limited to one iteration on the uncondensed QP (``"rti-sqp"``, the same step);
+and IPOPT (interior point, to convergence). ``sqpmethod`` to convergence is not offered
+(module docstring of :mod:`.nmpc`)."""
+
+_DEFAULT_QPSOL = {"rti": "daqp", "rti-sqp": "proxqp", "ipopt": "proxqp"}
 
 
 def check_options(c: Constraints, q_y: Any, lam: Any, u0: Any, solver: Any) -> tuple[float, float, float]:
@@ -38,10 +42,16 @@ def check_options(c: Constraints, q_y: Any, lam: Any, u0: Any, solver: Any) -> t
     if solver == "sqp":
         raise MPCValueError(
             "solver='sqp' (sqpmethod to convergence) is not offered: its iterates cycle on "
-            "this problem (see the mpc.nmpc.nmpc module docstring); use 'rti' or 'ipopt'")
+            "this problem (see the mpc.nmpc.nmpc module docstring); use 'rti', 'rti-sqp' or 'ipopt'")
     if not isinstance(solver, str) or solver not in SOLVERS:
         raise MPCValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     return q_y, lam, u0
+
+
+def default_qpsol(solver: str) -> str:
+    """The QP plugin of ``solver``'s Gauss-Newton steps when none is given: DAQP on the condensed
+    (dense) QP of ``"rti"``, ProxQP on ``sqpmethod``'s sparse QP otherwise (docs/nmpc-benchmarks.md)."""
+    return _DEFAULT_QPSOL[solver]
 
 
 def is_ekf_name(estimator: Any) -> bool:
@@ -62,11 +72,11 @@ def resolve_constraints(constraints: Any, u_min: Any, u_max: Any) -> Constraints
 
 
 def check_block(block: Any, N: int, c: Constraints, solver: str) -> int:
-    """Samples per shooting interval: a divisor of the horizon; None: 2 for the RTI with an
-    even N and soft or no stroke limits, else 1."""
+    """Samples per shooting interval: a divisor of the horizon; None: 2 for the RTI (either
+    method) with an even N and soft or no stroke limits, else 1."""
     if block is None:
         hard = c.has_y_limits and not c.soft_output
-        return 2 if solver == "rti" and N % 2 == 0 and not hard else 1
+        return 2 if solver in ("rti", "rti-sqp") and N % 2 == 0 and not hard else 1
     block = check_positive_int("block", block)
     if N % block:
         raise MPCValueError(f"block must divide horizon={N} (samples per shooting interval), got {block}")

@@ -1,8 +1,8 @@
 r"""Nonlinear MPC of the multi-axis gantry: :class:`GantryNMPC`.
 
 The NMPC of :mod:`.nmpc` (its cold start, JIT cache, warm start, move blocking, fallback and
-counters are inherited, not copied; its real-time iteration is the same Gauss-Newton step,
-condensed: :mod:`.gantry_rti`) on the gantry's smooth model
+counters are inherited, not copied; its real-time iteration is the same condensed
+Gauss-Newton step: :mod:`.condensed_rti`) on the gantry's smooth model
 (:mod:`.gantry_model`: N axes of eqs 1-10, the carried masses, the shared receiver) with the
 OCP of :mod:`.gantry_ocp`::
 
@@ -38,12 +38,12 @@ from .arguments import check_block, check_budgets, check_method
 from .compiled import _fingerprint, _loads, jit_flags
 from .gantry_model import SmoothGantryModel, check_model
 from .gantry_ocp import build_gantry_ocp, interval_simulation
-from .gantry_rti import CondensedRTI, DenseCall, linearisation
+from .condensed_rti import CondensedRTI, DenseCall, linearisation
 from .jit_cache import CompiledCache, function_source, resolve_cache_dir
 from .model import MAX_SUBSTEPS, Smoothing
 from .nmpc import _HESS_REG, _JIT_FLAGS, NonlinearMPC
 from .ocp import OCP, gauss_newton_hessian
-from .solvers import COMPILER, condensed_qp_options
+from .solvers import COMPILER, SPARSE_QPSOL, condensed_qp_options, uncondensed_qp_options
 
 __all__ = ["GantryNMPC", "GantryStateFeedback"]
 
@@ -157,7 +157,7 @@ class GantryNMPC(NonlinearMPC):
         :data:`mpc.nmpc.gantry_model.GANTRY_SMOOTHING`).
     qpsol : str, optional
         CasADi conic plugin of the real-time iteration's condensed QP (dense,
-        :mod:`.gantry_rti`) and of the cold start's Gauss-Newton steps. Default ``"qpoases"``
+        :mod:`.condensed_rti`) and of the cold start's Gauss-Newton steps. Default ``"qpoases"``
         (an active-set method, warm in its dense mode on the small condensed QP).
     jit : bool or None, optional
         Compile the per-sample RTI's linearisation and the warm-start simulation through the
@@ -226,7 +226,7 @@ class GantryNMPC(NonlinearMPC):
 
     def _build_solvers_unchecked(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
                                  extra: dict) -> None:
-        """``solver="rti"``: the condensed real-time iteration (:class:`.gantry_rti.CondensedRTI`:
+        """``solver="rti"``: the condensed real-time iteration (:class:`.condensed_rti.CondensedRTI`:
         one evaluation of the linearisation per step, the states eliminated, a dense QP),
         its linearisation and the warm-start simulation compiled into one library of the
         on-disk cache with the JIT. ``"ipopt"`` runs interpreted, as the cold start's
@@ -237,7 +237,7 @@ class GantryNMPC(NonlinearMPC):
         ocp = self._ocp
         lin = linearisation(ca, ocp)
         if self.jit:
-            index = self._cache.key(_fingerprint(ca, ocp, self._sim, "gantry-condensed-rti", {}, {}))
+            index = self._cache.key(_fingerprint(ca, ocp, self._sim, "gantry-condensed-rti", {}, {}, condensed=True))
             found = self._cache.lookup(index)
             if found is None or not all(_loads(ca, e, lin.name()) for e in found.values()):
                 found = self._cache.entries({"rti": function_source(ca, "gantry_rti", [lin, self._sim])})
@@ -247,7 +247,8 @@ class GantryNMPC(NonlinearMPC):
             self.cache_entries = dict(found)
         hess = gauss_newton_hessian(ca, ocp, _HESS_REG, upper=False)
         self._nlp_solver = CondensedRTI(ca, ocp, lin, hess, self._qpsol, condensed_qp_options(self._qpsol),
-                                        _HESS_REG, 1 if max_iter is None else max_iter)
+                                        _HESS_REG, 1 if max_iter is None else max_iter, SPARSE_QPSOL,
+                                        uncondensed_qp_options(SPARSE_QPSOL))
 
     # ------------------------------------------------------------------ public API
     @property

@@ -18,18 +18,22 @@ ends, the tracking weight multiplied by ``block`` (:mod:`.ocp`).
 
 Solvers
 -------
-``"rti"`` (default): the real-time iteration, one Gauss-Newton SQP step of CasADi's
-``sqpmethod`` per sample from the shifted previous solution, compiled with gcc whenever it
-is found, the libraries cached on disk (:mod:`.jit_cache`): the configuration meant to
-meet the bench's sample (docs/nmpc.md measures it). ``"ipopt"``: IPOPT to convergence at
-every sample, accurate but slower than the sample.
+``"rti"`` (default): the real-time iteration, one Gauss-Newton SQP step per sample from the
+shifted previous solution, condensed (:class:`.condensed_rti.CondensedRTI`: one evaluation of
+the linearisation, the shooting states eliminated exactly, a dense QP in the commands and
+slacks), its functions compiled with gcc whenever it is found, the libraries cached on disk
+(:mod:`.jit_cache`): the configuration meant to meet the bench's sample (docs/nmpc.md
+measures it). ``"rti-sqp"``: the same step taken by CasADi's ``sqpmethod`` limited to one
+iteration on the uncondensed (sparse) QP, the earlier default, slower. ``"ipopt"``: IPOPT to
+convergence at every sample, accurate but slower than the sample.
 
 Cold start. From the trivial guess (the command held, the piston at rest) the valve sits in
 its dead zone, where the model's sensitivity to the command vanishes: a single RTI step then
 hardly moves (or moves the wrong way), and IPOPT needs many iterations or does not converge
 (docs/nmpc-benchmarks.md). So the first call after construction or :meth:`~NonlinearMPC.reset`
-(and the call after a solver error) solves to convergence: three Gauss-Newton steps, which
-leave the dead zone, then IPOPT with the exact Hessian and an iteration budget only. The RTI
+(and the call after a solver error) solves to convergence: three Gauss-Newton steps (the
+per-sample method's: condensed for ``"rti"``, ``sqpmethod``'s otherwise), which leave the
+dead zone, then IPOPT with the exact Hessian and an iteration budget only. The RTI
 continues from that optimum; its first move is the converged one.
 
 ``sqpmethod`` run to convergence is not offered: with a line search its iterates cycle on
@@ -54,16 +58,18 @@ from .._validation import check_applied, check_horizon, check_int_in_range, chec
 from ..constraints import Constraints, initial_command
 from ..errors import MPCTypeError, MPCValueError
 from ..plausibility import Plausibility
-from .arguments import (SOLVERS, check_block, check_budgets, check_method, check_options, is_ekf_name,
-                        is_scalar, option_error, resolve_constraints)
+from .arguments import (SOLVERS, check_block, check_budgets, check_method, check_options, default_qpsol,
+                        is_ekf_name, is_scalar, option_error, resolve_constraints)
 from .compiled import build_compiled, jit_flags, strip_jit_options
+from .condensed_rti import CondensedRTI, DenseCall, linearisation
 from .ekf import ExtendedKalmanFilter
 from .estimators import EKFEstimator, Estimator, as_estimator
 from .jit_cache import CacheEntry, CompiledCache, resolve_cache_dir
 from .model import MAX_SUBSTEPS, SmoothCylinderModel, Smoothing
 from .ocp import OCP, block_function, build_ocp, gauss_newton_hessian
 from .records import NMPCCounters, SolveRecord
-from .solvers import COMPILER, ipopt_options, rti_options
+from .solvers import (COMPILER, SPARSE_QPSOL, condensed_qp_options, ipopt_options, rti_options,
+                      uncondensed_qp_options)
 
 __all__ = ["NonlinearMPC", "SOLVERS"]
 
@@ -130,9 +136,11 @@ class NonlinearMPC:
         Command before the first step in V, within the command range. Default None:
         :data:`mpc.constraints.NEUTRAL_COMMAND` (5.0 V) when the range holds it, else the
         range's middle (:func:`mpc.constraints.initial_command`, every controller's default).
-    solver : {"rti", "ipopt"}, optional
-        NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the real-time iteration, the
-        configuration meant to meet the sample); ``"ipopt"`` solves to convergence every sample.
+    solver : {"rti", "rti-sqp", "ipopt"}, optional
+        NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the condensed real-time iteration,
+        the configuration meant to meet the sample); ``"rti-sqp"`` takes the same step with
+        ``sqpmethod`` on the uncondensed QP (the earlier default, slower); ``"ipopt"`` solves
+        to convergence every sample.
     substeps : int, optional
         RK4 steps per sample (the pressure dynamics are stiff near the ends), in
         ``[1, MAX_SUBSTEPS]`` (100). Default 4.
@@ -142,10 +150,14 @@ class NonlinearMPC:
     max_cpu_time : float or None, optional
         CPU- and wall-time budget of one IPOPT solve in s. Default None: no time budget,
         so whether a solve succeeds does not depend on the load of the machine.
-    qpsol : str, optional
-        QP solver of ``rti``: a CasADi conic plugin. Default ``"proxqp"`` (the fastest
-        measured); ``"osqp"`` and ``"qpoases"`` (prints a banner on construction) give the
-        same moves; ``"qrqp"`` and ``"daqp"`` returned wrong steps on this problem.
+    qpsol : str or None, optional
+        QP solver of the Gauss-Newton steps, a CasADi conic plugin: for ``"rti"`` the dense
+        solver of the condensed QP (an ill-conditioned one goes to ``"proxqp"`` on the
+        uncondensed QP, :mod:`.condensed_rti`), for ``"rti-sqp"`` and the cold start of
+        ``"ipopt"`` the solver of ``sqpmethod``'s sparse QP. Default None: ``"daqp"`` for
+        ``"rti"`` (``"qpoases"``, which prints a banner on construction, gives the same
+        moves), ``"proxqp"`` otherwise (the fastest measured on the sparse QP; ``"osqp"`` and
+        ``"qpoases"`` give the same moves there, ``"qrqp"`` and ``"daqp"`` returned wrong steps).
     smoothing : Smoothing, optional
         Widths of the smooth approximations of the model.
     jit : bool or None, optional
@@ -170,7 +182,8 @@ class NonlinearMPC:
         The exact Hessian with ``rti`` is rejected (MPCValueError): one regularised
         exact-Hessian step per sample goes astray on this problem.
     solver_options : mapping, optional
-        Extra options merged into the CasADi options of the per-sample solver (plugin
+        Extra options merged into the CasADi options of the per-sample solver: of the
+        condensed QP's conic plugin for ``"rti"``, of ``sqpmethod`` or IPOPT otherwise (plugin
         options nested as CasADi expects, e.g. ``{"ipopt.tol": 1e-6}``).
     model : SmoothCylinderModel, optional
         A prebuilt model of ``params`` to share between controllers and filters
@@ -178,7 +191,7 @@ class NonlinearMPC:
     block : int or None, optional
         Move blocking: samples per shooting interval, a divisor of ``horizon``; the command
         is held over each interval, the cost and the stroke limits still see every sample.
-        Default None: 2 for ``solver="rti"`` when ``horizon`` is even and the stroke limits
+        Default None: 2 for ``solver="rti"`` or ``"rti-sqp"`` when ``horizon`` is even and the stroke limits
         are soft or absent (10 intervals for the default 20: a smaller QP than one interval
         per sample, what the default needs to meet the sample time, docs/nmpc-benchmarks.md),
         else 1. Hard stroke limits get 1: the plan's slew limit
@@ -221,9 +234,10 @@ class NonlinearMPC:
     u_prev : float
         The command in force at the plant (the last move, or :meth:`set_applied`'s).
     cache_entries : dict of str to CacheEntry
-        With the JIT, the libraries loaded (``"rti"``: the Gauss-Newton SQP's functions and
-        the simulation, ``"ipopt"``: the exact-Hessian ones), each with whether this
-        construction compiled it; empty without the JIT.
+        With the JIT, the libraries loaded (``"rti"``: the Gauss-Newton step's functions, the
+        condensed iteration's linearisation or ``sqpmethod``'s, and the simulation;
+        ``"ipopt"``: the exact-Hessian ones), each with whether this construction compiled
+        it; empty without the JIT.
 
     Notes
     -----
@@ -246,7 +260,7 @@ class NonlinearMPC:
         substeps: int = 4,
         max_iter: int | None = None,
         max_cpu_time: float | None = None,
-        qpsol: str = "proxqp",
+        qpsol: str | None = None,
         smoothing: Smoothing | None = None,
         jit: bool | None = None,
         solver_options: Mapping[str, Any] | None = None,
@@ -269,6 +283,7 @@ class NonlinearMPC:
         substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         block = check_block(block, N, c, solver)
         max_iter, max_cpu_time = check_budgets(max_iter, max_cpu_time)
+        qpsol = default_qpsol(solver) if qpsol is None else qpsol
         jit, hessian, use_mx = check_method(ca, solver, qpsol, jit, hessian, formulation, solver_options)
 
         self.params, self.horizon, self.Ts, self.constraints = params, N, Ts, c
@@ -289,6 +304,7 @@ class NonlinearMPC:
         elif cache_dir is not None:
             resolve_cache_dir(cache_dir)  # checked even when unused
         self._build_solvers(ca, max_iter, max_cpu_time, dict(solver_options or {}))
+        self._sim_dense = DenseCall(self._sim)           # the warm start's simulation, zero-copy
         self._soft: tuple[OCP, Any] | None = None        # minimum-violation rescue, on first use
         self._rule: Plausibility | None = None
         self._estimator: Estimator | None = None
@@ -333,37 +349,56 @@ class NonlinearMPC:
             raise MPCValueError(f"solver_options: {bad} (options of the {self.solver!r} solver; an IPOPT "
                                 f"option is given as 'ipopt.<name>')") from None
 
+    def _condensed(self, ca: Any, ocp: OCP, lin: Any, iterations: int, extra: Mapping[str, Any]) -> CondensedRTI:
+        """The condensed real-time iteration on ``ocp`` with the linearisation ``lin``."""
+        return CondensedRTI(ca, ocp, lin, gauss_newton_hessian(ca, ocp, _HESS_REG, upper=False), self._qpsol,
+                            {**condensed_qp_options(self._qpsol), **extra}, _HESS_REG, iterations,
+                            SPARSE_QPSOL, uncondensed_qp_options(SPARSE_QPSOL))
+
     def _build_solvers_unchecked(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
                                  extra: dict) -> None:
         solver, hessian, qpsol, ocp = self.solver, self.hessian, self._qpsol, self._ocp
+        condensed = solver == "rti"
+        iterations = 1 if max_iter is None else max_iter
         if not self.jit:
+            if condensed:
+                self._nlp_solver = self._condensed(ca, ocp, linearisation(ca, ocp), iterations,
+                                                   strip_jit_options(extra))
+                return
             self._nlp_solver = self._make_solver(ca, ocp, solver, hessian, max_iter, max_cpu_time, qpsol,
                                                  strip_jit_options(extra))
             return
-        per_sample = self._solver_options(ca, ocp, solver, hessian, max_iter, max_cpu_time, qpsol,
-                                          strip_jit_options(extra))
-        gn = self._solver_options(ca, ocp, "rti", "gauss-newton", 1, None, qpsol, {})
+        per_sample = {} if condensed else self._solver_options(ca, ocp, solver, hessian, max_iter, max_cpu_time,
+                                                               qpsol, strip_jit_options(extra))
+        gn = {} if condensed else self._solver_options(ca, ocp, "rti-sqp", "gauss-newton", 1, None, qpsol, {})
         ip = self._solver_options(ca, ocp, "ipopt", "exact", _COLD_IPOPT_ITER, None, qpsol, {})
-        built = build_compiled(ca, self._cache, ocp, self._sim, per_sample, solver, gn, ip)
-        self._nlp_solver, self._sim = built.solver, built.sim
-        self._cold = (built.cold_gauss_newton, built.cold_ipopt, threading.Lock())
+        built = build_compiled(ca, self._cache, ocp, self._sim, per_sample, solver, gn, ip, condensed)
+        self._sim = built.sim
+        if condensed:
+            self._nlp_solver = self._condensed(ca, ocp, built.lin, iterations, strip_jit_options(extra))
+            cold_gn = self._condensed(ca, ocp, built.lin, 1, {})
+        else:
+            self._nlp_solver, cold_gn = built.solver, built.cold_gauss_newton
+        self._cold = (cold_gn, built.cold_ipopt, threading.Lock())
         self.cache_entries = built.entries
 
     def _cold_solvers(self) -> tuple[Any, Any]:
-        """The cold-start pair (Gauss-Newton SQP step, exact-Hessian IPOPT), interpreted SX.
+        """The cold-start pair (Gauss-Newton SQP step, exact-Hessian IPOPT), interpreted SX
+        (with the JIT, the compiled pair of :meth:`_build_solvers_unchecked`).
 
         Built on the first cold start and shared through :data:`_COLD_CACHE` by the
         controllers of the same model and problem.
         """
         if self._cold is None:
             key = (self.horizon, self.Ts, self.substeps, self.constraints, self.q_y, self.lam,
-                   self._qpsol, self.block)
+                   self._qpsol, self.block, self.solver == "rti")
             entry = _COLD_CACHE.setdefault(self.model, {})
             if key not in entry:
                 import casadi as ca
 
                 sx = self._ocp if not self._use_mx else self._build_ocp(ca, self.constraints, use_mx=False)
-                gn = self._make_solver(ca, sx, "rti", "gauss-newton", 1, None, self._qpsol, {})
+                gn = (self._condensed(ca, sx, linearisation(ca, sx), 1, {}) if self.solver == "rti" else
+                      self._make_solver(ca, sx, "rti-sqp", "gauss-newton", 1, None, self._qpsol, {}))
                 ip = self._make_solver(ca, sx, "ipopt", "exact", _COLD_IPOPT_ITER, None, self._qpsol, {})
                 entry[key] = (gn, ip, threading.Lock())
             self._cold = entry[key]
@@ -522,7 +557,7 @@ class NonlinearMPC:
             x, lg, lx = self._shifted_guess()
         U = np.clip(x[o.iU], self.constraints.u_min, self.constraints.u_max)
         x[o.iU] = U
-        Z = np.asarray(self._sim(z0, U.reshape(1, -1), np.full((1, M), d))).T.ravel()
+        Z = self._sim_dense(z0, U.reshape(1, -1), np.full((1, M), d))[0].T.ravel()
         x[:4] = z0
         if np.all(np.isfinite(Z)):
             x[4:o.nZ] = np.clip(Z, o.lbx[4:o.nZ], o.ubx[4:o.nZ])

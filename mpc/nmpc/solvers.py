@@ -1,6 +1,6 @@
 """CasADi solver options of :class:`mpc.nmpc.NonlinearMPC`: IPOPT, the real-time iteration
-(``sqpmethod`` limited to one Gauss-Newton SQP step), and the lookup of the system's gcc
-that compiles them (:mod:`.jit_cache`).
+(its QPs, condensed and not; ``sqpmethod`` limited to one Gauss-Newton SQP step), and the
+lookup of the system's gcc that compiles them (:mod:`.jit_cache`).
 
 Only option dictionaries and the compiler lookup live here; the NLP is in :mod:`.ocp`.
 """
@@ -11,13 +11,18 @@ import logging
 import shutil
 from typing import Any
 
-__all__ = ["COMPILER", "compiler_available", "condensed_qp_options", "ipopt_options", "rti_options"]
+__all__ = ["COMPILER", "SPARSE_QPSOL", "compiler_available", "condensed_qp_options", "ipopt_options", "rti_options",
+           "uncondensed_qp_options"]
 
 _log = logging.getLogger(__name__)
 _said_no_compiler = False
 
 COMPILER = "gcc"
 """The C compiler of the NMPC's compiled functions (:mod:`.jit_cache`)."""
+
+SPARSE_QPSOL = "proxqp"
+"""CasADi conic plugin of the condensed real-time iteration's uncondensed QP (an ill-conditioned
+condensed QP, :mod:`.condensed_rti`): ``sqpmethod``'s default QP solver in :mod:`.nmpc`."""
 
 
 def compiler_available() -> bool:
@@ -119,9 +124,30 @@ def rti_options(qpsol: str, max_iter: int) -> dict[str, Any]:
     }
 
 
+def uncondensed_qp_options(qpsol: str) -> dict[str, Any]:
+    """Options of the condensed real-time iteration's uncondensed QP (taken on the rare
+    ill-conditioned steps, :mod:`.condensed_rti`): those :func:`rti_options` gives
+    ``sqpmethod``'s QP, ProxQP's tolerance 1000 times tighter (the step is then as accurate as
+    the dense solver's, for a few more of its iterations).
+
+    Parameters
+    ----------
+    qpsol : str
+        CasADi conic plugin.
+
+    Returns
+    -------
+    dict
+    """
+    opts = _qp_options(qpsol)
+    if qpsol == "proxqp":
+        opts["proxqp"] = {**opts["proxqp"], "eps_abs": 1e-9, "max_iter": 1000}
+    return opts
+
+
 def condensed_qp_options(qpsol: str) -> dict[str, Any]:
-    """Options of a dense QP (the gantry's condensed real-time iteration,
-    :mod:`.gantry_rti`): those of :func:`rti_options`'s QP, qpOASES in its dense mode.
+    """Options of a dense QP (the condensed real-time iteration, :mod:`.condensed_rti`):
+    those of :func:`rti_options`'s QP, qpOASES in its dense mode.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The gantry NMPC's condensed real-time iteration (``mpc.nmpc.gantry_rti``) against CasADi's
+"""The gantry NMPC's condensed real-time iteration (``mpc.nmpc.condensed_rti``) against CasADi's
 ``sqpmethod`` doing the same Gauss-Newton step on the uncondensed QP (the independent answer),
 with the slew, joint and stroke limits active and not."""
 
@@ -12,7 +12,7 @@ from mpc import Constraints
 from mpc.constraints import supply_limit
 from mpc.nmpc.gantry import GantryNMPC
 from mpc.nmpc.gantry_model import SmoothGantryModel
-from mpc.nmpc.gantry_rti import CondensedRTI
+from mpc.nmpc.condensed_rti import CondensedRTI
 
 AXES = [CylinderParams(), CylinderParams(M=1.0)]
 LIMITS = Constraints(u_min=[1.0, 2.0], u_max=[9.0, 7.5], du_max=[0.3, 0.6], y_min=[20, 20], y_max=[480, 480],
