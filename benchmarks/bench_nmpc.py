@@ -11,8 +11,9 @@ iterations, failures (fallback moves), IAE and SSE; as a baseline the per-step t
 paper's DMC (eq 21) measured in the same run.
 
 A configuration is ``solver[:jit|:nojit]`` (no flag: the NMPC's default, JIT whenever gcc is
-found); ``default`` is ``NonlinearMPC(params, horizon=20, Ts=0.01, constraints=...)`` as a
-new user writes it. ``--steps`` adds steps across the stroke from rest (several starts and
+found), ``rti-<qpsol>`` the condensed real-time iteration with that dense QP solver,
+``rti-sqp-<qpsol>`` ``sqpmethod``'s with that sparse one; ``default`` is
+``NonlinearMPC(params, horizon=20, Ts=0.01, constraints=...)`` as a new user writes it. ``--steps`` adds steps across the stroke from rest (several starts and
 targets, 1 V per sample), with the failures and the first moves of each configuration.
 
 ``--startup`` measures what a new process pays instead: each of ``--runs`` fresh Python
@@ -48,7 +49,7 @@ from mpc.nmpc import NonlinearMPC, SmoothCylinderModel, StateFeedback, clear_cac
 from plant import CylinderParams, PneumaticCylinder
 
 TS = 0.01
-CONFIGS = ("default", "rti:nojit", "rti-osqp:jit", "ipopt:nojit", "ipopt:jit")
+CONFIGS = ("default", "rti:nojit", "rti-sqp:jit", "ipopt:nojit", "ipopt:jit")
 STEP_CASES = ((0.15, 300.0), (0.05, 450.0), (0.45, 50.0), (0.30, 480.0), (0.20, 10.0), (0.25, 260.0))
 """(start x0 in m, target in mm) of ``--steps``: across the stroke from rest, both ways."""
 
@@ -61,7 +62,9 @@ def _make(cfg: str, params: CylinderParams, model: SmoothCylinderModel,
     kw: dict[str, Any] = {} if not flag else {"jit": flag == "jit"}
     if name == "ipopt-gn":
         name, kw["hessian"] = "ipopt", "gauss-newton"
-    elif name.startswith("rti-"):  # rti-<qpsol>
+    elif name.startswith("rti-sqp-"):  # rti-sqp-<qpsol>: sqpmethod's step with that sparse QP solver
+        name, kw["qpsol"] = "rti-sqp", name[8:]
+    elif name.startswith("rti-") and name != "rti-sqp":  # rti-<qpsol>: the condensed step, that dense QP solver
         name, kw["qpsol"] = "rti", name[4:]
     return NonlinearMPC(params, horizon=20, Ts=TS, constraints=constraints, solver=name,
                         model=model, **kw)
