@@ -33,7 +33,10 @@ and a dense solver loses the step's digits, while the uncondensed QP, whose bloc
 local ones, is well posed. So when the ratio of ``H_c``'s largest to smallest diagonal entry
 (a lower bound of its condition number) passes :data:`_CONDITION_LIMIT`, the step is the
 uncondensed QP's, solved by a sparse conic plugin from the same linearisation: the same QP,
-``sqpmethod``'s, only slower.
+``sqpmethod``'s, only slower. So is a QP the dense solver finds infeasible (hard stroke
+limits the linearisation cannot meet): its step is the uncondensed solver's answer whether
+that solver solved it or not, when finite, as ``sqpmethod`` takes its QP's (a least-violation
+step, which the NMPC's projection onto the hard limits then follows).
 
 The step equals the uncondensed QP's (the same QP, its states eliminated exactly); the test
 suite compares it with ``sqpmethod``'s, for both NMPCs.
@@ -239,8 +242,9 @@ class CondensedRTI:
 
     # ------------------------------------------------------------------ calls
     def stats(self) -> dict[str, Any]:
-        """Of the last call: ``return_status``, ``success``, ``iter_count``; ``box_rows`` and
-        ``uncondensed``, whether a step needed the states' box in its QP, or the uncondensed QP."""
+        """Of the last call: ``return_status``, ``success``, ``iter_count``; ``box_rows``,
+        ``uncondensed`` and ``qp_unsolved``, whether a step needed the states' box in its QP,
+        the uncondensed QP, or took the answer of a QP its solver did not solve."""
         return dict(self._stats)
 
     def __call__(self, *, x0: Any, p: Any, lbx: Any, ubx: Any, lbg: Any, ubg: Any, lam_g0: Any = None,
@@ -251,7 +255,7 @@ class CondensedRTI:
         p = np.asarray(p, dtype=float).ravel()
         bounds = tuple(np.asarray(b, dtype=float).ravel() for b in (lbx, ubx, lbg, ubg))
         self._stats = {"return_status": RTI_STATUS, "success": False, "iter_count": 0, "box_rows": False,
-                       "uncondensed": False}
+                       "uncondensed": False, "qp_unsolved": False}
         lam_g, lam_x, f = np.zeros(self._ng), np.zeros(x.size), np.nan
         for _ in range(self._iterations):
             step = self._step(x, p, *bounds)
@@ -315,7 +319,7 @@ class CondensedRTI:
         qv = dict(h=Hc, g=gc, lbx=lbx[nZ:] - x[nZ:], ubx=ubx[nZ:] - x[nZ:])
         out = self._solve(self._qps[0], dict(qv, a=Ai, lba=lbg[nZ:] - gi, uba=ubg[nZ:] - gi))
         if out is None:
-            return None
+            return self._infeasible(x, f0, gf, g, J, H, lbx, ubx, lbg, ubg)
         dZ = TZ @ out[0] + tZ
         xb = x[box] + dZ[box]
         if np.any(xb < lbx[box] - _BOX_TOL) or np.any(xb > ubx[box] + _BOX_TOL):
@@ -325,30 +329,50 @@ class CondensedRTI:
                                                  lba=np.concatenate([lbg[nZ:] - gi, lbx[box] - shift]),
                                                  uba=np.concatenate([ubg[nZ:] - gi, ubx[box] - shift])))
             if out is None:
-                return None
+                return self._infeasible(x, f0, gf, g, J, H, lbx, ubx, lbg, ubg)
             dZ = TZ @ out[0] + tZ
         return self._expand(x, f0, gf, J, H, dZ, *out)
 
-    def _solve(self, qp: DenseCall, args: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """A QP: (its step, λ_a, λ_x), or None with the status set."""
+    def _solve(self, qp: DenseCall, args: dict,
+               unsuccessful: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """A QP: (its step, λ_a, λ_x), or None with the status set; ``unsuccessful``: also
+        the answer of a QP the solver did not solve, when finite (``sqpmethod``'s rule)."""
         try:
             out = qp(**args)
             qstats = qp.stats()
         except RuntimeError as exc:
             self._stats["return_status"] = f"QP error: {exc}"
             return None
+        step, la, lv = (out[self._out[k]].ravel() for k in ("x", "lam_a", "lam_x"))
         if not qstats.get("success", False):
             self._stats["return_status"] = f"QP failed: {qstats.get('return_status', 'unknown')}"
-            return None
-        step, la, lv = (out[self._out[k]].ravel() for k in ("x", "lam_a", "lam_x"))
+            if not (unsuccessful and all(np.all(np.isfinite(a)) for a in (step, la, lv))):
+                return None
+            self._stats["qp_unsolved"] = True
         return step, la, lv
 
+    def _infeasible(self, x: np.ndarray, f0: np.ndarray, gf: np.ndarray, g: np.ndarray, J: np.ndarray,
+                    H: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                    ubg: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray] | None:
+        """After the dense solver failed (an infeasible QP: hard stroke limits the linearisation
+        cannot meet): the uncondensed QP's answer, taken as ``sqpmethod`` takes it, whether
+        its solver solved it or not (its least-violation step), when finite."""
+        status = self._stats["return_status"]
+        self._stats["uncondensed"] = True
+        step = self._uncondensed(x, f0, gf, g, J, H, lbx, ubx, lbg, ubg, unsuccessful=True)
+        if step is not None:
+            self._stats["return_status"] = RTI_STATUS
+        elif self._stats["return_status"] == RTI_STATUS:
+            self._stats["return_status"] = status
+        return step
+
     def _uncondensed(self, x: np.ndarray, f0: np.ndarray, gf: np.ndarray, g: np.ndarray, J: np.ndarray,
-                     H: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
-                     ubg: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray] | None:
-        """The step from the uncondensed QP (``sqpmethod``'s), for an ill-conditioned condensed one."""
+                     H: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
+                     unsuccessful: bool = False) -> tuple[np.ndarray, float, np.ndarray, np.ndarray] | None:
+        """The step from the uncondensed QP (``sqpmethod``'s), for an ill-conditioned condensed
+        one or one the dense solver could not solve (``unsuccessful``: :meth:`_solve`)."""
         out = self._solve(self._sparse_qp, dict(h=H, g=gf, a=J, lba=lbg - g, uba=ubg - g, lbx=lbx - x,
-                                                ubx=ubx - x))
+                                                ubx=ubx - x), unsuccessful)
         if out is None:
             return None
         dx, lam_g, lam_x = out
