@@ -33,10 +33,10 @@ and a dense solver loses the step's digits, while the uncondensed QP, whose bloc
 local ones, is well posed. So when the ratio of ``H_c``'s largest to smallest diagonal entry
 (a lower bound of its condition number) passes :data:`_CONDITION_LIMIT`, the step is the
 uncondensed QP's, solved by a sparse conic plugin from the same linearisation: the same QP,
-``sqpmethod``'s, only slower. So is a QP the dense solver finds infeasible (hard stroke
-limits the linearisation cannot meet): its step is the uncondensed solver's answer whether
-that solver solved it or not, when finite, as ``sqpmethod`` takes its QP's (a least-violation
-step, which the NMPC's projection onto the hard limits then follows).
+``sqpmethod``'s, only slower. So is a QP the dense solver fails on; one with no solution
+(hard stroke limits the linearisation cannot meet) fails the step, and the NMPC's
+minimum-violation rescue answers (``sqpmethod`` took its QP solver's unsolved answer instead,
+which from a piston stuck beyond a hard limit can walk it further out).
 
 The step equals the uncondensed QP's (the same QP, its states eliminated exactly); the test
 suite compares it with ``sqpmethod``'s, for both NMPCs.
@@ -200,6 +200,11 @@ class CondensedRTI:
         one is too ill-conditioned for a dense solver (module docstring). Default ``"proxqp"``.
     sparse_qp_options : dict or None, optional
         Its options. Default: ``{"error_on_fail": False}``.
+    accept_unsolved : bool, optional
+        When the dense solver fails (an infeasible QP), take the uncondensed solver's finite
+        answer even if that solver did not solve it either (``sqpmethod``'s rule), instead of
+        failing the step. Default False; True suits a problem whose QPs are always feasible
+        (soft limits only: the NMPC's minimum-violation rescue).
 
     Raises
     ------
@@ -208,8 +213,10 @@ class CondensedRTI:
     """
 
     def __init__(self, ca: Any, ocp: OCP, lin: Any, hess: Any, qpsol: str, qp_options: dict, reg: float,
-                 iterations: int = 1, sparse_qpsol: str = "proxqp", sparse_qp_options: dict | None = None) -> None:
+                 iterations: int = 1, sparse_qpsol: str = "proxqp", sparse_qp_options: dict | None = None,
+                 accept_unsolved: bool = False) -> None:
         self._lin, self._reg, self._iterations = DenseCall(lin), reg, iterations
+        self._accept_unsolved = accept_unsolved
         nZ, nw = ocp.nZ, ocp.lbx.size
         M = int(np.shape(ocp.iU)[0])
         self._nz, self._M = nZ // (M + 1), M
@@ -354,12 +361,12 @@ class CondensedRTI:
     def _infeasible(self, x: np.ndarray, f0: np.ndarray, gf: np.ndarray, g: np.ndarray, J: np.ndarray,
                     H: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
                     ubg: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray] | None:
-        """After the dense solver failed (an infeasible QP: hard stroke limits the linearisation
-        cannot meet): the uncondensed QP's answer, taken as ``sqpmethod`` takes it, whether
-        its solver solved it or not (its least-violation step), when finite."""
+        """After the dense solver failed: the uncondensed QP's answer if its solver solved it
+        (or, with ``accept_unsolved``, any finite answer, as ``sqpmethod`` takes it), else None:
+        a QP with no solution (hard stroke limits the linearisation cannot meet) fails the step."""
         status = self._stats["return_status"]
         self._stats["uncondensed"] = True
-        step = self._uncondensed(x, f0, gf, g, J, H, lbx, ubx, lbg, ubg, unsuccessful=True)
+        step = self._uncondensed(x, f0, gf, g, J, H, lbx, ubx, lbg, ubg, unsuccessful=self._accept_unsolved)
         if step is not None:
             self._stats["return_status"] = RTI_STATUS
         elif self._stats["return_status"] == RTI_STATUS:

@@ -349,11 +349,12 @@ class NonlinearMPC:
             raise MPCValueError(f"solver_options: {bad} (options of the {self.solver!r} solver; an IPOPT "
                                 f"option is given as 'ipopt.<name>')") from None
 
-    def _condensed(self, ca: Any, ocp: OCP, lin: Any, iterations: int, extra: Mapping[str, Any]) -> CondensedRTI:
+    def _condensed(self, ca: Any, ocp: OCP, lin: Any, iterations: int, extra: Mapping[str, Any],
+                   accept_unsolved: bool = False) -> CondensedRTI:
         """The condensed real-time iteration on ``ocp`` with the linearisation ``lin``."""
         return CondensedRTI(ca, ocp, lin, gauss_newton_hessian(ca, ocp, _HESS_REG, upper=False), self._qpsol,
                             {**condensed_qp_options(self._qpsol), **extra}, _HESS_REG, iterations,
-                            SPARSE_QPSOL, uncondensed_qp_options(SPARSE_QPSOL))
+                            SPARSE_QPSOL, uncondensed_qp_options(SPARSE_QPSOL), accept_unsolved)
 
     def _build_solvers_unchecked(self, ca: Any, max_iter: int | None, max_cpu_time: float | None,
                                  extra: dict) -> None:
@@ -762,7 +763,9 @@ class NonlinearMPC:
         the limit, or holds, is worse than a plan that returns as fast as the limits allow.
         As :class:`~mpc.constrained_dmc.ConstrainedDMC` does with ``soft_output=False``,
         the move then comes from the same problem with the stroke limits softened (slack
-        weights of ``constraints``), solved by IPOPT to convergence from the hard guess;
+        weights of ``constraints``), solved from the hard guess by IPOPT to convergence, or
+        with ``solver="rti"`` by one condensed Gauss-Newton step (the real-time iteration of
+        the softened problem: every sample meets its budget, also while the rescue lasts);
         it is counted and logged. Returns None when the rescue does not converge either.
         """
         import casadi as ca
@@ -770,8 +773,8 @@ class NonlinearMPC:
         if self._soft is None:
             c_soft = dataclasses.replace(self.constraints, soft_output=True)
             ocp = self._build_ocp(ca, c_soft, use_mx=False)
-            self._soft = (ocp, self._make_solver(ca, ocp, "ipopt", "exact", _RESCUE_ITER, None,
-                                                 self._qpsol, {}))
+            self._soft = (ocp, self._condensed(ca, ocp, linearisation(ca, ocp), 1, {}, True) if self.solver == "rti" else
+                          self._make_solver(ca, ocp, "ipopt", "exact", _RESCUE_ITER, None, self._qpsol, {}))
         ocp, nlp = self._soft
         n_hard = self._ocp.nlp["x"].shape[0]
         y = np.asarray(self.model.output_mm(x0[4:self._ocp.nZ].reshape(-1, 4).T)).ravel()
@@ -779,7 +782,7 @@ class NonlinearMPC:
         slack = np.maximum(0.0, np.maximum(y - c.y_max, c.y_min - y))
         sol, stats = self._call(nlp, np.concatenate([x0[:n_hard], slack]), p, None, None, ocp=ocp)
         st = str(stats.get("return_status", "unknown"))
-        if sol is None or st not in _IPOPT_OK:
+        if sol is None or not (st in _IPOPT_OK or self._accept(st, stats) and self.solver == "rti"):
             _log.debug("NMPC (%s): the minimum-violation rescue did not converge either (%s)", self.solver, st)
             return None
         xs = np.asarray(sol["x"]).ravel()

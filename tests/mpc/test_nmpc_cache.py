@@ -190,6 +190,22 @@ def test_two_processes_building_one_entry_end_with_one_valid_entry(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{key}{s}" for s in (".json", ".lock", ".so"))
 
 
+def test_another_method_or_problem_is_another_entry_keyed_by_its_source(model, built, cache_copy, compiles):
+    # the condensed RTI's library holds its linearisation, sqpmethod's its own functions: two
+    # sources, two entries; the cold start's IPOPT library is the same source, found again
+    _, u_first, keys = built
+    old = NonlinearMPC(PARAMS, horizon=2, substeps=1, model=model, cache_dir=cache_copy, solver_options=FAST,
+                       solver="rti-sqp")
+    assert old.cache_entries["rti"].key != keys["rti"] and old.cache_entries["rti"].built
+    assert old.cache_entries["ipopt"].key == keys["ipopt"] and not old.cache_entries["ipopt"].built
+    assert len(compiles) == 1 and len(compiles[0]) == 1                 # only sqpmethod's library compiled
+    assert old.step_state(STATE, 210.0) == pytest.approx(u_first, abs=1e-3)   # the same cold start
+    other = NonlinearMPC(PARAMS, horizon=2, substeps=1, model=model, cache_dir=cache_copy, solver_options=FAST,
+                         lam=5.0)                                       # another problem: new entries
+    assert {k: e.key for k, e in other.cache_entries.items()}.keys() == keys.keys()
+    assert all(other.cache_entries[k].key != keys[k] for k in keys)
+
+
 def test_the_key_follows_the_source_and_the_flags(tmp_path):
     a, b = CompiledCache(tmp_path, flags=("-O0",)), CompiledCache(tmp_path, flags=("-O2",))
     assert a.key(SOURCE) == CompiledCache(tmp_path, flags=("-O0",)).key(SOURCE)

@@ -138,10 +138,11 @@ def test_along_the_paper_reference_every_step_is_sqpmethods_the_ill_conditioned_
     assert 0 < seen["uncondensed"] < seen["steps"] // 4     # taken, and only where needed
 
 
-def test_a_qp_the_linearisation_cannot_meet_takes_the_uncondensed_answer_as_sqpmethod(model):
+def test_a_qp_the_linearisation_cannot_meet_fails_and_the_rescue_brakes(model):
     # hard stroke limit at 400 mm, the piston rising fast towards it: the QP of this iterate has
-    # no solution (the linearised braking cannot keep every node below 400 mm); sqpmethod takes
-    # its QP solver's least-violation answer, and so does the condensed step (not a failure)
+    # no solution (the linearised braking cannot keep every node below 400 mm); the step fails
+    # (sqpmethod would take its QP solver's unsolved answer) and the NMPC's minimum-violation
+    # rescue, the condensed step of the softened problem, brakes at the slew limit
     c = Constraints(u_min=0.0, u_max=10.0, du_max=1.0, y_min=0.0, y_max=400.0, soft_output=False)
     ctl = NonlinearMPC(PARAMS, horizon=20, constraints=c, model=model, estimator=None, jit=False)
     cyl = PneumaticCylinder(PARAMS, x0=0.3)
@@ -150,16 +151,15 @@ def test_a_qp_the_linearisation_cannot_meet_takes_the_uncondensed_answer_as_sqpm
     assert 360.0 < 1e3 * cyl.state[0] < 400.0 and cyl.state[1] > 0.5       # near the limit, fast
     z0 = ctl.model.to_scaled(cyl.state)
     x0, _, _ = ctl._initial_guess(z0)
+    ctl._phase = (ctl._phase - 1) % ctl.block                             # the guess is taken again below
     p = np.concatenate([z0, [ctl.u_prev], np.full(20, 480.0), [0.0]])
     o = ctl._ocp
-    args = {"x0": x0, "p": p, "lbx": o.lbx, "ubx": o.ubx, "lbg": o.lbg, "ubg": o.ubg}
-    mine = ctl._nlp_solver(**args)
-    stats = ctl._nlp_solver.stats()
-    assert stats["success"] and stats["uncondensed"] and stats["qp_unsolved"]
-    ref = ctl._make_solver(ca, o, "rti-sqp", "gauss-newton", 1, None, "proxqp", {})(**args)
-    u, u_ref = mine["x"][o.iU], np.asarray(ref["x"]).ravel()[o.iU]
-    assert np.all(np.isfinite(u)) and abs(u[0] - u_ref[0]) < 1e-2       # the first move: braking, the same
-    assert u[0] < ctl.u_prev                                             # it brakes
+    ctl._nlp_solver(x0=x0, p=p, lbx=o.lbx, ubx=o.ubx, lbg=o.lbg, ubg=o.ubg)
+    assert not ctl._nlp_solver.stats()["success"]
+    u_prev = ctl.u_prev
+    u = ctl.step_state(cyl.state, 480.0)
+    assert ctl.counters.relaxed == 1 and ctl.counters.failures == 0
+    assert u == pytest.approx(u_prev - c.du_max)                          # it brakes as hard as allowed
 
 
 @pytest.mark.parametrize("w, u0", [(130.0, 5.0), (400.0, 5.0)], ids=["free", "slew and stroke limits active"])
