@@ -346,8 +346,10 @@ class NonlinearMPC:
             bad = option_error(str(exc)) if strip_jit_options(extra) else None
             if bad is None:
                 raise
-            raise MPCValueError(f"solver_options: {bad} (options of the {self.solver!r} solver; an IPOPT "
-                                f"option is given as 'ipopt.<name>')") from None
+            where = (f"options of the condensed QP's solver, CasADi's {self._qpsol!r} conic plugin"
+                     if self.solver == "rti" else
+                     f"options of the {self.solver!r} solver; an IPOPT option is given as 'ipopt.<name>'")
+            raise MPCValueError(f"solver_options: {bad} ({where})") from None
 
     def _condensed(self, ca: Any, ocp: OCP, lin: Any, iterations: int, extra: Mapping[str, Any],
                    accept_unsolved: bool = False) -> CondensedRTI:

@@ -420,13 +420,15 @@ def test_a_downward_step_runs_on_u_min_and_never_below_it(model):
     assert ctl.counters.failures == 0
 
 
-@pytest.mark.parametrize("options, match", [
-    ({"max_iterr": 3}, r"^solver_options: unknown option 'max_iterr' \(did you mean 'max_iter'\?\)"),
-    ({"max_iter": "x"}, r"^solver_options: option 'max_iter' has the wrong type"),
+@pytest.mark.parametrize("solver, options, match", [
+    ("rti-sqp", {"max_iterr": 3}, r"^solver_options: unknown option 'max_iterr' \(did you mean 'max_iter'\?\)"),
+    ("rti-sqp", {"max_iter": "x"}, r"^solver_options: option 'max_iter' has the wrong type"),
+    ("rti", {"max_iterr": 3}, r"^solver_options: unknown option 'max_iterr' .*\(options of the condensed QP's "
+                              r"solver, CasADi's 'daqp' conic plugin\)"),
 ])
-def test_a_solver_options_typo_is_a_named_error_not_a_casadi_traceback(model, options, match):
+def test_a_solver_options_typo_is_a_named_error_not_a_casadi_traceback(model, solver, options, match):
     with pytest.raises(MPCValueError, match=match):
-        _nmpc(model, horizon=2, solver="rti", solver_options=options)
+        _nmpc(model, horizon=2, solver=solver, solver_options=options)
 
 
 def _fake_compiler(tmp_path, body):
