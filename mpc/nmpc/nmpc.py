@@ -140,7 +140,11 @@ class NonlinearMPC:
         NLP method, see :data:`SOLVERS`. Default ``"rti"`` (the condensed real-time iteration,
         the configuration meant to meet the sample); ``"rti-sqp"`` takes the same step with
         ``sqpmethod`` on the uncondensed QP (the earlier default, slower); ``"ipopt"`` solves
-        to convergence every sample.
+        to convergence every sample. With hard stroke limits (``constraints.soft_output``
+        False) ``"rti"`` is taken as ``"rti-sqp"`` (the :attr:`solver` attribute says so): a
+        linearised QP the hard limits make infeasible has no condensed answer, and the
+        minimum-violation rescue of the condensed step let a piston run up to a hard limit
+        overrun it by 0.6 mm where ``sqpmethod``'s step held it (``tests/mpc/test_nmpc.py``).
     substeps : int, optional
         RK4 steps per sample (the pressure dynamics are stiff near the ends), in
         ``[1, MAX_SUBSTEPS]`` (100). Default 4.
@@ -280,6 +284,8 @@ class NonlinearMPC:
         c = resolve_constraints(constraints, u_min, u_max)
         estimator = as_estimator(estimator) if not is_ekf_name(estimator) else estimator
         q_y, lam, u0 = check_options(c, q_y, lam, u0, solver)
+        if solver == "rti" and c.has_y_limits and not c.soft_output:   # hard stroke limits (docstring)
+            solver = "rti-sqp"
         substeps = check_int_in_range("substeps", substeps, 1, MAX_SUBSTEPS)
         block = check_block(block, N, c, solver)
         max_iter, max_cpu_time = check_budgets(max_iter, max_cpu_time)
