@@ -68,15 +68,18 @@ def make_controller(name: str, model: Any = None, *, Ts: float = 0.01, jit: bool
     actuation_offset : float, optional
         The bench's actuation offset ``D`` (s) the controller's model must know
         (:mod:`mpc.loop.actuation`): the DMC family predicts with
-        :func:`mpc.step_response.delayed` of ``model``. Default 0. PD has no model; the NMPC
-        keeps its own (its first interval is not split here).
+        :func:`mpc.step_response.delayed` of ``model``, the NMPC advances its start by ``D``
+        and its EKF splits each sample there (``NonlinearMPC(actuation_offset=D)``). Default 0.
+        PD has no model.
     """
     if not isinstance(name, str) or name not in CONTROLLERS:
         raise MPCValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
     if actuation_offset and name in ("dmc", "cdmc") and model is not None:
         model = delayed(model, check_offset(actuation_offset, model.Ts))
     # the DMC family's period is its model's (its one owner); PD's and the NMPC's are given
-    return presets.make_controller(name, model, Ts=Ts if name in ("pd", "nmpc") else None, jit=jit, params=params)
+    options = {"actuation_offset": actuation_offset} if name == "nmpc" and actuation_offset else {}
+    return presets.make_controller(name, model, Ts=Ts if name in ("pd", "nmpc") else None, jit=jit, params=params,
+                                   **options)
 
 
 @dataclass(frozen=True)

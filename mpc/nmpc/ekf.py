@@ -33,6 +33,8 @@ import numpy as np
 
 from plant import physics as ph
 
+from link.udp.protocol import check_actuation_offset
+
 from .._validation import check_int_in_range, check_period, check_positive, check_real
 from ..errors import MPCTypeError, MPCValueError
 from .model import DISTURBANCE_SCALE, MAX_SUBSTEPS, STATE_SCALE, SmoothCylinderModel, Smoothing
@@ -139,6 +141,8 @@ class ExtendedKalmanFilter:
         self._H[0, 0] = STATE_SCALE[0] * 1000.0
         self._H_state = np.eye(4, n)
         self._R_state = D @ Rsi @ D
+        self.actuation_offset = 0.0
+        self._FA_split: Any = None
         self._discretize(Ts)
         pp = params.as_tuple()
         self._P_lo = 0.9 * params.P_atm / STATE_SCALE[2]
@@ -149,19 +153,46 @@ class ExtendedKalmanFilter:
         self._x0_guess = None if x0_guess is None else self._check_state("x0_guess", x0_guess)
         self.reset()
 
+    def _transition(self, ca: Any, F: Any, z: Any, u: Any) -> Any:
+        """``z`` advanced by ``F`` under ``u`` (the disturbance, a random walk, held)."""
+        if self.has_disturbance:
+            return ca.vertcat(F(z[:4], u, z[4] * DISTURBANCE_SCALE), z[4])
+        return F(z, u, 0.0)
+
     def _discretize(self, Ts: float) -> None:
-        """The one-sample transition and its Jacobian at the sampling period ``Ts``."""
+        """The one-sample transition and its Jacobian at the sampling period ``Ts`` (and, with
+        an actuation offset, the split one)."""
         import casadi as ca
 
         F = self.model.discretize(Ts, self.substeps, disturbance=True)
         z = ca.SX.sym("z", self._n)
         u = ca.SX.sym("u")
-        if self.has_disturbance:  # random walk: the disturbance is held over the sample
-            zn = ca.vertcat(F(z[:4], u, z[4] * DISTURBANCE_SCALE), z[4])
-        else:
-            zn = F(z, u, 0.0)
+        zn = self._transition(ca, F, z, u)
         self._FA = ca.Function("FA", [z, u], [zn, ca.jacobian(zn, z)])
         self.Ts = Ts
+        self._FA_split = None
+        D = self.actuation_offset
+        if D > 0.0:
+            ub = ca.SX.sym("u_before")
+            zD = self._transition(ca, self.model.discretize(D, self.substeps, disturbance=True), z, ub)
+            zn = self._transition(ca, self.model.discretize(Ts - D, self.substeps, disturbance=True), zD, u)
+            self._FA_split = ca.Function("FA_split", [z, ub, u], [zn, ca.jacobian(zn, z)])
+
+    def bind_offset(self, offset: float) -> None:
+        """Predict each sample as the plant had it with an actuation offset ``D``: the command
+        before ``u_applied`` (``u_before`` of :meth:`update` and :meth:`predict`) for the first
+        ``D`` of the sample, ``u_applied`` for the rest (link.udp.session; the NMPC's
+        ``actuation_offset``).
+
+        Parameters
+        ----------
+        offset : float
+            ``D`` (s): 0, or in ``(0.1 ms, Ts − 0.1 ms]``; else ``MPCValueError``.
+        """
+        D = check_actuation_offset(offset, self.Ts, MPCValueError)
+        if D != self.actuation_offset:
+            self.actuation_offset = D
+            self._discretize(self.Ts)
 
     def bind_period(self, Ts: float, owner: str = "the controller") -> None:
         """Take the sampling period of the controller this filter serves.
@@ -239,10 +270,13 @@ class ExtendedKalmanFilter:
     def _augment(self, z4: np.ndarray) -> np.ndarray:
         return np.concatenate([z4, np.zeros(self._n - 4)])
 
-    def _predict(self, u_applied: float | None) -> tuple[np.ndarray, np.ndarray]:
+    def _predict(self, u_applied: float | None, u_before: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         z, P = self._z, self._P
         if u_applied is not None:
-            zn, A = self._FA(z, u_applied)
+            if self._FA_split is not None and u_before is not None:
+                zn, A = self._FA_split(z, u_before, u_applied)
+            else:
+                zn, A = self._FA(z, u_applied)
             zn = np.asarray(zn).ravel()
             A = np.asarray(A)
             if np.all(np.isfinite(zn)) and np.all(np.isfinite(A)):
@@ -267,7 +301,7 @@ class ExtendedKalmanFilter:
         self.n_updates += 1
         return self._z[:4] * STATE_SCALE
 
-    def update(self, y_mm: float, u_applied: float | None = None) -> np.ndarray:
+    def update(self, y_mm: float, u_applied: float | None = None, u_before: float | None = None) -> np.ndarray:
         """Advance the estimate by one sample and correct it with a measurement.
 
         Parameters
@@ -277,6 +311,9 @@ class ExtendedKalmanFilter:
         u_applied : float or None
             Command held over the sample that just ended, V. None skips the prediction
             (use it for the very first measurement).
+        u_before : float or None, optional
+            With an actuation offset (:meth:`bind_offset`): the command in force over the
+            sample's first ``D``, V. None: ``u_applied`` over the whole sample.
 
         Returns
         -------
@@ -286,13 +323,15 @@ class ExtendedKalmanFilter:
         y = check_real("y_mm", y_mm)
         if u_applied is not None:
             u_applied = check_real("u_applied", u_applied)
+        if u_before is not None:
+            u_before = check_real("u_before", u_before)
         if self._z is None:
             self._z = self._augment(
                 np.array([y / 1000.0, 0.0, self._P_neutral, self._P_neutral]) / STATE_SCALE)
-        z, P = self._predict(u_applied)
+        z, P = self._predict(u_applied, u_before)
         return self._correct(z, P, self._H, np.array([[self.R]]), np.array([y]))
 
-    def predict(self, u_applied: float) -> np.ndarray:
+    def predict(self, u_applied: float, u_before: float | None = None) -> np.ndarray:
         """Advance the estimate by one sample without a measurement (a lost or rejected
         sample): the model's prediction, its covariance grown by ``Q``.
 
@@ -300,6 +339,8 @@ class ExtendedKalmanFilter:
         ----------
         u_applied : float
             Command held over the sample that just ended, V.
+        u_before : float or None, optional
+            As for :meth:`update`.
 
         Returns
         -------
@@ -312,12 +353,15 @@ class ExtendedKalmanFilter:
             No estimate yet (no ``x0_guess`` and no :meth:`update` before).
         """
         u_applied = check_real("u_applied", u_applied)
+        if u_before is not None:
+            u_before = check_real("u_before", u_before)
         if self._z is None:
             raise MPCValueError("predict needs an estimate: give x0_guess or call update first")
-        self._z, self._P = self._predict(u_applied)
+        self._z, self._P = self._predict(u_applied, u_before)
         return self._z[:4] * STATE_SCALE
 
-    def update_state(self, state: Sequence[float], u_applied: float | None = None) -> np.ndarray:
+    def update_state(self, state: Sequence[float], u_applied: float | None = None,
+                     u_before: float | None = None) -> np.ndarray:
         """Like :meth:`update`, corrected with a measurement of the full state.
 
         For a state-feedback NMPC on the simulator, whose state is known: with a
@@ -330,6 +374,8 @@ class ExtendedKalmanFilter:
             Measured (x [m], v [m/s], P1 [Pa], P2 [Pa]), noise covariance ``state_R``.
         u_applied : float or None
             Command held over the sample that just ended, V (None: no prediction).
+        u_before : float or None, optional
+            As for :meth:`update`.
 
         Returns
         -------
@@ -339,7 +385,9 @@ class ExtendedKalmanFilter:
         s = self._check_state("state", state)
         if u_applied is not None:
             u_applied = check_real("u_applied", u_applied)
+        if u_before is not None:
+            u_before = check_real("u_before", u_before)
         if self._z is None:
             self._z = self._augment(s / STATE_SCALE)
-        z, P = self._predict(u_applied)
+        z, P = self._predict(u_applied, u_before)
         return self._correct(z, P, self._H_state, self._R_state, s / STATE_SCALE)

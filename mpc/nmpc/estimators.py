@@ -130,9 +130,23 @@ class StateFeedback:
         if self.disturbance_filter is not None:
             self.disturbance_filter.bind_period(Ts, owner="NonlinearMPC")
 
+    def bind_offset(self, offset: float) -> None:
+        """The actuation offset ``D`` (s) of the loop: the state is read at the sample, so only
+        the disturbance filter's prediction splits the sample at ``D``
+        (:meth:`ExtendedKalmanFilter.bind_offset`).
+
+        Parameters
+        ----------
+        offset : float
+            ``D`` (s).
+        """
+        if self.disturbance_filter is not None:
+            self.disturbance_filter.bind_offset(offset)
+
     def reset(self) -> None:
         """Forget the history (the filter restarts from its initial guess)."""
         self._started = False
+        self._u_last: float | None = None
         self.disturbances: list[float] = []
         if self.disturbance_filter is not None:
             self.disturbance_filter.reset()
@@ -157,10 +171,11 @@ class StateFeedback:
         state = np.asarray(self.plant.state, dtype=float).copy()
         d = 0.0
         if self.disturbance_filter is not None:
-            self.disturbance_filter.update_state(state, u_applied if self._started else None)
+            self.disturbance_filter.update_state(state, u_applied if self._started else None, self._u_last)
             d = self.disturbance_filter.disturbance
             self.disturbances.append(d)
         self._started = True
+        self._u_last = float(u_applied)
         return state, d
 
     def __repr__(self) -> str:
@@ -208,10 +223,23 @@ class EKFEstimator:
         self.ekf.bind_period(Ts, owner="NonlinearMPC")
         self._rule = Plausibility.from_bench(params, Ts)
 
+    def bind_offset(self, offset: float) -> None:
+        """The actuation offset ``D`` (s) of the loop: each sample is predicted with the
+        command before the last one over its first ``D`` (the one this estimator was given
+        at the previous sample) and the last one after (:meth:`ExtendedKalmanFilter.bind_offset`).
+
+        Parameters
+        ----------
+        offset : float
+            ``D`` (s).
+        """
+        self.ekf.bind_offset(offset)
+
     def reset(self) -> None:
         """Forget the history: the filter restarts from its initial guess."""
         self.ekf.reset()
         self._started = False
+        self._u_last: float | None = None
         self.estimates: list[np.ndarray] = []
         self.disturbances: list[float] = []
         self.rejected = 0
@@ -249,11 +277,12 @@ class EKFEstimator:
         """
         y = check_measurement("y", y, PLAUSIBLE_RANGE_MM)
         if self._trusted(y) or not self._started:
-            est = self.ekf.update(y, u_applied if self._started else None)
+            est = self.ekf.update(y, u_applied if self._started else None, self._u_last)
         else:
             self.rejected += 1
-            est = self.ekf.predict(u_applied)
+            est = self.ekf.predict(u_applied, self._u_last)
         self._started = True
+        self._u_last = float(u_applied)
         self.estimates.append(est.copy())
         d = self.ekf.disturbance
         self.disturbances.append(d)

@@ -50,6 +50,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from link.udp.protocol import check_actuation_offset
+
 from .._validation import check_applied, check_horizon, check_int_in_range, check_period, check_real
 from ..constraints import Constraints, initial_command
 from ..errors import MPCTypeError, MPCValueError
@@ -207,6 +209,15 @@ class NonlinearMPC:
         Shorthand for ``constraints=Constraints(u_min=u_min, u_max=u_max)`` (the command
         range only, as for :class:`mpc.DMC`; :func:`mpc.constraints.command_limits`); with
         ``constraints`` they must equal its limits. The NMPC needs a finite range.
+    actuation_offset : float, optional
+        The loop's actuation offset ``D`` (s): a command computed at sample ``k`` acts at
+        ``k·Ts + D`` (a bench over a link, :mod:`link.udp.session`; ``run_closed_loop(...,
+        actuation_offset=D)``), the one before holding until then. The OCP then starts from
+        the state advanced by ``D`` under the command in force (its intervals start at
+        ``k·Ts + D``, where its first move acts), and the estimator predicts each sample
+        with both commands (:meth:`ExtendedKalmanFilter.bind_offset`), as the DMC family's
+        :func:`mpc.step_response.delayed` model does. 0, or in ``(0.1 ms, Ts − 0.1 ms]``.
+        Default 0.
 
     Attributes
     ----------
@@ -258,11 +269,13 @@ class NonlinearMPC:
         estimator: Any = "ekf",
         u_min: float | None = None,
         u_max: float | None = None,
+        actuation_offset: float = 0.0,
     ) -> None:
         import casadi as ca
 
         N = check_horizon("horizon", horizon)
         Ts = check_period("Ts", Ts)
+        offset = check_actuation_offset(actuation_offset, Ts, MPCValueError)
         c = resolve_constraints(constraints, u_min, u_max)
         estimator = as_estimator(estimator) if not is_ekf_name(estimator) else estimator
         q_y, lam, u0 = check_options(c, q_y, lam, u0, solver)
@@ -277,6 +290,8 @@ class NonlinearMPC:
         self._use_mx = use_mx
         self.model = model if model is not None else SmoothCylinderModel(params, smoothing)
         self._F = self.model.discretize(Ts, substeps, disturbance=True)
+        self.actuation_offset = offset
+        self._F_offset = self.model.discretize(offset, substeps, disturbance=True) if offset > 0.0 else None
         self.block = block
         self._sim = block_function(ca, self._F, block).mapaccum("sim", N // block)
         self._ocp = build_ocp(ca, self._F, self.model, params, N, c, q_y, lam, use_mx, block)
@@ -407,6 +422,12 @@ class NonlinearMPC:
                if is_ekf_name(estimator) else as_estimator(estimator))
         if est is not None:
             est.bind(self.params, self.Ts)
+            if self.actuation_offset > 0.0:
+                bind_offset = getattr(est, "bind_offset", None)
+                if not callable(bind_offset):
+                    raise MPCTypeError(f"estimator {est!r} has no bind_offset(offset): it cannot predict with "
+                                       f"the actuation offset of {self.actuation_offset:g} s")
+                bind_offset(self.actuation_offset)
             est.reset()
         self._estimator = est
 
@@ -642,9 +663,10 @@ class NonlinearMPC:
         Parameters
         ----------
         state : sequence of 4 floats
-            (x [m], v [m/s], P1 [Pa], P2 [Pa]), e.g. ``PneumaticCylinder.state`` or an
-            :class:`ExtendedKalmanFilter` estimate; x within the stroke [0, L] (with a
-            margin of 0.1·L for an estimate), else ``MPCValueError``.
+            (x [m], v [m/s], P1 [Pa], P2 [Pa]) at the sample, e.g. ``PneumaticCylinder.state``
+            or an :class:`ExtendedKalmanFilter` estimate; x within the stroke [0, L] (with a
+            margin of 0.1·L for an estimate), else ``MPCValueError``. With an
+            ``actuation_offset`` the OCP starts from it advanced by ``D`` under ``u_prev``.
         w : float or sequence of ``horizon`` floats
             Setpoint(s) in mm for samples t+1..t+N.
         disturbance : float, optional
@@ -668,6 +690,8 @@ class NonlinearMPC:
         wv = self._check_w(w)
         d = check_real("disturbance", disturbance)  # finite force, N
         z0 = self.model.to_scaled(s)
+        if self._F_offset is not None:   # the state where this step's move acts, k·Ts + D
+            z0 = np.asarray(self._F_offset(z0, self.u_prev, d)).ravel()
         x0, lam_g0, lam_x0 = self._initial_guess(z0, d)
         p = np.concatenate([z0, [self.u_prev], wv, [d]])
         return self._solve_step(x0, p, lam_g0, lam_x0)
