@@ -66,7 +66,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         Per-output and per-input weights (:class:`MultivariableDMC`).
     contour_weight : float, optional
         κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
-        along it (:mod:`mpc.controllers.multivariable.contour`). Default 1 (none).
+        along it (:mod:`mpc.contour_error`). Default 1 (none).
 
     Attributes
     ----------
@@ -160,7 +160,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
             self.backend.update_structure(problem.structure)   # a contour-weighted P: OSQP's update(Px=)
         warm = self._warm if (self._warm is not None and self._warm.x.shape == (problem.structure.n,)) else None
         sol = self.chain.solve(problem, u_prev, warm)
-        self._warm = self.qp.shift(sol.x) if sol.x is not None else None
+        self._warm = self.qp.shift(sol.x, sol.y) if sol.x is not None else None
         self.last_solution = sol
         return sol
 
@@ -168,8 +168,7 @@ class ConstrainedMultivariableDMC(MultivariableDMC):
         """The first move of every input of the chain's plan, through ``clip_moves``."""
         sol = self._solve(f, w, self._u)
         self._count(sol)
-        d = np.asarray(sol.du, dtype=float).reshape(self.nu, self.m)[:, 0]
-        return clip_moves(self.constraints, d, self._u)
+        return clip_moves(self.constraints, sol.du[self._first], self._u)
 
     def _count(self, sol: Solution) -> None:
         """Count the step's path, a relaxed stroke limit and a fallback (logged at the 1st,

@@ -1,5 +1,5 @@
 """Unconstrained multivariable DMC: eq 21 in block form, with per-output weights, per-input
-move weights and an optional contour weight (:mod:`mpc.controllers.multivariable.contour`).
+move weights and an optional contour weight (:mod:`mpc.contour_error`).
 
 One call of :meth:`MultivariableDMC.step`: the setpoints over the horizon (a number, one per
 output, or the preview ``(p, ny)``), the free response of :mod:`mpc.controllers.multivariable.model`,
@@ -83,7 +83,7 @@ class MultivariableDMC:
         ``r_j > 0`` per input; the move weight of input j is ``λ·r_j`` (default 1).
     contour_weight : float, optional
         κ ``>= 1``: how much more the error normal to the previewed path weighs than the lag
-        along it (:mod:`mpc.controllers.multivariable.contour`); ``κ > 1`` needs ``ny >= 2``. Default
+        along it (:mod:`mpc.contour_error`); ``κ > 1`` needs ``ny >= 2``. Default
         1 (the plain block DMC).
     constraints : Constraints or None, optional
         The voltage limits (per input or for all; the others are the constrained
@@ -212,19 +212,26 @@ class MultivariableDMC:
         ----------
         w : float or array_like
             Setpoints (mm), finite.
+
+        Returns
+        -------
+        numpy.ndarray, shape (p, ny)
+            A new array, the transpose of one stacked output by output (``.T.reshape(-1)``
+            is the QP's setpoint vector without a copy).
         """
         arr = np.asarray(w, dtype=float)
         p, ny = self.p, self.ny
         if arr.ndim == 0 or arr.shape == (ny,):
-            out = np.empty((p, ny))
-            out[:] = arr
+            finite = all(math.isfinite(v) for v in (arr.tolist() if arr.ndim else [float(arr)]))
+            stacked = np.repeat(arr, p) if arr.ndim else np.full(ny * p, float(arr))
         elif arr.shape == (p, ny) or (ny == 1 and arr.shape == (p,)):
-            out = arr.reshape(p, ny).copy()
+            stacked = arr.reshape(p, ny).T.flatten()        # a copy, output by output
+            finite = bool(np.isfinite(stacked).all())
         else:
             raise MPCValueError(f"w must be a number, {ny} setpoints or a ({p}, {ny}) preview, got shape {arr.shape}")
-        if not np.all(np.isfinite(out)):
+        if not finite:
             raise MPCValueError("w must contain only finite values")
-        return out
+        return stacked.reshape(ny, p).T
 
     def free_response(self, y: np.ndarray) -> np.ndarray:
         """Free response ``f`` stacked output by output ``(ny·p,)`` at this sample from the
@@ -236,7 +243,8 @@ class MultivariableDMC:
         y : numpy.ndarray, shape (ny,)
             Measured outputs (mm).
         """
-        dy = np.zeros(self.ny) if self._y_prev is None else y - self._y_prev
+        y = np.asarray(y, dtype=float)
+        dy = y - (y if self._y_prev is None else self._y_prev)
         return self.block.free_response(y, dy, self._du)
 
     def step(self, y: ArrayLike, w: float | ArrayLike) -> np.ndarray:
@@ -251,9 +259,9 @@ class MultivariableDMC:
         w : float or array_like
             Setpoints (:meth:`setpoints`).
         """
-        yv = np.asarray(y, dtype=float).reshape(-1)
+        yv = np.array(y, dtype=float).reshape(-1)     # a copy: kept as y(t-1)
         lo, hi = PLAUSIBLE_RANGE_MM
-        if yv.shape != (self.ny,) or not (lo <= yv.min() and yv.max() <= hi):   # False for NaN
+        if yv.shape != (self.ny,) or not all(lo <= v <= hi for v in yv.tolist()):   # False for NaN
             raise MPCValueError(f"y must be {self.ny} finite measurements within [{lo}, {hi}] mm, got {y!r}")
         wv = self.setpoints(w)
         f = self.free_response(yv)
@@ -297,11 +305,11 @@ class MultivariableDMC:
 
     def _commit(self, y: np.ndarray, du: np.ndarray) -> None:
         """Record the applied moves and the measurement."""
-        u_new = np.clip(self._u + du, self.u_min, self.u_max)
+        u_new = np.minimum(np.maximum(self._u + du, self.u_min), self.u_max)
         self._du[:, 1:] = self._du[:, :-1]
         self._du[:, 0] = u_new - self._u
         self._u = u_new
-        self._y_prev = y.copy()
+        self._y_prev = y          # step's own copy of the measurement
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(ny={self.ny}, nu={self.nu}, p={self.p}, m={self.m}, lam={self.lam}, "
