@@ -179,9 +179,9 @@ class PathFeedforward:
         self._u = np.atleast_1d(np.asarray(self.controller.u_prev, dtype=float)).copy()
         self._ff = np.zeros(self.nu)
         self._direction = np.zeros(self.nu)                 # sign of the previewed velocity
-        self._since = np.full(self.nu, self.kick_samples)   # samples since its last reversal
-        self._since_brake = np.full(self.nu, self.brake_samples)   # the same, capped at the brake's window
-        self._since_stick = np.full(self.nu, self.stick_samples)   # the same, capped at the hold's window
+        # samples since each axis's last reversal, capped at the longest window that reads it
+        self._window = max(self.kick_samples, self.brake_samples, self.stick_samples)
+        self._since = np.full(self.nu, self._window)
         self._moved = np.ones(self.nu, dtype=bool)          # measured moving in the new direction since it
         self._y_prev: np.ndarray | None = None              # the last measurement, for the measured speed
 
@@ -248,21 +248,20 @@ class PathFeedforward:
 
     def _breakaway(self, v: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The breakaway pulse of this sample (V per axis) for the previewed speeds ``v`` (None
-        for a held setpoint), with the direction and the counts of samples since a reversal it
-        leaves, capped at ``kick_samples`` and at ``brake_samples`` (committed by :meth:`step`
-        once the controller has stepped, so a refused measurement changes nothing).
+        for a held setpoint), with the direction and the count of samples since a reversal it
+        leaves (committed by :meth:`step` once the controller has stepped, so a refused
+        measurement changes nothing), and which axes reversed at this sample.
 
         An axis whose previewed speed changes sign starts a pulse of ``kick`` in the new
         direction, held ``kick_samples`` samples; a zero speed or a held setpoint keeps the
         last direction (no reversal)."""
         new = self._direction.copy() if v is None else np.where(v != 0.0, np.sign(v), self._direction)
         reversed_ = (new != self._direction) & (self._direction != 0.0)
-        since = np.where(reversed_, 0, np.minimum(self._since + 1, self.kick_samples))
-        since_brake = np.where(reversed_, 0, np.minimum(self._since_brake + 1, self.brake_samples))
-        return np.where(since < self.kick_samples, self.kick * new, 0.0), new, since, since_brake
+        since = np.where(reversed_, 0, np.minimum(self._since + 1, self._window))
+        return np.where(since < self.kick_samples, self.kick * new, 0.0), new, since, reversed_
 
     def _slip_brake(self, y: np.ndarray, v: np.ndarray | None, direction: np.ndarray,
-                    since_brake: np.ndarray) -> np.ndarray:
+                    since: np.ndarray) -> np.ndarray:
         """The slip brake of this sample (V per axis, module docstring): against ``direction``
         where, within ``brake_samples`` of a previewed reversal, the measured speed exceeds the
         previewed one ``v`` in that direction; zero for a held setpoint (None) or at the first
@@ -271,24 +270,23 @@ class PathFeedforward:
             return np.zeros(self.nu)
         excess = ((y - self._y_prev) / self._Ts - v) * direction
         amount = np.minimum(self.brake, self.brake_gain * np.maximum(excess, 0.0))
-        return np.where(since_brake < self.brake_samples, -amount * direction, 0.0)
+        return np.where(since < self.brake_samples, -amount * direction, 0.0)
 
-    def _stick(self, y: np.ndarray, v: np.ndarray | None, direction: np.ndarray, reversed_: np.ndarray,
-               base: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _stick(self, y: np.ndarray, v: np.ndarray | None, direction: np.ndarray, since: np.ndarray,
+               reversed_: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The stick hold of this sample (V per axis, module docstring) on top of the
-        feed-forward ``base`` (Coulomb term and kick), with the count of samples since the last
-        reversal and the breakaway flags it leaves (committed by :meth:`step`): the shortfall
+        feed-forward ``base`` (Coulomb term and kick), with the breakaway flags it leaves
+        (committed by :meth:`step`; ``since``: samples since the last reversal): the shortfall
         of ``base`` below ``stick_hold`` along ``direction``, within ``stick_samples`` of a
         previewed reversal (``reversed_`` marks one this sample) while the measured speed in
         that direction has not exceeded ``stick_speed`` since; zero for a held setpoint (None)
         or at the first measurement."""
-        since = np.where(reversed_, 0, np.minimum(self._since_stick + 1, self.stick_samples))
         if v is None or self._y_prev is None or not np.any(self.stick_hold > 0.0):
-            return np.zeros(self.nu), since, self._moved
+            return np.zeros(self.nu), self._moved
         moving = (y - self._y_prev) / self._Ts * direction > self.stick_speed
         moved = np.where(reversed_, moving, self._moved | moving)
         shortfall = np.maximum(self.stick_hold - base * direction, 0.0) * direction
-        return np.where((since < self.stick_samples) & ~moved, shortfall, 0.0), since, moved
+        return np.where((since < self.stick_samples) & ~moved, shortfall, 0.0), moved
 
     def step(self, y: Any, w: Any) -> float | np.ndarray:
         """The controller's command plus the feed-forward, within the hard limits.
@@ -301,14 +299,13 @@ class PathFeedforward:
             Setpoints or the preview (mm).
         """
         v, scale, v_coulomb = self._previewed_motion(w)
-        pulse, direction, since, since_brake = self._breakaway(v)
+        pulse, direction, since, reversed_ = self._breakaway(v)
         u_model = np.atleast_1d(np.asarray(self.controller.step(y, w), dtype=float))
         y_now = np.atleast_1d(np.asarray(y, dtype=float)).copy()   # the controller has accepted it
         base = self._coulomb(v_coulomb, scale) + pulse
-        hold, since_stick, moved = self._stick(y_now, v, direction, since_brake == 0, base)
-        ff = base + hold + self._slip_brake(y_now, v, direction, since_brake)
-        self._direction, self._since, self._since_brake, self._y_prev = direction, since, since_brake, y_now
-        self._since_stick, self._moved = since_stick, moved
+        hold, moved = self._stick(y_now, v, direction, since, reversed_, base)
+        ff = base + hold + self._slip_brake(y_now, v, direction, since)
+        self._direction, self._since, self._y_prev, self._moved = direction, since, y_now, moved
         c = self.constraints
         if self.nu == 1:
             du = np.array([c.clip_move(float(u_model[0] + ff[0] - self._u[0]), float(self._u[0]))])
